@@ -1,0 +1,26 @@
+"""Shared fixtures: numeric evaluation of SX expressions at named values."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from dcl_sym.params import PARAM_NAMES, param_vector
+
+
+def numeric(expr, **values):
+    """Evaluate an SX expression; symbols not given take the paper's parameter values."""
+    defaults = dict(zip(PARAM_NAMES, param_vector(), strict=True))
+    syms = ca.symvar(ca.SX(expr))
+    args = [values.get(s.name(), defaults.get(s.name())) for s in syms]
+    missing = [s.name() for s, a in zip(syms, args, strict=True) if a is None]
+    if missing:
+        raise KeyError(f"no value for {missing}")
+    out = ca.Function("f", syms, [expr])(*args) if syms else ca.evalf(expr)
+    return np.array(out, dtype=float).reshape(ca.SX(expr).shape).squeeze()
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(1234)
