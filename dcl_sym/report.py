@@ -17,8 +17,6 @@ from .design import omega_c_dot_design, synthesized_v_c
 from .fileio import atomic_write_text
 from .force import observer_rate, torque_law
 from .model import reduced_coriolis, reduced_inertia
-from .symbols import POSITIVE
-from .sympy_bridge import simplify_residual
 from .tracking import error_dynamics
 from .verify import ClaimResult, VerifyOptions, to_sympy, verify_claim
 
@@ -81,8 +79,8 @@ def derived_expressions() -> dict[str, ca.SX]:
 
 
 def _simplified(expr: ca.SX) -> sympy.Matrix:
-    matrix = to_sympy(expr)
-    return matrix.applyfunc(lambda e: simplify_residual(e, positive=POSITIVE))
+    """A derived expression for reading: over a common denominator, functions kept."""
+    return to_sympy(expr).applyfunc(lambda e: sympy.factor_terms(sympy.cancel(e)))
 
 
 def _markdown(results: Sequence[ClaimResult], derived: dict[str, sympy.Matrix]) -> str:
