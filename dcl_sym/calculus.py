@@ -6,7 +6,7 @@ from collections.abc import Sequence
 
 import casadi as ca
 
-__all__ = ["time_derivative", "divide_polynomial", "solve_affine"]
+__all__ = ["time_derivative", "divide_polynomial", "solve_affine", "reduce_angle_trig"]
 
 
 def time_derivative(expr: ca.SX, rates: Sequence[tuple[ca.SX, ca.SX]]) -> ca.SX:
@@ -63,3 +63,50 @@ def solve_affine(expr: ca.SX, u: ca.SX, target: ca.SX) -> ca.SX:
         )
     free = ca.substitute(expr, u, ca.SX.zeros(u.shape))
     return ca.solve(coefficient, target - free)
+
+
+def _multiple_of(arg: ca.SX, angle: ca.SX) -> float | None:
+    """k if ``arg`` is k * angle (k constant), else None."""
+    syms = ca.symvar(arg)
+    if len(syms) != 1 or not ca.is_equal(syms[0], angle):
+        return None
+    slope = ca.jacobian(arg, angle)
+    if ca.depends_on(slope, angle):
+        return None
+    offset = ca.substitute(arg, angle, ca.SX(0))
+    if not (offset.is_constant() and float(ca.evalf(offset)) == 0.0):
+        return None
+    return float(ca.evalf(slope))
+
+
+def reduce_angle_trig(exprs: Sequence[ca.SX], angle: ca.SX) -> list[ca.SX]:
+    """The same expressions with sin and cos of ``angle`` and of ``angle/2`` computed from
+    one pair s = sin(angle/2), c = cos(angle/2): sin(angle) = 2 s c, cos(angle) =
+    1 - 2 s^2.  An exact identity that saves two transcendental calls per evaluation in
+    the generated code (the tests check the values are unchanged)."""
+    inputs = ca.symvar(ca.vertcat(*[ca.vec(e) for e in exprs]))
+    f = ca.Function("f", inputs, list(exprs))
+    s, c = ca.sin(angle / 2), ca.cos(angle / 2)
+    replacement = {
+        (ca.OP_SIN, 0.5): s, (ca.OP_COS, 0.5): c,
+        (ca.OP_SIN, 1.0): 2 * s * c, (ca.OP_COS, 1.0): 1 - 2 * s * s,
+    }
+    work: dict[int, ca.SX] = {}
+    outputs = [ca.SX.zeros(f.sparsity_out(i)) for i in range(f.n_out())]
+    for k in range(f.n_instructions()):
+        op, i, o = f.instruction_id(k), f.instruction_input(k), f.instruction_output(k)
+        if op == ca.OP_INPUT:
+            work[o[0]] = inputs[i[0]]
+        elif op == ca.OP_OUTPUT:
+            outputs[o[0]].nz[o[1]] = work[i[0]]
+        elif op == ca.OP_CONST:
+            work[o[0]] = ca.SX(f.instruction_constant(k))
+        else:
+            args = [work[a] for a in i]
+            if op in (ca.OP_SIN, ca.OP_COS):
+                key = (op, _multiple_of(args[0], angle))
+                if key in replacement:
+                    work[o[0]] = replacement[key]
+                    continue
+            work[o[0]] = ca.SX.unary(op, *args) if len(args) == 1 else ca.SX.binary(op, *args)
+    return outputs

@@ -20,7 +20,8 @@ import casadi as ca
 
 from . import paper
 from . import symbols as sym
-from .calculus import time_derivative
+from .calculus import reduce_angle_trig, time_derivative
+from .closed_loop import LAWS, laws_in_error_coordinates
 from .design import close_outer_loop, omega_c_dot_design, synthesized_v_c
 from .force import observer_rate, sliding_rate, sliding_surface, torque_law
 from .lyapunov import V1, V1_dot, V2_dot, V3_dot
@@ -31,6 +32,7 @@ from .model import (
     velocity_matrix,
 )
 from .motion import omega_c_law, omega_r_given_omega_c, x_bar_e
+from .reference import REFERENCES, reference_signals
 from .tracking import error_dynamics, error_transform, posture_error_rate
 
 __all__ = ["Check", "Claim", "all_claims", "CLAIM_BUILDERS"]
@@ -424,6 +426,26 @@ def claim_thm3_synth(law: ca.SX | None = None, observer: ca.SX | None = None) ->
     )
 
 
+def claim_codegen_trig() -> Claim:
+    """The compiled forms (sin/cos of theta_e from the half angle in both controllers,
+    of t from t/2 in the references) equal the derived ones."""
+    checks = []
+    for law in LAWS:
+        laws = ca.vertcat(*[ca.vec(e) for e in laws_in_error_coordinates(law)])
+        compiled = reduce_angle_trig([laws], sym.theta_e)[0]
+        checks.append(_zero(f"{law} controller: compiled = derived", compiled, laws))
+    for name, reference in REFERENCES.items():
+        t, derived = reference_signals(reference, compiled_form=False)
+        _, compiled = reference_signals(reference)
+        checks.append(_zero(f"{name} reference: compiled = derived", compiled, derived))
+    return Claim(
+        "codegen_trig", "(9)-(15), generated C",
+        "the compiled forms (trigonometry of theta_e and of t through half angles) equal "
+        "the derived expressions",
+        tuple(checks), relied_on=True,
+    )
+
+
 #: Builders of every claim, in report order.
 CLAIM_BUILDERS: tuple[Callable[[], Claim], ...] = (
     claim_SA_null,
@@ -445,6 +467,7 @@ CLAIM_BUILDERS: tuple[Callable[[], Claim], ...] = (
     claim_eq15,
     claim_thm3,
     claim_thm3_synth,
+    claim_codegen_trig,
 )
 
 
