@@ -24,3 +24,11 @@ def numeric(expr, **values):
 @pytest.fixture
 def rng():
     return np.random.default_rng(1234)
+
+
+@pytest.fixture(scope="session")
+def simulator(tmp_path_factory):
+    """One compiled library for the whole session (compiled once, in a fresh cache)."""
+    from dcl_sym.simulate import Simulator
+
+    return Simulator(tmp_path_factory.mktemp("cache"))

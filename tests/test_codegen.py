@@ -1,0 +1,144 @@
+import json
+import subprocess
+from dataclasses import replace
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from dcl_sym import codegen
+from dcl_sym.scenario import paper_scenario
+
+ROOT = Path(__file__).resolve().parent.parent
+GENERATED = ROOT / "generated"
+N_RANDOM = 10_000
+
+
+def test_generated_folder_regenerates_byte_for_byte(tmp_path):
+    codegen.write_generated(tmp_path)
+    committed = sorted(p.name for p in GENERATED.iterdir())
+    assert committed == sorted(p.name for p in tmp_path.iterdir())
+    for name in committed:
+        assert (tmp_path / name).read_bytes() == (GENERATED / name).read_bytes(), name
+
+
+def test_manifest_and_readme_describe_every_function():
+    manifest = json.loads((GENERATED / "manifest.json").read_text())
+    assert manifest["casadi_version"] == ca.__version__
+    readme = (GENERATED / "README.md").read_text()
+    for lib in codegen.generate():
+        for f in lib.functions:
+            assert f.name() in manifest["functions"]
+            assert f"### `{f.name()}`" in readme
+
+
+def test_no_dynamic_memory_in_generated_c():
+    for lib in codegen.generate():
+        assert "malloc" not in lib.source and "free(" not in lib.source
+
+
+def _random_inputs(f, rng):
+    return [rng.uniform(-1, 1, size=(f.size1_in(i), f.size2_in(i) * N_RANDOM))
+            for i in range(f.n_in())]
+
+
+@pytest.mark.parametrize("name", [
+    "dcl_controller_step", "dcl_controller_step_printed", "dcl_reference_figure_eight",
+    "dcl_rhs_figure_eight_derived", "dcl_rk4_figure_eight_derived",
+    "dcl_plant_rk4_figure_eight", "dcl_outputs_figure_eight_derived",
+])
+def test_compiled_equals_casadi_on_random_inputs(name, simulator, rng):
+    f = {g.name(): g for g in codegen.generate()[0].functions}[name]
+    compiled = ca.external(name, str(simulator.library_path))
+    args = _random_inputs(f, rng)
+    args[-1 if name.endswith("step") else 0] = np.abs(args[-1 if name.endswith("step") else 0])
+    expected = f.map(N_RANDOM)(*args)
+    got = compiled.map(N_RANDOM)(*args)
+    for e, g in zip(expected if isinstance(expected, tuple) else [expected],
+                    got if isinstance(got, tuple) else [got], strict=True):
+        e, g = np.array(e), np.array(g)
+        assert np.all(np.abs(g - e) <= 1e-12 * np.maximum(1.0, np.abs(e))), name
+
+
+def test_float_controller_step_accuracy(rng, tmp_path):
+    # single precision: relative 1e-4 of max(|tau|, 1) on random inputs around the
+    # paper's operating point (a float carries 7 digits; the laws lose about three)
+    lib = codegen.generate()[1]
+    path = codegen.compile_library(lib, tmp_path)
+    from dcl_sym.runtime import CompiledFunction
+
+    f32 = CompiledFunction(path, lib.functions[0], dtype=np.float32)
+    f64 = {g.name(): g for g in codegen.generate()[0].functions}["dcl_controller_step"]
+    p = np.array([3, 0.1, 0.25, 0.3, 0.1, 1, 2, 2, 2, 3, 5, 5, 4, 4, 10, 2000.0])
+    worst = 0.0
+    for _ in range(200):
+        q, nu, ref = rng.normal(size=3), rng.normal(size=2), rng.normal(size=9)
+        xc = np.concatenate([rng.normal(scale=0.1, size=2), rng.uniform(15, 60, size=2)])
+        tau32 = f32(q, nu, ref, xc, p, np.array([1e-3]))[0].ravel()
+        tau64 = np.array(f64(q, nu, ref, xc, p, 1e-3)[0]).ravel()
+        worst = max(worst, np.max(np.abs(tau32 - tau64)) / max(1.0, np.max(np.abs(tau64))))
+    assert worst < 1e-4
+
+
+def test_library_cache_is_keyed_by_content(tmp_path):
+    lib = codegen.generate()[1]
+    first = codegen.compile_library(lib, tmp_path)
+    assert codegen.compile_library(lib, tmp_path) == first  # reused
+    changed = replace(lib, source=lib.source + "\n/* changed */\n")
+    second = codegen.compile_library(changed, tmp_path)
+    assert second != first and second.exists()
+
+
+def test_missing_compiler_is_a_clear_error(tmp_path, monkeypatch):
+    monkeypatch.setenv("CC", "no-such-cc")
+    with pytest.raises(codegen.CodegenError, match="no C compiler: `no-such-cc` is not on PATH"):
+        codegen.compile_library(codegen.generate()[1], tmp_path)
+
+
+def test_failed_compile_reports_the_compiler_message(tmp_path):
+    broken = replace(codegen.generate()[1], source="int broken( {\n")
+    with pytest.raises(codegen.CompileError, match=r"compiling dcl_sym_float.c failed.*error"):
+        codegen.compile_library(broken, tmp_path)
+    assert not list(tmp_path.glob("*.so"))
+
+
+def test_load_gives_a_casadi_function(tmp_path):
+    f = codegen.load("dcl_reference_circle", tmp_path)
+    assert np.allclose(np.array(f(0.0)).ravel()[:4], [1, 0, 0.5, 0.5])
+    with pytest.raises(KeyError, match="no generated function `nope`"):
+        codegen.load("nope", tmp_path)
+
+
+STRICT = ["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
+
+
+def _build_example(tmp_path, use_float):
+    exe = tmp_path / ("track_float" if use_float else "track")
+    sources = [ROOT / "examples/c/track.c", GENERATED / "dcl_sym.c"]
+    if use_float:
+        sources += [ROOT / "examples/c/float_step.c", GENERATED / "dcl_sym_float.c"]
+    cmd = [*STRICT, *(["-DDCL_FLOAT"] if use_float else []), f"-I{GENERATED}",
+           *map(str, sources), "-lm", "-o", str(exe)]
+    subprocess.run(cmd, check=True, capture_output=True)
+    out = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout
+    return np.loadtxt(out.splitlines()[1:], delimiter=",")
+
+
+def test_c_example_matches_python(tmp_path, simulator):
+    table = _build_example(tmp_path, use_float=False)
+    scenario = replace(paper_scenario(), controller_rate=1000.0, h=1e-3)
+    result = simulator.run(scenario)
+    common = [(i, j) for i, t in enumerate(table[:, 0])
+              for j in np.flatnonzero(np.isclose(result.t, t, atol=1e-9, rtol=0))]
+    assert len(common) > 100
+    i, j = map(list, zip(*common, strict=True))
+    assert np.allclose(table[i, 1:4], result.q[j], atol=1e-9)
+    assert np.allclose(table[i, 4:7], result.q_e[j], atol=1e-9)
+    assert np.allclose(table[i, 7:9], result.tau[j], atol=1e-7)
+
+
+def test_c_example_float_tracks_like_double(tmp_path):
+    double, single = _build_example(tmp_path, False), _build_example(tmp_path, True)
+    assert np.max(np.abs(double[:, 4:7] - single[:, 4:7])) < 1e-5
+    assert np.max(np.abs(double[:, 7:9] - single[:, 7:9])) < 1e-3
