@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: verify test lint clean venv
+.PHONY: verify codegen figures bench test lint clean venv
 
 venv: $(STAMP)
 
@@ -17,6 +17,18 @@ $(STAMP): pyproject.toml
 ## verify: machine-check every claim of the paper; writes build/verify.json
 verify: $(STAMP)
 	$(BIN)/dcl-sym verify --out build
+
+## codegen: regenerate the C code in generated/ (byte for byte reproducible)
+codegen: $(STAMP)
+	$(BIN)/dcl-sym codegen --out generated
+
+## figures: simulate the paper's scenario and draw Figs 3-6 into build/figures
+figures: $(STAMP)
+	$(BIN)/dcl-sym simulate --out build/paper.npz --plots build/figures
+
+## bench: speed and accuracy figures, into build/bench.json
+bench: $(STAMP)
+	$(BIN)/python benchmarks/bench.py --out build/bench.json
 
 ## test: the test suite (pytest's "no tests collected", exit 5, counts as failure)
 test: $(STAMP)

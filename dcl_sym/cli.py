@@ -33,6 +33,46 @@ def _verify(args: argparse.Namespace) -> int:
     return 0
 
 
+def _codegen(args: argparse.Namespace) -> int:
+    from .codegen import write_generated
+
+    for path in write_generated(args.out):
+        print(f"wrote {path}")
+    return 0
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from .figures import draw_figures
+    from .scenario import load_scenario, with_overrides
+    from .simulate import SimulationError, Simulator
+
+    try:
+        scenario = with_overrides(load_scenario(args.config), args.set or [])
+    except (KeyError, ValueError, TypeError, OSError) as err:
+        message = err.args[0] if isinstance(err, KeyError) else err
+        print(f"error: {message}", file=sys.stderr)
+        return 2
+    try:
+        result = Simulator(args.cache).run(scenario)
+    except SimulationError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    print(f"simulated {scenario.T:g} s ({result.steps} RK4 steps, law {scenario.law}, "
+          f"reference {scenario.reference})")
+    for key, value in result.metrics.items():
+        if key != "observer":
+            print(f"  {key:<20} {value:.6g}")
+    for step in result.metrics["observer"]:
+        print(f"  observer after the {step['wheel']} step at t = {step['t']:g} s: "
+              f"converged in {step['convergence_time']:.3g} s, overshoot "
+              f"{step['overshoot']:.3g} %, error 0.5 s later {step['error_0_5s']:.3g} N m")
+    print(f"wrote {result.save(args.out)}")
+    if args.plots:
+        for path in draw_figures(result, args.plots):
+            print(f"wrote {path}")
+    return 0
+
+
 def _positive_int(text: str) -> int:
     value = int(text)
     if value < 1:
@@ -56,6 +96,19 @@ def build_parser() -> argparse.ArgumentParser:
     verify.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     verify.add_argument("--no-exact", action="store_true", help="skip the exact SymPy proofs")
     verify.set_defaults(func=_verify)
+
+    codegen = sub.add_parser("codegen", help="generate the C code into a folder")
+    codegen.add_argument("--out", default="generated", help="folder (default: generated)")
+    codegen.set_defaults(func=_codegen)
+
+    simulate = sub.add_parser("simulate", help="simulate a scenario with the compiled code")
+    simulate.add_argument("--config", help="scenario TOML (default: the paper's scenario)")
+    simulate.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
+                          help="override a scenario value, e.g. robot.d=0 or gains.mu=500")
+    simulate.add_argument("--out", required=True, help="result file (.npz)")
+    simulate.add_argument("--plots", help="folder for the figures (Figs 3-6)")
+    simulate.add_argument("--cache", default="build/cache", help="compiled-library cache")
+    simulate.set_defaults(func=_simulate)
     return parser
 
 

@@ -8,7 +8,8 @@ from dcl_sym.cli import main
 
 
 def test_verify_prints_the_table_and_writes_the_report(tmp_path, capsys):
-    code = main(["verify", "--out", str(tmp_path), "--samples", "1000", "--starts", "2"])
+    code = main(["verify", "--out", str(tmp_path), "--samples", "1000", "--starts", "2",
+                 "--no-exact"])
     out = capsys.readouterr().out
     assert code == 0
     assert "thm1 " in out and "falsified" in out and "verified in" in out
@@ -38,3 +39,37 @@ def test_bad_arguments(argv, message, capsys):
         main(argv)
     assert exc.value.code == 2
     assert message in capsys.readouterr().err
+
+
+def test_simulate_with_overrides_and_plots(tmp_path, capsys):
+    out = tmp_path / "run.npz"
+    code = main(["simulate", "--set", "robot.d=0", "--set", "gains.mu=500", "--set",
+                 "simulation.T=1.0", "--out", str(out), "--plots", str(tmp_path / "figs"),
+                 "--cache", str(tmp_path / "cache")])
+    text = capsys.readouterr().out
+    assert code == 0 and "settling_time" in text and out.exists()
+    assert len(list((tmp_path / "figs").glob("*.png"))) == 4
+
+
+@pytest.mark.parametrize("setting, message", [
+    ("gains.foo=1", "unknown key `gains.foo`"),
+    ("gains.mu=0", "`mu` must be > 0 (Theorem 3), got 0.0"),
+])
+def test_simulate_bad_setting_is_a_clear_error(setting, message, tmp_path, capsys):
+    code = main(["simulate", "--set", setting, "--out", str(tmp_path / "x.npz")])
+    assert code == 2 and message in capsys.readouterr().err
+    assert not (tmp_path / "x.npz").exists()
+
+
+def test_diverging_run_keeps_the_previous_result(tmp_path, capsys):
+    out = tmp_path / "run.npz"
+    out.write_bytes(b"previous")
+    code = main(["simulate", "--set", "simulation.h=0.01", "--set", "simulation.T=1.0",
+                 "--out", str(out), "--cache", str(tmp_path / "cache")])
+    assert code == 1 and "diverged at t =" in capsys.readouterr().err
+    assert out.read_bytes() == b"previous"
+
+
+def test_codegen_command(tmp_path, capsys):
+    assert main(["codegen", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "dcl_sym.c").exists() and "wrote" in capsys.readouterr().out

@@ -1,0 +1,267 @@
+"""Simulation scenarios: robot, plant, gains, reference, initial state, disturbance,
+horizon and step size, read from TOML; the paper's scenario is the default.
+
+A scenario file has the sections ``[robot]`` (the controller's model), ``[plant]``
+(the simulated robot; defaults to the robot), ``[gains]``, ``[reference]`` (``name``),
+``[initial]`` (``q_e``, ``nu``), ``[disturbance.left]`` / ``[disturbance.right]``
+(``base`` and ``steps`` = list of ``[start, end, value]``), and ``[simulation]`` (``T``,
+``h``, ``law``, ``controller_rate``).  :func:`with_overrides` applies
+``section.key=value`` settings (the value in TOML syntax), as ``dcl-sym simulate --set``.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import asdict, dataclass, field, fields, replace
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .closed_loop import LAWS
+from .params import Gains, RobotParams
+from .reference import REFERENCES
+
+__all__ = ["Disturbance", "Scenario", "load_scenario", "paper_scenario", "with_overrides"]
+
+
+def _finite(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise TypeError(f"`{name}` must be a real number, got {value!r}")
+    if not math.isfinite(value):
+        raise ValueError(f"`{name}` must be finite, got {value}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """A piecewise-constant wheel torque [N m]: ``base``, and ``value`` on each step
+    ``[start, end)`` [s] of ``steps``."""
+
+    base: float = 0.0
+    steps: tuple[tuple[float, float, float], ...] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "base", _finite("base", self.base))
+        steps = []
+        for k, step in enumerate(self.steps):
+            if len(step) != 3:
+                raise ValueError(f"disturbance step {k} must be [start, end, value], got {step!r}")
+            start, end, value = (_finite(f"steps[{k}]", v) for v in step)
+            if not 0 <= start < end:
+                raise ValueError(
+                    f"disturbance step {k} must have 0 <= start < end, got [{start}, {end}]"
+                )
+            steps.append((start, end, value))
+        object.__setattr__(self, "steps", tuple(steps))
+
+    def at(self, t: float | np.ndarray) -> float | np.ndarray:
+        """The torque at time(s) t (steps later in the list win where they overlap)."""
+        t = np.asarray(t, dtype=float)
+        value = np.full(t.shape, self.base)
+        for start, end, v in self.steps:
+            value = np.where((start <= t) & (t < end), v, value)
+        return value if value.ndim else float(value)
+
+    def switch_times(self) -> set[float]:
+        return {t for start, end, _ in self.steps for t in (start, end)}
+
+
+def _paper_left() -> Disturbance:
+    # tau_dl: 20 N m, 40 on [5 s, 10 s) (the paper's "kN" can only be N m, see README)
+    return Disturbance(20.0, ((5.0, 10.0, 40.0),))
+
+
+def _paper_right() -> Disturbance:
+    # tau_dr: 25 N m, 55 on [2.5 s, 7.5 s)
+    return Disturbance(25.0, ((2.5, 7.5, 55.0),))
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One closed-loop simulation.
+
+    Parameters
+    ----------
+    robot : RobotParams
+        The robot model the controller uses.
+    gains : Gains
+    plant : RobotParams or None
+        The simulated robot; None means the same as ``robot``.
+    reference : str
+        A name of :data:`dcl_sym.reference.REFERENCES`.
+    q_e0 : (3,) floats
+        Initial posture error [m, m, rad]; the robot's posture follows by inverting the
+        error transform at t = 0.
+    nu0 : (2,) floats
+        Initial velocity [m/s, rad/s].
+    left, right : Disturbance
+        Wheel disturbance torques.
+    T : float
+        Horizon [s].
+    h : float
+        Largest RK4 step [s]; the grid lands on every disturbance switch.
+    law : {"derived", "printed"}
+        The toolkit's laws or the paper's printed ones.
+    controller_rate : float
+        0 for the continuous-time controller; otherwise the sample rate [Hz] of the
+        discrete controller step with zero-order hold.
+    """
+
+    robot: RobotParams = field(default_factory=RobotParams)
+    gains: Gains = field(default_factory=Gains)
+    plant: RobotParams | None = None
+    reference: str = "figure_eight"
+    q_e0: tuple[float, float, float] = (0.2, -0.2, -math.pi / 2)
+    nu0: tuple[float, float] = (0.0, 0.0)
+    left: Disturbance = field(default_factory=_paper_left)
+    right: Disturbance = field(default_factory=_paper_right)
+    T: float = 4 * math.pi
+    h: float = 5e-4
+    law: str = "derived"
+    controller_rate: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.reference not in REFERENCES:
+            raise ValueError(
+                f"`reference` must be one of {sorted(REFERENCES)}, got {self.reference!r}"
+            )
+        if self.law not in LAWS:
+            raise ValueError(f"`law` must be one of {LAWS}, got {self.law!r}")
+        for name, size in (("q_e0", 3), ("nu0", 2)):
+            value = tuple(getattr(self, name))
+            if len(value) != size:
+                raise ValueError(f"`{name}` must have {size} values, got {len(value)}")
+            object.__setattr__(self, name, tuple(_finite(name, v) for v in value))
+        for name in ("T", "h"):
+            value = _finite(name, getattr(self, name))
+            if not value > 0:
+                raise ValueError(f"`{name}` must be > 0, got {value}")
+            object.__setattr__(self, name, value)
+        if self.h > min(self.T, 0.01):
+            raise ValueError(f"`h` must be <= min(T, 0.01 s) (results are sampled every "
+                             f"0.01 s at least), got {self.h}")
+        rate = _finite("controller_rate", self.controller_rate)
+        if rate < 0:
+            raise ValueError(f"`controller_rate` must be >= 0 (0: continuous), got {rate}")
+        object.__setattr__(self, "controller_rate", rate)
+
+    @property
+    def plant_params(self) -> RobotParams:
+        return self.robot if self.plant is None else self.plant
+
+    def as_toml_dict(self) -> dict:
+        """The scenario in the TOML layout (for the record kept with results)."""
+        return {
+            "robot": asdict(self.robot),
+            "plant": asdict(self.plant_params),
+            "gains": asdict(self.gains),
+            "reference": {"name": self.reference},
+            "initial": {"q_e": list(self.q_e0), "nu": list(self.nu0)},
+            "disturbance": {
+                side: {"base": d.base, "steps": [list(s) for s in d.steps]}
+                for side, d in (("left", self.left), ("right", self.right))
+            },
+            "simulation": {"T": self.T, "h": self.h, "law": self.law,
+                           "controller_rate": self.controller_rate},
+        }
+
+
+_SECTIONS = {
+    "robot": RobotParams, "plant": RobotParams, "gains": Gains,
+}
+_SIMULATION_KEYS = {"T": "T", "h": "h", "law": "law", "controller_rate": "controller_rate"}
+
+
+def _unknown(section: str, key: str, known) -> KeyError:
+    return KeyError(f"unknown key `{section}.{key}`; known: "
+                    + ", ".join(f"{section}.{k}" for k in sorted(known)))
+
+
+def _from_dict(data: dict, base: Scenario) -> Scenario:
+    changes: dict[str, Any] = {}
+    for section, content in data.items():
+        if not isinstance(content, dict):
+            raise ValueError(f"`{section}` must be a table (section), got {content!r}")
+        if section in _SECTIONS:
+            cls = _SECTIONS[section]
+            names = {f.name for f in fields(cls)}
+            for key in content:
+                if key not in names:
+                    raise _unknown(section, key, names)
+            current = getattr(base, "plant_params" if section == "plant" else section)
+            changes[section] = replace(current, **content)
+        elif section == "reference":
+            for key in content:
+                if key != "name":
+                    raise _unknown(section, key, {"name"})
+            changes["reference"] = content.get("name", base.reference)
+        elif section == "initial":
+            for key, attr in (("q_e", "q_e0"), ("nu", "nu0")):
+                if key in content:
+                    changes[attr] = tuple(content[key])
+            for key in content:
+                if key not in ("q_e", "nu"):
+                    raise _unknown(section, key, {"q_e", "nu"})
+        elif section == "disturbance":
+            for side, profile in content.items():
+                if side not in ("left", "right"):
+                    raise _unknown(section, side, {"left", "right"})
+                current = getattr(base, side)
+                for key in profile:
+                    if key not in ("base", "steps"):
+                        raise _unknown(f"disturbance.{side}", key, {"base", "steps"})
+                changes[side] = Disturbance(
+                    profile.get("base", current.base),
+                    tuple(tuple(s) for s in profile.get("steps", current.steps)),
+                )
+        elif section == "simulation":
+            for key, value in content.items():
+                if key not in _SIMULATION_KEYS:
+                    raise _unknown(section, key, _SIMULATION_KEYS)
+                changes[_SIMULATION_KEYS[key]] = value
+        else:
+            raise KeyError(f"unknown section `{section}`; known: robot, plant, gains, "
+                           "reference, initial, disturbance, simulation")
+    return replace(base, **changes)
+
+
+def paper_scenario() -> Scenario:
+    """The paper's scenario (§5), from the shipped ``paper.toml``."""
+    text = resources.files("dcl_sym").joinpath("scenarios/paper.toml").read_text()
+    return _from_dict(tomllib.loads(text), Scenario())
+
+
+def load_scenario(path: str | Path | None = None) -> Scenario:
+    """A scenario from a TOML file; keys it leaves out keep the paper's values."""
+    if path is None:
+        return paper_scenario()
+    try:
+        data = tomllib.loads(Path(path).read_text())
+    except tomllib.TOMLDecodeError as err:
+        raise ValueError(f"{path}: not valid TOML: {err}") from err
+    return _from_dict(data, paper_scenario())
+
+
+def with_overrides(scenario: Scenario, settings: list[str]) -> Scenario:
+    """Apply ``section.key=value`` settings (value in TOML syntax, e.g. ``gains.mu=500``,
+    ``initial.q_e=[0.1, 0, 0]``, ``disturbance.left.base=0``)."""
+    data: dict = {}
+    for setting in settings:
+        if "=" not in setting:
+            raise ValueError(f"a setting must be section.key=value, got {setting!r}")
+        path, value_text = setting.split("=", 1)
+        parts = path.strip().split(".")
+        if len(parts) < 2:
+            raise ValueError(f"a setting must name section.key, got {path!r}")
+        try:
+            value = tomllib.loads(f"v = {value_text.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = value_text.strip()  # a bare word, e.g. law=printed
+        node = data
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = value
+    return _from_dict(data, scenario)
