@@ -73,6 +73,28 @@ def _simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from .scenario import load_scenario, with_overrides
+    from .sweep import SweepError, parse_variation, run_sweep
+
+    try:
+        base = with_overrides(load_scenario(args.config), args.set or [])
+        variations = [parse_variation(v) for v in args.vary or []]
+        points, rows = run_sweep(
+            base, variations, args.out, samples=args.samples, method=args.method,
+            seed=args.seed, workers=args.workers, batch_size=args.batch, resume=args.resume,
+            backend=args.backend, progress=not args.no_progress, cache_dir=args.cache,
+        )
+    except (SweepError, KeyError, ValueError, TypeError, OSError) as err:
+        message = err.args[0] if isinstance(err, KeyError) else err
+        print(f"error: {message}", file=sys.stderr)
+        return 2
+    failed = sum(r["diverged"] for r in rows)
+    print(f"{len(rows)} runs ({failed} diverged or failed); table: {args.out}/results.csv, "
+          f"{args.out}/results.npz")
+    return 0
+
+
 def _positive_int(text: str) -> int:
     value = int(text)
     if value < 1:
@@ -109,6 +131,28 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--plots", help="folder for the figures (Figs 3-6)")
     simulate.add_argument("--cache", default="build/cache", help="compiled-library cache")
     simulate.set_defaults(func=_simulate)
+
+    sweep = sub.add_parser("sweep", help="many compiled runs over varied scenario fields")
+    sweep.add_argument("--config", help="base scenario TOML (default: the paper's scenario)")
+    sweep.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
+                       help="override a base scenario value")
+    sweep.add_argument("--vary", action="append", metavar="FIELD=SPEC", required=True,
+                       help="lo:hi:n (n values), v1,v2,... (a list), or lo:hi with --samples; "
+                       "several --vary make their product")
+    sweep.add_argument("--samples", type=_positive_int,
+                       help="sample N points instead of a grid")
+    sweep.add_argument("--method", choices=("lhs", "random"), default="lhs",
+                       help="sampling method with --samples (default: lhs)")
+    sweep.add_argument("--seed", type=int, default=0, help="sampling seed (default: 0)")
+    sweep.add_argument("--out", required=True, help="result folder")
+    sweep.add_argument("--workers", type=_positive_int, help="parallel workers (default: cores)")
+    sweep.add_argument("--batch", type=_positive_int, default=25,
+                       help="runs per batch written to disk (default: 25)")
+    sweep.add_argument("--resume", action="store_true", help="finish an interrupted sweep")
+    sweep.add_argument("--backend", choices=("threads", "dask"), default="threads")
+    sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
+    sweep.add_argument("--cache", default="build/cache", help="compiled-library cache")
+    sweep.set_defaults(func=_sweep)
     return parser
 
 

@@ -43,7 +43,8 @@ class CompiledFunction:
         self.library = Path(library)
         self.function = function
         self.dtype = np.dtype(dtype)
-        self._real_p = real_p = ctypes.POINTER(_C_REAL[self.dtype])
+        if self.dtype not in _C_REAL:
+            raise ValueError(f"`dtype` must be float64 or float32, got {self.dtype}")
         self._dll = ctypes.CDLL(str(self.library))
         name = function.name()
         self._call = getattr(self._dll, name)
@@ -53,10 +54,12 @@ class CompiledFunction:
         if work(*[ctypes.byref(s) for s in sizes]) != 0:
             raise RuntimeError(f"{name}_work failed")
         n_arg, n_res, n_iw, n_w = (int(s.value) for s in sizes)
-        self._arg = (real_p * n_arg)()
-        self._res = (real_p * n_res)()
+        # pointer arrays as void*: an address is stored without a ctypes cast per call
+        self._arg = (ctypes.c_void_p * n_arg)()
+        self._res = (ctypes.c_void_p * n_res)()
         self._iw = np.zeros(max(n_iw, 1), dtype=np.int64)
         self._w = np.zeros(max(n_w, 1), dtype=self.dtype)
+        self._iw_p, self._w_p = self._iw.ctypes.data, self._w.ctypes.data
         self.shapes_in = [function.size_in(i) for i in range(function.n_in())]
         self.shapes_out = [function.size_out(i) for i in range(function.n_out())]
 
@@ -83,14 +86,16 @@ class CompiledFunction:
                     f"{rows}x{cols} = {rows * cols} values, got {arr.size}"
                 )
             keep.append(arr)
-            self._arg[i] = arr.ctypes.data_as(self._real_p)
+            self._arg[i] = arr.ctypes.data
         if out is None:
             out = [np.empty((cols, rows), dtype=self.dtype) for rows, cols in self.shapes_out]
-        for i, o in enumerate(out):
-            self._res[i] = o.ctypes.data_as(self._real_p)
-        status = self._call(self._arg, self._res,
-                            self._iw.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)),
-                            self._w.ctypes.data_as(self._real_p), 0)
+        for i, (o, (rows, cols)) in enumerate(zip(out, self.shapes_out, strict=True)):
+            if not (o.flags.c_contiguous and o.dtype == self.dtype and o.size == rows * cols):
+                raise ValueError(f"output {i} of {self.function.name()} must be a contiguous "
+                                 f"{self.dtype} array of {rows * cols} values")
+            self._res[i] = o.ctypes.data
+        status = self._call(self._arg, self._res, ctypes.c_void_p(self._iw_p),
+                            ctypes.c_void_p(self._w_p), 0)
         if status != 0:
             raise RuntimeError(f"{self.function.name()} returned {status}")
         return out

@@ -194,17 +194,21 @@ class Simulator:
         tau_d_steps = disturbance(scenario, t[:-1] + h / 2)
         p, p_plant = scenario_params(scenario)
         sim = self.compiled(f"dcl_sim_{scenario.reference}_{scenario.law}")
-        X = np.empty((len(t), len(STATE_NAMES)))
+        n_chunks = -(-n_steps // CHUNK)
+        # per-step inputs padded to whole chunks (h = 0 steps leave the state unchanged)
+        tk, hk = np.zeros((n_chunks, CHUNK)), np.zeros((n_chunks, CHUNK))
+        tauk = np.zeros((n_chunks, CHUNK, 2))
+        tk.flat[:n_steps], hk.flat[:n_steps] = t[:-1], h
+        tauk.reshape(-1, 2)[:n_steps] = tau_d_steps
+        X = np.empty((n_chunks * CHUNK + 1, len(STATE_NAMES)))
         X[0] = initial_state(scenario)
-        for start in range(0, n_steps, CHUNK):
-            stop = min(start + CHUNK, n_steps)
-            n = stop - start
-            tk, hk = np.zeros(CHUNK), np.zeros(CHUNK)  # h = 0 pads the last chunk
-            tauk = np.zeros((CHUNK, 2))
-            tk[:n], hk[:n], tauk[:n] = t[start:stop], h[start:stop], tau_d_steps[start:stop]
-            (out,) = sim(tk, X[start], tauk, p, p_plant, hk)
-            X[start + 1:stop + 1] = out[:n]
-            _check_finite(t[start + 1:stop + 1], X[start + 1:stop + 1])
+        for c in range(n_chunks):
+            start = c * CHUNK
+            sim(tk[c], X[start], tauk[c], p, p_plant, hk[c],
+                out=[X[start + 1:start + 1 + CHUNK]])
+            if not np.isfinite(X[start + CHUNK]).all() or np.abs(X[start + CHUNK]).max() > DIVERGED:
+                _check_finite(t[start + 1:start + 1 + CHUNK], X[start + 1:start + 1 + CHUNK])
+        X = X[: n_steps + 1]
         keep = _record_indices(t)
         return self._result(scenario, t[keep], X[keep], disturbance(scenario, t[keep]), p,
                             n_steps)

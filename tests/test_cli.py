@@ -73,3 +73,17 @@ def test_diverging_run_keeps_the_previous_result(tmp_path, capsys):
 def test_codegen_command(tmp_path, capsys):
     assert main(["codegen", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "dcl_sym.c").exists() and "wrote" in capsys.readouterr().out
+
+
+def test_sweep_command(tmp_path, capsys):
+    code = main(["sweep", "--set", "simulation.T=0.5", "--vary", "gains.k4=2,3", "--samples",
+                 "3", "--vary", "gains.mu=100:500", "--out", str(tmp_path / "s"),
+                 "--no-progress", "--cache", str(tmp_path / "c")])
+    assert code == 0 and "3 runs (0 diverged or failed)" in capsys.readouterr().out
+    assert (tmp_path / "s" / "results.csv").exists()
+
+
+def test_sweep_bad_field_fails_before_running(tmp_path, capsys):
+    code = main(["sweep", "--vary", "gains.nope=1,2", "--out", str(tmp_path / "s")])
+    assert code == 2 and "unknown key `gains.nope`" in capsys.readouterr().err
+    assert not (tmp_path / "s").exists()

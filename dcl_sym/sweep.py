@@ -1,0 +1,385 @@
+"""Gain sweeps: many closed-loop runs of one compiled library, in batches over all cores.
+
+A sweep varies scenario fields (``gains.k4``, ``robot.d``, ``plant.m``,
+``initial.theta_e``, ``disturbance.left.step``, ...) over a grid (``1:8:10`` = 10 values
+from 1 to 8, or a list ``100,500,2000``; several variations make their product) or over
+``samples`` random or Latin-hypercube points (each variation a range ``1:8`` or a list of
+choices).  Every scenario is built, and so validated, before the first run.
+
+Runs go in batches to worker threads (the compiled code releases the GIL) or, with
+``backend="dask"``, to a ``dask.distributed`` cluster whose workers load the same
+content-hashed library.  Each finished batch is written to ``DIR/batches/`` at once, so
+an interrupted sweep loses nothing and ``resume=True`` runs only the missing batches.
+The table (``DIR/results.csv`` and ``DIR/results.npz``) has one row per run: the varied
+inputs, every metric of the run, ``diverged`` and the ``reason`` of a failed run.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import itertools
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from .fileio import atomic_write_bytes, atomic_write_text
+from .scenario import Disturbance, Scenario, with_overrides
+from .simulate import SimulationError, Simulator
+
+__all__ = ["METRIC_COLUMNS", "Variation", "parse_variation", "plan", "run_sweep",
+           "SweepError", "load_table"]
+
+#: The metric columns of the sweep table, after the varied inputs.
+METRIC_COLUMNS = (
+    "settling_time", "rms_position_error", "peak_position_error", "rms_heading_error",
+    "peak_heading_error", "peak_torque", "chattering", "observer_convergence_time",
+    "observer_overshoot", "observer_error_0_5s", "steps", "diverged",
+)
+
+#: Field aliases that are not ``section.key`` of the scenario file.
+_ALIASES = {
+    "initial.x_e": ("q_e0", 0), "initial.y_e": ("q_e0", 1), "initial.theta_e": ("q_e0", 2),
+    "initial.v": ("nu0", 0), "initial.omega": ("nu0", 1),
+}
+
+
+class SweepError(ValueError):
+    """A sweep cannot start (bad variation, unknown field, a folder in the way)."""
+
+
+@dataclass(frozen=True)
+class Variation:
+    """One varied field: explicit ``values``, or a ``low``-``high`` range to sample."""
+
+    field: str
+    values: tuple[float, ...] | None = None
+    low: float | None = None
+    high: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.values is None and (self.low is None or self.high is None):
+            raise SweepError(f"`{self.field}`: give values or a range")
+        if self.values is not None and len(self.values) == 0:
+            raise SweepError(f"`{self.field}`: no values")
+        if self.low is not None and self.high is not None and not self.low <= self.high:
+            raise SweepError(
+                f"`{self.field}`: range must have low <= high, got {self.low}:{self.high}"
+            )
+
+
+def _number(field: str, text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise SweepError(f"`{field}`: {text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise SweepError(f"`{field}`: values must be finite, got {text!r}")
+    return value
+
+
+def parse_variation(text: str) -> Variation:
+    """``FIELD=lo:hi:n`` (n values, lo to hi), ``FIELD=lo:hi`` (a range to sample) or
+    ``FIELD=v1,v2,...`` (a list)."""
+    if "=" not in text:
+        raise SweepError(f"a variation must be FIELD=SPEC, got {text!r}")
+    field, spec = (part.strip() for part in text.split("=", 1))
+    if ":" in spec:
+        parts = spec.split(":")
+        if len(parts) == 2:
+            return Variation(field, low=_number(field, parts[0]), high=_number(field, parts[1]))
+        if len(parts) == 3:
+            low, high = _number(field, parts[0]), _number(field, parts[1])
+            try:
+                n = int(parts[2])
+            except ValueError:
+                raise SweepError(f"`{field}`: the count in lo:hi:n must be an integer, "
+                                 f"got {parts[2]!r}") from None
+            if n < 1:
+                raise SweepError(f"`{field}`: the count in lo:hi:n must be >= 1, got {n}")
+            Variation(field, low=low, high=high)  # checks low <= high
+            return Variation(field, tuple(np.linspace(low, high, n).tolist()))
+        raise SweepError(f"`{field}`: a range is lo:hi or lo:hi:n, got {spec!r}")
+    return Variation(field, tuple(_number(field, v) for v in spec.split(",")))
+
+
+def _apply(scenario: Scenario, values: dict[str, float]) -> Scenario:
+    settings, changes = [], {}
+    for field, value in values.items():
+        if field in _ALIASES:
+            attr, index = _ALIASES[field]
+            current = list(changes.get(attr, getattr(scenario, attr)))
+            current[index] = value
+            changes[attr] = tuple(current)
+        elif field in ("disturbance.left.step", "disturbance.right.step"):
+            side = field.split(".")[1]
+            profile = changes.get(side, getattr(scenario, side))
+            if not profile.steps:
+                raise SweepError(f"`{field}`: the {side} disturbance has no step to vary")
+            first = (*profile.steps[0][:2], value)
+            changes[side] = Disturbance(profile.base, (first, *profile.steps[1:]))
+        else:
+            settings.append(f"{field}={value!r}")
+    if changes:
+        scenario = replace(scenario, **changes)
+    try:
+        return with_overrides(scenario, settings)
+    except KeyError as err:
+        raise SweepError(err.args[0]) from None
+
+
+def plan(base: Scenario, variations: Sequence[Variation], samples: int | None = None,
+         method: str = "lhs", seed: int = 0) -> tuple[list[dict], list[Scenario]]:
+    """The inputs of every run and its scenario, all validated before any run."""
+    if not variations:
+        raise SweepError("nothing to vary: give at least one variation")
+    fields = [v.field for v in variations]
+    if len(set(fields)) != len(fields):
+        raise SweepError(f"a field is varied twice: {fields}")
+    if samples is None:
+        for v in variations:
+            if v.values is None:
+                raise SweepError(f"`{v.field}`: a range lo:hi needs --samples (or give "
+                                 "lo:hi:n for a grid)")
+        points = [dict(zip(fields, combo, strict=True))
+                  for combo in itertools.product(*(v.values for v in variations))]
+    else:
+        if samples < 1:
+            raise SweepError(f"`samples` must be >= 1, got {samples}")
+        if method not in ("lhs", "random"):
+            raise SweepError(f"`method` must be 'lhs' or 'random', got {method!r}")
+        rng = np.random.default_rng(seed)
+        columns = {}
+        for v in variations:
+            if v.values is not None and v.low is None:
+                columns[v.field] = rng.choice(np.array(v.values), size=samples)
+                continue
+            if method == "lhs":
+                u = (rng.permutation(samples) + rng.random(samples)) / samples
+            else:
+                u = rng.random(samples)
+            columns[v.field] = v.low + (v.high - v.low) * u
+        points = [{f: float(columns[f][k]) for f in fields} for k in range(samples)]
+    scenarios = []
+    for k, point in enumerate(points):
+        try:
+            scenarios.append(_apply(base, point))
+        except (ValueError, TypeError) as err:
+            raise SweepError(f"run {k} ({point}): {err}") from None
+    return points, scenarios
+
+
+def _row(result_metrics: dict, steps: int) -> dict:
+    observer = result_metrics["observer"]
+
+    def worst(key):
+        values = [s[key] for s in observer]
+        return float(np.max(values)) if values else math.nan
+
+    return {
+        **{k: result_metrics[k] for k in METRIC_COLUMNS[:7]},
+        "observer_convergence_time": worst("convergence_time"),
+        "observer_overshoot": worst("overshoot"),
+        "observer_error_0_5s": worst("error_0_5s"),
+        "steps": steps, "diverged": 0, "reason": "",
+    }
+
+
+def _failed(reason: str) -> dict:
+    return {**{k: math.nan for k in METRIC_COLUMNS}, "steps": 0, "diverged": 1,
+            "reason": reason}
+
+
+def run_batch(scenarios: Sequence[Scenario], simulator: Simulator) -> list[dict]:
+    """Run each scenario; a failing run becomes a row with its reason."""
+    rows = []
+    for scenario in scenarios:
+        try:
+            result = simulator.run(scenario)
+            rows.append(_row(result.metrics, result.steps))
+        except SimulationError as err:
+            rows.append(_failed(str(err)))
+        except Exception as err:  # noqa: BLE001 - recorded, and the sweep goes on
+            rows.append(_failed(f"{type(err).__name__}: {err}"))
+    return rows
+
+
+def _dask_batch(scenarios: Sequence[Scenario], cache_dir: str) -> list[dict]:
+    return run_batch(scenarios, Simulator(cache_dir))
+
+
+def _batch_path(out: Path, k: int) -> Path:
+    return out / "batches" / f"batch_{k:05d}.json"
+
+
+class _Progress:
+    def __init__(self, total: int, enabled: bool, done: int = 0) -> None:
+        self.total, self.done, self.enabled = total, done, enabled
+        self.start, self.start_done = time.perf_counter(), done
+
+    def update(self, n: int) -> None:
+        self.done += n
+        if not self.enabled:
+            return
+        elapsed = time.perf_counter() - self.start
+        rate = (self.done - self.start_done) / elapsed if elapsed > 0 else 0.0
+        left = (self.total - self.done) / rate if rate > 0 else math.inf
+        bar = "#" * int(30 * self.done / self.total)
+        sys.stderr.write(f"\r[{bar:<30}] {self.done}/{self.total} runs  {rate:.1f} runs/s  "
+                         f"{left:.0f} s left ")
+        if self.done == self.total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def _spec(base: Scenario, variations, samples, method, seed, batch_size, n_runs) -> dict:
+    spec = {
+        "base": base.as_toml_dict(),
+        "variations": [{"field": v.field, "values": v.values, "low": v.low, "high": v.high}
+                       for v in variations],
+        "samples": samples, "method": method, "seed": seed, "batch_size": batch_size,
+        "runs": n_runs,
+    }
+    spec["hash"] = hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()
+    return spec
+
+
+def run_sweep(
+    base: Scenario,
+    variations: Sequence[Variation],
+    out: str | Path,
+    samples: int | None = None,
+    method: str = "lhs",
+    seed: int = 0,
+    workers: int | None = None,
+    batch_size: int = 25,
+    resume: bool = False,
+    backend: str = "threads",
+    progress: bool = True,
+    cache_dir: str | Path = "build/cache",
+    dask_client=None,
+    on_batch: Callable[[int], None] | None = None,
+) -> tuple[list[dict], list[dict]]:
+    """Run a sweep into the folder ``out``; returns (inputs, rows) of every run.
+
+    ``workers`` defaults to the number of cores; ``backend`` is ``"threads"`` or
+    ``"dask"`` (``dask_client``: an existing ``distributed.Client``; default: a
+    ``LocalCluster`` with ``workers`` workers).  ``on_batch`` is called with each batch
+    number once it is on disk.
+    """
+    if batch_size < 1:
+        raise SweepError(f"`batch_size` must be >= 1, got {batch_size}")
+    if backend not in ("threads", "dask"):
+        raise SweepError(f"`backend` must be 'threads' or 'dask', got {backend!r}")
+    workers = workers or os.cpu_count() or 1
+    if workers < 1:
+        raise SweepError(f"`workers` must be >= 1, got {workers}")
+    points, scenarios = plan(base, variations, samples, method, seed)
+    out = Path(out)
+    spec = _spec(base, variations, samples, method, seed, batch_size, len(points))
+    spec_path = out / "sweep.json"
+    if spec_path.exists():
+        old = json.loads(spec_path.read_text())
+        if not resume:
+            raise SweepError(f"{out} already holds a sweep; pass --resume to finish it, or "
+                             "choose another folder")
+        if old["hash"] != spec["hash"]:
+            raise SweepError(f"{out} holds a different sweep (other variations, base or "
+                             "batch size): --resume needs the same sweep")
+    elif resume:
+        raise SweepError(f"nothing to resume in {out}: no sweep.json")
+    else:
+        atomic_write_text(spec_path, json.dumps(spec, indent=2) + "\n")
+
+    batches = [list(range(k, min(k + batch_size, len(points))))
+               for k in range(0, len(points), batch_size)]
+    todo = [k for k in range(len(batches)) if not _batch_path(out, k).exists()]
+    bar = _Progress(len(points), progress, sum(len(b) for b in batches) - sum(
+        len(batches[k]) for k in todo))
+
+    def finish(k: int, rows: list[dict]) -> None:
+        atomic_write_text(_batch_path(out, k), json.dumps(rows))
+        bar.update(len(rows))
+        if on_batch:
+            on_batch(k)
+
+    if todo:
+        simulator = Simulator(cache_dir)
+        if backend == "threads":
+            local = [simulator] + [simulator.clone() for _ in range(workers - 1)]
+            free = list(local)
+
+            def work(k: int) -> tuple[int, list[dict]]:
+                sim = free.pop()
+                try:
+                    return k, run_batch([scenarios[i] for i in batches[k]], sim)
+                finally:
+                    free.append(sim)
+
+            with ThreadPoolExecutor(max_workers=workers) as pool:
+                for future in as_completed([pool.submit(work, k) for k in todo]):
+                    finish(*future.result())
+        else:
+            client = dask_client or _local_client(workers)
+            try:
+                futures = {client.submit(_dask_batch, [scenarios[i] for i in batches[k]],
+                                         str(Path(cache_dir).resolve()), pure=False): k
+                           for k in todo}
+                from distributed import as_completed as dask_completed
+
+                for future in dask_completed(futures):
+                    finish(futures[future], future.result())
+            finally:
+                if dask_client is None:
+                    client.close()
+                    client.cluster.close()
+
+    rows = []
+    for k in range(len(batches)):
+        rows += json.loads(_batch_path(out, k).read_text())
+    _write_table(out, points, rows)
+    return points, rows
+
+
+def _local_client(workers: int):
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise SweepError("the dask backend needs dask.distributed: pip install "
+                         "'dcl_sym[dask]'") from None
+    return Client(LocalCluster(n_workers=workers, threads_per_worker=1, processes=True))
+
+
+def _write_table(out: Path, points: list[dict], rows: list[dict]) -> None:
+    fields = list(points[0]) if points else []
+    columns = ["run", *fields, *METRIC_COLUMNS, "reason"]
+    text = io.StringIO()
+    writer = csv.writer(text, lineterminator="\n")
+    writer.writerow(columns)
+    for k, (point, row) in enumerate(zip(points, rows, strict=True)):
+        writer.writerow([k, *(repr(point[f]) for f in fields),
+                         *(repr(row[c]) if isinstance(row[c], float) else row[c]
+                           for c in METRIC_COLUMNS), row["reason"]])
+    atomic_write_text(out / "results.csv", text.getvalue())
+    arrays = {"run": np.arange(len(rows))}
+    arrays.update({f: np.array([p[f] for p in points], dtype=float) for f in fields})
+    arrays.update({c: np.array([r[c] for r in rows], dtype=float) for c in METRIC_COLUMNS})
+    arrays["reason"] = np.array([r["reason"] for r in rows], dtype=str)
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    atomic_write_bytes(out / "results.npz", buffer.getvalue())
+
+
+def load_table(out: str | Path) -> dict[str, np.ndarray]:
+    """The sweep table of a folder, as columns."""
+    with np.load(Path(out) / "results.npz") as data:
+        return {k: data[k] for k in data.files}
