@@ -44,6 +44,7 @@ from dcl_sym.simulate import (
     scenario_params,
     time_grid,
 )
+from dcl_sym.sweep import parse_variation, run_sweep
 from dcl_sym.tracking import error_transform
 
 TARGET = 1e-6
@@ -178,6 +179,19 @@ def main() -> int:
     scipy_s, X = timed(lambda: scipy_run(scipy_tol), args.slow_runs)
     rows["scipy"] = (scipy_s, accuracy(X), args.slow_runs)
 
+    # --- sweep throughput: 1 and 2 workers, the paper scenario at its own step ----------
+    sweep_rates = {}
+    for workers in (1, 2):
+        with tempfile.TemporaryDirectory() as tmp:
+            start = time.perf_counter()
+            _, sweep_rows = run_sweep(base, [parse_variation("gains.k4=1:8:100"),
+                                             parse_variation("gains.mu=500,2000")],
+                                      Path(tmp, "sweep"), workers=workers, progress=False)
+            elapsed = time.perf_counter() - start
+        sweep_rates[workers] = sum(r["steps"] for r in sweep_rows) / elapsed
+        print(f"  sweep of {len(sweep_rows)} runs, {workers} worker(s): {elapsed:.2f} s, "
+              f"{sweep_rates[workers] / 1e6:.2f} M steps/s", flush=True)
+
     # --- C harness: ns per controller call and per RK4 step ----------------------------
     with tempfile.TemporaryDirectory() as tmp:
         exe = Path(tmp, "timing")
@@ -202,6 +216,9 @@ def main() -> int:
         "ns_per_step": rows["compiled"][0] / steps * 1e9,
         "ns_per_step_c": ns_step_c,
         "ns_per_controller_call": ns_controller,
+        "sweep_steps_per_s": sweep_rates[2],
+        "sweep_steps_per_s_1_worker": sweep_rates[1],
+        "sweep_scaling_1_to_2": sweep_rates[2] / sweep_rates[1],
     }
     atomic_write_text(args.out, json.dumps(report, indent=2) + "\n")
 
@@ -216,6 +233,8 @@ def main() -> int:
     print(f"ns per RK4 step: {report['ns_per_step']:.0f} from Python, {ns_step_c:.0f} in C "
           "(target <= 1000)")
     print(f"ns per controller-step call: {ns_controller:.0f} (target <= 200)")
+    print(f"sweep: {sweep_rates[2] / 1e6:.2f} M RK4 steps/s on 2 workers (target >= 2), "
+          f"{sweep_rates[1] / 1e6:.2f} on 1: scaling {sweep_rates[2] / sweep_rates[1]:.2f}x")
     print(f"wrote {args.out}")
     return 0
 

@@ -18,7 +18,7 @@ import io
 import json
 import math
 from dataclasses import dataclass, field
-from functools import cache
+from functools import cache, lru_cache
 from pathlib import Path
 
 import casadi as ca
@@ -104,10 +104,34 @@ def _reference_start(reference: str) -> np.ndarray:
 def initial_state(scenario: Scenario) -> np.ndarray:
     """X(0): the posture from q_e(0) by inverting the error transform at t = 0 with
     theta(0) = theta_r(0) - theta_e(0); nu(0); int_e_nu(0) = 0; tau_hat_d(0) = 0."""
-    r0 = _reference_start(scenario.reference)
+    return _initial_state(scenario.reference, scenario.q_e0, scenario.nu0).copy()
+
+
+@lru_cache(maxsize=64)
+def _initial_state(reference: str, q_e0: tuple, nu0: tuple) -> np.ndarray:
+    r0 = _reference_start(reference)
     q_r0 = np.array([r0[0], r0[1], r0[8]])
-    q0 = np.array(inverse_error_transform(ca.DM(q_r0), ca.DM(scenario.q_e0))).ravel()
-    return np.concatenate([q0, scenario.nu0, np.zeros(4), [q_r0[2]]])
+    q0 = np.array(inverse_error_transform(ca.DM(q_r0), ca.DM(q_e0))).ravel()
+    return np.concatenate([q0, nu0, np.zeros(4), [q_r0[2]]])
+
+
+@lru_cache(maxsize=32)
+def _continuous_inputs(T: float, h: float, left, right) -> tuple:
+    """The grid and the per-step chunk inputs of a run (shared by the runs of a sweep
+    that vary neither horizon, step nor disturbance; read only)."""
+    t = time_grid(T, h, left.switch_times() | right.switch_times())
+    steps = np.diff(t)
+    n_steps = len(steps)
+    n_chunks = -(-n_steps // CHUNK)
+    # per-step inputs padded to whole chunks (h = 0 steps leave the state unchanged)
+    tk, hk = np.zeros((n_chunks, CHUNK)), np.zeros((n_chunks, CHUNK))
+    tauk = np.zeros((n_chunks, CHUNK, 2))
+    tk.flat[:n_steps], hk.flat[:n_steps] = t[:-1], steps
+    mid = t[:-1] + steps / 2
+    tauk.reshape(-1, 2)[:n_steps] = np.column_stack([left.at(mid), right.at(mid)])
+    keep = _record_indices(t)
+    tau_d_kept = np.column_stack([left.at(t[keep]), right.at(t[keep])])
+    return t, tk, hk, tauk, keep, tau_d_kept
 
 
 @dataclass
@@ -187,31 +211,21 @@ class Simulator:
         return self._run_continuous(scenario)
 
     def _run_continuous(self, scenario: Scenario) -> SimulationResult:
-        breaks = scenario.left.switch_times() | scenario.right.switch_times()
-        t = time_grid(scenario.T, scenario.h, breaks)
+        t, tk, hk, tauk, keep, tau_d_kept = _continuous_inputs(
+            scenario.T, scenario.h, scenario.left, scenario.right)
         n_steps = len(t) - 1
-        h = np.diff(t)
-        tau_d_steps = disturbance(scenario, t[:-1] + h / 2)
         p, p_plant = scenario_params(scenario)
         sim = self.compiled(f"dcl_sim_{scenario.reference}_{scenario.law}")
-        n_chunks = -(-n_steps // CHUNK)
-        # per-step inputs padded to whole chunks (h = 0 steps leave the state unchanged)
-        tk, hk = np.zeros((n_chunks, CHUNK)), np.zeros((n_chunks, CHUNK))
-        tauk = np.zeros((n_chunks, CHUNK, 2))
-        tk.flat[:n_steps], hk.flat[:n_steps] = t[:-1], h
-        tauk.reshape(-1, 2)[:n_steps] = tau_d_steps
-        X = np.empty((n_chunks * CHUNK + 1, len(STATE_NAMES)))
+        X = np.empty((tk.size + 1, len(STATE_NAMES)))
         X[0] = initial_state(scenario)
-        for c in range(n_chunks):
+        for c in range(len(tk)):
             start = c * CHUNK
             sim(tk[c], X[start], tauk[c], p, p_plant, hk[c],
                 out=[X[start + 1:start + 1 + CHUNK]])
-            if not np.isfinite(X[start + CHUNK]).all() or np.abs(X[start + CHUNK]).max() > DIVERGED:
+            last = X[start + CHUNK]
+            if not np.isfinite(last).all() or np.abs(last).max() > DIVERGED:
                 _check_finite(t[start + 1:start + 1 + CHUNK], X[start + 1:start + 1 + CHUNK])
-        X = X[: n_steps + 1]
-        keep = _record_indices(t)
-        return self._result(scenario, t[keep], X[keep], disturbance(scenario, t[keep]), p,
-                            n_steps)
+        return self._result(scenario, t[keep], X[keep], tau_d_kept, p, n_steps)
 
     def _result(self, scenario: Scenario, t: np.ndarray, X: np.ndarray, tau_d: np.ndarray,
                 p: np.ndarray, steps: int, tau: np.ndarray | None = None) -> SimulationResult:
