@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: verify codegen figures bench test lint clean venv
+.PHONY: verify codegen figures bench notebooks test lint clean venv
 
 venv: $(STAMP)
 
@@ -30,12 +30,16 @@ figures: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench.py --out build/bench.json
 
+## notebooks: execute every notebook from a clean kernel into build/notebooks
+notebooks: $(STAMP)
+	$(BIN)/python notebooks/execute.py --out build/notebooks
+
 ## test: the test suite (pytest's "no tests collected", exit 5, counts as failure)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 lint: $(STAMP)
-	$(BIN)/ruff check dcl_sym tests
+	$(BIN)/ruff check .
 
 clean:
 	rm -rf build .pytest_cache .ruff_cache

@@ -5,29 +5,31 @@ from __future__ import annotations
 import io
 from pathlib import Path
 
-import matplotlib
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+from .fileio import atomic_write_bytes
 
-from .fileio import atomic_write_bytes  # noqa: E402
-
-__all__ = ["FIGURES", "draw_figures"]
+__all__ = ["FIGURES", "draw_figures", "make_figures"]
 
 #: File names of the figures, in the paper's order.
 FIGURES = ("fig3_trajectory.png", "fig4_heading.png", "fig5_posture_errors.png",
            "fig6_observer.png")
 
 
-def _save(fig, path: Path) -> Path:
+def _save(fig: Figure, path: Path) -> Path:
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=120, bbox_inches="tight")
-    plt.close(fig)
     return atomic_write_bytes(path, buffer.getvalue())
 
 
+def _figure(rows: int = 1, figsize=(7, 4), **kwargs):
+    """A figure without pyplot: no global backend, usable headless and in notebooks."""
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(rows, 1, **kwargs)
+
+
 def _trajectory(result):
-    fig, ax = plt.subplots(figsize=(6, 5))
+    fig, ax = _figure(figsize=(6, 5))
     ax.plot(result.q_r[:, 0], result.q_r[:, 1], "--", color="k", label="reference")
     ax.plot(result.q[:, 0], result.q[:, 1], color="C0", label="robot")
     ax.plot(result.q[0, 0], result.q[0, 1], "o", color="C0")
@@ -38,7 +40,7 @@ def _trajectory(result):
 
 
 def _heading(result):
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = _figure()
     ax.plot(result.t, result.q_r[:, 2], "--", color="k", label=r"$\theta_r$")
     ax.plot(result.t, result.q[:, 2], color="C0", label=r"$\theta$")
     ax.set(xlabel="t [s]", ylabel="heading [rad]", title="Fig. 4: orientation angle")
@@ -47,7 +49,7 @@ def _heading(result):
 
 
 def _errors(result):
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = _figure()
     for k, label in enumerate((r"$x_e$ [m]", r"$y_e$ [m]", r"$\theta_e$ [rad]")):
         ax.plot(result.t, result.q_e[:, k], label=label)
     ax.axhline(0, color="k", lw=0.5)
@@ -57,7 +59,7 @@ def _errors(result):
 
 
 def _observer(result):
-    fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    fig, axes = _figure(2, figsize=(7, 6), sharex=True)
     for k, (ax, side) in enumerate(zip(axes, ("left", "right"), strict=True)):
         ax.plot(result.t, result.tau_d[:, k], "--", color="k", label=rf"$\tau_{{d,{side[0]}}}$")
         ax.plot(result.t, result.tau_hat[:, k], color=f"C{k}",
@@ -70,9 +72,13 @@ def _observer(result):
     return fig
 
 
+def make_figures(result) -> list[Figure]:
+    """Figs 3-6 of a run as matplotlib figures (for a notebook)."""
+    return [make(result) for make in (_trajectory, _heading, _errors, _observer)]
+
+
 def draw_figures(result, folder: str | Path) -> list[Path]:
     """Draw Figs 3-6 of a run into ``folder``; returns the files written."""
     folder = Path(folder)
-    makers = (_trajectory, _heading, _errors, _observer)
-    return [_save(make(result), folder / name)
-            for make, name in zip(makers, FIGURES, strict=True)]
+    return [_save(fig, folder / name)
+            for fig, name in zip(make_figures(result), FIGURES, strict=True)]

@@ -78,9 +78,9 @@ def disturbance(scenario: Scenario, times: np.ndarray) -> np.ndarray:
     return np.column_stack([scenario.left.at(times), scenario.right.at(times)])
 
 
-def _record_indices(t: np.ndarray) -> np.ndarray:
-    """Grid indices to record: spacing <= OUTPUT_SPACING, with t = 0, the end and every
-    point where the step size changes (the breakpoints).
+def _record_indices(t: np.ndarray, switches: set[float] = frozenset()) -> np.ndarray:
+    """Grid indices to record: spacing <= OUTPUT_SPACING, with t = 0, the end, every
+    point where the step size changes and every disturbance switch on the grid.
 
     The last grid point at or before each multiple of (OUTPUT_SPACING - largest step) is
     kept, so two kept points are at most OUTPUT_SPACING apart.
@@ -92,7 +92,8 @@ def _record_indices(t: np.ndarray) -> np.ndarray:
     targets = np.arange(0.0, t[-1], spacing)
     picked = np.searchsorted(t, targets, side="right") - 1
     changes = np.flatnonzero(np.abs(np.diff(steps)) > 1e-12) + 1
-    return np.unique(np.concatenate([[0, len(t) - 1], picked, changes]))
+    on_grid = np.flatnonzero(np.isin(t, sorted(switches)))
+    return np.unique(np.concatenate([[0, len(t) - 1], picked, changes, on_grid]))
 
 
 @cache
@@ -129,7 +130,7 @@ def _continuous_inputs(T: float, h: float, left, right) -> tuple:
     tk.flat[:n_steps], hk.flat[:n_steps] = t[:-1], steps
     mid = t[:-1] + steps / 2
     tauk.reshape(-1, 2)[:n_steps] = np.column_stack([left.at(mid), right.at(mid)])
-    keep = _record_indices(t)
+    keep = _record_indices(t, left.switch_times() | right.switch_times())
     tau_d_kept = np.column_stack([left.at(t[keep]), right.at(t[keep])])
     return t, tk, hk, tauk, keep, tau_d_kept
 
@@ -281,7 +282,7 @@ class Simulator:
         Xs.append(np.concatenate([Y[0:5], xc, Y[5:6]]))
         taus.append(taus[-1])
         t, X, tau_held = np.array(ts), np.array(Xs), np.array(taus)
-        keep = _record_indices(t)
+        keep = _record_indices(t, breaks)
         return self._result(scenario, t[keep], X[keep], disturbance(scenario, t[keep]), p,
                             steps, tau=tau_held[keep])
 
