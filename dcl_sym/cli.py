@@ -41,17 +41,31 @@ def _codegen(args: argparse.Namespace) -> int:
     return 0
 
 
+#: Errors in what the user asked for: reported in one line, exit code 2.
+_USER_ERRORS = (KeyError, ValueError, TypeError, OSError)
+
+
+def _user_error(err: Exception) -> int:
+    message = err.args[0] if isinstance(err, KeyError) else err
+    print(f"error: {message}", file=sys.stderr)
+    return 2
+
+
+def _scenario(args: argparse.Namespace):
+    """The scenario of ``--config`` with the ``--set`` overrides."""
+    from .scenario import load_scenario, with_overrides
+
+    return with_overrides(load_scenario(args.config), args.set or [])
+
+
 def _simulate(args: argparse.Namespace) -> int:
     from .figures import draw_figures
-    from .scenario import load_scenario, with_overrides
     from .simulate import SimulationError, Simulator
 
     try:
-        scenario = with_overrides(load_scenario(args.config), args.set or [])
-    except (KeyError, ValueError, TypeError, OSError) as err:
-        message = err.args[0] if isinstance(err, KeyError) else err
-        print(f"error: {message}", file=sys.stderr)
-        return 2
+        scenario = _scenario(args)
+    except _USER_ERRORS as err:
+        return _user_error(err)
     try:
         result = Simulator(args.cache).run(scenario)
     except SimulationError as err:
@@ -74,21 +88,18 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from .scenario import load_scenario, with_overrides
-    from .sweep import SweepError, parse_variation, run_sweep
+    from .sweep import parse_variation, run_sweep
 
     try:
-        base = with_overrides(load_scenario(args.config), args.set or [])
+        base = _scenario(args)
         variations = [parse_variation(v) for v in args.vary or []]
         points, rows = run_sweep(
             base, variations, args.out, samples=args.samples, method=args.method,
             seed=args.seed, workers=args.workers, batch_size=args.batch, resume=args.resume,
             backend=args.backend, progress=not args.no_progress, cache_dir=args.cache,
         )
-    except (SweepError, KeyError, ValueError, TypeError, OSError) as err:
-        message = err.args[0] if isinstance(err, KeyError) else err
-        print(f"error: {message}", file=sys.stderr)
-        return 2
+    except _USER_ERRORS as err:  # SweepError is a ValueError
+        return _user_error(err)
     failed = sum(r["diverged"] for r in rows)
     print(f"{len(rows)} runs ({failed} diverged or failed); table: {args.out}/results.csv, "
           f"{args.out}/results.npz")
@@ -100,6 +111,13 @@ def _positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
     return value
+
+
+def _scenario_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", help="scenario TOML (default: the paper's scenario)")
+    parser.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
+                        help="override a scenario value, e.g. robot.d=0 or gains.mu=500")
+    parser.add_argument("--cache", default="build/cache", help="compiled-library cache")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -124,18 +142,13 @@ def build_parser() -> argparse.ArgumentParser:
     codegen.set_defaults(func=_codegen)
 
     simulate = sub.add_parser("simulate", help="simulate a scenario with the compiled code")
-    simulate.add_argument("--config", help="scenario TOML (default: the paper's scenario)")
-    simulate.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
-                          help="override a scenario value, e.g. robot.d=0 or gains.mu=500")
+    _scenario_options(simulate)
     simulate.add_argument("--out", required=True, help="result file (.npz)")
     simulate.add_argument("--plots", help="folder for the figures (Figs 3-6)")
-    simulate.add_argument("--cache", default="build/cache", help="compiled-library cache")
     simulate.set_defaults(func=_simulate)
 
     sweep = sub.add_parser("sweep", help="many compiled runs over varied scenario fields")
-    sweep.add_argument("--config", help="base scenario TOML (default: the paper's scenario)")
-    sweep.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
-                       help="override a base scenario value")
+    _scenario_options(sweep)
     sweep.add_argument("--vary", action="append", metavar="FIELD=SPEC", required=True,
                        help="lo:hi:n (n values), v1,v2,... (a list), or lo:hi with --samples; "
                        "several --vary make their product")
@@ -151,7 +164,6 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--resume", action="store_true", help="finish an interrupted sweep")
     sweep.add_argument("--backend", choices=("threads", "dask"), default="threads")
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
-    sweep.add_argument("--cache", default="build/cache", help="compiled-library cache")
     sweep.set_defaults(func=_sweep)
     return parser
 
