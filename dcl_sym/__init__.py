@@ -2,8 +2,12 @@
 double closed-loop motion/force controller of a nonholonomic wheeled mobile robot."""
 
 from .claims import Check, Claim, all_claims
+from .codegen import write_generated
 from .params import PARAM_NAMES, Gains, RobotParams, param_vector
 from .report import design_ok, run, write_reports
+from .scenario import Disturbance, Scenario, load_scenario, paper_scenario, with_overrides
+from .simulate import SimulationError, SimulationResult, Simulator
+from .sweep import Variation, load_table, parse_variation, run_sweep
 from .verify import ClaimResult, VerifyOptions, verify_claim
 
 __all__ = [
@@ -11,14 +15,27 @@ __all__ = [
     "Check",
     "Claim",
     "ClaimResult",
+    "Disturbance",
     "Gains",
     "RobotParams",
+    "Scenario",
+    "SimulationError",
+    "SimulationResult",
+    "Simulator",
+    "Variation",
     "VerifyOptions",
     "all_claims",
     "design_ok",
+    "load_scenario",
+    "load_table",
+    "paper_scenario",
     "param_vector",
+    "parse_variation",
     "run",
+    "run_sweep",
     "verify_claim",
+    "with_overrides",
+    "write_generated",
     "write_reports",
 ]
 

@@ -240,12 +240,10 @@ _LAYOUT = {
 
 
 def _readme(libraries: Sequence[GeneratedLibrary]) -> str:
-    import casadi
-
     lines = [
         "# Generated C — do not edit",
         "",
-        f"Written by `make codegen` (dcl_sym, CasADi {casadi.__version__}). Regenerating on a",
+        f"Written by `make codegen` (dcl_sym, CasADi {ca.__version__}). Regenerating on a",
         "clean clone rewrites these files byte for byte; `manifest.json` records the CasADi",
         "version and a SHA-256 of every function and file.",
         "",
@@ -273,10 +271,8 @@ def _readme(libraries: Sequence[GeneratedLibrary]) -> str:
 
 
 def _manifest(libraries: Sequence[GeneratedLibrary]) -> str:
-    import casadi
-
     payload = {
-        "casadi_version": casadi.__version__,
+        "casadi_version": ca.__version__,
         "cflags": list(STRICT_CFLAGS),
         "chunk": CHUNK,
         "files": {},

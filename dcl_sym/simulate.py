@@ -24,7 +24,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .closed_loop import PLANT_STATE_NAMES, STATE_NAMES, closed_loop_rhs, controller_function
+from .closed_loop import PLANT_STATE_NAMES, STATE_NAMES, closed_loop_rhs
 from .codegen import CHUNK, SIMULATED, compile_library, generate
 from .fileio import atomic_write_bytes
 from .metrics import compute_metrics
@@ -325,19 +325,3 @@ def reference_run(scenario: Scenario, times: np.ndarray, tol: float = 1e-12) -> 
         out[inside] = sol[: len(inside)]
         state = sol[-1]
     return out
-
-
-def controller_outputs(scenario: Scenario, t: np.ndarray, X: np.ndarray) -> dict:
-    """The controller's outputs along states X at times t, by the CasADi virtual machine
-    (for checks of the compiled outputs)."""
-    t_sym, signals = reference_signals(REFERENCES[scenario.reference])
-    ref_fun = ca.Function("r", [t_sym], [signals])
-    f = controller_function(scenario.law)
-    p = param_vector(scenario.robot, scenario.gains)
-    rows = []
-    for tk, Xk in zip(t, X, strict=True):
-        r = np.array(ref_fun(tk)).ravel()
-        ref = np.concatenate([r[0:2], [Xk[9]], r[2:8]])
-        rows.append([np.array(v).ravel() for v in f(Xk[0:3], Xk[3:5], ref, Xk[5:9], p)])
-    return {name: np.array([row[i] for row in rows])
-            for i, name in enumerate(("tau", "xc_dot", "q_e", "nu_c", "s"))}
