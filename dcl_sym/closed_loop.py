@@ -19,6 +19,8 @@ body frame (q = 0), which the verifier's ``Mbar_invariant`` claim justifies.
 
 from __future__ import annotations
 
+from functools import cache
+
 import casadi as ca
 
 from . import paper
@@ -78,9 +80,10 @@ def _virtual_velocity(law: str) -> ca.SX:
     return close_outer_loop(ca.vertcat(v_c, sym.omega_c), v_c, omega_c_dot)
 
 
-def laws_in_error_coordinates(law: str) -> list[ca.SX]:
-    """[tau, xc_dot, q_e, nu_c, S] of the controller as functions of q_e, nu, the
-    reference signals, xc and p (before the posture is substituted)."""
+@cache
+def laws_in_error_coordinates(law: str) -> tuple[ca.SX, ...]:
+    """(tau, xc_dot, q_e, nu_c, S) of the controller as functions of q_e, nu, the
+    reference signals, xc and p (before the posture is substituted); built once per law."""
     _check_law(law)
     nu_c = _virtual_velocity(law)
     # nu_c_dot by AD along the robot's actual motion (nu, not nu_c) and the reference
@@ -98,14 +101,15 @@ def laws_in_error_coordinates(law: str) -> list[ca.SX]:
     surface = sliding_surface(sym.nu_c, sym.nu, sym.int_e)
     xc_dot = ca.vertcat(sym.nu_c - sym.nu, tau_hat_dot)
     outs = [tau, xc_dot, sym.q_e, sym.nu_c, surface]
-    return ca.substitute(outs, [sym.nu_c, _nu_c_dot], [nu_c, nu_c_dot])
+    return tuple(ca.substitute(outs, [sym.nu_c, _nu_c_dot], [nu_c, nu_c_dot]))
 
 
+@cache
 def _controller_laws(law: str) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
     """tau, xc_dot, q_e, nu_c, S in terms of q, nu, ref, xc and p, in the form compiled:
     sin/cos of theta_e from those of theta_e/2 (exact, fewer calls in the C; the
     verifier's ``codegen_trig`` claim proves the forms equal)."""
-    outs = reduce_angle_trig(laws_in_error_coordinates(law), sym.theta_e)
+    outs = reduce_angle_trig(list(laws_in_error_coordinates(law)), sym.theta_e)
     return tuple(ca.substitute(outs, [sym.q_e], [error_transform(sym.q, sym.q_r)]))
 
 
