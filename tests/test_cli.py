@@ -87,3 +87,12 @@ def test_sweep_bad_field_fails_before_running(tmp_path, capsys):
     code = main(["sweep", "--vary", "gains.nope=1,2", "--out", str(tmp_path / "s")])
     assert code == 2 and "unknown key `gains.nope`" in capsys.readouterr().err
     assert not (tmp_path / "s").exists()
+
+
+def test_module_entry_point():
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "dcl_sym", "--help"], capture_output=True,
+                          text=True)
+    assert proc.returncode == 0 and "verify" in proc.stdout and "sweep" in proc.stdout
