@@ -75,7 +75,11 @@ def scenario_params(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
 
 def disturbance(scenario: Scenario, times: np.ndarray) -> np.ndarray:
     """tau_d at the given times, (N, 2)."""
-    return np.column_stack([scenario.left.at(times), scenario.right.at(times)])
+    return _torques(scenario.left, scenario.right, times)
+
+
+def _torques(left, right, times: np.ndarray) -> np.ndarray:
+    return np.column_stack([left.at(times), right.at(times)])
 
 
 def _record_indices(t: np.ndarray, switches: set[float] = frozenset()) -> np.ndarray:
@@ -129,9 +133,9 @@ def _continuous_inputs(T: float, h: float, left, right) -> tuple:
     tauk = np.zeros((n_chunks, CHUNK, 2))
     tk.flat[:n_steps], hk.flat[:n_steps] = t[:-1], steps
     mid = t[:-1] + steps / 2
-    tauk.reshape(-1, 2)[:n_steps] = np.column_stack([left.at(mid), right.at(mid)])
+    tauk.reshape(-1, 2)[:n_steps] = _torques(left, right, mid)
     keep = _record_indices(t, left.switch_times() | right.switch_times())
-    tau_d_kept = np.column_stack([left.at(t[keep]), right.at(t[keep])])
+    tau_d_kept = _torques(left, right, t[keep])
     return t, tk, hk, tauk, keep, tau_d_kept
 
 
