@@ -1,6 +1,6 @@
 """`make bench`: speed and accuracy of the paper scenario, by six implementations.
 
-- adaptive: the compiled stepping loop, Dormand-Prince 5(4) (dcl_sym.simulate, default);
+- adaptive: the compiled stepping loop, Dormand-Prince 5(4) (dcl_sym.sim.simulator, default);
 - rk4: the same loop, fixed-step RK4;
 - cvodes, cvodes_jit: CasADi's own ``integrator("cvodes")`` on the same symbolic
   right-hand side, evaluated by CasADi's virtual machine, or compiled (``jit``, gcc);
@@ -36,11 +36,12 @@ from numpy_baseline import compile_python
 from numpy_baseline import simulate as numpy_simulate
 from scipy.integrate import solve_ivp
 
-from dcl_sym.closed_loop import closed_loop_rhs, state_names
+from dcl_sym.controllers.closed_loop import closed_loop_rhs, state_names
+from dcl_sym.core.reference import REFERENCES
+from dcl_sym.core.tracking import error_transform
 from dcl_sym.fileio import atomic_write_text
-from dcl_sym.reference import REFERENCES
-from dcl_sym.scenario import paper_scenario
-from dcl_sym.simulate import (
+from dcl_sym.sim.scenario import paper_scenario
+from dcl_sym.sim.simulator import (
     Simulator,
     _segments,
     initial_state,
@@ -48,8 +49,7 @@ from dcl_sym.simulate import (
     reference_run,
     scenario_params,
 )
-from dcl_sym.sweep import parse_variation, run_sweep
-from dcl_sym.tracking import error_transform
+from dcl_sym.studies.sweep import parse_variation, run_sweep
 
 TARGET = 1e-6
 TOLERANCES = (1e-4, 3e-5, 1e-5, 3e-6, 1e-6, 3e-7, 1e-7, 3e-8, 1e-8)

@@ -1,79 +1,51 @@
 """dcl_sym: CasADi symbolic design, machine verification and code generation for the
-double closed-loop motion/force controller of a nonholonomic wheeled mobile robot."""
+double closed-loop motion/force controller of a nonholonomic wheeled mobile robot.
 
-from importlib.metadata import PackageNotFoundError, version
+The public API, name by name.  Each name is imported from its room on first use
+(PEP 562), so ``import dcl_sym`` loads neither CasADi's users nor SymPy, matplotlib or
+dask until a name that needs them is used.  The layers, from the bottom:
+``core`` <- ``controllers`` <- ``verify``, ``codegen`` <- ``runtime`` <- ``sim`` <-
+``studies`` <- ``cli`` (see README, "Architecture").
+"""
 
-from .claims import Check, Claim, all_claims
-from .codegen import write_generated
-from .compare import TuningSpec, run_comparison
-from .errors import (
-    CodegenError,
-    CompileError,
-    DclError,
-    LibraryError,
-    OutputPathError,
-    ScenarioError,
-    SimulationError,
-    SweepAborted,
-    SweepError,
-)
-from .firmware import FirmwareController
-from .params import PARAM_NAMES, Gains, RobotParams, param_vector
-from .report import design_ok, run, write_reports
-from .scenario import (
-    Disturbance,
-    Scenario,
-    Sensors,
-    load_scenario,
-    paper_scenario,
-    with_overrides,
-)
-from .simulate import SimulationResult, Simulator
-from .sweep import Variation, load_table, parse_variation, run_sweep
-from .verify import ClaimResult, VerifyOptions, verify_claim
+from __future__ import annotations
 
-__all__ = [
-    "PARAM_NAMES",
-    "Check",
-    "Claim",
-    "ClaimResult",
-    "CodegenError",
-    "CompileError",
-    "DclError",
-    "Disturbance",
-    "FirmwareController",
-    "Gains",
-    "LibraryError",
-    "OutputPathError",
-    "RobotParams",
-    "Scenario",
-    "ScenarioError",
-    "Sensors",
-    "SimulationError",
-    "SimulationResult",
-    "Simulator",
-    "SweepAborted",
-    "SweepError",
-    "TuningSpec",
-    "Variation",
-    "VerifyOptions",
-    "all_claims",
-    "design_ok",
-    "load_scenario",
-    "load_table",
-    "paper_scenario",
-    "param_vector",
-    "parse_variation",
-    "run",
-    "run_comparison",
-    "run_sweep",
-    "verify_claim",
-    "with_overrides",
-    "write_generated",
-    "write_reports",
-]
+import importlib
 
-try:
-    __version__ = version("dcl_sym")
-except PackageNotFoundError:  # a source tree that is not installed
-    __version__ = "0+unknown"
+from .version import __version__ as __version__
+
+#: Every public name -> the module that defines it.
+_EXPORTS: dict[str, str] = {
+    **dict.fromkeys(("CodegenError", "CompileError", "DclError", "LibraryError",
+                     "OutputPathError", "ScenarioError", "SimulationError", "SweepAborted",
+                     "SweepError"), "errors"),
+    **dict.fromkeys(("Check", "Claim"), "core.checks"),
+    "RobotParams": "core.params",
+    **dict.fromkeys(("PARAM_NAMES", "Gains", "param_vector"), "controllers.paper.gains"),
+    "CONTROLLERS": "controllers",
+    "all_claims": "verify.claims",
+    **dict.fromkeys(("ClaimResult", "VerifyOptions", "verify_claim"), "verify.engine"),
+    **dict.fromkeys(("design_ok", "run", "write_reports"), "verify.report"),
+    "write_generated": "codegen.library",
+    "FirmwareController": "runtime.firmware",
+    **dict.fromkeys(("Disturbance", "Scenario", "Sensors", "load_scenario", "paper_scenario",
+                     "with_overrides"), "sim.scenario"),
+    **dict.fromkeys(("SimulationResult", "Simulator"), "sim.simulator"),
+    **dict.fromkeys(("Variation", "load_table", "parse_variation", "run_sweep"),
+                    "studies.sweep"),
+    **dict.fromkeys(("TuningSpec", "run_comparison"), "studies.compare"),
+}
+
+__all__ = sorted(_EXPORTS, key=lambda name: (not name[0].isupper(), name))
+
+
+def __getattr__(name: str):
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'dcl_sym' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    globals()[name] = value  # the next access is a plain attribute
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})

@@ -9,8 +9,8 @@ import sys
 import traceback
 from collections.abc import Sequence
 
-from . import __version__
 from .errors import DclError
+from .version import __version__
 
 __all__ = ["main", "build_parser"]
 
@@ -31,7 +31,8 @@ Errors are one line with the fix; --debug adds the traceback.
 
 def _verify(args: argparse.Namespace) -> int:
     from .fileio import check_output_dir
-    from .report import (
+    from .verify.engine import VerifyOptions
+    from .verify.report import (
         design_ok,
         design_summary,
         format_row,
@@ -39,7 +40,6 @@ def _verify(args: argparse.Namespace) -> int:
         timed_run,
         write_reports,
     )
-    from .verify import VerifyOptions
 
     check_output_dir(args.out)
     opts = VerifyOptions(samples=args.samples, starts=args.starts, exact=not args.no_exact,
@@ -62,7 +62,7 @@ def _verify(args: argparse.Namespace) -> int:
 
 
 def _codegen(args: argparse.Namespace) -> int:
-    from .codegen import write_generated
+    from .codegen.library import write_generated
     from .fileio import check_output_dir
 
     check_output_dir(args.out)
@@ -72,9 +72,9 @@ def _codegen(args: argparse.Namespace) -> int:
 
 
 def _firmware(args: argparse.Namespace) -> int:
-    from .crossbuild import ToolchainMissing, measure, write_figures
-    from .firmware import FIGURES_PATH, TARGETS, measurement_samples
-    from .params import param_vector
+    from .codegen.firmware.emitter import FIGURES_PATH, TARGETS
+    from .controllers.paper.gains import param_vector
+    from .studies.firmware import ToolchainMissing, measure, measurement_samples, write_figures
 
     try:
         figures = measure(measurement_samples(cache_dir=args.cache), param_vector(),
@@ -109,7 +109,7 @@ def _firmware(args: argparse.Namespace) -> int:
 def _scenario(args: argparse.Namespace):
     """The scenario of ``--config`` with the ``--set`` overrides (and ``--record-dt``,
     which is ``--set simulation.record_dt=DT``)."""
-    from .scenario import load_scenario, with_overrides
+    from .sim.scenario import load_scenario, with_overrides
 
     settings = list(args.set or [])
     if getattr(args, "record_dt", None) is not None:
@@ -118,10 +118,10 @@ def _scenario(args: argparse.Namespace):
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from .figures import draw_figures
     from .fileio import check_output_dir, check_output_file
-    from .metrics import METRIC_UNITS
-    from .simulate import OUTPUT_FORMATS, Simulator
+    from .sim.figures import draw_figures
+    from .sim.metrics import METRIC_UNITS
+    from .sim.simulator import OUTPUT_FORMATS, Simulator
 
     scenario = _scenario(args)
     check_output_file(args.out, OUTPUT_FORMATS)
@@ -153,7 +153,7 @@ def _resume_command(argv: Sequence[str]) -> str:
 
 def _sweep(args: argparse.Namespace) -> int:
     from .fileio import check_output_dir
-    from .sweep import parse_variation, run_sweep, sweep_progress
+    from .studies.sweep import parse_variation, run_sweep, sweep_progress
 
     base = _scenario(args)
     variations = [parse_variation(v) for v in args.vary or []]
@@ -186,8 +186,8 @@ def _names(text: str) -> list[str]:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from .compare import TuningSpec, resolve_controllers, resolve_scenarios, run_comparison
     from .fileio import check_output_dir
+    from .studies.compare import TuningSpec, resolve_controllers, resolve_scenarios, run_comparison
 
     controllers = resolve_controllers(_names(args.controllers))
     scenarios = resolve_scenarios(_names(args.scenarios))

@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import casadi as ca
 import numpy as np
 import pytest
 
-from dcl_sym.params import PARAM_NAMES, param_vector
+from dcl_sym.controllers.paper.gains import PARAM_NAMES, param_vector
+
+#: The repository's root (the tests mirror the package below ``tests/``).
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def numeric(expr, **values):
@@ -29,6 +34,6 @@ def rng():
 @pytest.fixture(scope="session")
 def simulator(tmp_path_factory):
     """One compiled library for the whole session (compiled once, in a fresh cache)."""
-    from dcl_sym.simulate import Simulator
+    from dcl_sym.sim.simulator import Simulator
 
     return Simulator(tmp_path_factory.mktemp("cache"))

@@ -1,6 +1,7 @@
 import pytest
 
-from dcl_sym import codegen, errors, fileio, scenario, simulate, sweep
+from dcl_sym import errors, fileio
+from dcl_sym.codegen import library as codegen
 from dcl_sym.errors import (
     CodegenError,
     CompileError,
@@ -12,6 +13,9 @@ from dcl_sym.errors import (
     SweepAborted,
     SweepError,
 )
+from dcl_sym.sim import scenario
+from dcl_sym.sim import simulator as simulate
+from dcl_sym.studies import sweep
 
 
 @pytest.mark.parametrize("cls, base, code", [

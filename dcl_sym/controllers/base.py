@@ -30,13 +30,11 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from .. import symbols as sym
-from ..params import RobotParams
+from ..core import symbols as sym
+from ..core.params import ROBOT_NAMES, RobotParams
 
 __all__ = ["Controller", "Laws", "ROBOT_NAMES"]
 
-#: The robot model's part of every controller's parameter vector, in order.
-ROBOT_NAMES: tuple[str, ...] = tuple(f.name for f in fields(RobotParams))
 
 
 @dataclass(frozen=True)
@@ -175,7 +173,7 @@ class Controller:
     @cached_property
     def p(self) -> ca.SX:
         """The parameter vector p as symbols: robot (of :mod:`dcl_sym.symbols`), gains."""
-        return ca.vertcat(*(sym.PARAM_SYMBOLS[n] for n in ROBOT_NAMES), self.gain_symbols)
+        return ca.vertcat(*(sym.ROBOT_SYMBOLS[n] for n in ROBOT_NAMES), self.gain_symbols)
 
     @cached_property
     def built(self) -> Laws:

@@ -44,16 +44,13 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from .. import symbols as sym
-from ..checks import Check, Claim
-from ..params import check_fields
+from ..core import symbols as sym
+from ..core.checks import Check, Claim, identity
+from ..core.params import check_fields
 from .base import Controller, Laws
-from .kanayama import (
-    BOX as _CT_BOX,
-)
+from .kanayama import BOX as _CT_BOX
 from .kanayama import (
     _V_dot_along,
-    _zero,
     backstepping_term,
     composite_claim,
     computed_torque,
@@ -68,13 +65,14 @@ from .kanayama import (
 __all__ = ["DELUCA_CT", "DeLucaCTGains", "claims", "deluca_V", "deluca_nu_c", "sinc",
            "wrapped_heading"]
 
-_k1, _k2, _k3 = sym.k1, sym.k2, sym.k3  # named as the source; positive for the prover
+#: The kinematic gains, named as the source.
+_k1, _k2, _k3 = (ca.SX.sym(n) for n in ("k1", "k2", "k3"))
 _Q_LYAP = ("x_e", "y_e", "theta_e")
 #: Radius below which sinc is its series [rad].
 SINC_SERIES_BELOW = 1e-4
 _DELUCA = {"k1": "De Luca et al. 2001: k1 > 0", "k2": "De Luca et al. 2001: k2 > 0",
            "k3": "De Luca et al. 2001: k3 > 0"}
-_POSITIVE = frozenset({"k4v", "k4w"})
+_POSITIVE = frozenset({"k1", "k2", "k3", "k4v", "k4w"})
 
 
 @dataclass(frozen=True)
@@ -154,7 +152,7 @@ def claim_deluca_V_dot(nu_c: ca.SX | None = None, nu_c_exact: ca.SX | None = Non
     V = deluca_V(sym.q_e)
     derived = _V_dot_along(V, nu_c)
     target = _V_dot_target()
-    check = _zero("AD V_dot = published V_dot", derived, target)
+    check = identity("AD V_dot = published V_dot", derived, target)
     return Claim(
         "deluca_Vdot", "De Luca, Oriolo & Vendittelli 2001, §4.2 (with (5))",
         "with De Luca et al.'s law, V_dot along (5) = -k1 k2 x_e^2 - k3 theta_e^2 <= 0 "
@@ -175,8 +173,8 @@ def claim_deluca_sinc() -> Claim:
         "deluca_sinc", "De Luca et al. 2001, sinc in omega_c; generated C",
         "the guarded sinc of the compiled law (series below 1e-4 rad) equals "
         "sin(theta_e)/theta_w, near 0 and near 2 pi",
-        (_zero("guarded sinc = sin/theta_w near 0", guarded, exact),
-         _zero("guarded sinc = sin/theta_w near 2 pi",
+        (identity("guarded sinc = sin/theta_w near 0", guarded, exact),
+         identity("guarded sinc = sin/theta_w near 2 pi",
                ca.substitute(guarded, sym.theta_e, 2 * ca.pi + near),
                ca.substitute(exact, sym.theta_e, 2 * ca.pi + near))),
         relied_on=True,

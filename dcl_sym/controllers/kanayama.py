@@ -64,12 +64,12 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from .. import symbols as sym
-from ..calculus import time_derivative
-from ..checks import Check, Claim
-from ..model import plant_acceleration, reduced_coriolis, reduced_inertia
-from ..params import check_fields
-from ..tracking import error_dynamics
+from ..core import symbols as sym
+from ..core.calculus import time_derivative
+from ..core.checks import Check, Claim, identity
+from ..core.model import plant_acceleration, reduced_coriolis, reduced_inertia
+from ..core.params import check_fields
+from ..core.tracking import error_dynamics
 from .base import Controller, Laws
 
 __all__ = [
@@ -236,9 +236,6 @@ def _laws() -> Laws:
 # ---------------------------------------------------------------- claims
 
 
-def _zero(what: str, lhs: ca.SX, rhs: ca.SX) -> Check:
-    return Check("zero", what, lhs - rhs, scale=ca.fabs(lhs) + ca.fabs(rhs))
-
 
 def _V_dot_target(q_e: ca.SX = sym.q_e) -> ca.SX:
     """The published V_dot = -K_x x_e^2 - v_r K_theta sin^2(theta_e)/K_y."""
@@ -259,7 +256,7 @@ def claim_kanayama_V_dot(nu_c: ca.SX | None = None) -> Claim:
         "kanayama_Vdot", "Kanayama et al. 1990, control rule and Proposition (with (5))",
         "with Kanayama's law, V_dot along (5) = -K_x x_e^2 - v_r K_theta sin^2(theta_e)/K_y"
         " <= 0 for v_r > 0 (semidefinite: 0 at x_e = theta_e = 0)",
-        (_zero("AD V_dot = published V_dot", derived, target),
+        (identity("AD V_dot = published V_dot", derived, target),
          Check("nonpositive", "V_dot <= 0 (v_r > 0)", derived, exact=target,
                definite_in=_Q_LYAP)),
         box=BOX, positive=_POSITIVE,
@@ -300,7 +297,7 @@ def computed_torque_claim(claim_id: str, equations: str, nu_c: ca.SX, tau: ca.SX
         claim_id, equations,
         "with the computed torque on the plant (4) (tau_d = 0, the controller's model the "
         "plant's), the velocity error obeys e_nu_dot = -K_4 e_nu",
-        (_zero("e_nu_dot = -K_4 e_nu", _plant_e_nu_dot(nu_c, tau), -K_4 @ (nu_c - sym.nu)),),
+        (identity("e_nu_dot = -K_4 e_nu", _plant_e_nu_dot(nu_c, tau), -K_4 @ (nu_c - sym.nu)),),
         box=box, positive=positive,
     )
 
@@ -328,7 +325,7 @@ def composite_claim(claim_id: str, equations: str, statement: str, V: ca.SX, nu_
     V_c_dot = _composite(V, nu_c, tau)
     return Claim(
         claim_id, equations, statement,
-        (_zero("AD V_c_dot = expected V_c_dot", V_c_dot, target),
+        (identity("AD V_c_dot = expected V_c_dot", V_c_dot, target),
          Check("nonpositive", "V_c_dot <= 0", V_c_dot, exact=target,
                definite_in=_Q_LYAP + ("e_v", "e_omega"))),
         condition=condition, box=box, positive=positive,

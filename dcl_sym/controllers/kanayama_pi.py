@@ -34,9 +34,9 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from .. import symbols as sym
-from ..model import input_matrix, velocity_matrix
-from ..params import check_fields
+from ..core import symbols as sym
+from ..core.model import input_matrix, velocity_matrix
+from ..core.params import check_fields
 from .base import Controller, Laws
 from .kanayama import _KANAYAMA, K_theta, K_x, K_y, kanayama_nu_c
 

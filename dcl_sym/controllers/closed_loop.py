@@ -1,0 +1,256 @@
+"""Plant and any controller assembled into the functions that are simulated and
+compiled.
+
+Layouts (documented again in the generated README), for a controller ``c``
+(:class:`dcl_sym.controllers.Controller`):
+
+- closed-loop state ``X``: [x, y, theta, v, omega, *c.state_names, theta_r] — robot
+  posture [m, m, rad], velocity [m/s, rad/s], the controller state, reference heading
+  [rad] (:func:`state_names`);
+- reference sample ``ref`` (9): [x_r, y_r, theta_r, v_r, omega_r, v_r_dot, omega_r_dot,
+  v_r_ddot, omega_r_ddot];
+- parameters ``p``: ``c.param_names`` (the controller's robot model, then its gains);
+  plant parameters ``p_plant`` (5): [m, I, R, r, d] of the simulated robot;
+- recorded outputs ``y``: tau [N m], q_e [m, m, rad], nu_c [m/s, rad/s], the controller's
+  own outputs (e.g. the sliding variable ``s``), q_r [m, m, rad] (:func:`output_layout`).
+
+Every function is named after its controller (``dcl_sys_<reference>_<controller>``,
+``dcl_controller_step_<controller>``, ...); nothing here depends on which controller.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import casadi as ca
+
+from ..core import symbols as sym
+from ..core.calculus import reduce_angle_trig
+from ..core.model import plant_acceleration, velocity_matrix
+from ..core.reference import Reference, reference_signals
+from ..core.tracking import error_transform
+from . import Controller
+
+__all__ = [
+    "REF_NAMES",
+    "PLANT_PARAM_NAMES",
+    "PLANT_STATE_NAMES",
+    "PLANT_OUTPUT_NAMES",
+    "state_names",
+    "applied_torque",
+    "output_layout",
+    "controller_function",
+    "controller_step_function",
+    "closed_loop_rhs",
+    "closed_loop_system",
+    "plant_system",
+    "plant_rk4_step",
+    "outputs_function",
+    "reference_function",
+]
+
+REF_NAMES = ("x_r", "y_r", "theta_r", "v_r", "omega_r", "v_r_dot", "omega_r_dot", "v_r_ddot",
+             "omega_r_ddot")
+PLANT_STATE_NAMES = ("x", "y", "theta", "v", "omega", "theta_r")
+#: The simulated robot: its physical parameters, then each wheel's actuator torque
+#: limit [N m] (infinite: no limit; the torque applied is the demand saturated to it).
+PLANT_PARAM_NAMES = ("m", "I", "R", "r", "d", "tau_max_l", "tau_max_r")
+#: What the plant alone records (sampled controller): posture error, reference posture.
+PLANT_OUTPUT_NAMES = ("q_e", "q_r")
+
+_BODY = ca.SX.zeros(3)
+_ref = ca.vertcat(sym.q_r, sym.nu_r, sym.nu_r_dot, sym.nu_r_ddot)
+_robot = ca.vertcat(*(sym.ROBOT_SYMBOLS[n] for n in PLANT_PARAM_NAMES[:5]))
+
+
+def state_names(controller: Controller) -> tuple[str, ...]:
+    """The closed-loop state's layout under ``controller``."""
+    return ("x", "y", "theta", "v", "omega", *controller.state_names, "theta_r")
+
+
+def output_layout(controller: Controller) -> tuple[tuple[str, int], ...]:
+    """(name, size) of each recorded output, in the order of ``y``."""
+    extra = tuple((name, expr.numel()) for name, expr in controller.built.outputs.items())
+    return (("tau", 2), ("q_e", 3), ("nu_c", 2), *extra, ("q_r", 3))
+
+
+@cache
+def _controller_laws(controller: Controller) -> tuple[ca.SX, ...]:
+    """tau, xc_dot, q_e, nu_c, *outputs in terms of q, nu, ref, xc and p, in the form
+    compiled: sin/cos of theta_e from those of theta_e/2 (exact, fewer calls in the C;
+    the verifier's ``codegen_trig`` claim proves the forms equal)."""
+    laws = controller.built
+    outs = [laws.tau, laws.xc_dot, sym.q_e, laws.nu_c, *laws.outputs.values()]
+    outs = reduce_angle_trig(outs, sym.theta_e)
+    return tuple(ca.substitute(outs, [sym.q_e], [error_transform(sym.q, sym.q_r)]))
+
+
+def _function(name: str, inputs: list, outputs: list, names_in: list, names_out: list
+              ) -> ca.Function:
+    """A named SX Function with common subexpressions eliminated (fewer operations in
+    the generated C; the same values)."""
+    return ca.Function(name, inputs, ca.cse(outputs), names_in, names_out)
+
+
+def _extra_names(controller: Controller) -> list[str]:
+    return list(controller.built.outputs)
+
+
+def controller_function(controller: Controller) -> ca.Function:
+    """The continuous-time controller:
+    (q, nu, ref, xc, p) -> (tau, xc_dot, q_e, nu_c, *outputs)."""
+    return _function(
+        f"dcl_controller_{controller.name}",
+        [sym.q, sym.nu, _ref, controller.state_symbols, controller.p],
+        list(_controller_laws(controller)),
+        ["q", "nu", "ref", "xc", "p"],
+        ["tau", "xc_dot", "q_e", "nu_c", *_extra_names(controller)],
+    )
+
+
+def controller_step_function(controller: Controller, name: str | None = None
+                             ) -> ca.Function:
+    """The embeddable controller step:
+    (q, nu, ref, xc, p, dt) -> (tau, xc_new, q_e, nu_c, *outputs).
+
+    Called at each sample with the measured q, nu and the controller state xc returned by
+    the previous call; dt is the time since that call (0 at the first).  The state is
+    advanced first, from the current measurement (xc + dt xc_dot: for the paper's
+    controller the integral of e_nu and the observer, by a semi-implicit Euler step),
+    then the torque is computed with the advanced state and held until the next sample.
+    Advancing from the current sliding variable keeps the fast observer loop stable at
+    rates where forward Euler (the state advanced from the previous sample) is not.
+    """
+    tau, xc_dot, q_e, nu_c, *extra = _controller_laws(controller)
+    xc = controller.state_symbols
+    dt = ca.SX.sym("dt")
+    xc_new = xc + dt * xc_dot
+    outs = ca.substitute([tau, q_e, nu_c, *extra], [xc], [xc_new])
+    return _function(
+        name or f"dcl_controller_step_{controller.name}",
+        [sym.q, sym.nu, _ref, xc, controller.p, dt], [outs[0], xc_new, *outs[1:]],
+        ["q", "nu", "ref", "xc", "p", "dt"],
+        ["tau", "xc_new", "q_e", "nu_c", *_extra_names(controller)],
+    )
+
+
+def reference_function(reference: Reference) -> ca.Function:
+    """The reference generator: t -> the reference signals of
+    :data:`dcl_sym.reference.SIGNAL_NAMES` (theta_r0 is the principal-branch heading)."""
+    t, signals = reference_signals(reference)
+    return _function(f"dcl_reference_{reference.name}", [t], [signals], ["t"], ["signals"])
+
+
+def closed_loop_rhs(reference: Reference, controller: Controller) -> ca.Function:
+    """X_dot = f(t, X, tau_d, p, p_plant): the plant (its own parameters p_plant) under
+    the continuous-time controller, the reference heading integrated from omega_r."""
+    t, signals = reference_signals(reference)
+    n = len(controller.state)
+    X = ca.SX.sym("X", len(state_names(controller)))
+    tau_d = ca.SX.sym("tau_d", 2)
+    p = ca.SX.sym("p", len(controller.param_names))
+    p_plant = ca.SX.sym("p_plant", len(PLANT_PARAM_NAMES))
+    q, nu, xc, theta_r = X[0:3], X[3:5], X[5:5 + n], X[5 + n]
+    ref = ca.vertcat(signals[0], signals[1], theta_r, signals[2:8])
+    tau, xc_dot, *_ = controller_function(controller)(q, nu, ref, xc, p)
+    X_dot = ca.vertcat(_plant_rate(q, nu, tau, tau_d, p_plant), xc_dot, signals[3])
+    return _function(
+        f"dcl_rhs_{reference.name}_{controller.name}", [t, X, tau_d, p, p_plant], [X_dot],
+        ["t", "X", "tau_d", "p", "p_plant"], ["X_dot"],
+    )
+
+
+def outputs_function(reference: Reference, controller: Controller) -> ca.Function:
+    """What a run records besides the state: (t, X, p) -> (tau, q_e, nu_c, *outputs,
+    q_r)."""
+    t, signals = reference_signals(reference)
+    n = len(controller.state)
+    X = ca.SX.sym("X", len(state_names(controller)))
+    p = ca.SX.sym("p", len(controller.param_names))
+    q_r = ca.vertcat(signals[0], signals[1], X[5 + n])
+    ref = ca.vertcat(q_r, signals[2:8])
+    tau, _, q_e, nu_c, *extra = controller_function(controller)(X[0:3], X[3:5], ref,
+                                                                X[5:5 + n], p)
+    return _function(
+        f"dcl_outputs_{reference.name}_{controller.name}", [t, X, p],
+        [tau, q_e, nu_c, *extra, q_r], ["t", "X", "p"],
+        [name for name, _ in output_layout(controller)],
+    )
+
+
+def closed_loop_system(reference: Reference, controller: Controller) -> ca.Function:
+    """The closed loop as the compiled integrator calls it:
+    (t, X, tau_d, p, p_plant) -> (X_dot, y), y = the outputs of :func:`output_layout`
+    stacked, so every evaluation of the rate also gives what is recorded."""
+    t = ca.SX.sym("t")
+    X = ca.SX.sym("X", len(state_names(controller)))
+    tau_d = ca.SX.sym("tau_d", 2)
+    p = ca.SX.sym("p", len(controller.param_names))
+    p_plant = ca.SX.sym("p_plant", len(PLANT_PARAM_NAMES))
+    X_dot = closed_loop_rhs(reference, controller)(t, X, tau_d, p, p_plant)
+    tau, *rest = outputs_function(reference, controller)(t, X, p)
+    y = ca.vertcat(applied_torque(tau, p_plant), *rest)  # the torque the wheels get
+    return _function(
+        f"dcl_sys_{reference.name}_{controller.name}", [t, X, tau_d, p, p_plant],
+        [X_dot, y], ["t", "X", "tau_d", "p", "p_plant"], ["X_dot", "y"],
+    )
+
+
+def plant_system(reference: Reference) -> ca.Function:
+    """The plant and the reference heading with the torque held (the sampled
+    controller's zero-order hold), as the compiled integrator calls it:
+    (t, Y, tau, tau_d, p_plant) -> (Y_dot, y), Y = [x, y, theta, v, omega, theta_r],
+    y = [q_e, q_r] (:data:`PLANT_OUTPUT_NAMES`)."""
+    t, signals = reference_signals(reference)
+    Y = ca.SX.sym("Y", len(PLANT_STATE_NAMES))
+    tau, tau_d = ca.SX.sym("tau", 2), ca.SX.sym("tau_d", 2)
+    p_plant = ca.SX.sym("p_plant", len(PLANT_PARAM_NAMES))
+    q_r = ca.vertcat(signals[0], signals[1], Y[5])
+    Y_dot = ca.vertcat(_plant_rate(Y[0:3], Y[3:5], tau, tau_d, p_plant), signals[3])
+    y = ca.vertcat(error_transform(Y[0:3], q_r), q_r)
+    return _function(
+        f"dcl_plant_sys_{reference.name}", [t, Y, tau, tau_d, p_plant], [Y_dot, y],
+        ["t", "Y", "tau", "tau_d", "p_plant"], ["Y_dot", "y"],
+    )
+
+
+def applied_torque(tau: ca.SX, p_plant: ca.SX) -> ca.SX:
+    """The torque the actuators apply: the demand saturated to +-tau_max per wheel (the
+    demand itself, bit for bit, with infinite limits)."""
+    limit = p_plant[5:7]
+    return ca.fmin(ca.fmax(tau, -limit), limit)
+
+
+def _plant_rate(q: ca.SX, nu: ca.SX, tau: ca.SX, tau_d: ca.SX, p_plant: ca.SX) -> ca.SX:
+    """[q_dot, nu_dot] of the robot with its own parameters p_plant, eqs (2), (4), under
+    the applied (saturated) torque."""
+    nu_dot = ca.substitute(plant_acceleration(_BODY, sym.nu, sym.tau, sym.tau_d), _robot,
+                           p_plant[0:5])
+    nu_dot = ca.substitute([nu_dot], [sym.nu, sym.tau, sym.tau_d],
+                           [nu, applied_torque(tau, p_plant), tau_d])[0]
+    return ca.vertcat(velocity_matrix(q) @ nu, nu_dot)
+
+
+def _rk4(rate, t: ca.SX, X: ca.SX, h: ca.SX) -> ca.SX:
+    """One classical RK4 step of X_dot = rate(t, X) over h."""
+    k1 = rate(t, X)
+    k2 = rate(t + h / 2, X + h / 2 * k1)
+    k3 = rate(t + h / 2, X + h / 2 * k2)
+    k4 = rate(t + h, X + h * k3)
+    return X + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def plant_rk4_step(reference: Reference) -> ca.Function:
+    """One RK4 step of the plant and the reference heading with the torque held (the
+    sampled controller's zero-order hold): (t, Y, tau, tau_d, p_plant, h) -> Y_next,
+    Y = [x, y, theta, v, omega, theta_r]."""
+    system = plant_system(reference)
+    t, h = ca.SX.sym("t"), ca.SX.sym("h")
+    Y = ca.SX.sym("Y", len(PLANT_STATE_NAMES))
+    tau, tau_d = ca.SX.sym("tau", 2), ca.SX.sym("tau_d", 2)
+    p_plant = ca.SX.sym("p_plant", len(PLANT_PARAM_NAMES))
+    return _function(
+        f"dcl_plant_rk4_{reference.name}", [t, Y, tau, tau_d, p_plant, h],
+        [_rk4(lambda time, state: system(time, state, tau, tau_d, p_plant)[0], t, Y, h)],
+        ["t", "Y", "tau", "tau_d", "p_plant", "h"], ["Y_next"],
+    )

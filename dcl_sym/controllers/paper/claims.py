@@ -1,0 +1,382 @@
+"""Every claim of the paper, and every fact the toolkit's own design relies on, as
+machine-checkable statements over the symbolic layer.
+
+A :class:`Claim` is a conjunction of :class:`Check` objects: ``zero`` (an identity,
+residual = 0 for all values) or ``nonpositive`` (a sign claim, expr <= 0, with the
+variables with respect to which definiteness is classified).  A claim may carry a
+``condition``: substitutions under which it is expected to hold when it fails without
+them; the verifier checks both sides.
+
+The builders take the laws as arguments, so a mutated law can be checked by the same
+claim (that is how the tests show the verifier catches wrong laws).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+
+import casadi as ca
+
+from ...core.calculus import time_derivative
+from ...core.checks import Check, Claim, identity
+from ...core.model import constraint_matrix, reduced_coriolis, reduced_inertia, velocity_matrix
+from ...core.tracking import error_dynamics, error_transform, posture_error_rate
+from . import printed as paper
+from . import symbols as sym
+from .design import close_outer_loop, omega_c_dot_design, synthesized_v_c
+from .force import observer_rate, sliding_rate, sliding_surface, torque_law
+from .lyapunov import V1, V1_dot, V2_dot, V3_dot
+from .motion import omega_c_law, omega_r_given_omega_c, x_bar_e
+
+__all__ = ["CLAIM_BUILDERS", "paper_claims"]
+
+
+
+def _reduce_outer(expr: ca.SX) -> ca.SX:
+    """omega_r eliminated through (9), so omega_c is a free symbol (see
+    :func:`dcl_sym.motion.omega_r_given_omega_c`)."""
+    omega_r = omega_r_given_omega_c(sym.q_e, sym.v_r, sym.omega_c)
+    return ca.substitute(expr, sym.omega_r, omega_r)
+
+
+_REDUCED_OUTER = (
+    "exact proof with omega_c and omega_c_dot as free symbols and omega_r eliminated "
+    "through (9) (one to one), which proves it for omega_c from (9)"
+)
+
+_Q_LYAP = ("x_e", "y_e", "theta_e")
+
+
+# ---------------------------------------------------------------- kinematics, model
+
+
+def claim_eq5(printed: Callable = paper.eq5_error_dynamics) -> Claim:
+    q_e = error_transform(sym.q, sym.q_r)
+    derived = posture_error_rate(sym.q, sym.q_r, sym.nu_c, sym.nu_r)
+    return Claim(
+        "eq5",
+        "(2), (5)",
+        "the error dynamics (5) are the rate of the error transform along (2)",
+        (identity("derived q_e_dot = printed (5)", derived, printed(q_e, sym.nu_c, sym.nu_r)),),
+    )
+
+
+def claim_eq5_frame() -> Claim:
+    q_e = error_transform(sym.q, sym.q_r)
+    general = posture_error_rate(sym.q, sym.q_r, sym.nu, sym.nu_r)
+    body = error_dynamics(q_e, sym.nu, sym.nu_r)
+    return Claim(
+        "eq5_frame",
+        "(2), (5)",
+        "the error dynamics in error coordinates (derived at the identity pose) equal the "
+        "derivation at every pose (rigid-motion invariance the toolkit uses)",
+        (identity("q_e_dot(q, q_r) = q_e_dot(q_e)", general, body),),
+        relied_on=True,
+    )
+
+
+def claim_SA_null() -> Claim:
+    product = velocity_matrix(sym.q).T @ constraint_matrix(sym.q).T
+    return Claim(
+        "SA_null",
+        "(1), (2)",
+        "S(q) spans the null space of the constraint: S^T(q) A^T(q) = 0",
+        (identity("S^T A^T = 0", product, ca.SX.zeros(product.shape)),),
+        relied_on=True,
+    )
+
+
+def claim_Mbar_invariant() -> Claim:
+    zero = ca.SX.zeros(3)
+    return Claim(
+        "Mbar_invariant",
+        "(3), (4)",
+        "M_bar and V_bar do not depend on the posture q (the compiled laws use q = 0)",
+        (
+            identity("M_bar(q) = M_bar(0)", reduced_inertia(sym.q), reduced_inertia(zero)),
+            identity(
+                "V_bar(q, nu) = V_bar(0, nu)",
+                reduced_coriolis(sym.q, sym.nu),
+                reduced_coriolis(zero, sym.nu),
+            ),
+        ),
+        relied_on=True,
+    )
+
+
+_z = ca.SX.sym("z", 2)
+
+
+def claim_Mbar_spd() -> Claim:
+    asymmetry, quadratic = paper.Mbar_spd_claim(sym.q, _z)
+    return Claim(
+        "Mbar_spd",
+        "§2.1, (3), (4)",
+        "M_bar = (S^T B)^-1 S^T M S is symmetric positive definite",
+        (
+            Check("nonpositive", "-z^T M_bar z < 0 for z != 0", -quadratic,
+                  definite_in=("z_0", "z_1"), strict=True),
+            Check("zero", "M_bar[0,1] = M_bar[1,0]", asymmetry, scale=ca.fabs(asymmetry)),
+        ),
+    )
+
+
+# ---------------------------------------------------------------- outer loop
+
+
+def claim_eq7(printed: Callable = paper.eq7_x_bar_e_dot) -> Claim:
+    q_e_dot = error_dynamics(sym.q_e, sym.nu_c, sym.nu_r)
+    rate = time_derivative(
+        x_bar_e(sym.q_e, sym.omega_c), [(sym.q_e, q_e_dot), (sym.omega_c, sym.omega_c_dot)]
+    )
+    return Claim(
+        "eq7",
+        "(5), (6), (7)",
+        "(7) is the rate of x_bar_e (6) along (5), omega_c a signal with rate omega_c_dot",
+        (identity("d/dt x_bar_e = printed (7)", rate,
+               printed(sym.q_e, q_e_dot, sym.omega_c, sym.omega_c_dot)),),
+    )
+
+
+def claim_omega_c_dot(printed: Callable = paper.omega_c_dot_printed) -> Claim:
+    return Claim(
+        "omega_c_dot",
+        "(5), (9), Theorem 1",
+        "the printed omega_c_dot is the rate of (9) along (5) with nu = nu_c",
+        (identity("AD rate of (9) = printed omega_c_dot", omega_c_dot_design(),
+               printed(sym.q_e, sym.nu_r, sym.nu_r_dot, sym.omega_c)),),
+    )
+
+
+def claim_V1_dot_expansion(printed: Callable = paper.V1_dot_expanded_printed) -> Claim:
+    return Claim(
+        "V1_dot_expansion",
+        "(5)-(7), proof of Theorem 1",
+        "the expansion of V1_dot before (9), (10) are substituted",
+        (identity("AD V1_dot = printed expansion", V1_dot(),
+               printed(sym.q_e, sym.nu_c, sym.nu_r, sym.omega_c_dot)),),
+    )
+
+
+def claim_V1_pd() -> Claim:
+    value = V1(sym.q_e, omega_c_law(sym.q_e, sym.nu_r))
+    return Claim(
+        "V1_pd",
+        "proof of Theorem 1",
+        "V1 is positive definite and radially unbounded in q_e",
+        (Check("nonpositive", "-V1 < 0 for q_e != 0", -value, definite_in=_Q_LYAP, strict=True),),
+        box={"theta_e": (-4.5 * ca.pi, 4.5 * ca.pi)},
+    )
+
+
+def _theorem1(claim_id: str, statement: str, v_c_law: ca.SX, omega_c_dot: ca.SX,
+              relied_on: bool, display: Mapping[str, ca.SX]) -> Claim:
+    target = paper.V1_dot_printed(sym.q_e, sym.omega_c)
+    closed = close_outer_loop(V1_dot(), v_c_law, omega_c_dot)
+    closed_target = close_outer_loop(target, v_c_law, omega_c_dot)
+    # with the law, omega_c and omega_c_dot still free: the form for the exact proof
+    along = ca.substitute(V1_dot(), sym.v_c, v_c_law)
+    return Claim(
+        claim_id,
+        "(5)-(10), Theorem 1",
+        statement,
+        (
+            identity("V1_dot = printed V1_dot", closed, closed_target,
+                  exact=_reduce_outer(along - target)),
+            Check("nonpositive", "V1_dot <= 0", closed, exact=target, definite_in=_Q_LYAP),
+        ),
+        relied_on=relied_on,
+        exact_note=_REDUCED_OUTER,
+        display=display,
+    )
+
+
+def claim_thm1(v_c_law: ca.SX | None = None, omega_c_dot: ca.SX | None = None) -> Claim:
+    """Theorem 1 with the printed laws (9), (10) and the printed omega_c_dot."""
+    if v_c_law is None:
+        v_c_law = paper.eq10_v_c(sym.q_e, sym.nu_r, sym.omega_c, sym.omega_c_dot)
+    if omega_c_dot is None:
+        omega_c_dot = paper.omega_c_dot_printed(sym.q_e, sym.nu_r, sym.nu_r_dot, sym.omega_c)
+    return _theorem1(
+        "thm1",
+        "with (9) and (10) as printed, V1_dot = -k2 x_bar_e^2 - k1 y_e^2 2 delta omega_c^2/"
+        "(1 + omega_c^2) - k4/k3 sin^2(theta_e/2) <= 0",
+        v_c_law, omega_c_dot, relied_on=False, display={},
+    )
+
+
+def claim_thm1_synth(v_c_law: ca.SX | None = None) -> Claim:
+    """Theorem 1 with the toolkit's synthesized v_c."""
+    v_c_law = synthesized_v_c() if v_c_law is None else v_c_law
+    printed = paper.eq10_v_c(sym.q_e, sym.nu_r, sym.omega_c, sym.omega_c_dot)
+    return _theorem1(
+        "thm1_synth",
+        "with (9) and the synthesized v_c, V1_dot equals the printed V1_dot and is <= 0",
+        v_c_law, omega_c_dot_design(), relied_on=True,
+        display={"v_c - v_c(10)": _reduce_outer(v_c_law - printed)},
+    )
+
+
+# ---------------------------------------------------------------- inner loop
+
+_S_LYAP = ("s_v", "s_omega")
+_V3_LYAP = _S_LYAP + ("tau_tilde_l", "tau_tilde_r")
+_D0 = ("d = 0 (mass centre on the axle: V_bar = 0)", {"d": 0.0})
+_C_EQUAL = ("c1 = c2 (c commutes with M_bar)", {"c2": sym.c1})
+_TAU_CONST = ("tau_d is constant (tau_d_dot = 0)", {"tau_dl_dot": 0.0, "tau_dr_dot": 0.0})
+
+
+def _in_sliding_coordinates(expr: ca.SX) -> ca.SX:
+    """nu = nu_c - (S - c int_e): the robot's velocity through the sliding variable, so
+    that a derivative is a function of S (and int_e, nu_c, ...)."""
+    nu = sym.nu_c - (sym.s - ca.diag(ca.vertcat(sym.c1, sym.c2)) @ sym.int_e)
+    return ca.substitute(expr, sym.nu, nu)
+
+
+def _law_args(disturbance: ca.SX) -> tuple:
+    return (sym.q, sym.nu, sym.nu_c, sym.nu_c_dot, sym.int_e, disturbance)
+
+
+def claim_eq13() -> Claim:
+    derived = sliding_rate(sym.q, sym.nu, sym.nu_c, sym.nu_c_dot, sym.int_e, sym.tau, sym.tau_d)
+    printed = paper.eq13_sliding_rate(sym.q, sym.nu, sym.nu_c, sym.nu_c_dot, sym.int_e, sym.tau,
+                                      sym.tau_d)
+    return Claim(
+        "eq13", "(4), (11), (13)",
+        "(13) is the rate of the sliding variable (11) along the plant (4)",
+        (identity("AD S_dot = printed (13)", derived, printed),),
+        condition=(_D0,),
+    )
+
+
+def claim_eq12() -> Claim:
+    return Claim(
+        "eq12", "(4), (11), (12)",
+        "the printed torque (12) is the torque that gives the reaching law on the plant (4)",
+        (identity("derived torque = printed (12)", torque_law(*_law_args(sym.tau_d)),
+               paper.eq12_torque(*_law_args(sym.tau_d))),),
+        condition=(_D0, _C_EQUAL),
+    )
+
+
+def claim_eq14() -> Claim:
+    return Claim(
+        "eq14", "(4), (11), (14)",
+        "the printed torque (14) is the certainty-equivalence torque for the estimate",
+        (identity("derived torque = printed (14)", torque_law(*_law_args(sym.tau_hat_d)),
+               paper.eq14_torque(*_law_args(sym.tau_hat_d))),),
+        condition=(_D0, _C_EQUAL),
+    )
+
+
+def claim_eq15() -> Claim:
+    surface = sliding_surface(sym.nu_c, sym.nu, sym.int_e)
+    derived = observer_rate(sym.q, sym.nu, sym.nu_c, sym.nu_c_dot, sym.int_e)
+    return Claim(
+        "eq15", "(15), Theorem 3",
+        "the printed observer (15) is the law that cancels the estimation cross term of V3",
+        (identity("derived observer = printed (15)", derived,
+                  paper.eq15_observer(sym.q, surface)),),
+    )
+
+
+def _theorem2(claim_id: str, statement: str, law: ca.SX, relied_on: bool,
+              condition: bool) -> Claim:
+    closed = _in_sliding_coordinates(V2_dot(sym.q, sym.nu_c_dot, law, sym.tau_d))
+    target = paper.V2_dot_printed(sym.s)
+    return Claim(
+        claim_id, "(4), (11)-(13), Theorem 2", statement,
+        (
+            identity("V2_dot = printed V2_dot", closed, target),
+            Check("nonpositive", "V2_dot <= 0", closed, exact=target, definite_in=_S_LYAP),
+        ),
+        relied_on=relied_on,
+        condition=(_D0, _C_EQUAL) if condition else (),
+    )
+
+
+def claim_thm2(law: ca.SX | None = None) -> Claim:
+    """Theorem 2 with the printed torque (12)."""
+    law = paper.eq12_torque(*_law_args(sym.tau_d)) if law is None else law
+    return _theorem2(
+        "thm2", "with (12), V2_dot = -sigma1 S^T tanh(kappa S) - sigma2 S^T S <= 0",
+        law, relied_on=False, condition=True,
+    )
+
+
+def claim_thm2_synth(law: ca.SX | None = None) -> Claim:
+    """Theorem 2 with the toolkit's derived torque."""
+    law = torque_law(*_law_args(sym.tau_d)) if law is None else law
+    return _theorem2(
+        "thm2_synth", "with the derived torque, V2_dot equals the printed V2_dot and is <= 0",
+        law, relied_on=True, condition=False,
+    )
+
+
+def _theorem3(claim_id: str, statement: str, law: ca.SX, observer: ca.SX, relied_on: bool,
+              condition: tuple) -> Claim:
+    closed = V3_dot(sym.q, sym.nu_c_dot, law, observer)
+    closed = ca.substitute(closed, sym.tau_hat_d, sym.tau_d + sym.tau_tilde_d)
+    closed = _in_sliding_coordinates(closed)
+    target = paper.V3_dot_printed(sym.s)
+    return Claim(
+        claim_id, "(4), (11), (14)-(16), Theorem 3", statement,
+        (
+            identity("V3_dot = printed V3_dot", closed, target),
+            Check("nonpositive", "V3_dot <= 0", closed, exact=target, definite_in=_V3_LYAP),
+        ),
+        relied_on=relied_on, condition=condition,
+    )
+
+
+def claim_thm3(law: ca.SX | None = None, observer: ca.SX | None = None) -> Claim:
+    """Theorem 3 with the printed torque (14) and observer (15)."""
+    law = paper.eq14_torque(*_law_args(sym.tau_hat_d)) if law is None else law
+    if observer is None:
+        observer = paper.eq15_observer(sym.q, sliding_surface(sym.nu_c, sym.nu, sym.int_e))
+    return _theorem3(
+        "thm3", "with (14) and (15), V3_dot = -sigma1 S^T tanh(kappa S) - sigma2 S^T S <= 0",
+        law, observer, relied_on=False,
+        condition=(_D0, _C_EQUAL, _TAU_CONST),
+    )
+
+
+def claim_thm3_synth(law: ca.SX | None = None, observer: ca.SX | None = None) -> Claim:
+    """Theorem 3 with the toolkit's derived torque and observer."""
+    law = torque_law(*_law_args(sym.tau_hat_d)) if law is None else law
+    if observer is None:
+        observer = observer_rate(sym.q, sym.nu, sym.nu_c, sym.nu_c_dot, sym.int_e)
+    return _theorem3(
+        "thm3_synth",
+        "with the derived torque and observer, V3_dot equals the printed V3_dot and is <= 0",
+        law, observer, relied_on=True, condition=(_TAU_CONST,),
+    )
+
+
+#: Builders of the paper's claims, in report order.
+CLAIM_BUILDERS: tuple[Callable[[], Claim], ...] = (
+    claim_SA_null,
+    claim_Mbar_invariant,
+    claim_Mbar_spd,
+    claim_eq5,
+    claim_eq5_frame,
+    claim_eq7,
+    claim_omega_c_dot,
+    claim_V1_dot_expansion,
+    claim_V1_pd,
+    claim_thm1,
+    claim_thm1_synth,
+    claim_eq13,
+    claim_eq12,
+    claim_thm2,
+    claim_thm2_synth,
+    claim_eq14,
+    claim_eq15,
+    claim_thm3,
+    claim_thm3_synth,
+)
+
+
+def paper_claims() -> list[Claim]:
+    """The paper's claims (:data:`CLAIM_BUILDERS`), each built afresh, in report order."""
+    return [build() for build in CLAIM_BUILDERS]

@@ -1,0 +1,217 @@
+"""Direct calls of compiled generated functions on NumPy buffers, and the compiled
+stepping loop (:class:`Integrator`).
+
+:func:`dcl_sym.codegen.load` gives a :class:`casadi.Function` (``casadi.external``) for
+any generated function; that is the general interface.  For the hot loops (whole-horizon
+simulation, sweeps) this module calls the same compiled library through ``ctypes``:
+inputs and outputs are NumPy arrays used in place (no conversion to ``DM``), the work
+arrays are allocated once per caller, and the GIL is released during the call, so
+threads run simulations in parallel.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from ..errors import LibraryError
+
+__all__ = ["METHODS", "CompiledFunction", "Integrator", "Solution"]
+
+_C_REAL = {np.dtype(np.float64): ctypes.c_double, np.dtype(np.float32): ctypes.c_float}
+
+
+class CompiledFunction:
+    """A generated function of a compiled library, callable on NumPy arrays.
+
+    Parameters
+    ----------
+    library : path
+        The compiled shared library (from :func:`dcl_sym.codegen.compile_library`).
+    function : casadi.Function
+        The symbolic function it was generated from (names, shapes).
+    dtype : numpy dtype
+        ``float64`` for a library generated with casadi_real = double, ``float32`` for
+        the float library.
+
+    Not thread-safe per instance (the work arrays are shared); use one instance per
+    thread (:meth:`clone`).
+    """
+
+    def __init__(self, library: str | Path, function: ca.Function,
+                 dtype: np.dtype | type = np.float64) -> None:
+        self.library = Path(library)
+        self.function = function
+        self.dtype = np.dtype(dtype)
+        if self.dtype not in _C_REAL:
+            raise ValueError(f"`dtype` must be float64 or float32, got {self.dtype}")
+        name = function.name()
+        try:
+            self._dll = ctypes.CDLL(str(self.library))
+            self._call = getattr(self._dll, name)
+            work = getattr(self._dll, f"{name}_work")
+        except (OSError, AttributeError) as err:
+            raise LibraryError(f"cannot load `{name}` from {self.library}: {err}; delete the "
+                               "file to have it rebuilt") from err
+        self._call.restype = ctypes.c_int
+        sizes = [ctypes.c_longlong() for _ in range(4)]
+        if work(*[ctypes.byref(s) for s in sizes]) != 0:
+            raise LibraryError(f"{name}_work of {self.library} failed")
+        n_arg, n_res, n_iw, n_w = (int(s.value) for s in sizes)
+        # pointer arrays as void*: an address is stored without a ctypes cast per call
+        self._arg = (ctypes.c_void_p * n_arg)()
+        self._res = (ctypes.c_void_p * n_res)()
+        self._iw = np.zeros(max(n_iw, 1), dtype=np.int64)
+        self._w = np.zeros(max(n_w, 1), dtype=self.dtype)
+        self._iw_p, self._w_p = self._iw.ctypes.data, self._w.ctypes.data
+        self.shapes_in = [function.size_in(i) for i in range(function.n_in())]
+        self.shapes_out = [function.size_out(i) for i in range(function.n_out())]
+
+    def clone(self) -> CompiledFunction:
+        """A new instance with its own work arrays (for another thread)."""
+        return CompiledFunction(self.library, self.function, self.dtype)
+
+    def __call__(self, *args: np.ndarray, out: list[np.ndarray] | None = None
+                 ) -> list[np.ndarray]:
+        """Evaluate; each input must have the function's size (column-major data).
+
+        Returns the outputs as arrays of shape (columns, rows): column k of a CasADi
+        output is row k of the array.  ``out`` may pass preallocated such arrays.
+        """
+        if len(args) != len(self.shapes_in):
+            raise TypeError(f"{self.function.name()} takes {len(self.shapes_in)} inputs, "
+                            f"got {len(args)}")
+        keep = []
+        for i, (a, (rows, cols)) in enumerate(zip(args, self.shapes_in, strict=True)):
+            arr = np.ascontiguousarray(a, dtype=self.dtype)
+            if arr.size != rows * cols:
+                raise ValueError(
+                    f"input `{self.function.name_in(i)}` of {self.function.name()} must have "
+                    f"{rows}x{cols} = {rows * cols} values, got {arr.size}"
+                )
+            keep.append(arr)
+            self._arg[i] = arr.ctypes.data
+        if out is None:
+            out = [np.empty((cols, rows), dtype=self.dtype) for rows, cols in self.shapes_out]
+        for i, (o, (rows, cols)) in enumerate(zip(out, self.shapes_out, strict=True)):
+            if not (o.flags.c_contiguous and o.dtype == self.dtype and o.size == rows * cols):
+                raise ValueError(f"output {i} of {self.function.name()} must be a contiguous "
+                                 f"{self.dtype} array of {rows * cols} values")
+            self._res[i] = o.ctypes.data
+        status = self._call(self._arg, self._res, ctypes.c_void_p(self._iw_p),
+                            ctypes.c_void_p(self._w_p), 0)
+        if status != 0:
+            raise LibraryError(f"{self.function.name()} of {self.library} returned {status}")
+        return out
+
+
+#: Methods of the compiled stepping loop (``dcl_sym/csrc/dcl_integrate.c``).
+METHODS = {"dopri5": 0, "rk4": 1}
+#: Status codes of ``dcl_integrate``.
+OK, FULL, DIVERGED, STEP_UNDERFLOW, FN_FAILED = range(5)
+
+
+@dataclass
+class Solution:
+    """What one call of the stepping loop produced.
+
+    ``t`` (N,), ``x`` (N, nx), ``y`` (N, ny): the solution samples (the start, then
+    ``n_sub`` per accepted step); ``x_rec``, ``y_rec``: the record at the requested
+    times; ``status`` (0 = OK, see :data:`OK` ...), ``t_reached`` and ``x_end`` where the
+    run stopped; ``accepted``, ``rejected`` steps and ``evaluations`` of the system.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    x_rec: np.ndarray
+    y_rec: np.ndarray
+    status: int
+    t_reached: float
+    x_end: np.ndarray
+    accepted: int
+    rejected: int
+    evaluations: int
+    h_next: float
+
+
+class Integrator:
+    """The compiled stepping loop around one generated system function
+    ``f(t, x, a_2, ...) -> (x_dot, y)`` of the same library.
+
+    Parameters
+    ----------
+    system : CompiledFunction
+        The system function (its work arrays are used by the loop).
+    seg_arg : int
+        Index of the argument that takes the per-segment input (constant between the
+        breakpoints of a run, e.g. the disturbance torques).
+
+    Not thread-safe per instance; use one per thread (:meth:`clone`).
+    """
+
+    def __init__(self, system: CompiledFunction, seg_arg: int) -> None:
+        self.system, self.seg_arg = system, seg_arg
+        f = system.function
+        self.nx, self.ny = f.size1_out(0), (f.size1_out(1) if f.n_out() > 1 else 0)
+        self.nu = f.size1_in(seg_arg)
+        self._loop = system._dll.dcl_integrate
+        self._loop.restype = ctypes.c_int
+        self._fn = ctypes.cast(system._call, ctypes.c_void_p)
+        self._work = np.zeros(16 * self.nx + self.ny)
+
+    def clone(self) -> Integrator:
+        return Integrator(self.system.clone(), self.seg_arg)
+
+    def run(self, x0: np.ndarray, breaks: np.ndarray, seg_u: np.ndarray,
+            fixed: dict[int, np.ndarray], *, method: str = "dopri5", rtol: float = 1e-7,
+            atol: float = 1e-9, h_max: float = np.inf, h: float = 0.0, n_sub: int = 1,
+            x_limit: float = 1e8, t_rec: np.ndarray | None = None, capacity: int = 4096,
+            keep_y: bool = True) -> Solution:
+        """Integrate from ``breaks[0]`` to ``breaks[-1]``; ``seg_u[k]`` is the
+        per-segment input on [breaks[k], breaks[k+1]], ``fixed`` the other arguments by
+        index.  The solution buffer grows (the run is repeated) if ``capacity`` samples
+        do not suffice."""
+        f = self.system
+        breaks = np.ascontiguousarray(breaks, dtype=float)
+        seg_u = np.ascontiguousarray(seg_u, dtype=float).reshape(len(breaks) - 1, self.nu)
+        x0 = np.ascontiguousarray(x0, dtype=float)
+        t_rec = np.zeros(0) if t_rec is None else np.ascontiguousarray(t_rec, dtype=float)
+        keep = {i: np.ascontiguousarray(a, dtype=float) for i, a in fixed.items()}
+        for i, a in keep.items():
+            f._arg[i] = a.ctypes.data
+        x_rec = np.zeros((len(t_rec), self.nx))
+        y_rec = np.zeros((len(t_rec), self.ny))
+        counts = np.zeros(4, dtype=np.int64)
+        t_reached, h_next = ctypes.c_double(), ctypes.c_double()
+        x_end = np.zeros(self.nx)
+        while True:
+            t_sol = np.empty(capacity)
+            x_sol = np.empty((capacity, self.nx))
+            y_sol = np.empty((capacity, self.ny)) if keep_y else None
+            status = self._loop(
+                self._fn, f._arg, f._res, ctypes.c_void_p(f._iw_p), ctypes.c_void_p(f._w_p),
+                self.nx, self.ny, self.seg_arg, self.nu,
+                METHODS[method], ctypes.c_double(rtol), ctypes.c_double(atol),
+                ctypes.c_double(h_max), ctypes.c_double(h), ctypes.byref(h_next), n_sub,
+                ctypes.c_double(x_limit), _ptr(x0), len(breaks) - 1, _ptr(breaks),
+                _ptr(seg_u), ctypes.c_long(len(t_rec)), _ptr(t_rec), _ptr(x_rec),
+                _ptr(y_rec) if len(t_rec) else None, ctypes.c_long(capacity), _ptr(t_sol),
+                _ptr(x_sol), None if y_sol is None else _ptr(y_sol), _ptr(counts),
+                ctypes.byref(t_reached), _ptr(x_end), _ptr(self._work))
+            if status != FULL:
+                break
+            capacity *= 4
+        n = int(counts[0])
+        return Solution(t_sol[:n], x_sol[:n], y_sol[:n] if y_sol is not None else
+                        np.zeros((n, 0)), x_rec, y_rec, int(status), t_reached.value,
+                        x_end, int(counts[1]), int(counts[2]), int(counts[3]),
+                        h_next.value)
+
+
+def _ptr(a: np.ndarray) -> ctypes.c_void_p:
+    return ctypes.c_void_p(a.ctypes.data)

@@ -1,0 +1,173 @@
+"""The firmware step on the host: its C (:mod:`dcl_sym.codegen.firmware`) compiled as a
+shared library and stepped from Python through ``ctypes``.
+
+:class:`FirmwareController` is the binding the sampled simulation, the tests and
+``make firmware`` use; its ``ctypes`` structures are built from the same field lists
+the emitter prints (:func:`dcl_sym.codegen.firmware.emitter.struct_fields`), so the two
+cannot drift apart.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..codegen.firmware.emitter import (
+    DT_MAX,
+    PRECISIONS,
+    FirmwareSource,
+    Status,
+    StepLayout,
+    controller_layout,
+    firmware_sources,
+    struct_fields,
+)
+from ..codegen.library import GeneratedLibrary, compile_library
+from ..controllers import CONTROLLERS
+from ..core.params import RobotParams
+
+__all__ = ["FirmwareController", "StepResult", "compile_host"]
+
+
+def compile_host(source: FirmwareSource, cache_dir: str | Path = "build/cache") -> Path:
+    """The firmware file pair compiled for the host as a shared library (cached by content
+    hash, with the strict flags of :data:`dcl_sym.codegen.library.CFLAGS`)."""
+    return compile_library(
+        GeneratedLibrary(source.name, (), source.source, source.header, source.ctype),
+        cache_dir)
+
+
+_CTYPES_KIND = {"int": ctypes.c_int, "uint": ctypes.c_uint, "tag": ctypes.c_ulong}
+
+
+def _ctypes_structs(layout: StepLayout, source: FirmwareSource) -> dict[str, type]:
+    real = ctypes.c_float if source.ctype == "float" else ctypes.c_double
+    structs = {}
+    for kind, fields in struct_fields(layout, source.n_hoisted).items():
+        members = []
+        for fld in fields:
+            base = real if fld.kind == "real" else _CTYPES_KIND[fld.kind]
+            members.append((fld.name, base * fld.count if fld.array else base))
+        structs[kind] = type(f"{source.name}_{kind}", (ctypes.Structure,),
+                             {"_fields_": members})
+    return structs
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """What one firmware step returned: the status and every output field (arrays)."""
+
+    status: Status
+    tau: np.ndarray
+    tau_demand: np.ndarray
+    extras: dict[str, np.ndarray]
+    theta_e: float
+    saturated: int
+    held: bool
+
+
+def _limits(tau_max: float | Sequence[float]) -> tuple[float, float]:
+    values = np.broadcast_to(np.asarray(tau_max, dtype=float), (2,))
+    if np.isnan(values).any() or not (values > 0).all():
+        shown = float(values[0]) if np.ndim(tau_max) == 0 else values.tolist()
+        raise ValueError(f"`tau_max` must be > 0 (per wheel; inf for no limit), got {shown}")
+    return float(values[0]), float(values[1])
+
+
+class FirmwareController:
+    """The generated firmware step compiled for the host, stepped through ``ctypes``.
+
+    Parameters
+    ----------
+    precision : {"f32", "f64"}
+        Which firmware file: float or double.
+    robot : RobotParams, optional
+        The controller's robot model (default: the paper's).
+    gains : gains of ``controller``, optional
+        Its gains (default: its own).
+    controller : str
+        A name of :data:`dcl_sym.controllers.CONTROLLERS` (default: the paper's).
+    tau_max : float or (2,) sequence
+        Torque limit per wheel [N m], > 0; ``inf`` (the default) for none.
+    dt_max : float
+        Largest accepted sample time [s], > 0.
+    cache_dir : path
+        Where the compiled library is kept.
+
+    Raises
+    ------
+    ValueError
+        A limit <= 0, a dt_max that is not > 0 and finite, or parameters the C init rejects
+        (e.g. out of the float range in f32); the message names the field and the value.
+    """
+
+    def __init__(self, precision: str = "f32", robot: RobotParams | None = None,
+                 gains=None, tau_max: float | Sequence[float] = math.inf,
+                 dt_max: float = DT_MAX, cache_dir: str | Path = "build/cache",
+                 controller: str = "paper") -> None:
+        if precision not in PRECISIONS:
+            raise ValueError(f"`precision` must be one of {tuple(PRECISIONS)}, "
+                             f"got {precision!r}")
+        limits = _limits(tau_max)
+        if not (math.isfinite(dt_max) and dt_max > 0):
+            raise ValueError(f"`dt_max` must be > 0 and finite, got {dt_max}")
+        descriptor = CONTROLLERS[controller]
+        self.layout = controller_layout(descriptor)
+        self.source = firmware_sources(self.layout)[list(PRECISIONS).index(precision)]
+        self.lib = ctypes.CDLL(str(compile_host(self.source, cache_dir)))
+        self.structs = _ctypes_structs(self.layout, self.source)
+        self._real = ctypes.c_float if self.source.ctype == "float" else ctypes.c_double
+        self.dtype = np.float32 if self.source.ctype == "float" else np.float64
+        for fn in ("init", "reset", "step"):
+            getattr(self.lib, f"{self.source.name}_{fn}").restype = ctypes.c_int
+        self.config = self.structs["config"]()
+        self.state = self.structs["state"]()
+        self._input = self.structs["input"]()
+        self._output = self.structs["output"]()
+        p = descriptor.param_vector(robot, gains)
+        status = self.init(p, limits, dt_max)
+        if status != Status.OK:
+            raise ValueError(f"the {precision} firmware init rejected the parameters "
+                             f"({status.name}): p = {p.tolist()}, tau_max = {list(limits)}, "
+                             f"dt_max = {dt_max}")
+        self.reset()
+
+    def init(self, p: Sequence[float], tau_max: Sequence[float], dt_max: float) -> Status:
+        """Call the C init on ``self.config`` without Python-side checks (for tests of
+        the C guards); returns its status."""
+        arr = (self._real * len(p))(*p)
+        lim = (self._real * 2)(*tau_max)
+        fn = getattr(self.lib, f"{self.source.name}_init")
+        return Status(fn(arr, lim, self._real(dt_max), ctypes.byref(self.config)))
+
+    def reset(self) -> Status:
+        """Zero the controller state (the next step seeds theta_e)."""
+        return Status(getattr(self.lib, f"{self.source.name}_reset")(ctypes.byref(self.state)))
+
+    def step(self, q: Sequence[float], nu: Sequence[float], ref: Sequence[float],
+             dt: float) -> StepResult:
+        """One firmware step on the measured q (3), nu (2), the reference sample ref (9)
+        and dt [s]; inputs go to the C unchecked, the C's status comes back."""
+        inp = self._input
+        inp.q[:], inp.nu[:], inp.ref[:] = list(q), list(nu), list(ref)
+        inp.dt = dt
+        fn = getattr(self.lib, f"{self.source.name}_step")
+        status = Status(fn(ctypes.byref(self.config), ctypes.byref(self.state),
+                           ctypes.byref(inp), ctypes.byref(self._output)))
+        out = self._output
+        arr = lambda field: np.array(getattr(out, field)[:], dtype=float)  # noqa: E731
+        return StepResult(status, arr("tau"), arr("tau_demand"),
+                          {name: arr(name) for name, _ in self.layout.extras},
+                          float(out.theta_e), int(out.saturated), bool(out.held))
+
+    @property
+    def xc(self) -> np.ndarray:
+        """The controller state xc (a copy; empty for a static law)."""
+        if not self.layout.state_names:
+            return np.zeros(0)
+        return np.array(self.state.xc[:], dtype=float)

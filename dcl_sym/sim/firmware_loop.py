@@ -1,0 +1,88 @@
+"""The shipped firmware step in a simple sampled closed loop: the step called at a fixed
+rate on a simulated robot, the torque held over each sample (one RK4 step of the plant).
+The tests and ``make firmware`` (its measurement samples) use it; a full sampled
+simulation with sensors is :class:`dcl_sym.sim.simulator.Simulator`'s.
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+
+from ..runtime.firmware import FirmwareController
+from .simulator import disturbance, initial_state, scenario_params
+
+__all__ = ["first_output", "principal_angle", "run_firmware_loop"]
+
+
+def principal_angle(angle: float) -> float:
+    """The angle wrapped to (-pi, pi], as an IMU reports it."""
+    return math.pi - (math.pi - angle) % (2 * math.pi)
+
+
+def first_output(out) -> np.ndarray:
+    """The first output of a CompiledFunction (list of arrays) or a casadi.Function (DM)
+    as a flat array."""
+    value = out[0] if isinstance(out, (list, tuple)) else out
+    return np.array(value.full() if isinstance(value, ca.DM) else value, dtype=float).ravel()
+
+
+def run_firmware_loop(controller: FirmwareController, scenario, plant, reference, *,
+                      rate: float = 1000.0, wrapped: bool = False,
+                      stall: tuple[float, float] | None = None) -> dict[str, np.ndarray]:
+    """The firmware step sampled at ``rate`` [Hz] on a simulated robot, the torque held
+    over each sample (one RK4 step of ``plant`` per sample).
+
+    Parameters
+    ----------
+    controller : FirmwareController
+        Reset before the run.
+    scenario : dcl_sym.Scenario
+        Initial state, disturbance, plant parameters and horizon ``T`` [s].
+    plant : callable
+        ``(t, Y, tau, tau_d, p_plant, h) -> Y_next``, Y = [x, y, theta, v, omega, theta_r]
+        (``dcl_plant_rk4_<reference>``, compiled or as a CasADi function).
+    reference : callable
+        ``t -> signals`` (``dcl_reference_<reference>``).
+    wrapped : bool
+        Feed theta and theta_r wrapped to (-pi, pi] (firmware style) instead of
+        continuous.
+    stall : (t0, t1), optional
+        Hold the wheels still on [t0, t1) [s]: the robot does not move whatever the torque.
+
+    Returns
+    -------
+    dict of numpy.ndarray
+        ``t`` (N,), ``Y`` (N, 6) at the samples, ``tau`` (N, 2) applied, ``tau_demand``
+        (N, 2), ``xc`` (N, n_state) after each step, ``theta_e`` (N,), ``status`` (N,),
+        ``saturated`` (N,), ``held`` (N,).
+    """
+
+    period = 1.0 / rate
+    n = math.ceil(scenario.T * rate - 1e-9)
+    _, p_plant = scenario_params(scenario)
+    X0 = initial_state(scenario)
+    Y = np.concatenate([X0[0:5], X0[9:10]])
+    controller.reset()
+    rec: dict[str, list] = {k: [] for k in ("t", "Y", "tau", "tau_demand", "xc", "theta_e",
+                                             "status", "saturated", "held")}
+    for k in range(n):
+        t = k * period
+        signals = first_output(reference(np.array([t])))
+        q, ref = Y[0:3].copy(), np.concatenate([signals[0:2], Y[5:6], signals[2:8]])
+        if wrapped:
+            q[2], ref[2] = principal_angle(q[2]), principal_angle(ref[2])
+        res = controller.step(q, Y[3:5], ref, period if k else 0.0)
+        for key, value in (("t", t), ("Y", Y.copy()), ("tau", res.tau),
+                           ("tau_demand", res.tau_demand), ("xc", controller.xc),
+                           ("theta_e", res.theta_e), ("status", int(res.status)),
+                           ("saturated", res.saturated), ("held", res.held)):
+            rec[key].append(value)
+        tau_d = disturbance(scenario, np.array([t + period / 2]))[0]
+        Y_next = first_output(plant(np.array([t]), Y, res.tau, tau_d, p_plant, np.array([period])))
+        if stall and stall[0] <= t < stall[1]:
+            Y_next[0:5] = np.concatenate([Y[0:3], [0.0, 0.0]])
+        Y = Y_next
+    return {k: np.array(v) for k, v in rec.items()}

@@ -1,0 +1,455 @@
+"""The verifier: checks every claim by randomized evaluation, numerical search for the
+maximum of each Lyapunov derivative (IPOPT, multistart) and exact proofs in SymPy.
+
+Statuses:
+
+``proven``
+    every check proven exactly (identities by SymPy, signs by structure).
+``holds-numerically``
+    no counterexample in the box, but no exact proof.
+``conditional``
+    fails as stated (a counterexample is given) but holds under the claim's condition.
+``falsified``
+    a counterexample: values of the symbols at which the claim fails, re-evaluated.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+
+import casadi as ca
+import numpy as np
+import sympy
+
+from ..controllers.paper.claims import Check, Claim
+from ..controllers.paper.gains import PARAM_NAMES, param_vector
+from ..controllers.paper.symbols import POSITIVE
+from .sympy_bridge import prove_nonpositive, prove_zero, simplify_residual, sx_to_sympy
+
+__all__ = [
+    "BOX", "CheckResult", "ClaimResult", "VerifyOptions", "verify_claim", "evaluate", "to_sympy",
+]
+
+#: Default search box per symbol name: (low, high).  Gains and robot parameters range
+#: over positive values (d over both signs); states and reference signals over a
+#: neighbourhood of the paper's scenario.
+BOX: dict[str, tuple[float, float]] = {
+    **{n: (0.1, 10.0) for n in ("delta", "k1", "k2", "k3", "k4", "sigma1", "sigma2", "c1", "c2")},
+    "kappa": (0.1, 20.0),
+    "mu": (1.0, 5000.0),
+    "m": (0.5, 20.0),
+    "I": (0.01, 2.0),
+    "R": (0.05, 1.0),
+    "r": (0.02, 0.5),
+    "d": (-0.3, 0.3),
+    "t": (0.0, 20.0),
+    **{n: (-3.0, 3.0) for n in ("x", "y", "x_r", "y_r", "x_e", "y_e")},
+    **{n: (-math.pi, math.pi) for n in ("theta", "theta_r", "theta_e")},
+    **{n: (-2.0, 2.0) for n in ("v", "omega", "v_c", "omega_c", "v_r", "omega_r")},
+    **{n: (-3.0, 3.0) for n in ("omega_c_dot", "v_r_dot", "omega_r_dot", "v_r_ddot",
+                                "omega_r_ddot", "nu_c_dot_0",
+                                "nu_c_dot_1")},
+    **{n: (-2.0, 2.0) for n in ("int_e_v", "int_e_omega", "s_v", "s_omega", "z_0", "z_1")},
+    **{n: (-60.0, 60.0) for n in ("tau_l", "tau_r", "tau_dl", "tau_dr", "tau_hat_l",
+                                  "tau_hat_r", "tau_tilde_l", "tau_tilde_r")},
+    **{n: (-20.0, 20.0) for n in ("tau_dl_dot", "tau_dr_dot")},
+}
+
+
+#: The paper's robot and gains, as a degenerate box: counterexamples are first sought
+#: there, since a claim that fails at the paper's own values says the most.
+PAPER_BOX: dict[str, tuple[float, float]] = {
+    n: (float(v), float(v)) for n, v in zip(PARAM_NAMES, param_vector(), strict=True)
+}
+
+
+@dataclass(frozen=True)
+class VerifyOptions:
+    """How hard the verifier looks.
+
+    Parameters
+    ----------
+    samples : int
+        Random points per check (>= 1000 for the report).
+    starts : int
+        IPOPT starts per sign check.
+    exact : bool
+        Attempt exact SymPy proofs.
+    seed : int
+        Seed of the random points (results are reproducible).
+    """
+
+    samples: int = 2000
+    starts: int = 8
+    exact: bool = True
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.samples < 1:
+            raise ValueError(f"`samples` must be >= 1, got {self.samples}")
+        if self.starts < 0:
+            raise ValueError(f"`starts` must be >= 0, got {self.starts}")
+
+
+@dataclass
+class CheckResult:
+    """Outcome of one check: ``ok`` (no counterexample), ``proven`` (exactly),
+    ``counterexample`` (symbol name -> value) with the ``value`` found there, and for
+    sign checks the ``definiteness``."""
+
+    what: str
+    ok: bool
+    proven: bool
+    value: float
+    counterexample: dict[str, float] | None = None
+    definiteness: str | None = None
+    witness: dict[str, float] | None = None
+    residual: sympy.Expr | None = None
+    at_paper_values: bool = False
+
+
+@dataclass
+class ClaimResult:
+    """Outcome of a claim, as reported in ``build/verify.json``.
+
+    Parameters
+    ----------
+    claim : Claim
+        The claim checked.
+    status : {"proven", "holds-numerically", "conditional", "falsified"}
+        The verdict (see the module docstring).
+    detail : str
+        What each check found, in words (the report's details).
+    checks : list of CheckResult
+        The outcome of each of the claim's checks, as stated.
+    counterexample : dict of str to float or None
+        Symbol name -> value (in the symbol's SI unit) at which the claim as stated
+        fails; None when no check fails.
+    condition_checks : list of CheckResult
+        For a ``conditional`` claim: the outcome of each check under the condition;
+        empty otherwise.
+    display : dict of str to sympy.Expr
+        The claim's ``display`` expressions, simplified, by label (empty without exact
+        proofs).
+    """
+
+    claim: Claim
+    status: str
+    detail: str
+    checks: list[CheckResult] = field(default_factory=list)
+    counterexample: dict[str, float] | None = None
+    condition_checks: list[CheckResult] = field(default_factory=list)
+    display: dict[str, sympy.Expr] = field(default_factory=dict)
+
+    def as_json(self) -> dict:
+        return {
+            "id": self.claim.id,
+            "equations": self.claim.equations,
+            "statement": self.claim.statement,
+            "status": self.status,
+            "detail": self.detail,
+            "condition": self.claim.condition_text if self.status == "conditional" else None,
+            "counterexample": self.counterexample,
+        }
+
+
+def _symbols(exprs: list[ca.SX]) -> list[ca.SX]:
+    found: dict[str, ca.SX] = {}
+    for e in exprs:
+        for s in ca.symvar(e):
+            found[s.name()] = s
+    return [found[n] for n in sorted(found)]
+
+
+def _bounds(names: list[str], box: Mapping[str, tuple[float, float]]) -> np.ndarray:
+    missing = [n for n in names if n not in box]
+    if missing:
+        raise KeyError(f"no search box for symbol(s) {missing}: add them to BOX")
+    return np.array([box[n] for n in names], dtype=float)
+
+
+def evaluate(expr: ca.SX, values: Mapping[str, float]) -> np.ndarray:
+    """Evaluate an SX expression at named values (every free symbol must be given)."""
+    syms = _symbols([expr])
+    missing = [s.name() for s in syms if s.name() not in values]
+    if missing:
+        raise KeyError(f"values missing for {missing}")
+    f = ca.Function("f", syms, [expr])
+    return np.array(f(*[values[s.name()] for s in syms])).reshape(-1)
+
+
+def _sample(f: ca.Function, bounds: np.ndarray, n: int, rng: np.random.Generator) -> tuple:
+    points = bounds[:, 0:1] + (bounds[:, 1:2] - bounds[:, 0:1]) * rng.random((len(bounds), n))
+    out = f.map(n)(points)
+    outs = out if isinstance(out, (list, tuple)) else [out]
+    return points, [np.array(o) for o in outs]
+
+
+def to_sympy(expr: ca.SX, positive: frozenset[str] = POSITIVE) -> sympy.Matrix:
+    """An SX expression as SymPy, over its own free symbols (gains positive)."""
+    return sx_to_sympy(expr, _symbols([expr]), positive=positive)
+
+
+def _exact_zero(expr: ca.SX, positive: frozenset[str] = POSITIVE
+                ) -> tuple[bool, sympy.Expr | None]:
+    """Exact proof that every element vanishes; else the simplified residual (the
+    first nonzero element, or the vector of them)."""
+    matrix = to_sympy(expr, positive)
+    if all(prove_zero(e, positive=positive) for e in matrix):
+        return True, None
+    residual = sympy.Matrix([simplify_residual(e, positive=positive) for e in matrix])
+    return False, residual[0] if residual.shape == (1, 1) else residual
+
+
+def _check_zero(check: Check, box, opts: VerifyOptions, rng,
+                positive: frozenset[str] = POSITIVE) -> CheckResult:
+    expr = ca.vec(check.expr)
+    scale = ca.vec(check.scale) if check.scale is not None else ca.SX.zeros(expr.shape)
+    syms = _symbols([expr, scale])
+    if not syms:  # a constant
+        value = float(np.max(np.abs(np.array(ca.evalf(expr)))))
+        ok = value == 0.0
+        return CheckResult(check.what, ok, ok, value, counterexample=None if ok else {})
+    names = [s.name() for s in syms]
+    f = ca.Function("f", [ca.vertcat(*syms)], [ca.fabs(expr) / (1 + ca.fabs(scale))])
+    points, (err,) = _sample(f, _bounds(names, box), opts.samples, rng)
+    worst = np.nanmax(err, axis=0)
+    k = int(np.nanargmax(worst))
+    value = float(worst[k])
+    if not np.isfinite(value) or value > 1e-9:
+        point = dict(zip(names, map(float, points[:, k]), strict=True))
+        residual = None
+        if opts.exact:
+            _, residual = _exact_zero(check.exact if check.exact is not None else check.expr,
+                                      positive)
+        return CheckResult(check.what, False, False, value, counterexample=point, residual=residual)
+    proven = False
+    if opts.exact:
+        proven, _ = _exact_zero(check.exact if check.exact is not None else check.expr,
+                                positive)
+    return CheckResult(check.what, True, proven, value)
+
+
+def _maximize(expr: ca.SX, syms: list[ca.SX], bounds: np.ndarray, definite: list[int],
+              starts: np.ndarray, radius: float) -> tuple[float, np.ndarray | None]:
+    """Largest value of ``expr`` found by IPOPT from each start, subject to
+    |z_definite| >= radius."""
+    z = ca.vertcat(*syms)
+    nlp = {"x": z, "f": -expr}
+    lbg, ubg = [], []
+    if definite:
+        nlp["g"] = ca.sumsqr(z[definite])
+        lbg, ubg = [radius**2], [ca.inf]
+    solver = ca.nlpsol("search", "ipopt", nlp, {
+        "print_time": False,
+        "ipopt": {"print_level": 0, "sb": "yes", "max_iter": 300, "tol": 1e-12},
+    })
+    g = ca.Function("g", [z], [expr])
+    best, best_x = -np.inf, None
+    # every start, then the best point once more (polishes a maximum that is ~0)
+    for x0 in [*starts.T, None]:
+        if x0 is None:
+            if best_x is None:
+                break
+            x0 = best_x
+        sol = solver(x0=x0, lbx=bounds[:, 0], ubx=bounds[:, 1], lbg=lbg, ubg=ubg)
+        x = np.clip(np.array(sol["x"]).reshape(-1), bounds[:, 0], bounds[:, 1])
+        if definite and np.sum(x[definite] ** 2) < radius**2 * (1 - 1e-6):
+            continue
+        value = float(g(x))
+        if np.isfinite(value) and value > best:
+            best, best_x = value, x
+    return best, best_x
+
+
+def _check_nonpositive(check: Check, box, opts: VerifyOptions, rng, identity_proven: bool,
+                       positive: frozenset[str] = POSITIVE) -> CheckResult:
+    syms = _symbols([check.expr])
+    names = [s.name() for s in syms]
+    for n in check.definite_in:  # a Lyapunov variable the derivative does not depend on
+        if n not in names:
+            syms.append(ca.SX.sym(n))
+            names.append(n)
+    bounds = _bounds(names, box)
+    definite = [names.index(n) for n in check.definite_in]
+    f = ca.Function("f", [ca.vertcat(*syms)], [check.expr])
+    points, (values,) = _sample(f, bounds, opts.samples, rng)
+    values = values.reshape(-1)
+    scale = 1.0 + float(np.nanmedian(np.abs(values)))
+    radius = 0.05 * float(np.min(bounds[definite, 1] - bounds[definite, 0])) if definite else 0.0
+    if definite:
+        outside = np.sum(points[definite] ** 2, axis=0) >= radius**2
+    else:
+        outside = np.ones(values.shape, dtype=bool)
+    candidates = np.where(np.isfinite(values), values, np.inf)
+    best_sample = int(np.argmax(np.where(outside, candidates, -np.inf)))
+    best, best_x = float(candidates[best_sample]), points[:, best_sample]
+    if opts.starts:
+        order = np.argsort(-np.where(outside, candidates, -np.inf))
+        n_top = max(1, opts.starts // 2)
+        starts = np.hstack([
+            points[:, order[:n_top]],
+            points[:, rng.integers(0, points.shape[1], opts.starts - n_top)],
+        ])
+        found, found_x = _maximize(check.expr, syms, bounds, definite, starts, radius)
+        if found > best:
+            best, best_x = found, found_x
+    point = dict(zip(names, map(float, best_x), strict=True))
+    positive_tol = 1e-9 * scale
+    zero_tol = 1e-6 * scale
+    if not np.isfinite(best) or best > positive_tol:
+        return CheckResult(check.what, False, False, best, counterexample=point,
+                           definiteness="indefinite")
+    definiteness = "negative semidefinite" if best > -zero_tol else "negative definite"
+    if check.strict and definiteness == "negative semidefinite":
+        return CheckResult(check.what, False, False, best, counterexample=point,
+                           definiteness=definiteness)
+    proven = False
+    if opts.exact and identity_proven:
+        target = check.exact if check.exact is not None else check.expr
+        (expr_sympy,) = to_sympy(target, positive)
+        proven = prove_nonpositive(expr_sympy, positive=positive)
+    witness = point if definiteness == "negative semidefinite" else None
+    return CheckResult(check.what, True, proven, best, definiteness=definiteness,
+                       witness=witness)
+
+
+def _apply_condition(claim: Claim, parts: tuple) -> Claim:
+    """The claim with the substitutions of the given condition parts made."""
+    subs = {n: value for _, part in parts for n, value in part.items()}
+    names = {s.name(): s for c in claim.checks for s in ca.symvar(c.expr)}
+    olds = [names[n] for n in subs if n in names]
+    news = [ca.SX(subs[n]) for n in subs if n in names]
+
+    def sub(e: ca.SX | None) -> ca.SX | None:
+        return None if e is None else ca.substitute([e], olds, news)[0]
+
+    checks = tuple(
+        replace(c, expr=sub(c.expr), scale=sub(c.scale), exact=sub(c.exact))
+        for c in claim.checks
+    )
+    return replace(claim, checks=checks, condition=())
+
+
+def _run_check(check: Check, box, opts, rng, identity_proven: bool,
+               positive: frozenset[str] = POSITIVE) -> CheckResult:
+    if check.kind == "zero":
+        return _check_zero(check, box, opts, rng, positive)
+    return _check_nonpositive(check, box, opts, rng, identity_proven, positive)
+
+
+def _run_checks(claim: Claim, opts: VerifyOptions) -> list[CheckResult]:
+    """Every check over the box; a failing check is searched again with the robot and
+    gains pinned to the paper's values, whose counterexample is preferred."""
+    rng = np.random.default_rng(opts.seed)
+    box = {**BOX, **claim.box}
+    pinned = {**box, **PAPER_BOX}
+    quick = replace(opts, exact=False)
+    positive = POSITIVE | claim.positive
+    results: list[CheckResult] = []
+    for check in claim.checks:
+        identity = all(r.proven for r, c in zip(results, claim.checks, strict=False)
+                       if c.kind == "zero")
+        result = _run_check(check, box, opts, rng, identity, positive)
+        if not result.ok:
+            at_paper = _run_check(check, pinned, quick, rng, identity, positive)
+            if not at_paper.ok:
+                result.counterexample, result.value = at_paper.counterexample, at_paper.value
+                result.definiteness = at_paper.definiteness
+                result.at_paper_values = True
+        results.append(result)
+    return results
+
+
+def _fmt(point: Mapping[str, float] | None) -> str:
+    if not point:
+        return ""
+    return ", ".join(f"{k}={v:.4g}" for k, v in point.items())
+
+
+_RESIDUAL_CHARS = 200
+
+
+def _describe(results: list[CheckResult]) -> str:
+    parts = []
+    for r in results:
+        if not r.ok:
+            text = f"{r.what}: FAILS"
+            where = " at the paper's parameter values" if r.at_paper_values else ""
+            if r.definiteness:
+                text += f" ({r.definiteness}: value {r.value:.4g}{where})"
+            else:
+                text += f" (relative residual {r.value:.3g}{where})"
+            if r.residual is not None:
+                residual = str(r.residual)
+                if len(residual) > _RESIDUAL_CHARS:
+                    residual = residual[:_RESIDUAL_CHARS] + "... (in full in verify.md)"
+                text += f"; residual = {residual}"
+        else:
+            text = f"{r.what}: {'proven' if r.proven else 'holds numerically'}"
+            if r.definiteness:
+                text += f", {r.definiteness}"
+                if r.witness:
+                    text += f" (= {r.value:.2g} at {_fmt(r.witness)})"
+        parts.append(text)
+    return "; ".join(parts)
+
+
+def _necessity(claim: Claim, opts: VerifyOptions) -> str:
+    """For a condition of several parts: which part, dropped, makes the claim fail."""
+    if len(claim.condition) < 2:
+        return ""
+    quick = replace(opts, exact=False)
+    needed = []
+    for k, (text, _) in enumerate(claim.condition):
+        rest = claim.condition[:k] + claim.condition[k + 1:]
+        dropped = _run_checks(_apply_condition(claim, rest), quick)
+        verdict = "not needed" if all(r.ok for r in dropped) else "needed"
+        needed.append(f"{text.split(' (')[0]}: {verdict}")
+    return "; each part of the condition dropped in turn: " + ", ".join(needed)
+
+
+def verify_claim(claim: Claim, opts: VerifyOptions | None = None) -> ClaimResult:
+    """Check one claim; see the module docstring for the statuses.
+
+    Parameters
+    ----------
+    claim : Claim
+        The claim to check.
+    opts : VerifyOptions or None
+        Sample counts, IPOPT starts, exact proofs and seed; None: the defaults.
+
+    Returns
+    -------
+    ClaimResult
+        The status, the outcome of every check and a counterexample where one fails.
+    """
+    opts = opts or VerifyOptions()
+    results = _run_checks(claim, opts)
+    display = {}
+    if opts.exact:
+        for label, expr in claim.display.items():
+            positive = POSITIVE | claim.positive
+            (e,) = to_sympy(expr, positive)
+            display[label] = simplify_residual(e, positive=positive)
+    # the counterexample of a failed sign claim first: the theorem's conclusion fails there
+    failed = next((r for r in results if not r.ok and r.definiteness),
+                  next((r for r in results if not r.ok), None))
+    detail = _describe(results)
+    if display:
+        detail += "; " + "; ".join(f"{k} = {v}" for k, v in display.items())
+    if failed is None:
+        status = "proven" if all(r.proven for r in results) else "holds-numerically"
+        return ClaimResult(claim, status, detail, results, None, display=display)
+    if claim.condition:
+        conditioned = _run_checks(_apply_condition(claim, claim.condition), opts)
+        if all(r.ok for r in conditioned):
+            how = "proven" if all(r.proven for r in conditioned) else "holds numerically"
+            detail += f"; under the condition: {how} ({_describe(conditioned)})"
+            detail += _necessity(claim, opts)
+            return ClaimResult(claim, "conditional", detail, results, failed.counterexample,
+                               conditioned, display)
+        detail += f"; still fails under the condition ({_describe(conditioned)})"
+    return ClaimResult(claim, "falsified", detail, results, failed.counterexample, display=display)

@@ -1,0 +1,241 @@
+"""The verification report: the claims table on stdout (100 columns: id, equations,
+status, a short finding), ``verify.json``, and a Markdown/LaTeX export with the details
+of every claim, the derived expressions and every residual."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import textwrap
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import casadi as ca
+import sympy
+
+from ..controllers.paper import symbols as sym
+from ..controllers.paper.design import omega_c_dot_design, synthesized_v_c
+from ..controllers.paper.force import observer_rate, torque_law
+from ..core.model import reduced_coriolis, reduced_inertia
+from ..core.tracking import error_dynamics
+from ..fileio import atomic_write_text
+from .claims import all_claims
+from .engine import ClaimResult, VerifyOptions, to_sympy, verify_claim
+
+__all__ = [
+    "TABLE_WIDTH", "run", "timed_run", "design_ok", "design_summary", "finding", "format_row",
+    "format_table", "derived_expressions", "write_reports",
+]
+
+#: Statuses acceptable for a claim the toolkit relies on.
+_DESIGN_OK = ("proven", "holds-numerically", "conditional")
+
+
+def run(opts: VerifyOptions | None = None,
+        progress: Callable[[ClaimResult], None] | None = None) -> list[ClaimResult]:
+    """Verify every claim, in report order.
+
+    Parameters
+    ----------
+    opts : VerifyOptions, optional
+        How hard to look (default: :class:`dcl_sym.verify.VerifyOptions`).
+    progress : callable, optional
+        Called with each :class:`dcl_sym.verify.ClaimResult` as soon as it is known.
+
+    Returns
+    -------
+    list of ClaimResult
+        One per claim of :func:`dcl_sym.claims.all_claims`, in that order.
+    """
+    results = []
+    for claim in all_claims():
+        result = verify_claim(claim, opts)
+        results.append(result)
+        if progress:
+            progress(result)
+    return results
+
+
+def design_ok(results: Sequence[ClaimResult]) -> bool:
+    """Whether every claim the toolkit's own design relies on checks out.
+
+    Parameters
+    ----------
+    results : sequence of ClaimResult
+        The verified claims (:func:`run`).
+
+    Returns
+    -------
+    bool
+        True when every relied-on claim is proven, holds numerically, or holds under its
+        stated condition (none is falsified).
+    """
+    return all(r.status in _DESIGN_OK for r in results if r.claim.relied_on)
+
+
+#: Widths of the table's first columns (id, equations, status); the finding takes the
+#: rest of :data:`TABLE_WIDTH`; equations and finding wrap onto further lines.
+_ID, _EQUATIONS, _STATUS = 16, 25, 17
+TABLE_WIDTH = 100
+
+
+def _condition_words(result: ClaimResult) -> str:
+    """The claim's condition in plain words: its parts without their explanations."""
+    return " and ".join(text.split(" (")[0] for text, _ in result.claim.condition)
+
+
+def finding(result: ClaimResult) -> str:
+    """What the verifier found, in a few words (the details are in ``verify.md``)."""
+    if result.status == "proven":
+        return "proven exactly"
+    if result.status == "holds-numerically":
+        return "no counterexample found"
+    if result.status == "conditional":
+        if result.claim.relied_on:
+            return (f"holds if {_condition_words(result)}; the toolkit relies on it under "
+                    "that condition")
+        return f"holds only if {_condition_words(result)}"
+    failed = next((c for c in result.checks if not c.ok), None)
+    return f"fails: {failed.what if failed else result.claim.statement}"
+
+
+def format_row(result: ClaimResult) -> str:
+    """The claims table's line(s) of one claim: id, equations, status and the finding,
+    wrapped to fit :data:`TABLE_WIDTH` columns."""
+    mark = "*" if result.claim.relied_on else " "
+    width = TABLE_WIDTH - (1 + _ID + 1 + _EQUATIONS + 1 + _STATUS + 1)
+    equations = textwrap.wrap(result.claim.equations, _EQUATIONS)
+    found = textwrap.wrap(finding(result), width)
+    lines = []
+    for k, (eq, text) in enumerate(itertools.zip_longest(equations, found, fillvalue="")):
+        first = (mark + result.claim.id, result.status) if k == 0 else ("", "")
+        lines.append(f"{first[0]:<{1 + _ID}} {eq:<{_EQUATIONS}} {first[1]:<{_STATUS}} "
+                     f"{text}".rstrip())
+    return "\n".join(lines)
+
+
+def format_table(results: Sequence[ClaimResult]) -> str:
+    """The whole table, with a header."""
+    header = f" {'id':<{_ID}} {'equations':<{_EQUATIONS}} {'status':<{_STATUS}} finding " \
+        "(details in verify.md)"
+    return "\n".join([header] + [format_row(r) for r in results])
+
+
+def design_summary(results: Sequence[ClaimResult]) -> str:
+    """The closing line of a run: does the toolkit's own design check out, and under
+    which conditions."""
+    relied = [r for r in results if r.claim.relied_on]
+    failed = [r.claim.id for r in relied if r.status not in _DESIGN_OK]
+    if failed:
+        return f"the toolkit's own design fails: {', '.join(failed)}"
+    conditional = [f"{r.claim.id} if {_condition_words(r)}" for r in relied
+                   if r.status == "conditional"]
+    return ("the toolkit's own design checks out: every claim marked * holds"
+            + (f" ({'; '.join(conditional)})" if conditional else ""))
+
+
+def derived_expressions() -> dict[str, ca.SX]:
+    """The derived expressions of the design, for the export: labels -> SX."""
+    body = ca.SX.zeros(3)
+    return {
+        r"\dot q_e \text{ (5), derived}": error_dynamics(sym.q_e, sym.nu_c, sym.nu_r),
+        r"\dot\omega_c \text{ (by AD of (9) along (5))}": omega_c_dot_design(),
+        r"v_c \text{ (synthesized from Theorem 1)}": synthesized_v_c(),
+        r"\bar M": reduced_inertia(body),
+        r"\bar V_m": reduced_coriolis(body, sym.nu),
+        r"\tau \text{ (derived, observer form)}": torque_law(
+            body, sym.nu, sym.nu_c, sym.nu_c_dot, sym.int_e, sym.tau_hat_d
+        ),
+        r"\dot{\hat\tau}_d \text{ (derived observer)}": observer_rate(
+            body, sym.nu, sym.nu_c, sym.nu_c_dot, sym.int_e
+        ),
+    }
+
+
+def _simplified(expr: ca.SX) -> sympy.Matrix:
+    """A derived expression for reading: over a common denominator, functions kept."""
+    return to_sympy(expr).applyfunc(lambda e: sympy.factor_terms(sympy.cancel(e)))
+
+
+def _markdown(results: Sequence[ClaimResult], derived: dict[str, sympy.Matrix]) -> str:
+    lines = ["# dcl_sym verification report", "", "## Derived expressions", ""]
+    for label, value in derived.items():
+        lines += [f"$${label} = {sympy.latex(value)}$$", ""]
+    lines += ["## Claims", ""]
+    for r in results:
+        lines += [f"### `{r.claim.id}` — {r.claim.equations}: **{r.status}**", "",
+                  r.claim.statement, "", f"**Finding:** {finding(r)}.", "", r.detail, ""]
+        if r.claim.exact_note:
+            lines += [f"_{r.claim.exact_note}_", ""]
+        for c in r.checks:
+            if c.residual is not None:
+                lines += [f"Residual of {c.what}:", "", f"$${sympy.latex(c.residual)}$$", ""]
+        for label, value in r.display.items():
+            lines += [f"$${label} = {sympy.latex(value)}$$", ""]
+        if r.counterexample:
+            lines += ["Counterexample: " + ", ".join(
+                f"`{k}` = {v:.6g}" for k, v in r.counterexample.items()), ""]
+    return "\n".join(lines)
+
+
+def _latex(markdown: str) -> str:
+    body = []
+    for line in markdown.splitlines():
+        if line.startswith("#"):
+            level = len(line) - len(line.lstrip("#"))
+            title = line.lstrip("# ").replace("`", "").replace("**", "")
+            command = {1: "section*", 2: "subsection*"}.get(level, "subsubsection*")
+            body.append(f"\\{command}{{{_escape(title)}}}")
+        elif line.startswith("$$"):
+            body.append("\\[" + line.strip("$") + "\\]")
+        else:
+            body.append(_escape(line.replace("`", "").replace("**", "")))
+    return "\n".join([
+        r"\documentclass{article}", r"\usepackage{amsmath,amssymb}",
+        r"\usepackage[margin=2cm]{geometry}", r"\allowdisplaybreaks", r"\begin{document}",
+        *body, r"\end{document}", "",
+    ])
+
+
+def _escape(text: str) -> str:
+    for a, b in (("\\", r"\textbackslash{}"), ("&", r"\&"), ("%", r"\%"), ("#", r"\#"),
+                 ("{", r"\{"), ("}", r"\}"), ("_", r"\_"), ("^", r"\^{}"), ("~", r"\~{}")):
+        text = text.replace(a, b)
+    return text
+
+
+def write_reports(results: Sequence[ClaimResult], out: str | Path, elapsed: float) -> list[Path]:
+    """Write ``verify.json``, ``verify.md`` and ``verify.tex`` into ``out``, atomically.
+
+    Parameters
+    ----------
+    results : sequence of ClaimResult
+        The verified claims (:func:`run`).
+    out : path
+        The report folder (created if missing).
+    elapsed : float
+        Wall time of the verification [s], stated in ``verify.md``.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The three files written.
+    """
+    out = Path(out)
+    derived = {label: _simplified(expr) for label, expr in derived_expressions().items()}
+    markdown = _markdown(results, derived)
+    payload = [r.as_json() for r in results]
+    return [
+        atomic_write_text(out / "verify.json", json.dumps(payload, indent=2) + "\n"),
+        atomic_write_text(out / "verify.md", markdown + f"\n_Verified in {elapsed:.1f} s._\n"),
+        atomic_write_text(out / "verify.tex", _latex(markdown)),
+    ]
+
+
+def timed_run(opts: VerifyOptions | None,
+              progress: Callable[[ClaimResult], None] | None) -> tuple[list, float]:
+    """:func:`run`, with its wall time in seconds."""
+    start = time.perf_counter()
+    results = run(opts, progress)
+    return results, time.perf_counter() - start

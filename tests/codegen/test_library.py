@@ -1,0 +1,185 @@
+import json
+import os
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from dcl_sym.codegen import library as codegen
+from dcl_sym.sim.scenario import paper_scenario
+from tests.conftest import ROOT
+
+GENERATED = ROOT / "generated"
+N_RANDOM = 10_000
+
+
+def _files(folder):
+    return sorted(str(p.relative_to(folder)) for p in folder.rglob("*") if p.is_file())
+
+
+def test_generated_folder_regenerates_byte_for_byte(tmp_path):
+    # the whole tree, the firmware folder included
+    codegen.write_generated(tmp_path)
+    committed = _files(GENERATED)
+    assert "firmware/dcl_controller_f32.c" in committed
+    assert committed == _files(tmp_path)
+    for name in committed:
+        assert (tmp_path / name).read_bytes() == (GENERATED / name).read_bytes(), name
+
+
+def test_manifest_and_readme_describe_every_function():
+    manifest = json.loads((GENERATED / "manifest.json").read_text())
+    assert manifest["casadi_version"] == ca.__version__
+    readme = (GENERATED / "README.md").read_text()
+    for lib in codegen.generate():
+        for f in lib.functions:
+            assert f.name() in manifest["functions"]
+            assert f"### `{f.name()}`" in readme
+
+
+def test_no_dynamic_memory_in_generated_c():
+    for lib in codegen.generate():
+        assert "malloc" not in lib.source and "free(" not in lib.source
+
+
+def _random_inputs(f, rng):
+    return [rng.uniform(-1, 1, size=(f.size1_in(i), f.size2_in(i) * N_RANDOM))
+            for i in range(f.n_in())]
+
+
+@pytest.mark.parametrize("name", [
+    "dcl_controller_step_paper", "dcl_controller_step_paper_printed",
+    "dcl_controller_step_kanayama_pi", "dcl_reference_figure_eight",
+    "dcl_sys_figure_eight_paper", "dcl_sys_figure_eight_paper_printed",
+    "dcl_sys_circle_deluca_ct", "dcl_sys_figure_eight_reverse_kanayama_ct",
+    "dcl_plant_sys_figure_eight", "dcl_plant_rk4_figure_eight",
+])
+def test_compiled_equals_casadi_on_random_inputs(name, simulator, rng):
+    f = {g.name(): g for g in codegen.generate()[0].functions}[name]
+    compiled = ca.external(name, str(simulator.library_path))
+    args = _random_inputs(f, rng)
+    k = -1 if "controller_step" in name else 0  # dt (or t) >= 0
+    args[k] = np.abs(args[k])
+    expected = f.map(N_RANDOM)(*args)
+    got = compiled.map(N_RANDOM)(*args)
+    for e, g in zip(expected if isinstance(expected, tuple) else [expected],
+                    got if isinstance(got, tuple) else [got], strict=True):
+        e, g = np.array(e), np.array(g)
+        assert np.all(np.abs(g - e) <= 1e-12 * np.maximum(1.0, np.abs(e))), name
+
+
+TINY = codegen.GeneratedLibrary("tiny", (), "int tiny(void);\nint tiny(void) { return 1; }\n",
+                                "", "double")
+
+
+def test_library_cache_is_keyed_by_content(tmp_path):
+    lib = TINY
+    first = codegen.compile_library(lib, tmp_path)
+    assert codegen.compile_library(lib, tmp_path) == first  # reused
+    changed = replace(lib, source=lib.source + "\n/* changed */\n")
+    second = codegen.compile_library(changed, tmp_path)
+    assert second != first and second.exists()
+
+
+def test_missing_compiler_is_a_clear_error(tmp_path, monkeypatch):
+    monkeypatch.setenv("CC", "no-such-cc")
+    with pytest.raises(codegen.CodegenError, match="no C compiler: `no-such-cc` is not on PATH"):
+        codegen.compile_library(TINY, tmp_path)
+
+
+def test_failed_compile_reports_the_compiler_message(tmp_path):
+    broken = replace(TINY, source="int broken( {\n")
+    with pytest.raises(codegen.CompileError, match=r"compiling tiny.c with `gcc` failed.*error"):
+        codegen.compile_library(broken, tmp_path)
+    assert not list(tmp_path.glob("*.so"))
+
+
+def test_load_gives_a_casadi_function(tmp_path):
+    f = codegen.load("dcl_reference_circle", tmp_path)
+    assert np.allclose(np.array(f(0.0)).ravel()[:4], [1, 0, 0.5, 0.5])
+    with pytest.raises(KeyError, match="no generated function `nope`"):
+        codegen.load("nope", tmp_path)
+
+
+STRICT = ["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
+
+
+def _build_example(tmp_path, use_float):
+    exe = tmp_path / ("track_float" if use_float else "track")
+    firmware = GENERATED / "firmware"
+    sources = [ROOT / "examples/c/track.c", GENERATED / "dcl_sym.c",
+               firmware / "dcl_controller_f64.c"]
+    if use_float:
+        sources += [ROOT / "examples/c/float_step.c", firmware / "dcl_controller_f32.c"]
+    cmd = [*STRICT, *(["-DDCL_FLOAT"] if use_float else []), f"-I{GENERATED}", f"-I{firmware}",
+           *map(str, sources), "-lm", "-o", str(exe)]
+    subprocess.run(cmd, check=True, capture_output=True)
+    out = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout
+    return np.loadtxt(out.splitlines()[1:], delimiter=",")
+
+
+def test_c_example_matches_python(tmp_path, simulator):
+    table = _build_example(tmp_path, use_float=False)
+    scenario = replace(paper_scenario(), controller_rate=1000.0, method="rk4", h=1e-3)
+    result = simulator.run(scenario)
+    common = [(i, j) for i, t in enumerate(table[:, 0])
+              for j in np.flatnonzero(np.isclose(result.t, t, atol=1e-9, rtol=0))]
+    assert len(common) > 100
+    i, j = map(list, zip(*common, strict=True))
+    assert np.allclose(table[i, 1:4], result.q[j], atol=1e-9)
+    assert np.allclose(table[i, 4:7], result.q_e[j], atol=1e-9)
+    assert np.allclose(table[i, 7:9], result.tau[j], atol=1e-7)
+
+
+def test_c_example_float_tracks_like_double(tmp_path):
+    double, single = _build_example(tmp_path, False), _build_example(tmp_path, True)
+    assert np.max(np.abs(double[:, 4:7] - single[:, 4:7])) < 1e-5
+    assert np.max(np.abs(double[:, 7:9] - single[:, 7:9])) < 1e-3
+
+
+def test_a_damaged_library_is_rebuilt_with_a_notice(tmp_path, capsys):
+    lib = TINY
+    path = codegen.compile_library(lib, tmp_path)
+    assert codegen.check_library(path) is None
+    good = path.read_bytes()
+    for data, problem in [(good[:100], f"is truncated or changed (100 bytes, {len(good)}"),
+                          (b"", "is truncated or changed (0 bytes"),
+                          (b"\x7fELF" + bytes(len(good) - 4), "is corrupt")]:
+        # a new file in its place: this process still maps the one it checked
+        damaged = tmp_path / "damaged"
+        damaged.write_bytes(data)
+        os.replace(damaged, path)
+        assert codegen.check_library(path).startswith(problem)
+        assert codegen.compile_library(lib, tmp_path) == path
+        assert codegen.check_library(path) is None
+        assert f"notice: the cached library {path} {problem}" in capsys.readouterr().err
+    Path(f"{path}.sha256").unlink()
+    assert codegen.check_library(path) == "has no valid recorded hash (NAME.so.sha256)"
+    codegen.compile_library(lib, tmp_path)
+    assert codegen.check_library(path) is None
+
+
+def test_concurrent_builds_do_not_corrupt_each_other(tmp_path):
+    fields = (TINY.name, (), TINY.source, TINY.header, TINY.real)
+    build = ("import sys; from dcl_sym.codegen import library as codegen; "
+             f"lib = codegen.GeneratedLibrary{fields!r}; "
+             "print(codegen.compile_library(lib, sys.argv[1]))")
+    procs = [subprocess.Popen([sys.executable, "-c", build, str(tmp_path)], text=True,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE) for _ in range(4)]
+    outputs = [p.communicate() for p in procs]
+    assert [p.returncode for p in procs] == [0] * 4, outputs
+    (path,) = {out.strip() for out, _ in outputs}
+    assert codegen.check_library(path) is None
+    assert not any("notice" in err for _, err in outputs)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporaries
+
+
+def test_the_cache_key_covers_every_source(tmp_path):
+    lib = TINY
+    base = codegen.compile_library(lib, tmp_path)
+    other = codegen.compile_library(replace(lib, header=lib.header + "\n"), tmp_path)
+    assert other != base and codegen.check_library(other) is None

@@ -1,0 +1,110 @@
+import casadi as ca
+import numpy as np
+import pytest
+
+from dcl_sym.controllers import CONTROLLERS
+from dcl_sym.controllers.closed_loop import (
+    closed_loop_rhs,
+    closed_loop_system,
+    controller_function,
+    controller_step_function,
+    output_layout,
+    outputs_function,
+    plant_rk4_step,
+    plant_system,
+    reference_function,
+    state_names,
+)
+from dcl_sym.controllers.paper.gains import param_vector
+from dcl_sym.core.reference import REFERENCES
+
+FIG8 = REFERENCES["figure_eight"]
+#: The paper's robot as the simulated plant, without actuator limits.
+PLANT = np.concatenate([param_vector()[:5], [np.inf, np.inf]])
+
+
+def _random_state(rng, t=0.0):
+    """A random state whose reference heading is the path's heading at t (the error
+    dynamics assume the reference moves along its heading)."""
+    X = rng.normal(scale=0.3, size=10)
+    X[7:9] = [20.0, 25.0]
+    X[9] = float(reference_function(FIG8)(t)[8])
+    return X
+
+
+def _sliding_rate_error(name, d, c2, rng):
+    """max |S_dot - reaching law| along the closed-loop RHS with an exact estimate."""
+    rhs = closed_loop_rhs(FIG8, CONTROLLERS[name])
+    outputs = outputs_function(FIG8, CONTROLLERS[name])
+    t, X = ca.SX.sym("t"), ca.SX.sym("X", 10)
+    p = param_vector()
+    p[4], p[13] = d, c2
+    S = outputs(t, X, p)[3]
+    plant = np.concatenate([p[:5], [np.inf, np.inf]])  # the plant is the model
+    X_dot = rhs(t, X, X[7:9], p, plant)  # tau_d = tau_hat: the estimate is exact
+    S_dot = ca.jacobian(S, X) @ X_dot + ca.jacobian(S, t)
+    reach = -5 * ca.tanh(10 * S) - 5 * S
+    f = ca.Function("f", [t, X], [S_dot - reach])
+    times = rng.uniform(0, 10, size=10)
+    return max(np.abs(np.array(f(tk, _random_state(rng, tk)))).max() for tk in times)
+
+
+def test_derived_law_gives_the_reaching_law_in_closed_loop(rng):
+    assert _sliding_rate_error("paper", d=0.1, c2=4.0, rng=rng) < 1e-9
+
+
+def test_printed_law_needs_d_zero(rng):
+    assert _sliding_rate_error("paper_printed", d=0.1, c2=4.0, rng=rng) > 1e-3
+    assert _sliding_rate_error("paper_printed", d=0.0, c2=4.0, rng=rng) < 1e-9
+
+
+def test_controller_step_advances_the_state_first(rng):
+    ctrl = controller_function(CONTROLLERS["paper"])
+    step = controller_step_function(CONTROLLERS["paper"])
+    q, nu, xc = rng.normal(size=3), rng.normal(size=2), rng.normal(size=4)
+    ref = rng.normal(size=9)
+    p = param_vector()
+    tau0, xc_dot, *_ = (np.array(v).ravel() for v in ctrl(q, nu, ref, xc, p))
+    tau, xc_new, *_ = (np.array(v).ravel() for v in step(q, nu, ref, xc, p, 0.0))
+    assert np.allclose(tau, tau0) and np.allclose(xc_new, xc)
+    tau, xc_new, *_ = (np.array(v).ravel() for v in step(q, nu, ref, xc, p, 1e-3))
+    assert np.allclose(xc_new, xc + 1e-3 * xc_dot)
+    assert np.allclose(tau, np.array(ctrl(q, nu, ref, xc_new, p)[0]).ravel())
+
+
+def test_plant_step_holds_the_torque():
+    plant = plant_rk4_step(FIG8)
+    Y = np.array([0, 0, 0, 1.0, 0, 0.46])
+    # no torque, no disturbance, d > 0: the robot coasts straight; theta_r turns with omega_r
+    Y1 = np.array(plant(0.0, Y, [0, 0], [0, 0], PLANT, 0.01)).ravel()
+    assert Y1[0] == pytest.approx(0.01) and Y1[1] == pytest.approx(0, abs=1e-15)
+    assert Y1[5] == pytest.approx(0.46 + 0.01 * 0.0, abs=1e-4)
+
+
+@pytest.mark.parametrize("name", list(CONTROLLERS))
+def test_every_controller_closes_the_loop_with_its_own_layout(name):
+    controller = CONTROLLERS[name]
+    n = len(controller.state)
+    assert state_names(controller) == ("x", "y", "theta", "v", "omega",
+                                       *controller.state_names, "theta_r")
+    rhs = closed_loop_rhs(FIG8, controller)
+    assert rhs.name() == f"dcl_rhs_figure_eight_{name}"
+    assert rhs.size1_in(1) == 6 + n and rhs.size1_in(3) == 5 + len(controller.gain_names)
+    system = closed_loop_system(FIG8, controller)
+    sizes = [size for _, size in output_layout(controller)]
+    assert system.size1_out(1) == sum(sizes)
+    # on the reference with zero error and no disturbance: the torque is finite
+    X = np.zeros(6 + n)
+    X[5 + n] = float(reference_function(FIG8)(0.0)[8])
+    X[0:3] = [0.0, 0.0, X[5 + n]]
+    X_dot, y = system(0.0, X, [0, 0], controller.param_vector(), PLANT)
+    assert np.isfinite(np.array(X_dot)).all() and np.isfinite(np.array(y)).all()
+
+
+def test_the_plant_saturates_the_torque_to_its_limits():
+    system = plant_system(FIG8)
+    Y = np.array([0, 0, 0, 0.0, 0, 0.46])
+    limited = np.concatenate([param_vector()[:5], [10.0, 20.0]])
+    free, held, same = (np.array(system(0.0, Y, tau, [0, 0], plant)[0]) for tau, plant in (
+        ([100.0, -100.0], PLANT), ([100.0, -100.0], limited), ([10.0, -20.0], PLANT)))
+    assert not np.allclose(free, held) and np.array_equal(held, same)

@@ -1,0 +1,76 @@
+import casadi as ca
+import numpy as np
+import pytest
+
+from dcl_sym.core import model
+from dcl_sym.core import symbols as sym
+from tests.conftest import numeric
+
+
+def test_inertia_matrix_is_the_offset_mass_form(rng):
+    # Reference: mass centre at distance d ahead of the axle midpoint gives
+    # M = [[m, 0, -m d sin], [0, m, m d cos], [-m d sin, m d cos, I]] (I about the axle).
+    theta = 0.83
+    M = numeric(model.inertia_matrix(sym.q), theta=theta, x=0, y=0)
+    m, d, I = 3.0, 0.1, 0.1
+    s, c = np.sin(theta), np.cos(theta)
+    ref = np.array([[m, 0, -m * d * s], [0, m, m * d * c], [-m * d * s, m * d * c, I]])
+    assert np.allclose(M, ref, atol=1e-14)
+    assert np.all(np.linalg.eigvalsh(M) > 0)
+
+
+def test_coriolis_gives_the_velocity_product_terms():
+    # d/dt(M q_dot) - dT/dq for the offset mass: x row -m d cos(theta) theta_dot^2,
+    # y row -m d sin(theta) theta_dot^2, theta row 0
+    theta, q_dot = 0.4, np.array([0.3, -0.2, 1.7])
+    V = numeric(model.coriolis_matrix(sym.q, ca.DM(q_dot)), theta=theta, x=0, y=0)
+    m, d = 3.0, 0.1
+    expected = [-m * d * np.cos(theta) * q_dot[2] ** 2, -m * d * np.sin(theta) * q_dot[2] ** 2, 0]
+    assert np.allclose(V @ q_dot, expected, atol=1e-14)
+
+
+def test_null_space_and_input_matrix():
+    theta = -1.1
+    A = numeric(model.constraint_matrix(sym.q), theta=theta, x=0, y=0)
+    S = numeric(model.velocity_matrix(sym.q), theta=theta, x=0, y=0)
+    assert np.allclose(A @ S, 0)
+    B = numeric(model.input_matrix(sym.q), theta=theta, x=0, y=0)
+    # equal torques push forward, opposite torques turn (right wheel forward: ccw)
+    assert np.allclose(B @ [1, 1], np.array([np.cos(theta), np.sin(theta), 0]) * 2 / 0.3)
+    assert np.allclose(B @ [-1, 1], [0, 0, 2 * 0.25 / 0.3])
+
+
+def test_reduced_inertia_at_paper_values_is_not_symmetric():
+    # Hand computation: S^T M S = diag(m, I), (S^T B)^-1 = r/(2R) [[R, -1], [R, 1]],
+    # so M_bar = r/(2R) [[m R, -I], [m R, I]] = [[0.45, -0.06], [0.45, 0.06]].
+    M_bar = numeric(model.reduced_inertia(sym.q), theta=0.3, x=1, y=2)
+    assert np.allclose(M_bar, [[0.45, -0.06], [0.45, 0.06]], atol=1e-14)
+
+
+def test_reduced_dynamics_satisfy_the_constrained_lagrangian(rng):
+    # q_ddot = S_dot nu + S nu_dot from (4) must satisfy (1) up to a constraint force:
+    # S^T (M q_ddot + V_m q_dot - B tau) = 0.
+    q, nu, tau = sym.q, sym.nu, sym.tau
+    nu_dot = model.plant_acceleration(q, nu, tau, ca.SX.zeros(2))
+    S = model.velocity_matrix(q)
+    q_dot = S @ nu
+    S_dot = ca.reshape(ca.jacobian(ca.vec(S), q) @ q_dot, 3, 2)
+    q_ddot = S_dot @ nu + S @ nu_dot
+    residual = S.T @ (model.inertia_matrix(q) @ q_ddot + model.coriolis_matrix(q, q_dot) @ q_dot
+                      - model.input_matrix(q) @ tau)
+    for _ in range(10):
+        vals = dict(zip(["x", "y", "theta"], rng.normal(size=3), strict=True))
+        vals.update(v=rng.normal(), omega=rng.normal(), tau_l=rng.normal(), tau_r=rng.normal())
+        assert np.allclose(numeric(residual, **vals), 0, atol=1e-12)
+
+
+def test_kinetic_energy_of_pure_rotation():
+    # spinning in place about the axle midpoint: T = I/2 theta_dot^2
+    value = numeric(model.kinetic_energy(sym.q, ca.DM([0, 0, 2.0])), x=0, y=0, theta=0.5)
+    assert value == pytest.approx(0.1 / 2 * 4)
+
+
+def test_plant_accepts_expressions_for_the_posture():
+    # the compiled laws evaluate the model at q = 0 (body frame)
+    M_bar = model.reduced_inertia(ca.SX.zeros(3))
+    assert not ca.depends_on(M_bar, sym.theta)

@@ -1,0 +1,107 @@
+import casadi as ca
+import numpy as np
+import pytest
+
+from dcl_sym.codegen import library as codegen
+from dcl_sym.runtime.compiled import DIVERGED, OK, CompiledFunction, Integrator
+
+OMEGA = 3.0
+
+
+def test_compiled_function_matches_casadi(simulator, rng):
+    fast = simulator.compiled("dcl_controller_step_paper")
+    f = fast.function
+    args = [rng.normal(size=f.size1_in(i)) for i in range(f.n_in())]
+    for got, expected in zip(fast(*args), f(*args), strict=True):
+        assert np.allclose(got.ravel(), np.array(expected).ravel(), rtol=1e-13, atol=1e-13)
+
+
+def test_input_sizes_are_checked(simulator):
+    fast = simulator.compiled("dcl_reference_circle")
+    with pytest.raises(ValueError, match="input `t` of dcl_reference_circle must have 1x1"):
+        fast(np.zeros(2))
+    with pytest.raises(TypeError, match="takes 1 inputs, got 2"):
+        fast(np.zeros(1), np.zeros(1))
+
+
+def test_clones_have_their_own_work_memory(simulator):
+    fast = simulator.compiled("dcl_sys_figure_eight_paper")
+    other = fast.clone()
+    assert isinstance(other, CompiledFunction) and other._w is not fast._w
+
+
+@pytest.fixture(scope="module")
+def oscillator(tmp_path_factory):
+    """x1' = x2, x2' = -omega^2 x1 + u (u constant per segment), y = [x1 + x2, t]:
+    compiled with the stepping loop, as the simulation library is."""
+    t, x, u = ca.SX.sym("t"), ca.SX.sym("x", 2), ca.SX.sym("u")
+    gain = ca.SX.sym("gain")
+    f = ca.Function("osc", [t, x, u, gain], [ca.vertcat(x[1], -OMEGA**2 * x[0] + gain * u),
+                                             ca.vertcat(x[0] + x[1], t)],
+                    ["t", "x", "u", "gain"], ["x_dot", "y"])
+    lib = codegen._generate("osc", [f], "double")
+    path = codegen.compile_library(lib, tmp_path_factory.mktemp("osc"),
+                                   extra_sources=codegen.SIMULATION_SOURCES)
+    return Integrator(CompiledFunction(path, f), seg_arg=2)
+
+
+def _exact(t, x0, u):
+    """The oscillator from x0 at t = 0 with a constant input u."""
+    c = u / OMEGA**2
+    a, b = x0[0] - c, x0[1] / OMEGA
+    return np.column_stack([c + a * np.cos(OMEGA * t) + b * np.sin(OMEGA * t),
+                            OMEGA * (-a * np.sin(OMEGA * t) + b * np.cos(OMEGA * t))])
+
+
+def test_dopri5_lands_on_every_break_and_records_the_dense_output(oscillator):
+    breaks, u = np.array([0.0, 0.7, 2.0]), np.array([[0.0], [5.0]])
+    t_rec = np.linspace(0, 2.0, 37)
+    sol = oscillator.run([1.0, 0.0], breaks, u, {3: np.array([1.0])}, rtol=1e-10,
+                         atol=1e-12, t_rec=t_rec, n_sub=3)
+    assert sol.status == OK and sol.t_reached == 2.0
+    assert 0.7 in sol.t and sol.t[0] == 0.0 and sol.t[-1] == 2.0
+    x07 = _exact(np.array([0.7]), [1.0, 0.0], 0.0)[0]
+    exact = np.where((t_rec <= 0.7)[:, None], _exact(t_rec, [1.0, 0.0], 0.0),
+                     _exact(t_rec - 0.7, x07, 5.0))
+    assert np.max(np.abs(sol.x_rec - exact)) < 1e-8
+    # outputs at the record and at the step ends (every n_sub-th sample)
+    assert np.allclose(sol.y_rec[:, 0], sol.x_rec.sum(axis=1), atol=1e-14)
+    assert np.array_equal(sol.y_rec[:, 1], t_rec)
+    ends = slice(0, None, 3)
+    assert np.array_equal(sol.y[ends, 1], sol.t[ends])
+    assert len(sol.t) == 3 * sol.accepted + 1
+
+
+def test_dense_output_is_fourth_order(oscillator):
+    # one step of h, interpolated at mid-step: the error falls ~ h^5
+    errors, hs = [], np.array([0.2, 0.1, 0.05])
+    for h in hs:
+        sol = oscillator.run([1.0, 0.0], np.array([0.0, h]), np.zeros((1, 1)),
+                             {3: np.array([1.0])}, rtol=0.9, atol=0.9, h=h, h_max=h,
+                             t_rec=np.array([h / 2]))
+        errors.append(np.abs(sol.x_rec[0] - _exact(np.array([h / 2]), [1.0, 0.0], 0)[0]).max())
+    slope = np.polyfit(np.log(hs), np.log(errors), 1)[0]
+    assert 4.5 < slope < 6.5, (slope, errors)
+
+
+def test_rk4_takes_equal_steps_per_segment(oscillator):
+    breaks = np.array([0.0, 0.25, 1.0])
+    sol = oscillator.run([1.0, 0.0], breaks, np.zeros((2, 1)), {3: np.array([1.0])},
+                         method="rk4", h=0.1)
+    steps = np.diff(sol.t)
+    assert sol.accepted == 3 + 8 and np.allclose(steps[:3], 0.25 / 3)
+    assert np.allclose(steps[3:], 0.75 / 8)
+
+
+def test_the_solution_buffer_grows(oscillator):
+    sol = oscillator.run([1.0, 0.0], np.array([0.0, 5.0]), np.zeros((1, 1)),
+                         {3: np.array([1.0])}, rtol=1e-9, atol=1e-9, capacity=2)
+    assert sol.status == OK and len(sol.t) == sol.accepted + 1 > 2
+
+
+def test_divergence_stops_the_loop_where_it_happens(oscillator):
+    # RK4 beyond its stability limit (h omega = 6 > 2.8) grows by ~10 per step
+    sol = oscillator.run([1.0, 0.0], np.array([0.0, 200.0]), np.zeros((1, 1)),
+                         {3: np.array([1.0])}, method="rk4", h=2.0, x_limit=1e8)
+    assert sol.status == DIVERGED and 0 < sol.t_reached < 200.0
+    assert np.abs(sol.x_end).max() > 1e8

@@ -1,0 +1,61 @@
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from dcl_sym.sim.metrics import chattering_index, compute_metrics, observer_steps, settling_time
+
+t = np.linspace(0, 10, 1001)
+
+
+def test_settling_time_is_the_last_exit_from_the_band():
+    q_e = np.zeros((len(t), 3))
+    q_e[:, 0] = 0.5 * np.exp(-t)  # below 0.01 after ln(50) = 3.91 s
+    assert settling_time(t, q_e, 0.01) == pytest.approx(np.log(50), abs=0.011)
+    q_e[-1, 2] = 1.0  # leaves the band at the end: never settles
+    assert math.isnan(settling_time(t, q_e, 0.01))
+
+
+def test_observer_convergence_and_overshoot():
+    tau_d = np.where(t >= 2.0, 30.0, 10.0)[:, None].repeat(2, axis=1)
+    tau_d[:, 1] = 5.0
+    # estimate: first-order approach with 20 % overshoot shape
+    s = np.clip(t - 2.0, 0, None)
+    estimate = 10 + 20 * (1 - np.exp(-3 * s) * np.cos(4 * s))
+    estimate[t < 2.0] = 10.0
+    tau_hat = np.column_stack([estimate, np.full(len(t), 5.0)])
+    (step,) = observer_steps(t, tau_d, tau_hat)
+    assert step["wheel"] == "left" and step["height"] == 20.0
+    peak = np.max(estimate) - 30.0
+    assert step["overshoot"] == pytest.approx(peak / 20 * 100, rel=1e-6)
+    assert 0.5 < step["convergence_time"] < 1.5
+    assert step["error_0_5s"] == pytest.approx(abs(estimate[250] - 30.0), rel=1e-6)
+
+
+def test_chattering_is_the_total_variation_per_second():
+    smooth = np.column_stack([np.sin(t), np.cos(t)])
+    # the integral of |d/dt sin| + |d/dt cos| over [0, 10], per second
+    exact = (np.abs(np.cos(t)) + np.abs(np.sin(t))).mean()
+    assert chattering_index(t, smooth) == pytest.approx(exact, rel=1e-3)
+    # sampling-independent once the samples resolve the torque
+    coarse = t[::10]
+    assert chattering_index(coarse, smooth[::10]) == pytest.approx(exact, rel=1e-2)
+    switching = smooth + 0.5 * (-1.0) ** np.arange(len(t))[:, None]  # flips every sample
+    assert chattering_index(t, switching) > 50 * chattering_index(t, smooth)
+
+
+def test_settling_time_interpolates_the_band_crossing():
+    fine = np.linspace(0, 10, 100_001)
+    q_e = np.zeros((len(fine), 3))
+    q_e[:, 1] = 0.5 * np.exp(-fine)
+    exact = np.log(50)
+    assert settling_time(fine[::1000], q_e[::1000], 0.01) == pytest.approx(exact, abs=2e-3)
+    assert settling_time(fine, q_e, 0.01) == pytest.approx(exact, abs=1e-6)
+
+
+def test_compute_metrics_keys():
+    result = SimpleNamespace(t=t, q_e=np.zeros((len(t), 3)), tau=np.ones((len(t), 2)),
+                             tau_d=np.zeros((len(t), 2)), tau_hat=np.zeros((len(t), 2)))
+    m = compute_metrics(result)
+    assert m["settling_time"] == 0.0 and m["peak_torque"] == 1.0 and m["observer"] == []

@@ -1,0 +1,379 @@
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from dcl_sym.controllers import CONTROLLERS
+from dcl_sym.core.reference import REFERENCES
+from dcl_sym.errors import ScenarioError
+from dcl_sym.sim.scenario import Disturbance, Scenario, paper_scenario, with_overrides
+from dcl_sym.sim.simulator import SimulationError, initial_state, record_times, reference_run
+
+# 3 s of the paper's scenario, the left step moved inside the horizon
+SHORT = replace(paper_scenario(), T=3.0, left=Disturbance(20.0, ((1.0, 2.0, 40.0),)))
+
+
+def test_record_grid_is_uniform_plus_every_switch_and_the_end():
+    scenario = replace(SHORT, record_dt=0.01, T=3.005)
+    t = record_times(scenario)
+    assert t[0] == 0 and t[-1] == 3.005 and 2.5 in t
+    assert np.allclose(np.diff(t[t < 3.0]), 0.01)
+    assert len(t) == 301 + 1  # k 0.01 for k = 0..300, and T
+
+
+def test_initial_posture_inverts_the_error_transform(simulator):
+    result = simulator.run(SHORT)
+    assert np.allclose(result.q_e[0], SHORT.q_e0, atol=1e-14)
+    assert np.allclose(result.nu[0], 0) and np.allclose(result.tau_hat[0], 0)
+    X0 = initial_state(SHORT)
+    assert X0[2] == pytest.approx(np.arctan2(0.5, 1.0) + np.pi / 2)
+
+
+def test_the_record_is_the_users_grid_and_the_solution_every_step(simulator):
+    result = simulator.run(replace(SHORT, record_dt=0.02))
+    assert np.array_equal(result.t, record_times(replace(SHORT, record_dt=0.02)))
+    for name in result.ARRAYS:
+        assert len(getattr(result, name)) == len(result.t)
+    solution = result.solution
+    assert len(solution.t) == solution.steps + 1 and solution.t[-1] == SHORT.T
+    # the fast transient takes small steps, the record does not force any
+    assert np.diff(solution.t).min() < 1e-3 < 0.02
+    every_step = simulator.run(replace(SHORT, record_dt=0.0))
+    assert np.array_equal(every_step.t, solution.t) and every_step.solution is None
+    # the dense record lies on the solution: the state at a step end is the same
+    common, i, j = np.intersect1d(result.t, solution.t, return_indices=True)
+    assert len(common) >= 2 and np.array_equal(result.q[i], solution.q[j])
+
+
+def _flat(metrics):
+    out = {k: v for k, v in metrics.items() if k != "observer"}
+    for n, step in enumerate(metrics["observer"]):
+        out.update({f"observer{n}.{k}": v for k, v in step.items() if k != "wheel"})
+    return out
+
+
+def test_metrics_do_not_depend_on_the_record(simulator):
+    # tolerance: none; the metrics come from the solution, whatever the record spacing
+    runs = [simulator.run(replace(paper_scenario(), record_dt=dt)) for dt in (0.0, 1e-3, 1e-2)]
+    reference = _flat(runs[0].metrics)
+    for run in runs[1:]:
+        assert _flat(run.metrics) == reference
+
+
+def test_metrics_agree_with_a_fine_fixed_step_run(simulator):
+    # the adaptive solution at its default tolerances against RK4 at h = 0.1 ms:
+    # times within 2 ms, overshoot within 0.2 points, torque peak within 0.5 %, total
+    # variation within 1 %, errors within 2 %
+    adaptive = _flat(simulator.run(paper_scenario(), record=False).metrics)
+    fine = _flat(simulator.run(replace(paper_scenario(), method="rk4", h=1e-4),
+                               record=False).metrics)
+    for key, value in fine.items():
+        if key.endswith(("settling_time", "convergence_time")) or key.endswith(".t"):
+            assert adaptive[key] == pytest.approx(value, abs=2e-3), key
+        elif key.endswith("overshoot"):
+            assert adaptive[key] == pytest.approx(value, abs=0.2), key
+        elif key.endswith("error_0_5s"):
+            assert adaptive[key] == pytest.approx(value, abs=1e-3), key
+        elif key == "peak_torque":
+            assert adaptive[key] == pytest.approx(value, rel=5e-3), key
+        elif key == "chattering":
+            assert adaptive[key] == pytest.approx(value, rel=1e-2), key
+        else:
+            assert adaptive[key] == pytest.approx(value, rel=2e-2), key
+
+
+@pytest.mark.slow
+def test_default_tolerances_meet_1e_6_along_the_whole_record(simulator):
+    result = simulator.run(paper_scenario())  # dopri5, rtol = atol = 1e-6, 1 ms record
+    reference = reference_run(paper_scenario(), result.t)
+    assert np.max(np.abs(result.q - reference[:, 0:3])) <= 1e-6
+
+
+def test_adaptive_error_falls_at_the_methods_order(simulator):
+    # non-stiff (mu = 100): the steps follow the error control, local error ~ h^5, so
+    # steps ~ tol^(-1/5) and the global error ~ steps^(-5)
+    base = with_overrides(replace(SHORT, record_dt=0.01), ["gains.mu=100"])
+    tols = np.array([1e-5, 1e-6, 1e-7, 1e-8, 1e-9])
+    runs = [simulator.run(replace(base, rtol=tol, atol=tol)) for tol in tols]
+    reference = reference_run(base, runs[0].t)
+    errors = [np.max(np.abs(r.q - reference[:, 0:3])) for r in runs]
+    steps = [r.steps for r in runs]
+    assert all(a > b for a, b in zip(errors, errors[1:], strict=False)), errors
+    steps_slope = np.polyfit(np.log(tols), np.log(steps), 1)[0]
+    error_slope = np.polyfit(np.log(steps), np.log(errors), 1)[0]
+    assert -0.25 < steps_slope < -0.15, steps_slope
+    assert -7.5 < error_slope < -4.5, error_slope
+
+
+def test_rk4_keeps_fourth_order(simulator):
+    # regression of log(error) on log(h) against a tight CVODES run, disturbance switch
+    # at 2.5 s inside the horizon
+    hs = np.array([1e-3, 5e-4, 2.5e-4, 1.25e-4])
+    errors = []
+    for h in hs:
+        result = simulator.run(replace(SHORT, method="rk4", h=h, record_dt=0.01))
+        ref = reference_run(SHORT, result.t)
+        errors.append(np.max(np.abs(result.q - ref[:, 0:3])))
+    slope = np.polyfit(np.log(hs), np.log(errors), 1)[0]
+    assert 3.7 < slope < 4.3, (slope, errors)
+
+
+def test_tracks_the_paper_scenario(simulator):
+    result = simulator.run(paper_scenario(), record=False)
+    m = result.metrics
+    assert m["settling_time"] < 5.0  # the paper: converges within 5 s
+    assert m["peak_position_error"] < 0.01
+    # the estimate follows every step of the disturbance
+    assert all(step["error_0_5s"] < 0.1 for step in m["observer"])
+    assert len(m["observer"]) == 4
+
+
+def test_model_mismatch_is_a_plant_parameter(simulator):
+    nominal = simulator.run(SHORT)
+    heavier = simulator.run(with_overrides(SHORT, ["plant.m=4.5"]))
+    assert not np.allclose(nominal.q, heavier.q)
+    later = simulator.run(with_overrides(SHORT, ["plant.m=4.5", "simulation.T=6.0"]))
+    assert np.max(np.abs(later.q_e[-50:])) < 0.02  # still tracks
+
+
+@pytest.mark.parametrize("method", ["dopri5", "rk4"])
+def test_sampled_run_lands_on_every_sample_instant(simulator, method):
+    rate = 500.0
+    result = simulator.run(replace(SHORT, controller_rate=rate, method=method))
+    samples = np.arange(int(SHORT.T * rate) + 1) / rate
+    assert np.isin(np.round(samples, 12), np.round(result.solution.t, 12)).all()
+    # the torque is held between samples and changes only at them
+    jumps = result.solution.t[1:][np.any(np.diff(result.solution.tau, axis=0) != 0, axis=1)]
+    assert np.isin(np.round(jumps, 12), np.round(samples, 12)).all()
+
+
+def test_sampled_controller_converges_to_continuous(simulator):
+    continuous = simulator.run(SHORT)
+    errors = []
+    for rate in (500.0, 2000.0, 8000.0):
+        sampled = simulator.run(replace(SHORT, controller_rate=rate))
+        assert np.array_equal(sampled.t, continuous.t)  # the same record grid
+        errors.append(np.max(np.abs(sampled.q - continuous.q)))
+    assert errors[0] > errors[1] > errors[2]
+
+
+def test_printed_law_runs_and_differs(simulator):
+    derived = simulator.run(SHORT)
+    printed = simulator.run(SHORT.with_controller("paper_printed"))
+    assert not np.allclose(derived.tau, printed.tau)
+
+
+def test_divergence_names_the_time_and_writes_nothing(simulator, tmp_path):
+    bad = replace(SHORT, method="rk4", h=0.01)
+    with pytest.raises(SimulationError, match=r"diverged at t = [0-9.]+ s: `\w+` is"):
+        simulator.run(bad)
+
+
+def test_save_npz_writes_every_array_the_metrics_and_their_units(simulator, tmp_path):
+    result = simulator.run(SHORT)
+    path = result.save(tmp_path / "run.npz")
+    data = np.load(path)
+    for name in result.ARRAYS:
+        assert np.array_equal(data[name], getattr(result, name))
+    assert json.loads(str(data["scenario"]))["gains"]["mu"] == 2000.0
+    assert json.loads(str(data["metrics"]))["settling_time"] == result.metrics["settling_time"]
+    assert json.loads(str(data["metric_units"]))["peak_torque"] == "N m"
+
+
+def test_save_csv_has_a_header_with_units(simulator, tmp_path):
+    result = simulator.run(replace(SHORT, record_dt=0.01))
+    path = result.save(tmp_path / "run.csv")
+    lines = path.read_text().splitlines()
+    header = lines[0].split(",")
+    assert header[:4] == ["t [s]", "x [m]", "y [m]", "theta [rad]"]
+    assert "tau_l [N m]" in header and "omega [rad/s]" in header
+    table = np.loadtxt(path, delimiter=",", skiprows=1)
+    assert table.shape == (len(result.t), len(header))
+    assert np.array_equal(table[:, 0], result.t)
+    assert np.array_equal(table[:, header.index("tau_r [N m]")], result.tau[:, 1])
+    side = json.loads((tmp_path / "run.csv.metrics.json").read_text())
+    assert side["units"]["settling_time"] == "s" and "settling_time" in side["metrics"]
+
+
+def test_other_extensions_are_refused(simulator, tmp_path):
+    result = simulator.run(replace(SHORT, T=0.1, left=Disturbance(20.0), right=Disturbance(25.0)))
+    with pytest.raises(ValueError, match=r"must end in one of \('.npz', '.csv'\), got 'run.txt'"):
+        result.save(tmp_path / "run.txt")
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize(("changes", "message"), [
+    ({"record_dt": -0.1}, r"`record_dt` must be >= 0 \(0: every step\), got -0.1"),
+    ({"rtol": 0.0}, r"`rtol` must be in \(0, 1\), got 0.0"),
+    ({"atol": 1.0}, r"`atol` must be in \(0, 1\), got 1.0"),
+    ({"h_max": 0.0}, r"`h_max` must be > 0, got 0.0"),
+    ({"method": "euler"}, r"`method` must be one of \('dopri5', 'rk4'\), got 'euler'"),
+])
+def test_bad_simulation_settings_are_refused(changes, message):
+    with pytest.raises(ValueError, match=message):
+        Scenario(**changes)
+
+
+@pytest.mark.parametrize("name", list(CONTROLLERS))
+def test_every_controller_tracks_on_every_reference(simulator, name):
+    for reference in REFERENCES:
+        scenario = replace(SHORT, reference=reference, T=3.0, record_dt=0.01).with_controller(
+            name)
+        result = simulator.run(scenario)
+        assert result.xc.shape == (len(result.t), len(CONTROLLERS[name].state))
+        assert set(result.outputs) == set(CONTROLLERS[name].built.outputs)
+        assert (result.tau_hat is None) == (not CONTROLLERS[name].estimate)
+        assert np.isfinite(result.q).all() and np.isfinite(result.tau).all()
+        # a sampled run of the same controller, through its compiled discrete step,
+        # follows the continuous one where the closed loop is stable (the paper's path)
+        sampled = simulator.run(replace(scenario, controller_rate=1000.0))
+        assert np.isfinite(sampled.q).all()
+        if reference == "figure_eight":
+            assert np.max(np.abs(sampled.q - result.q)) < 0.05
+
+
+def test_a_run_that_would_not_fit_in_memory_is_refused_before_any_work():
+    from dcl_sym.sim.simulator import check_memory, memory_estimate
+
+    paper = paper_scenario()
+    assert memory_estimate(paper) < 100 * 2**20  # the paper's run: tens of MB at most
+    huge = replace(paper, T=1e7)
+    assert memory_estimate(huge) > 100 * 2**30
+    with pytest.raises(ScenarioError, match=r"would need about [0-9.]+ GiB .*shorten "
+                                            r"simulation.T, raise simulation.record_dt"):
+        check_memory(huge)
+    with pytest.raises(ScenarioError, match="controller_rate = 1e.09 Hz; shorten"):
+        check_memory(replace(paper, controller_rate=1e9))
+
+
+# ------------------------------------------------------------------------------------------
+# Realistic sampling: sensors and the shipped firmware step in the sampled loop
+# ------------------------------------------------------------------------------------------
+
+# 1 s of the paper's scenario at 1 kHz, constant disturbances, every step recorded
+SAMPLED = replace(paper_scenario(), T=1.0, left=Disturbance(20.0), right=Disturbance(25.0),
+                  controller_rate=1000.0, record_dt=0.0)
+
+
+def _at_samples(result, rate):
+    """Row of the solution at each sample instant k / rate (its held values are those
+    the step computed at that sample)."""
+    samples = np.arange(round(result.t[-1] * rate)) / rate
+    rows = np.searchsorted(np.round(result.t, 12), np.round(samples, 12))
+    assert np.allclose(result.t[rows], samples, atol=1e-12)
+    return rows
+
+
+def test_ideal_sensors_leave_the_sampled_run_bit_identical(simulator):
+    from dcl_sym.sim.scenario import Sensors
+
+    default = simulator.run(SAMPLED)
+    ideal = simulator.run(replace(SAMPLED, sensors=Sensors(seed=7), firmware=""))
+    assert "q_meas" not in default.outputs
+    for name, value in default.arrays().items():
+        assert np.array_equal(value, ideal.arrays()[name]), name
+
+
+def test_noise_with_a_seed_is_reproducible_and_changes_the_run(simulator):
+    noisy = with_overrides(SAMPLED, ["sensors.q_noise=[0.001, 0.001, 0.002]",
+                                     "sensors.nu_noise=[0.01, 0.02]", "sensors.seed=3"])
+    a, b = simulator.run(noisy), simulator.run(noisy)
+    for name, value in a.arrays().items():
+        assert np.array_equal(value, b.arrays()[name]), name
+    other = simulator.run(with_overrides(noisy, ["sensors.seed=4"]))
+    clean = simulator.run(SAMPLED)
+    assert not np.array_equal(a.tau, other.tau) and not np.array_equal(a.tau, clean.tau)
+    # the measurement is the truth plus white noise of the given deviations
+    rows = _at_samples(a, 1000.0)
+    error = np.column_stack([a.outputs["q_meas"][rows] - a.q[rows],
+                             a.outputs["nu_meas"][rows] - a.nu[rows]])
+    sigma = np.array([0.001, 0.001, 0.002, 0.01, 0.02])
+    assert np.allclose(error.std(axis=0), sigma, rtol=0.1)
+    assert np.all(np.abs(error.mean(axis=0)) < 4 * sigma / np.sqrt(len(rows)))
+    assert np.max(np.abs(a.q - clean.q)) < 0.01  # still tracks like the clean run
+
+
+@pytest.mark.parametrize("delay", [1, 3])
+def test_the_delay_shifts_the_measurements_by_whole_samples(simulator, delay):
+    # at 4 kHz (the paper's gains do not survive a sample of delay at 1 kHz, README)
+    rate = 4000.0
+    result = simulator.run(with_overrides(replace(SAMPLED, T=0.1, controller_rate=rate),
+                                          [f"sensors.delay={delay}"]))
+    rows = _at_samples(result, rate)
+    measured = np.column_stack([result.outputs["q_meas"], result.outputs["nu_meas"]])[rows]
+    truth = np.column_stack([result.q, result.nu])[rows]
+    assert np.array_equal(measured[delay:], truth[:-delay])
+    assert np.array_equal(measured[:delay], np.repeat(truth[:1], delay, axis=0))
+
+
+def test_encoders_measure_nu_on_the_quantized_grid(simulator):
+    ticks, rate = 64, 1000.0
+    scenario = with_overrides(replace(SAMPLED, T=0.5).with_controller("kanayama_ct"),
+                              [f"sensors.encoder_ticks={ticks}"])
+    result = simulator.run(scenario)
+    rows = _at_samples(result, rate)
+    v, omega = result.outputs["nu_meas"][rows].T
+    R, r = scenario.robot.R, scenario.robot.r
+    wheel = np.column_stack([(v - R * omega) / r, (v + R * omega) / r])
+    counts = wheel / (2 * np.pi / ticks * rate)  # ticks per sample
+    assert np.allclose(counts, np.round(counts), atol=1e-9)
+    assert np.all(counts[0] == 0)  # no earlier count at the first sample
+    assert len(np.unique(counts)) > 2  # the wheels turned
+    # the counts add up to the wheel angles of the true motion, to within a tick
+    travel = np.concatenate([[0], np.cumsum(np.diff(result.t) * (result.nu[1:, 0]
+                                                                  + result.nu[:-1, 0]) / 2)])
+    turn = result.q[:, 2] - result.q[0, 2]
+    phi = np.column_stack([travel - R * turn, travel + R * turn])[rows[-1]] / r
+    assert np.all(np.abs(counts.sum(axis=0) - phi / (2 * np.pi / ticks)) <= 1 + 1e-9)
+
+
+@pytest.fixture(scope="module")
+def firmware_runs(simulator):
+    """The paper's scenario at 1 kHz, RK4 h = 1 ms, through the generated step and the
+    f64 and f32 firmware steps."""
+    base = replace(paper_scenario(), controller_rate=1000.0, method="rk4", h=1e-3)
+    return {name: simulator.run(replace(base, firmware=name)) for name in ("", "f64", "f32")}
+
+
+def test_the_f64_firmware_step_runs_like_the_generated_step(firmware_runs):
+    generated, f64 = firmware_runs[""], firmware_runs["f64"]
+    assert np.array_equal(generated.t, f64.t)
+    for name in ("q", "nu", "tau", "xc", "nu_c"):
+        scale = max(1.0, np.abs(getattr(generated, name)).max())
+        assert np.max(np.abs(getattr(f64, name) - getattr(generated, name))) < 1e-9 * scale
+    assert f64.metrics["rms_position_error"] == pytest.approx(
+        generated.metrics["rms_position_error"], rel=1e-9)
+
+
+def test_the_f32_firmware_step_tracks(firmware_runs):
+    generated, f32 = firmware_runs[""], firmware_runs["f32"]
+    assert np.max(np.abs(f32.q - generated.q)) < 1e-5
+    assert np.max(np.abs(f32.tau - generated.tau)) < 0.05
+    assert f32.metrics["rms_position_error"] == pytest.approx(
+        generated.metrics["rms_position_error"], rel=1e-3)
+
+
+def test_the_firmware_step_gets_the_actuator_limit(simulator):
+    limited = simulator.run(with_overrides(SAMPLED, ["controller.firmware=f32",
+                                                     "actuators.tau_max=60"]))
+    assert np.abs(limited.tau).max() <= 60.0
+    assert np.isclose(np.abs(limited.tau).max(), 60.0)  # it saturates
+    assert np.isfinite(limited.xc).all()
+
+
+def test_a_firmware_status_stops_the_run_naming_time_and_status(simulator):
+    # a heading beyond the firmware's range: its guard refuses the first sample
+    bad = with_overrides(SAMPLED, ["controller.firmware=f64", "initial.theta_e=2e5"])
+    with pytest.raises(SimulationError, match=r"f64 firmware step returned status "
+                                              r"HEADING_OUT_OF_RANGE .* at t = 0 s"):
+        simulator.run(bad)
+
+
+def test_a_sample_within_rounding_of_a_switch_is_the_switch(simulator):
+    # 9 * (1/600) = 0.015000000000000001: the switch at 0.015 s would cut a segment of
+    # one ulp, on which the adaptive step underflowed ("stalled")
+    scenario = replace(SAMPLED, T=0.2, controller_rate=600.0,
+                       left=Disturbance(20.0, ((0.015, 0.1, 40.0),)))
+    result = simulator.run(scenario)
+    assert 0.015 in result.t and 9 * (1 / 600) not in result.t

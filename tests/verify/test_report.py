@@ -1,0 +1,107 @@
+import json
+
+import pytest
+
+from dcl_sym.verify.engine import VerifyOptions
+from dcl_sym.verify.report import (
+    TABLE_WIDTH,
+    design_ok,
+    design_summary,
+    finding,
+    format_table,
+    run,
+    write_reports,
+)
+
+STATUSES = {"proven", "holds-numerically", "conditional", "falsified"}
+
+# The findings of the verifier on the paper, as established by the exact proofs and the
+# counterexamples (see README): these are the reference values of the whole pipeline.
+EXPECTED = {
+    "SA_null": "proven", "Mbar_invariant": "proven", "Mbar_spd": "falsified",
+    "eq5": "proven", "eq5_frame": "proven", "eq7": "proven", "omega_c_dot": "proven",
+    "V1_dot_expansion": "proven", "V1_pd": "falsified", "thm1": "falsified",
+    "thm1_synth": "proven", "eq13": "conditional", "eq12": "conditional",
+    "thm2": "conditional", "thm2_synth": "proven", "eq14": "conditional", "eq15": "proven",
+    "thm3": "conditional", "thm3_synth": "conditional",
+    # the classic controllers' own claims (dcl_sym/controllers/), see README "Controllers"
+    "kanayama_Vdot": "proven", "kanayama_reverse": "falsified",
+    "fierro_lewis_ct": "proven", "fl_composite": "conditional",
+    "fl_composite_bs": "proven",
+    "deluca_Vdot": "proven", "deluca_sinc": "holds-numerically", "deluca_ct": "proven",
+    "deluca_composite": "conditional", "deluca_comp_bs": "proven",
+    # the toolkit's own facts, after every controller's claims
+    "codegen_trig": "proven",
+}
+
+
+@pytest.fixture(scope="module")
+def results():
+    return run(VerifyOptions(samples=1000, starts=4))
+
+
+def test_statuses_are_the_established_findings(results):
+    assert {r.claim.id: r.status for r in results} == EXPECTED
+    assert design_ok(results)
+
+
+def test_thm1_residual_and_synthesized_difference_are_reported(results):
+    by_id = {r.claim.id: r for r in results}
+    assert "omega_c - 1" in by_id["thm1"].detail
+    assert "v_c - v_c(10) = 2*delta*k1*omega_c*x_e*(omega_c - 1)/(omega_c**2 + 1)" in \
+        by_id["thm1_synth"].detail
+
+
+def test_conditions_are_tested_part_by_part(results):
+    thm2 = next(r for r in results if r.claim.id == "thm2")
+    assert "d = 0: needed" in thm2.detail and "c1 = c2: needed" in thm2.detail
+
+
+def test_json_report(results, tmp_path):
+    write_reports(results, tmp_path, elapsed=1.0)
+    payload = json.loads((tmp_path / "verify.json").read_text())
+    assert [p["id"] for p in payload] == list(EXPECTED)
+    for entry in payload:
+        assert set(entry) == {"id", "equations", "statement", "status", "detail", "condition",
+                              "counterexample"}
+        assert entry["status"] in STATUSES
+        if entry["status"] in ("falsified", "conditional"):
+            assert entry["counterexample"]
+        assert (entry["condition"] is not None) == (entry["status"] == "conditional")
+    thm1 = payload[[p["id"] for p in payload].index("thm1")]
+    assert {"x_e", "y_e", "theta_e", "v_r", "omega_r", "k1", "delta"} <= set(thm1["counterexample"])
+
+
+def test_markdown_and_latex_exports(results, tmp_path):
+    write_reports(results, tmp_path, elapsed=1.0)
+    md = (tmp_path / "verify.md").read_text()
+    assert "## Derived expressions" in md and "$$" in md and "\\frac" in md
+    tex = (tmp_path / "verify.tex").read_text()
+    assert tex.startswith("\\documentclass") and tex.rstrip().endswith("\\end{document}")
+
+
+def test_table_fits_100_columns_with_one_row_per_claim(results):
+    lines = format_table(results).splitlines()
+    assert max(len(line) for line in lines) <= TABLE_WIDTH == 100
+    starts = [line[1:].split()[0] for line in lines[1:] if line[:2].strip()]
+    assert starts == [r.claim.id for r in results]
+
+
+def test_a_relied_on_conditional_claim_says_so_in_plain_words(results):
+    thm3_synth = next(r for r in results if r.claim.id == "thm3_synth")
+    assert finding(thm3_synth) == ("holds if tau_d is constant; the toolkit relies on it under "
+                                   "that condition")
+    assert finding(next(r for r in results if r.claim.id == "thm2")) == \
+        "holds only if d = 0 and c1 = c2"
+    assert design_summary(results) == ("the toolkit's own design checks out: every claim "
+                                       "marked * holds (thm3_synth if tau_d is constant)")
+    assert "FAILS" not in format_table(results)
+
+
+def test_design_failure_is_detected(results):
+    broken = [r for r in results]
+    synth = next(r for r in broken if r.claim.id == "thm1_synth")
+    synth.status = "falsified"
+    assert not design_ok(broken)
+    assert design_summary(broken) == "the toolkit's own design fails: thm1_synth"
+    synth.status = "proven"
