@@ -23,10 +23,11 @@ from __future__ import annotations
 from functools import cache
 
 import casadi as ca
+import numpy as np
 
 from ..core import symbols as sym
 from ..core.calculus import reduce_angle_trig
-from ..core.model import plant_acceleration, velocity_matrix
+from ..core.model import BODY_FRAME, plant_acceleration, velocity_matrix
 from ..core.reference import Reference, reference_signals
 from ..core.tracking import error_transform
 from . import Controller
@@ -47,6 +48,7 @@ __all__ = [
     "plant_rk4_step",
     "outputs_function",
     "reference_function",
+    "reference_input",
 ]
 
 REF_NAMES = ("x_r", "y_r", "theta_r", "v_r", "omega_r", "v_r_dot", "omega_r_dot", "v_r_ddot",
@@ -58,7 +60,18 @@ PLANT_PARAM_NAMES = ("m", "I", "R", "r", "d", "tau_max_l", "tau_max_r")
 #: What the plant alone records (sampled controller): posture error, reference posture.
 PLANT_OUTPUT_NAMES = ("q_e", "q_r")
 
-_BODY = ca.SX.zeros(3)
+
+
+def reference_input(signals, theta_r):
+    """The ``ref`` input of a controller (layout :data:`REF_NAMES`): x_r, y_r of the
+    reference signals (layout :data:`dcl_sym.core.reference.SIGNAL_NAMES`), the
+    reference heading theta_r [rad] (integrated from omega_r: continuous), then the
+    rates.  Symbolic (``signals`` an SX column) or numeric (a 1-D array)."""
+    if isinstance(signals, ca.SX):
+        return ca.vertcat(signals[0:2], theta_r, signals[2:8])
+    return np.concatenate([signals[0:2], np.ravel(theta_r), signals[2:8]])
+
+
 _ref = ca.vertcat(sym.q_r, sym.nu_r, sym.nu_r_dot, sym.nu_r_ddot)
 _robot = ca.vertcat(*(sym.ROBOT_SYMBOLS[n] for n in PLANT_PARAM_NAMES[:5]))
 
@@ -151,7 +164,7 @@ def closed_loop_rhs(reference: Reference, controller: Controller) -> ca.Function
     p = ca.SX.sym("p", len(controller.param_names))
     p_plant = ca.SX.sym("p_plant", len(PLANT_PARAM_NAMES))
     q, nu, xc, theta_r = X[0:3], X[3:5], X[5:5 + n], X[5 + n]
-    ref = ca.vertcat(signals[0], signals[1], theta_r, signals[2:8])
+    ref = reference_input(signals, theta_r)
     tau, xc_dot, *_ = controller_function(controller)(q, nu, ref, xc, p)
     X_dot = ca.vertcat(_plant_rate(q, nu, tau, tau_d, p_plant), xc_dot, signals[3])
     return _function(
@@ -167,8 +180,8 @@ def outputs_function(reference: Reference, controller: Controller) -> ca.Functio
     n = len(controller.state)
     X = ca.SX.sym("X", len(state_names(controller)))
     p = ca.SX.sym("p", len(controller.param_names))
-    q_r = ca.vertcat(signals[0], signals[1], X[5 + n])
-    ref = ca.vertcat(q_r, signals[2:8])
+    ref = reference_input(signals, X[5 + n])
+    q_r = ref[0:3]
     tau, _, q_e, nu_c, *extra = controller_function(controller)(X[0:3], X[3:5], ref,
                                                                 X[5:5 + n], p)
     return _function(
@@ -224,7 +237,7 @@ def applied_torque(tau: ca.SX, p_plant: ca.SX) -> ca.SX:
 def _plant_rate(q: ca.SX, nu: ca.SX, tau: ca.SX, tau_d: ca.SX, p_plant: ca.SX) -> ca.SX:
     """[q_dot, nu_dot] of the robot with its own parameters p_plant, eqs (2), (4), under
     the applied (saturated) torque."""
-    nu_dot = ca.substitute(plant_acceleration(_BODY, sym.nu, sym.tau, sym.tau_d), _robot,
+    nu_dot = ca.substitute(plant_acceleration(BODY_FRAME, sym.nu, sym.tau, sym.tau_d), _robot,
                            p_plant[0:5])
     nu_dot = ca.substitute([nu_dot], [sym.nu, sym.tau, sym.tau_d],
                            [nu, applied_torque(tau, p_plant), tau_d])[0]

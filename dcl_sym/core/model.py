@@ -15,6 +15,7 @@ from . import symbols as sym
 from .calculus import time_derivative
 
 __all__ = [
+    "BODY_FRAME",
     "kinetic_energy",
     "inertia_matrix",
     "coriolis_matrix",
@@ -25,6 +26,10 @@ __all__ = [
     "reduced_coriolis",
     "plant_acceleration",
 ]
+
+#: The body-frame posture q = 0, where a controller evaluates M_bar and V_bar: both are
+#: posture-independent (the verifier's ``Mbar_invariant`` claim).
+BODY_FRAME = ca.SX.zeros(3)
 
 
 _q_dot = ca.SX.sym("q_dot", 3)

@@ -11,6 +11,7 @@ import math
 import casadi as ca
 import numpy as np
 
+from ..controllers.closed_loop import reference_input
 from ..runtime.firmware import FirmwareController
 from .simulator import disturbance, initial_state, scenario_params
 
@@ -71,7 +72,7 @@ def run_firmware_loop(controller: FirmwareController, scenario, plant, reference
     for k in range(n):
         t = k * period
         signals = first_output(reference(np.array([t])))
-        q, ref = Y[0:3].copy(), np.concatenate([signals[0:2], Y[5:6], signals[2:8]])
+        q, ref = Y[0:3].copy(), reference_input(signals, Y[5])
         if wrapped:
             q[2], ref[2] = principal_angle(q[2]), principal_angle(ref[2])
         res = controller.step(q, Y[3:5], ref, period if k else 0.0)

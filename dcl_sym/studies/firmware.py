@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ..codegen.firmware.emitter import FirmwareSource, firmware_sources
-from ..controllers.closed_loop import plant_rk4_step, reference_function
+from ..controllers.closed_loop import plant_rk4_step, reference_function, reference_input
 from ..core.reference import REFERENCES
 from ..fileio import atomic_write_text
 from ..runtime.firmware import FirmwareController
@@ -338,7 +338,7 @@ def measurement_samples(count: int = 32, cache_dir: str | Path = "build/cache"
         signals = first_output(ref_fun(run["t"][k]))
         Y = run["Y"][k]
         q.append(Y[0:3])
-        ref.append(np.concatenate([signals[0:2], Y[5:6], signals[2:8]]))
+        ref.append(reference_input(signals, Y[5]))
     return {"q": np.array(q), "nu": run["Y"][picks, 3:5], "ref": np.array(ref),
             "dt": np.full(count, 1e-3), "xc": run["xc"][picks - 1],
             "theta_e": run["theta_e"][picks - 1]}

@@ -16,6 +16,7 @@ from functools import cache
 import casadi as ca
 
 from ...core.calculus import time_derivative
+from ...core.model import BODY_FRAME
 from ...core.tracking import error_dynamics
 from ..base import Controller, Laws
 from . import printed as paper
@@ -29,9 +30,6 @@ __all__ = ["LAWS", "PAPER", "PAPER_PRINTED", "laws_in_error_coordinates"]
 
 #: The two forms of the paper's laws: the toolkit's derived ones and the printed ones.
 LAWS = ("derived", "printed")
-#: M_bar and V_bar are evaluated in the body frame (q = 0), which the verifier's
-#: ``Mbar_invariant`` claim justifies.
-_BODY = ca.SX.zeros(3)
 
 
 def _virtual_velocity(law: str) -> ca.SX:
@@ -58,12 +56,12 @@ def laws_in_error_coordinates(law: str) -> tuple[ca.SX, ...]:
         (sym.nu_r_dot, sym.nu_r_ddot),
     ])
     if law == "derived":
-        tau = torque_law(_BODY, sym.nu, sym.nu_c, sym.nu_c_dot, sym.int_e, sym.tau_hat_d)
-        tau_hat_dot = observer_rate(_BODY, sym.nu, sym.nu_c, sym.nu_c_dot, sym.int_e)
+        tau = torque_law(BODY_FRAME, sym.nu, sym.nu_c, sym.nu_c_dot, sym.int_e, sym.tau_hat_d)
+        tau_hat_dot = observer_rate(BODY_FRAME, sym.nu, sym.nu_c, sym.nu_c_dot, sym.int_e)
     else:
-        tau = paper.eq14_torque(_BODY, sym.nu, sym.nu_c, sym.nu_c_dot, sym.int_e,
+        tau = paper.eq14_torque(BODY_FRAME, sym.nu, sym.nu_c, sym.nu_c_dot, sym.int_e,
                                 sym.tau_hat_d)
-        tau_hat_dot = paper.eq15_observer(_BODY, sliding_surface(sym.nu_c, sym.nu, sym.int_e))
+        tau_hat_dot = paper.eq15_observer(BODY_FRAME, sliding_surface(sym.nu_c, sym.nu, sym.int_e))
     surface = sliding_surface(sym.nu_c, sym.nu, sym.int_e)
     xc_dot = ca.vertcat(sym.nu_c - sym.nu, tau_hat_dot)
     outs = [tau, xc_dot, sym.q_e, sym.nu_c, surface]
