@@ -72,7 +72,7 @@ def _codegen(args: argparse.Namespace) -> int:
 
 
 def _firmware(args: argparse.Namespace) -> int:
-    from .codegen.firmware.emitter import FIGURES_PATH, TARGETS
+    from .codegen.firmware import FIGURES_PATH, TARGETS
     from .controllers.paper.gains import param_vector
     from .studies.firmware import ToolchainMissing, measure, measurement_samples, write_figures
 

@@ -3,7 +3,7 @@ shared library and stepped from Python through ``ctypes``.
 
 :class:`FirmwareController` is the binding the sampled simulation, the tests and
 ``make firmware`` use; its ``ctypes`` structures are built from the same field lists
-the emitter prints (:func:`dcl_sym.codegen.firmware.emitter.struct_fields`), so the two
+the emitter prints (:func:`dcl_sym.codegen.firmware.struct_fields`), so the two
 cannot drift apart.
 """
 
@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..codegen.firmware.emitter import (
+from ..codegen.firmware import (
     DT_MAX,
     PRECISIONS,
     FirmwareSource,

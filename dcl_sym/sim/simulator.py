@@ -41,7 +41,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ..codegen.firmware.emitter import STATUS, Status
+from ..codegen.firmware import STATUS, Status
 from ..codegen.library import SIMULATION_SOURCES, compile_library, generate
 from ..controllers import ROBOT_NAMES
 from ..controllers.closed_loop import PLANT_STATE_NAMES, closed_loop_rhs, output_layout, state_names

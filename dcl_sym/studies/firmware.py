@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..codegen.firmware.emitter import FirmwareSource, firmware_sources
+from ..codegen.firmware import FirmwareSource, firmware_sources
 from ..controllers.closed_loop import plant_rk4_step, reference_function, reference_input
 from ..core.reference import REFERENCES
 from ..fileio import atomic_write_text

@@ -7,8 +7,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from dcl_sym.codegen.firmware import emitter as firmware
-from dcl_sym.codegen.firmware.emitter import Status
+from dcl_sym.codegen import firmware
+from dcl_sym.codegen.firmware import Status
 from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.controllers.closed_loop import controller_step_function
 from dcl_sym.controllers.paper.gains import param_vector

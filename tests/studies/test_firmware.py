@@ -3,7 +3,7 @@ import json
 import numpy as np
 import pytest
 
-from dcl_sym.codegen.firmware import emitter as firmware
+from dcl_sym.codegen import firmware
 from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.controllers.paper.gains import param_vector
 from dcl_sym.studies import firmware as crossbuild

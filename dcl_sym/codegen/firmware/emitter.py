@@ -1,16 +1,9 @@
 """Firmware-grade controller C (``generated/firmware/``): the controller step alone,
 in ``float`` (``dcl_controller_f32``) and ``double`` (``dcl_controller_f64``).
 
-The C is written here, not by CasADi's code generator (whose float build keeps double
-literals and calls ``sin``/``cos``): :func:`emit_step` walks the SX instruction list of a
-controller step and prints straight-line C with literals and math functions of the
-chosen precision.  The instructions are split three ways:
-
-- *hoisted*: depend on the parameters p only; computed once by ``*_init`` into the
-  caller-owned config struct;
-- *body*: depend on the measurement, the reference, the controller state and dt;
-- *tail*: depend on the controller state the torque is computed with (``xc_used``);
-  evaluated once per call, and a second time only while the output saturates.
+The C is written here from the statements of the law
+(:func:`dcl_sym.codegen.firmware.program.program`) and the struct fields
+(:func:`dcl_sym.codegen.firmware.layout.struct_fields`).
 
 Around any controller step with the project's signature
 ``(q, nu, ref, xc, p, dt) -> (tau, xc_new, *extras)`` (:class:`StepLayout` names the
@@ -29,443 +22,40 @@ integrators to protect and the heading period), the generic wrapper adds:
   without integrators has no such path (its torque is just saturated), and a static law
   (no controller state) no state arrays at all: C99 has no empty array.
 
-:class:`FirmwareController` compiles the firmware C for the host and steps it from
-Python through ``ctypes``.
+:class:`dcl_sym.runtime.firmware.FirmwareController` compiles the firmware C for the
+host and steps it from Python through ``ctypes``.
 """
 
 from __future__ import annotations
 
 import hashlib
+import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from enum import IntEnum
 from functools import cache
 from pathlib import Path
 
-import casadi as ca
-import numpy as np
-
-from ...controllers import CONTROLLERS, Controller
-from ...controllers.closed_loop import REF_NAMES, controller_step_function
-from ...core.calculus import op_name
+from ...controllers import CONTROLLERS
 from ...fileio import atomic_write_text
 from ...version import __version__
+from .layout import (
+    CONFIG_TAG,
+    HEADING_MAX,
+    PRECISIONS,
+    STATUS,
+    TARGETS,
+    Field,
+    StepLayout,
+    controller_layout,
+    entries,
+    paper_layout,
+    struct_fields,
+)
+from .program import Program, literal, math_function, program
 
-__all__ = [
-    "PRECISIONS",
-    "STATUS",
-    "DT_MAX",
-    "HEADING_MAX",
-    "TARGETS",
-    "FIGURES_PATH",
-    "Status",
-    "StepLayout",
-    "FirmwareSource",
-    "controller_layout",
-    "paper_layout",
-    "emit_step",
-    "firmware_sources",
-    "write_firmware",
-]
-
-#: Precision tag -> C type.
-PRECISIONS = {"f32": "float", "f64": "double"}
-#: Default largest accepted sample time [s].
-DT_MAX = 0.05
-#: Largest accepted |theta|, |theta_r| and |theta_e| [rad] (about 15,900 turns).
-HEADING_MAX = 1.0e5
-#: Targets of the f32 step (issue 7): instructions per call, .text [B], stack [B].
-TARGETS = {"instructions_per_call": 1500, "text_bytes": 4096, "stack_bytes": 512}
-#: Status codes of ``*_init`` and ``*_step``: name -> (value, meaning).
-STATUS = {
-    "OK": (0, "success"),
-    "NULL_POINTER": (1, "a pointer argument is NULL"),
-    "INVALID_PARAMETER": (2, "a parameter, limit or dt_max is invalid, or the config was "
-                             "not set by a successful init"),
-    "NON_FINITE_INPUT": (3, "an input (q, nu, ref or dt) is NaN or infinite"),
-    "DT_OUT_OF_RANGE": (4, "dt < 0 or dt > dt_max"),
-    "HEADING_OUT_OF_RANGE": (5, "|theta|, |theta_r| or the tracked |theta_e| exceeds "
-                                f"{HEADING_MAX:g} rad"),
-    "NUMERICAL_ERROR": (6, "the law produced a non-finite value from valid inputs"),
-}
-
-
-class Status(IntEnum):
-    """The status codes of the firmware step (:data:`STATUS`)."""
-
-    OK = 0
-    NULL_POINTER = 1
-    INVALID_PARAMETER = 2
-    NON_FINITE_INPUT = 3
-    DT_OUT_OF_RANGE = 4
-    HEADING_OUT_OF_RANGE = 5
-    NUMERICAL_ERROR = 6
-
-
-_TAG = 0x44434C31  # "DCL1": set in a config by a successful init
-
-#: Units and documented ranges of the step's inputs (the ranges the step accepts; inputs
-#: are guarded to be finite, dt and headings also to their ranges).
-_UNITS = {
-    "x": "m", "y": "m", "theta": "rad", "v": "m/s", "omega": "rad/s",
-    "x_r": "m", "y_r": "m", "theta_r": "rad", "v_r": "m/s", "omega_r": "rad/s",
-    "v_r_dot": "m/s^2", "omega_r_dot": "rad/s^2", "v_r_ddot": "m/s^3",
-    "omega_r_ddot": "rad/s^4", "int_e_v": "m", "int_e_omega": "rad",
-    "tau_hat_l": "N m", "tau_hat_r": "N m", "m": "kg", "I": "kg m^2", "R": "m", "r": "m",
-    "d": "m", "dt": "s",
-}
-_UNITS["omega_r_ddot"] = "rad/s^3"
-_RANGE_FINITE = "finite"
-_RANGE_HEADING = f"any branch, |value| <= {HEADING_MAX:g}"
-
-
-@dataclass(frozen=True)
-class StepLayout:
-    """What the generic firmware wrapper needs to know about a controller step.
-
-    Parameters
-    ----------
-    step : casadi.Function
-        ``(q, nu, ref, xc, p, dt) -> (tau, xc_new, *extras)``: q (3) the posture
-        [m, m, rad], nu (2), ref (reference sample, ``ref[2]`` = theta_r), xc the
-        controller state, p the parameters, dt [s]; tau (2) the wheel torques [N m]
-        computed with xc_new = xc advanced over dt (with dt = 0, xc_new = xc).
-    state_names : tuple of str
-        Names of the entries of xc.
-    integrators : tuple of str
-        Entries of xc held while the torque saturates (anti-windup).
-    heading_period_turns : int or None
-        The step is periodic in theta_e = theta_r - theta with this period in turns
-        (2 for a law in theta_e/2, 1 for one in theta_e); None: not periodic, the step
-        sees the continuous theta_e.
-    param_names : tuple of str
-        Names of the entries of p.
-    positive : frozenset of str
-        Parameters that must be > 0 (the rest must be finite).
-    ref_names : tuple of str
-        Names of the entries of ref.
-    """
-
-    step: ca.Function
-    state_names: tuple[str, ...]
-    integrators: tuple[str, ...]
-    heading_period_turns: int | None
-    param_names: tuple[str, ...]
-    positive: frozenset[str]
-    ref_names: tuple[str, ...]
-
-    def __post_init__(self) -> None:
-        expected = ("q", "nu", "ref", "xc", "p", "dt")
-        names = tuple(self.step.name_in(i) for i in range(self.step.n_in()))
-        if names != expected:
-            raise ValueError(f"`step` must take the inputs {expected}, got {names}")
-        outs = tuple(self.step.name_out(i) for i in range(self.step.n_out()))
-        if outs[:2] != ("tau", "xc_new"):
-            raise ValueError(f"`step` must return (tau, xc_new, ...), got {outs}")
-        sizes = {"q": 3, "nu": 2, "ref": len(self.ref_names), "xc": len(self.state_names),
-                 "p": len(self.param_names), "dt": 1}
-        for i, name in enumerate(expected):
-            if self.step.numel_in(i) != sizes[name]:
-                raise ValueError(f"`step` input `{name}` must have {sizes[name]} entries, "
-                                 f"got {self.step.numel_in(i)}")
-        unknown = set(self.integrators) - set(self.state_names)
-        if unknown:
-            raise ValueError(f"`integrators` must be entries of `state_names`, got "
-                             f"{sorted(unknown)}")
-        turns = self.heading_period_turns
-        if turns is not None and (isinstance(turns, bool) or not isinstance(turns, int)
-                                  or turns < 1):
-            raise ValueError(f"`heading_period_turns` must be an integer >= 1 or None, "
-                             f"got {turns!r}")
-
-    @property
-    def extras(self) -> tuple[tuple[str, int], ...]:
-        """(name, size) of the step's outputs after tau and xc_new."""
-        return tuple((self.step.name_out(i), self.step.numel_out(i))
-                     for i in range(2, self.step.n_out()))
-
-
-@cache
-def controller_layout(controller: Controller) -> StepLayout:
-    """The firmware layout of any controller, from its descriptor: its step
-    (:func:`dcl_sym.closed_loop.controller_step_function`, named by its
-    ``firmware_name``), its state and integrators, the period of its law in theta_e
-    and the parameters that must be > 0 (the robot's m, I, R, r and its positive
-    gains)."""
-    turns = controller.heading_period / (2 * math.pi)
-    return StepLayout(
-        step=controller_step_function(controller, controller.firmware_name),
-        state_names=controller.state_names,
-        integrators=controller.integrators,
-        heading_period_turns=round(turns) if abs(turns - round(turns)) < 1e-12 else None,
-        param_names=controller.param_names,
-        positive=frozenset({"m", "I", "R", "r"}) | controller.positive_gains,
-        ref_names=REF_NAMES,
-    )
-
-
-def paper_layout() -> StepLayout:
-    """The paper's controller with the toolkit's derived laws: the integral of e_nu and
-    the disturbance estimate are protected; the law is 4 pi periodic in theta_e (it uses
-    theta_e/2, eq. (9))."""
-    return controller_layout(CONTROLLERS["paper"])
-
-
-# --------------------------------------------------------------------------------------------
-# The split function and its C
-# --------------------------------------------------------------------------------------------
-
-_HOIST, _BODY, _TAIL = 1, 2, 4
-
-
-def _split_function(layout: StepLayout) -> ca.Function:
-    """(q, nu, ref, xc, p, dt, xc_used) -> (xc_adv, tau, *extras): the state advanced
-    over dt, and the outputs of the step computed with the state xc_used."""
-    f = layout.step
-    ins = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
-    xc_used = ca.SX.sym("xc_used", f.sparsity_in(3))
-    advanced = f(*ins)[1]
-    used = f(*ins[:3], xc_used, ins[4], 0)
-    names_out = ["xc_adv"] + [f.name_out(i) for i in range(f.n_out()) if i != 1]
-    return ca.Function(f"{f.name()}_split", [*ins, xc_used],
-                       ca.cse([advanced, used[0], *used[2:]]),
-                       [*(f.name_in(i) for i in range(f.n_in())), "xc_used"], names_out)
-
-
-def _literal(value: float, ctype: str) -> str:
-    if not math.isfinite(value):
-        raise ValueError(f"a constant of the controller is not finite: {value}")
-    if ctype == "float":
-        text = str(np.float32(value))
-        if not math.isfinite(float(np.float32(value))):
-            raise ValueError(f"the constant {value!r} overflows float")
-    else:
-        text = repr(float(value))
-    if not any(c in text for c in ".en"):
-        text += ".0"
-    text += "f" if ctype == "float" else ""
-    return f"({text})" if text.startswith("-") else text
-
-
-def _power_of_two(value: float | None) -> bool:
-    return value is not None and value != 0 and math.isfinite(value) and \
-        math.frexp(abs(value))[0] == 0.5
-
-
-def _math(name: str, ctype: str) -> str:
-    return name + ("f" if ctype == "float" else "")
-
-
-#: Single-precision kernels used instead of newlib's sinf, cosf and tanhf, whose
-#: large-argument reduction (never reached here: arguments are reduced headings and
-#: bounded sliding variables) would take more than 3 kB of flash.  Minimax polynomials of
-#: the Cephes library (S. L. Moshier, sinf.c, cosf.c, expf.c) after a Cody-Waite
-#: reduction, and tanh from exp; ``tests/test_firmware.py`` measures their errors
-#: against double.
-_F32_KERNELS = {
-    "sin_cos": """\
-/* sin(x) (cos_wanted = 0) or cos(x) (1), |x| <= 8192: x = j pi/2 + r, |r| <= pi/4. */
-static float @_sin_cos(float x, unsigned cos_wanted) {
-  const float k = x * 0.636619772f;
-  const long j = (long)(k + (k >= 0.0f ? 0.5f : -0.5f));
-  const float fj = (float)j;
-  const float r = ((x - fj * 1.5703125f) - fj * 4.83751297e-4f) - fj * 7.54978995e-8f;
-  const float z = r * r;
-  const float s = ((-1.9515295891e-4f * z + 8.3321608736e-3f) * z - 1.6666654611e-1f) * z * r
-      + r;
-  const float c = ((2.443315711809948e-5f * z - 1.388731625493765e-3f) * z
-      + 4.166664568298827e-2f) * z * z - 0.5f * z + 1.0f;
-  const unsigned long quadrant = (unsigned long)j + cos_wanted;
-  const float v = (quadrant & 1u) ? c : s;
-  return (quadrant & 2u) ? -v : v;
-}
-""",
-    "sin": """\
-static float @_sin(float x) { return @_sin_cos(x, 0u); }
-""",
-    "cos": """\
-static float @_cos(float x) { return @_sin_cos(x, 1u); }
-""",
-    "exp": """\
-/* exp(x), 0 <= x <= 18: x = n ln 2 + r, exp(r) by a polynomial, 2^n from its bits. */
-static float @_exp(float x) {
-  const long n = (long)(x * 1.44269504f + 0.5f);
-  const float fn = (float)n;
-  const float r = (x - fn * 0.693359375f) + fn * 2.12194440e-4f;
-  union { float f; uint32_t u; } scale;
-  scale.u = (uint32_t)(n + 127) << 23;
-  return ((((((1.9875691500e-4f * r + 1.3981999507e-3f) * r + 8.3334519073e-3f) * r
-      + 4.1665795894e-2f) * r + 1.6666665459e-1f) * r + 5.0000001201e-1f) * (r * r) + r
-      + 1.0f) * scale.f;
-}
-""",
-    "tanh": """\
-/* tanh(x) = sign(x) (1 - 2 / (exp(2|x|) + 1)) up to |x| = 9, +-1 beyond (where tanh
- * rounds to +-1 in float): absolute error below 2e-7 (the law needs tanh absolutely,
- * as sigma1 tanh(kappa S)). */
-static float @_tanh(float x) {
-  const float a = fabsf(x);
-  const float t = a > 9.0f ? 1.0f : 1.0f - 2.0f / (@_exp(a + a) + 1.0f);
-  return x < 0.0f ? -t : t;
-}
-""",
-}
-#: Kernels each kernel needs, emitted before it.
-_F32_NEEDS = {"sin": ("sin_cos",), "cos": ("sin_cos",), "tanh": ("exp",)}
-
-
-def _kernels(used: set[str], name: str) -> list[str]:
-    """The single-precision kernels among ``used`` math names, with what they need."""
-    wanted = {k for u in used for k in (*_F32_NEEDS.get(u, ()), u) if u in _F32_NEEDS}
-    return [_F32_KERNELS[k].replace("@", name) for k in _F32_KERNELS if k in wanted]
-
-
-#: CasADi operation -> C expression of its operands (a, b) for a math-name function m.
-_C_OPS = {
-    ca.OP_ADD: lambda a, b, m: f"{a} + {b}",
-    ca.OP_SUB: lambda a, b, m: f"{a} - {b}",
-    ca.OP_MUL: lambda a, b, m: f"{a} * {b}",
-    ca.OP_DIV: lambda a, b, m: f"{a} / {b}",
-    ca.OP_NEG: lambda a, b, m: f"-{a}",
-    ca.OP_SQ: lambda a, b, m: f"{a} * {a}",
-    ca.OP_TWICE: lambda a, b, m: f"{a} + {a}",
-    ca.OP_INV: lambda a, b, m: f"{m('1')} / {a}",
-    ca.OP_SQRT: lambda a, b, m: f"{m('sqrt')}({a})",
-    ca.OP_EXP: lambda a, b, m: f"{m('exp')}({a})",
-    ca.OP_LOG: lambda a, b, m: f"{m('log')}({a})",
-    ca.OP_POW: lambda a, b, m: f"{m('pow')}({a}, {b})",
-    ca.OP_CONSTPOW: lambda a, b, m: f"{m('pow')}({a}, {b})",
-    ca.OP_SIN: lambda a, b, m: f"{m('sin')}({a})",
-    ca.OP_COS: lambda a, b, m: f"{m('cos')}({a})",
-    ca.OP_TAN: lambda a, b, m: f"{m('tan')}({a})",
-    ca.OP_ATAN: lambda a, b, m: f"{m('atan')}({a})",
-    ca.OP_ATAN2: lambda a, b, m: f"{m('atan2')}({a}, {b})",
-    ca.OP_TANH: lambda a, b, m: f"{m('tanh')}({a})",
-    ca.OP_FABS: lambda a, b, m: f"{m('fabs')}({a})",
-    ca.OP_FMIN: lambda a, b, m: f"{m('fmin')}({a}, {b})",
-    ca.OP_FMAX: lambda a, b, m: f"{m('fmax')}({a}, {b})",
-    # CasADi's sign: -1, 1, or x itself for +-0 and NaN
-    ca.OP_SIGN: lambda a, b, m: (f"({a} < {m('0')} ? -{m('1')} : "
-                                 f"({a} > {m('0')} ? {m('1')} : {a}))"),
-    ca.OP_LT: lambda a, b, m: f"({a} < {b} ? {m('1')} : {m('0')})",
-    ca.OP_LE: lambda a, b, m: f"({a} <= {b} ? {m('1')} : {m('0')})",
-    ca.OP_IF_ELSE_ZERO: lambda a, b, m: f"({a} != {m('0')} ? {b} : {m('0')})",
-    ca.OP_EQ: lambda a, b, m: f"({a} == {b} ? {m('1')} : {m('0')})",
-    ca.OP_NE: lambda a, b, m: f"({a} != {b} ? {m('1')} : {m('0')})",
-    ca.OP_NOT: lambda a, b, m: f"({a} == {m('0')} ? {m('1')} : {m('0')})",
-    ca.OP_AND: lambda a, b, m: f"({a} != {m('0')} && {b} != {m('0')} ? {m('1')} : {m('0')})",
-    ca.OP_OR: lambda a, b, m: f"({a} != {m('0')} || {b} != {m('0')} ? {m('1')} : {m('0')})",
-}
-
-
-@dataclass(frozen=True)
-class _Program:
-    """The C pieces of one precision: hoisted code (init), body, tail, and the sizes."""
-
-    init: list[str]
-    body: list[str]
-    tail: list[str]
-    n_hoisted: int
-    n_body: int
-    kernels: list[str]
-
-
-def _program(layout: StepLayout, name: str, ctype: str) -> _Program:
-    """Walk the split function's instructions and print its C (see the module doc)."""
-    f = _split_function(layout)
-    numbers = {"0": _literal(0.0, ctype), "1": _literal(1.0, ctype)}
-    used: set[str] = set()
-
-    def m(fn: str) -> str:
-        if fn in numbers:
-            return numbers[fn]
-        if ctype == "float" and fn in _F32_NEEDS:
-            used.add(fn)
-            return f"{name}_{fn}"
-        return _math(fn, ctype)
-
-    kinds = {0: _BODY, 1: _BODY, 2: _BODY, 3: _BODY, 4: _HOIST, 5: _BODY, 6: _TAIL}
-    input_arrays = {0: "q", 1: "nu", 2: "ref", 3: "xc", 4: "p", 5: "dt", 6: "xu"}
-    slot: dict[int, int] = {}  # work slot -> defining instruction
-    cls: dict[int, int] = {}  # instruction -> class (0 for a constant)
-    code: dict[int, str] = {}  # instruction -> C expression (operands by instruction id)
-    operands: dict[int, list[int]] = {}
-    constants: dict[int, float] = {}
-    outputs: list[tuple[int, int, int]] = []  # (output, nz, instruction or -1 for zero)
-    for k in range(f.n_instructions()):
-        op, ins, outs = f.instruction_id(k), f.instruction_input(k), f.instruction_output(k)
-        if op == ca.OP_OUTPUT:
-            outputs.append((outs[0], outs[1], slot[ins[0]]))
-            continue
-        if op == ca.OP_INPUT:
-            cls[k] = kinds[ins[0]]
-            array = input_arrays[ins[0]]
-            code[k] = array if array == "dt" else f"{array}[{ins[1]}]"
-        elif op == ca.OP_CONST:
-            cls[k], constants[k] = 0, f.instruction_constant(k)
-            code[k] = _literal(constants[k], ctype)
-        elif op == ca.OP_DIV and _power_of_two(constants.get(slot[ins[1]])):
-            # x / 2^n as x * 2^-n: the same value, without a division
-            a = slot[ins[0]]
-            cls[k], operands[k] = cls[a] or _HOIST, [a]
-            code[k] = f"@{a} * {_literal(1 / constants[slot[ins[1]]], ctype)}"
-        elif op in _C_OPS:
-            args = [slot[i] for i in ins]
-            cls[k] = max((cls[a] for a in args), default=0) or _HOIST
-            operands[k] = args
-            refs = [f"@{a}" for a in args] + [""]
-            code[k] = _C_OPS[op](refs[0], refs[1], m)
-        else:
-            raise NotImplementedError(f"CasADi operation {op_name(op)} has no C emitter")
-        slot[outs[0]] = k
-    # values crossing a boundary: hoisted -> config h[], body -> b[]
-    crossing = {_HOIST: {}, _BODY: {}}
-    for k, args in operands.items():
-        for a in args:
-            if 0 < cls[a] < cls[k]:
-                crossing[cls[a]].setdefault(a, len(crossing[cls[a]]))
-    for _, _, a in outputs:
-        if cls[a] in crossing and cls[a] != _BODY:
-            crossing[cls[a]].setdefault(a, len(crossing[cls[a]]))
-    tail_outputs = [o for o in outputs if o[0] > 0]
-    for _, _, a in tail_outputs:
-        if cls[a] == _BODY:
-            crossing[_BODY].setdefault(a, len(crossing[_BODY]))
-
-    def ref(a: int, where: int) -> str:
-        if cls[a] == 0:
-            return code[a]
-        if cls[a] == where:
-            return f"w{a}"
-        return f"h[{crossing[_HOIST][a]}]" if cls[a] == _HOIST else f"b[{crossing[_BODY][a]}]"
-
-    def render(k: int, where: int) -> str:
-        text = code[k]
-        for a in sorted(set(operands.get(k, ())), reverse=True):
-            text = text.replace(f"@{a}", ref(a, where))
-        return f"  const {ctype} w{k} = {text};"
-
-    sections = {_HOIST: [], _BODY: [], _TAIL: []}
-    for k in sorted(cls):
-        if cls[k]:
-            sections[cls[k]].append(render(k, cls[k]))
-    sections[_HOIST] += [f"  h[{j}] = w{a};" for a, j in crossing[_HOIST].items()]
-    sections[_BODY] += [f"  b[{j}] = w{a};" for a, j in crossing[_BODY].items()]
-    sections[_BODY] += [f"  xc_adv[{nz}] = {ref(a, _BODY)};" for o, nz, a in outputs if o == 0]
-    names = [f.name_out(i) for i in range(f.n_out())]
-    sections[_TAIL] += [f"  law->{names[o]}[{nz}] = {ref(a, _TAIL)};"
-                        for o, nz, a in tail_outputs]
-    for i in range(f.n_out()):
-        if not f.sparsity_out(i).is_dense():
-            raise ValueError(f"output `{names[i]}` of the step must be dense")
-    return _Program(sections[_HOIST], sections[_BODY], sections[_TAIL],
-                    len(crossing[_HOIST]), len(crossing[_BODY]), _kernels(used, name))
-
-
-# --------------------------------------------------------------------------------------------
-# The C files
-# --------------------------------------------------------------------------------------------
+__all__ = ["FIGURES_PATH", "FirmwareSource", "emit_step", "firmware_sources",
+           "write_firmware"]
 
 #: Cody-Waite split of 2 pi per C type: (hi, lo); n * hi is exact for |n| < 2**16 (float)
 #: and 2**20 (double), far above HEADING_MAX / (2 pi).
@@ -475,83 +65,11 @@ _TWO_PI_SPLIT = {
 }
 
 
-@dataclass(frozen=True)
-class _Field:
-    name: str
-    kind: str  # "real", "int", "uint", "tag"
-    count: int
-    doc: str
-    array: bool = True  # a C array even of one entry (False: a scalar, count 1)
-
-
-def _entries(names: Sequence[str], ranges: dict[str, str] | None = None) -> str:
-    ranges = ranges or {}
-    return ", ".join(f"{n} [{_UNITS.get(n, '-')}]" + (f" ({ranges[n]})" if n in ranges else "")
-                     for n in names)
-
-
-def struct_fields(layout: StepLayout, n_hoisted: int) -> dict[str, list[_Field]]:
-    """Fields of the four structs of the API (shared by the C and the ctypes binding)."""
-    heading = {"theta": _RANGE_HEADING, "theta_r": _RANGE_HEADING}
-    extras = [_Field(name, "real", size, _EXTRA_DOCS.get(name, name))
-              for name, size in layout.extras]
-    n_x = len(layout.state_names)
-    return {
-        "config": [
-            _Field("h", "real", max(n_hoisted, 1),
-                   "parameter-only subexpressions of the law, set by init"),
-            _Field("tau_max", "real", 2, "torque limit per wheel, left and right [N m] (> 0, "
-                   "may be +inf)"),
-            _Field("dt_max", "real", 1, "largest accepted dt [s] (> 0, finite)", False),
-            _Field("tag", "tag", 1, "set by a successful init; any other value is rejected",
-                   False),
-        ],
-        "state": [
-            # a static law (no controller state) has no xc at all: C has no empty array
-            *([_Field("xc", "real", n_x, "controller state: "
-                      + _entries(layout.state_names))] if n_x else []),
-            _Field("theta_e", "real", 1, "continuous heading error theta_r - theta [rad]; "
-                   "0 after reset, so the first step takes the principal value", False),
-        ],
-        "input": [
-            _Field("q", "real", 3, "measured posture: " + _entries(("x", "y", "theta"), heading)),
-            _Field("nu", "real", 2, "measured velocity: " + _entries(("v", "omega"))),
-            _Field("ref", "real", len(layout.ref_names),
-                   "reference sample: " + _entries(layout.ref_names, heading)),
-            _Field("dt", "real", 1, "time since the previous call [s], 0 <= dt <= "
-                   "config.dt_max (0 at the first call)", False),
-        ],
-        "output": [
-            _Field("tau", "real", 2, "wheel torques to apply, tau_l, tau_r [N m], within "
-                   "+-tau_max; zero on error"),
-            _Field("tau_demand", "real", 2, "torques the law asked for, before the limits "
-                   "[N m]"),
-            *extras,
-            _Field("theta_e", "real", 1, "continuous heading error [rad]", False),
-            _Field("saturated", "uint", 1, "bit 0: left wheel at its limit, bit 1: right",
-                   False),
-            _Field("held", "uint", 1, "1 when the protected integrators were held, or "
-                   "advanced only part of the way (anti-windup)"
-                   + ("" if layout.integrators else "; always 0: no integrators"), False),
-        ],
-    }
-
-
-_EXTRA_DOCS = {
-    "q_e": "posture error x_e [m], y_e [m], theta_e [rad] (theta_e as the law saw it: "
-           "reduced by the law's period)",
-    "nu_c": "virtual velocity v_c [m/s], omega_c [rad/s]",
-    "s": "sliding variable (11) [m/s, rad/s]",
-    "e_nu": "velocity error nu_c - nu: e_v [m/s], e_omega [rad/s]",
-    "e_wheel": "wheel-speed errors, left and right [rad/s]",
-}
-
-
 def _c_type(kind: str, ctype: str) -> str:
     return {"real": ctype, "int": "int", "uint": "unsigned", "tag": "unsigned long"}[kind]
 
 
-def _c_struct(name: str, fields: list[_Field], ctype: str) -> list[str]:
+def _c_struct(name: str, fields: list[Field], ctype: str) -> list[str]:
     lines = ["typedef struct {"]
     for fld in fields:
         dim = f"[{fld.count}]" if fld.array else ""
@@ -586,7 +104,7 @@ def _status_doc(prefix: str) -> list[str]:
             for name, (value, meaning) in STATUS.items()]
 
 
-def _header(layout: StepLayout, name: str, ctype: str, fields: dict[str, list[_Field]]
+def _header(layout: StepLayout, name: str, ctype: str, fields: dict[str, list[Field]]
             ) -> str:
     macro = name.upper()
     lines = [
@@ -603,7 +121,7 @@ def _header(layout: StepLayout, name: str, ctype: str, fields: dict[str, list[_F
         f" *   each sample: fill in; status = {name}_step(&cfg, &st, &in, &out);",
         " *                apply out.tau (zero torque when status != OK).",
         " *",
-        f" * p ({len(layout.param_names)}): " + _entries(layout.param_names) + ";",
+        f" * p ({len(layout.param_names)}): " + entries(layout.param_names) + ";",
         " *   all finite; " + ", ".join(sorted(layout.positive, key=layout.param_names.index))
         + " > 0.",
         " *",
@@ -634,7 +152,7 @@ def _header(layout: StepLayout, name: str, ctype: str, fields: dict[str, list[_F
         f"#define {macro}_N_PARAMS {len(layout.param_names)}",
         f"#define {macro}_N_STATE {len(layout.state_names)}",
         f"#define {macro}_N_REF {len(layout.ref_names)}",
-        f"#define {macro}_HEADING_MAX {_literal(HEADING_MAX, ctype)} /* [rad] */",
+        f"#define {macro}_HEADING_MAX {literal(HEADING_MAX, ctype)} /* [rad] */",
         "",
         f"enum {name}_status {{",
         *[f"  {macro}_{n} = {v}," for n, (v, _) in STATUS.items()],
@@ -674,8 +192,8 @@ def _header(layout: StepLayout, name: str, ctype: str, fields: dict[str, list[_F
 def _anti_windup_helpers(name: str, ctype: str) -> list[str]:
     """The excess over the limits and the fraction of the integration step that keeps
     the torque within them (only for a law with integrators to protect)."""
-    lit = lambda v: _literal(v, ctype)  # noqa: E731
-    fabs = _math("fabs", ctype)
+    lit = lambda v: literal(v, ctype)  # noqa: E731
+    fabs = math_function("fabs", ctype)
     return [
         f"static {ctype} {name}_excess(const {ctype} tau[2], const {ctype} tau_max[2]) {{",
         f"  {ctype} excess = {lit(0)};",
@@ -706,11 +224,11 @@ def _anti_windup_helpers(name: str, ctype: str) -> list[str]:
     ]
 
 
-def _source(layout: StepLayout, name: str, ctype: str, prog: _Program,
-            fields: dict[str, list[_Field]]) -> str:
+def _source(layout: StepLayout, name: str, ctype: str, prog: Program,
+            fields: dict[str, list[Field]]) -> str:
     macro = name.upper()
-    lit = lambda v: _literal(v, ctype)  # noqa: E731
-    fabs = _math("fabs", ctype)
+    lit = lambda v: literal(v, ctype)  # noqa: E731
+    fabs = math_function("fabs", ctype)
     hi, lo = _TWO_PI_SPLIT[ctype]
     protected = [layout.state_names.index(n) for n in layout.integrators]
     # a static law (no state) has no state arrays at all; without integrators there is
@@ -833,7 +351,7 @@ def _source(layout: StepLayout, name: str, ctype: str, prog: _Program,
         "  cfg->tau_max[0] = tau_max[0];",
         "  cfg->tau_max[1] = tau_max[1];",
         "  cfg->dt_max = dt_max;",
-        f"  cfg->tag = 0x{_TAG:08X}UL;",
+        f"  cfg->tag = 0x{CONFIG_TAG:08X}UL;",
         f"  return {macro}_OK;",
         "}",
         "",
@@ -858,7 +376,7 @@ def _source(layout: StepLayout, name: str, ctype: str, prog: _Program,
         f"  if (out == NULL) return {macro}_NULL_POINTER;",
         f"  {name}_safe(out);",
         f"  if (cfg == NULL || state == NULL || in == NULL) return {macro}_NULL_POINTER;",
-        f"  if (cfg->tag != 0x{_TAG:08X}UL) return {macro}_INVALID_PARAMETER;",
+        f"  if (cfg->tag != 0x{CONFIG_TAG:08X}UL) return {macro}_INVALID_PARAMETER;",
         f"  if (!isfinite({name}_sum0(in->q, 3) + {name}_sum0(in->nu, 2) +",
         f"      {name}_sum0(in->ref, {macro}_N_REF) +"
         + (f" {name}_sum0(state->xc, {macro}_N_STATE) +" if stateful else ""),
@@ -923,7 +441,7 @@ def emit_step(layout: StepLayout, precision: str) -> FirmwareSource:
         raise ValueError(f"`precision` must be one of {tuple(PRECISIONS)}, got {precision!r}")
     ctype = PRECISIONS[precision]
     name = f"{layout.step.name()}_{precision}"
-    prog = _program(layout, name, ctype)
+    prog = program(layout, name, ctype)
     fields = struct_fields(layout, prog.n_hoisted)
     header = _header(layout, name, ctype, fields)
     source = _source(layout, name, ctype, prog, fields)
@@ -950,8 +468,6 @@ FIGURES_PATH = Path(__file__).with_name("figures.json")
 
 
 def _figures_table() -> list[str]:
-    import json
-
     if not FIGURES_PATH.exists():
         return ["(not measured yet: run `dcl-sym firmware --record`)"]
     figures = json.loads(FIGURES_PATH.read_text())
@@ -1038,7 +554,7 @@ def _readme(layout: StepLayout, sources: Sequence[FirmwareSource]) -> str:
         "```",
         "",
         "`p` is the parameter vector of the controller: "
-        + _entries(layout.param_names) + "; all finite, "
+        + entries(layout.param_names) + "; all finite, "
         + ", ".join(n for n in layout.param_names if n in layout.positive) + " > 0.",
         "`tau_max` [N m] per wheel (> 0; `INFINITY` for none), `dt_max` [s] (> 0, finite)",
         "bounds the accepted sample time.",

@@ -1,0 +1,250 @@
+"""What the firmware step of a controller looks like from outside: the layout of its
+CasADi step (:class:`StepLayout`), the fields of the four structs of its C API
+(:func:`struct_fields`, shared by the C and the ctypes binding), its status codes and
+the constants of the generic wrapper.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from enum import IntEnum
+from functools import cache
+
+import casadi as ca
+
+from ...controllers import CONTROLLERS, Controller
+from ...controllers.closed_loop import REF_NAMES, controller_step_function
+
+__all__ = [
+    "PRECISIONS",
+    "STATUS",
+    "DT_MAX",
+    "HEADING_MAX",
+    "TARGETS",
+    "CONFIG_TAG",
+    "Status",
+    "StepLayout",
+    "Field",
+    "controller_layout",
+    "paper_layout",
+    "struct_fields",
+    "entries",
+]
+
+#: Precision tag -> C type.
+PRECISIONS = {"f32": "float", "f64": "double"}
+#: Default largest accepted sample time [s].
+DT_MAX = 0.05
+#: Largest accepted |theta|, |theta_r| and |theta_e| [rad] (about 15,900 turns).
+HEADING_MAX = 1.0e5
+#: Targets of the f32 step (issue 7): instructions per call, .text [B], stack [B].
+TARGETS = {"instructions_per_call": 1500, "text_bytes": 4096, "stack_bytes": 512}
+#: Status codes of ``*_init`` and ``*_step``: name -> (value, meaning).
+STATUS = {
+    "OK": (0, "success"),
+    "NULL_POINTER": (1, "a pointer argument is NULL"),
+    "INVALID_PARAMETER": (2, "a parameter, limit or dt_max is invalid, or the config was "
+                             "not set by a successful init"),
+    "NON_FINITE_INPUT": (3, "an input (q, nu, ref or dt) is NaN or infinite"),
+    "DT_OUT_OF_RANGE": (4, "dt < 0 or dt > dt_max"),
+    "HEADING_OUT_OF_RANGE": (5, "|theta|, |theta_r| or the tracked |theta_e| exceeds "
+                                f"{HEADING_MAX:g} rad"),
+    "NUMERICAL_ERROR": (6, "the law produced a non-finite value from valid inputs"),
+}
+#: Set in a config by a successful init ("DCL1").
+CONFIG_TAG = 0x44434C31
+
+
+class Status(IntEnum):
+    """The status codes of the firmware step (:data:`STATUS`)."""
+
+    OK = 0
+    NULL_POINTER = 1
+    INVALID_PARAMETER = 2
+    NON_FINITE_INPUT = 3
+    DT_OUT_OF_RANGE = 4
+    HEADING_OUT_OF_RANGE = 5
+    NUMERICAL_ERROR = 6
+
+
+#: Units and documented ranges of the step's inputs (the ranges the step accepts; inputs
+#: are guarded to be finite, dt and headings also to their ranges).
+_UNITS = {
+    "x": "m", "y": "m", "theta": "rad", "v": "m/s", "omega": "rad/s",
+    "x_r": "m", "y_r": "m", "theta_r": "rad", "v_r": "m/s", "omega_r": "rad/s",
+    "v_r_dot": "m/s^2", "omega_r_dot": "rad/s^2", "v_r_ddot": "m/s^3",
+    "omega_r_ddot": "rad/s^4", "int_e_v": "m", "int_e_omega": "rad",
+    "tau_hat_l": "N m", "tau_hat_r": "N m", "m": "kg", "I": "kg m^2", "R": "m", "r": "m",
+    "d": "m", "dt": "s",
+}
+_UNITS["omega_r_ddot"] = "rad/s^3"
+_RANGE_HEADING = f"any branch, |value| <= {HEADING_MAX:g}"
+
+
+@dataclass(frozen=True)
+class StepLayout:
+    """What the generic firmware wrapper needs to know about a controller step.
+
+    Parameters
+    ----------
+    step : casadi.Function
+        ``(q, nu, ref, xc, p, dt) -> (tau, xc_new, *extras)``: q (3) the posture
+        [m, m, rad], nu (2), ref (reference sample, ``ref[2]`` = theta_r), xc the
+        controller state, p the parameters, dt [s]; tau (2) the wheel torques [N m]
+        computed with xc_new = xc advanced over dt (with dt = 0, xc_new = xc).
+    state_names : tuple of str
+        Names of the entries of xc.
+    integrators : tuple of str
+        Entries of xc held while the torque saturates (anti-windup).
+    heading_period_turns : int or None
+        The step is periodic in theta_e = theta_r - theta with this period in turns
+        (2 for a law in theta_e/2, 1 for one in theta_e); None: not periodic, the step
+        sees the continuous theta_e.
+    param_names : tuple of str
+        Names of the entries of p.
+    positive : frozenset of str
+        Parameters that must be > 0 (the rest must be finite).
+    ref_names : tuple of str
+        Names of the entries of ref.
+    """
+
+    step: ca.Function
+    state_names: tuple[str, ...]
+    integrators: tuple[str, ...]
+    heading_period_turns: int | None
+    param_names: tuple[str, ...]
+    positive: frozenset[str]
+    ref_names: tuple[str, ...]
+
+    def __post_init__(self) -> None:
+        expected = ("q", "nu", "ref", "xc", "p", "dt")
+        names = tuple(self.step.name_in(i) for i in range(self.step.n_in()))
+        if names != expected:
+            raise ValueError(f"`step` must take the inputs {expected}, got {names}")
+        outs = tuple(self.step.name_out(i) for i in range(self.step.n_out()))
+        if outs[:2] != ("tau", "xc_new"):
+            raise ValueError(f"`step` must return (tau, xc_new, ...), got {outs}")
+        sizes = {"q": 3, "nu": 2, "ref": len(self.ref_names), "xc": len(self.state_names),
+                 "p": len(self.param_names), "dt": 1}
+        for i, name in enumerate(expected):
+            if self.step.numel_in(i) != sizes[name]:
+                raise ValueError(f"`step` input `{name}` must have {sizes[name]} entries, "
+                                 f"got {self.step.numel_in(i)}")
+        unknown = set(self.integrators) - set(self.state_names)
+        if unknown:
+            raise ValueError(f"`integrators` must be entries of `state_names`, got "
+                             f"{sorted(unknown)}")
+        turns = self.heading_period_turns
+        if turns is not None and (isinstance(turns, bool) or not isinstance(turns, int)
+                                  or turns < 1):
+            raise ValueError(f"`heading_period_turns` must be an integer >= 1 or None, "
+                             f"got {turns!r}")
+
+    @property
+    def extras(self) -> tuple[tuple[str, int], ...]:
+        """(name, size) of the step's outputs after tau and xc_new."""
+        return tuple((self.step.name_out(i), self.step.numel_out(i))
+                     for i in range(2, self.step.n_out()))
+
+
+@cache
+def controller_layout(controller: Controller) -> StepLayout:
+    """The firmware layout of any controller, from its descriptor: its step
+    (:func:`dcl_sym.closed_loop.controller_step_function`, named by its
+    ``firmware_name``), its state and integrators, the period of its law in theta_e
+    and the parameters that must be > 0 (the robot's m, I, R, r and its positive
+    gains)."""
+    turns = controller.heading_period / (2 * math.pi)
+    return StepLayout(
+        step=controller_step_function(controller, controller.firmware_name),
+        state_names=controller.state_names,
+        integrators=controller.integrators,
+        heading_period_turns=round(turns) if abs(turns - round(turns)) < 1e-12 else None,
+        param_names=controller.param_names,
+        positive=frozenset({"m", "I", "R", "r"}) | controller.positive_gains,
+        ref_names=REF_NAMES,
+    )
+
+
+def paper_layout() -> StepLayout:
+    """The paper's controller with the toolkit's derived laws: the integral of e_nu and
+    the disturbance estimate are protected; the law is 4 pi periodic in theta_e (it uses
+    theta_e/2, eq. (9))."""
+    return controller_layout(CONTROLLERS["paper"])
+
+
+@dataclass(frozen=True)
+class Field:
+    """One field of a struct of the firmware API."""
+
+    name: str
+    kind: str  # "real", "int", "uint", "tag"
+    count: int
+    doc: str
+    array: bool = True  # a C array even of one entry (False: a scalar, count 1)
+
+
+def entries(names: Sequence[str], ranges: dict[str, str] | None = None) -> str:
+    """``name [unit] (range)`` of each name, comma-separated; ``[-]`` for no unit."""
+    ranges = ranges or {}
+    return ", ".join(f"{n} [{_UNITS.get(n, '-')}]" + (f" ({ranges[n]})" if n in ranges else "")
+                     for n in names)
+
+
+_EXTRA_DOCS = {
+    "q_e": "posture error x_e [m], y_e [m], theta_e [rad] (theta_e as the law saw it: "
+           "reduced by the law's period)",
+    "nu_c": "virtual velocity v_c [m/s], omega_c [rad/s]",
+    "s": "sliding variable (11) [m/s, rad/s]",
+    "e_nu": "velocity error nu_c - nu: e_v [m/s], e_omega [rad/s]",
+    "e_wheel": "wheel-speed errors, left and right [rad/s]",
+}
+
+
+def struct_fields(layout: StepLayout, n_hoisted: int) -> dict[str, list[Field]]:
+    """Fields of the four structs of the API (shared by the C and the ctypes binding)."""
+    heading = {"theta": _RANGE_HEADING, "theta_r": _RANGE_HEADING}
+    extras = [Field(name, "real", size, _EXTRA_DOCS.get(name, name))
+              for name, size in layout.extras]
+    n_x = len(layout.state_names)
+    return {
+        "config": [
+            Field("h", "real", max(n_hoisted, 1),
+                  "parameter-only subexpressions of the law, set by init"),
+            Field("tau_max", "real", 2, "torque limit per wheel, left and right [N m] (> 0, "
+                  "may be +inf)"),
+            Field("dt_max", "real", 1, "largest accepted dt [s] (> 0, finite)", False),
+            Field("tag", "tag", 1, "set by a successful init; any other value is rejected",
+                  False),
+        ],
+        "state": [
+            # a static law (no controller state) has no xc at all: C has no empty array
+            *([Field("xc", "real", n_x, "controller state: "
+                     + entries(layout.state_names))] if n_x else []),
+            Field("theta_e", "real", 1, "continuous heading error theta_r - theta [rad]; "
+                  "0 after reset, so the first step takes the principal value", False),
+        ],
+        "input": [
+            Field("q", "real", 3, "measured posture: " + entries(("x", "y", "theta"), heading)),
+            Field("nu", "real", 2, "measured velocity: " + entries(("v", "omega"))),
+            Field("ref", "real", len(layout.ref_names),
+                  "reference sample: " + entries(layout.ref_names, heading)),
+            Field("dt", "real", 1, "time since the previous call [s], 0 <= dt <= "
+                  "config.dt_max (0 at the first call)", False),
+        ],
+        "output": [
+            Field("tau", "real", 2, "wheel torques to apply, tau_l, tau_r [N m], within "
+                  "+-tau_max; zero on error"),
+            Field("tau_demand", "real", 2, "torques the law asked for, before the limits "
+                  "[N m]"),
+            *extras,
+            Field("theta_e", "real", 1, "continuous heading error [rad]", False),
+            Field("saturated", "uint", 1, "bit 0: left wheel at its limit, bit 1: right",
+                  False),
+            Field("held", "uint", 1, "1 when the protected integrators were held, or "
+                  "advanced only part of the way (anti-windup)"
+                  + ("" if layout.integrators else "; always 0: no integrators"), False),
+        ],
+    }

@@ -1,0 +1,305 @@
+"""The controller step as straight-line C: :func:`program` walks the SX instruction
+list of a step and prints one C statement per instruction, with literals and math
+functions of the chosen precision (CasADi's own code generator keeps double literals
+and calls ``sin``/``cos`` in a float build).
+
+The instructions are split three ways:
+
+- *hoisted*: depend on the parameters p only; computed once by ``*_init`` into the
+  caller-owned config struct (``h[]``);
+- *body*: depend on the measurement, the reference, the controller state and dt;
+- *tail*: depend on the controller state the torque is computed with (``xc_used``);
+  evaluated once per call, and a second time only while the output saturates.
+
+Values crossing from one part to a later one go through ``h[]`` (hoisted) and ``b[]``
+(body).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ...core.calculus import op_name
+from .layout import StepLayout
+
+__all__ = ["Program", "literal", "math_function", "program"]
+
+_HOIST, _BODY, _TAIL = 1, 2, 4
+
+
+def literal(value: float, ctype: str) -> str:
+    """``value`` as a C literal of ``ctype`` (``float``: with the ``f`` suffix), in
+    parentheses when negative."""
+    if not math.isfinite(value):
+        raise ValueError(f"a constant of the controller is not finite: {value}")
+    if ctype == "float":
+        text = str(np.float32(value))
+        if not math.isfinite(float(np.float32(value))):
+            raise ValueError(f"the constant {value!r} overflows float")
+    else:
+        text = repr(float(value))
+    if not any(c in text for c in ".en"):
+        text += ".0"
+    text += "f" if ctype == "float" else ""
+    return f"({text})" if text.startswith("-") else text
+
+
+def math_function(name: str, ctype: str) -> str:
+    """The libm function ``name`` of ``ctype`` (``sinf`` for float)."""
+    return name + ("f" if ctype == "float" else "")
+
+
+def _power_of_two(value: float | None) -> bool:
+    return value is not None and value != 0 and math.isfinite(value) and \
+        math.frexp(abs(value))[0] == 0.5
+
+
+#: Single-precision kernels used instead of newlib's sinf, cosf and tanhf, whose
+#: large-argument reduction (never reached here: arguments are reduced headings and
+#: bounded sliding variables) would take more than 3 kB of flash.  Minimax polynomials of
+#: the Cephes library (S. L. Moshier, sinf.c, cosf.c, expf.c) after a Cody-Waite
+#: reduction, and tanh from exp; ``tests/codegen/test_firmware.py`` measures their errors
+#: against double.
+_F32_KERNELS = {
+    "sin_cos": """\
+/* sin(x) (cos_wanted = 0) or cos(x) (1), |x| <= 8192: x = j pi/2 + r, |r| <= pi/4. */
+static float @_sin_cos(float x, unsigned cos_wanted) {
+  const float k = x * 0.636619772f;
+  const long j = (long)(k + (k >= 0.0f ? 0.5f : -0.5f));
+  const float fj = (float)j;
+  const float r = ((x - fj * 1.5703125f) - fj * 4.83751297e-4f) - fj * 7.54978995e-8f;
+  const float z = r * r;
+  const float s = ((-1.9515295891e-4f * z + 8.3321608736e-3f) * z - 1.6666654611e-1f) * z * r
+      + r;
+  const float c = ((2.443315711809948e-5f * z - 1.388731625493765e-3f) * z
+      + 4.166664568298827e-2f) * z * z - 0.5f * z + 1.0f;
+  const unsigned long quadrant = (unsigned long)j + cos_wanted;
+  const float v = (quadrant & 1u) ? c : s;
+  return (quadrant & 2u) ? -v : v;
+}
+""",
+    "sin": """\
+static float @_sin(float x) { return @_sin_cos(x, 0u); }
+""",
+    "cos": """\
+static float @_cos(float x) { return @_sin_cos(x, 1u); }
+""",
+    "exp": """\
+/* exp(x), 0 <= x <= 18: x = n ln 2 + r, exp(r) by a polynomial, 2^n from its bits. */
+static float @_exp(float x) {
+  const long n = (long)(x * 1.44269504f + 0.5f);
+  const float fn = (float)n;
+  const float r = (x - fn * 0.693359375f) + fn * 2.12194440e-4f;
+  union { float f; uint32_t u; } scale;
+  scale.u = (uint32_t)(n + 127) << 23;
+  return ((((((1.9875691500e-4f * r + 1.3981999507e-3f) * r + 8.3334519073e-3f) * r
+      + 4.1665795894e-2f) * r + 1.6666665459e-1f) * r + 5.0000001201e-1f) * (r * r) + r
+      + 1.0f) * scale.f;
+}
+""",
+    "tanh": """\
+/* tanh(x) = sign(x) (1 - 2 / (exp(2|x|) + 1)) up to |x| = 9, +-1 beyond (where tanh
+ * rounds to +-1 in float): absolute error below 2e-7 (the law needs tanh absolutely,
+ * as sigma1 tanh(kappa S)). */
+static float @_tanh(float x) {
+  const float a = fabsf(x);
+  const float t = a > 9.0f ? 1.0f : 1.0f - 2.0f / (@_exp(a + a) + 1.0f);
+  return x < 0.0f ? -t : t;
+}
+""",
+}
+#: Kernels each kernel needs, emitted before it.
+_F32_NEEDS = {"sin": ("sin_cos",), "cos": ("sin_cos",), "tanh": ("exp",)}
+
+
+def _kernels(used: set[str], name: str) -> list[str]:
+    """The single-precision kernels among ``used`` math names, with what they need."""
+    wanted = {k for u in used for k in (*_F32_NEEDS.get(u, ()), u) if u in _F32_NEEDS}
+    return [_F32_KERNELS[k].replace("@", name) for k in _F32_KERNELS if k in wanted]
+
+
+
+#: CasADi operation -> C expression of its operands (a, b) for a math-name function m.
+_C_OPS = {
+    ca.OP_ADD: lambda a, b, m: f"{a} + {b}",
+    ca.OP_SUB: lambda a, b, m: f"{a} - {b}",
+    ca.OP_MUL: lambda a, b, m: f"{a} * {b}",
+    ca.OP_DIV: lambda a, b, m: f"{a} / {b}",
+    ca.OP_NEG: lambda a, b, m: f"-{a}",
+    ca.OP_SQ: lambda a, b, m: f"{a} * {a}",
+    ca.OP_TWICE: lambda a, b, m: f"{a} + {a}",
+    ca.OP_INV: lambda a, b, m: f"{m('1')} / {a}",
+    ca.OP_SQRT: lambda a, b, m: f"{m('sqrt')}({a})",
+    ca.OP_EXP: lambda a, b, m: f"{m('exp')}({a})",
+    ca.OP_LOG: lambda a, b, m: f"{m('log')}({a})",
+    ca.OP_POW: lambda a, b, m: f"{m('pow')}({a}, {b})",
+    ca.OP_CONSTPOW: lambda a, b, m: f"{m('pow')}({a}, {b})",
+    ca.OP_SIN: lambda a, b, m: f"{m('sin')}({a})",
+    ca.OP_COS: lambda a, b, m: f"{m('cos')}({a})",
+    ca.OP_TAN: lambda a, b, m: f"{m('tan')}({a})",
+    ca.OP_ATAN: lambda a, b, m: f"{m('atan')}({a})",
+    ca.OP_ATAN2: lambda a, b, m: f"{m('atan2')}({a}, {b})",
+    ca.OP_TANH: lambda a, b, m: f"{m('tanh')}({a})",
+    ca.OP_FABS: lambda a, b, m: f"{m('fabs')}({a})",
+    ca.OP_FMIN: lambda a, b, m: f"{m('fmin')}({a}, {b})",
+    ca.OP_FMAX: lambda a, b, m: f"{m('fmax')}({a}, {b})",
+    # CasADi's sign: -1, 1, or x itself for +-0 and NaN
+    ca.OP_SIGN: lambda a, b, m: (f"({a} < {m('0')} ? -{m('1')} : "
+                                 f"({a} > {m('0')} ? {m('1')} : {a}))"),
+    ca.OP_LT: lambda a, b, m: f"({a} < {b} ? {m('1')} : {m('0')})",
+    ca.OP_LE: lambda a, b, m: f"({a} <= {b} ? {m('1')} : {m('0')})",
+    ca.OP_IF_ELSE_ZERO: lambda a, b, m: f"({a} != {m('0')} ? {b} : {m('0')})",
+    ca.OP_EQ: lambda a, b, m: f"({a} == {b} ? {m('1')} : {m('0')})",
+    ca.OP_NE: lambda a, b, m: f"({a} != {b} ? {m('1')} : {m('0')})",
+    ca.OP_NOT: lambda a, b, m: f"({a} == {m('0')} ? {m('1')} : {m('0')})",
+    ca.OP_AND: lambda a, b, m: f"({a} != {m('0')} && {b} != {m('0')} ? {m('1')} : {m('0')})",
+    ca.OP_OR: lambda a, b, m: f"({a} != {m('0')} || {b} != {m('0')} ? {m('1')} : {m('0')})",
+}
+
+
+def _split_function(layout: StepLayout) -> ca.Function:
+    """(q, nu, ref, xc, p, dt, xc_used) -> (xc_adv, tau, *extras): the state advanced
+    over dt, and the outputs of the step computed with the state xc_used."""
+    f = layout.step
+    ins = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
+    xc_used = ca.SX.sym("xc_used", f.sparsity_in(3))
+    advanced = f(*ins)[1]
+    used = f(*ins[:3], xc_used, ins[4], 0)
+    names_out = ["xc_adv"] + [f.name_out(i) for i in range(f.n_out()) if i != 1]
+    return ca.Function(f"{f.name()}_split", [*ins, xc_used],
+                       ca.cse([advanced, used[0], *used[2:]]),
+                       [*(f.name_in(i) for i in range(f.n_in())), "xc_used"], names_out)
+
+
+@dataclass(frozen=True)
+class Program:
+    """The C pieces of one precision: the statements of init (hoisted), body and tail,
+    the sizes of ``h[]`` and ``b[]``, and the C of the float kernels the statements
+    call."""
+
+    init: list[str]
+    body: list[str]
+    tail: list[str]
+    n_hoisted: int
+    n_body: int
+    kernels: list[str]
+
+
+@dataclass
+class _Walk:
+    """The split function's instructions, classified: per instruction its class (0 for
+    a constant), its C expression (operands as ``@<instruction>``) and operands; the
+    outputs as (output, nonzero, instruction)."""
+
+    cls: dict[int, int]
+    code: dict[int, str]
+    operands: dict[int, list[int]]
+    outputs: list[tuple[int, int, int]]
+
+
+def _walk(f: ca.Function, ctype: str, m) -> _Walk:
+    """Classify and translate every instruction of ``f`` (math names through ``m``)."""
+    kinds = {0: _BODY, 1: _BODY, 2: _BODY, 3: _BODY, 4: _HOIST, 5: _BODY, 6: _TAIL}
+    input_arrays = {0: "q", 1: "nu", 2: "ref", 3: "xc", 4: "p", 5: "dt", 6: "xu"}
+    walk = _Walk({}, {}, {}, [])
+    cls, code, operands = walk.cls, walk.code, walk.operands
+    slot: dict[int, int] = {}  # work slot -> defining instruction
+    constants: dict[int, float] = {}
+    for k in range(f.n_instructions()):
+        op, ins, outs = f.instruction_id(k), f.instruction_input(k), f.instruction_output(k)
+        if op == ca.OP_OUTPUT:
+            walk.outputs.append((outs[0], outs[1], slot[ins[0]]))
+            continue
+        if op == ca.OP_INPUT:
+            cls[k] = kinds[ins[0]]
+            array = input_arrays[ins[0]]
+            code[k] = array if array == "dt" else f"{array}[{ins[1]}]"
+        elif op == ca.OP_CONST:
+            cls[k], constants[k] = 0, f.instruction_constant(k)
+            code[k] = literal(constants[k], ctype)
+        elif op == ca.OP_DIV and _power_of_two(constants.get(slot[ins[1]])):
+            # x / 2^n as x * 2^-n: the same value, without a division
+            a = slot[ins[0]]
+            cls[k], operands[k] = cls[a] or _HOIST, [a]
+            code[k] = f"@{a} * {literal(1 / constants[slot[ins[1]]], ctype)}"
+        elif op in _C_OPS:
+            args = [slot[i] for i in ins]
+            cls[k] = max((cls[a] for a in args), default=0) or _HOIST
+            operands[k] = args
+            refs = [f"@{a}" for a in args] + [""]
+            code[k] = _C_OPS[op](refs[0], refs[1], m)
+        else:
+            raise NotImplementedError(f"CasADi operation {op_name(op)} has no C emitter")
+        slot[outs[0]] = k
+    return walk
+
+
+def _crossing(walk: _Walk) -> dict[int, dict[int, int]]:
+    """The values crossing a boundary: hoisted -> config h[], body -> b[] (instruction
+    -> index)."""
+    cls = walk.cls
+    crossing: dict[int, dict[int, int]] = {_HOIST: {}, _BODY: {}}
+    for k, args in walk.operands.items():
+        for a in args:
+            if 0 < cls[a] < cls[k]:
+                crossing[cls[a]].setdefault(a, len(crossing[cls[a]]))
+    for _, _, a in walk.outputs:
+        if cls[a] in crossing and cls[a] != _BODY:
+            crossing[cls[a]].setdefault(a, len(crossing[cls[a]]))
+    for o, _, a in walk.outputs:
+        if o > 0 and cls[a] == _BODY:
+            crossing[_BODY].setdefault(a, len(crossing[_BODY]))
+    return crossing
+
+
+def program(layout: StepLayout, name: str, ctype: str) -> Program:
+    """The C statements of ``layout``'s step in ``ctype``, its kernels prefixed by
+    ``name`` (see the module doc)."""
+    f = _split_function(layout)
+    numbers = {"0": literal(0.0, ctype), "1": literal(1.0, ctype)}
+    used: set[str] = set()
+
+    def m(fn: str) -> str:
+        if fn in numbers:
+            return numbers[fn]
+        if ctype == "float" and fn in _F32_NEEDS:
+            used.add(fn)
+            return f"{name}_{fn}"
+        return math_function(fn, ctype)
+
+    walk = _walk(f, ctype, m)
+    cls, crossing = walk.cls, _crossing(walk)
+
+    def ref(a: int, where: int) -> str:
+        if cls[a] == 0:
+            return walk.code[a]
+        if cls[a] == where:
+            return f"w{a}"
+        return f"h[{crossing[_HOIST][a]}]" if cls[a] == _HOIST else f"b[{crossing[_BODY][a]}]"
+
+    def render(k: int, where: int) -> str:
+        text = walk.code[k]
+        for a in sorted(set(walk.operands.get(k, ())), reverse=True):
+            text = text.replace(f"@{a}", ref(a, where))
+        return f"  const {ctype} w{k} = {text};"
+
+    sections: dict[int, list[str]] = {_HOIST: [], _BODY: [], _TAIL: []}
+    for k in sorted(cls):
+        if cls[k]:
+            sections[cls[k]].append(render(k, cls[k]))
+    sections[_HOIST] += [f"  h[{j}] = w{a};" for a, j in crossing[_HOIST].items()]
+    sections[_BODY] += [f"  b[{j}] = w{a};" for a, j in crossing[_BODY].items()]
+    sections[_BODY] += [f"  xc_adv[{nz}] = {ref(a, _BODY)};"
+                        for o, nz, a in walk.outputs if o == 0]
+    names = [f.name_out(i) for i in range(f.n_out())]
+    sections[_TAIL] += [f"  law->{names[o]}[{nz}] = {ref(a, _TAIL)};"
+                        for o, nz, a in walk.outputs if o > 0]
+    for i in range(f.n_out()):
+        if not f.sparsity_out(i).is_dense():
+            raise ValueError(f"output `{names[i]}` of the step must be dense")
+    return Program(sections[_HOIST], sections[_BODY], sections[_TAIL],
+                   len(crossing[_HOIST]), len(crossing[_BODY]), _kernels(used, name))
