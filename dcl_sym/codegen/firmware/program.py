@@ -63,64 +63,10 @@ def _power_of_two(value: float | None) -> bool:
 #: bounded sliding variables) would take more than 3 kB of flash.  Minimax polynomials of
 #: the Cephes library (S. L. Moshier, sinf.c, cosf.c, expf.c) after a Cody-Waite
 #: reduction, and tanh from exp; ``tests/codegen/test_firmware.py`` measures their errors
-#: against double.
-_F32_KERNELS = {
-    "sin_cos": """\
-/* sin(x) (cos_wanted = 0) or cos(x) (1), |x| <= 8192: x = j pi/2 + r, |r| <= pi/4. */
-static float @_sin_cos(float x, unsigned cos_wanted) {
-  const float k = x * 0.636619772f;
-  const long j = (long)(k + (k >= 0.0f ? 0.5f : -0.5f));
-  const float fj = (float)j;
-  const float r = ((x - fj * 1.5703125f) - fj * 4.83751297e-4f) - fj * 7.54978995e-8f;
-  const float z = r * r;
-  const float s = ((-1.9515295891e-4f * z + 8.3321608736e-3f) * z - 1.6666654611e-1f) * z * r
-      + r;
-  const float c = ((2.443315711809948e-5f * z - 1.388731625493765e-3f) * z
-      + 4.166664568298827e-2f) * z * z - 0.5f * z + 1.0f;
-  const unsigned long quadrant = (unsigned long)j + cos_wanted;
-  const float v = (quadrant & 1u) ? c : s;
-  return (quadrant & 2u) ? -v : v;
-}
-""",
-    "sin": """\
-static float @_sin(float x) { return @_sin_cos(x, 0u); }
-""",
-    "cos": """\
-static float @_cos(float x) { return @_sin_cos(x, 1u); }
-""",
-    "exp": """\
-/* exp(x), 0 <= x <= 18: x = n ln 2 + r, exp(r) by a polynomial, 2^n from its bits. */
-static float @_exp(float x) {
-  const long n = (long)(x * 1.44269504f + 0.5f);
-  const float fn = (float)n;
-  const float r = (x - fn * 0.693359375f) + fn * 2.12194440e-4f;
-  union { float f; uint32_t u; } scale;
-  scale.u = (uint32_t)(n + 127) << 23;
-  return ((((((1.9875691500e-4f * r + 1.3981999507e-3f) * r + 8.3334519073e-3f) * r
-      + 4.1665795894e-2f) * r + 1.6666665459e-1f) * r + 5.0000001201e-1f) * (r * r) + r
-      + 1.0f) * scale.f;
-}
-""",
-    "tanh": """\
-/* tanh(x) = sign(x) (1 - 2 / (exp(2|x|) + 1)) up to |x| = 9, +-1 beyond (where tanh
- * rounds to +-1 in float): absolute error below 2e-7 (the law needs tanh absolutely,
- * as sigma1 tanh(kappa S)). */
-static float @_tanh(float x) {
-  const float a = fabsf(x);
-  const float t = a > 9.0f ? 1.0f : 1.0f - 2.0f / (@_exp(a + a) + 1.0f);
-  return x < 0.0f ? -t : t;
-}
-""",
-}
+#: against double.  Their C is ``templates/kernel_<name>.c.in``, emitted in this order.
+_F32_KERNELS = ("sin_cos", "sin", "cos", "exp", "tanh")
 #: Kernels each kernel needs, emitted before it.
 _F32_NEEDS = {"sin": ("sin_cos",), "cos": ("sin_cos",), "tanh": ("exp",)}
-
-
-def _kernels(used: set[str], name: str) -> list[str]:
-    """The single-precision kernels among ``used`` math names, with what they need."""
-    wanted = {k for u in used for k in (*_F32_NEEDS.get(u, ()), u) if u in _F32_NEEDS}
-    return [_F32_KERNELS[k].replace("@", name) for k in _F32_KERNELS if k in wanted]
-
 
 
 #: CasADi operation -> C expression of its operands (a, b) for a math-name function m.
@@ -178,15 +124,14 @@ def _split_function(layout: StepLayout) -> ca.Function:
 @dataclass(frozen=True)
 class Program:
     """The C pieces of one precision: the statements of init (hoisted), body and tail,
-    the sizes of ``h[]`` and ``b[]``, and the C of the float kernels the statements
-    call."""
+    the sizes of ``h[]`` and ``b[]``, and the float kernels the statements call."""
 
     init: list[str]
     body: list[str]
     tail: list[str]
     n_hoisted: int
     n_body: int
-    kernels: list[str]
+    kernels: tuple[str, ...]
 
 
 @dataclass
@@ -301,5 +246,7 @@ def program(layout: StepLayout, name: str, ctype: str) -> Program:
     for i in range(f.n_out()):
         if not f.sparsity_out(i).is_dense():
             raise ValueError(f"output `{names[i]}` of the step must be dense")
+    wanted = {k for u in used for k in (*_F32_NEEDS[u], u)}
     return Program(sections[_HOIST], sections[_BODY], sections[_TAIL],
-                   len(crossing[_HOIST]), len(crossing[_BODY]), _kernels(used, name))
+                   len(crossing[_HOIST]), len(crossing[_BODY]),
+                   tuple(k for k in _F32_KERNELS if k in wanted))
