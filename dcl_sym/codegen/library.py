@@ -60,6 +60,7 @@ from ..core.reference import REFERENCES, SIGNAL_NAMES
 from ..errors import CodegenError, CompileError, LibraryError
 from ..fileio import atomic_write_text
 from .firmware.emitter import write_firmware
+from .units import unit_table
 
 __all__ = [
     "SIMULATION_SOURCES",
@@ -171,8 +172,7 @@ def _io_table(f: ca.Function, which: str) -> list[str]:
 
 def _controller_layout(controller: Controller) -> dict[str, str]:
     """The layouts that depend on the controller."""
-    units = dict(controller.state)
-    state = ", ".join(f"{n} [{units[n]}]" for n in controller.state_names) or "(none)"
+    state = _layout(controller.state_names) or "(none)"
     return {
         "xc": state,
         "xc_dot": "rates of xc",
@@ -185,17 +185,9 @@ def _controller_layout(controller: Controller) -> dict[str, str]:
     }
 
 
-_UNITS = {
-    "x": "m", "y": "m", "theta": "rad", "v": "m/s", "omega": "rad/s", "int_e_v": "m",
-    "int_e_omega": "rad", "tau_hat_l": "N m", "tau_hat_r": "N m", "theta_r": "rad",
-    "x_r": "m", "y_r": "m", "v_r": "m/s", "omega_r": "rad/s", "v_r_dot": "m/s^2",
-    "omega_r_dot": "rad/s^2", "v_r_ddot": "m/s^3", "omega_r_ddot": "rad/s^3",
-    "m": "kg", "I": "kg m^2", "R": "m", "r": "m", "d": "m", "theta_r0": "rad",
-}
-
-
 def _layout(names: Sequence[str]) -> str:
-    return ", ".join(f"{n} [{_UNITS[n]}]" if n in _UNITS else n for n in names)
+    units = unit_table()
+    return ", ".join(f"{n} [{units[n]}]" if n in units else n for n in names)
 
 
 _LAYOUT = {

@@ -67,7 +67,7 @@ typedef struct {
 } dcl_kanayama_pi_f64_config;
 
 typedef struct {
-  double xc[2]; /* controller state: int_e_l [-], int_e_r [-] */
+  double xc[2]; /* controller state: int_e_l [rad], int_e_r [rad] */
   double theta_e; /* continuous heading error theta_r - theta [rad]; 0 after reset, so the first step takes the principal value */
 } dcl_kanayama_pi_f64_state;
 

@@ -16,6 +16,7 @@ import casadi as ca
 
 from ...controllers import CONTROLLERS, Controller
 from ...controllers.closed_loop import REF_NAMES, controller_step_function
+from ..units import unit_table
 
 __all__ = [
     "PRECISIONS",
@@ -69,17 +70,8 @@ class Status(IntEnum):
     NUMERICAL_ERROR = 6
 
 
-#: Units and documented ranges of the step's inputs (the ranges the step accepts; inputs
-#: are guarded to be finite, dt and headings also to their ranges).
-_UNITS = {
-    "x": "m", "y": "m", "theta": "rad", "v": "m/s", "omega": "rad/s",
-    "x_r": "m", "y_r": "m", "theta_r": "rad", "v_r": "m/s", "omega_r": "rad/s",
-    "v_r_dot": "m/s^2", "omega_r_dot": "rad/s^2", "v_r_ddot": "m/s^3",
-    "omega_r_ddot": "rad/s^4", "int_e_v": "m", "int_e_omega": "rad",
-    "tau_hat_l": "N m", "tau_hat_r": "N m", "m": "kg", "I": "kg m^2", "R": "m", "r": "m",
-    "d": "m", "dt": "s",
-}
-_UNITS["omega_r_ddot"] = "rad/s^3"
+#: The documented range of a heading input (inputs are guarded to be finite, dt and
+#: headings also to their ranges).
 _RANGE_HEADING = f"any branch, |value| <= {HEADING_MAX:g}"
 
 
@@ -187,9 +179,10 @@ class Field:
 
 
 def entries(names: Sequence[str], ranges: dict[str, str] | None = None) -> str:
-    """``name [unit] (range)`` of each name, comma-separated; ``[-]`` for no unit."""
-    ranges = ranges or {}
-    return ", ".join(f"{n} [{_UNITS.get(n, '-')}]" + (f" ({ranges[n]})" if n in ranges else "")
+    """``name [unit] (range)`` of each name, comma-separated (units of
+    :func:`dcl_sym.codegen.units.unit_table`; ``[-]`` for none)."""
+    ranges, units = ranges or {}, unit_table()
+    return ", ".join(f"{n} [{units.get(n, '-')}]" + (f" ({ranges[n]})" if n in ranges else "")
                      for n in names)
 
 
