@@ -6,7 +6,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
-const char dcl_controller_f32_version[] = "dcl_sym 0.1.0 dcl_controller_f32 sha256:e098d02cdd51fc8f";
+const char dcl_controller_f32_version[] = "dcl_sym 0.1.0 dcl_controller_f32 sha256:c83d5eb66bdc34fe";
 
 /* sin(x) (cos_wanted = 0) or cos(x) (1), |x| <= 8192: x = j pi/2 + r, |r| <= pi/4. */
 static float dcl_controller_f32_sin_cos(float x, unsigned cos_wanted) {

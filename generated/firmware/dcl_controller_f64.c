@@ -5,7 +5,7 @@
 #include <math.h>
 #include <stddef.h>
 
-const char dcl_controller_f64_version[] = "dcl_sym 0.1.0 dcl_controller_f64 sha256:e4a8d5cc4ef371f8";
+const char dcl_controller_f64_version[] = "dcl_sym 0.1.0 dcl_controller_f64 sha256:363e58f02730a491";
 
 /* The law's outputs, before the limits. */
 typedef struct {

@@ -5,7 +5,7 @@
 #include <math.h>
 #include <stddef.h>
 
-const char dcl_deluca_ct_f32_version[] = "dcl_sym 0.1.0 dcl_deluca_ct_f32 sha256:ea03b2d6c13d8608";
+const char dcl_deluca_ct_f32_version[] = "dcl_sym 0.1.0 dcl_deluca_ct_f32 sha256:ea149aea61dd591c";
 
 /* sin(x) (cos_wanted = 0) or cos(x) (1), |x| <= 8192: x = j pi/2 + r, |r| <= pi/4. */
 static float dcl_deluca_ct_f32_sin_cos(float x, unsigned cos_wanted) {

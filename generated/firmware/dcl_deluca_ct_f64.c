@@ -5,7 +5,7 @@
 #include <math.h>
 #include <stddef.h>
 
-const char dcl_deluca_ct_f64_version[] = "dcl_sym 0.1.0 dcl_deluca_ct_f64 sha256:a648f5eb01a84182";
+const char dcl_deluca_ct_f64_version[] = "dcl_sym 0.1.0 dcl_deluca_ct_f64 sha256:cc4b5825d10304dd";
 
 /* The law's outputs, before the limits. */
 typedef struct {

@@ -5,7 +5,7 @@
 #include <math.h>
 #include <stddef.h>
 
-const char dcl_kanayama_ct_f32_version[] = "dcl_sym 0.1.0 dcl_kanayama_ct_f32 sha256:d37b2e4cb3d5517e";
+const char dcl_kanayama_ct_f32_version[] = "dcl_sym 0.1.0 dcl_kanayama_ct_f32 sha256:e44b5195866d3ee4";
 
 /* sin(x) (cos_wanted = 0) or cos(x) (1), |x| <= 8192: x = j pi/2 + r, |r| <= pi/4. */
 static float dcl_kanayama_ct_f32_sin_cos(float x, unsigned cos_wanted) {

@@ -5,7 +5,7 @@
 #include <math.h>
 #include <stddef.h>
 
-const char dcl_kanayama_ct_f64_version[] = "dcl_sym 0.1.0 dcl_kanayama_ct_f64 sha256:0ca6883496ac6103";
+const char dcl_kanayama_ct_f64_version[] = "dcl_sym 0.1.0 dcl_kanayama_ct_f64 sha256:562b0480d017e1a2";
 
 /* The law's outputs, before the limits. */
 typedef struct {

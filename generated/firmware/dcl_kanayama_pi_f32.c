@@ -5,7 +5,7 @@
 #include <math.h>
 #include <stddef.h>
 
-const char dcl_kanayama_pi_f32_version[] = "dcl_sym 0.1.0 dcl_kanayama_pi_f32 sha256:24b343b46cd1ec00";
+const char dcl_kanayama_pi_f32_version[] = "dcl_sym 0.1.0 dcl_kanayama_pi_f32 sha256:76b377731b6c9031";
 
 /* sin(x) (cos_wanted = 0) or cos(x) (1), |x| <= 8192: x = j pi/2 + r, |r| <= pi/4. */
 static float dcl_kanayama_pi_f32_sin_cos(float x, unsigned cos_wanted) {

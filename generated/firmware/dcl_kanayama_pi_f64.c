@@ -5,7 +5,7 @@
 #include <math.h>
 #include <stddef.h>
 
-const char dcl_kanayama_pi_f64_version[] = "dcl_sym 0.1.0 dcl_kanayama_pi_f64 sha256:1d7f1e5db2cdcd87";
+const char dcl_kanayama_pi_f64_version[] = "dcl_sym 0.1.0 dcl_kanayama_pi_f64 sha256:772b18c38efccdda";
 
 /* The law's outputs, before the limits. */
 typedef struct {

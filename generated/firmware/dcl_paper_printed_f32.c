@@ -6,7 +6,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
-const char dcl_paper_printed_f32_version[] = "dcl_sym 0.1.0 dcl_paper_printed_f32 sha256:f96819d605ba7b71";
+const char dcl_paper_printed_f32_version[] = "dcl_sym 0.1.0 dcl_paper_printed_f32 sha256:c33a07b29b2fdca6";
 
 /* sin(x) (cos_wanted = 0) or cos(x) (1), |x| <= 8192: x = j pi/2 + r, |r| <= pi/4. */
 static float dcl_paper_printed_f32_sin_cos(float x, unsigned cos_wanted) {

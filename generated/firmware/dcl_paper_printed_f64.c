@@ -5,7 +5,7 @@
 #include <math.h>
 #include <stddef.h>
 
-const char dcl_paper_printed_f64_version[] = "dcl_sym 0.1.0 dcl_paper_printed_f64 sha256:f57b8710477f90bc";
+const char dcl_paper_printed_f64_version[] = "dcl_sym 0.1.0 dcl_paper_printed_f64 sha256:1fa99ef98d7faac2";
 
 /* The law's outputs, before the limits. */
 typedef struct {

@@ -16,6 +16,7 @@ from dcl_sym.runtime.firmware import FirmwareController
 from dcl_sym.sim.firmware_loop import run_firmware_loop
 from dcl_sym.sim.scenario import paper_scenario
 from tests.conftest import ROOT
+from tests.controllers.test_registry import _readme_example
 
 FIRMWARE = ROOT / "generated" / "firmware"
 STRICT = ["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2",
@@ -478,6 +479,22 @@ def test_generated_firmware_folder_has_every_controllers_pair():
         for src in _sources(controller.name):
             assert (FIRMWARE / f"{src.name}.c").read_text() == src.source, src.name
             assert (FIRMWARE / f"{src.name}.h").read_text() == src.header, src.name
+
+
+def test_a_new_controller_adds_its_pair_and_changes_no_existing_file(tmp_path, monkeypatch):
+    # the README's example of a new controller, registered: the firmware folder gains its
+    # pair, and every file of generated/firmware/ (README included) is written unchanged
+    new = _readme_example()["PROPORTIONAL"]
+    monkeypatch.setitem(CONTROLLERS, new.name, new)
+    firmware.write_firmware(tmp_path)
+    existing = {path.name for path in FIRMWARE.iterdir()}
+    added = {path.name for path in tmp_path.iterdir()} - existing
+    assert added == {f"{new.firmware_name}_{p}.{ext}" for p in firmware.PRECISIONS
+                     for ext in ("c", "h")}
+    for name in sorted(existing):
+        assert (tmp_path / name).read_bytes() == (FIRMWARE / name).read_bytes(), name
+    header = (tmp_path / f"{new.firmware_name}_f32.h").read_text()
+    assert f" * Controller: {new.description}.\n * Source: {new.source}.\n" in header
 
 
 @pytest.mark.parametrize("name", list(CONTROLLERS))

@@ -147,7 +147,10 @@ def _header(layout: StepLayout, name: str, ctype: str, fields: dict[str, list[Fi
     return _render(
         "step.h.in", name=name, macro=macro, ctype=ctype,
         n_params=str(len(layout.param_names)), params=entries(layout.param_names),
-        positive=_positive(layout),
+        positive=_positive(layout), description=layout.description, source=layout.source,
+        state=entries(layout.state_names) or "none (a static law)",
+        integrators=", ".join(layout.integrators)
+        or "none (the torque is just saturated; out.held is always 0)",
         status_doc=[f" *   {macro}_{n:<22} {v}  {meaning}" for n, (v, meaning) in STATUS.items()],
         limits=limits.splitlines(),
         n_state=str(len(layout.state_names)), n_ref=str(len(layout.ref_names)),
@@ -303,14 +306,9 @@ def _figures_table() -> list[str]:
 
 def _readme(layout: StepLayout, sources: Sequence[FirmwareSource]) -> str:
     fields = struct_fields(layout, sources[0].n_hoisted)
-    others = [f"- `{c.firmware_name}_f32/f64`: {c.description}"
-              + (f" (integrators: {', '.join(c.integrators)})" if c.integrators
-                 else " (state: " + (", ".join(c.state_names) or "none") + ", no integrators)")
-              for c in CONTROLLERS.values() if c.firmware_name != layout.step.name()]
     return _render(
         "README.md.in",
         versions=[f"- `{s.name}`: `{s.version}`" for s in sources],
-        other_controllers=others,
         params=entries(layout.param_names), positive=_positive(layout),
         fields=[f"| `{kind}` | `{f.name}{_dimension(f)}` | "
                 f"{_c_type(f.kind, 'real').replace('real', 'T')} | {f.doc} |"

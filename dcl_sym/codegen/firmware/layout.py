@@ -100,6 +100,9 @@ class StepLayout:
         Parameters that must be > 0 (the rest must be finite).
     ref_names : tuple of str
         Names of the entries of ref.
+    description, source : str
+        What the controller is (one line), and the publication it implements: the
+        header says them.
     """
 
     step: ca.Function
@@ -109,6 +112,8 @@ class StepLayout:
     param_names: tuple[str, ...]
     positive: frozenset[str]
     ref_names: tuple[str, ...]
+    description: str
+    source: str
 
     def __post_init__(self) -> None:
         expected = ("q", "nu", "ref", "xc", "p", "dt")
@@ -144,10 +149,10 @@ class StepLayout:
 @cache
 def controller_layout(controller: Controller) -> StepLayout:
     """The firmware layout of any controller, from its descriptor: its step
-    (:func:`dcl_sym.closed_loop.controller_step_function`, named by its
-    ``firmware_name``), its state and integrators, the period of its law in theta_e
-    and the parameters that must be > 0 (the robot's m, I, R, r and its positive
-    gains)."""
+    (:func:`dcl_sym.controllers.closed_loop.controller_step_function`, named by its
+    ``firmware_name``), its state and integrators, the period of its law in theta_e,
+    the parameters that must be > 0 (the robot's m, I, R, r and its positive gains),
+    its description and source."""
     turns = controller.heading_period / (2 * math.pi)
     return StepLayout(
         step=controller_step_function(controller, controller.firmware_name),
@@ -157,6 +162,8 @@ def controller_layout(controller: Controller) -> StepLayout:
         param_names=controller.param_names,
         positive=frozenset({"m", "I", "R", "r"}) | controller.positive_gains,
         ref_names=REF_NAMES,
+        description=controller.description,
+        source=controller.source,
     )
 
 
