@@ -26,7 +26,8 @@ import sympy
 from ..controllers.paper.claims import Check, Claim
 from ..controllers.paper.gains import PARAM_NAMES, param_vector
 from ..controllers.paper.symbols import POSITIVE
-from .sympy_bridge import prove_nonpositive, prove_zero, simplify_residual, sx_to_sympy
+from .bridge import sx_to_sympy
+from .prover import prove_nonpositive, prove_zero, simplify_residual
 
 __all__ = [
     "BOX", "CheckResult", "ClaimResult", "VerifyOptions", "verify_claim", "evaluate", "to_sympy",

@@ -1,11 +1,9 @@
-"""Exact bridge from CasADi ``SX`` graphs to SymPy, and exact proof helpers.
+"""Exact proofs on SymPy expressions, without any floating point.
 
-The converter :func:`sx_to_sympy` walks the instruction list of a CasADi
-``Function`` (no string parsing), so every CasADi operation maps to exactly one
-SymPy construction.  The proof helpers decide, without any floating point,
-whether a residual is identically zero (:func:`prove_zero`) or structurally
-non-positive (:func:`prove_nonpositive`), and :func:`simplify_residual` prints
-the canonical form that :func:`prove_zero` reasons about.
+:func:`prove_zero` decides whether a residual is identically zero,
+:func:`prove_nonpositive` whether it is structurally non-positive, and
+:func:`simplify_residual` prints the canonical form that :func:`prove_zero`
+reasons about.
 
 Canonical form used by :func:`prove_zero`
 -----------------------------------------
@@ -40,219 +38,16 @@ Floats met by the proof helpers are used with their exact binary value.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass
+from collections.abc import Iterable
 from functools import reduce
 
-import casadi
 import sympy
 from sympy.core.function import Application
-from sympy.polys.domains import QQ
-from sympy.polys.orderings import lex
-from sympy.polys.rings import PolyElement, PolyRing
+from sympy.polys.rings import PolyElement
 
-from ..core.calculus import op_name
+from .ring import Angle, Factored, Pair, RingContext, Undefined
 
-__all__ = [
-    "prove_nonpositive",
-    "prove_zero",
-    "simplify_residual",
-    "sx_to_sympy",
-]
-
-# --------------------------------------------------------------------------------------------
-# CasADi SX -> SymPy
-# --------------------------------------------------------------------------------------------
-
-#: Largest power-of-two denominator for which a float constant is taken as its exact
-#: binary fraction (0.5, 0.25, 1.5, ...).
-_MAX_DYADIC_DENOMINATOR = 2**20
-
-
-def _bool(value: sympy.Basic) -> sympy.Basic:
-    """Return ``value`` as a SymPy boolean (CasADi truth: nonzero)."""
-    if isinstance(value, sympy.Expr):
-        return sympy.Ne(value, 0)
-    return value
-
-
-def _num(value: sympy.Basic) -> sympy.Expr:
-    """Return ``value`` as a SymPy number (CasADi booleans are 0/1)."""
-    if isinstance(value, sympy.Expr):
-        return value
-    return sympy.Piecewise((sympy.Integer(1), value), (sympy.Integer(0), True))
-
-
-def _copysign(x: sympy.Expr, y: sympy.Expr) -> sympy.Expr:
-    return sympy.Piecewise((sympy.Abs(x), y >= 0), (-sympy.Abs(x), True))
-
-
-#: Numeric operations: op code -> SymPy construction taking numbers.
-_NUMERIC_OPS: dict[int, Callable[..., sympy.Expr]] = {
-    casadi.OP_ADD: lambda x, y: x + y,
-    casadi.OP_SUB: lambda x, y: x - y,
-    casadi.OP_MUL: lambda x, y: x * y,
-    casadi.OP_DIV: lambda x, y: x / y,
-    casadi.OP_NEG: lambda x: -x,
-    casadi.OP_SQ: lambda x: x**2,
-    casadi.OP_TWICE: lambda x: 2 * x,
-    casadi.OP_INV: lambda x: 1 / x,
-    casadi.OP_SQRT: sympy.sqrt,
-    casadi.OP_POW: lambda x, y: x**y,
-    casadi.OP_CONSTPOW: lambda x, y: x**y,
-    casadi.OP_EXP: sympy.exp,
-    casadi.OP_EXPM1: lambda x: sympy.exp(x) - 1,
-    casadi.OP_LOG: sympy.log,
-    casadi.OP_LOG1P: lambda x: sympy.log(1 + x),
-    casadi.OP_SIN: sympy.sin,
-    casadi.OP_COS: sympy.cos,
-    casadi.OP_TAN: sympy.tan,
-    casadi.OP_ASIN: sympy.asin,
-    casadi.OP_ACOS: sympy.acos,
-    casadi.OP_ATAN: sympy.atan,
-    casadi.OP_ATAN2: sympy.atan2,
-    casadi.OP_SINH: sympy.sinh,
-    casadi.OP_COSH: sympy.cosh,
-    casadi.OP_TANH: sympy.tanh,
-    casadi.OP_ASINH: sympy.asinh,
-    casadi.OP_ACOSH: sympy.acosh,
-    casadi.OP_ATANH: sympy.atanh,
-    casadi.OP_FABS: sympy.Abs,
-    casadi.OP_SIGN: sympy.sign,
-    casadi.OP_COPYSIGN: _copysign,
-    casadi.OP_FLOOR: sympy.floor,
-    casadi.OP_CEIL: sympy.ceiling,
-    casadi.OP_FMIN: sympy.Min,
-    casadi.OP_FMAX: sympy.Max,
-    casadi.OP_ERF: sympy.erf,
-    casadi.OP_ERFINV: sympy.erfinv,
-    casadi.OP_HYPOT: lambda x, y: sympy.sqrt(x**2 + y**2),
-}
-
-#: Comparisons: numbers in, SymPy boolean out.
-_COMPARISON_OPS: dict[int, Callable[..., sympy.Basic]] = {
-    casadi.OP_LT: sympy.Lt,
-    casadi.OP_LE: sympy.Le,
-    casadi.OP_EQ: sympy.Eq,
-    casadi.OP_NE: sympy.Ne,
-}
-
-#: Logic: booleans in, SymPy boolean out.
-_LOGIC_OPS: dict[int, Callable[..., sympy.Basic]] = {
-    casadi.OP_NOT: sympy.Not,
-    casadi.OP_AND: sympy.And,
-    casadi.OP_OR: sympy.Or,
-}
-
-
-def _exact_constant(value: float) -> sympy.Expr:
-    """Convert the float of an ``OP_CONST`` instruction (rules: :func:`sx_to_sympy`)."""
-    if math.isnan(value):
-        return sympy.nan
-    if math.isinf(value):
-        return sympy.oo if value > 0 else -sympy.oo
-    if value.is_integer():
-        return sympy.Integer(int(value))
-    numerator, denominator = value.as_integer_ratio()
-    if denominator <= _MAX_DYADIC_DENOMINATOR:
-        return sympy.Rational(numerator, denominator)
-    rational = sympy.nsimplify(value, rational=True)
-    if float(rational) == value:
-        return rational
-    return sympy.Float(value)
-
-
-def sx_to_sympy(
-    expr: casadi.SX, inputs: Sequence[casadi.SX], positive: Iterable[str] = ()
-) -> sympy.Matrix:
-    """Convert a CasADi ``SX`` expression to a SymPy matrix, op by op.
-
-    The expression is wrapped in ``casadi.Function("f", list(inputs), [expr])``
-    and its instruction list is replayed on SymPy objects, so no string is
-    parsed.  Comparisons and logic operations are kept as SymPy booleans and
-    enter arithmetic as ``Piecewise((1, cond), (0, True))``.
-
-    Parameters
-    ----------
-    expr : casadi.SX
-        Expression of any shape, dense or sparse.
-    inputs : sequence of casadi.SX
-        Purely symbolic arguments containing every symbol of ``expr``.
-    positive : iterable of str, optional
-        Names of symbols to create with ``positive=True``; all other symbols are
-        created with ``real=True``.
-
-    Returns
-    -------
-    sympy.Matrix
-        Matrix with the shape of ``expr``; structural zeros become ``0``.  SymPy
-        symbol names are the CasADi element names, so equal names give equal
-        symbols.  Constants are converted exactly where they are simple:
-        integral floats to ``Integer``; dyadic fractions with a denominator of at
-        most ``2**20`` (0.5, 0.25, 1.5, ...) to their exact ``Rational``; other
-        floats to ``nsimplify(value, rational=True)`` if that converts back to
-        exactly the same float (0.1 -> 1/10), else to ``Float(value)``;
-        infinities and NaN to ``oo``, ``-oo`` and ``nan``.
-
-    Raises
-    ------
-    ValueError
-        If an input is not purely symbolic, or ``expr`` has symbols that are not
-        in ``inputs``.
-    NotImplementedError
-        If the graph contains an operation without a SymPy counterpart; the
-        message names the ``OP_*`` code.
-
-    Notes
-    -----
-    ``OP_COPYSIGN`` becomes ``Piecewise((Abs(x), y >= 0), (-Abs(x), True))``,
-    which differs from CasADi only for ``y = -0.0``.
-    """
-    expr = casadi.SX(expr)
-    inputs = list(inputs)
-    for index, arg in enumerate(inputs):
-        if not arg.is_valid_input():
-            raise ValueError(f"input {index} ({arg}) is not purely symbolic")
-    try:
-        function = casadi.Function("f", inputs, [expr])
-    except RuntimeError as err:
-        raise ValueError(f"cannot build a CasADi Function from expr and inputs: {err}") from err
-
-    positive = {str(name) for name in positive}
-
-    def symbol(name: str) -> sympy.Symbol:
-        if name in positive:
-            return sympy.Symbol(name, positive=True)
-        return sympy.Symbol(name, real=True)
-
-    symbols = [[symbol(arg.nz[j].name()) for j in range(arg.nnz())] for arg in inputs]
-    sparsity = function.sparsity_out(0)
-    rows, cols = sparsity.get_triplet()
-    result = sympy.zeros(sparsity.size1(), sparsity.size2())
-    work: dict[int, sympy.Basic] = {}
-    for k in range(function.n_instructions()):
-        op = function.instruction_id(k)
-        args = function.instruction_input(k)
-        out = function.instruction_output(k)
-        if op == casadi.OP_INPUT:
-            work[out[0]] = symbols[args[0]][args[1]]
-        elif op == casadi.OP_OUTPUT:
-            result[rows[out[1]], cols[out[1]]] = _num(work[args[0]])
-        elif op == casadi.OP_CONST:
-            work[out[0]] = _exact_constant(function.instruction_constant(k))
-        elif op in _NUMERIC_OPS:
-            work[out[0]] = _NUMERIC_OPS[op](*(_num(work[i]) for i in args))
-        elif op in _COMPARISON_OPS:
-            work[out[0]] = _COMPARISON_OPS[op](*(_num(work[i]) for i in args))
-        elif op in _LOGIC_OPS:
-            work[out[0]] = _LOGIC_OPS[op](*(_bool(work[i]) for i in args))
-        elif op == casadi.OP_IF_ELSE_ZERO:
-            condition, value = _bool(work[args[0]]), _num(work[args[1]])
-            work[out[0]] = sympy.Piecewise((value, condition), (sympy.Integer(0), True))
-        else:
-            raise NotImplementedError(f"CasADi operation {op_name(op)} is not supported")
-    return result
-
+__all__ = ["prove_nonpositive", "prove_zero", "simplify_residual"]
 
 # --------------------------------------------------------------------------------------------
 # Shared helpers for the proofs
@@ -298,273 +93,9 @@ _TRIG = (sympy.sin, sympy.cos, sympy.tan, sympy.cot, sympy.sec, sympy.csc)
 _HYPERBOLIC = (sympy.sinh, sympy.cosh, sympy.tanh, sympy.coth, sympy.sech, sympy.csch)
 _BASE_NODES = (sympy.Symbol, sympy.Rational, sympy.NumberSymbol, sympy.Add, sympy.Mul, sympy.Pow)
 
-#: (rational coefficient, {monic non-constant reduced polynomial: nonzero integer exponent}).
-_Factored = tuple[object, dict[PolyElement, int]]
-
-
-class _Undefined(Exception):
-    """The expression is undefined everywhere (zero denominator, ``nan``, ``oo``)."""
-
-
-@dataclass(frozen=True)
-class _Angle:
-    """Polynomial variables of one trigonometric base: ``cos(base/N)``, ``sin(base/N)``.
-
-    ``cos``/``sin`` are Dummies, or integers when the values are exact integers
-    (``base = pi`` with ``N <= 2``).  ``bad`` marks bases needing multiples larger
-    than ``_MAX_MULTIPLE``; their trig functions stay atoms.
-    """
-
-    base: sympy.Expr
-    n: int
-    cos: sympy.Dummy | int
-    sin: sympy.Dummy | int
-    bad: bool
-
-
-@dataclass(frozen=True)
-class _Pair:
-    """Variables ``c``, ``s`` with ``s**2 == eps * (1 - c**2)``.
-
-    ``eps = 1``: ``cos``/``sin`` of a trig base; ``eps = -1``: ``cosh``/``sinh`` of one
-    canonical argument.
-    """
-
-    c: sympy.Dummy
-    s: sympy.Dummy
-    eps: int
-
 
 def _is_undefined_number(e: sympy.Basic) -> bool:
     return e.is_Number and (e is sympy.nan or bool(e.is_infinite))
-
-
-class _RingContext:
-    """Arithmetic on factored values in one sparse polynomial ring.
-
-    A value is ``coeff * prod(f**e)`` over monic, reduced, nonzero polynomials ``f``.
-    Polynomials are reduced modulo ``s**2 - eps*(1 - c**2)`` for every pair; the
-    quotient ring is an integral domain, so a value is zero iff its coefficient is.
-    Sums are the only place where factors are multiplied out.
-    """
-
-    def __init__(self, gens: Sequence[sympy.Symbol], pairs: Iterable[_Pair]):
-        self.ring = PolyRing(tuple(gens), QQ, lex)
-        self.gen = dict(zip(gens, self.ring.gens, strict=True))
-        index = {g: i for i, g in enumerate(gens)}
-        self.pairs = [(index[p.s], index[p.c], p.eps) for p in pairs if p.s in index]
-        self.memo: dict[sympy.Basic, _Factored] = {}
-        self.multiples: dict[tuple[sympy.Expr, int], tuple[PolyElement, PolyElement]] = {}
-        self.powers: dict[tuple[PolyElement, int], PolyElement] = {}
-
-    # -- polynomials ------------------------------------------------------------------------
-    def reduce(self, p: PolyElement) -> PolyElement:
-        """Normal form of ``p`` modulo the pair relations (``s**2 -> eps*(1 - c**2)``)."""
-        if not self.pairs or all(m[s] < 2 for m in p.itermonoms() for s, _, _ in self.pairs):
-            return p
-        out: dict[tuple[int, ...], object] = {}
-        for mono, coeff in p.items():
-            terms = [(list(mono), coeff)]
-            for s, c, eps in self.pairs:
-                half, rest = divmod(mono[s], 2)
-                if not half:
-                    continue
-                expanded = []
-                for m, value in terms:
-                    for j in range(half + 1):
-                        m2 = m.copy()
-                        m2[s] = rest
-                        m2[c] += 2 * j
-                        expanded.append((m2, value * eps**half * (-1) ** j * math.comb(half, j)))
-                terms = expanded
-            for m, value in terms:
-                key = tuple(m)
-                total = out.get(key, 0) + value
-                if total:
-                    out[key] = total
-                else:
-                    out.pop(key, None)
-        return self.ring.from_dict(out)
-
-    def mul_poly(self, p: PolyElement, q: PolyElement) -> PolyElement:
-        return self.reduce(p * q)
-
-    def power_poly(self, p: PolyElement, n: int) -> PolyElement:
-        key = (p, n)
-        if key not in self.powers:
-            result, base = self.ring.one, p
-            while n:
-                if n & 1:
-                    result = self.mul_poly(result, base)
-                n >>= 1
-                if n:
-                    base = self.mul_poly(base, base)
-            self.powers[key] = result
-        return self.powers[key]
-
-    def expand(self, factors: dict[PolyElement, int]) -> PolyElement:
-        """Multiply out factors with nonnegative exponents."""
-        return reduce(
-            self.mul_poly, (self.power_poly(f, e) for f, e in factors.items()), self.ring.one
-        )
-
-    # -- factored values --------------------------------------------------------------------
-    def zero(self) -> _Factored:
-        return QQ.zero, {}
-
-    def const(self, value: sympy.Rational) -> _Factored:
-        return QQ(int(value.p), int(value.q)), {}
-
-    def poly(self, p: PolyElement) -> _Factored:
-        """Factored value of a reduced polynomial (constant, monomial content, rest)."""
-        if not p:
-            return self.zero()
-        lc = p.LC
-        content = [min(m[i] for m in p.itermonoms()) for i in range(self.ring.ngens)]
-        factors = {self.ring.gens[i]: e for i, e in enumerate(content) if e}
-        if factors:
-            p = self.ring.from_dict(
-                {tuple(a - b for a, b in zip(m, content, strict=True)): c for m, c in p.items()}
-            )
-        if not p.is_ground:
-            factors[p.quo_ground(lc)] = 1
-        return lc, factors
-
-    def mul(self, a: _Factored, b: _Factored) -> _Factored:
-        (ca, fa), (cb, fb) = a, b
-        if not ca or not cb:
-            return self.zero()
-        factors = dict(fa)
-        for f, e in fb.items():
-            total = factors.get(f, 0) + e
-            if total:
-                factors[f] = total
-            else:
-                del factors[f]
-        return ca * cb, factors
-
-    def pow(self, a: _Factored, n: int) -> _Factored:
-        c, factors = a
-        if not c and n < 0:
-            raise _Undefined
-        if not n:
-            return QQ.one, {}
-        coeff = c**n if n > 0 else QQ.one / c ** (-n)
-        return coeff, {f: e * n for f, e in factors.items()}
-
-    def add(self, terms: Sequence[_Factored]) -> _Factored:
-        terms = [t for t in terms if t[0]]
-        if len(terms) <= 1:
-            return terms[0] if terms else self.zero()
-        keys = set().union(*(f for _, f in terms))
-        common = {k: m for k in keys if (m := min(f.get(k, 0) for _, f in terms))}
-        total = self.ring.zero
-        for c, f in terms:
-            rest = {k: e for k in keys if (e := f.get(k, 0) - common.get(k, 0))}
-            total += self.expand(rest).mul_ground(c)
-        if not total:
-            return self.zero()
-        return self.mul((QQ.one, common), self.poly(total))
-
-    def fraction(self, a: _Factored) -> tuple[PolyElement, PolyElement]:
-        """Cancelled ``(numerator, denominator)`` of a factored value."""
-        c, factors = a
-        if not c:
-            return self.ring.zero, self.ring.one
-        num = self.expand({f: e for f, e in factors.items() if e > 0}).mul_ground(c)
-        den = self.expand({f: -e for f, e in factors.items() if e < 0})
-        return num.cancel(den)
-
-    def divide(self, f: PolyElement, g: PolyElement) -> PolyElement | None:
-        """Exact quotient ``f/g`` in the quotient ring, or None if ``g`` does not divide ``f``.
-
-        Multiplying by the conjugates ``s -> -s`` of ``g`` turns the divisor into a
-        polynomial free of every ``s``; over that sub-ring the quotient ring is free
-        with the square-free monomials in the ``s`` as basis, so ordinary polynomial
-        division decides divisibility.
-        """
-        if not self._may_divide(f, g):
-            return None
-        for s, _, _ in self.pairs:
-            if any(m[s] for m in g.itermonoms()):
-                conjugate = self.ring.from_dict({m: -c if m[s] % 2 else c for m, c in g.items()})
-                f, g = self.mul_poly(f, conjugate), self.mul_poly(g, conjugate)
-        quotient, remainder = f.div(g)
-        return None if remainder else quotient
-
-    def _may_divide(self, f: PolyElement, g: PolyElement) -> bool:
-        """Cheap necessary test for ``g | f`` in the quotient ring.
-
-        Every variable but one (not in a pair) is specialised to a rational number,
-        pairs to rational points of their circle or hyperbola; this is a ring
-        homomorphism, so divisibility must survive in one variable.
-        """
-        values = {}
-        for k, (s, c, eps) in enumerate(self.pairs):
-            m = k + 2  # Euclid: (m**2 - 1)**2 + (2*m)**2 == (m**2 + 1)**2
-            leg, other, hyp = m * m - 1, 2 * m, m * m + 1
-            values[c], values[s] = (
-                (QQ(leg, hyp), QQ(other, hyp))
-                if eps > 0
-                else (
-                    QQ(hyp, leg),
-                    QQ(other, leg),
-                )
-            )
-        free = [i for i in range(self.ring.ngens) if i not in values]
-        main = max(free, key=g.degree, default=None)
-        if main is None or not g.degree(main):
-            return True
-        point = [
-            (x, values.get(i, QQ(3 + 2 * i))) for i, x in enumerate(self.ring.gens) if i != main
-        ]
-        if not point:
-            return True
-        f_main, g_main = f.evaluate(point), g.evaluate(point)
-        return not g_main or not f_main.rem(g_main)
-
-    def cancel(self, a: _Factored) -> _Factored:
-        """Divide numerator factors by denominator factors wherever that is exact."""
-        coeff, factors = a
-        while True:
-            pairs = (
-                (f, g) for g, eg in factors.items() if eg < 0 for f, ef in factors.items() if ef > 0
-            )
-            for f, g in pairs:
-                quotient = self.divide(f, g)
-                if quotient is not None:
-                    step = self.mul(self.poly(quotient), (QQ.one, {f: -1, g: 1}))
-                    coeff, factors = self.mul((coeff, factors), step)
-                    break
-            else:
-                return coeff, factors
-
-    # -- trigonometry -----------------------------------------------------------------------
-    def multiple(self, angle: _Angle, m: int) -> tuple[PolyElement, PolyElement]:
-        """``(cos(m*base/N), sin(m*base/N))`` as reduced polynomials."""
-        key = (angle.base, m)
-        if key not in self.multiples:
-            if m < 0:
-                c, s = self.multiple(angle, -m)
-                self.multiples[key] = (c, -s)
-            else:
-                C = self._value(angle.cos)
-                S = self._value(angle.sin)
-                # Chebyshev: cos(m x) = T_m(C), sin(m x) = S * U_{m-1}(C).
-                t_prev, t = self.ring.one, C
-                u_prev, u = self.ring.zero, self.ring.one
-                for _ in range(m - 1):
-                    t_prev, t = t, 2 * C * t - t_prev
-                    u_prev, u = u, 2 * C * u - u_prev
-                cos_m = self.ring.one if m == 0 else t
-                sin_m = self.ring.zero if m == 0 else self.mul_poly(S, u)
-                self.multiples[key] = (cos_m, sin_m)
-        return self.multiples[key]
-
-    def _value(self, value: sympy.Dummy | int) -> PolyElement:
-        if isinstance(value, int):
-            return self.ring.ground_new(QQ(value))
-        return self.gen[value]
 
 
 #: ``f(x) = num/den`` in terms of ``(cos x, sin x)`` (or ``(cosh x, sinh x)``): index 0 is
@@ -590,9 +121,9 @@ class _Canonicaliser:
 
     def __init__(self, expr: sympy.Expr):
         self.linear: dict[sympy.Expr, dict[sympy.Expr, sympy.Rational] | None] = {}
-        self.angles: dict[sympy.Expr, _Angle] = {}
-        self.pairs: list[_Pair] = []
-        self.hyperbolas: dict[object, _Pair] = {}
+        self.angles: dict[sympy.Expr, Angle] = {}
+        self.pairs: list[Pair] = []
+        self.hyperbolas: dict[object, Pair] = {}
         self.signed: dict[sympy.Basic, tuple[object, int] | None] = {}
         self.atom_of: dict[sympy.Basic, sympy.Dummy] = {}
         self.atoms: dict[object, sympy.Dummy] = {}
@@ -634,10 +165,10 @@ class _Canonicaliser:
                 cos = sympy.Dummy(f"cos({base}/{n})")
                 sin = sympy.Dummy(f"sin({base}/{n})")
                 if not bad:
-                    self.pairs.append(_Pair(cos, sin, 1))
-            self.angles[base] = _Angle(base, n, cos, sin, bad)
+                    self.pairs.append(Pair(cos, sin, 1))
+            self.angles[base] = Angle(base, n, cos, sin, bad)
 
-    def _multiples(self, node: sympy.Basic) -> dict[_Angle, int] | None:
+    def _multiples(self, node: sympy.Basic) -> dict[Angle, int] | None:
         """Integer multiples of each angle in a trig node's argument, or None (atom)."""
         if not isinstance(node, _TRIG):
             return None
@@ -651,20 +182,20 @@ class _Canonicaliser:
         if node not in self.signed:
             try:
                 num, den = self._canonical_pair(node.args[0])
-            except _Undefined:
+            except Undefined:
                 self.signed[node] = None
             else:
                 sign = -1 if num and num.LC < 0 else 1
                 self.signed[node] = (((sign * num).as_expr(), den.as_expr()), sign)
         return self.signed[node]
 
-    def _hyperbola(self, node: sympy.Basic) -> tuple[_Pair, int] | None:
+    def _hyperbola(self, node: sympy.Basic) -> tuple[Pair, int] | None:
         """``(cosh/sinh pair, sign)`` with ``node``'s argument ``sign *`` the pair's."""
         if not isinstance(node, _HYPERBOLIC) or (signed := self._signed_argument(node)) is None:
             return None
         key, sign = signed
         if key not in self.hyperbolas:
-            pair = _Pair(sympy.Dummy("cosh"), sympy.Dummy("sinh"), -1)
+            pair = Pair(sympy.Dummy("cosh"), sympy.Dummy("sinh"), -1)
             self.source[pair.c] = sympy.cosh(sign * node.args[0])
             self.source[pair.s] = sympy.sinh(sign * node.args[0])
             self.hyperbolas[key] = pair
@@ -718,7 +249,7 @@ class _Canonicaliser:
                 return arg
             try:
                 num, den = self._canonical_pair(arg)
-            except _Undefined:
+            except Undefined:
                 return arg
             return num.as_expr(), den.as_expr()
         if arg.args:
@@ -726,7 +257,7 @@ class _Canonicaliser:
         return arg
 
     # -- conversion -------------------------------------------------------------------------
-    def context(self, expr: sympy.Expr) -> _RingContext:
+    def context(self, expr: sympy.Expr) -> RingContext:
         """Ring context with the generators needed for ``expr`` (assigns atoms)."""
         gens: set[sympy.Symbol] = set()
         seen: set[sympy.Basic] = set()
@@ -737,7 +268,7 @@ class _Canonicaliser:
                 continue
             seen.add(node)
             if _is_undefined_number(node):
-                raise _Undefined
+                raise Undefined
             if node.is_Symbol:
                 gens.add(node)
             elif node.is_Rational or node.is_Float:
@@ -758,9 +289,9 @@ class _Canonicaliser:
                 gens.add(exponential[0])
             else:
                 gens.add(self._function_atom(node))
-        return _RingContext(sorted(gens, key=sympy.default_sort_key), self.pairs)
+        return RingContext(sorted(gens, key=sympy.default_sort_key), self.pairs)
 
-    def convert(self, node: sympy.Expr, ctx: _RingContext) -> _Factored:
+    def convert(self, node: sympy.Expr, ctx: RingContext) -> Factored:
         """Factored value of ``node`` in the ring of ``ctx``."""
         if node in ctx.memo:
             return ctx.memo[node]
@@ -801,7 +332,7 @@ class _Canonicaliser:
         return result
 
     @staticmethod
-    def _quotient(node, values: tuple[PolyElement, PolyElement], ctx: _RingContext):
+    def _quotient(node, values: tuple[PolyElement, PolyElement], ctx: RingContext):
         num, den = _QUOTIENTS[node.func]
         top = ctx.const(sympy.Integer(1)) if num is None else ctx.poly(values[num])
         if den is None:
@@ -866,7 +397,7 @@ def prove_zero(expr: object, positive: Iterable[str] = ()) -> bool:
     """
     try:
         _, _, (coeff, _) = _canonical(expr, positive)
-    except _Undefined:
+    except Undefined:
         return False
     return not coeff
 
@@ -893,7 +424,7 @@ def simplify_residual(expr: object, positive: Iterable[str] = ()) -> sympy.Expr:
     """
     try:
         canon, context, value = _canonical(expr, positive)
-    except _Undefined:
+    except Undefined:
         return sympy.nan
     coeff, factors = context.cancel(value)
 
