@@ -40,15 +40,9 @@ from dcl_sym.controllers.closed_loop import closed_loop_rhs, state_names
 from dcl_sym.core.reference import REFERENCES
 from dcl_sym.core.tracking import error_transform
 from dcl_sym.fileio import atomic_write_text
+from dcl_sym.sim.reference_run import reference_run
 from dcl_sym.sim.scenario import paper_scenario
-from dcl_sym.sim.simulator import (
-    Simulator,
-    _segments,
-    initial_state,
-    record_times,
-    reference_run,
-    scenario_params,
-)
+from dcl_sym.sim.simulator import Simulator, initial_state, record_times, scenario_params, segments
 from dcl_sym.studies.sweep import parse_variation, run_sweep
 
 TARGET = 1e-6
@@ -122,7 +116,7 @@ def main() -> int:
     adaptive_run = sim.run(replace(base, rtol=tol, atol=tol))
     loop = sim.integrator(f"dcl_sys_{base.reference}_{base.controller}", 2)
     p, p_plant = scenario_params(base)
-    breaks, tau_d = _segments(base, 0.0, base.T)
+    breaks, tau_d = segments(base, 0.0, base.T)
     counted = loop.run(initial_state(base), breaks, tau_d, {3: p, 4: p_plant}, rtol=tol,
                        atol=tol, h_max=base.h_max, t_rec=times)
     t_adaptive, X = timed(run, args.runs)

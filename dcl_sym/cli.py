@@ -121,7 +121,8 @@ def _simulate(args: argparse.Namespace) -> int:
     from .fileio import check_output_dir, check_output_file
     from .sim.figures import draw_figures
     from .sim.metrics import METRIC_UNITS
-    from .sim.simulator import OUTPUT_FORMATS, Simulator
+    from .sim.results import OUTPUT_FORMATS
+    from .sim.simulator import Simulator
 
     scenario = _scenario(args)
     check_output_file(args.out, OUTPUT_FORMATS)

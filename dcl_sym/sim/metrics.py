@@ -166,7 +166,7 @@ def errors_after(t: np.ndarray, q_e: np.ndarray, start: float) -> dict:
 
 
 def compute_metrics(result, band: float = 0.01, dense=None) -> dict:
-    """Every metric of a :class:`dcl_sym.simulate.SimulationResult` (see module doc).
+    """Every metric of a :class:`dcl_sym.sim.results.SimulationResult` (see module doc).
 
     ``dense``: optional (t, tau_d, tau_hat) on a finer grid than the result's (the
     integrator's dense output of the state inside each step), for the observer metrics.

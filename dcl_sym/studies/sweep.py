@@ -40,8 +40,9 @@ import numpy as np
 
 from ..errors import SimulationError, SweepAborted, SweepError
 from ..fileio import atomic_write_bytes, atomic_write_text
+from ..sim.memory import check_memory
 from ..sim.scenario import Scenario, with_overrides
-from ..sim.simulator import Simulator, check_memory
+from ..sim.simulator import Simulator
 
 __all__ = ["METRIC_COLUMNS", "Variation", "parse_variation", "plan", "run_sweep",
            "SweepAborted", "SweepError", "load_table", "sweep_progress"]

@@ -1,4 +1,3 @@
-import json
 from dataclasses import replace
 
 import numpy as np
@@ -6,12 +5,10 @@ import pytest
 
 from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.core.reference import REFERENCES
-from dcl_sym.errors import ScenarioError
+from dcl_sym.sim.reference_run import reference_run
 from dcl_sym.sim.scenario import Disturbance, Scenario, paper_scenario, with_overrides
-from dcl_sym.sim.simulator import SimulationError, initial_state, record_times, reference_run
-
-# 3 s of the paper's scenario, the left step moved inside the horizon
-SHORT = replace(paper_scenario(), T=3.0, left=Disturbance(20.0, ((1.0, 2.0, 40.0),)))
+from dcl_sym.sim.simulator import SimulationError, initial_state, record_times
+from tests.sim.conftest import SAMPLED, SHORT
 
 
 def test_record_grid_is_uniform_plus_every_switch_and_the_end():
@@ -170,39 +167,6 @@ def test_divergence_names_the_time_and_writes_nothing(simulator, tmp_path):
         simulator.run(bad)
 
 
-def test_save_npz_writes_every_array_the_metrics_and_their_units(simulator, tmp_path):
-    result = simulator.run(SHORT)
-    path = result.save(tmp_path / "run.npz")
-    data = np.load(path)
-    for name in result.ARRAYS:
-        assert np.array_equal(data[name], getattr(result, name))
-    assert json.loads(str(data["scenario"]))["gains"]["mu"] == 2000.0
-    assert json.loads(str(data["metrics"]))["settling_time"] == result.metrics["settling_time"]
-    assert json.loads(str(data["metric_units"]))["peak_torque"] == "N m"
-
-
-def test_save_csv_has_a_header_with_units(simulator, tmp_path):
-    result = simulator.run(replace(SHORT, record_dt=0.01))
-    path = result.save(tmp_path / "run.csv")
-    lines = path.read_text().splitlines()
-    header = lines[0].split(",")
-    assert header[:4] == ["t [s]", "x [m]", "y [m]", "theta [rad]"]
-    assert "tau_l [N m]" in header and "omega [rad/s]" in header
-    table = np.loadtxt(path, delimiter=",", skiprows=1)
-    assert table.shape == (len(result.t), len(header))
-    assert np.array_equal(table[:, 0], result.t)
-    assert np.array_equal(table[:, header.index("tau_r [N m]")], result.tau[:, 1])
-    side = json.loads((tmp_path / "run.csv.metrics.json").read_text())
-    assert side["units"]["settling_time"] == "s" and "settling_time" in side["metrics"]
-
-
-def test_other_extensions_are_refused(simulator, tmp_path):
-    result = simulator.run(replace(SHORT, T=0.1, left=Disturbance(20.0), right=Disturbance(25.0)))
-    with pytest.raises(ValueError, match=r"must end in one of \('.npz', '.csv'\), got 'run.txt'"):
-        result.save(tmp_path / "run.txt")
-    assert not list(tmp_path.iterdir())
-
-
 @pytest.mark.parametrize(("changes", "message"), [
     ({"record_dt": -0.1}, r"`record_dt` must be >= 0 \(0: every step\), got -0.1"),
     ({"rtol": 0.0}, r"`rtol` must be in \(0, 1\), got 0.0"),
@@ -233,99 +197,9 @@ def test_every_controller_tracks_on_every_reference(simulator, name):
             assert np.max(np.abs(sampled.q - result.q)) < 0.05
 
 
-def test_a_run_that_would_not_fit_in_memory_is_refused_before_any_work():
-    from dcl_sym.sim.simulator import check_memory, memory_estimate
-
-    paper = paper_scenario()
-    assert memory_estimate(paper) < 100 * 2**20  # the paper's run: tens of MB at most
-    huge = replace(paper, T=1e7)
-    assert memory_estimate(huge) > 100 * 2**30
-    with pytest.raises(ScenarioError, match=r"would need about [0-9.]+ GiB .*shorten "
-                                            r"simulation.T, raise simulation.record_dt"):
-        check_memory(huge)
-    with pytest.raises(ScenarioError, match="controller_rate = 1e.09 Hz; shorten"):
-        check_memory(replace(paper, controller_rate=1e9))
-
-
 # ------------------------------------------------------------------------------------------
-# Realistic sampling: sensors and the shipped firmware step in the sampled loop
+# The shipped firmware step in the sampled loop (the sensors: test_sensors.py)
 # ------------------------------------------------------------------------------------------
-
-# 1 s of the paper's scenario at 1 kHz, constant disturbances, every step recorded
-SAMPLED = replace(paper_scenario(), T=1.0, left=Disturbance(20.0), right=Disturbance(25.0),
-                  controller_rate=1000.0, record_dt=0.0)
-
-
-def _at_samples(result, rate):
-    """Row of the solution at each sample instant k / rate (its held values are those
-    the step computed at that sample)."""
-    samples = np.arange(round(result.t[-1] * rate)) / rate
-    rows = np.searchsorted(np.round(result.t, 12), np.round(samples, 12))
-    assert np.allclose(result.t[rows], samples, atol=1e-12)
-    return rows
-
-
-def test_ideal_sensors_leave_the_sampled_run_bit_identical(simulator):
-    from dcl_sym.sim.scenario import Sensors
-
-    default = simulator.run(SAMPLED)
-    ideal = simulator.run(replace(SAMPLED, sensors=Sensors(seed=7), firmware=""))
-    assert "q_meas" not in default.outputs
-    for name, value in default.arrays().items():
-        assert np.array_equal(value, ideal.arrays()[name]), name
-
-
-def test_noise_with_a_seed_is_reproducible_and_changes_the_run(simulator):
-    noisy = with_overrides(SAMPLED, ["sensors.q_noise=[0.001, 0.001, 0.002]",
-                                     "sensors.nu_noise=[0.01, 0.02]", "sensors.seed=3"])
-    a, b = simulator.run(noisy), simulator.run(noisy)
-    for name, value in a.arrays().items():
-        assert np.array_equal(value, b.arrays()[name]), name
-    other = simulator.run(with_overrides(noisy, ["sensors.seed=4"]))
-    clean = simulator.run(SAMPLED)
-    assert not np.array_equal(a.tau, other.tau) and not np.array_equal(a.tau, clean.tau)
-    # the measurement is the truth plus white noise of the given deviations
-    rows = _at_samples(a, 1000.0)
-    error = np.column_stack([a.outputs["q_meas"][rows] - a.q[rows],
-                             a.outputs["nu_meas"][rows] - a.nu[rows]])
-    sigma = np.array([0.001, 0.001, 0.002, 0.01, 0.02])
-    assert np.allclose(error.std(axis=0), sigma, rtol=0.1)
-    assert np.all(np.abs(error.mean(axis=0)) < 4 * sigma / np.sqrt(len(rows)))
-    assert np.max(np.abs(a.q - clean.q)) < 0.01  # still tracks like the clean run
-
-
-@pytest.mark.parametrize("delay", [1, 3])
-def test_the_delay_shifts_the_measurements_by_whole_samples(simulator, delay):
-    # at 4 kHz (the paper's gains do not survive a sample of delay at 1 kHz, README)
-    rate = 4000.0
-    result = simulator.run(with_overrides(replace(SAMPLED, T=0.1, controller_rate=rate),
-                                          [f"sensors.delay={delay}"]))
-    rows = _at_samples(result, rate)
-    measured = np.column_stack([result.outputs["q_meas"], result.outputs["nu_meas"]])[rows]
-    truth = np.column_stack([result.q, result.nu])[rows]
-    assert np.array_equal(measured[delay:], truth[:-delay])
-    assert np.array_equal(measured[:delay], np.repeat(truth[:1], delay, axis=0))
-
-
-def test_encoders_measure_nu_on_the_quantized_grid(simulator):
-    ticks, rate = 64, 1000.0
-    scenario = with_overrides(replace(SAMPLED, T=0.5).with_controller("kanayama_ct"),
-                              [f"sensors.encoder_ticks={ticks}"])
-    result = simulator.run(scenario)
-    rows = _at_samples(result, rate)
-    v, omega = result.outputs["nu_meas"][rows].T
-    R, r = scenario.robot.R, scenario.robot.r
-    wheel = np.column_stack([(v - R * omega) / r, (v + R * omega) / r])
-    counts = wheel / (2 * np.pi / ticks * rate)  # ticks per sample
-    assert np.allclose(counts, np.round(counts), atol=1e-9)
-    assert np.all(counts[0] == 0)  # no earlier count at the first sample
-    assert len(np.unique(counts)) > 2  # the wheels turned
-    # the counts add up to the wheel angles of the true motion, to within a tick
-    travel = np.concatenate([[0], np.cumsum(np.diff(result.t) * (result.nu[1:, 0]
-                                                                  + result.nu[:-1, 0]) / 2)])
-    turn = result.q[:, 2] - result.q[0, 2]
-    phi = np.column_stack([travel - R * turn, travel + R * turn])[rows[-1]] / r
-    assert np.all(np.abs(counts.sum(axis=0) - phi / (2 * np.pi / ticks)) <= 1 + 1e-9)
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,41 @@
+"""A tight reference solution for accuracy checks: the closed loop by CVODES."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from ..controllers.closed_loop import closed_loop_rhs
+from ..core.reference import REFERENCES
+from .scenario import Scenario
+from .simulator import initial_state, scenario_params, segments
+
+__all__ = ["reference_run"]
+
+
+def reference_run(scenario: Scenario, times: np.ndarray, tol: float = 1e-12) -> np.ndarray:
+    """The closed loop integrated by CVODES (BDF, tolerance ``tol``) on the symbolic
+    right-hand side, one integration per constant-disturbance segment; the state X at
+    ``times`` (sorted, from 0), shape (len(times), len(X)).  Continuous-time
+    controller."""
+    rhs = closed_loop_rhs(REFERENCES[scenario.reference], scenario.descriptor)
+    n_p = rhs.size1_in(3)
+    t = ca.SX.sym("t")
+    X = ca.SX.sym("X", rhs.size1_in(1))
+    P = ca.SX.sym("P", 2 + n_p + rhs.size1_in(4))
+    ode = rhs(t, X, P[0:2], P[2:2 + n_p], P[2 + n_p:])
+    p, p_plant = scenario_params(scenario)
+    breaks, tau_d = segments(scenario, 0.0, scenario.T)
+    out = np.empty((len(times), rhs.size1_in(1)))
+    state = initial_state(scenario)
+    out[times == 0] = state
+    for (a, b), u in zip(zip(breaks[:-1], breaks[1:], strict=True), tau_d, strict=True):
+        inside = np.flatnonzero((times > a) & (times <= b))
+        grid = [*times[inside]] if len(inside) and times[inside[-1]] == b else \
+            [*times[inside], b]
+        integrator = ca.integrator("ref", "cvodes", {"x": X, "t": t, "p": P, "ode": ode}, a,
+                                   grid, {"abstol": tol, "reltol": tol, "max_num_steps": 10**7})
+        sol = np.array(integrator(x0=state, p=np.concatenate([u, p, p_plant]))["xf"]).T
+        out[inside] = sol[: len(inside)]
+        state = sol[-1]
+    return out
