@@ -109,7 +109,7 @@ def _firmware(args: argparse.Namespace) -> int:
 def _scenario(args: argparse.Namespace):
     """The scenario of ``--config`` with the ``--set`` overrides (and ``--record-dt``,
     which is ``--set simulation.record_dt=DT``)."""
-    from .sim.scenario import load_scenario, with_overrides
+    from .sim.scenario_toml import load_scenario, with_overrides
 
     settings = list(args.set or [])
     if getattr(args, "record_dt", None) is not None:

@@ -13,7 +13,7 @@ from dcl_sym.errors import (
     SweepAborted,
     SweepError,
 )
-from dcl_sym.sim import scenario
+from dcl_sym.sim import scenario, scenario_toml
 from dcl_sym.sim import simulator as simulate
 from dcl_sym.studies import sweep
 
@@ -49,4 +49,4 @@ def test_modules_re_export_their_errors():
 
 def test_a_user_error_is_still_a_value_error():
     with pytest.raises(ValueError, match="unknown key `gains.nope`"):
-        scenario.with_overrides(scenario.paper_scenario(), ["gains.nope=1"])
+        scenario_toml.with_overrides(scenario_toml.paper_scenario(), ["gains.nope=1"])

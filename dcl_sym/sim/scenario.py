@@ -1,21 +1,8 @@
 """Simulation scenarios: robot, plant, gains, reference, initial state, disturbance,
-horizon and step size, read from TOML; the paper's scenario is the default.
-
-A scenario file has the sections ``[controller]`` (``name``, a key of
-:data:`dcl_sym.controllers.CONTROLLERS`), ``[robot]`` (the controller's model),
-``[plant]`` (the simulated robot; defaults to the robot), ``[gains]`` (the gains of the
-named controller; a table ``[gains.NAME]`` gives those of controller NAME, used when the
-scenario switches to it), ``[reference]`` (``name``), ``[initial]`` (``q_e``, ``nu``),
-``[disturbance.left]`` / ``[disturbance.right]`` (``base`` and ``steps`` = list of
-``[start, end, value]``), ``[actuators]`` (``tau_max``), ``[sensors]`` (``q_noise``,
-``nu_noise``, ``seed``, ``encoder_ticks``, ``delay``: what a sampled controller measures,
-:class:`Sensors`) and ``[simulation]`` (``T``, ``controller_rate``, ``method``,
-``rtol``, ``atol``, ``h_max``, ``h``, ``record_dt``).  ``[controller]`` also takes
-``firmware`` (``"f32"`` or ``"f64"``: a sampled run steps the shipped firmware step).
-``[initial]`` also takes the components ``x_e``, ``y_e``, ``theta_e``, ``v``, ``omega``
-one by one, and a disturbance ``step``
-(the value of its first step).  :func:`with_overrides` applies ``section.key=value``
-settings (the value in TOML syntax), as ``dcl-sym simulate --set`` and ``sweep --vary``.
+horizon and step size, as frozen, validated dataclasses (:class:`Scenario`,
+:class:`Disturbance`, :class:`Sensors`); :mod:`dcl_sym.sim.scenario_toml` reads them
+from TOML and applies ``--set`` overrides.  The dataclass defaults are the paper's
+scenario.
 
 A scenario that cannot be simulated faithfully is refused with :class:`ScenarioError`
 naming the field, the condition and the value: disturbance steps that overlap or start
@@ -26,10 +13,7 @@ firmware step in a continuous-time run.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import asdict, dataclass, field, fields, replace
-from importlib import resources
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -43,15 +27,14 @@ from ..runtime.compiled import METHODS
 __all__ = [
     "MIN_CONTROLLER_RATE",
     "MIN_SAMPLES_PER_RUN",
+    "SIMULATION_KEYS",
     "Disturbance",
     "FIRMWARE_CHOICES",
     "Scenario",
     "ScenarioError",
-    "load_scenario",
+    "finite",
     "min_controller_rate",
-    "paper_scenario",
     "Sensors",
-    "with_overrides",
 ]
 
 
@@ -65,6 +48,9 @@ MIN_SAMPLES_PER_RUN = 100
 MIN_CONTROLLER_RATE = 20.0
 #: ``[controller] firmware``: "" (the generated CasADi step) or a firmware precision.
 FIRMWARE_CHOICES = ("", "f32", "f64")
+#: ``[simulation]`` keys: the Scenario fields of the same names.
+SIMULATION_KEYS = ("T", "h", "controller_rate", "method", "rtol", "atol", "h_max",
+                   "record_dt")
 
 
 def min_controller_rate(T: float) -> float:
@@ -73,7 +59,7 @@ def min_controller_rate(T: float) -> float:
     return max(MIN_SAMPLES_PER_RUN / T, MIN_CONTROLLER_RATE)
 
 
-def _finite(name: str, value: Any, allow_inf: bool = False) -> float:
+def finite(name: str, value: Any, allow_inf: bool = False) -> float:
     """``value`` as a float: a real number, finite (or, with ``allow_inf``, +inf)."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise TypeError(f"`{name}` must be a real number, got {value!r}")
@@ -106,7 +92,7 @@ class Disturbance:
     steps: tuple[tuple[float, float, float], ...] = ()
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "base", _finite("base", self.base))
+        object.__setattr__(self, "base", finite("base", self.base))
         if not isinstance(self.steps, (list, tuple)):
             raise ScenarioError(f"`steps` must be a list of [start, end, value], got "
                                 f"{self.steps!r}")
@@ -114,7 +100,7 @@ class Disturbance:
         for k, step in enumerate(self.steps):
             if not isinstance(step, (list, tuple)) or len(step) != 3:
                 raise ValueError(f"disturbance step {k} must be [start, end, value], got {step!r}")
-            start, end, value = (_finite(f"steps[{k}]", v) for v in step)
+            start, end, value = (finite(f"steps[{k}]", v) for v in step)
             if not 0 <= start < end:
                 raise ValueError(
                     f"disturbance step {k} must have 0 <= start < end, got [{start}, {end}]"
@@ -337,7 +323,7 @@ class Scenario:
         limits = self.tau_max
         if isinstance(limits, (int, float)) and not isinstance(limits, bool):
             limits = (limits, limits)
-        limits = tuple(_finite("tau_max", v, allow_inf=True) for v in limits)
+        limits = tuple(finite("tau_max", v, allow_inf=True) for v in limits)
         if len(limits) != 2 or not all(v > 0 for v in limits):
             raise ValueError(f"`tau_max` must be > 0 per wheel (inf: no limit), got "
                              f"{list(limits)}")
@@ -346,9 +332,9 @@ class Scenario:
             value = tuple(getattr(self, name))
             if len(value) != size:
                 raise ValueError(f"`{name}` must have {size} values, got {len(value)}")
-            object.__setattr__(self, name, tuple(_finite(name, v) for v in value))
+            object.__setattr__(self, name, tuple(finite(name, v) for v in value))
         for name in ("T", "h"):
-            value = _finite(name, getattr(self, name))
+            value = finite(name, getattr(self, name))
             if not value > 0:
                 raise ValueError(f"`{name}` must be > 0, got {value}")
             object.__setattr__(self, name, value)
@@ -357,19 +343,19 @@ class Scenario:
         if self.method not in METHODS:
             raise ValueError(f"`method` must be one of {tuple(METHODS)}, got {self.method!r}")
         for name in ("rtol", "atol"):
-            value = _finite(name, getattr(self, name))
+            value = finite(name, getattr(self, name))
             if not 0 < value < 1:
                 raise ValueError(f"`{name}` must be in (0, 1), got {value}")
             object.__setattr__(self, name, value)
-        h_max = _finite("h_max", self.h_max)
+        h_max = finite("h_max", self.h_max)
         if not h_max > 0:
             raise ValueError(f"`h_max` must be > 0, got {h_max}")
         object.__setattr__(self, "h_max", h_max)
-        record_dt = _finite("record_dt", self.record_dt)
+        record_dt = finite("record_dt", self.record_dt)
         if record_dt < 0:
             raise ValueError(f"`record_dt` must be >= 0 (0: every step), got {record_dt}")
         object.__setattr__(self, "record_dt", record_dt)
-        rate = _finite("controller_rate", self.controller_rate)
+        rate = finite("controller_rate", self.controller_rate)
         if rate < 0:
             raise ValueError(f"`controller_rate` must be >= 0 (0: continuous), got {rate}")
         object.__setattr__(self, "controller_rate", rate)
@@ -454,275 +440,5 @@ class Scenario:
             "actuators": {"tau_max": list(self.tau_max)},
             "sensors": {f.name: list(v) if isinstance(v := getattr(self.sensors, f.name), tuple)
                         else v for f in fields(Sensors)},
-            "simulation": {key: getattr(self, key) for key in _SIMULATION_KEYS},
+            "simulation": {key: getattr(self, key) for key in SIMULATION_KEYS},
         }
-
-
-_SECTIONS = {"robot": RobotParams, "plant": RobotParams}
-_SIMULATION_KEYS = ("T", "h", "controller_rate", "method", "rtol", "atol", "h_max",
-                    "record_dt")
-#: ``[initial]`` keys: the vectors, and their components by name.
-_INITIAL = {"q_e": ("q_e0", 3), "nu": ("nu0", 2)}
-_INITIAL_COMPONENTS = {
-    "x_e": ("q_e0", 0), "y_e": ("q_e0", 1), "theta_e": ("q_e0", 2),
-    "v": ("nu0", 0), "omega": ("nu0", 1),
-}
-#: ``[disturbance.SIDE]`` keys; ``step`` is the value of the first step.
-_DISTURBANCE_KEYS = {"base", "steps", "step"}
-
-
-def _unknown(section: str, key: str, known) -> ScenarioError:
-    return ScenarioError(f"unknown key `{section}.{key}`; known: "
-                         + ", ".join(f"{section}.{k}" for k in sorted(known)))
-
-
-def _table(name: str, content: Any, what: str) -> dict:
-    if not isinstance(content, dict):
-        raise ScenarioError(f"`{name}` must be a table ({what}), got {content!r}")
-    return content
-
-
-def _list(name: str, value: Any, what: str) -> list:
-    if not isinstance(value, (list, tuple)):
-        raise ScenarioError(f"`{name}` must be a list ({what}), got {value!r}")
-    return list(value)
-
-
-def _initial(content: dict, base: Scenario) -> dict[str, tuple]:
-    changes = {}
-    for key in content:
-        if key not in _INITIAL and key not in _INITIAL_COMPONENTS:
-            raise _unknown("initial", key, {*_INITIAL, *_INITIAL_COMPONENTS})
-    for key, (attr, size) in _INITIAL.items():
-        if key in content:
-            changes[attr] = tuple(_list(f"initial.{key}", content[key], f"{size} numbers"))
-    for key, (attr, index) in _INITIAL_COMPONENTS.items():
-        if key in content:
-            vector = list(changes.get(attr, getattr(base, attr)))
-            if index >= len(vector):
-                raise ScenarioError(f"`initial.{key}`: `{attr}` has {len(vector)} values")
-            vector[index] = _finite(f"initial.{key}", content[key])
-            changes[attr] = tuple(vector)
-    return changes
-
-
-def _disturbance(side: str, profile: Any, current: Disturbance) -> Disturbance:
-    name = f"disturbance.{side}"
-    profile = _table(name, profile, "base, steps")
-    for key in profile:
-        if key not in _DISTURBANCE_KEYS:
-            raise _unknown(name, key, _DISTURBANCE_KEYS)
-    steps = _list(f"{name}.steps", profile.get("steps", current.steps),
-                  "of [start, end, value]")
-    if "step" in profile:
-        if not steps:
-            raise ScenarioError(f"`{name}.step` sets the value of the first step, but the "
-                                f"{side} disturbance has no step")
-        if isinstance(steps[0], (list, tuple)):
-            steps[0] = (*steps[0][:2], profile["step"])
-    try:
-        return Disturbance(profile.get("base", current.base),
-                           tuple(tuple(s) if isinstance(s, list) else s for s in steps))
-    except (TypeError, ValueError) as err:
-        raise ScenarioError(f"`{name}`: {err}") from err
-
-
-def _from_dict(data: dict, base: Scenario) -> Scenario:
-    try:
-        data = dict(data)
-        later = {}
-        if "controller" in data:
-            base, later = _controller(_table("controller", data.pop("controller"),
-                                             "a section"), base)
-        if "gains" in data:
-            base = _gains(_table("gains", data.pop("gains"), "a section"), base)
-        return replace(base, **_changes(data, base), **later)
-    except ScenarioError:
-        raise
-    except (TypeError, ValueError) as err:
-        raise ScenarioError(str(err)) from err
-
-
-def _controller(content: dict, base: Scenario) -> tuple[Scenario, dict]:
-    """``[controller]``: ``name`` switches the scenario to that controller; ``firmware``
-    is returned as a change to apply with the others (it is checked against the
-    controller rate, which may be set in the same settings)."""
-    for key in content:
-        if key not in ("name", "firmware"):
-            raise _unknown("controller", key, {"name", "firmware"})
-    name = content.get("name", base.controller)
-    if name not in CONTROLLERS:
-        raise ScenarioError(f"unknown controller {name!r} (`controller.name`); known: "
-                            f"{', '.join(CONTROLLERS)}")
-    later = {"firmware": content["firmware"]} if "firmware" in content else {}
-    return base.with_controller(name), later
-
-
-def _gains(content: dict, base: Scenario) -> Scenario:
-    """``[gains]``: keys are gains of the scenario's controller; a table ``[gains.NAME]``
-    gives the gains of controller NAME (validated against its own dataclass)."""
-    own = {k: v for k, v in content.items() if not isinstance(v, dict)}
-    tables = {k: v for k, v in content.items() if isinstance(v, dict)}
-    given = dict(base.other_gains)
-    given[base.controller] = base.gains
-    for name, values in [(base.controller, own), *tables.items()]:
-        if name not in CONTROLLERS:
-            raise ScenarioError(f"`gains.{name}`: unknown controller {name!r}; known: "
-                                f"{', '.join(CONTROLLERS)}")
-        descriptor = CONTROLLERS[name]
-        where = "gains" if name == base.controller and values is own else f"gains.{name}"
-        for key in values:
-            if key not in descriptor.gain_names:
-                raise ScenarioError(
-                    f"unknown key `{where}.{key}`: not a gain of controller `{name}`; "
-                    f"known: {', '.join(descriptor.gain_names)}")
-        current = given.get(name, descriptor.default_gains())
-        try:
-            given[name] = replace(current, **values)
-        except (TypeError, ValueError) as err:
-            raise ScenarioError(f"[{where}] (controller `{name}`) {err}") from err
-    gains = given.pop(base.controller)
-    return replace(base, gains=gains, other_gains=tuple(sorted(given.items())))
-
-
-def _changes(data: dict, base: Scenario) -> dict[str, Any]:
-    """The Scenario fields set by the TOML layout ``data``."""
-    changes: dict[str, Any] = {}
-    for section, content in data.items():
-        content = _table(section, content, "a section")
-        if section in _SECTIONS:
-            cls = _SECTIONS[section]
-            names = {f.name for f in fields(cls)}
-            for key in content:
-                if key not in names:
-                    raise _unknown(section, key, names)
-            current = getattr(base, "plant_params" if section == "plant" else section)
-            try:
-                changes[section] = replace(current, **content)
-            except (TypeError, ValueError) as err:
-                raise ScenarioError(f"[{section}] {err}") from err
-        elif section == "reference":
-            for key in content:
-                if key != "name":
-                    raise _unknown(section, key, {"name"})
-            changes["reference"] = content.get("name", base.reference)
-        elif section == "initial":
-            changes.update(_initial(content, base))
-        elif section == "disturbance":
-            for side, profile in content.items():
-                if side not in ("left", "right"):
-                    raise _unknown(section, side, {"left", "right"})
-                changes[side] = _disturbance(side, profile, getattr(base, side))
-        elif section == "actuators":
-            for key in content:
-                if key != "tau_max":
-                    raise _unknown(section, key, {"tau_max"})
-            if "tau_max" in content:  # a number or [left, right]: Scenario checks it
-                changes["tau_max"] = content["tau_max"]
-        elif section == "sensors":
-            names = {f.name for f in fields(Sensors)}
-            for key in content:
-                if key not in names:
-                    raise _unknown(section, key, names)
-            values = {k: tuple(v) if isinstance(v, list) else v for k, v in content.items()}
-            changes["sensors"] = replace(base.sensors, **values)
-        elif section == "simulation":
-            for key, value in content.items():
-                if key not in _SIMULATION_KEYS:
-                    raise _unknown(section, key, _SIMULATION_KEYS)
-                changes[key] = value
-        else:
-            raise ScenarioError(f"unknown section `{section}`; known: controller, robot, "
-                                "plant, actuators, sensors, gains, reference, initial, "
-                                "disturbance, simulation")
-    return changes
-
-
-def paper_scenario() -> Scenario:
-    """The paper's scenario (§5), from the shipped ``paper.toml``.
-
-    Returns
-    -------
-    Scenario
-        The paper's robot, gains, reference, initial error, disturbances and horizon.
-    """
-    text = resources.files("dcl_sym.sim").joinpath("scenarios/paper.toml").read_text()
-    return _from_dict(tomllib.loads(text), Scenario())
-
-
-def load_scenario(path: str | Path | None = None) -> Scenario:
-    """A scenario from a TOML file; keys it leaves out keep the paper's values.
-
-    Parameters
-    ----------
-    path : str or pathlib.Path or None
-        The TOML scenario file (layout in the module docstring); None: the paper's
-        scenario.
-
-    Returns
-    -------
-    Scenario
-        The validated scenario.
-
-    Raises
-    ------
-    ScenarioError
-        The file cannot be read, is not valid TOML, or holds an unknown or invalid key.
-    """
-    if path is None:
-        return paper_scenario()
-    try:
-        data = tomllib.loads(Path(path).read_text())
-    except OSError as err:
-        raise ScenarioError(f"cannot read the scenario {path}: {err.strerror or err}") from err
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise ScenarioError(f"{path}: not valid TOML: {err}") from err
-    return _from_dict(data, paper_scenario())
-
-
-def with_overrides(scenario: Scenario, settings: list[str]) -> Scenario:
-    """Apply ``section.key=value`` settings (value in TOML syntax, e.g. ``gains.mu=500``,
-    ``initial.q_e=[0.1, 0, 0]``, ``initial.theta_e=0.5``, ``disturbance.left.base=0``,
-    ``disturbance.left.step=60``), as ``dcl-sym simulate --set`` and the fields of
-    ``dcl-sym sweep --vary``.
-
-    Parameters
-    ----------
-    scenario : Scenario
-        The scenario the settings change (it is not modified).
-    settings : list of str
-        ``section.key=value`` settings; values in the unit of their field (SI: m, rad,
-        s, N m, kg, ...).
-
-    Returns
-    -------
-    Scenario
-        A new, validated scenario with the settings applied.
-
-    Raises
-    ------
-    ScenarioError
-        A malformed, conflicting, unknown or invalid setting.
-    """
-    data: dict = {}
-    for setting in settings:
-        if "=" not in setting:
-            raise ScenarioError(f"a setting must be section.key=value, got {setting!r}")
-        path, value_text = setting.split("=", 1)
-        parts = path.strip().split(".")
-        if len(parts) < 2 or not all(parts):
-            raise ScenarioError(f"a setting must name section.key, got {path!r}")
-        try:
-            value = tomllib.loads(f"v = {value_text.strip()}")["v"]
-        except tomllib.TOMLDecodeError:
-            value = value_text.strip()  # a bare word, e.g. law=printed
-        node = data
-        for part in parts[:-1]:
-            node = node.setdefault(part, {})
-            if not isinstance(node, dict):
-                raise ScenarioError(f"`{path.strip()}` conflicts with another setting of "
-                                    f"`{part}`")
-        if isinstance(node.get(parts[-1]), dict):
-            raise ScenarioError(f"`{path.strip()}` conflicts with another setting inside it")
-        node[parts[-1]] = value
-    return _from_dict(data, scenario)

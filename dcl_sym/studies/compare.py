@@ -61,7 +61,8 @@ from ..errors import ScenarioError, SimulationError
 from ..fileio import atomic_write_bytes, atomic_write_text, check_output_dir
 from ..sim.figures import full_resolution
 from ..sim.metrics import errors_after, settling_time
-from ..sim.scenario import Scenario, load_scenario
+from ..sim.scenario import Scenario
+from ..sim.scenario_toml import load_scenario
 from ..sim.simulator import Simulator
 
 __all__ = [

@@ -33,7 +33,7 @@ from ..core.reference import REFERENCES
 from ..fileio import atomic_write_text
 from ..runtime.firmware import FirmwareController
 from ..sim.firmware_loop import first_output, run_firmware_loop
-from ..sim.scenario import paper_scenario
+from ..sim.scenario_toml import paper_scenario
 
 __all__ = [
     "DEBIAN_PACKAGES",

@@ -41,7 +41,8 @@ import numpy as np
 from ..errors import SimulationError, SweepAborted, SweepError
 from ..fileio import atomic_write_bytes, atomic_write_text
 from ..sim.memory import check_memory
-from ..sim.scenario import Scenario, with_overrides
+from ..sim.scenario import Scenario
+from ..sim.scenario_toml import with_overrides
 from ..sim.simulator import Simulator
 
 __all__ = ["METRIC_COLUMNS", "Variation", "parse_variation", "plan", "run_sweep",

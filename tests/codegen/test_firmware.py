@@ -14,7 +14,7 @@ from dcl_sym.controllers.closed_loop import controller_step_function
 from dcl_sym.controllers.paper.gains import param_vector
 from dcl_sym.runtime.firmware import FirmwareController
 from dcl_sym.sim.firmware_loop import run_firmware_loop
-from dcl_sym.sim.scenario import paper_scenario
+from dcl_sym.sim.scenario_toml import paper_scenario
 from tests.conftest import ROOT
 
 FIRMWARE = ROOT / "generated" / "firmware"

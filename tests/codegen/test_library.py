@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from dcl_sym.codegen import library as codegen
-from dcl_sym.sim.scenario import paper_scenario
+from dcl_sym.sim.scenario_toml import paper_scenario
 from tests.conftest import ROOT
 
 GENERATED = ROOT / "generated"

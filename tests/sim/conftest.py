@@ -2,7 +2,8 @@
 
 from dataclasses import replace
 
-from dcl_sym.sim.scenario import Disturbance, paper_scenario
+from dcl_sym.sim.scenario import Disturbance
+from dcl_sym.sim.scenario_toml import paper_scenario
 
 # 3 s of the paper's scenario, the left step moved inside the horizon
 SHORT = replace(paper_scenario(), T=3.0, left=Disturbance(20.0, ((1.0, 2.0, 40.0),)))

@@ -1,7 +1,7 @@
 import numpy as np
 
 from dcl_sym.sim.figures import FIGURES, draw_figures, full_resolution
-from dcl_sym.sim.scenario import paper_scenario, with_overrides
+from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
 
 
 def test_draws_the_five_figures_at_full_resolution(simulator, tmp_path):

@@ -6,7 +6,7 @@ import pytest
 
 from dcl_sym.errors import ScenarioError
 from dcl_sym.sim.memory import check_memory, memory_estimate
-from dcl_sym.sim.scenario import paper_scenario
+from dcl_sym.sim.scenario_toml import paper_scenario
 
 
 def test_a_run_that_would_not_fit_in_memory_is_refused_before_any_work():

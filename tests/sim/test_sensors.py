@@ -6,7 +6,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from dcl_sym.sim.scenario import Sensors, with_overrides
+from dcl_sym.sim.scenario import Sensors
+from dcl_sym.sim.scenario_toml import with_overrides
 from tests.sim.conftest import SAMPLED
 
 

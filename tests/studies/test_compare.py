@@ -13,7 +13,7 @@ from dcl_sym.cli import main
 from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.errors import ScenarioError
 from dcl_sym.sim.metrics import control_effort, errors_after
-from dcl_sym.sim.scenario import paper_scenario, with_overrides
+from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
 from dcl_sym.studies.compare import (
     COLUMNS,
     SCENARIOS,

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from dcl_sym.errors import LibraryError
-from dcl_sym.sim.scenario import Disturbance, paper_scenario
+from dcl_sym.sim.scenario import Disturbance
+from dcl_sym.sim.scenario_toml import paper_scenario
 from dcl_sym.sim.simulator import Simulator
 from dcl_sym.studies.sweep import (
     METRIC_COLUMNS,
