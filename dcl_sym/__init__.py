@@ -34,7 +34,8 @@ _EXPORTS: dict[str, str] = {
     "Simulator": "sim.simulator",
     **dict.fromkeys(("Variation", "load_table", "parse_variation", "run_sweep"),
                     "studies.sweep"),
-    **dict.fromkeys(("TuningSpec", "run_comparison"), "studies.compare"),
+    "TuningSpec": "studies.tuning",
+    "run_comparison": "studies.compare",
 }
 
 __all__ = sorted(_EXPORTS, key=lambda name: (not name[0].isupper(), name))

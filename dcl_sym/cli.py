@@ -188,7 +188,9 @@ def _names(text: str) -> list[str]:
 
 def _compare(args: argparse.Namespace) -> int:
     from .fileio import check_output_dir
-    from .studies.compare import TuningSpec, resolve_controllers, resolve_scenarios, run_comparison
+    from .studies.compare import run_comparison
+    from .studies.compare_rows import resolve_controllers, resolve_scenarios
+    from .studies.tuning import TuningSpec
 
     controllers = resolve_controllers(_names(args.controllers))
     scenarios = resolve_scenarios(_names(args.scenarios))
