@@ -336,28 +336,14 @@ def _spec(base: Scenario, variations, samples, method, seed, batch_size, n_runs)
     return spec
 
 
-def run_sweep(
-    base: Scenario,
-    variations: Sequence[Variation],
-    out: str | Path,
-    samples: int | None = None,
-    method: str = "lhs",
-    seed: int = 0,
-    workers: int | None = None,
-    batch_size: int = 25,
-    resume: bool = False,
-    backend: str = "threads",
-    progress: bool = True,
-    cache_dir: str | Path = "build/cache",
-    dask_client=None,
-    on_batch: Callable[[int], None] | None = None,
-) -> tuple[list[dict], list[dict]]:
+def run_sweep(base: Scenario, variations: Sequence[Variation], out: str | Path,
+              samples: int | None = None, method: str = "lhs", seed: int = 0,
+              workers: int | None = None, batch_size: int = 25, resume: bool = False,
+              backend: str = "threads", progress: bool = True,
+              cache_dir: str | Path = "build/cache", dask_client=None,
+              on_batch: Callable[[int], None] | None = None,
+              ) -> tuple[list[dict], list[dict]]:
     """Run a sweep into the folder ``out``; returns (inputs, rows) of every run.
-
-    ``workers`` defaults to the number of cores; ``backend`` is ``"threads"`` or
-    ``"dask"`` (``dask_client``: an existing ``distributed.Client``; default: a
-    ``LocalCluster`` with ``workers`` workers).  ``on_batch`` is called with each batch
-    number once it is on disk.
 
     Parameters
     ----------
@@ -387,7 +373,8 @@ def run_sweep(
     cache_dir : str or pathlib.Path
         Folder of the compiled, content-hashed libraries.
     dask_client : distributed.Client or None
-        An existing client for ``backend="dask"``; None: a local cluster.
+        An existing client for ``backend="dask"``; None: a ``LocalCluster`` with
+        ``workers`` workers.
     on_batch : callable or None
         Called with each batch number once that batch is on disk.
 
@@ -406,6 +393,28 @@ def run_sweep(
     SweepAborted
         A failure that is not a result of a run (library, disk, process).
     """
+    workers = _checked_options(batch_size, backend, workers)
+    points, scenarios = plan(base, variations, samples, method, seed)
+    out = Path(out)
+    _claim_folder(out, _spec(base, variations, samples, method, seed, batch_size,
+                             len(points)), resume)
+    batches = _batches(len(points), batch_size)
+    todo = {k: [scenarios[i] for i in batch] for k, batch in enumerate(batches)
+            if _kept_batch(out, k, len(batch), notice=True) is None}
+    if todo:
+        done = len(points) - sum(len(batch) for batch in todo.values())
+        finish = _batch_writer(out, _Progress(len(points), progress, done), on_batch)
+        if backend == "threads":
+            _run_threads(todo, workers, cache_dir, finish, out)
+        else:
+            _run_dask(todo, workers, cache_dir, dask_client, finish, out)
+    rows = _kept_rows(out, batches)
+    _write_table(out, points, rows)
+    return points, rows
+
+
+def _checked_options(batch_size: int, backend: str, workers: int | None) -> int:
+    """Refuse a bad batch size, backend or worker count; the workers (default: cores)."""
     if batch_size < 1:
         raise SweepError(f"`batch_size` must be >= 1, got {batch_size}")
     if backend not in ("threads", "dask"):
@@ -413,9 +422,12 @@ def run_sweep(
     workers = workers or os.cpu_count() or 1
     if workers < 1:
         raise SweepError(f"`workers` must be >= 1, got {workers}")
-    points, scenarios = plan(base, variations, samples, method, seed)
-    out = Path(out)
-    spec = _spec(base, variations, samples, method, seed, batch_size, len(points))
+    return workers
+
+
+def _claim_folder(out: Path, spec: dict, resume: bool) -> None:
+    """Check that ``out`` holds no sweep (then write ``spec`` there) or, to ``resume``,
+    this very sweep."""
     spec_path = out / "sweep.json"
     if spec_path.exists():
         try:
@@ -435,9 +447,11 @@ def run_sweep(
     else:
         atomic_write_text(spec_path, json.dumps(spec, indent=2) + "\n")
 
-    batches = _batches(len(points), batch_size)
-    todo = [k for k, b in enumerate(batches) if _kept_batch(out, k, len(b), notice=True) is None]
-    bar = _Progress(len(points), progress, len(points) - sum(len(batches[k]) for k in todo))
+
+def _batch_writer(out: Path, bar: _Progress, on_batch: Callable[[int], None] | None
+                  ) -> Callable[[int, list[dict]], None]:
+    """What is done with the rows of a finished batch: written to disk, counted on the
+    progress bar, reported to ``on_batch``."""
 
     def finish(k: int, rows: list[dict]) -> None:
         atomic_write_text(_batch_path(out, k), json.dumps(rows))
@@ -445,52 +459,64 @@ def run_sweep(
         if on_batch:
             on_batch(k)
 
-    def collect(futures: dict, completed: Callable) -> None:
-        """Write each batch as it finishes; stop at the first failure."""
-        for future in completed(futures):
-            k = futures[future]
-            try:
-                finish(k, future.result())
-            except Exception as err:  # noqa: BLE001 - not a result: the sweep stops
-                raise _aborted(out, k, err) from err
+    return finish
 
-    if todo:
-        if backend == "threads":
-            simulator = Simulator(cache_dir)
-            local = [simulator] + [simulator.clone() for _ in range(workers - 1)]
-            free = list(local)
 
-            def work(k: int) -> list[dict]:
-                sim = free.pop()
-                try:
-                    return run_batch([scenarios[i] for i in batches[k]], sim)
-                finally:
-                    free.append(sim)
+def _collect(futures: dict, completed: Callable, finish: Callable, out: Path) -> None:
+    """Write each batch as it finishes; stop at the first failure."""
+    for future in completed(futures):
+        k = futures[future]
+        try:
+            finish(k, future.result())
+        except Exception as err:  # noqa: BLE001 - not a result: the sweep stops
+            raise _aborted(out, k, err) from err
 
-            with ThreadPoolExecutor(max_workers=workers) as pool:
-                futures = {pool.submit(work, k): k for k in todo}
-                try:
-                    collect(futures, as_completed)
-                except BaseException:  # Ctrl-C or a failure: start no further batch
-                    for future in futures:
-                        future.cancel()
-                    raise
-        else:
-            client = dask_client or _local_client(workers)
-            futures = {}
-            try:
-                futures = {client.submit(_dask_batch, [scenarios[i] for i in batches[k]],
-                                         str(Path(cache_dir).resolve()), pure=False): k
-                           for k in todo}
-                from distributed import as_completed as dask_completed
 
-                collect(futures, dask_completed)
-            finally:
-                client.cancel(list(futures))
-                if dask_client is None:
-                    client.close()
-                    client.cluster.close()
+def _run_threads(todo: dict[int, list[Scenario]], workers: int, cache_dir: str | Path,
+                 finish: Callable, out: Path) -> None:
+    """Run the batches ``todo`` on ``workers`` threads, each with its own simulator."""
+    simulator = Simulator(cache_dir)
+    free = [simulator] + [simulator.clone() for _ in range(workers - 1)]
 
+    def work(k: int) -> list[dict]:
+        sim = free.pop()
+        try:
+            return run_batch(todo[k], sim)
+        finally:
+            free.append(sim)
+
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        futures = {pool.submit(work, k): k for k in todo}
+        try:
+            _collect(futures, as_completed, finish, out)
+        except BaseException:  # Ctrl-C or a failure: start no further batch
+            for future in futures:
+                future.cancel()
+            raise
+
+
+def _run_dask(todo: dict[int, list[Scenario]], workers: int, cache_dir: str | Path,
+              dask_client, finish: Callable, out: Path) -> None:
+    """Run the batches ``todo`` on ``dask_client``'s cluster, or on a local one of
+    ``workers`` processes (closed at the end)."""
+    client = dask_client or _local_client(workers)
+    futures = {}
+    try:
+        futures = {client.submit(_dask_batch, batch, str(Path(cache_dir).resolve()),
+                                 pure=False): k
+                   for k, batch in todo.items()}
+        from distributed import as_completed as dask_completed
+
+        _collect(futures, dask_completed, finish, out)
+    finally:
+        client.cancel(list(futures))
+        if dask_client is None:
+            client.close()
+            client.cluster.close()
+
+
+def _kept_rows(out: Path, batches: list[list[int]]) -> list[dict]:
+    """Every run's row, from the batches on disk (each must be there by now)."""
     rows = []
     for k, batch in enumerate(batches):
         kept = _kept_batch(out, k, len(batch))
@@ -498,8 +524,7 @@ def run_sweep(
             raise SweepAborted(f"{_batch_path(out, k)} is missing or corrupt after the run; "
                                "run the same command with --resume to redo it")
         rows += kept
-    _write_table(out, points, rows)
-    return points, rows
+    return rows
 
 
 def _local_client(workers: int):
