@@ -253,6 +253,98 @@ def _scenario_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--cache", default="build/cache", help="compiled-library cache")
 
 
+def _verify_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", default="build", help="report folder (default: build)")
+    parser.add_argument("--samples", type=_positive_int, default=2000,
+                        help="random points per check (default: 2000)")
+    parser.add_argument("--starts", type=_positive_int, default=8,
+                        help="IPOPT starts per sign check (default: 8)")
+    parser.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    parser.add_argument("--no-exact", action="store_true", help="skip the exact SymPy proofs")
+    parser.set_defaults(func=_verify)
+
+
+def _codegen_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", default="generated", help="folder (default: generated)")
+    parser.set_defaults(func=_codegen)
+
+
+def _firmware_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", default="build/firmware.json",
+                        help="figures (default: build/firmware.json)")
+    parser.add_argument("--record", action="store_true",
+                        help="also record them for the firmware README (then make codegen)")
+    parser.add_argument("--saturating-limit", type=float, default=10.0,
+                        help="tau_max [N m] of the saturating measurement (default: 10)")
+    parser.add_argument("--cache", default="build/cache", help="compiled-library cache")
+    parser.set_defaults(func=_firmware)
+
+
+def _simulate_arguments(parser: argparse.ArgumentParser) -> None:
+    _scenario_options(parser)
+    parser.add_argument("--out", required=True,
+                        help="result file: .npz, or .csv (with PATH.metrics.json beside it)")
+    parser.add_argument("--record-dt", type=float, metavar="DT",
+                        help="record spacing [s] (default: the scenario's "
+                        "simulation.record_dt, 0.001; 0 records every step)")
+    parser.add_argument("--plots", help="folder for the figures (Figs 3-6 and the torques)")
+    parser.set_defaults(func=_simulate)
+
+
+def _sweep_arguments(parser: argparse.ArgumentParser) -> None:
+    _scenario_options(parser)
+    parser.add_argument("--vary", action="append", metavar="FIELD=SPEC", required=True,
+                        help="lo:hi:n (n values), v1,v2,... (a list), or lo:hi with --samples; "
+                        "several --vary make their product")
+    parser.add_argument("--samples", type=_positive_int,
+                        help="sample N points instead of a grid")
+    parser.add_argument("--method", choices=("lhs", "random"), default="lhs",
+                        help="sampling method with --samples (default: lhs)")
+    parser.add_argument("--seed", type=int, default=0, help="sampling seed (default: 0)")
+    parser.add_argument("--out", required=True, help="result folder")
+    parser.add_argument("--workers", type=_positive_int, help="parallel workers (default: cores)")
+    parser.add_argument("--batch", type=_positive_int, default=25,
+                        help="runs per batch written to disk (default: 25)")
+    parser.add_argument("--resume", action="store_true", help="finish an interrupted sweep")
+    parser.add_argument("--backend", choices=("threads", "dask"), default="threads")
+    parser.add_argument("--no-progress", action="store_true",
+                        help="no progress bar (it is drawn only on a terminal anyway)")
+    parser.set_defaults(func=_sweep)
+
+
+def _compare_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--controllers", default="all", metavar="NAMES",
+                        help="comma-separated controller names, or all (default)")
+    parser.add_argument("--scenarios", default="all", metavar="NAMES",
+                        help="comma-separated shipped scenario names or TOML files, or all "
+                        "(default: paper, paper_sampled, torque_limit, model_mismatch, "
+                        "circle, slow_eight, reversing)")
+    parser.add_argument("--tuned", action="store_true",
+                        help="also run each controller with gains tuned on the paper's "
+                        "scenario by the same budget (kept in OUT/tuned_gains.json)")
+    parser.add_argument("--tuning-runs", type=_positive_int, default=40, metavar="N",
+                        help="candidates per controller for --tuned (default: 40)")
+    parser.add_argument("--seed", type=int, default=0, help="tuning seed (default: 0)")
+    parser.add_argument("--transient", type=float, default=5.0, metavar="S",
+                        help="errors are measured after this time [s] (default: 5)")
+    parser.add_argument("--out", required=True, help="result folder")
+    parser.add_argument("--cache", default="build/cache", help="compiled-library cache")
+    parser.set_defaults(func=_compare)
+
+
+#: The sub-commands, in the order of ``dcl-sym --help``: (name, help, their arguments).
+_COMMANDS = (
+    ("verify", "check every claim of the paper by machine", _verify_arguments),
+    ("codegen", "generate the C code into a folder", _codegen_arguments),
+    ("firmware", "cross-compile and measure the firmware step (needs gcc-arm-none-eabi, "
+     "qemu-user)", _firmware_arguments),
+    ("simulate", "simulate a scenario with the compiled code", _simulate_arguments),
+    ("sweep", "many compiled runs over varied scenario fields", _sweep_arguments),
+    ("compare", "every controller on every scenario: a table and figures",
+     _compare_arguments),
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="dcl-sym",
@@ -264,84 +356,10 @@ def build_parser() -> argparse.ArgumentParser:
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--debug", action="store_true", help="show the traceback of an error")
     sub = parser.add_subparsers(dest="command", required=True)
-
-    def command(name: str, text: str) -> argparse.ArgumentParser:
-        return sub.add_parser(name, parents=[common], help=text, description=text,
-                              epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-
-    verify = command("verify", "check every claim of the paper by machine")
-    verify.add_argument("--out", default="build", help="report folder (default: build)")
-    verify.add_argument("--samples", type=_positive_int, default=2000,
-                        help="random points per check (default: 2000)")
-    verify.add_argument("--starts", type=_positive_int, default=8,
-                        help="IPOPT starts per sign check (default: 8)")
-    verify.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
-    verify.add_argument("--no-exact", action="store_true", help="skip the exact SymPy proofs")
-    verify.set_defaults(func=_verify)
-
-    codegen = command("codegen", "generate the C code into a folder")
-    codegen.add_argument("--out", default="generated", help="folder (default: generated)")
-    codegen.set_defaults(func=_codegen)
-
-    firmware = command("firmware", "cross-compile and measure the firmware step (needs "
-                       "gcc-arm-none-eabi, qemu-user)")
-    firmware.add_argument("--out", default="build/firmware.json",
-                          help="figures (default: build/firmware.json)")
-    firmware.add_argument("--record", action="store_true",
-                          help="also record them for the firmware README (then make codegen)")
-    firmware.add_argument("--saturating-limit", type=float, default=10.0,
-                          help="tau_max [N m] of the saturating measurement (default: 10)")
-    firmware.add_argument("--cache", default="build/cache", help="compiled-library cache")
-    firmware.set_defaults(func=_firmware)
-
-    simulate = command("simulate", "simulate a scenario with the compiled code")
-    _scenario_options(simulate)
-    simulate.add_argument("--out", required=True,
-                          help="result file: .npz, or .csv (with PATH.metrics.json beside it)")
-    simulate.add_argument("--record-dt", type=float, metavar="DT",
-                          help="record spacing [s] (default: the scenario's "
-                          "simulation.record_dt, 0.001; 0 records every step)")
-    simulate.add_argument("--plots", help="folder for the figures (Figs 3-6 and the torques)")
-    simulate.set_defaults(func=_simulate)
-
-    sweep = command("sweep", "many compiled runs over varied scenario fields")
-    _scenario_options(sweep)
-    sweep.add_argument("--vary", action="append", metavar="FIELD=SPEC", required=True,
-                       help="lo:hi:n (n values), v1,v2,... (a list), or lo:hi with --samples; "
-                       "several --vary make their product")
-    sweep.add_argument("--samples", type=_positive_int,
-                       help="sample N points instead of a grid")
-    sweep.add_argument("--method", choices=("lhs", "random"), default="lhs",
-                       help="sampling method with --samples (default: lhs)")
-    sweep.add_argument("--seed", type=int, default=0, help="sampling seed (default: 0)")
-    sweep.add_argument("--out", required=True, help="result folder")
-    sweep.add_argument("--workers", type=_positive_int, help="parallel workers (default: cores)")
-    sweep.add_argument("--batch", type=_positive_int, default=25,
-                       help="runs per batch written to disk (default: 25)")
-    sweep.add_argument("--resume", action="store_true", help="finish an interrupted sweep")
-    sweep.add_argument("--backend", choices=("threads", "dask"), default="threads")
-    sweep.add_argument("--no-progress", action="store_true",
-                       help="no progress bar (it is drawn only on a terminal anyway)")
-    sweep.set_defaults(func=_sweep)
-
-    compare = command("compare", "every controller on every scenario: a table and figures")
-    compare.add_argument("--controllers", default="all", metavar="NAMES",
-                         help="comma-separated controller names, or all (default)")
-    compare.add_argument("--scenarios", default="all", metavar="NAMES",
-                         help="comma-separated shipped scenario names or TOML files, or all "
-                         "(default: paper, paper_sampled, torque_limit, model_mismatch, "
-                         "circle, slow_eight, reversing)")
-    compare.add_argument("--tuned", action="store_true",
-                         help="also run each controller with gains tuned on the paper's "
-                         "scenario by the same budget (kept in OUT/tuned_gains.json)")
-    compare.add_argument("--tuning-runs", type=_positive_int, default=40, metavar="N",
-                         help="candidates per controller for --tuned (default: 40)")
-    compare.add_argument("--seed", type=int, default=0, help="tuning seed (default: 0)")
-    compare.add_argument("--transient", type=float, default=5.0, metavar="S",
-                         help="errors are measured after this time [s] (default: 5)")
-    compare.add_argument("--out", required=True, help="result folder")
-    compare.add_argument("--cache", default="build/cache", help="compiled-library cache")
-    compare.set_defaults(func=_compare)
+    for name, text, arguments in _COMMANDS:
+        arguments(sub.add_parser(name, parents=[common], help=text, description=text,
+                                 epilog=_EPILOG,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter))
     return parser
 
 
