@@ -47,10 +47,11 @@ import casadi as ca
 from ..core import symbols as sym
 from ..core.checks import Check, Claim, identity
 from ..core.params import check_fields
-from .base import Controller, Laws
-from .kanayama import BOX as _CT_BOX
-from .kanayama import (
-    _V_dot_along,
+from ._computed_torque import BOX as _CT_BOX
+from ._computed_torque import (
+    K_4_RULES,
+    Q_E_NAMES,
+    V_dot_along,
     backstepping_term,
     composite_claim,
     computed_torque,
@@ -61,13 +62,13 @@ from .kanayama import (
     k4v,
     k4w,
 )
+from .base import Controller, Laws
 
 __all__ = ["DELUCA_CT", "DeLucaCTGains", "claims", "deluca_V", "deluca_nu_c", "sinc",
            "wrapped_heading"]
 
 #: The kinematic gains, named as the source.
 _k1, _k2, _k3 = (ca.SX.sym(n) for n in ("k1", "k2", "k3"))
-_Q_LYAP = ("x_e", "y_e", "theta_e")
 #: Radius below which sinc is its series [rad].
 SINC_SERIES_BELOW = 1e-4
 _DELUCA = {"k1": "De Luca et al. 2001: k1 > 0", "k2": "De Luca et al. 2001: k2 > 0",
@@ -89,7 +90,8 @@ class DeLucaCTGains:
         Heading gain [1/s]; > 0.
     k4v, k4w : float
         K_4 = diag(k4v, k4w) [1/s] of the computed torque (see
-        :class:`dcl_sym.controllers.kanayama.KanayamaCTGains`); > 0.
+        :class:`dcl_sym.controllers.kanayama.KanayamaCTGains`, and
+        :mod:`dcl_sym.controllers._computed_torque`); > 0.
     """
 
     k1: float = 2.2  # 1/s
@@ -99,8 +101,7 @@ class DeLucaCTGains:
     k4w: float = 20.0  # 1/s
 
     def __post_init__(self) -> None:
-        check_fields(self, {**_DELUCA, "k4v": "Fierro & Lewis 1997: K_4 > 0",
-                            "k4w": "Fierro & Lewis 1997: K_4 > 0"})
+        check_fields(self, {**_DELUCA, **K_4_RULES})
 
 
 def wrapped_heading(theta_e: ca.SX) -> ca.SX:
@@ -150,7 +151,7 @@ def claim_deluca_V_dot(nu_c: ca.SX | None = None, nu_c_exact: ca.SX | None = Non
         nu_c_exact = deluca_nu_c(sym.q_e, sym.nu_r, guarded=False)
     nu_c_exact = nu_c if nu_c_exact is None else nu_c_exact
     V = deluca_V(sym.q_e)
-    derived = _V_dot_along(V, nu_c)
+    derived = V_dot_along(V, nu_c)
     target = _V_dot_target()
     check = identity("AD V_dot = published V_dot", derived, target)
     return Claim(
@@ -158,8 +159,8 @@ def claim_deluca_V_dot(nu_c: ca.SX | None = None, nu_c_exact: ca.SX | None = Non
         "with De Luca et al.'s law, V_dot along (5) = -k1 k2 x_e^2 - k3 theta_e^2 <= 0 "
         "for any sign of v_r (semidefinite: 0 at x_e = theta_e = 0)",
         (Check("zero", check.what, check.expr, scale=check.scale,
-               exact=_V_dot_along(V, nu_c_exact) - target),
-         Check("nonpositive", "V_dot <= 0", derived, exact=target, definite_in=_Q_LYAP)),
+               exact=V_dot_along(V, nu_c_exact) - target),
+         Check("nonpositive", "V_dot <= 0", derived, exact=target, definite_in=Q_E_NAMES)),
         exact_note="exact proof with sinc unguarded (sin(theta_e)/theta_w); the guard is "
                    "checked by deluca_sinc",
     )

@@ -38,7 +38,7 @@ from ..core import symbols as sym
 from ..core.model import input_matrix, velocity_matrix
 from ..core.params import check_fields
 from .base import Controller, Laws
-from .kanayama import _KANAYAMA, K_theta, K_x, K_y, kanayama_nu_c
+from .kanayama import KANAYAMA_GAIN_RULES, K_theta, K_x, K_y, kanayama_nu_c
 
 __all__ = ["KANAYAMA_PI", "KanayamaPIGains", "claims", "wheel_speeds"]
 
@@ -72,7 +72,7 @@ class KanayamaPIGains:
     k_s: float = 0.0  # N m
 
     def __post_init__(self) -> None:
-        check_fields(self, {**_KANAYAMA, "K_p": "PI velocity loop: K_p > 0",
+        check_fields(self, {**KANAYAMA_GAIN_RULES, "K_p": "PI velocity loop: K_p > 0",
                             "K_i": "PI velocity loop: K_i > 0"})
         if self.k_s < 0:
             raise ValueError(f"`k_s` must be >= 0 (a friction estimate), got {self.k_s}")

@@ -8,7 +8,7 @@ import pytest
 
 from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.controllers import deluca as dl
-from dcl_sym.controllers.kanayama import nu_c_rate
+from dcl_sym.controllers._computed_torque import nu_c_rate
 from dcl_sym.core import symbols as sym
 from dcl_sym.core.model import plant_acceleration
 from dcl_sym.verify.engine import BOX, VerifyOptions, evaluate, verify_claim

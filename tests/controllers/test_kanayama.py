@@ -8,6 +8,13 @@ import pytest
 
 from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.controllers import kanayama as kan
+from dcl_sym.controllers._computed_torque import (
+    backstepping_term,
+    computed_torque,
+    k4v,
+    k4w,
+    nu_c_rate,
+)
 from dcl_sym.core import symbols as sym
 from dcl_sym.core.model import plant_acceleration
 from dcl_sym.verify.engine import VerifyOptions, evaluate, verify_claim
@@ -78,7 +85,7 @@ def test_computed_torque_identity_on_random_points():
     rng = np.random.default_rng(2)
     c = CONTROLLERS["kanayama_ct"]
     nu_dot = plant_acceleration(ca.SX.zeros(3), sym.nu, c.built.tau, ca.SX.zeros(2))
-    e_nu_dot = kan.nu_c_rate(c.built.nu_c) - nu_dot
+    e_nu_dot = nu_c_rate(c.built.nu_c) - nu_dot
     for _ in range(20):
         values = _values(rng)
         e = _eval(c.built.nu_c - sym.nu, values)
@@ -91,17 +98,6 @@ def test_laws_are_2pi_periodic_in_theta_e():
     values = _values(rng)
     shifted = {**values, "theta_e": values["theta_e"] + 2 * math.pi}
     np.testing.assert_allclose(_eval(tau, values), _eval(tau, shifted), rtol=1e-9)
-
-
-def test_backstepping_term_is_the_cross_term():
-    term = kan.backstepping_term(kan.kanayama_V(sym.q_e))
-    values = {"x_e": 0.3, "y_e": -0.7, "theta_e": 1.2, "K_y": 64.0}
-    np.testing.assert_allclose(_eval(term, values), [0.3, math.sin(1.2) / 64.0])
-
-
-def test_nu_c_rate_refuses_a_command_that_depends_on_nu():
-    with pytest.raises(ValueError, match="must not depend on the measured velocity"):
-        kan.nu_c_rate(sym.nu * 2)
 
 
 def test_kanayama_V_dot_identity_proven_and_semidefinite():
@@ -154,14 +150,14 @@ def test_flipped_gain_in_the_law_is_caught():
 
 def test_flipped_k4_in_the_torque_is_caught():
     nu_c = kan.kanayama_nu_c(sym.q_e, sym.nu_r)
-    tau = kan.computed_torque(nu_c, ca.vertcat(-kan.k4v, kan.k4w))
+    tau = computed_torque(nu_c, ca.vertcat(-k4v, k4w))
     assert verify_claim(kan.claim_fierro_lewis_ct(tau=tau), FAST).status == "falsified"
 
 
 def test_flipped_cross_term_is_caught():
     nu_c = kan.kanayama_nu_c(sym.q_e, sym.nu_r)
-    tau = kan.computed_torque(nu_c, ca.vertcat(kan.k4v, kan.k4w),
-                              -kan.backstepping_term(kan.kanayama_V(sym.q_e)))
+    tau = computed_torque(nu_c, ca.vertcat(k4v, k4w),
+                              -backstepping_term(kan.kanayama_V(sym.q_e)))
     assert verify_claim(kan.claim_fierro_lewis_corrected(tau), FAST).status == "falsified"
 
 
