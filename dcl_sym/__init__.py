@@ -28,12 +28,14 @@ _EXPORTS: dict[str, str] = {
     **dict.fromkeys(("design_ok", "run", "write_reports"), "verify.report"),
     "write_generated": "codegen.library",
     "FirmwareController": "runtime.firmware",
-    **dict.fromkeys(("Disturbance", "Scenario", "Sensors", "load_scenario", "paper_scenario",
-                     "with_overrides"), "sim.scenario"),
-    **dict.fromkeys(("SimulationResult", "Simulator"), "sim.simulator"),
+    **dict.fromkeys(("Disturbance", "Scenario", "Sensors"), "sim.scenario"),
+    **dict.fromkeys(("load_scenario", "paper_scenario", "with_overrides"), "sim.scenario_toml"),
+    "SimulationResult": "sim.results",
+    "Simulator": "sim.simulator",
     **dict.fromkeys(("Variation", "load_table", "parse_variation", "run_sweep"),
                     "studies.sweep"),
-    **dict.fromkeys(("TuningSpec", "run_comparison"), "studies.compare"),
+    "TuningSpec": "studies.tuning",
+    "run_comparison": "studies.compare",
 }
 
 __all__ = sorted(_EXPORTS, key=lambda name: (not name[0].isupper(), name))
