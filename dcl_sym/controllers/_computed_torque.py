@@ -24,7 +24,7 @@ import casadi as ca
 from ..core import symbols as sym
 from ..core.calculus import time_derivative
 from ..core.checks import Check, Claim, identity
-from ..core.model import plant_acceleration, reduced_coriolis, reduced_inertia
+from ..core.model import BODY_FRAME, plant_acceleration, reduced_coriolis, reduced_inertia
 from ..core.tracking import error_dynamics
 from .base import Laws
 
@@ -62,7 +62,6 @@ Q_E_NAMES = ("x_e", "y_e", "theta_e")
 BOX: dict[str, tuple[float, float]] = {
     "k4v": (0.5, 30.0), "k4w": (0.5, 30.0), "e_v": (-2.0, 2.0), "e_omega": (-2.0, 2.0),
 }
-_BODY = ca.SX.zeros(3)
 
 
 def nu_c_rate(nu_c: ca.SX) -> ca.SX:
@@ -97,7 +96,7 @@ def computed_torque(nu_c: ca.SX, K_4: ca.SX, extra: ca.SX | None = None) -> ca.S
     u = nu_c_rate(nu_c) + K_4 @ (nu_c - sym.nu)
     if extra is not None:
         u = u + extra
-    return reduced_inertia(_BODY) @ u + reduced_coriolis(_BODY, sym.nu) @ sym.nu
+    return reduced_inertia(BODY_FRAME) @ u + reduced_coriolis(BODY_FRAME, sym.nu) @ sym.nu
 
 
 def computed_torque_laws(nu_c: ca.SX, K_4: ca.SX) -> Laws:
@@ -118,7 +117,7 @@ def V_dot_along(V: ca.SX, nu: ca.SX) -> ca.SX:
 def plant_e_nu_dot(nu_c: ca.SX, tau: ca.SX) -> ca.SX:
     """e_nu_dot = nu_c_dot - nu_dot on the plant (4) with tau_d = 0 and the
     controller's model (same robot symbols)."""
-    return nu_c_rate(nu_c) - plant_acceleration(_BODY, sym.nu, tau, ca.SX.zeros(2))
+    return nu_c_rate(nu_c) - plant_acceleration(BODY_FRAME, sym.nu, tau, ca.SX.zeros(2))
 
 
 def _in_velocity_error(expr: ca.SX, nu_c: ca.SX) -> ca.SX:

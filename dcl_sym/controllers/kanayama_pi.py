@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import casadi as ca
 
 from ..core import symbols as sym
-from ..core.model import input_matrix, velocity_matrix
+from ..core.model import BODY_FRAME, input_matrix, velocity_matrix
 from ..core.params import check_fields
 from .base import Controller, Laws
 from .kanayama import KANAYAMA_GAIN_RULES, K_theta, K_x, K_y, kanayama_nu_c
@@ -45,7 +45,6 @@ __all__ = ["KANAYAMA_PI", "KanayamaPIGains", "claims", "wheel_speeds"]
 K_p, K_i, k_s = ca.SX.sym("K_p"), ca.SX.sym("K_i"), ca.SX.sym("k_s")
 #: Integrals of the wheel-speed errors [rad], left and right.
 int_e_l, int_e_r = ca.SX.sym("int_e_l"), ca.SX.sym("int_e_r")
-_BODY = ca.SX.zeros(3)
 
 
 @dataclass(frozen=True)
@@ -81,7 +80,7 @@ class KanayamaPIGains:
 def wheel_speeds(nu: ca.SX) -> ca.SX:
     """Wheel speeds [phi_dot_l, phi_dot_r] (2,) [rad/s] of a robot moving with nu =
     [v, omega]: B(0)^T S(0) nu, the wheel kinematics of the model."""
-    return input_matrix(_BODY).T @ velocity_matrix(_BODY) @ nu
+    return input_matrix(BODY_FRAME).T @ velocity_matrix(BODY_FRAME) @ nu
 
 
 def _laws() -> Laws:

@@ -13,7 +13,7 @@ import casadi as ca
 
 from . import symbols as sym
 from .calculus import time_derivative
-from .model import velocity_matrix
+from .model import BODY_FRAME, velocity_matrix
 
 __all__ = ["error_transform", "inverse_error_transform", "posture_error_rate", "error_dynamics"]
 
@@ -46,6 +46,5 @@ def posture_error_rate(q: ca.SX, q_r: ca.SX, nu: ca.SX, nu_r: ca.SX) -> ca.SX:
 def error_dynamics(q_e: ca.SX, nu: ca.SX, nu_r: ca.SX) -> ca.SX:
     """Eq. (5) in error coordinates, for a robot moving with velocity nu = [v, omega]
     (the outer-loop design puts nu = nu_c): the derived rate at the identity pose."""
-    zero = ca.SX.zeros(3)
     rate = posture_error_rate(sym.q, sym.q_r, nu, nu_r)
-    return ca.substitute([rate], [sym.q, sym.q_r], [zero, q_e])[0]
+    return ca.substitute([rate], [sym.q, sym.q_r], [BODY_FRAME, q_e])[0]

@@ -40,7 +40,12 @@ import numpy as np
 from ..codegen.firmware import STATUS, Status
 from ..codegen.library import SIMULATION_SOURCES, compile_library, generate
 from ..controllers import ROBOT_NAMES
-from ..controllers.closed_loop import PLANT_STATE_NAMES, output_layout, state_names
+from ..controllers.closed_loop import (
+    PLANT_STATE_NAMES,
+    output_layout,
+    reference_input,
+    state_names,
+)
 from ..core.reference import REFERENCES, reference_signals
 from ..core.tracking import inverse_error_transform
 from ..errors import SimulationError
@@ -237,7 +242,7 @@ class Simulator:
         for k in range(len(samples) - 1):
             t0, t1 = samples[k], samples[k + 1]
             (signals,) = reference(np.array([t0]))
-            ref = np.concatenate([signals[0, 0:2], Y[5:6], signals[0, 2:8]])
+            ref = reference_input(signals[0], Y[5])
             q, nu = (Y[0:3], Y[3:5]) if sensors is None else sensors.measure(t0, Y)
             tau_out, xc, nu_c, extra = step(t0, q, nu, ref, xc, t0 - last)
             tau[:], last = tau_out, t0

@@ -17,7 +17,7 @@ import sympy
 from ..controllers.paper import symbols as sym
 from ..controllers.paper.design import omega_c_dot_design, synthesized_v_c
 from ..controllers.paper.force import observer_rate, torque_law
-from ..core.model import reduced_coriolis, reduced_inertia
+from ..core.model import BODY_FRAME, reduced_coriolis, reduced_inertia
 from ..core.tracking import error_dynamics
 from ..fileio import atomic_write_text
 from .claims import all_claims
@@ -137,18 +137,17 @@ def design_summary(results: Sequence[ClaimResult]) -> str:
 
 def derived_expressions() -> dict[str, ca.SX]:
     """The derived expressions of the design, for the export: labels -> SX."""
-    body = ca.SX.zeros(3)
     return {
         r"\dot q_e \text{ (5), derived}": error_dynamics(sym.q_e, sym.nu_c, sym.nu_r),
         r"\dot\omega_c \text{ (by AD of (9) along (5))}": omega_c_dot_design(),
         r"v_c \text{ (synthesized from Theorem 1)}": synthesized_v_c(),
-        r"\bar M": reduced_inertia(body),
-        r"\bar V_m": reduced_coriolis(body, sym.nu),
+        r"\bar M": reduced_inertia(BODY_FRAME),
+        r"\bar V_m": reduced_coriolis(BODY_FRAME, sym.nu),
         r"\tau \text{ (derived, observer form)}": torque_law(
-            body, sym.nu, sym.nu_c, sym.nu_c_dot, sym.int_e, sym.tau_hat_d
+            BODY_FRAME, sym.nu, sym.nu_c, sym.nu_c_dot, sym.int_e, sym.tau_hat_d
         ),
         r"\dot{\hat\tau}_d \text{ (derived observer)}": observer_rate(
-            body, sym.nu, sym.nu_c, sym.nu_c_dot, sym.int_e
+            BODY_FRAME, sym.nu, sym.nu_c, sym.nu_c_dot, sym.int_e
         ),
     }
 

@@ -19,7 +19,13 @@ import casadi as ca
 
 from ...core.calculus import time_derivative
 from ...core.checks import Check, Claim, identity
-from ...core.model import constraint_matrix, reduced_coriolis, reduced_inertia, velocity_matrix
+from ...core.model import (
+    BODY_FRAME,
+    constraint_matrix,
+    reduced_coriolis,
+    reduced_inertia,
+    velocity_matrix,
+)
 from ...core.tracking import error_dynamics, error_transform, posture_error_rate
 from . import printed as paper
 from . import symbols as sym
@@ -87,17 +93,16 @@ def claim_SA_null() -> Claim:
 
 
 def claim_Mbar_invariant() -> Claim:
-    zero = ca.SX.zeros(3)
     return Claim(
         "Mbar_invariant",
         "(3), (4)",
         "M_bar and V_bar do not depend on the posture q (the compiled laws use q = 0)",
         (
-            identity("M_bar(q) = M_bar(0)", reduced_inertia(sym.q), reduced_inertia(zero)),
+            identity("M_bar(q) = M_bar(0)", reduced_inertia(sym.q), reduced_inertia(BODY_FRAME)),
             identity(
                 "V_bar(q, nu) = V_bar(0, nu)",
                 reduced_coriolis(sym.q, sym.nu),
-                reduced_coriolis(zero, sym.nu),
+                reduced_coriolis(BODY_FRAME, sym.nu),
             ),
         ),
         relied_on=True,
