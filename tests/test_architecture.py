@@ -12,6 +12,8 @@ from __future__ import annotations
 import ast
 import subprocess
 import sys
+import tomllib
+from fnmatch import fnmatch
 from pathlib import Path
 
 import pytest
@@ -185,3 +187,24 @@ def test_importing_loads_no_heavy_optional_dependency(module):
     loaded = {line.rsplit("|", 1)[-1].strip().split(".")[0]
               for line in proc.stderr.splitlines() if "|" in line}
     assert not loaded & {"sympy", "matplotlib", "dask", "distributed"}, sorted(loaded)
+
+
+def test_every_room_and_data_file_is_installed():
+    # a folder of modules without __init__.py is left out of a wheel (setuptools'
+    # find_packages), and so is a data file no package-data pattern names
+    package = ROOT / "dcl_sym"
+    folders = {p.parent for p in package.rglob("*.py")}
+    assert [f for f in folders if not (f / "__init__.py").exists()] == []
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    patterns = config["tool"]["setuptools"]["package-data"]
+    undeclared = []
+    for path in package.rglob("*"):
+        if path.is_dir() or path.suffix in (".py", ".pyc") or "__pycache__" in path.parts:
+            continue
+        owners = [name for name in patterns
+                  if path.is_relative_to(ROOT / name.replace(".", "/"))]
+        relative = [path.relative_to(ROOT / o.replace(".", "/")).as_posix() for o in owners]
+        if not any(fnmatch(r, pat) for o, r in zip(owners, relative, strict=True)
+                   for pat in patterns[o]):
+            undeclared.append(path.relative_to(ROOT).as_posix())
+    assert undeclared == []
