@@ -1,7 +1,7 @@
 import pytest
 
 from dcl_sym import errors, fileio
-from dcl_sym.codegen import library as codegen
+from dcl_sym.codegen import build as codegen
 from dcl_sym.errors import (
     CodegenError,
     CompileError,

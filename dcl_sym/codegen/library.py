@@ -1,4 +1,4 @@
-"""C code generation (``make codegen``), compilation and loading back.
+"""C code generation (``make codegen``): what is generated, its README and manifest.
 
 Everything compiled is built from the same symbolic functions the verifier checks.
 The C is plain C99 with caller-provided work memory (sizes from the ``*_work``
@@ -10,34 +10,25 @@ functions of the generated header):
   and per reference the plant with the torque held (the sampled controller's zero-order
   hold) as a system and as one RK4 step.  The simulation library compiles it together
   with the hand-written stepping loop ``dcl_sym/codegen/csrc/dcl_integrate.c`` (adaptive
-  Dormand-Prince 5(4) and fixed-step RK4, see :mod:`dcl_sym.simulate`);
+  Dormand-Prince 5(4) and fixed-step RK4, see :mod:`dcl_sym.sim.simulator`);
 - ``firmware/``: the controller step alone for microcontrollers, in float and double
-  (:mod:`dcl_sym.firmware`).
+  (:mod:`dcl_sym.codegen.firmware`).
 
 CasADi's generated functions take every argument whether used or not; the generator
 adds ``(void)`` casts so the files compile with ``-Wall -Wextra -Werror -pedantic``.
-Compiled libraries are cached under a name derived from the SHA-256 of their source and
-flags, so a stale library is never loaded for new expressions, and with the SHA-256 of
-the built file recorded beside it, so a damaged one is rebuilt rather than loaded.
+Compiling and loading back is :mod:`dcl_sym.codegen.build`.
 """
 
 from __future__ import annotations
 
-import ctypes
-import fcntl
 import hashlib
 import json
 import os
 import re
-import shutil
-import subprocess
-import sys
 import tempfile
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cache
-from importlib import resources
 from pathlib import Path
 
 import casadi as ca
@@ -57,31 +48,21 @@ from ..controllers.closed_loop import (
     reference_function,
 )
 from ..core.reference import REFERENCES, SIGNAL_NAMES
-from ..errors import CodegenError, CompileError, LibraryError
+from ..errors import CodegenError
 from ..fileio import atomic_write_text
 from .firmware.emitter import write_firmware
 from .units import unit_table
 
 __all__ = [
-    "SIMULATION_SOURCES",
+    "STRICT_CFLAGS",
     "CodegenError",
-    "CompileError",
     "GeneratedLibrary",
-    "CFLAGS",
-    "LibraryError",
-    "check_library",
     "generate",
     "write_generated",
-    "compile_library",
-    "load",
 ]
 
-#: Hand-written C of the package (``dcl_sym/codegen/csrc/``) compiled into the simulation
-#: library beside the generated code: the stepping loop.
-SIMULATION_SOURCES = ("dcl_integrate.c",)
-#: Flags of the strict compile the generated files must pass, and of the library build.
+#: Flags of the strict compile the generated files must pass.
 STRICT_CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic")
-CFLAGS = (*STRICT_CFLAGS, "-O2", "-fno-math-errno", "-fPIC", "-shared")
 
 
 @dataclass(frozen=True)
@@ -295,135 +276,3 @@ def write_generated(folder: str | Path = "generated") -> list[Path]:
     written.append(atomic_write_text(folder / "manifest.json", _manifest(libraries)))
     written += write_firmware(folder / "firmware")
     return written
-
-
-def _compiler() -> str:
-    cc = os.environ.get("CC", "gcc")
-    if shutil.which(cc) is None:
-        raise CodegenError(
-            f"no C compiler: `{cc}` is not on PATH; install gcc (e.g. `apt-get install gcc`) "
-            "or set CC"
-        )
-    return cc
-
-
-def _package_source(name: str) -> str:
-    return resources.files("dcl_sym.codegen").joinpath(f"csrc/{name}").read_text()
-
-
-def compile_library(lib: GeneratedLibrary, cache_dir: str | Path = "build/cache", *,
-                    extra_sources: Sequence[str] = ()) -> Path:
-    """Compile ``lib`` (with the package's hand-written C files ``extra_sources`` of
-    ``dcl_sym/codegen/csrc/``) to a shared library named by the hash of every source and the
-    flags.
-
-    A cached library of that name is reused once it passes :func:`check_library`; one
-    that fails (truncated, emptied, overwritten, unloadable) is rebuilt, with a one-line
-    notice on stderr.  Builds go to a private temporary folder and are moved into place
-    with :func:`os.replace` under a lock, so concurrent processes never see half a file.
-    """
-    sources = [(f"{lib.name}.c", lib.source), (f"{lib.name}.h", lib.header)]
-    sources += [(name, _package_source(name)) for name in extra_sources]
-    return _cached_build(lib.name, sources, cache_dir)
-
-
-def _cached_build(name: str, sources: Sequence[tuple[str, str]], cache_dir: str | Path) -> Path:
-    """The shared library built from ``sources`` ((file name, text) pairs; every ``.c``
-    is compiled, the rest are headers beside them), cached under ``cache_dir`` by the
-    hash of every file, the compiler and the flags."""
-    cc = _compiler()
-    digest = hashlib.sha256(" ".join((cc, *CFLAGS)).encode())
-    for file_name, text in sources:
-        digest.update(b"\0" + file_name.encode() + b"\0" + text.encode())
-    target = Path(cache_dir) / f"{name}-{digest.hexdigest()[:16]}.so"
-    if check_library(target) is None:
-        return target
-    try:
-        target.parent.mkdir(parents=True, exist_ok=True)
-        with _locked(target):
-            problem = check_library(target)  # another process may have built it meanwhile
-            if problem is None:
-                return target
-            if target.exists():
-                print(f"notice: the cached library {target} {problem}; rebuilding it",
-                      file=sys.stderr, flush=True)
-            _build(cc, sources, target)
-    except OSError as err:
-        raise CodegenError(
-            f"cannot build {target.name} in {target.parent}: {err.strerror or err}; "
-            "choose a writable cache folder (--cache DIR) with free space"
-        ) from err
-    problem = check_library(target)
-    if problem is not None:
-        raise LibraryError(f"the freshly built library {target} {problem}")
-    return target
-
-
-def _hash_path(library: Path) -> Path:
-    return library.with_name(library.name + ".sha256")
-
-
-def check_library(library: str | Path) -> str | None:
-    """None if ``library`` is a complete build that loads: its size and SHA-256 match
-    the ones recorded beside it (``NAME.so.sha256``); else what is wrong, in words."""
-    library = Path(library)
-    if not library.is_file():
-        return "is missing"
-    try:
-        recorded_hash, recorded_size = _hash_path(library).read_text().split()
-        recorded = int(recorded_size)
-    except (OSError, ValueError):
-        return "has no valid recorded hash (NAME.so.sha256)"
-    data = library.read_bytes()
-    if len(data) != recorded:
-        return f"is truncated or changed ({len(data)} bytes, {recorded} recorded)"
-    if hashlib.sha256(data).hexdigest() != recorded_hash:
-        return "is corrupt (its SHA-256 differs from the recorded one)"
-    try:
-        ctypes.CDLL(str(library.resolve()))
-    except OSError as err:
-        return f"does not load ({err})"
-    return None
-
-
-@contextmanager
-def _locked(target: Path) -> Iterator[None]:
-    """An exclusive lock on ``target``'s build, held across processes."""
-    with open(target.with_name(target.name + ".lock"), "a") as fh:
-        fcntl.flock(fh, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
-
-
-def _build(cc: str, sources: Sequence[tuple[str, str]], target: Path) -> None:
-    """Compile into a private folder, record the hash, move both into place."""
-    with tempfile.TemporaryDirectory(dir=target.parent, prefix=f".{target.stem}-") as tmp:
-        for file_name, text in sources:
-            Path(tmp, file_name).write_text(text)
-        c_files = [str(Path(tmp, f)) for f, _ in sources if f.endswith(".c")]
-        out = Path(tmp, target.name)
-        cmd = [cc, *CFLAGS, *c_files, "-o", str(out), "-lm"]
-        proc = subprocess.run(cmd, capture_output=True, text=True)
-        if proc.returncode != 0 or not out.is_file():
-            output = (proc.stderr + proc.stdout).strip() or "(it printed nothing)"
-            raise CompileError(
-                f"compiling {', '.join(Path(f).name for f in c_files)} with `{cc}` failed "
-                f"(exit {proc.returncode}): {output}\nfix: check that CC names a working C "
-                "compiler, or unset CC to use gcc"
-            )
-        data = out.read_bytes()
-        Path(tmp, "hash").write_text(f"{hashlib.sha256(data).hexdigest()} {len(data)}\n")
-        os.replace(out, target)
-        os.replace(Path(tmp, "hash"), _hash_path(target))
-
-
-def load(name: str, cache_dir: str | Path = "build/cache") -> ca.Function:
-    """A generated function, compiled (or taken from the cache) and loaded back with
-    :func:`casadi.external`."""
-    for lib in generate():
-        if any(f.name() == name for f in lib.functions):
-            return ca.external(name, str(compile_library(lib, cache_dir)))
-    known = [f.name() for lib in generate() for f in lib.functions]
-    raise KeyError(f"no generated function `{name}`; known: {', '.join(known)}")

@@ -1,8 +1,8 @@
 """Direct calls of compiled generated functions on NumPy buffers, and the compiled
 stepping loop (:class:`Integrator`).
 
-:func:`dcl_sym.codegen.load` gives a :class:`casadi.Function` (``casadi.external``) for
-any generated function; that is the general interface.  For the hot loops (whole-horizon
+:func:`dcl_sym.codegen.build.load` gives a :class:`casadi.Function` (``casadi.external``)
+for any generated function; that is the general interface.  For the hot loops (whole-horizon
 simulation, sweeps) this module calls the same compiled library through ``ctypes``:
 inputs and outputs are NumPy arrays used in place (no conversion to ``DM``), the work
 arrays are allocated once per caller, and the GIL is released during the call, so
@@ -31,7 +31,7 @@ class CompiledFunction:
     Parameters
     ----------
     library : path
-        The compiled shared library (from :func:`dcl_sym.codegen.compile_library`).
+        The compiled shared library (from :func:`dcl_sym.codegen.build.compile_library`).
     function : casadi.Function
         The symbolic function it was generated from (names, shapes).
     dtype : numpy dtype
@@ -109,7 +109,7 @@ class CompiledFunction:
         return out
 
 
-#: Methods of the compiled stepping loop (``dcl_sym/csrc/dcl_integrate.c``).
+#: Methods of the compiled stepping loop (``dcl_sym/codegen/csrc/dcl_integrate.c``).
 METHODS = {"dopri5": 0, "rk4": 1}
 #: Status codes of ``dcl_integrate``.
 OK, FULL, DIVERGED, STEP_UNDERFLOW, FN_FAILED = range(5)

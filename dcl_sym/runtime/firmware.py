@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..codegen.build import compile_library
 from ..codegen.firmware import (
     DT_MAX,
     PRECISIONS,
@@ -27,7 +28,7 @@ from ..codegen.firmware import (
     firmware_sources,
     struct_fields,
 )
-from ..codegen.library import GeneratedLibrary, compile_library
+from ..codegen.library import GeneratedLibrary
 from ..controllers import CONTROLLERS
 from ..core.params import RobotParams
 
@@ -36,7 +37,7 @@ __all__ = ["FirmwareController", "StepResult", "compile_host"]
 
 def compile_host(source: FirmwareSource, cache_dir: str | Path = "build/cache") -> Path:
     """The firmware file pair compiled for the host as a shared library (cached by content
-    hash, with the strict flags of :data:`dcl_sym.codegen.library.CFLAGS`)."""
+    hash, with the strict flags of :data:`dcl_sym.codegen.build.CFLAGS`)."""
     return compile_library(
         GeneratedLibrary(source.name, (), source.source, source.header, source.ctype),
         cache_dir)

@@ -37,8 +37,9 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from ..codegen.build import SIMULATION_SOURCES, compile_library
 from ..codegen.firmware import STATUS, Status
-from ..codegen.library import SIMULATION_SOURCES, compile_library, generate
+from ..codegen.library import generate
 from ..controllers import ROBOT_NAMES
 from ..controllers.closed_loop import (
     PLANT_STATE_NAMES,

@@ -9,7 +9,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from dcl_sym.codegen import library as codegen
+from dcl_sym.codegen import build, library
 from dcl_sym.sim.scenario_toml import paper_scenario
 from tests.conftest import ROOT
 
@@ -23,7 +23,7 @@ def _files(folder):
 
 def test_generated_folder_regenerates_byte_for_byte(tmp_path):
     # the whole tree, the firmware folder included
-    codegen.write_generated(tmp_path)
+    library.write_generated(tmp_path)
     committed = _files(GENERATED)
     assert "firmware/dcl_controller_f32.c" in committed
     assert committed == _files(tmp_path)
@@ -35,14 +35,14 @@ def test_manifest_and_readme_describe_every_function():
     manifest = json.loads((GENERATED / "manifest.json").read_text())
     assert manifest["casadi_version"] == ca.__version__
     readme = (GENERATED / "README.md").read_text()
-    for lib in codegen.generate():
+    for lib in library.generate():
         for f in lib.functions:
             assert f.name() in manifest["functions"]
             assert f"### `{f.name()}`" in readme
 
 
 def test_no_dynamic_memory_in_generated_c():
-    for lib in codegen.generate():
+    for lib in library.generate():
         assert "malloc" not in lib.source and "free(" not in lib.source
 
 
@@ -59,7 +59,7 @@ def _random_inputs(f, rng):
     "dcl_plant_sys_figure_eight", "dcl_plant_rk4_figure_eight",
 ])
 def test_compiled_equals_casadi_on_random_inputs(name, simulator, rng):
-    f = {g.name(): g for g in codegen.generate()[0].functions}[name]
+    f = {g.name(): g for g in library.generate()[0].functions}[name]
     compiled = ca.external(name, str(simulator.library_path))
     args = _random_inputs(f, rng)
     k = -1 if "controller_step" in name else 0  # dt (or t) >= 0
@@ -72,37 +72,37 @@ def test_compiled_equals_casadi_on_random_inputs(name, simulator, rng):
         assert np.all(np.abs(g - e) <= 1e-12 * np.maximum(1.0, np.abs(e))), name
 
 
-TINY = codegen.GeneratedLibrary("tiny", (), "int tiny(void);\nint tiny(void) { return 1; }\n",
+TINY = library.GeneratedLibrary("tiny", (), "int tiny(void);\nint tiny(void) { return 1; }\n",
                                 "", "double")
 
 
 def test_library_cache_is_keyed_by_content(tmp_path):
     lib = TINY
-    first = codegen.compile_library(lib, tmp_path)
-    assert codegen.compile_library(lib, tmp_path) == first  # reused
+    first = build.compile_library(lib, tmp_path)
+    assert build.compile_library(lib, tmp_path) == first  # reused
     changed = replace(lib, source=lib.source + "\n/* changed */\n")
-    second = codegen.compile_library(changed, tmp_path)
+    second = build.compile_library(changed, tmp_path)
     assert second != first and second.exists()
 
 
 def test_missing_compiler_is_a_clear_error(tmp_path, monkeypatch):
     monkeypatch.setenv("CC", "no-such-cc")
-    with pytest.raises(codegen.CodegenError, match="no C compiler: `no-such-cc` is not on PATH"):
-        codegen.compile_library(TINY, tmp_path)
+    with pytest.raises(build.CodegenError, match="no C compiler: `no-such-cc` is not on PATH"):
+        build.compile_library(TINY, tmp_path)
 
 
 def test_failed_compile_reports_the_compiler_message(tmp_path):
     broken = replace(TINY, source="int broken( {\n")
-    with pytest.raises(codegen.CompileError, match=r"compiling tiny.c with `gcc` failed.*error"):
-        codegen.compile_library(broken, tmp_path)
+    with pytest.raises(build.CompileError, match=r"compiling tiny.c with `gcc` failed.*error"):
+        build.compile_library(broken, tmp_path)
     assert not list(tmp_path.glob("*.so"))
 
 
 def test_load_gives_a_casadi_function(tmp_path):
-    f = codegen.load("dcl_reference_circle", tmp_path)
+    f = build.load("dcl_reference_circle", tmp_path)
     assert np.allclose(np.array(f(0.0)).ravel()[:4], [1, 0, 0.5, 0.5])
     with pytest.raises(KeyError, match="no generated function `nope`"):
-        codegen.load("nope", tmp_path)
+        build.load("nope", tmp_path)
 
 
 STRICT = ["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
@@ -143,8 +143,8 @@ def test_c_example_float_tracks_like_double(tmp_path):
 
 def test_a_damaged_library_is_rebuilt_with_a_notice(tmp_path, capsys):
     lib = TINY
-    path = codegen.compile_library(lib, tmp_path)
-    assert codegen.check_library(path) is None
+    path = build.compile_library(lib, tmp_path)
+    assert build.check_library(path) is None
     good = path.read_bytes()
     for data, problem in [(good[:100], f"is truncated or changed (100 bytes, {len(good)}"),
                           (b"", "is truncated or changed (0 bytes"),
@@ -153,33 +153,33 @@ def test_a_damaged_library_is_rebuilt_with_a_notice(tmp_path, capsys):
         damaged = tmp_path / "damaged"
         damaged.write_bytes(data)
         os.replace(damaged, path)
-        assert codegen.check_library(path).startswith(problem)
-        assert codegen.compile_library(lib, tmp_path) == path
-        assert codegen.check_library(path) is None
+        assert build.check_library(path).startswith(problem)
+        assert build.compile_library(lib, tmp_path) == path
+        assert build.check_library(path) is None
         assert f"notice: the cached library {path} {problem}" in capsys.readouterr().err
     Path(f"{path}.sha256").unlink()
-    assert codegen.check_library(path) == "has no valid recorded hash (NAME.so.sha256)"
-    codegen.compile_library(lib, tmp_path)
-    assert codegen.check_library(path) is None
+    assert build.check_library(path) == "has no valid recorded hash (NAME.so.sha256)"
+    build.compile_library(lib, tmp_path)
+    assert build.check_library(path) is None
 
 
 def test_concurrent_builds_do_not_corrupt_each_other(tmp_path):
     fields = (TINY.name, (), TINY.source, TINY.header, TINY.real)
-    build = ("import sys; from dcl_sym.codegen import library as codegen; "
-             f"lib = codegen.GeneratedLibrary{fields!r}; "
-             "print(codegen.compile_library(lib, sys.argv[1]))")
-    procs = [subprocess.Popen([sys.executable, "-c", build, str(tmp_path)], text=True,
+    script = ("import sys; from dcl_sym.codegen import build, library; "
+              f"lib = library.GeneratedLibrary{fields!r}; "
+              "print(build.compile_library(lib, sys.argv[1]))")
+    procs = [subprocess.Popen([sys.executable, "-c", script, str(tmp_path)], text=True,
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE) for _ in range(4)]
     outputs = [p.communicate() for p in procs]
     assert [p.returncode for p in procs] == [0] * 4, outputs
     (path,) = {out.strip() for out, _ in outputs}
-    assert codegen.check_library(path) is None
+    assert build.check_library(path) is None
     assert not any("notice" in err for _, err in outputs)
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporaries
 
 
 def test_the_cache_key_covers_every_source(tmp_path):
     lib = TINY
-    base = codegen.compile_library(lib, tmp_path)
-    other = codegen.compile_library(replace(lib, header=lib.header + "\n"), tmp_path)
-    assert other != base and codegen.check_library(other) is None
+    base = build.compile_library(lib, tmp_path)
+    other = build.compile_library(replace(lib, header=lib.header + "\n"), tmp_path)
+    assert other != base and build.check_library(other) is None

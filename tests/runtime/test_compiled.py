@@ -2,7 +2,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from dcl_sym.codegen import library as codegen
+from dcl_sym.codegen import build, library
 from dcl_sym.runtime.compiled import DIVERGED, OK, CompiledFunction, Integrator
 
 OMEGA = 3.0
@@ -39,9 +39,9 @@ def oscillator(tmp_path_factory):
     f = ca.Function("osc", [t, x, u, gain], [ca.vertcat(x[1], -OMEGA**2 * x[0] + gain * u),
                                              ca.vertcat(x[0] + x[1], t)],
                     ["t", "x", "u", "gain"], ["x_dot", "y"])
-    lib = codegen._generate("osc", [f], "double")
-    path = codegen.compile_library(lib, tmp_path_factory.mktemp("osc"),
-                                   extra_sources=codegen.SIMULATION_SOURCES)
+    lib = library._generate("osc", [f], "double")
+    path = build.compile_library(lib, tmp_path_factory.mktemp("osc"),
+                                 extra_sources=build.SIMULATION_SOURCES)
     return Integrator(CompiledFunction(path, f), seg_arg=2)
 
 
