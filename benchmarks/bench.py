@@ -235,7 +235,7 @@ def main() -> int:
         exe = Path(tmp, "timing")
         subprocess.run(["gcc", "-std=c99", "-O2", "-fno-math-errno",
                         f"-I{ROOT / 'generated'}", str(HERE / "timing.c"),
-                        str(ROOT / "generated" / "dcl_sym.c"), "-lm", "-o", str(exe)],
+                        str(ROOT / "generated" / "dcl_paper.c"), "-lm", "-o", str(exe)],
                        check=True)
         ns_controller, ns_eval_c = map(float, subprocess.run(
             [str(exe)], capture_output=True, text=True, check=True).stdout.split())

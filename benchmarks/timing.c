@@ -10,7 +10,7 @@
 #include <stdlib.h>
 #include <time.h>
 
-#include "dcl_sym.h"
+#include "dcl_paper.h"
 
 #define REPEATS 7
 

@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from dcl_sym.cli import main
+from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.controllers.paper import claims
 from dcl_sym.controllers.paper import printed as paper
 from dcl_sym.controllers.paper import symbols as sym
@@ -27,8 +28,8 @@ SHORT = ["--set", "simulation.T=0.2", "--set", "disturbance.left.steps=[]",
 
 @pytest.fixture(scope="session")
 def cache(simulator):
-    """The session's compiled library, shared by the cases that simulate."""
-    return simulator.library_path.parent
+    """The session's cache of compiled libraries, shared by the cases that simulate."""
+    return simulator.cache_dir
 
 
 def run(argv, capsys):
@@ -113,7 +114,7 @@ def test_diverging_run_keeps_the_previous_result(tmp_path, capsys, cache):
 
 def test_codegen_command(tmp_path, capsys):
     code, out, _ = run(["codegen", "--out", tmp_path], capsys)
-    assert code == 0 and (tmp_path / "dcl_sym.c").exists() and "wrote" in out
+    assert code == 0 and (tmp_path / "dcl_common.c").exists() and "wrote" in out
 
 
 def test_sweep_command(tmp_path, capsys, cache):
@@ -355,9 +356,10 @@ def _cli(*argv, cwd):
 def test_damaged_cached_library_is_rebuilt_for_simulate_and_sweep(tmp_path, simulator):
     cache = tmp_path / "cache"
     cache.mkdir()
-    library = cache / simulator.library_path.name
-    shutil.copy(simulator.library_path, library)
-    shutil.copy(f"{simulator.library_path}.sha256", f"{library}.sha256")
+    built = simulator.library(CONTROLLERS["paper"])
+    library = cache / built.name
+    shutil.copy(built, library)
+    shutil.copy(f"{built}.sha256", f"{library}.sha256")
     good = library.read_bytes()
     damage = {"truncated": good[: len(good) // 2], "emptied": b"",
               "garbled": b"\x7fELF" + os.urandom(len(good) - 4)}

@@ -1,7 +1,7 @@
 """Compiling generated libraries for the host, the cache of the builds, and loading back.
 
-A build is one shared library made of a generated library and, for the simulation,
-the package's hand-written C (the stepping loop of ``csrc/``).  It is cached
+A build is one shared library made of one or more generated libraries and, for the
+simulation, the package's hand-written C (the stepping loop of ``csrc/``).  It is cached
 under a name derived from the SHA-256 of every source and the flags, so a stale library
 is never loaded for new expressions, and with the SHA-256 of the built file recorded
 beside it, so a damaged one is rebuilt rather than loaded.  Builds go to a private
@@ -26,7 +26,7 @@ from pathlib import Path
 import casadi as ca
 
 from ..errors import CodegenError, CompileError, LibraryError
-from .library import STRICT_CFLAGS, GeneratedLibrary, generate
+from .library import STRICT_CFLAGS, GeneratedLibrary, find
 
 __all__ = [
     "CFLAGS",
@@ -60,20 +60,24 @@ def _package_source(name: str) -> str:
     return resources.files("dcl_sym.codegen").joinpath(f"csrc/{name}").read_text()
 
 
-def compile_library(lib: GeneratedLibrary, cache_dir: str | Path = "build/cache", *,
+def compile_library(libraries: GeneratedLibrary | Sequence[GeneratedLibrary],
+                    cache_dir: str | Path = "build/cache", *,
                     extra_sources: Sequence[str] = ()) -> Path:
-    """Compile ``lib`` (with the package's hand-written C files ``extra_sources`` of
-    ``dcl_sym/codegen/csrc/``) to a shared library named by the hash of every source and the
-    flags.
+    """Compile one generated library, or several into one shared library named after the
+    first (with the package's hand-written C files ``extra_sources`` of
+    ``dcl_sym/codegen/csrc/``), named by the hash of every source and the flags.
 
     A cached library of that name is reused once it passes :func:`check_library`; one
     that fails (truncated, emptied, overwritten, unloadable) is rebuilt, with a one-line
     notice on stderr.  Builds go to a private temporary folder and are moved into place
     with :func:`os.replace` under a lock, so concurrent processes never see half a file.
     """
-    sources = [(f"{lib.name}.c", lib.source), (f"{lib.name}.h", lib.header)]
+    if isinstance(libraries, GeneratedLibrary):
+        libraries = (libraries,)
+    sources = [(f"{lib.name}{ext}", text) for lib in libraries
+               for ext, text in ((".c", lib.source), (".h", lib.header))]
     sources += [(name, _package_source(name)) for name in extra_sources]
-    return _cached_build(lib.name, sources, cache_dir)
+    return _cached_build(libraries[0].name, sources, cache_dir)
 
 
 def _cached_build(name: str, sources: Sequence[tuple[str, str]], cache_dir: str | Path) -> Path:
@@ -169,10 +173,6 @@ def _build(cc: str, sources: Sequence[tuple[str, str]], target: Path) -> None:
 
 
 def load(name: str, cache_dir: str | Path = "build/cache") -> ca.Function:
-    """A generated function, compiled (or taken from the cache) and loaded back with
-    :func:`casadi.external`."""
-    for lib in generate():
-        if any(f.name() == name for f in lib.functions):
-            return ca.external(name, str(compile_library(lib, cache_dir)))
-    known = [f.name() for lib in generate() for f in lib.functions]
-    raise KeyError(f"no generated function `{name}`; known: {', '.join(known)}")
+    """A generated function, its library compiled (or taken from the cache) and loaded
+    back with :func:`casadi.external`."""
+    return ca.external(name, str(compile_library(find(name), cache_dir)))

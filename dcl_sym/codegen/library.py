@@ -1,22 +1,28 @@
-"""C code generation (``make codegen``): what is generated, its README and manifest.
+"""The generated C library (``make codegen``): what is generated, its docs and manifest.
 
 Everything compiled is built from the same symbolic functions the verifier checks.
 The C is plain C99 with caller-provided work memory (sizes from the ``*_work``
-functions of the generated header):
+functions of the generated headers), one source pair per library, so that adding a
+controller adds files and leaves every other generated file as it was:
 
-- ``dcl_sym.c`` (double): for every controller of :data:`dcl_sym.controllers.CONTROLLERS`
-  its continuous law and its discrete step, the reference generators, for every
-  (reference, controller) the closed-loop system (rate and recorded outputs in one call),
-  and per reference the plant with the torque held (the sampled controller's zero-order
-  hold) as a system and as one RK4 step.  The simulation library compiles it together
-  with the hand-written stepping loop ``dcl_sym/codegen/csrc/dcl_integrate.c`` (adaptive
-  Dormand-Prince 5(4) and fixed-step RK4, see :mod:`dcl_sym.sim.simulator`);
+- ``dcl_common.c/.h`` (double): what every controller shares, the reference generators
+  and, per reference, the plant with the torque held (the sampled controller's
+  zero-order hold) as a system and as one RK4 step;
+- ``dcl_<controller>.c/.h`` (double), for every controller of
+  :data:`dcl_sym.controllers.CONTROLLERS`: its continuous law, its discrete step and,
+  for every reference, the closed-loop system (rate and recorded outputs in one call);
+- ``dcl_common.md``, ``dcl_<controller>.md``: each library's functions, their inputs and
+  outputs with sizes and units; ``README.md`` the conventions they share, and
+  ``manifest.json`` the index (CasADi version, flags, a SHA-256 of every file and
+  function, the functions of each library);
 - ``firmware/``: the controller step alone for microcontrollers, in float and double
   (:mod:`dcl_sym.codegen.firmware`).
 
 CasADi's generated functions take every argument whether used or not; the generator
 adds ``(void)`` casts so the files compile with ``-Wall -Wextra -Werror -pedantic``.
-Compiling and loading back is :mod:`dcl_sym.codegen.build`.
+CasADi prefixes each file's helpers (``casadi_sq`` ...) with the file's name, so every
+file compiles alone and any of them link together.  Compiling and loading back is
+:mod:`dcl_sym.codegen.build`.
 """
 
 from __future__ import annotations
@@ -54,52 +60,34 @@ from .firmware.emitter import write_firmware
 from .units import unit_table
 
 __all__ = [
+    "COMMON",
     "STRICT_CFLAGS",
     "CodegenError",
     "GeneratedLibrary",
+    "common_library",
+    "controller_library",
+    "find",
     "generate",
     "write_generated",
 ]
 
-#: Flags of the strict compile the generated files must pass.
+#: Name of the library every controller shares (references, plant).
+COMMON = "dcl_common"
+#: Flags of the strict compile every generated file must pass (alone).
 STRICT_CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic")
 
 
 @dataclass(frozen=True)
 class GeneratedLibrary:
-    """One generated C library: its name, functions, and the C source and header."""
+    """One generated C library: its name, functions, the C source and header, and the
+    controller it is of (None for one every controller shares)."""
 
     name: str
     functions: tuple[ca.Function, ...]
     source: str
     header: str
     real: str
-
-    @property
-    def sha256(self) -> str:
-        return hashlib.sha256(self.source.encode()).hexdigest()
-
-
-def _functions_double() -> list[ca.Function]:
-    """Every controller's continuous law and step, the reference generators, the closed
-    loop of every (reference, controller), and the plant alone per reference."""
-    functions = []
-    for controller in CONTROLLERS.values():
-        functions += [controller_function(controller), controller_step_function(controller)]
-    functions += [reference_function(ref) for ref in REFERENCES.values()]
-    functions += [closed_loop_system(ref, controller) for ref in REFERENCES.values()
-                  for controller in CONTROLLERS.values()]
-    for ref in REFERENCES.values():
-        functions += [plant_system(ref), plant_rk4_step(ref)]
-    return functions
-
-
-def _owner(f: ca.Function) -> Controller | None:
-    """The controller a generated function belongs to (by its name's suffix)."""
-    for controller in CONTROLLERS.values():
-        if f.name().endswith(f"_{controller.name}"):
-            return controller
-    return None
+    controller: Controller | None = None
 
 
 _SIGNATURE = re.compile(
@@ -121,7 +109,8 @@ def _void_unused(source: str) -> str:
     return "".join(out)
 
 
-def _generate(name: str, functions: Sequence[ca.Function], real: str) -> GeneratedLibrary:
+def _generate(name: str, functions: Sequence[ca.Function], real: str,
+              controller: Controller | None = None) -> GeneratedLibrary:
     opts = {"with_header": True, "casadi_real": real, "verbose": False}
     generator = ca.CodeGenerator(f"{name}.c", opts)
     for f in functions:
@@ -130,18 +119,51 @@ def _generate(name: str, functions: Sequence[ca.Function], real: str) -> Generat
         generator.generate(tmp + os.sep)
         source = Path(tmp, f"{name}.c").read_text()
         header = Path(tmp, f"{name}.h").read_text()
-    return GeneratedLibrary(name, tuple(functions), _void_unused(source), header, real)
+    return GeneratedLibrary(name, tuple(functions), _void_unused(source), header, real,
+                            controller)
 
 
 @cache
+def common_library() -> GeneratedLibrary:
+    """What every controller shares: the reference generators and, per reference, the
+    plant with the torque held, as a system and as one RK4 step (cached)."""
+    functions = [reference_function(ref) for ref in REFERENCES.values()]
+    for ref in REFERENCES.values():
+        functions += [plant_system(ref), plant_rk4_step(ref)]
+    return _generate(COMMON, functions, "double")
+
+
+@cache
+def controller_library(controller: Controller) -> GeneratedLibrary:
+    """The library of one controller: its continuous law, its discrete step and its
+    closed loop on every reference (cached per descriptor)."""
+    name = f"dcl_{controller.name}"
+    if name == COMMON:
+        raise CodegenError(
+            f"a controller cannot be named `{controller.name}`: {COMMON}.c holds what every "
+            "controller shares; register it under another name")
+    functions = [controller_function(controller), controller_step_function(controller)]
+    functions += [closed_loop_system(ref, controller) for ref in REFERENCES.values()]
+    return _generate(name, functions, "double", controller)
+
+
 def generate() -> tuple[GeneratedLibrary, ...]:
-    """Generate the libraries in memory (cached for the process)."""
-    return (_generate("dcl_sym", _functions_double(), "double"),)
+    """Every library of :data:`dcl_sym.controllers.CONTROLLERS` in memory: the shared one,
+    then one per controller, in registry order (each generated once per process)."""
+    return (common_library(), *map(controller_library, CONTROLLERS.values()))
 
 
-def _io_table(f: ca.Function, which: str) -> list[str]:
+def find(name: str) -> GeneratedLibrary:
+    """The generated library that holds the function ``name``."""
+    for lib in generate():
+        if any(f.name() == name for f in lib.functions):
+            return lib
+    known = [f.name() for lib in generate() for f in lib.functions]
+    raise KeyError(f"no generated function `{name}`; known: {', '.join(known)}")
+
+
+def _io_table(f: ca.Function, which: str, controller: Controller | None) -> list[str]:
     n = f.n_in() if which == "in" else f.n_out()
-    controller = _owner(f)
     layout = {**_LAYOUT, **(_controller_layout(controller) if controller else {})}
     rows = []
     for i in range(n):
@@ -199,23 +221,43 @@ _LAYOUT = {
 }
 
 
-def _readme(libraries: Sequence[GeneratedLibrary]) -> str:
-    lines = [
+def _readme() -> str:
+    """The conventions every library shares (nothing here names a controller, so adding
+    one leaves this file as it is)."""
+    return "\n".join([
         "# Generated C — do not edit",
         "",
         f"Written by `make codegen` (dcl_sym, CasADi {ca.__version__}). Regenerating on a",
-        "clean clone rewrites these files byte for byte; `manifest.json` records the CasADi",
-        "version and a SHA-256 of every function and file.",
+        "clean clone rewrites these files byte for byte; `manifest.json` is their index: the",
+        "CasADi version, the flags, a SHA-256 of every function and file, and the functions",
+        "of each library.",
         "",
-        "Plain C99, no dynamic memory: every function `f` comes with `f_work(&sz_arg, &sz_res,",
-        "&sz_iw, &sz_w)` giving the sizes of the caller-provided arrays `arg`, `res`, `iw`, `w`;",
-        "call `f(arg, res, iw, w, 0)`. Matrices are column-major. Compiles cleanly with",
-        f"`gcc {' '.join(STRICT_CFLAGS)} -O2`.",
+        "One source pair per library, and beside it a page of its functions' inputs and",
+        "outputs with sizes and units:",
         "",
-        "Every controller of `dcl_sym.CONTROLLERS` has its continuous law",
-        "`dcl_controller_<name>`, its discrete step `dcl_controller_step_<name>` and its",
-        "closed loop `dcl_sys_<reference>_<name>`. The step is called at each sample with",
-        "the measured q, nu and the state `xc` it returned last time; `dt` is the time since",
+        f"- `{COMMON}.c/.h` (`{COMMON}.md`): what every controller shares, the reference",
+        "  generators `dcl_reference_<reference>` and, per reference, the plant with the",
+        "  torque held, as a system `dcl_plant_sys_<reference>` and as one RK4 step",
+        "  `dcl_plant_rk4_<reference>`;",
+        "- `dcl_<name>.c/.h` (`dcl_<name>.md`) for every controller `<name>` of",
+        "  `dcl_sym.CONTROLLERS`: its continuous law `dcl_controller_<name>`, its discrete",
+        "  step `dcl_controller_step_<name>` and its closed loop `dcl_sys_<reference>_<name>`",
+        "  on every reference.",
+        "",
+        "Adding a controller adds its pair and its page, and here changes `manifest.json`",
+        "alone. A simulation compiles the pair of its controller, `dcl_common` and the",
+        "stepping loop (`dcl_sym/codegen/csrc/dcl_integrate.c`) into one shared library.",
+        "",
+        "Plain C99 (casadi_real = double), no dynamic memory: every function `f` comes with",
+        "`f_work(&sz_arg, &sz_res, &sz_iw, &sz_w)` giving the sizes of the caller-provided",
+        "arrays `arg`, `res`, `iw`, `w`; call `f(arg, res, iw, w, 0)`. Matrices are",
+        f"column-major. Each file compiles alone with `gcc {' '.join(STRICT_CFLAGS)} -O2`,",
+        "and any of them link together (CasADi prefixes its helpers with the file's name):",
+        "a program that runs the paper's controller on the generated plant builds with",
+        f"`gcc {' '.join(STRICT_CFLAGS)} -O2 main.c {COMMON}.c dcl_paper.c -lm`.",
+        "",
+        "The discrete step `dcl_controller_step_<name>` is called at each sample with the",
+        "measured q, nu and the state `xc` it returned last time; `dt` is the time since",
         "that call (0 at the first). It first advances its state from the current measurement",
         "(semi-implicit Euler; for the paper's controller int_e_nu += dt (nu_c - nu),",
         "tau_hat_d += dt mu (M_bar^-1)^T S, with nu_c and S of this sample), then computes tau",
@@ -224,35 +266,74 @@ def _readme(libraries: Sequence[GeneratedLibrary]) -> str:
         "double, with limits, guards and any branch of heading); `examples/c/track.c`",
         "shows its loop.",
         "",
-    ]
-    for lib in libraries:
-        lines += [f"## `{lib.name}.c` / `{lib.name}.h` (casadi_real = {lib.real})", ""]
-        for f in lib.functions:
-            lines += [f"### `{f.name()}`", "", "| in | name | size | layout |",
-                      "|---|---|---|---|", *_io_table(f, "in"), "",
-                      "| out | name | size | layout |", "|---|---|---|---|",
-                      *_io_table(f, "out"), ""]
+    ])
+
+
+def _summary(lib: GeneratedLibrary) -> str:
+    controller = lib.controller
+    if controller is None:
+        return ("What every controller shares: the reference generators and, per reference, "
+                "the plant with the torque held, as a system and as one RK4 step.")
+    return (f"The controller `{controller.name}` of `dcl_sym.CONTROLLERS` "
+            f"({controller.description}; {controller.source}): its continuous law, its "
+            "discrete step and its closed loop on every reference.")
+
+
+def _doc(lib: GeneratedLibrary) -> str:
+    """The page of one library: what it holds, then every function's inputs and outputs."""
+    lines = [f"# `{lib.name}.c` / `{lib.name}.h` — generated, do not edit", "",
+             _summary(lib), "",
+             f"casadi_real = {lib.real}; the calling convention is in `README.md`.", ""]
+    for f in lib.functions:
+        lines += [f"### `{f.name()}`", "", "| in | name | size | layout |",
+                  "|---|---|---|---|", *_io_table(f, "in", lib.controller), "",
+                  "| out | name | size | layout |", "|---|---|---|---|",
+                  *_io_table(f, "out", lib.controller), ""]
     return "\n".join(lines)
 
 
-def _manifest(libraries: Sequence[GeneratedLibrary]) -> str:
+def _texts(libraries: Sequence[GeneratedLibrary]) -> dict[str, str]:
+    """Every file of the libraries but the manifest, by name: sources, headers, pages,
+    and the README."""
+    texts = {}
+    for lib in libraries:
+        texts |= {f"{lib.name}.c": lib.source, f"{lib.name}.h": lib.header,
+                  f"{lib.name}.md": _doc(lib)}
+    return texts | {"README.md": _readme()}
+
+
+def _sha256(text: str) -> str:
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _manifest(libraries: Sequence[GeneratedLibrary], texts: dict[str, str]) -> str:
     payload = {
         "casadi_version": ca.__version__,
         "cflags": list(STRICT_CFLAGS),
-        "files": {},
-        "functions": {},
+        "files": {name: _sha256(text) for name, text in texts.items()},
+        "functions": {f.name(): _sha256(f.serialize()) for lib in libraries
+                      for f in lib.functions},
+        "libraries": {lib.name: [f.name() for f in lib.functions] for lib in libraries},
     }
-    for lib in libraries:
-        payload["files"][f"{lib.name}.c"] = lib.sha256
-        payload["files"][f"{lib.name}.h"] = hashlib.sha256(lib.header.encode()).hexdigest()
-        for f in lib.functions:
-            payload["functions"][f.name()] = hashlib.sha256(f.serialize().encode()).hexdigest()
     return json.dumps(payload, indent=2, sort_keys=True) + "\n"
 
 
+def _remove_stale(folder: Path, keep: set[str]) -> None:
+    """Delete the files the folder's previous manifest lists and this one does not (a
+    controller removed or renamed leaves no file behind)."""
+    try:
+        listed = json.loads((folder / "manifest.json").read_text())["files"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return
+    for name in set(listed) - keep:
+        if Path(name).name == name:  # a file of this folder, nothing else
+            (folder / name).unlink(missing_ok=True)
+
+
 def write_generated(folder: str | Path = "generated") -> list[Path]:
-    """Write the generated libraries, their README and manifest into ``folder``, and the
-    firmware step into ``folder/firmware``.
+    """Write the generated libraries, their pages, README and manifest into ``folder``,
+    and the firmware step into ``folder/firmware``; delete the files of libraries that
+    are no longer generated (those the previous manifest lists).
 
     Parameters
     ----------
@@ -262,17 +343,14 @@ def write_generated(folder: str | Path = "generated") -> list[Path]:
     Returns
     -------
     list of pathlib.Path
-        Every file written: each library's ``.c`` and ``.h``, ``README.md``,
+        Every file written: each library's ``.c``, ``.h`` and ``.md``, ``README.md``,
         ``manifest.json``, then the firmware files.
     """
-
     folder = Path(folder)
     libraries = generate()
-    written = []
-    for lib in libraries:
-        written.append(atomic_write_text(folder / f"{lib.name}.c", lib.source))
-        written.append(atomic_write_text(folder / f"{lib.name}.h", lib.header))
-    written.append(atomic_write_text(folder / "README.md", _readme(libraries)))
-    written.append(atomic_write_text(folder / "manifest.json", _manifest(libraries)))
+    texts = _texts(libraries)
+    _remove_stale(folder, {*texts, "manifest.json"})
+    written = [atomic_write_text(folder / name, text) for name, text in texts.items()]
+    written.append(atomic_write_text(folder / "manifest.json", _manifest(libraries, texts)))
     written += write_firmware(folder / "firmware")
     return written

@@ -39,8 +39,8 @@ import numpy as np
 
 from ..codegen.build import SIMULATION_SOURCES, compile_library
 from ..codegen.firmware import STATUS, Status
-from ..codegen.library import generate
-from ..controllers import ROBOT_NAMES
+from ..codegen.library import common_library, controller_library, find
+from ..controllers import ROBOT_NAMES, Controller
 from ..controllers.closed_loop import (
     PLANT_STATE_NAMES,
     output_layout,
@@ -129,8 +129,10 @@ def _initial_posture(reference: str, q_e0: tuple) -> tuple[np.ndarray, np.ndarra
 
 
 class Simulator:
-    """Runs scenarios with one compiled library (compiled once, cached by content hash,
-    checked before it is loaded).
+    """Runs scenarios with the compiled generated code: a run of a controller loads one
+    library, built from that controller's generated source, the shared one (references,
+    plant) and the stepping loop, compiled on first use, cached by content hash and
+    checked before it is loaded.
 
     Parameters
     ----------
@@ -139,33 +141,55 @@ class Simulator:
     """
 
     def __init__(self, cache_dir: str | Path = "build/cache") -> None:
-        library = generate()[0]
-        self.library_path = compile_library(library, cache_dir,
-                                            extra_sources=SIMULATION_SOURCES)
         self.cache_dir = Path(cache_dir)
-        self._functions = {f.name(): f for f in library.functions}
-        self._compiled: dict[str, CompiledFunction] = {}
-        self._integrators: dict[str, Integrator] = {}
+        self._libraries: dict[Controller | None, tuple[Path, dict[str, ca.Function]]] = {}
+        self._compiled: dict[tuple[Controller | None, str], CompiledFunction] = {}
+        self._integrators: dict[tuple[Controller | None, str], Integrator] = {}
         self._firmware: dict[tuple[str, str], FirmwareController] = {}
 
-    def compiled(self, name: str) -> CompiledFunction:
-        """A compiled generated function by name (one instance per simulator)."""
-        if name not in self._compiled:
-            self._compiled[name] = CompiledFunction(self.library_path, self._functions[name])
-        return self._compiled[name]
+    def _library(self, controller: Controller | None) -> tuple[Path, dict[str, ca.Function]]:
+        if controller not in self._libraries:
+            libraries = (common_library(),) if controller is None else (
+                controller_library(controller), common_library())
+            path = compile_library(libraries, self.cache_dir, extra_sources=SIMULATION_SOURCES)
+            self._libraries[controller] = path, {f.name(): f for lib in libraries
+                                                 for f in lib.functions}
+        return self._libraries[controller]
 
-    def integrator(self, name: str, seg_arg: int) -> Integrator:
-        """The stepping loop around the generated system function ``name``."""
-        if name not in self._integrators:
-            self._integrators[name] = Integrator(self.compiled(name), seg_arg)
-        return self._integrators[name]
+    def library(self, controller: Controller | None = None) -> Path:
+        """The compiled library of the runs of ``controller`` (a descriptor of
+        :data:`dcl_sym.controllers.CONTROLLERS`): its generated source, the shared one and
+        the stepping loop; ``None``: the shared source and the loop alone."""
+        return self._library(controller)[0]
+
+    def compiled(self, name: str, controller: Controller | None = None) -> CompiledFunction:
+        """A compiled generated function by name (one instance per simulator), from the
+        library of ``controller``; by default from the smallest library that holds it
+        (its controller's, or for a shared function the shared one alone)."""
+        key = self._key(name, controller)
+        if key not in self._compiled:
+            path, functions = self._library(key[0])
+            self._compiled[key] = CompiledFunction(path, functions[name])
+        return self._compiled[key]
+
+    def integrator(self, name: str, seg_arg: int,
+                   controller: Controller | None = None) -> Integrator:
+        """The stepping loop around the generated system function ``name`` (of the library
+        of ``controller``, as in :meth:`compiled`)."""
+        key = self._key(name, controller)
+        if key not in self._integrators:
+            self._integrators[key] = Integrator(self.compiled(name, key[0]), seg_arg)
+        return self._integrators[key]
+
+    @staticmethod
+    def _key(name: str, controller: Controller | None) -> tuple[Controller | None, str]:
+        return (find(name).controller if controller is None else controller), name
 
     def clone(self) -> Simulator:
-        """A simulator sharing the library, with its own work arrays (for a thread)."""
-        other = object.__new__(Simulator)
-        other.library_path, other._functions = self.library_path, self._functions
-        other.cache_dir = self.cache_dir
-        other._compiled, other._integrators, other._firmware = {}, {}, {}
+        """A simulator sharing the compiled libraries, with its own work arrays (for a
+        thread)."""
+        other = Simulator(self.cache_dir)
+        other._libraries = self._libraries
         return other
 
     def firmware(self, precision: str, controller: str) -> FirmwareController:
@@ -195,7 +219,7 @@ class Simulator:
     def _run_continuous(self, scenario: Scenario, record: bool) -> SimulationResult:
         p, p_plant = scenario_params(scenario)
         loop = self.integrator(f"dcl_sys_{scenario.reference}_{scenario.controller}",
-                               seg_arg=2)
+                               seg_arg=2, controller=scenario.descriptor)
         breaks, tau_d = segments(scenario, 0.0, scenario.T)
         t_rec = record_times(scenario) if record and scenario.record_dt > 0 else None
         capacity = SAMPLES_PER_STEP * steps_estimate(scenario, breaks) + 1
@@ -217,8 +241,9 @@ class Simulator:
     def _run_sampled(self, scenario: Scenario, record: bool) -> SimulationResult:
         period = 1.0 / scenario.controller_rate
         step = self._sampled_step(scenario, period)
-        loop = self.integrator(f"dcl_plant_sys_{scenario.reference}", seg_arg=3)
-        reference = self.compiled(f"dcl_reference_{scenario.reference}")
+        loop = self.integrator(f"dcl_plant_sys_{scenario.reference}", seg_arg=3,
+                               controller=scenario.descriptor)
+        reference = self.compiled(f"dcl_reference_{scenario.reference}", scenario.descriptor)
         _, p_plant = scenario_params(scenario)
         options = self._options(scenario, 1)
         # samples at k / rate exactly, the last interval shortened to end at T
@@ -280,7 +305,8 @@ class Simulator:
         sample periods; it keeps its own state, and its xc is reported)."""
         p, _ = scenario_params(scenario)
         if not scenario.firmware:
-            generated = self.compiled(f"dcl_controller_step_{scenario.controller}")
+            generated = self.compiled(f"dcl_controller_step_{scenario.controller}",
+                                      scenario.descriptor)
 
             def step(t, q, nu, ref, xc, dt):
                 tau, xc_new, _, nu_c, *extra = generated(q, nu, ref, xc, p, np.array([dt]))

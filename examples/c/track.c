@@ -4,7 +4,7 @@
  * step disturbances.  No Python, no CasADi runtime, no dynamic memory: only generated/.
  *
  *   G=../../generated
- *   gcc -std=c99 -O2 -I$G -I$G/firmware track.c $G/dcl_sym.c \
+ *   gcc -std=c99 -O2 -I$G -I$G/firmware track.c $G/dcl_common.c \
  *       $G/firmware/dcl_controller_f64.c -lm -o track
  *   ./track > track.csv
  *   (add -DDCL_FLOAT float_step.c $G/firmware/dcl_controller_f32.c for the float step)
@@ -14,8 +14,8 @@
 #include <math.h>
 #include <stdio.h>
 
+#include "dcl_common.h"
 #include "dcl_controller_f64.h"
-#include "dcl_sym.h"
 
 #define PI 3.14159265358979323846
 #define RATE 1000.0 /* controller sample rate [Hz] */

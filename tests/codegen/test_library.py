@@ -1,3 +1,5 @@
+import ctypes
+import hashlib
 import json
 import os
 import subprocess
@@ -10,8 +12,12 @@ import numpy as np
 import pytest
 
 from dcl_sym.codegen import build, library
-from dcl_sym.sim.scenario_toml import paper_scenario
+from dcl_sym.controllers import CONTROLLERS
+from dcl_sym.core.reference import REFERENCES
+from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
+from dcl_sym.sim.simulator import Simulator
 from tests.conftest import ROOT
+from tests.controllers.test_registry import _readme_example
 
 GENERATED = ROOT / "generated"
 N_RANDOM = 10_000
@@ -31,19 +37,105 @@ def test_generated_folder_regenerates_byte_for_byte(tmp_path):
         assert (tmp_path / name).read_bytes() == (GENERATED / name).read_bytes(), name
 
 
-def test_manifest_and_readme_describe_every_function():
+def test_one_source_pair_and_page_per_controller_and_one_shared():
+    names = {path.name for path in GENERATED.iterdir() if path.is_file()}
+    pairs = [library.COMMON, *(f"dcl_{name}" for name in CONTROLLERS)]
+    assert names == {"README.md", "manifest.json",
+                     *(f"{pair}{ext}" for pair in pairs for ext in (".c", ".h", ".md"))}
+
+
+def test_adding_a_controller_adds_its_files_and_changes_only_the_manifest(tmp_path,
+                                                                          monkeypatch):
+    # the README's example controller, registered as its text says
+    example = _readme_example()["PROPORTIONAL"]
+    monkeypatch.setitem(CONTROLLERS, example.name, example)
+    library.write_generated(tmp_path)
+    committed = {name for name in _files(GENERATED) if not name.startswith("firmware/")}
+    written = {name for name in _files(tmp_path) if not name.startswith("firmware/")}
+    assert written - committed == {f"dcl_proportional{ext}" for ext in (".c", ".h", ".md")}
+    assert committed <= written
+    changed = [name for name in sorted(committed)
+               if (tmp_path / name).read_bytes() != (GENERATED / name).read_bytes()]
+    assert changed == ["manifest.json"]
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert manifest["libraries"]["dcl_proportional"] == [
+        "dcl_controller_proportional", "dcl_controller_step_proportional",
+        *(f"dcl_sys_{ref}_proportional" for ref in REFERENCES)]
+
+
+def test_a_controller_cannot_take_the_shared_library_name():
+    shared = replace(CONTROLLERS["kanayama_ct"], name="common")
+    with pytest.raises(library.CodegenError, match="cannot be named `common`: dcl_common.c"):
+        library.controller_library(shared)
+
+
+def test_a_removed_library_leaves_no_file_behind(tmp_path):
+    stale = {"files": {"dcl_gone.c": "0", "dcl_gone.md": "0", "../outside": "0"}}
+    (tmp_path / "manifest.json").write_text(json.dumps(stale))
+    for name in ("dcl_gone.c", "dcl_gone.md", "notes.txt"):
+        (tmp_path / name).write_text("old")
+    (tmp_path.parent / "outside").write_text("not ours")
+    library.write_generated(tmp_path)
+    assert not (tmp_path / "dcl_gone.c").exists() and not (tmp_path / "dcl_gone.md").exists()
+    assert (tmp_path / "notes.txt").exists() and (tmp_path.parent / "outside").exists()
+
+
+def test_manifest_indexes_every_file_and_function_and_the_pages_document_them():
     manifest = json.loads((GENERATED / "manifest.json").read_text())
     assert manifest["casadi_version"] == ca.__version__
-    readme = (GENERATED / "README.md").read_text()
-    for lib in library.generate():
+    assert manifest["cflags"] == list(library.STRICT_CFLAGS)
+    for name, digest in manifest["files"].items():
+        assert hashlib.sha256((GENERATED / name).read_bytes()).hexdigest() == digest, name
+    libraries = library.generate()
+    assert list(manifest["libraries"]) == sorted(lib.name for lib in libraries)
+    for lib in libraries:
+        page = (GENERATED / f"{lib.name}.md").read_text()
+        assert manifest["libraries"][lib.name] == [f.name() for f in lib.functions]
         for f in lib.functions:
             assert f.name() in manifest["functions"]
-            assert f"### `{f.name()}`" in readme
+            assert f"### `{f.name()}`" in page
 
 
 def test_no_dynamic_memory_in_generated_c():
     for lib in library.generate():
         assert "malloc" not in lib.source and "free(" not in lib.source
+
+
+STRICT = ["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
+
+
+def test_every_source_compiles_alone_and_all_link_together(tmp_path):
+    sources = sorted(GENERATED.glob("*.c"))
+    assert len(sources) == 1 + len(CONTROLLERS)
+    objects = []
+    for source in sources:
+        objects.append(tmp_path / f"{source.stem}.o")
+        subprocess.run([*STRICT, "-fPIC", "-c", str(source), "-o", str(objects[-1])],
+                       check=True, capture_output=True)
+    # one shared library of them all and the stepping loop: no symbol defined twice
+    loop = ROOT / "dcl_sym/codegen/csrc/dcl_integrate.c"
+    proc = subprocess.run([*STRICT, "-fPIC", "-shared", *map(str, objects), str(loop),
+                           "-o", str(tmp_path / "all.so"), "-lm"], capture_output=True,
+                          text=True)
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_a_run_builds_its_controller_the_shared_source_and_the_loop_alone(tmp_path):
+    simulator = Simulator(tmp_path)
+    scenario = with_overrides(paper_scenario(), [
+        "controller.name=kanayama_pi", "simulation.T=0.1", "disturbance.left.steps=[]",
+        "disturbance.right.steps=[]"])
+    simulator.run(scenario, record=False)
+    (path,) = tmp_path.glob("*.so")
+    assert path.name.startswith("dcl_kanayama_pi-") and build.check_library(path) is None
+    symbols = ctypes.CDLL(str(path))
+    for name in ("dcl_controller_step_kanayama_pi", "dcl_sys_circle_kanayama_pi",
+                 "dcl_plant_rk4_circle", "dcl_reference_circle", "dcl_integrate"):
+        assert hasattr(symbols, name), name
+    assert not hasattr(symbols, "dcl_controller_step_paper")
+    # the sampled run of the same controller loads the same library
+    simulator.run(replace(scenario, controller_rate=1000.0), record=False)
+    assert list(tmp_path.glob("*.so")) == [path]
 
 
 def _random_inputs(f, rng):
@@ -59,8 +151,9 @@ def _random_inputs(f, rng):
     "dcl_plant_sys_figure_eight", "dcl_plant_rk4_figure_eight",
 ])
 def test_compiled_equals_casadi_on_random_inputs(name, simulator, rng):
-    f = {g.name(): g for g in library.generate()[0].functions}[name]
-    compiled = ca.external(name, str(simulator.library_path))
+    lib = library.find(name)
+    f = {g.name(): g for g in lib.functions}[name]
+    compiled = ca.external(name, str(simulator.library(lib.controller)))
     args = _random_inputs(f, rng)
     k = -1 if "controller_step" in name else 0  # dt (or t) >= 0
     args[k] = np.abs(args[k])
@@ -105,13 +198,10 @@ def test_load_gives_a_casadi_function(tmp_path):
         build.load("nope", tmp_path)
 
 
-STRICT = ["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
-
-
 def _build_example(tmp_path, use_float):
     exe = tmp_path / ("track_float" if use_float else "track")
     firmware = GENERATED / "firmware"
-    sources = [ROOT / "examples/c/track.c", GENERATED / "dcl_sym.c",
+    sources = [ROOT / "examples/c/track.c", GENERATED / "dcl_common.c",
                firmware / "dcl_controller_f64.c"]
     if use_float:
         sources += [ROOT / "examples/c/float_step.c", firmware / "dcl_controller_f32.c"]

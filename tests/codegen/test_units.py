@@ -52,5 +52,5 @@ def test_readme_and_firmware_headers_give_the_descriptors_units(name):
     for precision in ("f32", "f64"):
         header = GENERATED / "firmware" / f"{controller.firmware_name}_{precision}.h"
         assert f"/* controller state: {state} */" in header.read_text()
-    readme = (GENERATED / "README.md").read_text()
-    assert f"| `xc` | {len(controller.state)}x1 | {state} |" in readme
+    page = (GENERATED / f"dcl_{name}.md").read_text()
+    assert f"| `xc` | {len(controller.state)}x1 | {state} |" in page

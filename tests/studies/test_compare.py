@@ -85,7 +85,7 @@ def test_cli_writes_a_row_per_controller_and_scenario(simulator, tmp_path, capsy
     out = tmp_path / "out"
     code = main(["compare", "--controllers", "paper,kanayama_ct", "--scenarios",
                  f"{scenario},{reverse}", "--transient", str(TRANSIENT), "--out", str(out),
-                 "--cache", str(simulator.library_path.parent)])
+                 "--cache", str(simulator.cache_dir)])
     assert code == 0, capsys.readouterr().err
     with open(out / "compare.csv") as fh:
         rows = list(csv.DictReader(fh))

@@ -44,7 +44,7 @@ def test_tuned_comparison_keeps_the_gains_for_a_rerun(simulator, tmp_path):
     lines: list[str] = []
     args = dict(controllers=["kanayama_ct"], scenarios=[("s", short())], out=tmp_path,
                 tuned=True, spec=TuningSpec(runs=2), transient=TRANSIENT,
-                cache_dir=simulator.library_path.parent, figures=False, log=lines.append)
+                cache_dir=simulator.cache_dir, figures=False, log=lines.append)
     first = run_comparison(**args)
     assert [r["gains"] for r in first.rows] == ["default", "tuned"]
     assert (tmp_path / "tuned_gains.json").exists()
