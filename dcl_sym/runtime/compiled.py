@@ -2,8 +2,9 @@
 stepping loop (:class:`Integrator`).
 
 :func:`dcl_sym.codegen.build.load` gives a :class:`casadi.Function` (``casadi.external``)
-for any generated function; that is the general interface.  For the hot loops (whole-horizon
-simulation, sweeps) this module calls the same compiled library through ``ctypes``:
+for any generated function; that is the general interface.  For the hot loops
+(whole-horizon simulation, sweeps) this module calls the compiled libraries through
+``ctypes``:
 inputs and outputs are NumPy arrays used in place (no conversion to ``DM``), the work
 arrays are allocated once per caller, and the GIL is released during the call, so
 threads run simulations in parallel.
@@ -146,7 +147,8 @@ class Integrator:
     Parameters
     ----------
     system : CompiledFunction
-        The system function (its work arrays are used by the loop).
+        The system function (its work arrays are used by the loop), of a library compiled
+        with the loop (:data:`dcl_sym.codegen.build.SIMULATION_SOURCES`).
     seg_arg : int
         Index of the argument that takes the per-segment input (constant between the
         breakpoints of a run, e.g. the disturbance torques).
@@ -159,7 +161,11 @@ class Integrator:
         f = system.function
         self.nx, self.ny = f.size1_out(0), (f.size1_out(1) if f.n_out() > 1 else 0)
         self.nu = f.size1_in(seg_arg)
-        self._loop = system._dll.dcl_integrate
+        try:
+            self._loop = system._dll.dcl_integrate
+        except AttributeError as err:
+            raise LibraryError(f"{system.library} has no stepping loop `dcl_integrate`: "
+                               "compile it with extra_sources=SIMULATION_SOURCES") from err
         self._loop.restype = ctypes.c_int
         self._fn = ctypes.cast(system._call, ctypes.c_void_p)
         self._work = np.zeros(16 * self.nx + self.ny)

@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from dcl_sym.codegen import build, library
+from dcl_sym.errors import LibraryError
 from dcl_sym.runtime.compiled import DIVERGED, OK, CompiledFunction, Integrator
 
 OMEGA = 3.0
@@ -30,19 +31,30 @@ def test_clones_have_their_own_work_memory(simulator):
     assert isinstance(other, CompiledFunction) and other._w is not fast._w
 
 
-@pytest.fixture(scope="module")
-def oscillator(tmp_path_factory):
-    """x1' = x2, x2' = -omega^2 x1 + u (u constant per segment), y = [x1 + x2, t]:
-    compiled with the stepping loop, as the simulation library is."""
+def _oscillator_library() -> library.GeneratedLibrary:
+    """x1' = x2, x2' = -omega^2 x1 + u (u constant per segment), y = [x1 + x2, t]."""
     t, x, u = ca.SX.sym("t"), ca.SX.sym("x", 2), ca.SX.sym("u")
     gain = ca.SX.sym("gain")
     f = ca.Function("osc", [t, x, u, gain], [ca.vertcat(x[1], -OMEGA**2 * x[0] + gain * u),
                                              ca.vertcat(x[0] + x[1], t)],
                     ["t", "x", "u", "gain"], ["x_dot", "y"])
-    lib = library._generate("osc", [f], "double")
+    return library._generate("osc", [f], "double")
+
+
+@pytest.fixture(scope="module")
+def oscillator(tmp_path_factory):
+    """The oscillator compiled with the stepping loop, as the simulation library is."""
+    lib = _oscillator_library()
     path = build.compile_library(lib, tmp_path_factory.mktemp("osc"),
                                  extra_sources=build.SIMULATION_SOURCES)
-    return Integrator(CompiledFunction(path, f), seg_arg=2)
+    return Integrator(CompiledFunction(path, lib.functions[0]), seg_arg=2)
+
+
+def test_a_library_without_the_loop_cannot_step(tmp_path):
+    lib = _oscillator_library()
+    system = CompiledFunction(build.compile_library(lib, tmp_path), lib.functions[0])
+    with pytest.raises(LibraryError, match="has no stepping loop `dcl_integrate`"):
+        Integrator(system, seg_arg=2)
 
 
 def _exact(t, x0, u):
