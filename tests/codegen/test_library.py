@@ -1,3 +1,5 @@
+import ctypes
+import hashlib
 import json
 import os
 import subprocess
@@ -9,9 +11,13 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from dcl_sym.codegen import library as codegen
-from dcl_sym.sim.scenario_toml import paper_scenario
+from dcl_sym.codegen import build, library
+from dcl_sym.controllers import CONTROLLERS
+from dcl_sym.core.reference import REFERENCES
+from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
+from dcl_sym.sim.simulator import Simulator
 from tests.conftest import ROOT
+from tests.controllers.test_registry import _readme_example
 
 GENERATED = ROOT / "generated"
 N_RANDOM = 10_000
@@ -23,7 +29,7 @@ def _files(folder):
 
 def test_generated_folder_regenerates_byte_for_byte(tmp_path):
     # the whole tree, the firmware folder included
-    codegen.write_generated(tmp_path)
+    library.write_generated(tmp_path)
     committed = _files(GENERATED)
     assert "firmware/dcl_controller_f32.c" in committed
     assert committed == _files(tmp_path)
@@ -31,19 +37,105 @@ def test_generated_folder_regenerates_byte_for_byte(tmp_path):
         assert (tmp_path / name).read_bytes() == (GENERATED / name).read_bytes(), name
 
 
-def test_manifest_and_readme_describe_every_function():
+def test_one_source_pair_and_page_per_controller_and_one_shared():
+    names = {path.name for path in GENERATED.iterdir() if path.is_file()}
+    pairs = [library.COMMON, *(f"dcl_{name}" for name in CONTROLLERS)]
+    assert names == {"README.md", "manifest.json",
+                     *(f"{pair}{ext}" for pair in pairs for ext in (".c", ".h", ".md"))}
+
+
+def test_adding_a_controller_adds_its_files_and_changes_only_the_manifest(tmp_path,
+                                                                          monkeypatch):
+    # the README's example controller, registered as its text says
+    example = _readme_example()["PROPORTIONAL"]
+    monkeypatch.setitem(CONTROLLERS, example.name, example)
+    library.write_generated(tmp_path)
+    committed = {name for name in _files(GENERATED) if not name.startswith("firmware/")}
+    written = {name for name in _files(tmp_path) if not name.startswith("firmware/")}
+    assert written - committed == {f"dcl_proportional{ext}" for ext in (".c", ".h", ".md")}
+    assert committed <= written
+    changed = [name for name in sorted(committed)
+               if (tmp_path / name).read_bytes() != (GENERATED / name).read_bytes()]
+    assert changed == ["manifest.json"]
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert manifest["libraries"]["dcl_proportional"] == [
+        "dcl_controller_proportional", "dcl_controller_step_proportional",
+        *(f"dcl_sys_{ref}_proportional" for ref in REFERENCES)]
+
+
+def test_a_controller_cannot_take_the_shared_library_name():
+    shared = replace(CONTROLLERS["kanayama_ct"], name="common")
+    with pytest.raises(library.CodegenError, match="cannot be named `common`: dcl_common.c"):
+        library.controller_library(shared)
+
+
+def test_a_removed_library_leaves_no_file_behind(tmp_path):
+    stale = {"files": {"dcl_gone.c": "0", "dcl_gone.md": "0", "../outside": "0"}}
+    (tmp_path / "manifest.json").write_text(json.dumps(stale))
+    for name in ("dcl_gone.c", "dcl_gone.md", "notes.txt"):
+        (tmp_path / name).write_text("old")
+    (tmp_path.parent / "outside").write_text("not ours")
+    library.write_generated(tmp_path)
+    assert not (tmp_path / "dcl_gone.c").exists() and not (tmp_path / "dcl_gone.md").exists()
+    assert (tmp_path / "notes.txt").exists() and (tmp_path.parent / "outside").exists()
+
+
+def test_manifest_indexes_every_file_and_function_and_the_pages_document_them():
     manifest = json.loads((GENERATED / "manifest.json").read_text())
     assert manifest["casadi_version"] == ca.__version__
-    readme = (GENERATED / "README.md").read_text()
-    for lib in codegen.generate():
+    assert manifest["cflags"] == list(library.STRICT_CFLAGS)
+    for name, digest in manifest["files"].items():
+        assert hashlib.sha256((GENERATED / name).read_bytes()).hexdigest() == digest, name
+    libraries = library.generate()
+    assert list(manifest["libraries"]) == sorted(lib.name for lib in libraries)
+    for lib in libraries:
+        page = (GENERATED / f"{lib.name}.md").read_text()
+        assert manifest["libraries"][lib.name] == [f.name() for f in lib.functions]
         for f in lib.functions:
             assert f.name() in manifest["functions"]
-            assert f"### `{f.name()}`" in readme
+            assert f"### `{f.name()}`" in page
 
 
 def test_no_dynamic_memory_in_generated_c():
-    for lib in codegen.generate():
+    for lib in library.generate():
         assert "malloc" not in lib.source and "free(" not in lib.source
+
+
+STRICT = ["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
+
+
+def test_every_source_compiles_alone_and_all_link_together(tmp_path):
+    sources = sorted(GENERATED.glob("*.c"))
+    assert len(sources) == 1 + len(CONTROLLERS)
+    objects = []
+    for source in sources:
+        objects.append(tmp_path / f"{source.stem}.o")
+        subprocess.run([*STRICT, "-fPIC", "-c", str(source), "-o", str(objects[-1])],
+                       check=True, capture_output=True)
+    # one shared library of them all and the stepping loop: no symbol defined twice
+    loop = ROOT / "dcl_sym/codegen/csrc/dcl_integrate.c"
+    proc = subprocess.run([*STRICT, "-fPIC", "-shared", *map(str, objects), str(loop),
+                           "-o", str(tmp_path / "all.so"), "-lm"], capture_output=True,
+                          text=True)
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_a_run_builds_its_controller_the_shared_source_and_the_loop_alone(tmp_path):
+    simulator = Simulator(tmp_path)
+    scenario = with_overrides(paper_scenario(), [
+        "controller.name=kanayama_pi", "simulation.T=0.1", "disturbance.left.steps=[]",
+        "disturbance.right.steps=[]"])
+    simulator.run(scenario, record=False)
+    (path,) = tmp_path.glob("*.so")
+    assert path.name.startswith("dcl_kanayama_pi-") and build.check_library(path) is None
+    symbols = ctypes.CDLL(str(path))
+    for name in ("dcl_controller_step_kanayama_pi", "dcl_sys_circle_kanayama_pi",
+                 "dcl_plant_rk4_circle", "dcl_reference_circle", "dcl_integrate"):
+        assert hasattr(symbols, name), name
+    assert not hasattr(symbols, "dcl_controller_step_paper")
+    # the sampled run of the same controller loads the same library
+    simulator.run(replace(scenario, controller_rate=1000.0), record=False)
+    assert list(tmp_path.glob("*.so")) == [path]
 
 
 def _random_inputs(f, rng):
@@ -59,8 +151,9 @@ def _random_inputs(f, rng):
     "dcl_plant_sys_figure_eight", "dcl_plant_rk4_figure_eight",
 ])
 def test_compiled_equals_casadi_on_random_inputs(name, simulator, rng):
-    f = {g.name(): g for g in codegen.generate()[0].functions}[name]
-    compiled = ca.external(name, str(simulator.library_path))
+    lib = library.find(name)
+    f = {g.name(): g for g in lib.functions}[name]
+    compiled = ca.external(name, str(simulator.library(lib.controller)))
     args = _random_inputs(f, rng)
     k = -1 if "controller_step" in name else 0  # dt (or t) >= 0
     args[k] = np.abs(args[k])
@@ -72,46 +165,43 @@ def test_compiled_equals_casadi_on_random_inputs(name, simulator, rng):
         assert np.all(np.abs(g - e) <= 1e-12 * np.maximum(1.0, np.abs(e))), name
 
 
-TINY = codegen.GeneratedLibrary("tiny", (), "int tiny(void);\nint tiny(void) { return 1; }\n",
+TINY = library.GeneratedLibrary("tiny", (), "int tiny(void);\nint tiny(void) { return 1; }\n",
                                 "", "double")
 
 
 def test_library_cache_is_keyed_by_content(tmp_path):
     lib = TINY
-    first = codegen.compile_library(lib, tmp_path)
-    assert codegen.compile_library(lib, tmp_path) == first  # reused
+    first = build.compile_library(lib, tmp_path)
+    assert build.compile_library(lib, tmp_path) == first  # reused
     changed = replace(lib, source=lib.source + "\n/* changed */\n")
-    second = codegen.compile_library(changed, tmp_path)
+    second = build.compile_library(changed, tmp_path)
     assert second != first and second.exists()
 
 
 def test_missing_compiler_is_a_clear_error(tmp_path, monkeypatch):
     monkeypatch.setenv("CC", "no-such-cc")
-    with pytest.raises(codegen.CodegenError, match="no C compiler: `no-such-cc` is not on PATH"):
-        codegen.compile_library(TINY, tmp_path)
+    with pytest.raises(build.CodegenError, match="no C compiler: `no-such-cc` is not on PATH"):
+        build.compile_library(TINY, tmp_path)
 
 
 def test_failed_compile_reports_the_compiler_message(tmp_path):
     broken = replace(TINY, source="int broken( {\n")
-    with pytest.raises(codegen.CompileError, match=r"compiling tiny.c with `gcc` failed.*error"):
-        codegen.compile_library(broken, tmp_path)
+    with pytest.raises(build.CompileError, match=r"compiling tiny.c with `gcc` failed.*error"):
+        build.compile_library(broken, tmp_path)
     assert not list(tmp_path.glob("*.so"))
 
 
 def test_load_gives_a_casadi_function(tmp_path):
-    f = codegen.load("dcl_reference_circle", tmp_path)
+    f = build.load("dcl_reference_circle", tmp_path)
     assert np.allclose(np.array(f(0.0)).ravel()[:4], [1, 0, 0.5, 0.5])
     with pytest.raises(KeyError, match="no generated function `nope`"):
-        codegen.load("nope", tmp_path)
-
-
-STRICT = ["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
+        build.load("nope", tmp_path)
 
 
 def _build_example(tmp_path, use_float):
     exe = tmp_path / ("track_float" if use_float else "track")
     firmware = GENERATED / "firmware"
-    sources = [ROOT / "examples/c/track.c", GENERATED / "dcl_sym.c",
+    sources = [ROOT / "examples/c/track.c", GENERATED / "dcl_common.c",
                firmware / "dcl_controller_f64.c"]
     if use_float:
         sources += [ROOT / "examples/c/float_step.c", firmware / "dcl_controller_f32.c"]
@@ -143,8 +233,8 @@ def test_c_example_float_tracks_like_double(tmp_path):
 
 def test_a_damaged_library_is_rebuilt_with_a_notice(tmp_path, capsys):
     lib = TINY
-    path = codegen.compile_library(lib, tmp_path)
-    assert codegen.check_library(path) is None
+    path = build.compile_library(lib, tmp_path)
+    assert build.check_library(path) is None
     good = path.read_bytes()
     for data, problem in [(good[:100], f"is truncated or changed (100 bytes, {len(good)}"),
                           (b"", "is truncated or changed (0 bytes"),
@@ -153,33 +243,33 @@ def test_a_damaged_library_is_rebuilt_with_a_notice(tmp_path, capsys):
         damaged = tmp_path / "damaged"
         damaged.write_bytes(data)
         os.replace(damaged, path)
-        assert codegen.check_library(path).startswith(problem)
-        assert codegen.compile_library(lib, tmp_path) == path
-        assert codegen.check_library(path) is None
+        assert build.check_library(path).startswith(problem)
+        assert build.compile_library(lib, tmp_path) == path
+        assert build.check_library(path) is None
         assert f"notice: the cached library {path} {problem}" in capsys.readouterr().err
     Path(f"{path}.sha256").unlink()
-    assert codegen.check_library(path) == "has no valid recorded hash (NAME.so.sha256)"
-    codegen.compile_library(lib, tmp_path)
-    assert codegen.check_library(path) is None
+    assert build.check_library(path) == "has no valid recorded hash (NAME.so.sha256)"
+    build.compile_library(lib, tmp_path)
+    assert build.check_library(path) is None
 
 
 def test_concurrent_builds_do_not_corrupt_each_other(tmp_path):
     fields = (TINY.name, (), TINY.source, TINY.header, TINY.real)
-    build = ("import sys; from dcl_sym.codegen import library as codegen; "
-             f"lib = codegen.GeneratedLibrary{fields!r}; "
-             "print(codegen.compile_library(lib, sys.argv[1]))")
-    procs = [subprocess.Popen([sys.executable, "-c", build, str(tmp_path)], text=True,
+    script = ("import sys; from dcl_sym.codegen import build, library; "
+              f"lib = library.GeneratedLibrary{fields!r}; "
+              "print(build.compile_library(lib, sys.argv[1]))")
+    procs = [subprocess.Popen([sys.executable, "-c", script, str(tmp_path)], text=True,
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE) for _ in range(4)]
     outputs = [p.communicate() for p in procs]
     assert [p.returncode for p in procs] == [0] * 4, outputs
     (path,) = {out.strip() for out, _ in outputs}
-    assert codegen.check_library(path) is None
+    assert build.check_library(path) is None
     assert not any("notice" in err for _, err in outputs)
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporaries
 
 
 def test_the_cache_key_covers_every_source(tmp_path):
     lib = TINY
-    base = codegen.compile_library(lib, tmp_path)
-    other = codegen.compile_library(replace(lib, header=lib.header + "\n"), tmp_path)
-    assert other != base and codegen.check_library(other) is None
+    base = build.compile_library(lib, tmp_path)
+    other = build.compile_library(replace(lib, header=lib.header + "\n"), tmp_path)
+    assert other != base and build.check_library(other) is None
