@@ -26,10 +26,10 @@ from pathlib import Path
 import casadi as ca
 
 from ..errors import CodegenError, CompileError, LibraryError
-from .library import STRICT_CFLAGS, GeneratedLibrary, find
+from .flags import CFLAGS
+from .library import GeneratedLibrary, find
 
 __all__ = [
-    "CFLAGS",
     "SIMULATION_SOURCES",
     "CodegenError",
     "CompileError",
@@ -42,8 +42,6 @@ __all__ = [
 #: Hand-written C of the package (``dcl_sym/codegen/csrc/``) compiled into the simulation
 #: library beside the generated code: the stepping loop.
 SIMULATION_SOURCES = ("dcl_integrate.c",)
-#: Flags of the library build: the strict ones every generated file passes, optimized.
-CFLAGS = (*STRICT_CFLAGS, "-O2", "-fno-math-errno", "-fPIC", "-shared")
 
 
 def _compiler() -> str:

@@ -57,11 +57,11 @@ from ..core.reference import REFERENCES, SIGNAL_NAMES
 from ..errors import CodegenError
 from ..fileio import atomic_write_text
 from .firmware.emitter import write_firmware
+from .flags import STRICT_CFLAGS
 from .units import unit_table
 
 __all__ = [
     "COMMON",
-    "STRICT_CFLAGS",
     "CodegenError",
     "GeneratedLibrary",
     "common_library",
@@ -73,8 +73,6 @@ __all__ = [
 
 #: Name of the library every controller shares (references, plant).
 COMMON = "dcl_common"
-#: Flags of the strict compile every generated file must pass (alone).
-STRICT_CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic")
 
 
 @dataclass(frozen=True)

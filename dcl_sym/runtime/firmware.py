@@ -37,7 +37,7 @@ __all__ = ["FirmwareController", "StepResult", "compile_host"]
 
 def compile_host(source: FirmwareSource, cache_dir: str | Path = "build/cache") -> Path:
     """The firmware file pair compiled for the host as a shared library (cached by content
-    hash, with the strict flags of :data:`dcl_sym.codegen.build.CFLAGS`)."""
+    hash, with the strict flags of :data:`dcl_sym.codegen.flags.CFLAGS`)."""
     return compile_library(
         GeneratedLibrary(source.name, (), source.source, source.header, source.ctype),
         cache_dir)

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ..codegen.firmware import FirmwareSource, firmware_sources
+from ..codegen.flags import FIRMWARE_CFLAGS
 from ..controllers.closed_loop import plant_rk4_step, reference_function, reference_input
 from ..core.reference import REFERENCES
 from ..fileio import atomic_write_text
@@ -58,8 +59,7 @@ CPU_FLAGS = {
     "f32": ("-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard"),
     "f64": ("-mcpu=cortex-m7", "-mthumb", "-mfpu=fpv5-d16", "-mfloat-abi=hard"),
 }
-WARNINGS = ("-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic",
-            "-Wdouble-promotion", "-Wfloat-conversion")
+WARNINGS = ("-O2", *FIRMWARE_CFLAGS)
 #: Symbols that would mean double-precision code in the f32 object.
 DOUBLE_SYMBOLS = re.compile(r"^(__aeabi_[dfl]2|__aeabi_d|sin$|cos$|tan$|tanh$|sqrt$|exp$|"
                             r"log$|pow$|atan2?$)")

@@ -9,6 +9,7 @@ import pytest
 
 from dcl_sym.codegen import firmware
 from dcl_sym.codegen.firmware import Status
+from dcl_sym.codegen.flags import FIRMWARE_CFLAGS
 from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.controllers.closed_loop import controller_step_function
 from dcl_sym.controllers.paper.gains import param_vector
@@ -19,8 +20,7 @@ from tests.conftest import ROOT
 from tests.controllers.test_registry import _readme_example
 
 FIRMWARE = ROOT / "generated" / "firmware"
-STRICT = ["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2",
-          "-Wdouble-promotion", "-Wfloat-conversion", f"-I{FIRMWARE}"]
+STRICT = ["gcc", *FIRMWARE_CFLAGS, "-O2", f"-I{FIRMWARE}"]
 Q, NU = [0.1, -0.2, -1.5], [0.3, 0.1]
 REF = [0.0, 0.0, 0.2, 1.1, 0.5, 0.0, 0.0, 0.0, 0.0]
 

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from dcl_sym.codegen import build, library
+from dcl_sym.codegen.flags import STRICT_CFLAGS
 from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.core.reference import REFERENCES
 from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
@@ -83,7 +84,7 @@ def test_a_removed_library_leaves_no_file_behind(tmp_path):
 def test_manifest_indexes_every_file_and_function_and_the_pages_document_them():
     manifest = json.loads((GENERATED / "manifest.json").read_text())
     assert manifest["casadi_version"] == ca.__version__
-    assert manifest["cflags"] == list(library.STRICT_CFLAGS)
+    assert manifest["cflags"] == list(STRICT_CFLAGS)
     for name, digest in manifest["files"].items():
         assert hashlib.sha256((GENERATED / name).read_bytes()).hexdigest() == digest, name
     libraries = library.generate()
@@ -101,7 +102,7 @@ def test_no_dynamic_memory_in_generated_c():
         assert "malloc" not in lib.source and "free(" not in lib.source
 
 
-STRICT = ["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
+STRICT = ["gcc", *STRICT_CFLAGS, "-O2"]
 
 
 def test_every_source_compiles_alone_and_all_link_together(tmp_path):
