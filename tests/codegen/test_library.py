@@ -51,9 +51,10 @@ def test_adding_a_controller_adds_its_files_and_changes_only_the_manifest(tmp_pa
     example = _readme_example()["PROPORTIONAL"]
     monkeypatch.setitem(CONTROLLERS, example.name, example)
     library.write_generated(tmp_path)
-    committed = {name for name in _files(GENERATED) if not name.startswith("firmware/")}
-    written = {name for name in _files(tmp_path) if not name.startswith("firmware/")}
-    assert written - committed == {f"dcl_proportional{ext}" for ext in (".c", ".h", ".md")}
+    committed, written = set(_files(GENERATED)), set(_files(tmp_path))
+    assert written - committed == {
+        *(f"dcl_proportional{ext}" for ext in (".c", ".h", ".md")),
+        *(f"firmware/dcl_proportional_{p}.{ext}" for p in ("f32", "f64") for ext in "ch")}
     assert committed <= written
     changed = [name for name in sorted(committed)
                if (tmp_path / name).read_bytes() != (GENERATED / name).read_bytes()]
