@@ -17,8 +17,8 @@ from .version import __version__ as __version__
 #: Every public name -> the module that defines it.
 _EXPORTS: dict[str, str] = {
     **dict.fromkeys(("CodegenError", "CompileError", "DclError", "LibraryError",
-                     "OutputPathError", "ScenarioError", "SimulationError", "SweepAborted",
-                     "SweepError"), "errors"),
+                     "MarginError", "OutputPathError", "ScenarioError", "SimulationError",
+                     "SweepAborted", "SweepError"), "errors"),
     **dict.fromkeys(("Check", "Claim"), "core.checks"),
     "RobotParams": "core.params",
     **dict.fromkeys(("PARAM_NAMES", "Gains", "param_vector"), "controllers.paper.gains"),
@@ -26,6 +26,7 @@ _EXPORTS: dict[str, str] = {
     "all_claims": "verify.claims",
     **dict.fromkeys(("ClaimResult", "VerifyOptions", "verify_claim"), "verify.engine"),
     **dict.fromkeys(("design_ok", "run", "write_reports"), "verify.report"),
+    **dict.fromkeys(("MarginOptions", "analyze_margins"), "verify.margins"),
     "write_generated": "codegen.library",
     "FirmwareController": "runtime.firmware",
     **dict.fromkeys(("Disturbance", "Scenario", "Sensors"), "sim.scenario"),

@@ -15,6 +15,7 @@ __all__ = [
     "DclError",
     "ScenarioError",
     "SweepError",
+    "MarginError",
     "OutputPathError",
     "CodegenError",
     "CompileError",
@@ -40,6 +41,13 @@ class ScenarioError(DclError, ValueError):
 
 class SweepError(DclError, ValueError):
     """A sweep cannot start (bad variation, unknown field, a folder in the way)."""
+
+    exit_code = 2
+
+
+class MarginError(DclError, ValueError):
+    """A margin analysis that cannot be made as asked (an unknown controller or
+    reference, a rate, lag or option out of range)."""
 
     exit_code = 2
 

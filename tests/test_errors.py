@@ -7,6 +7,7 @@ from dcl_sym.errors import (
     CompileError,
     DclError,
     LibraryError,
+    MarginError,
     OutputPathError,
     ScenarioError,
     SimulationError,
@@ -21,6 +22,7 @@ from dcl_sym.studies import sweep
 @pytest.mark.parametrize("cls, base, code", [
     (ScenarioError, ValueError, 2),
     (SweepError, ValueError, 2),
+    (MarginError, ValueError, 2),
     (OutputPathError, ValueError, 2),
     (CodegenError, RuntimeError, 1),
     (CompileError, CodegenError, 1),

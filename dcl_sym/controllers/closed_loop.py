@@ -46,6 +46,7 @@ __all__ = [
     "closed_loop_system",
     "plant_system",
     "plant_rk4_step",
+    "rk4",
     "outputs_function",
     "reference_function",
     "reference_input",
@@ -244,7 +245,7 @@ def _plant_rate(q: ca.SX, nu: ca.SX, tau: ca.SX, tau_d: ca.SX, p_plant: ca.SX) -
     return ca.vertcat(velocity_matrix(q) @ nu, nu_dot)
 
 
-def _rk4(rate, t: ca.SX, X: ca.SX, h: ca.SX) -> ca.SX:
+def rk4(rate, t: ca.SX, X: ca.SX, h: ca.SX) -> ca.SX:
     """One classical RK4 step of X_dot = rate(t, X) over h."""
     k1 = rate(t, X)
     k2 = rate(t + h / 2, X + h / 2 * k1)
@@ -264,6 +265,6 @@ def plant_rk4_step(reference: Reference) -> ca.Function:
     p_plant = ca.SX.sym("p_plant", len(PLANT_PARAM_NAMES))
     return _function(
         f"dcl_plant_rk4_{reference.name}", [t, Y, tau, tau_d, p_plant, h],
-        [_rk4(lambda time, state: system(time, state, tau, tau_d, p_plant)[0], t, Y, h)],
+        [rk4(lambda time, state: system(time, state, tau, tau_d, p_plant)[0], t, Y, h)],
         ["t", "Y", "tau", "tau_d", "p_plant", "h"], ["Y_next"],
     )

@@ -10,7 +10,11 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 
-__all__ = ["Check", "Claim", "identity"]
+__all__ = ["MEASUREMENTS", "Check", "Claim", "identity"]
+
+#: What a measurement lag may delay: the measured velocity nu, the measured posture q,
+#: or both (the simulator's ``sensors.delay`` delays both).
+MEASUREMENTS = ("nu", "q", "both")
 
 
 @dataclass(frozen=True)

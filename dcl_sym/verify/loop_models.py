@@ -1,0 +1,253 @@
+"""The loops whose stability margins :mod:`dcl_sym.verify.margins` computes, built by AD
+from a controller's descriptor (its laws, state and estimate entries; never its name).
+
+Coordinates: the robot in error coordinates, X = [x_e, y_e, theta_e, v, omega, *xc]
+(posture error of §3, velocity, controller state).  The plant is eq. (4) with the
+controller's own robot model (model = plant, tau_d = 0, no torque limit) and the error
+dynamics (5) with the robot's velocity; the reference enters as time signals.  M_bar and
+V_bar are posture-independent (claim ``Mbar_invariant``), so nothing is lost by the body
+frame.  The controller is given *measured* values (q_e_m, nu_m), which are the true ones
+unless a lag is modelled.
+
+- :func:`loop_model`: the continuous closed loop X_dot = f(t, X, q_e_m, nu_m, p), its
+  Jacobians, and the relative transform of a posture measured earlier.
+- :func:`step_map`: the sampled loop over one period h: the controller step of
+  :func:`dcl_sym.controllers.closed_loop.controller_step_function` (state advanced first
+  from the measurement, torque from the advanced state), the torque held while the plant
+  is integrated by RK4 (``substeps`` steps), d samples of measurement lag as buffer
+  states; Z_next and the Jacobian dZ_next/dZ by AD.
+- :func:`inner_loop_model`: the velocity-error loop z = [e_nu, xc] (the estimate entries
+  taken as estimation errors), its rate with the robot's velocity nu = nu_c - e_nu, and
+  its Jacobians with respect to z and to the outer-loop variables (q_e and the
+  reference): when the latter vanish the loop is autonomous (exactly LTI once
+  linearized).
+- :func:`nominal_trajectory`: the continuous closed loop started on the reference and
+  integrated (RK4): the trajectory the frozen-time analyses linearize along.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cache
+
+import casadi as ca
+import numpy as np
+
+from ..controllers import Controller
+from ..controllers.closed_loop import controller_step_function, reference_input, rk4
+from ..core import symbols as sym
+from ..core.calculus import time_derivative
+from ..core.model import BODY_FRAME, plant_acceleration
+from ..core.reference import REFERENCES, reference_signals
+from ..core.tracking import error_dynamics, error_transform, inverse_error_transform
+
+__all__ = ["LoopModel", "InnerLoopModel", "inner_loop_model", "loop_model",
+           "nominal_trajectory", "step_map"]
+
+#: The reference rates the laws take: nu_r, nu_r_dot, nu_r_ddot (6).
+_NU_R = ca.vertcat(sym.nu_r, sym.nu_r_dot, sym.nu_r_ddot)
+#: Wheel names of the estimate entries' disturbances, in order.
+_WHEELS = ("tau_dl", "tau_dr")
+
+
+@dataclass(frozen=True)
+class LoopModel:
+    """The continuous closed loop of one controller on one reference.
+
+    Parameters
+    ----------
+    controller : Controller
+        Its descriptor.
+    reference : str
+        A key of :data:`dcl_sym.core.reference.REFERENCES`.
+    rate : casadi.Function
+        (t, X, q_e_m, nu_m, p) -> X_dot.
+    jacobians : casadi.Function
+        (t, X, q_e_m, nu_m, p) -> (dX_dot/dX, dX_dot/dq_e_m, dX_dot/dnu_m).
+    virtual_velocity : casadi.Function
+        (t, X, p) -> nu_c, the outer loop's command at the true posture error.
+    relative : casadi.Function
+        (t_old, t_new, q_e_old) -> (q_e_m, dq_e_m/dq_e_old): the error of the posture
+        of t_old measured against the reference of t_new.
+    signals : casadi.Function
+        t -> the reference signals (:data:`dcl_sym.core.reference.SIGNAL_NAMES`).
+    """
+
+    controller: Controller
+    reference: str
+    rate: ca.Function
+    jacobians: ca.Function
+    virtual_velocity: ca.Function
+    relative: ca.Function
+    signals: ca.Function
+
+
+def _signals_at(reference: str):
+    """time -> the reference signals (SX column of SIGNAL_NAMES) at that time."""
+    t, signals = reference_signals(REFERENCES[reference])
+    return lambda time: ca.substitute(signals, t, time)
+
+
+def _laws_function(controller: Controller) -> ca.Function:
+    """(q_e, nu, nu_r6, xc, p) -> (tau, xc_dot, nu_c): the descriptor's laws."""
+    laws = controller.built
+    return ca.Function(f"laws_{controller.name}",
+                       [sym.q_e, sym.nu, _NU_R, controller.state_symbols, controller.p],
+                       [laws.tau, laws.xc_dot, laws.nu_c],
+                       ["q_e", "nu", "nu_r", "xc", "p"], ["tau", "xc_dot", "nu_c"])
+
+
+def _plant_rate(q_e: ca.SX, nu: ca.SX, tau: ca.SX, nu_r: ca.SX) -> ca.SX:
+    """[q_e_dot, nu_dot]: eq. (5) with the robot's velocity and eq. (4) with the torque,
+    tau_d = 0, the robot symbols of the parameter vector."""
+    return ca.vertcat(error_dynamics(q_e, nu, nu_r),
+                      plant_acceleration(BODY_FRAME, nu, tau, ca.SX.zeros(2)))
+
+
+def _poses(old: ca.SX, new: ca.SX) -> tuple[ca.SX, ca.SX]:
+    """The reference poses [x_r, y_r, theta_r] of two samples of the signals, their
+    headings on one branch (the principal heading of ``old``, then the wrapped turn)."""
+    turn = ca.atan2(ca.sin(new[8] - old[8]), ca.cos(new[8] - old[8]))
+    return ca.vertcat(old[0:2], old[8]), ca.vertcat(new[0:2], old[8] + turn)
+
+
+@cache
+def loop_model(controller: Controller, reference: str) -> LoopModel:
+    """The continuous closed loop of ``controller`` on ``reference`` (built once)."""
+    at = _signals_at(reference)
+    n = len(controller.state)
+    t, t_old = ca.SX.sym("t"), ca.SX.sym("t_old")
+    X = ca.SX.sym("X", 5 + n)
+    q_e_m, nu_m, q_e_old = ca.SX.sym("q_e_m", 3), ca.SX.sym("nu_m", 2), ca.SX.sym("q_e_old", 3)
+    p = controller.p
+    signals = at(t)
+    laws = _laws_function(controller)
+    tau, xc_dot, _ = laws(q_e_m, nu_m, signals[2:8], X[5:], p)
+    _, _, nu_c = laws(X[0:3], X[3:5], signals[2:8], X[5:], p)
+    X_dot = ca.vertcat(_plant_rate(X[0:3], X[3:5], tau, signals[2:4]), xc_dot)
+    then, now = _poses(at(t_old), signals)
+    q_e_rel = error_transform(inverse_error_transform(then, q_e_old), now)
+    args, names = [t, X, q_e_m, nu_m, p], ["t", "X", "q_e_m", "nu_m", "p"]
+    return LoopModel(
+        controller, reference,
+        ca.Function("rate", args, [X_dot], names, ["X_dot"]),
+        ca.Function("jacobians", args, [ca.jacobian(X_dot, X), ca.jacobian(X_dot, q_e_m),
+                                        ca.jacobian(X_dot, nu_m)],
+                    names, ["A_x", "B_q", "B_nu"]),
+        ca.Function("nu_c", [t, X, p], [nu_c], ["t", "X", "p"], ["nu_c"]),
+        ca.Function("relative", [t_old, t, q_e_old], [q_e_rel, ca.jacobian(q_e_rel, q_e_old)],
+                    ["t_old", "t_new", "q_e_old"], ["q_e_m", "R"]),
+        ca.Function("signals", [t], [signals], ["t"], ["signals"]),
+    )
+
+
+@cache
+def step_map(controller: Controller, reference: str, lags_nu: int, lags_q: int,
+             substeps: int) -> ca.Function:
+    """One sample of the sampled loop: (t, h, Z, p) -> (Z_next, J = dZ_next/dZ).
+
+    Z = [X, nu of the ``lags_nu`` previous samples (latest first), q_e of the ``lags_q``
+    previous samples (latest first)]; the controller at sample k is given nu_{k-lags_nu}
+    and the posture of sample k - lags_q measured against the reference of sample k
+    (the sensor delay of the simulator: the measurement of sample max(k - delay, 0)).
+    """
+    at = _signals_at(reference)
+    n = len(controller.state)
+    t, h = ca.SX.sym("t"), ca.SX.sym("h")
+    Z = ca.SX.sym("Z", 5 + n + 2 * lags_nu + 3 * lags_q)
+    q_e, nu, xc = Z[0:3], Z[3:5], Z[5:5 + n]
+    nu_lagged, q_lagged = Z[5 + n:5 + n + 2 * lags_nu], Z[5 + n + 2 * lags_nu:]
+    now = at(t)
+    nu_m = nu_lagged[-2:] if lags_nu else nu
+    if lags_q:
+        then, pose = _poses(at(t - lags_q * h), now)
+        q_m = inverse_error_transform(then, q_lagged[-3:])
+    else:
+        _, pose = _poses(now, now)
+        q_m = inverse_error_transform(pose, q_e)
+    step = controller_step_function(controller)
+    tau, xc_new = step(q_m, nu_m, reference_input(now, pose[2]), xc, controller.p, h)[0:2]
+    w, dt = ca.vertcat(q_e, nu), h / substeps
+
+    def rate(time: ca.SX, state: ca.SX) -> ca.SX:
+        return _plant_rate(state[0:3], state[3:5], tau, at(time)[2:4])
+
+    for k in range(substeps):  # the torque held (zero-order hold)
+        w = rk4(rate, t + k * dt, w, dt)
+    # the buffers shift by one sample: the current measurement in, the oldest out
+    Z_next = ca.vertcat(w, xc_new, ca.vertcat(nu, nu_lagged)[0:2 * lags_nu],
+                        ca.vertcat(q_e, q_lagged)[0:3 * lags_q])
+    return ca.Function(f"step_{controller.name}_{lags_nu}_{lags_q}", [t, h, Z, controller.p],
+                       [Z_next, ca.jacobian(Z_next, Z)], ["t", "h", "Z", "p"],
+                       ["Z_next", "J"])
+
+
+@dataclass(frozen=True)
+class InnerLoopModel:
+    """The velocity-error loop of one controller (tau_d = 0: a constant tau_d only
+    shifts the estimates, whose errors are the state).
+
+    Parameters
+    ----------
+    names : tuple of str
+        The state z: e_v, e_omega, then the controller state (each estimate entry as its
+        error, e.g. ``tau_hat_l - tau_dl``).
+    jacobians : casadi.Function
+        (z, q_e, nu_r6, p) -> (z_dot, dz_dot/dz, dz_dot/d(q_e, nu_r6)); nu_r6 =
+        [nu_r, nu_r_dot, nu_r_ddot].
+    """
+
+    names: tuple[str, ...]
+    jacobians: ca.Function
+
+
+@cache
+def inner_loop_model(controller: Controller) -> InnerLoopModel:
+    """The velocity-error loop of ``controller`` (built once)."""
+    laws = controller.built
+    if ca.depends_on(laws.nu_c, ca.vertcat(sym.nu, sym.nu_r_ddot)):
+        raise ValueError(f"controller `{controller.name}`: nu_c depends on nu or on "
+                         "nu_r_ddot; its velocity-error loop is not defined here")
+    rates = [(sym.q_e, error_dynamics(sym.q_e, sym.nu, sym.nu_r)), (sym.nu_r, sym.nu_r_dot),
+             (sym.nu_r_dot, sym.nu_r_ddot)]
+    nu_c_dot = time_derivative(laws.nu_c, rates)  # along the robot's actual motion
+    nu_dot = plant_acceleration(BODY_FRAME, sym.nu, laws.tau, ca.SX.zeros(2))
+    e = ca.SX.sym("e_nu", 2)
+    z = ca.vertcat(e, controller.state_symbols)
+    z_dot = ca.substitute([ca.vertcat(nu_c_dot - nu_dot, laws.xc_dot)], [sym.nu],
+                          [laws.nu_c - e])[0]
+    outer = ca.vertcat(sym.q_e, _NU_R)
+    wheel = dict(zip(controller.estimate, _WHEELS, strict=False))  # no estimate: {}
+    names = ("e_v", "e_omega", *(f"{n} - {wheel[n]}" if n in wheel else n
+                                 for n in controller.state_names))
+    return InnerLoopModel(names, ca.Function(
+        f"inner_{controller.name}", [z, sym.q_e, _NU_R, controller.p],
+        [z_dot, ca.jacobian(z_dot, z), ca.jacobian(z_dot, outer)],
+        ["z", "q_e", "nu_r", "p"], ["z_dot", "A", "K"]))
+
+
+def nominal_trajectory(controller: Controller, reference: str, p: np.ndarray, t_end: float,
+                       step: float) -> tuple[np.ndarray, np.ndarray]:
+    """The continuous closed loop from X(0) = [0, 0, 0, nu_c(0), 0] (on the reference,
+    moving at the command, controller state at rest), by RK4 with ``step`` [s] up to
+    ``t_end`` [s].
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray)
+        The times, shape (N,), and the states X, shape (N, 5 + number of states).
+    """
+    model = loop_model(controller, reference)
+    n_x = 5 + len(controller.state)
+    X0 = np.zeros(n_x)
+    X0[3:5] = np.array(model.virtual_velocity(0.0, X0, p)).ravel()
+    tX = ca.SX.sym("tX", 1 + n_x)
+    time, X = tX[0], tX[1:]
+
+    def rate(at: ca.SX, state: ca.SX) -> ca.SX:
+        return model.rate(at, state, state[0:3], state[3:5], p)
+
+    one = ca.Function("rk4", [tX], [ca.vertcat(time + step, rk4(rate, time, X, step))])
+    count = int(np.ceil(t_end / step))
+    out = np.array(one.mapaccum(count)(np.concatenate([[0.0], X0])))
+    return np.concatenate([[0.0], out[0]]), np.vstack([X0, out[1:].T])

@@ -1,0 +1,188 @@
+"""Where the stability margins linearize (:mod:`dcl_sym.verify.margins`,
+:mod:`dcl_sym.verify.delay_margin`): the options, the nominal trajectory and its frozen
+points, and the Jacobians of the continuous loop there.
+
+The **nominal trajectory** is the continuous closed loop started on the reference
+(:func:`dcl_sym.verify.loop_models.nominal_trajectory`); the analyses freeze it at
+:attr:`MarginOptions.points` times evenly spread over ``[settle, settle + span)`` and
+report the worst point.  For the paper's controller it is the reference itself (q_e = 0,
+nu = nu_r, xc = 0).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import cache
+from typing import Any
+
+import numpy as np
+
+from ..controllers import Controller
+from ..core.checks import MEASUREMENTS
+from ..core.params import RobotParams
+from ..core.reference import REFERENCES
+from ..errors import MarginError
+from .loop_models import loop_model, nominal_trajectory
+
+__all__ = ["MarginOptions", "Nominal", "check_measurement", "check_request",
+           "closed_loop_jacobian",
+           "loop_jacobians", "measurement_lags", "nominal_run", "selection"]
+
+
+@dataclass(frozen=True)
+class MarginOptions:
+    """Where and how finely the margins are computed.
+
+    Parameters
+    ----------
+    reference : str
+        A key of :data:`dcl_sym.core.reference.REFERENCES`.
+    robot : RobotParams
+        The controller's robot model, also the plant.
+    gains : dataclass instance or None
+        The controller's gains (its own gains dataclass); None: its defaults.
+    points : int
+        Frozen points along the nominal trajectory, >= 1.
+    settle : float
+        Time [s] before the first frozen point (transients of the nominal run decay).
+    span : float
+        Time [s] the frozen points cover (4 pi: one lap of the figure-eight).
+    substeps : int
+        RK4 steps of the plant per sample, >= 1.
+    min_rate, max_rate : float
+        Range [Hz] of the lowest-stable-rate search, 0 < min_rate < max_rate.
+    """
+
+    reference: str = "figure_eight"
+    robot: RobotParams = field(default_factory=RobotParams)
+    gains: Any = None
+    points: int = 16
+    settle: float = 10.0
+    span: float = 4 * math.pi
+    substeps: int = 8
+    min_rate: float = 10.0
+    max_rate: float = 1e5
+
+    def __post_init__(self) -> None:
+        if self.reference not in REFERENCES:
+            raise MarginError(f"`reference` must be one of {', '.join(REFERENCES)}, got "
+                              f"{self.reference!r}")
+        for name in ("points", "substeps"):
+            _whole(name, getattr(self, name), 1)
+        _number("settle", self.settle, "0 s", 0.0, strict=False)
+        _number("span", self.span, "0 s", 0.0)
+        _number("min_rate", self.min_rate, "0 Hz", 0.0)
+        _number("max_rate", self.max_rate, f"min_rate = {self.min_rate:g} Hz", self.min_rate)
+
+
+def _number(name: str, value: Any, bound: str, low: float, strict: bool = True) -> None:
+    """Refuse a value that is not a finite number above ``low`` (or at it, not strict);
+    ``bound`` is ``low`` in words, with its unit."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) \
+            or not math.isfinite(value) or value < low or (strict and value == low):
+        raise MarginError(f"`{name}` must be a finite number {'>' if strict else '>='} "
+                          f"{bound}, got {value!r}")
+
+
+def _whole(name: str, value: Any, low: int, unit: str = "") -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise MarginError(f"`{name}` must be a whole number{unit} >= {low}, got {value!r}")
+
+
+def check_request(rate: float, delay: int, measurement: str) -> None:
+    """Refuse a sampled analysis that cannot be made.
+
+    Parameters
+    ----------
+    rate : float
+        Sample rate [Hz]: a finite number > 0.
+    delay : int
+        Lag [samples]: a whole number >= 0.
+    measurement : str
+        One of :data:`dcl_sym.core.checks.MEASUREMENTS`.
+    """
+    _number("rate", rate, "0 Hz", 0.0)
+    _whole("delay", delay, 0, " of samples")
+    check_measurement(measurement)
+
+
+def check_measurement(measurement: str) -> None:
+    """Refuse a measurement that is not one of :data:`dcl_sym.core.checks.MEASUREMENTS`.
+
+    Parameters
+    ----------
+    measurement : str
+        What a lag delays.
+    """
+    if measurement not in MEASUREMENTS:
+        raise MarginError(f"`measurement` must be one of {', '.join(MEASUREMENTS)}, got "
+                          f"{measurement!r}")
+
+
+def measurement_lags(delay: int, measurement: str) -> tuple[int, int]:
+    """(lags of nu, lags of q) for a lag of ``delay`` samples on ``measurement``."""
+    return (0 if measurement == "q" else delay, 0 if measurement == "nu" else delay)
+
+
+@dataclass(frozen=True)
+class Nominal:
+    """The nominal trajectory of one controller: times [s], states X, the parameter
+    vector, the frozen points [s]."""
+
+    times: np.ndarray
+    X: np.ndarray
+    p: np.ndarray
+    points: np.ndarray
+
+    def at(self, t: float) -> np.ndarray:
+        """X at time t [s] (linear interpolation on the integration grid; before t = 0,
+        a lagged sample of an early frozen point, the initial state)."""
+        return np.array([np.interp(t, self.times, column) for column in self.X.T])
+
+
+@cache
+def nominal_run(controller: Controller, options: MarginOptions) -> Nominal:
+    """The nominal trajectory of ``controller`` under ``options`` and its frozen points
+    (computed once per controller and options).
+
+    Parameters
+    ----------
+    controller : Controller
+        Any registered controller.
+    options : MarginOptions
+        Reference, robot, gains and the frozen points.
+
+    Returns
+    -------
+    Nominal
+        The run on an RK4 grid of at most 1 ms (finer for a faster loop).
+    """
+    p = controller.param_vector(options.robot, options.gains)
+    X0 = np.zeros(5 + len(controller.state))
+    A = closed_loop_jacobian(controller, options.reference, 0.0, X0, p)
+    fastest = float(np.max(np.abs(np.linalg.eigvals(A))))
+    step = min(1e-3, 1.0 / max(fastest, 1.0))  # RK4 well inside its stability region
+    end = options.settle + options.span
+    times, X = nominal_trajectory(controller, options.reference, p, end, step)
+    points = options.settle + options.span * np.arange(options.points) / options.points
+    return Nominal(times, X, p, points)
+
+
+def loop_jacobians(controller: Controller, reference: str, t: float, X: np.ndarray,
+                   p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """dX_dot/dX, dX_dot/dq_e_m, dX_dot/dnu_m at X, the measurements true."""
+    jacobians = loop_model(controller, reference).jacobians
+    return tuple(np.array(m) for m in jacobians(t, X, X[0:3], X[3:5], p))
+
+
+def closed_loop_jacobian(controller: Controller, reference: str, t: float, X: np.ndarray,
+                         p: np.ndarray) -> np.ndarray:
+    """The Jacobian of the continuous closed loop (measurements true) at X, time t."""
+    A, B_q, B_nu = loop_jacobians(controller, reference, t, X, p)
+    return A + B_q @ selection(len(X), 0, 3) + B_nu @ selection(len(X), 3, 5)
+
+
+def selection(n: int, start: int, stop: int) -> np.ndarray:
+    """The matrix selecting entries [start, stop) of a vector of n."""
+    return np.eye(n)[start:stop]
