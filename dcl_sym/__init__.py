@@ -19,7 +19,7 @@ _EXPORTS: dict[str, str] = {
     **dict.fromkeys(("CodegenError", "CompileError", "DclError", "LibraryError",
                      "MarginError", "OutputPathError", "ScenarioError", "SimulationError",
                      "SweepAborted", "SweepError"), "errors"),
-    **dict.fromkeys(("Check", "Claim"), "core.checks"),
+    **dict.fromkeys(("Check", "Claim", "MarginClaim"), "core.checks"),
     "RobotParams": "core.params",
     **dict.fromkeys(("PARAM_NAMES", "Gains", "param_vector"), "controllers.paper.gains"),
     "CONTROLLERS": "controllers",

@@ -19,7 +19,7 @@ from dcl_sym.errors import LibraryError
 from dcl_sym.sim.simulator import Simulator
 from dcl_sym.studies import sweep as sweep_module
 from dcl_sym.verify import report
-from dcl_sym.verify.claims import all_claims
+from dcl_sym.verify.claims import all_claims, margin_claims
 
 #: A short run of the paper's scenario (its steps removed: they start after T).
 SHORT = ["--set", "simulation.T=0.2", "--set", "disturbance.left.steps=[]",
@@ -50,7 +50,9 @@ def test_verify_prints_the_table_and_writes_the_report(tmp_path, capsys):
     assert "the toolkit's own design checks out" in out
     table = out.split("\n\n")[0].splitlines()
     assert len(table) > len(claims.CLAIM_BUILDERS) and max(map(len, table)) <= 100
-    assert len(json.loads((tmp_path / "verify.json").read_text())) == len(all_claims())
+    assert len(json.loads((tmp_path / "verify.json").read_text())) == \
+        len(all_claims()) + len(margin_claims())
+    assert "paper_1khz_lag1" in out and "fails: spectral radius 1.117" in out
 
 
 def test_verify_fails_when_a_relied_on_claim_fails(tmp_path, capsys, monkeypatch):

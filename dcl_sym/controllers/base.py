@@ -31,6 +31,7 @@ import casadi as ca
 import numpy as np
 
 from ..core import symbols as sym
+from ..core.checks import MarginClaim
 from ..core.params import ROBOT_NAMES, RobotParams
 
 __all__ = ["Controller", "Laws", "ROBOT_NAMES"]
@@ -84,6 +85,9 @@ class Controller:
         ``laws() -> Laws``: builds the laws in error coordinates (called once).
     claims : callable
         ``claims() -> list[Claim]``: its claims for the verifier (may be empty).
+    margin_claims : tuple of MarginClaim
+        Its stability claims at the sample rates and measurement lags it is designed
+        for, decided numerically by :mod:`dcl_sym.verify.margins` (may be empty).
     integrators : tuple of str
         State entries that integrate an error or estimate a disturbance: protected from
         windup while the output saturates.
@@ -116,6 +120,7 @@ class Controller:
     state: tuple[tuple[str, str], ...]
     laws: Callable[[], Laws]
     claims: Callable[[], list] = list
+    margin_claims: tuple[MarginClaim, ...] = ()
     integrators: tuple[str, ...] = ()
     estimate: tuple[str, ...] = ()
     heading_period: float = 4 * math.pi
@@ -138,6 +143,9 @@ class Controller:
         if not low < high:
             raise ValueError(f"controller `{self.name}`: `v_r_range` must be (low, high) "
                              f"with low < high, got {self.v_r_range}")
+        if not all(isinstance(c, MarginClaim) for c in self.margin_claims):
+            raise ValueError(f"controller `{self.name}`: `margin_claims` must be "
+                             f"MarginClaim objects, got {self.margin_claims!r}")
         if self.estimate and len(self.estimate) != 2:
             raise ValueError(f"controller `{self.name}`: `estimate` names the two wheels' "
                              f"entries, got {self.estimate}")

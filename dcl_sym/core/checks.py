@@ -1,16 +1,19 @@
 """The vocabulary of machine-checkable statements: a :class:`Claim` is a conjunction of
-:class:`Check` objects.  Part of the core, so that every controller module states its
-own claims without importing the verifier or another controller.
+:class:`Check` objects; a :class:`MarginClaim` states that a controller's loop is stable
+at a sample rate and a measurement lag (decided numerically, by
+:mod:`dcl_sym.verify.margins`).  Part of the core, so that every controller module
+states its own claims without importing the verifier or another controller.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import casadi as ca
 
-__all__ = ["MEASUREMENTS", "Check", "Claim", "identity"]
+__all__ = ["MEASUREMENTS", "Check", "Claim", "MarginClaim", "identity"]
 
 #: What a measurement lag may delay: the measured velocity nu, the measured posture q,
 #: or both (the simulator's ``sensors.delay`` delays both).
@@ -112,3 +115,73 @@ def identity(what: str, lhs: ca.SX, rhs: ca.SX, exact: ca.SX | None = None) -> C
     """The check ``lhs = rhs`` for all values, with the two sides' magnitude as its scale
     (a relative tolerance) and, optionally, an ``exact`` residual for the exact proof."""
     return Check("zero", what, lhs - rhs, scale=ca.fabs(lhs) + ca.fabs(rhs), exact=exact)
+
+
+_MEASURED = {"nu": "velocity nu", "q": "posture q", "both": "posture q and velocity nu"}
+
+
+@dataclass(frozen=True)
+class MarginClaim:
+    """A controller's claim that its loop is stable, decided numerically (eigenvalues,
+    spectral radii and exact stability tests) by :mod:`dcl_sym.verify.margins`, not by
+    symbolic checks.  A controller declares its own in its descriptor
+    (:attr:`dcl_sym.controllers.Controller.margin_claims`), at the rates and lags it is
+    designed for.
+
+    Parameters
+    ----------
+    id : str
+        Short identifier (the claims table's first column), unique among all claims.
+    equations : str
+        The equations the loop is made of, e.g. ``"(4), (11)-(15), sampled"``.
+    rate : float
+        0: the continuous velocity-error loop (e_nu and the controller state) linearized
+        at zero error is Hurwitz.  > 0: the loop sampled at ``rate`` Hz (torque held, the
+        controller step of the generated code) is stable along the reference: its
+        step map's spectral radius is < 1 at every frozen point.
+    delay : int
+        Whole samples of lag on ``measurement`` (0 for ``rate = 0``).
+    measurement : {"nu", "q", "both"}
+        What the lag delays.
+    relied_on : bool
+        The toolkit's own design relies on the claim (see :class:`Claim`).
+    """
+
+    id: str
+    equations: str
+    rate: float = 0.0
+    delay: int = 0
+    measurement: str = "nu"
+    relied_on: bool = False
+
+    def __post_init__(self) -> None:
+        if isinstance(self.rate, bool) or not isinstance(self.rate, (int, float)) \
+                or not math.isfinite(self.rate) or self.rate < 0:
+            raise ValueError(f"margin claim `{self.id}`: `rate` must be a finite number "
+                             f">= 0 [Hz], got {self.rate!r}")
+        if isinstance(self.delay, bool) or not isinstance(self.delay, int) or self.delay < 0:
+            raise ValueError(f"margin claim `{self.id}`: `delay` must be a whole number of "
+                             f"samples >= 0, got {self.delay!r}")
+        if self.rate == 0 and self.delay:
+            raise ValueError(f"margin claim `{self.id}`: a lag of whole samples needs a "
+                             f"sample rate > 0, got rate 0 and delay {self.delay}")
+        if self.measurement not in MEASUREMENTS:
+            raise ValueError(f"margin claim `{self.id}`: `measurement` must be one of "
+                             f"{MEASUREMENTS}, got {self.measurement!r}")
+
+    @property
+    def statement(self) -> str:
+        """The claim in words."""
+        if self.rate == 0:
+            return ("the continuous velocity-error loop (e_nu and the controller state, "
+                    "estimates as errors), linearized at zero error, is Hurwitz")
+        samples = "one sample" if self.delay == 1 else f"{self.delay} samples"
+        lag = ("measurements without lag" if self.delay == 0 else
+               f"{samples} of lag on the measured {_MEASURED[self.measurement]}")
+        return (f"sampled at {self.rate:g} Hz (torque held), {lag}, the closed loop is "
+                "stable along the reference (spectral radius < 1 at every frozen point)")
+
+    @property
+    def exact_note(self) -> str:
+        """None: the method is stated in the result's detail (for the report)."""
+        return ""

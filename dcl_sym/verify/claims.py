@@ -1,19 +1,20 @@
 """Every claim the verifier is asked, in report order: each registered controller's own
 claims (the paper's theorems and equations first), then the facts the toolkit's own
-design relies on (:func:`claim_codegen_trig`).
+design relies on (:func:`claim_codegen_trig`); and each controller's margin claims
+(:func:`margin_claims`), decided numerically by :mod:`dcl_sym.verify.margins`.
 """
 
 from __future__ import annotations
 
 import casadi as ca
 
-from ..controllers import CONTROLLERS
+from ..controllers import CONTROLLERS, Controller
 from ..core import symbols as sym
 from ..core.calculus import reduce_angle_trig
-from ..core.checks import Claim, identity
+from ..core.checks import Claim, MarginClaim, identity
 from ..core.reference import REFERENCES, reference_signals
 
-__all__ = ["FACT_BUILDERS", "all_claims", "claim_codegen_trig"]
+__all__ = ["FACT_BUILDERS", "all_claims", "claim_codegen_trig", "margin_claims"]
 
 
 
@@ -67,3 +68,16 @@ def all_claims() -> list[Claim]:
     """
     return [claim for controller in CONTROLLERS.values() for claim in controller.claims()
             ] + [build() for build in FACT_BUILDERS]
+
+
+def margin_claims() -> list[tuple[Controller, MarginClaim]]:
+    """Every controller's margin claims (its descriptor's ``margin_claims``), each with
+    the controller it is about, in registry order.
+
+    Returns
+    -------
+    list of (Controller, MarginClaim)
+        The claims, in report order.
+    """
+    return [(controller, claim) for controller in CONTROLLERS.values()
+            for claim in controller.margin_claims]

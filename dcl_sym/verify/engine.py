@@ -26,6 +26,7 @@ import sympy
 from ..controllers.paper.claims import Check, Claim
 from ..controllers.paper.gains import PARAM_NAMES, param_vector
 from ..controllers.paper.symbols import POSITIVE
+from ..core.checks import MarginClaim
 from .bridge import sx_to_sympy
 from .prover import prove_nonpositive, prove_zero, simplify_residual
 
@@ -117,7 +118,7 @@ class ClaimResult:
 
     Parameters
     ----------
-    claim : Claim
+    claim : Claim or MarginClaim
         The claim checked.
     status : {"proven", "holds-numerically", "conditional", "falsified"}
         The verdict (see the module docstring).
@@ -134,15 +135,23 @@ class ClaimResult:
     display : dict of str to sympy.Expr
         The claim's ``display`` expressions, simplified, by label (empty without exact
         proofs).
+    numbers : dict or None
+        For a numeric claim (:class:`dcl_sym.core.checks.MarginClaim`): the figures it
+        was decided on (spectral radius, eigenvalues, ...), JSON-ready; None otherwise.
+    summary : str or None
+        For a numeric claim: the finding in a few words, with its number (the report's
+        table shows it); None: the report words the finding from the checks.
     """
 
-    claim: Claim
+    claim: Claim | MarginClaim
     status: str
     detail: str
     checks: list[CheckResult] = field(default_factory=list)
     counterexample: dict[str, float] | None = None
     condition_checks: list[CheckResult] = field(default_factory=list)
     display: dict[str, sympy.Expr] = field(default_factory=dict)
+    numbers: dict | None = None
+    summary: str | None = None
 
     def as_json(self) -> dict:
         return {
@@ -153,6 +162,7 @@ class ClaimResult:
             "detail": self.detail,
             "condition": self.claim.condition_text if self.status == "conditional" else None,
             "counterexample": self.counterexample,
+            "numbers": self.numbers,
         }
 
 

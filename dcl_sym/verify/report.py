@@ -20,8 +20,9 @@ from ..controllers.paper.force import observer_rate, torque_law
 from ..core.model import BODY_FRAME, reduced_coriolis, reduced_inertia
 from ..core.tracking import error_dynamics
 from ..fileio import atomic_write_text
-from .claims import all_claims
+from .claims import all_claims, margin_claims
 from .engine import ClaimResult, VerifyOptions, to_sympy, verify_claim
+from .margin_claims import verify_margin_claim
 
 __all__ = [
     "TABLE_WIDTH", "run", "timed_run", "design_ok", "design_summary", "finding", "format_row",
@@ -46,11 +47,15 @@ def run(opts: VerifyOptions | None = None,
     Returns
     -------
     list of ClaimResult
-        One per claim of :func:`dcl_sym.claims.all_claims`, in that order.
+        One per claim of :func:`dcl_sym.claims.all_claims`, in that order, then one per
+        margin claim of :func:`dcl_sym.claims.margin_claims` (decided numerically).
     """
     results = []
-    for claim in all_claims():
-        result = verify_claim(claim, opts)
+    pending = [lambda c=claim: verify_claim(c, opts) for claim in all_claims()]
+    pending += [lambda c=controller, m=claim: verify_margin_claim(c, m)
+                for controller, claim in margin_claims()]
+    for decide in pending:
+        result = decide()
         results.append(result)
         if progress:
             progress(result)
@@ -87,6 +92,8 @@ def _condition_words(result: ClaimResult) -> str:
 
 def finding(result: ClaimResult) -> str:
     """What the verifier found, in a few words (the details are in ``verify.md``)."""
+    if result.summary:
+        return result.summary
     if result.status == "proven":
         return "proven exactly"
     if result.status == "holds-numerically":

@@ -32,7 +32,14 @@ EXPECTED = {
     "deluca_composite": "conditional", "deluca_comp_bs": "proven",
     # the toolkit's own facts, after every controller's claims
     "codegen_trig": "proven",
+    # the controllers' margin claims, decided numerically (dcl_sym.verify.margins)
+    "paper_inner_lti": "proven", "paper_1khz": "holds-numerically",
+    "paper_1khz_lag1": "falsified",
 }
+
+
+#: The claims decided numerically, whose entries carry their figures.
+MARGIN_IDS = {"paper_inner_lti", "paper_1khz", "paper_1khz_lag1"}
 
 
 @pytest.fixture(scope="module")
@@ -63,7 +70,8 @@ def test_json_report(results, tmp_path):
     assert [p["id"] for p in payload] == list(EXPECTED)
     for entry in payload:
         assert set(entry) == {"id", "equations", "statement", "status", "detail", "condition",
-                              "counterexample"}
+                              "counterexample", "numbers"}
+        assert (entry["numbers"] is not None) == (entry["id"] in MARGIN_IDS)
         assert entry["status"] in STATUSES
         if entry["status"] in ("falsified", "conditional"):
             assert entry["counterexample"]

@@ -18,7 +18,7 @@ from collections.abc import Callable, Mapping
 import casadi as ca
 
 from ...core.calculus import time_derivative
-from ...core.checks import Check, Claim, identity
+from ...core.checks import Check, Claim, MarginClaim, identity
 from ...core.model import (
     BODY_FRAME,
     constraint_matrix,
@@ -34,7 +34,7 @@ from .force import observer_rate, sliding_rate, sliding_surface, torque_law
 from .lyapunov import V1, V1_dot, V2_dot, V3_dot
 from .motion import omega_c_law, omega_r_given_omega_c, x_bar_e
 
-__all__ = ["CLAIM_BUILDERS", "paper_claims"]
+__all__ = ["CLAIM_BUILDERS", "MARGIN_CLAIMS", "paper_claims"]
 
 
 
@@ -385,3 +385,15 @@ CLAIM_BUILDERS: tuple[Callable[[], Claim], ...] = (
 def paper_claims() -> list[Claim]:
     """The paper's claims (:data:`CLAIM_BUILDERS`), each built afresh, in report order."""
     return [build() for build in CLAIM_BUILDERS]
+
+
+#: The stability claims of the toolkit's derived laws at the paper's gains, decided by
+#: :mod:`dcl_sym.verify.margins`: the continuous inner loop (e_nu, int e_nu, tau_tilde_d)
+#: is Hurwitz, and the controller step sampled at 1 kHz (the rate of the firmware and of
+#: the ``paper_sampled`` scenario) is stable without lag and with one sample of velocity
+#: lag (the last is the finding that it is not).
+MARGIN_CLAIMS: tuple[MarginClaim, ...] = (
+    MarginClaim("paper_inner_lti", "(4), (11), (14), (15)", relied_on=True),
+    MarginClaim("paper_1khz", "(4), (11)-(15), sampled", rate=1000.0, relied_on=True),
+    MarginClaim("paper_1khz_lag1", "(4), (11)-(15), sampled", rate=1000.0, delay=1),
+)

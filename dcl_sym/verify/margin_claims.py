@@ -1,0 +1,134 @@
+"""The controllers' margin claims (:class:`dcl_sym.core.checks.MarginClaim`, declared in
+each descriptor's ``margin_claims``) decided by :mod:`dcl_sym.verify.margins`, as results
+of the claims report: a status, the finding with its number, the details, and the
+figures for ``verify.json``.
+
+Statuses: a continuous claim (rate 0) is ``proven`` (or ``falsified``) when its loop is
+autonomous and its A is computed exactly, the exact Hurwitz test deciding; otherwise,
+and for every sampled claim, the verdict is numeric: ``holds-numerically`` or
+``falsified``, with the eigenvalue or the spectral radius it rests on.
+"""
+
+from __future__ import annotations
+
+import math
+
+from ..controllers import Controller
+from ..core.checks import MarginClaim
+from .engine import CheckResult, ClaimResult
+from .margins import MarginOptions, inner_loop, jsonable, sampled_loop
+
+__all__ = ["verify_margin_claim"]
+
+_MEASURED = {"nu": "nu", "q": "q", "both": "q and nu"}
+
+
+def _complex(pair: list[float]) -> str:
+    re, im = pair
+    return f"{re:.4g}" if im == 0 else f"{re:.4g} {'+' if im > 0 else '-'} {abs(im):.4g}j"
+
+
+def _minus_damping(pair: list[float]) -> float:
+    """Minus the damping ratio of an eigenvalue [re, im] (the largest: the least damped)."""
+    return pair[0] / math.hypot(*pair) if any(pair) else 0.0
+
+
+def _rate(value: float | None) -> str:
+    return "undefined (the step overflowed)" if value is None else f"{value:.4g}"
+
+
+def _lag(claim: MarginClaim) -> str:
+    if claim.delay == 0:
+        return "no lag"
+    samples = "one sample" if claim.delay == 1 else f"{claim.delay} samples"
+    return f"{samples} of {_MEASURED[claim.measurement]} lag"
+
+
+def _continuous(controller: Controller, claim: MarginClaim, options: MarginOptions
+                ) -> ClaimResult:
+    inner = inner_loop(controller, options)
+    stable, exact = inner["hurwitz"], inner["exact"] is not None
+    slowest = inner["eigenvalues"][0]
+    least = max(inner["eigenvalues"], key=lambda pair: (pair[1] >= 0, _minus_damping(pair)))
+    figures = (f"damping {inner['damping']:.3g} at {_complex(least).replace(' + ', ' +- ')} "
+               "1/s" if stable else f"eigenvalue {_complex(slowest)} 1/s")
+    summary = (f"{'proven exactly' if exact else 'no counterexample found'}: {figures}"
+               if stable else f"fails: {figures}")
+    eigenvalues = ", ".join(_complex(pair) for pair in inner["eigenvalues"])
+    detail = (f"A = dz_dot/dz by AD for z = [{', '.join(inner['state'])}] at zero error "
+              f"(every nonlinearity, e.g. tanh(kappa S), linearized there); eigenvalues "
+              f"{eigenvalues} 1/s; damping {inner['damping']:.4g}; ")
+    if inner["decoupled"]:
+        detail += (f"dz_dot does not depend on q_e or the reference (largest "
+                   f"|dz_dot/d(q_e, nu_r, nu_r_dot, nu_r_ddot)| relative to 1 + |A|: "
+                   f"{inner['coupling']:.1e} at random points), so the loop is autonomous "
+                   "and LTI once linearized; ")
+        detail += (f"A in rational arithmetic at q_e = 0, v_r = 1 m/s (parameters as their "
+                   f"decimal rationals), its characteristic polynomial tested exactly: "
+                   f"{inner['exact']}" if exact else
+                   "A is not rational at q_e = 0, v_r = 1 m/s: eigenvalues numerically")
+    else:
+        detail += (f"dz_dot depends on the outer loop (relative coupling "
+                   f"{inner['coupling']:.3g}): A frozen along the nominal run, worst at t = "
+                   f"{inner['t']:.4g} s; eigenvalues numerically")
+    status = ("proven" if exact else "holds-numerically") if stable else "falsified"
+    counterexample = None if stable else {"t": inner["t"] or 0.0,
+                                          "max_real_part": slowest[0]}
+    check = CheckResult(summary, stable, stable and exact, slowest[0])
+    numbers = {key: inner[key] for key in ("state", "eigenvalues", "damping", "decoupled",
+                                           "coupling", "exact", "A")}
+    return ClaimResult(claim, status, detail, [check], counterexample,
+                       numbers=jsonable(numbers), summary=summary)
+
+
+def _sampled(controller: Controller, claim: MarginClaim, options: MarginOptions
+             ) -> ClaimResult:
+    found = sampled_loop(controller, claim.rate, claim.delay, claim.measurement, options)
+    radius, stable = found["spectral_radius"], found["stable"]
+    where = f"at {claim.rate:g} Hz, {_lag(claim)}"
+    summary = (f"spectral radius {radius:.5g} < 1 {where}" if stable else
+               f"fails: spectral radius {radius:.5g} >= 1 {where}")
+    lag = (f"{_lag(claim)}, modelled by buffer states holding the nominal past samples"
+           if claim.delay else "no lag")
+    largest = ", ".join(_complex(pair) for pair in found["eigenvalues"])
+    detail = (f"Jacobian of the sampled step map by AD (the generated controller step: "
+              f"state advanced first from the measurement, torque from the advanced state, "
+              f"held while the plant is integrated by RK4 in {options.substeps} substeps; "
+              f"{lag}), frozen at {options.points} points over {options.span:.4g} s of the "
+              f"nominal run on the {options.reference}: worst spectral radius "
+              f"{radius:.6g} at t = {found['t']:.4g} s (decay rate "
+              f"{_rate(found['decay_rate'])} 1/s; with {2 * options.substeps} substeps "
+              f"{found['spectral_radius_2x_substeps']:.6g}); eigenvalues of largest modulus "
+              f"there {largest}; the Schur-Cohn recursion on the exact characteristic "
+              f"polynomial of the computed Jacobian: {found['schur_cohn']}; numeric: the "
+              "Jacobian is a floating-point evaluation")
+    if (radius < 1) != stable:
+        detail += "; the eigenvalues disagree with the exact test: undecided within rounding"
+    counterexample = None if stable else {"t": found["t"], "spectral_radius": radius}
+    check = CheckResult(summary, stable, False, radius)
+    return ClaimResult(claim, "holds-numerically" if stable else "falsified", detail, [check],
+                       jsonable(counterexample), numbers=jsonable(found), summary=summary)
+
+
+def verify_margin_claim(controller: Controller, claim: MarginClaim,
+                        options: MarginOptions | None = None) -> ClaimResult:
+    """Decide one margin claim of ``controller``.
+
+    Parameters
+    ----------
+    controller : Controller
+        The controller that declares it.
+    claim : MarginClaim
+        The claim.
+    options : MarginOptions, optional
+        Reference, frozen points, substeps (default: the defaults, with the
+        controller's default gains and the paper's robot).
+
+    Returns
+    -------
+    ClaimResult
+        Its status, the finding with its number (``summary``), the details and the
+        figures (``numbers``).
+    """
+    options = options or MarginOptions()
+    return (_continuous if claim.rate == 0 else _sampled)(controller, claim, options)

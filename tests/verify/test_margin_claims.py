@@ -1,0 +1,49 @@
+"""The margin claims (dcl_sym.verify.margin_claims): declared by the paper's descriptor,
+decided with their numbers (the exact inner loop proven, 1 kHz without lag holding,
+1 kHz with one sample of velocity lag falsified), refused when declared badly."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from dcl_sym.core.checks import MarginClaim
+from dcl_sym.verify.claims import all_claims, margin_claims
+from dcl_sym.verify.margin_claims import verify_margin_claim
+from dcl_sym.verify.margins import MarginOptions
+from dcl_sym.verify.report import TABLE_WIDTH, format_row
+
+#: Few frozen points: the paper's loop is the same along the reference to 1e-3.
+FEW = MarginOptions(points=4)
+
+
+def test_the_paper_declares_its_margin_claims_and_they_are_decided():
+    declared = [(controller.name, claim.id) for controller, claim in margin_claims()]
+    assert declared == [("paper", "paper_inner_lti"), ("paper", "paper_1khz"),
+                        ("paper", "paper_1khz_lag1")]
+    assert not {claim.id for _, claim in margin_claims()} & {c.id for c in all_claims()}
+    results = {claim.id: verify_margin_claim(controller, claim, FEW)
+               for controller, claim in margin_claims()}
+    assert {k: r.status for k, r in results.items()} == {
+        "paper_inner_lti": "proven", "paper_1khz": "holds-numerically",
+        "paper_1khz_lag1": "falsified"}
+    lag = results["paper_1khz_lag1"]
+    assert lag.summary.startswith("fails: spectral radius 1.117")
+    assert lag.counterexample["spectral_radius"] == pytest.approx(1.117, abs=2e-3)
+    entry = json.loads(json.dumps(lag.as_json()))
+    assert entry["numbers"]["spectral_radius"] > 1 and entry["numbers"]["rate_hz"] == 1000
+    assert results["paper_inner_lti"].numbers["damping"] == pytest.approx(0.0522, abs=1e-4)
+    for result in results.values():
+        assert max(map(len, format_row(result).splitlines())) <= TABLE_WIDTH
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"rate": -1.0}, "`rate` must be a finite number >= 0"),
+    ({"rate": 0.0, "delay": 1}, "needs a sample rate > 0"),
+    ({"rate": 1000.0, "delay": 1.5}, "`delay` must be a whole number"),
+    ({"rate": 1000.0, "measurement": "x"}, "`measurement` must be one of"),
+])
+def test_margin_claims_refuse_bad_declarations(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        MarginClaim("bad", "(4)", **kwargs)
