@@ -216,6 +216,62 @@ def _compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _eigenvalues(pairs: list[list[float]]) -> str:
+    """Eigenvalues [re, im] as text, a conjugate pair once (a +- bj)."""
+    return ", ".join(f"{re:.4g}" if im == 0 else f"{re:.4g} +- {im:.4g}j"
+                     for re, im in pairs if im >= 0)
+
+
+def _margins_table(found: dict, args: argparse.Namespace) -> list[str]:
+    """The lines ``dcl-sym margins`` prints."""
+    inner, loop, sampled = found["inner_loop"], found["continuous_loop"], found["sampled"]
+    kind = ("autonomous, LTI once linearized" if inner["decoupled"] else
+            f"coupled to the outer loop, frozen at t = {inner['t']:.4g} s")
+    verdict = ("Hurwitz" if inner["hurwitz"] else "NOT Hurwitz") + \
+        (" (exact test)" if inner["exact"] else "")
+    samples = "1 sample" if args.delay == 1 else f"{args.delay} samples"
+    lag = f"{samples} of {args.measurement} lag" if args.delay else "no lag"
+    margins = ", ".join(f"{m} " + ("none" if d["seconds"] is None else
+                                   f"{d['seconds'] * 1e3:.4g} ms at {d['omega']:.4g} rad/s")
+                        for m, d in found["delay_margin"].items())
+    rates = ", ".join(f"none up to {args.max_rate:g}" if f is None else f"{f:.0f}"
+                      for f in found["lowest_stable_rate"].values())
+    return [
+        f"{found['controller']} on {found['reference']} ({found['points']} frozen points)",
+        f"  inner loop [{', '.join(inner['state'])}]: {kind}; {verdict}",
+        f"    eigenvalues [1/s]: {_eigenvalues(inner['eigenvalues'])}; damping "
+        f"{inner['damping']:.4g}",
+        f"  closed loop, continuous: largest real part {loop['max_real_part']:.4g} 1/s, "
+        f"least damping {loop['damping']:.4g}",
+        f"  sampled at {args.rate:g} Hz, {lag}: spectral radius "
+        f"{sampled['spectral_radius']:.6g}, {'stable' if sampled['stable'] else 'UNSTABLE'}",
+        f"  delay margin of the continuous loop: {margins}",
+        f"  lowest stable rate with 0, 1, 2 samples of {args.measurement} lag: {rates} Hz",
+    ]
+
+
+def _margins(args: argparse.Namespace) -> int:
+    import json
+
+    from .controllers import CONTROLLERS
+    from .errors import MarginError
+    from .fileio import atomic_write_text, check_output_file
+    from .verify.margins import MarginOptions, analyze_margins, check_request, jsonable
+
+    if args.controller not in CONTROLLERS:
+        raise MarginError(f"`--controller` must be one of {', '.join(CONTROLLERS)}, got "
+                          f"{args.controller!r}")
+    check_request(args.rate, args.delay, args.measurement)
+    options = MarginOptions(reference=args.reference, max_rate=args.max_rate)
+    check_output_file(args.out, (".json",))
+    found = analyze_margins(CONTROLLERS[args.controller], args.rate, args.delay,
+                            args.measurement, options)
+    print("\n".join(_margins_table(found, args)))
+    path = atomic_write_text(args.out, json.dumps(jsonable(found), indent=2) + "\n")
+    print(f"wrote {path}")
+    return 0
+
+
 #: Fixes for the environment's errors, by errno.
 _OS_FIXES = {
     errno.ENOSPC: "free some disk space or write elsewhere",
@@ -332,6 +388,23 @@ def _compare_arguments(parser: argparse.ArgumentParser) -> None:
     parser.set_defaults(func=_compare)
 
 
+def _margins_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--controller", default="paper",
+                        help="a registered controller (default: paper)")
+    parser.add_argument("--rate", type=float, required=True, metavar="HZ",
+                        help="sample rate of the sampled analysis [Hz]")
+    parser.add_argument("--delay", type=int, default=0, metavar="N",
+                        help="whole samples of measurement lag (default: 0)")
+    parser.add_argument("--measurement", choices=("nu", "q", "both"), default="nu",
+                        help="what the lag delays (default: nu)")
+    parser.add_argument("--reference", default="figure_eight",
+                        help="reference path (default: figure_eight)")
+    parser.add_argument("--max-rate", type=float, default=1e5, metavar="HZ",
+                        help="highest rate of the lowest-stable-rate search (default: 1e5)")
+    parser.add_argument("--out", required=True, help="result file (.json)")
+    parser.set_defaults(func=_margins)
+
+
 #: The sub-commands, in the order of ``dcl-sym --help``: (name, help, their arguments).
 _COMMANDS = (
     ("verify", "check every claim of the paper by machine", _verify_arguments),
@@ -342,6 +415,9 @@ _COMMANDS = (
     ("sweep", "many compiled runs over varied scenario fields", _sweep_arguments),
     ("compare", "every controller on every scenario: a table and figures",
      _compare_arguments),
+    ("margins", "stability margins of a controller's continuous and sampled loops "
+     "(eigenvalues, spectral radius, delay margins, lowest stable rates)",
+     _margins_arguments),
 )
 
 

@@ -1,7 +1,7 @@
 """Stability margins (dcl_sym.verify.margins): the paper's inner loop against an
 independent construction, the sampled loop against an independent discrete model and
 against the compiled simulation, the lowest stable rates, the delay margins against the
-sampled limit, mutations, and bad requests.
+sampled limit, mutations, bad requests and the ``margins`` command.
 
 Reference values: the inner loop's eigenvalues -4 (twice), -27.5 +- 64.67j and
 -27.5 +- 526.3j (damping 0.052) and the spectral radii about 1.12 at 1 kHz and 1.002 at
@@ -12,6 +12,7 @@ structure with numpy only.
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import replace
 
@@ -19,6 +20,7 @@ import numpy as np
 import pytest
 
 import dcl_sym
+from dcl_sym.cli import main
 from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.controllers.paper.gains import Gains
 from dcl_sym.errors import MarginError
@@ -201,6 +203,42 @@ def test_every_controller_is_analyzed_from_its_descriptor():
 def test_bad_requests_are_refused_naming_the_parameter(call, match):
     with pytest.raises(MarginError, match=match):
         call()
+
+
+# ---------------------------------------------------------------- the command
+
+
+def test_margins_command_prints_and_writes_json(tmp_path, capsys):
+    out = tmp_path / "m" / "paper.json"
+    code = main(["margins", "--rate", "1000", "--delay", "1", "--max-rate", "8000",
+                 "--out", str(out)])
+    text = capsys.readouterr().out
+    assert code == 0
+    assert "spectral radius 1.117" in text and "UNSTABLE" in text
+    assert "-27.5 +- 526.3j" in text and "nu 0.197" in text
+    found = json.loads(out.read_text())
+    assert found["sampled"]["spectral_radius"] > 1 and not found["sampled"]["stable"]
+    assert found["inner_loop"]["hurwitz"] and found["delay_margin"]["q"]["seconds"] > 0.1
+    assert found["lowest_stable_rate"]["1"] == pytest.approx(5105, rel=0.01)
+    assert found["lowest_stable_rate"]["2"] is None  # above the 8 kHz searched
+    assert "none up to 8000" in text
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--rate", "-5"], "`rate` must be a finite number > 0 Hz, got -5.0"),
+    (["--rate", "1000", "--delay", "-1"], "`delay` must be a whole number of samples >= 0"),
+    (["--rate", "1000", "--controller", "pid"], "`--controller` must be one of paper"),
+    (["--rate", "1000", "--reference", "square"], "`reference` must be one of"),
+])
+def test_margins_command_refuses_bad_values(tmp_path, capsys, argv, message):
+    out = tmp_path / "m.json"
+    assert main(["margins", *argv, "--out", str(out)]) == 2
+    assert message in capsys.readouterr().err and not out.exists()
+
+
+def test_margins_command_checks_the_output_path_first(tmp_path, capsys):
+    assert main(["margins", "--rate", "1000", "--out", str(tmp_path / "m.txt")]) == 2
+    assert "must end in .json" in capsys.readouterr().err
 
 
 # ---------------------------------------------------------------- the simulation
