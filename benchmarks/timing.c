@@ -31,7 +31,7 @@ static double median(double *v, int n) {
 }
 
 int main(void) {
-  static const double p_plant[7] = {3.0, 0.1, 0.25, 0.3, 0.1, HUGE_VAL, HUGE_VAL};
+  static const double p_plant[8] = {3.0, 0.1, 0.25, 0.3, 0.1, 0.0, HUGE_VAL, HUGE_VAL};
   static const double p[16] = {3.0, 0.1, 0.25, 0.3, 0.1, 1.0, 2.0, 2.0, 2.0, 3.0,
                                5.0, 5.0, 4.0, 4.0, 10.0, 2000.0};
   static casadi_real w_sys[dcl_sys_figure_eight_paper_SZ_W + 1];

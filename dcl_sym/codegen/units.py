@@ -26,8 +26,8 @@ SHARED_UNITS: dict[str, str] = {
     "x_r": "m", "y_r": "m", "v_r": "m/s", "omega_r": "rad/s", "v_r_dot": "m/s^2",
     "omega_r_dot": "rad/s^2", "v_r_ddot": "m/s^3", "omega_r_ddot": "rad/s^3",
     "theta_r0": "rad",
-    # the robot (RobotParams) and the plant's torque limit per wheel
-    "m": "kg", "I": "kg m^2", "R": "m", "r": "m", "d": "m",
+    # the robot (RobotParams), the plant's wheel spin inertia and torque limit per wheel
+    "m": "kg", "I": "kg m^2", "R": "m", "r": "m", "d": "m", "I_w": "kg m^2",
     "tau_max_l": "N m", "tau_max_r": "N m",
 }
 

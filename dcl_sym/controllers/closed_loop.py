@@ -10,7 +10,8 @@ Layouts (documented again in the generated README), for a controller ``c``
 - reference sample ``ref`` (9): [x_r, y_r, theta_r, v_r, omega_r, v_r_dot, omega_r_dot,
   v_r_ddot, omega_r_ddot];
 - parameters ``p``: ``c.param_names`` (the controller's robot model, then its gains);
-  plant parameters ``p_plant`` (5): [m, I, R, r, d] of the simulated robot;
+  plant parameters ``p_plant`` (8): [m, I, R, r, d] of the simulated robot, its wheels'
+  spin inertia I_w, each wheel's torque limit (:data:`PLANT_PARAM_NAMES`);
 - recorded outputs ``y``: tau [N m], q_e [m, m, rad], nu_c [m/s, rad/s], the controller's
   own outputs (e.g. the sliding variable ``s``), q_r [m, m, rad] (:func:`output_layout`).
 
@@ -55,9 +56,10 @@ __all__ = [
 REF_NAMES = ("x_r", "y_r", "theta_r", "v_r", "omega_r", "v_r_dot", "omega_r_dot", "v_r_ddot",
              "omega_r_ddot")
 PLANT_STATE_NAMES = ("x", "y", "theta", "v", "omega", "theta_r")
-#: The simulated robot: its physical parameters, then each wheel's actuator torque
-#: limit [N m] (infinite: no limit; the torque applied is the demand saturated to it).
-PLANT_PARAM_NAMES = ("m", "I", "R", "r", "d", "tau_max_l", "tau_max_r")
+#: The simulated robot: its physical parameters, its wheels' spin inertia I_w
+#: [kg m^2], then each wheel's actuator torque limit [N m] (infinite: no limit; the
+#: torque applied is the demand saturated to it).
+PLANT_PARAM_NAMES = ("m", "I", "R", "r", "d", "I_w", "tau_max_l", "tau_max_r")
 #: What the plant alone records (sampled controller): posture error, reference posture.
 PLANT_OUTPUT_NAMES = ("q_e", "q_r")
 
@@ -74,7 +76,7 @@ def reference_input(signals, theta_r):
 
 
 _ref = ca.vertcat(sym.q_r, sym.nu_r, sym.nu_r_dot, sym.nu_r_ddot)
-_robot = ca.vertcat(*(sym.ROBOT_SYMBOLS[n] for n in PLANT_PARAM_NAMES[:5]))
+_robot = ca.vertcat(*(sym.ROBOT_SYMBOLS[n] for n in PLANT_PARAM_NAMES[:5]), sym.I_w)
 
 
 def state_names(controller: Controller) -> tuple[str, ...]:
@@ -231,15 +233,15 @@ def plant_system(reference: Reference) -> ca.Function:
 def applied_torque(tau: ca.SX, p_plant: ca.SX) -> ca.SX:
     """The torque the actuators apply: the demand saturated to +-tau_max per wheel (the
     demand itself, bit for bit, with infinite limits)."""
-    limit = p_plant[5:7]
+    limit = p_plant[6:8]
     return ca.fmin(ca.fmax(tau, -limit), limit)
 
 
 def _plant_rate(q: ca.SX, nu: ca.SX, tau: ca.SX, tau_d: ca.SX, p_plant: ca.SX) -> ca.SX:
     """[q_dot, nu_dot] of the robot with its own parameters p_plant, eqs (2), (4), under
     the applied (saturated) torque."""
-    nu_dot = ca.substitute(plant_acceleration(BODY_FRAME, sym.nu, sym.tau, sym.tau_d), _robot,
-                           p_plant[0:5])
+    nu_dot = ca.substitute(plant_acceleration(BODY_FRAME, sym.nu, sym.tau, sym.tau_d, sym.I_w),
+                           _robot, p_plant[0:6])
     nu_dot = ca.substitute([nu_dot], [sym.nu, sym.tau, sym.tau_d],
                            [nu, applied_torque(tau, p_plant), tau_d])[0]
     return ca.vertcat(velocity_matrix(q) @ nu, nu_dot)

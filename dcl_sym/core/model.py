@@ -5,6 +5,12 @@ distance d ahead of it on the body axis (the general form of the model the paper
 d = 0 is the paper's "mass centre on the axle").  M and V_m are derived from the kinetic
 energy by AD (Lagrange), B from the wheel kinematics, S spans the null space of the
 constraint A; the reduced matrices of eqs (3)-(4) follow from them, with dS/dt by AD.
+
+The energy may include the wheels' spin, I_w/2 (phi_dot_l^2 + phi_dot_r^2), with I_w
+the spin inertia of each wheel about its axle (m and I already hold the wheels as parts
+of the rigid body: its mass and yaw inertia).  ``I_w`` defaults to the number 0, which
+CasADi folds away: the paper's model, expression for expression.  The simulated plant
+takes it as the parameter ``sym.I_w``.
 """
 
 from __future__ import annotations
@@ -41,32 +47,42 @@ def _at(expr: ca.SX, *pairs: tuple[ca.SX, ca.SX]) -> ca.SX:
     return ca.substitute([expr], [a for a, _ in pairs], [b for _, b in pairs])[0]
 
 
-def kinetic_energy(q: ca.SX, q_dot: ca.SX) -> ca.SX:
+def kinetic_energy(q: ca.SX, q_dot: ca.SX, I_w: ca.SX | float = 0) -> ca.SX:
     """Kinetic energy [J]; I is the inertia about the axle midpoint, so the mass centre
-    carries I - m d^2 about itself."""
-    return _at(_kinetic_energy(), (sym.q, q), (_q_dot, q_dot))
+    carries I - m d^2 about itself; I_w [kg m^2] the spin inertia of each wheel."""
+    return _at(_kinetic_energy(I_w), (sym.q, q), (_q_dot, q_dot))
 
 
-def _kinetic_energy() -> ca.SX:
+def _kinetic_energy(I_w: ca.SX | float) -> ca.SX:
     q, q_dot = sym.q, _q_dot
     theta = q[2]
     # p_c = [x + d cos(theta), y + d sin(theta)]: the mass centre
     p_c = q[:2] + sym.d * ca.vertcat(ca.cos(theta), ca.sin(theta))
     p_c_dot = time_derivative(p_c, [(q, q_dot)])
-    # T = m/2 |p_c_dot|^2 + (I - m d^2)/2 theta_dot^2
-    return sym.m / 2 * ca.sumsqr(p_c_dot) + (sym.I - sym.m * sym.d**2) / 2 * q_dot[2] ** 2
+    # T = m/2 |p_c_dot|^2 + (I - m d^2)/2 theta_dot^2 + I_w/2 |phi_dot|^2
+    return (sym.m / 2 * ca.sumsqr(p_c_dot) + (sym.I - sym.m * sym.d**2) / 2 * q_dot[2] ** 2
+            + I_w / 2 * ca.sumsqr(_wheel_rates(q, q_dot)))
 
 
-def inertia_matrix(q: ca.SX) -> ca.SX:
+def _wheel_rates(q: ca.SX, q_dot: ca.SX) -> ca.SX:
+    """[phi_dot_l, phi_dot_r] [rad/s]: each wheel rolling without slip, forward
+    positive; the right wheel forward turns the robot counter-clockwise."""
+    theta = q[2]
+    forward = ca.cos(theta) * q_dot[0] + ca.sin(theta) * q_dot[1]
+    # phi_dot_l = (forward - R theta_dot)/r, phi_dot_r = (forward + R theta_dot)/r
+    return ca.vertcat(forward - sym.R * q_dot[2], forward + sym.R * q_dot[2]) / sym.r
+
+
+def inertia_matrix(q: ca.SX, I_w: ca.SX | float = 0) -> ca.SX:
     """M(q) of eq. (1), 3x3: the Hessian of the kinetic energy in q_dot."""
-    M, _ = ca.hessian(_kinetic_energy(), _q_dot)
+    M, _ = ca.hessian(_kinetic_energy(I_w), _q_dot)
     return _at(M, (sym.q, q))
 
 
-def coriolis_matrix(q: ca.SX, q_dot: ca.SX) -> ca.SX:
+def coriolis_matrix(q: ca.SX, q_dot: ca.SX, I_w: ca.SX | float = 0) -> ca.SX:
     """V_m(q, q_dot) of eq. (1), 3x3, from the Christoffel symbols of M:
     V_m[k, j] = sum_i 1/2 (dM_kj/dq_i + dM_ki/dq_j - dM_ij/dq_k) q_dot_i."""
-    M = inertia_matrix(sym.q)
+    M = inertia_matrix(sym.q, I_w)
     dM = [ca.jacobian(M[:, j], sym.q) for j in range(3)]  # dM[j][k, i] = dM_kj / dq_i
     V_m = ca.SX.zeros(3, 3)
     for k in range(3):
@@ -80,11 +96,7 @@ def coriolis_matrix(q: ca.SX, q_dot: ca.SX) -> ca.SX:
 def input_matrix(q: ca.SX) -> ca.SX:
     """B(q) of eq. (1), 3x2, for tau = [tau_l, tau_r]: the transpose of the map from
     q_dot to the wheel rates (virtual work of the wheel torques)."""
-    theta, q_dot = q[2], _q_dot
-    forward = ca.cos(theta) * q_dot[0] + ca.sin(theta) * q_dot[1]
-    # phi_dot_l = (forward - R theta_dot)/r, phi_dot_r = (forward + R theta_dot)/r
-    wheel_rates = ca.vertcat(forward - sym.R * q_dot[2], forward + sym.R * q_dot[2]) / sym.r
-    return ca.jacobian(wheel_rates, q_dot).T
+    return ca.jacobian(_wheel_rates(q, _q_dot), _q_dot).T
 
 
 def constraint_matrix(q: ca.SX) -> ca.SX:
@@ -104,23 +116,25 @@ def velocity_matrix(q: ca.SX) -> ca.SX:
     )
 
 
-def reduced_inertia(q: ca.SX) -> ca.SX:
+def reduced_inertia(q: ca.SX, I_w: ca.SX | float = 0) -> ca.SX:
     """M_bar = (S^T B)^-1 S^T M S of eqs (3)-(4), 2x2."""
     S = velocity_matrix(q)
-    return ca.solve(S.T @ input_matrix(q), S.T @ inertia_matrix(q) @ S)
+    return ca.solve(S.T @ input_matrix(q), S.T @ inertia_matrix(q, I_w) @ S)
 
 
-def reduced_coriolis(q: ca.SX, nu: ca.SX) -> ca.SX:
+def reduced_coriolis(q: ca.SX, nu: ca.SX, I_w: ca.SX | float = 0) -> ca.SX:
     """V_bar = (S^T B)^-1 S^T (M S_dot + V_m S) of eqs (3)-(4), 2x2, along q_dot = S nu."""
     S = velocity_matrix(sym.q)
     q_dot = S @ sym.nu
     S_dot = time_derivative(S, [(sym.q, q_dot)])
-    inner = inertia_matrix(sym.q) @ S_dot + coriolis_matrix(sym.q, q_dot) @ S
+    inner = inertia_matrix(sym.q, I_w) @ S_dot + coriolis_matrix(sym.q, q_dot, I_w) @ S
     V_bar = ca.solve(S.T @ input_matrix(sym.q), S.T @ inner)
     return _at(V_bar, (sym.q, q), (sym.nu, nu))
 
 
-def plant_acceleration(q: ca.SX, nu: ca.SX, tau: ca.SX, tau_d: ca.SX) -> ca.SX:
+def plant_acceleration(q: ca.SX, nu: ca.SX, tau: ca.SX, tau_d: ca.SX,
+                       I_w: ca.SX | float = 0) -> ca.SX:
     """nu_dot of eq. (4) solved for the acceleration:
-    M_bar nu_dot + V_bar nu + tau_d = tau, with the robot's actual velocity nu."""
-    return ca.solve(reduced_inertia(q), tau - reduced_coriolis(q, nu) @ nu - tau_d)
+    M_bar nu_dot + V_bar nu + tau_d = tau, with the robot's actual velocity nu (and
+    wheels of spin inertia I_w [kg m^2])."""
+    return ca.solve(reduced_inertia(q, I_w), tau - reduced_coriolis(q, nu, I_w) @ nu - tau_d)

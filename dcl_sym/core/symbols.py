@@ -17,7 +17,7 @@ from .params import ROBOT_NAMES
 
 __all__ = [
     "ROBOT_SYMBOLS",
-    "m", "I", "R", "r", "d",
+    "m", "I", "R", "r", "d", "I_w",
     "x", "y", "theta", "q", "x_r", "y_r", "theta_r", "q_r", "x_e", "y_e", "theta_e", "q_e",
     "v", "omega", "nu", "v_c", "omega_c", "nu_c", "nu_c_dot",
     "v_r", "omega_r", "nu_r", "v_r_dot", "omega_r_dot", "nu_r_dot",
@@ -29,6 +29,9 @@ __all__ = [
 # Robot [kg, kg m^2, m, m, m], in the order of :data:`dcl_sym.core.params.ROBOT_NAMES`.
 m, I, R, r, d = (SX.sym(n) for n in ROBOT_NAMES)
 ROBOT_SYMBOLS: dict[str, SX] = {"m": m, "I": I, "R": R, "r": r, "d": d}
+#: Spin inertia of each wheel about its axle [kg m^2]: a parameter of the simulated plant
+#: only (the controllers' models have massless wheels, as the paper's).
+I_w = SX.sym("I_w")
 
 # Postures [m, m, rad]: robot (axle midpoint), reference, error coordinates (§3).
 x, y, theta = SX.sym("x"), SX.sym("y"), SX.sym("theta")

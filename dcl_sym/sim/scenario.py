@@ -23,6 +23,7 @@ from ..core.params import RobotParams
 from ..core.reference import REFERENCES
 from ..errors import ScenarioError
 from ..runtime.compiled import METHODS
+from .physics import PlantPhysics
 
 __all__ = [
     "MIN_CONTROLLER_RATE",
@@ -274,6 +275,10 @@ class Scenario:
         firmware step of that precision (:class:`dcl_sym.firmware.FirmwareController`,
         with limits ``tau_max``, anti-windup, heading unwrap and guards).  Needs
         ``controller_rate > 0``.
+    physics : PlantPhysics
+        How the plant is simulated (``[plant] engine``, ``I_w``, ``m_w``, ``friction``,
+        ``timestep``): the toolkit's model (default) or MuJoCo, which needs
+        ``controller_rate > 0``.
 
     Every disturbance step must start before ``T`` (one that starts later would never
     act); a step may end after ``T`` (it then lasts to the end of the run).
@@ -300,6 +305,7 @@ class Scenario:
     record_dt: float = 1e-3
     sensors: Sensors = field(default_factory=Sensors)
     firmware: str = ""
+    physics: PlantPhysics = field(default_factory=PlantPhysics)
 
     def __post_init__(self) -> None:
         if self.reference not in REFERENCES:
@@ -365,6 +371,9 @@ class Scenario:
             raise ScenarioError(f"`controller.firmware` must be one of "
                                 f"{', '.join(map(repr, FIRMWARE_CHOICES))} (\"\": the "
                                 f"generated CasADi step), got {self.firmware!r}")
+        if not isinstance(self.physics, PlantPhysics):
+            raise ScenarioError(f"`physics` must be a PlantPhysics, got {self.physics!r}")
+        self.physics.check(self.plant_params)
         self._check_against_horizon()
         self._check_sampled_only()
 
@@ -373,7 +382,8 @@ class Scenario:
         if self.controller_rate > 0:
             return
         given = ([f"`controller.firmware` = {self.firmware!r}"] if self.firmware else []) + (
-            [self.sensors.describe()] if not self.sensors.ideal else [])
+            [self.sensors.describe()] if not self.sensors.ideal else []) + (
+            ['`plant.engine` = "mujoco"'] if self.physics.engine == "mujoco" else [])
         if given:
             raise ScenarioError(
                 f"{' and '.join(given)} need a sampled controller: `simulation.controller_rate` "
@@ -427,7 +437,7 @@ class Scenario:
         """The scenario in the TOML layout (for the record kept with results)."""
         return {
             "robot": asdict(self.robot),
-            "plant": asdict(self.plant_params),
+            "plant": {**asdict(self.plant_params), **asdict(self.physics)},
             "controller": {"name": self.controller, "firmware": self.firmware},
             "gains": {**asdict(self.gains),
                       **{name: asdict(gains) for name, gains in self.other_gains}},

@@ -3,9 +3,11 @@ overrides, each validated by :class:`dcl_sym.sim.scenario.Scenario`.
 
 A scenario file has the sections ``[controller]`` (``name``, a key of
 :data:`dcl_sym.controllers.CONTROLLERS`), ``[robot]`` (the controller's model),
-``[plant]`` (the simulated robot; defaults to the robot), ``[gains]`` (the gains of the
-named controller; a table ``[gains.NAME]`` gives those of controller NAME, used when the
-scenario switches to it), ``[reference]`` (``name``), ``[initial]`` (``q_e``, ``nu``),
+``[plant]`` (the simulated robot; defaults to the robot; also ``engine``, ``I_w``,
+``m_w``, ``friction``, ``timestep``: how it is simulated, :class:`PlantPhysics`),
+``[gains]`` (the gains of the named controller; a table ``[gains.NAME]`` gives those of
+controller NAME, used when the scenario switches to it), ``[reference]`` (``name``),
+``[initial]`` (``q_e``, ``nu``),
 ``[disturbance.left]`` / ``[disturbance.right]`` (``base`` and ``steps`` = list of
 ``[start, end, value]``), ``[actuators]`` (``tau_max``), ``[sensors]`` (``q_noise``,
 ``nu_noise``, ``seed``, ``encoder_ticks``, ``delay``: what a sampled controller measures,
@@ -29,6 +31,7 @@ from typing import Any
 from ..controllers import CONTROLLERS
 from ..core.params import RobotParams
 from ..errors import ScenarioError
+from .physics import PlantPhysics
 from .scenario import SIMULATION_KEYS, Disturbance, Scenario, Sensors, finite
 
 __all__ = ["load_scenario", "paper_scenario", "with_overrides"]
@@ -158,6 +161,18 @@ def _gains(content: dict, base: Scenario) -> Scenario:
     return replace(base, gains=gains, other_gains=tuple(sorted(given.items())))
 
 
+_PHYSICS = {f.name for f in fields(PlantPhysics)}
+
+
+def _plant_physics(content: dict, base: Scenario, changes: dict) -> dict:
+    """``[plant]``'s physics keys (:class:`PlantPhysics`) into ``changes``; the robot's
+    keys are returned."""
+    physics = {k: v for k, v in content.items() if k in _PHYSICS}
+    if physics:
+        changes["physics"] = replace(base.physics, **physics)
+    return {k: v for k, v in content.items() if k not in _PHYSICS}
+
+
 def _changes(data: dict, base: Scenario) -> dict[str, Any]:
     """The Scenario fields set by the TOML layout ``data``."""
     changes: dict[str, Any] = {}
@@ -166,9 +181,14 @@ def _changes(data: dict, base: Scenario) -> dict[str, Any]:
         if section in _SECTIONS:
             cls = _SECTIONS[section]
             names = {f.name for f in fields(cls)}
+            if section == "plant":
+                content = _plant_physics(content, base, changes)
+                if not content:  # physics alone: the plant stays the robot
+                    continue
             for key in content:
                 if key not in names:
-                    raise _unknown(section, key, names)
+                    raise _unknown(section, key, names | (_PHYSICS if section == "plant"
+                                                          else set()))
             current = getattr(base, "plant_params" if section == "plant" else section)
             try:
                 changes[section] = replace(current, **content)

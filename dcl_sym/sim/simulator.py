@@ -74,10 +74,11 @@ DIVERGED_LIMIT = 1e8
 
 def scenario_params(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
     """The controller's parameter vector p (its robot model, then its gains) and the
-    plant's p_plant (7: the simulated robot, then each wheel's torque limit)."""
+    plant's p_plant (8: the simulated robot, its wheels' spin inertia, then each wheel's
+    torque limit)."""
     p = scenario.descriptor.param_vector(scenario.robot, scenario.gains)
     plant = [getattr(scenario.plant_params, n) for n in ROBOT_NAMES]
-    return p, np.array([*plant, *scenario.tau_max])
+    return p, np.array([*plant, scenario.physics.I_w, *scenario.tau_max])
 
 
 def disturbance(scenario: Scenario, times: np.ndarray) -> np.ndarray:

@@ -80,7 +80,7 @@ static void reference(double t, double signals[9]) {
 }
 
 static void plant(double t, double Y[6], const double tau[2], const double tau_d[2],
-                  const double p_plant[7], double h) {
+                  const double p_plant[8], double h) {
   double Y_next[6];
   int i;
   const casadi_real *arg[dcl_plant_rk4_figure_eight_SZ_ARG];
@@ -97,8 +97,9 @@ int main(void) {
   /* p: m, I, R, r, d, delta, k1, k2, k3, k4, sigma1, sigma2, c1, c2, kappa, mu */
   const double p[16] = {3.0, 0.1, 0.25, 0.3, 0.1, 1.0, 2.0, 2.0, 2.0, 3.0,
                         5.0, 5.0, 4.0, 4.0, 10.0, 2000.0};
-  /* the simulated robot: m, I, R, r, d, and each wheel's actuator limit (none) */
-  const double p_plant[7] = {3.0, 0.1, 0.25, 0.3, 0.1, HUGE_VAL, HUGE_VAL};
+  /* the simulated robot: m, I, R, r, d, the wheels' spin inertia I_w (none), and each
+     wheel's actuator limit (none) */
+  const double p_plant[8] = {3.0, 0.1, 0.25, 0.3, 0.1, 0.0, HUGE_VAL, HUGE_VAL};
   const double q_e0[3] = {0.2, -0.2, -PI / 2};
   const double dt = 1.0 / RATE, T = 4 * PI;
   const long n = (long)ceil(T * RATE - 1e-9);
