@@ -121,6 +121,7 @@ def _simulate(args: argparse.Namespace) -> int:
     from .fileio import check_output_dir, check_output_file
     from .sim.figures import draw_figures
     from .sim.metrics import METRIC_UNITS
+    from .sim.mujoco_plant import INTEGRATOR
     from .sim.results import OUTPUT_FORMATS
     from .sim.simulator import Simulator
 
@@ -131,6 +132,8 @@ def _simulate(args: argparse.Namespace) -> int:
     result = Simulator(args.cache).run(scenario)
     how = (f"{scenario.method}, rtol {scenario.rtol:g}, atol {scenario.atol:g}"
            if scenario.method == "dopri5" else f"rk4, h {scenario.h:g} s")
+    if scenario.physics.engine == "mujoco":
+        how = f"MuJoCo {INTEGRATOR}, h <= {scenario.physics.timestep:g} s"
     print(f"simulated {scenario.T:g} s ({result.steps} steps of {how}; controller "
           f"{scenario.controller}, "
           f"reference {scenario.reference}); {len(result.t)} records")

@@ -20,6 +20,10 @@
   it does not depend on the sampling once the samples resolve the torque); a held
   (sampled) torque adds its jumps.  A chattering torque has a total variation many
   times that of a smooth one of the same size.
+- ``peak_wheel_slip``, ``peak_side_slip`` [m/s], ``slip_time`` [s] (a run on MuJoCo,
+  whose output ``slip`` holds each wheel's rim speed less its hub's ground speed and the
+  axle's sideways speed): the largest |slip| of a wheel, the largest sideways speed, and
+  the time during which a wheel or the axle slips by more than :data:`SLIP_THRESHOLD`.
 - ``control_effort`` [N^2 m^2 s]: the integral of |tau|^2 = tau_l^2 + tau_r^2 over the
   run (trapezoidal over the solution's samples; for a held torque the trapezoid across a
   sample instant mixes the old and the new value over one integrator step).
@@ -37,8 +41,8 @@ import math
 
 import numpy as np
 
-__all__ = ["METRIC_UNITS", "compute_metrics", "settling_time", "observer_steps",
-           "chattering_index", "control_effort", "errors_after"]
+__all__ = ["METRIC_UNITS", "SLIP_THRESHOLD", "compute_metrics", "slip_metrics", "settling_time",
+           "observer_steps", "chattering_index", "control_effort", "errors_after"]
 
 #: The unit of every metric (and of the fields of each ``observer`` entry).
 METRIC_UNITS = {
@@ -46,8 +50,11 @@ METRIC_UNITS = {
     "peak_position_error": "m", "rms_heading_error": "rad", "peak_heading_error": "rad",
     "peak_torque": "N m", "chattering": "N m/s", "control_effort": "N^2 m^2 s", "observer.t": "s",
     "observer.height": "N m", "observer.convergence_time": "s", "observer.overshoot": "%",
-    "observer.error_0_5s": "N m",
+    "observer.error_0_5s": "N m", "peak_wheel_slip": "m/s", "peak_side_slip": "m/s",
+    "slip_time": "s",
 }
+#: A wheel slips when its rim and its hub's ground speed differ by more than this [m/s].
+SLIP_THRESHOLD = 0.01
 
 
 def _last_exit(t: np.ndarray, excess: np.ndarray) -> float:
@@ -165,6 +172,15 @@ def errors_after(t: np.ndarray, q_e: np.ndarray, start: float) -> dict:
                            float(heading.max())), strict=True))
 
 
+def slip_metrics(t: np.ndarray, slip: np.ndarray) -> dict:
+    """peak_wheel_slip, peak_side_slip [m/s] and slip_time [s] of ``slip`` (N, 3):
+    [left wheel, right wheel, sideways] [m/s] at times t (N,)."""
+    slipping = (np.abs(slip) > SLIP_THRESHOLD).any(axis=1).astype(float)
+    return {"peak_wheel_slip": float(np.max(np.abs(slip[:, 0:2]))),
+            "peak_side_slip": float(np.max(np.abs(slip[:, 2]))),
+            "slip_time": float(np.sum(np.diff(t) * slipping[:-1]))}
+
+
 def compute_metrics(result, band: float = 0.01, dense=None) -> dict:
     """Every metric of a :class:`dcl_sym.sim.results.SimulationResult` (see module doc).
 
@@ -183,7 +199,9 @@ def compute_metrics(result, band: float = 0.01, dense=None) -> dict:
     def peak(x):
         return float(np.max(x[after])) if after.any() else math.nan
 
+    slip = getattr(result, "outputs", {}).get("slip")
     return {
+        **({} if slip is None else slip_metrics(t, slip)),
         "settling_band": band,
         "settling_time": ts,
         "rms_position_error": rms(position),

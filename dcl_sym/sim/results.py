@@ -16,13 +16,16 @@ from ..fileio import atomic_write_bytes, atomic_write_text
 from .metrics import METRIC_UNITS
 from .scenario import Scenario
 
-__all__ = ["MEASUREMENT_UNITS", "OUTPUT_FORMATS", "SimulationResult"]
+__all__ = ["ENGINE_UNITS", "MEASUREMENT_UNITS", "OUTPUT_FORMATS", "SimulationResult"]
 
 #: File formats of :meth:`SimulationResult.save`, by extension.
 OUTPUT_FORMATS = (".npz", ".csv")
 #: The measurements a sampled run with non-ideal sensors records (held over each
 #: sample interval, like the torque): what the controller step was given.
 MEASUREMENT_UNITS = {"q_meas": ("m", "m", "rad"), "nu_meas": ("m/s", "rad/s")}
+#: What a run on MuJoCo records besides (:mod:`dcl_sym.sim.mujoco_run`): the wheel
+#: angles and the slip (left wheel, right wheel, sideways).
+ENGINE_UNITS = {"phi": ("rad", "rad"), "slip": ("m/s", "m/s", "m/s")}
 
 
 #: Columns of the CSV record that every run has: (array, component names, units).
@@ -145,7 +148,7 @@ class SimulationResult:
         state = self.scenario.descriptor.state
         if state:
             columns.append((self.xc, tuple(n for n, _ in state), tuple(u for _, u in state)))
-        units_of = {**MEASUREMENT_UNITS, **laws.units}
+        units_of = {**MEASUREMENT_UNITS, **ENGINE_UNITS, **laws.units}
         for name, values in self.outputs.items():
             units = units_of.get(name, ("",) * values.shape[1])
             columns.append((values, tuple(f"{name}_{k}" for k in range(values.shape[1])),

@@ -61,6 +61,11 @@ class SensorModel:
         return np.array([self.r * (speeds[0] + speeds[1]) / 2,
                          self.r * (speeds[1] - speeds[0]) / (2 * self.R)])
 
+    def set_wheel_angles(self, phi: np.ndarray) -> None:
+        """The true wheel angles [rad] (left, right), from a plant that has them (MuJoCo),
+        instead of integrating them with :meth:`advance`."""
+        self.phi = np.array(phi, dtype=float)
+
     def advance(self, t: np.ndarray, Y: np.ndarray) -> None:
         """Integrate the true wheel angles over one interval of the plant's solution
         (times t, states Y, the interval's start and end included)."""

@@ -30,7 +30,6 @@ A run that diverges (a non-finite or exploding state) stops with
 
 from __future__ import annotations
 
-import math
 from functools import cache, lru_cache
 from pathlib import Path
 
@@ -54,9 +53,11 @@ from ..runtime.compiled import DIVERGED, FN_FAILED, STEP_UNDERFLOW, CompiledFunc
 from ..runtime.firmware import FirmwareController
 from .memory import SAMPLES_PER_STEP, check_memory, steps_estimate
 from .metrics import compute_metrics
+from .mujoco_run import run_mujoco
 from .results import MEASUREMENT_UNITS, SimulationResult
 from .scenario import Scenario
 from .sensors import SensorModel
+from .timeline import disturbance, record_times, sample_times, segments
 
 __all__ = [
     "SimulationError",
@@ -79,32 +80,6 @@ def scenario_params(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
     p = scenario.descriptor.param_vector(scenario.robot, scenario.gains)
     plant = [getattr(scenario.plant_params, n) for n in ROBOT_NAMES]
     return p, np.array([*plant, scenario.physics.I_w, *scenario.tau_max])
-
-
-def disturbance(scenario: Scenario, times: np.ndarray) -> np.ndarray:
-    """tau_d at the given times, (N, 2)."""
-    return np.column_stack([scenario.left.at(times), scenario.right.at(times)])
-
-
-def _switches(scenario: Scenario, start: float, end: float) -> list[float]:
-    """Disturbance switch times strictly inside (start, end), sorted."""
-    times = scenario.left.switch_times() | scenario.right.switch_times()
-    return sorted(b for b in times if start < b < end)
-
-
-def segments(scenario: Scenario, start: float, end: float) -> tuple[np.ndarray, np.ndarray]:
-    """Breakpoints start < switches < end and the disturbance on each segment."""
-    breaks = np.array([start, *_switches(scenario, start, end), end])
-    return breaks, disturbance(scenario, (breaks[:-1] + breaks[1:]) / 2)
-
-
-def record_times(scenario: Scenario) -> np.ndarray:
-    """The record grid: t = k record_dt in [0, T], every disturbance switch, and T."""
-    dt = scenario.record_dt
-    grid = np.arange(math.floor(scenario.T / dt * (1 + 1e-12)) + 1) * dt
-    grid = grid[grid <= scenario.T]
-    return np.unique(np.concatenate([grid, _switches(scenario, 0.0, scenario.T),
-                                     [scenario.T]]))
 
 
 @cache
@@ -210,7 +185,15 @@ class Simulator:
         """
         check_memory(scenario, record)
         run = self._run_sampled if scenario.controller_rate > 0 else self._run_continuous
+        if scenario.physics.engine == "mujoco":
+            run = self._run_mujoco
         return run(scenario, record)
+
+    def _run_mujoco(self, scenario: Scenario, record: bool) -> SimulationResult:
+        """The sampled run on the MuJoCo plant (:func:`dcl_sym.sim.mujoco_run.run_mujoco`),
+        with the same controller step as :meth:`_run_sampled`."""
+        step = self._sampled_step(scenario, 1.0 / scenario.controller_rate)
+        return _finish(*run_mujoco(scenario, step, initial_state(scenario), record))
 
     def _options(self, scenario: Scenario, n_sub: int) -> dict:
         return {"method": scenario.method, "rtol": scenario.rtol, "atol": scenario.atol,
@@ -247,17 +230,7 @@ class Simulator:
         reference = self.compiled(f"dcl_reference_{scenario.reference}", scenario.descriptor)
         _, p_plant = scenario_params(scenario)
         options = self._options(scenario, 1)
-        # samples at k / rate exactly, the last interval shortened to end at T
-        n_samples = math.ceil(scenario.T / period - 1e-9)
-        samples = np.minimum(np.arange(n_samples + 1) * period, scenario.T)
-        # a sample within rounding of a disturbance switch (7.5 s at 600 Hz is
-        # 4500 * (1/600) = 7.500000000000001) is the switch: else the switch would cut a
-        # segment of one ulp, on which the adaptive step underflows
-        switches = np.array(_switches(scenario, 0.0, scenario.T))
-        if len(switches):
-            nearest = switches[np.argmin(np.abs(samples[:, None] - switches), axis=1)]
-            close = np.abs(samples - nearest) <= 1e-9 * period
-            samples = np.where(close, nearest, samples)
+        samples = sample_times(scenario)
         t_rec = record_times(scenario) if record and scenario.record_dt > 0 else None
         X0 = initial_state(scenario)
         Y = np.concatenate([X0[0:5], X0[-1:]])

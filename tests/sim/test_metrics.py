@@ -4,7 +4,13 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from dcl_sym.sim.metrics import chattering_index, compute_metrics, observer_steps, settling_time
+from dcl_sym.sim.metrics import (
+    chattering_index,
+    compute_metrics,
+    observer_steps,
+    settling_time,
+    slip_metrics,
+)
 
 t = np.linspace(0, 10, 1001)
 
@@ -59,3 +65,14 @@ def test_compute_metrics_keys():
                              tau_d=np.zeros((len(t), 2)), tau_hat=np.zeros((len(t), 2)))
     m = compute_metrics(result)
     assert m["settling_time"] == 0.0 and m["peak_torque"] == 1.0 and m["observer"] == []
+
+
+def test_slip_metrics_peaks_and_the_time_a_wheel_slips():
+    times = np.linspace(0.0, 1.0, 1001)
+    slip = np.zeros((len(times), 3))
+    slip[(times >= 0.2) & (times < 0.5), 1] = 0.05  # the right wheel spins for 0.3 s
+    slip[:, 2] = 0.004 * np.sin(times)              # sideways creep below the threshold
+    m = slip_metrics(times, slip)
+    assert m["peak_wheel_slip"] == 0.05
+    assert m["peak_side_slip"] == pytest.approx(0.004 * np.sin(1.0))
+    assert m["slip_time"] == pytest.approx(0.3, abs=1.5e-3)

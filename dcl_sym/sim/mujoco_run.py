@@ -1,0 +1,110 @@
+"""A sampled run on the MuJoCo plant (``[plant] engine = "mujoco"``): the controller
+step, as on hardware, at each sample k / rate, given what the sensors measure (the
+posture from the chassis joints, the velocity or the wheel encoders from MuJoCo's wheel
+angles), the torque held while MuJoCo steps the robot to the next sample.
+
+The result has the usual arrays and metrics; its solution is every MuJoCo step.  The
+reference heading theta_r is the reference's heading unwrapped along the samples (the
+model's loop integrates it from omega_r: the same continuous angle).  Two outputs are
+the engine's own: ``phi`` (N, 2), the wheel angles [rad], and ``slip`` (N, 3), each
+wheel's rim speed less its hub's ground speed and the axle midpoint's sideways speed
+[m/s] (all 0 for wheels that roll without slipping).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from ..controllers.closed_loop import reference_function, reference_input
+from ..core import symbols as sym
+from ..core.reference import REFERENCES
+from ..core.tracking import error_transform
+from .mujoco_plant import MujocoPlant
+from .results import MEASUREMENT_UNITS, SimulationResult
+from .scenario import Scenario
+from .sensors import SensorModel
+from .timeline import disturbance, record_times, sample_times, segments
+
+__all__ = ["run_mujoco"]
+
+_error_fun = ca.Function("q_e", [sym.q, sym.q_r], [error_transform(sym.q, sym.q_r)])
+
+
+def _wrap(angle: float) -> float:
+    return float(np.arctan2(np.sin(angle), np.cos(angle)))
+
+
+def run_mujoco(scenario: Scenario, step, X0: np.ndarray, record: bool
+               ) -> tuple[SimulationResult, SimulationResult | None]:
+    """(solution, record or None) of ``scenario`` on MuJoCo.
+
+    ``step`` is the sampled controller step ``(t, q, nu, ref, xc, dt) -> (tau, xc_new,
+    nu_c, extras)`` (:meth:`dcl_sym.sim.simulator.Simulator._sampled_step`), ``X0`` the
+    closed-loop state at t = 0 (posture, velocity, controller state, theta_r)."""
+    plant = MujocoPlant(scenario.plant_params, scenario.physics)
+    plant.reset(X0[0:3], X0[3:5])
+    reference = reference_function(REFERENCES[scenario.reference])
+    sensors = None if scenario.sensors.ideal else SensorModel(scenario)
+    limit = np.array(scenario.tau_max)
+    samples = sample_times(scenario)
+    xc, theta_r, last = X0[5:-1].copy(), float(X0[-1]), 0.0
+    heading = theta_r  # the reference's principal heading at the last sample
+    blocks, held = [], []
+    for k in range(len(samples) - 1):
+        t0, t1 = samples[k], samples[k + 1]
+        signals = np.array(reference(t0)).ravel()
+        theta_r += _wrap(signals[8] - heading)
+        heading = signals[8]
+        now = plant.state()
+        Y = np.concatenate([now[1:6], [theta_r]])
+        if sensors is None:
+            q, nu = Y[0:3], Y[3:5]
+        else:
+            sensors.set_wheel_angles(now[6:8])
+            q, nu = sensors.measure(t0, Y)
+        tau, xc, nu_c, extra = step(t0, q, nu, reference_input(signals, theta_r), xc,
+                                    t0 - last)
+        last = t0
+        applied = np.clip(tau, -limit, limit)
+        breaks, tau_d = segments(scenario, t0, t1)
+        rows = [now, *(plant.advance(b, applied, d)
+                       for b, d in zip(breaks[1:], tau_d, strict=True))]
+        block = np.vstack(rows)
+        # the interval's start (the new torque) and its steps; its end is the next start
+        blocks.append(block if k == len(samples) - 2 else block[:-1])
+        measured = () if sensors is None else (np.array(q), np.array(nu))
+        held.append((applied, xc, nu_c, *extra, *measured))
+    states = np.vstack(blocks)
+    counts = [len(b) for b in blocks]
+    values = [np.repeat(np.array([h[i] for h in held]), counts, axis=0)
+              for i in range(len(held[0]))]
+    solution = _result(scenario, states, values, len(states) - 1)
+    if not record or scenario.record_dt <= 0:
+        return solution, None
+    t_rec = record_times(scenario)
+    index = np.clip(np.searchsorted(samples, t_rec, side="right") - 1, 0, len(held) - 1)
+    rows = np.column_stack([np.interp(t_rec, states[:, 0], states[:, j])
+                            for j in range(states.shape[1])])
+    rec_values = [np.array([h[i] for h in held])[index] for i in range(len(held[0]))]
+    return solution, _result(scenario, rows, rec_values, solution.steps)
+
+
+def _result(scenario: Scenario, states: np.ndarray, values: list, steps: int
+            ) -> SimulationResult:
+    """The run's arrays from MuJoCo's states (rows of :meth:`MujocoPlant.state`) and the
+    held controller outputs (tau, xc, nu_c, *outputs, *measurements) at each row."""
+    t, q, nu = states[:, 0], states[:, 1:4], states[:, 4:6]
+    signals = np.array(reference_function(REFERENCES[scenario.reference]).map(len(t))(t))
+    heading0 = float(signals[8, 0])
+    theta_r = heading0 + np.unwrap(signals[8] - heading0)
+    q_r = np.column_stack([signals[0], signals[1], theta_r])
+    q_e = np.array(_error_fun.map(len(t))(q.T, q_r.T)).T
+    tau, xc, nu_c, *extra = values
+    names = list(scenario.descriptor.built.outputs)
+    if not scenario.sensors.ideal:
+        names += list(MEASUREMENT_UNITS)
+    outputs = {**dict(zip(names, extra, strict=True)), "phi": states[:, 6:8],
+               "slip": states[:, 8:11]}
+    return SimulationResult(scenario, t, q, q_r, q_e, nu, nu_c, tau, disturbance(scenario, t),
+                            xc, outputs, steps)
