@@ -408,6 +408,33 @@ def _margins_arguments(parser: argparse.ArgumentParser) -> None:
     parser.set_defaults(func=_margins)
 
 
+def _crosscheck(args: argparse.Namespace) -> int:
+    from .fileio import check_output_dir
+    from .sim.physics import require_mujoco
+    from .sim.simulator import Simulator
+    from .studies.engine_check import crosscheck
+
+    require_mujoco()
+    check_output_dir(args.out)
+    found = crosscheck(Simulator(args.cache), args.out)
+    open_loop, closed = found["open_loop"], found["closed_loop"]
+    print(f"open loop, 5 s, {open_loop['path']:.1f} m: model and MuJoCo within "
+          f"{open_loop['position'] * 1e3:.3g} mm ({open_loop['position_pct']:.3g} % of the "
+          f"path), {open_loop['heading'] * 1e3:.3g} mrad")
+    for name, wrong in found["wrong_robots"].items():
+        print(f"  {name}: {wrong['position']:.3g} m ({wrong['position_pct']:.3g} %)")
+    print(f"the paper's scenario at 1 kHz: within {closed['position'] * 1e3:.3g} mm, "
+          f"{closed['torque']:.3g} N m ({closed['torque_pct']:.3g} % of the peak torque)")
+    print(f"wrote {args.out}/crosscheck.json, {args.out}/model_vs_mujoco.png")
+    return 0
+
+
+def _crosscheck_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", required=True, help="folder for crosscheck.json and the figure")
+    parser.add_argument("--cache", default="build/cache", help="compiled-library cache")
+    parser.set_defaults(func=_crosscheck)
+
+
 #: The sub-commands, in the order of ``dcl-sym --help``: (name, help, their arguments).
 _COMMANDS = (
     ("verify", "check every claim of the paper by machine", _verify_arguments),
@@ -421,6 +448,8 @@ _COMMANDS = (
     ("margins", "stability margins of a controller's continuous and sampled loops "
      "(eigenvalues, spectral radius, delay margins, lowest stable rates)",
      _margins_arguments),
+    ("crosscheck", "the model against MuJoCo, open loop and in the paper's closed loop "
+     "(needs the extra mujoco)", _crosscheck_arguments),
 )
 
 

@@ -24,6 +24,7 @@ from ..sim.scenario_toml import load_scenario
 
 __all__ = [
     "COLUMNS",
+    "ENGINE_SCENARIOS",
     "SCENARIOS",
     "TRANSIENT",
     "check_transient",
@@ -38,6 +39,8 @@ __all__ = [
 #: The shipped comparison scenarios (``dcl_sym/sim/scenarios/NAME.toml``), in table order.
 SCENARIOS = ("paper", "paper_sampled", "torque_limit", "model_mismatch", "circle",
              "slow_eight", "reversing")
+#: Shipped scenarios on the MuJoCo plant (the extra ``mujoco``): by name, not in ``all``.
+ENGINE_SCENARIOS = ("mujoco_slip",)
 #: The default transient [s]: errors are measured on [TRANSIENT, T].
 TRANSIENT = 5.0
 #: Columns of ``compare.csv``, with their units.
@@ -46,9 +49,12 @@ COLUMNS = (
     ("rms_position_error", "m"), ("peak_position_error", "m"),
     ("rms_heading_error", "rad"), ("peak_heading_error", "rad"),
     ("settling_time", "s"), ("peak_torque", "N m"), ("control_effort", "N^2 m^2 s"),
-    ("torque_variation", "N m/s"), ("observer_convergence_time", "s"), ("steps", ""),
+    ("torque_variation", "N m/s"), ("observer_convergence_time", "s"),
+    ("peak_wheel_slip", "m/s"), ("peak_side_slip", "m/s"), ("slip_time", "s"), ("steps", ""),
     ("note", ""),
 )
+#: The slip columns: measured on MuJoCo only (NaN on the model, whose wheels never slip).
+SLIP_COLUMNS = ("peak_wheel_slip", "peak_side_slip", "slip_time")
 _METRICS = tuple(name for name, unit in COLUMNS if unit)
 
 
@@ -72,7 +78,7 @@ def resolve_scenarios(names: Sequence[str] | str | None = None) -> list[tuple[st
         names = [n.strip() for n in names.split(",") if n.strip()]
     out = []
     for name in names:
-        if name in SCENARIOS:
+        if name in SCENARIOS or name in ENGINE_SCENARIOS:
             out.append((name, shipped_scenario(name)))
         elif name.endswith(".toml") or Path(name).is_file():
             if not Path(name).is_file():
@@ -80,8 +86,9 @@ def resolve_scenarios(names: Sequence[str] | str | None = None) -> list[tuple[st
                                     f"or a shipped scenario: {', '.join(SCENARIOS)}")
             out.append((Path(name).stem, load_scenario(name)))
         else:
-            raise ScenarioError(f"unknown scenario {name!r}; known: {', '.join(SCENARIOS)}, "
-                                "all, or the path of a TOML scenario file")
+            raise ScenarioError(f"unknown scenario {name!r}; known: "
+                                f"{', '.join(SCENARIOS + ENGINE_SCENARIOS)}, all, or the path "
+                                "of a TOML scenario file")
     labels = [label for label, _ in out]
     if len(set(labels)) != len(labels):
         raise ScenarioError(f"a scenario is named twice: {labels}")
@@ -156,6 +163,7 @@ def _row(scenario: Scenario, solution, transient: float) -> dict:
         "control_effort": solution.metrics["control_effort"],
         "torque_variation": solution.metrics["chattering"],
         "observer_convergence_time": convergence,
+        **{key: solution.metrics.get(key, math.nan) for key in SLIP_COLUMNS},
         "steps": solution.steps,
     }
 

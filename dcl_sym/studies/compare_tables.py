@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..fileio import atomic_write_text
+from ..sim.metrics import SLIP_THRESHOLD
 from .compare_rows import COLUMNS, TRANSIENT
 from .tuning import TuningSpec
 
@@ -77,11 +78,18 @@ _MD = (
     ("TV(τ)/T [N m/s]", "torque_variation", 1.0),
     ("observer conv. [s]", "observer_convergence_time", 1.0),
 )
+#: Shown when a row has them (a run on MuJoCo): the slip.
+_MD_SLIP = (
+    ("peak wheel slip [m/s]", "peak_wheel_slip", 1.0),
+    ("slipping [s]", "slip_time", 1.0),
+)
 
 
 def markdown(comparison: Comparison) -> str:
     """The table in Markdown, with its caption (the definitions) and the notes."""
     t = comparison.transient
+    slipped = any(math.isfinite(row.get("peak_wheel_slip", math.nan)) for row in comparison.rows)
+    columns = _MD + (_MD_SLIP if slipped else ())
     lines = [
         f"Posture errors after the transient, on [{t:g} s, T] (time-weighted RMS and "
         "peak of sqrt(x_e² + y_e²) and of |θ_e| wrapped to (−π, π]); settling: the first "
@@ -91,10 +99,12 @@ def markdown(comparison: Comparison) -> str:
         "worst convergence time of the disturbance estimate over the steps (to 5 % of the "
         "step; — without an observer). All from the solution (every accepted step). "
         "† the scenario's v_r is outside the range the controller's claims cover (run "
-        "anyway).",
+        "anyway)." + (" Slip (MuJoCo): the largest |rim speed − hub speed| of a wheel, and "
+                      "the time a wheel or the axle slips by more than "
+                      f"{SLIP_THRESHOLD:g} m/s." if slipped else ""),
         "",
-        "| scenario | controller | gains | " + " | ".join(h for h, _, _ in _MD) + " |",
-        "|" + "---|" * (3 + len(_MD)),
+        "| scenario | controller | gains | " + " | ".join(h for h, _, _ in columns) + " |",
+        "|" + "---|" * (3 + len(columns)),
     ]
     notes = []
     for row in comparison.rows:
@@ -102,10 +112,10 @@ def markdown(comparison: Comparison) -> str:
         if row["status"] == "diverged":
             notes.append(f"{row['scenario']} / {row['controller']} ({row['gains']}): "
                          f"{row['note']}")
-            cells = [f"**diverged** [{len(notes)}]"] + [""] * (len(_MD) - 1)
+            cells = [f"**diverged** [{len(notes)}]"] + [""] * (len(columns) - 1)
         else:
             cells = [_fmt(row[key], scale, nan="never" if key == "settling_time" else "—",
-                          inf="not converged") for _, key, scale in _MD]
+                          inf="not converged") for _, key, scale in columns]
         lines.append(f"| {row['scenario']} | {name} | {row['gains']} | "
                      + " | ".join(cells) + " |")
     if notes:

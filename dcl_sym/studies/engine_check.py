@@ -19,8 +19,10 @@ does not.  :func:`engine_figure` draws the two runs' paths, torques and slip.
 from __future__ import annotations
 
 import io
+import json
 import math
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -28,12 +30,14 @@ from matplotlib.figure import Figure
 
 from ..controllers.closed_loop import plant_rk4_step
 from ..core.reference import REFERENCES
-from ..fileio import atomic_write_bytes
-from ..sim.mujoco_plant import MujocoPlant
+from ..fileio import atomic_write_bytes, atomic_write_text
+from ..sim.mujoco_plant import MujocoPlant, mjcf
 from ..sim.scenario import Scenario
+from ..sim.scenario_toml import paper_scenario
 from ..sim.simulator import scenario_params
 
-__all__ = ["closed_loop_check", "demo_torque", "engine_figure", "open_loop_check"]
+__all__ = ["closed_loop_check", "crosscheck", "demo_torque", "engine_figure",
+           "open_loop_check", "wrong_robots"]
 
 
 def demo_torque(t: float) -> np.ndarray:
@@ -140,3 +144,51 @@ def engine_figure(model_result, mujoco_result, path: str | Path, title: str = ""
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", dpi=110)
     return atomic_write_bytes(Path(path), buffer.getvalue())
+
+
+def _swapped_wheels(xml: str) -> str:
+    """The MJCF with the left motor on the right wheel and the right motor on the left:
+    the turn's sign convention reversed."""
+    return (xml.replace('joint="phi_l"', 'joint="SWAP"').replace('joint="phi_r"', 'joint="phi_l"')
+            .replace('joint="SWAP"', 'joint="phi_r"'))
+
+
+def wrong_robots(scenario: Scenario) -> dict[str, tuple[Scenario, str]]:
+    """Robots built wrongly on purpose, each (the model's scenario, MuJoCo's MJCF), that
+    the open-loop check must fail: the wheels swapped, the offset reversed, and wheel
+    inertia that the model does not know."""
+    plant, physics = scenario.plant_params, scenario.physics
+    right = mjcf(plant, physics)
+    return {
+        "wheels swapped": (scenario, _swapped_wheels(right)),
+        "offset reversed": (scenario, mjcf(replace(plant, d=-plant.d), physics)),
+        "wheel inertia unknown to the model": (replace(scenario, physics=replace(
+            physics, I_w=0.0)), right),
+    }
+
+
+def crosscheck(simulator, out: str | Path) -> dict:
+    """The whole check, as ``dcl-sym crosscheck`` runs it: open loop with wheels of 0.2 kg
+    and 0.01 kg m^2 (and MuJoCo's step halved, and the wrong robots), then the paper's
+    scenario at 1 kHz on both engines; writes ``OUT/crosscheck.json`` and
+    ``OUT/model_vs_mujoco.png``, returns the numbers."""
+    out = Path(out)
+    base = paper_scenario()
+    wheels = replace(base, physics=replace(base.physics, I_w=0.01, m_w=0.2))
+    numbers = {"open_loop": _trimmed(open_loop_check(wheels)),
+               "open_loop_halved_step": _trimmed(open_loop_check(replace(
+                   wheels, physics=replace(wheels.physics, timestep=wheels.physics.timestep / 2))))}
+    numbers["wrong_robots"] = {name: _trimmed(open_loop_check(scenario, xml=xml))
+                               for name, (scenario, xml) in wrong_robots(wheels).items()}
+    sampled = replace(base, controller_rate=1000.0)
+    model = simulator.run(sampled)
+    engine = simulator.run(replace(sampled, physics=replace(base.physics, engine="mujoco")))
+    numbers["closed_loop"] = closed_loop_check(model, engine)
+    engine_figure(model, engine, out / "model_vs_mujoco.png",
+                  "the paper's scenario at 1 kHz: the model and MuJoCo (friction 100)")
+    atomic_write_text(out / "crosscheck.json", json.dumps(numbers, indent=2) + "\n")
+    return numbers
+
+
+def _trimmed(check: dict) -> dict:
+    return {k: v for k, v in check.items() if k not in ("model", "mujoco")}

@@ -3,8 +3,6 @@ MuJoCo: with friction that no wheel overcomes, the two engines agree open loop a
 the paper's closed loop; a robot built with its wheels swapped or its offset reversed
 does not, so the check can fail."""
 
-from dataclasses import replace
-
 import numpy as np
 import pytest
 
@@ -12,18 +10,19 @@ from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
 
 pytest.importorskip("mujoco")
 
-from dcl_sym.sim.mujoco_plant import mjcf  # noqa: E402
-from dcl_sym.studies.engine_check import closed_loop_check, open_loop_check  # noqa: E402
+from dcl_sym.studies.compare_rows import (  # noqa: E402
+    SCENARIOS,
+    compare_rows,
+    resolve_scenarios,
+)
+from dcl_sym.studies.engine_check import (  # noqa: E402
+    closed_loop_check,
+    open_loop_check,
+    wrong_robots,
+)
 
 #: Wheels with mass and spin inertia, known to both engines.
 WHEELS = with_overrides(paper_scenario(), ["plant.I_w=0.01", "plant.m_w=0.2"])
-
-
-def _swapped_wheels(xml: str) -> str:
-    """The left motor on the right wheel and the right motor on the left one: the turn's
-    sign convention reversed."""
-    return (xml.replace('joint="phi_l"', 'joint="SWAP"').replace('joint="phi_r"', 'joint="phi_l"')
-            .replace('joint="SWAP"', 'joint="phi_r"'))
 
 
 @pytest.fixture(scope="module")
@@ -44,16 +43,9 @@ def test_halving_mujocos_step_changes_nothing_that_matters(agreed):
     assert gap < 1e-3 * agreed["position"] + 1e-4
 
 
-@pytest.mark.parametrize("wrong", ["wheels swapped", "offset reversed", "wheel inertia"])
+@pytest.mark.parametrize("wrong", list(wrong_robots(WHEELS)))
 def test_a_wrong_robot_fails_the_open_loop_check(wrong):
-    plant, physics = WHEELS.plant_params, WHEELS.physics
-    scenario, xml = WHEELS, None
-    if wrong == "wheels swapped":
-        xml = _swapped_wheels(mjcf(plant, physics))
-    elif wrong == "offset reversed":
-        xml = mjcf(replace(plant, d=-plant.d), physics)
-    else:  # the model without the wheels' spin inertia that MuJoCo has
-        xml, scenario = mjcf(plant, physics), with_overrides(WHEELS, ["plant.I_w=0"])
+    scenario, xml = wrong_robots(WHEELS)[wrong]
     assert open_loop_check(scenario, xml=xml)["position_pct"] > 5
 
 
@@ -65,3 +57,14 @@ def test_the_papers_closed_loop_agrees_on_both_engines(simulator):
     check = closed_loop_check(model, engine)
     assert check["position"] < 1e-3
     assert check["torque_pct"] < 1.0
+
+
+def test_mujoco_slip_is_a_comparison_scenario_with_the_slip_in_its_rows(simulator):
+    assert "mujoco_slip" not in SCENARIOS  # `all` needs no extra
+    [(label, scenario)] = resolve_scenarios("mujoco_slip")
+    assert scenario.physics.engine == "mujoco" and scenario.physics.friction == 0.8
+    rows, _ = compare_rows(simulator, ["kanayama_pi"], [(label, scenario)], record=False)
+    [row] = rows
+    assert row["status"] == "ok"
+    assert row["peak_wheel_slip"] > 0.1 and row["slip_time"] > 0.05  # the PI loop spins them
+    assert row["rms_position_error"] < 5e-3  # and recovers
