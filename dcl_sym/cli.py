@@ -118,14 +118,14 @@ def _scenario(args: argparse.Namespace):
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from .fileio import check_output_dir, check_output_file
+    from .fileio import check_output_dir
     from .sim.figures import draw_figures
     from .sim.metrics import METRIC_UNITS
-    from .sim.results import OUTPUT_FORMATS
+    from .sim.results import check_record_path
     from .sim.simulator import Simulator
 
     scenario = _scenario(args)
-    check_output_file(args.out, OUTPUT_FORMATS)
+    check_record_path(args.out)
     if args.plots:
         check_output_dir(args.plots)
     result = Simulator(args.cache).run(scenario)

@@ -3,13 +3,16 @@
 Each class carries the exit code ``dcl-sym`` ends with when it reports the error (one
 line, no traceback unless ``--debug``): 2 for a mistake in what was asked (a scenario,
 a variation, an output path), 1 for a run or an environment that failed (no compiler,
-a diverging simulation, a sweep stopped by a broken library or a full disk).
+a diverging simulation, a full disk, a sweep stopped by a broken library).
 
-The input errors are also :class:`ValueError` and the run errors :class:`RuntimeError`,
-so code that catches those keeps working.
+The input errors are also :class:`ValueError`, the run errors :class:`RuntimeError` and
+:class:`DiskFullError` an :class:`OSError` (``errno`` ENOSPC), so code that catches those
+keeps working.
 """
 
 from __future__ import annotations
+
+import errno
 
 __all__ = [
     "DclError",
@@ -21,6 +24,7 @@ __all__ = [
     "LibraryError",
     "SimulationError",
     "SweepAborted",
+    "DiskFullError",
 ]
 
 
@@ -69,3 +73,42 @@ class SimulationError(DclError, RuntimeError):
 class SweepAborted(DclError, RuntimeError):
     """A sweep stopped by a failure that is not a property of its scenarios (the
     library, the disk, the process); the finished batches are kept for ``--resume``."""
+
+
+class DiskFullError(DclError, OSError):
+    """A file could not be written whole: the file system of its folder (or of the
+    temporary folder) is full.  Nothing of it is left; the message names the folder,
+    the space needed and the space free.
+
+    Parameters
+    ----------
+    folder : str
+        The folder that is full.
+    what : str
+        What was being written there (e.g. "`x.npz`").
+    need, free : int
+        Bytes needed, bytes free [B].
+    fix : str
+        What to do about it.
+    """
+
+    def __init__(self, folder: str, what: str, need: int, free: int,
+                 fix: str = "free some space there or write elsewhere") -> None:
+        self.folder, self.what, self.need, self.free, self.fix = folder, what, need, free, fix
+        self.message = (f"no space left in {folder} for {what}: it needs about "
+                        f"{_size(need)}, {_size(free)} are free; {fix}")
+        super().__init__(errno.ENOSPC, self.message, folder)
+
+    def __str__(self) -> str:
+        return self.message
+
+    def __reduce__(self):  # OSError pickles its (errno, strerror, filename) otherwise
+        return type(self), (self.folder, self.what, self.need, self.free, self.fix)
+
+
+def _size(n: int) -> str:
+    """A size in bytes for a person: B, kB, MB or GB (powers of 1000)."""
+    for unit, scale in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if n >= scale:
+            return f"{n / scale:.3g} {unit}"
+    return f"{n} B"

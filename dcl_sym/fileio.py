@@ -1,55 +1,156 @@
-"""Atomic file output: a temporary file in the target folder, then :func:`os.replace`,
-so an interrupted run never leaves half a file and never loses the previous one; and the
-checks of an output path made before the work starts (:func:`check_output_file`,
-:func:`check_output_dir`), so a run never ends in an unwritable path."""
+"""Atomic file output: every file the toolkit writes is whole or absent.  Files are
+written to a private temporary folder inside their destination's own folder, checked
+(their size on disk, and whatever the caller checks, e.g. that generated C compiles),
+then moved in with :func:`os.replace`; a set of files that belong together (a record and
+its side file, generated sources) is moved in together, its last file (the record, the
+manifest) removed first and moved in last, so where that file is, the rest is its own.
+A full disk is a :class:`DiskFullError` naming the folder and the space needed.
+
+Also the checks of an output path made before the work starts
+(:func:`check_output_file`, :func:`check_output_dir`), so a run never ends in an
+unwritable path."""
 
 from __future__ import annotations
 
+import errno
 import os
+import shutil
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
-from .errors import OutputPathError
+from .errors import DiskFullError, OutputPathError
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "check_output_file", "check_output_dir"]
+__all__ = ["atomic_write_bytes", "atomic_write_text", "atomic_write_files", "check_output_file",
+           "check_output_dir", "disk_full"]
 
-
-def _read_umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
+#: The errors of a file system without room (for the file or for the user's quota).
+_FULL = (errno.ENOSPC, errno.EDQUOT)
 
 
-#: Read once at import: setting the umask to read it is process-wide, so doing it per
-#: write could race with files other threads create.
-_UMASK = _read_umask()
+def disk_full(folder: str | os.PathLike, what: str, need: int,
+              fix: str = "free some space there or write elsewhere") -> DiskFullError:
+    """The error for ``what`` (needing ``need`` bytes) not fitting in ``folder``."""
+    try:
+        free = shutil.disk_usage(folder).free
+    except OSError:
+        free = 0
+    return DiskFullError(str(folder), what, need, free, fix)
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     """Write ``data`` to ``path`` atomically (creating parent folders)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        os.chmod(tmp, 0o666 & ~_UMASK)
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException as err:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        if isinstance(err, OSError) and err.errno is not None and err.filename is None:
-            raise OSError(err.errno, err.strerror, str(path)) from err  # name the file
-        raise
-    return path
+    return atomic_write_files({path: data})[0]
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
     """Write UTF-8 ``text`` to ``path`` atomically."""
     return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def atomic_write_files(files: Mapping[str | os.PathLike, bytes],
+                       check: Callable[[Path], None] | None = None) -> list[Path]:
+    """Write files of one folder together, whole or not at all.
+
+    Each is written to a private temporary folder inside the destination folder and
+    synced, its size on disk compared with the data, then ``check(temporary folder)`` is
+    called (it raises to refuse the set; the files carry their final names there).  Then
+    they are moved in; of a set of two or more, the last file is removed first and
+    moved in last, so where it is, the others are those written with it.  On any
+    failure no new file is left (those already moved in are removed again); a single
+    file keeps its previous version.
+
+    Parameters
+    ----------
+    files : mapping of path to bytes
+        The files, all in one folder (created if missing), and what each holds.
+    check : callable or None
+        Called with the temporary folder once every file is written there.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The paths written, in the order given.
+
+    Raises
+    ------
+    DiskFullError
+        The folder's file system is full (the message names the space needed).
+    OSError
+        Any other failure to write; ``filename`` names the file.
+    """
+    paths = [Path(p) for p in files]
+    folder = paths[0].parent
+    if any(p.parent != folder for p in paths):
+        raise OutputPathError(f"files written together must share a folder, got "
+                              f"{', '.join(map(str, paths))}")
+    try:
+        _write_together(paths, list(files.values()), check)
+    except OSError as err:
+        if err.errno in _FULL and not isinstance(err, DiskFullError):
+            names = [f"`{p.name}`" for p in paths]
+            what = " and ".join(names) if len(names) <= 2 else \
+                f"{names[-1]} and {len(names) - 1} other files"
+            raise disk_full(folder, what, sum(map(len, files.values()))) from err
+        raise
+    return paths
+
+
+def _write_together(paths: list[Path], data: list[bytes],
+                    check: Callable[[Path], None] | None) -> None:
+    """The steps of :func:`atomic_write_files`; the temporary folder is removed after
+    them whatever happens (so a full disk's free space is counted without it)."""
+    folder = paths[0].parent
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(dir=folder, prefix=".dcl_sym-"))
+    except OSError as err:
+        raise _named(err, folder) from err
+    try:
+        for path, content in zip(paths, data, strict=True):
+            _write_synced(tmp / path.name, content, path)
+        if check is not None:
+            check(tmp)
+        _move_in(tmp, paths)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _write_synced(tmp: Path, data: bytes, path: Path) -> None:
+    """``data`` into ``tmp``, synced to disk and its size checked."""
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+            size = os.fstat(fh.fileno()).st_size
+    except OSError as err:
+        raise _named(err, path) from err
+    if size != len(data):
+        raise OSError(errno.EIO, f"wrote {size} of {len(data)} bytes", str(path))
+
+
+def _move_in(tmp: Path, paths: list[Path]) -> None:
+    """Move the written files into place; of a set, the last one is removed first and
+    moved in last (a single file just replaces the previous one, atomically)."""
+    done = []
+    try:
+        if len(paths) > 1:
+            paths[-1].unlink(missing_ok=True)
+        for path in paths:
+            os.replace(tmp / path.name, path)
+            done.append(path)
+    except OSError as err:
+        for path in done:
+            path.unlink(missing_ok=True)
+        raise _named(err, paths[len(done)]) from err
+
+
+def _named(err: OSError, path: Path) -> OSError:
+    """``err`` naming ``path`` if it names no file."""
+    if err.errno is not None and err.filename is None:
+        return OSError(err.errno, err.strerror, str(path))
+    return err
 
 
 def _check_creatable(folder: Path, what: str) -> None:

@@ -279,11 +279,13 @@ def test_full_disk_is_one_message(tmp_path, capsys, monkeypatch, cache):
         raise OSError(errno.ENOSPC, "No space left on device")
 
     monkeypatch.setattr(os, "fsync", full)
-    code, _, err = run(["simulate", *SHORT, "--out", tmp_path / "x.npz", "--cache", cache],
-                       capsys)
-    assert code == 1 and "Traceback" not in err
-    assert f"No space left on device: {tmp_path / 'x.npz'}; free some disk space" in err
-    assert list(tmp_path.iterdir()) == []
+    for name in ("x.npz", "x.csv"):
+        code, _, err = run(["simulate", *SHORT, "--out", tmp_path / name, "--cache", cache],
+                           capsys)
+        assert code == 1 and "Traceback" not in err
+        assert f"error: no space left in {tmp_path} for `{name}" in err
+        assert "it needs about" in err and "free some space there or write elsewhere" in err
+        assert list(tmp_path.iterdir()) == []  # neither the record nor its side file
 
 
 def test_ctrl_c_keeps_the_batches_and_prints_the_resume_command(tmp_path, capsys,

@@ -6,6 +6,7 @@ from dcl_sym.errors import (
     CodegenError,
     CompileError,
     DclError,
+    DiskFullError,
     LibraryError,
     OutputPathError,
     ScenarioError,
@@ -27,6 +28,7 @@ from dcl_sym.studies import sweep
     (LibraryError, RuntimeError, 1),
     (SimulationError, RuntimeError, 1),
     (SweepAborted, RuntimeError, 1),
+    (DiskFullError, OSError, 1),
 ])
 def test_one_hierarchy_with_exit_codes(cls, base, code):
     assert issubclass(cls, DclError) and issubclass(cls, base)

@@ -3,9 +3,10 @@ import os
 
 import pytest
 
-from dcl_sym.errors import OutputPathError
+from dcl_sym.errors import DiskFullError, OutputPathError
 from dcl_sym.fileio import (
     atomic_write_bytes,
+    atomic_write_files,
     atomic_write_text,
     check_output_dir,
     check_output_file,
@@ -66,12 +67,82 @@ def test_unwritable_folder_is_refused():
         check_output_dir("/proc/dcl_sym/out")
 
 
-def test_a_failed_write_names_the_file(tmp_path, monkeypatch):
+def test_a_full_disk_is_one_error_naming_the_folder_and_the_space(tmp_path, monkeypatch):
     def full(fd):
         raise OSError(errno.ENOSPC, "No space left on device")
 
     monkeypatch.setattr(os, "fsync", full)
-    with pytest.raises(OSError, match="No space left on device") as exc:
+    with pytest.raises(DiskFullError, match=f"no space left in {tmp_path} for `r.json`: it "
+                                            "needs about 3 B, .* are free") as exc:
         atomic_write_text(tmp_path / "r.json", "new")
-    assert exc.value.filename == str(tmp_path / "r.json") and exc.value.errno == errno.ENOSPC
+    assert isinstance(exc.value, OSError) and exc.value.errno == errno.ENOSPC
+    assert exc.value.exit_code == 1
     assert os.listdir(tmp_path) == []
+
+
+def test_another_failed_write_names_the_file(tmp_path, monkeypatch):
+    def broken(fd):
+        raise OSError(errno.EIO, "Input/output error")
+
+    monkeypatch.setattr(os, "fsync", broken)
+    with pytest.raises(OSError, match="Input/output error") as exc:
+        atomic_write_text(tmp_path / "r.json", "new")
+    assert exc.value.filename == str(tmp_path / "r.json")
+    assert os.listdir(tmp_path) == []
+
+
+def test_a_short_write_is_refused(tmp_path, monkeypatch):
+    real = os.fstat
+    monkeypatch.setattr(os, "fstat", lambda fd: os.stat_result(
+        (*real(fd)[:6], 1, *real(fd)[7:])))  # st_size: 1 byte of 3
+    with pytest.raises(OSError, match="wrote 1 of 3 bytes"):
+        atomic_write_text(tmp_path / "r.json", "new")
+    assert os.listdir(tmp_path) == []
+
+
+def _pair(tmp_path):
+    return {tmp_path / "x.csv.metrics.json": b"{}", tmp_path / "x.csv": b"t [s]\n"}
+
+
+def test_a_set_of_files_is_written_together(tmp_path):
+    paths = atomic_write_files(_pair(tmp_path))
+    assert [p.name for p in paths] == ["x.csv.metrics.json", "x.csv"]
+    assert sorted(os.listdir(tmp_path)) == ["x.csv", "x.csv.metrics.json"]  # no temp left
+    assert (tmp_path / "x.csv").read_bytes() == b"t [s]\n"
+
+
+def test_a_set_its_check_refuses_leaves_the_previous_set(tmp_path):
+    atomic_write_files({p: b"old" for p in _pair(tmp_path)})
+    seen = []
+
+    def refuse(folder):
+        seen.extend(sorted(os.listdir(folder)))  # the files, under their own names
+        raise OutputPathError("refused")
+
+    with pytest.raises(OutputPathError, match="refused"):
+        atomic_write_files(_pair(tmp_path), check=refuse)
+    assert seen == ["x.csv", "x.csv.metrics.json"]
+    assert sorted(os.listdir(tmp_path)) == ["x.csv", "x.csv.metrics.json"]
+    assert {p.read_bytes() for p in tmp_path.iterdir()} == {b"old"}
+
+
+def test_a_set_that_fails_while_moved_in_leaves_no_half(tmp_path, monkeypatch):
+    atomic_write_files({p: b"old" for p in _pair(tmp_path)})
+    real, calls = os.replace, []
+
+    def second_fails(src, dst):
+        calls.append(dst)
+        if len(calls) == 2:
+            raise OSError(errno.EIO, "Input/output error")
+        real(src, dst)
+
+    monkeypatch.setattr(os, "replace", second_fails)
+    with pytest.raises(OSError, match="Input/output error"):
+        atomic_write_files(_pair(tmp_path))
+    # the record was removed first, its new side file removed again: no mismatched pair
+    assert os.listdir(tmp_path) == []
+
+
+def test_files_written_together_share_a_folder(tmp_path):
+    with pytest.raises(OutputPathError, match="must share a folder"):
+        atomic_write_files({tmp_path / "a": b"", tmp_path / "sub" / "b": b""})

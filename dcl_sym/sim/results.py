@@ -12,14 +12,42 @@ from pathlib import Path
 
 import numpy as np
 
-from ..fileio import atomic_write_bytes, atomic_write_text
+from ..errors import OutputPathError
+from ..fileio import atomic_write_files, check_output_file
 from .metrics import METRIC_UNITS
 from .scenario import Scenario
 
-__all__ = ["MEASUREMENT_UNITS", "OUTPUT_FORMATS", "SimulationResult"]
+__all__ = ["MEASUREMENT_UNITS", "OUTPUT_FORMATS", "SimulationResult", "check_record_path",
+           "record_files"]
 
-#: File formats of :meth:`SimulationResult.save`, by extension.
+#: File formats of :meth:`SimulationResult.save`, by extension (in any case: ``.NPZ``).
 OUTPUT_FORMATS = (".npz", ".csv")
+#: The side file of a ``.csv`` record: ``PATH.metrics.json``.
+METRICS_SUFFIX = ".metrics.json"
+
+
+def record_files(path: str | Path) -> tuple[Path, ...]:
+    """The files a record at ``path`` is written as: the ``.npz`` alone, or the ``.csv``
+    and its side file ``PATH.metrics.json`` (that one first)."""
+    path = Path(path)
+    if path.suffix.lower() not in OUTPUT_FORMATS:
+        raise OutputPathError(f"`{path}` must end in {' or '.join(OUTPUT_FORMATS)}, got "
+                              f"{path.suffix or 'no suffix'}")
+    if path.suffix.lower() == ".npz":
+        return (path,)
+    return path.with_name(path.name + METRICS_SUFFIX), path
+
+
+def check_record_path(path: str | Path) -> tuple[Path, ...]:
+    """Check, before the run, that every file of a record at ``path`` can be written
+    (:func:`dcl_sym.fileio.check_output_file`); returns them."""
+    check_output_file(path, OUTPUT_FORMATS)
+    files = record_files(path)
+    for side in files[:-1]:
+        if side.exists() and not side.is_file():
+            raise OutputPathError(f"`{side}`, where the metrics of `{path}` go, is not a "
+                                  "file; remove it or choose another name")
+    return files
 #: The measurements a sampled run with non-ideal sensors records (held over each
 #: sample interval, like the torque): what the controller step was given.
 MEASUREMENT_UNITS = {"q_meas": ("m", "m", "rad"), "nu_meas": ("m/s", "rad/s")}
@@ -118,16 +146,15 @@ class SimulationResult:
         """Write the record atomically: ``.npz`` (the arrays, the controller state's
         names, the metrics with their units and the scenario) or ``.csv`` (one row per
         record time, a header with units; the metrics and the scenario go beside it, in
-        ``PATH.metrics.json``)."""
-        path = Path(path)
-        if path.suffix == ".csv":
-            atomic_write_text(path.with_name(path.name + ".metrics.json"), json.dumps(
-                {"metrics": self.metrics, "units": METRIC_UNITS,
-                 "scenario": self.scenario.as_toml_dict()}, indent=2, sort_keys=True) + "\n")
-            return atomic_write_text(path, self._csv())
-        if path.suffix != ".npz":
-            raise ValueError(f"the output file must end in one of {OUTPUT_FORMATS}, got "
-                             f"{path.name!r}")
+        ``PATH.metrics.json``, written together with it: both or neither).  The suffix
+        is compared in any case."""
+        files = record_files(path)
+        if len(files) == 2:
+            side = json.dumps({"metrics": self.metrics, "units": METRIC_UNITS,
+                               "scenario": self.scenario.as_toml_dict()}, indent=2,
+                              sort_keys=True) + "\n"
+            atomic_write_files({files[0]: side.encode(), files[1]: self._csv().encode()})
+            return files[1]
         buffer = io.BytesIO()
         np.savez(
             buffer,
@@ -137,7 +164,7 @@ class SimulationResult:
             metric_units=json.dumps(METRIC_UNITS, sort_keys=True),
             scenario=json.dumps(self.scenario.as_toml_dict(), sort_keys=True),
         )
-        return atomic_write_bytes(path, buffer.getvalue())
+        return atomic_write_files({files[0]: buffer.getvalue()})[0]
 
     def _columns(self) -> list[tuple[np.ndarray, tuple[str, ...], tuple[str, ...]]]:
         laws = self.scenario.descriptor.built

@@ -9,7 +9,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..fileio import atomic_write_text
+from ..fileio import atomic_write_files
 from .compare_rows import COLUMNS, TRANSIENT
 from .tuning import TuningSpec
 
@@ -124,7 +124,8 @@ def markdown(comparison: Comparison) -> str:
 
 
 def write_table(out: str | Path, comparison: Comparison) -> list[Path]:
-    """Write ``compare.csv`` (SI units, one row per run) and ``compare.md`` atomically."""
+    """Write ``compare.csv`` (SI units, one row per run) and ``compare.md`` together
+    (both or neither, :func:`dcl_sym.fileio.atomic_write_files`)."""
     out = Path(out)
-    return [atomic_write_text(out / "compare.csv", _csv(comparison.rows)),
-            atomic_write_text(out / "compare.md", markdown(comparison))]
+    return atomic_write_files({out / "compare.md": markdown(comparison).encode(),
+                               out / "compare.csv": _csv(comparison.rows).encode()})[::-1]

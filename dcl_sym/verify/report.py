@@ -19,7 +19,7 @@ from ..controllers.paper.design import omega_c_dot_design, synthesized_v_c
 from ..controllers.paper.force import observer_rate, torque_law
 from ..core.model import BODY_FRAME, reduced_coriolis, reduced_inertia
 from ..core.tracking import error_dynamics
-from ..fileio import atomic_write_text
+from ..fileio import atomic_write_files
 from .claims import all_claims
 from .engine import ClaimResult, VerifyOptions, to_sympy, verify_claim
 
@@ -219,17 +219,18 @@ def write_reports(results: Sequence[ClaimResult], out: str | Path, elapsed: floa
     Returns
     -------
     list of pathlib.Path
-        The three files written.
+        The three files written (together: all or none), ``verify.json`` first.
     """
     out = Path(out)
     derived = {label: _simplified(expr) for label, expr in derived_expressions().items()}
     markdown = _markdown(results, derived)
     payload = [r.as_json() for r in results]
-    return [
-        atomic_write_text(out / "verify.json", json.dumps(payload, indent=2) + "\n"),
-        atomic_write_text(out / "verify.md", markdown + f"\n_Verified in {elapsed:.1f} s._\n"),
-        atomic_write_text(out / "verify.tex", _latex(markdown)),
-    ]
+    md, tex, record = atomic_write_files({  # together; the record (verify.json) last
+        out / "verify.md": (markdown + f"\n_Verified in {elapsed:.1f} s._\n").encode(),
+        out / "verify.tex": _latex(markdown).encode(),
+        out / "verify.json": (json.dumps(payload, indent=2) + "\n").encode(),
+    })
+    return [record, md, tex]
 
 
 def timed_run(opts: VerifyOptions | None,

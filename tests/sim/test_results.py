@@ -6,6 +6,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from dcl_sym.errors import OutputPathError
+from dcl_sym.sim.results import check_record_path
 from dcl_sym.sim.scenario import Disturbance
 from tests.sim.conftest import SHORT
 
@@ -38,6 +40,23 @@ def test_save_csv_has_a_header_with_units(simulator, tmp_path):
 
 def test_other_extensions_are_refused(simulator, tmp_path):
     result = simulator.run(replace(SHORT, T=0.1, left=Disturbance(20.0), right=Disturbance(25.0)))
-    with pytest.raises(ValueError, match=r"must end in one of \('.npz', '.csv'\), got 'run.txt'"):
+    with pytest.raises(OutputPathError, match=r"`.*run.txt` must end in .npz or .csv, got .txt"):
         result.save(tmp_path / "run.txt")
     assert not list(tmp_path.iterdir())
+
+
+def test_the_suffix_is_compared_in_any_case(simulator, tmp_path):
+    result = simulator.run(replace(SHORT, T=0.1, left=Disturbance(20.0), right=Disturbance(25.0)))
+    with np.load(result.save(tmp_path / "run.NPZ")) as data:
+        assert np.array_equal(data["t"], result.t)
+    assert result.save(tmp_path / "run.Csv") == tmp_path / "run.Csv"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.Csv", "run.Csv.metrics.json",
+                                                         "run.NPZ"]
+
+
+def test_a_record_and_its_side_file_are_checked_together(tmp_path):
+    (tmp_path / "run.csv.metrics.json").mkdir()
+    with pytest.raises(OutputPathError, match=r"`.*run.csv.metrics.json`, where the metrics "
+                                              r"of `.*run.csv` go, is not a file"):
+        check_record_path(tmp_path / "run.csv")
+    assert check_record_path(tmp_path / "run.npz") == (tmp_path / "run.npz",)
