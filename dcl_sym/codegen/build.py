@@ -11,10 +11,11 @@ temporary folder and are moved into place with :func:`os.replace` under a lock.
 from __future__ import annotations
 
 import ctypes
+import errno
 import fcntl
 import hashlib
 import os
-import shutil
+import shlex
 import subprocess
 import sys
 import tempfile
@@ -25,8 +26,9 @@ from pathlib import Path
 
 import casadi as ca
 
-from ..errors import CodegenError, CompileError, LibraryError
-from .flags import CFLAGS
+from ..errors import CodegenError, CompileError, DiskFullError, LibraryError
+from ..fileio import disk_full
+from .flags import CFLAGS, compiler
 from .library import GeneratedLibrary, find
 
 __all__ = [
@@ -42,16 +44,6 @@ __all__ = [
 #: Hand-written C of the package (``dcl_sym/codegen/csrc/``) compiled into the simulation
 #: library beside the generated code: the stepping loop.
 SIMULATION_SOURCES = ("dcl_integrate.c",)
-
-
-def _compiler() -> str:
-    cc = os.environ.get("CC", "gcc")
-    if shutil.which(cc) is None:
-        raise CodegenError(
-            f"no C compiler: `{cc}` is not on PATH; install gcc (e.g. `apt-get install gcc`) "
-            "or set CC"
-        )
-    return cc
 
 
 def _package_source(name: str) -> str:
@@ -82,8 +74,8 @@ def _cached_build(name: str, sources: Sequence[tuple[str, str]], cache_dir: str 
     """The shared library built from ``sources`` ((file name, text) pairs; every ``.c``
     is compiled, the rest are headers beside them), cached under ``cache_dir`` by the
     hash of every file, the compiler and the flags."""
-    cc = _compiler()
-    digest = hashlib.sha256(" ".join((cc, *CFLAGS)).encode())
+    cc = compiler()
+    digest = hashlib.sha256(" ".join((*cc, *CFLAGS)).encode())
     for file_name, text in sources:
         digest.update(b"\0" + file_name.encode() + b"\0" + text.encode())
     target = Path(cache_dir) / f"{name}-{digest.hexdigest()[:16]}.so"
@@ -99,7 +91,12 @@ def _cached_build(name: str, sources: Sequence[tuple[str, str]], cache_dir: str 
                 print(f"notice: the cached library {target} {problem}; rebuilding it",
                       file=sys.stderr, flush=True)
             _build(cc, sources, target)
+    except DiskFullError:
+        raise
     except OSError as err:
+        if err.errno in (errno.ENOSPC, errno.EDQUOT):
+            raise disk_full(target.parent, f"building `{target.name}`", _build_size(sources),
+                            "free some space there or choose another --cache") from err
         raise CodegenError(
             f"cannot build {target.name} in {target.parent}: {err.strerror or err}; "
             "choose a writable cache folder (--cache DIR) with free space"
@@ -148,21 +145,34 @@ def _locked(target: Path) -> Iterator[None]:
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
-def _build(cc: str, sources: Sequence[tuple[str, str]], target: Path) -> None:
-    """Compile into a private folder, record the hash, move both into place."""
+def _build_size(sources: Sequence[tuple[str, str]]) -> int:
+    """Bytes a build needs in its folder: the sources, and the library and the
+    compiler's intermediate files, together at most as large again (measured: the
+    simulation libraries are about 0.6 of their sources)."""
+    return 2 * sum(len(text.encode()) for _, text in sources)
+
+
+def _build(cc: list[str], sources: Sequence[tuple[str, str]], target: Path) -> None:
+    """Compile into a private folder (the compiler's own temporary files too), record
+    the hash, move both into place."""
     with tempfile.TemporaryDirectory(dir=target.parent, prefix=f".{target.stem}-") as tmp:
         for file_name, text in sources:
             Path(tmp, file_name).write_text(text)
         c_files = [str(Path(tmp, f)) for f, _ in sources if f.endswith(".c")]
         out = Path(tmp, target.name)
-        cmd = [cc, *CFLAGS, *c_files, "-o", str(out), "-lm"]
-        proc = subprocess.run(cmd, capture_output=True, text=True)
+        cmd = [*cc, *CFLAGS, *c_files, "-o", str(out), "-lm"]
+        proc = subprocess.run(cmd, capture_output=True, text=True,
+                              env={**os.environ, "TMPDIR": tmp})
         if proc.returncode != 0 or not out.is_file():
             output = (proc.stderr + proc.stdout).strip() or "(it printed nothing)"
+            if os.strerror(errno.ENOSPC) in output:
+                raise disk_full(target.parent, f"building `{target.name}`",
+                                _build_size(sources),
+                                "free some space there or choose another --cache")
             raise CompileError(
-                f"compiling {', '.join(Path(f).name for f in c_files)} with `{cc}` failed "
-                f"(exit {proc.returncode}): {output}\nfix: check that CC names a working C "
-                "compiler, or unset CC to use gcc"
+                f"compiling {', '.join(Path(f).name for f in c_files)} with "
+                f"`{shlex.join(cc)}` failed (exit {proc.returncode}): {output}\nfix: check "
+                "that CC names a working C compiler, or unset CC to use gcc"
             )
         data = out.read_bytes()
         Path(tmp, "hash").write_text(f"{hashlib.sha256(data).hexdigest()} {len(data)}\n")

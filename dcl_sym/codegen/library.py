@@ -31,6 +31,7 @@ import hashlib
 import json
 import os
 import re
+import shutil
 import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -55,9 +56,9 @@ from ..controllers.closed_loop import (
 )
 from ..core.reference import REFERENCES, SIGNAL_NAMES
 from ..errors import CodegenError
-from ..fileio import atomic_write_text
+from ..fileio import atomic_write_files, disk_full
 from .firmware.emitter import write_firmware
-from .flags import STRICT_CFLAGS
+from .flags import STRICT_CFLAGS, check_strict
 from .units import unit_table
 
 __all__ = [
@@ -117,8 +118,32 @@ def _generate(name: str, functions: Sequence[ca.Function], real: str,
         generator.generate(tmp + os.sep)
         source = Path(tmp, f"{name}.c").read_text()
         header = Path(tmp, f"{name}.h").read_text()
+        _check_whole(name, generator.dump(), source, header, [f.name() for f in functions],
+                     tmp)
     return GeneratedLibrary(name, tuple(functions), _void_unused(source), header, real,
                             controller)
+
+
+#: How CasADi closes every file it writes (the end of its ``extern "C"`` block).
+_CLOSING = '#ifdef __cplusplus\n} /* extern "C" */\n#endif\n'
+
+
+def _check_whole(name: str, code: str, source: str, header: str, functions: list[str],
+                 tmp: str) -> None:
+    """CasADi writes its files without reporting a failed write: check that they are
+    whole (the source holds all the code CasADi has in memory, both files end as CasADi
+    ends them, the header declares every function), and name a full temporary folder."""
+    whole = (code in source and source.endswith(_CLOSING) and header.endswith(_CLOSING)
+             and all(f"int {f}(" in header for f in functions))
+    if whole:
+        return
+    need = 2 * len(code.encode())  # the source, and its header (always smaller)
+    if shutil.disk_usage(tmp).free < need:
+        raise disk_full(Path(tmp).parent, f"generating `{name}.c` and `{name}.h`", need,
+                        "free some space there or set TMPDIR to a folder with room")
+    raise CodegenError(f"CasADi wrote an incomplete {name}.c or {name}.h in {tmp} "
+                       f"({len(source)} and {len(header)} bytes, the code alone is "
+                       f"{len(code)}); check the temporary folder (TMPDIR)")
 
 
 @cache
@@ -336,7 +361,10 @@ def write_generated(folder: str | Path = "generated") -> list[Path]:
     Parameters
     ----------
     folder : str or pathlib.Path
-        The output folder (files written atomically).
+        The output folder.  Its files are written together and whole or not at all:
+        each C file is checked by the strict compile first
+        (:func:`dcl_sym.codegen.flags.check_strict`), and ``manifest.json`` goes in
+        last (:func:`dcl_sym.fileio.atomic_write_files`).
 
     Returns
     -------
@@ -348,7 +376,6 @@ def write_generated(folder: str | Path = "generated") -> list[Path]:
     libraries = generate()
     texts = _texts(libraries)
     _remove_stale(folder, {*texts, "manifest.json"})
-    written = [atomic_write_text(folder / name, text) for name, text in texts.items()]
-    written.append(atomic_write_text(folder / "manifest.json", _manifest(libraries, texts)))
-    written += write_firmware(folder / "firmware")
-    return written
+    files = {folder / name: text.encode() for name, text in texts.items()}
+    files[folder / "manifest.json"] = _manifest(libraries, texts).encode()
+    return [*atomic_write_files(files, check=check_strict), *write_firmware(folder / "firmware")]

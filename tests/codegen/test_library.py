@@ -2,8 +2,10 @@ import ctypes
 import hashlib
 import json
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
 from dataclasses import replace
 from pathlib import Path
 
@@ -15,6 +17,7 @@ from dcl_sym.codegen import build, library
 from dcl_sym.codegen.flags import STRICT_CFLAGS
 from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.core.reference import REFERENCES
+from dcl_sym.errors import DiskFullError
 from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
 from dcl_sym.sim.simulator import Simulator
 from tests.conftest import ROOT
@@ -184,6 +187,80 @@ def test_missing_compiler_is_a_clear_error(tmp_path, monkeypatch):
     monkeypatch.setenv("CC", "no-such-cc")
     with pytest.raises(build.CodegenError, match="no C compiler: `no-such-cc` is not on PATH"):
         build.compile_library(TINY, tmp_path)
+
+
+@pytest.mark.parametrize("cc, message", [
+    ("no-such-cc -m32", r"no C compiler: `no-such-cc` \(from CC='no-such-cc -m32'\) is not on "
+                        "PATH"),
+    ("", "`CC` is set but empty"),
+    ("gcc '-m32", "`CC` cannot be read as a command"),
+])
+def test_a_bad_compiler_is_named_for_what_it_is(cc, message, tmp_path, monkeypatch):
+    monkeypatch.setenv("CC", cc)
+    with pytest.raises(build.CodegenError, match=message):
+        build.compile_library(TINY, tmp_path)
+
+
+def test_a_compiler_with_arguments_is_run_with_them(tmp_path, monkeypatch):
+    monkeypatch.setenv("CC", "env gcc")  # a wrapper, then the compiler
+    assert build.check_library(build.compile_library(TINY, tmp_path)) is None
+    monkeypatch.setenv("CC", "gcc -DTINY_FAILS=1 -include no_such_header.h")
+    with pytest.raises(build.CompileError, match="with `gcc -DTINY_FAILS=1 -include "
+                                                 "no_such_header.h` failed .*no_such_header"):
+        build.compile_library(TINY, tmp_path)
+
+
+def test_a_full_cache_folder_is_named_with_the_space_needed(tmp_path, monkeypatch):
+    real = subprocess.run
+
+    def full(cmd, **kwargs):  # the compiler's own report of a full disk
+        if cmd[0] != "gcc":
+            return real(cmd, **kwargs)
+        return subprocess.CompletedProcess(cmd, 1, "", "cc1: No space left on device")
+
+    monkeypatch.setattr(subprocess, "run", full)
+    with pytest.raises(DiskFullError, match=rf"no space left in {tmp_path} for building "
+                                            r"`tiny-\w+.so`: it needs about 90 B, .*choose "
+                                            "another --cache"):
+        build.compile_library(TINY, tmp_path)
+    assert not list(tmp_path.glob("*.so"))
+
+
+def _full_temporary_folder(monkeypatch):
+    """CasADi writing into a full temporary folder: its files cut short, no error."""
+    real = ca.CodeGenerator.generate
+
+    def cut(self, prefix=""):
+        real(self, prefix)
+        for path in Path(prefix).iterdir():
+            path.write_text(path.read_text()[:600] if path.suffix == ".c" else "")
+
+    monkeypatch.setattr(ca.CodeGenerator, "generate", cut)
+
+
+def test_a_full_temporary_folder_is_named_and_nothing_is_generated(monkeypatch):
+    _full_temporary_folder(monkeypatch)
+    x = ca.SX.sym("x")
+    functions = [ca.Function("tiny_f", [x], [x ** 2])]
+    monkeypatch.setattr(shutil, "disk_usage", lambda path: shutil._ntuple_diskusage(
+        65536, 65536, 0))
+    with pytest.raises(DiskFullError, match=rf"no space left in {tempfile.gettempdir()} for "
+                                            "generating `tiny.c` and `tiny.h`: it needs about "
+                                            r"\d.* set TMPDIR to a folder with room"):
+        library._generate("tiny", functions, "double")
+    monkeypatch.undo()
+    _full_temporary_folder(monkeypatch)  # cut short with room to spare: still refused
+    with pytest.raises(build.CodegenError, match="CasADi wrote an incomplete tiny.c or tiny.h"):
+        library._generate("tiny", functions, "double")
+
+
+def test_generated_c_that_fails_the_strict_compile_is_not_written(tmp_path, monkeypatch):
+    lib = replace(library.common_library(), header="")  # as a full disk once left it
+    monkeypatch.setattr(library, "generate", lambda: (lib,))
+    with pytest.raises(build.CompileError, match="the generated dcl_common.h fails the strict "
+                                                 "compile .*empty translation unit"):
+        library.write_generated(tmp_path)
+    assert list(tmp_path.iterdir()) == []  # nothing of the set, no temporary folder
 
 
 def test_failed_compile_reports_the_compiler_message(tmp_path):

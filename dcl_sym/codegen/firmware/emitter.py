@@ -41,8 +41,9 @@ from pathlib import Path
 from string import Template
 
 from ...controllers import CONTROLLERS
-from ...fileio import atomic_write_text
+from ...fileio import atomic_write_files
 from ...version import __version__
+from ..flags import check_strict
 from .layout import (
     CONFIG_TAG,
     HEADING_MAX,
@@ -322,14 +323,14 @@ def _readme(layout: StepLayout, sources: Sequence[FirmwareSource]) -> str:
 
 def write_firmware(folder: str | Path) -> list[Path]:
     """Write every controller's firmware files and their README into ``folder``
-    (atomically): the paper's as ``dcl_controller_f32/f64``, the others beside them
-    under their own prefix, with the same guards, limits and status."""
+    (together, each checked by the strict compile first: whole or not at all): the
+    paper's as ``dcl_controller_f32/f64``, the others beside them under their own
+    prefix, with the same guards, limits and status."""
     folder = Path(folder)
-    written = []
+    files = {}
     for controller in CONTROLLERS.values():
         for src in firmware_sources(controller_layout(controller)):
-            written.append(atomic_write_text(folder / f"{src.name}.c", src.source))
-            written.append(atomic_write_text(folder / f"{src.name}.h", src.header))
-    written.append(atomic_write_text(folder / "README.md",
-                                     _readme(paper_layout(), firmware_sources())))
-    return written
+            files[folder / f"{src.name}.c"] = src.source.encode()
+            files[folder / f"{src.name}.h"] = src.header.encode()
+    files[folder / "README.md"] = _readme(paper_layout(), firmware_sources()).encode()
+    return atomic_write_files(files, check=check_strict)
