@@ -23,7 +23,7 @@ from tests.conftest import ROOT
 #: The layers, lowest first; rooms of one layer may not import each other.
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("version", "errors"),
-    ("fileio",),
+    ("fileio", "machine"),
     ("core",),
     ("controllers",),
     ("verify", "codegen"),

@@ -344,7 +344,31 @@ def test_a_corrupt_batch_file_is_named_and_rerun(tmp_path, capsys, cache):
     code, out, err = run([*argv, "--resume"], capsys)
     assert code == 0 and f"notice: {batch} is corrupt" in err and "done again" in err
     assert "3 runs (0 diverged)" in out
-    assert json.loads(batch.read_text())[0]["steps"] == json.loads(good)[0]["steps"]
+    assert json.loads(batch.read_text())["rows"] == json.loads(good)["rows"]
+
+
+def test_a_batch_that_holds_other_runs_is_named_and_rerun(tmp_path, capsys, cache):
+    argv = ["sweep", *SHORT, "--vary", "gains.k4=2,3,4", "--batch", "1", "--out",
+            tmp_path / "s", "--no-progress", "--cache", cache]
+    assert run(argv, capsys)[0] == 0
+    batches = tmp_path / "s" / "batches"
+    table = (tmp_path / "s" / "results.csv").read_text()
+    # a copy of another batch of this sweep: valid JSON, the right number of rows
+    shutil.copy(batches / "batch_00000.json", batches / "batch_00001.json")
+    code, _, err = run([*argv, "--resume"], capsys)
+    assert code == 0
+    assert (f"notice: {batches / 'batch_00001.json'} holds other runs than batch 1 (it "
+            "holds runs 0, batch 1 is runs 1)") in err
+    assert (tmp_path / "s" / "results.csv").read_text() == table  # run 1's own metrics
+    # the same batch of a sweep of another base: the right runs, other scenarios
+    other = tmp_path / "other"
+    assert run([*argv[:-5], "--set", "robot.m=4", "--out", other, "--no-progress",
+                "--cache", cache], capsys)[0] == 0
+    shutil.copy(other / "batches" / "batch_00002.json", batches / "batch_00002.json")
+    code, _, err = run([*argv, "--resume"], capsys)
+    assert code == 0 and "batch_00002.json holds other runs than batch 2 (the scenario of " \
+        "run 2 is not the one it was run with)" in err
+    assert (tmp_path / "s" / "results.csv").read_text() == table
 
 
 # --- a damaged compiled library is rebuilt, never loaded ---------------------------------

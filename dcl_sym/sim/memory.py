@@ -4,12 +4,12 @@ the refusal of a run that would not fit."""
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 
 from ..controllers.closed_loop import output_layout, state_names
 from ..errors import ScenarioError
+from ..machine import check_fits
 from .scenario import Scenario
 
 __all__ = ["SAMPLES_PER_STEP", "check_memory", "memory_estimate", "steps_estimate"]
@@ -40,15 +40,11 @@ def memory_estimate(scenario: Scenario, record: bool = True) -> int:
 def check_memory(scenario: Scenario, record: bool = True) -> None:
     """Refuse, before any work, a run whose estimate exceeds half the machine's memory,
     saying how much it would need and how to reduce it."""
-    need = memory_estimate(scenario, record)
-    limit = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // 2
-    if need > limit:
-        raise ScenarioError(
-            f"this run would need about {need / 2**30:.1f} GiB (more than half of the "
-            f"{2 * limit / 2**30:.0f} GiB here): T = {scenario.T:g} s, record_dt = "
-            f"{scenario.record_dt:g} s, controller_rate = {scenario.controller_rate:g} Hz; "
-            "shorten simulation.T, raise simulation.record_dt, or lower "
-            "simulation.controller_rate")
+    check_fits(memory_estimate(scenario, record), "this run",
+               f": T = {scenario.T:g} s, record_dt = {scenario.record_dt:g} s, "
+               f"controller_rate = {scenario.controller_rate:g} Hz",
+               "shorten simulation.T, raise simulation.record_dt, or lower "
+               "simulation.controller_rate", ScenarioError)
 
 
 def steps_estimate(scenario: Scenario, breaks: np.ndarray) -> int:

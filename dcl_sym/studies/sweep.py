@@ -8,11 +8,14 @@ choices).  Every scenario is built, and so validated, before the first run.
 
 Runs go in batches to worker threads (the compiled code releases the GIL) or, with
 ``backend="dask"``, to a ``dask.distributed`` cluster whose workers load the same
-content-hashed library.  Each finished batch is written to ``DIR/batches/`` at once, so
-an interrupted sweep loses nothing and ``resume=True`` runs only the missing batches
-(and any batch file found corrupt, named on stderr).
+content-hashed library.  Each finished batch is written to ``DIR/batches/`` at once, with
+the indices of its runs and a hash of each run's scenario, so an interrupted sweep loses
+nothing and ``resume=True`` runs only the batches missing, and any batch file that is
+corrupt or holds other runs (named on stderr; :mod:`dcl_sym.studies.sweep_store`).
 The table (``DIR/results.csv`` and ``DIR/results.npz``) has one row per run: the varied
-inputs, every metric of the run, ``diverged`` and the ``reason`` of a failed run.
+inputs, every metric of the run (:data:`METRIC_COLUMNS`), ``diverged`` and the
+``reason`` of a failed run.  A sweep whose runs would not fit in memory is refused
+before any is planned.
 
 Only a run that diverges (:class:`~dcl_sym.errors.SimulationError`, a property of its
 scenario) is a failed row.  A failure of the library, the disk or the process stops the
@@ -22,11 +25,7 @@ sweep with :class:`~dcl_sym.errors.SweepAborted`; its batch is not written, so
 
 from __future__ import annotations
 
-import csv
-import hashlib
-import io
 import itertools
-import json
 import math
 import os
 import sys
@@ -39,21 +38,27 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import SimulationError, SweepAborted, SweepError
-from ..fileio import atomic_write_bytes, atomic_write_text
+from ..machine import check_fits
 from ..sim.memory import check_memory
 from ..sim.scenario import Scenario
 from ..sim.scenario_toml import with_overrides
 from ..sim.simulator import Simulator
+from .sweep_store import (
+    METRIC_COLUMNS,
+    batch_path,
+    batch_runs,
+    claim_folder,
+    kept_batch,
+    load_table,
+    scenario_hash,
+    sweep_progress,
+    sweep_spec,
+    write_batch,
+    write_table,
+)
 
 __all__ = ["METRIC_COLUMNS", "Variation", "parse_variation", "plan", "run_sweep",
            "SweepAborted", "SweepError", "load_table", "sweep_progress"]
-
-#: The metric columns of the sweep table, after the varied inputs.
-METRIC_COLUMNS = (
-    "settling_time", "rms_position_error", "peak_position_error", "rms_heading_error",
-    "peak_heading_error", "peak_torque", "chattering", "observer_convergence_time",
-    "observer_overshoot", "observer_error_0_5s", "steps", "diverged",
-)
 
 @dataclass(frozen=True)
 class Variation:
@@ -163,9 +168,16 @@ def parse_variation(text: str) -> Variation:
     return Variation(field, _choices(field, [item.strip() for item in spec.split(",")]))
 
 
+#: Bytes a sweep holds per run until its table is written: the planned scenario
+#: (measured: 1.3 kB, its robot and gains shared), the inputs, the row, its JSON and its
+#: line of the table.
+RUN_BYTES = 4096
+
+
 def plan(base: Scenario, variations: Sequence[Variation], samples: int | None = None,
          method: str = "lhs", seed: int = 0) -> tuple[list[dict], list[Scenario]]:
-    """The inputs of every run and its scenario, all validated before any run."""
+    """The inputs of every run and its scenario, all validated before any run; a sweep
+    whose runs would not fit in memory is refused before any is planned."""
     if not variations:
         raise SweepError("nothing to vary: give at least one variation")
     fields = [v.field for v in variations]
@@ -176,33 +188,11 @@ def plan(base: Scenario, variations: Sequence[Variation], samples: int | None = 
             if v.values is None:
                 raise SweepError(f"`{v.field}`: a range lo:hi needs --samples (or give "
                                  "lo:hi:n for a grid)")
+        _check_size(math.prod(len(v.values) for v in variations), variations, samples)
         points = [dict(zip(fields, combo, strict=True))
                   for combo in itertools.product(*(v.values for v in variations))]
     else:
-        if samples < 1:
-            raise SweepError(f"`samples` must be >= 1, got {samples}")
-        if method not in ("lhs", "random"):
-            raise SweepError(f"`method` must be 'lhs' or 'random', got {method!r}")
-        for v in variations:
-            if v.values is not None and v.low is not None:
-                raise SweepError(
-                    f"`{v.field}`: a grid lo:hi:n cannot be sampled (--samples): give a range "
-                    f"lo:hi to sample from, or a list v1,v2,... of choices, got "
-                    f"{v.low:g}:{v.high:g}:{len(v.values)}"
-                )
-        rng = np.random.default_rng(seed)
-        columns = {}
-        for v in variations:
-            if v.values is not None and v.low is None:
-                picks = rng.integers(len(v.values), size=samples)
-                columns[v.field] = [v.values[i] for i in picks]
-                continue
-            if method == "lhs":
-                u = (rng.permutation(samples) + rng.random(samples)) / samples
-            else:
-                u = rng.random(samples)
-            columns[v.field] = (v.low + (v.high - v.low) * u).tolist()
-        points = [{f: columns[f][k] for f in fields} for k in range(samples)]
+        points = _sampled_points(variations, samples, method, seed)
     scenarios = []
     for k, point in enumerate(points):
         try:
@@ -214,6 +204,54 @@ def plan(base: Scenario, variations: Sequence[Variation], samples: int | None = 
     return points, scenarios
 
 
+def _check_size(n_runs: int, variations: Sequence[Variation], samples: int | None) -> None:
+    """Refuse a sweep whose runs, held until the table is written, would not fit."""
+    what = (f"{samples} samples" if samples is not None else
+            " x ".join(str(len(v.values)) for v in variations) + " grid values")
+    check_fits(n_runs * RUN_BYTES, f"this sweep of {n_runs:,} runs",
+               f" ({what}, about {RUN_BYTES // 1024} kB each until the table is written)",
+               "give fewer values or --samples, or split it into several sweeps",
+               SweepError)
+
+
+def _sampled_points(variations: Sequence[Variation], samples: int, method: str,
+                    seed: int) -> list[dict]:
+    """``samples`` points: Latin-hypercube or random in each range, random choices of
+    each list."""
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
+        raise SweepError(f"`samples` must be an integer >= 1, got {samples!r}")
+    if method not in ("lhs", "random"):
+        raise SweepError(f"`method` must be 'lhs' or 'random', got {method!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise SweepError(f"the sampling `seed` must be an integer >= 0, got {seed!r}")
+    for v in variations:
+        if v.values is not None and v.low is not None:
+            raise SweepError(
+                f"`{v.field}`: a grid lo:hi:n cannot be sampled (--samples): give a range "
+                f"lo:hi to sample from, or a list v1,v2,... of choices, got "
+                f"{v.low:g}:{v.high:g}:{len(v.values)}"
+            )
+    _check_size(samples, variations, samples)
+    rng = np.random.default_rng(seed)
+    columns = {}
+    for v in variations:
+        if v.values is not None and v.low is None:
+            picks = rng.integers(len(v.values), size=samples)
+            columns[v.field] = [v.values[i] for i in picks]
+            continue
+        if method == "lhs":
+            u = (rng.permutation(samples) + rng.random(samples)) / samples
+        else:
+            u = rng.random(samples)
+        columns[v.field] = (v.low + (v.high - v.low) * u).tolist()
+    return [{v.field: columns[v.field][k] for v in variations} for k in range(samples)]
+
+
+#: The table's columns that are the run's own metrics (the others summarize the
+#: observer's steps, or the run).
+_RUN_METRICS = METRIC_COLUMNS[:METRIC_COLUMNS.index("observer_convergence_time")]
+
+
 def _row(result_metrics: dict, steps: int) -> dict:
     observer = result_metrics["observer"]
 
@@ -222,7 +260,7 @@ def _row(result_metrics: dict, steps: int) -> dict:
         return float(np.max(values)) if values else math.nan
 
     return {
-        **{k: result_metrics[k] for k in METRIC_COLUMNS[:7]},
+        **{k: result_metrics[k] for k in _RUN_METRICS},
         "observer_convergence_time": worst("convergence_time"),
         "observer_overshoot": worst("overshoot"),
         "observer_error_0_5s": worst("error_0_5s"),
@@ -254,45 +292,6 @@ def _dask_batch(scenarios: Sequence[Scenario], cache_dir: str) -> list[dict]:
     return run_batch(scenarios, Simulator(cache_dir))
 
 
-def _batch_path(out: Path, k: int) -> Path:
-    return out / "batches" / f"batch_{k:05d}.json"
-
-
-_ROW_KEYS = {*METRIC_COLUMNS, "reason"}
-
-
-def _kept_batch(out: Path, k: int, size: int, notice: bool = False) -> list[dict] | None:
-    """The rows of batch ``k`` on disk, or None if it is missing or corrupt (then, with
-    ``notice``, a line on stderr names the file: it is run again)."""
-    path = _batch_path(out, k)
-    if not path.exists():
-        return None
-    try:
-        rows = json.loads(path.read_text())
-        if not (isinstance(rows, list) and len(rows) == size
-                and all(isinstance(r, dict) and set(r) == _ROW_KEYS for r in rows)):
-            raise ValueError(f"not a list of {size} result rows")
-    except (OSError, ValueError) as err:
-        if notice:
-            print(f"notice: {path} is corrupt ({err}); its runs are done again",
-                  file=sys.stderr, flush=True)
-        return None
-    return rows
-
-
-def _batches(n_runs: int, batch_size: int) -> list[list[int]]:
-    return [list(range(k, min(k + batch_size, n_runs))) for k in range(0, n_runs, batch_size)]
-
-
-def sweep_progress(out: str | Path) -> tuple[int, int]:
-    """(batches kept on disk, batches in all) of the sweep in the folder ``out``."""
-    out = Path(out)
-    spec = json.loads((out / "sweep.json").read_text())
-    batches = _batches(spec["runs"], spec["batch_size"])
-    kept = sum(_kept_batch(out, k, len(b)) is not None for k, b in enumerate(batches))
-    return kept, len(batches)
-
-
 def _aborted(out: Path, k: int, err: Exception) -> SweepAborted:
     kept, total = sweep_progress(out)
     return SweepAborted(
@@ -322,18 +321,6 @@ class _Progress:
         if self.done == self.total:
             sys.stderr.write("\n")
         sys.stderr.flush()
-
-
-def _spec(base: Scenario, variations, samples, method, seed, batch_size, n_runs) -> dict:
-    spec = {
-        "base": base.as_toml_dict(),
-        "variations": [{"field": v.field, "values": v.values, "low": v.low, "high": v.high}
-                       for v in variations],
-        "samples": samples, "method": method, "seed": seed, "batch_size": batch_size,
-        "runs": n_runs,
-    }
-    spec["hash"] = hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()
-    return spec
 
 
 def run_sweep(base: Scenario, variations: Sequence[Variation], out: str | Path,
@@ -396,20 +383,23 @@ def run_sweep(base: Scenario, variations: Sequence[Variation], out: str | Path,
     workers = _checked_options(batch_size, backend, workers)
     points, scenarios = plan(base, variations, samples, method, seed)
     out = Path(out)
-    _claim_folder(out, _spec(base, variations, samples, method, seed, batch_size,
-                             len(points)), resume)
-    batches = _batches(len(points), batch_size)
-    todo = {k: [scenarios[i] for i in batch] for k, batch in enumerate(batches)
-            if _kept_batch(out, k, len(batch), notice=True) is None}
+    claim_folder(out, sweep_spec(base, variations, samples, method, seed, batch_size,
+                                 len(points)), resume)
+    hashes = [scenario_hash(s) for s in scenarios]
+    batches = [(runs, [hashes[i] for i in runs]) for runs in batch_runs(len(points),
+                                                                        batch_size)]
+    todo = {k: [scenarios[i] for i in runs] for k, (runs, proof) in enumerate(batches)
+            if kept_batch(out, k, runs, proof, notice=True) is None}
     if todo:
         done = len(points) - sum(len(batch) for batch in todo.values())
-        finish = _batch_writer(out, _Progress(len(points), progress, done), on_batch)
+        finish = _batch_writer(out, batches, _Progress(len(points), progress, done),
+                               on_batch)
         if backend == "threads":
             _run_threads(todo, workers, cache_dir, finish, out)
         else:
             _run_dask(todo, workers, cache_dir, dask_client, finish, out)
     rows = _kept_rows(out, batches)
-    _write_table(out, points, rows)
+    write_table(out, points, rows)
     return points, rows
 
 
@@ -425,36 +415,13 @@ def _checked_options(batch_size: int, backend: str, workers: int | None) -> int:
     return workers
 
 
-def _claim_folder(out: Path, spec: dict, resume: bool) -> None:
-    """Check that ``out`` holds no sweep (then write ``spec`` there) or, to ``resume``,
-    this very sweep."""
-    spec_path = out / "sweep.json"
-    if spec_path.exists():
-        try:
-            old = json.loads(spec_path.read_text())
-            old_hash = old["hash"]
-        except (OSError, ValueError, KeyError, TypeError) as err:
-            raise SweepError(f"{spec_path} is corrupt ({err}): the sweep in {out} cannot be "
-                             "resumed; remove the folder to start again") from None
-        if not resume:
-            raise SweepError(f"{out} already holds a sweep; pass --resume to finish it, or "
-                             "choose another folder")
-        if old_hash != spec["hash"]:
-            raise SweepError(f"{out} holds a different sweep (other variations, base or "
-                             "batch size): --resume needs the same sweep")
-    elif resume:
-        raise SweepError(f"nothing to resume in {out}: no sweep.json")
-    else:
-        atomic_write_text(spec_path, json.dumps(spec, indent=2) + "\n")
-
-
-def _batch_writer(out: Path, bar: _Progress, on_batch: Callable[[int], None] | None
-                  ) -> Callable[[int, list[dict]], None]:
-    """What is done with the rows of a finished batch: written to disk, counted on the
-    progress bar, reported to ``on_batch``."""
+def _batch_writer(out: Path, batches: list[tuple[list[int], list[str]]], bar: _Progress,
+                  on_batch: Callable[[int], None] | None) -> Callable[[int, list[dict]], None]:
+    """What is done with the rows of a finished batch: written to disk with its runs and
+    their scenarios' hashes, counted on the progress bar, reported to ``on_batch``."""
 
     def finish(k: int, rows: list[dict]) -> None:
-        atomic_write_text(_batch_path(out, k), json.dumps(rows))
+        write_batch(out, k, *batches[k], rows)
         bar.update(len(rows))
         if on_batch:
             on_batch(k)
@@ -515,13 +482,13 @@ def _run_dask(todo: dict[int, list[Scenario]], workers: int, cache_dir: str | Pa
             client.cluster.close()
 
 
-def _kept_rows(out: Path, batches: list[list[int]]) -> list[dict]:
+def _kept_rows(out: Path, batches: list[tuple[list[int], list[str]]]) -> list[dict]:
     """Every run's row, from the batches on disk (each must be there by now)."""
     rows = []
-    for k, batch in enumerate(batches):
-        kept = _kept_batch(out, k, len(batch))
+    for k, (runs, proof) in enumerate(batches):
+        kept = kept_batch(out, k, runs, proof)
         if kept is None:
-            raise SweepAborted(f"{_batch_path(out, k)} is missing or corrupt after the run; "
+            raise SweepAborted(f"{batch_path(out, k)} is missing or corrupt after the run; "
                                "run the same command with --resume to redo it")
         rows += kept
     return rows
@@ -534,44 +501,3 @@ def _local_client(workers: int):
         raise SweepError("the dask backend needs dask.distributed: pip install "
                          "'dcl_sym[dask]'") from None
     return Client(LocalCluster(n_workers=workers, threads_per_worker=1, processes=True))
-
-
-def _write_table(out: Path, points: list[dict], rows: list[dict]) -> None:
-    fields = list(points[0]) if points else []
-    columns = ["run", *fields, *METRIC_COLUMNS, "reason"]
-    text = io.StringIO()
-    writer = csv.writer(text, lineterminator="\n")
-    writer.writerow(columns)
-    for k, (point, row) in enumerate(zip(points, rows, strict=True)):
-        writer.writerow([k, *(point[f] if isinstance(point[f], str) else repr(point[f])
-                              for f in fields),
-                         *(repr(row[c]) if isinstance(row[c], float) else row[c]
-                           for c in METRIC_COLUMNS), row["reason"]])
-    atomic_write_text(out / "results.csv", text.getvalue())
-    arrays = {"run": np.arange(len(rows))}
-    arrays.update({f: np.array([p[f] for p in points],
-                               dtype=str if isinstance(points[0][f], str) else float)
-                   for f in fields})
-    arrays.update({c: np.array([r[c] for r in rows], dtype=float) for c in METRIC_COLUMNS})
-    arrays["reason"] = np.array([r["reason"] for r in rows], dtype=str)
-    buffer = io.BytesIO()
-    np.savez(buffer, **arrays)
-    atomic_write_bytes(out / "results.npz", buffer.getvalue())
-
-
-def load_table(out: str | Path) -> dict[str, np.ndarray]:
-    """The sweep table of a folder, as columns.
-
-    Parameters
-    ----------
-    out : str or pathlib.Path
-        The folder of a finished sweep (read from its ``results.npz``).
-
-    Returns
-    -------
-    dict of str to numpy.ndarray
-        Each column, shape (n_runs,): ``run``, the varied fields, the metric columns
-        (:data:`METRIC_COLUMNS`, float, NaN for a failed run) and ``reason`` (str).
-    """
-    with np.load(Path(out) / "results.npz") as data:
-        return {k: data[k] for k in data.files}

@@ -1,5 +1,6 @@
 import csv
 import json
+import time
 from dataclasses import replace
 
 import numpy as np
@@ -70,6 +71,28 @@ def test_a_grid_is_not_sampled_and_aliases_are_scenario_fields():
     _, (s,) = plan(SHORT, [parse_variation("initial.theta_e=0.5"),
                            parse_variation("disturbance.left.step=60")])
     assert s.q_e0[2] == 0.5 and s.left.steps == ((0.4, 0.7, 60.0),)
+
+
+@pytest.mark.parametrize("variations, samples, message", [
+    (["gains.k4=1:8:1000", "gains.k1=1:8:1000", "gains.k2=1:8:1000"], None,
+     r"this sweep of 1,000,000,000 runs would need about 3814.7 GiB \(more than half of the "
+     r"\d+ GiB here\) \(1000 x 1000 x 1000 grid values, about 4 kB each"),
+    (["gains.k4=1:8"], 10**12, r"this sweep of 1,000,000,000,000 runs would need about .* "
+                               r"\(1000000000000 samples.*give fewer values or --samples"),
+])
+def test_a_sweep_that_would_not_fit_is_refused_before_any_run_is_planned(
+        variations, samples, message):
+    start = time.perf_counter()
+    with pytest.raises(SweepError, match=message):
+        plan(SHORT, [parse_variation(v) for v in variations], samples=samples)
+    assert time.perf_counter() - start < 1  # no point was made
+
+
+@pytest.mark.parametrize("seed", [-1, 1.5, True])
+def test_a_sampling_seed_is_a_whole_number(seed):
+    with pytest.raises(SweepError, match=f"the sampling `seed` must be an integer >= 0, got "
+                                         f"{seed!r}"):
+        plan(SHORT, [parse_variation("gains.k4=1:8")], samples=2, seed=seed)
 
 
 def test_latin_hypercube_hits_every_stratum_once():
