@@ -17,8 +17,9 @@ from .version import __version__ as __version__
 #: Every public name -> the module that defines it.
 _EXPORTS: dict[str, str] = {
     **dict.fromkeys(("CodegenError", "CompileError", "DclError", "DiskFullError",
-                     "LibraryError", "OutputPathError", "ScenarioError", "SimulationError",
-                     "SweepAborted", "SweepError"), "errors"),
+                     "LibraryError", "OutputPathError", "ParameterError", "ParameterTypeError",
+                     "ScenarioError", "SimulationError", "SweepAborted", "SweepError"),
+                    "errors"),
     **dict.fromkeys(("Check", "Claim"), "core.checks"),
     "RobotParams": "core.params",
     **dict.fromkeys(("PARAM_NAMES", "Gains", "param_vector"), "controllers.paper.gains"),

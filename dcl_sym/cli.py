@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import errno
+import math
 import shlex
 import sys
 import traceback
@@ -216,6 +217,17 @@ def _compare(args: argparse.Namespace) -> int:
     return 0
 
 
+#: How to make each sub-command's work smaller when the memory ran out anyway.
+_MEMORY_FIXES = {
+    "simulate": "make the run smaller (a shorter simulation.T, a larger record_dt, a lower "
+                "controller_rate)",
+    "sweep": "make the sweep smaller (fewer runs, fewer --workers, runs of a shorter "
+             "simulation.T)",
+    "verify": "give fewer --samples",
+    "compare": "compare fewer --scenarios or --controllers, or give fewer --tuning-runs",
+}
+_MEMORY_FIX = "close other programs, or run it on a machine with more memory"
+
 #: Fixes for the environment's errors, by errno.
 _OS_FIXES = {
     errno.ENOSPC: "free some disk space or write elsewhere",
@@ -239,11 +251,25 @@ def _fail(args: argparse.Namespace, message: str, code: int) -> int:
     return code
 
 
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
+def _at_least(least: int):
+    """An argparse type: a whole number >= ``least`` (``1e6`` is one too)."""
+
+    def integer(text: str) -> int:
+        try:
+            value = float(text) if "e" in text.lower() else int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
+        if not math.isfinite(value) or value != int(value):
+            raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}")
+        if value < least:
+            raise argparse.ArgumentTypeError(f"must be >= {least}, got {int(value)}")
+        return int(value)
+
+    return integer
+
+
+_positive_int = _at_least(1)
+_seed = _at_least(0)
 
 
 def _scenario_options(parser: argparse.ArgumentParser) -> None:
@@ -259,7 +285,7 @@ def _verify_arguments(parser: argparse.ArgumentParser) -> None:
                         help="random points per check (default: 2000)")
     parser.add_argument("--starts", type=_positive_int, default=8,
                         help="IPOPT starts per sign check (default: 8)")
-    parser.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    parser.add_argument("--seed", type=_seed, default=0, help="random seed (default: 0)")
     parser.add_argument("--no-exact", action="store_true", help="skip the exact SymPy proofs")
     parser.set_defaults(func=_verify)
 
@@ -300,7 +326,7 @@ def _sweep_arguments(parser: argparse.ArgumentParser) -> None:
                         help="sample N points instead of a grid")
     parser.add_argument("--method", choices=("lhs", "random"), default="lhs",
                         help="sampling method with --samples (default: lhs)")
-    parser.add_argument("--seed", type=int, default=0, help="sampling seed (default: 0)")
+    parser.add_argument("--seed", type=_seed, default=0, help="sampling seed (default: 0)")
     parser.add_argument("--out", required=True, help="result folder")
     parser.add_argument("--workers", type=_positive_int, help="parallel workers (default: cores)")
     parser.add_argument("--batch", type=_positive_int, default=25,
@@ -324,7 +350,7 @@ def _compare_arguments(parser: argparse.ArgumentParser) -> None:
                         "scenario by the same budget (kept in OUT/tuned_gains.json)")
     parser.add_argument("--tuning-runs", type=_positive_int, default=40, metavar="N",
                         help="candidates per controller for --tuned (default: 40)")
-    parser.add_argument("--seed", type=int, default=0, help="tuning seed (default: 0)")
+    parser.add_argument("--seed", type=_seed, default=0, help="tuning seed (default: 0)")
     parser.add_argument("--transient", type=float, default=5.0, metavar="S",
                         help="errors are measured after this time [s] (default: 5)")
     parser.add_argument("--out", required=True, help="result folder")
@@ -382,7 +408,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except DclError as err:
         return _fail(args, str(err), err.exit_code)
     except MemoryError:
-        return _fail(args, "out of memory; make the run smaller (a shorter simulation.T, a "
-                     "lower controller_rate, fewer runs per --batch)", 1)
+        return _fail(args, f"out of memory; {_MEMORY_FIXES.get(args.command, _MEMORY_FIX)}", 1)
     except OSError as err:
         return _fail(args, _os_message(err), 1)

@@ -1,13 +1,13 @@
 """The toolkit's exceptions: one small hierarchy under :class:`DclError`.
 
 Each class carries the exit code ``dcl-sym`` ends with when it reports the error (one
-line, no traceback unless ``--debug``): 2 for a mistake in what was asked (a scenario,
-a variation, an output path), 1 for a run or an environment that failed (no compiler,
-a diverging simulation, a full disk, a sweep stopped by a broken library).
+line, no traceback unless ``--debug``): 2 for a mistake in what was asked (a parameter,
+a scenario, a variation, an output path), 1 for a run or an environment that failed (no
+compiler, a diverging simulation, a full disk, a sweep stopped by a broken library).
 
-The input errors are also :class:`ValueError`, the run errors :class:`RuntimeError` and
-:class:`DiskFullError` an :class:`OSError` (``errno`` ENOSPC), so code that catches those
-keeps working.
+The input errors are also :class:`ValueError` (:class:`ParameterTypeError` also a
+:class:`TypeError`), the run errors :class:`RuntimeError` and :class:`DiskFullError` an
+:class:`OSError` (``errno`` ENOSPC), so code that catches those keeps working.
 """
 
 from __future__ import annotations
@@ -16,6 +16,8 @@ import errno
 
 __all__ = [
     "DclError",
+    "ParameterError",
+    "ParameterTypeError",
     "ScenarioError",
     "SweepError",
     "OutputPathError",
@@ -33,6 +35,19 @@ class DclError(Exception):
 
     #: Exit code of ``dcl-sym`` when it reports this error.
     exit_code = 1
+
+
+class ParameterError(DclError, ValueError):
+    """A value given to the API out of its range, where it is made: a robot parameter, a
+    gain, a controller's descriptor, an argument of the firmware binding, an option of
+    the verifier."""
+
+    exit_code = 2
+
+
+class ParameterTypeError(ParameterError, TypeError):
+    """A value given to the API that is not of its kind (not a real number, not the
+    controller's gains)."""
 
 
 class ScenarioError(DclError, ValueError):

@@ -9,6 +9,8 @@ from dcl_sym.errors import (
     DiskFullError,
     LibraryError,
     OutputPathError,
+    ParameterError,
+    ParameterTypeError,
     ScenarioError,
     SimulationError,
     SweepAborted,
@@ -20,6 +22,9 @@ from dcl_sym.studies import sweep
 
 
 @pytest.mark.parametrize("cls, base, code", [
+    (ParameterError, ValueError, 2),
+    (ParameterTypeError, TypeError, 2),
+    (ParameterTypeError, ParameterError, 2),
     (ScenarioError, ValueError, 2),
     (SweepError, ValueError, 2),
     (OutputPathError, ValueError, 2),

@@ -8,6 +8,7 @@ and its claims, see :mod:`dcl_sym.controllers.base`), one line below, and its te
 
 from __future__ import annotations
 
+from ..errors import ParameterError
 from .base import ROBOT_NAMES, Controller, Laws
 from .deluca import DELUCA_CT
 from .kanayama import KANAYAMA_CT
@@ -25,5 +26,5 @@ CONTROLLERS: dict[str, Controller] = {
 def controller(name: str) -> Controller:
     """The controller of that name; an unknown name lists the known ones."""
     if name not in CONTROLLERS:
-        raise KeyError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
+        raise ParameterError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
     return CONTROLLERS[name]

@@ -26,6 +26,7 @@ from ..core.calculus import time_derivative
 from ..core.checks import Check, Claim, identity
 from ..core.model import BODY_FRAME, plant_acceleration, reduced_coriolis, reduced_inertia
 from ..core.tracking import error_dynamics
+from ..errors import ParameterError
 from .base import Laws
 
 __all__ = [
@@ -69,7 +70,7 @@ def nu_c_rate(nu_c: ca.SX) -> ca.SX:
     measured nu, and the reference signals' own rates.  ``nu_c`` may depend on q_e and
     the reference signals only (not on nu, whose rate is the plant's)."""
     if ca.depends_on(nu_c, sym.nu):
-        raise ValueError("nu_c must not depend on the measured velocity nu: its rate would "
+        raise ParameterError("nu_c must not depend on the measured velocity nu: its rate would "
                          "need the plant's acceleration")
     return time_derivative(nu_c, [
         (sym.q_e, error_dynamics(sym.q_e, sym.nu, sym.nu_r)),

@@ -32,6 +32,7 @@ import numpy as np
 
 from ..core import symbols as sym
 from ..core.params import ROBOT_NAMES, RobotParams
+from ..errors import ParameterError, ParameterTypeError
 
 __all__ = ["Controller", "Laws", "ROBOT_NAMES"]
 
@@ -125,21 +126,21 @@ class Controller:
 
     def __post_init__(self) -> None:
         if not self.name.isidentifier():
-            raise ValueError(f"controller `name` must be an identifier, got {self.name!r}")
+            raise ParameterError(f"controller `name` must be an identifier, got {self.name!r}")
         if not self.firmware_name:
             object.__setattr__(self, "firmware_name", f"dcl_{self.name}")
         names = self.state_names
         for what, entries in (("integrators", self.integrators), ("estimate", self.estimate)):
             unknown = [n for n in entries if n not in names]
             if unknown:
-                raise ValueError(f"controller `{self.name}`: {what} {unknown} are not in "
+                raise ParameterError(f"controller `{self.name}`: {what} {unknown} are not in "
                                  f"its state {names}")
         low, high = self.v_r_range
         if not low < high:
-            raise ValueError(f"controller `{self.name}`: `v_r_range` must be (low, high) "
+            raise ParameterError(f"controller `{self.name}`: `v_r_range` must be (low, high) "
                              f"with low < high, got {self.v_r_range}")
         if self.estimate and len(self.estimate) != 2:
-            raise ValueError(f"controller `{self.name}`: `estimate` names the two wheels' "
+            raise ParameterError(f"controller `{self.name}`: `estimate` names the two wheels' "
                              f"entries, got {self.estimate}")
 
     @property
@@ -182,7 +183,7 @@ class Controller:
         for what, expr, size in (("tau", laws.tau, 2), ("nu_c", laws.nu_c, 2),
                                  ("xc_dot", laws.xc_dot, len(self.state))):
             if expr.numel() != size:
-                raise ValueError(f"controller `{self.name}`: `{what}` must have {size} "
+                raise ParameterError(f"controller `{self.name}`: `{what}` must have {size} "
                                  f"entries, got {expr.numel()}")
         return laws
 
@@ -217,7 +218,7 @@ class Controller:
         """
         gains = self.default_gains() if gains is None else gains
         if not isinstance(gains, self.gains):
-            raise TypeError(f"controller `{self.name}` takes {self.gains.__name__}, got "
+            raise ParameterTypeError(f"controller `{self.name}` takes {self.gains.__name__}, got "
                             f"{type(gains).__name__}")
         values = {**asdict(robot or RobotParams()), **asdict(gains)}
         return np.array([values[n] for n in self.param_names], dtype=float)

@@ -37,6 +37,7 @@ import casadi as ca
 from ..core import symbols as sym
 from ..core.model import BODY_FRAME, input_matrix, velocity_matrix
 from ..core.params import check_fields
+from ..errors import ParameterError
 from .base import Controller, Laws
 from .kanayama import KANAYAMA_GAIN_RULES, K_theta, K_x, K_y, kanayama_nu_c
 
@@ -74,7 +75,7 @@ class KanayamaPIGains:
         check_fields(self, {**KANAYAMA_GAIN_RULES, "K_p": "PI velocity loop: K_p > 0",
                             "K_i": "PI velocity loop: K_i > 0"})
         if self.k_s < 0:
-            raise ValueError(f"`k_s` must be >= 0 (a friction estimate), got {self.k_s}")
+            raise ParameterError(f"`k_s` must be >= 0 (a friction estimate), got {self.k_s}")
 
 
 def wheel_speeds(nu: ca.SX) -> ca.SX:

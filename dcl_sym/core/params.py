@@ -3,8 +3,10 @@ parameter dataclass uses (the robot's and each controller's gains).
 
 Defaults are the paper's §5 values; the inertia ``I`` is not printed in the paper and
 defaults to 0.1 kg·m² (a documented assumption, see README).  Every condition the
-theorems need is checked in ``__post_init__``; a violation raises :class:`ValueError`
-naming the field, the condition, the theorem and the value.
+theorems need is checked in ``__post_init__``; a violation raises a :class:`ValueError`
+naming the field, the condition, the theorem and the value (a
+:class:`~dcl_sym.errors.ParameterError`, or :class:`~dcl_sym.errors.ParameterTypeError`
+for a value that is not a real number).
 """
 
 from __future__ import annotations
@@ -13,6 +15,8 @@ import math
 from dataclasses import dataclass, fields
 
 import numpy as np
+
+from ..errors import ParameterError, ParameterTypeError
 
 __all__ = ["ROBOT_NAMES", "RobotParams", "check_fields"]
 
@@ -23,12 +27,12 @@ def check_fields(obj: object, positive: dict[str, str]) -> None:
     for f in fields(obj):  # type: ignore[arg-type]
         value = getattr(obj, f.name)
         if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-            raise TypeError(f"`{f.name}` must be a real number, got {value!r}")
+            raise ParameterTypeError(f"`{f.name}` must be a real number, got {value!r}")
         value = float(value)
         if not math.isfinite(value):
-            raise ValueError(f"`{f.name}` must be finite, got {value}")
+            raise ParameterError(f"`{f.name}` must be finite, got {value}")
         if f.name in positive and not value > 0:
-            raise ValueError(f"`{f.name}` must be > 0 ({positive[f.name]}), got {value}")
+            raise ParameterError(f"`{f.name}` must be > 0 ({positive[f.name]}), got {value}")
         object.__setattr__(obj, f.name, value)
 
 

@@ -19,7 +19,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ..errors import LibraryError
+from ..errors import LibraryError, ParameterError, ParameterTypeError
 
 __all__ = ["METHODS", "CompiledFunction", "Integrator", "Solution"]
 
@@ -49,7 +49,7 @@ class CompiledFunction:
         self.function = function
         self.dtype = np.dtype(dtype)
         if self.dtype not in _C_REAL:
-            raise ValueError(f"`dtype` must be float64 or float32, got {self.dtype}")
+            raise ParameterError(f"`dtype` must be float64 or float32, got {self.dtype}")
         name = function.name()
         try:
             self._dll = ctypes.CDLL(str(self.library))
@@ -84,13 +84,13 @@ class CompiledFunction:
         output is row k of the array.  ``out`` may pass preallocated such arrays.
         """
         if len(args) != len(self.shapes_in):
-            raise TypeError(f"{self.function.name()} takes {len(self.shapes_in)} inputs, "
+            raise ParameterTypeError(f"{self.function.name()} takes {len(self.shapes_in)} inputs, "
                             f"got {len(args)}")
         keep = []
         for i, (a, (rows, cols)) in enumerate(zip(args, self.shapes_in, strict=True)):
             arr = np.ascontiguousarray(a, dtype=self.dtype)
             if arr.size != rows * cols:
-                raise ValueError(
+                raise ParameterError(
                     f"input `{self.function.name_in(i)}` of {self.function.name()} must have "
                     f"{rows}x{cols} = {rows * cols} values, got {arr.size}"
                 )
@@ -100,7 +100,7 @@ class CompiledFunction:
             out = [np.empty((cols, rows), dtype=self.dtype) for rows, cols in self.shapes_out]
         for i, (o, (rows, cols)) in enumerate(zip(out, self.shapes_out, strict=True)):
             if not (o.flags.c_contiguous and o.dtype == self.dtype and o.size == rows * cols):
-                raise ValueError(f"output {i} of {self.function.name()} must be a contiguous "
+                raise ParameterError(f"output {i} of {self.function.name()} must be a contiguous "
                                  f"{self.dtype} array of {rows * cols} values")
             self._res[i] = o.ctypes.data
         status = self._call(self._arg, self._res, ctypes.c_void_p(self._iw_p),

@@ -31,6 +31,7 @@ from ..codegen.firmware import (
 from ..codegen.library import GeneratedLibrary
 from ..controllers import CONTROLLERS
 from ..core.params import RobotParams
+from ..errors import ParameterError
 
 __all__ = ["FirmwareController", "StepResult", "compile_host"]
 
@@ -76,7 +77,7 @@ def _limits(tau_max: float | Sequence[float]) -> tuple[float, float]:
     values = np.broadcast_to(np.asarray(tau_max, dtype=float), (2,))
     if np.isnan(values).any() or not (values > 0).all():
         shown = float(values[0]) if np.ndim(tau_max) == 0 else values.tolist()
-        raise ValueError(f"`tau_max` must be > 0 (per wheel; inf for no limit), got {shown}")
+        raise ParameterError(f"`tau_max` must be > 0 (per wheel; inf for no limit), got {shown}")
     return float(values[0]), float(values[1])
 
 
@@ -102,7 +103,7 @@ class FirmwareController:
 
     Raises
     ------
-    ValueError
+    ParameterError
         A limit <= 0, a dt_max that is not > 0 and finite, or parameters the C init rejects
         (e.g. out of the float range in f32); the message names the field and the value.
     """
@@ -112,11 +113,14 @@ class FirmwareController:
                  dt_max: float = DT_MAX, cache_dir: str | Path = "build/cache",
                  controller: str = "paper") -> None:
         if precision not in PRECISIONS:
-            raise ValueError(f"`precision` must be one of {tuple(PRECISIONS)}, "
+            raise ParameterError(f"`precision` must be one of {tuple(PRECISIONS)}, "
                              f"got {precision!r}")
         limits = _limits(tau_max)
         if not (math.isfinite(dt_max) and dt_max > 0):
-            raise ValueError(f"`dt_max` must be > 0 and finite, got {dt_max}")
+            raise ParameterError(f"`dt_max` must be > 0 and finite, got {dt_max}")
+        if controller not in CONTROLLERS:
+            raise ParameterError(f"unknown controller {controller!r}; known: "
+                                 f"{', '.join(CONTROLLERS)}")
         descriptor = CONTROLLERS[controller]
         self.layout = controller_layout(descriptor)
         self.source = firmware_sources(self.layout)[list(PRECISIONS).index(precision)]
@@ -133,7 +137,7 @@ class FirmwareController:
         p = descriptor.param_vector(robot, gains)
         status = self.init(p, limits, dt_max)
         if status != Status.OK:
-            raise ValueError(f"the {precision} firmware init rejected the parameters "
+            raise ParameterError(f"the {precision} firmware init rejected the parameters "
                              f"({status.name}): p = {p.tolist()}, tau_max = {list(limits)}, "
                              f"dt_max = {dt_max}")
         self.reset()

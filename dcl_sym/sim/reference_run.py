@@ -7,6 +7,7 @@ import numpy as np
 
 from ..controllers.closed_loop import closed_loop_rhs
 from ..core.reference import REFERENCES
+from ..errors import ParameterError
 from .scenario import Scenario
 from .simulator import initial_state, scenario_params, segments
 
@@ -17,7 +18,16 @@ def reference_run(scenario: Scenario, times: np.ndarray, tol: float = 1e-12) -> 
     """The closed loop integrated by CVODES (BDF, tolerance ``tol``) on the symbolic
     right-hand side, one integration per constant-disturbance segment; the state X at
     ``times`` (sorted, from 0), shape (len(times), len(X)).  Continuous-time
-    controller."""
+    controller.
+
+    Raises
+    ------
+    ParameterError
+        ``times`` is not a sorted array of times in [0, T], or ``tol`` is not in (0, 1).
+    """
+    times = _checked_times(times, scenario.T)
+    if not (isinstance(tol, float | int) and 0 < tol < 1):
+        raise ParameterError(f"`tol` must be in (0, 1), got {tol!r}")
     rhs = closed_loop_rhs(REFERENCES[scenario.reference], scenario.descriptor)
     n_p = rhs.size1_in(3)
     t = ca.SX.sym("t")
@@ -39,3 +49,22 @@ def reference_run(scenario: Scenario, times: np.ndarray, tol: float = 1e-12) -> 
         out[inside] = sol[: len(inside)]
         state = sol[-1]
     return out
+
+
+def _checked_times(times, T: float) -> np.ndarray:
+    """``times`` as a 1-D float array, refused unless sorted and in [0, T]."""
+    try:
+        times = np.asarray(times, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"`times` must be numbers [s], got {times!r}") from None
+    if times.ndim != 1 or not len(times) or not np.isfinite(times).all():
+        raise ParameterError(f"`times` must be a 1-D array of finite times [s], got shape "
+                             f"{times.shape}")
+    if np.any(np.diff(times) < 0):
+        k = int(np.argmax(np.diff(times) < 0))
+        raise ParameterError(f"`times` must be sorted: times[{k + 1}] = {times[k + 1]:g} s "
+                             f"comes before times[{k}] = {times[k]:g} s; sort them")
+    if times[0] < 0 or times[-1] > T:
+        raise ParameterError(f"`times` must lie in [0, T] = [0, {T:g}] s, got "
+                             f"[{times[0]:g}, {times[-1]:g}] s")
+    return times

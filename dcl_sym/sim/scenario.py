@@ -62,11 +62,11 @@ def min_controller_rate(T: float) -> float:
 def finite(name: str, value: Any, allow_inf: bool = False) -> float:
     """``value`` as a float: a real number, finite (or, with ``allow_inf``, +inf)."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise TypeError(f"`{name}` must be a real number, got {value!r}")
+        raise ScenarioError(f"`{name}` must be a real number, got {value!r}")
     if allow_inf and (math.isnan(value) or value == -math.inf):
-        raise ValueError(f"`{name}` must be a number or inf, got {value}")
+        raise ScenarioError(f"`{name}` must be a number or inf, got {value}")
     if not allow_inf and not math.isfinite(value):
-        raise ValueError(f"`{name}` must be finite, got {value}")
+        raise ScenarioError(f"`{name}` must be finite, got {value}")
     return float(value)
 
 
@@ -99,10 +99,11 @@ class Disturbance:
         steps = []
         for k, step in enumerate(self.steps):
             if not isinstance(step, (list, tuple)) or len(step) != 3:
-                raise ValueError(f"disturbance step {k} must be [start, end, value], got {step!r}")
+                raise ScenarioError(f"disturbance step {k} must be [start, end, value], got "
+                                    f"{step!r}")
             start, end, value = (finite(f"steps[{k}]", v) for v in step)
             if not 0 <= start < end:
-                raise ValueError(
+                raise ScenarioError(
                     f"disturbance step {k} must have 0 <= start < end, got [{start}, {end}]"
                 )
             steps.append((start, end, value))
@@ -303,61 +304,61 @@ class Scenario:
 
     def __post_init__(self) -> None:
         if self.reference not in REFERENCES:
-            raise ValueError(
+            raise ScenarioError(
                 f"`reference` must be one of {sorted(REFERENCES)}, got {self.reference!r}"
             )
         if self.controller not in CONTROLLERS:
-            raise ValueError(f"unknown controller {self.controller!r}; known: "
+            raise ScenarioError(f"unknown controller {self.controller!r}; known: "
                              f"{', '.join(CONTROLLERS)}")
         descriptor = CONTROLLERS[self.controller]
         if self.gains is None:
             object.__setattr__(self, "gains", dict(self.other_gains).get(
                 self.controller, descriptor.default_gains()))
         if not isinstance(self.gains, descriptor.gains):
-            raise ValueError(f"`gains` of controller `{self.controller}` must be "
+            raise ScenarioError(f"`gains` of controller `{self.controller}` must be "
                              f"{descriptor.gains.__name__}, got {type(self.gains).__name__}")
         for name, gains in self.other_gains:
             if name not in CONTROLLERS or not isinstance(gains, CONTROLLERS[name].gains):
-                raise ValueError(f"`other_gains` must pair a controller with its gains, "
+                raise ScenarioError(f"`other_gains` must pair a controller with its gains, "
                                  f"got {name!r}: {type(gains).__name__}")
         limits = self.tau_max
         if isinstance(limits, (int, float)) and not isinstance(limits, bool):
             limits = (limits, limits)
         limits = tuple(finite("tau_max", v, allow_inf=True) for v in limits)
         if len(limits) != 2 or not all(v > 0 for v in limits):
-            raise ValueError(f"`tau_max` must be > 0 per wheel (inf: no limit), got "
+            raise ScenarioError(f"`tau_max` must be > 0 per wheel (inf: no limit), got "
                              f"{list(limits)}")
         object.__setattr__(self, "tau_max", limits)
         for name, size in (("q_e0", 3), ("nu0", 2)):
             value = tuple(getattr(self, name))
             if len(value) != size:
-                raise ValueError(f"`{name}` must have {size} values, got {len(value)}")
+                raise ScenarioError(f"`{name}` must have {size} values, got {len(value)}")
             object.__setattr__(self, name, tuple(finite(name, v) for v in value))
         for name in ("T", "h"):
             value = finite(name, getattr(self, name))
             if not value > 0:
-                raise ValueError(f"`{name}` must be > 0, got {value}")
+                raise ScenarioError(f"`{name}` must be > 0, got {value}")
             object.__setattr__(self, name, value)
         if self.h > self.T:
-            raise ValueError(f"`h` must be <= T = {self.T:g} s, got {self.h}")
+            raise ScenarioError(f"`h` must be <= T = {self.T:g} s, got {self.h}")
         if self.method not in METHODS:
-            raise ValueError(f"`method` must be one of {tuple(METHODS)}, got {self.method!r}")
+            raise ScenarioError(f"`method` must be one of {tuple(METHODS)}, got {self.method!r}")
         for name in ("rtol", "atol"):
             value = finite(name, getattr(self, name))
             if not 0 < value < 1:
-                raise ValueError(f"`{name}` must be in (0, 1), got {value}")
+                raise ScenarioError(f"`{name}` must be in (0, 1), got {value}")
             object.__setattr__(self, name, value)
         h_max = finite("h_max", self.h_max)
         if not h_max > 0:
-            raise ValueError(f"`h_max` must be > 0, got {h_max}")
+            raise ScenarioError(f"`h_max` must be > 0, got {h_max}")
         object.__setattr__(self, "h_max", h_max)
         record_dt = finite("record_dt", self.record_dt)
         if record_dt < 0:
-            raise ValueError(f"`record_dt` must be >= 0 (0: every step), got {record_dt}")
+            raise ScenarioError(f"`record_dt` must be >= 0 (0: every step), got {record_dt}")
         object.__setattr__(self, "record_dt", record_dt)
         rate = finite("controller_rate", self.controller_rate)
         if rate < 0:
-            raise ValueError(f"`controller_rate` must be >= 0 (0: continuous), got {rate}")
+            raise ScenarioError(f"`controller_rate` must be >= 0 (0: continuous), got {rate}")
         object.__setattr__(self, "controller_rate", rate)
         if not isinstance(self.sensors, Sensors):
             raise ScenarioError(f"`sensors` must be a Sensors, got {self.sensors!r}")

@@ -208,8 +208,8 @@ def _check_size(n_runs: int, variations: Sequence[Variation], samples: int | Non
     """Refuse a sweep whose runs, held until the table is written, would not fit."""
     what = (f"{samples} samples" if samples is not None else
             " x ".join(str(len(v.values)) for v in variations) + " grid values")
-    check_fits(n_runs * RUN_BYTES, f"this sweep of {n_runs:,} runs",
-               f" ({what}, about {RUN_BYTES // 1024} kB each until the table is written)",
+    check_fits(n_runs * RUN_BYTES, f"this sweep of {n_runs:,} runs ({what}, about "
+               f"{RUN_BYTES // 1024} kB each until the table is written)", "",
                "give fewer values or --samples, or split it into several sweeps",
                SweepError)
 

@@ -37,7 +37,7 @@ class TuningSpec:
     runs : int
         Sampled candidates per controller (the budget, besides the defaults' run).
     seed : int
-        Sampling seed.
+        Sampling seed, >= 0.
     spread : float
         Factor of the sampling range (> 1).
     torque_bound : float
@@ -53,8 +53,11 @@ class TuningSpec:
     torque_weight: float = 1e-3  # m / (N m)
 
     def __post_init__(self) -> None:
-        if isinstance(self.runs, bool) or not isinstance(self.runs, int) or self.runs < 1:
-            raise ScenarioError(f"tuning `runs` must be an integer >= 1, got {self.runs!r}")
+        for name, least in (("runs", 1), ("seed", 0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < least:
+                raise ScenarioError(f"tuning `{name}` must be an integer >= {least}, got "
+                                    f"{value!r}")
         for name in ("spread", "torque_bound", "torque_weight"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):

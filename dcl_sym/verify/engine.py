@@ -26,6 +26,8 @@ import sympy
 from ..controllers.paper.claims import Check, Claim
 from ..controllers.paper.gains import PARAM_NAMES, param_vector
 from ..controllers.paper.symbols import POSITIVE
+from ..errors import ParameterError
+from ..machine import check_fits
 from .bridge import sx_to_sympy
 from .prover import prove_nonpositive, prove_zero, simplify_residual
 
@@ -59,6 +61,11 @@ BOX: dict[str, tuple[float, float]] = {
 }
 
 
+#: Bytes a check holds per random sample: up to 64 symbols and outputs (the claims have
+#: at most 51), float64, each held about four times (the draws, the points, the values,
+#: their errors).
+SAMPLE_BYTES = 8 * 64 * 4
+
 #: The paper's robot and gains, as a degenerate box: counterexamples are first sought
 #: there, since a claim that fails at the paper's own values says the most.
 PAPER_BOX: dict[str, tuple[float, float]] = {
@@ -73,13 +80,20 @@ class VerifyOptions:
     Parameters
     ----------
     samples : int
-        Random points per check (>= 1000 for the report).
+        Random points per check (>= 1000 for the report); as many as fit in half of the
+        machine's memory (:data:`SAMPLE_BYTES` each).
     starts : int
         IPOPT starts per sign check.
     exact : bool
         Attempt exact SymPy proofs.
     seed : int
-        Seed of the random points (results are reproducible).
+        Seed of the random points, >= 0 (results are reproducible).
+
+    Raises
+    ------
+    ParameterError
+        A count or seed that is not a whole number in range, or samples that would not
+        fit in memory (refused before any is drawn).
     """
 
     samples: int = 2000
@@ -88,10 +102,13 @@ class VerifyOptions:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if self.samples < 1:
-            raise ValueError(f"`samples` must be >= 1, got {self.samples}")
-        if self.starts < 0:
-            raise ValueError(f"`starts` must be >= 0, got {self.starts}")
+        for name, least in (("samples", 1), ("starts", 0), ("seed", 0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < least:
+                raise ParameterError(f"`{name}` must be an integer >= {least}, got {value!r}")
+        check_fits(self.samples * SAMPLE_BYTES, f"{self.samples:,} samples per check "
+                   f"(about {SAMPLE_BYTES} B each)", "", "give fewer --samples (2000 is the "
+                   "default)", ParameterError)
 
 
 @dataclass

@@ -13,6 +13,7 @@ from dcl_sym.codegen.flags import FIRMWARE_CFLAGS
 from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.controllers.closed_loop import controller_step_function
 from dcl_sym.controllers.paper.gains import param_vector
+from dcl_sym.errors import ParameterError
 from dcl_sym.runtime.firmware import FirmwareController
 from dcl_sym.sim.firmware_loop import run_firmware_loop
 from dcl_sym.sim.scenario_toml import paper_scenario
@@ -336,9 +337,10 @@ def test_d_may_be_zero_or_negative(cache):
     ({"tau_max": math.nan}, r"`tau_max` must be > 0 .*got nan"),
     ({"dt_max": 0.0}, r"`dt_max` must be > 0 and finite, got 0.0"),
     ({"precision": "f16"}, r"`precision` must be one of \('f32', 'f64'\), got 'f16'"),
+    ({"controller": "nope"}, r"unknown controller 'nope'; known: paper, "),
 ])
 def test_python_api_rejects_bad_configuration(kwargs, message, cache):
-    with pytest.raises(ValueError, match=message):
+    with pytest.raises(ParameterError, match=message):  # a DclError, and a ValueError
         FirmwareController(cache_dir=cache, **kwargs)
 
 

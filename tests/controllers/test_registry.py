@@ -14,6 +14,7 @@ from dcl_sym.controllers.paper.gains import Gains
 from dcl_sym.core import symbols as sym
 from dcl_sym.core.model import reduced_coriolis, reduced_inertia
 from dcl_sym.core.reference import REFERENCES
+from dcl_sym.errors import ParameterError
 from tests.conftest import ROOT
 
 README = ROOT / "README.md"
@@ -21,7 +22,7 @@ README = ROOT / "README.md"
 
 def test_registry_lists_the_known_names_for_an_unknown_one():
     assert list(CONTROLLERS)[:2] == ["paper", "paper_printed"]
-    with pytest.raises(KeyError, match="unknown controller 'best'; known: paper, "):
+    with pytest.raises(ParameterError, match="unknown controller 'best'; known: paper, "):
         controller("best")
 
 

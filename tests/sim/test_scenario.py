@@ -2,6 +2,7 @@
 (given through ``--set`` settings, as a user gives them)."""
 
 import math
+from dataclasses import replace
 
 import pytest
 
@@ -92,3 +93,17 @@ def test_sensors_and_firmware_need_a_sampled_controller(setting, named):
         with_overrides(paper_scenario(), [setting])
     # a seed alone measures nothing differently: allowed
     assert with_overrides(paper_scenario(), ["sensors.seed=5"]).sensors.seed == 5
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda s: s.with_controller("nope"), "unknown controller 'nope'; known: paper, "),
+    (lambda s: replace(s, T=-1.0), r"`T` must be > 0, got -1.0"),
+    (lambda s: replace(s, reference="square"), "`reference` must be one of"),
+    (lambda s: replace(s, gains=3), "`gains` of controller `paper` must be Gains, got int"),
+    (lambda s: replace(s, q_e0=(0.0, "a", 0.0)), "`q_e0` must be a real number, got 'a'"),
+    (lambda s: replace(s, tau_max=-1.0), r"`tau_max` must be > 0 per wheel"),
+])
+def test_every_scenario_refusal_of_the_python_api_is_a_scenario_error(make, message):
+    # a DclError (one message at the command line) and a ValueError, as before
+    with pytest.raises(ScenarioError, match=message):
+        make(paper_scenario())

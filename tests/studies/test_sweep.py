@@ -75,10 +75,11 @@ def test_a_grid_is_not_sampled_and_aliases_are_scenario_fields():
 
 @pytest.mark.parametrize("variations, samples, message", [
     (["gains.k4=1:8:1000", "gains.k1=1:8:1000", "gains.k2=1:8:1000"], None,
-     r"this sweep of 1,000,000,000 runs would need about 3814.7 GiB \(more than half of the "
-     r"\d+ GiB here\) \(1000 x 1000 x 1000 grid values, about 4 kB each"),
-    (["gains.k4=1:8"], 10**12, r"this sweep of 1,000,000,000,000 runs would need about .* "
-                               r"\(1000000000000 samples.*give fewer values or --samples"),
+     r"this sweep of 1,000,000,000 runs \(1000 x 1000 x 1000 grid values, about 4 kB each "
+     r"until the table is written\) would need about 3814.7 GiB \(more than half of the "
+     r"\d+ GiB here\)"),
+    (["gains.k4=1:8"], 10**12, r"this sweep of 1,000,000,000,000 runs \(1000000000000 samples"
+                               r".* would need about .*give fewer values or --samples"),
 ])
 def test_a_sweep_that_would_not_fit_is_refused_before_any_run_is_planned(
         variations, samples, message):

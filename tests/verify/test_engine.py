@@ -14,6 +14,7 @@ from dcl_sym.controllers.paper.claims import (
 )
 from dcl_sym.controllers.paper.design import synthesized_v_c
 from dcl_sym.controllers.paper.force import observer_rate, torque_law
+from dcl_sym.errors import ParameterError
 from dcl_sym.verify.engine import VerifyOptions, evaluate, verify_claim
 
 FAST = VerifyOptions(samples=1000, starts=4)
@@ -104,11 +105,17 @@ def test_semidefinite_witness_is_a_real_zero_away_from_the_origin():
     assert abs(evaluate(claim_thm1_synth().checks[1].expr, w)[0]) < 1e-8
 
 
-def test_options_are_validated():
-    with pytest.raises(ValueError, match="`samples` must be >= 1, got 0"):
-        VerifyOptions(samples=0)
-    with pytest.raises(ValueError, match="`starts` must be >= 0, got -1"):
-        VerifyOptions(starts=-1)
+@pytest.mark.parametrize("options, message", [
+    ({"samples": 0}, "`samples` must be an integer >= 1, got 0"),
+    ({"samples": 2.5}, "`samples` must be an integer >= 1, got 2.5"),
+    ({"starts": -1}, "`starts` must be an integer >= 0, got -1"),
+    ({"seed": -1}, "`seed` must be an integer >= 0, got -1"),
+    ({"samples": 10**10}, r"10,000,000,000 samples per check \(about 2048 B each\) would need "
+                          r"about 19073.5 GiB \(more than half of .*give fewer --samples"),
+])
+def test_options_are_validated_before_any_sample_is_drawn(options, message):
+    with pytest.raises(ParameterError, match=message):
+        VerifyOptions(**options)
 
 
 def test_evaluate_names_missing_values():

@@ -18,6 +18,7 @@ import casadi as ca
 from ...core.calculus import time_derivative
 from ...core.model import BODY_FRAME
 from ...core.tracking import error_dynamics
+from ...errors import ParameterError
 from ..base import Controller, Laws
 from . import printed as paper
 from . import symbols as sym
@@ -47,7 +48,7 @@ def laws_in_error_coordinates(law: str) -> tuple[ca.SX, ...]:
     """(tau, xc_dot, q_e, nu_c, S) of the paper's controller (``law`` "derived" or
     "printed") as functions of q_e, nu, the reference signals, xc and p; built once."""
     if law not in LAWS:
-        raise ValueError(f"`law` must be one of {LAWS}, got {law!r}")
+        raise ParameterError(f"`law` must be one of {LAWS}, got {law!r}")
     nu_c = _virtual_velocity(law)
     # nu_c_dot by AD along the robot's actual motion (nu, not nu_c) and the reference
     nu_c_dot = time_derivative(nu_c, [
