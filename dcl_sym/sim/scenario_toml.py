@@ -20,6 +20,7 @@ settings (the value in TOML syntax), as ``dcl-sym simulate --set`` and ``sweep -
 
 from __future__ import annotations
 
+import stat
 import tomllib
 from dataclasses import fields, replace
 from importlib import resources
@@ -31,7 +32,7 @@ from ..core.params import RobotParams
 from ..errors import ScenarioError
 from .scenario import SIMULATION_KEYS, Disturbance, Scenario, Sensors, finite
 
-__all__ = ["load_scenario", "paper_scenario", "with_overrides"]
+__all__ = ["MAX_SCENARIO_BYTES", "load_scenario", "paper_scenario", "with_overrides"]
 
 _SECTIONS = {"robot": RobotParams, "plant": RobotParams}
 #: ``[initial]`` keys: the vectors, and their components by name.
@@ -240,17 +241,51 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
     Raises
     ------
     ScenarioError
-        The file cannot be read, is not valid TOML, or holds an unknown or invalid key.
+        The file cannot be read, is not a regular file of at most
+        :data:`MAX_SCENARIO_BYTES` (checked before it is read: a device or a pipe is
+        never read from), is not valid TOML, or holds an unknown or invalid key.
     """
     if path is None:
         return paper_scenario()
     try:
-        data = tomllib.loads(Path(path).read_text())
-    except OSError as err:
-        raise ScenarioError(f"cannot read the scenario {path}: {err.strerror or err}") from err
+        data = tomllib.loads(_read_scenario(Path(path)))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise ScenarioError(f"{path}: not valid TOML: {err}") from err
     return _from_dict(data, paper_scenario())
+
+
+#: The largest scenario file read [B]; the shipped ones are about 2 kB.
+MAX_SCENARIO_BYTES = 1 << 20
+#: What a file that is not a regular one is, by the test of :mod:`stat`.
+_KINDS = ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a pipe (FIFO)"),
+          (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+          (stat.S_ISSOCK, "a socket"))
+
+
+def _read_scenario(path: Path) -> str:
+    """The text of a scenario file, refused before it is opened unless it is a regular
+    file of at most :data:`MAX_SCENARIO_BYTES` (``/dev/zero`` would be read forever, a
+    pipe with no writer would block), and read no further than that."""
+    try:
+        mode, size = (info := path.stat()).st_mode, info.st_size
+    except OSError as err:
+        raise ScenarioError(f"cannot read the scenario {path}: {err.strerror or err}") from err
+    if not stat.S_ISREG(mode):
+        kind = next((what for test, what in _KINDS if test(mode)), "not a regular file")
+        raise ScenarioError(f"the scenario {path} is {kind}, not a regular file; give a TOML "
+                            "file")
+    limit = f"larger than the {MAX_SCENARIO_BYTES // 1024} kB a scenario may have"
+    if size > MAX_SCENARIO_BYTES:
+        raise ScenarioError(f"the scenario {path} ({size:,} bytes) is {limit}; give a TOML "
+                            "scenario file (the shipped ones are about 2 kB)")
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read(MAX_SCENARIO_BYTES + 1)
+    except OSError as err:
+        raise ScenarioError(f"cannot read the scenario {path}: {err.strerror or err}") from err
+    if len(data) > MAX_SCENARIO_BYTES:  # it grew since
+        raise ScenarioError(f"the scenario {path} is {limit}")
+    return data.decode("utf-8")
 
 
 def with_overrides(scenario: Scenario, settings: list[str]) -> Scenario:

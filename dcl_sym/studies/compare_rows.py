@@ -74,8 +74,8 @@ def resolve_scenarios(names: Sequence[str] | str | None = None) -> list[tuple[st
     for name in names:
         if name in SCENARIOS:
             out.append((name, shipped_scenario(name)))
-        elif name.endswith(".toml") or Path(name).is_file():
-            if not Path(name).is_file():
+        elif name.endswith(".toml") or Path(name).exists():
+            if not Path(name).exists():
                 raise ScenarioError(f"scenario file {name} does not exist; give a TOML file "
                                     f"or a shipped scenario: {', '.join(SCENARIOS)}")
             out.append((Path(name).stem, load_scenario(name)))

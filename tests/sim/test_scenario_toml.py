@@ -2,6 +2,9 @@
 ``--set`` overrides."""
 
 import math
+import os
+import time
+from pathlib import Path
 
 import pytest
 
@@ -9,7 +12,13 @@ from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.controllers.paper.gains import Gains
 from dcl_sym.core.params import RobotParams
 from dcl_sym.sim.scenario import Scenario, ScenarioError
-from dcl_sym.sim.scenario_toml import _from_dict, load_scenario, paper_scenario, with_overrides
+from dcl_sym.sim.scenario_toml import (
+    MAX_SCENARIO_BYTES,
+    _from_dict,
+    load_scenario,
+    paper_scenario,
+    with_overrides,
+)
 
 
 def test_paper_scenario_is_the_papers_section_5():
@@ -107,6 +116,22 @@ def test_step_sets_the_value_of_the_first_step():
 def test_unreadable_scenario_file(tmp_path):
     with pytest.raises(ScenarioError, match="cannot read the scenario .*No such file"):
         load_scenario(tmp_path / "missing.toml")
+
+
+def test_only_a_regular_file_of_a_bounded_size_is_read(tmp_path):
+    os.mkfifo(tmp_path / "pipe.toml")  # no writer: opening it would block
+    (tmp_path / "big.toml").write_text("#" * (MAX_SCENARIO_BYTES + 1))
+    for path, message in ((Path("/dev/zero"), "is a character device, not a regular file"),
+                          (tmp_path / "pipe.toml", r"is a pipe \(FIFO\), not a regular file"),
+                          (tmp_path, "is a folder, not a regular file"),
+                          (tmp_path / "big.toml", r"\(1,048,577 bytes\) is larger than the "
+                                                  "1024 kB a scenario may have")):
+        start = time.perf_counter()
+        with pytest.raises(ScenarioError, match=message):
+            load_scenario(path)
+        assert time.perf_counter() - start < 1  # refused before it was read
+    (tmp_path / "ok.toml").write_text("[gains]\nmu = 500\n")
+    assert load_scenario(tmp_path / "ok.toml").gains.mu == 500.0
 
 
 def test_sensor_and_firmware_settings_as_a_sweep_gives_them():
