@@ -134,9 +134,19 @@ def _controller(content: dict, base: Scenario) -> tuple[Scenario, dict]:
 
 def _gains(content: dict, base: Scenario) -> Scenario:
     """``[gains]``: keys are gains of the scenario's controller; a table ``[gains.NAME]``
-    gives the gains of controller NAME (validated against its own dataclass)."""
+    gives the gains of controller NAME (validated against its own dataclass).  A gain of
+    the scenario's controller given both ways is refused: which one holds is not
+    obvious."""
     own = {k: v for k, v in content.items() if not isinstance(v, dict)}
     tables = {k: v for k, v in content.items() if isinstance(v, dict)}
+    twice = sorted(set(own) & set(tables.get(base.controller, {})))
+    if twice:
+        key, name = twice[0], base.controller
+        raise ScenarioError(
+            f"`gains.{key}` ({own[key]!r}) and `gains.{name}.{key}` "
+            f"({tables[name][key]!r}) both give `{key}` of the scenario's controller "
+            f"`{name}`" + (f" (and so do {', '.join(twice[1:])})" if twice[1:] else "")
+            + "; give each gain once")
     given = dict(base.other_gains)
     given[base.controller] = base.gains
     for name, values in [(base.controller, own), *tables.items()]:

@@ -65,11 +65,14 @@ def shipped_scenario(name: str) -> Scenario:
 def resolve_scenarios(names: Sequence[str] | str | None = None) -> list[tuple[str, Scenario]]:
     """(name, scenario) for each of ``names``: ``"all"`` (or None) for :data:`SCENARIOS`,
     a shipped scenario's name, or the path of a TOML file (named by its stem).  An
-    unknown name raises :class:`ScenarioError` listing the shipped ones."""
+    unknown name, or none, raises :class:`ScenarioError` listing the shipped ones."""
     if names is None or names == "all" or list(names) == ["all"]:
         names = SCENARIOS
     if isinstance(names, str):
         names = [n.strip() for n in names.split(",") if n.strip()]
+    if not names:
+        raise ScenarioError(f"no scenario given; name at least one: {', '.join(SCENARIOS)}, "
+                            "all, or the path of a TOML scenario file")
     out = []
     for name in names:
         if name in SCENARIOS:
@@ -90,12 +93,15 @@ def resolve_scenarios(names: Sequence[str] | str | None = None) -> list[tuple[st
 
 def resolve_controllers(names: Sequence[str] | str | None = None) -> list[str]:
     """Controller names: ``"all"`` (or None) for every entry of
-    :data:`dcl_sym.controllers.CONTROLLERS`; an unknown name raises
+    :data:`dcl_sym.controllers.CONTROLLERS`; an unknown name, or none, raises
     :class:`ScenarioError` listing the known ones."""
     if names is None or names == "all" or list(names) == ["all"]:
         return list(CONTROLLERS)
     if isinstance(names, str):
         names = [n.strip() for n in names.split(",") if n.strip()]
+    if not names:
+        raise ScenarioError(f"no controller given; name at least one: "
+                            f"{', '.join(CONTROLLERS)}, or all")
     unknown = [n for n in names if n not in CONTROLLERS]
     if unknown:
         raise ScenarioError(f"unknown controller{'s' if len(unknown) > 1 else ''} "

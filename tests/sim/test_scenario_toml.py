@@ -113,6 +113,22 @@ def test_step_sets_the_value_of_the_first_step():
                                           "disturbance.left.step=60"])
 
 
+def test_a_gain_given_twice_for_the_scenarios_controller_is_refused(tmp_path):
+    both = "[gains]\nmu = 500\nk1 = 3\n\n[gains.paper]\nmu = 100\nk1 = 3\n"
+    (tmp_path / "twice.toml").write_text(both)
+    with pytest.raises(ScenarioError, match=r"`gains.k1` \(3\) and `gains.paper.k1` \(3\) both "
+                                            r"give `k1` of the scenario's controller `paper` "
+                                            r"\(and so do mu\); give each gain once"):
+        load_scenario(tmp_path / "twice.toml")
+    with pytest.raises(ScenarioError, match="`gains.K_x` .* and `gains.kanayama_ct.K_x`"):
+        with_overrides(paper_scenario(), ["controller.name=kanayama_ct", "gains.K_x=2",
+                                          "gains.kanayama_ct.K_x=3"])
+    # different gains both ways, or the same one for another controller, are no ambiguity
+    s = with_overrides(paper_scenario(), ["gains.mu=500", "gains.paper.k1=3",
+                                          "gains.kanayama_ct.K_x=3"])
+    assert (s.gains.mu, s.gains.k1, dict(s.other_gains)["kanayama_ct"].K_x) == (500, 3, 3)
+
+
 def test_unreadable_scenario_file(tmp_path):
     with pytest.raises(ScenarioError, match="cannot read the scenario .*No such file"):
         load_scenario(tmp_path / "missing.toml")

@@ -45,6 +45,9 @@ def test_coverage_comes_from_the_descriptor():
 @pytest.mark.parametrize("names, message", [
     (["nope"], "unknown controller 'nope'; known: paper, paper_printed, kanayama_ct"),
     (["paper", "paper"], "named twice"),
+    ([], "no controller given; name at least one: paper, paper_printed, .*, or all"),
+    ("", "no controller given"),
+    (" , ", "no controller given"),
 ])
 def test_unknown_controller_lists_the_known_ones(names, message):
     with pytest.raises(ScenarioError, match=message):
@@ -57,6 +60,9 @@ def test_unknown_scenario_lists_the_known_ones():
         resolve_scenarios(["moon"])
     with pytest.raises(ScenarioError, match="does not exist"):
         resolve_scenarios(["missing.toml"])
+    for nothing in ([], "", ","):
+        with pytest.raises(ScenarioError, match="no scenario given; name at least one: paper, "):
+            resolve_scenarios(nothing)
 
 
 def test_a_diverging_run_is_a_row_with_its_reason(simulator):
