@@ -6,8 +6,10 @@ scenario.
 
 A scenario that cannot be simulated faithfully is refused with :class:`ScenarioError`
 naming the field, the condition and the value: disturbance steps that overlap or start
-after the horizon, a controller rate below :func:`min_controller_rate`, sensors or a
-firmware step in a continuous-time run.
+after the horizon, a controller rate below :func:`min_controller_rate` or too low for the
+loop's fastest mode, a measurement delay as long as the run
+(:func:`dcl_sym.sim.limits.check_sampling`), sensors or a firmware step in a
+continuous-time run.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from ..core.params import RobotParams
 from ..core.reference import REFERENCES
 from ..errors import ScenarioError
 from ..runtime.compiled import METHODS
+from .limits import check_sampling
 
 __all__ = [
     "MIN_CONTROLLER_RATE",
@@ -160,8 +163,8 @@ class Sensors:
         the change of its count over the sample time, and nu follows from the two wheel
         speeds with the controller's model R and r.
     delay : int
-        Measurement delay in whole samples, >= 0: the step at sample k gets the
-        measurement of sample max(k - delay, 0).
+        Measurement delay in whole samples, >= 0 and shorter than the run: the step at
+        sample k gets the measurement of sample max(k - delay, 0).
     """
 
     q_noise: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -253,7 +256,8 @@ class Scenario:
     controller_rate : float
         0 for the continuous-time controller; otherwise the sample rate [Hz] of the
         discrete controller step with zero-order hold, at least
-        :func:`min_controller_rate` (T).
+        :func:`min_controller_rate` (T) and the Nyquist rate of the loop's fastest mode
+        (:func:`dcl_sym.sim.limits.check_sampling`).
     method : {"dopri5", "rk4"}
         The compiled integrator: adaptive Dormand-Prince 5(4) with error control
         (``rtol``, ``atol``, ``h_max``) or fixed-step RK4 (``h``).  Both land on every
@@ -368,6 +372,7 @@ class Scenario:
                                 f"generated CasADi step), got {self.firmware!r}")
         self._check_against_horizon()
         self._check_sampled_only()
+        check_sampling(self)
 
     def _check_sampled_only(self) -> None:
         """Sensors and the firmware step act at controller samples only."""

@@ -24,14 +24,17 @@ every disturbance switch, filled from the dense output); its files are written b
 :mod:`dcl_sym.sim.results`.  :func:`dcl_sym.sim.reference_run.reference_run` is a tight
 CVODES run on the symbolic right-hand side for accuracy checks.
 
-A run that diverges (a non-finite or exploding state) stops with
-:class:`SimulationError` naming the time; nothing is written for it.
+A run that diverges stops with :class:`SimulationError` naming the time and what left
+its bounds: a non-finite state or one beyond :data:`DIVERGED_LIMIT`, or a speed, turn
+rate, heading or torque beyond the bounds derived from its scenario
+(:func:`dcl_sym.sim.limits.run_bounds`), checked on the continuous loop's solution and
+after every sample interval of the sampled one; nothing is written for it.
 """
 
 from __future__ import annotations
 
 import math
-from functools import cache, lru_cache
+from functools import lru_cache
 from pathlib import Path
 
 import casadi as ca
@@ -40,18 +43,18 @@ import numpy as np
 from ..codegen.build import SIMULATION_SOURCES, compile_library
 from ..codegen.firmware import STATUS, Status
 from ..codegen.library import common_library, controller_library, find
-from ..controllers import ROBOT_NAMES, Controller
+from ..controllers import Controller
 from ..controllers.closed_loop import (
     PLANT_STATE_NAMES,
     output_layout,
     reference_input,
     state_names,
 )
-from ..core.reference import REFERENCES, reference_signals
 from ..core.tracking import inverse_error_transform
 from ..errors import SimulationError
 from ..runtime.compiled import DIVERGED, FN_FAILED, STEP_UNDERFLOW, CompiledFunction, Integrator
 from ..runtime.firmware import FirmwareController
+from .limits import RunBounds, first_breach, reference_start, run_bounds, scenario_params
 from .memory import SAMPLES_PER_STEP, check_memory, steps_estimate
 from .metrics import compute_metrics
 from .results import MEASUREMENT_UNITS, SimulationResult
@@ -70,14 +73,6 @@ __all__ = [
 
 #: A state component beyond this magnitude counts as diverged.
 DIVERGED_LIMIT = 1e8
-
-
-def scenario_params(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
-    """The controller's parameter vector p (its robot model, then its gains) and the
-    plant's p_plant (7: the simulated robot, then each wheel's torque limit)."""
-    p = scenario.descriptor.param_vector(scenario.robot, scenario.gains)
-    plant = [getattr(scenario.plant_params, n) for n in ROBOT_NAMES]
-    return p, np.array([*plant, *scenario.tau_max])
 
 
 def disturbance(scenario: Scenario, times: np.ndarray) -> np.ndarray:
@@ -106,12 +101,6 @@ def record_times(scenario: Scenario) -> np.ndarray:
                                      [scenario.T]]))
 
 
-@cache
-def _reference_start(reference: str) -> np.ndarray:
-    t, signals = reference_signals(REFERENCES[reference])
-    return np.array(ca.Function("r", [t], [signals])(0.0)).ravel()
-
-
 def initial_state(scenario: Scenario) -> np.ndarray:
     """X(0): the posture from q_e(0) by inverting the error transform at t = 0 with
     theta(0) = theta_r(0) - theta_e(0); nu(0); the controller state 0 (for the paper's
@@ -123,7 +112,7 @@ def initial_state(scenario: Scenario) -> np.ndarray:
 
 @lru_cache(maxsize=64)
 def _initial_posture(reference: str, q_e0: tuple) -> tuple[np.ndarray, np.ndarray]:
-    r0 = _reference_start(reference)
+    r0 = reference_start(reference)
     q_r0 = np.array([r0[0], r0[1], r0[8]])
     return q_r0, np.array(inverse_error_transform(ca.DM(q_r0), ca.DM(q_e0))).ravel()
 
@@ -225,10 +214,20 @@ class Simulator:
         capacity = SAMPLES_PER_STEP * steps_estimate(scenario, breaks) + 1
         sol = loop.run(initial_state(scenario), breaks, tau_d, {3: p, 4: p_plant},
                        t_rec=t_rec, capacity=capacity, **self._options(scenario, SAMPLES_PER_STEP))
-        _check_status(sol.status, sol.t_reached, sol.x_end, state_names(scenario.descriptor))
+        system = self.compiled(f"dcl_sys_{scenario.reference}_{scenario.controller}",
+                               scenario.descriptor)
+
+        def rate(t, x):
+            tau_d_t = disturbance(scenario, np.array([t]))[0]
+            return system(np.array([t]), x, tau_d_t, p, p_plant)[0].ravel(), tau_d_t
+
+        _check_status(sol.status, sol.t_reached, sol.x_end, state_names(scenario.descriptor),
+                      _state_units(scenario.descriptor), rate)
         ends = slice(0, None, SAMPLES_PER_STEP)
         solution = _closed_loop_view(scenario, sol.t[ends], sol.x[ends], sol.y[ends],
                                      sol.accepted)
+        _check_bounds(run_bounds(scenario), solution.t, solution.nu, solution.q_e[:, 2],
+                      solution.tau, sampled=False)
         # the observer metrics from the dense output inside the steps too
         estimate = scenario.descriptor.estimate
         dense = None if not estimate else (  # the estimate is a state: free in between
@@ -246,23 +245,20 @@ class Simulator:
         reference = self.compiled(f"dcl_reference_{scenario.reference}", scenario.descriptor)
         _, p_plant = scenario_params(scenario)
         options = self._options(scenario, 1)
-        # samples at k / rate exactly, the last interval shortened to end at T
-        n_samples = math.ceil(scenario.T / period - 1e-9)
-        samples = np.minimum(np.arange(n_samples + 1) * period, scenario.T)
-        # a sample within rounding of a disturbance switch (7.5 s at 600 Hz is
-        # 4500 * (1/600) = 7.500000000000001) is the switch: else the switch would cut a
-        # segment of one ulp, on which the adaptive step underflows
-        switches = np.array(_switches(scenario, 0.0, scenario.T))
-        if len(switches):
-            nearest = switches[np.argmin(np.abs(samples[:, None] - switches), axis=1)]
-            close = np.abs(samples - nearest) <= 1e-9 * period
-            samples = np.where(close, nearest, samples)
+        samples = _sample_times(scenario, period)
+        bounds, limit = run_bounds(scenario), np.array(scenario.tau_max)
+        plant = self.compiled(f"dcl_plant_sys_{scenario.reference}", scenario.descriptor)
         t_rec = record_times(scenario) if record and scenario.record_dt > 0 else None
         X0 = initial_state(scenario)
         Y = np.concatenate([X0[0:5], X0[-1:]])
         xc = X0[5:-1].copy()
         sensors = None if scenario.sensors.ideal else SensorModel(scenario)
-        tau = np.zeros(2)
+        tau = np.zeros(2)  # the held torque, set in place at each sample
+
+        def rate(t, x):  # the plant's, for the message of a stall
+            tau_d_t = disturbance(scenario, np.array([t]))[0]
+            return plant(np.array([t]), x, tau, tau_d_t, p_plant)[0].ravel(), tau_d_t
+
         pieces = {"sol": [], "rec": []}
         steps, last, h_next = 0, 0.0, 0.0
         for k in range(len(samples) - 1):
@@ -279,9 +275,14 @@ class Simulator:
                 if k == len(samples) - 2:
                     hi = len(t_rec)
                 inside = t_rec[lo:hi]
+            _check_controller_state(t0, xc, scenario.descriptor.state_names)
             sol = loop.run(Y, breaks, tau_d, {2: tau, 4: p_plant}, t_rec=inside,
                            capacity=64, **{**options, "h": options["h"] or h_next})
-            _check_status(sol.status, sol.t_reached, sol.x_end, PLANT_STATE_NAMES)
+            _check_status(sol.status, sol.t_reached, sol.x_end, PLANT_STATE_NAMES,
+                          (*_PLANT_UNITS, "rad"), rate)
+            applied = np.clip(tau, -limit, limit)
+            _check_bounds(bounds, sol.t, sol.x[:, 3:5], sol.y[:, 2],
+                          np.broadcast_to(applied, (len(sol.t), 2)), sampled=True)
             h_next = sol.h_next if scenario.method == "dopri5" else 0.0
             measured = () if sensors is None else (np.array(q), np.array(nu))
             held = (tau.copy(), xc, nu_c, *extra, *measured)
@@ -337,6 +338,21 @@ class Simulator:
         return firmware_step
 
 
+def _sample_times(scenario: Scenario, period: float) -> np.ndarray:
+    """The sample instants k / rate exactly, the last interval shortened to end at T."""
+    n_samples = math.ceil(scenario.T / period - 1e-9)
+    samples = np.minimum(np.arange(n_samples + 1) * period, scenario.T)
+    # a sample within rounding of a disturbance switch (7.5 s at 600 Hz is
+    # 4500 * (1/600) = 7.500000000000001) is the switch: else the switch would cut a
+    # segment of one ulp, on which the adaptive step underflows
+    switches = np.array(_switches(scenario, 0.0, scenario.T))
+    if len(switches):
+        nearest = switches[np.argmin(np.abs(samples[:, None] - switches), axis=1)]
+        close = np.abs(samples - nearest) <= 1e-9 * period
+        samples = np.where(close, nearest, samples)
+    return samples
+
+
 def _finish(solution: SimulationResult, record: SimulationResult | None,
             dense: tuple | None = None) -> SimulationResult:
     """The metrics from the solution (the observer's from ``dense`` = (t, tau_d,
@@ -384,14 +400,65 @@ def _sampled_view(scenario: Scenario, pieces: list, steps: int) -> SimulationRes
                             dict(zip(names, extra, strict=True)), steps)
 
 
-def _check_status(status: int, t: float, x: np.ndarray, names) -> None:
+#: The units of the plant's state (the closed loop's begins the same way).
+_PLANT_UNITS = ("m", "m", "rad", "m/s", "rad/s")
+_ADVICE = "nothing was written (try other gains, a smaller step h or tolerances)"
+
+
+def _state_units(controller: Controller) -> tuple[str, ...]:
+    """The units of the closed-loop state under ``controller``."""
+    return (*_PLANT_UNITS, *(unit for _, unit in controller.state), "rad")
+
+
+def _per_second(unit: str) -> str:
+    """The unit of a rate: m -> m/s, m/s -> m/s^2."""
+    return f"{unit[:-2]}/s^2" if unit.endswith("/s") else f"{unit}/s"
+
+
+def _check_status(status: int, t: float, x: np.ndarray, names, units, rate=None) -> None:
+    """Raise for a run the integrator stopped: the state that blew up, or, for a stall
+    with a finite state, the one whose rate ``rate(t, x)`` is largest there (with the
+    disturbance torque, the usual cause)."""
     if status == DIVERGED or status == STEP_UNDERFLOW:
         bad = ~np.isfinite(x) | (np.abs(x) > DIVERGED_LIMIT)
-        worst = int(np.argmax(bad)) if bad.any() else int(np.argmax(np.abs(x)))
         why = "diverged" if status == DIVERGED else "stalled (step size underflow)"
+        if bad.any() or rate is None:
+            worst = int(np.argmax(bad)) if bad.any() else int(np.argmax(np.abs(x)))
+            raise SimulationError(f"the simulation {why} at t = {t:.6g} s: "
+                                  f"`{names[worst]}` is {x[worst]:.6g}; {_ADVICE}")
+        x_dot, tau_d = rate(t, x)
+        with np.errstate(invalid="ignore", over="ignore"):
+            speed = np.where(np.isfinite(x_dot), np.abs(x_dot) / (1 + np.abs(x)), np.inf)
+        worst = int(np.argmax(speed))
         raise SimulationError(
-            f"the simulation {why} at t = {t:.6g} s: `{names[worst]}` is {x[worst]:.6g}; "
-            "nothing was written (try other gains, a smaller step h or tolerances)"
-        )
+            f"the simulation {why} at t = {t:.6g} s: `{names[worst]}` changes at "
+            f"{x_dot[worst]:.3g} {_per_second(units[worst])} there, under the disturbance "
+            "torque "
+            f"[{tau_d[0]:.3g}, {tau_d[1]:.3g}] N m; {_ADVICE}")
     if status == FN_FAILED:
         raise SimulationError(f"a generated function failed at t = {t:.6g} s")
+
+
+def _check_bounds(bounds: RunBounds, t: np.ndarray, nu: np.ndarray, theta_e: np.ndarray,
+                  tau: np.ndarray, sampled: bool) -> None:
+    """Raise if the run left the bounds of its scenario (:func:`~.limits.first_breach`);
+    the common case, well inside them (a NaN is not), costs four reductions."""
+    if (np.abs(nu[:, 0]).max() <= bounds.speed and np.abs(nu[:, 1]).max() <= bounds.turn_rate
+            and np.abs(theta_e).max() <= bounds.heading_error
+            and np.abs(tau).max() <= bounds.torque):
+        return
+    where = first_breach(bounds, t, nu, theta_e, tau)
+    if where is not None:
+        raise SimulationError(f"the simulation diverged {where}; nothing was written (try "
+                              + ("other gains or a higher controller_rate)" if sampled else
+                                 "other gains, a smaller step h or tolerances)"))
+
+
+def _check_controller_state(t: float, xc: np.ndarray, names) -> None:
+    """Raise for a sampled controller state that is not finite or beyond
+    :data:`DIVERGED_LIMIT` (the continuous loop's integrator checks its own)."""
+    bad = ~np.isfinite(xc) | (np.abs(xc) > DIVERGED_LIMIT)
+    if bad.any():
+        worst = int(np.argmax(bad))
+        raise SimulationError(f"the simulation diverged at t = {t:.6g} s: `{names[worst]}` "
+                              f"is {xc[worst]:.6g}; {_ADVICE}")

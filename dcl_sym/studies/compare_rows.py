@@ -7,17 +7,15 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import replace
-from functools import cache
 from importlib import resources
 from pathlib import Path
 
-import casadi as ca
 import numpy as np
 
 from ..controllers import CONTROLLERS
-from ..core.reference import REFERENCES, reference_signals
 from ..errors import ScenarioError, SimulationError
 from ..sim.figures import full_resolution
+from ..sim.limits import reference_extremes
 from ..sim.metrics import errors_after, settling_time
 from ..sim.scenario import Scenario
 from ..sim.scenario_toml import load_scenario
@@ -112,18 +110,11 @@ def resolve_controllers(names: Sequence[str] | str | None = None) -> list[str]:
     return list(names)
 
 
-@cache
-def _v_r_fun(reference: str) -> ca.Function:
-    t, signals = reference_signals(REFERENCES[reference])
-    return ca.Function("v_r", [t], [signals[2]])
-
-
-def scenario_v_r(scenario: Scenario, samples: int = 4001) -> tuple[float, float]:
-    """The least and greatest reference speed v_r [m/s] over [0, T] (on ``samples``
-    uniform times)."""
-    times = np.linspace(0.0, scenario.T, samples)
-    v_r = np.array(_v_r_fun(scenario.reference).map(samples)(times)).ravel()
-    return float(v_r.min()), float(v_r.max())
+def scenario_v_r(scenario: Scenario) -> tuple[float, float]:
+    """The least and greatest reference speed v_r [m/s] over [0, T] (on 4001 uniform
+    times, :func:`dcl_sym.sim.limits.reference_extremes`)."""
+    low, high, _ = reference_extremes(scenario.reference, scenario.T)
+    return low, high
 
 
 def _coverage(scenario: Scenario) -> str:

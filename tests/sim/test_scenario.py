@@ -6,6 +6,7 @@ from dataclasses import replace
 
 import pytest
 
+from dcl_sym.sim.limits import fastest_mode
 from dcl_sym.sim.scenario import Disturbance, Scenario, ScenarioError, min_controller_rate
 from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
 
@@ -48,10 +49,42 @@ def test_minimum_controller_rate():
     # at least 100 samples over the run, and at least 20 Hz
     assert min_controller_rate(4 * math.pi) == 20.0
     assert min_controller_rate(1.0) == 100.0
-    s = with_overrides(paper_scenario(), ["simulation.controller_rate=20"])
+    s = with_overrides(paper_scenario(), ["controller.name=kanayama_ct",
+                                          "simulation.controller_rate=20"])
     assert s.controller_rate == 20.0
     with pytest.raises(ScenarioError, match=">= 100 Hz"):
         Scenario(T=1.0, controller_rate=99.0, left=Disturbance(), right=Disturbance())
+
+
+def test_a_rate_that_cannot_see_the_fastest_mode_is_refused():
+    # the paper's observer loop: 527 rad/s at mu = 2000 (README: about 84 Hz)
+    paper = paper_scenario()
+    assert fastest_mode(paper) == pytest.approx(527.05, abs=0.01)
+    assert fastest_mode(paper.with_controller("kanayama_ct")) == pytest.approx(20.0)
+    with pytest.raises(ScenarioError, match=r"`controller_rate` = 20 Hz cannot track this loop: "
+                                            r"its fastest mode is 527 rad/s, 83.9 Hz "
+                                            r"\(controller `paper`.*less than once per period; "
+                                            r"give at least 84 Hz"):
+        with_overrides(paper, ["simulation.controller_rate=20"])
+    assert with_overrides(paper, ["simulation.controller_rate=84"]).controller_rate == 84
+    # the mode is the scenario's: a larger mu, a faster observer, a higher least rate
+    with pytest.raises(ScenarioError, match="give at least 168 Hz"):
+        with_overrides(paper, ["gains.mu=8000", "simulation.controller_rate=100"])
+    # a saturating law is that fast only in its boundary layer: kappa = 1000 (sigma1 kappa =
+    # 5000 rad/s) at 1 kHz chatters but runs (README), above one sample per period
+    kappa = with_overrides(paper, ["gains.kappa=1000", "simulation.controller_rate=1000"])
+    assert fastest_mode(kappa) == pytest.approx(5000, rel=0.01)
+
+
+def test_a_delay_as_long_as_the_run_is_refused():
+    settings = ["simulation.controller_rate=1000", "simulation.T=1",
+                "disturbance.left.steps=[]", "disturbance.right.steps=[]"]
+    assert with_overrides(paper_scenario(), [*settings, "sensors.delay=999"]).sensors.delay \
+        == 999
+    with pytest.raises(ScenarioError, match=r"`sensors.delay` = 1000000000000000000 samples is "
+                                            r"1e\+15 s at 1000 Hz, as long as the run or longer "
+                                            r"\(T = 1 s, 1000 samples\).*below 1000 samples"):
+        with_overrides(paper_scenario(), [*settings, "sensors.delay=1000000000000000000"])
 
 
 SAMPLED_SETTINGS = ["simulation.controller_rate=1000"]

@@ -49,10 +49,12 @@ def test_noise_with_a_seed_is_reproducible_and_changes_the_run(simulator):
 
 @pytest.mark.parametrize("delay", [1, 3])
 def test_the_delay_shifts_the_measurements_by_whole_samples(simulator, delay):
-    # at 4 kHz (the paper's gains do not survive a sample of delay at 1 kHz, README)
-    rate = 4000.0
+    # with Kanayama's law: the paper's gains do not survive a delay (README; at 4 kHz and
+    # 3 samples its torque passes 1e5 N m within 0.1 s, a run the simulator now stops)
+    rate = 1000.0
     result = simulator.run(with_overrides(replace(SAMPLED, T=0.1, controller_rate=rate),
-                                          [f"sensors.delay={delay}"]))
+                                          ["controller.name=kanayama_ct",
+                                           f"sensors.delay={delay}"]))
     rows = _at_samples(result, rate)
     measured = np.column_stack([result.outputs["q_meas"], result.outputs["nu_meas"]])[rows]
     truth = np.column_stack([result.q, result.nu])[rows]

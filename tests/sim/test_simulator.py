@@ -164,8 +164,28 @@ def test_printed_law_runs_and_differs(simulator):
 
 def test_divergence_names_the_time_and_writes_nothing(simulator, tmp_path):
     bad = replace(SHORT, method="rk4", h=0.01)
-    with pytest.raises(SimulationError, match=r"diverged at t = [0-9.]+ s: `\w+` is"):
+    with pytest.raises(SimulationError, match=r"diverged at t = [0-9.]+ s: "):
         simulator.run(bad)
+
+
+def test_a_runaway_sampled_run_stops_at_once_with_the_time(simulator):
+    # 200 Hz passes the up-front check (the paper's fastest mode needs 168 Hz) but the
+    # loop does not survive it: the torque runs away within a fraction of a second (it
+    # ran the whole horizon, to 1e11 N m, before it was bounded)
+    with pytest.raises(SimulationError, match=r"diverged at t = 0\.\d+ s: \|tau\| \(a wheel's\) "
+                                              r"is .* N m, beyond 5.5e\+05 N m \(10000 x its "
+                                              r"largest disturbance torque, 55 N m\).*higher "
+                                              "controller_rate"):
+        simulator.run(replace(SHORT, controller_rate=200.0))
+
+
+@pytest.mark.parametrize("rate", [0.0, 1000.0])
+def test_a_stall_names_the_state_that_races_and_the_disturbance(simulator, rate):
+    huge = replace(SHORT, left=Disturbance(20.0, ((1.0, 2.0, 1e308),)), controller_rate=rate)
+    with pytest.raises(SimulationError, match=r"stalled \(step size underflow\) at t = 1 s: "
+                                              r"`(v|omega)` changes at inf (m|rad)/s\^2 there, "
+                                              r"under the disturbance torque \[1e\+308, 25\] N m"):
+        simulator.run(huge)
 
 
 @pytest.mark.parametrize(("changes", "message"), [
