@@ -38,6 +38,7 @@ def _verify(args: argparse.Namespace) -> int:
         design_summary,
         format_row,
         format_table,
+        status_summary,
         timed_run,
         write_reports,
     )
@@ -48,12 +49,8 @@ def _verify(args: argparse.Namespace) -> int:
     print(format_table([]), flush=True)
     results, elapsed = timed_run(opts, lambda r: print(format_row(r), flush=True))
     paths = write_reports(results, args.out, elapsed)
-    counts: dict[str, int] = {}
-    for r in results:
-        counts[r.status] = counts.get(r.status, 0) + 1
-    summary = ", ".join(f"{n} {status}" for status, n in counts.items())
-    print(f"\n{len(results)} claims: {summary}  (* = relied on by the toolkit's design)")
-    print(f"details: {paths[1]}; wrote {', '.join(str(p) for p in paths)}")
+    print(f"\n{status_summary(results)}")
+    print(f"wrote {paths[0]}, {paths[1]} (the details), {paths[2]}")
     print(f"verified in {elapsed:.1f} s")
     if not design_ok(results):
         print(f"error: {design_summary(results)}", file=sys.stderr)
@@ -137,16 +134,24 @@ def _simulate(args: argparse.Namespace) -> int:
           f"reference {scenario.reference}); {len(result.t)} records")
     for key, value in result.metrics.items():
         if key != "observer":
-            print(f"  {key:<20} {value:.6g} {METRIC_UNITS[key]}")
+            missing = "never" if key == "settling_time" else "- (the run never settles)"
+            print(f"  {key:<20} {_metric(value, '.6g', METRIC_UNITS[key], missing)}")
     for step in result.metrics["observer"]:
         print(f"  observer after the {step['wheel']} step at t = {step['t']:g} s: "
-              f"converged in {step['convergence_time']:.3g} s, overshoot "
-              f"{step['overshoot']:.3g} %, error 0.5 s later {step['error_0_5s']:.3g} N m")
+              f"converged in {_metric(step['convergence_time'], '.3g', 's', 'never')}, "
+              f"overshoot {step['overshoot']:.3g} %, error 0.5 s later "
+              f"{step['error_0_5s']:.3g} N m")
     print(f"wrote {result.save(args.out)}")
     if args.plots:
         for path in draw_figures(result, args.plots):
             print(f"wrote {path}")
     return 0
+
+
+def _metric(value: float, spec: str, unit: str, missing: str) -> str:
+    """A metric with its unit, or ``missing`` for NaN (e.g. the settling time of a run
+    that never settles: "never", as compare prints it)."""
+    return missing if math.isnan(value) else f"{value:{spec}} {unit}"
 
 
 def _resume_command(argv: Sequence[str]) -> str:

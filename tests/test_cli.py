@@ -48,8 +48,14 @@ def test_verify_prints_the_table_and_writes_the_report(tmp_path, capsys):
     assert code == 0
     assert "thm1 " in out and "falsified" in out and "verified in" in out
     assert "the toolkit's own design checks out" in out
-    table = out.split("\n\n")[0].splitlines()
-    assert len(table) > len(claims.CLAIM_BUILDERS) and max(map(len, table)) <= 100
+    table, rest = out.split("\n\n")
+    assert len(table.splitlines()) > len(claims.CLAIM_BUILDERS)
+    summary = [line for line in rest.splitlines() if not line.startswith("wrote ")]
+    assert max(map(len, table.splitlines() + summary)) <= 100  # all but the paths written
+    assert summary[0].startswith(f"{len(all_claims())} claims: ")
+    assert summary[0].endswith("; * = relied on by the design")
+    assert f"wrote {tmp_path / 'verify.json'}, {tmp_path / 'verify.md'} (the details)" in rest
+    assert "counterexample to V1 > 0 for q_e != 0" in table  # V1_pd, in its own terms
     assert len(json.loads((tmp_path / "verify.json").read_text())) == len(all_claims())
 
 
@@ -73,6 +79,9 @@ def test_simulate_with_overrides_and_plots(tmp_path, capsys, cache):
                          "--plots", tmp_path / "figs", "--cache", cache], capsys)
     assert code == 0 and "settling_time" in text and out.exists()
     assert len(list((tmp_path / "figs").glob("*.png"))) == 5
+    # 0.2 s does not settle: said in words, as compare says it, not as nan
+    assert "  settling_time        never\n" in text and " nan " not in text
+    assert "  rms_position_error   - (the run never settles)\n" in text
 
 
 def test_simulate_csv_with_a_record_spacing(tmp_path, capsys):

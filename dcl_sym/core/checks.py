@@ -22,7 +22,9 @@ class Check:
     kind : {"zero", "nonpositive"}
         ``zero``: ``expr`` vanishes identically.  ``nonpositive``: ``expr <= 0``.
     what : str
-        Short description, e.g. ``"V1_dot = printed V1_dot"``.
+        Short description of what holds if the check passes, in the claim's own terms
+        (``"V1_dot = printed V1_dot"``, ``"V1 > 0 for q_e != 0"`` for the check that
+        -V1 <= 0): a failed check's finding is "counterexample to" it.
     expr : casadi.SX
         Over the claim's primary symbols (states, reference signals, gains, robot).
     scale : casadi.SX, optional

@@ -25,7 +25,7 @@ from .engine import ClaimResult, VerifyOptions, to_sympy, verify_claim
 
 __all__ = [
     "TABLE_WIDTH", "run", "timed_run", "design_ok", "design_summary", "finding", "format_row",
-    "format_table", "derived_expressions", "write_reports",
+    "format_table", "derived_expressions", "status_summary", "write_reports",
 ]
 
 #: Statuses acceptable for a claim the toolkit relies on.
@@ -97,7 +97,7 @@ def finding(result: ClaimResult) -> str:
                     "that condition")
         return f"holds only if {_condition_words(result)}"
     failed = next((c for c in result.checks if not c.ok), None)
-    return f"fails: {failed.what if failed else result.claim.statement}"
+    return f"counterexample to {failed.what if failed else result.claim.statement}"
 
 
 def format_row(result: ClaimResult) -> str:
@@ -120,6 +120,16 @@ def format_table(results: Sequence[ClaimResult]) -> str:
     header = f" {'id':<{_ID}} {'equations':<{_EQUATIONS}} {'status':<{_STATUS}} finding " \
         "(details in verify.md)"
     return "\n".join([header] + [format_row(r) for r in results])
+
+
+def status_summary(results: Sequence[ClaimResult]) -> str:
+    """The count of each status, with the legend of ``*`` (fits :data:`TABLE_WIDTH`)."""
+    counts: dict[str, int] = {}
+    for r in results:
+        counts[r.status] = counts.get(r.status, 0) + 1
+    return (f"{len(results)} claims: " + ", ".join(f"{n} {status}" for status, n in
+                                                    counts.items())
+            + "; * = relied on by the design")
 
 
 def design_summary(results: Sequence[ClaimResult]) -> str:

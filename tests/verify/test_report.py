@@ -10,6 +10,7 @@ from dcl_sym.verify.report import (
     finding,
     format_table,
     run,
+    status_summary,
     write_reports,
 )
 
@@ -96,6 +97,15 @@ def test_a_relied_on_conditional_claim_says_so_in_plain_words(results):
     assert design_summary(results) == ("the toolkit's own design checks out: every claim "
                                        "marked * holds (thm3_synth if tau_d is constant)")
     assert "FAILS" not in format_table(results)
+
+
+def test_a_false_claim_reads_as_the_counterexample_it_has(results):
+    found = {r.claim.id: finding(r) for r in results if r.status == "falsified"}
+    assert found["thm1"] == "counterexample to V1_dot = printed V1_dot"
+    assert found["V1_pd"] == "counterexample to V1 > 0 for q_e != 0"
+    assert found["Mbar_spd"] == "counterexample to z^T M_bar z > 0 for z != 0"
+    summary = status_summary(results)
+    assert summary.startswith(f"{len(results)} claims: ") and len(summary) <= TABLE_WIDTH
 
 
 def test_design_failure_is_detected(results):

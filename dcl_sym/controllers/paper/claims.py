@@ -119,7 +119,7 @@ def claim_Mbar_spd() -> Claim:
         "§2.1, (3), (4)",
         "M_bar = (S^T B)^-1 S^T M S is symmetric positive definite",
         (
-            Check("nonpositive", "-z^T M_bar z < 0 for z != 0", -quadratic,
+            Check("nonpositive", "z^T M_bar z > 0 for z != 0", -quadratic,
                   definite_in=("z_0", "z_1"), strict=True),
             Check("zero", "M_bar[0,1] = M_bar[1,0]", asymmetry, scale=ca.fabs(asymmetry)),
         ),
@@ -169,7 +169,7 @@ def claim_V1_pd() -> Claim:
         "V1_pd",
         "proof of Theorem 1",
         "V1 is positive definite and radially unbounded in q_e",
-        (Check("nonpositive", "-V1 < 0 for q_e != 0", -value, definite_in=_Q_LYAP, strict=True),),
+        (Check("nonpositive", "V1 > 0 for q_e != 0", -value, definite_in=_Q_LYAP, strict=True),),
         box={"theta_e": (-4.5 * ca.pi, 4.5 * ca.pi)},
     )
 
