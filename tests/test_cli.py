@@ -8,9 +8,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import casadi as ca
 import pytest
 
 from dcl_sym.cli import main
+from dcl_sym.codegen import library
 from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.controllers.paper import claims
 from dcl_sym.controllers.paper import printed as paper
@@ -20,6 +22,7 @@ from dcl_sym.sim.simulator import Simulator
 from dcl_sym.studies import sweep as sweep_module
 from dcl_sym.verify import report
 from dcl_sym.verify.claims import all_claims
+from tests.conftest import ROOT
 
 #: A short run of the paper's scenario (its steps removed: they start after T).
 SHORT = ["--set", "simulation.T=0.2", "--set", "disturbance.left.steps=[]",
@@ -143,13 +146,16 @@ def test_module_entry_point():
 
 # --- bad inputs and faults: exit code, one message, no traceback -------------------------
 
-#: Files a case finds in its folder: name -> text (None: a folder).
+#: Files a case finds in its folder: name -> text (None: a folder; a callable makes it).
 FILES = {
     "afile": "not a folder",
     "adir": None,
     "bad.toml": "[gains\n",
     "steps.toml": "[disturbance.left]\nsteps = 5\n",
     "table.toml": "[disturbance]\nleft = 5\n",
+    "twice.toml": "[gains]\nmu = 500\n\n[gains.paper]\nmu = 100\n",
+    "pipe.toml": os.mkfifo,  # no writer: reading it would block
+    "m.csv.metrics.json": None,  # a folder where the metrics of m.csv go
     "old/sweep.json": json.dumps({"hash": "0" * 64}),
     "corrupt/sweep.json": '{"hash": "0',
 }
@@ -158,8 +164,44 @@ SIM = ["simulate", "--out", "{tmp}/x.npz"]
 SWEEP = ["sweep", "--out", "{tmp}/s", "--no-progress"]
 
 
-def _case(argv, code, message, env=None, id=None):
-    return pytest.param(argv, code, message, env or {}, id=id or " ".join(argv)[-60:])
+def _case(argv, code, message, env=None, patch=None, writes=(), id=None):
+    """A case: ``dcl-sym argv`` exits with ``code`` and prints ``message`` (on stderr; for
+    exit 0 on either); ``env`` and ``patch(monkeypatch, tmp_path, cache)`` set up the
+    fault; the files of its folder afterwards are those before and ``writes``."""
+    return pytest.param(argv, code, message, env or {}, patch, writes,
+                        id=id or " ".join(argv)[-60:])
+
+
+def _full_temporary_folder(monkeypatch, tmp_path, cache):
+    """TMPDIR on a full file system: CasADi's files cut short, silently, as it writes
+    them there, and no space left."""
+    real = ca.CodeGenerator.generate
+
+    def cut(self, prefix=""):
+        real(self, prefix)
+        for path in Path(prefix).iterdir():
+            path.write_text(path.read_text()[:4096] if path.suffix == ".c" else "")
+
+    monkeypatch.setattr(ca.CodeGenerator, "generate", cut)
+    monkeypatch.setattr(shutil, "disk_usage", lambda path: shutil._ntuple_diskusage(
+        65536, 65536, 0))
+    library.common_library.cache_clear()  # generated again, into the full folder
+    library.controller_library.cache_clear()
+
+
+def _full_disk(monkeypatch, tmp_path, cache):
+    def full(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(os, "fsync", full)
+
+
+def _a_batch_copied_over_another(monkeypatch, tmp_path, cache):
+    """A finished sweep of two batches, the second replaced by a copy of the first."""
+    assert main(["sweep", *SHORT, "--vary", "gains.k4=2,3", "--batch", "1", "--out",
+                 str(tmp_path / "s"), "--no-progress", "--cache", str(cache)]) == 0
+    batches = tmp_path / "s" / "batches"
+    shutil.copy(batches / "batch_00000.json", batches / "batch_00001.json")
 
 
 BAD = [
@@ -242,6 +284,64 @@ BAD = [
           "holds a different sweep"),
     _case(["sweep", "--out", "{tmp}/corrupt", "--resume", "--vary", "gains.k4=1,2"], 2,
           "sweep.json is corrupt"),
+    # issue 16, row by row: files whole or absent
+    _case(["codegen", "--out", "{tmp}/gen"], 1, "for generating `dcl_common.c` and "
+          "`dcl_common.h`: it needs about", patch=_full_temporary_folder),
+    _case([*SIM, *SHORT, "--cache", "{cache}"], 1, "set TMPDIR to a folder with room",
+          patch=_full_temporary_folder, id="simulate, TMPDIR full, warm cache"),
+    _case(["simulate", "--out", "{tmp}/x.csv", *SHORT, "--cache", "{cache}"], 1,
+          "for `x.csv.metrics.json` and `x.csv`: it needs about", patch=_full_disk),
+    _case(["simulate", "--out", "{tmp}/m.csv", *SHORT], 2,
+          "m.csv.metrics.json`, where the metrics of `"),
+    _case(["sweep", *SHORT, "--vary", "gains.k4=2,3", "--batch", "1", "--out", "{tmp}/s",
+           "--no-progress", "--cache", "{cache}", "--resume"], 0,
+          "batch_00001.json holds other runs than batch 1 (it holds runs 0, batch 1 is runs 1)",
+          patch=_a_batch_copied_over_another, id="sweep --resume, a batch copied over another"),
+    # a diverged or runaway sampled run is never a result
+    _case([*SIM, "--set", "simulation.controller_rate=20", "--set", "simulation.T=5",
+           "--set", "disturbance.left.steps=[]", "--set", "disturbance.right.steps=[]"], 2,
+          "`controller_rate` = 20 Hz cannot track this loop: its fastest mode is 527 rad/s"),
+    _case([*SIM, "--set", "simulation.controller_rate=200", *SHORT, "--set",
+           "simulation.T=1", "--cache", "{cache}"], 1,
+          "the simulation diverged at t = 0."),
+    _case([*SIM, "--set", "simulation.controller_rate=1000", "--set",
+           "sensors.delay=1000000000000000000"], 2,
+          "`sensors.delay` = 1000000000000000000 samples is 1e+15 s at 1000 Hz, as long as "
+          "the run or longer"),
+    _case([*SIM, "--set", "simulation.T=0.3", "--set", "disturbance.left.steps=[[0.1, 0.2, "
+           "1e308]]", "--set", "disturbance.right.steps=[]", "--cache", "{cache}"], 1,
+          "stalled (step size underflow) at t = 0.1 s: `omega` changes at inf rad/s^2 there, "
+          "under the disturbance torque [1e+308, 25] N m"),
+    # ambiguity, an empty list
+    _case(["compare", "--controllers", "", "--out", "{tmp}/c"], 2, "no controller given"),
+    _case(["compare", "--scenarios", ",", "--out", "{tmp}/c"], 2, "no scenario given"),
+    _case([*SIM, "--config", "{tmp}/twice.toml"], 2,
+          "`gains.mu` (500) and `gains.paper.mu` (100) both give `mu` of the scenario's "
+          "controller `paper`"),
+    # refused before reading or allocating
+    _case([*SIM, "--config", "/dev/zero"], 2, "is a character device, not a regular file"),
+    _case([*SIM, "--config", "{tmp}/pipe.toml"], 2, "is a pipe (FIFO), not a regular file"),
+    _case([*SWEEP, "--vary", "gains.k4=1:8:1000", "--vary", "gains.k1=1:8:1000", "--vary",
+           "gains.k2=1:8:1000"], 2, "this sweep of 1,000,000,000 runs (1000 x 1000 x 1000 "
+          "grid values, about 4 kB each until the table is written) would need about"),
+    _case([*SWEEP, "--vary", "gains.k4=1:8", "--samples", "1e12"], 2,
+          "this sweep of 1,000,000,000,000 runs"),
+    _case(["verify", "--samples", "1e10", "--out", "{tmp}/v"], 2,
+          "10,000,000,000 samples per check (about 2048 B each) would need about"),
+    # no traceback for a mistake
+    _case(["simulate", "--out", "{tmp}/x.NPZ", *SHORT, "--cache", "{cache}"], 0, "wrote ",
+          writes=["x.NPZ"]),
+    _case(["simulate", "--out", "{tmp}/x.Csv", *SHORT, "--cache", "{cache}"], 0, "wrote ",
+          writes=["x.Csv", "x.Csv.metrics.json"]),
+    _case(["verify", "--seed", "-1"], 2, "argument --seed: must be >= 0, got -1"),
+    _case([*SWEEP, "--vary", "gains.k4=1:8", "--samples", "2", "--seed", "-1"], 2,
+          "argument --seed: must be >= 0, got -1"),
+    _case(["compare", "--seed", "-1", "--out", "{tmp}/c"], 2,
+          "argument --seed: must be >= 0, got -1"),
+    _case([*SIM, *SHORT, "--cache", "{tmp}/cache"], 1, "`gcc -m32`", env={"CC": "gcc -m32"},
+          id="CC='gcc -m32'"),
+    _case([*SIM, *SHORT, "--cache", "{tmp}/cache"], 0, "wrote ", env={"CC": "env gcc"},
+          writes=["x.npz"], id="CC='env gcc'"),
     # the environment: no compiler, a failing one, an unwritable cache
     _case([*SIM, *SHORT, "--cache", "{tmp}/cache"], 1, "no C compiler: `no-such-cc` is not on PATH",
           env={"CC": "no-such-cc"}),
@@ -251,30 +351,40 @@ BAD = [
 ]
 
 
-@pytest.mark.parametrize("argv, code, message, env", BAD)
-def test_bad_inputs_and_faults_give_one_clear_message(argv, code, message, env, tmp_path,
-                                                      capsys, monkeypatch):
+@pytest.mark.parametrize("argv, code, message, env, patch, writes", BAD)
+def test_bad_inputs_and_faults_give_one_clear_message(argv, code, message, env, patch, writes,
+                                                      tmp_path, capsys, monkeypatch, cache):
     for name, text in FILES.items():
         path = tmp_path / name
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.mkdir() if text is None else path.write_text(text)
+        path.mkdir() if text is None else text(path) if callable(text) else \
+            path.write_text(text)
     for key, value in env.items():
         monkeypatch.setenv(key, value)
+    if patch:
+        patch(monkeypatch, tmp_path, cache)
+        capsys.readouterr()
 
     def outputs():  # all but the compiler's cache
         return sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*")
                       if p.relative_to(tmp_path).parts[0] != "cache")
 
     before = outputs()
-    got, out, err = run([a.replace("{tmp}", str(tmp_path)) for a in argv], capsys)
-    assert (got, message in err) == (code, True), err
+    got, out, err = run([a.replace("{tmp}", str(tmp_path)).replace("{cache}", str(cache))
+                         for a in argv], capsys)
+    assert (got, message in (err if code else out + err)) == (code, True), out + err
     assert "Traceback" not in out + err
-    assert sum("error: " in line for line in err.splitlines()) == 1  # one message
-    assert outputs() == before  # nothing written, nothing half written
+    # one message (ours, or argparse's), or none; a compiler's own output may follow it
+    errors = sum(line.startswith(("error: ", "dcl-sym")) for line in err.splitlines())
+    assert errors == (1 if code else 0)
+    # nothing written, nothing half written (but what a successful case writes)
+    assert outputs() == sorted([*before, *map(Path, writes)])
 
 
-def test_enough_bad_input_cases():
+def test_enough_bad_input_cases_and_the_readme_counts_them():
     assert len(BAD) >= 40
+    # the README's errors section states the count, and how to count them
+    assert f"{len(BAD)} cases of this table" in " ".join((ROOT / "README.md").read_text().split())
 
 
 def test_debug_shows_the_traceback(tmp_path, capsys):

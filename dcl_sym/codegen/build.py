@@ -103,7 +103,9 @@ def _cached_build(name: str, sources: Sequence[tuple[str, str]], cache_dir: str 
         ) from err
     problem = check_library(target)
     if problem is not None:
-        raise LibraryError(f"the freshly built library {target} {problem}")
+        raise LibraryError(f"the library {target}, freshly built with `{shlex.join(cc)}`, "
+                           f"{problem}; check that CC builds shared libraries this Python can "
+                           "load, or unset CC to use gcc")
     return target
 
 
