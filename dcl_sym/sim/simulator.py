@@ -216,13 +216,9 @@ class Simulator:
                        t_rec=t_rec, capacity=capacity, **self._options(scenario, SAMPLES_PER_STEP))
         system = self.compiled(f"dcl_sys_{scenario.reference}_{scenario.controller}",
                                scenario.descriptor)
-
-        def rate(t, x):
-            tau_d_t = disturbance(scenario, np.array([t]))[0]
-            return system(np.array([t]), x, tau_d_t, p, p_plant)[0].ravel(), tau_d_t
-
         _check_status(sol.status, sol.t_reached, sol.x_end, state_names(scenario.descriptor),
-                      _state_units(scenario.descriptor), rate)
+                      _state_units(scenario.descriptor),
+                      _rate(system, scenario, (), (p, p_plant)))
         ends = slice(0, None, SAMPLES_PER_STEP)
         solution = _closed_loop_view(scenario, sol.t[ends], sol.x[ends], sol.y[ends],
                                      sol.accepted)
@@ -254,11 +250,7 @@ class Simulator:
         xc = X0[5:-1].copy()
         sensors = None if scenario.sensors.ideal else SensorModel(scenario)
         tau = np.zeros(2)  # the held torque, set in place at each sample
-
-        def rate(t, x):  # the plant's, for the message of a stall
-            tau_d_t = disturbance(scenario, np.array([t]))[0]
-            return plant(np.array([t]), x, tau, tau_d_t, p_plant)[0].ravel(), tau_d_t
-
+        rate = _rate(plant, scenario, (tau,), (p_plant,))
         pieces = {"sol": [], "rec": []}
         steps, last, h_next = 0, 0.0, 0.0
         for k in range(len(samples) - 1):
@@ -413,6 +405,17 @@ def _state_units(controller: Controller) -> tuple[str, ...]:
 def _per_second(unit: str) -> str:
     """The unit of a rate: m -> m/s, m/s -> m/s^2."""
     return f"{unit[:-2]}/s^2" if unit.endswith("/s") else f"{unit}/s"
+
+
+def _rate(system: CompiledFunction, scenario: Scenario, before: tuple, after: tuple):
+    """``rate(t, x) -> (x_dot, tau_d(t))`` of a generated system (t, x, *before, tau_d,
+    *after) -> (x_dot, y), for the message of a stall."""
+
+    def rate(t: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        tau_d = disturbance(scenario, np.array([t]))[0]
+        return system(np.array([t]), x, *before, tau_d, *after)[0].ravel(), tau_d
+
+    return rate
 
 
 def _check_status(status: int, t: float, x: np.ndarray, names, units, rate=None) -> None:
