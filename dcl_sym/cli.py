@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import errno
+import math
 import shlex
 import sys
 import traceback
@@ -37,6 +38,7 @@ def _verify(args: argparse.Namespace) -> int:
         design_summary,
         format_row,
         format_table,
+        status_summary,
         timed_run,
         write_reports,
     )
@@ -47,12 +49,8 @@ def _verify(args: argparse.Namespace) -> int:
     print(format_table([]), flush=True)
     results, elapsed = timed_run(opts, lambda r: print(format_row(r), flush=True))
     paths = write_reports(results, args.out, elapsed)
-    counts: dict[str, int] = {}
-    for r in results:
-        counts[r.status] = counts.get(r.status, 0) + 1
-    summary = ", ".join(f"{n} {status}" for status, n in counts.items())
-    print(f"\n{len(results)} claims: {summary}  (* = relied on by the toolkit's design)")
-    print(f"details: {paths[1]}; wrote {', '.join(str(p) for p in paths)}")
+    print(f"\n{status_summary(results)}")
+    print(f"wrote {paths[0]}, {paths[1]} (the details), {paths[2]}")
     print(f"verified in {elapsed:.1f} s")
     if not design_ok(results):
         print(f"error: {design_summary(results)}", file=sys.stderr)
@@ -118,15 +116,15 @@ def _scenario(args: argparse.Namespace):
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from .fileio import check_output_dir, check_output_file
+    from .fileio import check_output_dir
     from .sim.figures import draw_figures
     from .sim.metrics import METRIC_UNITS
     from .sim.mujoco_plant import INTEGRATOR
-    from .sim.results import OUTPUT_FORMATS
+    from .sim.results import check_record_path
     from .sim.simulator import Simulator
 
     scenario = _scenario(args)
-    check_output_file(args.out, OUTPUT_FORMATS)
+    check_record_path(args.out)
     if args.plots:
         check_output_dir(args.plots)
     result = Simulator(args.cache).run(scenario)
@@ -139,16 +137,24 @@ def _simulate(args: argparse.Namespace) -> int:
           f"reference {scenario.reference}); {len(result.t)} records")
     for key, value in result.metrics.items():
         if key != "observer":
-            print(f"  {key:<20} {value:.6g} {METRIC_UNITS[key]}")
+            missing = "never" if key == "settling_time" else "- (the run never settles)"
+            print(f"  {key:<20} {_metric(value, '.6g', METRIC_UNITS[key], missing)}")
     for step in result.metrics["observer"]:
         print(f"  observer after the {step['wheel']} step at t = {step['t']:g} s: "
-              f"converged in {step['convergence_time']:.3g} s, overshoot "
-              f"{step['overshoot']:.3g} %, error 0.5 s later {step['error_0_5s']:.3g} N m")
+              f"converged in {_metric(step['convergence_time'], '.3g', 's', 'never')}, "
+              f"overshoot {step['overshoot']:.3g} %, error 0.5 s later "
+              f"{step['error_0_5s']:.3g} N m")
     print(f"wrote {result.save(args.out)}")
     if args.plots:
         for path in draw_figures(result, args.plots):
             print(f"wrote {path}")
     return 0
+
+
+def _metric(value: float, spec: str, unit: str, missing: str) -> str:
+    """A metric with its unit, or ``missing`` for NaN (e.g. the settling time of a run
+    that never settles: "never", as compare prints it)."""
+    return missing if math.isnan(value) else f"{value:{spec}} {unit}"
 
 
 def _resume_command(argv: Sequence[str]) -> str:
@@ -275,6 +281,18 @@ def _margins(args: argparse.Namespace) -> int:
     return 0
 
 
+
+#: How to make each sub-command's work smaller when the memory ran out anyway.
+_MEMORY_FIXES = {
+    "simulate": "make the run smaller (a shorter simulation.T, a larger record_dt, a lower "
+                "controller_rate)",
+    "sweep": "make the sweep smaller (fewer runs, fewer --workers, runs of a shorter "
+             "simulation.T)",
+    "verify": "give fewer --samples",
+    "compare": "compare fewer --scenarios or --controllers, or give fewer --tuning-runs",
+}
+_MEMORY_FIX = "close other programs, or run it on a machine with more memory"
+
 #: Fixes for the environment's errors, by errno.
 _OS_FIXES = {
     errno.ENOSPC: "free some disk space or write elsewhere",
@@ -298,11 +316,25 @@ def _fail(args: argparse.Namespace, message: str, code: int) -> int:
     return code
 
 
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
+def _at_least(least: int):
+    """An argparse type: a whole number >= ``least`` (``1e6`` is one too)."""
+
+    def integer(text: str) -> int:
+        try:
+            value = float(text) if "e" in text.lower() else int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
+        if not math.isfinite(value) or value != int(value):
+            raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}")
+        if value < least:
+            raise argparse.ArgumentTypeError(f"must be >= {least}, got {int(value)}")
+        return int(value)
+
+    return integer
+
+
+_positive_int = _at_least(1)
+_seed = _at_least(0)
 
 
 def _scenario_options(parser: argparse.ArgumentParser) -> None:
@@ -318,7 +350,7 @@ def _verify_arguments(parser: argparse.ArgumentParser) -> None:
                         help="random points per check (default: 2000)")
     parser.add_argument("--starts", type=_positive_int, default=8,
                         help="IPOPT starts per sign check (default: 8)")
-    parser.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    parser.add_argument("--seed", type=_seed, default=0, help="random seed (default: 0)")
     parser.add_argument("--no-exact", action="store_true", help="skip the exact SymPy proofs")
     parser.set_defaults(func=_verify)
 
@@ -359,7 +391,7 @@ def _sweep_arguments(parser: argparse.ArgumentParser) -> None:
                         help="sample N points instead of a grid")
     parser.add_argument("--method", choices=("lhs", "random"), default="lhs",
                         help="sampling method with --samples (default: lhs)")
-    parser.add_argument("--seed", type=int, default=0, help="sampling seed (default: 0)")
+    parser.add_argument("--seed", type=_seed, default=0, help="sampling seed (default: 0)")
     parser.add_argument("--out", required=True, help="result folder")
     parser.add_argument("--workers", type=_positive_int, help="parallel workers (default: cores)")
     parser.add_argument("--batch", type=_positive_int, default=25,
@@ -383,7 +415,7 @@ def _compare_arguments(parser: argparse.ArgumentParser) -> None:
                         "scenario by the same budget (kept in OUT/tuned_gains.json)")
     parser.add_argument("--tuning-runs", type=_positive_int, default=40, metavar="N",
                         help="candidates per controller for --tuned (default: 40)")
-    parser.add_argument("--seed", type=int, default=0, help="tuning seed (default: 0)")
+    parser.add_argument("--seed", type=_seed, default=0, help="tuning seed (default: 0)")
     parser.add_argument("--transient", type=float, default=5.0, metavar="S",
                         help="errors are measured after this time [s] (default: 5)")
     parser.add_argument("--out", required=True, help="result folder")
@@ -490,7 +522,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except DclError as err:
         return _fail(args, str(err), err.exit_code)
     except MemoryError:
-        return _fail(args, "out of memory; make the run smaller (a shorter simulation.T, a "
-                     "lower controller_rate, fewer runs per --batch)", 1)
+        return _fail(args, f"out of memory; {_MEMORY_FIXES.get(args.command, _MEMORY_FIX)}", 1)
     except OSError as err:
         return _fail(args, _os_message(err), 1)

@@ -6,9 +6,12 @@ from dcl_sym.errors import (
     CodegenError,
     CompileError,
     DclError,
+    DiskFullError,
     LibraryError,
     MarginError,
     OutputPathError,
+    ParameterError,
+    ParameterTypeError,
     ScenarioError,
     SimulationError,
     SweepAborted,
@@ -20,6 +23,9 @@ from dcl_sym.studies import sweep
 
 
 @pytest.mark.parametrize("cls, base, code", [
+    (ParameterError, ValueError, 2),
+    (ParameterTypeError, TypeError, 2),
+    (ParameterTypeError, ParameterError, 2),
     (ScenarioError, ValueError, 2),
     (SweepError, ValueError, 2),
     (MarginError, ValueError, 2),
@@ -29,6 +35,7 @@ from dcl_sym.studies import sweep
     (LibraryError, RuntimeError, 1),
     (SimulationError, RuntimeError, 1),
     (SweepAborted, RuntimeError, 1),
+    (DiskFullError, OSError, 1),
 ])
 def test_one_hierarchy_with_exit_codes(cls, base, code):
     assert issubclass(cls, DclError) and issubclass(cls, base)

@@ -7,17 +7,15 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import replace
-from functools import cache
 from importlib import resources
 from pathlib import Path
 
-import casadi as ca
 import numpy as np
 
 from ..controllers import CONTROLLERS
-from ..core.reference import REFERENCES, reference_signals
 from ..errors import ScenarioError, SimulationError
 from ..sim.figures import full_resolution
+from ..sim.limits import reference_extremes
 from ..sim.metrics import errors_after, settling_time
 from ..sim.scenario import Scenario
 from ..sim.scenario_toml import load_scenario
@@ -71,17 +69,20 @@ def shipped_scenario(name: str) -> Scenario:
 def resolve_scenarios(names: Sequence[str] | str | None = None) -> list[tuple[str, Scenario]]:
     """(name, scenario) for each of ``names``: ``"all"`` (or None) for :data:`SCENARIOS`,
     a shipped scenario's name, or the path of a TOML file (named by its stem).  An
-    unknown name raises :class:`ScenarioError` listing the shipped ones."""
+    unknown name, or none, raises :class:`ScenarioError` listing the shipped ones."""
     if names is None or names == "all" or list(names) == ["all"]:
         names = SCENARIOS
     if isinstance(names, str):
         names = [n.strip() for n in names.split(",") if n.strip()]
+    if not names:
+        raise ScenarioError(f"no scenario given; name at least one: {', '.join(SCENARIOS)}, "
+                            "all, or the path of a TOML scenario file")
     out = []
     for name in names:
         if name in SCENARIOS or name in ENGINE_SCENARIOS:
             out.append((name, shipped_scenario(name)))
-        elif name.endswith(".toml") or Path(name).is_file():
-            if not Path(name).is_file():
+        elif name.endswith(".toml") or Path(name).exists():
+            if not Path(name).exists():
                 raise ScenarioError(f"scenario file {name} does not exist; give a TOML file "
                                     f"or a shipped scenario: {', '.join(SCENARIOS)}")
             out.append((Path(name).stem, load_scenario(name)))
@@ -97,12 +98,15 @@ def resolve_scenarios(names: Sequence[str] | str | None = None) -> list[tuple[st
 
 def resolve_controllers(names: Sequence[str] | str | None = None) -> list[str]:
     """Controller names: ``"all"`` (or None) for every entry of
-    :data:`dcl_sym.controllers.CONTROLLERS`; an unknown name raises
+    :data:`dcl_sym.controllers.CONTROLLERS`; an unknown name, or none, raises
     :class:`ScenarioError` listing the known ones."""
     if names is None or names == "all" or list(names) == ["all"]:
         return list(CONTROLLERS)
     if isinstance(names, str):
         names = [n.strip() for n in names.split(",") if n.strip()]
+    if not names:
+        raise ScenarioError(f"no controller given; name at least one: "
+                            f"{', '.join(CONTROLLERS)}, or all")
     unknown = [n for n in names if n not in CONTROLLERS]
     if unknown:
         raise ScenarioError(f"unknown controller{'s' if len(unknown) > 1 else ''} "
@@ -113,18 +117,11 @@ def resolve_controllers(names: Sequence[str] | str | None = None) -> list[str]:
     return list(names)
 
 
-@cache
-def _v_r_fun(reference: str) -> ca.Function:
-    t, signals = reference_signals(REFERENCES[reference])
-    return ca.Function("v_r", [t], [signals[2]])
-
-
-def scenario_v_r(scenario: Scenario, samples: int = 4001) -> tuple[float, float]:
-    """The least and greatest reference speed v_r [m/s] over [0, T] (on ``samples``
-    uniform times)."""
-    times = np.linspace(0.0, scenario.T, samples)
-    v_r = np.array(_v_r_fun(scenario.reference).map(samples)(times)).ravel()
-    return float(v_r.min()), float(v_r.max())
+def scenario_v_r(scenario: Scenario) -> tuple[float, float]:
+    """The least and greatest reference speed v_r [m/s] over [0, T] (on 4001 uniform
+    times, :func:`dcl_sym.sim.limits.reference_extremes`)."""
+    low, high, _ = reference_extremes(scenario.reference, scenario.T)
+    return low, high
 
 
 def _coverage(scenario: Scenario) -> str:

@@ -19,14 +19,14 @@ from ..controllers.paper.design import omega_c_dot_design, synthesized_v_c
 from ..controllers.paper.force import observer_rate, torque_law
 from ..core.model import BODY_FRAME, reduced_coriolis, reduced_inertia
 from ..core.tracking import error_dynamics
-from ..fileio import atomic_write_text
+from ..fileio import atomic_write_files
 from .claims import all_claims, margin_claims
 from .engine import ClaimResult, VerifyOptions, to_sympy, verify_claim
 from .margin_claims import verify_margin_claim
 
 __all__ = [
     "TABLE_WIDTH", "run", "timed_run", "design_ok", "design_summary", "finding", "format_row",
-    "format_table", "derived_expressions", "write_reports",
+    "format_table", "derived_expressions", "status_summary", "write_reports",
 ]
 
 #: Statuses acceptable for a claim the toolkit relies on.
@@ -104,7 +104,7 @@ def finding(result: ClaimResult) -> str:
                     "that condition")
         return f"holds only if {_condition_words(result)}"
     failed = next((c for c in result.checks if not c.ok), None)
-    return f"fails: {failed.what if failed else result.claim.statement}"
+    return f"counterexample to {failed.what if failed else result.claim.statement}"
 
 
 def format_row(result: ClaimResult) -> str:
@@ -127,6 +127,16 @@ def format_table(results: Sequence[ClaimResult]) -> str:
     header = f" {'id':<{_ID}} {'equations':<{_EQUATIONS}} {'status':<{_STATUS}} finding " \
         "(details in verify.md)"
     return "\n".join([header] + [format_row(r) for r in results])
+
+
+def status_summary(results: Sequence[ClaimResult]) -> str:
+    """The count of each status, with the legend of ``*`` (fits :data:`TABLE_WIDTH`)."""
+    counts: dict[str, int] = {}
+    for r in results:
+        counts[r.status] = counts.get(r.status, 0) + 1
+    return (f"{len(results)} claims: " + ", ".join(f"{n} {status}" for status, n in
+                                                    counts.items())
+            + "; * = relied on by the design")
 
 
 def design_summary(results: Sequence[ClaimResult]) -> str:
@@ -226,17 +236,18 @@ def write_reports(results: Sequence[ClaimResult], out: str | Path, elapsed: floa
     Returns
     -------
     list of pathlib.Path
-        The three files written.
+        The three files written (together: all or none), ``verify.json`` first.
     """
     out = Path(out)
     derived = {label: _simplified(expr) for label, expr in derived_expressions().items()}
     markdown = _markdown(results, derived)
     payload = [r.as_json() for r in results]
-    return [
-        atomic_write_text(out / "verify.json", json.dumps(payload, indent=2) + "\n"),
-        atomic_write_text(out / "verify.md", markdown + f"\n_Verified in {elapsed:.1f} s._\n"),
-        atomic_write_text(out / "verify.tex", _latex(markdown)),
-    ]
+    md, tex, record = atomic_write_files({  # together; the record (verify.json) last
+        out / "verify.md": (markdown + f"\n_Verified in {elapsed:.1f} s._\n").encode(),
+        out / "verify.tex": _latex(markdown).encode(),
+        out / "verify.json": (json.dumps(payload, indent=2) + "\n").encode(),
+    })
+    return [record, md, tex]
 
 
 def timed_run(opts: VerifyOptions | None,
