@@ -5,7 +5,7 @@
 #include <math.h>
 #include <stddef.h>
 
-const char dcl_kanayama_pi_f32_version[] = "dcl_sym 0.1.0 dcl_kanayama_pi_f32 sha256:76b377731b6c9031";
+const char dcl_kanayama_pi_f32_version[] = "dcl_sym 0.1.0 dcl_kanayama_pi_f32 sha256:f2e6cad0b63d56e9";
 
 /* sin(x) (cos_wanted = 0) or cos(x) (1), |x| <= 8192: x = j pi/2 + r, |r| <= pi/4. */
 static float dcl_kanayama_pi_f32_sin_cos(float x, unsigned cos_wanted) {
@@ -53,14 +53,23 @@ static float dcl_kanayama_pi_f32_reduce(float x, float inv_period, float turns) 
   return (x - n * 6.28125f) - n * 0.0019353072f;
 }
 
+/* The excess over the limits, sum_i max(|tau_i| - tau_max_i, 0) [N m]: 0 within them
+ * (printed from dcl_sym.controllers.anti_windup.excess, the rule's one definition). */
 static float dcl_kanayama_pi_f32_excess(const float tau[2], const float tau_max[2]) {
-  float excess = 0.0f;
-  int i;
-  for (i = 0; i < 2; ++i) {
-    const float over = fabsf(tau[i]) - tau_max[i];
-    if (over > 0.0f) excess += over;
-  }
-  return excess;
+  const float w1 = tau[0];
+  const float w2 = fabsf(w1);
+  const float w3 = tau_max[0];
+  const float w4 = w2 - w3;
+  const float w5 = (0.0f < w4 ? 1.0f : 0.0f);
+  const float w6 = (w5 != 0.0f ? w4 : 0.0f);
+  const float w7 = tau[1];
+  const float w8 = fabsf(w7);
+  const float w9 = tau_max[1];
+  const float w10 = w8 - w9;
+  const float w11 = (0.0f < w10 ? 1.0f : 0.0f);
+  const float w12 = (w11 != 0.0f ? w10 : 0.0f);
+  const float w13 = w6 + w12;
+  return w13;
 }
 
 /* The largest alpha in [0, 1] keeping held + alpha (adv - held) within the limits,

@@ -5,7 +5,7 @@
 #include <math.h>
 #include <stddef.h>
 
-const char dcl_paper_printed_f64_version[] = "dcl_sym 0.1.0 dcl_paper_printed_f64 sha256:1fa99ef98d7faac2";
+const char dcl_paper_printed_f64_version[] = "dcl_sym 0.1.0 dcl_paper_printed_f64 sha256:534a175abbb03194";
 
 /* The law's outputs, before the limits. */
 typedef struct {
@@ -33,14 +33,23 @@ static double dcl_paper_printed_f64_reduce(double x, double inv_period, double t
   return (x - n * 6.2831853069365025) - n * 2.430840202602477e-10;
 }
 
+/* The excess over the limits, sum_i max(|tau_i| - tau_max_i, 0) [N m]: 0 within them
+ * (printed from dcl_sym.controllers.anti_windup.excess, the rule's one definition). */
 static double dcl_paper_printed_f64_excess(const double tau[2], const double tau_max[2]) {
-  double excess = 0.0;
-  int i;
-  for (i = 0; i < 2; ++i) {
-    const double over = fabs(tau[i]) - tau_max[i];
-    if (over > 0.0) excess += over;
-  }
-  return excess;
+  const double w1 = tau[0];
+  const double w2 = fabs(w1);
+  const double w3 = tau_max[0];
+  const double w4 = w2 - w3;
+  const double w5 = (0.0 < w4 ? 1.0 : 0.0);
+  const double w6 = (w5 != 0.0 ? w4 : 0.0);
+  const double w7 = tau[1];
+  const double w8 = fabs(w7);
+  const double w9 = tau_max[1];
+  const double w10 = w8 - w9;
+  const double w11 = (0.0 < w10 ? 1.0 : 0.0);
+  const double w12 = (w11 != 0.0 ? w10 : 0.0);
+  const double w13 = w6 + w12;
+  return w13;
 }
 
 /* The largest alpha in [0, 1] keeping held + alpha (adv - held) within the limits,

@@ -9,8 +9,10 @@ import pytest
 
 from dcl_sym.codegen import firmware
 from dcl_sym.codegen.firmware import Status
+from dcl_sym.codegen.firmware.program import scalar_function_body
 from dcl_sym.codegen.flags import FIRMWARE_CFLAGS
 from dcl_sym.controllers import CONTROLLERS
+from dcl_sym.controllers.anti_windup import excess_function
 from dcl_sym.controllers.closed_loop import controller_step_function
 from dcl_sym.controllers.paper.gains import param_vector
 from dcl_sym.runtime.firmware import FirmwareController
@@ -219,6 +221,16 @@ def test_f32_step_tracks_like_f64(paper_runs):
     runs, _, _ = paper_runs
     assert np.max(np.abs(runs["f32"]["Y"][:, 0:2] - runs["f64"]["Y"][:, 0:2])) < 1e-4
     assert np.max(np.abs(runs["f32"]["tau"] - runs["f64"]["tau"])) < 0.05
+
+
+@pytest.mark.parametrize("precision", ["f32", "f64"])
+def test_the_excess_over_the_limits_is_printed_from_its_one_definition(precision):
+    (source,) = [s for s in firmware.firmware_sources() if s.precision == precision]
+    body = scalar_function_body(excess_function(), source.ctype)
+    assert "\n".join(body) in source.source and body[-1].startswith("  return ")
+    x = ca.SX.sym("x", 2)
+    with pytest.raises(ValueError, match="`f` must have one scalar output .* got 2 outputs"):
+        scalar_function_body(ca.Function("f", [x], [x, x]), source.ctype)
 
 
 def test_stalled_wheels_stay_bounded_and_recover(paper_runs, cache):

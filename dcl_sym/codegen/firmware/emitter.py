@@ -16,10 +16,12 @@ integrators to protect and the heading period), the generic wrapper adds:
   (seeded with the principal value at the first call, then advanced by the principal
   value of its increment), and the step sees theta reduced to (-pi, pi] and theta_e
   reduced by the step's own period, so no trig argument grows with the turns made;
-- per-wheel torque limits with conditional integration (anti-windup): when the torque
-  computed with the advanced state exceeds a limit, the torque is recomputed with the
-  protected integrators held, and the hold is kept if it lowers the excess over the
-  limits.  With infinite limits (the default) nothing changes, bit for bit.  A law
+- per-wheel torque limits with conditional integration (anti-windup, the discrete form
+  of the rule of :mod:`dcl_sym.controllers.anti_windup`, whose excess over the limits
+  is printed into the C): when the torque computed with the advanced state exceeds a
+  limit, the torque is recomputed with the protected integrators held, and the hold is
+  kept if it lowers the excess over the limits.  With infinite limits (the default)
+  nothing changes, bit for bit.  A law
   without integrators has no such path (its torque is just saturated), and a static law
   (no controller state) no state arrays at all: C99 has no empty array.
 
@@ -41,6 +43,7 @@ from pathlib import Path
 from string import Template
 
 from ...controllers import CONTROLLERS
+from ...controllers.anti_windup import excess_function
 from ...fileio import atomic_write_text
 from ...version import __version__
 from .layout import (
@@ -56,7 +59,7 @@ from .layout import (
     paper_layout,
     struct_fields,
 )
-from .program import Program, literal, math_function, program
+from .program import Program, literal, math_function, program, scalar_function_body
 
 __all__ = ["FIGURES_PATH", "FirmwareSource", "emit_step", "firmware_sources",
            "write_firmware"]
@@ -182,8 +185,9 @@ def _anti_windup(layout: StepLayout, common: dict[str, str]) -> dict[str, list[s
         hold=[f"    xu[{i}] = state->xc[{i}];" for i in protected],
         advance_partly=[f"      xu[{i}] = state->xc[{i}] + alpha * (xc_adv[{i}] - "
                         f"state->xc[{i}]);" for i in protected])
-    return {"anti_windup_helpers": _paragraphs([_render("anti_windup_helpers.c.in", **common)]),
-            "anti_windup": block.splitlines()}
+    excess = scalar_function_body(excess_function(), common["ctype"])
+    helpers = _render("anti_windup_helpers.c.in", **common, excess=excess)
+    return {"anti_windup_helpers": _paragraphs([helpers]), "anti_windup": block.splitlines()}
 
 
 def _state_parts(layout: StepLayout, common: dict[str, str]) -> dict[str, str | list[str]]:

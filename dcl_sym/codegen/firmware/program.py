@@ -18,6 +18,7 @@ Values crossing from one part to a later one go through ``h[]`` (hoisted) and ``
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import casadi as ca
@@ -26,7 +27,7 @@ import numpy as np
 from ...core.calculus import op_name
 from .layout import StepLayout
 
-__all__ = ["Program", "literal", "math_function", "program"]
+__all__ = ["Program", "literal", "math_function", "program", "scalar_function_body"]
 
 _HOIST, _BODY, _TAIL = 1, 2, 4
 
@@ -146,10 +147,15 @@ class _Walk:
     outputs: list[tuple[int, int, int]]
 
 
-def _walk(f: ca.Function, ctype: str, m) -> _Walk:
-    """Classify and translate every instruction of ``f`` (math names through ``m``)."""
-    kinds = {0: _BODY, 1: _BODY, 2: _BODY, 3: _BODY, 4: _HOIST, 5: _BODY, 6: _TAIL}
-    input_arrays = {0: "q", 1: "nu", 2: "ref", 3: "xc", 4: "p", 5: "dt", 6: "xu"}
+#: The split step's inputs: (C name, class); ``dt`` is a scalar, the others arrays.
+_STEP_INPUTS = (("q", _BODY), ("nu", _BODY), ("ref", _BODY), ("xc", _BODY), ("p", _HOIST),
+                ("dt", _BODY), ("xu", _TAIL))
+
+
+def _walk(f: ca.Function, ctype: str, m, inputs: Sequence[tuple[str, int]]) -> _Walk:
+    """Classify and translate every instruction of ``f`` (math names through ``m``;
+    input i is the C array ``inputs[i][0]`` of class ``inputs[i][1]``, a scalar if it
+    has one entry)."""
     walk = _Walk({}, {}, {}, [])
     cls, code, operands = walk.cls, walk.code, walk.operands
     slot: dict[int, int] = {}  # work slot -> defining instruction
@@ -160,9 +166,8 @@ def _walk(f: ca.Function, ctype: str, m) -> _Walk:
             walk.outputs.append((outs[0], outs[1], slot[ins[0]]))
             continue
         if op == ca.OP_INPUT:
-            cls[k] = kinds[ins[0]]
-            array = input_arrays[ins[0]]
-            code[k] = array if array == "dt" else f"{array}[{ins[1]}]"
+            array, cls[k] = inputs[ins[0]]
+            code[k] = array if f.numel_in(ins[0]) == 1 else f"{array}[{ins[1]}]"
         elif op == ca.OP_CONST:
             cls[k], constants[k] = 0, f.instruction_constant(k)
             code[k] = literal(constants[k], ctype)
@@ -216,7 +221,7 @@ def program(layout: StepLayout, name: str, ctype: str) -> Program:
             return f"{name}_{fn}"
         return math_function(fn, ctype)
 
-    walk = _walk(f, ctype, m)
+    walk = _walk(f, ctype, m, _STEP_INPUTS)
     cls, crossing = walk.cls, _crossing(walk)
 
     def ref(a: int, where: int) -> str:
@@ -250,3 +255,28 @@ def program(layout: StepLayout, name: str, ctype: str) -> Program:
     return Program(sections[_HOIST], sections[_BODY], sections[_TAIL],
                    len(crossing[_HOIST]), len(crossing[_BODY]),
                    tuple(k for k in _F32_KERNELS if k in wanted))
+
+
+def scalar_function_body(f: ca.Function, ctype: str) -> list[str]:
+    """The statements of a C function computing the one scalar output of ``f`` from its
+    inputs, C arrays named as ``f``'s inputs (a helper printed from its symbolic
+    definition), ending in ``return``.  Libm functions of ``ctype`` only."""
+    if f.n_out() != 1 or f.numel_out(0) != 1:
+        raise ValueError(f"`{f.name()}` must have one scalar output to be printed as a "
+                         f"C function, got {f.n_out()} outputs")
+    numbers = {"0": literal(0.0, ctype), "1": literal(1.0, ctype)}
+    inputs = [(f.name_in(i), _BODY) for i in range(f.n_in())]
+    walk = _walk(f, ctype, lambda fn: numbers.get(fn) or math_function(fn, ctype), inputs)
+
+    def ref(a: int) -> str:
+        return walk.code[a] if walk.cls[a] == 0 else f"w{a}"
+
+    lines = []
+    for k in sorted(walk.cls):
+        if walk.cls[k]:
+            text = walk.code[k]
+            for a in sorted(set(walk.operands.get(k, ())), reverse=True):
+                text = text.replace(f"@{a}", ref(a))
+            lines.append(f"  const {ctype} w{k} = {text};")
+    (_, _, result), = walk.outputs
+    return [*lines, f"  return {ref(result)};"]
