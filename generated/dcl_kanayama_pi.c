@@ -35,6 +35,11 @@ extern "C" {
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_f5 CASADI_PREFIX(f5)
+#define casadi_f6 CASADI_PREFIX(f6)
+#define casadi_f7 CASADI_PREFIX(f7)
+#define casadi_f8 CASADI_PREFIX(f8)
+#define casadi_f9 CASADI_PREFIX(f9)
+#define casadi_fabs CASADI_PREFIX(fabs)
 #define casadi_fmax CASADI_PREFIX(fmax)
 #define casadi_fmin CASADI_PREFIX(fmin)
 #define casadi_s0 CASADI_PREFIX(s0)
@@ -84,6 +89,16 @@ casadi_real casadi_fmin(casadi_real x, casadi_real y) {
   return x<y ? x : y;
 #else
   return fmin(x, y);
+#endif
+}
+
+casadi_real casadi_fabs(casadi_real x) {
+  (void)x;
+/* Pre-c99 compatibility */
+#if __STDC_VERSION__ < 199901L
+  return x>0 ? x : -x;
+#else
+  return fabs(x);
 #endif
 }
 
@@ -1506,6 +1521,1790 @@ CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_kanayama_pi_work(casadi_in
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_kanayama_pi_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 2*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_sys_limited_figure_eight_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[7])->(X_dot[8],y[12]) */
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55;
+  a00=arg[1]? arg[1][2] : 0;
+  a01=cos(a00);
+  a02=arg[1]? arg[1][3] : 0;
+  a03=(a01*a02);
+  if (res[0]!=0) res[0][0]=a03;
+  a04=sin(a00);
+  a05=(a04*a02);
+  if (res[0]!=0) res[0][1]=a05;
+  a06=arg[1]? arg[1][4] : 0;
+  if (res[0]!=0) res[0][2]=a06;
+  a07=arg[4]? arg[4][3] : 0;
+  a08=(1./a07);
+  a09=arg[4]? arg[4][2] : 0;
+  a09=(a09/a07);
+  a07=(a09/a07);
+  a07=(2.*a07);
+  a08=(a08/a07);
+  a10=arg[4]? arg[4][1] : 0;
+  a11=arg[4]? arg[4][0] : 0;
+  a12=arg[4]? arg[4][4] : 0;
+  a13=casadi_sq(a12);
+  a13=(a11*a13);
+  a10=(a10-a13);
+  a13=2.;
+  a14=(a11/a13);
+  a15=(2.*a12);
+  a15=(a14*a15);
+  a16=(a12*a15);
+  a10=(a10+a16);
+  a10=(a08*a10);
+  a09=(a09/a07);
+  a11=(a09*a11);
+  a07=(a11*a10);
+  a07=(2.*a07);
+  a10=(a10/a07);
+  a16=arg[3]? arg[3][10] : 0;
+  a17=1.;
+  a18=arg[0]? arg[0][0] : 0;
+  a18=(a18/a13);
+  a19=sin(a18);
+  a20=(2.*a19);
+  a21=(a20*a19);
+  a21=(a17-a21);
+  a22=casadi_sq(a21);
+  a23=5.0000000000000000e-01;
+  a18=cos(a18);
+  a24=(a23*a18);
+  a25=casadi_sq(a24);
+  a22=(a22+a25);
+  a25=sqrt(a22);
+  a26=arg[1]? arg[1][7] : 0;
+  a00=(a26-a00);
+  a13=(a00/a13);
+  a27=sin(a13);
+  a28=(2.*a27);
+  a29=(a28*a27);
+  a29=(a17-a29);
+  a30=(a25*a29);
+  a31=arg[3]? arg[3][5] : 0;
+  a32=(a20*a18);
+  a33=arg[1]? arg[1][0] : 0;
+  a33=(a32-a33);
+  a34=(a01*a33);
+  a35=arg[1]? arg[1][1] : 0;
+  a35=(a19-a35);
+  a36=(a04*a35);
+  a34=(a34+a36);
+  a36=(a31*a34);
+  a30=(a30+a36);
+  a36=arg[3]? arg[3][3] : 0;
+  a37=(a30/a36);
+  a38=arg[3]? arg[3][2] : 0;
+  a38=(a38/a36);
+  a39=(a24*a32);
+  a40=2.5000000000000000e-01;
+  a40=(a40*a19);
+  a41=(a21*a40);
+  a39=(a39-a41);
+  a39=(a39/a22);
+  a41=arg[3]? arg[3][6] : 0;
+  a42=(a01*a35);
+  a43=(a04*a33);
+  a42=(a42-a43);
+  a43=(a41*a42);
+  a44=arg[3]? arg[3][7] : 0;
+  a13=cos(a13);
+  a45=(a28*a13);
+  a45=(a44*a45);
+  a43=(a43+a45);
+  a45=(a25*a43);
+  a45=(a39+a45);
+  a46=(a38*a45);
+  a47=(a37-a46);
+  a48=casadi_sign(a47);
+  a48=(a16*a48);
+  a49=arg[3]? arg[3][8] : 0;
+  a50=(a02/a36);
+  a51=(a38*a06);
+  a52=(a50-a51);
+  a47=(a47-a52);
+  a52=(a49*a47);
+  a48=(a48+a52);
+  a52=arg[3]? arg[3][9] : 0;
+  a53=arg[1]? arg[1][5] : 0;
+  a53=(a52*a53);
+  a48=(a48+a53);
+  a53=arg[4]? arg[4][5] : 0;
+  a54=(-a53);
+  a54=casadi_fmax(a48,a54);
+  a54=casadi_fmin(a54,a53);
+  a12=(-a12);
+  a12=(2.*a12);
+  a14=(a14*a12);
+  a14=(a14*a06);
+  a09=(a09*a14);
+  a09=(a09*a06);
+  a15=(a15*a06);
+  a08=(a08*a15);
+  a08=(a08*a02);
+  a02=(a09-a08);
+  a02=(a54-a02);
+  a15=arg[2]? arg[2][0] : 0;
+  a02=(a02-a15);
+  a15=(a10*a02);
+  a37=(a37+a46);
+  a46=casadi_sign(a37);
+  a16=(a16*a46);
+  a50=(a50+a51);
+  a37=(a37-a50);
+  a50=(a49*a37);
+  a16=(a16+a50);
+  a50=arg[1]? arg[1][6] : 0;
+  a50=(a52*a50);
+  a16=(a16+a50);
+  a50=arg[4]? arg[4][6] : 0;
+  a51=(-a50);
+  a51=casadi_fmax(a16,a51);
+  a51=casadi_fmin(a51,a50);
+  a08=(a08+a09);
+  a08=(a51-a08);
+  a09=arg[2]? arg[2][1] : 0;
+  a08=(a08-a09);
+  a10=(a10*a08);
+  a15=(a15+a10);
+  if (res[0]!=0) res[0][3]=a15;
+  a11=(a11/a07);
+  a08=(a11*a08);
+  a11=(a11*a02);
+  a08=(a08-a11);
+  if (res[0]!=0) res[0][4]=a08;
+  a11=0.;
+  a02=casadi_sign(a48);
+  a07=casadi_sq(a18);
+  a10=(a23*a19);
+  a10=(a20*a10);
+  a07=(a07-a10);
+  a03=(a07-a03);
+  a10=(a01*a03);
+  a09=(a04*a06);
+  a46=(a33*a09);
+  a10=(a10-a46);
+  a46=(a01*a06);
+  a14=(a35*a46);
+  a05=(a24-a05);
+  a12=(a04*a05);
+  a14=(a14+a12);
+  a10=(a10+a14);
+  a31=(a31*a10);
+  a10=(2.*a21);
+  a14=(a19*a18);
+  a20=(a20*a24);
+  a14=(a14+a20);
+  a10=(a10*a14);
+  a20=(a18*a40);
+  a10=(a10+a20);
+  a20=(2.*a25);
+  a20=(a10/a20);
+  a29=(a29*a20);
+  a06=(a39-a06);
+  a23=(a23*a06);
+  a06=(a13*a23);
+  a12=(2.*a06);
+  a55=(a27*a12);
+  a06=(a28*a06);
+  a55=(a55+a06);
+  a55=(a25*a55);
+  a29=(a29+a55);
+  a31=(a31-a29);
+  a31=(a31/a36);
+  a24=(a24*a07);
+  a07=(a32*a40);
+  a24=(a24-a07);
+  a07=1.2500000000000000e-01;
+  a07=(a07*a18);
+  a21=(a21*a07);
+  a40=(a40*a14);
+  a21=(a21-a40);
+  a24=(a24-a21);
+  a24=(a24/a22);
+  a22=(a39/a22);
+  a22=(a22*a10);
+  a24=(a24+a22);
+  a01=(a01*a05);
+  a35=(a35*a09);
+  a01=(a01-a35);
+  a33=(a33*a46);
+  a04=(a04*a03);
+  a33=(a33+a04);
+  a01=(a01-a33);
+  a41=(a41*a01);
+  a13=(a13*a12);
+  a27=(a27*a23);
+  a28=(a28*a27);
+  a13=(a13-a28);
+  a44=(a44*a13);
+  a41=(a41+a44);
+  a25=(a25*a41);
+  a43=(a43*a20);
+  a25=(a25-a43);
+  a24=(a24+a25);
+  a24=(a38*a24);
+  a25=(a31-a24);
+  a15=(a15/a36);
+  a38=(a38*a08);
+  a08=(a15-a38);
+  a25=(a25-a08);
+  a25=(a49*a25);
+  a25=(a02*a25);
+  a08=10000.;
+  a48=casadi_fabs(a48);
+  a48=(a48-a53);
+  a48=(a08*a48);
+  a25=(a25+a48);
+  a48=(a11<a25);
+  a53=(a52*a47);
+  a02=(a02*a53);
+  a53=(a25+a02);
+  a36=(a11<a53);
+  a48=(a48||a36);
+  a36=casadi_fmax(a25,a11);
+  a36=(a48?a36:0);
+  a43=casadi_sign(a16);
+  a31=(a31+a24);
+  a15=(a15+a38);
+  a31=(a31-a15);
+  a49=(a49*a31);
+  a49=(a43*a49);
+  a16=casadi_fabs(a16);
+  a16=(a16-a50);
+  a08=(a08*a16);
+  a49=(a49+a08);
+  a08=(a11<a49);
+  a52=(a52*a37);
+  a43=(a43*a52);
+  a52=(a49+a43);
+  a16=(a11<a52);
+  a08=(a08||a16);
+  a16=casadi_fmax(a49,a11);
+  a16=(a08?a16:0);
+  a36=(a36+a16);
+  a16=(a43!=a11);
+  a16=(a08&&a16);
+  a50=(a49/a43);
+  a50=(-a50);
+  a50=casadi_fmax(a50,a11);
+  a50=casadi_fmin(a50,a17);
+  a50=(a16?a50:0);
+  a16=(!a16);
+  a16=(a16?a17:0);
+  a50=(a50+a16);
+  a16=(a50*a02);
+  a16=(a25+a16);
+  a16=casadi_fmax(a16,a11);
+  a16=(a48?a16:0);
+  a31=(a50*a43);
+  a31=(a49+a31);
+  a31=casadi_fmax(a31,a11);
+  a31=(a08?a31:0);
+  a16=(a16+a31);
+  a31=(a02!=a11);
+  a31=(a48&&a31);
+  a15=(a25/a02);
+  a15=(-a15);
+  a15=casadi_fmax(a15,a11);
+  a15=casadi_fmin(a15,a17);
+  a15=(a31?a15:0);
+  a31=(!a31);
+  a31=(a31?a17:0);
+  a15=(a15+a31);
+  a02=(a15*a02);
+  a25=(a25+a02);
+  a25=casadi_fmax(a25,a11);
+  a25=(a48?a25:0);
+  a43=(a15*a43);
+  a49=(a49+a43);
+  a49=casadi_fmax(a49,a11);
+  a49=(a08?a49:0);
+  a25=(a25+a49);
+  a53=casadi_fmax(a53,a11);
+  a48=(a48?a53:0);
+  a52=casadi_fmax(a52,a11);
+  a08=(a08?a52:0);
+  a48=(a48+a08);
+  a08=(a25<a48);
+  a52=(a25==a48);
+  a53=(a17<a15);
+  a52=(a52&&a53);
+  a08=(a08||a52);
+  a25=(a08?a25:0);
+  a52=(!a08);
+  a48=(a52?a48:0);
+  a25=(a25+a48);
+  a48=(a16<a25);
+  a53=(a16==a25);
+  a08=(a08?a15:0);
+  a52=(a52?a17:0);
+  a08=(a08+a52);
+  a52=(a08<a50);
+  a53=(a53&&a52);
+  a48=(a48||a53);
+  a16=(a48?a16:0);
+  a53=(!a48);
+  a25=(a53?a25:0);
+  a16=(a16+a25);
+  a25=(a36<a16);
+  a36=(a36==a16);
+  a48=(a48?a50:0);
+  a53=(a53?a08:0);
+  a48=(a48+a53);
+  a11=(a48<a11);
+  a36=(a36&&a11);
+  a25=(a25||a36);
+  a25=(!a25);
+  a36=(a47*a48);
+  a36=(a25?a36:0);
+  if (res[0]!=0) res[0][5]=a36;
+  a48=(a37*a48);
+  a25=(a25?a48:0);
+  if (res[0]!=0) res[0][6]=a25;
+  if (res[0]!=0) res[0][7]=a39;
+  if (res[1]!=0) res[1][0]=a54;
+  if (res[1]!=0) res[1][1]=a51;
+  if (res[1]!=0) res[1][2]=a34;
+  if (res[1]!=0) res[1][3]=a42;
+  if (res[1]!=0) res[1][4]=a00;
+  if (res[1]!=0) res[1][5]=a30;
+  if (res[1]!=0) res[1][6]=a45;
+  if (res[1]!=0) res[1][7]=a47;
+  if (res[1]!=0) res[1][8]=a37;
+  if (res[1]!=0) res[1][9]=a32;
+  if (res[1]!=0) res[1][10]=a19;
+  if (res[1]!=0) res[1][11]=a26;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f6(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_kanayama_pi_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_sys_limited_figure_eight_kanayama_pi_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_sys_limited_figure_eight_kanayama_pi_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_sys_limited_figure_eight_kanayama_pi_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_limited_figure_eight_kanayama_pi_n_in(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_limited_figure_eight_kanayama_pi_n_out(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_sys_limited_figure_eight_kanayama_pi_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_sys_limited_figure_eight_kanayama_pi_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "X";
+    case 2: return "tau_d";
+    case 3: return "p";
+    case 4: return "p_plant";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_sys_limited_figure_eight_kanayama_pi_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "X_dot";
+    case 1: return "y";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_limited_figure_eight_kanayama_pi_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s4;
+    case 1: return casadi_s5;
+    case 2: return casadi_s1;
+    case 3: return casadi_s3;
+    case 4: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_limited_figure_eight_kanayama_pi_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s5;
+    case 1: return casadi_s7;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_kanayama_pi_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_kanayama_pi_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 2*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_sys_limited_circle_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[7])->(X_dot[8],y[12]) */
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54;
+  a00=arg[1]? arg[1][2] : 0;
+  a01=cos(a00);
+  a02=arg[1]? arg[1][3] : 0;
+  a03=(a01*a02);
+  if (res[0]!=0) res[0][0]=a03;
+  a04=sin(a00);
+  a05=(a04*a02);
+  if (res[0]!=0) res[0][1]=a05;
+  a06=arg[1]? arg[1][4] : 0;
+  if (res[0]!=0) res[0][2]=a06;
+  a07=arg[4]? arg[4][3] : 0;
+  a08=(1./a07);
+  a09=arg[4]? arg[4][2] : 0;
+  a09=(a09/a07);
+  a07=(a09/a07);
+  a07=(2.*a07);
+  a08=(a08/a07);
+  a10=arg[4]? arg[4][1] : 0;
+  a11=arg[4]? arg[4][0] : 0;
+  a12=arg[4]? arg[4][4] : 0;
+  a13=casadi_sq(a12);
+  a13=(a11*a13);
+  a10=(a10-a13);
+  a13=2.;
+  a14=(a11/a13);
+  a15=(2.*a12);
+  a15=(a14*a15);
+  a16=(a12*a15);
+  a10=(a10+a16);
+  a10=(a08*a10);
+  a09=(a09/a07);
+  a11=(a09*a11);
+  a07=(a11*a10);
+  a07=(2.*a07);
+  a10=(a10/a07);
+  a16=arg[3]? arg[3][10] : 0;
+  a17=5.0000000000000000e-01;
+  a18=arg[0]? arg[0][0] : 0;
+  a18=(a18/a13);
+  a19=sin(a18);
+  a20=(a17*a19);
+  a21=casadi_sq(a20);
+  a18=cos(a18);
+  a22=(a17*a18);
+  a23=casadi_sq(a22);
+  a21=(a21+a23);
+  a23=sqrt(a21);
+  a24=1.;
+  a25=arg[1]? arg[1][7] : 0;
+  a00=(a25-a00);
+  a13=(a00/a13);
+  a26=sin(a13);
+  a27=(2.*a26);
+  a28=(a27*a26);
+  a28=(a24-a28);
+  a29=(a23*a28);
+  a30=arg[3]? arg[3][5] : 0;
+  a31=arg[1]? arg[1][0] : 0;
+  a31=(a18-a31);
+  a32=(a01*a31);
+  a33=arg[1]? arg[1][1] : 0;
+  a33=(a19-a33);
+  a34=(a04*a33);
+  a32=(a32+a34);
+  a34=(a30*a32);
+  a29=(a29+a34);
+  a34=arg[3]? arg[3][3] : 0;
+  a35=(a29/a34);
+  a36=arg[3]? arg[3][2] : 0;
+  a36=(a36/a34);
+  a37=2.5000000000000000e-01;
+  a38=(a37*a19);
+  a39=(a20*a38);
+  a37=(a37*a18);
+  a40=(a22*a37);
+  a39=(a39+a40);
+  a39=(a39/a21);
+  a40=arg[3]? arg[3][6] : 0;
+  a41=(a01*a33);
+  a42=(a04*a31);
+  a41=(a41-a42);
+  a42=(a40*a41);
+  a43=arg[3]? arg[3][7] : 0;
+  a13=cos(a13);
+  a44=(a27*a13);
+  a44=(a43*a44);
+  a42=(a42+a44);
+  a44=(a23*a42);
+  a44=(a39+a44);
+  a45=(a36*a44);
+  a46=(a35-a45);
+  a47=casadi_sign(a46);
+  a47=(a16*a47);
+  a48=arg[3]? arg[3][8] : 0;
+  a49=(a02/a34);
+  a50=(a36*a06);
+  a51=(a49-a50);
+  a46=(a46-a51);
+  a51=(a48*a46);
+  a47=(a47+a51);
+  a51=arg[3]? arg[3][9] : 0;
+  a52=arg[1]? arg[1][5] : 0;
+  a52=(a51*a52);
+  a47=(a47+a52);
+  a52=arg[4]? arg[4][5] : 0;
+  a53=(-a52);
+  a53=casadi_fmax(a47,a53);
+  a53=casadi_fmin(a53,a52);
+  a12=(-a12);
+  a12=(2.*a12);
+  a14=(a14*a12);
+  a14=(a14*a06);
+  a09=(a09*a14);
+  a09=(a09*a06);
+  a15=(a15*a06);
+  a08=(a08*a15);
+  a08=(a08*a02);
+  a02=(a09-a08);
+  a02=(a53-a02);
+  a15=arg[2]? arg[2][0] : 0;
+  a02=(a02-a15);
+  a15=(a10*a02);
+  a35=(a35+a45);
+  a45=casadi_sign(a35);
+  a16=(a16*a45);
+  a49=(a49+a50);
+  a35=(a35-a49);
+  a49=(a48*a35);
+  a16=(a16+a49);
+  a49=arg[1]? arg[1][6] : 0;
+  a49=(a51*a49);
+  a16=(a16+a49);
+  a49=arg[4]? arg[4][6] : 0;
+  a50=(-a49);
+  a50=casadi_fmax(a16,a50);
+  a50=casadi_fmin(a50,a49);
+  a08=(a08+a09);
+  a08=(a50-a08);
+  a09=arg[2]? arg[2][1] : 0;
+  a08=(a08-a09);
+  a10=(a10*a08);
+  a15=(a15+a10);
+  if (res[0]!=0) res[0][3]=a15;
+  a11=(a11/a07);
+  a08=(a11*a08);
+  a11=(a11*a02);
+  a08=(a08-a11);
+  if (res[0]!=0) res[0][4]=a08;
+  a11=0.;
+  a02=casadi_sign(a47);
+  a07=(a19*a37);
+  a10=(a18*a38);
+  a07=(a07-a10);
+  a10=(2.*a23);
+  a10=(a07/a10);
+  a28=(a28*a10);
+  a09=(a39-a06);
+  a17=(a17*a09);
+  a09=(a13*a17);
+  a45=(2.*a09);
+  a14=(a26*a45);
+  a09=(a27*a09);
+  a14=(a14+a09);
+  a14=(a23*a14);
+  a28=(a28-a14);
+  a14=(a01*a06);
+  a09=(a33*a14);
+  a05=(a22-a05);
+  a12=(a04*a05);
+  a09=(a09+a12);
+  a06=(a04*a06);
+  a12=(a31*a06);
+  a03=(a20+a03);
+  a54=(a01*a03);
+  a12=(a12+a54);
+  a09=(a09-a12);
+  a30=(a30*a09);
+  a28=(a28+a30);
+  a28=(a28/a34);
+  a30=(a38*a37);
+  a09=1.2500000000000000e-01;
+  a12=(a09*a18);
+  a20=(a20*a12);
+  a30=(a30+a20);
+  a37=(a37*a38);
+  a09=(a09*a19);
+  a22=(a22*a09);
+  a37=(a37+a22);
+  a30=(a30-a37);
+  a30=(a30/a21);
+  a21=(a39/a21);
+  a21=(a21*a07);
+  a30=(a30-a21);
+  a42=(a42*a10);
+  a01=(a01*a05);
+  a33=(a33*a06);
+  a01=(a01-a33);
+  a31=(a31*a14);
+  a04=(a04*a03);
+  a31=(a31-a04);
+  a01=(a01-a31);
+  a40=(a40*a01);
+  a13=(a13*a45);
+  a26=(a26*a17);
+  a27=(a27*a26);
+  a13=(a13-a27);
+  a43=(a43*a13);
+  a40=(a40+a43);
+  a23=(a23*a40);
+  a42=(a42+a23);
+  a30=(a30+a42);
+  a30=(a36*a30);
+  a42=(a28-a30);
+  a15=(a15/a34);
+  a36=(a36*a08);
+  a08=(a15-a36);
+  a42=(a42-a08);
+  a42=(a48*a42);
+  a42=(a02*a42);
+  a08=10000.;
+  a47=casadi_fabs(a47);
+  a47=(a47-a52);
+  a47=(a08*a47);
+  a42=(a42+a47);
+  a47=(a11<a42);
+  a52=(a51*a46);
+  a02=(a02*a52);
+  a52=(a42+a02);
+  a34=(a11<a52);
+  a47=(a47||a34);
+  a34=casadi_fmax(a42,a11);
+  a34=(a47?a34:0);
+  a23=casadi_sign(a16);
+  a28=(a28+a30);
+  a15=(a15+a36);
+  a28=(a28-a15);
+  a48=(a48*a28);
+  a48=(a23*a48);
+  a16=casadi_fabs(a16);
+  a16=(a16-a49);
+  a08=(a08*a16);
+  a48=(a48+a08);
+  a08=(a11<a48);
+  a51=(a51*a35);
+  a23=(a23*a51);
+  a51=(a48+a23);
+  a16=(a11<a51);
+  a08=(a08||a16);
+  a16=casadi_fmax(a48,a11);
+  a16=(a08?a16:0);
+  a34=(a34+a16);
+  a16=(a23!=a11);
+  a16=(a08&&a16);
+  a49=(a48/a23);
+  a49=(-a49);
+  a49=casadi_fmax(a49,a11);
+  a49=casadi_fmin(a49,a24);
+  a49=(a16?a49:0);
+  a16=(!a16);
+  a16=(a16?a24:0);
+  a49=(a49+a16);
+  a16=(a49*a02);
+  a16=(a42+a16);
+  a16=casadi_fmax(a16,a11);
+  a16=(a47?a16:0);
+  a28=(a49*a23);
+  a28=(a48+a28);
+  a28=casadi_fmax(a28,a11);
+  a28=(a08?a28:0);
+  a16=(a16+a28);
+  a28=(a02!=a11);
+  a28=(a47&&a28);
+  a15=(a42/a02);
+  a15=(-a15);
+  a15=casadi_fmax(a15,a11);
+  a15=casadi_fmin(a15,a24);
+  a15=(a28?a15:0);
+  a28=(!a28);
+  a28=(a28?a24:0);
+  a15=(a15+a28);
+  a02=(a15*a02);
+  a42=(a42+a02);
+  a42=casadi_fmax(a42,a11);
+  a42=(a47?a42:0);
+  a23=(a15*a23);
+  a48=(a48+a23);
+  a48=casadi_fmax(a48,a11);
+  a48=(a08?a48:0);
+  a42=(a42+a48);
+  a52=casadi_fmax(a52,a11);
+  a47=(a47?a52:0);
+  a51=casadi_fmax(a51,a11);
+  a08=(a08?a51:0);
+  a47=(a47+a08);
+  a08=(a42<a47);
+  a51=(a42==a47);
+  a52=(a24<a15);
+  a51=(a51&&a52);
+  a08=(a08||a51);
+  a42=(a08?a42:0);
+  a51=(!a08);
+  a47=(a51?a47:0);
+  a42=(a42+a47);
+  a47=(a16<a42);
+  a52=(a16==a42);
+  a08=(a08?a15:0);
+  a51=(a51?a24:0);
+  a08=(a08+a51);
+  a51=(a08<a49);
+  a52=(a52&&a51);
+  a47=(a47||a52);
+  a16=(a47?a16:0);
+  a52=(!a47);
+  a42=(a52?a42:0);
+  a16=(a16+a42);
+  a42=(a34<a16);
+  a34=(a34==a16);
+  a47=(a47?a49:0);
+  a52=(a52?a08:0);
+  a47=(a47+a52);
+  a11=(a47<a11);
+  a34=(a34&&a11);
+  a42=(a42||a34);
+  a42=(!a42);
+  a34=(a46*a47);
+  a34=(a42?a34:0);
+  if (res[0]!=0) res[0][5]=a34;
+  a47=(a35*a47);
+  a42=(a42?a47:0);
+  if (res[0]!=0) res[0][6]=a42;
+  if (res[0]!=0) res[0][7]=a39;
+  if (res[1]!=0) res[1][0]=a53;
+  if (res[1]!=0) res[1][1]=a50;
+  if (res[1]!=0) res[1][2]=a32;
+  if (res[1]!=0) res[1][3]=a41;
+  if (res[1]!=0) res[1][4]=a00;
+  if (res[1]!=0) res[1][5]=a29;
+  if (res[1]!=0) res[1][6]=a44;
+  if (res[1]!=0) res[1][7]=a46;
+  if (res[1]!=0) res[1][8]=a35;
+  if (res[1]!=0) res[1][9]=a18;
+  if (res[1]!=0) res[1][10]=a19;
+  if (res[1]!=0) res[1][11]=a25;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_sys_limited_circle_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f7(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_sys_limited_circle_kanayama_pi_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_sys_limited_circle_kanayama_pi_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_sys_limited_circle_kanayama_pi_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_sys_limited_circle_kanayama_pi_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_limited_circle_kanayama_pi_n_in(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_limited_circle_kanayama_pi_n_out(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_sys_limited_circle_kanayama_pi_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_sys_limited_circle_kanayama_pi_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "X";
+    case 2: return "tau_d";
+    case 3: return "p";
+    case 4: return "p_plant";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_sys_limited_circle_kanayama_pi_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "X_dot";
+    case 1: return "y";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_limited_circle_kanayama_pi_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s4;
+    case 1: return casadi_s5;
+    case 2: return casadi_s1;
+    case 3: return casadi_s3;
+    case 4: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_limited_circle_kanayama_pi_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s5;
+    case 1: return casadi_s7;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_sys_limited_circle_kanayama_pi_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_sys_limited_circle_kanayama_pi_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 2*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_sys_limited_figure_eight_slow_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[7])->(X_dot[8],y[12]) */
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56;
+  a00=arg[1]? arg[1][2] : 0;
+  a01=cos(a00);
+  a02=arg[1]? arg[1][3] : 0;
+  a03=(a01*a02);
+  if (res[0]!=0) res[0][0]=a03;
+  a04=sin(a00);
+  a05=(a04*a02);
+  if (res[0]!=0) res[0][1]=a05;
+  a06=arg[1]? arg[1][4] : 0;
+  if (res[0]!=0) res[0][2]=a06;
+  a07=arg[4]? arg[4][3] : 0;
+  a08=(1./a07);
+  a09=arg[4]? arg[4][2] : 0;
+  a09=(a09/a07);
+  a07=(a09/a07);
+  a07=(2.*a07);
+  a08=(a08/a07);
+  a10=arg[4]? arg[4][1] : 0;
+  a11=arg[4]? arg[4][0] : 0;
+  a12=arg[4]? arg[4][4] : 0;
+  a13=casadi_sq(a12);
+  a13=(a11*a13);
+  a10=(a10-a13);
+  a13=2.;
+  a14=(a11/a13);
+  a15=(2.*a12);
+  a15=(a14*a15);
+  a16=(a12*a15);
+  a10=(a10+a16);
+  a10=(a08*a10);
+  a09=(a09/a07);
+  a11=(a09*a11);
+  a07=(a11*a10);
+  a07=(2.*a07);
+  a10=(a10/a07);
+  a16=arg[3]? arg[3][10] : 0;
+  a17=2.5000000000000000e-01;
+  a18=arg[0]? arg[0][0] : 0;
+  a19=4.;
+  a19=(a18/a19);
+  a20=cos(a19);
+  a21=(a17*a20);
+  a22=casadi_sq(a21);
+  a23=1.2500000000000000e-01;
+  a24=8.;
+  a18=(a18/a24);
+  a24=cos(a18);
+  a23=(a23*a24);
+  a25=casadi_sq(a23);
+  a22=(a22+a25);
+  a25=sqrt(a22);
+  a26=1.;
+  a27=arg[1]? arg[1][7] : 0;
+  a00=(a27-a00);
+  a13=(a00/a13);
+  a28=sin(a13);
+  a29=(2.*a28);
+  a30=(a29*a28);
+  a30=(a26-a30);
+  a31=(a25*a30);
+  a32=arg[3]? arg[3][5] : 0;
+  a19=sin(a19);
+  a33=arg[1]? arg[1][0] : 0;
+  a33=(a19-a33);
+  a34=(a01*a33);
+  a18=sin(a18);
+  a35=arg[1]? arg[1][1] : 0;
+  a35=(a18-a35);
+  a36=(a04*a35);
+  a34=(a34+a36);
+  a36=(a32*a34);
+  a31=(a31+a36);
+  a36=arg[3]? arg[3][3] : 0;
+  a37=(a31/a36);
+  a38=arg[3]? arg[3][2] : 0;
+  a38=(a38/a36);
+  a39=6.2500000000000000e-02;
+  a39=(a39*a19);
+  a40=(a23*a39);
+  a41=1.5625000000000000e-02;
+  a42=(a41*a18);
+  a43=(a21*a42);
+  a40=(a40-a43);
+  a40=(a40/a22);
+  a43=arg[3]? arg[3][6] : 0;
+  a44=(a01*a35);
+  a45=(a04*a33);
+  a44=(a44-a45);
+  a45=(a43*a44);
+  a46=arg[3]? arg[3][7] : 0;
+  a13=cos(a13);
+  a47=(a29*a13);
+  a47=(a46*a47);
+  a45=(a45+a47);
+  a47=(a25*a45);
+  a47=(a40+a47);
+  a48=(a38*a47);
+  a49=(a37-a48);
+  a50=casadi_sign(a49);
+  a50=(a16*a50);
+  a51=arg[3]? arg[3][8] : 0;
+  a52=(a02/a36);
+  a53=(a38*a06);
+  a54=(a52-a53);
+  a49=(a49-a54);
+  a54=(a51*a49);
+  a50=(a50+a54);
+  a54=arg[3]? arg[3][9] : 0;
+  a55=arg[1]? arg[1][5] : 0;
+  a55=(a54*a55);
+  a50=(a50+a55);
+  a55=arg[4]? arg[4][5] : 0;
+  a56=(-a55);
+  a56=casadi_fmax(a50,a56);
+  a56=casadi_fmin(a56,a55);
+  a12=(-a12);
+  a12=(2.*a12);
+  a14=(a14*a12);
+  a14=(a14*a06);
+  a09=(a09*a14);
+  a09=(a09*a06);
+  a15=(a15*a06);
+  a08=(a08*a15);
+  a08=(a08*a02);
+  a02=(a09-a08);
+  a02=(a56-a02);
+  a15=arg[2]? arg[2][0] : 0;
+  a02=(a02-a15);
+  a15=(a10*a02);
+  a37=(a37+a48);
+  a48=casadi_sign(a37);
+  a16=(a16*a48);
+  a52=(a52+a53);
+  a37=(a37-a52);
+  a52=(a51*a37);
+  a16=(a16+a52);
+  a52=arg[1]? arg[1][6] : 0;
+  a52=(a54*a52);
+  a16=(a16+a52);
+  a52=arg[4]? arg[4][6] : 0;
+  a53=(-a52);
+  a53=casadi_fmax(a16,a53);
+  a53=casadi_fmin(a53,a52);
+  a08=(a08+a09);
+  a08=(a53-a08);
+  a09=arg[2]? arg[2][1] : 0;
+  a08=(a08-a09);
+  a10=(a10*a08);
+  a15=(a15+a10);
+  if (res[0]!=0) res[0][3]=a15;
+  a11=(a11/a07);
+  a08=(a11*a08);
+  a11=(a11*a02);
+  a08=(a08-a11);
+  if (res[0]!=0) res[0][4]=a08;
+  a11=0.;
+  a02=casadi_sign(a50);
+  a03=(a21-a03);
+  a07=(a01*a03);
+  a10=(a04*a06);
+  a09=(a33*a10);
+  a07=(a07-a09);
+  a09=(a01*a06);
+  a48=(a35*a09);
+  a05=(a23-a05);
+  a14=(a04*a05);
+  a48=(a48+a14);
+  a07=(a07+a48);
+  a32=(a32*a07);
+  a07=5.0000000000000000e-01;
+  a48=(a07*a20);
+  a48=(a48*a39);
+  a17=(a17*a24);
+  a17=(a17*a42);
+  a48=(a48+a17);
+  a17=(2.*a25);
+  a17=(a48/a17);
+  a30=(a30*a17);
+  a06=(a40-a06);
+  a07=(a07*a06);
+  a06=(a13*a07);
+  a14=(2.*a06);
+  a12=(a28*a14);
+  a06=(a29*a06);
+  a12=(a12+a06);
+  a12=(a25*a12);
+  a30=(a30+a12);
+  a32=(a32-a30);
+  a32=(a32/a36);
+  a41=(a41*a20);
+  a23=(a23*a41);
+  a41=(a39*a42);
+  a23=(a23-a41);
+  a41=1.9531250000000000e-03;
+  a41=(a41*a24);
+  a21=(a21*a41);
+  a42=(a42*a39);
+  a21=(a21-a42);
+  a23=(a23-a21);
+  a23=(a23/a22);
+  a22=(a40/a22);
+  a22=(a22*a48);
+  a23=(a23+a22);
+  a01=(a01*a05);
+  a35=(a35*a10);
+  a01=(a01-a35);
+  a33=(a33*a09);
+  a04=(a04*a03);
+  a33=(a33+a04);
+  a01=(a01-a33);
+  a43=(a43*a01);
+  a13=(a13*a14);
+  a28=(a28*a07);
+  a29=(a29*a28);
+  a13=(a13-a29);
+  a46=(a46*a13);
+  a43=(a43+a46);
+  a25=(a25*a43);
+  a45=(a45*a17);
+  a25=(a25-a45);
+  a23=(a23+a25);
+  a23=(a38*a23);
+  a25=(a32-a23);
+  a15=(a15/a36);
+  a38=(a38*a08);
+  a08=(a15-a38);
+  a25=(a25-a08);
+  a25=(a51*a25);
+  a25=(a02*a25);
+  a08=10000.;
+  a50=casadi_fabs(a50);
+  a50=(a50-a55);
+  a50=(a08*a50);
+  a25=(a25+a50);
+  a50=(a11<a25);
+  a55=(a54*a49);
+  a02=(a02*a55);
+  a55=(a25+a02);
+  a36=(a11<a55);
+  a50=(a50||a36);
+  a36=casadi_fmax(a25,a11);
+  a36=(a50?a36:0);
+  a45=casadi_sign(a16);
+  a32=(a32+a23);
+  a15=(a15+a38);
+  a32=(a32-a15);
+  a51=(a51*a32);
+  a51=(a45*a51);
+  a16=casadi_fabs(a16);
+  a16=(a16-a52);
+  a08=(a08*a16);
+  a51=(a51+a08);
+  a08=(a11<a51);
+  a54=(a54*a37);
+  a45=(a45*a54);
+  a54=(a51+a45);
+  a16=(a11<a54);
+  a08=(a08||a16);
+  a16=casadi_fmax(a51,a11);
+  a16=(a08?a16:0);
+  a36=(a36+a16);
+  a16=(a45!=a11);
+  a16=(a08&&a16);
+  a52=(a51/a45);
+  a52=(-a52);
+  a52=casadi_fmax(a52,a11);
+  a52=casadi_fmin(a52,a26);
+  a52=(a16?a52:0);
+  a16=(!a16);
+  a16=(a16?a26:0);
+  a52=(a52+a16);
+  a16=(a52*a02);
+  a16=(a25+a16);
+  a16=casadi_fmax(a16,a11);
+  a16=(a50?a16:0);
+  a32=(a52*a45);
+  a32=(a51+a32);
+  a32=casadi_fmax(a32,a11);
+  a32=(a08?a32:0);
+  a16=(a16+a32);
+  a32=(a02!=a11);
+  a32=(a50&&a32);
+  a15=(a25/a02);
+  a15=(-a15);
+  a15=casadi_fmax(a15,a11);
+  a15=casadi_fmin(a15,a26);
+  a15=(a32?a15:0);
+  a32=(!a32);
+  a32=(a32?a26:0);
+  a15=(a15+a32);
+  a02=(a15*a02);
+  a25=(a25+a02);
+  a25=casadi_fmax(a25,a11);
+  a25=(a50?a25:0);
+  a45=(a15*a45);
+  a51=(a51+a45);
+  a51=casadi_fmax(a51,a11);
+  a51=(a08?a51:0);
+  a25=(a25+a51);
+  a55=casadi_fmax(a55,a11);
+  a50=(a50?a55:0);
+  a54=casadi_fmax(a54,a11);
+  a08=(a08?a54:0);
+  a50=(a50+a08);
+  a08=(a25<a50);
+  a54=(a25==a50);
+  a55=(a26<a15);
+  a54=(a54&&a55);
+  a08=(a08||a54);
+  a25=(a08?a25:0);
+  a54=(!a08);
+  a50=(a54?a50:0);
+  a25=(a25+a50);
+  a50=(a16<a25);
+  a55=(a16==a25);
+  a08=(a08?a15:0);
+  a54=(a54?a26:0);
+  a08=(a08+a54);
+  a54=(a08<a52);
+  a55=(a55&&a54);
+  a50=(a50||a55);
+  a16=(a50?a16:0);
+  a55=(!a50);
+  a25=(a55?a25:0);
+  a16=(a16+a25);
+  a25=(a36<a16);
+  a36=(a36==a16);
+  a50=(a50?a52:0);
+  a55=(a55?a08:0);
+  a50=(a50+a55);
+  a11=(a50<a11);
+  a36=(a36&&a11);
+  a25=(a25||a36);
+  a25=(!a25);
+  a36=(a49*a50);
+  a36=(a25?a36:0);
+  if (res[0]!=0) res[0][5]=a36;
+  a50=(a37*a50);
+  a25=(a25?a50:0);
+  if (res[0]!=0) res[0][6]=a25;
+  if (res[0]!=0) res[0][7]=a40;
+  if (res[1]!=0) res[1][0]=a56;
+  if (res[1]!=0) res[1][1]=a53;
+  if (res[1]!=0) res[1][2]=a34;
+  if (res[1]!=0) res[1][3]=a44;
+  if (res[1]!=0) res[1][4]=a00;
+  if (res[1]!=0) res[1][5]=a31;
+  if (res[1]!=0) res[1][6]=a47;
+  if (res[1]!=0) res[1][7]=a49;
+  if (res[1]!=0) res[1][8]=a37;
+  if (res[1]!=0) res[1][9]=a19;
+  if (res[1]!=0) res[1][10]=a18;
+  if (res[1]!=0) res[1][11]=a27;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_slow_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f8(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_slow_kanayama_pi_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_sys_limited_figure_eight_slow_kanayama_pi_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_sys_limited_figure_eight_slow_kanayama_pi_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_sys_limited_figure_eight_slow_kanayama_pi_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_limited_figure_eight_slow_kanayama_pi_n_in(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_limited_figure_eight_slow_kanayama_pi_n_out(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_sys_limited_figure_eight_slow_kanayama_pi_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_sys_limited_figure_eight_slow_kanayama_pi_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "X";
+    case 2: return "tau_d";
+    case 3: return "p";
+    case 4: return "p_plant";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_sys_limited_figure_eight_slow_kanayama_pi_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "X_dot";
+    case 1: return "y";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_limited_figure_eight_slow_kanayama_pi_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s4;
+    case 1: return casadi_s5;
+    case 2: return casadi_s1;
+    case 3: return casadi_s3;
+    case 4: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_limited_figure_eight_slow_kanayama_pi_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s5;
+    case 1: return casadi_s7;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_slow_kanayama_pi_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_slow_kanayama_pi_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 2*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_sys_limited_figure_eight_reverse_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[7])->(X_dot[8],y[12]) */
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55;
+  a00=arg[1]? arg[1][2] : 0;
+  a01=cos(a00);
+  a02=arg[1]? arg[1][3] : 0;
+  a03=(a01*a02);
+  if (res[0]!=0) res[0][0]=a03;
+  a04=sin(a00);
+  a05=(a04*a02);
+  if (res[0]!=0) res[0][1]=a05;
+  a06=arg[1]? arg[1][4] : 0;
+  if (res[0]!=0) res[0][2]=a06;
+  a07=arg[4]? arg[4][3] : 0;
+  a08=(1./a07);
+  a09=arg[4]? arg[4][2] : 0;
+  a09=(a09/a07);
+  a07=(a09/a07);
+  a07=(2.*a07);
+  a08=(a08/a07);
+  a10=arg[4]? arg[4][1] : 0;
+  a11=arg[4]? arg[4][0] : 0;
+  a12=arg[4]? arg[4][4] : 0;
+  a13=casadi_sq(a12);
+  a13=(a11*a13);
+  a10=(a10-a13);
+  a13=2.;
+  a14=(a11/a13);
+  a15=(2.*a12);
+  a15=(a14*a15);
+  a16=(a12*a15);
+  a10=(a10+a16);
+  a10=(a08*a10);
+  a09=(a09/a07);
+  a11=(a09*a11);
+  a07=(a11*a10);
+  a07=(2.*a07);
+  a10=(a10/a07);
+  a16=arg[3]? arg[3][10] : 0;
+  a17=arg[3]? arg[3][5] : 0;
+  a18=arg[0]? arg[0][0] : 0;
+  a18=(a18/a13);
+  a19=sin(a18);
+  a20=(2.*a19);
+  a18=cos(a18);
+  a21=(a20*a18);
+  a22=arg[1]? arg[1][0] : 0;
+  a22=(a21-a22);
+  a23=(a01*a22);
+  a24=arg[1]? arg[1][1] : 0;
+  a24=(a19-a24);
+  a25=(a04*a24);
+  a23=(a23+a25);
+  a25=(a17*a23);
+  a26=1.;
+  a27=(a20*a19);
+  a27=(a26-a27);
+  a28=casadi_sq(a27);
+  a29=5.0000000000000000e-01;
+  a30=(a29*a18);
+  a31=casadi_sq(a30);
+  a28=(a28+a31);
+  a31=sqrt(a28);
+  a32=arg[1]? arg[1][7] : 0;
+  a00=(a32-a00);
+  a13=(a00/a13);
+  a33=sin(a13);
+  a34=(2.*a33);
+  a35=(a34*a33);
+  a35=(a26-a35);
+  a36=(a31*a35);
+  a25=(a25-a36);
+  a36=arg[3]? arg[3][3] : 0;
+  a37=(a25/a36);
+  a38=arg[3]? arg[3][2] : 0;
+  a38=(a38/a36);
+  a39=(a30*a21);
+  a40=2.5000000000000000e-01;
+  a40=(a40*a19);
+  a41=(a27*a40);
+  a39=(a39-a41);
+  a39=(a39/a28);
+  a41=arg[3]? arg[3][6] : 0;
+  a42=(a01*a24);
+  a43=(a04*a22);
+  a42=(a42-a43);
+  a43=(a41*a42);
+  a44=arg[3]? arg[3][7] : 0;
+  a13=cos(a13);
+  a45=(a34*a13);
+  a45=(a44*a45);
+  a43=(a43+a45);
+  a45=(a31*a43);
+  a45=(a39-a45);
+  a46=(a38*a45);
+  a47=(a37-a46);
+  a48=casadi_sign(a47);
+  a48=(a16*a48);
+  a49=arg[3]? arg[3][8] : 0;
+  a50=(a02/a36);
+  a51=(a38*a06);
+  a52=(a50-a51);
+  a47=(a47-a52);
+  a52=(a49*a47);
+  a48=(a48+a52);
+  a52=arg[3]? arg[3][9] : 0;
+  a53=arg[1]? arg[1][5] : 0;
+  a53=(a52*a53);
+  a48=(a48+a53);
+  a53=arg[4]? arg[4][5] : 0;
+  a54=(-a53);
+  a54=casadi_fmax(a48,a54);
+  a54=casadi_fmin(a54,a53);
+  a12=(-a12);
+  a12=(2.*a12);
+  a14=(a14*a12);
+  a14=(a14*a06);
+  a09=(a09*a14);
+  a09=(a09*a06);
+  a15=(a15*a06);
+  a08=(a08*a15);
+  a08=(a08*a02);
+  a02=(a09-a08);
+  a02=(a54-a02);
+  a15=arg[2]? arg[2][0] : 0;
+  a02=(a02-a15);
+  a15=(a10*a02);
+  a37=(a37+a46);
+  a46=casadi_sign(a37);
+  a16=(a16*a46);
+  a50=(a50+a51);
+  a37=(a37-a50);
+  a50=(a49*a37);
+  a16=(a16+a50);
+  a50=arg[1]? arg[1][6] : 0;
+  a50=(a52*a50);
+  a16=(a16+a50);
+  a50=arg[4]? arg[4][6] : 0;
+  a51=(-a50);
+  a51=casadi_fmax(a16,a51);
+  a51=casadi_fmin(a51,a50);
+  a08=(a08+a09);
+  a08=(a51-a08);
+  a09=arg[2]? arg[2][1] : 0;
+  a08=(a08-a09);
+  a10=(a10*a08);
+  a15=(a15+a10);
+  if (res[0]!=0) res[0][3]=a15;
+  a11=(a11/a07);
+  a08=(a11*a08);
+  a11=(a11*a02);
+  a08=(a08-a11);
+  if (res[0]!=0) res[0][4]=a08;
+  a11=0.;
+  a02=casadi_sign(a48);
+  a07=casadi_sq(a18);
+  a10=(a29*a19);
+  a10=(a20*a10);
+  a07=(a07-a10);
+  a03=(a07-a03);
+  a10=(a01*a03);
+  a09=(a04*a06);
+  a46=(a22*a09);
+  a10=(a10-a46);
+  a46=(a01*a06);
+  a14=(a24*a46);
+  a05=(a30-a05);
+  a12=(a04*a05);
+  a14=(a14+a12);
+  a10=(a10+a14);
+  a17=(a17*a10);
+  a10=(2.*a27);
+  a14=(a19*a18);
+  a20=(a20*a30);
+  a14=(a14+a20);
+  a10=(a10*a14);
+  a20=(a18*a40);
+  a10=(a10+a20);
+  a20=(2.*a31);
+  a20=(a10/a20);
+  a35=(a35*a20);
+  a06=(a39-a06);
+  a29=(a29*a06);
+  a06=(a13*a29);
+  a12=(2.*a06);
+  a55=(a33*a12);
+  a06=(a34*a06);
+  a55=(a55+a06);
+  a55=(a31*a55);
+  a35=(a35+a55);
+  a17=(a17+a35);
+  a17=(a17/a36);
+  a30=(a30*a07);
+  a07=(a21*a40);
+  a30=(a30-a07);
+  a07=1.2500000000000000e-01;
+  a07=(a07*a18);
+  a27=(a27*a07);
+  a40=(a40*a14);
+  a27=(a27-a40);
+  a30=(a30-a27);
+  a30=(a30/a28);
+  a28=(a39/a28);
+  a28=(a28*a10);
+  a30=(a30+a28);
+  a01=(a01*a05);
+  a24=(a24*a09);
+  a01=(a01-a24);
+  a22=(a22*a46);
+  a04=(a04*a03);
+  a22=(a22+a04);
+  a01=(a01-a22);
+  a41=(a41*a01);
+  a13=(a13*a12);
+  a33=(a33*a29);
+  a34=(a34*a33);
+  a13=(a13-a34);
+  a44=(a44*a13);
+  a41=(a41+a44);
+  a31=(a31*a41);
+  a43=(a43*a20);
+  a31=(a31-a43);
+  a30=(a30-a31);
+  a30=(a38*a30);
+  a31=(a17-a30);
+  a15=(a15/a36);
+  a38=(a38*a08);
+  a08=(a15-a38);
+  a31=(a31-a08);
+  a31=(a49*a31);
+  a31=(a02*a31);
+  a08=10000.;
+  a48=casadi_fabs(a48);
+  a48=(a48-a53);
+  a48=(a08*a48);
+  a31=(a31+a48);
+  a48=(a11<a31);
+  a53=(a52*a47);
+  a02=(a02*a53);
+  a53=(a31+a02);
+  a36=(a11<a53);
+  a48=(a48||a36);
+  a36=casadi_fmax(a31,a11);
+  a36=(a48?a36:0);
+  a43=casadi_sign(a16);
+  a17=(a17+a30);
+  a15=(a15+a38);
+  a17=(a17-a15);
+  a49=(a49*a17);
+  a49=(a43*a49);
+  a16=casadi_fabs(a16);
+  a16=(a16-a50);
+  a08=(a08*a16);
+  a49=(a49+a08);
+  a08=(a11<a49);
+  a52=(a52*a37);
+  a43=(a43*a52);
+  a52=(a49+a43);
+  a16=(a11<a52);
+  a08=(a08||a16);
+  a16=casadi_fmax(a49,a11);
+  a16=(a08?a16:0);
+  a36=(a36+a16);
+  a16=(a43!=a11);
+  a16=(a08&&a16);
+  a50=(a49/a43);
+  a50=(-a50);
+  a50=casadi_fmax(a50,a11);
+  a50=casadi_fmin(a50,a26);
+  a50=(a16?a50:0);
+  a16=(!a16);
+  a16=(a16?a26:0);
+  a50=(a50+a16);
+  a16=(a50*a02);
+  a16=(a31+a16);
+  a16=casadi_fmax(a16,a11);
+  a16=(a48?a16:0);
+  a17=(a50*a43);
+  a17=(a49+a17);
+  a17=casadi_fmax(a17,a11);
+  a17=(a08?a17:0);
+  a16=(a16+a17);
+  a17=(a02!=a11);
+  a17=(a48&&a17);
+  a15=(a31/a02);
+  a15=(-a15);
+  a15=casadi_fmax(a15,a11);
+  a15=casadi_fmin(a15,a26);
+  a15=(a17?a15:0);
+  a17=(!a17);
+  a17=(a17?a26:0);
+  a15=(a15+a17);
+  a02=(a15*a02);
+  a31=(a31+a02);
+  a31=casadi_fmax(a31,a11);
+  a31=(a48?a31:0);
+  a43=(a15*a43);
+  a49=(a49+a43);
+  a49=casadi_fmax(a49,a11);
+  a49=(a08?a49:0);
+  a31=(a31+a49);
+  a53=casadi_fmax(a53,a11);
+  a48=(a48?a53:0);
+  a52=casadi_fmax(a52,a11);
+  a08=(a08?a52:0);
+  a48=(a48+a08);
+  a08=(a31<a48);
+  a52=(a31==a48);
+  a53=(a26<a15);
+  a52=(a52&&a53);
+  a08=(a08||a52);
+  a31=(a08?a31:0);
+  a52=(!a08);
+  a48=(a52?a48:0);
+  a31=(a31+a48);
+  a48=(a16<a31);
+  a53=(a16==a31);
+  a08=(a08?a15:0);
+  a52=(a52?a26:0);
+  a08=(a08+a52);
+  a52=(a08<a50);
+  a53=(a53&&a52);
+  a48=(a48||a53);
+  a16=(a48?a16:0);
+  a53=(!a48);
+  a31=(a53?a31:0);
+  a16=(a16+a31);
+  a31=(a36<a16);
+  a36=(a36==a16);
+  a48=(a48?a50:0);
+  a53=(a53?a08:0);
+  a48=(a48+a53);
+  a11=(a48<a11);
+  a36=(a36&&a11);
+  a31=(a31||a36);
+  a31=(!a31);
+  a36=(a47*a48);
+  a36=(a31?a36:0);
+  if (res[0]!=0) res[0][5]=a36;
+  a48=(a37*a48);
+  a31=(a31?a48:0);
+  if (res[0]!=0) res[0][6]=a31;
+  if (res[0]!=0) res[0][7]=a39;
+  if (res[1]!=0) res[1][0]=a54;
+  if (res[1]!=0) res[1][1]=a51;
+  if (res[1]!=0) res[1][2]=a23;
+  if (res[1]!=0) res[1][3]=a42;
+  if (res[1]!=0) res[1][4]=a00;
+  if (res[1]!=0) res[1][5]=a25;
+  if (res[1]!=0) res[1][6]=a45;
+  if (res[1]!=0) res[1][7]=a47;
+  if (res[1]!=0) res[1][8]=a37;
+  if (res[1]!=0) res[1][9]=a21;
+  if (res[1]!=0) res[1][10]=a19;
+  if (res[1]!=0) res[1][11]=a32;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_reverse_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f9(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_reverse_kanayama_pi_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_sys_limited_figure_eight_reverse_kanayama_pi_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_sys_limited_figure_eight_reverse_kanayama_pi_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_sys_limited_figure_eight_reverse_kanayama_pi_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_limited_figure_eight_reverse_kanayama_pi_n_in(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_limited_figure_eight_reverse_kanayama_pi_n_out(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_sys_limited_figure_eight_reverse_kanayama_pi_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_sys_limited_figure_eight_reverse_kanayama_pi_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "X";
+    case 2: return "tau_d";
+    case 3: return "p";
+    case 4: return "p_plant";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_sys_limited_figure_eight_reverse_kanayama_pi_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "X_dot";
+    case 1: return "y";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_limited_figure_eight_reverse_kanayama_pi_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s4;
+    case 1: return casadi_s5;
+    case 2: return casadi_s1;
+    case 3: return casadi_s3;
+    case 4: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_limited_figure_eight_reverse_kanayama_pi_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s5;
+    case 1: return casadi_s7;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_reverse_kanayama_pi_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_reverse_kanayama_pi_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);

@@ -10,7 +10,9 @@ controller adds files and leaves every other generated file as it was:
   zero-order hold) as a system and as one RK4 step;
 - ``dcl_<controller>.c/.h`` (double), for every controller of
   :data:`dcl_sym.controllers.CONTROLLERS`: its continuous law, its discrete step and,
-  for every reference, the closed-loop system (rate and recorded outputs in one call);
+  for every reference, the closed-loop system (rate and recorded outputs in one call),
+  and for a controller with integrators the same under torque limits with anti-windup
+  (:func:`dcl_sym.controllers.closed_loop.system_name`);
 - ``dcl_common.md``, ``dcl_<controller>.md``: each library's functions, their inputs and
   outputs with sizes and units; ``README.md`` the conventions they share, and
   ``manifest.json`` the index (CasADi version, flags, a SHA-256 of every file and
@@ -48,6 +50,7 @@ from ..controllers.closed_loop import (
     closed_loop_system,
     controller_function,
     controller_step_function,
+    limited_loop,
     output_layout,
     plant_rk4_step,
     plant_system,
@@ -134,7 +137,8 @@ def common_library() -> GeneratedLibrary:
 @cache
 def controller_library(controller: Controller) -> GeneratedLibrary:
     """The library of one controller: its continuous law, its discrete step and its
-    closed loop on every reference (cached per descriptor)."""
+    closed loop on every reference, without and (if it has integrators) with the
+    anti-windup rule of a run under torque limits (cached per descriptor)."""
     name = f"dcl_{controller.name}"
     if name == COMMON:
         raise CodegenError(
@@ -142,6 +146,9 @@ def controller_library(controller: Controller) -> GeneratedLibrary:
             "controller shares; register it under another name")
     functions = [controller_function(controller), controller_step_function(controller)]
     functions += [closed_loop_system(ref, controller) for ref in REFERENCES.values()]
+    if limited_loop(controller, True):
+        functions += [closed_loop_system(ref, controller, limited=True)
+                      for ref in REFERENCES.values()]
     return _generate(name, functions, "double", controller)
 
 
@@ -240,7 +247,12 @@ def _readme() -> str:
         "- `dcl_<name>.c/.h` (`dcl_<name>.md`) for every controller `<name>` of",
         "  `dcl_sym.CONTROLLERS`: its continuous law `dcl_controller_<name>`, its discrete",
         "  step `dcl_controller_step_<name>` and its closed loop `dcl_sys_<reference>_<name>`",
-        "  on every reference.",
+        "  on every reference; for a controller with integrators also",
+        "  `dcl_sys_limited_<reference>_<name>`, the closed loop a run with a finite torque",
+        "  limit steps: the integrators follow the anti-windup rule of the firmware step",
+        "  (conditional integration, `dcl_sym/controllers/anti_windup.py`), at about 2.5",
+        "  times the operations (the torque's rates by AD); with infinite limits both give",
+        "  the same values.",
         "",
         "Adding a controller adds its pair and its page, and here changes `manifest.json`",
         "alone. A simulation compiles the pair of its controller, `dcl_common` and the",
@@ -274,7 +286,9 @@ def _summary(lib: GeneratedLibrary) -> str:
                 "the plant with the torque held, as a system and as one RK4 step.")
     return (f"The controller `{controller.name}` of `dcl_sym.CONTROLLERS` "
             f"({controller.description}; {controller.source}): its continuous law, its "
-            "discrete step and its closed loop on every reference.")
+            "discrete step and its closed loop on every reference"
+            + (", without and with the anti-windup rule of torque limits."
+               if limited_loop(controller, True) else "."))
 
 
 def _doc(lib: GeneratedLibrary) -> str:

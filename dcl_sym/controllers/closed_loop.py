@@ -10,12 +10,16 @@ Layouts (documented again in the generated README), for a controller ``c``
 - reference sample ``ref`` (9): [x_r, y_r, theta_r, v_r, omega_r, v_r_dot, omega_r_dot,
   v_r_ddot, omega_r_ddot];
 - parameters ``p``: ``c.param_names`` (the controller's robot model, then its gains);
-  plant parameters ``p_plant`` (5): [m, I, R, r, d] of the simulated robot;
+  plant parameters ``p_plant`` (7): [m, I, R, r, d] of the simulated robot and its
+  torque limits [tau_max_l, tau_max_r] (:data:`PLANT_PARAM_NAMES`);
 - recorded outputs ``y``: tau [N m], q_e [m, m, rad], nu_c [m/s, rad/s], the controller's
   own outputs (e.g. the sliding variable ``s``), q_r [m, m, rad] (:func:`output_layout`).
 
 Every function is named after its controller (``dcl_sys_<reference>_<controller>``,
 ``dcl_controller_step_<controller>``, ...); nothing here depends on which controller.
+A run with a finite torque limit steps ``dcl_sys_limited_<reference>_<controller>``,
+the closed loop under the anti-windup rule of :mod:`dcl_sym.controllers.anti_windup`
+(for a controller with integrators; :func:`system_name`).
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ from ..core.model import BODY_FRAME, plant_acceleration, velocity_matrix
 from ..core.reference import Reference, reference_signals
 from ..core.tracking import error_transform
 from . import Controller
+from .anti_windup import limited_state_rate
 
 __all__ = [
     "REF_NAMES",
@@ -39,9 +44,12 @@ __all__ = [
     "PLANT_OUTPUT_NAMES",
     "state_names",
     "applied_torque",
+    "torque_limits",
     "output_layout",
     "controller_function",
     "controller_step_function",
+    "limited_loop",
+    "system_name",
     "closed_loop_rhs",
     "closed_loop_system",
     "plant_system",
@@ -154,9 +162,31 @@ def reference_function(reference: Reference) -> ca.Function:
     return _function(f"dcl_reference_{reference.name}", [t], [signals], ["t"], ["signals"])
 
 
-def closed_loop_rhs(reference: Reference, controller: Controller) -> ca.Function:
+def limited_loop(controller: Controller, limited: bool) -> bool:
+    """Whether the closed loop of ``controller`` applies the anti-windup rule: asked for
+    (``limited``: a run with a finite torque limit) and the controller has integrators
+    to protect (without them the rule is the law itself)."""
+    return limited and bool(controller.integrators)
+
+
+def system_name(reference: str, controller: Controller, limited: bool = False) -> str:
+    """The name of the compiled closed loop of a run: ``dcl_sys_<reference>_<name>``,
+    or ``dcl_sys_limited_<reference>_<name>`` under the anti-windup rule
+    (:func:`limited_loop`)."""
+    kind = "sys_limited" if limited_loop(controller, limited) else "sys"
+    return f"dcl_{kind}_{reference}_{controller.name}"
+
+
+def closed_loop_rhs(reference: Reference, controller: Controller, limited: bool = False
+                    ) -> ca.Function:
     """X_dot = f(t, X, tau_d, p, p_plant): the plant (its own parameters p_plant) under
-    the continuous-time controller, the reference heading integrated from omega_r."""
+    the continuous-time controller, the reference heading integrated from omega_r.
+
+    With ``limited`` the controller's integrators follow the anti-windup rule under the
+    plant's torque limits (:func:`dcl_sym.controllers.anti_windup.limited_state_rate`,
+    about 2.5 times the operations of the law alone: the rates of the torque by AD);
+    without, the law's rates: the same values whenever the limits are infinite.
+    """
     t, signals = reference_signals(reference)
     n = len(controller.state)
     X = ca.SX.sym("X", len(state_names(controller)))
@@ -166,10 +196,16 @@ def closed_loop_rhs(reference: Reference, controller: Controller) -> ca.Function
     q, nu, xc, theta_r = X[0:3], X[3:5], X[5:5 + n], X[5 + n]
     ref = reference_input(signals, theta_r)
     tau, xc_dot, *_ = controller_function(controller)(q, nu, ref, xc, p)
-    X_dot = ca.vertcat(_plant_rate(q, nu, tau, tau_d, p_plant), xc_dot, signals[3])
+    plant = _plant_rate(q, nu, tau, tau_d, p_plant)
+    if limited_loop(controller, limited):
+        xc_dot = limited_state_rate(controller, tau, torque_limits(p_plant), xc, xc_dot,
+                                    ca.vertcat(t, q, nu, theta_r),
+                                    ca.vertcat(1, plant, signals[3]))
+    kind = "rhs_limited" if limited_loop(controller, limited) else "rhs"
     return _function(
-        f"dcl_rhs_{reference.name}_{controller.name}", [t, X, tau_d, p, p_plant], [X_dot],
-        ["t", "X", "tau_d", "p", "p_plant"], ["X_dot"],
+        f"dcl_{kind}_{reference.name}_{controller.name}", [t, X, tau_d, p, p_plant],
+        [ca.vertcat(plant, xc_dot, signals[3])], ["t", "X", "tau_d", "p", "p_plant"],
+        ["X_dot"],
     )
 
 
@@ -191,20 +227,22 @@ def outputs_function(reference: Reference, controller: Controller) -> ca.Functio
     )
 
 
-def closed_loop_system(reference: Reference, controller: Controller) -> ca.Function:
-    """The closed loop as the compiled integrator calls it:
-    (t, X, tau_d, p, p_plant) -> (X_dot, y), y = the outputs of :func:`output_layout`
-    stacked, so every evaluation of the rate also gives what is recorded."""
+def closed_loop_system(reference: Reference, controller: Controller, limited: bool = False
+                       ) -> ca.Function:
+    """The closed loop as the compiled integrator calls it, named by
+    :func:`system_name`: (t, X, tau_d, p, p_plant) -> (X_dot, y), y = the outputs of
+    :func:`output_layout` stacked, so every evaluation of the rate also gives what is
+    recorded; ``limited`` as in :func:`closed_loop_rhs`."""
     t = ca.SX.sym("t")
     X = ca.SX.sym("X", len(state_names(controller)))
     tau_d = ca.SX.sym("tau_d", 2)
     p = ca.SX.sym("p", len(controller.param_names))
     p_plant = ca.SX.sym("p_plant", len(PLANT_PARAM_NAMES))
-    X_dot = closed_loop_rhs(reference, controller)(t, X, tau_d, p, p_plant)
+    X_dot = closed_loop_rhs(reference, controller, limited)(t, X, tau_d, p, p_plant)
     tau, *rest = outputs_function(reference, controller)(t, X, p)
     y = ca.vertcat(applied_torque(tau, p_plant), *rest)  # the torque the wheels get
     return _function(
-        f"dcl_sys_{reference.name}_{controller.name}", [t, X, tau_d, p, p_plant],
+        system_name(reference.name, controller, limited), [t, X, tau_d, p, p_plant],
         [X_dot, y], ["t", "X", "tau_d", "p", "p_plant"], ["X_dot", "y"],
     )
 
@@ -230,8 +268,13 @@ def plant_system(reference: Reference) -> ca.Function:
 def applied_torque(tau: ca.SX, p_plant: ca.SX) -> ca.SX:
     """The torque the actuators apply: the demand saturated to +-tau_max per wheel (the
     demand itself, bit for bit, with infinite limits)."""
-    limit = p_plant[5:7]
+    limit = torque_limits(p_plant)
     return ca.fmin(ca.fmax(tau, -limit), limit)
+
+
+def torque_limits(p_plant: ca.SX) -> ca.SX:
+    """The actuators' limits [tau_max_l, tau_max_r] [N m] in the plant parameters."""
+    return p_plant[5:7]
 
 
 def _plant_rate(q: ca.SX, nu: ca.SX, tau: ca.SX, tau_d: ca.SX, p_plant: ca.SX) -> ca.SX:

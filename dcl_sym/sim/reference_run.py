@@ -8,7 +8,7 @@ import numpy as np
 from ..controllers.closed_loop import closed_loop_rhs
 from ..core.reference import REFERENCES
 from .scenario import Scenario
-from .simulator import initial_state, scenario_params, segments
+from .simulator import initial_state, limited, scenario_params, segments
 
 __all__ = ["reference_run"]
 
@@ -17,8 +17,9 @@ def reference_run(scenario: Scenario, times: np.ndarray, tol: float = 1e-12) -> 
     """The closed loop integrated by CVODES (BDF, tolerance ``tol``) on the symbolic
     right-hand side, one integration per constant-disturbance segment; the state X at
     ``times`` (sorted, from 0), shape (len(times), len(X)).  Continuous-time
-    controller."""
-    rhs = closed_loop_rhs(REFERENCES[scenario.reference], scenario.descriptor)
+    controller, under the anti-windup rule when a torque limit is finite."""
+    rhs = closed_loop_rhs(REFERENCES[scenario.reference], scenario.descriptor,
+                          limited(scenario))
     n_p = rhs.size1_in(3)
     t = ca.SX.sym("t")
     X = ca.SX.sym("X", rhs.size1_in(1))

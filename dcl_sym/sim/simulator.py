@@ -6,7 +6,8 @@ rate and the recorded outputs in one call:
 
 - continuous-time controller: the closed loop, by adaptive Dormand-Prince 5(4)
   (``method = "dopri5"``, the default) or fixed-step RK4 (``"rk4"``), landing exactly
-  on every disturbance switch;
+  on every disturbance switch; under a finite torque limit the controller's integrators
+  follow the anti-windup rule of the firmware step (:func:`limited`);
 - sampled controller (``controller_rate > 0``): the embeddable controller step at each
   sample instant k / rate, the torque held (zero-order hold) while the plant is
   integrated by the same loop up to the next sample.  The step is the generated CasADi
@@ -46,6 +47,7 @@ from ..controllers.closed_loop import (
     output_layout,
     reference_input,
     state_names,
+    system_name,
 )
 from ..core.reference import REFERENCES, reference_signals
 from ..core.tracking import inverse_error_transform
@@ -64,6 +66,7 @@ __all__ = [
     "initial_state",
     "record_times",
     "disturbance",
+    "limited",
     "scenario_params",
     "segments",
 ]
@@ -78,6 +81,13 @@ def scenario_params(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
     p = scenario.descriptor.param_vector(scenario.robot, scenario.gains)
     plant = [getattr(scenario.plant_params, n) for n in ROBOT_NAMES]
     return p, np.array([*plant, *scenario.tau_max])
+
+
+def limited(scenario: Scenario) -> bool:
+    """Whether a wheel of the scenario has a finite torque limit: then its
+    continuous-time run steps the closed loop under the anti-windup rule
+    (:func:`dcl_sym.controllers.closed_loop.system_name`)."""
+    return any(math.isfinite(limit) for limit in scenario.tau_max)
 
 
 def disturbance(scenario: Scenario, times: np.ndarray) -> np.ndarray:
@@ -218,7 +228,8 @@ class Simulator:
 
     def _run_continuous(self, scenario: Scenario, record: bool) -> SimulationResult:
         p, p_plant = scenario_params(scenario)
-        loop = self.integrator(f"dcl_sys_{scenario.reference}_{scenario.controller}",
+        loop = self.integrator(system_name(scenario.reference, scenario.descriptor,
+                                           limited(scenario)),
                                seg_arg=2, controller=scenario.descriptor)
         breaks, tau_d = segments(scenario, 0.0, scenario.T)
         t_rec = record_times(scenario) if record and scenario.record_dt > 0 else None

@@ -150,6 +150,7 @@ def _random_inputs(f, rng):
     "dcl_controller_step_kanayama_pi", "dcl_reference_figure_eight",
     "dcl_sys_figure_eight_paper", "dcl_sys_figure_eight_paper_printed",
     "dcl_sys_circle_deluca_ct", "dcl_sys_figure_eight_reverse_kanayama_ct",
+    "dcl_sys_limited_figure_eight_paper", "dcl_sys_limited_circle_kanayama_pi",
     "dcl_plant_sys_figure_eight", "dcl_plant_rk4_figure_eight",
 ])
 def test_compiled_equals_casadi_on_random_inputs(name, simulator, rng):

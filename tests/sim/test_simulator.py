@@ -237,6 +237,38 @@ def test_the_firmware_step_gets_the_actuator_limit(simulator):
     assert np.isfinite(limited.xc).all()
 
 
+#: A start the paper's gains recover from only with anti-windup under tau_max = 80 N m:
+#: without it the continuous run spun (theta_e reached 93 rad in 30 s, the torques
+#: pinned at +-80 N m) while the firmware step settled in 2.9 s.
+WINDUP = ["actuators.tau_max=80", "disturbance.left.steps=[]", "disturbance.right.steps=[]",
+          "initial.x_e=-0.55", "initial.y_e=2.27", "initial.theta_e=1.98", "simulation.T=3.5"]
+
+
+@pytest.mark.slow
+def test_under_a_torque_limit_the_continuous_run_is_the_10_khz_firmware_run(simulator):
+    """One anti-windup rule: the continuous-time run under a limit follows the f64
+    firmware step at 10 kHz (measured: 0.17 mm, 0.16 mm, 0.35 mrad apart at most; the
+    same settling time to 0.1 ms), with an adaptive step that does not chatter on the
+    limit (1,375 steps; a plain switch of the integrators takes millions)."""
+    continuous = simulator.run(with_overrides(paper_scenario(), WINDUP))
+    firmware = simulator.run(with_overrides(paper_scenario(), [
+        *WINDUP, "simulation.controller_rate=10000", "controller.firmware=f64"]))
+    assert np.array_equal(continuous.t, firmware.t)
+    assert np.abs(continuous.q - firmware.q).max() < 1e-3
+    assert continuous.metrics["settling_time"] == pytest.approx(
+        firmware.metrics["settling_time"], abs=1e-3)
+    assert continuous.metrics["settling_time"] < 3.0
+    assert continuous.metrics["peak_torque"] == 80.0 and continuous.steps < 3000
+
+
+def test_infinite_limits_step_the_plain_closed_loop_and_finite_ones_the_limited(simulator):
+    plain = simulator.run(SHORT, record=False)
+    limited = simulator.run(with_overrides(SHORT, ["actuators.tau_max=[inf,1e9]"]),
+                            record=False)
+    # a limit never reached: the anti-windup rule is the law, to the bit
+    assert limited.metrics == plain.metrics and np.array_equal(limited.xc, plain.xc)
+
+
 def test_a_firmware_status_stops_the_run_naming_time_and_status(simulator):
     # a heading beyond the firmware's range: its guard refuses the first sample
     bad = with_overrides(SAMPLED, ["controller.firmware=f64", "initial.theta_e=2e5"])
