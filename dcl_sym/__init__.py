@@ -34,6 +34,7 @@ _EXPORTS: dict[str, str] = {
     "Simulator": "sim.simulator",
     **dict.fromkeys(("Variation", "load_table", "parse_variation", "run_sweep"),
                     "studies.sweep"),
+    **dict.fromkeys(("RegionOfAttraction", "run_roa"), "studies.roa"),
     "TuningSpec": "studies.tuning",
     "run_comparison": "studies.compare",
 }

@@ -182,6 +182,29 @@ def _sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _roa(args: argparse.Namespace) -> int:
+    from .fileio import check_output_dir
+    from .studies.roa import parse_box, run_roa
+
+    if args.controller:
+        args.set = [*(args.set or []), f"controller.name={args.controller}"]
+    base = _scenario(args)
+    box = parse_box(args.box or [])
+    check_output_dir(args.out)
+    study = run_roa(base, args.out, args.samples, grid=args.grid, box=box, seed=args.seed,
+                    workers=args.workers, resume=args.resume, progress=not args.no_progress,
+                    cache_dir=args.cache)
+    low, high = study.interval
+    print(f"settled fraction of the box: {study.settled} of {study.samples} = "
+          f"{study.fraction:.3f} (95 % interval {low:.3f}-{high:.3f})")
+    for part in study.slices.values():
+        (a, b), (fixed, at) = part["axes"], part["fixed"]
+        print(f"  slice ({a}, {b}) at {fixed} = {at:g}: {part['settled']} of "
+              f"{part['settling_time'].size} settle")
+    print("wrote " + ", ".join(str(p) for p in study.paths))
+    return 0
+
+
 def _names(text: str) -> list[str]:
     return [item.strip() for item in text.split(",") if item.strip()]
 
@@ -243,6 +266,13 @@ def _positive_int(text: str) -> int:
     value = int(text)
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def _at_least_two(text: str) -> int:
+    value = int(text)
+    if value < 2:
+        raise argparse.ArgumentTypeError(f"must be >= 2, got {value}")
     return value
 
 
@@ -312,6 +342,27 @@ def _sweep_arguments(parser: argparse.ArgumentParser) -> None:
     parser.set_defaults(func=_sweep)
 
 
+def _roa_arguments(parser: argparse.ArgumentParser) -> None:
+    _scenario_options(parser)
+    parser.add_argument("--controller", metavar="NAME",
+                        help="the controller (default: the scenario's); same as --set "
+                        "controller.name=NAME")
+    parser.add_argument("--samples", type=_positive_int, required=True,
+                        help="Latin-hypercube runs in the box of initial errors")
+    parser.add_argument("--grid", type=_at_least_two, default=21,
+                        help="points per axis of each slice (default: 21)")
+    parser.add_argument("--box", action="append", metavar="NAME=LO:HI",
+                        help="range of an initial error: x_e or y_e [m], theta_e [rad] "
+                        "(default: x_e=-3:3, y_e=-3:3, theta_e=-3.1:3.1)")
+    parser.add_argument("--seed", type=int, default=0, help="sampling seed (default: 0)")
+    parser.add_argument("--out", required=True, help="result folder")
+    parser.add_argument("--workers", type=_positive_int, help="parallel workers (default: cores)")
+    parser.add_argument("--resume", action="store_true", help="finish an interrupted study")
+    parser.add_argument("--no-progress", action="store_true",
+                        help="no progress bar (it is drawn only on a terminal anyway)")
+    parser.set_defaults(func=_roa)
+
+
 def _compare_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--controllers", default="all", metavar="NAMES",
                         help="comma-separated controller names, or all (default)")
@@ -342,6 +393,8 @@ _COMMANDS = (
     ("sweep", "many compiled runs over varied scenario fields", _sweep_arguments),
     ("compare", "every controller on every scenario: a table and figures",
      _compare_arguments),
+    ("roa", "region of attraction: the share of a box of initial errors that settles, "
+     "and two slices of its boundary", _roa_arguments),
 )
 
 

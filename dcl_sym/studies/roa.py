@@ -1,0 +1,317 @@
+"""Region of attraction: from which initial errors a controller, under its torque limits
+and disturbance, settles — the fraction of a box of initial errors, and the boundary on
+two slices through it — on the sweep machinery (:func:`dcl_sym.studies.sweep.run_sweep`).
+
+A study is three sweeps of the scenario, each in its own folder of ``out`` (written by
+batches, resumable):
+
+- ``box/``: ``samples`` Latin-hypercube points of (x_e, y_e, theta_e) in the box; the
+  fraction that settles estimates the box's share of the region, with a 95 % Wilson
+  interval;
+- ``slice_y_theta/``: an n x n grid of (y_e, theta_e) at x_e = the middle of its range;
+- ``slice_x_y/``: an n x n grid of (x_e, y_e) at theta_e = the middle of its range.
+
+A run *settles* when it has a settling time (its errors |x_e|, |y_e| [m], |theta_e|
+[rad] end within the 0.01 band of :mod:`dcl_sym.sim.metrics` and stay there to T);
+a run that diverges or never settles does not.  ``out`` receives ``roa.csv`` (every run:
+its part, initial errors, whether it settled, settling time, peak torque, the reason of
+a failed run), ``roa.json`` (the summary) and the figures ``roa_y_theta.png`` and
+``roa_x_y.png`` (settling time per cell, the cells that do not settle, the boundary).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import SweepError
+from ..fileio import atomic_write_bytes, atomic_write_text
+from ..sim.scenario import Scenario
+from ..sim.scenario_toml import with_overrides
+from .sweep import Variation, run_sweep
+
+__all__ = ["BOX", "ERRORS", "RegionOfAttraction", "parse_box", "run_roa", "wilson_interval"]
+
+#: The initial errors a study varies, with their units.
+ERRORS = {"x_e": "m", "y_e": "m", "theta_e": "rad"}
+#: The default box of initial errors: |x_e|, |y_e| <= 3 m, |theta_e| <= 3.1 rad.
+BOX = {"x_e": (-3.0, 3.0), "y_e": (-3.0, 3.0), "theta_e": (-3.1, 3.1)}
+#: The slices: (file stem, the two varied errors, the fixed one).
+_SLICES = (("y_theta", ("y_e", "theta_e"), "x_e"), ("x_y", ("x_e", "y_e"), "theta_e"))
+_LABELS = {"x_e": "$x_e$ [m]", "y_e": "$y_e$ [m]", "theta_e": r"$\theta_e$ [rad]"}
+
+
+def parse_box(texts: Sequence[str]) -> dict[str, tuple[float, float]]:
+    """The box of initial errors: :data:`BOX` with the ranges ``NAME=lo:hi`` given.
+
+    Parameters
+    ----------
+    texts : sequence of str
+        ``x_e=-2:2``, ``theta_e=-1:1``, ... (NAME one of :data:`ERRORS`, in its unit).
+
+    Returns
+    -------
+    dict of str to (float, float)
+        Each error's (low, high), low < high.
+
+    Raises
+    ------
+    SweepError
+        An unknown name, a malformed or empty range.
+    """
+    box = dict(BOX)
+    for text in texts:
+        name, _, spec = (part.strip() for part in text.partition("="))
+        if name not in ERRORS:
+            raise SweepError(f"`--box` names one of {', '.join(ERRORS)}, got {name!r} "
+                             f"(in {text!r})")
+        parts = spec.split(":")
+        try:
+            low, high = (float(p) for p in parts)
+        except ValueError:
+            raise SweepError(f"`--box {name}` must be lo:hi (numbers, {ERRORS[name]}), got "
+                             f"{spec!r}") from None
+        if not (math.isfinite(low) and math.isfinite(high) and low < high):
+            raise SweepError(f"`--box {name}` must be lo:hi with finite lo < hi, got {spec!r}")
+        box[name] = (low, high)
+    return box
+
+
+def wilson_interval(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """The Wilson score interval of a binomial fraction k / n (95 % for the default z).
+
+    Parameters
+    ----------
+    k, n : int
+        Successes and trials, 0 <= k <= n, n >= 1.
+    z : float
+        Normal quantile of the confidence level.
+
+    Returns
+    -------
+    (float, float)
+        Its lower and upper end, in [0, 1].
+    """
+    if not (n >= 1 and 0 <= k <= n):
+        raise ValueError(f"need 0 <= k <= n and n >= 1, got k = {k}, n = {n}")
+    p, z2 = k / n, z * z
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+@dataclass
+class RegionOfAttraction:
+    """What a study found.
+
+    Parameters
+    ----------
+    box : dict of str to (float, float)
+        The box of initial errors [m, m, rad].
+    samples : int
+        Runs in the box.
+    settled : int
+        Of those, how many settled.
+    slices : dict of str to dict
+        Per slice (``y_theta``, ``x_y``): ``axes`` (the two varied errors), ``fixed``
+        (name, value), ``grid`` (the two axes' values), ``settling_time`` (n, n) [s]
+        (rows along the second axis; NaN: does not settle) and ``settled`` (count).
+    paths : list of pathlib.Path
+        The files written.
+    """
+
+    box: dict[str, tuple[float, float]]
+    samples: int
+    settled: int
+    slices: dict[str, dict] = field(default_factory=dict)
+    paths: list[Path] = field(default_factory=list)
+
+    @property
+    def fraction(self) -> float:
+        """The share of the box's samples that settle."""
+        return self.settled / self.samples
+
+    @property
+    def interval(self) -> tuple[float, float]:
+        """Its 95 % Wilson interval."""
+        return wilson_interval(self.settled, self.samples)
+
+
+def _settled(row: dict) -> bool:
+    return not row["diverged"] and math.isfinite(row["settling_time"])
+
+
+def run_roa(base: Scenario, out: str | Path, samples: int, grid: int = 21,
+            box: dict[str, tuple[float, float]] | None = None, seed: int = 0,
+            workers: int | None = None, resume: bool = False, progress: bool = True,
+            cache_dir: str | Path = "build/cache") -> RegionOfAttraction:
+    """Run a region-of-attraction study of ``base`` into the folder ``out``.
+
+    Parameters
+    ----------
+    base : Scenario
+        Controller, limits (``tau_max``), disturbance, reference and horizon T of every
+        run; its initial errors are replaced, its initial velocity kept.
+    out : str or pathlib.Path
+        The study's folder (see the module doc).
+    samples : int
+        Latin-hypercube runs in the box, >= 1.
+    grid : int
+        Points per axis of each slice, >= 2 (grid**2 runs per slice).
+    box : dict of str to (float, float), optional
+        The box of initial errors (:func:`parse_box`); default :data:`BOX`.
+    seed : int
+        Seed of the box's samples.
+    workers, resume, progress, cache_dir
+        As for :func:`dcl_sym.studies.sweep.run_sweep`.
+
+    Returns
+    -------
+    RegionOfAttraction
+
+    Raises
+    ------
+    SweepError
+        A bad number of samples or grid points, or a bad box.
+    """
+    box = parse_box([]) if box is None else box
+    if set(box) != set(ERRORS):
+        raise SweepError(f"`box` must give the range of each of {', '.join(ERRORS)}, got "
+                         f"{sorted(box)}")
+    if samples < 1:
+        raise SweepError(f"`samples` must be >= 1, got {samples}")
+    if isinstance(grid, bool) or not isinstance(grid, int) or grid < 2:
+        raise SweepError(f"`grid` must be an integer >= 2 (points per axis), got {grid!r}")
+    out = Path(out)
+    options = {"workers": workers, "resume": resume, "progress": progress,
+               "cache_dir": cache_dir}
+    ranges = [Variation(f"initial.{n}", low=lo, high=hi) for n, (lo, hi) in box.items()]
+    points, rows = run_sweep(base, ranges, out / "box", samples=samples, seed=seed, **options)
+    table = [("box", point, row) for point, row in zip(points, rows, strict=True)]
+    study = RegionOfAttraction(box, samples, sum(map(_settled, rows)))
+    for stem, axes, fixed in _SLICES:
+        values = {n: tuple(np.linspace(*box[n], grid).tolist()) for n in axes}
+        middle = 0.5 * (box[fixed][0] + box[fixed][1])
+        at = with_overrides(base, [f"initial.{fixed}={middle!r}"])
+        points, rows = run_sweep(at, [Variation(f"initial.{n}", values[n]) for n in axes],
+                                 out / f"slice_{stem}", **options)
+        times = np.array([r["settling_time"] if _settled(r) else math.nan for r in rows])
+        study.slices[stem] = {"axes": axes, "fixed": (fixed, middle),
+                              "grid": [values[n] for n in axes],
+                              "settling_time": times.reshape(grid, grid).T,
+                              "settled": int(np.isfinite(times).sum())}
+        table += [(f"slice_{stem}", {**point, f"initial.{fixed}": middle}, row)
+                  for point, row in zip(points, rows, strict=True)]
+    study.paths = [_write_table(out / "roa.csv", table),
+                   _write_summary(out / "roa.json", study, base),
+                   *(_save(slice_figure(study, stem, base), out / f"roa_{stem}.png")
+                     for stem, _, _ in _SLICES)]
+    return study
+
+
+def _write_table(path: Path, table: list[tuple[str, dict, dict]]) -> Path:
+    text = io.StringIO()
+    writer = csv.writer(text, lineterminator="\n")
+    writer.writerow(["part", "x_e [m]", "y_e [m]", "theta_e [rad]", "settled",
+                     "settling_time [s]", "peak_torque [N m]", "reason"])
+    for part, point, row in table:
+        writer.writerow([part, *(repr(float(point[f"initial.{n}"])) for n in ERRORS),
+                         int(_settled(row)), repr(row["settling_time"]),
+                         repr(row["peak_torque"]), row["reason"]])
+    return atomic_write_text(path, text.getvalue())
+
+
+def _write_summary(path: Path, study: RegionOfAttraction, base: Scenario) -> Path:
+    low, high = study.interval
+    summary = {
+        "controller": base.controller, "tau_max": list(base.tau_max), "T": base.T,
+        "box": {n: list(r) for n, r in study.box.items()}, "samples": study.samples,
+        "settled": study.settled, "fraction": study.fraction, "interval_95": [low, high],
+        "slices": {stem: {"axes": list(s["axes"]), "at": list(s["fixed"]),
+                          "runs": int(s["settling_time"].size), "settled": s["settled"]}
+                   for stem, s in study.slices.items()},
+    }
+    return atomic_write_text(path, json.dumps(summary, indent=2) + "\n")
+
+
+def _limits(base: Scenario) -> str:
+    low, high = base.tau_max
+    if math.isinf(low) and math.isinf(high):
+        return "no torque limit"
+    return f"tau_max = {low:g} N m" if low == high else f"tau_max = {low:g}, {high:g} N m"
+
+
+def _edges(centres: np.ndarray) -> np.ndarray:
+    """The cell edges of a uniform grid of cell centres."""
+    half = 0.5 * (centres[1] - centres[0])
+    return np.concatenate([centres - half, [centres[-1] + half]])
+
+
+def _boundary(settled: np.ndarray, u: np.ndarray, v: np.ndarray) -> list[np.ndarray]:
+    """The segments between cells that settle and cells that do not (rows of
+    ``settled`` along v, columns along u), each as a (2, 2) array of points."""
+    eu, ev = _edges(u), _edges(v)
+    segments = []
+    for j, i in zip(*np.nonzero(settled[:, 1:] != settled[:, :-1]), strict=True):
+        segments.append(np.array([[eu[i + 1], ev[j]], [eu[i + 1], ev[j + 1]]]))
+    for j, i in zip(*np.nonzero(settled[1:, :] != settled[:-1, :]), strict=True):
+        segments.append(np.array([[eu[i], ev[j + 1]], [eu[i + 1], ev[j + 1]]]))
+    return segments
+
+
+def slice_figure(study: RegionOfAttraction, stem: str, base: Scenario):
+    """One slice of the study: the settling time of each grid cell [s] (colour), the
+    cells that do not settle (grey) and the boundary between them (black).
+
+    Parameters
+    ----------
+    study : RegionOfAttraction
+        A finished study.
+    stem : {"y_theta", "x_y"}
+        Which slice.
+    base : Scenario
+        The study's scenario (its controller and limits name the figure).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from matplotlib.collections import LineCollection
+    from matplotlib.colors import ListedColormap
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Patch
+
+    part = study.slices[stem]
+    (a, b), (fixed, at) = part["axes"], part["fixed"]
+    u, v = (np.asarray(g) for g in part["grid"])
+    times = part["settling_time"]
+    settled = np.isfinite(times)
+    fig = Figure(figsize=(6.4, 5.6), layout="constrained")
+    ax = fig.subplots()
+    mesh = ax.pcolormesh(u, v, times, shading="nearest", cmap="viridis")
+    fig.colorbar(mesh, ax=ax, label="settling time [s]")
+    ax.pcolormesh(u, v, np.where(settled, np.nan, 1.0), shading="nearest",
+                  cmap=ListedColormap(["0.75"]))
+    ax.add_collection(LineCollection(_boundary(settled, u, v), colors="k", linewidths=1.5))
+    ax.set(xlabel=_LABELS[a], ylabel=_LABELS[b],
+           title=f"{base.controller}, {_limits(base)}, T = {base.T:g} s\n"
+                 f"slice at {fixed} = {at:g} {ERRORS[fixed]}: {part['settled']} of "
+                 f"{times.size} settle; box: {study.settled} of {study.samples}")
+    fig.legend(handles=[Patch(facecolor="0.75", label="does not settle"),
+                        Patch(facecolor="none", edgecolor="k", linewidth=1.5,
+                              label="boundary")],
+               loc="outside lower center", ncols=2, fontsize="small")
+    return fig
+
+
+def _save(fig, path: Path) -> Path:
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=110)
+    return atomic_write_bytes(path, buffer.getvalue())
