@@ -25,6 +25,7 @@ from ..core import symbols as sym
 from ..core.calculus import time_derivative
 from ..core.checks import Check, Claim, identity
 from ..core.model import BODY_FRAME, plant_acceleration, reduced_coriolis, reduced_inertia
+from ..core.symbols import e_nu, e_omega, e_v  # the velocity error, re-exported
 from ..core.tracking import error_dynamics
 from .base import Laws
 
@@ -49,10 +50,6 @@ __all__ = [
 
 # K_4 = diag(k4v, k4w) as symbols, named as the gains dataclasses' fields.
 k4v, k4w = ca.SX.sym("k4v"), ca.SX.sym("k4w")
-#: Velocity tracking error e_nu = nu_c - nu [m/s, rad/s], the inner loop's Lyapunov
-#: variable (claims only).
-e_v, e_omega = ca.SX.sym("e_v"), ca.SX.sym("e_omega")
-e_nu = ca.vertcat(e_v, e_omega)
 
 #: The checks of K_4's gains, for :func:`dcl_sym.core.params.check_fields`.
 K_4_RULES = {"k4v": "Fierro & Lewis 1997: K_4 > 0", "k4w": "Fierro & Lewis 1997: K_4 > 0"}

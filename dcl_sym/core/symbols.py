@@ -19,7 +19,7 @@ __all__ = [
     "ROBOT_SYMBOLS",
     "m", "I", "R", "r", "d",
     "x", "y", "theta", "q", "x_r", "y_r", "theta_r", "q_r", "x_e", "y_e", "theta_e", "q_e",
-    "v", "omega", "nu", "v_c", "omega_c", "nu_c", "nu_c_dot",
+    "v", "omega", "nu", "v_c", "omega_c", "nu_c", "nu_c_dot", "e_v", "e_omega", "e_nu",
     "v_r", "omega_r", "nu_r", "v_r_dot", "omega_r_dot", "nu_r_dot",
     "v_r_ddot", "omega_r_ddot", "nu_r_ddot",
     "tau_l", "tau_r", "tau", "tau_dl", "tau_dr", "tau_d", "tau_dl_dot", "tau_dr_dot",
@@ -47,6 +47,10 @@ nu_c = vertcat(v_c, omega_c)
 #: The rate of nu_c as a free symbol [m/s^2, rad/s^2] (the inner loop's laws are written
 #: in it; the closed loop substitutes its AD derivative along the motion).
 nu_c_dot = SX.sym("nu_c_dot", 2)
+#: The velocity error e_nu = nu_c - nu [m/s, rad/s]: a Lyapunov variable of the claims
+#: about the inner loops (the closed loop computes it from nu_c and nu).
+e_v, e_omega = SX.sym("e_v"), SX.sym("e_omega")
+e_nu = vertcat(e_v, e_omega)
 v_r, omega_r = SX.sym("v_r"), SX.sym("omega_r")
 nu_r = vertcat(v_r, omega_r)
 v_r_dot, omega_r_dot = SX.sym("v_r_dot"), SX.sym("omega_r_dot")

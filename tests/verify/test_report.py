@@ -23,7 +23,7 @@ EXPECTED = {
     "V1_dot_expansion": "proven", "V1_pd": "falsified", "thm1": "falsified",
     "thm1_synth": "proven", "eq13": "conditional", "eq12": "conditional",
     "thm2": "conditional", "thm2_synth": "proven", "eq14": "conditional", "eq15": "proven",
-    "thm3": "conditional", "thm3_synth": "conditional",
+    "thm3": "conditional", "thm3_synth": "conditional", "paper_composite": "conditional",
     # the classic controllers' own claims (dcl_sym/controllers/), see README "Controllers"
     "kanayama_Vdot": "proven", "kanayama_reverse": "falsified",
     "fierro_lewis_ct": "proven", "fl_composite": "conditional",

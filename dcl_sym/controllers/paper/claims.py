@@ -358,6 +358,68 @@ def claim_thm3_synth(law: ca.SX | None = None, observer: ca.SX | None = None) ->
     )
 
 
+# ---------------------------------------------------------------- the whole loop
+
+#: The weight of V3 in the composite V1 + w V3 [s^2]: any w > 0.
+_w = ca.SX.sym("w")
+_COMPOSITE_LYAP = _Q_LYAP + _V3_LYAP + ("e_v", "e_omega")
+
+
+def claim_composite(v_c_law: ca.SX | None = None, law: ca.SX | None = None,
+                    observer: ca.SX | None = None) -> Claim:
+    """V1 + w V3 along the full closed loop of the derived laws: the robot at its actual
+    velocity nu = nu_c - e_nu (Theorem 1 takes nu = nu_c), the inner loop driving e_nu,
+    tau_d constant (as ``thm3_synth`` needs); in the variables (q_e, S, tau_tilde_d,
+    e_nu), int_e_nu = c^-1 (S - e_nu) by (11)."""
+    v_c_law = synthesized_v_c() if v_c_law is None else v_c_law
+    law = torque_law(*_law_args(sym.tau_hat_d)) if law is None else law
+    if observer is None:
+        observer = observer_rate(sym.q, sym.nu, sym.nu_c, sym.nu_c_dot, sym.int_e)
+    nu_c = close_outer_loop(ca.vertcat(v_c_law, sym.omega_c), v_c_law)
+    omega_c = omega_c_law(sym.q_e, sym.nu_r)
+    motion = [(sym.q_e, error_dynamics(sym.q_e, sym.nu, sym.nu_r)), (sym.nu_r, sym.nu_r_dot)]
+    # V1's rate along the actual motion: affine in nu, Theorem 1's at nu = nu_c
+    V1_rate = time_derivative(V1(sym.q_e, omega_c), motion)
+    coupling = ca.jacobian(V1_rate, sym.nu)
+    actual = nu_c - sym.e_nu
+    nu_c_dot = time_derivative(nu_c, [*motion, (sym.nu_r_dot, sym.nu_r_ddot)])
+    inner = V3_dot(sym.q, sym.nu_c_dot, law, observer)
+    inner = ca.substitute(inner, sym.tau_hat_d, sym.tau_d + sym.tau_tilde_d)
+    inner = ca.substitute(_in_sliding_coordinates(inner), sym.tau_d_dot, ca.SX.zeros(2))
+    c = ca.diag(ca.vertcat(sym.c1, sym.c2))
+    loop = ca.substitute([ca.substitute(V1_rate, sym.nu, actual) + _w * inner],
+                         [sym.int_e], [ca.solve(c, sym.s - sym.e_nu)])[0]
+    loop = ca.substitute([loop], [sym.nu_c_dot], [ca.substitute(nu_c_dot, sym.nu, actual)])[0]
+    loop = ca.substitute(loop, sym.nu_c, nu_c)
+    target = (paper.V1_dot_printed(sym.q_e, omega_c) + _w * paper.V3_dot_printed(sym.s)
+              - coupling @ sym.e_nu)
+    # exactly: Theorem 1's residual (omega_c free, as thm1_synth), Theorem 3's (nu_c free)
+    thm1 = _reduce_outer(ca.substitute(V1_dot(), sym.v_c, v_c_law)
+                         - paper.V1_dot_printed(sym.q_e, sym.omega_c))
+    thm3 = inner - paper.V3_dot_printed(sym.s)
+    on_surface = [sym.s, sym.tau_tilde_d], [ca.SX.zeros(2), ca.SX.zeros(2)]
+    return Claim(
+        "paper_composite", "(5), (9), (11), (14)-(16), Theorems 1-3",
+        "V = V1 + w V3 (some w > 0) is a Lyapunov function of the whole closed loop, the "
+        "robot at its actual velocity nu = nu_c - e_nu, tau_d constant: V_dot = "
+        "V1_dot_printed + w V3_dot_printed - (dV1_dot/dnu) e_nu <= 0",
+        (
+            identity("V_dot = V1_dot_printed + w V3_dot_printed - (dV1_dot/dnu) e_nu", loop,
+                     target, exact=ca.vertcat(thm1, thm3)),
+            # the form the identity proves equal, where V3's part vanishes and w with it
+            Check("nonpositive", "on S = 0, tau_tilde_d = 0 (V3 = 0, no w): V_dot <= 0",
+                  ca.substitute([target], *on_surface)[0],
+                  definite_in=_Q_LYAP + ("e_v", "e_omega")),
+            Check("nonpositive", "V_dot <= 0", loop, exact=target,
+                  definite_in=_COMPOSITE_LYAP),
+        ),
+        condition=(("nu = nu_c (e_nu = 0: Theorem 1's assumption)",
+                    {"e_v": 0.0, "e_omega": 0.0}),),
+        box={"w": (0.01, 100.0), "e_v": (-2.0, 2.0), "e_omega": (-2.0, 2.0)},
+        positive=frozenset({"w"}),
+    )
+
+
 #: Builders of the paper's claims, in report order.
 CLAIM_BUILDERS: tuple[Callable[[], Claim], ...] = (
     claim_SA_null,
@@ -379,6 +441,7 @@ CLAIM_BUILDERS: tuple[Callable[[], Claim], ...] = (
     claim_eq15,
     claim_thm3,
     claim_thm3_synth,
+    claim_composite,
 )
 
 
