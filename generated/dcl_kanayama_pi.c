@@ -35,6 +35,11 @@ extern "C" {
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_f5 CASADI_PREFIX(f5)
+#define casadi_f6 CASADI_PREFIX(f6)
+#define casadi_f7 CASADI_PREFIX(f7)
+#define casadi_f8 CASADI_PREFIX(f8)
+#define casadi_f9 CASADI_PREFIX(f9)
+#define casadi_fabs CASADI_PREFIX(fabs)
 #define casadi_fmax CASADI_PREFIX(fmax)
 #define casadi_fmin CASADI_PREFIX(fmin)
 #define casadi_s0 CASADI_PREFIX(s0)
@@ -83,6 +88,16 @@ casadi_real casadi_fmin(casadi_real x, casadi_real y) {
   return x<y ? x : y;
 #else
   return fmin(x, y);
+#endif
+}
+
+casadi_real casadi_fabs(casadi_real x) {
+  (void)x;
+/* Pre-c99 compatibility */
+#if __STDC_VERSION__ < 199901L
+  return x>0 ? x : -x;
+#else
+  return fabs(x);
 #endif
 }
 
@@ -1616,6 +1631,1902 @@ CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_kanayama_pi_work(casadi_in
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_kanayama_pi_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 2*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_sys_limited_figure_eight_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[8])->(X_dot[8],y[12]) */
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56;
+  a00=arg[1]? arg[1][2] : 0;
+  a01=cos(a00);
+  a02=arg[1]? arg[1][3] : 0;
+  a03=(a01*a02);
+  if (res[0]!=0) res[0][0]=a03;
+  a04=sin(a00);
+  a05=(a04*a02);
+  if (res[0]!=0) res[0][1]=a05;
+  a06=arg[1]? arg[1][4] : 0;
+  if (res[0]!=0) res[0][2]=a06;
+  a07=arg[4]? arg[4][2] : 0;
+  a08=arg[4]? arg[4][3] : 0;
+  a09=(a07/a08);
+  a10=(a09/a08);
+  a10=(2.*a10);
+  a11=(a09/a10);
+  a12=arg[4]? arg[4][5] : 0;
+  a13=2.;
+  a12=(a12/a13);
+  a14=(2.*a09);
+  a14=(a12*a14);
+  a14=(a14/a08);
+  a09=(-a09);
+  a09=(2.*a09);
+  a09=(a12*a09);
+  a09=(a09/a08);
+  a15=(a14+a09);
+  a16=(a11*a15);
+  a17=(1./a08);
+  a17=(a17/a10);
+  a14=(a07*a14);
+  a07=(a07*a09);
+  a14=(a14-a07);
+  a07=arg[4]? arg[4][1] : 0;
+  a09=arg[4]? arg[4][0] : 0;
+  a10=arg[4]? arg[4][4] : 0;
+  a18=casadi_sq(a10);
+  a18=(a09*a18);
+  a07=(a07-a18);
+  a14=(a14+a07);
+  a07=(a09/a13);
+  a18=(2.*a10);
+  a18=(a07*a18);
+  a19=(a10*a18);
+  a14=(a14+a19);
+  a14=(a17*a14);
+  a19=(a16+a14);
+  a20=(a13/a08);
+  a12=(a12*a20);
+  a12=(a12/a08);
+  a12=(2.*a12);
+  a12=(a12+a09);
+  a12=(a11*a12);
+  a15=(a17*a15);
+  a09=(a12-a15);
+  a08=(a09*a19);
+  a16=(a16-a14);
+  a12=(a12+a15);
+  a15=(a16*a12);
+  a08=(a08-a15);
+  a19=(a19/a08);
+  a15=arg[3]? arg[3][10] : 0;
+  a14=1.;
+  a20=arg[0]? arg[0][0] : 0;
+  a20=(a20/a13);
+  a21=sin(a20);
+  a22=(2.*a21);
+  a23=(a22*a21);
+  a23=(a14-a23);
+  a24=casadi_sq(a23);
+  a25=5.0000000000000000e-01;
+  a20=cos(a20);
+  a26=(a25*a20);
+  a27=casadi_sq(a26);
+  a24=(a24+a27);
+  a27=sqrt(a24);
+  a28=arg[1]? arg[1][7] : 0;
+  a00=(a28-a00);
+  a13=(a00/a13);
+  a29=sin(a13);
+  a30=(2.*a29);
+  a31=(a30*a29);
+  a31=(a14-a31);
+  a32=(a27*a31);
+  a33=arg[3]? arg[3][5] : 0;
+  a34=(a22*a20);
+  a35=arg[1]? arg[1][0] : 0;
+  a35=(a34-a35);
+  a36=(a01*a35);
+  a37=arg[1]? arg[1][1] : 0;
+  a37=(a21-a37);
+  a38=(a04*a37);
+  a36=(a36+a38);
+  a38=(a33*a36);
+  a32=(a32+a38);
+  a38=arg[3]? arg[3][3] : 0;
+  a39=(a32/a38);
+  a40=arg[3]? arg[3][2] : 0;
+  a40=(a40/a38);
+  a41=(a26*a34);
+  a42=2.5000000000000000e-01;
+  a42=(a42*a21);
+  a43=(a23*a42);
+  a41=(a41-a43);
+  a41=(a41/a24);
+  a43=arg[3]? arg[3][6] : 0;
+  a44=(a01*a37);
+  a45=(a04*a35);
+  a44=(a44-a45);
+  a45=(a43*a44);
+  a46=arg[3]? arg[3][7] : 0;
+  a13=cos(a13);
+  a47=(a30*a13);
+  a47=(a46*a47);
+  a45=(a45+a47);
+  a47=(a27*a45);
+  a47=(a41+a47);
+  a48=(a40*a47);
+  a49=(a39-a48);
+  a50=casadi_sign(a49);
+  a50=(a15*a50);
+  a51=arg[3]? arg[3][8] : 0;
+  a52=(a02/a38);
+  a53=(a40*a06);
+  a54=(a52-a53);
+  a49=(a49-a54);
+  a54=(a51*a49);
+  a50=(a50+a54);
+  a54=arg[3]? arg[3][9] : 0;
+  a55=arg[1]? arg[1][5] : 0;
+  a55=(a54*a55);
+  a50=(a50+a55);
+  a55=arg[4]? arg[4][6] : 0;
+  a56=(-a55);
+  a56=casadi_fmax(a50,a56);
+  a56=casadi_fmin(a56,a55);
+  a10=(-a10);
+  a10=(2.*a10);
+  a07=(a07*a10);
+  a07=(a07*a06);
+  a11=(a11*a07);
+  a11=(a11*a06);
+  a18=(a18*a06);
+  a17=(a17*a18);
+  a17=(a17*a02);
+  a02=(a11-a17);
+  a02=(a56-a02);
+  a18=arg[2]? arg[2][0] : 0;
+  a02=(a02-a18);
+  a19=(a19*a02);
+  a16=(a16/a08);
+  a39=(a39+a48);
+  a48=casadi_sign(a39);
+  a15=(a15*a48);
+  a52=(a52+a53);
+  a39=(a39-a52);
+  a52=(a51*a39);
+  a15=(a15+a52);
+  a52=arg[1]? arg[1][6] : 0;
+  a52=(a54*a52);
+  a15=(a15+a52);
+  a52=arg[4]? arg[4][7] : 0;
+  a53=(-a52);
+  a53=casadi_fmax(a15,a53);
+  a53=casadi_fmin(a53,a52);
+  a17=(a17+a11);
+  a17=(a53-a17);
+  a11=arg[2]? arg[2][1] : 0;
+  a17=(a17-a11);
+  a16=(a16*a17);
+  a19=(a19-a16);
+  if (res[0]!=0) res[0][3]=a19;
+  a09=(a09/a08);
+  a09=(a09*a17);
+  a12=(a12/a08);
+  a12=(a12*a02);
+  a09=(a09-a12);
+  if (res[0]!=0) res[0][4]=a09;
+  a12=0.;
+  a02=casadi_sign(a50);
+  a08=casadi_sq(a20);
+  a17=(a25*a21);
+  a17=(a22*a17);
+  a08=(a08-a17);
+  a03=(a08-a03);
+  a17=(a01*a03);
+  a16=(a04*a06);
+  a11=(a35*a16);
+  a17=(a17-a11);
+  a11=(a01*a06);
+  a48=(a37*a11);
+  a05=(a26-a05);
+  a18=(a04*a05);
+  a48=(a48+a18);
+  a17=(a17+a48);
+  a33=(a33*a17);
+  a17=(2.*a23);
+  a48=(a21*a20);
+  a22=(a22*a26);
+  a48=(a48+a22);
+  a17=(a17*a48);
+  a22=(a20*a42);
+  a17=(a17+a22);
+  a22=(2.*a27);
+  a22=(a17/a22);
+  a31=(a31*a22);
+  a06=(a41-a06);
+  a25=(a25*a06);
+  a06=(a13*a25);
+  a18=(2.*a06);
+  a07=(a29*a18);
+  a06=(a30*a06);
+  a07=(a07+a06);
+  a07=(a27*a07);
+  a31=(a31+a07);
+  a33=(a33-a31);
+  a33=(a33/a38);
+  a26=(a26*a08);
+  a08=(a34*a42);
+  a26=(a26-a08);
+  a08=1.2500000000000000e-01;
+  a08=(a08*a20);
+  a23=(a23*a08);
+  a42=(a42*a48);
+  a23=(a23-a42);
+  a26=(a26-a23);
+  a26=(a26/a24);
+  a24=(a41/a24);
+  a24=(a24*a17);
+  a26=(a26+a24);
+  a01=(a01*a05);
+  a37=(a37*a16);
+  a01=(a01-a37);
+  a35=(a35*a11);
+  a04=(a04*a03);
+  a35=(a35+a04);
+  a01=(a01-a35);
+  a43=(a43*a01);
+  a13=(a13*a18);
+  a29=(a29*a25);
+  a30=(a30*a29);
+  a13=(a13-a30);
+  a46=(a46*a13);
+  a43=(a43+a46);
+  a27=(a27*a43);
+  a45=(a45*a22);
+  a27=(a27-a45);
+  a26=(a26+a27);
+  a26=(a40*a26);
+  a27=(a33-a26);
+  a19=(a19/a38);
+  a40=(a40*a09);
+  a09=(a19-a40);
+  a27=(a27-a09);
+  a27=(a51*a27);
+  a27=(a02*a27);
+  a09=10000.;
+  a50=casadi_fabs(a50);
+  a50=(a50-a55);
+  a50=(a09*a50);
+  a27=(a27+a50);
+  a50=(a12<a27);
+  a55=(a54*a49);
+  a02=(a02*a55);
+  a55=(a27+a02);
+  a38=(a12<a55);
+  a50=(a50||a38);
+  a38=casadi_fmax(a27,a12);
+  a38=(a50?a38:0);
+  a45=casadi_sign(a15);
+  a33=(a33+a26);
+  a19=(a19+a40);
+  a33=(a33-a19);
+  a51=(a51*a33);
+  a51=(a45*a51);
+  a15=casadi_fabs(a15);
+  a15=(a15-a52);
+  a09=(a09*a15);
+  a51=(a51+a09);
+  a09=(a12<a51);
+  a54=(a54*a39);
+  a45=(a45*a54);
+  a54=(a51+a45);
+  a15=(a12<a54);
+  a09=(a09||a15);
+  a15=casadi_fmax(a51,a12);
+  a15=(a09?a15:0);
+  a38=(a38+a15);
+  a15=(a45!=a12);
+  a15=(a09&&a15);
+  a52=(a51/a45);
+  a52=(-a52);
+  a52=casadi_fmax(a52,a12);
+  a52=casadi_fmin(a52,a14);
+  a52=(a15?a52:0);
+  a15=(!a15);
+  a15=(a15?a14:0);
+  a52=(a52+a15);
+  a15=(a52*a02);
+  a15=(a27+a15);
+  a15=casadi_fmax(a15,a12);
+  a15=(a50?a15:0);
+  a33=(a52*a45);
+  a33=(a51+a33);
+  a33=casadi_fmax(a33,a12);
+  a33=(a09?a33:0);
+  a15=(a15+a33);
+  a33=(a02!=a12);
+  a33=(a50&&a33);
+  a19=(a27/a02);
+  a19=(-a19);
+  a19=casadi_fmax(a19,a12);
+  a19=casadi_fmin(a19,a14);
+  a19=(a33?a19:0);
+  a33=(!a33);
+  a33=(a33?a14:0);
+  a19=(a19+a33);
+  a02=(a19*a02);
+  a27=(a27+a02);
+  a27=casadi_fmax(a27,a12);
+  a27=(a50?a27:0);
+  a45=(a19*a45);
+  a51=(a51+a45);
+  a51=casadi_fmax(a51,a12);
+  a51=(a09?a51:0);
+  a27=(a27+a51);
+  a55=casadi_fmax(a55,a12);
+  a50=(a50?a55:0);
+  a54=casadi_fmax(a54,a12);
+  a09=(a09?a54:0);
+  a50=(a50+a09);
+  a09=(a27<a50);
+  a54=(a27==a50);
+  a55=(a14<a19);
+  a54=(a54&&a55);
+  a09=(a09||a54);
+  a27=(a09?a27:0);
+  a54=(!a09);
+  a50=(a54?a50:0);
+  a27=(a27+a50);
+  a50=(a15<a27);
+  a55=(a15==a27);
+  a09=(a09?a19:0);
+  a54=(a54?a14:0);
+  a09=(a09+a54);
+  a54=(a09<a52);
+  a55=(a55&&a54);
+  a50=(a50||a55);
+  a15=(a50?a15:0);
+  a55=(!a50);
+  a27=(a55?a27:0);
+  a15=(a15+a27);
+  a27=(a38<a15);
+  a38=(a38==a15);
+  a50=(a50?a52:0);
+  a55=(a55?a09:0);
+  a50=(a50+a55);
+  a12=(a50<a12);
+  a38=(a38&&a12);
+  a27=(a27||a38);
+  a27=(!a27);
+  a38=(a49*a50);
+  a38=(a27?a38:0);
+  if (res[0]!=0) res[0][5]=a38;
+  a50=(a39*a50);
+  a27=(a27?a50:0);
+  if (res[0]!=0) res[0][6]=a27;
+  if (res[0]!=0) res[0][7]=a41;
+  if (res[1]!=0) res[1][0]=a56;
+  if (res[1]!=0) res[1][1]=a53;
+  if (res[1]!=0) res[1][2]=a36;
+  if (res[1]!=0) res[1][3]=a44;
+  if (res[1]!=0) res[1][4]=a00;
+  if (res[1]!=0) res[1][5]=a32;
+  if (res[1]!=0) res[1][6]=a47;
+  if (res[1]!=0) res[1][7]=a49;
+  if (res[1]!=0) res[1][8]=a39;
+  if (res[1]!=0) res[1][9]=a34;
+  if (res[1]!=0) res[1][10]=a21;
+  if (res[1]!=0) res[1][11]=a28;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f6(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_kanayama_pi_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_sys_limited_figure_eight_kanayama_pi_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_sys_limited_figure_eight_kanayama_pi_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_sys_limited_figure_eight_kanayama_pi_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_limited_figure_eight_kanayama_pi_n_in(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_limited_figure_eight_kanayama_pi_n_out(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_sys_limited_figure_eight_kanayama_pi_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_sys_limited_figure_eight_kanayama_pi_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "X";
+    case 2: return "tau_d";
+    case 3: return "p";
+    case 4: return "p_plant";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_sys_limited_figure_eight_kanayama_pi_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "X_dot";
+    case 1: return "y";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_limited_figure_eight_kanayama_pi_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s4;
+    case 1: return casadi_s5;
+    case 2: return casadi_s1;
+    case 3: return casadi_s3;
+    case 4: return casadi_s5;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_limited_figure_eight_kanayama_pi_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s5;
+    case 1: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_kanayama_pi_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_kanayama_pi_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 2*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_sys_limited_circle_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[8])->(X_dot[8],y[12]) */
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55;
+  a00=arg[1]? arg[1][2] : 0;
+  a01=cos(a00);
+  a02=arg[1]? arg[1][3] : 0;
+  a03=(a01*a02);
+  if (res[0]!=0) res[0][0]=a03;
+  a04=sin(a00);
+  a05=(a04*a02);
+  if (res[0]!=0) res[0][1]=a05;
+  a06=arg[1]? arg[1][4] : 0;
+  if (res[0]!=0) res[0][2]=a06;
+  a07=arg[4]? arg[4][2] : 0;
+  a08=arg[4]? arg[4][3] : 0;
+  a09=(a07/a08);
+  a10=(a09/a08);
+  a10=(2.*a10);
+  a11=(a09/a10);
+  a12=arg[4]? arg[4][5] : 0;
+  a13=2.;
+  a12=(a12/a13);
+  a14=(2.*a09);
+  a14=(a12*a14);
+  a14=(a14/a08);
+  a09=(-a09);
+  a09=(2.*a09);
+  a09=(a12*a09);
+  a09=(a09/a08);
+  a15=(a14+a09);
+  a16=(a11*a15);
+  a17=(1./a08);
+  a17=(a17/a10);
+  a14=(a07*a14);
+  a07=(a07*a09);
+  a14=(a14-a07);
+  a07=arg[4]? arg[4][1] : 0;
+  a09=arg[4]? arg[4][0] : 0;
+  a10=arg[4]? arg[4][4] : 0;
+  a18=casadi_sq(a10);
+  a18=(a09*a18);
+  a07=(a07-a18);
+  a14=(a14+a07);
+  a07=(a09/a13);
+  a18=(2.*a10);
+  a18=(a07*a18);
+  a19=(a10*a18);
+  a14=(a14+a19);
+  a14=(a17*a14);
+  a19=(a16+a14);
+  a20=(a13/a08);
+  a12=(a12*a20);
+  a12=(a12/a08);
+  a12=(2.*a12);
+  a12=(a12+a09);
+  a12=(a11*a12);
+  a15=(a17*a15);
+  a09=(a12-a15);
+  a08=(a09*a19);
+  a16=(a16-a14);
+  a12=(a12+a15);
+  a15=(a16*a12);
+  a08=(a08-a15);
+  a19=(a19/a08);
+  a15=arg[3]? arg[3][10] : 0;
+  a14=5.0000000000000000e-01;
+  a20=arg[0]? arg[0][0] : 0;
+  a20=(a20/a13);
+  a21=sin(a20);
+  a22=(a14*a21);
+  a23=casadi_sq(a22);
+  a20=cos(a20);
+  a24=(a14*a20);
+  a25=casadi_sq(a24);
+  a23=(a23+a25);
+  a25=sqrt(a23);
+  a26=1.;
+  a27=arg[1]? arg[1][7] : 0;
+  a00=(a27-a00);
+  a13=(a00/a13);
+  a28=sin(a13);
+  a29=(2.*a28);
+  a30=(a29*a28);
+  a30=(a26-a30);
+  a31=(a25*a30);
+  a32=arg[3]? arg[3][5] : 0;
+  a33=arg[1]? arg[1][0] : 0;
+  a33=(a20-a33);
+  a34=(a01*a33);
+  a35=arg[1]? arg[1][1] : 0;
+  a35=(a21-a35);
+  a36=(a04*a35);
+  a34=(a34+a36);
+  a36=(a32*a34);
+  a31=(a31+a36);
+  a36=arg[3]? arg[3][3] : 0;
+  a37=(a31/a36);
+  a38=arg[3]? arg[3][2] : 0;
+  a38=(a38/a36);
+  a39=2.5000000000000000e-01;
+  a40=(a39*a21);
+  a41=(a22*a40);
+  a39=(a39*a20);
+  a42=(a24*a39);
+  a41=(a41+a42);
+  a41=(a41/a23);
+  a42=arg[3]? arg[3][6] : 0;
+  a43=(a01*a35);
+  a44=(a04*a33);
+  a43=(a43-a44);
+  a44=(a42*a43);
+  a45=arg[3]? arg[3][7] : 0;
+  a13=cos(a13);
+  a46=(a29*a13);
+  a46=(a45*a46);
+  a44=(a44+a46);
+  a46=(a25*a44);
+  a46=(a41+a46);
+  a47=(a38*a46);
+  a48=(a37-a47);
+  a49=casadi_sign(a48);
+  a49=(a15*a49);
+  a50=arg[3]? arg[3][8] : 0;
+  a51=(a02/a36);
+  a52=(a38*a06);
+  a53=(a51-a52);
+  a48=(a48-a53);
+  a53=(a50*a48);
+  a49=(a49+a53);
+  a53=arg[3]? arg[3][9] : 0;
+  a54=arg[1]? arg[1][5] : 0;
+  a54=(a53*a54);
+  a49=(a49+a54);
+  a54=arg[4]? arg[4][6] : 0;
+  a55=(-a54);
+  a55=casadi_fmax(a49,a55);
+  a55=casadi_fmin(a55,a54);
+  a10=(-a10);
+  a10=(2.*a10);
+  a07=(a07*a10);
+  a07=(a07*a06);
+  a11=(a11*a07);
+  a11=(a11*a06);
+  a18=(a18*a06);
+  a17=(a17*a18);
+  a17=(a17*a02);
+  a02=(a11-a17);
+  a02=(a55-a02);
+  a18=arg[2]? arg[2][0] : 0;
+  a02=(a02-a18);
+  a19=(a19*a02);
+  a16=(a16/a08);
+  a37=(a37+a47);
+  a47=casadi_sign(a37);
+  a15=(a15*a47);
+  a51=(a51+a52);
+  a37=(a37-a51);
+  a51=(a50*a37);
+  a15=(a15+a51);
+  a51=arg[1]? arg[1][6] : 0;
+  a51=(a53*a51);
+  a15=(a15+a51);
+  a51=arg[4]? arg[4][7] : 0;
+  a52=(-a51);
+  a52=casadi_fmax(a15,a52);
+  a52=casadi_fmin(a52,a51);
+  a17=(a17+a11);
+  a17=(a52-a17);
+  a11=arg[2]? arg[2][1] : 0;
+  a17=(a17-a11);
+  a16=(a16*a17);
+  a19=(a19-a16);
+  if (res[0]!=0) res[0][3]=a19;
+  a09=(a09/a08);
+  a09=(a09*a17);
+  a12=(a12/a08);
+  a12=(a12*a02);
+  a09=(a09-a12);
+  if (res[0]!=0) res[0][4]=a09;
+  a12=0.;
+  a02=casadi_sign(a49);
+  a08=(a21*a39);
+  a17=(a20*a40);
+  a08=(a08-a17);
+  a17=(2.*a25);
+  a17=(a08/a17);
+  a30=(a30*a17);
+  a16=(a41-a06);
+  a14=(a14*a16);
+  a16=(a13*a14);
+  a11=(2.*a16);
+  a47=(a28*a11);
+  a16=(a29*a16);
+  a47=(a47+a16);
+  a47=(a25*a47);
+  a30=(a30-a47);
+  a47=(a01*a06);
+  a16=(a35*a47);
+  a05=(a24-a05);
+  a18=(a04*a05);
+  a16=(a16+a18);
+  a06=(a04*a06);
+  a18=(a33*a06);
+  a03=(a22+a03);
+  a07=(a01*a03);
+  a18=(a18+a07);
+  a16=(a16-a18);
+  a32=(a32*a16);
+  a30=(a30+a32);
+  a30=(a30/a36);
+  a32=(a40*a39);
+  a16=1.2500000000000000e-01;
+  a18=(a16*a20);
+  a22=(a22*a18);
+  a32=(a32+a22);
+  a39=(a39*a40);
+  a16=(a16*a21);
+  a24=(a24*a16);
+  a39=(a39+a24);
+  a32=(a32-a39);
+  a32=(a32/a23);
+  a23=(a41/a23);
+  a23=(a23*a08);
+  a32=(a32-a23);
+  a44=(a44*a17);
+  a01=(a01*a05);
+  a35=(a35*a06);
+  a01=(a01-a35);
+  a33=(a33*a47);
+  a04=(a04*a03);
+  a33=(a33-a04);
+  a01=(a01-a33);
+  a42=(a42*a01);
+  a13=(a13*a11);
+  a28=(a28*a14);
+  a29=(a29*a28);
+  a13=(a13-a29);
+  a45=(a45*a13);
+  a42=(a42+a45);
+  a25=(a25*a42);
+  a44=(a44+a25);
+  a32=(a32+a44);
+  a32=(a38*a32);
+  a44=(a30-a32);
+  a19=(a19/a36);
+  a38=(a38*a09);
+  a09=(a19-a38);
+  a44=(a44-a09);
+  a44=(a50*a44);
+  a44=(a02*a44);
+  a09=10000.;
+  a49=casadi_fabs(a49);
+  a49=(a49-a54);
+  a49=(a09*a49);
+  a44=(a44+a49);
+  a49=(a12<a44);
+  a54=(a53*a48);
+  a02=(a02*a54);
+  a54=(a44+a02);
+  a36=(a12<a54);
+  a49=(a49||a36);
+  a36=casadi_fmax(a44,a12);
+  a36=(a49?a36:0);
+  a25=casadi_sign(a15);
+  a30=(a30+a32);
+  a19=(a19+a38);
+  a30=(a30-a19);
+  a50=(a50*a30);
+  a50=(a25*a50);
+  a15=casadi_fabs(a15);
+  a15=(a15-a51);
+  a09=(a09*a15);
+  a50=(a50+a09);
+  a09=(a12<a50);
+  a53=(a53*a37);
+  a25=(a25*a53);
+  a53=(a50+a25);
+  a15=(a12<a53);
+  a09=(a09||a15);
+  a15=casadi_fmax(a50,a12);
+  a15=(a09?a15:0);
+  a36=(a36+a15);
+  a15=(a25!=a12);
+  a15=(a09&&a15);
+  a51=(a50/a25);
+  a51=(-a51);
+  a51=casadi_fmax(a51,a12);
+  a51=casadi_fmin(a51,a26);
+  a51=(a15?a51:0);
+  a15=(!a15);
+  a15=(a15?a26:0);
+  a51=(a51+a15);
+  a15=(a51*a02);
+  a15=(a44+a15);
+  a15=casadi_fmax(a15,a12);
+  a15=(a49?a15:0);
+  a30=(a51*a25);
+  a30=(a50+a30);
+  a30=casadi_fmax(a30,a12);
+  a30=(a09?a30:0);
+  a15=(a15+a30);
+  a30=(a02!=a12);
+  a30=(a49&&a30);
+  a19=(a44/a02);
+  a19=(-a19);
+  a19=casadi_fmax(a19,a12);
+  a19=casadi_fmin(a19,a26);
+  a19=(a30?a19:0);
+  a30=(!a30);
+  a30=(a30?a26:0);
+  a19=(a19+a30);
+  a02=(a19*a02);
+  a44=(a44+a02);
+  a44=casadi_fmax(a44,a12);
+  a44=(a49?a44:0);
+  a25=(a19*a25);
+  a50=(a50+a25);
+  a50=casadi_fmax(a50,a12);
+  a50=(a09?a50:0);
+  a44=(a44+a50);
+  a54=casadi_fmax(a54,a12);
+  a49=(a49?a54:0);
+  a53=casadi_fmax(a53,a12);
+  a09=(a09?a53:0);
+  a49=(a49+a09);
+  a09=(a44<a49);
+  a53=(a44==a49);
+  a54=(a26<a19);
+  a53=(a53&&a54);
+  a09=(a09||a53);
+  a44=(a09?a44:0);
+  a53=(!a09);
+  a49=(a53?a49:0);
+  a44=(a44+a49);
+  a49=(a15<a44);
+  a54=(a15==a44);
+  a09=(a09?a19:0);
+  a53=(a53?a26:0);
+  a09=(a09+a53);
+  a53=(a09<a51);
+  a54=(a54&&a53);
+  a49=(a49||a54);
+  a15=(a49?a15:0);
+  a54=(!a49);
+  a44=(a54?a44:0);
+  a15=(a15+a44);
+  a44=(a36<a15);
+  a36=(a36==a15);
+  a49=(a49?a51:0);
+  a54=(a54?a09:0);
+  a49=(a49+a54);
+  a12=(a49<a12);
+  a36=(a36&&a12);
+  a44=(a44||a36);
+  a44=(!a44);
+  a36=(a48*a49);
+  a36=(a44?a36:0);
+  if (res[0]!=0) res[0][5]=a36;
+  a49=(a37*a49);
+  a44=(a44?a49:0);
+  if (res[0]!=0) res[0][6]=a44;
+  if (res[0]!=0) res[0][7]=a41;
+  if (res[1]!=0) res[1][0]=a55;
+  if (res[1]!=0) res[1][1]=a52;
+  if (res[1]!=0) res[1][2]=a34;
+  if (res[1]!=0) res[1][3]=a43;
+  if (res[1]!=0) res[1][4]=a00;
+  if (res[1]!=0) res[1][5]=a31;
+  if (res[1]!=0) res[1][6]=a46;
+  if (res[1]!=0) res[1][7]=a48;
+  if (res[1]!=0) res[1][8]=a37;
+  if (res[1]!=0) res[1][9]=a20;
+  if (res[1]!=0) res[1][10]=a21;
+  if (res[1]!=0) res[1][11]=a27;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_sys_limited_circle_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f7(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_sys_limited_circle_kanayama_pi_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_sys_limited_circle_kanayama_pi_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_sys_limited_circle_kanayama_pi_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_sys_limited_circle_kanayama_pi_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_limited_circle_kanayama_pi_n_in(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_limited_circle_kanayama_pi_n_out(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_sys_limited_circle_kanayama_pi_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_sys_limited_circle_kanayama_pi_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "X";
+    case 2: return "tau_d";
+    case 3: return "p";
+    case 4: return "p_plant";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_sys_limited_circle_kanayama_pi_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "X_dot";
+    case 1: return "y";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_limited_circle_kanayama_pi_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s4;
+    case 1: return casadi_s5;
+    case 2: return casadi_s1;
+    case 3: return casadi_s3;
+    case 4: return casadi_s5;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_limited_circle_kanayama_pi_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s5;
+    case 1: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_sys_limited_circle_kanayama_pi_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_sys_limited_circle_kanayama_pi_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 2*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_sys_limited_figure_eight_slow_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[8])->(X_dot[8],y[12]) */
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58;
+  a00=arg[1]? arg[1][2] : 0;
+  a01=cos(a00);
+  a02=arg[1]? arg[1][3] : 0;
+  a03=(a01*a02);
+  if (res[0]!=0) res[0][0]=a03;
+  a04=sin(a00);
+  a05=(a04*a02);
+  if (res[0]!=0) res[0][1]=a05;
+  a06=arg[1]? arg[1][4] : 0;
+  if (res[0]!=0) res[0][2]=a06;
+  a07=arg[4]? arg[4][2] : 0;
+  a08=arg[4]? arg[4][3] : 0;
+  a09=(a07/a08);
+  a10=(a09/a08);
+  a10=(2.*a10);
+  a11=(a09/a10);
+  a12=arg[4]? arg[4][5] : 0;
+  a13=2.;
+  a12=(a12/a13);
+  a14=(2.*a09);
+  a14=(a12*a14);
+  a14=(a14/a08);
+  a09=(-a09);
+  a09=(2.*a09);
+  a09=(a12*a09);
+  a09=(a09/a08);
+  a15=(a14+a09);
+  a16=(a11*a15);
+  a17=(1./a08);
+  a17=(a17/a10);
+  a14=(a07*a14);
+  a07=(a07*a09);
+  a14=(a14-a07);
+  a07=arg[4]? arg[4][1] : 0;
+  a09=arg[4]? arg[4][0] : 0;
+  a10=arg[4]? arg[4][4] : 0;
+  a18=casadi_sq(a10);
+  a18=(a09*a18);
+  a07=(a07-a18);
+  a14=(a14+a07);
+  a07=(a09/a13);
+  a18=(2.*a10);
+  a18=(a07*a18);
+  a19=(a10*a18);
+  a14=(a14+a19);
+  a14=(a17*a14);
+  a19=(a16+a14);
+  a20=(a13/a08);
+  a12=(a12*a20);
+  a12=(a12/a08);
+  a12=(2.*a12);
+  a12=(a12+a09);
+  a12=(a11*a12);
+  a15=(a17*a15);
+  a09=(a12-a15);
+  a08=(a09*a19);
+  a16=(a16-a14);
+  a12=(a12+a15);
+  a15=(a16*a12);
+  a08=(a08-a15);
+  a19=(a19/a08);
+  a15=arg[3]? arg[3][10] : 0;
+  a14=2.5000000000000000e-01;
+  a20=arg[0]? arg[0][0] : 0;
+  a21=4.;
+  a21=(a20/a21);
+  a22=cos(a21);
+  a23=(a14*a22);
+  a24=casadi_sq(a23);
+  a25=1.2500000000000000e-01;
+  a26=8.;
+  a20=(a20/a26);
+  a26=cos(a20);
+  a25=(a25*a26);
+  a27=casadi_sq(a25);
+  a24=(a24+a27);
+  a27=sqrt(a24);
+  a28=1.;
+  a29=arg[1]? arg[1][7] : 0;
+  a00=(a29-a00);
+  a13=(a00/a13);
+  a30=sin(a13);
+  a31=(2.*a30);
+  a32=(a31*a30);
+  a32=(a28-a32);
+  a33=(a27*a32);
+  a34=arg[3]? arg[3][5] : 0;
+  a21=sin(a21);
+  a35=arg[1]? arg[1][0] : 0;
+  a35=(a21-a35);
+  a36=(a01*a35);
+  a20=sin(a20);
+  a37=arg[1]? arg[1][1] : 0;
+  a37=(a20-a37);
+  a38=(a04*a37);
+  a36=(a36+a38);
+  a38=(a34*a36);
+  a33=(a33+a38);
+  a38=arg[3]? arg[3][3] : 0;
+  a39=(a33/a38);
+  a40=arg[3]? arg[3][2] : 0;
+  a40=(a40/a38);
+  a41=6.2500000000000000e-02;
+  a41=(a41*a21);
+  a42=(a25*a41);
+  a43=1.5625000000000000e-02;
+  a44=(a43*a20);
+  a45=(a23*a44);
+  a42=(a42-a45);
+  a42=(a42/a24);
+  a45=arg[3]? arg[3][6] : 0;
+  a46=(a01*a37);
+  a47=(a04*a35);
+  a46=(a46-a47);
+  a47=(a45*a46);
+  a48=arg[3]? arg[3][7] : 0;
+  a13=cos(a13);
+  a49=(a31*a13);
+  a49=(a48*a49);
+  a47=(a47+a49);
+  a49=(a27*a47);
+  a49=(a42+a49);
+  a50=(a40*a49);
+  a51=(a39-a50);
+  a52=casadi_sign(a51);
+  a52=(a15*a52);
+  a53=arg[3]? arg[3][8] : 0;
+  a54=(a02/a38);
+  a55=(a40*a06);
+  a56=(a54-a55);
+  a51=(a51-a56);
+  a56=(a53*a51);
+  a52=(a52+a56);
+  a56=arg[3]? arg[3][9] : 0;
+  a57=arg[1]? arg[1][5] : 0;
+  a57=(a56*a57);
+  a52=(a52+a57);
+  a57=arg[4]? arg[4][6] : 0;
+  a58=(-a57);
+  a58=casadi_fmax(a52,a58);
+  a58=casadi_fmin(a58,a57);
+  a10=(-a10);
+  a10=(2.*a10);
+  a07=(a07*a10);
+  a07=(a07*a06);
+  a11=(a11*a07);
+  a11=(a11*a06);
+  a18=(a18*a06);
+  a17=(a17*a18);
+  a17=(a17*a02);
+  a02=(a11-a17);
+  a02=(a58-a02);
+  a18=arg[2]? arg[2][0] : 0;
+  a02=(a02-a18);
+  a19=(a19*a02);
+  a16=(a16/a08);
+  a39=(a39+a50);
+  a50=casadi_sign(a39);
+  a15=(a15*a50);
+  a54=(a54+a55);
+  a39=(a39-a54);
+  a54=(a53*a39);
+  a15=(a15+a54);
+  a54=arg[1]? arg[1][6] : 0;
+  a54=(a56*a54);
+  a15=(a15+a54);
+  a54=arg[4]? arg[4][7] : 0;
+  a55=(-a54);
+  a55=casadi_fmax(a15,a55);
+  a55=casadi_fmin(a55,a54);
+  a17=(a17+a11);
+  a17=(a55-a17);
+  a11=arg[2]? arg[2][1] : 0;
+  a17=(a17-a11);
+  a16=(a16*a17);
+  a19=(a19-a16);
+  if (res[0]!=0) res[0][3]=a19;
+  a09=(a09/a08);
+  a09=(a09*a17);
+  a12=(a12/a08);
+  a12=(a12*a02);
+  a09=(a09-a12);
+  if (res[0]!=0) res[0][4]=a09;
+  a12=0.;
+  a02=casadi_sign(a52);
+  a03=(a23-a03);
+  a08=(a01*a03);
+  a17=(a04*a06);
+  a16=(a35*a17);
+  a08=(a08-a16);
+  a16=(a01*a06);
+  a11=(a37*a16);
+  a05=(a25-a05);
+  a50=(a04*a05);
+  a11=(a11+a50);
+  a08=(a08+a11);
+  a34=(a34*a08);
+  a08=5.0000000000000000e-01;
+  a11=(a08*a22);
+  a11=(a11*a41);
+  a14=(a14*a26);
+  a14=(a14*a44);
+  a11=(a11+a14);
+  a14=(2.*a27);
+  a14=(a11/a14);
+  a32=(a32*a14);
+  a06=(a42-a06);
+  a08=(a08*a06);
+  a06=(a13*a08);
+  a50=(2.*a06);
+  a18=(a30*a50);
+  a06=(a31*a06);
+  a18=(a18+a06);
+  a18=(a27*a18);
+  a32=(a32+a18);
+  a34=(a34-a32);
+  a34=(a34/a38);
+  a43=(a43*a22);
+  a25=(a25*a43);
+  a43=(a41*a44);
+  a25=(a25-a43);
+  a43=1.9531250000000000e-03;
+  a43=(a43*a26);
+  a23=(a23*a43);
+  a44=(a44*a41);
+  a23=(a23-a44);
+  a25=(a25-a23);
+  a25=(a25/a24);
+  a24=(a42/a24);
+  a24=(a24*a11);
+  a25=(a25+a24);
+  a01=(a01*a05);
+  a37=(a37*a17);
+  a01=(a01-a37);
+  a35=(a35*a16);
+  a04=(a04*a03);
+  a35=(a35+a04);
+  a01=(a01-a35);
+  a45=(a45*a01);
+  a13=(a13*a50);
+  a30=(a30*a08);
+  a31=(a31*a30);
+  a13=(a13-a31);
+  a48=(a48*a13);
+  a45=(a45+a48);
+  a27=(a27*a45);
+  a47=(a47*a14);
+  a27=(a27-a47);
+  a25=(a25+a27);
+  a25=(a40*a25);
+  a27=(a34-a25);
+  a19=(a19/a38);
+  a40=(a40*a09);
+  a09=(a19-a40);
+  a27=(a27-a09);
+  a27=(a53*a27);
+  a27=(a02*a27);
+  a09=10000.;
+  a52=casadi_fabs(a52);
+  a52=(a52-a57);
+  a52=(a09*a52);
+  a27=(a27+a52);
+  a52=(a12<a27);
+  a57=(a56*a51);
+  a02=(a02*a57);
+  a57=(a27+a02);
+  a38=(a12<a57);
+  a52=(a52||a38);
+  a38=casadi_fmax(a27,a12);
+  a38=(a52?a38:0);
+  a47=casadi_sign(a15);
+  a34=(a34+a25);
+  a19=(a19+a40);
+  a34=(a34-a19);
+  a53=(a53*a34);
+  a53=(a47*a53);
+  a15=casadi_fabs(a15);
+  a15=(a15-a54);
+  a09=(a09*a15);
+  a53=(a53+a09);
+  a09=(a12<a53);
+  a56=(a56*a39);
+  a47=(a47*a56);
+  a56=(a53+a47);
+  a15=(a12<a56);
+  a09=(a09||a15);
+  a15=casadi_fmax(a53,a12);
+  a15=(a09?a15:0);
+  a38=(a38+a15);
+  a15=(a47!=a12);
+  a15=(a09&&a15);
+  a54=(a53/a47);
+  a54=(-a54);
+  a54=casadi_fmax(a54,a12);
+  a54=casadi_fmin(a54,a28);
+  a54=(a15?a54:0);
+  a15=(!a15);
+  a15=(a15?a28:0);
+  a54=(a54+a15);
+  a15=(a54*a02);
+  a15=(a27+a15);
+  a15=casadi_fmax(a15,a12);
+  a15=(a52?a15:0);
+  a34=(a54*a47);
+  a34=(a53+a34);
+  a34=casadi_fmax(a34,a12);
+  a34=(a09?a34:0);
+  a15=(a15+a34);
+  a34=(a02!=a12);
+  a34=(a52&&a34);
+  a19=(a27/a02);
+  a19=(-a19);
+  a19=casadi_fmax(a19,a12);
+  a19=casadi_fmin(a19,a28);
+  a19=(a34?a19:0);
+  a34=(!a34);
+  a34=(a34?a28:0);
+  a19=(a19+a34);
+  a02=(a19*a02);
+  a27=(a27+a02);
+  a27=casadi_fmax(a27,a12);
+  a27=(a52?a27:0);
+  a47=(a19*a47);
+  a53=(a53+a47);
+  a53=casadi_fmax(a53,a12);
+  a53=(a09?a53:0);
+  a27=(a27+a53);
+  a57=casadi_fmax(a57,a12);
+  a52=(a52?a57:0);
+  a56=casadi_fmax(a56,a12);
+  a09=(a09?a56:0);
+  a52=(a52+a09);
+  a09=(a27<a52);
+  a56=(a27==a52);
+  a57=(a28<a19);
+  a56=(a56&&a57);
+  a09=(a09||a56);
+  a27=(a09?a27:0);
+  a56=(!a09);
+  a52=(a56?a52:0);
+  a27=(a27+a52);
+  a52=(a15<a27);
+  a57=(a15==a27);
+  a09=(a09?a19:0);
+  a56=(a56?a28:0);
+  a09=(a09+a56);
+  a56=(a09<a54);
+  a57=(a57&&a56);
+  a52=(a52||a57);
+  a15=(a52?a15:0);
+  a57=(!a52);
+  a27=(a57?a27:0);
+  a15=(a15+a27);
+  a27=(a38<a15);
+  a38=(a38==a15);
+  a52=(a52?a54:0);
+  a57=(a57?a09:0);
+  a52=(a52+a57);
+  a12=(a52<a12);
+  a38=(a38&&a12);
+  a27=(a27||a38);
+  a27=(!a27);
+  a38=(a51*a52);
+  a38=(a27?a38:0);
+  if (res[0]!=0) res[0][5]=a38;
+  a52=(a39*a52);
+  a27=(a27?a52:0);
+  if (res[0]!=0) res[0][6]=a27;
+  if (res[0]!=0) res[0][7]=a42;
+  if (res[1]!=0) res[1][0]=a58;
+  if (res[1]!=0) res[1][1]=a55;
+  if (res[1]!=0) res[1][2]=a36;
+  if (res[1]!=0) res[1][3]=a46;
+  if (res[1]!=0) res[1][4]=a00;
+  if (res[1]!=0) res[1][5]=a33;
+  if (res[1]!=0) res[1][6]=a49;
+  if (res[1]!=0) res[1][7]=a51;
+  if (res[1]!=0) res[1][8]=a39;
+  if (res[1]!=0) res[1][9]=a21;
+  if (res[1]!=0) res[1][10]=a20;
+  if (res[1]!=0) res[1][11]=a29;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_slow_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f8(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_slow_kanayama_pi_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_sys_limited_figure_eight_slow_kanayama_pi_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_sys_limited_figure_eight_slow_kanayama_pi_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_sys_limited_figure_eight_slow_kanayama_pi_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_limited_figure_eight_slow_kanayama_pi_n_in(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_limited_figure_eight_slow_kanayama_pi_n_out(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_sys_limited_figure_eight_slow_kanayama_pi_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_sys_limited_figure_eight_slow_kanayama_pi_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "X";
+    case 2: return "tau_d";
+    case 3: return "p";
+    case 4: return "p_plant";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_sys_limited_figure_eight_slow_kanayama_pi_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "X_dot";
+    case 1: return "y";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_limited_figure_eight_slow_kanayama_pi_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s4;
+    case 1: return casadi_s5;
+    case 2: return casadi_s1;
+    case 3: return casadi_s3;
+    case 4: return casadi_s5;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_limited_figure_eight_slow_kanayama_pi_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s5;
+    case 1: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_slow_kanayama_pi_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_slow_kanayama_pi_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 2*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_sys_limited_figure_eight_reverse_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[8])->(X_dot[8],y[12]) */
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56;
+  a00=arg[1]? arg[1][2] : 0;
+  a01=cos(a00);
+  a02=arg[1]? arg[1][3] : 0;
+  a03=(a01*a02);
+  if (res[0]!=0) res[0][0]=a03;
+  a04=sin(a00);
+  a05=(a04*a02);
+  if (res[0]!=0) res[0][1]=a05;
+  a06=arg[1]? arg[1][4] : 0;
+  if (res[0]!=0) res[0][2]=a06;
+  a07=arg[4]? arg[4][2] : 0;
+  a08=arg[4]? arg[4][3] : 0;
+  a09=(a07/a08);
+  a10=(a09/a08);
+  a10=(2.*a10);
+  a11=(a09/a10);
+  a12=arg[4]? arg[4][5] : 0;
+  a13=2.;
+  a12=(a12/a13);
+  a14=(2.*a09);
+  a14=(a12*a14);
+  a14=(a14/a08);
+  a09=(-a09);
+  a09=(2.*a09);
+  a09=(a12*a09);
+  a09=(a09/a08);
+  a15=(a14+a09);
+  a16=(a11*a15);
+  a17=(1./a08);
+  a17=(a17/a10);
+  a14=(a07*a14);
+  a07=(a07*a09);
+  a14=(a14-a07);
+  a07=arg[4]? arg[4][1] : 0;
+  a09=arg[4]? arg[4][0] : 0;
+  a10=arg[4]? arg[4][4] : 0;
+  a18=casadi_sq(a10);
+  a18=(a09*a18);
+  a07=(a07-a18);
+  a14=(a14+a07);
+  a07=(a09/a13);
+  a18=(2.*a10);
+  a18=(a07*a18);
+  a19=(a10*a18);
+  a14=(a14+a19);
+  a14=(a17*a14);
+  a19=(a16+a14);
+  a20=(a13/a08);
+  a12=(a12*a20);
+  a12=(a12/a08);
+  a12=(2.*a12);
+  a12=(a12+a09);
+  a12=(a11*a12);
+  a15=(a17*a15);
+  a09=(a12-a15);
+  a08=(a09*a19);
+  a16=(a16-a14);
+  a12=(a12+a15);
+  a15=(a16*a12);
+  a08=(a08-a15);
+  a19=(a19/a08);
+  a15=arg[3]? arg[3][10] : 0;
+  a14=arg[3]? arg[3][5] : 0;
+  a20=arg[0]? arg[0][0] : 0;
+  a20=(a20/a13);
+  a21=sin(a20);
+  a22=(2.*a21);
+  a20=cos(a20);
+  a23=(a22*a20);
+  a24=arg[1]? arg[1][0] : 0;
+  a24=(a23-a24);
+  a25=(a01*a24);
+  a26=arg[1]? arg[1][1] : 0;
+  a26=(a21-a26);
+  a27=(a04*a26);
+  a25=(a25+a27);
+  a27=(a14*a25);
+  a28=1.;
+  a29=(a22*a21);
+  a29=(a28-a29);
+  a30=casadi_sq(a29);
+  a31=5.0000000000000000e-01;
+  a32=(a31*a20);
+  a33=casadi_sq(a32);
+  a30=(a30+a33);
+  a33=sqrt(a30);
+  a34=arg[1]? arg[1][7] : 0;
+  a00=(a34-a00);
+  a13=(a00/a13);
+  a35=sin(a13);
+  a36=(2.*a35);
+  a37=(a36*a35);
+  a37=(a28-a37);
+  a38=(a33*a37);
+  a27=(a27-a38);
+  a38=arg[3]? arg[3][3] : 0;
+  a39=(a27/a38);
+  a40=arg[3]? arg[3][2] : 0;
+  a40=(a40/a38);
+  a41=(a32*a23);
+  a42=2.5000000000000000e-01;
+  a42=(a42*a21);
+  a43=(a29*a42);
+  a41=(a41-a43);
+  a41=(a41/a30);
+  a43=arg[3]? arg[3][6] : 0;
+  a44=(a01*a26);
+  a45=(a04*a24);
+  a44=(a44-a45);
+  a45=(a43*a44);
+  a46=arg[3]? arg[3][7] : 0;
+  a13=cos(a13);
+  a47=(a36*a13);
+  a47=(a46*a47);
+  a45=(a45+a47);
+  a47=(a33*a45);
+  a47=(a41-a47);
+  a48=(a40*a47);
+  a49=(a39-a48);
+  a50=casadi_sign(a49);
+  a50=(a15*a50);
+  a51=arg[3]? arg[3][8] : 0;
+  a52=(a02/a38);
+  a53=(a40*a06);
+  a54=(a52-a53);
+  a49=(a49-a54);
+  a54=(a51*a49);
+  a50=(a50+a54);
+  a54=arg[3]? arg[3][9] : 0;
+  a55=arg[1]? arg[1][5] : 0;
+  a55=(a54*a55);
+  a50=(a50+a55);
+  a55=arg[4]? arg[4][6] : 0;
+  a56=(-a55);
+  a56=casadi_fmax(a50,a56);
+  a56=casadi_fmin(a56,a55);
+  a10=(-a10);
+  a10=(2.*a10);
+  a07=(a07*a10);
+  a07=(a07*a06);
+  a11=(a11*a07);
+  a11=(a11*a06);
+  a18=(a18*a06);
+  a17=(a17*a18);
+  a17=(a17*a02);
+  a02=(a11-a17);
+  a02=(a56-a02);
+  a18=arg[2]? arg[2][0] : 0;
+  a02=(a02-a18);
+  a19=(a19*a02);
+  a16=(a16/a08);
+  a39=(a39+a48);
+  a48=casadi_sign(a39);
+  a15=(a15*a48);
+  a52=(a52+a53);
+  a39=(a39-a52);
+  a52=(a51*a39);
+  a15=(a15+a52);
+  a52=arg[1]? arg[1][6] : 0;
+  a52=(a54*a52);
+  a15=(a15+a52);
+  a52=arg[4]? arg[4][7] : 0;
+  a53=(-a52);
+  a53=casadi_fmax(a15,a53);
+  a53=casadi_fmin(a53,a52);
+  a17=(a17+a11);
+  a17=(a53-a17);
+  a11=arg[2]? arg[2][1] : 0;
+  a17=(a17-a11);
+  a16=(a16*a17);
+  a19=(a19-a16);
+  if (res[0]!=0) res[0][3]=a19;
+  a09=(a09/a08);
+  a09=(a09*a17);
+  a12=(a12/a08);
+  a12=(a12*a02);
+  a09=(a09-a12);
+  if (res[0]!=0) res[0][4]=a09;
+  a12=0.;
+  a02=casadi_sign(a50);
+  a08=casadi_sq(a20);
+  a17=(a31*a21);
+  a17=(a22*a17);
+  a08=(a08-a17);
+  a03=(a08-a03);
+  a17=(a01*a03);
+  a16=(a04*a06);
+  a11=(a24*a16);
+  a17=(a17-a11);
+  a11=(a01*a06);
+  a48=(a26*a11);
+  a05=(a32-a05);
+  a18=(a04*a05);
+  a48=(a48+a18);
+  a17=(a17+a48);
+  a14=(a14*a17);
+  a17=(2.*a29);
+  a48=(a21*a20);
+  a22=(a22*a32);
+  a48=(a48+a22);
+  a17=(a17*a48);
+  a22=(a20*a42);
+  a17=(a17+a22);
+  a22=(2.*a33);
+  a22=(a17/a22);
+  a37=(a37*a22);
+  a06=(a41-a06);
+  a31=(a31*a06);
+  a06=(a13*a31);
+  a18=(2.*a06);
+  a07=(a35*a18);
+  a06=(a36*a06);
+  a07=(a07+a06);
+  a07=(a33*a07);
+  a37=(a37+a07);
+  a14=(a14+a37);
+  a14=(a14/a38);
+  a32=(a32*a08);
+  a08=(a23*a42);
+  a32=(a32-a08);
+  a08=1.2500000000000000e-01;
+  a08=(a08*a20);
+  a29=(a29*a08);
+  a42=(a42*a48);
+  a29=(a29-a42);
+  a32=(a32-a29);
+  a32=(a32/a30);
+  a30=(a41/a30);
+  a30=(a30*a17);
+  a32=(a32+a30);
+  a01=(a01*a05);
+  a26=(a26*a16);
+  a01=(a01-a26);
+  a24=(a24*a11);
+  a04=(a04*a03);
+  a24=(a24+a04);
+  a01=(a01-a24);
+  a43=(a43*a01);
+  a13=(a13*a18);
+  a35=(a35*a31);
+  a36=(a36*a35);
+  a13=(a13-a36);
+  a46=(a46*a13);
+  a43=(a43+a46);
+  a33=(a33*a43);
+  a45=(a45*a22);
+  a33=(a33-a45);
+  a32=(a32-a33);
+  a32=(a40*a32);
+  a33=(a14-a32);
+  a19=(a19/a38);
+  a40=(a40*a09);
+  a09=(a19-a40);
+  a33=(a33-a09);
+  a33=(a51*a33);
+  a33=(a02*a33);
+  a09=10000.;
+  a50=casadi_fabs(a50);
+  a50=(a50-a55);
+  a50=(a09*a50);
+  a33=(a33+a50);
+  a50=(a12<a33);
+  a55=(a54*a49);
+  a02=(a02*a55);
+  a55=(a33+a02);
+  a38=(a12<a55);
+  a50=(a50||a38);
+  a38=casadi_fmax(a33,a12);
+  a38=(a50?a38:0);
+  a45=casadi_sign(a15);
+  a14=(a14+a32);
+  a19=(a19+a40);
+  a14=(a14-a19);
+  a51=(a51*a14);
+  a51=(a45*a51);
+  a15=casadi_fabs(a15);
+  a15=(a15-a52);
+  a09=(a09*a15);
+  a51=(a51+a09);
+  a09=(a12<a51);
+  a54=(a54*a39);
+  a45=(a45*a54);
+  a54=(a51+a45);
+  a15=(a12<a54);
+  a09=(a09||a15);
+  a15=casadi_fmax(a51,a12);
+  a15=(a09?a15:0);
+  a38=(a38+a15);
+  a15=(a45!=a12);
+  a15=(a09&&a15);
+  a52=(a51/a45);
+  a52=(-a52);
+  a52=casadi_fmax(a52,a12);
+  a52=casadi_fmin(a52,a28);
+  a52=(a15?a52:0);
+  a15=(!a15);
+  a15=(a15?a28:0);
+  a52=(a52+a15);
+  a15=(a52*a02);
+  a15=(a33+a15);
+  a15=casadi_fmax(a15,a12);
+  a15=(a50?a15:0);
+  a14=(a52*a45);
+  a14=(a51+a14);
+  a14=casadi_fmax(a14,a12);
+  a14=(a09?a14:0);
+  a15=(a15+a14);
+  a14=(a02!=a12);
+  a14=(a50&&a14);
+  a19=(a33/a02);
+  a19=(-a19);
+  a19=casadi_fmax(a19,a12);
+  a19=casadi_fmin(a19,a28);
+  a19=(a14?a19:0);
+  a14=(!a14);
+  a14=(a14?a28:0);
+  a19=(a19+a14);
+  a02=(a19*a02);
+  a33=(a33+a02);
+  a33=casadi_fmax(a33,a12);
+  a33=(a50?a33:0);
+  a45=(a19*a45);
+  a51=(a51+a45);
+  a51=casadi_fmax(a51,a12);
+  a51=(a09?a51:0);
+  a33=(a33+a51);
+  a55=casadi_fmax(a55,a12);
+  a50=(a50?a55:0);
+  a54=casadi_fmax(a54,a12);
+  a09=(a09?a54:0);
+  a50=(a50+a09);
+  a09=(a33<a50);
+  a54=(a33==a50);
+  a55=(a28<a19);
+  a54=(a54&&a55);
+  a09=(a09||a54);
+  a33=(a09?a33:0);
+  a54=(!a09);
+  a50=(a54?a50:0);
+  a33=(a33+a50);
+  a50=(a15<a33);
+  a55=(a15==a33);
+  a09=(a09?a19:0);
+  a54=(a54?a28:0);
+  a09=(a09+a54);
+  a54=(a09<a52);
+  a55=(a55&&a54);
+  a50=(a50||a55);
+  a15=(a50?a15:0);
+  a55=(!a50);
+  a33=(a55?a33:0);
+  a15=(a15+a33);
+  a33=(a38<a15);
+  a38=(a38==a15);
+  a50=(a50?a52:0);
+  a55=(a55?a09:0);
+  a50=(a50+a55);
+  a12=(a50<a12);
+  a38=(a38&&a12);
+  a33=(a33||a38);
+  a33=(!a33);
+  a38=(a49*a50);
+  a38=(a33?a38:0);
+  if (res[0]!=0) res[0][5]=a38;
+  a50=(a39*a50);
+  a33=(a33?a50:0);
+  if (res[0]!=0) res[0][6]=a33;
+  if (res[0]!=0) res[0][7]=a41;
+  if (res[1]!=0) res[1][0]=a56;
+  if (res[1]!=0) res[1][1]=a53;
+  if (res[1]!=0) res[1][2]=a25;
+  if (res[1]!=0) res[1][3]=a44;
+  if (res[1]!=0) res[1][4]=a00;
+  if (res[1]!=0) res[1][5]=a27;
+  if (res[1]!=0) res[1][6]=a47;
+  if (res[1]!=0) res[1][7]=a49;
+  if (res[1]!=0) res[1][8]=a39;
+  if (res[1]!=0) res[1][9]=a23;
+  if (res[1]!=0) res[1][10]=a21;
+  if (res[1]!=0) res[1][11]=a34;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_reverse_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f9(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_reverse_kanayama_pi_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_sys_limited_figure_eight_reverse_kanayama_pi_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_sys_limited_figure_eight_reverse_kanayama_pi_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_sys_limited_figure_eight_reverse_kanayama_pi_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_limited_figure_eight_reverse_kanayama_pi_n_in(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_limited_figure_eight_reverse_kanayama_pi_n_out(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_sys_limited_figure_eight_reverse_kanayama_pi_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_sys_limited_figure_eight_reverse_kanayama_pi_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "X";
+    case 2: return "tau_d";
+    case 3: return "p";
+    case 4: return "p_plant";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_sys_limited_figure_eight_reverse_kanayama_pi_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "X_dot";
+    case 1: return "y";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_limited_figure_eight_reverse_kanayama_pi_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s4;
+    case 1: return casadi_s5;
+    case 2: return casadi_s1;
+    case 3: return casadi_s3;
+    case 4: return casadi_s5;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_limited_figure_eight_reverse_kanayama_pi_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s5;
+    case 1: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_reverse_kanayama_pi_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_reverse_kanayama_pi_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);

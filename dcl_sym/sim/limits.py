@@ -41,7 +41,7 @@ from ..controllers.closed_loop import closed_loop_rhs
 from ..core.reference import REFERENCES, reference_signals
 from ..errors import ScenarioError
 
-__all__ = ["FACTOR", "RunBounds", "check_sampling", "fastest_mode", "first_breach",
+__all__ = ["FACTOR", "RunBounds", "check_sampling", "fastest_mode", "first_breach", "limited",
            "reference_extremes", "reference_start", "run_bounds", "scenario_params"]
 
 #: How many times the scale of its scenario a run may reach before it has diverged.
@@ -55,6 +55,13 @@ def scenario_params(scenario) -> tuple[np.ndarray, np.ndarray]:
     p = scenario.descriptor.param_vector(scenario.robot, scenario.gains)
     plant = [getattr(scenario.plant_params, n) for n in ROBOT_NAMES]
     return p, np.array([*plant, scenario.physics.I_w, *scenario.tau_max])
+
+
+def limited(scenario) -> bool:
+    """Whether a wheel of the scenario has a finite torque limit: then its
+    continuous-time run steps the closed loop under the anti-windup rule
+    (:func:`dcl_sym.controllers.closed_loop.system_name`)."""
+    return any(math.isfinite(limit) for limit in scenario.tau_max)
 
 
 @cache

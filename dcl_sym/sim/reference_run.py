@@ -8,8 +8,9 @@ import numpy as np
 from ..controllers.closed_loop import closed_loop_rhs
 from ..core.reference import REFERENCES
 from ..errors import ParameterError
+from .limits import limited, scenario_params
 from .scenario import Scenario
-from .simulator import initial_state, scenario_params, segments
+from .simulator import initial_state, segments
 
 __all__ = ["reference_run"]
 
@@ -18,7 +19,7 @@ def reference_run(scenario: Scenario, times: np.ndarray, tol: float = 1e-12) -> 
     """The closed loop integrated by CVODES (BDF, tolerance ``tol``) on the symbolic
     right-hand side, one integration per constant-disturbance segment; the state X at
     ``times`` (sorted, from 0), shape (len(times), len(X)).  Continuous-time
-    controller.
+    controller, under the anti-windup rule when a torque limit is finite.
 
     Raises
     ------
@@ -28,7 +29,8 @@ def reference_run(scenario: Scenario, times: np.ndarray, tol: float = 1e-12) -> 
     times = _checked_times(times, scenario.T)
     if not (isinstance(tol, float | int) and 0 < tol < 1):
         raise ParameterError(f"`tol` must be in (0, 1), got {tol!r}")
-    rhs = closed_loop_rhs(REFERENCES[scenario.reference], scenario.descriptor)
+    rhs = closed_loop_rhs(REFERENCES[scenario.reference], scenario.descriptor,
+                          limited(scenario))
     n_p = rhs.size1_in(3)
     t = ca.SX.sym("t")
     X = ca.SX.sym("X", rhs.size1_in(1))

@@ -6,7 +6,8 @@ rate and the recorded outputs in one call:
 
 - continuous-time controller: the closed loop, by adaptive Dormand-Prince 5(4)
   (``method = "dopri5"``, the default) or fixed-step RK4 (``"rk4"``), landing exactly
-  on every disturbance switch;
+  on every disturbance switch; under a finite torque limit the controller's integrators
+  follow the anti-windup rule of the firmware step (:func:`limited`);
 - sampled controller (``controller_rate > 0``): the embeddable controller step at each
   sample instant k / rate, the torque held (zero-order hold) while the plant is
   integrated by the same loop up to the next sample.  The step is the generated CasADi
@@ -48,12 +49,20 @@ from ..controllers.closed_loop import (
     output_layout,
     reference_input,
     state_names,
+    system_name,
 )
 from ..core.tracking import inverse_error_transform
 from ..errors import SimulationError
 from ..runtime.compiled import DIVERGED, FN_FAILED, STEP_UNDERFLOW, CompiledFunction, Integrator
 from ..runtime.firmware import FirmwareController
-from .limits import RunBounds, first_breach, reference_start, run_bounds, scenario_params
+from .limits import (
+    RunBounds,
+    first_breach,
+    limited,
+    reference_start,
+    run_bounds,
+    scenario_params,
+)
 from .memory import SAMPLES_PER_STEP, check_memory, steps_estimate
 from .metrics import compute_metrics
 from .mujoco_run import run_mujoco
@@ -68,6 +77,7 @@ __all__ = [
     "initial_state",
     "record_times",
     "disturbance",
+    "limited",
     "scenario_params",
     "segments",
 ]
@@ -192,7 +202,8 @@ class Simulator:
 
     def _run_continuous(self, scenario: Scenario, record: bool) -> SimulationResult:
         p, p_plant = scenario_params(scenario)
-        loop = self.integrator(f"dcl_sys_{scenario.reference}_{scenario.controller}",
+        loop = self.integrator(system_name(scenario.reference, scenario.descriptor,
+                                           limited(scenario)),
                                seg_arg=2, controller=scenario.descriptor)
         breaks, tau_d = segments(scenario, 0.0, scenario.T)
         t_rec = record_times(scenario) if record and scenario.record_dt > 0 else None
