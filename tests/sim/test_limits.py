@@ -52,4 +52,4 @@ def test_the_parameter_vectors_are_the_controllers_and_the_plants():
                        tau_max=(80.0, 90.0))
     p, p_plant = scenario_params(mismatch)
     assert p[0] == 3.0 and len(p) == 5 + len(mismatch.descriptor.gain_names)
-    assert list(p_plant) == [4.0, 0.1, 0.25, 0.3, 0.1, 80.0, 90.0]
+    assert list(p_plant) == [4.0, 0.1, 0.25, 0.3, 0.1, 0.0, 80.0, 90.0]  # I_w 0: none
