@@ -1,6 +1,7 @@
 """The notebooks run end to end, in their reduced size (DCL_SYM_SMALL=1)."""
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -11,8 +12,16 @@ ROOT = Path(__file__).resolve().parent.parent
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("[0-9]*.ipynb"))
 
 
-def test_there_are_six_notebooks_committed_without_outputs():
-    assert len(NOTEBOOKS) == 6
+def _listed_in_readme() -> list[str]:
+    """The notebooks the README's "Notebooks" section lists (``N. `NN_name` — ...``)."""
+    text = (ROOT / "README.md").read_text()
+    section = text.split("\n## Notebooks\n", 1)[1].split("\n## ", 1)[0]
+    return re.findall(r"^\d+\. `(\d\d_\w+)`", section, flags=re.MULTILINE)
+
+
+def test_the_readme_lists_every_notebook_committed_without_outputs():
+    assert NOTEBOOKS
+    assert sorted(_listed_in_readme()) == [path.stem for path in NOTEBOOKS]
     for path in NOTEBOOKS:
         cells = json.loads(path.read_text())["cells"]
         assert all(not c.get("outputs") for c in cells if c["cell_type"] == "code"), path.name
