@@ -10,6 +10,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("[0-9]*.ipynb"))
+#: The notebooks that run MuJoCo (the optional extra `mujoco`).
+NEEDS_MUJOCO = {"08_plants_and_limits"}
 
 
 def _listed_in_readme() -> list[str]:
@@ -30,6 +32,8 @@ def test_the_readme_lists_every_notebook_committed_without_outputs():
 @pytest.mark.slow
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
 def test_notebook_executes(path, tmp_path):
+    if path.stem in NEEDS_MUJOCO:
+        pytest.importorskip("mujoco")
     proc = subprocess.run([sys.executable, str(ROOT / "notebooks" / "execute.py"), "--small",
                            "--out", str(tmp_path), str(path)],
                           capture_output=True, text=True, cwd=ROOT)
