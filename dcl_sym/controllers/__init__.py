@@ -13,12 +13,13 @@ from .deluca import DELUCA_CT
 from .kanayama import KANAYAMA_CT
 from .kanayama_pi import KANAYAMA_PI
 from .paper import PAPER, PAPER_PRINTED
+from .paper.robust import PAPER_ROBUST
 
 __all__ = ["CONTROLLERS", "ROBOT_NAMES", "Controller", "Laws", "controller"]
 
 #: Every controller, by name.
 CONTROLLERS: dict[str, Controller] = {
-    c.name: c for c in (PAPER, PAPER_PRINTED, KANAYAMA_CT, DELUCA_CT, KANAYAMA_PI)
+    c.name: c for c in (PAPER, PAPER_PRINTED, KANAYAMA_CT, DELUCA_CT, KANAYAMA_PI, PAPER_ROBUST)
 }
 
 
