@@ -272,6 +272,25 @@ def _margins(args: argparse.Namespace) -> int:
     return 0
 
 
+def _design(args: argparse.Namespace) -> int:
+    from .fileio import atomic_write_text, check_output_file
+    from .sim.scenario_toml import load_scenario, with_overrides
+    from .studies.design import design_summary, design_toml, synthesize
+    from .verify.margins import check_request
+
+    check_request(args.rate, args.delay, "both")
+    if args.out:
+        check_output_file(args.out, (".toml",))
+    robot = with_overrides(load_scenario(args.config), args.set or []).robot
+    design = synthesize(args.rate, args.delay, robot)
+    if not args.out:
+        print(design_toml(design), end="")
+        return 0
+    print("\n".join(design_summary(design)))
+    print(f"wrote {atomic_write_text(args.out, design_toml(design))}")
+    return 0
+
+
 #: Fixes for the environment's errors, by errno.
 _OS_FIXES = {
     errno.ENOSPC: "free some disk space or write elsewhere",
@@ -405,6 +424,20 @@ def _margins_arguments(parser: argparse.ArgumentParser) -> None:
     parser.set_defaults(func=_margins)
 
 
+def _design_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--rate", type=float, required=True, metavar="HZ",
+                        help="sample rate of the controller step [Hz]")
+    parser.add_argument("--delay", type=int, default=0, metavar="N",
+                        help="whole samples of measurement lag (default: 0)")
+    parser.add_argument("--config", help="scenario TOML whose [robot] is designed for "
+                        "(default: the paper's)")
+    parser.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
+                        help="override a scenario value, e.g. robot.I=0.2")
+    parser.add_argument("--out", help="write the gains as [gains.paper_robust] to this "
+                        ".toml (default: print them)")
+    parser.set_defaults(func=_design)
+
+
 #: The sub-commands, in the order of ``dcl-sym --help``: (name, help, their arguments).
 _COMMANDS = (
     ("verify", "check every claim of the paper by machine", _verify_arguments),
@@ -418,6 +451,8 @@ _COMMANDS = (
     ("margins", "stability margins of a controller's continuous and sampled loops "
      "(eigenvalues, spectral radius, delay margins, lowest stable rates)",
      _margins_arguments),
+    ("design", "synthesize the inner-loop gains of paper_robust for a sample rate and a "
+     "measurement lag", _design_arguments),
 )
 
 

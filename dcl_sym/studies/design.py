@@ -1,0 +1,224 @@
+"""Synthesis of the inner-loop gains of ``paper_robust`` for a sample rate and a
+measurement lag (``dcl-sym design``), from the margins of :mod:`dcl_sym.verify`.
+
+The gains are the pole placement of :func:`dcl_sym.controllers.paper.robust.
+pole_placement`, one bandwidth omega_b [rad/s] for the whole inner loop; the synthesis
+chooses omega_b: the largest whose continuous loop keeps a delay margin on the measured
+velocity (:func:`dcl_sym.verify.delay_margin.delay_margin`, frozen along the reference)
+of :data:`MARGIN_FACTOR` times the delay the sensor chain adds,
+
+    D = (delay + 1) / rate:   ``delay`` samples of lag, half a sample of the encoders'
+                              difference of counts, half a sample of the torque hold,
+
+both for small signals (tanh(kappa S) at S = 0) and with tanh saturated (kappa -> 0, only
+sigma2 left: the large-signal loop of the paper's caveat).  The margin shrinks as omega_b
+grows (about 1 / omega_b; the saturated one also near the lowest bandwidth whose
+saturated loop is Hurwitz), so omega_b is found by a scan and a bisection and rounded
+down to a whole rad/s; the result is then checked on the sampled loop itself at the
+rate with ``delay`` and ``delay + 1`` samples of lag
+(:func:`dcl_sym.verify.margins.sampled_loop`).  Why the factor 3: at 1 kHz with one
+sample of lag it gives omega_b = 160 rad/s, which meets every target of the README's
+measured table; the margin is what is left for the quantized encoders (whose
+difference of counts the margins do not model), model error and the posture's lag.
+The learning rate of the observer is fixed by its convergence target, not by the lag.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, replace
+
+import numpy as np
+
+from ..controllers import CONTROLLERS
+from ..controllers.paper.robust import (
+    KAPPA,
+    LEARNING_RATE,
+    SIGMA1,
+    RobustGains,
+    pole_placement,
+)
+from ..core.params import RobotParams
+from ..errors import MarginError
+from ..verify.delay_margin import delay_margin
+from ..verify.margins import MarginOptions, check_request, sampled_loop
+
+__all__ = ["MARGIN_FACTOR", "Design", "design_summary", "design_toml", "lowest_bandwidth",
+           "synthesize"]
+
+#: The delay margin asked for, as a multiple of the delay the sensor chain adds.
+MARGIN_FACTOR = 3.0
+#: The bandwidths searched: from twice the lowest bandwidth whose saturated loop is
+#: Hurwitz (below), up to a quarter of the sample rate [rad/s] (the estimator's Euler
+#: step l h = 2 omega_b / rate stays <= 1/2), scanned with 8 values per decade (the
+#: saturated margin falls again near that lowest bandwidth), then bisection above the
+#: largest that keeps the margin.
+_RATE_FRACTION, _SCAN_PER_DECADE, _BISECTIONS = 0.25, 8, 16
+#: The kappa of the saturated loop (tanh flat: only sigma2 acts).
+_FLAT = 1e-6
+
+
+@dataclass(frozen=True)
+class Design:
+    """A synthesized inner loop and the figures it was decided on.
+
+    Parameters
+    ----------
+    rate : float
+        Sample rate [Hz].
+    delay : int
+        Measurement lag [samples].
+    robot : RobotParams
+        The robot the margins were computed for.
+    bandwidth : float
+        omega_b [rad/s].
+    gains : RobustGains
+        The gains (the paper's outer loop, the synthesized inner loop).
+    sensor_delay : float
+        D = (delay + 1) / rate [s].
+    delay_margin : float
+        Of the continuous loop on the measured velocity [s], small signals.
+    delay_margin_saturated : float
+        The same with tanh(kappa S) saturated [s].
+    sampled : dict
+        :func:`dcl_sym.verify.margins.sampled_loop` at the rate with ``delay``, and
+        with ``delay + 1`` samples of lag on q and nu (keys "delay", "delay_plus_1").
+    """
+
+    rate: float
+    delay: int
+    robot: RobotParams
+    bandwidth: float
+    gains: RobustGains
+    sensor_delay: float
+    delay_margin: float
+    delay_margin_saturated: float
+    sampled: dict
+
+    @property
+    def required_margin(self) -> float:
+        """MARGIN_FACTOR times the sensor delay [s]."""
+        return MARGIN_FACTOR * self.sensor_delay
+
+
+def lowest_bandwidth(learning_rate: float = LEARNING_RATE) -> float:
+    """The bandwidth [rad/s] below which the pole placement's saturated loop (sigma =
+    sigma2 = omega_b) is not Hurwitz: (sigma2 + l) sigma2 l > mu (l + c) reads
+    3 omega_b^2 > r (omega_b + sigma1 kappa) for the ratios of :func:`pole_placement`."""
+    r, boundary = learning_rate, SIGMA1 * KAPPA
+    return (r + math.sqrt(r * r + 12 * r * boundary)) / 6
+
+
+def _gains(bandwidth: float, learning_rate: float) -> RobustGains:
+    return RobustGains(**pole_placement(bandwidth, learning_rate))
+
+
+def _margins(gains: RobustGains, robot: RobotParams) -> tuple[float, float]:
+    """(small-signal, saturated) delay margins on nu [s] (inf: none)."""
+    controller = CONTROLLERS["paper_robust"]
+
+    def margin(g: RobustGains) -> float:
+        found = delay_margin(controller, "nu", MarginOptions(robot=robot, gains=g))["seconds"]
+        return math.inf if found is None else found
+
+    return margin(gains), margin(replace(gains, kappa=_FLAT))
+
+
+def synthesize(rate: float, delay: int, robot: RobotParams | None = None,
+               learning_rate: float = LEARNING_RATE) -> Design:
+    """The inner loop of ``paper_robust`` for ``rate`` [Hz] and ``delay`` samples of lag
+    (see the module doc).
+
+    Parameters
+    ----------
+    rate : float
+        Sample rate [Hz], > 0.
+    delay : int
+        Measurement lag [samples], >= 0.
+    robot : RobotParams, optional
+        The robot (default: the paper's).
+    learning_rate : float
+        The observer's learning rate [1/s] (default 15: 5 % of a step in 0.2 s).
+
+    Returns
+    -------
+    Design
+
+    Raises
+    ------
+    MarginError
+        A bad rate or lag, or no bandwidth in the search range keeps the margin.
+    """
+    check_request(rate, delay, "both")
+    robot = robot or RobotParams()
+    sensor_delay = (delay + 1) / rate
+    required = MARGIN_FACTOR * sensor_delay
+
+    def keeps(bandwidth: float) -> bool:
+        return min(_margins(_gains(bandwidth, learning_rate), robot)) >= required
+
+    low, high = 2 * lowest_bandwidth(learning_rate), _RATE_FRACTION * rate
+    if high <= low:
+        raise MarginError(
+            f"at {rate:g} Hz the estimator's Euler step allows a bandwidth of at most "
+            f"{high:.3g} rad/s, below the {low:.3g} rad/s the saturated loop needs: sample "
+            "faster")
+    count = max(2, math.ceil(_SCAN_PER_DECADE * math.log10(high / low)) + 1)
+    grid = np.geomspace(low, high, count)
+    feasible = [k for k, bandwidth in enumerate(grid) if keeps(float(bandwidth))]
+    if not feasible:
+        raise MarginError(
+            f"no inner-loop bandwidth from {low:.3g} to {high:.3g} rad/s keeps a delay "
+            f"margin of {MARGIN_FACTOR:g} x {sensor_delay * 1e3:.4g} ms at {rate:g} Hz "
+            f"with {_samples(delay)} of lag: sample faster or reduce the lag")
+    low = float(grid[feasible[-1]])
+    if feasible[-1] < count - 1:
+        high = float(grid[feasible[-1] + 1])
+        for _ in range(_BISECTIONS):
+            middle = math.sqrt(low * high)
+            low, high = (middle, high) if keeps(middle) else (low, middle)
+    bandwidth = float(math.floor(low))
+    gains = _gains(bandwidth, learning_rate)
+    small, saturated = _margins(gains, robot)
+    options = MarginOptions(robot=robot, gains=gains)
+    sampled = {key: sampled_loop(CONTROLLERS["paper_robust"], rate, lag, "both", options)
+               for key, lag in (("delay", delay), ("delay_plus_1", delay + 1))}
+    return Design(rate, delay, robot, bandwidth, gains, sensor_delay, small, saturated,
+                  sampled)
+
+
+def _samples(n: int) -> str:
+    return "1 sample" if n == 1 else f"{n} samples"
+
+
+def _ms(seconds: float) -> str:
+    return "none" if math.isinf(seconds) else f"{seconds * 1e3:.4g} ms"
+
+
+def design_summary(design: Design) -> list[str]:
+    """The lines ``dcl-sym design`` prints (and the TOML's comments)."""
+    lines = [
+        f"paper_robust for {design.rate:g} Hz with {_samples(design.delay)} of lag "
+        f"(robot m = {design.robot.m:g} kg, I = {design.robot.I:g} kg m^2, R = "
+        f"{design.robot.R:g} m, r = {design.robot.r:g} m, d = {design.robot.d:g} m)",
+        f"  sensor delay D = (delay + 1) / rate = {design.sensor_delay * 1e3:.4g} ms; "
+        f"delay margin asked: {MARGIN_FACTOR:g} D = {design.required_margin * 1e3:.4g} ms",
+        f"  bandwidth omega_b = {design.bandwidth:g} rad/s: delay margin on nu "
+        f"{_ms(design.delay_margin)} (tanh saturated: {_ms(design.delay_margin_saturated)})",
+    ]
+    for key, lag in (("delay", design.delay), ("delay_plus_1", design.delay + 1)):
+        found = design.sampled[key]
+        lines.append(f"  sampled at {design.rate:g} Hz, {_samples(lag)} of q and nu lag: "
+                     f"spectral radius {found['spectral_radius']:.6g}, "
+                     f"{'stable' if found['stable'] else 'UNSTABLE'}")
+    return lines
+
+
+def design_toml(design: Design) -> str:
+    """The gains as a scenario fragment, ``[gains.paper_robust]``, with the design's
+    figures as comments: pass it to ``--config`` or paste it into a scenario."""
+    head = ["# " + line.strip() for line in design_summary(design)]
+    head.insert(1, "# synthesized by `dcl-sym design --rate "
+                f"{design.rate:g} --delay {design.delay}`")
+    body = [f"{name} = {value!r}" for name, value in asdict(design.gains).items()]
+    return "\n".join([*head, "", "[gains.paper_robust]", *body]) + "\n"
