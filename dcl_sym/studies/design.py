@@ -32,9 +32,11 @@ import numpy as np
 
 from ..controllers import CONTROLLERS
 from ..controllers.paper.robust import (
+    ESTIMATOR_RATIO,
     KAPPA,
     LEARNING_RATE,
     SIGMA1,
+    SURFACE_RATIO,
     RobustGains,
     pole_placement,
 )
@@ -102,11 +104,14 @@ class Design:
 
 
 def lowest_bandwidth(learning_rate: float = LEARNING_RATE) -> float:
-    """The bandwidth [rad/s] below which the pole placement's saturated loop (sigma =
-    sigma2 = omega_b) is not Hurwitz: (sigma2 + l) sigma2 l > mu (l + c) reads
-    3 omega_b^2 > r (omega_b + sigma1 kappa) for the ratios of :func:`pole_placement`."""
-    r, boundary = learning_rate, SIGMA1 * KAPPA
-    return (r + math.sqrt(r * r + 12 * r * boundary)) / 6
+    """The bandwidth [rad/s] below which the pole placement's saturated loop (kappa -> 0)
+    is not Hurwitz: (sigma2 + l) sigma2 l > mu (l + c) (:func:`dcl_sym.controllers.paper.
+    robust.channel_polynomial`) reads, with l = a omega_b, c = b omega_b and mu of
+    :func:`pole_placement`, (1 + a) a omega_b^2 - r a omega_b - r sigma1 kappa (a + b) > 0."""
+    a, b, r = ESTIMATOR_RATIO, SURFACE_RATIO, learning_rate
+    quadratic = (1 + a) * a
+    return (r * a + math.sqrt((r * a) ** 2 + 4 * quadratic * r * SIGMA1 * KAPPA * (a + b))) \
+        / (2 * quadratic)
 
 
 def _gains(bandwidth: float, learning_rate: float) -> RobustGains:

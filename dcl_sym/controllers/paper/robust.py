@@ -16,15 +16,19 @@ The laws (every rate derived by AD, nothing typed from a printed form):
 - **Outer loop**: the toolkit's derived laws of the paper, eqs (6), (9) and the
   synthesized v_c (:mod:`.design`): Theorem 1 carries over unchanged.
 - **Velocity estimate** nu_hat: the plant (4) as the controller knows it, driven by the
-  controller's own torque and the disturbance estimate, corrected by the innovation:
-  ``nu_hat_dot = M_bar^-1 (tau - V_bar(nu_hat) nu_hat - tau_hat_d) + L (nu - nu_hat)``,
-  L = diag(l_v, l_omega).
+  controller's own torque less its switching term and by the disturbance estimate,
+  corrected by the innovation: ``nu_hat_dot = M_bar^-1 (tau - M_bar sigma1 tanh(kappa S)
+  - V_bar(nu_hat) nu_hat - tau_hat_d) + L (nu - nu_hat)``, L = diag(l_v, l_omega)
+  (:func:`model_acceleration`: the switching term, at most sigma1 per channel, is left
+  to the innovation, which spares the firmware step a second tanh).
 - **Integral sliding surface** (11) on the estimate, with the integral of the measured
   velocity error (the count error, which the encoders measure to one tick):
   ``S = (nu_c - nu_hat) + c int (nu_c - nu) dt``.
 - **Torque**: the toolkit's derived torque (the role of (14)) evaluated at the estimate:
   the torque that makes S obey the reaching law
-  ``S_dot = -sigma1 tanh(kappa S) - sigma2 S`` on the controller's model.
+  ``S_dot = -sigma1 tanh(kappa S) - sigma2 S`` on the controller's model; nu_c_dot by
+  AD along the commanded motion (Theorem 1's assumption), so that it depends on the
+  posture error and the reference alone.
 - **Observer** (15) with its gain generalized per channel:
   ``tau_hat_d_dot = M_bar diag(mu_v, mu_omega) S``.  The printed gain mu (M_bar^-1)^T is
   the case diag(mu_v, mu_omega) = mu M_bar^-1 M_bar^-T, which at the paper's robot
@@ -35,14 +39,13 @@ The laws (every rate derived by AD, nothing typed from a printed form):
 
 What carries over (:func:`claims`, checked by ``make verify``): Theorem 1 as is (the same
 outer loop; ``thm1_synth``); Theorem 2 on the controller's model (``robust_thm2``:
-where the measurement agrees with the estimate, V2_dot = -sigma1 S^T tanh(kappa S) -
-sigma2 S^T S, for any positive gains, any d); Theorem 3 where the estimate is exact
-(``robust_thm3``: nu_hat = nu, V3_dot equals the printed V3_dot, needs a constant
-tau_d as the paper's does).  With the estimator in the loop the linearized loop, per
-channel, has the poles -c and those of s^3 + (sigma + l) s^2 + sigma l s + mu (l + c)
-(sigma = sigma2 + sigma1 kappa), Hurwitz iff (sigma + l) sigma l > mu (l + c): a gain
-condition, not any positive gains; the margin claims (:data:`MARGIN_CLAIMS`) decide
-the continuous and the sampled loops at the design rate and lags.
+V2_dot = -sigma1 S^T tanh(kappa S) - sigma2 S^T S, for any positive gains, any d);
+Theorem 3 where the estimate is exact (``robust_thm3``: nu_hat = nu, V3_dot equals the
+printed V3_dot, needs a constant tau_d as the paper's does).  With the estimator in the
+loop the linearized loop, per channel, has the poles -c and those of
+:func:`channel_polynomial`, Hurwitz under a gain condition, not for any positive gains;
+the margin claims (:data:`MARGIN_CLAIMS`) decide the continuous and the sampled loops
+at the design rate and lags.
 """
 
 from __future__ import annotations
@@ -52,7 +55,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from ...core.calculus import time_derivative
+from ...core.calculus import solve_affine, time_derivative
 from ...core.checks import Check, Claim, MarginClaim, identity
 from ...core.model import BODY_FRAME, plant_acceleration, reduced_inertia
 from ...core.params import check_fields
@@ -61,11 +64,12 @@ from ..base import Controller, Laws
 from . import printed as paper
 from . import symbols as sym
 from .controller import laws_in_error_coordinates
-from .force import integral_gain, sliding_surface, torque_law
+from .force import integral_gain, reaching_law, sliding_surface, torque_law
 from .lyapunov import V2
 
 __all__ = ["DESIGN_BANDWIDTH", "MARGIN_CLAIMS", "PAPER_ROBUST", "RobustGains", "claims",
-           "estimator_gain", "inner_laws", "observer_gain", "pole_placement"]
+           "channel_polynomial", "estimator_gain", "inner_laws", "model_acceleration",
+           "observer_gain", "pole_placement", "switching_term"]
 
 # The velocity estimate [m/s, rad/s] and the gains of the estimator [1/s] and of the
 # observer [1/s^2], per channel (linear, turning).
@@ -83,7 +87,21 @@ ESTIMATOR_RATIO, SURFACE_RATIO, LEARNING_RATE = 2.0, 1.0 / 3.0, 15.0
 SIGMA1, KAPPA = 5.0, 10.0
 #: The bandwidth [rad/s] ``dcl-sym design --rate 1000 --delay 1`` synthesizes for the
 #: paper's robot: the default gains.
-DESIGN_BANDWIDTH = 160.0
+DESIGN_BANDWIDTH = 137.0
+
+
+def channel_polynomial(sigma1: float, sigma2: float, kappa: float, c: float, l: float,
+                       mu: float) -> list[float]:
+    """The characteristic polynomial [1, a2, a1, a0] of one channel of the inner loop,
+    linearized at S = 0 with the estimator in the loop (exact measurement, d = 0; the
+    other pole is -c): states S, the estimate's error nu - nu_hat and the observer's
+    M_bar^-1 (tau_hat_d - tau_d),
+
+        s^3 + (sigma2 + l) s^2 + (sigma2 l + sigma1 kappa (l + c)) s + mu (l + c),
+
+    Hurwitz iff (sigma2 + l) (sigma2 l + sigma1 kappa (l + c)) > mu (l + c); with tanh
+    saturated (kappa -> 0) iff (sigma2 + l) sigma2 l > mu (l + c)."""
+    return [1.0, sigma2 + l, sigma2 * l + sigma1 * kappa * (l + c), mu * (l + c)]
 
 
 def pole_placement(bandwidth: float, learning_rate: float = LEARNING_RATE) -> dict:
@@ -91,21 +109,20 @@ def pole_placement(bandwidth: float, learning_rate: float = LEARNING_RATE) -> di
     [rad/s], the same in both channels.
 
     sigma2 = bandwidth (the rate that remains when tanh(kappa S) saturates; the paper's
-    sigma1 kappa adds to it for small S); l = 2 bandwidth (the estimate settles faster
-    than the reaching law acts on it); c = bandwidth / 3 (the surface's own rate, the
-    return of the count error, well below the reaching rate: the two time scales of
-    integral sliding mode); mu = r sigma l / (l + c), sigma = sigma2 + sigma1 kappa,
-    which puts the slow root of s^3 + (sigma + l) s^2 + sigma l s + mu (l + c) near
-    -r: the observer learns a step at the rate r.
+    sigma1, kappa are kept); l = 2 bandwidth (the estimate settles faster than the
+    reaching law acts on it); c = bandwidth / 3 (the surface's own rate, the return of
+    the count error, well below the reaching rate: the two time scales of integral
+    sliding mode); mu = r (sigma2 l + sigma1 kappa (l + c)) / (l + c), which puts the
+    slow root of :func:`channel_polynomial` near -r: the observer learns a step at the
+    rate r.
 
     Returns
     -------
     dict
         ``sigma1, sigma2, c1, c2, kappa, l_v, l_omega, mu_v, mu_omega``.
     """
-    sigma = bandwidth + SIGMA1 * KAPPA
     l, c = ESTIMATOR_RATIO * bandwidth, SURFACE_RATIO * bandwidth
-    mu = learning_rate * sigma * l / (l + c)
+    mu = learning_rate * (bandwidth * l + SIGMA1 * KAPPA * (l + c)) / (l + c)
     return {"sigma1": SIGMA1, "sigma2": bandwidth, "c1": c, "c2": c, "kappa": KAPPA,
             "l_v": l, "l_omega": l, "mu_v": mu, "mu_omega": mu}
 
@@ -172,26 +189,53 @@ def observer_gain() -> ca.SX:
     return ca.diag(ca.vertcat(mu_v, mu_omega))
 
 
+def switching_term(surface: ca.SX) -> ca.SX:
+    """sigma1 tanh(kappa S): the switching (boundary-layer) part of the reaching law."""
+    return sym.sigma1 * ca.tanh(sym.kappa * surface)
+
+
+def model_acceleration() -> ca.SX:
+    """The acceleration the controller's model gets from the torque without its switching
+    term, in terms of nu_c, nu_c_dot (symbols), the state and p: the nu_hat_dot at which
+    S = (nu_c - nu_hat) + c int_e, its integral moving with nu_c - nu_hat, obeys the
+    reaching law less its switching term, S_dot = -sigma2 S (claim ``robust_thm2``: it
+    is M_bar^-1 (tau - M_bar sigma1 tanh(kappa S) - V_bar nu_hat - tau_hat_d)).
+
+    The estimator integrates this, and leaves the switching term (at most sigma1 per
+    channel) to the innovation and the observer, as the paper leaves to it what the model
+    does not know: the firmware step then evaluates tanh(kappa S) once, for the torque,
+    not again for the estimator (see README, *paper_robust*: 3.96 kB of .text instead of
+    4.26 kB)."""
+    rate = ca.SX.sym("nu_hat_dot", 2)
+    surface = sliding_surface(sym.nu_c, nu_hat, sym.int_e)
+    derivative = time_derivative(surface, [(sym.nu_c, sym.nu_c_dot), (nu_hat, rate),
+                                           (sym.int_e, sym.nu_c - nu_hat)])
+    return solve_affine(derivative, rate, reaching_law(surface) + switching_term(surface))
+
+
 def inner_laws(nu_c: ca.SX, nu_c_dot: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
     """(tau, xc_dot, S) of the inner loop for a command nu_c with rate nu_c_dot, in
-    terms of the measured nu, the state [int_e, tau_hat_d, nu_hat] and p.
+    terms of the measured nu, the state [int_e, tau_hat_d, nu_hat] and p (``nu_c`` and
+    ``nu_c_dot`` pure symbols or expressions free of them).
 
     xc_dot = [nu_c - nu (the measured integral), M_bar diag(mu) S (observer),
     the model's acceleration + L (nu - nu_hat) (estimator)]."""
-    law = torque_law(BODY_FRAME, sym.nu, sym.nu_c, sym.nu_c_dot, sym.int_e, sym.tau_hat_d)
-    tau = ca.substitute([law], [sym.nu, sym.nu_c, sym.nu_c_dot], [nu_hat, nu_c, nu_c_dot])[0]
+    law = ca.substitute(torque_law(BODY_FRAME, sym.nu, sym.nu_c, sym.nu_c_dot, sym.int_e,
+                                   sym.tau_hat_d), sym.nu, nu_hat)
+    tau, model = ca.substitute([law, model_acceleration()], [sym.nu_c, sym.nu_c_dot],
+                               [nu_c, nu_c_dot])
     surface = sliding_surface(nu_c, nu_hat, sym.int_e)
-    nu_hat_dot = (plant_acceleration(BODY_FRAME, nu_hat, tau, sym.tau_hat_d)
-                  + estimator_gain() @ (sym.nu - nu_hat))
+    nu_hat_dot = model + estimator_gain() @ (sym.nu - nu_hat)
     tau_hat_dot = reduced_inertia(BODY_FRAME) @ observer_gain() @ surface
     return tau, ca.vertcat(nu_c - sym.nu, tau_hat_dot, nu_hat_dot), surface
 
 
 def _laws() -> Laws:
     nu_c = laws_in_error_coordinates("derived")[3]
-    # nu_c_dot by AD along the estimated motion (the controller's best knowledge of nu)
+    # nu_c_dot by AD along the commanded motion (as Theorem 1 assumes the robot moves):
+    # a function of q_e and the reference alone, so the firmware step computes it once
     nu_c_dot = time_derivative(nu_c, [
-        (sym.q_e, error_dynamics(sym.q_e, nu_hat, sym.nu_r)),
+        (sym.q_e, error_dynamics(sym.q_e, nu_c, sym.nu_r)),
         (sym.nu_r, sym.nu_r_dot),
         (sym.nu_r_dot, sym.nu_r_ddot),
     ])
@@ -219,20 +263,27 @@ def _nu_hat_from_s(expr: ca.SX) -> ca.SX:
 
 
 def claim_thm2() -> Claim:
-    """Theorem 2 on the controller's model: the estimate moving as the model predicts
-    and the measurement agreeing with it."""
+    """Theorem 2 on the controller's model: the estimate moving as the model (4) moves
+    under the torque against tau_hat_d, its integral with nu_c - nu_hat; and the
+    estimator's rate without innovation is that motion."""
     tau, xc_dot, surface = inner_laws(sym.nu_c, sym.nu_c_dot)
-    int_dot, _, nu_hat_dot = (ca.substitute(part, sym.nu, nu_hat) for part in _split(xc_dot))
-    rates = [(sym.nu_c, sym.nu_c_dot), (nu_hat, nu_hat_dot), (sym.int_e, int_dot)]
+    model = plant_acceleration(BODY_FRAME, nu_hat, tau, sym.tau_hat_d)
+    rates = [(sym.nu_c, sym.nu_c_dot), (nu_hat, model), (sym.int_e, sym.nu_c - nu_hat)]
     closed = _nu_hat_from_s(time_derivative(V2(surface), rates))
     target = paper.V2_dot_printed(sym.s)
+    estimator = ca.substitute(_split(xc_dot)[2], sym.nu, nu_hat)
+    smooth = tau - reduced_inertia(BODY_FRAME) @ switching_term(surface)
+    smooth = plant_acceleration(BODY_FRAME, nu_hat, smooth, sym.tau_hat_d)
     return Claim(
-        "robust_thm2", "(11)-(13), Theorem 2, on the estimate",
-        "paper_robust: where the measured velocity agrees with the estimate, the sliding "
-        "variable of the estimate obeys the reaching law: V2_dot = -sigma1 S^T "
-        "tanh(kappa S) - sigma2 S^T S <= 0 (any positive gains, any d)",
+        "robust_thm2", "(4), (11)-(13), Theorem 2, on the model",
+        "paper_robust: on the controller's model the sliding variable of the estimate "
+        "obeys the reaching law, V2_dot = -sigma1 S^T tanh(kappa S) - sigma2 S^T S <= 0, "
+        "and where the measurement agrees with the estimate, the estimator moves as the "
+        "model under the torque less its switching term (any positive gains, any d)",
         (identity("V2_dot = printed V2_dot", closed, target),
-         Check("nonpositive", "V2_dot <= 0", closed, exact=target, definite_in=_S_LYAP)),
+         Check("nonpositive", "V2_dot <= 0", closed, exact=target, definite_in=_S_LYAP),
+         identity("estimator rate at nu = nu_hat = model acceleration without the "
+                  "switching term", estimator, smooth)),
         relied_on=True, box=BOX, positive=_POSITIVE,
     )
 

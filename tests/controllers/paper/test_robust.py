@@ -13,6 +13,7 @@ from dcl_sym.controllers.paper.robust import (
     LEARNING_RATE,
     PAPER_ROBUST,
     RobustGains,
+    channel_polynomial,
     claims,
     nu_hat,
     pole_placement,
@@ -49,15 +50,26 @@ def test_the_defaults_are_the_pole_placement_of_the_design_bandwidth():
 
 @pytest.mark.parametrize("bandwidth", [95.0, DESIGN_BANDWIDTH, 400.0])
 def test_pole_placement_puts_the_slow_root_near_the_learning_rate(bandwidth):
-    # per channel, the linearized loop has -c and the roots of
-    # s^3 + (sigma + l) s^2 + sigma l s + mu (l + c), sigma = sigma2 + sigma1 kappa
     g = pole_placement(bandwidth)
-    sigma, l, c, mu = g["sigma2"] + g["sigma1"] * g["kappa"], g["l_v"], g["c1"], g["mu_v"]
-    roots = np.roots([1.0, sigma + l, sigma * l, mu * (l + c)])
+    args = (g["sigma1"], g["sigma2"], g["kappa"], g["c1"], g["l_v"], g["mu_v"])
+    roots = np.roots(channel_polynomial(*args))
     assert np.all(roots.real < 0)
     slow = roots[np.argmin(np.abs(roots))]
-    # the approximation -mu (l + c) / (sigma l) = -r, closer the faster the rest
-    assert abs(slow.imag) < 1e-9 and LEARNING_RATE < -slow.real < 1.3 * LEARNING_RATE
+    # the approximation -mu (l + c) / (sigma2 l + sigma1 kappa (l + c)) = -r, closer the
+    # faster the rest
+    assert abs(slow.imag) < 1e-9 and LEARNING_RATE < -slow.real < 1.25 * LEARNING_RATE
+    saturated = np.roots(channel_polynomial(*args[:2], 0.0, *args[3:]))
+    assert np.all(saturated.real < 0)  # with tanh flat too
+
+
+def test_the_channel_polynomial_is_that_of_the_linearized_loop():
+    # one channel, d = 0, exact measurement: S_dot = -sigma2 S - (l + c) e, e the
+    # estimate's error, e_dot = sigma1 kappa S - l e + a, a_dot = mu S (a: the observer's
+    # error as an acceleration); its characteristic polynomial
+    sigma1, sigma2, kappa, c, l, mu = 5.0, 137.0, 10.0, 45.0, 274.0, 3000.0
+    A = np.array([[-sigma2, -(l + c), 0.0], [sigma1 * kappa, -l, 1.0], [mu, 0.0, 0.0]])
+    np.testing.assert_allclose(np.poly(A), channel_polynomial(sigma1, sigma2, kappa, c, l,
+                                                              mu), rtol=1e-12)
 
 
 def test_gains_are_validated_naming_the_condition():
@@ -68,15 +80,17 @@ def test_gains_are_validated_naming_the_condition():
         RobustGains(mu_omega=-1.0)
 
 
-def test_with_the_estimate_equal_to_the_measurement_the_torque_is_the_papers(rng):
-    # the derived torque evaluated at nu_hat: where nu_hat = nu it is the paper's own
+def test_on_the_command_the_torque_is_the_papers(rng):
+    # the derived torque evaluated at nu_hat, nu_c_dot along the command: where the
+    # robot and the estimate move at the command (nu = nu_hat = nu_c), the paper's own
     tau = ca.substitute(ROBUST.built.tau, nu_hat, sym.nu)
     robust_p, paper_p = ROBUST.param_vector(), PAPER.param_vector()
     given = asdict(RobustGains())
     paper_p[5:] = [given.get(n, 1.0) for n in PAPER.gain_names]  # mu: not in the torque
-    tau_paper = laws_in_error_coordinates("derived")[0]
+    tau_paper, _, _, nu_c, _ = laws_in_error_coordinates("derived")
     for _ in range(5):
         point, xc = _point(rng), rng.uniform(-1, 1, 6)
+        point[1] = _evaluate(nu_c, PAPER, point, xc[0:4], paper_p)
         np.testing.assert_allclose(_evaluate(tau, ROBUST, point, xc, robust_p),
                                    _evaluate(tau_paper, PAPER, point, xc[0:4], paper_p),
                                    rtol=1e-12, atol=1e-9)
