@@ -392,8 +392,8 @@ def _compare_arguments(parser: argparse.ArgumentParser) -> None:
                         help="comma-separated controller names, or all (default)")
     parser.add_argument("--scenarios", default="all", metavar="NAMES",
                         help="comma-separated shipped scenario names or TOML files, or all "
-                        "(default: paper, paper_sampled, torque_limit, model_mismatch, "
-                        "circle, slow_eight, reversing)")
+                        "(default: paper, paper_sampled, encoder_lag, torque_limit, "
+                        "model_mismatch, circle, slow_eight, reversing)")
     parser.add_argument("--tuned", action="store_true",
                         help="also run each controller with gains tuned on the paper's "
                         "scenario by the same budget (kept in OUT/tuned_gains.json)")

@@ -36,8 +36,8 @@ __all__ = [
 ]
 
 #: The shipped comparison scenarios (``dcl_sym/sim/scenarios/NAME.toml``), in table order.
-SCENARIOS = ("paper", "paper_sampled", "torque_limit", "model_mismatch", "circle",
-             "slow_eight", "reversing")
+SCENARIOS = ("paper", "paper_sampled", "encoder_lag", "torque_limit", "model_mismatch",
+             "circle", "slow_eight", "reversing")
 #: The default transient [s]: errors are measured on [TRANSIENT, T].
 TRANSIENT = 5.0
 #: Columns of ``compare.csv``, with their units.

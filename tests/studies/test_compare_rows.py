@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import pytest
 
@@ -23,6 +24,10 @@ def test_shipped_scenarios_load_and_say_what_they_are():
     scenarios = dict(resolve_scenarios("all"))
     assert list(scenarios) == list(SCENARIOS)
     assert scenarios["paper_sampled"].controller_rate == 1000.0
+    lagged = scenarios["encoder_lag"]
+    assert lagged.sensors.delay == 1 and lagged.sensors.encoder_ticks == 1024
+    assert lagged == replace(scenarios["paper_sampled"], sensors=replace(
+        scenarios["paper_sampled"].sensors, delay=1))
     assert scenarios["torque_limit"].tau_max == (80.0, 80.0)
     mismatch = scenarios["model_mismatch"]
     assert mismatch.robot.d == 0.0 and mismatch.plant_params.d == 0.1
@@ -53,7 +58,7 @@ def test_unknown_controller_lists_the_known_ones(names, message):
 
 def test_unknown_scenario_lists_the_known_ones():
     with pytest.raises(ScenarioError, match="unknown scenario 'moon'; known: paper, "
-                       "paper_sampled, torque_limit"):
+                       "paper_sampled, encoder_lag, torque_limit"):
         resolve_scenarios(["moon"])
     with pytest.raises(ScenarioError, match="does not exist"):
         resolve_scenarios(["missing.toml"])
