@@ -72,13 +72,23 @@ def _codegen(args: argparse.Namespace) -> int:
 
 
 def _firmware(args: argparse.Namespace) -> int:
-    from .codegen.firmware import FIGURES_PATH, TARGETS
-    from .controllers.paper.gains import param_vector
+    from .codegen.firmware import FIGURES_PATH, TARGETS, controller_layout, firmware_sources
+    from .controllers import CONTROLLERS
     from .studies.firmware import ToolchainMissing, measure, measurement_samples, write_figures
 
+    wrong = (f"`--controller` must be one of {', '.join(CONTROLLERS)}, got "
+             f"{args.controller!r}" if args.controller not in CONTROLLERS else
+             "`--record` records the paper's figures (those the firmware README quotes); "
+             f"drop it to measure {args.controller}" if args.record
+             and args.controller != "paper" else None)
+    if wrong:
+        print(f"error: {wrong}", file=sys.stderr)
+        return 2
+    controller = CONTROLLERS[args.controller]
     try:
-        figures = measure(measurement_samples(cache_dir=args.cache), param_vector(),
-                          args.saturating_limit)
+        samples = measurement_samples(cache_dir=args.cache, controller=controller.name)
+        figures = measure(samples, controller.param_vector(), args.saturating_limit,
+                          firmware_sources(controller_layout(controller)))
     except ToolchainMissing as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -349,6 +359,8 @@ def _firmware_arguments(parser: argparse.ArgumentParser) -> None:
                         help="figures (default: build/firmware.json)")
     parser.add_argument("--record", action="store_true",
                         help="also record them for the firmware README (then make codegen)")
+    parser.add_argument("--controller", default="paper",
+                        help="a registered controller (default: paper)")
     parser.add_argument("--saturating-limit", type=float, default=10.0,
                         help="tau_max [N m] of the saturating measurement (default: 10)")
     parser.add_argument("--cache", default="build/cache", help="compiled-library cache")

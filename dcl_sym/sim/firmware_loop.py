@@ -65,7 +65,7 @@ def run_firmware_loop(controller: FirmwareController, scenario, plant, reference
     n = math.ceil(scenario.T * rate - 1e-9)
     _, p_plant = scenario_params(scenario)
     X0 = initial_state(scenario)
-    Y = np.concatenate([X0[0:5], X0[9:10]])
+    Y = np.concatenate([X0[0:5], X0[-1:]])
     controller.reset()
     rec: dict[str, list] = {k: [] for k in ("t", "Y", "tau", "tau_demand", "xc", "theta_e",
                                              "status", "saturated", "held")}

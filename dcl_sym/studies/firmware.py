@@ -303,8 +303,9 @@ def measure(samples: dict[str, np.ndarray], p: np.ndarray, tau_max: float,
     """Cross-compile, link and run both firmware files; the figures per precision.
 
     ``samples`` holds K inputs (``q`` (K, 3), ``nu`` (K, 2), ``ref`` (K, 9), ``dt`` (K,))
-    with the controller state each was met with (``xc`` (K, 4), ``theta_e`` (K,)); ``p``
-    the parameters; ``tau_max`` the limit [N m] of the saturating run.
+    with the controller state each was met with (``xc`` (K, n), ``theta_e`` (K,)); ``p``
+    the parameters; ``tau_max`` the limit [N m] of the saturating run; ``sources`` the
+    firmware pair of the controller measured (default: the paper's).
     """
     _require_tools()
     sources = sources or firmware_sources()
@@ -322,15 +323,17 @@ def write_figures(figures: dict, path: str | Path) -> Path:
     return atomic_write_text(path, json.dumps(figures, indent=2, sort_keys=True) + "\n")
 
 
-def measurement_samples(count: int = 32, cache_dir: str | Path = "build/cache"
-                        ) -> dict[str, np.ndarray]:
-    """``count`` inputs of the paper's run at 1 kHz (f64 firmware step, the plant and the
-    reference as CasADi functions), evenly spread over the run, each with the controller
-    state it was met with: what ``make firmware`` measures the step on."""
+def measurement_samples(count: int = 32, cache_dir: str | Path = "build/cache",
+                        controller: str = "paper") -> dict[str, np.ndarray]:
+    """``count`` inputs of the paper's run at 1 kHz under ``controller`` (its f64
+    firmware step with its default gains, the plant and the reference as CasADi
+    functions), evenly spread over the run, each with the controller state it was met
+    with: what ``make firmware`` measures the step on."""
 
-    scenario = paper_scenario()
+    scenario = paper_scenario().with_controller(controller)
     ref_fun = reference_function(REFERENCES[scenario.reference])
-    run = run_firmware_loop(FirmwareController("f64", cache_dir=cache_dir), scenario,
+    run = run_firmware_loop(FirmwareController("f64", cache_dir=cache_dir,
+                                               controller=controller), scenario,
                             plant_rk4_step(REFERENCES[scenario.reference]), ref_fun)
     picks = np.linspace(1, len(run["t"]) - 1, count).astype(int)
     q, ref = [], []

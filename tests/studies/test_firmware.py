@@ -58,15 +58,50 @@ def figures(tmp_path_factory):
                               10.0)
 
 
-@toolchain
-def test_f32_step_meets_its_targets_on_a_cortex_m4(figures):
-    f32 = figures["f32"]
+@pytest.fixture(scope="module")
+def robust_figures(tmp_path_factory):
+    """paper_robust's step measured the same way, on samples of its own run."""
+    if MISSING:
+        pytest.skip(MISSING)
+    robust = CONTROLLERS["paper_robust"]
+    cache = tmp_path_factory.mktemp("cache")
+    samples = crossbuild.measurement_samples(cache_dir=cache, controller="paper_robust")
+    return crossbuild.measure(samples, robust.param_vector(), 10.0,
+                              firmware.firmware_sources(firmware.controller_layout(robust)))
+
+
+def _within_targets(f32: dict) -> None:
     assert f32["instructions_per_call"] <= firmware.TARGETS["instructions_per_call"]
     assert f32["instructions_per_call_saturated"] <= firmware.TARGETS["instructions_per_call"]
     assert f32["text_bytes"] <= firmware.TARGETS["text_bytes"]
     assert f32["stack_bytes"] <= firmware.TARGETS["stack_bytes"]
     assert f32["stack_bytes"] >= f32["stack_bytes_static"]
     assert f32["undefined_symbols"] == [] and f32["double_symbols"] == []
+
+
+@toolchain
+def test_f32_step_meets_its_targets_on_a_cortex_m4(figures):
+    _within_targets(figures["f32"])
+
+
+@toolchain
+def test_the_robust_f32_step_meets_the_papers_targets(robust_figures):
+    _within_targets(robust_figures["f32"])
+    assert robust_figures["f32"]["samples"] == 32
+    fig = robust_figures["f32"]
+    assert abs(fig["instructions_per_call_1000_turns"] - fig["instructions_per_call"]) \
+        <= 0.01 * fig["instructions_per_call"]
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--controller", "best"], "`--controller` must be one of paper, "),
+    (["--controller", "paper_robust", "--record"], "`--record` records the paper's"),
+])
+def test_cli_refuses_a_bad_controller_or_record(tmp_path, capsys, argv, message):
+    from dcl_sym import cli
+
+    assert cli.main(["firmware", "--out", str(tmp_path / "f.json"), *argv]) == 2
+    assert message in capsys.readouterr().err
 
 
 @toolchain
