@@ -70,13 +70,23 @@ def _codegen(args: argparse.Namespace) -> int:
 
 
 def _firmware(args: argparse.Namespace) -> int:
-    from .codegen.firmware import FIGURES_PATH, TARGETS
-    from .controllers.paper.gains import param_vector
+    from .codegen.firmware import FIGURES_PATH, TARGETS, controller_layout, firmware_sources
+    from .controllers import CONTROLLERS
     from .studies.firmware import ToolchainMissing, measure, measurement_samples, write_figures
 
+    wrong = (f"`--controller` must be one of {', '.join(CONTROLLERS)}, got "
+             f"{args.controller!r}" if args.controller not in CONTROLLERS else
+             "`--record` records the paper's figures (those the firmware README quotes); "
+             f"drop it to measure {args.controller}" if args.record
+             and args.controller != "paper" else None)
+    if wrong:
+        print(f"error: {wrong}", file=sys.stderr)
+        return 2
+    controller = CONTROLLERS[args.controller]
     try:
-        figures = measure(measurement_samples(cache_dir=args.cache), param_vector(),
-                          args.saturating_limit)
+        samples = measurement_samples(cache_dir=args.cache, controller=controller.name)
+        figures = measure(samples, controller.param_vector(), args.saturating_limit,
+                          firmware_sources(controller_layout(controller)))
     except ToolchainMissing as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -316,6 +326,26 @@ _MEMORY_FIXES = {
 }
 _MEMORY_FIX = "close other programs, or run it on a machine with more memory"
 
+
+def _design(args: argparse.Namespace) -> int:
+    from .fileio import atomic_write_text, check_output_file
+    from .sim.scenario_toml import load_scenario, with_overrides
+    from .studies.design import design_summary, design_toml, synthesize
+    from .verify.margins import check_request
+
+    check_request(args.rate, args.delay, "both")
+    if args.out:
+        check_output_file(args.out, (".toml",))
+    robot = with_overrides(load_scenario(args.config), args.set or []).robot
+    design = synthesize(args.rate, args.delay, robot)
+    if not args.out:
+        print(design_toml(design), end="")
+        return 0
+    print("\n".join(design_summary(design)))
+    print(f"wrote {atomic_write_text(args.out, design_toml(design))}")
+    return 0
+
+
 #: Fixes for the environment's errors, by errno.
 _OS_FIXES = {
     errno.ENOSPC: "free some disk space or write elsewhere",
@@ -395,6 +425,8 @@ def _firmware_arguments(parser: argparse.ArgumentParser) -> None:
                         help="figures (default: build/firmware.json)")
     parser.add_argument("--record", action="store_true",
                         help="also record them for the firmware README (then make codegen)")
+    parser.add_argument("--controller", default="paper",
+                        help="a registered controller (default: paper)")
     parser.add_argument("--saturating-limit", type=float, default=10.0,
                         help="tau_max [N m] of the saturating measurement (default: 10)")
     parser.add_argument("--cache", default="build/cache", help="compiled-library cache")
@@ -459,8 +491,8 @@ def _compare_arguments(parser: argparse.ArgumentParser) -> None:
                         help="comma-separated controller names, or all (default)")
     parser.add_argument("--scenarios", default="all", metavar="NAMES",
                         help="comma-separated shipped scenario names or TOML files, or all "
-                        "(default: paper, paper_sampled, torque_limit, model_mismatch, "
-                        "circle, slow_eight, reversing)")
+                        "(default: paper, paper_sampled, encoder_lag, torque_limit, "
+                        "model_mismatch, circle, slow_eight, reversing)")
     parser.add_argument("--tuned", action="store_true",
                         help="also run each controller with gains tuned on the paper's "
                         "scenario by the same budget (kept in OUT/tuned_gains.json)")
@@ -518,6 +550,20 @@ def _crosscheck_arguments(parser: argparse.ArgumentParser) -> None:
     parser.set_defaults(func=_crosscheck)
 
 
+def _design_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--rate", type=float, required=True, metavar="HZ",
+                        help="sample rate of the controller step [Hz]")
+    parser.add_argument("--delay", type=int, default=0, metavar="N",
+                        help="whole samples of measurement lag (default: 0)")
+    parser.add_argument("--config", help="scenario TOML whose [robot] is designed for "
+                        "(default: the paper's)")
+    parser.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
+                        help="override a scenario value, e.g. robot.I=0.2")
+    parser.add_argument("--out", help="write the gains as [gains.paper_robust] to this "
+                        ".toml (default: print them)")
+    parser.set_defaults(func=_design)
+
+
 #: The sub-commands, in the order of ``dcl-sym --help``: (name, help, their arguments).
 _COMMANDS = (
     ("verify", "check every claim of the paper by machine", _verify_arguments),
@@ -535,6 +581,8 @@ _COMMANDS = (
      "(needs the extra mujoco)", _crosscheck_arguments),
     ("roa", "region of attraction: the share of a box of initial errors that settles, "
      "and two slices of its boundary", _roa_arguments),
+    ("design", "synthesize the inner-loop gains of paper_robust for a sample rate and a "
+     "measurement lag", _design_arguments),
 )
 
 

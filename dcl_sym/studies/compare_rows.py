@@ -35,8 +35,8 @@ __all__ = [
 ]
 
 #: The shipped comparison scenarios (``dcl_sym/sim/scenarios/NAME.toml``), in table order.
-SCENARIOS = ("paper", "paper_sampled", "torque_limit", "model_mismatch", "circle",
-             "slow_eight", "reversing")
+SCENARIOS = ("paper", "paper_sampled", "encoder_lag", "torque_limit", "model_mismatch",
+             "circle", "slow_eight", "reversing")
 #: Shipped scenarios on the MuJoCo plant (the extra ``mujoco``): by name, not in ``all``.
 ENGINE_SCENARIOS = ("mujoco_slip",)
 #: The default transient [s]: errors are measured on [TRANSIENT, T].
