@@ -31,16 +31,21 @@ EXPECTED = {
     "fl_composite_bs": "proven",
     "deluca_Vdot": "proven", "deluca_sinc": "holds-numerically", "deluca_ct": "proven",
     "deluca_composite": "conditional", "deluca_comp_bs": "proven",
+    # paper_robust: the paper's inner-loop theorems for its laws (dcl_sym/controllers/paper/)
+    "robust_thm2": "proven", "robust_thm3": "conditional",
     # the toolkit's own facts, after every controller's claims
     "codegen_trig": "proven",
     # the controllers' margin claims, decided numerically (dcl_sym.verify.margins)
     "paper_inner_lti": "proven", "paper_1khz": "holds-numerically",
     "paper_1khz_lag1": "falsified",
+    "robust_inner": "holds-numerically", "robust_1khz_lag1": "holds-numerically",
+    "robust_1khz_lag2": "holds-numerically", "robust_500_lag1": "holds-numerically",
 }
 
 
 #: The claims decided numerically, whose entries carry their figures.
-MARGIN_IDS = {"paper_inner_lti", "paper_1khz", "paper_1khz_lag1"}
+MARGIN_IDS = {"paper_inner_lti", "paper_1khz", "paper_1khz_lag1", "robust_inner",
+              "robust_1khz_lag1", "robust_1khz_lag2", "robust_500_lag1"}
 
 
 @pytest.fixture(scope="module")
@@ -103,7 +108,8 @@ def test_a_relied_on_conditional_claim_says_so_in_plain_words(results):
     assert finding(next(r for r in results if r.claim.id == "thm2")) == \
         "holds only if d = 0 and c1 = c2"
     assert design_summary(results) == ("the toolkit's own design checks out: every claim "
-                                       "marked * holds (thm3_synth if tau_d is constant)")
+                                       "marked * holds (thm3_synth if tau_d is constant; "
+                                       "robust_thm3 if tau_d is constant)")
     assert "FAILS" not in format_table(results)
 
 
