@@ -11,8 +11,8 @@ ROOT = Path(__file__).resolve().parent.parent
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("[0-9]*.ipynb"))
 
 
-def test_there_are_six_notebooks_committed_without_outputs():
-    assert len(NOTEBOOKS) == 6
+def test_there_are_seven_notebooks_committed_without_outputs():
+    assert len(NOTEBOOKS) == 7
     for path in NOTEBOOKS:
         cells = json.loads(path.read_text())["cells"]
         assert all(not c.get("outputs") for c in cells if c["cell_type"] == "code"), path.name
