@@ -146,8 +146,11 @@ def design_summary(results: Sequence[ClaimResult]) -> str:
     failed = [r.claim.id for r in relied if r.status not in _DESIGN_OK]
     if failed:
         return f"the toolkit's own design fails: {', '.join(failed)}"
-    conditional = [f"{r.claim.id} if {_condition_words(r)}" for r in relied
-                   if r.status == "conditional"]
+    by_condition: dict[str, list[str]] = {}  # claims under one condition named once
+    for r in relied:
+        if r.status == "conditional":
+            by_condition.setdefault(_condition_words(r), []).append(r.claim.id)
+    conditional = [f"{', '.join(ids)} if {words}" for words, ids in by_condition.items()]
     return ("the toolkit's own design checks out: every claim marked * holds"
             + (f" ({'; '.join(conditional)})" if conditional else ""))
 

@@ -108,8 +108,8 @@ def test_a_relied_on_conditional_claim_says_so_in_plain_words(results):
     assert finding(next(r for r in results if r.claim.id == "thm2")) == \
         "holds only if d = 0 and c1 = c2"
     assert design_summary(results) == ("the toolkit's own design checks out: every claim "
-                                       "marked * holds (thm3_synth if tau_d is constant; "
-                                       "robust_thm3 if tau_d is constant)")
+                                       "marked * holds (thm3_synth, robust_thm3 if tau_d is "
+                                       "constant)")
     assert "FAILS" not in format_table(results)
 
 
