@@ -1,6 +1,7 @@
-"""The margin claims (dcl_sym.verify.margin_claims): declared by the paper's descriptor,
-decided with their numbers (the exact inner loop proven, 1 kHz without lag holding,
-1 kHz with one sample of velocity lag falsified), refused when declared badly."""
+"""The margin claims (dcl_sym.verify.margin_claims): declared by the descriptors, decided
+with their numbers (the paper's exact inner loop proven, 1 kHz without lag holding, 1 kHz
+with one sample of velocity lag falsified; paper_robust's holding at the rates and lags
+it is designed for), refused when declared badly."""
 
 from __future__ import annotations
 
@@ -21,13 +22,18 @@ FEW = MarginOptions(points=4)
 def test_the_paper_declares_its_margin_claims_and_they_are_decided():
     declared = [(controller.name, claim.id) for controller, claim in margin_claims()]
     assert declared == [("paper", "paper_inner_lti"), ("paper", "paper_1khz"),
-                        ("paper", "paper_1khz_lag1")]
+                        ("paper", "paper_1khz_lag1"), ("paper_robust", "robust_inner"),
+                        ("paper_robust", "robust_1khz_lag1"),
+                        ("paper_robust", "robust_1khz_lag2"),
+                        ("paper_robust", "robust_500_lag1")]
     assert not {claim.id for _, claim in margin_claims()} & {c.id for c in all_claims()}
     results = {claim.id: verify_margin_claim(controller, claim, FEW)
                for controller, claim in margin_claims()}
     assert {k: r.status for k, r in results.items()} == {
         "paper_inner_lti": "proven", "paper_1khz": "holds-numerically",
-        "paper_1khz_lag1": "falsified"}
+        "paper_1khz_lag1": "falsified", "robust_inner": "holds-numerically",
+        "robust_1khz_lag1": "holds-numerically", "robust_1khz_lag2": "holds-numerically",
+        "robust_500_lag1": "holds-numerically"}
     lag = results["paper_1khz_lag1"]
     assert lag.summary.startswith("fails: spectral radius 1.117")
     assert lag.counterexample["spectral_radius"] == pytest.approx(1.117, abs=2e-3)
