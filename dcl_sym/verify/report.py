@@ -141,7 +141,7 @@ def status_summary(results: Sequence[ClaimResult]) -> str:
 
 def design_summary(results: Sequence[ClaimResult]) -> str:
     """The closing line of a run: does the toolkit's own design check out, and under
-    which conditions."""
+    which conditions (wrapped to :data:`TABLE_WIDTH` columns)."""
     relied = [r for r in results if r.claim.relied_on]
     failed = [r.claim.id for r in relied if r.status not in _DESIGN_OK]
     if failed:
@@ -151,8 +151,9 @@ def design_summary(results: Sequence[ClaimResult]) -> str:
         if r.status == "conditional":
             by_condition.setdefault(_condition_words(r), []).append(r.claim.id)
     conditional = [f"{', '.join(ids)} if {words}" for words, ids in by_condition.items()]
-    return ("the toolkit's own design checks out: every claim marked * holds"
+    line = ("the toolkit's own design checks out: every claim marked * holds"
             + (f" ({'; '.join(conditional)})" if conditional else ""))
+    return textwrap.fill(line, TABLE_WIDTH, subsequent_indent="  ", break_on_hyphens=False)
 
 
 def derived_expressions() -> dict[str, ca.SX]:

@@ -107,9 +107,11 @@ def test_a_relied_on_conditional_claim_says_so_in_plain_words(results):
                                    "that condition")
     assert finding(next(r for r in results if r.claim.id == "thm2")) == \
         "holds only if d = 0 and c1 = c2"
-    assert design_summary(results) == ("the toolkit's own design checks out: every claim "
-                                       "marked * holds (thm3_synth, robust_thm3 if tau_d is "
-                                       "constant)")
+    summary = design_summary(results)
+    assert " ".join(summary.split()) == ("the toolkit's own design checks out: every claim "
+                                         "marked * holds (thm3_synth, robust_thm3 if tau_d is "
+                                         "constant)")
+    assert max(map(len, summary.splitlines())) <= TABLE_WIDTH
     assert "FAILS" not in format_table(results)
 
 
