@@ -24,6 +24,8 @@ the closed loop under the anti-windup rule of :mod:`dcl_sym.controllers.anti_win
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from functools import cache
 
 import casadi as ca
@@ -32,6 +34,7 @@ import numpy as np
 from ..core import symbols as sym
 from ..core.calculus import reduce_angle_trig
 from ..core.model import BODY_FRAME, plant_acceleration, velocity_matrix
+from ..core.params import ROBOT_NAMES
 from ..core.reference import Reference, reference_signals
 from ..core.tracking import error_transform
 from . import Controller
@@ -57,6 +60,7 @@ __all__ = [
     "rk4",
     "outputs_function",
     "reference_function",
+    "plant_vector",
     "reference_input",
 ]
 
@@ -70,6 +74,16 @@ PLANT_PARAM_NAMES = ("m", "I", "R", "r", "d", "I_w", "tau_max_l", "tau_max_r")
 #: What the plant alone records (sampled controller): posture error, reference posture.
 PLANT_OUTPUT_NAMES = ("q_e", "q_r")
 
+
+
+def plant_vector(robot: Sequence[float], I_w: float = 0.0,
+                 tau_max: Sequence[float] = (math.inf, math.inf)) -> np.ndarray:
+    """The plant's parameters ``p_plant`` in the order of :data:`PLANT_PARAM_NAMES`: the
+    simulated robot's [m, I, R, r, d], its wheels' spin inertia I_w [kg m^2] (0: the
+    paper's massless wheels) and each wheel's torque limit [N m] (inf: none)."""
+    values = {**dict(zip(ROBOT_NAMES, robot, strict=True)), "I_w": I_w,
+              "tau_max_l": tau_max[0], "tau_max_r": tau_max[1]}
+    return np.array([values[name] for name in PLANT_PARAM_NAMES], dtype=float)
 
 
 def reference_input(signals, theta_r):

@@ -37,7 +37,7 @@ import casadi as ca
 import numpy as np
 
 from ..controllers import ROBOT_NAMES, Controller
-from ..controllers.closed_loop import closed_loop_rhs
+from ..controllers.closed_loop import closed_loop_rhs, plant_vector
 from ..core.reference import REFERENCES, reference_signals
 from ..errors import ScenarioError
 
@@ -53,8 +53,8 @@ def scenario_params(scenario) -> tuple[np.ndarray, np.ndarray]:
     plant's p_plant (8: the simulated robot, its wheels' spin inertia, then each wheel's
     torque limit)."""
     p = scenario.descriptor.param_vector(scenario.robot, scenario.gains)
-    plant = [getattr(scenario.plant_params, n) for n in ROBOT_NAMES]
-    return p, np.array([*plant, scenario.physics.I_w, *scenario.tau_max])
+    robot = [getattr(scenario.plant_params, n) for n in ROBOT_NAMES]
+    return p, plant_vector(robot, scenario.physics.I_w, scenario.tau_max)
 
 
 def limited(scenario) -> bool:

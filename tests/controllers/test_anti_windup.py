@@ -16,6 +16,7 @@ from dcl_sym.controllers.closed_loop import (
     closed_loop_rhs,
     closed_loop_system,
     controller_function,
+    plant_vector,
     reference_function,
     reference_input,
     system_name,
@@ -101,7 +102,7 @@ def test_with_infinite_limits_the_limited_loop_is_the_law_bit_for_bit(name, rng)
         f"dcl_sys_limited_figure_eight_{name}"
     n = len(controller.state)
     p = controller.param_vector()
-    p_plant = np.concatenate([p[:5], [0.0, INF, INF]])  # no I_w, no limit
+    p_plant = plant_vector(p[:5])  # no wheel inertia, no limit
     for k in range(20):
         X = rng.normal(scale=0.5, size=6 + n)
         X[5 + n] = float(reference_function(FIG8)(0.1 * k)[8])
@@ -130,7 +131,7 @@ def test_beyond_the_limit_the_integrators_stop_iff_integrating_raises_the_excess
     controller = CONTROLLERS["paper"]
     plain, limited = (closed_loop_rhs(FIG8, controller, flag) for flag in (False, True))
     p = controller.param_vector()
-    p_plant = np.concatenate([p[:5], [0.0, 10.0, 10.0]])
+    p_plant = plant_vector(p[:5], tau_max=(10.0, 10.0))
     theta_r = float(reference_function(FIG8)(0.0)[8])
     X = np.array([0.5, -0.5, 1.0, 0.0, 0.0, 0.0, 0.0, *tau_hat, theta_r])
     free, held = (np.array(f(0.0, X, [20.0, 25.0], p, p_plant)).ravel()

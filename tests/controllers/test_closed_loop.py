@@ -12,6 +12,7 @@ from dcl_sym.controllers.closed_loop import (
     outputs_function,
     plant_rk4_step,
     plant_system,
+    plant_vector,
     reference_function,
     state_names,
 )
@@ -20,7 +21,7 @@ from dcl_sym.core.reference import REFERENCES
 
 FIG8 = REFERENCES["figure_eight"]
 #: The paper's robot as the simulated plant, without actuator limits.
-PLANT = np.concatenate([param_vector()[:5], [0.0, np.inf, np.inf]])  # no I_w, no limit
+PLANT = plant_vector(param_vector()[:5])  # no wheel inertia, no limit
 
 
 def _random_state(rng, t=0.0):
@@ -40,7 +41,7 @@ def _sliding_rate_error(name, d, c2, rng):
     p = param_vector()
     p[4], p[13] = d, c2
     S = outputs(t, X, p)[3]
-    plant = np.concatenate([p[:5], [0.0, np.inf, np.inf]])  # the plant is the model
+    plant = plant_vector(p[:5])  # the plant is the model
     X_dot = rhs(t, X, X[7:9], p, plant)  # tau_d = tau_hat: the estimate is exact
     S_dot = ca.jacobian(S, X) @ X_dot + ca.jacobian(S, t)
     reach = -5 * ca.tanh(10 * S) - 5 * S
@@ -104,7 +105,7 @@ def test_every_controller_closes_the_loop_with_its_own_layout(name):
 def test_the_plant_saturates_the_torque_to_its_limits():
     system = plant_system(FIG8)
     Y = np.array([0, 0, 0, 0.0, 0, 0.46])
-    limited = np.concatenate([param_vector()[:5], [0.0, 10.0, 20.0]])
+    limited = plant_vector(param_vector()[:5], tau_max=(10.0, 20.0))
     free, held, same = (np.array(system(0.0, Y, tau, [0, 0], plant)[0]) for tau, plant in (
         ([100.0, -100.0], PLANT), ([100.0, -100.0], limited), ([10.0, -20.0], PLANT)))
     assert not np.allclose(free, held) and np.array_equal(held, same)

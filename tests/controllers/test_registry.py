@@ -9,7 +9,12 @@ import numpy as np
 import pytest
 
 from dcl_sym.controllers import CONTROLLERS, Controller, Laws, controller
-from dcl_sym.controllers.closed_loop import closed_loop_rhs, reference_function, state_names
+from dcl_sym.controllers.closed_loop import (
+    closed_loop_rhs,
+    plant_vector,
+    reference_function,
+    state_names,
+)
 from dcl_sym.controllers.paper.gains import Gains
 from dcl_sym.core import symbols as sym
 from dcl_sym.core.model import reduced_coriolis, reduced_inertia
@@ -72,7 +77,7 @@ def test_the_readme_example_is_a_working_controller():
     rhs = closed_loop_rhs(reference, example)
     assert len(state_names(example)) == 6
     t, X = ca.SX.sym("t"), ca.SX.sym("X", 6)
-    plant = np.array([3.0, 0.1, 0.25, 0.3, 0.1, 0.0, np.inf, np.inf])  # no I_w, no limit
+    plant = plant_vector([3.0, 0.1, 0.25, 0.3, 0.1])  # no wheel inertia, no limit
     ode = rhs(t, X, ca.DM.zeros(2), example.param_vector(), plant)
     integrator = ca.integrator("i", "cvodes", {"x": X, "t": t, "ode": ode}, 0, [8.0])
     r0 = np.array(reference_function(reference)(0.0)).ravel()
