@@ -14,6 +14,19 @@ from dcl_sym.controllers.paper.gains import PARAM_NAMES, param_vector
 ROOT = Path(__file__).resolve().parent.parent
 
 
+def casadi_writes_cut_short(monkeypatch, keep: int) -> None:
+    """CasADi writing into a full temporary folder: each C file it generates cut to its
+    first ``keep`` characters and every other file emptied, with no error raised."""
+    real = ca.CodeGenerator.generate
+
+    def cut(self, prefix=""):
+        real(self, prefix)
+        for path in Path(prefix).iterdir():
+            path.write_text(path.read_text()[:keep] if path.suffix == ".c" else "")
+
+    monkeypatch.setattr(ca.CodeGenerator, "generate", cut)
+
+
 def numeric(expr, **values):
     """Evaluate an SX expression; symbols not given take the paper's parameter values."""
     defaults = dict(zip(PARAM_NAMES, param_vector(), strict=True))

@@ -8,7 +8,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import casadi as ca
 import pytest
 
 from dcl_sym.cli import main
@@ -22,7 +21,7 @@ from dcl_sym.sim.simulator import Simulator
 from dcl_sym.studies import sweep as sweep_module
 from dcl_sym.verify import report
 from dcl_sym.verify.claims import all_claims, margin_claims
-from tests.conftest import ROOT
+from tests.conftest import ROOT, casadi_writes_cut_short
 
 #: A short run of the paper's scenario (its steps removed: they start after T).
 SHORT = ["--set", "simulation.T=0.2", "--set", "disturbance.left.steps=[]",
@@ -177,14 +176,7 @@ def _case(argv, code, message, env=None, patch=None, writes=(), id=None):
 def _full_temporary_folder(monkeypatch, tmp_path, cache):
     """TMPDIR on a full file system: CasADi's files cut short, silently, as it writes
     them there, and no space left."""
-    real = ca.CodeGenerator.generate
-
-    def cut(self, prefix=""):
-        real(self, prefix)
-        for path in Path(prefix).iterdir():
-            path.write_text(path.read_text()[:4096] if path.suffix == ".c" else "")
-
-    monkeypatch.setattr(ca.CodeGenerator, "generate", cut)
+    casadi_writes_cut_short(monkeypatch, 4096)
     monkeypatch.setattr(shutil, "disk_usage", lambda path: shutil._ntuple_diskusage(
         65536, 65536, 0))
     library.common_library.cache_clear()  # generated again, into the full folder

@@ -20,7 +20,7 @@ from dcl_sym.core.reference import REFERENCES
 from dcl_sym.errors import DiskFullError
 from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
 from dcl_sym.sim.simulator import Simulator
-from tests.conftest import ROOT
+from tests.conftest import ROOT, casadi_writes_cut_short
 from tests.controllers.test_registry import _readme_example
 
 GENERATED = ROOT / "generated"
@@ -229,14 +229,7 @@ def test_a_full_cache_folder_is_named_with_the_space_needed(tmp_path, monkeypatc
 
 def _full_temporary_folder(monkeypatch):
     """CasADi writing into a full temporary folder: its files cut short, no error."""
-    real = ca.CodeGenerator.generate
-
-    def cut(self, prefix=""):
-        real(self, prefix)
-        for path in Path(prefix).iterdir():
-            path.write_text(path.read_text()[:600] if path.suffix == ".c" else "")
-
-    monkeypatch.setattr(ca.CodeGenerator, "generate", cut)
+    casadi_writes_cut_short(monkeypatch, 600)
 
 
 def test_a_full_temporary_folder_is_named_and_nothing_is_generated(monkeypatch):
