@@ -202,16 +202,14 @@ class Simulator:
 
     def _run_continuous(self, scenario: Scenario, record: bool) -> SimulationResult:
         p, p_plant = scenario_params(scenario)
-        loop = self.integrator(system_name(scenario.reference, scenario.descriptor,
-                                           limited(scenario)),
-                               seg_arg=2, controller=scenario.descriptor)
+        name = system_name(scenario.reference, scenario.descriptor, limited(scenario))
+        loop = self.integrator(name, seg_arg=2, controller=scenario.descriptor)
         breaks, tau_d = segments(scenario, 0.0, scenario.T)
         t_rec = record_times(scenario) if record and scenario.record_dt > 0 else None
         capacity = SAMPLES_PER_STEP * steps_estimate(scenario, breaks) + 1
         sol = loop.run(initial_state(scenario), breaks, tau_d, {3: p, 4: p_plant},
                        t_rec=t_rec, capacity=capacity, **self._options(scenario, SAMPLES_PER_STEP))
-        system = self.compiled(f"dcl_sys_{scenario.reference}_{scenario.controller}",
-                               scenario.descriptor)
+        system = self.compiled(name, scenario.descriptor)  # the law the loop stepped
         _check_status(sol.status, sol.t_reached, sol.x_end, state_names(scenario.descriptor),
                       _state_units(scenario.descriptor),
                       _rate(system, scenario, (), (p, p_plant)))
