@@ -40,9 +40,11 @@ from dcl_sym.controllers.closed_loop import closed_loop_rhs, state_names
 from dcl_sym.core.reference import REFERENCES
 from dcl_sym.core.tracking import error_transform
 from dcl_sym.fileio import atomic_write_text
+from dcl_sym.sim.limits import scenario_params
 from dcl_sym.sim.reference_run import reference_run
 from dcl_sym.sim.scenario_toml import paper_scenario
-from dcl_sym.sim.simulator import Simulator, initial_state, record_times, scenario_params, segments
+from dcl_sym.sim.simulator import Simulator, initial_state
+from dcl_sym.sim.timeline import record_times, segments
 from dcl_sym.studies.sweep import parse_variation, run_sweep
 
 TARGET = 1e-6

@@ -13,7 +13,9 @@ import numpy as np
 
 from ..controllers.closed_loop import reference_input
 from ..runtime.firmware import FirmwareController
-from .simulator import disturbance, initial_state, scenario_params
+from .limits import scenario_params
+from .simulator import initial_state
+from .timeline import disturbance
 
 __all__ = ["first_output", "principal_angle", "run_firmware_loop"]
 

@@ -10,7 +10,8 @@ from ..core.reference import REFERENCES
 from ..errors import ParameterError
 from .limits import limited, scenario_params
 from .scenario import Scenario
-from .simulator import initial_state, segments
+from .simulator import initial_state
+from .timeline import segments
 
 __all__ = ["reference_run"]
 

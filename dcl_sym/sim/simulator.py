@@ -71,16 +71,7 @@ from .scenario import Scenario
 from .sensors import SensorModel
 from .timeline import disturbance, record_times, sample_times, segments
 
-__all__ = [
-    "SimulationError",
-    "Simulator",
-    "initial_state",
-    "record_times",
-    "disturbance",
-    "limited",
-    "scenario_params",
-    "segments",
-]
+__all__ = ["DIVERGED_LIMIT", "Simulator", "initial_state"]
 
 #: A state component beyond this magnitude counts as diverged.
 DIVERGED_LIMIT = 1e8

@@ -31,10 +31,10 @@ from matplotlib.figure import Figure
 from ..controllers.closed_loop import plant_rk4_step
 from ..core.reference import REFERENCES
 from ..fileio import atomic_write_bytes, atomic_write_text
+from ..sim.limits import scenario_params
 from ..sim.mujoco_plant import MujocoPlant, mjcf
 from ..sim.scenario import Scenario
 from ..sim.scenario_toml import paper_scenario
-from ..sim.simulator import scenario_params
 
 __all__ = ["closed_loop_check", "crosscheck", "demo_torque", "engine_figure",
            "open_loop_check", "wrong_robots"]

@@ -5,10 +5,12 @@ import pytest
 
 from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.core.reference import REFERENCES
+from dcl_sym.errors import SimulationError
 from dcl_sym.sim.reference_run import reference_run
 from dcl_sym.sim.scenario import Disturbance, Scenario
 from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
-from dcl_sym.sim.simulator import SimulationError, initial_state, record_times
+from dcl_sym.sim.simulator import initial_state
+from dcl_sym.sim.timeline import record_times
 from tests.sim.conftest import SAMPLED, SHORT
 
 
