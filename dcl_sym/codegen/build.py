@@ -43,7 +43,7 @@ __all__ = [
 
 #: Hand-written C of the package (``dcl_sym/codegen/csrc/``) compiled into the simulation
 #: library beside the generated code: the stepping loop.
-SIMULATION_SOURCES = ("dcl_integrate.c",)
+SIMULATION_SOURCES = ("dcl_integrate.h", "dcl_integrate.c", "dcl_sampled.c")
 
 
 def _package_source(name: str) -> str:

@@ -13,6 +13,7 @@ threads run simulations in parallel.
 from __future__ import annotations
 
 import ctypes
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,7 +22,8 @@ import numpy as np
 
 from ..errors import LibraryError, ParameterError, ParameterTypeError
 
-__all__ = ["METHODS", "CompiledFunction", "Integrator", "Solution"]
+__all__ = ["METHODS", "CompiledFunction", "ControllerStep", "Integrator", "SampledLoop",
+           "SampledSolution", "Solution", "generated_step"]
 
 _C_REAL = {np.dtype(np.float64): ctypes.c_double, np.dtype(np.float32): ctypes.c_float}
 
@@ -221,3 +223,175 @@ class Integrator:
 
 def _ptr(a: np.ndarray) -> ctypes.c_void_p:
     return ctypes.c_void_p(a.ctypes.data)
+
+
+#: Status codes of ``dcl_sampled`` besides those of ``dcl_integrate``: a firmware status
+#: other than OK, a controller state not finite or beyond the limit, a run out of bounds.
+FIRMWARE, STATE_DIVERGED, OUT_OF_BOUNDS = 5, 6, 7
+
+_P, _INT, _LONG, _DOUBLE = ctypes.c_void_p, ctypes.c_int, ctypes.c_long, ctypes.c_double
+
+
+class _Controller(ctypes.Structure):
+    """``dcl_controller`` of ``dcl_sampled.c``."""
+
+    _fields_ = [("f", _P), ("arg", _P), ("res", _P), ("iw", _P), ("w", _P), ("n_out", _INT),
+                ("sizes", _P), ("fw", _P), ("cfg", _P), ("state", _P), ("inp", _P),
+                ("out", _P), ("real_size", _INT), ("in_offsets", _P), ("n_pieces", _INT),
+                ("pieces", _P)]
+
+
+class _SampledRun(ctypes.Structure):
+    """``dcl_sampled_run`` of ``dcl_sampled.c``."""
+
+    _fields_ = [
+        ("plant", _P), ("plant_arg", _P), ("plant_res", _P), ("plant_iw", _P),
+        ("plant_w", _P), ("reference", _P), ("ref_arg", _P), ("ref_res", _P),
+        ("ref_iw", _P), ("ref_w", _P), ("controller", _P), ("sensors", _P), ("noise", _P),
+        ("n_xc", _INT), ("width", _INT), ("method", _INT), ("rtol", _DOUBLE),
+        ("atol", _DOUBLE), ("h_max", _DOUBLE), ("h", _DOUBLE), ("x_limit", _DOUBLE),
+        ("bounds", _DOUBLE * 4), ("tau_max", _DOUBLE * 2), ("n_samples", _LONG),
+        ("samples", _P), ("n_switches", _LONG), ("switches", _P), ("tau_d", _P),
+        ("n_rec", _LONG), ("t_rec", _P), ("x_rec", _P), ("y_rec", _P), ("cap", _LONG),
+        ("t_sol", _P), ("x_sol", _P), ("y_sol", _P), ("held", _P), ("sol_rows", _P),
+        ("rec_rows", _P), ("y0", _P), ("xc", _P), ("scratch", _P), ("n_sol", _LONG),
+        ("accepted", _LONG), ("failed", _LONG), ("first", _LONG), ("fw_status", _INT),
+        ("t_reached", _DOUBLE), ("x_end", _P)]
+
+
+@dataclass
+class ControllerStep:
+    """A controller step as the compiled sampled loop calls it: the generated CasADi step
+    (:func:`generated_step`) or the shipped firmware step
+    (:meth:`dcl_sym.firmware.FirmwareController.controller_step`).
+
+    Each call gives the held row [tau (2), xc_new (n_xc), nu_c (2), the controller's own
+    outputs] (``width`` values); ``reset`` restores its state before a run; ``keep``
+    holds what the structure points into."""
+
+    struct: _Controller
+    n_xc: int
+    width: int
+    reset: Callable[[], object]
+    keep: tuple = ()
+
+
+def generated_step(step: CompiledFunction, p: np.ndarray) -> ControllerStep:
+    """The generated step ``(q, nu, ref, xc, p, dt) -> (tau, xc_new, q_e, nu_c,
+    *outputs)`` with the parameters ``p`` for the sampled loop (its work arrays are
+    used)."""
+    p = np.ascontiguousarray(p, dtype=float)
+    step._arg[4] = p.ctypes.data
+    sizes = np.array([rows * cols for rows, cols in step.shapes_out], dtype=np.intc)
+    struct = _Controller(f=ctypes.cast(step._call, _P), arg=ctypes.addressof(step._arg),
+                         res=ctypes.addressof(step._res), iw=step._iw_p, w=step._w_p,
+                         n_out=len(sizes), sizes=sizes.ctypes.data)
+    n_xc = int(sizes[1])
+    return ControllerStep(struct, n_xc, int(sizes.sum() - sizes[2]), lambda: None,
+                          (p, sizes, step))
+
+
+@dataclass
+class SampledSolution:
+    """What the compiled sampled loop produced (``dcl_sampled``).
+
+    ``t`` (N,), ``x`` (N, 6), ``y`` (N, 6): the plant's solution (every accepted step;
+    an interval's end is the next one's start); ``x_rec``, ``y_rec``: the record;
+    ``held`` (n, width): the step's row at each of the n samples, ``sol_rows`` and
+    ``rec_rows`` (n,): the rows of the solution and of the record in each sample
+    interval.  ``status`` (:data:`OK`, or what stopped the run at sample ``failed``,
+    whose interval's solution begins at row ``first``), ``fw_status`` (for
+    :data:`FIRMWARE`), ``t_reached`` and ``x_end`` where it stopped, ``xc`` the last
+    controller state, ``accepted`` steps."""
+
+    status: int
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    x_rec: np.ndarray
+    y_rec: np.ndarray
+    held: np.ndarray
+    sol_rows: np.ndarray
+    rec_rows: np.ndarray
+    failed: int
+    first: int
+    fw_status: int
+    t_reached: float
+    x_end: np.ndarray
+    xc: np.ndarray
+    accepted: int
+
+
+class SampledLoop:
+    """The compiled sampled loop (``dcl_sym/codegen/csrc/dcl_sampled.c``) around one
+    generated plant system ``(t, Y, tau, tau_d, p_plant) -> (Y_dot, [q_e, q_r])`` and
+    its reference ``t -> signals``, of the same library.  Not thread-safe per instance
+    (the work arrays of both functions are used)."""
+
+    def __init__(self, plant: CompiledFunction, reference: CompiledFunction) -> None:
+        self.plant, self.reference = plant, reference
+        try:
+            self._loop = plant._dll.dcl_sampled
+        except AttributeError as err:
+            raise LibraryError(f"{plant.library} has no sampled loop `dcl_sampled`: compile "
+                               "it with extra_sources=SIMULATION_SOURCES") from err
+        self._loop.restype = ctypes.c_int
+        if reference.shapes_out[0][0] * reference.shapes_out[0][1] > 16:
+            raise LibraryError(f"{reference.function.name()} gives more than 16 signals")
+
+    def run(self, step: ControllerStep, y0: np.ndarray, xc0: np.ndarray,
+            samples: np.ndarray, switches: np.ndarray, tau_d: np.ndarray,
+            p_plant: np.ndarray, *, method: str, rtol: float, atol: float, h_max: float,
+            h: float, x_limit: float, bounds: Sequence[float], tau_max: Sequence[float],
+            t_rec: np.ndarray | None = None, sensors: ctypes.Structure | None = None,
+            noise: np.ndarray | None = None, width: int, capacity: int) -> SampledSolution:
+        """Run the loop over the sample instants ``samples`` (n + 1), the disturbance
+        ``tau_d`` ((len(switches) + 1, 2)) between the ``switches`` inside the run;
+        ``sensors`` (a ``dcl_sensors`` structure; None: the truth) and ``noise`` ((n, 5)
+        standard normal draws, or None); ``width`` of the held row (the step's, and 5
+        measurements with sensors).  The solution buffer grows (the run is repeated,
+        the step and the sensors restored) if ``capacity`` rows do not suffice."""
+        arrays = {name: np.ascontiguousarray(a, dtype=float) for name, a in (
+            ("samples", samples), ("switches", switches), ("tau_d", tau_d), ("y0", y0),
+            ("p_plant", p_plant), ("t_rec", np.zeros(0) if t_rec is None else t_rec))}
+        n, n_rec = len(arrays["samples"]) - 1, len(arrays["t_rec"])
+        self.plant._arg[4] = arrays["p_plant"].ctypes.data
+        x_rec, y_rec = np.zeros((n_rec, 6)), np.zeros((n_rec, 6))
+        held, x_end = np.zeros((n, width)), np.zeros(6)
+        rows = np.zeros((2, n), dtype=np.int_)
+        scratch = np.zeros(16 * 6 + 6 + 2 * len(arrays["switches"]) + 64)
+        noise = None if noise is None else np.ascontiguousarray(noise, dtype=float)
+        initial = None if sensors is None else bytes(sensors)
+        run = _SampledRun(
+            plant=ctypes.cast(self.plant._call, _P), plant_arg=ctypes.addressof(self.plant._arg),
+            plant_res=ctypes.addressof(self.plant._res), plant_iw=self.plant._iw_p,
+            plant_w=self.plant._w_p, reference=ctypes.cast(self.reference._call, _P),
+            ref_arg=ctypes.addressof(self.reference._arg),
+            ref_res=ctypes.addressof(self.reference._res), ref_iw=self.reference._iw_p,
+            ref_w=self.reference._w_p, controller=ctypes.addressof(step.struct),
+            sensors=None if sensors is None else ctypes.addressof(sensors),
+            noise=None if noise is None else noise.ctypes.data, n_xc=step.n_xc, width=width,
+            method=METHODS[method], rtol=rtol, atol=atol, h_max=h_max, h=h, x_limit=x_limit,
+            bounds=(_DOUBLE * 4)(*bounds), tau_max=(_DOUBLE * 2)(*tau_max), n_samples=n,
+            samples=arrays["samples"].ctypes.data, n_switches=len(arrays["switches"]),
+            switches=arrays["switches"].ctypes.data, tau_d=arrays["tau_d"].ctypes.data,
+            n_rec=n_rec, t_rec=arrays["t_rec"].ctypes.data, x_rec=x_rec.ctypes.data,
+            y_rec=y_rec.ctypes.data, held=held.ctypes.data, sol_rows=rows[0].ctypes.data,
+            rec_rows=rows[1].ctypes.data, y0=arrays["y0"].ctypes.data,
+            scratch=scratch.ctypes.data, x_end=x_end.ctypes.data)
+        while True:
+            xc = np.array(xc0, dtype=float)
+            t_sol, x_sol, y_sol = (np.empty((capacity, k)) for k in (1, 6, 6))
+            run.cap, run.xc = capacity, xc.ctypes.data
+            run.t_sol, run.x_sol, run.y_sol = (a.ctypes.data for a in (t_sol, x_sol, y_sol))
+            step.reset()
+            if sensors is not None:
+                ctypes.memmove(ctypes.addressof(sensors), initial, len(initial))
+            status = self._loop(ctypes.byref(run))
+            if status != FULL:
+                break
+            capacity *= 4
+        m = run.n_sol
+        return SampledSolution(int(status), t_sol[:m, 0], x_sol[:m], y_sol[:m], x_rec, y_rec,
+                               held, rows[0], rows[1], run.failed, run.first, run.fw_status,
+                               run.t_reached, x_end, xc, run.accepted)

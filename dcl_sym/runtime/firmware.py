@@ -32,6 +32,7 @@ from ..codegen.library import GeneratedLibrary
 from ..controllers import CONTROLLERS
 from ..core.params import RobotParams
 from ..errors import ParameterError
+from .compiled import ControllerStep, _Controller
 
 __all__ = ["FirmwareController", "StepResult", "compile_host"]
 
@@ -169,6 +170,28 @@ class FirmwareController:
         return StepResult(status, arr("tau"), arr("tau_demand"),
                           {name: arr(name) for name, _ in self.layout.extras},
                           float(out.theta_e), int(out.saturated), bool(out.held))
+
+    def controller_step(self, outputs: Sequence[str]) -> ControllerStep:
+        """This step for the compiled sampled loop, on this instance's structures: its
+        row is [tau, xc, nu_c, *outputs] (``outputs``: the controller's own, by name);
+        ``reset`` zeroes the state."""
+        inp, out = type(self._input), type(self._output)
+        in_offsets = np.array([getattr(inp, name).offset for name in ("q", "nu", "ref", "dt")],
+                              dtype=np.int_)
+        extras = dict(self.layout.extras)
+        fields = [(0, "tau", 2), *([(1, "xc", len(self.layout.state_names))]
+                                   if self.layout.state_names else []),
+                  *((0, name, extras[name]) for name in ("nu_c", *outputs))]
+        pieces = np.array([(where, getattr(type(self.state) if where else out, name).offset,
+                            count) for where, name, count in fields], dtype=np.int_)
+        struct = _Controller(
+            fw=ctypes.cast(getattr(self.lib, f"{self.source.name}_step"), ctypes.c_void_p),
+            cfg=ctypes.addressof(self.config), state=ctypes.addressof(self.state),
+            inp=ctypes.addressof(self._input), out=ctypes.addressof(self._output),
+            real_size=ctypes.sizeof(self._real), in_offsets=in_offsets.ctypes.data,
+            n_pieces=len(pieces), pieces=pieces.ctypes.data)
+        return ControllerStep(struct, len(self.layout.state_names),
+                              int(pieces[:, 2].sum()), self.reset, (in_offsets, pieces))
 
     @property
     def xc(self) -> np.ndarray:

@@ -35,17 +35,18 @@ def _wrap(angle: float) -> float:
     return float(np.arctan2(np.sin(angle), np.cos(angle)))
 
 
-def run_mujoco(scenario: Scenario, step, X0: np.ndarray, record: bool
+def run_mujoco(scenario: Scenario, step, X0: np.ndarray, record: bool,
+               sensors: SensorModel | None = None
                ) -> tuple[SimulationResult, SimulationResult | None]:
     """(solution, record or None) of ``scenario`` on MuJoCo.
 
     ``step`` is the sampled controller step ``(t, q, nu, ref, xc, dt) -> (tau, xc_new,
     nu_c, extras)`` (:meth:`dcl_sym.sim.simulator.Simulator._sampled_step`), ``X0`` the
-    closed-loop state at t = 0 (posture, velocity, controller state, theta_r)."""
+    closed-loop state at t = 0 (posture, velocity, controller state, theta_r),
+    ``sensors`` the model of the scenario's sensors (None: they measure the truth)."""
     plant = MujocoPlant(scenario.plant_params, scenario.physics)
     plant.reset(X0[0:3], X0[3:5])
     reference = reference_function(REFERENCES[scenario.reference])
-    sensors = None if scenario.sensors.ideal else SensorModel(scenario)
     limit = np.array(scenario.tau_max)
     samples = sample_times(scenario)
     xc, theta_r, last = X0[5:-1].copy(), float(X0[-1]), 0.0

@@ -1,8 +1,13 @@
-"""The sensors of a sampled run: what the controller step is given at each sample."""
+"""The sensors of a sampled run: what the controller step is given at each sample.
+
+The model itself is C (``dcl_sensors`` of ``dcl_sym/codegen/csrc/dcl_sampled.c``), so
+that the compiled sampled loop measures in C what a Python loop (the MuJoCo plant's)
+measures through :class:`SensorModel`; the noise is drawn here, with NumPy."""
 
 from __future__ import annotations
 
-import math
+import ctypes
+from pathlib import Path
 
 import numpy as np
 
@@ -10,66 +15,72 @@ from .scenario import Scenario
 
 __all__ = ["SensorModel"]
 
+_D, _I = ctypes.c_double, ctypes.c_int
+
+
+class _SensorState(ctypes.Structure):
+    """``dcl_sensors`` of ``dcl_sampled.c``."""
+
+    _fields_ = [("q_noise", _D * 3), ("nu_noise", _D * 2), ("noisy", _I), ("ticks", _I),
+                ("delay", _I), ("R", _D), ("r", _D), ("plant_R", _D), ("plant_r", _D),
+                ("phi", _D * 2), ("counts", _D * 2), ("t_last", _D), ("has_last", _I),
+                ("n", ctypes.c_long), ("history", ctypes.c_void_p)]
+
 
 class SensorModel:
     """What the sensors of :class:`dcl_sym.sim.scenario.Sensors` measure at each sample.
 
     :meth:`measure` is called at each sample with the true plant state Y (in order) and
     returns the measured (q, nu) the step is given: that of sample max(k - delay, 0).
-    :meth:`advance` is given the plant's solution over the interval that follows, from
-    which the wheel angles are integrated: the turn of the wheels is exact (the change
-    of theta), their mean travel the trapezoid of v over the integrator's steps.
+    Noise: 5 standard normal draws per sample from ``numpy.random.default_rng(seed)``
+    (:meth:`draws` gives them all at once, the same stream).  Encoders: the wheel angles
+    are the plant's (:meth:`set_wheel_angles`) or, in the compiled loop, integrated from
+    the plant's solution over each interval: the turn of the wheels exact (the change of
+    theta), their mean travel the trapezoid of v over the integrator's steps.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Its sensors, the controller's robot model and the plant's wheels.
+    library : path
+        A compiled simulation library (it holds the sensor model's C).
+    samples : int
+        How many samples the run takes (the length of the measurement history).
     """
 
-    def __init__(self, scenario: Scenario) -> None:
+    def __init__(self, scenario: Scenario, library: str | Path, samples: int) -> None:
         sensors = scenario.sensors
-        self.q_noise, self.nu_noise = np.array(sensors.q_noise), np.array(sensors.nu_noise)
-        self.noisy = bool(self.q_noise.any() or self.nu_noise.any())
+        self.noisy = bool(any(sensors.q_noise) or any(sensors.nu_noise))
         self.rng = np.random.default_rng(sensors.seed)
-        self.delay = sensors.delay
-        self.ticks = sensors.encoder_ticks
+        self.history = np.zeros((samples, 5))
         plant, robot = scenario.plant_params, scenario.robot
-        self.plant_R, self.plant_r = plant.R, plant.r
-        self.R, self.r = robot.R, robot.r
-        self.phi = np.zeros(2)        # true wheel angles (left, right) [rad], 0 at t = 0
-        self.counts = np.zeros(2)     # encoder counts at the last sample
-        self.t_last: float | None = None
-        self.history: list[tuple[np.ndarray, np.ndarray]] = []
+        self.state = _SensorState(
+            q_noise=(_D * 3)(*sensors.q_noise), nu_noise=(_D * 2)(*sensors.nu_noise),
+            noisy=self.noisy, ticks=sensors.encoder_ticks, delay=sensors.delay, R=robot.R,
+            r=robot.r, plant_R=plant.R, plant_r=plant.r, history=self.history.ctypes.data)
+        self._measure = ctypes.CDLL(str(library)).dcl_sensors_measure
+        self._measure.restype = None
+
+    def draws(self, samples: int) -> np.ndarray | None:
+        """The noise of ``samples`` samples, (samples, 5) standard normals (None without
+        noise)."""
+        return self.rng.standard_normal((samples, 5)) if self.noisy else None
 
     def measure(self, t: float, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        q, nu = Y[0:3].copy(), Y[3:5].copy()
-        if self.ticks:
-            nu = self._encoders(t)
-        if self.noisy:
-            z = self.rng.standard_normal(5)
-            q += self.q_noise * z[0:3]
-            nu = nu + self.nu_noise * z[3:5]
-        self.history.append((q, nu))
-        return self.history[max(len(self.history) - 1 - self.delay, 0)]
-
-    def _encoders(self, t: float) -> np.ndarray:
-        """nu from the change of the wheels' counts since the last sample (0 at the
-        first sample: there is no earlier count)."""
-        resolution = 2 * math.pi / self.ticks
-        counts = np.floor(self.phi / resolution)
-        if self.t_last is None:
-            speeds = np.zeros(2)
-        else:
-            speeds = (counts - self.counts) * resolution / (t - self.t_last)
-        self.counts, self.t_last = counts, t
-        # phi_dot_l = (v - R omega) / r, phi_dot_r = (v + R omega) / r
-        return np.array([self.r * (speeds[0] + speeds[1]) / 2,
-                         self.r * (speeds[1] - speeds[0]) / (2 * self.R)])
+        z = self.draws(1)
+        Y = np.ascontiguousarray(Y, dtype=float)
+        given = np.zeros(5)
+        if len(self.history) <= self.state.n:
+            raise IndexError(f"more than the {len(self.history)} samples this model was "
+                             "made for")
+        self._measure(ctypes.byref(self.state), _D(t), _ptr(Y),
+                      None if z is None else _ptr(z), _ptr(given))
+        return given[0:3], given[3:5]
 
     def set_wheel_angles(self, phi: np.ndarray) -> None:
-        """The true wheel angles [rad] (left, right), from a plant that has them (MuJoCo),
-        instead of integrating them with :meth:`advance`."""
-        self.phi = np.array(phi, dtype=float)
+        """The true wheel angles [rad] (left, right), from a plant that has them (MuJoCo)."""
+        self.state.phi[:] = [float(phi[0]), float(phi[1])]
 
-    def advance(self, t: np.ndarray, Y: np.ndarray) -> None:
-        """Integrate the true wheel angles over one interval of the plant's solution
-        (times t, states Y, the interval's start and end included)."""
-        travel = float(np.sum(np.diff(t) * (Y[1:, 3] + Y[:-1, 3]) / 2))
-        turn = float(Y[-1, 2] - Y[0, 2])
-        self.phi += np.array([travel - self.plant_R * turn,
-                              travel + self.plant_R * turn]) / self.plant_r
+
+def _ptr(a: np.ndarray) -> ctypes.c_void_p:
+    return ctypes.c_void_p(a.ctypes.data)

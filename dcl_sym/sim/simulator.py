@@ -47,13 +47,26 @@ from ..controllers import Controller
 from ..controllers.closed_loop import (
     PLANT_STATE_NAMES,
     output_layout,
-    reference_input,
     state_names,
     system_name,
 )
 from ..core.tracking import inverse_error_transform
 from ..errors import SimulationError
-from ..runtime.compiled import DIVERGED, FN_FAILED, STEP_UNDERFLOW, CompiledFunction, Integrator
+from ..runtime.compiled import (
+    DIVERGED,
+    FIRMWARE,
+    FN_FAILED,
+    OK,
+    OUT_OF_BOUNDS,
+    STATE_DIVERGED,
+    STEP_UNDERFLOW,
+    CompiledFunction,
+    ControllerStep,
+    Integrator,
+    SampledLoop,
+    SampledSolution,
+    generated_step,
+)
 from ..runtime.firmware import FirmwareController
 from .limits import (
     RunBounds,
@@ -69,7 +82,7 @@ from .mujoco_run import run_mujoco
 from .results import MEASUREMENT_UNITS, SimulationResult
 from .scenario import Scenario
 from .sensors import SensorModel
-from .timeline import disturbance, record_times, sample_times, segments
+from .timeline import disturbance, record_times, sample_times, segments, switches
 
 __all__ = ["DIVERGED_LIMIT", "Simulator", "initial_state"]
 
@@ -113,6 +126,7 @@ class Simulator:
         self._compiled: dict[tuple[Controller | None, str], CompiledFunction] = {}
         self._integrators: dict[tuple[Controller | None, str], Integrator] = {}
         self._firmware: dict[tuple[str, str], FirmwareController] = {}
+        self._loops: dict[tuple[Controller | None, str], SampledLoop] = {}
 
     def _library(self, controller: Controller | None) -> tuple[Path, dict[str, ca.Function]]:
         if controller not in self._libraries:
@@ -184,7 +198,9 @@ class Simulator:
         """The sampled run on the MuJoCo plant (:func:`dcl_sym.sim.mujoco_run.run_mujoco`),
         with the same controller step as :meth:`_run_sampled`."""
         step = self._sampled_step(scenario, 1.0 / scenario.controller_rate)
-        return _finish(*run_mujoco(scenario, step, initial_state(scenario), record))
+        sensors = None if scenario.sensors.ideal else SensorModel(
+            scenario, self.library(scenario.descriptor), len(sample_times(scenario)) - 1)
+        return _finish(*run_mujoco(scenario, step, initial_state(scenario), record, sensors))
 
     def _options(self, scenario: Scenario, n_sub: int) -> dict:
         return {"method": scenario.method, "rtol": scenario.rtol, "atol": scenario.atol,
@@ -219,68 +235,99 @@ class Simulator:
         return _finish(solution, record_view, dense)
 
     def _run_sampled(self, scenario: Scenario, record: bool) -> SimulationResult:
-        period = 1.0 / scenario.controller_rate
-        step = self._sampled_step(scenario, period)
-        loop = self.integrator(f"dcl_plant_sys_{scenario.reference}", seg_arg=3,
-                               controller=scenario.descriptor)
-        reference = self.compiled(f"dcl_reference_{scenario.reference}", scenario.descriptor)
+        """The sampled run in the compiled loop (:class:`dcl_sym.runtime.compiled.SampledLoop`):
+        Python only sets it up and reads what it wrote."""
+        descriptor, reference = scenario.descriptor, scenario.reference
+        key = (descriptor, f"dcl_sampled_{reference}")
+        if key not in self._loops:
+            self._loops[key] = SampledLoop(
+                self.compiled(f"dcl_plant_sys_{reference}", descriptor),
+                self.compiled(f"dcl_reference_{reference}", descriptor))
+        step = self._controller_step(scenario, 1.0 / scenario.controller_rate)
         _, p_plant = scenario_params(scenario)
-        options = self._options(scenario, 1)
         samples = sample_times(scenario)
-        bounds, limit = run_bounds(scenario), np.array(scenario.tau_max)
-        plant = self.compiled(f"dcl_plant_sys_{scenario.reference}", scenario.descriptor)
+        n = len(samples) - 1
+        inside = np.array(switches(scenario, 0.0, scenario.T))
+        edges = np.concatenate([[0.0], inside, [scenario.T]])
         t_rec = record_times(scenario) if record and scenario.record_dt > 0 else None
         X0 = initial_state(scenario)
-        Y = np.concatenate([X0[0:5], X0[-1:]])
-        xc = X0[5:-1].copy()
-        sensors = None if scenario.sensors.ideal else SensorModel(scenario)
-        tau = np.zeros(2)  # the held torque, set in place at each sample
-        rate = _rate(plant, scenario, (tau,), (p_plant,))
-        pieces = {"sol": [], "rec": []}
-        steps, last, h_next = 0, 0.0, 0.0
-        for k in range(len(samples) - 1):
-            t0, t1 = samples[k], samples[k + 1]
-            (signals,) = reference(np.array([t0]))
-            ref = reference_input(signals[0], Y[5])
-            q, nu = (Y[0:3], Y[3:5]) if sensors is None else sensors.measure(t0, Y)
-            tau_out, xc, nu_c, extra = step(t0, q, nu, ref, xc, t0 - last)
-            tau[:], last = tau_out, t0
-            breaks, tau_d = segments(scenario, t0, t1)
-            inside = None
-            if t_rec is not None:
-                lo, hi = np.searchsorted(t_rec, [t0, t1], side="left")
-                if k == len(samples) - 2:
-                    hi = len(t_rec)
-                inside = t_rec[lo:hi]
-            _check_controller_state(t0, xc, scenario.descriptor.state_names)
-            sol = loop.run(Y, breaks, tau_d, {2: tau, 4: p_plant}, t_rec=inside,
-                           capacity=64, **{**options, "h": options["h"] or h_next})
-            _check_status(sol.status, sol.t_reached, sol.x_end, PLANT_STATE_NAMES,
-                          (*_PLANT_UNITS, "rad"), rate)
-            applied = np.clip(tau, -limit, limit)
-            _check_bounds(bounds, sol.t, sol.x[:, 3:5], sol.y[:, 2],
-                          np.broadcast_to(applied, (len(sol.t), 2)), sampled=True)
-            h_next = sol.h_next if scenario.method == "dopri5" else 0.0
-            measured = () if sensors is None else (np.array(q), np.array(nu))
-            held = (tau.copy(), xc, nu_c, *extra, *measured)
-            # the solution: the interval's start (the new torque) and its steps; the
-            # interval's end is the next one's start
-            end = None if k == len(samples) - 2 else -1
-            pieces["sol"].append((sol.t[:end], sol.x[:end], sol.y[:end], held))
-            if inside is not None and len(inside):
-                pieces["rec"].append((inside, sol.x_rec, sol.y_rec, held))
-            steps += sol.accepted
-            if sensors is not None:
-                sensors.advance(sol.t, sol.x)
-            Y = sol.x_end
-        record_view = _sampled_view(scenario, pieces["rec"], steps) if pieces["rec"] else None
-        return _finish(_sampled_view(scenario, pieces["sol"], steps), record_view)
+        sensors = None if scenario.sensors.ideal else SensorModel(
+            scenario, self.library(descriptor), n)
+        bounds = run_bounds(scenario)
+        sol = self._loops[key].run(
+            step, np.concatenate([X0[0:5], X0[-1:]]), X0[5:-1], samples, inside,
+            disturbance(scenario, (edges[:-1] + edges[1:]) / 2), p_plant,
+            method=scenario.method, rtol=scenario.rtol, atol=scenario.atol,
+            h_max=scenario.h_max, h=scenario.h if scenario.method == "rk4" else 0.0,
+            x_limit=DIVERGED_LIMIT, tau_max=scenario.tau_max,
+            bounds=(bounds.speed, bounds.turn_rate, bounds.heading_error, bounds.torque),
+            t_rec=t_rec, sensors=None if sensors is None else sensors.state,
+            noise=None if sensors is None else sensors.draws(n),
+            width=step.width + (0 if sensors is None else 5),
+            capacity=n + steps_estimate(scenario, edges) + len(inside) + 1)
+        if sol.status != OK:
+            self._raise_sampled(scenario, sol, samples, bounds)
+        solution = _sampled_view(scenario, sol.t, sol.x, sol.y,
+                                 np.repeat(sol.held, sol.sol_rows, axis=0), sol.accepted)
+        record_view = None if t_rec is None or not len(t_rec) else _sampled_view(
+            scenario, t_rec, sol.x_rec, sol.y_rec, np.repeat(sol.held, sol.rec_rows, axis=0),
+            sol.accepted)
+        return _finish(solution, record_view)
+
+    def _raise_sampled(self, scenario: Scenario, sol: SampledSolution, samples: np.ndarray,
+                       bounds: RunBounds) -> None:
+        """Raise the error of a sampled run the compiled loop stopped at sample
+        ``sol.failed``, in the words of the continuous run's checks."""
+        t0, held = samples[sol.failed], sol.held[sol.failed]
+        names = scenario.descriptor.state_names
+        if sol.status == FIRMWARE:
+            status = Status(sol.fw_status)
+            raise SimulationError(
+                f"the {scenario.firmware} firmware step returned status {status.name} "
+                f"({STATUS[status.name][1]}) at t = {t0:.6g} s; nothing was written")
+        if sol.status == STATE_DIVERGED:
+            _check_controller_state(t0, held[2:2 + len(names)], names)
+        if sol.status == OUT_OF_BOUNDS:
+            rows = slice(sol.first, len(sol.t))
+            applied = np.clip(held[0:2], -np.array(scenario.tau_max), scenario.tau_max)
+            _check_bounds(bounds, sol.t[rows], sol.x[rows, 3:5], sol.y[rows, 2],
+                          np.broadcast_to(applied, (len(sol.t[rows]), 2)), sampled=True)
+        plant = self.compiled(f"dcl_plant_sys_{scenario.reference}", scenario.descriptor)
+        _check_status(sol.status, sol.t_reached, sol.x_end, PLANT_STATE_NAMES,
+                      (*_PLANT_UNITS, "rad"),
+                      _rate(plant, scenario, (held[0:2],), (scenario_params(scenario)[1],)))
+        raise SimulationError(f"the sampled loop stopped with status {sol.status} at t = "
+                              f"{sol.t_reached:.6g} s; nothing was written")
+
+    def _firmware_step(self, scenario: Scenario, period: float) -> FirmwareController:
+        """The shipped firmware step of a sampled run, initialized with the scenario's
+        parameters and torque limits, dt_max = two sample periods, and reset."""
+        p, _ = scenario_params(scenario)
+        precision = scenario.firmware
+        firmware = self.firmware(precision, scenario.controller)
+        status = firmware.init(p, scenario.tau_max, 2 * period)
+        if status != Status.OK:
+            raise SimulationError(
+                f"the {precision} firmware init rejected the scenario's parameters "
+                f"({status.name}: {STATUS[status.name][1]}): p = {p.tolist()}, tau_max = "
+                f"{list(scenario.tau_max)}")
+        firmware.reset()
+        return firmware
+
+    def _controller_step(self, scenario: Scenario, period: float) -> ControllerStep:
+        """The controller step of a sampled run for the compiled loop: the generated
+        CasADi step or the shipped firmware step (:meth:`_sampled_step`)."""
+        if scenario.firmware:
+            return self._firmware_step(scenario, period).controller_step(
+                list(scenario.descriptor.built.outputs))
+        return generated_step(self.compiled(f"dcl_controller_step_{scenario.controller}",
+                                            scenario.descriptor), scenario_params(scenario)[0])
 
     def _sampled_step(self, scenario: Scenario, period: float):
-        """The controller step of a sampled run, ``(t, q, nu, ref, xc, dt) -> (tau, xc_new,
-        nu_c, extras)``: the generated CasADi step, or the shipped firmware step
-        (initialized with the scenario's parameters and torque limits, dt_max = two
-        sample periods; it keeps its own state, and its xc is reported)."""
+        """The controller step of a sampled run on a plant stepped from Python (MuJoCo),
+        ``(t, q, nu, ref, xc, dt) -> (tau, xc_new, nu_c, extras)``: the generated CasADi
+        step, or the shipped firmware step (:meth:`_firmware_step`; it keeps its own
+        state, and its xc is reported)."""
         p, _ = scenario_params(scenario)
         if not scenario.firmware:
             generated = self.compiled(f"dcl_controller_step_{scenario.controller}",
@@ -293,14 +340,7 @@ class Simulator:
 
             return step
         precision = scenario.firmware
-        firmware = self.firmware(precision, scenario.controller)
-        status = firmware.init(p, scenario.tau_max, 2 * period)
-        if status != Status.OK:
-            raise SimulationError(
-                f"the {precision} firmware init rejected the scenario's parameters "
-                f"({status.name}: {STATUS[status.name][1]}): p = {p.tolist()}, tau_max = "
-                f"{list(scenario.tau_max)}")
-        firmware.reset()
+        firmware = self._firmware_step(scenario, period)
         names = list(scenario.descriptor.built.outputs)
 
         def firmware_step(t, q, nu, ref, xc, dt):
@@ -340,23 +380,21 @@ def _closed_loop_view(scenario: Scenario, t: np.ndarray, X: np.ndarray, y: np.nd
                             X[:, 5:-1], parts, steps)
 
 
-def _sampled_view(scenario: Scenario, pieces: list, steps: int) -> SimulationResult:
-    """The sampled run's arrays from (t, Y, y = [q_e, q_r], held controller outputs
-    (tau, xc, nu_c, *outputs)) of each sample interval."""
-    t = np.concatenate([piece[0] for piece in pieces])
-    Y = np.concatenate([piece[1] for piece in pieces])
-    y = np.concatenate([piece[2] for piece in pieces])
-
-    def held(i):
-        return np.concatenate([np.repeat(piece[3][i][None, :], len(piece[0]), axis=0)
-                               for piece in pieces])
-
-    demand, xc, nu_c, *extra = (held(i) for i in range(len(pieces[0][3])))
-    limit = np.array(scenario.tau_max)
-    tau = np.clip(demand, -limit, limit)  # what the wheels get
-    names = list(scenario.descriptor.built.outputs)
+def _sampled_view(scenario: Scenario, t: np.ndarray, Y: np.ndarray, y: np.ndarray,
+                  held: np.ndarray, steps: int) -> SimulationResult:
+    """The sampled run's arrays from the plant's state Y and outputs y = [q_e, q_r] at
+    times t and the controller's held row at each [tau (the demand), xc, nu_c, *outputs,
+    and with sensors the measurement q_meas, nu_meas]."""
+    descriptor = scenario.descriptor
+    sizes = dict(output_layout(descriptor))
+    names = list(descriptor.built.outputs)
+    widths = [2, len(descriptor.state_names), 2, *(sizes[name] for name in names)]
     if not scenario.sensors.ideal:
         names += list(MEASUREMENT_UNITS)
+        widths += [len(units) for units in MEASUREMENT_UNITS.values()]
+    demand, xc, nu_c, *extra = np.split(held, np.cumsum(widths)[:-1], axis=1)
+    limit = np.array(scenario.tau_max)
+    tau = np.clip(demand, -limit, limit)  # what the wheels get
     return SimulationResult(scenario, t, Y[:, 0:3], y[:, 3:6], y[:, 0:3], Y[:, 3:5], nu_c,
                             tau, disturbance(scenario, t), xc,
                             dict(zip(names, extra, strict=True)), steps)

@@ -25,20 +25,7 @@
 #include <math.h>
 #include <stddef.h>
 
-typedef long long dcl_int; /* casadi_int of the generated code */
-typedef int (*dcl_fn)(const double** arg, double** res, dcl_int* iw, double* w, int mem);
-
-#define DCL_DOPRI5 0
-#define DCL_RK4 1
-
-#define DCL_OK 0
-#define DCL_FULL 1           /* the solution buffer is full */
-#define DCL_DIVERGED 2       /* a state is not finite or beyond x_limit */
-#define DCL_STEP_UNDERFLOW 3 /* the step size fell below its floor */
-#define DCL_FN_FAILED 4      /* the system function returned non-zero */
-
-/* Doubles of work needed for nx states and ny outputs. */
-#define DCL_WORK(nx, ny) (16 * (nx) + (ny))
+#include "dcl_integrate.h"
 
 typedef struct {
   dcl_fn f;

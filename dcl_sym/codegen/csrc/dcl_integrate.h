@@ -1,0 +1,34 @@
+/* dcl_integrate.h -- what the stepping loop (dcl_integrate.c) and the sampled loop
+ * (dcl_sampled.c) of dcl_sym's compiled simulation share: the calling convention of the
+ * generated functions, the status codes and the stepping loop itself. */
+#ifndef DCL_INTEGRATE_H
+#define DCL_INTEGRATE_H
+
+typedef long long dcl_int; /* casadi_int of the generated code */
+typedef int (*dcl_fn)(const double** arg, double** res, dcl_int* iw, double* w, int mem);
+
+#define DCL_DOPRI5 0
+#define DCL_RK4 1
+
+#define DCL_OK 0
+#define DCL_FULL 1           /* the solution buffer is full */
+#define DCL_DIVERGED 2       /* a state is not finite or beyond x_limit */
+#define DCL_STEP_UNDERFLOW 3 /* the step size fell below its floor */
+#define DCL_FN_FAILED 4      /* the system function returned non-zero */
+#define DCL_FIRMWARE 5       /* the firmware step returned a status other than OK */
+#define DCL_STATE_DIVERGED 6 /* the sampled controller's state is not finite or too large */
+#define DCL_OUT_OF_BOUNDS 7  /* speed, turn rate, heading error or torque out of bounds */
+
+/* Doubles of work needed for nx states and ny outputs. */
+#define DCL_WORK(nx, ny) (16 * (nx) + (ny))
+
+int dcl_integrate(dcl_fn f, const double** arg, double** res, dcl_int* iw, double* w,
+                  int nx, int ny, int seg_arg, int nu,
+                  int method, double rtol, double atol, double h_max, double h,
+                  double* h_next, int n_sub, double x_limit,
+                  const double* x0, int n_seg, const double* breaks, const double* seg_u,
+                  long n_rec, const double* t_rec, double* x_rec, double* y_rec,
+                  long cap, double* t_sol, double* x_sol, double* y_sol,
+                  long* counts, double* t_reached, double* x_end, double* work);
+
+#endif

@@ -1,0 +1,354 @@
+/* dcl_sampled.c -- the sampled loop of dcl_sym's compiled simulation.
+ *
+ * Hand-written (not generated), compiled with dcl_integrate.c and the generated C.  At
+ * each sample instant t_k of a run:
+ *
+ *   1. the reference at t_k (the generated reference function);
+ *   2. what the sensors measure (dcl_sensors: white noise drawn by the caller, the
+ *      velocity from quantized wheel encoders, a delay of whole samples), or the truth;
+ *   3. the controller step: the generated CasADi step
+ *      (q, nu, ref, xc, p, dt) -> (tau, xc_new, q_e, nu_c, *outputs), or the shipped
+ *      firmware step through a function pointer on its caller-owned structs (in float or
+ *      double, at byte offsets the caller gives);
+ *   4. the plant integrated by dcl_integrate with the torque held up to t_{k+1}, landing
+ *      on every disturbance switch, the record filled inside the interval;
+ *   5. the checks of the run: the controller state finite and within x_limit, the
+ *      integrator's status, the speed, turn rate, heading error and applied torque
+ *      within their bounds; the first that fails stops the run with its status and
+ *      the sample it failed at (the caller words the error).
+ *
+ * The solution is every accepted step (an interval's end is the next one's start); the
+ * controller's outputs are held per sample (one row of `width` doubles: tau, xc, nu_c,
+ * the controller's own outputs, and with sensors the measurement the step was given).
+ * No dynamic memory: the caller owns every buffer.
+ */
+#include <math.h>
+#include <string.h>
+
+#include "dcl_integrate.h"
+
+#define NX 6 /* the plant's state: x, y, theta, v, omega, theta_r */
+#define NY 6 /* its outputs: q_e, q_r */
+
+/* ---- sensors ---------------------------------------------------------------------- */
+
+typedef struct {
+  double q_noise[3], nu_noise[2]; /* standard deviations [m, m, rad], [m/s, rad/s] */
+  int noisy, ticks, delay;        /* noise on?, encoder ticks per turn (0: none), samples */
+  double R, r;                    /* the controller's model: half track, wheel radius [m] */
+  double plant_R, plant_r;        /* the plant's [m] */
+  double phi[2];                  /* true wheel angles (left, right) [rad] */
+  double counts[2];               /* encoder counts at the last sample */
+  double t_last;                  /* time of the last sample [s] */
+  int has_last;                   /* a sample was taken */
+  long n;                         /* measurements so far */
+  double* history;                /* 5 per measurement: q, nu before the delay */
+} dcl_sensors;
+
+/* nu from the change of the wheels' counts since the last sample (0 at the first). */
+static void encoders(dcl_sensors* s, double t, double* nu) {
+  const double pi = 3.141592653589793;
+  double resolution = 2 * pi / s->ticks, counts[2], speeds[2] = {0.0, 0.0};
+  int i;
+  for (i = 0; i < 2; ++i) {
+    counts[i] = floor(s->phi[i] / resolution);
+    if (s->has_last) speeds[i] = (counts[i] - s->counts[i]) * resolution / (t - s->t_last);
+    s->counts[i] = counts[i];
+  }
+  s->t_last = t;
+  s->has_last = 1;
+  /* phi_dot_l = (v - R omega) / r, phi_dot_r = (v + R omega) / r */
+  nu[0] = s->r * (speeds[0] + speeds[1]) / 2;
+  nu[1] = s->r * (speeds[1] - speeds[0]) / (2 * s->R);
+}
+
+/* The measurement at t of the true plant state Y (q = Y[0:3], nu = Y[3:5]), with the
+ * draws z (5 standard normals; unused without noise): writes into `given` the one of
+ * sample max(n - delay, 0). */
+void dcl_sensors_measure(dcl_sensors* s, double t, const double* Y, const double* z,
+                         double* given) {
+  double* m = s->history + 5 * s->n;
+  long k;
+  int i;
+  for (i = 0; i < 5; ++i) m[i] = Y[i];
+  if (s->ticks) encoders(s, t, m + 3);
+  if (s->noisy) {
+    for (i = 0; i < 3; ++i) m[i] = m[i] + s->q_noise[i] * z[i];
+    for (i = 0; i < 2; ++i) m[3 + i] = m[3 + i] + s->nu_noise[i] * z[3 + i];
+  }
+  k = s->n > s->delay ? s->n - s->delay : 0;
+  ++s->n;
+  for (i = 0; i < 5; ++i) given[i] = s->history[5 * k + i];
+}
+
+/* The mean wheel travel over rows [lo, lo + m) of the trapezoid terms
+ * (t[i+1] - t[i]) (v[i+1] + v[i]) / 2, summed in numpy's pairwise order (np.sum), so
+ * that the counts are those of the same sum taken in NumPy. */
+static double travel(const double* t, const double* Y, long lo, long m) {
+  double r[8], res = 0.0;
+  long i, j;
+#define TERM(i) ((t[(i) + 1] - t[i]) * (Y[((i) + 1) * NX + 3] + Y[(i) * NX + 3]) / 2)
+  if (m < 8) {
+    for (i = 0; i < m; ++i) res += TERM(lo + i);
+    return res;
+  }
+  if (m <= 128) {
+    for (j = 0; j < 8; ++j) r[j] = TERM(lo + j);
+    for (i = 8; i < m - m % 8; i += 8)
+      for (j = 0; j < 8; ++j) r[j] += TERM(lo + i + j);
+    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
+    for (; i < m; ++i) res += TERM(lo + i);
+    return res;
+  }
+#undef TERM
+  i = m / 2;
+  i -= i % 8;
+  return travel(t, Y, lo, i) + travel(t, Y, lo + i, m - i);
+}
+
+/* Integrate the true wheel angles over n >= 2 rows (t, Y) of the plant's solution: the
+ * turn of the wheels exact (the change of theta), their mean travel the trapezoid of v. */
+void dcl_sensors_advance(dcl_sensors* s, long n, const double* t, const double* Y) {
+  double distance = travel(t, Y, 0, n - 1), turn = Y[(n - 1) * NX + 2] - Y[2];
+  s->phi[0] += (distance - s->plant_R * turn) / s->plant_r;
+  s->phi[1] += (distance + s->plant_R * turn) / s->plant_r;
+}
+
+/* ---- the controller step ---------------------------------------------------------- */
+
+typedef int (*dcl_firmware_step)(const void* cfg, void* state, const void* in, void* out);
+
+typedef struct {
+  /* the generated step (q, nu, ref, xc, p, dt) -> (tau, xc_new, q_e, nu_c, *outputs) and
+   * its work arrays (arg[4] = p set by the caller), or f = NULL */
+  dcl_fn f;
+  const double** arg;
+  double** res;
+  dcl_int* iw;
+  double* w;
+  int n_out;
+  const int* sizes; /* of its outputs */
+  /* the firmware step on its structs, or fw = NULL */
+  dcl_firmware_step fw;
+  const void* cfg;
+  void* state;
+  void* in;
+  void* out;
+  int real_size;          /* bytes of its real: 4 (float) or 8 (double) */
+  const long* in_offsets; /* bytes into *in of q, nu, ref, dt */
+  int n_pieces;
+  const long* pieces; /* the held row from its structs: (0: out, 1: state; byte offset;
+                         count) each */
+} dcl_controller;
+
+static void put(void* base, long offset, int real_size, int n, const double* v) {
+  int i;
+  if (real_size == 4)
+    for (i = 0; i < n; ++i) ((float*)((char*)base + offset))[i] = (float)v[i];
+  else
+    memcpy((char*)base + offset, v, sizeof(double) * n);
+}
+
+static void get(const void* base, long offset, int real_size, int n, double* v) {
+  int i;
+  if (real_size == 4)
+    for (i = 0; i < n; ++i) v[i] = ((const float*)((const char*)base + offset))[i];
+  else
+    memcpy(v, (const char*)base + offset, sizeof(double) * n);
+}
+
+/* One step on (q, nu, ref, xc, dt): the row [tau, xc_new, nu_c, *outputs]. Returns the
+ * generated function's status (DCL_FN_FAILED) or DCL_FIRMWARE with *fw_status. */
+static int controller_step(const dcl_controller* c, const double* q, const double* nu,
+                           const double* ref, const double* xc, double dt, double* row,
+                           int* fw_status) {
+  int i, at = 0;
+  if (c->f) {
+    c->arg[0] = q; c->arg[1] = nu; c->arg[2] = ref; c->arg[3] = xc; c->arg[5] = &dt;
+    for (i = 0; i < c->n_out; ++i) { /* the row without q_e (output 2) */
+      c->res[i] = i == 2 ? NULL : row + at;
+      if (i != 2) at += c->sizes[i];
+    }
+    return c->f(c->arg, c->res, c->iw, c->w, 0) ? DCL_FN_FAILED : DCL_OK;
+  }
+  put(c->in, c->in_offsets[0], c->real_size, 3, q);
+  put(c->in, c->in_offsets[1], c->real_size, 2, nu);
+  put(c->in, c->in_offsets[2], c->real_size, 9, ref);
+  put(c->in, c->in_offsets[3], c->real_size, 1, &dt);
+  *fw_status = c->fw(c->cfg, c->state, c->in, c->out);
+  if (*fw_status) return DCL_FIRMWARE;
+  for (i = 0; i < c->n_pieces; ++i) {
+    const long* piece = c->pieces + 3 * i;
+    get(piece[0] ? c->state : c->out, piece[1], c->real_size, (int)piece[2], row + at);
+    at += (int)piece[2];
+  }
+  return DCL_OK;
+}
+
+/* ---- the loop --------------------------------------------------------------------- */
+
+typedef struct {
+  /* the plant (t, Y, tau, tau_d, p_plant) -> (Y_dot, [q_e, q_r]) and its work arrays
+   * (arg[4] = p_plant set by the caller) */
+  dcl_fn plant;
+  const double** plant_arg;
+  double** plant_res;
+  dcl_int* plant_iw;
+  double* plant_w;
+  /* the reference t -> signals (x_r, y_r, then the rates of ref) */
+  dcl_fn reference;
+  const double** ref_arg;
+  double** ref_res;
+  dcl_int* ref_iw;
+  double* ref_w;
+  dcl_controller* controller;
+  dcl_sensors* sensors; /* NULL: the step gets the truth */
+  const double* noise;  /* 5 standard normal draws per sample (with noisy sensors) */
+  int n_xc, width;      /* the controller state's size; the held row's */
+  int method;
+  double rtol, atol, h_max, h, x_limit;
+  double bounds[4]; /* speed [m/s], turn rate [rad/s], heading error [rad], torque [N m] */
+  double tau_max[2];
+  long n_samples;         /* sample intervals */
+  const double* samples;  /* n_samples + 1 instants */
+  long n_switches;        /* disturbance switches inside the run */
+  const double* switches; /* their times, increasing */
+  const double* tau_d;    /* (n_switches + 1) x 2: the disturbance between them */
+  long n_rec;
+  const double* t_rec;
+  double* x_rec;
+  double* y_rec;
+  long cap; /* rows of t_sol, x_sol, y_sol */
+  double* t_sol;
+  double* x_sol;
+  double* y_sol;
+  double* held;     /* n_samples x width */
+  long* sol_rows;   /* the solution's rows of each interval */
+  long* rec_rows;   /* the record's */
+  const double* y0; /* the plant's state at t = 0 */
+  double* xc;       /* n_xc: the controller state at t = 0; on return the last */
+  double* scratch;  /* DCL_WORK(NX, NY) + 2 n_switches + 64 doubles */
+  /* on return */
+  long n_sol, accepted; /* rows of the solution, accepted steps */
+  long failed, first;   /* the sample it stopped at, the first row of its interval */
+  int fw_status;
+  double t_reached;
+  double* x_end; /* NX: the plant's state where it stopped */
+} dcl_sampled_run;
+
+/* The controller state and the applied torque of a row within their bounds. */
+static int state_within(const double* xc, int n, double limit) {
+  int i;
+  for (i = 0; i < n; ++i)
+    if (!(fabs(xc[i]) <= limit)) return 0;
+  return 1;
+}
+
+static double applied(double tau, double limit) { /* np.clip: NaN stays NaN */
+  return tau < -limit ? -limit : (tau > limit ? limit : tau);
+}
+
+static int within_bounds(const dcl_sampled_run* run, long first, long n, const double* tau) {
+  long i;
+  const double* b = run->bounds;
+  if (!(fabs(applied(tau[0], run->tau_max[0])) <= b[3]) ||
+      !(fabs(applied(tau[1], run->tau_max[1])) <= b[3]))
+    return 0;
+  for (i = first; i < first + n; ++i)
+    if (!(fabs(run->x_sol[i * NX + 3]) <= b[0]) || !(fabs(run->x_sol[i * NX + 4]) <= b[1]) ||
+        !(fabs(run->y_sol[i * NY + 2]) <= b[2]))
+      return 0;
+  return 1;
+}
+
+/* The breaks t0 < switches < t1 and the disturbance between them; *seg: the segment of
+ * the run t0 lies in, advanced past the switches taken. */
+static int interval_breaks(const dcl_sampled_run* run, double t0, double t1, long* seg,
+                           double* breaks, double* seg_u) {
+  int n = 0;
+  while (*seg < run->n_switches && run->switches[*seg] <= t0) ++*seg;
+  breaks[0] = t0;
+  for (;;) {
+    seg_u[2 * n] = run->tau_d[2 * *seg];
+    seg_u[2 * n + 1] = run->tau_d[2 * *seg + 1];
+    ++n;
+    if (*seg < run->n_switches && run->switches[*seg] < t1) {
+      breaks[n] = run->switches[(*seg)++];
+    } else {
+      breaks[n] = t1;
+      return n;
+    }
+  }
+}
+
+/* Run the sampled loop (see the file comment); returns DCL_OK or the status it stopped
+ * with (run->failed: the sample). */
+int dcl_sampled(dcl_sampled_run* run) {
+  double Y[NX], q[3], nu[2], ref[9], signals[16], given[5], tau[2], t_reached, h_next;
+  double *work = run->scratch, *breaks = work + DCL_WORK(NX, NY);
+  double* seg_u = breaks + run->n_switches + 2;
+  double h = run->h, last = 0.0;
+  long k, seg = 0, rec = 0, row = 0, counts[4];
+  int i, status;
+  memcpy(Y, run->y0, sizeof Y);
+  run->accepted = 0;
+  run->plant_arg[2] = tau;
+  for (k = 0; k < run->n_samples; ++k) {
+    double t0 = run->samples[k], t1 = run->samples[k + 1], *held = run->held + k * run->width;
+    long rec_end = rec;
+    int n_seg;
+    run->failed = k;
+    run->first = row;
+    run->t_reached = t0;
+    run->ref_arg[0] = &t0;
+    run->ref_res[0] = signals;
+    if (run->reference(run->ref_arg, run->ref_res, run->ref_iw, run->ref_w, 0))
+      return DCL_FN_FAILED;
+    ref[0] = signals[0]; ref[1] = signals[1]; ref[2] = Y[5];
+    for (i = 2; i < 8; ++i) ref[i + 1] = signals[i];
+    if (run->sensors) {
+      dcl_sensors_measure(run->sensors, t0, Y, run->noise ? run->noise + 5 * k : NULL, given);
+      memcpy(q, given, sizeof q);
+      memcpy(nu, given + 3, sizeof nu);
+      memcpy(held + run->width - 5, given, sizeof given);
+    } else {
+      memcpy(q, Y, sizeof q);
+      memcpy(nu, Y + 3, sizeof nu);
+    }
+    status = controller_step(run->controller, q, nu, ref, run->xc, t0 - last, held,
+                             &run->fw_status);
+    if (status) return status;
+    memcpy(run->xc, held + 2, sizeof(double) * run->n_xc);
+    memcpy(tau, held, sizeof tau);
+    last = t0;
+    n_seg = interval_breaks(run, t0, t1, &seg, breaks, seg_u);
+    if (k == run->n_samples - 1) rec_end = run->n_rec;
+    else while (rec_end < run->n_rec && run->t_rec[rec_end] < t1) ++rec_end;
+    if (!state_within(run->xc, run->n_xc, run->x_limit)) return DCL_STATE_DIVERGED;
+    status = dcl_integrate(run->plant, run->plant_arg, run->plant_res, run->plant_iw,
+                           run->plant_w, NX, NY, 3, 2, run->method, run->rtol, run->atol,
+                           run->h_max, h, &h_next, 1, run->x_limit, Y, n_seg, breaks, seg_u,
+                           rec_end - rec, run->t_rec + rec, run->x_rec + rec * NX,
+                           run->y_rec ? run->y_rec + rec * NY : NULL, run->cap - row,
+                           run->t_sol + row, run->x_sol + row * NX, run->y_sol + row * NY,
+                           counts, &t_reached, run->x_end, work);
+    run->n_sol = row + counts[0];
+    if (status) {
+      run->t_reached = t_reached;
+      return status;
+    }
+    if (!within_bounds(run, row, counts[0], tau)) return DCL_OUT_OF_BOUNDS;
+    if (run->method == DCL_DOPRI5) h = h_next;
+    run->accepted += counts[1];
+    if (run->sensors)
+      dcl_sensors_advance(run->sensors, counts[0], run->t_sol + row, run->x_sol + row * NX);
+    /* the interval's end is the next one's start */
+    run->sol_rows[k] = k == run->n_samples - 1 ? counts[0] : counts[0] - 1;
+    run->rec_rows[k] = rec_end - rec;
+    row += run->sol_rows[k];
+    rec = rec_end;
+    memcpy(Y, run->x_end, sizeof Y);
+  }
+  run->t_reached = run->samples[run->n_samples];
+  return DCL_OK;
+}
