@@ -12,6 +12,9 @@ from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
 from dcl_sym.sim.simulator import initial_state
 from dcl_sym.sim.timeline import record_times
 from tests.sim.conftest import SAMPLED, SHORT
+from tests.sim.sampled_cases import REFERENCE
+from tests.sim.sampled_cases import cases as sampled_cases
+from tests.sim.sampled_cases import failing as failing_sampled_cases
 
 
 def test_record_grid_is_uniform_plus_every_switch_and_the_end():
@@ -306,3 +309,34 @@ def test_a_sample_within_rounding_of_a_switch_is_the_switch(simulator):
                        left=Disturbance(20.0, ((0.015, 0.1, 40.0),)))
     result = simulator.run(scenario)
     assert 0.015 in result.t and 9 * (1 / 600) not in result.t
+
+
+# The compiled sampled loop against the Python loop it replaced (tests/sim/sampled_cases.py)
+
+@pytest.fixture(scope="module")
+def sampled_reference():
+    return np.load(REFERENCE)
+
+
+@pytest.mark.parametrize("name", list(sampled_cases()))
+def test_the_compiled_sampled_loop_is_the_python_loop_it_replaced(simulator, sampled_reference,
+                                                                 name):
+    result = simulator.run(sampled_cases()[name])
+    assert result.steps == int(sampled_reference[f"{name}/steps"])
+    for view, run in (("record", result), ("solution", result.solution or result)):
+        arrays = run.arrays()
+        keys = {k.split("/")[2] for k in sampled_reference.files
+                if k.startswith(f"{name}/{view}/")}
+        assert set(arrays) == keys
+        for key in keys:
+            np.testing.assert_allclose(arrays[key], sampled_reference[f"{name}/{view}/{key}"],
+                                       rtol=0, atol=1e-12, err_msg=f"{name} {view} {key}")
+
+
+@pytest.mark.parametrize("name", list(failing_sampled_cases()))
+def test_the_compiled_sampled_loop_stops_with_the_python_loops_errors(simulator,
+                                                                     sampled_reference, name):
+    expected = str(sampled_reference[f"{name}/error"])
+    with pytest.raises(SimulationError) as caught:
+        simulator.run(failing_sampled_cases()[name])
+    assert f"SimulationError: {caught.value}" == expected
