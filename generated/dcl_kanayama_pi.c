@@ -31,6 +31,7 @@ extern "C" {
 /* Add prefix to internal symbols */
 #define casadi_f0 CASADI_PREFIX(f0)
 #define casadi_f1 CASADI_PREFIX(f1)
+#define casadi_f10 CASADI_PREFIX(f10)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -69,6 +70,16 @@ extern "C" {
 
 casadi_real casadi_sign(casadi_real x) { return x<0 ? -1 : x>0 ? 1 : x;}
 
+casadi_real casadi_fabs(casadi_real x) {
+  (void)x;
+/* Pre-c99 compatibility */
+#if __STDC_VERSION__ < 199901L
+  return x>0 ? x : -x;
+#else
+  return fabs(x);
+#endif
+}
+
 casadi_real casadi_sq(casadi_real x) { return x*x;}
 
 casadi_real casadi_fmax(casadi_real x, casadi_real y) {
@@ -88,16 +99,6 @@ casadi_real casadi_fmin(casadi_real x, casadi_real y) {
   return x<y ? x : y;
 #else
   return fmin(x, y);
-#endif
-}
-
-casadi_real casadi_fabs(casadi_real x) {
-  (void)x;
-/* Pre-c99 compatibility */
-#if __STDC_VERSION__ < 199901L
-  return x>0 ? x : -x;
-#else
-  return fabs(x);
 #endif
 }
 
@@ -488,8 +489,291 @@ CASADI_SYMBOL_EXPORT int dcl_controller_step_kanayama_pi_work_bytes(casadi_int *
   return 0;
 }
 
-/* dcl_sys_figure_eight_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[8])->(X_dot[8],y[12]) */
+/* dcl_controller_step_limited_kanayama_pi:(q[3],nu[2],ref[9],xc[2],p[11],dt,tau_max[2])->(tau[2],xc_new[2],q_e[3],nu_c[2],e_wheel[2]) */
 static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33;
+  a00=arg[4]? arg[4][10] : 0;
+  a01=arg[2]? arg[2][3] : 0;
+  a02=1.;
+  a03=arg[2]? arg[2][2] : 0;
+  a04=arg[0]? arg[0][2] : 0;
+  a03=(a03-a04);
+  a05=2.;
+  a05=(a03/a05);
+  a06=sin(a05);
+  a07=(2.*a06);
+  a06=(a07*a06);
+  a06=(a02-a06);
+  a06=(a01*a06);
+  a08=arg[4]? arg[4][5] : 0;
+  a09=cos(a04);
+  a10=arg[2]? arg[2][0] : 0;
+  a11=arg[0]? arg[0][0] : 0;
+  a10=(a10-a11);
+  a11=(a09*a10);
+  a04=sin(a04);
+  a12=arg[2]? arg[2][1] : 0;
+  a13=arg[0]? arg[0][1] : 0;
+  a12=(a12-a13);
+  a13=(a04*a12);
+  a11=(a11+a13);
+  a08=(a08*a11);
+  a06=(a06+a08);
+  a08=arg[4]? arg[4][3] : 0;
+  a13=(a06/a08);
+  a14=arg[4]? arg[4][2] : 0;
+  a14=(a14/a08);
+  a15=arg[2]? arg[2][4] : 0;
+  a16=arg[4]? arg[4][6] : 0;
+  a09=(a09*a12);
+  a04=(a04*a10);
+  a09=(a09-a04);
+  a16=(a16*a09);
+  a04=arg[4]? arg[4][7] : 0;
+  a05=cos(a05);
+  a07=(a07*a05);
+  a04=(a04*a07);
+  a16=(a16+a04);
+  a01=(a01*a16);
+  a15=(a15+a01);
+  a01=(a14*a15);
+  a16=(a13-a01);
+  a04=casadi_sign(a16);
+  a04=(a00*a04);
+  a07=arg[4]? arg[4][8] : 0;
+  a05=arg[1]? arg[1][0] : 0;
+  a05=(a05/a08);
+  a08=arg[1]? arg[1][1] : 0;
+  a14=(a14*a08);
+  a08=(a05-a14);
+  a16=(a16-a08);
+  a08=(a07*a16);
+  a04=(a04+a08);
+  a08=arg[4]? arg[4][9] : 0;
+  a10=0.;
+  a12=arg[3]? arg[3][0] : 0;
+  a17=arg[5]? arg[5][0] : 0;
+  a18=(a17*a16);
+  a19=(a12+a18);
+  a20=(a08*a19);
+  a20=(a04+a20);
+  a21=casadi_fabs(a20);
+  a22=arg[6]? arg[6][0] : 0;
+  a23=(a21-a22);
+  a24=(a10<a23);
+  a24=(a24?a23:0);
+  a13=(a13+a01);
+  a01=casadi_sign(a13);
+  a00=(a00*a01);
+  a05=(a05+a14);
+  a13=(a13-a05);
+  a07=(a07*a13);
+  a00=(a00+a07);
+  a07=arg[3]? arg[3][1] : 0;
+  a17=(a17*a13);
+  a05=(a07+a17);
+  a14=(a08*a05);
+  a14=(a00+a14);
+  a01=casadi_fabs(a14);
+  a23=arg[6]? arg[6][1] : 0;
+  a25=(a01-a23);
+  a26=(a10<a25);
+  a26=(a26?a25:0);
+  a24=(a24+a26);
+  a26=(a10<a24);
+  a25=(a08*a12);
+  a25=(a04+a25);
+  a27=casadi_fabs(a25);
+  a27=(a27-a22);
+  a28=(a10<a27);
+  a28=(a28?a27:0);
+  a27=(a08*a07);
+  a27=(a00+a27);
+  a29=casadi_fabs(a27);
+  a29=(a29-a23);
+  a30=(a10<a29);
+  a30=(a30?a29:0);
+  a28=(a28+a30);
+  a30=(a10<a28);
+  a28=(a28<a24);
+  a24=(a28?a12:0);
+  a29=(!a28);
+  a31=(a29?a19:0);
+  a24=(a24+a31);
+  a24=(a30?a24:0);
+  a31=(!a30);
+  a01=(a23<a01);
+  a32=(a10<a14);
+  a33=(a32?a23:0);
+  a32=(!a32);
+  a23=(-a23);
+  a32=(a32?a23:0);
+  a33=(a33+a32);
+  a33=(a33-a27);
+  a14=(a14-a27);
+  a33=(a33/a14);
+  a21=(a22<a21);
+  a14=(a10<a20);
+  a27=(a14?a22:0);
+  a14=(!a14);
+  a22=(-a22);
+  a14=(a14?a22:0);
+  a27=(a27+a14);
+  a27=(a27-a25);
+  a20=(a20-a25);
+  a27=(a27/a20);
+  a20=(a27<a02);
+  a21=(a21&&a20);
+  a27=(a21?a27:0);
+  a21=(!a21);
+  a21=(a21?a02:0);
+  a27=(a27+a21);
+  a21=(a33<a27);
+  a01=(a01&&a21);
+  a33=(a01?a33:0);
+  a01=(!a01);
+  a01=(a01?a27:0);
+  a33=(a33+a01);
+  a10=(a10<a33);
+  a18=(a33*a18);
+  a18=(a10?a18:0);
+  a12=(a12+a18);
+  a12=(a31?a12:0);
+  a24=(a24+a12);
+  a24=(a26?a24:0);
+  a12=(!a26);
+  a19=(a12?a19:0);
+  a24=(a24+a19);
+  a19=(a08*a24);
+  a04=(a04+a19);
+  if (res[0]!=0) res[0][0]=a04;
+  a28=(a28?a07:0);
+  a29=(a29?a05:0);
+  a28=(a28+a29);
+  a30=(a30?a28:0);
+  a33=(a33*a17);
+  a10=(a10?a33:0);
+  a07=(a07+a10);
+  a31=(a31?a07:0);
+  a30=(a30+a31);
+  a26=(a26?a30:0);
+  a12=(a12?a05:0);
+  a26=(a26+a12);
+  a08=(a08*a26);
+  a00=(a00+a08);
+  if (res[0]!=0) res[0][1]=a00;
+  if (res[1]!=0) res[1][0]=a24;
+  if (res[1]!=0) res[1][1]=a26;
+  if (res[2]!=0) res[2][0]=a11;
+  if (res[2]!=0) res[2][1]=a09;
+  if (res[2]!=0) res[2][2]=a03;
+  if (res[3]!=0) res[3][0]=a06;
+  if (res[3]!=0) res[3][1]=a15;
+  if (res[4]!=0) res[4][0]=a16;
+  if (res[4]!=0) res[4][1]=a13;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_controller_step_limited_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f2(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_controller_step_limited_kanayama_pi_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_controller_step_limited_kanayama_pi_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_controller_step_limited_kanayama_pi_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_controller_step_limited_kanayama_pi_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_controller_step_limited_kanayama_pi_n_in(void) { return 7;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_controller_step_limited_kanayama_pi_n_out(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_controller_step_limited_kanayama_pi_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_controller_step_limited_kanayama_pi_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "nu";
+    case 2: return "ref";
+    case 3: return "xc";
+    case 4: return "p";
+    case 5: return "dt";
+    case 6: return "tau_max";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_controller_step_limited_kanayama_pi_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "tau";
+    case 1: return "xc_new";
+    case 2: return "q_e";
+    case 3: return "nu_c";
+    case 4: return "e_wheel";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_controller_step_limited_kanayama_pi_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s1;
+    case 2: return casadi_s2;
+    case 3: return casadi_s1;
+    case 4: return casadi_s3;
+    case 5: return casadi_s4;
+    case 6: return casadi_s1;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_controller_step_limited_kanayama_pi_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s1;
+    case 1: return casadi_s1;
+    case 2: return casadi_s0;
+    case 3: return casadi_s1;
+    case 4: return casadi_s1;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_controller_step_limited_kanayama_pi_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 7;
+  if (sz_res) *sz_res = 5;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_controller_step_limited_kanayama_pi_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 7*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 5*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_sys_figure_eight_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[8])->(X_dot[8],y[12]) */
+static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -691,7 +975,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f2(arg, res, iw, w, mem);
+  return casadi_f3(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_kanayama_pi_checkout(void) {
@@ -776,7 +1060,7 @@ CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_kanayama_pi_work_bytes(casadi_int 
 }
 
 /* dcl_sys_circle_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[8])->(X_dot[8],y[12]) */
-static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -976,7 +1260,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_circle_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f3(arg, res, iw, w, mem);
+  return casadi_f4(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_circle_kanayama_pi_checkout(void) {
@@ -1061,7 +1345,7 @@ CASADI_SYMBOL_EXPORT int dcl_sys_circle_kanayama_pi_work_bytes(casadi_int *sz_ar
 }
 
 /* dcl_sys_figure_eight_slow_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[8])->(X_dot[8],y[12]) */
-static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -1268,7 +1552,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_slow_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f4(arg, res, iw, w, mem);
+  return casadi_f5(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_slow_kanayama_pi_checkout(void) {
@@ -1353,7 +1637,7 @@ CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_slow_kanayama_pi_work_bytes(casadi
 }
 
 /* dcl_sys_figure_eight_reverse_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[8])->(X_dot[8],y[12]) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -1555,7 +1839,7 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f6(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_kanayama_pi_checkout(void) {
@@ -1640,7 +1924,7 @@ CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_kanayama_pi_work_bytes(cas
 }
 
 /* dcl_sys_limited_figure_eight_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[8])->(X_dot[8],y[12]) */
-static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -2031,7 +2315,7 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f6(arg, res, iw, w, mem);
+  return casadi_f7(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_kanayama_pi_checkout(void) {
@@ -2116,7 +2400,7 @@ CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_kanayama_pi_work_bytes(cas
 }
 
 /* dcl_sys_limited_circle_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[8])->(X_dot[8],y[12]) */
-static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -2498,7 +2782,7 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_circle_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f7(arg, res, iw, w, mem);
+  return casadi_f8(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_circle_kanayama_pi_checkout(void) {
@@ -2583,7 +2867,7 @@ CASADI_SYMBOL_EXPORT int dcl_sys_limited_circle_kanayama_pi_work_bytes(casadi_in
 }
 
 /* dcl_sys_limited_figure_eight_slow_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[8])->(X_dot[8],y[12]) */
-static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -2975,7 +3259,7 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_slow_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f8(arg, res, iw, w, mem);
+  return casadi_f9(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_slow_kanayama_pi_checkout(void) {
@@ -3060,7 +3344,7 @@ CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_slow_kanayama_pi_work_byte
 }
 
 /* dcl_sys_limited_figure_eight_reverse_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[8])->(X_dot[8],y[12]) */
-static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -3451,7 +3735,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_reverse_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f9(arg, res, iw, w, mem);
+  return casadi_f10(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_reverse_kanayama_pi_checkout(void) {

@@ -53,6 +53,24 @@ int dcl_controller_step_kanayama_pi_work_bytes(casadi_int *sz_arg, casadi_int* s
 #define dcl_controller_step_kanayama_pi_SZ_RES 5
 #define dcl_controller_step_kanayama_pi_SZ_IW 0
 #define dcl_controller_step_kanayama_pi_SZ_W 0
+int dcl_controller_step_limited_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int dcl_controller_step_limited_kanayama_pi_checkout(void);
+void dcl_controller_step_limited_kanayama_pi_release(int mem);
+void dcl_controller_step_limited_kanayama_pi_incref(void);
+void dcl_controller_step_limited_kanayama_pi_decref(void);
+casadi_int dcl_controller_step_limited_kanayama_pi_n_in(void);
+casadi_int dcl_controller_step_limited_kanayama_pi_n_out(void);
+casadi_real dcl_controller_step_limited_kanayama_pi_default_in(casadi_int i);
+const char* dcl_controller_step_limited_kanayama_pi_name_in(casadi_int i);
+const char* dcl_controller_step_limited_kanayama_pi_name_out(casadi_int i);
+const casadi_int* dcl_controller_step_limited_kanayama_pi_sparsity_in(casadi_int i);
+const casadi_int* dcl_controller_step_limited_kanayama_pi_sparsity_out(casadi_int i);
+int dcl_controller_step_limited_kanayama_pi_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int dcl_controller_step_limited_kanayama_pi_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define dcl_controller_step_limited_kanayama_pi_SZ_ARG 7
+#define dcl_controller_step_limited_kanayama_pi_SZ_RES 5
+#define dcl_controller_step_limited_kanayama_pi_SZ_IW 0
+#define dcl_controller_step_limited_kanayama_pi_SZ_W 0
 int dcl_sys_figure_eight_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int dcl_sys_figure_eight_kanayama_pi_checkout(void);
 void dcl_sys_figure_eight_kanayama_pi_release(int mem);

@@ -31,6 +31,7 @@ extern "C" {
 /* Add prefix to internal symbols */
 #define casadi_f0 CASADI_PREFIX(f0)
 #define casadi_f1 CASADI_PREFIX(f1)
+#define casadi_f10 CASADI_PREFIX(f10)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -71,6 +72,16 @@ extern "C" {
 
 casadi_real casadi_sq(casadi_real x) { return x*x;}
 
+casadi_real casadi_fabs(casadi_real x) {
+  (void)x;
+/* Pre-c99 compatibility */
+#if __STDC_VERSION__ < 199901L
+  return x>0 ? x : -x;
+#else
+  return fabs(x);
+#endif
+}
+
 casadi_real casadi_fmax(casadi_real x, casadi_real y) {
   (void)x; (void)y;
 /* Pre-c99 compatibility */
@@ -92,16 +103,6 @@ casadi_real casadi_fmin(casadi_real x, casadi_real y) {
 }
 
 casadi_real casadi_sign(casadi_real x) { return x<0 ? -1 : x>0 ? 1 : x;}
-
-casadi_real casadi_fabs(casadi_real x) {
-  (void)x;
-/* Pre-c99 compatibility */
-#if __STDC_VERSION__ < 199901L
-  return x>0 ? x : -x;
-#else
-  return fabs(x);
-#endif
-}
 
 /* Configuration this file was compiled with */
 CASADI_SYMBOL_EXPORT void dcl_paper_casadi_version(int* major, int* minor, int* patch) {
@@ -1104,8 +1105,677 @@ CASADI_SYMBOL_EXPORT int dcl_controller_step_paper_work_bytes(casadi_int *sz_arg
   return 0;
 }
 
-/* dcl_sys_figure_eight_paper:(t,X[10],tau_d[2],p[16],p_plant[8])->(X_dot[10],y[12]) */
+/* dcl_controller_step_limited_paper:(q[3],nu[2],ref[9],xc[4],p[16],dt,tau_max[2])->(tau[2],xc_new[4],q_e[3],nu_c[2],s[2]) */
 static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58, a59;
+  casadi_real a60, a61, a62, a63, a64, a65, a66, a67, a68, a69, a70, a71;
+  casadi_real a72, a73;
+  a00=arg[4]? arg[4][2] : 0;
+  a01=arg[4]? arg[4][3] : 0;
+  a00=(a00/a01);
+  a02=(a00/a01);
+  a02=(2.*a02);
+  a00=(a00/a02);
+  a03=arg[4]? arg[4][0] : 0;
+  a04=(a00*a03);
+  a01=(1./a01);
+  a01=(a01/a02);
+  a02=arg[4]? arg[4][1] : 0;
+  a05=arg[4]? arg[4][4] : 0;
+  a06=casadi_sq(a05);
+  a06=(a03*a06);
+  a02=(a02-a06);
+  a06=2.;
+  a03=(a03/a06);
+  a07=(2.*a05);
+  a07=(a03*a07);
+  a08=(a05*a07);
+  a02=(a02+a08);
+  a02=(a01*a02);
+  a08=(a04*a02);
+  a08=(2.*a08);
+  a04=(a04/a08);
+  a02=(a02/a08);
+  a08=(a02*a04);
+  a08=(2.*a08);
+  a09=(a04/a08);
+  a10=arg[4]? arg[4][10] : 0;
+  a11=arg[4]? arg[4][14] : 0;
+  a12=arg[0]? arg[0][2] : 0;
+  a13=cos(a12);
+  a14=arg[2]? arg[2][1] : 0;
+  a15=arg[0]? arg[0][1] : 0;
+  a14=(a14-a15);
+  a15=(a13*a14);
+  a16=sin(a12);
+  a17=arg[2]? arg[2][0] : 0;
+  a18=arg[0]? arg[0][0] : 0;
+  a17=(a17-a18);
+  a18=(a16*a17);
+  a15=(a15-a18);
+  a18=arg[2]? arg[2][4] : 0;
+  a19=arg[2]? arg[2][3] : 0;
+  a20=(2.*a19);
+  a21=arg[4]? arg[4][8] : 0;
+  a20=(a20*a21);
+  a22=(a20*a15);
+  a23=arg[2]? arg[2][2] : 0;
+  a23=(a23-a12);
+  a12=(a23/a06);
+  a24=cos(a12);
+  a25=(a22*a24);
+  a25=(a18+a25);
+  a26=arg[4]? arg[4][9] : 0;
+  a12=sin(a12);
+  a27=(a26*a12);
+  a25=(a25+a27);
+  a27=(a15*a25);
+  a28=1.;
+  a29=(2.*a12);
+  a30=(a29*a12);
+  a30=(a28-a30);
+  a31=(a30*a19);
+  a27=(a27+a31);
+  a32=arg[4]? arg[4][6] : 0;
+  a32=(2.*a32);
+  a33=arg[4]? arg[4][5] : 0;
+  a32=(a32*a33);
+  a33=(a32*a25);
+  a34=casadi_sq(a25);
+  a34=(a28+a34);
+  a33=(a33/a34);
+  a29=(a29*a24);
+  a35=(a29*a19);
+  a36=(a33*a15);
+  a37=(a36*a25);
+  a37=(a35-a37);
+  a38=(a33*a37);
+  a27=(a27-a38);
+  a38=5.0000000000000000e-01;
+  a39=(2.*a15);
+  a40=(a39*a25);
+  a40=(a38*a40);
+  a27=(a27-a40);
+  a13=(a13*a17);
+  a16=(a16*a14);
+  a13=(a13+a16);
+  a16=(a13*a25);
+  a16=(a35-a16);
+  a14=(a20*a16);
+  a17=(a24*a14);
+  a40=(a18-a25);
+  a40=(a38*a40);
+  a41=(a12*a40);
+  a42=(a22*a41);
+  a17=(a17-a42);
+  a42=(a24*a40);
+  a42=(a26*a42);
+  a17=(a17+a42);
+  a42=arg[2]? arg[2][6] : 0;
+  a43=arg[2]? arg[2][5] : 0;
+  a44=(2.*a43);
+  a44=(a21*a44);
+  a45=(a15*a44);
+  a46=(a24*a45);
+  a42=(a42+a46);
+  a17=(a17+a42);
+  a47=(a32*a17);
+  a47=(a47/a34);
+  a48=(a33/a34);
+  a49=(2.*a25);
+  a50=(a49*a17);
+  a51=(a48*a50);
+  a51=(a47-a51);
+  a52=(a15*a51);
+  a27=(a27-a52);
+  a52=(a33*a25);
+  a52=(2.*a52);
+  a53=arg[4]? arg[4][7] : 0;
+  a53=(2.*a53);
+  a52=(a52+a53);
+  a52=(a52/a06);
+  a06=(a13-a36);
+  a53=(a52*a06);
+  a27=(a27+a53);
+  a53=arg[1]? arg[1][0] : 0;
+  a54=(a27-a53);
+  a55=arg[4]? arg[4][12] : 0;
+  a56=0.;
+  a57=arg[3]? arg[3][0] : 0;
+  a58=arg[5]? arg[5][0] : 0;
+  a59=(a58*a54);
+  a60=(a57+a59);
+  a61=(a55*a60);
+  a61=(a54+a61);
+  a62=(a11*a61);
+  a62=tanh(a62);
+  a62=(a10*a62);
+  a63=arg[4]? arg[4][11] : 0;
+  a61=(a63*a61);
+  a62=(a62+a61);
+  a61=arg[1]? arg[1][1] : 0;
+  a64=(a13*a61);
+  a35=(a35-a64);
+  a64=(a25*a35);
+  a65=(a20*a35);
+  a66=(a24*a65);
+  a18=(a18-a61);
+  a67=(a38*a18);
+  a68=(a12*a67);
+  a69=(a22*a68);
+  a66=(a66-a69);
+  a67=(a24*a67);
+  a69=(a26*a67);
+  a66=(a66+a69);
+  a69=(a15*a66);
+  a64=(a64+a69);
+  a69=(a29*a18);
+  a69=(a19*a69);
+  a64=(a64-a69);
+  a69=(a32*a66);
+  a69=(a69/a34);
+  a70=(a49*a66);
+  a71=(a48*a70);
+  a69=(a69-a71);
+  a71=(a37*a69);
+  a18=(a30*a18);
+  a19=(a19*a18);
+  a18=(a15*a69);
+  a72=(a33*a35);
+  a18=(a18+a72);
+  a72=(a25*a18);
+  a73=(a36*a66);
+  a72=(a72+a73);
+  a72=(a19-a72);
+  a72=(a33*a72);
+  a71=(a71+a72);
+  a64=(a64-a71);
+  a71=(2.*a35);
+  a71=(a25*a71);
+  a72=(a39*a66);
+  a71=(a71+a72);
+  a71=(a38*a71);
+  a64=(a64-a71);
+  a51=(a51*a35);
+  a71=(a15*a61);
+  a71=(a71-a53);
+  a71=(a71+a31);
+  a31=(a25*a71);
+  a72=(a13*a66);
+  a31=(a31+a72);
+  a19=(a19-a31);
+  a19=(a20*a19);
+  a19=(a24*a19);
+  a14=(a14*a68);
+  a19=(a19-a14);
+  a65=(a41*a65);
+  a67=(a40*a67);
+  a14=(a38*a66);
+  a31=(a12*a14);
+  a67=(a67-a31);
+  a67=(a22*a67);
+  a65=(a65+a67);
+  a19=(a19-a65);
+  a40=(a40*a68);
+  a14=(a24*a14);
+  a40=(a40+a14);
+  a40=(a26*a40);
+  a19=(a19-a40);
+  a35=(a44*a35);
+  a35=(a24*a35);
+  a68=(a45*a68);
+  a35=(a35-a68);
+  a19=(a19+a35);
+  a35=(a32*a19);
+  a35=(a35/a34);
+  a47=(a47/a34);
+  a68=(a47*a70);
+  a35=(a35-a68);
+  a68=(a69/a34);
+  a40=(a48/a34);
+  a70=(a40*a70);
+  a68=(a68-a70);
+  a68=(a50*a68);
+  a70=(2.*a66);
+  a70=(a17*a70);
+  a19=(a49*a19);
+  a70=(a70+a19);
+  a70=(a48*a70);
+  a68=(a68+a70);
+  a35=(a35-a68);
+  a35=(a15*a35);
+  a51=(a51+a35);
+  a64=(a64-a51);
+  a69=(a25*a69);
+  a51=(a33*a66);
+  a69=(a69+a51);
+  a69=(a06*a69);
+  a71=(a71-a18);
+  a71=(a52*a71);
+  a69=(a69+a71);
+  a64=(a64+a69);
+  a69=(a15*a42);
+  a30=(a30*a43);
+  a69=(a69+a30);
+  a30=(a32*a42);
+  a30=(a30/a34);
+  a71=(a49*a42);
+  a18=(a48*a71);
+  a30=(a30-a18);
+  a37=(a37*a30);
+  a29=(a29*a43);
+  a43=(a15*a30);
+  a18=(a25*a43);
+  a36=(a36*a42);
+  a18=(a18+a36);
+  a18=(a29-a18);
+  a18=(a33*a18);
+  a37=(a37+a18);
+  a69=(a69-a37);
+  a39=(a39*a42);
+  a39=(a38*a39);
+  a69=(a69-a39);
+  a16=(a16*a44);
+  a44=(a13*a42);
+  a29=(a29-a44);
+  a20=(a20*a29);
+  a16=(a16+a20);
+  a16=(a24*a16);
+  a41=(a41*a45);
+  a38=(a38*a46);
+  a12=(a12*a38);
+  a22=(a22*a12);
+  a41=(a41-a22);
+  a16=(a16-a41);
+  a38=(a24*a38);
+  a26=(a26*a38);
+  a16=(a16-a26);
+  a26=(a32*a16);
+  a26=(a26/a34);
+  a47=(a47*a71);
+  a26=(a26-a47);
+  a47=(a30/a34);
+  a40=(a40*a71);
+  a47=(a47-a40);
+  a50=(a50*a47);
+  a47=(2.*a42);
+  a17=(a17*a47);
+  a16=(a49*a16);
+  a17=(a17+a16);
+  a17=(a48*a17);
+  a50=(a50+a17);
+  a26=(a26-a50);
+  a26=(a15*a26);
+  a69=(a69-a26);
+  a30=(a25*a30);
+  a33=(a33*a42);
+  a30=(a30+a33);
+  a06=(a06*a30);
+  a52=(a52*a43);
+  a06=(a06-a52);
+  a69=(a69+a06);
+  a64=(a64+a69);
+  a69=arg[2]? arg[2][8] : 0;
+  a06=arg[2]? arg[2][7] : 0;
+  a06=(2.*a06);
+  a21=(a21*a06);
+  a21=(a15*a21);
+  a24=(a24*a21);
+  a69=(a69+a24);
+  a32=(a32*a69);
+  a32=(a32/a34);
+  a49=(a49*a69);
+  a48=(a48*a49);
+  a32=(a32-a48);
+  a32=(a15*a32);
+  a64=(a64-a32);
+  a05=(-a05);
+  a05=(2.*a05);
+  a03=(a03*a05);
+  a03=(a03*a61);
+  a00=(a00*a03);
+  a00=(a00*a61);
+  a07=(a07*a61);
+  a01=(a01*a07);
+  a01=(a01*a53);
+  a53=(a00-a01);
+  a07=arg[3]? arg[3][2] : 0;
+  a03=arg[4]? arg[4][15] : 0;
+  a05=(a03*a02);
+  a32=(a55*a57);
+  a32=(a54+a32);
+  a05=(a05*a32);
+  a03=(a03*a04);
+  a61=(a25-a61);
+  a48=arg[4]? arg[4][13] : 0;
+  a49=arg[3]? arg[3][1] : 0;
+  a69=(a48*a49);
+  a69=(a61+a69);
+  a03=(a03*a69);
+  a34=(a05-a03);
+  a34=(a58*a34);
+  a24=(a07+a34);
+  a21=(a53+a24);
+  a06=(a02*a21);
+  a01=(a01+a00);
+  a00=arg[3]? arg[3][3] : 0;
+  a05=(a05+a03);
+  a05=(a58*a05);
+  a03=(a00+a05);
+  a52=(a01+a03);
+  a43=(a02*a52);
+  a06=(a06+a43);
+  a06=(a64+a06);
+  a43=(a55*a54);
+  a06=(a06+a43);
+  a62=(a62+a06);
+  a62=(a09*a62);
+  a08=(a02/a08);
+  a58=(a58*a61);
+  a06=(a49+a58);
+  a30=(a48*a06);
+  a30=(a61+a30);
+  a33=(a11*a30);
+  a33=tanh(a33);
+  a33=(a10*a33);
+  a30=(a63*a30);
+  a33=(a33+a30);
+  a66=(a66+a42);
+  a21=(a04*a21);
+  a52=(a04*a52);
+  a21=(a21-a52);
+  a21=(a66-a21);
+  a52=(a48*a61);
+  a21=(a21+a52);
+  a33=(a33+a21);
+  a33=(a08*a33);
+  a21=(a62-a33);
+  a42=casadi_fabs(a21);
+  a30=arg[6]? arg[6][0] : 0;
+  a26=(a42-a30);
+  a50=(a56<a26);
+  a50=(a50?a26:0);
+  a62=(a62+a33);
+  a33=casadi_fabs(a62);
+  a26=arg[6]? arg[6][1] : 0;
+  a17=(a33-a26);
+  a16=(a56<a17);
+  a16=(a16?a17:0);
+  a50=(a50+a16);
+  a16=(a56<a50);
+  a17=(a11*a32);
+  a17=tanh(a17);
+  a17=(a10*a17);
+  a32=(a63*a32);
+  a17=(a17+a32);
+  a32=(a53+a07);
+  a47=(a02*a32);
+  a40=(a01+a00);
+  a71=(a02*a40);
+  a47=(a47+a71);
+  a47=(a64+a47);
+  a47=(a47+a43);
+  a17=(a17+a47);
+  a17=(a09*a17);
+  a47=(a11*a69);
+  a47=tanh(a47);
+  a47=(a10*a47);
+  a69=(a63*a69);
+  a47=(a47+a69);
+  a32=(a04*a32);
+  a40=(a04*a40);
+  a32=(a32-a40);
+  a32=(a66-a32);
+  a32=(a32+a52);
+  a47=(a47+a32);
+  a47=(a08*a47);
+  a32=(a17-a47);
+  a40=casadi_fabs(a32);
+  a40=(a40-a30);
+  a69=(a56<a40);
+  a69=(a69?a40:0);
+  a17=(a17+a47);
+  a47=casadi_fabs(a17);
+  a47=(a47-a26);
+  a40=(a56<a47);
+  a40=(a40?a47:0);
+  a69=(a69+a40);
+  a40=(a56<a69);
+  a69=(a69<a50);
+  a50=(a69?a57:0);
+  a47=(!a69);
+  a71=(a47?a60:0);
+  a50=(a50+a71);
+  a50=(a40?a50:0);
+  a71=(!a40);
+  a33=(a26<a33);
+  a38=(a56<a62);
+  a41=(a38?a26:0);
+  a38=(!a38);
+  a26=(-a26);
+  a38=(a38?a26:0);
+  a41=(a41+a38);
+  a41=(a41-a17);
+  a62=(a62-a17);
+  a41=(a41/a62);
+  a42=(a30<a42);
+  a62=(a56<a21);
+  a17=(a62?a30:0);
+  a62=(!a62);
+  a30=(-a30);
+  a62=(a62?a30:0);
+  a17=(a17+a62);
+  a17=(a17-a32);
+  a21=(a21-a32);
+  a17=(a17/a21);
+  a21=(a17<a28);
+  a42=(a42&&a21);
+  a17=(a42?a17:0);
+  a42=(!a42);
+  a42=(a42?a28:0);
+  a17=(a17+a42);
+  a42=(a41<a17);
+  a33=(a33&&a42);
+  a41=(a33?a41:0);
+  a33=(!a33);
+  a33=(a33?a17:0);
+  a41=(a41+a33);
+  a56=(a56<a41);
+  a59=(a41*a59);
+  a59=(a56?a59:0);
+  a57=(a57+a59);
+  a57=(a71?a57:0);
+  a50=(a50+a57);
+  a50=(a16?a50:0);
+  a57=(!a16);
+  a60=(a57?a60:0);
+  a50=(a50+a60);
+  a55=(a55*a50);
+  a54=(a54+a55);
+  a55=(a11*a54);
+  a55=tanh(a55);
+  a55=(a10*a55);
+  a60=(a63*a54);
+  a55=(a55+a60);
+  a60=(a69?a07:0);
+  a59=(a47?a24:0);
+  a60=(a60+a59);
+  a60=(a40?a60:0);
+  a34=(a41*a34);
+  a34=(a56?a34:0);
+  a07=(a07+a34);
+  a07=(a71?a07:0);
+  a60=(a60+a07);
+  a60=(a16?a60:0);
+  a24=(a57?a24:0);
+  a60=(a60+a24);
+  a53=(a53+a60);
+  a24=(a02*a53);
+  a07=(a69?a00:0);
+  a34=(a47?a03:0);
+  a07=(a07+a34);
+  a07=(a40?a07:0);
+  a05=(a41*a05);
+  a05=(a56?a05:0);
+  a00=(a00+a05);
+  a00=(a71?a00:0);
+  a07=(a07+a00);
+  a07=(a16?a07:0);
+  a03=(a57?a03:0);
+  a07=(a07+a03);
+  a01=(a01+a07);
+  a02=(a02*a01);
+  a24=(a24+a02);
+  a64=(a64+a24);
+  a64=(a64+a43);
+  a55=(a55+a64);
+  a09=(a09*a55);
+  a69=(a69?a49:0);
+  a47=(a47?a06:0);
+  a69=(a69+a47);
+  a40=(a40?a69:0);
+  a41=(a41*a58);
+  a56=(a56?a41:0);
+  a49=(a49+a56);
+  a71=(a71?a49:0);
+  a40=(a40+a71);
+  a16=(a16?a40:0);
+  a57=(a57?a06:0);
+  a16=(a16+a57);
+  a48=(a48*a16);
+  a61=(a61+a48);
+  a11=(a11*a61);
+  a11=tanh(a11);
+  a10=(a10*a11);
+  a63=(a63*a61);
+  a10=(a10+a63);
+  a53=(a04*a53);
+  a04=(a04*a01);
+  a53=(a53-a04);
+  a66=(a66-a53);
+  a66=(a66+a52);
+  a10=(a10+a66);
+  a08=(a08*a10);
+  a10=(a09-a08);
+  if (res[0]!=0) res[0][0]=a10;
+  a09=(a09+a08);
+  if (res[0]!=0) res[0][1]=a09;
+  if (res[1]!=0) res[1][0]=a50;
+  if (res[1]!=0) res[1][1]=a16;
+  if (res[1]!=0) res[1][2]=a60;
+  if (res[1]!=0) res[1][3]=a07;
+  if (res[2]!=0) res[2][0]=a13;
+  if (res[2]!=0) res[2][1]=a15;
+  if (res[2]!=0) res[2][2]=a23;
+  if (res[3]!=0) res[3][0]=a27;
+  if (res[3]!=0) res[3][1]=a25;
+  if (res[4]!=0) res[4][0]=a54;
+  if (res[4]!=0) res[4][1]=a61;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_controller_step_limited_paper(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f2(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_controller_step_limited_paper_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_controller_step_limited_paper_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_controller_step_limited_paper_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_controller_step_limited_paper_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_controller_step_limited_paper_n_in(void) { return 7;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_controller_step_limited_paper_n_out(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_controller_step_limited_paper_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_controller_step_limited_paper_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "nu";
+    case 2: return "ref";
+    case 3: return "xc";
+    case 4: return "p";
+    case 5: return "dt";
+    case 6: return "tau_max";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_controller_step_limited_paper_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "tau";
+    case 1: return "xc_new";
+    case 2: return "q_e";
+    case 3: return "nu_c";
+    case 4: return "s";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_controller_step_limited_paper_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s1;
+    case 2: return casadi_s2;
+    case 3: return casadi_s3;
+    case 4: return casadi_s4;
+    case 5: return casadi_s5;
+    case 6: return casadi_s1;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_controller_step_limited_paper_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s1;
+    case 1: return casadi_s3;
+    case 2: return casadi_s0;
+    case 3: return casadi_s1;
+    case 4: return casadi_s1;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_controller_step_limited_paper_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 7;
+  if (sz_res) *sz_res = 5;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_controller_step_limited_paper_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 7*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 5*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_sys_figure_eight_paper:(t,X[10],tau_d[2],p[16],p_plant[8])->(X_dot[10],y[12]) */
+static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -1665,7 +2335,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_paper(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f2(arg, res, iw, w, mem);
+  return casadi_f3(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_paper_checkout(void) {
@@ -1750,7 +2420,7 @@ CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_paper_work_bytes(casadi_int *sz_ar
 }
 
 /* dcl_sys_circle_paper:(t,X[10],tau_d[2],p[16],p_plant[8])->(X_dot[10],y[12]) */
-static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -2304,7 +2974,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_circle_paper(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f3(arg, res, iw, w, mem);
+  return casadi_f4(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_circle_paper_checkout(void) {
@@ -2389,7 +3059,7 @@ CASADI_SYMBOL_EXPORT int dcl_sys_circle_paper_work_bytes(casadi_int *sz_arg, cas
 }
 
 /* dcl_sys_figure_eight_slow_paper:(t,X[10],tau_d[2],p[16],p_plant[8])->(X_dot[10],y[12]) */
-static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -2961,7 +3631,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_slow_paper(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f4(arg, res, iw, w, mem);
+  return casadi_f5(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_slow_paper_checkout(void) {
@@ -3046,7 +3716,7 @@ CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_slow_paper_work_bytes(casadi_int *
 }
 
 /* dcl_sys_figure_eight_reverse_paper:(t,X[10],tau_d[2],p[16],p_plant[8])->(X_dot[10],y[12]) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -3608,7 +4278,7 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_paper(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f6(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_paper_checkout(void) {
@@ -3693,7 +4363,7 @@ CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_paper_work_bytes(casadi_in
 }
 
 /* dcl_sys_limited_figure_eight_paper:(t,X[10],tau_d[2],p[16],p_plant[8])->(X_dot[10],y[12]) */
-static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -5057,7 +5727,7 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_paper(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f6(arg, res, iw, w, mem);
+  return casadi_f7(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_paper_checkout(void) {
@@ -5142,7 +5812,7 @@ CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_paper_work_bytes(casadi_in
 }
 
 /* dcl_sys_limited_circle_paper:(t,X[10],tau_d[2],p[16],p_plant[8])->(X_dot[10],y[12]) */
-static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -6444,7 +7114,7 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_circle_paper(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f7(arg, res, iw, w, mem);
+  return casadi_f8(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_circle_paper_checkout(void) {
@@ -6529,7 +7199,7 @@ CASADI_SYMBOL_EXPORT int dcl_sys_limited_circle_paper_work_bytes(casadi_int *sz_
 }
 
 /* dcl_sys_limited_figure_eight_slow_paper:(t,X[10],tau_d[2],p[16],p_plant[8])->(X_dot[10],y[12]) */
-static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -7854,7 +8524,7 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_slow_paper(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f8(arg, res, iw, w, mem);
+  return casadi_f9(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_slow_paper_checkout(void) {
@@ -7939,7 +8609,7 @@ CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_slow_paper_work_bytes(casa
 }
 
 /* dcl_sys_limited_figure_eight_reverse_paper:(t,X[10],tau_d[2],p[16],p_plant[8])->(X_dot[10],y[12]) */
-static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -9308,7 +9978,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_reverse_paper(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f9(arg, res, iw, w, mem);
+  return casadi_f10(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_reverse_paper_checkout(void) {

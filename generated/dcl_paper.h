@@ -53,6 +53,24 @@ int dcl_controller_step_paper_work_bytes(casadi_int *sz_arg, casadi_int* sz_res,
 #define dcl_controller_step_paper_SZ_RES 5
 #define dcl_controller_step_paper_SZ_IW 0
 #define dcl_controller_step_paper_SZ_W 0
+int dcl_controller_step_limited_paper(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int dcl_controller_step_limited_paper_checkout(void);
+void dcl_controller_step_limited_paper_release(int mem);
+void dcl_controller_step_limited_paper_incref(void);
+void dcl_controller_step_limited_paper_decref(void);
+casadi_int dcl_controller_step_limited_paper_n_in(void);
+casadi_int dcl_controller_step_limited_paper_n_out(void);
+casadi_real dcl_controller_step_limited_paper_default_in(casadi_int i);
+const char* dcl_controller_step_limited_paper_name_in(casadi_int i);
+const char* dcl_controller_step_limited_paper_name_out(casadi_int i);
+const casadi_int* dcl_controller_step_limited_paper_sparsity_in(casadi_int i);
+const casadi_int* dcl_controller_step_limited_paper_sparsity_out(casadi_int i);
+int dcl_controller_step_limited_paper_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int dcl_controller_step_limited_paper_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define dcl_controller_step_limited_paper_SZ_ARG 7
+#define dcl_controller_step_limited_paper_SZ_RES 5
+#define dcl_controller_step_limited_paper_SZ_IW 0
+#define dcl_controller_step_limited_paper_SZ_W 0
 int dcl_sys_figure_eight_paper(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int dcl_sys_figure_eight_paper_checkout(void);
 void dcl_sys_figure_eight_paper_release(int mem);

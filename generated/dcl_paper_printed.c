@@ -31,6 +31,7 @@ extern "C" {
 /* Add prefix to internal symbols */
 #define casadi_f0 CASADI_PREFIX(f0)
 #define casadi_f1 CASADI_PREFIX(f1)
+#define casadi_f10 CASADI_PREFIX(f10)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -71,6 +72,16 @@ extern "C" {
 
 casadi_real casadi_sq(casadi_real x) { return x*x;}
 
+casadi_real casadi_fabs(casadi_real x) {
+  (void)x;
+/* Pre-c99 compatibility */
+#if __STDC_VERSION__ < 199901L
+  return x>0 ? x : -x;
+#else
+  return fabs(x);
+#endif
+}
+
 casadi_real casadi_fmax(casadi_real x, casadi_real y) {
   (void)x; (void)y;
 /* Pre-c99 compatibility */
@@ -92,16 +103,6 @@ casadi_real casadi_fmin(casadi_real x, casadi_real y) {
 }
 
 casadi_real casadi_sign(casadi_real x) { return x<0 ? -1 : x>0 ? 1 : x;}
-
-casadi_real casadi_fabs(casadi_real x) {
-  (void)x;
-/* Pre-c99 compatibility */
-#if __STDC_VERSION__ < 199901L
-  return x>0 ? x : -x;
-#else
-  return fabs(x);
-#endif
-}
 
 /* Configuration this file was compiled with */
 CASADI_SYMBOL_EXPORT void dcl_paper_printed_casadi_version(int* major, int* minor, int* patch) {
@@ -1056,8 +1057,632 @@ CASADI_SYMBOL_EXPORT int dcl_controller_step_paper_printed_work_bytes(casadi_int
   return 0;
 }
 
-/* dcl_sys_figure_eight_paper_printed:(t,X[10],tau_d[2],p[16],p_plant[8])->(X_dot[10],y[12]) */
+/* dcl_controller_step_limited_paper_printed:(q[3],nu[2],ref[9],xc[4],p[16],dt,tau_max[2])->(tau[2],xc_new[4],q_e[3],nu_c[2],s[2]) */
 static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51;
+  a00=arg[4]? arg[4][2] : 0;
+  a01=arg[4]? arg[4][3] : 0;
+  a00=(a00/a01);
+  a02=(a00/a01);
+  a02=(2.*a02);
+  a00=(a00/a02);
+  a03=arg[4]? arg[4][0] : 0;
+  a04=(a00*a03);
+  a05=arg[0]? arg[0][2] : 0;
+  a06=cos(a05);
+  a07=arg[2]? arg[2][0] : 0;
+  a08=arg[0]? arg[0][0] : 0;
+  a07=(a07-a08);
+  a08=(a06*a07);
+  a09=sin(a05);
+  a10=arg[2]? arg[2][1] : 0;
+  a11=arg[0]? arg[0][1] : 0;
+  a10=(a10-a11);
+  a11=(a09*a10);
+  a08=(a08+a11);
+  a11=arg[4]? arg[4][6] : 0;
+  a12=arg[4]? arg[4][5] : 0;
+  a12=(2.*a12);
+  a13=arg[2]? arg[2][2] : 0;
+  a13=(a13-a05);
+  a05=2.;
+  a14=(a13/a05);
+  a15=cos(a14);
+  a16=arg[2]? arg[2][3] : 0;
+  a17=(2.*a16);
+  a18=arg[4]? arg[4][8] : 0;
+  a17=(a17*a18);
+  a14=sin(a14);
+  a19=(2.*a14);
+  a20=(a19*a15);
+  a21=(a20*a16);
+  a22=arg[1]? arg[1][1] : 0;
+  a23=(a08*a22);
+  a21=(a21-a23);
+  a23=(a17*a21);
+  a23=(a15*a23);
+  a06=(a06*a10);
+  a09=(a09*a07);
+  a06=(a06-a09);
+  a17=(a17*a06);
+  a09=5.0000000000000000e-01;
+  a07=arg[2]? arg[2][4] : 0;
+  a10=(a07-a22);
+  a09=(a09*a10);
+  a24=(a14*a09);
+  a25=(a17*a24);
+  a23=(a23-a25);
+  a25=arg[4]? arg[4][9] : 0;
+  a09=(a15*a09);
+  a26=(a25*a09);
+  a23=(a23+a26);
+  a26=(a12*a23);
+  a27=1.;
+  a17=(a17*a15);
+  a17=(a07+a17);
+  a28=(a25*a14);
+  a17=(a17+a28);
+  a28=casadi_sq(a17);
+  a29=(a27+a28);
+  a26=(a26/a29);
+  a30=(a12*a17);
+  a30=(a30/a29);
+  a31=(a30/a29);
+  a32=(2.*a17);
+  a33=(a32*a23);
+  a34=(a31*a33);
+  a26=(a26-a34);
+  a34=(a11*a26);
+  a34=(a08*a34);
+  a35=(a11*a30);
+  a36=(a06*a22);
+  a37=arg[1]? arg[1][0] : 0;
+  a36=(a36-a37);
+  a19=(a19*a14);
+  a19=(a27-a19);
+  a38=(a19*a16);
+  a36=(a36+a38);
+  a38=(a35*a36);
+  a34=(a34+a38);
+  a38=(a20*a10);
+  a38=(a16*a38);
+  a34=(a34-a38);
+  a38=(a11*a16);
+  a39=(a38*a26);
+  a39=(a20*a39);
+  a40=(a38*a30);
+  a10=(a19*a10);
+  a41=(a40*a10);
+  a39=(a39+a41);
+  a34=(a34-a39);
+  a39=(a12*a28);
+  a39=(a12-a39);
+  a39=(a11*a39);
+  a41=casadi_sq(a28);
+  a28=(2.*a28);
+  a41=(a41+a28);
+  a41=(a41+a27);
+  a39=(a39/a41);
+  a42=arg[2]? arg[2][5] : 0;
+  a43=(2.*a18);
+  a44=(a43*a21);
+  a44=(a42*a44);
+  a44=(a15*a44);
+  a45=(a43*a06);
+  a46=(a45*a42);
+  a47=(a46*a24);
+  a44=(a44-a47);
+  a10=(a16*a10);
+  a47=(a08*a23);
+  a48=(a17*a36);
+  a47=(a47+a48);
+  a10=(a10-a47);
+  a10=(a43*a10);
+  a10=(a16*a10);
+  a10=(a15*a10);
+  a47=(a16*a20);
+  a48=(a17*a08);
+  a47=(a47-a48);
+  a47=(a43*a47);
+  a48=(a47*a16);
+  a49=(a48*a24);
+  a10=(a10-a49);
+  a44=(a44+a10);
+  a07=(a07-a17);
+  a10=(a18*a21);
+  a10=(a16*a10);
+  a10=(a07*a10);
+  a49=(a18*a06);
+  a50=(a49*a16);
+  a51=(a50*a23);
+  a10=(a10-a51);
+  a10=(a14*a10);
+  a51=(a50*a07);
+  a09=(a51*a09);
+  a10=(a10+a09);
+  a44=(a44-a10);
+  a25=(a25/a05);
+  a10=(a25*a23);
+  a10=(a15*a10);
+  a09=(a25*a07);
+  a24=(a09*a24);
+  a10=(a10+a24);
+  a44=(a44-a10);
+  a44=(a39*a44);
+  a10=arg[2]? arg[2][6] : 0;
+  a46=(a46*a15);
+  a46=(a10+a46);
+  a48=(a48*a15);
+  a46=(a46+a48);
+  a51=(a51*a14);
+  a46=(a46-a51);
+  a09=(a09*a15);
+  a46=(a46+a09);
+  a09=(a12*a33);
+  a09=(a11*a09);
+  a09=(a09/a41);
+  a51=(a39/a41);
+  a48=(a28*a33);
+  a33=(2.*a33);
+  a48=(a48+a33);
+  a48=(a51*a48);
+  a09=(a09+a48);
+  a09=(a46*a09);
+  a44=(a44-a09);
+  a44=(a06*a44);
+  a09=(a39*a46);
+  a48=(a09*a21);
+  a44=(a44+a48);
+  a34=(a34-a44);
+  a44=arg[4]? arg[4][7] : 0;
+  a36=(a44*a36);
+  a34=(a34+a36);
+  a36=(a11*a44);
+  a26=(a36*a26);
+  a26=(a06*a26);
+  a48=(a36*a30);
+  a21=(a48*a21);
+  a26=(a26+a21);
+  a34=(a34-a26);
+  a26=(a19*a42);
+  a21=(2.*a42);
+  a18=(a18*a21);
+  a18=(a06*a18);
+  a18=(a15*a18);
+  a10=(a10+a18);
+  a21=(a12*a10);
+  a21=(a21/a29);
+  a32=(a32*a10);
+  a31=(a31*a32);
+  a21=(a21-a31);
+  a31=(a11*a21);
+  a31=(a08*a31);
+  a26=(a26+a31);
+  a31=(a11*a42);
+  a30=(a30*a31);
+  a38=(a38*a21);
+  a30=(a30+a38);
+  a30=(a20*a30);
+  a26=(a26-a30);
+  a30=(a20*a42);
+  a38=(a08*a10);
+  a30=(a30-a38);
+  a43=(a43*a30);
+  a43=(a16*a43);
+  a47=(a47*a42);
+  a43=(a43+a47);
+  a43=(a15*a43);
+  a49=(a49*a42);
+  a07=(a07*a49);
+  a50=(a50*a18);
+  a07=(a07-a50);
+  a14=(a14*a07);
+  a43=(a43-a14);
+  a25=(a25*a18);
+  a25=(a15*a25);
+  a43=(a43-a25);
+  a43=(a39*a43);
+  a12=(a12*a32);
+  a11=(a11*a12);
+  a11=(a11/a41);
+  a28=(a28*a32);
+  a32=(2.*a32);
+  a28=(a28+a32);
+  a51=(a51*a28);
+  a11=(a11+a51);
+  a46=(a46*a11);
+  a43=(a43-a46);
+  a43=(a06*a43);
+  a26=(a26-a43);
+  a36=(a36*a21);
+  a36=(a06*a36);
+  a26=(a26-a36);
+  a34=(a34+a26);
+  a26=arg[2]? arg[2][8] : 0;
+  a36=arg[2]? arg[2][7] : 0;
+  a45=(a45*a36);
+  a15=(a15*a45);
+  a26=(a26+a15);
+  a39=(a39*a26);
+  a39=(a06*a39);
+  a34=(a34-a39);
+  a34=(a04*a34);
+  a01=(1./a01);
+  a01=(a01/a02);
+  a02=arg[4]? arg[4][1] : 0;
+  a39=arg[4]? arg[4][4] : 0;
+  a26=casadi_sq(a39);
+  a26=(a03*a26);
+  a02=(a02-a26);
+  a03=(a03/a05);
+  a05=(2.*a39);
+  a05=(a03*a05);
+  a26=(a39*a05);
+  a02=(a02+a26);
+  a02=(a01*a02);
+  a23=(a23+a10);
+  a23=(a02*a23);
+  a10=(a34-a23);
+  a26=arg[4]? arg[4][12] : 0;
+  a15=(a26*a04);
+  a16=(a16*a19);
+  a35=(a35*a08);
+  a16=(a16+a35);
+  a40=(a40*a20);
+  a16=(a16-a40);
+  a09=(a09*a06);
+  a16=(a16-a09);
+  a44=(a44*a08);
+  a16=(a16+a44);
+  a48=(a48*a06);
+  a16=(a16-a48);
+  a37=(a16-a37);
+  a15=(a15*a37);
+  a48=(a26*a02);
+  a44=(a17-a22);
+  a48=(a48*a44);
+  a15=(a15-a48);
+  a10=(a10+a15);
+  a39=(-a39);
+  a39=(2.*a39);
+  a03=(a03*a39);
+  a03=(a03*a22);
+  a00=(a00*a03);
+  a00=(a00*a17);
+  a05=(a05*a22);
+  a01=(a01*a05);
+  a01=(a01*a16);
+  a05=(a00-a01);
+  a10=(a10+a05);
+  a05=0.;
+  a22=arg[3]? arg[3][2] : 0;
+  a03=arg[5]? arg[5][0] : 0;
+  a39=arg[4]? arg[4][15] : 0;
+  a15=(a04*a02);
+  a15=(2.*a15);
+  a48=(a02/a15);
+  a48=(a39*a48);
+  a09=arg[3]? arg[3][0] : 0;
+  a40=(a26*a09);
+  a40=(a37+a40);
+  a48=(a48*a40);
+  a15=(a04/a15);
+  a39=(a39*a15);
+  a15=arg[4]? arg[4][13] : 0;
+  a20=arg[3]? arg[3][1] : 0;
+  a35=(a15*a20);
+  a35=(a44+a35);
+  a39=(a39*a35);
+  a19=(a48-a39);
+  a19=(a03*a19);
+  a45=(a22+a19);
+  a36=(a10+a45);
+  a21=arg[4]? arg[4][10] : 0;
+  a43=arg[4]? arg[4][14] : 0;
+  a46=(a03*a37);
+  a11=(a09+a46);
+  a51=(a26*a11);
+  a51=(a37+a51);
+  a28=(a43*a51);
+  a28=tanh(a28);
+  a28=(a21*a28);
+  a32=arg[4]? arg[4][11] : 0;
+  a51=(a32*a51);
+  a28=(a28+a51);
+  a28=(a04*a28);
+  a51=(a03*a44);
+  a41=(a20+a51);
+  a12=(a15*a41);
+  a12=(a44+a12);
+  a25=(a43*a12);
+  a25=tanh(a25);
+  a25=(a21*a25);
+  a12=(a32*a12);
+  a25=(a25+a12);
+  a25=(a02*a25);
+  a12=(a28-a25);
+  a36=(a36+a12);
+  a12=casadi_fabs(a36);
+  a18=arg[6]? arg[6][0] : 0;
+  a14=(a12-a18);
+  a07=(a05<a14);
+  a07=(a07?a14:0);
+  a34=(a34+a23);
+  a23=(a15*a04);
+  a23=(a23*a37);
+  a14=(a15*a02);
+  a14=(a14*a44);
+  a23=(a23+a14);
+  a34=(a34+a23);
+  a01=(a01+a00);
+  a34=(a34+a01);
+  a01=arg[3]? arg[3][3] : 0;
+  a48=(a48+a39);
+  a03=(a03*a48);
+  a48=(a01+a03);
+  a39=(a34+a48);
+  a28=(a28+a25);
+  a39=(a39+a28);
+  a28=casadi_fabs(a39);
+  a25=arg[6]? arg[6][1] : 0;
+  a00=(a28-a25);
+  a23=(a05<a00);
+  a23=(a23?a00:0);
+  a07=(a07+a23);
+  a23=(a05<a07);
+  a00=(a10+a22);
+  a14=(a43*a40);
+  a14=tanh(a14);
+  a14=(a21*a14);
+  a40=(a32*a40);
+  a14=(a14+a40);
+  a14=(a04*a14);
+  a40=(a43*a35);
+  a40=tanh(a40);
+  a40=(a21*a40);
+  a35=(a32*a35);
+  a40=(a40+a35);
+  a40=(a02*a40);
+  a35=(a14-a40);
+  a00=(a00+a35);
+  a35=casadi_fabs(a00);
+  a35=(a35-a18);
+  a50=(a05<a35);
+  a50=(a50?a35:0);
+  a35=(a34+a01);
+  a14=(a14+a40);
+  a35=(a35+a14);
+  a14=casadi_fabs(a35);
+  a14=(a14-a25);
+  a40=(a05<a14);
+  a40=(a40?a14:0);
+  a50=(a50+a40);
+  a40=(a05<a50);
+  a50=(a50<a07);
+  a07=(a50?a22:0);
+  a14=(!a50);
+  a49=(a14?a45:0);
+  a07=(a07+a49);
+  a07=(a40?a07:0);
+  a49=(!a40);
+  a28=(a25<a28);
+  a42=(a05<a39);
+  a47=(a42?a25:0);
+  a42=(!a42);
+  a25=(-a25);
+  a42=(a42?a25:0);
+  a47=(a47+a42);
+  a47=(a47-a35);
+  a39=(a39-a35);
+  a47=(a47/a39);
+  a12=(a18<a12);
+  a39=(a05<a36);
+  a35=(a39?a18:0);
+  a39=(!a39);
+  a18=(-a18);
+  a39=(a39?a18:0);
+  a35=(a35+a39);
+  a35=(a35-a00);
+  a36=(a36-a00);
+  a35=(a35/a36);
+  a36=(a35<a27);
+  a12=(a12&&a36);
+  a35=(a12?a35:0);
+  a12=(!a12);
+  a12=(a12?a27:0);
+  a35=(a35+a12);
+  a12=(a47<a35);
+  a28=(a28&&a12);
+  a47=(a28?a47:0);
+  a28=(!a28);
+  a28=(a28?a35:0);
+  a47=(a47+a28);
+  a05=(a05<a47);
+  a19=(a47*a19);
+  a19=(a05?a19:0);
+  a22=(a22+a19);
+  a22=(a49?a22:0);
+  a07=(a07+a22);
+  a07=(a23?a07:0);
+  a22=(!a23);
+  a45=(a22?a45:0);
+  a07=(a07+a45);
+  a10=(a10+a07);
+  a45=(a50?a09:0);
+  a19=(a14?a11:0);
+  a45=(a45+a19);
+  a45=(a40?a45:0);
+  a46=(a47*a46);
+  a46=(a05?a46:0);
+  a09=(a09+a46);
+  a09=(a49?a09:0);
+  a45=(a45+a09);
+  a45=(a23?a45:0);
+  a11=(a22?a11:0);
+  a45=(a45+a11);
+  a26=(a26*a45);
+  a37=(a37+a26);
+  a26=(a43*a37);
+  a26=tanh(a26);
+  a26=(a21*a26);
+  a11=(a32*a37);
+  a26=(a26+a11);
+  a04=(a04*a26);
+  a26=(a50?a20:0);
+  a11=(a14?a41:0);
+  a26=(a26+a11);
+  a26=(a40?a26:0);
+  a51=(a47*a51);
+  a51=(a05?a51:0);
+  a20=(a20+a51);
+  a20=(a49?a20:0);
+  a26=(a26+a20);
+  a26=(a23?a26:0);
+  a41=(a22?a41:0);
+  a26=(a26+a41);
+  a15=(a15*a26);
+  a44=(a44+a15);
+  a43=(a43*a44);
+  a43=tanh(a43);
+  a21=(a21*a43);
+  a32=(a32*a44);
+  a21=(a21+a32);
+  a02=(a02*a21);
+  a21=(a04-a02);
+  a10=(a10+a21);
+  if (res[0]!=0) res[0][0]=a10;
+  a50=(a50?a01:0);
+  a14=(a14?a48:0);
+  a50=(a50+a14);
+  a40=(a40?a50:0);
+  a47=(a47*a03);
+  a05=(a05?a47:0);
+  a01=(a01+a05);
+  a49=(a49?a01:0);
+  a40=(a40+a49);
+  a23=(a23?a40:0);
+  a22=(a22?a48:0);
+  a23=(a23+a22);
+  a34=(a34+a23);
+  a04=(a04+a02);
+  a34=(a34+a04);
+  if (res[0]!=0) res[0][1]=a34;
+  if (res[1]!=0) res[1][0]=a45;
+  if (res[1]!=0) res[1][1]=a26;
+  if (res[1]!=0) res[1][2]=a07;
+  if (res[1]!=0) res[1][3]=a23;
+  if (res[2]!=0) res[2][0]=a08;
+  if (res[2]!=0) res[2][1]=a06;
+  if (res[2]!=0) res[2][2]=a13;
+  if (res[3]!=0) res[3][0]=a16;
+  if (res[3]!=0) res[3][1]=a17;
+  if (res[4]!=0) res[4][0]=a37;
+  if (res[4]!=0) res[4][1]=a44;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_controller_step_limited_paper_printed(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f2(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_controller_step_limited_paper_printed_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_controller_step_limited_paper_printed_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_controller_step_limited_paper_printed_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_controller_step_limited_paper_printed_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_controller_step_limited_paper_printed_n_in(void) { return 7;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_controller_step_limited_paper_printed_n_out(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_controller_step_limited_paper_printed_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_controller_step_limited_paper_printed_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "nu";
+    case 2: return "ref";
+    case 3: return "xc";
+    case 4: return "p";
+    case 5: return "dt";
+    case 6: return "tau_max";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_controller_step_limited_paper_printed_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "tau";
+    case 1: return "xc_new";
+    case 2: return "q_e";
+    case 3: return "nu_c";
+    case 4: return "s";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_controller_step_limited_paper_printed_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s1;
+    case 2: return casadi_s2;
+    case 3: return casadi_s3;
+    case 4: return casadi_s4;
+    case 5: return casadi_s5;
+    case 6: return casadi_s1;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_controller_step_limited_paper_printed_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s1;
+    case 1: return casadi_s3;
+    case 2: return casadi_s0;
+    case 3: return casadi_s1;
+    case 4: return casadi_s1;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_controller_step_limited_paper_printed_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 7;
+  if (sz_res) *sz_res = 5;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_controller_step_limited_paper_printed_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 7*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 5*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_sys_figure_eight_paper_printed:(t,X[10],tau_d[2],p[16],p_plant[8])->(X_dot[10],y[12]) */
+static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -1591,7 +2216,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_paper_printed(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f2(arg, res, iw, w, mem);
+  return casadi_f3(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_paper_printed_checkout(void) {
@@ -1676,7 +2301,7 @@ CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_paper_printed_work_bytes(casadi_in
 }
 
 /* dcl_sys_circle_paper_printed:(t,X[10],tau_d[2],p[16],p_plant[8])->(X_dot[10],y[12]) */
-static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -2206,7 +2831,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_circle_paper_printed(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f3(arg, res, iw, w, mem);
+  return casadi_f4(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_circle_paper_printed_checkout(void) {
@@ -2291,7 +2916,7 @@ CASADI_SYMBOL_EXPORT int dcl_sys_circle_paper_printed_work_bytes(casadi_int *sz_
 }
 
 /* dcl_sys_figure_eight_slow_paper_printed:(t,X[10],tau_d[2],p[16],p_plant[8])->(X_dot[10],y[12]) */
-static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -2837,7 +3462,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_slow_paper_printed(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f4(arg, res, iw, w, mem);
+  return casadi_f5(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_slow_paper_printed_checkout(void) {
@@ -2922,7 +3547,7 @@ CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_slow_paper_printed_work_bytes(casa
 }
 
 /* dcl_sys_figure_eight_reverse_paper_printed:(t,X[10],tau_d[2],p[16],p_plant[8])->(X_dot[10],y[12]) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -3459,7 +4084,7 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_paper_printed(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f6(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_paper_printed_checkout(void) {
@@ -3544,7 +4169,7 @@ CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_paper_printed_work_bytes(c
 }
 
 /* dcl_sys_limited_figure_eight_paper_printed:(t,X[10],tau_d[2],p[16],p_plant[8])->(X_dot[10],y[12]) */
-static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -4809,7 +5434,7 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_paper_printed(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f6(arg, res, iw, w, mem);
+  return casadi_f7(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_paper_printed_checkout(void) {
@@ -4894,7 +5519,7 @@ CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_paper_printed_work_bytes(c
 }
 
 /* dcl_sys_limited_circle_paper_printed:(t,X[10],tau_d[2],p[16],p_plant[8])->(X_dot[10],y[12]) */
-static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -6099,7 +6724,7 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_circle_paper_printed(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f7(arg, res, iw, w, mem);
+  return casadi_f8(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_circle_paper_printed_checkout(void) {
@@ -6184,7 +6809,7 @@ CASADI_SYMBOL_EXPORT int dcl_sys_limited_circle_paper_printed_work_bytes(casadi_
 }
 
 /* dcl_sys_limited_figure_eight_slow_paper_printed:(t,X[10],tau_d[2],p[16],p_plant[8])->(X_dot[10],y[12]) */
-static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -7412,7 +8037,7 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_slow_paper_printed(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f8(arg, res, iw, w, mem);
+  return casadi_f9(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_slow_paper_printed_checkout(void) {
@@ -7497,7 +8122,7 @@ CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_slow_paper_printed_work_by
 }
 
 /* dcl_sys_limited_figure_eight_reverse_paper_printed:(t,X[10],tau_d[2],p[16],p_plant[8])->(X_dot[10],y[12]) */
-static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -8767,7 +9392,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_reverse_paper_printed(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f9(arg, res, iw, w, mem);
+  return casadi_f10(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_reverse_paper_printed_checkout(void) {

@@ -31,6 +31,7 @@ extern "C" {
 /* Add prefix to internal symbols */
 #define casadi_f0 CASADI_PREFIX(f0)
 #define casadi_f1 CASADI_PREFIX(f1)
+#define casadi_f10 CASADI_PREFIX(f10)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -70,6 +71,16 @@ extern "C" {
 
 casadi_real casadi_sq(casadi_real x) { return x*x;}
 
+casadi_real casadi_fabs(casadi_real x) {
+  (void)x;
+/* Pre-c99 compatibility */
+#if __STDC_VERSION__ < 199901L
+  return x>0 ? x : -x;
+#else
+  return fabs(x);
+#endif
+}
+
 casadi_real casadi_fmax(casadi_real x, casadi_real y) {
   (void)x; (void)y;
 /* Pre-c99 compatibility */
@@ -91,16 +102,6 @@ casadi_real casadi_fmin(casadi_real x, casadi_real y) {
 }
 
 casadi_real casadi_sign(casadi_real x) { return x<0 ? -1 : x>0 ? 1 : x;}
-
-casadi_real casadi_fabs(casadi_real x) {
-  (void)x;
-/* Pre-c99 compatibility */
-#if __STDC_VERSION__ < 199901L
-  return x>0 ? x : -x;
-#else
-  return fabs(x);
-#endif
-}
 
 /* Configuration this file was compiled with */
 CASADI_SYMBOL_EXPORT void dcl_paper_robust_casadi_version(int* major, int* minor, int* patch) {
@@ -1122,8 +1123,694 @@ CASADI_SYMBOL_EXPORT int dcl_controller_step_paper_robust_work_bytes(casadi_int 
   return 0;
 }
 
-/* dcl_sys_figure_eight_paper_robust:(t,X[12],tau_d[2],p[19],p_plant[8])->(X_dot[12],y[12]) */
+/* dcl_controller_step_limited_paper_robust:(q[3],nu[2],ref[9],xc[6],p[19],dt,tau_max[2])->(tau[2],xc_new[6],q_e[3],nu_c[2],s[2]) */
 static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58, a59;
+  casadi_real a60, a61, a62, a63, a64, a65, a66, a67, a68, a69, a70, a71;
+  casadi_real a72, a73;
+  a00=arg[4]? arg[4][2] : 0;
+  a01=arg[4]? arg[4][3] : 0;
+  a00=(a00/a01);
+  a02=(a00/a01);
+  a02=(2.*a02);
+  a00=(a00/a02);
+  a03=arg[4]? arg[4][0] : 0;
+  a04=(a00*a03);
+  a01=(1./a01);
+  a01=(a01/a02);
+  a02=arg[4]? arg[4][1] : 0;
+  a05=arg[4]? arg[4][4] : 0;
+  a06=casadi_sq(a05);
+  a06=(a03*a06);
+  a02=(a02-a06);
+  a06=2.;
+  a03=(a03/a06);
+  a07=(2.*a05);
+  a07=(a03*a07);
+  a08=(a05*a07);
+  a02=(a02+a08);
+  a02=(a01*a02);
+  a08=(a04*a02);
+  a08=(2.*a08);
+  a09=(a04/a08);
+  a08=(a02/a08);
+  a10=(a08*a09);
+  a10=(2.*a10);
+  a11=(a09/a10);
+  a12=arg[4]? arg[4][10] : 0;
+  a13=arg[4]? arg[4][14] : 0;
+  a14=arg[0]? arg[0][2] : 0;
+  a15=cos(a14);
+  a16=arg[2]? arg[2][1] : 0;
+  a17=arg[0]? arg[0][1] : 0;
+  a16=(a16-a17);
+  a17=(a15*a16);
+  a18=sin(a14);
+  a19=arg[2]? arg[2][0] : 0;
+  a20=arg[0]? arg[0][0] : 0;
+  a19=(a19-a20);
+  a20=(a18*a19);
+  a17=(a17-a20);
+  a20=arg[2]? arg[2][4] : 0;
+  a21=arg[2]? arg[2][3] : 0;
+  a22=(2.*a21);
+  a23=arg[4]? arg[4][8] : 0;
+  a22=(a22*a23);
+  a24=(a22*a17);
+  a25=arg[2]? arg[2][2] : 0;
+  a25=(a25-a14);
+  a14=(a25/a06);
+  a26=cos(a14);
+  a27=(a24*a26);
+  a27=(a20+a27);
+  a28=arg[4]? arg[4][9] : 0;
+  a14=sin(a14);
+  a29=(a28*a14);
+  a27=(a27+a29);
+  a29=(a17*a27);
+  a30=1.;
+  a31=(2.*a14);
+  a32=(a31*a14);
+  a32=(a30-a32);
+  a33=(a32*a21);
+  a34=(a29+a33);
+  a35=arg[4]? arg[4][6] : 0;
+  a35=(2.*a35);
+  a36=arg[4]? arg[4][5] : 0;
+  a35=(a35*a36);
+  a36=(a35*a27);
+  a37=casadi_sq(a27);
+  a37=(a30+a37);
+  a36=(a36/a37);
+  a31=(a31*a26);
+  a38=(a31*a21);
+  a39=(a36*a17);
+  a40=(a39*a27);
+  a40=(a38-a40);
+  a41=(a36*a40);
+  a34=(a34-a41);
+  a41=5.0000000000000000e-01;
+  a42=(2.*a17);
+  a43=(a42*a27);
+  a43=(a41*a43);
+  a34=(a34-a43);
+  a15=(a15*a19);
+  a18=(a18*a16);
+  a15=(a15+a18);
+  a18=(a15*a27);
+  a38=(a38-a18);
+  a18=(a22*a38);
+  a16=(a26*a18);
+  a20=(a20-a27);
+  a19=(a41*a20);
+  a43=(a14*a19);
+  a44=(a24*a43);
+  a16=(a16-a44);
+  a44=(a26*a19);
+  a45=(a28*a44);
+  a16=(a16+a45);
+  a45=arg[2]? arg[2][6] : 0;
+  a46=arg[2]? arg[2][5] : 0;
+  a47=(2.*a46);
+  a47=(a23*a47);
+  a48=(a17*a47);
+  a49=(a26*a48);
+  a45=(a45+a49);
+  a50=(a16+a45);
+  a51=(a35*a50);
+  a51=(a51/a37);
+  a52=(a36/a37);
+  a53=(2.*a27);
+  a54=(a53*a50);
+  a55=(a52*a54);
+  a55=(a51-a55);
+  a56=(a17*a55);
+  a34=(a34-a56);
+  a56=(a36*a27);
+  a56=(2.*a56);
+  a57=arg[4]? arg[4][7] : 0;
+  a57=(2.*a57);
+  a56=(a56+a57);
+  a56=(a56/a06);
+  a06=(a15-a39);
+  a57=(a56*a06);
+  a34=(a34+a57);
+  a57=arg[3]? arg[3][4] : 0;
+  a58=arg[5]? arg[5][0] : 0;
+  a59=arg[4]? arg[4][15] : 0;
+  a60=arg[1]? arg[1][0] : 0;
+  a61=(a60-a57);
+  a59=(a59*a61);
+  a61=arg[4]? arg[4][11] : 0;
+  a62=(a34-a57);
+  a63=arg[4]? arg[4][12] : 0;
+  a64=arg[3]? arg[3][0] : 0;
+  a65=(a63*a64);
+  a66=(a62+a65);
+  a67=(a61*a66);
+  a68=(a27*a38);
+  a69=(a17*a16);
+  a68=(a68+a69);
+  a69=(a31*a20);
+  a69=(a21*a69);
+  a68=(a68-a69);
+  a69=(a35*a16);
+  a69=(a69/a37);
+  a70=(a53*a16);
+  a71=(a52*a70);
+  a69=(a69-a71);
+  a71=(a40*a69);
+  a20=(a32*a20);
+  a21=(a21*a20);
+  a20=(a17*a69);
+  a72=(a36*a38);
+  a20=(a20+a72);
+  a72=(a27*a20);
+  a73=(a39*a16);
+  a72=(a72+a73);
+  a72=(a21-a72);
+  a72=(a36*a72);
+  a71=(a71+a72);
+  a68=(a68-a71);
+  a71=(2.*a38);
+  a71=(a27*a71);
+  a72=(a42*a16);
+  a71=(a71+a72);
+  a71=(a41*a71);
+  a68=(a68-a71);
+  a55=(a55*a38);
+  a29=(a29-a34);
+  a29=(a29+a33);
+  a33=(a27*a29);
+  a71=(a15*a16);
+  a33=(a33+a71);
+  a21=(a21-a33);
+  a21=(a22*a21);
+  a21=(a26*a21);
+  a33=(a18*a43);
+  a21=(a21-a33);
+  a18=(a43*a18);
+  a44=(a19*a44);
+  a33=(a41*a16);
+  a71=(a14*a33);
+  a44=(a44-a71);
+  a44=(a24*a44);
+  a18=(a18+a44);
+  a21=(a21-a18);
+  a19=(a19*a43);
+  a33=(a26*a33);
+  a19=(a19+a33);
+  a19=(a28*a19);
+  a21=(a21-a19);
+  a19=(a47*a38);
+  a19=(a26*a19);
+  a33=(a48*a43);
+  a19=(a19-a33);
+  a21=(a21+a19);
+  a19=(a35*a21);
+  a19=(a19/a37);
+  a51=(a51/a37);
+  a33=(a51*a70);
+  a19=(a19-a33);
+  a33=(a69/a37);
+  a18=(a52/a37);
+  a70=(a18*a70);
+  a33=(a33-a70);
+  a33=(a54*a33);
+  a70=(2.*a16);
+  a70=(a50*a70);
+  a21=(a53*a21);
+  a70=(a70+a21);
+  a70=(a52*a70);
+  a33=(a33+a70);
+  a19=(a19-a33);
+  a19=(a17*a19);
+  a55=(a55+a19);
+  a68=(a68-a55);
+  a69=(a27*a69);
+  a16=(a36*a16);
+  a69=(a69+a16);
+  a69=(a06*a69);
+  a29=(a29-a20);
+  a29=(a56*a29);
+  a69=(a69+a29);
+  a68=(a68+a69);
+  a69=(a17*a45);
+  a32=(a32*a46);
+  a69=(a69+a32);
+  a32=(a35*a45);
+  a32=(a32/a37);
+  a29=(a53*a45);
+  a20=(a52*a29);
+  a32=(a32-a20);
+  a40=(a40*a32);
+  a31=(a31*a46);
+  a46=(a17*a32);
+  a20=(a27*a46);
+  a39=(a39*a45);
+  a20=(a20+a39);
+  a20=(a31-a20);
+  a20=(a36*a20);
+  a40=(a40+a20);
+  a69=(a69-a40);
+  a42=(a42*a45);
+  a42=(a41*a42);
+  a69=(a69-a42);
+  a38=(a38*a47);
+  a47=(a15*a45);
+  a31=(a31-a47);
+  a22=(a22*a31);
+  a38=(a38+a22);
+  a38=(a26*a38);
+  a43=(a43*a48);
+  a41=(a41*a49);
+  a14=(a14*a41);
+  a24=(a24*a14);
+  a43=(a43-a24);
+  a38=(a38-a43);
+  a41=(a26*a41);
+  a28=(a28*a41);
+  a38=(a38-a28);
+  a28=(a35*a38);
+  a28=(a28/a37);
+  a51=(a51*a29);
+  a28=(a28-a51);
+  a51=(a32/a37);
+  a18=(a18*a29);
+  a51=(a51-a18);
+  a54=(a54*a51);
+  a51=(2.*a45);
+  a51=(a50*a51);
+  a38=(a53*a38);
+  a51=(a51+a38);
+  a51=(a52*a51);
+  a54=(a54+a51);
+  a28=(a28-a54);
+  a28=(a17*a28);
+  a69=(a69-a28);
+  a32=(a27*a32);
+  a36=(a36*a45);
+  a32=(a32+a36);
+  a06=(a06*a32);
+  a56=(a56*a46);
+  a06=(a06-a56);
+  a69=(a69+a06);
+  a68=(a68+a69);
+  a69=arg[2]? arg[2][8] : 0;
+  a06=arg[2]? arg[2][7] : 0;
+  a06=(2.*a06);
+  a23=(a23*a06);
+  a23=(a17*a23);
+  a26=(a26*a23);
+  a69=(a69+a26);
+  a35=(a35*a69);
+  a35=(a35/a37);
+  a53=(a53*a69);
+  a52=(a52*a53);
+  a35=(a35-a52);
+  a35=(a17*a35);
+  a68=(a68-a35);
+  a62=(a63*a62);
+  a62=(a68+a62);
+  a67=(a67+a62);
+  a59=(a59+a67);
+  a59=(a58*a59);
+  a57=(a57+a59);
+  a59=(a34-a57);
+  a67=0.;
+  a60=(a34-a60);
+  a60=(a58*a60);
+  a62=(a64+a60);
+  a35=(a63*a62);
+  a35=(a59+a35);
+  a52=(a13*a35);
+  a52=tanh(a52);
+  a52=(a12*a52);
+  a35=(a61*a35);
+  a52=(a52+a35);
+  a05=(-a05);
+  a05=(2.*a05);
+  a03=(a03*a05);
+  a05=arg[3]? arg[3][5] : 0;
+  a35=arg[4]? arg[4][16] : 0;
+  a53=arg[1]? arg[1][1] : 0;
+  a69=(a53-a05);
+  a35=(a35*a69);
+  a69=(a27-a05);
+  a37=arg[4]? arg[4][13] : 0;
+  a26=arg[3]? arg[3][1] : 0;
+  a23=(a37*a26);
+  a06=(a69+a23);
+  a56=(a61*a06);
+  a69=(a37*a69);
+  a69=(a50+a69);
+  a56=(a56+a69);
+  a35=(a35+a56);
+  a35=(a58*a35);
+  a05=(a05+a35);
+  a03=(a03*a05);
+  a00=(a00*a03);
+  a00=(a00*a05);
+  a07=(a07*a05);
+  a01=(a01*a07);
+  a01=(a01*a57);
+  a07=(a00-a01);
+  a03=arg[3]? arg[3][2] : 0;
+  a35=arg[4]? arg[4][17] : 0;
+  a04=(a04*a35);
+  a04=(a04*a66);
+  a66=arg[4]? arg[4][18] : 0;
+  a02=(a02*a66);
+  a02=(a02*a06);
+  a06=(a04-a02);
+  a06=(a58*a06);
+  a66=(a03+a06);
+  a35=(a07+a66);
+  a56=(a08*a35);
+  a01=(a01+a00);
+  a00=arg[3]? arg[3][3] : 0;
+  a04=(a04+a02);
+  a04=(a58*a04);
+  a02=(a00+a04);
+  a69=(a01+a02);
+  a46=(a08*a69);
+  a56=(a56+a46);
+  a56=(a68+a56);
+  a46=(a63*a59);
+  a56=(a56+a46);
+  a52=(a52+a56);
+  a52=(a11*a52);
+  a10=(a08/a10);
+  a56=(a27-a05);
+  a53=(a27-a53);
+  a58=(a58*a53);
+  a53=(a26+a58);
+  a32=(a37*a53);
+  a32=(a56+a32);
+  a36=(a13*a32);
+  a36=tanh(a36);
+  a36=(a12*a36);
+  a32=(a61*a32);
+  a36=(a36+a32);
+  a35=(a09*a35);
+  a69=(a09*a69);
+  a35=(a35-a69);
+  a35=(a50-a35);
+  a69=(a37*a56);
+  a35=(a35+a69);
+  a36=(a36+a35);
+  a36=(a10*a36);
+  a35=(a52-a36);
+  a32=casadi_fabs(a35);
+  a45=arg[6]? arg[6][0] : 0;
+  a28=(a32-a45);
+  a54=(a67<a28);
+  a54=(a54?a28:0);
+  a52=(a52+a36);
+  a36=casadi_fabs(a52);
+  a28=arg[6]? arg[6][1] : 0;
+  a51=(a36-a28);
+  a38=(a67<a51);
+  a38=(a38?a51:0);
+  a54=(a54+a38);
+  a38=(a67<a54);
+  a65=(a59+a65);
+  a51=(a13*a65);
+  a51=tanh(a51);
+  a51=(a12*a51);
+  a65=(a61*a65);
+  a51=(a51+a65);
+  a65=(a07+a03);
+  a18=(a08*a65);
+  a29=(a01+a00);
+  a41=(a08*a29);
+  a18=(a18+a41);
+  a18=(a68+a18);
+  a18=(a18+a46);
+  a51=(a51+a18);
+  a51=(a11*a51);
+  a23=(a56+a23);
+  a18=(a13*a23);
+  a18=tanh(a18);
+  a18=(a12*a18);
+  a23=(a61*a23);
+  a18=(a18+a23);
+  a65=(a09*a65);
+  a29=(a09*a29);
+  a65=(a65-a29);
+  a65=(a50-a65);
+  a65=(a65+a69);
+  a18=(a18+a65);
+  a18=(a10*a18);
+  a65=(a51-a18);
+  a29=casadi_fabs(a65);
+  a29=(a29-a45);
+  a23=(a67<a29);
+  a23=(a23?a29:0);
+  a51=(a51+a18);
+  a18=casadi_fabs(a51);
+  a18=(a18-a28);
+  a29=(a67<a18);
+  a29=(a29?a18:0);
+  a23=(a23+a29);
+  a29=(a67<a23);
+  a23=(a23<a54);
+  a54=(a23?a64:0);
+  a18=(!a23);
+  a41=(a18?a62:0);
+  a54=(a54+a41);
+  a54=(a29?a54:0);
+  a41=(!a29);
+  a36=(a28<a36);
+  a43=(a67<a52);
+  a24=(a43?a28:0);
+  a43=(!a43);
+  a28=(-a28);
+  a43=(a43?a28:0);
+  a24=(a24+a43);
+  a24=(a24-a51);
+  a52=(a52-a51);
+  a24=(a24/a52);
+  a32=(a45<a32);
+  a52=(a67<a35);
+  a51=(a52?a45:0);
+  a52=(!a52);
+  a45=(-a45);
+  a52=(a52?a45:0);
+  a51=(a51+a52);
+  a51=(a51-a65);
+  a35=(a35-a65);
+  a51=(a51/a35);
+  a35=(a51<a30);
+  a32=(a32&&a35);
+  a51=(a32?a51:0);
+  a32=(!a32);
+  a32=(a32?a30:0);
+  a51=(a51+a32);
+  a32=(a24<a51);
+  a36=(a36&&a32);
+  a24=(a36?a24:0);
+  a36=(!a36);
+  a36=(a36?a51:0);
+  a24=(a24+a36);
+  a67=(a67<a24);
+  a60=(a24*a60);
+  a60=(a67?a60:0);
+  a64=(a64+a60);
+  a64=(a41?a64:0);
+  a54=(a54+a64);
+  a54=(a38?a54:0);
+  a64=(!a38);
+  a62=(a64?a62:0);
+  a54=(a54+a62);
+  a63=(a63*a54);
+  a59=(a59+a63);
+  a63=(a13*a59);
+  a63=tanh(a63);
+  a63=(a12*a63);
+  a62=(a61*a59);
+  a63=(a63+a62);
+  a62=(a23?a03:0);
+  a60=(a18?a66:0);
+  a62=(a62+a60);
+  a62=(a29?a62:0);
+  a06=(a24*a06);
+  a06=(a67?a06:0);
+  a03=(a03+a06);
+  a03=(a41?a03:0);
+  a62=(a62+a03);
+  a62=(a38?a62:0);
+  a66=(a64?a66:0);
+  a62=(a62+a66);
+  a07=(a07+a62);
+  a66=(a08*a07);
+  a03=(a23?a00:0);
+  a06=(a18?a02:0);
+  a03=(a03+a06);
+  a03=(a29?a03:0);
+  a04=(a24*a04);
+  a04=(a67?a04:0);
+  a00=(a00+a04);
+  a00=(a41?a00:0);
+  a03=(a03+a00);
+  a03=(a38?a03:0);
+  a02=(a64?a02:0);
+  a03=(a03+a02);
+  a01=(a01+a03);
+  a08=(a08*a01);
+  a66=(a66+a08);
+  a68=(a68+a66);
+  a68=(a68+a46);
+  a63=(a63+a68);
+  a11=(a11*a63);
+  a23=(a23?a26:0);
+  a18=(a18?a53:0);
+  a23=(a23+a18);
+  a29=(a29?a23:0);
+  a24=(a24*a58);
+  a67=(a67?a24:0);
+  a26=(a26+a67);
+  a41=(a41?a26:0);
+  a29=(a29+a41);
+  a38=(a38?a29:0);
+  a64=(a64?a53:0);
+  a38=(a38+a64);
+  a37=(a37*a38);
+  a56=(a56+a37);
+  a13=(a13*a56);
+  a13=tanh(a13);
+  a12=(a12*a13);
+  a61=(a61*a56);
+  a12=(a12+a61);
+  a07=(a09*a07);
+  a09=(a09*a01);
+  a07=(a07-a09);
+  a50=(a50-a07);
+  a50=(a50+a69);
+  a12=(a12+a50);
+  a10=(a10*a12);
+  a12=(a11-a10);
+  if (res[0]!=0) res[0][0]=a12;
+  a11=(a11+a10);
+  if (res[0]!=0) res[0][1]=a11;
+  if (res[1]!=0) res[1][0]=a54;
+  if (res[1]!=0) res[1][1]=a38;
+  if (res[1]!=0) res[1][2]=a62;
+  if (res[1]!=0) res[1][3]=a03;
+  if (res[1]!=0) res[1][4]=a57;
+  if (res[1]!=0) res[1][5]=a05;
+  if (res[2]!=0) res[2][0]=a15;
+  if (res[2]!=0) res[2][1]=a17;
+  if (res[2]!=0) res[2][2]=a25;
+  if (res[3]!=0) res[3][0]=a34;
+  if (res[3]!=0) res[3][1]=a27;
+  if (res[4]!=0) res[4][0]=a59;
+  if (res[4]!=0) res[4][1]=a56;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_controller_step_limited_paper_robust(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f2(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_controller_step_limited_paper_robust_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_controller_step_limited_paper_robust_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_controller_step_limited_paper_robust_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_controller_step_limited_paper_robust_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_controller_step_limited_paper_robust_n_in(void) { return 7;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_controller_step_limited_paper_robust_n_out(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_controller_step_limited_paper_robust_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_controller_step_limited_paper_robust_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "nu";
+    case 2: return "ref";
+    case 3: return "xc";
+    case 4: return "p";
+    case 5: return "dt";
+    case 6: return "tau_max";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_controller_step_limited_paper_robust_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "tau";
+    case 1: return "xc_new";
+    case 2: return "q_e";
+    case 3: return "nu_c";
+    case 4: return "s";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_controller_step_limited_paper_robust_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s1;
+    case 2: return casadi_s2;
+    case 3: return casadi_s3;
+    case 4: return casadi_s4;
+    case 5: return casadi_s5;
+    case 6: return casadi_s1;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_controller_step_limited_paper_robust_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s1;
+    case 1: return casadi_s3;
+    case 2: return casadi_s0;
+    case 3: return casadi_s1;
+    case 4: return casadi_s1;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_controller_step_limited_paper_robust_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 7;
+  if (sz_res) *sz_res = 5;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_controller_step_limited_paper_robust_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 7*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 5*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_sys_figure_eight_paper_robust:(t,X[12],tau_d[2],p[19],p_plant[8])->(X_dot[12],y[12]) */
+static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -1688,7 +2375,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_paper_robust(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f2(arg, res, iw, w, mem);
+  return casadi_f3(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_paper_robust_checkout(void) {
@@ -1773,7 +2460,7 @@ CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_paper_robust_work_bytes(casadi_int
 }
 
 /* dcl_sys_circle_paper_robust:(t,X[12],tau_d[2],p[19],p_plant[8])->(X_dot[12],y[12]) */
-static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -2333,7 +3020,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_circle_paper_robust(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f3(arg, res, iw, w, mem);
+  return casadi_f4(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_circle_paper_robust_checkout(void) {
@@ -2418,7 +3105,7 @@ CASADI_SYMBOL_EXPORT int dcl_sys_circle_paper_robust_work_bytes(casadi_int *sz_a
 }
 
 /* dcl_sys_figure_eight_slow_paper_robust:(t,X[12],tau_d[2],p[19],p_plant[8])->(X_dot[12],y[12]) */
-static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -2995,7 +3682,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_slow_paper_robust(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f4(arg, res, iw, w, mem);
+  return casadi_f5(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_slow_paper_robust_checkout(void) {
@@ -3080,7 +3767,7 @@ CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_slow_paper_robust_work_bytes(casad
 }
 
 /* dcl_sys_figure_eight_reverse_paper_robust:(t,X[12],tau_d[2],p[19],p_plant[8])->(X_dot[12],y[12]) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -3648,7 +4335,7 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_paper_robust(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f6(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_paper_robust_checkout(void) {
@@ -3733,7 +4420,7 @@ CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_paper_robust_work_bytes(ca
 }
 
 /* dcl_sys_limited_figure_eight_paper_robust:(t,X[12],tau_d[2],p[19],p_plant[8])->(X_dot[12],y[12]) */
-static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -5099,7 +5786,7 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_paper_robust(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f6(arg, res, iw, w, mem);
+  return casadi_f7(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_paper_robust_checkout(void) {
@@ -5184,7 +5871,7 @@ CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_paper_robust_work_bytes(ca
 }
 
 /* dcl_sys_limited_circle_paper_robust:(t,X[12],tau_d[2],p[19],p_plant[8])->(X_dot[12],y[12]) */
-static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -6488,7 +7175,7 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_circle_paper_robust(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f7(arg, res, iw, w, mem);
+  return casadi_f8(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_circle_paper_robust_checkout(void) {
@@ -6573,7 +7260,7 @@ CASADI_SYMBOL_EXPORT int dcl_sys_limited_circle_paper_robust_work_bytes(casadi_i
 }
 
 /* dcl_sys_limited_figure_eight_slow_paper_robust:(t,X[12],tau_d[2],p[19],p_plant[8])->(X_dot[12],y[12]) */
-static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -7901,7 +8588,7 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_slow_paper_robust(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f8(arg, res, iw, w, mem);
+  return casadi_f9(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_slow_paper_robust_checkout(void) {
@@ -7986,7 +8673,7 @@ CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_slow_paper_robust_work_byt
 }
 
 /* dcl_sys_limited_figure_eight_reverse_paper_robust:(t,X[12],tau_d[2],p[19],p_plant[8])->(X_dot[12],y[12]) */
-static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -9357,7 +10044,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_reverse_paper_robust(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f9(arg, res, iw, w, mem);
+  return casadi_f10(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_reverse_paper_robust_checkout(void) {

@@ -53,6 +53,24 @@ int dcl_controller_step_paper_robust_work_bytes(casadi_int *sz_arg, casadi_int* 
 #define dcl_controller_step_paper_robust_SZ_RES 5
 #define dcl_controller_step_paper_robust_SZ_IW 0
 #define dcl_controller_step_paper_robust_SZ_W 0
+int dcl_controller_step_limited_paper_robust(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int dcl_controller_step_limited_paper_robust_checkout(void);
+void dcl_controller_step_limited_paper_robust_release(int mem);
+void dcl_controller_step_limited_paper_robust_incref(void);
+void dcl_controller_step_limited_paper_robust_decref(void);
+casadi_int dcl_controller_step_limited_paper_robust_n_in(void);
+casadi_int dcl_controller_step_limited_paper_robust_n_out(void);
+casadi_real dcl_controller_step_limited_paper_robust_default_in(casadi_int i);
+const char* dcl_controller_step_limited_paper_robust_name_in(casadi_int i);
+const char* dcl_controller_step_limited_paper_robust_name_out(casadi_int i);
+const casadi_int* dcl_controller_step_limited_paper_robust_sparsity_in(casadi_int i);
+const casadi_int* dcl_controller_step_limited_paper_robust_sparsity_out(casadi_int i);
+int dcl_controller_step_limited_paper_robust_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int dcl_controller_step_limited_paper_robust_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define dcl_controller_step_limited_paper_robust_SZ_ARG 7
+#define dcl_controller_step_limited_paper_robust_SZ_RES 5
+#define dcl_controller_step_limited_paper_robust_SZ_IW 0
+#define dcl_controller_step_limited_paper_robust_SZ_W 0
 int dcl_sys_figure_eight_paper_robust(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int dcl_sys_figure_eight_paper_robust_checkout(void);
 void dcl_sys_figure_eight_paper_robust_release(int mem);

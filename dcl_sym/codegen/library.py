@@ -170,6 +170,8 @@ def controller_library(controller: Controller) -> GeneratedLibrary:
             f"a controller cannot be named `{controller.name}`: {COMMON}.c holds what every "
             "controller shares; register it under another name")
     functions = [controller_function(controller), controller_step_function(controller)]
+    if limited_loop(controller, True):
+        functions.append(controller_step_function(controller, limited=True))
     functions += [closed_loop_system(ref, controller) for ref in REFERENCES.values()]
     if limited_loop(controller, True):
         functions += [closed_loop_system(ref, controller, limited=True)
@@ -230,6 +232,7 @@ _LAYOUT = {
     "xc_new": "xc advanced to this sample, xc + dt xc_dot(now); pass it back next call",
     "p_plant": _layout(PLANT_PARAM_NAMES) + " (the simulated robot)",
     "dt": "sample time [s]",
+    "tau_max": "torque limits tau_max_l, tau_max_r [N m] (> 0, may be inf)",
     "tau": "wheel torques tau_l, tau_r [N m] (held over the step in dcl_plant_rk4_*)",
     "tau_d": "disturbance torques tau_dl, tau_dr [N m]",
     "q_e": "posture error x_e [m], y_e [m], theta_e [rad] (not wrapped)",
@@ -277,11 +280,12 @@ def _readme() -> str:
         "  limit steps: the integrators follow the anti-windup rule of the firmware step",
         "  (conditional integration, `dcl_sym/controllers/anti_windup.py`), at about 2.5",
         "  times the operations (the torque's rates by AD); with infinite limits both give",
-        "  the same values.",
+        "  the same values; and `dcl_controller_step_limited_<name>`, the discrete step",
+        "  under the limits `tau_max` (its last input) with the firmware step's rule.",
         "",
         "Adding a controller adds its pair and its page, and here changes `manifest.json`",
         "alone. A simulation compiles the pair of its controller, `dcl_common` and the",
-        "stepping loop (`dcl_sym/codegen/csrc/dcl_integrate.c`) into one shared library.",
+        "stepping and sampled loops (`dcl_sym/codegen/csrc/`) into one shared library.",
         "",
         "Plain C99 (casadi_real = double), no dynamic memory: every function `f` comes with",
         "`f_work(&sz_arg, &sz_res, &sz_iw, &sz_w)` giving the sizes of the caller-provided",

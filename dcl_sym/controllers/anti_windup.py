@@ -17,11 +17,13 @@ the other state entries always advance.
 **The rule: conditional integration.** The protected states stop integrating while a
 wheel is at its limit and integrating them would raise the excess.
 
-- *Discrete* (the firmware step, sample time dt): xc_adv = xc + dt xc_dot is the state
+- *Discrete* (the firmware step, and the generated step under a limit,
+  :func:`limited_step_state`; sample time dt): xc_adv = xc + dt xc_dot is the state
   advanced as without limits, xc_held the same with the protected entries kept.  If
   E(tau(xc_adv)) > 0, the step holds when E(tau(xc_held)) < E(tau(xc_adv)); if holding
   brings the torque within the limits (E(tau(xc_held)) = 0), the protected entries
-  advance by the largest fraction of the step that keeps the torque within them.
+  advance by the largest fraction of the step that keeps the torque within them
+  (:func:`limit_fraction`, the torque taken as linear in the integrators).
 - *Continuous* (the closed loop): the protected rates are alpha P xc_dot (P: 1 on the
   protected entries), alpha in [0, 1] the largest minimizer of
 
@@ -53,7 +55,7 @@ import casadi as ca
 from .base import Controller
 
 __all__ = ["BOUNDARY_RATE", "over", "excess", "excess_function", "protected_mask",
-           "integration_fraction", "limited_state_rate"]
+           "integration_fraction", "limited_state_rate", "limit_fraction", "limited_step_state"]
 
 #: k [1/s] of the continuous rule: the integration may move a wheel's excess m_i no
 #: faster than dm_i/dt = -k m_i near its limit (the boundary layer of the continuous
@@ -171,3 +173,67 @@ def limited_state_rate(controller: Controller, tau: ca.SX, tau_max: ca.SX, xc: c
     alpha = integration_fraction(m, held, integrating)
     return ca.vertcat(*(xc_dot[i] * alpha if mask[i] else xc_dot[i]
                         for i in range(xc_dot.numel())))
+
+
+def limit_fraction(held: ca.SX, adv: ca.SX, tau_max: ca.SX) -> ca.SX:
+    """The largest alpha in [0, 1] keeping held + alpha (adv - held) within the limits,
+    ``held`` within them: for each wheel beyond its limit under ``adv``, where the line
+    from ``held`` meets it (the firmware prints the same rule as C).
+
+    Parameters
+    ----------
+    held, adv : casadi.SX, (2,)
+        Torque demands [N m] with the protected states held and advanced.
+    tau_max : casadi.SX, (2,)
+        Limit per wheel [N m] (> 0, may be +inf).
+
+    Returns
+    -------
+    casadi.SX, (1,)
+    """
+    alpha = ca.SX(1)
+    for i in range(2):
+        bound = ca.if_else(adv[i] > 0, tau_max[i], -tau_max[i])
+        reach = (bound - held[i]) / (adv[i] - held[i])
+        alpha = ca.if_else(ca.logic_and(ca.fabs(adv[i]) > tau_max[i], reach < alpha), reach,
+                           alpha)
+    return ca.if_else(alpha > 0, alpha, 0)
+
+
+def limited_step_state(controller: Controller, tau_of, xc: ca.SX, xc_adv: ca.SX,
+                       tau_max: ca.SX) -> ca.SX:
+    """The state a discrete step keeps under the limits (the discrete rule of the module
+    doc): ``xc_adv`` unless it takes the torque beyond them; then the protected entries
+    held (if that lowers the excess), or advanced by :func:`limit_fraction` (if holding
+    brings the torque within the limits).
+
+    Parameters
+    ----------
+    controller : Controller
+        Its :attr:`Controller.integrators` are the protected entries.
+    tau_of : callable
+        ``xc -> tau``: the torque demand [N m] (2,) the law gives with a state (the
+        sample's measurement fixed).
+    xc, xc_adv : casadi.SX, (n,)
+        The state at the previous sample and advanced over dt as without limits.
+    tau_max : casadi.SX, (2,)
+        Limit per wheel [N m] (> 0, may be +inf: then ``xc_adv``).
+
+    Returns
+    -------
+    casadi.SX, (n,)
+    """
+    protected = [name in controller.integrators for name in controller.state_names]
+    n = len(protected)
+    xc_held = ca.vertcat(*(xc[i] if protected[i] else xc_adv[i] for i in range(n)))
+    tau_adv, tau_held = tau_of(xc_adv), tau_of(xc_held)
+    excess_adv, excess_held = excess(tau_adv, tau_max), excess(tau_held, tau_max)
+    alpha = limit_fraction(tau_held, tau_adv, tau_max)
+
+    def kept(i: int) -> ca.SX:  # a protected entry; the others always advance
+        partly = xc[i] + alpha * (xc_adv[i] - xc[i])
+        saturated = ca.if_else(excess_held > 0,
+                               ca.if_else(excess_held < excess_adv, xc[i], xc_adv[i]), partly)
+        return ca.if_else(excess_adv > 0, saturated, xc_adv[i])
+
+    return ca.vertcat(*(kept(i) if protected[i] else xc_adv[i] for i in range(n)))

@@ -38,7 +38,7 @@ from ..core.params import ROBOT_NAMES
 from ..core.reference import Reference, reference_signals
 from ..core.tracking import error_transform
 from . import Controller
-from .anti_windup import limited_state_rate
+from .anti_windup import limited_state_rate, limited_step_state
 
 __all__ = [
     "REF_NAMES",
@@ -52,6 +52,7 @@ __all__ = [
     "controller_function",
     "controller_step_function",
     "limited_loop",
+    "step_name",
     "system_name",
     "closed_loop_rhs",
     "closed_loop_system",
@@ -145,10 +146,14 @@ def controller_function(controller: Controller) -> ca.Function:
     )
 
 
-def controller_step_function(controller: Controller, name: str | None = None
-                             ) -> ca.Function:
+def controller_step_function(controller: Controller, name: str | None = None,
+                             limited: bool = False) -> ca.Function:
     """The embeddable controller step:
-    (q, nu, ref, xc, p, dt) -> (tau, xc_new, q_e, nu_c, *outputs).
+    (q, nu, ref, xc, p, dt) -> (tau, xc_new, q_e, nu_c, *outputs); with ``limited``
+    (:func:`limited_loop`) ``dcl_controller_step_limited_<name>``, which takes the torque
+    limits ``tau_max`` [N m] (2, > 0, may be inf) last and keeps xc_new by the
+    anti-windup rule of the firmware step
+    (:func:`dcl_sym.controllers.anti_windup.limited_step_state`).
 
     Called at each sample with the measured q, nu and the controller state xc returned by
     the previous call; dt is the time since that call (0 at the first).  The state is
@@ -162,11 +167,16 @@ def controller_step_function(controller: Controller, name: str | None = None
     xc = controller.state_symbols
     dt = ca.SX.sym("dt")
     xc_new = xc + dt * xc_dot
+    inputs = [sym.q, sym.nu, _ref, xc, controller.p, dt]
+    names = ["q", "nu", "ref", "xc", "p", "dt"]
+    if limited_loop(controller, limited):
+        tau_max = ca.SX.sym("tau_max", 2)
+        xc_new = limited_step_state(
+            controller, lambda state: ca.substitute(tau, xc, state), xc, xc_new, tau_max)
+        inputs, names = [*inputs, tau_max], [*names, "tau_max"]
     outs = ca.substitute([tau, q_e, nu_c, *extra], [xc], [xc_new])
     return _function(
-        name or f"dcl_controller_step_{controller.name}",
-        [sym.q, sym.nu, _ref, xc, controller.p, dt], [outs[0], xc_new, *outs[1:]],
-        ["q", "nu", "ref", "xc", "p", "dt"],
+        name or step_name(controller, limited), inputs, [outs[0], xc_new, *outs[1:]], names,
         ["tau", "xc_new", "q_e", "nu_c", *_extra_names(controller)],
     )
 
@@ -183,6 +193,14 @@ def limited_loop(controller: Controller, limited: bool) -> bool:
     (``limited``: a run with a finite torque limit) and the controller has integrators
     to protect (without them the rule is the law itself)."""
     return limited and bool(controller.integrators)
+
+
+def step_name(controller: Controller, limited: bool = False) -> str:
+    """The name of the discrete step of a controller: ``dcl_controller_step_<name>``, or
+    ``dcl_controller_step_limited_<name>`` under the anti-windup rule
+    (:func:`limited_loop`)."""
+    kind = "controller_step_limited" if limited_loop(controller, limited) else "controller_step"
+    return f"dcl_{kind}_{controller.name}"
 
 
 def system_name(reference: str, controller: Controller, limited: bool = False) -> str:

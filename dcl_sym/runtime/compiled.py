@@ -276,19 +276,23 @@ class ControllerStep:
     keep: tuple = ()
 
 
-def generated_step(step: CompiledFunction, p: np.ndarray) -> ControllerStep:
-    """The generated step ``(q, nu, ref, xc, p, dt) -> (tau, xc_new, q_e, nu_c,
-    *outputs)`` with the parameters ``p`` for the sampled loop (its work arrays are
-    used)."""
+def generated_step(step: CompiledFunction, p: np.ndarray,
+                   tau_max: np.ndarray | None = None) -> ControllerStep:
+    """The generated step ``(q, nu, ref, xc, p, dt[, tau_max]) -> (tau, xc_new, q_e, nu_c,
+    *outputs)`` with the parameters ``p`` (and the torque limits ``tau_max`` [N m] of a
+    limited step) for the sampled loop (its work arrays are used)."""
     p = np.ascontiguousarray(p, dtype=float)
     step._arg[4] = p.ctypes.data
+    if tau_max is not None:
+        tau_max = np.ascontiguousarray(tau_max, dtype=float)
+        step._arg[6] = tau_max.ctypes.data
     sizes = np.array([rows * cols for rows, cols in step.shapes_out], dtype=np.intc)
     struct = _Controller(f=ctypes.cast(step._call, _P), arg=ctypes.addressof(step._arg),
                          res=ctypes.addressof(step._res), iw=step._iw_p, w=step._w_p,
                          n_out=len(sizes), sizes=sizes.ctypes.data)
     n_xc = int(sizes[1])
     return ControllerStep(struct, n_xc, int(sizes.sum() - sizes[2]), lambda: None,
-                          (p, sizes, step))
+                          (p, tau_max, sizes, step))
 
 
 @dataclass

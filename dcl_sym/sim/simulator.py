@@ -46,8 +46,10 @@ from ..codegen.library import common_library, controller_library, find
 from ..controllers import Controller
 from ..controllers.closed_loop import (
     PLANT_STATE_NAMES,
+    limited_loop,
     output_layout,
     state_names,
+    step_name,
     system_name,
 )
 from ..core.tracking import inverse_error_transform
@@ -320,8 +322,15 @@ class Simulator:
         if scenario.firmware:
             return self._firmware_step(scenario, period).controller_step(
                 list(scenario.descriptor.built.outputs))
-        return generated_step(self.compiled(f"dcl_controller_step_{scenario.controller}",
-                                            scenario.descriptor), scenario_params(scenario)[0])
+        step, tau_max = self._generated_step(scenario)
+        return generated_step(step, scenario_params(scenario)[0], *tau_max)
+
+    def _generated_step(self, scenario: Scenario) -> tuple[CompiledFunction, tuple]:
+        """The generated step of a sampled run and what it takes after dt: under a finite
+        torque limit the step with the firmware's anti-windup rule, and the limits."""
+        limits = limited_loop(scenario.descriptor, limited(scenario))
+        step = self.compiled(step_name(scenario.descriptor, limits), scenario.descriptor)
+        return step, (np.array(scenario.tau_max, dtype=float),) if limits else ()
 
     def _sampled_step(self, scenario: Scenario, period: float):
         """The controller step of a sampled run on a plant stepped from Python (MuJoCo),
@@ -330,11 +339,11 @@ class Simulator:
         state, and its xc is reported)."""
         p, _ = scenario_params(scenario)
         if not scenario.firmware:
-            generated = self.compiled(f"dcl_controller_step_{scenario.controller}",
-                                      scenario.descriptor)
+            generated, after = self._generated_step(scenario)
 
             def step(t, q, nu, ref, xc, dt):
-                tau, xc_new, _, nu_c, *extra = generated(q, nu, ref, xc, p, np.array([dt]))
+                tau, xc_new, _, nu_c, *extra = generated(q, nu, ref, xc, p, np.array([dt]),
+                                                         *after)
                 return (tau.ravel(), xc_new.ravel(), nu_c.ravel(),
                         [e.ravel() for e in extra])
 

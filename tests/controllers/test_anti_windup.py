@@ -16,9 +16,11 @@ from dcl_sym.controllers.closed_loop import (
     closed_loop_rhs,
     closed_loop_system,
     controller_function,
+    controller_step_function,
     plant_vector,
     reference_function,
     reference_input,
+    step_name,
     system_name,
 )
 from dcl_sym.core.reference import REFERENCES
@@ -146,3 +148,60 @@ def test_beyond_the_limit_the_integrators_stop_iff_integrating_raises_the_excess
     assert (e(X[5:9] + 1e-6 * free[5:9]) > e(X[5:9])) == raises
     assert np.array_equal(held[5:9], np.zeros(4) if raises else free[5:9])
     assert np.array_equal(free[[0, 1, 2, 3, 4, 9]], held[[0, 1, 2, 3, 4, 9]])
+
+
+def _limited_step(name: str):
+    controller = CONTROLLERS[name]
+    plain, limited = (controller_step_function(controller, limited=flag) for flag in (False, True))
+    assert limited.name() == step_name(controller, True) == f"dcl_controller_step_limited_{name}"
+    return controller, plain, limited
+
+
+def _step_args(controller, rng, k: int):
+    q, nu = rng.normal(scale=0.5, size=3), rng.normal(scale=0.5, size=2)
+    ref = reference_input(np.array(reference_function(FIG8)(0.1 * k)).ravel(), 0.0)
+    xc = rng.normal(scale=5.0, size=len(controller.state))
+    return q, nu, ref, xc, controller.param_vector(), 1e-3
+
+
+@pytest.mark.parametrize("name", ["paper", "kanayama_pi"])
+def test_the_limited_step_is_the_step_while_the_limits_are_not_reached(name, rng):
+    controller, plain, limited = _limited_step(name)
+    for k in range(20):
+        args = _step_args(controller, rng, k)
+        for tau_max in ([INF, INF], [1e9, 1e9]):
+            for a, b in zip(plain(*args), limited(*args, tau_max), strict=True):
+                assert np.array_equal(np.array(a), np.array(b))
+
+
+def test_the_limited_step_holds_or_advances_its_integrators_up_to_the_limit(rng):
+    """The firmware's discrete rule: beyond the limit the integrators (all of the paper's
+    state) hold when that lowers the excess; when holding brings the torque within the
+    limits they advance by the fraction that puts the saturating wheel on its limit (up
+    to the torque's curvature in them over one sample)."""
+    controller, plain, limited = _limited_step("paper")
+    seen = dict.fromkeys(("within", "held", "partly", "advanced"), 0)
+    for k in range(300):
+        q, nu, ref, xc, p, _ = _step_args(controller, rng, k)
+        dt = 10 ** rng.uniform(-5, -1.3)  # up to 50 ms: the integration moves the torque far
+        free = [np.array(v).ravel() for v in plain(q, nu, ref, xc, p, dt)]
+        held = np.array(plain(q, nu, ref, xc, p, 0.0)[0]).ravel()  # the state kept
+        # about the held torque: the advanced one beyond it, or not; the held one too
+        tau_max = np.full(2, np.abs(held).max() * rng.uniform(0.5, 1.5))
+        tau, xc_new = (np.array(v).ravel() for v in limited(q, nu, ref, xc, p, dt, tau_max)[:2])
+        excess_held, excess_free = (np.maximum(np.abs(t) - tau_max, 0).sum()
+                                    for t in (held, free[0]))
+        if excess_free == 0:
+            assert np.array_equal(xc_new, free[1]) and np.array_equal(tau, free[0])
+            seen["within"] += 1
+        elif excess_held > 0 and excess_held < excess_free:
+            assert np.array_equal(xc_new, xc) and np.array_equal(tau, held)
+            seen["held"] += 1
+        elif excess_held == 0:
+            assert np.abs(tau).max() == pytest.approx(tau_max[0], rel=1e-2)
+            assert np.all(np.sign(xc_new - xc) * np.sign(free[1] - xc) >= 0)  # toward it
+            seen["partly"] += 1
+        else:  # holding would saturate as much: integrate (rare in these draws)
+            assert np.array_equal(xc_new, free[1])
+            seen["advanced"] += 1
+    assert min(seen["within"], seen["held"], seen["partly"]) > 5, seen

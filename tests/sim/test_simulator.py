@@ -286,6 +286,21 @@ def test_under_a_torque_limit_the_continuous_run_is_the_10_khz_firmware_run(simu
     assert continuous.metrics["peak_torque"] == 80.0 and continuous.steps < 3000
 
 
+def test_under_a_torque_limit_the_generated_sampled_step_is_the_firmware_step(simulator):
+    """One anti-windup rule in a sampled run too: the generated step under the limit
+    (dcl_controller_step_limited_paper) follows the f64 firmware step (measured: 4e-16 m,
+    2e-13 in the state apart) and settles where the f32 one does (2.9 s), where the plain
+    step spun (theta_e reached 54 rad in 15 s)."""
+    windup = [*WINDUP, "simulation.controller_rate=1000"]
+    generated = simulator.run(with_overrides(paper_scenario(), windup))
+    firmware = simulator.run(with_overrides(paper_scenario(), [*windup, "controller.firmware=f64"]))
+    assert np.abs(generated.q - firmware.q).max() < 1e-12
+    assert np.abs(generated.xc - firmware.xc).max() < 1e-10
+    assert generated.metrics["settling_time"] == pytest.approx(
+        firmware.metrics["settling_time"], abs=1e-9)
+    assert generated.metrics["settling_time"] < 3.0 and generated.metrics["peak_torque"] == 80.0
+
+
 def test_infinite_limits_step_the_plain_closed_loop_and_finite_ones_the_limited(simulator):
     plain = simulator.run(SHORT, record=False)
     limited = simulator.run(with_overrides(SHORT, ["actuators.tau_max=[inf,1e9]"]),
