@@ -163,12 +163,7 @@ class Integrator:
         f = system.function
         self.nx, self.ny = f.size1_out(0), (f.size1_out(1) if f.n_out() > 1 else 0)
         self.nu = f.size1_in(seg_arg)
-        try:
-            self._loop = system._dll.dcl_integrate
-        except AttributeError as err:
-            raise LibraryError(f"{system.library} has no stepping loop `dcl_integrate`: "
-                               "compile it with extra_sources=SIMULATION_SOURCES") from err
-        self._loop.restype = ctypes.c_int
+        self._loop = _loop_symbol(system, "dcl_integrate", "stepping loop")
         self._fn = ctypes.cast(system._call, ctypes.c_void_p)
         self._work = np.zeros(16 * self.nx + self.ny)
 
@@ -221,6 +216,17 @@ class Integrator:
                         h_next.value)
 
 
+def _loop_symbol(function: CompiledFunction, name: str, what: str):
+    """The loop ``name`` of the library of ``function`` (returning a C int)."""
+    try:
+        loop = getattr(function._dll, name)
+    except AttributeError as err:
+        raise LibraryError(f"{function.library} has no {what} `{name}`: compile it with "
+                           "extra_sources=SIMULATION_SOURCES") from err
+    loop.restype = ctypes.c_int
+    return loop
+
+
 def _ptr(a: np.ndarray) -> ctypes.c_void_p:
     return ctypes.c_void_p(a.ctypes.data)
 
@@ -232,23 +238,31 @@ FIRMWARE, STATE_DIVERGED, OUT_OF_BOUNDS = 5, 6, 7
 _P, _INT, _LONG, _DOUBLE = ctypes.c_void_p, ctypes.c_int, ctypes.c_long, ctypes.c_double
 
 
+class _Function(ctypes.Structure):
+    """``dcl_function`` of ``dcl_integrate.h``: a generated function and its work arrays."""
+
+    _fields_ = [("f", _P), ("arg", _P), ("res", _P), ("iw", _P), ("w", _P)]
+
+
+def _function(f: CompiledFunction) -> _Function:
+    return _Function(ctypes.cast(f._call, _P), ctypes.addressof(f._arg),
+                     ctypes.addressof(f._res), f._iw_p, f._w_p)
+
+
 class _Controller(ctypes.Structure):
     """``dcl_controller`` of ``dcl_sampled.c``."""
 
-    _fields_ = [("f", _P), ("arg", _P), ("res", _P), ("iw", _P), ("w", _P), ("n_out", _INT),
-                ("sizes", _P), ("fw", _P), ("cfg", _P), ("state", _P), ("inp", _P),
-                ("out", _P), ("real_size", _INT), ("in_offsets", _P), ("n_pieces", _INT),
-                ("pieces", _P)]
+    _fields_ = [("step", _Function), ("n_out", _INT), ("sizes", _P), ("fw", _P), ("cfg", _P),
+                ("state", _P), ("inp", _P), ("out", _P), ("real_size", _INT),
+                ("in_offsets", _P), ("n_pieces", _INT), ("pieces", _P)]
 
 
 class _SampledRun(ctypes.Structure):
     """``dcl_sampled_run`` of ``dcl_sampled.c``."""
 
     _fields_ = [
-        ("plant", _P), ("plant_arg", _P), ("plant_res", _P), ("plant_iw", _P),
-        ("plant_w", _P), ("reference", _P), ("ref_arg", _P), ("ref_res", _P),
-        ("ref_iw", _P), ("ref_w", _P), ("controller", _P), ("sensors", _P), ("noise", _P),
-        ("n_xc", _INT), ("width", _INT), ("method", _INT), ("rtol", _DOUBLE),
+        ("plant", _Function), ("reference", _Function), ("controller", _P), ("sensors", _P),
+        ("noise", _P), ("n_xc", _INT), ("width", _INT), ("method", _INT), ("rtol", _DOUBLE),
         ("atol", _DOUBLE), ("h_max", _DOUBLE), ("h", _DOUBLE), ("x_limit", _DOUBLE),
         ("bounds", _DOUBLE * 4), ("tau_max", _DOUBLE * 2), ("n_samples", _LONG),
         ("samples", _P), ("n_switches", _LONG), ("switches", _P), ("tau_d", _P),
@@ -287,9 +301,7 @@ def generated_step(step: CompiledFunction, p: np.ndarray,
         tau_max = np.ascontiguousarray(tau_max, dtype=float)
         step._arg[6] = tau_max.ctypes.data
     sizes = np.array([rows * cols for rows, cols in step.shapes_out], dtype=np.intc)
-    struct = _Controller(f=ctypes.cast(step._call, _P), arg=ctypes.addressof(step._arg),
-                         res=ctypes.addressof(step._res), iw=step._iw_p, w=step._w_p,
-                         n_out=len(sizes), sizes=sizes.ctypes.data)
+    struct = _Controller(step=_function(step), n_out=len(sizes), sizes=sizes.ctypes.data)
     n_xc = int(sizes[1])
     return ControllerStep(struct, n_xc, int(sizes.sum() - sizes[2]), lambda: None,
                           (p, tau_max, sizes, step))
@@ -334,12 +346,7 @@ class SampledLoop:
 
     def __init__(self, plant: CompiledFunction, reference: CompiledFunction) -> None:
         self.plant, self.reference = plant, reference
-        try:
-            self._loop = plant._dll.dcl_sampled
-        except AttributeError as err:
-            raise LibraryError(f"{plant.library} has no sampled loop `dcl_sampled`: compile "
-                               "it with extra_sources=SIMULATION_SOURCES") from err
-        self._loop.restype = ctypes.c_int
+        self._loop = _loop_symbol(plant, "dcl_sampled", "sampled loop")
         if reference.shapes_out[0][0] * reference.shapes_out[0][1] > 16:
             raise LibraryError(f"{reference.function.name()} gives more than 16 signals")
 
@@ -367,12 +374,8 @@ class SampledLoop:
         noise = None if noise is None else np.ascontiguousarray(noise, dtype=float)
         initial = None if sensors is None else bytes(sensors)
         run = _SampledRun(
-            plant=ctypes.cast(self.plant._call, _P), plant_arg=ctypes.addressof(self.plant._arg),
-            plant_res=ctypes.addressof(self.plant._res), plant_iw=self.plant._iw_p,
-            plant_w=self.plant._w_p, reference=ctypes.cast(self.reference._call, _P),
-            ref_arg=ctypes.addressof(self.reference._arg),
-            ref_res=ctypes.addressof(self.reference._res), ref_iw=self.reference._iw_p,
-            ref_w=self.reference._w_p, controller=ctypes.addressof(step.struct),
+            plant=_function(self.plant), reference=_function(self.reference),
+            controller=ctypes.addressof(step.struct),
             sensors=None if sensors is None else ctypes.addressof(sensors),
             noise=None if noise is None else noise.ctypes.data, n_xc=step.n_xc, width=width,
             method=METHODS[method], rtol=rtol, atol=atol, h_max=h_max, h=h, x_limit=x_limit,

@@ -28,23 +28,19 @@
 #include "dcl_integrate.h"
 
 typedef struct {
-  dcl_fn f;
-  const double** arg;
-  double** res;
-  dcl_int* iw;
-  double* w;
+  dcl_function fn;
   int nx, ny;
   double* y; /* ny, the outputs of the latest call */
   long evals;
 } dcl_sys;
 
 static int call(dcl_sys* s, double t, const double* x, double* x_dot, int with_y) {
-  s->arg[0] = &t;
-  s->arg[1] = x;
-  s->res[0] = x_dot;
-  if (s->ny > 0) s->res[1] = with_y ? s->y : NULL;
+  s->fn.arg[0] = &t;
+  s->fn.arg[1] = x;
+  s->fn.res[0] = x_dot;
+  if (s->ny > 0) s->fn.res[1] = with_y ? s->y : NULL;
   s->evals++;
-  return s->f(s->arg, s->res, s->iw, s->w, 0);
+  return s->fn.f(s->fn.arg, s->fn.res, s->fn.iw, s->fn.w, 0);
 }
 
 static double rms_scaled(int n, const double* e, const double* a, const double* b,
@@ -231,7 +227,8 @@ int dcl_integrate(dcl_fn f, const double** arg, double** res, dcl_int* iw, doubl
   long n_sol = 0, accepted = 0, rejected = 0, next_rec = 0;
   int seg, i, j, status = DCL_OK, last_rejected = 0;
 
-  s.f = f; s.arg = arg; s.res = res; s.iw = iw; s.w = w; s.nx = nx; s.ny = ny;
+  s.fn.f = f; s.fn.arg = arg; s.fn.res = res; s.fn.iw = iw; s.fn.w = w;
+  s.nx = nx; s.ny = ny;
   s.evals = 0;
   for (i = 0; i < 7; ++i) k[i] = work + i * nx;
   x = work + 7 * nx; x_new = work + 8 * nx; xs = work + 9 * nx; err = work + 10 * nx;

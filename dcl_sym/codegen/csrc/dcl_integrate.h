@@ -7,6 +7,15 @@
 typedef long long dcl_int; /* casadi_int of the generated code */
 typedef int (*dcl_fn)(const double** arg, double** res, dcl_int* iw, double* w, int mem);
 
+/* A generated function and its CasADi work arrays. */
+typedef struct {
+  dcl_fn f;
+  const double** arg;
+  double** res;
+  dcl_int* iw;
+  double* w;
+} dcl_function;
+
 #define DCL_DOPRI5 0
 #define DCL_RK4 1
 

@@ -119,13 +119,9 @@ void dcl_sensors_advance(dcl_sensors* s, long n, const double* t, const double* 
 typedef int (*dcl_firmware_step)(const void* cfg, void* state, const void* in, void* out);
 
 typedef struct {
-  /* the generated step (q, nu, ref, xc, p, dt) -> (tau, xc_new, q_e, nu_c, *outputs) and
-   * its work arrays (arg[4] = p set by the caller), or f = NULL */
-  dcl_fn f;
-  const double** arg;
-  double** res;
-  dcl_int* iw;
-  double* w;
+  /* the generated step (q, nu, ref, xc, p, dt[, tau_max]) -> (tau, xc_new, q_e, nu_c,
+   * *outputs) (arg[4] = p and arg[6] = tau_max set by the caller), or step.f = NULL */
+  dcl_function step;
   int n_out;
   const int* sizes; /* of its outputs */
   /* the firmware step on its structs, or fw = NULL */
@@ -163,13 +159,14 @@ static int controller_step(const dcl_controller* c, const double* q, const doubl
                            const double* ref, const double* xc, double dt, double* row,
                            int* fw_status) {
   int i, at = 0;
-  if (c->f) {
-    c->arg[0] = q; c->arg[1] = nu; c->arg[2] = ref; c->arg[3] = xc; c->arg[5] = &dt;
+  const dcl_function* f = &c->step;
+  if (f->f) {
+    f->arg[0] = q; f->arg[1] = nu; f->arg[2] = ref; f->arg[3] = xc; f->arg[5] = &dt;
     for (i = 0; i < c->n_out; ++i) { /* the row without q_e (output 2) */
-      c->res[i] = i == 2 ? NULL : row + at;
+      f->res[i] = i == 2 ? NULL : row + at;
       if (i != 2) at += c->sizes[i];
     }
-    return c->f(c->arg, c->res, c->iw, c->w, 0) ? DCL_FN_FAILED : DCL_OK;
+    return f->f(f->arg, f->res, f->iw, f->w, 0) ? DCL_FN_FAILED : DCL_OK;
   }
   put(c->in, c->in_offsets[0], c->real_size, 3, q);
   put(c->in, c->in_offsets[1], c->real_size, 2, nu);
@@ -188,19 +185,9 @@ static int controller_step(const dcl_controller* c, const double* q, const doubl
 /* ---- the loop --------------------------------------------------------------------- */
 
 typedef struct {
-  /* the plant (t, Y, tau, tau_d, p_plant) -> (Y_dot, [q_e, q_r]) and its work arrays
-   * (arg[4] = p_plant set by the caller) */
-  dcl_fn plant;
-  const double** plant_arg;
-  double** plant_res;
-  dcl_int* plant_iw;
-  double* plant_w;
-  /* the reference t -> signals (x_r, y_r, then the rates of ref) */
-  dcl_fn reference;
-  const double** ref_arg;
-  double** ref_res;
-  dcl_int* ref_iw;
-  double* ref_w;
+  /* the plant (t, Y, tau, tau_d, p_plant) -> (Y_dot, [q_e, q_r]) (arg[4] = p_plant set
+   * by the caller); the reference t -> signals (x_r, y_r, then the rates of ref) */
+  dcl_function plant, reference;
   dcl_controller* controller;
   dcl_sensors* sensors; /* NULL: the step gets the truth */
   const double* noise;  /* 5 standard normal draws per sample (with noisy sensors) */
@@ -292,7 +279,7 @@ int dcl_sampled(dcl_sampled_run* run) {
   int i, status;
   memcpy(Y, run->y0, sizeof Y);
   run->accepted = 0;
-  run->plant_arg[2] = tau;
+  run->plant.arg[2] = tau;
   for (k = 0; k < run->n_samples; ++k) {
     double t0 = run->samples[k], t1 = run->samples[k + 1], *held = run->held + k * run->width;
     long rec_end = rec;
@@ -300,9 +287,10 @@ int dcl_sampled(dcl_sampled_run* run) {
     run->failed = k;
     run->first = row;
     run->t_reached = t0;
-    run->ref_arg[0] = &t0;
-    run->ref_res[0] = signals;
-    if (run->reference(run->ref_arg, run->ref_res, run->ref_iw, run->ref_w, 0))
+    run->reference.arg[0] = &t0;
+    run->reference.res[0] = signals;
+    if (run->reference.f(run->reference.arg, run->reference.res, run->reference.iw,
+                         run->reference.w, 0))
       return DCL_FN_FAILED;
     ref[0] = signals[0]; ref[1] = signals[1]; ref[2] = Y[5];
     for (i = 2; i < 8; ++i) ref[i + 1] = signals[i];
@@ -325,8 +313,8 @@ int dcl_sampled(dcl_sampled_run* run) {
     if (k == run->n_samples - 1) rec_end = run->n_rec;
     else while (rec_end < run->n_rec && run->t_rec[rec_end] < t1) ++rec_end;
     if (!state_within(run->xc, run->n_xc, run->x_limit)) return DCL_STATE_DIVERGED;
-    status = dcl_integrate(run->plant, run->plant_arg, run->plant_res, run->plant_iw,
-                           run->plant_w, NX, NY, 3, 2, run->method, run->rtol, run->atol,
+    status = dcl_integrate(run->plant.f, run->plant.arg, run->plant.res, run->plant.iw,
+                           run->plant.w, NX, NY, 3, 2, run->method, run->rtol, run->atol,
                            run->h_max, h, &h_next, 1, run->x_limit, Y, n_seg, breaks, seg_u,
                            rec_end - rec, run->t_rec + rec, run->x_rec + rec * NX,
                            run->y_rec ? run->y_rec + rec * NY : NULL, run->cap - row,
