@@ -32,18 +32,22 @@ from .flags import CFLAGS, compiler
 from .library import GeneratedLibrary, find
 
 __all__ = [
+    "METRICS_SOURCES",
     "SIMULATION_SOURCES",
     "CodegenError",
     "CompileError",
     "LibraryError",
     "check_library",
     "compile_library",
+    "compile_sources",
     "load",
 ]
 
 #: Hand-written C of the package (``dcl_sym/codegen/csrc/``) compiled into the simulation
-#: library beside the generated code: the stepping loop.
-SIMULATION_SOURCES = ("dcl_integrate.h", "dcl_integrate.c", "dcl_sampled.c")
+#: library beside the generated code: the stepping loop, the sampled loop, the metrics.
+SIMULATION_SOURCES = ("dcl_integrate.h", "dcl_integrate.c", "dcl_sampled.c", "dcl_metrics.c")
+#: The package's C of the metrics alone (:mod:`dcl_sym.sim.metrics`).
+METRICS_SOURCES = ("dcl_integrate.h", "dcl_metrics.c")
 
 
 def _package_source(name: str) -> str:
@@ -68,6 +72,13 @@ def compile_library(libraries: GeneratedLibrary | Sequence[GeneratedLibrary],
                for ext, text in ((".c", lib.source), (".h", lib.header))]
     sources += [(name, _package_source(name)) for name in extra_sources]
     return _cached_build(libraries[0].name, sources, cache_dir)
+
+
+def compile_sources(name: str, sources: Sequence[str],
+                    cache_dir: str | Path = "build/cache") -> Path:
+    """The package's hand-written C files ``sources`` of ``dcl_sym/codegen/csrc/`` alone
+    as a shared library ``name`` (cached and checked as :func:`compile_library`'s)."""
+    return _cached_build(name, [(s, _package_source(s)) for s in sources], cache_dir)
 
 
 def _cached_build(name: str, sources: Sequence[tuple[str, str]], cache_dir: str | Path) -> Path:

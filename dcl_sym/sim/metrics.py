@@ -32,14 +32,22 @@
 settling (``dcl-sym compare``: after the transient, for runs that never settle).
 
 They are computed from the solution (every accepted step of the integrator), never
-from the record (:mod:`dcl_sym.simulate`).
+from the record (:mod:`dcl_sym.simulate`), in C (``dcl_sym/codegen/csrc/dcl_metrics.c``:
+one pass over the samples each, the sums in NumPy's pairwise order, without the GIL);
+these functions check and pass the arrays.  The simulator gives its own library, which
+holds that C; called alone they compile it once into ``build/cache``.
 """
 
 from __future__ import annotations
 
+import ctypes
 import math
+from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
+
+from ..codegen.build import METRICS_SOURCES, compile_sources
 
 __all__ = ["METRIC_UNITS", "SLIP_THRESHOLD", "compute_metrics", "slip_metrics", "settling_time",
            "observer_steps", "chattering_index", "control_effort", "errors_after"]
@@ -55,62 +63,70 @@ METRIC_UNITS = {
 }
 #: A wheel slips when its rim and its hub's ground speed differ by more than this [m/s].
 SLIP_THRESHOLD = 0.01
+#: The fields of an ``observer`` entry, in the order ``dcl_observer_steps`` writes them.
+_OBSERVER_FIELDS = ("t", "wheel", "height", "convergence_time", "overshoot", "error_0_5s")
+_D, _P, _L = ctypes.c_double, ctypes.c_void_p, ctypes.c_long
 
 
-def _last_exit(t: np.ndarray, excess: np.ndarray) -> float:
-    """The time after which ``excess`` (> 0 outside a band) stays <= 0 until the end,
-    interpolated linearly between the samples around the last exit; the first time if
-    it never leaves, NaN if it is still outside at the end."""
-    outside = np.flatnonzero(excess > 0)
-    if len(outside) == 0:
-        return float(t[0])
-    k = outside[-1]
-    if k == len(t) - 1:
-        return math.nan
-    fraction = excess[k] / (excess[k] - excess[k + 1])
-    return float(t[k] + fraction * (t[k + 1] - t[k]))
+@lru_cache(maxsize=8)
+def _library(path: str | None = None) -> ctypes.CDLL:
+    """The metrics' C: of the library at ``path`` (a simulation library holds it), or
+    compiled alone into ``build/cache``."""
+    lib = ctypes.CDLL(path or str(compile_sources("dcl_metrics", METRICS_SOURCES)))
+    for name in ("dcl_settling_time", "dcl_rms", "dcl_chattering", "dcl_control_effort"):
+        getattr(lib, name).restype = _D
+    lib.dcl_metrics.restype = None
+    lib.dcl_observer_steps.restype = _L
+    return lib
+
+
+def _rows(*arrays: np.ndarray) -> list[np.ndarray]:
+    """Contiguous float64 copies (or the arrays themselves) for the C."""
+    return [np.ascontiguousarray(a, dtype=float) for a in arrays]
+
+
+def _value(x: float) -> float:
+    """x as a Python float, NaN as :data:`math.nan` itself (so that equal metrics
+    compare equal, NaN included)."""
+    return math.nan if math.isnan(x) else float(x)
+
+
+def _p(a: np.ndarray) -> ctypes.c_void_p:
+    """The address of ``a``, which the caller keeps alive during the call."""
+    return _P(a.ctypes.data)
 
 
 def settling_time(t: np.ndarray, q_e: np.ndarray, band: float = 0.01) -> float:
-    """First time after which every |q_e| component stays within ``band``."""
-    return _last_exit(t, np.abs(q_e).max(axis=1) - band)
+    """First time after which every |q_e| component stays within ``band`` (interpolated
+    linearly between the samples around the last exit; NaN if it never settles)."""
+    t, q_e = _rows(t, q_e)
+    scratch = np.empty(len(t))
+    return _value(_library().dcl_settling_time(_L(len(t)), _p(t), _p(q_e), _D(band),
+                                               _p(scratch)))
 
 
-def _switches(t: np.ndarray, tau_d: np.ndarray) -> list[tuple[int, int]]:
-    """(sample index, wheel) of every change of tau_d."""
-    changes = np.flatnonzero(np.abs(np.diff(tau_d, axis=0)).max(axis=1) > 0) + 1
-    return [(int(k), w) for k in changes for w in (0, 1) if tau_d[k, w] != tau_d[k - 1, w]]
-
-
-def observer_steps(t: np.ndarray, tau_d: np.ndarray, tau_hat: np.ndarray) -> list[dict]:
+def observer_steps(t: np.ndarray, tau_d: np.ndarray, tau_hat: np.ndarray,
+                   library: str | Path | None = None) -> list[dict]:
     """Convergence time, overshoot and residual error of the estimate after each step."""
-    events = _switches(t, tau_d)
-    out = []
-    for k, wheel in events:
-        later = [j for j, _ in events if j > k]
-        end = later[0] if later else len(t)
-        height = tau_d[k, wheel] - tau_d[k - 1, wheel]
-        error = tau_hat[k:end, wheel] - tau_d[k:end, wheel]
-        convergence = _last_exit(t[k:end], np.abs(error) - 0.05 * abs(height)) - t[k]
-        beyond = np.max(np.sign(height) * error)
-        at = np.searchsorted(t, t[k] + 0.5)
-        out.append({
-            "t": float(t[k]),
-            "wheel": "left" if wheel == 0 else "right",
-            "height": float(height),
-            "convergence_time": convergence,
-            "overshoot": float(max(beyond, 0.0) / abs(height) * 100),
-            "error_0_5s": float(abs(tau_hat[at, wheel] - tau_d[at, wheel]))
-            if at < end else math.nan,
-        })
-    return out
+    t, tau_d, tau_hat = _rows(t, tau_d, tau_hat)
+    lib, cap, scratch = _library(None if library is None else str(library)), 16, np.empty(len(t))
+    while True:
+        out = np.empty((cap, len(_OBSERVER_FIELDS)))
+        count = lib.dcl_observer_steps(_L(len(t)), _p(t), _p(tau_d), _p(tau_hat), _L(cap),
+                                       _p(out), _p(scratch))
+        if count <= cap:
+            break
+        cap = count
+    steps = [dict(zip(_OBSERVER_FIELDS, map(_value, row), strict=True)) for row in out[:count]]
+    for step in steps:
+        step["wheel"] = "left" if step["wheel"] == 0 else "right"
+    return steps
 
 
 def chattering_index(t: np.ndarray, tau: np.ndarray) -> float:
     """Total variation of tau (both wheels) per second of the run [N m/s]."""
-    if len(t) < 2 or t[-1] <= t[0]:
-        return 0.0
-    return float(np.abs(np.diff(tau, axis=0)).sum() / (t[-1] - t[0]))
+    t, tau = _rows(t, tau)
+    return float(_library().dcl_chattering(_L(len(t)), _p(t), _p(tau)))
 
 
 def control_effort(t: np.ndarray, tau: np.ndarray) -> float:
@@ -123,21 +139,15 @@ def control_effort(t: np.ndarray, tau: np.ndarray) -> float:
     tau : (N, 2) floats
         Wheel torques [N m].
     """
-    if len(t) < 2:
-        return 0.0
-    power = np.sum(np.asarray(tau, dtype=float) ** 2, axis=1)
-    return float(np.sum((power[1:] + power[:-1]) / 2 * np.diff(t)))
+    t, tau = _rows(t, tau)
+    return float(_library().dcl_control_effort(_L(len(t)), _p(t), _p(tau)))
 
 
 def _rms(t: np.ndarray, x: np.ndarray) -> float:
     """Time-weighted (trapezoidal) RMS of x over t: the samples of an adaptive solution
     are dense where the solution is fast, so a plain mean would weight those times."""
-    if len(t) == 0:
-        return math.nan
-    xx = x ** 2
-    if t[-1] <= t[0]:
-        return float(np.sqrt(xx[0]))
-    return float(np.sqrt(np.sum((xx[1:] + xx[:-1]) / 2 * np.diff(t)) / (t[-1] - t[0])))
+    t, x = _rows(t, x)
+    return _value(_library().dcl_rms(_L(len(t)), _p(t), _p(x)))
 
 
 def errors_after(t: np.ndarray, q_e: np.ndarray, start: float) -> dict:
@@ -181,36 +191,26 @@ def slip_metrics(t: np.ndarray, slip: np.ndarray) -> dict:
             "slip_time": float(np.sum(np.diff(t) * slipping[:-1]))}
 
 
-def compute_metrics(result, band: float = 0.01, dense=None) -> dict:
+def compute_metrics(result, band: float = 0.01, dense=None,
+                    library: str | Path | None = None) -> dict:
     """Every metric of a :class:`dcl_sym.sim.results.SimulationResult` (see module doc).
 
     ``dense``: optional (t, tau_d, tau_hat) on a finer grid than the result's (the
-    integrator's dense output of the state inside each step), for the observer metrics.
+    integrator's dense output of the state inside each step), for the observer metrics;
+    ``library``: a compiled library that holds the metrics' C (a simulation library).
     """
-    t, q_e = result.t, result.q_e
-    ts = settling_time(t, q_e, band)
-    after = t >= ts if not math.isnan(ts) else np.zeros(len(t), dtype=bool)
-    position = np.hypot(q_e[:, 0], q_e[:, 1])
-    heading = np.abs(q_e[:, 2])
-
-    def rms(x):
-        return _rms(t[after], x[after])
-
-    def peak(x):
-        return float(np.max(x[after])) if after.any() else math.nan
-
+    lib = _library(None if library is None else str(library))
+    t, q_e, tau = _rows(result.t, result.q_e, result.tau)
+    out, scratch = np.empty(8), np.empty(3 * len(t))
+    lib.dcl_metrics(_L(len(t)), _p(t), _p(q_e), _p(tau), _D(band), _p(out), _p(scratch))
     slip = getattr(result, "outputs", {}).get("slip")
+    names = ("settling_time", "rms_position_error", "peak_position_error", "rms_heading_error",
+             "peak_heading_error", "peak_torque", "chattering", "control_effort")
+    values = dict(zip(names, map(_value, out), strict=True))
     return {
-        **({} if slip is None else slip_metrics(t, slip)),
+        **({} if slip is None else slip_metrics(result.t, slip)),
         "settling_band": band,
-        "settling_time": ts,
-        "rms_position_error": rms(position),
-        "peak_position_error": peak(position),
-        "rms_heading_error": rms(heading),
-        "peak_heading_error": peak(heading),
-        "peak_torque": float(np.max(np.abs(result.tau))),
-        "chattering": chattering_index(t, result.tau),
-        "control_effort": control_effort(t, result.tau),
+        **values,
         "observer": [] if result.tau_hat is None else observer_steps(
-            *(dense or (t, result.tau_d, result.tau_hat))),
+            *(dense or (result.t, result.tau_d, result.tau_hat)), library=library),
     }

@@ -202,7 +202,8 @@ class Simulator:
         step = self._sampled_step(scenario, 1.0 / scenario.controller_rate)
         sensors = None if scenario.sensors.ideal else SensorModel(
             scenario, self.library(scenario.descriptor), len(sample_times(scenario)) - 1)
-        return _finish(*run_mujoco(scenario, step, initial_state(scenario), record, sensors))
+        return _finish(self.library(scenario.descriptor),
+                       *run_mujoco(scenario, step, initial_state(scenario), record, sensors))
 
     def _options(self, scenario: Scenario, n_sub: int) -> dict:
         return {"method": scenario.method, "rtol": scenario.rtol, "atol": scenario.atol,
@@ -234,7 +235,7 @@ class Simulator:
             sol.x[:, [5 + scenario.descriptor.state_names.index(n) for n in estimate]])
         record_view = None if t_rec is None else _closed_loop_view(
             scenario, t_rec, sol.x_rec, sol.y_rec, sol.accepted)
-        return _finish(solution, record_view, dense)
+        return _finish(self.library(scenario.descriptor), solution, record_view, dense)
 
     def _run_sampled(self, scenario: Scenario, record: bool) -> SimulationResult:
         """The sampled run in the compiled loop (:class:`dcl_sym.runtime.compiled.SampledLoop`):
@@ -274,7 +275,7 @@ class Simulator:
         record_view = None if t_rec is None or not len(t_rec) else _sampled_view(
             scenario, t_rec, sol.x_rec, sol.y_rec, np.repeat(sol.held, sol.rec_rows, axis=0),
             sol.accepted)
-        return _finish(solution, record_view)
+        return _finish(self.library(scenario.descriptor), solution, record_view)
 
     def _raise_sampled(self, scenario: Scenario, sol: SampledSolution, samples: np.ndarray,
                        bounds: RunBounds) -> None:
@@ -364,12 +365,13 @@ class Simulator:
         return firmware_step
 
 
-def _finish(solution: SimulationResult, record: SimulationResult | None,
+def _finish(library: Path, solution: SimulationResult, record: SimulationResult | None,
             dense: tuple | None = None) -> SimulationResult:
     """The metrics from the solution (the observer's from ``dense`` = (t, tau_d,
-    tau_hat) with the dense output inside each step, when given); the record (or,
-    without one, the solution itself) carries them."""
-    solution.metrics = compute_metrics(solution, dense=dense)
+    tau_hat) with the dense output inside each step, when given), by the metrics' C of
+    the run's ``library``; the record (or, without one, the solution itself) carries
+    them."""
+    solution.metrics = compute_metrics(solution, dense=dense, library=library)
     if record is None:
         return solution
     record.metrics, record.solution = solution.metrics, solution

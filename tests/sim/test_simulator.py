@@ -1,3 +1,5 @@
+import json
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -333,11 +335,32 @@ def sampled_reference():
     return np.load(REFERENCE)
 
 
+def _assert_same(value, expected, where: str) -> None:
+    """Nested metrics equal to 1e-12 (relative), NaN to NaN."""
+    if isinstance(expected, dict):
+        assert value.keys() == expected.keys(), where
+        for key in expected:
+            _assert_same(value[key], expected[key], f"{where}.{key}")
+    elif isinstance(expected, list):
+        assert len(value) == len(expected), where
+        for i, (a, b) in enumerate(zip(value, expected, strict=True)):
+            _assert_same(a, b, f"{where}[{i}]")
+    elif isinstance(expected, float) and math.isnan(expected):
+        assert math.isnan(value), where
+    elif isinstance(expected, str):
+        assert value == expected, where
+    else:
+        assert value == pytest.approx(expected, rel=1e-12, abs=0), where
+
+
 @pytest.mark.parametrize("name", list(sampled_cases()))
 def test_the_compiled_sampled_loop_is_the_python_loop_it_replaced(simulator, sampled_reference,
                                                                  name):
     result = simulator.run(sampled_cases()[name])
     assert result.steps == int(sampled_reference[f"{name}/steps"])
+    # the metrics, now computed in C, too
+    _assert_same(json.loads(json.dumps(result.metrics)),
+                 json.loads(str(sampled_reference[f"{name}/metrics"])), name)
     for view, run in (("record", result), ("solution", result.solution or result)):
         arrays = run.arrays()
         keys = {k.split("/")[2] for k in sampled_reference.files

@@ -1,6 +1,7 @@
-/* dcl_integrate.h -- what the stepping loop (dcl_integrate.c) and the sampled loop
- * (dcl_sampled.c) of dcl_sym's compiled simulation share: the calling convention of the
- * generated functions, the status codes and the stepping loop itself. */
+/* dcl_integrate.h -- what the stepping loop (dcl_integrate.c), the sampled loop
+ * (dcl_sampled.c) and the metrics (dcl_metrics.c) of dcl_sym's compiled simulation
+ * share: the calling convention of the generated functions, the status codes, the
+ * stepping loop itself and NumPy's pairwise sum. */
 #ifndef DCL_INTEGRATE_H
 #define DCL_INTEGRATE_H
 
@@ -39,5 +40,11 @@ int dcl_integrate(dcl_fn f, const double** arg, double** res, dcl_int* iw, doubl
                   long n_rec, const double* t_rec, double* x_rec, double* y_rec,
                   long cap, double* t_sol, double* x_sol, double* y_sol,
                   long* counts, double* t_reached, double* x_end, double* work);
+
+/* The i-th term of a sum. */
+typedef double (*dcl_term)(const void* ctx, long i);
+
+/* The sum of term(ctx, lo + i) over i < n in NumPy's pairwise order (np.sum). */
+double dcl_pairwise(dcl_term term, const void* ctx, long lo, long n);
 
 #endif

@@ -81,35 +81,24 @@ void dcl_sensors_measure(dcl_sensors* s, double t, const double* Y, const double
   for (i = 0; i < 5; ++i) given[i] = s->history[5 * k + i];
 }
 
-/* The mean wheel travel over rows [lo, lo + m) of the trapezoid terms
- * (t[i+1] - t[i]) (v[i+1] + v[i]) / 2, summed in numpy's pairwise order (np.sum), so
- * that the counts are those of the same sum taken in NumPy. */
-static double travel(const double* t, const double* Y, long lo, long m) {
-  double r[8], res = 0.0;
-  long i, j;
-#define TERM(i) ((t[(i) + 1] - t[i]) * (Y[((i) + 1) * NX + 3] + Y[(i) * NX + 3]) / 2)
-  if (m < 8) {
-    for (i = 0; i < m; ++i) res += TERM(lo + i);
-    return res;
-  }
-  if (m <= 128) {
-    for (j = 0; j < 8; ++j) r[j] = TERM(lo + j);
-    for (i = 8; i < m - m % 8; i += 8)
-      for (j = 0; j < 8; ++j) r[j] += TERM(lo + i + j);
-    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
-    for (; i < m; ++i) res += TERM(lo + i);
-    return res;
-  }
-#undef TERM
-  i = m / 2;
-  i -= i % 8;
-  return travel(t, Y, lo, i) + travel(t, Y, lo + i, m - i);
+typedef struct {
+  const double *t, *Y;
+} solution_rows;
+
+/* The trapezoid of v over rows i, i + 1 of the plant's solution. */
+static double travel_term(const void* ctx, long i) {
+  const solution_rows* rows = ctx;
+  return (rows->t[i + 1] - rows->t[i]) * (rows->Y[(i + 1) * NX + 3] + rows->Y[i * NX + 3]) / 2;
 }
 
 /* Integrate the true wheel angles over n >= 2 rows (t, Y) of the plant's solution: the
  * turn of the wheels exact (the change of theta), their mean travel the trapezoid of v. */
 void dcl_sensors_advance(dcl_sensors* s, long n, const double* t, const double* Y) {
-  double distance = travel(t, Y, 0, n - 1), turn = Y[(n - 1) * NX + 2] - Y[2];
+  solution_rows rows;
+  double distance, turn = Y[(n - 1) * NX + 2] - Y[2];
+  rows.t = t;
+  rows.Y = Y;
+  distance = dcl_pairwise(travel_term, &rows, 0, n - 1); /* as np.sum, for the same counts */
   s->phi[0] += (distance - s->plant_R * turn) / s->plant_r;
   s->phi[1] += (distance + s->plant_R * turn) / s->plant_r;
 }

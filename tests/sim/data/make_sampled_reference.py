@@ -1,8 +1,10 @@
-"""Write ``sampled_reference.npz``: every array (solution and record) and the steps of
-the runs of :func:`tests.sim.sampled_cases.cases`, and the error message of each run of
-:func:`tests.sim.sampled_cases.failing`, as the simulator of this checkout makes them.
+"""Write ``sampled_reference.npz``: every array (solution and record), the steps and the
+metrics (JSON) of the runs of :func:`tests.sim.sampled_cases.cases`, and the error
+message of each run of :func:`tests.sim.sampled_cases.failing`, as the simulator of this
+checkout makes them.
 Run from the repository root: ``python tests/sim/data/make_sampled_reference.py``."""
 
+import json
 import sys
 from pathlib import Path
 
@@ -20,6 +22,7 @@ for name, scenario in cases().items():
     for view, run in views.items():
         arrays.update({f"{name}/{view}/{key}": a for key, a in run.arrays().items()})
     arrays[f"{name}/steps"] = np.array(result.steps)
+    arrays[f"{name}/metrics"] = np.array(json.dumps(result.metrics))
 for name, scenario in failing().items():
     try:
         simulator.run(scenario)
