@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import SimulationError
 from .scenario import Scenario
 
 __all__ = ["SensorModel"]
@@ -24,7 +25,7 @@ class _SensorState(ctypes.Structure):
     _fields_ = [("q_noise", _D * 3), ("nu_noise", _D * 2), ("noisy", _I), ("ticks", _I),
                 ("delay", _I), ("R", _D), ("r", _D), ("plant_R", _D), ("plant_r", _D),
                 ("phi", _D * 2), ("counts", _D * 2), ("t_last", _D), ("has_last", _I),
-                ("n", ctypes.c_long), ("history", ctypes.c_void_p)]
+                ("n", ctypes.c_long), ("capacity", ctypes.c_long), ("history", ctypes.c_void_p)]
 
 
 class SensorModel:
@@ -57,9 +58,10 @@ class SensorModel:
         self.state = _SensorState(
             q_noise=(_D * 3)(*sensors.q_noise), nu_noise=(_D * 2)(*sensors.nu_noise),
             noisy=self.noisy, ticks=sensors.encoder_ticks, delay=sensors.delay, R=robot.R,
-            r=robot.r, plant_R=plant.R, plant_r=plant.r, history=self.history.ctypes.data)
+            r=robot.r, plant_R=plant.R, plant_r=plant.r, capacity=samples,
+            history=self.history.ctypes.data)
         self._measure = ctypes.CDLL(str(library)).dcl_sensors_measure
-        self._measure.restype = None
+        self._measure.restype = ctypes.c_int
 
     def draws(self, samples: int) -> np.ndarray | None:
         """The noise of ``samples`` samples, (samples, 5) standard normals (None without
@@ -70,11 +72,11 @@ class SensorModel:
         z = self.draws(1)
         Y = np.ascontiguousarray(Y, dtype=float)
         given = np.zeros(5)
-        if len(self.history) <= self.state.n:
-            raise IndexError(f"more than the {len(self.history)} samples this model was "
-                             "made for")
-        self._measure(ctypes.byref(self.state), _D(t), _ptr(Y),
-                      None if z is None else _ptr(z), _ptr(given))
+        if self._measure(ctypes.byref(self.state), _D(t), _ptr(Y),
+                         None if z is None else _ptr(z), _ptr(given)):
+            raise SimulationError(f"the sensor model was made for {len(self.history)} "
+                                  f"samples; sample {self.state.n + 1} at t = {t:.6g} s is "
+                                  "one more")
         return given[0:3], given[3:5]
 
     def set_wheel_angles(self, phi: np.ndarray) -> None:

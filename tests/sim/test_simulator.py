@@ -8,6 +8,8 @@ import pytest
 from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.core.reference import REFERENCES
 from dcl_sym.errors import SimulationError
+from dcl_sym.runtime.compiled import FULL, OK, SampledLoop
+from dcl_sym.sim import simulator as simulator_module
 from dcl_sym.sim.reference_run import reference_run
 from dcl_sym.sim.scenario import Disturbance, Scenario
 from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
@@ -369,6 +371,28 @@ def test_the_compiled_sampled_loop_is_the_python_loop_it_replaced(simulator, sam
         for key in keys:
             np.testing.assert_allclose(arrays[key], sampled_reference[f"{name}/{view}/{key}"],
                                        rtol=0, atol=1e-12, err_msg=f"{name} {view} {key}")
+
+
+@pytest.mark.parametrize("name", ["noisy_lag", "f32_limit"])
+def test_a_sampled_run_that_outgrows_its_buffer_repeats_from_a_clean_start(
+        simulator, sampled_reference, name, monkeypatch):
+    # an estimate 60 steps short: the buffer (one row per sample, one per switch, the
+    # steps estimated) fills up halfway; the repeat restores the firmware's state and
+    # the sensors' (their encoder counts, their delay line)
+    monkeypatch.setattr(simulator_module, "steps_estimate", lambda scenario, breaks: -60)
+    statuses = []
+
+    class Counted(SampledLoop):  # the status of every call of the C loop
+        def __init__(self, *args):
+            super().__init__(*args)
+            loop = self._loop
+            self._loop = lambda run: statuses.append(loop(run)) or statuses[-1]
+
+    monkeypatch.setattr(simulator_module, "SampledLoop", Counted)
+    result = simulator.clone().run(sampled_cases()[name])
+    assert statuses[0] == FULL and statuses[-1] == OK
+    for key, value in result.arrays().items():
+        np.testing.assert_array_equal(value, sampled_reference[f"{name}/record/{key}"], key)
 
 
 @pytest.mark.parametrize("name", list(failing_sampled_cases()))

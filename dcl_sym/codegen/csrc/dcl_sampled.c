@@ -42,6 +42,7 @@ typedef struct {
   double t_last;                  /* time of the last sample [s] */
   int has_last;                   /* a sample was taken */
   long n;                         /* measurements so far */
+  long capacity;                  /* of the history */
   double* history;                /* 5 per measurement: q, nu before the delay */
 } dcl_sensors;
 
@@ -64,12 +65,14 @@ static void encoders(dcl_sensors* s, double t, double* nu) {
 
 /* The measurement at t of the true plant state Y (q = Y[0:3], nu = Y[3:5]), with the
  * draws z (5 standard normals; unused without noise): writes into `given` the one of
- * sample max(n - delay, 0). */
-void dcl_sensors_measure(dcl_sensors* s, double t, const double* Y, const double* z,
-                         double* given) {
+ * sample max(n - delay, 0).  Returns DCL_FULL (and measures nothing) if the history is
+ * full. */
+int dcl_sensors_measure(dcl_sensors* s, double t, const double* Y, const double* z,
+                        double* given) {
   double* m = s->history + 5 * s->n;
   long k;
   int i;
+  if (s->n >= s->capacity) return DCL_FULL;
   for (i = 0; i < 5; ++i) m[i] = Y[i];
   if (s->ticks) encoders(s, t, m + 3);
   if (s->noisy) {
@@ -79,6 +82,7 @@ void dcl_sensors_measure(dcl_sensors* s, double t, const double* Y, const double
   k = s->n > s->delay ? s->n - s->delay : 0;
   ++s->n;
   for (i = 0; i < 5; ++i) given[i] = s->history[5 * k + i];
+  return DCL_OK;
 }
 
 typedef struct {
@@ -284,7 +288,9 @@ int dcl_sampled(dcl_sampled_run* run) {
     ref[0] = signals[0]; ref[1] = signals[1]; ref[2] = Y[5];
     for (i = 2; i < 8; ++i) ref[i + 1] = signals[i];
     if (run->sensors) {
-      dcl_sensors_measure(run->sensors, t0, Y, run->noise ? run->noise + 5 * k : NULL, given);
+      if (dcl_sensors_measure(run->sensors, t0, Y, run->noise ? run->noise + 5 * k : NULL,
+                              given))
+        return DCL_FN_FAILED;
       memcpy(q, given, sizeof q);
       memcpy(nu, given + 3, sizeof nu);
       memcpy(held + run->width - 5, given, sizeof given);
