@@ -270,10 +270,12 @@ class Simulator:
             capacity=n + steps_estimate(scenario, edges) + len(inside) + 1)
         if sol.status != OK:
             self._raise_sampled(scenario, sol, samples, bounds)
+        held = sol.held.copy()  # the torque the wheels get, once per sample
+        held[:, 0:2] = np.clip(held[:, 0:2], -np.array(scenario.tau_max), scenario.tau_max)
         solution = _sampled_view(scenario, sol.t, sol.x, sol.y,
-                                 np.repeat(sol.held, sol.sol_rows, axis=0), sol.accepted)
+                                 np.repeat(held, sol.sol_rows, axis=0), sol.accepted)
         record_view = None if t_rec is None or not len(t_rec) else _sampled_view(
-            scenario, t_rec, sol.x_rec, sol.y_rec, np.repeat(sol.held, sol.rec_rows, axis=0),
+            scenario, t_rec, sol.x_rec, sol.y_rec, np.repeat(held, sol.rec_rows, axis=0),
             sol.accepted)
         return _finish(self.library(scenario.descriptor), solution, record_view)
 
@@ -394,8 +396,9 @@ def _closed_loop_view(scenario: Scenario, t: np.ndarray, X: np.ndarray, y: np.nd
 def _sampled_view(scenario: Scenario, t: np.ndarray, Y: np.ndarray, y: np.ndarray,
                   held: np.ndarray, steps: int) -> SimulationResult:
     """The sampled run's arrays from the plant's state Y and outputs y = [q_e, q_r] at
-    times t and the controller's held row at each [tau (the demand), xc, nu_c, *outputs,
-    and with sensors the measurement q_meas, nu_meas]."""
+    times t and the controller's held row at each [tau (the demand within the limits:
+    what the wheels get), xc, nu_c, *outputs, and with sensors the measurement q_meas,
+    nu_meas]."""
     descriptor = scenario.descriptor
     sizes = dict(output_layout(descriptor))
     names = list(descriptor.built.outputs)
@@ -403,9 +406,7 @@ def _sampled_view(scenario: Scenario, t: np.ndarray, Y: np.ndarray, y: np.ndarra
     if not scenario.sensors.ideal:
         names += list(MEASUREMENT_UNITS)
         widths += [len(units) for units in MEASUREMENT_UNITS.values()]
-    demand, xc, nu_c, *extra = np.split(held, np.cumsum(widths)[:-1], axis=1)
-    limit = np.array(scenario.tau_max)
-    tau = np.clip(demand, -limit, limit)  # what the wheels get
+    tau, xc, nu_c, *extra = np.split(held, np.cumsum(widths)[:-1], axis=1)
     return SimulationResult(scenario, t, Y[:, 0:3], y[:, 3:6], y[:, 0:3], Y[:, 3:5], nu_c,
                             tau, disturbance(scenario, t), xc,
                             dict(zip(names, extra, strict=True)), steps)
