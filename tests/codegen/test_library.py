@@ -117,9 +117,10 @@ def test_every_source_compiles_alone_and_all_link_together(tmp_path):
         objects.append(tmp_path / f"{source.stem}.o")
         subprocess.run([*STRICT, "-fPIC", "-c", str(source), "-o", str(objects[-1])],
                        check=True, capture_output=True)
-    # one shared library of them all and the stepping loop: no symbol defined twice
-    loop = ROOT / "dcl_sym/codegen/csrc/dcl_integrate.c"
-    proc = subprocess.run([*STRICT, "-fPIC", "-shared", *map(str, objects), str(loop),
+    # one shared library of them all and the loops: no symbol defined twice
+    loops = [str(ROOT / "dcl_sym/codegen/csrc" / name) for name in build.SIMULATION_SOURCES
+             if name.endswith(".c")]
+    proc = subprocess.run([*STRICT, "-fPIC", "-shared", *map(str, objects), *loops,
                            "-o", str(tmp_path / "all.so"), "-lm"], capture_output=True,
                           text=True)
     assert proc.returncode == 0, proc.stderr
@@ -135,7 +136,8 @@ def test_a_run_builds_its_controller_the_shared_source_and_the_loop_alone(tmp_pa
     assert path.name.startswith("dcl_kanayama_pi-") and build.check_library(path) is None
     symbols = ctypes.CDLL(str(path))
     for name in ("dcl_controller_step_kanayama_pi", "dcl_sys_circle_kanayama_pi",
-                 "dcl_plant_rk4_circle", "dcl_reference_circle", "dcl_integrate"):
+                 "dcl_plant_rk4_circle", "dcl_reference_circle", "dcl_integrate",
+                 "dcl_sampled", "dcl_sensors_measure", "dcl_metrics"):
         assert hasattr(symbols, name), name
     assert not hasattr(symbols, "dcl_controller_step_paper")
     # the sampled run of the same controller loads the same library
