@@ -1,5 +1,6 @@
-"""Direct calls of compiled generated functions on NumPy buffers, and the compiled
-stepping loop (:class:`Integrator`).
+"""Direct calls of compiled generated functions on NumPy buffers, the compiled stepping
+loop (:class:`Integrator`) and the compiled sampled loop (:class:`SampledLoop`, with the
+controller step it calls: :func:`generated_step` or the firmware's).
 
 :func:`dcl_sym.codegen.build.load` gives a :class:`casadi.Function` (``casadi.external``)
 for any generated function; that is the general interface.  For the hot loops

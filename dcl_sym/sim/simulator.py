@@ -10,8 +10,12 @@ rate and the recorded outputs in one call:
   follow the anti-windup rule of the firmware step (:func:`limited`);
 - sampled controller (``controller_rate > 0``): the embeddable controller step at each
   sample instant k / rate, the torque held (zero-order hold) while the plant is
-  integrated by the same loop up to the next sample.  The step is the generated CasADi
-  step, or (``[controller] firmware = "f32" | "f64"``) the shipped firmware step itself
+  integrated by the same loop up to the next sample, all of it in C
+  (``dcl_sym/codegen/csrc/dcl_sampled.c``, through
+  :class:`dcl_sym.runtime.compiled.SampledLoop`).  The step is the generated CasADi
+  step (under a finite torque limit the one with the firmware's anti-windup rule,
+  ``dcl_controller_step_limited_<controller>``), or (``[controller] firmware = "f32" |
+  "f64"``) the shipped firmware step itself
   (:class:`dcl_sym.firmware.FirmwareController`: limits, anti-windup, heading unwrap,
   guards; a non-OK status stops the run).  It is given what the sensors measure
   (:class:`dcl_sym.scenario.Sensors`: noise, quantized encoders, a delay); with
