@@ -195,17 +195,26 @@ class Controller:
                                  f"entries, got {expr.numel()}")
         return laws
 
-    @cached_property
-    def positive_gains(self) -> frozenset[str]:
-        """The gains that must be > 0: those its gains dataclass refuses at 0 (its own
-        validation is the one statement of the condition)."""
-        positive = set()
+    def _refusing(self, value: float) -> frozenset[str]:
+        """The gains its gains dataclass refuses at ``value`` (the others at their
+        defaults): its own validation is the one statement of each condition."""
+        refused = set()
         for name in self.gain_names:
             try:
-                replace(self.default_gains(), **{name: 0.0})
+                replace(self.default_gains(), **{name: value})
             except ValueError:
-                positive.add(name)
-        return frozenset(positive)
+                refused.add(name)
+        return frozenset(refused)
+
+    @cached_property
+    def positive_gains(self) -> frozenset[str]:
+        """The gains that must be > 0: those its gains dataclass refuses at 0."""
+        return self._refusing(0.0)
+
+    @cached_property
+    def nonnegative_gains(self) -> frozenset[str]:
+        """The gains that must be >= 0: refused at -1, accepted at 0."""
+        return self._refusing(-1.0) - self.positive_gains
 
     def covers(self, v_r_low: float, v_r_high: float) -> bool:
         """Whether reference speeds in [v_r_low, v_r_high] [m/s] lie inside

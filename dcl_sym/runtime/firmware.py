@@ -19,13 +19,15 @@ import numpy as np
 
 from ..codegen.build import compile_library
 from ..codegen.firmware import (
-    DT_MAX,
+    LAGS,
     PRECISIONS,
     FirmwareSource,
+    Plausibility,
     Status,
     StepLayout,
     controller_layout,
     firmware_sources,
+    plausibility_limits,
     struct_fields,
 )
 from ..codegen.library import GeneratedLibrary
@@ -44,7 +46,7 @@ def compile_host(source: FirmwareSource, cache_dir: str | Path = "build/cache") 
         cache_dir)
 
 
-_CTYPES_KIND = {"int": ctypes.c_int, "uint": ctypes.c_uint, "tag": ctypes.c_ulong}
+_CTYPES_KIND = {"int": ctypes.c_int, "uint": ctypes.c_uint, "tag": ctypes.c_uint32}
 
 
 def _ctypes_structs(layout: StepLayout, source: FirmwareSource) -> dict[str, type]:
@@ -96,33 +98,47 @@ class FirmwareController:
         A name of :data:`dcl_sym.controllers.CONTROLLERS` (default: the paper's).
     tau_max : float or (2,) sequence
         Torque limit per wheel [N m], > 0; ``inf`` (the default) for none.
-    dt_max : float
-        Largest accepted sample time [s], > 0.
+    dt_max : float, optional
+        Largest accepted sample time [s], > 0 and at most the stable sample period of
+        ``lag`` (default: that period).
+    lag : int
+        Samples of measurement lag of the deployment, 0 .. LAGS - 1.
+    plausibility : Plausibility, optional
+        Plausibility limits (default: those init sets, the layout's).
     cache_dir : path
         Where the compiled library is kept.
 
     Raises
     ------
     ParameterError
-        A limit <= 0, a dt_max that is not > 0 and finite, or parameters the C init rejects
+        A limit <= 0, a lag or dt_max out of range, or parameters the C init rejects
         (e.g. out of the float range in f32); the message names the field and the value.
     """
 
     def __init__(self, precision: str = "f32", robot: RobotParams | None = None,
                  gains=None, tau_max: float | Sequence[float] = math.inf,
-                 dt_max: float = DT_MAX, cache_dir: str | Path = "build/cache",
-                 controller: str = "paper") -> None:
+                 dt_max: float | None = None, cache_dir: str | Path = "build/cache",
+                 controller: str = "paper", lag: int = 0,
+                 plausibility: Plausibility | None = None) -> None:
         if precision not in PRECISIONS:
             raise ParameterError(f"`precision` must be one of {tuple(PRECISIONS)}, "
                              f"got {precision!r}")
         limits = _limits(tau_max)
-        if not (math.isfinite(dt_max) and dt_max > 0):
-            raise ParameterError(f"`dt_max` must be > 0 and finite, got {dt_max}")
         if controller not in CONTROLLERS:
             raise ParameterError(f"unknown controller {controller!r}; known: "
                                  f"{', '.join(CONTROLLERS)}")
         descriptor = CONTROLLERS[controller]
+        self.controller = controller
         self.layout = controller_layout(descriptor)
+        if isinstance(lag, bool) or not isinstance(lag, int) or not 0 <= lag < LAGS:
+            raise ParameterError(f"`lag` must be an integer in [0, {LAGS - 1}] samples, got "
+                                 f"{lag!r}")
+        stable = self.layout.dt_stable[lag]
+        dt_max = stable if dt_max is None else dt_max
+        if not (math.isfinite(dt_max) and 0 < dt_max <= stable):
+            raise ParameterError(f"`dt_max` must be > 0 and at most the stable sample period "
+                                 f"{stable:.6g} s of {controller} with a lag of {lag} "
+                                 f"samples, got {dt_max}")
         self.source = firmware_sources(self.layout)[list(PRECISIONS).index(precision)]
         self.lib = ctypes.CDLL(str(compile_host(self.source, cache_dir)))
         self.structs = _ctypes_structs(self.layout, self.source)
@@ -135,20 +151,60 @@ class FirmwareController:
         self._input = self.structs["input"]()
         self._output = self.structs["output"]()
         p = descriptor.param_vector(robot, gains)
-        status = self.init(p, limits, dt_max)
+        status = self.init(p, limits, dt_max, lag, plausibility)
         if status != Status.OK:
             raise ParameterError(f"the {precision} firmware init rejected the parameters "
                              f"({status.name}): p = {p.tolist()}, tau_max = {list(limits)}, "
-                             f"dt_max = {dt_max}")
+                             f"dt_max = {dt_max}, lag = {lag}")
         self.reset()
 
-    def init(self, p: Sequence[float], tau_max: Sequence[float], dt_max: float) -> Status:
+    def _call(self, fn: str, *args) -> Status:
+        return Status(getattr(self.lib, f"{self.source.name}_{fn}")(*args))
+
+    def _reals(self, values: Sequence[float]):
+        return (self._real * len(values))(*values)
+
+    def init(self, p: Sequence[float], tau_max: Sequence[float], dt_max: float, lag: int = 0,
+             plausibility: Plausibility | None = None) -> Status:
         """Call the C init on ``self.config`` without Python-side checks (for tests of
-        the C guards); returns its status."""
-        arr = (self._real * len(p))(*p)
-        lim = (self._real * 2)(*tau_max)
-        fn = getattr(self.lib, f"{self.source.name}_init")
-        return Status(fn(arr, lim, self._real(dt_max), ctypes.byref(self.config)))
+        the C guards), then, if given, the plausibility setter; returns the status."""
+        status = self._call("init", self._reals(p), self._reals(tau_max), self._real(dt_max),
+                            ctypes.c_uint(lag), ctypes.byref(self.config))
+        if status != Status.OK or plausibility is None:
+            return status
+        return self.set_plausibility(plausibility)
+
+    def init_sampled(self, p: Sequence[float], tau_max: Sequence[float], period: float,
+                     lag: int, robot: RobotParams, reference: str,
+                     initial: Sequence[float]) -> Status:
+        """Init for a sampled loop at ``period`` [s] with ``lag`` samples of measurement
+        lag: dt_max two periods, at most the stable period of the lag (a period beyond
+        it, or a lag the firmware does not know, is INVALID_PARAMETER); the
+        plausibility limits of the robot, the shipped ``reference`` and the ``initial``
+        (x_0, y_0, v_0, omega_0) (:func:`dcl_sym.codegen.firmware.plausibility_limits`)."""
+        if not 0 <= lag < LAGS:
+            return Status.INVALID_PARAMETER
+        dt_max = period if period > self.layout.dt_stable[lag] else \
+            min(2 * period, self.layout.dt_stable[lag])
+        descriptor = CONTROLLERS[self.controller]
+        limits = plausibility_limits(descriptor, robot, reference, dt_max, tuple(initial))
+        return self.init(p, tau_max, dt_max, lag, limits)
+
+    def set_tau_max(self, tau_max: Sequence[float]) -> Status:
+        """The C setter of the torque limits (checked there); its status."""
+        return self._call("set_tau_max", ctypes.byref(self.config), self._reals(tau_max))
+
+    def set_dt_max(self, dt_max: float, lag: int = 0) -> Status:
+        """The C setter of dt_max for a measurement lag (checked there); its status."""
+        return self._call("set_dt_max", ctypes.byref(self.config), self._real(dt_max),
+                          ctypes.c_uint(lag))
+
+    def set_plausibility(self, limits: Plausibility) -> Status:
+        """The C setter of the plausibility limits (checked there); its status."""
+        xc_max = (self._reals(limits.xc_max),) if self.layout.state_names else ()
+        return self._call("set_plausibility", ctypes.byref(self.config),
+                          self._reals(limits.q_max), self._reals(limits.nu_max),
+                          self._reals(limits.ref_max), self._real(limits.jump_max), *xc_max)
 
     def reset(self) -> Status:
         """Zero the controller state (the next step seeds theta_e)."""

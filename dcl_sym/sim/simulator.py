@@ -279,8 +279,9 @@ class Simulator:
     def _sampled_step(self, scenario: Scenario, period: float):
         """The controller step of a sampled run, ``(t, q, nu, ref, xc, dt) -> (tau, xc_new,
         nu_c, extras)``: the generated CasADi step, or the shipped firmware step
-        (initialized with the scenario's parameters and torque limits, dt_max = two
-        sample periods; it keeps its own state, and its xc is reported)."""
+        (initialized with the scenario's parameters, torque limits, sample period, lag,
+        robot, reference and initial state: :meth:`FirmwareController.init_sampled`; it
+        keeps its own state, and its xc is reported)."""
         p, _ = scenario_params(scenario)
         if not scenario.firmware:
             generated = self.compiled(f"dcl_controller_step_{scenario.controller}",
@@ -294,12 +295,15 @@ class Simulator:
             return step
         precision = scenario.firmware
         firmware = self.firmware(precision, scenario.controller)
-        status = firmware.init(p, scenario.tau_max, 2 * period)
+        X0 = initial_state(scenario)
+        status = firmware.init_sampled(p, scenario.tau_max, period, scenario.sensors.delay,
+                                       scenario.robot, scenario.reference, X0[[0, 1, 3, 4]])
         if status != Status.OK:
             raise SimulationError(
                 f"the {precision} firmware init rejected the scenario's parameters "
                 f"({status.name}: {STATUS[status.name][1]}): p = {p.tolist()}, tau_max = "
-                f"{list(scenario.tau_max)}")
+                f"{list(scenario.tau_max)}, sample period {period:g} s, lag "
+                f"{scenario.sensors.delay} samples")
         firmware.reset()
         names = list(scenario.descriptor.built.outputs)
 

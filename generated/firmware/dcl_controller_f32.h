@@ -11,22 +11,37 @@
  *
  *   dcl_controller_f32_config cfg;   dcl_controller_f32_state st;
  *   dcl_controller_f32_input in;     dcl_controller_f32_output out;
- *   dcl_controller_f32_init(p, tau_max, dt_max, &cfg);  once (precomputes from p)
- *   dcl_controller_f32_reset(&st);                      before the first sample
+ *   dcl_controller_f32_init(p, tau_max, dt_max, lag, &cfg);  once (precomputes from p)
+ *   optionally dcl_controller_f32_set_plausibility(&cfg, ...) (and the other setters)
+ *   dcl_controller_f32_reset(&st);                           before the first sample
  *   each sample: fill in; status = dcl_controller_f32_step(&cfg, &st, &in, &out);
  *                apply out.tau (zero torque when status != OK).
  *
  * p (16): m [kg], I [kg m^2], R [m], r [m], d [m], delta [-], k1 [-], k2 [-], k3 [-], k4 [-], sigma1 [-], sigma2 [-], c1 [-], c2 [-], kappa [-], mu [-];
  *   all finite; m, I, R, r, delta, k1, k2, k3, k4, sigma1, sigma2, c1, c2, kappa, mu > 0.
  *
+ * dt_max [s] must not exceed the stable sample period of the measurement lag the
+ * deployment has (lag 0, 1, 2 samples of nu: 0.00359787 s, 0.000195878 s, 9.8319e-05 s; the sampled-data margins of
+ * the default gains and robot on the figure-eight, dcl_sym.verify.margins).
+ *
  * Status codes (init and step return them):
  *   DCL_CONTROLLER_F32_OK                     0  success
  *   DCL_CONTROLLER_F32_NULL_POINTER           1  a pointer argument is NULL
- *   DCL_CONTROLLER_F32_INVALID_PARAMETER      2  a parameter, limit or dt_max is invalid, or the config was not set by a successful init
+ *   DCL_CONTROLLER_F32_INVALID_PARAMETER      2  a parameter, limit, lag or dt_max is invalid (dt_max beyond the stable sample period of the lag), or the config was not set by a successful init
  *   DCL_CONTROLLER_F32_NON_FINITE_INPUT       3  an input (q, nu, ref or dt) is NaN or infinite
  *   DCL_CONTROLLER_F32_DT_OUT_OF_RANGE        4  dt < 0 or dt > dt_max
  *   DCL_CONTROLLER_F32_HEADING_OUT_OF_RANGE   5  |theta|, |theta_r| or the tracked |theta_e| exceeds 100000 rad
  *   DCL_CONTROLLER_F32_NUMERICAL_ERROR        6  the law produced a non-finite value from valid inputs
+ *   DCL_CONTROLLER_F32_IMPLAUSIBLE_INPUT      7  a finite input is beyond its plausibility limit (config), or theta_r - theta changed by more than jump_max
+ *   DCL_CONTROLLER_F32_STATE_OUT_OF_RANGE     8  a state entry (stored or advanced) is beyond its bound xc_max, or the stored |theta_e| beyond the heading range
+ *   DCL_CONTROLLER_F32_STATE_NOT_RESET        9  the state was never reset, or its tag is corrupted
+ *   DCL_CONTROLLER_F32_CONFIG_CORRUPTED       10  the config changed after init or a setter (its checksum)
+ * Plausibility: a finite input beyond its limit in the config (q_max, nu_max, ref_max,
+ * jump_max: defaults set by init, derived from the robot and the scenario in the README)
+ * is IMPLAUSIBLE_INPUT, a state beyond xc_max STATE_OUT_OF_RANGE: a glitch costs one
+ * sample.  The config is sealed by a checksum (init and the setters write it, every step
+ * checks it): change it only through the setters.
+ *
  * On any error the step writes zero torque (the motors coast; the last torque could
  * keep driving on a bad measurement), zero in every other output field, and leaves
  * the state unchanged.
@@ -42,6 +57,8 @@
 #ifndef DCL_CONTROLLER_F32_H
 #define DCL_CONTROLLER_F32_H
 
+#include <stdint.h>
+
 #ifdef __cplusplus
 extern "C" {
 #endif
@@ -50,6 +67,7 @@ extern "C" {
 #define DCL_CONTROLLER_F32_N_STATE 4
 #define DCL_CONTROLLER_F32_N_REF 9
 #define DCL_CONTROLLER_F32_HEADING_MAX 100000.0f /* [rad] */
+#define DCL_CONTROLLER_F32_N_LAGS 3 /* lags [samples] init accepts: 0 .. N_LAGS - 1 */
 
 enum dcl_controller_f32_status {
   DCL_CONTROLLER_F32_OK = 0,
@@ -59,6 +77,10 @@ enum dcl_controller_f32_status {
   DCL_CONTROLLER_F32_DT_OUT_OF_RANGE = 4,
   DCL_CONTROLLER_F32_HEADING_OUT_OF_RANGE = 5,
   DCL_CONTROLLER_F32_NUMERICAL_ERROR = 6,
+  DCL_CONTROLLER_F32_IMPLAUSIBLE_INPUT = 7,
+  DCL_CONTROLLER_F32_STATE_OUT_OF_RANGE = 8,
+  DCL_CONTROLLER_F32_STATE_NOT_RESET = 9,
+  DCL_CONTROLLER_F32_CONFIG_CORRUPTED = 10,
 };
 
 /* "dcl_sym <version> dcl_controller_f32 sha256:<hash of this file pair>" */
@@ -67,13 +89,20 @@ extern const char dcl_controller_f32_version[];
 typedef struct {
   float h[19]; /* parameter-only subexpressions of the law, set by init */
   float tau_max[2]; /* torque limit per wheel, left and right [N m] (> 0, may be +inf) */
-  float dt_max; /* largest accepted dt [s] (> 0, finite) */
-  unsigned long tag; /* set by a successful init; any other value is rejected */
+  float dt_max; /* largest accepted dt [s] (> 0, at most the stable sample period of the lag given to init) */
+  float q_max[3]; /* plausibility: largest |x|, |y| [m], |theta| [rad] */
+  float nu_max[2]; /* plausibility: largest |v| [m/s], |omega| [rad/s] */
+  float ref_max[9]; /* plausibility: largest |value| of each reference entry */
+  float jump_max; /* plausibility: largest change of theta_r - theta between samples [rad] (< pi) */
+  float xc_max[4]; /* bound of |xc[i]|, stored and advanced */
+  uint32_t tag; /* set by a successful init; any other value is rejected */
+  uint32_t check; /* checksum of the fields above, set by init and the setters, checked by every step */
 } dcl_controller_f32_config;
 
 typedef struct {
   float xc[4]; /* controller state: int_e_v [m], int_e_omega [rad], tau_hat_l [N m], tau_hat_r [N m] */
   float theta_e; /* continuous heading error theta_r - theta [rad]; 0 after reset, so the first step takes the principal value */
+  uint32_t tag; /* set by reset (and by each successful step); any other value is STATE_NOT_RESET */
 } dcl_controller_f32_state;
 
 typedef struct {
@@ -94,10 +123,19 @@ typedef struct {
   unsigned held; /* 1 when the protected integrators were held, or advanced only part of the way (anti-windup) */
 } dcl_controller_f32_output;
 
-/* Validate p (DCL_CONTROLLER_F32_N_PARAMS), tau_max[2] [N m] and dt_max [s], and precompute
- * the parameter-only subexpressions into *cfg. */
+/* Validate p (DCL_CONTROLLER_F32_N_PARAMS), tau_max[2] [N m], the measurement lag [samples] and
+ * dt_max [s] (at most the stable sample period of the lag), precompute the
+ * parameter-only subexpressions into *cfg, set the default plausibility limits, seal. */
 int dcl_controller_f32_init(const float p[DCL_CONTROLLER_F32_N_PARAMS], const float tau_max[2], float dt_max,
-    dcl_controller_f32_config *cfg);
+    unsigned lag, dcl_controller_f32_config *cfg);
+
+/* Setters of a sealed config: validate as init does, write, seal again; on an error
+ * the config is unchanged. */
+int dcl_controller_f32_set_tau_max(dcl_controller_f32_config *cfg, const float tau_max[2]);
+int dcl_controller_f32_set_dt_max(dcl_controller_f32_config *cfg, float dt_max, unsigned lag);
+/* Limits > 0 and finite; q_max[2], ref_max[2] <= HEADING_MAX; 0 < jump_max < pi. */
+int dcl_controller_f32_set_plausibility(dcl_controller_f32_config *cfg, const float q_max[3],
+    const float nu_max[2], const float ref_max[DCL_CONTROLLER_F32_N_REF], float jump_max, const float xc_max[DCL_CONTROLLER_F32_N_STATE]);
 
 /* Zero the controller state; the next step seeds theta_e. */
 int dcl_controller_f32_reset(dcl_controller_f32_state *state);

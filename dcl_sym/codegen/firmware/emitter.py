@@ -50,7 +50,9 @@ from ..flags import check_strict
 from .layout import (
     CONFIG_TAG,
     HEADING_MAX,
+    LAGS,
     PRECISIONS,
+    STATE_TAGS,
     STATUS,
     TARGETS,
     Field,
@@ -125,7 +127,7 @@ class FirmwareSource:
 
 
 def _c_type(kind: str, ctype: str) -> str:
-    return {"real": ctype, "int": "int", "uint": "unsigned", "tag": "unsigned long"}[kind]
+    return {"real": ctype, "int": "int", "uint": "unsigned", "tag": "uint32_t"}[kind]
 
 
 def _dimension(fld: Field) -> str:
@@ -139,8 +141,15 @@ def _struct(name: str, fields: list[Field], ctype: str) -> str:
 
 
 def _positive(layout: StepLayout) -> str:
-    """The parameters that must be > 0, in the order of p."""
-    return ", ".join(n for n in layout.param_names if n in layout.positive)
+    """The parameters that must be > 0 (and those that must be >= 0), in the order of
+    p."""
+    text = ", ".join(n for n in layout.param_names if n in layout.positive) + " > 0"
+    nonnegative = ", ".join(n for n in layout.param_names if n in layout.nonnegative)
+    return text + (f"; {nonnegative} >= 0" if nonnegative else "")
+
+
+def _reals(values: Sequence[float], ctype: str) -> str:
+    return ", ".join(literal(v, ctype) for v in values)
 
 
 def _header(layout: StepLayout, name: str, ctype: str, fields: dict[str, list[Field]]
@@ -158,7 +167,9 @@ def _header(layout: StepLayout, name: str, ctype: str, fields: dict[str, list[Fi
         status_doc=[f" *   {macro}_{n:<22} {v}  {meaning}" for n, (v, meaning) in STATUS.items()],
         limits=limits.splitlines(),
         n_state=str(len(layout.state_names)), n_ref=str(len(layout.ref_names)),
-        heading_max=literal(HEADING_MAX, ctype),
+        heading_max=literal(HEADING_MAX, ctype), n_lags=str(LAGS),
+        dt_stable=", ".join(f"{dt:.6g} s" for dt in layout.dt_stable),
+        xc_max_param=f", const {ctype} xc_max[{macro}_N_STATE]" if layout.state_names else "",
         status_enum=[f"  {macro}_{n} = {v}," for n, (v, _) in STATUS.items()],
         structs=_paragraphs([_struct(f"{name}_{kind}", fields[kind], ctype)
                              for kind in ("config", "state", "input", "output")]),
@@ -172,7 +183,10 @@ def _literals(ctype: str) -> dict[str, str]:
     return {"ctype": ctype, "zero": lit(0), "one": lit(1), "half": lit(0.5),
             "minus_half": lit(-0.5), "two_pi_hi": lit(hi), "two_pi_lo": lit(lo),
             "inv_two_pi": lit(1 / (2 * math.pi)), "fabs": math_function("fabs", ctype),
-            "tag": f"0x{CONFIG_TAG:08X}UL"}
+            "tag": f"0x{CONFIG_TAG:08X}u", "reset_tag": f"0x{STATE_TAGS['reset']:08X}u",
+            "running_tag": f"0x{STATE_TAGS['running']:08X}u",
+            "max_real": "FLT_MAX" if ctype == "float" else "DBL_MAX",
+            "jump_cap": lit(math.pi)}
 
 
 def _anti_windup(layout: StepLayout, common: dict[str, str]) -> dict[str, list[str]]:
@@ -201,7 +215,22 @@ def _state_parts(layout: StepLayout, common: dict[str, str]) -> dict[str, str | 
         "void_xc": "(void)xc; ", "xu_param": f" const {ctype} *xu,", "void_xu": " (void)xu;",
         "state_arrays": f"xc_adv[{macro}_N_STATE], "
                         + (f"xu[{macro}_N_STATE], " if protected else ""),
-        "sum_state": f" {name}_sum0(state->xc, {macro}_N_STATE) +",
+        "xc_max_default": [f"  static const {ctype} xc_max[{macro}_N_STATE] = "
+                           f"{{{_reals(layout.plausible.xc_max, ctype)}}};"],
+        "copy_xc_max": [f"  for (i = 0; i < {macro}_N_STATE; ++i) cfg->xc_max[i] = "
+                        "xc_max[i];"],
+        "set_xc_max": [f"  for (i = 0; i < {macro}_N_STATE; ++i) cfg->xc_max[i] = "
+                       "xc_max[i];"],
+        "xc_max_param": f", const {ctype} xc_max[{macro}_N_STATE]",
+        "xc_max_null": " || xc_max == NULL",
+        "xc_max_valid": f" ||\n      !{name}_limits_valid(xc_max, {macro}_N_STATE, "
+                        f"{common['max_real']})",
+        "check_state": [f"  if ({name}_beyond(state->xc, cfg->xc_max, {macro}_N_STATE)) {{",
+                        f"    return {name}_state_status(state->xc, {macro}_N_STATE, "
+                        f"{macro}_NON_FINITE_INPUT);", "  }"],
+        "check_advanced": [f"  if ({name}_beyond(xc_adv, cfg->xc_max, {macro}_N_STATE)) {{",
+                           f"    return {name}_state_status(xc_adv, {macro}_N_STATE, "
+                           f"{macro}_NUMERICAL_ERROR);", "  }"],
         "xc_arg": "state->xc, ", "xc_adv_arg": ", xc_adv", "xu_arg": "xc_adv, ",
         "reset_declarations": ["  int i;"],
         "reset_state": [f"  for (i = 0; i < {macro}_N_STATE; ++i) state->xc[i] = "
@@ -220,17 +249,28 @@ def _source(layout: StepLayout, name: str, ctype: str, prog: Program,
     protected = bool(layout.integrators)
     turns = layout.heading_period_turns
     law_fields = [("tau", 2), *layout.extras]
-    sums = [f"{name}_sum0(xc_adv, {macro}_N_STATE)"] if layout.state_names else []
-    sums += [f"{name}_sum0(law.{n}, {size})" for n, size in law_fields]
+    sums = [f"{name}_sum0(law.{n}, {size})" for n, size in law_fields]
+    signs = ["1" if n in layout.positive else "2" if n in layout.nonnegative else "0"
+             for n in layout.param_names]
+    plausible = layout.plausible
     kernels = [_render(f"kernel_{k}.c.in", name=name) for k in prog.kernels]
+    config = fields["config"]
+    words = sum(f.count for f in config if f.kind == "real") * (2 if ctype == "double" else 1)
+    words += sum(f.count for f in config[:[f.name for f in config].index("check")]
+                 if f.kind == "tag")
+    rest = words % 4
+    tail = [f"  memcpy(w, bytes + {16 * (words // 4)}u, {4 * rest}u);"] if rest else []
+    tail += [f"  sum = sum * 16777619u + w[{i}];" for i in range(rest)]
     out_fields = fields["output"]
     return _render(
         "step.c.in", **common, **_state_parts(layout, common),
         **_anti_windup(layout, common), version=_VERSION_MARK,
-        stdint=["#include <stdint.h>"] if any("uint32_t" in k for k in kernels) else [],
         kernels=_paragraphs(kernels),
         law_members=[f"  {ctype} {n}[{size}];" for n, size in law_fields],
-        positive=", ".join("1" if n in layout.positive else "0" for n in layout.param_names),
+        n_words=str(words), n_quads=str(words // 4), checksum_tail=tail,
+        signs=", ".join(signs), dt_stable=_reals(layout.dt_stable, ctype),
+        q_max=_reals(plausible.q_max, ctype), nu_max=_reals(plausible.nu_max, ctype),
+        ref_max=_reals(plausible.ref_max, ctype), jump_max=literal(plausible.jump_max, ctype),
         clear_output=[f"  for (i = 0; i < {f.count}; ++i) out->{f.name}[i] = {common['zero']};"
                       for f in out_fields if f.kind == "real" and f.array]
         + [f"  out->{f.name} = {common['zero'] if f.kind == 'real' else '0u'};"

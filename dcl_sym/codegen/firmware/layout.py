@@ -6,17 +6,20 @@ the constants of the generic wrapper.
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import IntEnum
 from functools import cache
+from pathlib import Path
 
 import casadi as ca
 
 from ...controllers import CONTROLLERS, Controller
 from ...controllers.closed_loop import REF_NAMES, controller_step_function
 from ..units import unit_table
+from .plausibility import Plausibility, plausibility_limits
 
 __all__ = [
     "PRECISIONS",
@@ -25,6 +28,8 @@ __all__ = [
     "HEADING_MAX",
     "TARGETS",
     "CONFIG_TAG",
+    "STATE_TAGS",
+    "LAGS",
     "Status",
     "StepLayout",
     "Field",
@@ -36,26 +41,40 @@ __all__ = [
 
 #: Precision tag -> C type.
 PRECISIONS = {"f32": "float", "f64": "double"}
-#: Default largest accepted sample time [s].
+#: Largest sample time [s] a config may accept whatever the margins allow.
 DT_MAX = 0.05
+#: Measurement lags [samples] whose stable sample period the firmware knows (``init``
+#: takes the lag of the deployment, 0 to LAGS - 1).
+LAGS = 3
 #: Largest accepted |theta|, |theta_r| and |theta_e| [rad] (about 15,900 turns).
 HEADING_MAX = 1.0e5
-#: Targets of the f32 step (issue 7): instructions per call, .text [B], stack [B].
-TARGETS = {"instructions_per_call": 1500, "text_bytes": 4096, "stack_bytes": 512}
+#: Targets of the f32 step: worst instructions per call (entry to return), estimated
+#: Cortex-M4 cycles of the worst call, .text [B], stack [B].
+TARGETS = {"instructions_worst": 1500, "cycles_m4_worst": 2500, "text_bytes": 4096,
+           "stack_bytes": 512}
 #: Status codes of ``*_init`` and ``*_step``: name -> (value, meaning).
 STATUS = {
     "OK": (0, "success"),
     "NULL_POINTER": (1, "a pointer argument is NULL"),
-    "INVALID_PARAMETER": (2, "a parameter, limit or dt_max is invalid, or the config was "
-                             "not set by a successful init"),
+    "INVALID_PARAMETER": (2, "a parameter, limit, lag or dt_max is invalid (dt_max beyond "
+                             "the stable sample period of the lag), or the config was not "
+                             "set by a successful init"),
     "NON_FINITE_INPUT": (3, "an input (q, nu, ref or dt) is NaN or infinite"),
     "DT_OUT_OF_RANGE": (4, "dt < 0 or dt > dt_max"),
     "HEADING_OUT_OF_RANGE": (5, "|theta|, |theta_r| or the tracked |theta_e| exceeds "
                                 f"{HEADING_MAX:g} rad"),
     "NUMERICAL_ERROR": (6, "the law produced a non-finite value from valid inputs"),
+    "IMPLAUSIBLE_INPUT": (7, "a finite input is beyond its plausibility limit (config), or "
+                             "theta_r - theta changed by more than jump_max"),
+    "STATE_OUT_OF_RANGE": (8, "a state entry (stored or advanced) is beyond its bound "
+                              "xc_max, or the stored |theta_e| beyond the heading range"),
+    "STATE_NOT_RESET": (9, "the state was never reset, or its tag is corrupted"),
+    "CONFIG_CORRUPTED": (10, "the config changed after init or a setter (its checksum)"),
 }
-#: Set in a config by a successful init ("DCL1").
-CONFIG_TAG = 0x44434C31
+#: Set in a config by a successful init ("DCL2").
+CONFIG_TAG = 0x44434C32
+#: The tag of a state: after reset ("RST0"), after a successful step ("RUN1").
+STATE_TAGS = {"reset": 0x52535430, "running": 0x52554E31}
 
 
 class Status(IntEnum):
@@ -68,6 +87,10 @@ class Status(IntEnum):
     DT_OUT_OF_RANGE = 4
     HEADING_OUT_OF_RANGE = 5
     NUMERICAL_ERROR = 6
+    IMPLAUSIBLE_INPUT = 7
+    STATE_OUT_OF_RANGE = 8
+    STATE_NOT_RESET = 9
+    CONFIG_CORRUPTED = 10
 
 
 #: The documented range of a heading input (inputs are guarded to be finite, dt and
@@ -98,11 +121,17 @@ class StepLayout:
         Names of the entries of p.
     positive : frozenset of str
         Parameters that must be > 0 (the rest must be finite).
+    nonnegative : frozenset of str
+        Parameters that must be >= 0.
     ref_names : tuple of str
         Names of the entries of ref.
     description, source : str
         What the controller is (one line), and the publication it implements: the
         header says them.
+    plausible : Plausibility
+        The default plausibility limits ``init`` sets (:mod:`.plausibility`).
+    dt_stable : tuple of float
+        The stable sample period [s] per measurement lag 0 .. LAGS - 1 (0: none is).
     """
 
     step: ca.Function
@@ -114,6 +143,9 @@ class StepLayout:
     ref_names: tuple[str, ...]
     description: str
     source: str
+    plausible: Plausibility
+    dt_stable: tuple[float, ...]
+    nonnegative: frozenset[str] = frozenset()
 
     def __post_init__(self) -> None:
         expected = ("q", "nu", "ref", "xc", "p", "dt")
@@ -138,6 +170,12 @@ class StepLayout:
                                   or turns < 1):
             raise ValueError(f"`heading_period_turns` must be an integer >= 1 or None, "
                              f"got {turns!r}")
+        if len(self.dt_stable) != LAGS or not all(0 <= dt <= DT_MAX for dt in self.dt_stable):
+            raise ValueError(f"`dt_stable` must hold {LAGS} periods in [0, {DT_MAX}] s, got "
+                             f"{self.dt_stable}")
+        if len(self.plausible.xc_max) != len(self.state_names):
+            raise ValueError(f"`plausible.xc_max` must have {len(self.state_names)} entries, "
+                             f"got {len(self.plausible.xc_max)}")
 
     @property
     def extras(self) -> tuple[tuple[str, int], ...]:
@@ -154,6 +192,7 @@ def controller_layout(controller: Controller) -> StepLayout:
     the parameters that must be > 0 (the robot's m, I, R, r and its positive gains),
     its description and source."""
     turns = controller.heading_period / (2 * math.pi)
+    dt_stable = stable_periods(controller.name)
     return StepLayout(
         step=controller_step_function(controller, controller.firmware_name),
         state_names=controller.state_names,
@@ -164,7 +203,30 @@ def controller_layout(controller: Controller) -> StepLayout:
         ref_names=REF_NAMES,
         description=controller.description,
         source=controller.source,
+        plausible=plausibility_limits(controller, dt_max=dt_stable[0],
+                                      heading_max=HEADING_MAX),
+        dt_stable=dt_stable,
+        nonnegative=controller.nonnegative_gains,
     )
+
+
+#: The stable sample periods of every controller (default gains and robot, the
+#: figure-eight), recorded by ``dcl-sym firmware --record`` from
+#: :func:`dcl_sym.verify.margins.lowest_stable_rate`; ``tests/studies/test_firmware.py``
+#: recomputes them.
+STABLE_PERIODS_PATH = Path(__file__).with_name("stable_periods.json")
+
+
+def stable_periods(name: str) -> tuple[float, ...]:
+    """The recorded stable sample period [s] of controller ``name`` per lag (0 .. LAGS -
+    1 samples of nu lag), capped at :data:`DT_MAX`; 0 for a lag no rate scanned makes
+    stable."""
+    recorded = json.loads(STABLE_PERIODS_PATH.read_text())
+    if name not in recorded:
+        raise ValueError(f"no stable sample periods recorded for controller `{name}`: run "
+                         "`dcl-sym firmware --record`")
+    return tuple(min(DT_MAX, 0.0 if rate is None else 1.0 / rate)
+                 for rate in recorded[name]["lowest_stable_rate_hz"])
 
 
 def paper_layout() -> StepLayout:
@@ -215,9 +277,20 @@ def struct_fields(layout: StepLayout, n_hoisted: int) -> dict[str, list[Field]]:
                   "parameter-only subexpressions of the law, set by init"),
             Field("tau_max", "real", 2, "torque limit per wheel, left and right [N m] (> 0, "
                   "may be +inf)"),
-            Field("dt_max", "real", 1, "largest accepted dt [s] (> 0, finite)", False),
+            Field("dt_max", "real", 1, "largest accepted dt [s] (> 0, at most the stable "
+                  "sample period of the lag given to init)", False),
+            Field("q_max", "real", 3, "plausibility: largest |x|, |y| [m], |theta| [rad]"),
+            Field("nu_max", "real", 2, "plausibility: largest |v| [m/s], |omega| [rad/s]"),
+            Field("ref_max", "real", len(layout.ref_names),
+                  "plausibility: largest |value| of each reference entry"),
+            Field("jump_max", "real", 1, "plausibility: largest change of theta_r - theta "
+                  "between samples [rad] (< pi)", False),
+            *([Field("xc_max", "real", n_x, "bound of |xc[i]|, stored and advanced")]
+              if n_x else []),
             Field("tag", "tag", 1, "set by a successful init; any other value is rejected",
                   False),
+            Field("check", "tag", 1, "checksum of the fields above, set by init and the "
+                  "setters, checked by every step", False),
         ],
         "state": [
             # a static law (no controller state) has no xc at all: C has no empty array
@@ -225,6 +298,8 @@ def struct_fields(layout: StepLayout, n_hoisted: int) -> dict[str, list[Field]]:
                      + entries(layout.state_names))] if n_x else []),
             Field("theta_e", "real", 1, "continuous heading error theta_r - theta [rad]; "
                   "0 after reset, so the first step takes the principal value", False),
+            Field("tag", "tag", 1, "set by reset (and by each successful step); any other "
+                  "value is STATE_NOT_RESET", False),
         ],
         "input": [
             Field("q", "real", 3, "measured posture: " + entries(("x", "y", "theta"), heading)),

@@ -1,0 +1,437 @@
+"""The firmware step's second line of guards: plausibility limits, a sealed config, a
+tagged state, guards that survive the compiler (no -ffast-math, clean under ASan and
+UBSan on an adversarial table), dt_max tied to the margins, and init's validation the
+same as the Python API's."""
+
+import ctypes
+import json
+import math
+import subprocess
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from dcl_sym.codegen import firmware
+from dcl_sym.codegen.firmware import Status, plausibility_limits
+from dcl_sym.codegen.firmware.layout import STABLE_PERIODS_PATH
+from dcl_sym.controllers import CONTROLLERS
+from dcl_sym.core.params import RobotParams
+from dcl_sym.errors import ParameterError
+from dcl_sym.runtime.firmware import FirmwareController
+from dcl_sym.verify.margins import lowest_stable_rate
+from tests.conftest import ROOT
+
+FIRMWARE = ROOT / "generated" / "firmware"
+Q, NU = [0.1, -0.2, -1.5], [0.3, 0.1]
+REF = [0.0, 0.0, 0.2, 1.1, 0.5, 0.0, 0.0, 0.0, 0.0]
+H = 1e-3
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    return tmp_path_factory.mktemp("firmware_cache")
+
+
+def _running(precision, cache, **kwargs):
+    ctl = FirmwareController(precision, cache_dir=cache, **kwargs)
+    assert ctl.step(Q, NU, REF, 0.0).status == Status.OK
+    assert ctl.step(Q, NU, REF, H).status == Status.OK
+    return ctl
+
+
+def _state(ctl):
+    return bytes(ctl.state)
+
+
+# --- 1. plausibility -------------------------------------------------------------------------
+
+#: (field, index, value): finite samples the issue found accepted and integrated
+IMPLAUSIBLE = [("nu", 0, 1e4), ("nu", 0, 1e30), ("nu", 1, -1e30), ("q", 0, 1e30),
+               ("q", 1, -1e3), ("ref", 8, 1e30), ("ref", 3, 1e4), ("ref", 0, 1e30),
+               ("ref", 5, -1e6)]
+
+
+@pytest.mark.parametrize("precision", ["f32", "f64"])
+@pytest.mark.parametrize("field,index,value", IMPLAUSIBLE)
+def test_an_implausible_sample_costs_no_more_than_a_dropped_sample(precision, field, index,
+                                                                   value, cache):
+    glitched, dropped = _running(precision, cache), _running(precision, cache)
+    args = {"q": list(Q), "nu": list(NU), "ref": list(REF)}
+    args[field][index] = value
+    before = _state(glitched)
+    res = glitched.step(**args, dt=H)
+    assert res.status == Status.IMPLAUSIBLE_INPUT
+    assert not res.tau.any() and not res.tau_demand.any()
+    assert _state(glitched) == before
+    # the next sample (two periods later) gives what it gives when the glitch is dropped
+    a, b = glitched.step(Q, NU, REF, 2 * H), dropped.step(Q, NU, REF, 2 * H)
+    assert a.status == b.status == Status.OK
+    assert np.array_equal(a.tau, b.tau) and _state(glitched) == _state(dropped)
+
+
+@pytest.mark.parametrize("precision", ["f32", "f64"])
+def test_a_heading_jump_between_samples_is_implausible(precision, cache):
+    ctl = _running(precision, cache)
+    jump = ctl.config.jump_max
+    ref = list(REF)
+    ref[2] += 1.5 * jump
+    before = _state(ctl)
+    assert ctl.step(Q, NU, ref, H).status == Status.IMPLAUSIBLE_INPUT
+    assert _state(ctl) == before
+    ref[2] = REF[2] + 0.5 * jump
+    assert ctl.step(Q, NU, ref, H).status == Status.OK
+    # the first step after a reset seeds theta_e: any principal value is accepted
+    ctl.reset()
+    ref[2] = REF[2] + 3.0
+    assert ctl.step(Q, NU, ref, 0.0).status == Status.OK
+
+
+@pytest.mark.parametrize("precision", ["f32", "f64"])
+def test_a_state_beyond_its_bound_is_a_status_not_a_torque(precision, cache):
+    ctl = _running(precision, cache)
+    bound = list(ctl.config.xc_max)
+    ctl.state.xc[2] = 1.01 * bound[2]
+    before = _state(ctl)
+    res = ctl.step(Q, NU, REF, H)
+    assert res.status == Status.STATE_OUT_OF_RANGE and not res.tau.any()
+    assert _state(ctl) == before
+    ctl.state.xc[2] = 0.0
+    ctl.state.theta_e = 1e30  # a stored heading error beyond the heading range
+    assert ctl.step(Q, NU, REF, H).status == Status.STATE_OUT_OF_RANGE
+
+
+@pytest.mark.parametrize("precision", ["f32", "f64"])
+def test_an_advanced_state_beyond_its_bound_is_refused(precision, cache):
+    probe, ctl = _running(precision, cache), _running(precision, cache)
+    q, nu = [Q[0] + 1.0, *Q[1:]], [5.0, -8.0]
+    start = probe.xc[2]
+    assert probe.step(q, nu, REF, H).status == Status.OK
+    delta = probe.xc[2] - start  # what this sample adds to the estimate
+    assert abs(delta) > 0
+    bound = ctl.config.xc_max[2]
+    ctl.state.xc[2] = math.copysign(bound, delta) - 0.5 * delta  # within, then past it
+    before = _state(ctl)
+    res = ctl.step(q, nu, REF, H)
+    assert res.status == Status.STATE_OUT_OF_RANGE and not res.tau.any()
+    assert _state(ctl) == before
+
+
+@pytest.mark.parametrize("name", list(CONTROLLERS))
+def test_init_sets_the_derived_defaults(name, cache):
+    ctl = FirmwareController("f64", controller=name, cache_dir=cache)
+    layout = ctl.layout
+    expected = plausibility_limits(CONTROLLERS[name], dt_max=layout.dt_stable[0])
+    assert layout.plausible == expected
+    assert list(ctl.config.q_max) == list(expected.q_max)
+    assert list(ctl.config.nu_max) == list(expected.nu_max)
+    assert list(ctl.config.ref_max) == list(expected.ref_max)
+    assert ctl.config.jump_max == expected.jump_max
+    if CONTROLLERS[name].state:
+        assert list(ctl.config.xc_max) == list(expected.xc_max)
+
+
+def test_the_defaults_follow_the_robot_and_the_scenario():
+    paper = CONTROLLERS["paper"]
+    base = plausibility_limits(paper, dt_max=1e-3)
+    m = firmware.plausibility.MARGIN
+    assert base.nu_max == (m * math.sqrt(1.25), m * math.sqrt(1.25) / RobotParams().R)
+    assert base.q_max[:2] == (m, m)  # the figure-eight spans +-1 m
+    narrow = plausibility_limits(paper, RobotParams(R=0.5), dt_max=1e-3)
+    # at least turning on the spot at V, at least M times the reference's turn rate
+    peak = firmware.plausibility.reference_peaks("figure_eight")["omega_r"]
+    assert narrow.nu_max[1] == max(base.nu_max[1] / 2, m * peak) == m * peak
+    far = plausibility_limits(paper, dt_max=1e-3, initial=(30.0, 0.0, 20.0, 0.0))
+    assert far.q_max[0] == m * 30.0 and far.nu_max[0] == m * 20.0
+    assert plausibility_limits(paper, dt_max=0.05).jump_max == math.pi / 2
+    with pytest.raises(ParameterError, match=r"`reference` must be one of .*got 'nope'"):
+        plausibility_limits(paper, reference="nope")
+
+
+@pytest.mark.parametrize("change,message", [
+    ({"nu_max": (0.0, 1.0)}, r"`nu_max\[0\]` must be > 0 and finite, got 0.0"),
+    ({"xc_max": (1.0, math.inf, 1.0, 1.0)}, r"`xc_max\[1\]` must be > 0 and finite, got inf"),
+    ({"jump_max": math.pi}, r"`jump_max` must be in \(0, pi\) rad, got 3.14"),
+])
+def test_python_refuses_bad_plausibility_limits(change, message):
+    base = plausibility_limits(CONTROLLERS["paper"], dt_max=1e-3)
+    with pytest.raises(ParameterError, match=message):
+        replace(base, **change)
+
+
+@pytest.mark.parametrize("precision", ["f32", "f64"])
+def test_setters_revalidate_and_reseal(precision, cache):
+    ctl = _running(precision, cache)
+    base = ctl.layout.plausible
+    sealed = bytes(ctl.config)
+    # each bad value is refused and leaves the config as it was (still sealed)
+    bad = [{"q_max": (0.0, 1.0, 1.0)}, {"q_max": (1.0, 1.0, 2e5)},
+           {"nu_max": (math.nan, 1.0)}, {"ref_max": (1.0,) * 8 + (math.inf,)},
+           {"jump_max": 4.0}, {"jump_max": -1.0}, {"xc_max": (1.0, 1.0, 0.0, 1.0)}]
+    for change in bad:
+        limits = object.__new__(type(base))
+        for key, value in {**base.__dict__, **change}.items():
+            object.__setattr__(limits, key, value)  # past the Python checks, to the C's
+        assert ctl.set_plausibility(limits) == Status.INVALID_PARAMETER, change
+        assert bytes(ctl.config) == sealed
+    assert ctl.set_tau_max([0.0, 1.0]) == Status.INVALID_PARAMETER
+    assert ctl.set_tau_max([math.nan, 1.0]) == Status.INVALID_PARAMETER
+    assert ctl.set_dt_max(1e-2, 0) == Status.INVALID_PARAMETER  # beyond the stable period
+    assert ctl.set_dt_max(1e-3, 1) == Status.INVALID_PARAMETER
+    assert bytes(ctl.config) == sealed
+    assert ctl.step(Q, NU, REF, H).status == Status.OK
+    # good values are taken and sealed
+    assert ctl.set_plausibility(replace(base, nu_max=(0.1, 1.0))) == Status.OK
+    assert ctl.step(Q, NU, REF, H).status == Status.IMPLAUSIBLE_INPUT  # v = 0.3 > 0.1
+    assert ctl.set_tau_max([5.0, 5.0]) == Status.OK and ctl.set_dt_max(1.5e-4, 1) == Status.OK
+    assert ctl.step(Q, [0.05, 0.1], REF, 1.5e-4).status == Status.OK
+    assert ctl.step(Q, [0.05, 0.1], REF, 1e-3).status == Status.DT_OUT_OF_RANGE
+
+
+# --- 2. integrity ----------------------------------------------------------------------------
+
+@pytest.mark.parametrize("precision", ["f32", "f64"])
+@pytest.mark.parametrize("field,value", [("tau_max", -5.0), ("tau_max", math.nan),
+                                         ("h", 1.0), ("dt_max", 1.0), ("nu_max", 1e30),
+                                         ("jump_max", 3.0), ("xc_max", 1e30)])
+def test_a_config_written_after_init_is_corrupted(precision, field, value, cache):
+    ctl = _running(precision, cache)
+    member = getattr(ctl.config, field)
+    if isinstance(member, float):
+        setattr(ctl.config, field, value)
+    else:
+        member[0] = member[0] + value if field == "h" else value
+    before = _state(ctl)
+    res = ctl.step(Q, NU, REF, H)
+    assert res.status == Status.CONFIG_CORRUPTED and not res.tau.any()
+    assert _state(ctl) == before
+    # a setter does not launder a corrupted config
+    assert ctl.set_tau_max([1.0, 1.0]) == Status.CONFIG_CORRUPTED
+
+
+@pytest.mark.parametrize("precision", ["f32", "f64"])
+def test_an_unreset_or_garbage_state_is_refused(precision, cache):
+    ctl = FirmwareController(precision, cache_dir=cache)
+    fresh = ctl.structs["state"]()  # never reset: zeros
+    step = getattr(ctl.lib, f"{ctl.source.name}_step")
+    out = ctl.structs["output"]()
+    inp = ctl.structs["input"]()
+    inp.q[:], inp.nu[:], inp.ref[:] = Q, NU, REF
+    args = (ctypes.byref(ctl.config), ctypes.byref(fresh), ctypes.byref(inp), ctypes.byref(out))
+    assert step(*args) == Status.STATE_NOT_RESET
+    rng = np.random.default_rng(3)
+    for _ in range(20):  # garbage bytes
+        ctypes.memmove(ctypes.byref(fresh), rng.bytes(ctypes.sizeof(fresh)),
+                       ctypes.sizeof(fresh))
+        assert step(*args) == Status.STATE_NOT_RESET
+        assert out.tau[0] == 0.0 and out.tau[1] == 0.0
+    assert ctl.reset() == Status.OK and ctl.step(Q, NU, REF, 0.0).status == Status.OK
+
+
+# --- 3. guards that survive the compiler -----------------------------------------------------
+
+@pytest.mark.parametrize("flag", ["-ffast-math", "-ffinite-math-only"])
+def test_a_finite_math_build_is_refused(tmp_path, flag):
+    proc = subprocess.run(["gcc", "-std=c99", "-O2", flag, "-c",
+                           str(FIRMWARE / "dcl_controller_f32.c"), "-o",
+                           str(tmp_path / "x.o")], capture_output=True, text=True)
+    assert proc.returncode != 0
+    assert "must not be built with -ffast-math or -ffinite-math-only" in proc.stderr
+
+
+_HARNESS = r"""
+#include <float.h>
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+#include "@P@.h"
+#define PRE(x) @P@_##x
+typedef @T@ real;
+static PRE(config) cfg;
+static PRE(state) base;
+static const PRE(input) good = {{0.1, -0.2, -1.5}, {0.3, 0.1}, {0, 0, 0.2, 1.1, 0.5, 0, 0,
+                                0, 0}, 0.001};
+static void report(int id, const PRE(config) *c, PRE(state) *st) {
+  PRE(input) in = good;
+  PRE(output) out;
+  PRE(state) before = *st;
+  int status = PRE(step)(c, st, &in, &out);
+  printf("%d %d %d %d\n", id, status, out.tau[0] != 0 || out.tau[1] != 0,
+         memcmp(&before, st, sizeof before) != 0);
+}
+static void report_input(int id, const PRE(input) *in) {
+  PRE(output) out;
+  PRE(state) st = base;
+  int status = PRE(step)(&cfg, &st, in, &out);
+  printf("%d %d %d %d\n", id, status, out.tau[0] != 0 || out.tau[1] != 0,
+         memcmp(&base, &st, sizeof st) != 0);
+}
+int main(void) {
+  const real p[] = @PARAMS@;
+  const real limits[2] = {INFINITY, INFINITY};
+  PRE(input) in;
+  PRE(state) st;
+  PRE(config) c;
+  PRE(output) out;
+  if (PRE(init)(p, limits, 0.001, 0u, &cfg) || PRE(reset)(&base)) return 1;
+  in = good; in.dt = 0;
+  if (PRE(step)(&cfg, &base, &in, &out)) return 2;
+@CASES@
+  return 0;
+}
+"""
+
+#: Adversarial values of an input entry (the float-range ones also in f64).
+_VALUES = {"NAN": math.nan, "INFINITY": math.inf, "-INFINITY": -math.inf, "1e30": 1e30,
+           "-1e30": -1e30, "FLT_MAX": 3.4e38, "-FLT_MAX": -3.4e38, "1e4": 1e4, "-0.0": -0.0,
+           "1e-40": 1e-40}
+
+
+def _adversarial_cases(layout):
+    """(C statements, what to expect) per case: "OK", "not OK" (zero torque, the state
+    unchanged), a status name, or "any" for a large value within its limit (OK, or a
+    refusal: a heading on another branch is refused when the change of theta_r - theta
+    it implies passes jump_max, a large reference rate when the state it advances passes
+    its bound)."""
+    cases = []
+    limits = layout.plausible
+    fields = [("q", limits.q_max), ("nu", limits.nu_max), ("ref", limits.ref_max),
+              ("dt", None)]
+    for field, bounds in fields:
+        for i in range(len(bounds) if bounds else 1):
+            target = f"in.{field}" + (f"[{i}]" if bounds else "")
+            for text, value in _VALUES.items():
+                if bounds is None:
+                    within = 0 <= value <= 1e-3
+                else:
+                    within = abs(value) <= bounds[i]
+                cases.append((f"in = good; {target} = (real){text}; report_input(@ID@, &in);",
+                              "not OK" if not within else "any" if abs(value) > 1 else "OK"))
+    n_x = len(layout.state_names)
+    for i in range(n_x):
+        for value in ("NAN", "INFINITY", "1e30", "-1e30", "FLT_MAX"):
+            cases.append((f"st = base; st.xc[{i}] = (real){value}; report(@ID@, &cfg, &st);",
+                          "not OK"))
+    for value in ("NAN", "1e30", "-FLT_MAX", "2e5"):
+        cases.append((f"st = base; st.theta_e = (real){value}; report(@ID@, &cfg, &st);",
+                      "not OK"))
+    cases.append(("st = base; st.tag = 0u; report(@ID@, &cfg, &st);", "STATE_NOT_RESET"))
+    cases.append(("c = cfg; c.tau_max[0] = (real)-5; st = base; report(@ID@, &c, &st);",
+                  "CONFIG_CORRUPTED"))
+    cases.append(("c = cfg; c.tau_max[1] = (real)NAN; st = base; report(@ID@, &c, &st);",
+                  "CONFIG_CORRUPTED"))
+    cases.append(("c = cfg; c.h[0] = c.h[0] + (real)1; st = base; report(@ID@, &c, &st);",
+                  "CONFIG_CORRUPTED"))
+    cases.append(("c = cfg; c.check ^= 1u; st = base; report(@ID@, &c, &st);",
+                  "CONFIG_CORRUPTED"))
+    cases.append(("c = cfg; c.tag = 0u; st = base; report(@ID@, &c, &st);",
+                  "INVALID_PARAMETER"))
+    cases.append(("c = cfg; {unsigned char *b = (unsigned char *)&c; b[5] ^= 0x10u;} "
+                  "st = base; report(@ID@, &c, &st);", "CONFIG_CORRUPTED"))
+    cases.append(("st = base; report(@ID@, &cfg, &st);", "OK"))
+    return cases
+
+
+@pytest.mark.parametrize("precision", ["f32", "f64"])
+@pytest.mark.parametrize("name", list(CONTROLLERS))
+def test_adversarial_table_under_address_and_undefined_sanitizers(tmp_path, name, precision):
+    layout = firmware.controller_layout(CONTROLLERS[name])
+    src = firmware.emit_step(layout, precision)
+    (tmp_path / f"{src.name}.h").write_text(src.header)
+    (tmp_path / f"{src.name}.c").write_text(src.source)
+    cases = _adversarial_cases(layout)
+    text = "\n".join("  " + code.replace("@ID@", str(k)) for k, (code, _) in enumerate(cases))
+    params = "{" + ", ".join(repr(float(v)) for v in CONTROLLERS[name].param_vector()) + "}"
+    harness = (_HARNESS.replace("@P@", src.name).replace("@T@", src.ctype)
+               .replace("@PARAMS@", params).replace("@CASES@", text))
+    exe = tmp_path / "adversarial"
+    (tmp_path / "harness.c").write_text(harness)
+    sanitize = ["gcc", "-std=c99", "-g", "-fsanitize=address,undefined,float-cast-overflow",
+                "-fno-sanitize-recover=all", f"-I{tmp_path}"]
+    # the step optimized as it ships; the long harness unoptimized (it compiles in a second)
+    for level, c_file in (("-O2", f"{src.name}.c"), ("-O0", "harness.c")):
+        build = subprocess.run([*sanitize, level, "-Wno-overflow", "-c", str(tmp_path / c_file),
+                                "-o", str(tmp_path / f"{c_file}.o")], capture_output=True,
+                               text=True)
+        assert build.returncode == 0, build.stderr
+    link = subprocess.run([*sanitize, str(tmp_path / f"{src.name}.c.o"),
+                           str(tmp_path / "harness.c.o"), "-lm", "-o", str(exe)],
+                          capture_output=True, text=True)
+    assert link.returncode == 0, link.stderr
+    proc = subprocess.run([str(exe)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-4000:]
+    rows = [list(map(int, line.split())) for line in proc.stdout.splitlines()]
+    assert len(rows) == len(cases)
+    for (code, expected), (_, status, torque, changed) in zip(cases, rows, strict=True):
+        if status == Status.OK:
+            assert expected in ("OK", "any"), code
+            continue
+        assert expected != "OK", (code, Status(status))
+        assert not torque and not changed, (code, Status(status))
+        if expected not in ("not OK", "any"):
+            assert Status(status).name == expected, code
+
+
+# --- 4. dt_max from the margins --------------------------------------------------------------
+
+def test_recorded_stable_periods_are_the_margins():
+    recorded = json.loads(STABLE_PERIODS_PATH.read_text())
+    assert set(recorded) == set(CONTROLLERS)
+    for name, controller in CONTROLLERS.items():
+        rates = [lowest_stable_rate(controller, lag) for lag in range(firmware.LAGS)]
+        assert recorded[name]["lowest_stable_rate_hz"] == pytest.approx(rates, rel=1e-9)
+        periods = firmware.controller_layout(controller).dt_stable
+        assert periods == tuple(min(firmware.DT_MAX, 1 / r) for r in rates)
+
+
+@pytest.mark.parametrize("precision", ["f32", "f64"])
+def test_init_refuses_a_dt_max_beyond_the_stable_period(precision, cache):
+    # the paper's 250 Hz run diverges: its stable period is 3.6 ms without lag
+    ctl = FirmwareController(precision, cache_dir=cache)
+    p = CONTROLLERS["paper"].param_vector()
+    stable = ctl.layout.dt_stable
+    assert 1 / 300 < stable[0] < 1 / 250
+    assert ctl.init(p, [math.inf] * 2, 1 / 250) == Status.INVALID_PARAMETER
+    assert ctl.init(p, [math.inf] * 2, 0.999 * stable[0]) == Status.OK
+    assert ctl.init(p, [math.inf] * 2, 1.01 * stable[1], 1) == Status.INVALID_PARAMETER
+    assert ctl.init(p, [math.inf] * 2, 0.999 * stable[1], 1) == Status.OK
+    ctl.reset()
+    assert ctl.step(Q, NU, REF, 0.0).status == Status.OK
+    assert ctl.step(Q, NU, REF, 0.999 * stable[1]).status == Status.OK
+    assert ctl.step(Q, NU, REF, 1.01 * stable[1]).status == Status.DT_OUT_OF_RANGE
+
+
+# --- 6. init's validation is the Python API's ------------------------------------------------
+
+_PROBES = (0.0, -1.0, 1e-3, math.nan, math.inf, -math.inf)
+
+
+def _python_accepts(controller, name, value):
+    robot, gains = RobotParams(), controller.default_gains()
+    try:
+        if name in controller.gain_names:
+            gains = replace(gains, **{name: value})
+        else:
+            robot = replace(robot, **{name: value})
+        controller.param_vector(robot, gains)
+    except ValueError:
+        return False
+    return True
+
+
+@pytest.mark.parametrize("precision", ["f32", "f64"])
+@pytest.mark.parametrize("name", list(CONTROLLERS))
+def test_c_init_validates_every_parameter_as_the_python_api(name, precision, cache):
+    controller = CONTROLLERS[name]
+    ctl = FirmwareController(precision, controller=name, cache_dir=cache)
+    base = controller.param_vector()
+    table = []
+    for i, param in enumerate(controller.param_names):
+        for value in _PROBES:
+            p = base.copy()
+            p[i] = value
+            c_ok = ctl.init(p, [math.inf] * 2, 1e-3) == Status.OK
+            table.append((param, value, _python_accepts(controller, param, value), c_ok))
+    differ = [row for row in table if row[2] != row[3]]
+    assert not differ, differ
+    assert any(not python for _, _, python, _ in table)  # the probes do reach the rules
