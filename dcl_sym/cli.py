@@ -70,9 +70,16 @@ def _codegen(args: argparse.Namespace) -> int:
 
 
 def _firmware(args: argparse.Namespace) -> int:
-    from .codegen.firmware import FIGURES_PATH, TARGETS, controller_layout, firmware_sources
+    from .codegen.firmware import FIGURES_PATH, controller_layout, firmware_sources
     from .controllers import CONTROLLERS
-    from .studies.firmware import ToolchainMissing, measure, measurement_samples, write_figures
+    from .studies.firmware import (
+        ToolchainMissing,
+        measure,
+        measurement_samples,
+        missed_targets,
+        record_stable_periods,
+        write_figures,
+    )
 
     wrong = (f"`--controller` must be one of {', '.join(CONTROLLERS)}, got "
              f"{args.controller!r}" if args.controller not in CONTROLLERS else
@@ -86,31 +93,32 @@ def _firmware(args: argparse.Namespace) -> int:
     try:
         samples = measurement_samples(cache_dir=args.cache, controller=controller.name)
         figures = measure(samples, controller.param_vector(), args.saturating_limit,
-                          firmware_sources(controller_layout(controller)))
+                          firmware_sources(controller_layout(controller)),
+                          controller=controller.name, cache_dir=args.cache)
     except ToolchainMissing as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     print(f"wrote {write_figures(figures, args.out)}")
     if args.record:
-        print(f"wrote {write_figures(figures, FIGURES_PATH)} (now run `make codegen`)")
-    failed = []
+        print(f"wrote {write_figures(figures, FIGURES_PATH)}")
+        print(f"wrote {record_stable_periods()} (now run `make codegen`)")
     for precision in ("f32", "f64"):
         fig = figures[precision]
-        print(f"{precision}: {fig['instructions_per_call']} instructions per call "
-              f"({fig['instructions_per_call_1000_turns']} after 1,000 turns, "
-              f"{fig['instructions_per_call_saturated']} saturating), .text "
-              f"{fig['text_bytes']} B ({fig['text_bytes_with_init']} B with init), stack "
-              f"{fig['stack_bytes']} B, undefined: "
+        estimates = ", ".join(f"{fig[f'cycles_{cpu}_typical']} / {fig[f'cycles_{cpu}_worst']} "
+                              f"estimated {cpu.upper()} cycles" for cpu in ("m4", "m7")
+                              if f"cycles_{cpu}_worst" in fig)
+        print(f"{precision}: {fig['instructions_typical']} instructions per call typical, "
+              f"{fig['instructions_worst']} worst ({fig['instructions_worst_case']}); "
+              f"{estimates}; init {fig['instructions_init']}; .text {fig['text_bytes']} B "
+              f"({fig['text_bytes_with_init']} B with init and setters), .rodata "
+              f"{fig['rodata_bytes']} B, .data {fig['data_bytes']} B, .bss {fig['bss_bytes']} "
+              f"B, stack {fig['stack_bytes']} B, undefined: "
               f"{', '.join(fig['undefined_symbols']) or 'none'}")
-    for key, limit in TARGETS.items():
-        if figures["f32"][key] > limit:
-            failed.append(f"f32 {key} = {figures['f32'][key]} > {limit}")
-    if figures["f32"]["double_symbols"]:
-        failed.append(f"f32 needs double symbols {figures['f32']['double_symbols']}")
+    failed = missed_targets(figures)
     if failed:
         print("error: firmware targets missed: " + "; ".join(failed), file=sys.stderr)
         return 1
-    print("the f32 step is within its targets")
+    print("the firmware step is within its targets")
     return 0
 
 
@@ -424,7 +432,8 @@ def _firmware_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="build/firmware.json",
                         help="figures (default: build/firmware.json)")
     parser.add_argument("--record", action="store_true",
-                        help="also record them for the firmware README (then make codegen)")
+                        help="also record them and every controller's stable sample periods "
+                             "for the firmware sources and README (then make codegen)")
     parser.add_argument("--controller", default="paper",
                         help="a registered controller (default: paper)")
     parser.add_argument("--saturating-limit", type=float, default=10.0,

@@ -27,6 +27,23 @@ def casadi_writes_cut_short(monkeypatch, keep: int) -> None:
     monkeypatch.setattr(ca.CodeGenerator, "generate", cut)
 
 
+def record_stable_periods(monkeypatch, controller, folder: Path) -> None:
+    """A new controller's stable sample periods recorded beside the shipped ones (what
+    ``dcl-sym firmware --record`` does), in a copy in ``folder`` the firmware layout
+    reads for the rest of the test."""
+    import json
+
+    from dcl_sym.codegen.firmware import LAGS, layout
+    from dcl_sym.verify.margins import lowest_stable_rate
+
+    recorded = json.loads(layout.STABLE_PERIODS_PATH.read_text())
+    recorded[controller.name] = {"lowest_stable_rate_hz": [
+        lowest_stable_rate(controller, lag) for lag in range(LAGS)]}
+    path = folder / "stable_periods.json"
+    path.write_text(json.dumps(recorded))
+    monkeypatch.setattr(layout, "STABLE_PERIODS_PATH", path)
+
+
 def numeric(expr, **values):
     """Evaluate an SX expression; symbols not given take the paper's parameter values."""
     defaults = dict(zip(PARAM_NAMES, param_vector(), strict=True))

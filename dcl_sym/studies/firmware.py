@@ -1,14 +1,18 @@
 """Cross-compiling and measuring the firmware step (``make firmware``).
 
 Both firmware files are compiled for their microcontroller (f32: Cortex-M4F,
-``fpv4-sp-d16``; f64: Cortex-M7, ``fpv5-d16``) with warnings as errors, their undefined
-symbols listed, and init + step linked into a minimal bare-metal program
-(``--gc-sections``, no C runtime: its own ``_start`` and Linux system calls for output and
-exit).  ``qemu-arm -cpu max`` runs the same Thumb-2 code in user mode (a Cortex-M CPU
-would abort there): executed instructions are counted with ``-singlestep -d
-exec,nochain`` (one log line per instruction) for calls on samples of the paper's run
-minus the same program making no call, and the stack is painted before the calls and
-scanned after.
+``fpv4-sp-d16``; f64: Cortex-M7, ``fpv5-d16``) with warnings as errors and
+``-fno-math-errno``, their undefined symbols listed, and init + step linked into a
+minimal bare-metal program (``--gc-sections``, no C runtime: its own ``_start`` and
+Linux system calls for output and exit); the .text, .rodata, .data and .bss of what is
+linked are read from the linker map.  ``qemu-arm -cpu max`` runs the same Thumb-2 code
+in user mode (a Cortex-M CPU would abort there) with ``-singlestep -d exec,nochain``
+(one log line per executed instruction): each call is counted entry to return
+(:mod:`.cycles`), init apart, over the samples of the paper's run and the adversarial
+cases of :mod:`.firmware_cases` (every branch; each case's status is checked), typical
+(the median of the samples) and worst, with cycles estimated from the trace by the
+documented costs of :mod:`.cycles`.  The stack is painted before the calls and scanned
+after.
 
 The toolchain is Debian's: ``apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi
 qemu-user``.
@@ -27,14 +31,19 @@ from pathlib import Path
 
 import numpy as np
 
-from ..codegen.firmware import FirmwareSource, firmware_sources
+from ..codegen.firmware import LAGS, PRECISIONS, TARGETS, FirmwareSource, Status, firmware_sources
+from ..codegen.firmware.layout import STABLE_PERIODS_PATH
 from ..codegen.flags import FIRMWARE_CFLAGS
+from ..controllers import CONTROLLERS
 from ..controllers.closed_loop import plant_rk4_step, reference_function, reference_input
 from ..core.reference import REFERENCES
 from ..fileio import atomic_write_text
 from ..runtime.firmware import FirmwareController
 from ..sim.firmware_loop import first_output, run_firmware_loop
 from ..sim.scenario_toml import paper_scenario
+from ..verify.margins import lowest_stable_rate
+from .cycles import M4_CYCLES, M7_CYCLES, Call, calls, cycles, disassembly
+from .firmware_cases import MODES, Case, adversarial_cases
 
 __all__ = [
     "DEBIAN_PACKAGES",
@@ -49,11 +58,13 @@ __all__ = [
     "measure",
     "measure_one",
     "measurement_samples",
+    "missed_targets",
+    "record_stable_periods",
     "write_figures",
 ]
 
 DEBIAN_PACKAGES = ("gcc-arm-none-eabi", "libnewlib-arm-none-eabi", "qemu-user")
-TOOLS = ("arm-none-eabi-gcc", "arm-none-eabi-nm", "qemu-arm")
+TOOLS = ("arm-none-eabi-gcc", "arm-none-eabi-nm", "arm-none-eabi-objdump", "qemu-arm")
 #: Target CPU and FPU per precision.
 CPU_FLAGS = {
     "f32": ("-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard"),
@@ -92,7 +103,8 @@ def _require_tools() -> None:
 
 def cross_flags(precision: str) -> list[str]:
     """The compiler flags of a firmware file for its target."""
-    return [*CPU_FLAGS[precision], *WARNINGS, "-ffunction-sections", "-fdata-sections"]
+    return [*CPU_FLAGS[precision], *WARNINGS, "-fno-math-errno", "-ffunction-sections",
+            "-fdata-sections"]
 
 
 def _run(cmd: Sequence[str], **kwargs) -> subprocess.CompletedProcess:
@@ -134,42 +146,49 @@ def undefined_symbols(obj: str | Path) -> list[str]:
 
 def _array(values: Sequence[float], ctype: str) -> str:
     suffix = "f" if ctype == "float" else ""
-    return "{" + ", ".join(f"{float(v)!r}{suffix}" for v in values) + "}"
+    text = lambda v: ("NAN" if math.isnan(v) else f"{float(v)!r}{suffix}")  # noqa: E731
+    return "{" + ", ".join(text(float(v)) for v in values) + "}"
 
 
-def _harness(src: FirmwareSource, samples: dict[str, np.ndarray], p: np.ndarray,
-             tau_max: float) -> str:
-    """A bare-metal program: init, then (argv[1]: 0 none, 1 the samples, 2 the samples
-    turned 1,000 times, 3 the samples with a torque limit of ``tau_max``) one step per
-    sample from its recorded state; prints the stack used and exits with 0."""
-    n, ctype = len(samples["dt"]), src.ctype
+def _case_rows(src: FirmwareSource, cases: Sequence[Case]) -> str:
+    ctype = src.ctype
     rows = []
-    for k in range(n):
-        rows.append("  {" + ", ".join(_array(samples[f][k], ctype) for f in ("q", "nu", "ref"))
-                    + f", {float(samples['dt'][k])!r}" + ("f}" if ctype == "float" else "}"))
-    states = ["  {" + _array(samples["xc"][k], ctype) + ", "
-              + f"{float(samples['theta_e'][k])!r}" + ("f}" if ctype == "float" else "}")
-              for k in range(n)]
-    pre, T = src.name, ctype
-    rows_text, states_text = ",\n".join(rows), ",\n".join(states)
-    turns = f"{2000 * math.pi!r}" + ("f" if ctype == "float" else "")
-    limit = f"{tau_max!r}" + ("f" if ctype == "float" else "")
+    for case in cases:
+        state = (f"{_array(case.xc, ctype)}, " if len(case.xc) else "") + \
+            f"{_array([case.theta_e], ctype)[1:-1]}, {case.tag}u"
+        rows.append(f"  {{{{{_array(case.q, ctype)}, {_array(case.nu, ctype)}, "
+                    f"{_array(case.ref, ctype)}, {_array([case.dt], ctype)[1:-1]}}}, "
+                    f"{{{state}}}, {_array(case.tau_max, ctype)}, {MODES[case.mode]}}}")
+    return ",\n".join(rows)
+
+
+def _harness(src: FirmwareSource, cases: Sequence[Case], p: np.ndarray, dt_max: float) -> str:
+    """A bare-metal program: init, then one step per case (its limits set first through
+    the setter), each call from the harness function ``run``; prints one character per
+    case (its status), then the stack used, and exits with 0."""
+    pre, T = src.name, src.ctype
     return f"""\
+#include <math.h>
 #include <stdint.h>
 #include "{pre}.h"
 
-#define N_SAMPLES {n}
-static const {pre}_input samples[N_SAMPLES] = {{
-{rows_text}
+typedef struct {{
+  {pre}_input in;
+  {pre}_state state;
+  {T} tau_max[2];
+  unsigned char mode;
+}} case_t;
+
+#define N_CASES {len(cases)}
+static const case_t cases[N_CASES] = {{
+{_case_rows(src, cases)}
 }};
-static const {pre}_state states[N_SAMPLES] = {{
-{states_text}
-}};
-static const {T} p[{pre.upper()}_N_PARAMS] = {_array(p, ctype)};
-static {pre}_config cfg;
+static const {T} p[{pre.upper()}_N_PARAMS] = {_array(p, T)};
+static {pre}_config cfg, other;
 static {pre}_state state;
 static {pre}_input in;
 static {pre}_output out;
+static char statuses[N_CASES + 1];
 volatile {T} sink;
 
 static long sys_call(long number, long a, long b, long c) {{
@@ -181,28 +200,41 @@ static long sys_call(long number, long a, long b, long c) {{
   return r0;
 }}
 
-__attribute__((noinline)) static void run(int mode) {{
-  int k, i;
-  for (k = 0; k < N_SAMPLES; ++k) {{
-    in = samples[k];
-    state = states[k];
-    if (mode == 2) {{ in.q[2] += {turns}; in.ref[2] += {turns}; }}
-    if ({pre}_step(&cfg, &state, &in, &out) != 0) sys_call(1, 10 + k, 0, 0);
-    for (i = 0; i < 2; ++i) sink = out.tau[i];
+__attribute__((noinline)) static void run(void) {{
+  int k;
+  for (k = 0; k < N_CASES; ++k) {{
+    const {pre}_config *c = &cfg;
+    int status;
+    if ({pre}_set_tau_max(&cfg, cases[k].tau_max) != 0) sys_call(1, 3, 0, 0);
+    in = cases[k].in;
+    state = cases[k].state;
+    if (cases[k].mode == 2) {{
+      unsigned char *b = (unsigned char *)&other;
+      unsigned i;
+      for (i = 0; i < sizeof other; ++i) b[i] = 0;
+      c = &other;
+    }} else if (cases[k].mode == 3) {{
+      other = cfg;
+      ((unsigned char *)&other)[5] ^= 0x10u;
+      c = &other;
+    }}
+    status = {pre}_step(c, &state, &in, cases[k].mode == 1 ? 0 : &out);
+    statuses[k] = (char)('A' + status);
+    sink = out.tau[0];
   }}
+  statuses[N_CASES] = '\\n';
+  sys_call(4, 1, (long)statuses, N_CASES + 1);
 }}
 
-void harness(int argc, char **argv) {{
-  const int mode = argc > 1 ? argv[1][0] - '0' : 0;
+void harness(void) {{
   char text[24];
   uint32_t *top, *low;
   unsigned used, n = 0, len = 0;
-  {T} limit[2] = {{{limit}, {limit}}};
-  if (mode != 3) limit[0] = limit[1] = ({T})1e30;
-  if ({pre}_init(p, limit, ({T})0.05, &cfg) != 0) sys_call(1, 2, 0, 0);
+  const {T} limit[2] = {{({T})1e30, ({T})1e30}};
+  if ({pre}_init(p, limit, ({T}){dt_max!r}, 0u, &cfg) != 0) sys_call(1, 2, 0, 0);
   __asm__ volatile("mov %0, sp" : "=r"(top));
   for (low = top - {_STACK_PAINT // 4}; low < top - 8; ++low) *low = 0xA5A5A5A5u;
-  if (mode > 0) run(mode);
+  run();
   for (low = top - {_STACK_PAINT // 4}; low < top - 8 && *low == 0xA5A5A5A5u; ++low) {{}}
   used = (unsigned)((top - low) * 4);
   do {{ text[len++] = (char)('0' + used % 10); used /= 10; }} while (used);
@@ -212,33 +244,37 @@ void harness(int argc, char **argv) {{
 }}
 
 __asm__(".text\\n.global _start\\n.type _start, %function\\n.thumb_func\\n_start:\\n"
-        "  ldr r0, [sp]\\n  add r1, sp, #4\\n  bl harness\\n");
+        "  bl harness\\n");
 """
 
 
-def _count(elf: Path, mode: int, folder: Path) -> tuple[int, int]:
-    """(executed instructions, stack bytes) of one run of the harness."""
-    log = folder / f"exec{mode}.log"
+def _trace(elf: Path, folder: Path) -> tuple[list[Call], str]:
+    """The calls of one run of the harness (init and step, entry to return) and what it
+    printed."""
+    log = folder / "exec.log"
     proc = _run(["qemu-arm", "-cpu", "max", "-singlestep", "-d", "exec,nochain", "-D", str(log),
-                 str(elf), str(mode)])
+                 str(elf)])
+    name = elf.stem.replace("harness_", "")
     with open(log, "rb") as fh:
-        count = sum(chunk.count(b"Trace ") for chunk in iter(lambda: fh.read(1 << 20), b""))
+        found = calls(fh, [f"{name}_init", f"{name}_step"], ["run", "harness"])
     log.unlink()
-    return count, int(proc.stdout.split()[-1])
+    return found, proc.stdout
 
 
 #: An input section line of a linker map: name, (newline,) address, size, file.
 _INPUT_SECTION = re.compile(
-    r"^ (\.(?:text|rodata)[\w.]*)\s*(?:\n\s+)?0x[0-9a-f]+\s+0x([0-9a-f]+)\s+(\S+)",
+    r"^ (\.(?:text|rodata|data|bss)[\w.]*)\s*(?:\n\s+)?0x[0-9a-f]+\s+0x([0-9a-f]+)\s+(\S+)",
     re.MULTILINE)
 
 
 def _pulled_sections(map_text: str, obj: Path, needs: Sequence[str]
                      ) -> dict[str, dict[str, int]]:
-    """From a linker map: the sizes [B] of the .text and .rodata input sections of ``obj``
-    and of every archive member linked for it (for one of its undefined symbols ``needs``,
-    or for such a member), by section name (``name`` or ``member:name``)."""
-    members = map_text.split("Archive member included", 1)[1].split("\n\n", 2)[1]
+    """From a linker map: the sizes [B] of the .text, .rodata, .data and .bss input
+    sections of ``obj`` and of every archive member linked for it (for one of its
+    undefined symbols ``needs``, or for such a member), by section name (``name`` or
+    ``member:name``)."""
+    parts = map_text.split("Archive member included", 1)
+    members = parts[1].split("\n\n", 2)[1] if len(parts) > 1 else ""
     found = re.findall(r"^(\S+)\n\s+(\S+) \((\S+)\)", members, re.MULTILINE)
     referrer = {member: by for member, by, _ in found}
     pulled = {str(obj)} | {member for member, _, symbol in found if symbol in needs}
@@ -247,34 +283,74 @@ def _pulled_sections(map_text: str, obj: Path, needs: Sequence[str]
         new = {m for m, by in referrer.items() if by in pulled} - pulled
         pulled |= new
         changed = bool(new)
-    sections: dict[str, dict[str, int]] = {"text": {}, "rodata": {}}
+    sections: dict[str, dict[str, int]] = {"text": {}, "rodata": {}, "data": {}, "bss": {}}
     for name, size, where in _INPUT_SECTION.findall(map_text):
         if where in pulled and int(size, 16):
             label = name if where == str(obj) else f"{where.rsplit('(', 1)[-1][:-1]}:{name}"
-            sections["text" if name.startswith(".text") else "rodata"][label] = int(size, 16)
+            sections[name[1:].split(".", 1)[0]][label] = int(size, 16)
     return sections
 
 
-def measure_one(src: FirmwareSource, samples: dict[str, np.ndarray], p: np.ndarray,
-                tau_max: float, folder: Path) -> dict:
+def _link(src: FirmwareSource, obj: Path, harness: str, folder: Path) -> tuple[Path, Path]:
+    source = folder / f"harness_{src.name}.c"
+    source.write_text(harness)
+    elf, map_file = folder / f"harness_{src.name}.elf", folder / f"harness_{src.name}.map"
+    _run(["arm-none-eabi-gcc", *CPU_FLAGS[src.precision], "-O2", "-std=c99",
+          "-ffunction-sections", "-fdata-sections", "-nostartfiles", "-Wl,--gc-sections",
+          f"-Wl,-Map={map_file}", f"-I{folder}", str(source), str(obj), "-lm", "-lc",
+          "-lgcc", "-o", str(elf)], cwd=folder)
+    return elf, map_file
+
+
+def _call_figures(src: FirmwareSource, cases: Sequence[Case], found: list[Call],
+                  code: dict) -> dict:
+    """Instructions and estimated cycles per call: typical (the median of the run's
+    samples), worst (over every case), per branch, and of init."""
+    inits = [c for c in found if c.entry.endswith("_init")]
+    steps = [c for c in found if c.entry.endswith("_step")]
+    if len(inits) != 1 or len(steps) != len(cases):
+        raise RuntimeError(f"the trace holds {len(inits)} init and {len(steps)} step calls, "
+                           f"expected 1 and {len(cases)}")
+    tables = {"m4": M4_CYCLES, "m7": M7_CYCLES} if src.precision == "f32" else \
+        {"m7": M7_CYCLES}
+    figures: dict = {"instructions_init": inits[0].instructions, "cases": len(cases)}
+    by_case: dict[str, dict[str, int]] = {}
+    for case, call in zip(cases, steps, strict=True):
+        row = {"instructions": call.instructions,
+               **{f"cycles_{k}": cycles(call, code, t) for k, t in tables.items()}}
+        best = by_case.setdefault(case.label, dict.fromkeys(row, 0))
+        for key, value in row.items():
+            best[key] = max(best[key], value)
+    typical = [(c, call) for c, call in zip(cases, steps, strict=True) if c.label == "typical"]
+    for key in ("instructions", *(f"cycles_{k}" for k in tables)):
+        values = [call.instructions if key == "instructions" else
+                  cycles(call, code, tables[key.split("_")[1]]) for _, call in typical]
+        figures[f"{key}_typical"] = int(np.median(values))
+        figures[f"{key}_worst"] = max(row[key] for row in by_case.values())
+        figures[f"{key}_worst_case"] = max(by_case, key=lambda label: by_case[label][key])
+    figures["by_case"] = by_case
+    return figures
+
+
+def measure_one(src: FirmwareSource, cases: Sequence[Case], p: np.ndarray, dt_max: float,
+                folder: Path) -> dict:
     """The figures of one firmware file (see :func:`measure`)."""
     obj, stack = compile_object(src, folder)
     undefined = undefined_symbols(obj)
-    harness = folder / f"harness_{src.precision}.c"
-    harness.write_text(_harness(src, samples, p, tau_max))
-    elf = folder / f"harness_{src.precision}.elf"
-    map_file = folder / f"harness_{src.precision}.map"
-    _run(["arm-none-eabi-gcc", *CPU_FLAGS[src.precision], "-O2", "-std=c99",
-          "-ffunction-sections", "-fdata-sections", "-nostartfiles", "-Wl,--gc-sections",
-          f"-Wl,-Map={map_file}", f"-I{folder}", str(harness), str(obj), "-lm", "-lc",
-          "-lgcc", "-o", str(elf)], cwd=folder)
+    elf, map_file = _link(src, obj, _harness(src, cases, p, dt_max), folder)
     sections = _pulled_sections(map_file.read_text(), obj, undefined)
     text = sections["text"]
-    step_text = {k: v for k, v in text.items() if not k.endswith(("_init", "_reset"))}
-    n = len(samples["dt"])
-    base, _ = _count(elf, 0, folder)
-    counts = {mode: _count(elf, mode, folder) for mode in (1, 2, 3)}
-    per_call = {mode: round((c - base) / n) for mode, (c, _) in counts.items()}
+    step_text = {k: v for k, v in text.items()
+                 if not k.endswith(("_init", "_reset", "_set_tau_max", "_set_dt_max",
+                                    "_set_plausibility"))}
+    found, printed = _trace(elf, folder)
+    lines = printed.split()
+    got = [Status(ord(ch) - ord("A")) for ch in lines[0]]
+    wrong = [(c.label, c.status.name, s.name) for c, s in zip(cases, got, strict=True)
+             if s != c.status]
+    if wrong:
+        raise RuntimeError(f"cases returned the wrong status (label, expected, got): {wrong}")
+    code = disassembly(_run(["arm-none-eabi-objdump", "-d", str(elf)]).stdout)
     return {
         "cflags": cross_flags(src.precision),
         "undefined_symbols": undefined,
@@ -282,13 +358,11 @@ def measure_one(src: FirmwareSource, samples: dict[str, np.ndarray], p: np.ndarr
         "text_bytes": sum(step_text.values()),
         "text_bytes_with_init": sum(text.values()),
         "text_sections": dict(sorted(text.items())),
-        "rodata_bytes": sum(sections["rodata"].values()),
-        "stack_bytes": max(s for _, s in counts.values()),
+        **{f"{kind}_bytes": sum(sections[kind].values()) for kind in ("rodata", "data", "bss")},
+        "data_sections": dict(sorted({**sections["data"], **sections["bss"]}.items())),
+        "stack_bytes": int(lines[-1]),
         "stack_bytes_static": stack.get(f"{src.name}_step", 0),
-        "instructions_per_call": per_call[1],
-        "instructions_per_call_1000_turns": per_call[2],
-        "instructions_per_call_saturated": per_call[3],
-        "samples": n,
+        **_call_figures(src, cases, found, code),
     }
 
 
@@ -299,23 +373,54 @@ def _toolchain_version() -> str:
 
 
 def measure(samples: dict[str, np.ndarray], p: np.ndarray, tau_max: float,
-            sources: Sequence[FirmwareSource] | None = None) -> dict:
+            sources: Sequence[FirmwareSource] | None = None, controller: str = "paper",
+            cache_dir: str | Path = "build/cache") -> dict:
     """Cross-compile, link and run both firmware files; the figures per precision.
 
     ``samples`` holds K inputs (``q`` (K, 3), ``nu`` (K, 2), ``ref`` (K, 9), ``dt`` (K,))
     with the controller state each was met with (``xc`` (K, n), ``theta_e`` (K,)); ``p``
-    the parameters; ``tau_max`` the limit [N m] of the saturating run; ``sources`` the
-    firmware pair of the controller measured (default: the paper's).
+    the parameters; ``tau_max`` the limit [N m] of the saturating cases; ``sources`` the
+    firmware pair of ``controller`` (default: the paper's).  The calls counted are the
+    samples and the adversarial cases of :func:`dcl_sym.studies.firmware_cases.
+    adversarial_cases`, each checked for its status.
     """
     _require_tools()
     sources = sources or firmware_sources()
-    figures: dict = {"toolchain": _toolchain_version(), "tau_max_saturated": tau_max}
+    host = FirmwareController("f64", controller=controller, cache_dir=cache_dir)
+    cases = adversarial_cases(samples, host, tau_max)
+    dt_max = host.layout.dt_stable[0]
+    figures: dict = {"toolchain": _toolchain_version(), "tau_max_saturated": tau_max,
+                     "cycle_tables": {"m4": M4_CYCLES.name, "m7": M7_CYCLES.name}}
     with tempfile.TemporaryDirectory(prefix="dcl_firmware_") as tmp:
         for src in sources:
             folder = Path(tmp, src.precision)
             folder.mkdir()
-            figures[src.precision] = measure_one(src, samples, p, tau_max, folder)
+            figures[src.precision] = measure_one(src, cases, p, dt_max, folder)
     return figures
+
+
+def missed_targets(figures: dict) -> list[str]:
+    """The targets the figures miss (:data:`dcl_sym.codegen.firmware.TARGETS` for the
+    f32 step; no double symbol in it; no .data or .bss in either precision), each as
+    ``"<precision> <figure> = <value> > <target>"``."""
+    failed = [f"f32 {key} = {figures['f32'][key]} > {limit}"
+              for key, limit in TARGETS.items() if figures["f32"][key] > limit]
+    if figures["f32"]["double_symbols"]:
+        failed.append(f"f32 needs double symbols {figures['f32']['double_symbols']}")
+    failed += [f"{p} {kind}_bytes = {figures[p][f'{kind}_bytes']} > 0" for p in PRECISIONS
+               for kind in ("data", "bss") if figures[p][f"{kind}_bytes"]]
+    return failed
+
+
+def record_stable_periods(path: str | Path | None = None) -> Path:
+    """Record every controller's lowest stable rate per measurement lag (0 .. LAGS - 1
+    samples of nu lag; :func:`dcl_sym.verify.margins.lowest_stable_rate`), which bound
+    the firmware's dt_max (:func:`dcl_sym.codegen.firmware.layout.stable_periods`)."""
+    recorded = {name: {"measurement": "nu", "lowest_stable_rate_hz": [
+        lowest_stable_rate(controller, lag) for lag in range(LAGS)]}
+        for name, controller in CONTROLLERS.items()}
+    return atomic_write_text(path or STABLE_PERIODS_PATH,
+                             json.dumps(recorded, indent=2, sort_keys=True) + "\n")
 
 
 def write_figures(figures: dict, path: str | Path) -> Path:

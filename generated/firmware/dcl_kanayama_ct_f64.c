@@ -12,7 +12,7 @@
 #error "dcl_kanayama_ct_f64.c must not be built with -ffast-math or -ffinite-math-only: its guards test NaN and infinity"
 #endif
 
-const char dcl_kanayama_ct_f64_version[] = "dcl_sym 0.1.0 dcl_kanayama_ct_f64 sha256:7f21dfc9f473e59a";
+const char dcl_kanayama_ct_f64_version[] = "dcl_sym 0.1.0 dcl_kanayama_ct_f64 sha256:f891a47aaa3483a0";
 
 /* The law's outputs, before the limits. */
 typedef struct {
@@ -36,14 +36,6 @@ static double dcl_kanayama_ct_f64_sum0(const double *x, int n) {
   return sum;
 }
 
-/* 1 when some |x[i]| > limit[i] or x[i] is NaN, else 0 */
-static unsigned dcl_kanayama_ct_f64_beyond(const double *x, const double *limit, int n) {
-  unsigned beyond = 0u;
-  int i;
-  for (i = 0; i < n; ++i) beyond |= !(fabs(x[i]) <= limit[i]);
-  return beyond;
-}
-
 /* 1 when every limit[i] is > 0 and finite (and <= most), else 0 */
 static unsigned dcl_kanayama_ct_f64_limits_valid(const double *limit, int n, double most) {
   unsigned valid = 1u;
@@ -52,8 +44,9 @@ static unsigned dcl_kanayama_ct_f64_limits_valid(const double *limit, int n, dou
   return valid;
 }
 
-/* The checksum of the config: its 59 words before cfg->check, each folded in as
- * sum = sum * 16777619 + word (a change of any one word changes it). */
+/* The checksum of the config: its 59 words before cfg->check, four at a time:
+ * sum = rotl(sum, 5) + w0 + w1 + w2 + w3 (a change of any one word changes it, each
+ * step afterwards being a bijection of sum). */
 typedef char dcl_kanayama_ct_f64_words_checked[offsetof(dcl_kanayama_ct_f64_config, check) == 59u * 4u ? 1 : -1];
 
 static uint32_t dcl_kanayama_ct_f64_checksum(const dcl_kanayama_ct_f64_config *cfg) {
@@ -61,14 +54,14 @@ static uint32_t dcl_kanayama_ct_f64_checksum(const dcl_kanayama_ct_f64_config *c
   uint32_t sum = 2166136261u, w[4];
   unsigned i;
   for (i = 0u; i < 14u; ++i) {
-    memcpy(w, bytes + 16u * i, sizeof w);
-    sum = (((sum * 16777619u + w[0]) * 16777619u + w[1]) * 16777619u + w[2]) * 16777619u
-        + w[3];
+    memcpy(&w[0], bytes + 16u * i, 4u);
+    memcpy(&w[1], bytes + 16u * i + 4u, 4u);
+    memcpy(&w[2], bytes + 16u * i + 8u, 4u);
+    memcpy(&w[3], bytes + 16u * i + 12u, 4u);
+    sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2] + w[3];
   }
   memcpy(w, bytes + 224u, 12u);
-  sum = sum * 16777619u + w[0];
-  sum = sum * 16777619u + w[1];
-  sum = sum * 16777619u + w[2];
+  sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2];
   return sum;
 }
 
@@ -375,8 +368,20 @@ int dcl_kanayama_ct_f64_step(const dcl_kanayama_ct_f64_config *cfg, dcl_kanayama
     return DCL_KANAYAMA_CT_F64_STATE_NOT_RESET;
   }
   /* one comparison per input: NaN fails it too (then classified) */
-  if (dcl_kanayama_ct_f64_beyond(in->q, cfg->q_max, 3) | dcl_kanayama_ct_f64_beyond(in->nu, cfg->nu_max, 2) |
-      dcl_kanayama_ct_f64_beyond(in->ref, cfg->ref_max, DCL_KANAYAMA_CT_F64_N_REF) |
+  if (!(fabs(in->q[0]) <= cfg->q_max[0]) |
+      !(fabs(in->q[1]) <= cfg->q_max[1]) |
+      !(fabs(in->q[2]) <= cfg->q_max[2]) |
+      !(fabs(in->nu[0]) <= cfg->nu_max[0]) |
+      !(fabs(in->nu[1]) <= cfg->nu_max[1]) |
+      !(fabs(in->ref[0]) <= cfg->ref_max[0]) |
+      !(fabs(in->ref[1]) <= cfg->ref_max[1]) |
+      !(fabs(in->ref[2]) <= cfg->ref_max[2]) |
+      !(fabs(in->ref[3]) <= cfg->ref_max[3]) |
+      !(fabs(in->ref[4]) <= cfg->ref_max[4]) |
+      !(fabs(in->ref[5]) <= cfg->ref_max[5]) |
+      !(fabs(in->ref[6]) <= cfg->ref_max[6]) |
+      !(fabs(in->ref[7]) <= cfg->ref_max[7]) |
+      !(fabs(in->ref[8]) <= cfg->ref_max[8]) |
       !(in->dt >= 0.0 && in->dt <= cfg->dt_max)) {
     return dcl_kanayama_ct_f64_input_status(cfg, in);
   }

@@ -12,7 +12,7 @@
 #error "dcl_kanayama_pi_f32.c must not be built with -ffast-math or -ffinite-math-only: its guards test NaN and infinity"
 #endif
 
-const char dcl_kanayama_pi_f32_version[] = "dcl_sym 0.1.0 dcl_kanayama_pi_f32 sha256:87b55a845bc1c893";
+const char dcl_kanayama_pi_f32_version[] = "dcl_sym 0.1.0 dcl_kanayama_pi_f32 sha256:bc2e79d06cbd6ed4";
 
 /* sin(x) (cos_wanted = 0) or cos(x) (1), |x| <= 8192: x = j pi/2 + r, |r| <= pi/4. */
 static float dcl_kanayama_pi_f32_sin_cos(float x, unsigned cos_wanted) {
@@ -56,14 +56,6 @@ static float dcl_kanayama_pi_f32_sum0(const float *x, int n) {
   return sum;
 }
 
-/* 1 when some |x[i]| > limit[i] or x[i] is NaN, else 0 */
-static unsigned dcl_kanayama_pi_f32_beyond(const float *x, const float *limit, int n) {
-  unsigned beyond = 0u;
-  int i;
-  for (i = 0; i < n; ++i) beyond |= !(fabsf(x[i]) <= limit[i]);
-  return beyond;
-}
-
 /* 1 when every limit[i] is > 0 and finite (and <= most), else 0 */
 static unsigned dcl_kanayama_pi_f32_limits_valid(const float *limit, int n, float most) {
   unsigned valid = 1u;
@@ -72,8 +64,9 @@ static unsigned dcl_kanayama_pi_f32_limits_valid(const float *limit, int n, floa
   return valid;
 }
 
-/* The checksum of the config: its 29 words before cfg->check, each folded in as
- * sum = sum * 16777619 + word (a change of any one word changes it). */
+/* The checksum of the config: its 29 words before cfg->check, four at a time:
+ * sum = rotl(sum, 5) + w0 + w1 + w2 + w3 (a change of any one word changes it, each
+ * step afterwards being a bijection of sum). */
 typedef char dcl_kanayama_pi_f32_words_checked[offsetof(dcl_kanayama_pi_f32_config, check) == 29u * 4u ? 1 : -1];
 
 static uint32_t dcl_kanayama_pi_f32_checksum(const dcl_kanayama_pi_f32_config *cfg) {
@@ -81,12 +74,14 @@ static uint32_t dcl_kanayama_pi_f32_checksum(const dcl_kanayama_pi_f32_config *c
   uint32_t sum = 2166136261u, w[4];
   unsigned i;
   for (i = 0u; i < 7u; ++i) {
-    memcpy(w, bytes + 16u * i, sizeof w);
-    sum = (((sum * 16777619u + w[0]) * 16777619u + w[1]) * 16777619u + w[2]) * 16777619u
-        + w[3];
+    memcpy(&w[0], bytes + 16u * i, 4u);
+    memcpy(&w[1], bytes + 16u * i + 4u, 4u);
+    memcpy(&w[2], bytes + 16u * i + 8u, 4u);
+    memcpy(&w[3], bytes + 16u * i + 12u, 4u);
+    sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2] + w[3];
   }
   memcpy(w, bytes + 112u, 4u);
-  sum = sum * 16777619u + w[0];
+  sum = ((sum << 5) | (sum >> 27)) + w[0];
   return sum;
 }
 
@@ -400,12 +395,25 @@ int dcl_kanayama_pi_f32_step(const dcl_kanayama_pi_f32_config *cfg, dcl_kanayama
     return DCL_KANAYAMA_PI_F32_STATE_NOT_RESET;
   }
   /* one comparison per input: NaN fails it too (then classified) */
-  if (dcl_kanayama_pi_f32_beyond(in->q, cfg->q_max, 3) | dcl_kanayama_pi_f32_beyond(in->nu, cfg->nu_max, 2) |
-      dcl_kanayama_pi_f32_beyond(in->ref, cfg->ref_max, DCL_KANAYAMA_PI_F32_N_REF) |
+  if (!(fabsf(in->q[0]) <= cfg->q_max[0]) |
+      !(fabsf(in->q[1]) <= cfg->q_max[1]) |
+      !(fabsf(in->q[2]) <= cfg->q_max[2]) |
+      !(fabsf(in->nu[0]) <= cfg->nu_max[0]) |
+      !(fabsf(in->nu[1]) <= cfg->nu_max[1]) |
+      !(fabsf(in->ref[0]) <= cfg->ref_max[0]) |
+      !(fabsf(in->ref[1]) <= cfg->ref_max[1]) |
+      !(fabsf(in->ref[2]) <= cfg->ref_max[2]) |
+      !(fabsf(in->ref[3]) <= cfg->ref_max[3]) |
+      !(fabsf(in->ref[4]) <= cfg->ref_max[4]) |
+      !(fabsf(in->ref[5]) <= cfg->ref_max[5]) |
+      !(fabsf(in->ref[6]) <= cfg->ref_max[6]) |
+      !(fabsf(in->ref[7]) <= cfg->ref_max[7]) |
+      !(fabsf(in->ref[8]) <= cfg->ref_max[8]) |
       !(in->dt >= 0.0f && in->dt <= cfg->dt_max)) {
     return dcl_kanayama_pi_f32_input_status(cfg, in);
   }
-  if (dcl_kanayama_pi_f32_beyond(state->xc, cfg->xc_max, DCL_KANAYAMA_PI_F32_N_STATE)) {
+  if (!(fabsf(state->xc[0]) <= cfg->xc_max[0]) |
+      !(fabsf(state->xc[1]) <= cfg->xc_max[1])) {
     return dcl_kanayama_pi_f32_state_status(state->xc, DCL_KANAYAMA_PI_F32_N_STATE, DCL_KANAYAMA_PI_F32_NON_FINITE_INPUT);
   }
   if (!(fabsf(state->theta_e) <= DCL_KANAYAMA_PI_F32_HEADING_MAX)) {
@@ -452,7 +460,8 @@ int dcl_kanayama_pi_f32_step(const dcl_kanayama_pi_f32_config *cfg, dcl_kanayama
   if (!isfinite(dcl_kanayama_pi_f32_sum0(law.tau, 2) + dcl_kanayama_pi_f32_sum0(law.q_e, 3) + dcl_kanayama_pi_f32_sum0(law.nu_c, 2) + dcl_kanayama_pi_f32_sum0(law.e_wheel, 2))) {
     return DCL_KANAYAMA_PI_F32_NUMERICAL_ERROR;
   }
-  if (dcl_kanayama_pi_f32_beyond(xc_adv, cfg->xc_max, DCL_KANAYAMA_PI_F32_N_STATE)) {
+  if (!(fabsf(xc_adv[0]) <= cfg->xc_max[0]) |
+      !(fabsf(xc_adv[1]) <= cfg->xc_max[1])) {
     return dcl_kanayama_pi_f32_state_status(xc_adv, DCL_KANAYAMA_PI_F32_N_STATE, DCL_KANAYAMA_PI_F32_NUMERICAL_ERROR);
   }
   for (i = 0; i < 2; ++i) {

@@ -12,7 +12,40 @@
 #error "dcl_paper_printed_f64.c must not be built with -ffast-math or -ffinite-math-only: its guards test NaN and infinity"
 #endif
 
-const char dcl_paper_printed_f64_version[] = "dcl_sym 0.1.0 dcl_paper_printed_f64 sha256:4e9af4077b1b08c6";
+const char dcl_paper_printed_f64_version[] = "dcl_sym 0.1.0 dcl_paper_printed_f64 sha256:3fb774bce64303f7";
+
+/* exp(x), 0 <= x <= 40: x = n ln 2 + r, exp(r) = 1 + 2 r P(r^2) / (Q(r^2) - r P(r^2)), the
+ * Pade form of the Cephes library (S. L. Moshier, exp.c), 2^n from its bits. */
+static double dcl_paper_printed_f64_exp(double x) {
+  const long n = (long)(x * 1.4426950408889634073599 + 0.5);
+  const double fn = (double)n;
+  const double r = (x - fn * 6.93145751953125e-1) - fn * 1.42860682030941723212e-6;
+  const double rr = r * r;
+  const double px = r * ((1.26177193074810590878e-4 * rr + 3.02994407707441961300e-2) * rr
+      + 9.99999999999999999910e-1);
+  const double qx = ((3.00198505138664455042e-6 * rr + 2.52448340349684104192e-3) * rr
+      + 2.27265548208155028766e-1) * rr + 2.00000000000000000009e0;
+  union { double f; uint64_t u; } scale;
+  scale.u = (uint64_t)(n + 1023) << 52;
+  return (1.0 + 2.0 * (px / (qx - px))) * scale.f;
+}
+
+/* tanh(x): the rational form of the Cephes library (tanh.c) below |x| = 0.625, sign(x)
+ * (1 - 2 / (exp(2|x|) + 1)) up to |x| = 19, +-1 beyond (where tanh rounds to +-1); NaN
+ * gives NaN without reaching exp.  libm's tanh would pull expm1 and errno (1 kB of
+ * .data) into the program. */
+static double dcl_paper_printed_f64_tanh(double x) {
+  const double a = fabs(x);
+  double t;
+  if (a < 0.625) {
+    const double z = x * x;
+    return x + x * z * (((-9.64399179425052238628e-1 * z - 9.92877231001918586564e1) * z
+        - 1.61468768441708447952e3) / (((z + 1.12811678491632931402e2) * z
+        + 2.23548839060100448583e3) * z + 4.84406305325125486048e3));
+  }
+  t = a <= 19.0 ? 1.0 - 2.0 / (dcl_paper_printed_f64_exp(a + a) + 1.0) : a > 19.0 ? 1.0 : a;
+  return x < 0.0 ? -t : t;
+}
 
 /* The law's outputs, before the limits. */
 typedef struct {
@@ -36,14 +69,6 @@ static double dcl_paper_printed_f64_sum0(const double *x, int n) {
   return sum;
 }
 
-/* 1 when some |x[i]| > limit[i] or x[i] is NaN, else 0 */
-static unsigned dcl_paper_printed_f64_beyond(const double *x, const double *limit, int n) {
-  unsigned beyond = 0u;
-  int i;
-  for (i = 0; i < n; ++i) beyond |= !(fabs(x[i]) <= limit[i]);
-  return beyond;
-}
-
 /* 1 when every limit[i] is > 0 and finite (and <= most), else 0 */
 static unsigned dcl_paper_printed_f64_limits_valid(const double *limit, int n, double most) {
   unsigned valid = 1u;
@@ -52,8 +77,9 @@ static unsigned dcl_paper_printed_f64_limits_valid(const double *limit, int n, d
   return valid;
 }
 
-/* The checksum of the config: its 95 words before cfg->check, each folded in as
- * sum = sum * 16777619 + word (a change of any one word changes it). */
+/* The checksum of the config: its 95 words before cfg->check, four at a time:
+ * sum = rotl(sum, 5) + w0 + w1 + w2 + w3 (a change of any one word changes it, each
+ * step afterwards being a bijection of sum). */
 typedef char dcl_paper_printed_f64_words_checked[offsetof(dcl_paper_printed_f64_config, check) == 95u * 4u ? 1 : -1];
 
 static uint32_t dcl_paper_printed_f64_checksum(const dcl_paper_printed_f64_config *cfg) {
@@ -61,14 +87,14 @@ static uint32_t dcl_paper_printed_f64_checksum(const dcl_paper_printed_f64_confi
   uint32_t sum = 2166136261u, w[4];
   unsigned i;
   for (i = 0u; i < 23u; ++i) {
-    memcpy(w, bytes + 16u * i, sizeof w);
-    sum = (((sum * 16777619u + w[0]) * 16777619u + w[1]) * 16777619u + w[2]) * 16777619u
-        + w[3];
+    memcpy(&w[0], bytes + 16u * i, 4u);
+    memcpy(&w[1], bytes + 16u * i + 4u, 4u);
+    memcpy(&w[2], bytes + 16u * i + 8u, 4u);
+    memcpy(&w[3], bytes + 16u * i + 12u, 4u);
+    sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2] + w[3];
   }
   memcpy(w, bytes + 368u, 12u);
-  sum = sum * 16777619u + w[0];
-  sum = sum * 16777619u + w[1];
-  sum = sum * 16777619u + w[2];
+  sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2];
   return sum;
 }
 
@@ -449,7 +475,7 @@ static void dcl_paper_printed_f64_tail(const double *h, const double *b, const d
   const double w332 = h[8] * w331;
   const double w333 = b[1] + w332;
   const double w334 = h[20] * w333;
-  const double w335 = tanh(w334);
+  const double w335 = dcl_paper_printed_f64_tanh(w334);
   const double w336 = h[21] * w335;
   const double w338 = h[22] * w333;
   const double w339 = w336 + w338;
@@ -458,7 +484,7 @@ static void dcl_paper_printed_f64_tail(const double *h, const double *b, const d
   const double w342 = h[10] * w341;
   const double w343 = b[2] + w342;
   const double w344 = h[20] * w343;
-  const double w345 = tanh(w344);
+  const double w345 = dcl_paper_printed_f64_tanh(w344);
   const double w346 = h[21] * w345;
   const double w347 = h[22] * w343;
   const double w348 = w346 + w347;
@@ -683,12 +709,27 @@ int dcl_paper_printed_f64_step(const dcl_paper_printed_f64_config *cfg, dcl_pape
     return DCL_PAPER_PRINTED_F64_STATE_NOT_RESET;
   }
   /* one comparison per input: NaN fails it too (then classified) */
-  if (dcl_paper_printed_f64_beyond(in->q, cfg->q_max, 3) | dcl_paper_printed_f64_beyond(in->nu, cfg->nu_max, 2) |
-      dcl_paper_printed_f64_beyond(in->ref, cfg->ref_max, DCL_PAPER_PRINTED_F64_N_REF) |
+  if (!(fabs(in->q[0]) <= cfg->q_max[0]) |
+      !(fabs(in->q[1]) <= cfg->q_max[1]) |
+      !(fabs(in->q[2]) <= cfg->q_max[2]) |
+      !(fabs(in->nu[0]) <= cfg->nu_max[0]) |
+      !(fabs(in->nu[1]) <= cfg->nu_max[1]) |
+      !(fabs(in->ref[0]) <= cfg->ref_max[0]) |
+      !(fabs(in->ref[1]) <= cfg->ref_max[1]) |
+      !(fabs(in->ref[2]) <= cfg->ref_max[2]) |
+      !(fabs(in->ref[3]) <= cfg->ref_max[3]) |
+      !(fabs(in->ref[4]) <= cfg->ref_max[4]) |
+      !(fabs(in->ref[5]) <= cfg->ref_max[5]) |
+      !(fabs(in->ref[6]) <= cfg->ref_max[6]) |
+      !(fabs(in->ref[7]) <= cfg->ref_max[7]) |
+      !(fabs(in->ref[8]) <= cfg->ref_max[8]) |
       !(in->dt >= 0.0 && in->dt <= cfg->dt_max)) {
     return dcl_paper_printed_f64_input_status(cfg, in);
   }
-  if (dcl_paper_printed_f64_beyond(state->xc, cfg->xc_max, DCL_PAPER_PRINTED_F64_N_STATE)) {
+  if (!(fabs(state->xc[0]) <= cfg->xc_max[0]) |
+      !(fabs(state->xc[1]) <= cfg->xc_max[1]) |
+      !(fabs(state->xc[2]) <= cfg->xc_max[2]) |
+      !(fabs(state->xc[3]) <= cfg->xc_max[3])) {
     return dcl_paper_printed_f64_state_status(state->xc, DCL_PAPER_PRINTED_F64_N_STATE, DCL_PAPER_PRINTED_F64_NON_FINITE_INPUT);
   }
   if (!(fabs(state->theta_e) <= DCL_PAPER_PRINTED_F64_HEADING_MAX)) {
@@ -739,7 +780,10 @@ int dcl_paper_printed_f64_step(const dcl_paper_printed_f64_config *cfg, dcl_pape
   if (!isfinite(dcl_paper_printed_f64_sum0(law.tau, 2) + dcl_paper_printed_f64_sum0(law.q_e, 3) + dcl_paper_printed_f64_sum0(law.nu_c, 2) + dcl_paper_printed_f64_sum0(law.s, 2))) {
     return DCL_PAPER_PRINTED_F64_NUMERICAL_ERROR;
   }
-  if (dcl_paper_printed_f64_beyond(xc_adv, cfg->xc_max, DCL_PAPER_PRINTED_F64_N_STATE)) {
+  if (!(fabs(xc_adv[0]) <= cfg->xc_max[0]) |
+      !(fabs(xc_adv[1]) <= cfg->xc_max[1]) |
+      !(fabs(xc_adv[2]) <= cfg->xc_max[2]) |
+      !(fabs(xc_adv[3]) <= cfg->xc_max[3])) {
     return dcl_paper_printed_f64_state_status(xc_adv, DCL_PAPER_PRINTED_F64_N_STATE, DCL_PAPER_PRINTED_F64_NUMERICAL_ERROR);
   }
   for (i = 0; i < 2; ++i) {

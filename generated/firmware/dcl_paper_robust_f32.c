@@ -12,7 +12,7 @@
 #error "dcl_paper_robust_f32.c must not be built with -ffast-math or -ffinite-math-only: its guards test NaN and infinity"
 #endif
 
-const char dcl_paper_robust_f32_version[] = "dcl_sym 0.1.0 dcl_paper_robust_f32 sha256:bcc9ec304f9f7dbe";
+const char dcl_paper_robust_f32_version[] = "dcl_sym 0.1.0 dcl_paper_robust_f32 sha256:3887a5902e0ae024";
 
 /* sin(x) (cos_wanted = 0) or cos(x) (1), |x| <= 8192: x = j pi/2 + r, |r| <= pi/4. */
 static float dcl_paper_robust_f32_sin_cos(float x, unsigned cos_wanted) {
@@ -48,10 +48,11 @@ static float dcl_paper_robust_f32_exp(float x) {
 
 /* tanh(x) = sign(x) (1 - 2 / (exp(2|x|) + 1)) up to |x| = 9, +-1 beyond (where tanh
  * rounds to +-1 in float): absolute error below 2e-7 (the law needs tanh absolutely,
- * as sigma1 tanh(kappa S)). */
+ * as sigma1 tanh(kappa S)).  NaN gives NaN without reaching exp (whose conversion to
+ * long it would make undefined). */
 static float dcl_paper_robust_f32_tanh(float x) {
   const float a = fabsf(x);
-  const float t = a > 9.0f ? 1.0f : 1.0f - 2.0f / (dcl_paper_robust_f32_exp(a + a) + 1.0f);
+  const float t = a <= 9.0f ? 1.0f - 2.0f / (dcl_paper_robust_f32_exp(a + a) + 1.0f) : a > 9.0f ? 1.0f : a;
   return x < 0.0f ? -t : t;
 }
 
@@ -77,14 +78,6 @@ static float dcl_paper_robust_f32_sum0(const float *x, int n) {
   return sum;
 }
 
-/* 1 when some |x[i]| > limit[i] or x[i] is NaN, else 0 */
-static unsigned dcl_paper_robust_f32_beyond(const float *x, const float *limit, int n) {
-  unsigned beyond = 0u;
-  int i;
-  for (i = 0; i < n; ++i) beyond |= !(fabsf(x[i]) <= limit[i]);
-  return beyond;
-}
-
 /* 1 when every limit[i] is > 0 and finite (and <= most), else 0 */
 static unsigned dcl_paper_robust_f32_limits_valid(const float *limit, int n, float most) {
   unsigned valid = 1u;
@@ -93,8 +86,9 @@ static unsigned dcl_paper_robust_f32_limits_valid(const float *limit, int n, flo
   return valid;
 }
 
-/* The checksum of the config: its 46 words before cfg->check, each folded in as
- * sum = sum * 16777619 + word (a change of any one word changes it). */
+/* The checksum of the config: its 46 words before cfg->check, four at a time:
+ * sum = rotl(sum, 5) + w0 + w1 + w2 + w3 (a change of any one word changes it, each
+ * step afterwards being a bijection of sum). */
 typedef char dcl_paper_robust_f32_words_checked[offsetof(dcl_paper_robust_f32_config, check) == 46u * 4u ? 1 : -1];
 
 static uint32_t dcl_paper_robust_f32_checksum(const dcl_paper_robust_f32_config *cfg) {
@@ -102,13 +96,14 @@ static uint32_t dcl_paper_robust_f32_checksum(const dcl_paper_robust_f32_config 
   uint32_t sum = 2166136261u, w[4];
   unsigned i;
   for (i = 0u; i < 11u; ++i) {
-    memcpy(w, bytes + 16u * i, sizeof w);
-    sum = (((sum * 16777619u + w[0]) * 16777619u + w[1]) * 16777619u + w[2]) * 16777619u
-        + w[3];
+    memcpy(&w[0], bytes + 16u * i, 4u);
+    memcpy(&w[1], bytes + 16u * i + 4u, 4u);
+    memcpy(&w[2], bytes + 16u * i + 8u, 4u);
+    memcpy(&w[3], bytes + 16u * i + 12u, 4u);
+    sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2] + w[3];
   }
   memcpy(w, bytes + 176u, 8u);
-  sum = sum * 16777619u + w[0];
-  sum = sum * 16777619u + w[1];
+  sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1];
   return sum;
 }
 
@@ -757,12 +752,29 @@ int dcl_paper_robust_f32_step(const dcl_paper_robust_f32_config *cfg, dcl_paper_
     return DCL_PAPER_ROBUST_F32_STATE_NOT_RESET;
   }
   /* one comparison per input: NaN fails it too (then classified) */
-  if (dcl_paper_robust_f32_beyond(in->q, cfg->q_max, 3) | dcl_paper_robust_f32_beyond(in->nu, cfg->nu_max, 2) |
-      dcl_paper_robust_f32_beyond(in->ref, cfg->ref_max, DCL_PAPER_ROBUST_F32_N_REF) |
+  if (!(fabsf(in->q[0]) <= cfg->q_max[0]) |
+      !(fabsf(in->q[1]) <= cfg->q_max[1]) |
+      !(fabsf(in->q[2]) <= cfg->q_max[2]) |
+      !(fabsf(in->nu[0]) <= cfg->nu_max[0]) |
+      !(fabsf(in->nu[1]) <= cfg->nu_max[1]) |
+      !(fabsf(in->ref[0]) <= cfg->ref_max[0]) |
+      !(fabsf(in->ref[1]) <= cfg->ref_max[1]) |
+      !(fabsf(in->ref[2]) <= cfg->ref_max[2]) |
+      !(fabsf(in->ref[3]) <= cfg->ref_max[3]) |
+      !(fabsf(in->ref[4]) <= cfg->ref_max[4]) |
+      !(fabsf(in->ref[5]) <= cfg->ref_max[5]) |
+      !(fabsf(in->ref[6]) <= cfg->ref_max[6]) |
+      !(fabsf(in->ref[7]) <= cfg->ref_max[7]) |
+      !(fabsf(in->ref[8]) <= cfg->ref_max[8]) |
       !(in->dt >= 0.0f && in->dt <= cfg->dt_max)) {
     return dcl_paper_robust_f32_input_status(cfg, in);
   }
-  if (dcl_paper_robust_f32_beyond(state->xc, cfg->xc_max, DCL_PAPER_ROBUST_F32_N_STATE)) {
+  if (!(fabsf(state->xc[0]) <= cfg->xc_max[0]) |
+      !(fabsf(state->xc[1]) <= cfg->xc_max[1]) |
+      !(fabsf(state->xc[2]) <= cfg->xc_max[2]) |
+      !(fabsf(state->xc[3]) <= cfg->xc_max[3]) |
+      !(fabsf(state->xc[4]) <= cfg->xc_max[4]) |
+      !(fabsf(state->xc[5]) <= cfg->xc_max[5])) {
     return dcl_paper_robust_f32_state_status(state->xc, DCL_PAPER_ROBUST_F32_N_STATE, DCL_PAPER_ROBUST_F32_NON_FINITE_INPUT);
   }
   if (!(fabsf(state->theta_e) <= DCL_PAPER_ROBUST_F32_HEADING_MAX)) {
@@ -813,7 +825,12 @@ int dcl_paper_robust_f32_step(const dcl_paper_robust_f32_config *cfg, dcl_paper_
   if (!isfinite(dcl_paper_robust_f32_sum0(law.tau, 2) + dcl_paper_robust_f32_sum0(law.q_e, 3) + dcl_paper_robust_f32_sum0(law.nu_c, 2) + dcl_paper_robust_f32_sum0(law.s, 2))) {
     return DCL_PAPER_ROBUST_F32_NUMERICAL_ERROR;
   }
-  if (dcl_paper_robust_f32_beyond(xc_adv, cfg->xc_max, DCL_PAPER_ROBUST_F32_N_STATE)) {
+  if (!(fabsf(xc_adv[0]) <= cfg->xc_max[0]) |
+      !(fabsf(xc_adv[1]) <= cfg->xc_max[1]) |
+      !(fabsf(xc_adv[2]) <= cfg->xc_max[2]) |
+      !(fabsf(xc_adv[3]) <= cfg->xc_max[3]) |
+      !(fabsf(xc_adv[4]) <= cfg->xc_max[4]) |
+      !(fabsf(xc_adv[5]) <= cfg->xc_max[5])) {
     return dcl_paper_robust_f32_state_status(xc_adv, DCL_PAPER_ROBUST_F32_N_STATE, DCL_PAPER_ROBUST_F32_NUMERICAL_ERROR);
   }
   for (i = 0; i < 2; ++i) {

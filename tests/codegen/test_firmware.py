@@ -1,5 +1,4 @@
 import ctypes
-import json
 import math
 import re
 import subprocess
@@ -20,8 +19,7 @@ from dcl_sym.errors import ParameterError
 from dcl_sym.runtime.firmware import FirmwareController
 from dcl_sym.sim.firmware_loop import run_firmware_loop
 from dcl_sym.sim.scenario_toml import paper_scenario
-from dcl_sym.verify.margins import lowest_stable_rate
-from tests.conftest import ROOT
+from tests.conftest import ROOT, record_stable_periods
 from tests.controllers.test_registry import _readme_example
 
 FIRMWARE = ROOT / "generated" / "firmware"
@@ -165,6 +163,34 @@ int main(void) {{
     assert np.max(np.abs(s - np.sin(x))) < 2.5e-7
     assert np.max(np.abs(c - np.cos(x))) < 2.5e-7
     assert np.max(np.abs(t - np.tanh(x))) < 2.5e-7
+
+
+def test_double_tanh_kernel_against_libm(tmp_path):
+    # the f64 file's own tanh (libm's would pull expm1 and errno): within 2 ulp of libm's
+    # relatively, from 1e-300 to past 19 where it rounds to 1; NaN stays NaN
+    source = f"""
+#include <math.h>
+#include <stdio.h>
+#include "{FIRMWARE}/dcl_controller_f64.c"
+int main(void) {{
+  int i;
+  for (i = -20000; i <= 20000; ++i) {{
+    const double x = i * 1.1e-3;
+    printf("%.17g %.17g\\n", x, dcl_controller_f64_tanh(x));
+  }}
+  printf("%.17g %.17g\\n", 1e-300, dcl_controller_f64_tanh(1e-300));
+  printf("%.17g %.17g\\n", -1e300, dcl_controller_f64_tanh(-1e300));
+  return isnan(dcl_controller_f64_tanh(NAN)) ? 0 : 1;
+}}
+"""
+    src = tmp_path / "tanh.c"
+    src.write_text(source)
+    exe = tmp_path / "tanh"
+    subprocess.run([*STRICT, "-Wno-unused-function", str(src), "-lm", "-o", str(exe)],
+                   check=True, capture_output=True)
+    out = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout
+    x, t = np.loadtxt(out.splitlines()).T
+    assert np.all(np.abs(t - np.tanh(x)) <= 2 * np.spacing(np.abs(np.tanh(x))))
 
 
 def test_infinite_limit_is_bit_transparent(paper_runs, cache):
@@ -419,20 +445,19 @@ def test_a_new_controller_adds_its_pair_and_changes_no_existing_file(tmp_path, m
     # pair, and every file of generated/firmware/ (README included) is written unchanged
     new = _readme_example()["PROPORTIONAL"]
     monkeypatch.setitem(CONTROLLERS, new.name, new)
-    # its stable sample periods recorded beside the others (dcl-sym firmware --record)
-    recorded = json.loads(firmware.layout.STABLE_PERIODS_PATH.read_text())
-    recorded[new.name] = {"lowest_stable_rate_hz": [lowest_stable_rate(new, lag)
-                                                    for lag in range(firmware.LAGS)]}
-    periods = tmp_path.parent / "stable_periods.json"
-    periods.write_text(json.dumps(recorded))
-    monkeypatch.setattr(firmware.layout, "STABLE_PERIODS_PATH", periods)
+    record_stable_periods(monkeypatch, new, tmp_path.parent)
     firmware.write_firmware(tmp_path)
     existing = {path.name for path in FIRMWARE.iterdir()}
     added = {path.name for path in tmp_path.iterdir()} - existing
     assert added == {f"{new.firmware_name}_{p}.{ext}" for p in firmware.PRECISIONS
                      for ext in ("c", "h")}
-    for name in sorted(existing):
+    for name in sorted(existing - {"README.md"}):
         assert (tmp_path / name).read_bytes() == (FIRMWARE / name).read_bytes(), name
+    # the README gains one line: the new controller's row of the stable dt range
+    readme = (tmp_path / "README.md").read_text().splitlines()
+    shipped = (FIRMWARE / "README.md").read_text().splitlines()
+    row = [line for line in readme if line.startswith(f"| `{new.firmware_name}` |")]
+    assert len(row) == 1 and [line for line in readme if line != row[0]] == shipped
     header = (tmp_path / f"{new.firmware_name}_f32.h").read_text()
     assert f" * Controller: {new.description}.\n * Source: {new.source}.\n" in header
 

@@ -20,7 +20,7 @@ from dcl_sym.core.reference import REFERENCES
 from dcl_sym.errors import DiskFullError
 from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
 from dcl_sym.sim.simulator import Simulator
-from tests.conftest import ROOT, casadi_writes_cut_short
+from tests.conftest import ROOT, casadi_writes_cut_short, record_stable_periods
 from tests.controllers.test_registry import _readme_example
 
 GENERATED = ROOT / "generated"
@@ -48,11 +48,12 @@ def test_one_source_pair_and_page_per_controller_and_one_shared():
                      *(f"{pair}{ext}" for pair in pairs for ext in (".c", ".h", ".md"))}
 
 
-def test_adding_a_controller_adds_its_files_and_changes_only_the_manifest(tmp_path,
-                                                                          monkeypatch):
+def test_adding_a_controller_adds_its_files_and_changes_the_manifest_and_a_readme_row(
+        tmp_path, monkeypatch):
     # the README's example controller, registered as its text says
     example = _readme_example()["PROPORTIONAL"]
     monkeypatch.setitem(CONTROLLERS, example.name, example)
+    record_stable_periods(monkeypatch, example, tmp_path.parent)
     library.write_generated(tmp_path)
     committed, written = set(_files(GENERATED)), set(_files(tmp_path))
     assert written - committed == {
@@ -61,7 +62,8 @@ def test_adding_a_controller_adds_its_files_and_changes_only_the_manifest(tmp_pa
     assert committed <= written
     changed = [name for name in sorted(committed)
                if (tmp_path / name).read_bytes() != (GENERATED / name).read_bytes()]
-    assert changed == ["manifest.json"]
+    # the firmware README gains the new controller's row of the stable dt range
+    assert changed == ["firmware/README.md", "manifest.json"]
     manifest = json.loads((tmp_path / "manifest.json").read_text())
     assert manifest["libraries"]["dcl_proportional"] == [
         "dcl_controller_proportional", "dcl_controller_step_proportional",

@@ -62,6 +62,7 @@ from .layout import (
     paper_layout,
     struct_fields,
 )
+from .plausibility import MARGIN
 from .program import Program, literal, math_function, program, scalar_function_body
 
 __all__ = ["FIGURES_PATH", "FirmwareSource", "emit_step", "firmware_sources",
@@ -148,6 +149,12 @@ def _positive(layout: StepLayout) -> str:
     return text + (f"; {nonnegative} >= 0" if nonnegative else "")
 
 
+def _beyond(x: str, limit: str, n: int, fabs: str) -> str:
+    """A C expression: 1 when some |x[i]| > limit[i] or x[i] is NaN (i < n), else 0;
+    straight-line and branch-free."""
+    return " |\n      ".join(f"!({fabs}({x}[{i}]) <= {limit}[{i}])" for i in range(n))
+
+
 def _reals(values: Sequence[float], ctype: str) -> str:
     return ", ".join(literal(v, ctype) for v in values)
 
@@ -209,7 +216,7 @@ def _state_parts(layout: StepLayout, common: dict[str, str]) -> dict[str, str | 
     """What the controller state (arrays xc, xc_adv) and protected integrators (xu) add
     to the source; a static law has none of it (C99 has no empty array)."""
     name, macro, ctype = common["name"], common["macro"], common["ctype"]
-    protected = bool(layout.integrators)
+    protected, n_x, fabs = bool(layout.integrators), len(layout.state_names), common["fabs"]
     parts: dict[str, str | list[str]] = {
         "xc_param": f"const {ctype} *xc, ", "xc_adv_param": f", {ctype} *xc_adv",
         "void_xc": "(void)xc; ", "xu_param": f" const {ctype} *xu,", "void_xu": " (void)xu;",
@@ -225,10 +232,10 @@ def _state_parts(layout: StepLayout, common: dict[str, str]) -> dict[str, str | 
         "xc_max_null": " || xc_max == NULL",
         "xc_max_valid": f" ||\n      !{name}_limits_valid(xc_max, {macro}_N_STATE, "
                         f"{common['max_real']})",
-        "check_state": [f"  if ({name}_beyond(state->xc, cfg->xc_max, {macro}_N_STATE)) {{",
+        "check_state": [f"  if ({_beyond('state->xc', 'cfg->xc_max', n_x, fabs)}) {{",
                         f"    return {name}_state_status(state->xc, {macro}_N_STATE, "
                         f"{macro}_NON_FINITE_INPUT);", "  }"],
-        "check_advanced": [f"  if ({name}_beyond(xc_adv, cfg->xc_max, {macro}_N_STATE)) {{",
+        "check_advanced": [f"  if ({_beyond('xc_adv', 'cfg->xc_max', n_x, fabs)}) {{",
                            f"    return {name}_state_status(xc_adv, {macro}_N_STATE, "
                            f"{macro}_NUMERICAL_ERROR);", "  }"],
         "xc_arg": "state->xc, ", "xc_adv_arg": ", xc_adv", "xu_arg": "xc_adv, ",
@@ -260,13 +267,17 @@ def _source(layout: StepLayout, name: str, ctype: str, prog: Program,
                  if f.kind == "tag")
     rest = words % 4
     tail = [f"  memcpy(w, bytes + {16 * (words // 4)}u, {4 * rest}u);"] if rest else []
-    tail += [f"  sum = sum * 16777619u + w[{i}];" for i in range(rest)]
+    tail += ["  sum = ((sum << 5) | (sum >> 27)) + "
+             + " + ".join(f"w[{i}]" for i in range(rest)) + ";"] if rest else []
     out_fields = fields["output"]
     return _render(
         "step.c.in", **common, **_state_parts(layout, common),
         **_anti_windup(layout, common), version=_VERSION_MARK,
         kernels=_paragraphs(kernels),
         law_members=[f"  {ctype} {n}[{size}];" for n, size in law_fields],
+        beyond_inputs=" |\n      ".join(
+            _beyond(f"in->{x}", f"cfg->{x}_max", n, common["fabs"])
+            for x, n in (("q", 3), ("nu", 2), ("ref", len(layout.ref_names)))),
         n_words=str(words), n_quads=str(words // 4), checksum_tail=tail,
         signs=", ".join(signs), dt_stable=_reals(layout.dt_stable, ctype),
         q_max=_reals(plausible.q_max, ctype), nu_max=_reals(plausible.nu_max, ctype),
@@ -318,16 +329,23 @@ def firmware_sources(layout: StepLayout | None = None) -> tuple[FirmwareSource, 
 # --------------------------------------------------------------------------------------------
 
 _FIGURE_LABELS = {
-    "instructions_per_call": "instructions per call (paper's inputs)",
-    "instructions_per_call_1000_turns": "instructions per call, 1,000 turns",
-    "instructions_per_call_saturated": "instructions per call, saturating "
-                                       "(tau_max = {tau_max_saturated:g} N m)",
+    "instructions_typical": "instructions per call, typical (median over the run's samples)",
+    "instructions_worst": "instructions per call, worst over every case",
+    "cycles_m4_typical": "estimated Cortex-M4 cycles per call, typical",
+    "cycles_m4_worst": "estimated Cortex-M4 cycles per call, worst",
+    "cycles_m7_typical": "estimated Cortex-M7 cycles per call, typical",
+    "cycles_m7_worst": "estimated Cortex-M7 cycles per call, worst",
+    "instructions_init": "instructions of init",
     "text_bytes": ".text of the step and what it pulls in [B]",
-    "text_bytes_with_init": ".text with init and reset [B]",
+    "text_bytes_with_init": ".text with init, reset and the setters [B]",
     "rodata_bytes": ".rodata [B]",
+    "data_bytes": ".data [B]",
+    "bss_bytes": ".bss [B]",
     "stack_bytes": "worst stack, measured [B]",
     "stack_bytes_static": "stack of the step by -fstack-usage [B]",
 }
+#: Targets of both precisions (the others, :data:`TARGETS`, are the f32 step's).
+_BOTH_TARGETS = {"data_bytes": 0, "bss_bytes": 0}
 
 
 def _figures_table() -> list[str]:
@@ -335,18 +353,33 @@ def _figures_table() -> list[str]:
         return ["(not measured yet: run `dcl-sym firmware --record`)"]
     figures = json.loads(FIGURES_PATH.read_text())
     rows = [
-        "| | f32 (Cortex-M4F) | f64 (Cortex-M7, fpv5-d16) | f32 target |",
+        "| | f32 (Cortex-M4F) | f64 (Cortex-M7, fpv5-d16) | target |",
         "|---|---|---|---|",
     ]
-    targets = {key: f"<= {value:,}" for key, value in TARGETS.items()}
+    targets = {**{key: f"f32 <= {value:,}" for key, value in TARGETS.items()},
+               **{key: f"{value} in both" for key, value in _BOTH_TARGETS.items()}}
     for key, label in _FIGURE_LABELS.items():
-        f32, f64 = figures["f32"][key], figures["f64"][key]
-        rows.append(f"| {label.format(**figures)} | {f32:,} | {f64:,} | "
-                    f"{targets.get(key, '')} |")
+        f32, f64 = (figures[p].get(key) for p in PRECISIONS)
+        shown = [f"{v:,}" if v is not None else "-" for v in (f32, f64)]
+        rows.append(f"| {label} | {shown[0]} | {shown[1]} | {targets.get(key, '')} |")
     undefined = {p: ", ".join(figures[p]["undefined_symbols"]) or "none" for p in PRECISIONS}
     rows.append(f"| undefined symbols of the object | {undefined['f32']} | {undefined['f64']} "
-                "| no double |")
-    return [*rows, "", f"Toolchain: {figures['toolchain']}."]
+                "| no double in f32 |")
+    cases = ["", "Worst instructions per branch (f32 / f64):", ""]
+    cases += [f"- {label}: {figures['f32']['by_case'][label]['instructions']:,} / "
+              f"{figures['f64']['by_case'][label]['instructions']:,}"
+              for label in figures["f32"]["by_case"]]
+    return [*rows, *cases, "", f"Cycle costs: {figures['cycle_tables']['m4']}; "
+            f"{figures['cycle_tables']['m7']}.", "", f"Toolchain: {figures['toolchain']}."]
+
+
+def _stable_table() -> list[str]:
+    rows = ["| controller | stable dt_max [ms], lag 0 / 1 / 2 samples of nu |", "|---|---|"]
+    for controller in CONTROLLERS.values():
+        periods = controller_layout(controller).dt_stable
+        rows.append(f"| `{controller.firmware_name}` | "
+                    + " / ".join(f"{1e3 * dt:.4g}" for dt in periods) + " |")
+    return rows
 
 
 def _readme(layout: StepLayout, sources: Sequence[FirmwareSource]) -> str:
@@ -361,7 +394,10 @@ def _readme(layout: StepLayout, sources: Sequence[FirmwareSource]) -> str:
         statuses=[f"| `DCL_CONTROLLER_F32_{n}` / `_F64_{n}` | {v} | {m} |"
                   for n, (v, m) in STATUS.items()],
         heading_max=f"{HEADING_MAX:g}", integrators=", ".join(layout.integrators),
-        figures=_figures_table(),
+        figures=_figures_table(), stable=_stable_table(), margin=f"{MARGIN:g}",
+        defaults=[f"| `{n}` | " + ", ".join(f"{v:.4g}" for v in getattr(layout.plausible, n))
+                  + " |" for n in ("q_max", "nu_max", "ref_max", "xc_max")]
+        + [f"| `jump_max` | {layout.plausible.jump_max:.4g} |"],
     )
 
 

@@ -59,15 +59,19 @@ def _power_of_two(value: float | None) -> bool:
         math.frexp(abs(value))[0] == 0.5
 
 
-#: Single-precision kernels used instead of newlib's sinf, cosf and tanhf, whose
+#: Kernels used instead of newlib's: in float, for sinf, cosf and tanhf, whose
 #: large-argument reduction (never reached here: arguments are reduced headings and
-#: bounded sliding variables) would take more than 3 kB of flash.  Minimax polynomials of
+#: bounded sliding variables) would take more than 3 kB of flash, minimax polynomials of
 #: the Cephes library (S. L. Moshier, sinf.c, cosf.c, expf.c) after a Cody-Waite
-#: reduction, and tanh from exp; ``tests/codegen/test_firmware.py`` measures their errors
-#: against double.  Their C is ``templates/kernel_<name>.c.in``, emitted in this order.
-_F32_KERNELS = ("sin_cos", "sin", "cos", "exp", "tanh")
-#: Kernels each kernel needs, emitted before it.
-_F32_NEEDS = {"sin": ("sin_cos",), "cos": ("sin_cos",), "tanh": ("exp",)}
+#: reduction, and tanh from exp; in double, for tanh, whose newlib form pulls expm1 and
+#: errno (1 kB of .data), Cephes' tanh.c and exp.c.  ``tests/codegen/test_firmware.py``
+#: measures their errors against libm.  Their C is ``templates/kernel_<name>.c.in``,
+#: emitted in this order; per C type, the kernels a math function needs.
+_KERNELS = {"float": ("sin_cos", "sin", "cos", "exp", "tanh"),
+            "double": ("exp_f64", "tanh_f64")}
+_NEEDS = {"float": {"sin": ("sin_cos", "sin"), "cos": ("sin_cos", "cos"),
+                    "tanh": ("exp", "tanh")},
+          "double": {"tanh": ("exp_f64", "tanh_f64")}}
 
 
 #: CasADi operation -> C expression of its operands (a, b) for a math-name function m.
@@ -216,7 +220,7 @@ def program(layout: StepLayout, name: str, ctype: str) -> Program:
     def m(fn: str) -> str:
         if fn in numbers:
             return numbers[fn]
-        if ctype == "float" and fn in _F32_NEEDS:
+        if fn in _NEEDS[ctype]:
             used.add(fn)
             return f"{name}_{fn}"
         return math_function(fn, ctype)
@@ -251,10 +255,10 @@ def program(layout: StepLayout, name: str, ctype: str) -> Program:
     for i in range(f.n_out()):
         if not f.sparsity_out(i).is_dense():
             raise ValueError(f"output `{names[i]}` of the step must be dense")
-    wanted = {k for u in used for k in (*_F32_NEEDS[u], u)}
+    wanted = {k for u in used for k in _NEEDS[ctype][u]}
     return Program(sections[_HOIST], sections[_BODY], sections[_TAIL],
                    len(crossing[_HOIST]), len(crossing[_BODY]),
-                   tuple(k for k in _F32_KERNELS if k in wanted))
+                   tuple(k for k in _KERNELS[ctype] if k in wanted))
 
 
 def scalar_function_body(f: ca.Function, ctype: str) -> list[str]:
