@@ -137,6 +137,16 @@ def test_parameter_only_subexpressions_are_hoisted_into_init():
     assert init.count(" / ") >= 8  # the p-only divisions, once
 
 
+def _columns(tmp_path, name, source):
+    """The columns a C program printing a table (built with the strict flags) prints."""
+    src, exe = tmp_path / f"{name}.c", tmp_path / name
+    src.write_text(source)
+    subprocess.run([*STRICT, "-Wno-unused-function", str(src), "-lm", "-o", str(exe)],
+                   check=True, capture_output=True)
+    out = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout
+    return np.loadtxt(out.splitlines()).T
+
+
 def test_float_kernels_against_double(tmp_path):
     # the f32 kernels (static in the file) evaluated on a grid, compared with libm double
     source = f"""
@@ -153,13 +163,7 @@ int main(void) {{
   return 0;
 }}
 """
-    src = tmp_path / "kernels.c"
-    src.write_text(source)
-    exe = tmp_path / "kernels"
-    subprocess.run([*STRICT, "-Wno-unused-function", str(src), "-lm", "-o", str(exe)],
-                   check=True, capture_output=True)
-    out = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout
-    x, s, c, t = np.loadtxt(out.splitlines()).T
+    x, s, c, t = _columns(tmp_path, "kernels", source)
     assert np.max(np.abs(s - np.sin(x))) < 2.5e-7
     assert np.max(np.abs(c - np.cos(x))) < 2.5e-7
     assert np.max(np.abs(t - np.tanh(x))) < 2.5e-7
@@ -183,13 +187,7 @@ int main(void) {{
   return isnan(dcl_controller_f64_tanh(NAN)) ? 0 : 1;
 }}
 """
-    src = tmp_path / "tanh.c"
-    src.write_text(source)
-    exe = tmp_path / "tanh"
-    subprocess.run([*STRICT, "-Wno-unused-function", str(src), "-lm", "-o", str(exe)],
-                   check=True, capture_output=True)
-    out = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout
-    x, t = np.loadtxt(out.splitlines()).T
+    x, t = _columns(tmp_path, "tanh", source)
     assert np.all(np.abs(t - np.tanh(x)) <= 2 * np.spacing(np.abs(np.tanh(x))))
 
 

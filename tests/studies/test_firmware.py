@@ -1,4 +1,5 @@
 import json
+import subprocess
 
 import pytest
 
@@ -171,3 +172,16 @@ def test_cli_writes_build_firmware_json(tmp_path, monkeypatch, capsys, figures):
     assert status == (1 if missed else 0)
     err = capsys.readouterr().err
     assert all(m in err for m in missed)
+
+
+@toolchain
+@pytest.mark.parametrize("precision", ["f32", "f64"])
+def test_a_fast_math_cross_build_is_refused(tmp_path, precision):
+    src = firmware.firmware_sources()[list(firmware.PRECISIONS).index(precision)]
+    (tmp_path / f"{src.name}.h").write_text(src.header)
+    (tmp_path / f"{src.name}.c").write_text(src.source)
+    proc = subprocess.run(["arm-none-eabi-gcc", *crossbuild.cross_flags(precision),
+                           "-ffast-math", "-c", str(tmp_path / f"{src.name}.c"), "-o",
+                           str(tmp_path / "x.o")], capture_output=True, text=True)
+    assert proc.returncode != 0
+    assert "must not be built with -ffast-math or -ffinite-math-only" in proc.stderr
