@@ -435,3 +435,21 @@ def test_c_init_validates_every_parameter_as_the_python_api(name, precision, cac
     differ = [row for row in table if row[2] != row[3]]
     assert not differ, differ
     assert any(not python for _, _, python, _ in table)  # the probes do reach the rules
+
+
+@pytest.mark.parametrize("precision", ["f32", "f64"])
+def test_init_for_a_sampled_loop_takes_the_scenarios_period_lag_and_limits(precision, cache):
+    ctl = FirmwareController(precision, cache_dir=cache)
+    p, robot = CONTROLLERS["paper"].param_vector(), RobotParams()
+    args = (robot, "figure_eight", (30.0, 0.0, 20.0, 0.0))
+    assert ctl.init_sampled(p, [math.inf] * 2, 1 / 250, 0, *args) == Status.INVALID_PARAMETER
+    assert ctl.init_sampled(p, [math.inf] * 2, 1e-3, 1, *args) == Status.INVALID_PARAMETER
+    assert ctl.init_sampled(p, [math.inf] * 2, 1e-3, 3, *args) == Status.INVALID_PARAMETER
+    assert ctl.init_sampled(p, [math.inf] * 2, 1e-3, 0, *args) == Status.OK
+    assert ctl.config.dt_max == pytest.approx(2e-3)  # two periods, within the stable 3.6 ms
+    expected = plausibility_limits(CONTROLLERS["paper"], robot, "figure_eight", 2e-3,
+                                   args[2])
+    assert ctl.config.nu_max[0] == pytest.approx(expected.nu_max[0])
+    assert ctl.config.q_max[0] == pytest.approx(expected.q_max[0])
+    assert ctl.init_sampled(p, [math.inf] * 2, 3e-3, 0, *args) == Status.OK
+    assert ctl.config.dt_max == pytest.approx(ctl.layout.dt_stable[0])  # capped
