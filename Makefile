@@ -49,7 +49,8 @@ lint: $(STAMP)
 clean:
 	rm -rf build .pytest_cache .ruff_cache
 
-## firmware: cross-compile the firmware step for Cortex-M4F/M7, count its instructions
-## under qemu-arm; writes build/firmware.json (needs gcc-arm-none-eabi, qemu-user)
+## firmware: cross-compile the firmware step for Cortex-M4F/M7, count its instructions per call
+## (typical, worst) under qemu-arm and estimate cycles; writes build/firmware.json, exits 1
+## naming each missed target (needs gcc-arm-none-eabi, qemu-user)
 firmware: $(STAMP)
 	$(BIN)/dcl-sym firmware --out build/firmware.json

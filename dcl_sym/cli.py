@@ -78,6 +78,7 @@ def _firmware(args: argparse.Namespace) -> int:
         measurement_samples,
         missed_targets,
         record_stable_periods,
+        summary,
         write_figures,
     )
 
@@ -102,18 +103,7 @@ def _firmware(args: argparse.Namespace) -> int:
     if args.record:
         print(f"wrote {write_figures(figures, FIGURES_PATH)}")
         print(f"wrote {record_stable_periods()} (now run `make codegen`)")
-    for precision in ("f32", "f64"):
-        fig = figures[precision]
-        estimates = ", ".join(f"{fig[f'cycles_{cpu}_typical']} / {fig[f'cycles_{cpu}_worst']} "
-                              f"estimated {cpu.upper()} cycles" for cpu in ("m4", "m7")
-                              if f"cycles_{cpu}_worst" in fig)
-        print(f"{precision}: {fig['instructions_typical']} instructions per call typical, "
-              f"{fig['instructions_worst']} worst ({fig['instructions_worst_case']}); "
-              f"{estimates}; init {fig['instructions_init']}; .text {fig['text_bytes']} B "
-              f"({fig['text_bytes_with_init']} B with init and setters), .rodata "
-              f"{fig['rodata_bytes']} B, .data {fig['data_bytes']} B, .bss {fig['bss_bytes']} "
-              f"B, stack {fig['stack_bytes']} B, undefined: "
-              f"{', '.join(fig['undefined_symbols']) or 'none'}")
+    print("\n".join(summary(figures)))
     failed = missed_targets(figures)
     if failed:
         print("error: firmware targets missed: " + "; ".join(failed), file=sys.stderr)

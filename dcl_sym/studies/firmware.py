@@ -60,6 +60,7 @@ __all__ = [
     "measurement_samples",
     "missed_targets",
     "record_stable_periods",
+    "summary",
     "write_figures",
 ]
 
@@ -162,6 +163,19 @@ def _case_rows(src: FirmwareSource, cases: Sequence[Case]) -> str:
     return ",\n".join(rows)
 
 
+#: The harness's one way out: a Linux system call (write, exit) from Thumb code.
+_SYS_CALL = """\
+static long sys_call(long number, long a, long b, long c) {
+  register long r0 __asm__("r0") = a;
+  register long r1 __asm__("r1") = b;
+  register long r2 __asm__("r2") = c;
+  register long r7 __asm__("r7") = number;
+  __asm__ volatile("svc #0" : "+r"(r0) : "r"(r1), "r"(r2), "r"(r7) : "memory");
+  return r0;
+}
+"""
+
+
 def _harness(src: FirmwareSource, cases: Sequence[Case], p: np.ndarray, dt_max: float) -> str:
     """A bare-metal program: init, then one step per case (its limits set first through
     the setter), each call from the harness function ``run``; prints one character per
@@ -191,15 +205,7 @@ static {pre}_output out;
 static char statuses[N_CASES + 1];
 volatile {T} sink;
 
-static long sys_call(long number, long a, long b, long c) {{
-  register long r0 __asm__("r0") = a;
-  register long r1 __asm__("r1") = b;
-  register long r2 __asm__("r2") = c;
-  register long r7 __asm__("r7") = number;
-  __asm__ volatile("svc #0" : "+r"(r0) : "r"(r1), "r"(r2), "r"(r7) : "memory");
-  return r0;
-}}
-
+{_SYS_CALL}
 __attribute__((noinline)) static void run(void) {{
   int k;
   for (k = 0; k < N_CASES; ++k) {{
@@ -410,6 +416,25 @@ def missed_targets(figures: dict) -> list[str]:
     failed += [f"{p} {kind}_bytes = {figures[p][f'{kind}_bytes']} > 0" for p in PRECISIONS
                for kind in ("data", "bss") if figures[p][f"{kind}_bytes"]]
     return failed
+
+
+def summary(figures: dict) -> list[str]:
+    """One line of figures per precision, as ``dcl-sym firmware`` prints them."""
+    lines = []
+    for precision in PRECISIONS:
+        fig = figures[precision]
+        estimates = ", ".join(f"{fig[f'cycles_{cpu}_typical']} / {fig[f'cycles_{cpu}_worst']} "
+                              f"estimated {cpu.upper()} cycles" for cpu in ("m4", "m7")
+                              if f"cycles_{cpu}_worst" in fig)
+        lines.append(
+            f"{precision}: {fig['instructions_typical']} instructions per call typical, "
+            f"{fig['instructions_worst']} worst ({fig['instructions_worst_case']}); "
+            f"{estimates}; init {fig['instructions_init']}; .text {fig['text_bytes']} B "
+            f"({fig['text_bytes_with_init']} B with init and setters), .rodata "
+            f"{fig['rodata_bytes']} B, .data {fig['data_bytes']} B, .bss {fig['bss_bytes']} B, "
+            f"stack {fig['stack_bytes']} B, undefined: "
+            f"{', '.join(fig['undefined_symbols']) or 'none'}")
+    return lines
 
 
 def record_stable_periods(path: str | Path | None = None) -> Path:
