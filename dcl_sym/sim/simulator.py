@@ -310,22 +310,26 @@ class Simulator:
 
     def _firmware_step(self, scenario: Scenario, period: float) -> FirmwareController:
         """The shipped firmware step of a sampled run, initialized with the scenario's
-        parameters and torque limits, dt_max = two sample periods, and reset."""
+        parameters, torque limits, sample period, lag, robot, reference and initial state
+        (:meth:`FirmwareController.init_sampled`), and reset."""
         p, _ = scenario_params(scenario)
         precision = scenario.firmware
         firmware = self.firmware(precision, scenario.controller)
-        status = firmware.init(p, scenario.tau_max, 2 * period)
+        X0 = initial_state(scenario)
+        status = firmware.init_sampled(p, scenario.tau_max, period, scenario.sensors.delay,
+                                       scenario.robot, scenario.reference, X0[[0, 1, 3, 4]])
         if status != Status.OK:
             raise SimulationError(
                 f"the {precision} firmware init rejected the scenario's parameters "
                 f"({status.name}: {STATUS[status.name][1]}): p = {p.tolist()}, tau_max = "
-                f"{list(scenario.tau_max)}")
+                f"{list(scenario.tau_max)}, sample period {period:g} s, lag "
+                f"{scenario.sensors.delay} samples")
         firmware.reset()
         return firmware
 
     def _controller_step(self, scenario: Scenario, period: float) -> ControllerStep:
         """The controller step of a sampled run for the compiled loop: the generated
-        CasADi step or the shipped firmware step (:meth:`_sampled_step`)."""
+        CasADi step or the shipped firmware step (:meth:`_firmware_step`)."""
         if scenario.firmware:
             return self._firmware_step(scenario, period).controller_step(
                 list(scenario.descriptor.built.outputs))

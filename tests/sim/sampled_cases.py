@@ -35,14 +35,21 @@ def cases() -> dict:
 
 
 def failing() -> dict:
-    """Runs that stop with an error, by name."""
+    """Runs that stop with an error, by name. (The reference also holds the paper's f64
+    firmware step diverging at 1 kHz with two samples of lag; that firmware now refuses
+    the run at init, its period being beyond the stable one of the lag:
+    :func:`unstable_firmware`.)"""
     return {
-        "out_of_bounds_f64": with_overrides(
-            replace(_CALM, firmware="f64", method="rk4", h=4e-4, record_dt=0.0),
-            ["sensors.encoder_ticks=512", "sensors.delay=2"]),
         "out_of_bounds": with_overrides(_CALM, ["sensors.delay=1", "sensors.encoder_ticks=1024"]),
         "firmware_status": with_overrides(replace(_CALM, firmware="f64"),
                                           ["initial.theta_e=2e5"]),
         "stall": replace(_CALM, controller_rate=900.0,
                          left=Disturbance(20.0, ((0.05, 0.1, 1e308),))),
     }
+
+
+def unstable_firmware():
+    """The paper's f64 firmware step at 1 kHz with two samples of measurement lag: beyond
+    the stable sample period of that lag (about 0.1 ms)."""
+    return with_overrides(replace(_CALM, firmware="f64", method="rk4", h=4e-4, record_dt=0.0),
+                          ["sensors.encoder_ticks=512", "sensors.delay=2"])

@@ -16,7 +16,7 @@ from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
 from dcl_sym.sim.simulator import initial_state
 from dcl_sym.sim.timeline import record_times
 from tests.sim.conftest import SAMPLED, SHORT
-from tests.sim.sampled_cases import REFERENCE
+from tests.sim.sampled_cases import REFERENCE, unstable_firmware
 from tests.sim.sampled_cases import cases as sampled_cases
 from tests.sim.sampled_cases import failing as failing_sampled_cases
 
@@ -402,3 +402,12 @@ def test_the_compiled_sampled_loop_stops_with_the_python_loops_errors(simulator,
     with pytest.raises(SimulationError) as caught:
         simulator.run(failing_sampled_cases()[name])
     assert f"SimulationError: {caught.value}" == expected
+
+
+def test_a_firmware_run_beyond_the_stable_period_of_its_lag_is_refused_before_it_starts(
+        simulator):
+    # the Python loop let this run diverge at t = 0.053 s; the firmware's init now refuses
+    # a period beyond the stable one of the lag, and the simulator says which
+    with pytest.raises(SimulationError, match=r"f64 firmware init rejected .*INVALID_PARAMETER"
+                       r".*sample period 0\.001 s, lag 2 samples"):
+        simulator.run(unstable_firmware())

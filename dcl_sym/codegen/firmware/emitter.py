@@ -50,7 +50,9 @@ from ..flags import check_strict
 from .layout import (
     CONFIG_TAG,
     HEADING_MAX,
+    LAGS,
     PRECISIONS,
+    STATE_TAGS,
     STATUS,
     TARGETS,
     Field,
@@ -60,6 +62,7 @@ from .layout import (
     paper_layout,
     struct_fields,
 )
+from .plausibility import MARGIN
 from .program import Program, literal, math_function, program, scalar_function_body
 
 __all__ = ["FIGURES_PATH", "FirmwareSource", "emit_step", "firmware_sources",
@@ -125,7 +128,7 @@ class FirmwareSource:
 
 
 def _c_type(kind: str, ctype: str) -> str:
-    return {"real": ctype, "int": "int", "uint": "unsigned", "tag": "unsigned long"}[kind]
+    return {"real": ctype, "int": "int", "uint": "unsigned", "tag": "uint32_t"}[kind]
 
 
 def _dimension(fld: Field) -> str:
@@ -139,8 +142,21 @@ def _struct(name: str, fields: list[Field], ctype: str) -> str:
 
 
 def _positive(layout: StepLayout) -> str:
-    """The parameters that must be > 0, in the order of p."""
-    return ", ".join(n for n in layout.param_names if n in layout.positive)
+    """The parameters that must be > 0 (and those that must be >= 0), in the order of
+    p."""
+    text = ", ".join(n for n in layout.param_names if n in layout.positive) + " > 0"
+    nonnegative = ", ".join(n for n in layout.param_names if n in layout.nonnegative)
+    return text + (f"; {nonnegative} >= 0" if nonnegative else "")
+
+
+def _beyond(x: str, limit: str, n: int, fabs: str) -> str:
+    """A C expression: 1 when some |x[i]| > limit[i] or x[i] is NaN (i < n), else 0;
+    straight-line and branch-free."""
+    return " |\n      ".join(f"!({fabs}({x}[{i}]) <= {limit}[{i}])" for i in range(n))
+
+
+def _reals(values: Sequence[float], ctype: str) -> str:
+    return ", ".join(literal(v, ctype) for v in values)
 
 
 def _header(layout: StepLayout, name: str, ctype: str, fields: dict[str, list[Field]]
@@ -158,7 +174,9 @@ def _header(layout: StepLayout, name: str, ctype: str, fields: dict[str, list[Fi
         status_doc=[f" *   {macro}_{n:<22} {v}  {meaning}" for n, (v, meaning) in STATUS.items()],
         limits=limits.splitlines(),
         n_state=str(len(layout.state_names)), n_ref=str(len(layout.ref_names)),
-        heading_max=literal(HEADING_MAX, ctype),
+        heading_max=literal(HEADING_MAX, ctype), n_lags=str(LAGS),
+        dt_stable=", ".join(f"{dt:.6g} s" for dt in layout.dt_stable),
+        xc_max_param=f", const {ctype} xc_max[{macro}_N_STATE]" if layout.state_names else "",
         status_enum=[f"  {macro}_{n} = {v}," for n, (v, _) in STATUS.items()],
         structs=_paragraphs([_struct(f"{name}_{kind}", fields[kind], ctype)
                              for kind in ("config", "state", "input", "output")]),
@@ -172,7 +190,10 @@ def _literals(ctype: str) -> dict[str, str]:
     return {"ctype": ctype, "zero": lit(0), "one": lit(1), "half": lit(0.5),
             "minus_half": lit(-0.5), "two_pi_hi": lit(hi), "two_pi_lo": lit(lo),
             "inv_two_pi": lit(1 / (2 * math.pi)), "fabs": math_function("fabs", ctype),
-            "tag": f"0x{CONFIG_TAG:08X}UL"}
+            "tag": f"0x{CONFIG_TAG:08X}u", "reset_tag": f"0x{STATE_TAGS['reset']:08X}u",
+            "running_tag": f"0x{STATE_TAGS['running']:08X}u",
+            "max_real": "FLT_MAX" if ctype == "float" else "DBL_MAX",
+            "jump_cap": lit(math.pi)}
 
 
 def _anti_windup(layout: StepLayout, common: dict[str, str]) -> dict[str, list[str]]:
@@ -195,13 +216,28 @@ def _state_parts(layout: StepLayout, common: dict[str, str]) -> dict[str, str | 
     """What the controller state (arrays xc, xc_adv) and protected integrators (xu) add
     to the source; a static law has none of it (C99 has no empty array)."""
     name, macro, ctype = common["name"], common["macro"], common["ctype"]
-    protected = bool(layout.integrators)
+    protected, n_x, fabs = bool(layout.integrators), len(layout.state_names), common["fabs"]
     parts: dict[str, str | list[str]] = {
         "xc_param": f"const {ctype} *xc, ", "xc_adv_param": f", {ctype} *xc_adv",
         "void_xc": "(void)xc; ", "xu_param": f" const {ctype} *xu,", "void_xu": " (void)xu;",
         "state_arrays": f"xc_adv[{macro}_N_STATE], "
                         + (f"xu[{macro}_N_STATE], " if protected else ""),
-        "sum_state": f" {name}_sum0(state->xc, {macro}_N_STATE) +",
+        "xc_max_default": [f"  static const {ctype} xc_max[{macro}_N_STATE] = "
+                           f"{{{_reals(layout.plausible.xc_max, ctype)}}};"],
+        "copy_xc_max": [f"  for (i = 0; i < {macro}_N_STATE; ++i) cfg->xc_max[i] = "
+                        "xc_max[i];"],
+        "set_xc_max": [f"  for (i = 0; i < {macro}_N_STATE; ++i) cfg->xc_max[i] = "
+                       "xc_max[i];"],
+        "xc_max_param": f", const {ctype} xc_max[{macro}_N_STATE]",
+        "xc_max_null": " || xc_max == NULL",
+        "xc_max_valid": f" ||\n      !{name}_limits_valid(xc_max, {macro}_N_STATE, "
+                        f"{common['max_real']})",
+        "check_state": [f"  if ({_beyond('state->xc', 'cfg->xc_max', n_x, fabs)}) {{",
+                        f"    return {name}_state_status(state->xc, {macro}_N_STATE, "
+                        f"{macro}_NON_FINITE_INPUT);", "  }"],
+        "check_advanced": [f"  if ({_beyond('xc_adv', 'cfg->xc_max', n_x, fabs)}) {{",
+                           f"    return {name}_state_status(xc_adv, {macro}_N_STATE, "
+                           f"{macro}_NUMERICAL_ERROR);", "  }"],
         "xc_arg": "state->xc, ", "xc_adv_arg": ", xc_adv", "xu_arg": "xc_adv, ",
         "reset_declarations": ["  int i;"],
         "reset_state": [f"  for (i = 0; i < {macro}_N_STATE; ++i) state->xc[i] = "
@@ -220,17 +256,32 @@ def _source(layout: StepLayout, name: str, ctype: str, prog: Program,
     protected = bool(layout.integrators)
     turns = layout.heading_period_turns
     law_fields = [("tau", 2), *layout.extras]
-    sums = [f"{name}_sum0(xc_adv, {macro}_N_STATE)"] if layout.state_names else []
-    sums += [f"{name}_sum0(law.{n}, {size})" for n, size in law_fields]
+    sums = [f"{name}_sum0(law.{n}, {size})" for n, size in law_fields]
+    signs = ["1" if n in layout.positive else "2" if n in layout.nonnegative else "0"
+             for n in layout.param_names]
+    plausible = layout.plausible
     kernels = [_render(f"kernel_{k}.c.in", name=name) for k in prog.kernels]
+    config = fields["config"]
+    words = sum(f.count for f in config if f.kind == "real") * (2 if ctype == "double" else 1)
+    words += sum(f.count for f in config[:[f.name for f in config].index("check")]
+                 if f.kind == "tag")
+    rest = words % 4
+    tail = [f"  memcpy(w, bytes + {16 * (words // 4)}u, {4 * rest}u);"] if rest else []
+    tail += ["  sum = ((sum << 5) | (sum >> 27)) + "
+             + " + ".join(f"w[{i}]" for i in range(rest)) + ";"] if rest else []
     out_fields = fields["output"]
     return _render(
         "step.c.in", **common, **_state_parts(layout, common),
         **_anti_windup(layout, common), version=_VERSION_MARK,
-        stdint=["#include <stdint.h>"] if any("uint32_t" in k for k in kernels) else [],
         kernels=_paragraphs(kernels),
         law_members=[f"  {ctype} {n}[{size}];" for n, size in law_fields],
-        positive=", ".join("1" if n in layout.positive else "0" for n in layout.param_names),
+        beyond_inputs=" |\n      ".join(
+            _beyond(f"in->{x}", f"cfg->{x}_max", n, common["fabs"])
+            for x, n in (("q", 3), ("nu", 2), ("ref", len(layout.ref_names)))),
+        n_words=str(words), n_quads=str(words // 4), checksum_tail=tail,
+        signs=", ".join(signs), dt_stable=_reals(layout.dt_stable, ctype),
+        q_max=_reals(plausible.q_max, ctype), nu_max=_reals(plausible.nu_max, ctype),
+        ref_max=_reals(plausible.ref_max, ctype), jump_max=literal(plausible.jump_max, ctype),
         clear_output=[f"  for (i = 0; i < {f.count}; ++i) out->{f.name}[i] = {common['zero']};"
                       for f in out_fields if f.kind == "real" and f.array]
         + [f"  out->{f.name} = {common['zero'] if f.kind == 'real' else '0u'};"
@@ -278,16 +329,23 @@ def firmware_sources(layout: StepLayout | None = None) -> tuple[FirmwareSource, 
 # --------------------------------------------------------------------------------------------
 
 _FIGURE_LABELS = {
-    "instructions_per_call": "instructions per call (paper's inputs)",
-    "instructions_per_call_1000_turns": "instructions per call, 1,000 turns",
-    "instructions_per_call_saturated": "instructions per call, saturating "
-                                       "(tau_max = {tau_max_saturated:g} N m)",
+    "instructions_typical": "instructions per call, typical (median over the run's samples)",
+    "instructions_worst": "instructions per call, worst over every case",
+    "cycles_m4_typical": "estimated Cortex-M4 cycles per call, typical",
+    "cycles_m4_worst": "estimated Cortex-M4 cycles per call, worst",
+    "cycles_m7_typical": "estimated Cortex-M7 cycles per call, typical",
+    "cycles_m7_worst": "estimated Cortex-M7 cycles per call, worst",
+    "instructions_init": "instructions of init",
     "text_bytes": ".text of the step and what it pulls in [B]",
-    "text_bytes_with_init": ".text with init and reset [B]",
+    "text_bytes_with_init": ".text with init, reset and the setters [B]",
     "rodata_bytes": ".rodata [B]",
+    "data_bytes": ".data [B]",
+    "bss_bytes": ".bss [B]",
     "stack_bytes": "worst stack, measured [B]",
     "stack_bytes_static": "stack of the step by -fstack-usage [B]",
 }
+#: Targets of both precisions (the others, :data:`TARGETS`, are the f32 step's).
+_BOTH_TARGETS = {"data_bytes": 0, "bss_bytes": 0}
 
 
 def _figures_table() -> list[str]:
@@ -295,18 +353,33 @@ def _figures_table() -> list[str]:
         return ["(not measured yet: run `dcl-sym firmware --record`)"]
     figures = json.loads(FIGURES_PATH.read_text())
     rows = [
-        "| | f32 (Cortex-M4F) | f64 (Cortex-M7, fpv5-d16) | f32 target |",
+        "| | f32 (Cortex-M4F) | f64 (Cortex-M7, fpv5-d16) | target |",
         "|---|---|---|---|",
     ]
-    targets = {key: f"<= {value:,}" for key, value in TARGETS.items()}
+    targets = {**{key: f"f32 <= {value:,}" for key, value in TARGETS.items()},
+               **{key: f"{value} in both" for key, value in _BOTH_TARGETS.items()}}
     for key, label in _FIGURE_LABELS.items():
-        f32, f64 = figures["f32"][key], figures["f64"][key]
-        rows.append(f"| {label.format(**figures)} | {f32:,} | {f64:,} | "
-                    f"{targets.get(key, '')} |")
+        f32, f64 = (figures[p].get(key) for p in PRECISIONS)
+        shown = [f"{v:,}" if v is not None else "-" for v in (f32, f64)]
+        rows.append(f"| {label} | {shown[0]} | {shown[1]} | {targets.get(key, '')} |")
     undefined = {p: ", ".join(figures[p]["undefined_symbols"]) or "none" for p in PRECISIONS}
     rows.append(f"| undefined symbols of the object | {undefined['f32']} | {undefined['f64']} "
-                "| no double |")
-    return [*rows, "", f"Toolchain: {figures['toolchain']}."]
+                "| no double in f32 |")
+    cases = ["", "Worst instructions per branch (f32 / f64):", ""]
+    cases += [f"- {label}: {figures['f32']['by_case'][label]['instructions']:,} / "
+              f"{figures['f64']['by_case'][label]['instructions']:,}"
+              for label in figures["f32"]["by_case"]]
+    return [*rows, *cases, "", f"Cycle costs: {figures['cycle_tables']['m4']}; "
+            f"{figures['cycle_tables']['m7']}.", "", f"Toolchain: {figures['toolchain']}."]
+
+
+def _stable_table() -> list[str]:
+    rows = ["| controller | stable dt_max [ms], lag 0 / 1 / 2 samples of nu |", "|---|---|"]
+    for controller in CONTROLLERS.values():
+        periods = controller_layout(controller).dt_stable
+        rows.append(f"| `{controller.firmware_name}` | "
+                    + " / ".join(f"{1e3 * dt:.4g}" for dt in periods) + " |")
+    return rows
 
 
 def _readme(layout: StepLayout, sources: Sequence[FirmwareSource]) -> str:
@@ -321,7 +394,10 @@ def _readme(layout: StepLayout, sources: Sequence[FirmwareSource]) -> str:
         statuses=[f"| `DCL_CONTROLLER_F32_{n}` / `_F64_{n}` | {v} | {m} |"
                   for n, (v, m) in STATUS.items()],
         heading_max=f"{HEADING_MAX:g}", integrators=", ".join(layout.integrators),
-        figures=_figures_table(),
+        figures=_figures_table(), stable=_stable_table(), margin=f"{MARGIN:g}",
+        defaults=[f"| `{n}` | " + ", ".join(f"{v:.4g}" for v in getattr(layout.plausible, n))
+                  + " |" for n in ("q_max", "nu_max", "ref_max", "xc_max")]
+        + [f"| `jump_max` | {layout.plausible.jump_max:.4g} |"],
     )
 
 
