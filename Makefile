@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: verify codegen firmware figures bench notebooks test lint clean venv
+.PHONY: verify codegen firmware figures bench notebooks docs test lint clean venv
 
 venv: $(STAMP)
 
@@ -38,6 +38,23 @@ bench: $(STAMP)
 ## notebooks: execute every notebook from a clean kernel into build/notebooks
 notebooks: $(STAMP)
 	$(BIN)/python notebooks/execute.py --out build/notebooks
+
+## docs: the site into build/docs/html (Sphinx, warnings as errors): the guide, the studies
+## (the notebooks executed, cached in build/docs: a rebuild without changes is fast;
+## DOCS_SMALL=1 runs them in their reduced size) and the API reference. Its tables are
+## generated from build/verify.json, build/bench.json and build/compare/compare.csv,
+## made first when absent (make verify, make bench, dcl-sym compare --tuned).
+DOCS_SMALL ?= 0
+docs: $(STAMP) build/verify.json build/bench.json build/compare/compare.csv
+	DCL_SYM_SMALL=$(DOCS_SMALL) $(BIN)/sphinx-build -q -W --keep-going -b html \
+	  -d build/docs/doctrees docs build/docs/html
+
+build/verify.json: | $(STAMP)
+	$(BIN)/dcl-sym verify --out build
+build/bench.json: | $(STAMP)
+	$(BIN)/python benchmarks/bench.py --out build/bench.json
+build/compare/compare.csv: | $(STAMP)
+	$(BIN)/dcl-sym compare --controllers all --scenarios all --tuned --out build/compare
 
 ## test: the test suite (pytest's "no tests collected", exit 5, counts as failure)
 test: $(STAMP)
