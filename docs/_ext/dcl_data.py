@@ -17,7 +17,8 @@ Directives (MyST: ```` ```{dcl-verify} ````):
 ``dcl-compare``
     ``compare/compare.csv`` as the comparison table (formatted by
     :func:`dcl_sym.studies.compare_tables.markdown`, the one that writes ``compare.md``);
-    the option ``:gains: default`` or ``tuned`` keeps those rows.
+    the option ``:gains: default`` or ``tuned`` keeps those rows; ``tuned`` adds the tuned
+    gains and their cost from ``compare.md``, written with the CSV.
 """
 
 from __future__ import annotations
@@ -158,8 +159,17 @@ class CompareTable(_DataTable):
     source = "compare"
 
     def markdown(self, path: Path) -> list[str]:
+        gains = self.options.get("gains")
         with path.open(newline="") as handle:
-            return compare_markdown(list(csv.DictReader(handle)), self.options.get("gains"))
+            lines = compare_markdown(list(csv.DictReader(handle)), gains)
+        report = path.with_suffix(".md")
+        if gains == "tuned" and report.is_file():
+            self.env.note_dependency(str(report))
+            text = report.read_text().splitlines()
+            start = next((k for k, line in enumerate(text) if line.startswith("Tuned gains (")),
+                         len(text))
+            lines += [""] + text[start:]
+        return lines
 
 
 def setup(app):
