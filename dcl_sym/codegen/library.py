@@ -385,6 +385,14 @@ def write_generated(folder: str | Path = "generated") -> list[Path]:
     list of pathlib.Path
         Every file written: each library's ``.c``, ``.h`` and ``.md``, ``README.md``,
         ``manifest.json``, then the firmware files.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from dcl_sym import write_generated
+    >>> names = {p.name for p in write_generated(tempfile.mkdtemp())}
+    >>> {"manifest.json", "dcl_paper.c", "dcl_common.c"} <= names
+    True
     """
     folder = Path(folder)
     libraries = generate()

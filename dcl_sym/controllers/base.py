@@ -55,6 +55,13 @@ class Laws:
         Further signals recorded by a run (e.g. the sliding variable ``s``), each (2,).
     units : mapping of str to tuple of str
         The unit of each component of each output, for records and tables.
+
+    Examples
+    --------
+    >>> from dcl_sym import CONTROLLERS
+    >>> laws = CONTROLLERS["kanayama_ct"].laws()
+    >>> laws.tau.shape, laws.xc_dot.shape
+    ((2, 1), (0, 1))
     """
 
     tau: ca.SX
@@ -112,6 +119,15 @@ class Controller:
         (the paper's, in :mod:`dcl_sym.symbols`); every other gain or state entry gets a
         symbol of its own, named as it (:attr:`gain_symbols`, :attr:`state_symbols`,
         which a module's ``laws`` may use).
+
+    Examples
+    --------
+    >>> from dcl_sym import CONTROLLERS
+    >>> paper = CONTROLLERS["paper"]
+    >>> paper.name, [name for name, unit in paper.state]
+    ('paper', ['int_e_v', 'int_e_omega', 'tau_hat_l', 'tau_hat_r'])
+    >>> sorted(CONTROLLERS) == sorted(c.name for c in CONTROLLERS.values())
+    True
     """
 
     name: str

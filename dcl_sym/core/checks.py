@@ -47,6 +47,14 @@ class Check:
     strict : bool
         For ``nonpositive``: the claim is ``expr < 0`` away from the origin of
         ``definite_in`` (a zero there is a counterexample).
+
+    Examples
+    --------
+    >>> import casadi as ca
+    >>> from dcl_sym import Check
+    >>> x = ca.SX.sym("x")
+    >>> Check("nonpositive", "-x^2 <= 0", -x**2).kind
+    'nonpositive'
     """
 
     kind: str
@@ -94,6 +102,16 @@ class Claim:
         Further symbols the exact proofs take as positive (a controller's own gains,
         or ``v_r`` where the claim is stated for v_r > 0); keep the box of each within
         positive values.
+
+    Examples
+    --------
+    >>> import casadi as ca
+    >>> from dcl_sym import Check, Claim, verify_claim
+    >>> x = ca.SX.sym("x")
+    >>> claim = Claim("square", "-", "(x + 1)^2 = x^2 + 2x + 1",
+    ...               (Check("zero", "the expansion", (x + 1)**2 - (x**2 + 2*x + 1)),))
+    >>> verify_claim(claim).status
+    'proven'
     """
 
     @property
@@ -147,6 +165,13 @@ class MarginClaim:
         What the lag delays.
     relied_on : bool
         The toolkit's own design relies on the claim (see :class:`Claim`).
+
+    Examples
+    --------
+    >>> from dcl_sym import CONTROLLERS
+    >>> claim = next(c for c in CONTROLLERS["paper"].margin_claims if c.delay == 1)
+    >>> claim.id, claim.rate, claim.delay
+    ('paper_1khz_lag1', 1000.0, 1)
     """
 
     id: str

@@ -54,6 +54,16 @@ class RobotParams:
         Offset of the mass centre ahead of the axle midpoint [m]; ``d = 0`` is the
         paper's stated assumption, ``d = 0.1`` its printed value.  Any real value is a
         valid robot; the inner-loop theorems as printed need ``d = 0``.
+
+    Examples
+    --------
+    >>> from dcl_sym import RobotParams
+    >>> RobotParams()
+    RobotParams(m=3.0, I=0.1, R=0.25, r=0.3, d=0.1)
+    >>> RobotParams(m=0)
+    Traceback (most recent call last):
+    ...
+    dcl_sym.errors.ParameterError: `m` must be > 0 (physics: mass), got 0.0
     """
 
     m: float = 3.0  # kg

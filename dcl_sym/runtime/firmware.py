@@ -106,6 +106,16 @@ class FirmwareController:
     ParameterError
         A limit <= 0, a dt_max that is not > 0 and finite, or parameters the C init rejects
         (e.g. out of the float range in f32); the message names the field and the value.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from dcl_sym import FirmwareController
+    >>> step = FirmwareController("f64", cache_dir=tempfile.mkdtemp())
+    >>> ref = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0]  # x_r, y_r, theta_r, v_r, ...
+    >>> out = step.step(q=[0.0, 0.0, 0.0], nu=[1.0, 0.0], ref=ref, dt=1e-3)
+    >>> out.status.name, out.tau.shape
+    ('OK', (2,))
     """
 
     def __init__(self, precision: str = "f32", robot: RobotParams | None = None,

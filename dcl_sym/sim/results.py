@@ -111,6 +111,16 @@ class SimulationResult:
         :data:`dcl_sym.sim.metrics.METRIC_UNITS`).
     solution : SimulationResult or None
         The same arrays at every accepted step; None for a record read back from a file.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from dcl_sym import Simulator, paper_scenario, with_overrides
+    >>> scenario = with_overrides(paper_scenario(), ["simulation.T=2", "disturbance.left.steps=[]",
+    ...                                              "disturbance.right.steps=[]"])
+    >>> result = Simulator(tempfile.mkdtemp()).run(scenario)
+    >>> float(result.t[-1]), result.q.shape[1], result.tau_hat.shape[1]
+    (2.0, 3, 2)
     """
 
     scenario: Scenario

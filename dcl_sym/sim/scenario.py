@@ -90,6 +90,13 @@ class Disturbance:
     Steps must not overlap (one may end where the next starts): where two would overlap
     it is not clear whether they add or one wins, so the overlap is refused; give the
     sum on the common interval as a step of its own.
+
+    Examples
+    --------
+    >>> from dcl_sym import Disturbance
+    >>> d = Disturbance(base=20.0, steps=((5.0, 10.0, 40.0),))
+    >>> d.at(1.0), d.at(6.0)
+    (20.0, 40.0)
     """
 
     base: float = 0.0
@@ -166,6 +173,12 @@ class Sensors:
     delay : int
         Measurement delay in whole samples, >= 0 and shorter than the run: the step at
         sample k gets the measurement of sample max(k - delay, 0).
+
+    Examples
+    --------
+    >>> from dcl_sym import Sensors
+    >>> Sensors().ideal, Sensors(encoder_ticks=1024, delay=1).ideal
+    (True, False)
     """
 
     q_noise: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -287,6 +300,15 @@ class Scenario:
 
     Every disturbance step must start before ``T`` (one that starts later would never
     act); a step may end after ``T`` (it then lasts to the end of the run).
+
+    Examples
+    --------
+    >>> from dcl_sym import Disturbance, Scenario
+    >>> s = Scenario(T=2.0, reference="circle", left=Disturbance(), right=Disturbance())
+    >>> s.controller, s.T
+    ('paper', 2.0)
+    >>> s.with_controller("kanayama_ct").controller
+    'kanayama_ct'
     """
 
     robot: RobotParams = field(default_factory=RobotParams)

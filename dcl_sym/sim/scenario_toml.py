@@ -249,6 +249,13 @@ def paper_scenario() -> Scenario:
     -------
     Scenario
         The paper's robot, gains, reference, initial error, disturbances and horizon.
+
+    Examples
+    --------
+    >>> from dcl_sym import paper_scenario
+    >>> s = paper_scenario()
+    >>> s.reference, round(s.T, 4), s.controller
+    ('figure_eight', 12.5664, 'paper')
     """
     text = resources.files("dcl_sym.sim").joinpath("scenarios/paper.toml").read_text()
     return _from_dict(tomllib.loads(text), Scenario())
@@ -274,6 +281,15 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
         The file cannot be read, is not a regular file of at most
         :data:`MAX_SCENARIO_BYTES` (checked before it is read: a device or a pipe is
         never read from), is not valid TOML, or holds an unknown or invalid key.
+
+    Examples
+    --------
+    >>> from importlib import resources
+    >>> from dcl_sym import load_scenario
+    >>> with resources.as_file(resources.files("dcl_sym.sim") / "scenarios/circle.toml") as path:
+    ...     s = load_scenario(path)
+    >>> s.reference
+    'circle'
     """
     if path is None:
         return paper_scenario()
@@ -341,6 +357,13 @@ def with_overrides(scenario: Scenario, settings: list[str]) -> Scenario:
     ------
     ScenarioError
         A malformed, conflicting, unknown or invalid setting.
+
+    Examples
+    --------
+    >>> from dcl_sym import paper_scenario, with_overrides
+    >>> s = with_overrides(paper_scenario(), ["gains.mu=500", "simulation.T=6"])
+    >>> s.gains.mu, s.T
+    (500.0, 6.0)
     """
     data: dict = {}
     for setting in settings:

@@ -105,6 +105,14 @@ class Simulator:
     ----------
     cache_dir : path
         Where compiled libraries are kept.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from dcl_sym import Simulator, paper_scenario
+    >>> result = Simulator(tempfile.mkdtemp()).run(paper_scenario())
+    >>> round(result.metrics["settling_time"], 2)
+    3.61
     """
 
     def __init__(self, cache_dir: str | Path = "build/cache") -> None:

@@ -102,6 +102,14 @@ def run_comparison(controllers: Sequence[str] | str | None = None,
     -------
     Comparison
         The rows, the error curves, the tuned gains and the files written.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from dcl_sym import run_comparison
+    >>> table = run_comparison(["kanayama_ct"], ["circle"], out=tempfile.mkdtemp())
+    >>> [(row["scenario"], row["controller"], row["status"]) for row in table.rows]
+    [('circle', 'kanayama_ct', 'ok')]
     """
     names = resolve_controllers(controllers)
     if scenarios and not isinstance(scenarios, str) and all(

@@ -125,6 +125,13 @@ class RegionOfAttraction:
         (rows along the second axis; NaN: does not settle) and ``settled`` (count).
     paths : list of pathlib.Path
         The files written.
+
+    Examples
+    --------
+    >>> from dcl_sym import RegionOfAttraction
+    >>> roa = RegionOfAttraction(box={"x_e": (-1.0, 1.0)}, samples=200, settled=196)
+    >>> roa.fraction, [round(x, 3) for x in roa.interval]
+    (0.98, [0.95, 0.992])
     """
 
     box: dict[str, tuple[float, float]]
@@ -180,6 +187,16 @@ def run_roa(base: Scenario, out: str | Path, samples: int, grid: int = 21,
     ------
     SweepError
         A bad number of samples or grid points, or a bad box.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from dcl_sym import paper_scenario, run_roa, with_overrides
+    >>> base = with_overrides(paper_scenario(), ["simulation.T=6", "disturbance.left.steps=[]",
+    ...                                          "disturbance.right.steps=[]"])
+    >>> roa = run_roa(base, tempfile.mkdtemp(), samples=4, grid=2, workers=1, progress=False)
+    >>> roa.samples, 0 <= roa.settled <= 4
+    (4, True)
     """
     box = parse_box([]) if box is None else box
     if set(box) != set(ERRORS):

@@ -75,6 +75,12 @@ class Variation:
     low, high : float or None
         The range to sample, ``low <= high``, in the field's SI unit; None for a plain
         list of values.
+
+    Examples
+    --------
+    >>> from dcl_sym import Variation
+    >>> Variation("gains.mu", values=(100.0, 500.0)).values
+    (100.0, 500.0)
     """
 
     field: str
@@ -146,6 +152,14 @@ def parse_variation(text: str) -> Variation:
     ------
     SweepError
         A malformed variation.
+
+    Examples
+    --------
+    >>> from dcl_sym import parse_variation
+    >>> parse_variation("gains.k4=1:8:3").values
+    (1.0, 4.5, 8.0)
+    >>> parse_variation("gains.mu=100:5000")
+    Variation(field='gains.mu', values=None, low=100.0, high=5000.0)
     """
     if "=" not in text:
         raise SweepError(f"a variation must be FIELD=SPEC, got {text!r}")
@@ -379,6 +393,17 @@ def run_sweep(base: Scenario, variations: Sequence[Variation], out: str | Path,
         An invalid sweep, or a folder that holds another (or no) sweep to resume.
     SweepAborted
         A failure that is not a result of a run (library, disk, process).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from dcl_sym import paper_scenario, parse_variation, run_sweep, with_overrides
+    >>> base = with_overrides(paper_scenario(), ["simulation.T=1", "disturbance.left.steps=[]",
+    ...                                          "disturbance.right.steps=[]"])
+    >>> inputs, rows = run_sweep(base, [parse_variation("gains.mu=500,2000")], tempfile.mkdtemp(),
+    ...                          workers=1, progress=False)
+    >>> inputs, [row["diverged"] for row in rows]
+    ([{'gains.mu': 500.0}, {'gains.mu': 2000.0}], [0, 0])
     """
     workers = _checked_options(batch_size, backend, workers)
     points, scenarios = plan(base, variations, samples, method, seed)

@@ -183,6 +183,18 @@ def load_table(out: str | Path) -> dict[str, np.ndarray]:
     dict of str to numpy.ndarray
         Each column, shape (n_runs,): ``run``, the varied fields, the metric columns
         (:data:`METRIC_COLUMNS`, float, NaN for a failed run) and ``reason`` (str).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from dcl_sym import load_table, paper_scenario, parse_variation, run_sweep, with_overrides
+    >>> base = with_overrides(paper_scenario(), ["simulation.T=1", "disturbance.left.steps=[]",
+    ...                                          "disturbance.right.steps=[]"])
+    >>> out = tempfile.mkdtemp()
+    >>> _ = run_sweep(base, [parse_variation("gains.k1=1,2")], out, workers=1, progress=False)
+    >>> table = load_table(out)
+    >>> table["gains.k1"].tolist(), table["peak_torque"].shape
+    ([1.0, 2.0], (2,))
     """
     with np.load(Path(out) / "results.npz") as data:
         return {k: data[k] for k in data.files}

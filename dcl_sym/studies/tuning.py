@@ -44,6 +44,12 @@ class TuningSpec:
         Peak torque [N m] above which the cost is penalized.
     torque_weight : float
         Penalty [m per N m] on the peak torque above ``torque_bound``.
+
+    Examples
+    --------
+    >>> from dcl_sym import TuningSpec
+    >>> TuningSpec(runs=10).runs
+    10
     """
 
     runs: int = 40

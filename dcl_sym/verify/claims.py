@@ -65,6 +65,13 @@ def all_claims() -> list[Claim]:
     -------
     list of Claim
         The claims, each built afresh by its builder.
+
+    Examples
+    --------
+    >>> from dcl_sym import all_claims
+    >>> claims = all_claims()
+    >>> [c.id for c in claims if c.id.startswith("thm1")]
+    ['thm1', 'thm1_synth']
     """
     return [claim for controller in CONTROLLERS.values() for claim in controller.claims()
             ] + [build() for build in FACT_BUILDERS]

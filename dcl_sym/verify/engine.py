@@ -95,6 +95,12 @@ class VerifyOptions:
     ParameterError
         A count or seed that is not a whole number in range, or samples that would not
         fit in memory (refused before any is drawn).
+
+    Examples
+    --------
+    >>> from dcl_sym import VerifyOptions
+    >>> VerifyOptions(samples=200, starts=2, exact=False)
+    VerifyOptions(samples=200, starts=2, exact=False, seed=0)
     """
 
     samples: int = 2000
@@ -158,6 +164,14 @@ class ClaimResult:
     summary : str or None
         For a numeric claim: the finding in a few words, with its number (the report's
         table shows it); None: the report words the finding from the checks.
+
+    Examples
+    --------
+    >>> from dcl_sym import VerifyOptions, all_claims, verify_claim
+    >>> eq15 = next(c for c in all_claims() if c.id == "eq15")
+    >>> result = verify_claim(eq15, VerifyOptions(samples=100, starts=1))
+    >>> result.as_json()["status"], result.as_json()["equations"]
+    ('proven', '(15), Theorem 3')
     """
 
     claim: Claim | MarginClaim
@@ -453,6 +467,14 @@ def verify_claim(claim: Claim, opts: VerifyOptions | None = None) -> ClaimResult
     -------
     ClaimResult
         The status, the outcome of every check and a counterexample where one fails.
+
+    Examples
+    --------
+    >>> from dcl_sym import VerifyOptions, all_claims, verify_claim
+    >>> thm1 = next(c for c in all_claims() if c.id == "thm1")
+    >>> result = verify_claim(thm1, VerifyOptions(samples=200, starts=2, exact=False))
+    >>> result.status, result.counterexample is not None
+    ('falsified', True)
     """
     opts = opts or VerifyOptions()
     results = _run_checks(claim, opts)

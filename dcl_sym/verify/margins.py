@@ -369,6 +369,14 @@ def analyze_margins(controller: Controller, rate: float, delay: int = 0,
         ``sampled`` (:func:`sampled_loop`), ``delay_margin`` (by measurement, nu and
         q: :func:`delay_margin`) and ``lowest_stable_rate`` (by lag "0", "1", "2" on
         ``measurement``: :func:`lowest_stable_rate`, [Hz] or None).
+
+    Examples
+    --------
+    >>> from dcl_sym import CONTROLLERS, MarginOptions, analyze_margins
+    >>> margins = analyze_margins(CONTROLLERS["kanayama_ct"], rate=1000.0, delay=1,
+    ...                           options=MarginOptions(points=2))
+    >>> margins["sampled"]["stable"]
+    True
     """
     check_request(rate, delay, measurement)
     options = options or MarginOptions()

@@ -52,6 +52,12 @@ class MarginOptions:
         RK4 steps of the plant per sample, >= 1.
     min_rate, max_rate : float
         Range [Hz] of the lowest-stable-rate search, 0 < min_rate < max_rate.
+
+    Examples
+    --------
+    >>> from dcl_sym import MarginOptions
+    >>> MarginOptions(points=4).points
+    4
     """
 
     reference: str = "figure_eight"

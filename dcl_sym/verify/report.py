@@ -49,6 +49,13 @@ def run(opts: VerifyOptions | None = None,
     list of ClaimResult
         One per claim of :func:`dcl_sym.claims.all_claims`, in that order, then one per
         margin claim of :func:`dcl_sym.claims.margin_claims` (decided numerically).
+
+    Examples
+    --------
+    >>> from dcl_sym import VerifyOptions, design_ok, run
+    >>> results = run(VerifyOptions(samples=50, starts=1, exact=False))
+    >>> design_ok(results), next(r.status for r in results if r.claim.id == "thm1")
+    (True, 'falsified')
     """
     results = []
     pending = [lambda c=claim: verify_claim(c, opts) for claim in all_claims()]
@@ -75,6 +82,14 @@ def design_ok(results: Sequence[ClaimResult]) -> bool:
     bool
         True when every relied-on claim is proven, holds numerically, or holds under its
         stated condition (none is falsified).
+
+    Examples
+    --------
+    >>> from dcl_sym import VerifyOptions, all_claims, design_ok, verify_claim
+    >>> opts = VerifyOptions(samples=100, starts=1, exact=False)
+    >>> results = [verify_claim(c, opts) for c in all_claims() if c.id in ("thm1", "eq15")]
+    >>> design_ok(results)  # thm1 is falsified, but the design does not rely on it
+    True
     """
     return all(r.status in _DESIGN_OK for r in results if r.claim.relied_on)
 
@@ -241,6 +256,16 @@ def write_reports(results: Sequence[ClaimResult], out: str | Path, elapsed: floa
     -------
     list of pathlib.Path
         The three files written (together: all or none), ``verify.json`` first.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from dcl_sym import VerifyOptions, all_claims, verify_claim, write_reports
+    >>> eq5 = next(c for c in all_claims() if c.id == "eq5")
+    >>> paths = write_reports([verify_claim(eq5, VerifyOptions(samples=50, starts=1))],
+    ...                       tempfile.mkdtemp(), elapsed=1.0)
+    >>> sorted(p.name for p in paths)
+    ['verify.json', 'verify.md', 'verify.tex']
     """
     out = Path(out)
     derived = {label: _simplified(expr) for label, expr in derived_expressions().items()}

@@ -28,6 +28,15 @@ class Gains:
         Slope of the tanh boundary layer; > 0 (Theorem 2).
     mu : float
         Observer gain of eq. (15); > 0 (Theorem 3).
+
+    Examples
+    --------
+    >>> from dataclasses import replace
+    >>> from dcl_sym import Gains
+    >>> Gains().mu
+    2000.0
+    >>> replace(Gains(), mu=500.0).mu
+    500.0
     """
 
     delta: float = 1.0
@@ -80,6 +89,13 @@ def param_vector(robot: RobotParams | None = None, gains: Gains | None = None) -
     numpy.ndarray, shape (16,)
         The robot's fields (m [kg], I [kg·m²], R [m], r [m], d [m]), then the gains
         (delta, k1, ..., mu), as floats.
+
+    Examples
+    --------
+    >>> from dcl_sym import PARAM_NAMES, RobotParams, param_vector
+    >>> p = param_vector(RobotParams(d=0.0))
+    >>> len(p) == len(PARAM_NAMES), float(dict(zip(PARAM_NAMES, p))["d"])
+    (True, 0.0)
     """
     values = {**asdict(robot or RobotParams()), **asdict(gains or Gains())}
     return np.array([values[name] for name in PARAM_NAMES], dtype=float)
