@@ -6,7 +6,9 @@ has its own cache, since the cache knows a notebook by its code alone."""
 
 from __future__ import annotations
 
+import importlib.util
 import os
+import shutil
 import sys
 from pathlib import Path
 
@@ -52,6 +54,13 @@ nb_execution_show_tb = True
 nb_merge_streams = True
 myst_substitutions = {"study_size": STUDY_SIZE}
 
+# --- MathJax 3, served from the site itself (a page reads with no network): its combined
+# TeX/MathML -> CHTML component and what that loads on demand, copied once per build folder
+MATHJAX = Path(importlib.util.find_spec("mathjax").submodule_search_locations[0]) / (
+    "static/mathjax/es5")
+MATHJAX_PARTS = ("tex-mml-chtml.js", "input", "output", "a11y", "ui")
+mathjax_path = "mathjax/tex-mml-chtml.js"
+
 # --- the API reference: numpydoc sections, members listed where the page asks
 autodoc_member_order = "bysource"
 autodoc_typehints = "none"
@@ -62,6 +71,9 @@ numpydoc_class_members_toctree = False
 html_theme = "pydata_sphinx_theme"
 html_title = f"dcl_sym {release}"
 html_static_path = []
+html_favicon = "_static/favicon.png"  # the figure-eight
+# the theme reads its light/dark mode from here (without it, a console error each page)
+html_context = {"default_mode": "auto"}
 html_theme_options = {
     "navigation_with_keys": False,
     "show_toc_level": 2,
@@ -70,3 +82,19 @@ html_theme_options = {
     "secondary_sidebar_items": ["page-toc"],
 }
 html_sidebars = {"index": []}
+
+
+def _copy_mathjax(app, exception):
+    target = Path(app.outdir) / "_static" / "mathjax"
+    if exception is None and app.builder.format == "html" and not target.is_dir():
+        for part in MATHJAX_PARTS:
+            source, into = MATHJAX / part, target / part
+            if source.is_dir():
+                shutil.copytree(source, into)
+            else:
+                into.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(source, into)
+
+
+def setup(app):
+    app.connect("build-finished", _copy_mathjax)

@@ -1,0 +1,44 @@
+"""The site, built once per session: ``make docs`` in small (the notebooks in their
+reduced size, cached in ``build/docs/jupyter_cache_reduced``), from data the code makes
+here in seconds (a few claims verified, one comparison run); ``bench.json`` is left out,
+so the page that needs it shows the command that writes it."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+#: The claims verified for the site's table: one of each of three statuses.
+CLAIM_IDS = ("eq5", "thm1", "eq13")
+
+
+def _site_data(folder: Path) -> Path:
+    from dcl_sym import VerifyOptions, all_claims, run_comparison, verify_claim, write_reports
+
+    opts = VerifyOptions(samples=100, starts=1, exact=False)
+    results = [verify_claim(claim, opts) for claim in all_claims() if claim.id in CLAIM_IDS]
+    write_reports(results, folder, elapsed=0.0)
+    run_comparison(["kanayama_ct"], ["circle"], out=folder / "compare")
+    return folder
+
+
+@pytest.fixture(scope="session")
+def site(tmp_path_factory) -> Path:
+    """The built site's html folder."""
+    pytest.importorskip("sphinx", reason="needs the docs extra: pip install -e '.[docs]'")
+    work = tmp_path_factory.mktemp("site")
+    data = _site_data(work / "data")
+    html = work / "html"
+    env = {**os.environ, "DCL_SYM_SMALL": "1", "DCL_SYM_DOCS_DATA": str(data),
+           "DCL_SYM_WORK": str(work / "notebooks")}
+    proc = subprocess.run([sys.executable, "-m", "sphinx", "-q", "-W", "--keep-going",
+                           "-b", "html", "-d", str(work / "doctrees"), str(ROOT / "docs"),
+                           str(html)], capture_output=True, text=True, env=env, cwd=ROOT)
+    warnings = [line for line in proc.stderr.splitlines() if "[IPKernelApp]" not in line]
+    assert proc.returncode == 0, "the docs build failed:\n" + "\n".join(warnings[-60:])
+    return html
