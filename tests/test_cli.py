@@ -375,10 +375,11 @@ def test_bad_inputs_and_faults_give_one_clear_message(argv, code, message, env, 
     assert outputs() == sorted([*before, *map(Path, writes)])
 
 
-def test_enough_bad_input_cases_and_the_readme_counts_them():
+def test_enough_bad_input_cases_and_the_docs_count_them():
     assert len(BAD) >= 40
-    # the README's errors section states the count, and how to count them
-    assert f"{len(BAD)} cases of this table" in " ".join((ROOT / "README.md").read_text().split())
+    # the guide's errors page states the count, and how to count them
+    page = ROOT / "docs" / "guide" / "errors.md"
+    assert f"{len(BAD)} cases of this table" in " ".join(page.read_text().split())
 
 
 def test_debug_shows_the_traceback(tmp_path, capsys):

@@ -1,4 +1,7 @@
-"""The notebooks run end to end, in their reduced size (DCL_SYM_SMALL=1)."""
+"""The notebooks: listed on the docs' studies page, committed without outputs, and run
+end to end by ``make notebooks`` (``notebooks/execute.py``).  Every notebook is executed,
+in its reduced size, by the docs build that ``tests/docs`` makes once per session (the
+studies pages, each checked there to hold a figure); here the executor runs the first."""
 
 import json
 import re
@@ -10,30 +13,28 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("[0-9]*.ipynb"))
-#: The notebooks that run MuJoCo (the optional extra `mujoco`).
-NEEDS_MUJOCO = {"08_plants_and_limits"}
+STUDIES = ROOT / "docs" / "studies"
 
 
-def _listed_in_readme() -> list[str]:
-    """The notebooks the README's "Notebooks" section lists (``N. `NN_name` — ...``)."""
-    text = (ROOT / "README.md").read_text()
-    section = text.split("\n## Notebooks\n", 1)[1].split("\n## ", 1)[0]
-    return re.findall(r"^\d+\. `(\d\d_\w+)`", section, flags=re.MULTILINE)
+def _listed_in_the_docs() -> list[str]:
+    """The notebooks the studies page lists (``N. {doc}`NN_name <NN_name>` — ...``)."""
+    return re.findall(r"^\d+\. \{doc\}`(\d\d_\w+) <", (STUDIES / "index.md").read_text(),
+                      flags=re.MULTILINE)
 
 
-def test_the_readme_lists_every_notebook_committed_without_outputs():
+def test_the_docs_list_every_notebook_committed_without_outputs():
     assert NOTEBOOKS
-    assert sorted(_listed_in_readme()) == [path.stem for path in NOTEBOOKS]
+    assert sorted(_listed_in_the_docs()) == [path.stem for path in NOTEBOOKS]
     for path in NOTEBOOKS:
+        link = STUDIES / path.name
+        assert link.is_symlink() and link.resolve() == path.resolve(), f"docs: {link}"
         cells = json.loads(path.read_text())["cells"]
         assert all(not c.get("outputs") for c in cells if c["cell_type"] == "code"), path.name
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
-def test_notebook_executes(path, tmp_path):
-    if path.stem in NEEDS_MUJOCO:
-        pytest.importorskip("mujoco")
+def test_make_notebooks_executes_a_notebook(tmp_path):
+    path = NOTEBOOKS[0]
     proc = subprocess.run([sys.executable, str(ROOT / "notebooks" / "execute.py"), "--small",
                            "--out", str(tmp_path), str(path)],
                           capture_output=True, text=True, cwd=ROOT)

@@ -20,7 +20,7 @@ from dcl_sym.runtime.firmware import FirmwareController
 from dcl_sym.sim.firmware_loop import run_firmware_loop
 from dcl_sym.sim.scenario_toml import paper_scenario
 from tests.conftest import ROOT
-from tests.controllers.test_registry import _readme_example
+from tests.controllers.test_registry import _guide_example
 
 FIRMWARE = ROOT / "generated" / "firmware"
 STRICT = ["gcc", *FIRMWARE_CFLAGS, "-O2", f"-I{FIRMWARE}"]
@@ -496,9 +496,9 @@ def test_generated_firmware_folder_has_every_controllers_pair():
 
 
 def test_a_new_controller_adds_its_pair_and_changes_no_existing_file(tmp_path, monkeypatch):
-    # the README's example of a new controller, registered: the firmware folder gains its
+    # the guide's example of a new controller, registered: the firmware folder gains its
     # pair, and every file of generated/firmware/ (README included) is written unchanged
-    new = _readme_example()["PROPORTIONAL"]
+    new = _guide_example()["PROPORTIONAL"]
     monkeypatch.setitem(CONTROLLERS, new.name, new)
     firmware.write_firmware(tmp_path)
     existing = {path.name for path in FIRMWARE.iterdir()}

@@ -21,7 +21,7 @@ from dcl_sym.errors import DiskFullError
 from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
 from dcl_sym.sim.simulator import Simulator
 from tests.conftest import ROOT, casadi_writes_cut_short
-from tests.controllers.test_registry import _readme_example
+from tests.controllers.test_registry import _guide_example
 
 GENERATED = ROOT / "generated"
 N_RANDOM = 10_000
@@ -50,8 +50,8 @@ def test_one_source_pair_and_page_per_controller_and_one_shared():
 
 def test_adding_a_controller_adds_its_files_and_changes_only_the_manifest(tmp_path,
                                                                           monkeypatch):
-    # the README's example controller, registered as its text says
-    example = _readme_example()["PROPORTIONAL"]
+    # the guide's example controller (docs/guide/controllers.md), registered as its text says
+    example = _guide_example()["PROPORTIONAL"]
     monkeypatch.setitem(CONTROLLERS, example.name, example)
     library.write_generated(tmp_path)
     committed, written = set(_files(GENERATED)), set(_files(tmp_path))

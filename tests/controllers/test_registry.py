@@ -1,4 +1,4 @@
-"""The controller seam: the descriptor, the registry, and the README's example of a new
+"""The controller seam: the descriptor, the registry, and the guide's example of a new
 controller (run as printed)."""
 
 import math
@@ -22,7 +22,8 @@ from dcl_sym.core.reference import REFERENCES
 from dcl_sym.errors import ParameterError
 from tests.conftest import ROOT
 
-README = ROOT / "README.md"
+#: The guide page that shows how to add a controller (its example runs here).
+GUIDE = ROOT / "docs" / "guide" / "controllers.md"
 
 
 def test_registry_lists_the_known_names_for_an_unknown_one():
@@ -57,17 +58,17 @@ def test_descriptor_refuses_a_bad_layout():
         _ = bad.built
 
 
-def _readme_example() -> dict:
-    text = README.read_text()
+def _guide_example() -> dict:
+    text = GUIDE.read_text()
     start = text.index("**Adding a controller**")
     code = re.search(r"```python\n(.*?)```", text[start:], re.S).group(1)
     namespace: dict = {}
-    exec(compile(code, "README.md", "exec"), namespace)  # noqa: S102 - our own README
+    exec(compile(code, str(GUIDE), "exec"), namespace)  # noqa: S102 - our own docs
     return namespace
 
 
-def test_the_readme_example_is_a_working_controller():
-    example = _readme_example()["PROPORTIONAL"]
+def test_the_guide_example_is_a_working_controller():
+    example = _guide_example()["PROPORTIONAL"]
     assert example.param_names[5:] == ("k_x", "k_y", "k_tau")
     assert example.positive_gains == {"k_x", "k_y", "k_tau"}
     with pytest.raises(ValueError, match="`k_y` must be > 0 \\(positive gain\\), got -1.0"):
