@@ -5,7 +5,7 @@ The public API, name by name.  Each name is imported from its room on first use
 (PEP 562), so ``import dcl_sym`` loads neither CasADi's users nor SymPy, matplotlib or
 dask until a name that needs them is used.  The layers, from the bottom:
 ``core`` <- ``controllers`` <- ``verify``, ``codegen`` <- ``runtime`` <- ``sim`` <-
-``studies`` <- ``cli`` (see README, "Architecture").
+``studies`` <- ``cli`` (see docs/guide/architecture.md).
 """
 
 from __future__ import annotations

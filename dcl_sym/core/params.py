@@ -2,7 +2,7 @@
 parameter dataclass uses (the robot's and each controller's gains).
 
 Defaults are the paper's §5 values; the inertia ``I`` is not printed in the paper and
-defaults to 0.1 kg·m² (a documented assumption, see README).  Every condition the
+defaults to 0.1 kg·m² (a documented assumption, see docs/guide/assumptions.md).  Every condition the
 theorems need is checked in ``__post_init__``; a violation raises a :class:`ValueError`
 naming the field, the condition, the theorem and the value (a
 :class:`~dcl_sym.errors.ParameterError`, or :class:`~dcl_sym.errors.ParameterTypeError`

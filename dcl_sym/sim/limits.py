@@ -11,7 +11,8 @@ paper's controller that mode is the observer's, 527 rad/s at mu = 2000: 84 Hz (m
 the 20 Hz floor of :data:`dcl_sym.sim.scenario.MIN_CONTROLLER_RATE`.  The bound is far
 below the Nyquist rate (twice that) on purpose: a saturating law is that fast only
 inside its boundary layer (the paper's sliding term tanh(kappa S) gives sigma1 kappa =
-5000 rad/s at kappa = 1000, and at 1 kHz it chatters but stays bounded, README), so
+5000 rad/s at kappa = 1000, and at 1 kHz it chatters but stays bounded,
+docs/guide/simulation.md), so
 between the two the run is allowed, and diverges or not as below.
 
 **Divergence.**  A run has diverged when the robot moves or turns :data:`FACTOR` times

@@ -1,4 +1,4 @@
-"""Metrics of one closed-loop run (definitions in the README, "Metrics").
+"""Metrics of one closed-loop run (definitions in docs/guide/simulation.md, "Metrics").
 
 - ``settling_time`` [s]: the first time after which |x_e|, |y_e| [m] and |theta_e| [rad]
   all stay within ``band`` (default 0.01) until the end, interpolated linearly between

@@ -25,8 +25,8 @@ The robot is built in code as MJCF (:func:`mjcf`), from the plant's m, I, R, r, 
 Integration: MuJoCo's RK4 (:data:`INTEGRATOR`) with an elliptic friction cone, the
 friction made hard (``impratio``) and the no-slip solver (``noslip_iterations``) so
 that a wheel that friction can hold does not creep; each controller sample interval is
-split into equal steps of at most ``timestep`` (0.1 ms by default; the README gives the
-halving test).
+split into equal steps of at most ``timestep`` (0.1 ms by default;
+docs/guide/mujoco.md gives the halving test).
 """
 
 from __future__ import annotations

@@ -222,7 +222,8 @@ def _shown(value: Any) -> str:
 
 
 def _paper_left() -> Disturbance:
-    # tau_dl: 20 N m, 40 on [5 s, 10 s) (the paper's "kN" can only be N m, see README)
+    # tau_dl: 20 N m, 40 on [5 s, 10 s) (the paper's "kN" can only be N m, see
+    # docs/guide/assumptions.md)
     return Disturbance(20.0, ((5.0, 10.0, 40.0),))
 
 

@@ -17,8 +17,8 @@ saturated loop is Hurwitz), so omega_b is found by a scan and a bisection and ro
 down to a whole rad/s; the result is then checked on the sampled loop itself at the
 rate with ``delay`` and ``delay + 1`` samples of lag
 (:func:`dcl_sym.verify.margins.sampled_loop`).  Why the factor 3: at 1 kHz with one
-sample of lag it gives omega_b = 160 rad/s, which meets every target of the README's
-measured table; the margin is what is left for the quantized encoders (whose
+sample of lag it gives omega_b = 160 rad/s, which meets every target of the measured
+table of docs/guide/paper-robust.md; the margin is what is left for the quantized encoders (whose
 difference of counts the margins do not model), model error and the posture's lag.
 The learning rate of the observer is fixed by its convergence target, not by the lag.
 """

@@ -11,9 +11,9 @@ there are two checks:
 - :func:`closed_loop_check`: the sampled run of a scenario on each engine: the largest
   distance between the postures and between the torques (in % of the peak torque).
 
-With friction high enough that no wheel slips, both agree to the numbers the README
-gives; a robot with its wheels swapped (the sign of the turn) or its offset reversed
-does not.  :func:`engine_figure` draws the two runs' paths, torques and slip.
+With friction high enough that no wheel slips, both agree to the numbers
+docs/guide/mujoco.md gives; a robot with its wheels swapped (the sign of the turn) or its
+offset reversed does not.  :func:`engine_figure` draws the two runs' paths, torques and slip.
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ r = 0.3 m wheels: 1.84 mm of travel per tick, so one tick per 1 ms sample reads 
 1.84 m/s), half a sample late and, on a bus, a sample or two later still.  The paper's
 inner loop feeds it straight into the torque with gain M_bar (c + sigma2 + sigma1 kappa)
 and closes its observer mode (84 Hz, damping 0.05) around it: its delay margin on the
-velocity is 0.197 ms (README, *Stability margins*).  What the encoders do measure well
+velocity is 0.197 ms (docs: guide/margins.md).  What the encoders do measure well
 is the count itself, i.e. the integral of the velocity.
 
 The laws (every rate derived by AD, nothing typed from a printed form):
@@ -204,7 +204,7 @@ def model_acceleration() -> ca.SX:
     The estimator integrates this, and leaves the switching term (at most sigma1 per
     channel) to the innovation and the observer, as the paper leaves to it what the model
     does not know: the firmware step then evaluates tanh(kappa S) once, for the torque,
-    not again for the estimator (see README, *paper_robust*: 3.96 kB of .text instead of
+    not again for the estimator (see docs/guide/paper-robust.md: 3.96 kB of .text instead of
     4.26 kB)."""
     rate = ca.SX.sym("nu_hat_dot", 2)
     surface = sliding_surface(sym.nu_c, nu_hat, sym.int_e)
