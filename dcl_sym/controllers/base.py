@@ -234,7 +234,7 @@ class Controller:
         return self.gains()
 
     def param_vector(self, robot: RobotParams | None = None, gains=None) -> np.ndarray:
-        """p = [m, I, R, r, d, *gains] as numbers; ``gains`` must be this controller's.
+        """``p = [m, I, R, r, d, *gains]`` as numbers; ``gains`` must be this controller's.
 
         Returns
         -------

@@ -13,7 +13,7 @@ Directives (MyST: ```` ```{dcl-verify} ````):
     of each status;
 ``dcl-bench``
     the rows of ``bench.json``: each method's setting, median wall time and accuracy,
-    the speed-ups and the targets;
+    the speed-ups and the targets (``:part: sweep``: the sweep's time alone);
 ``dcl-compare``
     ``compare/compare.csv`` as the comparison table (formatted by
     :func:`dcl_sym.studies.compare_tables.markdown`, the one that writes ``compare.md``);
@@ -79,6 +79,12 @@ def verify_markdown(claims: list[dict]) -> list[str]:
             + ["", f"{len(claims)} claims: {summary}."])
 
 
+def bench_sweep(bench: dict) -> str:
+    """The sentence on the 1,000-run sweep of ``bench.json``."""
+    return (f"The 1,000-run paper sweep: {bench['sweep_1000_s']:.3g} s, "
+            f"{bench['sweep_1000_steps']:,} adaptive steps.")
+
+
 def bench_markdown(bench: dict) -> list[str]:
     """The rows, speed-ups and targets of ``bench.json`` as Markdown."""
     rows = [[label, setting(bench), f"{bench[key + '_s']:.3g}", bench[key + "_runs"],
@@ -87,8 +93,7 @@ def bench_markdown(bench: dict) -> list[str]:
                     "max \\|q_e − q_e,ref\\|"], rows)
     lines += ["", "Speed-ups of the compiled adaptive run: "
               + "; ".join(f"{bench[key]:.3g}× against {what}" for key, what in SPEEDUPS) + "."]
-    lines += ["", f"The 1,000-run paper sweep: {bench['sweep_1000_s']:.3g} s, "
-              f"{bench['sweep_1000_steps']:,} adaptive steps. Per evaluation of the "
+    lines += ["", f"{bench_sweep(bench)} Per evaluation of the "
               f"closed-loop system {bench['ns_per_rhs_eval']:.0f} ns over the whole run, "
               f"{bench['ns_per_rhs_eval_c']:.0f} ns for the system function alone in C; "
               f"{bench['ns_per_controller_call']:.0f} ns per call of the discrete "
@@ -119,7 +124,7 @@ class _DataTable(SphinxDirective):
 
     source = ""
     has_content = False
-    option_spec = {"gains": lambda text: directives.choice(text, ("default", "tuned"))}
+    option_spec: dict = {}
 
     def markdown(self, path: Path) -> list[str]:
         raise NotImplementedError
@@ -150,13 +155,18 @@ class VerifyTable(_DataTable):
 
 class BenchTable(_DataTable):
     source = "bench"
+    option_spec = {"part": lambda text: directives.choice(text, ("all", "sweep"))}
 
     def markdown(self, path: Path) -> list[str]:
-        return bench_markdown(json.loads(path.read_text()))
+        bench = json.loads(path.read_text())
+        if self.options.get("part") == "sweep":
+            return [bench_sweep(bench)]
+        return bench_markdown(bench)
 
 
 class CompareTable(_DataTable):
     source = "compare"
+    option_spec = {"gains": lambda text: directives.choice(text, ("default", "tuned"))}
 
     def markdown(self, path: Path) -> list[str]:
         gains = self.options.get("gains")

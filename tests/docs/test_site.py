@@ -81,6 +81,15 @@ def test_every_study_is_executed_with_its_figures(site):
         assert _parsed(page).images, f"{page.name}: an executed study without a figure"
 
 
+def test_the_api_reference_documents_every_public_name(site):
+    import dcl_sym
+
+    ids = set().union(*(_parsed(page).ids for page in (site / "api").glob("*.html")))
+    missing = [n for n in dcl_sym.__all__ if f"dcl_sym.{n}" not in ids]
+    assert not missing, f"names of dcl_sym.__all__ without an API entry: {missing}"
+    assert "dcl_sym.controllers.Controller" in ids
+
+
 def test_the_tables_are_this_builds_data(site):
     verification = (site / "guide" / "verification.html").read_text()
     assert all(f"<code class=\"docutils literal notranslate\"><span class=\"pre\">{i}</span>"
