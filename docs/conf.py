@@ -70,7 +70,8 @@ numpydoc_class_members_toctree = False
 # --- the theme
 html_theme = "pydata_sphinx_theme"
 html_title = f"dcl_sym {release}"
-html_static_path = []
+html_static_path = ["_static"]
+html_css_files = ["dcl.css"]
 html_favicon = "_static/favicon.png"  # the figure-eight
 # the theme reads its light/dark mode from here (without it, a console error each page)
 html_context = {"default_mode": "auto"}
