@@ -27,18 +27,29 @@ def _site_data(folder: Path) -> Path:
     return folder
 
 
+def sphinx_build(out: Path, env: dict, quiet: bool = True) -> subprocess.CompletedProcess:
+    """``make docs`` into ``out`` (its html/ and doctrees/), warnings as errors."""
+    return subprocess.run([sys.executable, "-m", "sphinx", *(["-q"] if quiet else []), "-W",
+                           "--keep-going", "-b", "html", "-d", str(out / "doctrees"),
+                           str(ROOT / "docs"), str(out / "html")],
+                          capture_output=True, text=True, env=env, cwd=ROOT)
+
+
 @pytest.fixture(scope="session")
-def site(tmp_path_factory) -> Path:
-    """The built site's html folder."""
+def site_env(tmp_path_factory) -> dict:
+    """The environment of the site's build: reduced studies, the data made here."""
     pytest.importorskip("sphinx", reason="needs the docs extra: pip install -e '.[docs]'")
-    work = tmp_path_factory.mktemp("site")
-    data = _site_data(work / "data")
-    html = work / "html"
-    env = {**os.environ, "DCL_SYM_SMALL": "1", "DCL_SYM_DOCS_DATA": str(data),
-           "DCL_SYM_WORK": str(work / "notebooks")}
-    proc = subprocess.run([sys.executable, "-m", "sphinx", "-q", "-W", "--keep-going",
-                           "-b", "html", "-d", str(work / "doctrees"), str(ROOT / "docs"),
-                           str(html)], capture_output=True, text=True, env=env, cwd=ROOT)
+    work = tmp_path_factory.mktemp("site_data")
+    return {**os.environ, "DCL_SYM_SMALL": "1",
+            "DCL_SYM_DOCS_DATA": str(_site_data(work / "data")),
+            "DCL_SYM_WORK": str(work / "notebooks")}
+
+
+@pytest.fixture(scope="session")
+def site(tmp_path_factory, site_env) -> Path:
+    """The built site's html folder."""
+    out = tmp_path_factory.mktemp("site")
+    proc = sphinx_build(out, site_env)
     warnings = [line for line in proc.stderr.splitlines() if "[IPKernelApp]" not in line]
     assert proc.returncode == 0, "the docs build failed:\n" + "\n".join(warnings[-60:])
-    return html
+    return out / "html"

@@ -15,7 +15,7 @@ from urllib.parse import unquote, urlsplit
 
 import pytest
 
-from tests.docs.conftest import CLAIM_IDS, ROOT
+from tests.docs.conftest import CLAIM_IDS, ROOT, sphinx_build
 
 #: The pages opened in the browser: (screenshot name, path in the site).
 PAGES = (("index", "index.html"), ("guide", "guide/verification.html"),
@@ -79,6 +79,16 @@ def test_every_study_is_executed_with_its_figures(site):
         page = site / "studies" / f"{notebook.stem}.html"
         assert page.is_file(), f"no page for {notebook.name}"
         assert _parsed(page).images, f"{page.name}: an executed study without a figure"
+
+
+def test_a_rebuild_without_changes_executes_no_notebook(site, site_env, tmp_path):
+    # a build from scratch (no doctrees) reads every study again: from the cache alone
+    proc = sphinx_build(tmp_path, site_env, quiet=False)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    log = proc.stdout + proc.stderr
+    for notebook in sorted((ROOT / "notebooks").glob("[0-9]*.ipynb")):
+        assert f"{notebook.name}: Using cached notebook" in log, notebook.name
+    assert "Executing" not in log, "a notebook was executed again"
 
 
 def test_the_api_reference_documents_every_public_name(site):
