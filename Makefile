@@ -43,10 +43,11 @@ notebooks: $(STAMP)
 ## (the notebooks executed, cached in build/docs: a rebuild without changes is fast;
 ## DOCS_SMALL=1 runs them in their reduced size) and the API reference. Its tables are
 ## generated from build/verify.json, build/bench.json and build/compare/compare.csv,
-## made first when absent (make verify, make bench, dcl-sym compare --tuned).
+## made first when absent (make verify, make bench, dcl-sym compare --tuned). Every page is
+## read afresh (-E), so a table follows its data and the extension that draws it.
 DOCS_SMALL ?= 0
 docs: $(STAMP) build/verify.json build/bench.json build/compare/compare.csv
-	DCL_SYM_SMALL=$(DOCS_SMALL) $(BIN)/sphinx-build -q -W --keep-going -b html \
+	DCL_SYM_SMALL=$(DOCS_SMALL) $(BIN)/sphinx-build -q -E -W --keep-going -b html \
 	  -d build/docs/doctrees docs build/docs/html
 
 build/verify.json: | $(STAMP)

@@ -10,7 +10,7 @@ Directives (MyST: ```` ```{dcl-verify} ````):
 
 ``dcl-verify``
     the claims of ``verify.json``: id, equations, status and the finding, and the count
-    of each status;
+    of each status (``:ids: thm1, thm2``: those claims alone);
 ``dcl-bench``
     the rows of ``bench.json``: each method's setting, median wall time and accuracy,
     the speed-ups and the targets (``:part: sweep``: the sweep's time alone);
@@ -26,6 +26,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import re
 from collections import Counter
 from pathlib import Path
 
@@ -65,18 +66,34 @@ def _cell(text: object) -> str:
     return str(text).replace("|", "\\|").replace("\n", " ")
 
 
+#: Markdown's (and MyST's maths) marks, which a finding's text holds as plain characters.
+_MARKS = re.compile(r"([\\`*_\[\]<>$~])")
+
+
+def _plain(text: str) -> str:
+    """``text`` shown as it is: every Markdown mark in it escaped."""
+    return _MARKS.sub(r"\\\1", text)
+
+
 def _table(header: list[str], rows: list[list[object]]) -> list[str]:
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     return lines + ["| " + " | ".join(_cell(c) for c in row) + " |" for row in rows]
 
 
-def verify_markdown(claims: list[dict]) -> list[str]:
-    """The claims of ``verify.json`` as a Markdown table, then the count of each status."""
-    rows = [[f"`{c['id']}`", c["equations"], c["status"], c["detail"]] for c in claims]
-    counts = Counter(c["status"] for c in claims)
-    summary = ", ".join(f"{n} {status}" for status, n in sorted(counts.items()))
-    return (_table(["id", "equations", "status", "what the machine found"], rows)
-            + ["", f"{len(claims)} claims: {summary}."])
+def verify_markdown(claims: list[dict], ids: list[str] | None = None) -> list[str]:
+    """The claims of ``verify.json`` as a Markdown table, then the count of each status;
+    with ``ids``, those claims alone, in that order (one it lacks is named)."""
+    by_id = {c["id"]: c for c in claims}
+    chosen = claims if ids is None else [by_id[i] for i in ids if i in by_id]
+    rows = [[f"`{c['id']}`", _plain(c["equations"]), c["status"], _plain(c["detail"])]
+            for c in chosen]
+    lines = _table(["id", "equations", "status", "what the machine found"], rows)
+    if ids is None:
+        counts = Counter(c["status"] for c in claims)
+        summary = ", ".join(f"{n} {status}" for status, n in sorted(counts.items()))
+        return lines + ["", f"{len(claims)} claims: {summary}."]
+    missing = [f"`{i}`" for i in ids if i not in by_id]
+    return lines + (["", f"Not in this `verify.json`: {', '.join(missing)}."] if missing else [])
 
 
 def bench_sweep(bench: dict) -> str:
@@ -148,9 +165,10 @@ class _DataTable(SphinxDirective):
 
 class VerifyTable(_DataTable):
     source = "verify"
+    option_spec = {"ids": lambda text: [i.strip() for i in text.split(",") if i.strip()]}
 
     def markdown(self, path: Path) -> list[str]:
-        return verify_markdown(json.loads(path.read_text()))
+        return verify_markdown(json.loads(path.read_text()), self.options.get("ids"))
 
 
 class BenchTable(_DataTable):

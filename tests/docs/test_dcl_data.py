@@ -49,3 +49,14 @@ def test_the_claims_table_counts_each_status():
     lines = dcl_data.verify_markdown(claims)
     assert lines[2] == "| `eq5` | (2), (5) | proven | a \\| b |"
     assert lines[-1] == "2 claims: 1 falsified, 1 proven."
+    # a finding's expressions are shown as printed, not read as Markdown
+    marked = [{"id": "x", "equations": "(1)", "status": "proven", "detail": "2*d*k_1 $a$"}]
+    assert dcl_data.verify_markdown(marked)[2] == "| `x` | (1) | proven | 2\\*d\\*k\\_1 \\$a\\$ |"
+
+
+def test_the_claims_table_of_chosen_ids_names_those_it_lacks():
+    claims = [{"id": "eq5", "equations": "(5)", "status": "proven", "detail": "d"},
+              {"id": "thm1", "equations": "(10)", "status": "falsified", "detail": "x"}]
+    lines = dcl_data.verify_markdown(claims, ["thm1", "nope", "eq5"])
+    assert lines[2:4] == ["| `thm1` | (10) | falsified | x |", "| `eq5` | (5) | proven | d |"]
+    assert lines[-1] == "Not in this `verify.json`: `nope`."
