@@ -1,5 +1,6 @@
-"""Direct calls of compiled generated functions on NumPy buffers, and the compiled
-stepping loop (:class:`Integrator`).
+"""Direct calls of compiled generated functions on NumPy buffers, the compiled stepping
+loop (:class:`Integrator`) and the compiled sampled loop (:class:`SampledLoop`, with the
+controller step it calls: :func:`generated_step` or the firmware's).
 
 :func:`dcl_sym.codegen.build.load` gives a :class:`casadi.Function` (``casadi.external``)
 for any generated function; that is the general interface.  For the hot loops
@@ -13,6 +14,7 @@ threads run simulations in parallel.
 from __future__ import annotations
 
 import ctypes
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,7 +23,8 @@ import numpy as np
 
 from ..errors import LibraryError, ParameterError, ParameterTypeError
 
-__all__ = ["METHODS", "CompiledFunction", "Integrator", "Solution"]
+__all__ = ["METHODS", "CompiledFunction", "ControllerStep", "Integrator", "SampledLoop",
+           "SampledSolution", "Solution", "generated_step"]
 
 _C_REAL = {np.dtype(np.float64): ctypes.c_double, np.dtype(np.float32): ctypes.c_float}
 
@@ -161,12 +164,7 @@ class Integrator:
         f = system.function
         self.nx, self.ny = f.size1_out(0), (f.size1_out(1) if f.n_out() > 1 else 0)
         self.nu = f.size1_in(seg_arg)
-        try:
-            self._loop = system._dll.dcl_integrate
-        except AttributeError as err:
-            raise LibraryError(f"{system.library} has no stepping loop `dcl_integrate`: "
-                               "compile it with extra_sources=SIMULATION_SOURCES") from err
-        self._loop.restype = ctypes.c_int
+        self._loop = _loop_symbol(system, "dcl_integrate", "stepping loop")
         self._fn = ctypes.cast(system._call, ctypes.c_void_p)
         self._work = np.zeros(16 * self.nx + self.ny)
 
@@ -219,5 +217,189 @@ class Integrator:
                         h_next.value)
 
 
+def _loop_symbol(function: CompiledFunction, name: str, what: str):
+    """The loop ``name`` of the library of ``function`` (returning a C int)."""
+    try:
+        loop = getattr(function._dll, name)
+    except AttributeError as err:
+        raise LibraryError(f"{function.library} has no {what} `{name}`: compile it with "
+                           "extra_sources=SIMULATION_SOURCES") from err
+    loop.restype = ctypes.c_int
+    return loop
+
+
 def _ptr(a: np.ndarray) -> ctypes.c_void_p:
     return ctypes.c_void_p(a.ctypes.data)
+
+
+#: Status codes of ``dcl_sampled`` besides those of ``dcl_integrate``: a firmware status
+#: other than OK, a controller state not finite or beyond the limit, a run out of bounds.
+FIRMWARE, STATE_DIVERGED, OUT_OF_BOUNDS = 5, 6, 7
+
+_P, _INT, _LONG, _DOUBLE = ctypes.c_void_p, ctypes.c_int, ctypes.c_long, ctypes.c_double
+
+
+class _Function(ctypes.Structure):
+    """``dcl_function`` of ``dcl_integrate.h``: a generated function and its work arrays."""
+
+    _fields_ = [("f", _P), ("arg", _P), ("res", _P), ("iw", _P), ("w", _P)]
+
+
+def _function(f: CompiledFunction) -> _Function:
+    return _Function(ctypes.cast(f._call, _P), ctypes.addressof(f._arg),
+                     ctypes.addressof(f._res), f._iw_p, f._w_p)
+
+
+class _Controller(ctypes.Structure):
+    """``dcl_controller`` of ``dcl_sampled.c``."""
+
+    _fields_ = [("step", _Function), ("n_out", _INT), ("sizes", _P), ("fw", _P), ("cfg", _P),
+                ("state", _P), ("inp", _P), ("out", _P), ("real_size", _INT),
+                ("in_offsets", _P), ("n_pieces", _INT), ("pieces", _P)]
+
+
+class _SampledRun(ctypes.Structure):
+    """``dcl_sampled_run`` of ``dcl_sampled.c``."""
+
+    _fields_ = [
+        ("plant", _Function), ("reference", _Function), ("controller", _P), ("sensors", _P),
+        ("noise", _P), ("n_xc", _INT), ("width", _INT), ("method", _INT), ("rtol", _DOUBLE),
+        ("atol", _DOUBLE), ("h_max", _DOUBLE), ("h", _DOUBLE), ("x_limit", _DOUBLE),
+        ("bounds", _DOUBLE * 4), ("tau_max", _DOUBLE * 2), ("n_samples", _LONG),
+        ("samples", _P), ("n_switches", _LONG), ("switches", _P), ("tau_d", _P),
+        ("n_rec", _LONG), ("t_rec", _P), ("x_rec", _P), ("y_rec", _P), ("cap", _LONG),
+        ("t_sol", _P), ("x_sol", _P), ("y_sol", _P), ("held", _P), ("sol_rows", _P),
+        ("rec_rows", _P), ("y0", _P), ("xc", _P), ("scratch", _P), ("n_sol", _LONG),
+        ("accepted", _LONG), ("failed", _LONG), ("first", _LONG), ("fw_status", _INT),
+        ("t_reached", _DOUBLE), ("x_end", _P)]
+
+
+@dataclass
+class ControllerStep:
+    """A controller step as the compiled sampled loop calls it: the generated CasADi step
+    (:func:`generated_step`) or the shipped firmware step
+    (:meth:`dcl_sym.firmware.FirmwareController.controller_step`).
+
+    Each call gives the held row [tau (2), xc_new (n_xc), nu_c (2), the controller's own
+    outputs] (``width`` values); ``reset`` restores its state before a run; ``keep``
+    holds what the structure points into."""
+
+    struct: _Controller
+    n_xc: int
+    width: int
+    reset: Callable[[], object]
+    keep: tuple = ()
+
+
+def generated_step(step: CompiledFunction, p: np.ndarray,
+                   tau_max: np.ndarray | None = None) -> ControllerStep:
+    """The generated step ``(q, nu, ref, xc, p, dt[, tau_max]) -> (tau, xc_new, q_e, nu_c,
+    *outputs)`` with the parameters ``p`` (and the torque limits ``tau_max`` [N m] of a
+    limited step) for the sampled loop (its work arrays are used)."""
+    p = np.ascontiguousarray(p, dtype=float)
+    step._arg[4] = p.ctypes.data
+    if tau_max is not None:
+        tau_max = np.ascontiguousarray(tau_max, dtype=float)
+        step._arg[6] = tau_max.ctypes.data
+    sizes = np.array([rows * cols for rows, cols in step.shapes_out], dtype=np.intc)
+    struct = _Controller(step=_function(step), n_out=len(sizes), sizes=sizes.ctypes.data)
+    n_xc = int(sizes[1])
+    return ControllerStep(struct, n_xc, int(sizes.sum() - sizes[2]), lambda: None,
+                          (p, tau_max, sizes, step))
+
+
+@dataclass
+class SampledSolution:
+    """What the compiled sampled loop produced (``dcl_sampled``).
+
+    ``t`` (N,), ``x`` (N, 6), ``y`` (N, 6): the plant's solution (every accepted step;
+    an interval's end is the next one's start); ``x_rec``, ``y_rec``: the record;
+    ``held`` (n, width): the step's row at each of the n samples, ``sol_rows`` and
+    ``rec_rows`` (n,): the rows of the solution and of the record in each sample
+    interval.  ``status`` (:data:`OK`, or what stopped the run at sample ``failed``,
+    whose interval's solution begins at row ``first``), ``fw_status`` (for
+    :data:`FIRMWARE`), ``t_reached`` and ``x_end`` where it stopped, ``xc`` the last
+    controller state, ``accepted`` steps."""
+
+    status: int
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    x_rec: np.ndarray
+    y_rec: np.ndarray
+    held: np.ndarray
+    sol_rows: np.ndarray
+    rec_rows: np.ndarray
+    failed: int
+    first: int
+    fw_status: int
+    t_reached: float
+    x_end: np.ndarray
+    xc: np.ndarray
+    accepted: int
+
+
+class SampledLoop:
+    """The compiled sampled loop (``dcl_sym/codegen/csrc/dcl_sampled.c``) around one
+    generated plant system ``(t, Y, tau, tau_d, p_plant) -> (Y_dot, [q_e, q_r])`` and
+    its reference ``t -> signals``, of the same library.  Not thread-safe per instance
+    (the work arrays of both functions are used)."""
+
+    def __init__(self, plant: CompiledFunction, reference: CompiledFunction) -> None:
+        self.plant, self.reference = plant, reference
+        self._loop = _loop_symbol(plant, "dcl_sampled", "sampled loop")
+        if reference.shapes_out[0][0] * reference.shapes_out[0][1] > 16:
+            raise LibraryError(f"{reference.function.name()} gives more than 16 signals")
+
+    def run(self, step: ControllerStep, y0: np.ndarray, xc0: np.ndarray,
+            samples: np.ndarray, switches: np.ndarray, tau_d: np.ndarray,
+            p_plant: np.ndarray, *, method: str, rtol: float, atol: float, h_max: float,
+            h: float, x_limit: float, bounds: Sequence[float], tau_max: Sequence[float],
+            t_rec: np.ndarray | None = None, sensors: ctypes.Structure | None = None,
+            noise: np.ndarray | None = None, width: int, capacity: int) -> SampledSolution:
+        """Run the loop over the sample instants ``samples`` (n + 1), the disturbance
+        ``tau_d`` ((len(switches) + 1, 2)) between the ``switches`` inside the run;
+        ``sensors`` (a ``dcl_sensors`` structure; None: the truth) and ``noise`` ((n, 5)
+        standard normal draws, or None); ``width`` of the held row (the step's, and 5
+        measurements with sensors).  The solution buffer grows (the run is repeated,
+        the step and the sensors restored) if ``capacity`` rows do not suffice."""
+        arrays = {name: np.ascontiguousarray(a, dtype=float) for name, a in (
+            ("samples", samples), ("switches", switches), ("tau_d", tau_d), ("y0", y0),
+            ("p_plant", p_plant), ("t_rec", np.zeros(0) if t_rec is None else t_rec))}
+        n, n_rec = len(arrays["samples"]) - 1, len(arrays["t_rec"])
+        self.plant._arg[4] = arrays["p_plant"].ctypes.data
+        x_rec, y_rec = np.zeros((n_rec, 6)), np.zeros((n_rec, 6))
+        held, x_end = np.zeros((n, width)), np.zeros(6)
+        rows = np.zeros((2, n), dtype=np.int_)
+        scratch = np.zeros(16 * 6 + 6 + 2 * len(arrays["switches"]) + 64)
+        noise = None if noise is None else np.ascontiguousarray(noise, dtype=float)
+        initial = None if sensors is None else bytes(sensors)
+        run = _SampledRun(
+            plant=_function(self.plant), reference=_function(self.reference),
+            controller=ctypes.addressof(step.struct),
+            sensors=None if sensors is None else ctypes.addressof(sensors),
+            noise=None if noise is None else noise.ctypes.data, n_xc=step.n_xc, width=width,
+            method=METHODS[method], rtol=rtol, atol=atol, h_max=h_max, h=h, x_limit=x_limit,
+            bounds=(_DOUBLE * 4)(*bounds), tau_max=(_DOUBLE * 2)(*tau_max), n_samples=n,
+            samples=arrays["samples"].ctypes.data, n_switches=len(arrays["switches"]),
+            switches=arrays["switches"].ctypes.data, tau_d=arrays["tau_d"].ctypes.data,
+            n_rec=n_rec, t_rec=arrays["t_rec"].ctypes.data, x_rec=x_rec.ctypes.data,
+            y_rec=y_rec.ctypes.data, held=held.ctypes.data, sol_rows=rows[0].ctypes.data,
+            rec_rows=rows[1].ctypes.data, y0=arrays["y0"].ctypes.data,
+            scratch=scratch.ctypes.data, x_end=x_end.ctypes.data)
+        while True:
+            xc = np.array(xc0, dtype=float)
+            t_sol, x_sol, y_sol = (np.empty((capacity, k)) for k in (1, 6, 6))
+            run.cap, run.xc = capacity, xc.ctypes.data
+            run.t_sol, run.x_sol, run.y_sol = (a.ctypes.data for a in (t_sol, x_sol, y_sol))
+            step.reset()
+            if sensors is not None:
+                ctypes.memmove(ctypes.addressof(sensors), initial, len(initial))
+            status = self._loop(ctypes.byref(run))
+            if status != FULL:
+                break
+            capacity *= 4
+        m = run.n_sol
+        return SampledSolution(int(status), t_sol[:m, 0], x_sol[:m], y_sol[:m], x_rec, y_rec,
+                               held, rows[0], rows[1], run.failed, run.first, run.fw_status,
+                               run.t_reached, x_end, xc, run.accepted)
