@@ -2,7 +2,7 @@
 parameter dataclass uses (the robot's and each controller's gains).
 
 Defaults are the paper's §5 values; the inertia ``I`` is not printed in the paper and
-defaults to 0.1 kg·m² (a documented assumption, see README).  Every condition the
+defaults to 0.1 kg·m² (a documented assumption, see docs/guide/assumptions.md).  Every condition the
 theorems need is checked in ``__post_init__``; a violation raises a :class:`ValueError`
 naming the field, the condition, the theorem and the value (a
 :class:`~dcl_sym.errors.ParameterError`, or :class:`~dcl_sym.errors.ParameterTypeError`
@@ -54,6 +54,16 @@ class RobotParams:
         Offset of the mass centre ahead of the axle midpoint [m]; ``d = 0`` is the
         paper's stated assumption, ``d = 0.1`` its printed value.  Any real value is a
         valid robot; the inner-loop theorems as printed need ``d = 0``.
+
+    Examples
+    --------
+    >>> from dcl_sym import RobotParams
+    >>> RobotParams()
+    RobotParams(m=3.0, I=0.1, R=0.25, r=0.3, d=0.1)
+    >>> RobotParams(m=0)
+    Traceback (most recent call last):
+    ...
+    dcl_sym.errors.ParameterError: `m` must be > 0 (physics: mass), got 0.0
     """
 
     m: float = 3.0  # kg

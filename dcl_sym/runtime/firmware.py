@@ -114,6 +114,16 @@ class FirmwareController:
     ParameterError
         A limit <= 0, a lag or dt_max out of range, or parameters the C init rejects
         (e.g. out of the float range in f32); the message names the field and the value.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from dcl_sym import FirmwareController
+    >>> step = FirmwareController("f64", cache_dir=tempfile.mkdtemp())
+    >>> ref = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0]  # x_r, y_r, theta_r, v_r, ...
+    >>> out = step.step(q=[0.0, 0.0, 0.0], nu=[1.0, 0.0], ref=ref, dt=1e-3)
+    >>> out.status.name, out.tau.shape
+    ('OK', (2,))
     """
 
     def __init__(self, precision: str = "f32", robot: RobotParams | None = None,
@@ -229,7 +239,7 @@ class FirmwareController:
 
     def controller_step(self, outputs: Sequence[str]) -> ControllerStep:
         """This step for the compiled sampled loop, on this instance's structures: its
-        row is [tau, xc, nu_c, *outputs] (``outputs``: the controller's own, by name);
+        row is ``[tau, xc, nu_c, *outputs]`` (``outputs``: the controller's own, by name);
         ``reset`` zeroes the state."""
         inp, out = type(self._input), type(self._output)
         in_offsets = np.array([getattr(inp, name).offset for name in ("q", "nu", "ref", "dt")],
