@@ -20,7 +20,7 @@ from dcl_sym.errors import LibraryError
 from dcl_sym.sim.simulator import Simulator
 from dcl_sym.studies import sweep as sweep_module
 from dcl_sym.verify import report
-from dcl_sym.verify.claims import all_claims, margin_claims
+from dcl_sym.verify.claims import all_claims, margin_claims, region_claims
 from tests.conftest import ROOT, casadi_writes_cut_short
 
 #: A short run of the paper's scenario (its steps removed: they start after T).
@@ -54,7 +54,7 @@ def test_verify_prints_the_table_and_writes_the_report(tmp_path, capsys):
     assert len(table.splitlines()) > len(claims.CLAIM_BUILDERS)
     summary = [line for line in rest.splitlines() if not line.startswith("wrote ")]
     assert max(map(len, table.splitlines() + summary)) <= 100  # all but the paths written
-    count = len(all_claims()) + len(margin_claims())
+    count = len(all_claims()) + len(margin_claims()) + len(region_claims())
     assert summary[0].startswith(f"{count} claims: ")
     assert summary[0].endswith("; * = relied on by the design")
     assert f"wrote {tmp_path / 'verify.json'}, {tmp_path / 'verify.md'} (the details)" in rest

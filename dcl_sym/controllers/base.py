@@ -31,7 +31,7 @@ import casadi as ca
 import numpy as np
 
 from ..core import symbols as sym
-from ..core.checks import MarginClaim
+from ..core.checks import MarginClaim, RegionClaim
 from ..core.params import ROBOT_NAMES, RobotParams
 from ..errors import ParameterError, ParameterTypeError
 
@@ -89,6 +89,9 @@ class Controller:
     margin_claims : tuple of MarginClaim
         Its stability claims at the sample rates and measurement lags it is designed
         for, decided numerically by :mod:`dcl_sym.verify.margins` (may be empty).
+    region_claims : tuple of RegionClaim
+        Its certified inner estimates of the region of attraction under torque limits,
+        decided by :mod:`dcl_sym.verify.region` (may be empty).
     integrators : tuple of str
         State entries that integrate an error or estimate a disturbance: protected from
         windup while the output saturates.
@@ -122,6 +125,7 @@ class Controller:
     laws: Callable[[], Laws]
     claims: Callable[[], list] = list
     margin_claims: tuple[MarginClaim, ...] = ()
+    region_claims: tuple[RegionClaim, ...] = ()
     integrators: tuple[str, ...] = ()
     estimate: tuple[str, ...] = ()
     heading_period: float = 4 * math.pi
@@ -147,6 +151,9 @@ class Controller:
         if not all(isinstance(c, MarginClaim) for c in self.margin_claims):
             raise ValueError(f"controller `{self.name}`: `margin_claims` must be "
                              f"MarginClaim objects, got {self.margin_claims!r}")
+        if not all(isinstance(c, RegionClaim) for c in self.region_claims):
+            raise ValueError(f"controller `{self.name}`: `region_claims` must be "
+                             f"RegionClaim objects, got {self.region_claims!r}")
         if self.estimate and len(self.estimate) != 2:
             raise ParameterError(f"controller `{self.name}`: `estimate` names the two wheels' "
                              f"entries, got {self.estimate}")

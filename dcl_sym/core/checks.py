@@ -8,12 +8,12 @@ states its own claims without importing the verifier or another controller.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 import casadi as ca
 
-__all__ = ["MEASUREMENTS", "Check", "Claim", "MarginClaim", "identity"]
+__all__ = ["MEASUREMENTS", "Check", "Claim", "MarginClaim", "RegionClaim", "identity"]
 
 #: What a measurement lag may delay: the measured velocity nu, the measured posture q,
 #: or both (the simulator's ``sensors.delay`` delays both).
@@ -182,6 +182,90 @@ class MarginClaim:
                f"{samples} of lag on the measured {_MEASURED[self.measurement]}")
         return (f"sampled at {self.rate:g} Hz (torque held), {lag}, the closed loop is "
                 "stable along the reference (spectral radius < 1 at every frozen point)")
+
+    @property
+    def exact_note(self) -> str:
+        """None: the method is stated in the result's detail (for the report)."""
+        return ""
+
+
+@dataclass(frozen=True)
+class RegionClaim:
+    """A controller's claim of a certified inner estimate of its region of attraction
+    under torque limits: a sublevel set {W <= c} of a composite Lyapunov function W, with
+    c > 0 the largest level below which the verifier's search
+    (:mod:`dcl_sym.verify.region`) finds no point, outside the neighbourhood {W <
+    floor} of the origin, where W_dot > 0 along the limited closed loop (saturated torque,
+    the anti-windup rule) at the controller's default gains on the paper's robot, the
+    reference ``reference`` over t in [0, span], the constant disturbance ``tau_d`` and
+    the limits ``tau_max``.  Such a set is positively invariant: a run that starts in it
+    stays in it.  A controller declares its own in its descriptor
+    (:attr:`dcl_sym.controllers.Controller.region_claims`).
+
+    Parameters
+    ----------
+    id : str
+        Short identifier (the claims table's first column), unique among all claims.
+    equations : str
+        The equations the loop is made of.
+    composite : str
+        W in words (the report's statement).
+    function : callable
+        () -> casadi.SX, W [m^2] over the symbols of the controller's laws (q_e, nu, the
+        reference signals nu_r, nu_r_dot, nu_r_ddot, its state and parameter symbols)
+        and the disturbance tau_d.
+    origin : callable
+        () -> casadi.SX, (n,): the controller state at zero error, over tau_d (e.g. the
+        estimate equal to the disturbance).
+    half_widths : tuple of float
+        Half widths of the searched box around zero error, in the coordinates (x_e
+        [m], y_e [m], theta_e [rad], e_v [m/s], e_omega [rad/s], then the state less its
+        ``origin``, in the state's units); the certified set lies inside it.
+    reference : str
+        A name of :data:`dcl_sym.core.reference.REFERENCES`.
+    span : float
+        The reference's times searched, [0, span] [s] (a period of it).
+    tau_max : float
+        The torque limit of each wheel [N m], > 0.
+    tau_d : (float, float)
+        The constant wheel disturbance [N m].
+    floor : float
+        The neighbourhood {W < floor} of the origin left out of the search, > 0 [m^2].
+    relied_on : bool
+        The toolkit's own design relies on the claim (see :class:`Claim`).
+    """
+
+    id: str
+    equations: str
+    composite: str
+    function: Callable[[], ca.SX]
+    origin: Callable[[], ca.SX]
+    half_widths: tuple[float, ...]
+    reference: str = "figure_eight"
+    span: float = 4 * math.pi
+    tau_max: float = 80.0
+    tau_d: tuple[float, float] = (20.0, 25.0)
+    floor: float = 1e-4
+    relied_on: bool = False
+    condition: tuple = ()
+
+    def __post_init__(self) -> None:
+        for name in ("span", "tau_max", "floor"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"region claim `{self.id}`: `{name}` must be a finite "
+                                 f"number > 0, got {value!r}")
+        if not all(math.isfinite(h) and h > 0 for h in self.half_widths):
+            raise ValueError(f"region claim `{self.id}`: `half_widths` must be finite and "
+                             f"> 0, got {self.half_widths}")
+
+    @property
+    def statement(self) -> str:
+        """The claim in words."""
+        return (f"{self.composite}: W_dot <= 0 on {{floor <= W <= c}}, c > 0, along the "
+                f"closed loop under tau_max = {self.tau_max:g} N m (saturated torque, "
+                f"anti-windup), the {self.reference} reference, constant tau_d = "
+                f"({self.tau_d[0]:g}, {self.tau_d[1]:g}) N m: {{W <= c}} is invariant")
 
     @property
     def exact_note(self) -> str:

@@ -26,18 +26,22 @@ import io
 import json
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
+from ..core.checks import RegionClaim
 from ..errors import SweepError
 from ..fileio import atomic_write_bytes, atomic_write_text
 from ..sim.scenario import Scenario
 from ..sim.scenario_toml import with_overrides
+from ..sim.simulator import initial_state
+from ..verify.region import composite_function
 from .sweep import Variation, run_sweep
 
-__all__ = ["BOX", "ERRORS", "RegionOfAttraction", "parse_box", "run_roa", "wilson_interval"]
+__all__ = ["BOX", "ERRORS", "RegionOfAttraction", "composite_at_starts", "parse_box", "run_roa",
+           "wilson_interval"]
 
 #: The initial errors a study varies, with their units.
 ERRORS = {"x_e": "m", "y_e": "m", "theta_e": "rad"}
@@ -214,6 +218,34 @@ def run_roa(base: Scenario, out: str | Path, samples: int, grid: int = 21,
                    *(_save(slice_figure(study, stem, base), out / f"roa_{stem}.png")
                      for stem, _, _ in _SLICES)]
     return study
+
+
+def composite_at_starts(base: Scenario, claim: RegionClaim,
+                        starts: Sequence[Sequence[float]]) -> np.ndarray:
+    """The composite function W of a region claim (:mod:`dcl_sym.verify.region`) at
+    each start of a study of ``base``: t = 0, the initial errors given, the scenario's
+    initial velocity, the controller state 0, its disturbance at t = 0.
+
+    Parameters
+    ----------
+    base : Scenario
+        The study's scenario (its controller declares ``claim``).
+    claim : RegionClaim
+        The claim whose W is evaluated.
+    starts : sequence of (x_e, y_e, theta_e)
+        The initial errors [m, m, rad].
+
+    Returns
+    -------
+    numpy.ndarray, (len(starts),)
+        W [m^2] at each start: a start with W below the claim's certified level starts
+        inside the certified set.
+    """
+    W = composite_function(base.descriptor, claim)
+    tau_d = [base.left.at(0.0), base.right.at(0.0)]
+    p = base.descriptor.param_vector(base.robot, base.gains)
+    return np.array([float(W(0.0, initial_state(replace(base, q_e0=tuple(map(float, q)))),
+                             tau_d, p)) for q in starts])
 
 
 def _write_table(path: Path, table: list[tuple[str, dict, dict]]) -> Path:

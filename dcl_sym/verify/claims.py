@@ -1,7 +1,9 @@
 """Every claim the verifier is asked, in report order: each registered controller's own
 claims (the paper's theorems and equations first), then the facts the toolkit's own
 design relies on (:func:`claim_codegen_trig`); and each controller's margin claims
-(:func:`margin_claims`), decided numerically by :mod:`dcl_sym.verify.margins`.
+(:func:`margin_claims`), decided numerically by :mod:`dcl_sym.verify.margins`, and
+each controller's region claims (:func:`region_claims`), decided by the search of
+:mod:`dcl_sym.verify.region`.
 """
 
 from __future__ import annotations
@@ -11,10 +13,11 @@ import casadi as ca
 from ..controllers import CONTROLLERS, Controller
 from ..core import symbols as sym
 from ..core.calculus import reduce_angle_trig
-from ..core.checks import Claim, MarginClaim, identity
+from ..core.checks import Claim, MarginClaim, RegionClaim, identity
 from ..core.reference import REFERENCES, reference_signals
 
-__all__ = ["FACT_BUILDERS", "all_claims", "claim_codegen_trig", "margin_claims"]
+__all__ = ["FACT_BUILDERS", "all_claims", "claim_codegen_trig", "margin_claims",
+           "region_claims"]
 
 
 
@@ -81,3 +84,16 @@ def margin_claims() -> list[tuple[Controller, MarginClaim]]:
     """
     return [(controller, claim) for controller in CONTROLLERS.values()
             for claim in controller.margin_claims]
+
+
+def region_claims() -> list[tuple[Controller, RegionClaim]]:
+    """Every controller's region claims (its descriptor's ``region_claims``), each with
+    the controller it is about, in registry order.
+
+    Returns
+    -------
+    list of (Controller, RegionClaim)
+        The claims, in report order.
+    """
+    return [(controller, claim) for controller in CONTROLLERS.values()
+            for claim in controller.region_claims]

@@ -20,9 +20,10 @@ from ..controllers.paper.force import observer_rate, torque_law
 from ..core.model import BODY_FRAME, reduced_coriolis, reduced_inertia
 from ..core.tracking import error_dynamics
 from ..fileio import atomic_write_files
-from .claims import all_claims, margin_claims
+from .claims import all_claims, margin_claims, region_claims
 from .engine import ClaimResult, VerifyOptions, to_sympy, verify_claim
 from .margin_claims import verify_margin_claim
+from .region_claims import verify_region_claim
 
 __all__ = [
     "TABLE_WIDTH", "run", "timed_run", "design_ok", "design_summary", "finding", "format_row",
@@ -48,12 +49,15 @@ def run(opts: VerifyOptions | None = None,
     -------
     list of ClaimResult
         One per claim of :func:`dcl_sym.claims.all_claims`, in that order, then one per
-        margin claim of :func:`dcl_sym.claims.margin_claims` (decided numerically).
+        margin claim of :func:`dcl_sym.claims.margin_claims` (decided numerically), then
+        one per region claim of :func:`dcl_sym.claims.region_claims` (by a search).
     """
     results = []
     pending = [lambda c=claim: verify_claim(c, opts) for claim in all_claims()]
     pending += [lambda c=controller, m=claim: verify_margin_claim(c, m)
                 for controller, claim in margin_claims()]
+    pending += [lambda c=controller, r=claim: verify_region_claim(c, r)
+                for controller, claim in region_claims()]
     for decide in pending:
         result = decide()
         results.append(result)

@@ -1,18 +1,23 @@
 import csv
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from dcl_sym.cli import main
+from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.errors import SweepError
+from dcl_sym.sim.limits import reference_start
 from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
-from dcl_sym.studies.roa import BOX, parse_box, run_roa, wilson_interval
+from dcl_sym.studies.roa import BOX, composite_at_starts, parse_box, run_roa, wilson_interval
 from dcl_sym.studies.sweep import Variation, plan
+from dcl_sym.verify.region import certify_region
 
 #: The paper's controller under an 80 N m limit, no disturbance steps, 4 s: some starts
 #: of the default box settle in time, some do not.
+PAPER = CONTROLLERS["paper"]
 LIMITED = ["actuators.tau_max=80", "disturbance.left.steps=[]",
            "disturbance.right.steps=[]", "simulation.T=4"]
 
@@ -136,3 +141,25 @@ def test_roa_command_prints_the_settled_fraction(simulator, tmp_path, capsys):
     assert summary["controller"] == "kanayama_pi" and summary["box"]["x_e"] == [-0.5, 0.5]
     assert main([*argv[:-1], str(tmp_path / "r2"), "--box", "x_e=1:0"]) == 2
     assert "`--box x_e` must be lo:hi with finite lo < hi, got '1:0'" in capsys.readouterr().err
+
+
+def test_every_start_inside_the_certified_set_settles(simulator, tmp_path):
+    # the paper's region claim (verify.region) at the level make verify reports, against
+    # the sampled study at its settings: 80 N m, the base disturbances, the figure-eight,
+    # the robot starting at the reference's velocity (inside the set the velocity error
+    # is small); a box of small errors, so that some starts are inside the set
+    claim = PAPER.region_claims[0]
+    level = certify_region(PAPER, claim)["level"]
+    base = with_overrides(paper_scenario(), LIMITED[:-1] + ["simulation.T=15"])
+    base = replace(base, nu0=tuple(reference_start(base.reference)[2:4]))
+    box = {"x_e": (-0.3, 0.3), "y_e": (-0.3, 0.3), "theta_e": (-0.3, 0.3)}
+    study = run_roa(base, tmp_path, samples=16, grid=2, box=box, workers=1, progress=False,
+                    cache_dir=simulator.cache_dir)
+    with open(tmp_path / "roa.csv") as f:
+        rows = [r for r in csv.DictReader(f) if r["part"] == "box"]
+    starts = [[float(r[k]) for k in ("x_e [m]", "y_e [m]", "theta_e [rad]")] for r in rows]
+    W = composite_at_starts(base, claim, starts)
+    inside = W < level
+    assert 0 < inside.sum() < len(rows)  # the check can fail: some starts are inside
+    assert all(r["settled"] == "1" for r, i in zip(rows, inside, strict=True) if i)
+    assert study.samples == 16

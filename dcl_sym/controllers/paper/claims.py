@@ -18,7 +18,7 @@ from collections.abc import Callable, Mapping
 import casadi as ca
 
 from ...core.calculus import time_derivative
-from ...core.checks import Check, Claim, MarginClaim, identity
+from ...core.checks import Check, Claim, MarginClaim, RegionClaim, identity
 from ...core.model import (
     BODY_FRAME,
     constraint_matrix,
@@ -31,10 +31,10 @@ from . import printed as paper
 from . import symbols as sym
 from .design import close_outer_loop, omega_c_dot_design, synthesized_v_c
 from .force import observer_rate, sliding_rate, sliding_surface, torque_law
-from .lyapunov import V1, V1_dot, V2_dot, V3_dot
+from .lyapunov import V1, V3, V1_dot, V2_dot, V3_dot
 from .motion import omega_c_law, omega_r_given_omega_c, x_bar_e
 
-__all__ = ["CLAIM_BUILDERS", "MARGIN_CLAIMS", "paper_claims"]
+__all__ = ["CLAIM_BUILDERS", "MARGIN_CLAIMS", "REGION_CLAIMS", "paper_claims", "region_composite"]
 
 
 
@@ -459,4 +459,40 @@ MARGIN_CLAIMS: tuple[MarginClaim, ...] = (
     MarginClaim("paper_inner_lti", "(4), (11), (14), (15)", relied_on=True),
     MarginClaim("paper_1khz", "(4), (11)-(15), sampled", rate=1000.0, relied_on=True),
     MarginClaim("paper_1khz_lag1", "(4), (11)-(15), sampled", rate=1000.0, delay=1),
+)
+
+
+# ---------------------------------------------------------------- under torque limits
+
+#: The weights of the composite of :data:`REGION_CLAIMS`: W = V1 + w V3 + rho/2 |int
+#: e_nu|^2.  V1 + w V3 alone is no Lyapunov function of the whole loop (paper_composite:
+#: on S = 0 the coupling x_bar_e e_v is unopposed, and e_nu = -c int e_nu is free); the
+#: term in int e_nu gives W_dot the part -rho c |int e_nu|^2 + rho int e_nu^T S, and
+#: completing the squares at zero error in (x_bar_e, int e_v) needs rho > c1/(4 k2) (0.5
+#: at the default gains), in (sin(theta_e/2), int e_omega) rho > c2/(4 k3 k4), then w
+#: large enough for S.  Where omega_c = 0 (the figure-eight's inflections) V1_dot has no
+#: y_e^2 term and the cross terms bound the level whatever the weights.
+REGION_WEIGHTS = {"w": 0.5, "rho": 30.0}
+
+
+def region_composite(w: float = REGION_WEIGHTS["w"], rho: float = REGION_WEIGHTS["rho"]
+                     ) -> ca.SX:
+    """W = V1 + w V3 + rho/2 |int e_nu|^2 over the symbols of the derived laws (q_e,
+    nu, the reference signals, int_e_nu, tau_hat_d, the gains) and tau_d."""
+    nu_c = close_outer_loop(ca.vertcat(synthesized_v_c(), sym.omega_c), synthesized_v_c())
+    surface = sliding_surface(nu_c, sym.nu, sym.int_e)
+    return (V1(sym.q_e, omega_c_law(sym.q_e, sym.nu_r))
+            + w * V3(surface, sym.tau_hat_d - sym.tau_d)
+            + rho / 2 * ca.dot(sym.int_e, sym.int_e))
+
+
+#: The certified inner estimate of the region of attraction of the derived laws under
+#: 80 N m per wheel, decided by :mod:`dcl_sym.verify.region`.
+REGION_CLAIMS: tuple[RegionClaim, ...] = (
+    RegionClaim(
+        "paper_region", "(5), (9), (11), (14)-(16), tau_max",
+        f"W = V1 + {REGION_WEIGHTS['w']:g} V3 + {REGION_WEIGHTS['rho']:g}/2 |int e_nu|^2",
+        region_composite, lambda: ca.vertcat(0, 0, sym.tau_d),
+        half_widths=(8.0, 8.0, 2 * ca.pi, 6.0, 12.0, 3.0, 3.0, 150.0, 150.0),
+    ),
 )
