@@ -63,7 +63,7 @@ from dataclasses import dataclass
 import casadi as ca
 
 from ..core import symbols as sym
-from ..core.checks import Check, Claim, identity
+from ..core.checks import Check, Claim, RegionClaim, identity
 from ..core.params import check_fields
 from ._computed_torque import BOX as _CT_BOX
 from ._computed_torque import (
@@ -286,6 +286,23 @@ def claims() -> list[Claim]:
             claim_fierro_lewis_composite(), claim_fierro_lewis_corrected()]
 
 
+def region_composite() -> ca.SX:
+    """W = V + e_nu^T e_nu / 2 (``fl_composite``'s), e_nu = nu_c - nu, over q_e, nu,
+    nu_r and the gains."""
+    e = kanayama_nu_c(sym.q_e, sym.nu_r) - sym.nu
+    return kanayama_V(sym.q_e) + ca.dot(e, e) / 2
+
+
+#: The certified inner estimate of the region of attraction under 80 N m per wheel
+#: (``fl_composite`` holds at the default gains for v_r > 1.2e-5 m/s, which the
+#: figure-eight keeps); W is 2 pi periodic in theta_e, so the box is |theta_e| <= pi.
+REGION_CLAIMS = (
+    RegionClaim("kanayama_region", "Fierro & Lewis 1997; (4), (5), tau_max",
+                "W = V + e_nu^T e_nu / 2", region_composite, lambda: ca.SX(0, 1),
+                half_widths=(8.0, 8.0, math.pi, 6.0, 12.0)),
+)
+
+
 KANAYAMA_CT = Controller(
     name="kanayama_ct",
     description="Kanayama's kinematic law backstepped into the dynamics by computed torque",
@@ -294,6 +311,7 @@ KANAYAMA_CT = Controller(
     state=(),
     laws=_laws,
     claims=claims,
+    region_claims=REGION_CLAIMS,
     heading_period=2 * math.pi,
     symbols={"K_x": K_x, "K_y": K_y, "K_theta": K_theta, "k4v": k4v, "k4w": k4w},
     # kanayama_Vdot: V_dot <= 0 needs v_r > 0 (kanayama_reversing is falsified)

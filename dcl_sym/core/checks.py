@@ -193,7 +193,7 @@ class MarginClaim:
 class RegionClaim:
     """A controller's claim of a certified inner estimate of its region of attraction
     under torque limits: a sublevel set {W <= c} of a composite Lyapunov function W, with
-    c > 0 the largest level below which the verifier's search
+    c (> 10 floor) the largest level below which the verifier's search
     (:mod:`dcl_sym.verify.region`) finds no point, outside the neighbourhood {W <
     floor} of the origin, where W_dot > 0 along the limited closed loop (saturated torque,
     the anti-windup rule) at the controller's default gains on the paper's robot, the
@@ -262,7 +262,7 @@ class RegionClaim:
     @property
     def statement(self) -> str:
         """The claim in words."""
-        return (f"{self.composite}: W_dot <= 0 on {{floor <= W <= c}}, c > 0, along the "
+        return (f"{self.composite}: W_dot <= 0 on {{floor <= W <= c}}, c > 10 floor, along the "
                 f"closed loop under tau_max = {self.tau_max:g} N m (saturated torque, "
                 f"anti-windup), the {self.reference} reference, constant tau_d = "
                 f"({self.tau_d[0]:g}, {self.tau_d[1]:g}) N m: {{W <= c}} is invariant")

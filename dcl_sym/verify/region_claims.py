@@ -3,9 +3,10 @@ each descriptor's ``region_claims``) decided by the search of
 :mod:`dcl_sym.verify.region`, as results of the claims report: a status, the finding
 with the level, the details and the figures for ``verify.json``.
 
-Status: ``holds-numerically`` with the level c > floor; ``falsified`` when W bounds no
-set in the searched box, or when a point with W_dot > 0 is found at W = floor already
-(the algebra gives no set), with that point.
+Status: ``holds-numerically`` with the level c when c > 10 floor (the neighbourhood
+left out is small beside the set); ``falsified`` otherwise: W bounds no set in the
+searched box, or W_dot > 0 at levels just above the floor already (the algebra gives no
+set, or the disturbance keeps the loop off the origin), with that point.
 """
 
 from __future__ import annotations
@@ -17,6 +18,9 @@ from .margins import jsonable
 from .region import RegionOptions, certify_region
 
 __all__ = ["verify_region_claim"]
+
+#: A level counts as a set when it exceeds the floor this many times.
+_SET = 10.0
 
 
 def _fmt(point: dict | None) -> str:
@@ -35,7 +39,7 @@ def verify_region_claim(controller: Controller, claim: RegionClaim,
     """
     options = options or RegionOptions()
     found = certify_region(controller, claim, options)
-    level, holds = found["level"], found["level"] > claim.floor
+    level, holds = found["level"], found["level"] > _SET * claim.floor
     effort = (f"{found['evaluations']:,} points ({options.samples:,} uniform, "
               f"{options.rays:,} rays x {options.radii}), {found['starts']} IPOPT starts, "
               f"{found['local_points']:,} points of the local stage, "
@@ -55,8 +59,11 @@ def verify_region_claim(controller: Controller, claim: RegionClaim,
               f"at the default gains, tau_max = {claim.tau_max:g} N m, tau_d = "
               f"({claim.tau_d[0]:g}, {claim.tau_d[1]:g}) N m, the {claim.reference} over "
               f"t in [0, {claim.span:.4g}] s; search: {effort}; W_dot > "
-              f"{found['tolerance']:.2g} counts as rising; certified: no rising point on "
-              f"{{{claim.floor:g} <= W <= {level:.4g}}}; lowest rising point "
+              f"{found['tolerance']:.2g} counts as rising; "
+              + (f"certified: no rising point on {{{claim.floor:g} <= W <= {level:.4g}}}"
+                 if holds else f"no set: the level {level:.4g} is not above {_SET:g} x the floor "
+                 f"{claim.floor:g}")
+              + "; lowest rising point "
               + (f"W = {found['worst_W']:.4g}, W_dot = {found['worst_W_dot']:.3g} at "
                  f"{_fmt(found['worst'])}" if found["worst"] else "none found")
               + f"; least W on the box's faces {found['face_min']:.4g} "

@@ -88,3 +88,18 @@ def test_without_the_integral_term_the_composite_gives_no_set():
         assert point[e] + 4.0 * point[integral] == pytest.approx(0.0, abs=1e-6)  # S = 0
 
 
+
+
+def test_the_computed_torque_certifies_no_set_against_a_constant_disturbance():
+    # kanayama_ct has no estimate of tau_d: under the base disturbances the loop settles
+    # off the origin, and W = V + |e_nu|^2 / 2 rises just above the floor; without the
+    # disturbance the level is the least W on the box's faces, V's bound 2/K_y in theta_e
+    kanayama = CONTROLLERS["kanayama_ct"]
+    claim = kanayama.region_claims[0]
+    found = verify_region_claim(kanayama, claim, QUICK)
+    assert found.status == "falsified" and found.numbers["bound"] == "search"
+    assert found.numbers["level"] < 10 * claim.floor and found.numbers["worst_W_dot"] > 0
+    calm = verify_region_claim(kanayama, replace(claim, tau_d=(0.0, 0.0)), QUICK)
+    K_y = kanayama.param_vector()[kanayama.param_names.index("K_y")]
+    assert calm.status == "holds-numerically" and calm.numbers["bound"] == "box"
+    assert calm.numbers["level"] == pytest.approx(2 / K_y, rel=1e-6)

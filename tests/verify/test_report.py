@@ -41,13 +41,14 @@ EXPECTED = {
     "robust_inner": "holds-numerically", "robust_1khz_lag1": "holds-numerically",
     "robust_1khz_lag2": "holds-numerically", "robust_500_lag1": "holds-numerically",
     # the controllers' region claims under torque limits (dcl_sym.verify.region)
-    "paper_region": "holds-numerically",
+    "paper_region": "holds-numerically", "kanayama_region": "falsified",
 }
 
 
 #: The claims decided numerically, whose entries carry their figures.
 MARGIN_IDS = {"paper_inner_lti", "paper_1khz", "paper_1khz_lag1", "robust_inner",
-              "robust_1khz_lag1", "robust_1khz_lag2", "robust_500_lag1", "paper_region"}
+              "robust_1khz_lag1", "robust_1khz_lag2", "robust_500_lag1", "paper_region",
+              "kanayama_region"}
 
 
 @pytest.fixture(scope="module")
