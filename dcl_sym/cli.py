@@ -203,16 +203,17 @@ def _sweep(args: argparse.Namespace) -> int:
 
 def _roa(args: argparse.Namespace) -> int:
     from .fileio import check_output_dir
-    from .studies.roa import parse_box, run_roa
+    from .studies.roa import certified_set, parse_box, run_roa
 
     if args.controller:
         args.set = [*(args.set or []), f"controller.name={args.controller}"]
     base = _scenario(args)
     box = parse_box(args.box or [])
     check_output_dir(args.out)
+    certified = certified_set(base) if args.certified else None
     study = run_roa(base, args.out, args.samples, grid=args.grid, box=box, seed=args.seed,
                     workers=args.workers, resume=args.resume, progress=not args.no_progress,
-                    cache_dir=args.cache)
+                    cache_dir=args.cache, certified=certified)
     low, high = study.interval
     print(f"settled fraction of the box: {study.settled} of {study.samples} = "
           f"{study.fraction:.3f} (95 % interval {low:.3f}-{high:.3f})")
@@ -220,6 +221,11 @@ def _roa(args: argparse.Namespace) -> int:
         (a, b), (fixed, at) = part["axes"], part["fixed"]
         print(f"  slice ({a}, {b}) at {fixed} = {at:g}: {part['settled']} of "
               f"{part['settling_time'].size} settle")
+    if study.certified:
+        found = study.certified
+        print(f"certified set W < {found['level']:.4g} ({found['claim']}): {found['inside']} "
+              f"of {study.samples} starts of the box inside, {found['inside_settled']} of "
+              "them settle")
     print("wrote " + ", ".join(str(p) for p in study.paths))
     return 0
 
@@ -478,6 +484,9 @@ def _roa_arguments(parser: argparse.ArgumentParser) -> None:
                         help="range of an initial error: x_e or y_e [m], theta_e [rad] "
                         "(default: x_e=-3:3, y_e=-3:3, theta_e=-3.1:3.1)")
     parser.add_argument("--seed", type=int, default=0, help="sampling seed (default: 0)")
+    parser.add_argument("--certified", action="store_true",
+                        help="also the controller's certified set (its region claim, at the "
+                        "claim's settings): the starts inside it, its edge on the slices")
     parser.add_argument("--out", required=True, help="result folder")
     parser.add_argument("--workers", type=_positive_int, help="parallel workers (default: cores)")
     parser.add_argument("--resume", action="store_true", help="finish an interrupted study")

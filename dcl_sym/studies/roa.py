@@ -26,22 +26,27 @@ import io
 import json
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 
 from ..core.checks import RegionClaim
+from ..core.params import RobotParams
+from ..core.tracking import inverse_error_transform
 from ..errors import SweepError
 from ..fileio import atomic_write_bytes, atomic_write_text
+from ..sim.limits import reference_start
+from ..sim.physics import PlantPhysics
 from ..sim.scenario import Scenario
 from ..sim.scenario_toml import with_overrides
 from ..sim.simulator import initial_state
-from ..verify.region import composite_function
+from ..verify.region import certify_region, composite_function
 from .sweep import Variation, run_sweep
 
-__all__ = ["BOX", "ERRORS", "RegionOfAttraction", "composite_at_starts", "parse_box", "run_roa",
-           "wilson_interval"]
+__all__ = ["BOX", "ERRORS", "RegionOfAttraction", "certified_set", "composite_at_starts",
+           "parse_box", "run_roa", "wilson_interval"]
 
 #: The initial errors a study varies, with their units.
 ERRORS = {"x_e": "m", "y_e": "m", "theta_e": "rad"}
@@ -49,6 +54,9 @@ ERRORS = {"x_e": "m", "y_e": "m", "theta_e": "rad"}
 BOX = {"x_e": (-3.0, 3.0), "y_e": (-3.0, 3.0), "theta_e": (-3.1, 3.1)}
 #: The slices: (file stem, the two varied errors, the fixed one).
 _SLICES = (("y_theta", ("y_e", "theta_e"), "x_e"), ("x_y", ("x_e", "y_e"), "theta_e"))
+#: Points per axis of the grid on which a slice's W is evaluated for the edge of the
+#: certified set (W needs no run).
+_FINE = 201
 _LABELS = {"x_e": "$x_e$ [m]", "y_e": "$y_e$ [m]", "theta_e": r"$\theta_e$ [rad]"}
 
 
@@ -129,6 +137,11 @@ class RegionOfAttraction:
         (rows along the second axis; NaN: does not settle) and ``settled`` (count).
     paths : list of pathlib.Path
         The files written.
+    certified : dict or None
+        With a certified set (:func:`certified_set`): ``claim`` (its id), ``level`` c,
+        ``inside`` and ``inside_settled`` (starts of the box with W < c, and of those
+        how many settle), and per slice ``W`` (n, n) [m^2] at its starts (as
+        ``settling_time``); None without.
     """
 
     box: dict[str, tuple[float, float]]
@@ -136,6 +149,7 @@ class RegionOfAttraction:
     settled: int
     slices: dict[str, dict] = field(default_factory=dict)
     paths: list[Path] = field(default_factory=list)
+    certified: dict | None = None
 
     @property
     def fraction(self) -> float:
@@ -155,7 +169,8 @@ def _settled(row: dict) -> bool:
 def run_roa(base: Scenario, out: str | Path, samples: int, grid: int = 21,
             box: dict[str, tuple[float, float]] | None = None, seed: int = 0,
             workers: int | None = None, resume: bool = False, progress: bool = True,
-            cache_dir: str | Path = "build/cache") -> RegionOfAttraction:
+            cache_dir: str | Path = "build/cache",
+            certified: tuple[RegionClaim, float] | None = None) -> RegionOfAttraction:
     """Run a region-of-attraction study of ``base`` into the folder ``out``.
 
     Parameters
@@ -175,6 +190,10 @@ def run_roa(base: Scenario, out: str | Path, samples: int, grid: int = 21,
         Seed of the box's samples.
     workers, resume, progress, cache_dir
         As for :func:`dcl_sym.studies.sweep.run_sweep`.
+    certified : (RegionClaim, float), optional
+        A region claim of the controller and its certified level c
+        (:func:`certified_set`): W is evaluated at every start, the starts inside {W <
+        c} are counted (with those that settle) and the figures draw the set's edge.
 
     Returns
     -------
@@ -200,6 +219,14 @@ def run_roa(base: Scenario, out: str | Path, samples: int, grid: int = 21,
     points, rows = run_sweep(base, ranges, out / "box", samples=samples, seed=seed, **options)
     table = [("box", point, row) for point, row in zip(points, rows, strict=True)]
     study = RegionOfAttraction(box, samples, sum(map(_settled, rows)))
+    if certified is not None:
+        claim, level = certified
+        W = composite_at_starts(base, claim, [[p[f"initial.{n}"] for n in ERRORS]
+                                              for p in points])
+        study.certified = {"claim": claim.id, "level": level, "inside": int(np.sum(W < level)),
+                           "inside_settled": sum(_settled(r) for r, w in zip(rows, W,
+                                                                             strict=True)
+                                                 if w < level)}
     for stem, axes, fixed in _SLICES:
         values = {n: tuple(np.linspace(*box[n], grid).tolist()) for n in axes}
         middle = 0.5 * (box[fixed][0] + box[fixed][1])
@@ -211,6 +238,9 @@ def run_roa(base: Scenario, out: str | Path, samples: int, grid: int = 21,
                               "grid": [values[n] for n in axes],
                               "settling_time": times.reshape(grid, grid).T,
                               "settled": int(np.isfinite(times).sum())}
+        if certified is not None:
+            study.slices[stem].update(_slice_composite(at, certified[0], axes, fixed, middle,
+                                                       values, box))
         table += [(f"slice_{stem}", {**point, f"initial.{fixed}": middle}, row)
                   for point, row in zip(points, rows, strict=True)]
     study.paths = [_write_table(out / "roa.csv", table),
@@ -244,8 +274,76 @@ def composite_at_starts(base: Scenario, claim: RegionClaim,
     W = composite_function(base.descriptor, claim)
     tau_d = [base.left.at(0.0), base.right.at(0.0)]
     p = base.descriptor.param_vector(base.robot, base.gains)
-    return np.array([float(W(0.0, initial_state(replace(base, q_e0=tuple(map(float, q)))),
-                             tau_d, p)) for q in starts])
+    # X(0) of every start at once: initial_state's, with the posture from each error
+    X0 = initial_state(base)
+    q_r0 = ca.DM([*_reference_point(base), X0[-1]])
+    q_e = ca.SX.sym("q_e", 3)
+    X = ca.vertcat(inverse_error_transform(q_r0, q_e), ca.DM(X0[3:]))
+    starts = np.asarray(starts, dtype=float).reshape(-1, 3).T
+    at = ca.Function("W0", [q_e], [W(0.0, X, tau_d, p)]).map(starts.shape[1])
+    return np.array(at(starts)).ravel()
+
+
+def _slice_composite(at: Scenario, claim: RegionClaim, axes: tuple[str, str], fixed: str,
+                     middle: float, values: dict, box: dict) -> dict:
+    """W at a slice's starts (``W``, as its settling times) and on a grid of
+    :data:`_FINE` points per axis (``W_fine``, ``grid_fine``: the set's edge drawn)."""
+    def on(grids: list) -> np.ndarray:
+        u, v = np.meshgrid(*grids)  # rows along the second axis
+        starts = np.zeros((u.size, 3))
+        for k, name in enumerate(ERRORS):
+            starts[:, k] = {axes[0]: u.ravel(), axes[1]: v.ravel()}.get(name, middle)
+        return composite_at_starts(at, claim, starts).reshape(u.shape)
+
+    fine = [np.linspace(*box[n], _FINE) for n in axes]
+    return {"W": on([np.asarray(values[n]) for n in axes]), "W_fine": on(fine),
+            "grid_fine": fine}
+
+
+def _reference_point(base: Scenario) -> np.ndarray:
+    """x_r, y_r of the reference at t = 0 [m]."""
+    return reference_start(base.reference)[0:2]
+
+
+def certified_set(base: Scenario) -> tuple[RegionClaim, float]:
+    """The certified set of the scenario's controller: its first region claim and the
+    level the verifier's search certifies (:func:`dcl_sym.verify.region.certify_region`,
+    the default effort).  The claim holds at its own settings, so the scenario must have
+    them: the claim's torque limit on both wheels, reference and constant disturbance,
+    the default robot (the plant the model) and gains, a continuous-time controller and
+    ideal sensors; the initial errors and velocity are free.
+
+    Returns
+    -------
+    (RegionClaim, float)
+        The claim and its level c [m^2].
+
+    Raises
+    ------
+    SweepError
+        The controller declares no region claim, or the scenario differs from its
+        settings (each difference named).
+    """
+    controller = base.descriptor
+    if not controller.region_claims:
+        raise SweepError(f"`--certified`: controller `{controller.name}` declares no region "
+                         "claim (see `make verify`)")
+    claim = controller.region_claims[0]
+    differs = [text for text, same in (
+        (f"actuators.tau_max = {claim.tau_max:g}", base.tau_max == (claim.tau_max,) * 2),
+        (f"reference.name = {claim.reference}", base.reference == claim.reference),
+        (f"disturbance.left = {claim.tau_d[0]:g}, disturbance.right = {claim.tau_d[1]:g} "
+         "N m without steps", not base.left.steps and not base.right.steps
+         and (base.left.base, base.right.base) == tuple(claim.tau_d)),
+        ("the default robot, plant and gains", base.robot == RobotParams()
+         and base.plant_params == base.robot and base.gains == controller.default_gains()),
+        ("the model as the plant", base.physics == PlantPhysics()),
+        ("simulation.controller_rate = 0 and ideal sensors",
+         base.controller_rate == 0 and base.sensors.ideal)) if not same]
+    if differs:
+        raise SweepError(f"`--certified` needs the settings of `{claim.id}`: "
+                         + "; ".join(differs))
+    return claim, certify_region(controller, claim)["level"]
 
 
 def _write_table(path: Path, table: list[tuple[str, dict, dict]]) -> Path:
@@ -270,6 +368,14 @@ def _write_summary(path: Path, study: RegionOfAttraction, base: Scenario) -> Pat
                           "runs": int(s["settling_time"].size), "settled": s["settled"]}
                    for stem, s in study.slices.items()},
     }
+    if study.certified is not None:
+        summary["certified"] = {
+            **study.certified,
+            "slices": {stem: {"inside": int(np.sum(s["W"] < study.certified["level"])),
+                              "inside_settled": int(np.sum(np.isfinite(s["settling_time"])
+                                                           & (s["W"] < study.certified[
+                                                               "level"])))}
+                       for stem, s in study.slices.items()}}
     return atomic_write_text(path, json.dumps(summary, indent=2) + "\n")
 
 
@@ -318,6 +424,7 @@ def slice_figure(study: RegionOfAttraction, stem: str, base: Scenario):
     from matplotlib.collections import LineCollection
     from matplotlib.colors import ListedColormap
     from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
     part = study.slices[stem]
@@ -332,14 +439,20 @@ def slice_figure(study: RegionOfAttraction, stem: str, base: Scenario):
     ax.pcolormesh(u, v, np.where(settled, np.nan, 1.0), shading="nearest",
                   cmap=ListedColormap(["0.75"]))
     ax.add_collection(LineCollection(_boundary(settled, u, v), colors="k", linewidths=1.5))
+    handles = [Patch(facecolor="0.75", label="does not settle"),
+               Patch(facecolor="none", edgecolor="k", linewidth=1.5, label="boundary")]
+    if study.certified is not None and "W" in part:
+        level = study.certified["level"]
+        ax.contour(*part["grid_fine"], part["W_fine"], levels=[level], colors="r",
+                   linewidths=1.5)
+        handles.append(Line2D([], [], color="r", linewidth=1.5,
+                              label=f"certified set W < {level:.3g} ({study.certified['claim']})"))
     ax.set(xlabel=_LABELS[a], ylabel=_LABELS[b],
            title=f"{base.controller}, {_limits(base)}, T = {base.T:g} s\n"
                  f"slice at {fixed} = {at:g} {ERRORS[fixed]}: {part['settled']} of "
                  f"{times.size} settle; box: {study.settled} of {study.samples}")
-    fig.legend(handles=[Patch(facecolor="0.75", label="does not settle"),
-                        Patch(facecolor="none", edgecolor="k", linewidth=1.5,
-                              label="boundary")],
-               loc="outside lower center", ncols=2, fontsize="small")
+    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles),
+               fontsize="small")
     return fig
 
 

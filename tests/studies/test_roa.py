@@ -11,7 +11,14 @@ from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.errors import SweepError
 from dcl_sym.sim.limits import reference_start
 from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
-from dcl_sym.studies.roa import BOX, composite_at_starts, parse_box, run_roa, wilson_interval
+from dcl_sym.studies.roa import (
+    BOX,
+    certified_set,
+    composite_at_starts,
+    parse_box,
+    run_roa,
+    wilson_interval,
+)
 from dcl_sym.studies.sweep import Variation, plan
 from dcl_sym.verify.region import certify_region
 
@@ -148,18 +155,38 @@ def test_every_start_inside_the_certified_set_settles(simulator, tmp_path):
     # the sampled study at its settings: 80 N m, the base disturbances, the figure-eight,
     # the robot starting at the reference's velocity (inside the set the velocity error
     # is small); a box of small errors, so that some starts are inside the set
-    claim = PAPER.region_claims[0]
-    level = certify_region(PAPER, claim)["level"]
     base = with_overrides(paper_scenario(), LIMITED[:-1] + ["simulation.T=15"])
     base = replace(base, nu0=tuple(reference_start(base.reference)[2:4]))
+    claim, level = certified_set(base)
+    assert claim is PAPER.region_claims[0] and level == certify_region(PAPER, claim)["level"]
     box = {"x_e": (-0.3, 0.3), "y_e": (-0.3, 0.3), "theta_e": (-0.3, 0.3)}
-    study = run_roa(base, tmp_path, samples=16, grid=2, box=box, workers=1, progress=False,
-                    cache_dir=simulator.cache_dir)
+    study = run_roa(base, tmp_path, samples=16, grid=3, box=box, workers=1, progress=False,
+                    cache_dir=simulator.cache_dir, certified=(claim, level))
     with open(tmp_path / "roa.csv") as f:
         rows = [r for r in csv.DictReader(f) if r["part"] == "box"]
     starts = [[float(r[k]) for k in ("x_e [m]", "y_e [m]", "theta_e [rad]")] for r in rows]
-    W = composite_at_starts(base, claim, starts)
-    inside = W < level
+    inside = composite_at_starts(base, claim, starts) < level
     assert 0 < inside.sum() < len(rows)  # the check can fail: some starts are inside
     assert all(r["settled"] == "1" for r, i in zip(rows, inside, strict=True) if i)
-    assert study.samples == 16
+    found = json.loads((tmp_path / "roa.json").read_text())["certified"]
+    assert found["inside"] == found["inside_settled"] == study.certified["inside"] == \
+        inside.sum()
+    middle = study.slices["y_theta"]
+    assert middle["W"].shape == (3, 3) and found["slices"]["y_theta"]["inside"] >= 1
+    assert found["slices"]["y_theta"]["inside"] == found["slices"]["y_theta"]["inside_settled"]
+
+
+@pytest.mark.parametrize(("setting", "message"), [
+    ("actuators.tau_max=60", "actuators.tau_max = 80"),
+    ("disturbance.left.base=10", "disturbance.left = 20, disturbance.right = 25 N m without steps"),
+    ("gains.k1=3", "the default robot, plant and gains"),
+    ("reference.name=circle", "reference.name = figure_eight"),
+])
+def test_the_certified_set_needs_the_claims_settings(setting, message):
+    base = with_overrides(paper_scenario(), LIMITED[:-1] + [setting])
+    with pytest.raises(SweepError, match=f"`--certified` needs the settings of `paper_region`: "
+                       f".*{message}"):
+        certified_set(base)
+    robust = with_overrides(paper_scenario(), ["controller.name=kanayama_pi"])
+    with pytest.raises(SweepError, match="controller `kanayama_pi` declares no region claim"):
+        certified_set(robust)
