@@ -257,8 +257,13 @@ def _compare(args: argparse.Namespace) -> int:
 
     comparison = run_comparison(controllers, scenarios, args.out, tuned=args.tuned, spec=spec,
                                 transient=args.transient, cache_dir=args.cache,
-                                log=lambda line: print(line, flush=True), on_row=row)
+                                log=lambda line: print(line, flush=True), on_row=row,
+                                roa=args.roa, roa_grid=args.roa_grid)
     diverged = sum(r["status"] == "diverged" for r in comparison.rows)
+    for name, study in comparison.regions.items():
+        low, high = study.interval
+        print(f"  region of attraction, {name:<14} {study.settled} of {study.samples} starts "
+              f"settle ({study.fraction:.3f}, 95 % interval {low:.3f}-{high:.3f})")
     print(f"{len(comparison.rows)} runs ({diverged} diverged); wrote "
           + ", ".join(str(p) for p in comparison.paths))
     return 0
@@ -510,6 +515,11 @@ def _compare_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=_seed, default=0, help="tuning seed (default: 0)")
     parser.add_argument("--transient", type=float, default=5.0, metavar="S",
                         help="errors are measured after this time [s] (default: 5)")
+    parser.add_argument("--roa", type=int, default=0, metavar="N",
+                        help="also each controller's region of attraction under 80 N m: N "
+                        "starts in the box (default: 0, none)")
+    parser.add_argument("--roa-grid", type=_at_least_two, default=11, metavar="n",
+                        help="points per axis of each slice of --roa (default: 11)")
     parser.add_argument("--out", required=True, help="result folder")
     parser.add_argument("--cache", default="build/cache", help="compiled-library cache")
     parser.set_defaults(func=_compare)

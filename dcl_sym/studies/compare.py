@@ -44,9 +44,11 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from ..errors import SweepError
 from ..fileio import check_output_dir
 from ..sim.simulator import Simulator
 from .compare_figures import draw_comparison
+from .compare_roa import compare_regions
 from .compare_rows import (
     TRANSIENT,
     check_transient,
@@ -65,7 +67,8 @@ def run_comparison(controllers: Sequence[str] | str | None = None,
                    tuned: bool = False, spec: TuningSpec | None = None,
                    transient: float = TRANSIENT, cache_dir: str | Path = "build/cache",
                    figures: bool = True, log: Callable[[str], None] = lambda _: None,
-                   on_row: Callable[[dict], None] | None = None) -> Comparison:
+                   on_row: Callable[[dict], None] | None = None, roa: int = 0,
+                   roa_grid: int = 11) -> Comparison:
     """Compare ``controllers`` (names or "all") on ``scenarios`` (names, TOML paths,
     already built ``(label, Scenario)`` pairs, or "all") and write the table and figures
     into ``out``.
@@ -97,12 +100,27 @@ def run_comparison(controllers: Sequence[str] | str | None = None,
         Called with a line of progress text.
     on_row : callable, optional
         Called with each row of the table as soon as it is known.
+    roa : int
+        Starts per controller of its region-of-attraction study under 80 N m
+        (:func:`dcl_sym.studies.compare_roa.compare_regions`); 0: none.
+    roa_grid : int
+        Points per axis of each slice of those studies, >= 2.
 
     Returns
     -------
     Comparison
-        The rows, the error curves, the tuned gains and the files written.
+        The rows, the error curves, the tuned gains, the region-of-attraction studies
+        (``regions``) and the files written.
+
+    Raises
+    ------
+    SweepError
+        ``roa`` < 0 or ``roa_grid`` < 2 (before any run).
     """
+    if isinstance(roa, bool) or not isinstance(roa, int) or roa < 0:
+        raise SweepError(f"`roa` must be an integer >= 0 (starts per controller), got {roa!r}")
+    if roa and (isinstance(roa_grid, bool) or not isinstance(roa_grid, int) or roa_grid < 2):
+        raise SweepError(f"`roa_grid` must be an integer >= 2, got {roa_grid!r}")
     names = resolve_controllers(controllers)
     if scenarios and not isinstance(scenarios, str) and all(
             isinstance(s, tuple) for s in scenarios):
@@ -121,4 +139,10 @@ def run_comparison(controllers: Sequence[str] | str | None = None,
     comparison.paths = write_table(out, comparison)
     if figures:
         comparison.paths += draw_comparison(comparison, out)
+    if roa:
+        log(f"region of attraction: {roa} starts and 2 x {roa_grid}^2 slice runs per "
+            "controller")
+        comparison.regions, paths = compare_regions(names, out, roa, roa_grid,
+                                                    cache_dir=cache_dir)
+        comparison.paths += paths
     return comparison

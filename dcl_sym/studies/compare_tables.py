@@ -22,7 +22,9 @@ class Comparison:
     """The outcome of :func:`dcl_sym.studies.compare.run_comparison`: the ``rows`` of the
     table, the position error of each run against time (``curves``: (scenario,
     controller, gains) -> (t [s], error [m])), the ``tuned`` gains by controller (empty
-    without tuning), the files written (``paths``)."""
+    without tuning), the files written (``paths``), each controller's
+    region-of-attraction study (``regions``: name -> RegionOfAttraction; empty without
+    ``roa``)."""
 
     rows: list[dict]
     curves: dict = field(default_factory=dict)
@@ -30,6 +32,7 @@ class Comparison:
     transient: float = TRANSIENT
     spec: TuningSpec | None = None
     paths: list[Path] = field(default_factory=list)
+    regions: dict = field(default_factory=dict)
 
 
 def _csv_value(value) -> str:

@@ -46,7 +46,8 @@ from ..verify.region import certify_region, composite_function
 from .sweep import Variation, run_sweep
 
 __all__ = ["BOX", "ERRORS", "RegionOfAttraction", "certified_set", "composite_at_starts",
-           "parse_box", "run_roa", "wilson_interval"]
+           "draw_slice", "parse_box", "run_roa", "save_figure", "slice_figure",
+           "wilson_interval"]
 
 #: The initial errors a study varies, with their units.
 ERRORS = {"x_e": "m", "y_e": "m", "theta_e": "rad"}
@@ -245,7 +246,7 @@ def run_roa(base: Scenario, out: str | Path, samples: int, grid: int = 21,
                   for point, row in zip(points, rows, strict=True)]
     study.paths = [_write_table(out / "roa.csv", table),
                    _write_summary(out / "roa.json", study, base),
-                   *(_save(slice_figure(study, stem, base), out / f"roa_{stem}.png")
+                   *(save_figure(slice_figure(study, stem, base), out / f"roa_{stem}.png")
                      for stem, _, _ in _SLICES)]
     return study
 
@@ -404,26 +405,31 @@ def _boundary(settled: np.ndarray, u: np.ndarray, v: np.ndarray) -> list[np.ndar
     return segments
 
 
-def slice_figure(study: RegionOfAttraction, stem: str, base: Scenario):
-    """One slice of the study: the settling time of each grid cell [s] (colour), the
-    cells that do not settle (grey) and the boundary between them (black).
+def draw_slice(fig, ax, study: RegionOfAttraction, stem: str, base: Scenario) -> list:
+    """Draw one slice of the study on ``ax`` (its colour bar beside it on ``fig``): the
+    settling time of each grid cell [s] (colour), the cells that do not settle (grey),
+    the boundary between them (black) and, with a certified set, its edge (red).
 
     Parameters
     ----------
+    fig : matplotlib.figure.Figure
+        The figure of ``ax``.
+    ax : matplotlib.axes.Axes
+        Where to draw.
     study : RegionOfAttraction
         A finished study.
     stem : {"y_theta", "x_y"}
         Which slice.
     base : Scenario
-        The study's scenario (its controller and limits name the figure).
+        The study's scenario (its controller and limits name the panel).
 
     Returns
     -------
-    matplotlib.figure.Figure
+    list
+        The legend's handles.
     """
     from matplotlib.collections import LineCollection
     from matplotlib.colors import ListedColormap
-    from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
@@ -432,8 +438,6 @@ def slice_figure(study: RegionOfAttraction, stem: str, base: Scenario):
     u, v = (np.asarray(g) for g in part["grid"])
     times = part["settling_time"]
     settled = np.isfinite(times)
-    fig = Figure(figsize=(6.4, 5.6), layout="constrained")
-    ax = fig.subplots()
     mesh = ax.pcolormesh(u, v, times, shading="nearest", cmap="viridis")
     fig.colorbar(mesh, ax=ax, label="settling time [s]")
     ax.pcolormesh(u, v, np.where(settled, np.nan, 1.0), shading="nearest",
@@ -451,12 +455,36 @@ def slice_figure(study: RegionOfAttraction, stem: str, base: Scenario):
            title=f"{base.controller}, {_limits(base)}, T = {base.T:g} s\n"
                  f"slice at {fixed} = {at:g} {ERRORS[fixed]}: {part['settled']} of "
                  f"{times.size} settle; box: {study.settled} of {study.samples}")
+    return handles
+
+
+def slice_figure(study: RegionOfAttraction, stem: str, base: Scenario):
+    """One slice of the study (:func:`draw_slice`) as a figure with its legend.
+
+    Parameters
+    ----------
+    study : RegionOfAttraction
+        A finished study.
+    stem : {"y_theta", "x_y"}
+        Which slice.
+    base : Scenario
+        The study's scenario (its controller and limits name the figure).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(6.4, 5.6), layout="constrained")
+    handles = draw_slice(fig, fig.subplots(), study, stem, base)
     fig.legend(handles=handles, loc="outside lower center", ncols=len(handles),
                fontsize="small")
     return fig
 
 
-def _save(fig, path: Path) -> Path:
+def save_figure(fig, path: Path) -> Path:
+    """Write a figure as PNG (110 dpi), atomically; returns ``path``."""
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=110)
     return atomic_write_bytes(path, buffer.getvalue())
