@@ -62,6 +62,13 @@ from .tuning import TuningSpec, tuned_gains
 __all__ = ["run_comparison"]
 
 
+def _check_roa(roa: int, roa_grid: int) -> None:
+    if isinstance(roa, bool) or not isinstance(roa, int) or roa < 0:
+        raise SweepError(f"`roa` must be an integer >= 0 (starts per controller), got {roa!r}")
+    if roa and (isinstance(roa_grid, bool) or not isinstance(roa_grid, int) or roa_grid < 2):
+        raise SweepError(f"`roa_grid` must be an integer >= 2, got {roa_grid!r}")
+
+
 def run_comparison(controllers: Sequence[str] | str | None = None,
                    scenarios: Sequence[str] | str | None = None, out: str | Path = "build/compare",
                    tuned: bool = False, spec: TuningSpec | None = None,
@@ -117,10 +124,7 @@ def run_comparison(controllers: Sequence[str] | str | None = None,
     SweepError
         ``roa`` < 0 or ``roa_grid`` < 2 (before any run).
     """
-    if isinstance(roa, bool) or not isinstance(roa, int) or roa < 0:
-        raise SweepError(f"`roa` must be an integer >= 0 (starts per controller), got {roa!r}")
-    if roa and (isinstance(roa_grid, bool) or not isinstance(roa_grid, int) or roa_grid < 2):
-        raise SweepError(f"`roa_grid` must be an integer >= 2, got {roa_grid!r}")
+    _check_roa(roa, roa_grid)
     names = resolve_controllers(controllers)
     if scenarios and not isinstance(scenarios, str) and all(
             isinstance(s, tuple) for s in scenarios):

@@ -221,13 +221,7 @@ def run_roa(base: Scenario, out: str | Path, samples: int, grid: int = 21,
     table = [("box", point, row) for point, row in zip(points, rows, strict=True)]
     study = RegionOfAttraction(box, samples, sum(map(_settled, rows)))
     if certified is not None:
-        claim, level = certified
-        W = composite_at_starts(base, claim, [[p[f"initial.{n}"] for n in ERRORS]
-                                              for p in points])
-        study.certified = {"claim": claim.id, "level": level, "inside": int(np.sum(W < level)),
-                           "inside_settled": sum(_settled(r) for r, w in zip(rows, W,
-                                                                             strict=True)
-                                                 if w < level)}
+        study.certified = _inside(base, certified, points, rows)
     for stem, axes, fixed in _SLICES:
         values = {n: tuple(np.linspace(*box[n], grid).tolist()) for n in axes}
         middle = 0.5 * (box[fixed][0] + box[fixed][1])
@@ -283,6 +277,16 @@ def composite_at_starts(base: Scenario, claim: RegionClaim,
     starts = np.asarray(starts, dtype=float).reshape(-1, 3).T
     at = ca.Function("W0", [q_e], [W(0.0, X, tau_d, p)]).map(starts.shape[1])
     return np.array(at(starts)).ravel()
+
+
+def _inside(base: Scenario, certified: tuple[RegionClaim, float], points: list[dict],
+            rows: list[dict]) -> dict:
+    """The starts of the box inside the certified set {W < c}, and how many settle."""
+    claim, level = certified
+    W = composite_at_starts(base, claim, [[p[f"initial.{n}"] for n in ERRORS] for p in points])
+    return {"claim": claim.id, "level": level, "inside": int(np.sum(W < level)),
+            "inside_settled": sum(_settled(r) for r, w in zip(rows, W, strict=True)
+                                  if w < level)}
 
 
 def _slice_composite(at: Scenario, claim: RegionClaim, axes: tuple[str, str], fixed: str,

@@ -73,6 +73,13 @@ def all_claims() -> list[Claim]:
             ] + [build() for build in FACT_BUILDERS]
 
 
+def _declared(kind: str) -> list[tuple[Controller, MarginClaim | RegionClaim]]:
+    """Every controller's claims of a descriptor field (``margin_claims``,
+    ``region_claims``), each with the controller it is about, in registry order."""
+    return [(controller, claim) for controller in CONTROLLERS.values()
+            for claim in getattr(controller, kind)]
+
+
 def margin_claims() -> list[tuple[Controller, MarginClaim]]:
     """Every controller's margin claims (its descriptor's ``margin_claims``), each with
     the controller it is about, in registry order.
@@ -82,8 +89,7 @@ def margin_claims() -> list[tuple[Controller, MarginClaim]]:
     list of (Controller, MarginClaim)
         The claims, in report order.
     """
-    return [(controller, claim) for controller in CONTROLLERS.values()
-            for claim in controller.margin_claims]
+    return _declared("margin_claims")
 
 
 def region_claims() -> list[tuple[Controller, RegionClaim]]:
@@ -95,5 +101,4 @@ def region_claims() -> list[tuple[Controller, RegionClaim]]:
     list of (Controller, RegionClaim)
         The claims, in report order.
     """
-    return [(controller, claim) for controller in CONTROLLERS.values()
-            for claim in controller.region_claims]
+    return _declared("region_claims")
