@@ -442,8 +442,12 @@ def draw_slice(fig, ax, study: RegionOfAttraction, stem: str, base: Scenario) ->
     u, v = (np.asarray(g) for g in part["grid"])
     times = part["settling_time"]
     settled = np.isfinite(times)
-    mesh = ax.pcolormesh(u, v, times, shading="nearest", cmap="viridis")
-    fig.colorbar(mesh, ax=ax, label="settling time [s]")
+    if settled.any():
+        mesh = ax.pcolormesh(u, v, times, shading="nearest", cmap="viridis")
+        fig.colorbar(mesh, ax=ax, label="settling time [s]")
+    else:  # no colour to scale: say so where the colour bar would be
+        ax.text(0.5, 0.5, "no start settles\n(errors within 0.01 by T)", ha="center",
+                va="center", transform=ax.transAxes, bbox={"facecolor": "w"})
     ax.pcolormesh(u, v, np.where(settled, np.nan, 1.0), shading="nearest",
                   cmap=ListedColormap(["0.75"]))
     ax.add_collection(LineCollection(_boundary(settled, u, v), colors="k", linewidths=1.5))
