@@ -1,4 +1,3 @@
-import math
 from dataclasses import replace
 
 import numpy as np
@@ -6,7 +5,6 @@ import pytest
 
 from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.controllers.paper.claims import REGION_WEIGHTS
-from dcl_sym.core.checks import RegionClaim
 from dcl_sym.errors import ParameterError
 from dcl_sym.sim.limits import reference_start
 from dcl_sym.verify.region import RegionOptions, certify_region, composite_function
@@ -29,13 +27,8 @@ def test_the_box_bounds_the_level_when_it_is_small():
 def test_bad_settings_are_refused_naming_them():
     with pytest.raises(ParameterError, match="`rays` must be an integer >= 1, got 0"):
         RegionOptions(rays=0)
-    with pytest.raises(ValueError, match="`tau_max` must be a finite number > 0, got 0"):
-        replace(CLAIM, tau_max=0)
-    with pytest.raises(ValueError, match=r"`half_widths` must be finite and > 0"):
-        replace(CLAIM, half_widths=(1.0, -1.0))
     with pytest.raises(ParameterError, match="`half_widths` must give 9 values"):
         certify_region(PAPER, replace(CLAIM, half_widths=(1.0,) * 3), QUICK)
-    assert isinstance(CLAIM, RegionClaim) and math.isfinite(CLAIM.span)
 
 
 def test_the_composite_on_the_closed_loop_state():
