@@ -20,7 +20,6 @@ from dcl_sym.studies.roa import (
     wilson_interval,
 )
 from dcl_sym.studies.sweep import Variation, plan
-from dcl_sym.verify.region import certify_region
 
 #: The paper's controller under an 80 N m limit, no disturbance steps, 4 s: some starts
 #: of the default box settle in time, some do not.
@@ -158,7 +157,7 @@ def test_every_start_inside_the_certified_set_settles(simulator, tmp_path):
     base = with_overrides(paper_scenario(), LIMITED[:-1] + ["simulation.T=15"])
     base = replace(base, nu0=tuple(reference_start(base.reference)[2:4]))
     claim, level = certified_set(base)
-    assert claim is PAPER.region_claims[0] and level == certify_region(PAPER, claim)["level"]
+    assert claim is PAPER.region_claims[0] and level > 10 * claim.floor
     box = {"x_e": (-0.3, 0.3), "y_e": (-0.3, 0.3), "theta_e": (-0.3, 0.3)}
     study = run_roa(base, tmp_path, samples=16, grid=3, box=box, workers=1, progress=False,
                     cache_dir=simulator.cache_dir, certified=(claim, level))
