@@ -1,18 +1,29 @@
 import csv
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from dcl_sym.cli import main
+from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.errors import SweepError
+from dcl_sym.sim.limits import reference_start
 from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
-from dcl_sym.studies.roa import BOX, parse_box, run_roa, wilson_interval
+from dcl_sym.studies.roa import (
+    BOX,
+    certified_set,
+    composite_at_starts,
+    parse_box,
+    run_roa,
+    wilson_interval,
+)
 from dcl_sym.studies.sweep import Variation, plan
 
 #: The paper's controller under an 80 N m limit, no disturbance steps, 4 s: some starts
 #: of the default box settle in time, some do not.
+PAPER = CONTROLLERS["paper"]
 LIMITED = ["actuators.tau_max=80", "disturbance.left.steps=[]",
            "disturbance.right.steps=[]", "simulation.T=4"]
 
@@ -136,3 +147,45 @@ def test_roa_command_prints_the_settled_fraction(simulator, tmp_path, capsys):
     assert summary["controller"] == "kanayama_pi" and summary["box"]["x_e"] == [-0.5, 0.5]
     assert main([*argv[:-1], str(tmp_path / "r2"), "--box", "x_e=1:0"]) == 2
     assert "`--box x_e` must be lo:hi with finite lo < hi, got '1:0'" in capsys.readouterr().err
+
+
+def test_every_start_inside_the_certified_set_settles(simulator, tmp_path):
+    # the paper's region claim (verify.region) at the level make verify reports, against
+    # the sampled study at its settings: 80 N m, the base disturbances, the figure-eight,
+    # the robot starting at the reference's velocity (inside the set the velocity error
+    # is small); a box of small errors, so that some starts are inside the set
+    base = with_overrides(paper_scenario(), LIMITED[:-1] + ["simulation.T=15"])
+    base = replace(base, nu0=tuple(reference_start(base.reference)[2:4]))
+    claim, level = certified_set(base)
+    assert claim is PAPER.region_claims[0] and level > 10 * claim.floor
+    box = {"x_e": (-0.3, 0.3), "y_e": (-0.3, 0.3), "theta_e": (-0.3, 0.3)}
+    study = run_roa(base, tmp_path, samples=16, grid=3, box=box, workers=1, progress=False,
+                    cache_dir=simulator.cache_dir, certified=(claim, level))
+    with open(tmp_path / "roa.csv") as f:
+        rows = [r for r in csv.DictReader(f) if r["part"] == "box"]
+    starts = [[float(r[k]) for k in ("x_e [m]", "y_e [m]", "theta_e [rad]")] for r in rows]
+    inside = composite_at_starts(base, claim, starts) < level
+    assert 0 < inside.sum() < len(rows)  # the check can fail: some starts are inside
+    assert all(r["settled"] == "1" for r, i in zip(rows, inside, strict=True) if i)
+    found = json.loads((tmp_path / "roa.json").read_text())["certified"]
+    assert found["inside"] == found["inside_settled"] == study.certified["inside"] == \
+        inside.sum()
+    middle = study.slices["y_theta"]
+    assert middle["W"].shape == (3, 3) and found["slices"]["y_theta"]["inside"] >= 1
+    assert found["slices"]["y_theta"]["inside"] == found["slices"]["y_theta"]["inside_settled"]
+
+
+@pytest.mark.parametrize(("setting", "message"), [
+    ("actuators.tau_max=60", "actuators.tau_max = 80"),
+    ("disturbance.left.base=10", "disturbance.left = 20, disturbance.right = 25 N m without steps"),
+    ("gains.k1=3", "the default robot, plant and gains"),
+    ("reference.name=circle", "reference.name = figure_eight"),
+])
+def test_the_certified_set_needs_the_claims_settings(setting, message):
+    base = with_overrides(paper_scenario(), LIMITED[:-1] + [setting])
+    with pytest.raises(SweepError, match=f"`--certified` needs the settings of `paper_region`: "
+                       f".*{message}"):
+        certified_set(base)
+    robust = with_overrides(paper_scenario(), ["controller.name=kanayama_pi"])
+    with pytest.raises(SweepError, match="controller `kanayama_pi` declares no region claim"):
+        certified_set(robust)
