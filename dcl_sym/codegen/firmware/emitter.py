@@ -233,11 +233,11 @@ def _state_parts(layout: StepLayout, common: dict[str, str]) -> dict[str, str | 
         "xc_max_valid": f" ||\n      !{name}_limits_valid(xc_max, {macro}_N_STATE, "
                         f"{common['max_real']})",
         "check_state": [f"  if ({_beyond('state->xc', 'cfg->xc_max', n_x, fabs)}) {{",
-                        f"    return {name}_state_status(state->xc, {macro}_N_STATE, "
-                        f"{macro}_NON_FINITE_INPUT);", "  }"],
+                        f"    return {name}_fail(out, {name}_state_status(state->xc, "
+                        f"{macro}_N_STATE, {macro}_NON_FINITE_INPUT));", "  }"],
         "check_advanced": [f"  if ({_beyond('xc_adv', 'cfg->xc_max', n_x, fabs)}) {{",
-                           f"    return {name}_state_status(xc_adv, {macro}_N_STATE, "
-                           f"{macro}_NUMERICAL_ERROR);", "  }"],
+                           f"    return {name}_fail(out, {name}_state_status(xc_adv, "
+                           f"{macro}_N_STATE, {macro}_NUMERICAL_ERROR));", "  }"],
         "xc_arg": "state->xc, ", "xc_adv_arg": ", xc_adv", "xu_arg": "xc_adv, ",
         "reset_declarations": ["  int i;"],
         "reset_state": [f"  for (i = 0; i < {macro}_N_STATE; ++i) state->xc[i] = "
@@ -286,7 +286,8 @@ def _source(layout: StepLayout, name: str, ctype: str, prog: Program,
                       for f in out_fields if f.kind == "real" and f.array]
         + [f"  out->{f.name} = {common['zero'] if f.kind == 'real' else '0u'};"
            for f in out_fields if not f.array],
-        body=prog.body, tail=prog.tail, init=["  " + line for line in prog.init],
+        body=prog.body, tail=prog.tail, law_fixed=prog.fixed,
+        init=["  " + line for line in prog.init],
         n_h=str(max(prog.n_hoisted, 1)), n_b=str(max(prog.n_body, 1)),
         excess_declarations=", excess, held_excess" if protected else "",
         held_declaration=", held" if protected else "",

@@ -70,7 +70,7 @@ def _power_of_two(value: float | None) -> bool:
 _KERNELS = {"float": ("sin_cos", "sin", "cos", "exp", "tanh"),
             "double": ("exp_f64", "tanh_f64")}
 _NEEDS = {"float": {"sin": ("sin_cos", "sin"), "cos": ("sin_cos", "cos"),
-                    "tanh": ("exp", "tanh")},
+                    "sin_cos": ("sin_cos",), "tanh": ("exp", "tanh")},
           "double": {"tanh": ("exp_f64", "tanh_f64")}}
 
 
@@ -129,11 +129,14 @@ def _split_function(layout: StepLayout) -> ca.Function:
 @dataclass(frozen=True)
 class Program:
     """The C pieces of one precision: the statements of init (hoisted), body and tail,
-    the sizes of ``h[]`` and ``b[]``, and the float kernels the statements call."""
+    those of the step writing the outputs the tail's state does not change (once, into
+    ``law``, whichever evaluation it holds), the sizes of ``h[]`` and ``b[]``, and the
+    float kernels the statements call."""
 
     init: list[str]
     body: list[str]
     tail: list[str]
+    fixed: list[str]
     n_hoisted: int
     n_body: int
     kernels: tuple[str, ...]
@@ -210,6 +213,23 @@ def _crossing(walk: _Walk) -> dict[int, dict[int, int]]:
     return crossing
 
 
+def _outside(value: str) -> str:
+    """A value of the tail as the step reads it (``h[]`` through the config)."""
+    return f"cfg->{value}" if value.startswith("h[") else value
+
+
+def _sin_cos_pairs(f: ca.Function, walk: _Walk) -> dict[int, tuple[int, int, int]]:
+    """The sines and cosines of one argument in one class, to be computed by one
+    reduction: the first instruction of each pair -> (sine, cosine, argument)."""
+    found: dict[tuple[int, int], dict[int, int]] = {}
+    for k, args in walk.operands.items():
+        op = f.instruction_id(k)
+        if op in (ca.OP_SIN, ca.OP_COS):
+            found.setdefault((args[0], walk.cls[k]), {})[op] = k
+    return {min(ks.values()): (ks[ca.OP_SIN], ks[ca.OP_COS], a)
+            for (a, _), ks in found.items() if len(ks) == 2}
+
+
 def program(layout: StepLayout, name: str, ctype: str) -> Program:
     """The C statements of ``layout``'s step in ``ctype``, its kernels prefixed by
     ``name`` (see the module doc)."""
@@ -235,7 +255,14 @@ def program(layout: StepLayout, name: str, ctype: str) -> Program:
             return f"w{a}"
         return f"h[{crossing[_HOIST][a]}]" if cls[a] == _HOIST else f"b[{crossing[_BODY][a]}]"
 
+    pairs = _sin_cos_pairs(f, walk) if "sin_cos" in _NEEDS[ctype] else {}
+    second = {k for sin, cos, _ in pairs.values() for k in (sin, cos)} - set(pairs)
+
     def render(k: int, where: int) -> str:
+        if k in pairs:
+            sin, cos, a = pairs[k]
+            return (f"  {ctype} w{sin}, w{cos};\n"
+                    f"  {m('sin_cos')}({ref(a, where)}, &w{sin}, &w{cos});")
         text = walk.code[k]
         for a in sorted(set(walk.operands.get(k, ())), reverse=True):
             text = text.replace(f"@{a}", ref(a, where))
@@ -243,7 +270,7 @@ def program(layout: StepLayout, name: str, ctype: str) -> Program:
 
     sections: dict[int, list[str]] = {_HOIST: [], _BODY: [], _TAIL: []}
     for k in sorted(cls):
-        if cls[k]:
+        if cls[k] and k not in second:
             sections[cls[k]].append(render(k, cls[k]))
     sections[_HOIST] += [f"  h[{j}] = w{a};" for a, j in crossing[_HOIST].items()]
     sections[_BODY] += [f"  b[{j}] = w{a};" for a, j in crossing[_BODY].items()]
@@ -251,12 +278,15 @@ def program(layout: StepLayout, name: str, ctype: str) -> Program:
                         for o, nz, a in walk.outputs if o == 0]
     names = [f.name_out(i) for i in range(f.n_out())]
     sections[_TAIL] += [f"  law->{names[o]}[{nz}] = {ref(a, _TAIL)};"
-                        for o, nz, a in walk.outputs if o > 0]
+                        for o, nz, a in walk.outputs if o > 0 and cls[a] == _TAIL]
+    fixed = [f"  law.{names[o]}[{nz}] = {_outside(ref(a, _TAIL))};"
+             for o, nz, a in walk.outputs if o > 0 and cls[a] != _TAIL]
     for i in range(f.n_out()):
         if not f.sparsity_out(i).is_dense():
             raise ValueError(f"output `{names[i]}` of the step must be dense")
-    wanted = {k for u in used for k in _NEEDS[ctype][u]}
-    return Program(sections[_HOIST], sections[_BODY], sections[_TAIL],
+    text = "\n".join(line for part in sections.values() for line in part)
+    wanted = {k for u in used if f"{name}_{u}(" in text for k in _NEEDS[ctype][u]}
+    return Program(sections[_HOIST], sections[_BODY], sections[_TAIL], fixed,
                    len(crossing[_HOIST]), len(crossing[_BODY]),
                    tuple(k for k in _KERNELS[ctype] if k in wanted))
 
