@@ -265,10 +265,13 @@ def _source(layout: StepLayout, name: str, ctype: str, prog: Program,
     words = sum(f.count for f in config if f.kind == "real") * (2 if ctype == "double" else 1)
     words += sum(f.count for f in config[:[f.name for f in config].index("check")]
                  if f.kind == "tag")
-    rest = words % 4
-    tail = [f"  memcpy(w, bytes + {16 * (words // 4)}u, {4 * rest}u);"] if rest else []
-    tail += ["  sum = ((sum << 5) | (sum >> 27)) + "
-             + " + ".join(f"w[{i}]" for i in range(rest)) + ";"] if rest else []
+    quads = words // 4
+    tail = [(16 * start, count) for start, count in
+            ((quads - quads % 2, 4 * (quads % 2)), (quads, words % 4)) if count]
+    tail_lines = [line for offset, count in tail for line in (
+        f"  memcpy(w, bytes + {offset}u, {4 * count}u);",
+        "  sum = ((sum << 5) | (sum >> 27)) + " + " + ".join(f"w[{i}]" for i in range(count))
+        + ";")]
     out_fields = fields["output"]
     return _render(
         "step.c.in", **common, **_state_parts(layout, common),
@@ -278,7 +281,7 @@ def _source(layout: StepLayout, name: str, ctype: str, prog: Program,
         beyond_inputs=" |\n      ".join(
             _beyond(f"in->{x}", f"cfg->{x}_max", n, common["fabs"])
             for x, n in (("q", 3), ("nu", 2), ("ref", len(layout.ref_names)))),
-        n_words=str(words), n_quads=str(words // 4), checksum_tail=tail,
+        n_words=str(words), n_pairs=str(quads // 2), checksum_tail=tail_lines,
         signs=", ".join(signs), dt_stable=_reals(layout.dt_stable, ctype),
         q_max=_reals(plausible.q_max, ctype), nu_max=_reals(plausible.nu_max, ctype),
         ref_max=_reals(plausible.ref_max, ctype), jump_max=literal(plausible.jump_max, ctype),

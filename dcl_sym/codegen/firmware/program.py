@@ -155,14 +155,19 @@ class _Walk:
 
 
 #: The split step's inputs: (C name, class); ``dt`` is a scalar, the others arrays.
+#: Entries of the step's inputs the body takes as scalars: the headings, as the step
+#: reduced them (the others are read in place from the caller's input).
+_ENTRY_NAMES = {("q", 2): "theta", ("ref", 2): "theta_r"}
 _STEP_INPUTS = (("q", _BODY), ("nu", _BODY), ("ref", _BODY), ("xc", _BODY), ("p", _HOIST),
                 ("dt", _BODY), ("xu", _TAIL))
 
 
-def _walk(f: ca.Function, ctype: str, m, inputs: Sequence[tuple[str, int]]) -> _Walk:
+def _walk(f: ca.Function, ctype: str, m, inputs: Sequence[tuple[str, int]],
+          entries: dict[tuple[str, int], str] | None = None) -> _Walk:
     """Classify and translate every instruction of ``f`` (math names through ``m``;
     input i is the C array ``inputs[i][0]`` of class ``inputs[i][1]``, a scalar if it
-    has one entry)."""
+    has one entry; ``entries`` names entries (array, index) read as scalars instead)."""
+    entries = entries or {}
     walk = _Walk({}, {}, {}, [])
     cls, code, operands = walk.cls, walk.code, walk.operands
     slot: dict[int, int] = {}  # work slot -> defining instruction
@@ -174,7 +179,8 @@ def _walk(f: ca.Function, ctype: str, m, inputs: Sequence[tuple[str, int]]) -> _
             continue
         if op == ca.OP_INPUT:
             array, cls[k] = inputs[ins[0]]
-            code[k] = array if f.numel_in(ins[0]) == 1 else f"{array}[{ins[1]}]"
+            code[k] = array if f.numel_in(ins[0]) == 1 else \
+                entries.get((array, ins[1]), f"{array}[{ins[1]}]")
         elif op == ca.OP_CONST:
             cls[k], constants[k] = 0, f.instruction_constant(k)
             code[k] = literal(constants[k], ctype)
@@ -245,7 +251,7 @@ def program(layout: StepLayout, name: str, ctype: str) -> Program:
             return f"{name}_{fn}"
         return math_function(fn, ctype)
 
-    walk = _walk(f, ctype, m, _STEP_INPUTS)
+    walk = _walk(f, ctype, m, _STEP_INPUTS, _ENTRY_NAMES)
     cls, crossing = walk.cls, _crossing(walk)
 
     def ref(a: int, where: int) -> str:
