@@ -12,10 +12,18 @@
 #error "dcl_controller_f32.c must not be built with -ffast-math or -ffinite-math-only: its guards test NaN and infinity"
 #endif
 
-const char dcl_controller_f32_version[] = "dcl_sym 0.1.0 dcl_controller_f32 sha256:a6361feb4097c3ee";
+const char dcl_controller_f32_version[] = "dcl_sym 0.1.0 dcl_controller_f32 sha256:477a0ddfbaeab634";
 
-/* sin(x) (cos_wanted = 0) or cos(x) (1), |x| <= 8192: x = j pi/2 + r, |r| <= pi/4. */
-static float dcl_controller_f32_sin_cos(float x, unsigned cos_wanted) {
+/* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
+ * functions elsewhere). */
+#if defined(__GNUC__)
+#define DCL_CONTROLLER_F32_COLD __attribute__((cold, noinline))
+#else
+#define DCL_CONTROLLER_F32_COLD
+#endif
+
+/* sin(x) and cos(x) of one reduction, |x| <= 8192: x = j pi/2 + r, |r| <= pi/4. */
+static void dcl_controller_f32_sin_cos(float x, float *sin_x, float *cos_x) {
   const float k = x * 0.636619772f;
   const long j = (long)(k + (k >= 0.0f ? 0.5f : -0.5f));
   const float fj = (float)j;
@@ -25,25 +33,23 @@ static float dcl_controller_f32_sin_cos(float x, unsigned cos_wanted) {
       + r;
   const float c = ((2.443315711809948e-5f * z - 1.388731625493765e-3f) * z
       + 4.166664568298827e-2f) * z * z - 0.5f * z + 1.0f;
-  const unsigned long quadrant = (unsigned long)j + cos_wanted;
-  const float v = (quadrant & 1u) ? c : s;
-  return (quadrant & 2u) ? -v : v;
+  const unsigned long quadrant = (unsigned long)j;
+  const float v_sin = (quadrant & 1u) ? c : s, v_cos = (quadrant & 1u) ? s : c;
+  *sin_x = (quadrant & 2u) ? -v_sin : v_sin;
+  *cos_x = ((quadrant + 1u) & 2u) ? -v_cos : v_cos;
 }
 
-static float dcl_controller_f32_sin(float x) { return dcl_controller_f32_sin_cos(x, 0u); }
-
-static float dcl_controller_f32_cos(float x) { return dcl_controller_f32_sin_cos(x, 1u); }
-
-/* exp(x), 0 <= x <= 18: x = n ln 2 + r, exp(r) by a polynomial, 2^n from its bits. */
+/* exp(x), 0 <= x <= 18: x = n ln 2 + r, exp(r) = 1 + r + r^2 P(r), P of degree 4 minimax for
+ * the relative error of exp on |r| <= ln 2 / 2 (below 1e-8 in exact arithmetic), 2^n from
+ * its bits. */
 static float dcl_controller_f32_exp(float x) {
   const long n = (long)(x * 1.44269504f + 0.5f);
   const float fn = (float)n;
   const float r = (x - fn * 0.693359375f) + fn * 2.12194440e-4f;
   union { float f; uint32_t u; } scale;
   scale.u = (uint32_t)(n + 127) << 23;
-  return ((((((1.9875691500e-4f * r + 1.3981999507e-3f) * r + 8.3334519073e-3f) * r
-      + 4.1665795894e-2f) * r + 1.6666665459e-1f) * r + 5.0000001201e-1f) * (r * r) + r
-      + 1.0f) * scale.f;
+  return (((((1.3875768054e-3f * r + 8.3728805184e-3f) * r + 4.1667684913e-2f) * r
+      + 1.6666477919e-1f) * r + 4.9999994040e-1f) * (r * r) + r + 1.0f) * scale.f;
 }
 
 /* tanh(x) = sign(x) (1 - 2 / (exp(2|x|) + 1)) up to |x| = 9, +-1 beyond (where tanh
@@ -88,19 +94,22 @@ static unsigned dcl_controller_f32_limits_valid(const float *limit, int n, float
 
 /* The checksum of the config: its 42 words before cfg->check, four at a time:
  * sum = rotl(sum, 5) + w0 + w1 + w2 + w3 (a change of any one word changes it, each
- * step afterwards being a bijection of sum). */
+ * step afterwards being a bijection of sum); two such steps per loop iteration. */
 typedef char dcl_controller_f32_words_checked[offsetof(dcl_controller_f32_config, check) == 42u * 4u ? 1 : -1];
 
 static uint32_t dcl_controller_f32_checksum(const dcl_controller_f32_config *cfg) {
   const unsigned char *bytes = (const unsigned char *)cfg;
   uint32_t sum = 2166136261u, w[4];
-  unsigned i;
-  for (i = 0u; i < 10u; ++i) {
-    memcpy(&w[0], bytes + 16u * i, 4u);
-    memcpy(&w[1], bytes + 16u * i + 4u, 4u);
-    memcpy(&w[2], bytes + 16u * i + 8u, 4u);
-    memcpy(&w[3], bytes + 16u * i + 12u, 4u);
-    sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2] + w[3];
+  unsigned i, k;
+  for (i = 0u; i < 5u; ++i) {
+    for (k = 0u; k < 2u; ++k) {
+      const unsigned char *at = bytes + 32u * i + 16u * k;
+      memcpy(&w[0], at, 4u);
+      memcpy(&w[1], at + 4u, 4u);
+      memcpy(&w[2], at + 8u, 4u);
+      memcpy(&w[3], at + 12u, 4u);
+      sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2] + w[3];
+    }
   }
   memcpy(w, bytes + 160u, 8u);
   sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1];
@@ -162,7 +171,8 @@ static float dcl_controller_f32_fraction(const float held[2], const float adv[2]
   return alpha > 0.0f ? alpha : 0.0f;
 }
 
-static void dcl_controller_f32_safe(dcl_controller_f32_output *out) {
+/* The output of an error: zero torque (the motors coast); returns the status. */
+static int dcl_controller_f32_fail(dcl_controller_f32_output *out, int status) {
   int i;
   for (i = 0; i < 2; ++i) out->tau[i] = 0.0f;
   for (i = 0; i < 2; ++i) out->tau_demand[i] = 0.0f;
@@ -172,20 +182,25 @@ static void dcl_controller_f32_safe(dcl_controller_f32_output *out) {
   out->theta_e = 0.0f;
   out->saturated = 0u;
   out->held = 0u;
+  return status;
 }
 
-static void dcl_controller_f32_body(const float *h, const float *q, const float *nu,
-    const float *ref, const float *xc, float dt, float *b, float *xc_adv) {
-  (void)h; (void)q; (void)nu; (void)ref; (void)xc; (void)dt; (void)b;
+/* The law's per-call part; the headings theta (of q) and theta_r (of ref) as the step
+ * reduced them, the other entries read in place. */
+static void dcl_controller_f32_body(const float *h, const float *q, float theta,
+    const float *nu, const float *ref, float theta_r, const float *xc, float dt,
+    float *b, float *xc_adv) {
+  (void)h; (void)q; (void)theta; (void)nu; (void)ref; (void)theta_r; (void)xc; (void)dt;
+  (void)b;
   const float w0 = xc[0];
   const float w1 = dt;
-  const float w2 = q[2];
-  const float w3 = dcl_controller_f32_cos(w2);
+  const float w2 = theta;
+  float w8, w3;
+  dcl_controller_f32_sin_cos(w2, &w8, &w3);
   const float w4 = ref[1];
   const float w5 = q[1];
   const float w6 = w4 - w5;
   const float w7 = w3 * w6;
-  const float w8 = dcl_controller_f32_sin(w2);
   const float w9 = ref[0];
   const float w10 = q[0];
   const float w11 = w9 - w10;
@@ -196,13 +211,13 @@ static void dcl_controller_f32_body(const float *h, const float *q, const float 
   const float w16 = w15 + w15;
   const float w18 = w16 * h[0];
   const float w19 = w18 * w13;
-  const float w20 = ref[2];
+  const float w20 = theta_r;
   const float w21 = w20 - w2;
   const float w23 = w21 * 0.5f;
-  const float w24 = dcl_controller_f32_cos(w23);
+  float w28, w24;
+  dcl_controller_f32_sin_cos(w23, &w28, &w24);
   const float w25 = w19 * w24;
   const float w26 = w14 + w25;
-  const float w28 = dcl_controller_f32_sin(w23);
   const float w29 = h[1] * w28;
   const float w30 = w26 + w29;
   const float w31 = w13 * w30;
@@ -495,7 +510,7 @@ static void dcl_controller_f32_body(const float *h, const float *q, const float 
 
 static void dcl_controller_f32_tail(const float *h, const float *b, const float *xu,
     dcl_controller_f32_law *law) {
-  (void)h; (void)b; (void)xu;
+  (void)h; (void)b; (void)law; (void)xu;
   const float w161 = xu[0];
   const float w162 = h[4] * w161;
   const float w163 = b[0] + w162;
@@ -534,11 +549,6 @@ static void dcl_controller_f32_tail(const float *h, const float *b, const float 
   const float w388 = w367 + w385;
   law->tau[0] = w386;
   law->tau[1] = w388;
-  law->q_e[0] = b[8];
-  law->q_e[1] = b[9];
-  law->q_e[2] = b[10];
-  law->nu_c[0] = b[11];
-  law->nu_c[1] = b[12];
   law->s[0] = w163;
   law->s[1] = w371;
 }
@@ -705,7 +715,7 @@ int dcl_controller_f32_reset(dcl_controller_f32_state *state) {
 
 /* The status of an input beyond its limits: the first of non-finite, dt, heading,
  * implausible. */
-static int dcl_controller_f32_input_status(const dcl_controller_f32_config *cfg, const dcl_controller_f32_input *in) {
+static DCL_CONTROLLER_F32_COLD int dcl_controller_f32_input_status(const dcl_controller_f32_config *cfg, const dcl_controller_f32_input *in) {
   if (!isfinite(dcl_controller_f32_sum0(in->q, 3) + dcl_controller_f32_sum0(in->nu, 2) +
       dcl_controller_f32_sum0(in->ref, DCL_CONTROLLER_F32_N_REF) + in->dt * 0.0f)) {
     return DCL_CONTROLLER_F32_NON_FINITE_INPUT;
@@ -719,24 +729,25 @@ static int dcl_controller_f32_input_status(const dcl_controller_f32_config *cfg,
 
 /* The status of a state beyond its bounds: non-finite (the stored state: an input),
  * else out of range. */
-static int dcl_controller_f32_state_status(const float *x, int n, int non_finite) {
+static DCL_CONTROLLER_F32_COLD int dcl_controller_f32_state_status(const float *x, int n, int non_finite) {
   return isfinite(dcl_controller_f32_sum0(x, n)) ? DCL_CONTROLLER_F32_STATE_OUT_OF_RANGE : non_finite;
 }
 
 int dcl_controller_f32_step(const dcl_controller_f32_config *cfg, dcl_controller_f32_state *state,
     const dcl_controller_f32_input *in, dcl_controller_f32_output *out) {
-  float q[3], ref[DCL_CONTROLLER_F32_N_REF], xc_adv[DCL_CONTROLLER_F32_N_STATE], xu[DCL_CONTROLLER_F32_N_STATE], b[13];
-  float theta_e, change, excess, held_excess;
+  float xc_adv[DCL_CONTROLLER_F32_N_STATE], xu[DCL_CONTROLLER_F32_N_STATE], b[13];
+  float theta, theta_e, change, excess, held_excess;
   dcl_controller_f32_law law, held;
   unsigned hold = 0u, saturated = 0u;
   int i, status;
   if (out == NULL) return DCL_CONTROLLER_F32_NULL_POINTER;
-  dcl_controller_f32_safe(out);
-  if (cfg == NULL || state == NULL || in == NULL) return DCL_CONTROLLER_F32_NULL_POINTER;
+  if (cfg == NULL || state == NULL || in == NULL) {
+    return dcl_controller_f32_fail(out, DCL_CONTROLLER_F32_NULL_POINTER);
+  }
   status = dcl_controller_f32_unsealed(cfg);
-  if (status != DCL_CONTROLLER_F32_OK) return status;
+  if (status != DCL_CONTROLLER_F32_OK) return dcl_controller_f32_fail(out, status);
   if (state->tag != 0x52535430u && state->tag != 0x52554E31u) {
-    return DCL_CONTROLLER_F32_STATE_NOT_RESET;
+    return dcl_controller_f32_fail(out, DCL_CONTROLLER_F32_STATE_NOT_RESET);
   }
   /* one comparison per input: NaN fails it too (then classified) */
   if (!(fabsf(in->q[0]) <= cfg->q_max[0]) |
@@ -754,29 +765,30 @@ int dcl_controller_f32_step(const dcl_controller_f32_config *cfg, dcl_controller
       !(fabsf(in->ref[7]) <= cfg->ref_max[7]) |
       !(fabsf(in->ref[8]) <= cfg->ref_max[8]) |
       !(in->dt >= 0.0f && in->dt <= cfg->dt_max)) {
-    return dcl_controller_f32_input_status(cfg, in);
+    return dcl_controller_f32_fail(out, dcl_controller_f32_input_status(cfg, in));
   }
   if (!(fabsf(state->xc[0]) <= cfg->xc_max[0]) |
       !(fabsf(state->xc[1]) <= cfg->xc_max[1]) |
       !(fabsf(state->xc[2]) <= cfg->xc_max[2]) |
       !(fabsf(state->xc[3]) <= cfg->xc_max[3])) {
-    return dcl_controller_f32_state_status(state->xc, DCL_CONTROLLER_F32_N_STATE, DCL_CONTROLLER_F32_NON_FINITE_INPUT);
+    return dcl_controller_f32_fail(out, dcl_controller_f32_state_status(state->xc, DCL_CONTROLLER_F32_N_STATE, DCL_CONTROLLER_F32_NON_FINITE_INPUT));
   }
   if (!(fabsf(state->theta_e) <= DCL_CONTROLLER_F32_HEADING_MAX)) {
-    return dcl_controller_f32_state_status(&state->theta_e, 1, DCL_CONTROLLER_F32_NON_FINITE_INPUT);
+    return dcl_controller_f32_fail(out, dcl_controller_f32_state_status(&state->theta_e, 1,
+                                                  DCL_CONTROLLER_F32_NON_FINITE_INPUT));
   }
   /* heading: theta on (-pi, pi], theta_e continuous, the law's period taken out */
-  for (i = 0; i < 3; ++i) q[i] = in->q[i];
-  for (i = 0; i < DCL_CONTROLLER_F32_N_REF; ++i) ref[i] = in->ref[i];
-  q[2] = dcl_controller_f32_reduce(in->q[2], 0.15915494f, 1.0f);
+  theta = dcl_controller_f32_reduce(in->q[2], 0.15915494f, 1.0f);
   change = dcl_controller_f32_reduce((in->ref[2] - in->q[2]) - state->theta_e, 0.15915494f, 1.0f);
   if (state->tag == 0x52554E31u && fabsf(change) > cfg->jump_max) {
-    return DCL_CONTROLLER_F32_IMPLAUSIBLE_INPUT;
+    return dcl_controller_f32_fail(out, DCL_CONTROLLER_F32_IMPLAUSIBLE_INPUT);
   }
   theta_e = state->theta_e + change;
-  if (fabsf(theta_e) > DCL_CONTROLLER_F32_HEADING_MAX) return DCL_CONTROLLER_F32_HEADING_OUT_OF_RANGE;
-  ref[2] = q[2] + dcl_controller_f32_reduce(theta_e, 0.07957747f, 2.0f);
-  dcl_controller_f32_body(cfg->h, q, in->nu, ref, state->xc, in->dt, b, xc_adv);
+  if (fabsf(theta_e) > DCL_CONTROLLER_F32_HEADING_MAX) {
+    return dcl_controller_f32_fail(out, DCL_CONTROLLER_F32_HEADING_OUT_OF_RANGE);
+  }
+  dcl_controller_f32_body(cfg->h, in->q, theta, in->nu, in->ref, theta + dcl_controller_f32_reduce(theta_e, 0.07957747f, 2.0f), state->xc, in->dt,
+      b, xc_adv);
   dcl_controller_f32_tail(cfg->h, b, xc_adv, &law);
   /* anti-windup: hold the integrators when that lowers the excess over the limits */
   excess = dcl_controller_f32_excess(law.tau, cfg->tau_max);
@@ -807,14 +819,19 @@ int dcl_controller_f32_step(const dcl_controller_f32_config *cfg, dcl_controller
       hold = 1u;
     }
   }
+  law.q_e[0] = b[8];
+  law.q_e[1] = b[9];
+  law.q_e[2] = b[10];
+  law.nu_c[0] = b[11];
+  law.nu_c[1] = b[12];
   if (!isfinite(dcl_controller_f32_sum0(law.tau, 2) + dcl_controller_f32_sum0(law.q_e, 3) + dcl_controller_f32_sum0(law.nu_c, 2) + dcl_controller_f32_sum0(law.s, 2))) {
-    return DCL_CONTROLLER_F32_NUMERICAL_ERROR;
+    return dcl_controller_f32_fail(out, DCL_CONTROLLER_F32_NUMERICAL_ERROR);
   }
   if (!(fabsf(xc_adv[0]) <= cfg->xc_max[0]) |
       !(fabsf(xc_adv[1]) <= cfg->xc_max[1]) |
       !(fabsf(xc_adv[2]) <= cfg->xc_max[2]) |
       !(fabsf(xc_adv[3]) <= cfg->xc_max[3])) {
-    return dcl_controller_f32_state_status(xc_adv, DCL_CONTROLLER_F32_N_STATE, DCL_CONTROLLER_F32_NUMERICAL_ERROR);
+    return dcl_controller_f32_fail(out, dcl_controller_f32_state_status(xc_adv, DCL_CONTROLLER_F32_N_STATE, DCL_CONTROLLER_F32_NUMERICAL_ERROR));
   }
   for (i = 0; i < 2; ++i) {
     const float limit = cfg->tau_max[i];

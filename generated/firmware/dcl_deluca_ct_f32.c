@@ -12,10 +12,18 @@
 #error "dcl_deluca_ct_f32.c must not be built with -ffast-math or -ffinite-math-only: its guards test NaN and infinity"
 #endif
 
-const char dcl_deluca_ct_f32_version[] = "dcl_sym 0.1.0 dcl_deluca_ct_f32 sha256:778cf25b16c81416";
+const char dcl_deluca_ct_f32_version[] = "dcl_sym 0.1.0 dcl_deluca_ct_f32 sha256:693329cf3fb4239b";
 
-/* sin(x) (cos_wanted = 0) or cos(x) (1), |x| <= 8192: x = j pi/2 + r, |r| <= pi/4. */
-static float dcl_deluca_ct_f32_sin_cos(float x, unsigned cos_wanted) {
+/* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
+ * functions elsewhere). */
+#if defined(__GNUC__)
+#define DCL_DELUCA_CT_F32_COLD __attribute__((cold, noinline))
+#else
+#define DCL_DELUCA_CT_F32_COLD
+#endif
+
+/* sin(x) and cos(x) of one reduction, |x| <= 8192: x = j pi/2 + r, |r| <= pi/4. */
+static void dcl_deluca_ct_f32_sin_cos(float x, float *sin_x, float *cos_x) {
   const float k = x * 0.636619772f;
   const long j = (long)(k + (k >= 0.0f ? 0.5f : -0.5f));
   const float fj = (float)j;
@@ -25,14 +33,11 @@ static float dcl_deluca_ct_f32_sin_cos(float x, unsigned cos_wanted) {
       + r;
   const float c = ((2.443315711809948e-5f * z - 1.388731625493765e-3f) * z
       + 4.166664568298827e-2f) * z * z - 0.5f * z + 1.0f;
-  const unsigned long quadrant = (unsigned long)j + cos_wanted;
-  const float v = (quadrant & 1u) ? c : s;
-  return (quadrant & 2u) ? -v : v;
+  const unsigned long quadrant = (unsigned long)j;
+  const float v_sin = (quadrant & 1u) ? c : s, v_cos = (quadrant & 1u) ? s : c;
+  *sin_x = (quadrant & 2u) ? -v_sin : v_sin;
+  *cos_x = ((quadrant + 1u) & 2u) ? -v_cos : v_cos;
 }
-
-static float dcl_deluca_ct_f32_sin(float x) { return dcl_deluca_ct_f32_sin_cos(x, 0u); }
-
-static float dcl_deluca_ct_f32_cos(float x) { return dcl_deluca_ct_f32_sin_cos(x, 1u); }
 
 /* The law's outputs, before the limits. */
 typedef struct {
@@ -66,20 +71,25 @@ static unsigned dcl_deluca_ct_f32_limits_valid(const float *limit, int n, float 
 
 /* The checksum of the config: its 30 words before cfg->check, four at a time:
  * sum = rotl(sum, 5) + w0 + w1 + w2 + w3 (a change of any one word changes it, each
- * step afterwards being a bijection of sum). */
+ * step afterwards being a bijection of sum); two such steps per loop iteration. */
 typedef char dcl_deluca_ct_f32_words_checked[offsetof(dcl_deluca_ct_f32_config, check) == 30u * 4u ? 1 : -1];
 
 static uint32_t dcl_deluca_ct_f32_checksum(const dcl_deluca_ct_f32_config *cfg) {
   const unsigned char *bytes = (const unsigned char *)cfg;
   uint32_t sum = 2166136261u, w[4];
-  unsigned i;
-  for (i = 0u; i < 7u; ++i) {
-    memcpy(&w[0], bytes + 16u * i, 4u);
-    memcpy(&w[1], bytes + 16u * i + 4u, 4u);
-    memcpy(&w[2], bytes + 16u * i + 8u, 4u);
-    memcpy(&w[3], bytes + 16u * i + 12u, 4u);
-    sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2] + w[3];
+  unsigned i, k;
+  for (i = 0u; i < 3u; ++i) {
+    for (k = 0u; k < 2u; ++k) {
+      const unsigned char *at = bytes + 32u * i + 16u * k;
+      memcpy(&w[0], at, 4u);
+      memcpy(&w[1], at + 4u, 4u);
+      memcpy(&w[2], at + 8u, 4u);
+      memcpy(&w[3], at + 12u, 4u);
+      sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2] + w[3];
+    }
   }
+  memcpy(w, bytes + 96u, 16u);
+  sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2] + w[3];
   memcpy(w, bytes + 112u, 8u);
   sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1];
   return sum;
@@ -105,7 +115,8 @@ static float dcl_deluca_ct_f32_reduce(float x, float inv_period, float turns) {
   return (x - n * 6.28125f) - n * 0.0019353072f;
 }
 
-static void dcl_deluca_ct_f32_safe(dcl_deluca_ct_f32_output *out) {
+/* The output of an error: zero torque (the motors coast); returns the status. */
+static int dcl_deluca_ct_f32_fail(dcl_deluca_ct_f32_output *out, int status) {
   int i;
   for (i = 0; i < 2; ++i) out->tau[i] = 0.0f;
   for (i = 0; i < 2; ++i) out->tau_demand[i] = 0.0f;
@@ -115,18 +126,23 @@ static void dcl_deluca_ct_f32_safe(dcl_deluca_ct_f32_output *out) {
   out->theta_e = 0.0f;
   out->saturated = 0u;
   out->held = 0u;
+  return status;
 }
 
-static void dcl_deluca_ct_f32_body(const float *h, const float *q, const float *nu,
-    const float *ref, float dt, float *b) {
-  (void)h; (void)q; (void)nu; (void)ref; (void)dt; (void)b;
-  const float w9 = q[2];
-  const float w10 = dcl_deluca_ct_f32_cos(w9);
+/* The law's per-call part; the headings theta (of q) and theta_r (of ref) as the step
+ * reduced them, the other entries read in place. */
+static void dcl_deluca_ct_f32_body(const float *h, const float *q, float theta,
+    const float *nu, const float *ref, float theta_r, float dt,
+    float *b) {
+  (void)h; (void)q; (void)theta; (void)nu; (void)ref; (void)theta_r; (void)dt;
+  (void)b;
+  const float w9 = theta;
+  float w15, w10;
+  dcl_deluca_ct_f32_sin_cos(w9, &w15, &w10);
   const float w11 = ref[1];
   const float w12 = q[1];
   const float w13 = w11 - w12;
   const float w14 = w10 * w13;
-  const float w15 = dcl_deluca_ct_f32_sin(w9);
   const float w16 = ref[0];
   const float w17 = q[0];
   const float w18 = w16 - w17;
@@ -136,10 +152,11 @@ static void dcl_deluca_ct_f32_body(const float *h, const float *q, const float *
   const float w22 = w20 * w21;
   const float w23 = nu[0];
   const float w24 = w22 - w23;
-  const float w26 = ref[2];
+  const float w26 = theta_r;
   const float w27 = w26 - w9;
   const float w29 = w27 * 0.5f;
-  const float w30 = dcl_deluca_ct_f32_sin(w29);
+  float w30, w38;
+  dcl_deluca_ct_f32_sin_cos(w29, &w30, &w38);
   const float w31 = w30 + w30;
   const float w32 = w31 * w30;
   const float w33 = 1.0f - w32;
@@ -147,7 +164,6 @@ static void dcl_deluca_ct_f32_body(const float *h, const float *q, const float *
   const float w35 = w33 * w34;
   const float w36 = w24 + w35;
   const float w37 = h[0] * w36;
-  const float w38 = dcl_deluca_ct_f32_cos(w29);
   const float w39 = w31 * w38;
   const float w40 = ref[4];
   const float w41 = w40 - w21;
@@ -243,16 +259,7 @@ static void dcl_deluca_ct_f32_body(const float *h, const float *q, const float *
 
 static void dcl_deluca_ct_f32_tail(const float *h, const float *b,
     dcl_deluca_ct_f32_law *law) {
-  (void)h; (void)b;
-  law->tau[0] = b[0];
-  law->tau[1] = b[1];
-  law->q_e[0] = b[2];
-  law->q_e[1] = b[3];
-  law->q_e[2] = b[4];
-  law->nu_c[0] = b[5];
-  law->nu_c[1] = b[6];
-  law->e_nu[0] = b[7];
-  law->e_nu[1] = b[8];
+  (void)h; (void)b; (void)law;
 }
 
 int dcl_deluca_ct_f32_init(const float p[DCL_DELUCA_CT_F32_N_PARAMS], const float tau_max[2], float dt_max,
@@ -384,7 +391,7 @@ int dcl_deluca_ct_f32_reset(dcl_deluca_ct_f32_state *state) {
 
 /* The status of an input beyond its limits: the first of non-finite, dt, heading,
  * implausible. */
-static int dcl_deluca_ct_f32_input_status(const dcl_deluca_ct_f32_config *cfg, const dcl_deluca_ct_f32_input *in) {
+static DCL_DELUCA_CT_F32_COLD int dcl_deluca_ct_f32_input_status(const dcl_deluca_ct_f32_config *cfg, const dcl_deluca_ct_f32_input *in) {
   if (!isfinite(dcl_deluca_ct_f32_sum0(in->q, 3) + dcl_deluca_ct_f32_sum0(in->nu, 2) +
       dcl_deluca_ct_f32_sum0(in->ref, DCL_DELUCA_CT_F32_N_REF) + in->dt * 0.0f)) {
     return DCL_DELUCA_CT_F32_NON_FINITE_INPUT;
@@ -398,24 +405,25 @@ static int dcl_deluca_ct_f32_input_status(const dcl_deluca_ct_f32_config *cfg, c
 
 /* The status of a state beyond its bounds: non-finite (the stored state: an input),
  * else out of range. */
-static int dcl_deluca_ct_f32_state_status(const float *x, int n, int non_finite) {
+static DCL_DELUCA_CT_F32_COLD int dcl_deluca_ct_f32_state_status(const float *x, int n, int non_finite) {
   return isfinite(dcl_deluca_ct_f32_sum0(x, n)) ? DCL_DELUCA_CT_F32_STATE_OUT_OF_RANGE : non_finite;
 }
 
 int dcl_deluca_ct_f32_step(const dcl_deluca_ct_f32_config *cfg, dcl_deluca_ct_f32_state *state,
     const dcl_deluca_ct_f32_input *in, dcl_deluca_ct_f32_output *out) {
-  float q[3], ref[DCL_DELUCA_CT_F32_N_REF], b[9];
-  float theta_e, change;
+  float b[9];
+  float theta, theta_e, change;
   dcl_deluca_ct_f32_law law;
   unsigned saturated = 0u;
   int i, status;
   if (out == NULL) return DCL_DELUCA_CT_F32_NULL_POINTER;
-  dcl_deluca_ct_f32_safe(out);
-  if (cfg == NULL || state == NULL || in == NULL) return DCL_DELUCA_CT_F32_NULL_POINTER;
+  if (cfg == NULL || state == NULL || in == NULL) {
+    return dcl_deluca_ct_f32_fail(out, DCL_DELUCA_CT_F32_NULL_POINTER);
+  }
   status = dcl_deluca_ct_f32_unsealed(cfg);
-  if (status != DCL_DELUCA_CT_F32_OK) return status;
+  if (status != DCL_DELUCA_CT_F32_OK) return dcl_deluca_ct_f32_fail(out, status);
   if (state->tag != 0x52535430u && state->tag != 0x52554E31u) {
-    return DCL_DELUCA_CT_F32_STATE_NOT_RESET;
+    return dcl_deluca_ct_f32_fail(out, DCL_DELUCA_CT_F32_STATE_NOT_RESET);
   }
   /* one comparison per input: NaN fails it too (then classified) */
   if (!(fabsf(in->q[0]) <= cfg->q_max[0]) |
@@ -433,26 +441,36 @@ int dcl_deluca_ct_f32_step(const dcl_deluca_ct_f32_config *cfg, dcl_deluca_ct_f3
       !(fabsf(in->ref[7]) <= cfg->ref_max[7]) |
       !(fabsf(in->ref[8]) <= cfg->ref_max[8]) |
       !(in->dt >= 0.0f && in->dt <= cfg->dt_max)) {
-    return dcl_deluca_ct_f32_input_status(cfg, in);
+    return dcl_deluca_ct_f32_fail(out, dcl_deluca_ct_f32_input_status(cfg, in));
   }
   if (!(fabsf(state->theta_e) <= DCL_DELUCA_CT_F32_HEADING_MAX)) {
-    return dcl_deluca_ct_f32_state_status(&state->theta_e, 1, DCL_DELUCA_CT_F32_NON_FINITE_INPUT);
+    return dcl_deluca_ct_f32_fail(out, dcl_deluca_ct_f32_state_status(&state->theta_e, 1,
+                                                  DCL_DELUCA_CT_F32_NON_FINITE_INPUT));
   }
   /* heading: theta on (-pi, pi], theta_e continuous, the law's period taken out */
-  for (i = 0; i < 3; ++i) q[i] = in->q[i];
-  for (i = 0; i < DCL_DELUCA_CT_F32_N_REF; ++i) ref[i] = in->ref[i];
-  q[2] = dcl_deluca_ct_f32_reduce(in->q[2], 0.15915494f, 1.0f);
+  theta = dcl_deluca_ct_f32_reduce(in->q[2], 0.15915494f, 1.0f);
   change = dcl_deluca_ct_f32_reduce((in->ref[2] - in->q[2]) - state->theta_e, 0.15915494f, 1.0f);
   if (state->tag == 0x52554E31u && fabsf(change) > cfg->jump_max) {
-    return DCL_DELUCA_CT_F32_IMPLAUSIBLE_INPUT;
+    return dcl_deluca_ct_f32_fail(out, DCL_DELUCA_CT_F32_IMPLAUSIBLE_INPUT);
   }
   theta_e = state->theta_e + change;
-  if (fabsf(theta_e) > DCL_DELUCA_CT_F32_HEADING_MAX) return DCL_DELUCA_CT_F32_HEADING_OUT_OF_RANGE;
-  ref[2] = q[2] + dcl_deluca_ct_f32_reduce(theta_e, 0.15915494f, 1.0f);
-  dcl_deluca_ct_f32_body(cfg->h, q, in->nu, ref, in->dt, b);
+  if (fabsf(theta_e) > DCL_DELUCA_CT_F32_HEADING_MAX) {
+    return dcl_deluca_ct_f32_fail(out, DCL_DELUCA_CT_F32_HEADING_OUT_OF_RANGE);
+  }
+  dcl_deluca_ct_f32_body(cfg->h, in->q, theta, in->nu, in->ref, theta + dcl_deluca_ct_f32_reduce(theta_e, 0.15915494f, 1.0f), in->dt,
+      b);
   dcl_deluca_ct_f32_tail(cfg->h, b, &law);
+  law.tau[0] = b[0];
+  law.tau[1] = b[1];
+  law.q_e[0] = b[2];
+  law.q_e[1] = b[3];
+  law.q_e[2] = b[4];
+  law.nu_c[0] = b[5];
+  law.nu_c[1] = b[6];
+  law.e_nu[0] = b[7];
+  law.e_nu[1] = b[8];
   if (!isfinite(dcl_deluca_ct_f32_sum0(law.tau, 2) + dcl_deluca_ct_f32_sum0(law.q_e, 3) + dcl_deluca_ct_f32_sum0(law.nu_c, 2) + dcl_deluca_ct_f32_sum0(law.e_nu, 2))) {
-    return DCL_DELUCA_CT_F32_NUMERICAL_ERROR;
+    return dcl_deluca_ct_f32_fail(out, DCL_DELUCA_CT_F32_NUMERICAL_ERROR);
   }
   for (i = 0; i < 2; ++i) {
     const float limit = cfg->tau_max[i];

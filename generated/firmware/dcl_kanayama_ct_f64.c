@@ -12,7 +12,15 @@
 #error "dcl_kanayama_ct_f64.c must not be built with -ffast-math or -ffinite-math-only: its guards test NaN and infinity"
 #endif
 
-const char dcl_kanayama_ct_f64_version[] = "dcl_sym 0.1.0 dcl_kanayama_ct_f64 sha256:f891a47aaa3483a0";
+const char dcl_kanayama_ct_f64_version[] = "dcl_sym 0.1.0 dcl_kanayama_ct_f64 sha256:56d05dcd27876eaa";
+
+/* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
+ * functions elsewhere). */
+#if defined(__GNUC__)
+#define DCL_KANAYAMA_CT_F64_COLD __attribute__((cold, noinline))
+#else
+#define DCL_KANAYAMA_CT_F64_COLD
+#endif
 
 /* The law's outputs, before the limits. */
 typedef struct {
@@ -46,19 +54,22 @@ static unsigned dcl_kanayama_ct_f64_limits_valid(const double *limit, int n, dou
 
 /* The checksum of the config: its 59 words before cfg->check, four at a time:
  * sum = rotl(sum, 5) + w0 + w1 + w2 + w3 (a change of any one word changes it, each
- * step afterwards being a bijection of sum). */
+ * step afterwards being a bijection of sum); two such steps per loop iteration. */
 typedef char dcl_kanayama_ct_f64_words_checked[offsetof(dcl_kanayama_ct_f64_config, check) == 59u * 4u ? 1 : -1];
 
 static uint32_t dcl_kanayama_ct_f64_checksum(const dcl_kanayama_ct_f64_config *cfg) {
   const unsigned char *bytes = (const unsigned char *)cfg;
   uint32_t sum = 2166136261u, w[4];
-  unsigned i;
-  for (i = 0u; i < 14u; ++i) {
-    memcpy(&w[0], bytes + 16u * i, 4u);
-    memcpy(&w[1], bytes + 16u * i + 4u, 4u);
-    memcpy(&w[2], bytes + 16u * i + 8u, 4u);
-    memcpy(&w[3], bytes + 16u * i + 12u, 4u);
-    sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2] + w[3];
+  unsigned i, k;
+  for (i = 0u; i < 7u; ++i) {
+    for (k = 0u; k < 2u; ++k) {
+      const unsigned char *at = bytes + 32u * i + 16u * k;
+      memcpy(&w[0], at, 4u);
+      memcpy(&w[1], at + 4u, 4u);
+      memcpy(&w[2], at + 8u, 4u);
+      memcpy(&w[3], at + 12u, 4u);
+      sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2] + w[3];
+    }
   }
   memcpy(w, bytes + 224u, 12u);
   sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2];
@@ -85,7 +96,8 @@ static double dcl_kanayama_ct_f64_reduce(double x, double inv_period, double tur
   return (x - n * 6.2831853069365025) - n * 2.430840202602477e-10;
 }
 
-static void dcl_kanayama_ct_f64_safe(dcl_kanayama_ct_f64_output *out) {
+/* The output of an error: zero torque (the motors coast); returns the status. */
+static int dcl_kanayama_ct_f64_fail(dcl_kanayama_ct_f64_output *out, int status) {
   int i;
   for (i = 0; i < 2; ++i) out->tau[i] = 0.0;
   for (i = 0; i < 2; ++i) out->tau_demand[i] = 0.0;
@@ -95,12 +107,17 @@ static void dcl_kanayama_ct_f64_safe(dcl_kanayama_ct_f64_output *out) {
   out->theta_e = 0.0;
   out->saturated = 0u;
   out->held = 0u;
+  return status;
 }
 
-static void dcl_kanayama_ct_f64_body(const double *h, const double *q, const double *nu,
-    const double *ref, double dt, double *b) {
-  (void)h; (void)q; (void)nu; (void)ref; (void)dt; (void)b;
-  const double w9 = q[2];
+/* The law's per-call part; the headings theta (of q) and theta_r (of ref) as the step
+ * reduced them, the other entries read in place. */
+static void dcl_kanayama_ct_f64_body(const double *h, const double *q, double theta,
+    const double *nu, const double *ref, double theta_r, double dt,
+    double *b) {
+  (void)h; (void)q; (void)theta; (void)nu; (void)ref; (void)theta_r; (void)dt;
+  (void)b;
+  const double w9 = theta;
   const double w10 = cos(w9);
   const double w11 = ref[1];
   const double w12 = q[1];
@@ -116,7 +133,7 @@ static void dcl_kanayama_ct_f64_body(const double *h, const double *q, const dou
   const double w22 = w20 * w21;
   const double w23 = nu[0];
   const double w24 = w22 - w23;
-  const double w26 = ref[2];
+  const double w26 = theta_r;
   const double w27 = w26 - w9;
   const double w29 = w27 * 0.5;
   const double w30 = sin(w29);
@@ -193,16 +210,7 @@ static void dcl_kanayama_ct_f64_body(const double *h, const double *q, const dou
 
 static void dcl_kanayama_ct_f64_tail(const double *h, const double *b,
     dcl_kanayama_ct_f64_law *law) {
-  (void)h; (void)b;
-  law->tau[0] = b[0];
-  law->tau[1] = b[1];
-  law->q_e[0] = b[2];
-  law->q_e[1] = b[3];
-  law->q_e[2] = b[4];
-  law->nu_c[0] = b[5];
-  law->nu_c[1] = b[6];
-  law->e_nu[0] = b[7];
-  law->e_nu[1] = b[8];
+  (void)h; (void)b; (void)law;
 }
 
 int dcl_kanayama_ct_f64_init(const double p[DCL_KANAYAMA_CT_F64_N_PARAMS], const double tau_max[2], double dt_max,
@@ -334,7 +342,7 @@ int dcl_kanayama_ct_f64_reset(dcl_kanayama_ct_f64_state *state) {
 
 /* The status of an input beyond its limits: the first of non-finite, dt, heading,
  * implausible. */
-static int dcl_kanayama_ct_f64_input_status(const dcl_kanayama_ct_f64_config *cfg, const dcl_kanayama_ct_f64_input *in) {
+static DCL_KANAYAMA_CT_F64_COLD int dcl_kanayama_ct_f64_input_status(const dcl_kanayama_ct_f64_config *cfg, const dcl_kanayama_ct_f64_input *in) {
   if (!isfinite(dcl_kanayama_ct_f64_sum0(in->q, 3) + dcl_kanayama_ct_f64_sum0(in->nu, 2) +
       dcl_kanayama_ct_f64_sum0(in->ref, DCL_KANAYAMA_CT_F64_N_REF) + in->dt * 0.0)) {
     return DCL_KANAYAMA_CT_F64_NON_FINITE_INPUT;
@@ -348,24 +356,25 @@ static int dcl_kanayama_ct_f64_input_status(const dcl_kanayama_ct_f64_config *cf
 
 /* The status of a state beyond its bounds: non-finite (the stored state: an input),
  * else out of range. */
-static int dcl_kanayama_ct_f64_state_status(const double *x, int n, int non_finite) {
+static DCL_KANAYAMA_CT_F64_COLD int dcl_kanayama_ct_f64_state_status(const double *x, int n, int non_finite) {
   return isfinite(dcl_kanayama_ct_f64_sum0(x, n)) ? DCL_KANAYAMA_CT_F64_STATE_OUT_OF_RANGE : non_finite;
 }
 
 int dcl_kanayama_ct_f64_step(const dcl_kanayama_ct_f64_config *cfg, dcl_kanayama_ct_f64_state *state,
     const dcl_kanayama_ct_f64_input *in, dcl_kanayama_ct_f64_output *out) {
-  double q[3], ref[DCL_KANAYAMA_CT_F64_N_REF], b[9];
-  double theta_e, change;
+  double b[9];
+  double theta, theta_e, change;
   dcl_kanayama_ct_f64_law law;
   unsigned saturated = 0u;
   int i, status;
   if (out == NULL) return DCL_KANAYAMA_CT_F64_NULL_POINTER;
-  dcl_kanayama_ct_f64_safe(out);
-  if (cfg == NULL || state == NULL || in == NULL) return DCL_KANAYAMA_CT_F64_NULL_POINTER;
+  if (cfg == NULL || state == NULL || in == NULL) {
+    return dcl_kanayama_ct_f64_fail(out, DCL_KANAYAMA_CT_F64_NULL_POINTER);
+  }
   status = dcl_kanayama_ct_f64_unsealed(cfg);
-  if (status != DCL_KANAYAMA_CT_F64_OK) return status;
+  if (status != DCL_KANAYAMA_CT_F64_OK) return dcl_kanayama_ct_f64_fail(out, status);
   if (state->tag != 0x52535430u && state->tag != 0x52554E31u) {
-    return DCL_KANAYAMA_CT_F64_STATE_NOT_RESET;
+    return dcl_kanayama_ct_f64_fail(out, DCL_KANAYAMA_CT_F64_STATE_NOT_RESET);
   }
   /* one comparison per input: NaN fails it too (then classified) */
   if (!(fabs(in->q[0]) <= cfg->q_max[0]) |
@@ -383,26 +392,36 @@ int dcl_kanayama_ct_f64_step(const dcl_kanayama_ct_f64_config *cfg, dcl_kanayama
       !(fabs(in->ref[7]) <= cfg->ref_max[7]) |
       !(fabs(in->ref[8]) <= cfg->ref_max[8]) |
       !(in->dt >= 0.0 && in->dt <= cfg->dt_max)) {
-    return dcl_kanayama_ct_f64_input_status(cfg, in);
+    return dcl_kanayama_ct_f64_fail(out, dcl_kanayama_ct_f64_input_status(cfg, in));
   }
   if (!(fabs(state->theta_e) <= DCL_KANAYAMA_CT_F64_HEADING_MAX)) {
-    return dcl_kanayama_ct_f64_state_status(&state->theta_e, 1, DCL_KANAYAMA_CT_F64_NON_FINITE_INPUT);
+    return dcl_kanayama_ct_f64_fail(out, dcl_kanayama_ct_f64_state_status(&state->theta_e, 1,
+                                                  DCL_KANAYAMA_CT_F64_NON_FINITE_INPUT));
   }
   /* heading: theta on (-pi, pi], theta_e continuous, the law's period taken out */
-  for (i = 0; i < 3; ++i) q[i] = in->q[i];
-  for (i = 0; i < DCL_KANAYAMA_CT_F64_N_REF; ++i) ref[i] = in->ref[i];
-  q[2] = dcl_kanayama_ct_f64_reduce(in->q[2], 0.15915494309189535, 1.0);
+  theta = dcl_kanayama_ct_f64_reduce(in->q[2], 0.15915494309189535, 1.0);
   change = dcl_kanayama_ct_f64_reduce((in->ref[2] - in->q[2]) - state->theta_e, 0.15915494309189535, 1.0);
   if (state->tag == 0x52554E31u && fabs(change) > cfg->jump_max) {
-    return DCL_KANAYAMA_CT_F64_IMPLAUSIBLE_INPUT;
+    return dcl_kanayama_ct_f64_fail(out, DCL_KANAYAMA_CT_F64_IMPLAUSIBLE_INPUT);
   }
   theta_e = state->theta_e + change;
-  if (fabs(theta_e) > DCL_KANAYAMA_CT_F64_HEADING_MAX) return DCL_KANAYAMA_CT_F64_HEADING_OUT_OF_RANGE;
-  ref[2] = q[2] + dcl_kanayama_ct_f64_reduce(theta_e, 0.15915494309189535, 1.0);
-  dcl_kanayama_ct_f64_body(cfg->h, q, in->nu, ref, in->dt, b);
+  if (fabs(theta_e) > DCL_KANAYAMA_CT_F64_HEADING_MAX) {
+    return dcl_kanayama_ct_f64_fail(out, DCL_KANAYAMA_CT_F64_HEADING_OUT_OF_RANGE);
+  }
+  dcl_kanayama_ct_f64_body(cfg->h, in->q, theta, in->nu, in->ref, theta + dcl_kanayama_ct_f64_reduce(theta_e, 0.15915494309189535, 1.0), in->dt,
+      b);
   dcl_kanayama_ct_f64_tail(cfg->h, b, &law);
+  law.tau[0] = b[0];
+  law.tau[1] = b[1];
+  law.q_e[0] = b[2];
+  law.q_e[1] = b[3];
+  law.q_e[2] = b[4];
+  law.nu_c[0] = b[5];
+  law.nu_c[1] = b[6];
+  law.e_nu[0] = b[7];
+  law.e_nu[1] = b[8];
   if (!isfinite(dcl_kanayama_ct_f64_sum0(law.tau, 2) + dcl_kanayama_ct_f64_sum0(law.q_e, 3) + dcl_kanayama_ct_f64_sum0(law.nu_c, 2) + dcl_kanayama_ct_f64_sum0(law.e_nu, 2))) {
-    return DCL_KANAYAMA_CT_F64_NUMERICAL_ERROR;
+    return dcl_kanayama_ct_f64_fail(out, DCL_KANAYAMA_CT_F64_NUMERICAL_ERROR);
   }
   for (i = 0; i < 2; ++i) {
     const double limit = cfg->tau_max[i];

@@ -12,7 +12,15 @@
 #error "dcl_paper_printed_f64.c must not be built with -ffast-math or -ffinite-math-only: its guards test NaN and infinity"
 #endif
 
-const char dcl_paper_printed_f64_version[] = "dcl_sym 0.1.0 dcl_paper_printed_f64 sha256:3fb774bce64303f7";
+const char dcl_paper_printed_f64_version[] = "dcl_sym 0.1.0 dcl_paper_printed_f64 sha256:3a25e25312e05c55";
+
+/* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
+ * functions elsewhere). */
+#if defined(__GNUC__)
+#define DCL_PAPER_PRINTED_F64_COLD __attribute__((cold, noinline))
+#else
+#define DCL_PAPER_PRINTED_F64_COLD
+#endif
 
 /* exp(x), 0 <= x <= 40: x = n ln 2 + r, exp(r) = 1 + 2 r P(r^2) / (Q(r^2) - r P(r^2)), the
  * Pade form of the Cephes library (S. L. Moshier, exp.c), 2^n from its bits. */
@@ -79,20 +87,25 @@ static unsigned dcl_paper_printed_f64_limits_valid(const double *limit, int n, d
 
 /* The checksum of the config: its 95 words before cfg->check, four at a time:
  * sum = rotl(sum, 5) + w0 + w1 + w2 + w3 (a change of any one word changes it, each
- * step afterwards being a bijection of sum). */
+ * step afterwards being a bijection of sum); two such steps per loop iteration. */
 typedef char dcl_paper_printed_f64_words_checked[offsetof(dcl_paper_printed_f64_config, check) == 95u * 4u ? 1 : -1];
 
 static uint32_t dcl_paper_printed_f64_checksum(const dcl_paper_printed_f64_config *cfg) {
   const unsigned char *bytes = (const unsigned char *)cfg;
   uint32_t sum = 2166136261u, w[4];
-  unsigned i;
-  for (i = 0u; i < 23u; ++i) {
-    memcpy(&w[0], bytes + 16u * i, 4u);
-    memcpy(&w[1], bytes + 16u * i + 4u, 4u);
-    memcpy(&w[2], bytes + 16u * i + 8u, 4u);
-    memcpy(&w[3], bytes + 16u * i + 12u, 4u);
-    sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2] + w[3];
+  unsigned i, k;
+  for (i = 0u; i < 11u; ++i) {
+    for (k = 0u; k < 2u; ++k) {
+      const unsigned char *at = bytes + 32u * i + 16u * k;
+      memcpy(&w[0], at, 4u);
+      memcpy(&w[1], at + 4u, 4u);
+      memcpy(&w[2], at + 8u, 4u);
+      memcpy(&w[3], at + 12u, 4u);
+      sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2] + w[3];
+    }
   }
+  memcpy(w, bytes + 352u, 16u);
+  sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2] + w[3];
   memcpy(w, bytes + 368u, 12u);
   sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2];
   return sum;
@@ -153,7 +166,8 @@ static double dcl_paper_printed_f64_fraction(const double held[2], const double 
   return alpha > 0.0 ? alpha : 0.0;
 }
 
-static void dcl_paper_printed_f64_safe(dcl_paper_printed_f64_output *out) {
+/* The output of an error: zero torque (the motors coast); returns the status. */
+static int dcl_paper_printed_f64_fail(dcl_paper_printed_f64_output *out, int status) {
   int i;
   for (i = 0; i < 2; ++i) out->tau[i] = 0.0;
   for (i = 0; i < 2; ++i) out->tau_demand[i] = 0.0;
@@ -163,16 +177,21 @@ static void dcl_paper_printed_f64_safe(dcl_paper_printed_f64_output *out) {
   out->theta_e = 0.0;
   out->saturated = 0u;
   out->held = 0u;
+  return status;
 }
 
-static void dcl_paper_printed_f64_body(const double *h, const double *q, const double *nu,
-    const double *ref, const double *xc, double dt, double *b, double *xc_adv) {
-  (void)h; (void)q; (void)nu; (void)ref; (void)xc; (void)dt; (void)b;
+/* The law's per-call part; the headings theta (of q) and theta_r (of ref) as the step
+ * reduced them, the other entries read in place. */
+static void dcl_paper_printed_f64_body(const double *h, const double *q, double theta,
+    const double *nu, const double *ref, double theta_r, const double *xc, double dt,
+    double *b, double *xc_adv) {
+  (void)h; (void)q; (void)theta; (void)nu; (void)ref; (void)theta_r; (void)xc; (void)dt;
+  (void)b;
   const double w0 = xc[0];
   const double w1 = dt;
   const double w2 = ref[3];
-  const double w4 = ref[2];
-  const double w5 = q[2];
+  const double w4 = theta_r;
+  const double w5 = theta;
   const double w6 = w4 - w5;
   const double w8 = w6 * 0.5;
   const double w9 = sin(w8);
@@ -468,7 +487,7 @@ static void dcl_paper_printed_f64_body(const double *h, const double *q, const d
 
 static void dcl_paper_printed_f64_tail(const double *h, const double *b, const double *xu,
     dcl_paper_printed_f64_law *law) {
-  (void)h; (void)b; (void)xu;
+  (void)h; (void)b; (void)law; (void)xu;
   const double w327 = xu[2];
   const double w328 = b[0] + w327;
   const double w331 = xu[0];
@@ -497,11 +516,6 @@ static void dcl_paper_printed_f64_tail(const double *h, const double *b, const d
   const double w365 = w363 + w364;
   law->tau[0] = w351;
   law->tau[1] = w365;
-  law->q_e[0] = b[4];
-  law->q_e[1] = b[5];
-  law->q_e[2] = b[6];
-  law->nu_c[0] = b[7];
-  law->nu_c[1] = b[8];
   law->s[0] = w333;
   law->s[1] = w343;
 }
@@ -675,7 +689,7 @@ int dcl_paper_printed_f64_reset(dcl_paper_printed_f64_state *state) {
 
 /* The status of an input beyond its limits: the first of non-finite, dt, heading,
  * implausible. */
-static int dcl_paper_printed_f64_input_status(const dcl_paper_printed_f64_config *cfg, const dcl_paper_printed_f64_input *in) {
+static DCL_PAPER_PRINTED_F64_COLD int dcl_paper_printed_f64_input_status(const dcl_paper_printed_f64_config *cfg, const dcl_paper_printed_f64_input *in) {
   if (!isfinite(dcl_paper_printed_f64_sum0(in->q, 3) + dcl_paper_printed_f64_sum0(in->nu, 2) +
       dcl_paper_printed_f64_sum0(in->ref, DCL_PAPER_PRINTED_F64_N_REF) + in->dt * 0.0)) {
     return DCL_PAPER_PRINTED_F64_NON_FINITE_INPUT;
@@ -689,24 +703,25 @@ static int dcl_paper_printed_f64_input_status(const dcl_paper_printed_f64_config
 
 /* The status of a state beyond its bounds: non-finite (the stored state: an input),
  * else out of range. */
-static int dcl_paper_printed_f64_state_status(const double *x, int n, int non_finite) {
+static DCL_PAPER_PRINTED_F64_COLD int dcl_paper_printed_f64_state_status(const double *x, int n, int non_finite) {
   return isfinite(dcl_paper_printed_f64_sum0(x, n)) ? DCL_PAPER_PRINTED_F64_STATE_OUT_OF_RANGE : non_finite;
 }
 
 int dcl_paper_printed_f64_step(const dcl_paper_printed_f64_config *cfg, dcl_paper_printed_f64_state *state,
     const dcl_paper_printed_f64_input *in, dcl_paper_printed_f64_output *out) {
-  double q[3], ref[DCL_PAPER_PRINTED_F64_N_REF], xc_adv[DCL_PAPER_PRINTED_F64_N_STATE], xu[DCL_PAPER_PRINTED_F64_N_STATE], b[9];
-  double theta_e, change, excess, held_excess;
+  double xc_adv[DCL_PAPER_PRINTED_F64_N_STATE], xu[DCL_PAPER_PRINTED_F64_N_STATE], b[9];
+  double theta, theta_e, change, excess, held_excess;
   dcl_paper_printed_f64_law law, held;
   unsigned hold = 0u, saturated = 0u;
   int i, status;
   if (out == NULL) return DCL_PAPER_PRINTED_F64_NULL_POINTER;
-  dcl_paper_printed_f64_safe(out);
-  if (cfg == NULL || state == NULL || in == NULL) return DCL_PAPER_PRINTED_F64_NULL_POINTER;
+  if (cfg == NULL || state == NULL || in == NULL) {
+    return dcl_paper_printed_f64_fail(out, DCL_PAPER_PRINTED_F64_NULL_POINTER);
+  }
   status = dcl_paper_printed_f64_unsealed(cfg);
-  if (status != DCL_PAPER_PRINTED_F64_OK) return status;
+  if (status != DCL_PAPER_PRINTED_F64_OK) return dcl_paper_printed_f64_fail(out, status);
   if (state->tag != 0x52535430u && state->tag != 0x52554E31u) {
-    return DCL_PAPER_PRINTED_F64_STATE_NOT_RESET;
+    return dcl_paper_printed_f64_fail(out, DCL_PAPER_PRINTED_F64_STATE_NOT_RESET);
   }
   /* one comparison per input: NaN fails it too (then classified) */
   if (!(fabs(in->q[0]) <= cfg->q_max[0]) |
@@ -724,29 +739,30 @@ int dcl_paper_printed_f64_step(const dcl_paper_printed_f64_config *cfg, dcl_pape
       !(fabs(in->ref[7]) <= cfg->ref_max[7]) |
       !(fabs(in->ref[8]) <= cfg->ref_max[8]) |
       !(in->dt >= 0.0 && in->dt <= cfg->dt_max)) {
-    return dcl_paper_printed_f64_input_status(cfg, in);
+    return dcl_paper_printed_f64_fail(out, dcl_paper_printed_f64_input_status(cfg, in));
   }
   if (!(fabs(state->xc[0]) <= cfg->xc_max[0]) |
       !(fabs(state->xc[1]) <= cfg->xc_max[1]) |
       !(fabs(state->xc[2]) <= cfg->xc_max[2]) |
       !(fabs(state->xc[3]) <= cfg->xc_max[3])) {
-    return dcl_paper_printed_f64_state_status(state->xc, DCL_PAPER_PRINTED_F64_N_STATE, DCL_PAPER_PRINTED_F64_NON_FINITE_INPUT);
+    return dcl_paper_printed_f64_fail(out, dcl_paper_printed_f64_state_status(state->xc, DCL_PAPER_PRINTED_F64_N_STATE, DCL_PAPER_PRINTED_F64_NON_FINITE_INPUT));
   }
   if (!(fabs(state->theta_e) <= DCL_PAPER_PRINTED_F64_HEADING_MAX)) {
-    return dcl_paper_printed_f64_state_status(&state->theta_e, 1, DCL_PAPER_PRINTED_F64_NON_FINITE_INPUT);
+    return dcl_paper_printed_f64_fail(out, dcl_paper_printed_f64_state_status(&state->theta_e, 1,
+                                                  DCL_PAPER_PRINTED_F64_NON_FINITE_INPUT));
   }
   /* heading: theta on (-pi, pi], theta_e continuous, the law's period taken out */
-  for (i = 0; i < 3; ++i) q[i] = in->q[i];
-  for (i = 0; i < DCL_PAPER_PRINTED_F64_N_REF; ++i) ref[i] = in->ref[i];
-  q[2] = dcl_paper_printed_f64_reduce(in->q[2], 0.15915494309189535, 1.0);
+  theta = dcl_paper_printed_f64_reduce(in->q[2], 0.15915494309189535, 1.0);
   change = dcl_paper_printed_f64_reduce((in->ref[2] - in->q[2]) - state->theta_e, 0.15915494309189535, 1.0);
   if (state->tag == 0x52554E31u && fabs(change) > cfg->jump_max) {
-    return DCL_PAPER_PRINTED_F64_IMPLAUSIBLE_INPUT;
+    return dcl_paper_printed_f64_fail(out, DCL_PAPER_PRINTED_F64_IMPLAUSIBLE_INPUT);
   }
   theta_e = state->theta_e + change;
-  if (fabs(theta_e) > DCL_PAPER_PRINTED_F64_HEADING_MAX) return DCL_PAPER_PRINTED_F64_HEADING_OUT_OF_RANGE;
-  ref[2] = q[2] + dcl_paper_printed_f64_reduce(theta_e, 0.07957747154594767, 2.0);
-  dcl_paper_printed_f64_body(cfg->h, q, in->nu, ref, state->xc, in->dt, b, xc_adv);
+  if (fabs(theta_e) > DCL_PAPER_PRINTED_F64_HEADING_MAX) {
+    return dcl_paper_printed_f64_fail(out, DCL_PAPER_PRINTED_F64_HEADING_OUT_OF_RANGE);
+  }
+  dcl_paper_printed_f64_body(cfg->h, in->q, theta, in->nu, in->ref, theta + dcl_paper_printed_f64_reduce(theta_e, 0.07957747154594767, 2.0), state->xc, in->dt,
+      b, xc_adv);
   dcl_paper_printed_f64_tail(cfg->h, b, xc_adv, &law);
   /* anti-windup: hold the integrators when that lowers the excess over the limits */
   excess = dcl_paper_printed_f64_excess(law.tau, cfg->tau_max);
@@ -777,14 +793,19 @@ int dcl_paper_printed_f64_step(const dcl_paper_printed_f64_config *cfg, dcl_pape
       hold = 1u;
     }
   }
+  law.q_e[0] = b[4];
+  law.q_e[1] = b[5];
+  law.q_e[2] = b[6];
+  law.nu_c[0] = b[7];
+  law.nu_c[1] = b[8];
   if (!isfinite(dcl_paper_printed_f64_sum0(law.tau, 2) + dcl_paper_printed_f64_sum0(law.q_e, 3) + dcl_paper_printed_f64_sum0(law.nu_c, 2) + dcl_paper_printed_f64_sum0(law.s, 2))) {
-    return DCL_PAPER_PRINTED_F64_NUMERICAL_ERROR;
+    return dcl_paper_printed_f64_fail(out, DCL_PAPER_PRINTED_F64_NUMERICAL_ERROR);
   }
   if (!(fabs(xc_adv[0]) <= cfg->xc_max[0]) |
       !(fabs(xc_adv[1]) <= cfg->xc_max[1]) |
       !(fabs(xc_adv[2]) <= cfg->xc_max[2]) |
       !(fabs(xc_adv[3]) <= cfg->xc_max[3])) {
-    return dcl_paper_printed_f64_state_status(xc_adv, DCL_PAPER_PRINTED_F64_N_STATE, DCL_PAPER_PRINTED_F64_NUMERICAL_ERROR);
+    return dcl_paper_printed_f64_fail(out, dcl_paper_printed_f64_state_status(xc_adv, DCL_PAPER_PRINTED_F64_N_STATE, DCL_PAPER_PRINTED_F64_NUMERICAL_ERROR));
   }
   for (i = 0; i < 2; ++i) {
     const double limit = cfg->tau_max[i];

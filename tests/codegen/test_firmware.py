@@ -157,8 +157,10 @@ int main(void) {{
   int i;
   for (i = -40000; i <= 40000; ++i) {{
     const float x = (float)i * 2.5e-4f;  /* [-10, 10] */
-    printf("%.9g %.9g %.9g %.9g\\n", (double)x, (double)dcl_controller_f32_sin(x),
-           (double)dcl_controller_f32_cos(x), (double)dcl_controller_f32_tanh(x));
+    float s, c;
+    dcl_controller_f32_sin_cos(x, &s, &c);
+    printf("%.9g %.9g %.9g %.9g\\n", (double)x, (double)s, (double)c,
+           (double)dcl_controller_f32_tanh(x));
   }}
   return 0;
 }}
@@ -167,6 +169,42 @@ int main(void) {{
     assert np.max(np.abs(s - np.sin(x))) < 2.5e-7
     assert np.max(np.abs(c - np.cos(x))) < 2.5e-7
     assert np.max(np.abs(t - np.tanh(x))) < 2.5e-7
+
+
+def test_one_reduction_per_heading_and_the_tail_writes_only_what_its_state_changes():
+    # the law takes the sine and cosine of two arguments: one sin_cos call each, no
+    # separate sin or cos kernel; the tail (evaluated up to three times) writes tau and
+    # s, which depend on the integrators, the step the other outputs once
+    src = firmware.firmware_sources()[0].source
+    body = src.split("static void dcl_controller_f32_body", 1)[1].split("\n}\n", 1)[0]
+    assert body.count("dcl_controller_f32_sin_cos(") == 2
+    assert not re.search(r"dcl_controller_f32_(sin|cos)\(", src)
+    tail = src.split("static void dcl_controller_f32_tail", 1)[1].split("\n}\n", 1)[0]
+    assert set(re.findall(r"law->(\w+)\[", tail)) == {"tau", "s"}
+    step = src.split("int dcl_controller_f32_step(", 1)[1]
+    assert set(re.findall(r"\n  law\.(\w+)\[\d+\] = b\[", step)) == {"q_e", "nu_c"}
+
+
+def test_sin_and_cos_kernels_are_those_of_sin_cos(tmp_path):
+    # a law taking only one of them gets the same values as from sin_cos, bit for bit
+    name = "dcl_controller_f32"
+    kernels = [firmware.emitter._render(f"kernel_{k}.c.in", name=name)
+               for k in ("sin_cos", "sin", "cos")]
+    source = "#include <stdio.h>\n" + "\n".join(kernels) + f"""
+int main(void) {{
+  int i, differ = 0;
+  for (i = -40000; i <= 40000; ++i) {{
+    const float x = (float)i * 2.5e-4f;
+    float s, c;
+    {name}_sin_cos(x, &s, &c);
+    differ += s != {name}_sin(x) || c != {name}_cos(x);
+  }}
+  printf("%d 0\\n", differ);
+  return 0;
+}}
+"""
+    differ, _ = _columns(tmp_path, "sin_cos", source)
+    assert differ == 0
 
 
 def test_double_tanh_kernel_against_libm(tmp_path):

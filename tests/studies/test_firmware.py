@@ -82,13 +82,17 @@ def _met_targets(fig: dict, f64: dict) -> None:
 
 #: What the measurement misses (the worst call is the integration up to the limit: the
 #: state-dependent tail of the law evaluated three times, two tanh each; see the README).
-_MISSED = ("f32 worst call 1,742 instructions > 1,500 and 2,681 estimated M4 cycles > 2,500; "
-           ".text 4,744 B > 4,096 B")
+_MISSED = "f32 worst call 1,567 instructions > 1,500; .text 4,616 B > 4,096 B"
 
 
 @toolchain
 def test_f32_step_meets_its_stack_and_memory_targets(figures):
     _met_targets(figures["f32"], figures["f64"])
+
+
+@toolchain
+def test_f32_step_meets_its_cycle_target(figures):
+    assert figures["f32"]["cycles_m4_worst"] <= firmware.TARGETS["cycles_m4_worst"]
 
 
 @toolchain

@@ -9,10 +9,14 @@ The instructions are split three ways:
   caller-owned config struct (``h[]``);
 - *body*: depend on the measurement, the reference, the controller state and dt;
 - *tail*: depend on the controller state the torque is computed with (``xc_used``);
-  evaluated once per call, and a second time only while the output saturates.
+  evaluated once per call, and again (with the integrators held, then at the fraction
+  of the integration found) only while the output saturates.  The outputs that do not
+  depend on that state are written once by the step (:attr:`Program.fixed`), not by
+  the tail.
 
 Values crossing from one part to a later one go through ``h[]`` (hoisted) and ``b[]``
-(body).
+(body).  The sine and cosine of one argument are computed by one call of the float
+kernel ``sin_cos`` (one reduction, both polynomials: the same values as two calls).
 """
 
 from __future__ import annotations
@@ -62,8 +66,9 @@ def _power_of_two(value: float | None) -> bool:
 #: Kernels used instead of newlib's: in float, for sinf, cosf and tanhf, whose
 #: large-argument reduction (never reached here: arguments are reduced headings and
 #: bounded sliding variables) would take more than 3 kB of flash, minimax polynomials of
-#: the Cephes library (S. L. Moshier, sinf.c, cosf.c, expf.c) after a Cody-Waite
-#: reduction, and tanh from exp; in double, for tanh, whose newlib form pulls expm1 and
+#: the Cephes library (S. L. Moshier, sinf.c, cosf.c) after a Cody-Waite reduction, and
+#: tanh from exp (a minimax polynomial of degree 6 after the reduction by ln 2, see
+#: ``templates/kernel_exp.c.in``); in double, for tanh, whose newlib form pulls expm1 and
 #: errno (1 kB of .data), Cephes' tanh.c and exp.c.  ``tests/codegen/test_firmware.py``
 #: measures their errors against libm.  Their C is ``templates/kernel_<name>.c.in``,
 #: emitted in this order; per C type, the kernels a math function needs.
