@@ -233,11 +233,11 @@ def _state_parts(layout: StepLayout, common: dict[str, str]) -> dict[str, str | 
         "xc_max_valid": f" ||\n      !{name}_limits_valid(xc_max, {macro}_N_STATE, "
                         f"{common['max_real']})",
         "check_state": [f"  if ({_beyond('state->xc', 'cfg->xc_max', n_x, fabs)}) {{",
-                        f"    return {name}_state_status(state->xc, {macro}_N_STATE, "
-                        f"{macro}_NON_FINITE_INPUT);", "  }"],
+                        f"    return {name}_fail(out, {name}_state_status(state->xc, "
+                        f"{macro}_N_STATE, {macro}_NON_FINITE_INPUT));", "  }"],
         "check_advanced": [f"  if ({_beyond('xc_adv', 'cfg->xc_max', n_x, fabs)}) {{",
-                           f"    return {name}_state_status(xc_adv, {macro}_N_STATE, "
-                           f"{macro}_NUMERICAL_ERROR);", "  }"],
+                           f"    return {name}_fail(out, {name}_state_status(xc_adv, "
+                           f"{macro}_N_STATE, {macro}_NUMERICAL_ERROR));", "  }"],
         "xc_arg": "state->xc, ", "xc_adv_arg": ", xc_adv", "xu_arg": "xc_adv, ",
         "reset_declarations": ["  int i;"],
         "reset_state": [f"  for (i = 0; i < {macro}_N_STATE; ++i) state->xc[i] = "
@@ -265,10 +265,13 @@ def _source(layout: StepLayout, name: str, ctype: str, prog: Program,
     words = sum(f.count for f in config if f.kind == "real") * (2 if ctype == "double" else 1)
     words += sum(f.count for f in config[:[f.name for f in config].index("check")]
                  if f.kind == "tag")
-    rest = words % 4
-    tail = [f"  memcpy(w, bytes + {16 * (words // 4)}u, {4 * rest}u);"] if rest else []
-    tail += ["  sum = ((sum << 5) | (sum >> 27)) + "
-             + " + ".join(f"w[{i}]" for i in range(rest)) + ";"] if rest else []
+    quads = words // 4
+    tail = [(16 * start, count) for start, count in
+            ((quads - quads % 2, 4 * (quads % 2)), (quads, words % 4)) if count]
+    tail_lines = [line for offset, count in tail for line in (
+        f"  memcpy(w, bytes + {offset}u, {4 * count}u);",
+        "  sum = ((sum << 5) | (sum >> 27)) + " + " + ".join(f"w[{i}]" for i in range(count))
+        + ";")]
     out_fields = fields["output"]
     return _render(
         "step.c.in", **common, **_state_parts(layout, common),
@@ -278,7 +281,7 @@ def _source(layout: StepLayout, name: str, ctype: str, prog: Program,
         beyond_inputs=" |\n      ".join(
             _beyond(f"in->{x}", f"cfg->{x}_max", n, common["fabs"])
             for x, n in (("q", 3), ("nu", 2), ("ref", len(layout.ref_names)))),
-        n_words=str(words), n_quads=str(words // 4), checksum_tail=tail,
+        n_words=str(words), n_pairs=str(quads // 2), checksum_tail=tail_lines,
         signs=", ".join(signs), dt_stable=_reals(layout.dt_stable, ctype),
         q_max=_reals(plausible.q_max, ctype), nu_max=_reals(plausible.nu_max, ctype),
         ref_max=_reals(plausible.ref_max, ctype), jump_max=literal(plausible.jump_max, ctype),
@@ -286,7 +289,8 @@ def _source(layout: StepLayout, name: str, ctype: str, prog: Program,
                       for f in out_fields if f.kind == "real" and f.array]
         + [f"  out->{f.name} = {common['zero'] if f.kind == 'real' else '0u'};"
            for f in out_fields if not f.array],
-        body=prog.body, tail=prog.tail, init=["  " + line for line in prog.init],
+        body=prog.body, tail=prog.tail, law_fixed=prog.fixed,
+        init=["  " + line for line in prog.init],
         n_h=str(max(prog.n_hoisted, 1)), n_b=str(max(prog.n_body, 1)),
         excess_declarations=", excess, held_excess" if protected else "",
         held_declaration=", held" if protected else "",

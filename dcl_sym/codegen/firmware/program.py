@@ -9,10 +9,14 @@ The instructions are split three ways:
   caller-owned config struct (``h[]``);
 - *body*: depend on the measurement, the reference, the controller state and dt;
 - *tail*: depend on the controller state the torque is computed with (``xc_used``);
-  evaluated once per call, and a second time only while the output saturates.
+  evaluated once per call, and again (with the integrators held, then at the fraction
+  of the integration found) only while the output saturates.  The outputs that do not
+  depend on that state are written once by the step (:attr:`Program.fixed`), not by
+  the tail.
 
 Values crossing from one part to a later one go through ``h[]`` (hoisted) and ``b[]``
-(body).
+(body).  The sine and cosine of one argument are computed by one call of the float
+kernel ``sin_cos`` (one reduction, both polynomials: the same values as two calls).
 """
 
 from __future__ import annotations
@@ -62,15 +66,16 @@ def _power_of_two(value: float | None) -> bool:
 #: Kernels used instead of newlib's: in float, for sinf, cosf and tanhf, whose
 #: large-argument reduction (never reached here: arguments are reduced headings and
 #: bounded sliding variables) would take more than 3 kB of flash, minimax polynomials of
-#: the Cephes library (S. L. Moshier, sinf.c, cosf.c, expf.c) after a Cody-Waite
-#: reduction, and tanh from exp; in double, for tanh, whose newlib form pulls expm1 and
+#: the Cephes library (S. L. Moshier, sinf.c, cosf.c) after a Cody-Waite reduction, and
+#: tanh from exp (a minimax polynomial of degree 6 after the reduction by ln 2, see
+#: ``templates/kernel_exp.c.in``); in double, for tanh, whose newlib form pulls expm1 and
 #: errno (1 kB of .data), Cephes' tanh.c and exp.c.  ``tests/codegen/test_firmware.py``
 #: measures their errors against libm.  Their C is ``templates/kernel_<name>.c.in``,
 #: emitted in this order; per C type, the kernels a math function needs.
 _KERNELS = {"float": ("sin_cos", "sin", "cos", "exp", "tanh"),
             "double": ("exp_f64", "tanh_f64")}
 _NEEDS = {"float": {"sin": ("sin_cos", "sin"), "cos": ("sin_cos", "cos"),
-                    "tanh": ("exp", "tanh")},
+                    "sin_cos": ("sin_cos",), "tanh": ("exp", "tanh")},
           "double": {"tanh": ("exp_f64", "tanh_f64")}}
 
 
@@ -129,11 +134,14 @@ def _split_function(layout: StepLayout) -> ca.Function:
 @dataclass(frozen=True)
 class Program:
     """The C pieces of one precision: the statements of init (hoisted), body and tail,
-    the sizes of ``h[]`` and ``b[]``, and the float kernels the statements call."""
+    those of the step writing the outputs the tail's state does not change (once, into
+    ``law``, whichever evaluation it holds), the sizes of ``h[]`` and ``b[]``, and the
+    float kernels the statements call."""
 
     init: list[str]
     body: list[str]
     tail: list[str]
+    fixed: list[str]
     n_hoisted: int
     n_body: int
     kernels: tuple[str, ...]
@@ -152,14 +160,19 @@ class _Walk:
 
 
 #: The split step's inputs: (C name, class); ``dt`` is a scalar, the others arrays.
+#: Entries of the step's inputs the body takes as scalars: the headings, as the step
+#: reduced them (the others are read in place from the caller's input).
+_ENTRY_NAMES = {("q", 2): "theta", ("ref", 2): "theta_r"}
 _STEP_INPUTS = (("q", _BODY), ("nu", _BODY), ("ref", _BODY), ("xc", _BODY), ("p", _HOIST),
                 ("dt", _BODY), ("xu", _TAIL))
 
 
-def _walk(f: ca.Function, ctype: str, m, inputs: Sequence[tuple[str, int]]) -> _Walk:
+def _walk(f: ca.Function, ctype: str, m, inputs: Sequence[tuple[str, int]],
+          entries: dict[tuple[str, int], str] | None = None) -> _Walk:
     """Classify and translate every instruction of ``f`` (math names through ``m``;
     input i is the C array ``inputs[i][0]`` of class ``inputs[i][1]``, a scalar if it
-    has one entry)."""
+    has one entry; ``entries`` names entries (array, index) read as scalars instead)."""
+    entries = entries or {}
     walk = _Walk({}, {}, {}, [])
     cls, code, operands = walk.cls, walk.code, walk.operands
     slot: dict[int, int] = {}  # work slot -> defining instruction
@@ -171,7 +184,8 @@ def _walk(f: ca.Function, ctype: str, m, inputs: Sequence[tuple[str, int]]) -> _
             continue
         if op == ca.OP_INPUT:
             array, cls[k] = inputs[ins[0]]
-            code[k] = array if f.numel_in(ins[0]) == 1 else f"{array}[{ins[1]}]"
+            code[k] = array if f.numel_in(ins[0]) == 1 else \
+                entries.get((array, ins[1]), f"{array}[{ins[1]}]")
         elif op == ca.OP_CONST:
             cls[k], constants[k] = 0, f.instruction_constant(k)
             code[k] = literal(constants[k], ctype)
@@ -210,6 +224,23 @@ def _crossing(walk: _Walk) -> dict[int, dict[int, int]]:
     return crossing
 
 
+def _outside(value: str) -> str:
+    """A value of the tail as the step reads it (``h[]`` through the config)."""
+    return f"cfg->{value}" if value.startswith("h[") else value
+
+
+def _sin_cos_pairs(f: ca.Function, walk: _Walk) -> dict[int, tuple[int, int, int]]:
+    """The sines and cosines of one argument in one class, to be computed by one
+    reduction: the first instruction of each pair -> (sine, cosine, argument)."""
+    found: dict[tuple[int, int], dict[int, int]] = {}
+    for k, args in walk.operands.items():
+        op = f.instruction_id(k)
+        if op in (ca.OP_SIN, ca.OP_COS):
+            found.setdefault((args[0], walk.cls[k]), {})[op] = k
+    return {min(ks.values()): (ks[ca.OP_SIN], ks[ca.OP_COS], a)
+            for (a, _), ks in found.items() if len(ks) == 2}
+
+
 def program(layout: StepLayout, name: str, ctype: str) -> Program:
     """The C statements of ``layout``'s step in ``ctype``, its kernels prefixed by
     ``name`` (see the module doc)."""
@@ -225,7 +256,7 @@ def program(layout: StepLayout, name: str, ctype: str) -> Program:
             return f"{name}_{fn}"
         return math_function(fn, ctype)
 
-    walk = _walk(f, ctype, m, _STEP_INPUTS)
+    walk = _walk(f, ctype, m, _STEP_INPUTS, _ENTRY_NAMES)
     cls, crossing = walk.cls, _crossing(walk)
 
     def ref(a: int, where: int) -> str:
@@ -235,7 +266,14 @@ def program(layout: StepLayout, name: str, ctype: str) -> Program:
             return f"w{a}"
         return f"h[{crossing[_HOIST][a]}]" if cls[a] == _HOIST else f"b[{crossing[_BODY][a]}]"
 
+    pairs = _sin_cos_pairs(f, walk) if "sin_cos" in _NEEDS[ctype] else {}
+    second = {k for sin, cos, _ in pairs.values() for k in (sin, cos)} - set(pairs)
+
     def render(k: int, where: int) -> str:
+        if k in pairs:
+            sin, cos, a = pairs[k]
+            return (f"  {ctype} w{sin}, w{cos};\n"
+                    f"  {m('sin_cos')}({ref(a, where)}, &w{sin}, &w{cos});")
         text = walk.code[k]
         for a in sorted(set(walk.operands.get(k, ())), reverse=True):
             text = text.replace(f"@{a}", ref(a, where))
@@ -243,7 +281,7 @@ def program(layout: StepLayout, name: str, ctype: str) -> Program:
 
     sections: dict[int, list[str]] = {_HOIST: [], _BODY: [], _TAIL: []}
     for k in sorted(cls):
-        if cls[k]:
+        if cls[k] and k not in second:
             sections[cls[k]].append(render(k, cls[k]))
     sections[_HOIST] += [f"  h[{j}] = w{a};" for a, j in crossing[_HOIST].items()]
     sections[_BODY] += [f"  b[{j}] = w{a};" for a, j in crossing[_BODY].items()]
@@ -251,12 +289,15 @@ def program(layout: StepLayout, name: str, ctype: str) -> Program:
                         for o, nz, a in walk.outputs if o == 0]
     names = [f.name_out(i) for i in range(f.n_out())]
     sections[_TAIL] += [f"  law->{names[o]}[{nz}] = {ref(a, _TAIL)};"
-                        for o, nz, a in walk.outputs if o > 0]
+                        for o, nz, a in walk.outputs if o > 0 and cls[a] == _TAIL]
+    fixed = [f"  law.{names[o]}[{nz}] = {_outside(ref(a, _TAIL))};"
+             for o, nz, a in walk.outputs if o > 0 and cls[a] != _TAIL]
     for i in range(f.n_out()):
         if not f.sparsity_out(i).is_dense():
             raise ValueError(f"output `{names[i]}` of the step must be dense")
-    wanted = {k for u in used for k in _NEEDS[ctype][u]}
-    return Program(sections[_HOIST], sections[_BODY], sections[_TAIL],
+    text = "\n".join(line for part in sections.values() for line in part)
+    wanted = {k for u in used if f"{name}_{u}(" in text for k in _NEEDS[ctype][u]}
+    return Program(sections[_HOIST], sections[_BODY], sections[_TAIL], fixed,
                    len(crossing[_HOIST]), len(crossing[_BODY]),
                    tuple(k for k in _KERNELS[ctype] if k in wanted))
 
