@@ -173,16 +173,20 @@ def _resume_command(argv: Sequence[str]) -> str:
 
 def _sweep(args: argparse.Namespace) -> int:
     from .fileio import check_output_dir
-    from .studies.sweep import parse_variation, run_sweep, sweep_progress
+    from .studies.sweep import SweepError, connect, parse_variation, run_sweep, sweep_progress
 
+    if args.scheduler is not None and args.backend != "dask":
+        raise SweepError(f"--scheduler needs --backend dask, got --backend {args.backend}")
     base = _scenario(args)
     variations = [parse_variation(v) for v in args.vary or []]
     check_output_dir(args.out)
+    client = None if args.scheduler is None else connect(args.scheduler)
     try:
         points, rows = run_sweep(
             base, variations, args.out, samples=args.samples, method=args.method,
             seed=args.seed, workers=args.workers, batch_size=args.batch, resume=args.resume,
             backend=args.backend, progress=not args.no_progress, cache_dir=args.cache,
+            client=client,
         )
     except KeyboardInterrupt:
         if args.debug:
@@ -195,6 +199,9 @@ def _sweep(args: argparse.Namespace) -> int:
         print(f"\ninterrupted: {kept} of {total} batches are kept in {args.out}/batches; "
               f"to continue: {_resume_command(args.argv)}", file=sys.stderr)
         return 130
+    finally:
+        if client is not None:
+            client.close()
     failed = sum(r["diverged"] for r in rows)
     print(f"{len(rows)} runs ({failed} diverged); table: {args.out}/results.csv, "
           f"{args.out}/results.npz")
@@ -459,7 +466,12 @@ def _sweep_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--batch", type=_positive_int, default=25,
                         help="runs per batch written to disk (default: 25)")
     parser.add_argument("--resume", action="store_true", help="finish an interrupted sweep")
-    parser.add_argument("--backend", choices=("threads", "dask"), default="threads")
+    parser.add_argument("--backend", choices=("threads", "dask"), default="threads",
+                        help="worker threads here, or a dask.distributed cluster (default: "
+                        "threads)")
+    parser.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                        help="with --backend dask: the scheduler of a running cluster "
+                        "(default: a local cluster of --workers processes)")
     parser.add_argument("--no-progress", action="store_true",
                         help="no progress bar (it is drawn only on a terminal anyway)")
     parser.set_defaults(func=_sweep)

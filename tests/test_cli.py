@@ -278,6 +278,10 @@ BAD = [
           "holds a different sweep"),
     _case(["sweep", "--out", "{tmp}/corrupt", "--resume", "--vary", "gains.k4=1,2"], 2,
           "sweep.json is corrupt"),
+    _case([*SWEEP, "--vary", "gains.k4=1,2", "--scheduler", "tcp://127.0.0.1:9"], 2,
+          "--scheduler needs --backend dask, got --backend threads"),
+    _case([*SWEEP, "--vary", "gains.k4=1,2", "--backend", "dask", "--scheduler",
+           "127.0.0.1:9"], 2, "`scheduler` must be an address PROTOCOL://HOST:PORT"),
     # issue 16, row by row: files whole or absent
     _case(["codegen", "--out", "{tmp}/gen"], 1, "for generating `dcl_common.c` and "
           "`dcl_common.h`: it needs about", patch=_full_temporary_folder),

@@ -38,6 +38,8 @@ __all__ = [
     "LibraryError",
     "check_library",
     "compile_library",
+    "install_library",
+    "library_bytes",
     "load",
 ]
 
@@ -136,6 +138,45 @@ def check_library(library: str | Path) -> str | None:
     return None
 
 
+def library_bytes(library: str | Path) -> tuple[str, bytes, str]:
+    """(file name, bytes, SHA-256) of a built library that passes :func:`check_library`,
+    to send to a machine that does not have it (:func:`install_library`)."""
+    library = Path(library)
+    problem = check_library(library)
+    if problem is not None:
+        raise LibraryError(f"the library {library} {problem}; it cannot be sent")
+    data = library.read_bytes()
+    return library.name, data, hashlib.sha256(data).hexdigest()
+
+
+def install_library(name: str, data: bytes, sha256: str, cache_dir: str | Path) -> Path:
+    """Put the library ``name`` received as ``data`` into ``cache_dir``, where
+    :func:`compile_library` finds it, after checking the bytes against ``sha256``;
+    a cached copy that passes :func:`check_library` is kept as it is.
+
+    Raises :class:`LibraryError` for bytes whose hash is not ``sha256`` (nothing is
+    written) or a name that is not a library file name.  A library that does not load
+    on this machine (another platform) is installed all the same: :func:`check_library`
+    refuses it, and :func:`compile_library` rebuilds it here from the sources.
+    """
+    if Path(name).name != name or not name.endswith(".so"):
+        raise LibraryError(f"`name` must be the file name of a library (NAME.so), got "
+                           f"{name!r}")
+    got = hashlib.sha256(data).hexdigest()
+    if got != sha256:
+        raise LibraryError(f"the received {name} is corrupt: its SHA-256 is {got}, the "
+                           f"sender's {sha256}; it was not installed")
+    target = Path(cache_dir) / name
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with _locked(target):
+        if check_library(target) is not None:
+            with tempfile.TemporaryDirectory(dir=target.parent,
+                                             prefix=f".{target.stem}-") as tmp:
+                Path(tmp, name).write_bytes(data)
+                _move_in(Path(tmp, name), target)
+    return target
+
+
 @contextmanager
 def _locked(target: Path) -> Iterator[None]:
     """An exclusive lock on ``target``'s build, held across processes."""
@@ -176,10 +217,17 @@ def _build(cc: list[str], sources: Sequence[tuple[str, str]], target: Path) -> N
                 f"`{shlex.join(cc)}` failed (exit {proc.returncode}): {output}\nfix: check "
                 "that CC names a working C compiler, or unset CC to use gcc"
             )
-        data = out.read_bytes()
-        Path(tmp, "hash").write_text(f"{hashlib.sha256(data).hexdigest()} {len(data)}\n")
-        os.replace(out, target)
-        os.replace(Path(tmp, "hash"), _hash_path(target))
+        _move_in(out, target)
+
+
+def _move_in(built: Path, target: Path) -> None:
+    """Record the hash of ``built`` beside it, then move both onto ``target`` (the
+    library first: until its hash follows, :func:`check_library` refuses it)."""
+    data = built.read_bytes()
+    recorded = built.with_name(built.name + ".hash")
+    recorded.write_text(f"{hashlib.sha256(data).hexdigest()} {len(data)}\n")
+    os.replace(built, target)
+    os.replace(recorded, _hash_path(target))
 
 
 def load(name: str, cache_dir: str | Path = "build/cache") -> ca.Function:

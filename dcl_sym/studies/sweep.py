@@ -7,11 +7,15 @@ from 1 to 8, or a list ``100,500,2000``; several variations make their product) 
 choices).  Every scenario is built, and so validated, before the first run.
 
 Runs go in batches to worker threads (the compiled code releases the GIL) or, with
-``backend="dask"``, to a ``dask.distributed`` cluster whose workers load the same
-content-hashed library.  Each finished batch is written to ``DIR/batches/`` at once, with
-the indices of its runs and a hash of each run's scenario, so an interrupted sweep loses
-nothing and ``resume=True`` runs only the batches missing, and any batch file that is
-corrupt or holds other runs (named on stderr; :mod:`dcl_sym.studies.sweep_store`).
+``backend="dask"``, to a ``dask.distributed`` cluster: a local one, or one that already
+runs (``client=``, :func:`connect`).  Its workers are sent the compiled library (its
+bytes and SHA-256, checked before it is loaded) or build it from their own sources; the
+batches of a worker that dies are run again by dask elsewhere.
+
+Each finished batch is written to ``DIR/batches/`` at once, with the indices of its
+runs and a hash of each run's scenario, so an interrupted sweep loses nothing and
+``resume=True`` runs only the batches missing, and any batch file that is corrupt or
+holds other runs (named on stderr; :mod:`dcl_sym.studies.sweep_store`).
 The table (``DIR/results.csv`` and ``DIR/results.npz``) has one row per run: the varied
 inputs, every metric of the run (:data:`METRIC_COLUMNS`), ``diverged`` and the
 ``reason`` of a failed run.  A sweep whose runs would not fit in memory is refused
@@ -37,7 +41,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import SimulationError, SweepAborted, SweepError
+from ..codegen.build import install_library, library_bytes
+from ..errors import LibraryError, SimulationError, SweepAborted, SweepError
 from ..machine import check_fits
 from ..sim.memory import check_memory
 from ..sim.scenario import Scenario
@@ -57,7 +62,7 @@ from .sweep_store import (
     write_table,
 )
 
-__all__ = ["METRIC_COLUMNS", "Variation", "parse_variation", "plan", "run_sweep",
+__all__ = ["METRIC_COLUMNS", "Variation", "connect", "parse_variation", "plan", "run_sweep",
            "SweepAborted", "SweepError", "load_table", "sweep_progress"]
 
 @dataclass(frozen=True)
@@ -288,8 +293,21 @@ def run_batch(scenarios: Sequence[Scenario], simulator: Simulator) -> list[dict]
     return rows
 
 
-def _dask_batch(scenarios: Sequence[Scenario], cache_dir: str) -> list[dict]:
-    return run_batch(scenarios, Simulator(cache_dir))
+def _dask_batch(scenarios: Sequence[Scenario], libraries: list[tuple[str, bytes, str]]
+                ) -> list[dict]:
+    """A batch on a dask worker: the client's compiled libraries (name, bytes, SHA-256)
+    are installed into the worker's own cache, each checked against its hash first
+    (:func:`~dcl_sym.codegen.build.install_library`); one refused, or one that does not
+    load there, is built on the worker from the sources of its dcl_sym."""
+    from distributed import get_worker
+
+    cache = Path(get_worker().local_directory) / "dcl_sym-cache"
+    for name, data, sha256 in libraries:
+        try:
+            install_library(name, data, sha256, cache)
+        except LibraryError as err:
+            print(f"notice: {err}; building it here", file=sys.stderr, flush=True)
+    return run_batch(scenarios, Simulator(cache))
 
 
 def _aborted(out: Path, k: int, err: Exception) -> SweepAborted:
@@ -327,7 +345,7 @@ def run_sweep(base: Scenario, variations: Sequence[Variation], out: str | Path,
               samples: int | None = None, method: str = "lhs", seed: int = 0,
               workers: int | None = None, batch_size: int = 25, resume: bool = False,
               backend: str = "threads", progress: bool = True,
-              cache_dir: str | Path = "build/cache", dask_client=None,
+              cache_dir: str | Path = "build/cache", client=None,
               on_batch: Callable[[int], None] | None = None,
               ) -> tuple[list[dict], list[dict]]:
     """Run a sweep into the folder ``out``; returns (inputs, rows) of every run.
@@ -359,9 +377,10 @@ def run_sweep(base: Scenario, variations: Sequence[Variation], out: str | Path,
         Show a progress bar on stderr (only when it is a terminal).
     cache_dir : str or pathlib.Path
         Folder of the compiled, content-hashed libraries.
-    dask_client : distributed.Client or None
-        An existing client for ``backend="dask"``; None: a ``LocalCluster`` with
-        ``workers`` workers.
+    client : distributed.Client or None
+        For ``backend="dask"``: a client of an existing cluster (:func:`connect`); the
+        workers need dcl_sym and the same CasADi, not the compiled library, which they
+        are sent.  None: a ``LocalCluster`` of ``workers`` processes, closed at the end.
     on_batch : callable or None
         Called with each batch number once that batch is on disk.
 
@@ -397,7 +416,7 @@ def run_sweep(base: Scenario, variations: Sequence[Variation], out: str | Path,
         if backend == "threads":
             _run_threads(todo, workers, cache_dir, finish, out)
         else:
-            _run_dask(todo, workers, cache_dir, dask_client, finish, out)
+            _run_dask(todo, workers, cache_dir, client, finish, out)
     rows = _kept_rows(out, batches)
     write_table(out, points, rows)
     return points, rows
@@ -432,7 +451,7 @@ def _batch_writer(out: Path, batches: list[tuple[list[int], list[str]]], bar: _P
 def _collect(futures: dict, completed: Callable, finish: Callable, out: Path) -> None:
     """Write each batch as it finishes; stop at the first failure."""
     for future in completed(futures):
-        k = futures[future]
+        k = futures.pop(future)  # its result is released once written
         try:
             finish(k, future.result())
         except Exception as err:  # noqa: BLE001 - not a result: the sweep stops
@@ -463,21 +482,27 @@ def _run_threads(todo: dict[int, list[Scenario]], workers: int, cache_dir: str |
 
 
 def _run_dask(todo: dict[int, list[Scenario]], workers: int, cache_dir: str | Path,
-              dask_client, finish: Callable, out: Path) -> None:
-    """Run the batches ``todo`` on ``dask_client``'s cluster, or on a local one of
-    ``workers`` processes (closed at the end)."""
-    client = dask_client or _local_client(workers)
-    futures = {}
+              client, finish: Callable, out: Path) -> None:
+    """Run the batches ``todo`` on ``client``'s cluster, or on a local one of ``workers``
+    processes (closed at the end).  The libraries the runs need are built (or taken from
+    ``cache_dir``) here and sent once to every worker with their hashes; dask reruns
+    elsewhere the batches of a worker that dies."""
+    simulator = Simulator(cache_dir)
+    controllers = {s.descriptor for batch in todo.values() for s in batch}
+    libraries = [library_bytes(simulator.library(c)) for c in controllers]
+    own = client is None
+    client = client or _local_client(workers)
+    futures, sent = {}, []
     try:
-        futures = {client.submit(_dask_batch, batch, str(Path(cache_dir).resolve()),
-                                 pure=False): k
+        sent = [client.scatter(libraries, broadcast=True, hash=False)]
+        futures = {client.submit(_dask_batch, batch, sent[0], pure=False): k
                    for k, batch in todo.items()}
         from distributed import as_completed as dask_completed
 
         _collect(futures, dask_completed, finish, out)
     finally:
-        client.cancel(list(futures))
-        if dask_client is None:
+        client.cancel([*futures, *sent])
+        if own:
             client.close()
             client.cluster.close()
 
@@ -494,10 +519,37 @@ def _kept_rows(out: Path, batches: list[tuple[list[int], list[str]]]) -> list[di
     return rows
 
 
-def _local_client(workers: int):
+def _distributed():
     try:
-        from distributed import Client, LocalCluster
+        import distributed
     except ImportError:
         raise SweepError("the dask backend needs dask.distributed: pip install "
                          "'dcl_sym[dask]'") from None
-    return Client(LocalCluster(n_workers=workers, threads_per_worker=1, processes=True))
+    return distributed
+
+
+def _local_client(workers: int):
+    distributed = _distributed()
+    return distributed.Client(distributed.LocalCluster(
+        n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None))
+
+
+def connect(scheduler: str, timeout: float = 10.0):
+    """A ``distributed.Client`` of the running scheduler at ``scheduler``
+    (``tcp://HOST:PORT``), for :func:`run_sweep`'s ``client``; the caller closes it.
+
+    Raises
+    ------
+    SweepError
+        A malformed address, or no scheduler answering there within ``timeout`` s.
+    """
+    if not isinstance(scheduler, str) or "://" not in scheduler:
+        raise SweepError(f"`scheduler` must be an address PROTOCOL://HOST:PORT (e.g. "
+                         f"tcp://127.0.0.1:8786), got {scheduler!r}")
+    distributed = _distributed()
+    try:
+        return distributed.Client(scheduler, timeout=timeout)
+    except (OSError, TimeoutError, ValueError) as err:
+        raise SweepError(f"`scheduler`: no dask scheduler answered at {scheduler} within "
+                         f"{timeout:g} s ({type(err).__name__}: {err}); start one (`dask "
+                         "scheduler`) or check the address") from None

@@ -184,6 +184,40 @@ def test_library_cache_is_keyed_by_content(tmp_path):
     assert second != first and second.exists()
 
 
+def test_a_library_sent_elsewhere_is_installed_only_with_its_hash(tmp_path):
+    built = build.compile_library(TINY, tmp_path / "here")
+    name, data, sha256 = build.library_bytes(built)
+    assert name == built.name and sha256 == hashlib.sha256(built.read_bytes()).hexdigest()
+    there = tmp_path / "there"
+    damaged = data[:100] + bytes([data[100] ^ 1]) + data[101:]
+    with pytest.raises(build.LibraryError, match=rf"the received {name} is corrupt: its "
+                                                 rf"SHA-256 is \w+, the sender's {sha256}"):
+        build.install_library(name, damaged, sha256, there)
+    assert not there.exists() or not list(there.iterdir())
+    installed = build.install_library(name, data, sha256, there)
+    assert installed == there / name and build.check_library(installed) is None
+    # compile_library finds it there: nothing is built (no compiler is needed)
+    assert build.compile_library(TINY, there) == installed
+    with pytest.raises(build.LibraryError, match="`name` must be the file name of a library"):
+        build.install_library("../x.so", data, sha256, there)
+
+
+def test_an_installed_library_that_does_not_load_is_rebuilt_from_the_sources(tmp_path):
+    name = build.compile_library(TINY, tmp_path / "here").name
+    junk = b"not a shared library for this machine"
+    installed = build.install_library(name, junk, hashlib.sha256(junk).hexdigest(), tmp_path)
+    assert "does not load" in build.check_library(installed)
+    rebuilt = build.compile_library(TINY, tmp_path)
+    assert rebuilt == installed and build.check_library(rebuilt) is None
+
+
+def test_a_library_that_fails_its_check_is_not_sent(tmp_path):
+    built = build.compile_library(TINY, tmp_path)
+    built.write_bytes(built.read_bytes()[:-1])
+    with pytest.raises(build.LibraryError, match="is truncated or changed.*cannot be sent"):
+        build.library_bytes(built)
+
+
 def test_missing_compiler_is_a_clear_error(tmp_path, monkeypatch):
     monkeypatch.setenv("CC", "no-such-cc")
     with pytest.raises(build.CodegenError, match="no C compiler: `no-such-cc` is not on PATH"):

@@ -1,7 +1,11 @@
 import csv
 import json
+import socket
+import subprocess
+import sys
 import time
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,6 +19,7 @@ from dcl_sym.studies.sweep import (
     SweepAborted,
     SweepError,
     Variation,
+    connect,
     load_table,
     parse_variation,
     plan,
@@ -193,9 +198,91 @@ def test_dask_backend_on_a_local_cluster_matches_threads(tmp_path):
                                   dashboard_address=None) as cluster, \
             distributed.Client(cluster) as client:
         _, dask_rows = run_sweep(SHORT, spec, tmp_path / "d", backend="dask", batch_size=1,
-                                 dask_client=client, progress=False, cache_dir=tmp_path / "c")
+                                 client=client, progress=False, cache_dir=tmp_path / "c")
     for a, b in zip(threads, dask_rows, strict=True):
         assert a["peak_torque"] == b["peak_torque"] and a["steps"] == b["steps"]
+
+
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+@pytest.fixture
+def cluster(tmp_path):
+    """A real `dask scheduler` and two `dask worker` processes (no nanny: a killed worker
+    stays dead) on localhost, each worker with its own empty folder; yields (address,
+    {worker name: (process, folder)})."""
+    pytest.importorskip("distributed")
+    dask = Path(sys.executable).with_name("dask")
+    address = f"tcp://127.0.0.1:{_free_port()}"
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    procs = [subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port",
+                               address.rsplit(":", 1)[1], "--no-dashboard"], **quiet)]
+    workers = {}
+    try:
+        for name in ("w0", "w1"):
+            folder = tmp_path / name
+            folder.mkdir()
+            procs.append(subprocess.Popen(
+                [dask, "worker", address, "--name", name, "--nthreads", "1", "--no-nanny",
+                 "--no-dashboard", "--local-directory", str(folder)], cwd=folder, **quiet))
+            workers[name] = procs[-1], folder
+        yield address, workers
+    finally:
+        for proc in procs[::-1]:
+            proc.kill()
+            proc.wait()
+
+
+def test_dask_sweep_on_a_running_cluster_survives_a_killed_worker(tmp_path, cluster):
+    address, workers = cluster
+    base = paper_scenario()
+    spec = [parse_variation("gains.k4=1:8:4"), parse_variation("gains.mu=500,2000,4000")]
+    run_sweep(base, spec, tmp_path / "t", progress=False, cache_dir=tmp_path / "c")
+    table = (tmp_path / "t" / "results.csv").read_text()
+    client = connect(address)
+    try:
+        client.wait_for_workers(2, timeout=30)
+        run_sweep(base, spec, tmp_path / "d", backend="dask", batch_size=2, client=client,
+                  progress=False, cache_dir=tmp_path / "c")
+        assert (tmp_path / "d" / "results.csv").read_text() == table
+        # each worker was sent the library: its own copy, the client's bytes
+        sent = next((tmp_path / "c").glob("dcl_paper-*.so"))
+        for _, folder in workers.values():
+            (copy,) = folder.rglob("dcl_sym-cache/dcl_paper-*.so")
+            assert copy.name == sent.name and copy.read_bytes() == sent.read_bytes()
+
+        killed, done = [], []
+
+        def kill_a_busy_worker(k):
+            done.append(k)
+            if killed:
+                return
+            busy = {addr: keys for addr, keys in client.processing().items() if keys}
+            info = client.scheduler_info()["workers"]
+            victim = next(iter(busy))  # a worker with a batch in progress
+            proc, _ = workers[info[victim]["name"]]
+            proc.kill()
+            killed.append(busy[victim])
+
+        run_sweep(base, spec, tmp_path / "k", backend="dask", batch_size=2, client=client,
+                  progress=False, cache_dir=tmp_path / "c", on_batch=kill_a_busy_worker)
+    finally:
+        client.close()
+    assert killed and killed[0]  # a batch was in progress on the worker killed
+    assert sorted(done) == list(range(6))  # every batch finished once, none lost
+    assert (tmp_path / "k" / "results.csv").read_text() == table
+
+
+def test_connect_names_a_bad_or_silent_scheduler():
+    pytest.importorskip("distributed")
+    with pytest.raises(SweepError, match="`scheduler` must be an address PROTOCOL://HOST:PORT"):
+        connect("127.0.0.1:8786")
+    with pytest.raises(SweepError, match=r"no dask scheduler answered at tcp://127.0.0.1:\d+ "
+                                         r"within 1 s"):
+        connect(f"tcp://127.0.0.1:{_free_port()}", timeout=1.0)
 
 
 # --- the paper's claims in §5, measured (metrics defined in dcl_sym.metrics) -------------
