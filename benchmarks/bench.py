@@ -12,8 +12,14 @@ Every method integrates the same horizon with one integration per constant-distu
 segment and delivers the state at the same output times (t = k 0.01 s, 1,257 of them,
 plus the switches); accuracy is max |posture - reference| over those times against
 CVODES at 1e-12.  Each method runs at its loosest tolerance (or largest step) that
-reaches a max posture error <= 1e-6, so every ratio is at matched accuracy.  Times are
-medians of several runs, all measured in this one run of the bench.  The C harness
+reaches a max posture error <= 1e-6, so every ratio is at matched accuracy.
+
+The timed runs are interleaved round by round (rounds.py): every round runs each method
+once, in an order rotating from round to round, beside the paper's scenario sampled at
+1 kHz (the generated controller step and the f32 firmware step) and the 1,000-run paper
+sweep on 2 workers; each method's minimum, median and spread are reported, and the
+machine's load while the rounds ran.  Ratios are given of the minima and of the
+medians; a target counts as met when the ratio of the medians meets it.  The C harness
 timing.c gives ns per controller-step call and per system evaluation without Python.
 """
 
@@ -22,11 +28,9 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
 import subprocess
 import sys
 import tempfile
-import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -34,6 +38,7 @@ import casadi as ca
 import numpy as np
 from numpy_baseline import compile_python
 from numpy_baseline import simulate as numpy_simulate
+from rounds import interleaved
 from scipy.integrate import solve_ivp
 
 from dcl_sym.controllers.closed_loop import closed_loop_rhs, state_names
@@ -52,17 +57,11 @@ TOLERANCES = (1e-4, 3e-5, 1e-5, 3e-6, 1e-6, 3e-7, 1e-7, 3e-8, 1e-8)
 STEPS = (1e-3, 5e-4, 2.5e-4, 1.25e-4, 6.25e-5)
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
-#: Targets of the issue: ratios at matched accuracy, and the 1,000-run sweep.
+#: Targets: ratios (of the medians) at matched accuracy, and the 1,000-run sweep [s].
 TARGETS = {"speedup_vs_cvodes_jit": 5.0, "speedup_vs_scipy": 150.0, "sweep_1000_s": 4.0}
+#: The methods compared at matched accuracy (the others: sampled runs, the sweep).
+ACCURATE = ("adaptive", "rk4", "cvodes", "cvodes_jit", "scipy", "numpy")
 
-
-def timed(fn, runs):
-    times, out = [], None
-    for _ in range(runs):
-        start = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times), out
 
 
 def loosest(name, make, settings, accuracy):
@@ -76,72 +75,78 @@ def loosest(name, make, settings, accuracy):
     raise SystemExit(f"{name}: no setting reached the accuracy target {TARGET:g}")
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--out", default="build/bench.json")
-    parser.add_argument("--runs", type=int, default=9, help="runs of the fast methods")
-    parser.add_argument("--slow-runs", type=int, default=3, help="runs of the slow methods")
-    args = parser.parse_args()
+class Bench:
+    """The paper scenario, its reference run and the accuracy measure shared by every
+    method."""
 
-    base = replace(paper_scenario(), record_dt=0.01)
-    times = record_times(base)
-    sim = Simulator()
-    reference = reference_run(base, times)
-    path = REFERENCES[base.reference].path
-    ts = ca.SX.sym("t")
-    path_xy = np.array(ca.Function("p", [ts], [path(ts)]).map(len(times))(times)).T
-    q, q_r = ca.SX.sym("q", 3), ca.SX.sym("q_r", 3)
-    posture_error = ca.Function("q_e", [q, q_r], [error_transform(q, q_r)])
+    def __init__(self) -> None:
+        self.base = replace(paper_scenario(), record_dt=0.01)
+        self.times = record_times(self.base)
+        self.sim = Simulator(Path("build/cache").resolve())  # the CVODES jit changes folder
+        self.reference = reference_run(self.base, self.times)
+        path = REFERENCES[self.base.reference].path
+        ts = ca.SX.sym("t")
+        self.path_xy = np.array(ca.Function("p", [ts], [path(ts)]).map(len(self.times))(
+            self.times)).T
+        q, q_r = ca.SX.sym("q", 3), ca.SX.sym("q_r", 3)
+        self.posture_error = ca.Function("q_e", [q, q_r], [error_transform(q, q_r)])
+        self.p, self.p_plant = scenario_params(self.base)
+        self.breaks, self.tau_d = segments(self.base, 0.0, self.base.T)
+        self.X0 = initial_state(self.base)
+        self.rhs = closed_loop_rhs(REFERENCES[self.base.reference], self.base.descriptor)
+        self.n_x = len(state_names(self.base.descriptor))
 
-    def accuracy(X, which=slice(None)):
+    def accuracy(self, X, which=slice(None)):
         """max posture error along the output times (or those of ``which``), in the error
         frame of the reference posture (q_e of the run minus q_e of the reference run)."""
-        q_r = np.column_stack([path_xy, reference[:, 9]])[which]
+        q_r = np.column_stack([self.path_xy, self.reference[:, 9]])[which]
 
         def q_e(Q):
-            return np.array(posture_error.map(len(q_r))(Q[:, 0:3].T, q_r.T)).T
+            return np.array(self.posture_error.map(len(q_r))(Q[:, 0:3].T, q_r.T)).T
 
-        return float(np.max(np.abs(q_e(X) - q_e(reference[which]))))
+        return float(np.max(np.abs(q_e(X) - q_e(self.reference[which]))))
 
-    def state(result):
-        return np.column_stack([result.q, result.nu, result.xc, result.q_r[:, 2]])
+    def segments(self):
+        """(start, end, disturbance torque, indices of the output times inside) of each
+        constant-disturbance segment."""
+        for (a, b), u in zip(zip(self.breaks[:-1], self.breaks[1:], strict=True), self.tau_d,
+                             strict=True):
+            yield a, b, u, np.flatnonzero((self.times > a) & (self.times <= b))
 
-    rows, settings = {}, {}
 
-    # --- the compiled loop: adaptive, then RK4 --------------------------------------
+def state(result):
+    return np.column_stack([result.q, result.nu, result.xc, result.q_r[:, 2]])
+
+
+def compiled_methods(bench, settings, methods):
+    """The compiled loop, adaptive and RK4, each at its loosest setting."""
     def adaptive(tol):
-        scenario = replace(base, rtol=tol, atol=tol)
-        return lambda: state(sim.run(scenario))
+        scenario = replace(bench.base, rtol=tol, atol=tol)
+        return lambda: state(bench.sim.run(scenario))
 
-    tol, run, _ = loosest("adaptive, tol", adaptive, TOLERANCES, accuracy)
+    tol, run, _ = loosest("adaptive, tol", adaptive, TOLERANCES, bench.accuracy)
     settings["adaptive_tol"] = tol
-    adaptive_run = sim.run(replace(base, rtol=tol, atol=tol))
-    loop = sim.integrator(f"dcl_sys_{base.reference}_{base.controller}", 2)
-    p, p_plant = scenario_params(base)
-    breaks, tau_d = segments(base, 0.0, base.T)
-    counted = loop.run(initial_state(base), breaks, tau_d, {3: p, 4: p_plant}, rtol=tol,
-                       atol=tol, h_max=base.h_max, t_rec=times)
-    t_adaptive, X = timed(run, args.runs)
-    rows["adaptive"] = (t_adaptive, accuracy(X), args.runs)
-    settings.update(adaptive_steps=adaptive_run.steps, adaptive_evaluations=counted.evaluations)
+    settings["adaptive_steps"] = bench.sim.run(replace(bench.base, rtol=tol, atol=tol)).steps
+    loop = bench.sim.integrator(f"dcl_sys_{bench.base.reference}_{bench.base.controller}", 2)
+    counted = loop.run(bench.X0, bench.breaks, bench.tau_d, {3: bench.p, 4: bench.p_plant},
+                       rtol=tol, atol=tol, h_max=bench.base.h_max, t_rec=bench.times)
+    settings["adaptive_evaluations"] = counted.evaluations
+    methods["adaptive"] = run
 
     def rk4(h):
-        scenario = replace(base, method="rk4", h=h)
-        return lambda: state(sim.run(scenario))
+        scenario = replace(bench.base, method="rk4", h=h)
+        return lambda: state(bench.sim.run(scenario))
 
-    h, run, _ = loosest("rk4, h", rk4, STEPS, accuracy)
-    settings["rk4_h"] = h
-    t_rk4, X = timed(run, args.runs)
-    rows["rk4"] = (t_rk4, accuracy(X), args.runs)
+    settings["rk4_h"], methods["rk4"], _ = loosest("rk4, h", rk4, STEPS, bench.accuracy)
 
-    # --- CVODES on the symbolic right-hand side, VM and jit -------------------------
-    rhs = closed_loop_rhs(REFERENCES[base.reference], base.descriptor)
+
+def cvodes_methods(bench, settings, methods):
+    """CasADi's CVODES on the symbolic right-hand side, on its virtual machine and jit."""
+    rhs, n_p = bench.rhs, bench.rhs.size1_in(3)
     t = ca.SX.sym("t")
-    n_x, n_p = len(state_names(base.descriptor)), rhs.size1_in(3)
-    Xs = ca.SX.sym("X", n_x)
-    P = ca.SX.sym("P", 2 + rhs.size1_in(3) + rhs.size1_in(4))
+    Xs = ca.SX.sym("X", bench.n_x)
+    P = ca.SX.sym("P", 2 + n_p + rhs.size1_in(4))
     ode = rhs(t, Xs, P[0:2], P[2:2 + n_p], P[2 + n_p:])
-    X0 = initial_state(base)
 
     def cvodes(jit):
         def make(tol):
@@ -149,18 +154,14 @@ def main() -> int:
             if jit:
                 opts.update({"jit": True, "compiler": "shell",
                              "jit_options": {"flags": ["-O2"], "verbose": False}})
-            parts = []
-            for (a, b), u in zip(zip(breaks[:-1], breaks[1:], strict=True), tau_d,
-                                 strict=True):
-                inside = np.flatnonzero((times > a) & (times <= b))
-                grid = list(times[inside])
-                integrator = ca.integrator("c", "cvodes", {"x": Xs, "t": t, "p": P,
-                                                           "ode": ode}, a, grid, opts)
-                parts.append((integrator, inside, np.concatenate([u, p, p_plant])))
+            parts = [(ca.integrator("c", "cvodes", {"x": Xs, "t": t, "p": P, "ode": ode}, a,
+                                    list(bench.times[inside]), opts), inside,
+                      np.concatenate([u, bench.p, bench.p_plant]))
+                     for a, _, u, inside in bench.segments()]
 
             def go():
-                out = np.empty((len(times), n_x))
-                out[0] = x = X0
+                out = np.empty((len(bench.times), bench.n_x))
+                out[0] = x = bench.X0
                 for integrator, inside, par in parts:
                     sol = np.array(integrator(x0=x, p=par)["xf"]).T
                     out[inside] = sol
@@ -169,115 +170,145 @@ def main() -> int:
             return go
         return make
 
-    # jit writes its sources and libraries into the working folder: a scratch folder
-    # that outlives the integrators (their files are removed when they are)
-    jit_folder = ROOT / "build" / "bench_jit"
-    jit_folder.mkdir(parents=True, exist_ok=True)
-    cwd = os.getcwd()
-    os.chdir(jit_folder)
-    try:
-        for name, jit in (("cvodes", False), ("cvodes_jit", True)):
-            tol, run, _ = loosest(f"{name}, tol", cvodes(jit), TOLERANCES, accuracy)
-            settings[f"{name}_tol"] = tol
-            elapsed, X = timed(run, args.runs)
-            rows[name] = (elapsed, accuracy(X), args.runs)
-    finally:
-        os.chdir(cwd)
+    for name, jit in (("cvodes", False), ("cvodes_jit", True)):
+        tol, methods[name], _ = loosest(f"{name}, tol", cvodes(jit), TOLERANCES,
+                                        bench.accuracy)
+        settings[f"{name}_tol"] = tol
 
-    # --- solve_ivp and NumPy on a NumPy right-hand side -----------------------------
-    rhs_py = compile_python(rhs)
+
+def python_methods(bench, settings, methods):
+    """solve_ivp (RK45) and plain NumPy RK4 on a NumPy right-hand side; the NumPy run's
+    accuracy measure (on the output times on its grid)."""
+    rhs_py = compile_python(bench.rhs)
+    p, p_plant = bench.p, bench.p_plant
 
     def scipy(tol):
         def go():
-            out = np.empty((len(times), n_x))
-            out[0] = x = X0
-            for (a, b), u in zip(zip(breaks[:-1], breaks[1:], strict=True), tau_d,
-                                 strict=True):
-                inside = np.flatnonzero((times > a) & (times <= b))
+            out = np.empty((len(bench.times), bench.n_x))
+            out[0] = x = bench.X0
+            for a, b, u, inside in bench.segments():
                 sol = solve_ivp(lambda tt, y, u=u: rhs_py(tt, y, u, p, p_plant)[0], (a, b),
-                                x, method="RK45", t_eval=times[inside], rtol=tol, atol=tol)
+                                x, method="RK45", t_eval=bench.times[inside], rtol=tol,
+                                atol=tol)
                 out[inside] = sol.y.T
                 x = sol.y[:, -1]
             return out
         return go
 
-    tol, run, _ = loosest("solve_ivp RK45, tol", scipy, TOLERANCES, accuracy)
+    tol, methods["scipy"], _ = loosest("solve_ivp RK45, tol", scipy, TOLERANCES,
+                                       bench.accuracy)
     settings["scipy_tol"] = tol
-    elapsed, X = timed(run, args.slow_runs)
-    rows["scipy"] = (elapsed, accuracy(X), args.slow_runs)
-
-    rk4_solution = sim.run(replace(base, method="rk4", h=settings["rk4_h"])).solution
-    grid = rk4_solution.t
+    grid = bench.sim.run(replace(bench.base, method="rk4", h=settings["rk4_h"])).solution.t
     midpoints = (grid[:-1] + grid[1:]) / 2
-    tau_grid = np.column_stack([base.left.at(midpoints), base.right.at(midpoints)])
+    tau_grid = np.column_stack([bench.base.left.at(midpoints), bench.base.right.at(midpoints)])
     # its accuracy at the output times that are on the RK4 grid (every switch, and the
     # multiples of 0.01 s in the segments whose steps divide them)
-    shared = np.isin(np.round(times, 9), np.round(grid, 9))
-    on_grid = np.searchsorted(np.round(grid, 9), np.round(times[shared], 9))
+    shared = np.isin(np.round(bench.times, 9), np.round(grid, 9))
+    on_grid = np.searchsorted(np.round(grid, 9), np.round(bench.times[shared], 9))
+    methods["numpy"] = lambda: numpy_simulate(rhs_py, grid, bench.X0, tau_grid, p, p_plant)
+    return lambda X: bench.accuracy(X[on_grid], shared)
 
-    def numpy_run():
-        return numpy_simulate(rhs_py, grid, X0, tau_grid, p, p_plant)
 
-    elapsed, X = timed(numpy_run, args.slow_runs)
-    rows["numpy"] = (elapsed, accuracy(X[on_grid], shared), args.slow_runs)
+def sampled_methods(bench, methods):
+    """The paper's scenario with the controller sampled at 1 kHz: the generated step and
+    the f32 firmware step (what a hardware study runs)."""
+    for name, firmware in (("sampled_1khz", ""), ("sampled_1khz_f32", "f32")):
+        scenario = replace(bench.base, controller_rate=1000.0, firmware=firmware)
+        bench.sim.run(scenario)  # compiled (and the firmware built) before the rounds
+        methods[name] = lambda scenario=scenario: bench.sim.run(scenario).steps
 
-    # --- the 1,000-run paper sweep on 2 workers --------------------------------------
+
+def sweep_1000(cache_dir):
+    """The 1,000-run paper sweep on 2 workers; its total of adaptive steps."""
     with tempfile.TemporaryDirectory() as tmp:
-        start = time.perf_counter()
-        _, sweep_rows = run_sweep(paper_scenario(), [parse_variation("gains.k4=1:8"),
-                                                     parse_variation("gains.mu=100:5000")],
-                                  Path(tmp, "sweep"), samples=1000, workers=2,
-                                  progress=False)
-        sweep_s = time.perf_counter() - start
-    sweep_steps = sum(r["steps"] for r in sweep_rows)
-    print(f"  sweep of {len(sweep_rows)} runs on 2 workers: {sweep_s:.2f} s", flush=True)
+        _, rows = run_sweep(paper_scenario(), [parse_variation("gains.k4=1:8"),
+                                               parse_variation("gains.mu=100:5000")],
+                            Path(tmp, "sweep"), samples=1000, workers=2, progress=False,
+                            cache_dir=cache_dir)
+    return sum(r["steps"] for r in rows)
 
-    # --- C harness: ns per controller call and per system evaluation -----------------
+
+def c_harness():
+    """(ns per controller-step call, ns per system evaluation) in C alone."""
     with tempfile.TemporaryDirectory() as tmp:
         exe = Path(tmp, "timing")
         subprocess.run(["gcc", "-std=c99", "-O2", "-fno-math-errno",
                         f"-I{ROOT / 'generated'}", str(HERE / "timing.c"),
                         str(ROOT / "generated" / "dcl_paper.c"), "-lm", "-o", str(exe)],
                        check=True)
-        ns_controller, ns_eval_c = map(float, subprocess.run(
-            [str(exe)], capture_output=True, text=True, check=True).stdout.split())
+        return map(float, subprocess.run([str(exe)], capture_output=True, text=True,
+                                         check=True).stdout.split())
 
+
+def ratios(summary, key):
+    """``key`` of every accurate method over the adaptive one's."""
+    return {name: summary[name][key] / summary["adaptive"][key] for name in ACCURATE
+            if name != "adaptive"}
+
+
+def make_report(bench, settings, summary, errors, load, harness):
+    ns_controller, ns_eval_c = harness
+    adaptive = summary["adaptive"]
+    evaluations = settings["adaptive_evaluations"]
+    by_median, by_min = ratios(summary, "median_s"), ratios(summary, "min_s")
     report = {
         "scenario": "paper (figure-eight, T = 4 pi s, step disturbances), 1,257 output "
                     "times plus the switches",
         "accuracy_target": TARGET,
+        "load": load,
         **settings,
-        **{f"{name}_s": elapsed for name, (elapsed, _, _) in rows.items()},
-        **{f"{name}_max_posture_error": e for name, (_, e, _) in rows.items()},
-        **{f"{name}_runs": n for name, (_, _, n) in rows.items()},
-        "speedup_vs_cvodes": rows["cvodes"][0] / rows["adaptive"][0],
-        "speedup_vs_cvodes_jit": rows["cvodes_jit"][0] / rows["adaptive"][0],
-        "speedup_vs_scipy": rows["scipy"][0] / rows["adaptive"][0],
-        "speedup_vs_numpy": rows["numpy"][0] / rows["adaptive"][0],
-        "speedup_adaptive_vs_rk4": rows["rk4"][0] / rows["adaptive"][0],
-        "ns_per_rhs_eval": rows["adaptive"][0] / settings["adaptive_evaluations"] * 1e9,
-        "ns_per_rhs_eval_c": ns_eval_c,
+        "methods": {name: {**row, **({"max_posture_error": errors[name]}
+                                     if name in errors else {})}
+                    for name, row in summary.items()},
+        "speedup_median": by_median,
+        "speedup_min": by_min,
+        "speedup_vs_cvodes_jit": by_median["cvodes_jit"],
+        "speedup_vs_scipy": by_median["scipy"],
+        "sweep_1000_s": summary["sweep_1000"]["median_s"],
+        "sampled_1khz_s": summary["sampled_1khz"]["median_s"],
+        "sampled_1khz_f32_s": summary["sampled_1khz_f32"]["median_s"],
+        # the profile: how much of a run its evaluations of the system explain
+        "profile": {"evaluations": evaluations, "steps": settings["adaptive_steps"],
+                    "evaluations_per_step": evaluations / settings["adaptive_steps"],
+                    "ns_per_rhs_eval_c": ns_eval_c,
+                    "ns_per_rhs_eval_in_run": adaptive["min_s"] / evaluations * 1e9,
+                    "evaluation_share_of_run": evaluations * ns_eval_c * 1e-9
+                    / adaptive["min_s"]},
         "ns_per_controller_call": ns_controller,
-        "sweep_1000_s": sweep_s,
-        "sweep_1000_steps": sweep_steps,
-        "sweep_steps_per_s": sweep_steps / sweep_s,
     }
     report["targets"] = {key: {"target": target, "measured": report[key],
                                "met": report[key] <= target if key.endswith("_s")
                                else report[key] >= target}
                          for key, target in TARGETS.items()}
-    atomic_write_text(args.out, json.dumps(report, indent=2) + "\n")
+    return report
 
-    print(f"\npaper scenario, accuracy vs CVODES 1e-12 (target {TARGET:g}); adaptive tol "
-          f"{settings['adaptive_tol']:g} ({settings['adaptive_steps']} steps), rk4 h "
-          f"{settings['rk4_h']:g}, cvodes tol {settings['cvodes_tol']:g}, cvodes_jit tol "
-          f"{settings['cvodes_jit_tol']:g}, solve_ivp tol {settings['scipy_tol']:g}")
-    print(f"{'method':<12} {'median s':>10} {'runs':>5} {'max |q_e - ref|':>16}")
-    for name, (elapsed, e, n) in rows.items():
-        print(f"{name:<12} {elapsed:>10.4f} {n:>5} {e:>16.2e}")
-    print(f"\nns per system evaluation: {report['ns_per_rhs_eval']:.0f} in the loop "
-          f"(whole run / evaluations), {ns_eval_c:.0f} in C alone")
-    print(f"ns per controller-step call: {ns_controller:.0f}")
+
+def print_report(report):
+    load = report["load"]
+    others = load["other_processes_cores"]
+    print(f"\nmachine: {load['cores']} cores, load average {load['loadavg_start'][0]:.2f} at "
+          f"the start, {load['loadavg_end'][0]:.2f} at the end; other processes kept "
+          + ("(unknown)" if others is None else f"{others:.2f}") + " cores busy")
+    print(f"paper scenario, accuracy vs CVODES 1e-12 (target {TARGET:g}); adaptive tol "
+          f"{report['adaptive_tol']:g} ({report['adaptive_steps']} steps), rk4 h "
+          f"{report['rk4_h']:g}, cvodes tol {report['cvodes_tol']:g}, cvodes_jit tol "
+          f"{report['cvodes_jit_tol']:g}, solve_ivp tol {report['scipy_tol']:g}")
+    print(f"{'method':<17} {'min s':>9} {'median s':>9} {'spread':>7} {'runs':>5} "
+          f"{'max |q_e - ref|':>16}")
+    for name, row in report["methods"].items():
+        error = row.get("max_posture_error")
+        print(f"{name:<17} {row['min_s']:>9.4f} {row['median_s']:>9.4f} "
+              f"{row['spread']:>6.0%} {row['runs']:>5} "
+              + (f"{error:>16.2e}" if error is not None else f"{'':>16}"))
+    print("\nspeed-up of adaptive (ratio of medians; of minima):")
+    for name, ratio in report["speedup_median"].items():
+        print(f"  vs {name:<11} {ratio:7.1f}x  ({report['speedup_min'][name]:.1f}x)")
+    profile = report["profile"]
+    print(f"\nprofile: {profile['evaluations']} evaluations ({profile['evaluations_per_step']:.1f}"
+          f" per step) at {profile['ns_per_rhs_eval_c']:.0f} ns in C alone are "
+          f"{profile['evaluation_share_of_run']:.0%} of the fastest run "
+          f"({profile['ns_per_rhs_eval_in_run']:.0f} ns per evaluation over the whole run)")
+    print(f"ns per controller-step call: {report['ns_per_controller_call']:.0f}")
     for key, row in report["targets"].items():
         verdict = "met" if row["met"] else "MISSED"
         ratio = (row["measured"] / row["target"] if key.endswith("_s")
@@ -285,6 +316,44 @@ def main() -> int:
         print(f"{key}: {row['measured']:.3g} (target {'<=' if key.endswith('_s') else '>='} "
               f"{row['target']:g}): {verdict}" + ("" if row["met"] else
                                                   f", short by a factor {ratio:.2f}"))
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--out", default="build/bench.json")
+    parser.add_argument("--runs", type=int, default=9, help="runs of the fast methods")
+    parser.add_argument("--slow-runs", type=int, default=3,
+                        help="runs of the slow methods (solve_ivp, NumPy, sampled runs)")
+    parser.add_argument("--sweep-runs", type=int, default=3, help="runs of the 1,000-run sweep")
+    args = parser.parse_args()
+
+    bench, settings, methods = Bench(), {}, {}
+    compiled_methods(bench, settings, methods)
+    # jit writes its sources and libraries into the working folder: a scratch folder
+    # that outlives the integrators (their files are removed when they are)
+    jit_folder = ROOT / "build" / "bench_jit"
+    jit_folder.mkdir(parents=True, exist_ok=True)
+    cwd = os.getcwd()
+    os.chdir(jit_folder)
+    try:
+        cvodes_methods(bench, settings, methods)
+        numpy_accuracy = python_methods(bench, settings, methods)
+        sampled_methods(bench, methods)
+        methods["sweep_1000"] = lambda: sweep_1000(bench.sim.cache_dir)
+        slow = ("scipy", "numpy", "sampled_1khz", "sampled_1khz_f32")
+        runs = {name: args.sweep_runs if name == "sweep_1000" else
+                args.slow_runs if name in slow else args.runs for name in methods}
+        print("timed rounds (each method once per round, the order rotating):", flush=True)
+        timings, load = interleaved({name: (run, runs[name]) for name, run in methods.items()})
+    finally:
+        os.chdir(cwd)
+    errors = {name: (numpy_accuracy if name == "numpy" else bench.accuracy)(timings[name].out)
+              for name in ACCURATE}
+    summary = {name: timing.summary() for name, timing in timings.items()}
+    settings["sweep_1000_steps"] = timings["sweep_1000"].out
+    report = make_report(bench, settings, summary, errors, load, c_harness())
+    atomic_write_text(args.out, json.dumps(report, indent=2) + "\n")
+    print_report(report)
     print(f"wrote {args.out}")
     return 0
 
