@@ -228,16 +228,18 @@ def sweep_1000(cache_dir):
     return sum(r["steps"] for r in rows)
 
 
-def c_harness():
-    """(ns per controller-step call, ns per system evaluation) in C alone."""
-    with tempfile.TemporaryDirectory() as tmp:
-        exe = Path(tmp, "timing")
-        subprocess.run(["gcc", "-std=c99", "-O2", "-fno-math-errno",
-                        f"-I{ROOT / 'generated'}", str(HERE / "timing.c"),
-                        str(ROOT / "generated" / "dcl_paper.c"), "-lm", "-o", str(exe)],
-                       check=True)
-        return map(float, subprocess.run([str(exe)], capture_output=True, text=True,
-                                         check=True).stdout.split())
+def c_harness(folder, figures):
+    """The C harness built in ``folder``: a run appends (ns per controller-step call, ns
+    per system evaluation), in C alone, to ``figures``."""
+    exe = Path(folder, "timing")
+    subprocess.run(["gcc", "-std=c99", "-O2", "-fno-math-errno", f"-I{ROOT / 'generated'}",
+                    str(HERE / "timing.c"), str(ROOT / "generated" / "dcl_paper.c"), "-lm",
+                    "-o", str(exe)], check=True)
+
+    def run():
+        out = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout
+        figures.append(tuple(map(float, out.split())))
+    return run
 
 
 def ratios(summary, key):
@@ -247,7 +249,8 @@ def ratios(summary, key):
 
 
 def make_report(bench, settings, summary, errors, load, harness):
-    ns_controller, ns_eval_c = harness
+    # the C figures of the quietest round
+    ns_controller, ns_eval_c = (min(column) for column in zip(*harness, strict=True))
     adaptive = summary["adaptive"]
     evaluations = settings["adaptive_evaluations"]
     by_median, by_min = ratios(summary, "median_s"), ratios(summary, "min_s")
@@ -275,6 +278,7 @@ def make_report(bench, settings, summary, errors, load, harness):
                     "evaluation_share_of_run": evaluations * ns_eval_c * 1e-9
                     / adaptive["min_s"]},
         "ns_per_controller_call": ns_controller,
+        "ns_c_harness_rounds": harness,
     }
     report["targets"] = {key: {"target": target, "measured": report[key],
                                "met": report[key] <= target if key.endswith("_s")
@@ -340,7 +344,9 @@ def main() -> int:
         numpy_accuracy = python_methods(bench, settings, methods)
         sampled_methods(bench, methods)
         methods["sweep_1000"] = lambda: sweep_1000(bench.sim.cache_dir)
-        slow = ("scipy", "numpy", "sampled_1khz", "sampled_1khz_f32")
+        harness = []
+        methods["c_harness"] = c_harness(jit_folder, harness)
+        slow = ("scipy", "numpy", "sampled_1khz", "sampled_1khz_f32", "c_harness")
         runs = {name: args.sweep_runs if name == "sweep_1000" else
                 args.slow_runs if name in slow else args.runs for name in methods}
         print("timed rounds (each method once per round, the order rotating):", flush=True)
@@ -349,9 +355,10 @@ def main() -> int:
         os.chdir(cwd)
     errors = {name: (numpy_accuracy if name == "numpy" else bench.accuracy)(timings[name].out)
               for name in ACCURATE}
-    summary = {name: timing.summary() for name, timing in timings.items()}
+    summary = {name: timing.summary() for name, timing in timings.items()
+               if name != "c_harness"}  # its figures are in ns_per_*
     settings["sweep_1000_steps"] = timings["sweep_1000"].out
-    report = make_report(bench, settings, summary, errors, load, c_harness())
+    report = make_report(bench, settings, summary, errors, load, harness)
     atomic_write_text(args.out, json.dumps(report, indent=2) + "\n")
     print_report(report)
     print(f"wrote {args.out}")
