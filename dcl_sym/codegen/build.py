@@ -44,8 +44,8 @@ __all__ = [
 ]
 
 #: Hand-written C of the package (``dcl_sym/codegen/csrc/``) compiled into the simulation
-#: library beside the generated code: the stepping loop.
-SIMULATION_SOURCES = ("dcl_integrate.c",)
+#: library beside the generated code: the stepping loops.
+SIMULATION_SOURCES = ("dcl_integrate.c", "dcl_expint.c")
 
 
 def _package_source(name: str) -> str:

@@ -15,7 +15,9 @@ with L, B constant: the rate neither depends on the posture, the velocity nor th
 and the inner loop is autonomous between the disturbance switches.  The lightly damped
 pair of L (the observer ringing, near sqrt(mu)) is what bounds an explicit method's step;
 an integrator that takes L exactly is freed of it.  :func:`z_of_state` maps the
-closed-loop state to z, :func:`inner_loop_matrices` gives L and B.
+closed-loop state to z, :func:`inner_loop_matrices` gives L and B, and
+:func:`fast_matrix` the same linear part in the closed loop's own state (what the
+exponential method ``"lawson5"`` takes exactly).
 
 The structure holds for the ``paper`` controller (the derived laws) on a plant equal to
 its model; :func:`check_structure` refuses the others, naming why.
@@ -36,7 +38,8 @@ from .closed_loop import controller_function, reference_input, state_names
 from .paper import symbols as sym
 from .paper.force import integral_gain, sliding_rate
 
-__all__ = ["STRUCTURED", "check_structure", "inner_loop_matrices", "z_of_state"]
+__all__ = ["STRUCTURED", "check_structure", "fast_matrix", "inner_loop_matrices",
+           "z_of_state"]
 
 #: Controllers whose inner loop has this structure (their derived torque and observer).
 STRUCTURED = ("paper",)
@@ -65,6 +68,23 @@ def inner_loop_matrices() -> ca.Function:
                    ca.horzcat(sym.mu * G.T, zero, zero))
     B = ca.vertcat(G, zero, zero)
     return ca.Function("inner_loop_matrices", [sym.p], [L, B], ["p"], ["L", "B"])
+
+
+@cache
+def fast_matrix() -> ca.Function:
+    """(p) -> A [6x6]: the constant linear part of the closed loop's fast block x_fast =
+    (nu, int_e, tau_hat_d) (the state's entries 3..8), with the tanh linearized at S = 0.
+
+    z = T x_fast + (nu_c, 0, 0) with T = [[-I, c, 0], [0, I, 0], [0, 0, I]] constant, so
+    x_fast_dot = A x_fast + N with A = T^-1 L_k T, L_k = L with -(sigma2 + sigma1 kappa)
+    for -sigma2 (the tanh's slope at 0 taken in).  N holds the tanh's remainder, the
+    disturbance and nu_c's rate along the motion: nothing of the observer's ring."""
+    L, _ = inner_loop_matrices()(sym.p)
+    L[0:2, 0:2] = -(sym.sigma2 + sym.sigma1 * sym.kappa) * ca.SX.eye(2)
+    zero, eye = ca.SX.zeros(2, 2), ca.SX.eye(2)
+    T = ca.vertcat(ca.horzcat(-eye, integral_gain(), zero), ca.horzcat(zero, eye, zero),
+                   ca.horzcat(zero, zero, eye))
+    return ca.Function("fast_matrix", [sym.p], [ca.solve(T, L @ T)], ["p"], ["A"])
 
 
 def z_of_state(reference: Reference, controller: Controller) -> ca.Function:

@@ -110,8 +110,9 @@ class CompiledFunction:
         return out
 
 
-#: Methods of the compiled stepping loop (``dcl_sym/codegen/csrc/dcl_integrate.c``).
-METHODS = {"dopri5": 0, "rk4": 1}
+#: Methods of the compiled stepping loop (``dcl_sym/codegen/csrc/dcl_integrate.c``;
+#: ``lawson5``: ``dcl_expint.c``, through :class:`dcl_sym.runtime.expint.LawsonIntegrator`).
+METHODS = {"dopri5": 0, "rk4": 1, "lawson5": 2}
 #: Status codes of ``dcl_integrate``.
 OK, FULL, DIVERGED, STEP_UNDERFLOW, FN_FAILED = range(5)
 
@@ -170,6 +171,9 @@ class Integrator:
         self._fn = ctypes.cast(system._call, ctypes.c_void_p)
         self._work = np.zeros(16 * self.nx + self.ny)
 
+    #: The methods of :data:`METHODS` this loop runs.
+    methods = ("dopri5", "rk4")
+
     def clone(self) -> Integrator:
         return Integrator(self.system.clone(), self.seg_arg)
 
@@ -182,6 +186,9 @@ class Integrator:
         per-segment input on [breaks[k], breaks[k+1]], ``fixed`` the other arguments by
         index.  The solution buffer grows (the run is repeated) if ``capacity`` samples
         do not suffice."""
+        if method not in self.methods:
+            raise ParameterError(f"`method` of {type(self).__name__} must be one of "
+                                 f"{self.methods}, got {method!r}")
         f = self.system
         breaks = np.ascontiguousarray(breaks, dtype=float)
         seg_u = np.ascontiguousarray(seg_u, dtype=float).reshape(len(breaks) - 1, self.nu)

@@ -21,11 +21,12 @@ from typing import Any
 import numpy as np
 
 from ..controllers import CONTROLLERS
+from ..controllers.inner_loop import check_structure
 from ..core.params import RobotParams
 from ..core.reference import REFERENCES
-from ..errors import ScenarioError
+from ..errors import ParameterError, ScenarioError
 from ..runtime.compiled import METHODS
-from .limits import check_sampling
+from .limits import check_sampling, limited, scenario_params
 from .physics import PlantPhysics
 
 __all__ = [
@@ -259,10 +260,13 @@ class Scenario:
         discrete controller step with zero-order hold, at least
         :func:`min_controller_rate` (T) and the Nyquist rate of the loop's fastest mode
         (:func:`dcl_sym.sim.limits.check_sampling`).
-    method : {"dopri5", "rk4"}
+    method : {"dopri5", "rk4", "lawson5"}
         The compiled integrator: adaptive Dormand-Prince 5(4) with error control
-        (``rtol``, ``atol``, ``h_max``) or fixed-step RK4 (``h``).  Both land on every
-        disturbance switch and controller sample.
+        (``rtol``, ``atol``, ``h_max``), fixed-step RK4 (``h``), or the exponential
+        (Lawson) Dormand-Prince 5(4) that takes the inner loop's linear part exactly
+        (:mod:`dcl_sym.sim.expint`; the paper's controller on a plant equal to its model,
+        continuous time, no torque limit).  All land on every disturbance switch and
+        controller sample.
     rtol, atol : float
         Relative and absolute error tolerance of ``"dopri5"``, in (0, 1).
     h_max : float
@@ -381,7 +385,29 @@ class Scenario:
         self.physics.check(self.plant_params)
         self._check_against_horizon()
         self._check_sampled_only()
+        self._check_method()
         check_sampling(self)
+
+    def _check_method(self) -> None:
+        """``"lawson5"`` takes the inner loop of the paper's controller exactly: the
+        continuous-time loop of that controller on a plant equal to its model, without
+        torque limits (:func:`dcl_sym.controllers.inner_loop.check_structure`)."""
+        if self.method != "lawson5":
+            return
+        if self.controller_rate > 0:
+            raise ScenarioError(
+                f"`method` = 'lawson5' integrates the continuous-time closed loop; a sampled "
+                f"controller (`controller_rate` = {self.controller_rate:g} Hz) needs 'dopri5' "
+                "or 'rk4'")
+        if limited(self):
+            raise ScenarioError(
+                f"`method` = 'lawson5' needs no torque limit (the anti-windup rule changes "
+                f"the inner loop), got `actuators.tau_max` = {list(self.tau_max)}; use "
+                "'dopri5'")
+        try:
+            check_structure(self.descriptor, *scenario_params(self))
+        except ParameterError as err:
+            raise ScenarioError(f"`method` = 'lawson5': {err}") from None
 
     def _check_sampled_only(self) -> None:
         """Sensors and the firmware step act at controller samples only."""

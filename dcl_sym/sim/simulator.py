@@ -55,6 +55,7 @@ from ..core.tracking import inverse_error_transform
 from ..errors import SimulationError
 from ..runtime.compiled import DIVERGED, FN_FAILED, STEP_UNDERFLOW, CompiledFunction, Integrator
 from ..runtime.firmware import FirmwareController
+from .expint import lawson_loop
 from .limits import (
     RunBounds,
     first_breach,
@@ -195,6 +196,8 @@ class Simulator:
         p, p_plant = scenario_params(scenario)
         name = system_name(scenario.reference, scenario.descriptor, limited(scenario))
         loop = self.integrator(name, seg_arg=2, controller=scenario.descriptor)
+        if scenario.method == "lawson5":  # the inner loop's linear part taken exactly
+            loop = lawson_loop(loop, p)
         breaks, tau_d = segments(scenario, 0.0, scenario.T)
         t_rec = record_times(scenario) if record and scenario.record_dt > 0 else None
         capacity = SAMPLES_PER_STEP * steps_estimate(scenario, breaks) + 1

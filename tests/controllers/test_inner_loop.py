@@ -7,6 +7,7 @@ from dcl_sym.controllers.closed_loop import closed_loop_rhs, plant_vector
 from dcl_sym.controllers.inner_loop import (
     _gradient,
     check_structure,
+    fast_matrix,
     inner_loop_matrices,
     z_of_state,
 )
@@ -85,3 +86,26 @@ def test_the_observer_ring_is_the_fast_pair_of_L():
     fastest = eig[np.argmax(np.abs(eig))]
     # the lightly damped pair near 527 rad/s that caps an explicit method's step
     assert 450 < abs(fastest.imag) < 600 and abs(fastest.real) < 0.05 * abs(fastest.imag)
+
+
+def test_the_fast_matrix_is_the_jacobian_of_the_closed_loop_where_s_is_zero():
+    # d x_fast_dot / d (int_e, tau_hat_d) of the whole closed loop, at states with S = 0,
+    # is A's: the constant part of the fast block, in the closed loop's own state
+    rhs = closed_loop_rhs(REF, PAPER)
+    t, X = ca.SX.sym("t"), ca.SX.sym("X", 10)
+    J = ca.Function("J", [t, X], [ca.jacobian(rhs(t, X, [20.0, 25.0], P, plant_vector(MODEL))
+                                              [3:9], X[5:9]),
+                                  z_of_state(REF, PAPER)(t, X, P)])
+    A = np.array(fast_matrix()(P))
+    xy_dot = ca.jacobian(REF.path(t), t)
+    heading = ca.Function("heading", [t], [ca.atan2(xy_dot[1], xy_dot[0])])
+    rng = np.random.default_rng(2)
+    for _ in range(10):
+        when = rng.uniform(0, 12)
+        x = np.concatenate([rng.normal(size=3), [0.0, 0.0], rng.normal(size=4),
+                            [float(heading(when))]])
+        _, z = J(when, x)
+        x[3:5] = np.array(z).ravel()[0:2]  # nu moved by S: S = 0 there
+        jac, z = (np.array(v) for v in J(when, x))
+        assert np.max(np.abs(z[0:2])) < 1e-12
+        assert np.max(np.abs(jac - A[:, 2:6]) / (1 + np.abs(A[:, 2:6]))) < 1e-9

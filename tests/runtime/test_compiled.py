@@ -1,12 +1,10 @@
-import casadi as ca
 import numpy as np
 import pytest
 
-from dcl_sym.codegen import build, library
+from dcl_sym.codegen import build
 from dcl_sym.errors import LibraryError
 from dcl_sym.runtime.compiled import DIVERGED, OK, CompiledFunction, Integrator
-
-OMEGA = 3.0
+from tests.runtime.conftest import _exact, _oscillator_library
 
 
 def test_compiled_function_matches_casadi(simulator, rng):
@@ -31,38 +29,11 @@ def test_clones_have_their_own_work_memory(simulator):
     assert isinstance(other, CompiledFunction) and other._w is not fast._w
 
 
-def _oscillator_library() -> library.GeneratedLibrary:
-    """x1' = x2, x2' = -omega^2 x1 + u (u constant per segment), y = [x1 + x2, t]."""
-    t, x, u = ca.SX.sym("t"), ca.SX.sym("x", 2), ca.SX.sym("u")
-    gain = ca.SX.sym("gain")
-    f = ca.Function("osc", [t, x, u, gain], [ca.vertcat(x[1], -OMEGA**2 * x[0] + gain * u),
-                                             ca.vertcat(x[0] + x[1], t)],
-                    ["t", "x", "u", "gain"], ["x_dot", "y"])
-    return library._generate("osc", [f], "double")
-
-
-@pytest.fixture(scope="module")
-def oscillator(tmp_path_factory):
-    """The oscillator compiled with the stepping loop, as the simulation library is."""
-    lib = _oscillator_library()
-    path = build.compile_library(lib, tmp_path_factory.mktemp("osc"),
-                                 extra_sources=build.SIMULATION_SOURCES)
-    return Integrator(CompiledFunction(path, lib.functions[0]), seg_arg=2)
-
-
 def test_a_library_without_the_loop_cannot_step(tmp_path):
     lib = _oscillator_library()
     system = CompiledFunction(build.compile_library(lib, tmp_path), lib.functions[0])
     with pytest.raises(LibraryError, match="has no stepping loop `dcl_integrate`"):
         Integrator(system, seg_arg=2)
-
-
-def _exact(t, x0, u):
-    """The oscillator from x0 at t = 0 with a constant input u."""
-    c = u / OMEGA**2
-    a, b = x0[0] - c, x0[1] / OMEGA
-    return np.column_stack([c + a * np.cos(OMEGA * t) + b * np.sin(OMEGA * t),
-                            OMEGA * (-a * np.sin(OMEGA * t) + b * np.cos(OMEGA * t))])
 
 
 def test_dopri5_lands_on_every_break_and_records_the_dense_output(oscillator):

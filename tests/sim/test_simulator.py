@@ -195,7 +195,7 @@ def test_a_stall_names_the_state_that_races_and_the_disturbance(simulator, rate)
     ({"rtol": 0.0}, r"`rtol` must be in \(0, 1\), got 0.0"),
     ({"atol": 1.0}, r"`atol` must be in \(0, 1\), got 1.0"),
     ({"h_max": 0.0}, r"`h_max` must be > 0, got 0.0"),
-    ({"method": "euler"}, r"`method` must be one of \('dopri5', 'rk4'\), got 'euler'"),
+    ({"method": "euler"}, r"`method` must be one of \('dopri5', 'rk4', 'lawson5'\), got 'euler'"),
 ])
 def test_bad_simulation_settings_are_refused(changes, message):
     with pytest.raises(ValueError, match=message):

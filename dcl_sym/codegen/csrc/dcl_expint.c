@@ -1,0 +1,462 @@
+/* dcl_expint.c -- an exponential (Lawson) Dormand-Prince 5(4) stepping loop.
+ *
+ * Hand-written (not generated), compiled with the generated C and dcl_integrate.c.
+ * For a system x_dot = f(t, x) whose block x[off .. off + m) has a constant linear part
+ * A (m x m), it integrates
+ *
+ *     x_dot = A x + N(t, x),   N = f - A x   (A acting on the block alone),
+ *
+ * taking the linear flow exp(tA) exactly: the generalized integrating-factor method
+ * (Lawson 1967; Krogstad, J. Comput. Phys. 203, 2005; Hochbruck & Ostermann, Acta
+ * Numerica 2010, sec. 2.7) on DOPRI5's tableau.  With N_1 = N(t_n, x_n) held, the
+ * linear flow under that constant input is exact, g(s) = (exp(sA) - I) A^-1 N_1, and
+ * Lawson's method takes the rest, N - N_1:
+ *
+ *     X_i     = E(c_i) x_n + g(c_i h) + h sum_j a_ij E(c_i - c_j) (N_j - N_1),
+ *     x_{n+1} = X_7 (FSAL),  error  h sum_j e_j E(1 - c_j) (N_j - N_1),
+ *
+ * E(s) = exp(s h A): a constant input through A's fast modes (a disturbance step) costs
+ * nothing, and the step is bounded by how N varies.  Outside the block (A = 0 there)
+ * this is DOPRI5 itself.  A = V diag(lambda) W
+ * (W = V^-1) is given by its eigendecomposition; inside a step the block is carried in
+ * modal coordinates, where E(s) is the diagonal exp(s h lambda): DOPRI5's nodes are
+ * multiples of h/90, so every factor is a power of exp(h lambda / 90).  Dense output:
+ * DOPRI5's interpolant of v(t) = exp(-(t - t_n) A) (x(t) - g(t - t_n)), mapped back.
+ * The step is capped so that |Re lambda| h <= 50 (the factors exp(-c h lambda) of the
+ * dense output stay finite).  Step-size control, landing on the segment boundaries,
+ * records, solution samples and statuses are those of dcl_integrate (same calling
+ * convention, method DCL_LAWSON5); the eigendecomposition travels in the head of the
+ * work array (layout below, size dcl_expint_work).
+ */
+#include <complex.h>
+#include <math.h>
+#include <stddef.h>
+
+typedef long long dcl_int; /* casadi_int of the generated code */
+typedef int (*dcl_fn)(const double** arg, double** res, dcl_int* iw, double* w, int mem);
+
+#define DCL_LAWSON5 2
+#define DCL_OK 0
+#define DCL_FULL 1
+#define DCL_DIVERGED 2
+#define DCL_STEP_UNDERFLOW 3
+#define DCL_FN_FAILED 4
+#define DCL_BAD_METHOD 5 /* called for another method than DCL_LAWSON5 */
+
+#define N90 90 /* the nodes of DOPRI5 in units of h / 90 */
+
+/* Work layout (doubles): [off, m], lambda (m complex), V (m x m complex, row-major),
+ * W (m x m complex), then the scratch below. */
+long dcl_expint_work(int nx, int ny, int m) {
+  long head = 2 + 2L * m + 4L * m * m;
+  long real_part = 7L * nx + 5L * nx + 5L * nx + ny + (long)m * m;
+  long complex_part = 7L * m + 2L * m + 5L * m + (N90 + 1L) * m + 5L * m + m + 7L * m;
+  return head + real_part + 2 * complex_part;
+}
+
+typedef struct {
+  dcl_fn f;
+  const double** arg;
+  double** res;
+  dcl_int* iw;
+  double* w;
+  int nx, ny, off, m;
+  double* y;
+  long evals;
+  const double complex *lam, *V, *W;
+  double* A;  /* m x m, row-major: Re(V diag(lambda) W) */
+} lw_sys;
+
+/* a b without C99's checks for infinities (a library call per product otherwise) */
+static double complex cmul(double complex a, double complex b) {
+  double ar = creal(a), ai = cimag(a), br = creal(b), bi = cimag(b);
+  return (ar * br - ai * bi) + I * (ar * bi + ai * br);
+}
+
+static int lw_call(lw_sys* s, double t, const double* x, double* x_dot, int with_y) {
+  s->arg[0] = &t;
+  s->arg[1] = x;
+  s->res[0] = x_dot;
+  if (s->ny > 0) s->res[1] = with_y ? s->y : NULL;
+  s->evals++;
+  return s->f(s->arg, s->res, s->iw, s->w, 0);
+}
+
+/* modal = W v (v real, the block's m values) */
+static void to_modal(const lw_sys* s, const double* v, double complex* modal) {
+  int i, j, m = s->m;
+  for (i = 0; i < m; ++i) {
+    double complex acc = 0.0;
+    for (j = 0; j < m; ++j) acc += s->W[i * m + j] * v[j];
+    modal[i] = acc;
+  }
+}
+
+/* v = Re(V modal) */
+static void from_modal(const lw_sys* s, const double complex* modal, double* v) {
+  int i, j, m = s->m;
+  for (i = 0; i < m; ++i) {
+    double complex acc = 0.0;
+    for (j = 0; j < m; ++j) acc += cmul(s->V[i * m + j], modal[j]);
+    v[i] = creal(acc);
+  }
+}
+
+/* N = f - A x on the block (in place on the rate k); the block of N in modal form. */
+static void nonlinear(const lw_sys* s, const double* x, double* k, double complex* nu) {
+  int i, j, m = s->m;
+  const double* xb = x + s->off;
+  double* kb = k + s->off;
+  for (i = 0; i < m; ++i) {
+    double ax = 0.0;
+    for (j = 0; j < m; ++j) ax += s->A[i * m + j] * xb[j];
+    kb[i] -= ax;
+  }
+  to_modal(s, kb, nu);
+}
+
+static int in_block(const lw_sys* s, int i) { return i >= s->off && i < s->off + s->m; }
+
+static const double C90[7] = {0, 18, 27, 72, 80, 90, 90};
+static const double TABLEAU[7][6] = {
+    {0},
+    {1.0 / 5},
+    {3.0 / 40, 9.0 / 40},
+    {44.0 / 45, -56.0 / 15, 32.0 / 9},
+    {19372.0 / 6561, -25360.0 / 2187, 64448.0 / 6561, -212.0 / 729},
+    {9017.0 / 3168, -355.0 / 33, 46732.0 / 5247, 49.0 / 176, -5103.0 / 18656},
+    {35.0 / 384, 0, 500.0 / 1113, 125.0 / 192, -2187.0 / 6784, 11.0 / 84}};
+static const double ERR[7] = {71.0 / 57600, 0, -71.0 / 16695, 71.0 / 1920,
+                              -17253.0 / 339200, 22.0 / 525, -1.0 / 40};
+
+typedef struct {
+  double *N[7], *x, *x_new, *xs, *err, *rc;
+  double complex *nu[7], *mu, *zeta, *rcm, *P, *Pinv, *tmp, *G, *nu0;
+} lw_scratch;
+
+/* (exp(s lambda) - 1) / lambda, from p = exp(s lambda): s phi_1(s lambda). */
+static double complex flow(double s, double complex lambda, double complex p) {
+  double complex z = s * lambda;
+  if (cabs(z) < 1e-3) return s * (1.0 + z * (0.5 + z * (1.0 / 6 + z / 24)));
+  return (p - 1.0) / lambda;
+}
+
+/* One attempt from (t, x) over h, N[0] and nu[0] known; writes x_new, err, N/nu of the
+ * stages (the 7th at x_new, with y), mu (= W x_n) and zeta (modal x_new). */
+static int lw_attempt(lw_sys* s, lw_scratch* w, double t, const double* x, double h) {
+  int i, j, r, n = s->nx, m = s->m, rc;
+  double complex d1;
+  to_modal(s, x + s->off, w->mu);
+  for (r = 0; r < m; ++r) { /* P[k] = exp(k h lambda / 90) for the k used; G[i] = g(c_i h) */
+    double complex* P = w->P + r;
+    d1 = cexp(s->lam[r] * (h / N90));
+    P[0] = 1.0;
+    P[8 * m] = cmul(cmul(cmul(d1, d1), cmul(d1, d1)), cmul(cmul(d1, d1), cmul(d1, d1)));
+    P[9 * m] = cmul(P[8 * m], d1);
+    P[10 * m] = cmul(P[9 * m], d1);
+    P[18 * m] = cmul(P[9 * m], P[9 * m]);
+    P[27 * m] = cmul(P[18 * m], P[9 * m]);
+    P[45 * m] = cmul(P[27 * m], P[18 * m]);
+    P[53 * m] = cmul(P[45 * m], P[8 * m]);
+    P[54 * m] = cmul(P[27 * m], P[27 * m]);
+    P[62 * m] = cmul(P[54 * m], P[8 * m]);
+    P[63 * m] = cmul(P[54 * m], P[9 * m]);
+    P[72 * m] = cmul(P[63 * m], P[9 * m]);
+    P[80 * m] = cmul(P[72 * m], P[8 * m]);
+    P[90 * m] = cmul(P[80 * m], P[10 * m]);
+    for (i = 1; i < 7; ++i)
+      w->G[(i - 1) * m + r] = cmul(flow(C90[i] / N90 * h, s->lam[r],
+                                        w->P[(int)C90[i] * m + r]), w->nu[0][r]);
+  }
+  for (i = 1; i < 7; ++i) {
+    double* xi = i == 6 ? w->x_new : w->xs;
+    int ci = (int)C90[i];
+    for (j = 0; j < n; ++j) {
+      double acc = 0.0;
+      int l;
+      if (in_block(s, j)) continue;
+      for (l = 0; l < i; ++l) acc += TABLEAU[i][l] * w->N[l][j];
+      xi[j] = x[j] + h * acc;
+    }
+    for (r = 0; r < m; ++r) {
+      double complex acc = cmul(w->P[ci * m + r], w->mu[r]) + w->G[(i - 1) * m + r];
+      int l;
+      for (l = 1; l < i; ++l)
+        if (TABLEAU[i][l] != 0.0)
+          acc += h * TABLEAU[i][l] * cmul(w->P[(ci - (int)C90[l]) * m + r],
+                                          w->nu[l][r] - w->nu[0][r]);
+      w->zeta[r] = acc;
+    }
+    from_modal(s, w->zeta, xi + s->off);
+    if ((rc = lw_call(s, t + C90[i] / N90 * h, xi, w->N[i], i == 6))) return rc;
+    nonlinear(s, xi, w->N[i], w->nu[i]);
+  }
+  for (j = 0; j < n; ++j) {
+    double acc = 0.0;
+    if (in_block(s, j)) continue;
+    for (i = 0; i < 7; ++i) acc += ERR[i] * w->N[i][j];
+    w->err[j] = h * acc;
+  }
+  for (r = 0; r < m; ++r) {
+    double complex acc = 0.0;
+    for (i = 1; i < 7; ++i)
+      if (ERR[i] != 0.0)
+        acc += ERR[i] * cmul(w->P[(N90 - (int)C90[i]) * m + r], w->nu[i][r] - w->nu[0][r]);
+    w->tmp[r] = h * acc;
+  }
+  from_modal(s, w->tmp, w->err + s->off);
+  /* zeta: the modal x_new (the 7th stage's, recomputed for the dense output) */
+  to_modal(s, w->x_new + s->off, w->zeta);
+  return 0;
+}
+
+/* DOPRI5's dense coefficients of v (slow components real in rc, block modal in rcm:
+ * v = exp(-sA) (x - g(s)), its rates exp(-c_j h A) (N_j - N_1)). */
+static void lw_dense(const lw_sys* s, lw_scratch* w, double h, const double* x) {
+  static const double d[7] = {-12715105075.0 / 11282082432.0, 0,
+                              87487479700.0 / 32700410799.0, -10690763975.0 / 1880347072.0,
+                              701980252875.0 / 199316789632.0, -1453857185.0 / 822651844.0,
+                              69997945.0 / 29380423.0};
+  int i, j, r, n = s->nx, m = s->m;
+  for (r = 0; r < m; ++r) /* exp(-c h lambda) = 1 / P[c] */
+    for (i = 0; i < 5; ++i) w->Pinv[i * m + r] = 1.0 / w->P[(int)C90[i + 1] * m + r];
+  for (j = 0; j < n; ++j) {
+    double dx, bspl, dense = 0.0;
+    if (in_block(s, j)) continue;
+    dx = w->x_new[j] - x[j];
+    bspl = h * w->N[0][j] - dx;
+    for (i = 0; i < 7; ++i) dense += d[i] * w->N[i][j];
+    w->rc[j] = x[j];
+    w->rc[n + j] = dx;
+    w->rc[2 * n + j] = bspl;
+    w->rc[3 * n + j] = dx - h * w->N[6][j] - bspl;
+    w->rc[4 * n + j] = h * dense;
+  }
+  for (r = 0; r < m; ++r) {
+    double complex K[7], dv, bspl, dense = 0.0;
+    w->nu0[r] = w->nu[0][r]; /* N_1 of the step, for the interpolant's g */
+    double complex v_new = cmul(w->zeta[r] - w->G[5 * m + r], w->Pinv[4 * m + r]);
+    K[0] = 0.0;
+    for (i = 1; i < 7; ++i)
+      K[i] = cmul(w->nu[i][r] - w->nu[0][r], w->Pinv[(i < 6 ? i - 1 : 4) * m + r]);
+    dv = v_new - w->mu[r];
+    bspl = h * K[0] - dv;
+    for (i = 0; i < 7; ++i) dense += d[i] * K[i];
+    w->rcm[r] = w->mu[r];
+    w->rcm[m + r] = dv;
+    w->rcm[2 * m + r] = bspl;
+    w->rcm[3 * m + r] = dv - h * K[6] - bspl;
+    w->rcm[4 * m + r] = h * dense;
+  }
+}
+
+static void lw_interpolate(const lw_sys* s, lw_scratch* w, double h, double theta,
+                           double* out) {
+  int j, r, n = s->nx, m = s->m;
+  double th1 = 1.0 - theta;
+  const double* rc = w->rc;
+  const double complex* q = w->rcm;
+  for (j = 0; j < n; ++j)
+    if (!in_block(s, j))
+      out[j] = rc[j] + theta * (rc[n + j] + th1 * (rc[2 * n + j] + theta *
+               (rc[3 * n + j] + th1 * rc[4 * n + j])));
+  for (r = 0; r < m; ++r) {
+    double complex p = cexp(s->lam[r] * (theta * h));
+    w->tmp[r] = cmul(p, q[r] + theta * (q[m + r] + th1 * (q[2 * m + r] + theta *
+                        (q[3 * m + r] + th1 * q[4 * m + r])))) +
+                cmul(flow(theta * h, s->lam[r], p), w->nu0[r]);
+  }
+  from_modal(s, w->tmp, out + s->off);
+}
+
+static double lw_error(int n, const double* e, const double* a, const double* b,
+                       double rtol, double atol) {
+  double sum = 0.0;
+  int i;
+  for (i = 0; i < n; ++i) {
+    double r = e[i] / (atol + rtol * fmax(fabs(a[i]), fabs(b[i])));
+    sum += r * r;
+  }
+  return sqrt(sum / n);
+}
+
+static int lw_finite(int n, const double* x, double limit) {
+  int i;
+  for (i = 0; i < n; ++i)
+    if (!(fabs(x[i]) <= limit)) return 0;
+  return 1;
+}
+
+/* Point the scratch into the work array; compute A; the step cap from lambda. */
+static double lw_setup(lw_sys* s, lw_scratch* w, double* work) {
+  int i, j, r, n = s->nx, m;
+  double *p, worst = 0.0;
+  double complex* c;
+  s->off = (int)work[0];
+  s->m = m = (int)work[1];
+  s->lam = (const double complex*)(work + 2);
+  s->V = s->lam + m;
+  s->W = s->V + m * m;
+  p = work + 2 + 2 * m + 4 * m * m;
+  for (i = 0; i < 7; ++i) w->N[i] = p + i * n;
+  p += 7 * n;
+  w->x = p; w->x_new = p + n; w->xs = p + 2 * n; w->err = p + 3 * n; w->rc = p + 5 * n;
+  p += 10 * n;
+  s->y = p;
+  p += s->ny;
+  s->A = p;
+  p += m * m;
+  c = (double complex*)p;
+  for (i = 0; i < 7; ++i) w->nu[i] = c + i * m;
+  c += 7 * m;
+  w->mu = c; w->zeta = c + m; c += 2 * m;
+  w->rcm = c; c += 5 * m;
+  w->P = c; c += (N90 + 1) * m;
+  w->Pinv = c; c += 5 * m;
+  w->tmp = c; c += m;
+  w->G = c; c += 6 * m;
+  w->nu0 = c;
+  for (i = 0; i < m; ++i)
+    for (j = 0; j < m; ++j) {
+      double complex acc = 0.0;
+      for (r = 0; r < m; ++r) acc += s->V[i * m + r] * s->lam[r] * s->W[r * m + j];
+      s->A[i * m + j] = creal(acc);
+    }
+  for (r = 0; r < m; ++r) worst = fmax(worst, fabs(creal(s->lam[r])));
+  return worst > 0 ? 50.0 / worst : HUGE_VAL;
+}
+
+/* The record at the times of (t, t_new] and the solution samples of the accepted step;
+ * DCL_FULL, DCL_FN_FAILED or DCL_OK. */
+static int lw_emit(lw_sys* s, lw_scratch* w, double t, double h, double t_new, int n_sub,
+                   long n_rec, const double* t_rec, long* next_rec, double* x_rec,
+                   double* y_rec, long cap, long* n_sol, double* t_sol, double* x_sol,
+                   double* y_sol) {
+  int i, j, n = s->nx, ny = s->ny;
+  while (*next_rec < n_rec && t_rec[*next_rec] <= t_new) {
+    double* xr = x_rec + *next_rec * n;
+    if (t_rec[*next_rec] >= t_new) {
+      for (i = 0; i < n; ++i) xr[i] = w->x_new[i];
+      if (y_rec) for (i = 0; i < ny; ++i) y_rec[*next_rec * ny + i] = s->y[i];
+    } else {
+      lw_interpolate(s, w, h, (t_rec[*next_rec] - t) / h, xr);
+      if (y_rec) {
+        double* saved = s->y;
+        int rc;
+        s->y = y_rec + *next_rec * ny;
+        rc = lw_call(s, t_rec[*next_rec], xr, w->xs, 1);
+        s->y = saved;
+        if (rc) return DCL_FN_FAILED;
+      }
+    }
+    ++*next_rec;
+  }
+  if (*n_sol + n_sub > cap) return DCL_FULL;
+  for (j = 1; j < n_sub; ++j) {
+    t_sol[*n_sol] = t + h * (double)j / n_sub;
+    lw_interpolate(s, w, h, (double)j / n_sub, x_sol + *n_sol * n);
+    ++*n_sol;
+  }
+  t_sol[*n_sol] = t_new;
+  for (i = 0; i < n; ++i) x_sol[*n_sol * n + i] = w->x_new[i];
+  if (y_sol) for (i = 0; i < ny; ++i) y_sol[*n_sol * ny + i] = s->y[i];
+  ++*n_sol;
+  return DCL_OK;
+}
+
+/* The step size after an attempt of error e (DOPRI5's PI control); 1 if accepted. */
+static int lw_control(double e, double step, double* hh, double* facold, int* last_rejected) {
+  const double beta = 0.04, expo1 = 0.2 - 0.04 * 0.75, safe = 0.9;
+  const double facc1 = 1.0 / 0.2, facc2 = 1.0 / 10.0;
+  double fac11;
+  if (!(e == e) || e > 1e300) { *hh = step / facc1; *last_rejected = 1; return 0; }
+  fac11 = pow(e, expo1);
+  if (e <= 1.0) {
+    double fac = fmax(facc2, fmin(facc1, fac11 / pow(*facold, beta) / safe));
+    *hh = step / fac;
+    if (*last_rejected) *hh = fmin(*hh, step);
+    *facold = fmax(e, 1e-4);
+    *last_rejected = 0;
+    return 1;
+  }
+  *hh = step / fmin(facc1, fac11 / safe);
+  *last_rejected = 1;
+  return 0;
+}
+
+/* Arguments as dcl_integrate's (method must be DCL_LAWSON5; h: the first step, <= 0
+ * for 1 ms), work: dcl_expint_work(nx, ny, m) doubles, its head filled by the caller. */
+int dcl_integrate_lawson(dcl_fn f, const double** arg, double** res, dcl_int* iw, double* w,
+                         int nx, int ny, int seg_arg, int nu,
+                         int method, double rtol, double atol, double h_max, double h,
+                         double* h_next, int n_sub, double x_limit,
+                         const double* x0, int n_seg, const double* breaks,
+                         const double* seg_u, long n_rec, const double* t_rec,
+                         double* x_rec, double* y_rec, long cap, double* t_sol,
+                         double* x_sol, double* y_sol, long* counts, double* t_reached,
+                         double* x_end, double* work) {
+  lw_sys s;
+  lw_scratch sc;
+  double t, hh, facold = 1e-4, cap_h, *tmp;
+  double complex* tmpc;
+  long n_sol = 0, accepted = 0, rejected = 0, next_rec = 0;
+  int seg, i, status = DCL_OK, last_rejected = 0;
+
+  if (method != DCL_LAWSON5) return DCL_BAD_METHOD;
+  s.f = f; s.arg = arg; s.res = res; s.iw = iw; s.w = w; s.nx = nx; s.ny = ny;
+  s.evals = 0;
+  cap_h = lw_setup(&s, &sc, work);
+  hh = h > 0 ? h : 1e-3;
+  for (i = 0; i < nx; ++i) sc.x[i] = x0[i];
+  t = breaks[0];
+  for (seg = 0; seg < n_seg && status == DCL_OK; ++seg) {
+    double t_end = breaks[seg + 1];
+    int last = 0;
+    arg[seg_arg] = seg_u + (size_t)seg * nu;
+    if (lw_call(&s, t, sc.x, sc.N[0], 1)) { status = DCL_FN_FAILED; break; }
+    if (seg == 0) {
+      if (cap < 1) { status = DCL_FULL; break; }
+      t_sol[0] = t;
+      for (i = 0; i < nx; ++i) x_sol[i] = sc.x[i];
+      if (y_sol) for (i = 0; i < ny; ++i) y_sol[i] = s.y[i];
+      n_sol = 1;
+      while (next_rec < n_rec && t_rec[next_rec] <= t) {
+        for (i = 0; i < nx; ++i) x_rec[next_rec * nx + i] = sc.x[i];
+        if (y_rec) for (i = 0; i < ny; ++i) y_rec[next_rec * ny + i] = s.y[i];
+        ++next_rec;
+      }
+    }
+    nonlinear(&s, sc.x, sc.N[0], sc.nu[0]);
+    while (!last) {
+      double step, t_new;
+      hh = fmin(fmin(hh, h_max), cap_h);
+      if (t + 1.01 * hh >= t_end) { step = t_end - t; last = 1; } else step = hh;
+      if (step <= 1e-14 * fmax(1.0, fabs(t))) { status = DCL_STEP_UNDERFLOW; break; }
+      if (lw_attempt(&s, &sc, t, sc.x, step)) { status = DCL_FN_FAILED; break; }
+      if (!lw_control(lw_error(nx, sc.err, sc.x, sc.x_new, rtol, atol), step, &hh, &facold,
+                      &last_rejected)) {
+        last = 0; ++rejected; continue;
+      }
+      t_new = last ? t_end : t + step;
+      ++accepted;
+      if (!lw_finite(nx, sc.x_new, x_limit)) {
+        status = DCL_DIVERGED; t = t_new;
+        for (i = 0; i < nx; ++i) sc.x[i] = sc.x_new[i];
+        break;
+      }
+      lw_dense(&s, &sc, step, sc.x);
+      status = lw_emit(&s, &sc, t, step, t_new, n_sub, n_rec, t_rec, &next_rec, x_rec,
+                       y_rec, cap, &n_sol, t_sol, x_sol, y_sol);
+      if (status != DCL_OK) break;
+      t = t_new; /* FSAL: the 7th stage's N is the next step's first */
+      tmp = sc.x; sc.x = sc.x_new; sc.x_new = tmp;
+      tmp = sc.N[0]; sc.N[0] = sc.N[6]; sc.N[6] = tmp;
+      tmpc = sc.nu[0]; sc.nu[0] = sc.nu[6]; sc.nu[6] = tmpc;
+    }
+  }
+  if (h_next) *h_next = hh;
+  counts[0] = n_sol; counts[1] = accepted; counts[2] = rejected; counts[3] = s.evals;
+  *t_reached = t;
+  for (i = 0; i < nx; ++i) x_end[i] = sc.x[i];
+  return status;
+}

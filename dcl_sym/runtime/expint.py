@@ -1,0 +1,82 @@
+"""The exponential stepping loop (``dcl_sym/codegen/csrc/dcl_expint.c``): Lawson's
+integrating-factor Dormand-Prince 5(4) for a system whose state block has a constant
+linear part A, taken exactly (:class:`LawsonIntegrator`, method ``"lawson5"``).
+
+A is given as a matrix; the loop receives its eigendecomposition A = V diag(lambda) W,
+computed here once per run.  A matrix that is not diagonalizable in a well-conditioned
+basis (a defective or nearly defective A) is refused: the modal form would lose the
+accuracy the method is for.
+"""
+
+from __future__ import annotations
+
+import ctypes
+
+import numpy as np
+
+from ..errors import LibraryError, ParameterError
+from .compiled import CompiledFunction, Integrator
+
+__all__ = ["MAX_CONDITION", "LawsonIntegrator"]
+
+#: The largest condition number of the eigenvector basis V accepted.
+MAX_CONDITION = 1e8
+
+
+class LawsonIntegrator(Integrator):
+    """The stepping loop of :class:`~dcl_sym.runtime.compiled.Integrator`, with the
+    linear part of a block of the state taken exactly (:meth:`set_linear_part` before
+    :meth:`~dcl_sym.runtime.compiled.Integrator.run` with ``method="lawson5"``)."""
+
+    methods = ("lawson5",)
+
+    def __init__(self, system: CompiledFunction, seg_arg: int) -> None:
+        super().__init__(system, seg_arg)
+        try:
+            self._loop = system._dll.dcl_integrate_lawson
+            self._size = system._dll.dcl_expint_work
+        except AttributeError as err:
+            raise LibraryError(f"{system.library} has no exponential stepping loop "
+                               "`dcl_integrate_lawson`: compile it with "
+                               "extra_sources=SIMULATION_SOURCES") from err
+        self._loop.restype = ctypes.c_int
+        self._size.restype = ctypes.c_long
+        self._work = np.zeros(0)
+
+    def clone(self) -> LawsonIntegrator:
+        return LawsonIntegrator(self.system.clone(), self.seg_arg)
+
+    def set_linear_part(self, offset: int, A: np.ndarray) -> None:
+        """The block x[offset : offset + m] has the linear part ``A`` (m x m): x_dot =
+        A x_block + N(t, x).  Raises :class:`ParameterError` for a block outside the
+        state, a non-finite A, or one whose eigenvector basis has a condition number
+        above :data:`MAX_CONDITION`."""
+        A = np.asarray(A, dtype=float)
+        m = A.shape[0] if A.ndim == 2 else 0
+        if A.ndim != 2 or A.shape != (m, m) or m < 1:
+            raise ParameterError(f"`A` must be a square matrix, got shape {A.shape}")
+        if not 0 <= offset <= self.nx - m:
+            raise ParameterError(f"the block [{offset}, {offset + m}) must lie in the state "
+                                 f"of {self.nx}, got offset {offset}")
+        if not np.all(np.isfinite(A)):
+            raise ParameterError("`A` must be finite")
+        lam, V = np.linalg.eig(A)
+        condition = np.linalg.cond(V)
+        if not condition <= MAX_CONDITION:
+            raise ParameterError(
+                f"the linear part `A` is (nearly) defective: its eigenvector basis has the "
+                f"condition number {condition:.3g} > {MAX_CONDITION:g}; use method 'dopri5'")
+        W = np.linalg.inv(V)
+        head = np.concatenate([[offset, m], _pairs(lam), _pairs(V), _pairs(W)])
+        self._work = np.zeros(self._size(self.nx, self.ny, m))
+        self._work[:len(head)] = head
+
+    def run(self, *args, **kwargs):
+        if not len(self._work):
+            raise ParameterError("set the linear part (set_linear_part) before a run")
+        return super().run(*args, **kwargs)
+
+
+def _pairs(z: np.ndarray) -> np.ndarray:
+    """A complex array (row-major) as interleaved (re, im) doubles, C99's layout."""
+    return np.ascontiguousarray(z, dtype=complex).view(float).ravel()

@@ -1,0 +1,83 @@
+import numpy as np
+import pytest
+
+from dcl_sym.errors import ParameterError
+from dcl_sym.runtime.compiled import OK
+from dcl_sym.runtime.expint import LawsonIntegrator
+from tests.runtime.conftest import OMEGA, _exact
+
+
+@pytest.fixture(scope="module")
+def lawson(oscillator):
+    """The oscillator's system under the exponential loop."""
+    return LawsonIntegrator(oscillator.system, seg_arg=2)
+
+
+OSCILLATOR = np.array([[0.0, 1.0], [-OMEGA**2, 0.0]])
+BREAKS, U = np.array([0.0, 0.7, 2.0]), np.array([[0.0], [5.0]])
+
+
+def _run(loop, method, **options):
+    t_rec = np.linspace(0, 2.0, 37)
+    sol = loop.run([1.0, 0.0], BREAKS, U, {3: np.array([1.0])}, method=method, t_rec=t_rec,
+                   n_sub=3, **options)
+    x07 = _exact(np.array([0.7]), [1.0, 0.0], 0.0)[0]
+    exact = np.where((t_rec <= 0.7)[:, None], _exact(t_rec, [1.0, 0.0], 0.0),
+                     _exact(t_rec - 0.7, x07, 5.0))
+    return sol, np.max(np.abs(sol.x_rec - exact))
+
+
+def test_without_a_linear_part_it_is_dopri5(oscillator, lawson):
+    # equal steps (every one accepted: the error control is out of the way, since its
+    # rounding feeds back into the step sizes): the same tableau, the same dense output
+    lawson.set_linear_part(0, np.zeros((2, 2)))
+    options = {"rtol": 0.9, "atol": 0.9, "h": 0.01, "h_max": 0.01}
+    ours, error = _run(lawson, "lawson5", **options)
+    theirs, _ = _run(oscillator, "dopri5", **options)
+    assert ours.status == OK and error < 1e-7
+    assert ours.accepted == theirs.accepted == 200 and ours.rejected == 0
+    assert np.array_equal(ours.t, theirs.t)
+    assert np.allclose(ours.x, theirs.x, rtol=0, atol=1e-13)
+    assert np.allclose(ours.x_rec, theirs.x_rec, rtol=0, atol=1e-13)
+    assert np.allclose(ours.y_rec, theirs.y_rec, rtol=0, atol=1e-13)
+
+
+def test_the_linear_part_is_taken_exactly(oscillator, lawson):
+    # the whole oscillator is linear: N = (0, u) is constant per segment, so the step is
+    # bounded by h_max alone (from the first step of 1 ms, tenfold per step: 1, 10, 100
+    # ms, 0.5 s, the rest to 0.7 s; then 0.5, 0.5, 0.3 s) and the record (dense output)
+    # is exact to rounding
+    lawson.set_linear_part(0, OSCILLATOR)
+    sol, error = _run(lawson, "lawson5", rtol=1e-10, atol=1e-12, h_max=0.5)
+    assert sol.status == OK and sol.t_reached == 2.0 and 0.7 in sol.t
+    assert sol.accepted == 8 and sol.rejected == 0 and error < 1e-12
+    _, dopri_error = _run(oscillator, "dopri5", rtol=1e-10, atol=1e-12, h_max=0.5)
+    steps = oscillator.run([1.0, 0.0], BREAKS, U, {3: np.array([1.0])}, rtol=1e-10,
+                           atol=1e-12, h_max=0.5).accepted
+    assert steps > 10 * sol.accepted and dopri_error < 1e-8
+
+
+def test_order_five_on_a_nonlinear_remainder(lawson):
+    # A holds half the spring, N the other half: the global error falls ~ steps^-5
+    lawson.set_linear_part(0, OSCILLATOR / 2)
+    errors, steps = [], []
+    for tol in (1e-5, 1e-6, 1e-7, 1e-8, 1e-9):
+        sol, error = _run(lawson, "lawson5", rtol=tol, atol=tol)
+        errors.append(error)
+        steps.append(sol.accepted)
+    slope = np.polyfit(np.log(steps), np.log(errors), 1)[0]
+    assert -6.5 < slope < -4.0, (slope, errors, steps)
+
+
+def test_a_defective_or_misplaced_linear_part_is_refused(lawson, oscillator):
+    with pytest.raises(ParameterError, match="nearly\\) defective"):
+        lawson.set_linear_part(0, np.array([[0.0, 1.0], [0.0, 0.0]]))
+    with pytest.raises(ParameterError, match=r"the block \[1, 3\) must lie in the state of 2"):
+        lawson.set_linear_part(1, OSCILLATOR)
+    with pytest.raises(ParameterError, match="must be a square matrix"):
+        lawson.set_linear_part(0, np.zeros((2, 3)))
+    with pytest.raises(ParameterError, match="`method` of Integrator must be one of "
+                                             r"\('dopri5', 'rk4'\), got 'lawson5'"):
+        oscillator.run([1.0, 0.0], BREAKS, U, {3: np.array([1.0])}, method="lawson5")
+    with pytest.raises(ParameterError, match="`method` of LawsonIntegrator must be one of"):
+        lawson.run([1.0, 0.0], BREAKS, U, {3: np.array([1.0])}, method="dopri5")

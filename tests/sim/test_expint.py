@@ -1,0 +1,54 @@
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from dcl_sym.errors import ScenarioError
+from dcl_sym.sim.reference_run import reference_run
+from dcl_sym.sim.scenario_toml import with_overrides
+from tests.sim.conftest import SHORT
+
+
+def test_lawson5_converges_at_order_five_on_the_closed_loop(simulator):
+    # the regression of the dopri5 test: the steps follow the error control, local error
+    # ~ h^5, so steps ~ tol^(-1/5) and the global error ~ steps^(-5); from tol 1e-7 on
+    # (at 1e-6 the initial transient's error is 6 tol, outside the asymptotic range)
+    base = replace(SHORT, method="lawson5", record_dt=0.01)
+    tols = np.array([1e-7, 1e-8, 1e-9, 1e-10])
+    runs = [simulator.run(replace(base, rtol=tol, atol=tol)) for tol in tols]
+    reference = reference_run(base, runs[0].t)
+    errors = [np.max(np.abs(r.q - reference[:, 0:3])) for r in runs]
+    steps = [r.steps for r in runs]
+    assert all(a > b for a, b in zip(errors, errors[1:], strict=False)), errors
+    steps_slope = np.polyfit(np.log(tols), np.log(steps), 1)[0]
+    error_slope = np.polyfit(np.log(steps), np.log(errors), 1)[0]
+    assert -0.25 < steps_slope < -0.15, steps_slope
+    assert -7.5 < error_slope < -4.0, (error_slope, errors, steps)
+    assert errors[0] <= 1e-6  # tol 1e-7 meets the accuracy target
+
+
+def test_lawson5_records_the_state_as_accurately_as_dopri5(simulator):
+    # the whole record (posture, velocity, the controller's state) from the dense output
+    # between the steps, at a tight tolerance, against the CVODES reference: no worse
+    # than dopri5's by more than half
+    tight = {"rtol": 1e-10, "atol": 1e-10, "record_dt": 0.01}
+    ours = simulator.run(replace(SHORT, method="lawson5", **tight))
+    theirs = simulator.run(replace(SHORT, **tight))
+    reference = reference_run(SHORT, ours.t)[:, 0:9]
+
+    def error(run):
+        return np.max(np.abs(np.column_stack([run.q, run.nu, run.xc]) - reference), axis=0)
+
+    assert np.all(error(ours) <= 1.5 * error(theirs) + 1e-12), (error(ours), error(theirs))
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (["simulation.controller_rate=1000"], "integrates the continuous-time closed loop; a "
+                                          "sampled controller"),
+    (["actuators.tau_max=80"], "needs no torque limit"),
+    (["plant.m=3.3"], r"the plant's `m` \(3.3\) differs from the controller's model \(3\)"),
+    (["controller.name=kanayama_ct"], "the inner loop of `kanayama_ct` is not known"),
+])
+def test_lawson5_is_refused_where_the_structure_does_not_hold(overrides, message):
+    with pytest.raises(ScenarioError, match=f"`method` = 'lawson5'.*{message}"):
+        with_overrides(replace(SHORT, method="lawson5"), overrides)
