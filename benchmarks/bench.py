@@ -1,7 +1,8 @@
-"""`make bench`: speed and accuracy of the paper scenario, by six implementations.
+"""`make bench`: speed and accuracy of the paper scenario, by seven implementations.
 
 - adaptive: the compiled stepping loop, Dormand-Prince 5(4) (dcl_sym.sim.simulator, default);
 - rk4: the same loop, fixed-step RK4;
+- lawson5: the exponential loop that takes the inner loop's linear part exactly (dcl_expint.c);
 - cvodes, cvodes_jit: CasADi's own ``integrator("cvodes")`` on the same symbolic
   right-hand side, evaluated by CasADi's virtual machine, or compiled (``jit``, gcc);
 - scipy: scipy.integrate.solve_ivp (RK45) on a NumPy right-hand side emitted from the
@@ -58,9 +59,13 @@ STEPS = (1e-3, 5e-4, 2.5e-4, 1.25e-4, 6.25e-5)
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 #: Targets: ratios (of the medians) at matched accuracy, and the 1,000-run sweep [s].
-TARGETS = {"speedup_vs_cvodes_jit": 5.0, "speedup_vs_scipy": 150.0, "sweep_1000_s": 4.0}
+#: The moonshot: the structure-exploiting method (lawson5) over CVODES with jit; the
+#: paper's scenario sampled at 1 kHz (generated and f32 firmware step) [s].
+TARGETS = {"speedup_vs_cvodes_jit": 5.0, "moonshot_speedup_vs_cvodes_jit": 10.0,
+           "speedup_vs_scipy": 150.0, "sweep_1000_s": 4.0, "sampled_1khz_s": 0.025,
+           "sampled_1khz_f32_s": 0.025}
 #: The methods compared at matched accuracy (the others: sampled runs, the sweep).
-ACCURATE = ("adaptive", "rk4", "cvodes", "cvodes_jit", "scipy", "numpy")
+ACCURATE = ("adaptive", "rk4", "lawson5", "cvodes", "cvodes_jit", "scipy", "numpy")
 
 
 
@@ -138,6 +143,15 @@ def compiled_methods(bench, settings, methods):
         return lambda: state(bench.sim.run(scenario))
 
     settings["rk4_h"], methods["rk4"], _ = loosest("rk4, h", rk4, STEPS, bench.accuracy)
+
+    def lawson5(tol):
+        scenario = replace(bench.base, method="lawson5", rtol=tol, atol=tol)
+        return lambda: state(bench.sim.run(scenario))
+
+    tol, methods["lawson5"], _ = loosest("lawson5, tol", lawson5, TOLERANCES, bench.accuracy)
+    settings["lawson5_tol"] = tol
+    settings["lawson5_steps"] = bench.sim.run(replace(bench.base, method="lawson5", rtol=tol,
+                                                      atol=tol)).steps
 
 
 def cvodes_methods(bench, settings, methods):
@@ -266,6 +280,7 @@ def make_report(bench, settings, summary, errors, load, harness):
         "speedup_median": by_median,
         "speedup_min": by_min,
         "speedup_vs_cvodes_jit": by_median["cvodes_jit"],
+        "moonshot_speedup_vs_cvodes_jit": by_median["cvodes_jit"] / by_median["lawson5"],
         "speedup_vs_scipy": by_median["scipy"],
         "sweep_1000_s": summary["sweep_1000"]["median_s"],
         "sampled_1khz_s": summary["sampled_1khz"]["median_s"],
@@ -295,7 +310,8 @@ def print_report(report):
           + ("(unknown)" if others is None else f"{others:.2f}") + " cores busy")
     print(f"paper scenario, accuracy vs CVODES 1e-12 (target {TARGET:g}); adaptive tol "
           f"{report['adaptive_tol']:g} ({report['adaptive_steps']} steps), rk4 h "
-          f"{report['rk4_h']:g}, cvodes tol {report['cvodes_tol']:g}, cvodes_jit tol "
+          f"{report['rk4_h']:g}, lawson5 tol {report['lawson5_tol']:g} "
+          f"({report['lawson5_steps']} steps), cvodes tol {report['cvodes_tol']:g}, cvodes_jit tol "
           f"{report['cvodes_jit_tol']:g}, solve_ivp tol {report['scipy_tol']:g}")
     print(f"{'method':<17} {'min s':>9} {'median s':>9} {'spread':>7} {'runs':>5} "
           f"{'max |q_e - ref|':>16}")
