@@ -6,7 +6,7 @@ import pytest
 from dcl_sym.errors import ScenarioError
 from dcl_sym.sim.reference_run import reference_run
 from dcl_sym.sim.scenario_toml import with_overrides
-from tests.sim.conftest import SHORT
+from tests.sim.conftest import SHORT, order_regression
 
 
 def test_lawson5_converges_at_order_five_on_the_closed_loop(simulator):
@@ -15,13 +15,7 @@ def test_lawson5_converges_at_order_five_on_the_closed_loop(simulator):
     # (at 1e-6 the initial transient's error is 6 tol, outside the asymptotic range)
     base = replace(SHORT, method="lawson5", record_dt=0.01)
     tols = np.array([1e-7, 1e-8, 1e-9, 1e-10])
-    runs = [simulator.run(replace(base, rtol=tol, atol=tol)) for tol in tols]
-    reference = reference_run(base, runs[0].t)
-    errors = [np.max(np.abs(r.q - reference[:, 0:3])) for r in runs]
-    steps = [r.steps for r in runs]
-    assert all(a > b for a, b in zip(errors, errors[1:], strict=False)), errors
-    steps_slope = np.polyfit(np.log(tols), np.log(steps), 1)[0]
-    error_slope = np.polyfit(np.log(steps), np.log(errors), 1)[0]
+    errors, steps, steps_slope, error_slope = order_regression(simulator, base, tols)
     assert -0.25 < steps_slope < -0.15, steps_slope
     assert -7.5 < error_slope < -4.0, (error_slope, errors, steps)
     assert errors[0] <= 1e-6  # tol 1e-7 meets the accuracy target

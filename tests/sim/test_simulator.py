@@ -11,7 +11,7 @@ from dcl_sym.sim.scenario import Disturbance, Scenario
 from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
 from dcl_sym.sim.simulator import initial_state
 from dcl_sym.sim.timeline import record_times
-from tests.sim.conftest import SAMPLED, SHORT
+from tests.sim.conftest import SAMPLED, SHORT, order_regression
 
 
 def test_record_grid_is_uniform_plus_every_switch_and_the_end():
@@ -95,13 +95,7 @@ def test_adaptive_error_falls_at_the_methods_order(simulator):
     # steps ~ tol^(-1/5) and the global error ~ steps^(-5)
     base = with_overrides(replace(SHORT, record_dt=0.01), ["gains.mu=100"])
     tols = np.array([1e-5, 1e-6, 1e-7, 1e-8, 1e-9])
-    runs = [simulator.run(replace(base, rtol=tol, atol=tol)) for tol in tols]
-    reference = reference_run(base, runs[0].t)
-    errors = [np.max(np.abs(r.q - reference[:, 0:3])) for r in runs]
-    steps = [r.steps for r in runs]
-    assert all(a > b for a, b in zip(errors, errors[1:], strict=False)), errors
-    steps_slope = np.polyfit(np.log(tols), np.log(steps), 1)[0]
-    error_slope = np.polyfit(np.log(steps), np.log(errors), 1)[0]
+    _, _, steps_slope, error_slope = order_regression(simulator, base, tols)
     assert -0.25 < steps_slope < -0.15, steps_slope
     assert -7.5 < error_slope < -4.5, error_slope
 
