@@ -494,7 +494,7 @@ def _run_dask(todo: dict[int, list[Scenario]], workers: int, cache_dir: str | Pa
     client = client or _local_client(workers)
     futures, sent = {}, []
     try:
-        sent = [client.scatter(libraries, broadcast=True, hash=False)]
+        sent = client.scatter([libraries], broadcast=True, hash=False)  # one object
         futures = {client.submit(_dask_batch, batch, sent[0], pure=False): k
                    for k, batch in todo.items()}
         from distributed import as_completed as dask_completed
