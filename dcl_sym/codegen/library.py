@@ -72,6 +72,7 @@ __all__ = [
     "controller_library",
     "find",
     "generate",
+    "generated_library",
     "write_generated",
 ]
 
@@ -125,6 +126,13 @@ def _generate(name: str, functions: Sequence[ca.Function], real: str,
                      tmp)
     return GeneratedLibrary(name, tuple(functions), _void_unused(source), header, real,
                             controller)
+
+
+def generated_library(name: str, functions: Sequence[ca.Function]) -> GeneratedLibrary:
+    """A library of ``functions`` generated in double as the shipped ones are, for a
+    function the package builds at run time rather than ships (e.g. the system of the
+    exponential method, :mod:`dcl_sym.sim.expint`)."""
+    return _generate(name, functions, "double")
 
 
 #: How CasADi closes every file it writes (the end of its ``extern "C"`` block).

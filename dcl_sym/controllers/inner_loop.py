@@ -16,8 +16,8 @@ and the inner loop is autonomous between the disturbance switches.  The lightly 
 pair of L (the observer ringing, near sqrt(mu)) is what bounds an explicit method's step;
 an integrator that takes L exactly is freed of it.  :func:`z_of_state` maps the
 closed-loop state to z, :func:`inner_loop_matrices` gives L and B, and
-:func:`fast_matrix` the same linear part in the closed loop's own state (what the
-exponential method ``"lawson5"`` takes exactly).
+:func:`z_system` the closed loop in (q, z, theta_r), where the exponential method
+``"lawson5"`` takes L exactly.
 
 The structure holds for the ``paper`` controller (the derived laws) on a plant equal to
 its model; :func:`check_structure` refuses the others, naming why.
@@ -30,16 +30,22 @@ from functools import cache
 import casadi as ca
 import numpy as np
 
-from ..core.model import BODY_FRAME
+from ..core.model import BODY_FRAME, velocity_matrix
 from ..core.reference import Reference, reference_signals
 from ..errors import ParameterError
 from . import Controller
-from .closed_loop import controller_function, reference_input, state_names
+from .closed_loop import (
+    PLANT_PARAM_NAMES,
+    controller_function,
+    outputs_function,
+    reference_input,
+    state_names,
+)
 from .paper import symbols as sym
 from .paper.force import integral_gain, sliding_rate
 
-__all__ = ["STRUCTURED", "check_structure", "fast_matrix", "inner_loop_matrices",
-           "z_of_state"]
+__all__ = ["STRUCTURED", "check_structure", "inner_loop_matrices", "z_of_state",
+           "z_system"]
 
 #: Controllers whose inner loop has this structure (their derived torque and observer).
 STRUCTURED = ("paper",)
@@ -71,20 +77,37 @@ def inner_loop_matrices() -> ca.Function:
 
 
 @cache
-def fast_matrix() -> ca.Function:
-    """(p) -> A [6x6]: the constant linear part of the closed loop's fast block x_fast =
-    (nu, int_e, tau_hat_d) (the state's entries 3..8), with the tanh linearized at S = 0.
-
-    z = T x_fast + (nu_c, 0, 0) with T = [[-I, c, 0], [0, I, 0], [0, 0, I]] constant, so
-    x_fast_dot = A x_fast + N with A = T^-1 L_k T, L_k = L with -(sigma2 + sigma1 kappa)
-    for -sigma2 (the tanh's slope at 0 taken in).  N holds the tanh's remainder, the
-    disturbance and nu_c's rate along the motion: nothing of the observer's ring."""
-    L, _ = inner_loop_matrices()(sym.p)
-    L[0:2, 0:2] = -(sym.sigma2 + sym.sigma1 * sym.kappa) * ca.SX.eye(2)
-    zero, eye = ca.SX.zeros(2, 2), ca.SX.eye(2)
-    T = ca.vertcat(ca.horzcat(-eye, integral_gain(), zero), ca.horzcat(zero, eye, zero),
-                   ca.horzcat(zero, zero, eye))
-    return ca.Function("fast_matrix", [sym.p], [ca.solve(T, L @ T)], ["p"], ["A"])
+def z_system(reference: Reference, controller: Controller) -> tuple[ca.Function, ca.Function]:
+    """The closed loop in w = (q, z, theta_r), z = (S, int_e, tau_hat_d) — the layout of
+    the closed-loop state X with nu replaced by S, so z is the block w[3:9] — for a plant
+    equal to the model (p_plant is not used): two functions of (t, w, tau_d, p, p_plant),
+    the rate w_dot (q_dot = R(theta) nu with nu = nu_c + c int_e - S, nu_c independent
+    of nu; z_dot = L z + B tau_d - sigma1 tanh(kappa S); theta_r_dot = omega_r), and
+    [X, y]: the closed-loop state and its recorded outputs (layout
+    :func:`~dcl_sym.controllers.closed_loop.output_layout`).  The rate needs neither the
+    torque nor nu_c's rate: less than half the operations of the closed loop's."""
+    check_structure(controller)
+    t, signals = reference_signals(reference)
+    w = ca.SX.sym("w", len(state_names(controller)))
+    tau_d, p = ca.SX.sym("tau_d", 2), ca.SX.sym("p", len(controller.param_names))
+    p_plant = ca.SX.sym("p_plant", len(PLANT_PARAM_NAMES))
+    q, z, theta_r = w[0:3], w[3:9], w[9]
+    surface, int_e, xc = z[0:2], z[2:4], z[4:6]
+    ref = reference_input(signals, theta_r)
+    nu_c = controller_function(controller)(q, ca.SX.zeros(2), ref, w[5:9], p)[3]
+    gains = ca.substitute(integral_gain(), sym.p, p)
+    nu = nu_c + gains @ int_e - surface
+    L, B = inner_loop_matrices()(p)
+    sigma1, kappa = (p[controller.param_names.index(n)] for n in ("sigma1", "kappa"))
+    z_dot = L @ z + B @ tau_d - sigma1 * ca.vertcat(ca.tanh(kappa * surface), ca.SX.zeros(4))
+    X = ca.vertcat(q, nu, int_e, xc, theta_r)
+    y = outputs_function(reference, controller)(t, X, p)
+    inputs, names = [t, w, tau_d, p, p_plant], ["t", "w", "tau_d", "p", "p_plant"]
+    name = f"{reference.name}_{controller.name}"
+    rate = ca.vertcat(velocity_matrix(q) @ nu, z_dot, signals[3])
+    return (ca.Function(f"dcl_zrate_{name}", inputs, [ca.cse(rate)], names, ["w_dot"]),
+            ca.Function(f"dcl_zout_{name}", inputs, [ca.cse(ca.vertcat(X, *y))], names,
+                        ["Xy"]))
 
 
 def z_of_state(reference: Reference, controller: Controller) -> ca.Function:

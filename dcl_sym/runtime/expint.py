@@ -15,12 +15,14 @@ import ctypes
 import numpy as np
 
 from ..errors import LibraryError, ParameterError
-from .compiled import CompiledFunction, Integrator
+from .compiled import CompiledFunction, Integrator, _ptr
 
 __all__ = ["MAX_CONDITION", "LawsonIntegrator"]
 
 #: The largest condition number of the eigenvector basis V accepted.
 MAX_CONDITION = 1e8
+#: Doubles at the head of the loop's work array that hold the outputs function (LW_OUTPUTS).
+_OUTPUTS = 8
 
 
 class LawsonIntegrator(Integrator):
@@ -30,21 +32,31 @@ class LawsonIntegrator(Integrator):
 
     methods = ("lawson5",)
 
-    def __init__(self, system: CompiledFunction, seg_arg: int) -> None:
+    def __init__(self, system: CompiledFunction, seg_arg: int,
+                 outputs: CompiledFunction | None = None) -> None:
         super().__init__(system, seg_arg)
         try:
             self._loop = system._dll.dcl_integrate_lawson
             self._size = system._dll.dcl_expint_work
+            self._set_outputs = system._dll.dcl_expint_outputs
         except AttributeError as err:
             raise LibraryError(f"{system.library} has no exponential stepping loop "
                                "`dcl_integrate_lawson`: compile it with "
                                "extra_sources=SIMULATION_SOURCES") from err
         self._loop.restype = ctypes.c_int
         self._size.restype = ctypes.c_long
+        self._set_outputs.restype = None
+        self.outputs = outputs
+        if outputs is not None:  # y from its own function, called where y is recorded
+            if outputs.shapes_in != system.shapes_in or len(outputs.shapes_out) != 1:
+                raise ParameterError(f"`outputs` {outputs.function.name()} must take the "
+                                     f"inputs of {system.function.name()} and give one output")
+            self.ny = outputs.function.size1_out(0)
         self._work = np.zeros(0)
 
     def clone(self) -> LawsonIntegrator:
-        return LawsonIntegrator(self.system.clone(), self.seg_arg)
+        return LawsonIntegrator(self.system.clone(), self.seg_arg,
+                                None if self.outputs is None else self.outputs.clone())
 
     def set_linear_part(self, offset: int, A: np.ndarray) -> None:
         """The block x[offset : offset + m] has the linear part ``A`` (m x m): x_dot =
@@ -69,7 +81,12 @@ class LawsonIntegrator(Integrator):
         W = np.linalg.inv(V)
         head = np.concatenate([[offset, m], _pairs(lam), _pairs(V), _pairs(W)])
         self._work = np.zeros(self._size(self.nx, self.ny, m))
-        self._work[:len(head)] = head
+        self._work[_OUTPUTS:_OUTPUTS + len(head)] = head
+        g = self.outputs
+        if g is not None:
+            self._set_outputs(_ptr(self._work), ctypes.cast(g._call, ctypes.c_void_p), g._arg,
+                              g._res, ctypes.c_void_p(g._iw_p), ctypes.c_void_p(g._w_p),
+                              len(g.shapes_in))
 
     def run(self, *args, **kwargs):
         if not len(self._work):

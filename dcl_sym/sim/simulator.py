@@ -197,7 +197,7 @@ class Simulator:
         name = system_name(scenario.reference, scenario.descriptor, limited(scenario))
         loop = self.integrator(name, seg_arg=2, controller=scenario.descriptor)
         if scenario.method == "lawson5":  # the inner loop's linear part taken exactly
-            loop = lawson_loop(loop, p)
+            loop = lawson_loop(loop, scenario.reference, scenario.controller)
         breaks, tau_d = segments(scenario, 0.0, scenario.T)
         t_rec = record_times(scenario) if record and scenario.record_dt > 0 else None
         capacity = SAMPLES_PER_STEP * steps_estimate(scenario, breaks) + 1

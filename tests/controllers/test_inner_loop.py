@@ -3,13 +3,13 @@ import numpy as np
 import pytest
 
 from dcl_sym.controllers import CONTROLLERS
-from dcl_sym.controllers.closed_loop import closed_loop_rhs, plant_vector
+from dcl_sym.controllers.closed_loop import closed_loop_rhs, outputs_function, plant_vector
 from dcl_sym.controllers.inner_loop import (
     _gradient,
     check_structure,
-    fast_matrix,
     inner_loop_matrices,
     z_of_state,
+    z_system,
 )
 from dcl_sym.controllers.paper import symbols as sym
 from dcl_sym.core.reference import REFERENCES
@@ -88,24 +88,29 @@ def test_the_observer_ring_is_the_fast_pair_of_L():
     assert 450 < abs(fastest.imag) < 600 and abs(fastest.real) < 0.05 * abs(fastest.imag)
 
 
-def test_the_fast_matrix_is_the_jacobian_of_the_closed_loop_where_s_is_zero():
-    # d x_fast_dot / d (int_e, tau_hat_d) of the whole closed loop, at states with S = 0,
-    # is A's: the constant part of the fast block, in the closed loop's own state
+def test_the_z_system_is_the_closed_loop_in_z():
+    # at random w: [X, y] maps back to the same z, the outputs are the closed loop's at
+    # X, and w_dot is the closed loop's rate seen in w (z_dot by AD along it)
+    rate, outputs = z_system(REF, PAPER)
+    n = 10
     rhs = closed_loop_rhs(REF, PAPER)
-    t, X = ca.SX.sym("t"), ca.SX.sym("X", 10)
-    J = ca.Function("J", [t, X], [ca.jacobian(rhs(t, X, [20.0, 25.0], P, plant_vector(MODEL))
-                                              [3:9], X[5:9]),
-                                  z_of_state(REF, PAPER)(t, X, P)])
-    A = np.array(fast_matrix()(P))
+    t, X, tau_d = ca.SX.sym("t"), ca.SX.sym("X", n), ca.SX.sym("tau_d", 2)
+    z = z_of_state(REF, PAPER)(t, X, P)
+    p_plant = plant_vector(MODEL)
+    seen = ca.Function("seen", [t, X, tau_d], [
+        z, ca.vertcat(rhs(t, X, tau_d, P, p_plant)[0:3],
+                      ca.jtimes(z, X, rhs(t, X, tau_d, P, p_plant)) + ca.jacobian(z, t),
+                      rhs(t, X, tau_d, P, p_plant)[9]),
+        ca.vertcat(*outputs_function(REF, PAPER)(t, X, P))])
     xy_dot = ca.jacobian(REF.path(t), t)
     heading = ca.Function("heading", [t], [ca.atan2(xy_dot[1], xy_dot[0])])
-    rng = np.random.default_rng(2)
+    rng = np.random.default_rng(3)
     for _ in range(10):
-        when = rng.uniform(0, 12)
-        x = np.concatenate([rng.normal(size=3), [0.0, 0.0], rng.normal(size=4),
-                            [float(heading(when))]])
-        _, z = J(when, x)
-        x[3:5] = np.array(z).ravel()[0:2]  # nu moved by S: S = 0 there
-        jac, z = (np.array(v) for v in J(when, x))
-        assert np.max(np.abs(z[0:2])) < 1e-12
-        assert np.max(np.abs(jac - A[:, 2:6]) / (1 + np.abs(A[:, 2:6]))) < 1e-9
+        when, u = rng.uniform(0, 12), rng.normal(0, 30, 2)
+        w = np.concatenate([rng.normal(size=3), rng.normal(size=6), [float(heading(when))]])
+        Xy = np.array(outputs(when, w, u, P, p_plant)).ravel()
+        z_back, w_dot, y = (np.array(v).ravel() for v in seen(when, Xy[:n], u))
+        assert np.allclose(z_back, w[3:9], rtol=0, atol=1e-12)
+        got = np.array(rate(when, w, u, P, p_plant)).ravel()
+        assert np.max(np.abs(got - w_dot) / (1 + np.abs(w_dot))) < 1e-11
+        assert np.allclose(Xy[n:], y, rtol=1e-12, atol=1e-12)

@@ -21,19 +21,20 @@ def test_lawson5_converges_at_order_five_on_the_closed_loop(simulator):
     assert errors[0] <= 1e-6  # tol 1e-7 meets the accuracy target
 
 
-def test_lawson5_records_the_state_as_accurately_as_dopri5(simulator):
-    # the whole record (posture, velocity, the controller's state) from the dense output
-    # between the steps, at a tight tolerance, against the CVODES reference: no worse
-    # than dopri5's by more than half
-    tight = {"rtol": 1e-10, "atol": 1e-10, "record_dt": 0.01}
-    ours = simulator.run(replace(SHORT, method="lawson5", **tight))
-    theirs = simulator.run(replace(SHORT, **tight))
-    reference = reference_run(SHORT, ours.t)[:, 0:9]
-
-    def error(run):
-        return np.max(np.abs(np.column_stack([run.q, run.nu, run.xc]) - reference), axis=0)
-
-    assert np.all(error(ours) <= 1.5 * error(theirs) + 1e-12), (error(ours), error(theirs))
+def test_lawson5_meets_the_accuracy_target_in_fewer_steps(simulator):
+    # the whole record from the dense output, at the tolerance that meets the target on
+    # the paper's scenario (lawson5 1e-7; dopri5 1e-6), against the CVODES reference:
+    # the posture within 1e-6, the velocity and the controller's state within 1e-5 of
+    # their scale (measured: 4e-6; dopri5's are up to 9e-5), in fewer steps
+    lawson = simulator.run(replace(SHORT, method="lawson5", rtol=1e-7, atol=1e-7,
+                                   record_dt=0.01))
+    dopri = simulator.run(replace(SHORT, rtol=1e-6, atol=1e-6), record=False)
+    reference = reference_run(SHORT, lawson.t)[:, 0:9]
+    error = np.max(np.abs(np.column_stack([lawson.q, lawson.nu, lawson.xc]) - reference),
+                   axis=0)
+    assert np.all(error[0:3] <= 1e-6), error
+    assert np.all(error[3:] <= 1e-5 * np.max(np.abs(reference[:, 3:]), axis=0)), error
+    assert lawson.steps < 0.7 * dopri.steps, (lawson.steps, dopri.steps)
 
 
 @pytest.mark.parametrize("overrides, message", [

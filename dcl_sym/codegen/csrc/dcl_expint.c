@@ -25,12 +25,14 @@
  * The step is capped so that |Re lambda| h <= 50 (the factors exp(-c h lambda) of the
  * dense output stay finite).  Step-size control, landing on the segment boundaries,
  * records, solution samples and statuses are those of dcl_integrate (same calling
- * convention, method DCL_LAWSON5); the eigendecomposition travels in the head of the
- * work array (layout below, size dcl_expint_work).
+ * convention, method DCL_LAWSON5), except that the dense samples inside a step get their
+ * outputs y too (a call each); the eigendecomposition travels in the head of the work
+ * array (layout below, size dcl_expint_work).
  */
 #include <complex.h>
 #include <math.h>
 #include <stddef.h>
+#include <string.h>
 
 typedef long long dcl_int; /* casadi_int of the generated code */
 typedef int (*dcl_fn)(const double** arg, double** res, dcl_int* iw, double* w, int mem);
@@ -45,12 +47,28 @@ typedef int (*dcl_fn)(const double** arg, double** res, dcl_int* iw, double* w, 
 
 #define N90 90 /* the nodes of DOPRI5 in units of h / 90 */
 
-/* Work layout (doubles): [off, m], lambda (m complex), V (m x m complex, row-major),
- * W (m x m complex), then the scratch below. */
+/* The function of the outputs y, when they are not f's second output: g(t, x, a_2, ...)
+ * -> (y), called with f's arguments a_2, ... only where y is recorded, so that the
+ * stages evaluate the rate alone. */
+typedef struct {
+  dcl_fn g;
+  const double** arg;
+  double** res;
+  dcl_int* iw;
+  double* w;
+  int n_arg;
+} lw_outputs;
+
+#define LW_OUTPUTS 8 /* doubles of the work array's head that hold an lw_outputs */
+typedef char lw_outputs_fit[sizeof(lw_outputs) <= LW_OUTPUTS * sizeof(double) ? 1 : -1];
+
+/* Work layout (doubles): an lw_outputs (LW_OUTPUTS doubles, set by dcl_expint_outputs;
+ * zero: y is f's second output), [off, m], lambda (m complex), V (m x m complex,
+ * row-major), W (m x m complex), then the scratch below. */
 long dcl_expint_work(int nx, int ny, int m) {
-  long head = 2 + 2L * m + 4L * m * m;
+  long head = LW_OUTPUTS + 2 + 2L * m + 4L * m * m;
   long real_part = 7L * nx + 5L * nx + 5L * nx + ny + (long)m * m;
-  long complex_part = 7L * m + 2L * m + 5L * m + (N90 + 1L) * m + 5L * m + m + 7L * m;
+  long complex_part = 7L * m + 2L * m + 5L * m + (N90 + 1L) * m + 5L * m + m + 8L * m;
   return head + real_part + 2 * complex_part;
 }
 
@@ -65,7 +83,17 @@ typedef struct {
   long evals;
   const double complex *lam, *V, *W;
   double* A;  /* m x m, row-major: Re(V diag(lambda) W) */
+  double complex* inv; /* m: 1 / lambda (0 for lambda = 0) */
+  lw_outputs out;
 } lw_sys;
+
+/* Store g and its CasADi work arrays in the head of work (see lw_outputs). */
+void dcl_expint_outputs(double* work, dcl_fn g, const double** arg, double** res,
+                        dcl_int* iw, double* w, int n_arg) {
+  lw_outputs out;
+  out.g = g; out.arg = arg; out.res = res; out.iw = iw; out.w = w; out.n_arg = n_arg;
+  memcpy(work, &out, sizeof out);
+}
 
 /* a b without C99's checks for infinities (a library call per product otherwise) */
 static double complex cmul(double complex a, double complex b) {
@@ -74,12 +102,16 @@ static double complex cmul(double complex a, double complex b) {
 }
 
 static int lw_call(lw_sys* s, double t, const double* x, double* x_dot, int with_y) {
+  int rc, k;
   s->arg[0] = &t;
   s->arg[1] = x;
   s->res[0] = x_dot;
-  if (s->ny > 0) s->res[1] = with_y ? s->y : NULL;
+  if (s->out.g == NULL && s->ny > 0) s->res[1] = with_y ? s->y : NULL;
   s->evals++;
-  return s->f(s->arg, s->res, s->iw, s->w, 0);
+  if ((rc = s->f(s->arg, s->res, s->iw, s->w, 0)) || !with_y || s->out.g == NULL) return rc;
+  for (k = 0; k < s->out.n_arg; ++k) s->out.arg[k] = s->arg[k];
+  s->out.res[0] = s->y;
+  return s->out.g(s->out.arg, s->out.res, s->out.iw, s->out.w, 0);
 }
 
 /* modal = W v (v real, the block's m values) */
@@ -134,11 +166,20 @@ typedef struct {
   double complex *nu[7], *mu, *zeta, *rcm, *P, *Pinv, *tmp, *G, *nu0;
 } lw_scratch;
 
-/* (exp(s lambda) - 1) / lambda, from p = exp(s lambda): s phi_1(s lambda). */
-static double complex flow(double s, double complex lambda, double complex p) {
+/* (exp(s lambda) - 1) / lambda, from p = exp(s lambda) and inv = 1 / lambda (0 for
+ * lambda = 0): s phi_1(s lambda), by its series where the difference would cancel. */
+static double complex flow(double s, double complex lambda, double complex inv,
+                           double complex p) {
   double complex z = s * lambda;
-  if (cabs(z) < 1e-3) return s * (1.0 + z * (0.5 + z * (1.0 / 6 + z / 24)));
-  return (p - 1.0) / lambda;
+  if (fabs(creal(z)) + fabs(cimag(z)) < 1e-3)
+    return s * (1.0 + cmul(z, 0.5 + cmul(z, 1.0 / 6 + z / 24)));
+  return cmul(p - 1.0, inv);
+}
+
+/* 1 / p without C99's checks for infinities. */
+static double complex cinv(double complex p) {
+  double re = creal(p), im = cimag(p), d = re * re + im * im;
+  return re / d - I * (im / d);
 }
 
 /* One attempt from (t, x) over h, N[0] and nu[0] known; writes x_new, err, N/nu of the
@@ -165,7 +206,7 @@ static int lw_attempt(lw_sys* s, lw_scratch* w, double t, const double* x, doubl
     P[80 * m] = cmul(P[72 * m], P[8 * m]);
     P[90 * m] = cmul(P[80 * m], P[10 * m]);
     for (i = 1; i < 7; ++i)
-      w->G[(i - 1) * m + r] = cmul(flow(C90[i] / N90 * h, s->lam[r],
+      w->G[(i - 1) * m + r] = cmul(flow(C90[i] / N90 * h, s->lam[r], s->inv[r],
                                         w->P[(int)C90[i] * m + r]), w->nu[0][r]);
   }
   for (i = 1; i < 7; ++i) {
@@ -219,7 +260,7 @@ static void lw_dense(const lw_sys* s, lw_scratch* w, double h, const double* x) 
                               69997945.0 / 29380423.0};
   int i, j, r, n = s->nx, m = s->m;
   for (r = 0; r < m; ++r) /* exp(-c h lambda) = 1 / P[c] */
-    for (i = 0; i < 5; ++i) w->Pinv[i * m + r] = 1.0 / w->P[(int)C90[i + 1] * m + r];
+    for (i = 0; i < 5; ++i) w->Pinv[i * m + r] = cinv(w->P[(int)C90[i + 1] * m + r]);
   for (j = 0; j < n; ++j) {
     double dx, bspl, dense = 0.0;
     if (in_block(s, j)) continue;
@@ -264,7 +305,7 @@ static void lw_interpolate(const lw_sys* s, lw_scratch* w, double h, double thet
     double complex p = cexp(s->lam[r] * (theta * h));
     w->tmp[r] = cmul(p, q[r] + theta * (q[m + r] + th1 * (q[2 * m + r] + theta *
                         (q[3 * m + r] + th1 * q[4 * m + r])))) +
-                cmul(flow(theta * h, s->lam[r], p), w->nu0[r]);
+                cmul(flow(theta * h, s->lam[r], s->inv[r], p), w->nu0[r]);
   }
   from_modal(s, w->tmp, out + s->off);
 }
@@ -292,6 +333,8 @@ static double lw_setup(lw_sys* s, lw_scratch* w, double* work) {
   int i, j, r, n = s->nx, m;
   double *p, worst = 0.0;
   double complex* c;
+  memcpy(&s->out, work, sizeof s->out);
+  work += LW_OUTPUTS;
   s->off = (int)work[0];
   s->m = m = (int)work[1];
   s->lam = (const double complex*)(work + 2);
@@ -315,7 +358,9 @@ static double lw_setup(lw_sys* s, lw_scratch* w, double* work) {
   w->Pinv = c; c += 5 * m;
   w->tmp = c; c += m;
   w->G = c; c += 6 * m;
-  w->nu0 = c;
+  w->nu0 = c; c += m;
+  s->inv = c;
+  for (r = 0; r < m; ++r) s->inv[r] = s->lam[r] == 0.0 ? 0.0 : cinv(s->lam[r]);
   for (i = 0; i < m; ++i)
     for (j = 0; j < m; ++j) {
       double complex acc = 0.0;
@@ -352,9 +397,17 @@ static int lw_emit(lw_sys* s, lw_scratch* w, double t, double h, double t_new, i
     ++*next_rec;
   }
   if (*n_sol + n_sub > cap) return DCL_FULL;
-  for (j = 1; j < n_sub; ++j) {
+  for (j = 1; j < n_sub; ++j) { /* the dense samples, with their outputs */
     t_sol[*n_sol] = t + h * (double)j / n_sub;
     lw_interpolate(s, w, h, (double)j / n_sub, x_sol + *n_sol * n);
+    if (y_sol) {
+      double* saved = s->y;
+      int rc;
+      s->y = y_sol + *n_sol * ny;
+      rc = lw_call(s, t_sol[*n_sol], x_sol + *n_sol * n, w->xs, 1);
+      s->y = saved;
+      if (rc) return DCL_FN_FAILED;
+    }
     ++*n_sol;
   }
   t_sol[*n_sol] = t_new;
