@@ -18,6 +18,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+#: The shortest rounds [s] whose load from other processes is reported.
+MIN_WALL = 1.0
+
 
 @dataclass
 class Timing:
@@ -58,7 +61,8 @@ def interleaved(methods: dict[str, tuple[Callable[[], object], int]],
     load while the rounds ran: ``cores``, ``loadavg_start``/``loadavg_end`` (1, 5,
     15 min), ``loadavg_1min_rounds`` (at the end of each round) and
     ``other_processes_cores`` (the mean number of cores that other processes kept busy;
-    None where ``/proc/stat`` is not available).  ``order`` receives the names in the
+    None where ``/proc/stat`` is not available or the rounds took under
+    :data:`MIN_WALL`).  ``order`` receives the names in the
     order they ran (the test of the interleaving).
     """
     for name, (_, runs) in methods.items():
@@ -88,6 +92,8 @@ def interleaved(methods: dict[str, tuple[Callable[[], object], int]],
     wall = time.perf_counter() - wall0
     busy1 = _busy_seconds()
     load["loadavg_end"] = list(os.getloadavg())
-    load["other_processes_cores"] = None if busy0 is None or busy1 is None else max(
-        0.0, (busy1 - busy0 - (_own_seconds() - own0)) / wall)
+    # /proc/stat counts in clock ticks (10 ms): under a second of rounds says nothing
+    known = busy0 is not None and busy1 is not None and wall >= MIN_WALL
+    load["other_processes_cores"] = max(
+        0.0, (busy1 - busy0 - (_own_seconds() - own0)) / wall) if known else None
     return timings, load

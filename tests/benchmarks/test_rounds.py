@@ -22,8 +22,13 @@ def test_methods_run_round_by_round_in_a_rotating_order():
     assert timings["a"].out == "a"
     assert load["cores"] >= 1 and len(load["loadavg_start"]) == 3
     assert len(load["loadavg_1min_rounds"]) == 3
+    assert load["other_processes_cores"] is None  # rounds far under a second
+
+
+def test_the_load_of_other_processes_is_measured_over_a_second_of_rounds():
+    timings, load = interleaved({"x": (lambda: time.sleep(0.4), 3)}, log=lambda line: None)
     others = load["other_processes_cores"]
-    assert others is None or 0 <= others <= load["cores"]
+    assert others is None or 0 <= others <= load["cores"]  # None without /proc/stat
 
 
 def test_a_slow_burst_shows_in_the_spread_not_in_the_minimum():
