@@ -212,10 +212,14 @@ def test_an_installed_library_that_does_not_load_is_rebuilt_from_the_sources(tmp
 
 
 def test_a_library_that_fails_its_check_is_not_sent(tmp_path):
-    built = build.compile_library(TINY, tmp_path)
-    built.write_bytes(built.read_bytes()[:-1])
+    built = build.compile_library(TINY, tmp_path / "built")
+    # a truncated copy (never the file this process has loaded: rewriting a loaded
+    # library in place breaks the process)
+    copy = tmp_path / built.name
+    copy.write_bytes(built.read_bytes()[:-1])
+    shutil.copy(built.with_name(built.name + ".sha256"), tmp_path)
     with pytest.raises(build.LibraryError, match="is truncated or changed.*cannot be sent"):
-        build.library_bytes(built)
+        build.library_bytes(copy)
 
 
 def test_missing_compiler_is_a_clear_error(tmp_path, monkeypatch):
