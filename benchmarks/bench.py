@@ -268,6 +268,12 @@ def make_report(bench, settings, summary, errors, load, harness):
     adaptive = summary["adaptive"]
     evaluations = settings["adaptive_evaluations"]
     by_median, by_min = ratios(summary, "median_s"), ratios(summary, "min_s")
+    report_profile = {"evaluations": evaluations, "steps": settings["adaptive_steps"],
+                      "evaluations_per_step": evaluations / settings["adaptive_steps"],
+                      "ns_per_rhs_eval_c": ns_eval_c,
+                      "ns_per_rhs_eval_in_run": adaptive["min_s"] / evaluations * 1e9,
+                      "evaluation_share_of_run": evaluations * ns_eval_c * 1e-9
+                      / adaptive["min_s"]}
     report = {
         "scenario": "paper (figure-eight, T = 4 pi s, step disturbances), 1,257 output "
                     "times plus the switches",
@@ -286,14 +292,17 @@ def make_report(bench, settings, summary, errors, load, harness):
         "sampled_1khz_s": summary["sampled_1khz"]["median_s"],
         "sampled_1khz_f32_s": summary["sampled_1khz_f32"]["median_s"],
         # the profile: how much of a run its evaluations of the system explain
-        "profile": {"evaluations": evaluations, "steps": settings["adaptive_steps"],
-                    "evaluations_per_step": evaluations / settings["adaptive_steps"],
-                    "ns_per_rhs_eval_c": ns_eval_c,
-                    "ns_per_rhs_eval_in_run": adaptive["min_s"] / evaluations * 1e9,
-                    "evaluation_share_of_run": evaluations * ns_eval_c * 1e-9
-                    / adaptive["min_s"]},
+        "profile": report_profile,
         "ns_per_controller_call": ns_controller,
         "ns_c_harness_rounds": harness,
+        # the flat figures the documentation's benchmark page reads (medians)
+        **{f"{name}_{key}": value for name in ACCURATE for key, value in (
+            ("s", summary[name]["median_s"]), ("runs", summary[name]["runs"]),
+            ("max_posture_error", errors[name]))},
+        **{f"speedup_vs_{name}": by_median[name] for name in ("cvodes", "scipy", "numpy")},
+        "speedup_adaptive_vs_rk4": by_median["rk4"],
+        "ns_per_rhs_eval": report_profile["ns_per_rhs_eval_in_run"],
+        "ns_per_rhs_eval_c": ns_eval_c,
     }
     report["targets"] = {key: {"target": target, "measured": report[key],
                                "met": report[key] <= target if key.endswith("_s")
