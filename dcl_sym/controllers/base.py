@@ -55,6 +55,13 @@ class Laws:
         Further signals recorded by a run (e.g. the sliding variable ``s``), each (2,).
     units : mapping of str to tuple of str
         The unit of each component of each output, for records and tables.
+
+    Examples
+    --------
+    >>> from dcl_sym import CONTROLLERS
+    >>> laws = CONTROLLERS["kanayama_ct"].laws()
+    >>> laws.tau.shape, laws.xc_dot.shape
+    ((2, 1), (0, 1))
     """
 
     tau: ca.SX
@@ -112,6 +119,15 @@ class Controller:
         (the paper's, in :mod:`dcl_sym.symbols`); every other gain or state entry gets a
         symbol of its own, named as it (:attr:`gain_symbols`, :attr:`state_symbols`,
         which a module's ``laws`` may use).
+
+    Examples
+    --------
+    >>> from dcl_sym import CONTROLLERS
+    >>> paper = CONTROLLERS["paper"]
+    >>> paper.name, [name for name, unit in paper.state]
+    ('paper', ['int_e_v', 'int_e_omega', 'tau_hat_l', 'tau_hat_r'])
+    >>> sorted(CONTROLLERS) == sorted(c.name for c in CONTROLLERS.values())
+    True
     """
 
     name: str
@@ -195,17 +211,26 @@ class Controller:
                                  f"entries, got {expr.numel()}")
         return laws
 
-    @cached_property
-    def positive_gains(self) -> frozenset[str]:
-        """The gains that must be > 0: those its gains dataclass refuses at 0 (its own
-        validation is the one statement of the condition)."""
-        positive = set()
+    def _refusing(self, value: float) -> frozenset[str]:
+        """The gains its gains dataclass refuses at ``value`` (the others at their
+        defaults): its own validation is the one statement of each condition."""
+        refused = set()
         for name in self.gain_names:
             try:
-                replace(self.default_gains(), **{name: 0.0})
+                replace(self.default_gains(), **{name: value})
             except ValueError:
-                positive.add(name)
-        return frozenset(positive)
+                refused.add(name)
+        return frozenset(refused)
+
+    @cached_property
+    def positive_gains(self) -> frozenset[str]:
+        """The gains that must be > 0: those its gains dataclass refuses at 0."""
+        return self._refusing(0.0)
+
+    @cached_property
+    def nonnegative_gains(self) -> frozenset[str]:
+        """The gains that must be >= 0: refused at -1, accepted at 0."""
+        return self._refusing(-1.0) - self.positive_gains
 
     def covers(self, v_r_low: float, v_r_high: float) -> bool:
         """Whether reference speeds in [v_r_low, v_r_high] [m/s] lie inside
@@ -218,7 +243,7 @@ class Controller:
         return self.gains()
 
     def param_vector(self, robot: RobotParams | None = None, gains=None) -> np.ndarray:
-        """p = [m, I, R, r, d, *gains] as numbers; ``gains`` must be this controller's.
+        """``p = [m, I, R, r, d, *gains]`` as numbers; ``gains`` must be this controller's.
 
         Returns
         -------

@@ -20,8 +20,8 @@ from dcl_sym.core.reference import REFERENCES
 from dcl_sym.errors import DiskFullError
 from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
 from dcl_sym.sim.simulator import Simulator
-from tests.conftest import ROOT, casadi_writes_cut_short
-from tests.controllers.test_registry import _readme_example
+from tests.conftest import ROOT, casadi_writes_cut_short, record_stable_periods
+from tests.controllers.test_registry import _guide_example
 
 GENERATED = ROOT / "generated"
 N_RANDOM = 10_000
@@ -48,11 +48,12 @@ def test_one_source_pair_and_page_per_controller_and_one_shared():
                      *(f"{pair}{ext}" for pair in pairs for ext in (".c", ".h", ".md"))}
 
 
-def test_adding_a_controller_adds_its_files_and_changes_only_the_manifest(tmp_path,
-                                                                          monkeypatch):
-    # the README's example controller, registered as its text says
-    example = _readme_example()["PROPORTIONAL"]
+def test_adding_a_controller_adds_its_files_and_changes_the_manifest_and_a_readme_row(
+        tmp_path, monkeypatch):
+    # the guide's example controller (docs/guide/controllers.md), registered as its text says
+    example = _guide_example()["PROPORTIONAL"]
     monkeypatch.setitem(CONTROLLERS, example.name, example)
+    record_stable_periods(monkeypatch, example, tmp_path.parent)
     library.write_generated(tmp_path)
     committed, written = set(_files(GENERATED)), set(_files(tmp_path))
     assert written - committed == {
@@ -61,7 +62,8 @@ def test_adding_a_controller_adds_its_files_and_changes_only_the_manifest(tmp_pa
     assert committed <= written
     changed = [name for name in sorted(committed)
                if (tmp_path / name).read_bytes() != (GENERATED / name).read_bytes()]
-    assert changed == ["manifest.json"]
+    # the firmware README gains the new controller's row of the stable dt range
+    assert changed == ["firmware/README.md", "manifest.json"]
     manifest = json.loads((tmp_path / "manifest.json").read_text())
     assert manifest["libraries"]["dcl_proportional"] == [
         "dcl_controller_proportional", "dcl_controller_step_proportional",
@@ -117,9 +119,10 @@ def test_every_source_compiles_alone_and_all_link_together(tmp_path):
         objects.append(tmp_path / f"{source.stem}.o")
         subprocess.run([*STRICT, "-fPIC", "-c", str(source), "-o", str(objects[-1])],
                        check=True, capture_output=True)
-    # one shared library of them all and the stepping loop: no symbol defined twice
-    loop = ROOT / "dcl_sym/codegen/csrc/dcl_integrate.c"
-    proc = subprocess.run([*STRICT, "-fPIC", "-shared", *map(str, objects), str(loop),
+    # one shared library of them all and the loops: no symbol defined twice
+    loops = [str(ROOT / "dcl_sym/codegen/csrc" / name) for name in build.SIMULATION_SOURCES
+             if name.endswith(".c")]
+    proc = subprocess.run([*STRICT, "-fPIC", "-shared", *map(str, objects), *loops,
                            "-o", str(tmp_path / "all.so"), "-lm"], capture_output=True,
                           text=True)
     assert proc.returncode == 0, proc.stderr
@@ -135,7 +138,8 @@ def test_a_run_builds_its_controller_the_shared_source_and_the_loop_alone(tmp_pa
     assert path.name.startswith("dcl_kanayama_pi-") and build.check_library(path) is None
     symbols = ctypes.CDLL(str(path))
     for name in ("dcl_controller_step_kanayama_pi", "dcl_sys_circle_kanayama_pi",
-                 "dcl_plant_rk4_circle", "dcl_reference_circle", "dcl_integrate"):
+                 "dcl_plant_rk4_circle", "dcl_reference_circle", "dcl_integrate",
+                 "dcl_sampled", "dcl_sensors_measure", "dcl_metrics"):
         assert hasattr(symbols, name), name
     assert not hasattr(symbols, "dcl_controller_step_paper")
     # the sampled run of the same controller loads the same library

@@ -1,3 +1,5 @@
+import json
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -6,12 +8,17 @@ import pytest
 from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.core.reference import REFERENCES
 from dcl_sym.errors import SimulationError
+from dcl_sym.runtime.compiled import FULL, OK, SampledLoop
+from dcl_sym.sim import simulator as simulator_module
 from dcl_sym.sim.reference_run import reference_run
 from dcl_sym.sim.scenario import Disturbance, Scenario
 from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
 from dcl_sym.sim.simulator import initial_state
 from dcl_sym.sim.timeline import record_times
 from tests.sim.conftest import SAMPLED, SHORT, order_regression
+from tests.sim.sampled_cases import REFERENCE, unstable_firmware
+from tests.sim.sampled_cases import cases as sampled_cases
+from tests.sim.sampled_cases import failing as failing_sampled_cases
 
 
 def test_record_grid_is_uniform_plus_every_switch_and_the_end():
@@ -277,6 +284,21 @@ def test_under_a_torque_limit_the_continuous_run_is_the_10_khz_firmware_run(simu
     assert continuous.metrics["peak_torque"] == 80.0 and continuous.steps < 3000
 
 
+def test_under_a_torque_limit_the_generated_sampled_step_is_the_firmware_step(simulator):
+    """One anti-windup rule in a sampled run too: the generated step under the limit
+    (dcl_controller_step_limited_paper) follows the f64 firmware step (measured: 4e-16 m,
+    2e-13 in the state apart) and settles where the f32 one does (2.9 s), where the plain
+    step spun (theta_e reached 54 rad in 15 s)."""
+    windup = [*WINDUP, "simulation.controller_rate=1000"]
+    generated = simulator.run(with_overrides(paper_scenario(), windup))
+    firmware = simulator.run(with_overrides(paper_scenario(), [*windup, "controller.firmware=f64"]))
+    assert np.abs(generated.q - firmware.q).max() < 1e-12
+    assert np.abs(generated.xc - firmware.xc).max() < 1e-10
+    assert generated.metrics["settling_time"] == pytest.approx(
+        firmware.metrics["settling_time"], abs=1e-9)
+    assert generated.metrics["settling_time"] < 3.0 and generated.metrics["peak_torque"] == 80.0
+
+
 def test_infinite_limits_step_the_plain_closed_loop_and_finite_ones_the_limited(simulator):
     plain = simulator.run(SHORT, record=False)
     limited = simulator.run(with_overrides(SHORT, ["actuators.tau_max=[inf,1e9]"]),
@@ -300,3 +322,86 @@ def test_a_sample_within_rounding_of_a_switch_is_the_switch(simulator):
                        left=Disturbance(20.0, ((0.015, 0.1, 40.0),)))
     result = simulator.run(scenario)
     assert 0.015 in result.t and 9 * (1 / 600) not in result.t
+
+
+# The compiled sampled loop against the Python loop it replaced (tests/sim/sampled_cases.py)
+
+@pytest.fixture(scope="module")
+def sampled_reference():
+    return np.load(REFERENCE)
+
+
+def _assert_same(value, expected, where: str) -> None:
+    """Nested metrics equal to 1e-12 (relative), NaN to NaN."""
+    if isinstance(expected, dict):
+        assert value.keys() == expected.keys(), where
+        for key in expected:
+            _assert_same(value[key], expected[key], f"{where}.{key}")
+    elif isinstance(expected, list):
+        assert len(value) == len(expected), where
+        for i, (a, b) in enumerate(zip(value, expected, strict=True)):
+            _assert_same(a, b, f"{where}[{i}]")
+    elif isinstance(expected, float) and math.isnan(expected):
+        assert math.isnan(value), where
+    elif isinstance(expected, str):
+        assert value == expected, where
+    else:
+        assert value == pytest.approx(expected, rel=1e-12, abs=0), where
+
+
+@pytest.mark.parametrize("name", list(sampled_cases()))
+def test_the_compiled_sampled_loop_is_the_python_loop_it_replaced(simulator, sampled_reference,
+                                                                 name):
+    result = simulator.run(sampled_cases()[name])
+    assert result.steps == int(sampled_reference[f"{name}/steps"])
+    # the metrics, now computed in C, too
+    _assert_same(json.loads(json.dumps(result.metrics)),
+                 json.loads(str(sampled_reference[f"{name}/metrics"])), name)
+    for view, run in (("record", result), ("solution", result.solution or result)):
+        arrays = run.arrays()
+        keys = {k.split("/")[2] for k in sampled_reference.files
+                if k.startswith(f"{name}/{view}/")}
+        assert set(arrays) == keys
+        for key in keys:
+            np.testing.assert_allclose(arrays[key], sampled_reference[f"{name}/{view}/{key}"],
+                                       rtol=0, atol=1e-12, err_msg=f"{name} {view} {key}")
+
+
+@pytest.mark.parametrize("name", ["noisy_lag", "f32_limit"])
+def test_a_sampled_run_that_outgrows_its_buffer_repeats_from_a_clean_start(
+        simulator, sampled_reference, name, monkeypatch):
+    # an estimate 60 steps short: the buffer (one row per sample, one per switch, the
+    # steps estimated) fills up halfway; the repeat restores the firmware's state and
+    # the sensors' (their encoder counts, their delay line)
+    monkeypatch.setattr(simulator_module, "steps_estimate", lambda scenario, breaks: -60)
+    statuses = []
+
+    class Counted(SampledLoop):  # the status of every call of the C loop
+        def __init__(self, *args):
+            super().__init__(*args)
+            loop = self._loop
+            self._loop = lambda run: statuses.append(loop(run)) or statuses[-1]
+
+    monkeypatch.setattr(simulator_module, "SampledLoop", Counted)
+    result = simulator.clone().run(sampled_cases()[name])
+    assert statuses[0] == FULL and statuses[-1] == OK
+    for key, value in result.arrays().items():
+        np.testing.assert_array_equal(value, sampled_reference[f"{name}/record/{key}"], key)
+
+
+@pytest.mark.parametrize("name", list(failing_sampled_cases()))
+def test_the_compiled_sampled_loop_stops_with_the_python_loops_errors(simulator,
+                                                                     sampled_reference, name):
+    expected = str(sampled_reference[f"{name}/error"])
+    with pytest.raises(SimulationError) as caught:
+        simulator.run(failing_sampled_cases()[name])
+    assert f"SimulationError: {caught.value}" == expected
+
+
+def test_a_firmware_run_beyond_the_stable_period_of_its_lag_is_refused_before_it_starts(
+        simulator):
+    # the Python loop let this run diverge at t = 0.053 s; the firmware's init now refuses
+    # a period beyond the stable one of the lag, and the simulator says which
+    with pytest.raises(SimulationError, match=r"f64 firmware init rejected .*INVALID_PARAMETER"
+                       r".*sample period 0\.001 s, lag 2 samples"):
+        simulator.run(unstable_firmware())
