@@ -92,8 +92,10 @@ def interleaved(methods: dict[str, tuple[Callable[[], object], int]],
     wall = time.perf_counter() - wall0
     busy1 = _busy_seconds()
     load["loadavg_end"] = list(os.getloadavg())
-    # /proc/stat counts in clock ticks (10 ms): under a second of rounds says nothing
+    # /proc/stat counts in clock ticks (10 ms): under a second of rounds says nothing,
+    # and over longer ones the figure is known to a few ticks (kept within 0..cores)
     known = busy0 is not None and busy1 is not None and wall >= MIN_WALL
-    load["other_processes_cores"] = max(
-        0.0, (busy1 - busy0 - (_own_seconds() - own0)) / wall) if known else None
+    others = (busy1 - busy0 - (_own_seconds() - own0)) / wall if known else None
+    load["other_processes_cores"] = None if others is None else min(
+        float(load["cores"] or 1), max(0.0, others))
     return timings, load
