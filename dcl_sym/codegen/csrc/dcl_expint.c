@@ -1,6 +1,7 @@
 /* dcl_expint.c -- an exponential (Lawson) Dormand-Prince 5(4) stepping loop.
  *
- * Hand-written (not generated), compiled with the generated C and dcl_integrate.c.
+ * Hand-written (not generated), compiled with the generated C and dcl_integrate.c, whose
+ * header (dcl_integrate.h) it shares: the function handle, the statuses.
  * For a system x_dot = f(t, x) whose block x[off .. off + m) has a constant linear part
  * A (m x m), it integrates
  *
@@ -34,16 +35,10 @@
 #include <stddef.h>
 #include <string.h>
 
-typedef long long dcl_int; /* casadi_int of the generated code */
-typedef int (*dcl_fn)(const double** arg, double** res, dcl_int* iw, double* w, int mem);
+#include "dcl_integrate.h"
 
 #define DCL_LAWSON5 2
-#define DCL_OK 0
-#define DCL_FULL 1
-#define DCL_DIVERGED 2
-#define DCL_STEP_UNDERFLOW 3
-#define DCL_FN_FAILED 4
-#define DCL_BAD_METHOD 5 /* called for another method than DCL_LAWSON5 */
+#define DCL_BAD_METHOD 8 /* called for another method than DCL_LAWSON5 */
 
 #define N90 90 /* the nodes of DOPRI5 in units of h / 90 */
 
@@ -51,11 +46,7 @@ typedef int (*dcl_fn)(const double** arg, double** res, dcl_int* iw, double* w, 
  * -> (y), called with f's arguments a_2, ... only where y is recorded, so that the
  * stages evaluate the rate alone. */
 typedef struct {
-  dcl_fn g;
-  const double** arg;
-  double** res;
-  dcl_int* iw;
-  double* w;
+  dcl_function g;
   int n_arg;
 } lw_outputs;
 
@@ -73,11 +64,7 @@ long dcl_expint_work(int nx, int ny, int m) {
 }
 
 typedef struct {
-  dcl_fn f;
-  const double** arg;
-  double** res;
-  dcl_int* iw;
-  double* w;
+  dcl_function fn;
   int nx, ny, off, m;
   double* y;
   long evals;
@@ -91,7 +78,8 @@ typedef struct {
 void dcl_expint_outputs(double* work, dcl_fn g, const double** arg, double** res,
                         dcl_int* iw, double* w, int n_arg) {
   lw_outputs out;
-  out.g = g; out.arg = arg; out.res = res; out.iw = iw; out.w = w; out.n_arg = n_arg;
+  out.g.f = g; out.g.arg = arg; out.g.res = res; out.g.iw = iw; out.g.w = w;
+  out.n_arg = n_arg;
   memcpy(work, &out, sizeof out);
 }
 
@@ -103,15 +91,17 @@ static double complex cmul(double complex a, double complex b) {
 
 static int lw_call(lw_sys* s, double t, const double* x, double* x_dot, int with_y) {
   int rc, k;
-  s->arg[0] = &t;
-  s->arg[1] = x;
-  s->res[0] = x_dot;
-  if (s->out.g == NULL && s->ny > 0) s->res[1] = with_y ? s->y : NULL;
+  dcl_function* f = &s->fn;
+  dcl_function* g = &s->out.g;
+  f->arg[0] = &t;
+  f->arg[1] = x;
+  f->res[0] = x_dot;
+  if (g->f == NULL && s->ny > 0) f->res[1] = with_y ? s->y : NULL;
   s->evals++;
-  if ((rc = s->f(s->arg, s->res, s->iw, s->w, 0)) || !with_y || s->out.g == NULL) return rc;
-  for (k = 0; k < s->out.n_arg; ++k) s->out.arg[k] = s->arg[k];
-  s->out.res[0] = s->y;
-  return s->out.g(s->out.arg, s->out.res, s->out.iw, s->out.w, 0);
+  if ((rc = f->f(f->arg, f->res, f->iw, f->w, 0)) || !with_y || g->f == NULL) return rc;
+  for (k = 0; k < s->out.n_arg; ++k) g->arg[k] = f->arg[k];
+  g->res[0] = s->y;
+  return g->f(g->arg, g->res, g->iw, g->w, 0);
 }
 
 /* modal = W v (v real, the block's m values) */
@@ -456,7 +446,8 @@ int dcl_integrate_lawson(dcl_fn f, const double** arg, double** res, dcl_int* iw
   int seg, i, status = DCL_OK, last_rejected = 0;
 
   if (method != DCL_LAWSON5) return DCL_BAD_METHOD;
-  s.f = f; s.arg = arg; s.res = res; s.iw = iw; s.w = w; s.nx = nx; s.ny = ny;
+  s.fn.f = f; s.fn.arg = arg; s.fn.res = res; s.fn.iw = iw; s.fn.w = w;
+  s.nx = nx; s.ny = ny;
   s.evals = 0;
   cap_h = lw_setup(&s, &sc, work);
   hh = h > 0 ? h : 1e-3;
