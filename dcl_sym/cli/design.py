@@ -1,0 +1,227 @@
+"""The commands of the design and its checks: ``verify``, ``codegen``, ``firmware``,
+``margins``, ``design``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .options import positive_int, seed
+
+
+def _verify(args: argparse.Namespace) -> int:
+    from ..fileio import check_output_dir
+    from ..verify.engine import VerifyOptions
+    from ..verify.report import (
+        design_ok,
+        design_summary,
+        format_row,
+        format_table,
+        status_summary,
+        timed_run,
+        write_reports,
+    )
+
+    check_output_dir(args.out)
+    opts = VerifyOptions(samples=args.samples, starts=args.starts, exact=not args.no_exact,
+                         seed=args.seed)
+    print(format_table([]), flush=True)
+    results, elapsed = timed_run(opts, lambda r: print(format_row(r), flush=True))
+    paths = write_reports(results, args.out, elapsed)
+    print(f"\n{status_summary(results)}")
+    print(f"wrote {paths[0]}, {paths[1]} (the details), {paths[2]}")
+    print(f"verified in {elapsed:.1f} s")
+    if not design_ok(results):
+        print(f"error: {design_summary(results)}", file=sys.stderr)
+        return 1
+    print(design_summary(results))
+    return 0
+
+
+def _codegen(args: argparse.Namespace) -> int:
+    from ..codegen.library import write_generated
+    from ..fileio import check_output_dir
+
+    check_output_dir(args.out)
+    for path in write_generated(args.out):
+        print(f"wrote {path}")
+    return 0
+
+
+def _firmware(args: argparse.Namespace) -> int:
+    from ..codegen.firmware import FIGURES_PATH, controller_layout, firmware_sources
+    from ..controllers import CONTROLLERS
+    from ..studies.firmware import (
+        ToolchainMissing,
+        measure,
+        measurement_samples,
+        missed_targets,
+        record_stable_periods,
+        summary,
+        write_figures,
+    )
+
+    wrong = (f"`--controller` must be one of {', '.join(CONTROLLERS)}, got "
+             f"{args.controller!r}" if args.controller not in CONTROLLERS else
+             "`--record` records the paper's figures (those the firmware README quotes); "
+             f"drop it to measure {args.controller}" if args.record
+             and args.controller != "paper" else None)
+    if wrong:
+        print(f"error: {wrong}", file=sys.stderr)
+        return 2
+    controller = CONTROLLERS[args.controller]
+    try:
+        samples = measurement_samples(cache_dir=args.cache, controller=controller.name)
+        figures = measure(samples, controller.param_vector(), args.saturating_limit,
+                          firmware_sources(controller_layout(controller)),
+                          controller=controller.name, cache_dir=args.cache)
+    except ToolchainMissing as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    print(f"wrote {write_figures(figures, args.out)}")
+    if args.record:
+        print(f"wrote {write_figures(figures, FIGURES_PATH)}")
+        print(f"wrote {record_stable_periods()} (now run `make codegen`)")
+    print("\n".join(summary(figures)))
+    failed = missed_targets(figures)
+    if failed:
+        print("error: firmware targets missed: " + "; ".join(failed), file=sys.stderr)
+        return 1
+    print("the firmware step is within its targets")
+    return 0
+
+
+def _eigenvalues(pairs: list[list[float]]) -> str:
+    """Eigenvalues [re, im] as text, a conjugate pair once (a +- bj)."""
+    return ", ".join(f"{re:.4g}" if im == 0 else f"{re:.4g} +- {im:.4g}j"
+                     for re, im in pairs if im >= 0)
+
+
+def _margins_table(found: dict, args: argparse.Namespace) -> list[str]:
+    """The lines ``dcl-sym margins`` prints."""
+    inner, loop, sampled = found["inner_loop"], found["continuous_loop"], found["sampled"]
+    kind = ("autonomous, LTI once linearized" if inner["decoupled"] else
+            f"coupled to the outer loop, frozen at t = {inner['t']:.4g} s")
+    verdict = ("Hurwitz" if inner["hurwitz"] else "NOT Hurwitz") + \
+        (" (exact test)" if inner["exact"] else "")
+    samples = "1 sample" if args.delay == 1 else f"{args.delay} samples"
+    lag = f"{samples} of {args.measurement} lag" if args.delay else "no lag"
+    margins = ", ".join(f"{m} " + ("none" if d["seconds"] is None else
+                                   f"{d['seconds'] * 1e3:.4g} ms at {d['omega']:.4g} rad/s")
+                        for m, d in found["delay_margin"].items())
+    rates = ", ".join(f"none up to {args.max_rate:g}" if f is None else f"{f:.0f}"
+                      for f in found["lowest_stable_rate"].values())
+    return [
+        f"{found['controller']} on {found['reference']} ({found['points']} frozen points)",
+        f"  inner loop [{', '.join(inner['state'])}]: {kind}; {verdict}",
+        f"    eigenvalues [1/s]: {_eigenvalues(inner['eigenvalues'])}; damping "
+        f"{inner['damping']:.4g}",
+        f"  closed loop, continuous: largest real part {loop['max_real_part']:.4g} 1/s, "
+        f"least damping {loop['damping']:.4g}",
+        f"  sampled at {args.rate:g} Hz, {lag}: spectral radius "
+        f"{sampled['spectral_radius']:.6g}, {'stable' if sampled['stable'] else 'UNSTABLE'}",
+        f"  delay margin of the continuous loop: {margins}",
+        f"  lowest stable rate with 0, 1, 2 samples of {args.measurement} lag: {rates} Hz",
+    ]
+
+
+def _margins(args: argparse.Namespace) -> int:
+    import json
+
+    from ..controllers import CONTROLLERS
+    from ..errors import MarginError
+    from ..fileio import atomic_write_text, check_output_file
+    from ..verify.margins import MarginOptions, analyze_margins, check_request, jsonable
+
+    if args.controller not in CONTROLLERS:
+        raise MarginError(f"`--controller` must be one of {', '.join(CONTROLLERS)}, got "
+                          f"{args.controller!r}")
+    check_request(args.rate, args.delay, args.measurement)
+    options = MarginOptions(reference=args.reference, max_rate=args.max_rate)
+    check_output_file(args.out, (".json",))
+    found = analyze_margins(CONTROLLERS[args.controller], args.rate, args.delay,
+                            args.measurement, options)
+    print("\n".join(_margins_table(found, args)))
+    path = atomic_write_text(args.out, json.dumps(jsonable(found), indent=2) + "\n")
+    print(f"wrote {path}")
+    return 0
+
+
+def _design(args: argparse.Namespace) -> int:
+    from ..fileio import atomic_write_text, check_output_file
+    from ..sim.scenario_toml import load_scenario, with_overrides
+    from ..studies.design import design_summary, design_toml, synthesize
+    from ..verify.margins import check_request
+
+    check_request(args.rate, args.delay, "both")
+    if args.out:
+        check_output_file(args.out, (".toml",))
+    robot = with_overrides(load_scenario(args.config), args.set or []).robot
+    design = synthesize(args.rate, args.delay, robot)
+    if not args.out:
+        print(design_toml(design), end="")
+        return 0
+    print("\n".join(design_summary(design)))
+    print(f"wrote {atomic_write_text(args.out, design_toml(design))}")
+    return 0
+
+
+def verify_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", default="build", help="report folder (default: build)")
+    parser.add_argument("--samples", type=positive_int, default=2000,
+                        help="random points per check (default: 2000)")
+    parser.add_argument("--starts", type=positive_int, default=8,
+                        help="IPOPT starts per sign check (default: 8)")
+    parser.add_argument("--seed", type=seed, default=0, help="random seed (default: 0)")
+    parser.add_argument("--no-exact", action="store_true", help="skip the exact SymPy proofs")
+    parser.set_defaults(func=_verify)
+
+
+def codegen_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", default="generated", help="folder (default: generated)")
+    parser.set_defaults(func=_codegen)
+
+
+def firmware_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", default="build/firmware.json",
+                        help="figures (default: build/firmware.json)")
+    parser.add_argument("--record", action="store_true",
+                        help="also record them and every controller's stable sample periods "
+                             "for the firmware sources and README (then make codegen)")
+    parser.add_argument("--controller", default="paper",
+                        help="a registered controller (default: paper)")
+    parser.add_argument("--saturating-limit", type=float, default=10.0,
+                        help="tau_max [N m] of the saturating measurement (default: 10)")
+    parser.add_argument("--cache", default="build/cache", help="compiled-library cache")
+    parser.set_defaults(func=_firmware)
+
+
+def margins_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--controller", default="paper",
+                        help="a registered controller (default: paper)")
+    parser.add_argument("--rate", type=float, required=True, metavar="HZ",
+                        help="sample rate of the sampled analysis [Hz]")
+    parser.add_argument("--delay", type=int, default=0, metavar="N",
+                        help="whole samples of measurement lag (default: 0)")
+    parser.add_argument("--measurement", choices=("nu", "q", "both"), default="nu",
+                        help="what the lag delays (default: nu)")
+    parser.add_argument("--reference", default="figure_eight",
+                        help="reference path (default: figure_eight)")
+    parser.add_argument("--max-rate", type=float, default=1e5, metavar="HZ",
+                        help="highest rate of the lowest-stable-rate search (default: 1e5)")
+    parser.add_argument("--out", required=True, help="result file (.json)")
+    parser.set_defaults(func=_margins)
+
+
+def design_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--rate", type=float, required=True, metavar="HZ",
+                        help="sample rate of the controller step [Hz]")
+    parser.add_argument("--delay", type=int, default=0, metavar="N",
+                        help="whole samples of measurement lag (default: 0)")
+    parser.add_argument("--config", help="scenario TOML whose [robot] is designed for "
+                        "(default: the paper's)")
+    parser.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
+                        help="override a scenario value, e.g. robot.I=0.2")
+    parser.add_argument("--out", help="write the gains as [gains.paper_robust] to this "
+                        ".toml (default: print them)")
+    parser.set_defaults(func=_design)
