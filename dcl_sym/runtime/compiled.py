@@ -119,6 +119,14 @@ METHODS = {"dopri5": 0, "rk4": 1}
 OK, FULL, DIVERGED, STEP_UNDERFLOW, FN_FAILED = range(5)
 
 
+def _grown(status: int, capacity: int, max_capacity: int | None) -> int | None:
+    """The solution buffer of the loop's next attempt: four times larger, at most
+    ``max_capacity``; None: no next attempt (the run ended, or filled the largest)."""
+    if status != FULL or (max_capacity is not None and capacity >= max_capacity):
+        return None
+    return 4 * capacity if max_capacity is None else min(4 * capacity, max_capacity)
+
+
 @dataclass
 class Solution:
     """What one call of the stepping loop produced.
@@ -175,11 +183,12 @@ class Integrator:
             fixed: dict[int, np.ndarray], *, method: str = "dopri5", rtol: float = 1e-7,
             atol: float = 1e-9, h_max: float = np.inf, h: float = 0.0, n_sub: int = 1,
             x_limit: float = 1e8, t_rec: np.ndarray | None = None, capacity: int = 4096,
-            keep_y: bool = True) -> Solution:
+            max_capacity: int | None = None, keep_y: bool = True) -> Solution:
         """Integrate from ``breaks[0]`` to ``breaks[-1]``; ``seg_u[k]`` is the
         per-segment input on [breaks[k], breaks[k+1]], ``fixed`` the other arguments by
         index.  The solution buffer grows (the run is repeated) if ``capacity`` samples
-        do not suffice."""
+        do not suffice, up to ``max_capacity`` (None: no bound); a run that needs more
+        ends with the status :data:`FULL`."""
         f = self.system
         breaks = np.ascontiguousarray(breaks, dtype=float)
         seg_u = np.ascontiguousarray(seg_u, dtype=float).reshape(len(breaks) - 1, self.nu)
@@ -193,6 +202,7 @@ class Integrator:
         counts = np.zeros(4, dtype=np.int64)
         t_reached, h_next = ctypes.c_double(), ctypes.c_double()
         x_end = np.zeros(self.nx)
+        capacity = min(capacity, max_capacity or capacity)
         while True:
             t_sol = np.empty(capacity)
             x_sol = np.empty((capacity, self.nx))
@@ -207,9 +217,9 @@ class Integrator:
                 _ptr(y_rec) if len(t_rec) else None, ctypes.c_long(capacity), _ptr(t_sol),
                 _ptr(x_sol), None if y_sol is None else _ptr(y_sol), _ptr(counts),
                 ctypes.byref(t_reached), _ptr(x_end), _ptr(self._work))
-            if status != FULL:
+            capacity = _grown(status, capacity, max_capacity)
+            if capacity is None:
                 break
-            capacity *= 4
         n = int(counts[0])
         return Solution(t_sol[:n], x_sol[:n], y_sol[:n] if y_sol is not None else
                         np.zeros((n, 0)), x_rec, y_rec, int(status), t_reached.value,
@@ -356,13 +366,15 @@ class SampledLoop:
             p_plant: np.ndarray, *, method: str, rtol: float, atol: float, h_max: float,
             h: float, x_limit: float, bounds: Sequence[float], tau_max: Sequence[float],
             t_rec: np.ndarray | None = None, sensors: ctypes.Structure | None = None,
-            noise: np.ndarray | None = None, width: int, capacity: int) -> SampledSolution:
+            noise: np.ndarray | None = None, width: int, capacity: int,
+            max_capacity: int | None = None) -> SampledSolution:
         """Run the loop over the sample instants ``samples`` (n + 1), the disturbance
         ``tau_d`` ((len(switches) + 1, 2)) between the ``switches`` inside the run;
         ``sensors`` (a ``dcl_sensors`` structure; None: the truth) and ``noise`` ((n, 5)
         standard normal draws, or None); ``width`` of the held row (the step's, and 5
         measurements with sensors).  The solution buffer grows (the run is repeated,
-        the step and the sensors restored) if ``capacity`` rows do not suffice."""
+        the step and the sensors restored) if ``capacity`` rows do not suffice, up to
+        ``max_capacity`` (None: no bound); a run that needs more ends with :data:`FULL`."""
         arrays = {name: np.ascontiguousarray(a, dtype=float) for name, a in (
             ("samples", samples), ("switches", switches), ("tau_d", tau_d), ("y0", y0),
             ("p_plant", p_plant), ("t_rec", np.zeros(0) if t_rec is None else t_rec))}
@@ -387,6 +399,7 @@ class SampledLoop:
             y_rec=y_rec.ctypes.data, held=held.ctypes.data, sol_rows=rows[0].ctypes.data,
             rec_rows=rows[1].ctypes.data, y0=arrays["y0"].ctypes.data,
             scratch=scratch.ctypes.data, x_end=x_end.ctypes.data)
+        capacity = min(capacity, max_capacity or capacity)
         while True:
             xc = np.array(xc0, dtype=float)
             t_sol, x_sol, y_sol = (np.empty((capacity, k)) for k in (1, 6, 6))
@@ -396,9 +409,9 @@ class SampledLoop:
             if sensors is not None:
                 ctypes.memmove(ctypes.addressof(sensors), initial, len(initial))
             status = self._loop(ctypes.byref(run))
-            if status != FULL:
+            capacity = _grown(status, capacity, max_capacity)
+            if capacity is None:
                 break
-            capacity *= 4
         m = run.n_sol
         return SampledSolution(int(status), t_sol[:m, 0], x_sol[:m], y_sol[:m], x_rec, y_rec,
                                held, rows[0], rows[1], run.failed, run.first, run.fw_status,

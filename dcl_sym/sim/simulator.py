@@ -62,6 +62,7 @@ from ..runtime.compiled import (
     DIVERGED,
     FIRMWARE,
     FN_FAILED,
+    FULL,
     OK,
     OUT_OF_BOUNDS,
     STATE_DIVERGED,
@@ -82,7 +83,7 @@ from .limits import (
     run_bounds,
     scenario_params,
 )
-from .memory import SAMPLES_PER_STEP, check_memory, steps_estimate
+from .memory import MIN_MEAN_STEP, SAMPLES_PER_STEP, check_memory, step_limit, steps_estimate
 from .metrics import compute_metrics
 from .mujoco_run import run_mujoco
 from .results import MEASUREMENT_UNITS, SimulationResult
@@ -230,7 +231,10 @@ class Simulator:
         t_rec = record_times(scenario) if record and scenario.record_dt > 0 else None
         capacity = SAMPLES_PER_STEP * steps_estimate(scenario, breaks) + 1
         sol = loop.run(initial_state(scenario), breaks, tau_d, {3: p, 4: p_plant},
-                       t_rec=t_rec, capacity=capacity, **self._options(scenario, SAMPLES_PER_STEP))
+                       t_rec=t_rec, capacity=capacity,
+                       max_capacity=SAMPLES_PER_STEP * step_limit(scenario) + 1,
+                       **self._options(scenario, SAMPLES_PER_STEP))
+        _check_steps(sol.status, scenario, sol.t_reached)
         system = self.compiled(name, scenario.descriptor)  # the law the loop stepped
         _check_status(sol.status, sol.t_reached, sol.x_end, state_names(scenario.descriptor),
                       _state_units(scenario.descriptor),
@@ -279,7 +283,9 @@ class Simulator:
             t_rec=t_rec, sensors=None if sensors is None else sensors.state,
             noise=None if sensors is None else sensors.draws(n),
             width=step.width + (0 if sensors is None else 5),
-            capacity=n + steps_estimate(scenario, edges) + len(inside) + 1)
+            capacity=n + steps_estimate(scenario, edges) + len(inside) + 1,
+            max_capacity=n + step_limit(scenario) + len(inside) + 1)
+        _check_steps(sol.status, scenario, sol.t_reached)
         if sol.status != OK:
             self._raise_sampled(scenario, sol, samples, bounds)
         held = sol.held.copy()  # the torque the wheels get, once per sample
@@ -452,6 +458,16 @@ def _rate(system: CompiledFunction, scenario: Scenario, before: tuple, after: tu
         return system(np.array([t]), x, *before, tau_d, *after)[0].ravel(), tau_d
 
     return rate
+
+
+def _check_steps(status: int, scenario: Scenario, t: float) -> None:
+    """Raise for a run that filled the largest buffer :func:`~.memory.step_limit` allows."""
+    if status == FULL:
+        raise SimulationError(
+            f"the simulation needs more than {step_limit(scenario):,} steps (a mean step "
+            f"under {MIN_MEAN_STEP:g} s, or the memory of a core's share) by t = {t:.6g} s "
+            f"of T = {scenario.T:g} s: the loop chatters (e.g. a wheel's torque switching at "
+            "its limit); nothing was written (try other gains, or a shorter simulation.T)")
 
 
 def _check_status(status: int, t: float, x: np.ndarray, names, units, rate=None) -> None:

@@ -4,7 +4,7 @@ import pytest
 
 from dcl_sym.codegen import build, library
 from dcl_sym.errors import LibraryError
-from dcl_sym.runtime.compiled import DIVERGED, OK, CompiledFunction, Integrator
+from dcl_sym.runtime.compiled import DIVERGED, FULL, OK, CompiledFunction, Integrator
 
 OMEGA = 3.0
 
@@ -109,6 +109,17 @@ def test_the_solution_buffer_grows(oscillator):
     sol = oscillator.run([1.0, 0.0], np.array([0.0, 5.0]), np.zeros((1, 1)),
                          {3: np.array([1.0])}, rtol=1e-9, atol=1e-9, capacity=2)
     assert sol.status == OK and len(sol.t) == sol.accepted + 1 > 2
+
+
+def test_the_solution_buffer_grows_no_larger_than_its_bound(oscillator):
+    sol = oscillator.run([1.0, 0.0], np.array([0.0, 5.0]), np.zeros((1, 1)),
+                         {3: np.array([1.0])}, rtol=1e-9, atol=1e-9, capacity=64,
+                         max_capacity=40)
+    assert sol.status == FULL and len(sol.t) == 40 and 0 < sol.t_reached < 5.0
+    grown = oscillator.run([1.0, 0.0], np.array([0.0, 5.0]), np.zeros((1, 1)),
+                           {3: np.array([1.0])}, rtol=1e-9, atol=1e-9, capacity=2,
+                           max_capacity=100_000)
+    assert grown.status == OK and len(grown.t) > 40
 
 
 def test_divergence_stops_the_loop_where_it_happens(oscillator):
