@@ -11,6 +11,9 @@ Statuses:
     fails as stated (a counterexample is given) but holds under the claim's condition.
 ``falsified``
     a counterexample: values of the symbols at which the claim fails, re-evaluated.
+``undecided``
+    neither: a numeric search that did not converge in its effort (a region claim whose
+    level was still falling when its rounds ran out, :mod:`dcl_sym.verify.region_claims`).
 """
 
 from __future__ import annotations
@@ -143,7 +146,7 @@ class ClaimResult:
     ----------
     claim : Claim or MarginClaim
         The claim checked.
-    status : {"proven", "holds-numerically", "conditional", "falsified"}
+    status : {"proven", "holds-numerically", "conditional", "falsified", "undecided"}
         The verdict (see the module docstring).
     detail : str
         What each check found, in words (the report's details).

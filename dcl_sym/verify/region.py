@@ -54,15 +54,21 @@ from ..core.reference import REFERENCES, reference_signals
 from ..core.tracking import error_transform, inverse_error_transform
 from ..errors import ParameterError
 
-__all__ = ["RegionOptions", "certify_region", "composite_function", "search_coordinates"]
+__all__ = ["SET", "RegionOptions", "certify_region", "composite_function", "search_coordinates"]
 
 _REF = ca.vertcat(sym.q_r, sym.nu_r, sym.nu_r_dot, sym.nu_r_ddot)
 _ERRORS = ("x_e", "y_e", "theta_e", "e_v", "e_omega")
 #: The local stage (:func:`_local`): rounds per IPOPT start, perturbed points per
 #: round, points along each one's ray.
 _ROUNDS, _LOCAL, _RAY_POINTS = 6, 32, 24
+#: A level counts as a set when it exceeds the claim's floor this many times.
+SET = 10.0
 #: The local stage starts from this many of the lowest rising points found.
 _BASINS = 3
+#: Each later round revisits the :data:`_KEPT` lowest rising points found so far, at
+#: other phases of the reference and these scales of their errors (:func:`_revisits`).
+_KEPT = 8
+_SCALES = np.linspace(0.8, 1.05, 6)
 
 
 @dataclass(frozen=True)
@@ -81,21 +87,41 @@ class RegionOptions:
         IPOPT starts from the lowest points found with W_dot > 0, and as many near the
         origin, >= 0.
     seed : int
-        Seed of the points, >= 0.
+        Seed of the points, >= 0 (round k draws from the seed sequence (seed, k)).
+    quiet : int
+        The search stops after this many consecutive rounds find no rising point below
+        c (1 - ``tolerance``), >= 1: the level has converged.
+    max_rounds : int
+        The most rounds of a chain, >= ``quiet``; a chain that stops here has not
+        converged.
+    chains : int
+        Independent chains of rounds (seed sequences (seed, k)), >= 1: the level is the
+        least of theirs, converged when every chain converged and their levels agree
+        within ``tolerance`` (one chain's quiet rounds can sit in a basin another
+        undercuts).
+    tolerance : float
+        Relative, in [0, 1): a rising point lowers the level by more than this to count.
     """
 
-    samples: int = 20000
-    rays: int = 2000
+    samples: int = 3000
+    rays: int = 300
     radii: int = 24
-    starts: int = 12
+    starts: int = 4
     seed: int = 0
+    quiet: int = 3
+    max_rounds: int = 5
+    chains: int = 2
+    tolerance: float = 0.02
 
     def __post_init__(self) -> None:
         for name, least in (("samples", 1), ("rays", 1), ("radii", 2), ("starts", 0),
-                            ("seed", 0)):
+                            ("seed", 0), ("quiet", 1), ("max_rounds", self.quiet),
+                            ("chains", 1)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < least:
                 raise ParameterError(f"`{name}` must be an integer >= {least}, got {value!r}")
+        if not (isinstance(self.tolerance, (int, float)) and 0 <= self.tolerance < 1):
+            raise ParameterError(f"`tolerance` must be in [0, 1), got {self.tolerance!r}")
 
     @property
     def evaluations(self) -> int:
@@ -266,6 +292,91 @@ def _least_on_faces(search: ca.Function, bounds: np.ndarray) -> tuple[float, np.
     return best, best_z
 
 
+def _revisits(found: list[tuple[float, np.ndarray]], bounds: np.ndarray, count: int,
+              rng: np.random.Generator) -> np.ndarray:
+    """``count`` points about the lowest rising points found so far (the rising points
+    lie along a manifold of the errors swept by the reference's phase t): half uniform in
+    the box their errors span (widened by a fifth), t uniform over the span; half each
+    one's errors at a random phase t, scaled by one of :data:`_SCALES` and perturbed by a
+    few per cent."""
+    if not found:
+        return np.zeros((len(bounds), 0))
+    z = np.column_stack([w for _, w in found])
+    low, high = z.min(axis=1), z.max(axis=1)
+    low, high = low - 0.2 * (high - low), high + 0.2 * (high - low)
+    low[0], high[0] = bounds[0]
+    spread = low[:, None] + (high - low)[:, None] * rng.random((len(bounds), count // 2))
+    base = z[:, rng.integers(z.shape[1], size=count - count // 2)]
+    phased = base.copy()
+    phased[0] = bounds[0, 1] * rng.random(base.shape[1])
+    phased[1:] *= rng.choice(_SCALES, size=base.shape[1]) * (
+        1.0 + 0.05 * rng.standard_normal((len(bounds) - 1, base.shape[1])))
+    return np.clip(np.hstack([spread, phased]), bounds[:, 0:1], bounds[:, 1:2])
+
+
+@dataclass
+class _Search:
+    """What every round of :func:`certify_region` shares."""
+
+    search: ca.Function
+    solver: ca.Function
+    bounds: np.ndarray
+    scales: np.ndarray
+    claim: RegionClaim
+    options: RegionOptions
+    tol: float = math.nan
+    evaluations: int = 0
+    starts: int = 0
+    local_points: int = 0
+
+
+def _round(s: _Search, found: list[tuple[float, np.ndarray]], rng: np.random.Generator
+           ) -> tuple[list[tuple[float, np.ndarray]], np.ndarray, np.ndarray]:
+    """One round: the points of the box and about the points ``found`` so far, IPOPT from
+    the lowest rising ones and from points near the origin, the local search from the
+    lowest few.  Returns the rising points of the round (lowest first), and W and the
+    load at its points."""
+    o, half = s.options, s.bounds[1:, 1]
+    points = np.hstack([_points(s.bounds, s.scales, o, rng),
+                        _revisits(found, s.bounds, o.evaluations // 2, rng)])
+    W, W_dot, load = (np.array(v).ravel() for v in s.search.map(points.shape[1])(points))
+    s.evaluations += points.shape[1]
+    if math.isnan(s.tol):
+        s.tol = 1e-9 * (1.0 + float(np.nanmedian(np.abs(W_dot))))
+    rising = np.isfinite(W) & ~(W_dot <= s.tol) & (W >= s.claim.floor)
+    order = np.argsort(np.where(rising, W, np.inf))[:o.starts if rising.any() else 0]
+    near = [np.concatenate([[s.claim.span * rng.random()], 0.02 * half * rng.standard_normal(
+        len(half))]) for _ in range(o.starts)]
+    new = [(float(W[k]), points[:, k]) for k in order[:1]]
+    new += [r for r in (_descend(s.solver, s.search, x0, s.bounds, s.claim.floor, s.tol)
+                        for x0 in [*points[:, order].T, *near]) if r is not None]
+    new.sort(key=lambda r: r[0])
+    s.starts += len(order) + len(near)
+    s.local_points += min(len(new), _BASINS) * o.local_rounds * _LOCAL * _RAY_POINTS
+    # then around the lowest few: W_dot jumps where a wheel saturates and the anti-windup
+    # holds the integrators, where IPOPT stalls
+    new = [_local(s.search, z, value, s.bounds, s.claim.floor, s.tol, o.local_rounds, rng)
+           for value, z in new[:_BASINS]]
+    return sorted(new, key=lambda r: r[0]), W, load
+
+
+def _chain(s: _Search, face_min: float, seed: list[int]) -> dict:
+    """Rounds from the seed sequence ``seed`` (round k from (*seed, k)), each revisiting
+    the points found by the ones before, until ``quiet`` in a row find no rising point
+    below c (1 - tolerance), the rounds run out, or c falls to SET floors (no set)."""
+    o = s.options
+    found, history, quiet, values, level = [], [], 0, [], face_min
+    while quiet < o.quiet and len(history) < o.max_rounds and level > SET * s.claim.floor:
+        new, W, load = _round(s, found, np.random.default_rng([*seed, len(history)]))
+        quiet = 0 if new and new[0][0] < level * (1 - o.tolerance) else quiet + 1
+        found = sorted(found + new, key=lambda r: r[0])[:_KEPT]
+        level = min([level, *(v for v, _ in new)])
+        history.append(level)
+        values.append((W, load))
+    return {"level": level, "converged": quiet >= o.quiet, "history": history,
+            "found": found, "values": values}
+
+
 def certify_region(controller: Controller, claim: RegionClaim,
                    options: RegionOptions | None = None, p: np.ndarray | None = None
                    ) -> dict:
@@ -287,12 +398,16 @@ def certify_region(controller: Controller, claim: RegionClaim,
     Returns
     -------
     dict
-        ``level`` c [m^2]; ``bound``: ``"search"`` (a point with W_dot > 0 just above c,
-        ``worst``) or ``"box"`` (the box's faces: ``face_min``); ``worst`` (coordinate ->
+        ``level`` c [m^2], the least over the chains' rounds; ``converged``: every
+        chain's last ``quiet`` rounds found nothing below its c (1 - ``tolerance``) and
+        the chains' levels agree within it; ``chains`` (each one's ``level``,
+        ``converged`` and ``history``, c after each round), ``rounds`` in all;
+        ``bound``: ``"search"`` (a point with W_dot > 0 just above c, ``worst``) or
+        ``"box"`` (the box's faces: ``face_min``); ``worst`` (coordinate ->
         value), ``worst_W``, ``worst_W_dot`` [m^2/s]; ``face_min``; ``peak_load`` (the
         largest demand |tau_i| / tau_max at the points evaluated inside the set); the
-        effort (``evaluations``, ``starts`` of IPOPT, ``local_points``) and the
-        ``floor``.
+        effort over all rounds (``evaluations``, ``starts`` of IPOPT, ``local_points``)
+        and the ``floor``.
     """
     options = options or RegionOptions()
     p = controller.param_vector() if p is None else np.asarray(p, dtype=float)
@@ -306,37 +421,30 @@ def certify_region(controller: Controller, claim: RegionClaim,
     half = np.asarray(claim.half_widths, dtype=float)
     bounds = np.column_stack([np.concatenate([[0.0], -half]),
                               np.concatenate([[claim.span], half])])
-    rng = np.random.default_rng(options.seed)
     face_min, face_z = _least_on_faces(search, bounds)
-    points = _points(bounds, _shape(search, bounds, face_min), options, rng)
-    W, W_dot, load = (np.array(o).ravel() for o in search.map(points.shape[1])(points))
-    tol = 1e-9 * (1.0 + float(np.nanmedian(np.abs(W_dot))))
-    rising = np.isfinite(W) & ~(W_dot <= tol) & (W >= claim.floor)
-    order = np.argsort(np.where(rising, W, np.inf))[:options.starts if rising.any() else 0]
-    near = [np.concatenate([[claim.span * rng.random()], 0.02 * half * rng.standard_normal(
-        len(half))]) for _ in range(options.starts)]
-    solver = _solver(search, len(bounds), constrained=True)
-    found = [(float(W[k]), points[:, k]) for k in order[:1]]
-    found += [r for r in (_descend(solver, search, x0, bounds, claim.floor, tol)
-                          for x0 in [*points[:, order].T, *near]) if r is not None]
-    found.sort(key=lambda r: r[0])
-    # then around the lowest few: W_dot jumps where a wheel saturates and the anti-windup
-    # holds the integrators, where IPOPT stalls
-    found = [_local(search, z, value, bounds, claim.floor, tol, options.local_rounds, rng)
-             for value, z in found[:_BASINS]]
-    local = len(found) * options.local_rounds * _LOCAL * _RAY_POINTS
-    best, best_z = min(found, key=lambda r: r[0]) if found else (math.inf, None)
-    level = min(best, face_min)
+    s = _Search(search, _solver(search, len(bounds), constrained=True), bounds,
+                _shape(search, bounds, face_min), claim, options)
+    chains = [_chain(s, face_min, [options.seed, k]) for k in range(options.chains)]
+    level = min(c["level"] for c in chains)
+    found = sorted((r for c in chains for r in c["found"]), key=lambda r: r[0])
+    values = [x for c in chains for x in c["values"]]  # none if the faces give no set
+    W, load = (np.concatenate([x[k] for x in values] or [np.zeros(0)]) for k in (0, 1))
     inside = W < level
+    best, best_z = found[0] if found else (math.inf, None)
+    agree = max(c["level"] for c in chains) * (1 - options.tolerance) <= level
     return {
         "level": level, "bound": "search" if best <= face_min else "box",
+        "converged": agree and all(c["converged"] for c in chains),
+        "chains": [{k: c[k] for k in ("level", "converged", "history")} for c in chains],
+        "rounds": sum(len(c["history"]) for c in chains), "quiet": options.quiet,
+        "tolerance": options.tolerance,
         "floor": claim.floor, "face_min": face_min,
         "worst": None if best_z is None else dict(zip(names, map(float, best_z),
                                                       strict=True)),
         "worst_W": best, "worst_W_dot": None if best_z is None else float(search(best_z)[1]),
         "face_point": dict(zip(names, map(float, face_z), strict=True)),
         "peak_load": float(np.max(load[inside])) if inside.any() else None,
-        "inside": int(inside.sum()), "evaluations": options.evaluations,
-        "starts": 2 * options.starts, "local_points": local, "faces": 2 * (len(bounds) - 1),
-        "tolerance": tol,
+        "inside": int(inside.sum()), "evaluations": s.evaluations, "starts": s.starts,
+        "local_points": s.local_points, "faces": 2 * (len(bounds) - 1),
+        "rate_tolerance": s.tol,
     }

@@ -11,7 +11,7 @@ from dcl_sym.verify.region import RegionOptions, certify_region, composite_funct
 
 PAPER = CONTROLLERS["paper"]
 CLAIM = PAPER.region_claims[0]
-QUICK = RegionOptions(samples=3000, rays=400, radii=16, starts=4)
+QUICK = RegionOptions(samples=2000, rays=200, radii=16, starts=3)
 
 
 def test_the_box_bounds_the_level_when_it_is_small():
@@ -27,6 +27,10 @@ def test_the_box_bounds_the_level_when_it_is_small():
 def test_bad_settings_are_refused_naming_them():
     with pytest.raises(ParameterError, match="`rays` must be an integer >= 1, got 0"):
         RegionOptions(rays=0)
+    with pytest.raises(ParameterError, match="`max_rounds` must be an integer >= 3, got 2"):
+        RegionOptions(max_rounds=2)
+    with pytest.raises(ParameterError, match=r"`tolerance` must be in \[0, 1\), got 1.5"):
+        RegionOptions(tolerance=1.5)
     with pytest.raises(ParameterError, match="`half_widths` must give 9 values"):
         certify_region(PAPER, replace(CLAIM, half_widths=(1.0,) * 3), QUICK)
 

@@ -7,12 +7,18 @@ from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.controllers.closed_loop import closed_loop_rhs, plant_vector
 from dcl_sym.controllers.paper.claims import region_composite
 from dcl_sym.core.reference import REFERENCES
-from dcl_sym.verify.region import RegionOptions, composite_function, search_coordinates
+from dcl_sym.verify.region import (
+    SET,
+    RegionOptions,
+    certify_region,
+    composite_function,
+    search_coordinates,
+)
 from dcl_sym.verify.region_claims import verify_region_claim
 
 PAPER = CONTROLLERS["paper"]
 CLAIM = PAPER.region_claims[0]
-QUICK = RegionOptions(samples=3000, rays=400, radii=16, starts=4)
+QUICK = RegionOptions(samples=2000, rays=200, radii=16, starts=3)
 
 
 @pytest.fixture(scope="module")
@@ -20,20 +26,62 @@ def result():
     return verify_region_claim(PAPER, CLAIM)
 
 
-def test_the_paper_region_holds_numerically_with_its_evidence(result):
+def test_the_paper_region_reports_its_level_with_the_search_s_rounds(result):
     numbers = result.numbers
-    assert result.status == "holds-numerically" and result.counterexample is None
+    options = RegionOptions()
     level = numbers["level"]
-    assert CLAIM.floor < level <= numbers["face_min"]
+    assert CLAIM.floor * SET < level <= numbers["face_min"] and result.counterexample is None
     # the level is bound by a point with W_dot > 0 just above it: the evidence that it
     # cannot be raised
     assert numbers["bound"] == "search" and numbers["worst_W"] == level
     assert numbers["worst_W_dot"] > 0
     assert set(numbers["worst"]) == set(search_coordinates(PAPER))
-    assert numbers["evaluations"] == 20000 + 2000 * 24 and numbers["starts"] == 24
-    assert numbers["local_points"] in {k * 24 * 32 * 24 for k in (1, 2, 3)}
-    assert f"c = {level:.4g}" in result.summary
+    # each chain's history of c over its rounds: never rising, the least last entry the
+    # level
+    chains = numbers["chains"]
+    assert len(chains) == options.chains and min(c["level"] for c in chains) == level
+    assert numbers["rounds"] == sum(len(c["history"]) for c in chains)
+    assert numbers["evaluations"] >= numbers["rounds"] * options.evaluations
+    assert numbers["starts"] == numbers["rounds"] * 2 * options.starts
+    for chain in chains:
+        history = chain["history"]
+        assert len(history) <= options.max_rounds and history[-1] == chain["level"]
+        assert all(b <= a for a, b in zip(history, history[1:], strict=False))
+        # converged: the last `quiet` rounds found nothing below c (1 - tolerance)
+        before = [numbers["face_min"], *history[:-1]]
+        quiet = [c >= b * (1 - options.tolerance) for b, c in zip(before, history,
+                                                                    strict=True)]
+        assert chain["converged"] == (len(quiet) >= options.quiet
+                                      and all(quiet[-options.quiet:]))
+    agree = max(c["level"] for c in chains) * (1 - options.tolerance) <= level
+    converged = agree and all(c["converged"] for c in chains)
+    assert numbers["converged"] == converged
+    assert result.status == ("holds-numerically" if converged else "undecided")
+    assert (f"c = {level:.4g}, converged" if converged else
+            f"c <= {level:.4g}, not converged") in result.summary
     assert "tau_max = 80 N m" in result.detail and "anti-windup" in result.detail
+
+
+def test_no_further_search_contradicts_a_level_reported_as_holding(result):
+    # a search from other seeds, a few seconds: a `holds-numerically` level must not be
+    # undercut by more than the tolerance; an `undecided` one is an estimate from above
+    further = certify_region(PAPER, CLAIM, replace(QUICK, seed=101, quiet=1, max_rounds=2,
+                                                   chains=1))
+    level = result.numbers["level"]
+    if result.status == "holds-numerically":
+        assert further["level"] >= level * (1 - RegionOptions().tolerance), further["worst"]
+    else:
+        assert result.status == "undecided" and not result.numbers["converged"]
+
+
+def test_a_search_whose_rounds_run_out_decides_nothing():
+    # one round: it lowers c from the least W on the faces, so it cannot have converged
+    found = verify_region_claim(PAPER, CLAIM, replace(QUICK, quiet=1, max_rounds=1,
+                                                      chains=1))
+    assert found.status == "undecided" and found.counterexample is None
+    assert found.numbers["rounds"] == 1 and not found.numbers["converged"]
+    assert found.numbers["level"] > SET * CLAIM.floor
+    assert "not converged (a chain's last rounds still lowered its c" in found.detail
 
 
 def test_the_rising_point_rises_on_the_simulated_loop(result):
@@ -102,4 +150,6 @@ def test_the_computed_torque_certifies_no_set_against_a_constant_disturbance():
     calm = verify_region_claim(kanayama, replace(claim, tau_d=(0.0, 0.0)), QUICK)
     K_y = kanayama.param_vector()[kanayama.param_names.index("K_y")]
     assert calm.status == "holds-numerically" and calm.numbers["bound"] == "box"
+    assert calm.numbers["converged"]
+    assert calm.numbers["rounds"] == QUICK.chains * QUICK.quiet
     assert calm.numbers["level"] == pytest.approx(2 / K_y, rel=1e-6)

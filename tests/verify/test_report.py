@@ -41,7 +41,7 @@ EXPECTED = {
     "robust_inner": "holds-numerically", "robust_1khz_lag1": "holds-numerically",
     "robust_1khz_lag2": "holds-numerically", "robust_500_lag1": "holds-numerically",
     # the controllers' region claims under torque limits (dcl_sym.verify.region)
-    "paper_region": "holds-numerically", "kanayama_region": "falsified",
+    "paper_region": "undecided", "kanayama_region": "falsified",
 }
 
 
