@@ -329,11 +329,13 @@ def _reference_point(base: Scenario) -> np.ndarray:
 
 def certified_set(base: Scenario) -> tuple[RegionClaim, float]:
     """The certified set of the scenario's controller: its first region claim and the
-    level the verifier's search certifies (:func:`dcl_sym.verify.region.certify_region`,
-    the default effort).  The claim holds at its own settings, so the scenario must have
-    them: the claim's torque limit on both wheels, reference and constant disturbance,
-    the default robot (the plant the model) and gains, a continuous-time controller and
-    ideal sensors; the initial errors and velocity are free.
+    level of the verifier's search (:func:`dcl_sym.verify.region.certify_region`, the
+    default effort) -- a certificate only when that search converged (the claim
+    ``holds-numerically`` in ``make verify``); otherwise an estimate from above.  The
+    claim is stated at its own settings, so the scenario must have them: the claim's
+    torque limit on both wheels, reference and constant disturbance, the default robot
+    (the plant the model) and gains, a continuous-time controller and ideal sensors; the
+    initial errors and velocity are free.
 
     Returns
     -------
