@@ -18,17 +18,26 @@ reference, the errors and nu = nu_c - e_nu):
 
 1. IPOPT, the least W on each face of the box (``face_min``); per coordinate, the
    distance along its axis at which W reaches it (the shape of {W <= face_min});
+
+then rounds, each from a fresh seed:
+
 2. W and W_dot at ``samples`` uniform points of the box so shaped and along ``rays``
    rays from the origin to its faces (``radii`` log-spaced points each), each
-   coordinate left at zero with probability 1/2;
+   coordinate left at zero with probability 1/2, and as many again about the lowest
+   rising points found by the rounds before (:func:`_revisits`: the box their errors
+   span, and their errors at other phases t of the reference);
 3. IPOPT, from the ``starts`` lowest points with W_dot > 0 and from ``starts`` points near
    the origin: the least W subject to W_dot >= 0 and W >= floor;
 4. a random local search from the three lowest points found (W_dot jumps where a wheel
    saturates and the anti-windup holds the integrators, where IPOPT stalls): rounds of
    perturbed points, each moved along its ray to the first radius where W_dot > 0.
 
-The level is an estimate from above of the largest level the composite certifies: a
-longer search can only lower it (``dcl-sym``'s README gives it at several efforts).
+Each rising point below c lowers it.  A chain of rounds stops after ``quiet`` rounds in
+a row find none below c (1 - ``tolerance``), after ``max_rounds``, or when c falls to
+:data:`SET` floors; ``chains`` independent chains run, and the search has converged when
+every chain stopped on its quiet rounds and their levels agree within the tolerance.  The
+level, the least of theirs, is an estimate from above of the largest level the composite
+certifies: a longer search can only lower it; unconverged, it certifies nothing.
 
 """
 
