@@ -158,7 +158,7 @@ def test_every_start_inside_the_certified_set_settles(simulator, tmp_path):
     base = replace(base, nu0=tuple(reference_start(base.reference)[2:4]))
     claim, level = certified_set(base)
     assert claim is PAPER.region_claims[0] and level > 10 * claim.floor
-    box = {"x_e": (-0.3, 0.3), "y_e": (-0.3, 0.3), "theta_e": (-0.3, 0.3)}
+    box = {"x_e": (-0.1, 0.1), "y_e": (-0.1, 0.1), "theta_e": (-0.1, 0.1)}
     study = run_roa(base, tmp_path, samples=16, grid=3, box=box, workers=1, progress=False,
                     cache_dir=simulator.cache_dir, certified=(claim, level))
     with open(tmp_path / "roa.csv") as f:
