@@ -134,7 +134,8 @@ class RegionOptions:
 
     @property
     def evaluations(self) -> int:
-        """Points evaluated before IPOPT (uniform and along the rays)."""
+        """Points of the box evaluated before IPOPT in each round (uniform and along the
+        rays; the round adds half as many again about the points found before)."""
         return self.samples + self.rays * self.radii
 
     @property

@@ -14,7 +14,7 @@ from dcl_sym.verify.report import (
     write_reports,
 )
 
-STATUSES = {"proven", "holds-numerically", "conditional", "falsified"}
+STATUSES = {"proven", "holds-numerically", "conditional", "falsified", "undecided"}
 
 # The findings of the verifier on the paper, as established by the exact proofs and the
 # counterexamples (see README): these are the reference values of the whole pipeline.
