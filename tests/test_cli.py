@@ -56,7 +56,9 @@ def test_verify_prints_the_table_and_writes_the_report(tmp_path, capsys):
     assert max(map(len, table.splitlines() + summary)) <= 100  # all but the paths written
     count = len(all_claims()) + len(margin_claims()) + len(region_claims())
     assert summary[0].startswith(f"{count} claims: ")
-    assert summary[0].endswith("; * = relied on by the design")
+    # the legend ends the count's line, or takes a line of its own when both do not fit
+    assert (summary[0].endswith("; * = relied on by the design")
+            or summary[1] == "* = relied on by the design")
     assert f"wrote {tmp_path / 'verify.json'}, {tmp_path / 'verify.md'} (the details)" in rest
     assert "counterexample to V1 > 0 for q_e != 0" in table  # V1_pd, in its own terms
     assert "paper_1khz_lag1" in table and "spectral radius 1.117" in table

@@ -149,13 +149,16 @@ def format_table(results: Sequence[ClaimResult]) -> str:
 
 
 def status_summary(results: Sequence[ClaimResult]) -> str:
-    """The count of each status, with the legend of ``*`` (fits :data:`TABLE_WIDTH`)."""
+    """The count of each status, with the legend of ``*`` (each line fits
+    :data:`TABLE_WIDTH`: the legend on a line of its own when they do not fit on one)."""
     counts: dict[str, int] = {}
     for r in results:
         counts[r.status] = counts.get(r.status, 0) + 1
-    return (f"{len(results)} claims: " + ", ".join(f"{n} {status}" for status, n in
-                                                    counts.items())
-            + "; * = relied on by the design")
+    text = f"{len(results)} claims: " + ", ".join(f"{n} {status}" for status, n in
+                                                  counts.items())
+    legend = "* = relied on by the design"
+    one = f"{text}; {legend}"
+    return one if len(one) <= TABLE_WIDTH else f"{text}\n{legend}"
 
 
 def design_summary(results: Sequence[ClaimResult]) -> str:

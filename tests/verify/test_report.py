@@ -124,7 +124,9 @@ def test_a_false_claim_reads_as_the_counterexample_it_has(results):
     assert found["V1_pd"] == "counterexample to V1 > 0 for q_e != 0"
     assert found["Mbar_spd"] == "counterexample to z^T M_bar z > 0 for z != 0"
     summary = status_summary(results)
-    assert summary.startswith(f"{len(results)} claims: ") and len(summary) <= TABLE_WIDTH
+    assert summary.startswith(f"{len(results)} claims: ")
+    assert max(map(len, summary.splitlines())) <= TABLE_WIDTH
+    assert summary.endswith("* = relied on by the design")
 
 
 def test_design_failure_is_detected(results):
