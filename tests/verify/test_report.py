@@ -14,7 +14,7 @@ from dcl_sym.verify.report import (
     write_reports,
 )
 
-STATUSES = {"proven", "holds-numerically", "conditional", "falsified"}
+STATUSES = {"proven", "holds-numerically", "conditional", "falsified", "undecided"}
 
 # The findings of the verifier on the paper, as established by the exact proofs and the
 # counterexamples (see README): these are the reference values of the whole pipeline.
@@ -41,7 +41,7 @@ EXPECTED = {
     "robust_inner": "holds-numerically", "robust_1khz_lag1": "holds-numerically",
     "robust_1khz_lag2": "holds-numerically", "robust_500_lag1": "holds-numerically",
     # the controllers' region claims under torque limits (dcl_sym.verify.region)
-    "paper_region": "holds-numerically", "kanayama_region": "falsified",
+    "paper_region": "undecided", "kanayama_region": "falsified",
 }
 
 
@@ -124,7 +124,9 @@ def test_a_false_claim_reads_as_the_counterexample_it_has(results):
     assert found["V1_pd"] == "counterexample to V1 > 0 for q_e != 0"
     assert found["Mbar_spd"] == "counterexample to z^T M_bar z > 0 for z != 0"
     summary = status_summary(results)
-    assert summary.startswith(f"{len(results)} claims: ") and len(summary) <= TABLE_WIDTH
+    assert summary.startswith(f"{len(results)} claims: ")
+    assert max(map(len, summary.splitlines())) <= TABLE_WIDTH
+    assert summary.endswith("* = relied on by the design")
 
 
 def test_design_failure_is_detected(results):
