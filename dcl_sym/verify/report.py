@@ -9,6 +9,7 @@ import json
 import textwrap
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import casadi as ca
@@ -23,6 +24,7 @@ from ..fileio import atomic_write_files
 from .claims import all_claims, margin_claims, region_claims
 from .engine import ClaimResult, VerifyOptions, to_sympy, verify_claim
 from .margin_claims import verify_margin_claim
+from .region import RegionOptions
 from .region_claims import verify_region_claim
 
 __all__ = [
@@ -32,6 +34,16 @@ __all__ = [
 
 #: Statuses acceptable for a claim the toolkit relies on.
 _DESIGN_OK = ("proven", "holds-numerically", "conditional")
+
+
+def region_effort(opts: VerifyOptions | None) -> RegionOptions:
+    """The region search's effort in proportion to the verifier's: ``samples`` over the
+    default's scales the search's uniform points and rays (at least one each), and the
+    search takes the verifier's seed; the defaults give the search's defaults."""
+    opts = opts or VerifyOptions()
+    base, share = RegionOptions(), opts.samples / VerifyOptions().samples
+    return replace(base, samples=max(1, round(base.samples * share)),
+                   rays=max(1, round(base.rays * share)), seed=opts.seed)
 
 
 def run(opts: VerifyOptions | None = None,
@@ -63,7 +75,8 @@ def run(opts: VerifyOptions | None = None,
     pending = [lambda c=claim: verify_claim(c, opts) for claim in all_claims()]
     pending += [lambda c=controller, m=claim: verify_margin_claim(c, m)
                 for controller, claim in margin_claims()]
-    pending += [lambda c=controller, r=claim: verify_region_claim(c, r)
+    region = region_effort(opts)
+    pending += [lambda c=controller, r=claim: verify_region_claim(c, r, region)
                 for controller, claim in region_claims()]
     for decide in pending:
         result = decide()

@@ -3,12 +3,14 @@ import json
 import pytest
 
 from dcl_sym.verify.engine import VerifyOptions
+from dcl_sym.verify.region import RegionOptions
 from dcl_sym.verify.report import (
     TABLE_WIDTH,
     design_ok,
     design_summary,
     finding,
     format_table,
+    region_effort,
     run,
     status_summary,
     write_reports,
@@ -136,3 +138,13 @@ def test_design_failure_is_detected(results):
     assert not design_ok(broken)
     assert design_summary(broken) == "the toolkit's own design fails: thm1_synth"
     synth.status = "proven"
+
+
+def test_the_region_search_looks_as_hard_as_the_verifier():
+    # the defaults give the search's defaults; fewer samples, fewer points and rays; the
+    # verifier's seed is the search's
+    assert region_effort(None) == RegionOptions()
+    assert region_effort(VerifyOptions()) == RegionOptions()
+    half = region_effort(VerifyOptions(samples=1000, seed=3))
+    assert (half.samples, half.rays, half.seed) == (1500, 150, 3)
+    assert region_effort(VerifyOptions(samples=1)).rays == 1
