@@ -57,9 +57,10 @@ build/bench.json: | $(STAMP)
 build/compare/compare.csv: | $(STAMP)
 	$(BIN)/dcl-sym compare --controllers all --scenarios all --tuned --out build/compare
 
-## test: the test suite (pytest's "no tests collected", exit 5, counts as failure)
+## test: the test suite on every core, a test file to a worker (its module fixtures built
+## once); pytest's "no tests collected", exit 5, counts as failure
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --dist loadfile
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
