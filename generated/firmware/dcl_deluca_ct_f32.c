@@ -11,8 +11,13 @@
 #if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__)
 #error "dcl_deluca_ct_f32.c must not be built with -ffast-math or -ffinite-math-only: its guards test NaN and infinity"
 #endif
+/* The reductions round to an integer by adding and subtracting 1.5 2^(mantissa bits):
+ * exact in float arithmetic, undone by reassociation or by evaluation in more precision. */
+#if defined(__ASSOCIATIVE_MATH__) || (defined(FLT_EVAL_METHOD) && FLT_EVAL_METHOD != 0)
+#error "dcl_deluca_ct_f32.c must not be built with -fassociative-math, nor where float arithmetic is evaluated in more precision (FLT_EVAL_METHOD != 0): its reductions round by adding 1.5 2^(mantissa bits)"
+#endif
 
-const char dcl_deluca_ct_f32_version[] = "dcl_sym 0.1.0 dcl_deluca_ct_f32 sha256:693329cf3fb4239b";
+const char dcl_deluca_ct_f32_version[] = "dcl_sym 0.1.0 dcl_deluca_ct_f32 sha256:7f35b36862ce7c3a";
 
 /* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
  * functions elsewhere). */
@@ -22,18 +27,19 @@ const char dcl_deluca_ct_f32_version[] = "dcl_sym 0.1.0 dcl_deluca_ct_f32 sha256
 #define DCL_DELUCA_CT_F32_COLD
 #endif
 
-/* sin(x) and cos(x) of one reduction, |x| <= 8192: x = j pi/2 + r, |r| <= pi/4. */
+/* sin(x) and cos(x) of one reduction, |x| <= 8192: x = j pi/2 + r, |r| <= pi/4, j the
+ * nearest integer to x / (pi/2) (rounded by adding 1.5 2^23: ties to even). */
 static void dcl_deluca_ct_f32_sin_cos(float x, float *sin_x, float *cos_x) {
-  const float k = x * 0.636619772f;
-  const long j = (long)(k + (k >= 0.0f ? 0.5f : -0.5f));
-  const float fj = (float)j;
+  const float shifted = x * 0.636619772f + 12582912.0f;
+  const float fj = shifted - 12582912.0f;
   const float r = ((x - fj * 1.5703125f) - fj * 4.83751297e-4f) - fj * 7.54978995e-8f;
   const float z = r * r;
   const float s = ((-1.9515295891e-4f * z + 8.3321608736e-3f) * z - 1.6666654611e-1f) * z * r
       + r;
   const float c = ((2.443315711809948e-5f * z - 1.388731625493765e-3f) * z
       + 4.166664568298827e-2f) * z * z - 0.5f * z + 1.0f;
-  const unsigned long quadrant = (unsigned long)j;
+  uint32_t quadrant;
+  memcpy(&quadrant, &shifted, sizeof quadrant);  /* 2^23 + 2^22 + j: j mod 4 in its low bits */
   const float v_sin = (quadrant & 1u) ? c : s, v_cos = (quadrant & 1u) ? s : c;
   *sin_x = (quadrant & 2u) ? -v_sin : v_sin;
   *cos_x = ((quadrant + 1u) & 2u) ? -v_cos : v_cos;
@@ -59,6 +65,16 @@ static float dcl_deluca_ct_f32_sum0(const float *x, int n) {
   int i;
   for (i = 0; i < n; ++i) sum += x[i] * 0.0f;
   return sum;
+}
+
+/* 1 when |*x| > *limit or *x is NaN, else 0, for a limit > 0 (finite or not): the
+ * magnitudes of IEEE values order as their bit patterns without the sign do, and a NaN's
+ * lies above infinity's.  One integer comparison, the values read as words. */
+static int dcl_deluca_ct_f32_beyond(const float *x, const float *limit) {
+  uint32_t x_bits, limit_bits;
+  memcpy(&x_bits, x, sizeof x_bits);
+  memcpy(&limit_bits, limit, sizeof limit_bits);
+  return (uint32_t)(x_bits << 1) > (uint32_t)(limit_bits << 1);
 }
 
 /* 1 when every limit[i] is > 0 and finite (and <= most), else 0 */
@@ -88,9 +104,13 @@ static uint32_t dcl_deluca_ct_f32_checksum(const dcl_deluca_ct_f32_config *cfg) 
       sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2] + w[3];
     }
   }
-  memcpy(w, bytes + 96u, 16u);
+  memcpy(&w[0], bytes + 96u, 4u);
+  memcpy(&w[1], bytes + 100u, 4u);
+  memcpy(&w[2], bytes + 104u, 4u);
+  memcpy(&w[3], bytes + 108u, 4u);
   sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2] + w[3];
-  memcpy(w, bytes + 112u, 8u);
+  memcpy(&w[0], bytes + 112u, 4u);
+  memcpy(&w[1], bytes + 116u, 4u);
   sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1];
   return sum;
 }
@@ -107,11 +127,12 @@ static int dcl_deluca_ct_f32_unsealed(const dcl_deluca_ct_f32_config *cfg) {
   return DCL_DELUCA_CT_F32_OK;
 }
 
-/* x - 2 pi turns n, n the nearest integer to x / (2 pi turns): x reduced to
- * [-turns pi, turns pi], at a cost independent of |x| <= 2 HEADING_MAX. */
+/* x - 2 pi turns n, n the nearest integer to x / (2 pi turns) (ties to even: adding 1.5
+ * 2^(mantissa bits) rounds any |value| below 2^(mantissa bits - 1) to an integer): x
+ * reduced to [-turns pi, turns pi], at a cost independent of |x| <= 3 HEADING_MAX. */
 static float dcl_deluca_ct_f32_reduce(float x, float inv_period, float turns) {
-  const float k = x * inv_period;
-  const float n = (float)(long)(k + (k >= 0.0f ? 0.5f : (-0.5f))) * turns;
+  const float shifted = x * inv_period + 1.2582912e+07f;
+  const float n = (shifted - 1.2582912e+07f) * turns;
   return (x - n * 6.28125f) - n * 0.0019353072f;
 }
 
@@ -389,11 +410,16 @@ int dcl_deluca_ct_f32_reset(dcl_deluca_ct_f32_state *state) {
   return DCL_DELUCA_CT_F32_OK;
 }
 
+/* 1 when x[0], ..., x[n - 1] are all finite, else 0: the error paths' test, out of line. */
+static DCL_DELUCA_CT_F32_COLD int dcl_deluca_ct_f32_finite(const float *x, int n) {
+  return isfinite(dcl_deluca_ct_f32_sum0(x, n));
+}
+
 /* The status of an input beyond its limits: the first of non-finite, dt, heading,
  * implausible. */
 static DCL_DELUCA_CT_F32_COLD int dcl_deluca_ct_f32_input_status(const dcl_deluca_ct_f32_config *cfg, const dcl_deluca_ct_f32_input *in) {
-  if (!isfinite(dcl_deluca_ct_f32_sum0(in->q, 3) + dcl_deluca_ct_f32_sum0(in->nu, 2) +
-      dcl_deluca_ct_f32_sum0(in->ref, DCL_DELUCA_CT_F32_N_REF) + in->dt * 0.0f)) {
+  if (!dcl_deluca_ct_f32_finite(in->q, 3) || !dcl_deluca_ct_f32_finite(in->nu, 2) ||
+      !dcl_deluca_ct_f32_finite(in->ref, DCL_DELUCA_CT_F32_N_REF) || !dcl_deluca_ct_f32_finite(&in->dt, 1)) {
     return DCL_DELUCA_CT_F32_NON_FINITE_INPUT;
   }
   if (!(in->dt >= 0.0f) || in->dt > cfg->dt_max) return DCL_DELUCA_CT_F32_DT_OUT_OF_RANGE;
@@ -406,7 +432,7 @@ static DCL_DELUCA_CT_F32_COLD int dcl_deluca_ct_f32_input_status(const dcl_deluc
 /* The status of a state beyond its bounds: non-finite (the stored state: an input),
  * else out of range. */
 static DCL_DELUCA_CT_F32_COLD int dcl_deluca_ct_f32_state_status(const float *x, int n, int non_finite) {
-  return isfinite(dcl_deluca_ct_f32_sum0(x, n)) ? DCL_DELUCA_CT_F32_STATE_OUT_OF_RANGE : non_finite;
+  return dcl_deluca_ct_f32_finite(x, n) ? DCL_DELUCA_CT_F32_STATE_OUT_OF_RANGE : non_finite;
 }
 
 int dcl_deluca_ct_f32_step(const dcl_deluca_ct_f32_config *cfg, dcl_deluca_ct_f32_state *state,
@@ -425,21 +451,22 @@ int dcl_deluca_ct_f32_step(const dcl_deluca_ct_f32_config *cfg, dcl_deluca_ct_f3
   if (state->tag != 0x52535430u && state->tag != 0x52554E31u) {
     return dcl_deluca_ct_f32_fail(out, DCL_DELUCA_CT_F32_STATE_NOT_RESET);
   }
-  /* one comparison per input: NaN fails it too (then classified) */
-  if (!(fabsf(in->q[0]) <= cfg->q_max[0]) |
-      !(fabsf(in->q[1]) <= cfg->q_max[1]) |
-      !(fabsf(in->q[2]) <= cfg->q_max[2]) |
-      !(fabsf(in->nu[0]) <= cfg->nu_max[0]) |
-      !(fabsf(in->nu[1]) <= cfg->nu_max[1]) |
-      !(fabsf(in->ref[0]) <= cfg->ref_max[0]) |
-      !(fabsf(in->ref[1]) <= cfg->ref_max[1]) |
-      !(fabsf(in->ref[2]) <= cfg->ref_max[2]) |
-      !(fabsf(in->ref[3]) <= cfg->ref_max[3]) |
-      !(fabsf(in->ref[4]) <= cfg->ref_max[4]) |
-      !(fabsf(in->ref[5]) <= cfg->ref_max[5]) |
-      !(fabsf(in->ref[6]) <= cfg->ref_max[6]) |
-      !(fabsf(in->ref[7]) <= cfg->ref_max[7]) |
-      !(fabsf(in->ref[8]) <= cfg->ref_max[8]) |
+  /* one comparison per input, the first failed one ends the test: NaN fails it too
+   * (then classified) */
+  if (dcl_deluca_ct_f32_beyond(&in->q[0], &cfg->q_max[0]) ||
+      dcl_deluca_ct_f32_beyond(&in->q[1], &cfg->q_max[1]) ||
+      dcl_deluca_ct_f32_beyond(&in->q[2], &cfg->q_max[2]) ||
+      dcl_deluca_ct_f32_beyond(&in->nu[0], &cfg->nu_max[0]) ||
+      dcl_deluca_ct_f32_beyond(&in->nu[1], &cfg->nu_max[1]) ||
+      dcl_deluca_ct_f32_beyond(&in->ref[0], &cfg->ref_max[0]) ||
+      dcl_deluca_ct_f32_beyond(&in->ref[1], &cfg->ref_max[1]) ||
+      dcl_deluca_ct_f32_beyond(&in->ref[2], &cfg->ref_max[2]) ||
+      dcl_deluca_ct_f32_beyond(&in->ref[3], &cfg->ref_max[3]) ||
+      dcl_deluca_ct_f32_beyond(&in->ref[4], &cfg->ref_max[4]) ||
+      dcl_deluca_ct_f32_beyond(&in->ref[5], &cfg->ref_max[5]) ||
+      dcl_deluca_ct_f32_beyond(&in->ref[6], &cfg->ref_max[6]) ||
+      dcl_deluca_ct_f32_beyond(&in->ref[7], &cfg->ref_max[7]) ||
+      dcl_deluca_ct_f32_beyond(&in->ref[8], &cfg->ref_max[8]) ||
       !(in->dt >= 0.0f && in->dt <= cfg->dt_max)) {
     return dcl_deluca_ct_f32_fail(out, dcl_deluca_ct_f32_input_status(cfg, in));
   }

@@ -11,8 +11,13 @@
 #if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__)
 #error "dcl_kanayama_pi_f64.c must not be built with -ffast-math or -ffinite-math-only: its guards test NaN and infinity"
 #endif
+/* The reductions round to an integer by adding and subtracting 1.5 2^(mantissa bits):
+ * exact in double arithmetic, undone by reassociation or by evaluation in more precision. */
+#if defined(__ASSOCIATIVE_MATH__) || (defined(FLT_EVAL_METHOD) && FLT_EVAL_METHOD != 0)
+#error "dcl_kanayama_pi_f64.c must not be built with -fassociative-math, nor where float arithmetic is evaluated in more precision (FLT_EVAL_METHOD != 0): its reductions round by adding 1.5 2^(mantissa bits)"
+#endif
 
-const char dcl_kanayama_pi_f64_version[] = "dcl_sym 0.1.0 dcl_kanayama_pi_f64 sha256:b484e04595c4547a";
+const char dcl_kanayama_pi_f64_version[] = "dcl_sym 0.1.0 dcl_kanayama_pi_f64 sha256:1da9b031852215a4";
 
 /* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
  * functions elsewhere). */
@@ -44,6 +49,12 @@ static double dcl_kanayama_pi_f64_sum0(const double *x, int n) {
   return sum;
 }
 
+/* 1 when |*x| > *limit or *x is NaN, else 0 (a double is two words on a 32-bit core: one
+ * comparison of the FPU). */
+static int dcl_kanayama_pi_f64_beyond(const double *x, const double *limit) {
+  return !(fabs(*x) <= *limit);
+}
+
 /* 1 when every limit[i] is > 0 and finite (and <= most), else 0 */
 static unsigned dcl_kanayama_pi_f64_limits_valid(const double *limit, int n, double most) {
   unsigned valid = 1u;
@@ -71,7 +82,7 @@ static uint32_t dcl_kanayama_pi_f64_checksum(const dcl_kanayama_pi_f64_config *c
       sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2] + w[3];
     }
   }
-  memcpy(w, bytes + 224u, 4u);
+  memcpy(&w[0], bytes + 224u, 4u);
   sum = ((sum << 5) | (sum >> 27)) + w[0];
   return sum;
 }
@@ -88,11 +99,12 @@ static int dcl_kanayama_pi_f64_unsealed(const dcl_kanayama_pi_f64_config *cfg) {
   return DCL_KANAYAMA_PI_F64_OK;
 }
 
-/* x - 2 pi turns n, n the nearest integer to x / (2 pi turns): x reduced to
- * [-turns pi, turns pi], at a cost independent of |x| <= 2 HEADING_MAX. */
+/* x - 2 pi turns n, n the nearest integer to x / (2 pi turns) (ties to even: adding 1.5
+ * 2^(mantissa bits) rounds any |value| below 2^(mantissa bits - 1) to an integer): x
+ * reduced to [-turns pi, turns pi], at a cost independent of |x| <= 3 HEADING_MAX. */
 static double dcl_kanayama_pi_f64_reduce(double x, double inv_period, double turns) {
-  const double k = x * inv_period;
-  const double n = (double)(long)(k + (k >= 0.0 ? 0.5 : (-0.5))) * turns;
+  const double shifted = x * inv_period + 6755399441055744.0;
+  const double n = (shifted - 6755399441055744.0) * turns;
   return (x - n * 6.2831853069365025) - n * 2.430840202602477e-10;
 }
 
@@ -349,11 +361,16 @@ int dcl_kanayama_pi_f64_reset(dcl_kanayama_pi_f64_state *state) {
   return DCL_KANAYAMA_PI_F64_OK;
 }
 
+/* 1 when x[0], ..., x[n - 1] are all finite, else 0: the error paths' test, out of line. */
+static DCL_KANAYAMA_PI_F64_COLD int dcl_kanayama_pi_f64_finite(const double *x, int n) {
+  return isfinite(dcl_kanayama_pi_f64_sum0(x, n));
+}
+
 /* The status of an input beyond its limits: the first of non-finite, dt, heading,
  * implausible. */
 static DCL_KANAYAMA_PI_F64_COLD int dcl_kanayama_pi_f64_input_status(const dcl_kanayama_pi_f64_config *cfg, const dcl_kanayama_pi_f64_input *in) {
-  if (!isfinite(dcl_kanayama_pi_f64_sum0(in->q, 3) + dcl_kanayama_pi_f64_sum0(in->nu, 2) +
-      dcl_kanayama_pi_f64_sum0(in->ref, DCL_KANAYAMA_PI_F64_N_REF) + in->dt * 0.0)) {
+  if (!dcl_kanayama_pi_f64_finite(in->q, 3) || !dcl_kanayama_pi_f64_finite(in->nu, 2) ||
+      !dcl_kanayama_pi_f64_finite(in->ref, DCL_KANAYAMA_PI_F64_N_REF) || !dcl_kanayama_pi_f64_finite(&in->dt, 1)) {
     return DCL_KANAYAMA_PI_F64_NON_FINITE_INPUT;
   }
   if (!(in->dt >= 0.0) || in->dt > cfg->dt_max) return DCL_KANAYAMA_PI_F64_DT_OUT_OF_RANGE;
@@ -366,7 +383,7 @@ static DCL_KANAYAMA_PI_F64_COLD int dcl_kanayama_pi_f64_input_status(const dcl_k
 /* The status of a state beyond its bounds: non-finite (the stored state: an input),
  * else out of range. */
 static DCL_KANAYAMA_PI_F64_COLD int dcl_kanayama_pi_f64_state_status(const double *x, int n, int non_finite) {
-  return isfinite(dcl_kanayama_pi_f64_sum0(x, n)) ? DCL_KANAYAMA_PI_F64_STATE_OUT_OF_RANGE : non_finite;
+  return dcl_kanayama_pi_f64_finite(x, n) ? DCL_KANAYAMA_PI_F64_STATE_OUT_OF_RANGE : non_finite;
 }
 
 int dcl_kanayama_pi_f64_step(const dcl_kanayama_pi_f64_config *cfg, dcl_kanayama_pi_f64_state *state,
@@ -385,26 +402,27 @@ int dcl_kanayama_pi_f64_step(const dcl_kanayama_pi_f64_config *cfg, dcl_kanayama
   if (state->tag != 0x52535430u && state->tag != 0x52554E31u) {
     return dcl_kanayama_pi_f64_fail(out, DCL_KANAYAMA_PI_F64_STATE_NOT_RESET);
   }
-  /* one comparison per input: NaN fails it too (then classified) */
-  if (!(fabs(in->q[0]) <= cfg->q_max[0]) |
-      !(fabs(in->q[1]) <= cfg->q_max[1]) |
-      !(fabs(in->q[2]) <= cfg->q_max[2]) |
-      !(fabs(in->nu[0]) <= cfg->nu_max[0]) |
-      !(fabs(in->nu[1]) <= cfg->nu_max[1]) |
-      !(fabs(in->ref[0]) <= cfg->ref_max[0]) |
-      !(fabs(in->ref[1]) <= cfg->ref_max[1]) |
-      !(fabs(in->ref[2]) <= cfg->ref_max[2]) |
-      !(fabs(in->ref[3]) <= cfg->ref_max[3]) |
-      !(fabs(in->ref[4]) <= cfg->ref_max[4]) |
-      !(fabs(in->ref[5]) <= cfg->ref_max[5]) |
-      !(fabs(in->ref[6]) <= cfg->ref_max[6]) |
-      !(fabs(in->ref[7]) <= cfg->ref_max[7]) |
-      !(fabs(in->ref[8]) <= cfg->ref_max[8]) |
+  /* one comparison per input, the first failed one ends the test: NaN fails it too
+   * (then classified) */
+  if (dcl_kanayama_pi_f64_beyond(&in->q[0], &cfg->q_max[0]) ||
+      dcl_kanayama_pi_f64_beyond(&in->q[1], &cfg->q_max[1]) ||
+      dcl_kanayama_pi_f64_beyond(&in->q[2], &cfg->q_max[2]) ||
+      dcl_kanayama_pi_f64_beyond(&in->nu[0], &cfg->nu_max[0]) ||
+      dcl_kanayama_pi_f64_beyond(&in->nu[1], &cfg->nu_max[1]) ||
+      dcl_kanayama_pi_f64_beyond(&in->ref[0], &cfg->ref_max[0]) ||
+      dcl_kanayama_pi_f64_beyond(&in->ref[1], &cfg->ref_max[1]) ||
+      dcl_kanayama_pi_f64_beyond(&in->ref[2], &cfg->ref_max[2]) ||
+      dcl_kanayama_pi_f64_beyond(&in->ref[3], &cfg->ref_max[3]) ||
+      dcl_kanayama_pi_f64_beyond(&in->ref[4], &cfg->ref_max[4]) ||
+      dcl_kanayama_pi_f64_beyond(&in->ref[5], &cfg->ref_max[5]) ||
+      dcl_kanayama_pi_f64_beyond(&in->ref[6], &cfg->ref_max[6]) ||
+      dcl_kanayama_pi_f64_beyond(&in->ref[7], &cfg->ref_max[7]) ||
+      dcl_kanayama_pi_f64_beyond(&in->ref[8], &cfg->ref_max[8]) ||
       !(in->dt >= 0.0 && in->dt <= cfg->dt_max)) {
     return dcl_kanayama_pi_f64_fail(out, dcl_kanayama_pi_f64_input_status(cfg, in));
   }
-  if (!(fabs(state->xc[0]) <= cfg->xc_max[0]) |
-      !(fabs(state->xc[1]) <= cfg->xc_max[1])) {
+  if (dcl_kanayama_pi_f64_beyond(&state->xc[0], &cfg->xc_max[0]) ||
+      dcl_kanayama_pi_f64_beyond(&state->xc[1], &cfg->xc_max[1])) {
     return dcl_kanayama_pi_f64_fail(out, dcl_kanayama_pi_f64_state_status(state->xc, DCL_KANAYAMA_PI_F64_N_STATE, DCL_KANAYAMA_PI_F64_NON_FINITE_INPUT));
   }
   if (!(fabs(state->theta_e) <= DCL_KANAYAMA_PI_F64_HEADING_MAX)) {
@@ -459,8 +477,8 @@ int dcl_kanayama_pi_f64_step(const dcl_kanayama_pi_f64_config *cfg, dcl_kanayama
   if (!isfinite(dcl_kanayama_pi_f64_sum0(law.tau, 2) + dcl_kanayama_pi_f64_sum0(law.q_e, 3) + dcl_kanayama_pi_f64_sum0(law.nu_c, 2) + dcl_kanayama_pi_f64_sum0(law.e_wheel, 2))) {
     return dcl_kanayama_pi_f64_fail(out, DCL_KANAYAMA_PI_F64_NUMERICAL_ERROR);
   }
-  if (!(fabs(xc_adv[0]) <= cfg->xc_max[0]) |
-      !(fabs(xc_adv[1]) <= cfg->xc_max[1])) {
+  if (dcl_kanayama_pi_f64_beyond(&xc_adv[0], &cfg->xc_max[0]) ||
+      dcl_kanayama_pi_f64_beyond(&xc_adv[1], &cfg->xc_max[1])) {
     return dcl_kanayama_pi_f64_fail(out, dcl_kanayama_pi_f64_state_status(xc_adv, DCL_KANAYAMA_PI_F64_N_STATE, DCL_KANAYAMA_PI_F64_NUMERICAL_ERROR));
   }
   for (i = 0; i < 2; ++i) {

@@ -11,8 +11,13 @@
 #if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__)
 #error "dcl_paper_printed_f32.c must not be built with -ffast-math or -ffinite-math-only: its guards test NaN and infinity"
 #endif
+/* The reductions round to an integer by adding and subtracting 1.5 2^(mantissa bits):
+ * exact in float arithmetic, undone by reassociation or by evaluation in more precision. */
+#if defined(__ASSOCIATIVE_MATH__) || (defined(FLT_EVAL_METHOD) && FLT_EVAL_METHOD != 0)
+#error "dcl_paper_printed_f32.c must not be built with -fassociative-math, nor where float arithmetic is evaluated in more precision (FLT_EVAL_METHOD != 0): its reductions round by adding 1.5 2^(mantissa bits)"
+#endif
 
-const char dcl_paper_printed_f32_version[] = "dcl_sym 0.1.0 dcl_paper_printed_f32 sha256:ba706e9958727925";
+const char dcl_paper_printed_f32_version[] = "dcl_sym 0.1.0 dcl_paper_printed_f32 sha256:c2f32665ddea4d6f";
 
 /* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
  * functions elsewhere). */
@@ -22,34 +27,41 @@ const char dcl_paper_printed_f32_version[] = "dcl_sym 0.1.0 dcl_paper_printed_f3
 #define DCL_PAPER_PRINTED_F32_COLD
 #endif
 
-/* sin(x) and cos(x) of one reduction, |x| <= 8192: x = j pi/2 + r, |r| <= pi/4. */
+/* sin(x) and cos(x) of one reduction, |x| <= 8192: x = j pi/2 + r, |r| <= pi/4, j the
+ * nearest integer to x / (pi/2) (rounded by adding 1.5 2^23: ties to even). */
 static void dcl_paper_printed_f32_sin_cos(float x, float *sin_x, float *cos_x) {
-  const float k = x * 0.636619772f;
-  const long j = (long)(k + (k >= 0.0f ? 0.5f : -0.5f));
-  const float fj = (float)j;
+  const float shifted = x * 0.636619772f + 12582912.0f;
+  const float fj = shifted - 12582912.0f;
   const float r = ((x - fj * 1.5703125f) - fj * 4.83751297e-4f) - fj * 7.54978995e-8f;
   const float z = r * r;
   const float s = ((-1.9515295891e-4f * z + 8.3321608736e-3f) * z - 1.6666654611e-1f) * z * r
       + r;
   const float c = ((2.443315711809948e-5f * z - 1.388731625493765e-3f) * z
       + 4.166664568298827e-2f) * z * z - 0.5f * z + 1.0f;
-  const unsigned long quadrant = (unsigned long)j;
+  uint32_t quadrant;
+  memcpy(&quadrant, &shifted, sizeof quadrant);  /* 2^23 + 2^22 + j: j mod 4 in its low bits */
   const float v_sin = (quadrant & 1u) ? c : s, v_cos = (quadrant & 1u) ? s : c;
   *sin_x = (quadrant & 2u) ? -v_sin : v_sin;
   *cos_x = ((quadrant + 1u) & 2u) ? -v_cos : v_cos;
 }
 
-/* exp(x), 0 <= x <= 18: x = n ln 2 + r, exp(r) = 1 + r + r^2 P(r), P of degree 4 minimax for
- * the relative error of exp on |r| <= ln 2 / 2 (below 1e-8 in exact arithmetic), 2^n from
- * its bits. */
+/* exp(x), 0 <= x <= 18: x = n ln 2 + r, n the nearest integer to x / ln 2 (rounded by
+ * adding 1.5 2^23, which leaves 2^22 + n in the low bits), exp(r) = 1 + r + r^2 P(r), P of
+ * degree 4 minimax for the relative error of exp on |r| <= ln 2 / 2 (below 1e-8 in exact
+ * arithmetic), times 2^n by adding n to its exponent bits. */
 static float dcl_paper_printed_f32_exp(float x) {
-  const long n = (long)(x * 1.44269504f + 0.5f);
-  const float fn = (float)n;
+  const float shifted = x * 1.44269504f + 12582912.0f;
+  const float fn = shifted - 12582912.0f;
   const float r = (x - fn * 0.693359375f) + fn * 2.12194440e-4f;
-  union { float f; uint32_t u; } scale;
-  scale.u = (uint32_t)(n + 127) << 23;
-  return (((((1.3875768054e-3f * r + 8.3728805184e-3f) * r + 4.1667684913e-2f) * r
-      + 1.6666477919e-1f) * r + 4.9999994040e-1f) * (r * r) + r + 1.0f) * scale.f;
+  const float p = ((((1.3875768054e-3f * r + 8.3728805184e-3f) * r + 4.1667684913e-2f) * r
+      + 1.6666477919e-1f) * r + 4.9999994040e-1f) * (r * r) + r + 1.0f;
+  uint32_t n, bits;
+  float e;
+  memcpy(&n, &shifted, sizeof n);
+  memcpy(&bits, &p, sizeof bits);
+  bits += n << 23;  /* (2^22 + n) << 23 = n << 23 modulo 2^32 */
+  memcpy(&e, &bits, sizeof e);
+  return e;
 }
 
 /* tanh(x) = sign(x) (1 - 2 / (exp(2|x|) + 1)) up to |x| = 9, +-1 beyond (where tanh
@@ -82,6 +94,16 @@ static float dcl_paper_printed_f32_sum0(const float *x, int n) {
   int i;
   for (i = 0; i < n; ++i) sum += x[i] * 0.0f;
   return sum;
+}
+
+/* 1 when |*x| > *limit or *x is NaN, else 0, for a limit > 0 (finite or not): the
+ * magnitudes of IEEE values order as their bit patterns without the sign do, and a NaN's
+ * lies above infinity's.  One integer comparison, the values read as words. */
+static int dcl_paper_printed_f32_beyond(const float *x, const float *limit) {
+  uint32_t x_bits, limit_bits;
+  memcpy(&x_bits, x, sizeof x_bits);
+  memcpy(&limit_bits, limit, sizeof limit_bits);
+  return (uint32_t)(x_bits << 1) > (uint32_t)(limit_bits << 1);
 }
 
 /* 1 when every limit[i] is > 0 and finite (and <= most), else 0 */
@@ -126,11 +148,12 @@ static int dcl_paper_printed_f32_unsealed(const dcl_paper_printed_f32_config *cf
   return DCL_PAPER_PRINTED_F32_OK;
 }
 
-/* x - 2 pi turns n, n the nearest integer to x / (2 pi turns): x reduced to
- * [-turns pi, turns pi], at a cost independent of |x| <= 2 HEADING_MAX. */
+/* x - 2 pi turns n, n the nearest integer to x / (2 pi turns) (ties to even: adding 1.5
+ * 2^(mantissa bits) rounds any |value| below 2^(mantissa bits - 1) to an integer): x
+ * reduced to [-turns pi, turns pi], at a cost independent of |x| <= 3 HEADING_MAX. */
 static float dcl_paper_printed_f32_reduce(float x, float inv_period, float turns) {
-  const float k = x * inv_period;
-  const float n = (float)(long)(k + (k >= 0.0f ? 0.5f : (-0.5f))) * turns;
+  const float shifted = x * inv_period + 1.2582912e+07f;
+  const float n = (shifted - 1.2582912e+07f) * turns;
   return (x - n * 6.28125f) - n * 0.0019353072f;
 }
 
@@ -690,11 +713,16 @@ int dcl_paper_printed_f32_reset(dcl_paper_printed_f32_state *state) {
   return DCL_PAPER_PRINTED_F32_OK;
 }
 
+/* 1 when x[0], ..., x[n - 1] are all finite, else 0: the error paths' test, out of line. */
+static DCL_PAPER_PRINTED_F32_COLD int dcl_paper_printed_f32_finite(const float *x, int n) {
+  return isfinite(dcl_paper_printed_f32_sum0(x, n));
+}
+
 /* The status of an input beyond its limits: the first of non-finite, dt, heading,
  * implausible. */
 static DCL_PAPER_PRINTED_F32_COLD int dcl_paper_printed_f32_input_status(const dcl_paper_printed_f32_config *cfg, const dcl_paper_printed_f32_input *in) {
-  if (!isfinite(dcl_paper_printed_f32_sum0(in->q, 3) + dcl_paper_printed_f32_sum0(in->nu, 2) +
-      dcl_paper_printed_f32_sum0(in->ref, DCL_PAPER_PRINTED_F32_N_REF) + in->dt * 0.0f)) {
+  if (!dcl_paper_printed_f32_finite(in->q, 3) || !dcl_paper_printed_f32_finite(in->nu, 2) ||
+      !dcl_paper_printed_f32_finite(in->ref, DCL_PAPER_PRINTED_F32_N_REF) || !dcl_paper_printed_f32_finite(&in->dt, 1)) {
     return DCL_PAPER_PRINTED_F32_NON_FINITE_INPUT;
   }
   if (!(in->dt >= 0.0f) || in->dt > cfg->dt_max) return DCL_PAPER_PRINTED_F32_DT_OUT_OF_RANGE;
@@ -707,7 +735,7 @@ static DCL_PAPER_PRINTED_F32_COLD int dcl_paper_printed_f32_input_status(const d
 /* The status of a state beyond its bounds: non-finite (the stored state: an input),
  * else out of range. */
 static DCL_PAPER_PRINTED_F32_COLD int dcl_paper_printed_f32_state_status(const float *x, int n, int non_finite) {
-  return isfinite(dcl_paper_printed_f32_sum0(x, n)) ? DCL_PAPER_PRINTED_F32_STATE_OUT_OF_RANGE : non_finite;
+  return dcl_paper_printed_f32_finite(x, n) ? DCL_PAPER_PRINTED_F32_STATE_OUT_OF_RANGE : non_finite;
 }
 
 int dcl_paper_printed_f32_step(const dcl_paper_printed_f32_config *cfg, dcl_paper_printed_f32_state *state,
@@ -726,28 +754,29 @@ int dcl_paper_printed_f32_step(const dcl_paper_printed_f32_config *cfg, dcl_pape
   if (state->tag != 0x52535430u && state->tag != 0x52554E31u) {
     return dcl_paper_printed_f32_fail(out, DCL_PAPER_PRINTED_F32_STATE_NOT_RESET);
   }
-  /* one comparison per input: NaN fails it too (then classified) */
-  if (!(fabsf(in->q[0]) <= cfg->q_max[0]) |
-      !(fabsf(in->q[1]) <= cfg->q_max[1]) |
-      !(fabsf(in->q[2]) <= cfg->q_max[2]) |
-      !(fabsf(in->nu[0]) <= cfg->nu_max[0]) |
-      !(fabsf(in->nu[1]) <= cfg->nu_max[1]) |
-      !(fabsf(in->ref[0]) <= cfg->ref_max[0]) |
-      !(fabsf(in->ref[1]) <= cfg->ref_max[1]) |
-      !(fabsf(in->ref[2]) <= cfg->ref_max[2]) |
-      !(fabsf(in->ref[3]) <= cfg->ref_max[3]) |
-      !(fabsf(in->ref[4]) <= cfg->ref_max[4]) |
-      !(fabsf(in->ref[5]) <= cfg->ref_max[5]) |
-      !(fabsf(in->ref[6]) <= cfg->ref_max[6]) |
-      !(fabsf(in->ref[7]) <= cfg->ref_max[7]) |
-      !(fabsf(in->ref[8]) <= cfg->ref_max[8]) |
+  /* one comparison per input, the first failed one ends the test: NaN fails it too
+   * (then classified) */
+  if (dcl_paper_printed_f32_beyond(&in->q[0], &cfg->q_max[0]) ||
+      dcl_paper_printed_f32_beyond(&in->q[1], &cfg->q_max[1]) ||
+      dcl_paper_printed_f32_beyond(&in->q[2], &cfg->q_max[2]) ||
+      dcl_paper_printed_f32_beyond(&in->nu[0], &cfg->nu_max[0]) ||
+      dcl_paper_printed_f32_beyond(&in->nu[1], &cfg->nu_max[1]) ||
+      dcl_paper_printed_f32_beyond(&in->ref[0], &cfg->ref_max[0]) ||
+      dcl_paper_printed_f32_beyond(&in->ref[1], &cfg->ref_max[1]) ||
+      dcl_paper_printed_f32_beyond(&in->ref[2], &cfg->ref_max[2]) ||
+      dcl_paper_printed_f32_beyond(&in->ref[3], &cfg->ref_max[3]) ||
+      dcl_paper_printed_f32_beyond(&in->ref[4], &cfg->ref_max[4]) ||
+      dcl_paper_printed_f32_beyond(&in->ref[5], &cfg->ref_max[5]) ||
+      dcl_paper_printed_f32_beyond(&in->ref[6], &cfg->ref_max[6]) ||
+      dcl_paper_printed_f32_beyond(&in->ref[7], &cfg->ref_max[7]) ||
+      dcl_paper_printed_f32_beyond(&in->ref[8], &cfg->ref_max[8]) ||
       !(in->dt >= 0.0f && in->dt <= cfg->dt_max)) {
     return dcl_paper_printed_f32_fail(out, dcl_paper_printed_f32_input_status(cfg, in));
   }
-  if (!(fabsf(state->xc[0]) <= cfg->xc_max[0]) |
-      !(fabsf(state->xc[1]) <= cfg->xc_max[1]) |
-      !(fabsf(state->xc[2]) <= cfg->xc_max[2]) |
-      !(fabsf(state->xc[3]) <= cfg->xc_max[3])) {
+  if (dcl_paper_printed_f32_beyond(&state->xc[0], &cfg->xc_max[0]) ||
+      dcl_paper_printed_f32_beyond(&state->xc[1], &cfg->xc_max[1]) ||
+      dcl_paper_printed_f32_beyond(&state->xc[2], &cfg->xc_max[2]) ||
+      dcl_paper_printed_f32_beyond(&state->xc[3], &cfg->xc_max[3])) {
     return dcl_paper_printed_f32_fail(out, dcl_paper_printed_f32_state_status(state->xc, DCL_PAPER_PRINTED_F32_N_STATE, DCL_PAPER_PRINTED_F32_NON_FINITE_INPUT));
   }
   if (!(fabsf(state->theta_e) <= DCL_PAPER_PRINTED_F32_HEADING_MAX)) {
@@ -804,10 +833,10 @@ int dcl_paper_printed_f32_step(const dcl_paper_printed_f32_config *cfg, dcl_pape
   if (!isfinite(dcl_paper_printed_f32_sum0(law.tau, 2) + dcl_paper_printed_f32_sum0(law.q_e, 3) + dcl_paper_printed_f32_sum0(law.nu_c, 2) + dcl_paper_printed_f32_sum0(law.s, 2))) {
     return dcl_paper_printed_f32_fail(out, DCL_PAPER_PRINTED_F32_NUMERICAL_ERROR);
   }
-  if (!(fabsf(xc_adv[0]) <= cfg->xc_max[0]) |
-      !(fabsf(xc_adv[1]) <= cfg->xc_max[1]) |
-      !(fabsf(xc_adv[2]) <= cfg->xc_max[2]) |
-      !(fabsf(xc_adv[3]) <= cfg->xc_max[3])) {
+  if (dcl_paper_printed_f32_beyond(&xc_adv[0], &cfg->xc_max[0]) ||
+      dcl_paper_printed_f32_beyond(&xc_adv[1], &cfg->xc_max[1]) ||
+      dcl_paper_printed_f32_beyond(&xc_adv[2], &cfg->xc_max[2]) ||
+      dcl_paper_printed_f32_beyond(&xc_adv[3], &cfg->xc_max[3])) {
     return dcl_paper_printed_f32_fail(out, dcl_paper_printed_f32_state_status(xc_adv, DCL_PAPER_PRINTED_F32_N_STATE, DCL_PAPER_PRINTED_F32_NUMERICAL_ERROR));
   }
   for (i = 0; i < 2; ++i) {

@@ -190,7 +190,8 @@ def test_sin_and_cos_kernels_are_those_of_sin_cos(tmp_path):
     name = "dcl_controller_f32"
     kernels = [firmware.emitter._render(f"kernel_{k}.c.in", name=name)
                for k in ("sin_cos", "sin", "cos")]
-    source = "#include <stdio.h>\n" + "\n".join(kernels) + f"""
+    includes = "#include <stdint.h>\n#include <stdio.h>\n#include <string.h>\n"
+    source = includes + "\n".join(kernels) + f"""
 int main(void) {{
   int i, differ = 0;
   for (i = -40000; i <= 40000; ++i) {{

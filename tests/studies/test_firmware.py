@@ -82,7 +82,7 @@ def _met_targets(fig: dict, f64: dict) -> None:
 
 #: What the measurement misses (the worst call is the integration up to the limit: the
 #: state-dependent tail of the law evaluated three times, two tanh each; see the README).
-_MISSED = "f32 worst call 1,567 instructions > 1,500; .text 4,616 B > 4,096 B"
+_MISSED = "f32 .text 4,310 B > 4,096 B"
 
 
 @toolchain

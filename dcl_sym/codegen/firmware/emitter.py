@@ -149,10 +149,11 @@ def _positive(layout: StepLayout) -> str:
     return text + (f"; {nonnegative} >= 0" if nonnegative else "")
 
 
-def _beyond(x: str, limit: str, n: int, fabs: str) -> str:
+def _beyond(x: str, limit: str, n: int, name: str) -> str:
     """A C expression: 1 when some |x[i]| > limit[i] or x[i] is NaN (i < n), else 0;
-    straight-line and branch-free."""
-    return " |\n      ".join(f"!({fabs}({x}[{i}]) <= {limit}[{i}])" for i in range(n))
+    one comparison of the bit patterns per entry (``<name>_beyond``), the first true one
+    ending the evaluation."""
+    return " ||\n      ".join(f"{name}_beyond(&{x}[{i}], &{limit}[{i}])" for i in range(n))
 
 
 def _reals(values: Sequence[float], ctype: str) -> str:
@@ -187,11 +188,12 @@ def _literals(ctype: str) -> dict[str, str]:
     """The literals and math names every C template uses."""
     lit = lambda v: literal(v, ctype)  # noqa: E731
     hi, lo = _TWO_PI_SPLIT[ctype]
-    return {"ctype": ctype, "zero": lit(0), "one": lit(1), "half": lit(0.5),
-            "minus_half": lit(-0.5), "two_pi_hi": lit(hi), "two_pi_lo": lit(lo),
+    return {"ctype": ctype, "zero": lit(0), "one": lit(1), "two_pi_hi": lit(hi),
+            "two_pi_lo": lit(lo),
             "inv_two_pi": lit(1 / (2 * math.pi)), "fabs": math_function("fabs", ctype),
             "tag": f"0x{CONFIG_TAG:08X}u", "reset_tag": f"0x{STATE_TAGS['reset']:08X}u",
             "running_tag": f"0x{STATE_TAGS['running']:08X}u",
+            "round_shift": lit(1.5 * 2.0 ** (23 if ctype == "float" else 52)),
             "max_real": "FLT_MAX" if ctype == "float" else "DBL_MAX",
             "jump_cap": lit(math.pi)}
 
@@ -216,7 +218,7 @@ def _state_parts(layout: StepLayout, common: dict[str, str]) -> dict[str, str | 
     """What the controller state (arrays xc, xc_adv) and protected integrators (xu) add
     to the source; a static law has none of it (C99 has no empty array)."""
     name, macro, ctype = common["name"], common["macro"], common["ctype"]
-    protected, n_x, fabs = bool(layout.integrators), len(layout.state_names), common["fabs"]
+    protected, n_x = bool(layout.integrators), len(layout.state_names)
     parts: dict[str, str | list[str]] = {
         "xc_param": f"const {ctype} *xc, ", "xc_adv_param": f", {ctype} *xc_adv",
         "void_xc": "(void)xc; ", "xu_param": f" const {ctype} *xu,", "void_xu": " (void)xu;",
@@ -232,10 +234,10 @@ def _state_parts(layout: StepLayout, common: dict[str, str]) -> dict[str, str | 
         "xc_max_null": " || xc_max == NULL",
         "xc_max_valid": f" ||\n      !{name}_limits_valid(xc_max, {macro}_N_STATE, "
                         f"{common['max_real']})",
-        "check_state": [f"  if ({_beyond('state->xc', 'cfg->xc_max', n_x, fabs)}) {{",
+        "check_state": [f"  if ({_beyond('state->xc', 'cfg->xc_max', n_x, name)}) {{",
                         f"    return {name}_fail(out, {name}_state_status(state->xc, "
                         f"{macro}_N_STATE, {macro}_NON_FINITE_INPUT));", "  }"],
-        "check_advanced": [f"  if ({_beyond('xc_adv', 'cfg->xc_max', n_x, fabs)}) {{",
+        "check_advanced": [f"  if ({_beyond('xc_adv', 'cfg->xc_max', n_x, name)}) {{",
                            f"    return {name}_fail(out, {name}_state_status(xc_adv, "
                            f"{macro}_N_STATE, {macro}_NUMERICAL_ERROR));", "  }"],
         "xc_arg": "state->xc, ", "xc_adv_arg": ", xc_adv", "xu_arg": "xc_adv, ",
@@ -269,17 +271,18 @@ def _source(layout: StepLayout, name: str, ctype: str, prog: Program,
     tail = [(16 * start, count) for start, count in
             ((quads - quads % 2, 4 * (quads % 2)), (quads, words % 4)) if count]
     tail_lines = [line for offset, count in tail for line in (
-        f"  memcpy(w, bytes + {offset}u, {4 * count}u);",
+        *(f"  memcpy(&w[{i}], bytes + {offset + 4 * i}u, 4u);" for i in range(count)),
         "  sum = ((sum << 5) | (sum >> 27)) + " + " + ".join(f"w[{i}]" for i in range(count))
         + ";")]
     out_fields = fields["output"]
     return _render(
         "step.c.in", **common, **_state_parts(layout, common),
+        beyond=_paragraphs([_render(f"beyond_{ctype}.c.in", name=name)]),
         **_anti_windup(layout, common), version=_VERSION_MARK,
         kernels=_paragraphs(kernels),
         law_members=[f"  {ctype} {n}[{size}];" for n, size in law_fields],
-        beyond_inputs=" |\n      ".join(
-            _beyond(f"in->{x}", f"cfg->{x}_max", n, common["fabs"])
+        beyond_inputs=" ||\n      ".join(
+            _beyond(f"in->{x}", f"cfg->{x}_max", n, name)
             for x, n in (("q", 3), ("nu", 2), ("ref", len(layout.ref_names)))),
         n_words=str(words), n_pairs=str(quads // 2), checksum_tail=tail_lines,
         signs=", ".join(signs), dt_stable=_reals(layout.dt_stable, ctype),
