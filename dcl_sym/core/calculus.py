@@ -13,12 +13,20 @@ def time_derivative(expr: ca.SX, rates: Sequence[tuple[ca.SX, ca.SX]]) -> ca.SX:
     """Total time derivative of ``expr`` along given motions, by AD.
 
     ``rates`` pairs each time-varying symbol vector with its time derivative:
-    d/dt expr = sum_i (d expr / d z_i) z_i_dot.
+    d/dt expr = sum_i (d expr / d z_i) z_i_dot, in one forward sweep with the rates of
+    all the symbols as its seed (a sweep per pair would repeat the propagation through
+    every node the symbols share).
     """
-    out = ca.SX.zeros(expr.shape)
-    for z, z_dot in rates:
-        out += ca.reshape(ca.jtimes(ca.vec(expr), z, z_dot), expr.shape)
-    return out
+    if not rates:
+        return ca.SX.zeros(expr.shape)
+    z = ca.vertcat(*(ca.vec(z) for z, _ in rates))
+    z_dot = ca.vertcat(*(ca.vec(z_dot) for _, z_dot in rates))
+    names = [z.nz[i].name() for i in range(z.numel())]
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise ValueError(f"`rates` must pair each symbol with its rate once, got "
+                         f"{', '.join(repeated)} more than once")
+    return ca.reshape(ca.jtimes(ca.vec(expr), z, z_dot), expr.shape)
 
 
 def divide_polynomial(g: ca.SX, z: ca.SX, max_degree: int = 8) -> ca.SX:

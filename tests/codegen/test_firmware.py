@@ -342,7 +342,10 @@ def test_limit_below_the_peak_torque_still_tracks(paper_runs, cache):
     assert np.abs(free["tau"]).max() > 120.0  # the paper's peak, about 128 N m
     limited = run_firmware_loop(FirmwareController("f32", tau_max=80.0, cache_dir=cache),
                                 paper_scenario(), plant, reference)
-    assert limited["saturated"].any() and np.abs(limited["tau"]).max() <= 80.0
+    # the limit is reached and never passed: the anti-windup integrates up to it (held),
+    # so the law's demand lands at the limit rather than beyond it
+    assert limited["held"].any() and np.abs(limited["tau"]).max() == pytest.approx(80.0)
+    assert np.abs(limited["tau"]).max() <= 80.0
     last = limited["t"] >= limited["t"][-1] - 2.0
     assert np.abs(limited["Y"][last, 0:3] - free["Y"][last, 0:3]).max() < 1e-5
 

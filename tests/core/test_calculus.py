@@ -52,3 +52,12 @@ def test_time_derivative_matches_finite_difference():
     h = 1e-6
     fd = (float(value(0.7 + h)) - float(value(0.7 - h))) / (2 * h)
     assert float(along(0.7)) == pytest.approx(fd, rel=1e-7)
+
+
+def test_time_derivative_sums_the_motions_and_refuses_a_symbol_twice():
+    x, y = ca.SX.sym("x"), ca.SX.sym("y")
+    rate = time_derivative(ca.sin(x) * y, [(x, ca.SX(3.0)), (y, ca.SX(2.0))])
+    value = ca.Function("f", [x, y], [rate])(0.5, 1.5)
+    assert float(value) == pytest.approx(3.0 * np.cos(0.5) * 1.5 + 2.0 * np.sin(0.5))
+    with pytest.raises(ValueError, match="`rates` must pair each symbol .* got x more"):
+        time_derivative(ca.sin(x), [(x, ca.SX(1.0)), (ca.vertcat(y, x), ca.SX.ones(2))])
