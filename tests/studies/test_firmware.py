@@ -72,17 +72,12 @@ def robust_figures(tmp_path_factory):
 
 
 def _met_targets(fig: dict, f64: dict) -> None:
-    """The targets the step meets today: stack, no double, no .data/.bss in either."""
+    """The stack (and the static estimate below it), no double, no .data/.bss in either."""
     assert fig["stack_bytes"] <= firmware.TARGETS["stack_bytes"]
     assert fig["stack_bytes"] >= fig["stack_bytes_static"]
     assert fig["undefined_symbols"] == [] and fig["double_symbols"] == []
     for precision in (fig, f64):
         assert precision["data_bytes"] == 0 and precision["bss_bytes"] == 0
-
-
-#: What the measurement misses (the worst call is the integration up to the limit: the
-#: state-dependent tail of the law evaluated three times, two tanh each; see the README).
-_MISSED = "f32 .text 4,310 B > 4,096 B"
 
 
 @toolchain
@@ -96,14 +91,14 @@ def test_f32_step_meets_its_cycle_target(figures):
 
 
 @toolchain
-@pytest.mark.xfail(strict=True, reason=_MISSED)
 def test_f32_step_meets_every_target(figures):
     assert crossbuild.missed_targets(figures) == []
 
 
 @toolchain
-def test_the_robust_f32_step_meets_the_papers_stack_and_memory_targets(robust_figures):
+def test_the_robust_f32_step_meets_the_papers_targets(robust_figures):
     _met_targets(robust_figures["f32"], robust_figures["f64"])
+    assert crossbuild.missed_targets(robust_figures) == []
 
 
 @toolchain
