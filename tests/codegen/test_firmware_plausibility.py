@@ -239,6 +239,17 @@ def test_a_finite_math_build_is_refused(tmp_path, flag):
     assert "must not be built with -ffast-math or -ffinite-math-only" in proc.stderr
 
 
+@pytest.mark.parametrize("name", ["dcl_controller_f32", "dcl_controller_f64"])
+def test_a_reassociating_build_is_refused(tmp_path, name):
+    # the reductions round by adding and subtracting 1.5 2^(mantissa bits), which
+    # reassociation would fold away
+    proc = subprocess.run(["gcc", "-std=c99", "-O2", "-fassociative-math", "-fno-signed-zeros",
+                           "-fno-trapping-math", "-c", str(FIRMWARE / f"{name}.c"), "-o",
+                           str(tmp_path / "x.o")], capture_output=True, text=True)
+    assert proc.returncode != 0
+    assert "must not be built with -fassociative-math" in proc.stderr
+
+
 _HARNESS = r"""
 #include <float.h>
 #include <math.h>
