@@ -151,8 +151,8 @@ def _positive(layout: StepLayout) -> str:
 
 def _beyond(x: str, limit: str, n: int, name: str) -> str:
     """A C expression: 1 when some |x[i]| > limit[i] or x[i] is NaN (i < n), else 0;
-    one comparison of the bit patterns per entry (``<name>_beyond``), the first true one
-    ending the evaluation."""
+    one ``<name>_beyond`` test per entry (``templates/beyond_<ctype>.c.in``), the first
+    true one ending the evaluation."""
     return " ||\n      ".join(f"{name}_beyond(&{x}[{i}], &{limit}[{i}])" for i in range(n))
 
 
