@@ -11,8 +11,13 @@
 #if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__)
 #error "dcl_controller_f32.c must not be built with -ffast-math or -ffinite-math-only: its guards test NaN and infinity"
 #endif
+/* The reductions round to an integer by adding and subtracting 1.5 2^(mantissa bits):
+ * exact in float arithmetic, undone by reassociation or by evaluation in more precision. */
+#if defined(__ASSOCIATIVE_MATH__) || (defined(FLT_EVAL_METHOD) && FLT_EVAL_METHOD != 0)
+#error "dcl_controller_f32.c must not be built with -fassociative-math, nor where float arithmetic is evaluated in more precision (FLT_EVAL_METHOD != 0): its reductions round by adding 1.5 2^(mantissa bits)"
+#endif
 
-const char dcl_controller_f32_version[] = "dcl_sym 0.1.0 dcl_controller_f32 sha256:477a0ddfbaeab634";
+const char dcl_controller_f32_version[] = "dcl_sym 0.1.0 dcl_controller_f32 sha256:432c5511784280f4";
 
 /* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
  * functions elsewhere). */
@@ -22,34 +27,41 @@ const char dcl_controller_f32_version[] = "dcl_sym 0.1.0 dcl_controller_f32 sha2
 #define DCL_CONTROLLER_F32_COLD
 #endif
 
-/* sin(x) and cos(x) of one reduction, |x| <= 8192: x = j pi/2 + r, |r| <= pi/4. */
+/* sin(x) and cos(x) of one reduction, |x| <= 8192: x = j pi/2 + r, |r| <= pi/4, j the
+ * nearest integer to x / (pi/2) (rounded by adding 1.5 2^23: ties to even). */
 static void dcl_controller_f32_sin_cos(float x, float *sin_x, float *cos_x) {
-  const float k = x * 0.636619772f;
-  const long j = (long)(k + (k >= 0.0f ? 0.5f : -0.5f));
-  const float fj = (float)j;
+  const float shifted = x * 0.636619772f + 12582912.0f;
+  const float fj = shifted - 12582912.0f;
   const float r = ((x - fj * 1.5703125f) - fj * 4.83751297e-4f) - fj * 7.54978995e-8f;
   const float z = r * r;
   const float s = ((-1.9515295891e-4f * z + 8.3321608736e-3f) * z - 1.6666654611e-1f) * z * r
       + r;
   const float c = ((2.443315711809948e-5f * z - 1.388731625493765e-3f) * z
       + 4.166664568298827e-2f) * z * z - 0.5f * z + 1.0f;
-  const unsigned long quadrant = (unsigned long)j;
+  uint32_t quadrant;
+  memcpy(&quadrant, &shifted, sizeof quadrant);  /* 2^23 + 2^22 + j: j mod 4 in its low bits */
   const float v_sin = (quadrant & 1u) ? c : s, v_cos = (quadrant & 1u) ? s : c;
   *sin_x = (quadrant & 2u) ? -v_sin : v_sin;
   *cos_x = ((quadrant + 1u) & 2u) ? -v_cos : v_cos;
 }
 
-/* exp(x), 0 <= x <= 18: x = n ln 2 + r, exp(r) = 1 + r + r^2 P(r), P of degree 4 minimax for
- * the relative error of exp on |r| <= ln 2 / 2 (below 1e-8 in exact arithmetic), 2^n from
- * its bits. */
+/* exp(x), 0 <= x <= 18: x = n ln 2 + r, n the nearest integer to x / ln 2 (rounded by
+ * adding 1.5 2^23, which leaves 2^22 + n in the low bits), exp(r) = 1 + r + r^2 P(r), P of
+ * degree 4 minimax for the relative error of exp on |r| <= ln 2 / 2 (below 1e-8 in exact
+ * arithmetic), times 2^n by adding n to its exponent bits. */
 static float dcl_controller_f32_exp(float x) {
-  const long n = (long)(x * 1.44269504f + 0.5f);
-  const float fn = (float)n;
+  const float shifted = x * 1.44269504f + 12582912.0f;
+  const float fn = shifted - 12582912.0f;
   const float r = (x - fn * 0.693359375f) + fn * 2.12194440e-4f;
-  union { float f; uint32_t u; } scale;
-  scale.u = (uint32_t)(n + 127) << 23;
-  return (((((1.3875768054e-3f * r + 8.3728805184e-3f) * r + 4.1667684913e-2f) * r
-      + 1.6666477919e-1f) * r + 4.9999994040e-1f) * (r * r) + r + 1.0f) * scale.f;
+  const float p = ((((1.3875768054e-3f * r + 8.3728805184e-3f) * r + 4.1667684913e-2f) * r
+      + 1.6666477919e-1f) * r + 4.9999994040e-1f) * (r * r) + r + 1.0f;
+  uint32_t n, bits;
+  float e;
+  memcpy(&n, &shifted, sizeof n);
+  memcpy(&bits, &p, sizeof bits);
+  bits += n << 23;  /* (2^22 + n) << 23 = n << 23 modulo 2^32 */
+  memcpy(&e, &bits, sizeof e);
+  return e;
 }
 
 /* tanh(x) = sign(x) (1 - 2 / (exp(2|x|) + 1)) up to |x| = 9, +-1 beyond (where tanh
@@ -84,6 +96,16 @@ static float dcl_controller_f32_sum0(const float *x, int n) {
   return sum;
 }
 
+/* 1 when |*x| > *limit or *x is NaN, else 0, for a limit > 0 (finite or not): the
+ * magnitudes of IEEE values order as their bit patterns without the sign do, and a NaN's
+ * lies above infinity's.  One integer comparison, the values read as words. */
+static int dcl_controller_f32_beyond(const float *x, const float *limit) {
+  uint32_t x_bits, limit_bits;
+  memcpy(&x_bits, x, sizeof x_bits);
+  memcpy(&limit_bits, limit, sizeof limit_bits);
+  return (uint32_t)(x_bits << 1) > (uint32_t)(limit_bits << 1);
+}
+
 /* 1 when every limit[i] is > 0 and finite (and <= most), else 0 */
 static unsigned dcl_controller_f32_limits_valid(const float *limit, int n, float most) {
   unsigned valid = 1u;
@@ -111,7 +133,8 @@ static uint32_t dcl_controller_f32_checksum(const dcl_controller_f32_config *cfg
       sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2] + w[3];
     }
   }
-  memcpy(w, bytes + 160u, 8u);
+  memcpy(&w[0], bytes + 160u, 4u);
+  memcpy(&w[1], bytes + 164u, 4u);
   sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1];
   return sum;
 }
@@ -128,11 +151,12 @@ static int dcl_controller_f32_unsealed(const dcl_controller_f32_config *cfg) {
   return DCL_CONTROLLER_F32_OK;
 }
 
-/* x - 2 pi turns n, n the nearest integer to x / (2 pi turns): x reduced to
- * [-turns pi, turns pi], at a cost independent of |x| <= 2 HEADING_MAX. */
+/* x - 2 pi turns n, n the nearest integer to x / (2 pi turns) (ties to even: adding 1.5
+ * 2^(mantissa bits) rounds any |value| below 2^(mantissa bits - 1) to an integer): x
+ * reduced to [-turns pi, turns pi], at a cost independent of |x| <= 3 HEADING_MAX. */
 static float dcl_controller_f32_reduce(float x, float inv_period, float turns) {
-  const float k = x * inv_period;
-  const float n = (float)(long)(k + (k >= 0.0f ? 0.5f : (-0.5f))) * turns;
+  const float shifted = x * inv_period + 1.2582912e+07f;
+  const float n = (shifted - 1.2582912e+07f) * turns;
   return (x - n * 6.28125f) - n * 0.0019353072f;
 }
 
@@ -194,363 +218,299 @@ static void dcl_controller_f32_body(const float *h, const float *q, float theta,
   (void)b;
   const float w0 = xc[0];
   const float w1 = dt;
-  const float w2 = theta;
-  float w8, w3;
-  dcl_controller_f32_sin_cos(w2, &w8, &w3);
-  const float w4 = ref[1];
-  const float w5 = q[1];
-  const float w6 = w4 - w5;
-  const float w7 = w3 * w6;
-  const float w9 = ref[0];
-  const float w10 = q[0];
-  const float w11 = w9 - w10;
-  const float w12 = w8 * w11;
-  const float w13 = w7 - w12;
-  const float w14 = ref[4];
-  const float w15 = ref[3];
-  const float w16 = w15 + w15;
-  const float w18 = w16 * h[0];
-  const float w19 = w18 * w13;
-  const float w20 = theta_r;
-  const float w21 = w20 - w2;
-  const float w23 = w21 * 0.5f;
-  float w28, w24;
-  dcl_controller_f32_sin_cos(w23, &w28, &w24);
-  const float w25 = w19 * w24;
-  const float w26 = w14 + w25;
-  const float w29 = h[1] * w28;
-  const float w30 = w26 + w29;
-  const float w31 = w13 * w30;
-  const float w33 = w28 + w28;
-  const float w34 = w33 * w28;
-  const float w35 = 1.0f - w34;
-  const float w36 = w35 * w15;
-  const float w37 = w31 + w36;
-  const float w42 = h[2] * w30;
-  const float w43 = w30 * w30;
-  const float w44 = 1.0f + w43;
-  const float w45 = w42 / w44;
-  const float w46 = w33 * w24;
-  const float w47 = w46 * w15;
-  const float w48 = w45 * w13;
-  const float w49 = w48 * w30;
-  const float w50 = w47 - w49;
-  const float w51 = w45 * w50;
-  const float w52 = w37 - w51;
-  const float w54 = w13 + w13;
-  const float w55 = w54 * w30;
-  const float w56 = 0.5f * w55;
-  const float w57 = w52 - w56;
-  const float w58 = w3 * w11;
-  const float w59 = w8 * w6;
-  const float w60 = w58 + w59;
-  const float w61 = w60 * w30;
-  const float w62 = w47 - w61;
-  const float w63 = w18 * w62;
-  const float w64 = w24 * w63;
-  const float w65 = w14 - w30;
-  const float w66 = 0.5f * w65;
-  const float w67 = w28 * w66;
-  const float w68 = w19 * w67;
-  const float w69 = w64 - w68;
-  const float w70 = w24 * w66;
-  const float w71 = h[1] * w70;
-  const float w72 = w69 + w71;
-  const float w73 = ref[6];
-  const float w74 = ref[5];
-  const float w75 = w74 + w74;
-  const float w76 = h[0] * w75;
-  const float w77 = w13 * w76;
+  const float w3 = theta_r;
+  const float w4 = theta;
+  const float w5 = w3 - w4;
+  const float w7 = w5 * 0.5f;
+  float w8, w30;
+  dcl_controller_f32_sin_cos(w7, &w8, &w30);
+  const float w9 = w8 + w8;
+  const float w10 = w9 * w8;
+  const float w11 = 1.0f - w10;
+  const float w12 = ref[3];
+  const float w13 = w11 * w12;
+  float w19, w14;
+  dcl_controller_f32_sin_cos(w4, &w19, &w14);
+  const float w15 = ref[1];
+  const float w16 = q[1];
+  const float w17 = w15 - w16;
+  const float w18 = w14 * w17;
+  const float w20 = ref[0];
+  const float w21 = q[0];
+  const float w22 = w20 - w21;
+  const float w23 = w19 * w22;
+  const float w24 = w18 - w23;
+  const float w25 = ref[4];
+  const float w26 = w12 + w12;
+  const float w28 = w26 * h[0];
+  const float w29 = w28 * w24;
+  const float w31 = w29 * w30;
+  const float w32 = w25 + w31;
+  const float w34 = h[1] * w8;
+  const float w35 = w32 + w34;
+  const float w36 = w24 * w35;
+  const float w37 = w13 + w36;
+  const float w42 = ref[6];
+  const float w43 = ref[5];
+  const float w44 = w43 + w43;
+  const float w45 = h[0] * w44;
+  const float w46 = w24 * w45;
+  const float w47 = w9 * w30;
+  const float w48 = w47 * w12;
+  const float w49 = w14 * w22;
+  const float w50 = w19 * w17;
+  const float w51 = w49 + w50;
+  const float w52 = w51 * w35;
+  const float w53 = w48 - w52;
+  const float w54 = w28 * w53;
+  const float w55 = w46 + w54;
+  const float w56 = w30 * w55;
+  const float w58 = w25 - w35;
+  const float w59 = 0.5f * w58;
+  const float w60 = w8 * w59;
+  const float w61 = w29 * w60;
+  const float w62 = w56 - w61;
+  const float w63 = w42 + w62;
+  const float w64 = w30 * w59;
+  const float w65 = h[1] * w64;
+  const float w66 = w63 + w65;
+  const float w67 = h[2] * w66;
+  const float w68 = w35 * w35;
+  const float w69 = 1.0f + w68;
+  const float w70 = w67 / w69;
+  const float w71 = h[2] * w35;
+  const float w72 = w71 / w69;
+  const float w73 = w72 / w69;
+  const float w74 = w35 + w35;
+  const float w75 = w74 * w66;
+  const float w76 = w73 * w75;
+  const float w77 = w70 - w76;
   const float w78 = w24 * w77;
-  const float w79 = w73 + w78;
-  const float w80 = w72 + w79;
-  const float w81 = h[2] * w80;
-  const float w82 = w81 / w44;
-  const float w83 = w45 / w44;
-  const float w84 = w30 + w30;
-  const float w85 = w84 * w80;
-  const float w86 = w83 * w85;
-  const float w87 = w82 - w86;
-  const float w88 = w13 * w87;
-  const float w89 = w57 - w88;
-  const float w90 = w45 * w30;
-  const float w91 = w90 + w90;
-  const float w94 = w91 + h[3];
-  const float w95 = w94 * 0.5f;
-  const float w96 = w60 - w48;
-  const float w97 = w95 * w96;
-  const float w98 = w89 + w97;
-  const float w99 = nu[0];
-  const float w100 = w98 - w99;
-  const float w101 = w1 * w100;
-  const float w102 = w0 + w101;
-  const float w104 = xc[1];
-  const float w105 = nu[1];
-  const float w106 = w30 - w105;
-  const float w107 = w1 * w106;
-  const float w108 = w104 + w107;
-  const float w110 = xc[2];
-  const float w138 = h[4] * w0;
-  const float w139 = w100 + w138;
-  const float w140 = h[5] * w139;
-  const float w144 = h[6] * w104;
-  const float w145 = w106 + w144;
-  const float w146 = h[7] * w145;
-  const float w147 = w140 - w146;
-  const float w148 = w1 * w147;
-  const float w149 = w110 + w148;
-  const float w151 = xc[3];
-  const float w152 = w140 + w146;
-  const float w153 = w1 * w152;
-  const float w154 = w151 + w153;
-  const float w170 = w60 * w105;
-  const float w171 = w47 - w170;
-  const float w172 = w30 * w171;
-  const float w173 = w18 * w171;
-  const float w174 = w24 * w173;
-  const float w175 = w14 - w105;
-  const float w176 = 0.5f * w175;
-  const float w177 = w28 * w176;
-  const float w178 = w19 * w177;
-  const float w179 = w174 - w178;
-  const float w180 = w24 * w176;
-  const float w181 = h[1] * w180;
-  const float w182 = w179 + w181;
-  const float w183 = w13 * w182;
-  const float w184 = w172 + w183;
-  const float w185 = w46 * w175;
-  const float w186 = w15 * w185;
-  const float w187 = w184 - w186;
-  const float w188 = h[2] * w182;
-  const float w189 = w188 / w44;
-  const float w190 = w84 * w182;
-  const float w191 = w83 * w190;
-  const float w192 = w189 - w191;
-  const float w193 = w50 * w192;
-  const float w194 = w35 * w175;
-  const float w195 = w15 * w194;
-  const float w196 = w13 * w192;
-  const float w197 = w45 * w171;
-  const float w198 = w196 + w197;
-  const float w199 = w30 * w198;
-  const float w200 = w48 * w182;
-  const float w201 = w199 + w200;
-  const float w202 = w195 - w201;
-  const float w203 = w45 * w202;
-  const float w204 = w193 + w203;
-  const float w205 = w187 - w204;
-  const float w206 = w171 + w171;
-  const float w207 = w30 * w206;
-  const float w208 = w54 * w182;
+  const float w79 = w72 * w24;
+  const float w80 = w79 * w35;
+  const float w81 = w48 - w80;
+  const float w82 = w72 * w81;
+  const float w83 = w78 + w82;
+  const float w84 = w37 - w83;
+  const float w85 = w24 + w24;
+  const float w86 = w85 * w35;
+  const float w87 = 0.5f * w86;
+  const float w88 = w84 - w87;
+  const float w89 = w72 * w35;
+  const float w90 = w89 + w89;
+  const float w93 = w90 + h[3];
+  const float w94 = w93 * 0.5f;
+  const float w95 = w51 - w79;
+  const float w96 = w94 * w95;
+  const float w97 = w88 + w96;
+  const float w98 = nu[0];
+  const float w99 = w97 - w98;
+  const float w100 = w1 * w99;
+  const float w101 = w0 + w100;
+  const float w103 = xc[1];
+  const float w104 = nu[1];
+  const float w105 = w35 - w104;
+  const float w106 = w1 * w105;
+  const float w107 = w103 + w106;
+  const float w109 = xc[2];
+  const float w137 = h[4] * w0;
+  const float w138 = w99 + w137;
+  const float w139 = h[5] * w138;
+  const float w143 = h[6] * w103;
+  const float w144 = w105 + w143;
+  const float w145 = h[7] * w144;
+  const float w146 = w139 - w145;
+  const float w147 = w1 * w146;
+  const float w148 = w109 + w147;
+  const float w150 = xc[3];
+  const float w151 = w139 + w145;
+  const float w152 = w1 * w151;
+  const float w153 = w150 + w152;
+  const float w169 = w11 * w43;
+  const float w170 = w25 - w104;
+  const float w171 = w47 * w170;
+  const float w172 = w12 * w171;
+  const float w173 = w169 - w172;
+  const float w174 = w51 * w104;
+  const float w175 = w48 - w174;
+  const float w176 = w35 * w175;
+  const float w177 = w28 * w175;
+  const float w178 = w46 + w177;
+  const float w179 = w30 * w178;
+  const float w180 = 0.5f * w170;
+  const float w181 = w8 * w180;
+  const float w182 = w29 * w181;
+  const float w183 = w179 - w182;
+  const float w184 = w42 + w183;
+  const float w185 = w30 * w180;
+  const float w186 = h[1] * w185;
+  const float w187 = w184 + w186;
+  const float w188 = w24 * w187;
+  const float w189 = w176 + w188;
+  const float w190 = w173 + w189;
+  const float w191 = w77 * w175;
+  const float w192 = ref[8];
+  const float w193 = w45 * w175;
+  const float w194 = ref[7];
+  const float w195 = w194 + w194;
+  const float w196 = h[0] * w195;
+  const float w197 = w24 * w196;
+  const float w198 = w193 + w197;
+  const float w199 = w53 * w45;
+  const float w200 = w11 * w170;
+  const float w201 = w12 * w200;
+  const float w202 = w47 * w43;
+  const float w203 = w201 + w202;
+  const float w204 = w13 - w98;
+  const float w205 = w24 * w104;
+  const float w206 = w204 + w205;
+  const float w207 = w35 * w206;
+  const float w208 = w51 * w187;
   const float w209 = w207 + w208;
-  const float w210 = 0.5f * w209;
-  const float w211 = w205 - w210;
-  const float w212 = w87 * w171;
-  const float w213 = w13 * w105;
-  const float w214 = w213 - w99;
-  const float w215 = w214 + w36;
-  const float w216 = w30 * w215;
-  const float w217 = w60 * w182;
-  const float w218 = w216 + w217;
-  const float w219 = w195 - w218;
-  const float w220 = w18 * w219;
-  const float w221 = w24 * w220;
-  const float w222 = w63 * w177;
-  const float w223 = w221 - w222;
-  const float w224 = w67 * w173;
-  const float w225 = w66 * w180;
-  const float w226 = 0.5f * w182;
-  const float w227 = w28 * w226;
-  const float w228 = w225 - w227;
-  const float w229 = w19 * w228;
-  const float w230 = w224 + w229;
-  const float w231 = w223 - w230;
-  const float w232 = w66 * w177;
-  const float w233 = w24 * w226;
-  const float w234 = w232 + w233;
-  const float w235 = h[1] * w234;
-  const float w236 = w231 - w235;
-  const float w237 = w76 * w171;
-  const float w238 = w24 * w237;
-  const float w239 = w77 * w177;
-  const float w240 = w238 - w239;
-  const float w241 = w236 + w240;
-  const float w242 = h[2] * w241;
-  const float w243 = w242 / w44;
-  const float w244 = w82 / w44;
-  const float w245 = w244 * w190;
-  const float w246 = w243 - w245;
-  const float w247 = w192 / w44;
-  const float w248 = w83 / w44;
-  const float w249 = w248 * w190;
-  const float w250 = w247 - w249;
-  const float w251 = w85 * w250;
-  const float w252 = w182 + w182;
-  const float w253 = w80 * w252;
-  const float w254 = w84 * w241;
-  const float w255 = w253 + w254;
-  const float w256 = w83 * w255;
-  const float w257 = w251 + w256;
-  const float w258 = w246 - w257;
-  const float w259 = w13 * w258;
-  const float w260 = w212 + w259;
-  const float w261 = w211 - w260;
-  const float w262 = w30 * w192;
-  const float w263 = w45 * w182;
-  const float w264 = w262 + w263;
-  const float w265 = w96 * w264;
-  const float w266 = w215 - w198;
-  const float w267 = w95 * w266;
-  const float w268 = w265 + w267;
-  const float w269 = w261 + w268;
-  const float w270 = w13 * w79;
-  const float w271 = w35 * w74;
-  const float w272 = w270 + w271;
-  const float w273 = h[2] * w79;
-  const float w274 = w273 / w44;
-  const float w275 = w84 * w79;
-  const float w276 = w83 * w275;
-  const float w277 = w274 - w276;
-  const float w278 = w50 * w277;
-  const float w279 = w46 * w74;
-  const float w280 = w13 * w277;
-  const float w281 = w30 * w280;
-  const float w282 = w48 * w79;
-  const float w283 = w281 + w282;
-  const float w284 = w279 - w283;
-  const float w285 = w45 * w284;
-  const float w286 = w278 + w285;
-  const float w287 = w272 - w286;
-  const float w288 = w54 * w79;
-  const float w289 = 0.5f * w288;
-  const float w290 = w287 - w289;
-  const float w291 = w62 * w76;
-  const float w292 = w60 * w79;
-  const float w293 = w279 - w292;
-  const float w294 = w18 * w293;
-  const float w295 = w291 + w294;
-  const float w296 = w24 * w295;
-  const float w297 = w67 * w77;
-  const float w298 = 0.5f * w78;
-  const float w299 = w28 * w298;
-  const float w300 = w19 * w299;
-  const float w301 = w297 - w300;
-  const float w302 = w296 - w301;
-  const float w303 = w24 * w298;
-  const float w304 = h[1] * w303;
-  const float w305 = w302 - w304;
-  const float w306 = h[2] * w305;
-  const float w307 = w306 / w44;
-  const float w308 = w244 * w275;
-  const float w309 = w307 - w308;
-  const float w310 = w277 / w44;
-  const float w311 = w248 * w275;
-  const float w312 = w310 - w311;
-  const float w313 = w85 * w312;
-  const float w314 = w79 + w79;
-  const float w315 = w80 * w314;
-  const float w316 = w84 * w305;
-  const float w317 = w315 + w316;
-  const float w318 = w83 * w317;
-  const float w319 = w313 + w318;
-  const float w320 = w309 - w319;
-  const float w321 = w13 * w320;
-  const float w322 = w290 - w321;
-  const float w323 = w30 * w277;
-  const float w324 = w45 * w79;
-  const float w325 = w323 + w324;
-  const float w326 = w96 * w325;
-  const float w327 = w95 * w280;
-  const float w328 = w326 - w327;
-  const float w329 = w322 + w328;
-  const float w330 = w269 + w329;
-  const float w331 = ref[8];
-  const float w332 = ref[7];
-  const float w333 = w332 + w332;
-  const float w334 = h[0] * w333;
-  const float w335 = w13 * w334;
-  const float w336 = w24 * w335;
-  const float w337 = w331 + w336;
-  const float w338 = h[2] * w337;
-  const float w339 = w338 / w44;
-  const float w340 = w84 * w337;
-  const float w341 = w83 * w340;
-  const float w342 = w339 - w341;
-  const float w343 = w13 * w342;
-  const float w344 = w330 - w343;
-  const float w348 = h[11] * w105;
-  const float w349 = h[12] * w348;
-  const float w350 = w349 * w105;
-  const float w351 = h[13] * w105;
-  const float w352 = h[14] * w351;
-  const float w353 = w352 * w99;
-  const float w354 = w350 - w353;
-  const float w358 = w353 + w350;
-  const float w364 = h[4] * w100;
-  const float w377 = w182 + w79;
-  const float w382 = h[6] * w106;
-  b[0] = w100;
-  b[1] = w354;
-  b[2] = w358;
-  b[3] = w344;
-  b[4] = w364;
-  b[5] = w106;
-  b[6] = w377;
-  b[7] = w382;
-  b[8] = w60;
-  b[9] = w13;
-  b[10] = w21;
-  b[11] = w98;
-  b[12] = w30;
-  xc_adv[0] = w102;
-  xc_adv[1] = w108;
-  xc_adv[2] = w149;
-  xc_adv[3] = w154;
+  const float w210 = w203 - w209;
+  const float w211 = w28 * w210;
+  const float w212 = w199 + w211;
+  const float w213 = w198 + w212;
+  const float w214 = w30 * w213;
+  const float w215 = w55 * w181;
+  const float w216 = w214 - w215;
+  const float w217 = w60 * w178;
+  const float w218 = w59 * w185;
+  const float w219 = w42 - w187;
+  const float w220 = 0.5f * w219;
+  const float w221 = w8 * w220;
+  const float w222 = w218 + w221;
+  const float w223 = w29 * w222;
+  const float w224 = w217 + w223;
+  const float w225 = w216 - w224;
+  const float w226 = w192 + w225;
+  const float w227 = w30 * w220;
+  const float w228 = w59 * w181;
+  const float w229 = w227 - w228;
+  const float w230 = h[1] * w229;
+  const float w231 = w226 + w230;
+  const float w232 = h[2] * w231;
+  const float w233 = w232 / w69;
+  const float w234 = w70 / w69;
+  const float w235 = w74 * w187;
+  const float w236 = w234 * w235;
+  const float w237 = w233 - w236;
+  const float w238 = h[2] * w187;
+  const float w239 = w238 / w69;
+  const float w240 = w73 * w235;
+  const float w241 = w239 - w240;
+  const float w242 = w241 / w69;
+  const float w243 = w73 / w69;
+  const float w244 = w243 * w235;
+  const float w245 = w242 - w244;
+  const float w246 = w75 * w245;
+  const float w247 = w187 + w187;
+  const float w248 = w66 * w247;
+  const float w249 = w74 * w231;
+  const float w250 = w248 + w249;
+  const float w251 = w73 * w250;
+  const float w252 = w246 + w251;
+  const float w253 = w237 - w252;
+  const float w254 = w24 * w253;
+  const float w255 = w191 + w254;
+  const float w256 = w81 * w241;
+  const float w257 = w24 * w241;
+  const float w258 = w72 * w175;
+  const float w259 = w257 + w258;
+  const float w260 = w35 * w259;
+  const float w261 = w79 * w187;
+  const float w262 = w260 + w261;
+  const float w263 = w203 - w262;
+  const float w264 = w72 * w263;
+  const float w265 = w256 + w264;
+  const float w266 = w255 + w265;
+  const float w267 = w190 - w266;
+  const float w268 = w175 + w175;
+  const float w269 = w35 * w268;
+  const float w270 = w85 * w187;
+  const float w271 = w269 + w270;
+  const float w272 = 0.5f * w271;
+  const float w273 = w267 - w272;
+  const float w274 = w35 * w241;
+  const float w275 = w72 * w187;
+  const float w276 = w274 + w275;
+  const float w277 = w95 * w276;
+  const float w278 = w206 - w259;
+  const float w279 = w94 * w278;
+  const float w280 = w277 + w279;
+  const float w281 = w273 + w280;
+  const float w285 = h[11] * w104;
+  const float w286 = h[12] * w285;
+  const float w287 = w286 * w104;
+  const float w288 = h[13] * w104;
+  const float w289 = h[14] * w288;
+  const float w290 = w289 * w98;
+  const float w291 = w287 - w290;
+  const float w295 = w290 + w287;
+  const float w301 = h[4] * w99;
+  const float w318 = h[6] * w105;
+  b[0] = w99;
+  b[1] = w291;
+  b[2] = w295;
+  b[3] = w281;
+  b[4] = w301;
+  b[5] = w105;
+  b[6] = w187;
+  b[7] = w318;
+  b[8] = w51;
+  b[9] = w24;
+  b[10] = w5;
+  b[11] = w97;
+  b[12] = w35;
+  xc_adv[0] = w101;
+  xc_adv[1] = w107;
+  xc_adv[2] = w148;
+  xc_adv[3] = w153;
 }
 
 static void dcl_controller_f32_tail(const float *h, const float *b, const float *xu,
     dcl_controller_f32_law *law) {
   (void)h; (void)b; (void)law; (void)xu;
-  const float w161 = xu[0];
-  const float w162 = h[4] * w161;
-  const float w163 = b[0] + w162;
-  const float w164 = h[8] * w163;
-  const float w165 = dcl_controller_f32_tanh(w164);
-  const float w166 = h[9] * w165;
-  const float w168 = h[10] * w163;
-  const float w169 = w166 + w168;
-  const float w355 = xu[2];
-  const float w356 = b[1] + w355;
-  const float w357 = h[15] * w356;
-  const float w359 = xu[3];
-  const float w360 = b[2] + w359;
-  const float w361 = h[15] * w360;
-  const float w362 = w357 + w361;
-  const float w363 = b[3] + w362;
-  const float w365 = w363 + b[4];
-  const float w366 = w169 + w365;
-  const float w367 = h[16] * w366;
-  const float w369 = xu[1];
-  const float w370 = h[6] * w369;
-  const float w371 = b[5] + w370;
-  const float w372 = h[8] * w371;
-  const float w373 = dcl_controller_f32_tanh(w372);
-  const float w374 = h[9] * w373;
-  const float w375 = h[10] * w371;
-  const float w376 = w374 + w375;
-  const float w378 = h[17] * w356;
-  const float w379 = h[17] * w360;
-  const float w380 = w378 - w379;
-  const float w381 = b[6] - w380;
-  const float w383 = w381 + b[7];
-  const float w384 = w376 + w383;
-  const float w385 = h[18] * w384;
-  const float w386 = w367 - w385;
-  const float w388 = w367 + w385;
-  law->tau[0] = w386;
-  law->tau[1] = w388;
-  law->s[0] = w163;
-  law->s[1] = w371;
+  const float w160 = xu[0];
+  const float w161 = h[4] * w160;
+  const float w162 = b[0] + w161;
+  const float w163 = h[8] * w162;
+  const float w164 = dcl_controller_f32_tanh(w163);
+  const float w165 = h[9] * w164;
+  const float w167 = h[10] * w162;
+  const float w168 = w165 + w167;
+  const float w292 = xu[2];
+  const float w293 = b[1] + w292;
+  const float w294 = h[15] * w293;
+  const float w296 = xu[3];
+  const float w297 = b[2] + w296;
+  const float w298 = h[15] * w297;
+  const float w299 = w294 + w298;
+  const float w300 = b[3] + w299;
+  const float w302 = w300 + b[4];
+  const float w303 = w168 + w302;
+  const float w304 = h[16] * w303;
+  const float w306 = xu[1];
+  const float w307 = h[6] * w306;
+  const float w308 = b[5] + w307;
+  const float w309 = h[8] * w308;
+  const float w310 = dcl_controller_f32_tanh(w309);
+  const float w311 = h[9] * w310;
+  const float w312 = h[10] * w308;
+  const float w313 = w311 + w312;
+  const float w314 = h[17] * w293;
+  const float w315 = h[17] * w297;
+  const float w316 = w314 - w315;
+  const float w317 = b[6] - w316;
+  const float w319 = w317 + b[7];
+  const float w320 = w313 + w319;
+  const float w321 = h[18] * w320;
+  const float w322 = w304 - w321;
+  const float w324 = w304 + w321;
+  law->tau[0] = w322;
+  law->tau[1] = w324;
+  law->s[0] = w162;
+  law->s[1] = w308;
 }
 
 int dcl_controller_f32_init(const float p[DCL_CONTROLLER_F32_N_PARAMS], const float tau_max[2], float dt_max,
@@ -575,73 +535,73 @@ int dcl_controller_f32_init(const float p[DCL_CONTROLLER_F32_N_PARAMS], const fl
   }
   h = cfg->h;
   {
-    const float w17 = p[8];
-    const float w27 = p[9];
+    const float w27 = p[8];
+    const float w33 = p[9];
     const float w38 = p[6];
     const float w39 = w38 + w38;
     const float w40 = p[5];
     const float w41 = w39 * w40;
-    const float w92 = p[7];
-    const float w93 = w92 + w92;
-    const float w111 = p[15];
-    const float w112 = p[3];
-    const float w113 = 1.0f / w112;
-    const float w114 = p[2];
-    const float w115 = w114 / w112;
-    const float w116 = w115 / w112;
-    const float w117 = w116 + w116;
-    const float w118 = w113 / w117;
-    const float w119 = p[1];
-    const float w120 = p[0];
-    const float w121 = p[4];
-    const float w122 = w121 * w121;
-    const float w123 = w120 * w122;
-    const float w124 = w119 - w123;
-    const float w125 = w120 * 0.5f;
-    const float w126 = w121 + w121;
-    const float w127 = w125 * w126;
-    const float w128 = w121 * w127;
-    const float w129 = w124 + w128;
-    const float w130 = w118 * w129;
-    const float w131 = w115 / w117;
-    const float w132 = w131 * w120;
-    const float w133 = w132 * w130;
-    const float w134 = w133 + w133;
-    const float w135 = w130 / w134;
-    const float w136 = w111 * w135;
-    const float w137 = p[12];
-    const float w141 = w132 / w134;
-    const float w142 = w111 * w141;
-    const float w143 = p[13];
-    const float w156 = w135 * w141;
-    const float w157 = w156 + w156;
-    const float w158 = w141 / w157;
-    const float w159 = p[10];
-    const float w160 = p[14];
-    const float w167 = p[11];
-    const float w345 = -w121;
-    const float w346 = w345 + w345;
-    const float w347 = w125 * w346;
-    const float w368 = w135 / w157;
-    h[0] = w17;
-    h[1] = w27;
+    const float w91 = p[7];
+    const float w92 = w91 + w91;
+    const float w110 = p[15];
+    const float w111 = p[3];
+    const float w112 = 1.0f / w111;
+    const float w113 = p[2];
+    const float w114 = w113 / w111;
+    const float w115 = w114 / w111;
+    const float w116 = w115 + w115;
+    const float w117 = w112 / w116;
+    const float w118 = p[1];
+    const float w119 = p[0];
+    const float w120 = p[4];
+    const float w121 = w120 * w120;
+    const float w122 = w119 * w121;
+    const float w123 = w118 - w122;
+    const float w124 = w119 * 0.5f;
+    const float w125 = w120 + w120;
+    const float w126 = w124 * w125;
+    const float w127 = w120 * w126;
+    const float w128 = w123 + w127;
+    const float w129 = w117 * w128;
+    const float w130 = w114 / w116;
+    const float w131 = w130 * w119;
+    const float w132 = w131 * w129;
+    const float w133 = w132 + w132;
+    const float w134 = w129 / w133;
+    const float w135 = w110 * w134;
+    const float w136 = p[12];
+    const float w140 = w131 / w133;
+    const float w141 = w110 * w140;
+    const float w142 = p[13];
+    const float w155 = w134 * w140;
+    const float w156 = w155 + w155;
+    const float w157 = w140 / w156;
+    const float w158 = p[10];
+    const float w159 = p[14];
+    const float w166 = p[11];
+    const float w282 = -w120;
+    const float w283 = w282 + w282;
+    const float w284 = w124 * w283;
+    const float w305 = w134 / w156;
+    h[0] = w27;
+    h[1] = w33;
     h[2] = w41;
-    h[3] = w93;
-    h[4] = w137;
-    h[5] = w136;
-    h[6] = w143;
-    h[7] = w142;
-    h[8] = w160;
-    h[9] = w159;
-    h[10] = w167;
-    h[11] = w347;
-    h[12] = w131;
-    h[13] = w127;
-    h[14] = w118;
-    h[15] = w135;
-    h[16] = w158;
-    h[17] = w141;
-    h[18] = w368;
+    h[3] = w92;
+    h[4] = w136;
+    h[5] = w135;
+    h[6] = w142;
+    h[7] = w141;
+    h[8] = w159;
+    h[9] = w158;
+    h[10] = w166;
+    h[11] = w284;
+    h[12] = w130;
+    h[13] = w126;
+    h[14] = w117;
+    h[15] = w134;
+    h[16] = w157;
+    h[17] = w140;
+    h[18] = w305;
   }
   if (!isfinite(dcl_controller_f32_sum0(cfg->h, 19))) return DCL_CONTROLLER_F32_INVALID_PARAMETER;
   cfg->tau_max[0] = tau_max[0];
@@ -713,11 +673,16 @@ int dcl_controller_f32_reset(dcl_controller_f32_state *state) {
   return DCL_CONTROLLER_F32_OK;
 }
 
+/* 1 when x[0], ..., x[n - 1] are all finite, else 0: the error paths' test, out of line. */
+static DCL_CONTROLLER_F32_COLD int dcl_controller_f32_finite(const float *x, int n) {
+  return isfinite(dcl_controller_f32_sum0(x, n));
+}
+
 /* The status of an input beyond its limits: the first of non-finite, dt, heading,
  * implausible. */
 static DCL_CONTROLLER_F32_COLD int dcl_controller_f32_input_status(const dcl_controller_f32_config *cfg, const dcl_controller_f32_input *in) {
-  if (!isfinite(dcl_controller_f32_sum0(in->q, 3) + dcl_controller_f32_sum0(in->nu, 2) +
-      dcl_controller_f32_sum0(in->ref, DCL_CONTROLLER_F32_N_REF) + in->dt * 0.0f)) {
+  if (!dcl_controller_f32_finite(in->q, 3) || !dcl_controller_f32_finite(in->nu, 2) ||
+      !dcl_controller_f32_finite(in->ref, DCL_CONTROLLER_F32_N_REF) || !dcl_controller_f32_finite(&in->dt, 1)) {
     return DCL_CONTROLLER_F32_NON_FINITE_INPUT;
   }
   if (!(in->dt >= 0.0f) || in->dt > cfg->dt_max) return DCL_CONTROLLER_F32_DT_OUT_OF_RANGE;
@@ -730,7 +695,7 @@ static DCL_CONTROLLER_F32_COLD int dcl_controller_f32_input_status(const dcl_con
 /* The status of a state beyond its bounds: non-finite (the stored state: an input),
  * else out of range. */
 static DCL_CONTROLLER_F32_COLD int dcl_controller_f32_state_status(const float *x, int n, int non_finite) {
-  return isfinite(dcl_controller_f32_sum0(x, n)) ? DCL_CONTROLLER_F32_STATE_OUT_OF_RANGE : non_finite;
+  return dcl_controller_f32_finite(x, n) ? DCL_CONTROLLER_F32_STATE_OUT_OF_RANGE : non_finite;
 }
 
 int dcl_controller_f32_step(const dcl_controller_f32_config *cfg, dcl_controller_f32_state *state,
@@ -749,28 +714,29 @@ int dcl_controller_f32_step(const dcl_controller_f32_config *cfg, dcl_controller
   if (state->tag != 0x52535430u && state->tag != 0x52554E31u) {
     return dcl_controller_f32_fail(out, DCL_CONTROLLER_F32_STATE_NOT_RESET);
   }
-  /* one comparison per input: NaN fails it too (then classified) */
-  if (!(fabsf(in->q[0]) <= cfg->q_max[0]) |
-      !(fabsf(in->q[1]) <= cfg->q_max[1]) |
-      !(fabsf(in->q[2]) <= cfg->q_max[2]) |
-      !(fabsf(in->nu[0]) <= cfg->nu_max[0]) |
-      !(fabsf(in->nu[1]) <= cfg->nu_max[1]) |
-      !(fabsf(in->ref[0]) <= cfg->ref_max[0]) |
-      !(fabsf(in->ref[1]) <= cfg->ref_max[1]) |
-      !(fabsf(in->ref[2]) <= cfg->ref_max[2]) |
-      !(fabsf(in->ref[3]) <= cfg->ref_max[3]) |
-      !(fabsf(in->ref[4]) <= cfg->ref_max[4]) |
-      !(fabsf(in->ref[5]) <= cfg->ref_max[5]) |
-      !(fabsf(in->ref[6]) <= cfg->ref_max[6]) |
-      !(fabsf(in->ref[7]) <= cfg->ref_max[7]) |
-      !(fabsf(in->ref[8]) <= cfg->ref_max[8]) |
+  /* one comparison per input, the first failed one ends the test: NaN fails it too
+   * (then classified) */
+  if (dcl_controller_f32_beyond(&in->q[0], &cfg->q_max[0]) ||
+      dcl_controller_f32_beyond(&in->q[1], &cfg->q_max[1]) ||
+      dcl_controller_f32_beyond(&in->q[2], &cfg->q_max[2]) ||
+      dcl_controller_f32_beyond(&in->nu[0], &cfg->nu_max[0]) ||
+      dcl_controller_f32_beyond(&in->nu[1], &cfg->nu_max[1]) ||
+      dcl_controller_f32_beyond(&in->ref[0], &cfg->ref_max[0]) ||
+      dcl_controller_f32_beyond(&in->ref[1], &cfg->ref_max[1]) ||
+      dcl_controller_f32_beyond(&in->ref[2], &cfg->ref_max[2]) ||
+      dcl_controller_f32_beyond(&in->ref[3], &cfg->ref_max[3]) ||
+      dcl_controller_f32_beyond(&in->ref[4], &cfg->ref_max[4]) ||
+      dcl_controller_f32_beyond(&in->ref[5], &cfg->ref_max[5]) ||
+      dcl_controller_f32_beyond(&in->ref[6], &cfg->ref_max[6]) ||
+      dcl_controller_f32_beyond(&in->ref[7], &cfg->ref_max[7]) ||
+      dcl_controller_f32_beyond(&in->ref[8], &cfg->ref_max[8]) ||
       !(in->dt >= 0.0f && in->dt <= cfg->dt_max)) {
     return dcl_controller_f32_fail(out, dcl_controller_f32_input_status(cfg, in));
   }
-  if (!(fabsf(state->xc[0]) <= cfg->xc_max[0]) |
-      !(fabsf(state->xc[1]) <= cfg->xc_max[1]) |
-      !(fabsf(state->xc[2]) <= cfg->xc_max[2]) |
-      !(fabsf(state->xc[3]) <= cfg->xc_max[3])) {
+  if (dcl_controller_f32_beyond(&state->xc[0], &cfg->xc_max[0]) ||
+      dcl_controller_f32_beyond(&state->xc[1], &cfg->xc_max[1]) ||
+      dcl_controller_f32_beyond(&state->xc[2], &cfg->xc_max[2]) ||
+      dcl_controller_f32_beyond(&state->xc[3], &cfg->xc_max[3])) {
     return dcl_controller_f32_fail(out, dcl_controller_f32_state_status(state->xc, DCL_CONTROLLER_F32_N_STATE, DCL_CONTROLLER_F32_NON_FINITE_INPUT));
   }
   if (!(fabsf(state->theta_e) <= DCL_CONTROLLER_F32_HEADING_MAX)) {
@@ -827,10 +793,10 @@ int dcl_controller_f32_step(const dcl_controller_f32_config *cfg, dcl_controller
   if (!isfinite(dcl_controller_f32_sum0(law.tau, 2) + dcl_controller_f32_sum0(law.q_e, 3) + dcl_controller_f32_sum0(law.nu_c, 2) + dcl_controller_f32_sum0(law.s, 2))) {
     return dcl_controller_f32_fail(out, DCL_CONTROLLER_F32_NUMERICAL_ERROR);
   }
-  if (!(fabsf(xc_adv[0]) <= cfg->xc_max[0]) |
-      !(fabsf(xc_adv[1]) <= cfg->xc_max[1]) |
-      !(fabsf(xc_adv[2]) <= cfg->xc_max[2]) |
-      !(fabsf(xc_adv[3]) <= cfg->xc_max[3])) {
+  if (dcl_controller_f32_beyond(&xc_adv[0], &cfg->xc_max[0]) ||
+      dcl_controller_f32_beyond(&xc_adv[1], &cfg->xc_max[1]) ||
+      dcl_controller_f32_beyond(&xc_adv[2], &cfg->xc_max[2]) ||
+      dcl_controller_f32_beyond(&xc_adv[3], &cfg->xc_max[3])) {
     return dcl_controller_f32_fail(out, dcl_controller_f32_state_status(xc_adv, DCL_CONTROLLER_F32_N_STATE, DCL_CONTROLLER_F32_NUMERICAL_ERROR));
   }
   for (i = 0; i < 2; ++i) {

@@ -11,8 +11,13 @@
 #if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__)
 #error "dcl_controller_f64.c must not be built with -ffast-math or -ffinite-math-only: its guards test NaN and infinity"
 #endif
+/* The reductions round to an integer by adding and subtracting 1.5 2^(mantissa bits):
+ * exact in double arithmetic, undone by reassociation or by evaluation in more precision. */
+#if defined(__ASSOCIATIVE_MATH__) || (defined(FLT_EVAL_METHOD) && FLT_EVAL_METHOD != 0)
+#error "dcl_controller_f64.c must not be built with -fassociative-math, nor where float arithmetic is evaluated in more precision (FLT_EVAL_METHOD != 0): its reductions round by adding 1.5 2^(mantissa bits)"
+#endif
 
-const char dcl_controller_f64_version[] = "dcl_sym 0.1.0 dcl_controller_f64 sha256:a00acc78e87fd1fb";
+const char dcl_controller_f64_version[] = "dcl_sym 0.1.0 dcl_controller_f64 sha256:c9c16fed0a619417";
 
 /* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
  * functions elsewhere). */
@@ -77,6 +82,12 @@ static double dcl_controller_f64_sum0(const double *x, int n) {
   return sum;
 }
 
+/* 1 when |*x| > *limit or *x is NaN, else 0 (a double is two words on a 32-bit core: one
+ * comparison of the FPU). */
+static int dcl_controller_f64_beyond(const double *x, const double *limit) {
+  return !(fabs(*x) <= *limit);
+}
+
 /* 1 when every limit[i] is > 0 and finite (and <= most), else 0 */
 static unsigned dcl_controller_f64_limits_valid(const double *limit, int n, double most) {
   unsigned valid = 1u;
@@ -104,7 +115,9 @@ static uint32_t dcl_controller_f64_checksum(const dcl_controller_f64_config *cfg
       sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2] + w[3];
     }
   }
-  memcpy(w, bytes + 320u, 12u);
+  memcpy(&w[0], bytes + 320u, 4u);
+  memcpy(&w[1], bytes + 324u, 4u);
+  memcpy(&w[2], bytes + 328u, 4u);
   sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2];
   return sum;
 }
@@ -121,11 +134,12 @@ static int dcl_controller_f64_unsealed(const dcl_controller_f64_config *cfg) {
   return DCL_CONTROLLER_F64_OK;
 }
 
-/* x - 2 pi turns n, n the nearest integer to x / (2 pi turns): x reduced to
- * [-turns pi, turns pi], at a cost independent of |x| <= 2 HEADING_MAX. */
+/* x - 2 pi turns n, n the nearest integer to x / (2 pi turns) (ties to even: adding 1.5
+ * 2^(mantissa bits) rounds any |value| below 2^(mantissa bits - 1) to an integer): x
+ * reduced to [-turns pi, turns pi], at a cost independent of |x| <= 3 HEADING_MAX. */
 static double dcl_controller_f64_reduce(double x, double inv_period, double turns) {
-  const double k = x * inv_period;
-  const double n = (double)(long)(k + (k >= 0.0 ? 0.5 : (-0.5))) * turns;
+  const double shifted = x * inv_period + 6755399441055744.0;
+  const double n = (shifted - 6755399441055744.0) * turns;
   return (x - n * 6.2831853069365025) - n * 2.430840202602477e-10;
 }
 
@@ -187,363 +201,299 @@ static void dcl_controller_f64_body(const double *h, const double *q, double the
   (void)b;
   const double w0 = xc[0];
   const double w1 = dt;
-  const double w2 = theta;
-  const double w3 = cos(w2);
-  const double w4 = ref[1];
-  const double w5 = q[1];
-  const double w6 = w4 - w5;
-  const double w7 = w3 * w6;
-  const double w8 = sin(w2);
-  const double w9 = ref[0];
-  const double w10 = q[0];
-  const double w11 = w9 - w10;
-  const double w12 = w8 * w11;
-  const double w13 = w7 - w12;
-  const double w14 = ref[4];
-  const double w15 = ref[3];
-  const double w16 = w15 + w15;
-  const double w18 = w16 * h[0];
-  const double w19 = w18 * w13;
-  const double w20 = theta_r;
-  const double w21 = w20 - w2;
-  const double w23 = w21 * 0.5;
-  const double w24 = cos(w23);
-  const double w25 = w19 * w24;
-  const double w26 = w14 + w25;
-  const double w28 = sin(w23);
-  const double w29 = h[1] * w28;
-  const double w30 = w26 + w29;
-  const double w31 = w13 * w30;
-  const double w33 = w28 + w28;
-  const double w34 = w33 * w28;
-  const double w35 = 1.0 - w34;
-  const double w36 = w35 * w15;
-  const double w37 = w31 + w36;
-  const double w42 = h[2] * w30;
-  const double w43 = w30 * w30;
-  const double w44 = 1.0 + w43;
-  const double w45 = w42 / w44;
-  const double w46 = w33 * w24;
-  const double w47 = w46 * w15;
-  const double w48 = w45 * w13;
-  const double w49 = w48 * w30;
-  const double w50 = w47 - w49;
-  const double w51 = w45 * w50;
-  const double w52 = w37 - w51;
-  const double w54 = w13 + w13;
-  const double w55 = w54 * w30;
-  const double w56 = 0.5 * w55;
-  const double w57 = w52 - w56;
-  const double w58 = w3 * w11;
-  const double w59 = w8 * w6;
-  const double w60 = w58 + w59;
-  const double w61 = w60 * w30;
-  const double w62 = w47 - w61;
-  const double w63 = w18 * w62;
-  const double w64 = w24 * w63;
-  const double w65 = w14 - w30;
-  const double w66 = 0.5 * w65;
-  const double w67 = w28 * w66;
-  const double w68 = w19 * w67;
-  const double w69 = w64 - w68;
-  const double w70 = w24 * w66;
-  const double w71 = h[1] * w70;
-  const double w72 = w69 + w71;
-  const double w73 = ref[6];
-  const double w74 = ref[5];
-  const double w75 = w74 + w74;
-  const double w76 = h[0] * w75;
-  const double w77 = w13 * w76;
+  const double w3 = theta_r;
+  const double w4 = theta;
+  const double w5 = w3 - w4;
+  const double w7 = w5 * 0.5;
+  const double w8 = sin(w7);
+  const double w9 = w8 + w8;
+  const double w10 = w9 * w8;
+  const double w11 = 1.0 - w10;
+  const double w12 = ref[3];
+  const double w13 = w11 * w12;
+  const double w14 = cos(w4);
+  const double w15 = ref[1];
+  const double w16 = q[1];
+  const double w17 = w15 - w16;
+  const double w18 = w14 * w17;
+  const double w19 = sin(w4);
+  const double w20 = ref[0];
+  const double w21 = q[0];
+  const double w22 = w20 - w21;
+  const double w23 = w19 * w22;
+  const double w24 = w18 - w23;
+  const double w25 = ref[4];
+  const double w26 = w12 + w12;
+  const double w28 = w26 * h[0];
+  const double w29 = w28 * w24;
+  const double w30 = cos(w7);
+  const double w31 = w29 * w30;
+  const double w32 = w25 + w31;
+  const double w34 = h[1] * w8;
+  const double w35 = w32 + w34;
+  const double w36 = w24 * w35;
+  const double w37 = w13 + w36;
+  const double w42 = ref[6];
+  const double w43 = ref[5];
+  const double w44 = w43 + w43;
+  const double w45 = h[0] * w44;
+  const double w46 = w24 * w45;
+  const double w47 = w9 * w30;
+  const double w48 = w47 * w12;
+  const double w49 = w14 * w22;
+  const double w50 = w19 * w17;
+  const double w51 = w49 + w50;
+  const double w52 = w51 * w35;
+  const double w53 = w48 - w52;
+  const double w54 = w28 * w53;
+  const double w55 = w46 + w54;
+  const double w56 = w30 * w55;
+  const double w58 = w25 - w35;
+  const double w59 = 0.5 * w58;
+  const double w60 = w8 * w59;
+  const double w61 = w29 * w60;
+  const double w62 = w56 - w61;
+  const double w63 = w42 + w62;
+  const double w64 = w30 * w59;
+  const double w65 = h[1] * w64;
+  const double w66 = w63 + w65;
+  const double w67 = h[2] * w66;
+  const double w68 = w35 * w35;
+  const double w69 = 1.0 + w68;
+  const double w70 = w67 / w69;
+  const double w71 = h[2] * w35;
+  const double w72 = w71 / w69;
+  const double w73 = w72 / w69;
+  const double w74 = w35 + w35;
+  const double w75 = w74 * w66;
+  const double w76 = w73 * w75;
+  const double w77 = w70 - w76;
   const double w78 = w24 * w77;
-  const double w79 = w73 + w78;
-  const double w80 = w72 + w79;
-  const double w81 = h[2] * w80;
-  const double w82 = w81 / w44;
-  const double w83 = w45 / w44;
-  const double w84 = w30 + w30;
-  const double w85 = w84 * w80;
-  const double w86 = w83 * w85;
-  const double w87 = w82 - w86;
-  const double w88 = w13 * w87;
-  const double w89 = w57 - w88;
-  const double w90 = w45 * w30;
-  const double w91 = w90 + w90;
-  const double w94 = w91 + h[3];
-  const double w95 = w94 * 0.5;
-  const double w96 = w60 - w48;
-  const double w97 = w95 * w96;
-  const double w98 = w89 + w97;
-  const double w99 = nu[0];
-  const double w100 = w98 - w99;
-  const double w101 = w1 * w100;
-  const double w102 = w0 + w101;
-  const double w104 = xc[1];
-  const double w105 = nu[1];
-  const double w106 = w30 - w105;
-  const double w107 = w1 * w106;
-  const double w108 = w104 + w107;
-  const double w110 = xc[2];
-  const double w138 = h[4] * w0;
-  const double w139 = w100 + w138;
-  const double w140 = h[5] * w139;
-  const double w144 = h[6] * w104;
-  const double w145 = w106 + w144;
-  const double w146 = h[7] * w145;
-  const double w147 = w140 - w146;
-  const double w148 = w1 * w147;
-  const double w149 = w110 + w148;
-  const double w151 = xc[3];
-  const double w152 = w140 + w146;
-  const double w153 = w1 * w152;
-  const double w154 = w151 + w153;
-  const double w170 = w60 * w105;
-  const double w171 = w47 - w170;
-  const double w172 = w30 * w171;
-  const double w173 = w18 * w171;
-  const double w174 = w24 * w173;
-  const double w175 = w14 - w105;
-  const double w176 = 0.5 * w175;
-  const double w177 = w28 * w176;
-  const double w178 = w19 * w177;
-  const double w179 = w174 - w178;
-  const double w180 = w24 * w176;
-  const double w181 = h[1] * w180;
-  const double w182 = w179 + w181;
-  const double w183 = w13 * w182;
-  const double w184 = w172 + w183;
-  const double w185 = w46 * w175;
-  const double w186 = w15 * w185;
-  const double w187 = w184 - w186;
-  const double w188 = h[2] * w182;
-  const double w189 = w188 / w44;
-  const double w190 = w84 * w182;
-  const double w191 = w83 * w190;
-  const double w192 = w189 - w191;
-  const double w193 = w50 * w192;
-  const double w194 = w35 * w175;
-  const double w195 = w15 * w194;
-  const double w196 = w13 * w192;
-  const double w197 = w45 * w171;
-  const double w198 = w196 + w197;
-  const double w199 = w30 * w198;
-  const double w200 = w48 * w182;
-  const double w201 = w199 + w200;
-  const double w202 = w195 - w201;
-  const double w203 = w45 * w202;
-  const double w204 = w193 + w203;
-  const double w205 = w187 - w204;
-  const double w206 = w171 + w171;
-  const double w207 = w30 * w206;
-  const double w208 = w54 * w182;
+  const double w79 = w72 * w24;
+  const double w80 = w79 * w35;
+  const double w81 = w48 - w80;
+  const double w82 = w72 * w81;
+  const double w83 = w78 + w82;
+  const double w84 = w37 - w83;
+  const double w85 = w24 + w24;
+  const double w86 = w85 * w35;
+  const double w87 = 0.5 * w86;
+  const double w88 = w84 - w87;
+  const double w89 = w72 * w35;
+  const double w90 = w89 + w89;
+  const double w93 = w90 + h[3];
+  const double w94 = w93 * 0.5;
+  const double w95 = w51 - w79;
+  const double w96 = w94 * w95;
+  const double w97 = w88 + w96;
+  const double w98 = nu[0];
+  const double w99 = w97 - w98;
+  const double w100 = w1 * w99;
+  const double w101 = w0 + w100;
+  const double w103 = xc[1];
+  const double w104 = nu[1];
+  const double w105 = w35 - w104;
+  const double w106 = w1 * w105;
+  const double w107 = w103 + w106;
+  const double w109 = xc[2];
+  const double w137 = h[4] * w0;
+  const double w138 = w99 + w137;
+  const double w139 = h[5] * w138;
+  const double w143 = h[6] * w103;
+  const double w144 = w105 + w143;
+  const double w145 = h[7] * w144;
+  const double w146 = w139 - w145;
+  const double w147 = w1 * w146;
+  const double w148 = w109 + w147;
+  const double w150 = xc[3];
+  const double w151 = w139 + w145;
+  const double w152 = w1 * w151;
+  const double w153 = w150 + w152;
+  const double w169 = w11 * w43;
+  const double w170 = w25 - w104;
+  const double w171 = w47 * w170;
+  const double w172 = w12 * w171;
+  const double w173 = w169 - w172;
+  const double w174 = w51 * w104;
+  const double w175 = w48 - w174;
+  const double w176 = w35 * w175;
+  const double w177 = w28 * w175;
+  const double w178 = w46 + w177;
+  const double w179 = w30 * w178;
+  const double w180 = 0.5 * w170;
+  const double w181 = w8 * w180;
+  const double w182 = w29 * w181;
+  const double w183 = w179 - w182;
+  const double w184 = w42 + w183;
+  const double w185 = w30 * w180;
+  const double w186 = h[1] * w185;
+  const double w187 = w184 + w186;
+  const double w188 = w24 * w187;
+  const double w189 = w176 + w188;
+  const double w190 = w173 + w189;
+  const double w191 = w77 * w175;
+  const double w192 = ref[8];
+  const double w193 = w45 * w175;
+  const double w194 = ref[7];
+  const double w195 = w194 + w194;
+  const double w196 = h[0] * w195;
+  const double w197 = w24 * w196;
+  const double w198 = w193 + w197;
+  const double w199 = w53 * w45;
+  const double w200 = w11 * w170;
+  const double w201 = w12 * w200;
+  const double w202 = w47 * w43;
+  const double w203 = w201 + w202;
+  const double w204 = w13 - w98;
+  const double w205 = w24 * w104;
+  const double w206 = w204 + w205;
+  const double w207 = w35 * w206;
+  const double w208 = w51 * w187;
   const double w209 = w207 + w208;
-  const double w210 = 0.5 * w209;
-  const double w211 = w205 - w210;
-  const double w212 = w87 * w171;
-  const double w213 = w13 * w105;
-  const double w214 = w213 - w99;
-  const double w215 = w214 + w36;
-  const double w216 = w30 * w215;
-  const double w217 = w60 * w182;
-  const double w218 = w216 + w217;
-  const double w219 = w195 - w218;
-  const double w220 = w18 * w219;
-  const double w221 = w24 * w220;
-  const double w222 = w63 * w177;
-  const double w223 = w221 - w222;
-  const double w224 = w67 * w173;
-  const double w225 = w66 * w180;
-  const double w226 = 0.5 * w182;
-  const double w227 = w28 * w226;
-  const double w228 = w225 - w227;
-  const double w229 = w19 * w228;
-  const double w230 = w224 + w229;
-  const double w231 = w223 - w230;
-  const double w232 = w66 * w177;
-  const double w233 = w24 * w226;
-  const double w234 = w232 + w233;
-  const double w235 = h[1] * w234;
-  const double w236 = w231 - w235;
-  const double w237 = w76 * w171;
-  const double w238 = w24 * w237;
-  const double w239 = w77 * w177;
-  const double w240 = w238 - w239;
-  const double w241 = w236 + w240;
-  const double w242 = h[2] * w241;
-  const double w243 = w242 / w44;
-  const double w244 = w82 / w44;
-  const double w245 = w244 * w190;
-  const double w246 = w243 - w245;
-  const double w247 = w192 / w44;
-  const double w248 = w83 / w44;
-  const double w249 = w248 * w190;
-  const double w250 = w247 - w249;
-  const double w251 = w85 * w250;
-  const double w252 = w182 + w182;
-  const double w253 = w80 * w252;
-  const double w254 = w84 * w241;
-  const double w255 = w253 + w254;
-  const double w256 = w83 * w255;
-  const double w257 = w251 + w256;
-  const double w258 = w246 - w257;
-  const double w259 = w13 * w258;
-  const double w260 = w212 + w259;
-  const double w261 = w211 - w260;
-  const double w262 = w30 * w192;
-  const double w263 = w45 * w182;
-  const double w264 = w262 + w263;
-  const double w265 = w96 * w264;
-  const double w266 = w215 - w198;
-  const double w267 = w95 * w266;
-  const double w268 = w265 + w267;
-  const double w269 = w261 + w268;
-  const double w270 = w13 * w79;
-  const double w271 = w35 * w74;
-  const double w272 = w270 + w271;
-  const double w273 = h[2] * w79;
-  const double w274 = w273 / w44;
-  const double w275 = w84 * w79;
-  const double w276 = w83 * w275;
-  const double w277 = w274 - w276;
-  const double w278 = w50 * w277;
-  const double w279 = w46 * w74;
-  const double w280 = w13 * w277;
-  const double w281 = w30 * w280;
-  const double w282 = w48 * w79;
-  const double w283 = w281 + w282;
-  const double w284 = w279 - w283;
-  const double w285 = w45 * w284;
-  const double w286 = w278 + w285;
-  const double w287 = w272 - w286;
-  const double w288 = w54 * w79;
-  const double w289 = 0.5 * w288;
-  const double w290 = w287 - w289;
-  const double w291 = w62 * w76;
-  const double w292 = w60 * w79;
-  const double w293 = w279 - w292;
-  const double w294 = w18 * w293;
-  const double w295 = w291 + w294;
-  const double w296 = w24 * w295;
-  const double w297 = w67 * w77;
-  const double w298 = 0.5 * w78;
-  const double w299 = w28 * w298;
-  const double w300 = w19 * w299;
-  const double w301 = w297 - w300;
-  const double w302 = w296 - w301;
-  const double w303 = w24 * w298;
-  const double w304 = h[1] * w303;
-  const double w305 = w302 - w304;
-  const double w306 = h[2] * w305;
-  const double w307 = w306 / w44;
-  const double w308 = w244 * w275;
-  const double w309 = w307 - w308;
-  const double w310 = w277 / w44;
-  const double w311 = w248 * w275;
-  const double w312 = w310 - w311;
-  const double w313 = w85 * w312;
-  const double w314 = w79 + w79;
-  const double w315 = w80 * w314;
-  const double w316 = w84 * w305;
-  const double w317 = w315 + w316;
-  const double w318 = w83 * w317;
-  const double w319 = w313 + w318;
-  const double w320 = w309 - w319;
-  const double w321 = w13 * w320;
-  const double w322 = w290 - w321;
-  const double w323 = w30 * w277;
-  const double w324 = w45 * w79;
-  const double w325 = w323 + w324;
-  const double w326 = w96 * w325;
-  const double w327 = w95 * w280;
-  const double w328 = w326 - w327;
-  const double w329 = w322 + w328;
-  const double w330 = w269 + w329;
-  const double w331 = ref[8];
-  const double w332 = ref[7];
-  const double w333 = w332 + w332;
-  const double w334 = h[0] * w333;
-  const double w335 = w13 * w334;
-  const double w336 = w24 * w335;
-  const double w337 = w331 + w336;
-  const double w338 = h[2] * w337;
-  const double w339 = w338 / w44;
-  const double w340 = w84 * w337;
-  const double w341 = w83 * w340;
-  const double w342 = w339 - w341;
-  const double w343 = w13 * w342;
-  const double w344 = w330 - w343;
-  const double w348 = h[11] * w105;
-  const double w349 = h[12] * w348;
-  const double w350 = w349 * w105;
-  const double w351 = h[13] * w105;
-  const double w352 = h[14] * w351;
-  const double w353 = w352 * w99;
-  const double w354 = w350 - w353;
-  const double w358 = w353 + w350;
-  const double w364 = h[4] * w100;
-  const double w377 = w182 + w79;
-  const double w382 = h[6] * w106;
-  b[0] = w100;
-  b[1] = w354;
-  b[2] = w358;
-  b[3] = w344;
-  b[4] = w364;
-  b[5] = w106;
-  b[6] = w377;
-  b[7] = w382;
-  b[8] = w60;
-  b[9] = w13;
-  b[10] = w21;
-  b[11] = w98;
-  b[12] = w30;
-  xc_adv[0] = w102;
-  xc_adv[1] = w108;
-  xc_adv[2] = w149;
-  xc_adv[3] = w154;
+  const double w210 = w203 - w209;
+  const double w211 = w28 * w210;
+  const double w212 = w199 + w211;
+  const double w213 = w198 + w212;
+  const double w214 = w30 * w213;
+  const double w215 = w55 * w181;
+  const double w216 = w214 - w215;
+  const double w217 = w60 * w178;
+  const double w218 = w59 * w185;
+  const double w219 = w42 - w187;
+  const double w220 = 0.5 * w219;
+  const double w221 = w8 * w220;
+  const double w222 = w218 + w221;
+  const double w223 = w29 * w222;
+  const double w224 = w217 + w223;
+  const double w225 = w216 - w224;
+  const double w226 = w192 + w225;
+  const double w227 = w30 * w220;
+  const double w228 = w59 * w181;
+  const double w229 = w227 - w228;
+  const double w230 = h[1] * w229;
+  const double w231 = w226 + w230;
+  const double w232 = h[2] * w231;
+  const double w233 = w232 / w69;
+  const double w234 = w70 / w69;
+  const double w235 = w74 * w187;
+  const double w236 = w234 * w235;
+  const double w237 = w233 - w236;
+  const double w238 = h[2] * w187;
+  const double w239 = w238 / w69;
+  const double w240 = w73 * w235;
+  const double w241 = w239 - w240;
+  const double w242 = w241 / w69;
+  const double w243 = w73 / w69;
+  const double w244 = w243 * w235;
+  const double w245 = w242 - w244;
+  const double w246 = w75 * w245;
+  const double w247 = w187 + w187;
+  const double w248 = w66 * w247;
+  const double w249 = w74 * w231;
+  const double w250 = w248 + w249;
+  const double w251 = w73 * w250;
+  const double w252 = w246 + w251;
+  const double w253 = w237 - w252;
+  const double w254 = w24 * w253;
+  const double w255 = w191 + w254;
+  const double w256 = w81 * w241;
+  const double w257 = w24 * w241;
+  const double w258 = w72 * w175;
+  const double w259 = w257 + w258;
+  const double w260 = w35 * w259;
+  const double w261 = w79 * w187;
+  const double w262 = w260 + w261;
+  const double w263 = w203 - w262;
+  const double w264 = w72 * w263;
+  const double w265 = w256 + w264;
+  const double w266 = w255 + w265;
+  const double w267 = w190 - w266;
+  const double w268 = w175 + w175;
+  const double w269 = w35 * w268;
+  const double w270 = w85 * w187;
+  const double w271 = w269 + w270;
+  const double w272 = 0.5 * w271;
+  const double w273 = w267 - w272;
+  const double w274 = w35 * w241;
+  const double w275 = w72 * w187;
+  const double w276 = w274 + w275;
+  const double w277 = w95 * w276;
+  const double w278 = w206 - w259;
+  const double w279 = w94 * w278;
+  const double w280 = w277 + w279;
+  const double w281 = w273 + w280;
+  const double w285 = h[11] * w104;
+  const double w286 = h[12] * w285;
+  const double w287 = w286 * w104;
+  const double w288 = h[13] * w104;
+  const double w289 = h[14] * w288;
+  const double w290 = w289 * w98;
+  const double w291 = w287 - w290;
+  const double w295 = w290 + w287;
+  const double w301 = h[4] * w99;
+  const double w318 = h[6] * w105;
+  b[0] = w99;
+  b[1] = w291;
+  b[2] = w295;
+  b[3] = w281;
+  b[4] = w301;
+  b[5] = w105;
+  b[6] = w187;
+  b[7] = w318;
+  b[8] = w51;
+  b[9] = w24;
+  b[10] = w5;
+  b[11] = w97;
+  b[12] = w35;
+  xc_adv[0] = w101;
+  xc_adv[1] = w107;
+  xc_adv[2] = w148;
+  xc_adv[3] = w153;
 }
 
 static void dcl_controller_f64_tail(const double *h, const double *b, const double *xu,
     dcl_controller_f64_law *law) {
   (void)h; (void)b; (void)law; (void)xu;
-  const double w161 = xu[0];
-  const double w162 = h[4] * w161;
-  const double w163 = b[0] + w162;
-  const double w164 = h[8] * w163;
-  const double w165 = dcl_controller_f64_tanh(w164);
-  const double w166 = h[9] * w165;
-  const double w168 = h[10] * w163;
-  const double w169 = w166 + w168;
-  const double w355 = xu[2];
-  const double w356 = b[1] + w355;
-  const double w357 = h[15] * w356;
-  const double w359 = xu[3];
-  const double w360 = b[2] + w359;
-  const double w361 = h[15] * w360;
-  const double w362 = w357 + w361;
-  const double w363 = b[3] + w362;
-  const double w365 = w363 + b[4];
-  const double w366 = w169 + w365;
-  const double w367 = h[16] * w366;
-  const double w369 = xu[1];
-  const double w370 = h[6] * w369;
-  const double w371 = b[5] + w370;
-  const double w372 = h[8] * w371;
-  const double w373 = dcl_controller_f64_tanh(w372);
-  const double w374 = h[9] * w373;
-  const double w375 = h[10] * w371;
-  const double w376 = w374 + w375;
-  const double w378 = h[17] * w356;
-  const double w379 = h[17] * w360;
-  const double w380 = w378 - w379;
-  const double w381 = b[6] - w380;
-  const double w383 = w381 + b[7];
-  const double w384 = w376 + w383;
-  const double w385 = h[18] * w384;
-  const double w386 = w367 - w385;
-  const double w388 = w367 + w385;
-  law->tau[0] = w386;
-  law->tau[1] = w388;
-  law->s[0] = w163;
-  law->s[1] = w371;
+  const double w160 = xu[0];
+  const double w161 = h[4] * w160;
+  const double w162 = b[0] + w161;
+  const double w163 = h[8] * w162;
+  const double w164 = dcl_controller_f64_tanh(w163);
+  const double w165 = h[9] * w164;
+  const double w167 = h[10] * w162;
+  const double w168 = w165 + w167;
+  const double w292 = xu[2];
+  const double w293 = b[1] + w292;
+  const double w294 = h[15] * w293;
+  const double w296 = xu[3];
+  const double w297 = b[2] + w296;
+  const double w298 = h[15] * w297;
+  const double w299 = w294 + w298;
+  const double w300 = b[3] + w299;
+  const double w302 = w300 + b[4];
+  const double w303 = w168 + w302;
+  const double w304 = h[16] * w303;
+  const double w306 = xu[1];
+  const double w307 = h[6] * w306;
+  const double w308 = b[5] + w307;
+  const double w309 = h[8] * w308;
+  const double w310 = dcl_controller_f64_tanh(w309);
+  const double w311 = h[9] * w310;
+  const double w312 = h[10] * w308;
+  const double w313 = w311 + w312;
+  const double w314 = h[17] * w293;
+  const double w315 = h[17] * w297;
+  const double w316 = w314 - w315;
+  const double w317 = b[6] - w316;
+  const double w319 = w317 + b[7];
+  const double w320 = w313 + w319;
+  const double w321 = h[18] * w320;
+  const double w322 = w304 - w321;
+  const double w324 = w304 + w321;
+  law->tau[0] = w322;
+  law->tau[1] = w324;
+  law->s[0] = w162;
+  law->s[1] = w308;
 }
 
 int dcl_controller_f64_init(const double p[DCL_CONTROLLER_F64_N_PARAMS], const double tau_max[2], double dt_max,
@@ -568,73 +518,73 @@ int dcl_controller_f64_init(const double p[DCL_CONTROLLER_F64_N_PARAMS], const d
   }
   h = cfg->h;
   {
-    const double w17 = p[8];
-    const double w27 = p[9];
+    const double w27 = p[8];
+    const double w33 = p[9];
     const double w38 = p[6];
     const double w39 = w38 + w38;
     const double w40 = p[5];
     const double w41 = w39 * w40;
-    const double w92 = p[7];
-    const double w93 = w92 + w92;
-    const double w111 = p[15];
-    const double w112 = p[3];
-    const double w113 = 1.0 / w112;
-    const double w114 = p[2];
-    const double w115 = w114 / w112;
-    const double w116 = w115 / w112;
-    const double w117 = w116 + w116;
-    const double w118 = w113 / w117;
-    const double w119 = p[1];
-    const double w120 = p[0];
-    const double w121 = p[4];
-    const double w122 = w121 * w121;
-    const double w123 = w120 * w122;
-    const double w124 = w119 - w123;
-    const double w125 = w120 * 0.5;
-    const double w126 = w121 + w121;
-    const double w127 = w125 * w126;
-    const double w128 = w121 * w127;
-    const double w129 = w124 + w128;
-    const double w130 = w118 * w129;
-    const double w131 = w115 / w117;
-    const double w132 = w131 * w120;
-    const double w133 = w132 * w130;
-    const double w134 = w133 + w133;
-    const double w135 = w130 / w134;
-    const double w136 = w111 * w135;
-    const double w137 = p[12];
-    const double w141 = w132 / w134;
-    const double w142 = w111 * w141;
-    const double w143 = p[13];
-    const double w156 = w135 * w141;
-    const double w157 = w156 + w156;
-    const double w158 = w141 / w157;
-    const double w159 = p[10];
-    const double w160 = p[14];
-    const double w167 = p[11];
-    const double w345 = -w121;
-    const double w346 = w345 + w345;
-    const double w347 = w125 * w346;
-    const double w368 = w135 / w157;
-    h[0] = w17;
-    h[1] = w27;
+    const double w91 = p[7];
+    const double w92 = w91 + w91;
+    const double w110 = p[15];
+    const double w111 = p[3];
+    const double w112 = 1.0 / w111;
+    const double w113 = p[2];
+    const double w114 = w113 / w111;
+    const double w115 = w114 / w111;
+    const double w116 = w115 + w115;
+    const double w117 = w112 / w116;
+    const double w118 = p[1];
+    const double w119 = p[0];
+    const double w120 = p[4];
+    const double w121 = w120 * w120;
+    const double w122 = w119 * w121;
+    const double w123 = w118 - w122;
+    const double w124 = w119 * 0.5;
+    const double w125 = w120 + w120;
+    const double w126 = w124 * w125;
+    const double w127 = w120 * w126;
+    const double w128 = w123 + w127;
+    const double w129 = w117 * w128;
+    const double w130 = w114 / w116;
+    const double w131 = w130 * w119;
+    const double w132 = w131 * w129;
+    const double w133 = w132 + w132;
+    const double w134 = w129 / w133;
+    const double w135 = w110 * w134;
+    const double w136 = p[12];
+    const double w140 = w131 / w133;
+    const double w141 = w110 * w140;
+    const double w142 = p[13];
+    const double w155 = w134 * w140;
+    const double w156 = w155 + w155;
+    const double w157 = w140 / w156;
+    const double w158 = p[10];
+    const double w159 = p[14];
+    const double w166 = p[11];
+    const double w282 = -w120;
+    const double w283 = w282 + w282;
+    const double w284 = w124 * w283;
+    const double w305 = w134 / w156;
+    h[0] = w27;
+    h[1] = w33;
     h[2] = w41;
-    h[3] = w93;
-    h[4] = w137;
-    h[5] = w136;
-    h[6] = w143;
-    h[7] = w142;
-    h[8] = w160;
-    h[9] = w159;
-    h[10] = w167;
-    h[11] = w347;
-    h[12] = w131;
-    h[13] = w127;
-    h[14] = w118;
-    h[15] = w135;
-    h[16] = w158;
-    h[17] = w141;
-    h[18] = w368;
+    h[3] = w92;
+    h[4] = w136;
+    h[5] = w135;
+    h[6] = w142;
+    h[7] = w141;
+    h[8] = w159;
+    h[9] = w158;
+    h[10] = w166;
+    h[11] = w284;
+    h[12] = w130;
+    h[13] = w126;
+    h[14] = w117;
+    h[15] = w134;
+    h[16] = w157;
+    h[17] = w140;
+    h[18] = w305;
   }
   if (!isfinite(dcl_controller_f64_sum0(cfg->h, 19))) return DCL_CONTROLLER_F64_INVALID_PARAMETER;
   cfg->tau_max[0] = tau_max[0];
@@ -706,11 +656,16 @@ int dcl_controller_f64_reset(dcl_controller_f64_state *state) {
   return DCL_CONTROLLER_F64_OK;
 }
 
+/* 1 when x[0], ..., x[n - 1] are all finite, else 0: the error paths' test, out of line. */
+static DCL_CONTROLLER_F64_COLD int dcl_controller_f64_finite(const double *x, int n) {
+  return isfinite(dcl_controller_f64_sum0(x, n));
+}
+
 /* The status of an input beyond its limits: the first of non-finite, dt, heading,
  * implausible. */
 static DCL_CONTROLLER_F64_COLD int dcl_controller_f64_input_status(const dcl_controller_f64_config *cfg, const dcl_controller_f64_input *in) {
-  if (!isfinite(dcl_controller_f64_sum0(in->q, 3) + dcl_controller_f64_sum0(in->nu, 2) +
-      dcl_controller_f64_sum0(in->ref, DCL_CONTROLLER_F64_N_REF) + in->dt * 0.0)) {
+  if (!dcl_controller_f64_finite(in->q, 3) || !dcl_controller_f64_finite(in->nu, 2) ||
+      !dcl_controller_f64_finite(in->ref, DCL_CONTROLLER_F64_N_REF) || !dcl_controller_f64_finite(&in->dt, 1)) {
     return DCL_CONTROLLER_F64_NON_FINITE_INPUT;
   }
   if (!(in->dt >= 0.0) || in->dt > cfg->dt_max) return DCL_CONTROLLER_F64_DT_OUT_OF_RANGE;
@@ -723,7 +678,7 @@ static DCL_CONTROLLER_F64_COLD int dcl_controller_f64_input_status(const dcl_con
 /* The status of a state beyond its bounds: non-finite (the stored state: an input),
  * else out of range. */
 static DCL_CONTROLLER_F64_COLD int dcl_controller_f64_state_status(const double *x, int n, int non_finite) {
-  return isfinite(dcl_controller_f64_sum0(x, n)) ? DCL_CONTROLLER_F64_STATE_OUT_OF_RANGE : non_finite;
+  return dcl_controller_f64_finite(x, n) ? DCL_CONTROLLER_F64_STATE_OUT_OF_RANGE : non_finite;
 }
 
 int dcl_controller_f64_step(const dcl_controller_f64_config *cfg, dcl_controller_f64_state *state,
@@ -742,28 +697,29 @@ int dcl_controller_f64_step(const dcl_controller_f64_config *cfg, dcl_controller
   if (state->tag != 0x52535430u && state->tag != 0x52554E31u) {
     return dcl_controller_f64_fail(out, DCL_CONTROLLER_F64_STATE_NOT_RESET);
   }
-  /* one comparison per input: NaN fails it too (then classified) */
-  if (!(fabs(in->q[0]) <= cfg->q_max[0]) |
-      !(fabs(in->q[1]) <= cfg->q_max[1]) |
-      !(fabs(in->q[2]) <= cfg->q_max[2]) |
-      !(fabs(in->nu[0]) <= cfg->nu_max[0]) |
-      !(fabs(in->nu[1]) <= cfg->nu_max[1]) |
-      !(fabs(in->ref[0]) <= cfg->ref_max[0]) |
-      !(fabs(in->ref[1]) <= cfg->ref_max[1]) |
-      !(fabs(in->ref[2]) <= cfg->ref_max[2]) |
-      !(fabs(in->ref[3]) <= cfg->ref_max[3]) |
-      !(fabs(in->ref[4]) <= cfg->ref_max[4]) |
-      !(fabs(in->ref[5]) <= cfg->ref_max[5]) |
-      !(fabs(in->ref[6]) <= cfg->ref_max[6]) |
-      !(fabs(in->ref[7]) <= cfg->ref_max[7]) |
-      !(fabs(in->ref[8]) <= cfg->ref_max[8]) |
+  /* one comparison per input, the first failed one ends the test: NaN fails it too
+   * (then classified) */
+  if (dcl_controller_f64_beyond(&in->q[0], &cfg->q_max[0]) ||
+      dcl_controller_f64_beyond(&in->q[1], &cfg->q_max[1]) ||
+      dcl_controller_f64_beyond(&in->q[2], &cfg->q_max[2]) ||
+      dcl_controller_f64_beyond(&in->nu[0], &cfg->nu_max[0]) ||
+      dcl_controller_f64_beyond(&in->nu[1], &cfg->nu_max[1]) ||
+      dcl_controller_f64_beyond(&in->ref[0], &cfg->ref_max[0]) ||
+      dcl_controller_f64_beyond(&in->ref[1], &cfg->ref_max[1]) ||
+      dcl_controller_f64_beyond(&in->ref[2], &cfg->ref_max[2]) ||
+      dcl_controller_f64_beyond(&in->ref[3], &cfg->ref_max[3]) ||
+      dcl_controller_f64_beyond(&in->ref[4], &cfg->ref_max[4]) ||
+      dcl_controller_f64_beyond(&in->ref[5], &cfg->ref_max[5]) ||
+      dcl_controller_f64_beyond(&in->ref[6], &cfg->ref_max[6]) ||
+      dcl_controller_f64_beyond(&in->ref[7], &cfg->ref_max[7]) ||
+      dcl_controller_f64_beyond(&in->ref[8], &cfg->ref_max[8]) ||
       !(in->dt >= 0.0 && in->dt <= cfg->dt_max)) {
     return dcl_controller_f64_fail(out, dcl_controller_f64_input_status(cfg, in));
   }
-  if (!(fabs(state->xc[0]) <= cfg->xc_max[0]) |
-      !(fabs(state->xc[1]) <= cfg->xc_max[1]) |
-      !(fabs(state->xc[2]) <= cfg->xc_max[2]) |
-      !(fabs(state->xc[3]) <= cfg->xc_max[3])) {
+  if (dcl_controller_f64_beyond(&state->xc[0], &cfg->xc_max[0]) ||
+      dcl_controller_f64_beyond(&state->xc[1], &cfg->xc_max[1]) ||
+      dcl_controller_f64_beyond(&state->xc[2], &cfg->xc_max[2]) ||
+      dcl_controller_f64_beyond(&state->xc[3], &cfg->xc_max[3])) {
     return dcl_controller_f64_fail(out, dcl_controller_f64_state_status(state->xc, DCL_CONTROLLER_F64_N_STATE, DCL_CONTROLLER_F64_NON_FINITE_INPUT));
   }
   if (!(fabs(state->theta_e) <= DCL_CONTROLLER_F64_HEADING_MAX)) {
@@ -820,10 +776,10 @@ int dcl_controller_f64_step(const dcl_controller_f64_config *cfg, dcl_controller
   if (!isfinite(dcl_controller_f64_sum0(law.tau, 2) + dcl_controller_f64_sum0(law.q_e, 3) + dcl_controller_f64_sum0(law.nu_c, 2) + dcl_controller_f64_sum0(law.s, 2))) {
     return dcl_controller_f64_fail(out, DCL_CONTROLLER_F64_NUMERICAL_ERROR);
   }
-  if (!(fabs(xc_adv[0]) <= cfg->xc_max[0]) |
-      !(fabs(xc_adv[1]) <= cfg->xc_max[1]) |
-      !(fabs(xc_adv[2]) <= cfg->xc_max[2]) |
-      !(fabs(xc_adv[3]) <= cfg->xc_max[3])) {
+  if (dcl_controller_f64_beyond(&xc_adv[0], &cfg->xc_max[0]) ||
+      dcl_controller_f64_beyond(&xc_adv[1], &cfg->xc_max[1]) ||
+      dcl_controller_f64_beyond(&xc_adv[2], &cfg->xc_max[2]) ||
+      dcl_controller_f64_beyond(&xc_adv[3], &cfg->xc_max[3])) {
     return dcl_controller_f64_fail(out, dcl_controller_f64_state_status(xc_adv, DCL_CONTROLLER_F64_N_STATE, DCL_CONTROLLER_F64_NUMERICAL_ERROR));
   }
   for (i = 0; i < 2; ++i) {

@@ -11,8 +11,13 @@
 #if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__)
 #error "dcl_deluca_ct_f32.c must not be built with -ffast-math or -ffinite-math-only: its guards test NaN and infinity"
 #endif
+/* The reductions round to an integer by adding and subtracting 1.5 2^(mantissa bits):
+ * exact in float arithmetic, undone by reassociation or by evaluation in more precision. */
+#if defined(__ASSOCIATIVE_MATH__) || (defined(FLT_EVAL_METHOD) && FLT_EVAL_METHOD != 0)
+#error "dcl_deluca_ct_f32.c must not be built with -fassociative-math, nor where float arithmetic is evaluated in more precision (FLT_EVAL_METHOD != 0): its reductions round by adding 1.5 2^(mantissa bits)"
+#endif
 
-const char dcl_deluca_ct_f32_version[] = "dcl_sym 0.1.0 dcl_deluca_ct_f32 sha256:693329cf3fb4239b";
+const char dcl_deluca_ct_f32_version[] = "dcl_sym 0.1.0 dcl_deluca_ct_f32 sha256:2daca807b6565cfd";
 
 /* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
  * functions elsewhere). */
@@ -22,18 +27,19 @@ const char dcl_deluca_ct_f32_version[] = "dcl_sym 0.1.0 dcl_deluca_ct_f32 sha256
 #define DCL_DELUCA_CT_F32_COLD
 #endif
 
-/* sin(x) and cos(x) of one reduction, |x| <= 8192: x = j pi/2 + r, |r| <= pi/4. */
+/* sin(x) and cos(x) of one reduction, |x| <= 8192: x = j pi/2 + r, |r| <= pi/4, j the
+ * nearest integer to x / (pi/2) (rounded by adding 1.5 2^23: ties to even). */
 static void dcl_deluca_ct_f32_sin_cos(float x, float *sin_x, float *cos_x) {
-  const float k = x * 0.636619772f;
-  const long j = (long)(k + (k >= 0.0f ? 0.5f : -0.5f));
-  const float fj = (float)j;
+  const float shifted = x * 0.636619772f + 12582912.0f;
+  const float fj = shifted - 12582912.0f;
   const float r = ((x - fj * 1.5703125f) - fj * 4.83751297e-4f) - fj * 7.54978995e-8f;
   const float z = r * r;
   const float s = ((-1.9515295891e-4f * z + 8.3321608736e-3f) * z - 1.6666654611e-1f) * z * r
       + r;
   const float c = ((2.443315711809948e-5f * z - 1.388731625493765e-3f) * z
       + 4.166664568298827e-2f) * z * z - 0.5f * z + 1.0f;
-  const unsigned long quadrant = (unsigned long)j;
+  uint32_t quadrant;
+  memcpy(&quadrant, &shifted, sizeof quadrant);  /* 2^23 + 2^22 + j: j mod 4 in its low bits */
   const float v_sin = (quadrant & 1u) ? c : s, v_cos = (quadrant & 1u) ? s : c;
   *sin_x = (quadrant & 2u) ? -v_sin : v_sin;
   *cos_x = ((quadrant + 1u) & 2u) ? -v_cos : v_cos;
@@ -59,6 +65,16 @@ static float dcl_deluca_ct_f32_sum0(const float *x, int n) {
   int i;
   for (i = 0; i < n; ++i) sum += x[i] * 0.0f;
   return sum;
+}
+
+/* 1 when |*x| > *limit or *x is NaN, else 0, for a limit > 0 (finite or not): the
+ * magnitudes of IEEE values order as their bit patterns without the sign do, and a NaN's
+ * lies above infinity's.  One integer comparison, the values read as words. */
+static int dcl_deluca_ct_f32_beyond(const float *x, const float *limit) {
+  uint32_t x_bits, limit_bits;
+  memcpy(&x_bits, x, sizeof x_bits);
+  memcpy(&limit_bits, limit, sizeof limit_bits);
+  return (uint32_t)(x_bits << 1) > (uint32_t)(limit_bits << 1);
 }
 
 /* 1 when every limit[i] is > 0 and finite (and <= most), else 0 */
@@ -88,9 +104,13 @@ static uint32_t dcl_deluca_ct_f32_checksum(const dcl_deluca_ct_f32_config *cfg) 
       sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2] + w[3];
     }
   }
-  memcpy(w, bytes + 96u, 16u);
+  memcpy(&w[0], bytes + 96u, 4u);
+  memcpy(&w[1], bytes + 100u, 4u);
+  memcpy(&w[2], bytes + 104u, 4u);
+  memcpy(&w[3], bytes + 108u, 4u);
   sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2] + w[3];
-  memcpy(w, bytes + 112u, 8u);
+  memcpy(&w[0], bytes + 112u, 4u);
+  memcpy(&w[1], bytes + 116u, 4u);
   sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1];
   return sum;
 }
@@ -107,11 +127,12 @@ static int dcl_deluca_ct_f32_unsealed(const dcl_deluca_ct_f32_config *cfg) {
   return DCL_DELUCA_CT_F32_OK;
 }
 
-/* x - 2 pi turns n, n the nearest integer to x / (2 pi turns): x reduced to
- * [-turns pi, turns pi], at a cost independent of |x| <= 2 HEADING_MAX. */
+/* x - 2 pi turns n, n the nearest integer to x / (2 pi turns) (ties to even: adding 1.5
+ * 2^(mantissa bits) rounds any |value| below 2^(mantissa bits - 1) to an integer): x
+ * reduced to [-turns pi, turns pi], at a cost independent of |x| <= 3 HEADING_MAX. */
 static float dcl_deluca_ct_f32_reduce(float x, float inv_period, float turns) {
-  const float k = x * inv_period;
-  const float n = (float)(long)(k + (k >= 0.0f ? 0.5f : (-0.5f))) * turns;
+  const float shifted = x * inv_period + 1.2582912e+07f;
+  const float n = (shifted - 1.2582912e+07f) * turns;
   return (x - n * 6.28125f) - n * 0.0019353072f;
 }
 
@@ -136,125 +157,124 @@ static void dcl_deluca_ct_f32_body(const float *h, const float *q, float theta,
     float *b) {
   (void)h; (void)q; (void)theta; (void)nu; (void)ref; (void)theta_r; (void)dt;
   (void)b;
-  const float w9 = theta;
-  float w15, w10;
-  dcl_deluca_ct_f32_sin_cos(w9, &w15, &w10);
-  const float w11 = ref[1];
-  const float w12 = q[1];
-  const float w13 = w11 - w12;
-  const float w14 = w10 * w13;
-  const float w16 = ref[0];
-  const float w17 = q[0];
-  const float w18 = w16 - w17;
-  const float w19 = w15 * w18;
-  const float w20 = w14 - w19;
-  const float w21 = nu[1];
-  const float w22 = w20 * w21;
-  const float w23 = nu[0];
-  const float w24 = w22 - w23;
-  const float w26 = theta_r;
-  const float w27 = w26 - w9;
-  const float w29 = w27 * 0.5f;
-  float w30, w38;
-  dcl_deluca_ct_f32_sin_cos(w29, &w30, &w38);
-  const float w31 = w30 + w30;
-  const float w32 = w31 * w30;
-  const float w33 = 1.0f - w32;
-  const float w34 = ref[3];
-  const float w35 = w33 * w34;
-  const float w36 = w24 + w35;
-  const float w37 = h[0] * w36;
-  const float w39 = w31 * w38;
-  const float w40 = ref[4];
-  const float w41 = w40 - w21;
-  const float w42 = w39 * w41;
-  const float w43 = w34 * w42;
-  const float w44 = w37 - w43;
-  const float w45 = ref[5];
-  const float w46 = w33 * w45;
-  const float w47 = w44 + w46;
-  const float w49 = w34 * w33;
-  const float w50 = w10 * w18;
-  const float w51 = w15 * w13;
+  const float w9 = theta_r;
+  const float w10 = theta;
+  const float w11 = w9 - w10;
+  const float w13 = w11 * 0.5f;
+  float w14, w21;
+  dcl_deluca_ct_f32_sin_cos(w13, &w14, &w21);
+  const float w15 = w14 + w14;
+  const float w16 = w15 * w14;
+  const float w17 = 1.0f - w16;
+  const float w18 = ref[5];
+  const float w19 = w17 * w18;
+  const float w20 = ref[3];
+  const float w22 = w15 * w21;
+  const float w23 = ref[4];
+  const float w24 = nu[1];
+  const float w25 = w23 - w24;
+  const float w26 = w22 * w25;
+  const float w27 = w20 * w26;
+  const float w28 = w19 - w27;
+  const float w30 = w17 * w20;
+  const float w31 = nu[0];
+  const float w32 = w30 - w31;
+  float w38, w33;
+  dcl_deluca_ct_f32_sin_cos(w10, &w38, &w33);
+  const float w34 = ref[1];
+  const float w35 = q[1];
+  const float w36 = w34 - w35;
+  const float w37 = w33 * w36;
+  const float w39 = ref[0];
+  const float w40 = q[0];
+  const float w41 = w39 - w40;
+  const float w42 = w38 * w41;
+  const float w43 = w37 - w42;
+  const float w44 = w43 * w24;
+  const float w45 = w32 + w44;
+  const float w46 = h[0] * w45;
+  const float w47 = w28 + w46;
+  const float w49 = w20 * w17;
+  const float w50 = w33 * w41;
+  const float w51 = w38 * w36;
   const float w52 = w50 + w51;
   const float w53 = h[0] * w52;
   const float w54 = w49 + w53;
-  const float w55 = w54 - w23;
+  const float w55 = w54 - w31;
   const float w56 = h[1] * w55;
   const float w57 = w47 + w56;
   const float w58 = h[2] * w57;
-  const float w73 = h[3] * w34;
-  const float w74 = atan2f(w39, w33);
-  const float w75 = fabsf(w74);
-  const float w77 = (w75 < 1e-04f ? 1.0f : 0.0f);
-  const float w79 = w74 + w74;
-  const float w80 = w33 * w41;
-  const float w81 = w33 * w80;
-  const float w82 = w39 * w42;
-  const float w83 = w81 + w82;
-  const float w84 = w79 * w83;
-  const float w85 = 0.16666667f * w84;
-  const float w86 = -w85;
-  const float w87 = (w77 != 0.0f ? w86 : 0.0f);
-  const float w88 = (w77 == 0.0f ? 1.0f : 0.0f);
-  const float w89 = w80 / w74;
-  const float w90 = w39 / w74;
-  const float w91 = w90 / w74;
-  const float w92 = w91 * w83;
-  const float w93 = w89 - w92;
-  const float w94 = (w88 != 0.0f ? w93 : 0.0f);
-  const float w95 = w87 + w94;
-  const float w96 = w73 * w95;
-  const float w97 = w20 * w96;
-  const float w98 = w74 * w74;
-  const float w100 = w98 / 6.0f;
-  const float w101 = 1.0f - w100;
-  const float w102 = (w77 != 0.0f ? w101 : 0.0f);
-  const float w103 = (w88 != 0.0f ? w90 : 0.0f);
-  const float w104 = w102 + w103;
-  const float w105 = w73 * w104;
-  const float w106 = w39 * w34;
-  const float w107 = w52 * w21;
-  const float w108 = w106 - w107;
-  const float w109 = w105 * w108;
-  const float w110 = w97 + w109;
-  const float w112 = h[4] * w83;
-  const float w113 = w110 + w112;
-  const float w114 = ref[6];
-  const float w115 = h[3] * w45;
-  const float w116 = w104 * w115;
-  const float w117 = w20 * w116;
-  const float w118 = w114 + w117;
-  const float w119 = w113 + w118;
-  const float w121 = w105 * w20;
-  const float w122 = w40 + w121;
-  const float w123 = h[4] * w74;
-  const float w124 = w122 + w123;
-  const float w125 = w124 - w21;
-  const float w126 = h[5] * w125;
-  const float w127 = w119 + w126;
-  const float w128 = h[6] * w127;
-  const float w129 = w58 - w128;
-  const float w133 = h[7] * w21;
-  const float w134 = h[8] * w133;
-  const float w135 = w134 * w21;
-  const float w136 = h[9] * w21;
-  const float w137 = h[10] * w136;
-  const float w138 = w137 * w23;
-  const float w139 = w135 - w138;
-  const float w140 = w129 + w139;
-  const float w142 = w58 + w128;
-  const float w143 = w138 + w135;
-  const float w144 = w142 + w143;
-  b[0] = w140;
-  b[1] = w144;
+  const float w72 = ref[6];
+  const float w73 = atan2f(w22, w17);
+  const float w74 = fabsf(w73);
+  const float w76 = (w74 < 1e-04f ? 1.0f : 0.0f);
+  const float w77 = w73 * w73;
+  const float w79 = w77 / 6.0f;
+  const float w80 = 1.0f - w79;
+  const float w81 = (w76 != 0.0f ? w80 : 0.0f);
+  const float w82 = (w76 == 0.0f ? 1.0f : 0.0f);
+  const float w83 = w22 / w73;
+  const float w84 = (w82 != 0.0f ? w83 : 0.0f);
+  const float w85 = w81 + w84;
+  const float w87 = h[3] * w18;
+  const float w88 = w85 * w87;
+  const float w89 = h[3] * w20;
+  const float w91 = w73 + w73;
+  const float w92 = w17 * w25;
+  const float w93 = w17 * w92;
+  const float w94 = w22 * w26;
+  const float w95 = w93 + w94;
+  const float w96 = w91 * w95;
+  const float w97 = 0.16666667f * w96;
+  const float w98 = -w97;
+  const float w99 = (w76 != 0.0f ? w98 : 0.0f);
+  const float w100 = w92 / w73;
+  const float w101 = w83 / w73;
+  const float w102 = w101 * w95;
+  const float w103 = w100 - w102;
+  const float w104 = (w82 != 0.0f ? w103 : 0.0f);
+  const float w105 = w99 + w104;
+  const float w106 = w89 * w105;
+  const float w107 = w88 + w106;
+  const float w108 = w43 * w107;
+  const float w109 = w89 * w85;
+  const float w110 = w22 * w20;
+  const float w111 = w52 * w24;
+  const float w112 = w110 - w111;
+  const float w113 = w109 * w112;
+  const float w114 = w108 + w113;
+  const float w115 = w72 + w114;
+  const float w117 = h[4] * w95;
+  const float w118 = w115 + w117;
+  const float w120 = w109 * w43;
+  const float w121 = w23 + w120;
+  const float w122 = h[4] * w73;
+  const float w123 = w121 + w122;
+  const float w124 = w123 - w24;
+  const float w125 = h[5] * w124;
+  const float w126 = w118 + w125;
+  const float w127 = h[6] * w126;
+  const float w128 = w58 - w127;
+  const float w132 = h[7] * w24;
+  const float w133 = h[8] * w132;
+  const float w134 = w133 * w24;
+  const float w135 = h[9] * w24;
+  const float w136 = h[10] * w135;
+  const float w137 = w136 * w31;
+  const float w138 = w134 - w137;
+  const float w139 = w128 + w138;
+  const float w141 = w58 + w127;
+  const float w142 = w137 + w134;
+  const float w143 = w141 + w142;
+  b[0] = w139;
+  b[1] = w143;
   b[2] = w52;
-  b[3] = w20;
-  b[4] = w27;
+  b[3] = w43;
+  b[4] = w11;
   b[5] = w54;
-  b[6] = w124;
+  b[6] = w123;
   b[7] = w55;
-  b[8] = w125;
+  b[8] = w124;
 }
 
 static void dcl_deluca_ct_f32_tail(const float *h, const float *b,
@@ -291,7 +311,7 @@ int dcl_deluca_ct_f32_init(const float p[DCL_DELUCA_CT_F32_N_PARAMS], const floa
     const float w5 = w2 / w4;
     const float w6 = p[0];
     const float w7 = w5 * w6;
-    const float w8 = p[5];
+    const float w29 = p[5];
     const float w48 = p[8];
     const float w59 = 1.0f / w1;
     const float w60 = w59 / w4;
@@ -306,20 +326,20 @@ int dcl_deluca_ct_f32_init(const float p[DCL_DELUCA_CT_F32_N_PARAMS], const floa
     const float w69 = w62 * w68;
     const float w70 = w65 + w69;
     const float w71 = w60 * w70;
-    const float w72 = p[6];
-    const float w111 = p[7];
-    const float w120 = p[9];
-    const float w130 = -w62;
-    const float w131 = w130 + w130;
-    const float w132 = w66 * w131;
-    h[0] = w8;
+    const float w86 = p[6];
+    const float w116 = p[7];
+    const float w119 = p[9];
+    const float w129 = -w62;
+    const float w130 = w129 + w129;
+    const float w131 = w66 * w130;
+    h[0] = w29;
     h[1] = w48;
     h[2] = w7;
-    h[3] = w72;
-    h[4] = w111;
-    h[5] = w120;
+    h[3] = w86;
+    h[4] = w116;
+    h[5] = w119;
     h[6] = w71;
-    h[7] = w132;
+    h[7] = w131;
     h[8] = w5;
     h[9] = w68;
     h[10] = w60;
@@ -389,11 +409,16 @@ int dcl_deluca_ct_f32_reset(dcl_deluca_ct_f32_state *state) {
   return DCL_DELUCA_CT_F32_OK;
 }
 
+/* 1 when x[0], ..., x[n - 1] are all finite, else 0: the error paths' test, out of line. */
+static DCL_DELUCA_CT_F32_COLD int dcl_deluca_ct_f32_finite(const float *x, int n) {
+  return isfinite(dcl_deluca_ct_f32_sum0(x, n));
+}
+
 /* The status of an input beyond its limits: the first of non-finite, dt, heading,
  * implausible. */
 static DCL_DELUCA_CT_F32_COLD int dcl_deluca_ct_f32_input_status(const dcl_deluca_ct_f32_config *cfg, const dcl_deluca_ct_f32_input *in) {
-  if (!isfinite(dcl_deluca_ct_f32_sum0(in->q, 3) + dcl_deluca_ct_f32_sum0(in->nu, 2) +
-      dcl_deluca_ct_f32_sum0(in->ref, DCL_DELUCA_CT_F32_N_REF) + in->dt * 0.0f)) {
+  if (!dcl_deluca_ct_f32_finite(in->q, 3) || !dcl_deluca_ct_f32_finite(in->nu, 2) ||
+      !dcl_deluca_ct_f32_finite(in->ref, DCL_DELUCA_CT_F32_N_REF) || !dcl_deluca_ct_f32_finite(&in->dt, 1)) {
     return DCL_DELUCA_CT_F32_NON_FINITE_INPUT;
   }
   if (!(in->dt >= 0.0f) || in->dt > cfg->dt_max) return DCL_DELUCA_CT_F32_DT_OUT_OF_RANGE;
@@ -406,7 +431,7 @@ static DCL_DELUCA_CT_F32_COLD int dcl_deluca_ct_f32_input_status(const dcl_deluc
 /* The status of a state beyond its bounds: non-finite (the stored state: an input),
  * else out of range. */
 static DCL_DELUCA_CT_F32_COLD int dcl_deluca_ct_f32_state_status(const float *x, int n, int non_finite) {
-  return isfinite(dcl_deluca_ct_f32_sum0(x, n)) ? DCL_DELUCA_CT_F32_STATE_OUT_OF_RANGE : non_finite;
+  return dcl_deluca_ct_f32_finite(x, n) ? DCL_DELUCA_CT_F32_STATE_OUT_OF_RANGE : non_finite;
 }
 
 int dcl_deluca_ct_f32_step(const dcl_deluca_ct_f32_config *cfg, dcl_deluca_ct_f32_state *state,
@@ -425,21 +450,22 @@ int dcl_deluca_ct_f32_step(const dcl_deluca_ct_f32_config *cfg, dcl_deluca_ct_f3
   if (state->tag != 0x52535430u && state->tag != 0x52554E31u) {
     return dcl_deluca_ct_f32_fail(out, DCL_DELUCA_CT_F32_STATE_NOT_RESET);
   }
-  /* one comparison per input: NaN fails it too (then classified) */
-  if (!(fabsf(in->q[0]) <= cfg->q_max[0]) |
-      !(fabsf(in->q[1]) <= cfg->q_max[1]) |
-      !(fabsf(in->q[2]) <= cfg->q_max[2]) |
-      !(fabsf(in->nu[0]) <= cfg->nu_max[0]) |
-      !(fabsf(in->nu[1]) <= cfg->nu_max[1]) |
-      !(fabsf(in->ref[0]) <= cfg->ref_max[0]) |
-      !(fabsf(in->ref[1]) <= cfg->ref_max[1]) |
-      !(fabsf(in->ref[2]) <= cfg->ref_max[2]) |
-      !(fabsf(in->ref[3]) <= cfg->ref_max[3]) |
-      !(fabsf(in->ref[4]) <= cfg->ref_max[4]) |
-      !(fabsf(in->ref[5]) <= cfg->ref_max[5]) |
-      !(fabsf(in->ref[6]) <= cfg->ref_max[6]) |
-      !(fabsf(in->ref[7]) <= cfg->ref_max[7]) |
-      !(fabsf(in->ref[8]) <= cfg->ref_max[8]) |
+  /* one comparison per input, the first failed one ends the test: NaN fails it too
+   * (then classified) */
+  if (dcl_deluca_ct_f32_beyond(&in->q[0], &cfg->q_max[0]) ||
+      dcl_deluca_ct_f32_beyond(&in->q[1], &cfg->q_max[1]) ||
+      dcl_deluca_ct_f32_beyond(&in->q[2], &cfg->q_max[2]) ||
+      dcl_deluca_ct_f32_beyond(&in->nu[0], &cfg->nu_max[0]) ||
+      dcl_deluca_ct_f32_beyond(&in->nu[1], &cfg->nu_max[1]) ||
+      dcl_deluca_ct_f32_beyond(&in->ref[0], &cfg->ref_max[0]) ||
+      dcl_deluca_ct_f32_beyond(&in->ref[1], &cfg->ref_max[1]) ||
+      dcl_deluca_ct_f32_beyond(&in->ref[2], &cfg->ref_max[2]) ||
+      dcl_deluca_ct_f32_beyond(&in->ref[3], &cfg->ref_max[3]) ||
+      dcl_deluca_ct_f32_beyond(&in->ref[4], &cfg->ref_max[4]) ||
+      dcl_deluca_ct_f32_beyond(&in->ref[5], &cfg->ref_max[5]) ||
+      dcl_deluca_ct_f32_beyond(&in->ref[6], &cfg->ref_max[6]) ||
+      dcl_deluca_ct_f32_beyond(&in->ref[7], &cfg->ref_max[7]) ||
+      dcl_deluca_ct_f32_beyond(&in->ref[8], &cfg->ref_max[8]) ||
       !(in->dt >= 0.0f && in->dt <= cfg->dt_max)) {
     return dcl_deluca_ct_f32_fail(out, dcl_deluca_ct_f32_input_status(cfg, in));
   }

@@ -11,8 +11,13 @@
 #if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__)
 #error "dcl_kanayama_ct_f64.c must not be built with -ffast-math or -ffinite-math-only: its guards test NaN and infinity"
 #endif
+/* The reductions round to an integer by adding and subtracting 1.5 2^(mantissa bits):
+ * exact in double arithmetic, undone by reassociation or by evaluation in more precision. */
+#if defined(__ASSOCIATIVE_MATH__) || (defined(FLT_EVAL_METHOD) && FLT_EVAL_METHOD != 0)
+#error "dcl_kanayama_ct_f64.c must not be built with -fassociative-math, nor where float arithmetic is evaluated in more precision (FLT_EVAL_METHOD != 0): its reductions round by adding 1.5 2^(mantissa bits)"
+#endif
 
-const char dcl_kanayama_ct_f64_version[] = "dcl_sym 0.1.0 dcl_kanayama_ct_f64 sha256:56d05dcd27876eaa";
+const char dcl_kanayama_ct_f64_version[] = "dcl_sym 0.1.0 dcl_kanayama_ct_f64 sha256:d2e5433e63e1f490";
 
 /* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
  * functions elsewhere). */
@@ -44,6 +49,12 @@ static double dcl_kanayama_ct_f64_sum0(const double *x, int n) {
   return sum;
 }
 
+/* 1 when |*x| > *limit or *x is NaN, else 0 (a double is two words on a 32-bit core: one
+ * comparison of the FPU). */
+static int dcl_kanayama_ct_f64_beyond(const double *x, const double *limit) {
+  return !(fabs(*x) <= *limit);
+}
+
 /* 1 when every limit[i] is > 0 and finite (and <= most), else 0 */
 static unsigned dcl_kanayama_ct_f64_limits_valid(const double *limit, int n, double most) {
   unsigned valid = 1u;
@@ -71,7 +82,9 @@ static uint32_t dcl_kanayama_ct_f64_checksum(const dcl_kanayama_ct_f64_config *c
       sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2] + w[3];
     }
   }
-  memcpy(w, bytes + 224u, 12u);
+  memcpy(&w[0], bytes + 224u, 4u);
+  memcpy(&w[1], bytes + 228u, 4u);
+  memcpy(&w[2], bytes + 232u, 4u);
   sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2];
   return sum;
 }
@@ -88,11 +101,12 @@ static int dcl_kanayama_ct_f64_unsealed(const dcl_kanayama_ct_f64_config *cfg) {
   return DCL_KANAYAMA_CT_F64_OK;
 }
 
-/* x - 2 pi turns n, n the nearest integer to x / (2 pi turns): x reduced to
- * [-turns pi, turns pi], at a cost independent of |x| <= 2 HEADING_MAX. */
+/* x - 2 pi turns n, n the nearest integer to x / (2 pi turns) (ties to even: adding 1.5
+ * 2^(mantissa bits) rounds any |value| below 2^(mantissa bits - 1) to an integer): x
+ * reduced to [-turns pi, turns pi], at a cost independent of |x| <= 3 HEADING_MAX. */
 static double dcl_kanayama_ct_f64_reduce(double x, double inv_period, double turns) {
-  const double k = x * inv_period;
-  const double n = (double)(long)(k + (k >= 0.0 ? 0.5 : (-0.5))) * turns;
+  const double shifted = x * inv_period + 6755399441055744.0;
+  const double n = (shifted - 6755399441055744.0) * turns;
   return (x - n * 6.2831853069365025) - n * 2.430840202602477e-10;
 }
 
@@ -117,81 +131,81 @@ static void dcl_kanayama_ct_f64_body(const double *h, const double *q, double th
     double *b) {
   (void)h; (void)q; (void)theta; (void)nu; (void)ref; (void)theta_r; (void)dt;
   (void)b;
-  const double w9 = theta;
-  const double w10 = cos(w9);
-  const double w11 = ref[1];
-  const double w12 = q[1];
-  const double w13 = w11 - w12;
-  const double w14 = w10 * w13;
-  const double w15 = sin(w9);
-  const double w16 = ref[0];
-  const double w17 = q[0];
-  const double w18 = w16 - w17;
-  const double w19 = w15 * w18;
-  const double w20 = w14 - w19;
-  const double w21 = nu[1];
-  const double w22 = w20 * w21;
-  const double w23 = nu[0];
-  const double w24 = w22 - w23;
-  const double w26 = theta_r;
-  const double w27 = w26 - w9;
-  const double w29 = w27 * 0.5;
-  const double w30 = sin(w29);
-  const double w31 = w30 + w30;
-  const double w32 = w31 * w30;
-  const double w33 = 1.0 - w32;
-  const double w34 = ref[3];
-  const double w35 = w33 * w34;
-  const double w36 = w24 + w35;
-  const double w37 = h[0] * w36;
-  const double w38 = cos(w29);
-  const double w39 = w31 * w38;
-  const double w40 = ref[4];
-  const double w41 = w40 - w21;
-  const double w42 = w39 * w41;
-  const double w43 = w34 * w42;
-  const double w44 = w37 - w43;
-  const double w45 = ref[5];
-  const double w46 = w33 * w45;
-  const double w47 = w44 + w46;
-  const double w49 = w34 * w33;
-  const double w50 = w10 * w18;
-  const double w51 = w15 * w13;
+  const double w9 = theta_r;
+  const double w10 = theta;
+  const double w11 = w9 - w10;
+  const double w13 = w11 * 0.5;
+  const double w14 = sin(w13);
+  const double w15 = w14 + w14;
+  const double w16 = w15 * w14;
+  const double w17 = 1.0 - w16;
+  const double w18 = ref[5];
+  const double w19 = w17 * w18;
+  const double w20 = ref[3];
+  const double w21 = cos(w13);
+  const double w22 = w15 * w21;
+  const double w23 = ref[4];
+  const double w24 = nu[1];
+  const double w25 = w23 - w24;
+  const double w26 = w22 * w25;
+  const double w27 = w20 * w26;
+  const double w28 = w19 - w27;
+  const double w30 = w17 * w20;
+  const double w31 = nu[0];
+  const double w32 = w30 - w31;
+  const double w33 = cos(w10);
+  const double w34 = ref[1];
+  const double w35 = q[1];
+  const double w36 = w34 - w35;
+  const double w37 = w33 * w36;
+  const double w38 = sin(w10);
+  const double w39 = ref[0];
+  const double w40 = q[0];
+  const double w41 = w39 - w40;
+  const double w42 = w38 * w41;
+  const double w43 = w37 - w42;
+  const double w44 = w43 * w24;
+  const double w45 = w32 + w44;
+  const double w46 = h[0] * w45;
+  const double w47 = w28 + w46;
+  const double w49 = w20 * w17;
+  const double w50 = w33 * w41;
+  const double w51 = w38 * w36;
   const double w52 = w50 + w51;
   const double w53 = h[0] * w52;
   const double w54 = w49 + w53;
-  const double w55 = w54 - w23;
+  const double w55 = w54 - w31;
   const double w56 = h[1] * w55;
   const double w57 = w47 + w56;
   const double w58 = h[2] * w57;
-  const double w73 = w39 * w34;
-  const double w74 = w52 * w21;
-  const double w75 = w73 - w74;
-  const double w76 = h[3] * w75;
-  const double w78 = w33 * w41;
-  const double w79 = h[4] * w78;
-  const double w80 = w76 + w79;
-  const double w81 = w34 * w80;
-  const double w82 = ref[6];
-  const double w83 = h[3] * w20;
-  const double w84 = h[4] * w39;
-  const double w85 = w83 + w84;
-  const double w86 = w85 * w45;
-  const double w87 = w82 + w86;
-  const double w88 = w81 + w87;
-  const double w90 = w34 * w85;
-  const double w91 = w40 + w90;
-  const double w92 = w91 - w21;
+  const double w72 = ref[6];
+  const double w74 = h[3] * w43;
+  const double w76 = h[4] * w22;
+  const double w77 = w74 + w76;
+  const double w78 = w77 * w18;
+  const double w79 = w22 * w20;
+  const double w80 = w52 * w24;
+  const double w81 = w79 - w80;
+  const double w82 = h[3] * w81;
+  const double w83 = w17 * w25;
+  const double w84 = h[4] * w83;
+  const double w85 = w82 + w84;
+  const double w86 = w20 * w85;
+  const double w87 = w78 + w86;
+  const double w88 = w72 + w87;
+  const double w90 = w20 * w77;
+  const double w91 = w23 + w90;
+  const double w92 = w91 - w24;
   const double w93 = h[5] * w92;
   const double w94 = w88 + w93;
   const double w95 = h[6] * w94;
   const double w96 = w58 - w95;
-  const double w100 = h[7] * w21;
+  const double w100 = h[7] * w24;
   const double w101 = h[8] * w100;
-  const double w102 = w101 * w21;
-  const double w103 = h[9] * w21;
+  const double w102 = w101 * w24;
+  const double w103 = h[9] * w24;
   const double w104 = h[10] * w103;
-  const double w105 = w104 * w23;
+  const double w105 = w104 * w31;
   const double w106 = w102 - w105;
   const double w107 = w96 + w106;
   const double w109 = w58 + w95;
@@ -200,8 +214,8 @@ static void dcl_kanayama_ct_f64_body(const double *h, const double *q, double th
   b[0] = w107;
   b[1] = w111;
   b[2] = w52;
-  b[3] = w20;
-  b[4] = w27;
+  b[3] = w43;
+  b[4] = w11;
   b[5] = w54;
   b[6] = w91;
   b[7] = w55;
@@ -242,7 +256,7 @@ int dcl_kanayama_ct_f64_init(const double p[DCL_KANAYAMA_CT_F64_N_PARAMS], const
     const double w5 = w2 / w4;
     const double w6 = p[0];
     const double w7 = w5 * w6;
-    const double w8 = p[5];
+    const double w29 = p[5];
     const double w48 = p[8];
     const double w59 = 1.0 / w1;
     const double w60 = w59 / w4;
@@ -257,17 +271,17 @@ int dcl_kanayama_ct_f64_init(const double p[DCL_KANAYAMA_CT_F64_N_PARAMS], const
     const double w69 = w62 * w68;
     const double w70 = w65 + w69;
     const double w71 = w60 * w70;
-    const double w72 = p[6];
-    const double w77 = p[7];
+    const double w73 = p[6];
+    const double w75 = p[7];
     const double w89 = p[9];
     const double w97 = -w62;
     const double w98 = w97 + w97;
     const double w99 = w66 * w98;
-    h[0] = w8;
+    h[0] = w29;
     h[1] = w48;
     h[2] = w7;
-    h[3] = w72;
-    h[4] = w77;
+    h[3] = w73;
+    h[4] = w75;
     h[5] = w89;
     h[6] = w71;
     h[7] = w99;
@@ -340,11 +354,16 @@ int dcl_kanayama_ct_f64_reset(dcl_kanayama_ct_f64_state *state) {
   return DCL_KANAYAMA_CT_F64_OK;
 }
 
+/* 1 when x[0], ..., x[n - 1] are all finite, else 0: the error paths' test, out of line. */
+static DCL_KANAYAMA_CT_F64_COLD int dcl_kanayama_ct_f64_finite(const double *x, int n) {
+  return isfinite(dcl_kanayama_ct_f64_sum0(x, n));
+}
+
 /* The status of an input beyond its limits: the first of non-finite, dt, heading,
  * implausible. */
 static DCL_KANAYAMA_CT_F64_COLD int dcl_kanayama_ct_f64_input_status(const dcl_kanayama_ct_f64_config *cfg, const dcl_kanayama_ct_f64_input *in) {
-  if (!isfinite(dcl_kanayama_ct_f64_sum0(in->q, 3) + dcl_kanayama_ct_f64_sum0(in->nu, 2) +
-      dcl_kanayama_ct_f64_sum0(in->ref, DCL_KANAYAMA_CT_F64_N_REF) + in->dt * 0.0)) {
+  if (!dcl_kanayama_ct_f64_finite(in->q, 3) || !dcl_kanayama_ct_f64_finite(in->nu, 2) ||
+      !dcl_kanayama_ct_f64_finite(in->ref, DCL_KANAYAMA_CT_F64_N_REF) || !dcl_kanayama_ct_f64_finite(&in->dt, 1)) {
     return DCL_KANAYAMA_CT_F64_NON_FINITE_INPUT;
   }
   if (!(in->dt >= 0.0) || in->dt > cfg->dt_max) return DCL_KANAYAMA_CT_F64_DT_OUT_OF_RANGE;
@@ -357,7 +376,7 @@ static DCL_KANAYAMA_CT_F64_COLD int dcl_kanayama_ct_f64_input_status(const dcl_k
 /* The status of a state beyond its bounds: non-finite (the stored state: an input),
  * else out of range. */
 static DCL_KANAYAMA_CT_F64_COLD int dcl_kanayama_ct_f64_state_status(const double *x, int n, int non_finite) {
-  return isfinite(dcl_kanayama_ct_f64_sum0(x, n)) ? DCL_KANAYAMA_CT_F64_STATE_OUT_OF_RANGE : non_finite;
+  return dcl_kanayama_ct_f64_finite(x, n) ? DCL_KANAYAMA_CT_F64_STATE_OUT_OF_RANGE : non_finite;
 }
 
 int dcl_kanayama_ct_f64_step(const dcl_kanayama_ct_f64_config *cfg, dcl_kanayama_ct_f64_state *state,
@@ -376,21 +395,22 @@ int dcl_kanayama_ct_f64_step(const dcl_kanayama_ct_f64_config *cfg, dcl_kanayama
   if (state->tag != 0x52535430u && state->tag != 0x52554E31u) {
     return dcl_kanayama_ct_f64_fail(out, DCL_KANAYAMA_CT_F64_STATE_NOT_RESET);
   }
-  /* one comparison per input: NaN fails it too (then classified) */
-  if (!(fabs(in->q[0]) <= cfg->q_max[0]) |
-      !(fabs(in->q[1]) <= cfg->q_max[1]) |
-      !(fabs(in->q[2]) <= cfg->q_max[2]) |
-      !(fabs(in->nu[0]) <= cfg->nu_max[0]) |
-      !(fabs(in->nu[1]) <= cfg->nu_max[1]) |
-      !(fabs(in->ref[0]) <= cfg->ref_max[0]) |
-      !(fabs(in->ref[1]) <= cfg->ref_max[1]) |
-      !(fabs(in->ref[2]) <= cfg->ref_max[2]) |
-      !(fabs(in->ref[3]) <= cfg->ref_max[3]) |
-      !(fabs(in->ref[4]) <= cfg->ref_max[4]) |
-      !(fabs(in->ref[5]) <= cfg->ref_max[5]) |
-      !(fabs(in->ref[6]) <= cfg->ref_max[6]) |
-      !(fabs(in->ref[7]) <= cfg->ref_max[7]) |
-      !(fabs(in->ref[8]) <= cfg->ref_max[8]) |
+  /* one comparison per input, the first failed one ends the test: NaN fails it too
+   * (then classified) */
+  if (dcl_kanayama_ct_f64_beyond(&in->q[0], &cfg->q_max[0]) ||
+      dcl_kanayama_ct_f64_beyond(&in->q[1], &cfg->q_max[1]) ||
+      dcl_kanayama_ct_f64_beyond(&in->q[2], &cfg->q_max[2]) ||
+      dcl_kanayama_ct_f64_beyond(&in->nu[0], &cfg->nu_max[0]) ||
+      dcl_kanayama_ct_f64_beyond(&in->nu[1], &cfg->nu_max[1]) ||
+      dcl_kanayama_ct_f64_beyond(&in->ref[0], &cfg->ref_max[0]) ||
+      dcl_kanayama_ct_f64_beyond(&in->ref[1], &cfg->ref_max[1]) ||
+      dcl_kanayama_ct_f64_beyond(&in->ref[2], &cfg->ref_max[2]) ||
+      dcl_kanayama_ct_f64_beyond(&in->ref[3], &cfg->ref_max[3]) ||
+      dcl_kanayama_ct_f64_beyond(&in->ref[4], &cfg->ref_max[4]) ||
+      dcl_kanayama_ct_f64_beyond(&in->ref[5], &cfg->ref_max[5]) ||
+      dcl_kanayama_ct_f64_beyond(&in->ref[6], &cfg->ref_max[6]) ||
+      dcl_kanayama_ct_f64_beyond(&in->ref[7], &cfg->ref_max[7]) ||
+      dcl_kanayama_ct_f64_beyond(&in->ref[8], &cfg->ref_max[8]) ||
       !(in->dt >= 0.0 && in->dt <= cfg->dt_max)) {
     return dcl_kanayama_ct_f64_fail(out, dcl_kanayama_ct_f64_input_status(cfg, in));
   }

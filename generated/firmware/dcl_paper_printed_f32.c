@@ -11,8 +11,13 @@
 #if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__)
 #error "dcl_paper_printed_f32.c must not be built with -ffast-math or -ffinite-math-only: its guards test NaN and infinity"
 #endif
+/* The reductions round to an integer by adding and subtracting 1.5 2^(mantissa bits):
+ * exact in float arithmetic, undone by reassociation or by evaluation in more precision. */
+#if defined(__ASSOCIATIVE_MATH__) || (defined(FLT_EVAL_METHOD) && FLT_EVAL_METHOD != 0)
+#error "dcl_paper_printed_f32.c must not be built with -fassociative-math, nor where float arithmetic is evaluated in more precision (FLT_EVAL_METHOD != 0): its reductions round by adding 1.5 2^(mantissa bits)"
+#endif
 
-const char dcl_paper_printed_f32_version[] = "dcl_sym 0.1.0 dcl_paper_printed_f32 sha256:ba706e9958727925";
+const char dcl_paper_printed_f32_version[] = "dcl_sym 0.1.0 dcl_paper_printed_f32 sha256:78ed63392dfdeff9";
 
 /* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
  * functions elsewhere). */
@@ -22,34 +27,41 @@ const char dcl_paper_printed_f32_version[] = "dcl_sym 0.1.0 dcl_paper_printed_f3
 #define DCL_PAPER_PRINTED_F32_COLD
 #endif
 
-/* sin(x) and cos(x) of one reduction, |x| <= 8192: x = j pi/2 + r, |r| <= pi/4. */
+/* sin(x) and cos(x) of one reduction, |x| <= 8192: x = j pi/2 + r, |r| <= pi/4, j the
+ * nearest integer to x / (pi/2) (rounded by adding 1.5 2^23: ties to even). */
 static void dcl_paper_printed_f32_sin_cos(float x, float *sin_x, float *cos_x) {
-  const float k = x * 0.636619772f;
-  const long j = (long)(k + (k >= 0.0f ? 0.5f : -0.5f));
-  const float fj = (float)j;
+  const float shifted = x * 0.636619772f + 12582912.0f;
+  const float fj = shifted - 12582912.0f;
   const float r = ((x - fj * 1.5703125f) - fj * 4.83751297e-4f) - fj * 7.54978995e-8f;
   const float z = r * r;
   const float s = ((-1.9515295891e-4f * z + 8.3321608736e-3f) * z - 1.6666654611e-1f) * z * r
       + r;
   const float c = ((2.443315711809948e-5f * z - 1.388731625493765e-3f) * z
       + 4.166664568298827e-2f) * z * z - 0.5f * z + 1.0f;
-  const unsigned long quadrant = (unsigned long)j;
+  uint32_t quadrant;
+  memcpy(&quadrant, &shifted, sizeof quadrant);  /* 2^23 + 2^22 + j: j mod 4 in its low bits */
   const float v_sin = (quadrant & 1u) ? c : s, v_cos = (quadrant & 1u) ? s : c;
   *sin_x = (quadrant & 2u) ? -v_sin : v_sin;
   *cos_x = ((quadrant + 1u) & 2u) ? -v_cos : v_cos;
 }
 
-/* exp(x), 0 <= x <= 18: x = n ln 2 + r, exp(r) = 1 + r + r^2 P(r), P of degree 4 minimax for
- * the relative error of exp on |r| <= ln 2 / 2 (below 1e-8 in exact arithmetic), 2^n from
- * its bits. */
+/* exp(x), 0 <= x <= 18: x = n ln 2 + r, n the nearest integer to x / ln 2 (rounded by
+ * adding 1.5 2^23, which leaves 2^22 + n in the low bits), exp(r) = 1 + r + r^2 P(r), P of
+ * degree 4 minimax for the relative error of exp on |r| <= ln 2 / 2 (below 1e-8 in exact
+ * arithmetic), times 2^n by adding n to its exponent bits. */
 static float dcl_paper_printed_f32_exp(float x) {
-  const long n = (long)(x * 1.44269504f + 0.5f);
-  const float fn = (float)n;
+  const float shifted = x * 1.44269504f + 12582912.0f;
+  const float fn = shifted - 12582912.0f;
   const float r = (x - fn * 0.693359375f) + fn * 2.12194440e-4f;
-  union { float f; uint32_t u; } scale;
-  scale.u = (uint32_t)(n + 127) << 23;
-  return (((((1.3875768054e-3f * r + 8.3728805184e-3f) * r + 4.1667684913e-2f) * r
-      + 1.6666477919e-1f) * r + 4.9999994040e-1f) * (r * r) + r + 1.0f) * scale.f;
+  const float p = ((((1.3875768054e-3f * r + 8.3728805184e-3f) * r + 4.1667684913e-2f) * r
+      + 1.6666477919e-1f) * r + 4.9999994040e-1f) * (r * r) + r + 1.0f;
+  uint32_t n, bits;
+  float e;
+  memcpy(&n, &shifted, sizeof n);
+  memcpy(&bits, &p, sizeof bits);
+  bits += n << 23;  /* (2^22 + n) << 23 = n << 23 modulo 2^32 */
+  memcpy(&e, &bits, sizeof e);
+  return e;
 }
 
 /* tanh(x) = sign(x) (1 - 2 / (exp(2|x|) + 1)) up to |x| = 9, +-1 beyond (where tanh
@@ -82,6 +94,16 @@ static float dcl_paper_printed_f32_sum0(const float *x, int n) {
   int i;
   for (i = 0; i < n; ++i) sum += x[i] * 0.0f;
   return sum;
+}
+
+/* 1 when |*x| > *limit or *x is NaN, else 0, for a limit > 0 (finite or not): the
+ * magnitudes of IEEE values order as their bit patterns without the sign do, and a NaN's
+ * lies above infinity's.  One integer comparison, the values read as words. */
+static int dcl_paper_printed_f32_beyond(const float *x, const float *limit) {
+  uint32_t x_bits, limit_bits;
+  memcpy(&x_bits, x, sizeof x_bits);
+  memcpy(&limit_bits, limit, sizeof limit_bits);
+  return (uint32_t)(x_bits << 1) > (uint32_t)(limit_bits << 1);
 }
 
 /* 1 when every limit[i] is > 0 and finite (and <= most), else 0 */
@@ -126,11 +148,12 @@ static int dcl_paper_printed_f32_unsealed(const dcl_paper_printed_f32_config *cf
   return DCL_PAPER_PRINTED_F32_OK;
 }
 
-/* x - 2 pi turns n, n the nearest integer to x / (2 pi turns): x reduced to
- * [-turns pi, turns pi], at a cost independent of |x| <= 2 HEADING_MAX. */
+/* x - 2 pi turns n, n the nearest integer to x / (2 pi turns) (ties to even: adding 1.5
+ * 2^(mantissa bits) rounds any |value| below 2^(mantissa bits - 1) to an integer): x
+ * reduced to [-turns pi, turns pi], at a cost independent of |x| <= 3 HEADING_MAX. */
 static float dcl_paper_printed_f32_reduce(float x, float inv_period, float turns) {
-  const float k = x * inv_period;
-  const float n = (float)(long)(k + (k >= 0.0f ? 0.5f : (-0.5f))) * turns;
+  const float shifted = x * inv_period + 1.2582912e+07f;
+  const float n = (shifted - 1.2582912e+07f) * turns;
   return (x - n * 6.28125f) - n * 0.0019353072f;
 }
 
@@ -298,185 +321,144 @@ static void dcl_paper_printed_f32_body(const float *h, const float *q, float the
   const float w149 = w137 + w143;
   const float w150 = w1 * w149;
   const float w151 = w148 + w150;
-  const float w153 = w51 * w2;
-  const float w154 = w46 * w102;
-  const float w155 = w153 - w154;
-  const float w156 = w20 * w155;
-  const float w157 = w33 * w156;
-  const float w159 = w17 - w102;
-  const float w160 = 0.5f * w159;
-  const float w161 = w9 * w160;
-  const float w162 = w32 * w161;
-  const float w163 = w157 - w162;
-  const float w164 = w33 * w160;
-  const float w165 = h[1] * w164;
-  const float w166 = w163 + w165;
-  const float w167 = h[2] * w166;
-  const float w168 = w167 / w41;
-  const float w169 = w42 / w41;
-  const float w170 = w38 + w38;
-  const float w171 = w170 * w166;
-  const float w172 = w169 * w171;
-  const float w173 = w168 - w172;
-  const float w174 = h[3] * w173;
-  const float w175 = w46 * w174;
-  const float w176 = w31 * w102;
-  const float w177 = w176 - w96;
-  const float w178 = w12 * w2;
-  const float w179 = w177 + w178;
-  const float w180 = w43 * w179;
-  const float w181 = w175 + w180;
-  const float w182 = w51 * w159;
-  const float w183 = w2 * w182;
-  const float w184 = w181 - w183;
-  const float w185 = w49 * w173;
-  const float w186 = w51 * w185;
-  const float w187 = w12 * w159;
-  const float w188 = w50 * w187;
-  const float w189 = w186 + w188;
-  const float w190 = w184 - w189;
-  const float w191 = h[4] * w155;
-  const float w192 = w65 * w191;
-  const float w193 = w33 * w192;
-  const float w194 = w66 * w161;
-  const float w195 = w193 - w194;
-  const float w196 = w2 * w187;
-  const float w197 = w46 * w166;
-  const float w198 = w38 * w179;
-  const float w199 = w197 + w198;
-  const float w200 = w196 - w199;
-  const float w201 = h[4] * w200;
-  const float w202 = w2 * w201;
-  const float w203 = w33 * w202;
-  const float w204 = w73 * w161;
-  const float w205 = w203 - w204;
-  const float w206 = w195 + w205;
-  const float w207 = h[0] * w155;
-  const float w208 = w2 * w207;
-  const float w209 = w78 * w208;
-  const float w210 = w77 * w166;
-  const float w211 = w209 - w210;
-  const float w212 = w9 * w211;
-  const float w213 = w79 * w164;
-  const float w214 = w212 + w213;
-  const float w215 = w206 - w214;
-  const float w216 = h[5] * w166;
-  const float w217 = w33 * w216;
-  const float w218 = w83 * w161;
-  const float w219 = w217 + w218;
-  const float w220 = w215 - w219;
-  const float w221 = w61 * w220;
-  const float w222 = h[2] * w171;
-  const float w223 = h[3] * w222;
-  const float w224 = w223 / w60;
-  const float w225 = w61 / w60;
-  const float w226 = w58 * w171;
-  const float w227 = w171 + w171;
-  const float w228 = w226 + w227;
-  const float w229 = w225 * w228;
-  const float w230 = w224 + w229;
-  const float w231 = w85 * w230;
-  const float w232 = w221 - w231;
-  const float w233 = w31 * w232;
-  const float w234 = w86 * w155;
-  const float w235 = w233 + w234;
-  const float w236 = w190 - w235;
-  const float w237 = h[6] * w179;
-  const float w238 = w236 + w237;
-  const float w239 = h[7] * w173;
-  const float w240 = w31 * w239;
-  const float w241 = w93 * w155;
-  const float w242 = w240 + w241;
-  const float w243 = w238 - w242;
-  const float w244 = w12 * w65;
-  const float w245 = w65 + w65;
-  const float w246 = h[0] * w245;
-  const float w247 = w31 * w246;
-  const float w248 = w33 * w247;
-  const float w249 = w62 + w248;
-  const float w250 = h[2] * w249;
-  const float w251 = w250 / w41;
-  const float w252 = w170 * w249;
-  const float w253 = w169 * w252;
-  const float w254 = w251 - w253;
-  const float w255 = h[3] * w254;
-  const float w256 = w46 * w255;
-  const float w257 = w244 + w256;
-  const float w258 = h[3] * w65;
-  const float w259 = w42 * w258;
-  const float w260 = w49 * w254;
-  const float w261 = w259 + w260;
-  const float w262 = w51 * w261;
-  const float w263 = w257 - w262;
-  const float w264 = w51 * w65;
-  const float w265 = w46 * w249;
-  const float w266 = w264 - w265;
-  const float w267 = h[4] * w266;
-  const float w268 = w2 * w267;
-  const float w269 = w72 * w65;
-  const float w270 = w268 + w269;
-  const float w271 = w33 * w270;
-  const float w272 = w76 * w65;
-  const float w273 = w78 * w272;
-  const float w274 = w77 * w248;
-  const float w275 = w273 - w274;
-  const float w276 = w9 * w275;
-  const float w277 = w271 - w276;
-  const float w278 = h[5] * w248;
-  const float w279 = w33 * w278;
-  const float w280 = w277 - w279;
-  const float w281 = w61 * w280;
-  const float w282 = h[2] * w252;
-  const float w283 = h[3] * w282;
-  const float w284 = w283 / w60;
-  const float w285 = w58 * w252;
-  const float w286 = w252 + w252;
-  const float w287 = w285 + w286;
-  const float w288 = w225 * w287;
-  const float w289 = w284 + w288;
-  const float w290 = w85 * w289;
-  const float w291 = w281 - w290;
-  const float w292 = w31 * w291;
-  const float w293 = w263 - w292;
-  const float w294 = h[7] * w254;
-  const float w295 = w31 * w294;
-  const float w296 = w293 - w295;
-  const float w297 = w243 + w296;
-  const float w298 = ref[8];
-  const float w299 = ref[7];
-  const float w300 = w64 * w299;
-  const float w301 = w33 * w300;
-  const float w302 = w298 + w301;
-  const float w303 = w61 * w302;
-  const float w304 = w31 * w303;
-  const float w305 = w297 - w304;
-  const float w306 = h[12] * w305;
-  const float w307 = w166 + w249;
-  const float w308 = h[13] * w307;
-  const float w309 = w306 - w308;
-  const float w311 = h[14] * w97;
-  const float w313 = h[15] * w103;
-  const float w314 = w311 - w313;
-  const float w315 = w309 + w314;
-  const float w319 = h[16] * w102;
-  const float w320 = h[17] * w319;
-  const float w321 = w320 * w38;
-  const float w322 = h[18] * w102;
-  const float w323 = h[19] * w322;
-  const float w324 = w323 * w95;
-  const float w325 = w321 - w324;
-  const float w326 = w315 + w325;
-  const float w353 = w306 + w308;
-  const float w355 = h[23] * w97;
-  const float w357 = h[24] * w103;
-  const float w358 = w355 + w357;
-  const float w359 = w353 + w358;
-  const float w360 = w324 + w321;
-  const float w361 = w359 + w360;
-  b[0] = w326;
+  const float w153 = w12 * w65;
+  const float w154 = w17 - w102;
+  const float w155 = w51 * w154;
+  const float w156 = w2 * w155;
+  const float w157 = w153 - w156;
+  const float w158 = w65 + w65;
+  const float w159 = h[0] * w158;
+  const float w160 = w31 * w159;
+  const float w161 = w51 * w2;
+  const float w162 = w46 * w102;
+  const float w163 = w161 - w162;
+  const float w164 = w20 * w163;
+  const float w165 = w160 + w164;
+  const float w166 = w33 * w165;
+  const float w168 = 0.5f * w154;
+  const float w169 = w9 * w168;
+  const float w170 = w32 * w169;
+  const float w171 = w166 - w170;
+  const float w172 = w62 + w171;
+  const float w173 = w33 * w168;
+  const float w174 = h[1] * w173;
+  const float w175 = w172 + w174;
+  const float w176 = h[2] * w175;
+  const float w177 = w176 / w41;
+  const float w178 = w42 / w41;
+  const float w179 = w38 + w38;
+  const float w180 = w179 * w175;
+  const float w181 = w178 * w180;
+  const float w182 = w177 - w181;
+  const float w183 = h[3] * w182;
+  const float w184 = w46 * w183;
+  const float w185 = w12 * w2;
+  const float w186 = w185 - w96;
+  const float w187 = w31 * w102;
+  const float w188 = w186 + w187;
+  const float w189 = w43 * w188;
+  const float w190 = w184 + w189;
+  const float w191 = w157 + w190;
+  const float w192 = h[3] * w65;
+  const float w193 = w42 * w192;
+  const float w194 = w49 * w182;
+  const float w195 = w193 + w194;
+  const float w196 = w51 * w195;
+  const float w197 = w12 * w154;
+  const float w198 = w50 * w197;
+  const float w199 = w196 + w198;
+  const float w200 = w191 - w199;
+  const float w201 = ref[8];
+  const float w202 = h[4] * w163;
+  const float w203 = w65 * w202;
+  const float w204 = ref[7];
+  const float w205 = w64 * w204;
+  const float w206 = w203 + w205;
+  const float w207 = w33 * w206;
+  const float w208 = w66 * w169;
+  const float w209 = w207 - w208;
+  const float w210 = w201 + w209;
+  const float w211 = w51 * w65;
+  const float w212 = w2 * w197;
+  const float w213 = w211 + w212;
+  const float w214 = w46 * w175;
+  const float w215 = w38 * w188;
+  const float w216 = w214 + w215;
+  const float w217 = w213 - w216;
+  const float w218 = h[4] * w217;
+  const float w219 = w2 * w218;
+  const float w220 = w72 * w65;
+  const float w221 = w219 + w220;
+  const float w222 = w33 * w221;
+  const float w223 = w73 * w169;
+  const float w224 = w222 - w223;
+  const float w225 = w210 + w224;
+  const float w226 = h[0] * w163;
+  const float w227 = w2 * w226;
+  const float w228 = w76 * w65;
+  const float w229 = w227 + w228;
+  const float w230 = w78 * w229;
+  const float w231 = w62 - w175;
+  const float w232 = w77 * w231;
+  const float w233 = w230 + w232;
+  const float w234 = w9 * w233;
+  const float w235 = w79 * w173;
+  const float w236 = w234 + w235;
+  const float w237 = w225 - w236;
+  const float w238 = h[5] * w231;
+  const float w239 = w33 * w238;
+  const float w240 = w83 * w169;
+  const float w241 = w239 - w240;
+  const float w242 = w237 + w241;
+  const float w243 = w61 * w242;
+  const float w244 = h[2] * w180;
+  const float w245 = h[3] * w244;
+  const float w246 = w245 / w60;
+  const float w247 = w61 / w60;
+  const float w248 = w58 * w180;
+  const float w249 = w180 + w180;
+  const float w250 = w248 + w249;
+  const float w251 = w247 * w250;
+  const float w252 = w246 + w251;
+  const float w253 = w85 * w252;
+  const float w254 = w243 - w253;
+  const float w255 = w31 * w254;
+  const float w256 = w86 * w163;
+  const float w257 = w255 + w256;
+  const float w258 = w200 - w257;
+  const float w259 = h[6] * w188;
+  const float w260 = w258 + w259;
+  const float w261 = h[7] * w182;
+  const float w262 = w31 * w261;
+  const float w263 = w93 * w163;
+  const float w264 = w262 + w263;
+  const float w265 = w260 - w264;
+  const float w266 = h[12] * w265;
+  const float w267 = h[13] * w175;
+  const float w268 = w266 - w267;
+  const float w270 = h[14] * w97;
+  const float w272 = h[15] * w103;
+  const float w273 = w270 - w272;
+  const float w274 = w268 + w273;
+  const float w278 = h[16] * w102;
+  const float w279 = h[17] * w278;
+  const float w280 = w279 * w38;
+  const float w281 = h[18] * w102;
+  const float w282 = h[19] * w281;
+  const float w283 = w282 * w95;
+  const float w284 = w280 - w283;
+  const float w285 = w274 + w284;
+  const float w312 = w266 + w267;
+  const float w314 = h[23] * w97;
+  const float w316 = h[24] * w103;
+  const float w317 = w314 + w316;
+  const float w318 = w312 + w317;
+  const float w319 = w283 + w280;
+  const float w320 = w318 + w319;
+  b[0] = w285;
   b[1] = w97;
   b[2] = w103;
-  b[3] = w361;
+  b[3] = w320;
   b[4] = w46;
   b[5] = w31;
   b[6] = w6;
@@ -491,36 +473,36 @@ static void dcl_paper_printed_f32_body(const float *h, const float *q, float the
 static void dcl_paper_printed_f32_tail(const float *h, const float *b, const float *xu,
     dcl_paper_printed_f32_law *law) {
   (void)h; (void)b; (void)law; (void)xu;
-  const float w327 = xu[2];
-  const float w328 = b[0] + w327;
-  const float w331 = xu[0];
-  const float w332 = h[8] * w331;
-  const float w333 = b[1] + w332;
-  const float w334 = h[20] * w333;
-  const float w335 = dcl_paper_printed_f32_tanh(w334);
-  const float w336 = h[21] * w335;
-  const float w338 = h[22] * w333;
-  const float w339 = w336 + w338;
-  const float w340 = h[12] * w339;
-  const float w341 = xu[1];
-  const float w342 = h[10] * w341;
-  const float w343 = b[2] + w342;
-  const float w344 = h[20] * w343;
-  const float w345 = dcl_paper_printed_f32_tanh(w344);
-  const float w346 = h[21] * w345;
-  const float w347 = h[22] * w343;
-  const float w348 = w346 + w347;
-  const float w349 = h[13] * w348;
-  const float w350 = w340 - w349;
-  const float w351 = w328 + w350;
-  const float w362 = xu[3];
-  const float w363 = b[3] + w362;
-  const float w364 = w340 + w349;
-  const float w365 = w363 + w364;
-  law->tau[0] = w351;
-  law->tau[1] = w365;
-  law->s[0] = w333;
-  law->s[1] = w343;
+  const float w286 = xu[2];
+  const float w287 = b[0] + w286;
+  const float w290 = xu[0];
+  const float w291 = h[8] * w290;
+  const float w292 = b[1] + w291;
+  const float w293 = h[20] * w292;
+  const float w294 = dcl_paper_printed_f32_tanh(w293);
+  const float w295 = h[21] * w294;
+  const float w297 = h[22] * w292;
+  const float w298 = w295 + w297;
+  const float w299 = h[12] * w298;
+  const float w300 = xu[1];
+  const float w301 = h[10] * w300;
+  const float w302 = b[2] + w301;
+  const float w303 = h[20] * w302;
+  const float w304 = dcl_paper_printed_f32_tanh(w303);
+  const float w305 = h[21] * w304;
+  const float w306 = h[22] * w302;
+  const float w307 = w305 + w306;
+  const float w308 = h[13] * w307;
+  const float w309 = w299 - w308;
+  const float w310 = w287 + w309;
+  const float w321 = xu[3];
+  const float w322 = b[3] + w321;
+  const float w323 = w299 + w308;
+  const float w324 = w322 + w323;
+  law->tau[0] = w310;
+  law->tau[1] = w324;
+  law->s[0] = w292;
+  law->s[1] = w302;
 }
 
 int dcl_paper_printed_f32_init(const float p[DCL_PAPER_PRINTED_F32_N_PARAMS], const float tau_max[2], float dt_max,
@@ -584,16 +566,16 @@ int dcl_paper_printed_f32_init(const float p[DCL_PAPER_PRINTED_F32_N_PARAMS], co
     const float w138 = w129 / w131;
     const float w139 = w108 * w138;
     const float w140 = p[13];
-    const float w310 = w134 * w129;
-    const float w312 = w134 * w127;
-    const float w316 = -w118;
-    const float w317 = w316 + w316;
-    const float w318 = w122 * w317;
-    const float w329 = p[10];
-    const float w330 = p[14];
-    const float w337 = p[11];
-    const float w354 = w140 * w129;
-    const float w356 = w140 * w127;
+    const float w269 = w134 * w129;
+    const float w271 = w134 * w127;
+    const float w275 = -w118;
+    const float w276 = w275 + w275;
+    const float w277 = w122 * w276;
+    const float w288 = p[10];
+    const float w289 = p[14];
+    const float w296 = p[11];
+    const float w313 = w140 * w129;
+    const float w315 = w140 * w127;
     h[0] = w19;
     h[1] = w36;
     h[2] = w16;
@@ -608,17 +590,17 @@ int dcl_paper_printed_f32_init(const float p[DCL_PAPER_PRINTED_F32_N_PARAMS], co
     h[11] = w139;
     h[12] = w129;
     h[13] = w127;
-    h[14] = w310;
-    h[15] = w312;
-    h[16] = w318;
+    h[14] = w269;
+    h[15] = w271;
+    h[16] = w277;
     h[17] = w128;
     h[18] = w124;
     h[19] = w115;
-    h[20] = w330;
-    h[21] = w329;
-    h[22] = w337;
-    h[23] = w354;
-    h[24] = w356;
+    h[20] = w289;
+    h[21] = w288;
+    h[22] = w296;
+    h[23] = w313;
+    h[24] = w315;
   }
   if (!isfinite(dcl_paper_printed_f32_sum0(cfg->h, 25))) return DCL_PAPER_PRINTED_F32_INVALID_PARAMETER;
   cfg->tau_max[0] = tau_max[0];
@@ -690,11 +672,16 @@ int dcl_paper_printed_f32_reset(dcl_paper_printed_f32_state *state) {
   return DCL_PAPER_PRINTED_F32_OK;
 }
 
+/* 1 when x[0], ..., x[n - 1] are all finite, else 0: the error paths' test, out of line. */
+static DCL_PAPER_PRINTED_F32_COLD int dcl_paper_printed_f32_finite(const float *x, int n) {
+  return isfinite(dcl_paper_printed_f32_sum0(x, n));
+}
+
 /* The status of an input beyond its limits: the first of non-finite, dt, heading,
  * implausible. */
 static DCL_PAPER_PRINTED_F32_COLD int dcl_paper_printed_f32_input_status(const dcl_paper_printed_f32_config *cfg, const dcl_paper_printed_f32_input *in) {
-  if (!isfinite(dcl_paper_printed_f32_sum0(in->q, 3) + dcl_paper_printed_f32_sum0(in->nu, 2) +
-      dcl_paper_printed_f32_sum0(in->ref, DCL_PAPER_PRINTED_F32_N_REF) + in->dt * 0.0f)) {
+  if (!dcl_paper_printed_f32_finite(in->q, 3) || !dcl_paper_printed_f32_finite(in->nu, 2) ||
+      !dcl_paper_printed_f32_finite(in->ref, DCL_PAPER_PRINTED_F32_N_REF) || !dcl_paper_printed_f32_finite(&in->dt, 1)) {
     return DCL_PAPER_PRINTED_F32_NON_FINITE_INPUT;
   }
   if (!(in->dt >= 0.0f) || in->dt > cfg->dt_max) return DCL_PAPER_PRINTED_F32_DT_OUT_OF_RANGE;
@@ -707,7 +694,7 @@ static DCL_PAPER_PRINTED_F32_COLD int dcl_paper_printed_f32_input_status(const d
 /* The status of a state beyond its bounds: non-finite (the stored state: an input),
  * else out of range. */
 static DCL_PAPER_PRINTED_F32_COLD int dcl_paper_printed_f32_state_status(const float *x, int n, int non_finite) {
-  return isfinite(dcl_paper_printed_f32_sum0(x, n)) ? DCL_PAPER_PRINTED_F32_STATE_OUT_OF_RANGE : non_finite;
+  return dcl_paper_printed_f32_finite(x, n) ? DCL_PAPER_PRINTED_F32_STATE_OUT_OF_RANGE : non_finite;
 }
 
 int dcl_paper_printed_f32_step(const dcl_paper_printed_f32_config *cfg, dcl_paper_printed_f32_state *state,
@@ -726,28 +713,29 @@ int dcl_paper_printed_f32_step(const dcl_paper_printed_f32_config *cfg, dcl_pape
   if (state->tag != 0x52535430u && state->tag != 0x52554E31u) {
     return dcl_paper_printed_f32_fail(out, DCL_PAPER_PRINTED_F32_STATE_NOT_RESET);
   }
-  /* one comparison per input: NaN fails it too (then classified) */
-  if (!(fabsf(in->q[0]) <= cfg->q_max[0]) |
-      !(fabsf(in->q[1]) <= cfg->q_max[1]) |
-      !(fabsf(in->q[2]) <= cfg->q_max[2]) |
-      !(fabsf(in->nu[0]) <= cfg->nu_max[0]) |
-      !(fabsf(in->nu[1]) <= cfg->nu_max[1]) |
-      !(fabsf(in->ref[0]) <= cfg->ref_max[0]) |
-      !(fabsf(in->ref[1]) <= cfg->ref_max[1]) |
-      !(fabsf(in->ref[2]) <= cfg->ref_max[2]) |
-      !(fabsf(in->ref[3]) <= cfg->ref_max[3]) |
-      !(fabsf(in->ref[4]) <= cfg->ref_max[4]) |
-      !(fabsf(in->ref[5]) <= cfg->ref_max[5]) |
-      !(fabsf(in->ref[6]) <= cfg->ref_max[6]) |
-      !(fabsf(in->ref[7]) <= cfg->ref_max[7]) |
-      !(fabsf(in->ref[8]) <= cfg->ref_max[8]) |
+  /* one comparison per input, the first failed one ends the test: NaN fails it too
+   * (then classified) */
+  if (dcl_paper_printed_f32_beyond(&in->q[0], &cfg->q_max[0]) ||
+      dcl_paper_printed_f32_beyond(&in->q[1], &cfg->q_max[1]) ||
+      dcl_paper_printed_f32_beyond(&in->q[2], &cfg->q_max[2]) ||
+      dcl_paper_printed_f32_beyond(&in->nu[0], &cfg->nu_max[0]) ||
+      dcl_paper_printed_f32_beyond(&in->nu[1], &cfg->nu_max[1]) ||
+      dcl_paper_printed_f32_beyond(&in->ref[0], &cfg->ref_max[0]) ||
+      dcl_paper_printed_f32_beyond(&in->ref[1], &cfg->ref_max[1]) ||
+      dcl_paper_printed_f32_beyond(&in->ref[2], &cfg->ref_max[2]) ||
+      dcl_paper_printed_f32_beyond(&in->ref[3], &cfg->ref_max[3]) ||
+      dcl_paper_printed_f32_beyond(&in->ref[4], &cfg->ref_max[4]) ||
+      dcl_paper_printed_f32_beyond(&in->ref[5], &cfg->ref_max[5]) ||
+      dcl_paper_printed_f32_beyond(&in->ref[6], &cfg->ref_max[6]) ||
+      dcl_paper_printed_f32_beyond(&in->ref[7], &cfg->ref_max[7]) ||
+      dcl_paper_printed_f32_beyond(&in->ref[8], &cfg->ref_max[8]) ||
       !(in->dt >= 0.0f && in->dt <= cfg->dt_max)) {
     return dcl_paper_printed_f32_fail(out, dcl_paper_printed_f32_input_status(cfg, in));
   }
-  if (!(fabsf(state->xc[0]) <= cfg->xc_max[0]) |
-      !(fabsf(state->xc[1]) <= cfg->xc_max[1]) |
-      !(fabsf(state->xc[2]) <= cfg->xc_max[2]) |
-      !(fabsf(state->xc[3]) <= cfg->xc_max[3])) {
+  if (dcl_paper_printed_f32_beyond(&state->xc[0], &cfg->xc_max[0]) ||
+      dcl_paper_printed_f32_beyond(&state->xc[1], &cfg->xc_max[1]) ||
+      dcl_paper_printed_f32_beyond(&state->xc[2], &cfg->xc_max[2]) ||
+      dcl_paper_printed_f32_beyond(&state->xc[3], &cfg->xc_max[3])) {
     return dcl_paper_printed_f32_fail(out, dcl_paper_printed_f32_state_status(state->xc, DCL_PAPER_PRINTED_F32_N_STATE, DCL_PAPER_PRINTED_F32_NON_FINITE_INPUT));
   }
   if (!(fabsf(state->theta_e) <= DCL_PAPER_PRINTED_F32_HEADING_MAX)) {
@@ -804,10 +792,10 @@ int dcl_paper_printed_f32_step(const dcl_paper_printed_f32_config *cfg, dcl_pape
   if (!isfinite(dcl_paper_printed_f32_sum0(law.tau, 2) + dcl_paper_printed_f32_sum0(law.q_e, 3) + dcl_paper_printed_f32_sum0(law.nu_c, 2) + dcl_paper_printed_f32_sum0(law.s, 2))) {
     return dcl_paper_printed_f32_fail(out, DCL_PAPER_PRINTED_F32_NUMERICAL_ERROR);
   }
-  if (!(fabsf(xc_adv[0]) <= cfg->xc_max[0]) |
-      !(fabsf(xc_adv[1]) <= cfg->xc_max[1]) |
-      !(fabsf(xc_adv[2]) <= cfg->xc_max[2]) |
-      !(fabsf(xc_adv[3]) <= cfg->xc_max[3])) {
+  if (dcl_paper_printed_f32_beyond(&xc_adv[0], &cfg->xc_max[0]) ||
+      dcl_paper_printed_f32_beyond(&xc_adv[1], &cfg->xc_max[1]) ||
+      dcl_paper_printed_f32_beyond(&xc_adv[2], &cfg->xc_max[2]) ||
+      dcl_paper_printed_f32_beyond(&xc_adv[3], &cfg->xc_max[3])) {
     return dcl_paper_printed_f32_fail(out, dcl_paper_printed_f32_state_status(xc_adv, DCL_PAPER_PRINTED_F32_N_STATE, DCL_PAPER_PRINTED_F32_NUMERICAL_ERROR));
   }
   for (i = 0; i < 2; ++i) {

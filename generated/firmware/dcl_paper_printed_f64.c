@@ -11,8 +11,13 @@
 #if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__)
 #error "dcl_paper_printed_f64.c must not be built with -ffast-math or -ffinite-math-only: its guards test NaN and infinity"
 #endif
+/* The reductions round to an integer by adding and subtracting 1.5 2^(mantissa bits):
+ * exact in double arithmetic, undone by reassociation or by evaluation in more precision. */
+#if defined(__ASSOCIATIVE_MATH__) || (defined(FLT_EVAL_METHOD) && FLT_EVAL_METHOD != 0)
+#error "dcl_paper_printed_f64.c must not be built with -fassociative-math, nor where float arithmetic is evaluated in more precision (FLT_EVAL_METHOD != 0): its reductions round by adding 1.5 2^(mantissa bits)"
+#endif
 
-const char dcl_paper_printed_f64_version[] = "dcl_sym 0.1.0 dcl_paper_printed_f64 sha256:3a25e25312e05c55";
+const char dcl_paper_printed_f64_version[] = "dcl_sym 0.1.0 dcl_paper_printed_f64 sha256:67113585038b15e6";
 
 /* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
  * functions elsewhere). */
@@ -77,6 +82,12 @@ static double dcl_paper_printed_f64_sum0(const double *x, int n) {
   return sum;
 }
 
+/* 1 when |*x| > *limit or *x is NaN, else 0 (a double is two words on a 32-bit core: one
+ * comparison of the FPU). */
+static int dcl_paper_printed_f64_beyond(const double *x, const double *limit) {
+  return !(fabs(*x) <= *limit);
+}
+
 /* 1 when every limit[i] is > 0 and finite (and <= most), else 0 */
 static unsigned dcl_paper_printed_f64_limits_valid(const double *limit, int n, double most) {
   unsigned valid = 1u;
@@ -104,9 +115,14 @@ static uint32_t dcl_paper_printed_f64_checksum(const dcl_paper_printed_f64_confi
       sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2] + w[3];
     }
   }
-  memcpy(w, bytes + 352u, 16u);
+  memcpy(&w[0], bytes + 352u, 4u);
+  memcpy(&w[1], bytes + 356u, 4u);
+  memcpy(&w[2], bytes + 360u, 4u);
+  memcpy(&w[3], bytes + 364u, 4u);
   sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2] + w[3];
-  memcpy(w, bytes + 368u, 12u);
+  memcpy(&w[0], bytes + 368u, 4u);
+  memcpy(&w[1], bytes + 372u, 4u);
+  memcpy(&w[2], bytes + 376u, 4u);
   sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2];
   return sum;
 }
@@ -123,11 +139,12 @@ static int dcl_paper_printed_f64_unsealed(const dcl_paper_printed_f64_config *cf
   return DCL_PAPER_PRINTED_F64_OK;
 }
 
-/* x - 2 pi turns n, n the nearest integer to x / (2 pi turns): x reduced to
- * [-turns pi, turns pi], at a cost independent of |x| <= 2 HEADING_MAX. */
+/* x - 2 pi turns n, n the nearest integer to x / (2 pi turns) (ties to even: adding 1.5
+ * 2^(mantissa bits) rounds any |value| below 2^(mantissa bits - 1) to an integer): x
+ * reduced to [-turns pi, turns pi], at a cost independent of |x| <= 3 HEADING_MAX. */
 static double dcl_paper_printed_f64_reduce(double x, double inv_period, double turns) {
-  const double k = x * inv_period;
-  const double n = (double)(long)(k + (k >= 0.0 ? 0.5 : (-0.5))) * turns;
+  const double shifted = x * inv_period + 6755399441055744.0;
+  const double n = (shifted - 6755399441055744.0) * turns;
   return (x - n * 6.2831853069365025) - n * 2.430840202602477e-10;
 }
 
@@ -295,185 +312,144 @@ static void dcl_paper_printed_f64_body(const double *h, const double *q, double 
   const double w149 = w137 + w143;
   const double w150 = w1 * w149;
   const double w151 = w148 + w150;
-  const double w153 = w51 * w2;
-  const double w154 = w46 * w102;
-  const double w155 = w153 - w154;
-  const double w156 = w20 * w155;
-  const double w157 = w33 * w156;
-  const double w159 = w17 - w102;
-  const double w160 = 0.5 * w159;
-  const double w161 = w9 * w160;
-  const double w162 = w32 * w161;
-  const double w163 = w157 - w162;
-  const double w164 = w33 * w160;
-  const double w165 = h[1] * w164;
-  const double w166 = w163 + w165;
-  const double w167 = h[2] * w166;
-  const double w168 = w167 / w41;
-  const double w169 = w42 / w41;
-  const double w170 = w38 + w38;
-  const double w171 = w170 * w166;
-  const double w172 = w169 * w171;
-  const double w173 = w168 - w172;
-  const double w174 = h[3] * w173;
-  const double w175 = w46 * w174;
-  const double w176 = w31 * w102;
-  const double w177 = w176 - w96;
-  const double w178 = w12 * w2;
-  const double w179 = w177 + w178;
-  const double w180 = w43 * w179;
-  const double w181 = w175 + w180;
-  const double w182 = w51 * w159;
-  const double w183 = w2 * w182;
-  const double w184 = w181 - w183;
-  const double w185 = w49 * w173;
-  const double w186 = w51 * w185;
-  const double w187 = w12 * w159;
-  const double w188 = w50 * w187;
-  const double w189 = w186 + w188;
-  const double w190 = w184 - w189;
-  const double w191 = h[4] * w155;
-  const double w192 = w65 * w191;
-  const double w193 = w33 * w192;
-  const double w194 = w66 * w161;
-  const double w195 = w193 - w194;
-  const double w196 = w2 * w187;
-  const double w197 = w46 * w166;
-  const double w198 = w38 * w179;
-  const double w199 = w197 + w198;
-  const double w200 = w196 - w199;
-  const double w201 = h[4] * w200;
-  const double w202 = w2 * w201;
-  const double w203 = w33 * w202;
-  const double w204 = w73 * w161;
-  const double w205 = w203 - w204;
-  const double w206 = w195 + w205;
-  const double w207 = h[0] * w155;
-  const double w208 = w2 * w207;
-  const double w209 = w78 * w208;
-  const double w210 = w77 * w166;
-  const double w211 = w209 - w210;
-  const double w212 = w9 * w211;
-  const double w213 = w79 * w164;
-  const double w214 = w212 + w213;
-  const double w215 = w206 - w214;
-  const double w216 = h[5] * w166;
-  const double w217 = w33 * w216;
-  const double w218 = w83 * w161;
-  const double w219 = w217 + w218;
-  const double w220 = w215 - w219;
-  const double w221 = w61 * w220;
-  const double w222 = h[2] * w171;
-  const double w223 = h[3] * w222;
-  const double w224 = w223 / w60;
-  const double w225 = w61 / w60;
-  const double w226 = w58 * w171;
-  const double w227 = w171 + w171;
-  const double w228 = w226 + w227;
-  const double w229 = w225 * w228;
-  const double w230 = w224 + w229;
-  const double w231 = w85 * w230;
-  const double w232 = w221 - w231;
-  const double w233 = w31 * w232;
-  const double w234 = w86 * w155;
-  const double w235 = w233 + w234;
-  const double w236 = w190 - w235;
-  const double w237 = h[6] * w179;
-  const double w238 = w236 + w237;
-  const double w239 = h[7] * w173;
-  const double w240 = w31 * w239;
-  const double w241 = w93 * w155;
-  const double w242 = w240 + w241;
-  const double w243 = w238 - w242;
-  const double w244 = w12 * w65;
-  const double w245 = w65 + w65;
-  const double w246 = h[0] * w245;
-  const double w247 = w31 * w246;
-  const double w248 = w33 * w247;
-  const double w249 = w62 + w248;
-  const double w250 = h[2] * w249;
-  const double w251 = w250 / w41;
-  const double w252 = w170 * w249;
-  const double w253 = w169 * w252;
-  const double w254 = w251 - w253;
-  const double w255 = h[3] * w254;
-  const double w256 = w46 * w255;
-  const double w257 = w244 + w256;
-  const double w258 = h[3] * w65;
-  const double w259 = w42 * w258;
-  const double w260 = w49 * w254;
-  const double w261 = w259 + w260;
-  const double w262 = w51 * w261;
-  const double w263 = w257 - w262;
-  const double w264 = w51 * w65;
-  const double w265 = w46 * w249;
-  const double w266 = w264 - w265;
-  const double w267 = h[4] * w266;
-  const double w268 = w2 * w267;
-  const double w269 = w72 * w65;
-  const double w270 = w268 + w269;
-  const double w271 = w33 * w270;
-  const double w272 = w76 * w65;
-  const double w273 = w78 * w272;
-  const double w274 = w77 * w248;
-  const double w275 = w273 - w274;
-  const double w276 = w9 * w275;
-  const double w277 = w271 - w276;
-  const double w278 = h[5] * w248;
-  const double w279 = w33 * w278;
-  const double w280 = w277 - w279;
-  const double w281 = w61 * w280;
-  const double w282 = h[2] * w252;
-  const double w283 = h[3] * w282;
-  const double w284 = w283 / w60;
-  const double w285 = w58 * w252;
-  const double w286 = w252 + w252;
-  const double w287 = w285 + w286;
-  const double w288 = w225 * w287;
-  const double w289 = w284 + w288;
-  const double w290 = w85 * w289;
-  const double w291 = w281 - w290;
-  const double w292 = w31 * w291;
-  const double w293 = w263 - w292;
-  const double w294 = h[7] * w254;
-  const double w295 = w31 * w294;
-  const double w296 = w293 - w295;
-  const double w297 = w243 + w296;
-  const double w298 = ref[8];
-  const double w299 = ref[7];
-  const double w300 = w64 * w299;
-  const double w301 = w33 * w300;
-  const double w302 = w298 + w301;
-  const double w303 = w61 * w302;
-  const double w304 = w31 * w303;
-  const double w305 = w297 - w304;
-  const double w306 = h[12] * w305;
-  const double w307 = w166 + w249;
-  const double w308 = h[13] * w307;
-  const double w309 = w306 - w308;
-  const double w311 = h[14] * w97;
-  const double w313 = h[15] * w103;
-  const double w314 = w311 - w313;
-  const double w315 = w309 + w314;
-  const double w319 = h[16] * w102;
-  const double w320 = h[17] * w319;
-  const double w321 = w320 * w38;
-  const double w322 = h[18] * w102;
-  const double w323 = h[19] * w322;
-  const double w324 = w323 * w95;
-  const double w325 = w321 - w324;
-  const double w326 = w315 + w325;
-  const double w353 = w306 + w308;
-  const double w355 = h[23] * w97;
-  const double w357 = h[24] * w103;
-  const double w358 = w355 + w357;
-  const double w359 = w353 + w358;
-  const double w360 = w324 + w321;
-  const double w361 = w359 + w360;
-  b[0] = w326;
+  const double w153 = w12 * w65;
+  const double w154 = w17 - w102;
+  const double w155 = w51 * w154;
+  const double w156 = w2 * w155;
+  const double w157 = w153 - w156;
+  const double w158 = w65 + w65;
+  const double w159 = h[0] * w158;
+  const double w160 = w31 * w159;
+  const double w161 = w51 * w2;
+  const double w162 = w46 * w102;
+  const double w163 = w161 - w162;
+  const double w164 = w20 * w163;
+  const double w165 = w160 + w164;
+  const double w166 = w33 * w165;
+  const double w168 = 0.5 * w154;
+  const double w169 = w9 * w168;
+  const double w170 = w32 * w169;
+  const double w171 = w166 - w170;
+  const double w172 = w62 + w171;
+  const double w173 = w33 * w168;
+  const double w174 = h[1] * w173;
+  const double w175 = w172 + w174;
+  const double w176 = h[2] * w175;
+  const double w177 = w176 / w41;
+  const double w178 = w42 / w41;
+  const double w179 = w38 + w38;
+  const double w180 = w179 * w175;
+  const double w181 = w178 * w180;
+  const double w182 = w177 - w181;
+  const double w183 = h[3] * w182;
+  const double w184 = w46 * w183;
+  const double w185 = w12 * w2;
+  const double w186 = w185 - w96;
+  const double w187 = w31 * w102;
+  const double w188 = w186 + w187;
+  const double w189 = w43 * w188;
+  const double w190 = w184 + w189;
+  const double w191 = w157 + w190;
+  const double w192 = h[3] * w65;
+  const double w193 = w42 * w192;
+  const double w194 = w49 * w182;
+  const double w195 = w193 + w194;
+  const double w196 = w51 * w195;
+  const double w197 = w12 * w154;
+  const double w198 = w50 * w197;
+  const double w199 = w196 + w198;
+  const double w200 = w191 - w199;
+  const double w201 = ref[8];
+  const double w202 = h[4] * w163;
+  const double w203 = w65 * w202;
+  const double w204 = ref[7];
+  const double w205 = w64 * w204;
+  const double w206 = w203 + w205;
+  const double w207 = w33 * w206;
+  const double w208 = w66 * w169;
+  const double w209 = w207 - w208;
+  const double w210 = w201 + w209;
+  const double w211 = w51 * w65;
+  const double w212 = w2 * w197;
+  const double w213 = w211 + w212;
+  const double w214 = w46 * w175;
+  const double w215 = w38 * w188;
+  const double w216 = w214 + w215;
+  const double w217 = w213 - w216;
+  const double w218 = h[4] * w217;
+  const double w219 = w2 * w218;
+  const double w220 = w72 * w65;
+  const double w221 = w219 + w220;
+  const double w222 = w33 * w221;
+  const double w223 = w73 * w169;
+  const double w224 = w222 - w223;
+  const double w225 = w210 + w224;
+  const double w226 = h[0] * w163;
+  const double w227 = w2 * w226;
+  const double w228 = w76 * w65;
+  const double w229 = w227 + w228;
+  const double w230 = w78 * w229;
+  const double w231 = w62 - w175;
+  const double w232 = w77 * w231;
+  const double w233 = w230 + w232;
+  const double w234 = w9 * w233;
+  const double w235 = w79 * w173;
+  const double w236 = w234 + w235;
+  const double w237 = w225 - w236;
+  const double w238 = h[5] * w231;
+  const double w239 = w33 * w238;
+  const double w240 = w83 * w169;
+  const double w241 = w239 - w240;
+  const double w242 = w237 + w241;
+  const double w243 = w61 * w242;
+  const double w244 = h[2] * w180;
+  const double w245 = h[3] * w244;
+  const double w246 = w245 / w60;
+  const double w247 = w61 / w60;
+  const double w248 = w58 * w180;
+  const double w249 = w180 + w180;
+  const double w250 = w248 + w249;
+  const double w251 = w247 * w250;
+  const double w252 = w246 + w251;
+  const double w253 = w85 * w252;
+  const double w254 = w243 - w253;
+  const double w255 = w31 * w254;
+  const double w256 = w86 * w163;
+  const double w257 = w255 + w256;
+  const double w258 = w200 - w257;
+  const double w259 = h[6] * w188;
+  const double w260 = w258 + w259;
+  const double w261 = h[7] * w182;
+  const double w262 = w31 * w261;
+  const double w263 = w93 * w163;
+  const double w264 = w262 + w263;
+  const double w265 = w260 - w264;
+  const double w266 = h[12] * w265;
+  const double w267 = h[13] * w175;
+  const double w268 = w266 - w267;
+  const double w270 = h[14] * w97;
+  const double w272 = h[15] * w103;
+  const double w273 = w270 - w272;
+  const double w274 = w268 + w273;
+  const double w278 = h[16] * w102;
+  const double w279 = h[17] * w278;
+  const double w280 = w279 * w38;
+  const double w281 = h[18] * w102;
+  const double w282 = h[19] * w281;
+  const double w283 = w282 * w95;
+  const double w284 = w280 - w283;
+  const double w285 = w274 + w284;
+  const double w312 = w266 + w267;
+  const double w314 = h[23] * w97;
+  const double w316 = h[24] * w103;
+  const double w317 = w314 + w316;
+  const double w318 = w312 + w317;
+  const double w319 = w283 + w280;
+  const double w320 = w318 + w319;
+  b[0] = w285;
   b[1] = w97;
   b[2] = w103;
-  b[3] = w361;
+  b[3] = w320;
   b[4] = w46;
   b[5] = w31;
   b[6] = w6;
@@ -488,36 +464,36 @@ static void dcl_paper_printed_f64_body(const double *h, const double *q, double 
 static void dcl_paper_printed_f64_tail(const double *h, const double *b, const double *xu,
     dcl_paper_printed_f64_law *law) {
   (void)h; (void)b; (void)law; (void)xu;
-  const double w327 = xu[2];
-  const double w328 = b[0] + w327;
-  const double w331 = xu[0];
-  const double w332 = h[8] * w331;
-  const double w333 = b[1] + w332;
-  const double w334 = h[20] * w333;
-  const double w335 = dcl_paper_printed_f64_tanh(w334);
-  const double w336 = h[21] * w335;
-  const double w338 = h[22] * w333;
-  const double w339 = w336 + w338;
-  const double w340 = h[12] * w339;
-  const double w341 = xu[1];
-  const double w342 = h[10] * w341;
-  const double w343 = b[2] + w342;
-  const double w344 = h[20] * w343;
-  const double w345 = dcl_paper_printed_f64_tanh(w344);
-  const double w346 = h[21] * w345;
-  const double w347 = h[22] * w343;
-  const double w348 = w346 + w347;
-  const double w349 = h[13] * w348;
-  const double w350 = w340 - w349;
-  const double w351 = w328 + w350;
-  const double w362 = xu[3];
-  const double w363 = b[3] + w362;
-  const double w364 = w340 + w349;
-  const double w365 = w363 + w364;
-  law->tau[0] = w351;
-  law->tau[1] = w365;
-  law->s[0] = w333;
-  law->s[1] = w343;
+  const double w286 = xu[2];
+  const double w287 = b[0] + w286;
+  const double w290 = xu[0];
+  const double w291 = h[8] * w290;
+  const double w292 = b[1] + w291;
+  const double w293 = h[20] * w292;
+  const double w294 = dcl_paper_printed_f64_tanh(w293);
+  const double w295 = h[21] * w294;
+  const double w297 = h[22] * w292;
+  const double w298 = w295 + w297;
+  const double w299 = h[12] * w298;
+  const double w300 = xu[1];
+  const double w301 = h[10] * w300;
+  const double w302 = b[2] + w301;
+  const double w303 = h[20] * w302;
+  const double w304 = dcl_paper_printed_f64_tanh(w303);
+  const double w305 = h[21] * w304;
+  const double w306 = h[22] * w302;
+  const double w307 = w305 + w306;
+  const double w308 = h[13] * w307;
+  const double w309 = w299 - w308;
+  const double w310 = w287 + w309;
+  const double w321 = xu[3];
+  const double w322 = b[3] + w321;
+  const double w323 = w299 + w308;
+  const double w324 = w322 + w323;
+  law->tau[0] = w310;
+  law->tau[1] = w324;
+  law->s[0] = w292;
+  law->s[1] = w302;
 }
 
 int dcl_paper_printed_f64_init(const double p[DCL_PAPER_PRINTED_F64_N_PARAMS], const double tau_max[2], double dt_max,
@@ -581,16 +557,16 @@ int dcl_paper_printed_f64_init(const double p[DCL_PAPER_PRINTED_F64_N_PARAMS], c
     const double w138 = w129 / w131;
     const double w139 = w108 * w138;
     const double w140 = p[13];
-    const double w310 = w134 * w129;
-    const double w312 = w134 * w127;
-    const double w316 = -w118;
-    const double w317 = w316 + w316;
-    const double w318 = w122 * w317;
-    const double w329 = p[10];
-    const double w330 = p[14];
-    const double w337 = p[11];
-    const double w354 = w140 * w129;
-    const double w356 = w140 * w127;
+    const double w269 = w134 * w129;
+    const double w271 = w134 * w127;
+    const double w275 = -w118;
+    const double w276 = w275 + w275;
+    const double w277 = w122 * w276;
+    const double w288 = p[10];
+    const double w289 = p[14];
+    const double w296 = p[11];
+    const double w313 = w140 * w129;
+    const double w315 = w140 * w127;
     h[0] = w19;
     h[1] = w36;
     h[2] = w16;
@@ -605,17 +581,17 @@ int dcl_paper_printed_f64_init(const double p[DCL_PAPER_PRINTED_F64_N_PARAMS], c
     h[11] = w139;
     h[12] = w129;
     h[13] = w127;
-    h[14] = w310;
-    h[15] = w312;
-    h[16] = w318;
+    h[14] = w269;
+    h[15] = w271;
+    h[16] = w277;
     h[17] = w128;
     h[18] = w124;
     h[19] = w115;
-    h[20] = w330;
-    h[21] = w329;
-    h[22] = w337;
-    h[23] = w354;
-    h[24] = w356;
+    h[20] = w289;
+    h[21] = w288;
+    h[22] = w296;
+    h[23] = w313;
+    h[24] = w315;
   }
   if (!isfinite(dcl_paper_printed_f64_sum0(cfg->h, 25))) return DCL_PAPER_PRINTED_F64_INVALID_PARAMETER;
   cfg->tau_max[0] = tau_max[0];
@@ -687,11 +663,16 @@ int dcl_paper_printed_f64_reset(dcl_paper_printed_f64_state *state) {
   return DCL_PAPER_PRINTED_F64_OK;
 }
 
+/* 1 when x[0], ..., x[n - 1] are all finite, else 0: the error paths' test, out of line. */
+static DCL_PAPER_PRINTED_F64_COLD int dcl_paper_printed_f64_finite(const double *x, int n) {
+  return isfinite(dcl_paper_printed_f64_sum0(x, n));
+}
+
 /* The status of an input beyond its limits: the first of non-finite, dt, heading,
  * implausible. */
 static DCL_PAPER_PRINTED_F64_COLD int dcl_paper_printed_f64_input_status(const dcl_paper_printed_f64_config *cfg, const dcl_paper_printed_f64_input *in) {
-  if (!isfinite(dcl_paper_printed_f64_sum0(in->q, 3) + dcl_paper_printed_f64_sum0(in->nu, 2) +
-      dcl_paper_printed_f64_sum0(in->ref, DCL_PAPER_PRINTED_F64_N_REF) + in->dt * 0.0)) {
+  if (!dcl_paper_printed_f64_finite(in->q, 3) || !dcl_paper_printed_f64_finite(in->nu, 2) ||
+      !dcl_paper_printed_f64_finite(in->ref, DCL_PAPER_PRINTED_F64_N_REF) || !dcl_paper_printed_f64_finite(&in->dt, 1)) {
     return DCL_PAPER_PRINTED_F64_NON_FINITE_INPUT;
   }
   if (!(in->dt >= 0.0) || in->dt > cfg->dt_max) return DCL_PAPER_PRINTED_F64_DT_OUT_OF_RANGE;
@@ -704,7 +685,7 @@ static DCL_PAPER_PRINTED_F64_COLD int dcl_paper_printed_f64_input_status(const d
 /* The status of a state beyond its bounds: non-finite (the stored state: an input),
  * else out of range. */
 static DCL_PAPER_PRINTED_F64_COLD int dcl_paper_printed_f64_state_status(const double *x, int n, int non_finite) {
-  return isfinite(dcl_paper_printed_f64_sum0(x, n)) ? DCL_PAPER_PRINTED_F64_STATE_OUT_OF_RANGE : non_finite;
+  return dcl_paper_printed_f64_finite(x, n) ? DCL_PAPER_PRINTED_F64_STATE_OUT_OF_RANGE : non_finite;
 }
 
 int dcl_paper_printed_f64_step(const dcl_paper_printed_f64_config *cfg, dcl_paper_printed_f64_state *state,
@@ -723,28 +704,29 @@ int dcl_paper_printed_f64_step(const dcl_paper_printed_f64_config *cfg, dcl_pape
   if (state->tag != 0x52535430u && state->tag != 0x52554E31u) {
     return dcl_paper_printed_f64_fail(out, DCL_PAPER_PRINTED_F64_STATE_NOT_RESET);
   }
-  /* one comparison per input: NaN fails it too (then classified) */
-  if (!(fabs(in->q[0]) <= cfg->q_max[0]) |
-      !(fabs(in->q[1]) <= cfg->q_max[1]) |
-      !(fabs(in->q[2]) <= cfg->q_max[2]) |
-      !(fabs(in->nu[0]) <= cfg->nu_max[0]) |
-      !(fabs(in->nu[1]) <= cfg->nu_max[1]) |
-      !(fabs(in->ref[0]) <= cfg->ref_max[0]) |
-      !(fabs(in->ref[1]) <= cfg->ref_max[1]) |
-      !(fabs(in->ref[2]) <= cfg->ref_max[2]) |
-      !(fabs(in->ref[3]) <= cfg->ref_max[3]) |
-      !(fabs(in->ref[4]) <= cfg->ref_max[4]) |
-      !(fabs(in->ref[5]) <= cfg->ref_max[5]) |
-      !(fabs(in->ref[6]) <= cfg->ref_max[6]) |
-      !(fabs(in->ref[7]) <= cfg->ref_max[7]) |
-      !(fabs(in->ref[8]) <= cfg->ref_max[8]) |
+  /* one comparison per input, the first failed one ends the test: NaN fails it too
+   * (then classified) */
+  if (dcl_paper_printed_f64_beyond(&in->q[0], &cfg->q_max[0]) ||
+      dcl_paper_printed_f64_beyond(&in->q[1], &cfg->q_max[1]) ||
+      dcl_paper_printed_f64_beyond(&in->q[2], &cfg->q_max[2]) ||
+      dcl_paper_printed_f64_beyond(&in->nu[0], &cfg->nu_max[0]) ||
+      dcl_paper_printed_f64_beyond(&in->nu[1], &cfg->nu_max[1]) ||
+      dcl_paper_printed_f64_beyond(&in->ref[0], &cfg->ref_max[0]) ||
+      dcl_paper_printed_f64_beyond(&in->ref[1], &cfg->ref_max[1]) ||
+      dcl_paper_printed_f64_beyond(&in->ref[2], &cfg->ref_max[2]) ||
+      dcl_paper_printed_f64_beyond(&in->ref[3], &cfg->ref_max[3]) ||
+      dcl_paper_printed_f64_beyond(&in->ref[4], &cfg->ref_max[4]) ||
+      dcl_paper_printed_f64_beyond(&in->ref[5], &cfg->ref_max[5]) ||
+      dcl_paper_printed_f64_beyond(&in->ref[6], &cfg->ref_max[6]) ||
+      dcl_paper_printed_f64_beyond(&in->ref[7], &cfg->ref_max[7]) ||
+      dcl_paper_printed_f64_beyond(&in->ref[8], &cfg->ref_max[8]) ||
       !(in->dt >= 0.0 && in->dt <= cfg->dt_max)) {
     return dcl_paper_printed_f64_fail(out, dcl_paper_printed_f64_input_status(cfg, in));
   }
-  if (!(fabs(state->xc[0]) <= cfg->xc_max[0]) |
-      !(fabs(state->xc[1]) <= cfg->xc_max[1]) |
-      !(fabs(state->xc[2]) <= cfg->xc_max[2]) |
-      !(fabs(state->xc[3]) <= cfg->xc_max[3])) {
+  if (dcl_paper_printed_f64_beyond(&state->xc[0], &cfg->xc_max[0]) ||
+      dcl_paper_printed_f64_beyond(&state->xc[1], &cfg->xc_max[1]) ||
+      dcl_paper_printed_f64_beyond(&state->xc[2], &cfg->xc_max[2]) ||
+      dcl_paper_printed_f64_beyond(&state->xc[3], &cfg->xc_max[3])) {
     return dcl_paper_printed_f64_fail(out, dcl_paper_printed_f64_state_status(state->xc, DCL_PAPER_PRINTED_F64_N_STATE, DCL_PAPER_PRINTED_F64_NON_FINITE_INPUT));
   }
   if (!(fabs(state->theta_e) <= DCL_PAPER_PRINTED_F64_HEADING_MAX)) {
@@ -801,10 +783,10 @@ int dcl_paper_printed_f64_step(const dcl_paper_printed_f64_config *cfg, dcl_pape
   if (!isfinite(dcl_paper_printed_f64_sum0(law.tau, 2) + dcl_paper_printed_f64_sum0(law.q_e, 3) + dcl_paper_printed_f64_sum0(law.nu_c, 2) + dcl_paper_printed_f64_sum0(law.s, 2))) {
     return dcl_paper_printed_f64_fail(out, DCL_PAPER_PRINTED_F64_NUMERICAL_ERROR);
   }
-  if (!(fabs(xc_adv[0]) <= cfg->xc_max[0]) |
-      !(fabs(xc_adv[1]) <= cfg->xc_max[1]) |
-      !(fabs(xc_adv[2]) <= cfg->xc_max[2]) |
-      !(fabs(xc_adv[3]) <= cfg->xc_max[3])) {
+  if (dcl_paper_printed_f64_beyond(&xc_adv[0], &cfg->xc_max[0]) ||
+      dcl_paper_printed_f64_beyond(&xc_adv[1], &cfg->xc_max[1]) ||
+      dcl_paper_printed_f64_beyond(&xc_adv[2], &cfg->xc_max[2]) ||
+      dcl_paper_printed_f64_beyond(&xc_adv[3], &cfg->xc_max[3])) {
     return dcl_paper_printed_f64_fail(out, dcl_paper_printed_f64_state_status(xc_adv, DCL_PAPER_PRINTED_F64_N_STATE, DCL_PAPER_PRINTED_F64_NUMERICAL_ERROR));
   }
   for (i = 0; i < 2; ++i) {

@@ -11,8 +11,13 @@
 #if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__)
 #error "dcl_paper_robust_f32.c must not be built with -ffast-math or -ffinite-math-only: its guards test NaN and infinity"
 #endif
+/* The reductions round to an integer by adding and subtracting 1.5 2^(mantissa bits):
+ * exact in float arithmetic, undone by reassociation or by evaluation in more precision. */
+#if defined(__ASSOCIATIVE_MATH__) || (defined(FLT_EVAL_METHOD) && FLT_EVAL_METHOD != 0)
+#error "dcl_paper_robust_f32.c must not be built with -fassociative-math, nor where float arithmetic is evaluated in more precision (FLT_EVAL_METHOD != 0): its reductions round by adding 1.5 2^(mantissa bits)"
+#endif
 
-const char dcl_paper_robust_f32_version[] = "dcl_sym 0.1.0 dcl_paper_robust_f32 sha256:5dfca8e649407552";
+const char dcl_paper_robust_f32_version[] = "dcl_sym 0.1.0 dcl_paper_robust_f32 sha256:4055bae5ae825196";
 
 /* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
  * functions elsewhere). */
@@ -22,34 +27,41 @@ const char dcl_paper_robust_f32_version[] = "dcl_sym 0.1.0 dcl_paper_robust_f32 
 #define DCL_PAPER_ROBUST_F32_COLD
 #endif
 
-/* sin(x) and cos(x) of one reduction, |x| <= 8192: x = j pi/2 + r, |r| <= pi/4. */
+/* sin(x) and cos(x) of one reduction, |x| <= 8192: x = j pi/2 + r, |r| <= pi/4, j the
+ * nearest integer to x / (pi/2) (rounded by adding 1.5 2^23: ties to even). */
 static void dcl_paper_robust_f32_sin_cos(float x, float *sin_x, float *cos_x) {
-  const float k = x * 0.636619772f;
-  const long j = (long)(k + (k >= 0.0f ? 0.5f : -0.5f));
-  const float fj = (float)j;
+  const float shifted = x * 0.636619772f + 12582912.0f;
+  const float fj = shifted - 12582912.0f;
   const float r = ((x - fj * 1.5703125f) - fj * 4.83751297e-4f) - fj * 7.54978995e-8f;
   const float z = r * r;
   const float s = ((-1.9515295891e-4f * z + 8.3321608736e-3f) * z - 1.6666654611e-1f) * z * r
       + r;
   const float c = ((2.443315711809948e-5f * z - 1.388731625493765e-3f) * z
       + 4.166664568298827e-2f) * z * z - 0.5f * z + 1.0f;
-  const unsigned long quadrant = (unsigned long)j;
+  uint32_t quadrant;
+  memcpy(&quadrant, &shifted, sizeof quadrant);  /* 2^23 + 2^22 + j: j mod 4 in its low bits */
   const float v_sin = (quadrant & 1u) ? c : s, v_cos = (quadrant & 1u) ? s : c;
   *sin_x = (quadrant & 2u) ? -v_sin : v_sin;
   *cos_x = ((quadrant + 1u) & 2u) ? -v_cos : v_cos;
 }
 
-/* exp(x), 0 <= x <= 18: x = n ln 2 + r, exp(r) = 1 + r + r^2 P(r), P of degree 4 minimax for
- * the relative error of exp on |r| <= ln 2 / 2 (below 1e-8 in exact arithmetic), 2^n from
- * its bits. */
+/* exp(x), 0 <= x <= 18: x = n ln 2 + r, n the nearest integer to x / ln 2 (rounded by
+ * adding 1.5 2^23, which leaves 2^22 + n in the low bits), exp(r) = 1 + r + r^2 P(r), P of
+ * degree 4 minimax for the relative error of exp on |r| <= ln 2 / 2 (below 1e-8 in exact
+ * arithmetic), times 2^n by adding n to its exponent bits. */
 static float dcl_paper_robust_f32_exp(float x) {
-  const long n = (long)(x * 1.44269504f + 0.5f);
-  const float fn = (float)n;
+  const float shifted = x * 1.44269504f + 12582912.0f;
+  const float fn = shifted - 12582912.0f;
   const float r = (x - fn * 0.693359375f) + fn * 2.12194440e-4f;
-  union { float f; uint32_t u; } scale;
-  scale.u = (uint32_t)(n + 127) << 23;
-  return (((((1.3875768054e-3f * r + 8.3728805184e-3f) * r + 4.1667684913e-2f) * r
-      + 1.6666477919e-1f) * r + 4.9999994040e-1f) * (r * r) + r + 1.0f) * scale.f;
+  const float p = ((((1.3875768054e-3f * r + 8.3728805184e-3f) * r + 4.1667684913e-2f) * r
+      + 1.6666477919e-1f) * r + 4.9999994040e-1f) * (r * r) + r + 1.0f;
+  uint32_t n, bits;
+  float e;
+  memcpy(&n, &shifted, sizeof n);
+  memcpy(&bits, &p, sizeof bits);
+  bits += n << 23;  /* (2^22 + n) << 23 = n << 23 modulo 2^32 */
+  memcpy(&e, &bits, sizeof e);
+  return e;
 }
 
 /* tanh(x) = sign(x) (1 - 2 / (exp(2|x|) + 1)) up to |x| = 9, +-1 beyond (where tanh
@@ -84,6 +96,16 @@ static float dcl_paper_robust_f32_sum0(const float *x, int n) {
   return sum;
 }
 
+/* 1 when |*x| > *limit or *x is NaN, else 0, for a limit > 0 (finite or not): the
+ * magnitudes of IEEE values order as their bit patterns without the sign do, and a NaN's
+ * lies above infinity's.  One integer comparison, the values read as words. */
+static int dcl_paper_robust_f32_beyond(const float *x, const float *limit) {
+  uint32_t x_bits, limit_bits;
+  memcpy(&x_bits, x, sizeof x_bits);
+  memcpy(&limit_bits, limit, sizeof limit_bits);
+  return (uint32_t)(x_bits << 1) > (uint32_t)(limit_bits << 1);
+}
+
 /* 1 when every limit[i] is > 0 and finite (and <= most), else 0 */
 static unsigned dcl_paper_robust_f32_limits_valid(const float *limit, int n, float most) {
   unsigned valid = 1u;
@@ -111,9 +133,13 @@ static uint32_t dcl_paper_robust_f32_checksum(const dcl_paper_robust_f32_config 
       sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2] + w[3];
     }
   }
-  memcpy(w, bytes + 160u, 16u);
+  memcpy(&w[0], bytes + 160u, 4u);
+  memcpy(&w[1], bytes + 164u, 4u);
+  memcpy(&w[2], bytes + 168u, 4u);
+  memcpy(&w[3], bytes + 172u, 4u);
   sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2] + w[3];
-  memcpy(w, bytes + 176u, 8u);
+  memcpy(&w[0], bytes + 176u, 4u);
+  memcpy(&w[1], bytes + 180u, 4u);
   sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1];
   return sum;
 }
@@ -130,11 +156,12 @@ static int dcl_paper_robust_f32_unsealed(const dcl_paper_robust_f32_config *cfg)
   return DCL_PAPER_ROBUST_F32_OK;
 }
 
-/* x - 2 pi turns n, n the nearest integer to x / (2 pi turns): x reduced to
- * [-turns pi, turns pi], at a cost independent of |x| <= 2 HEADING_MAX. */
+/* x - 2 pi turns n, n the nearest integer to x / (2 pi turns) (ties to even: adding 1.5
+ * 2^(mantissa bits) rounds any |value| below 2^(mantissa bits - 1) to an integer): x
+ * reduced to [-turns pi, turns pi], at a cost independent of |x| <= 3 HEADING_MAX. */
 static float dcl_paper_robust_f32_reduce(float x, float inv_period, float turns) {
-  const float k = x * inv_period;
-  const float n = (float)(long)(k + (k >= 0.0f ? 0.5f : (-0.5f))) * turns;
+  const float shifted = x * inv_period + 1.2582912e+07f;
+  const float n = (shifted - 1.2582912e+07f) * turns;
   return (x - n * 6.28125f) - n * 0.0019353072f;
 }
 
@@ -196,371 +223,300 @@ static void dcl_paper_robust_f32_body(const float *h, const float *q, float thet
   (void)b;
   const float w0 = xc[0];
   const float w1 = dt;
-  const float w2 = theta;
-  float w8, w3;
-  dcl_paper_robust_f32_sin_cos(w2, &w8, &w3);
-  const float w4 = ref[1];
-  const float w5 = q[1];
-  const float w6 = w4 - w5;
-  const float w7 = w3 * w6;
-  const float w9 = ref[0];
-  const float w10 = q[0];
-  const float w11 = w9 - w10;
-  const float w12 = w8 * w11;
-  const float w13 = w7 - w12;
-  const float w14 = ref[4];
-  const float w15 = ref[3];
-  const float w16 = w15 + w15;
-  const float w18 = w16 * h[0];
-  const float w19 = w18 * w13;
-  const float w20 = theta_r;
-  const float w21 = w20 - w2;
-  const float w23 = w21 * 0.5f;
-  float w28, w24;
-  dcl_paper_robust_f32_sin_cos(w23, &w28, &w24);
-  const float w25 = w19 * w24;
-  const float w26 = w14 + w25;
-  const float w29 = h[1] * w28;
-  const float w30 = w26 + w29;
-  const float w31 = w13 * w30;
-  const float w33 = w28 + w28;
-  const float w34 = w33 * w28;
-  const float w35 = 1.0f - w34;
-  const float w36 = w35 * w15;
-  const float w37 = w31 + w36;
-  const float w42 = h[2] * w30;
-  const float w43 = w30 * w30;
-  const float w44 = 1.0f + w43;
-  const float w45 = w42 / w44;
-  const float w46 = w33 * w24;
-  const float w47 = w46 * w15;
-  const float w48 = w45 * w13;
-  const float w49 = w48 * w30;
-  const float w50 = w47 - w49;
-  const float w51 = w45 * w50;
-  const float w52 = w37 - w51;
-  const float w54 = w13 + w13;
-  const float w55 = w54 * w30;
-  const float w56 = 0.5f * w55;
-  const float w57 = w52 - w56;
-  const float w58 = w3 * w11;
-  const float w59 = w8 * w6;
-  const float w60 = w58 + w59;
-  const float w61 = w60 * w30;
-  const float w62 = w47 - w61;
-  const float w63 = w18 * w62;
-  const float w64 = w24 * w63;
-  const float w65 = w14 - w30;
-  const float w66 = 0.5f * w65;
-  const float w67 = w28 * w66;
-  const float w68 = w19 * w67;
-  const float w69 = w64 - w68;
-  const float w70 = w24 * w66;
-  const float w71 = h[1] * w70;
-  const float w72 = w69 + w71;
-  const float w73 = ref[6];
-  const float w74 = ref[5];
-  const float w75 = w74 + w74;
-  const float w76 = h[0] * w75;
-  const float w77 = w13 * w76;
+  const float w3 = theta_r;
+  const float w4 = theta;
+  const float w5 = w3 - w4;
+  const float w7 = w5 * 0.5f;
+  float w8, w30;
+  dcl_paper_robust_f32_sin_cos(w7, &w8, &w30);
+  const float w9 = w8 + w8;
+  const float w10 = w9 * w8;
+  const float w11 = 1.0f - w10;
+  const float w12 = ref[3];
+  const float w13 = w11 * w12;
+  float w19, w14;
+  dcl_paper_robust_f32_sin_cos(w4, &w19, &w14);
+  const float w15 = ref[1];
+  const float w16 = q[1];
+  const float w17 = w15 - w16;
+  const float w18 = w14 * w17;
+  const float w20 = ref[0];
+  const float w21 = q[0];
+  const float w22 = w20 - w21;
+  const float w23 = w19 * w22;
+  const float w24 = w18 - w23;
+  const float w25 = ref[4];
+  const float w26 = w12 + w12;
+  const float w28 = w26 * h[0];
+  const float w29 = w28 * w24;
+  const float w31 = w29 * w30;
+  const float w32 = w25 + w31;
+  const float w34 = h[1] * w8;
+  const float w35 = w32 + w34;
+  const float w36 = w24 * w35;
+  const float w37 = w13 + w36;
+  const float w42 = ref[6];
+  const float w43 = ref[5];
+  const float w44 = w43 + w43;
+  const float w45 = h[0] * w44;
+  const float w46 = w24 * w45;
+  const float w47 = w9 * w30;
+  const float w48 = w47 * w12;
+  const float w49 = w14 * w22;
+  const float w50 = w19 * w17;
+  const float w51 = w49 + w50;
+  const float w52 = w51 * w35;
+  const float w53 = w48 - w52;
+  const float w54 = w28 * w53;
+  const float w55 = w46 + w54;
+  const float w56 = w30 * w55;
+  const float w58 = w25 - w35;
+  const float w59 = 0.5f * w58;
+  const float w60 = w8 * w59;
+  const float w61 = w29 * w60;
+  const float w62 = w56 - w61;
+  const float w63 = w42 + w62;
+  const float w64 = w30 * w59;
+  const float w65 = h[1] * w64;
+  const float w66 = w63 + w65;
+  const float w67 = h[2] * w66;
+  const float w68 = w35 * w35;
+  const float w69 = 1.0f + w68;
+  const float w70 = w67 / w69;
+  const float w71 = h[2] * w35;
+  const float w72 = w71 / w69;
+  const float w73 = w72 / w69;
+  const float w74 = w35 + w35;
+  const float w75 = w74 * w66;
+  const float w76 = w73 * w75;
+  const float w77 = w70 - w76;
   const float w78 = w24 * w77;
-  const float w79 = w73 + w78;
-  const float w80 = w72 + w79;
-  const float w81 = h[2] * w80;
-  const float w82 = w81 / w44;
-  const float w83 = w45 / w44;
-  const float w84 = w30 + w30;
-  const float w85 = w84 * w80;
-  const float w86 = w83 * w85;
-  const float w87 = w82 - w86;
-  const float w88 = w13 * w87;
-  const float w89 = w57 - w88;
-  const float w90 = w45 * w30;
-  const float w91 = w90 + w90;
-  const float w94 = w91 + h[3];
-  const float w95 = w94 * 0.5f;
-  const float w96 = w60 - w48;
-  const float w97 = w95 * w96;
-  const float w98 = w89 + w97;
-  const float w99 = nu[0];
-  const float w100 = w98 - w99;
-  const float w101 = w1 * w100;
-  const float w102 = w0 + w101;
-  const float w104 = xc[1];
-  const float w105 = nu[1];
-  const float w106 = w30 - w105;
-  const float w107 = w1 * w106;
-  const float w108 = w104 + w107;
-  const float w110 = xc[2];
-  const float w121 = xc[4];
-  const float w122 = w98 - w121;
-  const float w124 = h[4] * w0;
-  const float w125 = w122 + w124;
-  const float w126 = h[5] * w125;
-  const float w142 = xc[5];
-  const float w143 = w30 - w142;
-  const float w145 = h[6] * w104;
-  const float w146 = w143 + w145;
-  const float w147 = h[7] * w146;
-  const float w148 = w126 - w147;
-  const float w149 = w1 * w148;
-  const float w150 = w110 + w149;
-  const float w152 = xc[3];
-  const float w153 = w126 + w147;
-  const float w154 = w1 * w153;
-  const float w155 = w152 + w154;
-  const float w158 = w99 - w121;
-  const float w159 = h[8] * w158;
-  const float w161 = h[9] * w125;
-  const float w162 = w30 * w62;
-  const float w163 = w13 * w72;
-  const float w164 = w162 + w163;
-  const float w165 = w46 * w65;
-  const float w166 = w15 * w165;
-  const float w167 = w164 - w166;
-  const float w168 = h[2] * w72;
-  const float w169 = w168 / w44;
-  const float w170 = w84 * w72;
-  const float w171 = w83 * w170;
-  const float w172 = w169 - w171;
-  const float w173 = w50 * w172;
-  const float w174 = w35 * w65;
-  const float w175 = w15 * w174;
-  const float w176 = w13 * w172;
-  const float w177 = w45 * w62;
-  const float w178 = w176 + w177;
-  const float w179 = w30 * w178;
-  const float w180 = w48 * w72;
+  const float w79 = w72 * w24;
+  const float w80 = w79 * w35;
+  const float w81 = w48 - w80;
+  const float w82 = w72 * w81;
+  const float w83 = w78 + w82;
+  const float w84 = w37 - w83;
+  const float w85 = w24 + w24;
+  const float w86 = w85 * w35;
+  const float w87 = 0.5f * w86;
+  const float w88 = w84 - w87;
+  const float w89 = w72 * w35;
+  const float w90 = w89 + w89;
+  const float w93 = w90 + h[3];
+  const float w94 = w93 * 0.5f;
+  const float w95 = w51 - w79;
+  const float w96 = w94 * w95;
+  const float w97 = w88 + w96;
+  const float w98 = nu[0];
+  const float w99 = w97 - w98;
+  const float w100 = w1 * w99;
+  const float w101 = w0 + w100;
+  const float w103 = xc[1];
+  const float w104 = nu[1];
+  const float w105 = w35 - w104;
+  const float w106 = w1 * w105;
+  const float w107 = w103 + w106;
+  const float w109 = xc[2];
+  const float w120 = xc[4];
+  const float w121 = w97 - w120;
+  const float w123 = h[4] * w0;
+  const float w124 = w121 + w123;
+  const float w125 = h[5] * w124;
+  const float w141 = xc[5];
+  const float w142 = w35 - w141;
+  const float w144 = h[6] * w103;
+  const float w145 = w142 + w144;
+  const float w146 = h[7] * w145;
+  const float w147 = w125 - w146;
+  const float w148 = w1 * w147;
+  const float w149 = w109 + w148;
+  const float w151 = xc[3];
+  const float w152 = w125 + w146;
+  const float w153 = w1 * w152;
+  const float w154 = w151 + w153;
+  const float w157 = w98 - w120;
+  const float w158 = h[8] * w157;
+  const float w160 = h[9] * w124;
+  const float w161 = w11 * w43;
+  const float w162 = w47 * w58;
+  const float w163 = w12 * w162;
+  const float w164 = w161 - w163;
+  const float w165 = w35 * w53;
+  const float w166 = w24 * w66;
+  const float w167 = w165 + w166;
+  const float w168 = w164 + w167;
+  const float w169 = w77 * w53;
+  const float w170 = ref[8];
+  const float w171 = w45 * w53;
+  const float w172 = ref[7];
+  const float w173 = w172 + w172;
+  const float w174 = h[0] * w173;
+  const float w175 = w24 * w174;
+  const float w176 = w171 + w175;
+  const float w177 = w53 * w45;
+  const float w178 = w11 * w58;
+  const float w179 = w12 * w178;
+  const float w180 = w47 * w43;
   const float w181 = w179 + w180;
-  const float w182 = w175 - w181;
-  const float w183 = w45 * w182;
-  const float w184 = w173 + w183;
-  const float w185 = w167 - w184;
-  const float w186 = w62 + w62;
-  const float w187 = w30 * w186;
-  const float w188 = w54 * w72;
-  const float w189 = w187 + w188;
-  const float w190 = 0.5f * w189;
-  const float w191 = w185 - w190;
-  const float w192 = w87 * w62;
-  const float w193 = w31 - w98;
-  const float w194 = w193 + w36;
-  const float w195 = w30 * w194;
-  const float w196 = w60 * w72;
-  const float w197 = w195 + w196;
-  const float w198 = w175 - w197;
-  const float w199 = w18 * w198;
-  const float w200 = w24 * w199;
-  const float w201 = w63 * w67;
-  const float w202 = w200 - w201;
-  const float w203 = w67 * w63;
-  const float w204 = w66 * w70;
-  const float w205 = 0.5f * w72;
-  const float w206 = w28 * w205;
-  const float w207 = w204 - w206;
-  const float w208 = w19 * w207;
-  const float w209 = w203 + w208;
-  const float w210 = w202 - w209;
-  const float w211 = w66 * w67;
-  const float w212 = w24 * w205;
-  const float w213 = w211 + w212;
-  const float w214 = h[1] * w213;
-  const float w215 = w210 - w214;
-  const float w216 = w76 * w62;
-  const float w217 = w24 * w216;
-  const float w218 = w77 * w67;
-  const float w219 = w217 - w218;
-  const float w220 = w215 + w219;
-  const float w221 = h[2] * w220;
-  const float w222 = w221 / w44;
-  const float w223 = w82 / w44;
-  const float w224 = w223 * w170;
-  const float w225 = w222 - w224;
-  const float w226 = w172 / w44;
-  const float w227 = w83 / w44;
-  const float w228 = w227 * w170;
-  const float w229 = w226 - w228;
-  const float w230 = w85 * w229;
-  const float w231 = w72 + w72;
-  const float w232 = w80 * w231;
-  const float w233 = w84 * w220;
-  const float w234 = w232 + w233;
-  const float w235 = w83 * w234;
-  const float w236 = w230 + w235;
-  const float w237 = w225 - w236;
-  const float w238 = w13 * w237;
-  const float w239 = w192 + w238;
-  const float w240 = w191 - w239;
-  const float w241 = w30 * w172;
-  const float w242 = w45 * w72;
-  const float w243 = w241 + w242;
-  const float w244 = w96 * w243;
-  const float w245 = w194 - w178;
-  const float w246 = w95 * w245;
-  const float w247 = w244 + w246;
-  const float w248 = w240 + w247;
-  const float w249 = w13 * w79;
-  const float w250 = w35 * w74;
-  const float w251 = w249 + w250;
-  const float w252 = h[2] * w79;
-  const float w253 = w252 / w44;
-  const float w254 = w84 * w79;
-  const float w255 = w83 * w254;
-  const float w256 = w253 - w255;
-  const float w257 = w50 * w256;
-  const float w258 = w46 * w74;
-  const float w259 = w13 * w256;
-  const float w260 = w30 * w259;
-  const float w261 = w48 * w79;
-  const float w262 = w260 + w261;
-  const float w263 = w258 - w262;
-  const float w264 = w45 * w263;
-  const float w265 = w257 + w264;
-  const float w266 = w251 - w265;
-  const float w267 = w54 * w79;
-  const float w268 = 0.5f * w267;
-  const float w269 = w266 - w268;
-  const float w270 = w62 * w76;
-  const float w271 = w60 * w79;
-  const float w272 = w258 - w271;
-  const float w273 = w18 * w272;
-  const float w274 = w270 + w273;
-  const float w275 = w24 * w274;
-  const float w276 = w67 * w77;
-  const float w277 = 0.5f * w78;
-  const float w278 = w28 * w277;
-  const float w279 = w19 * w278;
-  const float w280 = w276 - w279;
-  const float w281 = w275 - w280;
-  const float w282 = w24 * w277;
-  const float w283 = h[1] * w282;
-  const float w284 = w281 - w283;
-  const float w285 = h[2] * w284;
-  const float w286 = w285 / w44;
-  const float w287 = w223 * w254;
-  const float w288 = w286 - w287;
-  const float w289 = w256 / w44;
-  const float w290 = w227 * w254;
-  const float w291 = w289 - w290;
-  const float w292 = w85 * w291;
-  const float w293 = w79 + w79;
-  const float w294 = w80 * w293;
-  const float w295 = w84 * w284;
-  const float w296 = w294 + w295;
-  const float w297 = w83 * w296;
-  const float w298 = w292 + w297;
-  const float w299 = w288 - w298;
-  const float w300 = w13 * w299;
-  const float w301 = w269 - w300;
-  const float w302 = w30 * w256;
-  const float w303 = w45 * w79;
-  const float w304 = w302 + w303;
-  const float w305 = w96 * w304;
-  const float w306 = w95 * w259;
-  const float w307 = w305 - w306;
-  const float w308 = w301 + w307;
-  const float w309 = w248 + w308;
-  const float w310 = ref[8];
-  const float w311 = ref[7];
-  const float w312 = w311 + w311;
-  const float w313 = h[0] * w312;
-  const float w314 = w13 * w313;
-  const float w315 = w24 * w314;
-  const float w316 = w310 + w315;
-  const float w317 = h[2] * w316;
-  const float w318 = w317 / w44;
-  const float w319 = w84 * w316;
-  const float w320 = w83 * w319;
-  const float w321 = w318 - w320;
-  const float w322 = w13 * w321;
-  const float w323 = w309 - w322;
-  const float w324 = h[4] * w122;
-  const float w325 = w323 + w324;
-  const float w326 = w161 + w325;
-  const float w327 = w159 + w326;
-  const float w328 = w1 * w327;
-  const float w329 = w121 + w328;
-  const float w332 = w105 - w142;
-  const float w333 = h[10] * w332;
-  const float w334 = h[9] * w146;
-  const float w335 = h[6] * w143;
-  const float w336 = w80 + w335;
-  const float w337 = w334 + w336;
-  const float w338 = w333 + w337;
-  const float w339 = w1 * w338;
-  const float w340 = w142 + w339;
-  b[0] = w98;
-  b[1] = w323;
-  b[2] = w30;
-  b[3] = w80;
-  b[4] = w60;
-  b[5] = w13;
-  b[6] = w21;
-  xc_adv[0] = w102;
-  xc_adv[1] = w108;
-  xc_adv[2] = w150;
-  xc_adv[3] = w155;
-  xc_adv[4] = w329;
-  xc_adv[5] = w340;
+  const float w182 = w13 - w97;
+  const float w183 = w182 + w36;
+  const float w184 = w35 * w183;
+  const float w185 = w51 * w66;
+  const float w186 = w184 + w185;
+  const float w187 = w181 - w186;
+  const float w188 = w28 * w187;
+  const float w189 = w177 + w188;
+  const float w190 = w176 + w189;
+  const float w191 = w30 * w190;
+  const float w192 = w55 * w60;
+  const float w193 = w191 - w192;
+  const float w194 = w60 * w55;
+  const float w195 = w59 * w64;
+  const float w196 = w42 - w66;
+  const float w197 = 0.5f * w196;
+  const float w198 = w8 * w197;
+  const float w199 = w195 + w198;
+  const float w200 = w29 * w199;
+  const float w201 = w194 + w200;
+  const float w202 = w193 - w201;
+  const float w203 = w170 + w202;
+  const float w204 = w30 * w197;
+  const float w205 = w59 * w60;
+  const float w206 = w204 - w205;
+  const float w207 = h[1] * w206;
+  const float w208 = w203 + w207;
+  const float w209 = h[2] * w208;
+  const float w210 = w209 / w69;
+  const float w211 = w70 / w69;
+  const float w212 = w211 * w75;
+  const float w213 = w210 - w212;
+  const float w214 = w77 / w69;
+  const float w215 = w73 / w69;
+  const float w216 = w215 * w75;
+  const float w217 = w214 - w216;
+  const float w218 = w75 * w217;
+  const float w219 = w66 + w66;
+  const float w220 = w66 * w219;
+  const float w221 = w74 * w208;
+  const float w222 = w220 + w221;
+  const float w223 = w73 * w222;
+  const float w224 = w218 + w223;
+  const float w225 = w213 - w224;
+  const float w226 = w24 * w225;
+  const float w227 = w169 + w226;
+  const float w228 = w81 * w77;
+  const float w229 = w72 * w53;
+  const float w230 = w78 + w229;
+  const float w231 = w35 * w230;
+  const float w232 = w79 * w66;
+  const float w233 = w231 + w232;
+  const float w234 = w181 - w233;
+  const float w235 = w72 * w234;
+  const float w236 = w228 + w235;
+  const float w237 = w227 + w236;
+  const float w238 = w168 - w237;
+  const float w239 = w53 + w53;
+  const float w240 = w35 * w239;
+  const float w241 = w85 * w66;
+  const float w242 = w240 + w241;
+  const float w243 = 0.5f * w242;
+  const float w244 = w238 - w243;
+  const float w245 = w35 * w77;
+  const float w246 = w72 * w66;
+  const float w247 = w245 + w246;
+  const float w248 = w95 * w247;
+  const float w249 = w183 - w230;
+  const float w250 = w94 * w249;
+  const float w251 = w248 + w250;
+  const float w252 = w244 + w251;
+  const float w253 = h[4] * w121;
+  const float w254 = w252 + w253;
+  const float w255 = w160 + w254;
+  const float w256 = w158 + w255;
+  const float w257 = w1 * w256;
+  const float w258 = w120 + w257;
+  const float w261 = w104 - w141;
+  const float w262 = h[10] * w261;
+  const float w263 = h[9] * w145;
+  const float w264 = h[6] * w142;
+  const float w265 = w66 + w264;
+  const float w266 = w263 + w265;
+  const float w267 = w262 + w266;
+  const float w268 = w1 * w267;
+  const float w269 = w141 + w268;
+  b[0] = w97;
+  b[1] = w252;
+  b[2] = w35;
+  b[3] = w66;
+  b[4] = w51;
+  b[5] = w24;
+  b[6] = w5;
+  xc_adv[0] = w101;
+  xc_adv[1] = w107;
+  xc_adv[2] = w149;
+  xc_adv[3] = w154;
+  xc_adv[4] = w258;
+  xc_adv[5] = w269;
 }
 
 static void dcl_paper_robust_f32_tail(const float *h, const float *b, const float *xu,
     dcl_paper_robust_f32_law *law) {
   (void)h; (void)b; (void)law; (void)xu;
-  const float w351 = xu[4];
-  const float w352 = b[0] - w351;
-  const float w353 = xu[0];
-  const float w354 = h[4] * w353;
-  const float w355 = w352 + w354;
-  const float w356 = h[11] * w355;
-  const float w357 = dcl_paper_robust_f32_tanh(w356);
-  const float w358 = h[12] * w357;
-  const float w359 = h[9] * w355;
-  const float w360 = w358 + w359;
-  const float w364 = xu[5];
-  const float w365 = h[13] * w364;
-  const float w366 = h[14] * w365;
-  const float w367 = w366 * w364;
-  const float w368 = h[15] * w364;
-  const float w369 = h[16] * w368;
-  const float w370 = w369 * w351;
-  const float w371 = w367 - w370;
-  const float w372 = xu[2];
-  const float w373 = w371 + w372;
-  const float w374 = h[17] * w373;
-  const float w375 = w370 + w367;
-  const float w376 = xu[3];
-  const float w377 = w375 + w376;
-  const float w378 = h[17] * w377;
-  const float w379 = w374 + w378;
-  const float w380 = b[1] + w379;
-  const float w381 = h[4] * w352;
-  const float w382 = w380 + w381;
-  const float w383 = w360 + w382;
-  const float w384 = h[18] * w383;
-  const float w386 = b[2] - w364;
-  const float w387 = xu[1];
-  const float w388 = h[6] * w387;
-  const float w389 = w386 + w388;
-  const float w390 = h[11] * w389;
-  const float w391 = dcl_paper_robust_f32_tanh(w390);
-  const float w392 = h[12] * w391;
-  const float w393 = h[9] * w389;
-  const float w394 = w392 + w393;
-  const float w395 = h[19] * w373;
-  const float w396 = h[19] * w377;
-  const float w397 = w395 - w396;
-  const float w398 = b[3] - w397;
-  const float w399 = h[6] * w386;
-  const float w400 = w398 + w399;
-  const float w401 = w394 + w400;
-  const float w402 = h[20] * w401;
-  const float w403 = w384 - w402;
-  const float w405 = w384 + w402;
-  law->tau[0] = w403;
-  law->tau[1] = w405;
-  law->s[0] = w355;
-  law->s[1] = w389;
+  const float w280 = xu[4];
+  const float w281 = b[0] - w280;
+  const float w282 = xu[0];
+  const float w283 = h[4] * w282;
+  const float w284 = w281 + w283;
+  const float w285 = h[11] * w284;
+  const float w286 = dcl_paper_robust_f32_tanh(w285);
+  const float w287 = h[12] * w286;
+  const float w288 = h[9] * w284;
+  const float w289 = w287 + w288;
+  const float w293 = xu[5];
+  const float w294 = h[13] * w293;
+  const float w295 = h[14] * w294;
+  const float w296 = w295 * w293;
+  const float w297 = h[15] * w293;
+  const float w298 = h[16] * w297;
+  const float w299 = w298 * w280;
+  const float w300 = w296 - w299;
+  const float w301 = xu[2];
+  const float w302 = w300 + w301;
+  const float w303 = h[17] * w302;
+  const float w304 = w299 + w296;
+  const float w305 = xu[3];
+  const float w306 = w304 + w305;
+  const float w307 = h[17] * w306;
+  const float w308 = w303 + w307;
+  const float w309 = b[1] + w308;
+  const float w310 = h[4] * w281;
+  const float w311 = w309 + w310;
+  const float w312 = w289 + w311;
+  const float w313 = h[18] * w312;
+  const float w315 = b[2] - w293;
+  const float w316 = xu[1];
+  const float w317 = h[6] * w316;
+  const float w318 = w315 + w317;
+  const float w319 = h[11] * w318;
+  const float w320 = dcl_paper_robust_f32_tanh(w319);
+  const float w321 = h[12] * w320;
+  const float w322 = h[9] * w318;
+  const float w323 = w321 + w322;
+  const float w324 = h[19] * w302;
+  const float w325 = h[19] * w306;
+  const float w326 = w324 - w325;
+  const float w327 = b[3] - w326;
+  const float w328 = h[6] * w315;
+  const float w329 = w327 + w328;
+  const float w330 = w323 + w329;
+  const float w331 = h[20] * w330;
+  const float w332 = w313 - w331;
+  const float w334 = w313 + w331;
+  law->tau[0] = w332;
+  law->tau[1] = w334;
+  law->s[0] = w284;
+  law->s[1] = w318;
 }
 
 int dcl_paper_robust_f32_init(const float p[DCL_PAPER_ROBUST_F32_N_PARAMS], const float tau_max[2], float dt_max,
@@ -585,78 +541,78 @@ int dcl_paper_robust_f32_init(const float p[DCL_PAPER_ROBUST_F32_N_PARAMS], cons
   }
   h = cfg->h;
   {
-    const float w17 = p[8];
-    const float w27 = p[9];
+    const float w27 = p[8];
+    const float w33 = p[9];
     const float w38 = p[6];
     const float w39 = w38 + w38;
     const float w40 = p[5];
     const float w41 = w39 * w40;
-    const float w92 = p[7];
-    const float w93 = w92 + w92;
-    const float w111 = p[2];
-    const float w112 = p[3];
-    const float w113 = w111 / w112;
-    const float w114 = w113 / w112;
-    const float w115 = w114 + w114;
-    const float w116 = w113 / w115;
-    const float w117 = p[0];
-    const float w118 = w116 * w117;
-    const float w119 = p[17];
-    const float w120 = w118 * w119;
-    const float w123 = p[12];
-    const float w127 = 1.0f / w112;
-    const float w128 = w127 / w115;
-    const float w129 = p[1];
-    const float w130 = p[4];
-    const float w131 = w130 * w130;
-    const float w132 = w117 * w131;
-    const float w133 = w129 - w132;
-    const float w134 = w117 * 0.5f;
-    const float w135 = w130 + w130;
-    const float w136 = w134 * w135;
-    const float w137 = w130 * w136;
-    const float w138 = w133 + w137;
-    const float w139 = w128 * w138;
-    const float w140 = p[18];
-    const float w141 = w139 * w140;
-    const float w144 = p[13];
-    const float w157 = p[15];
-    const float w160 = p[11];
-    const float w331 = p[16];
-    const float w342 = w118 * w139;
-    const float w343 = w342 + w342;
-    const float w344 = w118 / w343;
-    const float w345 = w139 / w343;
-    const float w346 = w345 * w344;
-    const float w347 = w346 + w346;
-    const float w348 = w344 / w347;
-    const float w349 = p[10];
-    const float w350 = p[14];
-    const float w361 = -w130;
-    const float w362 = w361 + w361;
-    const float w363 = w134 * w362;
-    const float w385 = w345 / w347;
-    h[0] = w17;
-    h[1] = w27;
+    const float w91 = p[7];
+    const float w92 = w91 + w91;
+    const float w110 = p[2];
+    const float w111 = p[3];
+    const float w112 = w110 / w111;
+    const float w113 = w112 / w111;
+    const float w114 = w113 + w113;
+    const float w115 = w112 / w114;
+    const float w116 = p[0];
+    const float w117 = w115 * w116;
+    const float w118 = p[17];
+    const float w119 = w117 * w118;
+    const float w122 = p[12];
+    const float w126 = 1.0f / w111;
+    const float w127 = w126 / w114;
+    const float w128 = p[1];
+    const float w129 = p[4];
+    const float w130 = w129 * w129;
+    const float w131 = w116 * w130;
+    const float w132 = w128 - w131;
+    const float w133 = w116 * 0.5f;
+    const float w134 = w129 + w129;
+    const float w135 = w133 * w134;
+    const float w136 = w129 * w135;
+    const float w137 = w132 + w136;
+    const float w138 = w127 * w137;
+    const float w139 = p[18];
+    const float w140 = w138 * w139;
+    const float w143 = p[13];
+    const float w156 = p[15];
+    const float w159 = p[11];
+    const float w260 = p[16];
+    const float w271 = w117 * w138;
+    const float w272 = w271 + w271;
+    const float w273 = w117 / w272;
+    const float w274 = w138 / w272;
+    const float w275 = w274 * w273;
+    const float w276 = w275 + w275;
+    const float w277 = w273 / w276;
+    const float w278 = p[10];
+    const float w279 = p[14];
+    const float w290 = -w129;
+    const float w291 = w290 + w290;
+    const float w292 = w133 * w291;
+    const float w314 = w274 / w276;
+    h[0] = w27;
+    h[1] = w33;
     h[2] = w41;
-    h[3] = w93;
-    h[4] = w123;
-    h[5] = w120;
-    h[6] = w144;
-    h[7] = w141;
-    h[8] = w157;
-    h[9] = w160;
-    h[10] = w331;
-    h[11] = w350;
-    h[12] = w349;
-    h[13] = w363;
-    h[14] = w116;
-    h[15] = w136;
-    h[16] = w128;
-    h[17] = w345;
-    h[18] = w348;
-    h[19] = w344;
-    h[20] = w385;
+    h[3] = w92;
+    h[4] = w122;
+    h[5] = w119;
+    h[6] = w143;
+    h[7] = w140;
+    h[8] = w156;
+    h[9] = w159;
+    h[10] = w260;
+    h[11] = w279;
+    h[12] = w278;
+    h[13] = w292;
+    h[14] = w115;
+    h[15] = w135;
+    h[16] = w127;
+    h[17] = w274;
+    h[18] = w277;
+    h[19] = w273;
+    h[20] = w314;
   }
   if (!isfinite(dcl_paper_robust_f32_sum0(cfg->h, 21))) return DCL_PAPER_ROBUST_F32_INVALID_PARAMETER;
   cfg->tau_max[0] = tau_max[0];
@@ -728,11 +684,16 @@ int dcl_paper_robust_f32_reset(dcl_paper_robust_f32_state *state) {
   return DCL_PAPER_ROBUST_F32_OK;
 }
 
+/* 1 when x[0], ..., x[n - 1] are all finite, else 0: the error paths' test, out of line. */
+static DCL_PAPER_ROBUST_F32_COLD int dcl_paper_robust_f32_finite(const float *x, int n) {
+  return isfinite(dcl_paper_robust_f32_sum0(x, n));
+}
+
 /* The status of an input beyond its limits: the first of non-finite, dt, heading,
  * implausible. */
 static DCL_PAPER_ROBUST_F32_COLD int dcl_paper_robust_f32_input_status(const dcl_paper_robust_f32_config *cfg, const dcl_paper_robust_f32_input *in) {
-  if (!isfinite(dcl_paper_robust_f32_sum0(in->q, 3) + dcl_paper_robust_f32_sum0(in->nu, 2) +
-      dcl_paper_robust_f32_sum0(in->ref, DCL_PAPER_ROBUST_F32_N_REF) + in->dt * 0.0f)) {
+  if (!dcl_paper_robust_f32_finite(in->q, 3) || !dcl_paper_robust_f32_finite(in->nu, 2) ||
+      !dcl_paper_robust_f32_finite(in->ref, DCL_PAPER_ROBUST_F32_N_REF) || !dcl_paper_robust_f32_finite(&in->dt, 1)) {
     return DCL_PAPER_ROBUST_F32_NON_FINITE_INPUT;
   }
   if (!(in->dt >= 0.0f) || in->dt > cfg->dt_max) return DCL_PAPER_ROBUST_F32_DT_OUT_OF_RANGE;
@@ -745,7 +706,7 @@ static DCL_PAPER_ROBUST_F32_COLD int dcl_paper_robust_f32_input_status(const dcl
 /* The status of a state beyond its bounds: non-finite (the stored state: an input),
  * else out of range. */
 static DCL_PAPER_ROBUST_F32_COLD int dcl_paper_robust_f32_state_status(const float *x, int n, int non_finite) {
-  return isfinite(dcl_paper_robust_f32_sum0(x, n)) ? DCL_PAPER_ROBUST_F32_STATE_OUT_OF_RANGE : non_finite;
+  return dcl_paper_robust_f32_finite(x, n) ? DCL_PAPER_ROBUST_F32_STATE_OUT_OF_RANGE : non_finite;
 }
 
 int dcl_paper_robust_f32_step(const dcl_paper_robust_f32_config *cfg, dcl_paper_robust_f32_state *state,
@@ -764,30 +725,31 @@ int dcl_paper_robust_f32_step(const dcl_paper_robust_f32_config *cfg, dcl_paper_
   if (state->tag != 0x52535430u && state->tag != 0x52554E31u) {
     return dcl_paper_robust_f32_fail(out, DCL_PAPER_ROBUST_F32_STATE_NOT_RESET);
   }
-  /* one comparison per input: NaN fails it too (then classified) */
-  if (!(fabsf(in->q[0]) <= cfg->q_max[0]) |
-      !(fabsf(in->q[1]) <= cfg->q_max[1]) |
-      !(fabsf(in->q[2]) <= cfg->q_max[2]) |
-      !(fabsf(in->nu[0]) <= cfg->nu_max[0]) |
-      !(fabsf(in->nu[1]) <= cfg->nu_max[1]) |
-      !(fabsf(in->ref[0]) <= cfg->ref_max[0]) |
-      !(fabsf(in->ref[1]) <= cfg->ref_max[1]) |
-      !(fabsf(in->ref[2]) <= cfg->ref_max[2]) |
-      !(fabsf(in->ref[3]) <= cfg->ref_max[3]) |
-      !(fabsf(in->ref[4]) <= cfg->ref_max[4]) |
-      !(fabsf(in->ref[5]) <= cfg->ref_max[5]) |
-      !(fabsf(in->ref[6]) <= cfg->ref_max[6]) |
-      !(fabsf(in->ref[7]) <= cfg->ref_max[7]) |
-      !(fabsf(in->ref[8]) <= cfg->ref_max[8]) |
+  /* one comparison per input, the first failed one ends the test: NaN fails it too
+   * (then classified) */
+  if (dcl_paper_robust_f32_beyond(&in->q[0], &cfg->q_max[0]) ||
+      dcl_paper_robust_f32_beyond(&in->q[1], &cfg->q_max[1]) ||
+      dcl_paper_robust_f32_beyond(&in->q[2], &cfg->q_max[2]) ||
+      dcl_paper_robust_f32_beyond(&in->nu[0], &cfg->nu_max[0]) ||
+      dcl_paper_robust_f32_beyond(&in->nu[1], &cfg->nu_max[1]) ||
+      dcl_paper_robust_f32_beyond(&in->ref[0], &cfg->ref_max[0]) ||
+      dcl_paper_robust_f32_beyond(&in->ref[1], &cfg->ref_max[1]) ||
+      dcl_paper_robust_f32_beyond(&in->ref[2], &cfg->ref_max[2]) ||
+      dcl_paper_robust_f32_beyond(&in->ref[3], &cfg->ref_max[3]) ||
+      dcl_paper_robust_f32_beyond(&in->ref[4], &cfg->ref_max[4]) ||
+      dcl_paper_robust_f32_beyond(&in->ref[5], &cfg->ref_max[5]) ||
+      dcl_paper_robust_f32_beyond(&in->ref[6], &cfg->ref_max[6]) ||
+      dcl_paper_robust_f32_beyond(&in->ref[7], &cfg->ref_max[7]) ||
+      dcl_paper_robust_f32_beyond(&in->ref[8], &cfg->ref_max[8]) ||
       !(in->dt >= 0.0f && in->dt <= cfg->dt_max)) {
     return dcl_paper_robust_f32_fail(out, dcl_paper_robust_f32_input_status(cfg, in));
   }
-  if (!(fabsf(state->xc[0]) <= cfg->xc_max[0]) |
-      !(fabsf(state->xc[1]) <= cfg->xc_max[1]) |
-      !(fabsf(state->xc[2]) <= cfg->xc_max[2]) |
-      !(fabsf(state->xc[3]) <= cfg->xc_max[3]) |
-      !(fabsf(state->xc[4]) <= cfg->xc_max[4]) |
-      !(fabsf(state->xc[5]) <= cfg->xc_max[5])) {
+  if (dcl_paper_robust_f32_beyond(&state->xc[0], &cfg->xc_max[0]) ||
+      dcl_paper_robust_f32_beyond(&state->xc[1], &cfg->xc_max[1]) ||
+      dcl_paper_robust_f32_beyond(&state->xc[2], &cfg->xc_max[2]) ||
+      dcl_paper_robust_f32_beyond(&state->xc[3], &cfg->xc_max[3]) ||
+      dcl_paper_robust_f32_beyond(&state->xc[4], &cfg->xc_max[4]) ||
+      dcl_paper_robust_f32_beyond(&state->xc[5], &cfg->xc_max[5])) {
     return dcl_paper_robust_f32_fail(out, dcl_paper_robust_f32_state_status(state->xc, DCL_PAPER_ROBUST_F32_N_STATE, DCL_PAPER_ROBUST_F32_NON_FINITE_INPUT));
   }
   if (!(fabsf(state->theta_e) <= DCL_PAPER_ROBUST_F32_HEADING_MAX)) {
@@ -844,12 +806,12 @@ int dcl_paper_robust_f32_step(const dcl_paper_robust_f32_config *cfg, dcl_paper_
   if (!isfinite(dcl_paper_robust_f32_sum0(law.tau, 2) + dcl_paper_robust_f32_sum0(law.q_e, 3) + dcl_paper_robust_f32_sum0(law.nu_c, 2) + dcl_paper_robust_f32_sum0(law.s, 2))) {
     return dcl_paper_robust_f32_fail(out, DCL_PAPER_ROBUST_F32_NUMERICAL_ERROR);
   }
-  if (!(fabsf(xc_adv[0]) <= cfg->xc_max[0]) |
-      !(fabsf(xc_adv[1]) <= cfg->xc_max[1]) |
-      !(fabsf(xc_adv[2]) <= cfg->xc_max[2]) |
-      !(fabsf(xc_adv[3]) <= cfg->xc_max[3]) |
-      !(fabsf(xc_adv[4]) <= cfg->xc_max[4]) |
-      !(fabsf(xc_adv[5]) <= cfg->xc_max[5])) {
+  if (dcl_paper_robust_f32_beyond(&xc_adv[0], &cfg->xc_max[0]) ||
+      dcl_paper_robust_f32_beyond(&xc_adv[1], &cfg->xc_max[1]) ||
+      dcl_paper_robust_f32_beyond(&xc_adv[2], &cfg->xc_max[2]) ||
+      dcl_paper_robust_f32_beyond(&xc_adv[3], &cfg->xc_max[3]) ||
+      dcl_paper_robust_f32_beyond(&xc_adv[4], &cfg->xc_max[4]) ||
+      dcl_paper_robust_f32_beyond(&xc_adv[5], &cfg->xc_max[5])) {
     return dcl_paper_robust_f32_fail(out, dcl_paper_robust_f32_state_status(xc_adv, DCL_PAPER_ROBUST_F32_N_STATE, DCL_PAPER_ROBUST_F32_NUMERICAL_ERROR));
   }
   for (i = 0; i < 2; ++i) {

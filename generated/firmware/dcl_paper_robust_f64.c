@@ -11,8 +11,13 @@
 #if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__)
 #error "dcl_paper_robust_f64.c must not be built with -ffast-math or -ffinite-math-only: its guards test NaN and infinity"
 #endif
+/* The reductions round to an integer by adding and subtracting 1.5 2^(mantissa bits):
+ * exact in double arithmetic, undone by reassociation or by evaluation in more precision. */
+#if defined(__ASSOCIATIVE_MATH__) || (defined(FLT_EVAL_METHOD) && FLT_EVAL_METHOD != 0)
+#error "dcl_paper_robust_f64.c must not be built with -fassociative-math, nor where float arithmetic is evaluated in more precision (FLT_EVAL_METHOD != 0): its reductions round by adding 1.5 2^(mantissa bits)"
+#endif
 
-const char dcl_paper_robust_f64_version[] = "dcl_sym 0.1.0 dcl_paper_robust_f64 sha256:11e3aa29fb179417";
+const char dcl_paper_robust_f64_version[] = "dcl_sym 0.1.0 dcl_paper_robust_f64 sha256:5dad0b25ddfba04a";
 
 /* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
  * functions elsewhere). */
@@ -77,6 +82,12 @@ static double dcl_paper_robust_f64_sum0(const double *x, int n) {
   return sum;
 }
 
+/* 1 when |*x| > *limit or *x is NaN, else 0 (a double is two words on a 32-bit core: one
+ * comparison of the FPU). */
+static int dcl_paper_robust_f64_beyond(const double *x, const double *limit) {
+  return !(fabs(*x) <= *limit);
+}
+
 /* 1 when every limit[i] is > 0 and finite (and <= most), else 0 */
 static unsigned dcl_paper_robust_f64_limits_valid(const double *limit, int n, double most) {
   unsigned valid = 1u;
@@ -104,7 +115,9 @@ static uint32_t dcl_paper_robust_f64_checksum(const dcl_paper_robust_f64_config 
       sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2] + w[3];
     }
   }
-  memcpy(w, bytes + 352u, 12u);
+  memcpy(&w[0], bytes + 352u, 4u);
+  memcpy(&w[1], bytes + 356u, 4u);
+  memcpy(&w[2], bytes + 360u, 4u);
   sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2];
   return sum;
 }
@@ -121,11 +134,12 @@ static int dcl_paper_robust_f64_unsealed(const dcl_paper_robust_f64_config *cfg)
   return DCL_PAPER_ROBUST_F64_OK;
 }
 
-/* x - 2 pi turns n, n the nearest integer to x / (2 pi turns): x reduced to
- * [-turns pi, turns pi], at a cost independent of |x| <= 2 HEADING_MAX. */
+/* x - 2 pi turns n, n the nearest integer to x / (2 pi turns) (ties to even: adding 1.5
+ * 2^(mantissa bits) rounds any |value| below 2^(mantissa bits - 1) to an integer): x
+ * reduced to [-turns pi, turns pi], at a cost independent of |x| <= 3 HEADING_MAX. */
 static double dcl_paper_robust_f64_reduce(double x, double inv_period, double turns) {
-  const double k = x * inv_period;
-  const double n = (double)(long)(k + (k >= 0.0 ? 0.5 : (-0.5))) * turns;
+  const double shifted = x * inv_period + 6755399441055744.0;
+  const double n = (shifted - 6755399441055744.0) * turns;
   return (x - n * 6.2831853069365025) - n * 2.430840202602477e-10;
 }
 
@@ -187,371 +201,300 @@ static void dcl_paper_robust_f64_body(const double *h, const double *q, double t
   (void)b;
   const double w0 = xc[0];
   const double w1 = dt;
-  const double w2 = theta;
-  const double w3 = cos(w2);
-  const double w4 = ref[1];
-  const double w5 = q[1];
-  const double w6 = w4 - w5;
-  const double w7 = w3 * w6;
-  const double w8 = sin(w2);
-  const double w9 = ref[0];
-  const double w10 = q[0];
-  const double w11 = w9 - w10;
-  const double w12 = w8 * w11;
-  const double w13 = w7 - w12;
-  const double w14 = ref[4];
-  const double w15 = ref[3];
-  const double w16 = w15 + w15;
-  const double w18 = w16 * h[0];
-  const double w19 = w18 * w13;
-  const double w20 = theta_r;
-  const double w21 = w20 - w2;
-  const double w23 = w21 * 0.5;
-  const double w24 = cos(w23);
-  const double w25 = w19 * w24;
-  const double w26 = w14 + w25;
-  const double w28 = sin(w23);
-  const double w29 = h[1] * w28;
-  const double w30 = w26 + w29;
-  const double w31 = w13 * w30;
-  const double w33 = w28 + w28;
-  const double w34 = w33 * w28;
-  const double w35 = 1.0 - w34;
-  const double w36 = w35 * w15;
-  const double w37 = w31 + w36;
-  const double w42 = h[2] * w30;
-  const double w43 = w30 * w30;
-  const double w44 = 1.0 + w43;
-  const double w45 = w42 / w44;
-  const double w46 = w33 * w24;
-  const double w47 = w46 * w15;
-  const double w48 = w45 * w13;
-  const double w49 = w48 * w30;
-  const double w50 = w47 - w49;
-  const double w51 = w45 * w50;
-  const double w52 = w37 - w51;
-  const double w54 = w13 + w13;
-  const double w55 = w54 * w30;
-  const double w56 = 0.5 * w55;
-  const double w57 = w52 - w56;
-  const double w58 = w3 * w11;
-  const double w59 = w8 * w6;
-  const double w60 = w58 + w59;
-  const double w61 = w60 * w30;
-  const double w62 = w47 - w61;
-  const double w63 = w18 * w62;
-  const double w64 = w24 * w63;
-  const double w65 = w14 - w30;
-  const double w66 = 0.5 * w65;
-  const double w67 = w28 * w66;
-  const double w68 = w19 * w67;
-  const double w69 = w64 - w68;
-  const double w70 = w24 * w66;
-  const double w71 = h[1] * w70;
-  const double w72 = w69 + w71;
-  const double w73 = ref[6];
-  const double w74 = ref[5];
-  const double w75 = w74 + w74;
-  const double w76 = h[0] * w75;
-  const double w77 = w13 * w76;
+  const double w3 = theta_r;
+  const double w4 = theta;
+  const double w5 = w3 - w4;
+  const double w7 = w5 * 0.5;
+  const double w8 = sin(w7);
+  const double w9 = w8 + w8;
+  const double w10 = w9 * w8;
+  const double w11 = 1.0 - w10;
+  const double w12 = ref[3];
+  const double w13 = w11 * w12;
+  const double w14 = cos(w4);
+  const double w15 = ref[1];
+  const double w16 = q[1];
+  const double w17 = w15 - w16;
+  const double w18 = w14 * w17;
+  const double w19 = sin(w4);
+  const double w20 = ref[0];
+  const double w21 = q[0];
+  const double w22 = w20 - w21;
+  const double w23 = w19 * w22;
+  const double w24 = w18 - w23;
+  const double w25 = ref[4];
+  const double w26 = w12 + w12;
+  const double w28 = w26 * h[0];
+  const double w29 = w28 * w24;
+  const double w30 = cos(w7);
+  const double w31 = w29 * w30;
+  const double w32 = w25 + w31;
+  const double w34 = h[1] * w8;
+  const double w35 = w32 + w34;
+  const double w36 = w24 * w35;
+  const double w37 = w13 + w36;
+  const double w42 = ref[6];
+  const double w43 = ref[5];
+  const double w44 = w43 + w43;
+  const double w45 = h[0] * w44;
+  const double w46 = w24 * w45;
+  const double w47 = w9 * w30;
+  const double w48 = w47 * w12;
+  const double w49 = w14 * w22;
+  const double w50 = w19 * w17;
+  const double w51 = w49 + w50;
+  const double w52 = w51 * w35;
+  const double w53 = w48 - w52;
+  const double w54 = w28 * w53;
+  const double w55 = w46 + w54;
+  const double w56 = w30 * w55;
+  const double w58 = w25 - w35;
+  const double w59 = 0.5 * w58;
+  const double w60 = w8 * w59;
+  const double w61 = w29 * w60;
+  const double w62 = w56 - w61;
+  const double w63 = w42 + w62;
+  const double w64 = w30 * w59;
+  const double w65 = h[1] * w64;
+  const double w66 = w63 + w65;
+  const double w67 = h[2] * w66;
+  const double w68 = w35 * w35;
+  const double w69 = 1.0 + w68;
+  const double w70 = w67 / w69;
+  const double w71 = h[2] * w35;
+  const double w72 = w71 / w69;
+  const double w73 = w72 / w69;
+  const double w74 = w35 + w35;
+  const double w75 = w74 * w66;
+  const double w76 = w73 * w75;
+  const double w77 = w70 - w76;
   const double w78 = w24 * w77;
-  const double w79 = w73 + w78;
-  const double w80 = w72 + w79;
-  const double w81 = h[2] * w80;
-  const double w82 = w81 / w44;
-  const double w83 = w45 / w44;
-  const double w84 = w30 + w30;
-  const double w85 = w84 * w80;
-  const double w86 = w83 * w85;
-  const double w87 = w82 - w86;
-  const double w88 = w13 * w87;
-  const double w89 = w57 - w88;
-  const double w90 = w45 * w30;
-  const double w91 = w90 + w90;
-  const double w94 = w91 + h[3];
-  const double w95 = w94 * 0.5;
-  const double w96 = w60 - w48;
-  const double w97 = w95 * w96;
-  const double w98 = w89 + w97;
-  const double w99 = nu[0];
-  const double w100 = w98 - w99;
-  const double w101 = w1 * w100;
-  const double w102 = w0 + w101;
-  const double w104 = xc[1];
-  const double w105 = nu[1];
-  const double w106 = w30 - w105;
-  const double w107 = w1 * w106;
-  const double w108 = w104 + w107;
-  const double w110 = xc[2];
-  const double w121 = xc[4];
-  const double w122 = w98 - w121;
-  const double w124 = h[4] * w0;
-  const double w125 = w122 + w124;
-  const double w126 = h[5] * w125;
-  const double w142 = xc[5];
-  const double w143 = w30 - w142;
-  const double w145 = h[6] * w104;
-  const double w146 = w143 + w145;
-  const double w147 = h[7] * w146;
-  const double w148 = w126 - w147;
-  const double w149 = w1 * w148;
-  const double w150 = w110 + w149;
-  const double w152 = xc[3];
-  const double w153 = w126 + w147;
-  const double w154 = w1 * w153;
-  const double w155 = w152 + w154;
-  const double w158 = w99 - w121;
-  const double w159 = h[8] * w158;
-  const double w161 = h[9] * w125;
-  const double w162 = w30 * w62;
-  const double w163 = w13 * w72;
-  const double w164 = w162 + w163;
-  const double w165 = w46 * w65;
-  const double w166 = w15 * w165;
-  const double w167 = w164 - w166;
-  const double w168 = h[2] * w72;
-  const double w169 = w168 / w44;
-  const double w170 = w84 * w72;
-  const double w171 = w83 * w170;
-  const double w172 = w169 - w171;
-  const double w173 = w50 * w172;
-  const double w174 = w35 * w65;
-  const double w175 = w15 * w174;
-  const double w176 = w13 * w172;
-  const double w177 = w45 * w62;
-  const double w178 = w176 + w177;
-  const double w179 = w30 * w178;
-  const double w180 = w48 * w72;
+  const double w79 = w72 * w24;
+  const double w80 = w79 * w35;
+  const double w81 = w48 - w80;
+  const double w82 = w72 * w81;
+  const double w83 = w78 + w82;
+  const double w84 = w37 - w83;
+  const double w85 = w24 + w24;
+  const double w86 = w85 * w35;
+  const double w87 = 0.5 * w86;
+  const double w88 = w84 - w87;
+  const double w89 = w72 * w35;
+  const double w90 = w89 + w89;
+  const double w93 = w90 + h[3];
+  const double w94 = w93 * 0.5;
+  const double w95 = w51 - w79;
+  const double w96 = w94 * w95;
+  const double w97 = w88 + w96;
+  const double w98 = nu[0];
+  const double w99 = w97 - w98;
+  const double w100 = w1 * w99;
+  const double w101 = w0 + w100;
+  const double w103 = xc[1];
+  const double w104 = nu[1];
+  const double w105 = w35 - w104;
+  const double w106 = w1 * w105;
+  const double w107 = w103 + w106;
+  const double w109 = xc[2];
+  const double w120 = xc[4];
+  const double w121 = w97 - w120;
+  const double w123 = h[4] * w0;
+  const double w124 = w121 + w123;
+  const double w125 = h[5] * w124;
+  const double w141 = xc[5];
+  const double w142 = w35 - w141;
+  const double w144 = h[6] * w103;
+  const double w145 = w142 + w144;
+  const double w146 = h[7] * w145;
+  const double w147 = w125 - w146;
+  const double w148 = w1 * w147;
+  const double w149 = w109 + w148;
+  const double w151 = xc[3];
+  const double w152 = w125 + w146;
+  const double w153 = w1 * w152;
+  const double w154 = w151 + w153;
+  const double w157 = w98 - w120;
+  const double w158 = h[8] * w157;
+  const double w160 = h[9] * w124;
+  const double w161 = w11 * w43;
+  const double w162 = w47 * w58;
+  const double w163 = w12 * w162;
+  const double w164 = w161 - w163;
+  const double w165 = w35 * w53;
+  const double w166 = w24 * w66;
+  const double w167 = w165 + w166;
+  const double w168 = w164 + w167;
+  const double w169 = w77 * w53;
+  const double w170 = ref[8];
+  const double w171 = w45 * w53;
+  const double w172 = ref[7];
+  const double w173 = w172 + w172;
+  const double w174 = h[0] * w173;
+  const double w175 = w24 * w174;
+  const double w176 = w171 + w175;
+  const double w177 = w53 * w45;
+  const double w178 = w11 * w58;
+  const double w179 = w12 * w178;
+  const double w180 = w47 * w43;
   const double w181 = w179 + w180;
-  const double w182 = w175 - w181;
-  const double w183 = w45 * w182;
-  const double w184 = w173 + w183;
-  const double w185 = w167 - w184;
-  const double w186 = w62 + w62;
-  const double w187 = w30 * w186;
-  const double w188 = w54 * w72;
-  const double w189 = w187 + w188;
-  const double w190 = 0.5 * w189;
-  const double w191 = w185 - w190;
-  const double w192 = w87 * w62;
-  const double w193 = w31 - w98;
-  const double w194 = w193 + w36;
-  const double w195 = w30 * w194;
-  const double w196 = w60 * w72;
-  const double w197 = w195 + w196;
-  const double w198 = w175 - w197;
-  const double w199 = w18 * w198;
-  const double w200 = w24 * w199;
-  const double w201 = w63 * w67;
-  const double w202 = w200 - w201;
-  const double w203 = w67 * w63;
-  const double w204 = w66 * w70;
-  const double w205 = 0.5 * w72;
-  const double w206 = w28 * w205;
-  const double w207 = w204 - w206;
-  const double w208 = w19 * w207;
-  const double w209 = w203 + w208;
-  const double w210 = w202 - w209;
-  const double w211 = w66 * w67;
-  const double w212 = w24 * w205;
-  const double w213 = w211 + w212;
-  const double w214 = h[1] * w213;
-  const double w215 = w210 - w214;
-  const double w216 = w76 * w62;
-  const double w217 = w24 * w216;
-  const double w218 = w77 * w67;
-  const double w219 = w217 - w218;
-  const double w220 = w215 + w219;
-  const double w221 = h[2] * w220;
-  const double w222 = w221 / w44;
-  const double w223 = w82 / w44;
-  const double w224 = w223 * w170;
-  const double w225 = w222 - w224;
-  const double w226 = w172 / w44;
-  const double w227 = w83 / w44;
-  const double w228 = w227 * w170;
-  const double w229 = w226 - w228;
-  const double w230 = w85 * w229;
-  const double w231 = w72 + w72;
-  const double w232 = w80 * w231;
-  const double w233 = w84 * w220;
-  const double w234 = w232 + w233;
-  const double w235 = w83 * w234;
-  const double w236 = w230 + w235;
-  const double w237 = w225 - w236;
-  const double w238 = w13 * w237;
-  const double w239 = w192 + w238;
-  const double w240 = w191 - w239;
-  const double w241 = w30 * w172;
-  const double w242 = w45 * w72;
-  const double w243 = w241 + w242;
-  const double w244 = w96 * w243;
-  const double w245 = w194 - w178;
-  const double w246 = w95 * w245;
-  const double w247 = w244 + w246;
-  const double w248 = w240 + w247;
-  const double w249 = w13 * w79;
-  const double w250 = w35 * w74;
-  const double w251 = w249 + w250;
-  const double w252 = h[2] * w79;
-  const double w253 = w252 / w44;
-  const double w254 = w84 * w79;
-  const double w255 = w83 * w254;
-  const double w256 = w253 - w255;
-  const double w257 = w50 * w256;
-  const double w258 = w46 * w74;
-  const double w259 = w13 * w256;
-  const double w260 = w30 * w259;
-  const double w261 = w48 * w79;
-  const double w262 = w260 + w261;
-  const double w263 = w258 - w262;
-  const double w264 = w45 * w263;
-  const double w265 = w257 + w264;
-  const double w266 = w251 - w265;
-  const double w267 = w54 * w79;
-  const double w268 = 0.5 * w267;
-  const double w269 = w266 - w268;
-  const double w270 = w62 * w76;
-  const double w271 = w60 * w79;
-  const double w272 = w258 - w271;
-  const double w273 = w18 * w272;
-  const double w274 = w270 + w273;
-  const double w275 = w24 * w274;
-  const double w276 = w67 * w77;
-  const double w277 = 0.5 * w78;
-  const double w278 = w28 * w277;
-  const double w279 = w19 * w278;
-  const double w280 = w276 - w279;
-  const double w281 = w275 - w280;
-  const double w282 = w24 * w277;
-  const double w283 = h[1] * w282;
-  const double w284 = w281 - w283;
-  const double w285 = h[2] * w284;
-  const double w286 = w285 / w44;
-  const double w287 = w223 * w254;
-  const double w288 = w286 - w287;
-  const double w289 = w256 / w44;
-  const double w290 = w227 * w254;
-  const double w291 = w289 - w290;
-  const double w292 = w85 * w291;
-  const double w293 = w79 + w79;
-  const double w294 = w80 * w293;
-  const double w295 = w84 * w284;
-  const double w296 = w294 + w295;
-  const double w297 = w83 * w296;
-  const double w298 = w292 + w297;
-  const double w299 = w288 - w298;
-  const double w300 = w13 * w299;
-  const double w301 = w269 - w300;
-  const double w302 = w30 * w256;
-  const double w303 = w45 * w79;
-  const double w304 = w302 + w303;
-  const double w305 = w96 * w304;
-  const double w306 = w95 * w259;
-  const double w307 = w305 - w306;
-  const double w308 = w301 + w307;
-  const double w309 = w248 + w308;
-  const double w310 = ref[8];
-  const double w311 = ref[7];
-  const double w312 = w311 + w311;
-  const double w313 = h[0] * w312;
-  const double w314 = w13 * w313;
-  const double w315 = w24 * w314;
-  const double w316 = w310 + w315;
-  const double w317 = h[2] * w316;
-  const double w318 = w317 / w44;
-  const double w319 = w84 * w316;
-  const double w320 = w83 * w319;
-  const double w321 = w318 - w320;
-  const double w322 = w13 * w321;
-  const double w323 = w309 - w322;
-  const double w324 = h[4] * w122;
-  const double w325 = w323 + w324;
-  const double w326 = w161 + w325;
-  const double w327 = w159 + w326;
-  const double w328 = w1 * w327;
-  const double w329 = w121 + w328;
-  const double w332 = w105 - w142;
-  const double w333 = h[10] * w332;
-  const double w334 = h[9] * w146;
-  const double w335 = h[6] * w143;
-  const double w336 = w80 + w335;
-  const double w337 = w334 + w336;
-  const double w338 = w333 + w337;
-  const double w339 = w1 * w338;
-  const double w340 = w142 + w339;
-  b[0] = w98;
-  b[1] = w323;
-  b[2] = w30;
-  b[3] = w80;
-  b[4] = w60;
-  b[5] = w13;
-  b[6] = w21;
-  xc_adv[0] = w102;
-  xc_adv[1] = w108;
-  xc_adv[2] = w150;
-  xc_adv[3] = w155;
-  xc_adv[4] = w329;
-  xc_adv[5] = w340;
+  const double w182 = w13 - w97;
+  const double w183 = w182 + w36;
+  const double w184 = w35 * w183;
+  const double w185 = w51 * w66;
+  const double w186 = w184 + w185;
+  const double w187 = w181 - w186;
+  const double w188 = w28 * w187;
+  const double w189 = w177 + w188;
+  const double w190 = w176 + w189;
+  const double w191 = w30 * w190;
+  const double w192 = w55 * w60;
+  const double w193 = w191 - w192;
+  const double w194 = w60 * w55;
+  const double w195 = w59 * w64;
+  const double w196 = w42 - w66;
+  const double w197 = 0.5 * w196;
+  const double w198 = w8 * w197;
+  const double w199 = w195 + w198;
+  const double w200 = w29 * w199;
+  const double w201 = w194 + w200;
+  const double w202 = w193 - w201;
+  const double w203 = w170 + w202;
+  const double w204 = w30 * w197;
+  const double w205 = w59 * w60;
+  const double w206 = w204 - w205;
+  const double w207 = h[1] * w206;
+  const double w208 = w203 + w207;
+  const double w209 = h[2] * w208;
+  const double w210 = w209 / w69;
+  const double w211 = w70 / w69;
+  const double w212 = w211 * w75;
+  const double w213 = w210 - w212;
+  const double w214 = w77 / w69;
+  const double w215 = w73 / w69;
+  const double w216 = w215 * w75;
+  const double w217 = w214 - w216;
+  const double w218 = w75 * w217;
+  const double w219 = w66 + w66;
+  const double w220 = w66 * w219;
+  const double w221 = w74 * w208;
+  const double w222 = w220 + w221;
+  const double w223 = w73 * w222;
+  const double w224 = w218 + w223;
+  const double w225 = w213 - w224;
+  const double w226 = w24 * w225;
+  const double w227 = w169 + w226;
+  const double w228 = w81 * w77;
+  const double w229 = w72 * w53;
+  const double w230 = w78 + w229;
+  const double w231 = w35 * w230;
+  const double w232 = w79 * w66;
+  const double w233 = w231 + w232;
+  const double w234 = w181 - w233;
+  const double w235 = w72 * w234;
+  const double w236 = w228 + w235;
+  const double w237 = w227 + w236;
+  const double w238 = w168 - w237;
+  const double w239 = w53 + w53;
+  const double w240 = w35 * w239;
+  const double w241 = w85 * w66;
+  const double w242 = w240 + w241;
+  const double w243 = 0.5 * w242;
+  const double w244 = w238 - w243;
+  const double w245 = w35 * w77;
+  const double w246 = w72 * w66;
+  const double w247 = w245 + w246;
+  const double w248 = w95 * w247;
+  const double w249 = w183 - w230;
+  const double w250 = w94 * w249;
+  const double w251 = w248 + w250;
+  const double w252 = w244 + w251;
+  const double w253 = h[4] * w121;
+  const double w254 = w252 + w253;
+  const double w255 = w160 + w254;
+  const double w256 = w158 + w255;
+  const double w257 = w1 * w256;
+  const double w258 = w120 + w257;
+  const double w261 = w104 - w141;
+  const double w262 = h[10] * w261;
+  const double w263 = h[9] * w145;
+  const double w264 = h[6] * w142;
+  const double w265 = w66 + w264;
+  const double w266 = w263 + w265;
+  const double w267 = w262 + w266;
+  const double w268 = w1 * w267;
+  const double w269 = w141 + w268;
+  b[0] = w97;
+  b[1] = w252;
+  b[2] = w35;
+  b[3] = w66;
+  b[4] = w51;
+  b[5] = w24;
+  b[6] = w5;
+  xc_adv[0] = w101;
+  xc_adv[1] = w107;
+  xc_adv[2] = w149;
+  xc_adv[3] = w154;
+  xc_adv[4] = w258;
+  xc_adv[5] = w269;
 }
 
 static void dcl_paper_robust_f64_tail(const double *h, const double *b, const double *xu,
     dcl_paper_robust_f64_law *law) {
   (void)h; (void)b; (void)law; (void)xu;
-  const double w351 = xu[4];
-  const double w352 = b[0] - w351;
-  const double w353 = xu[0];
-  const double w354 = h[4] * w353;
-  const double w355 = w352 + w354;
-  const double w356 = h[11] * w355;
-  const double w357 = dcl_paper_robust_f64_tanh(w356);
-  const double w358 = h[12] * w357;
-  const double w359 = h[9] * w355;
-  const double w360 = w358 + w359;
-  const double w364 = xu[5];
-  const double w365 = h[13] * w364;
-  const double w366 = h[14] * w365;
-  const double w367 = w366 * w364;
-  const double w368 = h[15] * w364;
-  const double w369 = h[16] * w368;
-  const double w370 = w369 * w351;
-  const double w371 = w367 - w370;
-  const double w372 = xu[2];
-  const double w373 = w371 + w372;
-  const double w374 = h[17] * w373;
-  const double w375 = w370 + w367;
-  const double w376 = xu[3];
-  const double w377 = w375 + w376;
-  const double w378 = h[17] * w377;
-  const double w379 = w374 + w378;
-  const double w380 = b[1] + w379;
-  const double w381 = h[4] * w352;
-  const double w382 = w380 + w381;
-  const double w383 = w360 + w382;
-  const double w384 = h[18] * w383;
-  const double w386 = b[2] - w364;
-  const double w387 = xu[1];
-  const double w388 = h[6] * w387;
-  const double w389 = w386 + w388;
-  const double w390 = h[11] * w389;
-  const double w391 = dcl_paper_robust_f64_tanh(w390);
-  const double w392 = h[12] * w391;
-  const double w393 = h[9] * w389;
-  const double w394 = w392 + w393;
-  const double w395 = h[19] * w373;
-  const double w396 = h[19] * w377;
-  const double w397 = w395 - w396;
-  const double w398 = b[3] - w397;
-  const double w399 = h[6] * w386;
-  const double w400 = w398 + w399;
-  const double w401 = w394 + w400;
-  const double w402 = h[20] * w401;
-  const double w403 = w384 - w402;
-  const double w405 = w384 + w402;
-  law->tau[0] = w403;
-  law->tau[1] = w405;
-  law->s[0] = w355;
-  law->s[1] = w389;
+  const double w280 = xu[4];
+  const double w281 = b[0] - w280;
+  const double w282 = xu[0];
+  const double w283 = h[4] * w282;
+  const double w284 = w281 + w283;
+  const double w285 = h[11] * w284;
+  const double w286 = dcl_paper_robust_f64_tanh(w285);
+  const double w287 = h[12] * w286;
+  const double w288 = h[9] * w284;
+  const double w289 = w287 + w288;
+  const double w293 = xu[5];
+  const double w294 = h[13] * w293;
+  const double w295 = h[14] * w294;
+  const double w296 = w295 * w293;
+  const double w297 = h[15] * w293;
+  const double w298 = h[16] * w297;
+  const double w299 = w298 * w280;
+  const double w300 = w296 - w299;
+  const double w301 = xu[2];
+  const double w302 = w300 + w301;
+  const double w303 = h[17] * w302;
+  const double w304 = w299 + w296;
+  const double w305 = xu[3];
+  const double w306 = w304 + w305;
+  const double w307 = h[17] * w306;
+  const double w308 = w303 + w307;
+  const double w309 = b[1] + w308;
+  const double w310 = h[4] * w281;
+  const double w311 = w309 + w310;
+  const double w312 = w289 + w311;
+  const double w313 = h[18] * w312;
+  const double w315 = b[2] - w293;
+  const double w316 = xu[1];
+  const double w317 = h[6] * w316;
+  const double w318 = w315 + w317;
+  const double w319 = h[11] * w318;
+  const double w320 = dcl_paper_robust_f64_tanh(w319);
+  const double w321 = h[12] * w320;
+  const double w322 = h[9] * w318;
+  const double w323 = w321 + w322;
+  const double w324 = h[19] * w302;
+  const double w325 = h[19] * w306;
+  const double w326 = w324 - w325;
+  const double w327 = b[3] - w326;
+  const double w328 = h[6] * w315;
+  const double w329 = w327 + w328;
+  const double w330 = w323 + w329;
+  const double w331 = h[20] * w330;
+  const double w332 = w313 - w331;
+  const double w334 = w313 + w331;
+  law->tau[0] = w332;
+  law->tau[1] = w334;
+  law->s[0] = w284;
+  law->s[1] = w318;
 }
 
 int dcl_paper_robust_f64_init(const double p[DCL_PAPER_ROBUST_F64_N_PARAMS], const double tau_max[2], double dt_max,
@@ -576,78 +519,78 @@ int dcl_paper_robust_f64_init(const double p[DCL_PAPER_ROBUST_F64_N_PARAMS], con
   }
   h = cfg->h;
   {
-    const double w17 = p[8];
-    const double w27 = p[9];
+    const double w27 = p[8];
+    const double w33 = p[9];
     const double w38 = p[6];
     const double w39 = w38 + w38;
     const double w40 = p[5];
     const double w41 = w39 * w40;
-    const double w92 = p[7];
-    const double w93 = w92 + w92;
-    const double w111 = p[2];
-    const double w112 = p[3];
-    const double w113 = w111 / w112;
-    const double w114 = w113 / w112;
-    const double w115 = w114 + w114;
-    const double w116 = w113 / w115;
-    const double w117 = p[0];
-    const double w118 = w116 * w117;
-    const double w119 = p[17];
-    const double w120 = w118 * w119;
-    const double w123 = p[12];
-    const double w127 = 1.0 / w112;
-    const double w128 = w127 / w115;
-    const double w129 = p[1];
-    const double w130 = p[4];
-    const double w131 = w130 * w130;
-    const double w132 = w117 * w131;
-    const double w133 = w129 - w132;
-    const double w134 = w117 * 0.5;
-    const double w135 = w130 + w130;
-    const double w136 = w134 * w135;
-    const double w137 = w130 * w136;
-    const double w138 = w133 + w137;
-    const double w139 = w128 * w138;
-    const double w140 = p[18];
-    const double w141 = w139 * w140;
-    const double w144 = p[13];
-    const double w157 = p[15];
-    const double w160 = p[11];
-    const double w331 = p[16];
-    const double w342 = w118 * w139;
-    const double w343 = w342 + w342;
-    const double w344 = w118 / w343;
-    const double w345 = w139 / w343;
-    const double w346 = w345 * w344;
-    const double w347 = w346 + w346;
-    const double w348 = w344 / w347;
-    const double w349 = p[10];
-    const double w350 = p[14];
-    const double w361 = -w130;
-    const double w362 = w361 + w361;
-    const double w363 = w134 * w362;
-    const double w385 = w345 / w347;
-    h[0] = w17;
-    h[1] = w27;
+    const double w91 = p[7];
+    const double w92 = w91 + w91;
+    const double w110 = p[2];
+    const double w111 = p[3];
+    const double w112 = w110 / w111;
+    const double w113 = w112 / w111;
+    const double w114 = w113 + w113;
+    const double w115 = w112 / w114;
+    const double w116 = p[0];
+    const double w117 = w115 * w116;
+    const double w118 = p[17];
+    const double w119 = w117 * w118;
+    const double w122 = p[12];
+    const double w126 = 1.0 / w111;
+    const double w127 = w126 / w114;
+    const double w128 = p[1];
+    const double w129 = p[4];
+    const double w130 = w129 * w129;
+    const double w131 = w116 * w130;
+    const double w132 = w128 - w131;
+    const double w133 = w116 * 0.5;
+    const double w134 = w129 + w129;
+    const double w135 = w133 * w134;
+    const double w136 = w129 * w135;
+    const double w137 = w132 + w136;
+    const double w138 = w127 * w137;
+    const double w139 = p[18];
+    const double w140 = w138 * w139;
+    const double w143 = p[13];
+    const double w156 = p[15];
+    const double w159 = p[11];
+    const double w260 = p[16];
+    const double w271 = w117 * w138;
+    const double w272 = w271 + w271;
+    const double w273 = w117 / w272;
+    const double w274 = w138 / w272;
+    const double w275 = w274 * w273;
+    const double w276 = w275 + w275;
+    const double w277 = w273 / w276;
+    const double w278 = p[10];
+    const double w279 = p[14];
+    const double w290 = -w129;
+    const double w291 = w290 + w290;
+    const double w292 = w133 * w291;
+    const double w314 = w274 / w276;
+    h[0] = w27;
+    h[1] = w33;
     h[2] = w41;
-    h[3] = w93;
-    h[4] = w123;
-    h[5] = w120;
-    h[6] = w144;
-    h[7] = w141;
-    h[8] = w157;
-    h[9] = w160;
-    h[10] = w331;
-    h[11] = w350;
-    h[12] = w349;
-    h[13] = w363;
-    h[14] = w116;
-    h[15] = w136;
-    h[16] = w128;
-    h[17] = w345;
-    h[18] = w348;
-    h[19] = w344;
-    h[20] = w385;
+    h[3] = w92;
+    h[4] = w122;
+    h[5] = w119;
+    h[6] = w143;
+    h[7] = w140;
+    h[8] = w156;
+    h[9] = w159;
+    h[10] = w260;
+    h[11] = w279;
+    h[12] = w278;
+    h[13] = w292;
+    h[14] = w115;
+    h[15] = w135;
+    h[16] = w127;
+    h[17] = w274;
+    h[18] = w277;
+    h[19] = w273;
+    h[20] = w314;
   }
   if (!isfinite(dcl_paper_robust_f64_sum0(cfg->h, 21))) return DCL_PAPER_ROBUST_F64_INVALID_PARAMETER;
   cfg->tau_max[0] = tau_max[0];
@@ -719,11 +662,16 @@ int dcl_paper_robust_f64_reset(dcl_paper_robust_f64_state *state) {
   return DCL_PAPER_ROBUST_F64_OK;
 }
 
+/* 1 when x[0], ..., x[n - 1] are all finite, else 0: the error paths' test, out of line. */
+static DCL_PAPER_ROBUST_F64_COLD int dcl_paper_robust_f64_finite(const double *x, int n) {
+  return isfinite(dcl_paper_robust_f64_sum0(x, n));
+}
+
 /* The status of an input beyond its limits: the first of non-finite, dt, heading,
  * implausible. */
 static DCL_PAPER_ROBUST_F64_COLD int dcl_paper_robust_f64_input_status(const dcl_paper_robust_f64_config *cfg, const dcl_paper_robust_f64_input *in) {
-  if (!isfinite(dcl_paper_robust_f64_sum0(in->q, 3) + dcl_paper_robust_f64_sum0(in->nu, 2) +
-      dcl_paper_robust_f64_sum0(in->ref, DCL_PAPER_ROBUST_F64_N_REF) + in->dt * 0.0)) {
+  if (!dcl_paper_robust_f64_finite(in->q, 3) || !dcl_paper_robust_f64_finite(in->nu, 2) ||
+      !dcl_paper_robust_f64_finite(in->ref, DCL_PAPER_ROBUST_F64_N_REF) || !dcl_paper_robust_f64_finite(&in->dt, 1)) {
     return DCL_PAPER_ROBUST_F64_NON_FINITE_INPUT;
   }
   if (!(in->dt >= 0.0) || in->dt > cfg->dt_max) return DCL_PAPER_ROBUST_F64_DT_OUT_OF_RANGE;
@@ -736,7 +684,7 @@ static DCL_PAPER_ROBUST_F64_COLD int dcl_paper_robust_f64_input_status(const dcl
 /* The status of a state beyond its bounds: non-finite (the stored state: an input),
  * else out of range. */
 static DCL_PAPER_ROBUST_F64_COLD int dcl_paper_robust_f64_state_status(const double *x, int n, int non_finite) {
-  return isfinite(dcl_paper_robust_f64_sum0(x, n)) ? DCL_PAPER_ROBUST_F64_STATE_OUT_OF_RANGE : non_finite;
+  return dcl_paper_robust_f64_finite(x, n) ? DCL_PAPER_ROBUST_F64_STATE_OUT_OF_RANGE : non_finite;
 }
 
 int dcl_paper_robust_f64_step(const dcl_paper_robust_f64_config *cfg, dcl_paper_robust_f64_state *state,
@@ -755,30 +703,31 @@ int dcl_paper_robust_f64_step(const dcl_paper_robust_f64_config *cfg, dcl_paper_
   if (state->tag != 0x52535430u && state->tag != 0x52554E31u) {
     return dcl_paper_robust_f64_fail(out, DCL_PAPER_ROBUST_F64_STATE_NOT_RESET);
   }
-  /* one comparison per input: NaN fails it too (then classified) */
-  if (!(fabs(in->q[0]) <= cfg->q_max[0]) |
-      !(fabs(in->q[1]) <= cfg->q_max[1]) |
-      !(fabs(in->q[2]) <= cfg->q_max[2]) |
-      !(fabs(in->nu[0]) <= cfg->nu_max[0]) |
-      !(fabs(in->nu[1]) <= cfg->nu_max[1]) |
-      !(fabs(in->ref[0]) <= cfg->ref_max[0]) |
-      !(fabs(in->ref[1]) <= cfg->ref_max[1]) |
-      !(fabs(in->ref[2]) <= cfg->ref_max[2]) |
-      !(fabs(in->ref[3]) <= cfg->ref_max[3]) |
-      !(fabs(in->ref[4]) <= cfg->ref_max[4]) |
-      !(fabs(in->ref[5]) <= cfg->ref_max[5]) |
-      !(fabs(in->ref[6]) <= cfg->ref_max[6]) |
-      !(fabs(in->ref[7]) <= cfg->ref_max[7]) |
-      !(fabs(in->ref[8]) <= cfg->ref_max[8]) |
+  /* one comparison per input, the first failed one ends the test: NaN fails it too
+   * (then classified) */
+  if (dcl_paper_robust_f64_beyond(&in->q[0], &cfg->q_max[0]) ||
+      dcl_paper_robust_f64_beyond(&in->q[1], &cfg->q_max[1]) ||
+      dcl_paper_robust_f64_beyond(&in->q[2], &cfg->q_max[2]) ||
+      dcl_paper_robust_f64_beyond(&in->nu[0], &cfg->nu_max[0]) ||
+      dcl_paper_robust_f64_beyond(&in->nu[1], &cfg->nu_max[1]) ||
+      dcl_paper_robust_f64_beyond(&in->ref[0], &cfg->ref_max[0]) ||
+      dcl_paper_robust_f64_beyond(&in->ref[1], &cfg->ref_max[1]) ||
+      dcl_paper_robust_f64_beyond(&in->ref[2], &cfg->ref_max[2]) ||
+      dcl_paper_robust_f64_beyond(&in->ref[3], &cfg->ref_max[3]) ||
+      dcl_paper_robust_f64_beyond(&in->ref[4], &cfg->ref_max[4]) ||
+      dcl_paper_robust_f64_beyond(&in->ref[5], &cfg->ref_max[5]) ||
+      dcl_paper_robust_f64_beyond(&in->ref[6], &cfg->ref_max[6]) ||
+      dcl_paper_robust_f64_beyond(&in->ref[7], &cfg->ref_max[7]) ||
+      dcl_paper_robust_f64_beyond(&in->ref[8], &cfg->ref_max[8]) ||
       !(in->dt >= 0.0 && in->dt <= cfg->dt_max)) {
     return dcl_paper_robust_f64_fail(out, dcl_paper_robust_f64_input_status(cfg, in));
   }
-  if (!(fabs(state->xc[0]) <= cfg->xc_max[0]) |
-      !(fabs(state->xc[1]) <= cfg->xc_max[1]) |
-      !(fabs(state->xc[2]) <= cfg->xc_max[2]) |
-      !(fabs(state->xc[3]) <= cfg->xc_max[3]) |
-      !(fabs(state->xc[4]) <= cfg->xc_max[4]) |
-      !(fabs(state->xc[5]) <= cfg->xc_max[5])) {
+  if (dcl_paper_robust_f64_beyond(&state->xc[0], &cfg->xc_max[0]) ||
+      dcl_paper_robust_f64_beyond(&state->xc[1], &cfg->xc_max[1]) ||
+      dcl_paper_robust_f64_beyond(&state->xc[2], &cfg->xc_max[2]) ||
+      dcl_paper_robust_f64_beyond(&state->xc[3], &cfg->xc_max[3]) ||
+      dcl_paper_robust_f64_beyond(&state->xc[4], &cfg->xc_max[4]) ||
+      dcl_paper_robust_f64_beyond(&state->xc[5], &cfg->xc_max[5])) {
     return dcl_paper_robust_f64_fail(out, dcl_paper_robust_f64_state_status(state->xc, DCL_PAPER_ROBUST_F64_N_STATE, DCL_PAPER_ROBUST_F64_NON_FINITE_INPUT));
   }
   if (!(fabs(state->theta_e) <= DCL_PAPER_ROBUST_F64_HEADING_MAX)) {
@@ -835,12 +784,12 @@ int dcl_paper_robust_f64_step(const dcl_paper_robust_f64_config *cfg, dcl_paper_
   if (!isfinite(dcl_paper_robust_f64_sum0(law.tau, 2) + dcl_paper_robust_f64_sum0(law.q_e, 3) + dcl_paper_robust_f64_sum0(law.nu_c, 2) + dcl_paper_robust_f64_sum0(law.s, 2))) {
     return dcl_paper_robust_f64_fail(out, DCL_PAPER_ROBUST_F64_NUMERICAL_ERROR);
   }
-  if (!(fabs(xc_adv[0]) <= cfg->xc_max[0]) |
-      !(fabs(xc_adv[1]) <= cfg->xc_max[1]) |
-      !(fabs(xc_adv[2]) <= cfg->xc_max[2]) |
-      !(fabs(xc_adv[3]) <= cfg->xc_max[3]) |
-      !(fabs(xc_adv[4]) <= cfg->xc_max[4]) |
-      !(fabs(xc_adv[5]) <= cfg->xc_max[5])) {
+  if (dcl_paper_robust_f64_beyond(&xc_adv[0], &cfg->xc_max[0]) ||
+      dcl_paper_robust_f64_beyond(&xc_adv[1], &cfg->xc_max[1]) ||
+      dcl_paper_robust_f64_beyond(&xc_adv[2], &cfg->xc_max[2]) ||
+      dcl_paper_robust_f64_beyond(&xc_adv[3], &cfg->xc_max[3]) ||
+      dcl_paper_robust_f64_beyond(&xc_adv[4], &cfg->xc_max[4]) ||
+      dcl_paper_robust_f64_beyond(&xc_adv[5], &cfg->xc_max[5])) {
     return dcl_paper_robust_f64_fail(out, dcl_paper_robust_f64_state_status(xc_adv, DCL_PAPER_ROBUST_F64_N_STATE, DCL_PAPER_ROBUST_F64_NUMERICAL_ERROR));
   }
   for (i = 0; i < 2; ++i) {
