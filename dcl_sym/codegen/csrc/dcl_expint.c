@@ -27,8 +27,9 @@
  * dense output stay finite).  Step-size control, landing on the segment boundaries,
  * records, solution samples and statuses are those of dcl_integrate (same calling
  * convention, method DCL_LAWSON5), except that the dense samples inside a step get their
- * outputs y too (a call each); the eigendecomposition travels in the head of the work
- * array (layout below, size dcl_expint_work).
+ * outputs y too (a call of the outputs function each, without the rate); y is evaluated
+ * at the accepted steps alone, not at rejected attempts.  The eigendecomposition travels
+ * in the head of the work array (layout below, size dcl_expint_work).
  */
 #include <complex.h>
 #include <math.h>
@@ -89,18 +90,35 @@ static double complex cmul(double complex a, double complex b) {
   return (ar * br - ai * bi) + I * (ar * bi + ai * br);
 }
 
-static int lw_call(lw_sys* s, double t, const double* x, double* x_dot, int with_y) {
-  int rc, k;
+/* The rate x_dot at (t, x); y too where it is f's second output and want_y is set. */
+static int lw_call(lw_sys* s, double t, const double* x, double* x_dot, int want_y) {
   dcl_function* f = &s->fn;
-  dcl_function* g = &s->out.g;
   f->arg[0] = &t;
   f->arg[1] = x;
   f->res[0] = x_dot;
-  if (g->f == NULL && s->ny > 0) f->res[1] = with_y ? s->y : NULL;
+  if (s->ny > 0) f->res[1] = want_y && s->out.g.f == NULL ? s->y : NULL;
   s->evals++;
-  if ((rc = f->f(f->arg, f->res, f->iw, f->w, 0)) || !with_y || g->f == NULL) return rc;
+  return f->f(f->arg, f->res, f->iw, f->w, 0);
+}
+
+/* The outputs y at (t, x): g alone where it is given (no rate), else f (its rate into
+ * the scratch x_dot). */
+static int lw_output(lw_sys* s, double t, const double* x, double* y, double* x_dot) {
+  int k;
+  dcl_function* f = &s->fn;
+  dcl_function* g = &s->out.g;
+  if (g->f == NULL) {
+    double* saved = s->y;
+    int rc;
+    s->y = y;
+    rc = lw_call(s, t, x, x_dot, 1);
+    s->y = saved;
+    return rc;
+  }
+  f->arg[0] = &t;
+  f->arg[1] = x;
   for (k = 0; k < s->out.n_arg; ++k) g->arg[k] = f->arg[k];
-  g->res[0] = s->y;
+  g->res[0] = y;
   return g->f(g->arg, g->res, g->iw, g->w, 0);
 }
 
@@ -173,7 +191,8 @@ static double complex cinv(double complex p) {
 }
 
 /* One attempt from (t, x) over h, N[0] and nu[0] known; writes x_new, err, N/nu of the
- * stages (the 7th at x_new, with y), mu (= W x_n) and zeta (modal x_new). */
+ * stages (the 7th at x_new, with y if it is f's second output), mu (= W x_n) and zeta
+ * (modal x_new). */
 static int lw_attempt(lw_sys* s, lw_scratch* w, double t, const double* x, double h) {
   int i, j, r, n = s->nx, m = s->m, rc;
   double complex d1;
@@ -375,14 +394,8 @@ static int lw_emit(lw_sys* s, lw_scratch* w, double t, double h, double t_new, i
       if (y_rec) for (i = 0; i < ny; ++i) y_rec[*next_rec * ny + i] = s->y[i];
     } else {
       lw_interpolate(s, w, h, (t_rec[*next_rec] - t) / h, xr);
-      if (y_rec) {
-        double* saved = s->y;
-        int rc;
-        s->y = y_rec + *next_rec * ny;
-        rc = lw_call(s, t_rec[*next_rec], xr, w->xs, 1);
-        s->y = saved;
-        if (rc) return DCL_FN_FAILED;
-      }
+      if (y_rec && lw_output(s, t_rec[*next_rec], xr, y_rec + *next_rec * ny, w->xs))
+        return DCL_FN_FAILED;
     }
     ++*next_rec;
   }
@@ -390,14 +403,8 @@ static int lw_emit(lw_sys* s, lw_scratch* w, double t, double h, double t_new, i
   for (j = 1; j < n_sub; ++j) { /* the dense samples, with their outputs */
     t_sol[*n_sol] = t + h * (double)j / n_sub;
     lw_interpolate(s, w, h, (double)j / n_sub, x_sol + *n_sol * n);
-    if (y_sol) {
-      double* saved = s->y;
-      int rc;
-      s->y = y_sol + *n_sol * ny;
-      rc = lw_call(s, t_sol[*n_sol], x_sol + *n_sol * n, w->xs, 1);
-      s->y = saved;
-      if (rc) return DCL_FN_FAILED;
-    }
+    if (y_sol && lw_output(s, t_sol[*n_sol], x_sol + *n_sol * n, y_sol + *n_sol * ny, w->xs))
+      return DCL_FN_FAILED;
     ++*n_sol;
   }
   t_sol[*n_sol] = t_new;
@@ -457,9 +464,13 @@ int dcl_integrate_lawson(dcl_fn f, const double** arg, double** res, dcl_int* iw
     double t_end = breaks[seg + 1];
     int last = 0;
     arg[seg_arg] = seg_u + (size_t)seg * nu;
-    if (lw_call(&s, t, sc.x, sc.N[0], 1)) { status = DCL_FN_FAILED; break; }
+    if (lw_call(&s, t, sc.x, sc.N[0], seg == 0)) { status = DCL_FN_FAILED; break; }
     if (seg == 0) {
       if (cap < 1) { status = DCL_FULL; break; }
+      if (s.out.g.f != NULL && lw_output(&s, t, sc.x, s.y, sc.xs)) {
+        status = DCL_FN_FAILED;
+        break;
+      }
       t_sol[0] = t;
       for (i = 0; i < nx; ++i) x_sol[i] = sc.x[i];
       if (y_sol) for (i = 0; i < ny; ++i) y_sol[i] = s.y[i];
@@ -486,6 +497,10 @@ int dcl_integrate_lawson(dcl_fn f, const double** arg, double** res, dcl_int* iw
       if (!lw_finite(nx, sc.x_new, x_limit)) {
         status = DCL_DIVERGED; t = t_new;
         for (i = 0; i < nx; ++i) sc.x[i] = sc.x_new[i];
+        break;
+      }
+      if (s.out.g.f != NULL && lw_output(&s, t_new, sc.x_new, s.y, sc.xs)) {
+        status = DCL_FN_FAILED;
         break;
       }
       lw_dense(&s, &sc, step, sc.x);
