@@ -2,10 +2,12 @@
 integrating-factor Dormand-Prince 5(4) for a system whose state block has a constant
 linear part A, taken exactly (:class:`LawsonIntegrator`, method ``"lawson5"``).
 
-A is given as a matrix; the loop receives its eigendecomposition A = V diag(lambda) W,
-computed here once per run.  A matrix that is not diagonalizable in a well-conditioned
-basis (a defective or nearly defective A) is refused: the modal form would lose the
-accuracy the method is for.
+A is given as a matrix; the loop receives its modal form, computed here once per run:
+the eigenvalues lambda of A = V diag(lambda) W, one of each conjugate pair (A is real,
+so the coordinates of a pair's modes are conjugate), and the real basis T of those
+modes' coordinates y (the block v = T y, :func:`modal_form`).  A matrix that is not
+diagonalizable in a well-conditioned basis (a defective or nearly defective A) is
+refused: the modal form would lose the accuracy the method is for.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import numpy as np
 from ..errors import LibraryError, ParameterError
 from .compiled import CompiledFunction, Integrator, _ptr
 
-__all__ = ["MAX_CONDITION", "LawsonIntegrator"]
+__all__ = ["MAX_CONDITION", "LawsonIntegrator", "modal_form"]
 
 #: The largest condition number of the eigenvector basis V accepted.
 MAX_CONDITION = 1e8
@@ -72,14 +74,10 @@ class LawsonIntegrator(Integrator):
                                  f"of {self.nx}, got offset {offset}")
         if not np.all(np.isfinite(A)):
             raise ParameterError("`A` must be finite")
-        lam, V = np.linalg.eig(A)
-        condition = np.linalg.cond(V)
-        if not condition <= MAX_CONDITION:
-            raise ParameterError(
-                f"the linear part `A` is (nearly) defective: its eigenvector basis has the "
-                f"condition number {condition:.3g} > {MAX_CONDITION:g}; use method 'dopri5'")
-        W = np.linalg.inv(V)
-        head = np.concatenate([[offset, m], _pairs(lam), _pairs(V), _pairs(W)])
+        lam, n_real, T = modal_form(A)
+        head = np.concatenate([[offset, m, len(lam), n_real], _pairs(lam),
+                               np.zeros(2 * (m - len(lam))), T.ravel(),
+                               np.linalg.inv(T).ravel()])
         self._work = np.zeros(self._size(self.nx, self.ny, m))
         self._work[_OUTPUTS:_OUTPUTS + len(head)] = head
         g = self.outputs
@@ -92,6 +90,28 @@ class LawsonIntegrator(Integrator):
         if not len(self._work):
             raise ParameterError("set the linear part (set_linear_part) before a run")
         return super().run(*args, **kwargs)
+
+
+def modal_form(A: np.ndarray) -> tuple[np.ndarray, int, np.ndarray]:
+    """The modes of the real matrix ``A`` (m x m) that the loop carries: ``(lam, n_real,
+    T)``, the eigenvalues ``lam`` (the ``n_real`` real ones first, then the one of each
+    conjugate pair with Im > 0) and the real basis T (m x m) with A = T D T^-1, D block
+    diagonal: lambda for a real mode, [[Re, -Im], [Im, Re]] of lambda for a pair, whose
+    coordinates y = T^-1 v are (Re, Im) of the mode's (the conjugate mode's are their
+    conjugates, so v = T y).  Raises :class:`ParameterError` for a (nearly) defective A:
+    an eigenvector basis of condition number above :data:`MAX_CONDITION`."""
+    lam, V = np.linalg.eig(A)
+    condition = np.linalg.cond(V)
+    if not condition <= MAX_CONDITION:
+        raise ParameterError(
+            f"the linear part `A` is (nearly) defective: its eigenvector basis has the "
+            f"condition number {condition:.3g} > {MAX_CONDITION:g}; use method 'dopri5'")
+    real = np.flatnonzero(lam.imag == 0)
+    upper = np.flatnonzero(lam.imag > 0)
+    # v = V_r a + V_c zeta + conj(V_c zeta) = V_r a + 2 (Re V_c Re zeta - Im V_c Im zeta)
+    pairs = np.stack([2 * V[:, upper].real, -2 * V[:, upper].imag], axis=2)
+    T = np.column_stack([V[:, real].real, pairs.reshape(len(A), -1)])
+    return np.concatenate([lam[real], lam[upper]]), len(real), T
 
 
 def _pairs(z: np.ndarray) -> np.ndarray:

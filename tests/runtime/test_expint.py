@@ -3,7 +3,7 @@ import pytest
 
 from dcl_sym.errors import ParameterError
 from dcl_sym.runtime.compiled import OK
-from dcl_sym.runtime.expint import LawsonIntegrator
+from dcl_sym.runtime.expint import LawsonIntegrator, modal_form
 from tests.runtime.conftest import OMEGA, _exact
 
 
@@ -81,3 +81,24 @@ def test_a_defective_or_misplaced_linear_part_is_refused(lawson, oscillator):
         oscillator.run([1.0, 0.0], BREAKS, U, {3: np.array([1.0])}, method="lawson5")
     with pytest.raises(ParameterError, match="`method` of LawsonIntegrator must be one of"):
         lawson.run([1.0, 0.0], BREAKS, U, {3: np.array([1.0])}, method="dopri5")
+
+
+def test_the_modal_form_carries_one_mode_of_each_conjugate_pair():
+    # a real pair, a repeated real eigenvalue and two complex pairs, in a random basis:
+    # A = T D T^-1 with D block diagonal in the modes carried (real ones first)
+    rng = np.random.default_rng(3)
+    basis = rng.standard_normal((6, 6))
+    D = np.zeros((6, 6))
+    D[0, 0] = D[1, 1] = -4.0
+    for k, (re, im) in zip((2, 4), ((-2.5, 70.0), (-2.5, 527.0)), strict=True):
+        D[k:k + 2, k:k + 2] = [[re, -im], [im, re]]
+    A = basis @ D @ np.linalg.inv(basis)
+    lam, n_real, T = modal_form(A)
+    assert n_real == 2 and len(lam) == 4
+    assert np.allclose(lam[:2], -4.0) and np.all(lam[2:].imag > 0)
+    assert np.allclose(np.sort(lam[2:].imag), [70.0, 527.0])
+    blocks = np.zeros((6, 6))
+    blocks[0, 0], blocks[1, 1] = lam[0].real, lam[1].real
+    for k, mode in zip((2, 4), lam[2:], strict=True):
+        blocks[k:k + 2, k:k + 2] = [[mode.real, -mode.imag], [mode.imag, mode.real]]
+    assert np.allclose(T @ blocks @ np.linalg.inv(T), A, rtol=0, atol=1e-9 * np.abs(A).max())

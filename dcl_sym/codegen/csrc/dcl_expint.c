@@ -21,7 +21,11 @@
  * this is DOPRI5 itself.  A = V diag(lambda) W
  * (W = V^-1) is given by its eigendecomposition; inside a step the block is carried in
  * modal coordinates, where E(s) is the diagonal exp(s h lambda): DOPRI5's nodes are
- * multiples of h/90, so every factor is a power of exp(h lambda / 90).  Dense output:
+ * multiples of h/90, so every factor is a power of exp(h lambda / 90).  A is real, so
+ * its complex modes come in conjugate pairs whose coordinates are conjugate: one mode of
+ * each pair is carried (the real modes in real coordinates), and the block is mapped to
+ * them and back by real matrices, v = T y, y = Ti v, where y lists the real modes'
+ * coordinates and the real and imaginary parts of each pair's.  Dense output:
  * DOPRI5's interpolant of v(t) = exp(-(t - t_n) A) (x(t) - g(t - t_n)), mapped back.
  * The step is capped so that |Re lambda| h <= 50 (the factors exp(-c h lambda) of the
  * dense output stay finite).  Step-size control, landing on the segment boundaries,
@@ -55,23 +59,25 @@ typedef struct {
 typedef char lw_outputs_fit[sizeof(lw_outputs) <= LW_OUTPUTS * sizeof(double) ? 1 : -1];
 
 /* Work layout (doubles): an lw_outputs (LW_OUTPUTS doubles, set by dcl_expint_outputs;
- * zero: y is f's second output), [off, m], lambda (m complex), V (m x m complex,
- * row-major), W (m x m complex), then the scratch below. */
+ * zero: y is f's second output), [off, m, nm, nr], lambda (m complex: the nm modes
+ * carried, the nr real ones first, then one of each conjugate pair), T and Ti (m x m
+ * each, row-major; y's order: the real modes, then (Re, Im) of each pair), then the
+ * scratch below (sized for nm = m). */
 long dcl_expint_work(int nx, int ny, int m) {
-  long head = LW_OUTPUTS + 2 + 2L * m + 4L * m * m;
-  long real_part = 7L * nx + 5L * nx + 5L * nx + ny + (long)m * m;
+  long head = LW_OUTPUTS + 4 + 2L * m + 2L * m * m;
+  long real_part = 7L * nx + 5L * nx + 5L * nx + ny;
   long complex_part = 7L * m + 2L * m + 5L * m + (N90 + 1L) * m + 5L * m + m + 8L * m;
   return head + real_part + 2 * complex_part;
 }
 
 typedef struct {
   dcl_function fn;
-  int nx, ny, off, m;
+  int nx, ny, off, m, nm, nr;
   double* y;
   long evals;
-  const double complex *lam, *V, *W;
-  double* A;  /* m x m, row-major: Re(V diag(lambda) W) */
-  double complex* inv; /* m: 1 / lambda (0 for lambda = 0) */
+  const double complex* lam; /* nm */
+  const double *T, *Ti;      /* m x m, row-major */
+  double complex* inv;       /* nm: 1 / lambda (0 for lambda = 0) */
   lw_outputs out;
 } lw_sys;
 
@@ -122,37 +128,44 @@ static int lw_output(lw_sys* s, double t, const double* x, double* y, double* x_
   return g->f(g->arg, g->res, g->iw, g->w, 0);
 }
 
-/* modal = W v (v real, the block's m values) */
-static void to_modal(const lw_sys* s, const double* v, double complex* modal) {
-  int i, j, m = s->m;
-  for (i = 0; i < m; ++i) {
-    double complex acc = 0.0;
-    for (j = 0; j < m; ++j) acc += s->W[i * m + j] * v[j];
-    modal[i] = acc;
+/* z = the modal coordinates of v (the block's m values): y = Ti v */
+static void to_modal(const lw_sys* s, const double* v, double complex* z) {
+  int j, r, m = s->m;
+  const double* row = s->Ti;
+  for (r = 0; r < s->nr; ++r, row += m) {
+    double a = 0.0;
+    for (j = 0; j < m; ++j) a += row[j] * v[j];
+    z[r] = a;
+  }
+  for (; r < s->nm; ++r, row += 2 * m) {
+    double re = 0.0, im = 0.0;
+    for (j = 0; j < m; ++j) {
+      re += row[j] * v[j];
+      im += row[m + j] * v[j];
+    }
+    z[r] = re + I * im;
   }
 }
 
-/* v = Re(V modal) */
-static void from_modal(const lw_sys* s, const double complex* modal, double* v) {
-  int i, j, m = s->m;
+/* v = T y, y from the modal coordinates z */
+static void from_modal(const lw_sys* s, const double complex* z, double* v) {
+  int i, r, m = s->m, nr = s->nr, nm = s->nm;
   for (i = 0; i < m; ++i) {
-    double complex acc = 0.0;
-    for (j = 0; j < m; ++j) acc += cmul(s->V[i * m + j], modal[j]);
-    v[i] = creal(acc);
+    const double* row = s->T + i * m;
+    double acc = 0.0;
+    for (r = 0; r < nr; ++r) acc += row[r] * creal(z[r]);
+    for (; r < nm; ++r) acc += row[2 * r - nr] * creal(z[r]) + row[2 * r - nr + 1] * cimag(z[r]);
+    v[i] = acc;
   }
 }
 
-/* N = f - A x on the block (in place on the rate k); the block of N in modal form. */
-static void nonlinear(const lw_sys* s, const double* x, double* k, double complex* nu) {
-  int i, j, m = s->m;
-  const double* xb = x + s->off;
-  double* kb = k + s->off;
-  for (i = 0; i < m; ++i) {
-    double ax = 0.0;
-    for (j = 0; j < m; ++j) ax += s->A[i * m + j] * xb[j];
-    kb[i] -= ax;
-  }
-  to_modal(s, kb, nu);
+/* The block of N = f - A x in modal form, from the rate k and the modal coordinates z
+ * of x's block: W k - lambda z. */
+static void nonlinear(const lw_sys* s, const double* k, const double complex* z,
+                      double complex* nu) {
+  int r;
+  to_modal(s, k + s->off, nu);
+  for (r = 0; r < s->nm; ++r) nu[r] -= cmul(s->lam[r], z[r]);
 }
 
 static int in_block(const lw_sys* s, int i) { return i >= s->off && i < s->off + s->m; }
@@ -190,33 +203,32 @@ static double complex cinv(double complex p) {
   return re / d - I * (im / d);
 }
 
-/* One attempt from (t, x) over h, N[0] and nu[0] known; writes x_new, err, N/nu of the
- * stages (the 7th at x_new, with y if it is f's second output), mu (= W x_n) and zeta
- * (modal x_new). */
+/* One attempt from (t, x) over h, N[0], nu[0] and mu (the modal x_n) known; writes
+ * x_new, err, N/nu of the stages (the 7th at x_new, with y if it is f's second output)
+ * and zeta (the modal x_new). */
 static int lw_attempt(lw_sys* s, lw_scratch* w, double t, const double* x, double h) {
-  int i, j, r, n = s->nx, m = s->m, rc;
+  int i, j, r, n = s->nx, nm = s->nm, rc;
   double complex d1;
-  to_modal(s, x + s->off, w->mu);
-  for (r = 0; r < m; ++r) { /* P[k] = exp(k h lambda / 90) for the k used; G[i] = g(c_i h) */
+  for (r = 0; r < nm; ++r) { /* P[k] = exp(k h lambda / 90) for the k used; G[i] = g(c_i h) */
     double complex* P = w->P + r;
     d1 = cexp(s->lam[r] * (h / N90));
     P[0] = 1.0;
-    P[8 * m] = cmul(cmul(cmul(d1, d1), cmul(d1, d1)), cmul(cmul(d1, d1), cmul(d1, d1)));
-    P[9 * m] = cmul(P[8 * m], d1);
-    P[10 * m] = cmul(P[9 * m], d1);
-    P[18 * m] = cmul(P[9 * m], P[9 * m]);
-    P[27 * m] = cmul(P[18 * m], P[9 * m]);
-    P[45 * m] = cmul(P[27 * m], P[18 * m]);
-    P[53 * m] = cmul(P[45 * m], P[8 * m]);
-    P[54 * m] = cmul(P[27 * m], P[27 * m]);
-    P[62 * m] = cmul(P[54 * m], P[8 * m]);
-    P[63 * m] = cmul(P[54 * m], P[9 * m]);
-    P[72 * m] = cmul(P[63 * m], P[9 * m]);
-    P[80 * m] = cmul(P[72 * m], P[8 * m]);
-    P[90 * m] = cmul(P[80 * m], P[10 * m]);
+    P[8 * nm] = cmul(cmul(cmul(d1, d1), cmul(d1, d1)), cmul(cmul(d1, d1), cmul(d1, d1)));
+    P[9 * nm] = cmul(P[8 * nm], d1);
+    P[10 * nm] = cmul(P[9 * nm], d1);
+    P[18 * nm] = cmul(P[9 * nm], P[9 * nm]);
+    P[27 * nm] = cmul(P[18 * nm], P[9 * nm]);
+    P[45 * nm] = cmul(P[27 * nm], P[18 * nm]);
+    P[53 * nm] = cmul(P[45 * nm], P[8 * nm]);
+    P[54 * nm] = cmul(P[27 * nm], P[27 * nm]);
+    P[62 * nm] = cmul(P[54 * nm], P[8 * nm]);
+    P[63 * nm] = cmul(P[54 * nm], P[9 * nm]);
+    P[72 * nm] = cmul(P[63 * nm], P[9 * nm]);
+    P[80 * nm] = cmul(P[72 * nm], P[8 * nm]);
+    P[90 * nm] = cmul(P[80 * nm], P[10 * nm]);
     for (i = 1; i < 7; ++i)
-      w->G[(i - 1) * m + r] = cmul(flow(C90[i] / N90 * h, s->lam[r], s->inv[r],
-                                        w->P[(int)C90[i] * m + r]), w->nu[0][r]);
+      w->G[(i - 1) * nm + r] = cmul(flow(C90[i] / N90 * h, s->lam[r], s->inv[r],
+                                        w->P[(int)C90[i] * nm + r]), w->nu[0][r]);
   }
   for (i = 1; i < 7; ++i) {
     double* xi = i == 6 ? w->x_new : w->xs;
@@ -228,18 +240,18 @@ static int lw_attempt(lw_sys* s, lw_scratch* w, double t, const double* x, doubl
       for (l = 0; l < i; ++l) acc += TABLEAU[i][l] * w->N[l][j];
       xi[j] = x[j] + h * acc;
     }
-    for (r = 0; r < m; ++r) {
-      double complex acc = cmul(w->P[ci * m + r], w->mu[r]) + w->G[(i - 1) * m + r];
+    for (r = 0; r < nm; ++r) {
+      double complex acc = cmul(w->P[ci * nm + r], w->mu[r]) + w->G[(i - 1) * nm + r];
       int l;
       for (l = 1; l < i; ++l)
         if (TABLEAU[i][l] != 0.0)
-          acc += h * TABLEAU[i][l] * cmul(w->P[(ci - (int)C90[l]) * m + r],
+          acc += h * TABLEAU[i][l] * cmul(w->P[(ci - (int)C90[l]) * nm + r],
                                           w->nu[l][r] - w->nu[0][r]);
       w->zeta[r] = acc;
     }
     from_modal(s, w->zeta, xi + s->off);
     if ((rc = lw_call(s, t + C90[i] / N90 * h, xi, w->N[i], i == 6))) return rc;
-    nonlinear(s, xi, w->N[i], w->nu[i]);
+    nonlinear(s, w->N[i], w->zeta, w->nu[i]);
   }
   for (j = 0; j < n; ++j) {
     double acc = 0.0;
@@ -247,16 +259,14 @@ static int lw_attempt(lw_sys* s, lw_scratch* w, double t, const double* x, doubl
     for (i = 0; i < 7; ++i) acc += ERR[i] * w->N[i][j];
     w->err[j] = h * acc;
   }
-  for (r = 0; r < m; ++r) {
+  for (r = 0; r < nm; ++r) {
     double complex acc = 0.0;
     for (i = 1; i < 7; ++i)
       if (ERR[i] != 0.0)
-        acc += ERR[i] * cmul(w->P[(N90 - (int)C90[i]) * m + r], w->nu[i][r] - w->nu[0][r]);
+        acc += ERR[i] * cmul(w->P[(N90 - (int)C90[i]) * nm + r], w->nu[i][r] - w->nu[0][r]);
     w->tmp[r] = h * acc;
   }
   from_modal(s, w->tmp, w->err + s->off);
-  /* zeta: the modal x_new (the 7th stage's, recomputed for the dense output) */
-  to_modal(s, w->x_new + s->off, w->zeta);
   return 0;
 }
 
@@ -267,9 +277,9 @@ static void lw_dense(const lw_sys* s, lw_scratch* w, double h, const double* x) 
                               87487479700.0 / 32700410799.0, -10690763975.0 / 1880347072.0,
                               701980252875.0 / 199316789632.0, -1453857185.0 / 822651844.0,
                               69997945.0 / 29380423.0};
-  int i, j, r, n = s->nx, m = s->m;
-  for (r = 0; r < m; ++r) /* exp(-c h lambda) = 1 / P[c] */
-    for (i = 0; i < 5; ++i) w->Pinv[i * m + r] = cinv(w->P[(int)C90[i + 1] * m + r]);
+  int i, j, r, n = s->nx, nm = s->nm;
+  for (r = 0; r < nm; ++r) /* exp(-c h lambda) = 1 / P[c] */
+    for (i = 0; i < 5; ++i) w->Pinv[i * nm + r] = cinv(w->P[(int)C90[i + 1] * nm + r]);
   for (j = 0; j < n; ++j) {
     double dx, bspl, dense = 0.0;
     if (in_block(s, j)) continue;
@@ -282,27 +292,27 @@ static void lw_dense(const lw_sys* s, lw_scratch* w, double h, const double* x) 
     w->rc[3 * n + j] = dx - h * w->N[6][j] - bspl;
     w->rc[4 * n + j] = h * dense;
   }
-  for (r = 0; r < m; ++r) {
+  for (r = 0; r < nm; ++r) {
     double complex K[7], dv, bspl, dense = 0.0;
     w->nu0[r] = w->nu[0][r]; /* N_1 of the step, for the interpolant's g */
-    double complex v_new = cmul(w->zeta[r] - w->G[5 * m + r], w->Pinv[4 * m + r]);
+    double complex v_new = cmul(w->zeta[r] - w->G[5 * nm + r], w->Pinv[4 * nm + r]);
     K[0] = 0.0;
     for (i = 1; i < 7; ++i)
-      K[i] = cmul(w->nu[i][r] - w->nu[0][r], w->Pinv[(i < 6 ? i - 1 : 4) * m + r]);
+      K[i] = cmul(w->nu[i][r] - w->nu[0][r], w->Pinv[(i < 6 ? i - 1 : 4) * nm + r]);
     dv = v_new - w->mu[r];
     bspl = h * K[0] - dv;
     for (i = 0; i < 7; ++i) dense += d[i] * K[i];
     w->rcm[r] = w->mu[r];
-    w->rcm[m + r] = dv;
-    w->rcm[2 * m + r] = bspl;
-    w->rcm[3 * m + r] = dv - h * K[6] - bspl;
-    w->rcm[4 * m + r] = h * dense;
+    w->rcm[nm + r] = dv;
+    w->rcm[2 * nm + r] = bspl;
+    w->rcm[3 * nm + r] = dv - h * K[6] - bspl;
+    w->rcm[4 * nm + r] = h * dense;
   }
 }
 
 static void lw_interpolate(const lw_sys* s, lw_scratch* w, double h, double theta,
                            double* out) {
-  int j, r, n = s->nx, m = s->m;
+  int j, r, n = s->nx, nm = s->nm;
   double th1 = 1.0 - theta;
   const double* rc = w->rc;
   const double complex* q = w->rcm;
@@ -310,10 +320,10 @@ static void lw_interpolate(const lw_sys* s, lw_scratch* w, double h, double thet
     if (!in_block(s, j))
       out[j] = rc[j] + theta * (rc[n + j] + th1 * (rc[2 * n + j] + theta *
                (rc[3 * n + j] + th1 * rc[4 * n + j])));
-  for (r = 0; r < m; ++r) {
+  for (r = 0; r < nm; ++r) {
     double complex p = cexp(s->lam[r] * (theta * h));
-    w->tmp[r] = cmul(p, q[r] + theta * (q[m + r] + th1 * (q[2 * m + r] + theta *
-                        (q[3 * m + r] + th1 * q[4 * m + r])))) +
+    w->tmp[r] = cmul(p, q[r] + theta * (q[nm + r] + th1 * (q[2 * nm + r] + theta *
+                        (q[3 * nm + r] + th1 * q[4 * nm + r])))) +
                 cmul(flow(theta * h, s->lam[r], s->inv[r], p), w->nu0[r]);
   }
   from_modal(s, w->tmp, out + s->off);
@@ -337,46 +347,40 @@ static int lw_finite(int n, const double* x, double limit) {
   return 1;
 }
 
-/* Point the scratch into the work array; compute A; the step cap from lambda. */
+/* Point the scratch into the work array; the step cap from lambda. */
 static double lw_setup(lw_sys* s, lw_scratch* w, double* work) {
-  int i, j, r, n = s->nx, m;
+  int i, r, n = s->nx, m, nm;
   double *p, worst = 0.0;
   double complex* c;
   memcpy(&s->out, work, sizeof s->out);
   work += LW_OUTPUTS;
   s->off = (int)work[0];
   s->m = m = (int)work[1];
-  s->lam = (const double complex*)(work + 2);
-  s->V = s->lam + m;
-  s->W = s->V + m * m;
-  p = work + 2 + 2 * m + 4 * m * m;
+  s->nm = nm = (int)work[2];
+  s->nr = (int)work[3];
+  s->lam = (const double complex*)(work + 4);
+  s->T = work + 4 + 2 * m;
+  s->Ti = s->T + m * m;
+  p = work + 4 + 2 * m + 2 * m * m;
   for (i = 0; i < 7; ++i) w->N[i] = p + i * n;
   p += 7 * n;
   w->x = p; w->x_new = p + n; w->xs = p + 2 * n; w->err = p + 3 * n; w->rc = p + 5 * n;
   p += 10 * n;
   s->y = p;
   p += s->ny;
-  s->A = p;
-  p += m * m;
   c = (double complex*)p;
-  for (i = 0; i < 7; ++i) w->nu[i] = c + i * m;
-  c += 7 * m;
-  w->mu = c; w->zeta = c + m; c += 2 * m;
-  w->rcm = c; c += 5 * m;
-  w->P = c; c += (N90 + 1) * m;
-  w->Pinv = c; c += 5 * m;
-  w->tmp = c; c += m;
-  w->G = c; c += 6 * m;
-  w->nu0 = c; c += m;
+  for (i = 0; i < 7; ++i) w->nu[i] = c + i * nm;
+  c += 7 * nm;
+  w->mu = c; w->zeta = c + nm; c += 2 * nm;
+  w->rcm = c; c += 5 * nm;
+  w->P = c; c += (N90 + 1) * nm;
+  w->Pinv = c; c += 5 * nm;
+  w->tmp = c; c += nm;
+  w->G = c; c += 6 * nm;
+  w->nu0 = c; c += nm;
   s->inv = c;
-  for (r = 0; r < m; ++r) s->inv[r] = s->lam[r] == 0.0 ? 0.0 : cinv(s->lam[r]);
-  for (i = 0; i < m; ++i)
-    for (j = 0; j < m; ++j) {
-      double complex acc = 0.0;
-      for (r = 0; r < m; ++r) acc += s->V[i * m + r] * s->lam[r] * s->W[r * m + j];
-      s->A[i * m + j] = creal(acc);
-    }
-  for (r = 0; r < m; ++r) worst = fmax(worst, fabs(creal(s->lam[r])));
+  for (r = 0; r < nm; ++r) s->inv[r] = s->lam[r] == 0.0 ? 0.0 : cinv(s->lam[r]);
+  for (r = 0; r < nm; ++r) worst = fmax(worst, fabs(creal(s->lam[r])));
   return worst > 0 ? 50.0 / worst : HUGE_VAL;
 }
 
@@ -481,7 +485,8 @@ int dcl_integrate_lawson(dcl_fn f, const double** arg, double** res, dcl_int* iw
         ++next_rec;
       }
     }
-    nonlinear(&s, sc.x, sc.N[0], sc.nu[0]);
+    to_modal(&s, sc.x + s.off, sc.mu);
+    nonlinear(&s, sc.N[0], sc.mu, sc.nu[0]);
     while (!last) {
       double step, t_new;
       hh = fmin(fmin(hh, h_max), cap_h);
@@ -511,6 +516,7 @@ int dcl_integrate_lawson(dcl_fn f, const double** arg, double** res, dcl_int* iw
       tmp = sc.x; sc.x = sc.x_new; sc.x_new = tmp;
       tmp = sc.N[0]; sc.N[0] = sc.N[6]; sc.N[6] = tmp;
       tmpc = sc.nu[0]; sc.nu[0] = sc.nu[6]; sc.nu[6] = tmpc;
+      tmpc = sc.mu; sc.mu = sc.zeta; sc.zeta = tmpc;
     }
   }
   if (h_next) *h_next = hh;
