@@ -66,7 +66,7 @@ typedef char lw_outputs_fit[sizeof(lw_outputs) <= LW_OUTPUTS * sizeof(double) ? 
 long dcl_expint_work(int nx, int ny, int m) {
   long head = LW_OUTPUTS + 4 + 2L * m + 2L * m * m;
   long real_part = 7L * nx + 5L * nx + 5L * nx + ny;
-  long complex_part = 7L * m + 2L * m + 5L * m + (N90 + 1L) * m + 5L * m + m + 8L * m;
+  long complex_part = 7L * m + 2L * m + 5L * m + (N90 + 1L) * m + 5L * m + m + 8L * m + 2L * m;
   return head + real_part + 2 * complex_part;
 }
 
@@ -184,7 +184,7 @@ static const double ERR[7] = {71.0 / 57600, 0, -71.0 / 16695, 71.0 / 1920,
 
 typedef struct {
   double *N[7], *x, *x_new, *xs, *err, *rc;
-  double complex *nu[7], *mu, *zeta, *rcm, *P, *Pinv, *tmp, *G, *nu0;
+  double complex *nu[7], *mu, *zeta, *rcm, *P, *Pinv, *tmp, *G, *nu0, *sub, *pow_sub;
 } lw_scratch;
 
 /* (exp(s lambda) - 1) / lambda, from p = exp(s lambda) and inv = 1 / lambda (0 for
@@ -310,8 +310,9 @@ static void lw_dense(const lw_sys* s, lw_scratch* w, double h, const double* x) 
   }
 }
 
+/* The state at t_n + theta h; p: exp(theta h lambda) of the modes (NULL: computed). */
 static void lw_interpolate(const lw_sys* s, lw_scratch* w, double h, double theta,
-                           double* out) {
+                           const double complex* p_theta, double* out) {
   int j, r, n = s->nx, nm = s->nm;
   double th1 = 1.0 - theta;
   const double* rc = w->rc;
@@ -321,7 +322,7 @@ static void lw_interpolate(const lw_sys* s, lw_scratch* w, double h, double thet
       out[j] = rc[j] + theta * (rc[n + j] + th1 * (rc[2 * n + j] + theta *
                (rc[3 * n + j] + th1 * rc[4 * n + j])));
   for (r = 0; r < nm; ++r) {
-    double complex p = cexp(s->lam[r] * (theta * h));
+    double complex p = p_theta ? p_theta[r] : cexp(s->lam[r] * (theta * h));
     w->tmp[r] = cmul(p, q[r] + theta * (q[nm + r] + th1 * (q[2 * nm + r] + theta *
                         (q[3 * nm + r] + th1 * q[4 * nm + r])))) +
                 cmul(flow(theta * h, s->lam[r], s->inv[r], p), w->nu0[r]);
@@ -378,6 +379,7 @@ static double lw_setup(lw_sys* s, lw_scratch* w, double* work) {
   w->tmp = c; c += nm;
   w->G = c; c += 6 * nm;
   w->nu0 = c; c += nm;
+  w->sub = c; w->pow_sub = c + nm; c += 2 * nm;
   s->inv = c;
   for (r = 0; r < nm; ++r) s->inv[r] = s->lam[r] == 0.0 ? 0.0 : cinv(s->lam[r]);
   for (r = 0; r < nm; ++r) worst = fmax(worst, fabs(creal(s->lam[r])));
@@ -390,23 +392,27 @@ static int lw_emit(lw_sys* s, lw_scratch* w, double t, double h, double t_new, i
                    long n_rec, const double* t_rec, long* next_rec, double* x_rec,
                    double* y_rec, long cap, long* n_sol, double* t_sol, double* x_sol,
                    double* y_sol) {
-  int i, j, n = s->nx, ny = s->ny;
+  int i, j, r, n = s->nx, ny = s->ny;
   while (*next_rec < n_rec && t_rec[*next_rec] <= t_new) {
     double* xr = x_rec + *next_rec * n;
     if (t_rec[*next_rec] >= t_new) {
       for (i = 0; i < n; ++i) xr[i] = w->x_new[i];
       if (y_rec) for (i = 0; i < ny; ++i) y_rec[*next_rec * ny + i] = s->y[i];
     } else {
-      lw_interpolate(s, w, h, (t_rec[*next_rec] - t) / h, xr);
+      lw_interpolate(s, w, h, (t_rec[*next_rec] - t) / h, NULL, xr);
       if (y_rec && lw_output(s, t_rec[*next_rec], xr, y_rec + *next_rec * ny, w->xs))
         return DCL_FN_FAILED;
     }
     ++*next_rec;
   }
   if (*n_sol + n_sub > cap) return DCL_FULL;
+  if (n_sub > 1) /* exp(j h lambda / n_sub) of the dense samples: powers of one */
+    for (r = 0; r < s->nm; ++r) w->pow_sub[r] = w->sub[r] = cexp(s->lam[r] * (h / n_sub));
   for (j = 1; j < n_sub; ++j) { /* the dense samples, with their outputs */
     t_sol[*n_sol] = t + h * (double)j / n_sub;
-    lw_interpolate(s, w, h, (double)j / n_sub, x_sol + *n_sol * n);
+    if (j > 1)
+      for (r = 0; r < s->nm; ++r) w->pow_sub[r] = cmul(w->pow_sub[r], w->sub[r]);
+    lw_interpolate(s, w, h, (double)j / n_sub, w->pow_sub, x_sol + *n_sol * n);
     if (y_sol && lw_output(s, t_sol[*n_sol], x_sol + *n_sol * n, y_sol + *n_sol * ny, w->xs))
       return DCL_FN_FAILED;
     ++*n_sol;
