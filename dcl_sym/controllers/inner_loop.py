@@ -77,15 +77,17 @@ def inner_loop_matrices() -> ca.Function:
 
 
 @cache
-def z_system(reference: Reference, controller: Controller) -> tuple[ca.Function, ca.Function]:
+def z_system(reference: Reference,
+             controller: Controller) -> tuple[ca.Function, ca.Function, ca.Function]:
     """The closed loop in w = (q, z, theta_r), z = (S, int_e, tau_hat_d) — the layout of
     the closed-loop state X with nu replaced by S, so z is the block w[3:9] — for a plant
-    equal to the model (p_plant is not used): two functions of (t, w, tau_d, p, p_plant),
-    the rate w_dot (q_dot = R(theta) nu with nu = nu_c + c int_e - S, nu_c independent
-    of nu; z_dot = L z + B tau_d - sigma1 tanh(kappa S); theta_r_dot = omega_r), and
-    [X, y]: the closed-loop state and its recorded outputs (layout
-    :func:`~dcl_sym.controllers.closed_loop.output_layout`).  The rate needs neither the
-    torque nor nu_c's rate: less than half the operations of the closed loop's."""
+    equal to the model (p_plant is not used): three functions of (t, w, tau_d, p,
+    p_plant), the rate w_dot (q_dot = R(theta) nu with nu = nu_c + c int_e - S, nu_c
+    independent of nu; z_dot = L z + B tau_d - sigma1 tanh(kappa S); theta_r_dot =
+    omega_r), [X, y]: the closed-loop state and its recorded outputs (layout
+    :func:`~dcl_sym.controllers.closed_loop.output_layout`), and X alone (for the samples
+    that need no outputs).  The rate needs neither the torque nor nu_c's rate: less than
+    half the operations of the closed loop's; X alone needs a third of [X, y]'s."""
     check_structure(controller)
     t, signals = reference_signals(reference)
     w = ca.SX.sym("w", len(state_names(controller)))
@@ -107,7 +109,8 @@ def z_system(reference: Reference, controller: Controller) -> tuple[ca.Function,
     rate = ca.vertcat(velocity_matrix(q) @ nu, z_dot, signals[3])
     return (ca.Function(f"dcl_zrate_{name}", inputs, [ca.cse(rate)], names, ["w_dot"]),
             ca.Function(f"dcl_zout_{name}", inputs, [ca.cse(ca.vertcat(X, *y))], names,
-                        ["Xy"]))
+                        ["Xy"]),
+            ca.Function(f"dcl_zstate_{name}", inputs, [ca.cse(X)], names, ["X"]))
 
 
 def z_of_state(reference: Reference, controller: Controller) -> ca.Function:

@@ -24,18 +24,25 @@ __all__ = ["MAX_CONDITION", "LawsonIntegrator", "modal_form"]
 #: The largest condition number of the eigenvector basis V accepted.
 MAX_CONDITION = 1e8
 #: Doubles at the head of the loop's work array that hold the outputs function (LW_OUTPUTS).
-_OUTPUTS = 8
+_OUTPUTS = 16
 
 
 class LawsonIntegrator(Integrator):
     """The stepping loop of :class:`~dcl_sym.runtime.compiled.Integrator`, with the
     linear part of a block of the state taken exactly (:meth:`set_linear_part` before
-    :meth:`~dcl_sym.runtime.compiled.Integrator.run` with ``method="lawson5"``)."""
+    :meth:`~dcl_sym.runtime.compiled.Integrator.run` with ``method="lawson5"``).
+
+    ``outputs``: the function of y (the system's inputs; one output), called where y is
+    recorded (the stages evaluate the rate alone); ``dense_outputs``: a cheaper one of
+    y's leading entries (same inputs, one output of at most y's size), which the dense
+    samples inside a step get instead (the rest of their y is not written, as the other
+    loops leave it)."""
 
     methods = ("lawson5",)
 
     def __init__(self, system: CompiledFunction, seg_arg: int,
-                 outputs: CompiledFunction | None = None) -> None:
+                 outputs: CompiledFunction | None = None,
+                 dense_outputs: CompiledFunction | None = None) -> None:
         super().__init__(system, seg_arg)
         try:
             self._loop = system._dll.dcl_integrate_lawson
@@ -54,11 +61,21 @@ class LawsonIntegrator(Integrator):
                 raise ParameterError(f"`outputs` {outputs.function.name()} must take the "
                                      f"inputs of {system.function.name()} and give one output")
             self.ny = outputs.function.size1_out(0)
+        if dense_outputs is not None and (
+                outputs is None or dense_outputs.shapes_in != system.shapes_in
+                or len(dense_outputs.shapes_out) != 1
+                or dense_outputs.function.size1_out(0) > self.ny):
+            raise ParameterError(
+                f"`dense_outputs` {dense_outputs.function.name()} must come with `outputs`, "
+                f"take the inputs of {system.function.name()} and give one output, no "
+                f"longer than y ({self.ny})")
+        self.dense_outputs = dense_outputs
         self._work = np.zeros(0)
 
     def clone(self) -> LawsonIntegrator:
         return LawsonIntegrator(self.system.clone(), self.seg_arg,
-                                None if self.outputs is None else self.outputs.clone())
+                                *(None if g is None else g.clone()
+                                  for g in (self.outputs, self.dense_outputs)))
 
     def set_linear_part(self, offset: int, A: np.ndarray) -> None:
         """The block x[offset : offset + m] has the linear part ``A`` (m x m): x_dot =
@@ -80,11 +97,12 @@ class LawsonIntegrator(Integrator):
                                np.linalg.inv(T).ravel()])
         self._work = np.zeros(self._size(self.nx, self.ny, m))
         self._work[_OUTPUTS:_OUTPUTS + len(head)] = head
-        g = self.outputs
-        if g is not None:
-            self._set_outputs(_ptr(self._work), ctypes.cast(g._call, ctypes.c_void_p), g._arg,
-                              g._res, ctypes.c_void_p(g._iw_p), ctypes.c_void_p(g._w_p),
-                              len(g.shapes_in))
+        for dense, g in enumerate((self.outputs, self.dense_outputs)):
+            if g is not None:
+                self._set_outputs(_ptr(self._work), dense,
+                                  ctypes.cast(g._call, ctypes.c_void_p), g._arg, g._res,
+                                  ctypes.c_void_p(g._iw_p), ctypes.c_void_p(g._w_p),
+                                  len(g.shapes_in))
 
     def run(self, *args, **kwargs):
         if not len(self._work):

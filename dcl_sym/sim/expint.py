@@ -5,8 +5,9 @@ The run is integrated in w = (q, z, theta_r), z = (S, int_e, tau_hat_d)
 B tau_d - sigma1 tanh(kappa S) with L constant: the Lawson Dormand-Prince 5(4) loop
 (:class:`dcl_sym.runtime.expint.LawsonIntegrator`) takes L exactly, and what is left
 (the tanh, the disturbance, the posture's rate) sets the step.  The loop returns the
-run in the closed loop's own state X (the system's second output, at every sample), so
-the simulator sees a solution like the other methods'.
+run in the closed loop's own state X (the system's second output [X, y] at the step ends
+and the record, X alone at the dense samples inside a step, whose y is not written, as
+the other methods leave it), so the simulator sees a solution like the other methods'.
 
 The scenario has been checked for the structure (:meth:`Scenario._check_method`): the
 paper's controller, a plant equal to its model, no torque limit, continuous time.
@@ -49,7 +50,8 @@ class ZLoop:
         path = compile_library(lib, cache_dir, extra_sources=SIMULATION_SOURCES)
         self.system = CompiledFunction(path, lib.functions[0])
         self.outputs = CompiledFunction(path, lib.functions[1])
-        self._loop = LawsonIntegrator(self.system, seg_arg=2, outputs=self.outputs)
+        self._loop = LawsonIntegrator(self.system, seg_arg=2, outputs=self.outputs,
+                                      dense_outputs=CompiledFunction(path, lib.functions[2]))
         self._z = z_of_state(REFERENCES[reference], CONTROLLERS[controller])
         self.nx = self._loop.nx
 

@@ -90,8 +90,9 @@ def test_the_observer_ring_is_the_fast_pair_of_L():
 
 def test_the_z_system_is_the_closed_loop_in_z():
     # at random w: [X, y] maps back to the same z, the outputs are the closed loop's at
-    # X, and w_dot is the closed loop's rate seen in w (z_dot by AD along it)
-    rate, outputs = z_system(REF, PAPER)
+    # X, X alone is [X, y]'s, and w_dot is the closed loop's rate seen in w (z_dot by AD
+    # along it)
+    rate, outputs, state = z_system(REF, PAPER)
     n = 10
     rhs = closed_loop_rhs(REF, PAPER)
     t, X, tau_d = ca.SX.sym("t"), ca.SX.sym("X", n), ca.SX.sym("tau_d", 2)
@@ -109,6 +110,8 @@ def test_the_z_system_is_the_closed_loop_in_z():
         when, u = rng.uniform(0, 12), rng.normal(0, 30, 2)
         w = np.concatenate([rng.normal(size=3), rng.normal(size=6), [float(heading(when))]])
         Xy = np.array(outputs(when, w, u, P, p_plant)).ravel()
+        assert np.allclose(np.array(state(when, w, u, P, p_plant)).ravel(), Xy[:n], rtol=0,
+                           atol=1e-12)
         z_back, w_dot, y = (np.array(v).ravel() for v in seen(when, Xy[:n], u))
         assert np.allclose(z_back, w[3:9], rtol=0, atol=1e-12)
         got = np.array(rate(when, w, u, P, p_plant)).ravel()

@@ -1,10 +1,14 @@
+import casadi as ca
 import numpy as np
 import pytest
 
+from dcl_sym.codegen import build, library
 from dcl_sym.errors import ParameterError
-from dcl_sym.runtime.compiled import OK
+from dcl_sym.runtime.compiled import OK, CompiledFunction
 from dcl_sym.runtime.expint import LawsonIntegrator, modal_form
 from tests.runtime.conftest import OMEGA, _exact
+
+N_SUB = 3
 
 
 @pytest.fixture(scope="module")
@@ -20,7 +24,7 @@ BREAKS, U = np.array([0.0, 0.7, 2.0]), np.array([[0.0], [5.0]])
 def _run(loop, method, **options):
     t_rec = np.linspace(0, 2.0, 37)
     sol = loop.run([1.0, 0.0], BREAKS, U, {3: np.array([1.0])}, method=method, t_rec=t_rec,
-                   n_sub=3, **options)
+                   n_sub=N_SUB, **options)
     x07 = _exact(np.array([0.7]), [1.0, 0.0], 0.0)[0]
     exact = np.where((t_rec <= 0.7)[:, None], _exact(t_rec, [1.0, 0.0], 0.0),
                      _exact(t_rec - 0.7, x07, 5.0))
@@ -102,3 +106,47 @@ def test_the_modal_form_carries_one_mode_of_each_conjugate_pair():
     for k, mode in zip((2, 4), lam[2:], strict=True):
         blocks[k:k + 2, k:k + 2] = [[mode.real, -mode.imag], [mode.imag, mode.real]]
     assert np.allclose(T @ blocks @ np.linalg.inv(T), A, rtol=0, atol=1e-9 * np.abs(A).max())
+
+
+@pytest.fixture(scope="module")
+def split_oscillator(tmp_path_factory):
+    """The oscillator's rate, its outputs y = [x1 + x2, t] and y's first entry, as three
+    functions of one library (as the closed loop's lawson5 system is)."""
+    t, x, u, gain = ca.SX.sym("t"), ca.SX.sym("x", 2), ca.SX.sym("u"), ca.SX.sym("gain")
+    args, names = [t, x, u, gain], ["t", "x", "u", "gain"]
+    functions = [ca.Function("osc_rate", args, [ca.vertcat(x[1], -OMEGA**2 * x[0] + gain * u)],
+                             names, ["x_dot"]),
+                 ca.Function("osc_y", args, [ca.vertcat(x[0] + x[1], t)], names, ["y"]),
+                 ca.Function("osc_dense", args, [x[0] + x[1]], names, ["y0"])]
+    lib = library.generated_library("osc_split", functions)
+    path = build.compile_library(lib, tmp_path_factory.mktemp("osc_split"),
+                                 extra_sources=build.SIMULATION_SOURCES)
+    return [CompiledFunction(path, f) for f in lib.functions]
+
+
+def test_outputs_apart_and_the_dense_samples_leading_outputs(oscillator, lawson,
+                                                              split_oscillator):
+    # y from its own function equals y as f's second output at the step ends and the
+    # record; the dense samples inside a step get the dense function's entry alone
+    rate, outputs, dense = split_oscillator
+    split = LawsonIntegrator(rate, seg_arg=2, outputs=outputs, dense_outputs=dense)
+    for loop in (lawson, split):
+        loop.set_linear_part(0, OSCILLATOR / 2)
+    whole, _ = _run(lawson, "lawson5", rtol=1e-8, atol=1e-8)
+    apart, error = _run(split, "lawson5", rtol=1e-8, atol=1e-8)
+    assert apart.status == OK and error < 1e-7
+    assert np.array_equal(apart.t, whole.t) and np.array_equal(apart.x, whole.x)
+    assert np.array_equal(apart.y_rec, whole.y_rec)
+    ends = slice(0, None, N_SUB)
+    assert np.array_equal(apart.y[ends], whole.y[ends])
+    inside = np.arange(len(apart.t)) % N_SUB != 0
+    assert np.allclose(apart.y[inside, 0], apart.x[inside].sum(axis=1), rtol=0, atol=1e-14)
+
+
+def test_dense_outputs_must_fit_the_outputs(split_oscillator):
+    rate, outputs, dense = split_oscillator
+    with pytest.raises(ParameterError, match="`dense_outputs` osc_dense must come with "
+                                             "`outputs`"):
+        LawsonIntegrator(rate, seg_arg=2, dense_outputs=dense)
+    with pytest.raises(ParameterError, match=r"give one output, no longer than y \(1\)"):
+        LawsonIntegrator(rate, seg_arg=2, outputs=dense, dense_outputs=outputs)

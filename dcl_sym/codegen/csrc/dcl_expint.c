@@ -49,13 +49,15 @@
 
 /* The function of the outputs y, when they are not f's second output: g(t, x, a_2, ...)
  * -> (y), called with f's arguments a_2, ... only where y is recorded, so that the
- * stages evaluate the rate alone. */
+ * stages evaluate the rate alone; and optionally g_dense(t, x, a_2, ...) -> (the
+ * leading entries of y), which the dense samples inside a step get instead (the rest
+ * of their y is not written, as in dcl_integrate). */
 typedef struct {
-  dcl_function g;
+  dcl_function g, g_dense;
   int n_arg;
 } lw_outputs;
 
-#define LW_OUTPUTS 8 /* doubles of the work array's head that hold an lw_outputs */
+#define LW_OUTPUTS 16 /* doubles of the work array's head that hold an lw_outputs */
 typedef char lw_outputs_fit[sizeof(lw_outputs) <= LW_OUTPUTS * sizeof(double) ? 1 : -1];
 
 /* Work layout (doubles): an lw_outputs (LW_OUTPUTS doubles, set by dcl_expint_outputs;
@@ -81,11 +83,14 @@ typedef struct {
   lw_outputs out;
 } lw_sys;
 
-/* Store g and its CasADi work arrays in the head of work (see lw_outputs). */
-void dcl_expint_outputs(double* work, dcl_fn g, const double** arg, double** res,
-                        dcl_int* iw, double* w, int n_arg) {
+/* Store g (dense = 0) or g_dense (dense = 1) and its CasADi work arrays in the head of
+ * work (see lw_outputs). */
+void dcl_expint_outputs(double* work, int dense, dcl_fn g, const double** arg,
+                        double** res, dcl_int* iw, double* w, int n_arg) {
   lw_outputs out;
-  out.g.f = g; out.g.arg = arg; out.g.res = res; out.g.iw = iw; out.g.w = w;
+  dcl_function* fn = dense ? &out.g_dense : &out.g;
+  memcpy(&out, work, sizeof out);
+  fn->f = g; fn->arg = arg; fn->res = res; fn->iw = iw; fn->w = w;
   out.n_arg = n_arg;
   memcpy(work, &out, sizeof out);
 }
@@ -107,12 +112,12 @@ static int lw_call(lw_sys* s, double t, const double* x, double* x_dot, int want
   return f->f(f->arg, f->res, f->iw, f->w, 0);
 }
 
-/* The outputs y at (t, x): g alone where it is given (no rate), else f (its rate into
- * the scratch x_dot). */
-static int lw_output(lw_sys* s, double t, const double* x, double* y, double* x_dot) {
+/* The outputs y at (t, x) by g (s->out.g or g_dense) alone where it is given (no
+ * rate), else by f (its rate into the scratch x_dot). */
+static int lw_output(lw_sys* s, dcl_function* g, double t, const double* x, double* y,
+                     double* x_dot) {
   int k;
   dcl_function* f = &s->fn;
-  dcl_function* g = &s->out.g;
   if (g->f == NULL) {
     double* saved = s->y;
     int rc;
@@ -400,7 +405,7 @@ static int lw_emit(lw_sys* s, lw_scratch* w, double t, double h, double t_new, i
       if (y_rec) for (i = 0; i < ny; ++i) y_rec[*next_rec * ny + i] = s->y[i];
     } else {
       lw_interpolate(s, w, h, (t_rec[*next_rec] - t) / h, NULL, xr);
-      if (y_rec && lw_output(s, t_rec[*next_rec], xr, y_rec + *next_rec * ny, w->xs))
+      if (y_rec && lw_output(s, &s->out.g, t_rec[*next_rec], xr, y_rec + *next_rec * ny, w->xs))
         return DCL_FN_FAILED;
     }
     ++*next_rec;
@@ -413,7 +418,8 @@ static int lw_emit(lw_sys* s, lw_scratch* w, double t, double h, double t_new, i
     if (j > 1)
       for (r = 0; r < s->nm; ++r) w->pow_sub[r] = cmul(w->pow_sub[r], w->sub[r]);
     lw_interpolate(s, w, h, (double)j / n_sub, w->pow_sub, x_sol + *n_sol * n);
-    if (y_sol && lw_output(s, t_sol[*n_sol], x_sol + *n_sol * n, y_sol + *n_sol * ny, w->xs))
+    if (y_sol && lw_output(s, s->out.g_dense.f ? &s->out.g_dense : &s->out.g, t_sol[*n_sol],
+                           x_sol + *n_sol * n, y_sol + *n_sol * ny, w->xs))
       return DCL_FN_FAILED;
     ++*n_sol;
   }
@@ -477,7 +483,7 @@ int dcl_integrate_lawson(dcl_fn f, const double** arg, double** res, dcl_int* iw
     if (lw_call(&s, t, sc.x, sc.N[0], seg == 0)) { status = DCL_FN_FAILED; break; }
     if (seg == 0) {
       if (cap < 1) { status = DCL_FULL; break; }
-      if (s.out.g.f != NULL && lw_output(&s, t, sc.x, s.y, sc.xs)) {
+      if (s.out.g.f != NULL && lw_output(&s, &s.out.g, t, sc.x, s.y, sc.xs)) {
         status = DCL_FN_FAILED;
         break;
       }
@@ -510,7 +516,7 @@ int dcl_integrate_lawson(dcl_fn f, const double** arg, double** res, dcl_int* iw
         for (i = 0; i < nx; ++i) sc.x[i] = sc.x_new[i];
         break;
       }
-      if (s.out.g.f != NULL && lw_output(&s, t_new, sc.x_new, s.y, sc.xs)) {
+      if (s.out.g.f != NULL && lw_output(&s, &s.out.g, t_new, sc.x_new, s.y, sc.xs)) {
         status = DCL_FN_FAILED;
         break;
       }
