@@ -71,6 +71,7 @@ class LawsonIntegrator(Integrator):
                 f"longer than y ({self.ny})")
         self.dense_outputs = dense_outputs
         self._work = np.zeros(0)
+        self._linear: tuple[int, bytes] | None = None  # (offset, A) of the work's head
 
     def clone(self) -> LawsonIntegrator:
         return LawsonIntegrator(self.system.clone(), self.seg_arg,
@@ -81,7 +82,8 @@ class LawsonIntegrator(Integrator):
         """The block x[offset : offset + m] has the linear part ``A`` (m x m): x_dot =
         A x_block + N(t, x).  Raises :class:`ParameterError` for a block outside the
         state, a non-finite A, or one whose eigenvector basis has a condition number
-        above :data:`MAX_CONDITION`."""
+        above :data:`MAX_CONDITION`.  The modal form is kept while the block and A stay
+        the same (a simulator's runs of one scenario)."""
         A = np.asarray(A, dtype=float)
         m = A.shape[0] if A.ndim == 2 else 0
         if A.ndim != 2 or A.shape != (m, m) or m < 1:
@@ -91,6 +93,8 @@ class LawsonIntegrator(Integrator):
                                  f"of {self.nx}, got offset {offset}")
         if not np.all(np.isfinite(A)):
             raise ParameterError("`A` must be finite")
+        if self._linear == (offset, A.tobytes()):
+            return
         lam, n_real, T = modal_form(A)
         head = np.concatenate([[offset, m, len(lam), n_real], _pairs(lam),
                                np.zeros(2 * (m - len(lam))), T.ravel(),
@@ -103,6 +107,7 @@ class LawsonIntegrator(Integrator):
                                   ctypes.cast(g._call, ctypes.c_void_p), g._arg, g._res,
                                   ctypes.c_void_p(g._iw_p), ctypes.c_void_p(g._w_p),
                                   len(g.shapes_in))
+        self._linear = (offset, A.tobytes())
 
     def run(self, *args, **kwargs):
         if not len(self._work):

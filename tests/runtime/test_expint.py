@@ -61,6 +61,19 @@ def test_the_linear_part_is_taken_exactly(oscillator, lawson):
     assert steps > 10 * sol.accepted and dopri_error < 1e-8
 
 
+def test_a_new_linear_part_replaces_the_last(lawson):
+    # the same A again keeps the modal form; another replaces it (no stale form)
+    options = {"rtol": 1e-10, "atol": 1e-12, "h_max": 0.5}
+    lawson.set_linear_part(0, OSCILLATOR)
+    exact, _ = _run(lawson, "lawson5", **options)
+    lawson.set_linear_part(0, OSCILLATOR.copy())
+    again, _ = _run(lawson, "lawson5", **options)
+    lawson.set_linear_part(0, np.zeros((2, 2)))
+    none, _ = _run(lawson, "lawson5", **options)
+    assert again.accepted == exact.accepted == 8 and np.array_equal(again.x, exact.x)
+    assert none.accepted > 10 * exact.accepted
+
+
 def test_order_five_on_a_nonlinear_remainder(lawson):
     # A holds half the spring, N the other half: the global error falls ~ steps^-5
     lawson.set_linear_part(0, OSCILLATOR / 2)
