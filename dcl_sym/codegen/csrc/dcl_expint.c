@@ -173,7 +173,8 @@ static void nonlinear(const lw_sys* s, const double* k, const double complex* z,
   for (r = 0; r < s->nm; ++r) nu[r] -= cmul(s->lam[r], z[r]);
 }
 
-static int in_block(const lw_sys* s, int i) { return i >= s->off && i < s->off + s->m; }
+/* The components outside the block, in order: for (j = slow(s, 0); j < n; j = slow(s, j + 1)) */
+static int slow(const lw_sys* s, int j) { return j == s->off ? s->off + s->m : j; }
 
 static const double C90[7] = {0, 18, 27, 72, 80, 90, 90};
 static const double TABLEAU[7][6] = {
@@ -238,10 +239,9 @@ static int lw_attempt(lw_sys* s, lw_scratch* w, double t, const double* x, doubl
   for (i = 1; i < 7; ++i) {
     double* xi = i == 6 ? w->x_new : w->xs;
     int ci = (int)C90[i];
-    for (j = 0; j < n; ++j) {
+    for (j = slow(s, 0); j < n; j = slow(s, j + 1)) {
       double acc = 0.0;
       int l;
-      if (in_block(s, j)) continue;
       for (l = 0; l < i; ++l) acc += TABLEAU[i][l] * w->N[l][j];
       xi[j] = x[j] + h * acc;
     }
@@ -258,9 +258,8 @@ static int lw_attempt(lw_sys* s, lw_scratch* w, double t, const double* x, doubl
     if ((rc = lw_call(s, t + C90[i] / N90 * h, xi, w->N[i], i == 6))) return rc;
     nonlinear(s, w->N[i], w->zeta, w->nu[i]);
   }
-  for (j = 0; j < n; ++j) {
+  for (j = slow(s, 0); j < n; j = slow(s, j + 1)) {
     double acc = 0.0;
-    if (in_block(s, j)) continue;
     for (i = 0; i < 7; ++i) acc += ERR[i] * w->N[i][j];
     w->err[j] = h * acc;
   }
@@ -285,9 +284,8 @@ static void lw_dense(const lw_sys* s, lw_scratch* w, double h, const double* x) 
   int i, j, r, n = s->nx, nm = s->nm;
   for (r = 0; r < nm; ++r) /* exp(-c h lambda) = 1 / P[c] */
     for (i = 0; i < 5; ++i) w->Pinv[i * nm + r] = cinv(w->P[(int)C90[i + 1] * nm + r]);
-  for (j = 0; j < n; ++j) {
+  for (j = slow(s, 0); j < n; j = slow(s, j + 1)) {
     double dx, bspl, dense = 0.0;
-    if (in_block(s, j)) continue;
     dx = w->x_new[j] - x[j];
     bspl = h * w->N[0][j] - dx;
     for (i = 0; i < 7; ++i) dense += d[i] * w->N[i][j];
@@ -322,10 +320,9 @@ static void lw_interpolate(const lw_sys* s, lw_scratch* w, double h, double thet
   double th1 = 1.0 - theta;
   const double* rc = w->rc;
   const double complex* q = w->rcm;
-  for (j = 0; j < n; ++j)
-    if (!in_block(s, j))
-      out[j] = rc[j] + theta * (rc[n + j] + th1 * (rc[2 * n + j] + theta *
-               (rc[3 * n + j] + th1 * rc[4 * n + j])));
+  for (j = slow(s, 0); j < n; j = slow(s, j + 1))
+    out[j] = rc[j] + theta * (rc[n + j] + th1 * (rc[2 * n + j] + theta *
+             (rc[3 * n + j] + th1 * rc[4 * n + j])));
   for (r = 0; r < nm; ++r) {
     double complex p = p_theta ? p_theta[r] : cexp(s->lam[r] * (theta * h));
     w->tmp[r] = cmul(p, q[r] + theta * (q[nm + r] + th1 * (q[2 * nm + r] + theta *
