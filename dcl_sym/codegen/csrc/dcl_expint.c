@@ -137,29 +137,32 @@ static int lw_output(lw_sys* s, dcl_function* g, double t, const double* x, doub
 static void to_modal(const lw_sys* s, const double* v, double complex* z) {
   int j, r, m = s->m;
   const double* row = s->Ti;
+  double* pair;
   for (r = 0; r < s->nr; ++r, row += m) {
     double a = 0.0;
     for (j = 0; j < m; ++j) a += row[j] * v[j];
     z[r] = a;
   }
-  for (; r < s->nm; ++r, row += 2 * m) {
+  for (pair = (double*)(z + r); r < s->nm; ++r, row += 2 * m, pair += 2) {
     double re = 0.0, im = 0.0;
     for (j = 0; j < m; ++j) {
       re += row[j] * v[j];
       im += row[m + j] * v[j];
     }
-    z[r] = re + I * im;
+    pair[0] = re; /* C99 6.2.5: a complex is an array of its two parts */
+    pair[1] = im;
   }
 }
 
 /* v = T y, y from the modal coordinates z */
 static void from_modal(const lw_sys* s, const double complex* z, double* v) {
-  int i, r, m = s->m, nr = s->nr, nm = s->nm;
+  int i, k, m = s->m, nr = s->nr, n_pair = 2 * (s->nm - nr);
+  const double* pair = (const double*)(z + nr); /* (Re, Im) of each pair's mode */
   for (i = 0; i < m; ++i) {
     const double* row = s->T + i * m;
     double acc = 0.0;
-    for (r = 0; r < nr; ++r) acc += row[r] * creal(z[r]);
-    for (; r < nm; ++r) acc += row[2 * r - nr] * creal(z[r]) + row[2 * r - nr + 1] * cimag(z[r]);
+    for (k = 0; k < nr; ++k) acc += row[k] * creal(z[k]);
+    for (row += nr, k = 0; k < n_pair; k += 2) acc += row[k] * pair[k] + row[k + 1] * pair[k + 1];
     v[i] = acc;
   }
 }
