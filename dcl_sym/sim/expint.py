@@ -53,13 +53,14 @@ class ZLoop:
         self._loop = LawsonIntegrator(self.system, seg_arg=2, outputs=self.outputs,
                                       dense_outputs=CompiledFunction(path, lib.functions[2]))
         self._z = z_of_state(REFERENCES[reference], CONTROLLERS[controller])
+        self._L: tuple[bytes, np.ndarray] | None = None  # (p, L) of the last run
         self.nx = self._loop.nx
 
     def run(self, x0: np.ndarray, breaks, seg_u, fixed: dict, **options) -> Solution:
         """:meth:`Integrator.run` from the closed-loop state ``x0`` with ``fixed`` = {3:
         p, 4: p_plant}; the solution and the record in X, with their outputs y."""
         p = fixed[3]
-        self._loop.set_linear_part(Z_BLOCK.start, np.array(inner_loop_matrices()(p)[0]))
+        self._loop.set_linear_part(Z_BLOCK.start, self._linear_part(p))
         w0 = np.array(x0, dtype=float)
         w0[Z_BLOCK] = np.array(self._z(breaks[0], x0, p)).ravel()
         sol = self._loop.run(w0, breaks, seg_u, fixed, **{**options, "method": "lawson5"})
@@ -69,6 +70,13 @@ class ZLoop:
                                  *fixed.values())
         return replace(sol, x=sol.y[:, :n], y=sol.y[:, n:], x_rec=sol.y_rec[:, :n],
                        y_rec=sol.y_rec[:, n:], x_end=Xy_end.ravel()[:n])
+
+    def _linear_part(self, p: np.ndarray) -> np.ndarray:
+        """L of the parameters ``p``, kept while p stays the same (a scenario's runs)."""
+        key = np.asarray(p, dtype=float).tobytes()
+        if self._L is None or self._L[0] != key:
+            self._L = key, np.array(inner_loop_matrices()(p)[0])
+        return self._L[1]
 
 
 _LOOPS: WeakKeyDictionary[Integrator, ZLoop] = WeakKeyDictionary()

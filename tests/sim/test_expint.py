@@ -6,6 +6,7 @@ import pytest
 from dcl_sym.errors import ScenarioError
 from dcl_sym.sim.reference_run import reference_run
 from dcl_sym.sim.scenario_toml import with_overrides
+from dcl_sym.sim.simulator import Simulator
 from tests.sim.conftest import SHORT, order_regression
 
 
@@ -35,6 +36,18 @@ def test_lawson5_meets_the_accuracy_target_in_fewer_steps(simulator):
     assert np.all(error[0:3] <= 1e-6), error
     assert np.all(error[3:] <= 1e-5 * np.max(np.abs(reference[:, 3:]), axis=0)), error
     assert lawson.steps < 0.7 * dopri.steps, (lawson.steps, dopri.steps)
+
+
+def test_lawson5_follows_the_gains_from_run_to_run(simulator):
+    # the loop keeps L and its modal form while the gains stay; new gains replace them:
+    # the same run as a fresh simulator's
+    base = replace(SHORT, method="lawson5", rtol=1e-7, atol=1e-7, record_dt=0.01)
+    changed = with_overrides(base, ["gains.mu=500"])
+    simulator.run(base)
+    again = simulator.run(changed)
+    fresh = Simulator(simulator.cache_dir).run(changed)
+    assert again.steps == fresh.steps and np.array_equal(again.q, fresh.q)
+    assert again.steps != simulator.run(base).steps
 
 
 @pytest.mark.parametrize("overrides, message", [
