@@ -31,9 +31,10 @@
  * dense output stay finite).  Step-size control, landing on the segment boundaries,
  * records, solution samples and statuses are those of dcl_integrate (same calling
  * convention, method DCL_LAWSON5), except that the dense samples inside a step get their
- * outputs y too (a call of the outputs function each, without the rate); y is evaluated
- * at the accepted steps alone, not at rejected attempts.  The eigendecomposition travels
- * in the head of the work array (layout below, size dcl_expint_work).
+ * outputs y too (a call of the outputs function each, without the rate), or y's leading
+ * entries alone where g_dense is given; y is evaluated at the accepted steps alone, not
+ * at rejected attempts.  The modal form travels in the head of the work array (layout
+ * below, size dcl_expint_work).
  */
 #include <complex.h>
 #include <math.h>
