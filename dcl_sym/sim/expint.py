@@ -5,8 +5,9 @@ The run is integrated in w = (q, z, theta_r), z = (S, int_e, tau_hat_d)
 B tau_d - sigma1 tanh(kappa S) with L constant: the Lawson Dormand-Prince 5(4) loop
 (:class:`dcl_sym.runtime.expint.LawsonIntegrator`) takes L exactly, and what is left
 (the tanh, the disturbance, the posture's rate) sets the step.  The loop returns the
-run in the closed loop's own state X (the system's second output, at every sample), so
-the simulator sees a solution like the other methods'.
+run in the closed loop's own state X (the system's second output [X, y] at the step ends
+and the record, X alone at the dense samples inside a step, whose y is not written, as
+the other methods leave it), so the simulator sees a solution like the other methods'.
 
 The scenario has been checked for the structure (:meth:`Scenario._check_method`): the
 paper's controller, a plant equal to its model, no torque limit, continuous time.
@@ -49,15 +50,17 @@ class ZLoop:
         path = compile_library(lib, cache_dir, extra_sources=SIMULATION_SOURCES)
         self.system = CompiledFunction(path, lib.functions[0])
         self.outputs = CompiledFunction(path, lib.functions[1])
-        self._loop = LawsonIntegrator(self.system, seg_arg=2, outputs=self.outputs)
+        self._loop = LawsonIntegrator(self.system, seg_arg=2, outputs=self.outputs,
+                                      dense_outputs=CompiledFunction(path, lib.functions[2]))
         self._z = z_of_state(REFERENCES[reference], CONTROLLERS[controller])
+        self._L: tuple[bytes, np.ndarray] | None = None  # (p, L) of the last run
         self.nx = self._loop.nx
 
     def run(self, x0: np.ndarray, breaks, seg_u, fixed: dict, **options) -> Solution:
         """:meth:`Integrator.run` from the closed-loop state ``x0`` with ``fixed`` = {3:
         p, 4: p_plant}; the solution and the record in X, with their outputs y."""
         p = fixed[3]
-        self._loop.set_linear_part(Z_BLOCK.start, np.array(inner_loop_matrices()(p)[0]))
+        self._loop.set_linear_part(Z_BLOCK.start, self._linear_part(p))
         w0 = np.array(x0, dtype=float)
         w0[Z_BLOCK] = np.array(self._z(breaks[0], x0, p)).ravel()
         sol = self._loop.run(w0, breaks, seg_u, fixed, **{**options, "method": "lawson5"})
@@ -67,6 +70,13 @@ class ZLoop:
                                  *fixed.values())
         return replace(sol, x=sol.y[:, :n], y=sol.y[:, n:], x_rec=sol.y_rec[:, :n],
                        y_rec=sol.y_rec[:, n:], x_end=Xy_end.ravel()[:n])
+
+    def _linear_part(self, p: np.ndarray) -> np.ndarray:
+        """L of the parameters ``p``, kept while p stays the same (a scenario's runs)."""
+        key = np.asarray(p, dtype=float).tobytes()
+        if self._L is None or self._L[0] != key:
+            self._L = key, np.array(inner_loop_matrices()(p)[0])
+        return self._L[1]
 
 
 _LOOPS: WeakKeyDictionary[Integrator, ZLoop] = WeakKeyDictionary()
