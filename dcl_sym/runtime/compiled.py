@@ -176,6 +176,7 @@ class Integrator:
         self._loop = _loop_symbol(system, "dcl_integrate", "stepping loop")
         self._fn = ctypes.cast(system._call, ctypes.c_void_p)
         self._work = np.zeros(16 * self.nx + self.ny)
+        self._kept: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     #: The methods of :data:`METHODS` this loop runs.
     methods = ("dopri5", "rk4")
@@ -187,12 +188,18 @@ class Integrator:
             fixed: dict[int, np.ndarray], *, method: str = "dopri5", rtol: float = 1e-7,
             atol: float = 1e-9, h_max: float = np.inf, h: float = 0.0, n_sub: int = 1,
             x_limit: float = 1e8, t_rec: np.ndarray | None = None, capacity: int = 4096,
-            max_capacity: int | None = None, keep_y: bool = True) -> Solution:
+            max_capacity: int | None = None, keep_y: bool = True,
+            reuse: bool = False) -> Solution:
         """Integrate from ``breaks[0]`` to ``breaks[-1]``; ``seg_u[k]`` is the
         per-segment input on [breaks[k], breaks[k+1]], ``fixed`` the other arguments by
         index.  The solution buffer grows (the run is repeated) if ``capacity`` samples
         do not suffice, up to ``max_capacity`` (None: no bound); a run that needs more
-        ends with the status :data:`FULL`."""
+        ends with the status :data:`FULL`.
+
+        With ``reuse=True`` the solution samples (``t``, ``x``, ``y``) are views of
+        buffers this integrator keeps for its next runs (up to :data:`KEPT_BYTES`), valid
+        until its next run: a caller copies what it keeps.  Memory written afresh costs
+        a page fault per 4 kB, which for a short run is a fifth of its time."""
         if method not in self.methods:
             raise ParameterError(f"`method` of {type(self).__name__} must be one of "
                                  f"{self.methods}, got {method!r}")
@@ -211,9 +218,7 @@ class Integrator:
         x_end = np.zeros(self.nx)
         capacity = min(capacity, max_capacity or capacity)
         while True:
-            t_sol = np.empty(capacity)
-            x_sol = np.empty((capacity, self.nx))
-            y_sol = np.empty((capacity, self.ny)) if keep_y else None
+            t_sol, x_sol, y_sol = self._samples(capacity, keep_y, reuse)
             status = self._loop(
                 self._fn, f._arg, f._res, ctypes.c_void_p(f._iw_p), ctypes.c_void_p(f._w_p),
                 self.nx, self.ny, self.seg_arg, self.nu,
@@ -232,6 +237,28 @@ class Integrator:
                         np.zeros((n, 0)), x_rec, y_rec, int(status), t_reached.value,
                         x_end, int(counts[1]), int(counts[2]), int(counts[3]),
                         h_next.value)
+
+    def _samples(self, capacity: int, keep_y: bool, reuse: bool
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """The solution buffers of ``capacity`` samples (t, x, y; y None without
+        ``keep_y``): new ones, or with ``reuse`` those kept from an earlier run (new ones
+        when those are smaller, kept in their place if no larger than
+        :data:`KEPT_BYTES`)."""
+        if not reuse:
+            return (np.empty(capacity), np.empty((capacity, self.nx)),
+                    np.empty((capacity, self.ny)) if keep_y else None)
+        kept = self._kept
+        if kept is None or len(kept[0]) < capacity:
+            kept = (np.empty(capacity), np.empty((capacity, self.nx)),
+                    np.empty((capacity, self.ny)))
+            if sum(a.nbytes for a in kept) <= KEPT_BYTES:
+                self._kept = kept
+        return kept[0][:capacity], kept[1][:capacity], kept[2][:capacity] if keep_y else None
+
+
+#: The most bytes of solution buffers an :class:`Integrator` keeps for its next runs
+#: (``reuse=True``): a run that needs more has buffers of its own.
+KEPT_BYTES = 16 * 2**20
 
 
 def _loop_symbol(function: CompiledFunction, name: str, what: str):

@@ -236,15 +236,16 @@ class Simulator:
         sol = loop.run(initial_state(scenario), breaks, tau_d, {3: p, 4: p_plant},
                        t_rec=t_rec, capacity=capacity,
                        max_capacity=SAMPLES_PER_STEP * step_limit(scenario) + 1,
-                       **self._options(scenario, SAMPLES_PER_STEP))
+                       reuse=True, **self._options(scenario, SAMPLES_PER_STEP))
         _check_steps(sol.status, scenario, sol.t_reached)
         system = self.compiled(name, scenario.descriptor)  # the law the loop stepped
         _check_status(sol.status, sol.t_reached, sol.x_end, state_names(scenario.descriptor),
                       _state_units(scenario.descriptor),
                       _rate(system, scenario, (), (p, p_plant)))
+        # the step ends, copied out of the loop's buffers (its next run reuses them)
         ends = slice(0, None, SAMPLES_PER_STEP)
-        solution = _closed_loop_view(scenario, sol.t[ends], sol.x[ends], sol.y[ends],
-                                     sol.accepted)
+        solution = _closed_loop_view(scenario, sol.t[ends].copy(), sol.x[ends].copy(),
+                                     sol.y[ends].copy(), sol.accepted)
         _check_bounds(run_bounds(scenario), solution.t, solution.nu, solution.q_e[:, 2],
                       solution.tau, sampled=False)
         # the observer metrics from the dense output inside the steps too

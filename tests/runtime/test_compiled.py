@@ -3,6 +3,7 @@ import pytest
 
 from dcl_sym.codegen import build
 from dcl_sym.errors import LibraryError
+from dcl_sym.runtime import compiled
 from dcl_sym.runtime.compiled import DIVERGED, FULL, OK, CompiledFunction, Integrator
 from tests.runtime.conftest import _exact, _oscillator_library
 
@@ -91,6 +92,25 @@ def test_the_solution_buffer_grows_no_larger_than_its_bound(oscillator):
                            {3: np.array([1.0])}, rtol=1e-9, atol=1e-9, capacity=2,
                            max_capacity=100_000)
     assert grown.status == OK and len(grown.t) > 40
+
+
+def test_reused_buffers_give_the_same_run_and_are_kept_up_to_their_bound(oscillator,
+                                                                         monkeypatch):
+    def run(**options):
+        return oscillator.run([1.0, 0.0], np.array([0.0, 2.0, 5.0]), np.array([[0.0], [1.0]]),
+                              {3: np.array([1.0])}, rtol=1e-9, atol=1e-9, n_sub=3, **options)
+
+    fresh = run()
+    first = run(reuse=True, capacity=8)  # grows (the run repeats) into kept buffers
+    again = run(reuse=True)
+    for a, b in ((fresh.t, first.t), (fresh.x, first.x), (fresh.y[::3], again.y[::3])):
+        assert np.array_equal(a, b)
+    assert np.shares_memory(again.x, oscillator._kept[1])
+    assert not np.shares_memory(fresh.x, oscillator._kept[1])
+    monkeypatch.setattr(compiled, "KEPT_BYTES", 1024)  # larger runs get buffers of their own
+    large = run(reuse=True, capacity=len(oscillator._kept[0]) + 1)
+    assert np.array_equal(large.x, fresh.x) and not np.shares_memory(large.x,
+                                                                     oscillator._kept[1])
 
 
 def test_divergence_stops_the_loop_where_it_happens(oscillator):
