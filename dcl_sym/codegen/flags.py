@@ -20,7 +20,12 @@ STRICT_CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic")
 #: The strict flags, and the float warnings the f32 firmware step is clean under too.
 FIRMWARE_CFLAGS = (*STRICT_CFLAGS, "-Wdouble-promotion", "-Wfloat-conversion")
 #: Flags of the library build: the strict ones every generated file passes, optimized.
-CFLAGS = (*STRICT_CFLAGS, "-O2", "-fno-math-errno", "-fPIC", "-shared")
+#: CasADi's helpers (``casadi_sq``, ``casadi_fmin`` ...) are global functions: without
+#: ``-fno-semantic-interposition`` a shared library calls each through the PLT, spilling
+#: the evaluation's live registers around every call, instead of inlining it.  Neither
+#: that nor ``-O3`` changes a floating-point result (no ``-ffast-math``).
+CFLAGS = (*STRICT_CFLAGS, "-O3", "-fno-math-errno", "-fno-semantic-interposition", "-fPIC",
+          "-shared")
 
 
 def compiler() -> list[str]:
