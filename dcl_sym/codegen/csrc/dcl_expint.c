@@ -305,7 +305,7 @@ static double lw_error(int n, const double* e, const double* a, const double* b,
   double sum = 0.0;
   int i;
   for (i = 0; i < n; ++i) {
-    double r = e[i] / (atol + rtol * fmax(fabs(a[i]), fabs(b[i])));
+    double r = e[i] / (atol + rtol * dcl_fmax(fabs(a[i]), fabs(b[i])));
     sum += r * r;
   }
   return sqrt(sum / n);
@@ -357,7 +357,7 @@ static double lw_setup(lw_sys* s, lw_scratch* w, double* work) {
       for (r = 0; r < m; ++r) acc += s->V[i * m + r] * s->lam[r] * s->W[r * m + j];
       s->A[i * m + j] = creal(acc);
     }
-  for (r = 0; r < m; ++r) worst = fmax(worst, fabs(creal(s->lam[r])));
+  for (r = 0; r < m; ++r) worst = dcl_fmax(worst, fabs(creal(s->lam[r])));
   return worst > 0 ? 50.0 / worst : HUGE_VAL;
 }
 
@@ -415,14 +415,14 @@ static int lw_control(double e, double step, double* hh, double* facold, int* la
   if (!(e == e) || e > 1e300) { *hh = step / facc1; *last_rejected = 1; return 0; }
   fac11 = pow(e, expo1);
   if (e <= 1.0) {
-    double fac = fmax(facc2, fmin(facc1, fac11 / pow(*facold, beta) / safe));
+    double fac = dcl_fmax(facc2, dcl_fmin(facc1, fac11 / pow(*facold, beta) / safe));
     *hh = step / fac;
-    if (*last_rejected) *hh = fmin(*hh, step);
-    *facold = fmax(e, 1e-4);
+    if (*last_rejected) *hh = dcl_fmin(*hh, step);
+    *facold = dcl_fmax(e, 1e-4);
     *last_rejected = 0;
     return 1;
   }
-  *hh = step / fmin(facc1, fac11 / safe);
+  *hh = step / dcl_fmin(facc1, fac11 / safe);
   *last_rejected = 1;
   return 0;
 }
@@ -473,9 +473,9 @@ int dcl_integrate_lawson(dcl_fn f, const double** arg, double** res, dcl_int* iw
     nonlinear(&s, sc.x, sc.N[0], sc.nu[0]);
     while (!last) {
       double step, t_new;
-      hh = fmin(fmin(hh, h_max), cap_h);
+      hh = dcl_fmin(dcl_fmin(hh, h_max), cap_h);
       if (t + 1.01 * hh >= t_end) { step = t_end - t; last = 1; } else step = hh;
-      if (step <= 1e-14 * fmax(1.0, fabs(t))) { status = DCL_STEP_UNDERFLOW; break; }
+      if (step <= 1e-14 * dcl_fmax(1.0, fabs(t))) { status = DCL_STEP_UNDERFLOW; break; }
       if (lw_attempt(&s, &sc, t, sc.x, step)) { status = DCL_FN_FAILED; break; }
       if (!lw_control(lw_error(nx, sc.err, sc.x, sc.x_new, rtol, atol), step, &hh, &facold,
                       &last_rejected)) {

@@ -48,7 +48,7 @@ static double rms_scaled(int n, const double* e, const double* a, const double* 
   double sum = 0.0;
   int i;
   for (i = 0; i < n; ++i) {
-    double scale = atol + rtol * fmax(fabs(a[i]), fabs(b[i]));
+    double scale = atol + rtol * dcl_fmax(fabs(a[i]), fabs(b[i]));
     double r = e[i] / scale;
     sum += r * r;
   }
@@ -173,7 +173,7 @@ static int initial_step(dcl_sys* s, double t, const double* x, const double* f0,
   d0 = sqrt(d0 / n);
   d1 = sqrt(d1 / n);
   h0 = (d0 < 1e-10 || d1 < 1e-10) ? 1e-6 : 0.01 * d0 / d1;
-  h0 = fmin(h0, h_max);
+  h0 = dcl_fmin(h0, h_max);
   for (i = 0; i < n; ++i) x1[i] = x[i] + h0 * f0[i];
   if ((rc = call(s, t + h0, x1, f1, 0))) return rc;
   for (i = 0; i < n; ++i) {
@@ -181,8 +181,8 @@ static int initial_step(dcl_sys* s, double t, const double* x, const double* f0,
     d2 += r * r;
   }
   d2 = sqrt(d2 / n) / h0;
-  h1 = fmax(d1, d2) <= 1e-15 ? fmax(1e-6, h0 * 1e-3) : pow(0.01 / fmax(d1, d2), 0.2);
-  *h_out = fmin(fmin(100.0 * h0, h1), h_max);
+  h1 = dcl_fmax(d1, d2) <= 1e-15 ? dcl_fmax(1e-6, h0 * 1e-3) : pow(0.01 / dcl_fmax(d1, d2), 0.2);
+  *h_out = dcl_fmin(dcl_fmin(100.0 * h0, h1), h_max);
   return 0;
 }
 
@@ -275,9 +275,9 @@ int dcl_integrate(dcl_fn f, const double** arg, double** res, dcl_int* iw, doubl
         if ((rcode = rk4_attempt(&s, t, x, step, k, xs, x_new))) { status = DCL_FN_FAILED; break; }
       } else {
         double e, fac11, fac;
-        hh = fmin(hh, h_max);
+        hh = dcl_fmin(hh, h_max);
         if (t + 1.01 * hh >= t_end) { step = t_end - t; last = 1; } else step = hh;
-        if (step <= 1e-14 * fmax(1.0, fabs(t))) { status = DCL_STEP_UNDERFLOW; break; }
+        if (step <= 1e-14 * dcl_fmax(1.0, fabs(t))) { status = DCL_STEP_UNDERFLOW; break; }
         if ((rcode = dopri5_attempt(&s, t, x, step, k, xs, x_new, err))) {
           status = DCL_FN_FAILED; break;
         }
@@ -288,13 +288,13 @@ int dcl_integrate(dcl_fn f, const double** arg, double** res, dcl_int* iw, doubl
         fac11 = pow(e, expo1);
         if (e <= 1.0) {
           fac = fac11 / pow(facold, beta);
-          fac = fmax(facc2, fmin(facc1, fac / safe));
+          fac = dcl_fmax(facc2, dcl_fmin(facc1, fac / safe));
           hh = step / fac;
-          if (last_rejected) hh = fmin(hh, step);
-          facold = fmax(e, 1e-4);
+          if (last_rejected) hh = dcl_fmin(hh, step);
+          facold = dcl_fmax(e, 1e-4);
           last_rejected = 0;
         } else {
-          hh = step / fmin(facc1, fac11 / safe);
+          hh = step / dcl_fmin(facc1, fac11 / safe);
           last = 0; ++rejected; last_rejected = 1;
           continue;
         }

@@ -41,6 +41,11 @@ int dcl_integrate(dcl_fn f, const double** arg, double** res, dcl_int* iw, doubl
                   long cap, double* t_sol, double* x_sol, double* y_sol,
                   long* counts, double* t_reached, double* x_end, double* work);
 
+/* fmax and fmin exactly as the C library's (a NaN loses; of equal values the second),
+ * inlined: the library's are calls, which the error norm makes ten times a step. */
+static inline double dcl_fmax(double a, double b) { return (a > b || b != b) ? a : b; }
+static inline double dcl_fmin(double a, double b) { return (a < b || b != b) ? a : b; }
+
 /* The i-th term of a sum. */
 typedef double (*dcl_term)(const void* ctx, long i);
 
