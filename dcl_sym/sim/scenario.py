@@ -15,7 +15,7 @@ continuous-time run.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
@@ -216,6 +216,13 @@ class Sensors:
         return ", ".join(f"`sensors.{f.name}` = {_shown(getattr(self, f.name))}"
                          for f in fields(self) if f.name != "seed"
                          and getattr(self, f.name) != getattr(default, f.name))
+
+
+def _values(params: Any) -> dict:
+    """The fields of a flat parameter dataclass (numbers and words, as robot, plant and
+    gains are) by name: what ``dataclasses.asdict`` gives it, without its recursion and
+    deep copies (a nested dataclass would fail the JSON of a record or a sweep)."""
+    return {f.name: getattr(params, f.name) for f in fields(params)}
 
 
 def _shown(value: Any) -> str:
@@ -489,13 +496,14 @@ class Scenario:
                        other_gains=tuple(sorted(kept.items())))
 
     def as_toml_dict(self) -> dict:
-        """The scenario in the TOML layout (for the record kept with results)."""
+        """The scenario in the TOML layout (for the record kept with results, and the
+        hash of a sweep's run: a sweep makes it once per run)."""
         return {
-            "robot": asdict(self.robot),
-            "plant": {**asdict(self.plant_params), **asdict(self.physics)},
+            "robot": _values(self.robot),
+            "plant": {**_values(self.plant_params), **_values(self.physics)},
             "controller": {"name": self.controller, "firmware": self.firmware},
-            "gains": {**asdict(self.gains),
-                      **{name: asdict(gains) for name, gains in self.other_gains}},
+            "gains": {**_values(self.gains),
+                      **{name: _values(gains) for name, gains in self.other_gains}},
             "reference": {"name": self.reference},
             "initial": {"q_e": list(self.q_e0), "nu": list(self.nu0)},
             "disturbance": {

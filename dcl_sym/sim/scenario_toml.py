@@ -113,7 +113,10 @@ def _from_dict(data: dict, base: Scenario) -> Scenario:
                                              "a section"), base)
         if "gains" in data:
             base = _gains(_table("gains", data.pop("gains"), "a section"), base)
-        return replace(base, **_changes(data, base), **later)
+        changes = {**_changes(data, base), **later}
+        # a scenario is validated when made: one without changes is not made again (a
+        # sweep of gains plans a scenario per run)
+        return replace(base, **changes) if changes else base
     except ScenarioError:
         raise
     except (TypeError, ValueError) as err:
@@ -163,7 +166,7 @@ def _gains(content: dict, base: Scenario) -> Scenario:
                 raise ScenarioError(
                     f"unknown key `{where}.{key}`: not a gain of controller `{name}`; "
                     f"known: {', '.join(descriptor.gain_names)}")
-        current = given.get(name, descriptor.default_gains())
+        current = given[name] if name in given else descriptor.default_gains()
         try:
             given[name] = replace(current, **values)
         except (TypeError, ValueError) as err:

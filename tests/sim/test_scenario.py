@@ -2,10 +2,11 @@
 (given through ``--set`` settings, as a user gives them)."""
 
 import math
-from dataclasses import replace
+from dataclasses import asdict, replace
 
 import pytest
 
+from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.sim.limits import fastest_mode
 from dcl_sym.sim.scenario import Disturbance, Scenario, ScenarioError, min_controller_rate
 from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
@@ -15,6 +16,21 @@ def test_disturbance_profile_vectorized():
     d = Disturbance(1.0, ((1.0, 2.0, 5.0), (2.0, 3.0, 7.0)))  # adjacent steps may touch
     assert list(d.at([0.5, 1.2, 1.7, 2.0, 2.5, 3.0])) == [1.0, 5.0, 5.0, 7.0, 7.0, 1.0]
     assert d.switch_times() == {1.0, 2.0, 3.0}
+
+
+@pytest.mark.parametrize("controller", list(CONTROLLERS))
+def test_the_toml_layout_holds_every_parameter_as_asdict_gives_it(controller):
+    # (a sweep hashes this layout per run: the same values as before, so kept batches
+    # of an earlier sweep still count when it is resumed)
+    scenario = with_overrides(paper_scenario().with_controller(controller),
+                              ["robot.d=0.05", "plant.m=3.5", "plant.friction=0.2"])
+    scenario = scenario.with_controller("paper").with_controller(controller)
+    layout = scenario.as_toml_dict()
+    assert layout["robot"] == asdict(scenario.robot)
+    assert layout["plant"] == {**asdict(scenario.plant_params), **asdict(scenario.physics)}
+    assert layout["gains"] == {**asdict(scenario.gains),
+                               **{name: asdict(g) for name, g in scenario.other_gains}}
+    assert layout["robot"]["d"] == 0.05 and layout["plant"]["m"] == 3.5
 
 
 @pytest.mark.parametrize("setting, message", [
