@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields, replace
 from functools import cached_property
 
 import casadi as ca
@@ -260,5 +260,6 @@ class Controller:
         if not isinstance(gains, self.gains):
             raise ParameterTypeError(f"controller `{self.name}` takes {self.gains.__name__}, got "
                             f"{type(gains).__name__}")
-        values = {**asdict(robot or RobotParams()), **asdict(gains)}
-        return np.array([values[n] for n in self.param_names], dtype=float)
+        robot = robot or RobotParams()
+        return np.array([*(getattr(robot, n) for n in ROBOT_NAMES),
+                         *(getattr(gains, n) for n in self.gain_names)], dtype=float)

@@ -409,10 +409,9 @@ def _finish(library: Path, solution: SimulationResult, record: SimulationResult 
 def _closed_loop_view(scenario: Scenario, t: np.ndarray, X: np.ndarray, y: np.ndarray,
                       steps: int) -> SimulationResult:
     """The run's arrays from the closed-loop state X and outputs y at times t."""
-    layout = output_layout(scenario.descriptor)
-    parts = dict(zip([name for name, _ in layout],
-                     np.split(y, np.cumsum([size for _, size in layout])[:-1], axis=1),
-                     strict=True))
+    parts, start = {}, 0
+    for name, size in output_layout(scenario.descriptor):  # views of y's columns
+        parts[name], start = y[:, start:start + size], start + size
     fixed = {name: parts.pop(name) for name in ("tau", "q_e", "nu_c", "q_r")}
     return SimulationResult(scenario, t, X[:, 0:3], fixed["q_r"], fixed["q_e"], X[:, 3:5],
                             fixed["nu_c"], fixed["tau"], disturbance(scenario, t),
