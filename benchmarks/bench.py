@@ -47,6 +47,7 @@ from dcl_sym.core.reference import REFERENCES
 from dcl_sym.core.tracking import error_transform
 from dcl_sym.fileio import atomic_write_text
 from dcl_sym.sim.limits import scenario_params
+from dcl_sym.sim.memory import SAMPLES_PER_STEP
 from dcl_sym.sim.reference_run import reference_run
 from dcl_sym.sim.scenario_toml import paper_scenario
 from dcl_sym.sim.simulator import Simulator, initial_state
@@ -61,9 +62,13 @@ ROOT = HERE.parent
 #: Targets: ratios (of the medians) at matched accuracy, and the 1,000-run sweep [s].
 #: The moonshot: the structure-exploiting method (lawson5) over CVODES with jit; the
 #: paper's scenario sampled at 1 kHz (generated and f32 firmware step) [s].
+#: The fastest run's total over its evaluations (their count times the C harness's ns
+#: each, of its quietest round).
 TARGETS = {"speedup_vs_cvodes_jit": 5.0, "moonshot_speedup_vs_cvodes_jit": 10.0,
            "speedup_vs_scipy": 150.0, "sweep_1000_s": 4.0, "sampled_1khz_s": 0.025,
-           "sampled_1khz_f32_s": 0.025}
+           "sampled_1khz_f32_s": 0.025, "run_over_evaluations": 1.3}
+#: The targets that are upper bounds (the others are lower bounds).
+AT_MOST = {"sweep_1000_s", "sampled_1khz_s", "sampled_1khz_f32_s", "run_over_evaluations"}
 #: The methods compared at matched accuracy (the others: sampled runs, the sweep).
 ACCURATE = ("adaptive", "rk4", "lawson5", "cvodes", "cvodes_jit", "scipy", "numpy")
 
@@ -133,10 +138,20 @@ def compiled_methods(bench, settings, methods):
     settings["adaptive_tol"] = tol
     settings["adaptive_steps"] = bench.sim.run(replace(bench.base, rtol=tol, atol=tol)).steps
     loop = bench.sim.integrator(f"dcl_sys_{bench.base.reference}_{bench.base.controller}", 2)
-    counted = loop.run(bench.X0, bench.breaks, bench.tau_d, {3: bench.p, 4: bench.p_plant},
-                       rtol=tol, atol=tol, h_max=bench.base.h_max, t_rec=bench.times)
-    settings["adaptive_evaluations"] = counted.evaluations
+
+    def stepping(t_rec, tol=tol):  # (tol is bound here: lawson5's search rebinds it)
+        """The run's stepping loop alone, as the simulator calls it (its solution
+        samples, its buffers reused), with or without the record; its evaluations."""
+        return lambda: loop.run(
+            bench.X0, bench.breaks, bench.tau_d, {3: bench.p, 4: bench.p_plant}, rtol=tol,
+            atol=tol, h_max=bench.base.h_max, n_sub=SAMPLES_PER_STEP, t_rec=t_rec,
+            capacity=4 * SAMPLES_PER_STEP * settings["adaptive_steps"], reuse=True).evaluations
+
+    settings["adaptive_evaluations"] = stepping(bench.times)()
+    settings["adaptive_evaluations_unrecorded"] = stepping(None)()
     methods["adaptive"] = run
+    methods["adaptive_loop"] = stepping(None)
+    methods["adaptive_loop_record"] = stepping(bench.times)
 
     def rk4(h):
         scenario = replace(bench.base, method="rk4", h=h)
@@ -273,7 +288,8 @@ def make_report(bench, settings, summary, errors, load, harness):
                       "ns_per_rhs_eval_c": ns_eval_c,
                       "ns_per_rhs_eval_in_run": adaptive["min_s"] / evaluations * 1e9,
                       "evaluation_share_of_run": evaluations * ns_eval_c * 1e-9
-                      / adaptive["min_s"]}
+                      / adaptive["min_s"],
+                      **breakdown(settings, summary, ns_eval_c)}
     report = {
         "scenario": "paper (figure-eight, T = 4 pi s, step disturbances), 1,257 output "
                     "times plus the switches",
@@ -303,12 +319,33 @@ def make_report(bench, settings, summary, errors, load, harness):
         "speedup_adaptive_vs_rk4": by_median["rk4"],
         "ns_per_rhs_eval": report_profile["ns_per_rhs_eval_in_run"],
         "ns_per_rhs_eval_c": ns_eval_c,
+        # of minima, as the harness's ns per evaluation is its quietest round's
+        "run_over_evaluations": 1 / report_profile["evaluation_share_of_run"],
     }
     report["targets"] = {key: {"target": target, "measured": report[key],
-                               "met": report[key] <= target if key.endswith("_s")
+                               "met": report[key] <= target if key in AT_MOST
                                else report[key] >= target}
                          for key, target in TARGETS.items()}
     return report
+
+
+def breakdown(settings, summary, ns_eval_c):
+    """Where the fastest adaptive run's time goes [ns], from the minima of the rounds:
+    its evaluations (their count times the C harness's ns each); the stepping loop
+    without the record less its evaluations (the stages' arithmetic, the error norm,
+    the step control, the dense output of the solution's samples, the calls); the
+    record (the loop with it less the loop without it, less the record's evaluations);
+    and Python (the run less the loop with the record: parameters, checks, the result's
+    views, the metrics)."""
+    evaluations = settings["adaptive_evaluations"]
+    unrecorded = settings["adaptive_evaluations_unrecorded"]
+    loop, recorded = (summary[name]["min_s"] * 1e9 for name in ("adaptive_loop",
+                                                                "adaptive_loop_record"))
+    return {"evaluations_ns": evaluations * ns_eval_c,
+            "stepping_ns": loop - unrecorded * ns_eval_c,
+            "record_ns": recorded - loop - (evaluations - unrecorded) * ns_eval_c,
+            "record_points": evaluations - unrecorded,
+            "python_ns": summary["adaptive"]["min_s"] * 1e9 - recorded}
 
 
 def print_report(report):
@@ -337,12 +374,19 @@ def print_report(report):
           f" per step) at {profile['ns_per_rhs_eval_c']:.0f} ns in C alone are "
           f"{profile['evaluation_share_of_run']:.0%} of the fastest run "
           f"({profile['ns_per_rhs_eval_in_run']:.0f} ns per evaluation over the whole run)")
+    steps = profile["steps"]
+    print(f"  of it: evaluations {profile['evaluations_ns'] / 1e3:.0f} us, stepping loop "
+          f"{profile['stepping_ns'] / 1e3:.0f} us ({profile['stepping_ns'] / steps:.0f} ns "
+          f"per step), record {profile['record_ns'] / 1e3:.0f} us "
+          f"({profile['record_ns'] / profile['record_points']:.0f} ns per point besides its "
+          f"evaluation), Python {profile['python_ns'] / 1e3:.0f} us (per run: views, checks, "
+          "metrics)")
     print(f"ns per controller-step call: {report['ns_per_controller_call']:.0f}")
     for key, row in report["targets"].items():
         verdict = "met" if row["met"] else "MISSED"
-        ratio = (row["measured"] / row["target"] if key.endswith("_s")
-                 else row["target"] / row["measured"])
-        print(f"{key}: {row['measured']:.3g} (target {'<=' if key.endswith('_s') else '>='} "
+        at_most = key in AT_MOST
+        ratio = row["measured"] / row["target"] if at_most else row["target"] / row["measured"]
+        print(f"{key}: {row['measured']:.3g} (target {'<=' if at_most else '>='} "
               f"{row['target']:g}): {verdict}" + ("" if row["met"] else
                                                   f", short by a factor {ratio:.2f}"))
 
