@@ -42,7 +42,7 @@ from numpy_baseline import simulate as numpy_simulate
 from rounds import interleaved
 from scipy.integrate import solve_ivp
 
-from dcl_sym.controllers.closed_loop import closed_loop_rhs, state_names
+from dcl_sym.controllers.closed_loop import closed_loop_rhs, constants_name, state_names
 from dcl_sym.core.reference import REFERENCES
 from dcl_sym.core.tracking import error_transform
 from dcl_sym.fileio import atomic_write_text
@@ -101,6 +101,10 @@ class Bench:
         q, q_r = ca.SX.sym("q", 3), ca.SX.sym("q_r", 3)
         self.posture_error = ca.Function("q_e", [q, q_r], [error_transform(q, q_r)])
         self.p, self.p_plant = scenario_params(self.base)
+        # the compiled closed loop's fixed inputs: p, p_plant and their constants c
+        (c,) = self.sim.compiled(constants_name(self.base.reference, self.base.descriptor))(
+            self.p, self.p_plant)
+        self.fixed = {3: self.p, 4: self.p_plant, 5: c.ravel()}
         self.breaks, self.tau_d = segments(self.base, 0.0, self.base.T)
         self.X0 = initial_state(self.base)
         self.rhs = closed_loop_rhs(REFERENCES[self.base.reference], self.base.descriptor)
@@ -143,7 +147,7 @@ def compiled_methods(bench, settings, methods):
         """The run's stepping loop alone, as the simulator calls it (its solution
         samples, its buffers reused), with or without the record; its evaluations."""
         return lambda: loop.run(
-            bench.X0, bench.breaks, bench.tau_d, {3: bench.p, 4: bench.p_plant}, rtol=tol,
+            bench.X0, bench.breaks, bench.tau_d, bench.fixed, rtol=tol,
             atol=tol, h_max=bench.base.h_max, n_sub=SAMPLES_PER_STEP, t_rec=t_rec,
             capacity=4 * SAMPLES_PER_STEP * settings["adaptive_steps"], reuse=True).evaluations
 

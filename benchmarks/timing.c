@@ -36,7 +36,9 @@ int main(void) {
                                5.0, 5.0, 4.0, 4.0, 10.0, 2000.0};
   static casadi_real w_sys[dcl_sys_figure_eight_paper_SZ_W + 1];
   static casadi_int iw_sys[dcl_sys_figure_eight_paper_SZ_IW + 1];
-  double t = 0.0, tau_d[2] = {20.0, 25.0}, X_dot[10], y[12];
+  static casadi_real w_const[dcl_const_figure_eight_paper_SZ_W + 1];
+  static casadi_int iw_const[dcl_const_figure_eight_paper_SZ_IW + 1];
+  double t = 0.0, tau_d[2] = {20.0, 25.0}, X_dot[10], y[12], c[64];
   double q[3] = {-0.09, -0.27, 2.03}, nu[2] = {0.1, -0.2}, xc[4] = {0.01, 0.02, 20.0, 25.0};
   double ref[9] = {0.0, 0.0, 0.46, 1.118, 0.0, 0.0, 0.3, -0.95, 0.0}, dt = 1e-3;
   double tau[2], xc_new[4], q_e[3], nu_c[2], s[2], X0[10], times[REPEATS], sink = 0.0;
@@ -62,7 +64,11 @@ int main(void) {
 
   for (i = 0; i < 10; ++i) X0[i] = 0.0;
   X0[0] = -0.0894; X0[1] = -0.268; X0[2] = 2.034; X0[9] = 0.4636;
-  arg[0] = &t; arg[1] = X0; arg[2] = tau_d; arg[3] = p; arg[4] = p_plant;
+  /* the closed loop's constants c of the parameters, once (as a run computes them) */
+  arg[0] = p; arg[1] = p_plant; res[0] = c;
+  if (dcl_const_figure_eight_paper_sparsity_out(0)[0] > 64 ||
+      dcl_const_figure_eight_paper(arg, res, iw_const, w_const, 0)) return 2;
+  arg[0] = &t; arg[1] = X0; arg[2] = tau_d; arg[3] = p; arg[4] = p_plant; arg[5] = c;
   res[0] = X_dot; res[1] = y;
   for (r = 0; r < REPEATS; ++r) {
     double start = now();

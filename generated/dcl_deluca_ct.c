@@ -35,6 +35,10 @@ extern "C" {
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_f5 CASADI_PREFIX(f5)
+#define casadi_f6 CASADI_PREFIX(f6)
+#define casadi_f7 CASADI_PREFIX(f7)
+#define casadi_f8 CASADI_PREFIX(f8)
+#define casadi_f9 CASADI_PREFIX(f9)
 #define casadi_fabs CASADI_PREFIX(fabs)
 #define casadi_fmax CASADI_PREFIX(fmax)
 #define casadi_fmin CASADI_PREFIX(fmin)
@@ -47,6 +51,7 @@ extern "C" {
 #define casadi_s6 CASADI_PREFIX(s6)
 #define casadi_s7 CASADI_PREFIX(s7)
 #define casadi_s8 CASADI_PREFIX(s8)
+#define casadi_s9 CASADI_PREFIX(s9)
 #define casadi_sq CASADI_PREFIX(sq)
 
 /* Symbol visibility in DLLs */
@@ -114,7 +119,8 @@ static const casadi_int casadi_s4[3] = {10, 1, 1};
 static const casadi_int casadi_s5[3] = {1, 1, 1};
 static const casadi_int casadi_s6[3] = {6, 1, 1};
 static const casadi_int casadi_s7[3] = {8, 1, 1};
-static const casadi_int casadi_s8[3] = {12, 1, 1};
+static const casadi_int casadi_s8[3] = {16, 1, 1};
+static const casadi_int casadi_s9[3] = {12, 1, 1};
 
 /* dcl_controller_deluca_ct:(q[3],nu[2],ref[9],xc[0],p[10])->(tau[2],xc_dot[0],q_e[3],nu_c[2],e_nu[2]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -624,13 +630,12 @@ CASADI_SYMBOL_EXPORT int dcl_controller_step_deluca_ct_work_bytes(casadi_int *sz
   return 0;
 }
 
-/* dcl_sys_figure_eight_deluca_ct:(t,X[6],tau_d[2],p[10],p_plant[8])->(X_dot[6],y[12]) */
+/* dcl_sys_figure_eight_deluca_ct:(t,X[6],tau_d[2],p[10],p_plant[8],c[16])->(X_dot[6],y[12]) */
 static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
-  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33;
   a00=arg[1]? arg[1][2] : 0;
   a01=cos(a00);
   a02=arg[1]? arg[1][3] : 0;
@@ -641,277 +646,211 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][1]=a04;
   a04=arg[1]? arg[1][4] : 0;
   if (res[0]!=0) res[0][2]=a04;
-  a05=arg[4]? arg[4][2] : 0;
-  a06=arg[4]? arg[4][3] : 0;
-  a07=(a05/a06);
-  a08=(a07/a06);
-  a08=(2.*a08);
-  a09=(a07/a08);
-  a10=arg[4]? arg[4][5] : 0;
-  a11=2.;
-  a10=(a10/a11);
-  a12=(2.*a07);
-  a12=(a10*a12);
-  a12=(a12/a06);
-  a07=(-a07);
-  a07=(2.*a07);
-  a07=(a10*a07);
-  a07=(a07/a06);
-  a13=(a12+a07);
-  a14=(a09*a13);
-  a15=(1./a06);
-  a15=(a15/a08);
-  a12=(a05*a12);
-  a05=(a05*a07);
-  a12=(a12-a05);
-  a05=arg[4]? arg[4][1] : 0;
-  a07=arg[4]? arg[4][0] : 0;
-  a08=arg[4]? arg[4][4] : 0;
-  a16=casadi_sq(a08);
+  a05=arg[5]? arg[5][11] : 0;
+  a06=arg[5]? arg[5][0] : 0;
+  a07=arg[3]? arg[3][5] : 0;
+  a08=arg[0]? arg[0][0] : 0;
+  a09=2.;
+  a08=(a08/a09);
+  a10=sin(a08);
+  a11=arg[1]? arg[1][1] : 0;
+  a11=(a10-a11);
+  a12=(a01*a11);
+  a13=(2.*a10);
+  a08=cos(a08);
+  a14=(a13*a08);
+  a15=arg[1]? arg[1][0] : 0;
+  a15=(a14-a15);
+  a16=(a03*a15);
+  a12=(a12-a16);
+  a16=(a12*a04);
+  a16=(a16-a02);
+  a17=1.;
+  a18=arg[1]? arg[1][5] : 0;
+  a00=(a18-a00);
+  a09=(a00/a09);
+  a19=sin(a09);
+  a20=(2.*a19);
+  a19=(a20*a19);
+  a19=(a17-a19);
+  a13=(a13*a10);
+  a13=(a17-a13);
+  a21=casadi_sq(a13);
+  a22=5.0000000000000000e-01;
+  a22=(a22*a08);
+  a23=casadi_sq(a22);
+  a21=(a21+a23);
+  a23=sqrt(a21);
+  a24=(a19*a23);
+  a16=(a16+a24);
   a16=(a07*a16);
-  a05=(a05-a16);
-  a12=(a12+a05);
-  a05=(a07/a11);
-  a16=(2.*a08);
-  a16=(a05*a16);
-  a17=(a08*a16);
-  a12=(a12+a17);
-  a12=(a15*a12);
-  a17=(a14+a12);
-  a18=(a11/a06);
-  a10=(a10*a18);
-  a10=(a10/a06);
-  a10=(2.*a10);
-  a10=(a10+a07);
-  a10=(a09*a10);
-  a13=(a15*a13);
-  a07=(a10-a13);
-  a06=(a07*a17);
-  a14=(a14-a12);
-  a10=(a10+a13);
-  a13=(a14*a10);
-  a06=(a06-a13);
-  a17=(a17/a06);
-  a13=arg[3]? arg[3][2] : 0;
-  a12=arg[3]? arg[3][3] : 0;
-  a13=(a13/a12);
-  a18=(a13/a12);
-  a18=(2.*a18);
-  a13=(a13/a18);
-  a19=arg[3]? arg[3][0] : 0;
-  a20=(a13*a19);
-  a21=arg[3]? arg[3][5] : 0;
-  a22=arg[0]? arg[0][0] : 0;
-  a22=(a22/a11);
-  a23=sin(a22);
-  a24=arg[1]? arg[1][1] : 0;
-  a24=(a23-a24);
-  a25=(a01*a24);
-  a26=(2.*a23);
-  a22=cos(a22);
-  a27=(a26*a22);
-  a28=arg[1]? arg[1][0] : 0;
-  a28=(a27-a28);
-  a29=(a03*a28);
-  a25=(a25-a29);
-  a29=(a25*a04);
-  a29=(a29-a02);
-  a30=1.;
-  a31=arg[1]? arg[1][5] : 0;
-  a00=(a31-a00);
-  a32=(a00/a11);
-  a33=sin(a32);
-  a34=(2.*a33);
-  a33=(a34*a33);
-  a33=(a30-a33);
-  a26=(a26*a23);
-  a26=(a30-a26);
-  a35=casadi_sq(a26);
-  a36=5.0000000000000000e-01;
-  a36=(a36*a22);
-  a37=casadi_sq(a36);
-  a35=(a35+a37);
-  a37=sqrt(a35);
-  a38=(a33*a37);
-  a29=(a29+a38);
-  a29=(a21*a29);
-  a32=cos(a32);
-  a34=(a34*a32);
-  a32=(a36*a27);
-  a38=2.5000000000000000e-01;
-  a38=(a38*a23);
-  a39=(a26*a38);
-  a32=(a32-a39);
-  a32=(a32/a35);
-  a39=(a32-a04);
-  a40=(a34*a39);
-  a41=(a37*a40);
-  a29=(a29-a41);
-  a41=(2.*a26);
-  a41=(a41*a27);
-  a42=(a22*a38);
-  a41=(a41+a42);
-  a42=(2.*a37);
-  a42=(a41/a42);
-  a43=(a33*a42);
-  a29=(a29-a43);
-  a43=arg[3]? arg[3][8] : 0;
-  a44=(a37*a33);
-  a01=(a01*a28);
-  a03=(a03*a24);
+  a09=cos(a09);
+  a20=(a20*a09);
+  a09=(a22*a14);
+  a24=2.5000000000000000e-01;
+  a24=(a24*a10);
+  a25=(a13*a24);
+  a09=(a09-a25);
+  a09=(a09/a21);
+  a25=(a09-a04);
+  a26=(a20*a25);
+  a27=(a23*a26);
+  a16=(a16-a27);
+  a27=(2.*a13);
+  a27=(a27*a14);
+  a28=(a08*a24);
+  a27=(a27+a28);
+  a28=(2.*a23);
+  a28=(a27/a28);
+  a29=(a19*a28);
+  a16=(a16-a29);
+  a29=arg[3]? arg[3][8] : 0;
+  a30=(a23*a19);
+  a01=(a01*a15);
+  a03=(a03*a11);
   a01=(a01+a03);
-  a21=(a21*a01);
-  a44=(a44+a21);
-  a21=(a44-a02);
-  a43=(a43*a21);
-  a29=(a29+a43);
-  a20=(a20*a29);
-  a12=(1./a12);
-  a12=(a12/a18);
-  a18=arg[3]? arg[3][1] : 0;
-  a29=arg[3]? arg[3][4] : 0;
-  a43=casadi_sq(a29);
-  a43=(a19*a43);
-  a18=(a18-a43);
-  a19=(a19/a11);
-  a11=(2.*a29);
-  a11=(a19*a11);
-  a43=(a29*a11);
-  a18=(a18+a43);
-  a18=(a12*a18);
-  a43=arg[3]? arg[3][6] : 0;
-  a03=(a43*a37);
-  a24=atan2(a34,a33);
-  a28=casadi_fabs(a24);
-  a45=1.0000000000000000e-04;
-  a28=(a28<a45);
-  a45=1.6666666666666666e-01;
-  a46=(2.*a24);
-  a39=(a33*a39);
-  a33=(a33*a39);
-  a40=(a34*a40);
-  a33=(a33+a40);
-  a46=(a46*a33);
-  a45=(a45*a46);
-  a45=(-a45);
-  a45=(a28?a45:0);
-  a46=(!a28);
-  a39=(a39/a24);
-  a40=(a34/a24);
-  a47=(a40/a24);
-  a47=(a47*a33);
-  a39=(a39-a47);
-  a39=(a46?a39:0);
-  a45=(a45+a39);
-  a45=(a03*a45);
-  a45=(a25*a45);
-  a39=casadi_sq(a24);
-  a47=6.;
-  a39=(a39/a47);
-  a30=(a30-a39);
-  a28=(a28?a30:0);
-  a46=(a46?a40:0);
-  a28=(a28+a46);
-  a03=(a03*a28);
-  a34=(a34*a37);
-  a37=(a01*a04);
-  a34=(a34-a37);
-  a34=(a03*a34);
-  a45=(a45+a34);
-  a34=arg[3]? arg[3][7] : 0;
-  a33=(a34*a33);
-  a45=(a45+a33);
-  a36=(a36*a26);
-  a33=(a27*a38);
-  a36=(a36-a33);
-  a33=1.2500000000000000e-01;
-  a33=(a33*a22);
-  a26=(a26*a33);
-  a38=(a38*a27);
-  a26=(a26-a38);
-  a36=(a36-a26);
-  a36=(a36/a35);
-  a35=(a32/a35);
-  a35=(a35*a41);
-  a36=(a36+a35);
-  a43=(a43*a42);
-  a28=(a28*a43);
-  a28=(a25*a28);
-  a36=(a36-a28);
-  a45=(a45+a36);
-  a36=arg[3]? arg[3][9] : 0;
-  a03=(a03*a25);
-  a03=(a32+a03);
-  a34=(a34*a24);
-  a03=(a03+a34);
-  a34=(a03-a04);
-  a36=(a36*a34);
-  a45=(a45+a36);
-  a18=(a18*a45);
-  a45=(a20-a18);
-  a29=(-a29);
-  a29=(2.*a29);
-  a19=(a19*a29);
-  a19=(a19*a04);
+  a07=(a07*a01);
+  a30=(a30+a07);
+  a07=(a30-a02);
+  a29=(a29*a07);
+  a16=(a16+a29);
+  a06=(a06*a16);
+  a16=arg[5]? arg[5][1] : 0;
+  a29=arg[3]? arg[3][6] : 0;
+  a03=(a29*a23);
+  a11=atan2(a20,a19);
+  a15=casadi_fabs(a11);
+  a31=1.0000000000000000e-04;
+  a15=(a15<a31);
+  a31=1.6666666666666666e-01;
+  a32=(2.*a11);
+  a25=(a19*a25);
+  a19=(a19*a25);
+  a26=(a20*a26);
+  a19=(a19+a26);
+  a32=(a32*a19);
+  a31=(a31*a32);
+  a31=(-a31);
+  a31=(a15?a31:0);
+  a32=(!a15);
+  a25=(a25/a11);
+  a26=(a20/a11);
+  a33=(a26/a11);
+  a33=(a33*a19);
+  a25=(a25-a33);
+  a25=(a32?a25:0);
+  a31=(a31+a25);
+  a31=(a03*a31);
+  a31=(a12*a31);
+  a25=casadi_sq(a11);
+  a33=6.;
+  a25=(a25/a33);
+  a17=(a17-a25);
+  a15=(a15?a17:0);
+  a32=(a32?a26:0);
+  a15=(a15+a32);
+  a03=(a03*a15);
+  a20=(a20*a23);
+  a23=(a01*a04);
+  a20=(a20-a23);
+  a20=(a03*a20);
+  a31=(a31+a20);
+  a20=arg[3]? arg[3][7] : 0;
+  a19=(a20*a19);
+  a31=(a31+a19);
+  a22=(a22*a13);
+  a19=(a14*a24);
+  a22=(a22-a19);
+  a19=1.2500000000000000e-01;
+  a19=(a19*a08);
   a13=(a13*a19);
-  a13=(a13*a04);
+  a24=(a24*a14);
+  a13=(a13-a24);
+  a22=(a22-a13);
+  a22=(a22/a21);
+  a21=(a09/a21);
+  a21=(a21*a27);
+  a22=(a22+a21);
+  a29=(a29*a28);
+  a15=(a15*a29);
+  a15=(a12*a15);
+  a22=(a22-a15);
+  a31=(a31+a22);
+  a22=arg[3]? arg[3][9] : 0;
+  a03=(a03*a12);
+  a03=(a09+a03);
+  a20=(a20*a11);
+  a03=(a03+a20);
+  a20=(a03-a04);
+  a22=(a22*a20);
+  a31=(a31+a22);
+  a16=(a16*a31);
+  a31=(a06-a16);
+  a22=arg[5]? arg[5][3] : 0;
+  a11=arg[5]? arg[5][2] : 0;
   a11=(a11*a04);
-  a12=(a12*a11);
-  a12=(a12*a02);
-  a11=(a13-a12);
-  a45=(a45+a11);
-  a11=arg[4]? arg[4][6] : 0;
-  a19=(-a11);
-  a45=casadi_fmax(a45,a19);
-  a45=casadi_fmin(a45,a11);
-  a08=(-a08);
-  a08=(2.*a08);
-  a05=(a05*a08);
-  a05=(a05*a04);
-  a09=(a09*a05);
-  a09=(a09*a04);
-  a16=(a16*a04);
-  a15=(a15*a16);
-  a15=(a15*a02);
-  a02=(a09-a15);
-  a02=(a45-a02);
-  a16=arg[2]? arg[2][0] : 0;
-  a02=(a02-a16);
-  a17=(a17*a02);
-  a14=(a14/a06);
-  a20=(a20+a18);
-  a12=(a12+a13);
-  a20=(a20+a12);
-  a12=arg[4]? arg[4][7] : 0;
-  a13=(-a12);
-  a20=casadi_fmax(a20,a13);
-  a20=casadi_fmin(a20,a12);
-  a15=(a15+a09);
-  a15=(a20-a15);
-  a09=arg[2]? arg[2][1] : 0;
-  a15=(a15-a09);
-  a14=(a14*a15);
-  a17=(a17-a14);
-  if (res[0]!=0) res[0][3]=a17;
-  a07=(a07/a06);
-  a07=(a07*a15);
-  a10=(a10/a06);
-  a10=(a10*a02);
-  a07=(a07-a10);
-  if (res[0]!=0) res[0][4]=a07;
-  if (res[0]!=0) res[0][5]=a32;
-  if (res[1]!=0) res[1][0]=a45;
-  if (res[1]!=0) res[1][1]=a20;
+  a22=(a22*a11);
+  a22=(a22*a04);
+  a11=arg[5]? arg[5][5] : 0;
+  a15=arg[5]? arg[5][4] : 0;
+  a15=(a15*a04);
+  a11=(a11*a15);
+  a11=(a11*a02);
+  a15=(a22-a11);
+  a31=(a31+a15);
+  a15=arg[5]? arg[5][6] : 0;
+  a31=casadi_fmax(a31,a15);
+  a15=arg[4]? arg[4][6] : 0;
+  a31=casadi_fmin(a31,a15);
+  a15=arg[5]? arg[5][8] : 0;
+  a29=arg[5]? arg[5][7] : 0;
+  a29=(a29*a04);
+  a15=(a15*a29);
+  a15=(a15*a04);
+  a29=arg[5]? arg[5][10] : 0;
+  a28=arg[5]? arg[5][9] : 0;
+  a28=(a28*a04);
+  a29=(a29*a28);
+  a29=(a29*a02);
+  a02=(a15-a29);
+  a02=(a31-a02);
+  a28=arg[2]? arg[2][0] : 0;
+  a02=(a02-a28);
+  a05=(a05*a02);
+  a28=arg[5]? arg[5][13] : 0;
+  a06=(a06+a16);
+  a11=(a11+a22);
+  a06=(a06+a11);
+  a11=arg[5]? arg[5][12] : 0;
+  a06=casadi_fmax(a06,a11);
+  a11=arg[4]? arg[4][7] : 0;
+  a06=casadi_fmin(a06,a11);
+  a29=(a29+a15);
+  a29=(a06-a29);
+  a15=arg[2]? arg[2][1] : 0;
+  a29=(a29-a15);
+  a28=(a28*a29);
+  a05=(a05-a28);
+  if (res[0]!=0) res[0][3]=a05;
+  a05=arg[5]? arg[5][14] : 0;
+  a05=(a05*a29);
+  a29=arg[5]? arg[5][15] : 0;
+  a29=(a29*a02);
+  a05=(a05-a29);
+  if (res[0]!=0) res[0][4]=a05;
+  if (res[0]!=0) res[0][5]=a09;
+  if (res[1]!=0) res[1][0]=a31;
+  if (res[1]!=0) res[1][1]=a06;
   if (res[1]!=0) res[1][2]=a01;
-  if (res[1]!=0) res[1][3]=a25;
+  if (res[1]!=0) res[1][3]=a12;
   if (res[1]!=0) res[1][4]=a00;
-  if (res[1]!=0) res[1][5]=a44;
+  if (res[1]!=0) res[1][5]=a30;
   if (res[1]!=0) res[1][6]=a03;
-  if (res[1]!=0) res[1][7]=a21;
-  if (res[1]!=0) res[1][8]=a34;
-  if (res[1]!=0) res[1][9]=a27;
-  if (res[1]!=0) res[1][10]=a23;
-  if (res[1]!=0) res[1][11]=a31;
+  if (res[1]!=0) res[1][7]=a07;
+  if (res[1]!=0) res[1][8]=a20;
+  if (res[1]!=0) res[1][9]=a14;
+  if (res[1]!=0) res[1][10]=a10;
+  if (res[1]!=0) res[1][11]=a18;
   return 0;
 }
 
@@ -933,7 +872,7 @@ CASADI_SYMBOL_EXPORT void dcl_sys_figure_eight_deluca_ct_incref(void) {
 CASADI_SYMBOL_EXPORT void dcl_sys_figure_eight_deluca_ct_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_deluca_ct_n_in(void) { return 5;}
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_deluca_ct_n_in(void) { return 6;}
 
 CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_deluca_ct_n_out(void) { return 2;}
 
@@ -951,6 +890,7 @@ CASADI_SYMBOL_EXPORT const char* dcl_sys_figure_eight_deluca_ct_name_in(casadi_i
     case 2: return "tau_d";
     case 3: return "p";
     case 4: return "p_plant";
+    case 5: return "c";
     default: return 0;
   }
 }
@@ -970,6 +910,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_deluca_ct_sparsity_i
     case 2: return casadi_s1;
     case 3: return casadi_s4;
     case 4: return casadi_s7;
+    case 5: return casadi_s8;
     default: return 0;
   }
 }
@@ -977,14 +918,14 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_deluca_ct_sparsity_i
 CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_deluca_ct_sparsity_out(casadi_int i) {
   switch (i) {
     case 0: return casadi_s6;
-    case 1: return casadi_s8;
+    case 1: return casadi_s9;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_deluca_ct_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5;
+  if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -993,20 +934,205 @@ CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_deluca_ct_work(casadi_int *sz_arg,
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_deluca_ct_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 6*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;
 }
 
-/* dcl_sys_circle_deluca_ct:(t,X[6],tau_d[2],p[10],p_plant[8])->(X_dot[6],y[12]) */
+/* dcl_const_figure_eight_deluca_ct:(p[10],p_plant[8])->(c[16]) */
 static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12;
+  a00=arg[0]? arg[0][2] : 0;
+  a01=arg[0]? arg[0][3] : 0;
+  a00=(a00/a01);
+  a02=(a00/a01);
+  a02=(2.*a02);
+  a00=(a00/a02);
+  a03=arg[0]? arg[0][0] : 0;
+  a04=(a00*a03);
+  if (res[0]!=0) res[0][0]=a04;
+  a01=(1./a01);
+  a01=(a01/a02);
+  a02=arg[0]? arg[0][1] : 0;
+  a04=arg[0]? arg[0][4] : 0;
+  a05=casadi_sq(a04);
+  a05=(a03*a05);
+  a02=(a02-a05);
+  a05=2.;
+  a03=(a03/a05);
+  a06=(2.*a04);
+  a06=(a03*a06);
+  a07=(a04*a06);
+  a02=(a02+a07);
+  a02=(a01*a02);
+  if (res[0]!=0) res[0][1]=a02;
+  a04=(-a04);
+  a04=(2.*a04);
+  a03=(a03*a04);
+  if (res[0]!=0) res[0][2]=a03;
+  if (res[0]!=0) res[0][3]=a00;
+  if (res[0]!=0) res[0][4]=a06;
+  if (res[0]!=0) res[0][5]=a01;
+  a01=arg[1]? arg[1][6] : 0;
+  a01=(-a01);
+  if (res[0]!=0) res[0][6]=a01;
+  a01=arg[1]? arg[1][0] : 0;
+  a06=(a01/a05);
+  a00=arg[1]? arg[1][4] : 0;
+  a03=(-a00);
+  a03=(2.*a03);
+  a03=(a06*a03);
+  if (res[0]!=0) res[0][7]=a03;
+  a03=arg[1]? arg[1][2] : 0;
+  a04=arg[1]? arg[1][3] : 0;
+  a02=(a03/a04);
+  a07=(a02/a04);
+  a07=(2.*a07);
+  a08=(a02/a07);
+  if (res[0]!=0) res[0][8]=a08;
+  a09=(2.*a00);
+  a06=(a06*a09);
+  if (res[0]!=0) res[0][9]=a06;
+  a09=(1./a04);
+  a09=(a09/a07);
+  if (res[0]!=0) res[0][10]=a09;
+  a07=arg[1]? arg[1][5] : 0;
+  a07=(a07/a05);
+  a10=(2.*a02);
+  a10=(a07*a10);
+  a10=(a10/a04);
+  a02=(-a02);
+  a02=(2.*a02);
+  a02=(a07*a02);
+  a02=(a02/a04);
+  a11=(a10+a02);
+  a12=(a08*a11);
+  a10=(a03*a10);
+  a03=(a03*a02);
+  a10=(a10-a03);
+  a03=arg[1]? arg[1][1] : 0;
+  a02=casadi_sq(a00);
+  a02=(a01*a02);
+  a03=(a03-a02);
+  a10=(a10+a03);
+  a00=(a00*a06);
+  a10=(a10+a00);
+  a10=(a09*a10);
+  a00=(a12+a10);
+  a05=(a05/a04);
+  a07=(a07*a05);
+  a07=(a07/a04);
+  a07=(2.*a07);
+  a07=(a07+a01);
+  a08=(a08*a07);
+  a09=(a09*a11);
+  a11=(a08-a09);
+  a07=(a11*a00);
+  a12=(a12-a10);
+  a08=(a08+a09);
+  a09=(a12*a08);
+  a07=(a07-a09);
+  a00=(a00/a07);
+  if (res[0]!=0) res[0][11]=a00;
+  a00=arg[1]? arg[1][7] : 0;
+  a00=(-a00);
+  if (res[0]!=0) res[0][12]=a00;
+  a12=(a12/a07);
+  if (res[0]!=0) res[0][13]=a12;
+  a11=(a11/a07);
+  if (res[0]!=0) res[0][14]=a11;
+  a08=(a08/a07);
+  if (res[0]!=0) res[0][15]=a08;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_deluca_ct(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f3(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_deluca_ct_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_deluca_ct_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_deluca_ct_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_deluca_ct_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_figure_eight_deluca_ct_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_figure_eight_deluca_ct_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_const_figure_eight_deluca_ct_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_figure_eight_deluca_ct_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "p";
+    case 1: return "p_plant";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_figure_eight_deluca_ct_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "c";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_figure_eight_deluca_ct_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s4;
+    case 1: return casadi_s7;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_figure_eight_deluca_ct_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s8;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_deluca_ct_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_deluca_ct_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_sys_circle_deluca_ct:(t,X[6],tau_d[2],p[10],p_plant[8],c[16])->(X_dot[6],y[12]) */
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
-  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33;
   a00=arg[1]? arg[1][2] : 0;
   a01=cos(a00);
   a02=arg[1]? arg[1][3] : 0;
@@ -1017,280 +1143,214 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][1]=a04;
   a04=arg[1]? arg[1][4] : 0;
   if (res[0]!=0) res[0][2]=a04;
-  a05=arg[4]? arg[4][2] : 0;
-  a06=arg[4]? arg[4][3] : 0;
-  a07=(a05/a06);
-  a08=(a07/a06);
-  a08=(2.*a08);
-  a09=(a07/a08);
-  a10=arg[4]? arg[4][5] : 0;
-  a11=2.;
-  a10=(a10/a11);
-  a12=(2.*a07);
-  a12=(a10*a12);
-  a12=(a12/a06);
-  a07=(-a07);
-  a07=(2.*a07);
-  a07=(a10*a07);
-  a07=(a07/a06);
-  a13=(a12+a07);
-  a14=(a09*a13);
-  a15=(1./a06);
-  a15=(a15/a08);
-  a12=(a05*a12);
-  a05=(a05*a07);
-  a12=(a12-a05);
-  a05=arg[4]? arg[4][1] : 0;
-  a07=arg[4]? arg[4][0] : 0;
-  a08=arg[4]? arg[4][4] : 0;
-  a16=casadi_sq(a08);
-  a16=(a07*a16);
-  a05=(a05-a16);
-  a12=(a12+a05);
-  a05=(a07/a11);
-  a16=(2.*a08);
-  a16=(a05*a16);
-  a17=(a08*a16);
-  a12=(a12+a17);
-  a12=(a15*a12);
-  a17=(a14+a12);
-  a18=(a11/a06);
-  a10=(a10*a18);
-  a10=(a10/a06);
-  a10=(2.*a10);
-  a10=(a10+a07);
-  a10=(a09*a10);
-  a13=(a15*a13);
-  a07=(a10-a13);
-  a06=(a07*a17);
-  a14=(a14-a12);
-  a10=(a10+a13);
-  a13=(a14*a10);
-  a06=(a06-a13);
-  a17=(a17/a06);
-  a13=arg[3]? arg[3][2] : 0;
-  a12=arg[3]? arg[3][3] : 0;
-  a13=(a13/a12);
-  a18=(a13/a12);
-  a18=(2.*a18);
-  a13=(a13/a18);
-  a19=arg[3]? arg[3][0] : 0;
-  a20=(a13*a19);
-  a21=arg[3]? arg[3][5] : 0;
-  a22=arg[0]? arg[0][0] : 0;
-  a22=(a22/a11);
-  a23=sin(a22);
-  a24=arg[1]? arg[1][1] : 0;
-  a24=(a23-a24);
-  a25=(a01*a24);
-  a22=cos(a22);
-  a26=arg[1]? arg[1][0] : 0;
-  a26=(a22-a26);
-  a27=(a03*a26);
-  a25=(a25-a27);
-  a27=(a25*a04);
-  a27=(a27-a02);
-  a28=1.;
-  a29=arg[1]? arg[1][5] : 0;
-  a00=(a29-a00);
-  a30=(a00/a11);
-  a31=sin(a30);
-  a32=(2.*a31);
-  a31=(a32*a31);
-  a31=(a28-a31);
-  a33=5.0000000000000000e-01;
-  a34=(a33*a23);
-  a35=casadi_sq(a34);
-  a33=(a33*a22);
-  a36=casadi_sq(a33);
-  a35=(a35+a36);
-  a36=sqrt(a35);
-  a37=(a31*a36);
-  a27=(a27+a37);
-  a27=(a21*a27);
-  a30=cos(a30);
-  a32=(a32*a30);
-  a30=2.5000000000000000e-01;
-  a37=(a30*a23);
-  a38=(a34*a37);
-  a30=(a30*a22);
-  a39=(a33*a30);
-  a38=(a38+a39);
-  a38=(a38/a35);
-  a39=(a38-a04);
-  a40=(a32*a39);
-  a41=(a36*a40);
-  a27=(a27-a41);
-  a41=(a23*a30);
-  a42=(a22*a37);
-  a41=(a41-a42);
-  a42=(2.*a36);
-  a42=(a41/a42);
-  a43=(a31*a42);
-  a27=(a27+a43);
-  a43=arg[3]? arg[3][8] : 0;
-  a44=(a36*a31);
-  a01=(a01*a26);
-  a03=(a03*a24);
+  a05=arg[5]? arg[5][11] : 0;
+  a06=arg[5]? arg[5][0] : 0;
+  a07=arg[3]? arg[3][5] : 0;
+  a08=arg[0]? arg[0][0] : 0;
+  a09=2.;
+  a08=(a08/a09);
+  a10=sin(a08);
+  a11=arg[1]? arg[1][1] : 0;
+  a11=(a10-a11);
+  a12=(a01*a11);
+  a08=cos(a08);
+  a13=arg[1]? arg[1][0] : 0;
+  a13=(a08-a13);
+  a14=(a03*a13);
+  a12=(a12-a14);
+  a14=(a12*a04);
+  a14=(a14-a02);
+  a15=1.;
+  a16=arg[1]? arg[1][5] : 0;
+  a00=(a16-a00);
+  a09=(a00/a09);
+  a17=sin(a09);
+  a18=(2.*a17);
+  a17=(a18*a17);
+  a17=(a15-a17);
+  a19=5.0000000000000000e-01;
+  a20=(a19*a10);
+  a21=casadi_sq(a20);
+  a19=(a19*a08);
+  a22=casadi_sq(a19);
+  a21=(a21+a22);
+  a22=sqrt(a21);
+  a23=(a17*a22);
+  a14=(a14+a23);
+  a14=(a07*a14);
+  a09=cos(a09);
+  a18=(a18*a09);
+  a09=2.5000000000000000e-01;
+  a23=(a09*a10);
+  a24=(a20*a23);
+  a09=(a09*a08);
+  a25=(a19*a09);
+  a24=(a24+a25);
+  a24=(a24/a21);
+  a25=(a24-a04);
+  a26=(a18*a25);
+  a27=(a22*a26);
+  a14=(a14-a27);
+  a27=(a10*a09);
+  a28=(a08*a23);
+  a27=(a27-a28);
+  a28=(2.*a22);
+  a28=(a27/a28);
+  a29=(a17*a28);
+  a14=(a14+a29);
+  a29=arg[3]? arg[3][8] : 0;
+  a30=(a22*a17);
+  a01=(a01*a13);
+  a03=(a03*a11);
   a01=(a01+a03);
-  a21=(a21*a01);
-  a44=(a44+a21);
-  a21=(a44-a02);
-  a43=(a43*a21);
-  a27=(a27+a43);
-  a20=(a20*a27);
-  a12=(1./a12);
-  a12=(a12/a18);
-  a18=arg[3]? arg[3][1] : 0;
-  a27=arg[3]? arg[3][4] : 0;
-  a43=casadi_sq(a27);
-  a43=(a19*a43);
-  a18=(a18-a43);
-  a19=(a19/a11);
-  a11=(2.*a27);
-  a11=(a19*a11);
-  a43=(a27*a11);
-  a18=(a18+a43);
-  a18=(a12*a18);
-  a43=arg[3]? arg[3][6] : 0;
-  a03=(a43*a36);
-  a24=atan2(a32,a31);
-  a26=casadi_fabs(a24);
-  a45=1.0000000000000000e-04;
-  a26=(a26<a45);
-  a45=1.6666666666666666e-01;
-  a46=(2.*a24);
-  a39=(a31*a39);
-  a31=(a31*a39);
-  a40=(a32*a40);
-  a31=(a31+a40);
-  a46=(a46*a31);
-  a45=(a45*a46);
-  a45=(-a45);
-  a45=(a26?a45:0);
-  a46=(!a26);
-  a39=(a39/a24);
-  a40=(a32/a24);
-  a47=(a40/a24);
-  a47=(a47*a31);
-  a39=(a39-a47);
-  a39=(a46?a39:0);
-  a45=(a45+a39);
-  a45=(a03*a45);
-  a45=(a25*a45);
-  a39=casadi_sq(a24);
-  a47=6.;
-  a39=(a39/a47);
-  a28=(a28-a39);
-  a26=(a26?a28:0);
-  a46=(a46?a40:0);
-  a26=(a26+a46);
-  a03=(a03*a26);
-  a32=(a32*a36);
-  a36=(a01*a04);
-  a32=(a32-a36);
-  a32=(a03*a32);
-  a45=(a45+a32);
-  a32=arg[3]? arg[3][7] : 0;
-  a31=(a32*a31);
-  a45=(a45+a31);
-  a31=(a37*a30);
-  a36=1.2500000000000000e-01;
-  a46=(a36*a22);
-  a34=(a34*a46);
-  a31=(a31+a34);
-  a30=(a30*a37);
-  a36=(a36*a23);
-  a33=(a33*a36);
-  a30=(a30+a33);
-  a31=(a31-a30);
-  a31=(a31/a35);
-  a35=(a38/a35);
-  a35=(a35*a41);
-  a31=(a31-a35);
-  a43=(a43*a42);
-  a26=(a26*a43);
-  a26=(a25*a26);
-  a31=(a31+a26);
-  a45=(a45+a31);
-  a31=arg[3]? arg[3][9] : 0;
-  a03=(a03*a25);
-  a03=(a38+a03);
-  a32=(a32*a24);
-  a03=(a03+a32);
-  a32=(a03-a04);
+  a07=(a07*a01);
+  a30=(a30+a07);
+  a07=(a30-a02);
+  a29=(a29*a07);
+  a14=(a14+a29);
+  a06=(a06*a14);
+  a14=arg[5]? arg[5][1] : 0;
+  a29=arg[3]? arg[3][6] : 0;
+  a03=(a29*a22);
+  a11=atan2(a18,a17);
+  a13=casadi_fabs(a11);
+  a31=1.0000000000000000e-04;
+  a13=(a13<a31);
+  a31=1.6666666666666666e-01;
+  a32=(2.*a11);
+  a25=(a17*a25);
+  a17=(a17*a25);
+  a26=(a18*a26);
+  a17=(a17+a26);
+  a32=(a32*a17);
   a31=(a31*a32);
-  a45=(a45+a31);
-  a18=(a18*a45);
-  a45=(a20-a18);
-  a27=(-a27);
-  a27=(2.*a27);
-  a19=(a19*a27);
-  a19=(a19*a04);
-  a13=(a13*a19);
-  a13=(a13*a04);
+  a31=(-a31);
+  a31=(a13?a31:0);
+  a32=(!a13);
+  a25=(a25/a11);
+  a26=(a18/a11);
+  a33=(a26/a11);
+  a33=(a33*a17);
+  a25=(a25-a33);
+  a25=(a32?a25:0);
+  a31=(a31+a25);
+  a31=(a03*a31);
+  a31=(a12*a31);
+  a25=casadi_sq(a11);
+  a33=6.;
+  a25=(a25/a33);
+  a15=(a15-a25);
+  a13=(a13?a15:0);
+  a32=(a32?a26:0);
+  a13=(a13+a32);
+  a03=(a03*a13);
+  a18=(a18*a22);
+  a22=(a01*a04);
+  a18=(a18-a22);
+  a18=(a03*a18);
+  a31=(a31+a18);
+  a18=arg[3]? arg[3][7] : 0;
+  a17=(a18*a17);
+  a31=(a31+a17);
+  a17=(a23*a09);
+  a22=1.2500000000000000e-01;
+  a32=(a22*a08);
+  a20=(a20*a32);
+  a17=(a17+a20);
+  a09=(a09*a23);
+  a22=(a22*a10);
+  a19=(a19*a22);
+  a09=(a09+a19);
+  a17=(a17-a09);
+  a17=(a17/a21);
+  a21=(a24/a21);
+  a21=(a21*a27);
+  a17=(a17-a21);
+  a29=(a29*a28);
+  a13=(a13*a29);
+  a13=(a12*a13);
+  a17=(a17+a13);
+  a31=(a31+a17);
+  a17=arg[3]? arg[3][9] : 0;
+  a03=(a03*a12);
+  a03=(a24+a03);
+  a18=(a18*a11);
+  a03=(a03+a18);
+  a18=(a03-a04);
+  a17=(a17*a18);
+  a31=(a31+a17);
+  a14=(a14*a31);
+  a31=(a06-a14);
+  a17=arg[5]? arg[5][3] : 0;
+  a11=arg[5]? arg[5][2] : 0;
   a11=(a11*a04);
-  a12=(a12*a11);
-  a12=(a12*a02);
-  a11=(a13-a12);
-  a45=(a45+a11);
-  a11=arg[4]? arg[4][6] : 0;
-  a19=(-a11);
-  a45=casadi_fmax(a45,a19);
-  a45=casadi_fmin(a45,a11);
-  a08=(-a08);
-  a08=(2.*a08);
-  a05=(a05*a08);
-  a05=(a05*a04);
-  a09=(a09*a05);
-  a09=(a09*a04);
-  a16=(a16*a04);
-  a15=(a15*a16);
-  a15=(a15*a02);
-  a02=(a09-a15);
-  a02=(a45-a02);
-  a16=arg[2]? arg[2][0] : 0;
-  a02=(a02-a16);
-  a17=(a17*a02);
-  a14=(a14/a06);
-  a20=(a20+a18);
-  a12=(a12+a13);
-  a20=(a20+a12);
-  a12=arg[4]? arg[4][7] : 0;
-  a13=(-a12);
-  a20=casadi_fmax(a20,a13);
-  a20=casadi_fmin(a20,a12);
-  a15=(a15+a09);
-  a15=(a20-a15);
-  a09=arg[2]? arg[2][1] : 0;
-  a15=(a15-a09);
-  a14=(a14*a15);
-  a17=(a17-a14);
-  if (res[0]!=0) res[0][3]=a17;
-  a07=(a07/a06);
-  a07=(a07*a15);
-  a10=(a10/a06);
-  a10=(a10*a02);
-  a07=(a07-a10);
-  if (res[0]!=0) res[0][4]=a07;
-  if (res[0]!=0) res[0][5]=a38;
-  if (res[1]!=0) res[1][0]=a45;
-  if (res[1]!=0) res[1][1]=a20;
+  a17=(a17*a11);
+  a17=(a17*a04);
+  a11=arg[5]? arg[5][5] : 0;
+  a13=arg[5]? arg[5][4] : 0;
+  a13=(a13*a04);
+  a11=(a11*a13);
+  a11=(a11*a02);
+  a13=(a17-a11);
+  a31=(a31+a13);
+  a13=arg[5]? arg[5][6] : 0;
+  a31=casadi_fmax(a31,a13);
+  a13=arg[4]? arg[4][6] : 0;
+  a31=casadi_fmin(a31,a13);
+  a13=arg[5]? arg[5][8] : 0;
+  a29=arg[5]? arg[5][7] : 0;
+  a29=(a29*a04);
+  a13=(a13*a29);
+  a13=(a13*a04);
+  a29=arg[5]? arg[5][10] : 0;
+  a28=arg[5]? arg[5][9] : 0;
+  a28=(a28*a04);
+  a29=(a29*a28);
+  a29=(a29*a02);
+  a02=(a13-a29);
+  a02=(a31-a02);
+  a28=arg[2]? arg[2][0] : 0;
+  a02=(a02-a28);
+  a05=(a05*a02);
+  a28=arg[5]? arg[5][13] : 0;
+  a06=(a06+a14);
+  a11=(a11+a17);
+  a06=(a06+a11);
+  a11=arg[5]? arg[5][12] : 0;
+  a06=casadi_fmax(a06,a11);
+  a11=arg[4]? arg[4][7] : 0;
+  a06=casadi_fmin(a06,a11);
+  a29=(a29+a13);
+  a29=(a06-a29);
+  a13=arg[2]? arg[2][1] : 0;
+  a29=(a29-a13);
+  a28=(a28*a29);
+  a05=(a05-a28);
+  if (res[0]!=0) res[0][3]=a05;
+  a05=arg[5]? arg[5][14] : 0;
+  a05=(a05*a29);
+  a29=arg[5]? arg[5][15] : 0;
+  a29=(a29*a02);
+  a05=(a05-a29);
+  if (res[0]!=0) res[0][4]=a05;
+  if (res[0]!=0) res[0][5]=a24;
+  if (res[1]!=0) res[1][0]=a31;
+  if (res[1]!=0) res[1][1]=a06;
   if (res[1]!=0) res[1][2]=a01;
-  if (res[1]!=0) res[1][3]=a25;
+  if (res[1]!=0) res[1][3]=a12;
   if (res[1]!=0) res[1][4]=a00;
-  if (res[1]!=0) res[1][5]=a44;
+  if (res[1]!=0) res[1][5]=a30;
   if (res[1]!=0) res[1][6]=a03;
-  if (res[1]!=0) res[1][7]=a21;
-  if (res[1]!=0) res[1][8]=a32;
-  if (res[1]!=0) res[1][9]=a22;
-  if (res[1]!=0) res[1][10]=a23;
-  if (res[1]!=0) res[1][11]=a29;
+  if (res[1]!=0) res[1][7]=a07;
+  if (res[1]!=0) res[1][8]=a18;
+  if (res[1]!=0) res[1][9]=a08;
+  if (res[1]!=0) res[1][10]=a10;
+  if (res[1]!=0) res[1][11]=a16;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_circle_deluca_ct(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f3(arg, res, iw, w, mem);
+  return casadi_f4(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_circle_deluca_ct_checkout(void) {
@@ -1307,7 +1367,7 @@ CASADI_SYMBOL_EXPORT void dcl_sys_circle_deluca_ct_incref(void) {
 CASADI_SYMBOL_EXPORT void dcl_sys_circle_deluca_ct_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int dcl_sys_circle_deluca_ct_n_in(void) { return 5;}
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_circle_deluca_ct_n_in(void) { return 6;}
 
 CASADI_SYMBOL_EXPORT casadi_int dcl_sys_circle_deluca_ct_n_out(void) { return 2;}
 
@@ -1325,6 +1385,7 @@ CASADI_SYMBOL_EXPORT const char* dcl_sys_circle_deluca_ct_name_in(casadi_int i) 
     case 2: return "tau_d";
     case 3: return "p";
     case 4: return "p_plant";
+    case 5: return "c";
     default: return 0;
   }
 }
@@ -1344,6 +1405,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_circle_deluca_ct_sparsity_in(casa
     case 2: return casadi_s1;
     case 3: return casadi_s4;
     case 4: return casadi_s7;
+    case 5: return casadi_s8;
     default: return 0;
   }
 }
@@ -1351,14 +1413,14 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_circle_deluca_ct_sparsity_in(casa
 CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_circle_deluca_ct_sparsity_out(casadi_int i) {
   switch (i) {
     case 0: return casadi_s6;
-    case 1: return casadi_s8;
+    case 1: return casadi_s9;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_circle_deluca_ct_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5;
+  if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -1367,21 +1429,206 @@ CASADI_SYMBOL_EXPORT int dcl_sys_circle_deluca_ct_work(casadi_int *sz_arg, casad
 
 CASADI_SYMBOL_EXPORT int dcl_sys_circle_deluca_ct_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 6*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;
 }
 
-/* dcl_sys_figure_eight_slow_deluca_ct:(t,X[6],tau_d[2],p[10],p_plant[8])->(X_dot[6],y[12]) */
-static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+/* dcl_const_circle_deluca_ct:(p[10],p_plant[8])->(c[16]) */
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12;
+  a00=arg[0]? arg[0][2] : 0;
+  a01=arg[0]? arg[0][3] : 0;
+  a00=(a00/a01);
+  a02=(a00/a01);
+  a02=(2.*a02);
+  a00=(a00/a02);
+  a03=arg[0]? arg[0][0] : 0;
+  a04=(a00*a03);
+  if (res[0]!=0) res[0][0]=a04;
+  a01=(1./a01);
+  a01=(a01/a02);
+  a02=arg[0]? arg[0][1] : 0;
+  a04=arg[0]? arg[0][4] : 0;
+  a05=casadi_sq(a04);
+  a05=(a03*a05);
+  a02=(a02-a05);
+  a05=2.;
+  a03=(a03/a05);
+  a06=(2.*a04);
+  a06=(a03*a06);
+  a07=(a04*a06);
+  a02=(a02+a07);
+  a02=(a01*a02);
+  if (res[0]!=0) res[0][1]=a02;
+  a04=(-a04);
+  a04=(2.*a04);
+  a03=(a03*a04);
+  if (res[0]!=0) res[0][2]=a03;
+  if (res[0]!=0) res[0][3]=a00;
+  if (res[0]!=0) res[0][4]=a06;
+  if (res[0]!=0) res[0][5]=a01;
+  a01=arg[1]? arg[1][6] : 0;
+  a01=(-a01);
+  if (res[0]!=0) res[0][6]=a01;
+  a01=arg[1]? arg[1][0] : 0;
+  a06=(a01/a05);
+  a00=arg[1]? arg[1][4] : 0;
+  a03=(-a00);
+  a03=(2.*a03);
+  a03=(a06*a03);
+  if (res[0]!=0) res[0][7]=a03;
+  a03=arg[1]? arg[1][2] : 0;
+  a04=arg[1]? arg[1][3] : 0;
+  a02=(a03/a04);
+  a07=(a02/a04);
+  a07=(2.*a07);
+  a08=(a02/a07);
+  if (res[0]!=0) res[0][8]=a08;
+  a09=(2.*a00);
+  a06=(a06*a09);
+  if (res[0]!=0) res[0][9]=a06;
+  a09=(1./a04);
+  a09=(a09/a07);
+  if (res[0]!=0) res[0][10]=a09;
+  a07=arg[1]? arg[1][5] : 0;
+  a07=(a07/a05);
+  a10=(2.*a02);
+  a10=(a07*a10);
+  a10=(a10/a04);
+  a02=(-a02);
+  a02=(2.*a02);
+  a02=(a07*a02);
+  a02=(a02/a04);
+  a11=(a10+a02);
+  a12=(a08*a11);
+  a10=(a03*a10);
+  a03=(a03*a02);
+  a10=(a10-a03);
+  a03=arg[1]? arg[1][1] : 0;
+  a02=casadi_sq(a00);
+  a02=(a01*a02);
+  a03=(a03-a02);
+  a10=(a10+a03);
+  a00=(a00*a06);
+  a10=(a10+a00);
+  a10=(a09*a10);
+  a00=(a12+a10);
+  a05=(a05/a04);
+  a07=(a07*a05);
+  a07=(a07/a04);
+  a07=(2.*a07);
+  a07=(a07+a01);
+  a08=(a08*a07);
+  a09=(a09*a11);
+  a11=(a08-a09);
+  a07=(a11*a00);
+  a12=(a12-a10);
+  a08=(a08+a09);
+  a09=(a12*a08);
+  a07=(a07-a09);
+  a00=(a00/a07);
+  if (res[0]!=0) res[0][11]=a00;
+  a00=arg[1]? arg[1][7] : 0;
+  a00=(-a00);
+  if (res[0]!=0) res[0][12]=a00;
+  a12=(a12/a07);
+  if (res[0]!=0) res[0][13]=a12;
+  a11=(a11/a07);
+  if (res[0]!=0) res[0][14]=a11;
+  a08=(a08/a07);
+  if (res[0]!=0) res[0][15]=a08;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_circle_deluca_ct(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f5(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_circle_deluca_ct_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_circle_deluca_ct_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_circle_deluca_ct_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_circle_deluca_ct_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_circle_deluca_ct_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_circle_deluca_ct_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_const_circle_deluca_ct_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_circle_deluca_ct_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "p";
+    case 1: return "p_plant";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_circle_deluca_ct_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "c";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_circle_deluca_ct_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s4;
+    case 1: return casadi_s7;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_circle_deluca_ct_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s8;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_circle_deluca_ct_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_circle_deluca_ct_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_sys_figure_eight_slow_deluca_ct:(t,X[6],tau_d[2],p[10],p_plant[8],c[16])->(X_dot[6],y[12]) */
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
-  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
-  casadi_real a48, a49, a50;
+  casadi_real a36;
   a00=arg[1]? arg[1][2] : 0;
   a01=cos(a00);
   a02=arg[1]? arg[1][3] : 0;
@@ -1392,290 +1639,224 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][1]=a04;
   a04=arg[1]? arg[1][4] : 0;
   if (res[0]!=0) res[0][2]=a04;
-  a05=arg[4]? arg[4][2] : 0;
-  a06=arg[4]? arg[4][3] : 0;
-  a07=(a05/a06);
-  a08=(a07/a06);
-  a08=(2.*a08);
-  a09=(a07/a08);
-  a10=arg[4]? arg[4][5] : 0;
-  a11=2.;
-  a10=(a10/a11);
-  a12=(2.*a07);
-  a12=(a10*a12);
-  a12=(a12/a06);
-  a07=(-a07);
-  a07=(2.*a07);
-  a07=(a10*a07);
-  a07=(a07/a06);
-  a13=(a12+a07);
-  a14=(a09*a13);
-  a15=(1./a06);
-  a15=(a15/a08);
-  a12=(a05*a12);
-  a05=(a05*a07);
-  a12=(a12-a05);
-  a05=arg[4]? arg[4][1] : 0;
-  a07=arg[4]? arg[4][0] : 0;
-  a08=arg[4]? arg[4][4] : 0;
-  a16=casadi_sq(a08);
-  a16=(a07*a16);
-  a05=(a05-a16);
-  a12=(a12+a05);
-  a05=(a07/a11);
-  a16=(2.*a08);
-  a16=(a05*a16);
-  a17=(a08*a16);
-  a12=(a12+a17);
-  a12=(a15*a12);
-  a17=(a14+a12);
-  a18=(a11/a06);
-  a10=(a10*a18);
-  a10=(a10/a06);
-  a10=(2.*a10);
-  a10=(a10+a07);
-  a10=(a09*a10);
-  a13=(a15*a13);
-  a07=(a10-a13);
-  a06=(a07*a17);
-  a14=(a14-a12);
-  a10=(a10+a13);
-  a13=(a14*a10);
-  a06=(a06-a13);
-  a17=(a17/a06);
-  a13=arg[3]? arg[3][2] : 0;
-  a12=arg[3]? arg[3][3] : 0;
-  a13=(a13/a12);
-  a18=(a13/a12);
-  a18=(2.*a18);
-  a13=(a13/a18);
-  a19=arg[3]? arg[3][0] : 0;
-  a20=(a13*a19);
-  a21=arg[3]? arg[3][5] : 0;
-  a22=arg[0]? arg[0][0] : 0;
-  a23=8.;
-  a23=(a22/a23);
-  a24=sin(a23);
-  a25=arg[1]? arg[1][1] : 0;
-  a25=(a24-a25);
-  a26=(a01*a25);
-  a27=4.;
-  a22=(a22/a27);
-  a27=sin(a22);
-  a28=arg[1]? arg[1][0] : 0;
-  a28=(a27-a28);
-  a29=(a03*a28);
+  a05=arg[5]? arg[5][11] : 0;
+  a06=arg[5]? arg[5][0] : 0;
+  a07=arg[3]? arg[3][5] : 0;
+  a08=arg[0]? arg[0][0] : 0;
+  a09=8.;
+  a09=(a08/a09);
+  a10=sin(a09);
+  a11=arg[1]? arg[1][1] : 0;
+  a11=(a10-a11);
+  a12=(a01*a11);
+  a13=4.;
+  a08=(a08/a13);
+  a13=sin(a08);
+  a14=arg[1]? arg[1][0] : 0;
+  a14=(a13-a14);
+  a15=(a03*a14);
+  a12=(a12-a15);
+  a15=(a12*a04);
+  a15=(a15-a02);
+  a16=1.;
+  a17=arg[1]? arg[1][5] : 0;
+  a00=(a17-a00);
+  a18=2.;
+  a18=(a00/a18);
+  a19=sin(a18);
+  a20=(2.*a19);
+  a19=(a20*a19);
+  a19=(a16-a19);
+  a21=2.5000000000000000e-01;
+  a08=cos(a08);
+  a22=(a21*a08);
+  a23=casadi_sq(a22);
+  a24=1.2500000000000000e-01;
+  a09=cos(a09);
+  a24=(a24*a09);
+  a25=casadi_sq(a24);
+  a23=(a23+a25);
+  a25=sqrt(a23);
+  a26=(a19*a25);
+  a15=(a15+a26);
+  a15=(a07*a15);
+  a18=cos(a18);
+  a20=(a20*a18);
+  a18=6.2500000000000000e-02;
+  a18=(a18*a13);
+  a26=(a24*a18);
+  a27=1.5625000000000000e-02;
+  a28=(a27*a10);
+  a29=(a22*a28);
   a26=(a26-a29);
-  a29=(a26*a04);
-  a29=(a29-a02);
-  a30=1.;
-  a31=arg[1]? arg[1][5] : 0;
-  a00=(a31-a00);
-  a32=(a00/a11);
-  a33=sin(a32);
-  a34=(2.*a33);
-  a33=(a34*a33);
-  a33=(a30-a33);
-  a35=2.5000000000000000e-01;
-  a22=cos(a22);
-  a36=(a35*a22);
-  a37=casadi_sq(a36);
-  a38=1.2500000000000000e-01;
-  a23=cos(a23);
-  a38=(a38*a23);
-  a39=casadi_sq(a38);
-  a37=(a37+a39);
-  a39=sqrt(a37);
-  a40=(a33*a39);
-  a29=(a29+a40);
-  a29=(a21*a29);
-  a32=cos(a32);
-  a34=(a34*a32);
-  a32=6.2500000000000000e-02;
-  a32=(a32*a27);
-  a40=(a38*a32);
-  a41=1.5625000000000000e-02;
-  a42=(a41*a24);
-  a43=(a36*a42);
-  a40=(a40-a43);
-  a40=(a40/a37);
-  a43=(a40-a04);
-  a44=(a34*a43);
-  a45=(a39*a44);
-  a29=(a29-a45);
-  a45=5.0000000000000000e-01;
-  a45=(a45*a22);
-  a45=(a45*a32);
-  a35=(a35*a23);
-  a35=(a35*a42);
-  a45=(a45+a35);
-  a35=(2.*a39);
-  a35=(a45/a35);
-  a46=(a33*a35);
-  a29=(a29-a46);
-  a46=arg[3]? arg[3][8] : 0;
-  a47=(a39*a33);
-  a01=(a01*a28);
-  a03=(a03*a25);
+  a26=(a26/a23);
+  a29=(a26-a04);
+  a30=(a20*a29);
+  a31=(a25*a30);
+  a15=(a15-a31);
+  a31=5.0000000000000000e-01;
+  a31=(a31*a08);
+  a31=(a31*a18);
+  a21=(a21*a09);
+  a21=(a21*a28);
+  a31=(a31+a21);
+  a21=(2.*a25);
+  a21=(a31/a21);
+  a32=(a19*a21);
+  a15=(a15-a32);
+  a32=arg[3]? arg[3][8] : 0;
+  a33=(a25*a19);
+  a01=(a01*a14);
+  a03=(a03*a11);
   a01=(a01+a03);
-  a21=(a21*a01);
-  a47=(a47+a21);
-  a21=(a47-a02);
-  a46=(a46*a21);
-  a29=(a29+a46);
-  a20=(a20*a29);
-  a12=(1./a12);
-  a12=(a12/a18);
-  a18=arg[3]? arg[3][1] : 0;
-  a29=arg[3]? arg[3][4] : 0;
-  a46=casadi_sq(a29);
-  a46=(a19*a46);
-  a18=(a18-a46);
-  a19=(a19/a11);
-  a11=(2.*a29);
-  a11=(a19*a11);
-  a46=(a29*a11);
-  a18=(a18+a46);
-  a18=(a12*a18);
-  a46=arg[3]? arg[3][6] : 0;
-  a03=(a46*a39);
-  a25=atan2(a34,a33);
-  a28=casadi_fabs(a25);
-  a48=1.0000000000000000e-04;
-  a28=(a28<a48);
-  a48=1.6666666666666666e-01;
-  a49=(2.*a25);
-  a43=(a33*a43);
-  a33=(a33*a43);
-  a44=(a34*a44);
-  a33=(a33+a44);
-  a49=(a49*a33);
-  a48=(a48*a49);
-  a48=(-a48);
-  a48=(a28?a48:0);
-  a49=(!a28);
-  a43=(a43/a25);
-  a44=(a34/a25);
-  a50=(a44/a25);
-  a50=(a50*a33);
-  a43=(a43-a50);
-  a43=(a49?a43:0);
-  a48=(a48+a43);
-  a48=(a03*a48);
-  a48=(a26*a48);
-  a43=casadi_sq(a25);
-  a50=6.;
-  a43=(a43/a50);
-  a30=(a30-a43);
-  a28=(a28?a30:0);
-  a49=(a49?a44:0);
-  a28=(a28+a49);
-  a03=(a03*a28);
-  a34=(a34*a39);
-  a39=(a01*a04);
-  a34=(a34-a39);
-  a34=(a03*a34);
-  a48=(a48+a34);
-  a34=arg[3]? arg[3][7] : 0;
-  a33=(a34*a33);
-  a48=(a48+a33);
-  a41=(a41*a22);
-  a38=(a38*a41);
-  a41=(a32*a42);
-  a38=(a38-a41);
-  a41=1.9531250000000000e-03;
-  a41=(a41*a23);
-  a36=(a36*a41);
-  a42=(a42*a32);
-  a36=(a36-a42);
-  a38=(a38-a36);
-  a38=(a38/a37);
-  a37=(a40/a37);
-  a37=(a37*a45);
-  a38=(a38+a37);
-  a46=(a46*a35);
-  a28=(a28*a46);
-  a28=(a26*a28);
-  a38=(a38-a28);
-  a48=(a48+a38);
-  a38=arg[3]? arg[3][9] : 0;
-  a03=(a03*a26);
-  a03=(a40+a03);
-  a34=(a34*a25);
-  a03=(a03+a34);
-  a34=(a03-a04);
-  a38=(a38*a34);
-  a48=(a48+a38);
-  a18=(a18*a48);
-  a48=(a20-a18);
-  a29=(-a29);
-  a29=(2.*a29);
+  a07=(a07*a01);
+  a33=(a33+a07);
+  a07=(a33-a02);
+  a32=(a32*a07);
+  a15=(a15+a32);
+  a06=(a06*a15);
+  a15=arg[5]? arg[5][1] : 0;
+  a32=arg[3]? arg[3][6] : 0;
+  a03=(a32*a25);
+  a11=atan2(a20,a19);
+  a14=casadi_fabs(a11);
+  a34=1.0000000000000000e-04;
+  a14=(a14<a34);
+  a34=1.6666666666666666e-01;
+  a35=(2.*a11);
+  a29=(a19*a29);
   a19=(a19*a29);
-  a19=(a19*a04);
-  a13=(a13*a19);
-  a13=(a13*a04);
+  a30=(a20*a30);
+  a19=(a19+a30);
+  a35=(a35*a19);
+  a34=(a34*a35);
+  a34=(-a34);
+  a34=(a14?a34:0);
+  a35=(!a14);
+  a29=(a29/a11);
+  a30=(a20/a11);
+  a36=(a30/a11);
+  a36=(a36*a19);
+  a29=(a29-a36);
+  a29=(a35?a29:0);
+  a34=(a34+a29);
+  a34=(a03*a34);
+  a34=(a12*a34);
+  a29=casadi_sq(a11);
+  a36=6.;
+  a29=(a29/a36);
+  a16=(a16-a29);
+  a14=(a14?a16:0);
+  a35=(a35?a30:0);
+  a14=(a14+a35);
+  a03=(a03*a14);
+  a20=(a20*a25);
+  a25=(a01*a04);
+  a20=(a20-a25);
+  a20=(a03*a20);
+  a34=(a34+a20);
+  a20=arg[3]? arg[3][7] : 0;
+  a19=(a20*a19);
+  a34=(a34+a19);
+  a27=(a27*a08);
+  a24=(a24*a27);
+  a27=(a18*a28);
+  a24=(a24-a27);
+  a27=1.9531250000000000e-03;
+  a27=(a27*a09);
+  a22=(a22*a27);
+  a28=(a28*a18);
+  a22=(a22-a28);
+  a24=(a24-a22);
+  a24=(a24/a23);
+  a23=(a26/a23);
+  a23=(a23*a31);
+  a24=(a24+a23);
+  a32=(a32*a21);
+  a14=(a14*a32);
+  a14=(a12*a14);
+  a24=(a24-a14);
+  a34=(a34+a24);
+  a24=arg[3]? arg[3][9] : 0;
+  a03=(a03*a12);
+  a03=(a26+a03);
+  a20=(a20*a11);
+  a03=(a03+a20);
+  a20=(a03-a04);
+  a24=(a24*a20);
+  a34=(a34+a24);
+  a15=(a15*a34);
+  a34=(a06-a15);
+  a24=arg[5]? arg[5][3] : 0;
+  a11=arg[5]? arg[5][2] : 0;
   a11=(a11*a04);
-  a12=(a12*a11);
-  a12=(a12*a02);
-  a11=(a13-a12);
-  a48=(a48+a11);
-  a11=arg[4]? arg[4][6] : 0;
-  a19=(-a11);
-  a48=casadi_fmax(a48,a19);
-  a48=casadi_fmin(a48,a11);
-  a08=(-a08);
-  a08=(2.*a08);
-  a05=(a05*a08);
-  a05=(a05*a04);
-  a09=(a09*a05);
-  a09=(a09*a04);
-  a16=(a16*a04);
-  a15=(a15*a16);
-  a15=(a15*a02);
-  a02=(a09-a15);
-  a02=(a48-a02);
-  a16=arg[2]? arg[2][0] : 0;
-  a02=(a02-a16);
-  a17=(a17*a02);
-  a14=(a14/a06);
-  a20=(a20+a18);
-  a12=(a12+a13);
-  a20=(a20+a12);
-  a12=arg[4]? arg[4][7] : 0;
-  a13=(-a12);
-  a20=casadi_fmax(a20,a13);
-  a20=casadi_fmin(a20,a12);
-  a15=(a15+a09);
-  a15=(a20-a15);
-  a09=arg[2]? arg[2][1] : 0;
-  a15=(a15-a09);
-  a14=(a14*a15);
-  a17=(a17-a14);
-  if (res[0]!=0) res[0][3]=a17;
-  a07=(a07/a06);
-  a07=(a07*a15);
-  a10=(a10/a06);
-  a10=(a10*a02);
-  a07=(a07-a10);
-  if (res[0]!=0) res[0][4]=a07;
-  if (res[0]!=0) res[0][5]=a40;
-  if (res[1]!=0) res[1][0]=a48;
-  if (res[1]!=0) res[1][1]=a20;
+  a24=(a24*a11);
+  a24=(a24*a04);
+  a11=arg[5]? arg[5][5] : 0;
+  a14=arg[5]? arg[5][4] : 0;
+  a14=(a14*a04);
+  a11=(a11*a14);
+  a11=(a11*a02);
+  a14=(a24-a11);
+  a34=(a34+a14);
+  a14=arg[5]? arg[5][6] : 0;
+  a34=casadi_fmax(a34,a14);
+  a14=arg[4]? arg[4][6] : 0;
+  a34=casadi_fmin(a34,a14);
+  a14=arg[5]? arg[5][8] : 0;
+  a32=arg[5]? arg[5][7] : 0;
+  a32=(a32*a04);
+  a14=(a14*a32);
+  a14=(a14*a04);
+  a32=arg[5]? arg[5][10] : 0;
+  a21=arg[5]? arg[5][9] : 0;
+  a21=(a21*a04);
+  a32=(a32*a21);
+  a32=(a32*a02);
+  a02=(a14-a32);
+  a02=(a34-a02);
+  a21=arg[2]? arg[2][0] : 0;
+  a02=(a02-a21);
+  a05=(a05*a02);
+  a21=arg[5]? arg[5][13] : 0;
+  a06=(a06+a15);
+  a11=(a11+a24);
+  a06=(a06+a11);
+  a11=arg[5]? arg[5][12] : 0;
+  a06=casadi_fmax(a06,a11);
+  a11=arg[4]? arg[4][7] : 0;
+  a06=casadi_fmin(a06,a11);
+  a32=(a32+a14);
+  a32=(a06-a32);
+  a14=arg[2]? arg[2][1] : 0;
+  a32=(a32-a14);
+  a21=(a21*a32);
+  a05=(a05-a21);
+  if (res[0]!=0) res[0][3]=a05;
+  a05=arg[5]? arg[5][14] : 0;
+  a05=(a05*a32);
+  a32=arg[5]? arg[5][15] : 0;
+  a32=(a32*a02);
+  a05=(a05-a32);
+  if (res[0]!=0) res[0][4]=a05;
+  if (res[0]!=0) res[0][5]=a26;
+  if (res[1]!=0) res[1][0]=a34;
+  if (res[1]!=0) res[1][1]=a06;
   if (res[1]!=0) res[1][2]=a01;
-  if (res[1]!=0) res[1][3]=a26;
+  if (res[1]!=0) res[1][3]=a12;
   if (res[1]!=0) res[1][4]=a00;
-  if (res[1]!=0) res[1][5]=a47;
+  if (res[1]!=0) res[1][5]=a33;
   if (res[1]!=0) res[1][6]=a03;
-  if (res[1]!=0) res[1][7]=a21;
-  if (res[1]!=0) res[1][8]=a34;
-  if (res[1]!=0) res[1][9]=a27;
-  if (res[1]!=0) res[1][10]=a24;
-  if (res[1]!=0) res[1][11]=a31;
+  if (res[1]!=0) res[1][7]=a07;
+  if (res[1]!=0) res[1][8]=a20;
+  if (res[1]!=0) res[1][9]=a13;
+  if (res[1]!=0) res[1][10]=a10;
+  if (res[1]!=0) res[1][11]=a17;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_slow_deluca_ct(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f4(arg, res, iw, w, mem);
+  return casadi_f6(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_slow_deluca_ct_checkout(void) {
@@ -1692,7 +1873,7 @@ CASADI_SYMBOL_EXPORT void dcl_sys_figure_eight_slow_deluca_ct_incref(void) {
 CASADI_SYMBOL_EXPORT void dcl_sys_figure_eight_slow_deluca_ct_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_slow_deluca_ct_n_in(void) { return 5;}
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_slow_deluca_ct_n_in(void) { return 6;}
 
 CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_slow_deluca_ct_n_out(void) { return 2;}
 
@@ -1710,6 +1891,7 @@ CASADI_SYMBOL_EXPORT const char* dcl_sys_figure_eight_slow_deluca_ct_name_in(cas
     case 2: return "tau_d";
     case 3: return "p";
     case 4: return "p_plant";
+    case 5: return "c";
     default: return 0;
   }
 }
@@ -1729,6 +1911,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_slow_deluca_ct_spars
     case 2: return casadi_s1;
     case 3: return casadi_s4;
     case 4: return casadi_s7;
+    case 5: return casadi_s8;
     default: return 0;
   }
 }
@@ -1736,14 +1919,14 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_slow_deluca_ct_spars
 CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_slow_deluca_ct_sparsity_out(casadi_int i) {
   switch (i) {
     case 0: return casadi_s6;
-    case 1: return casadi_s8;
+    case 1: return casadi_s9;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_slow_deluca_ct_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5;
+  if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -1752,21 +1935,205 @@ CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_slow_deluca_ct_work(casadi_int *sz
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_slow_deluca_ct_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 6*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;
 }
 
-/* dcl_sys_figure_eight_reverse_deluca_ct:(t,X[6],tau_d[2],p[10],p_plant[8])->(X_dot[6],y[12]) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+/* dcl_const_figure_eight_slow_deluca_ct:(p[10],p_plant[8])->(c[16]) */
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12;
+  a00=arg[0]? arg[0][2] : 0;
+  a01=arg[0]? arg[0][3] : 0;
+  a00=(a00/a01);
+  a02=(a00/a01);
+  a02=(2.*a02);
+  a00=(a00/a02);
+  a03=arg[0]? arg[0][0] : 0;
+  a04=(a00*a03);
+  if (res[0]!=0) res[0][0]=a04;
+  a01=(1./a01);
+  a01=(a01/a02);
+  a02=arg[0]? arg[0][1] : 0;
+  a04=arg[0]? arg[0][4] : 0;
+  a05=casadi_sq(a04);
+  a05=(a03*a05);
+  a02=(a02-a05);
+  a05=2.;
+  a03=(a03/a05);
+  a06=(2.*a04);
+  a06=(a03*a06);
+  a07=(a04*a06);
+  a02=(a02+a07);
+  a02=(a01*a02);
+  if (res[0]!=0) res[0][1]=a02;
+  a04=(-a04);
+  a04=(2.*a04);
+  a03=(a03*a04);
+  if (res[0]!=0) res[0][2]=a03;
+  if (res[0]!=0) res[0][3]=a00;
+  if (res[0]!=0) res[0][4]=a06;
+  if (res[0]!=0) res[0][5]=a01;
+  a01=arg[1]? arg[1][6] : 0;
+  a01=(-a01);
+  if (res[0]!=0) res[0][6]=a01;
+  a01=arg[1]? arg[1][0] : 0;
+  a06=(a01/a05);
+  a00=arg[1]? arg[1][4] : 0;
+  a03=(-a00);
+  a03=(2.*a03);
+  a03=(a06*a03);
+  if (res[0]!=0) res[0][7]=a03;
+  a03=arg[1]? arg[1][2] : 0;
+  a04=arg[1]? arg[1][3] : 0;
+  a02=(a03/a04);
+  a07=(a02/a04);
+  a07=(2.*a07);
+  a08=(a02/a07);
+  if (res[0]!=0) res[0][8]=a08;
+  a09=(2.*a00);
+  a06=(a06*a09);
+  if (res[0]!=0) res[0][9]=a06;
+  a09=(1./a04);
+  a09=(a09/a07);
+  if (res[0]!=0) res[0][10]=a09;
+  a07=arg[1]? arg[1][5] : 0;
+  a07=(a07/a05);
+  a10=(2.*a02);
+  a10=(a07*a10);
+  a10=(a10/a04);
+  a02=(-a02);
+  a02=(2.*a02);
+  a02=(a07*a02);
+  a02=(a02/a04);
+  a11=(a10+a02);
+  a12=(a08*a11);
+  a10=(a03*a10);
+  a03=(a03*a02);
+  a10=(a10-a03);
+  a03=arg[1]? arg[1][1] : 0;
+  a02=casadi_sq(a00);
+  a02=(a01*a02);
+  a03=(a03-a02);
+  a10=(a10+a03);
+  a00=(a00*a06);
+  a10=(a10+a00);
+  a10=(a09*a10);
+  a00=(a12+a10);
+  a05=(a05/a04);
+  a07=(a07*a05);
+  a07=(a07/a04);
+  a07=(2.*a07);
+  a07=(a07+a01);
+  a08=(a08*a07);
+  a09=(a09*a11);
+  a11=(a08-a09);
+  a07=(a11*a00);
+  a12=(a12-a10);
+  a08=(a08+a09);
+  a09=(a12*a08);
+  a07=(a07-a09);
+  a00=(a00/a07);
+  if (res[0]!=0) res[0][11]=a00;
+  a00=arg[1]? arg[1][7] : 0;
+  a00=(-a00);
+  if (res[0]!=0) res[0][12]=a00;
+  a12=(a12/a07);
+  if (res[0]!=0) res[0][13]=a12;
+  a11=(a11/a07);
+  if (res[0]!=0) res[0][14]=a11;
+  a08=(a08/a07);
+  if (res[0]!=0) res[0][15]=a08;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_slow_deluca_ct(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f7(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_slow_deluca_ct_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_slow_deluca_ct_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_slow_deluca_ct_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_slow_deluca_ct_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_figure_eight_slow_deluca_ct_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_figure_eight_slow_deluca_ct_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_const_figure_eight_slow_deluca_ct_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_figure_eight_slow_deluca_ct_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "p";
+    case 1: return "p_plant";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_figure_eight_slow_deluca_ct_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "c";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_figure_eight_slow_deluca_ct_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s4;
+    case 1: return casadi_s7;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_figure_eight_slow_deluca_ct_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s8;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_slow_deluca_ct_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_slow_deluca_ct_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_sys_figure_eight_reverse_deluca_ct:(t,X[6],tau_d[2],p[10],p_plant[8],c[16])->(X_dot[6],y[12]) */
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
-  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
-  casadi_real a48, a49;
   a00=arg[1]? arg[1][2] : 0;
   a01=cos(a00);
   a02=arg[1]? arg[1][3] : 0;
@@ -1777,282 +2144,216 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][1]=a04;
   a04=arg[1]? arg[1][4] : 0;
   if (res[0]!=0) res[0][2]=a04;
-  a05=arg[4]? arg[4][2] : 0;
-  a06=arg[4]? arg[4][3] : 0;
-  a07=(a05/a06);
-  a08=(a07/a06);
-  a08=(2.*a08);
-  a09=(a07/a08);
-  a10=arg[4]? arg[4][5] : 0;
-  a11=2.;
-  a10=(a10/a11);
-  a12=(2.*a07);
-  a12=(a10*a12);
-  a12=(a12/a06);
-  a07=(-a07);
-  a07=(2.*a07);
-  a07=(a10*a07);
-  a07=(a07/a06);
-  a13=(a12+a07);
-  a14=(a09*a13);
-  a15=(1./a06);
-  a15=(a15/a08);
-  a12=(a05*a12);
-  a05=(a05*a07);
-  a12=(a12-a05);
-  a05=arg[4]? arg[4][1] : 0;
-  a07=arg[4]? arg[4][0] : 0;
-  a08=arg[4]? arg[4][4] : 0;
-  a16=casadi_sq(a08);
+  a05=arg[5]? arg[5][11] : 0;
+  a06=arg[5]? arg[5][0] : 0;
+  a07=arg[3]? arg[3][5] : 0;
+  a08=arg[0]? arg[0][0] : 0;
+  a09=2.;
+  a08=(a08/a09);
+  a10=sin(a08);
+  a11=arg[1]? arg[1][1] : 0;
+  a11=(a10-a11);
+  a12=(a01*a11);
+  a13=(2.*a10);
+  a08=cos(a08);
+  a14=(a13*a08);
+  a15=arg[1]? arg[1][0] : 0;
+  a15=(a14-a15);
+  a16=(a03*a15);
+  a12=(a12-a16);
+  a16=(a12*a04);
+  a16=(a16-a02);
+  a17=1.;
+  a18=arg[1]? arg[1][5] : 0;
+  a00=(a18-a00);
+  a09=(a00/a09);
+  a19=sin(a09);
+  a20=(2.*a19);
+  a19=(a20*a19);
+  a19=(a17-a19);
+  a13=(a13*a10);
+  a13=(a17-a13);
+  a21=casadi_sq(a13);
+  a22=5.0000000000000000e-01;
+  a22=(a22*a08);
+  a23=casadi_sq(a22);
+  a21=(a21+a23);
+  a23=sqrt(a21);
+  a24=(a19*a23);
+  a16=(a16-a24);
   a16=(a07*a16);
-  a05=(a05-a16);
-  a12=(a12+a05);
-  a05=(a07/a11);
-  a16=(2.*a08);
-  a16=(a05*a16);
-  a17=(a08*a16);
-  a12=(a12+a17);
-  a12=(a15*a12);
-  a17=(a14+a12);
-  a18=(a11/a06);
-  a10=(a10*a18);
-  a10=(a10/a06);
-  a10=(2.*a10);
-  a10=(a10+a07);
-  a10=(a09*a10);
-  a13=(a15*a13);
-  a07=(a10-a13);
-  a06=(a07*a17);
-  a14=(a14-a12);
-  a10=(a10+a13);
-  a13=(a14*a10);
-  a06=(a06-a13);
-  a17=(a17/a06);
-  a13=arg[3]? arg[3][2] : 0;
-  a12=arg[3]? arg[3][3] : 0;
-  a13=(a13/a12);
-  a18=(a13/a12);
-  a18=(2.*a18);
-  a13=(a13/a18);
-  a19=arg[3]? arg[3][0] : 0;
-  a20=(a13*a19);
-  a21=arg[3]? arg[3][5] : 0;
-  a22=arg[0]? arg[0][0] : 0;
-  a22=(a22/a11);
-  a23=sin(a22);
-  a24=arg[1]? arg[1][1] : 0;
-  a24=(a23-a24);
-  a25=(a01*a24);
-  a26=(2.*a23);
-  a22=cos(a22);
-  a27=(a26*a22);
-  a28=arg[1]? arg[1][0] : 0;
-  a28=(a27-a28);
-  a29=(a03*a28);
-  a25=(a25-a29);
-  a29=(a25*a04);
-  a29=(a29-a02);
-  a30=1.;
-  a31=arg[1]? arg[1][5] : 0;
-  a00=(a31-a00);
-  a32=(a00/a11);
-  a33=sin(a32);
-  a34=(2.*a33);
-  a33=(a34*a33);
-  a33=(a30-a33);
-  a26=(a26*a23);
-  a26=(a30-a26);
-  a35=casadi_sq(a26);
-  a36=5.0000000000000000e-01;
-  a36=(a36*a22);
-  a37=casadi_sq(a36);
-  a35=(a35+a37);
-  a37=sqrt(a35);
-  a38=(a33*a37);
-  a29=(a29-a38);
-  a29=(a21*a29);
-  a32=cos(a32);
-  a34=(a34*a32);
-  a32=(a36*a27);
-  a38=2.5000000000000000e-01;
-  a38=(a38*a23);
-  a39=(a26*a38);
-  a32=(a32-a39);
-  a32=(a32/a35);
-  a39=(a32-a04);
-  a40=(a34*a39);
-  a41=(a37*a40);
-  a29=(a29+a41);
-  a41=(2.*a26);
-  a41=(a41*a27);
-  a42=(a22*a38);
-  a41=(a41+a42);
-  a42=(2.*a37);
-  a42=(a41/a42);
-  a43=(a33*a42);
-  a29=(a29+a43);
-  a43=arg[3]? arg[3][8] : 0;
-  a01=(a01*a28);
-  a03=(a03*a24);
+  a09=cos(a09);
+  a20=(a20*a09);
+  a09=(a22*a14);
+  a24=2.5000000000000000e-01;
+  a24=(a24*a10);
+  a25=(a13*a24);
+  a09=(a09-a25);
+  a09=(a09/a21);
+  a25=(a09-a04);
+  a26=(a20*a25);
+  a27=(a23*a26);
+  a16=(a16+a27);
+  a27=(2.*a13);
+  a27=(a27*a14);
+  a28=(a08*a24);
+  a27=(a27+a28);
+  a28=(2.*a23);
+  a28=(a27/a28);
+  a29=(a19*a28);
+  a16=(a16+a29);
+  a29=arg[3]? arg[3][8] : 0;
+  a01=(a01*a15);
+  a03=(a03*a11);
   a01=(a01+a03);
-  a21=(a21*a01);
-  a03=(a37*a33);
-  a21=(a21-a03);
-  a03=(a21-a02);
-  a43=(a43*a03);
-  a29=(a29+a43);
-  a20=(a20*a29);
-  a12=(1./a12);
-  a12=(a12/a18);
-  a18=arg[3]? arg[3][1] : 0;
-  a29=arg[3]? arg[3][4] : 0;
-  a43=casadi_sq(a29);
-  a43=(a19*a43);
-  a18=(a18-a43);
-  a19=(a19/a11);
-  a11=(2.*a29);
-  a11=(a19*a11);
-  a43=(a29*a11);
-  a18=(a18+a43);
-  a18=(a12*a18);
-  a43=arg[3]? arg[3][6] : 0;
-  a24=(a43*a37);
-  a28=atan2(a34,a33);
-  a44=casadi_fabs(a28);
-  a45=1.0000000000000000e-04;
-  a44=(a44<a45);
-  a45=casadi_sq(a28);
-  a46=6.;
-  a45=(a45/a46);
-  a30=(a30-a45);
-  a30=(a44?a30:0);
-  a45=(!a44);
-  a46=(a34/a28);
-  a47=(a45?a46:0);
-  a30=(a30+a47);
-  a47=(a24*a30);
-  a37=(a34*a37);
-  a48=(a01*a04);
-  a37=(a37+a48);
-  a37=(a47*a37);
-  a48=1.6666666666666666e-01;
-  a49=(2.*a28);
-  a39=(a33*a39);
-  a33=(a33*a39);
-  a34=(a34*a40);
-  a33=(a33+a34);
-  a49=(a49*a33);
-  a48=(a48*a49);
-  a48=(-a48);
-  a44=(a44?a48:0);
-  a39=(a39/a28);
-  a46=(a46/a28);
-  a46=(a46*a33);
-  a39=(a39-a46);
-  a45=(a45?a39:0);
-  a44=(a44+a45);
-  a24=(a24*a44);
-  a24=(a25*a24);
-  a37=(a37-a24);
-  a24=arg[3]? arg[3][7] : 0;
-  a33=(a24*a33);
-  a37=(a37+a33);
-  a36=(a36*a26);
-  a33=(a27*a38);
-  a36=(a36-a33);
-  a33=1.2500000000000000e-01;
-  a33=(a33*a22);
-  a26=(a26*a33);
-  a38=(a38*a27);
-  a26=(a26-a38);
-  a36=(a36-a26);
-  a36=(a36/a35);
-  a35=(a32/a35);
-  a35=(a35*a41);
-  a36=(a36+a35);
-  a43=(a43*a42);
-  a30=(a30*a43);
-  a30=(a25*a30);
-  a36=(a36+a30);
-  a37=(a37+a36);
-  a36=arg[3]? arg[3][9] : 0;
-  a47=(a47*a25);
-  a47=(a32-a47);
-  a24=(a24*a28);
-  a47=(a47+a24);
-  a24=(a47-a04);
-  a36=(a36*a24);
-  a37=(a37+a36);
-  a18=(a18*a37);
-  a37=(a20-a18);
-  a29=(-a29);
-  a29=(2.*a29);
-  a19=(a19*a29);
-  a19=(a19*a04);
+  a07=(a07*a01);
+  a03=(a23*a19);
+  a07=(a07-a03);
+  a03=(a07-a02);
+  a29=(a29*a03);
+  a16=(a16+a29);
+  a06=(a06*a16);
+  a16=arg[5]? arg[5][1] : 0;
+  a29=arg[3]? arg[3][6] : 0;
+  a11=(a29*a23);
+  a15=atan2(a20,a19);
+  a30=casadi_fabs(a15);
+  a31=1.0000000000000000e-04;
+  a30=(a30<a31);
+  a31=casadi_sq(a15);
+  a32=6.;
+  a31=(a31/a32);
+  a17=(a17-a31);
+  a17=(a30?a17:0);
+  a31=(!a30);
+  a32=(a20/a15);
+  a33=(a31?a32:0);
+  a17=(a17+a33);
+  a33=(a11*a17);
+  a23=(a20*a23);
+  a34=(a01*a04);
+  a23=(a23+a34);
+  a23=(a33*a23);
+  a34=1.6666666666666666e-01;
+  a35=(2.*a15);
+  a25=(a19*a25);
+  a19=(a19*a25);
+  a20=(a20*a26);
+  a19=(a19+a20);
+  a35=(a35*a19);
+  a34=(a34*a35);
+  a34=(-a34);
+  a30=(a30?a34:0);
+  a25=(a25/a15);
+  a32=(a32/a15);
+  a32=(a32*a19);
+  a25=(a25-a32);
+  a31=(a31?a25:0);
+  a30=(a30+a31);
+  a11=(a11*a30);
+  a11=(a12*a11);
+  a23=(a23-a11);
+  a11=arg[3]? arg[3][7] : 0;
+  a19=(a11*a19);
+  a23=(a23+a19);
+  a22=(a22*a13);
+  a19=(a14*a24);
+  a22=(a22-a19);
+  a19=1.2500000000000000e-01;
+  a19=(a19*a08);
   a13=(a13*a19);
-  a13=(a13*a04);
-  a11=(a11*a04);
-  a12=(a12*a11);
-  a12=(a12*a02);
-  a11=(a13-a12);
-  a37=(a37+a11);
-  a11=arg[4]? arg[4][6] : 0;
-  a19=(-a11);
-  a37=casadi_fmax(a37,a19);
-  a37=casadi_fmin(a37,a11);
-  a08=(-a08);
-  a08=(2.*a08);
-  a05=(a05*a08);
-  a05=(a05*a04);
-  a09=(a09*a05);
-  a09=(a09*a04);
-  a16=(a16*a04);
-  a15=(a15*a16);
+  a24=(a24*a14);
+  a13=(a13-a24);
+  a22=(a22-a13);
+  a22=(a22/a21);
+  a21=(a09/a21);
+  a21=(a21*a27);
+  a22=(a22+a21);
+  a29=(a29*a28);
+  a17=(a17*a29);
+  a17=(a12*a17);
+  a22=(a22+a17);
+  a23=(a23+a22);
+  a22=arg[3]? arg[3][9] : 0;
+  a33=(a33*a12);
+  a33=(a09-a33);
+  a11=(a11*a15);
+  a33=(a33+a11);
+  a11=(a33-a04);
+  a22=(a22*a11);
+  a23=(a23+a22);
+  a16=(a16*a23);
+  a23=(a06-a16);
+  a22=arg[5]? arg[5][3] : 0;
+  a15=arg[5]? arg[5][2] : 0;
+  a15=(a15*a04);
+  a22=(a22*a15);
+  a22=(a22*a04);
+  a15=arg[5]? arg[5][5] : 0;
+  a17=arg[5]? arg[5][4] : 0;
+  a17=(a17*a04);
+  a15=(a15*a17);
   a15=(a15*a02);
-  a02=(a09-a15);
-  a02=(a37-a02);
-  a16=arg[2]? arg[2][0] : 0;
-  a02=(a02-a16);
-  a17=(a17*a02);
-  a14=(a14/a06);
-  a20=(a20+a18);
-  a12=(a12+a13);
-  a20=(a20+a12);
-  a12=arg[4]? arg[4][7] : 0;
-  a13=(-a12);
-  a20=casadi_fmax(a20,a13);
-  a20=casadi_fmin(a20,a12);
-  a15=(a15+a09);
-  a15=(a20-a15);
-  a09=arg[2]? arg[2][1] : 0;
-  a15=(a15-a09);
-  a14=(a14*a15);
-  a17=(a17-a14);
-  if (res[0]!=0) res[0][3]=a17;
-  a07=(a07/a06);
-  a07=(a07*a15);
-  a10=(a10/a06);
-  a10=(a10*a02);
-  a07=(a07-a10);
-  if (res[0]!=0) res[0][4]=a07;
-  if (res[0]!=0) res[0][5]=a32;
-  if (res[1]!=0) res[1][0]=a37;
-  if (res[1]!=0) res[1][1]=a20;
+  a17=(a22-a15);
+  a23=(a23+a17);
+  a17=arg[5]? arg[5][6] : 0;
+  a23=casadi_fmax(a23,a17);
+  a17=arg[4]? arg[4][6] : 0;
+  a23=casadi_fmin(a23,a17);
+  a17=arg[5]? arg[5][8] : 0;
+  a29=arg[5]? arg[5][7] : 0;
+  a29=(a29*a04);
+  a17=(a17*a29);
+  a17=(a17*a04);
+  a29=arg[5]? arg[5][10] : 0;
+  a28=arg[5]? arg[5][9] : 0;
+  a28=(a28*a04);
+  a29=(a29*a28);
+  a29=(a29*a02);
+  a02=(a17-a29);
+  a02=(a23-a02);
+  a28=arg[2]? arg[2][0] : 0;
+  a02=(a02-a28);
+  a05=(a05*a02);
+  a28=arg[5]? arg[5][13] : 0;
+  a06=(a06+a16);
+  a15=(a15+a22);
+  a06=(a06+a15);
+  a15=arg[5]? arg[5][12] : 0;
+  a06=casadi_fmax(a06,a15);
+  a15=arg[4]? arg[4][7] : 0;
+  a06=casadi_fmin(a06,a15);
+  a29=(a29+a17);
+  a29=(a06-a29);
+  a17=arg[2]? arg[2][1] : 0;
+  a29=(a29-a17);
+  a28=(a28*a29);
+  a05=(a05-a28);
+  if (res[0]!=0) res[0][3]=a05;
+  a05=arg[5]? arg[5][14] : 0;
+  a05=(a05*a29);
+  a29=arg[5]? arg[5][15] : 0;
+  a29=(a29*a02);
+  a05=(a05-a29);
+  if (res[0]!=0) res[0][4]=a05;
+  if (res[0]!=0) res[0][5]=a09;
+  if (res[1]!=0) res[1][0]=a23;
+  if (res[1]!=0) res[1][1]=a06;
   if (res[1]!=0) res[1][2]=a01;
-  if (res[1]!=0) res[1][3]=a25;
+  if (res[1]!=0) res[1][3]=a12;
   if (res[1]!=0) res[1][4]=a00;
-  if (res[1]!=0) res[1][5]=a21;
-  if (res[1]!=0) res[1][6]=a47;
+  if (res[1]!=0) res[1][5]=a07;
+  if (res[1]!=0) res[1][6]=a33;
   if (res[1]!=0) res[1][7]=a03;
-  if (res[1]!=0) res[1][8]=a24;
-  if (res[1]!=0) res[1][9]=a27;
-  if (res[1]!=0) res[1][10]=a23;
-  if (res[1]!=0) res[1][11]=a31;
+  if (res[1]!=0) res[1][8]=a11;
+  if (res[1]!=0) res[1][9]=a14;
+  if (res[1]!=0) res[1][10]=a10;
+  if (res[1]!=0) res[1][11]=a18;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_deluca_ct(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f8(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_deluca_ct_checkout(void) {
@@ -2069,7 +2370,7 @@ CASADI_SYMBOL_EXPORT void dcl_sys_figure_eight_reverse_deluca_ct_incref(void) {
 CASADI_SYMBOL_EXPORT void dcl_sys_figure_eight_reverse_deluca_ct_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_reverse_deluca_ct_n_in(void) { return 5;}
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_reverse_deluca_ct_n_in(void) { return 6;}
 
 CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_reverse_deluca_ct_n_out(void) { return 2;}
 
@@ -2087,6 +2388,7 @@ CASADI_SYMBOL_EXPORT const char* dcl_sys_figure_eight_reverse_deluca_ct_name_in(
     case 2: return "tau_d";
     case 3: return "p";
     case 4: return "p_plant";
+    case 5: return "c";
     default: return 0;
   }
 }
@@ -2106,6 +2408,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_reverse_deluca_ct_sp
     case 2: return casadi_s1;
     case 3: return casadi_s4;
     case 4: return casadi_s7;
+    case 5: return casadi_s8;
     default: return 0;
   }
 }
@@ -2113,14 +2416,14 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_reverse_deluca_ct_sp
 CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_reverse_deluca_ct_sparsity_out(casadi_int i) {
   switch (i) {
     case 0: return casadi_s6;
-    case 1: return casadi_s8;
+    case 1: return casadi_s9;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_deluca_ct_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5;
+  if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -2129,8 +2432,194 @@ CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_deluca_ct_work(casadi_int 
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_deluca_ct_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 6*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_const_figure_eight_reverse_deluca_ct:(p[10],p_plant[8])->(c[16]) */
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12;
+  a00=arg[0]? arg[0][2] : 0;
+  a01=arg[0]? arg[0][3] : 0;
+  a00=(a00/a01);
+  a02=(a00/a01);
+  a02=(2.*a02);
+  a00=(a00/a02);
+  a03=arg[0]? arg[0][0] : 0;
+  a04=(a00*a03);
+  if (res[0]!=0) res[0][0]=a04;
+  a01=(1./a01);
+  a01=(a01/a02);
+  a02=arg[0]? arg[0][1] : 0;
+  a04=arg[0]? arg[0][4] : 0;
+  a05=casadi_sq(a04);
+  a05=(a03*a05);
+  a02=(a02-a05);
+  a05=2.;
+  a03=(a03/a05);
+  a06=(2.*a04);
+  a06=(a03*a06);
+  a07=(a04*a06);
+  a02=(a02+a07);
+  a02=(a01*a02);
+  if (res[0]!=0) res[0][1]=a02;
+  a04=(-a04);
+  a04=(2.*a04);
+  a03=(a03*a04);
+  if (res[0]!=0) res[0][2]=a03;
+  if (res[0]!=0) res[0][3]=a00;
+  if (res[0]!=0) res[0][4]=a06;
+  if (res[0]!=0) res[0][5]=a01;
+  a01=arg[1]? arg[1][6] : 0;
+  a01=(-a01);
+  if (res[0]!=0) res[0][6]=a01;
+  a01=arg[1]? arg[1][0] : 0;
+  a06=(a01/a05);
+  a00=arg[1]? arg[1][4] : 0;
+  a03=(-a00);
+  a03=(2.*a03);
+  a03=(a06*a03);
+  if (res[0]!=0) res[0][7]=a03;
+  a03=arg[1]? arg[1][2] : 0;
+  a04=arg[1]? arg[1][3] : 0;
+  a02=(a03/a04);
+  a07=(a02/a04);
+  a07=(2.*a07);
+  a08=(a02/a07);
+  if (res[0]!=0) res[0][8]=a08;
+  a09=(2.*a00);
+  a06=(a06*a09);
+  if (res[0]!=0) res[0][9]=a06;
+  a09=(1./a04);
+  a09=(a09/a07);
+  if (res[0]!=0) res[0][10]=a09;
+  a07=arg[1]? arg[1][5] : 0;
+  a07=(a07/a05);
+  a10=(2.*a02);
+  a10=(a07*a10);
+  a10=(a10/a04);
+  a02=(-a02);
+  a02=(2.*a02);
+  a02=(a07*a02);
+  a02=(a02/a04);
+  a11=(a10+a02);
+  a12=(a08*a11);
+  a10=(a03*a10);
+  a03=(a03*a02);
+  a10=(a10-a03);
+  a03=arg[1]? arg[1][1] : 0;
+  a02=casadi_sq(a00);
+  a02=(a01*a02);
+  a03=(a03-a02);
+  a10=(a10+a03);
+  a00=(a00*a06);
+  a10=(a10+a00);
+  a10=(a09*a10);
+  a00=(a12+a10);
+  a05=(a05/a04);
+  a07=(a07*a05);
+  a07=(a07/a04);
+  a07=(2.*a07);
+  a07=(a07+a01);
+  a08=(a08*a07);
+  a09=(a09*a11);
+  a11=(a08-a09);
+  a07=(a11*a00);
+  a12=(a12-a10);
+  a08=(a08+a09);
+  a09=(a12*a08);
+  a07=(a07-a09);
+  a00=(a00/a07);
+  if (res[0]!=0) res[0][11]=a00;
+  a00=arg[1]? arg[1][7] : 0;
+  a00=(-a00);
+  if (res[0]!=0) res[0][12]=a00;
+  a12=(a12/a07);
+  if (res[0]!=0) res[0][13]=a12;
+  a11=(a11/a07);
+  if (res[0]!=0) res[0][14]=a11;
+  a08=(a08/a07);
+  if (res[0]!=0) res[0][15]=a08;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_reverse_deluca_ct(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f9(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_reverse_deluca_ct_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_reverse_deluca_ct_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_reverse_deluca_ct_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_reverse_deluca_ct_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_figure_eight_reverse_deluca_ct_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_figure_eight_reverse_deluca_ct_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_const_figure_eight_reverse_deluca_ct_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_figure_eight_reverse_deluca_ct_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "p";
+    case 1: return "p_plant";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_figure_eight_reverse_deluca_ct_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "c";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_figure_eight_reverse_deluca_ct_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s4;
+    case 1: return casadi_s7;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_figure_eight_reverse_deluca_ct_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s8;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_reverse_deluca_ct_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_reverse_deluca_ct_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;

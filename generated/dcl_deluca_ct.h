@@ -67,10 +67,28 @@ const casadi_int* dcl_sys_figure_eight_deluca_ct_sparsity_in(casadi_int i);
 const casadi_int* dcl_sys_figure_eight_deluca_ct_sparsity_out(casadi_int i);
 int dcl_sys_figure_eight_deluca_ct_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int dcl_sys_figure_eight_deluca_ct_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define dcl_sys_figure_eight_deluca_ct_SZ_ARG 5
+#define dcl_sys_figure_eight_deluca_ct_SZ_ARG 6
 #define dcl_sys_figure_eight_deluca_ct_SZ_RES 2
 #define dcl_sys_figure_eight_deluca_ct_SZ_IW 0
 #define dcl_sys_figure_eight_deluca_ct_SZ_W 0
+int dcl_const_figure_eight_deluca_ct(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int dcl_const_figure_eight_deluca_ct_checkout(void);
+void dcl_const_figure_eight_deluca_ct_release(int mem);
+void dcl_const_figure_eight_deluca_ct_incref(void);
+void dcl_const_figure_eight_deluca_ct_decref(void);
+casadi_int dcl_const_figure_eight_deluca_ct_n_in(void);
+casadi_int dcl_const_figure_eight_deluca_ct_n_out(void);
+casadi_real dcl_const_figure_eight_deluca_ct_default_in(casadi_int i);
+const char* dcl_const_figure_eight_deluca_ct_name_in(casadi_int i);
+const char* dcl_const_figure_eight_deluca_ct_name_out(casadi_int i);
+const casadi_int* dcl_const_figure_eight_deluca_ct_sparsity_in(casadi_int i);
+const casadi_int* dcl_const_figure_eight_deluca_ct_sparsity_out(casadi_int i);
+int dcl_const_figure_eight_deluca_ct_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int dcl_const_figure_eight_deluca_ct_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define dcl_const_figure_eight_deluca_ct_SZ_ARG 2
+#define dcl_const_figure_eight_deluca_ct_SZ_RES 1
+#define dcl_const_figure_eight_deluca_ct_SZ_IW 0
+#define dcl_const_figure_eight_deluca_ct_SZ_W 0
 int dcl_sys_circle_deluca_ct(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int dcl_sys_circle_deluca_ct_checkout(void);
 void dcl_sys_circle_deluca_ct_release(int mem);
@@ -85,10 +103,28 @@ const casadi_int* dcl_sys_circle_deluca_ct_sparsity_in(casadi_int i);
 const casadi_int* dcl_sys_circle_deluca_ct_sparsity_out(casadi_int i);
 int dcl_sys_circle_deluca_ct_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int dcl_sys_circle_deluca_ct_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define dcl_sys_circle_deluca_ct_SZ_ARG 5
+#define dcl_sys_circle_deluca_ct_SZ_ARG 6
 #define dcl_sys_circle_deluca_ct_SZ_RES 2
 #define dcl_sys_circle_deluca_ct_SZ_IW 0
 #define dcl_sys_circle_deluca_ct_SZ_W 0
+int dcl_const_circle_deluca_ct(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int dcl_const_circle_deluca_ct_checkout(void);
+void dcl_const_circle_deluca_ct_release(int mem);
+void dcl_const_circle_deluca_ct_incref(void);
+void dcl_const_circle_deluca_ct_decref(void);
+casadi_int dcl_const_circle_deluca_ct_n_in(void);
+casadi_int dcl_const_circle_deluca_ct_n_out(void);
+casadi_real dcl_const_circle_deluca_ct_default_in(casadi_int i);
+const char* dcl_const_circle_deluca_ct_name_in(casadi_int i);
+const char* dcl_const_circle_deluca_ct_name_out(casadi_int i);
+const casadi_int* dcl_const_circle_deluca_ct_sparsity_in(casadi_int i);
+const casadi_int* dcl_const_circle_deluca_ct_sparsity_out(casadi_int i);
+int dcl_const_circle_deluca_ct_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int dcl_const_circle_deluca_ct_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define dcl_const_circle_deluca_ct_SZ_ARG 2
+#define dcl_const_circle_deluca_ct_SZ_RES 1
+#define dcl_const_circle_deluca_ct_SZ_IW 0
+#define dcl_const_circle_deluca_ct_SZ_W 0
 int dcl_sys_figure_eight_slow_deluca_ct(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int dcl_sys_figure_eight_slow_deluca_ct_checkout(void);
 void dcl_sys_figure_eight_slow_deluca_ct_release(int mem);
@@ -103,10 +139,28 @@ const casadi_int* dcl_sys_figure_eight_slow_deluca_ct_sparsity_in(casadi_int i);
 const casadi_int* dcl_sys_figure_eight_slow_deluca_ct_sparsity_out(casadi_int i);
 int dcl_sys_figure_eight_slow_deluca_ct_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int dcl_sys_figure_eight_slow_deluca_ct_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define dcl_sys_figure_eight_slow_deluca_ct_SZ_ARG 5
+#define dcl_sys_figure_eight_slow_deluca_ct_SZ_ARG 6
 #define dcl_sys_figure_eight_slow_deluca_ct_SZ_RES 2
 #define dcl_sys_figure_eight_slow_deluca_ct_SZ_IW 0
 #define dcl_sys_figure_eight_slow_deluca_ct_SZ_W 0
+int dcl_const_figure_eight_slow_deluca_ct(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int dcl_const_figure_eight_slow_deluca_ct_checkout(void);
+void dcl_const_figure_eight_slow_deluca_ct_release(int mem);
+void dcl_const_figure_eight_slow_deluca_ct_incref(void);
+void dcl_const_figure_eight_slow_deluca_ct_decref(void);
+casadi_int dcl_const_figure_eight_slow_deluca_ct_n_in(void);
+casadi_int dcl_const_figure_eight_slow_deluca_ct_n_out(void);
+casadi_real dcl_const_figure_eight_slow_deluca_ct_default_in(casadi_int i);
+const char* dcl_const_figure_eight_slow_deluca_ct_name_in(casadi_int i);
+const char* dcl_const_figure_eight_slow_deluca_ct_name_out(casadi_int i);
+const casadi_int* dcl_const_figure_eight_slow_deluca_ct_sparsity_in(casadi_int i);
+const casadi_int* dcl_const_figure_eight_slow_deluca_ct_sparsity_out(casadi_int i);
+int dcl_const_figure_eight_slow_deluca_ct_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int dcl_const_figure_eight_slow_deluca_ct_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define dcl_const_figure_eight_slow_deluca_ct_SZ_ARG 2
+#define dcl_const_figure_eight_slow_deluca_ct_SZ_RES 1
+#define dcl_const_figure_eight_slow_deluca_ct_SZ_IW 0
+#define dcl_const_figure_eight_slow_deluca_ct_SZ_W 0
 int dcl_sys_figure_eight_reverse_deluca_ct(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int dcl_sys_figure_eight_reverse_deluca_ct_checkout(void);
 void dcl_sys_figure_eight_reverse_deluca_ct_release(int mem);
@@ -121,10 +175,28 @@ const casadi_int* dcl_sys_figure_eight_reverse_deluca_ct_sparsity_in(casadi_int 
 const casadi_int* dcl_sys_figure_eight_reverse_deluca_ct_sparsity_out(casadi_int i);
 int dcl_sys_figure_eight_reverse_deluca_ct_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int dcl_sys_figure_eight_reverse_deluca_ct_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define dcl_sys_figure_eight_reverse_deluca_ct_SZ_ARG 5
+#define dcl_sys_figure_eight_reverse_deluca_ct_SZ_ARG 6
 #define dcl_sys_figure_eight_reverse_deluca_ct_SZ_RES 2
 #define dcl_sys_figure_eight_reverse_deluca_ct_SZ_IW 0
 #define dcl_sys_figure_eight_reverse_deluca_ct_SZ_W 0
+int dcl_const_figure_eight_reverse_deluca_ct(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int dcl_const_figure_eight_reverse_deluca_ct_checkout(void);
+void dcl_const_figure_eight_reverse_deluca_ct_release(int mem);
+void dcl_const_figure_eight_reverse_deluca_ct_incref(void);
+void dcl_const_figure_eight_reverse_deluca_ct_decref(void);
+casadi_int dcl_const_figure_eight_reverse_deluca_ct_n_in(void);
+casadi_int dcl_const_figure_eight_reverse_deluca_ct_n_out(void);
+casadi_real dcl_const_figure_eight_reverse_deluca_ct_default_in(casadi_int i);
+const char* dcl_const_figure_eight_reverse_deluca_ct_name_in(casadi_int i);
+const char* dcl_const_figure_eight_reverse_deluca_ct_name_out(casadi_int i);
+const casadi_int* dcl_const_figure_eight_reverse_deluca_ct_sparsity_in(casadi_int i);
+const casadi_int* dcl_const_figure_eight_reverse_deluca_ct_sparsity_out(casadi_int i);
+int dcl_const_figure_eight_reverse_deluca_ct_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int dcl_const_figure_eight_reverse_deluca_ct_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define dcl_const_figure_eight_reverse_deluca_ct_SZ_ARG 2
+#define dcl_const_figure_eight_reverse_deluca_ct_SZ_RES 1
+#define dcl_const_figure_eight_reverse_deluca_ct_SZ_IW 0
+#define dcl_const_figure_eight_reverse_deluca_ct_SZ_W 0
 void dcl_deluca_ct_casadi_version(int* major, int* minor, int* patch);
 int dcl_deluca_ct_casadi_int_size(void);
 int dcl_deluca_ct_casadi_real_size(void);

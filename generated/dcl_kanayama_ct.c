@@ -35,6 +35,10 @@ extern "C" {
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_f5 CASADI_PREFIX(f5)
+#define casadi_f6 CASADI_PREFIX(f6)
+#define casadi_f7 CASADI_PREFIX(f7)
+#define casadi_f8 CASADI_PREFIX(f8)
+#define casadi_f9 CASADI_PREFIX(f9)
 #define casadi_fmax CASADI_PREFIX(fmax)
 #define casadi_fmin CASADI_PREFIX(fmin)
 #define casadi_s0 CASADI_PREFIX(s0)
@@ -46,6 +50,7 @@ extern "C" {
 #define casadi_s6 CASADI_PREFIX(s6)
 #define casadi_s7 CASADI_PREFIX(s7)
 #define casadi_s8 CASADI_PREFIX(s8)
+#define casadi_s9 CASADI_PREFIX(s9)
 #define casadi_sq CASADI_PREFIX(sq)
 
 /* Symbol visibility in DLLs */
@@ -103,7 +108,8 @@ static const casadi_int casadi_s4[3] = {10, 1, 1};
 static const casadi_int casadi_s5[3] = {1, 1, 1};
 static const casadi_int casadi_s6[3] = {6, 1, 1};
 static const casadi_int casadi_s7[3] = {8, 1, 1};
-static const casadi_int casadi_s8[3] = {12, 1, 1};
+static const casadi_int casadi_s8[3] = {16, 1, 1};
+static const casadi_int casadi_s9[3] = {12, 1, 1};
 
 /* dcl_controller_kanayama_ct:(q[3],nu[2],ref[9],xc[0],p[10])->(tau[2],xc_dot[0],q_e[3],nu_c[2],e_nu[2]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -545,13 +551,12 @@ CASADI_SYMBOL_EXPORT int dcl_controller_step_kanayama_ct_work_bytes(casadi_int *
   return 0;
 }
 
-/* dcl_sys_figure_eight_kanayama_ct:(t,X[6],tau_d[2],p[10],p_plant[8])->(X_dot[6],y[12]) */
+/* dcl_sys_figure_eight_kanayama_ct:(t,X[6],tau_d[2],p[10],p_plant[8],c[16])->(X_dot[6],y[12]) */
 static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
-  casadi_real a36, a37, a38, a39, a40, a41, a42;
+  casadi_real a24, a25, a26, a27, a28;
   a00=arg[1]? arg[1][2] : 0;
   a01=cos(a00);
   a02=arg[1]? arg[1][3] : 0;
@@ -562,244 +567,178 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][1]=a04;
   a04=arg[1]? arg[1][4] : 0;
   if (res[0]!=0) res[0][2]=a04;
-  a05=arg[4]? arg[4][2] : 0;
-  a06=arg[4]? arg[4][3] : 0;
-  a07=(a05/a06);
-  a08=(a07/a06);
-  a08=(2.*a08);
-  a09=(a07/a08);
-  a10=arg[4]? arg[4][5] : 0;
-  a11=2.;
-  a10=(a10/a11);
-  a12=(2.*a07);
-  a12=(a10*a12);
-  a12=(a12/a06);
-  a07=(-a07);
-  a07=(2.*a07);
-  a07=(a10*a07);
-  a07=(a07/a06);
-  a13=(a12+a07);
-  a14=(a09*a13);
-  a15=(1./a06);
-  a15=(a15/a08);
-  a12=(a05*a12);
-  a05=(a05*a07);
-  a12=(a12-a05);
-  a05=arg[4]? arg[4][1] : 0;
-  a07=arg[4]? arg[4][0] : 0;
-  a08=arg[4]? arg[4][4] : 0;
-  a16=casadi_sq(a08);
+  a05=arg[5]? arg[5][11] : 0;
+  a06=arg[5]? arg[5][0] : 0;
+  a07=arg[3]? arg[3][5] : 0;
+  a08=arg[0]? arg[0][0] : 0;
+  a09=2.;
+  a08=(a08/a09);
+  a10=sin(a08);
+  a11=arg[1]? arg[1][1] : 0;
+  a11=(a10-a11);
+  a12=(a01*a11);
+  a13=(2.*a10);
+  a08=cos(a08);
+  a14=(a13*a08);
+  a15=arg[1]? arg[1][0] : 0;
+  a15=(a14-a15);
+  a16=(a03*a15);
+  a12=(a12-a16);
+  a16=(a12*a04);
+  a16=(a16-a02);
+  a17=1.;
+  a18=arg[1]? arg[1][5] : 0;
+  a00=(a18-a00);
+  a09=(a00/a09);
+  a19=sin(a09);
+  a20=(2.*a19);
+  a19=(a20*a19);
+  a19=(a17-a19);
+  a13=(a13*a10);
+  a17=(a17-a13);
+  a13=casadi_sq(a17);
+  a21=5.0000000000000000e-01;
+  a21=(a21*a08);
+  a22=casadi_sq(a21);
+  a13=(a13+a22);
+  a22=sqrt(a13);
+  a23=(a19*a22);
+  a16=(a16+a23);
   a16=(a07*a16);
-  a05=(a05-a16);
-  a12=(a12+a05);
-  a05=(a07/a11);
-  a16=(2.*a08);
-  a16=(a05*a16);
-  a17=(a08*a16);
-  a12=(a12+a17);
-  a12=(a15*a12);
-  a17=(a14+a12);
-  a18=(a11/a06);
-  a10=(a10*a18);
-  a10=(a10/a06);
-  a10=(2.*a10);
-  a10=(a10+a07);
-  a10=(a09*a10);
-  a13=(a15*a13);
-  a07=(a10-a13);
-  a06=(a07*a17);
-  a14=(a14-a12);
-  a10=(a10+a13);
-  a13=(a14*a10);
-  a06=(a06-a13);
-  a17=(a17/a06);
-  a13=arg[3]? arg[3][2] : 0;
-  a12=arg[3]? arg[3][3] : 0;
-  a13=(a13/a12);
-  a18=(a13/a12);
-  a18=(2.*a18);
-  a13=(a13/a18);
-  a19=arg[3]? arg[3][0] : 0;
-  a20=(a13*a19);
-  a21=arg[3]? arg[3][5] : 0;
-  a22=arg[0]? arg[0][0] : 0;
-  a22=(a22/a11);
-  a23=sin(a22);
-  a24=arg[1]? arg[1][1] : 0;
-  a24=(a23-a24);
-  a25=(a01*a24);
-  a26=(2.*a23);
-  a22=cos(a22);
-  a27=(a26*a22);
-  a28=arg[1]? arg[1][0] : 0;
-  a28=(a27-a28);
-  a29=(a03*a28);
-  a25=(a25-a29);
-  a29=(a25*a04);
-  a29=(a29-a02);
-  a30=1.;
-  a31=arg[1]? arg[1][5] : 0;
-  a00=(a31-a00);
-  a32=(a00/a11);
-  a33=sin(a32);
-  a34=(2.*a33);
-  a33=(a34*a33);
-  a33=(a30-a33);
-  a26=(a26*a23);
-  a30=(a30-a26);
-  a26=casadi_sq(a30);
-  a35=5.0000000000000000e-01;
-  a35=(a35*a22);
-  a36=casadi_sq(a35);
-  a26=(a26+a36);
-  a36=sqrt(a26);
-  a37=(a33*a36);
-  a29=(a29+a37);
-  a29=(a21*a29);
-  a32=cos(a32);
-  a34=(a34*a32);
-  a32=(a35*a27);
-  a37=2.5000000000000000e-01;
-  a37=(a37*a23);
-  a38=(a30*a37);
-  a32=(a32-a38);
-  a32=(a32/a26);
-  a38=(a32-a04);
-  a39=(a34*a38);
-  a39=(a36*a39);
-  a29=(a29-a39);
-  a39=(2.*a30);
-  a39=(a39*a27);
-  a40=(a22*a37);
-  a39=(a39+a40);
-  a40=(2.*a36);
-  a40=(a39/a40);
-  a41=(a33*a40);
-  a29=(a29-a41);
-  a41=arg[3]? arg[3][8] : 0;
-  a42=(a36*a33);
-  a01=(a01*a28);
-  a03=(a03*a24);
+  a09=cos(a09);
+  a20=(a20*a09);
+  a09=(a21*a14);
+  a23=2.5000000000000000e-01;
+  a23=(a23*a10);
+  a24=(a17*a23);
+  a09=(a09-a24);
+  a09=(a09/a13);
+  a24=(a09-a04);
+  a25=(a20*a24);
+  a25=(a22*a25);
+  a16=(a16-a25);
+  a25=(2.*a17);
+  a25=(a25*a14);
+  a26=(a08*a23);
+  a25=(a25+a26);
+  a26=(2.*a22);
+  a26=(a25/a26);
+  a27=(a19*a26);
+  a16=(a16-a27);
+  a27=arg[3]? arg[3][8] : 0;
+  a28=(a22*a19);
+  a01=(a01*a15);
+  a03=(a03*a11);
   a01=(a01+a03);
-  a21=(a21*a01);
-  a42=(a42+a21);
-  a21=(a42-a02);
-  a41=(a41*a21);
-  a29=(a29+a41);
-  a20=(a20*a29);
-  a12=(1./a12);
-  a12=(a12/a18);
-  a18=arg[3]? arg[3][1] : 0;
-  a29=arg[3]? arg[3][4] : 0;
-  a41=casadi_sq(a29);
-  a41=(a19*a41);
-  a18=(a18-a41);
-  a19=(a19/a11);
-  a11=(2.*a29);
-  a11=(a19*a11);
-  a41=(a29*a11);
-  a18=(a18+a41);
-  a18=(a12*a18);
-  a41=arg[3]? arg[3][6] : 0;
-  a03=(a34*a36);
-  a24=(a01*a04);
-  a03=(a03-a24);
-  a03=(a41*a03);
-  a24=arg[3]? arg[3][7] : 0;
-  a33=(a33*a38);
-  a33=(a24*a33);
-  a03=(a03+a33);
-  a03=(a36*a03);
-  a35=(a35*a30);
-  a33=(a27*a37);
-  a35=(a35-a33);
-  a33=1.2500000000000000e-01;
-  a33=(a33*a22);
-  a30=(a30*a33);
-  a37=(a37*a27);
-  a30=(a30-a37);
-  a35=(a35-a30);
-  a35=(a35/a26);
-  a26=(a32/a26);
-  a26=(a26*a39);
-  a35=(a35+a26);
-  a41=(a41*a25);
-  a24=(a24*a34);
-  a41=(a41+a24);
-  a40=(a41*a40);
-  a35=(a35-a40);
-  a03=(a03+a35);
-  a35=arg[3]? arg[3][9] : 0;
-  a36=(a36*a41);
-  a36=(a32+a36);
-  a41=(a36-a04);
-  a35=(a35*a41);
-  a03=(a03+a35);
-  a18=(a18*a03);
-  a03=(a20-a18);
-  a29=(-a29);
-  a29=(2.*a29);
-  a19=(a19*a29);
-  a19=(a19*a04);
-  a13=(a13*a19);
-  a13=(a13*a04);
+  a07=(a07*a01);
+  a28=(a28+a07);
+  a07=(a28-a02);
+  a27=(a27*a07);
+  a16=(a16+a27);
+  a06=(a06*a16);
+  a16=arg[5]? arg[5][1] : 0;
+  a27=arg[3]? arg[3][6] : 0;
+  a03=(a20*a22);
+  a11=(a01*a04);
+  a03=(a03-a11);
+  a03=(a27*a03);
+  a11=arg[3]? arg[3][7] : 0;
+  a19=(a19*a24);
+  a19=(a11*a19);
+  a03=(a03+a19);
+  a03=(a22*a03);
+  a21=(a21*a17);
+  a19=(a14*a23);
+  a21=(a21-a19);
+  a19=1.2500000000000000e-01;
+  a19=(a19*a08);
+  a17=(a17*a19);
+  a23=(a23*a14);
+  a17=(a17-a23);
+  a21=(a21-a17);
+  a21=(a21/a13);
+  a13=(a09/a13);
+  a13=(a13*a25);
+  a21=(a21+a13);
+  a27=(a27*a12);
+  a11=(a11*a20);
+  a27=(a27+a11);
+  a26=(a27*a26);
+  a21=(a21-a26);
+  a03=(a03+a21);
+  a21=arg[3]? arg[3][9] : 0;
+  a22=(a22*a27);
+  a22=(a09+a22);
+  a27=(a22-a04);
+  a21=(a21*a27);
+  a03=(a03+a21);
+  a16=(a16*a03);
+  a03=(a06-a16);
+  a21=arg[5]? arg[5][3] : 0;
+  a26=arg[5]? arg[5][2] : 0;
+  a26=(a26*a04);
+  a21=(a21*a26);
+  a21=(a21*a04);
+  a26=arg[5]? arg[5][5] : 0;
+  a11=arg[5]? arg[5][4] : 0;
   a11=(a11*a04);
-  a12=(a12*a11);
-  a12=(a12*a02);
-  a11=(a13-a12);
+  a26=(a26*a11);
+  a26=(a26*a02);
+  a11=(a21-a26);
   a03=(a03+a11);
+  a11=arg[5]? arg[5][6] : 0;
+  a03=casadi_fmax(a03,a11);
   a11=arg[4]? arg[4][6] : 0;
-  a19=(-a11);
-  a03=casadi_fmax(a03,a19);
   a03=casadi_fmin(a03,a11);
-  a08=(-a08);
-  a08=(2.*a08);
-  a05=(a05*a08);
-  a05=(a05*a04);
-  a09=(a09*a05);
-  a09=(a09*a04);
-  a16=(a16*a04);
-  a15=(a15*a16);
-  a15=(a15*a02);
-  a02=(a09-a15);
+  a11=arg[5]? arg[5][8] : 0;
+  a20=arg[5]? arg[5][7] : 0;
+  a20=(a20*a04);
+  a11=(a11*a20);
+  a11=(a11*a04);
+  a20=arg[5]? arg[5][10] : 0;
+  a13=arg[5]? arg[5][9] : 0;
+  a13=(a13*a04);
+  a20=(a20*a13);
+  a20=(a20*a02);
+  a02=(a11-a20);
   a02=(a03-a02);
-  a16=arg[2]? arg[2][0] : 0;
-  a02=(a02-a16);
-  a17=(a17*a02);
-  a14=(a14/a06);
-  a20=(a20+a18);
-  a12=(a12+a13);
-  a20=(a20+a12);
-  a12=arg[4]? arg[4][7] : 0;
-  a13=(-a12);
-  a20=casadi_fmax(a20,a13);
-  a20=casadi_fmin(a20,a12);
-  a15=(a15+a09);
-  a15=(a20-a15);
-  a09=arg[2]? arg[2][1] : 0;
-  a15=(a15-a09);
-  a14=(a14*a15);
-  a17=(a17-a14);
-  if (res[0]!=0) res[0][3]=a17;
-  a07=(a07/a06);
-  a07=(a07*a15);
-  a10=(a10/a06);
-  a10=(a10*a02);
-  a07=(a07-a10);
-  if (res[0]!=0) res[0][4]=a07;
-  if (res[0]!=0) res[0][5]=a32;
+  a13=arg[2]? arg[2][0] : 0;
+  a02=(a02-a13);
+  a05=(a05*a02);
+  a13=arg[5]? arg[5][13] : 0;
+  a06=(a06+a16);
+  a26=(a26+a21);
+  a06=(a06+a26);
+  a26=arg[5]? arg[5][12] : 0;
+  a06=casadi_fmax(a06,a26);
+  a26=arg[4]? arg[4][7] : 0;
+  a06=casadi_fmin(a06,a26);
+  a20=(a20+a11);
+  a20=(a06-a20);
+  a11=arg[2]? arg[2][1] : 0;
+  a20=(a20-a11);
+  a13=(a13*a20);
+  a05=(a05-a13);
+  if (res[0]!=0) res[0][3]=a05;
+  a05=arg[5]? arg[5][14] : 0;
+  a05=(a05*a20);
+  a20=arg[5]? arg[5][15] : 0;
+  a20=(a20*a02);
+  a05=(a05-a20);
+  if (res[0]!=0) res[0][4]=a05;
+  if (res[0]!=0) res[0][5]=a09;
   if (res[1]!=0) res[1][0]=a03;
-  if (res[1]!=0) res[1][1]=a20;
+  if (res[1]!=0) res[1][1]=a06;
   if (res[1]!=0) res[1][2]=a01;
-  if (res[1]!=0) res[1][3]=a25;
+  if (res[1]!=0) res[1][3]=a12;
   if (res[1]!=0) res[1][4]=a00;
-  if (res[1]!=0) res[1][5]=a42;
-  if (res[1]!=0) res[1][6]=a36;
-  if (res[1]!=0) res[1][7]=a21;
-  if (res[1]!=0) res[1][8]=a41;
-  if (res[1]!=0) res[1][9]=a27;
-  if (res[1]!=0) res[1][10]=a23;
-  if (res[1]!=0) res[1][11]=a31;
+  if (res[1]!=0) res[1][5]=a28;
+  if (res[1]!=0) res[1][6]=a22;
+  if (res[1]!=0) res[1][7]=a07;
+  if (res[1]!=0) res[1][8]=a27;
+  if (res[1]!=0) res[1][9]=a14;
+  if (res[1]!=0) res[1][10]=a10;
+  if (res[1]!=0) res[1][11]=a18;
   return 0;
 }
 
@@ -821,7 +760,7 @@ CASADI_SYMBOL_EXPORT void dcl_sys_figure_eight_kanayama_ct_incref(void) {
 CASADI_SYMBOL_EXPORT void dcl_sys_figure_eight_kanayama_ct_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_kanayama_ct_n_in(void) { return 5;}
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_kanayama_ct_n_in(void) { return 6;}
 
 CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_kanayama_ct_n_out(void) { return 2;}
 
@@ -839,6 +778,7 @@ CASADI_SYMBOL_EXPORT const char* dcl_sys_figure_eight_kanayama_ct_name_in(casadi
     case 2: return "tau_d";
     case 3: return "p";
     case 4: return "p_plant";
+    case 5: return "c";
     default: return 0;
   }
 }
@@ -858,6 +798,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_kanayama_ct_sparsity
     case 2: return casadi_s1;
     case 3: return casadi_s4;
     case 4: return casadi_s7;
+    case 5: return casadi_s8;
     default: return 0;
   }
 }
@@ -865,14 +806,14 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_kanayama_ct_sparsity
 CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_kanayama_ct_sparsity_out(casadi_int i) {
   switch (i) {
     case 0: return casadi_s6;
-    case 1: return casadi_s8;
+    case 1: return casadi_s9;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_kanayama_ct_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5;
+  if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -881,20 +822,205 @@ CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_kanayama_ct_work(casadi_int *sz_ar
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_kanayama_ct_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 6*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;
 }
 
-/* dcl_sys_circle_kanayama_ct:(t,X[6],tau_d[2],p[10],p_plant[8])->(X_dot[6],y[12]) */
+/* dcl_const_figure_eight_kanayama_ct:(p[10],p_plant[8])->(c[16]) */
 static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12;
+  a00=arg[0]? arg[0][2] : 0;
+  a01=arg[0]? arg[0][3] : 0;
+  a00=(a00/a01);
+  a02=(a00/a01);
+  a02=(2.*a02);
+  a00=(a00/a02);
+  a03=arg[0]? arg[0][0] : 0;
+  a04=(a00*a03);
+  if (res[0]!=0) res[0][0]=a04;
+  a01=(1./a01);
+  a01=(a01/a02);
+  a02=arg[0]? arg[0][1] : 0;
+  a04=arg[0]? arg[0][4] : 0;
+  a05=casadi_sq(a04);
+  a05=(a03*a05);
+  a02=(a02-a05);
+  a05=2.;
+  a03=(a03/a05);
+  a06=(2.*a04);
+  a06=(a03*a06);
+  a07=(a04*a06);
+  a02=(a02+a07);
+  a02=(a01*a02);
+  if (res[0]!=0) res[0][1]=a02;
+  a04=(-a04);
+  a04=(2.*a04);
+  a03=(a03*a04);
+  if (res[0]!=0) res[0][2]=a03;
+  if (res[0]!=0) res[0][3]=a00;
+  if (res[0]!=0) res[0][4]=a06;
+  if (res[0]!=0) res[0][5]=a01;
+  a01=arg[1]? arg[1][6] : 0;
+  a01=(-a01);
+  if (res[0]!=0) res[0][6]=a01;
+  a01=arg[1]? arg[1][0] : 0;
+  a06=(a01/a05);
+  a00=arg[1]? arg[1][4] : 0;
+  a03=(-a00);
+  a03=(2.*a03);
+  a03=(a06*a03);
+  if (res[0]!=0) res[0][7]=a03;
+  a03=arg[1]? arg[1][2] : 0;
+  a04=arg[1]? arg[1][3] : 0;
+  a02=(a03/a04);
+  a07=(a02/a04);
+  a07=(2.*a07);
+  a08=(a02/a07);
+  if (res[0]!=0) res[0][8]=a08;
+  a09=(2.*a00);
+  a06=(a06*a09);
+  if (res[0]!=0) res[0][9]=a06;
+  a09=(1./a04);
+  a09=(a09/a07);
+  if (res[0]!=0) res[0][10]=a09;
+  a07=arg[1]? arg[1][5] : 0;
+  a07=(a07/a05);
+  a10=(2.*a02);
+  a10=(a07*a10);
+  a10=(a10/a04);
+  a02=(-a02);
+  a02=(2.*a02);
+  a02=(a07*a02);
+  a02=(a02/a04);
+  a11=(a10+a02);
+  a12=(a08*a11);
+  a10=(a03*a10);
+  a03=(a03*a02);
+  a10=(a10-a03);
+  a03=arg[1]? arg[1][1] : 0;
+  a02=casadi_sq(a00);
+  a02=(a01*a02);
+  a03=(a03-a02);
+  a10=(a10+a03);
+  a00=(a00*a06);
+  a10=(a10+a00);
+  a10=(a09*a10);
+  a00=(a12+a10);
+  a05=(a05/a04);
+  a07=(a07*a05);
+  a07=(a07/a04);
+  a07=(2.*a07);
+  a07=(a07+a01);
+  a08=(a08*a07);
+  a09=(a09*a11);
+  a11=(a08-a09);
+  a07=(a11*a00);
+  a12=(a12-a10);
+  a08=(a08+a09);
+  a09=(a12*a08);
+  a07=(a07-a09);
+  a00=(a00/a07);
+  if (res[0]!=0) res[0][11]=a00;
+  a00=arg[1]? arg[1][7] : 0;
+  a00=(-a00);
+  if (res[0]!=0) res[0][12]=a00;
+  a12=(a12/a07);
+  if (res[0]!=0) res[0][13]=a12;
+  a11=(a11/a07);
+  if (res[0]!=0) res[0][14]=a11;
+  a08=(a08/a07);
+  if (res[0]!=0) res[0][15]=a08;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_kanayama_ct(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f3(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_kanayama_ct_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_kanayama_ct_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_kanayama_ct_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_kanayama_ct_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_figure_eight_kanayama_ct_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_figure_eight_kanayama_ct_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_const_figure_eight_kanayama_ct_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_figure_eight_kanayama_ct_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "p";
+    case 1: return "p_plant";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_figure_eight_kanayama_ct_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "c";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_figure_eight_kanayama_ct_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s4;
+    case 1: return casadi_s7;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_figure_eight_kanayama_ct_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s8;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_kanayama_ct_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_kanayama_ct_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_sys_circle_kanayama_ct:(t,X[6],tau_d[2],p[10],p_plant[8],c[16])->(X_dot[6],y[12]) */
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
-  casadi_real a36, a37, a38, a39, a40, a41, a42;
+  casadi_real a24, a25, a26, a27, a28;
   a00=arg[1]? arg[1][2] : 0;
   a01=cos(a00);
   a02=arg[1]? arg[1][3] : 0;
@@ -905,247 +1031,181 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][1]=a04;
   a04=arg[1]? arg[1][4] : 0;
   if (res[0]!=0) res[0][2]=a04;
-  a05=arg[4]? arg[4][2] : 0;
-  a06=arg[4]? arg[4][3] : 0;
-  a07=(a05/a06);
-  a08=(a07/a06);
-  a08=(2.*a08);
-  a09=(a07/a08);
-  a10=arg[4]? arg[4][5] : 0;
-  a11=2.;
-  a10=(a10/a11);
-  a12=(2.*a07);
-  a12=(a10*a12);
-  a12=(a12/a06);
-  a07=(-a07);
-  a07=(2.*a07);
-  a07=(a10*a07);
-  a07=(a07/a06);
-  a13=(a12+a07);
-  a14=(a09*a13);
-  a15=(1./a06);
-  a15=(a15/a08);
-  a12=(a05*a12);
-  a05=(a05*a07);
-  a12=(a12-a05);
-  a05=arg[4]? arg[4][1] : 0;
-  a07=arg[4]? arg[4][0] : 0;
-  a08=arg[4]? arg[4][4] : 0;
-  a16=casadi_sq(a08);
-  a16=(a07*a16);
-  a05=(a05-a16);
-  a12=(a12+a05);
-  a05=(a07/a11);
-  a16=(2.*a08);
-  a16=(a05*a16);
-  a17=(a08*a16);
-  a12=(a12+a17);
-  a12=(a15*a12);
-  a17=(a14+a12);
-  a18=(a11/a06);
-  a10=(a10*a18);
-  a10=(a10/a06);
-  a10=(2.*a10);
-  a10=(a10+a07);
-  a10=(a09*a10);
-  a13=(a15*a13);
-  a07=(a10-a13);
-  a06=(a07*a17);
-  a14=(a14-a12);
-  a10=(a10+a13);
-  a13=(a14*a10);
-  a06=(a06-a13);
-  a17=(a17/a06);
-  a13=arg[3]? arg[3][2] : 0;
-  a12=arg[3]? arg[3][3] : 0;
-  a13=(a13/a12);
-  a18=(a13/a12);
-  a18=(2.*a18);
-  a13=(a13/a18);
-  a19=arg[3]? arg[3][0] : 0;
-  a20=(a13*a19);
-  a21=arg[3]? arg[3][5] : 0;
-  a22=arg[0]? arg[0][0] : 0;
-  a22=(a22/a11);
-  a23=sin(a22);
-  a24=arg[1]? arg[1][1] : 0;
-  a24=(a23-a24);
-  a25=(a01*a24);
-  a22=cos(a22);
-  a26=arg[1]? arg[1][0] : 0;
-  a26=(a22-a26);
-  a27=(a03*a26);
-  a25=(a25-a27);
-  a27=(a25*a04);
-  a27=(a27-a02);
-  a28=1.;
-  a29=arg[1]? arg[1][5] : 0;
-  a00=(a29-a00);
-  a30=(a00/a11);
-  a31=sin(a30);
-  a32=(2.*a31);
-  a31=(a32*a31);
-  a28=(a28-a31);
-  a31=5.0000000000000000e-01;
-  a33=(a31*a23);
-  a34=casadi_sq(a33);
-  a31=(a31*a22);
-  a35=casadi_sq(a31);
-  a34=(a34+a35);
-  a35=sqrt(a34);
-  a36=(a28*a35);
-  a27=(a27+a36);
-  a27=(a21*a27);
-  a30=cos(a30);
-  a32=(a32*a30);
-  a30=2.5000000000000000e-01;
-  a36=(a30*a23);
-  a37=(a33*a36);
-  a30=(a30*a22);
-  a38=(a31*a30);
-  a37=(a37+a38);
-  a37=(a37/a34);
-  a38=(a37-a04);
-  a39=(a32*a38);
-  a39=(a35*a39);
-  a27=(a27-a39);
-  a39=(a23*a30);
-  a40=(a22*a36);
-  a39=(a39-a40);
-  a40=(2.*a35);
-  a40=(a39/a40);
-  a41=(a28*a40);
-  a27=(a27+a41);
-  a41=arg[3]? arg[3][8] : 0;
-  a42=(a35*a28);
-  a01=(a01*a26);
-  a03=(a03*a24);
+  a05=arg[5]? arg[5][11] : 0;
+  a06=arg[5]? arg[5][0] : 0;
+  a07=arg[3]? arg[3][5] : 0;
+  a08=arg[0]? arg[0][0] : 0;
+  a09=2.;
+  a08=(a08/a09);
+  a10=sin(a08);
+  a11=arg[1]? arg[1][1] : 0;
+  a11=(a10-a11);
+  a12=(a01*a11);
+  a08=cos(a08);
+  a13=arg[1]? arg[1][0] : 0;
+  a13=(a08-a13);
+  a14=(a03*a13);
+  a12=(a12-a14);
+  a14=(a12*a04);
+  a14=(a14-a02);
+  a15=1.;
+  a16=arg[1]? arg[1][5] : 0;
+  a00=(a16-a00);
+  a09=(a00/a09);
+  a17=sin(a09);
+  a18=(2.*a17);
+  a17=(a18*a17);
+  a15=(a15-a17);
+  a17=5.0000000000000000e-01;
+  a19=(a17*a10);
+  a20=casadi_sq(a19);
+  a17=(a17*a08);
+  a21=casadi_sq(a17);
+  a20=(a20+a21);
+  a21=sqrt(a20);
+  a22=(a15*a21);
+  a14=(a14+a22);
+  a14=(a07*a14);
+  a09=cos(a09);
+  a18=(a18*a09);
+  a09=2.5000000000000000e-01;
+  a22=(a09*a10);
+  a23=(a19*a22);
+  a09=(a09*a08);
+  a24=(a17*a09);
+  a23=(a23+a24);
+  a23=(a23/a20);
+  a24=(a23-a04);
+  a25=(a18*a24);
+  a25=(a21*a25);
+  a14=(a14-a25);
+  a25=(a10*a09);
+  a26=(a08*a22);
+  a25=(a25-a26);
+  a26=(2.*a21);
+  a26=(a25/a26);
+  a27=(a15*a26);
+  a14=(a14+a27);
+  a27=arg[3]? arg[3][8] : 0;
+  a28=(a21*a15);
+  a01=(a01*a13);
+  a03=(a03*a11);
   a01=(a01+a03);
-  a21=(a21*a01);
-  a42=(a42+a21);
-  a21=(a42-a02);
-  a41=(a41*a21);
-  a27=(a27+a41);
-  a20=(a20*a27);
-  a12=(1./a12);
-  a12=(a12/a18);
-  a18=arg[3]? arg[3][1] : 0;
-  a27=arg[3]? arg[3][4] : 0;
-  a41=casadi_sq(a27);
-  a41=(a19*a41);
-  a18=(a18-a41);
-  a19=(a19/a11);
-  a11=(2.*a27);
-  a11=(a19*a11);
-  a41=(a27*a11);
-  a18=(a18+a41);
-  a18=(a12*a18);
-  a41=arg[3]? arg[3][6] : 0;
-  a03=(a32*a35);
-  a24=(a01*a04);
-  a03=(a03-a24);
-  a03=(a41*a03);
-  a24=arg[3]? arg[3][7] : 0;
-  a28=(a28*a38);
-  a28=(a24*a28);
-  a03=(a03+a28);
-  a03=(a35*a03);
-  a28=(a36*a30);
-  a38=1.2500000000000000e-01;
-  a26=(a38*a22);
-  a33=(a33*a26);
-  a28=(a28+a33);
-  a30=(a30*a36);
-  a38=(a38*a23);
-  a31=(a31*a38);
-  a30=(a30+a31);
-  a28=(a28-a30);
-  a28=(a28/a34);
-  a34=(a37/a34);
-  a34=(a34*a39);
-  a28=(a28-a34);
-  a41=(a41*a25);
-  a24=(a24*a32);
-  a41=(a41+a24);
-  a40=(a41*a40);
-  a28=(a28+a40);
-  a03=(a03+a28);
-  a28=arg[3]? arg[3][9] : 0;
-  a35=(a35*a41);
-  a35=(a37+a35);
-  a41=(a35-a04);
-  a28=(a28*a41);
-  a03=(a03+a28);
-  a18=(a18*a03);
-  a03=(a20-a18);
-  a27=(-a27);
-  a27=(2.*a27);
-  a19=(a19*a27);
-  a19=(a19*a04);
-  a13=(a13*a19);
-  a13=(a13*a04);
-  a11=(a11*a04);
-  a12=(a12*a11);
-  a12=(a12*a02);
-  a11=(a13-a12);
-  a03=(a03+a11);
-  a11=arg[4]? arg[4][6] : 0;
-  a19=(-a11);
-  a03=casadi_fmax(a03,a19);
-  a03=casadi_fmin(a03,a11);
-  a08=(-a08);
-  a08=(2.*a08);
-  a05=(a05*a08);
-  a05=(a05*a04);
-  a09=(a09*a05);
-  a09=(a09*a04);
-  a16=(a16*a04);
-  a15=(a15*a16);
-  a15=(a15*a02);
-  a02=(a09-a15);
-  a02=(a03-a02);
-  a16=arg[2]? arg[2][0] : 0;
-  a02=(a02-a16);
-  a17=(a17*a02);
-  a14=(a14/a06);
-  a20=(a20+a18);
-  a12=(a12+a13);
-  a20=(a20+a12);
-  a12=arg[4]? arg[4][7] : 0;
-  a13=(-a12);
-  a20=casadi_fmax(a20,a13);
-  a20=casadi_fmin(a20,a12);
-  a15=(a15+a09);
-  a15=(a20-a15);
-  a09=arg[2]? arg[2][1] : 0;
+  a07=(a07*a01);
+  a28=(a28+a07);
+  a07=(a28-a02);
+  a27=(a27*a07);
+  a14=(a14+a27);
+  a06=(a06*a14);
+  a14=arg[5]? arg[5][1] : 0;
+  a27=arg[3]? arg[3][6] : 0;
+  a03=(a18*a21);
+  a11=(a01*a04);
+  a03=(a03-a11);
+  a03=(a27*a03);
+  a11=arg[3]? arg[3][7] : 0;
+  a15=(a15*a24);
+  a15=(a11*a15);
+  a03=(a03+a15);
+  a03=(a21*a03);
+  a15=(a22*a09);
+  a24=1.2500000000000000e-01;
+  a13=(a24*a08);
+  a19=(a19*a13);
+  a15=(a15+a19);
+  a09=(a09*a22);
+  a24=(a24*a10);
+  a17=(a17*a24);
+  a09=(a09+a17);
   a15=(a15-a09);
-  a14=(a14*a15);
-  a17=(a17-a14);
-  if (res[0]!=0) res[0][3]=a17;
-  a07=(a07/a06);
-  a07=(a07*a15);
-  a10=(a10/a06);
-  a10=(a10*a02);
-  a07=(a07-a10);
-  if (res[0]!=0) res[0][4]=a07;
-  if (res[0]!=0) res[0][5]=a37;
+  a15=(a15/a20);
+  a20=(a23/a20);
+  a20=(a20*a25);
+  a15=(a15-a20);
+  a27=(a27*a12);
+  a11=(a11*a18);
+  a27=(a27+a11);
+  a26=(a27*a26);
+  a15=(a15+a26);
+  a03=(a03+a15);
+  a15=arg[3]? arg[3][9] : 0;
+  a21=(a21*a27);
+  a21=(a23+a21);
+  a27=(a21-a04);
+  a15=(a15*a27);
+  a03=(a03+a15);
+  a14=(a14*a03);
+  a03=(a06-a14);
+  a15=arg[5]? arg[5][3] : 0;
+  a26=arg[5]? arg[5][2] : 0;
+  a26=(a26*a04);
+  a15=(a15*a26);
+  a15=(a15*a04);
+  a26=arg[5]? arg[5][5] : 0;
+  a11=arg[5]? arg[5][4] : 0;
+  a11=(a11*a04);
+  a26=(a26*a11);
+  a26=(a26*a02);
+  a11=(a15-a26);
+  a03=(a03+a11);
+  a11=arg[5]? arg[5][6] : 0;
+  a03=casadi_fmax(a03,a11);
+  a11=arg[4]? arg[4][6] : 0;
+  a03=casadi_fmin(a03,a11);
+  a11=arg[5]? arg[5][8] : 0;
+  a18=arg[5]? arg[5][7] : 0;
+  a18=(a18*a04);
+  a11=(a11*a18);
+  a11=(a11*a04);
+  a18=arg[5]? arg[5][10] : 0;
+  a20=arg[5]? arg[5][9] : 0;
+  a20=(a20*a04);
+  a18=(a18*a20);
+  a18=(a18*a02);
+  a02=(a11-a18);
+  a02=(a03-a02);
+  a20=arg[2]? arg[2][0] : 0;
+  a02=(a02-a20);
+  a05=(a05*a02);
+  a20=arg[5]? arg[5][13] : 0;
+  a06=(a06+a14);
+  a26=(a26+a15);
+  a06=(a06+a26);
+  a26=arg[5]? arg[5][12] : 0;
+  a06=casadi_fmax(a06,a26);
+  a26=arg[4]? arg[4][7] : 0;
+  a06=casadi_fmin(a06,a26);
+  a18=(a18+a11);
+  a18=(a06-a18);
+  a11=arg[2]? arg[2][1] : 0;
+  a18=(a18-a11);
+  a20=(a20*a18);
+  a05=(a05-a20);
+  if (res[0]!=0) res[0][3]=a05;
+  a05=arg[5]? arg[5][14] : 0;
+  a05=(a05*a18);
+  a18=arg[5]? arg[5][15] : 0;
+  a18=(a18*a02);
+  a05=(a05-a18);
+  if (res[0]!=0) res[0][4]=a05;
+  if (res[0]!=0) res[0][5]=a23;
   if (res[1]!=0) res[1][0]=a03;
-  if (res[1]!=0) res[1][1]=a20;
+  if (res[1]!=0) res[1][1]=a06;
   if (res[1]!=0) res[1][2]=a01;
-  if (res[1]!=0) res[1][3]=a25;
+  if (res[1]!=0) res[1][3]=a12;
   if (res[1]!=0) res[1][4]=a00;
-  if (res[1]!=0) res[1][5]=a42;
-  if (res[1]!=0) res[1][6]=a35;
-  if (res[1]!=0) res[1][7]=a21;
-  if (res[1]!=0) res[1][8]=a41;
-  if (res[1]!=0) res[1][9]=a22;
-  if (res[1]!=0) res[1][10]=a23;
-  if (res[1]!=0) res[1][11]=a29;
+  if (res[1]!=0) res[1][5]=a28;
+  if (res[1]!=0) res[1][6]=a21;
+  if (res[1]!=0) res[1][7]=a07;
+  if (res[1]!=0) res[1][8]=a27;
+  if (res[1]!=0) res[1][9]=a08;
+  if (res[1]!=0) res[1][10]=a10;
+  if (res[1]!=0) res[1][11]=a16;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_circle_kanayama_ct(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f3(arg, res, iw, w, mem);
+  return casadi_f4(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_circle_kanayama_ct_checkout(void) {
@@ -1162,7 +1222,7 @@ CASADI_SYMBOL_EXPORT void dcl_sys_circle_kanayama_ct_incref(void) {
 CASADI_SYMBOL_EXPORT void dcl_sys_circle_kanayama_ct_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int dcl_sys_circle_kanayama_ct_n_in(void) { return 5;}
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_circle_kanayama_ct_n_in(void) { return 6;}
 
 CASADI_SYMBOL_EXPORT casadi_int dcl_sys_circle_kanayama_ct_n_out(void) { return 2;}
 
@@ -1180,6 +1240,7 @@ CASADI_SYMBOL_EXPORT const char* dcl_sys_circle_kanayama_ct_name_in(casadi_int i
     case 2: return "tau_d";
     case 3: return "p";
     case 4: return "p_plant";
+    case 5: return "c";
     default: return 0;
   }
 }
@@ -1199,6 +1260,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_circle_kanayama_ct_sparsity_in(ca
     case 2: return casadi_s1;
     case 3: return casadi_s4;
     case 4: return casadi_s7;
+    case 5: return casadi_s8;
     default: return 0;
   }
 }
@@ -1206,14 +1268,14 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_circle_kanayama_ct_sparsity_in(ca
 CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_circle_kanayama_ct_sparsity_out(casadi_int i) {
   switch (i) {
     case 0: return casadi_s6;
-    case 1: return casadi_s8;
+    case 1: return casadi_s9;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_circle_kanayama_ct_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5;
+  if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -1222,20 +1284,205 @@ CASADI_SYMBOL_EXPORT int dcl_sys_circle_kanayama_ct_work(casadi_int *sz_arg, cas
 
 CASADI_SYMBOL_EXPORT int dcl_sys_circle_kanayama_ct_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 6*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;
 }
 
-/* dcl_sys_figure_eight_slow_kanayama_ct:(t,X[6],tau_d[2],p[10],p_plant[8])->(X_dot[6],y[12]) */
-static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+/* dcl_const_circle_kanayama_ct:(p[10],p_plant[8])->(c[16]) */
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12;
+  a00=arg[0]? arg[0][2] : 0;
+  a01=arg[0]? arg[0][3] : 0;
+  a00=(a00/a01);
+  a02=(a00/a01);
+  a02=(2.*a02);
+  a00=(a00/a02);
+  a03=arg[0]? arg[0][0] : 0;
+  a04=(a00*a03);
+  if (res[0]!=0) res[0][0]=a04;
+  a01=(1./a01);
+  a01=(a01/a02);
+  a02=arg[0]? arg[0][1] : 0;
+  a04=arg[0]? arg[0][4] : 0;
+  a05=casadi_sq(a04);
+  a05=(a03*a05);
+  a02=(a02-a05);
+  a05=2.;
+  a03=(a03/a05);
+  a06=(2.*a04);
+  a06=(a03*a06);
+  a07=(a04*a06);
+  a02=(a02+a07);
+  a02=(a01*a02);
+  if (res[0]!=0) res[0][1]=a02;
+  a04=(-a04);
+  a04=(2.*a04);
+  a03=(a03*a04);
+  if (res[0]!=0) res[0][2]=a03;
+  if (res[0]!=0) res[0][3]=a00;
+  if (res[0]!=0) res[0][4]=a06;
+  if (res[0]!=0) res[0][5]=a01;
+  a01=arg[1]? arg[1][6] : 0;
+  a01=(-a01);
+  if (res[0]!=0) res[0][6]=a01;
+  a01=arg[1]? arg[1][0] : 0;
+  a06=(a01/a05);
+  a00=arg[1]? arg[1][4] : 0;
+  a03=(-a00);
+  a03=(2.*a03);
+  a03=(a06*a03);
+  if (res[0]!=0) res[0][7]=a03;
+  a03=arg[1]? arg[1][2] : 0;
+  a04=arg[1]? arg[1][3] : 0;
+  a02=(a03/a04);
+  a07=(a02/a04);
+  a07=(2.*a07);
+  a08=(a02/a07);
+  if (res[0]!=0) res[0][8]=a08;
+  a09=(2.*a00);
+  a06=(a06*a09);
+  if (res[0]!=0) res[0][9]=a06;
+  a09=(1./a04);
+  a09=(a09/a07);
+  if (res[0]!=0) res[0][10]=a09;
+  a07=arg[1]? arg[1][5] : 0;
+  a07=(a07/a05);
+  a10=(2.*a02);
+  a10=(a07*a10);
+  a10=(a10/a04);
+  a02=(-a02);
+  a02=(2.*a02);
+  a02=(a07*a02);
+  a02=(a02/a04);
+  a11=(a10+a02);
+  a12=(a08*a11);
+  a10=(a03*a10);
+  a03=(a03*a02);
+  a10=(a10-a03);
+  a03=arg[1]? arg[1][1] : 0;
+  a02=casadi_sq(a00);
+  a02=(a01*a02);
+  a03=(a03-a02);
+  a10=(a10+a03);
+  a00=(a00*a06);
+  a10=(a10+a00);
+  a10=(a09*a10);
+  a00=(a12+a10);
+  a05=(a05/a04);
+  a07=(a07*a05);
+  a07=(a07/a04);
+  a07=(2.*a07);
+  a07=(a07+a01);
+  a08=(a08*a07);
+  a09=(a09*a11);
+  a11=(a08-a09);
+  a07=(a11*a00);
+  a12=(a12-a10);
+  a08=(a08+a09);
+  a09=(a12*a08);
+  a07=(a07-a09);
+  a00=(a00/a07);
+  if (res[0]!=0) res[0][11]=a00;
+  a00=arg[1]? arg[1][7] : 0;
+  a00=(-a00);
+  if (res[0]!=0) res[0][12]=a00;
+  a12=(a12/a07);
+  if (res[0]!=0) res[0][13]=a12;
+  a11=(a11/a07);
+  if (res[0]!=0) res[0][14]=a11;
+  a08=(a08/a07);
+  if (res[0]!=0) res[0][15]=a08;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_circle_kanayama_ct(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f5(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_circle_kanayama_ct_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_circle_kanayama_ct_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_circle_kanayama_ct_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_circle_kanayama_ct_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_circle_kanayama_ct_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_circle_kanayama_ct_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_const_circle_kanayama_ct_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_circle_kanayama_ct_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "p";
+    case 1: return "p_plant";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_circle_kanayama_ct_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "c";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_circle_kanayama_ct_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s4;
+    case 1: return casadi_s7;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_circle_kanayama_ct_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s8;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_circle_kanayama_ct_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_circle_kanayama_ct_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_sys_figure_eight_slow_kanayama_ct:(t,X[6],tau_d[2],p[10],p_plant[8],c[16])->(X_dot[6],y[12]) */
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
-  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31;
   a00=arg[1]? arg[1][2] : 0;
   a01=cos(a00);
   a02=arg[1]? arg[1][3] : 0;
@@ -1246,257 +1493,191 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][1]=a04;
   a04=arg[1]? arg[1][4] : 0;
   if (res[0]!=0) res[0][2]=a04;
-  a05=arg[4]? arg[4][2] : 0;
-  a06=arg[4]? arg[4][3] : 0;
-  a07=(a05/a06);
-  a08=(a07/a06);
-  a08=(2.*a08);
-  a09=(a07/a08);
-  a10=arg[4]? arg[4][5] : 0;
-  a11=2.;
-  a10=(a10/a11);
-  a12=(2.*a07);
-  a12=(a10*a12);
-  a12=(a12/a06);
-  a07=(-a07);
-  a07=(2.*a07);
-  a07=(a10*a07);
-  a07=(a07/a06);
-  a13=(a12+a07);
-  a14=(a09*a13);
-  a15=(1./a06);
-  a15=(a15/a08);
-  a12=(a05*a12);
-  a05=(a05*a07);
-  a12=(a12-a05);
-  a05=arg[4]? arg[4][1] : 0;
-  a07=arg[4]? arg[4][0] : 0;
-  a08=arg[4]? arg[4][4] : 0;
-  a16=casadi_sq(a08);
-  a16=(a07*a16);
-  a05=(a05-a16);
-  a12=(a12+a05);
-  a05=(a07/a11);
-  a16=(2.*a08);
-  a16=(a05*a16);
-  a17=(a08*a16);
-  a12=(a12+a17);
-  a12=(a15*a12);
-  a17=(a14+a12);
-  a18=(a11/a06);
-  a10=(a10*a18);
-  a10=(a10/a06);
-  a10=(2.*a10);
-  a10=(a10+a07);
-  a10=(a09*a10);
-  a13=(a15*a13);
-  a07=(a10-a13);
-  a06=(a07*a17);
-  a14=(a14-a12);
-  a10=(a10+a13);
-  a13=(a14*a10);
-  a06=(a06-a13);
-  a17=(a17/a06);
-  a13=arg[3]? arg[3][2] : 0;
-  a12=arg[3]? arg[3][3] : 0;
-  a13=(a13/a12);
-  a18=(a13/a12);
-  a18=(2.*a18);
-  a13=(a13/a18);
-  a19=arg[3]? arg[3][0] : 0;
-  a20=(a13*a19);
-  a21=arg[3]? arg[3][5] : 0;
-  a22=arg[0]? arg[0][0] : 0;
-  a23=8.;
-  a23=(a22/a23);
-  a24=sin(a23);
-  a25=arg[1]? arg[1][1] : 0;
-  a25=(a24-a25);
-  a26=(a01*a25);
-  a27=4.;
-  a22=(a22/a27);
-  a27=sin(a22);
-  a28=arg[1]? arg[1][0] : 0;
-  a28=(a27-a28);
-  a29=(a03*a28);
-  a26=(a26-a29);
-  a29=(a26*a04);
-  a29=(a29-a02);
-  a30=1.;
-  a31=arg[1]? arg[1][5] : 0;
-  a00=(a31-a00);
-  a32=(a00/a11);
-  a33=sin(a32);
-  a34=(2.*a33);
-  a33=(a34*a33);
-  a30=(a30-a33);
-  a33=2.5000000000000000e-01;
-  a22=cos(a22);
-  a35=(a33*a22);
-  a36=casadi_sq(a35);
-  a37=1.2500000000000000e-01;
-  a23=cos(a23);
-  a37=(a37*a23);
-  a38=casadi_sq(a37);
-  a36=(a36+a38);
-  a38=sqrt(a36);
-  a39=(a30*a38);
-  a29=(a29+a39);
-  a29=(a21*a29);
-  a32=cos(a32);
-  a34=(a34*a32);
-  a32=6.2500000000000000e-02;
-  a32=(a32*a27);
-  a39=(a37*a32);
-  a40=1.5625000000000000e-02;
-  a41=(a40*a24);
-  a42=(a35*a41);
-  a39=(a39-a42);
-  a39=(a39/a36);
-  a42=(a39-a04);
-  a43=(a34*a42);
-  a43=(a38*a43);
-  a29=(a29-a43);
-  a43=5.0000000000000000e-01;
-  a43=(a43*a22);
-  a43=(a43*a32);
-  a33=(a33*a23);
-  a33=(a33*a41);
-  a43=(a43+a33);
-  a33=(2.*a38);
-  a33=(a43/a33);
-  a44=(a30*a33);
-  a29=(a29-a44);
-  a44=arg[3]? arg[3][8] : 0;
-  a45=(a38*a30);
-  a01=(a01*a28);
-  a03=(a03*a25);
+  a05=arg[5]? arg[5][11] : 0;
+  a06=arg[5]? arg[5][0] : 0;
+  a07=arg[3]? arg[3][5] : 0;
+  a08=arg[0]? arg[0][0] : 0;
+  a09=8.;
+  a09=(a08/a09);
+  a10=sin(a09);
+  a11=arg[1]? arg[1][1] : 0;
+  a11=(a10-a11);
+  a12=(a01*a11);
+  a13=4.;
+  a08=(a08/a13);
+  a13=sin(a08);
+  a14=arg[1]? arg[1][0] : 0;
+  a14=(a13-a14);
+  a15=(a03*a14);
+  a12=(a12-a15);
+  a15=(a12*a04);
+  a15=(a15-a02);
+  a16=1.;
+  a17=arg[1]? arg[1][5] : 0;
+  a00=(a17-a00);
+  a18=2.;
+  a18=(a00/a18);
+  a19=sin(a18);
+  a20=(2.*a19);
+  a19=(a20*a19);
+  a16=(a16-a19);
+  a19=2.5000000000000000e-01;
+  a08=cos(a08);
+  a21=(a19*a08);
+  a22=casadi_sq(a21);
+  a23=1.2500000000000000e-01;
+  a09=cos(a09);
+  a23=(a23*a09);
+  a24=casadi_sq(a23);
+  a22=(a22+a24);
+  a24=sqrt(a22);
+  a25=(a16*a24);
+  a15=(a15+a25);
+  a15=(a07*a15);
+  a18=cos(a18);
+  a20=(a20*a18);
+  a18=6.2500000000000000e-02;
+  a18=(a18*a13);
+  a25=(a23*a18);
+  a26=1.5625000000000000e-02;
+  a27=(a26*a10);
+  a28=(a21*a27);
+  a25=(a25-a28);
+  a25=(a25/a22);
+  a28=(a25-a04);
+  a29=(a20*a28);
+  a29=(a24*a29);
+  a15=(a15-a29);
+  a29=5.0000000000000000e-01;
+  a29=(a29*a08);
+  a29=(a29*a18);
+  a19=(a19*a09);
+  a19=(a19*a27);
+  a29=(a29+a19);
+  a19=(2.*a24);
+  a19=(a29/a19);
+  a30=(a16*a19);
+  a15=(a15-a30);
+  a30=arg[3]? arg[3][8] : 0;
+  a31=(a24*a16);
+  a01=(a01*a14);
+  a03=(a03*a11);
   a01=(a01+a03);
-  a21=(a21*a01);
-  a45=(a45+a21);
-  a21=(a45-a02);
-  a44=(a44*a21);
-  a29=(a29+a44);
-  a20=(a20*a29);
-  a12=(1./a12);
-  a12=(a12/a18);
-  a18=arg[3]? arg[3][1] : 0;
-  a29=arg[3]? arg[3][4] : 0;
-  a44=casadi_sq(a29);
-  a44=(a19*a44);
-  a18=(a18-a44);
-  a19=(a19/a11);
-  a11=(2.*a29);
-  a11=(a19*a11);
-  a44=(a29*a11);
-  a18=(a18+a44);
-  a18=(a12*a18);
-  a44=arg[3]? arg[3][6] : 0;
-  a03=(a34*a38);
-  a25=(a01*a04);
-  a03=(a03-a25);
-  a03=(a44*a03);
-  a25=arg[3]? arg[3][7] : 0;
-  a30=(a30*a42);
-  a30=(a25*a30);
-  a03=(a03+a30);
-  a03=(a38*a03);
-  a40=(a40*a22);
-  a37=(a37*a40);
-  a40=(a32*a41);
-  a37=(a37-a40);
-  a40=1.9531250000000000e-03;
-  a40=(a40*a23);
-  a35=(a35*a40);
-  a41=(a41*a32);
-  a35=(a35-a41);
-  a37=(a37-a35);
-  a37=(a37/a36);
-  a36=(a39/a36);
-  a36=(a36*a43);
-  a37=(a37+a36);
-  a44=(a44*a26);
-  a25=(a25*a34);
-  a44=(a44+a25);
-  a33=(a44*a33);
-  a37=(a37-a33);
-  a03=(a03+a37);
-  a37=arg[3]? arg[3][9] : 0;
-  a38=(a38*a44);
-  a38=(a39+a38);
-  a44=(a38-a04);
-  a37=(a37*a44);
-  a03=(a03+a37);
-  a18=(a18*a03);
-  a03=(a20-a18);
-  a29=(-a29);
-  a29=(2.*a29);
-  a19=(a19*a29);
+  a07=(a07*a01);
+  a31=(a31+a07);
+  a07=(a31-a02);
+  a30=(a30*a07);
+  a15=(a15+a30);
+  a06=(a06*a15);
+  a15=arg[5]? arg[5][1] : 0;
+  a30=arg[3]? arg[3][6] : 0;
+  a03=(a20*a24);
+  a11=(a01*a04);
+  a03=(a03-a11);
+  a03=(a30*a03);
+  a11=arg[3]? arg[3][7] : 0;
+  a16=(a16*a28);
+  a16=(a11*a16);
+  a03=(a03+a16);
+  a03=(a24*a03);
+  a26=(a26*a08);
+  a23=(a23*a26);
+  a26=(a18*a27);
+  a23=(a23-a26);
+  a26=1.9531250000000000e-03;
+  a26=(a26*a09);
+  a21=(a21*a26);
+  a27=(a27*a18);
+  a21=(a21-a27);
+  a23=(a23-a21);
+  a23=(a23/a22);
+  a22=(a25/a22);
+  a22=(a22*a29);
+  a23=(a23+a22);
+  a30=(a30*a12);
+  a11=(a11*a20);
+  a30=(a30+a11);
+  a19=(a30*a19);
+  a23=(a23-a19);
+  a03=(a03+a23);
+  a23=arg[3]? arg[3][9] : 0;
+  a24=(a24*a30);
+  a24=(a25+a24);
+  a30=(a24-a04);
+  a23=(a23*a30);
+  a03=(a03+a23);
+  a15=(a15*a03);
+  a03=(a06-a15);
+  a23=arg[5]? arg[5][3] : 0;
+  a19=arg[5]? arg[5][2] : 0;
   a19=(a19*a04);
-  a13=(a13*a19);
-  a13=(a13*a04);
+  a23=(a23*a19);
+  a23=(a23*a04);
+  a19=arg[5]? arg[5][5] : 0;
+  a11=arg[5]? arg[5][4] : 0;
   a11=(a11*a04);
-  a12=(a12*a11);
-  a12=(a12*a02);
-  a11=(a13-a12);
+  a19=(a19*a11);
+  a19=(a19*a02);
+  a11=(a23-a19);
   a03=(a03+a11);
+  a11=arg[5]? arg[5][6] : 0;
+  a03=casadi_fmax(a03,a11);
   a11=arg[4]? arg[4][6] : 0;
-  a19=(-a11);
-  a03=casadi_fmax(a03,a19);
   a03=casadi_fmin(a03,a11);
-  a08=(-a08);
-  a08=(2.*a08);
-  a05=(a05*a08);
-  a05=(a05*a04);
-  a09=(a09*a05);
-  a09=(a09*a04);
-  a16=(a16*a04);
-  a15=(a15*a16);
-  a15=(a15*a02);
-  a02=(a09-a15);
+  a11=arg[5]? arg[5][8] : 0;
+  a20=arg[5]? arg[5][7] : 0;
+  a20=(a20*a04);
+  a11=(a11*a20);
+  a11=(a11*a04);
+  a20=arg[5]? arg[5][10] : 0;
+  a22=arg[5]? arg[5][9] : 0;
+  a22=(a22*a04);
+  a20=(a20*a22);
+  a20=(a20*a02);
+  a02=(a11-a20);
   a02=(a03-a02);
-  a16=arg[2]? arg[2][0] : 0;
-  a02=(a02-a16);
-  a17=(a17*a02);
-  a14=(a14/a06);
-  a20=(a20+a18);
-  a12=(a12+a13);
-  a20=(a20+a12);
-  a12=arg[4]? arg[4][7] : 0;
-  a13=(-a12);
-  a20=casadi_fmax(a20,a13);
-  a20=casadi_fmin(a20,a12);
-  a15=(a15+a09);
-  a15=(a20-a15);
-  a09=arg[2]? arg[2][1] : 0;
-  a15=(a15-a09);
-  a14=(a14*a15);
-  a17=(a17-a14);
-  if (res[0]!=0) res[0][3]=a17;
-  a07=(a07/a06);
-  a07=(a07*a15);
-  a10=(a10/a06);
-  a10=(a10*a02);
-  a07=(a07-a10);
-  if (res[0]!=0) res[0][4]=a07;
-  if (res[0]!=0) res[0][5]=a39;
+  a22=arg[2]? arg[2][0] : 0;
+  a02=(a02-a22);
+  a05=(a05*a02);
+  a22=arg[5]? arg[5][13] : 0;
+  a06=(a06+a15);
+  a19=(a19+a23);
+  a06=(a06+a19);
+  a19=arg[5]? arg[5][12] : 0;
+  a06=casadi_fmax(a06,a19);
+  a19=arg[4]? arg[4][7] : 0;
+  a06=casadi_fmin(a06,a19);
+  a20=(a20+a11);
+  a20=(a06-a20);
+  a11=arg[2]? arg[2][1] : 0;
+  a20=(a20-a11);
+  a22=(a22*a20);
+  a05=(a05-a22);
+  if (res[0]!=0) res[0][3]=a05;
+  a05=arg[5]? arg[5][14] : 0;
+  a05=(a05*a20);
+  a20=arg[5]? arg[5][15] : 0;
+  a20=(a20*a02);
+  a05=(a05-a20);
+  if (res[0]!=0) res[0][4]=a05;
+  if (res[0]!=0) res[0][5]=a25;
   if (res[1]!=0) res[1][0]=a03;
-  if (res[1]!=0) res[1][1]=a20;
+  if (res[1]!=0) res[1][1]=a06;
   if (res[1]!=0) res[1][2]=a01;
-  if (res[1]!=0) res[1][3]=a26;
+  if (res[1]!=0) res[1][3]=a12;
   if (res[1]!=0) res[1][4]=a00;
-  if (res[1]!=0) res[1][5]=a45;
-  if (res[1]!=0) res[1][6]=a38;
-  if (res[1]!=0) res[1][7]=a21;
-  if (res[1]!=0) res[1][8]=a44;
-  if (res[1]!=0) res[1][9]=a27;
-  if (res[1]!=0) res[1][10]=a24;
-  if (res[1]!=0) res[1][11]=a31;
+  if (res[1]!=0) res[1][5]=a31;
+  if (res[1]!=0) res[1][6]=a24;
+  if (res[1]!=0) res[1][7]=a07;
+  if (res[1]!=0) res[1][8]=a30;
+  if (res[1]!=0) res[1][9]=a13;
+  if (res[1]!=0) res[1][10]=a10;
+  if (res[1]!=0) res[1][11]=a17;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_slow_kanayama_ct(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f4(arg, res, iw, w, mem);
+  return casadi_f6(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_slow_kanayama_ct_checkout(void) {
@@ -1513,7 +1694,7 @@ CASADI_SYMBOL_EXPORT void dcl_sys_figure_eight_slow_kanayama_ct_incref(void) {
 CASADI_SYMBOL_EXPORT void dcl_sys_figure_eight_slow_kanayama_ct_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_slow_kanayama_ct_n_in(void) { return 5;}
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_slow_kanayama_ct_n_in(void) { return 6;}
 
 CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_slow_kanayama_ct_n_out(void) { return 2;}
 
@@ -1531,6 +1712,7 @@ CASADI_SYMBOL_EXPORT const char* dcl_sys_figure_eight_slow_kanayama_ct_name_in(c
     case 2: return "tau_d";
     case 3: return "p";
     case 4: return "p_plant";
+    case 5: return "c";
     default: return 0;
   }
 }
@@ -1550,6 +1732,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_slow_kanayama_ct_spa
     case 2: return casadi_s1;
     case 3: return casadi_s4;
     case 4: return casadi_s7;
+    case 5: return casadi_s8;
     default: return 0;
   }
 }
@@ -1557,14 +1740,14 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_slow_kanayama_ct_spa
 CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_slow_kanayama_ct_sparsity_out(casadi_int i) {
   switch (i) {
     case 0: return casadi_s6;
-    case 1: return casadi_s8;
+    case 1: return casadi_s9;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_slow_kanayama_ct_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5;
+  if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -1573,20 +1756,205 @@ CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_slow_kanayama_ct_work(casadi_int *
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_slow_kanayama_ct_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 6*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;
 }
 
-/* dcl_sys_figure_eight_reverse_kanayama_ct:(t,X[6],tau_d[2],p[10],p_plant[8])->(X_dot[6],y[12]) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+/* dcl_const_figure_eight_slow_kanayama_ct:(p[10],p_plant[8])->(c[16]) */
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12;
+  a00=arg[0]? arg[0][2] : 0;
+  a01=arg[0]? arg[0][3] : 0;
+  a00=(a00/a01);
+  a02=(a00/a01);
+  a02=(2.*a02);
+  a00=(a00/a02);
+  a03=arg[0]? arg[0][0] : 0;
+  a04=(a00*a03);
+  if (res[0]!=0) res[0][0]=a04;
+  a01=(1./a01);
+  a01=(a01/a02);
+  a02=arg[0]? arg[0][1] : 0;
+  a04=arg[0]? arg[0][4] : 0;
+  a05=casadi_sq(a04);
+  a05=(a03*a05);
+  a02=(a02-a05);
+  a05=2.;
+  a03=(a03/a05);
+  a06=(2.*a04);
+  a06=(a03*a06);
+  a07=(a04*a06);
+  a02=(a02+a07);
+  a02=(a01*a02);
+  if (res[0]!=0) res[0][1]=a02;
+  a04=(-a04);
+  a04=(2.*a04);
+  a03=(a03*a04);
+  if (res[0]!=0) res[0][2]=a03;
+  if (res[0]!=0) res[0][3]=a00;
+  if (res[0]!=0) res[0][4]=a06;
+  if (res[0]!=0) res[0][5]=a01;
+  a01=arg[1]? arg[1][6] : 0;
+  a01=(-a01);
+  if (res[0]!=0) res[0][6]=a01;
+  a01=arg[1]? arg[1][0] : 0;
+  a06=(a01/a05);
+  a00=arg[1]? arg[1][4] : 0;
+  a03=(-a00);
+  a03=(2.*a03);
+  a03=(a06*a03);
+  if (res[0]!=0) res[0][7]=a03;
+  a03=arg[1]? arg[1][2] : 0;
+  a04=arg[1]? arg[1][3] : 0;
+  a02=(a03/a04);
+  a07=(a02/a04);
+  a07=(2.*a07);
+  a08=(a02/a07);
+  if (res[0]!=0) res[0][8]=a08;
+  a09=(2.*a00);
+  a06=(a06*a09);
+  if (res[0]!=0) res[0][9]=a06;
+  a09=(1./a04);
+  a09=(a09/a07);
+  if (res[0]!=0) res[0][10]=a09;
+  a07=arg[1]? arg[1][5] : 0;
+  a07=(a07/a05);
+  a10=(2.*a02);
+  a10=(a07*a10);
+  a10=(a10/a04);
+  a02=(-a02);
+  a02=(2.*a02);
+  a02=(a07*a02);
+  a02=(a02/a04);
+  a11=(a10+a02);
+  a12=(a08*a11);
+  a10=(a03*a10);
+  a03=(a03*a02);
+  a10=(a10-a03);
+  a03=arg[1]? arg[1][1] : 0;
+  a02=casadi_sq(a00);
+  a02=(a01*a02);
+  a03=(a03-a02);
+  a10=(a10+a03);
+  a00=(a00*a06);
+  a10=(a10+a00);
+  a10=(a09*a10);
+  a00=(a12+a10);
+  a05=(a05/a04);
+  a07=(a07*a05);
+  a07=(a07/a04);
+  a07=(2.*a07);
+  a07=(a07+a01);
+  a08=(a08*a07);
+  a09=(a09*a11);
+  a11=(a08-a09);
+  a07=(a11*a00);
+  a12=(a12-a10);
+  a08=(a08+a09);
+  a09=(a12*a08);
+  a07=(a07-a09);
+  a00=(a00/a07);
+  if (res[0]!=0) res[0][11]=a00;
+  a00=arg[1]? arg[1][7] : 0;
+  a00=(-a00);
+  if (res[0]!=0) res[0][12]=a00;
+  a12=(a12/a07);
+  if (res[0]!=0) res[0][13]=a12;
+  a11=(a11/a07);
+  if (res[0]!=0) res[0][14]=a11;
+  a08=(a08/a07);
+  if (res[0]!=0) res[0][15]=a08;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_slow_kanayama_ct(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f7(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_slow_kanayama_ct_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_slow_kanayama_ct_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_slow_kanayama_ct_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_slow_kanayama_ct_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_figure_eight_slow_kanayama_ct_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_figure_eight_slow_kanayama_ct_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_const_figure_eight_slow_kanayama_ct_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_figure_eight_slow_kanayama_ct_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "p";
+    case 1: return "p_plant";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_figure_eight_slow_kanayama_ct_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "c";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_figure_eight_slow_kanayama_ct_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s4;
+    case 1: return casadi_s7;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_figure_eight_slow_kanayama_ct_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s8;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_slow_kanayama_ct_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_slow_kanayama_ct_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_sys_figure_eight_reverse_kanayama_ct:(t,X[6],tau_d[2],p[10],p_plant[8],c[16])->(X_dot[6],y[12]) */
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
-  casadi_real a36, a37, a38, a39, a40, a41;
+  casadi_real a24, a25, a26, a27;
   a00=arg[1]? arg[1][2] : 0;
   a01=cos(a00);
   a02=arg[1]? arg[1][3] : 0;
@@ -1597,249 +1965,183 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][1]=a04;
   a04=arg[1]? arg[1][4] : 0;
   if (res[0]!=0) res[0][2]=a04;
-  a05=arg[4]? arg[4][2] : 0;
-  a06=arg[4]? arg[4][3] : 0;
-  a07=(a05/a06);
-  a08=(a07/a06);
-  a08=(2.*a08);
-  a09=(a07/a08);
-  a10=arg[4]? arg[4][5] : 0;
-  a11=2.;
-  a10=(a10/a11);
-  a12=(2.*a07);
-  a12=(a10*a12);
-  a12=(a12/a06);
-  a07=(-a07);
-  a07=(2.*a07);
-  a07=(a10*a07);
-  a07=(a07/a06);
-  a13=(a12+a07);
-  a14=(a09*a13);
-  a15=(1./a06);
-  a15=(a15/a08);
-  a12=(a05*a12);
-  a05=(a05*a07);
-  a12=(a12-a05);
-  a05=arg[4]? arg[4][1] : 0;
-  a07=arg[4]? arg[4][0] : 0;
-  a08=arg[4]? arg[4][4] : 0;
-  a16=casadi_sq(a08);
+  a05=arg[5]? arg[5][11] : 0;
+  a06=arg[5]? arg[5][0] : 0;
+  a07=arg[3]? arg[3][5] : 0;
+  a08=arg[0]? arg[0][0] : 0;
+  a09=2.;
+  a08=(a08/a09);
+  a10=sin(a08);
+  a11=arg[1]? arg[1][1] : 0;
+  a11=(a10-a11);
+  a12=(a01*a11);
+  a13=(2.*a10);
+  a08=cos(a08);
+  a14=(a13*a08);
+  a15=arg[1]? arg[1][0] : 0;
+  a15=(a14-a15);
+  a16=(a03*a15);
+  a12=(a12-a16);
+  a16=(a12*a04);
+  a16=(a16-a02);
+  a17=1.;
+  a18=arg[1]? arg[1][5] : 0;
+  a00=(a18-a00);
+  a09=(a00/a09);
+  a19=sin(a09);
+  a20=(2.*a19);
+  a19=(a20*a19);
+  a19=(a17-a19);
+  a13=(a13*a10);
+  a17=(a17-a13);
+  a13=casadi_sq(a17);
+  a21=5.0000000000000000e-01;
+  a21=(a21*a08);
+  a22=casadi_sq(a21);
+  a13=(a13+a22);
+  a22=sqrt(a13);
+  a23=(a19*a22);
+  a16=(a16-a23);
   a16=(a07*a16);
-  a05=(a05-a16);
-  a12=(a12+a05);
-  a05=(a07/a11);
-  a16=(2.*a08);
-  a16=(a05*a16);
-  a17=(a08*a16);
-  a12=(a12+a17);
-  a12=(a15*a12);
-  a17=(a14+a12);
-  a18=(a11/a06);
-  a10=(a10*a18);
-  a10=(a10/a06);
-  a10=(2.*a10);
-  a10=(a10+a07);
-  a10=(a09*a10);
-  a13=(a15*a13);
-  a07=(a10-a13);
-  a06=(a07*a17);
-  a14=(a14-a12);
-  a10=(a10+a13);
-  a13=(a14*a10);
-  a06=(a06-a13);
-  a17=(a17/a06);
-  a13=arg[3]? arg[3][2] : 0;
-  a12=arg[3]? arg[3][3] : 0;
-  a13=(a13/a12);
-  a18=(a13/a12);
-  a18=(2.*a18);
-  a13=(a13/a18);
-  a19=arg[3]? arg[3][0] : 0;
-  a20=(a13*a19);
-  a21=arg[3]? arg[3][5] : 0;
-  a22=arg[0]? arg[0][0] : 0;
-  a22=(a22/a11);
-  a23=sin(a22);
-  a24=arg[1]? arg[1][1] : 0;
-  a24=(a23-a24);
-  a25=(a01*a24);
-  a26=(2.*a23);
-  a22=cos(a22);
-  a27=(a26*a22);
-  a28=arg[1]? arg[1][0] : 0;
-  a28=(a27-a28);
-  a29=(a03*a28);
-  a25=(a25-a29);
-  a29=(a25*a04);
-  a29=(a29-a02);
-  a30=1.;
-  a31=arg[1]? arg[1][5] : 0;
-  a00=(a31-a00);
-  a32=(a00/a11);
-  a33=sin(a32);
-  a34=(2.*a33);
-  a33=(a34*a33);
-  a33=(a30-a33);
-  a26=(a26*a23);
-  a30=(a30-a26);
-  a26=casadi_sq(a30);
-  a35=5.0000000000000000e-01;
-  a35=(a35*a22);
-  a36=casadi_sq(a35);
-  a26=(a26+a36);
-  a36=sqrt(a26);
-  a37=(a33*a36);
-  a29=(a29-a37);
-  a29=(a21*a29);
-  a32=cos(a32);
-  a34=(a34*a32);
-  a32=(a35*a27);
-  a37=2.5000000000000000e-01;
-  a37=(a37*a23);
-  a38=(a30*a37);
-  a32=(a32-a38);
-  a32=(a32/a26);
-  a38=(a32-a04);
-  a39=(a34*a38);
-  a39=(a36*a39);
-  a29=(a29+a39);
-  a39=(2.*a30);
-  a39=(a39*a27);
-  a40=(a22*a37);
-  a39=(a39+a40);
-  a40=(2.*a36);
-  a40=(a39/a40);
-  a41=(a33*a40);
-  a29=(a29+a41);
-  a41=arg[3]? arg[3][8] : 0;
-  a01=(a01*a28);
-  a03=(a03*a24);
+  a09=cos(a09);
+  a20=(a20*a09);
+  a09=(a21*a14);
+  a23=2.5000000000000000e-01;
+  a23=(a23*a10);
+  a24=(a17*a23);
+  a09=(a09-a24);
+  a09=(a09/a13);
+  a24=(a09-a04);
+  a25=(a20*a24);
+  a25=(a22*a25);
+  a16=(a16+a25);
+  a25=(2.*a17);
+  a25=(a25*a14);
+  a26=(a08*a23);
+  a25=(a25+a26);
+  a26=(2.*a22);
+  a26=(a25/a26);
+  a27=(a19*a26);
+  a16=(a16+a27);
+  a27=arg[3]? arg[3][8] : 0;
+  a01=(a01*a15);
+  a03=(a03*a11);
   a01=(a01+a03);
-  a21=(a21*a01);
-  a03=(a36*a33);
-  a21=(a21-a03);
-  a03=(a21-a02);
-  a41=(a41*a03);
-  a29=(a29+a41);
-  a20=(a20*a29);
-  a12=(1./a12);
-  a12=(a12/a18);
-  a18=arg[3]? arg[3][1] : 0;
-  a29=arg[3]? arg[3][4] : 0;
-  a41=casadi_sq(a29);
-  a41=(a19*a41);
-  a18=(a18-a41);
-  a19=(a19/a11);
-  a11=(2.*a29);
-  a11=(a19*a11);
-  a41=(a29*a11);
-  a18=(a18+a41);
-  a18=(a12*a18);
-  a35=(a35*a30);
-  a41=(a27*a37);
-  a35=(a35-a41);
-  a41=1.2500000000000000e-01;
-  a41=(a41*a22);
-  a30=(a30*a41);
-  a37=(a37*a27);
-  a30=(a30-a37);
-  a35=(a35-a30);
-  a35=(a35/a26);
-  a26=(a32/a26);
-  a26=(a26*a39);
-  a35=(a35+a26);
-  a26=arg[3]? arg[3][6] : 0;
-  a39=(a26*a25);
-  a30=arg[3]? arg[3][7] : 0;
-  a37=(a30*a34);
-  a39=(a39+a37);
-  a40=(a39*a40);
-  a35=(a35+a40);
-  a33=(a33*a38);
-  a30=(a30*a33);
-  a34=(a34*a36);
-  a33=(a01*a04);
-  a34=(a34+a33);
-  a26=(a26*a34);
-  a30=(a30-a26);
-  a30=(a36*a30);
-  a35=(a35-a30);
-  a30=arg[3]? arg[3][9] : 0;
-  a36=(a36*a39);
-  a36=(a32-a36);
-  a39=(a36-a04);
-  a30=(a30*a39);
-  a35=(a35+a30);
-  a18=(a18*a35);
-  a35=(a20-a18);
-  a29=(-a29);
-  a29=(2.*a29);
-  a19=(a19*a29);
-  a19=(a19*a04);
-  a13=(a13*a19);
+  a07=(a07*a01);
+  a03=(a22*a19);
+  a07=(a07-a03);
+  a03=(a07-a02);
+  a27=(a27*a03);
+  a16=(a16+a27);
+  a06=(a06*a16);
+  a16=arg[5]? arg[5][1] : 0;
+  a21=(a21*a17);
+  a27=(a14*a23);
+  a21=(a21-a27);
+  a27=1.2500000000000000e-01;
+  a27=(a27*a08);
+  a17=(a17*a27);
+  a23=(a23*a14);
+  a17=(a17-a23);
+  a21=(a21-a17);
+  a21=(a21/a13);
+  a13=(a09/a13);
+  a13=(a13*a25);
+  a21=(a21+a13);
+  a13=arg[3]? arg[3][6] : 0;
+  a25=(a13*a12);
+  a17=arg[3]? arg[3][7] : 0;
+  a23=(a17*a20);
+  a25=(a25+a23);
+  a26=(a25*a26);
+  a21=(a21+a26);
+  a19=(a19*a24);
+  a17=(a17*a19);
+  a20=(a20*a22);
+  a19=(a01*a04);
+  a20=(a20+a19);
+  a13=(a13*a20);
+  a17=(a17-a13);
+  a17=(a22*a17);
+  a21=(a21-a17);
+  a17=arg[3]? arg[3][9] : 0;
+  a22=(a22*a25);
+  a22=(a09-a22);
+  a25=(a22-a04);
+  a17=(a17*a25);
+  a21=(a21+a17);
+  a16=(a16*a21);
+  a21=(a06-a16);
+  a17=arg[5]? arg[5][3] : 0;
+  a13=arg[5]? arg[5][2] : 0;
   a13=(a13*a04);
-  a11=(a11*a04);
-  a12=(a12*a11);
-  a12=(a12*a02);
-  a11=(a13-a12);
-  a35=(a35+a11);
-  a11=arg[4]? arg[4][6] : 0;
-  a19=(-a11);
-  a35=casadi_fmax(a35,a19);
-  a35=casadi_fmin(a35,a11);
-  a08=(-a08);
-  a08=(2.*a08);
-  a05=(a05*a08);
-  a05=(a05*a04);
-  a09=(a09*a05);
-  a09=(a09*a04);
-  a16=(a16*a04);
-  a15=(a15*a16);
-  a15=(a15*a02);
-  a02=(a09-a15);
-  a02=(a35-a02);
-  a16=arg[2]? arg[2][0] : 0;
-  a02=(a02-a16);
-  a17=(a17*a02);
-  a14=(a14/a06);
-  a20=(a20+a18);
-  a12=(a12+a13);
-  a20=(a20+a12);
-  a12=arg[4]? arg[4][7] : 0;
-  a13=(-a12);
-  a20=casadi_fmax(a20,a13);
-  a20=casadi_fmin(a20,a12);
-  a15=(a15+a09);
-  a15=(a20-a15);
-  a09=arg[2]? arg[2][1] : 0;
-  a15=(a15-a09);
-  a14=(a14*a15);
-  a17=(a17-a14);
-  if (res[0]!=0) res[0][3]=a17;
-  a07=(a07/a06);
-  a07=(a07*a15);
-  a10=(a10/a06);
-  a10=(a10*a02);
-  a07=(a07-a10);
-  if (res[0]!=0) res[0][4]=a07;
-  if (res[0]!=0) res[0][5]=a32;
-  if (res[1]!=0) res[1][0]=a35;
-  if (res[1]!=0) res[1][1]=a20;
+  a17=(a17*a13);
+  a17=(a17*a04);
+  a13=arg[5]? arg[5][5] : 0;
+  a20=arg[5]? arg[5][4] : 0;
+  a20=(a20*a04);
+  a13=(a13*a20);
+  a13=(a13*a02);
+  a20=(a17-a13);
+  a21=(a21+a20);
+  a20=arg[5]? arg[5][6] : 0;
+  a21=casadi_fmax(a21,a20);
+  a20=arg[4]? arg[4][6] : 0;
+  a21=casadi_fmin(a21,a20);
+  a20=arg[5]? arg[5][8] : 0;
+  a19=arg[5]? arg[5][7] : 0;
+  a19=(a19*a04);
+  a20=(a20*a19);
+  a20=(a20*a04);
+  a19=arg[5]? arg[5][10] : 0;
+  a24=arg[5]? arg[5][9] : 0;
+  a24=(a24*a04);
+  a19=(a19*a24);
+  a19=(a19*a02);
+  a02=(a20-a19);
+  a02=(a21-a02);
+  a24=arg[2]? arg[2][0] : 0;
+  a02=(a02-a24);
+  a05=(a05*a02);
+  a24=arg[5]? arg[5][13] : 0;
+  a06=(a06+a16);
+  a13=(a13+a17);
+  a06=(a06+a13);
+  a13=arg[5]? arg[5][12] : 0;
+  a06=casadi_fmax(a06,a13);
+  a13=arg[4]? arg[4][7] : 0;
+  a06=casadi_fmin(a06,a13);
+  a19=(a19+a20);
+  a19=(a06-a19);
+  a20=arg[2]? arg[2][1] : 0;
+  a19=(a19-a20);
+  a24=(a24*a19);
+  a05=(a05-a24);
+  if (res[0]!=0) res[0][3]=a05;
+  a05=arg[5]? arg[5][14] : 0;
+  a05=(a05*a19);
+  a19=arg[5]? arg[5][15] : 0;
+  a19=(a19*a02);
+  a05=(a05-a19);
+  if (res[0]!=0) res[0][4]=a05;
+  if (res[0]!=0) res[0][5]=a09;
+  if (res[1]!=0) res[1][0]=a21;
+  if (res[1]!=0) res[1][1]=a06;
   if (res[1]!=0) res[1][2]=a01;
-  if (res[1]!=0) res[1][3]=a25;
+  if (res[1]!=0) res[1][3]=a12;
   if (res[1]!=0) res[1][4]=a00;
-  if (res[1]!=0) res[1][5]=a21;
-  if (res[1]!=0) res[1][6]=a36;
+  if (res[1]!=0) res[1][5]=a07;
+  if (res[1]!=0) res[1][6]=a22;
   if (res[1]!=0) res[1][7]=a03;
-  if (res[1]!=0) res[1][8]=a39;
-  if (res[1]!=0) res[1][9]=a27;
-  if (res[1]!=0) res[1][10]=a23;
-  if (res[1]!=0) res[1][11]=a31;
+  if (res[1]!=0) res[1][8]=a25;
+  if (res[1]!=0) res[1][9]=a14;
+  if (res[1]!=0) res[1][10]=a10;
+  if (res[1]!=0) res[1][11]=a18;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_kanayama_ct(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f8(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_kanayama_ct_checkout(void) {
@@ -1856,7 +2158,7 @@ CASADI_SYMBOL_EXPORT void dcl_sys_figure_eight_reverse_kanayama_ct_incref(void) 
 CASADI_SYMBOL_EXPORT void dcl_sys_figure_eight_reverse_kanayama_ct_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_reverse_kanayama_ct_n_in(void) { return 5;}
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_reverse_kanayama_ct_n_in(void) { return 6;}
 
 CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_reverse_kanayama_ct_n_out(void) { return 2;}
 
@@ -1874,6 +2176,7 @@ CASADI_SYMBOL_EXPORT const char* dcl_sys_figure_eight_reverse_kanayama_ct_name_i
     case 2: return "tau_d";
     case 3: return "p";
     case 4: return "p_plant";
+    case 5: return "c";
     default: return 0;
   }
 }
@@ -1893,6 +2196,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_reverse_kanayama_ct_
     case 2: return casadi_s1;
     case 3: return casadi_s4;
     case 4: return casadi_s7;
+    case 5: return casadi_s8;
     default: return 0;
   }
 }
@@ -1900,14 +2204,14 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_reverse_kanayama_ct_
 CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_reverse_kanayama_ct_sparsity_out(casadi_int i) {
   switch (i) {
     case 0: return casadi_s6;
-    case 1: return casadi_s8;
+    case 1: return casadi_s9;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_kanayama_ct_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5;
+  if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -1916,8 +2220,194 @@ CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_kanayama_ct_work(casadi_in
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_kanayama_ct_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 6*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_const_figure_eight_reverse_kanayama_ct:(p[10],p_plant[8])->(c[16]) */
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12;
+  a00=arg[0]? arg[0][2] : 0;
+  a01=arg[0]? arg[0][3] : 0;
+  a00=(a00/a01);
+  a02=(a00/a01);
+  a02=(2.*a02);
+  a00=(a00/a02);
+  a03=arg[0]? arg[0][0] : 0;
+  a04=(a00*a03);
+  if (res[0]!=0) res[0][0]=a04;
+  a01=(1./a01);
+  a01=(a01/a02);
+  a02=arg[0]? arg[0][1] : 0;
+  a04=arg[0]? arg[0][4] : 0;
+  a05=casadi_sq(a04);
+  a05=(a03*a05);
+  a02=(a02-a05);
+  a05=2.;
+  a03=(a03/a05);
+  a06=(2.*a04);
+  a06=(a03*a06);
+  a07=(a04*a06);
+  a02=(a02+a07);
+  a02=(a01*a02);
+  if (res[0]!=0) res[0][1]=a02;
+  a04=(-a04);
+  a04=(2.*a04);
+  a03=(a03*a04);
+  if (res[0]!=0) res[0][2]=a03;
+  if (res[0]!=0) res[0][3]=a00;
+  if (res[0]!=0) res[0][4]=a06;
+  if (res[0]!=0) res[0][5]=a01;
+  a01=arg[1]? arg[1][6] : 0;
+  a01=(-a01);
+  if (res[0]!=0) res[0][6]=a01;
+  a01=arg[1]? arg[1][0] : 0;
+  a06=(a01/a05);
+  a00=arg[1]? arg[1][4] : 0;
+  a03=(-a00);
+  a03=(2.*a03);
+  a03=(a06*a03);
+  if (res[0]!=0) res[0][7]=a03;
+  a03=arg[1]? arg[1][2] : 0;
+  a04=arg[1]? arg[1][3] : 0;
+  a02=(a03/a04);
+  a07=(a02/a04);
+  a07=(2.*a07);
+  a08=(a02/a07);
+  if (res[0]!=0) res[0][8]=a08;
+  a09=(2.*a00);
+  a06=(a06*a09);
+  if (res[0]!=0) res[0][9]=a06;
+  a09=(1./a04);
+  a09=(a09/a07);
+  if (res[0]!=0) res[0][10]=a09;
+  a07=arg[1]? arg[1][5] : 0;
+  a07=(a07/a05);
+  a10=(2.*a02);
+  a10=(a07*a10);
+  a10=(a10/a04);
+  a02=(-a02);
+  a02=(2.*a02);
+  a02=(a07*a02);
+  a02=(a02/a04);
+  a11=(a10+a02);
+  a12=(a08*a11);
+  a10=(a03*a10);
+  a03=(a03*a02);
+  a10=(a10-a03);
+  a03=arg[1]? arg[1][1] : 0;
+  a02=casadi_sq(a00);
+  a02=(a01*a02);
+  a03=(a03-a02);
+  a10=(a10+a03);
+  a00=(a00*a06);
+  a10=(a10+a00);
+  a10=(a09*a10);
+  a00=(a12+a10);
+  a05=(a05/a04);
+  a07=(a07*a05);
+  a07=(a07/a04);
+  a07=(2.*a07);
+  a07=(a07+a01);
+  a08=(a08*a07);
+  a09=(a09*a11);
+  a11=(a08-a09);
+  a07=(a11*a00);
+  a12=(a12-a10);
+  a08=(a08+a09);
+  a09=(a12*a08);
+  a07=(a07-a09);
+  a00=(a00/a07);
+  if (res[0]!=0) res[0][11]=a00;
+  a00=arg[1]? arg[1][7] : 0;
+  a00=(-a00);
+  if (res[0]!=0) res[0][12]=a00;
+  a12=(a12/a07);
+  if (res[0]!=0) res[0][13]=a12;
+  a11=(a11/a07);
+  if (res[0]!=0) res[0][14]=a11;
+  a08=(a08/a07);
+  if (res[0]!=0) res[0][15]=a08;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_reverse_kanayama_ct(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f9(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_reverse_kanayama_ct_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_reverse_kanayama_ct_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_reverse_kanayama_ct_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_reverse_kanayama_ct_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_figure_eight_reverse_kanayama_ct_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_figure_eight_reverse_kanayama_ct_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_const_figure_eight_reverse_kanayama_ct_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_figure_eight_reverse_kanayama_ct_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "p";
+    case 1: return "p_plant";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_figure_eight_reverse_kanayama_ct_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "c";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_figure_eight_reverse_kanayama_ct_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s4;
+    case 1: return casadi_s7;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_figure_eight_reverse_kanayama_ct_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s8;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_reverse_kanayama_ct_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_reverse_kanayama_ct_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;

@@ -32,6 +32,14 @@ extern "C" {
 #define casadi_f0 CASADI_PREFIX(f0)
 #define casadi_f1 CASADI_PREFIX(f1)
 #define casadi_f10 CASADI_PREFIX(f10)
+#define casadi_f11 CASADI_PREFIX(f11)
+#define casadi_f12 CASADI_PREFIX(f12)
+#define casadi_f13 CASADI_PREFIX(f13)
+#define casadi_f14 CASADI_PREFIX(f14)
+#define casadi_f15 CASADI_PREFIX(f15)
+#define casadi_f16 CASADI_PREFIX(f16)
+#define casadi_f17 CASADI_PREFIX(f17)
+#define casadi_f18 CASADI_PREFIX(f18)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -772,12 +780,11 @@ CASADI_SYMBOL_EXPORT int dcl_controller_step_limited_kanayama_pi_work_bytes(casa
   return 0;
 }
 
-/* dcl_sys_figure_eight_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[8])->(X_dot[8],y[12]) */
+/* dcl_sys_figure_eight_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[8],c[11])->(X_dot[8],y[12]) */
 static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32;
   a00=arg[1]? arg[1][2] : 0;
   a01=cos(a00);
   a02=arg[1]? arg[1][3] : 0;
@@ -788,189 +795,140 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][1]=a04;
   a04=arg[1]? arg[1][4] : 0;
   if (res[0]!=0) res[0][2]=a04;
-  a05=arg[4]? arg[4][2] : 0;
-  a06=arg[4]? arg[4][3] : 0;
-  a07=(a05/a06);
-  a08=(a07/a06);
-  a08=(2.*a08);
-  a09=(a07/a08);
-  a10=arg[4]? arg[4][5] : 0;
-  a11=2.;
-  a10=(a10/a11);
-  a12=(2.*a07);
-  a12=(a10*a12);
-  a12=(a12/a06);
-  a07=(-a07);
-  a07=(2.*a07);
-  a07=(a10*a07);
-  a07=(a07/a06);
-  a13=(a12+a07);
-  a14=(a09*a13);
-  a15=(1./a06);
-  a15=(a15/a08);
-  a12=(a05*a12);
-  a05=(a05*a07);
-  a12=(a12-a05);
-  a05=arg[4]? arg[4][1] : 0;
-  a07=arg[4]? arg[4][0] : 0;
-  a08=arg[4]? arg[4][4] : 0;
-  a16=casadi_sq(a08);
-  a16=(a07*a16);
-  a05=(a05-a16);
-  a12=(a12+a05);
-  a05=(a07/a11);
-  a16=(2.*a08);
-  a16=(a05*a16);
-  a17=(a08*a16);
-  a12=(a12+a17);
-  a12=(a15*a12);
-  a17=(a14+a12);
-  a18=(a11/a06);
-  a10=(a10*a18);
-  a10=(a10/a06);
-  a10=(2.*a10);
-  a10=(a10+a07);
-  a10=(a09*a10);
-  a13=(a15*a13);
-  a07=(a10-a13);
-  a06=(a07*a17);
+  a05=arg[5]? arg[5][6] : 0;
+  a06=arg[3]? arg[3][10] : 0;
+  a07=1.;
+  a08=arg[0]? arg[0][0] : 0;
+  a09=2.;
+  a08=(a08/a09);
+  a10=sin(a08);
+  a11=(2.*a10);
+  a12=(a11*a10);
+  a12=(a07-a12);
+  a13=casadi_sq(a12);
+  a14=5.0000000000000000e-01;
+  a08=cos(a08);
+  a14=(a14*a08);
+  a15=casadi_sq(a14);
+  a13=(a13+a15);
+  a15=sqrt(a13);
+  a16=arg[1]? arg[1][7] : 0;
+  a00=(a16-a00);
+  a09=(a00/a09);
+  a17=sin(a09);
+  a18=(2.*a17);
+  a17=(a18*a17);
+  a07=(a07-a17);
+  a07=(a15*a07);
+  a17=arg[3]? arg[3][5] : 0;
+  a11=(a11*a08);
+  a08=arg[1]? arg[1][0] : 0;
+  a08=(a11-a08);
+  a19=(a01*a08);
+  a20=arg[1]? arg[1][1] : 0;
+  a20=(a10-a20);
+  a21=(a03*a20);
+  a19=(a19+a21);
+  a17=(a17*a19);
+  a07=(a07+a17);
+  a17=arg[3]? arg[3][3] : 0;
+  a21=(a07/a17);
+  a22=arg[5]? arg[5][0] : 0;
+  a14=(a14*a11);
+  a23=2.5000000000000000e-01;
+  a23=(a23*a10);
+  a12=(a12*a23);
   a14=(a14-a12);
-  a10=(a10+a13);
-  a13=(a14*a10);
-  a06=(a06-a13);
-  a17=(a17/a06);
-  a13=arg[3]? arg[3][10] : 0;
-  a12=1.;
-  a18=arg[0]? arg[0][0] : 0;
-  a18=(a18/a11);
-  a19=sin(a18);
-  a20=(2.*a19);
-  a21=(a20*a19);
-  a21=(a12-a21);
-  a22=casadi_sq(a21);
-  a23=5.0000000000000000e-01;
-  a18=cos(a18);
-  a23=(a23*a18);
-  a24=casadi_sq(a23);
-  a22=(a22+a24);
-  a24=sqrt(a22);
-  a25=arg[1]? arg[1][7] : 0;
-  a00=(a25-a00);
-  a11=(a00/a11);
-  a26=sin(a11);
-  a27=(2.*a26);
-  a26=(a27*a26);
-  a12=(a12-a26);
-  a12=(a24*a12);
-  a26=arg[3]? arg[3][5] : 0;
-  a20=(a20*a18);
-  a18=arg[1]? arg[1][0] : 0;
-  a18=(a20-a18);
-  a28=(a01*a18);
-  a29=arg[1]? arg[1][1] : 0;
-  a29=(a19-a29);
-  a30=(a03*a29);
-  a28=(a28+a30);
-  a26=(a26*a28);
-  a12=(a12+a26);
-  a26=arg[3]? arg[3][3] : 0;
-  a30=(a12/a26);
-  a31=arg[3]? arg[3][2] : 0;
-  a31=(a31/a26);
-  a23=(a23*a20);
-  a32=2.5000000000000000e-01;
-  a32=(a32*a19);
-  a21=(a21*a32);
-  a23=(a23-a21);
-  a23=(a23/a22);
-  a22=arg[3]? arg[3][6] : 0;
-  a01=(a01*a29);
-  a03=(a03*a18);
+  a14=(a14/a13);
+  a13=arg[3]? arg[3][6] : 0;
+  a01=(a01*a20);
+  a03=(a03*a08);
   a01=(a01-a03);
-  a22=(a22*a01);
+  a13=(a13*a01);
   a03=arg[3]? arg[3][7] : 0;
-  a11=cos(a11);
-  a27=(a27*a11);
-  a03=(a03*a27);
-  a22=(a22+a03);
-  a24=(a24*a22);
-  a24=(a23+a24);
-  a22=(a31*a24);
-  a03=(a30-a22);
-  a27=casadi_sign(a03);
-  a27=(a13*a27);
-  a11=arg[3]? arg[3][8] : 0;
-  a26=(a02/a26);
-  a31=(a31*a04);
-  a18=(a26-a31);
-  a03=(a03-a18);
-  a18=(a11*a03);
-  a27=(a27+a18);
-  a18=arg[3]? arg[3][9] : 0;
-  a29=arg[1]? arg[1][5] : 0;
-  a29=(a18*a29);
-  a27=(a27+a29);
-  a29=arg[4]? arg[4][6] : 0;
-  a21=(-a29);
-  a27=casadi_fmax(a27,a21);
-  a27=casadi_fmin(a27,a29);
-  a08=(-a08);
-  a08=(2.*a08);
-  a05=(a05*a08);
-  a05=(a05*a04);
-  a09=(a09*a05);
-  a09=(a09*a04);
-  a16=(a16*a04);
-  a15=(a15*a16);
-  a15=(a15*a02);
-  a02=(a09-a15);
-  a02=(a27-a02);
-  a16=arg[2]? arg[2][0] : 0;
-  a02=(a02-a16);
-  a17=(a17*a02);
-  a14=(a14/a06);
-  a30=(a30+a22);
-  a22=casadi_sign(a30);
-  a13=(a13*a22);
-  a26=(a26+a31);
-  a30=(a30-a26);
-  a11=(a11*a30);
-  a13=(a13+a11);
-  a11=arg[1]? arg[1][6] : 0;
-  a18=(a18*a11);
-  a13=(a13+a18);
-  a18=arg[4]? arg[4][7] : 0;
-  a11=(-a18);
-  a13=casadi_fmax(a13,a11);
-  a13=casadi_fmin(a13,a18);
-  a15=(a15+a09);
-  a15=(a13-a15);
-  a09=arg[2]? arg[2][1] : 0;
-  a15=(a15-a09);
-  a14=(a14*a15);
-  a17=(a17-a14);
-  if (res[0]!=0) res[0][3]=a17;
-  a07=(a07/a06);
-  a07=(a07*a15);
-  a10=(a10/a06);
-  a10=(a10*a02);
-  a07=(a07-a10);
-  if (res[0]!=0) res[0][4]=a07;
+  a09=cos(a09);
+  a18=(a18*a09);
+  a03=(a03*a18);
+  a13=(a13+a03);
+  a15=(a15*a13);
+  a15=(a14+a15);
+  a13=(a22*a15);
+  a03=(a21-a13);
+  a18=casadi_sign(a03);
+  a18=(a06*a18);
+  a09=arg[3]? arg[3][8] : 0;
+  a17=(a02/a17);
+  a22=(a22*a04);
+  a08=(a17-a22);
+  a03=(a03-a08);
+  a08=(a09*a03);
+  a18=(a18+a08);
+  a08=arg[3]? arg[3][9] : 0;
+  a20=arg[1]? arg[1][5] : 0;
+  a20=(a08*a20);
+  a18=(a18+a20);
+  a20=arg[5]? arg[5][1] : 0;
+  a18=casadi_fmax(a18,a20);
+  a20=arg[4]? arg[4][6] : 0;
+  a18=casadi_fmin(a18,a20);
+  a20=arg[5]? arg[5][3] : 0;
+  a12=arg[5]? arg[5][2] : 0;
+  a12=(a12*a04);
+  a20=(a20*a12);
+  a20=(a20*a04);
+  a12=arg[5]? arg[5][5] : 0;
+  a23=arg[5]? arg[5][4] : 0;
+  a23=(a23*a04);
+  a12=(a12*a23);
+  a12=(a12*a02);
+  a02=(a20-a12);
+  a02=(a18-a02);
+  a23=arg[2]? arg[2][0] : 0;
+  a02=(a02-a23);
+  a05=(a05*a02);
+  a23=arg[5]? arg[5][8] : 0;
+  a21=(a21+a13);
+  a13=casadi_sign(a21);
+  a06=(a06*a13);
+  a17=(a17+a22);
+  a21=(a21-a17);
+  a09=(a09*a21);
+  a06=(a06+a09);
+  a09=arg[1]? arg[1][6] : 0;
+  a08=(a08*a09);
+  a06=(a06+a08);
+  a08=arg[5]? arg[5][7] : 0;
+  a06=casadi_fmax(a06,a08);
+  a08=arg[4]? arg[4][7] : 0;
+  a06=casadi_fmin(a06,a08);
+  a12=(a12+a20);
+  a12=(a06-a12);
+  a20=arg[2]? arg[2][1] : 0;
+  a12=(a12-a20);
+  a23=(a23*a12);
+  a05=(a05-a23);
+  if (res[0]!=0) res[0][3]=a05;
+  a05=arg[5]? arg[5][9] : 0;
+  a05=(a05*a12);
+  a12=arg[5]? arg[5][10] : 0;
+  a12=(a12*a02);
+  a05=(a05-a12);
+  if (res[0]!=0) res[0][4]=a05;
   if (res[0]!=0) res[0][5]=a03;
-  if (res[0]!=0) res[0][6]=a30;
-  if (res[0]!=0) res[0][7]=a23;
-  if (res[1]!=0) res[1][0]=a27;
-  if (res[1]!=0) res[1][1]=a13;
-  if (res[1]!=0) res[1][2]=a28;
+  if (res[0]!=0) res[0][6]=a21;
+  if (res[0]!=0) res[0][7]=a14;
+  if (res[1]!=0) res[1][0]=a18;
+  if (res[1]!=0) res[1][1]=a06;
+  if (res[1]!=0) res[1][2]=a19;
   if (res[1]!=0) res[1][3]=a01;
   if (res[1]!=0) res[1][4]=a00;
-  if (res[1]!=0) res[1][5]=a12;
-  if (res[1]!=0) res[1][6]=a24;
+  if (res[1]!=0) res[1][5]=a07;
+  if (res[1]!=0) res[1][6]=a15;
   if (res[1]!=0) res[1][7]=a03;
-  if (res[1]!=0) res[1][8]=a30;
-  if (res[1]!=0) res[1][9]=a20;
-  if (res[1]!=0) res[1][10]=a19;
-  if (res[1]!=0) res[1][11]=a25;
+  if (res[1]!=0) res[1][8]=a21;
+  if (res[1]!=0) res[1][9]=a11;
+  if (res[1]!=0) res[1][10]=a10;
+  if (res[1]!=0) res[1][11]=a16;
   return 0;
 }
 
@@ -992,7 +950,7 @@ CASADI_SYMBOL_EXPORT void dcl_sys_figure_eight_kanayama_pi_incref(void) {
 CASADI_SYMBOL_EXPORT void dcl_sys_figure_eight_kanayama_pi_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_kanayama_pi_n_in(void) { return 5;}
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_kanayama_pi_n_in(void) { return 6;}
 
 CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_kanayama_pi_n_out(void) { return 2;}
 
@@ -1010,6 +968,7 @@ CASADI_SYMBOL_EXPORT const char* dcl_sys_figure_eight_kanayama_pi_name_in(casadi
     case 2: return "tau_d";
     case 3: return "p";
     case 4: return "p_plant";
+    case 5: return "c";
     default: return 0;
   }
 }
@@ -1029,6 +988,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_kanayama_pi_sparsity
     case 2: return casadi_s1;
     case 3: return casadi_s3;
     case 4: return casadi_s5;
+    case 5: return casadi_s3;
     default: return 0;
   }
 }
@@ -1043,7 +1003,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_kanayama_pi_sparsity
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_kanayama_pi_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5;
+  if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -1052,19 +1012,179 @@ CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_kanayama_pi_work(casadi_int *sz_ar
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_kanayama_pi_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 6*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;
 }
 
-/* dcl_sys_circle_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[8])->(X_dot[8],y[12]) */
+/* dcl_const_figure_eight_kanayama_pi:(p[11],p_plant[8])->(c[11]) */
 static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12;
+  a00=arg[0]? arg[0][2] : 0;
+  a01=arg[0]? arg[0][3] : 0;
+  a00=(a00/a01);
+  if (res[0]!=0) res[0][0]=a00;
+  a00=arg[1]? arg[1][6] : 0;
+  a00=(-a00);
+  if (res[0]!=0) res[0][1]=a00;
+  a00=arg[1]? arg[1][0] : 0;
+  a01=2.;
+  a02=(a00/a01);
+  a03=arg[1]? arg[1][4] : 0;
+  a04=(-a03);
+  a04=(2.*a04);
+  a04=(a02*a04);
+  if (res[0]!=0) res[0][2]=a04;
+  a04=arg[1]? arg[1][2] : 0;
+  a05=arg[1]? arg[1][3] : 0;
+  a06=(a04/a05);
+  a07=(a06/a05);
+  a07=(2.*a07);
+  a08=(a06/a07);
+  if (res[0]!=0) res[0][3]=a08;
+  a09=(2.*a03);
+  a02=(a02*a09);
+  if (res[0]!=0) res[0][4]=a02;
+  a09=(1./a05);
+  a09=(a09/a07);
+  if (res[0]!=0) res[0][5]=a09;
+  a07=arg[1]? arg[1][5] : 0;
+  a07=(a07/a01);
+  a10=(2.*a06);
+  a10=(a07*a10);
+  a10=(a10/a05);
+  a06=(-a06);
+  a06=(2.*a06);
+  a06=(a07*a06);
+  a06=(a06/a05);
+  a11=(a10+a06);
+  a12=(a08*a11);
+  a10=(a04*a10);
+  a04=(a04*a06);
+  a10=(a10-a04);
+  a04=arg[1]? arg[1][1] : 0;
+  a06=casadi_sq(a03);
+  a06=(a00*a06);
+  a04=(a04-a06);
+  a10=(a10+a04);
+  a03=(a03*a02);
+  a10=(a10+a03);
+  a10=(a09*a10);
+  a03=(a12+a10);
+  a01=(a01/a05);
+  a07=(a07*a01);
+  a07=(a07/a05);
+  a07=(2.*a07);
+  a07=(a07+a00);
+  a08=(a08*a07);
+  a09=(a09*a11);
+  a11=(a08-a09);
+  a07=(a11*a03);
+  a12=(a12-a10);
+  a08=(a08+a09);
+  a09=(a12*a08);
+  a07=(a07-a09);
+  a03=(a03/a07);
+  if (res[0]!=0) res[0][6]=a03;
+  a03=arg[1]? arg[1][7] : 0;
+  a03=(-a03);
+  if (res[0]!=0) res[0][7]=a03;
+  a12=(a12/a07);
+  if (res[0]!=0) res[0][8]=a12;
+  a11=(a11/a07);
+  if (res[0]!=0) res[0][9]=a11;
+  a08=(a08/a07);
+  if (res[0]!=0) res[0][10]=a08;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f4(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_kanayama_pi_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_kanayama_pi_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_kanayama_pi_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_kanayama_pi_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_figure_eight_kanayama_pi_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_figure_eight_kanayama_pi_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_const_figure_eight_kanayama_pi_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_figure_eight_kanayama_pi_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "p";
+    case 1: return "p_plant";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_figure_eight_kanayama_pi_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "c";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_figure_eight_kanayama_pi_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    case 1: return casadi_s5;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_figure_eight_kanayama_pi_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_kanayama_pi_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_kanayama_pi_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_sys_circle_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[8],c[11])->(X_dot[8],y[12]) */
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33;
+  casadi_real a24;
   a00=arg[1]? arg[1][2] : 0;
   a01=cos(a00);
   a02=arg[1]? arg[1][3] : 0;
@@ -1075,192 +1195,143 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][1]=a04;
   a04=arg[1]? arg[1][4] : 0;
   if (res[0]!=0) res[0][2]=a04;
-  a05=arg[4]? arg[4][2] : 0;
-  a06=arg[4]? arg[4][3] : 0;
-  a07=(a05/a06);
-  a08=(a07/a06);
-  a08=(2.*a08);
-  a09=(a07/a08);
-  a10=arg[4]? arg[4][5] : 0;
-  a11=2.;
-  a10=(a10/a11);
-  a12=(2.*a07);
-  a12=(a10*a12);
-  a12=(a12/a06);
-  a07=(-a07);
-  a07=(2.*a07);
-  a07=(a10*a07);
-  a07=(a07/a06);
-  a13=(a12+a07);
-  a14=(a09*a13);
-  a15=(1./a06);
-  a15=(a15/a08);
-  a12=(a05*a12);
-  a05=(a05*a07);
-  a12=(a12-a05);
-  a05=arg[4]? arg[4][1] : 0;
-  a07=arg[4]? arg[4][0] : 0;
-  a08=arg[4]? arg[4][4] : 0;
-  a16=casadi_sq(a08);
-  a16=(a07*a16);
-  a05=(a05-a16);
-  a12=(a12+a05);
-  a05=(a07/a11);
-  a16=(2.*a08);
-  a16=(a05*a16);
-  a17=(a08*a16);
-  a12=(a12+a17);
-  a12=(a15*a12);
-  a17=(a14+a12);
-  a18=(a11/a06);
-  a10=(a10*a18);
-  a10=(a10/a06);
-  a10=(2.*a10);
-  a10=(a10+a07);
-  a10=(a09*a10);
-  a13=(a15*a13);
-  a07=(a10-a13);
-  a06=(a07*a17);
-  a14=(a14-a12);
-  a10=(a10+a13);
-  a13=(a14*a10);
-  a06=(a06-a13);
-  a17=(a17/a06);
-  a13=arg[3]? arg[3][10] : 0;
-  a12=5.0000000000000000e-01;
-  a18=arg[0]? arg[0][0] : 0;
-  a18=(a18/a11);
-  a19=sin(a18);
-  a20=(a12*a19);
-  a21=casadi_sq(a20);
-  a18=cos(a18);
-  a12=(a12*a18);
-  a22=casadi_sq(a12);
-  a21=(a21+a22);
-  a22=sqrt(a21);
-  a23=1.;
-  a24=arg[1]? arg[1][7] : 0;
-  a00=(a24-a00);
-  a11=(a00/a11);
-  a25=sin(a11);
-  a26=(2.*a25);
-  a25=(a26*a25);
-  a23=(a23-a25);
-  a23=(a22*a23);
-  a25=arg[3]? arg[3][5] : 0;
-  a27=arg[1]? arg[1][0] : 0;
-  a27=(a18-a27);
-  a28=(a01*a27);
-  a29=arg[1]? arg[1][1] : 0;
-  a29=(a19-a29);
-  a30=(a03*a29);
-  a28=(a28+a30);
-  a25=(a25*a28);
-  a23=(a23+a25);
-  a25=arg[3]? arg[3][3] : 0;
-  a30=(a23/a25);
-  a31=arg[3]? arg[3][2] : 0;
-  a31=(a31/a25);
-  a32=2.5000000000000000e-01;
-  a33=(a32*a19);
-  a20=(a20*a33);
-  a32=(a32*a18);
-  a12=(a12*a32);
-  a20=(a20+a12);
-  a20=(a20/a21);
-  a21=arg[3]? arg[3][6] : 0;
-  a01=(a01*a29);
-  a03=(a03*a27);
+  a05=arg[5]? arg[5][6] : 0;
+  a06=arg[3]? arg[3][10] : 0;
+  a07=5.0000000000000000e-01;
+  a08=arg[0]? arg[0][0] : 0;
+  a09=2.;
+  a08=(a08/a09);
+  a10=sin(a08);
+  a11=(a07*a10);
+  a12=casadi_sq(a11);
+  a08=cos(a08);
+  a07=(a07*a08);
+  a13=casadi_sq(a07);
+  a12=(a12+a13);
+  a13=sqrt(a12);
+  a14=1.;
+  a15=arg[1]? arg[1][7] : 0;
+  a00=(a15-a00);
+  a09=(a00/a09);
+  a16=sin(a09);
+  a17=(2.*a16);
+  a16=(a17*a16);
+  a14=(a14-a16);
+  a14=(a13*a14);
+  a16=arg[3]? arg[3][5] : 0;
+  a18=arg[1]? arg[1][0] : 0;
+  a18=(a08-a18);
+  a19=(a01*a18);
+  a20=arg[1]? arg[1][1] : 0;
+  a20=(a10-a20);
+  a21=(a03*a20);
+  a19=(a19+a21);
+  a16=(a16*a19);
+  a14=(a14+a16);
+  a16=arg[3]? arg[3][3] : 0;
+  a21=(a14/a16);
+  a22=arg[5]? arg[5][0] : 0;
+  a23=2.5000000000000000e-01;
+  a24=(a23*a10);
+  a11=(a11*a24);
+  a23=(a23*a08);
+  a07=(a07*a23);
+  a11=(a11+a07);
+  a11=(a11/a12);
+  a12=arg[3]? arg[3][6] : 0;
+  a01=(a01*a20);
+  a03=(a03*a18);
   a01=(a01-a03);
-  a21=(a21*a01);
+  a12=(a12*a01);
   a03=arg[3]? arg[3][7] : 0;
-  a11=cos(a11);
-  a26=(a26*a11);
-  a03=(a03*a26);
-  a21=(a21+a03);
-  a22=(a22*a21);
-  a22=(a20+a22);
-  a21=(a31*a22);
-  a03=(a30-a21);
-  a26=casadi_sign(a03);
-  a26=(a13*a26);
-  a11=arg[3]? arg[3][8] : 0;
-  a25=(a02/a25);
-  a31=(a31*a04);
-  a27=(a25-a31);
-  a03=(a03-a27);
-  a27=(a11*a03);
-  a26=(a26+a27);
-  a27=arg[3]? arg[3][9] : 0;
-  a29=arg[1]? arg[1][5] : 0;
-  a29=(a27*a29);
-  a26=(a26+a29);
-  a29=arg[4]? arg[4][6] : 0;
-  a12=(-a29);
-  a26=casadi_fmax(a26,a12);
-  a26=casadi_fmin(a26,a29);
-  a08=(-a08);
-  a08=(2.*a08);
-  a05=(a05*a08);
-  a05=(a05*a04);
-  a09=(a09*a05);
-  a09=(a09*a04);
-  a16=(a16*a04);
-  a15=(a15*a16);
-  a15=(a15*a02);
-  a02=(a09-a15);
-  a02=(a26-a02);
-  a16=arg[2]? arg[2][0] : 0;
-  a02=(a02-a16);
-  a17=(a17*a02);
-  a14=(a14/a06);
-  a30=(a30+a21);
-  a21=casadi_sign(a30);
-  a13=(a13*a21);
-  a25=(a25+a31);
-  a30=(a30-a25);
-  a11=(a11*a30);
-  a13=(a13+a11);
-  a11=arg[1]? arg[1][6] : 0;
-  a27=(a27*a11);
-  a13=(a13+a27);
-  a27=arg[4]? arg[4][7] : 0;
-  a11=(-a27);
-  a13=casadi_fmax(a13,a11);
-  a13=casadi_fmin(a13,a27);
-  a15=(a15+a09);
-  a15=(a13-a15);
-  a09=arg[2]? arg[2][1] : 0;
-  a15=(a15-a09);
-  a14=(a14*a15);
-  a17=(a17-a14);
-  if (res[0]!=0) res[0][3]=a17;
-  a07=(a07/a06);
-  a07=(a07*a15);
-  a10=(a10/a06);
-  a10=(a10*a02);
-  a07=(a07-a10);
-  if (res[0]!=0) res[0][4]=a07;
+  a09=cos(a09);
+  a17=(a17*a09);
+  a03=(a03*a17);
+  a12=(a12+a03);
+  a13=(a13*a12);
+  a13=(a11+a13);
+  a12=(a22*a13);
+  a03=(a21-a12);
+  a17=casadi_sign(a03);
+  a17=(a06*a17);
+  a09=arg[3]? arg[3][8] : 0;
+  a16=(a02/a16);
+  a22=(a22*a04);
+  a18=(a16-a22);
+  a03=(a03-a18);
+  a18=(a09*a03);
+  a17=(a17+a18);
+  a18=arg[3]? arg[3][9] : 0;
+  a20=arg[1]? arg[1][5] : 0;
+  a20=(a18*a20);
+  a17=(a17+a20);
+  a20=arg[5]? arg[5][1] : 0;
+  a17=casadi_fmax(a17,a20);
+  a20=arg[4]? arg[4][6] : 0;
+  a17=casadi_fmin(a17,a20);
+  a20=arg[5]? arg[5][3] : 0;
+  a07=arg[5]? arg[5][2] : 0;
+  a07=(a07*a04);
+  a20=(a20*a07);
+  a20=(a20*a04);
+  a07=arg[5]? arg[5][5] : 0;
+  a23=arg[5]? arg[5][4] : 0;
+  a23=(a23*a04);
+  a07=(a07*a23);
+  a07=(a07*a02);
+  a02=(a20-a07);
+  a02=(a17-a02);
+  a23=arg[2]? arg[2][0] : 0;
+  a02=(a02-a23);
+  a05=(a05*a02);
+  a23=arg[5]? arg[5][8] : 0;
+  a21=(a21+a12);
+  a12=casadi_sign(a21);
+  a06=(a06*a12);
+  a16=(a16+a22);
+  a21=(a21-a16);
+  a09=(a09*a21);
+  a06=(a06+a09);
+  a09=arg[1]? arg[1][6] : 0;
+  a18=(a18*a09);
+  a06=(a06+a18);
+  a18=arg[5]? arg[5][7] : 0;
+  a06=casadi_fmax(a06,a18);
+  a18=arg[4]? arg[4][7] : 0;
+  a06=casadi_fmin(a06,a18);
+  a07=(a07+a20);
+  a07=(a06-a07);
+  a20=arg[2]? arg[2][1] : 0;
+  a07=(a07-a20);
+  a23=(a23*a07);
+  a05=(a05-a23);
+  if (res[0]!=0) res[0][3]=a05;
+  a05=arg[5]? arg[5][9] : 0;
+  a05=(a05*a07);
+  a07=arg[5]? arg[5][10] : 0;
+  a07=(a07*a02);
+  a05=(a05-a07);
+  if (res[0]!=0) res[0][4]=a05;
   if (res[0]!=0) res[0][5]=a03;
-  if (res[0]!=0) res[0][6]=a30;
-  if (res[0]!=0) res[0][7]=a20;
-  if (res[1]!=0) res[1][0]=a26;
-  if (res[1]!=0) res[1][1]=a13;
-  if (res[1]!=0) res[1][2]=a28;
+  if (res[0]!=0) res[0][6]=a21;
+  if (res[0]!=0) res[0][7]=a11;
+  if (res[1]!=0) res[1][0]=a17;
+  if (res[1]!=0) res[1][1]=a06;
+  if (res[1]!=0) res[1][2]=a19;
   if (res[1]!=0) res[1][3]=a01;
   if (res[1]!=0) res[1][4]=a00;
-  if (res[1]!=0) res[1][5]=a23;
-  if (res[1]!=0) res[1][6]=a22;
+  if (res[1]!=0) res[1][5]=a14;
+  if (res[1]!=0) res[1][6]=a13;
   if (res[1]!=0) res[1][7]=a03;
-  if (res[1]!=0) res[1][8]=a30;
-  if (res[1]!=0) res[1][9]=a18;
-  if (res[1]!=0) res[1][10]=a19;
-  if (res[1]!=0) res[1][11]=a24;
+  if (res[1]!=0) res[1][8]=a21;
+  if (res[1]!=0) res[1][9]=a08;
+  if (res[1]!=0) res[1][10]=a10;
+  if (res[1]!=0) res[1][11]=a15;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_circle_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f4(arg, res, iw, w, mem);
+  return casadi_f5(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_circle_kanayama_pi_checkout(void) {
@@ -1277,7 +1348,7 @@ CASADI_SYMBOL_EXPORT void dcl_sys_circle_kanayama_pi_incref(void) {
 CASADI_SYMBOL_EXPORT void dcl_sys_circle_kanayama_pi_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int dcl_sys_circle_kanayama_pi_n_in(void) { return 5;}
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_circle_kanayama_pi_n_in(void) { return 6;}
 
 CASADI_SYMBOL_EXPORT casadi_int dcl_sys_circle_kanayama_pi_n_out(void) { return 2;}
 
@@ -1295,6 +1366,7 @@ CASADI_SYMBOL_EXPORT const char* dcl_sys_circle_kanayama_pi_name_in(casadi_int i
     case 2: return "tau_d";
     case 3: return "p";
     case 4: return "p_plant";
+    case 5: return "c";
     default: return 0;
   }
 }
@@ -1314,6 +1386,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_circle_kanayama_pi_sparsity_in(ca
     case 2: return casadi_s1;
     case 3: return casadi_s3;
     case 4: return casadi_s5;
+    case 5: return casadi_s3;
     default: return 0;
   }
 }
@@ -1328,7 +1401,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_circle_kanayama_pi_sparsity_out(c
 
 CASADI_SYMBOL_EXPORT int dcl_sys_circle_kanayama_pi_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5;
+  if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -1337,19 +1410,178 @@ CASADI_SYMBOL_EXPORT int dcl_sys_circle_kanayama_pi_work(casadi_int *sz_arg, cas
 
 CASADI_SYMBOL_EXPORT int dcl_sys_circle_kanayama_pi_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 6*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;
 }
 
-/* dcl_sys_figure_eight_slow_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[8])->(X_dot[8],y[12]) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+/* dcl_const_circle_kanayama_pi:(p[11],p_plant[8])->(c[11]) */
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12;
+  a00=arg[0]? arg[0][2] : 0;
+  a01=arg[0]? arg[0][3] : 0;
+  a00=(a00/a01);
+  if (res[0]!=0) res[0][0]=a00;
+  a00=arg[1]? arg[1][6] : 0;
+  a00=(-a00);
+  if (res[0]!=0) res[0][1]=a00;
+  a00=arg[1]? arg[1][0] : 0;
+  a01=2.;
+  a02=(a00/a01);
+  a03=arg[1]? arg[1][4] : 0;
+  a04=(-a03);
+  a04=(2.*a04);
+  a04=(a02*a04);
+  if (res[0]!=0) res[0][2]=a04;
+  a04=arg[1]? arg[1][2] : 0;
+  a05=arg[1]? arg[1][3] : 0;
+  a06=(a04/a05);
+  a07=(a06/a05);
+  a07=(2.*a07);
+  a08=(a06/a07);
+  if (res[0]!=0) res[0][3]=a08;
+  a09=(2.*a03);
+  a02=(a02*a09);
+  if (res[0]!=0) res[0][4]=a02;
+  a09=(1./a05);
+  a09=(a09/a07);
+  if (res[0]!=0) res[0][5]=a09;
+  a07=arg[1]? arg[1][5] : 0;
+  a07=(a07/a01);
+  a10=(2.*a06);
+  a10=(a07*a10);
+  a10=(a10/a05);
+  a06=(-a06);
+  a06=(2.*a06);
+  a06=(a07*a06);
+  a06=(a06/a05);
+  a11=(a10+a06);
+  a12=(a08*a11);
+  a10=(a04*a10);
+  a04=(a04*a06);
+  a10=(a10-a04);
+  a04=arg[1]? arg[1][1] : 0;
+  a06=casadi_sq(a03);
+  a06=(a00*a06);
+  a04=(a04-a06);
+  a10=(a10+a04);
+  a03=(a03*a02);
+  a10=(a10+a03);
+  a10=(a09*a10);
+  a03=(a12+a10);
+  a01=(a01/a05);
+  a07=(a07*a01);
+  a07=(a07/a05);
+  a07=(2.*a07);
+  a07=(a07+a00);
+  a08=(a08*a07);
+  a09=(a09*a11);
+  a11=(a08-a09);
+  a07=(a11*a03);
+  a12=(a12-a10);
+  a08=(a08+a09);
+  a09=(a12*a08);
+  a07=(a07-a09);
+  a03=(a03/a07);
+  if (res[0]!=0) res[0][6]=a03;
+  a03=arg[1]? arg[1][7] : 0;
+  a03=(-a03);
+  if (res[0]!=0) res[0][7]=a03;
+  a12=(a12/a07);
+  if (res[0]!=0) res[0][8]=a12;
+  a11=(a11/a07);
+  if (res[0]!=0) res[0][9]=a11;
+  a08=(a08/a07);
+  if (res[0]!=0) res[0][10]=a08;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_circle_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f6(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_circle_kanayama_pi_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_circle_kanayama_pi_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_circle_kanayama_pi_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_circle_kanayama_pi_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_circle_kanayama_pi_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_circle_kanayama_pi_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_const_circle_kanayama_pi_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_circle_kanayama_pi_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "p";
+    case 1: return "p_plant";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_circle_kanayama_pi_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "c";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_circle_kanayama_pi_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    case 1: return casadi_s5;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_circle_kanayama_pi_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_circle_kanayama_pi_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_circle_kanayama_pi_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_sys_figure_eight_slow_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[8],c[11])->(X_dot[8],y[12]) */
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32;
   a00=arg[1]? arg[1][2] : 0;
   a01=cos(a00);
   a02=arg[1]? arg[1][3] : 0;
@@ -1360,199 +1592,150 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][1]=a04;
   a04=arg[1]? arg[1][4] : 0;
   if (res[0]!=0) res[0][2]=a04;
-  a05=arg[4]? arg[4][2] : 0;
-  a06=arg[4]? arg[4][3] : 0;
-  a07=(a05/a06);
-  a08=(a07/a06);
-  a08=(2.*a08);
-  a09=(a07/a08);
-  a10=arg[4]? arg[4][5] : 0;
-  a11=2.;
-  a10=(a10/a11);
-  a12=(2.*a07);
-  a12=(a10*a12);
-  a12=(a12/a06);
-  a07=(-a07);
-  a07=(2.*a07);
-  a07=(a10*a07);
-  a07=(a07/a06);
-  a13=(a12+a07);
-  a14=(a09*a13);
-  a15=(1./a06);
-  a15=(a15/a08);
-  a12=(a05*a12);
-  a05=(a05*a07);
-  a12=(a12-a05);
-  a05=arg[4]? arg[4][1] : 0;
-  a07=arg[4]? arg[4][0] : 0;
-  a08=arg[4]? arg[4][4] : 0;
-  a16=casadi_sq(a08);
-  a16=(a07*a16);
-  a05=(a05-a16);
-  a12=(a12+a05);
-  a05=(a07/a11);
-  a16=(2.*a08);
-  a16=(a05*a16);
-  a17=(a08*a16);
-  a12=(a12+a17);
-  a12=(a15*a12);
-  a17=(a14+a12);
-  a18=(a11/a06);
-  a10=(a10*a18);
-  a10=(a10/a06);
-  a10=(2.*a10);
-  a10=(a10+a07);
-  a10=(a09*a10);
-  a13=(a15*a13);
-  a07=(a10-a13);
-  a06=(a07*a17);
-  a14=(a14-a12);
-  a10=(a10+a13);
-  a13=(a14*a10);
-  a06=(a06-a13);
-  a17=(a17/a06);
-  a13=arg[3]? arg[3][10] : 0;
-  a12=2.5000000000000000e-01;
-  a18=arg[0]? arg[0][0] : 0;
-  a19=4.;
-  a19=(a18/a19);
-  a20=cos(a19);
-  a12=(a12*a20);
-  a20=casadi_sq(a12);
-  a21=1.2500000000000000e-01;
-  a22=8.;
-  a18=(a18/a22);
-  a22=cos(a18);
-  a21=(a21*a22);
-  a22=casadi_sq(a21);
-  a20=(a20+a22);
-  a22=sqrt(a20);
-  a23=1.;
-  a24=arg[1]? arg[1][7] : 0;
-  a00=(a24-a00);
-  a11=(a00/a11);
-  a25=sin(a11);
-  a26=(2.*a25);
-  a25=(a26*a25);
-  a23=(a23-a25);
-  a23=(a22*a23);
-  a25=arg[3]? arg[3][5] : 0;
-  a19=sin(a19);
-  a27=arg[1]? arg[1][0] : 0;
-  a27=(a19-a27);
-  a28=(a01*a27);
-  a18=sin(a18);
-  a29=arg[1]? arg[1][1] : 0;
-  a29=(a18-a29);
-  a30=(a03*a29);
-  a28=(a28+a30);
-  a25=(a25*a28);
-  a23=(a23+a25);
-  a25=arg[3]? arg[3][3] : 0;
-  a30=(a23/a25);
-  a31=arg[3]? arg[3][2] : 0;
-  a31=(a31/a25);
-  a32=6.2500000000000000e-02;
-  a32=(a32*a19);
-  a21=(a21*a32);
-  a32=1.5625000000000000e-02;
-  a32=(a32*a18);
-  a12=(a12*a32);
-  a21=(a21-a12);
-  a21=(a21/a20);
-  a20=arg[3]? arg[3][6] : 0;
-  a01=(a01*a29);
-  a03=(a03*a27);
+  a05=arg[5]? arg[5][6] : 0;
+  a06=arg[3]? arg[3][10] : 0;
+  a07=2.5000000000000000e-01;
+  a08=arg[0]? arg[0][0] : 0;
+  a09=4.;
+  a09=(a08/a09);
+  a10=cos(a09);
+  a07=(a07*a10);
+  a10=casadi_sq(a07);
+  a11=1.2500000000000000e-01;
+  a12=8.;
+  a08=(a08/a12);
+  a12=cos(a08);
+  a11=(a11*a12);
+  a12=casadi_sq(a11);
+  a10=(a10+a12);
+  a12=sqrt(a10);
+  a13=1.;
+  a14=arg[1]? arg[1][7] : 0;
+  a00=(a14-a00);
+  a15=2.;
+  a15=(a00/a15);
+  a16=sin(a15);
+  a17=(2.*a16);
+  a16=(a17*a16);
+  a13=(a13-a16);
+  a13=(a12*a13);
+  a16=arg[3]? arg[3][5] : 0;
+  a09=sin(a09);
+  a18=arg[1]? arg[1][0] : 0;
+  a18=(a09-a18);
+  a19=(a01*a18);
+  a08=sin(a08);
+  a20=arg[1]? arg[1][1] : 0;
+  a20=(a08-a20);
+  a21=(a03*a20);
+  a19=(a19+a21);
+  a16=(a16*a19);
+  a13=(a13+a16);
+  a16=arg[3]? arg[3][3] : 0;
+  a21=(a13/a16);
+  a22=arg[5]? arg[5][0] : 0;
+  a23=6.2500000000000000e-02;
+  a23=(a23*a09);
+  a11=(a11*a23);
+  a23=1.5625000000000000e-02;
+  a23=(a23*a08);
+  a07=(a07*a23);
+  a11=(a11-a07);
+  a11=(a11/a10);
+  a10=arg[3]? arg[3][6] : 0;
+  a01=(a01*a20);
+  a03=(a03*a18);
   a01=(a01-a03);
-  a20=(a20*a01);
+  a10=(a10*a01);
   a03=arg[3]? arg[3][7] : 0;
-  a11=cos(a11);
-  a26=(a26*a11);
-  a03=(a03*a26);
-  a20=(a20+a03);
-  a22=(a22*a20);
-  a22=(a21+a22);
-  a20=(a31*a22);
-  a03=(a30-a20);
-  a26=casadi_sign(a03);
-  a26=(a13*a26);
-  a11=arg[3]? arg[3][8] : 0;
-  a25=(a02/a25);
-  a31=(a31*a04);
-  a27=(a25-a31);
-  a03=(a03-a27);
-  a27=(a11*a03);
-  a26=(a26+a27);
-  a27=arg[3]? arg[3][9] : 0;
-  a29=arg[1]? arg[1][5] : 0;
-  a29=(a27*a29);
-  a26=(a26+a29);
-  a29=arg[4]? arg[4][6] : 0;
-  a12=(-a29);
-  a26=casadi_fmax(a26,a12);
-  a26=casadi_fmin(a26,a29);
-  a08=(-a08);
-  a08=(2.*a08);
-  a05=(a05*a08);
-  a05=(a05*a04);
-  a09=(a09*a05);
-  a09=(a09*a04);
-  a16=(a16*a04);
-  a15=(a15*a16);
-  a15=(a15*a02);
-  a02=(a09-a15);
-  a02=(a26-a02);
-  a16=arg[2]? arg[2][0] : 0;
-  a02=(a02-a16);
-  a17=(a17*a02);
-  a14=(a14/a06);
-  a30=(a30+a20);
-  a20=casadi_sign(a30);
-  a13=(a13*a20);
-  a25=(a25+a31);
-  a30=(a30-a25);
-  a11=(a11*a30);
-  a13=(a13+a11);
-  a11=arg[1]? arg[1][6] : 0;
-  a27=(a27*a11);
-  a13=(a13+a27);
-  a27=arg[4]? arg[4][7] : 0;
-  a11=(-a27);
-  a13=casadi_fmax(a13,a11);
-  a13=casadi_fmin(a13,a27);
-  a15=(a15+a09);
-  a15=(a13-a15);
-  a09=arg[2]? arg[2][1] : 0;
-  a15=(a15-a09);
-  a14=(a14*a15);
-  a17=(a17-a14);
-  if (res[0]!=0) res[0][3]=a17;
-  a07=(a07/a06);
-  a07=(a07*a15);
-  a10=(a10/a06);
-  a10=(a10*a02);
-  a07=(a07-a10);
-  if (res[0]!=0) res[0][4]=a07;
+  a15=cos(a15);
+  a17=(a17*a15);
+  a03=(a03*a17);
+  a10=(a10+a03);
+  a12=(a12*a10);
+  a12=(a11+a12);
+  a10=(a22*a12);
+  a03=(a21-a10);
+  a17=casadi_sign(a03);
+  a17=(a06*a17);
+  a15=arg[3]? arg[3][8] : 0;
+  a16=(a02/a16);
+  a22=(a22*a04);
+  a18=(a16-a22);
+  a03=(a03-a18);
+  a18=(a15*a03);
+  a17=(a17+a18);
+  a18=arg[3]? arg[3][9] : 0;
+  a20=arg[1]? arg[1][5] : 0;
+  a20=(a18*a20);
+  a17=(a17+a20);
+  a20=arg[5]? arg[5][1] : 0;
+  a17=casadi_fmax(a17,a20);
+  a20=arg[4]? arg[4][6] : 0;
+  a17=casadi_fmin(a17,a20);
+  a20=arg[5]? arg[5][3] : 0;
+  a07=arg[5]? arg[5][2] : 0;
+  a07=(a07*a04);
+  a20=(a20*a07);
+  a20=(a20*a04);
+  a07=arg[5]? arg[5][5] : 0;
+  a23=arg[5]? arg[5][4] : 0;
+  a23=(a23*a04);
+  a07=(a07*a23);
+  a07=(a07*a02);
+  a02=(a20-a07);
+  a02=(a17-a02);
+  a23=arg[2]? arg[2][0] : 0;
+  a02=(a02-a23);
+  a05=(a05*a02);
+  a23=arg[5]? arg[5][8] : 0;
+  a21=(a21+a10);
+  a10=casadi_sign(a21);
+  a06=(a06*a10);
+  a16=(a16+a22);
+  a21=(a21-a16);
+  a15=(a15*a21);
+  a06=(a06+a15);
+  a15=arg[1]? arg[1][6] : 0;
+  a18=(a18*a15);
+  a06=(a06+a18);
+  a18=arg[5]? arg[5][7] : 0;
+  a06=casadi_fmax(a06,a18);
+  a18=arg[4]? arg[4][7] : 0;
+  a06=casadi_fmin(a06,a18);
+  a07=(a07+a20);
+  a07=(a06-a07);
+  a20=arg[2]? arg[2][1] : 0;
+  a07=(a07-a20);
+  a23=(a23*a07);
+  a05=(a05-a23);
+  if (res[0]!=0) res[0][3]=a05;
+  a05=arg[5]? arg[5][9] : 0;
+  a05=(a05*a07);
+  a07=arg[5]? arg[5][10] : 0;
+  a07=(a07*a02);
+  a05=(a05-a07);
+  if (res[0]!=0) res[0][4]=a05;
   if (res[0]!=0) res[0][5]=a03;
-  if (res[0]!=0) res[0][6]=a30;
-  if (res[0]!=0) res[0][7]=a21;
-  if (res[1]!=0) res[1][0]=a26;
-  if (res[1]!=0) res[1][1]=a13;
-  if (res[1]!=0) res[1][2]=a28;
+  if (res[0]!=0) res[0][6]=a21;
+  if (res[0]!=0) res[0][7]=a11;
+  if (res[1]!=0) res[1][0]=a17;
+  if (res[1]!=0) res[1][1]=a06;
+  if (res[1]!=0) res[1][2]=a19;
   if (res[1]!=0) res[1][3]=a01;
   if (res[1]!=0) res[1][4]=a00;
-  if (res[1]!=0) res[1][5]=a23;
-  if (res[1]!=0) res[1][6]=a22;
+  if (res[1]!=0) res[1][5]=a13;
+  if (res[1]!=0) res[1][6]=a12;
   if (res[1]!=0) res[1][7]=a03;
-  if (res[1]!=0) res[1][8]=a30;
-  if (res[1]!=0) res[1][9]=a19;
-  if (res[1]!=0) res[1][10]=a18;
-  if (res[1]!=0) res[1][11]=a24;
+  if (res[1]!=0) res[1][8]=a21;
+  if (res[1]!=0) res[1][9]=a09;
+  if (res[1]!=0) res[1][10]=a08;
+  if (res[1]!=0) res[1][11]=a14;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_slow_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f7(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_slow_kanayama_pi_checkout(void) {
@@ -1569,7 +1752,7 @@ CASADI_SYMBOL_EXPORT void dcl_sys_figure_eight_slow_kanayama_pi_incref(void) {
 CASADI_SYMBOL_EXPORT void dcl_sys_figure_eight_slow_kanayama_pi_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_slow_kanayama_pi_n_in(void) { return 5;}
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_slow_kanayama_pi_n_in(void) { return 6;}
 
 CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_slow_kanayama_pi_n_out(void) { return 2;}
 
@@ -1587,6 +1770,7 @@ CASADI_SYMBOL_EXPORT const char* dcl_sys_figure_eight_slow_kanayama_pi_name_in(c
     case 2: return "tau_d";
     case 3: return "p";
     case 4: return "p_plant";
+    case 5: return "c";
     default: return 0;
   }
 }
@@ -1606,6 +1790,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_slow_kanayama_pi_spa
     case 2: return casadi_s1;
     case 3: return casadi_s3;
     case 4: return casadi_s5;
+    case 5: return casadi_s3;
     default: return 0;
   }
 }
@@ -1620,7 +1805,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_slow_kanayama_pi_spa
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_slow_kanayama_pi_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5;
+  if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -1629,19 +1814,178 @@ CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_slow_kanayama_pi_work(casadi_int *
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_slow_kanayama_pi_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 6*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;
 }
 
-/* dcl_sys_figure_eight_reverse_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[8])->(X_dot[8],y[12]) */
-static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+/* dcl_const_figure_eight_slow_kanayama_pi:(p[11],p_plant[8])->(c[11]) */
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12;
+  a00=arg[0]? arg[0][2] : 0;
+  a01=arg[0]? arg[0][3] : 0;
+  a00=(a00/a01);
+  if (res[0]!=0) res[0][0]=a00;
+  a00=arg[1]? arg[1][6] : 0;
+  a00=(-a00);
+  if (res[0]!=0) res[0][1]=a00;
+  a00=arg[1]? arg[1][0] : 0;
+  a01=2.;
+  a02=(a00/a01);
+  a03=arg[1]? arg[1][4] : 0;
+  a04=(-a03);
+  a04=(2.*a04);
+  a04=(a02*a04);
+  if (res[0]!=0) res[0][2]=a04;
+  a04=arg[1]? arg[1][2] : 0;
+  a05=arg[1]? arg[1][3] : 0;
+  a06=(a04/a05);
+  a07=(a06/a05);
+  a07=(2.*a07);
+  a08=(a06/a07);
+  if (res[0]!=0) res[0][3]=a08;
+  a09=(2.*a03);
+  a02=(a02*a09);
+  if (res[0]!=0) res[0][4]=a02;
+  a09=(1./a05);
+  a09=(a09/a07);
+  if (res[0]!=0) res[0][5]=a09;
+  a07=arg[1]? arg[1][5] : 0;
+  a07=(a07/a01);
+  a10=(2.*a06);
+  a10=(a07*a10);
+  a10=(a10/a05);
+  a06=(-a06);
+  a06=(2.*a06);
+  a06=(a07*a06);
+  a06=(a06/a05);
+  a11=(a10+a06);
+  a12=(a08*a11);
+  a10=(a04*a10);
+  a04=(a04*a06);
+  a10=(a10-a04);
+  a04=arg[1]? arg[1][1] : 0;
+  a06=casadi_sq(a03);
+  a06=(a00*a06);
+  a04=(a04-a06);
+  a10=(a10+a04);
+  a03=(a03*a02);
+  a10=(a10+a03);
+  a10=(a09*a10);
+  a03=(a12+a10);
+  a01=(a01/a05);
+  a07=(a07*a01);
+  a07=(a07/a05);
+  a07=(2.*a07);
+  a07=(a07+a00);
+  a08=(a08*a07);
+  a09=(a09*a11);
+  a11=(a08-a09);
+  a07=(a11*a03);
+  a12=(a12-a10);
+  a08=(a08+a09);
+  a09=(a12*a08);
+  a07=(a07-a09);
+  a03=(a03/a07);
+  if (res[0]!=0) res[0][6]=a03;
+  a03=arg[1]? arg[1][7] : 0;
+  a03=(-a03);
+  if (res[0]!=0) res[0][7]=a03;
+  a12=(a12/a07);
+  if (res[0]!=0) res[0][8]=a12;
+  a11=(a11/a07);
+  if (res[0]!=0) res[0][9]=a11;
+  a08=(a08/a07);
+  if (res[0]!=0) res[0][10]=a08;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_slow_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f8(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_slow_kanayama_pi_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_slow_kanayama_pi_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_slow_kanayama_pi_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_slow_kanayama_pi_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_figure_eight_slow_kanayama_pi_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_figure_eight_slow_kanayama_pi_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_const_figure_eight_slow_kanayama_pi_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_figure_eight_slow_kanayama_pi_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "p";
+    case 1: return "p_plant";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_figure_eight_slow_kanayama_pi_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "c";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_figure_eight_slow_kanayama_pi_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    case 1: return casadi_s5;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_figure_eight_slow_kanayama_pi_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_slow_kanayama_pi_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_slow_kanayama_pi_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_sys_figure_eight_reverse_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[8],c[11])->(X_dot[8],y[12]) */
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32;
   a00=arg[1]? arg[1][2] : 0;
   a01=cos(a00);
   a02=arg[1]? arg[1][3] : 0;
@@ -1652,194 +1996,145 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][1]=a04;
   a04=arg[1]? arg[1][4] : 0;
   if (res[0]!=0) res[0][2]=a04;
-  a05=arg[4]? arg[4][2] : 0;
-  a06=arg[4]? arg[4][3] : 0;
-  a07=(a05/a06);
-  a08=(a07/a06);
-  a08=(2.*a08);
-  a09=(a07/a08);
-  a10=arg[4]? arg[4][5] : 0;
-  a11=2.;
-  a10=(a10/a11);
-  a12=(2.*a07);
-  a12=(a10*a12);
-  a12=(a12/a06);
-  a07=(-a07);
-  a07=(2.*a07);
-  a07=(a10*a07);
-  a07=(a07/a06);
-  a13=(a12+a07);
-  a14=(a09*a13);
-  a15=(1./a06);
-  a15=(a15/a08);
-  a12=(a05*a12);
-  a05=(a05*a07);
-  a12=(a12-a05);
-  a05=arg[4]? arg[4][1] : 0;
-  a07=arg[4]? arg[4][0] : 0;
-  a08=arg[4]? arg[4][4] : 0;
-  a16=casadi_sq(a08);
-  a16=(a07*a16);
-  a05=(a05-a16);
-  a12=(a12+a05);
-  a05=(a07/a11);
-  a16=(2.*a08);
-  a16=(a05*a16);
-  a17=(a08*a16);
-  a12=(a12+a17);
-  a12=(a15*a12);
-  a17=(a14+a12);
-  a18=(a11/a06);
-  a10=(a10*a18);
-  a10=(a10/a06);
-  a10=(2.*a10);
-  a10=(a10+a07);
-  a10=(a09*a10);
-  a13=(a15*a13);
-  a07=(a10-a13);
-  a06=(a07*a17);
-  a14=(a14-a12);
-  a10=(a10+a13);
-  a13=(a14*a10);
-  a06=(a06-a13);
-  a17=(a17/a06);
-  a13=arg[3]? arg[3][10] : 0;
-  a12=arg[3]? arg[3][5] : 0;
-  a18=arg[0]? arg[0][0] : 0;
-  a18=(a18/a11);
-  a19=sin(a18);
-  a20=(2.*a19);
-  a18=cos(a18);
-  a21=(a20*a18);
-  a22=arg[1]? arg[1][0] : 0;
-  a22=(a21-a22);
-  a23=(a01*a22);
-  a24=arg[1]? arg[1][1] : 0;
-  a24=(a19-a24);
-  a25=(a03*a24);
-  a23=(a23+a25);
-  a12=(a12*a23);
-  a25=1.;
-  a20=(a20*a19);
-  a20=(a25-a20);
-  a26=casadi_sq(a20);
-  a27=5.0000000000000000e-01;
-  a27=(a27*a18);
-  a18=casadi_sq(a27);
-  a26=(a26+a18);
-  a18=sqrt(a26);
-  a28=arg[1]? arg[1][7] : 0;
-  a00=(a28-a00);
-  a11=(a00/a11);
-  a29=sin(a11);
-  a30=(2.*a29);
-  a29=(a30*a29);
-  a25=(a25-a29);
-  a25=(a18*a25);
-  a12=(a12-a25);
-  a25=arg[3]? arg[3][3] : 0;
-  a29=(a12/a25);
-  a31=arg[3]? arg[3][2] : 0;
-  a31=(a31/a25);
-  a27=(a27*a21);
-  a32=2.5000000000000000e-01;
-  a32=(a32*a19);
-  a20=(a20*a32);
-  a27=(a27-a20);
-  a27=(a27/a26);
-  a26=arg[3]? arg[3][6] : 0;
-  a01=(a01*a24);
-  a03=(a03*a22);
+  a05=arg[5]? arg[5][6] : 0;
+  a06=arg[3]? arg[3][10] : 0;
+  a07=arg[3]? arg[3][5] : 0;
+  a08=arg[0]? arg[0][0] : 0;
+  a09=2.;
+  a08=(a08/a09);
+  a10=sin(a08);
+  a11=(2.*a10);
+  a08=cos(a08);
+  a12=(a11*a08);
+  a13=arg[1]? arg[1][0] : 0;
+  a13=(a12-a13);
+  a14=(a01*a13);
+  a15=arg[1]? arg[1][1] : 0;
+  a15=(a10-a15);
+  a16=(a03*a15);
+  a14=(a14+a16);
+  a07=(a07*a14);
+  a16=1.;
+  a11=(a11*a10);
+  a11=(a16-a11);
+  a17=casadi_sq(a11);
+  a18=5.0000000000000000e-01;
+  a18=(a18*a08);
+  a08=casadi_sq(a18);
+  a17=(a17+a08);
+  a08=sqrt(a17);
+  a19=arg[1]? arg[1][7] : 0;
+  a00=(a19-a00);
+  a09=(a00/a09);
+  a20=sin(a09);
+  a21=(2.*a20);
+  a20=(a21*a20);
+  a16=(a16-a20);
+  a16=(a08*a16);
+  a07=(a07-a16);
+  a16=arg[3]? arg[3][3] : 0;
+  a20=(a07/a16);
+  a22=arg[5]? arg[5][0] : 0;
+  a18=(a18*a12);
+  a23=2.5000000000000000e-01;
+  a23=(a23*a10);
+  a11=(a11*a23);
+  a18=(a18-a11);
+  a18=(a18/a17);
+  a17=arg[3]? arg[3][6] : 0;
+  a01=(a01*a15);
+  a03=(a03*a13);
   a01=(a01-a03);
-  a26=(a26*a01);
+  a17=(a17*a01);
   a03=arg[3]? arg[3][7] : 0;
-  a11=cos(a11);
-  a30=(a30*a11);
-  a03=(a03*a30);
-  a26=(a26+a03);
-  a18=(a18*a26);
-  a18=(a27-a18);
-  a26=(a31*a18);
-  a03=(a29-a26);
-  a30=casadi_sign(a03);
-  a30=(a13*a30);
-  a11=arg[3]? arg[3][8] : 0;
-  a25=(a02/a25);
-  a31=(a31*a04);
-  a22=(a25-a31);
-  a03=(a03-a22);
-  a22=(a11*a03);
-  a30=(a30+a22);
-  a22=arg[3]? arg[3][9] : 0;
-  a24=arg[1]? arg[1][5] : 0;
-  a24=(a22*a24);
-  a30=(a30+a24);
-  a24=arg[4]? arg[4][6] : 0;
-  a20=(-a24);
-  a30=casadi_fmax(a30,a20);
-  a30=casadi_fmin(a30,a24);
-  a08=(-a08);
-  a08=(2.*a08);
-  a05=(a05*a08);
-  a05=(a05*a04);
-  a09=(a09*a05);
-  a09=(a09*a04);
-  a16=(a16*a04);
-  a15=(a15*a16);
-  a15=(a15*a02);
-  a02=(a09-a15);
-  a02=(a30-a02);
-  a16=arg[2]? arg[2][0] : 0;
-  a02=(a02-a16);
-  a17=(a17*a02);
-  a14=(a14/a06);
-  a29=(a29+a26);
-  a26=casadi_sign(a29);
-  a13=(a13*a26);
-  a25=(a25+a31);
-  a29=(a29-a25);
-  a11=(a11*a29);
-  a13=(a13+a11);
-  a11=arg[1]? arg[1][6] : 0;
-  a22=(a22*a11);
-  a13=(a13+a22);
-  a22=arg[4]? arg[4][7] : 0;
-  a11=(-a22);
-  a13=casadi_fmax(a13,a11);
-  a13=casadi_fmin(a13,a22);
-  a15=(a15+a09);
-  a15=(a13-a15);
-  a09=arg[2]? arg[2][1] : 0;
-  a15=(a15-a09);
-  a14=(a14*a15);
-  a17=(a17-a14);
-  if (res[0]!=0) res[0][3]=a17;
-  a07=(a07/a06);
-  a07=(a07*a15);
-  a10=(a10/a06);
-  a10=(a10*a02);
-  a07=(a07-a10);
-  if (res[0]!=0) res[0][4]=a07;
+  a09=cos(a09);
+  a21=(a21*a09);
+  a03=(a03*a21);
+  a17=(a17+a03);
+  a08=(a08*a17);
+  a08=(a18-a08);
+  a17=(a22*a08);
+  a03=(a20-a17);
+  a21=casadi_sign(a03);
+  a21=(a06*a21);
+  a09=arg[3]? arg[3][8] : 0;
+  a16=(a02/a16);
+  a22=(a22*a04);
+  a13=(a16-a22);
+  a03=(a03-a13);
+  a13=(a09*a03);
+  a21=(a21+a13);
+  a13=arg[3]? arg[3][9] : 0;
+  a15=arg[1]? arg[1][5] : 0;
+  a15=(a13*a15);
+  a21=(a21+a15);
+  a15=arg[5]? arg[5][1] : 0;
+  a21=casadi_fmax(a21,a15);
+  a15=arg[4]? arg[4][6] : 0;
+  a21=casadi_fmin(a21,a15);
+  a15=arg[5]? arg[5][3] : 0;
+  a11=arg[5]? arg[5][2] : 0;
+  a11=(a11*a04);
+  a15=(a15*a11);
+  a15=(a15*a04);
+  a11=arg[5]? arg[5][5] : 0;
+  a23=arg[5]? arg[5][4] : 0;
+  a23=(a23*a04);
+  a11=(a11*a23);
+  a11=(a11*a02);
+  a02=(a15-a11);
+  a02=(a21-a02);
+  a23=arg[2]? arg[2][0] : 0;
+  a02=(a02-a23);
+  a05=(a05*a02);
+  a23=arg[5]? arg[5][8] : 0;
+  a20=(a20+a17);
+  a17=casadi_sign(a20);
+  a06=(a06*a17);
+  a16=(a16+a22);
+  a20=(a20-a16);
+  a09=(a09*a20);
+  a06=(a06+a09);
+  a09=arg[1]? arg[1][6] : 0;
+  a13=(a13*a09);
+  a06=(a06+a13);
+  a13=arg[5]? arg[5][7] : 0;
+  a06=casadi_fmax(a06,a13);
+  a13=arg[4]? arg[4][7] : 0;
+  a06=casadi_fmin(a06,a13);
+  a11=(a11+a15);
+  a11=(a06-a11);
+  a15=arg[2]? arg[2][1] : 0;
+  a11=(a11-a15);
+  a23=(a23*a11);
+  a05=(a05-a23);
+  if (res[0]!=0) res[0][3]=a05;
+  a05=arg[5]? arg[5][9] : 0;
+  a05=(a05*a11);
+  a11=arg[5]? arg[5][10] : 0;
+  a11=(a11*a02);
+  a05=(a05-a11);
+  if (res[0]!=0) res[0][4]=a05;
   if (res[0]!=0) res[0][5]=a03;
-  if (res[0]!=0) res[0][6]=a29;
-  if (res[0]!=0) res[0][7]=a27;
-  if (res[1]!=0) res[1][0]=a30;
-  if (res[1]!=0) res[1][1]=a13;
-  if (res[1]!=0) res[1][2]=a23;
+  if (res[0]!=0) res[0][6]=a20;
+  if (res[0]!=0) res[0][7]=a18;
+  if (res[1]!=0) res[1][0]=a21;
+  if (res[1]!=0) res[1][1]=a06;
+  if (res[1]!=0) res[1][2]=a14;
   if (res[1]!=0) res[1][3]=a01;
   if (res[1]!=0) res[1][4]=a00;
-  if (res[1]!=0) res[1][5]=a12;
-  if (res[1]!=0) res[1][6]=a18;
+  if (res[1]!=0) res[1][5]=a07;
+  if (res[1]!=0) res[1][6]=a08;
   if (res[1]!=0) res[1][7]=a03;
-  if (res[1]!=0) res[1][8]=a29;
-  if (res[1]!=0) res[1][9]=a21;
-  if (res[1]!=0) res[1][10]=a19;
-  if (res[1]!=0) res[1][11]=a28;
+  if (res[1]!=0) res[1][8]=a20;
+  if (res[1]!=0) res[1][9]=a12;
+  if (res[1]!=0) res[1][10]=a10;
+  if (res[1]!=0) res[1][11]=a19;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f6(arg, res, iw, w, mem);
+  return casadi_f9(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_kanayama_pi_checkout(void) {
@@ -1856,7 +2151,7 @@ CASADI_SYMBOL_EXPORT void dcl_sys_figure_eight_reverse_kanayama_pi_incref(void) 
 CASADI_SYMBOL_EXPORT void dcl_sys_figure_eight_reverse_kanayama_pi_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_reverse_kanayama_pi_n_in(void) { return 5;}
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_reverse_kanayama_pi_n_in(void) { return 6;}
 
 CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_reverse_kanayama_pi_n_out(void) { return 2;}
 
@@ -1874,6 +2169,7 @@ CASADI_SYMBOL_EXPORT const char* dcl_sys_figure_eight_reverse_kanayama_pi_name_i
     case 2: return "tau_d";
     case 3: return "p";
     case 4: return "p_plant";
+    case 5: return "c";
     default: return 0;
   }
 }
@@ -1893,6 +2189,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_reverse_kanayama_pi_
     case 2: return casadi_s1;
     case 3: return casadi_s3;
     case 4: return casadi_s5;
+    case 5: return casadi_s3;
     default: return 0;
   }
 }
@@ -1907,7 +2204,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_reverse_kanayama_pi_
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_kanayama_pi_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5;
+  if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -1916,21 +2213,181 @@ CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_kanayama_pi_work(casadi_in
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_kanayama_pi_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 6*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;
 }
 
-/* dcl_sys_limited_figure_eight_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[8])->(X_dot[8],y[12]) */
-static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+/* dcl_const_figure_eight_reverse_kanayama_pi:(p[11],p_plant[8])->(c[11]) */
+static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12;
+  a00=arg[0]? arg[0][2] : 0;
+  a01=arg[0]? arg[0][3] : 0;
+  a00=(a00/a01);
+  if (res[0]!=0) res[0][0]=a00;
+  a00=arg[1]? arg[1][6] : 0;
+  a00=(-a00);
+  if (res[0]!=0) res[0][1]=a00;
+  a00=arg[1]? arg[1][0] : 0;
+  a01=2.;
+  a02=(a00/a01);
+  a03=arg[1]? arg[1][4] : 0;
+  a04=(-a03);
+  a04=(2.*a04);
+  a04=(a02*a04);
+  if (res[0]!=0) res[0][2]=a04;
+  a04=arg[1]? arg[1][2] : 0;
+  a05=arg[1]? arg[1][3] : 0;
+  a06=(a04/a05);
+  a07=(a06/a05);
+  a07=(2.*a07);
+  a08=(a06/a07);
+  if (res[0]!=0) res[0][3]=a08;
+  a09=(2.*a03);
+  a02=(a02*a09);
+  if (res[0]!=0) res[0][4]=a02;
+  a09=(1./a05);
+  a09=(a09/a07);
+  if (res[0]!=0) res[0][5]=a09;
+  a07=arg[1]? arg[1][5] : 0;
+  a07=(a07/a01);
+  a10=(2.*a06);
+  a10=(a07*a10);
+  a10=(a10/a05);
+  a06=(-a06);
+  a06=(2.*a06);
+  a06=(a07*a06);
+  a06=(a06/a05);
+  a11=(a10+a06);
+  a12=(a08*a11);
+  a10=(a04*a10);
+  a04=(a04*a06);
+  a10=(a10-a04);
+  a04=arg[1]? arg[1][1] : 0;
+  a06=casadi_sq(a03);
+  a06=(a00*a06);
+  a04=(a04-a06);
+  a10=(a10+a04);
+  a03=(a03*a02);
+  a10=(a10+a03);
+  a10=(a09*a10);
+  a03=(a12+a10);
+  a01=(a01/a05);
+  a07=(a07*a01);
+  a07=(a07/a05);
+  a07=(2.*a07);
+  a07=(a07+a00);
+  a08=(a08*a07);
+  a09=(a09*a11);
+  a11=(a08-a09);
+  a07=(a11*a03);
+  a12=(a12-a10);
+  a08=(a08+a09);
+  a09=(a12*a08);
+  a07=(a07-a09);
+  a03=(a03/a07);
+  if (res[0]!=0) res[0][6]=a03;
+  a03=arg[1]? arg[1][7] : 0;
+  a03=(-a03);
+  if (res[0]!=0) res[0][7]=a03;
+  a12=(a12/a07);
+  if (res[0]!=0) res[0][8]=a12;
+  a11=(a11/a07);
+  if (res[0]!=0) res[0][9]=a11;
+  a08=(a08/a07);
+  if (res[0]!=0) res[0][10]=a08;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_reverse_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f10(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_reverse_kanayama_pi_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_reverse_kanayama_pi_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_reverse_kanayama_pi_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_reverse_kanayama_pi_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_figure_eight_reverse_kanayama_pi_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_figure_eight_reverse_kanayama_pi_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_const_figure_eight_reverse_kanayama_pi_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_figure_eight_reverse_kanayama_pi_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "p";
+    case 1: return "p_plant";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_figure_eight_reverse_kanayama_pi_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "c";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_figure_eight_reverse_kanayama_pi_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    case 1: return casadi_s5;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_figure_eight_reverse_kanayama_pi_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_reverse_kanayama_pi_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_reverse_kanayama_pi_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_sys_limited_figure_eight_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[8],c[11])->(X_dot[8],y[12]) */
+static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
   casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
-  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55;
   a00=arg[1]? arg[1][2] : 0;
   a01=cos(a00);
   a02=arg[1]? arg[1][3] : 0;
@@ -1941,381 +2398,332 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][1]=a05;
   a06=arg[1]? arg[1][4] : 0;
   if (res[0]!=0) res[0][2]=a06;
-  a07=arg[4]? arg[4][2] : 0;
-  a08=arg[4]? arg[4][3] : 0;
-  a09=(a07/a08);
-  a10=(a09/a08);
-  a10=(2.*a10);
-  a11=(a09/a10);
-  a12=arg[4]? arg[4][5] : 0;
-  a13=2.;
-  a12=(a12/a13);
-  a14=(2.*a09);
-  a14=(a12*a14);
-  a14=(a14/a08);
-  a09=(-a09);
-  a09=(2.*a09);
-  a09=(a12*a09);
-  a09=(a09/a08);
-  a15=(a14+a09);
-  a16=(a11*a15);
-  a17=(1./a08);
-  a17=(a17/a10);
-  a14=(a07*a14);
-  a07=(a07*a09);
-  a14=(a14-a07);
-  a07=arg[4]? arg[4][1] : 0;
-  a09=arg[4]? arg[4][0] : 0;
-  a10=arg[4]? arg[4][4] : 0;
-  a18=casadi_sq(a10);
-  a18=(a09*a18);
-  a07=(a07-a18);
-  a14=(a14+a07);
-  a07=(a09/a13);
-  a18=(2.*a10);
-  a18=(a07*a18);
-  a19=(a10*a18);
-  a14=(a14+a19);
-  a14=(a17*a14);
-  a19=(a16+a14);
-  a20=(a13/a08);
-  a12=(a12*a20);
-  a12=(a12/a08);
-  a12=(2.*a12);
-  a12=(a12+a09);
-  a12=(a11*a12);
-  a15=(a17*a15);
-  a09=(a12-a15);
-  a08=(a09*a19);
-  a16=(a16-a14);
-  a12=(a12+a15);
-  a15=(a16*a12);
-  a08=(a08-a15);
-  a19=(a19/a08);
-  a15=arg[3]? arg[3][10] : 0;
-  a14=1.;
-  a20=arg[0]? arg[0][0] : 0;
-  a20=(a20/a13);
-  a21=sin(a20);
-  a22=(2.*a21);
-  a23=(a22*a21);
-  a23=(a14-a23);
-  a24=casadi_sq(a23);
-  a25=5.0000000000000000e-01;
-  a20=cos(a20);
-  a26=(a25*a20);
-  a27=casadi_sq(a26);
-  a24=(a24+a27);
-  a27=sqrt(a24);
-  a28=arg[1]? arg[1][7] : 0;
-  a00=(a28-a00);
-  a13=(a00/a13);
-  a29=sin(a13);
-  a30=(2.*a29);
-  a31=(a30*a29);
-  a31=(a14-a31);
-  a32=(a27*a31);
-  a33=arg[3]? arg[3][5] : 0;
-  a34=(a22*a20);
-  a35=arg[1]? arg[1][0] : 0;
-  a35=(a34-a35);
-  a36=(a01*a35);
-  a37=arg[1]? arg[1][1] : 0;
-  a37=(a21-a37);
-  a38=(a04*a37);
+  a07=arg[5]? arg[5][6] : 0;
+  a08=arg[3]? arg[3][10] : 0;
+  a09=1.;
+  a10=arg[0]? arg[0][0] : 0;
+  a11=2.;
+  a10=(a10/a11);
+  a12=sin(a10);
+  a13=(2.*a12);
+  a14=(a13*a12);
+  a14=(a09-a14);
+  a15=casadi_sq(a14);
+  a16=5.0000000000000000e-01;
+  a10=cos(a10);
+  a17=(a16*a10);
+  a18=casadi_sq(a17);
+  a15=(a15+a18);
+  a18=sqrt(a15);
+  a19=arg[1]? arg[1][7] : 0;
+  a00=(a19-a00);
+  a11=(a00/a11);
+  a20=sin(a11);
+  a21=(2.*a20);
+  a22=(a21*a20);
+  a22=(a09-a22);
+  a23=(a18*a22);
+  a24=arg[3]? arg[3][5] : 0;
+  a25=(a13*a10);
+  a26=arg[1]? arg[1][0] : 0;
+  a26=(a25-a26);
+  a27=(a01*a26);
+  a28=arg[1]? arg[1][1] : 0;
+  a28=(a12-a28);
+  a29=(a04*a28);
+  a27=(a27+a29);
+  a29=(a24*a27);
+  a23=(a23+a29);
+  a29=arg[3]? arg[3][3] : 0;
+  a30=(a23/a29);
+  a31=arg[5]? arg[5][0] : 0;
+  a32=(a17*a25);
+  a33=2.5000000000000000e-01;
+  a33=(a33*a12);
+  a34=(a14*a33);
+  a32=(a32-a34);
+  a32=(a32/a15);
+  a34=arg[3]? arg[3][6] : 0;
+  a35=(a01*a28);
+  a36=(a04*a26);
+  a35=(a35-a36);
+  a36=(a34*a35);
+  a37=arg[3]? arg[3][7] : 0;
+  a11=cos(a11);
+  a38=(a21*a11);
+  a38=(a37*a38);
   a36=(a36+a38);
-  a38=(a33*a36);
-  a32=(a32+a38);
-  a38=arg[3]? arg[3][3] : 0;
-  a39=(a32/a38);
-  a40=arg[3]? arg[3][2] : 0;
-  a40=(a40/a38);
-  a41=(a26*a34);
-  a42=2.5000000000000000e-01;
-  a42=(a42*a21);
-  a43=(a23*a42);
-  a41=(a41-a43);
-  a41=(a41/a24);
-  a43=arg[3]? arg[3][6] : 0;
-  a44=(a01*a37);
-  a45=(a04*a35);
-  a44=(a44-a45);
-  a45=(a43*a44);
-  a46=arg[3]? arg[3][7] : 0;
-  a13=cos(a13);
-  a47=(a30*a13);
-  a47=(a46*a47);
-  a45=(a45+a47);
-  a47=(a27*a45);
-  a47=(a41+a47);
-  a48=(a40*a47);
-  a49=(a39-a48);
-  a50=casadi_sign(a49);
-  a50=(a15*a50);
-  a51=arg[3]? arg[3][8] : 0;
-  a52=(a02/a38);
-  a53=(a40*a06);
-  a54=(a52-a53);
-  a49=(a49-a54);
-  a54=(a51*a49);
-  a50=(a50+a54);
-  a54=arg[3]? arg[3][9] : 0;
-  a55=arg[1]? arg[1][5] : 0;
-  a55=(a54*a55);
-  a50=(a50+a55);
-  a55=arg[4]? arg[4][6] : 0;
-  a56=(-a55);
-  a56=casadi_fmax(a50,a56);
-  a56=casadi_fmin(a56,a55);
-  a10=(-a10);
-  a10=(2.*a10);
-  a07=(a07*a10);
-  a07=(a07*a06);
-  a11=(a11*a07);
-  a11=(a11*a06);
-  a18=(a18*a06);
-  a17=(a17*a18);
-  a17=(a17*a02);
-  a02=(a11-a17);
-  a02=(a56-a02);
-  a18=arg[2]? arg[2][0] : 0;
-  a02=(a02-a18);
-  a19=(a19*a02);
-  a16=(a16/a08);
-  a39=(a39+a48);
-  a48=casadi_sign(a39);
-  a15=(a15*a48);
-  a52=(a52+a53);
+  a38=(a18*a36);
+  a38=(a32+a38);
+  a39=(a31*a38);
+  a40=(a30-a39);
+  a41=casadi_sign(a40);
+  a41=(a08*a41);
+  a42=arg[3]? arg[3][8] : 0;
+  a43=(a02/a29);
+  a44=(a31*a06);
+  a45=(a43-a44);
+  a40=(a40-a45);
+  a45=(a42*a40);
+  a41=(a41+a45);
+  a45=arg[3]? arg[3][9] : 0;
+  a46=arg[1]? arg[1][5] : 0;
+  a46=(a45*a46);
+  a41=(a41+a46);
+  a46=arg[5]? arg[5][1] : 0;
+  a46=casadi_fmax(a41,a46);
+  a47=arg[4]? arg[4][6] : 0;
+  a46=casadi_fmin(a46,a47);
+  a48=arg[5]? arg[5][3] : 0;
+  a49=arg[5]? arg[5][2] : 0;
+  a49=(a49*a06);
+  a48=(a48*a49);
+  a48=(a48*a06);
+  a49=arg[5]? arg[5][5] : 0;
+  a50=arg[5]? arg[5][4] : 0;
+  a50=(a50*a06);
+  a49=(a49*a50);
+  a49=(a49*a02);
+  a02=(a48-a49);
+  a02=(a46-a02);
+  a50=arg[2]? arg[2][0] : 0;
+  a02=(a02-a50);
+  a07=(a07*a02);
+  a50=arg[5]? arg[5][8] : 0;
+  a30=(a30+a39);
+  a39=casadi_sign(a30);
+  a08=(a08*a39);
+  a43=(a43+a44);
+  a30=(a30-a43);
+  a43=(a42*a30);
+  a08=(a08+a43);
+  a43=arg[1]? arg[1][6] : 0;
+  a43=(a45*a43);
+  a08=(a08+a43);
+  a43=arg[5]? arg[5][7] : 0;
+  a43=casadi_fmax(a08,a43);
+  a44=arg[4]? arg[4][7] : 0;
+  a43=casadi_fmin(a43,a44);
+  a49=(a49+a48);
+  a49=(a43-a49);
+  a48=arg[2]? arg[2][1] : 0;
+  a49=(a49-a48);
+  a50=(a50*a49);
+  a07=(a07-a50);
+  if (res[0]!=0) res[0][3]=a07;
+  a50=arg[5]? arg[5][9] : 0;
+  a50=(a50*a49);
+  a49=arg[5]? arg[5][10] : 0;
+  a49=(a49*a02);
+  a50=(a50-a49);
+  if (res[0]!=0) res[0][4]=a50;
+  a49=0.;
+  a02=casadi_sign(a41);
+  a48=casadi_sq(a10);
+  a39=(a16*a12);
+  a39=(a13*a39);
+  a48=(a48-a39);
+  a03=(a48-a03);
+  a39=(a01*a03);
+  a51=(a04*a06);
+  a52=(a26*a51);
   a39=(a39-a52);
-  a52=(a51*a39);
-  a15=(a15+a52);
-  a52=arg[1]? arg[1][6] : 0;
-  a52=(a54*a52);
-  a15=(a15+a52);
-  a52=arg[4]? arg[4][7] : 0;
-  a53=(-a52);
-  a53=casadi_fmax(a15,a53);
-  a53=casadi_fmin(a53,a52);
-  a17=(a17+a11);
-  a17=(a53-a17);
-  a11=arg[2]? arg[2][1] : 0;
-  a17=(a17-a11);
-  a16=(a16*a17);
-  a19=(a19-a16);
-  if (res[0]!=0) res[0][3]=a19;
-  a09=(a09/a08);
-  a09=(a09*a17);
-  a12=(a12/a08);
-  a12=(a12*a02);
-  a09=(a09-a12);
-  if (res[0]!=0) res[0][4]=a09;
-  a12=0.;
-  a02=casadi_sign(a50);
-  a08=casadi_sq(a20);
-  a17=(a25*a21);
-  a17=(a22*a17);
-  a08=(a08-a17);
-  a03=(a08-a03);
-  a17=(a01*a03);
-  a16=(a04*a06);
-  a11=(a35*a16);
-  a17=(a17-a11);
-  a11=(a01*a06);
-  a48=(a37*a11);
-  a05=(a26-a05);
-  a18=(a04*a05);
-  a48=(a48+a18);
-  a17=(a17+a48);
-  a33=(a33*a17);
-  a17=(2.*a23);
-  a48=(a21*a20);
-  a22=(a22*a26);
-  a48=(a48+a22);
+  a52=(a01*a06);
+  a53=(a28*a52);
+  a05=(a17-a05);
+  a54=(a04*a05);
+  a53=(a53+a54);
+  a39=(a39+a53);
+  a24=(a24*a39);
+  a39=(2.*a14);
+  a53=(a12*a10);
+  a13=(a13*a17);
+  a53=(a53+a13);
+  a39=(a39*a53);
+  a13=(a10*a33);
+  a39=(a39+a13);
+  a13=(2.*a18);
+  a13=(a39/a13);
+  a22=(a22*a13);
+  a06=(a32-a06);
+  a16=(a16*a06);
+  a06=(a11*a16);
+  a54=(2.*a06);
+  a55=(a20*a54);
+  a06=(a21*a06);
+  a55=(a55+a06);
+  a55=(a18*a55);
+  a22=(a22+a55);
+  a24=(a24-a22);
+  a24=(a24/a29);
   a17=(a17*a48);
-  a22=(a20*a42);
-  a17=(a17+a22);
-  a22=(2.*a27);
-  a22=(a17/a22);
-  a31=(a31*a22);
-  a06=(a41-a06);
-  a25=(a25*a06);
-  a06=(a13*a25);
-  a18=(2.*a06);
-  a07=(a29*a18);
-  a06=(a30*a06);
-  a07=(a07+a06);
-  a07=(a27*a07);
-  a31=(a31+a07);
-  a33=(a33-a31);
-  a33=(a33/a38);
-  a26=(a26*a08);
-  a08=(a34*a42);
-  a26=(a26-a08);
-  a08=1.2500000000000000e-01;
-  a08=(a08*a20);
-  a23=(a23*a08);
-  a42=(a42*a48);
-  a23=(a23-a42);
-  a26=(a26-a23);
-  a26=(a26/a24);
-  a24=(a41/a24);
-  a24=(a24*a17);
-  a26=(a26+a24);
+  a48=(a25*a33);
+  a17=(a17-a48);
+  a48=1.2500000000000000e-01;
+  a48=(a48*a10);
+  a14=(a14*a48);
+  a33=(a33*a53);
+  a14=(a14-a33);
+  a17=(a17-a14);
+  a17=(a17/a15);
+  a15=(a32/a15);
+  a15=(a15*a39);
+  a17=(a17+a15);
   a01=(a01*a05);
-  a37=(a37*a16);
-  a01=(a01-a37);
-  a35=(a35*a11);
+  a28=(a28*a51);
+  a01=(a01-a28);
+  a26=(a26*a52);
   a04=(a04*a03);
-  a35=(a35+a04);
-  a01=(a01-a35);
-  a43=(a43*a01);
-  a13=(a13*a18);
-  a29=(a29*a25);
-  a30=(a30*a29);
-  a13=(a13-a30);
-  a46=(a46*a13);
-  a43=(a43+a46);
-  a27=(a27*a43);
-  a45=(a45*a22);
-  a27=(a27-a45);
-  a26=(a26+a27);
-  a26=(a40*a26);
-  a27=(a33-a26);
-  a19=(a19/a38);
-  a40=(a40*a09);
-  a09=(a19-a40);
-  a27=(a27-a09);
-  a27=(a51*a27);
-  a27=(a02*a27);
-  a09=10000.;
-  a50=casadi_fabs(a50);
-  a50=(a50-a55);
-  a50=(a09*a50);
-  a27=(a27+a50);
-  a50=(a12<a27);
-  a55=(a54*a49);
-  a02=(a02*a55);
-  a55=(a27+a02);
-  a38=(a12<a55);
-  a50=(a50||a38);
-  a38=casadi_fmax(a27,a12);
-  a38=(a50?a38:0);
-  a45=casadi_sign(a15);
-  a33=(a33+a26);
-  a19=(a19+a40);
-  a33=(a33-a19);
-  a51=(a51*a33);
-  a51=(a45*a51);
-  a15=casadi_fabs(a15);
-  a15=(a15-a52);
-  a09=(a09*a15);
-  a51=(a51+a09);
-  a09=(a12<a51);
-  a54=(a54*a39);
-  a45=(a45*a54);
-  a54=(a51+a45);
-  a15=(a12<a54);
-  a09=(a09||a15);
-  a15=casadi_fmax(a51,a12);
-  a15=(a09?a15:0);
-  a38=(a38+a15);
-  a15=(a45!=a12);
-  a15=(a09&&a15);
-  a52=(a51/a45);
-  a52=(-a52);
-  a52=casadi_fmax(a52,a12);
-  a52=casadi_fmin(a52,a14);
-  a52=(a15?a52:0);
-  a15=(!a15);
-  a15=(a15?a14:0);
-  a52=(a52+a15);
-  a15=(a52*a02);
-  a15=(a27+a15);
-  a15=casadi_fmax(a15,a12);
-  a15=(a50?a15:0);
-  a33=(a52*a45);
-  a33=(a51+a33);
-  a33=casadi_fmax(a33,a12);
-  a33=(a09?a33:0);
-  a15=(a15+a33);
-  a33=(a02!=a12);
-  a33=(a50&&a33);
-  a19=(a27/a02);
-  a19=(-a19);
-  a19=casadi_fmax(a19,a12);
-  a19=casadi_fmin(a19,a14);
-  a19=(a33?a19:0);
-  a33=(!a33);
-  a33=(a33?a14:0);
-  a19=(a19+a33);
-  a02=(a19*a02);
-  a27=(a27+a02);
-  a27=casadi_fmax(a27,a12);
-  a27=(a50?a27:0);
-  a45=(a19*a45);
-  a51=(a51+a45);
-  a51=casadi_fmax(a51,a12);
-  a51=(a09?a51:0);
-  a27=(a27+a51);
-  a55=casadi_fmax(a55,a12);
-  a50=(a50?a55:0);
-  a54=casadi_fmax(a54,a12);
-  a09=(a09?a54:0);
-  a50=(a50+a09);
-  a09=(a27<a50);
-  a54=(a27==a50);
-  a55=(a14<a19);
-  a54=(a54&&a55);
-  a09=(a09||a54);
-  a27=(a09?a27:0);
-  a54=(!a09);
-  a50=(a54?a50:0);
-  a27=(a27+a50);
-  a50=(a15<a27);
-  a55=(a15==a27);
-  a09=(a09?a19:0);
-  a54=(a54?a14:0);
-  a09=(a09+a54);
-  a54=(a09<a52);
-  a55=(a55&&a54);
-  a50=(a50||a55);
-  a15=(a50?a15:0);
-  a55=(!a50);
-  a27=(a55?a27:0);
-  a15=(a15+a27);
-  a27=(a38<a15);
-  a38=(a38==a15);
-  a50=(a50?a52:0);
-  a55=(a55?a09:0);
-  a50=(a50+a55);
-  a12=(a50<a12);
-  a38=(a38&&a12);
-  a27=(a27||a38);
-  a27=(!a27);
-  a38=(a49*a50);
-  a38=(a27?a38:0);
-  if (res[0]!=0) res[0][5]=a38;
-  a50=(a39*a50);
-  a27=(a27?a50:0);
-  if (res[0]!=0) res[0][6]=a27;
-  if (res[0]!=0) res[0][7]=a41;
-  if (res[1]!=0) res[1][0]=a56;
-  if (res[1]!=0) res[1][1]=a53;
-  if (res[1]!=0) res[1][2]=a36;
-  if (res[1]!=0) res[1][3]=a44;
+  a26=(a26+a04);
+  a01=(a01-a26);
+  a34=(a34*a01);
+  a11=(a11*a54);
+  a20=(a20*a16);
+  a21=(a21*a20);
+  a11=(a11-a21);
+  a37=(a37*a11);
+  a34=(a34+a37);
+  a18=(a18*a34);
+  a36=(a36*a13);
+  a18=(a18-a36);
+  a17=(a17+a18);
+  a17=(a31*a17);
+  a18=(a24-a17);
+  a07=(a07/a29);
+  a31=(a31*a50);
+  a50=(a07-a31);
+  a18=(a18-a50);
+  a18=(a42*a18);
+  a18=(a02*a18);
+  a50=10000.;
+  a41=casadi_fabs(a41);
+  a41=(a41-a47);
+  a41=(a50*a41);
+  a18=(a18+a41);
+  a41=(a49<a18);
+  a47=(a45*a40);
+  a02=(a02*a47);
+  a47=(a18+a02);
+  a29=(a49<a47);
+  a41=(a41||a29);
+  a29=casadi_fmax(a18,a49);
+  a29=(a41?a29:0);
+  a36=casadi_sign(a08);
+  a24=(a24+a17);
+  a07=(a07+a31);
+  a24=(a24-a07);
+  a42=(a42*a24);
+  a42=(a36*a42);
+  a08=casadi_fabs(a08);
+  a08=(a08-a44);
+  a50=(a50*a08);
+  a42=(a42+a50);
+  a50=(a49<a42);
+  a45=(a45*a30);
+  a36=(a36*a45);
+  a45=(a42+a36);
+  a08=(a49<a45);
+  a50=(a50||a08);
+  a08=casadi_fmax(a42,a49);
+  a08=(a50?a08:0);
+  a29=(a29+a08);
+  a08=(a36!=a49);
+  a08=(a50&&a08);
+  a44=(a42/a36);
+  a44=(-a44);
+  a44=casadi_fmax(a44,a49);
+  a44=casadi_fmin(a44,a09);
+  a44=(a08?a44:0);
+  a08=(!a08);
+  a08=(a08?a09:0);
+  a44=(a44+a08);
+  a08=(a44*a02);
+  a08=(a18+a08);
+  a08=casadi_fmax(a08,a49);
+  a08=(a41?a08:0);
+  a24=(a44*a36);
+  a24=(a42+a24);
+  a24=casadi_fmax(a24,a49);
+  a24=(a50?a24:0);
+  a08=(a08+a24);
+  a24=(a02!=a49);
+  a24=(a41&&a24);
+  a07=(a18/a02);
+  a07=(-a07);
+  a07=casadi_fmax(a07,a49);
+  a07=casadi_fmin(a07,a09);
+  a07=(a24?a07:0);
+  a24=(!a24);
+  a24=(a24?a09:0);
+  a07=(a07+a24);
+  a02=(a07*a02);
+  a18=(a18+a02);
+  a18=casadi_fmax(a18,a49);
+  a18=(a41?a18:0);
+  a36=(a07*a36);
+  a42=(a42+a36);
+  a42=casadi_fmax(a42,a49);
+  a42=(a50?a42:0);
+  a18=(a18+a42);
+  a47=casadi_fmax(a47,a49);
+  a41=(a41?a47:0);
+  a45=casadi_fmax(a45,a49);
+  a50=(a50?a45:0);
+  a41=(a41+a50);
+  a50=(a18<a41);
+  a45=(a18==a41);
+  a47=(a09<a07);
+  a45=(a45&&a47);
+  a50=(a50||a45);
+  a18=(a50?a18:0);
+  a45=(!a50);
+  a41=(a45?a41:0);
+  a18=(a18+a41);
+  a41=(a08<a18);
+  a47=(a08==a18);
+  a50=(a50?a07:0);
+  a45=(a45?a09:0);
+  a50=(a50+a45);
+  a45=(a50<a44);
+  a47=(a47&&a45);
+  a41=(a41||a47);
+  a08=(a41?a08:0);
+  a47=(!a41);
+  a18=(a47?a18:0);
+  a08=(a08+a18);
+  a18=(a29<a08);
+  a29=(a29==a08);
+  a41=(a41?a44:0);
+  a47=(a47?a50:0);
+  a41=(a41+a47);
+  a49=(a41<a49);
+  a29=(a29&&a49);
+  a18=(a18||a29);
+  a18=(!a18);
+  a29=(a40*a41);
+  a29=(a18?a29:0);
+  if (res[0]!=0) res[0][5]=a29;
+  a41=(a30*a41);
+  a18=(a18?a41:0);
+  if (res[0]!=0) res[0][6]=a18;
+  if (res[0]!=0) res[0][7]=a32;
+  if (res[1]!=0) res[1][0]=a46;
+  if (res[1]!=0) res[1][1]=a43;
+  if (res[1]!=0) res[1][2]=a27;
+  if (res[1]!=0) res[1][3]=a35;
   if (res[1]!=0) res[1][4]=a00;
-  if (res[1]!=0) res[1][5]=a32;
-  if (res[1]!=0) res[1][6]=a47;
-  if (res[1]!=0) res[1][7]=a49;
-  if (res[1]!=0) res[1][8]=a39;
-  if (res[1]!=0) res[1][9]=a34;
-  if (res[1]!=0) res[1][10]=a21;
-  if (res[1]!=0) res[1][11]=a28;
+  if (res[1]!=0) res[1][5]=a23;
+  if (res[1]!=0) res[1][6]=a38;
+  if (res[1]!=0) res[1][7]=a40;
+  if (res[1]!=0) res[1][8]=a30;
+  if (res[1]!=0) res[1][9]=a25;
+  if (res[1]!=0) res[1][10]=a12;
+  if (res[1]!=0) res[1][11]=a19;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f7(arg, res, iw, w, mem);
+  return casadi_f11(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_kanayama_pi_checkout(void) {
@@ -2332,7 +2740,7 @@ CASADI_SYMBOL_EXPORT void dcl_sys_limited_figure_eight_kanayama_pi_incref(void) 
 CASADI_SYMBOL_EXPORT void dcl_sys_limited_figure_eight_kanayama_pi_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int dcl_sys_limited_figure_eight_kanayama_pi_n_in(void) { return 5;}
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_limited_figure_eight_kanayama_pi_n_in(void) { return 6;}
 
 CASADI_SYMBOL_EXPORT casadi_int dcl_sys_limited_figure_eight_kanayama_pi_n_out(void) { return 2;}
 
@@ -2350,6 +2758,7 @@ CASADI_SYMBOL_EXPORT const char* dcl_sys_limited_figure_eight_kanayama_pi_name_i
     case 2: return "tau_d";
     case 3: return "p";
     case 4: return "p_plant";
+    case 5: return "c";
     default: return 0;
   }
 }
@@ -2369,6 +2778,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_limited_figure_eight_kanayama_pi_
     case 2: return casadi_s1;
     case 3: return casadi_s3;
     case 4: return casadi_s5;
+    case 5: return casadi_s3;
     default: return 0;
   }
 }
@@ -2383,7 +2793,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_limited_figure_eight_kanayama_pi_
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_kanayama_pi_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5;
+  if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -2392,21 +2802,181 @@ CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_kanayama_pi_work(casadi_in
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_kanayama_pi_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 6*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;
 }
 
-/* dcl_sys_limited_circle_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[8])->(X_dot[8],y[12]) */
-static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+/* dcl_const_limited_figure_eight_kanayama_pi:(p[11],p_plant[8])->(c[11]) */
+static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12;
+  a00=arg[0]? arg[0][2] : 0;
+  a01=arg[0]? arg[0][3] : 0;
+  a00=(a00/a01);
+  if (res[0]!=0) res[0][0]=a00;
+  a00=arg[1]? arg[1][6] : 0;
+  a00=(-a00);
+  if (res[0]!=0) res[0][1]=a00;
+  a00=arg[1]? arg[1][0] : 0;
+  a01=2.;
+  a02=(a00/a01);
+  a03=arg[1]? arg[1][4] : 0;
+  a04=(-a03);
+  a04=(2.*a04);
+  a04=(a02*a04);
+  if (res[0]!=0) res[0][2]=a04;
+  a04=arg[1]? arg[1][2] : 0;
+  a05=arg[1]? arg[1][3] : 0;
+  a06=(a04/a05);
+  a07=(a06/a05);
+  a07=(2.*a07);
+  a08=(a06/a07);
+  if (res[0]!=0) res[0][3]=a08;
+  a09=(2.*a03);
+  a02=(a02*a09);
+  if (res[0]!=0) res[0][4]=a02;
+  a09=(1./a05);
+  a09=(a09/a07);
+  if (res[0]!=0) res[0][5]=a09;
+  a07=arg[1]? arg[1][5] : 0;
+  a07=(a07/a01);
+  a10=(2.*a06);
+  a10=(a07*a10);
+  a10=(a10/a05);
+  a06=(-a06);
+  a06=(2.*a06);
+  a06=(a07*a06);
+  a06=(a06/a05);
+  a11=(a10+a06);
+  a12=(a08*a11);
+  a10=(a04*a10);
+  a04=(a04*a06);
+  a10=(a10-a04);
+  a04=arg[1]? arg[1][1] : 0;
+  a06=casadi_sq(a03);
+  a06=(a00*a06);
+  a04=(a04-a06);
+  a10=(a10+a04);
+  a03=(a03*a02);
+  a10=(a10+a03);
+  a10=(a09*a10);
+  a03=(a12+a10);
+  a01=(a01/a05);
+  a07=(a07*a01);
+  a07=(a07/a05);
+  a07=(2.*a07);
+  a07=(a07+a00);
+  a08=(a08*a07);
+  a09=(a09*a11);
+  a11=(a08-a09);
+  a07=(a11*a03);
+  a12=(a12-a10);
+  a08=(a08+a09);
+  a09=(a12*a08);
+  a07=(a07-a09);
+  a03=(a03/a07);
+  if (res[0]!=0) res[0][6]=a03;
+  a03=arg[1]? arg[1][7] : 0;
+  a03=(-a03);
+  if (res[0]!=0) res[0][7]=a03;
+  a12=(a12/a07);
+  if (res[0]!=0) res[0][8]=a12;
+  a11=(a11/a07);
+  if (res[0]!=0) res[0][9]=a11;
+  a08=(a08/a07);
+  if (res[0]!=0) res[0][10]=a08;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_limited_figure_eight_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f12(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_limited_figure_eight_kanayama_pi_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_limited_figure_eight_kanayama_pi_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_limited_figure_eight_kanayama_pi_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_limited_figure_eight_kanayama_pi_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_limited_figure_eight_kanayama_pi_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_limited_figure_eight_kanayama_pi_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_const_limited_figure_eight_kanayama_pi_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_limited_figure_eight_kanayama_pi_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "p";
+    case 1: return "p_plant";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_limited_figure_eight_kanayama_pi_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "c";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_limited_figure_eight_kanayama_pi_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    case 1: return casadi_s5;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_limited_figure_eight_kanayama_pi_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_limited_figure_eight_kanayama_pi_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_limited_figure_eight_kanayama_pi_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_sys_limited_circle_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[8],c[11])->(X_dot[8],y[12]) */
+static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
   casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
-  casadi_real a48, a49, a50, a51, a52, a53, a54, a55;
+  casadi_real a48, a49, a50, a51, a52, a53, a54;
   a00=arg[1]? arg[1][2] : 0;
   a01=cos(a00);
   a02=arg[1]? arg[1][3] : 0;
@@ -2417,372 +2987,323 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][1]=a05;
   a06=arg[1]? arg[1][4] : 0;
   if (res[0]!=0) res[0][2]=a06;
-  a07=arg[4]? arg[4][2] : 0;
-  a08=arg[4]? arg[4][3] : 0;
-  a09=(a07/a08);
-  a10=(a09/a08);
-  a10=(2.*a10);
-  a11=(a09/a10);
-  a12=arg[4]? arg[4][5] : 0;
-  a13=2.;
-  a12=(a12/a13);
-  a14=(2.*a09);
-  a14=(a12*a14);
-  a14=(a14/a08);
-  a09=(-a09);
-  a09=(2.*a09);
-  a09=(a12*a09);
-  a09=(a09/a08);
-  a15=(a14+a09);
-  a16=(a11*a15);
-  a17=(1./a08);
-  a17=(a17/a10);
-  a14=(a07*a14);
-  a07=(a07*a09);
-  a14=(a14-a07);
-  a07=arg[4]? arg[4][1] : 0;
-  a09=arg[4]? arg[4][0] : 0;
-  a10=arg[4]? arg[4][4] : 0;
-  a18=casadi_sq(a10);
-  a18=(a09*a18);
-  a07=(a07-a18);
-  a14=(a14+a07);
-  a07=(a09/a13);
-  a18=(2.*a10);
-  a18=(a07*a18);
-  a19=(a10*a18);
-  a14=(a14+a19);
-  a14=(a17*a14);
-  a19=(a16+a14);
-  a20=(a13/a08);
-  a12=(a12*a20);
-  a12=(a12/a08);
-  a12=(2.*a12);
-  a12=(a12+a09);
-  a12=(a11*a12);
-  a15=(a17*a15);
-  a09=(a12-a15);
-  a08=(a09*a19);
-  a16=(a16-a14);
-  a12=(a12+a15);
-  a15=(a16*a12);
-  a08=(a08-a15);
-  a19=(a19/a08);
-  a15=arg[3]? arg[3][10] : 0;
-  a14=5.0000000000000000e-01;
-  a20=arg[0]? arg[0][0] : 0;
-  a20=(a20/a13);
-  a21=sin(a20);
-  a22=(a14*a21);
-  a23=casadi_sq(a22);
-  a20=cos(a20);
-  a24=(a14*a20);
-  a25=casadi_sq(a24);
-  a23=(a23+a25);
-  a25=sqrt(a23);
-  a26=1.;
-  a27=arg[1]? arg[1][7] : 0;
-  a00=(a27-a00);
-  a13=(a00/a13);
-  a28=sin(a13);
-  a29=(2.*a28);
-  a30=(a29*a28);
-  a30=(a26-a30);
-  a31=(a25*a30);
-  a32=arg[3]? arg[3][5] : 0;
-  a33=arg[1]? arg[1][0] : 0;
-  a33=(a20-a33);
-  a34=(a01*a33);
-  a35=arg[1]? arg[1][1] : 0;
-  a35=(a21-a35);
-  a36=(a04*a35);
-  a34=(a34+a36);
-  a36=(a32*a34);
-  a31=(a31+a36);
-  a36=arg[3]? arg[3][3] : 0;
-  a37=(a31/a36);
-  a38=arg[3]? arg[3][2] : 0;
-  a38=(a38/a36);
-  a39=2.5000000000000000e-01;
-  a40=(a39*a21);
-  a41=(a22*a40);
-  a39=(a39*a20);
-  a42=(a24*a39);
-  a41=(a41+a42);
-  a41=(a41/a23);
-  a42=arg[3]? arg[3][6] : 0;
-  a43=(a01*a35);
-  a44=(a04*a33);
-  a43=(a43-a44);
-  a44=(a42*a43);
-  a45=arg[3]? arg[3][7] : 0;
-  a13=cos(a13);
-  a46=(a29*a13);
-  a46=(a45*a46);
-  a44=(a44+a46);
-  a46=(a25*a44);
-  a46=(a41+a46);
-  a47=(a38*a46);
-  a48=(a37-a47);
-  a49=casadi_sign(a48);
-  a49=(a15*a49);
-  a50=arg[3]? arg[3][8] : 0;
-  a51=(a02/a36);
-  a52=(a38*a06);
-  a53=(a51-a52);
-  a48=(a48-a53);
-  a53=(a50*a48);
-  a49=(a49+a53);
-  a53=arg[3]? arg[3][9] : 0;
-  a54=arg[1]? arg[1][5] : 0;
-  a54=(a53*a54);
-  a49=(a49+a54);
-  a54=arg[4]? arg[4][6] : 0;
-  a55=(-a54);
-  a55=casadi_fmax(a49,a55);
-  a55=casadi_fmin(a55,a54);
-  a10=(-a10);
-  a10=(2.*a10);
-  a07=(a07*a10);
-  a07=(a07*a06);
-  a11=(a11*a07);
-  a11=(a11*a06);
-  a18=(a18*a06);
-  a17=(a17*a18);
-  a17=(a17*a02);
-  a02=(a11-a17);
-  a02=(a55-a02);
-  a18=arg[2]? arg[2][0] : 0;
-  a02=(a02-a18);
-  a19=(a19*a02);
-  a16=(a16/a08);
-  a37=(a37+a47);
-  a47=casadi_sign(a37);
-  a15=(a15*a47);
-  a51=(a51+a52);
-  a37=(a37-a51);
-  a51=(a50*a37);
-  a15=(a15+a51);
-  a51=arg[1]? arg[1][6] : 0;
-  a51=(a53*a51);
-  a15=(a15+a51);
-  a51=arg[4]? arg[4][7] : 0;
-  a52=(-a51);
-  a52=casadi_fmax(a15,a52);
-  a52=casadi_fmin(a52,a51);
-  a17=(a17+a11);
-  a17=(a52-a17);
-  a11=arg[2]? arg[2][1] : 0;
-  a17=(a17-a11);
-  a16=(a16*a17);
-  a19=(a19-a16);
-  if (res[0]!=0) res[0][3]=a19;
-  a09=(a09/a08);
-  a09=(a09*a17);
-  a12=(a12/a08);
-  a12=(a12*a02);
-  a09=(a09-a12);
-  if (res[0]!=0) res[0][4]=a09;
-  a12=0.;
-  a02=casadi_sign(a49);
-  a08=(a21*a39);
-  a17=(a20*a40);
-  a08=(a08-a17);
-  a17=(2.*a25);
-  a17=(a08/a17);
-  a30=(a30*a17);
-  a16=(a41-a06);
-  a14=(a14*a16);
-  a16=(a13*a14);
-  a11=(2.*a16);
-  a47=(a28*a11);
-  a16=(a29*a16);
-  a47=(a47+a16);
-  a47=(a25*a47);
-  a30=(a30-a47);
-  a47=(a01*a06);
-  a16=(a35*a47);
-  a05=(a24-a05);
-  a18=(a04*a05);
-  a16=(a16+a18);
+  a07=arg[5]? arg[5][6] : 0;
+  a08=arg[3]? arg[3][10] : 0;
+  a09=5.0000000000000000e-01;
+  a10=arg[0]? arg[0][0] : 0;
+  a11=2.;
+  a10=(a10/a11);
+  a12=sin(a10);
+  a13=(a09*a12);
+  a14=casadi_sq(a13);
+  a10=cos(a10);
+  a15=(a09*a10);
+  a16=casadi_sq(a15);
+  a14=(a14+a16);
+  a16=sqrt(a14);
+  a17=1.;
+  a18=arg[1]? arg[1][7] : 0;
+  a00=(a18-a00);
+  a11=(a00/a11);
+  a19=sin(a11);
+  a20=(2.*a19);
+  a21=(a20*a19);
+  a21=(a17-a21);
+  a22=(a16*a21);
+  a23=arg[3]? arg[3][5] : 0;
+  a24=arg[1]? arg[1][0] : 0;
+  a24=(a10-a24);
+  a25=(a01*a24);
+  a26=arg[1]? arg[1][1] : 0;
+  a26=(a12-a26);
+  a27=(a04*a26);
+  a25=(a25+a27);
+  a27=(a23*a25);
+  a22=(a22+a27);
+  a27=arg[3]? arg[3][3] : 0;
+  a28=(a22/a27);
+  a29=arg[5]? arg[5][0] : 0;
+  a30=2.5000000000000000e-01;
+  a31=(a30*a12);
+  a32=(a13*a31);
+  a30=(a30*a10);
+  a33=(a15*a30);
+  a32=(a32+a33);
+  a32=(a32/a14);
+  a33=arg[3]? arg[3][6] : 0;
+  a34=(a01*a26);
+  a35=(a04*a24);
+  a34=(a34-a35);
+  a35=(a33*a34);
+  a36=arg[3]? arg[3][7] : 0;
+  a11=cos(a11);
+  a37=(a20*a11);
+  a37=(a36*a37);
+  a35=(a35+a37);
+  a37=(a16*a35);
+  a37=(a32+a37);
+  a38=(a29*a37);
+  a39=(a28-a38);
+  a40=casadi_sign(a39);
+  a40=(a08*a40);
+  a41=arg[3]? arg[3][8] : 0;
+  a42=(a02/a27);
+  a43=(a29*a06);
+  a44=(a42-a43);
+  a39=(a39-a44);
+  a44=(a41*a39);
+  a40=(a40+a44);
+  a44=arg[3]? arg[3][9] : 0;
+  a45=arg[1]? arg[1][5] : 0;
+  a45=(a44*a45);
+  a40=(a40+a45);
+  a45=arg[5]? arg[5][1] : 0;
+  a45=casadi_fmax(a40,a45);
+  a46=arg[4]? arg[4][6] : 0;
+  a45=casadi_fmin(a45,a46);
+  a47=arg[5]? arg[5][3] : 0;
+  a48=arg[5]? arg[5][2] : 0;
+  a48=(a48*a06);
+  a47=(a47*a48);
+  a47=(a47*a06);
+  a48=arg[5]? arg[5][5] : 0;
+  a49=arg[5]? arg[5][4] : 0;
+  a49=(a49*a06);
+  a48=(a48*a49);
+  a48=(a48*a02);
+  a02=(a47-a48);
+  a02=(a45-a02);
+  a49=arg[2]? arg[2][0] : 0;
+  a02=(a02-a49);
+  a07=(a07*a02);
+  a49=arg[5]? arg[5][8] : 0;
+  a28=(a28+a38);
+  a38=casadi_sign(a28);
+  a08=(a08*a38);
+  a42=(a42+a43);
+  a28=(a28-a42);
+  a42=(a41*a28);
+  a08=(a08+a42);
+  a42=arg[1]? arg[1][6] : 0;
+  a42=(a44*a42);
+  a08=(a08+a42);
+  a42=arg[5]? arg[5][7] : 0;
+  a42=casadi_fmax(a08,a42);
+  a43=arg[4]? arg[4][7] : 0;
+  a42=casadi_fmin(a42,a43);
+  a48=(a48+a47);
+  a48=(a42-a48);
+  a47=arg[2]? arg[2][1] : 0;
+  a48=(a48-a47);
+  a49=(a49*a48);
+  a07=(a07-a49);
+  if (res[0]!=0) res[0][3]=a07;
+  a49=arg[5]? arg[5][9] : 0;
+  a49=(a49*a48);
+  a48=arg[5]? arg[5][10] : 0;
+  a48=(a48*a02);
+  a49=(a49-a48);
+  if (res[0]!=0) res[0][4]=a49;
+  a48=0.;
+  a02=casadi_sign(a40);
+  a47=(a12*a30);
+  a38=(a10*a31);
+  a47=(a47-a38);
+  a38=(2.*a16);
+  a38=(a47/a38);
+  a21=(a21*a38);
+  a50=(a32-a06);
+  a09=(a09*a50);
+  a50=(a11*a09);
+  a51=(2.*a50);
+  a52=(a19*a51);
+  a50=(a20*a50);
+  a52=(a52+a50);
+  a52=(a16*a52);
+  a21=(a21-a52);
+  a52=(a01*a06);
+  a50=(a26*a52);
+  a05=(a15-a05);
+  a53=(a04*a05);
+  a50=(a50+a53);
   a06=(a04*a06);
-  a18=(a33*a06);
-  a03=(a22+a03);
-  a07=(a01*a03);
-  a18=(a18+a07);
-  a16=(a16-a18);
-  a32=(a32*a16);
-  a30=(a30+a32);
-  a30=(a30/a36);
-  a32=(a40*a39);
-  a16=1.2500000000000000e-01;
-  a18=(a16*a20);
-  a22=(a22*a18);
-  a32=(a32+a22);
-  a39=(a39*a40);
-  a16=(a16*a21);
-  a24=(a24*a16);
-  a39=(a39+a24);
-  a32=(a32-a39);
-  a32=(a32/a23);
-  a23=(a41/a23);
-  a23=(a23*a08);
-  a32=(a32-a23);
-  a44=(a44*a17);
+  a53=(a24*a06);
+  a03=(a13+a03);
+  a54=(a01*a03);
+  a53=(a53+a54);
+  a50=(a50-a53);
+  a23=(a23*a50);
+  a21=(a21+a23);
+  a21=(a21/a27);
+  a23=(a31*a30);
+  a50=1.2500000000000000e-01;
+  a53=(a50*a10);
+  a13=(a13*a53);
+  a23=(a23+a13);
+  a30=(a30*a31);
+  a50=(a50*a12);
+  a15=(a15*a50);
+  a30=(a30+a15);
+  a23=(a23-a30);
+  a23=(a23/a14);
+  a14=(a32/a14);
+  a14=(a14*a47);
+  a23=(a23-a14);
+  a35=(a35*a38);
   a01=(a01*a05);
-  a35=(a35*a06);
-  a01=(a01-a35);
-  a33=(a33*a47);
+  a26=(a26*a06);
+  a01=(a01-a26);
+  a24=(a24*a52);
   a04=(a04*a03);
-  a33=(a33-a04);
-  a01=(a01-a33);
-  a42=(a42*a01);
-  a13=(a13*a11);
-  a28=(a28*a14);
-  a29=(a29*a28);
-  a13=(a13-a29);
-  a45=(a45*a13);
-  a42=(a42+a45);
-  a25=(a25*a42);
-  a44=(a44+a25);
-  a32=(a32+a44);
-  a32=(a38*a32);
-  a44=(a30-a32);
-  a19=(a19/a36);
-  a38=(a38*a09);
-  a09=(a19-a38);
-  a44=(a44-a09);
-  a44=(a50*a44);
-  a44=(a02*a44);
-  a09=10000.;
-  a49=casadi_fabs(a49);
-  a49=(a49-a54);
-  a49=(a09*a49);
-  a44=(a44+a49);
-  a49=(a12<a44);
-  a54=(a53*a48);
-  a02=(a02*a54);
-  a54=(a44+a02);
-  a36=(a12<a54);
-  a49=(a49||a36);
-  a36=casadi_fmax(a44,a12);
-  a36=(a49?a36:0);
-  a25=casadi_sign(a15);
-  a30=(a30+a32);
-  a19=(a19+a38);
-  a30=(a30-a19);
-  a50=(a50*a30);
-  a50=(a25*a50);
-  a15=casadi_fabs(a15);
-  a15=(a15-a51);
-  a09=(a09*a15);
-  a50=(a50+a09);
-  a09=(a12<a50);
-  a53=(a53*a37);
-  a25=(a25*a53);
-  a53=(a50+a25);
-  a15=(a12<a53);
-  a09=(a09||a15);
-  a15=casadi_fmax(a50,a12);
-  a15=(a09?a15:0);
-  a36=(a36+a15);
-  a15=(a25!=a12);
-  a15=(a09&&a15);
-  a51=(a50/a25);
-  a51=(-a51);
-  a51=casadi_fmax(a51,a12);
-  a51=casadi_fmin(a51,a26);
-  a51=(a15?a51:0);
-  a15=(!a15);
-  a15=(a15?a26:0);
-  a51=(a51+a15);
-  a15=(a51*a02);
-  a15=(a44+a15);
-  a15=casadi_fmax(a15,a12);
-  a15=(a49?a15:0);
-  a30=(a51*a25);
-  a30=(a50+a30);
-  a30=casadi_fmax(a30,a12);
-  a30=(a09?a30:0);
-  a15=(a15+a30);
-  a30=(a02!=a12);
-  a30=(a49&&a30);
-  a19=(a44/a02);
-  a19=(-a19);
-  a19=casadi_fmax(a19,a12);
-  a19=casadi_fmin(a19,a26);
-  a19=(a30?a19:0);
-  a30=(!a30);
-  a30=(a30?a26:0);
-  a19=(a19+a30);
-  a02=(a19*a02);
-  a44=(a44+a02);
-  a44=casadi_fmax(a44,a12);
-  a44=(a49?a44:0);
-  a25=(a19*a25);
-  a50=(a50+a25);
-  a50=casadi_fmax(a50,a12);
-  a50=(a09?a50:0);
-  a44=(a44+a50);
-  a54=casadi_fmax(a54,a12);
-  a49=(a49?a54:0);
-  a53=casadi_fmax(a53,a12);
-  a09=(a09?a53:0);
-  a49=(a49+a09);
-  a09=(a44<a49);
-  a53=(a44==a49);
-  a54=(a26<a19);
-  a53=(a53&&a54);
-  a09=(a09||a53);
-  a44=(a09?a44:0);
-  a53=(!a09);
-  a49=(a53?a49:0);
-  a44=(a44+a49);
-  a49=(a15<a44);
-  a54=(a15==a44);
-  a09=(a09?a19:0);
-  a53=(a53?a26:0);
-  a09=(a09+a53);
-  a53=(a09<a51);
-  a54=(a54&&a53);
-  a49=(a49||a54);
-  a15=(a49?a15:0);
-  a54=(!a49);
-  a44=(a54?a44:0);
-  a15=(a15+a44);
-  a44=(a36<a15);
-  a36=(a36==a15);
-  a49=(a49?a51:0);
-  a54=(a54?a09:0);
-  a49=(a49+a54);
-  a12=(a49<a12);
-  a36=(a36&&a12);
-  a44=(a44||a36);
-  a44=(!a44);
-  a36=(a48*a49);
-  a36=(a44?a36:0);
-  if (res[0]!=0) res[0][5]=a36;
-  a49=(a37*a49);
-  a44=(a44?a49:0);
-  if (res[0]!=0) res[0][6]=a44;
-  if (res[0]!=0) res[0][7]=a41;
-  if (res[1]!=0) res[1][0]=a55;
-  if (res[1]!=0) res[1][1]=a52;
-  if (res[1]!=0) res[1][2]=a34;
-  if (res[1]!=0) res[1][3]=a43;
+  a24=(a24-a04);
+  a01=(a01-a24);
+  a33=(a33*a01);
+  a11=(a11*a51);
+  a19=(a19*a09);
+  a20=(a20*a19);
+  a11=(a11-a20);
+  a36=(a36*a11);
+  a33=(a33+a36);
+  a16=(a16*a33);
+  a35=(a35+a16);
+  a23=(a23+a35);
+  a23=(a29*a23);
+  a35=(a21-a23);
+  a07=(a07/a27);
+  a29=(a29*a49);
+  a49=(a07-a29);
+  a35=(a35-a49);
+  a35=(a41*a35);
+  a35=(a02*a35);
+  a49=10000.;
+  a40=casadi_fabs(a40);
+  a40=(a40-a46);
+  a40=(a49*a40);
+  a35=(a35+a40);
+  a40=(a48<a35);
+  a46=(a44*a39);
+  a02=(a02*a46);
+  a46=(a35+a02);
+  a27=(a48<a46);
+  a40=(a40||a27);
+  a27=casadi_fmax(a35,a48);
+  a27=(a40?a27:0);
+  a16=casadi_sign(a08);
+  a21=(a21+a23);
+  a07=(a07+a29);
+  a21=(a21-a07);
+  a41=(a41*a21);
+  a41=(a16*a41);
+  a08=casadi_fabs(a08);
+  a08=(a08-a43);
+  a49=(a49*a08);
+  a41=(a41+a49);
+  a49=(a48<a41);
+  a44=(a44*a28);
+  a16=(a16*a44);
+  a44=(a41+a16);
+  a08=(a48<a44);
+  a49=(a49||a08);
+  a08=casadi_fmax(a41,a48);
+  a08=(a49?a08:0);
+  a27=(a27+a08);
+  a08=(a16!=a48);
+  a08=(a49&&a08);
+  a43=(a41/a16);
+  a43=(-a43);
+  a43=casadi_fmax(a43,a48);
+  a43=casadi_fmin(a43,a17);
+  a43=(a08?a43:0);
+  a08=(!a08);
+  a08=(a08?a17:0);
+  a43=(a43+a08);
+  a08=(a43*a02);
+  a08=(a35+a08);
+  a08=casadi_fmax(a08,a48);
+  a08=(a40?a08:0);
+  a21=(a43*a16);
+  a21=(a41+a21);
+  a21=casadi_fmax(a21,a48);
+  a21=(a49?a21:0);
+  a08=(a08+a21);
+  a21=(a02!=a48);
+  a21=(a40&&a21);
+  a07=(a35/a02);
+  a07=(-a07);
+  a07=casadi_fmax(a07,a48);
+  a07=casadi_fmin(a07,a17);
+  a07=(a21?a07:0);
+  a21=(!a21);
+  a21=(a21?a17:0);
+  a07=(a07+a21);
+  a02=(a07*a02);
+  a35=(a35+a02);
+  a35=casadi_fmax(a35,a48);
+  a35=(a40?a35:0);
+  a16=(a07*a16);
+  a41=(a41+a16);
+  a41=casadi_fmax(a41,a48);
+  a41=(a49?a41:0);
+  a35=(a35+a41);
+  a46=casadi_fmax(a46,a48);
+  a40=(a40?a46:0);
+  a44=casadi_fmax(a44,a48);
+  a49=(a49?a44:0);
+  a40=(a40+a49);
+  a49=(a35<a40);
+  a44=(a35==a40);
+  a46=(a17<a07);
+  a44=(a44&&a46);
+  a49=(a49||a44);
+  a35=(a49?a35:0);
+  a44=(!a49);
+  a40=(a44?a40:0);
+  a35=(a35+a40);
+  a40=(a08<a35);
+  a46=(a08==a35);
+  a49=(a49?a07:0);
+  a44=(a44?a17:0);
+  a49=(a49+a44);
+  a44=(a49<a43);
+  a46=(a46&&a44);
+  a40=(a40||a46);
+  a08=(a40?a08:0);
+  a46=(!a40);
+  a35=(a46?a35:0);
+  a08=(a08+a35);
+  a35=(a27<a08);
+  a27=(a27==a08);
+  a40=(a40?a43:0);
+  a46=(a46?a49:0);
+  a40=(a40+a46);
+  a48=(a40<a48);
+  a27=(a27&&a48);
+  a35=(a35||a27);
+  a35=(!a35);
+  a27=(a39*a40);
+  a27=(a35?a27:0);
+  if (res[0]!=0) res[0][5]=a27;
+  a40=(a28*a40);
+  a35=(a35?a40:0);
+  if (res[0]!=0) res[0][6]=a35;
+  if (res[0]!=0) res[0][7]=a32;
+  if (res[1]!=0) res[1][0]=a45;
+  if (res[1]!=0) res[1][1]=a42;
+  if (res[1]!=0) res[1][2]=a25;
+  if (res[1]!=0) res[1][3]=a34;
   if (res[1]!=0) res[1][4]=a00;
-  if (res[1]!=0) res[1][5]=a31;
-  if (res[1]!=0) res[1][6]=a46;
-  if (res[1]!=0) res[1][7]=a48;
-  if (res[1]!=0) res[1][8]=a37;
-  if (res[1]!=0) res[1][9]=a20;
-  if (res[1]!=0) res[1][10]=a21;
-  if (res[1]!=0) res[1][11]=a27;
+  if (res[1]!=0) res[1][5]=a22;
+  if (res[1]!=0) res[1][6]=a37;
+  if (res[1]!=0) res[1][7]=a39;
+  if (res[1]!=0) res[1][8]=a28;
+  if (res[1]!=0) res[1][9]=a10;
+  if (res[1]!=0) res[1][10]=a12;
+  if (res[1]!=0) res[1][11]=a18;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_circle_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f8(arg, res, iw, w, mem);
+  return casadi_f13(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_circle_kanayama_pi_checkout(void) {
@@ -2799,7 +3320,7 @@ CASADI_SYMBOL_EXPORT void dcl_sys_limited_circle_kanayama_pi_incref(void) {
 CASADI_SYMBOL_EXPORT void dcl_sys_limited_circle_kanayama_pi_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int dcl_sys_limited_circle_kanayama_pi_n_in(void) { return 5;}
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_limited_circle_kanayama_pi_n_in(void) { return 6;}
 
 CASADI_SYMBOL_EXPORT casadi_int dcl_sys_limited_circle_kanayama_pi_n_out(void) { return 2;}
 
@@ -2817,6 +3338,7 @@ CASADI_SYMBOL_EXPORT const char* dcl_sys_limited_circle_kanayama_pi_name_in(casa
     case 2: return "tau_d";
     case 3: return "p";
     case 4: return "p_plant";
+    case 5: return "c";
     default: return 0;
   }
 }
@@ -2836,6 +3358,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_limited_circle_kanayama_pi_sparsi
     case 2: return casadi_s1;
     case 3: return casadi_s3;
     case 4: return casadi_s5;
+    case 5: return casadi_s3;
     default: return 0;
   }
 }
@@ -2850,7 +3373,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_limited_circle_kanayama_pi_sparsi
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_circle_kanayama_pi_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5;
+  if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -2859,21 +3382,181 @@ CASADI_SYMBOL_EXPORT int dcl_sys_limited_circle_kanayama_pi_work(casadi_int *sz_
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_circle_kanayama_pi_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 6*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;
 }
 
-/* dcl_sys_limited_figure_eight_slow_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[8])->(X_dot[8],y[12]) */
-static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+/* dcl_const_limited_circle_kanayama_pi:(p[11],p_plant[8])->(c[11]) */
+static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12;
+  a00=arg[0]? arg[0][2] : 0;
+  a01=arg[0]? arg[0][3] : 0;
+  a00=(a00/a01);
+  if (res[0]!=0) res[0][0]=a00;
+  a00=arg[1]? arg[1][6] : 0;
+  a00=(-a00);
+  if (res[0]!=0) res[0][1]=a00;
+  a00=arg[1]? arg[1][0] : 0;
+  a01=2.;
+  a02=(a00/a01);
+  a03=arg[1]? arg[1][4] : 0;
+  a04=(-a03);
+  a04=(2.*a04);
+  a04=(a02*a04);
+  if (res[0]!=0) res[0][2]=a04;
+  a04=arg[1]? arg[1][2] : 0;
+  a05=arg[1]? arg[1][3] : 0;
+  a06=(a04/a05);
+  a07=(a06/a05);
+  a07=(2.*a07);
+  a08=(a06/a07);
+  if (res[0]!=0) res[0][3]=a08;
+  a09=(2.*a03);
+  a02=(a02*a09);
+  if (res[0]!=0) res[0][4]=a02;
+  a09=(1./a05);
+  a09=(a09/a07);
+  if (res[0]!=0) res[0][5]=a09;
+  a07=arg[1]? arg[1][5] : 0;
+  a07=(a07/a01);
+  a10=(2.*a06);
+  a10=(a07*a10);
+  a10=(a10/a05);
+  a06=(-a06);
+  a06=(2.*a06);
+  a06=(a07*a06);
+  a06=(a06/a05);
+  a11=(a10+a06);
+  a12=(a08*a11);
+  a10=(a04*a10);
+  a04=(a04*a06);
+  a10=(a10-a04);
+  a04=arg[1]? arg[1][1] : 0;
+  a06=casadi_sq(a03);
+  a06=(a00*a06);
+  a04=(a04-a06);
+  a10=(a10+a04);
+  a03=(a03*a02);
+  a10=(a10+a03);
+  a10=(a09*a10);
+  a03=(a12+a10);
+  a01=(a01/a05);
+  a07=(a07*a01);
+  a07=(a07/a05);
+  a07=(2.*a07);
+  a07=(a07+a00);
+  a08=(a08*a07);
+  a09=(a09*a11);
+  a11=(a08-a09);
+  a07=(a11*a03);
+  a12=(a12-a10);
+  a08=(a08+a09);
+  a09=(a12*a08);
+  a07=(a07-a09);
+  a03=(a03/a07);
+  if (res[0]!=0) res[0][6]=a03;
+  a03=arg[1]? arg[1][7] : 0;
+  a03=(-a03);
+  if (res[0]!=0) res[0][7]=a03;
+  a12=(a12/a07);
+  if (res[0]!=0) res[0][8]=a12;
+  a11=(a11/a07);
+  if (res[0]!=0) res[0][9]=a11;
+  a08=(a08/a07);
+  if (res[0]!=0) res[0][10]=a08;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_limited_circle_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f14(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_limited_circle_kanayama_pi_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_limited_circle_kanayama_pi_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_limited_circle_kanayama_pi_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_limited_circle_kanayama_pi_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_limited_circle_kanayama_pi_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_limited_circle_kanayama_pi_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_const_limited_circle_kanayama_pi_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_limited_circle_kanayama_pi_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "p";
+    case 1: return "p_plant";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_limited_circle_kanayama_pi_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "c";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_limited_circle_kanayama_pi_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    case 1: return casadi_s5;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_limited_circle_kanayama_pi_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_limited_circle_kanayama_pi_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_limited_circle_kanayama_pi_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_sys_limited_figure_eight_slow_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[8],c[11])->(X_dot[8],y[12]) */
+static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
   casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
-  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56;
   a00=arg[1]? arg[1][2] : 0;
   a01=cos(a00);
   a02=arg[1]? arg[1][3] : 0;
@@ -2884,382 +3567,333 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][1]=a05;
   a06=arg[1]? arg[1][4] : 0;
   if (res[0]!=0) res[0][2]=a06;
-  a07=arg[4]? arg[4][2] : 0;
-  a08=arg[4]? arg[4][3] : 0;
-  a09=(a07/a08);
-  a10=(a09/a08);
-  a10=(2.*a10);
-  a11=(a09/a10);
-  a12=arg[4]? arg[4][5] : 0;
-  a13=2.;
-  a12=(a12/a13);
-  a14=(2.*a09);
-  a14=(a12*a14);
-  a14=(a14/a08);
-  a09=(-a09);
-  a09=(2.*a09);
-  a09=(a12*a09);
-  a09=(a09/a08);
-  a15=(a14+a09);
-  a16=(a11*a15);
-  a17=(1./a08);
-  a17=(a17/a10);
-  a14=(a07*a14);
-  a07=(a07*a09);
-  a14=(a14-a07);
-  a07=arg[4]? arg[4][1] : 0;
-  a09=arg[4]? arg[4][0] : 0;
-  a10=arg[4]? arg[4][4] : 0;
-  a18=casadi_sq(a10);
-  a18=(a09*a18);
-  a07=(a07-a18);
-  a14=(a14+a07);
-  a07=(a09/a13);
-  a18=(2.*a10);
-  a18=(a07*a18);
-  a19=(a10*a18);
-  a14=(a14+a19);
-  a14=(a17*a14);
-  a19=(a16+a14);
-  a20=(a13/a08);
-  a12=(a12*a20);
-  a12=(a12/a08);
-  a12=(2.*a12);
-  a12=(a12+a09);
-  a12=(a11*a12);
-  a15=(a17*a15);
-  a09=(a12-a15);
-  a08=(a09*a19);
-  a16=(a16-a14);
-  a12=(a12+a15);
-  a15=(a16*a12);
-  a08=(a08-a15);
-  a19=(a19/a08);
-  a15=arg[3]? arg[3][10] : 0;
-  a14=2.5000000000000000e-01;
-  a20=arg[0]? arg[0][0] : 0;
-  a21=4.;
-  a21=(a20/a21);
-  a22=cos(a21);
-  a23=(a14*a22);
-  a24=casadi_sq(a23);
-  a25=1.2500000000000000e-01;
-  a26=8.;
-  a20=(a20/a26);
-  a26=cos(a20);
-  a25=(a25*a26);
-  a27=casadi_sq(a25);
-  a24=(a24+a27);
-  a27=sqrt(a24);
-  a28=1.;
-  a29=arg[1]? arg[1][7] : 0;
-  a00=(a29-a00);
-  a13=(a00/a13);
-  a30=sin(a13);
-  a31=(2.*a30);
-  a32=(a31*a30);
-  a32=(a28-a32);
-  a33=(a27*a32);
-  a34=arg[3]? arg[3][5] : 0;
-  a21=sin(a21);
-  a35=arg[1]? arg[1][0] : 0;
-  a35=(a21-a35);
-  a36=(a01*a35);
-  a20=sin(a20);
-  a37=arg[1]? arg[1][1] : 0;
-  a37=(a20-a37);
-  a38=(a04*a37);
-  a36=(a36+a38);
-  a38=(a34*a36);
-  a33=(a33+a38);
-  a38=arg[3]? arg[3][3] : 0;
-  a39=(a33/a38);
-  a40=arg[3]? arg[3][2] : 0;
-  a40=(a40/a38);
-  a41=6.2500000000000000e-02;
-  a41=(a41*a21);
-  a42=(a25*a41);
-  a43=1.5625000000000000e-02;
-  a44=(a43*a20);
-  a45=(a23*a44);
-  a42=(a42-a45);
-  a42=(a42/a24);
-  a45=arg[3]? arg[3][6] : 0;
-  a46=(a01*a37);
-  a47=(a04*a35);
-  a46=(a46-a47);
-  a47=(a45*a46);
-  a48=arg[3]? arg[3][7] : 0;
-  a13=cos(a13);
-  a49=(a31*a13);
-  a49=(a48*a49);
-  a47=(a47+a49);
-  a49=(a27*a47);
-  a49=(a42+a49);
-  a50=(a40*a49);
-  a51=(a39-a50);
-  a52=casadi_sign(a51);
-  a52=(a15*a52);
-  a53=arg[3]? arg[3][8] : 0;
-  a54=(a02/a38);
-  a55=(a40*a06);
-  a56=(a54-a55);
-  a51=(a51-a56);
-  a56=(a53*a51);
-  a52=(a52+a56);
-  a56=arg[3]? arg[3][9] : 0;
-  a57=arg[1]? arg[1][5] : 0;
-  a57=(a56*a57);
-  a52=(a52+a57);
-  a57=arg[4]? arg[4][6] : 0;
-  a58=(-a57);
-  a58=casadi_fmax(a52,a58);
-  a58=casadi_fmin(a58,a57);
-  a10=(-a10);
-  a10=(2.*a10);
-  a07=(a07*a10);
-  a07=(a07*a06);
-  a11=(a11*a07);
-  a11=(a11*a06);
-  a18=(a18*a06);
-  a17=(a17*a18);
-  a17=(a17*a02);
-  a02=(a11-a17);
-  a02=(a58-a02);
-  a18=arg[2]? arg[2][0] : 0;
-  a02=(a02-a18);
-  a19=(a19*a02);
-  a16=(a16/a08);
-  a39=(a39+a50);
-  a50=casadi_sign(a39);
-  a15=(a15*a50);
+  a07=arg[5]? arg[5][6] : 0;
+  a08=arg[3]? arg[3][10] : 0;
+  a09=2.5000000000000000e-01;
+  a10=arg[0]? arg[0][0] : 0;
+  a11=4.;
+  a11=(a10/a11);
+  a12=cos(a11);
+  a13=(a09*a12);
+  a14=casadi_sq(a13);
+  a15=1.2500000000000000e-01;
+  a16=8.;
+  a10=(a10/a16);
+  a16=cos(a10);
+  a15=(a15*a16);
+  a17=casadi_sq(a15);
+  a14=(a14+a17);
+  a17=sqrt(a14);
+  a18=1.;
+  a19=arg[1]? arg[1][7] : 0;
+  a00=(a19-a00);
+  a20=2.;
+  a20=(a00/a20);
+  a21=sin(a20);
+  a22=(2.*a21);
+  a23=(a22*a21);
+  a23=(a18-a23);
+  a24=(a17*a23);
+  a25=arg[3]? arg[3][5] : 0;
+  a11=sin(a11);
+  a26=arg[1]? arg[1][0] : 0;
+  a26=(a11-a26);
+  a27=(a01*a26);
+  a10=sin(a10);
+  a28=arg[1]? arg[1][1] : 0;
+  a28=(a10-a28);
+  a29=(a04*a28);
+  a27=(a27+a29);
+  a29=(a25*a27);
+  a24=(a24+a29);
+  a29=arg[3]? arg[3][3] : 0;
+  a30=(a24/a29);
+  a31=arg[5]? arg[5][0] : 0;
+  a32=6.2500000000000000e-02;
+  a32=(a32*a11);
+  a33=(a15*a32);
+  a34=1.5625000000000000e-02;
+  a35=(a34*a10);
+  a36=(a13*a35);
+  a33=(a33-a36);
+  a33=(a33/a14);
+  a36=arg[3]? arg[3][6] : 0;
+  a37=(a01*a28);
+  a38=(a04*a26);
+  a37=(a37-a38);
+  a38=(a36*a37);
+  a39=arg[3]? arg[3][7] : 0;
+  a20=cos(a20);
+  a40=(a22*a20);
+  a40=(a39*a40);
+  a38=(a38+a40);
+  a40=(a17*a38);
+  a40=(a33+a40);
+  a41=(a31*a40);
+  a42=(a30-a41);
+  a43=casadi_sign(a42);
+  a43=(a08*a43);
+  a44=arg[3]? arg[3][8] : 0;
+  a45=(a02/a29);
+  a46=(a31*a06);
+  a47=(a45-a46);
+  a42=(a42-a47);
+  a47=(a44*a42);
+  a43=(a43+a47);
+  a47=arg[3]? arg[3][9] : 0;
+  a48=arg[1]? arg[1][5] : 0;
+  a48=(a47*a48);
+  a43=(a43+a48);
+  a48=arg[5]? arg[5][1] : 0;
+  a48=casadi_fmax(a43,a48);
+  a49=arg[4]? arg[4][6] : 0;
+  a48=casadi_fmin(a48,a49);
+  a50=arg[5]? arg[5][3] : 0;
+  a51=arg[5]? arg[5][2] : 0;
+  a51=(a51*a06);
+  a50=(a50*a51);
+  a50=(a50*a06);
+  a51=arg[5]? arg[5][5] : 0;
+  a52=arg[5]? arg[5][4] : 0;
+  a52=(a52*a06);
+  a51=(a51*a52);
+  a51=(a51*a02);
+  a02=(a50-a51);
+  a02=(a48-a02);
+  a52=arg[2]? arg[2][0] : 0;
+  a02=(a02-a52);
+  a07=(a07*a02);
+  a52=arg[5]? arg[5][8] : 0;
+  a30=(a30+a41);
+  a41=casadi_sign(a30);
+  a08=(a08*a41);
+  a45=(a45+a46);
+  a30=(a30-a45);
+  a45=(a44*a30);
+  a08=(a08+a45);
+  a45=arg[1]? arg[1][6] : 0;
+  a45=(a47*a45);
+  a08=(a08+a45);
+  a45=arg[5]? arg[5][7] : 0;
+  a45=casadi_fmax(a08,a45);
+  a46=arg[4]? arg[4][7] : 0;
+  a45=casadi_fmin(a45,a46);
+  a51=(a51+a50);
+  a51=(a45-a51);
+  a50=arg[2]? arg[2][1] : 0;
+  a51=(a51-a50);
+  a52=(a52*a51);
+  a07=(a07-a52);
+  if (res[0]!=0) res[0][3]=a07;
+  a52=arg[5]? arg[5][9] : 0;
+  a52=(a52*a51);
+  a51=arg[5]? arg[5][10] : 0;
+  a51=(a51*a02);
+  a52=(a52-a51);
+  if (res[0]!=0) res[0][4]=a52;
+  a51=0.;
+  a02=casadi_sign(a43);
+  a03=(a13-a03);
+  a50=(a01*a03);
+  a41=(a04*a06);
+  a53=(a26*a41);
+  a50=(a50-a53);
+  a53=(a01*a06);
+  a54=(a28*a53);
+  a05=(a15-a05);
+  a55=(a04*a05);
   a54=(a54+a55);
-  a39=(a39-a54);
-  a54=(a53*a39);
-  a15=(a15+a54);
-  a54=arg[1]? arg[1][6] : 0;
-  a54=(a56*a54);
-  a15=(a15+a54);
-  a54=arg[4]? arg[4][7] : 0;
-  a55=(-a54);
-  a55=casadi_fmax(a15,a55);
-  a55=casadi_fmin(a55,a54);
-  a17=(a17+a11);
-  a17=(a55-a17);
-  a11=arg[2]? arg[2][1] : 0;
-  a17=(a17-a11);
-  a16=(a16*a17);
-  a19=(a19-a16);
-  if (res[0]!=0) res[0][3]=a19;
-  a09=(a09/a08);
-  a09=(a09*a17);
-  a12=(a12/a08);
-  a12=(a12*a02);
-  a09=(a09-a12);
-  if (res[0]!=0) res[0][4]=a09;
-  a12=0.;
-  a02=casadi_sign(a52);
-  a03=(a23-a03);
-  a08=(a01*a03);
-  a17=(a04*a06);
-  a16=(a35*a17);
-  a08=(a08-a16);
-  a16=(a01*a06);
-  a11=(a37*a16);
-  a05=(a25-a05);
-  a50=(a04*a05);
-  a11=(a11+a50);
-  a08=(a08+a11);
-  a34=(a34*a08);
-  a08=5.0000000000000000e-01;
-  a11=(a08*a22);
-  a11=(a11*a41);
-  a14=(a14*a26);
-  a14=(a14*a44);
-  a11=(a11+a14);
-  a14=(2.*a27);
-  a14=(a11/a14);
-  a32=(a32*a14);
-  a06=(a42-a06);
-  a08=(a08*a06);
-  a06=(a13*a08);
-  a50=(2.*a06);
-  a18=(a30*a50);
-  a06=(a31*a06);
-  a18=(a18+a06);
-  a18=(a27*a18);
-  a32=(a32+a18);
-  a34=(a34-a32);
-  a34=(a34/a38);
-  a43=(a43*a22);
-  a25=(a25*a43);
-  a43=(a41*a44);
-  a25=(a25-a43);
-  a43=1.9531250000000000e-03;
-  a43=(a43*a26);
-  a23=(a23*a43);
-  a44=(a44*a41);
-  a23=(a23-a44);
+  a50=(a50+a54);
+  a25=(a25*a50);
+  a50=5.0000000000000000e-01;
+  a54=(a50*a12);
+  a54=(a54*a32);
+  a09=(a09*a16);
+  a09=(a09*a35);
+  a54=(a54+a09);
+  a09=(2.*a17);
+  a09=(a54/a09);
+  a23=(a23*a09);
+  a06=(a33-a06);
+  a50=(a50*a06);
+  a06=(a20*a50);
+  a55=(2.*a06);
+  a56=(a21*a55);
+  a06=(a22*a06);
+  a56=(a56+a06);
+  a56=(a17*a56);
+  a23=(a23+a56);
   a25=(a25-a23);
-  a25=(a25/a24);
-  a24=(a42/a24);
-  a24=(a24*a11);
-  a25=(a25+a24);
+  a25=(a25/a29);
+  a34=(a34*a12);
+  a15=(a15*a34);
+  a34=(a32*a35);
+  a15=(a15-a34);
+  a34=1.9531250000000000e-03;
+  a34=(a34*a16);
+  a13=(a13*a34);
+  a35=(a35*a32);
+  a13=(a13-a35);
+  a15=(a15-a13);
+  a15=(a15/a14);
+  a14=(a33/a14);
+  a14=(a14*a54);
+  a15=(a15+a14);
   a01=(a01*a05);
-  a37=(a37*a17);
-  a01=(a01-a37);
-  a35=(a35*a16);
+  a28=(a28*a41);
+  a01=(a01-a28);
+  a26=(a26*a53);
   a04=(a04*a03);
-  a35=(a35+a04);
-  a01=(a01-a35);
-  a45=(a45*a01);
-  a13=(a13*a50);
-  a30=(a30*a08);
-  a31=(a31*a30);
-  a13=(a13-a31);
-  a48=(a48*a13);
-  a45=(a45+a48);
-  a27=(a27*a45);
-  a47=(a47*a14);
-  a27=(a27-a47);
-  a25=(a25+a27);
-  a25=(a40*a25);
-  a27=(a34-a25);
-  a19=(a19/a38);
-  a40=(a40*a09);
-  a09=(a19-a40);
-  a27=(a27-a09);
-  a27=(a53*a27);
-  a27=(a02*a27);
-  a09=10000.;
-  a52=casadi_fabs(a52);
-  a52=(a52-a57);
-  a52=(a09*a52);
-  a27=(a27+a52);
-  a52=(a12<a27);
-  a57=(a56*a51);
-  a02=(a02*a57);
-  a57=(a27+a02);
-  a38=(a12<a57);
-  a52=(a52||a38);
-  a38=casadi_fmax(a27,a12);
-  a38=(a52?a38:0);
-  a47=casadi_sign(a15);
-  a34=(a34+a25);
-  a19=(a19+a40);
-  a34=(a34-a19);
-  a53=(a53*a34);
-  a53=(a47*a53);
-  a15=casadi_fabs(a15);
-  a15=(a15-a54);
-  a09=(a09*a15);
-  a53=(a53+a09);
-  a09=(a12<a53);
-  a56=(a56*a39);
-  a47=(a47*a56);
-  a56=(a53+a47);
-  a15=(a12<a56);
-  a09=(a09||a15);
-  a15=casadi_fmax(a53,a12);
-  a15=(a09?a15:0);
-  a38=(a38+a15);
-  a15=(a47!=a12);
-  a15=(a09&&a15);
-  a54=(a53/a47);
-  a54=(-a54);
-  a54=casadi_fmax(a54,a12);
-  a54=casadi_fmin(a54,a28);
-  a54=(a15?a54:0);
-  a15=(!a15);
-  a15=(a15?a28:0);
-  a54=(a54+a15);
-  a15=(a54*a02);
-  a15=(a27+a15);
-  a15=casadi_fmax(a15,a12);
-  a15=(a52?a15:0);
-  a34=(a54*a47);
-  a34=(a53+a34);
-  a34=casadi_fmax(a34,a12);
-  a34=(a09?a34:0);
-  a15=(a15+a34);
-  a34=(a02!=a12);
-  a34=(a52&&a34);
-  a19=(a27/a02);
-  a19=(-a19);
-  a19=casadi_fmax(a19,a12);
-  a19=casadi_fmin(a19,a28);
-  a19=(a34?a19:0);
-  a34=(!a34);
-  a34=(a34?a28:0);
-  a19=(a19+a34);
-  a02=(a19*a02);
-  a27=(a27+a02);
-  a27=casadi_fmax(a27,a12);
-  a27=(a52?a27:0);
-  a47=(a19*a47);
-  a53=(a53+a47);
-  a53=casadi_fmax(a53,a12);
-  a53=(a09?a53:0);
-  a27=(a27+a53);
-  a57=casadi_fmax(a57,a12);
-  a52=(a52?a57:0);
-  a56=casadi_fmax(a56,a12);
-  a09=(a09?a56:0);
-  a52=(a52+a09);
-  a09=(a27<a52);
-  a56=(a27==a52);
-  a57=(a28<a19);
-  a56=(a56&&a57);
-  a09=(a09||a56);
-  a27=(a09?a27:0);
-  a56=(!a09);
-  a52=(a56?a52:0);
-  a27=(a27+a52);
-  a52=(a15<a27);
-  a57=(a15==a27);
-  a09=(a09?a19:0);
-  a56=(a56?a28:0);
-  a09=(a09+a56);
-  a56=(a09<a54);
-  a57=(a57&&a56);
-  a52=(a52||a57);
-  a15=(a52?a15:0);
-  a57=(!a52);
-  a27=(a57?a27:0);
-  a15=(a15+a27);
-  a27=(a38<a15);
-  a38=(a38==a15);
-  a52=(a52?a54:0);
-  a57=(a57?a09:0);
-  a52=(a52+a57);
-  a12=(a52<a12);
-  a38=(a38&&a12);
-  a27=(a27||a38);
-  a27=(!a27);
-  a38=(a51*a52);
-  a38=(a27?a38:0);
-  if (res[0]!=0) res[0][5]=a38;
-  a52=(a39*a52);
-  a27=(a27?a52:0);
-  if (res[0]!=0) res[0][6]=a27;
-  if (res[0]!=0) res[0][7]=a42;
-  if (res[1]!=0) res[1][0]=a58;
-  if (res[1]!=0) res[1][1]=a55;
-  if (res[1]!=0) res[1][2]=a36;
-  if (res[1]!=0) res[1][3]=a46;
+  a26=(a26+a04);
+  a01=(a01-a26);
+  a36=(a36*a01);
+  a20=(a20*a55);
+  a21=(a21*a50);
+  a22=(a22*a21);
+  a20=(a20-a22);
+  a39=(a39*a20);
+  a36=(a36+a39);
+  a17=(a17*a36);
+  a38=(a38*a09);
+  a17=(a17-a38);
+  a15=(a15+a17);
+  a15=(a31*a15);
+  a17=(a25-a15);
+  a07=(a07/a29);
+  a31=(a31*a52);
+  a52=(a07-a31);
+  a17=(a17-a52);
+  a17=(a44*a17);
+  a17=(a02*a17);
+  a52=10000.;
+  a43=casadi_fabs(a43);
+  a43=(a43-a49);
+  a43=(a52*a43);
+  a17=(a17+a43);
+  a43=(a51<a17);
+  a49=(a47*a42);
+  a02=(a02*a49);
+  a49=(a17+a02);
+  a29=(a51<a49);
+  a43=(a43||a29);
+  a29=casadi_fmax(a17,a51);
+  a29=(a43?a29:0);
+  a38=casadi_sign(a08);
+  a25=(a25+a15);
+  a07=(a07+a31);
+  a25=(a25-a07);
+  a44=(a44*a25);
+  a44=(a38*a44);
+  a08=casadi_fabs(a08);
+  a08=(a08-a46);
+  a52=(a52*a08);
+  a44=(a44+a52);
+  a52=(a51<a44);
+  a47=(a47*a30);
+  a38=(a38*a47);
+  a47=(a44+a38);
+  a08=(a51<a47);
+  a52=(a52||a08);
+  a08=casadi_fmax(a44,a51);
+  a08=(a52?a08:0);
+  a29=(a29+a08);
+  a08=(a38!=a51);
+  a08=(a52&&a08);
+  a46=(a44/a38);
+  a46=(-a46);
+  a46=casadi_fmax(a46,a51);
+  a46=casadi_fmin(a46,a18);
+  a46=(a08?a46:0);
+  a08=(!a08);
+  a08=(a08?a18:0);
+  a46=(a46+a08);
+  a08=(a46*a02);
+  a08=(a17+a08);
+  a08=casadi_fmax(a08,a51);
+  a08=(a43?a08:0);
+  a25=(a46*a38);
+  a25=(a44+a25);
+  a25=casadi_fmax(a25,a51);
+  a25=(a52?a25:0);
+  a08=(a08+a25);
+  a25=(a02!=a51);
+  a25=(a43&&a25);
+  a07=(a17/a02);
+  a07=(-a07);
+  a07=casadi_fmax(a07,a51);
+  a07=casadi_fmin(a07,a18);
+  a07=(a25?a07:0);
+  a25=(!a25);
+  a25=(a25?a18:0);
+  a07=(a07+a25);
+  a02=(a07*a02);
+  a17=(a17+a02);
+  a17=casadi_fmax(a17,a51);
+  a17=(a43?a17:0);
+  a38=(a07*a38);
+  a44=(a44+a38);
+  a44=casadi_fmax(a44,a51);
+  a44=(a52?a44:0);
+  a17=(a17+a44);
+  a49=casadi_fmax(a49,a51);
+  a43=(a43?a49:0);
+  a47=casadi_fmax(a47,a51);
+  a52=(a52?a47:0);
+  a43=(a43+a52);
+  a52=(a17<a43);
+  a47=(a17==a43);
+  a49=(a18<a07);
+  a47=(a47&&a49);
+  a52=(a52||a47);
+  a17=(a52?a17:0);
+  a47=(!a52);
+  a43=(a47?a43:0);
+  a17=(a17+a43);
+  a43=(a08<a17);
+  a49=(a08==a17);
+  a52=(a52?a07:0);
+  a47=(a47?a18:0);
+  a52=(a52+a47);
+  a47=(a52<a46);
+  a49=(a49&&a47);
+  a43=(a43||a49);
+  a08=(a43?a08:0);
+  a49=(!a43);
+  a17=(a49?a17:0);
+  a08=(a08+a17);
+  a17=(a29<a08);
+  a29=(a29==a08);
+  a43=(a43?a46:0);
+  a49=(a49?a52:0);
+  a43=(a43+a49);
+  a51=(a43<a51);
+  a29=(a29&&a51);
+  a17=(a17||a29);
+  a17=(!a17);
+  a29=(a42*a43);
+  a29=(a17?a29:0);
+  if (res[0]!=0) res[0][5]=a29;
+  a43=(a30*a43);
+  a17=(a17?a43:0);
+  if (res[0]!=0) res[0][6]=a17;
+  if (res[0]!=0) res[0][7]=a33;
+  if (res[1]!=0) res[1][0]=a48;
+  if (res[1]!=0) res[1][1]=a45;
+  if (res[1]!=0) res[1][2]=a27;
+  if (res[1]!=0) res[1][3]=a37;
   if (res[1]!=0) res[1][4]=a00;
-  if (res[1]!=0) res[1][5]=a33;
-  if (res[1]!=0) res[1][6]=a49;
-  if (res[1]!=0) res[1][7]=a51;
-  if (res[1]!=0) res[1][8]=a39;
-  if (res[1]!=0) res[1][9]=a21;
-  if (res[1]!=0) res[1][10]=a20;
-  if (res[1]!=0) res[1][11]=a29;
+  if (res[1]!=0) res[1][5]=a24;
+  if (res[1]!=0) res[1][6]=a40;
+  if (res[1]!=0) res[1][7]=a42;
+  if (res[1]!=0) res[1][8]=a30;
+  if (res[1]!=0) res[1][9]=a11;
+  if (res[1]!=0) res[1][10]=a10;
+  if (res[1]!=0) res[1][11]=a19;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_slow_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f9(arg, res, iw, w, mem);
+  return casadi_f15(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_slow_kanayama_pi_checkout(void) {
@@ -3276,7 +3910,7 @@ CASADI_SYMBOL_EXPORT void dcl_sys_limited_figure_eight_slow_kanayama_pi_incref(v
 CASADI_SYMBOL_EXPORT void dcl_sys_limited_figure_eight_slow_kanayama_pi_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int dcl_sys_limited_figure_eight_slow_kanayama_pi_n_in(void) { return 5;}
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_limited_figure_eight_slow_kanayama_pi_n_in(void) { return 6;}
 
 CASADI_SYMBOL_EXPORT casadi_int dcl_sys_limited_figure_eight_slow_kanayama_pi_n_out(void) { return 2;}
 
@@ -3294,6 +3928,7 @@ CASADI_SYMBOL_EXPORT const char* dcl_sys_limited_figure_eight_slow_kanayama_pi_n
     case 2: return "tau_d";
     case 3: return "p";
     case 4: return "p_plant";
+    case 5: return "c";
     default: return 0;
   }
 }
@@ -3313,6 +3948,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_limited_figure_eight_slow_kanayam
     case 2: return casadi_s1;
     case 3: return casadi_s3;
     case 4: return casadi_s5;
+    case 5: return casadi_s3;
     default: return 0;
   }
 }
@@ -3327,7 +3963,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_limited_figure_eight_slow_kanayam
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_slow_kanayama_pi_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5;
+  if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -3336,21 +3972,181 @@ CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_slow_kanayama_pi_work(casa
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_slow_kanayama_pi_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 6*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;
 }
 
-/* dcl_sys_limited_figure_eight_reverse_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[8])->(X_dot[8],y[12]) */
-static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+/* dcl_const_limited_figure_eight_slow_kanayama_pi:(p[11],p_plant[8])->(c[11]) */
+static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12;
+  a00=arg[0]? arg[0][2] : 0;
+  a01=arg[0]? arg[0][3] : 0;
+  a00=(a00/a01);
+  if (res[0]!=0) res[0][0]=a00;
+  a00=arg[1]? arg[1][6] : 0;
+  a00=(-a00);
+  if (res[0]!=0) res[0][1]=a00;
+  a00=arg[1]? arg[1][0] : 0;
+  a01=2.;
+  a02=(a00/a01);
+  a03=arg[1]? arg[1][4] : 0;
+  a04=(-a03);
+  a04=(2.*a04);
+  a04=(a02*a04);
+  if (res[0]!=0) res[0][2]=a04;
+  a04=arg[1]? arg[1][2] : 0;
+  a05=arg[1]? arg[1][3] : 0;
+  a06=(a04/a05);
+  a07=(a06/a05);
+  a07=(2.*a07);
+  a08=(a06/a07);
+  if (res[0]!=0) res[0][3]=a08;
+  a09=(2.*a03);
+  a02=(a02*a09);
+  if (res[0]!=0) res[0][4]=a02;
+  a09=(1./a05);
+  a09=(a09/a07);
+  if (res[0]!=0) res[0][5]=a09;
+  a07=arg[1]? arg[1][5] : 0;
+  a07=(a07/a01);
+  a10=(2.*a06);
+  a10=(a07*a10);
+  a10=(a10/a05);
+  a06=(-a06);
+  a06=(2.*a06);
+  a06=(a07*a06);
+  a06=(a06/a05);
+  a11=(a10+a06);
+  a12=(a08*a11);
+  a10=(a04*a10);
+  a04=(a04*a06);
+  a10=(a10-a04);
+  a04=arg[1]? arg[1][1] : 0;
+  a06=casadi_sq(a03);
+  a06=(a00*a06);
+  a04=(a04-a06);
+  a10=(a10+a04);
+  a03=(a03*a02);
+  a10=(a10+a03);
+  a10=(a09*a10);
+  a03=(a12+a10);
+  a01=(a01/a05);
+  a07=(a07*a01);
+  a07=(a07/a05);
+  a07=(2.*a07);
+  a07=(a07+a00);
+  a08=(a08*a07);
+  a09=(a09*a11);
+  a11=(a08-a09);
+  a07=(a11*a03);
+  a12=(a12-a10);
+  a08=(a08+a09);
+  a09=(a12*a08);
+  a07=(a07-a09);
+  a03=(a03/a07);
+  if (res[0]!=0) res[0][6]=a03;
+  a03=arg[1]? arg[1][7] : 0;
+  a03=(-a03);
+  if (res[0]!=0) res[0][7]=a03;
+  a12=(a12/a07);
+  if (res[0]!=0) res[0][8]=a12;
+  a11=(a11/a07);
+  if (res[0]!=0) res[0][9]=a11;
+  a08=(a08/a07);
+  if (res[0]!=0) res[0][10]=a08;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_limited_figure_eight_slow_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f16(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_limited_figure_eight_slow_kanayama_pi_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_limited_figure_eight_slow_kanayama_pi_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_limited_figure_eight_slow_kanayama_pi_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_limited_figure_eight_slow_kanayama_pi_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_limited_figure_eight_slow_kanayama_pi_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_limited_figure_eight_slow_kanayama_pi_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_const_limited_figure_eight_slow_kanayama_pi_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_limited_figure_eight_slow_kanayama_pi_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "p";
+    case 1: return "p_plant";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_limited_figure_eight_slow_kanayama_pi_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "c";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_limited_figure_eight_slow_kanayama_pi_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    case 1: return casadi_s5;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_limited_figure_eight_slow_kanayama_pi_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_limited_figure_eight_slow_kanayama_pi_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_limited_figure_eight_slow_kanayama_pi_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_sys_limited_figure_eight_reverse_kanayama_pi:(t,X[8],tau_d[2],p[11],p_plant[8],c[11])->(X_dot[8],y[12]) */
+static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
   casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
-  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55;
   a00=arg[1]? arg[1][2] : 0;
   a01=cos(a00);
   a02=arg[1]? arg[1][3] : 0;
@@ -3361,381 +4157,332 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   if (res[0]!=0) res[0][1]=a05;
   a06=arg[1]? arg[1][4] : 0;
   if (res[0]!=0) res[0][2]=a06;
-  a07=arg[4]? arg[4][2] : 0;
-  a08=arg[4]? arg[4][3] : 0;
-  a09=(a07/a08);
-  a10=(a09/a08);
-  a10=(2.*a10);
-  a11=(a09/a10);
-  a12=arg[4]? arg[4][5] : 0;
-  a13=2.;
-  a12=(a12/a13);
-  a14=(2.*a09);
-  a14=(a12*a14);
-  a14=(a14/a08);
-  a09=(-a09);
-  a09=(2.*a09);
-  a09=(a12*a09);
-  a09=(a09/a08);
-  a15=(a14+a09);
-  a16=(a11*a15);
-  a17=(1./a08);
-  a17=(a17/a10);
-  a14=(a07*a14);
-  a07=(a07*a09);
-  a14=(a14-a07);
-  a07=arg[4]? arg[4][1] : 0;
-  a09=arg[4]? arg[4][0] : 0;
-  a10=arg[4]? arg[4][4] : 0;
-  a18=casadi_sq(a10);
-  a18=(a09*a18);
-  a07=(a07-a18);
-  a14=(a14+a07);
-  a07=(a09/a13);
-  a18=(2.*a10);
-  a18=(a07*a18);
-  a19=(a10*a18);
-  a14=(a14+a19);
-  a14=(a17*a14);
-  a19=(a16+a14);
-  a20=(a13/a08);
-  a12=(a12*a20);
-  a12=(a12/a08);
-  a12=(2.*a12);
-  a12=(a12+a09);
-  a12=(a11*a12);
-  a15=(a17*a15);
-  a09=(a12-a15);
-  a08=(a09*a19);
-  a16=(a16-a14);
-  a12=(a12+a15);
-  a15=(a16*a12);
-  a08=(a08-a15);
-  a19=(a19/a08);
-  a15=arg[3]? arg[3][10] : 0;
-  a14=arg[3]? arg[3][5] : 0;
-  a20=arg[0]? arg[0][0] : 0;
-  a20=(a20/a13);
-  a21=sin(a20);
-  a22=(2.*a21);
-  a20=cos(a20);
-  a23=(a22*a20);
-  a24=arg[1]? arg[1][0] : 0;
-  a24=(a23-a24);
-  a25=(a01*a24);
-  a26=arg[1]? arg[1][1] : 0;
-  a26=(a21-a26);
-  a27=(a04*a26);
-  a25=(a25+a27);
-  a27=(a14*a25);
-  a28=1.;
-  a29=(a22*a21);
-  a29=(a28-a29);
-  a30=casadi_sq(a29);
-  a31=5.0000000000000000e-01;
-  a32=(a31*a20);
-  a33=casadi_sq(a32);
-  a30=(a30+a33);
-  a33=sqrt(a30);
-  a34=arg[1]? arg[1][7] : 0;
-  a00=(a34-a00);
-  a13=(a00/a13);
-  a35=sin(a13);
-  a36=(2.*a35);
-  a37=(a36*a35);
-  a37=(a28-a37);
-  a38=(a33*a37);
-  a27=(a27-a38);
-  a38=arg[3]? arg[3][3] : 0;
-  a39=(a27/a38);
-  a40=arg[3]? arg[3][2] : 0;
-  a40=(a40/a38);
-  a41=(a32*a23);
-  a42=2.5000000000000000e-01;
-  a42=(a42*a21);
-  a43=(a29*a42);
-  a41=(a41-a43);
-  a41=(a41/a30);
-  a43=arg[3]? arg[3][6] : 0;
-  a44=(a01*a26);
-  a45=(a04*a24);
-  a44=(a44-a45);
-  a45=(a43*a44);
-  a46=arg[3]? arg[3][7] : 0;
-  a13=cos(a13);
-  a47=(a36*a13);
-  a47=(a46*a47);
-  a45=(a45+a47);
-  a47=(a33*a45);
-  a47=(a41-a47);
-  a48=(a40*a47);
-  a49=(a39-a48);
-  a50=casadi_sign(a49);
-  a50=(a15*a50);
-  a51=arg[3]? arg[3][8] : 0;
-  a52=(a02/a38);
-  a53=(a40*a06);
-  a54=(a52-a53);
-  a49=(a49-a54);
-  a54=(a51*a49);
-  a50=(a50+a54);
-  a54=arg[3]? arg[3][9] : 0;
-  a55=arg[1]? arg[1][5] : 0;
-  a55=(a54*a55);
-  a50=(a50+a55);
-  a55=arg[4]? arg[4][6] : 0;
-  a56=(-a55);
-  a56=casadi_fmax(a50,a56);
-  a56=casadi_fmin(a56,a55);
-  a10=(-a10);
-  a10=(2.*a10);
-  a07=(a07*a10);
-  a07=(a07*a06);
-  a11=(a11*a07);
-  a11=(a11*a06);
-  a18=(a18*a06);
-  a17=(a17*a18);
-  a17=(a17*a02);
-  a02=(a11-a17);
-  a02=(a56-a02);
-  a18=arg[2]? arg[2][0] : 0;
-  a02=(a02-a18);
-  a19=(a19*a02);
-  a16=(a16/a08);
-  a39=(a39+a48);
-  a48=casadi_sign(a39);
-  a15=(a15*a48);
-  a52=(a52+a53);
+  a07=arg[5]? arg[5][6] : 0;
+  a08=arg[3]? arg[3][10] : 0;
+  a09=arg[3]? arg[3][5] : 0;
+  a10=arg[0]? arg[0][0] : 0;
+  a11=2.;
+  a10=(a10/a11);
+  a12=sin(a10);
+  a13=(2.*a12);
+  a10=cos(a10);
+  a14=(a13*a10);
+  a15=arg[1]? arg[1][0] : 0;
+  a15=(a14-a15);
+  a16=(a01*a15);
+  a17=arg[1]? arg[1][1] : 0;
+  a17=(a12-a17);
+  a18=(a04*a17);
+  a16=(a16+a18);
+  a18=(a09*a16);
+  a19=1.;
+  a20=(a13*a12);
+  a20=(a19-a20);
+  a21=casadi_sq(a20);
+  a22=5.0000000000000000e-01;
+  a23=(a22*a10);
+  a24=casadi_sq(a23);
+  a21=(a21+a24);
+  a24=sqrt(a21);
+  a25=arg[1]? arg[1][7] : 0;
+  a00=(a25-a00);
+  a11=(a00/a11);
+  a26=sin(a11);
+  a27=(2.*a26);
+  a28=(a27*a26);
+  a28=(a19-a28);
+  a29=(a24*a28);
+  a18=(a18-a29);
+  a29=arg[3]? arg[3][3] : 0;
+  a30=(a18/a29);
+  a31=arg[5]? arg[5][0] : 0;
+  a32=(a23*a14);
+  a33=2.5000000000000000e-01;
+  a33=(a33*a12);
+  a34=(a20*a33);
+  a32=(a32-a34);
+  a32=(a32/a21);
+  a34=arg[3]? arg[3][6] : 0;
+  a35=(a01*a17);
+  a36=(a04*a15);
+  a35=(a35-a36);
+  a36=(a34*a35);
+  a37=arg[3]? arg[3][7] : 0;
+  a11=cos(a11);
+  a38=(a27*a11);
+  a38=(a37*a38);
+  a36=(a36+a38);
+  a38=(a24*a36);
+  a38=(a32-a38);
+  a39=(a31*a38);
+  a40=(a30-a39);
+  a41=casadi_sign(a40);
+  a41=(a08*a41);
+  a42=arg[3]? arg[3][8] : 0;
+  a43=(a02/a29);
+  a44=(a31*a06);
+  a45=(a43-a44);
+  a40=(a40-a45);
+  a45=(a42*a40);
+  a41=(a41+a45);
+  a45=arg[3]? arg[3][9] : 0;
+  a46=arg[1]? arg[1][5] : 0;
+  a46=(a45*a46);
+  a41=(a41+a46);
+  a46=arg[5]? arg[5][1] : 0;
+  a46=casadi_fmax(a41,a46);
+  a47=arg[4]? arg[4][6] : 0;
+  a46=casadi_fmin(a46,a47);
+  a48=arg[5]? arg[5][3] : 0;
+  a49=arg[5]? arg[5][2] : 0;
+  a49=(a49*a06);
+  a48=(a48*a49);
+  a48=(a48*a06);
+  a49=arg[5]? arg[5][5] : 0;
+  a50=arg[5]? arg[5][4] : 0;
+  a50=(a50*a06);
+  a49=(a49*a50);
+  a49=(a49*a02);
+  a02=(a48-a49);
+  a02=(a46-a02);
+  a50=arg[2]? arg[2][0] : 0;
+  a02=(a02-a50);
+  a07=(a07*a02);
+  a50=arg[5]? arg[5][8] : 0;
+  a30=(a30+a39);
+  a39=casadi_sign(a30);
+  a08=(a08*a39);
+  a43=(a43+a44);
+  a30=(a30-a43);
+  a43=(a42*a30);
+  a08=(a08+a43);
+  a43=arg[1]? arg[1][6] : 0;
+  a43=(a45*a43);
+  a08=(a08+a43);
+  a43=arg[5]? arg[5][7] : 0;
+  a43=casadi_fmax(a08,a43);
+  a44=arg[4]? arg[4][7] : 0;
+  a43=casadi_fmin(a43,a44);
+  a49=(a49+a48);
+  a49=(a43-a49);
+  a48=arg[2]? arg[2][1] : 0;
+  a49=(a49-a48);
+  a50=(a50*a49);
+  a07=(a07-a50);
+  if (res[0]!=0) res[0][3]=a07;
+  a50=arg[5]? arg[5][9] : 0;
+  a50=(a50*a49);
+  a49=arg[5]? arg[5][10] : 0;
+  a49=(a49*a02);
+  a50=(a50-a49);
+  if (res[0]!=0) res[0][4]=a50;
+  a49=0.;
+  a02=casadi_sign(a41);
+  a48=casadi_sq(a10);
+  a39=(a22*a12);
+  a39=(a13*a39);
+  a48=(a48-a39);
+  a03=(a48-a03);
+  a39=(a01*a03);
+  a51=(a04*a06);
+  a52=(a15*a51);
   a39=(a39-a52);
-  a52=(a51*a39);
-  a15=(a15+a52);
-  a52=arg[1]? arg[1][6] : 0;
-  a52=(a54*a52);
-  a15=(a15+a52);
-  a52=arg[4]? arg[4][7] : 0;
-  a53=(-a52);
-  a53=casadi_fmax(a15,a53);
-  a53=casadi_fmin(a53,a52);
-  a17=(a17+a11);
-  a17=(a53-a17);
-  a11=arg[2]? arg[2][1] : 0;
-  a17=(a17-a11);
-  a16=(a16*a17);
-  a19=(a19-a16);
-  if (res[0]!=0) res[0][3]=a19;
-  a09=(a09/a08);
-  a09=(a09*a17);
-  a12=(a12/a08);
-  a12=(a12*a02);
-  a09=(a09-a12);
-  if (res[0]!=0) res[0][4]=a09;
-  a12=0.;
-  a02=casadi_sign(a50);
-  a08=casadi_sq(a20);
-  a17=(a31*a21);
-  a17=(a22*a17);
-  a08=(a08-a17);
-  a03=(a08-a03);
-  a17=(a01*a03);
-  a16=(a04*a06);
-  a11=(a24*a16);
-  a17=(a17-a11);
-  a11=(a01*a06);
-  a48=(a26*a11);
-  a05=(a32-a05);
-  a18=(a04*a05);
-  a48=(a48+a18);
-  a17=(a17+a48);
-  a14=(a14*a17);
-  a17=(2.*a29);
-  a48=(a21*a20);
-  a22=(a22*a32);
-  a48=(a48+a22);
-  a17=(a17*a48);
-  a22=(a20*a42);
-  a17=(a17+a22);
-  a22=(2.*a33);
-  a22=(a17/a22);
-  a37=(a37*a22);
-  a06=(a41-a06);
-  a31=(a31*a06);
-  a06=(a13*a31);
-  a18=(2.*a06);
-  a07=(a35*a18);
-  a06=(a36*a06);
-  a07=(a07+a06);
-  a07=(a33*a07);
-  a37=(a37+a07);
-  a14=(a14+a37);
-  a14=(a14/a38);
-  a32=(a32*a08);
-  a08=(a23*a42);
-  a32=(a32-a08);
-  a08=1.2500000000000000e-01;
-  a08=(a08*a20);
-  a29=(a29*a08);
-  a42=(a42*a48);
-  a29=(a29-a42);
-  a32=(a32-a29);
-  a32=(a32/a30);
-  a30=(a41/a30);
-  a30=(a30*a17);
-  a32=(a32+a30);
+  a52=(a01*a06);
+  a53=(a17*a52);
+  a05=(a23-a05);
+  a54=(a04*a05);
+  a53=(a53+a54);
+  a39=(a39+a53);
+  a09=(a09*a39);
+  a39=(2.*a20);
+  a53=(a12*a10);
+  a13=(a13*a23);
+  a53=(a53+a13);
+  a39=(a39*a53);
+  a13=(a10*a33);
+  a39=(a39+a13);
+  a13=(2.*a24);
+  a13=(a39/a13);
+  a28=(a28*a13);
+  a06=(a32-a06);
+  a22=(a22*a06);
+  a06=(a11*a22);
+  a54=(2.*a06);
+  a55=(a26*a54);
+  a06=(a27*a06);
+  a55=(a55+a06);
+  a55=(a24*a55);
+  a28=(a28+a55);
+  a09=(a09+a28);
+  a09=(a09/a29);
+  a23=(a23*a48);
+  a48=(a14*a33);
+  a23=(a23-a48);
+  a48=1.2500000000000000e-01;
+  a48=(a48*a10);
+  a20=(a20*a48);
+  a33=(a33*a53);
+  a20=(a20-a33);
+  a23=(a23-a20);
+  a23=(a23/a21);
+  a21=(a32/a21);
+  a21=(a21*a39);
+  a23=(a23+a21);
   a01=(a01*a05);
-  a26=(a26*a16);
-  a01=(a01-a26);
-  a24=(a24*a11);
+  a17=(a17*a51);
+  a01=(a01-a17);
+  a15=(a15*a52);
   a04=(a04*a03);
-  a24=(a24+a04);
-  a01=(a01-a24);
-  a43=(a43*a01);
-  a13=(a13*a18);
-  a35=(a35*a31);
-  a36=(a36*a35);
-  a13=(a13-a36);
-  a46=(a46*a13);
-  a43=(a43+a46);
-  a33=(a33*a43);
-  a45=(a45*a22);
-  a33=(a33-a45);
-  a32=(a32-a33);
-  a32=(a40*a32);
-  a33=(a14-a32);
-  a19=(a19/a38);
-  a40=(a40*a09);
-  a09=(a19-a40);
-  a33=(a33-a09);
-  a33=(a51*a33);
-  a33=(a02*a33);
-  a09=10000.;
-  a50=casadi_fabs(a50);
-  a50=(a50-a55);
-  a50=(a09*a50);
-  a33=(a33+a50);
-  a50=(a12<a33);
-  a55=(a54*a49);
-  a02=(a02*a55);
-  a55=(a33+a02);
-  a38=(a12<a55);
-  a50=(a50||a38);
-  a38=casadi_fmax(a33,a12);
-  a38=(a50?a38:0);
-  a45=casadi_sign(a15);
-  a14=(a14+a32);
-  a19=(a19+a40);
-  a14=(a14-a19);
-  a51=(a51*a14);
-  a51=(a45*a51);
-  a15=casadi_fabs(a15);
-  a15=(a15-a52);
-  a09=(a09*a15);
-  a51=(a51+a09);
-  a09=(a12<a51);
-  a54=(a54*a39);
-  a45=(a45*a54);
-  a54=(a51+a45);
-  a15=(a12<a54);
-  a09=(a09||a15);
-  a15=casadi_fmax(a51,a12);
-  a15=(a09?a15:0);
-  a38=(a38+a15);
-  a15=(a45!=a12);
-  a15=(a09&&a15);
-  a52=(a51/a45);
-  a52=(-a52);
-  a52=casadi_fmax(a52,a12);
-  a52=casadi_fmin(a52,a28);
-  a52=(a15?a52:0);
-  a15=(!a15);
-  a15=(a15?a28:0);
-  a52=(a52+a15);
-  a15=(a52*a02);
-  a15=(a33+a15);
-  a15=casadi_fmax(a15,a12);
-  a15=(a50?a15:0);
-  a14=(a52*a45);
-  a14=(a51+a14);
-  a14=casadi_fmax(a14,a12);
-  a14=(a09?a14:0);
-  a15=(a15+a14);
-  a14=(a02!=a12);
-  a14=(a50&&a14);
-  a19=(a33/a02);
-  a19=(-a19);
-  a19=casadi_fmax(a19,a12);
-  a19=casadi_fmin(a19,a28);
-  a19=(a14?a19:0);
-  a14=(!a14);
-  a14=(a14?a28:0);
-  a19=(a19+a14);
-  a02=(a19*a02);
-  a33=(a33+a02);
-  a33=casadi_fmax(a33,a12);
-  a33=(a50?a33:0);
-  a45=(a19*a45);
-  a51=(a51+a45);
-  a51=casadi_fmax(a51,a12);
-  a51=(a09?a51:0);
-  a33=(a33+a51);
-  a55=casadi_fmax(a55,a12);
-  a50=(a50?a55:0);
-  a54=casadi_fmax(a54,a12);
-  a09=(a09?a54:0);
-  a50=(a50+a09);
-  a09=(a33<a50);
-  a54=(a33==a50);
-  a55=(a28<a19);
-  a54=(a54&&a55);
-  a09=(a09||a54);
-  a33=(a09?a33:0);
-  a54=(!a09);
-  a50=(a54?a50:0);
-  a33=(a33+a50);
-  a50=(a15<a33);
-  a55=(a15==a33);
+  a15=(a15+a04);
+  a01=(a01-a15);
+  a34=(a34*a01);
+  a11=(a11*a54);
+  a26=(a26*a22);
+  a27=(a27*a26);
+  a11=(a11-a27);
+  a37=(a37*a11);
+  a34=(a34+a37);
+  a24=(a24*a34);
+  a36=(a36*a13);
+  a24=(a24-a36);
+  a23=(a23-a24);
+  a23=(a31*a23);
+  a24=(a09-a23);
+  a07=(a07/a29);
+  a31=(a31*a50);
+  a50=(a07-a31);
+  a24=(a24-a50);
+  a24=(a42*a24);
+  a24=(a02*a24);
+  a50=10000.;
+  a41=casadi_fabs(a41);
+  a41=(a41-a47);
+  a41=(a50*a41);
+  a24=(a24+a41);
+  a41=(a49<a24);
+  a47=(a45*a40);
+  a02=(a02*a47);
+  a47=(a24+a02);
+  a29=(a49<a47);
+  a41=(a41||a29);
+  a29=casadi_fmax(a24,a49);
+  a29=(a41?a29:0);
+  a36=casadi_sign(a08);
+  a09=(a09+a23);
+  a07=(a07+a31);
+  a09=(a09-a07);
+  a42=(a42*a09);
+  a42=(a36*a42);
+  a08=casadi_fabs(a08);
+  a08=(a08-a44);
+  a50=(a50*a08);
+  a42=(a42+a50);
+  a50=(a49<a42);
+  a45=(a45*a30);
+  a36=(a36*a45);
+  a45=(a42+a36);
+  a08=(a49<a45);
+  a50=(a50||a08);
+  a08=casadi_fmax(a42,a49);
+  a08=(a50?a08:0);
+  a29=(a29+a08);
+  a08=(a36!=a49);
+  a08=(a50&&a08);
+  a44=(a42/a36);
+  a44=(-a44);
+  a44=casadi_fmax(a44,a49);
+  a44=casadi_fmin(a44,a19);
+  a44=(a08?a44:0);
+  a08=(!a08);
+  a08=(a08?a19:0);
+  a44=(a44+a08);
+  a08=(a44*a02);
+  a08=(a24+a08);
+  a08=casadi_fmax(a08,a49);
+  a08=(a41?a08:0);
+  a09=(a44*a36);
+  a09=(a42+a09);
+  a09=casadi_fmax(a09,a49);
+  a09=(a50?a09:0);
+  a08=(a08+a09);
+  a09=(a02!=a49);
+  a09=(a41&&a09);
+  a07=(a24/a02);
+  a07=(-a07);
+  a07=casadi_fmax(a07,a49);
+  a07=casadi_fmin(a07,a19);
+  a07=(a09?a07:0);
+  a09=(!a09);
   a09=(a09?a19:0);
-  a54=(a54?a28:0);
-  a09=(a09+a54);
-  a54=(a09<a52);
-  a55=(a55&&a54);
-  a50=(a50||a55);
-  a15=(a50?a15:0);
-  a55=(!a50);
-  a33=(a55?a33:0);
-  a15=(a15+a33);
-  a33=(a38<a15);
-  a38=(a38==a15);
-  a50=(a50?a52:0);
-  a55=(a55?a09:0);
-  a50=(a50+a55);
-  a12=(a50<a12);
-  a38=(a38&&a12);
-  a33=(a33||a38);
-  a33=(!a33);
-  a38=(a49*a50);
-  a38=(a33?a38:0);
-  if (res[0]!=0) res[0][5]=a38;
-  a50=(a39*a50);
-  a33=(a33?a50:0);
-  if (res[0]!=0) res[0][6]=a33;
-  if (res[0]!=0) res[0][7]=a41;
-  if (res[1]!=0) res[1][0]=a56;
-  if (res[1]!=0) res[1][1]=a53;
-  if (res[1]!=0) res[1][2]=a25;
-  if (res[1]!=0) res[1][3]=a44;
+  a07=(a07+a09);
+  a02=(a07*a02);
+  a24=(a24+a02);
+  a24=casadi_fmax(a24,a49);
+  a24=(a41?a24:0);
+  a36=(a07*a36);
+  a42=(a42+a36);
+  a42=casadi_fmax(a42,a49);
+  a42=(a50?a42:0);
+  a24=(a24+a42);
+  a47=casadi_fmax(a47,a49);
+  a41=(a41?a47:0);
+  a45=casadi_fmax(a45,a49);
+  a50=(a50?a45:0);
+  a41=(a41+a50);
+  a50=(a24<a41);
+  a45=(a24==a41);
+  a47=(a19<a07);
+  a45=(a45&&a47);
+  a50=(a50||a45);
+  a24=(a50?a24:0);
+  a45=(!a50);
+  a41=(a45?a41:0);
+  a24=(a24+a41);
+  a41=(a08<a24);
+  a47=(a08==a24);
+  a50=(a50?a07:0);
+  a45=(a45?a19:0);
+  a50=(a50+a45);
+  a45=(a50<a44);
+  a47=(a47&&a45);
+  a41=(a41||a47);
+  a08=(a41?a08:0);
+  a47=(!a41);
+  a24=(a47?a24:0);
+  a08=(a08+a24);
+  a24=(a29<a08);
+  a29=(a29==a08);
+  a41=(a41?a44:0);
+  a47=(a47?a50:0);
+  a41=(a41+a47);
+  a49=(a41<a49);
+  a29=(a29&&a49);
+  a24=(a24||a29);
+  a24=(!a24);
+  a29=(a40*a41);
+  a29=(a24?a29:0);
+  if (res[0]!=0) res[0][5]=a29;
+  a41=(a30*a41);
+  a24=(a24?a41:0);
+  if (res[0]!=0) res[0][6]=a24;
+  if (res[0]!=0) res[0][7]=a32;
+  if (res[1]!=0) res[1][0]=a46;
+  if (res[1]!=0) res[1][1]=a43;
+  if (res[1]!=0) res[1][2]=a16;
+  if (res[1]!=0) res[1][3]=a35;
   if (res[1]!=0) res[1][4]=a00;
-  if (res[1]!=0) res[1][5]=a27;
-  if (res[1]!=0) res[1][6]=a47;
-  if (res[1]!=0) res[1][7]=a49;
-  if (res[1]!=0) res[1][8]=a39;
-  if (res[1]!=0) res[1][9]=a23;
-  if (res[1]!=0) res[1][10]=a21;
-  if (res[1]!=0) res[1][11]=a34;
+  if (res[1]!=0) res[1][5]=a18;
+  if (res[1]!=0) res[1][6]=a38;
+  if (res[1]!=0) res[1][7]=a40;
+  if (res[1]!=0) res[1][8]=a30;
+  if (res[1]!=0) res[1][9]=a14;
+  if (res[1]!=0) res[1][10]=a12;
+  if (res[1]!=0) res[1][11]=a25;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_reverse_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f10(arg, res, iw, w, mem);
+  return casadi_f17(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_reverse_kanayama_pi_checkout(void) {
@@ -3752,7 +4499,7 @@ CASADI_SYMBOL_EXPORT void dcl_sys_limited_figure_eight_reverse_kanayama_pi_incre
 CASADI_SYMBOL_EXPORT void dcl_sys_limited_figure_eight_reverse_kanayama_pi_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int dcl_sys_limited_figure_eight_reverse_kanayama_pi_n_in(void) { return 5;}
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_limited_figure_eight_reverse_kanayama_pi_n_in(void) { return 6;}
 
 CASADI_SYMBOL_EXPORT casadi_int dcl_sys_limited_figure_eight_reverse_kanayama_pi_n_out(void) { return 2;}
 
@@ -3770,6 +4517,7 @@ CASADI_SYMBOL_EXPORT const char* dcl_sys_limited_figure_eight_reverse_kanayama_p
     case 2: return "tau_d";
     case 3: return "p";
     case 4: return "p_plant";
+    case 5: return "c";
     default: return 0;
   }
 }
@@ -3789,6 +4537,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_limited_figure_eight_reverse_kana
     case 2: return casadi_s1;
     case 3: return casadi_s3;
     case 4: return casadi_s5;
+    case 5: return casadi_s3;
     default: return 0;
   }
 }
@@ -3803,7 +4552,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_limited_figure_eight_reverse_kana
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_reverse_kanayama_pi_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5;
+  if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -3812,8 +4561,168 @@ CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_reverse_kanayama_pi_work(c
 
 CASADI_SYMBOL_EXPORT int dcl_sys_limited_figure_eight_reverse_kanayama_pi_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 6*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_const_limited_figure_eight_reverse_kanayama_pi:(p[11],p_plant[8])->(c[11]) */
+static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12;
+  a00=arg[0]? arg[0][2] : 0;
+  a01=arg[0]? arg[0][3] : 0;
+  a00=(a00/a01);
+  if (res[0]!=0) res[0][0]=a00;
+  a00=arg[1]? arg[1][6] : 0;
+  a00=(-a00);
+  if (res[0]!=0) res[0][1]=a00;
+  a00=arg[1]? arg[1][0] : 0;
+  a01=2.;
+  a02=(a00/a01);
+  a03=arg[1]? arg[1][4] : 0;
+  a04=(-a03);
+  a04=(2.*a04);
+  a04=(a02*a04);
+  if (res[0]!=0) res[0][2]=a04;
+  a04=arg[1]? arg[1][2] : 0;
+  a05=arg[1]? arg[1][3] : 0;
+  a06=(a04/a05);
+  a07=(a06/a05);
+  a07=(2.*a07);
+  a08=(a06/a07);
+  if (res[0]!=0) res[0][3]=a08;
+  a09=(2.*a03);
+  a02=(a02*a09);
+  if (res[0]!=0) res[0][4]=a02;
+  a09=(1./a05);
+  a09=(a09/a07);
+  if (res[0]!=0) res[0][5]=a09;
+  a07=arg[1]? arg[1][5] : 0;
+  a07=(a07/a01);
+  a10=(2.*a06);
+  a10=(a07*a10);
+  a10=(a10/a05);
+  a06=(-a06);
+  a06=(2.*a06);
+  a06=(a07*a06);
+  a06=(a06/a05);
+  a11=(a10+a06);
+  a12=(a08*a11);
+  a10=(a04*a10);
+  a04=(a04*a06);
+  a10=(a10-a04);
+  a04=arg[1]? arg[1][1] : 0;
+  a06=casadi_sq(a03);
+  a06=(a00*a06);
+  a04=(a04-a06);
+  a10=(a10+a04);
+  a03=(a03*a02);
+  a10=(a10+a03);
+  a10=(a09*a10);
+  a03=(a12+a10);
+  a01=(a01/a05);
+  a07=(a07*a01);
+  a07=(a07/a05);
+  a07=(2.*a07);
+  a07=(a07+a00);
+  a08=(a08*a07);
+  a09=(a09*a11);
+  a11=(a08-a09);
+  a07=(a11*a03);
+  a12=(a12-a10);
+  a08=(a08+a09);
+  a09=(a12*a08);
+  a07=(a07-a09);
+  a03=(a03/a07);
+  if (res[0]!=0) res[0][6]=a03;
+  a03=arg[1]? arg[1][7] : 0;
+  a03=(-a03);
+  if (res[0]!=0) res[0][7]=a03;
+  a12=(a12/a07);
+  if (res[0]!=0) res[0][8]=a12;
+  a11=(a11/a07);
+  if (res[0]!=0) res[0][9]=a11;
+  a08=(a08/a07);
+  if (res[0]!=0) res[0][10]=a08;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_limited_figure_eight_reverse_kanayama_pi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f18(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_limited_figure_eight_reverse_kanayama_pi_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_limited_figure_eight_reverse_kanayama_pi_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_limited_figure_eight_reverse_kanayama_pi_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_limited_figure_eight_reverse_kanayama_pi_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_limited_figure_eight_reverse_kanayama_pi_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_limited_figure_eight_reverse_kanayama_pi_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_const_limited_figure_eight_reverse_kanayama_pi_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_limited_figure_eight_reverse_kanayama_pi_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "p";
+    case 1: return "p_plant";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_limited_figure_eight_reverse_kanayama_pi_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "c";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_limited_figure_eight_reverse_kanayama_pi_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    case 1: return casadi_s5;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_limited_figure_eight_reverse_kanayama_pi_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_limited_figure_eight_reverse_kanayama_pi_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_limited_figure_eight_reverse_kanayama_pi_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;

@@ -85,10 +85,28 @@ const casadi_int* dcl_sys_figure_eight_paper_sparsity_in(casadi_int i);
 const casadi_int* dcl_sys_figure_eight_paper_sparsity_out(casadi_int i);
 int dcl_sys_figure_eight_paper_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int dcl_sys_figure_eight_paper_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define dcl_sys_figure_eight_paper_SZ_ARG 5
+#define dcl_sys_figure_eight_paper_SZ_ARG 6
 #define dcl_sys_figure_eight_paper_SZ_RES 2
 #define dcl_sys_figure_eight_paper_SZ_IW 0
 #define dcl_sys_figure_eight_paper_SZ_W 0
+int dcl_const_figure_eight_paper(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int dcl_const_figure_eight_paper_checkout(void);
+void dcl_const_figure_eight_paper_release(int mem);
+void dcl_const_figure_eight_paper_incref(void);
+void dcl_const_figure_eight_paper_decref(void);
+casadi_int dcl_const_figure_eight_paper_n_in(void);
+casadi_int dcl_const_figure_eight_paper_n_out(void);
+casadi_real dcl_const_figure_eight_paper_default_in(casadi_int i);
+const char* dcl_const_figure_eight_paper_name_in(casadi_int i);
+const char* dcl_const_figure_eight_paper_name_out(casadi_int i);
+const casadi_int* dcl_const_figure_eight_paper_sparsity_in(casadi_int i);
+const casadi_int* dcl_const_figure_eight_paper_sparsity_out(casadi_int i);
+int dcl_const_figure_eight_paper_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int dcl_const_figure_eight_paper_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define dcl_const_figure_eight_paper_SZ_ARG 2
+#define dcl_const_figure_eight_paper_SZ_RES 1
+#define dcl_const_figure_eight_paper_SZ_IW 0
+#define dcl_const_figure_eight_paper_SZ_W 0
 int dcl_sys_circle_paper(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int dcl_sys_circle_paper_checkout(void);
 void dcl_sys_circle_paper_release(int mem);
@@ -103,10 +121,28 @@ const casadi_int* dcl_sys_circle_paper_sparsity_in(casadi_int i);
 const casadi_int* dcl_sys_circle_paper_sparsity_out(casadi_int i);
 int dcl_sys_circle_paper_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int dcl_sys_circle_paper_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define dcl_sys_circle_paper_SZ_ARG 5
+#define dcl_sys_circle_paper_SZ_ARG 6
 #define dcl_sys_circle_paper_SZ_RES 2
 #define dcl_sys_circle_paper_SZ_IW 0
 #define dcl_sys_circle_paper_SZ_W 0
+int dcl_const_circle_paper(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int dcl_const_circle_paper_checkout(void);
+void dcl_const_circle_paper_release(int mem);
+void dcl_const_circle_paper_incref(void);
+void dcl_const_circle_paper_decref(void);
+casadi_int dcl_const_circle_paper_n_in(void);
+casadi_int dcl_const_circle_paper_n_out(void);
+casadi_real dcl_const_circle_paper_default_in(casadi_int i);
+const char* dcl_const_circle_paper_name_in(casadi_int i);
+const char* dcl_const_circle_paper_name_out(casadi_int i);
+const casadi_int* dcl_const_circle_paper_sparsity_in(casadi_int i);
+const casadi_int* dcl_const_circle_paper_sparsity_out(casadi_int i);
+int dcl_const_circle_paper_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int dcl_const_circle_paper_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define dcl_const_circle_paper_SZ_ARG 2
+#define dcl_const_circle_paper_SZ_RES 1
+#define dcl_const_circle_paper_SZ_IW 0
+#define dcl_const_circle_paper_SZ_W 0
 int dcl_sys_figure_eight_slow_paper(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int dcl_sys_figure_eight_slow_paper_checkout(void);
 void dcl_sys_figure_eight_slow_paper_release(int mem);
@@ -121,10 +157,28 @@ const casadi_int* dcl_sys_figure_eight_slow_paper_sparsity_in(casadi_int i);
 const casadi_int* dcl_sys_figure_eight_slow_paper_sparsity_out(casadi_int i);
 int dcl_sys_figure_eight_slow_paper_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int dcl_sys_figure_eight_slow_paper_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define dcl_sys_figure_eight_slow_paper_SZ_ARG 5
+#define dcl_sys_figure_eight_slow_paper_SZ_ARG 6
 #define dcl_sys_figure_eight_slow_paper_SZ_RES 2
 #define dcl_sys_figure_eight_slow_paper_SZ_IW 0
 #define dcl_sys_figure_eight_slow_paper_SZ_W 0
+int dcl_const_figure_eight_slow_paper(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int dcl_const_figure_eight_slow_paper_checkout(void);
+void dcl_const_figure_eight_slow_paper_release(int mem);
+void dcl_const_figure_eight_slow_paper_incref(void);
+void dcl_const_figure_eight_slow_paper_decref(void);
+casadi_int dcl_const_figure_eight_slow_paper_n_in(void);
+casadi_int dcl_const_figure_eight_slow_paper_n_out(void);
+casadi_real dcl_const_figure_eight_slow_paper_default_in(casadi_int i);
+const char* dcl_const_figure_eight_slow_paper_name_in(casadi_int i);
+const char* dcl_const_figure_eight_slow_paper_name_out(casadi_int i);
+const casadi_int* dcl_const_figure_eight_slow_paper_sparsity_in(casadi_int i);
+const casadi_int* dcl_const_figure_eight_slow_paper_sparsity_out(casadi_int i);
+int dcl_const_figure_eight_slow_paper_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int dcl_const_figure_eight_slow_paper_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define dcl_const_figure_eight_slow_paper_SZ_ARG 2
+#define dcl_const_figure_eight_slow_paper_SZ_RES 1
+#define dcl_const_figure_eight_slow_paper_SZ_IW 0
+#define dcl_const_figure_eight_slow_paper_SZ_W 0
 int dcl_sys_figure_eight_reverse_paper(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int dcl_sys_figure_eight_reverse_paper_checkout(void);
 void dcl_sys_figure_eight_reverse_paper_release(int mem);
@@ -139,10 +193,28 @@ const casadi_int* dcl_sys_figure_eight_reverse_paper_sparsity_in(casadi_int i);
 const casadi_int* dcl_sys_figure_eight_reverse_paper_sparsity_out(casadi_int i);
 int dcl_sys_figure_eight_reverse_paper_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int dcl_sys_figure_eight_reverse_paper_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define dcl_sys_figure_eight_reverse_paper_SZ_ARG 5
+#define dcl_sys_figure_eight_reverse_paper_SZ_ARG 6
 #define dcl_sys_figure_eight_reverse_paper_SZ_RES 2
 #define dcl_sys_figure_eight_reverse_paper_SZ_IW 0
 #define dcl_sys_figure_eight_reverse_paper_SZ_W 0
+int dcl_const_figure_eight_reverse_paper(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int dcl_const_figure_eight_reverse_paper_checkout(void);
+void dcl_const_figure_eight_reverse_paper_release(int mem);
+void dcl_const_figure_eight_reverse_paper_incref(void);
+void dcl_const_figure_eight_reverse_paper_decref(void);
+casadi_int dcl_const_figure_eight_reverse_paper_n_in(void);
+casadi_int dcl_const_figure_eight_reverse_paper_n_out(void);
+casadi_real dcl_const_figure_eight_reverse_paper_default_in(casadi_int i);
+const char* dcl_const_figure_eight_reverse_paper_name_in(casadi_int i);
+const char* dcl_const_figure_eight_reverse_paper_name_out(casadi_int i);
+const casadi_int* dcl_const_figure_eight_reverse_paper_sparsity_in(casadi_int i);
+const casadi_int* dcl_const_figure_eight_reverse_paper_sparsity_out(casadi_int i);
+int dcl_const_figure_eight_reverse_paper_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int dcl_const_figure_eight_reverse_paper_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define dcl_const_figure_eight_reverse_paper_SZ_ARG 2
+#define dcl_const_figure_eight_reverse_paper_SZ_RES 1
+#define dcl_const_figure_eight_reverse_paper_SZ_IW 0
+#define dcl_const_figure_eight_reverse_paper_SZ_W 0
 int dcl_sys_limited_figure_eight_paper(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int dcl_sys_limited_figure_eight_paper_checkout(void);
 void dcl_sys_limited_figure_eight_paper_release(int mem);
@@ -157,10 +229,28 @@ const casadi_int* dcl_sys_limited_figure_eight_paper_sparsity_in(casadi_int i);
 const casadi_int* dcl_sys_limited_figure_eight_paper_sparsity_out(casadi_int i);
 int dcl_sys_limited_figure_eight_paper_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int dcl_sys_limited_figure_eight_paper_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define dcl_sys_limited_figure_eight_paper_SZ_ARG 5
+#define dcl_sys_limited_figure_eight_paper_SZ_ARG 6
 #define dcl_sys_limited_figure_eight_paper_SZ_RES 2
 #define dcl_sys_limited_figure_eight_paper_SZ_IW 0
 #define dcl_sys_limited_figure_eight_paper_SZ_W 0
+int dcl_const_limited_figure_eight_paper(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int dcl_const_limited_figure_eight_paper_checkout(void);
+void dcl_const_limited_figure_eight_paper_release(int mem);
+void dcl_const_limited_figure_eight_paper_incref(void);
+void dcl_const_limited_figure_eight_paper_decref(void);
+casadi_int dcl_const_limited_figure_eight_paper_n_in(void);
+casadi_int dcl_const_limited_figure_eight_paper_n_out(void);
+casadi_real dcl_const_limited_figure_eight_paper_default_in(casadi_int i);
+const char* dcl_const_limited_figure_eight_paper_name_in(casadi_int i);
+const char* dcl_const_limited_figure_eight_paper_name_out(casadi_int i);
+const casadi_int* dcl_const_limited_figure_eight_paper_sparsity_in(casadi_int i);
+const casadi_int* dcl_const_limited_figure_eight_paper_sparsity_out(casadi_int i);
+int dcl_const_limited_figure_eight_paper_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int dcl_const_limited_figure_eight_paper_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define dcl_const_limited_figure_eight_paper_SZ_ARG 2
+#define dcl_const_limited_figure_eight_paper_SZ_RES 1
+#define dcl_const_limited_figure_eight_paper_SZ_IW 0
+#define dcl_const_limited_figure_eight_paper_SZ_W 0
 int dcl_sys_limited_circle_paper(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int dcl_sys_limited_circle_paper_checkout(void);
 void dcl_sys_limited_circle_paper_release(int mem);
@@ -175,10 +265,28 @@ const casadi_int* dcl_sys_limited_circle_paper_sparsity_in(casadi_int i);
 const casadi_int* dcl_sys_limited_circle_paper_sparsity_out(casadi_int i);
 int dcl_sys_limited_circle_paper_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int dcl_sys_limited_circle_paper_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define dcl_sys_limited_circle_paper_SZ_ARG 5
+#define dcl_sys_limited_circle_paper_SZ_ARG 6
 #define dcl_sys_limited_circle_paper_SZ_RES 2
 #define dcl_sys_limited_circle_paper_SZ_IW 0
 #define dcl_sys_limited_circle_paper_SZ_W 0
+int dcl_const_limited_circle_paper(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int dcl_const_limited_circle_paper_checkout(void);
+void dcl_const_limited_circle_paper_release(int mem);
+void dcl_const_limited_circle_paper_incref(void);
+void dcl_const_limited_circle_paper_decref(void);
+casadi_int dcl_const_limited_circle_paper_n_in(void);
+casadi_int dcl_const_limited_circle_paper_n_out(void);
+casadi_real dcl_const_limited_circle_paper_default_in(casadi_int i);
+const char* dcl_const_limited_circle_paper_name_in(casadi_int i);
+const char* dcl_const_limited_circle_paper_name_out(casadi_int i);
+const casadi_int* dcl_const_limited_circle_paper_sparsity_in(casadi_int i);
+const casadi_int* dcl_const_limited_circle_paper_sparsity_out(casadi_int i);
+int dcl_const_limited_circle_paper_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int dcl_const_limited_circle_paper_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define dcl_const_limited_circle_paper_SZ_ARG 2
+#define dcl_const_limited_circle_paper_SZ_RES 1
+#define dcl_const_limited_circle_paper_SZ_IW 0
+#define dcl_const_limited_circle_paper_SZ_W 0
 int dcl_sys_limited_figure_eight_slow_paper(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int dcl_sys_limited_figure_eight_slow_paper_checkout(void);
 void dcl_sys_limited_figure_eight_slow_paper_release(int mem);
@@ -193,10 +301,28 @@ const casadi_int* dcl_sys_limited_figure_eight_slow_paper_sparsity_in(casadi_int
 const casadi_int* dcl_sys_limited_figure_eight_slow_paper_sparsity_out(casadi_int i);
 int dcl_sys_limited_figure_eight_slow_paper_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int dcl_sys_limited_figure_eight_slow_paper_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define dcl_sys_limited_figure_eight_slow_paper_SZ_ARG 5
+#define dcl_sys_limited_figure_eight_slow_paper_SZ_ARG 6
 #define dcl_sys_limited_figure_eight_slow_paper_SZ_RES 2
 #define dcl_sys_limited_figure_eight_slow_paper_SZ_IW 0
 #define dcl_sys_limited_figure_eight_slow_paper_SZ_W 0
+int dcl_const_limited_figure_eight_slow_paper(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int dcl_const_limited_figure_eight_slow_paper_checkout(void);
+void dcl_const_limited_figure_eight_slow_paper_release(int mem);
+void dcl_const_limited_figure_eight_slow_paper_incref(void);
+void dcl_const_limited_figure_eight_slow_paper_decref(void);
+casadi_int dcl_const_limited_figure_eight_slow_paper_n_in(void);
+casadi_int dcl_const_limited_figure_eight_slow_paper_n_out(void);
+casadi_real dcl_const_limited_figure_eight_slow_paper_default_in(casadi_int i);
+const char* dcl_const_limited_figure_eight_slow_paper_name_in(casadi_int i);
+const char* dcl_const_limited_figure_eight_slow_paper_name_out(casadi_int i);
+const casadi_int* dcl_const_limited_figure_eight_slow_paper_sparsity_in(casadi_int i);
+const casadi_int* dcl_const_limited_figure_eight_slow_paper_sparsity_out(casadi_int i);
+int dcl_const_limited_figure_eight_slow_paper_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int dcl_const_limited_figure_eight_slow_paper_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define dcl_const_limited_figure_eight_slow_paper_SZ_ARG 2
+#define dcl_const_limited_figure_eight_slow_paper_SZ_RES 1
+#define dcl_const_limited_figure_eight_slow_paper_SZ_IW 0
+#define dcl_const_limited_figure_eight_slow_paper_SZ_W 0
 int dcl_sys_limited_figure_eight_reverse_paper(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int dcl_sys_limited_figure_eight_reverse_paper_checkout(void);
 void dcl_sys_limited_figure_eight_reverse_paper_release(int mem);
@@ -211,10 +337,28 @@ const casadi_int* dcl_sys_limited_figure_eight_reverse_paper_sparsity_in(casadi_
 const casadi_int* dcl_sys_limited_figure_eight_reverse_paper_sparsity_out(casadi_int i);
 int dcl_sys_limited_figure_eight_reverse_paper_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int dcl_sys_limited_figure_eight_reverse_paper_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define dcl_sys_limited_figure_eight_reverse_paper_SZ_ARG 5
+#define dcl_sys_limited_figure_eight_reverse_paper_SZ_ARG 6
 #define dcl_sys_limited_figure_eight_reverse_paper_SZ_RES 2
 #define dcl_sys_limited_figure_eight_reverse_paper_SZ_IW 0
 #define dcl_sys_limited_figure_eight_reverse_paper_SZ_W 0
+int dcl_const_limited_figure_eight_reverse_paper(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int dcl_const_limited_figure_eight_reverse_paper_checkout(void);
+void dcl_const_limited_figure_eight_reverse_paper_release(int mem);
+void dcl_const_limited_figure_eight_reverse_paper_incref(void);
+void dcl_const_limited_figure_eight_reverse_paper_decref(void);
+casadi_int dcl_const_limited_figure_eight_reverse_paper_n_in(void);
+casadi_int dcl_const_limited_figure_eight_reverse_paper_n_out(void);
+casadi_real dcl_const_limited_figure_eight_reverse_paper_default_in(casadi_int i);
+const char* dcl_const_limited_figure_eight_reverse_paper_name_in(casadi_int i);
+const char* dcl_const_limited_figure_eight_reverse_paper_name_out(casadi_int i);
+const casadi_int* dcl_const_limited_figure_eight_reverse_paper_sparsity_in(casadi_int i);
+const casadi_int* dcl_const_limited_figure_eight_reverse_paper_sparsity_out(casadi_int i);
+int dcl_const_limited_figure_eight_reverse_paper_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int dcl_const_limited_figure_eight_reverse_paper_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define dcl_const_limited_figure_eight_reverse_paper_SZ_ARG 2
+#define dcl_const_limited_figure_eight_reverse_paper_SZ_RES 1
+#define dcl_const_limited_figure_eight_reverse_paper_SZ_IW 0
+#define dcl_const_limited_figure_eight_reverse_paper_SZ_W 0
 void dcl_paper_casadi_version(int* major, int* minor, int* patch);
 int dcl_paper_casadi_int_size(void);
 int dcl_paper_casadi_real_size(void);

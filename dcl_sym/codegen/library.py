@@ -10,8 +10,9 @@ controller adds files and leaves every other generated file as it was:
   zero-order hold) as a system and as one RK4 step;
 - ``dcl_<controller>.c/.h`` (double), for every controller of
   :data:`dcl_sym.controllers.CONTROLLERS`: its continuous law, its discrete step and,
-  for every reference, the closed-loop system (rate and recorded outputs in one call),
-  and for a controller with integrators the same under torque limits with anti-windup
+  for every reference, the closed-loop system (rate and recorded outputs in one call)
+  with its constants (its subexpressions of the parameters alone, once per run), and
+  for a controller with integrators the same under torque limits with anti-windup
   (:func:`dcl_sym.controllers.closed_loop.system_name`);
 - ``dcl_common.md``, ``dcl_<controller>.md``: each library's functions, their inputs and
   outputs with sizes and units; ``README.md`` the conventions they share, and
@@ -48,6 +49,7 @@ from ..controllers.closed_loop import (
     PLANT_PARAM_NAMES,
     PLANT_STATE_NAMES,
     REF_NAMES,
+    closed_loop_constants,
     closed_loop_system,
     controller_function,
     controller_step_function,
@@ -180,10 +182,10 @@ def controller_library(controller: Controller) -> GeneratedLibrary:
     functions = [controller_function(controller), controller_step_function(controller)]
     if limited_loop(controller, True):
         functions.append(controller_step_function(controller, limited=True))
-    functions += [closed_loop_system(ref, controller) for ref in REFERENCES.values()]
-    if limited_loop(controller, True):
-        functions += [closed_loop_system(ref, controller, limited=True)
-                      for ref in REFERENCES.values()]
+    loops = [False, True] if limited_loop(controller, True) else [False]
+    for limited in loops:
+        functions += [f(ref, controller, limited) for ref in REFERENCES.values()
+                      for f in (closed_loop_system, closed_loop_constants)]
     return _generate(name, functions, "double", controller)
 
 
@@ -283,7 +285,10 @@ def _readme() -> str:
         "- `dcl_<name>.c/.h` (`dcl_<name>.md`) for every controller `<name>` of",
         "  `dcl_sym.CONTROLLERS`: its continuous law `dcl_controller_<name>`, its discrete",
         "  step `dcl_controller_step_<name>` and its closed loop `dcl_sys_<reference>_<name>`",
-        "  on every reference; for a controller with integrators also",
+        "  on every reference, with `dcl_const_<reference>_<name>`, what the closed loop's",
+        "  input `c` takes: its subexpressions of the parameters alone, computed once per",
+        "  run (`c = dcl_const_...(p, p_plant)`) rather than at every evaluation; for a",
+        "  controller with integrators also",
         "  `dcl_sys_limited_<reference>_<name>`, the closed loop a run with a finite torque",
         "  limit steps: the integrators follow the anti-windup rule of the firmware step",
         "  (conditional integration, `dcl_sym/controllers/anti_windup.py`), at about 2.5",

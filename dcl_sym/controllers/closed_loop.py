@@ -56,6 +56,8 @@ __all__ = [
     "system_name",
     "closed_loop_rhs",
     "closed_loop_system",
+    "closed_loop_constants",
+    "constants_name",
     "plant_system",
     "plant_rk4_step",
     "rk4",
@@ -264,9 +266,31 @@ def outputs_function(reference: Reference, controller: Controller) -> ca.Functio
 def closed_loop_system(reference: Reference, controller: Controller, limited: bool = False
                        ) -> ca.Function:
     """The closed loop as the compiled integrator calls it, named by
-    :func:`system_name`: (t, X, tau_d, p, p_plant) -> (X_dot, y), y = the outputs of
+    :func:`system_name`: (t, X, tau_d, p, p_plant, c) -> (X_dot, y), y = the outputs of
     :func:`output_layout` stacked, so every evaluation of the rate also gives what is
-    recorded; ``limited`` as in :func:`closed_loop_rhs`."""
+    recorded; ``limited`` as in :func:`closed_loop_rhs`.  ``c`` holds what depends on
+    the parameters alone (the reduced inertia, its inverse ...), from
+    :func:`closed_loop_constants` once per run instead of at every evaluation: the same
+    operations on the same values, so the same results."""
+    return _split_system(reference, controller, limited)[0]
+
+
+def closed_loop_constants(reference: Reference, controller: Controller, limited: bool = False
+                          ) -> ca.Function:
+    """(p, p_plant) -> c of :func:`closed_loop_system`, named by :func:`constants_name`."""
+    return _split_system(reference, controller, limited)[1]
+
+
+def constants_name(reference: str, controller: Controller, limited: bool = False) -> str:
+    """The name of the constants of :func:`system_name`'s closed loop: ``dcl_const_...``."""
+    return "dcl_const" + system_name(reference, controller, limited)[len("dcl_sys"):]
+
+
+@cache
+def _split_system(reference: Reference, controller: Controller, limited: bool
+                  ) -> tuple[ca.Function, ca.Function]:
+    """The closed loop with its parameters' own subexpressions
+    (``casadi.extract_parametric``) as the input c, and c of the parameters."""
     t = ca.SX.sym("t")
     X = ca.SX.sym("X", len(state_names(controller)))
     tau_d = ca.SX.sym("tau_d", 2)
@@ -275,10 +299,17 @@ def closed_loop_system(reference: Reference, controller: Controller, limited: bo
     X_dot = closed_loop_rhs(reference, controller, limited)(t, X, tau_d, p, p_plant)
     tau, *rest = outputs_function(reference, controller)(t, X, p)
     y = ca.vertcat(applied_torque(tau, p_plant), *rest)  # the torque the wheels get
-    return _function(
-        system_name(reference.name, controller, limited), [t, X, tau_d, p, p_plant],
-        [X_dot, y], ["t", "X", "tau_d", "p", "p_plant"], ["X_dot", "y"],
+    # shared subexpressions first, so that each parametric one becomes one entry of c
+    out, symbols, values = ca.extract_parametric(ca.cse(ca.vertcat(X_dot, y)),
+                                                 ca.vertcat(p, p_plant))
+    c, n = ca.vertcat(*symbols), X_dot.numel()
+    system = _function(
+        system_name(reference.name, controller, limited), [t, X, tau_d, p, p_plant, c],
+        [out[:n], out[n:]], ["t", "X", "tau_d", "p", "p_plant", "c"], ["X_dot", "y"],
     )
+    constants = _function(constants_name(reference.name, controller, limited),
+                          [p, p_plant], [ca.vertcat(*values)], ["p", "p_plant"], ["c"])
+    return system, constants
 
 
 def plant_system(reference: Reference) -> ca.Function:

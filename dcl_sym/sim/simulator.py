@@ -50,6 +50,7 @@ from ..codegen.library import common_library, controller_library, find
 from ..controllers import Controller
 from ..controllers.closed_loop import (
     PLANT_STATE_NAMES,
+    constants_name,
     limited_loop,
     output_layout,
     state_names,
@@ -226,14 +227,20 @@ class Simulator:
 
     def _run_continuous(self, scenario: Scenario, record: bool) -> SimulationResult:
         p, p_plant = scenario_params(scenario)
-        name = system_name(scenario.reference, scenario.descriptor, limited(scenario))
-        loop = self.integrator(name, seg_arg=2, controller=scenario.descriptor)
+        descriptor, limits = scenario.descriptor, limited(scenario)
+        name = system_name(scenario.reference, descriptor, limits)
+        # what the closed loop's evaluations share: its parameters' own subexpressions
+        (c,) = self.compiled(constants_name(scenario.reference, descriptor, limits),
+                             descriptor)(p, p_plant)
+        fixed = {3: p, 4: p_plant, 5: c.ravel()}
+        loop = self.integrator(name, seg_arg=2, controller=descriptor)
         if scenario.method == "lawson5":  # the inner loop's linear part taken exactly
             loop = lawson_loop(loop, scenario.reference, scenario.controller)
+            fixed = {3: p, 4: p_plant}  # its own system takes the parameters alone
         breaks, tau_d = segments(scenario, 0.0, scenario.T)
         t_rec = record_times(scenario) if record and scenario.record_dt > 0 else None
         capacity = SAMPLES_PER_STEP * steps_estimate(scenario, breaks) + 1
-        sol = loop.run(initial_state(scenario), breaks, tau_d, {3: p, 4: p_plant},
+        sol = loop.run(initial_state(scenario), breaks, tau_d, fixed,
                        t_rec=t_rec, capacity=capacity,
                        max_capacity=SAMPLES_PER_STEP * step_limit(scenario) + 1,
                        reuse=True, **self._options(scenario, SAMPLES_PER_STEP))
@@ -241,7 +248,7 @@ class Simulator:
         system = self.compiled(name, scenario.descriptor)  # the law the loop stepped
         _check_status(sol.status, sol.t_reached, sol.x_end, state_names(scenario.descriptor),
                       _state_units(scenario.descriptor),
-                      _rate(system, scenario, (), (p, p_plant)))
+                      _rate(system, scenario, (), (p, p_plant, c.ravel())))
         # the step ends, copied out of the loop's buffers (its next run reuses them)
         ends = slice(0, None, SAMPLES_PER_STEP)
         solution = _closed_loop_view(scenario, sol.t[ends].copy(), sol.x[ends].copy(),

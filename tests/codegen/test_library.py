@@ -67,7 +67,8 @@ def test_adding_a_controller_adds_its_files_and_changes_the_manifest_and_a_readm
     manifest = json.loads((tmp_path / "manifest.json").read_text())
     assert manifest["libraries"]["dcl_proportional"] == [
         "dcl_controller_proportional", "dcl_controller_step_proportional",
-        *(f"dcl_sys_{ref}_proportional" for ref in REFERENCES)]
+        *(f"dcl_{kind}_{ref}_proportional" for ref in REFERENCES
+          for kind in ("sys", "const"))]
 
 
 def test_a_controller_cannot_take_the_shared_library_name():

@@ -13,6 +13,7 @@ from dcl_sym.controllers.anti_windup import (
     protected_mask,
 )
 from dcl_sym.controllers.closed_loop import (
+    closed_loop_constants,
     closed_loop_rhs,
     closed_loop_system,
     controller_function,
@@ -105,13 +106,15 @@ def test_with_infinite_limits_the_limited_loop_is_the_law_bit_for_bit(name, rng)
     n = len(controller.state)
     p = controller.param_vector()
     p_plant = plant_vector(p[:5])  # no wheel inertia, no limit
+    c_plain, c_limited = (closed_loop_constants(FIG8, controller, limited=flag)(p, p_plant)
+                          for flag in (False, True))
     for k in range(20):
         X = rng.normal(scale=0.5, size=6 + n)
         X[5 + n] = float(reference_function(FIG8)(0.1 * k)[8])
         if k == 0:
             X[5:5 + n] = 0.0  # zero integrators: zero rates of them are possible
         args = (0.1 * k, X, [20.0, 25.0], p, p_plant)
-        for a, b in zip(plain(*args), limited(*args), strict=True):
+        for a, b in zip(plain(*args, c_plain), limited(*args, c_limited), strict=True):
             a, b = np.array(a), np.array(b)
             assert np.isfinite(b).all() and np.array_equal(a, b)
             assert np.array_equal(np.signbit(a), np.signbit(b))

@@ -1,9 +1,13 @@
+import math
+
 import casadi as ca
 import numpy as np
 import pytest
 
 from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.controllers.closed_loop import (
+    applied_torque,
+    closed_loop_constants,
     closed_loop_rhs,
     closed_loop_system,
     controller_function,
@@ -98,8 +102,39 @@ def test_every_controller_closes_the_loop_with_its_own_layout(name):
     X = np.zeros(6 + n)
     X[5 + n] = float(reference_function(FIG8)(0.0)[8])
     X[0:3] = [0.0, 0.0, X[5 + n]]
-    X_dot, y = system(0.0, X, [0, 0], controller.param_vector(), PLANT)
+    c = closed_loop_constants(FIG8, controller)(controller.param_vector(), PLANT)
+    X_dot, y = system(0.0, X, [0, 0], controller.param_vector(), PLANT, c)
     assert np.isfinite(np.array(X_dot)).all() and np.isfinite(np.array(y)).all()
+
+
+@pytest.mark.parametrize("name", list(CONTROLLERS))
+@pytest.mark.parametrize("limited", [False, True])
+def test_the_compiled_system_with_its_constants_is_the_closed_loop_bit_for_bit(name, limited,
+                                                                              rng):
+    """c (the parameters' own subexpressions, once per run) changes no operation: with
+    its constants the system gives exactly the rate and outputs of the closed loop, and
+    the evaluation has fewer operations."""
+    controller = CONTROLLERS[name]
+    system = closed_loop_system(FIG8, controller, limited)
+    constants = closed_loop_constants(FIG8, controller, limited)
+    assert constants.name() == system.name().replace("dcl_sys", "dcl_const", 1)
+    rhs, outputs = closed_loop_rhs(FIG8, controller, limited), outputs_function(FIG8, controller)
+    n = len(controller.state)
+    for k in range(10):
+        p = controller.param_vector() * rng.uniform(0.5, 2.0, len(controller.param_names))
+        p_plant = plant_vector(p[:5], I_w=0.01 * k, tau_max=(5.0 + k, math.inf))
+        X = rng.normal(scale=0.5, size=6 + n)
+        args = (0.3 * k, X, rng.normal(scale=10.0, size=2), p, p_plant)
+        X_dot, y = system(*args, constants(p, p_plant))
+        tau, *rest = outputs(*args[0:2], p)
+        assert np.array_equal(np.array(X_dot), np.array(rhs(*args)))
+        assert np.array_equal(np.array(y), np.array(ca.vertcat(applied_torque(tau, p_plant),
+                                                               *rest)))
+    t, X, tau_d, p, p_plant, _ = system.sx_in()
+    tau, *rest = outputs(t, X, p)
+    whole = ca.Function("whole", [t, X, tau_d, p, p_plant], ca.cse(
+        [rhs(t, X, tau_d, p, p_plant), ca.vertcat(applied_torque(tau, p_plant), *rest)]))
+    assert system.n_instructions() < whole.n_instructions()
 
 
 def test_the_plant_saturates_the_torque_to_its_limits():
