@@ -35,6 +35,10 @@ extern "C" {
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_f5 CASADI_PREFIX(f5)
+#define casadi_f6 CASADI_PREFIX(f6)
+#define casadi_f7 CASADI_PREFIX(f7)
+#define casadi_f8 CASADI_PREFIX(f8)
+#define casadi_f9 CASADI_PREFIX(f9)
 #define casadi_fabs CASADI_PREFIX(fabs)
 #define casadi_fmax CASADI_PREFIX(fmax)
 #define casadi_fmin CASADI_PREFIX(fmin)
@@ -47,6 +51,7 @@ extern "C" {
 #define casadi_s6 CASADI_PREFIX(s6)
 #define casadi_s7 CASADI_PREFIX(s7)
 #define casadi_s8 CASADI_PREFIX(s8)
+#define casadi_s9 CASADI_PREFIX(s9)
 #define casadi_sq CASADI_PREFIX(sq)
 
 /* Symbol visibility in DLLs */
@@ -114,7 +119,8 @@ static const casadi_int casadi_s4[3] = {10, 1, 1};
 static const casadi_int casadi_s5[3] = {1, 1, 1};
 static const casadi_int casadi_s6[3] = {6, 1, 1};
 static const casadi_int casadi_s7[3] = {8, 1, 1};
-static const casadi_int casadi_s8[3] = {12, 1, 1};
+static const casadi_int casadi_s8[3] = {16, 1, 1};
+static const casadi_int casadi_s9[3] = {12, 1, 1};
 
 /* dcl_controller_deluca_ct:(q[3],nu[2],ref[9],xc[0],p[10])->(tau[2],xc_dot[0],q_e[3],nu_c[2],e_nu[2]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -622,13 +628,12 @@ CASADI_SYMBOL_EXPORT int dcl_controller_step_deluca_ct_work_bytes(casadi_int *sz
   return 0;
 }
 
-/* dcl_sys_figure_eight_deluca_ct:(t,X[6],tau_d[2],p[10],p_plant[8])->(X_dot[6],y[12]) */
+/* dcl_sys_figure_eight_deluca_ct:(t,X[6],tau_d[2],p[10],p_plant[8],c[16])->(X_dot[6],y[12]) */
 static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
-  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44;
+  casadi_real a24, a25, a26, a27, a28, a29, a30;
   a00=arg[1]? arg[1][2] : 0;
   a01=cos(a00);
   a02=arg[1]? arg[1][3] : 0;
@@ -639,276 +644,210 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][1]=a04;
   a04=arg[1]? arg[1][4] : 0;
   if (res[0]!=0) res[0][2]=a04;
-  a05=arg[4]? arg[4][2] : 0;
-  a06=arg[4]? arg[4][3] : 0;
-  a07=(a05/a06);
-  a08=(a07/a06);
-  a08=(2.*a08);
-  a09=(a07/a08);
-  a10=arg[4]? arg[4][5] : 0;
-  a11=2.;
-  a10=(a10/a11);
-  a12=(2.*a07);
-  a12=(a10*a12);
-  a12=(a12/a06);
-  a07=(-a07);
-  a07=(2.*a07);
-  a07=(a10*a07);
-  a07=(a07/a06);
-  a13=(a12+a07);
-  a14=(a09*a13);
-  a15=(1./a06);
-  a15=(a15/a08);
-  a12=(a05*a12);
-  a05=(a05*a07);
-  a12=(a12-a05);
-  a05=arg[4]? arg[4][1] : 0;
-  a07=arg[4]? arg[4][0] : 0;
-  a08=arg[4]? arg[4][4] : 0;
-  a16=casadi_sq(a08);
-  a16=(a07*a16);
-  a05=(a05-a16);
-  a12=(a12+a05);
-  a05=(a07/a11);
-  a16=(2.*a08);
-  a16=(a05*a16);
-  a17=(a08*a16);
-  a12=(a12+a17);
-  a12=(a15*a12);
-  a17=(a14+a12);
-  a18=(a11/a06);
-  a10=(a10*a18);
-  a10=(a10/a06);
-  a10=(2.*a10);
-  a10=(a10+a07);
-  a10=(a09*a10);
-  a13=(a15*a13);
-  a07=(a10-a13);
-  a06=(a07*a17);
-  a14=(a14-a12);
-  a10=(a10+a13);
-  a13=(a14*a10);
-  a06=(a06-a13);
-  a17=(a17/a06);
-  a13=arg[3]? arg[3][2] : 0;
-  a12=arg[3]? arg[3][3] : 0;
-  a13=(a13/a12);
-  a18=(a13/a12);
-  a18=(2.*a18);
-  a13=(a13/a18);
-  a19=arg[3]? arg[3][0] : 0;
-  a20=(a13*a19);
-  a21=arg[3]? arg[3][5] : 0;
-  a22=1.;
-  a23=arg[1]? arg[1][5] : 0;
-  a00=(a23-a00);
-  a24=(a00/a11);
-  a25=sin(a24);
-  a26=(2.*a25);
-  a25=(a26*a25);
-  a25=(a22-a25);
-  a27=arg[0]? arg[0][0] : 0;
-  a27=(a27/a11);
-  a28=sin(a27);
-  a29=(2.*a28);
-  a30=(a29*a28);
-  a30=(a22-a30);
-  a31=casadi_sq(a30);
-  a32=5.0000000000000000e-01;
-  a27=cos(a27);
-  a32=(a32*a27);
-  a33=casadi_sq(a32);
-  a31=(a31+a33);
-  a33=sqrt(a31);
-  a34=(a25*a33);
-  a34=(a34-a02);
-  a35=arg[1]? arg[1][1] : 0;
-  a35=(a28-a35);
-  a36=(a01*a35);
-  a29=(a29*a27);
-  a37=arg[1]? arg[1][0] : 0;
-  a37=(a29-a37);
-  a38=(a03*a37);
-  a36=(a36-a38);
-  a38=(a36*a04);
-  a34=(a34+a38);
-  a34=(a21*a34);
-  a38=(2.*a30);
-  a38=(a38*a29);
-  a39=2.5000000000000000e-01;
-  a39=(a39*a28);
-  a40=(a27*a39);
-  a38=(a38+a40);
-  a40=(2.*a33);
-  a40=(a38/a40);
-  a41=(a25*a40);
-  a24=cos(a24);
-  a26=(a26*a24);
-  a24=(a32*a29);
-  a42=(a30*a39);
-  a24=(a24-a42);
-  a24=(a24/a31);
-  a42=(a24-a04);
-  a43=(a26*a42);
-  a44=(a33*a43);
-  a41=(a41+a44);
-  a34=(a34-a41);
-  a41=arg[3]? arg[3][8] : 0;
-  a44=(a33*a25);
-  a01=(a01*a37);
-  a03=(a03*a35);
+  a05=arg[5]? arg[5][11] : 0;
+  a06=arg[5]? arg[5][0] : 0;
+  a07=arg[3]? arg[3][5] : 0;
+  a08=1.;
+  a09=arg[1]? arg[1][5] : 0;
+  a00=(a09-a00);
+  a10=2.;
+  a11=(a00/a10);
+  a12=sin(a11);
+  a13=(2.*a12);
+  a12=(a13*a12);
+  a12=(a08-a12);
+  a14=arg[0]? arg[0][0] : 0;
+  a14=(a14/a10);
+  a10=sin(a14);
+  a15=(2.*a10);
+  a16=(a15*a10);
+  a16=(a08-a16);
+  a17=casadi_sq(a16);
+  a18=5.0000000000000000e-01;
+  a14=cos(a14);
+  a18=(a18*a14);
+  a19=casadi_sq(a18);
+  a17=(a17+a19);
+  a19=sqrt(a17);
+  a20=(a12*a19);
+  a20=(a20-a02);
+  a21=arg[1]? arg[1][1] : 0;
+  a21=(a10-a21);
+  a22=(a01*a21);
+  a15=(a15*a14);
+  a23=arg[1]? arg[1][0] : 0;
+  a23=(a15-a23);
+  a24=(a03*a23);
+  a22=(a22-a24);
+  a24=(a22*a04);
+  a20=(a20+a24);
+  a20=(a07*a20);
+  a24=(2.*a16);
+  a24=(a24*a15);
+  a25=2.5000000000000000e-01;
+  a25=(a25*a10);
+  a26=(a14*a25);
+  a24=(a24+a26);
+  a26=(2.*a19);
+  a26=(a24/a26);
+  a27=(a12*a26);
+  a11=cos(a11);
+  a13=(a13*a11);
+  a11=(a18*a15);
+  a28=(a16*a25);
+  a11=(a11-a28);
+  a11=(a11/a17);
+  a28=(a11-a04);
+  a29=(a13*a28);
+  a30=(a19*a29);
+  a27=(a27+a30);
+  a20=(a20-a27);
+  a27=arg[3]? arg[3][8] : 0;
+  a30=(a19*a12);
+  a01=(a01*a23);
+  a03=(a03*a21);
   a01=(a01+a03);
-  a21=(a21*a01);
-  a44=(a44+a21);
-  a21=(a44-a02);
-  a41=(a41*a21);
-  a34=(a34+a41);
-  a20=(a20*a34);
-  a12=(1./a12);
-  a12=(a12/a18);
-  a18=arg[3]? arg[3][1] : 0;
-  a34=arg[3]? arg[3][4] : 0;
-  a41=casadi_sq(a34);
-  a41=(a19*a41);
-  a18=(a18-a41);
-  a19=(a19/a11);
-  a11=(2.*a34);
-  a11=(a19*a11);
-  a41=(a34*a11);
-  a18=(a18+a41);
-  a18=(a12*a18);
-  a32=(a32*a30);
-  a41=(a29*a39);
-  a32=(a32-a41);
-  a41=1.2500000000000000e-01;
-  a41=(a41*a27);
-  a30=(a30*a41);
-  a39=(a39*a29);
-  a30=(a30-a39);
-  a32=(a32-a30);
-  a32=(a32/a31);
-  a31=(a24/a31);
-  a31=(a31*a38);
-  a32=(a32+a31);
-  a31=arg[3]? arg[3][6] : 0;
-  a38=(a31*a33);
-  a30=atan2(a26,a25);
-  a39=casadi_fabs(a30);
-  a41=1.0000000000000000e-04;
-  a39=(a39<a41);
-  a41=1.6666666666666666e-01;
-  a27=(2.*a30);
-  a42=(a25*a42);
-  a25=(a25*a42);
-  a43=(a26*a43);
-  a25=(a25+a43);
-  a27=(a27*a25);
-  a41=(a41*a27);
-  a41=(-a41);
-  a41=(a39?a41:0);
-  a27=(!a39);
-  a42=(a42/a30);
-  a43=(a26/a30);
-  a03=(a43/a30);
-  a03=(a03*a25);
-  a42=(a42-a03);
-  a42=(a27?a42:0);
-  a41=(a41+a42);
-  a41=(a38*a41);
-  a42=casadi_sq(a30);
+  a07=(a07*a01);
+  a30=(a30+a07);
+  a07=(a30-a02);
+  a27=(a27*a07);
+  a20=(a20+a27);
+  a06=(a06*a20);
+  a20=arg[5]? arg[5][1] : 0;
+  a18=(a18*a16);
+  a27=(a15*a25);
+  a18=(a18-a27);
+  a27=1.2500000000000000e-01;
+  a27=(a27*a14);
+  a16=(a16*a27);
+  a25=(a25*a15);
+  a16=(a16-a25);
+  a18=(a18-a16);
+  a18=(a18/a17);
+  a17=(a11/a17);
+  a17=(a17*a24);
+  a18=(a18+a17);
+  a17=arg[3]? arg[3][6] : 0;
+  a24=(a17*a19);
+  a16=atan2(a13,a12);
+  a25=casadi_fabs(a16);
+  a27=1.0000000000000000e-04;
+  a25=(a25<a27);
+  a27=1.6666666666666666e-01;
+  a14=(2.*a16);
+  a28=(a12*a28);
+  a12=(a12*a28);
+  a29=(a13*a29);
+  a12=(a12+a29);
+  a14=(a14*a12);
+  a27=(a27*a14);
+  a27=(-a27);
+  a27=(a25?a27:0);
+  a14=(!a25);
+  a28=(a28/a16);
+  a29=(a13/a16);
+  a03=(a29/a16);
+  a03=(a03*a12);
+  a28=(a28-a03);
+  a28=(a14?a28:0);
+  a27=(a27+a28);
+  a27=(a24*a27);
+  a28=casadi_sq(a16);
   a03=6.;
-  a42=(a42/a03);
-  a22=(a22-a42);
-  a39=(a39?a22:0);
-  a27=(a27?a43:0);
-  a39=(a39+a27);
-  a31=(a31*a40);
-  a31=(a39*a31);
-  a41=(a41-a31);
-  a41=(a36*a41);
-  a38=(a38*a39);
-  a26=(a26*a33);
-  a33=(a01*a04);
-  a26=(a26-a33);
-  a26=(a38*a26);
-  a41=(a41+a26);
-  a32=(a32+a41);
-  a41=arg[3]? arg[3][7] : 0;
-  a25=(a41*a25);
-  a32=(a32+a25);
-  a25=arg[3]? arg[3][9] : 0;
-  a38=(a38*a36);
-  a38=(a24+a38);
-  a41=(a41*a30);
-  a38=(a38+a41);
-  a41=(a38-a04);
-  a25=(a25*a41);
-  a32=(a32+a25);
-  a18=(a18*a32);
-  a32=(a20-a18);
-  a34=(-a34);
-  a34=(2.*a34);
-  a19=(a19*a34);
+  a28=(a28/a03);
+  a08=(a08-a28);
+  a25=(a25?a08:0);
+  a14=(a14?a29:0);
+  a25=(a25+a14);
+  a17=(a17*a26);
+  a17=(a25*a17);
+  a27=(a27-a17);
+  a27=(a22*a27);
+  a24=(a24*a25);
+  a13=(a13*a19);
+  a19=(a01*a04);
+  a13=(a13-a19);
+  a13=(a24*a13);
+  a27=(a27+a13);
+  a18=(a18+a27);
+  a27=arg[3]? arg[3][7] : 0;
+  a12=(a27*a12);
+  a18=(a18+a12);
+  a12=arg[3]? arg[3][9] : 0;
+  a24=(a24*a22);
+  a24=(a11+a24);
+  a27=(a27*a16);
+  a24=(a24+a27);
+  a27=(a24-a04);
+  a12=(a12*a27);
+  a18=(a18+a12);
+  a20=(a20*a18);
+  a18=(a06-a20);
+  a12=arg[5]? arg[5][3] : 0;
+  a16=arg[5]? arg[5][2] : 0;
+  a16=(a16*a04);
+  a12=(a12*a16);
+  a12=(a12*a04);
+  a16=arg[5]? arg[5][5] : 0;
+  a13=arg[5]? arg[5][4] : 0;
+  a13=(a13*a04);
+  a16=(a16*a13);
+  a16=(a16*a02);
+  a13=(a12-a16);
+  a18=(a18+a13);
+  a13=arg[5]? arg[5][6] : 0;
+  a18=casadi_fmax(a18,a13);
+  a13=arg[4]? arg[4][6] : 0;
+  a18=casadi_fmin(a18,a13);
+  a13=arg[5]? arg[5][8] : 0;
+  a19=arg[5]? arg[5][7] : 0;
   a19=(a19*a04);
   a13=(a13*a19);
   a13=(a13*a04);
-  a11=(a11*a04);
-  a12=(a12*a11);
-  a12=(a12*a02);
-  a11=(a13-a12);
-  a32=(a32+a11);
-  a11=arg[4]? arg[4][6] : 0;
-  a19=(-a11);
-  a32=casadi_fmax(a32,a19);
-  a32=casadi_fmin(a32,a11);
-  a08=(-a08);
-  a08=(2.*a08);
-  a05=(a05*a08);
-  a05=(a05*a04);
-  a09=(a09*a05);
-  a09=(a09*a04);
-  a16=(a16*a04);
-  a15=(a15*a16);
-  a15=(a15*a02);
-  a02=(a09-a15);
-  a02=(a32-a02);
-  a16=arg[2]? arg[2][0] : 0;
-  a02=(a02-a16);
-  a17=(a17*a02);
-  a14=(a14/a06);
-  a20=(a20+a18);
-  a12=(a12+a13);
-  a20=(a20+a12);
-  a12=arg[4]? arg[4][7] : 0;
-  a13=(-a12);
-  a20=casadi_fmax(a20,a13);
-  a20=casadi_fmin(a20,a12);
-  a15=(a15+a09);
-  a15=(a20-a15);
-  a09=arg[2]? arg[2][1] : 0;
-  a15=(a15-a09);
-  a14=(a14*a15);
-  a17=(a17-a14);
-  if (res[0]!=0) res[0][3]=a17;
-  a07=(a07/a06);
-  a07=(a07*a15);
-  a10=(a10/a06);
-  a10=(a10*a02);
-  a07=(a07-a10);
-  if (res[0]!=0) res[0][4]=a07;
-  if (res[0]!=0) res[0][5]=a24;
-  if (res[1]!=0) res[1][0]=a32;
-  if (res[1]!=0) res[1][1]=a20;
+  a19=arg[5]? arg[5][10] : 0;
+  a25=arg[5]? arg[5][9] : 0;
+  a25=(a25*a04);
+  a19=(a19*a25);
+  a19=(a19*a02);
+  a02=(a13-a19);
+  a02=(a18-a02);
+  a25=arg[2]? arg[2][0] : 0;
+  a02=(a02-a25);
+  a05=(a05*a02);
+  a25=arg[5]? arg[5][13] : 0;
+  a06=(a06+a20);
+  a16=(a16+a12);
+  a06=(a06+a16);
+  a16=arg[5]? arg[5][12] : 0;
+  a06=casadi_fmax(a06,a16);
+  a16=arg[4]? arg[4][7] : 0;
+  a06=casadi_fmin(a06,a16);
+  a19=(a19+a13);
+  a19=(a06-a19);
+  a13=arg[2]? arg[2][1] : 0;
+  a19=(a19-a13);
+  a25=(a25*a19);
+  a05=(a05-a25);
+  if (res[0]!=0) res[0][3]=a05;
+  a05=arg[5]? arg[5][14] : 0;
+  a05=(a05*a19);
+  a19=arg[5]? arg[5][15] : 0;
+  a19=(a19*a02);
+  a05=(a05-a19);
+  if (res[0]!=0) res[0][4]=a05;
+  if (res[0]!=0) res[0][5]=a11;
+  if (res[1]!=0) res[1][0]=a18;
+  if (res[1]!=0) res[1][1]=a06;
   if (res[1]!=0) res[1][2]=a01;
-  if (res[1]!=0) res[1][3]=a36;
+  if (res[1]!=0) res[1][3]=a22;
   if (res[1]!=0) res[1][4]=a00;
-  if (res[1]!=0) res[1][5]=a44;
-  if (res[1]!=0) res[1][6]=a38;
-  if (res[1]!=0) res[1][7]=a21;
-  if (res[1]!=0) res[1][8]=a41;
-  if (res[1]!=0) res[1][9]=a29;
-  if (res[1]!=0) res[1][10]=a28;
-  if (res[1]!=0) res[1][11]=a23;
+  if (res[1]!=0) res[1][5]=a30;
+  if (res[1]!=0) res[1][6]=a24;
+  if (res[1]!=0) res[1][7]=a07;
+  if (res[1]!=0) res[1][8]=a27;
+  if (res[1]!=0) res[1][9]=a15;
+  if (res[1]!=0) res[1][10]=a10;
+  if (res[1]!=0) res[1][11]=a09;
   return 0;
 }
 
@@ -930,7 +869,7 @@ CASADI_SYMBOL_EXPORT void dcl_sys_figure_eight_deluca_ct_incref(void) {
 CASADI_SYMBOL_EXPORT void dcl_sys_figure_eight_deluca_ct_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_deluca_ct_n_in(void) { return 5;}
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_deluca_ct_n_in(void) { return 6;}
 
 CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_deluca_ct_n_out(void) { return 2;}
 
@@ -948,6 +887,7 @@ CASADI_SYMBOL_EXPORT const char* dcl_sys_figure_eight_deluca_ct_name_in(casadi_i
     case 2: return "tau_d";
     case 3: return "p";
     case 4: return "p_plant";
+    case 5: return "c";
     default: return 0;
   }
 }
@@ -967,6 +907,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_deluca_ct_sparsity_i
     case 2: return casadi_s1;
     case 3: return casadi_s4;
     case 4: return casadi_s7;
+    case 5: return casadi_s8;
     default: return 0;
   }
 }
@@ -974,14 +915,14 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_deluca_ct_sparsity_i
 CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_deluca_ct_sparsity_out(casadi_int i) {
   switch (i) {
     case 0: return casadi_s6;
-    case 1: return casadi_s8;
+    case 1: return casadi_s9;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_deluca_ct_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5;
+  if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -990,20 +931,205 @@ CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_deluca_ct_work(casadi_int *sz_arg,
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_deluca_ct_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 6*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;
 }
 
-/* dcl_sys_circle_deluca_ct:(t,X[6],tau_d[2],p[10],p_plant[8])->(X_dot[6],y[12]) */
+/* dcl_const_figure_eight_deluca_ct:(p[10],p_plant[8])->(c[16]) */
 static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12;
+  a00=arg[0]? arg[0][2] : 0;
+  a01=arg[0]? arg[0][3] : 0;
+  a00=(a00/a01);
+  a02=(a00/a01);
+  a02=(2.*a02);
+  a00=(a00/a02);
+  a03=arg[0]? arg[0][0] : 0;
+  a04=(a00*a03);
+  if (res[0]!=0) res[0][0]=a04;
+  a01=(1./a01);
+  a01=(a01/a02);
+  a02=arg[0]? arg[0][1] : 0;
+  a04=arg[0]? arg[0][4] : 0;
+  a05=casadi_sq(a04);
+  a05=(a03*a05);
+  a02=(a02-a05);
+  a05=2.;
+  a03=(a03/a05);
+  a06=(2.*a04);
+  a06=(a03*a06);
+  a07=(a04*a06);
+  a02=(a02+a07);
+  a02=(a01*a02);
+  if (res[0]!=0) res[0][1]=a02;
+  a04=(-a04);
+  a04=(2.*a04);
+  a03=(a03*a04);
+  if (res[0]!=0) res[0][2]=a03;
+  if (res[0]!=0) res[0][3]=a00;
+  if (res[0]!=0) res[0][4]=a06;
+  if (res[0]!=0) res[0][5]=a01;
+  a01=arg[1]? arg[1][6] : 0;
+  a01=(-a01);
+  if (res[0]!=0) res[0][6]=a01;
+  a01=arg[1]? arg[1][0] : 0;
+  a06=(a01/a05);
+  a00=arg[1]? arg[1][4] : 0;
+  a03=(-a00);
+  a03=(2.*a03);
+  a03=(a06*a03);
+  if (res[0]!=0) res[0][7]=a03;
+  a03=arg[1]? arg[1][2] : 0;
+  a04=arg[1]? arg[1][3] : 0;
+  a02=(a03/a04);
+  a07=(a02/a04);
+  a07=(2.*a07);
+  a08=(a02/a07);
+  if (res[0]!=0) res[0][8]=a08;
+  a09=(2.*a00);
+  a06=(a06*a09);
+  if (res[0]!=0) res[0][9]=a06;
+  a09=(1./a04);
+  a09=(a09/a07);
+  if (res[0]!=0) res[0][10]=a09;
+  a07=arg[1]? arg[1][5] : 0;
+  a07=(a07/a05);
+  a10=(2.*a02);
+  a10=(a07*a10);
+  a10=(a10/a04);
+  a02=(-a02);
+  a02=(2.*a02);
+  a02=(a07*a02);
+  a02=(a02/a04);
+  a11=(a10+a02);
+  a12=(a08*a11);
+  a10=(a03*a10);
+  a03=(a03*a02);
+  a10=(a10-a03);
+  a03=arg[1]? arg[1][1] : 0;
+  a02=casadi_sq(a00);
+  a02=(a01*a02);
+  a03=(a03-a02);
+  a10=(a10+a03);
+  a00=(a00*a06);
+  a10=(a10+a00);
+  a10=(a09*a10);
+  a00=(a12+a10);
+  a05=(a05/a04);
+  a07=(a07*a05);
+  a07=(a07/a04);
+  a07=(2.*a07);
+  a07=(a07+a01);
+  a08=(a08*a07);
+  a09=(a09*a11);
+  a11=(a08-a09);
+  a07=(a11*a00);
+  a12=(a12-a10);
+  a08=(a08+a09);
+  a09=(a12*a08);
+  a07=(a07-a09);
+  a00=(a00/a07);
+  if (res[0]!=0) res[0][11]=a00;
+  a00=arg[1]? arg[1][7] : 0;
+  a00=(-a00);
+  if (res[0]!=0) res[0][12]=a00;
+  a12=(a12/a07);
+  if (res[0]!=0) res[0][13]=a12;
+  a11=(a11/a07);
+  if (res[0]!=0) res[0][14]=a11;
+  a08=(a08/a07);
+  if (res[0]!=0) res[0][15]=a08;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_deluca_ct(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f3(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_deluca_ct_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_deluca_ct_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_deluca_ct_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_deluca_ct_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_figure_eight_deluca_ct_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_figure_eight_deluca_ct_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_const_figure_eight_deluca_ct_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_figure_eight_deluca_ct_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "p";
+    case 1: return "p_plant";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_figure_eight_deluca_ct_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "c";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_figure_eight_deluca_ct_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s4;
+    case 1: return casadi_s7;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_figure_eight_deluca_ct_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s8;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_deluca_ct_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_deluca_ct_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_sys_circle_deluca_ct:(t,X[6],tau_d[2],p[10],p_plant[8],c[16])->(X_dot[6],y[12]) */
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
-  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44;
+  casadi_real a24, a25, a26, a27, a28, a29, a30;
   a00=arg[1]? arg[1][2] : 0;
   a01=cos(a00);
   a02=arg[1]? arg[1][3] : 0;
@@ -1014,279 +1140,213 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][1]=a04;
   a04=arg[1]? arg[1][4] : 0;
   if (res[0]!=0) res[0][2]=a04;
-  a05=arg[4]? arg[4][2] : 0;
-  a06=arg[4]? arg[4][3] : 0;
-  a07=(a05/a06);
-  a08=(a07/a06);
-  a08=(2.*a08);
-  a09=(a07/a08);
-  a10=arg[4]? arg[4][5] : 0;
-  a11=2.;
-  a10=(a10/a11);
-  a12=(2.*a07);
-  a12=(a10*a12);
-  a12=(a12/a06);
-  a07=(-a07);
-  a07=(2.*a07);
-  a07=(a10*a07);
-  a07=(a07/a06);
-  a13=(a12+a07);
-  a14=(a09*a13);
-  a15=(1./a06);
-  a15=(a15/a08);
-  a12=(a05*a12);
-  a05=(a05*a07);
-  a12=(a12-a05);
-  a05=arg[4]? arg[4][1] : 0;
-  a07=arg[4]? arg[4][0] : 0;
-  a08=arg[4]? arg[4][4] : 0;
-  a16=casadi_sq(a08);
-  a16=(a07*a16);
-  a05=(a05-a16);
-  a12=(a12+a05);
-  a05=(a07/a11);
-  a16=(2.*a08);
-  a16=(a05*a16);
-  a17=(a08*a16);
-  a12=(a12+a17);
-  a12=(a15*a12);
-  a17=(a14+a12);
-  a18=(a11/a06);
-  a10=(a10*a18);
-  a10=(a10/a06);
-  a10=(2.*a10);
-  a10=(a10+a07);
-  a10=(a09*a10);
-  a13=(a15*a13);
-  a07=(a10-a13);
-  a06=(a07*a17);
-  a14=(a14-a12);
-  a10=(a10+a13);
-  a13=(a14*a10);
-  a06=(a06-a13);
-  a17=(a17/a06);
-  a13=arg[3]? arg[3][2] : 0;
-  a12=arg[3]? arg[3][3] : 0;
-  a13=(a13/a12);
-  a18=(a13/a12);
-  a18=(2.*a18);
-  a13=(a13/a18);
-  a19=arg[3]? arg[3][0] : 0;
-  a20=(a13*a19);
-  a21=1.;
-  a22=arg[1]? arg[1][5] : 0;
-  a00=(a22-a00);
-  a23=(a00/a11);
-  a24=sin(a23);
-  a25=(2.*a24);
-  a24=(a25*a24);
-  a24=(a21-a24);
-  a26=arg[0]? arg[0][0] : 0;
-  a26=(a26/a11);
-  a27=sin(a26);
-  a28=2.5000000000000000e-01;
-  a26=cos(a26);
-  a29=(a28*a26);
-  a30=(a27*a29);
-  a28=(a28*a27);
-  a31=(a26*a28);
-  a30=(a30-a31);
-  a31=5.0000000000000000e-01;
-  a32=(a31*a27);
-  a33=casadi_sq(a32);
-  a31=(a31*a26);
-  a34=casadi_sq(a31);
-  a33=(a33+a34);
-  a34=sqrt(a33);
-  a35=(2.*a34);
-  a35=(a30/a35);
-  a36=(a24*a35);
-  a23=cos(a23);
-  a25=(a25*a23);
-  a23=(a32*a28);
-  a37=(a31*a29);
-  a23=(a23+a37);
-  a23=(a23/a33);
-  a37=(a23-a04);
-  a38=(a25*a37);
-  a39=(a34*a38);
-  a36=(a36-a39);
-  a39=arg[3]? arg[3][5] : 0;
-  a40=(a24*a34);
-  a40=(a40-a02);
-  a41=arg[1]? arg[1][1] : 0;
-  a41=(a27-a41);
-  a42=(a01*a41);
-  a43=arg[1]? arg[1][0] : 0;
-  a43=(a26-a43);
-  a44=(a03*a43);
-  a42=(a42-a44);
-  a44=(a42*a04);
-  a40=(a40+a44);
-  a40=(a39*a40);
-  a36=(a36+a40);
-  a40=arg[3]? arg[3][8] : 0;
-  a44=(a34*a24);
-  a01=(a01*a43);
-  a03=(a03*a41);
-  a01=(a01+a03);
-  a39=(a39*a01);
-  a44=(a44+a39);
-  a39=(a44-a02);
-  a40=(a40*a39);
-  a36=(a36+a40);
-  a20=(a20*a36);
-  a12=(1./a12);
-  a12=(a12/a18);
-  a18=arg[3]? arg[3][1] : 0;
-  a36=arg[3]? arg[3][4] : 0;
-  a40=casadi_sq(a36);
-  a40=(a19*a40);
-  a18=(a18-a40);
-  a19=(a19/a11);
-  a11=(2.*a36);
-  a11=(a19*a11);
-  a40=(a36*a11);
-  a18=(a18+a40);
-  a18=(a12*a18);
-  a40=(a28*a29);
-  a03=1.2500000000000000e-01;
-  a41=(a03*a26);
-  a32=(a32*a41);
-  a40=(a40+a32);
-  a29=(a29*a28);
+  a05=arg[5]? arg[5][11] : 0;
+  a06=arg[5]? arg[5][0] : 0;
+  a07=1.;
+  a08=arg[1]? arg[1][5] : 0;
+  a00=(a08-a00);
+  a09=2.;
+  a10=(a00/a09);
+  a11=sin(a10);
+  a12=(2.*a11);
+  a11=(a12*a11);
+  a11=(a07-a11);
+  a13=arg[0]? arg[0][0] : 0;
+  a13=(a13/a09);
+  a09=sin(a13);
+  a14=2.5000000000000000e-01;
+  a13=cos(a13);
+  a15=(a14*a13);
+  a16=(a09*a15);
+  a14=(a14*a09);
+  a17=(a13*a14);
+  a16=(a16-a17);
+  a17=5.0000000000000000e-01;
+  a18=(a17*a09);
+  a19=casadi_sq(a18);
+  a17=(a17*a13);
+  a20=casadi_sq(a17);
+  a19=(a19+a20);
+  a20=sqrt(a19);
+  a21=(2.*a20);
+  a21=(a16/a21);
+  a22=(a11*a21);
+  a10=cos(a10);
+  a12=(a12*a10);
+  a10=(a18*a14);
+  a23=(a17*a15);
+  a10=(a10+a23);
+  a10=(a10/a19);
+  a23=(a10-a04);
+  a24=(a12*a23);
+  a25=(a20*a24);
+  a22=(a22-a25);
+  a25=arg[3]? arg[3][5] : 0;
+  a26=(a11*a20);
+  a26=(a26-a02);
+  a27=arg[1]? arg[1][1] : 0;
+  a27=(a09-a27);
+  a28=(a01*a27);
+  a29=arg[1]? arg[1][0] : 0;
+  a29=(a13-a29);
+  a30=(a03*a29);
+  a28=(a28-a30);
+  a30=(a28*a04);
+  a26=(a26+a30);
+  a26=(a25*a26);
+  a22=(a22+a26);
+  a26=arg[3]? arg[3][8] : 0;
+  a30=(a20*a11);
+  a01=(a01*a29);
   a03=(a03*a27);
-  a31=(a31*a03);
-  a29=(a29+a31);
-  a40=(a40-a29);
-  a40=(a40/a33);
-  a33=(a23/a33);
-  a33=(a33*a30);
-  a40=(a40-a33);
-  a33=atan2(a25,a24);
-  a30=casadi_fabs(a33);
-  a29=1.0000000000000000e-04;
-  a30=(a30<a29);
-  a29=casadi_sq(a33);
-  a31=6.;
-  a29=(a29/a31);
-  a21=(a21-a29);
-  a21=(a30?a21:0);
-  a29=(!a30);
-  a31=(a25/a33);
-  a03=(a29?a31:0);
-  a21=(a21+a03);
+  a01=(a01+a03);
+  a25=(a25*a01);
+  a30=(a30+a25);
+  a25=(a30-a02);
+  a26=(a26*a25);
+  a22=(a22+a26);
+  a06=(a06*a22);
+  a22=arg[5]? arg[5][1] : 0;
+  a26=(a14*a15);
+  a03=1.2500000000000000e-01;
+  a27=(a03*a13);
+  a18=(a18*a27);
+  a26=(a26+a18);
+  a15=(a15*a14);
+  a03=(a03*a09);
+  a17=(a17*a03);
+  a15=(a15+a17);
+  a26=(a26-a15);
+  a26=(a26/a19);
+  a19=(a10/a19);
+  a19=(a19*a16);
+  a26=(a26-a19);
+  a19=atan2(a12,a11);
+  a16=casadi_fabs(a19);
+  a15=1.0000000000000000e-04;
+  a16=(a16<a15);
+  a15=casadi_sq(a19);
+  a17=6.;
+  a15=(a15/a17);
+  a07=(a07-a15);
+  a07=(a16?a07:0);
+  a15=(!a16);
+  a17=(a12/a19);
+  a03=(a15?a17:0);
+  a07=(a07+a03);
   a03=arg[3]? arg[3][6] : 0;
-  a35=(a03*a35);
-  a35=(a21*a35);
-  a03=(a03*a34);
-  a28=1.6666666666666666e-01;
-  a32=(2.*a33);
-  a37=(a24*a37);
-  a24=(a24*a37);
-  a38=(a25*a38);
-  a24=(a24+a38);
-  a32=(a32*a24);
-  a28=(a28*a32);
-  a28=(-a28);
-  a30=(a30?a28:0);
-  a37=(a37/a33);
-  a31=(a31/a33);
-  a31=(a31*a24);
-  a37=(a37-a31);
-  a29=(a29?a37:0);
-  a30=(a30+a29);
-  a30=(a03*a30);
-  a35=(a35+a30);
-  a35=(a42*a35);
-  a03=(a03*a21);
-  a25=(a25*a34);
-  a34=(a01*a04);
-  a25=(a25-a34);
-  a25=(a03*a25);
-  a35=(a35+a25);
-  a40=(a40+a35);
-  a35=arg[3]? arg[3][7] : 0;
-  a24=(a35*a24);
-  a40=(a40+a24);
-  a24=arg[3]? arg[3][9] : 0;
-  a03=(a03*a42);
-  a03=(a23+a03);
-  a35=(a35*a33);
-  a03=(a03+a35);
-  a35=(a03-a04);
-  a24=(a24*a35);
-  a40=(a40+a24);
-  a18=(a18*a40);
-  a40=(a20-a18);
-  a36=(-a36);
-  a36=(2.*a36);
-  a19=(a19*a36);
+  a21=(a03*a21);
+  a21=(a07*a21);
+  a03=(a03*a20);
+  a14=1.6666666666666666e-01;
+  a18=(2.*a19);
+  a23=(a11*a23);
+  a11=(a11*a23);
+  a24=(a12*a24);
+  a11=(a11+a24);
+  a18=(a18*a11);
+  a14=(a14*a18);
+  a14=(-a14);
+  a16=(a16?a14:0);
+  a23=(a23/a19);
+  a17=(a17/a19);
+  a17=(a17*a11);
+  a23=(a23-a17);
+  a15=(a15?a23:0);
+  a16=(a16+a15);
+  a16=(a03*a16);
+  a21=(a21+a16);
+  a21=(a28*a21);
+  a03=(a03*a07);
+  a12=(a12*a20);
+  a20=(a01*a04);
+  a12=(a12-a20);
+  a12=(a03*a12);
+  a21=(a21+a12);
+  a26=(a26+a21);
+  a21=arg[3]? arg[3][7] : 0;
+  a11=(a21*a11);
+  a26=(a26+a11);
+  a11=arg[3]? arg[3][9] : 0;
+  a03=(a03*a28);
+  a03=(a10+a03);
+  a21=(a21*a19);
+  a03=(a03+a21);
+  a21=(a03-a04);
+  a11=(a11*a21);
+  a26=(a26+a11);
+  a22=(a22*a26);
+  a26=(a06-a22);
+  a11=arg[5]? arg[5][3] : 0;
+  a19=arg[5]? arg[5][2] : 0;
   a19=(a19*a04);
-  a13=(a13*a19);
-  a13=(a13*a04);
+  a11=(a11*a19);
   a11=(a11*a04);
-  a12=(a12*a11);
-  a12=(a12*a02);
-  a11=(a13-a12);
-  a40=(a40+a11);
-  a11=arg[4]? arg[4][6] : 0;
-  a19=(-a11);
-  a40=casadi_fmax(a40,a19);
-  a40=casadi_fmin(a40,a11);
-  a08=(-a08);
-  a08=(2.*a08);
-  a05=(a05*a08);
-  a05=(a05*a04);
-  a09=(a09*a05);
-  a09=(a09*a04);
-  a16=(a16*a04);
-  a15=(a15*a16);
-  a15=(a15*a02);
-  a02=(a09-a15);
-  a02=(a40-a02);
-  a16=arg[2]? arg[2][0] : 0;
-  a02=(a02-a16);
-  a17=(a17*a02);
-  a14=(a14/a06);
-  a20=(a20+a18);
-  a12=(a12+a13);
+  a19=arg[5]? arg[5][5] : 0;
+  a12=arg[5]? arg[5][4] : 0;
+  a12=(a12*a04);
+  a19=(a19*a12);
+  a19=(a19*a02);
+  a12=(a11-a19);
+  a26=(a26+a12);
+  a12=arg[5]? arg[5][6] : 0;
+  a26=casadi_fmax(a26,a12);
+  a12=arg[4]? arg[4][6] : 0;
+  a26=casadi_fmin(a26,a12);
+  a12=arg[5]? arg[5][8] : 0;
+  a20=arg[5]? arg[5][7] : 0;
+  a20=(a20*a04);
+  a12=(a12*a20);
+  a12=(a12*a04);
+  a20=arg[5]? arg[5][10] : 0;
+  a07=arg[5]? arg[5][9] : 0;
+  a07=(a07*a04);
+  a20=(a20*a07);
+  a20=(a20*a02);
+  a02=(a12-a20);
+  a02=(a26-a02);
+  a07=arg[2]? arg[2][0] : 0;
+  a02=(a02-a07);
+  a05=(a05*a02);
+  a07=arg[5]? arg[5][13] : 0;
+  a06=(a06+a22);
+  a19=(a19+a11);
+  a06=(a06+a19);
+  a19=arg[5]? arg[5][12] : 0;
+  a06=casadi_fmax(a06,a19);
+  a19=arg[4]? arg[4][7] : 0;
+  a06=casadi_fmin(a06,a19);
   a20=(a20+a12);
-  a12=arg[4]? arg[4][7] : 0;
-  a13=(-a12);
-  a20=casadi_fmax(a20,a13);
-  a20=casadi_fmin(a20,a12);
-  a15=(a15+a09);
-  a15=(a20-a15);
-  a09=arg[2]? arg[2][1] : 0;
-  a15=(a15-a09);
-  a14=(a14*a15);
-  a17=(a17-a14);
-  if (res[0]!=0) res[0][3]=a17;
-  a07=(a07/a06);
-  a07=(a07*a15);
-  a10=(a10/a06);
-  a10=(a10*a02);
-  a07=(a07-a10);
-  if (res[0]!=0) res[0][4]=a07;
-  if (res[0]!=0) res[0][5]=a23;
-  if (res[1]!=0) res[1][0]=a40;
-  if (res[1]!=0) res[1][1]=a20;
+  a20=(a06-a20);
+  a12=arg[2]? arg[2][1] : 0;
+  a20=(a20-a12);
+  a07=(a07*a20);
+  a05=(a05-a07);
+  if (res[0]!=0) res[0][3]=a05;
+  a05=arg[5]? arg[5][14] : 0;
+  a05=(a05*a20);
+  a20=arg[5]? arg[5][15] : 0;
+  a20=(a20*a02);
+  a05=(a05-a20);
+  if (res[0]!=0) res[0][4]=a05;
+  if (res[0]!=0) res[0][5]=a10;
+  if (res[1]!=0) res[1][0]=a26;
+  if (res[1]!=0) res[1][1]=a06;
   if (res[1]!=0) res[1][2]=a01;
-  if (res[1]!=0) res[1][3]=a42;
+  if (res[1]!=0) res[1][3]=a28;
   if (res[1]!=0) res[1][4]=a00;
-  if (res[1]!=0) res[1][5]=a44;
+  if (res[1]!=0) res[1][5]=a30;
   if (res[1]!=0) res[1][6]=a03;
-  if (res[1]!=0) res[1][7]=a39;
-  if (res[1]!=0) res[1][8]=a35;
-  if (res[1]!=0) res[1][9]=a26;
-  if (res[1]!=0) res[1][10]=a27;
-  if (res[1]!=0) res[1][11]=a22;
+  if (res[1]!=0) res[1][7]=a25;
+  if (res[1]!=0) res[1][8]=a21;
+  if (res[1]!=0) res[1][9]=a13;
+  if (res[1]!=0) res[1][10]=a09;
+  if (res[1]!=0) res[1][11]=a08;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_circle_deluca_ct(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f3(arg, res, iw, w, mem);
+  return casadi_f4(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_circle_deluca_ct_checkout(void) {
@@ -1303,7 +1363,7 @@ CASADI_SYMBOL_EXPORT void dcl_sys_circle_deluca_ct_incref(void) {
 CASADI_SYMBOL_EXPORT void dcl_sys_circle_deluca_ct_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int dcl_sys_circle_deluca_ct_n_in(void) { return 5;}
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_circle_deluca_ct_n_in(void) { return 6;}
 
 CASADI_SYMBOL_EXPORT casadi_int dcl_sys_circle_deluca_ct_n_out(void) { return 2;}
 
@@ -1321,6 +1381,7 @@ CASADI_SYMBOL_EXPORT const char* dcl_sys_circle_deluca_ct_name_in(casadi_int i) 
     case 2: return "tau_d";
     case 3: return "p";
     case 4: return "p_plant";
+    case 5: return "c";
     default: return 0;
   }
 }
@@ -1340,6 +1401,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_circle_deluca_ct_sparsity_in(casa
     case 2: return casadi_s1;
     case 3: return casadi_s4;
     case 4: return casadi_s7;
+    case 5: return casadi_s8;
     default: return 0;
   }
 }
@@ -1347,14 +1409,14 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_circle_deluca_ct_sparsity_in(casa
 CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_circle_deluca_ct_sparsity_out(casadi_int i) {
   switch (i) {
     case 0: return casadi_s6;
-    case 1: return casadi_s8;
+    case 1: return casadi_s9;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_circle_deluca_ct_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5;
+  if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -1363,20 +1425,205 @@ CASADI_SYMBOL_EXPORT int dcl_sys_circle_deluca_ct_work(casadi_int *sz_arg, casad
 
 CASADI_SYMBOL_EXPORT int dcl_sys_circle_deluca_ct_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 6*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;
 }
 
-/* dcl_sys_figure_eight_slow_deluca_ct:(t,X[6],tau_d[2],p[10],p_plant[8])->(X_dot[6],y[12]) */
-static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+/* dcl_const_circle_deluca_ct:(p[10],p_plant[8])->(c[16]) */
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12;
+  a00=arg[0]? arg[0][2] : 0;
+  a01=arg[0]? arg[0][3] : 0;
+  a00=(a00/a01);
+  a02=(a00/a01);
+  a02=(2.*a02);
+  a00=(a00/a02);
+  a03=arg[0]? arg[0][0] : 0;
+  a04=(a00*a03);
+  if (res[0]!=0) res[0][0]=a04;
+  a01=(1./a01);
+  a01=(a01/a02);
+  a02=arg[0]? arg[0][1] : 0;
+  a04=arg[0]? arg[0][4] : 0;
+  a05=casadi_sq(a04);
+  a05=(a03*a05);
+  a02=(a02-a05);
+  a05=2.;
+  a03=(a03/a05);
+  a06=(2.*a04);
+  a06=(a03*a06);
+  a07=(a04*a06);
+  a02=(a02+a07);
+  a02=(a01*a02);
+  if (res[0]!=0) res[0][1]=a02;
+  a04=(-a04);
+  a04=(2.*a04);
+  a03=(a03*a04);
+  if (res[0]!=0) res[0][2]=a03;
+  if (res[0]!=0) res[0][3]=a00;
+  if (res[0]!=0) res[0][4]=a06;
+  if (res[0]!=0) res[0][5]=a01;
+  a01=arg[1]? arg[1][6] : 0;
+  a01=(-a01);
+  if (res[0]!=0) res[0][6]=a01;
+  a01=arg[1]? arg[1][0] : 0;
+  a06=(a01/a05);
+  a00=arg[1]? arg[1][4] : 0;
+  a03=(-a00);
+  a03=(2.*a03);
+  a03=(a06*a03);
+  if (res[0]!=0) res[0][7]=a03;
+  a03=arg[1]? arg[1][2] : 0;
+  a04=arg[1]? arg[1][3] : 0;
+  a02=(a03/a04);
+  a07=(a02/a04);
+  a07=(2.*a07);
+  a08=(a02/a07);
+  if (res[0]!=0) res[0][8]=a08;
+  a09=(2.*a00);
+  a06=(a06*a09);
+  if (res[0]!=0) res[0][9]=a06;
+  a09=(1./a04);
+  a09=(a09/a07);
+  if (res[0]!=0) res[0][10]=a09;
+  a07=arg[1]? arg[1][5] : 0;
+  a07=(a07/a05);
+  a10=(2.*a02);
+  a10=(a07*a10);
+  a10=(a10/a04);
+  a02=(-a02);
+  a02=(2.*a02);
+  a02=(a07*a02);
+  a02=(a02/a04);
+  a11=(a10+a02);
+  a12=(a08*a11);
+  a10=(a03*a10);
+  a03=(a03*a02);
+  a10=(a10-a03);
+  a03=arg[1]? arg[1][1] : 0;
+  a02=casadi_sq(a00);
+  a02=(a01*a02);
+  a03=(a03-a02);
+  a10=(a10+a03);
+  a00=(a00*a06);
+  a10=(a10+a00);
+  a10=(a09*a10);
+  a00=(a12+a10);
+  a05=(a05/a04);
+  a07=(a07*a05);
+  a07=(a07/a04);
+  a07=(2.*a07);
+  a07=(a07+a01);
+  a08=(a08*a07);
+  a09=(a09*a11);
+  a11=(a08-a09);
+  a07=(a11*a00);
+  a12=(a12-a10);
+  a08=(a08+a09);
+  a09=(a12*a08);
+  a07=(a07-a09);
+  a00=(a00/a07);
+  if (res[0]!=0) res[0][11]=a00;
+  a00=arg[1]? arg[1][7] : 0;
+  a00=(-a00);
+  if (res[0]!=0) res[0][12]=a00;
+  a12=(a12/a07);
+  if (res[0]!=0) res[0][13]=a12;
+  a11=(a11/a07);
+  if (res[0]!=0) res[0][14]=a11;
+  a08=(a08/a07);
+  if (res[0]!=0) res[0][15]=a08;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_circle_deluca_ct(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f5(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_circle_deluca_ct_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_circle_deluca_ct_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_circle_deluca_ct_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_circle_deluca_ct_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_circle_deluca_ct_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_circle_deluca_ct_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_const_circle_deluca_ct_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_circle_deluca_ct_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "p";
+    case 1: return "p_plant";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_circle_deluca_ct_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "c";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_circle_deluca_ct_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s4;
+    case 1: return casadi_s7;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_circle_deluca_ct_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s8;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_circle_deluca_ct_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_circle_deluca_ct_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_sys_figure_eight_slow_deluca_ct:(t,X[6],tau_d[2],p[10],p_plant[8],c[16])->(X_dot[6],y[12]) */
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
-  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33;
   a00=arg[1]? arg[1][2] : 0;
   a01=cos(a00);
   a02=arg[1]? arg[1][3] : 0;
@@ -1387,289 +1634,223 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][1]=a04;
   a04=arg[1]? arg[1][4] : 0;
   if (res[0]!=0) res[0][2]=a04;
-  a05=arg[4]? arg[4][2] : 0;
-  a06=arg[4]? arg[4][3] : 0;
-  a07=(a05/a06);
-  a08=(a07/a06);
-  a08=(2.*a08);
-  a09=(a07/a08);
-  a10=arg[4]? arg[4][5] : 0;
-  a11=2.;
-  a10=(a10/a11);
-  a12=(2.*a07);
-  a12=(a10*a12);
-  a12=(a12/a06);
-  a07=(-a07);
-  a07=(2.*a07);
-  a07=(a10*a07);
-  a07=(a07/a06);
-  a13=(a12+a07);
-  a14=(a09*a13);
-  a15=(1./a06);
-  a15=(a15/a08);
-  a12=(a05*a12);
-  a05=(a05*a07);
-  a12=(a12-a05);
-  a05=arg[4]? arg[4][1] : 0;
-  a07=arg[4]? arg[4][0] : 0;
-  a08=arg[4]? arg[4][4] : 0;
-  a16=casadi_sq(a08);
-  a16=(a07*a16);
-  a05=(a05-a16);
-  a12=(a12+a05);
-  a05=(a07/a11);
-  a16=(2.*a08);
-  a16=(a05*a16);
-  a17=(a08*a16);
-  a12=(a12+a17);
-  a12=(a15*a12);
-  a17=(a14+a12);
-  a18=(a11/a06);
-  a10=(a10*a18);
-  a10=(a10/a06);
-  a10=(2.*a10);
-  a10=(a10+a07);
-  a10=(a09*a10);
-  a13=(a15*a13);
-  a07=(a10-a13);
-  a06=(a07*a17);
-  a14=(a14-a12);
-  a10=(a10+a13);
-  a13=(a14*a10);
-  a06=(a06-a13);
-  a17=(a17/a06);
-  a13=arg[3]? arg[3][2] : 0;
-  a12=arg[3]? arg[3][3] : 0;
-  a13=(a13/a12);
-  a18=(a13/a12);
-  a18=(2.*a18);
-  a13=(a13/a18);
-  a19=arg[3]? arg[3][0] : 0;
-  a20=(a13*a19);
-  a21=arg[3]? arg[3][5] : 0;
-  a22=1.;
-  a23=arg[1]? arg[1][5] : 0;
-  a00=(a23-a00);
-  a24=(a00/a11);
-  a25=sin(a24);
-  a26=(2.*a25);
-  a25=(a26*a25);
-  a25=(a22-a25);
-  a27=2.5000000000000000e-01;
-  a28=arg[0]? arg[0][0] : 0;
-  a29=4.;
-  a29=(a28/a29);
-  a30=cos(a29);
-  a31=(a27*a30);
-  a32=casadi_sq(a31);
-  a33=1.2500000000000000e-01;
-  a34=8.;
-  a28=(a28/a34);
-  a34=cos(a28);
-  a33=(a33*a34);
-  a35=casadi_sq(a33);
-  a32=(a32+a35);
-  a35=sqrt(a32);
-  a36=(a25*a35);
-  a36=(a36-a02);
-  a28=sin(a28);
-  a37=arg[1]? arg[1][1] : 0;
-  a37=(a28-a37);
-  a38=(a01*a37);
-  a29=sin(a29);
-  a39=arg[1]? arg[1][0] : 0;
-  a39=(a29-a39);
-  a40=(a03*a39);
-  a38=(a38-a40);
-  a40=(a38*a04);
-  a36=(a36+a40);
-  a36=(a21*a36);
-  a40=5.0000000000000000e-01;
-  a40=(a40*a30);
-  a41=6.2500000000000000e-02;
-  a41=(a41*a29);
-  a40=(a40*a41);
-  a27=(a27*a34);
-  a42=1.5625000000000000e-02;
-  a43=(a42*a28);
-  a27=(a27*a43);
-  a40=(a40+a27);
-  a27=(2.*a35);
-  a27=(a40/a27);
-  a44=(a25*a27);
-  a24=cos(a24);
-  a26=(a26*a24);
-  a24=(a33*a41);
-  a45=(a31*a43);
-  a24=(a24-a45);
-  a24=(a24/a32);
-  a45=(a24-a04);
-  a46=(a26*a45);
-  a47=(a35*a46);
-  a44=(a44+a47);
-  a36=(a36-a44);
-  a44=arg[3]? arg[3][8] : 0;
-  a47=(a35*a25);
-  a01=(a01*a39);
-  a03=(a03*a37);
+  a05=arg[5]? arg[5][11] : 0;
+  a06=arg[5]? arg[5][0] : 0;
+  a07=arg[3]? arg[3][5] : 0;
+  a08=1.;
+  a09=arg[1]? arg[1][5] : 0;
+  a00=(a09-a00);
+  a10=2.;
+  a10=(a00/a10);
+  a11=sin(a10);
+  a12=(2.*a11);
+  a11=(a12*a11);
+  a11=(a08-a11);
+  a13=2.5000000000000000e-01;
+  a14=arg[0]? arg[0][0] : 0;
+  a15=4.;
+  a15=(a14/a15);
+  a16=cos(a15);
+  a17=(a13*a16);
+  a18=casadi_sq(a17);
+  a19=1.2500000000000000e-01;
+  a20=8.;
+  a14=(a14/a20);
+  a20=cos(a14);
+  a19=(a19*a20);
+  a21=casadi_sq(a19);
+  a18=(a18+a21);
+  a21=sqrt(a18);
+  a22=(a11*a21);
+  a22=(a22-a02);
+  a14=sin(a14);
+  a23=arg[1]? arg[1][1] : 0;
+  a23=(a14-a23);
+  a24=(a01*a23);
+  a15=sin(a15);
+  a25=arg[1]? arg[1][0] : 0;
+  a25=(a15-a25);
+  a26=(a03*a25);
+  a24=(a24-a26);
+  a26=(a24*a04);
+  a22=(a22+a26);
+  a22=(a07*a22);
+  a26=5.0000000000000000e-01;
+  a26=(a26*a16);
+  a27=6.2500000000000000e-02;
+  a27=(a27*a15);
+  a26=(a26*a27);
+  a13=(a13*a20);
+  a28=1.5625000000000000e-02;
+  a29=(a28*a14);
+  a13=(a13*a29);
+  a26=(a26+a13);
+  a13=(2.*a21);
+  a13=(a26/a13);
+  a30=(a11*a13);
+  a10=cos(a10);
+  a12=(a12*a10);
+  a10=(a19*a27);
+  a31=(a17*a29);
+  a10=(a10-a31);
+  a10=(a10/a18);
+  a31=(a10-a04);
+  a32=(a12*a31);
+  a33=(a21*a32);
+  a30=(a30+a33);
+  a22=(a22-a30);
+  a30=arg[3]? arg[3][8] : 0;
+  a33=(a21*a11);
+  a01=(a01*a25);
+  a03=(a03*a23);
   a01=(a01+a03);
-  a21=(a21*a01);
-  a47=(a47+a21);
-  a21=(a47-a02);
-  a44=(a44*a21);
-  a36=(a36+a44);
-  a20=(a20*a36);
-  a12=(1./a12);
-  a12=(a12/a18);
-  a18=arg[3]? arg[3][1] : 0;
-  a36=arg[3]? arg[3][4] : 0;
-  a44=casadi_sq(a36);
-  a44=(a19*a44);
-  a18=(a18-a44);
-  a19=(a19/a11);
-  a11=(2.*a36);
-  a11=(a19*a11);
-  a44=(a36*a11);
-  a18=(a18+a44);
-  a18=(a12*a18);
-  a42=(a42*a30);
-  a33=(a33*a42);
-  a42=(a41*a43);
-  a33=(a33-a42);
-  a42=1.9531250000000000e-03;
-  a42=(a42*a34);
-  a31=(a31*a42);
-  a43=(a43*a41);
-  a31=(a31-a43);
-  a33=(a33-a31);
-  a33=(a33/a32);
-  a32=(a24/a32);
-  a32=(a32*a40);
-  a33=(a33+a32);
-  a32=arg[3]? arg[3][6] : 0;
-  a40=(a32*a35);
-  a31=atan2(a26,a25);
-  a43=casadi_fabs(a31);
-  a41=1.0000000000000000e-04;
-  a43=(a43<a41);
-  a41=1.6666666666666666e-01;
-  a42=(2.*a31);
-  a45=(a25*a45);
-  a25=(a25*a45);
-  a46=(a26*a46);
-  a25=(a25+a46);
-  a42=(a42*a25);
-  a41=(a41*a42);
-  a41=(-a41);
-  a41=(a43?a41:0);
-  a42=(!a43);
-  a45=(a45/a31);
-  a46=(a26/a31);
-  a34=(a46/a31);
-  a34=(a34*a25);
-  a45=(a45-a34);
-  a45=(a42?a45:0);
-  a41=(a41+a45);
-  a41=(a40*a41);
-  a45=casadi_sq(a31);
-  a34=6.;
-  a45=(a45/a34);
-  a22=(a22-a45);
-  a43=(a43?a22:0);
-  a42=(a42?a46:0);
-  a43=(a43+a42);
-  a32=(a32*a27);
-  a32=(a43*a32);
-  a41=(a41-a32);
-  a41=(a38*a41);
-  a40=(a40*a43);
-  a26=(a26*a35);
-  a35=(a01*a04);
-  a26=(a26-a35);
-  a26=(a40*a26);
-  a41=(a41+a26);
-  a33=(a33+a41);
-  a41=arg[3]? arg[3][7] : 0;
-  a25=(a41*a25);
-  a33=(a33+a25);
-  a25=arg[3]? arg[3][9] : 0;
-  a40=(a40*a38);
-  a40=(a24+a40);
-  a41=(a41*a31);
-  a40=(a40+a41);
-  a41=(a40-a04);
-  a25=(a25*a41);
-  a33=(a33+a25);
-  a18=(a18*a33);
-  a33=(a20-a18);
-  a36=(-a36);
-  a36=(2.*a36);
-  a19=(a19*a36);
-  a19=(a19*a04);
-  a13=(a13*a19);
-  a13=(a13*a04);
+  a07=(a07*a01);
+  a33=(a33+a07);
+  a07=(a33-a02);
+  a30=(a30*a07);
+  a22=(a22+a30);
+  a06=(a06*a22);
+  a22=arg[5]? arg[5][1] : 0;
+  a28=(a28*a16);
+  a19=(a19*a28);
+  a28=(a27*a29);
+  a19=(a19-a28);
+  a28=1.9531250000000000e-03;
+  a28=(a28*a20);
+  a17=(a17*a28);
+  a29=(a29*a27);
+  a17=(a17-a29);
+  a19=(a19-a17);
+  a19=(a19/a18);
+  a18=(a10/a18);
+  a18=(a18*a26);
+  a19=(a19+a18);
+  a18=arg[3]? arg[3][6] : 0;
+  a26=(a18*a21);
+  a17=atan2(a12,a11);
+  a29=casadi_fabs(a17);
+  a27=1.0000000000000000e-04;
+  a29=(a29<a27);
+  a27=1.6666666666666666e-01;
+  a28=(2.*a17);
+  a31=(a11*a31);
+  a11=(a11*a31);
+  a32=(a12*a32);
+  a11=(a11+a32);
+  a28=(a28*a11);
+  a27=(a27*a28);
+  a27=(-a27);
+  a27=(a29?a27:0);
+  a28=(!a29);
+  a31=(a31/a17);
+  a32=(a12/a17);
+  a20=(a32/a17);
+  a20=(a20*a11);
+  a31=(a31-a20);
+  a31=(a28?a31:0);
+  a27=(a27+a31);
+  a27=(a26*a27);
+  a31=casadi_sq(a17);
+  a20=6.;
+  a31=(a31/a20);
+  a08=(a08-a31);
+  a29=(a29?a08:0);
+  a28=(a28?a32:0);
+  a29=(a29+a28);
+  a18=(a18*a13);
+  a18=(a29*a18);
+  a27=(a27-a18);
+  a27=(a24*a27);
+  a26=(a26*a29);
+  a12=(a12*a21);
+  a21=(a01*a04);
+  a12=(a12-a21);
+  a12=(a26*a12);
+  a27=(a27+a12);
+  a19=(a19+a27);
+  a27=arg[3]? arg[3][7] : 0;
+  a11=(a27*a11);
+  a19=(a19+a11);
+  a11=arg[3]? arg[3][9] : 0;
+  a26=(a26*a24);
+  a26=(a10+a26);
+  a27=(a27*a17);
+  a26=(a26+a27);
+  a27=(a26-a04);
+  a11=(a11*a27);
+  a19=(a19+a11);
+  a22=(a22*a19);
+  a19=(a06-a22);
+  a11=arg[5]? arg[5][3] : 0;
+  a17=arg[5]? arg[5][2] : 0;
+  a17=(a17*a04);
+  a11=(a11*a17);
   a11=(a11*a04);
-  a12=(a12*a11);
-  a12=(a12*a02);
-  a11=(a13-a12);
-  a33=(a33+a11);
-  a11=arg[4]? arg[4][6] : 0;
-  a19=(-a11);
-  a33=casadi_fmax(a33,a19);
-  a33=casadi_fmin(a33,a11);
-  a08=(-a08);
-  a08=(2.*a08);
-  a05=(a05*a08);
-  a05=(a05*a04);
-  a09=(a09*a05);
-  a09=(a09*a04);
-  a16=(a16*a04);
-  a15=(a15*a16);
-  a15=(a15*a02);
-  a02=(a09-a15);
-  a02=(a33-a02);
-  a16=arg[2]? arg[2][0] : 0;
-  a02=(a02-a16);
+  a17=arg[5]? arg[5][5] : 0;
+  a12=arg[5]? arg[5][4] : 0;
+  a12=(a12*a04);
+  a17=(a17*a12);
   a17=(a17*a02);
-  a14=(a14/a06);
-  a20=(a20+a18);
-  a12=(a12+a13);
-  a20=(a20+a12);
-  a12=arg[4]? arg[4][7] : 0;
-  a13=(-a12);
-  a20=casadi_fmax(a20,a13);
-  a20=casadi_fmin(a20,a12);
-  a15=(a15+a09);
-  a15=(a20-a15);
-  a09=arg[2]? arg[2][1] : 0;
-  a15=(a15-a09);
-  a14=(a14*a15);
-  a17=(a17-a14);
-  if (res[0]!=0) res[0][3]=a17;
-  a07=(a07/a06);
-  a07=(a07*a15);
-  a10=(a10/a06);
-  a10=(a10*a02);
-  a07=(a07-a10);
-  if (res[0]!=0) res[0][4]=a07;
-  if (res[0]!=0) res[0][5]=a24;
-  if (res[1]!=0) res[1][0]=a33;
-  if (res[1]!=0) res[1][1]=a20;
+  a12=(a11-a17);
+  a19=(a19+a12);
+  a12=arg[5]? arg[5][6] : 0;
+  a19=casadi_fmax(a19,a12);
+  a12=arg[4]? arg[4][6] : 0;
+  a19=casadi_fmin(a19,a12);
+  a12=arg[5]? arg[5][8] : 0;
+  a21=arg[5]? arg[5][7] : 0;
+  a21=(a21*a04);
+  a12=(a12*a21);
+  a12=(a12*a04);
+  a21=arg[5]? arg[5][10] : 0;
+  a29=arg[5]? arg[5][9] : 0;
+  a29=(a29*a04);
+  a21=(a21*a29);
+  a21=(a21*a02);
+  a02=(a12-a21);
+  a02=(a19-a02);
+  a29=arg[2]? arg[2][0] : 0;
+  a02=(a02-a29);
+  a05=(a05*a02);
+  a29=arg[5]? arg[5][13] : 0;
+  a06=(a06+a22);
+  a17=(a17+a11);
+  a06=(a06+a17);
+  a17=arg[5]? arg[5][12] : 0;
+  a06=casadi_fmax(a06,a17);
+  a17=arg[4]? arg[4][7] : 0;
+  a06=casadi_fmin(a06,a17);
+  a21=(a21+a12);
+  a21=(a06-a21);
+  a12=arg[2]? arg[2][1] : 0;
+  a21=(a21-a12);
+  a29=(a29*a21);
+  a05=(a05-a29);
+  if (res[0]!=0) res[0][3]=a05;
+  a05=arg[5]? arg[5][14] : 0;
+  a05=(a05*a21);
+  a21=arg[5]? arg[5][15] : 0;
+  a21=(a21*a02);
+  a05=(a05-a21);
+  if (res[0]!=0) res[0][4]=a05;
+  if (res[0]!=0) res[0][5]=a10;
+  if (res[1]!=0) res[1][0]=a19;
+  if (res[1]!=0) res[1][1]=a06;
   if (res[1]!=0) res[1][2]=a01;
-  if (res[1]!=0) res[1][3]=a38;
+  if (res[1]!=0) res[1][3]=a24;
   if (res[1]!=0) res[1][4]=a00;
-  if (res[1]!=0) res[1][5]=a47;
-  if (res[1]!=0) res[1][6]=a40;
-  if (res[1]!=0) res[1][7]=a21;
-  if (res[1]!=0) res[1][8]=a41;
-  if (res[1]!=0) res[1][9]=a29;
-  if (res[1]!=0) res[1][10]=a28;
-  if (res[1]!=0) res[1][11]=a23;
+  if (res[1]!=0) res[1][5]=a33;
+  if (res[1]!=0) res[1][6]=a26;
+  if (res[1]!=0) res[1][7]=a07;
+  if (res[1]!=0) res[1][8]=a27;
+  if (res[1]!=0) res[1][9]=a15;
+  if (res[1]!=0) res[1][10]=a14;
+  if (res[1]!=0) res[1][11]=a09;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_slow_deluca_ct(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f4(arg, res, iw, w, mem);
+  return casadi_f6(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_slow_deluca_ct_checkout(void) {
@@ -1686,7 +1867,7 @@ CASADI_SYMBOL_EXPORT void dcl_sys_figure_eight_slow_deluca_ct_incref(void) {
 CASADI_SYMBOL_EXPORT void dcl_sys_figure_eight_slow_deluca_ct_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_slow_deluca_ct_n_in(void) { return 5;}
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_slow_deluca_ct_n_in(void) { return 6;}
 
 CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_slow_deluca_ct_n_out(void) { return 2;}
 
@@ -1704,6 +1885,7 @@ CASADI_SYMBOL_EXPORT const char* dcl_sys_figure_eight_slow_deluca_ct_name_in(cas
     case 2: return "tau_d";
     case 3: return "p";
     case 4: return "p_plant";
+    case 5: return "c";
     default: return 0;
   }
 }
@@ -1723,6 +1905,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_slow_deluca_ct_spars
     case 2: return casadi_s1;
     case 3: return casadi_s4;
     case 4: return casadi_s7;
+    case 5: return casadi_s8;
     default: return 0;
   }
 }
@@ -1730,14 +1913,14 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_slow_deluca_ct_spars
 CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_slow_deluca_ct_sparsity_out(casadi_int i) {
   switch (i) {
     case 0: return casadi_s6;
-    case 1: return casadi_s8;
+    case 1: return casadi_s9;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_slow_deluca_ct_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5;
+  if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -1746,20 +1929,205 @@ CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_slow_deluca_ct_work(casadi_int *sz
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_slow_deluca_ct_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 6*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;
 }
 
-/* dcl_sys_figure_eight_reverse_deluca_ct:(t,X[6],tau_d[2],p[10],p_plant[8])->(X_dot[6],y[12]) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+/* dcl_const_figure_eight_slow_deluca_ct:(p[10],p_plant[8])->(c[16]) */
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12;
+  a00=arg[0]? arg[0][2] : 0;
+  a01=arg[0]? arg[0][3] : 0;
+  a00=(a00/a01);
+  a02=(a00/a01);
+  a02=(2.*a02);
+  a00=(a00/a02);
+  a03=arg[0]? arg[0][0] : 0;
+  a04=(a00*a03);
+  if (res[0]!=0) res[0][0]=a04;
+  a01=(1./a01);
+  a01=(a01/a02);
+  a02=arg[0]? arg[0][1] : 0;
+  a04=arg[0]? arg[0][4] : 0;
+  a05=casadi_sq(a04);
+  a05=(a03*a05);
+  a02=(a02-a05);
+  a05=2.;
+  a03=(a03/a05);
+  a06=(2.*a04);
+  a06=(a03*a06);
+  a07=(a04*a06);
+  a02=(a02+a07);
+  a02=(a01*a02);
+  if (res[0]!=0) res[0][1]=a02;
+  a04=(-a04);
+  a04=(2.*a04);
+  a03=(a03*a04);
+  if (res[0]!=0) res[0][2]=a03;
+  if (res[0]!=0) res[0][3]=a00;
+  if (res[0]!=0) res[0][4]=a06;
+  if (res[0]!=0) res[0][5]=a01;
+  a01=arg[1]? arg[1][6] : 0;
+  a01=(-a01);
+  if (res[0]!=0) res[0][6]=a01;
+  a01=arg[1]? arg[1][0] : 0;
+  a06=(a01/a05);
+  a00=arg[1]? arg[1][4] : 0;
+  a03=(-a00);
+  a03=(2.*a03);
+  a03=(a06*a03);
+  if (res[0]!=0) res[0][7]=a03;
+  a03=arg[1]? arg[1][2] : 0;
+  a04=arg[1]? arg[1][3] : 0;
+  a02=(a03/a04);
+  a07=(a02/a04);
+  a07=(2.*a07);
+  a08=(a02/a07);
+  if (res[0]!=0) res[0][8]=a08;
+  a09=(2.*a00);
+  a06=(a06*a09);
+  if (res[0]!=0) res[0][9]=a06;
+  a09=(1./a04);
+  a09=(a09/a07);
+  if (res[0]!=0) res[0][10]=a09;
+  a07=arg[1]? arg[1][5] : 0;
+  a07=(a07/a05);
+  a10=(2.*a02);
+  a10=(a07*a10);
+  a10=(a10/a04);
+  a02=(-a02);
+  a02=(2.*a02);
+  a02=(a07*a02);
+  a02=(a02/a04);
+  a11=(a10+a02);
+  a12=(a08*a11);
+  a10=(a03*a10);
+  a03=(a03*a02);
+  a10=(a10-a03);
+  a03=arg[1]? arg[1][1] : 0;
+  a02=casadi_sq(a00);
+  a02=(a01*a02);
+  a03=(a03-a02);
+  a10=(a10+a03);
+  a00=(a00*a06);
+  a10=(a10+a00);
+  a10=(a09*a10);
+  a00=(a12+a10);
+  a05=(a05/a04);
+  a07=(a07*a05);
+  a07=(a07/a04);
+  a07=(2.*a07);
+  a07=(a07+a01);
+  a08=(a08*a07);
+  a09=(a09*a11);
+  a11=(a08-a09);
+  a07=(a11*a00);
+  a12=(a12-a10);
+  a08=(a08+a09);
+  a09=(a12*a08);
+  a07=(a07-a09);
+  a00=(a00/a07);
+  if (res[0]!=0) res[0][11]=a00;
+  a00=arg[1]? arg[1][7] : 0;
+  a00=(-a00);
+  if (res[0]!=0) res[0][12]=a00;
+  a12=(a12/a07);
+  if (res[0]!=0) res[0][13]=a12;
+  a11=(a11/a07);
+  if (res[0]!=0) res[0][14]=a11;
+  a08=(a08/a07);
+  if (res[0]!=0) res[0][15]=a08;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_slow_deluca_ct(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f7(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_slow_deluca_ct_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_slow_deluca_ct_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_slow_deluca_ct_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_slow_deluca_ct_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_figure_eight_slow_deluca_ct_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_figure_eight_slow_deluca_ct_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_const_figure_eight_slow_deluca_ct_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_figure_eight_slow_deluca_ct_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "p";
+    case 1: return "p_plant";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_figure_eight_slow_deluca_ct_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "c";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_figure_eight_slow_deluca_ct_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s4;
+    case 1: return casadi_s7;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_figure_eight_slow_deluca_ct_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s8;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_slow_deluca_ct_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_slow_deluca_ct_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_sys_figure_eight_reverse_deluca_ct:(t,X[6],tau_d[2],p[10],p_plant[8],c[16])->(X_dot[6],y[12]) */
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
-  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44;
+  casadi_real a24, a25, a26, a27, a28, a29, a30;
   a00=arg[1]? arg[1][2] : 0;
   a01=cos(a00);
   a02=arg[1]? arg[1][3] : 0;
@@ -1770,281 +2138,215 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][1]=a04;
   a04=arg[1]? arg[1][4] : 0;
   if (res[0]!=0) res[0][2]=a04;
-  a05=arg[4]? arg[4][2] : 0;
-  a06=arg[4]? arg[4][3] : 0;
-  a07=(a05/a06);
-  a08=(a07/a06);
-  a08=(2.*a08);
-  a09=(a07/a08);
-  a10=arg[4]? arg[4][5] : 0;
-  a11=2.;
-  a10=(a10/a11);
-  a12=(2.*a07);
-  a12=(a10*a12);
-  a12=(a12/a06);
-  a07=(-a07);
-  a07=(2.*a07);
-  a07=(a10*a07);
-  a07=(a07/a06);
-  a13=(a12+a07);
-  a14=(a09*a13);
-  a15=(1./a06);
-  a15=(a15/a08);
-  a12=(a05*a12);
-  a05=(a05*a07);
-  a12=(a12-a05);
-  a05=arg[4]? arg[4][1] : 0;
-  a07=arg[4]? arg[4][0] : 0;
-  a08=arg[4]? arg[4][4] : 0;
-  a16=casadi_sq(a08);
-  a16=(a07*a16);
-  a05=(a05-a16);
-  a12=(a12+a05);
-  a05=(a07/a11);
-  a16=(2.*a08);
-  a16=(a05*a16);
-  a17=(a08*a16);
-  a12=(a12+a17);
-  a12=(a15*a12);
-  a17=(a14+a12);
-  a18=(a11/a06);
-  a10=(a10*a18);
-  a10=(a10/a06);
-  a10=(2.*a10);
-  a10=(a10+a07);
-  a10=(a09*a10);
-  a13=(a15*a13);
-  a07=(a10-a13);
-  a06=(a07*a17);
-  a14=(a14-a12);
-  a10=(a10+a13);
-  a13=(a14*a10);
-  a06=(a06-a13);
-  a17=(a17/a06);
-  a13=arg[3]? arg[3][2] : 0;
-  a12=arg[3]? arg[3][3] : 0;
-  a13=(a13/a12);
-  a18=(a13/a12);
-  a18=(2.*a18);
-  a13=(a13/a18);
-  a19=arg[3]? arg[3][0] : 0;
-  a20=(a13*a19);
-  a21=1.;
-  a22=arg[1]? arg[1][5] : 0;
-  a00=(a22-a00);
-  a23=(a00/a11);
-  a24=sin(a23);
-  a25=(2.*a24);
-  a24=(a25*a24);
-  a24=(a21-a24);
-  a26=arg[0]? arg[0][0] : 0;
-  a26=(a26/a11);
-  a27=sin(a26);
-  a28=(2.*a27);
-  a29=(a28*a27);
-  a29=(a21-a29);
-  a30=(2.*a29);
-  a26=cos(a26);
-  a28=(a28*a26);
-  a30=(a30*a28);
-  a31=2.5000000000000000e-01;
-  a31=(a31*a27);
-  a32=(a26*a31);
-  a30=(a30+a32);
-  a32=casadi_sq(a29);
-  a33=5.0000000000000000e-01;
-  a33=(a33*a26);
-  a34=casadi_sq(a33);
-  a32=(a32+a34);
-  a34=sqrt(a32);
-  a35=(2.*a34);
-  a35=(a30/a35);
-  a36=(a24*a35);
-  a23=cos(a23);
-  a25=(a25*a23);
-  a23=(a33*a28);
-  a37=(a29*a31);
-  a23=(a23-a37);
-  a23=(a23/a32);
-  a37=(a23-a04);
-  a38=(a25*a37);
-  a39=(a34*a38);
-  a36=(a36+a39);
-  a39=arg[3]? arg[3][5] : 0;
-  a40=arg[1]? arg[1][1] : 0;
-  a40=(a27-a40);
-  a41=(a01*a40);
-  a42=arg[1]? arg[1][0] : 0;
-  a42=(a28-a42);
-  a43=(a03*a42);
-  a41=(a41-a43);
-  a43=(a41*a04);
-  a44=(a24*a34);
-  a44=(a44+a02);
-  a43=(a43-a44);
-  a43=(a39*a43);
-  a36=(a36+a43);
-  a43=arg[3]? arg[3][8] : 0;
-  a01=(a01*a42);
-  a03=(a03*a40);
+  a05=arg[5]? arg[5][11] : 0;
+  a06=arg[5]? arg[5][0] : 0;
+  a07=1.;
+  a08=arg[1]? arg[1][5] : 0;
+  a00=(a08-a00);
+  a09=2.;
+  a10=(a00/a09);
+  a11=sin(a10);
+  a12=(2.*a11);
+  a11=(a12*a11);
+  a11=(a07-a11);
+  a13=arg[0]? arg[0][0] : 0;
+  a13=(a13/a09);
+  a09=sin(a13);
+  a14=(2.*a09);
+  a15=(a14*a09);
+  a15=(a07-a15);
+  a16=(2.*a15);
+  a13=cos(a13);
+  a14=(a14*a13);
+  a16=(a16*a14);
+  a17=2.5000000000000000e-01;
+  a17=(a17*a09);
+  a18=(a13*a17);
+  a16=(a16+a18);
+  a18=casadi_sq(a15);
+  a19=5.0000000000000000e-01;
+  a19=(a19*a13);
+  a20=casadi_sq(a19);
+  a18=(a18+a20);
+  a20=sqrt(a18);
+  a21=(2.*a20);
+  a21=(a16/a21);
+  a22=(a11*a21);
+  a10=cos(a10);
+  a12=(a12*a10);
+  a10=(a19*a14);
+  a23=(a15*a17);
+  a10=(a10-a23);
+  a10=(a10/a18);
+  a23=(a10-a04);
+  a24=(a12*a23);
+  a25=(a20*a24);
+  a22=(a22+a25);
+  a25=arg[3]? arg[3][5] : 0;
+  a26=arg[1]? arg[1][1] : 0;
+  a26=(a09-a26);
+  a27=(a01*a26);
+  a28=arg[1]? arg[1][0] : 0;
+  a28=(a14-a28);
+  a29=(a03*a28);
+  a27=(a27-a29);
+  a29=(a27*a04);
+  a30=(a11*a20);
+  a30=(a30+a02);
+  a29=(a29-a30);
+  a29=(a25*a29);
+  a22=(a22+a29);
+  a29=arg[3]? arg[3][8] : 0;
+  a01=(a01*a28);
+  a03=(a03*a26);
   a01=(a01+a03);
-  a39=(a39*a01);
-  a03=(a34*a24);
-  a39=(a39-a03);
-  a03=(a39-a02);
-  a43=(a43*a03);
-  a36=(a36+a43);
-  a20=(a20*a36);
-  a12=(1./a12);
-  a12=(a12/a18);
-  a18=arg[3]? arg[3][1] : 0;
-  a36=arg[3]? arg[3][4] : 0;
-  a43=casadi_sq(a36);
-  a43=(a19*a43);
-  a18=(a18-a43);
-  a19=(a19/a11);
-  a11=(2.*a36);
-  a11=(a19*a11);
-  a43=(a36*a11);
-  a18=(a18+a43);
-  a18=(a12*a18);
-  a33=(a33*a29);
-  a43=(a28*a31);
-  a33=(a33-a43);
-  a43=1.2500000000000000e-01;
-  a43=(a43*a26);
-  a29=(a29*a43);
-  a31=(a31*a28);
-  a29=(a29-a31);
-  a33=(a33-a29);
-  a33=(a33/a32);
-  a32=(a23/a32);
-  a32=(a32*a30);
-  a33=(a33+a32);
-  a32=atan2(a25,a24);
-  a30=casadi_fabs(a32);
-  a29=1.0000000000000000e-04;
-  a30=(a30<a29);
-  a29=casadi_sq(a32);
-  a31=6.;
-  a29=(a29/a31);
-  a21=(a21-a29);
-  a21=(a30?a21:0);
-  a29=(!a30);
-  a31=(a25/a32);
-  a43=(a29?a31:0);
-  a21=(a21+a43);
-  a43=arg[3]? arg[3][6] : 0;
-  a35=(a43*a35);
-  a35=(a21*a35);
-  a43=(a43*a34);
-  a26=1.6666666666666666e-01;
-  a40=(2.*a32);
-  a37=(a24*a37);
-  a24=(a24*a37);
-  a38=(a25*a38);
-  a24=(a24+a38);
-  a40=(a40*a24);
-  a26=(a26*a40);
-  a26=(-a26);
-  a30=(a30?a26:0);
-  a37=(a37/a32);
-  a31=(a31/a32);
-  a31=(a31*a24);
-  a37=(a37-a31);
-  a29=(a29?a37:0);
-  a30=(a30+a29);
-  a30=(a43*a30);
-  a35=(a35-a30);
-  a35=(a41*a35);
-  a43=(a43*a21);
-  a25=(a25*a34);
-  a34=(a01*a04);
-  a25=(a25+a34);
-  a25=(a43*a25);
-  a35=(a35+a25);
-  a33=(a33+a35);
-  a35=arg[3]? arg[3][7] : 0;
-  a24=(a35*a24);
-  a33=(a33+a24);
-  a24=arg[3]? arg[3][9] : 0;
-  a43=(a43*a41);
-  a43=(a23-a43);
-  a35=(a35*a32);
-  a43=(a43+a35);
-  a35=(a43-a04);
-  a24=(a24*a35);
-  a33=(a33+a24);
-  a18=(a18*a33);
-  a33=(a20-a18);
-  a36=(-a36);
-  a36=(2.*a36);
-  a19=(a19*a36);
-  a19=(a19*a04);
-  a13=(a13*a19);
-  a13=(a13*a04);
+  a25=(a25*a01);
+  a03=(a20*a11);
+  a25=(a25-a03);
+  a03=(a25-a02);
+  a29=(a29*a03);
+  a22=(a22+a29);
+  a06=(a06*a22);
+  a22=arg[5]? arg[5][1] : 0;
+  a19=(a19*a15);
+  a29=(a14*a17);
+  a19=(a19-a29);
+  a29=1.2500000000000000e-01;
+  a29=(a29*a13);
+  a15=(a15*a29);
+  a17=(a17*a14);
+  a15=(a15-a17);
+  a19=(a19-a15);
+  a19=(a19/a18);
+  a18=(a10/a18);
+  a18=(a18*a16);
+  a19=(a19+a18);
+  a18=atan2(a12,a11);
+  a16=casadi_fabs(a18);
+  a15=1.0000000000000000e-04;
+  a16=(a16<a15);
+  a15=casadi_sq(a18);
+  a17=6.;
+  a15=(a15/a17);
+  a07=(a07-a15);
+  a07=(a16?a07:0);
+  a15=(!a16);
+  a17=(a12/a18);
+  a29=(a15?a17:0);
+  a07=(a07+a29);
+  a29=arg[3]? arg[3][6] : 0;
+  a21=(a29*a21);
+  a21=(a07*a21);
+  a29=(a29*a20);
+  a13=1.6666666666666666e-01;
+  a26=(2.*a18);
+  a23=(a11*a23);
+  a11=(a11*a23);
+  a24=(a12*a24);
+  a11=(a11+a24);
+  a26=(a26*a11);
+  a13=(a13*a26);
+  a13=(-a13);
+  a16=(a16?a13:0);
+  a23=(a23/a18);
+  a17=(a17/a18);
+  a17=(a17*a11);
+  a23=(a23-a17);
+  a15=(a15?a23:0);
+  a16=(a16+a15);
+  a16=(a29*a16);
+  a21=(a21-a16);
+  a21=(a27*a21);
+  a29=(a29*a07);
+  a12=(a12*a20);
+  a20=(a01*a04);
+  a12=(a12+a20);
+  a12=(a29*a12);
+  a21=(a21+a12);
+  a19=(a19+a21);
+  a21=arg[3]? arg[3][7] : 0;
+  a11=(a21*a11);
+  a19=(a19+a11);
+  a11=arg[3]? arg[3][9] : 0;
+  a29=(a29*a27);
+  a29=(a10-a29);
+  a21=(a21*a18);
+  a29=(a29+a21);
+  a21=(a29-a04);
+  a11=(a11*a21);
+  a19=(a19+a11);
+  a22=(a22*a19);
+  a19=(a06-a22);
+  a11=arg[5]? arg[5][3] : 0;
+  a18=arg[5]? arg[5][2] : 0;
+  a18=(a18*a04);
+  a11=(a11*a18);
   a11=(a11*a04);
-  a12=(a12*a11);
-  a12=(a12*a02);
-  a11=(a13-a12);
-  a33=(a33+a11);
-  a11=arg[4]? arg[4][6] : 0;
-  a19=(-a11);
-  a33=casadi_fmax(a33,a19);
-  a33=casadi_fmin(a33,a11);
-  a08=(-a08);
-  a08=(2.*a08);
-  a05=(a05*a08);
-  a05=(a05*a04);
-  a09=(a09*a05);
-  a09=(a09*a04);
-  a16=(a16*a04);
-  a15=(a15*a16);
-  a15=(a15*a02);
-  a02=(a09-a15);
-  a02=(a33-a02);
-  a16=arg[2]? arg[2][0] : 0;
-  a02=(a02-a16);
-  a17=(a17*a02);
-  a14=(a14/a06);
-  a20=(a20+a18);
-  a12=(a12+a13);
+  a18=arg[5]? arg[5][5] : 0;
+  a12=arg[5]? arg[5][4] : 0;
+  a12=(a12*a04);
+  a18=(a18*a12);
+  a18=(a18*a02);
+  a12=(a11-a18);
+  a19=(a19+a12);
+  a12=arg[5]? arg[5][6] : 0;
+  a19=casadi_fmax(a19,a12);
+  a12=arg[4]? arg[4][6] : 0;
+  a19=casadi_fmin(a19,a12);
+  a12=arg[5]? arg[5][8] : 0;
+  a20=arg[5]? arg[5][7] : 0;
+  a20=(a20*a04);
+  a12=(a12*a20);
+  a12=(a12*a04);
+  a20=arg[5]? arg[5][10] : 0;
+  a07=arg[5]? arg[5][9] : 0;
+  a07=(a07*a04);
+  a20=(a20*a07);
+  a20=(a20*a02);
+  a02=(a12-a20);
+  a02=(a19-a02);
+  a07=arg[2]? arg[2][0] : 0;
+  a02=(a02-a07);
+  a05=(a05*a02);
+  a07=arg[5]? arg[5][13] : 0;
+  a06=(a06+a22);
+  a18=(a18+a11);
+  a06=(a06+a18);
+  a18=arg[5]? arg[5][12] : 0;
+  a06=casadi_fmax(a06,a18);
+  a18=arg[4]? arg[4][7] : 0;
+  a06=casadi_fmin(a06,a18);
   a20=(a20+a12);
-  a12=arg[4]? arg[4][7] : 0;
-  a13=(-a12);
-  a20=casadi_fmax(a20,a13);
-  a20=casadi_fmin(a20,a12);
-  a15=(a15+a09);
-  a15=(a20-a15);
-  a09=arg[2]? arg[2][1] : 0;
-  a15=(a15-a09);
-  a14=(a14*a15);
-  a17=(a17-a14);
-  if (res[0]!=0) res[0][3]=a17;
-  a07=(a07/a06);
-  a07=(a07*a15);
-  a10=(a10/a06);
-  a10=(a10*a02);
-  a07=(a07-a10);
-  if (res[0]!=0) res[0][4]=a07;
-  if (res[0]!=0) res[0][5]=a23;
-  if (res[1]!=0) res[1][0]=a33;
-  if (res[1]!=0) res[1][1]=a20;
+  a20=(a06-a20);
+  a12=arg[2]? arg[2][1] : 0;
+  a20=(a20-a12);
+  a07=(a07*a20);
+  a05=(a05-a07);
+  if (res[0]!=0) res[0][3]=a05;
+  a05=arg[5]? arg[5][14] : 0;
+  a05=(a05*a20);
+  a20=arg[5]? arg[5][15] : 0;
+  a20=(a20*a02);
+  a05=(a05-a20);
+  if (res[0]!=0) res[0][4]=a05;
+  if (res[0]!=0) res[0][5]=a10;
+  if (res[1]!=0) res[1][0]=a19;
+  if (res[1]!=0) res[1][1]=a06;
   if (res[1]!=0) res[1][2]=a01;
-  if (res[1]!=0) res[1][3]=a41;
+  if (res[1]!=0) res[1][3]=a27;
   if (res[1]!=0) res[1][4]=a00;
-  if (res[1]!=0) res[1][5]=a39;
-  if (res[1]!=0) res[1][6]=a43;
+  if (res[1]!=0) res[1][5]=a25;
+  if (res[1]!=0) res[1][6]=a29;
   if (res[1]!=0) res[1][7]=a03;
-  if (res[1]!=0) res[1][8]=a35;
-  if (res[1]!=0) res[1][9]=a28;
-  if (res[1]!=0) res[1][10]=a27;
-  if (res[1]!=0) res[1][11]=a22;
+  if (res[1]!=0) res[1][8]=a21;
+  if (res[1]!=0) res[1][9]=a14;
+  if (res[1]!=0) res[1][10]=a09;
+  if (res[1]!=0) res[1][11]=a08;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_deluca_ct(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f8(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_deluca_ct_checkout(void) {
@@ -2061,7 +2363,7 @@ CASADI_SYMBOL_EXPORT void dcl_sys_figure_eight_reverse_deluca_ct_incref(void) {
 CASADI_SYMBOL_EXPORT void dcl_sys_figure_eight_reverse_deluca_ct_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_reverse_deluca_ct_n_in(void) { return 5;}
+CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_reverse_deluca_ct_n_in(void) { return 6;}
 
 CASADI_SYMBOL_EXPORT casadi_int dcl_sys_figure_eight_reverse_deluca_ct_n_out(void) { return 2;}
 
@@ -2079,6 +2381,7 @@ CASADI_SYMBOL_EXPORT const char* dcl_sys_figure_eight_reverse_deluca_ct_name_in(
     case 2: return "tau_d";
     case 3: return "p";
     case 4: return "p_plant";
+    case 5: return "c";
     default: return 0;
   }
 }
@@ -2098,6 +2401,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_reverse_deluca_ct_sp
     case 2: return casadi_s1;
     case 3: return casadi_s4;
     case 4: return casadi_s7;
+    case 5: return casadi_s8;
     default: return 0;
   }
 }
@@ -2105,14 +2409,14 @@ CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_reverse_deluca_ct_sp
 CASADI_SYMBOL_EXPORT const casadi_int* dcl_sys_figure_eight_reverse_deluca_ct_sparsity_out(casadi_int i) {
   switch (i) {
     case 0: return casadi_s6;
-    case 1: return casadi_s8;
+    case 1: return casadi_s9;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_deluca_ct_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5;
+  if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -2121,8 +2425,194 @@ CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_deluca_ct_work(casadi_int 
 
 CASADI_SYMBOL_EXPORT int dcl_sys_figure_eight_reverse_deluca_ct_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 6*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_const_figure_eight_reverse_deluca_ct:(p[10],p_plant[8])->(c[16]) */
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12;
+  a00=arg[0]? arg[0][2] : 0;
+  a01=arg[0]? arg[0][3] : 0;
+  a00=(a00/a01);
+  a02=(a00/a01);
+  a02=(2.*a02);
+  a00=(a00/a02);
+  a03=arg[0]? arg[0][0] : 0;
+  a04=(a00*a03);
+  if (res[0]!=0) res[0][0]=a04;
+  a01=(1./a01);
+  a01=(a01/a02);
+  a02=arg[0]? arg[0][1] : 0;
+  a04=arg[0]? arg[0][4] : 0;
+  a05=casadi_sq(a04);
+  a05=(a03*a05);
+  a02=(a02-a05);
+  a05=2.;
+  a03=(a03/a05);
+  a06=(2.*a04);
+  a06=(a03*a06);
+  a07=(a04*a06);
+  a02=(a02+a07);
+  a02=(a01*a02);
+  if (res[0]!=0) res[0][1]=a02;
+  a04=(-a04);
+  a04=(2.*a04);
+  a03=(a03*a04);
+  if (res[0]!=0) res[0][2]=a03;
+  if (res[0]!=0) res[0][3]=a00;
+  if (res[0]!=0) res[0][4]=a06;
+  if (res[0]!=0) res[0][5]=a01;
+  a01=arg[1]? arg[1][6] : 0;
+  a01=(-a01);
+  if (res[0]!=0) res[0][6]=a01;
+  a01=arg[1]? arg[1][0] : 0;
+  a06=(a01/a05);
+  a00=arg[1]? arg[1][4] : 0;
+  a03=(-a00);
+  a03=(2.*a03);
+  a03=(a06*a03);
+  if (res[0]!=0) res[0][7]=a03;
+  a03=arg[1]? arg[1][2] : 0;
+  a04=arg[1]? arg[1][3] : 0;
+  a02=(a03/a04);
+  a07=(a02/a04);
+  a07=(2.*a07);
+  a08=(a02/a07);
+  if (res[0]!=0) res[0][8]=a08;
+  a09=(2.*a00);
+  a06=(a06*a09);
+  if (res[0]!=0) res[0][9]=a06;
+  a09=(1./a04);
+  a09=(a09/a07);
+  if (res[0]!=0) res[0][10]=a09;
+  a07=arg[1]? arg[1][5] : 0;
+  a07=(a07/a05);
+  a10=(2.*a02);
+  a10=(a07*a10);
+  a10=(a10/a04);
+  a02=(-a02);
+  a02=(2.*a02);
+  a02=(a07*a02);
+  a02=(a02/a04);
+  a11=(a10+a02);
+  a12=(a08*a11);
+  a10=(a03*a10);
+  a03=(a03*a02);
+  a10=(a10-a03);
+  a03=arg[1]? arg[1][1] : 0;
+  a02=casadi_sq(a00);
+  a02=(a01*a02);
+  a03=(a03-a02);
+  a10=(a10+a03);
+  a00=(a00*a06);
+  a10=(a10+a00);
+  a10=(a09*a10);
+  a00=(a12+a10);
+  a05=(a05/a04);
+  a07=(a07*a05);
+  a07=(a07/a04);
+  a07=(2.*a07);
+  a07=(a07+a01);
+  a08=(a08*a07);
+  a09=(a09*a11);
+  a11=(a08-a09);
+  a07=(a11*a00);
+  a12=(a12-a10);
+  a08=(a08+a09);
+  a09=(a12*a08);
+  a07=(a07-a09);
+  a00=(a00/a07);
+  if (res[0]!=0) res[0][11]=a00;
+  a00=arg[1]? arg[1][7] : 0;
+  a00=(-a00);
+  if (res[0]!=0) res[0][12]=a00;
+  a12=(a12/a07);
+  if (res[0]!=0) res[0][13]=a12;
+  a11=(a11/a07);
+  if (res[0]!=0) res[0][14]=a11;
+  a08=(a08/a07);
+  if (res[0]!=0) res[0][15]=a08;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_reverse_deluca_ct(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f9(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_reverse_deluca_ct_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_reverse_deluca_ct_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_reverse_deluca_ct_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_const_figure_eight_reverse_deluca_ct_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_figure_eight_reverse_deluca_ct_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_const_figure_eight_reverse_deluca_ct_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_const_figure_eight_reverse_deluca_ct_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_figure_eight_reverse_deluca_ct_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "p";
+    case 1: return "p_plant";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_const_figure_eight_reverse_deluca_ct_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "c";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_figure_eight_reverse_deluca_ct_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s4;
+    case 1: return casadi_s7;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_const_figure_eight_reverse_deluca_ct_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s8;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_reverse_deluca_ct_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_const_figure_eight_reverse_deluca_ct_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;

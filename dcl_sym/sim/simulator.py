@@ -50,6 +50,7 @@ from ..codegen.library import common_library, controller_library, find
 from ..controllers import Controller
 from ..controllers.closed_loop import (
     PLANT_STATE_NAMES,
+    constants_name,
     limited_loop,
     output_layout,
     state_names,
@@ -226,25 +227,32 @@ class Simulator:
 
     def _run_continuous(self, scenario: Scenario, record: bool) -> SimulationResult:
         p, p_plant = scenario_params(scenario)
-        name = system_name(scenario.reference, scenario.descriptor, limited(scenario))
-        loop = self.integrator(name, seg_arg=2, controller=scenario.descriptor)
+        descriptor, limits = scenario.descriptor, limited(scenario)
+        name = system_name(scenario.reference, descriptor, limits)
+        # what the closed loop's evaluations share: its parameters' own subexpressions
+        (c,) = self.compiled(constants_name(scenario.reference, descriptor, limits),
+                             descriptor)(p, p_plant)
+        fixed = {3: p, 4: p_plant, 5: c.ravel()}
+        loop = self.integrator(name, seg_arg=2, controller=descriptor)
         if scenario.method == "lawson5":  # the inner loop's linear part taken exactly
             loop = lawson_loop(loop, scenario.reference, scenario.controller)
+            fixed = {3: p, 4: p_plant}  # its own system takes the parameters alone
         breaks, tau_d = segments(scenario, 0.0, scenario.T)
         t_rec = record_times(scenario) if record and scenario.record_dt > 0 else None
         capacity = SAMPLES_PER_STEP * steps_estimate(scenario, breaks) + 1
-        sol = loop.run(initial_state(scenario), breaks, tau_d, {3: p, 4: p_plant},
+        sol = loop.run(initial_state(scenario), breaks, tau_d, fixed,
                        t_rec=t_rec, capacity=capacity,
                        max_capacity=SAMPLES_PER_STEP * step_limit(scenario) + 1,
-                       **self._options(scenario, SAMPLES_PER_STEP))
+                       reuse=True, **self._options(scenario, SAMPLES_PER_STEP))
         _check_steps(sol.status, scenario, sol.t_reached)
         system = self.compiled(name, scenario.descriptor)  # the law the loop stepped
         _check_status(sol.status, sol.t_reached, sol.x_end, state_names(scenario.descriptor),
                       _state_units(scenario.descriptor),
-                      _rate(system, scenario, (), (p, p_plant)))
+                      _rate(system, scenario, (), (p, p_plant, c.ravel())))
+        # the step ends, copied out of the loop's buffers (its next run reuses them)
         ends = slice(0, None, SAMPLES_PER_STEP)
-        solution = _closed_loop_view(scenario, sol.t[ends], sol.x[ends], sol.y[ends],
-                                     sol.accepted)
+        solution = _closed_loop_view(scenario, sol.t[ends].copy(), sol.x[ends].copy(),
+                                     sol.y[ends].copy(), sol.accepted)
         _check_bounds(run_bounds(scenario), solution.t, solution.nu, solution.q_e[:, 2],
                       solution.tau, sampled=False)
         # the observer metrics from the dense output inside the steps too
@@ -408,10 +416,9 @@ def _finish(library: Path, solution: SimulationResult, record: SimulationResult 
 def _closed_loop_view(scenario: Scenario, t: np.ndarray, X: np.ndarray, y: np.ndarray,
                       steps: int) -> SimulationResult:
     """The run's arrays from the closed-loop state X and outputs y at times t."""
-    layout = output_layout(scenario.descriptor)
-    parts = dict(zip([name for name, _ in layout],
-                     np.split(y, np.cumsum([size for _, size in layout])[:-1], axis=1),
-                     strict=True))
+    parts, start = {}, 0
+    for name, size in output_layout(scenario.descriptor):  # views of y's columns
+        parts[name], start = y[:, start:start + size], start + size
     fixed = {name: parts.pop(name) for name in ("tau", "q_e", "nu_c", "q_r")}
     return SimulationResult(scenario, t, X[:, 0:3], fixed["q_r"], fixed["q_e"], X[:, 3:5],
                             fixed["nu_c"], fixed["tau"], disturbance(scenario, t),
