@@ -56,6 +56,13 @@ def numeric(expr, **values):
     return np.array(out, dtype=float).reshape(ca.SX(expr).shape).squeeze()
 
 
+def pytest_collection_modifyitems(items):
+    """The docs site's tests first: their cold build (the studies executed) is the
+    longest single file, so under ``make test`` (a file per worker) the rest runs beside
+    it instead of after it; the order is otherwise kept."""
+    items.sort(key=lambda item: not item.nodeid.startswith("tests/docs/"))
+
+
 @pytest.fixture
 def rng():
     return np.random.default_rng(1234)
