@@ -336,24 +336,6 @@ static void lw_interpolate(const lw_sys* s, lw_scratch* w, double h, double thet
   from_modal(s, w->tmp, out + s->off);
 }
 
-static double lw_error(int n, const double* e, const double* a, const double* b,
-                       double rtol, double atol) {
-  double sum = 0.0;
-  int i;
-  for (i = 0; i < n; ++i) {
-    double r = e[i] / (atol + rtol * dcl_fmax(fabs(a[i]), fabs(b[i])));
-    sum += r * r;
-  }
-  return sqrt(sum / n);
-}
-
-static int lw_finite(int n, const double* x, double limit) {
-  int i;
-  for (i = 0; i < n; ++i)
-    if (!(fabs(x[i]) <= limit)) return 0;
-  return 1;
-}
-
 /* Point the scratch into the work array; the step cap from lambda. */
 static double lw_setup(lw_sys* s, lw_scratch* w, double* work) {
   int i, r, n = s->nx, m, nm;
@@ -506,13 +488,13 @@ int dcl_integrate_lawson(dcl_fn f, const double** arg, double** res, dcl_int* iw
       if (t + 1.01 * hh >= t_end) { step = t_end - t; last = 1; } else step = hh;
       if (step <= 1e-14 * dcl_fmax(1.0, fabs(t))) { status = DCL_STEP_UNDERFLOW; break; }
       if (lw_attempt(&s, &sc, t, sc.x, step)) { status = DCL_FN_FAILED; break; }
-      if (!lw_control(lw_error(nx, sc.err, sc.x, sc.x_new, rtol, atol), step, &hh, &facold,
-                      &last_rejected)) {
+      double e = dcl_rms_scaled(nx, sc.err, sc.x, sc.x_new, rtol, atol);
+      if (!lw_control(e, step, &hh, &facold, &last_rejected)) {
         last = 0; ++rejected; continue;
       }
       t_new = last ? t_end : t + step;
       ++accepted;
-      if (!lw_finite(nx, sc.x_new, x_limit)) {
+      if (!dcl_within(nx, sc.x_new, x_limit)) {
         status = DCL_DIVERGED; t = t_new;
         for (i = 0; i < nx; ++i) sc.x[i] = sc.x_new[i];
         break;

@@ -43,18 +43,6 @@ static int call(dcl_sys* s, double t, const double* x, double* x_dot, int with_y
   return s->fn.f(s->fn.arg, s->fn.res, s->fn.iw, s->fn.w, 0);
 }
 
-static double rms_scaled(int n, const double* e, const double* a, const double* b,
-                         double rtol, double atol) {
-  double sum = 0.0;
-  int i;
-  for (i = 0; i < n; ++i) {
-    double scale = atol + rtol * dcl_fmax(fabs(a[i]), fabs(b[i]));
-    double r = e[i] / scale;
-    sum += r * r;
-  }
-  return sqrt(sum / n);
-}
-
 /* Dense output of the last step [t, t + h] at theta in [0, 1]. */
 typedef struct {
   int method, nx;
@@ -77,13 +65,6 @@ static void interpolate(const dcl_step* st, double theta, double* out) {
       out[i] = h00 * st->x[i] + h10 * st->h * st->k1[i] + h01 * st->x_new[i] +
                h11 * st->h * st->k_end[i];
   }
-}
-
-static int finite_within(int n, const double* x, double limit) {
-  int i;
-  for (i = 0; i < n; ++i)
-    if (!(fabs(x[i]) <= limit)) return 0; /* false for NaN too */
-  return 1;
 }
 
 /* One DOPRI5 attempt from (t, x) over h with k1 = f(t, x); writes x_new, the error
@@ -281,7 +262,7 @@ int dcl_integrate(dcl_fn f, const double** arg, double** res, dcl_int* iw, doubl
         if ((rcode = dopri5_attempt(&s, t, x, step, k, xs, x_new, err))) {
           status = DCL_FN_FAILED; break;
         }
-        e = rms_scaled(nx, err, x, x_new, rtol, atol);
+        e = dcl_rms_scaled(nx, err, x, x_new, rtol, atol);
         if (!(e == e) || e > 1e300) { /* not finite: shrink hard */
           hh = step / facc1; last = 0; ++rejected; last_rejected = 1; continue;
         }
@@ -304,7 +285,7 @@ int dcl_integrate(dcl_fn f, const double** arg, double** res, dcl_int* iw, doubl
       ++accepted;
       st.method = method; st.nx = nx; st.t = t; st.h = step;
       st.x = x; st.x_new = x_new; st.k1 = k[0]; st.k_end = k[6]; st.rc = rc;
-      if (!finite_within(nx, x_new, x_limit)) {
+      if (!dcl_within(nx, x_new, x_limit)) {
         status = DCL_DIVERGED; t = t_new;
         for (i = 0; i < nx; ++i) x[i] = x_new[i];
         break;

@@ -1,9 +1,12 @@
-/* dcl_integrate.h -- what the stepping loop (dcl_integrate.c), the sampled loop
- * (dcl_sampled.c) and the metrics (dcl_metrics.c) of dcl_sym's compiled simulation
- * share: the calling convention of the generated functions, the status codes, the
- * stepping loop itself and NumPy's pairwise sum. */
+/* dcl_integrate.h -- what the stepping loops (dcl_integrate.c, dcl_expint.c), the
+ * sampled loop (dcl_sampled.c) and the metrics (dcl_metrics.c) of dcl_sym's compiled
+ * simulation share: the calling convention of the generated functions, the status codes,
+ * the stepping loop itself, the error norm and the bound on a state, and NumPy's
+ * pairwise sum. */
 #ifndef DCL_INTEGRATE_H
 #define DCL_INTEGRATE_H
+
+#include <math.h>
 
 typedef long long dcl_int; /* casadi_int of the generated code */
 typedef int (*dcl_fn)(const double** arg, double** res, dcl_int* iw, double* w, int mem);
@@ -45,6 +48,27 @@ int dcl_integrate(dcl_fn f, const double** arg, double** res, dcl_int* iw, doubl
  * inlined: the library's are calls, which the error norm makes ten times a step. */
 static inline double dcl_fmax(double a, double b) { return (a > b || b != b) ? a : b; }
 static inline double dcl_fmin(double a, double b) { return (a < b || b != b) ? a : b; }
+
+/* 1 when every |x_i| <= limit (i < n), else 0: a NaN fails it too. */
+static inline int dcl_within(int n, const double* x, double limit) {
+  int i;
+  for (i = 0; i < n; ++i)
+    if (!(fabs(x[i]) <= limit)) return 0;
+  return 1;
+}
+
+/* The error norm of a step from a to b with error estimate e: the RMS of
+ * e_i / (atol + rtol max(|a_i|, |b_i|)) over i < n. */
+static inline double dcl_rms_scaled(int n, const double* e, const double* a, const double* b,
+                                    double rtol, double atol) {
+  double sum = 0.0;
+  int i;
+  for (i = 0; i < n; ++i) {
+    double r = e[i] / (atol + rtol * dcl_fmax(fabs(a[i]), fabs(b[i])));
+    sum += r * r;
+  }
+  return sqrt(sum / n);
+}
 
 /* The i-th term of a sum. */
 typedef double (*dcl_term)(const void* ctx, long i);

@@ -216,14 +216,7 @@ typedef struct {
   double* x_end; /* NX: the plant's state where it stopped */
 } dcl_sampled_run;
 
-/* The controller state and the applied torque of a row within their bounds. */
-static int state_within(const double* xc, int n, double limit) {
-  int i;
-  for (i = 0; i < n; ++i)
-    if (!(fabs(xc[i]) <= limit)) return 0;
-  return 1;
-}
-
+/* The torque a wheel gets under the limit. */
 static double applied(double tau, double limit) { /* np.clip: NaN stays NaN */
   return tau < -limit ? -limit : (tau > limit ? limit : tau);
 }
@@ -307,7 +300,7 @@ int dcl_sampled(dcl_sampled_run* run) {
     n_seg = interval_breaks(run, t0, t1, &seg, breaks, seg_u);
     if (k == run->n_samples - 1) rec_end = run->n_rec;
     else while (rec_end < run->n_rec && run->t_rec[rec_end] < t1) ++rec_end;
-    if (!state_within(run->xc, run->n_xc, run->x_limit)) return DCL_STATE_DIVERGED;
+    if (!dcl_within(run->n_xc, run->xc, run->x_limit)) return DCL_STATE_DIVERGED;
     status = dcl_integrate(run->plant.f, run->plant.arg, run->plant.res, run->plant.iw,
                            run->plant.w, NX, NY, 3, 2, run->method, run->rtol, run->atol,
                            run->h_max, h, &h_next, 1, run->x_limit, Y, n_seg, breaks, seg_u,
