@@ -230,9 +230,9 @@ class Simulator:
         descriptor, limits = scenario.descriptor, limited(scenario)
         name = system_name(scenario.reference, descriptor, limits)
         # what the closed loop's evaluations share: its parameters' own subexpressions
-        (c,) = self.compiled(constants_name(scenario.reference, descriptor, limits),
-                             descriptor)(p, p_plant)
-        fixed = {3: p, 4: p_plant, 5: c.ravel()}
+        c = self.compiled(constants_name(scenario.reference, descriptor, limits),
+                          descriptor)(p, p_plant)[0].ravel()
+        fixed = {3: p, 4: p_plant, 5: c}
         loop = self.integrator(name, seg_arg=2, controller=descriptor)
         if scenario.method == "lawson5":  # the inner loop's linear part taken exactly
             loop = lawson_loop(loop, scenario.reference, scenario.controller)
@@ -248,7 +248,7 @@ class Simulator:
         system = self.compiled(name, scenario.descriptor)  # the law the loop stepped
         _check_status(sol.status, sol.t_reached, sol.x_end, state_names(scenario.descriptor),
                       _state_units(scenario.descriptor),
-                      _rate(system, scenario, (), (p, p_plant, c.ravel())))
+                      _rate(system, scenario, (), (p, p_plant, c)))
         # the step ends, copied out of the loop's buffers (its next run reuses them)
         ends = slice(0, None, SAMPLES_PER_STEP)
         solution = _closed_loop_view(scenario, sol.t[ends].copy(), sol.x[ends].copy(),
