@@ -1,6 +1,6 @@
 """The controllers: one module each, a :class:`Controller` descriptor per entry, and the
 registry :data:`CONTROLLERS` (name -> descriptor), on the model of
-:data:`dcl_sym.reference.REFERENCES`.
+:data:`dcl_sym.core.reference.REFERENCES`.
 
 Adding a controller is one module (its gains dataclass, its laws in error coordinates
 and its claims, see :mod:`dcl_sym.controllers.base`), one line below, and its tests.

@@ -185,7 +185,7 @@ def controller_step_function(controller: Controller, name: str | None = None,
 
 def reference_function(reference: Reference) -> ca.Function:
     """The reference generator: t -> the reference signals of
-    :data:`dcl_sym.reference.SIGNAL_NAMES` (theta_r0 is the principal-branch heading)."""
+    :data:`dcl_sym.core.reference.SIGNAL_NAMES` (theta_r0 is the principal-branch heading)."""
     t, signals = reference_signals(reference)
     return _function(f"dcl_reference_{reference.name}", [t], [signals], ["t"], ["signals"])
 

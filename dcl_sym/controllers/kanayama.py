@@ -11,7 +11,7 @@ Sources
   ``V = (x_e^2 + y_e^2)/2 + (1 - cos(theta_e))/K_y`` and
   ``V_dot = -K_x x_e^2 - v_r K_theta sin^2(theta_e)/K_y`` (<= 0 for v_r > 0).  The error
   q_e = Rot(theta)(q_r - q) and its dynamics are those of eq. (5) of the paper (derived
-  here by :func:`dcl_sym.tracking.error_dynamics`, not typed).
+  here by :func:`dcl_sym.core.tracking.error_dynamics`, not typed).
 - R. Fierro, F. L. Lewis, "Control of a nonholonomic mobile robot: backstepping
   kinematics into dynamics", J. Robotic Systems 14(3):149-163, 1997: Kanayama's law as
   the velocity command (their kinematic controller, with k1, k2, k3 = K_x, K_y,

@@ -4,8 +4,8 @@ teaching robots run (registry entry ``kanayama_pi``).
 The outer loop is Kanayama et al. (1990) (:func:`dcl_sym.controllers.kanayama.kanayama_nu_c`).
 Its command nu_c is turned into wheel-speed set points by the wheel kinematics of the
 model, phi_dot = B(0)^T S(0) nu, i.e. phi_dot_l = (v - R omega)/r,
-phi_dot_r = (v + R omega)/r (derived from :func:`dcl_sym.model.input_matrix` and
-:func:`dcl_sym.model.velocity_matrix`, not typed); each wheel then runs
+phi_dot_r = (v + R omega)/r (derived from :func:`dcl_sym.core.model.input_matrix` and
+:func:`dcl_sym.core.model.velocity_matrix`, not typed); each wheel then runs
 
     tau_wheel = k_s sign(phi_dot_c) + K_p e + K_i int(e),   e = phi_dot_c - phi_dot,
 

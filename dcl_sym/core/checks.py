@@ -71,7 +71,7 @@ class Claim:
     """A claim of the paper or of the toolkit's design.
 
     A conjunction of :class:`Check` objects, verified by
-    :func:`dcl_sym.verify.verify_claim`.
+    :func:`dcl_sym.verify.engine.verify_claim`.
 
     Parameters
     ----------
@@ -85,7 +85,7 @@ class Claim:
         The checks that must all hold.
     relied_on : bool
         The toolkit's own design relies on the claim (marked ``*`` in the report; see
-        :func:`dcl_sym.report.design_ok`).
+        :func:`dcl_sym.verify.report.design_ok`).
     condition : tuple of (str, mapping of str to casadi.SX or float)
         The parts of the condition under which a claim that fails as stated is
         expected to hold: (text, substitutions) pairs, e.g. ``("d = 0", {"d": 0.0})``;

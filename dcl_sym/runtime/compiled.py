@@ -322,7 +322,7 @@ class _SampledRun(ctypes.Structure):
 class ControllerStep:
     """A controller step as the compiled sampled loop calls it: the generated CasADi step
     (:func:`generated_step`) or the shipped firmware step
-    (:meth:`dcl_sym.firmware.FirmwareController.controller_step`).
+    (:meth:`dcl_sym.runtime.firmware.FirmwareController.controller_step`).
 
     Each call gives the held row [tau (2), xc_new (n_xc), nu_c (2), the controller's own
     outputs] (``width`` values); ``reset`` restores its state before a run; ``keep``

@@ -32,7 +32,7 @@
 settling (``dcl-sym compare``: after the transient, for runs that never settle).
 
 They are computed from the solution (every accepted step of the integrator), never
-from the record (:mod:`dcl_sym.simulate`), in C (``dcl_sym/codegen/csrc/dcl_metrics.c``:
+from the record (:mod:`dcl_sym.sim.simulator`), in C (``dcl_sym/codegen/csrc/dcl_metrics.c``:
 one pass over the samples each, the sums in NumPy's pairwise order, without the GIL);
 these functions check and pass the arrays.  The simulator gives its own library, which
 holds that C; called alone they compile it once into ``build/cache``.

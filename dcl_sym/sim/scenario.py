@@ -253,7 +253,7 @@ class Scenario:
     plant : RobotParams or None
         The simulated robot; None means the same as ``robot``.
     reference : str
-        A name of :data:`dcl_sym.reference.REFERENCES`.
+        A name of :data:`dcl_sym.core.reference.REFERENCES`.
     q_e0 : (3,) floats
         Initial posture error [m, m, rad]; the robot's posture follows by inverting the
         error transform at t = 0.
@@ -302,7 +302,7 @@ class Scenario:
         the truth.  Non-ideal sensors need ``controller_rate > 0``.
     firmware : {"", "f32", "f64"}
         "" steps the generated CasADi controller step; "f32" or "f64" the shipped
-        firmware step of that precision (:class:`dcl_sym.firmware.FirmwareController`,
+        firmware step of that precision (:class:`dcl_sym.runtime.firmware.FirmwareController`,
         with limits ``tau_max``, anti-windup, heading unwrap and guards).  Needs
         ``controller_rate > 0``.
     physics : PlantPhysics

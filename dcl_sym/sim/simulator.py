@@ -1,7 +1,7 @@
 """Closed-loop simulation of a scenario with the compiled generated functions.
 
 The stepping loop runs in C (``dcl_sym/codegen/csrc/dcl_integrate.c``, through
-:class:`dcl_sym.runtime.Integrator`) on the generated system function, which gives the
+:class:`dcl_sym.runtime.compiled.Integrator`) on the generated system function, which gives the
 rate and the recorded outputs in one call:
 
 - continuous-time controller: the closed loop, by adaptive Dormand-Prince 5(4)
@@ -16,9 +16,9 @@ rate and the recorded outputs in one call:
   step (under a finite torque limit the one with the firmware's anti-windup rule,
   ``dcl_controller_step_limited_<controller>``), or (``[controller] firmware = "f32" |
   "f64"``) the shipped firmware step itself
-  (:class:`dcl_sym.firmware.FirmwareController`: limits, anti-windup, heading unwrap,
+  (:class:`dcl_sym.runtime.firmware.FirmwareController`: limits, anti-windup, heading unwrap,
   guards; a non-OK status stops the run).  It is given what the sensors measure
-  (:class:`dcl_sym.scenario.Sensors`: noise, quantized encoders, a delay); with
+  (:class:`dcl_sym.sim.scenario.Sensors`: noise, quantized encoders, a delay); with
   non-ideal sensors the measurements it got are recorded as the outputs ``q_meas`` and
   ``nu_meas``.
 

@@ -1,11 +1,12 @@
 """Synthesis of the inner-loop gains of ``paper_robust`` for a sample rate and a
 measurement lag (``dcl-sym design``), from the margins of :mod:`dcl_sym.verify`.
 
-The gains are the pole placement of :func:`dcl_sym.controllers.paper.robust.
-pole_placement`, one bandwidth omega_b [rad/s] for the whole inner loop; the synthesis
-chooses omega_b: the largest whose continuous loop keeps a delay margin on the measured
-velocity (:func:`dcl_sym.verify.delay_margin.delay_margin`, frozen along the reference)
-of :data:`MARGIN_FACTOR` times the delay the sensor chain adds,
+The gains are the pole placement of
+:func:`dcl_sym.controllers.paper.robust.pole_placement`, one bandwidth omega_b [rad/s] for
+the whole inner loop; the synthesis chooses omega_b: the largest whose continuous loop
+keeps a delay margin on the measured velocity
+(:func:`dcl_sym.verify.delay_margin.delay_margin`, frozen along the reference) of
+:data:`MARGIN_FACTOR` times the delay the sensor chain adds,
 
     D = (delay + 1) / rate:   ``delay`` samples of lag, half a sample of the encoders'
                               difference of counts, half a sample of the torque hold,
@@ -105,8 +106,9 @@ class Design:
 
 def lowest_bandwidth(learning_rate: float = LEARNING_RATE) -> float:
     """The bandwidth [rad/s] below which the pole placement's saturated loop (kappa -> 0)
-    is not Hurwitz: (sigma2 + l) sigma2 l > mu (l + c) (:func:`dcl_sym.controllers.paper.
-    robust.channel_polynomial`) reads, with l = a omega_b, c = b omega_b and mu of
+    is not Hurwitz: (sigma2 + l) sigma2 l > mu (l + c)
+    (:func:`dcl_sym.controllers.paper.robust.channel_polynomial`) reads, with l = a
+    omega_b, c = b omega_b and mu of
     :func:`pole_placement`, (1 + a) a omega_b^2 - r a omega_b - r sigma1 kappa (a + b) > 0."""
     a, b, r = ESTIMATOR_RATIO, SURFACE_RATIO, learning_rate
     quadratic = (1 + a) * a

@@ -387,8 +387,8 @@ def measure(samples: dict[str, np.ndarray], p: np.ndarray, tau_max: float,
     with the controller state each was met with (``xc`` (K, n), ``theta_e`` (K,)); ``p``
     the parameters; ``tau_max`` the limit [N m] of the saturating cases; ``sources`` the
     firmware pair of ``controller`` (default: the paper's).  The calls counted are the
-    samples and the adversarial cases of :func:`dcl_sym.studies.firmware_cases.
-    adversarial_cases`, each checked for its status.
+    samples and the adversarial cases of
+    :func:`dcl_sym.studies.firmware_cases.adversarial_cases`, each checked for its status.
     """
     _require_tools()
     sources = sources or firmware_sources()

@@ -404,7 +404,7 @@ def run_sweep(base: Scenario, variations: Sequence[Variation], out: str | Path,
         The varied fields' values of each run (field -> value, in the field's unit).
     rows : list of dict
         Each run's metrics (:data:`METRIC_COLUMNS`, units of
-        :data:`dcl_sym.metrics.METRIC_UNITS`) with ``diverged`` and ``reason``.
+        :data:`dcl_sym.sim.metrics.METRIC_UNITS`) with ``diverged`` and ``reason``.
 
     Raises
     ------

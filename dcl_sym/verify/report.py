@@ -53,16 +53,16 @@ def run(opts: VerifyOptions | None = None,
     Parameters
     ----------
     opts : VerifyOptions, optional
-        How hard to look (default: :class:`dcl_sym.verify.VerifyOptions`).
+        How hard to look (default: :class:`dcl_sym.verify.engine.VerifyOptions`).
     progress : callable, optional
-        Called with each :class:`dcl_sym.verify.ClaimResult` as soon as it is known.
+        Called with each :class:`dcl_sym.verify.engine.ClaimResult` as soon as it is known.
 
     Returns
     -------
     list of ClaimResult
-        One per claim of :func:`dcl_sym.claims.all_claims`, in that order, then one per
-        margin claim of :func:`dcl_sym.claims.margin_claims` (decided numerically), then
-        one per region claim of :func:`dcl_sym.claims.region_claims` (by a search).
+        One per claim of :func:`dcl_sym.verify.claims.all_claims`, in that order, then one per
+        margin claim of :func:`dcl_sym.verify.claims.margin_claims` (decided numerically), then
+        one per region claim of :func:`dcl_sym.verify.claims.region_claims` (by a search).
 
     Examples
     --------

@@ -40,7 +40,7 @@ __all__ = ["CLAIM_BUILDERS", "MARGIN_CLAIMS", "REGION_CLAIMS", "paper_claims", "
 
 def _reduce_outer(expr: ca.SX) -> ca.SX:
     """omega_r eliminated through (9), so omega_c is a free symbol (see
-    :func:`dcl_sym.motion.omega_r_given_omega_c`)."""
+    :func:`dcl_sym.controllers.paper.motion.omega_r_given_omega_c`)."""
     omega_r = omega_r_given_omega_c(sym.q_e, sym.v_r, sym.omega_c)
     return ca.substitute(expr, sym.omega_r, omega_r)
 

@@ -2,7 +2,7 @@
 
 - :func:`synthesized_v_c`: the linear velocity that makes V1_dot equal the V1_dot printed
   under Theorem 1 (V1_dot is affine in v_c: solved for it, exactly).
-- The inner-loop torque and observer come from :mod:`dcl_sym.force`.
+- The inner-loop torque and observer come from :mod:`dcl_sym.controllers.paper.force`.
 - :func:`close_outer_loop`: substitute the outer-loop laws into an expression.
 """
 

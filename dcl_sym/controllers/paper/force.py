@@ -4,7 +4,7 @@ the plant (4), the reaching law, the torque laws solved from it, and the observe
 Nothing here is typed from the printed laws (12), (14), (15): the torque is the input
 that makes the sliding variable obey the reaching law, solved by AD from the plant
 model, and the observer is the gradient law that cancels the estimation cross term of
-V3.  The verifier compares them with the printed forms in :mod:`dcl_sym.paper`.
+V3.  The verifier compares them with the printed forms in :mod:`dcl_sym.controllers.paper.printed`.
 """
 
 from __future__ import annotations

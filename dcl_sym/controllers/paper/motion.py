@@ -2,7 +2,8 @@
 (9) and the rate of omega_c by AD along the error dynamics (5).
 
 The linear law v_c is not typed here: the toolkit's v_c is synthesized from Theorem 1
-(:mod:`dcl_sym.design`), the printed eq. (10) lives in :mod:`dcl_sym.paper`.
+(:mod:`dcl_sym.controllers.paper.design`), the printed eq. (10) lives in
+:mod:`dcl_sym.controllers.paper.printed`.
 """
 
 from __future__ import annotations
