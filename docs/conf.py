@@ -29,7 +29,11 @@ extensions = [
     "sphinx.ext.mathjax",
     "numpydoc",
     "dcl_data",
+    "dcl_refs",
 ]
+# every cross-reference must resolve: a docstring's reference to an object the API
+# reference does not show is shown as code by dcl_refs, one to nothing fails the build
+nitpicky = True
 root_doc = "index"
 exclude_patterns = ["_build", "**.ipynb_checkpoints"]
 suppress_warnings = ["mystnb.unknown_mime_type"]
@@ -52,6 +56,9 @@ nb_execution_timeout = 1800
 nb_execution_raise_on_error = True
 nb_execution_show_tb = True
 nb_merge_streams = True
+# a text/markdown output (a study's table) is read as MyST, the pages' own Markdown:
+# CommonMark, the default, has no tables
+nb_render_markdown_format = "myst"
 myst_substitutions = {"study_size": STUDY_SIZE}
 
 # --- MathJax 3, served from the site itself (a page reads with no network): its combined

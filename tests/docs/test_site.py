@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import functools
 import http.server
+import re
 import shutil
 import threading
 from html.parser import HTMLParser
@@ -89,6 +90,23 @@ def test_a_rebuild_without_changes_executes_no_notebook(site, site_env, tmp_path
     for notebook in sorted((ROOT / "notebooks").glob("[0-9]*.ipynb")):
         assert f"{notebook.name}: Using cached notebook" in log, notebook.name
     assert "Executing" not in log, "a notebook was executed again"
+
+
+def test_tables_and_titles_render(site):
+    """A notebook's Markdown table output is a table, not ``| a | b |`` text; a title's
+    maths reads as text in the browser's tab and the navigation, not as raw TeX."""
+    raw = []
+    for page in _pages(site):
+        text = page.read_text()
+        if re.search(r"<p>\s*\|[^<]*\|\s*[-|]", text):
+            raw.append(f"{page.relative_to(site)}: a table as text")
+        title = re.search(r"<title>(.*?)</title>", text, flags=re.S).group(1)
+        navigation = re.findall(r'class="[^"]*reference internal[^"]*"[^>]*>(.*?)</a>', text,
+                                flags=re.S)
+        if any("\\(" in s or "$" in s for s in [title, *navigation]):
+            raw.append(f"{page.relative_to(site)}: TeX in the title or the navigation")
+    assert not raw, "\n".join(raw)
+    assert "<table" in (site / "studies" / "07_sampled_robustness.html").read_text()
 
 
 def test_the_api_reference_documents_every_public_name(site):
