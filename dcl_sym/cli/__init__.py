@@ -17,6 +17,7 @@ from .design import (
     margins_arguments,
     verify_arguments,
 )
+from .pil import pil_arguments
 from .runs import (
     compare_arguments,
     crosscheck_arguments,
@@ -85,6 +86,8 @@ _COMMANDS = (
     ("codegen", "generate the C code into a folder", codegen_arguments),
     ("firmware", "cross-compile and measure the firmware step (needs gcc-arm-none-eabi, "
      "qemu-user)", firmware_arguments),
+    ("pil", "processor in the loop: the f32 step in a timer interrupt of an emulated "
+     "STM32F405, in closed loop (needs gcc-arm-none-eabi, qemu-system-arm)", pil_arguments),
     ("simulate", "simulate a scenario with the compiled code", simulate_arguments),
     ("sweep", "many compiled runs over varied scenario fields", sweep_arguments),
     ("compare", "every controller on every scenario: a table and figures",

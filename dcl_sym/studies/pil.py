@@ -3,7 +3,7 @@ of an emulated STM32F405, in closed loop with the robot model.
 
 The image is the ISR example of ``examples/c`` (``isr_paper_robust.c``, its start-up and
 linker script: vector table, FPU enabled through CPACR, handlers on their own stack) on
-the board of :mod:`dcl_sym.studies.pil` (``pil/pil_board.c``), which closes the loop
+the board of :mod:`dcl_sym.studies.pil` (``pil_board/pil_board.c``), which closes the loop
 inside the image: the generated RK4 step of the plant (``dcl_common.c``, in double, as
 :func:`dcl_sym.sim.firmware_loop.run_firmware_loop` steps it on the host) runs between
 interrupts.  Compiled in rather than served from the host over semihosting or a UART,
@@ -82,7 +82,7 @@ MAX_SAMPLES = 20_000
 #: The ISR example (its start-up and linker script beside it), in the repository.
 EXAMPLE_DIR = Path(__file__).resolve().parents[2] / "examples" / "c"
 _EXAMPLE = ("isr_paper_robust.c", "isr_board.h", "stm32f405_startup.c", "stm32f405.ld")
-_BOARD_DIR = Path(__file__).with_name("pil")
+_BOARD_DIR = Path(__file__).with_name("pil_board")
 #: Consecutive samples without an OK step before the example's safe stop.
 _FAULT_LIMIT = 50
 _ACTIONS = ("apply", "coast", "reset", "reinit", "stop")
@@ -126,7 +126,8 @@ class PilRequest:
     Parameters
     ----------
     scenario : dcl_sym.Scenario
-        Its controller (gains, robot), reference, initial state, disturbance and plant.
+        Its controller (gains, robot), reference, initial state, disturbance and plant
+        (the model's, with ideal sensors: the board measures the state as it is).
     samples : int
         Samples of the run, 1 .. :data:`MAX_SAMPLES`, at most the scenario's horizon.
     rate : float
@@ -143,6 +144,14 @@ class PilRequest:
     lag: int = 0
 
     def __post_init__(self) -> None:
+        unmodelled = ([self.scenario.sensors.describe()] if not self.scenario.sensors.ideal
+                      else []) + (['`plant.engine` = "mujoco"']
+                                  if self.scenario.physics.engine == "mujoco" else [])
+        if unmodelled:
+            raise ParameterError(
+                f"the PIL board measures the model's state as it is and steps the model's "
+                f"plant, so it cannot run {' and '.join(unmodelled)}; drop them from the "
+                "scenario (--set) to run the rest of it")
         if isinstance(self.samples, bool) or not isinstance(self.samples, int) or \
                 not 1 <= self.samples <= MAX_SAMPLES:
             raise ParameterError(f"`samples` must be a whole number in [1, {MAX_SAMPLES}], "

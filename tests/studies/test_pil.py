@@ -1,0 +1,159 @@
+"""The processor-in-the-loop run: the f32 step in SysTick on an emulated STM32F405."""
+
+import numpy as np
+import pytest
+
+from dcl_sym.codegen.firmware import TARGETS
+from dcl_sym.controllers.closed_loop import plant_rk4_step, reference_function
+from dcl_sym.core.reference import REFERENCES
+from dcl_sym.errors import ParameterError
+from dcl_sym.runtime.firmware import FirmwareController
+from dcl_sym.sim.firmware_loop import run_firmware_loop
+from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
+from dcl_sym.studies import pil
+
+MISSING = pil.missing_tools()
+needs_qemu = pytest.mark.skipif(MISSING is not None, reason=f"{MISSING}")
+pytestmark = pytest.mark.toolchain
+
+ROBUST = paper_scenario().with_controller("paper_robust")
+SAMPLES = 200
+#: The paper's scenario over the run's 0.2 s (its disturbance steps come later).
+SHORT = with_overrides(ROBUST, ["simulation.T=0.2", "disturbance.left.steps=[]",
+                                "disturbance.right.steps=[]"])
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    if MISSING:
+        pytest.skip(MISSING)
+    return pil.run_pil(pil.PilRequest(SHORT, SAMPLES, 1000.0),
+                       cache_dir=tmp_path_factory.mktemp("cache"))
+
+
+def test_missing_tools_name_the_debian_packages(monkeypatch):
+    monkeypatch.setenv("PATH", "/nonexistent")
+    assert "apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm" in \
+        pil.missing_tools()
+    with pytest.raises(pil.PilToolchainMissing, match="qemu-system-arm"):
+        pil.run_pil(pil.PilRequest(ROBUST, 10, 1000.0))
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"samples": 0}, r"`samples` must be a whole number in \[1, 20000\], got 0"),
+    ({"samples": 2.5}, r"`samples` must be a whole number .* got 2.5"),
+    ({"rate": 7.0}, r"`rate` must divide the 168 MHz clock .* got 7 Hz"),
+    ({"rate": -1.0}, r"`rate` must be > 0 Hz, got -1"),
+    ({"rate": 100.0}, r"`rate` must be at least 286\.\d+ Hz, the lowest stable rate of "
+                      r"paper_robust with a lag of 0 samples, got 100 Hz"),
+    ({"lag": 5}, r"`lag` must be a whole number in \[0, 2\] samples, got 5"),
+    ({"samples": 10**6}, r"`samples` must be a whole number in \[1, 20000\]"),
+])
+def test_a_bad_request_is_refused_before_any_work(kwargs, match):
+    args = {"samples": 10, "rate": 1000.0, **kwargs}
+    with pytest.raises(ParameterError, match=match):
+        pil.PilRequest(ROBUST, **args)
+
+
+def test_samples_beyond_the_horizon_and_unmodelled_stages_are_refused():
+    short = with_overrides(ROBUST, ["simulation.T=0.05", "disturbance.left.steps=[]",
+                                    "disturbance.right.steps=[]"])
+    with pytest.raises(ParameterError, match=r"at most the scenario's 50 samples"):
+        pil.PilRequest(short, 51, 1000.0)
+    noisy = with_overrides(ROBUST, ["simulation.controller_rate=1000",
+                                    "sensors.q_noise=[0.01, 0.01, 0.0]"])
+    with pytest.raises(ParameterError, match=r"cannot run .*noise"):
+        pil.PilRequest(noisy, 10, 1000.0)
+
+
+def test_the_board_config_holds_the_exact_floats():
+    text = pil.board_config(pil.PilRequest(ROBUST, 3, 1000.0))
+    p = ROBUST.descriptor.param_vector(ROBUST.robot, ROBUST.gains)
+    assert f"#define BOARD_PARAMS {{{float(np.float32(p[0])).hex()}f," in text
+    assert "#define BOARD_TAU_MAX {INFINITY, INFINITY}" in text
+    assert "#define PIL_SAMPLES 3u" in text and "#define BOARD_RATE_HZ 1000u" in text
+    assert "#define PIL_PLANT_RK4 dcl_plant_rk4_figure_eight" in text
+    assert text.count("}, {") == 2  # three rows of the disturbance table
+
+
+@needs_qemu
+def test_the_step_in_the_isr_is_bit_identical_to_the_host_step(run):
+    assert run["bit_identical"], run["first_differences"]
+    assert run["statuses"] == {"OK": SAMPLES} and run["actions"] == {"apply": SAMPLES}
+    assert run["stale_samples"] == 0 and pil.pil_failures(run) == []
+    errors = np.hypot(*(run["records"]["in"][:, 5:7] - run["records"]["in"][:, 0:2]).T)
+    assert run["position_error_max"] == pytest.approx(errors.max())
+
+
+@needs_qemu
+def test_the_closed_loop_on_the_target_is_the_host_sampled_loop(run):
+    # the plant in the image (soft double, newlib) against the host's sampled loop of the
+    # same f32 step on the same plant: the same run, to rounding of the plant
+    host = FirmwareController("f32", controller="paper_robust", cache_dir="build/cache")
+    reference = REFERENCES[SHORT.reference]
+    loop = run_firmware_loop(host, SHORT, plant_rk4_step(reference),
+                             reference_function(reference))
+    measured = run["records"]["in"][:, 0:5].astype(float)
+    assert len(loop["t"]) == SAMPLES
+    assert np.abs(measured - loop["Y"][:, 0:5]).max() < 1e-5
+    assert np.abs(run["records"]["tau"] - loop["tau"]).max() < 1e-3
+    assert np.abs(measured[0] - loop["Y"][0, 0:5]).max() < 1e-7  # the same start
+
+
+@needs_qemu
+def test_instructions_per_call_are_counted_for_every_call(run):
+    assert run["calls"] == SAMPLES
+    assert 300 < run["instructions_best"] <= run["instructions_typical"] \
+        <= run["instructions_worst"] <= TARGETS["instructions_worst"]
+    assert run["cycles_m4_worst"] > run["instructions_worst"]  # loads, FPU and branches cost
+    assert run["isr_load_worst"] == pytest.approx(run["cycles_m4_worst"] / 168_000)
+
+
+@needs_qemu
+def test_the_handler_stack_holds_the_fp_frame_the_isr_and_the_step(run):
+    # exception frame with the FP context: 26 words; then the handler's frame and the step's
+    assert run["handler_stack_bytes"] >= 104 + run["stack_bytes_static"]
+    assert run["handler_stack_bytes"] < run["handler_stack_size"]
+
+
+@needs_qemu
+def test_the_fp_context_is_checked_across_every_interrupt(run):
+    assert run["fp_interrupts_checked"] == SAMPLES and run["fp_registers_changed"] == 0
+
+
+@needs_qemu
+def test_the_replay_finds_a_torque_one_bit_off_and_a_wrong_status(run):
+    records = run["records"].copy()
+    records["tau"][7, 1] = np.nextafter(records["tau"][7, 1], np.float32(np.inf))
+    records["status"][11] = 7
+    found = pil.replay(pil.PilRequest(ROBUST, SAMPLES, 1000.0), records, "build/cache")
+    assert not found["bit_identical"] and found["differing_samples"] == 2
+    assert [d["sample"] for d in found["first_differences"]] == [7, 11]
+
+
+@needs_qemu
+def test_without_fp_context_stacking_the_run_fails(monkeypatch, tmp_path):
+    # the mutation the FP check exists for: the handler would use the interrupted code's
+    # registers and rounding mode (round towards zero, flush to zero)
+    source = pil._example_source
+
+    def unstacked(name):
+        text = source(name)
+        assert "FPU_FPCCR |= FPU_FPCCR_ASPEN | FPU_FPCCR_LSPEN;" in text
+        return text.replace("FPU_FPCCR |= FPU_FPCCR_ASPEN | FPU_FPCCR_LSPEN;",
+                            "FPU_FPCCR &= ~(FPU_FPCCR_ASPEN | FPU_FPCCR_LSPEN);")
+
+    monkeypatch.setattr(pil, "_example_source", unstacked)
+    figures = pil.run_pil(pil.PilRequest(ROBUST, 20, 1000.0), cache_dir=tmp_path)
+    assert figures["fp_registers_changed"] > 0 and not figures["bit_identical"]
+    failed = " ".join(pil.pil_failures(figures))
+    assert "differ from the host f32 step" in failed and "FP registers changed" in failed
+
+
+@needs_qemu
+def test_outputs_are_written_together(run, tmp_path):
+    paths = pil.write_outputs(run, tmp_path / "out")
+    assert [p.name for p in paths] == ["pil.json", "pil_samples.csv"]
+    lines = paths[1].read_text().splitlines()
+    assert len(lines) == SAMPLES + 1 and lines[0].startswith("t,x,y,theta")
+    assert lines[1].endswith(",0,apply")
