@@ -28,7 +28,7 @@ def _pil(args: argparse.Namespace) -> int:
     check_output_dir(args.out)
     scenario = scenario_from_args(args).with_controller(args.controller)
     rate = args.rate or scenario.controller_rate or 1000.0
-    request = PilRequest(scenario, args.samples, rate)
+    request = PilRequest(scenario, args.samples, rate, glitches=tuple(args.glitch or ()))
     message = missing_tools()
     if message:
         raise PilToolchainMissing(message)
@@ -43,6 +43,14 @@ def _pil(args: argparse.Namespace) -> int:
     return 0
 
 
+def _glitch(text: str) -> tuple[int, str]:
+    """An argparse type: ``SAMPLE:KIND`` (e.g. ``50:nan``)."""
+    sample, _, kind = text.partition(":")
+    if not sample.strip().isdigit() or not kind:
+        raise argparse.ArgumentTypeError(f"must be SAMPLE:KIND (e.g. 50:nan), got {text!r}")
+    return int(sample), kind.strip()
+
+
 def pil_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--controller", default="paper_robust",
                         help="a registered controller (default: paper_robust)")
@@ -55,6 +63,9 @@ def pil_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate", type=float, metavar="HZ",
                         help="sample rate of the SysTick interrupt [Hz] (default: the "
                         "scenario's simulation.controller_rate, else 1000)")
+    parser.add_argument("--glitch", action="append", type=_glitch, metavar="SAMPLE:KIND",
+                        help="corrupt the measurement of a sample for the example's status "
+                        "policy: KIND nan (a lost reading) or far (x = 1e6 m); repeatable")
     parser.add_argument("--out", required=True,
                         help="folder of pil.json (the figures) and pil_samples.csv")
     parser.add_argument("--cache", default="build/cache", help="compiled-library cache")

@@ -62,6 +62,7 @@ __all__ = [
     "CPU_HZ",
     "DEBIAN_PACKAGES",
     "EXAMPLE_DIR",
+    "GLITCHES",
     "MAX_SAMPLES",
     "PilRequest",
     "PilToolchainMissing",
@@ -85,6 +86,8 @@ _EXAMPLE = ("isr_paper_robust.c", "isr_board.h", "stm32f405_startup.c", "stm32f4
 _BOARD_DIR = Path(__file__).with_name("pil_board")
 #: Consecutive samples without an OK step before the example's safe stop.
 _FAULT_LIMIT = 50
+#: The measurement faults the board can inject, by name: their code in the board.
+GLITCHES = {"nan": 1, "far": 2}
 _ACTIONS = ("apply", "coast", "reset", "reinit", "stop")
 _RECORD = np.dtype([("in", "<f4", 15), ("tau", "<f4", 2), ("status", "<i4"),
                     ("action", "<u4"), ("stale", "<u4"), ("fp_checked", "<u4"),
@@ -136,12 +139,17 @@ class PilRequest:
         period within the step's stable period of ``lag``.
     lag : int
         Samples of measurement lag given to init (it bounds dt_max).
+    glitches : tuple of (int, str)
+        Measurement faults the board injects, (sample, kind) with kind one of
+        :data:`GLITCHES`: ``"nan"`` a lost reading (v is NaN), ``"far"`` a wild one
+        (x = 1e6 m, finite); for the example's status policy to act on.
     """
 
     scenario: object
     samples: int
     rate: float
     lag: int = 0
+    glitches: tuple[tuple[int, str], ...] = ()
 
     def __post_init__(self) -> None:
         unmodelled = ([self.scenario.sensors.describe()] if not self.scenario.sensors.ideal
@@ -156,6 +164,14 @@ class PilRequest:
                 not 1 <= self.samples <= MAX_SAMPLES:
             raise ParameterError(f"`samples` must be a whole number in [1, {MAX_SAMPLES}], "
                                  f"got {self.samples!r}")
+        wrong = [g for g in self.glitches if len(g) != 2 or g[1] not in GLITCHES
+                 or isinstance(g[0], bool) or not isinstance(g[0], int)
+                 or not 0 <= g[0] < self.samples]
+        if wrong or len({g[0] for g in self.glitches}) != len(self.glitches):
+            raise ParameterError(
+                f"`glitches` must be distinct (sample, kind) pairs, sample in [0, "
+                f"{self.samples - 1}] and kind one of {', '.join(GLITCHES)}, got "
+                f"{list(wrong or self.glitches)}")
         if not (math.isfinite(self.rate) and self.rate > 0):
             raise ParameterError(f"`rate` must be > 0 Hz, got {self.rate}")
         ticks = CPU_HZ / self.rate
@@ -222,7 +238,10 @@ def board_config(request: PilRequest) -> str:
         samples=request.samples, period=_hex([period]), dt=_hex(_f32([period]), "f"),
         reference=scenario.reference, y0=_hex(np.concatenate([X0[0:5], X0[-1:]])),
         p_plant=_hex(p_plant),
-        tau_d=", ".join("{" + _hex(row) + "}" for row in tau_d))
+        tau_d=", ".join("{" + _hex(row) + "}" for row in tau_d),
+        glitches=", ".join(f"{{{k}u, {GLITCHES[kind]}u}}" for k, kind in
+                           sorted(request.glitches)) + (", " if request.glitches else "")
+        + "{0xFFFFFFFFu, 0u}")
 
 
 def _run(cmd: Sequence[str], folder: Path) -> None:

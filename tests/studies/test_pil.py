@@ -48,6 +48,10 @@ def test_missing_tools_name_the_debian_packages(monkeypatch):
                       r"paper_robust with a lag of 0 samples, got 100 Hz"),
     ({"lag": 5}, r"`lag` must be a whole number in \[0, 2\] samples, got 5"),
     ({"samples": 10**6}, r"`samples` must be a whole number in \[1, 20000\]"),
+    ({"glitches": ((10, "nan"),)}, r"`glitches` must be .* sample in \[0, 9\] .* got "
+                                   r"\[\(10, 'nan'\)\]"),
+    ({"glitches": ((1, "odd"),)}, r"kind one of nan, far, got \[\(1, 'odd'\)\]"),
+    ({"glitches": ((1, "nan"), (1, "far"))}, r"`glitches` must be distinct"),
 ])
 def test_a_bad_request_is_refused_before_any_work(kwargs, match):
     args = {"samples": 10, "rate": 1000.0, **kwargs}
@@ -148,6 +152,22 @@ def test_without_fp_context_stacking_the_run_fails(monkeypatch, tmp_path):
     assert figures["fp_registers_changed"] > 0 and not figures["bit_identical"]
     failed = " ".join(pil.pil_failures(figures))
     assert "differ from the host f32 step" in failed and "FP registers changed" in failed
+
+
+@needs_qemu
+def test_the_example_policy_coasts_over_glitches_and_stops_on_a_lasting_fault(tmp_path):
+    lost = tuple((k, "nan") for k in range(40, 101))  # 61 samples: the 51st stops
+    request = pil.PilRequest(SHORT, 120, 1000.0, glitches=((10, "nan"), (20, "far"), *lost))
+    figures = pil.run_pil(request, cache_dir=tmp_path)
+    records = figures["records"]
+    assert figures["bit_identical"], figures["first_differences"]
+    assert figures["statuses"] == {"OK": 40 - 2, "NON_FINITE_INPUT": 1 + 51,
+                                   "IMPLAUSIBLE_INPUT": 1, "NOT_STEPPED": 120 - 91}
+    assert figures["actions"] == {"apply": 38, "coast": 52, "stop": 30}
+    # a glitch costs its sample only: zero torque, then the step goes on from its state
+    assert records["tau"][[10, 20]].tolist() == [[0, 0], [0, 0]]
+    assert records["status"][[9, 11, 19, 21]].tolist() == [0, 0, 0, 0]
+    assert records["action"][90] == 4 and (records["tau"][90:] == 0).all()
 
 
 @needs_qemu

@@ -8,7 +8,9 @@
  * dcl_sym.sim.firmware_loop does) and publishes the measurement of sample k + 1.  While
  * it waits for the next interrupt it holds known values in every FP register and in
  * FPSCR (round towards zero, flush to zero, default NaN: not the handler's defaults) and
- * checks them after the interrupt: the FP context preserved.
+ * checks them after the interrupt: the FP context preserved.  At the samples of
+ * PIL_GLITCHES it corrupts the measurement (a lost reading: NaN; a wild one: x = 1e6 m),
+ * for the example's status policy to act on.
  *
  * Output by semihosting: pil.bin, one record per sample (pil_record), then one summary
  * (pil_summary); qemu exits with 0 when all was written.
@@ -115,6 +117,9 @@ static float measured[14];         /* q, nu, ref of the published sample */
 static volatile uint32_t published; /* the sample whose measurement is published */
 static volatile uint32_t taken;     /* samples the ISR has taken */
 static pil_record current;          /* what the ISR of the last sample saw and did */
+/* the measurement faults injected: {sample, kind}, sorted, ended by a sentinel */
+static const uint32_t glitches[][2] = PIL_GLITCHES;
+static uint32_t next_glitch;
 
 /* The measurement of sample k: the plant's q and nu, the reference at t = k T with the
  * plant's continuous theta_r (dcl_sym.controllers.closed_loop.reference_input). */
@@ -171,7 +176,14 @@ void board_measure(float q[3], float nu[2], float ref[9], float *dt) {
   for (i = 0; i < 2; ++i) nu[i] = measured[3 + i];
   for (i = 0; i < 9; ++i) ref[i] = measured[5 + i];
   *dt = taken ? PIL_DT : 0.0f;
-  for (i = 0; i < 14; ++i) current.in[i] = measured[i];
+  if (glitches[next_glitch][0] == taken) {
+    if (glitches[next_glitch][1] == 1u) nu[0] = __builtin_nanf(""); /* a lost reading */
+    if (glitches[next_glitch][1] == 2u) q[0] = 1.0e6f; /* finite, beyond any plausibility */
+    ++next_glitch;
+  }
+  for (i = 0; i < 3; ++i) current.in[i] = q[i];
+  for (i = 0; i < 2; ++i) current.in[3 + i] = nu[i];
+  for (i = 0; i < 9; ++i) current.in[5 + i] = ref[i];
   current.in[14] = *dt;
   current.stale = published != taken;
 }
