@@ -34,6 +34,7 @@ qemu-system-arm``.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import shutil
@@ -50,7 +51,7 @@ from ..codegen.firmware import LAGS, Status, controller_layout, firmware_sources
 from ..codegen.library import COMMON, common_library
 from ..controllers import CONTROLLERS
 from ..errors import DclError, ParameterError
-from ..fileio import atomic_write_files
+from ..fileio import atomic_write_bytes, atomic_write_files
 from ..runtime.firmware import FirmwareController
 from ..sim.limits import scenario_params
 from ..sim.simulator import initial_state
@@ -258,12 +259,31 @@ def _example_source(name: str) -> str:
                                                               name.upper())
 
 
-def build_image(request: PilRequest, folder: Path) -> tuple[Path, dict]:
+def _plant_object(flags: Sequence[str], folder: Path, cache_dir: str | Path) -> Path:
+    """The plant's object (``dcl_common.c`` for the M4, the largest compile of the
+    image), kept in ``cache_dir`` by the hash of its source, flags and compiler."""
+    common = common_library()
+    (folder / f"{COMMON}.h").write_text(common.header)
+    version = subprocess.run(["arm-none-eabi-gcc", "-dumpfullversion"], capture_output=True,
+                             text=True, check=True).stdout.strip()
+    flags = [f for f in flags if not f.startswith("-I")]
+    key = hashlib.sha256("\0".join([common.source, *flags, version]).encode()).hexdigest()
+    cached = Path(cache_dir).resolve() / "pil" / f"{COMMON}-arm-{key[:16]}.o"
+    if not cached.is_file():
+        (folder / f"{COMMON}.c").write_text(common.source)
+        _run(["arm-none-eabi-gcc", *flags, f"-I{folder}", "-c", f"{COMMON}.c", "-o",
+              f"{COMMON}.o"], folder)
+        atomic_write_bytes(cached, (folder / f"{COMMON}.o").read_bytes())
+    return cached
+
+
+def build_image(request: PilRequest, folder: Path, cache_dir: str | Path = "build/cache"
+                ) -> tuple[Path, dict]:
     """Cross-compile the step (the shipped flags of :func:`.firmware.cross_flags`), the
     ISR example, its start-up, the PIL board and the plant into ``folder``; link with the
-    example's linker script.  Returns the ELF and what the build tells: the step's
-    stack by ``-fstack-usage`` [B] and the names of the firmware file and of the
-    example's functions."""
+    example's linker script (the plant's object cached in ``cache_dir``).  Returns the
+    ELF and what the build tells: the step's stack by ``-fstack-usage`` [B] and the
+    names of the firmware file and of the example's functions."""
     missing = [f for f in _EXAMPLE if not (EXAMPLE_DIR / f).is_file()]
     if missing:
         raise DclError(f"the ISR example is missing ({', '.join(missing)} in {EXAMPLE_DIR}): "
@@ -276,15 +296,12 @@ def build_image(request: PilRequest, folder: Path) -> tuple[Path, dict]:
     for name in _EXAMPLE[1:]:
         shutil.copy(EXAMPLE_DIR / name, folder / name)
     shutil.copy(_BOARD_DIR / "pil_board.c", folder / "pil_board.c")
-    common = common_library()
-    (folder / f"{COMMON}.c").write_text(common.source)
-    (folder / f"{COMMON}.h").write_text(common.header)
     flags = [*CPU_FLAGS["f32"], "-O2", "-std=c99", "-ffunction-sections", "-fdata-sections",
              "-fno-math-errno", f"-I{folder}"]
     strict = ["-Wall", "-Wextra", "-Werror", "-pedantic"]
-    objects = [step_obj]
+    objects = [step_obj, _plant_object(flags, folder, cache_dir)]
     for name, extra in (("isr_paper_robust.c", strict), ("stm32f405_startup.c", strict),
-                        ("pil_board.c", strict), (f"{COMMON}.c", [])):
+                        ("pil_board.c", strict)):
         obj = folder / name.replace(".c", ".o")
         _run(["arm-none-eabi-gcc", *flags, *extra, "-c", name, "-o", obj], folder)
         objects.append(obj)
@@ -392,7 +409,7 @@ def run_pil(request: PilRequest, cache_dir: str | Path = "build/cache") -> dict:
         raise PilToolchainMissing(message)
     with tempfile.TemporaryDirectory(prefix="dcl_pil_") as tmp:
         folder = Path(tmp)
-        elf, names = build_image(request, folder)
+        elf, names = build_image(request, folder, cache_dir)
         ran = run_image(elf, folder, names)
     records, summary_ = ran["records"], ran["summary"]
     statuses = {}

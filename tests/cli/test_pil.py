@@ -49,8 +49,7 @@ def test_without_qemu_it_names_the_install_line(tmp_path, capsys, monkeypatch):
 @pytest.mark.skipif(MISSING is not None, reason=f"{MISSING}")
 def test_a_run_prints_the_figures_and_writes_them(tmp_path, capsys):
     out = tmp_path / "pil"
-    assert main(["pil", "--samples", "30", *SHORT, "--glitch", "12:far", "--out", str(out),
-                 "--cache", str(tmp_path / "cache")]) == 0
+    assert main(["pil", "--samples", "30", *SHORT, "--glitch", "12:far", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     assert "torques bit-identical to the host f32 step" in printed
     assert "IMPLAUSIBLE_INPUT 1, OK 29" in printed and f"wrote {out / 'pil.json'}" in printed

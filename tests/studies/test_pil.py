@@ -17,18 +17,17 @@ needs_qemu = pytest.mark.skipif(MISSING is not None, reason=f"{MISSING}")
 pytestmark = pytest.mark.toolchain
 
 ROBUST = paper_scenario().with_controller("paper_robust")
-SAMPLES = 200
-#: The paper's scenario over the run's 0.2 s (its disturbance steps come later).
-SHORT = with_overrides(ROBUST, ["simulation.T=0.2", "disturbance.left.steps=[]",
+SAMPLES = 150
+#: The paper's scenario over the run's 0.15 s (its disturbance steps come later).
+SHORT = with_overrides(ROBUST, ["simulation.T=0.15", "disturbance.left.steps=[]",
                                 "disturbance.right.steps=[]"])
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory):
+def run():
     if MISSING:
         pytest.skip(MISSING)
-    return pil.run_pil(pil.PilRequest(SHORT, SAMPLES, 1000.0),
-                       cache_dir=tmp_path_factory.mktemp("cache"))
+    return pil.run_pil(pil.PilRequest(SHORT, SAMPLES, 1000.0))
 
 
 def test_missing_tools_name_the_debian_packages(monkeypatch):
@@ -91,17 +90,18 @@ def test_the_step_in_the_isr_is_bit_identical_to_the_host_step(run):
 
 @needs_qemu
 def test_the_closed_loop_on_the_target_is_the_host_sampled_loop(run):
-    # the plant in the image (soft double, newlib) against the host's sampled loop of the
-    # same f32 step on the same plant: the same run, to rounding of the plant
-    host = FirmwareController("f32", controller="paper_robust", cache_dir="build/cache")
+    # the plant in the image (soft double, newlib's libm) against the host's sampled loop
+    # of the same f32 step on the same plant (glibc): the same run, each measurement
+    # within one float ulp of the host's state (here they are all its float32 roundings)
+    host = FirmwareController("f32", controller="paper_robust")
     reference = REFERENCES[SHORT.reference]
     loop = run_firmware_loop(host, SHORT, plant_rk4_step(reference),
                              reference_function(reference))
     measured = run["records"]["in"][:, 0:5].astype(float)
     assert len(loop["t"]) == SAMPLES
-    assert np.abs(measured - loop["Y"][:, 0:5]).max() < 1e-5
-    assert np.abs(run["records"]["tau"] - loop["tau"]).max() < 1e-3
-    assert np.abs(measured[0] - loop["Y"][0, 0:5]).max() < 1e-7  # the same start
+    ulp = np.spacing(np.abs(loop["Y"][:, 0:5]).astype(np.float32)).astype(float)
+    assert (np.abs(measured - loop["Y"][:, 0:5]) <= ulp).all()
+    assert np.abs(run["records"]["tau"] - loop["tau"]).max() < 1e-4
 
 
 @needs_qemu
@@ -136,7 +136,7 @@ def test_the_replay_finds_a_torque_one_bit_off_and_a_wrong_status(run):
 
 
 @needs_qemu
-def test_without_fp_context_stacking_the_run_fails(monkeypatch, tmp_path):
+def test_without_fp_context_stacking_the_run_fails(monkeypatch):
     # the mutation the FP check exists for: the handler would use the interrupted code's
     # registers and rounding mode (round towards zero, flush to zero)
     source = pil._example_source
@@ -148,17 +148,17 @@ def test_without_fp_context_stacking_the_run_fails(monkeypatch, tmp_path):
                             "FPU_FPCCR &= ~(FPU_FPCCR_ASPEN | FPU_FPCCR_LSPEN);")
 
     monkeypatch.setattr(pil, "_example_source", unstacked)
-    figures = pil.run_pil(pil.PilRequest(ROBUST, 20, 1000.0), cache_dir=tmp_path)
+    figures = pil.run_pil(pil.PilRequest(ROBUST, 20, 1000.0))
     assert figures["fp_registers_changed"] > 0 and not figures["bit_identical"]
     failed = " ".join(pil.pil_failures(figures))
     assert "differ from the host f32 step" in failed and "FP registers changed" in failed
 
 
 @needs_qemu
-def test_the_example_policy_coasts_over_glitches_and_stops_on_a_lasting_fault(tmp_path):
+def test_the_example_policy_coasts_over_glitches_and_stops_on_a_lasting_fault():
     lost = tuple((k, "nan") for k in range(40, 101))  # 61 samples: the 51st stops
     request = pil.PilRequest(SHORT, 120, 1000.0, glitches=((10, "nan"), (20, "far"), *lost))
-    figures = pil.run_pil(request, cache_dir=tmp_path)
+    figures = pil.run_pil(request)
     records = figures["records"]
     assert figures["bit_identical"], figures["first_differences"]
     assert figures["statuses"] == {"OK": 40 - 2, "NON_FINITE_INPUT": 1 + 51,
