@@ -28,7 +28,7 @@ What the run reports:
   s0-s31 and FPSCR (round towards zero, flush to zero: not the handler's defaults) and
   counts those changed across it.
 
-Tools (Debian): ``apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi
+Tools (Debian): ``apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-user
 qemu-system-arm``.
 """
 
@@ -58,6 +58,8 @@ from ..sim.simulator import initial_state
 from ..sim.timeline import disturbance
 from .cycles import M4_CYCLES, calls, cycles, disassembly
 from .firmware import CPU_FLAGS, compile_object
+from .firmware import DEBIAN_PACKAGES as FIRMWARE_PACKAGES
+from .firmware import missing_tools as missing_toolchain
 
 __all__ = [
     "CPU_HZ",
@@ -75,8 +77,8 @@ __all__ = [
     "summary",
 ]
 
-DEBIAN_PACKAGES = ("gcc-arm-none-eabi", "libnewlib-arm-none-eabi", "qemu-system-arm")
-_TOOLS = ("arm-none-eabi-gcc", "arm-none-eabi-nm", "arm-none-eabi-objdump", "qemu-system-arm")
+#: The Debian packages the PIL needs: the firmware toolchain's and qemu-system-arm.
+DEBIAN_PACKAGES = (*FIRMWARE_PACKAGES, "qemu-system-arm")
 #: The STM32F405's processor clock in qemu's netduinoplus2 (SysTick counts it) [Hz].
 CPU_HZ = 168_000_000
 #: Samples a run may take: the disturbance table lives in the image's 1 MB flash.
@@ -111,16 +113,13 @@ class PilToolchainMissing(DclError):
 
 
 def missing_tools() -> str | None:
-    """None when the PIL's tools are installed, else a message naming what to install."""
-    missing = [tool for tool in _TOOLS if shutil.which(tool) is None]
-    if not missing:
-        libm = subprocess.run(["arm-none-eabi-gcc", *CPU_FLAGS["f32"], "-print-file-name=libm.a"],
-                              capture_output=True, text=True).stdout.strip()
-        missing = [] if Path(libm).is_file() else ["newlib's libm.a"]
-    if not missing:
-        return None
-    return (f"missing {', '.join(missing)}: install the Debian packages "
-            f"`apt-get install {' '.join(DEBIAN_PACKAGES)}`")
+    """None when the PIL's tools are installed (the cross toolchain of ``make firmware``,
+    :func:`.firmware.missing_tools`, and qemu-system-arm), else what to install."""
+    toolchain = missing_toolchain()
+    if shutil.which("qemu-system-arm") is None:
+        return ("missing qemu-system-arm: install the Debian package `apt-get install "
+                "qemu-system-arm`" + (f"; and {toolchain}" if toolchain else ""))
+    return toolchain
 
 
 @dataclass(frozen=True)

@@ -42,8 +42,7 @@ def test_a_bad_glitch_and_a_file_as_out_exit_2(tmp_path, capsys):
 def test_without_qemu_it_names_the_install_line(tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("PATH", "/nonexistent")
     assert main(["pil", "--samples", "10", "--out", str(tmp_path)]) == 2
-    assert "apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm" in \
-        capsys.readouterr().err
+    assert "`apt-get install qemu-system-arm`" in capsys.readouterr().err
 
 
 @pytest.mark.skipif(MISSING is not None, reason=f"{MISSING}")

@@ -32,8 +32,9 @@ def run():
 
 def test_missing_tools_name_the_debian_packages(monkeypatch):
     monkeypatch.setenv("PATH", "/nonexistent")
-    assert "apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm" in \
-        pil.missing_tools()
+    message = pil.missing_tools()
+    assert "install the Debian package `apt-get install qemu-system-arm`" in message
+    assert "apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-user" in message
     with pytest.raises(pil.PilToolchainMissing, match="qemu-system-arm"):
         pil.run_pil(pil.PilRequest(ROBUST, 10, 1000.0))
 
