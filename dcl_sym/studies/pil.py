@@ -38,8 +38,10 @@ import hashlib
 import json
 import math
 import shutil
+import signal
 import subprocess
 import tempfile
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -321,10 +323,12 @@ def _symbols(elf: Path) -> dict[str, int]:
             if len(parts) == 3}
 
 
-def run_image(elf: Path, folder: Path, names: dict, timeout: float = 600.0) -> dict:
+def run_image(elf: Path, folder: Path, names: dict, timeout: float) -> dict:
     """Run the image under qemu-system-arm (netduinoplus2, instruction-counted virtual
     time, semihosting), its execution trace filtered to the ISR and the step streamed
-    into :func:`.cycles.calls`.  Returns the records, the summary and the calls."""
+    into :func:`.cycles.calls`; killed after ``timeout`` [s] of wall time (a hung image:
+    a fault handler's loop, an interrupt that never comes).  Returns the records, the
+    summary, the calls and the disassembly."""
     symbols = _symbols(elf)
     low, high = symbols["_control_start"], symbols["_control_end"]
     cmd = ["qemu-system-arm", "-M", "netduinoplus2", "-nographic", "-monitor", "none",
@@ -333,13 +337,17 @@ def run_image(elf: Path, folder: Path, names: dict, timeout: float = 600.0) -> d
            "-dfilter", f"0x{low:x}..0x{high - 1:x}", "-D", "/dev/stdout", "-kernel", elf.name]
     with open(folder / "qemu.err", "w+") as err:
         proc = subprocess.Popen(cmd, cwd=folder, stdout=subprocess.PIPE, stderr=err)
-        found = calls(proc.stdout, [names["step"]], names["isr"])
-        proc.stdout.close()
+        watchdog = threading.Timer(timeout, proc.kill)
+        watchdog.start()
         try:
-            code = proc.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            raise DclError(f"qemu-system-arm did not finish within {timeout:g} s") from None
+            found = calls(proc.stdout, [names["step"]], names["isr"])
+            code = proc.wait()
+        finally:
+            watchdog.cancel()
+            proc.stdout.close()
+        if code == -signal.SIGKILL:
+            raise DclError(f"the PIL image did not finish within {timeout:g} s under "
+                           "qemu-system-arm (it hangs: a fault, or no interrupt)")
         err.seek(0)
         message = err.read().strip()
     log = folder / "pil.bin"
@@ -400,16 +408,19 @@ def _call_figures(found: list, code: dict, request: PilRequest) -> dict:
             "isr_load_worst": float(m4.max() / period_cycles), "cycle_table": M4_CYCLES.name}
 
 
-def run_pil(request: PilRequest, cache_dir: str | Path = "build/cache") -> dict:
+def run_pil(request: PilRequest, cache_dir: str | Path = "build/cache",
+            timeout: float | None = None) -> dict:
     """Build and run the PIL image of ``request``; the figures (see the module doc), with
-    the run's records under ``"records"`` (structured array, one row per sample)."""
+    the run's records under ``"records"`` (structured array, one row per sample).
+    ``timeout`` [s] bounds the emulation (default: 120 s and 0.5 s per sample)."""
+    timeout = 120.0 + 0.5 * request.samples if timeout is None else timeout
     message = missing_tools()
     if message:
         raise PilToolchainMissing(message)
     with tempfile.TemporaryDirectory(prefix="dcl_pil_") as tmp:
         folder = Path(tmp)
         elf, names = build_image(request, folder, cache_dir)
-        ran = run_image(elf, folder, names)
+        ran = run_image(elf, folder, names, timeout)
     records, summary_ = ran["records"], ran["summary"]
     statuses = {}
     for value in records["status"]:

@@ -6,7 +6,7 @@ import pytest
 from dcl_sym.codegen.firmware import TARGETS
 from dcl_sym.controllers.closed_loop import plant_rk4_step, reference_function
 from dcl_sym.core.reference import REFERENCES
-from dcl_sym.errors import ParameterError
+from dcl_sym.errors import DclError, ParameterError
 from dcl_sym.runtime.firmware import FirmwareController
 from dcl_sym.sim.firmware_loop import run_firmware_loop
 from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
@@ -169,6 +169,18 @@ def test_the_example_policy_coasts_over_glitches_and_stops_on_a_lasting_fault():
     assert records["tau"][[10, 20]].tolist() == [[0, 0], [0, 0]]
     assert records["status"][[9, 11, 19, 21]].tolist() == [0, 0, 0, 0]
     assert records["action"][90] == 4 and (records["tau"][90:] == 0).all()
+
+
+@needs_qemu
+def test_a_hung_image_is_stopped_and_said_so(monkeypatch):
+    source = pil._example_source
+    started = "SysTick->CTRL = SysTick_CTRL_CLKSOURCE | SysTick_CTRL_TICKINT | " \
+        "SysTick_CTRL_ENABLE;"
+    assert started in source("dcl_paper_robust_f32")
+    monkeypatch.setattr(pil, "_example_source",  # SysTick never started: no interrupt
+                        lambda name: source(name).replace(started, "SysTick->CTRL = 0u;"))
+    with pytest.raises(DclError, match="did not finish within 2 s .* no interrupt"):
+        pil.run_pil(pil.PilRequest(ROBUST, 5, 1000.0), timeout=2.0)
 
 
 @needs_qemu
