@@ -430,6 +430,9 @@ def run_pil(request: PilRequest, cache_dir: str | Path = "build/cache",
     q, ref = records["in"][:, 0:2].astype(float), records["in"][:, 5:7].astype(float)
     scenario = request.scenario
     return {
+        "toolchain": "; ".join(subprocess.run([tool, "--version"], capture_output=True,
+                                              text=True).stdout.splitlines()[0]
+                               for tool in ("arm-none-eabi-gcc", "qemu-system-arm")),
         "controller": scenario.controller, "reference": scenario.reference,
         "samples": request.samples, "rate_hz": request.rate, "lag": request.lag,
         "dt_max": request.dt_max, "cpu_hz": CPU_HZ,
