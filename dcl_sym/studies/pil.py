@@ -71,12 +71,17 @@ __all__ = [
     "MAX_SAMPLES",
     "PilRequest",
     "PilToolchainMissing",
+    "board_config",
+    "build_image",
     "figures_json",
     "missing_tools",
     "pil_failures",
+    "replay",
+    "run_image",
     "run_pil",
     "samples_csv",
     "summary",
+    "write_outputs",
 ]
 
 #: The Debian packages the PIL needs: the firmware toolchain's and qemu-system-arm.
