@@ -64,8 +64,10 @@ def pil_arguments(parser: argparse.ArgumentParser) -> None:
                         help="sample rate of the SysTick interrupt [Hz] (default: the "
                         "scenario's simulation.controller_rate, else 1000)")
     parser.add_argument("--glitch", action="append", type=_glitch, metavar="SAMPLE:KIND",
-                        help="corrupt the measurement of a sample for the example's status "
-                        "policy: KIND nan (a lost reading) or far (x = 1e6 m); repeatable")
+                        help="a fault at a sample for the example's status policy: KIND nan "
+                        "(a lost reading), far (x = 1e6 m), config (a bit of the controller's "
+                        "config flipped in RAM) or state (one of its state's tag); "
+                        "repeatable")
     parser.add_argument("--out", required=True,
                         help="folder of pil.json (the figures) and pil_samples.csv")
     parser.add_argument("--cache", default="build/cache", help="compiled-library cache")

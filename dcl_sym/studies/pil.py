@@ -34,6 +34,7 @@ qemu-system-arm``.
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import json
 import math
@@ -97,7 +98,9 @@ _BOARD_DIR = Path(__file__).with_name("pil_board")
 #: Consecutive samples without an OK step before the example's safe stop.
 _FAULT_LIMIT = 50
 #: The measurement faults the board can inject, by name: their code in the board.
-GLITCHES = {"nan": 1, "far": 2}
+GLITCHES = {"nan": 1, "far": 2, "config": 3, "state": 4}
+#: The byte of the config a "config" fault flips (in its first field).
+_CONFIG_BYTE = 5
 _ACTIONS = ("apply", "coast", "reset", "reinit", "stop")
 _RECORD = np.dtype([("in", "<f4", 15), ("tau", "<f4", 2), ("status", "<i4"),
                     ("action", "<u4"), ("stale", "<u4"), ("fp_checked", "<u4"),
@@ -147,9 +150,10 @@ class PilRequest:
     lag : int
         Samples of measurement lag given to init (it bounds dt_max).
     glitches : tuple of (int, str)
-        Measurement faults the board injects, (sample, kind) with kind one of
-        :data:`GLITCHES`: ``"nan"`` a lost reading (v is NaN), ``"far"`` a wild one
-        (x = 1e6 m, finite); for the example's status policy to act on.
+        Faults the board injects, (sample, kind) with kind one of :data:`GLITCHES`:
+        ``"nan"`` a lost reading (v is NaN), ``"far"`` a wild one (x = 1e6 m, finite),
+        ``"config"`` a bit of the controller's config flipped in RAM, ``"state"`` one of
+        its state's tag; for the example's status policy to act on.
     """
 
     scenario: object
@@ -328,16 +332,22 @@ def _symbols(elf: Path) -> dict[str, int]:
             if len(parts) == 3}
 
 
-def run_image(elf: Path, folder: Path, names: dict, timeout: float) -> dict:
+def run_image(elf: Path, folder: Path, names: dict, timeout: float,
+              fault_offsets: tuple[int, int] = (0, 0)) -> dict:
     """Run the image under qemu-system-arm (netduinoplus2, instruction-counted virtual
     time, semihosting), its execution trace filtered to the ISR and the step streamed
     into :func:`.cycles.calls`; killed after ``timeout`` [s] of wall time (a hung image:
-    a fault handler's loop, an interrupt that never comes).  Returns the records, the
-    summary, the calls and the disassembly."""
+    a fault handler's loop, an interrupt that never comes).  The addresses of the bytes
+    its RAM faults flip (``fault_offsets`` into the example's ``cfg`` and ``state``) go
+    on the semihosting command line.  Returns the records, the summary, the calls and
+    the disassembly."""
     symbols = _symbols(elf)
     low, high = symbols["_control_start"], symbols["_control_end"]
+    faults = [symbols[name] + offset for name, offset in zip(("cfg", "state"), fault_offsets,
+                                                              strict=True)]
     cmd = ["qemu-system-arm", "-M", "netduinoplus2", "-nographic", "-monitor", "none",
-           "-serial", "none", "-semihosting-config", "enable=on,target=native",
+           "-serial", "none", "-semihosting-config",
+           "enable=on,target=native,arg=pil," + ",".join(f"arg={a:x}" for a in faults),
            "-icount", "shift=0,sleep=off", "-singlestep", "-d", "exec,nochain",
            "-dfilter", f"0x{low:x}..0x{high - 1:x}", "-D", "/dev/stdout", "-kernel", elf.name]
     with open(folder / "qemu.err", "w+") as err:
@@ -371,18 +381,42 @@ def run_image(elf: Path, folder: Path, names: dict, timeout: float) -> dict:
                                                check=True).stdout)}
 
 
-def replay(request: PilRequest, records: np.ndarray, cache_dir: str | Path) -> dict:
-    """The host build of the same step on the target's logged inputs, initialized as the
-    target was and reset where the target's policy reset it: where its torques or
-    statuses differ from the target's, bit for bit."""
+def _host(request: PilRequest, cache_dir: str | Path) -> FirmwareController:
+    """The host build of the step, initialized as the target's (the same floats)."""
     scenario = request.scenario
-    host = FirmwareController("f32", robot=scenario.robot, gains=scenario.gains,
+    return FirmwareController("f32", robot=scenario.robot, gains=scenario.gains,
                               controller=scenario.controller, tau_max=scenario.tau_max,
                               dt_max=float(np.float32(request.dt_max)), lag=request.lag,
                               cache_dir=cache_dir)
+
+
+def _fault_offsets(host: FirmwareController) -> tuple[int, int]:
+    """The bytes a RAM fault flips: one of the config (in its first field, under its
+    checksum) and one of the state's tag, as offsets in their structs [B]."""
+    return _CONFIG_BYTE, type(host.state).tag.offset
+
+
+def _flip(struct, offset: int) -> None:
+    (ctypes.c_ubyte * ctypes.sizeof(struct)).from_buffer(struct)[offset] ^= 0x10
+
+
+def replay(request: PilRequest, records: np.ndarray, cache_dir: str | Path) -> dict:
+    """The host build of the same step on the target's logged inputs, initialized as the
+    target was, its RAM faults flipped in the host's structs, and reset or initialized
+    again where the target's policy did: where its torques or statuses differ from the
+    target's, bit for bit."""
+    scenario = request.scenario
+    host = _host(request, cache_dir)
+    config_byte, state_tag = _fault_offsets(host)
+    faults = {k: kind for k, kind in request.glitches if kind in ("config", "state")}
+    p = scenario.descriptor.param_vector(scenario.robot, scenario.gains)
     zero = np.zeros(2, dtype=np.float32)
     differ = []
     for k, rec in enumerate(records):
+        if faults.get(k) == "config":
+            _flip(host.config, config_byte)
+        elif faults.get(k) == "state":
+            _flip(host.state, state_tag)
         if rec["status"] < 0:
             expected, status = zero, -1
         else:
@@ -392,6 +426,8 @@ def replay(request: PilRequest, records: np.ndarray, cache_dir: str | Path) -> d
             expected = out.tau.astype(np.float32) if out.status == Status.OK else zero
             if rec["action"] == _ACTIONS.index("reset"):
                 host.reset()
+            elif rec["action"] == _ACTIONS.index("reinit"):
+                host.init(p, scenario.tau_max, float(np.float32(request.dt_max)), request.lag)
         if status != rec["status"] or expected.view(np.uint32).tolist() != \
                 rec["tau"].view(np.uint32).tolist():
             differ.append({"sample": k, "status": [int(rec["status"]), status],
@@ -425,7 +461,8 @@ def run_pil(request: PilRequest, cache_dir: str | Path = "build/cache",
     with tempfile.TemporaryDirectory(prefix="dcl_pil_") as tmp:
         folder = Path(tmp)
         elf, names = build_image(request, folder, cache_dir)
-        ran = run_image(elf, folder, names, timeout)
+        ran = run_image(elf, folder, names, timeout,
+                        _fault_offsets(_host(request, cache_dir)))
     records, summary_ = ran["records"], ran["summary"]
     statuses = {}
     for value in records["status"]:

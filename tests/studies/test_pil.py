@@ -50,7 +50,8 @@ def test_missing_tools_name_the_debian_packages(monkeypatch):
     ({"samples": 10**6}, r"`samples` must be a whole number in \[1, 20000\]"),
     ({"glitches": ((10, "nan"),)}, r"`glitches` must be .* sample in \[0, 9\] .* got "
                                    r"\[\(10, 'nan'\)\]"),
-    ({"glitches": ((1, "odd"),)}, r"kind one of nan, far, got \[\(1, 'odd'\)\]"),
+    ({"glitches": ((1, "odd"),)}, r"kind one of nan, far, config, state, got "
+                                  r"\[\(1, 'odd'\)\]"),
     ({"glitches": ((1, "nan"), (1, "far"))}, r"`glitches` must be distinct"),
 ])
 def test_a_bad_request_is_refused_before_any_work(kwargs, match):
@@ -156,19 +157,24 @@ def test_without_fp_context_stacking_the_run_fails(monkeypatch):
 
 
 @needs_qemu
-def test_the_example_policy_coasts_over_glitches_and_stops_on_a_lasting_fault():
+def test_the_example_policy_acts_on_each_fault_and_stops_on_a_lasting_one():
     lost = tuple((k, "nan") for k in range(40, 101))  # 61 samples: the 51st stops
-    request = pil.PilRequest(SHORT, 120, 1000.0, glitches=((10, "nan"), (20, "far"), *lost))
-    figures = pil.run_pil(request)
+    glitches = ((10, "nan"), (20, "far"), (25, "config"), (30, "state"), *lost)
+    figures = pil.run_pil(pil.PilRequest(SHORT, 120, 1000.0, glitches=glitches))
     records = figures["records"]
+    # the host, given the same faults and the same resets and inits, agrees bit for bit
     assert figures["bit_identical"], figures["first_differences"]
-    assert figures["statuses"] == {"OK": 40 - 2, "NON_FINITE_INPUT": 1 + 51,
-                                   "IMPLAUSIBLE_INPUT": 1, "NOT_STEPPED": 120 - 91}
-    assert figures["actions"] == {"apply": 38, "coast": 52, "stop": 30}
-    # a glitch costs its sample only: zero torque, then the step goes on from its state
-    assert records["tau"][[10, 20]].tolist() == [[0, 0], [0, 0]]
-    assert records["status"][[9, 11, 19, 21]].tolist() == [0, 0, 0, 0]
-    assert records["action"][90] == 4 and (records["tau"][90:] == 0).all()
+    assert figures["statuses"] == {
+        "OK": 40 - 4, "NON_FINITE_INPUT": 1 + 51, "IMPLAUSIBLE_INPUT": 1,
+        "CONFIG_CORRUPTED": 1, "STATE_NOT_RESET": 1, "NOT_STEPPED": 120 - 91}
+    assert figures["actions"] == {"apply": 36, "coast": 52, "reset": 1, "reinit": 1,
+                                  "stop": 30}
+    actions = records["action"].tolist()
+    assert [actions[k] for k in (10, 20, 25, 30)] == [1, 1, 3, 2]  # coast, coast, reinit, reset
+    # each fault costs its sample only: zero torque, then OK again
+    assert (records["tau"][[10, 20, 25, 30]] == 0).all()
+    assert records["status"][[9, 11, 19, 21, 26, 31]].tolist() == [0] * 6
+    assert actions[90] == 4 and (records["tau"][90:] == 0).all()
 
 
 @needs_qemu

@@ -9,8 +9,9 @@
  * it waits for the next interrupt it holds known values in every FP register and in
  * FPSCR (round towards zero, flush to zero, default NaN: not the handler's defaults) and
  * checks them after the interrupt: the FP context preserved.  At the samples of
- * PIL_GLITCHES it corrupts the measurement (a lost reading: NaN; a wild one: x = 1e6 m),
- * for the example's status policy to act on.
+ * PIL_GLITCHES it corrupts the measurement (a lost reading: NaN; a wild one: x = 1e6 m)
+ * or flips a bit in the controller's RAM (its config; its state's tag), for the
+ * example's status policy to act on.
  *
  * Output by semihosting: pil.bin, one record per sample (pil_record), then one summary
  * (pil_summary); qemu exits with 0 when all was written.
@@ -117,9 +118,35 @@ static float measured[14];         /* q, nu, ref of the published sample */
 static volatile uint32_t published; /* the sample whose measurement is published */
 static volatile uint32_t taken;     /* samples the ISR has taken */
 static pil_record current;          /* what the ISR of the last sample saw and did */
-/* the measurement faults injected: {sample, kind}, sorted, ended by a sentinel */
+/* the faults injected: {sample, kind}, sorted, ended by a sentinel */
 static const uint32_t glitches[][2] = PIL_GLITCHES;
 static uint32_t next_glitch;
+/* the bytes a RAM fault flips, as a debugger would: one of the controller's config and
+ * one of its state's tag, their addresses (from the linked image) given by the host on
+ * the semihosting command line */
+static volatile uint8_t *fault_config, *fault_state;
+
+static uint32_t hex_word(const char **text) {
+  uint32_t value = 0u;
+  while (**text == ' ') ++*text;
+  for (; **text != ' ' && **text != '\0'; ++*text) {
+    const char c = **text;
+    value = value * 16u + (uint32_t)(c <= '9' ? c - '0' : c - 'a' + 10);
+  }
+  return value;
+}
+
+static void fault_addresses(void) {
+  static char line[64];
+  uint32_t args[2];
+  const char *text = line;
+  args[0] = (uint32_t)line;
+  args[1] = sizeof line;
+  if (semihost(0x15u, args) != 0u) quit(0); /* SYS_GET_CMDLINE: "pil <config> <state>" */
+  while (*text != ' ' && *text != '\0') ++text;
+  fault_config = (volatile uint8_t *)hex_word(&text);
+  fault_state = (volatile uint8_t *)hex_word(&text);
+}
 
 /* The measurement of sample k: the plant's q and nu, the reference at t = k T with the
  * plant's continuous theta_r (dcl_sym.controllers.closed_loop.reference_input). */
@@ -167,6 +194,7 @@ void board_init(void) {
   for (word = _handler_stack_bottom; word < _handler_stack_top; ++word) *word = PAINT;
   log_file = semihost(0x01u, open);
   if (log_file == 0xFFFFFFFFu) quit(0);
+  fault_addresses();
   publish(0u);
 }
 
@@ -179,6 +207,8 @@ void board_measure(float q[3], float nu[2], float ref[9], float *dt) {
   if (glitches[next_glitch][0] == taken) {
     if (glitches[next_glitch][1] == 1u) nu[0] = __builtin_nanf(""); /* a lost reading */
     if (glitches[next_glitch][1] == 2u) q[0] = 1.0e6f; /* finite, beyond any plausibility */
+    if (glitches[next_glitch][1] == 3u) *fault_config ^= 0x10u; /* a RAM fault */
+    if (glitches[next_glitch][1] == 4u) *fault_state ^= 0x10u;
     ++next_glitch;
   }
   for (i = 0; i < 3; ++i) current.in[i] = q[i];
