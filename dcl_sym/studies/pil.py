@@ -89,15 +89,16 @@ __all__ = [
 DEBIAN_PACKAGES = (*FIRMWARE_PACKAGES, "qemu-system-arm")
 #: The STM32F405's processor clock in qemu's netduinoplus2 (SysTick counts it) [Hz].
 CPU_HZ = 168_000_000
-#: Samples a run may take: the disturbance table lives in the image's 1 MB flash.
-MAX_SAMPLES = 20_000
+#: Samples a run may take: the trace of every call is held to count it (about 40 kB a
+#: call in Python), and the emulation single-steps (some 30 ms a sample).
+MAX_SAMPLES = 4_000
 #: The ISR example (its start-up and linker script beside it), in the repository.
 EXAMPLE_DIR = Path(__file__).resolve().parents[2] / "examples" / "c"
 _EXAMPLE = ("isr_paper_robust.c", "isr_board.h", "stm32f405_startup.c", "stm32f405.ld")
 _BOARD_DIR = Path(__file__).with_name("pil_board")
 #: Consecutive samples without an OK step before the example's safe stop.
 _FAULT_LIMIT = 50
-#: The measurement faults the board can inject, by name: their code in the board.
+#: The faults the board can inject, by name: their code in the board.
 GLITCHES = {"nan": 1, "far": 2, "config": 3, "state": 4}
 #: The byte of the config a "config" fault flips (in its first field).
 _CONFIG_BYTE = 5
