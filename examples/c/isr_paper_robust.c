@@ -55,7 +55,7 @@ static const float tau_max[2] = BOARD_TAU_MAX;
 static dcl_paper_robust_f32_config cfg;
 static dcl_paper_robust_f32_state state;
 static volatile uint32_t faults;  /* consecutive samples without an OK step */
-static volatile uint32_t stopped; /* latched safe stop: no torque until cleared */
+static volatile uint32_t stopped; /* latched safe stop: no torque until the MCU is reset */
 
 static int controller_init(void) {
   int status = dcl_paper_robust_f32_init(params, tau_max, BOARD_DT_MAX, BOARD_LAG, &cfg);
