@@ -113,7 +113,7 @@ __attribute__((naked)) static void fp_wait(volatile uint32_t *count __attribute_
 /* ---- the world ---- */
 static const double p_plant[] = PIL_P_PLANT;
 static const double tau_d[PIL_SAMPLES][2] = PIL_TAU_D;
-static double Y[6] = PIL_Y0;
+static double Y[PIL_N_PLANT] = PIL_Y0;
 static float measured[14];         /* q, nu, ref of the published sample */
 static volatile uint32_t published; /* the sample whose measurement is published */
 static volatile uint32_t taken;     /* samples the ISR has taken */
@@ -151,7 +151,7 @@ static void fault_addresses(void) {
 /* The measurement of sample k: the plant's q and nu, the reference at t = k T with the
  * plant's continuous theta_r (dcl_sym.controllers.closed_loop.reference_input). */
 static void publish(uint32_t k) {
-  double t = (double)k * PIL_PERIOD, signals[8];
+  double t = (double)k * PIL_PERIOD, signals[PIL_N_SIGNALS];
   const double *arg[1] = {&t};
   double *res[1] = {signals};
   int i;
@@ -165,13 +165,13 @@ static void publish(uint32_t k) {
 }
 
 static void advance(uint32_t k, const float tau[2]) {
-  double t = (double)k * PIL_PERIOD, h = PIL_PERIOD, next[6];
+  double t = (double)k * PIL_PERIOD, h = PIL_PERIOD, next[PIL_N_PLANT];
   const double torque[2] = {(double)tau[0], (double)tau[1]};
   const double *arg[6] = {&t, Y, torque, tau_d[k], p_plant, &h};
   double *res[1] = {next};
   int i;
   if (PIL_PLANT_RK4(arg, res, 0, 0, 0) != 0) quit(0);
-  for (i = 0; i < 6; ++i) Y[i] = next[i];
+  for (i = 0; i < PIL_N_PLANT; ++i) Y[i] = next[i];
 }
 
 static void finish(void) {
