@@ -109,7 +109,8 @@ _RECORD = np.dtype([("in", "<f4", 15), ("tau", "<f4", 2), ("status", "<i4"),
                     ("action", "<u4"), ("stale", "<u4"), ("fp_checked", "<u4"),
                     ("fp_changed", "<u4")])
 _SUMMARY = np.dtype([("magic", "<u4"), ("samples", "<u4"), ("handler_stack", "<u4"),
-                     ("handler_size", "<u4")])
+                     ("handler_size", "<u4"), ("thread_stack", "<u4"),
+                     ("thread_size", "<u4")])
 _MAGIC = 0x50494C31
 
 
@@ -494,6 +495,8 @@ def run_pil(request: PilRequest, cache_dir: str | Path = "build/cache",
         "handler_stack_bytes": int(summary_["handler_stack"]),
         "handler_stack_size": int(summary_["handler_size"]),
         "stack_bytes_static": names["stack_bytes_static"],
+        "thread_stack_bytes": int(summary_["thread_stack"]),
+        "thread_stack_size": int(summary_["thread_size"]),
         "position_error_max": float(np.hypot(*(ref - q).T).max()),
         **_call_figures(ran["calls"], ran["code"], request),
         "records": records,
@@ -502,7 +505,7 @@ def run_pil(request: PilRequest, cache_dir: str | Path = "build/cache",
 
 def pil_failures(figures: dict) -> list[str]:
     """What the run shows wrong: torques not bit-identical, stale samples, a changed FP
-    register, an interrupt never checked, a handler stack used up."""
+    register, an interrupt never checked, a stack used up."""
     failed = []
     if not figures["bit_identical"]:
         failed.append(f"{figures['differing_samples']} samples differ from the host f32 step "
@@ -515,8 +518,9 @@ def pil_failures(figures: dict) -> list[str]:
                       "interrupts")
     if not figures["fp_interrupts_checked"]:
         failed.append("no interrupt came while the FP registers were held")
-    if figures["handler_stack_bytes"] >= figures["handler_stack_size"]:
-        failed.append(f"the handler stack ({figures['handler_stack_size']} B) is used up")
+    for stack in ("handler", "thread"):
+        if figures[f"{stack}_stack_bytes"] >= figures[f"{stack}_stack_size"]:
+            failed.append(f"the {stack} stack ({figures[f'{stack}_stack_size']} B) is used up")
     return failed
 
 
@@ -540,7 +544,8 @@ def summary(figures: dict) -> list[str]:
     lines += [
         f"  handler stack {figures['handler_stack_bytes']} B of {figures['handler_stack_size']} B"
         f" (exception frame with FP context, ISR, step; the step alone "
-        f"{figures['stack_bytes_static']} B by -fstack-usage)",
+        f"{figures['stack_bytes_static']} B by -fstack-usage); the board's thread stack "
+        f"{figures['thread_stack_bytes']} B of {figures['thread_stack_size']} B",
         f"  FP context preserved: {figures['fp_registers_changed']} registers changed over "
         f"{figures['fp_interrupts_checked']} interrupts checked; {figures['stale_samples']} "
         f"stale samples; largest position error {figures['position_error_max']:.3g} m",

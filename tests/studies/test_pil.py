@@ -120,6 +120,8 @@ def test_the_handler_stack_holds_the_fp_frame_the_isr_and_the_step(run):
     # exception frame with the FP context: 26 words; then the handler's frame and the step's
     assert run["handler_stack_bytes"] >= 104 + run["stack_bytes_static"]
     assert run["handler_stack_bytes"] < run["handler_stack_size"]
+    # the board's plant (soft double) on the process stack, well within it
+    assert 0 < run["thread_stack_bytes"] < run["thread_stack_size"] / 2
 
 
 @needs_qemu

@@ -37,9 +37,12 @@ typedef struct {
   uint32_t samples;        /* records written */
   uint32_t handler_stack;  /* high-water mark of the main (handler) stack [B] */
   uint32_t handler_size;   /* its size [B] */
+  uint32_t thread_stack;   /* high-water mark of the process (thread) stack [B] */
+  uint32_t thread_size;    /* its size [B] */
 } pil_summary;
 
 extern uint32_t _handler_stack_bottom[], _handler_stack_top[];
+extern uint32_t _thread_stack_bottom[], _thread_stack_top[];
 
 #define PAINT 0xA5A5A5A5u
 #define SYSTICK_CTRL (*(volatile uint32_t *)0xE000E010u)
@@ -174,13 +177,22 @@ static void advance(uint32_t k, const float tau[2]) {
   for (i = 0; i < PIL_N_PLANT; ++i) Y[i] = next[i];
 }
 
+/* The bytes of a painted stack [bottom, top) written since it was painted. */
+static uint32_t stack_used(const uint32_t *bottom, const uint32_t *top) {
+  const uint32_t *word = bottom;
+  while (word < top && *word == PAINT) ++word;
+  return (uint32_t)((top - word) * 4);
+}
+
 static void finish(void) {
-  pil_summary summary = {0x50494C31u, PIL_SAMPLES, 0u, 0u};
-  const uint32_t *word = _handler_stack_bottom;
+  pil_summary summary;
   SYSTICK_CTRL = 0u;
-  while (word < _handler_stack_top && *word == PAINT) ++word;
-  summary.handler_stack = (uint32_t)((_handler_stack_top - word) * 4);
+  summary.magic = 0x50494C31u;
+  summary.samples = PIL_SAMPLES;
+  summary.handler_stack = stack_used(_handler_stack_bottom, _handler_stack_top);
   summary.handler_size = (uint32_t)((_handler_stack_top - _handler_stack_bottom) * 4);
+  summary.thread_stack = stack_used(_thread_stack_bottom, _thread_stack_top);
+  summary.thread_size = (uint32_t)((_thread_stack_top - _thread_stack_bottom) * 4);
   log_write(&summary, sizeof summary);
   semihost(0x02u, &log_file);
   quit(1);
@@ -189,9 +201,12 @@ static void finish(void) {
 void board_init(void) {
   static const char name[] = "pil.bin";
   const uint32_t open[3] = {(uint32_t)name, 5u /* "wb" */, sizeof name - 1u};
-  uint32_t *word;
-  /* thread mode runs on the process stack: the main stack is free to paint */
+  uint32_t *word, *sp;
+  /* thread mode runs on the process stack: the main stack is free to paint, and the
+   * process stack below this frame */
   for (word = _handler_stack_bottom; word < _handler_stack_top; ++word) *word = PAINT;
+  __asm__ volatile("mov %0, sp" : "=r"(sp));
+  for (word = _thread_stack_bottom; word < sp - 16; ++word) *word = PAINT;
   log_file = semihost(0x01u, open);
   if (log_file == 0xFFFFFFFFu) quit(0);
   fault_addresses();
