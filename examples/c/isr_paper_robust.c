@@ -17,6 +17,19 @@
  * (qemu-system-arm -M netduinoplus2), with a board that closes the loop on the robot
  * model, and checks the torques against the host build of the same step.
  *
+ * Built for a board of your own (its board_config.h and the functions of isr_board.h):
+ *
+ *   G=../../generated/firmware
+ *   arm-none-eabi-gcc -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard -O2 \
+ *       -std=c99 -I$G -I. isr_paper_robust.c stm32f405_startup.c $G/dcl_paper_robust_f32.c \
+ *       my_board.c -nostartfiles -T stm32f405.ld -Wl,--gc-sections -o robot.elf
+ *
+ * (-std=c99, not a gnu dialect: see the firmware guide on contraction.)  The config is
+ * written by init and the setters only; to change a limit while SysTick runs, call the
+ * setter with SysTick masked (BASEPRI at its priority), or a step may see a half-written
+ * config (CONFIG_CORRUPTED, and the policy below rebuilds it from flash, without the
+ * change).
+ *
  * No vendor HAL: the few core registers are defined below as CMSIS names them
  * (ARMv7-M Architecture Reference Manual, B3.2 and B3.3).
  */
