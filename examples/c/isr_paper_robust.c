@@ -24,7 +24,8 @@
  *       -std=c99 -I$G -I. isr_paper_robust.c stm32f405_startup.c $G/dcl_paper_robust_f32.c \
  *       my_board.c -nostartfiles -T stm32f405.ld -Wl,--gc-sections -o robot.elf
  *
- * (-std=c99, not a gnu dialect: see the firmware guide on contraction.)  The config is
+ * (-std=c99 as the verified build: under a gnu dialect GCC may fuse multiply-adds, which
+ * rounds otherwise.)  The config is
  * written by init and the setters only; to change a limit while SysTick runs, call the
  * setter with SysTick masked (BASEPRI at its priority), or a step may see a half-written
  * config (CONFIG_CORRUPTED, and the policy below rebuilds it from flash, without the
