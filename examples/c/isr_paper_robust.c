@@ -25,11 +25,10 @@
  *       my_board.c -nostartfiles -T stm32f405.ld -Wl,--gc-sections -o robot.elf
  *
  * (-std=c99 as the verified build: under a gnu dialect GCC may fuse multiply-adds, which
- * rounds otherwise.)  The config is
- * written by init and the setters only; to change a limit while SysTick runs, call the
- * setter with SysTick masked (BASEPRI at its priority), or a step may see a half-written
- * config (CONFIG_CORRUPTED, and the policy below rebuilds it from flash, without the
- * change).
+ * round otherwise.)  The config is written by init and the setters only; to change a
+ * limit while SysTick runs, call the setter with SysTick masked (BASEPRI at its
+ * priority), or a step may see a half-written config (CONFIG_CORRUPTED, and the policy
+ * below rebuilds it from flash, without the change).
  *
  * No vendor HAL: the few core registers are defined below as CMSIS names them
  * (ARMv7-M Architecture Reference Manual, B3.2 and B3.3).
