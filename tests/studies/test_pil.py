@@ -180,6 +180,14 @@ def test_the_example_policy_acts_on_each_fault_and_stops_on_a_lasting_one():
 
 
 @needs_qemu
+def test_without_the_example_it_says_to_run_from_a_clone(monkeypatch, tmp_path):
+    monkeypatch.setattr(pil, "EXAMPLE_DIR", tmp_path)
+    with pytest.raises(DclError, match=r"the ISR example is missing \(isr_paper_robust.c, "
+                                       r"isr_board.h, .*runs from a clone of the repository"):
+        pil.run_pil(pil.PilRequest(ROBUST, 5, 1000.0))
+
+
+@needs_qemu
 def test_a_hung_image_is_stopped_and_said_so(monkeypatch):
     source = pil._example_source
     started = "SysTick->CTRL = SysTick_CTRL_CLKSOURCE | SysTick_CTRL_TICKINT | " \
