@@ -18,9 +18,13 @@ pytestmark = pytest.mark.toolchain
 
 ROBUST = paper_scenario().with_controller("paper_robust")
 SAMPLES = 150
-#: The paper's scenario over the run's 0.15 s (its disturbance steps come later).
+#: The paper's scenario over the run's 0.15 s (its disturbance steps come later), the
+#: torque limited to 30 N m (the start asks for -101 N m: the limit and its anti-windup
+#: act in the interrupt).
+LIMIT = 30.0
 SHORT = with_overrides(ROBUST, ["simulation.T=0.15", "disturbance.left.steps=[]",
-                                "disturbance.right.steps=[]"])
+                                "disturbance.right.steps=[]",
+                                f"actuators.tau_max=[{LIMIT}, {LIMIT}]"])
 
 
 @pytest.fixture(scope="module")
@@ -88,6 +92,8 @@ def test_the_step_in_the_isr_is_bit_identical_to_the_host_step(run):
     assert run["stale_samples"] == 0 and pil.pil_failures(run) == []
     errors = np.hypot(*(run["records"]["in"][:, 5:7] - run["records"]["in"][:, 0:2]).T)
     assert run["position_error_max"] == pytest.approx(errors.max())
+    saturated = (np.abs(run["records"]["tau"]) == np.float32(LIMIT)).any(axis=1)
+    assert 0 < saturated.sum() < SAMPLES
 
 
 @needs_qemu
@@ -95,7 +101,7 @@ def test_the_closed_loop_on_the_target_is_the_host_sampled_loop(run):
     # the plant in the image (soft double, newlib's libm) against the host's sampled loop
     # of the same f32 step on the same plant (glibc): the same run, each measurement
     # within one float ulp of the host's state (here they are all its float32 roundings)
-    host = FirmwareController("f32", controller="paper_robust")
+    host = FirmwareController("f32", controller="paper_robust", tau_max=LIMIT)
     reference = REFERENCES[SHORT.reference]
     loop = run_firmware_loop(host, SHORT, plant_rk4_step(reference),
                              reference_function(reference))
@@ -134,7 +140,7 @@ def test_the_replay_finds_a_torque_one_bit_off_and_a_wrong_status(run):
     records = run["records"].copy()
     records["tau"][7, 1] = np.nextafter(records["tau"][7, 1], np.float32(np.inf))
     records["status"][11] = 7
-    found = pil.replay(pil.PilRequest(ROBUST, SAMPLES, 1000.0), records, "build/cache")
+    found = pil.replay(pil.PilRequest(SHORT, SAMPLES, 1000.0), records, "build/cache")
     assert not found["bit_identical"] and found["differing_samples"] == 2
     assert [d["sample"] for d in found["first_differences"]] == [7, 11]
 
