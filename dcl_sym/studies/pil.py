@@ -38,6 +38,7 @@ import ctypes
 import hashlib
 import json
 import math
+import re
 import shutil
 import signal
 import subprocess
@@ -338,6 +339,17 @@ def _symbols(elf: Path) -> dict[str, int]:
             if len(parts) == 3}
 
 
+def _one_instruction_per_block() -> list[str]:
+    """qemu-system-arm's option for one instruction per translation block (so that the
+    exec trace has a line per instruction): ``-singlestep`` before QEMU 8.1, ``-accel
+    tcg,one-insn-per-tb=on`` from 8.1, where ``-singlestep`` was deprecated."""
+    text = subprocess.run(["qemu-system-arm", "--version"], capture_output=True,
+                          text=True).stdout
+    found = re.search(r"version (\d+)\.(\d+)", text)
+    version = tuple(map(int, found.groups())) if found else (0, 0)
+    return ["-accel", "tcg,one-insn-per-tb=on"] if version >= (8, 1) else ["-singlestep"]
+
+
 def run_image(elf: Path, folder: Path, names: dict, timeout: float,
               fault_offsets: tuple[int, int] = (0, 0)) -> dict:
     """Run the image under qemu-system-arm (netduinoplus2, instruction-counted virtual
@@ -354,7 +366,7 @@ def run_image(elf: Path, folder: Path, names: dict, timeout: float,
     cmd = ["qemu-system-arm", "-M", "netduinoplus2", "-nographic", "-monitor", "none",
            "-serial", "none", "-semihosting-config",
            "enable=on,target=native,arg=pil," + ",".join(f"arg={a:x}" for a in faults),
-           "-icount", "shift=0,sleep=off", "-singlestep", "-d", "exec,nochain",
+           "-icount", "shift=0,sleep=off", *_one_instruction_per_block(), "-d", "exec,nochain",
            "-dfilter", f"0x{low:x}..0x{high - 1:x}", "-D", "/dev/stdout", "-kernel", elf.name]
     with open(folder / "qemu.err", "w+") as err:
         proc = subprocess.Popen(cmd, cwd=folder, stdout=subprocess.PIPE, stderr=err)
