@@ -454,23 +454,33 @@ def replay(request: PilRequest, records: np.ndarray, cache_dir: str | Path) -> d
             "first_differences": differ[:5]}
 
 
-def _call_figures(found: list, code: dict, request: PilRequest) -> dict:
-    """Instructions and estimated Cortex-M4 cycles per step call in the interrupt."""
+def _call_figures(found: list, code: dict, request: PilRequest, records: np.ndarray
+                  ) -> dict:
+    """Instructions and estimated Cortex-M4 cycles per step call in the interrupt, and
+    each sample's count under ``"instructions"`` ((N,), -1 where the ISR did not step)."""
+    stepped = records["status"] >= 0
+    if len(found) != stepped.sum():
+        raise DclError(f"the trace holds {len(found)} step calls, the log {stepped.sum()} "
+                       "stepped samples")
+    per_sample = np.full(len(records), -1)
     if not found:
-        return {"calls": 0}
+        return {"calls": 0, "instructions": per_sample}
     counts = np.array([call.instructions for call in found])
+    per_sample[stepped] = counts
     m4 = np.array([cycles(call, code, M4_CYCLES) for call in found])
     period_cycles = CPU_HZ / request.rate
     return {"calls": len(found), "instructions_typical": int(np.median(counts)),
             "instructions_worst": int(counts.max()), "instructions_best": int(counts.min()),
             "cycles_m4_typical": int(np.median(m4)), "cycles_m4_worst": int(m4.max()),
-            "isr_load_worst": float(m4.max() / period_cycles), "cycle_table": M4_CYCLES.name}
+            "isr_load_worst": float(m4.max() / period_cycles), "cycle_table": M4_CYCLES.name,
+            "instructions": per_sample}
 
 
 def run_pil(request: PilRequest, cache_dir: str | Path = "build/cache",
             timeout: float | None = None) -> dict:
     """Build and run the PIL image of ``request``; the figures (see the module doc), with
-    the run's records under ``"records"`` (structured array, one row per sample).
+    the run's records under ``"records"`` (structured array, one row per sample) and the
+    instructions of each sample's step under ``"instructions"``.
     ``timeout`` [s] bounds the emulation (default: 120 s and 0.5 s per sample)."""
     timeout = 120.0 + 0.5 * request.samples if timeout is None else timeout
     message = missing_tools()
@@ -510,7 +520,7 @@ def run_pil(request: PilRequest, cache_dir: str | Path = "build/cache",
         "thread_stack_bytes": int(summary_["thread_stack"]),
         "thread_stack_size": int(summary_["thread_size"]),
         "position_error_max": float(np.hypot(*(ref - q).T).max()),
-        **_call_figures(ran["calls"], ran["code"], request),
+        **_call_figures(ran["calls"], ran["code"], request, records),
         "records": records,
     }
 
@@ -566,20 +576,23 @@ def summary(figures: dict) -> list[str]:
 
 
 def figures_json(figures: dict) -> str:
-    """The figures as JSON text (the records left out: see :func:`samples_csv`)."""
-    return json.dumps({k: v for k, v in figures.items() if k != "records"}, indent=2,
+    """The figures as JSON text (the per-sample ones left out: see :func:`samples_csv`)."""
+    return json.dumps({k: v for k, v in figures.items()
+                       if k not in ("records", "instructions")}, indent=2,
                       sort_keys=True) + "\n"
 
 
 def samples_csv(figures: dict) -> str:
-    """One CSV line per sample: t [s], the step's input, the torque, status, action."""
+    """One CSV line per sample: t [s], the step's input, the torque, status, action and
+    the step's instructions (empty where it did not step)."""
     names = ["x", "y", "theta", "v", "omega", "x_r", "y_r", "theta_r", "v_r", "omega_r",
              "v_r_dot", "omega_r_dot", "v_r_ddot", "omega_r_ddot", "dt"]
-    lines = [",".join(["t", *names, "tau_l", "tau_r", "status", "action"])]
-    for k, rec in enumerate(figures["records"]):
+    lines = [",".join(["t", *names, "tau_l", "tau_r", "status", "action", "instructions"])]
+    for k, (rec, count) in enumerate(zip(figures["records"], figures["instructions"],
+                                         strict=True)):
         values = [repr(float(v)) for v in (*rec["in"], *rec["tau"])]
         lines.append(",".join([repr(k / figures["rate_hz"]), *values, str(int(rec["status"])),
-                               _ACTIONS[int(rec["action"])]]))
+                               _ACTIONS[int(rec["action"])], str(count) if count >= 0 else ""]))
     return "\n".join(lines) + "\n"
 
 

@@ -3,14 +3,16 @@
 import numpy as np
 import pytest
 
-from dcl_sym.codegen.firmware import TARGETS
+from dcl_sym.codegen.firmware import TARGETS, Status
 from dcl_sym.controllers.closed_loop import plant_rk4_step, reference_function
 from dcl_sym.core.reference import REFERENCES
 from dcl_sym.errors import DclError, ParameterError
 from dcl_sym.runtime.firmware import FirmwareController
 from dcl_sym.sim.firmware_loop import run_firmware_loop
 from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
+from dcl_sym.studies import firmware as crossbuild
 from dcl_sym.studies import pil
+from dcl_sym.studies.firmware_cases import Case
 
 MISSING = pil.missing_tools()
 needs_qemu = pytest.mark.skipif(MISSING is not None, reason=f"{MISSING}")
@@ -122,6 +124,27 @@ def test_instructions_per_call_are_counted_for_every_call(run):
 
 
 @needs_qemu
+def test_each_call_counts_as_make_firmware_counts_it_under_qemu_user(run, tmp_path):
+    # the same call (input, state, limits) in make firmware's qemu-user harness: the same
+    # instructions, counted by another emulator and another way of cutting the trace
+    host = FirmwareController("f32", controller="paper_robust", tau_max=LIMIT, dt_max=0.002)
+    picks, cases = (3, 40, 90, 149), []
+    for k, rec in enumerate(run["records"]):
+        inp = rec["in"].astype(float)
+        if k in picks:
+            cases.append(Case("typical" if k == picks[0] else f"sample {k}", Status.OK,
+                              inp[0:3], inp[3:5], inp[5:14], float(inp[14]),
+                              np.array(host.state.xc[:]), float(host.state.theta_e),
+                              int(host.state.tag), (LIMIT, LIMIT)))
+        host.step(inp[0:3], inp[3:5], inp[5:14], inp[14])
+    p = SHORT.descriptor.param_vector(SHORT.robot, SHORT.gains)
+    counted = crossbuild.measure_one(host.source, cases, p, 0.002, tmp_path)
+    assert counted["instructions_typical"] == run["instructions"][picks[0]]
+    for k in picks[1:]:
+        assert counted["by_case"][f"sample {k}"]["instructions"] == run["instructions"][k]
+
+
+@needs_qemu
 def test_the_handler_stack_holds_the_fp_frame_the_isr_and_the_step(run):
     # exception frame with the FP context: 26 words; then the handler's frame and the step's
     assert run["handler_stack_bytes"] >= 104 + run["stack_bytes_static"]
@@ -211,4 +234,4 @@ def test_outputs_are_written_together(run, tmp_path):
     assert [p.name for p in paths] == ["pil.json", "pil_samples.csv"]
     lines = paths[1].read_text().splitlines()
     assert len(lines) == SAMPLES + 1 and lines[0].startswith("t,x,y,theta")
-    assert lines[1].endswith(",0,apply")
+    assert lines[1].endswith(f",0,apply,{run['instructions'][0]}")
