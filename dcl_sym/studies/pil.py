@@ -393,6 +393,12 @@ def run_image(elf: Path, folder: Path, names: dict, timeout: float,
     if summary_["magic"] != _MAGIC or summary_["samples"] != len(records):
         raise DclError(f"the PIL log is not whole: {len(records)} records, summary "
                        f"{summary_.tolist()}")
+    stale = np.flatnonzero(records["stale"])
+    if len(stale):
+        raise DclError(
+            f"the board's plant step overran the sample period before sample {stale[0]}: "
+            f"the emulated world cannot keep up at this rate (it counts 1 ns an "
+            f"instruction, and the plant steps in soft double); lower --rate")
     return {"records": records, "summary": summary_, "calls": found,
             "code": disassembly(subprocess.run(["arm-none-eabi-objdump", "-d", str(elf)],
                                                capture_output=True, text=True,
@@ -511,7 +517,6 @@ def run_pil(request: PilRequest, cache_dir: str | Path = "build/cache",
         "statuses": statuses,
         "actions": {name: int((records["action"] == i).sum())
                     for i, name in enumerate(_ACTIONS) if (records["action"] == i).any()},
-        "stale_samples": int(records["stale"].sum()),
         "fp_interrupts_checked": int(checked.sum()),
         "fp_registers_changed": int(records["fp_changed"][checked].sum()),
         "handler_stack_bytes": int(summary_["handler_stack"]),
@@ -526,15 +531,12 @@ def run_pil(request: PilRequest, cache_dir: str | Path = "build/cache",
 
 
 def pil_failures(figures: dict) -> list[str]:
-    """What the run shows wrong: torques not bit-identical, stale samples, a changed FP
-    register, an interrupt never checked, a stack used up."""
+    """What the run shows wrong: torques not bit-identical, a changed FP register, an
+    interrupt never checked, a stack used up."""
     failed = []
     if not figures["bit_identical"]:
         failed.append(f"{figures['differing_samples']} samples differ from the host f32 step "
                       f"(first: {figures['first_differences'][0]})")
-    if figures["stale_samples"]:
-        failed.append(f"{figures['stale_samples']} samples took a stale measurement (the "
-                      "board's plant step overran the period)")
     if figures["fp_registers_changed"]:
         failed.append(f"{figures['fp_registers_changed']} FP registers changed across the "
                       "interrupts")
@@ -569,8 +571,8 @@ def summary(figures: dict) -> list[str]:
         f"{figures['stack_bytes_static']} B by -fstack-usage); the board's thread stack "
         f"{figures['thread_stack_bytes']} B of {figures['thread_stack_size']} B",
         f"  FP context preserved: {figures['fp_registers_changed']} registers changed over "
-        f"{figures['fp_interrupts_checked']} interrupts checked; {figures['stale_samples']} "
-        f"stale samples; largest position error {figures['position_error_max']:.3g} m",
+        f"{figures['fp_interrupts_checked']} interrupts checked; largest position error "
+        f"{figures['position_error_max']:.3g} m",
     ]
     return lines
 

@@ -91,7 +91,7 @@ def test_the_board_config_holds_the_exact_floats():
 def test_the_step_in_the_isr_is_bit_identical_to_the_host_step(run):
     assert run["bit_identical"], run["first_differences"]
     assert run["statuses"] == {"OK": SAMPLES} and run["actions"] == {"apply": SAMPLES}
-    assert run["stale_samples"] == 0 and pil.pil_failures(run) == []
+    assert pil.pil_failures(run) == []
     errors = np.hypot(*(run["records"]["in"][:, 5:7] - run["records"]["in"][:, 0:2]).T)
     assert run["position_error_max"] == pytest.approx(errors.max())
     saturated = (np.abs(run["records"]["tau"]) == np.float32(LIMIT)).any(axis=1)
@@ -214,6 +214,15 @@ def test_without_the_example_it_says_to_run_from_a_clone(monkeypatch, tmp_path):
     with pytest.raises(DclError, match=r"the ISR example is missing \(isr_paper_robust.c, "
                                        r"isr_board.h, .*runs from a clone of the repository"):
         pil.run_pil(pil.PilRequest(ROBUST, 5, 1000.0))
+
+
+@needs_qemu
+def test_a_rate_the_emulated_plant_cannot_keep_up_with_is_said_so():
+    # 8,400 cycles a sample: 8,400 ns of virtual time, fewer instructions than the
+    # plant's soft-double RK4 step takes
+    with pytest.raises(DclError, match=r"the board's plant step overran the sample period "
+                                       r"before sample \d+: .* lower --rate"):
+        pil.run_pil(pil.PilRequest(SHORT, 20, 20000.0))
 
 
 @needs_qemu

@@ -34,7 +34,7 @@ typedef struct {
 
 typedef struct {
   uint32_t magic;          /* 0x50494C31, "PIL1" */
-  uint32_t samples;        /* records written */
+  uint32_t samples;        /* records written (fewer than PIL_SAMPLES: a stale one ended it) */
   uint32_t handler_stack;  /* high-water mark of the main (handler) stack [B] */
   uint32_t handler_size;   /* its size [B] */
   uint32_t thread_stack;   /* high-water mark of the process (thread) stack [B] */
@@ -184,11 +184,12 @@ static uint32_t stack_used(const uint32_t *bottom, const uint32_t *top) {
   return (uint32_t)((top - word) * 4);
 }
 
-static void finish(void) {
+/* The end of the run, after `written` records: the summary, then exit. */
+static void finish(uint32_t written) {
   pil_summary summary;
   SYSTICK_CTRL = 0u;
   summary.magic = 0x50494C31u;
-  summary.samples = PIL_SAMPLES;
+  summary.samples = written;
   summary.handler_stack = stack_used(_handler_stack_bottom, _handler_stack_top);
   summary.handler_size = (uint32_t)((_handler_stack_top - _handler_stack_bottom) * 4);
   summary.thread_stack = stack_used(_thread_stack_bottom, _thread_stack_top);
@@ -252,7 +253,8 @@ void board_background(void) {
   for (i = 0; i < 32; ++i) record.fp_changed += fp_seen[i] != fp_pattern[i];
   record.fp_changed += fp_seen[32] != fp_seen[33];
   log_write(&record, sizeof record);
-  if (++k == PIL_SAMPLES) finish();
+  /* a stale sample: the plant step overran the period, the run ends there */
+  if (++k == PIL_SAMPLES || record.stale) finish(k);
   advance(k - 1u, record.tau);
   publish(k);
 }
