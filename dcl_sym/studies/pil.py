@@ -15,15 +15,17 @@ What the run reports:
 
 - **bit-identity**: each sample's input and torque are logged by semihosting; the host
   build of the same step (:class:`dcl_sym.runtime.firmware.FirmwareController`, same
-  init) is stepped on the logged inputs (reset where the target's policy reset) and its
-  torques and statuses compared bit for bit;
+  init) is stepped on the logged inputs (the injected RAM faults flipped in its own
+  structs, reset or initialized again where the target's policy did) and its torques
+  and statuses compared bit for bit;
 - **instructions per call** of the step in the interrupt, counted from qemu's execution
-  trace (``-singlestep -d exec,nochain``, filtered to the address range of the ISR and
-  the step) by :func:`dcl_sym.studies.cycles.calls`, with the Cortex-M4 cycle estimate of
-  :mod:`.cycles` and the share of the sample period it takes at 168 MHz;
+  trace (``-d exec,nochain``, one instruction per translation block, filtered to the
+  address range of the ISR and the step) by :func:`dcl_sym.studies.cycles.calls`, with
+  the Cortex-M4 cycle estimate of :mod:`.cycles` and the share of the sample period it
+  takes at 168 MHz;
 - **stack**: the high-water mark of the painted main stack, which only the handlers use
   (thread code runs on the process stack): the exception frame with the FP context, the
-  handler and the step;
+  handler and the step; the board's process stack too;
 - **FP context**: while the board waits for each interrupt it holds known values in
   s0-s31 and FPSCR (round towards zero, flush to zero: not the handler's defaults) and
   counts those changed across it.
