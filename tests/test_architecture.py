@@ -186,7 +186,7 @@ def test_importing_loads_no_heavy_optional_dependency(module):
                           capture_output=True, text=True, check=True)
     loaded = {line.rsplit("|", 1)[-1].strip().split(".")[0]
               for line in proc.stderr.splitlines() if "|" in line}
-    assert not loaded & {"sympy", "matplotlib", "dask", "distributed"}, sorted(loaded)
+    assert not loaded & {"sympy", "matplotlib", "dask", "distributed", "flint"}, sorted(loaded)
 
 
 def test_every_room_and_data_file_is_installed():
