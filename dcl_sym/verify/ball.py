@@ -110,9 +110,25 @@ def _table(flint: Any) -> dict[int, Callable[..., Any]]:
     def zero(x: Any) -> bool:
         return x == 0  # exact zero only
 
+    def exact_power(v: Any, k: int) -> Any:
+        return arb(0) if v == 0 else v ** k
+
+    def integer_power(x: Any, k: int) -> Any:
+        if k < 0:
+            return 1 / integer_power(x, -k)  # not finite when the ball holds 0
+        if k == 0 or x.is_exact():
+            return x ** k if x != 0 else arb(k == 0)
+        # from the ends (tighter than a product of balls; python-flint's ** is nan on a
+        # ball that holds 0): x^k is monotone for odd k, and |x|^k for even k
+        low, high = x.lower(), x.upper()
+        if k % 2:
+            return _union(exact_power(low, k), exact_power(high, k))
+        least = arb(0) if x.contains(0) else fmin(fabs(low), fabs(high))
+        return _union(exact_power(least, k), exact_power(fmax(-low, high), k))
+
     def power(x: Any, y: Any) -> Any:
         if y.is_exact() and y.is_integer():
-            return x ** int(y.unique_fmpz())
+            return integer_power(x, int(y.unique_fmpz()))
         if x > 0:
             return (y * x.log()).exp()
         raise EnclosureError(f"pow({x}, {y}): a non-integer exponent needs a base > 0")
@@ -144,7 +160,8 @@ def _table(flint: Any) -> dict[int, Callable[..., Any]]:
     return {
         ca.OP_ADD: lambda x, y: x + y, ca.OP_SUB: lambda x, y: x - y,
         ca.OP_MUL: lambda x, y: x * y, ca.OP_DIV: lambda x, y: x / y,
-        ca.OP_NEG: lambda x: -x, ca.OP_SQ: lambda x: x * x, ca.OP_TWICE: lambda x: 2 * x,
+        ca.OP_NEG: lambda x: -x, ca.OP_SQ: lambda x: integer_power(x, 2),
+        ca.OP_TWICE: lambda x: 2 * x,
         ca.OP_INV: lambda x: 1 / x, ca.OP_SQRT: lambda x: x.sqrt(),
         ca.OP_POW: power, ca.OP_CONSTPOW: power,
         ca.OP_SIN: lambda x: x.sin(), ca.OP_COS: lambda x: x.cos(),
@@ -166,7 +183,7 @@ def _table(flint: Any) -> dict[int, Callable[..., Any]]:
 
 
 #: The kinds of compiled instructions (:func:`_compile`).
-_OP, _INPUT, _OUTPUT, _CONST, _BRANCH, _MERGE = range(6)
+_UNARY, _BINARY, _INPUT, _OUTPUT, _CONST, _BRANCH, _MERGE = range(7)
 
 
 def _compile(function: ca.Function, flint: Any) -> list[tuple]:
@@ -214,7 +231,7 @@ def _compile(function: ca.Function, flint: Any) -> list[tuple]:
                     code.append((_MERGE, o[0], sources[0], (sources[1], *i)))
                     written[o[0]] = k
                     continue
-            code.append((_OP, o[0], table[op], tuple(i)))
+            code.append((_UNARY if len(i) == 1 else _BINARY, o[0], table[op], tuple(i)))
         written[o[0]] = k
     return code
 
@@ -278,15 +295,17 @@ class BallFunction:
             args.append(balls)
         f = self.function
         outputs = [[flint.arb(0)] * f.numel_out(k) for k in range(f.n_out())]
-        work: dict[int, Any] = {}
+        work: list[Any] = [None] * f.sz_w()
         branches: dict[int, tuple[bool, Any]] = {}
         if_else_zero = self._if_else_zero
         saved = flint.ctx.prec
         flint.ctx.prec = self.precision
         try:
             for kind, a, b, c in self._code:
-                if kind == _OP:
-                    work[a] = b(*(work[j] for j in c))
+                if kind == _BINARY:
+                    work[a] = b(work[c[0]], work[c[1]])
+                elif kind == _UNARY:
+                    work[a] = b(work[c[0]])
                 elif kind == _INPUT:
                     work[a] = args[b][c]
                 elif kind == _CONST:

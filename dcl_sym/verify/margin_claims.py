@@ -4,9 +4,15 @@ of the claims report: a status, the finding with its number, the details, and th
 figures for ``verify.json``.
 
 Statuses: a continuous claim (rate 0) is ``proven`` (or ``falsified``) when its loop is
-autonomous and its A is computed exactly, the exact Hurwitz test deciding; otherwise,
-and for every sampled claim, the verdict is numeric: ``holds-numerically`` or
-``falsified``, with the eigenvalue or the spectral radius it rests on.
+autonomous and its A is computed exactly, the exact Hurwitz test deciding; otherwise A
+is frozen along the nominal run and each frozen A is enclosed in ball arithmetic
+(:func:`dcl_sym.verify.enclosed_margins.enclosed_inner_loop`): ``proven`` when every
+eigenvalue enclosure lies left of the imaginary axis at every frozen point. A sampled
+claim is ``proven`` when the enclosed spectral radius of the step map's Jacobian
+(:func:`dcl_sym.verify.enclosed_margins.enclosed_sampled_loop`) is below 1 at every
+frozen point, ``falsified`` when it is above 1 at one (the enclosure's lower bound);
+where the balls decide nothing the verdict is numeric (``holds-numerically`` or
+``falsified``), with the eigenvalue or the spectral radius it rests on.
 """
 
 from __future__ import annotations
@@ -15,6 +21,7 @@ import math
 
 from ..controllers import Controller
 from ..core.checks import MarginClaim
+from .enclosed_margins import enclosed_inner_loop, enclosed_sampled_loop
 from .engine import CheckResult, ClaimResult
 from .margins import MarginOptions, inner_loop, jsonable, sampled_loop
 
@@ -48,12 +55,17 @@ def _continuous(controller: Controller, claim: MarginClaim, options: MarginOptio
                 ) -> ClaimResult:
     inner = inner_loop(controller, options)
     stable, exact = inner["hurwitz"], inner["exact"] is not None
+    enclosed = None if exact or inner["decoupled"] else enclosed_inner_loop(controller,
+                                                                           options)
+    rigorous = exact or (enclosed is not None and enclosed["verdict"] == (
+        "proven" if stable else "refuted"))
     slowest = inner["eigenvalues"][0]
     least = max(inner["eigenvalues"], key=lambda pair: (pair[1] >= 0, _minus_damping(pair)))
     figures = (f"damping {inner['damping']:.3g} at {_complex(least).replace(' + ', ' +- ')} "
                "1/s" if stable else f"eigenvalue {_complex(slowest)} 1/s")
-    summary = (f"{'proven exactly' if exact else 'no counterexample found'}: {figures}"
-               if stable else f"fails: {figures}")
+    how = ("proven exactly" if exact else f"proven in ball arithmetic at {options.points} "
+           "frozen points" if rigorous else "no counterexample found")
+    summary = f"{how}: {figures}" if stable else f"fails: {figures}"
     eigenvalues = ", ".join(_complex(pair) for pair in inner["eigenvalues"])
     detail = (f"A = dz_dot/dz by AD for z = [{', '.join(inner['state'])}] at zero error "
               f"(every nonlinearity, e.g. tanh(kappa S), linearized there); eigenvalues "
@@ -71,23 +83,44 @@ def _continuous(controller: Controller, claim: MarginClaim, options: MarginOptio
         detail += (f"dz_dot depends on the outer loop (relative coupling "
                    f"{inner['coupling']:.3g}): A frozen along the nominal run, worst at t = "
                    f"{inner['t']:.4g} s; eigenvalues numerically")
-    status = ("proven" if exact else "holds-numerically") if stable else "falsified"
+    if enclosed is not None:
+        detail += (f"; each frozen A enclosed in ball arithmetic (its AD Jacobian, every "
+                   f"operation rounded outward) and its eigenvalues enclosed (Arb): the "
+                   f"largest real part is at most {enclosed['worst_upper']:.6g} 1/s (t = "
+                   f"{enclosed['t_worst']:.4g} s) over the {options.points} points, "
+                   + {"proven": "Hurwitz at every one, proven",
+                      "refuted": "an eigenvalue right of the axis, proven",
+                      "undecided": "the enclosures do not decide"}[enclosed["verdict"]])
+    status = ("proven" if rigorous else "holds-numerically") if stable else "falsified"
     counterexample = None if stable else {"t": inner["t"] or 0.0,
                                           "max_real_part": slowest[0]}
-    check = CheckResult(summary, stable, stable and exact, slowest[0])
+    check = CheckResult(summary, stable, stable and rigorous, slowest[0])
     numbers = {key: inner[key] for key in ("state", "eigenvalues", "damping", "decoupled",
                                            "coupling", "exact", "A")}
+    numbers["enclosed"] = enclosed
     return ClaimResult(claim, status, detail, [check], counterexample,
                        numbers=jsonable(numbers), summary=summary)
+
+
+def _gershgorin(enclosed: dict) -> int:
+    """How many frozen points needed Gershgorin's discs (Arb's balls did not isolate)."""
+    return sum(p["method"].startswith("Gershgorin") for p in enclosed["points"])
 
 
 def _sampled(controller: Controller, claim: MarginClaim, options: MarginOptions
              ) -> ClaimResult:
     found = sampled_loop(controller, claim.rate, claim.delay, claim.measurement, options)
+    enclosed = enclosed_sampled_loop(controller, claim.rate, claim.delay, claim.measurement,
+                                     options)
+    found["enclosed"] = enclosed
     radius, stable = found["spectral_radius"], found["stable"]
+    rigorous = enclosed["verdict"] == ("proven" if stable else "refuted")
     where = f"at {claim.rate:g} Hz, {_lag(claim)}"
-    summary = (f"spectral radius {radius:.5g} < 1 {where}" if stable else
-               f"fails: spectral radius {radius:.5g} >= 1 {where}")
+    bound = (f", proven: at most {enclosed['worst_upper']:.6g} in ball arithmetic"
+             if stable and rigorous else "")
+    summary = (f"spectral radius {radius:.5g} < 1 {where}{bound}" if stable else
+               f"fails: spectral radius {radius:.5g} >= 1 {where}"
+               + (", proven in ball arithmetic" if rigorous else ""))
     lag = (f"{_lag(claim)}, modelled by buffer states holding the nominal past samples"
            if claim.delay else "no lag")
     largest = ", ".join(_complex(pair) for pair in found["eigenvalues"])
@@ -100,13 +133,23 @@ def _sampled(controller: Controller, claim: MarginClaim, options: MarginOptions
               f"{_rate(found['decay_rate'])} 1/s; with {2 * options.substeps} substeps "
               f"{found['spectral_radius_2x_substeps']:.6g}); eigenvalues of largest modulus "
               f"there {largest}; the Schur-Cohn recursion on the exact characteristic "
-              f"polynomial of the computed Jacobian: {found['schur_cohn']}; numeric: the "
-              "Jacobian is a floating-point evaluation")
+              f"polynomial of the computed Jacobian: {found['schur_cohn']}; rigorous: the "
+              f"Jacobian at each frozen point enclosed in ball arithmetic (the step and its "
+              f"AD Jacobian, every operation rounded outward; entries within "
+              f"{enclosed['entry_radius']:.2g}), its eigenvalues enclosed (Arb; Gershgorin "
+              f"after a similarity at {_gershgorin(enclosed)} of the {options.points} "
+              f"points): the spectral radius is at most {enclosed['worst_upper']:.7g} (t = "
+              f"{enclosed['t_worst']:.4g} s)"
+              + {"proven": ", below 1 at every point: proven at the frozen points (the "
+                           "sample's flow as the model's RK4; the states of the nominal run)",
+                 "refuted": ", above 1 at a point: falsified, proven",
+                 "undecided": ", the enclosures do not decide: numeric"}[enclosed["verdict"]])
     if (radius < 1) != stable:
         detail += "; the eigenvalues disagree with the exact test: undecided within rounding"
     counterexample = None if stable else {"t": found["t"], "spectral_radius": radius}
-    check = CheckResult(summary, stable, False, radius)
-    return ClaimResult(claim, "holds-numerically" if stable else "falsified", detail, [check],
+    check = CheckResult(summary, stable, stable and rigorous, radius)
+    status = ("proven" if rigorous else "holds-numerically") if stable else "falsified"
+    return ClaimResult(claim, status, detail, [check],
                        jsonable(counterexample), numbers=jsonable(found), summary=summary)
 
 

@@ -67,6 +67,8 @@ __all__ = [
     "check_request",
     "continuous_loop",
     "delay_margin",
+    "frozen_inner_points",
+    "frozen_state",
     "inner_loop",
     "jsonable",
     "lowest_stable_rate",
@@ -164,20 +166,30 @@ def _exact_hurwitz(jacobians, point, controller: Controller,
                                               for row in range(n)]))
 
 
-def _worst_inner(controller: Controller, options: MarginOptions, nominal: Nominal
-                 ) -> tuple[np.ndarray, float]:
-    """A frozen at each nominal point; the one whose eigenvalue has the largest real
-    part, and its time [s]."""
+def frozen_inner_points(controller: Controller, options: MarginOptions, nominal: Nominal
+                        ) -> list[tuple[float, tuple[np.ndarray, ...]]]:
+    """(t [s], (z, q_e, nu_r6, p)) at each frozen point of the nominal run: the inputs of
+    the inner loop's Jacobians (:func:`dcl_sym.verify.loop_models.inner_loop_model`)."""
     model = loop_model(controller, options.reference)
-    jacobians = inner_loop_model(controller).jacobians
-    found: list[tuple[float, float, np.ndarray]] = []
+    found = []
     for t in nominal.points:
         X = nominal.at(t)
         nu_c = np.array(model.virtual_velocity(t, X, nominal.p)).ravel()
         z = np.concatenate([nu_c - X[3:5], X[5:]])
         nu_r = np.array(model.signals(t)).ravel()[2:8]
-        A = np.array(jacobians(z, X[0:3], nu_r, nominal.p)[1])
-        found.append((float(np.max(np.linalg.eigvals(A).real)), float(t), A))
+        found.append((float(t), (z, X[0:3], nu_r, nominal.p)))
+    return found
+
+
+def _worst_inner(controller: Controller, options: MarginOptions, nominal: Nominal
+                 ) -> tuple[np.ndarray, float]:
+    """A frozen at each nominal point; the one whose eigenvalue has the largest real
+    part, and its time [s]."""
+    jacobians = inner_loop_model(controller).jacobians
+    found: list[tuple[float, float, np.ndarray]] = []
+    for t, inputs in frozen_inner_points(controller, options, nominal):
+        A = np.array(jacobians(*inputs)[1])
+        found.append((float(np.max(np.linalg.eigvals(A).real)), t, A))
     _, t, A = max(found, key=lambda item: item[0])
     return A, t
 
@@ -214,8 +226,8 @@ def continuous_loop(controller: Controller, options: MarginOptions | None = None
 # ---------------------------------------------------------------- the sampled loop
 
 
-def _frozen_state(nominal: Nominal, t: float, h: float, lags_nu: int, lags_q: int
-                  ) -> np.ndarray:
+def frozen_state(nominal: Nominal, t: float, h: float, lags_nu: int, lags_q: int
+                 ) -> np.ndarray:
     """Z of :func:`dcl_sym.verify.loop_models.step_map` on the nominal run at t: X(t),
     then nu and q_e of the previous samples, latest first."""
     past = [nominal.at(t - k * h) for k in range(1, max(lags_nu, lags_q) + 1)]
@@ -229,7 +241,7 @@ def _step_jacobians(controller: Controller, options: MarginOptions, rate: float,
     nominal = nominal_run(controller, options)
     step = step_map(controller, options.reference, *lags, substeps)
     h = 1.0 / rate
-    return [(float(t), np.array(step(t, h, _frozen_state(nominal, t, h, *lags),
+    return [(float(t), np.array(step(t, h, frozen_state(nominal, t, h, *lags),
                                       nominal.p)[1])) for t in nominal.points]
 
 

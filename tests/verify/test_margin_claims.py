@@ -1,7 +1,8 @@
 """The margin claims (dcl_sym.verify.margin_claims): declared by the descriptors, decided
-with their numbers (the paper's exact inner loop proven, 1 kHz without lag holding, 1 kHz
-with one sample of velocity lag falsified; paper_robust's holding at the rates and lags
-it is designed for), refused when declared badly."""
+with their numbers (the paper's exact inner loop proven, 1 kHz without lag proven in
+ball arithmetic at the frozen points, 1 kHz with one sample of velocity lag falsified;
+paper_robust's proven at the rates and lags it is designed for), refused when declared
+badly."""
 
 from __future__ import annotations
 
@@ -30,12 +31,21 @@ def test_the_paper_declares_its_margin_claims_and_they_are_decided():
     results = {claim.id: verify_margin_claim(controller, claim, FEW)
                for controller, claim in margin_claims()}
     assert {k: r.status for k, r in results.items()} == {
-        "paper_inner_lti": "proven", "paper_1khz": "holds-numerically",
-        "paper_1khz_lag1": "falsified", "robust_inner": "holds-numerically",
-        "robust_1khz_lag1": "holds-numerically", "robust_1khz_lag2": "holds-numerically",
-        "robust_500_lag1": "holds-numerically"}
+        "paper_inner_lti": "proven", "paper_1khz": "proven",
+        "paper_1khz_lag1": "falsified", "robust_inner": "proven",
+        "robust_1khz_lag1": "proven", "robust_1khz_lag2": "proven",
+        "robust_500_lag1": "proven"}
     lag = results["paper_1khz_lag1"]
     assert lag.summary.startswith("fails: spectral radius 1.117")
+    assert lag.summary.endswith("proven in ball arithmetic")  # the enclosure's lower bound
+    assert lag.numbers["enclosed"]["verdict"] == "refuted"
+    # the proven radius is the numeric one, up to the enclosure's width
+    sampled = results["paper_1khz"].numbers
+    assert sampled["spectral_radius"] <= sampled["enclosed"]["worst_upper"] < 1
+    assert sampled["enclosed"]["worst_upper"] - sampled["spectral_radius"] < 1e-9
+    bound = sampled["enclosed"]["worst_upper"]
+    assert f"proven: at most {bound:.6g}" in results["paper_1khz"].summary
+    assert results["robust_inner"].numbers["enclosed"]["worst_upper"] < 0
     assert lag.counterexample["spectral_radius"] == pytest.approx(1.117, abs=2e-3)
     entry = json.loads(json.dumps(lag.as_json()))
     assert entry["numbers"]["spectral_radius"] > 1 and entry["numbers"]["rate_hz"] == 1000
