@@ -1,0 +1,183 @@
+"""An independent checker of region certificates (dcl_sym.verify.region_bnb): it reads
+the certificate's JSON, rebuilds its CasADi function and re-evaluates every leaf of the
+split tree in its own ball arithmetic (python-flint and CasADi only; nothing of the
+toolkit's evaluator or of its branch-and-bound is used), and checks that the children
+of every node split it exactly, so that the closed leaves cover the root box."""
+
+from __future__ import annotations
+
+import json
+
+import casadi as ca
+import flint
+from flint import arb
+
+FORMAT = "dcl_sym region certificate 1"
+_UNDECIDED = arb(0.5, 0.5)
+
+
+def _hull(lo: float, hi: float) -> arb:
+    return arb(lo).union(arb(hi))
+
+
+def _truth(surely: bool, surely_not: bool) -> arb:
+    return arb(1) if surely else arb(0) if surely_not else _UNDECIDED
+
+
+def _ends_min(x: arb, y: arb) -> arb:
+    if x <= y:
+        return x
+    if y <= x:
+        return y
+    low = x.lower() if x.lower() <= y.lower() else y.lower()
+    high = x.upper() if x.upper() <= y.upper() else y.upper()
+    return low.union(high)
+
+
+def _abs(x: arb) -> arb:
+    if x >= 0:
+        return x
+    if x <= 0:
+        return -x
+    high = -x.lower() if -x.lower() >= x.upper() else x.upper()
+    return arb(0).union(high)
+
+
+def _square(x: arb) -> arb:
+    m = _abs(x)  # then from its ends: m^2 is monotone
+    low, high = m.lower(), m.upper()
+    return (low * low).union(high * high)
+
+
+def _power(x: arb, y: arb) -> arb:
+    if not (y.is_exact() and y.is_integer()):
+        return (y * x.log()).exp() if x > 0 else arb("nan")
+    k = int(y.unique_fmpz())
+    if k == 2:
+        return _square(x)
+    if x.contains(0):
+        result = arb(1)
+        for _ in range(abs(k)):
+            result = result * x
+        return result if k >= 0 else 1 / result
+    return x ** k
+
+
+_OPS = {
+    ca.OP_ADD: lambda x, y: x + y, ca.OP_SUB: lambda x, y: x - y,
+    ca.OP_MUL: lambda x, y: x * y, ca.OP_DIV: lambda x, y: x / y,
+    ca.OP_NEG: lambda x: -x, ca.OP_SQ: _square,
+    ca.OP_TWICE: lambda x: x + x, ca.OP_INV: lambda x: 1 / x,
+    ca.OP_SQRT: lambda x: x.sqrt(), ca.OP_POW: _power, ca.OP_CONSTPOW: _power,
+    ca.OP_SIN: lambda x: x.sin(), ca.OP_COS: lambda x: x.cos(), ca.OP_TAN: lambda x: x.tan(),
+    ca.OP_ATAN: lambda x: x.atan(), ca.OP_ATAN2: lambda y, x: arb.atan2(y, x),
+    ca.OP_TANH: lambda x: x.tanh(), ca.OP_EXP: lambda x: x.exp(), ca.OP_LOG: lambda x: x.log(),
+    ca.OP_FABS: _abs, ca.OP_SIGN: lambda x: x.sgn(), ca.OP_FMIN: _ends_min,
+    ca.OP_FMAX: lambda x, y: -_ends_min(-x, -y),
+    ca.OP_LT: lambda x, y: _truth(x < y, x >= y), ca.OP_LE: lambda x, y: _truth(x <= y, x > y),
+    ca.OP_NOT: lambda x: _truth(x == 0, not x.contains(0)),
+    ca.OP_AND: lambda x, y: _truth(not x.contains(0) and not y.contains(0),
+                                   x == 0 or y == 0),
+    ca.OP_OR: lambda x, y: _truth(not x.contains(0) or not y.contains(0), x == 0 and y == 0),
+}
+
+
+def evaluate(f: ca.Function, z: list[arb]) -> list[list[arb]]:
+    """The outputs of the one-input SX function f at the balls z (dense, column-major).
+    if_else_zero(c, x) with an undecided c is x or 0; the sum of such a pair on c and
+    not c (CasADi's if_else) is x1 or x2."""
+    work: dict[int, arb] = {}
+    tag: dict[int, tuple] = {}  # slot -> ("not", source slot tag) or ("ifz", cond tag, x)
+    made: dict[int, int] = {}  # slot -> the instruction that wrote it
+    out = [[arb(0)] * f.numel_out(k) for k in range(f.n_out())]
+    for k in range(f.n_instructions()):
+        op, i, o = f.instruction_id(k), f.instruction_input(k), f.instruction_output(k)
+        if op == ca.OP_INPUT:
+            value = z[i[1]]
+        elif op == ca.OP_OUTPUT:
+            rows, cols = f.sparsity_out(o[0]).get_triplet()
+            out[o[0]][rows[o[1]] + cols[o[1]] * f.size1_out(o[0])] = work[i[0]]
+            continue
+        elif op == ca.OP_CONST:
+            value = arb(f.instruction_constant(k))
+        elif op == ca.OP_IF_ELSE_ZERO:
+            c, x = work[i[0]], work[i[1]]
+            value = x if not c.contains(0) else arb(0) if c == 0 else x.union(0)
+            entry = ("ifz", made.get(i[0]), x, c.contains(0) and not c == 0)
+        elif op == ca.OP_ADD and all(tag.get(j, ("",))[0] == "ifz" for j in i):
+            (_, c1, x1, open1), (_, c2, x2, open2) = tag[i[0]], tag[i[1]]
+            paired = tag.get(("not", c1)) == c2 or tag.get(("not", c2)) == c1
+            value = x1.union(x2) if paired and open1 and open2 else work[i[0]] + work[i[1]]
+        elif op in _OPS:
+            value = _OPS[op](*(work[j] for j in i))
+        else:
+            raise ValueError(f"the checker does not enclose operation {op}")
+        if op == ca.OP_NOT:
+            tag[("not", made.get(i[0]))] = k
+        work[o[0]] = value
+        made[o[0]] = k
+        if op == ca.OP_IF_ELSE_ZERO:
+            tag[o[0]] = entry
+        else:
+            tag.pop(o[0], None)
+    return out
+
+
+def _leaf_holds(f: ca.Function, leaf: dict, floor: float, level: float) -> bool:
+    box = leaf["box"]
+    W, W_dot, G = evaluate(f, [_hull(lo, hi) for lo, hi in box])
+    reason = leaf["reason"]
+    if reason == "below":
+        return W[0] < floor
+    if reason == "above":
+        return W[0] > level
+    if reason == "rate":
+        return W_dot[0] < 0
+    if reason == "mean-value":
+        centre = [(lo + hi) / 2 for lo, hi in box]
+        _, W_dot_m, _ = evaluate(f, [arb(m) for m in centre])
+        form = W_dot_m[0]
+        for g, (lo, hi), m in zip(G, box, centre, strict=True):
+            form += g * (_hull(lo, hi) - arb(m))
+        return form < 0
+    return False
+
+
+def _splits_exactly(node: dict) -> bool:
+    k, at = node["split"]
+    box, (a, b) = node["box"], (child["box"] for child in node["children"])
+    others = all(a[j] == box[j] == b[j] for j in range(len(box)) if j != k)
+    return others and a[k] == [box[k][0], at] and b[k] == [at, box[k][1]] and \
+        box[k][0] <= at <= box[k][1]
+
+
+def check(text: str, bounds: list[list[float]] | None = None) -> dict:
+    """Re-check a certificate (its JSON text). Returns the leaves re-verified per
+    reason, the open leaves, and ``proven`` (every leaf closed and re-verified, the
+    root box the one given). Raises ValueError at the first leaf or split that does not
+    hold."""
+    cert = json.loads(text)
+    if cert.get("format") != FORMAT:
+        raise ValueError(f"not a region certificate: format {cert.get('format')!r}")
+    f = ca.Function.deserialize(cert["function"])
+    floor, level = float(cert["floor"]), float(cert["level"])
+    if bounds is not None and cert["tree"]["box"] != bounds:
+        raise ValueError("the certificate's root box is not the claim's")
+    saved, flint.ctx.prec = flint.ctx.prec, 64
+    counts: dict[str, int] = {}
+    try:
+        stack = [cert["tree"]]
+        while stack:
+            node = stack.pop()
+            if "children" in node:
+                if not _splits_exactly(node):
+                    raise ValueError(f"a node's children do not split it: {node['box']}")
+                stack.extend(node["children"])
+                continue
+            if node["reason"] != "open" and not _leaf_holds(f, node, floor, level):
+                raise ValueError(f"leaf {node['box']} does not hold: {node['reason']}")
+            counts[node["reason"]] = counts.get(node["reason"], 0) + 1
+    finally:
+        flint.ctx.prec = saved
+    return {"leaves": counts, "open": counts.get("open", 0),
+            "proven": counts.get("open", 0) == 0}
