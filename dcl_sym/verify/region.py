@@ -63,7 +63,8 @@ from ..core.reference import REFERENCES, reference_signals
 from ..core.tracking import error_transform, inverse_error_transform
 from ..errors import ParameterError
 
-__all__ = ["SET", "RegionOptions", "certify_region", "composite_function", "search_coordinates"]
+__all__ = ["SET", "RegionOptions", "certify_region", "claim_search", "composite_function",
+           "search_coordinates", "search_function"]
 
 _REF = ca.vertcat(sym.q_r, sym.nu_r, sym.nu_r_dot, sym.nu_r_ddot)
 _ERRORS = ("x_e", "y_e", "theta_e", "e_v", "e_omega")
@@ -166,7 +167,7 @@ def composite_function(controller: Controller, claim: RegionClaim) -> ca.Functio
                        ["t", "X", "tau_d", "p"], ["W"])
 
 
-def _search_function(controller: Controller, claim: RegionClaim, p: np.ndarray,
+def search_function(controller: Controller, claim: RegionClaim, p: np.ndarray,
                      p_plant: np.ndarray) -> ca.Function:
     """z -> (W, W_dot, the larger wheel's |tau| / tau_max) at the claim's settings."""
     reference = REFERENCES[claim.reference]
@@ -387,6 +388,39 @@ def _chain(s: _Search, face_min: float, seed: list[int]) -> dict:
             "found": found, "values": values}
 
 
+def claim_search(controller: Controller, claim: RegionClaim, p: np.ndarray | None = None
+                 ) -> tuple[ca.Function, np.ndarray]:
+    """The claim's search function (:func:`search_function`) and its box.
+
+    Parameters
+    ----------
+    controller : Controller
+        The controller that declares the claim.
+    claim : RegionClaim
+        The claim.
+    p : array, optional
+        The controller's parameters; default its defaults on the paper's robot (the
+        plant the model itself under the claim's limits).
+
+    Returns
+    -------
+    (casadi.Function, array (d, 2))
+        z -> (W, W_dot, load), and the box [lo, hi] of z: t over [0, span], the rest
+        the claim's half widths about zero.
+    """
+    p = controller.param_vector() if p is None else np.asarray(p, dtype=float)
+    p_plant = plant_vector(p[:5], 0.0, (claim.tau_max, claim.tau_max))
+    names = search_coordinates(controller)
+    if len(claim.half_widths) != len(names) - 1:
+        raise ParameterError(f"region claim `{claim.id}`: `half_widths` must give "
+                             f"{len(names) - 1} values ({', '.join(names[1:])}), got "
+                             f"{len(claim.half_widths)}")
+    half = np.asarray(claim.half_widths, dtype=float)
+    bounds = np.column_stack([np.concatenate([[0.0], -half]),
+                              np.concatenate([[claim.span], half])])
+    return search_function(controller, claim, p, p_plant), bounds
+
+
 def certify_region(controller: Controller, claim: RegionClaim,
                    options: RegionOptions | None = None, p: np.ndarray | None = None
                    ) -> dict:
@@ -420,17 +454,8 @@ def certify_region(controller: Controller, claim: RegionClaim,
         and the ``floor``.
     """
     options = options or RegionOptions()
-    p = controller.param_vector() if p is None else np.asarray(p, dtype=float)
-    p_plant = plant_vector(p[:5], 0.0, (claim.tau_max, claim.tau_max))
-    search = _search_function(controller, claim, p, p_plant)
+    search, bounds = claim_search(controller, claim, p)
     names = search_coordinates(controller)
-    if len(claim.half_widths) != len(names) - 1:
-        raise ParameterError(f"region claim `{claim.id}`: `half_widths` must give "
-                             f"{len(names) - 1} values ({', '.join(names[1:])}), got "
-                             f"{len(claim.half_widths)}")
-    half = np.asarray(claim.half_widths, dtype=float)
-    bounds = np.column_stack([np.concatenate([[0.0], -half]),
-                              np.concatenate([[claim.span], half])])
     face_min, face_z = _least_on_faces(search, bounds)
     s = _Search(search, _solver(search, len(bounds), constrained=True), bounds,
                 _shape(search, bounds, face_min), claim, options)

@@ -40,8 +40,8 @@ from ..errors import ParameterError
 from ..fileio import atomic_write_text
 from .ball import BallFunction, arb_module, interval, lower, upper
 
-__all__ = ["BoxOptions", "branch_and_bound", "certificate", "rate_function",
-           "write_certificate"]
+__all__ = ["BoxOptions", "branch_and_bound", "certificate", "certificate_files",
+           "rate_function", "write_certificate"]
 
 #: The certificate's format.
 FORMAT = "dcl_sym region certificate 1"
@@ -215,3 +215,32 @@ def write_certificate(path: str | Path, cert: dict) -> Path:
         if key not in cert:
             raise ParameterError(f"a certificate needs `{key}`, got keys {sorted(cert)}")
     return atomic_write_text(path, json.dumps(cert, allow_nan=False) + "\n")
+
+
+def certificate_files(payload: list[dict], out: str | Path) -> dict[Path, bytes]:
+    """Move each claim's certificate out of its ``verify.json`` entry (``numbers``'
+    ``certificate``) into ``out/certificate_<id>.json``, the entry keeping the file's
+    name; returns the files to write (atomically, with the report: one folder).
+
+    Parameters
+    ----------
+    payload : list of dict
+        The entries of ``verify.json`` (changed in place: a certificate becomes its
+        file name relative to ``out``).
+    out : path
+        The report folder.
+
+    Returns
+    -------
+    dict
+        path -> the certificate's JSON bytes.
+    """
+    files: dict[Path, bytes] = {}
+    for entry in payload:
+        numbers = entry.get("numbers") or {}
+        cert = numbers.get("certificate")
+        if isinstance(cert, dict):
+            name = f"certificate_{entry['id']}.json"
+            files[Path(out) / name] = (json.dumps(cert, allow_nan=False) + "\n").encode()
+            entry["numbers"] = {**numbers, "certificate": name}
+    return files

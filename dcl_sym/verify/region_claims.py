@@ -3,23 +3,44 @@ each descriptor's ``region_claims``) decided by the search of
 :mod:`dcl_sym.verify.region`, as results of the claims report: a status, the finding
 with the level, the details and the figures for ``verify.json``.
 
-Status: ``holds-numerically`` with the level c when c > 10 floor (the neighbourhood
-left out is small beside the set) and the search converged (each chain's last ``quiet``
-rounds found no rising point below its c (1 - tolerance), and the chains' levels agree
-within it); ``undecided`` when c > 10 floor but the search did not converge: c is then
-the lowest level found, an estimate from above that a longer search may lower, and
-certifies nothing; ``falsified`` otherwise: W bounds no set in the searched box, or
-W_dot > 0 at levels just above the floor already (the algebra gives no set, or the
-disturbance keeps the loop off the origin), with that point.
+Then the findings are made rigorous (:func:`rigorous_region`): the lowest rising point
+is re-checked in ball arithmetic (W_dot > 0 there proven: c is at most its W), a point
+of the shell with W_dot = 0 exactly is looked for on the axes of z (where W_dot is only
+semidefinite no strict enclosure can close a box: the branch-and-bound is then not
+run), and otherwise the branch-and-bound of
+:mod:`dcl_sym.verify.region_bnb` tries, within :data:`BOXES` boxes, to prove W_dot < 0 on
+the shell {floor <= W <= c}; its split tree is the claim's certificate
+(``certificate_<id>.json`` beside ``verify.json``).
+
+Status: ``proven`` with the level c when c > 10 floor and the branch-and-bound closed
+every box (c is then the search's estimate from above and a certified level at once);
+``holds-numerically`` with the level c when c > 10 floor (the neighbourhood left out is
+small beside the set) and the search converged (each chain's last ``quiet`` rounds
+found no rising point below its c (1 - tolerance), and the chains' levels agree within
+it); ``undecided`` when c > 10 floor but neither: c is then the lowest level found, an
+estimate from above (proven one when its rising point is re-checked), and certifies
+nothing; ``falsified`` otherwise: W bounds no set in the searched box, or W_dot > 0 at
+levels just above the floor already (the algebra gives no set, or the disturbance
+keeps the loop off the origin), with that point.
 """
 
 from __future__ import annotations
 
+import casadi as ca
+import numpy as np
+
 from ..controllers import Controller
 from ..core.checks import RegionClaim
+from .ball import BallFunction, lower, upper
 from .engine import CheckResult, ClaimResult
 from .margins import jsonable
-from .region import SET, RegionOptions, certify_region
+from .region import SET, RegionOptions, certify_region, claim_search, search_coordinates
+from .region_bnb import BoxOptions, branch_and_bound, certificate, rate_function
+
+#: The branch-and-bound's default effort in ``make verify`` (boxes evaluated).
+BOXES = 300
+#: |W_dot| [m^2/s] below which a ball that holds 0 counts as W_dot = 0 (rounding only).
+_ZERO = 1e-12
 
 __all__ = ["verify_region_claim"]
 
@@ -29,7 +50,8 @@ def _fmt(point: dict | None) -> str:
 
 
 def verify_region_claim(controller: Controller, claim: RegionClaim,
-                        options: RegionOptions | None = None) -> ClaimResult:
+                        options: RegionOptions | None = None,
+                        effort: BoxOptions | None = None) -> ClaimResult:
     """Decide one region claim of ``controller`` (see the module doc for the statuses).
 
     Returns
@@ -40,9 +62,13 @@ def verify_region_claim(controller: Controller, claim: RegionClaim,
     """
     options = options or RegionOptions()
     found = certify_region(controller, claim, options)
+    rigorous = rigorous_region(controller, claim, found, effort)
     level, is_set = found["level"], found["level"] > SET * claim.floor
+    bnb = rigorous["bnb"]
+    proven = is_set and bnb is not None and bnb["status"] == "proven"
     holds = is_set and found["converged"]
-    status = "holds-numerically" if holds else "undecided" if is_set else "falsified"
+    status = ("proven" if proven else "holds-numerically" if holds else
+              "undecided" if is_set else "falsified")
     history = "; ".join(f"chain {k + 1}: " + ", ".join(f"{c:.4g}" for c in chain["history"])
                         for k, chain in enumerate(found["chains"]))
     effort = (f"{options.chains} chains of at most {options.max_rounds} rounds (a chain "
@@ -53,13 +79,15 @@ def verify_region_claim(controller: Controller, claim: RegionClaim,
               f"{options.rays:,} rays x {options.radii} a round, the rest about the "
               f"lowest rising points), {found['starts']} IPOPT starts, "
               f"{found['local_points']:,} points of the local stage, {found['faces']} faces")
-    summary = _summary(found, status)
+    summary = _summary(found, status, rigorous)
     detail = (f"W and W_dot along the limited closed loop (saturated torque, anti-windup) "
               f"at the default gains, tau_max = {claim.tau_max:g} N m, tau_d = "
               f"({claim.tau_d[0]:g}, {claim.tau_d[1]:g}) N m, the {claim.reference} over "
               f"t in [0, {claim.span:.4g}] s; search: {effort}; W_dot > "
               f"{found['rate_tolerance']:.2g} counts as rising; "
-              + {"holds-numerically": f"certified: no rising point on {{{claim.floor:g} <= W "
+              + {"proven": f"proven: W_dot < 0 on {{{claim.floor:g} <= W <= {level:.4g}}} "
+                           "by branch-and-bound in ball arithmetic",
+                 "holds-numerically": f"certified: no rising point on {{{claim.floor:g} <= W "
                                       f"<= {level:.4g}}}",
                  "undecided": f"not converged (a chain's last rounds still lowered its c, "
                               f"or the chains disagree): {level:.4g} is the lowest level "
@@ -70,28 +98,145 @@ def verify_region_claim(controller: Controller, claim: RegionClaim,
               + (f"W = {found['worst_W']:.4g}, W_dot = {found['worst_W_dot']:.3g} at "
                  f"{_fmt(found['worst'])}" if found["worst"] else "none found")
               + f"; least W on the box's faces {found['face_min']:.4g} "
-              f"at {_fmt(found['face_point'])}; {found['inside']} evaluated points inside")
-    check = CheckResult(summary, holds, False, level)
+              f"at {_fmt(found['face_point'])}; {found['inside']} evaluated points inside"
+              + _rigorous_detail(rigorous, claim))
+    check = CheckResult(summary, holds or proven, proven, level)
     counterexample = None if is_set else (found["worst"] if found["bound"] == "search"
                                           else found["face_point"])
+    numbers = jsonable(found)
+    numbers["rigorous"] = jsonable({k: v for k, v in rigorous.items() if k != "certificate"})
+    numbers["certificate"] = rigorous["certificate"]
     return ClaimResult(claim, status, detail, [check], counterexample,
-                       numbers=jsonable(found), summary=summary)
+                       numbers=numbers, summary=summary)
 
 
-def _summary(found: dict, status: str) -> str:
+def _rigorous_detail(rigorous: dict, claim: RegionClaim) -> str:
+    """The rigorous findings in words: the rising point re-checked, the point of the
+    shell where W_dot = 0, the branch-and-bound and where its boxes went."""
+    text = ""
+    rising = rigorous["rising"]
+    if rising is not None:
+        text += ("; in ball arithmetic the lowest rising point " + (
+            f"is re-checked: W_dot >= {rising['W_dot_lower']:.3g} > 0 there, W <= "
+            f"{rising['W_upper']:.5g} (so c <= {rising['W_upper']:.5g}, proven)"
+            if rising["proven"] else "is not confirmed (its enclosure holds 0)"))
+    stationary = rigorous["stationary"]
+    if stationary is not None:
+        text += (f"; W_dot = 0 at {_fmt(stationary['z'])} (its ball within "
+                 f"{stationary['W_dot_bound']:.1g} of 0), W = {stationary['W']:.3g}, in the "
+                 "shell: W_dot is only semidefinite there, so no enclosure proves W_dot < 0 "
+                 "on a box that holds such a point and the branch-and-bound cannot close "
+                 "the shell (a proof needs the structure of W_dot, e.g. LaSalle's argument)")
+    bnb = rigorous["bnb"]
+    if bnb is not None:
+        closed = ", ".join(f"{n} {k}" for k, n in sorted(bnb["closed"].items())) or "none"
+        text += (f"; branch-and-bound over the box for {{{claim.floor:g} <= W <= "
+                 f"{bnb['level']:.4g}}}: {bnb['boxes']} boxes evaluated, leaves closed: "
+                 f"{closed}; {bnb['open']} open")
+        if bnb["open_spread"]:
+            text += " spanning " + ", ".join(
+                f"{k} in [{lo:.3g}, {hi:.3g}]" for k, (lo, hi) in bnb["open_spread"].items())
+        text += f" ({bnb['status']}; certificate certificate_{claim.id}.json)"
+    return text
+
+
+def _stationary_point(balls: BallFunction, bounds: np.ndarray, names: tuple[str, ...],
+                      floor: float, level: float) -> dict | None:
+    """A point of the shell {floor <= W <= level} on an axis of z (t = 0) where W_dot
+    evaluates to exactly 0 in floating point and its ball holds 0 (within
+    :data:`_ZERO`): where W_dot is only semidefinite, no enclosure proves W_dot < 0 on a
+    box that holds such a point, however small the box."""
+    for k in range(1, len(bounds)):
+        for scale in np.geomspace(1e-3, 1.0, 13):
+            z = np.zeros(len(bounds))
+            z[k] = scale * bounds[k, 1]
+            W, W_dot, _ = balls([float(v) for v in z])
+            if lower(W[0]) > level:
+                break
+            if lower(W[0]) >= floor and W_dot[0].contains(0) and upper(abs(W_dot[0])) < _ZERO \
+                    and float(W_dot[0].mid()) == 0:
+                return {"z": dict(zip(names, map(float, z), strict=True)),
+                        "W": float(W[0].mid()), "W_dot_bound": upper(abs(W_dot[0]))}
+    return None
+
+
+def rigorous_region(controller: Controller, claim: RegionClaim, found: dict,
+                    effort: BoxOptions | None = None) -> dict:
+    """The search's findings made rigorous, and the branch-and-bound at its level.
+
+    Parameters
+    ----------
+    controller : Controller
+        The controller that declares the claim.
+    claim : RegionClaim
+        The claim.
+    found : dict
+        The search's result (:func:`dcl_sym.verify.region.certify_region`).
+    effort : BoxOptions, optional
+        The branch-and-bound's effort (default :data:`BOXES` boxes).
+
+    Returns
+    -------
+    dict
+        ``rising`` (the search's lowest rising point re-checked in balls: ``proven``
+        W_dot > 0 there with W in [floor, ``W_upper``]; None without one),
+        ``stationary`` (a point of the shell with W_dot = 0 exactly, or None),
+        ``bnb`` (the branch-and-bound's ``status``, ``level``, ``boxes``, ``closed``
+        per reason, ``open`` and ``open_spread`` (coordinate -> [lo, hi] of the open
+        boxes); None when the level is no set, not above 10 floors, or when a
+        stationary point shows no box holding it can close) and ``certificate`` (its
+        split tree and function, :func:`dcl_sym.verify.region_bnb.certificate`).
+    """
+    effort = effort or BoxOptions(max_boxes=BOXES)
+    search, bounds = claim_search(controller, claim)
+    names = search_coordinates(controller)
+    z = ca.SX.sym("z", len(bounds))
+    W, W_dot, _ = search(z)
+    function = rate_function(W, W_dot, z)
+    balls = BallFunction(function)
+    rising = None
+    if found["worst"] is not None:
+        W_b, W_dot_b, _ = balls([found["worst"][n] for n in names])
+        rising = {"proven": lower(W_dot_b[0]) > 0 and lower(W_b[0]) >= claim.floor,
+                  "W_upper": upper(W_b[0]), "W_dot_lower": lower(W_dot_b[0])}
+    level = found["level"]
+    is_set = level > SET * claim.floor
+    result = {"rising": rising, "bnb": None, "certificate": None,
+              "stationary": _stationary_point(balls, bounds, names, claim.floor, level)
+              if is_set else None}
+    if is_set and result["stationary"] is None:  # else no box holding it can be closed
+        bnb = branch_and_bound(function, bounds, claim.floor, level, effort)
+        spread = bnb["open_spread"]
+        result["bnb"] = {
+            "status": bnb["status"], "level": level, "boxes": bnb["boxes"],
+            "closed": bnb["closed"], "open": bnb["open"], "rising": bnb["rising"],
+            "open_spread": None if spread is None else dict(zip(names, spread, strict=True))}
+        result["certificate"] = certificate(function, bnb, claim.id)
+    return result
+
+
+def _summary(found: dict, status: str, rigorous: dict) -> str:
     """The finding in a few words, with the level."""
     level = found["level"]
+    rising = rigorous["rising"]
+    checked = rising is not None and rising["proven"]
     if status == "falsified":
         if found["bound"] == "box":
             return (f"fails: W does not bound a set in the box (least W on its faces "
                     f"{found['face_min']:.3g})")
-        return f"fails: W_dot = {found['worst_W_dot']:.3g} > 0 at W = {level:.3g}"
+        return (f"fails: W_dot = {found['worst_W_dot']:.3g} > 0 at W = {level:.3g}"
+                + (" (re-checked in balls)" if checked else ""))
+    if status == "proven":
+        return (f"c = {level:.4g} proven by branch-and-bound in balls "
+                f"({rigorous['bnb']['boxes']} boxes)")
     binding = ("a point with W_dot > 0 just above it" if found["bound"] == "search" else
                "the least W on the box's faces")
     demand = (f"{found['peak_load']:.3g} tau_max inside" if found["peak_load"] is not None
               else "- (no point inside)")
     if status == "undecided":
-        return (f"c <= {level:.4g}, not converged in {found['rounds']} rounds (an estimate "
-                f"from above, bound by {binding}); demand up to {demand}")
+        why = ("W_dot = 0 on a part of every shell, no strict proof" if
+               rigorous["stationary"] else "not proven below it")
+        return (f"c <= {level:.4g}" + (" (proven)" if checked else "")
+                + f", not converged in {found['rounds']} rounds; {why}")
     return (f"c = {level:.4g}, converged in {found['rounds']} rounds (bound by {binding}); "
             f"demand up to {demand}")

@@ -25,6 +25,7 @@ from .claims import all_claims, margin_claims, region_claims
 from .engine import ClaimResult, VerifyOptions, to_sympy, verify_claim
 from .margin_claims import verify_margin_claim
 from .region import RegionOptions
+from .region_bnb import certificate_files
 from .region_claims import verify_region_claim
 
 __all__ = [
@@ -291,7 +292,9 @@ def write_reports(results: Sequence[ClaimResult], out: str | Path, elapsed: floa
     derived = {label: _simplified(expr) for label, expr in derived_expressions().items()}
     markdown = _markdown(results, derived)
     payload = [r.as_json() for r in results]
-    md, tex, record = atomic_write_files({  # together; the record (verify.json) last
+    certificates = certificate_files(payload, out)  # the region claims' split trees
+    *_, md, tex, record = atomic_write_files({  # together; the record (verify.json) last
+        **certificates,
         out / "verify.md": (markdown + f"\n_Verified in {elapsed:.1f} s._\n").encode(),
         out / "verify.tex": _latex(markdown).encode(),
         out / "verify.json": (json.dumps(payload, indent=2) + "\n").encode(),

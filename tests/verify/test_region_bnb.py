@@ -18,6 +18,7 @@ from dcl_sym.verify.region_bnb import (  # noqa: E402
     BoxOptions,
     branch_and_bound,
     certificate,
+    certificate_files,
     rate_function,
     write_certificate,
 )
@@ -121,3 +122,14 @@ def test_bad_requests_are_refused_naming_the_parameter(tmp_path):
         branch_and_bound(DECREASING, np.array([[1.0, -1.0], [0.0, 1.0]]), 0.0, 1.0)
     with pytest.raises(ParameterError, match="a certificate needs `claim`"):
         write_certificate(tmp_path / "c.json", {"format": "x"})
+
+
+def test_a_claim_s_certificate_moves_out_of_its_report_entry_into_its_own_file(tmp_path):
+    found = branch_and_bound(DECREASING, BOX, 0.01, 1.0, BoxOptions(max_boxes=3000))
+    payload = [{"id": "toy", "numbers": {"level": 1.0,
+                                        "certificate": certificate(DECREASING, found, "toy")}},
+               {"id": "eq5", "numbers": None}]
+    files = certificate_files(payload, tmp_path)
+    assert list(files) == [tmp_path / "certificate_toy.json"]
+    assert payload[0]["numbers"] == {"level": 1.0, "certificate": "certificate_toy.json"}
+    assert check(files[tmp_path / "certificate_toy.json"].decode())["proven"]

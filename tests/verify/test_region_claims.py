@@ -58,8 +58,23 @@ def test_the_paper_region_reports_its_level_with_the_search_s_rounds(result):
     assert numbers["converged"] == converged
     assert result.status == ("holds-numerically" if converged else "undecided")
     assert (f"c = {level:.4g}, converged" if converged else
-            f"c <= {level:.4g}, not converged") in result.summary
+            f"c <= {level:.4g} (proven), not converged") in result.summary
     assert "tau_max = 80 N m" in result.detail and "anti-windup" in result.detail
+
+
+def test_the_paper_region_s_findings_are_made_rigorous(result):
+    rigorous = result.numbers["rigorous"]
+    # the rising point that bounds c, re-checked in balls: c <= its W, proven
+    rising = rigorous["rising"]
+    assert rising["proven"] and rising["W_dot_lower"] > 0
+    assert result.numbers["level"] <= rising["W_upper"] <= result.numbers["level"] * (1 + 1e-9)
+    # W_dot = 0 where only the estimate is off (q_e = 0, e_nu = 0, int e_nu = 0): W_dot
+    # is semidefinite on the shell, so no branch-and-bound can close it
+    point = rigorous["stationary"]["z"]
+    assert CLAIM.floor <= rigorous["stationary"]["W"] <= result.numbers["level"]
+    assert [k for k, v in point.items() if v != 0] in (["tau_hat_l~"], ["tau_hat_r~"])
+    assert rigorous["bnb"] is None and result.numbers["certificate"] is None
+    assert "no enclosure proves W_dot < 0" in result.detail
 
 
 def test_no_further_search_contradicts_a_level_reported_as_holding(result):
@@ -147,6 +162,8 @@ def test_the_computed_torque_certifies_no_set_against_a_constant_disturbance():
     found = verify_region_claim(kanayama, claim, QUICK)
     assert found.status == "falsified" and found.numbers["bound"] == "search"
     assert found.numbers["level"] < 10 * claim.floor and found.numbers["worst_W_dot"] > 0
+    assert found.numbers["rigorous"]["rising"]["proven"]  # W_dot > 0 there, in balls
+    assert found.summary.endswith("(re-checked in balls)")
     calm = verify_region_claim(kanayama, replace(claim, tau_d=(0.0, 0.0)), QUICK)
     K_y = kanayama.param_vector()[kanayama.param_names.index("K_y")]
     assert calm.status == "holds-numerically" and calm.numbers["bound"] == "box"

@@ -37,11 +37,12 @@ EXPECTED = {
     "robust_thm2": "proven", "robust_thm3": "conditional",
     # the toolkit's own facts, after every controller's claims
     "codegen_trig": "proven",
-    # the controllers' margin claims, decided numerically (dcl_sym.verify.margins)
-    "paper_inner_lti": "proven", "paper_1khz": "holds-numerically",
+    # the controllers' margin claims (dcl_sym.verify.margins), proven in ball arithmetic
+    # at the frozen points (dcl_sym.verify.enclosed_margins)
+    "paper_inner_lti": "proven", "paper_1khz": "proven",
     "paper_1khz_lag1": "falsified",
-    "robust_inner": "holds-numerically", "robust_1khz_lag1": "holds-numerically",
-    "robust_1khz_lag2": "holds-numerically", "robust_500_lag1": "holds-numerically",
+    "robust_inner": "proven", "robust_1khz_lag1": "proven",
+    "robust_1khz_lag2": "proven", "robust_500_lag1": "proven",
     # the controllers' region claims under torque limits (dcl_sym.verify.region)
     "paper_region": "undecided", "kanayama_region": "falsified",
 }
