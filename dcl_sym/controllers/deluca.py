@@ -180,6 +180,10 @@ def claim_deluca_sinc() -> Claim:
                ca.substitute(exact, sym.theta_e, 2 * ca.pi + near))),
         relied_on=True,
         box={"theta_e": (-1e-3, 1e-3), "theta_near": (-1e-3, 1e-3)},
+        exact_note="holds numerically, and cannot be proven as an identity: below 1e-4 rad "
+                   "the guard takes the series 1 - theta_w^2/6, which differs from "
+                   "sin(theta_w)/theta_w by up to theta_w^4/120 < 1e-18 (Taylor's "
+                   "remainder), below a double's rounding but not zero",
     )
 
 
