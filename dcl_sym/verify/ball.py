@@ -183,7 +183,9 @@ def _table(flint: Any) -> dict[int, Callable[..., Any]]:
 
 
 #: The kinds of compiled instructions (:func:`_compile`).
-_UNARY, _BINARY, _INPUT, _OUTPUT, _CONST, _BRANCH, _MERGE = range(7)
+_UNARY, _BINARY, _INPUT, _OUTPUT, _CONST, _BRANCH, _MERGE, _JUMP = range(8)
+#: The operations whose value may jump: counted where the balls leave them undecided.
+_JUMPS = (ca.OP_IF_ELSE_ZERO, ca.OP_SIGN)
 
 
 def _compile(function: ca.Function, flint: Any) -> list[tuple]:
@@ -231,7 +233,8 @@ def _compile(function: ca.Function, flint: Any) -> list[tuple]:
                     code.append((_MERGE, o[0], sources[0], (sources[1], *i)))
                     written[o[0]] = k
                     continue
-            code.append((_UNARY if len(i) == 1 else _BINARY, o[0], table[op], tuple(i)))
+            kind = _JUMP if op in _JUMPS else _UNARY if len(i) == 1 else _BINARY
+            code.append((kind, o[0], table[op], tuple(i)))
         written[o[0]] = k
     return code
 
@@ -269,7 +272,11 @@ class BallFunction:
         self._rows = [function.sparsity_out(k).get_triplet() for k in range(function.n_out())]
 
     def __call__(self, *inputs: Sequence) -> list[list[Any]]:
-        """Enclose the outputs at the given input balls.
+        """The output balls of :meth:`evaluate`."""
+        return self.evaluate(*inputs)[0]
+
+    def evaluate(self, *inputs: Sequence) -> tuple[list[list[Any]], int]:
+        """Enclose the outputs at the given input balls, and count the jumps.
 
         Parameters
         ----------
@@ -281,6 +288,10 @@ class BallFunction:
         -------
         list of lists of arb
             One flat list per output, column-major (structural zeros are exact 0).
+        int
+            The operations that may jump inside the input balls: an if_else whose
+            condition is undecided, a sign of a ball that holds 0 (none: the function
+            is continuous on the balls, as far as its operations go).
         """
         flint = arb_module()
         if len(inputs) != len(self._sizes):
@@ -297,7 +308,7 @@ class BallFunction:
         outputs = [[flint.arb(0)] * f.numel_out(k) for k in range(f.n_out())]
         work: list[Any] = [None] * f.sz_w()
         branches: dict[int, tuple[bool, Any]] = {}
-        if_else_zero = self._if_else_zero
+        if_else_zero, jumps = self._if_else_zero, 0
         saved = flint.ctx.prec
         flint.ctx.prec = self.precision
         try:
@@ -313,7 +324,12 @@ class BallFunction:
                 elif kind == _BRANCH:  # if_else_zero(c, x) that an if_else merges
                     cond, value = work[c[0]], work[c[1]]
                     branches[b] = cond.contains(0) and not cond == 0, value
+                    jumps += branches[b][0]
                     work[a] = if_else_zero(cond, value)
+                elif kind == _JUMP:  # if_else_zero(c, x) or sign(x): undecided at c, x = 0
+                    decider = work[c[0]]
+                    jumps += decider.contains(0) and not decider == 0
+                    work[a] = b(*(work[j] for j in c))
                 elif kind == _MERGE:  # if_else: the union of both branches if undecided
                     (open_1, x_1), (open_2, x_2) = branches[b], branches[c[0]]
                     work[a] = x_1.union(x_2) if open_1 and open_2 else work[c[1]] + work[c[2]]
@@ -322,4 +338,4 @@ class BallFunction:
                     outputs[b][rows + cols * f.size1_out(b)] = work[a]
         finally:
             flint.ctx.prec = saved
-        return outputs
+        return outputs, jumps

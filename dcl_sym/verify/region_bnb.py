@@ -8,8 +8,10 @@ enclosures (:mod:`dcl_sym.verify.ball`):
   misses the shell);
 - ``rate``: the natural enclosure of W_dot lies below 0;
 - ``mean-value``: W_dot(m) + sum_i G_i [z_i - m_i] lies below 0, m the box's centre
-  and G the enclosure of the AD gradient of W_dot over the box (valid through the
-  saturation's kinks too: W_dot is continuous and G holds every branch's gradient).
+  and G the enclosure of the AD gradient of W_dot over the box, used only where no
+  if_else or sign is undecided on the box (:meth:`BallFunction.evaluate` counts them):
+  W_dot is then continuous there, and the form holds through the kinks of fmin, fmax
+  and fabs too (G holds every side's gradient).
 
 An open box is split in two along the coordinate with the largest share
 |G_i| (hi_i - lo_i) of the mean-value form's width (the enclosure's width chooses the
@@ -82,11 +84,20 @@ def _balls(box: np.ndarray) -> list[Any]:
     return [interval(float(lo), float(hi)) for lo, hi in box]
 
 
-def _close(f: BallFunction, box: np.ndarray, floor: float, level: float
-           ) -> tuple[str | None, float, np.ndarray, list]:
-    """(reason or None, the bound it rests on, G's widths per coordinate, the point
-    check): decide one box."""
-    W, W_dot, G = f(_balls(box))
+def _parts(function: ca.Function) -> tuple[BallFunction, BallFunction]:
+    """(z -> (W, W_dot), z -> dW_dot/dz) in balls, from the certificate's function."""
+    z = function.sx_in()
+    W, W_dot, G = function.call(z)
+    return (BallFunction(ca.Function("region_value", z, [W, W_dot])),
+            BallFunction(ca.Function("region_gradient", z, [G])))
+
+
+def _close(parts: tuple[BallFunction, BallFunction], box: np.ndarray, floor: float,
+           level: float) -> tuple[str | None, float, np.ndarray | None, list]:
+    """(reason or None, the bound it rests on, the coordinates' shares of the
+    mean-value form's width, the centre's W, W_dot and z): decide one box."""
+    value, gradient = parts
+    (W, W_dot), jumps = value.evaluate(_balls(box))
     if upper(W[0]) < floor:
         return "below", upper(W[0]), None, []
     if lower(W[0]) > level:
@@ -94,13 +105,17 @@ def _close(f: BallFunction, box: np.ndarray, floor: float, level: float
     if upper(W_dot[0]) < 0:
         return "rate", upper(W_dot[0]), None, []
     centre = [float(v) for v in (box[:, 0] + box[:, 1]) / 2]
-    W_m, W_dot_m, _ = f(centre)
+    W_m, W_dot_m = value(centre)
+    (G,) = gradient(_balls(box))
     arb = arb_module().arb
     form = W_dot_m[0] + sum((g * (b - arb(m)) for g, b, m in
                              zip(G, _balls(box), centre, strict=True)), arb(0))
-    if upper(form) < 0:
+    # the mean-value form holds where W_dot is continuous: no if_else undecided on the box
+    if upper(form) < 0 and not jumps:
         return "mean-value", upper(form), None, []
     share = np.array([upper(abs(g)) for g in G]) * (box[:, 1] - box[:, 0])
+    if not np.all(np.isfinite(share)) or not np.any(share > 0):
+        share = (box[:, 1] - box[:, 0]) / np.maximum(np.abs(box).max(axis=1), 1e-300)
     return None, upper(form), share, [W_m[0], W_dot_m[0], centre]
 
 
@@ -136,7 +151,7 @@ def branch_and_bound(function: ca.Function, bounds: np.ndarray, floor: float, le
     if not (0 <= floor < level):
         raise ParameterError(f"the shell needs 0 <= `floor` < `level`, got {floor!r}, "
                              f"{level!r}")
-    f = BallFunction(function)
+    parts = _parts(function)
     root: dict = {"box": bounds.tolist()}
     widths = bounds[:, 1] - bounds[:, 0]
     queue: list = []  # (-form bound, counter, node, box)
@@ -145,7 +160,7 @@ def branch_and_bound(function: ca.Function, bounds: np.ndarray, floor: float, le
     def visit(node: dict, box: np.ndarray) -> None:
         nonlocal counter, boxes, rising
         boxes += 1
-        reason, bound, share, point = _close(f, box, floor, level)
+        reason, bound, share, point = _close(parts, box, floor, level)
         if reason is not None:
             node.update(reason=reason, bound=bound)
             return

@@ -82,10 +82,12 @@ _OPS = {
 }
 
 
-def evaluate(f: ca.Function, z: list[arb]) -> list[list[arb]]:
-    """The outputs of the one-input SX function f at the balls z (dense, column-major).
-    if_else_zero(c, x) with an undecided c is x or 0; the sum of such a pair on c and
-    not c (CasADi's if_else) is x1 or x2."""
+def evaluate(f: ca.Function, z: list[arb]) -> tuple[list[list[arb]], int]:
+    """The outputs of the one-input SX function f at the balls z (dense, column-major),
+    and how many if_else or sign are undecided (where f may jump).  if_else_zero(c, x)
+    with an undecided c is x or 0; the sum of such a pair on c and not c (CasADi's
+    if_else) is x1 or x2."""
+    jumps = 0
     work: dict[int, arb] = {}
     tag: dict[int, tuple] = {}  # slot -> ("not", source slot tag) or ("ifz", cond tag, x)
     made: dict[int, int] = {}  # slot -> the instruction that wrote it
@@ -102,6 +104,7 @@ def evaluate(f: ca.Function, z: list[arb]) -> list[list[arb]]:
             value = arb(f.instruction_constant(k))
         elif op == ca.OP_IF_ELSE_ZERO:
             c, x = work[i[0]], work[i[1]]
+            jumps += c.contains(0) and not c == 0
             value = x if not c.contains(0) else arb(0) if c == 0 else x.union(0)
             entry = ("ifz", made.get(i[0]), x, c.contains(0) and not c == 0)
         elif op == ca.OP_ADD and all(tag.get(j, ("",))[0] == "ifz" for j in i):
@@ -110,6 +113,8 @@ def evaluate(f: ca.Function, z: list[arb]) -> list[list[arb]]:
             value = x1.union(x2) if paired and open1 and open2 else work[i[0]] + work[i[1]]
         elif op in _OPS:
             value = _OPS[op](*(work[j] for j in i))
+            if op == ca.OP_SIGN:
+                jumps += work[i[0]].contains(0) and not work[i[0]] == 0
         else:
             raise ValueError(f"the checker does not enclose operation {op}")
         if op == ca.OP_NOT:
@@ -120,12 +125,12 @@ def evaluate(f: ca.Function, z: list[arb]) -> list[list[arb]]:
             tag[o[0]] = entry
         else:
             tag.pop(o[0], None)
-    return out
+    return out, jumps
 
 
 def _leaf_holds(f: ca.Function, leaf: dict, floor: float, level: float) -> bool:
     box = leaf["box"]
-    W, W_dot, G = evaluate(f, [_hull(lo, hi) for lo, hi in box])
+    (W, W_dot, G), _ = evaluate(f, [_hull(lo, hi) for lo, hi in box])
     reason = leaf["reason"]
     if reason == "below":
         return W[0] < floor
@@ -134,8 +139,13 @@ def _leaf_holds(f: ca.Function, leaf: dict, floor: float, level: float) -> bool:
     if reason == "rate":
         return W_dot[0] < 0
     if reason == "mean-value":
+        # only where W_dot cannot jump: no if_else or sign undecided on the box
+        z = f.sx_in()
+        value = ca.Function("value", z, f.call(z)[:2])
+        if evaluate(value, [_hull(lo, hi) for lo, hi in box])[1]:
+            return False
         centre = [(lo + hi) / 2 for lo, hi in box]
-        _, W_dot_m, _ = evaluate(f, [arb(m) for m in centre])
+        (_, W_dot_m, _), _ = evaluate(f, [arb(m) for m in centre])
         form = W_dot_m[0]
         for g, (lo, hi), m in zip(G, box, centre, strict=True):
             form += g * (_hull(lo, hi) - arb(m))

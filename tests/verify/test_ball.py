@@ -100,3 +100,12 @@ def test_bad_arguments_are_refused_with_the_parameter_named():
         interval(1.0, 0.0)
     with pytest.raises(EnclosureError, match="must be an SX function"):
         BallFunction(ca.Function("m", [ca.MX.sym("u")], [ca.MX.sym("u") * 0]))
+
+
+def test_the_jumps_are_counted_where_an_if_else_or_a_sign_is_undecided():
+    f = ca.Function("j", [x], [ca.if_else(x > 0, 1.0, -1.0) + ca.sign(x - 5) + ca.fabs(x)])
+    balls = BallFunction(f)
+    assert balls.evaluate([interval(0.5, 1.0)])[1] == 0  # decided: continuous there
+    assert balls.evaluate([interval(-0.5, 1.0)])[1] > 0  # the if_else may jump
+    assert balls.evaluate([interval(4.0, 6.0)])[1] > 0  # the sign may jump
+    assert balls.evaluate([interval(-1.0, -0.5)])[1] == 0  # fabs has a kink, no jump

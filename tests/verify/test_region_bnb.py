@@ -133,3 +133,18 @@ def test_a_claim_s_certificate_moves_out_of_its_report_entry_into_its_own_file(t
     assert list(files) == [tmp_path / "certificate_toy.json"]
     assert payload[0]["numbers"] == {"level": 1.0, "certificate": "certificate_toy.json"}
     assert check(files[tmp_path / "certificate_toy.json"].decode())["proven"]
+
+
+def test_the_mean_value_form_is_not_used_across_a_jump():
+    # W_dot = -1 left of x = 0.7 and +1 right of it: its AD gradient is 0 on both sides,
+    # so at the root box's centre (x = 0.66) the mean-value form would read -1 and close
+    # the box; the jump keeps it open, and the rising side is found
+    jumping = rate_function(W, ca.if_else(x < 0.7, -1.0, 1.0), z)
+    found = branch_and_bound(jumping, np.array([[0.6, 0.72], [-0.01, 0.01]]), 0.01, 1.0)
+    assert found["status"] == "falsified" and found["rising"]["z"][0] > 0.7
+    # and the checker refuses a mean-value leaf across the jump
+    leaf = {"box": [[0.6, 0.72], [-0.01, 0.01]], "reason": "mean-value"}
+    tree = {"format": "dcl_sym region certificate 1", "claim": "toy", "floor": 0.01,
+            "level": 1.0, "status": "proven", "function": jumping.serialize(), "tree": leaf}
+    with pytest.raises(ValueError, match="does not hold"):
+        check(json.dumps(tree))
