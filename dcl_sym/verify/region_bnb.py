@@ -172,7 +172,6 @@ def branch_and_bound(function: ca.Function, bounds: np.ndarray, floor: float, le
         heapq.heappush(queue, (-bound, counter, node, box))
 
     visit(root, bounds)
-    # (a bound that is not finite is kept as None in the tree: JSON has no inf)
     while queue and rising is None and boxes < options.max_boxes:
         _, _, node, box = heapq.heappop(queue)
         share = np.array(node.pop("share"))
@@ -193,7 +192,7 @@ def branch_and_bound(function: ca.Function, bounds: np.ndarray, floor: float, le
     leaves = list(_leaves(root))
     for leaf in leaves:
         leaf.pop("share", None)
-        if not math.isfinite(leaf["bound"]):
+        if not math.isfinite(leaf["bound"]):  # JSON has no inf
             leaf["bound"] = None
     closed: dict[str, int] = {}
     for leaf in leaves:

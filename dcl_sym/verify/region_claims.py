@@ -42,7 +42,7 @@ BOXES = 300
 #: |W_dot| [m^2/s] below which a ball that holds 0 counts as W_dot = 0 (rounding only).
 _ZERO = 1e-12
 
-__all__ = ["verify_region_claim"]
+__all__ = ["BOXES", "rigorous_region", "verify_region_claim"]
 
 
 def _fmt(point: dict | None) -> str:
@@ -53,6 +53,17 @@ def verify_region_claim(controller: Controller, claim: RegionClaim,
                         options: RegionOptions | None = None,
                         effort: BoxOptions | None = None) -> ClaimResult:
     """Decide one region claim of ``controller`` (see the module doc for the statuses).
+
+    Parameters
+    ----------
+    controller : Controller
+        The controller that declares the claim.
+    claim : RegionClaim
+        The claim.
+    options : RegionOptions, optional
+        The search's effort (default: its defaults).
+    effort : BoxOptions, optional
+        The branch-and-bound's effort (default :data:`BOXES` boxes).
 
     Returns
     -------
