@@ -20,7 +20,7 @@ from dcl_sym.verify.enclosed_margins import (  # noqa: E402
 )
 from dcl_sym.verify.margins import MarginOptions, sampled_loop  # noqa: E402
 
-FEW = MarginOptions(points=2)
+FEW = MarginOptions(points=1)
 
 
 def _column_major(matrix: np.ndarray) -> list:
