@@ -69,7 +69,7 @@ def test_verify_fails_when_a_relied_on_claim_fails(tmp_path, capsys, monkeypatch
     def broken():
         # the toolkit compiling the printed (10) would rely on a false claim
         printed = paper.eq10_v_c(sym.q_e, sym.nu_r, sym.omega_c, sym.omega_c_dot)
-        return [claims.claim_thm1_synth(v_c_law=printed)]
+        return [CONTROLLERS["paper"].own(claims.claim_thm1_synth(v_c_law=printed))]
 
     monkeypatch.setattr(report, "all_claims", broken)
     code, _, err = run(["verify", "--out", tmp_path, "--samples", "1000", "--starts", "2",

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from .options import positive_int, seed
 
@@ -26,7 +27,9 @@ def _verify(args: argparse.Namespace) -> int:
     opts = VerifyOptions(samples=args.samples, starts=args.starts, exact=not args.no_exact,
                          seed=args.seed)
     print(format_table([]), flush=True)
-    results, elapsed = timed_run(opts, lambda r: print(format_row(r), flush=True))
+    cache = None if args.no_cache else Path(args.out) / "cache" / "verify"
+    results, elapsed = timed_run(opts, lambda r: print(format_row(r), flush=True),
+                                 args.jobs, cache)
     paths = write_reports(results, args.out, elapsed)
     print(f"\n{status_summary(results)}")
     print(f"wrote {paths[0]}, {paths[1]} (the details), {paths[2]}")
@@ -174,6 +177,11 @@ def verify_arguments(parser: argparse.ArgumentParser) -> None:
                         help="IPOPT starts per sign check (default: 8)")
     parser.add_argument("--seed", type=seed, default=0, help="random seed (default: 0)")
     parser.add_argument("--no-exact", action="store_true", help="skip the exact SymPy proofs")
+    parser.add_argument("--jobs", type=positive_int, default=None,
+                        help="worker processes (default: the cores, at most 2)")
+    parser.add_argument("--no-cache", action="store_true",
+                        help="decide every claim afresh (default: an unchanged claim is "
+                             "re-checked from OUT/cache/verify)")
     parser.set_defaults(func=_verify)
 
 

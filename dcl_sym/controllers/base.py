@@ -35,8 +35,23 @@ from ..core.checks import MarginClaim, RegionClaim
 from ..core.params import ROBOT_NAMES, RobotParams
 from ..errors import ParameterError, ParameterTypeError
 
-__all__ = ["Controller", "Laws", "ROBOT_NAMES"]
+__all__ = ["Controller", "Laws", "ROBOT_NAMES", "ROBOT_POSITIVE"]
 
+
+def _refused(instance, names: tuple[str, ...], value: float) -> frozenset[str]:
+    """The fields of a validated frozen dataclass that it refuses at ``value`` (each in
+    turn, the others as in ``instance``)."""
+    refused = set()
+    for name in names:
+        try:
+            replace(instance, **{name: value})
+        except ValueError:
+            refused.add(name)
+    return frozenset(refused)
+
+
+#: The robot parameters that :class:`dcl_sym.RobotParams` refuses at 0 (all but d).
+ROBOT_POSITIVE: frozenset[str] = _refused(RobotParams(), ROBOT_NAMES, 0.0)
 
 
 @dataclass(frozen=True)
@@ -122,6 +137,17 @@ class Controller:
         (the paper's, in :mod:`dcl_sym.symbols`); every other gain or state entry gets a
         symbol of its own, named as it (:attr:`gain_symbols`, :attr:`state_symbols`,
         which a module's ``laws`` may use).
+    box : mapping of str to (float, float)
+        The verifier's search box of the symbols its laws and claims are written in
+        beyond the toolkit's shared ones (:data:`dcl_sym.verify.BOX`): name -> (low,
+        high) in the symbol's SI unit.  Entries not given: :attr:`search_box`'s defaults.
+    derived : callable
+        ``derived() -> dict[str, casadi.SX]``: expressions of its design the
+        verification report shows, by LaTeX label (may be empty).
+    structured_inner_loop : bool
+        Its inner loop (derived torque and observer) is linear with constant
+        coefficients up to its tanh, as :mod:`dcl_sym.controllers.inner_loop` integrates
+        exactly (the simulator's method ``expint``); default False.
 
     Examples
     --------
@@ -148,6 +174,9 @@ class Controller:
     symbols: Mapping[str, ca.SX] = field(default_factory=dict)
     firmware_name: str = ""
     v_r_range: tuple[float, float] = (-math.inf, math.inf)
+    box: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+    derived: Callable[[], Mapping[str, ca.SX]] = dict
+    structured_inner_loop: bool = False
 
     def __post_init__(self) -> None:
         if not self.name.isidentifier():
@@ -221,13 +250,7 @@ class Controller:
     def _refusing(self, value: float) -> frozenset[str]:
         """The gains its gains dataclass refuses at ``value`` (the others at their
         defaults): its own validation is the one statement of each condition."""
-        refused = set()
-        for name in self.gain_names:
-            try:
-                replace(self.default_gains(), **{name: value})
-            except ValueError:
-                refused.add(name)
-        return frozenset(refused)
+        return _refused(self.default_gains(), self.gain_names, value)
 
     @cached_property
     def positive_gains(self) -> frozenset[str]:
@@ -238,6 +261,34 @@ class Controller:
     def nonnegative_gains(self) -> frozenset[str]:
         """The gains that must be >= 0: refused at -1, accepted at 0."""
         return self._refusing(-1.0) - self.positive_gains
+
+    @cached_property
+    def positive(self) -> frozenset[str]:
+        """The parameters the verifier's exact proofs take as positive: the robot's
+        that :class:`dcl_sym.RobotParams` refuses at 0, and :attr:`positive_gains`."""
+        return ROBOT_POSITIVE | self.positive_gains
+
+    @cached_property
+    def search_box(self) -> dict[str, tuple[float, float]]:
+        """The verifier's search box of its gains, state and further symbols: each gain
+        from a tenth to ten times its default (a default of 0: [-1, 1]), each state
+        entry in [-2, 2], overridden by :attr:`box`."""
+        defaults = self.param_vector()[len(ROBOT_NAMES):]
+        box = {name: (0.1 * value, 10 * value) if value > 0 else (-1.0, 1.0)
+               for name, value in zip(self.gain_names, defaults, strict=True)}
+        box.update({name: (-2.0, 2.0) for name in self.state_names})
+        return {**box, **self.box}
+
+    @cached_property
+    def defaults(self) -> dict[str, float]:
+        """The robot's and the gains' default values, by name (the paper's robot)."""
+        return dict(zip(self.param_names, map(float, self.param_vector()), strict=True))
+
+    def own(self, claim):
+        """The claim (a :class:`dcl_sym.Claim`, margin or region claim) as this
+        controller's: its ``controller`` set to this descriptor, as
+        :func:`dcl_sym.claims.all_claims` states every controller's claims."""
+        return replace(claim, controller=self)
 
     def covers(self, v_r_low: float, v_r_high: float) -> bool:
         """Whether reference speeds in [v_r_low, v_r_high] [m/s] lie inside

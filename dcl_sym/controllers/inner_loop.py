@@ -44,11 +44,8 @@ from .closed_loop import (
 from .paper import symbols as sym
 from .paper.force import integral_gain, sliding_rate
 
-__all__ = ["STRUCTURED", "check_structure", "inner_loop_matrices", "z_of_state",
-           "z_system"]
+__all__ = ["check_structure", "inner_loop_matrices", "z_of_state", "z_system"]
 
-#: Controllers whose inner loop has this structure (their derived torque and observer).
-STRUCTURED = ("paper",)
 #: Model parameters (robot and gains) of the controller's p the plant must equal.
 _ROBOT = ("m", "I", "R", "r", "d")
 
@@ -133,11 +130,11 @@ def check_structure(controller: Controller, p: np.ndarray | None = None,
     plant ``p_plant`` (layout :data:`~dcl_sym.controllers.closed_loop.PLANT_PARAM_NAMES`)
     with parameters ``p``, is the constant-coefficient system of this module: the
     ``paper`` controller, the plant its model, wheels without spin inertia."""
-    if controller.name not in STRUCTURED:
+    if not controller.structured_inner_loop:
         raise ParameterError(
             f"the inner loop of `{controller.name}` is not known to be linear with constant "
-            f"coefficients up to its tanh (only {', '.join(STRUCTURED)}'s is); use method "
-            "'dopri5' or 'rk4'")
+            "coefficients up to its tanh (its descriptor's `structured_inner_loop` is "
+            "False); use method 'dopri5' or 'rk4'")
     if p is None or p_plant is None:
         return
     names = controller.param_names

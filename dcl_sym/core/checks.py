@@ -1,8 +1,15 @@
 """The vocabulary of machine-checkable statements: a :class:`Claim` is a conjunction of
 :class:`Check` objects; a :class:`MarginClaim` states that a controller's loop is stable
 at a sample rate and a measurement lag (decided numerically, by
-:mod:`dcl_sym.verify.margins`).  Part of the core, so that every controller module
-states its own claims without importing the verifier or another controller.
+:mod:`dcl_sym.verify.margins`); a :class:`RegionClaim` states an invariant sublevel set
+under torque limits.  Part of the core, so that every controller module states its own
+claims without importing the verifier or another controller.
+
+A check's kind is a :class:`CheckKind` and a verdict a :class:`Status`: closed sets, so
+a misspelt kind or status is refused where it is written, never read as another.
+Every claim carries ``controller``, the descriptor of the controller it is about (set
+by :mod:`dcl_sym.verify.claims` from the registry; None for a fact of the toolkit's own
+design): the verifier takes the claim's search box and positivity from it.
 """
 
 from __future__ import annotations
@@ -10,10 +17,49 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import Any
 
 import casadi as ca
 
-__all__ = ["MEASUREMENTS", "Check", "Claim", "MarginClaim", "RegionClaim", "identity"]
+from ..errors import ParameterError
+
+__all__ = ["MEASUREMENTS", "Check", "CheckKind", "Claim", "MarginClaim", "RegionClaim",
+           "Status", "identity"]
+
+
+class CheckKind(StrEnum):
+    """What a :class:`Check` states of its expression."""
+
+    #: The expression vanishes identically.
+    ZERO = "zero"
+    #: The expression is <= 0 (< 0 away from the origin when ``strict``).
+    NONPOSITIVE = "nonpositive"
+
+
+class Status(StrEnum):
+    """The verdict on a claim (a string: ``Status.PROVEN == "proven"``)."""
+
+    #: Decided true by the claim's method: every check proven exactly (identities by
+    #: SymPy, signs by structure), or a stability test that is exact.
+    PROVEN = "proven"
+    #: No counterexample found in the search, but no proof.
+    HOLDS_NUMERICALLY = "holds-numerically"
+    #: Fails as stated (a counterexample is given) but holds under the claim's condition.
+    CONDITIONAL = "conditional"
+    #: A counterexample: values of the symbols at which the claim fails, re-evaluated.
+    FALSIFIED = "falsified"
+    #: Neither: a numeric search that did not converge in its effort.
+    UNDECIDED = "undecided"
+
+
+def _enum(kind: type[StrEnum], what: str, value: object) -> StrEnum:
+    """``value`` as a member of ``kind``; anything else refused, naming the choices."""
+    try:
+        return kind(value)
+    except ValueError:
+        choices = tuple(m.value for m in kind)
+        raise ParameterError(f"`{what}` must be one of {choices}, got {value!r}") from None
 
 #: What a measurement lag may delay: the measured velocity nu, the measured posture q,
 #: or both (the simulator's ``sensors.delay`` delays both).
@@ -26,8 +72,10 @@ class Check:
 
     Parameters
     ----------
-    kind : {"zero", "nonpositive"}
-        ``zero``: ``expr`` vanishes identically.  ``nonpositive``: ``expr <= 0``.
+    kind : CheckKind or {"zero", "nonpositive"}
+        ``zero``: ``expr`` vanishes identically.  ``nonpositive``: ``expr <= 0``.  A
+        string is taken as the :class:`CheckKind` of that value; any other is refused
+        (:class:`dcl_sym.errors.ParameterError`).
     what : str
         Short description of what holds if the check passes, in the claim's own terms
         (``"V1_dot = printed V1_dot"``, ``"V1 > 0 for q_e != 0"`` for the check that
@@ -54,16 +102,20 @@ class Check:
     >>> from dcl_sym import Check
     >>> x = ca.SX.sym("x")
     >>> Check("nonpositive", "-x^2 <= 0", -x**2).kind
-    'nonpositive'
+    <CheckKind.NONPOSITIVE: 'nonpositive'>
     """
 
-    kind: str
+    kind: CheckKind
     what: str
     expr: ca.SX
     scale: ca.SX | None = None
     exact: ca.SX | None = None
     definite_in: tuple[str, ...] = ()
     strict: bool = False
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "kind", _enum(CheckKind, f"check `{self.what}`: kind",
+                                               self.kind))
 
 
 @dataclass(frozen=True)
@@ -99,9 +151,14 @@ class Claim:
         Expressions the report simplifies and shows (e.g. how a synthesized law
         differs from the printed one), by label.
     positive : frozenset of str
-        Further symbols the exact proofs take as positive (a controller's own gains,
-        or ``v_r`` where the claim is stated for v_r > 0); keep the box of each within
-        positive values.
+        Further symbols the exact proofs take as positive (beyond the robot's and the
+        controller's positive gains, e.g. ``v_r`` where the claim is stated for v_r >
+        0); keep the box of each within positive values.
+    controller : Controller or None
+        The descriptor of the controller the claim is about
+        (:class:`dcl_sym.controllers.Controller`): its search box and positive gains
+        enter the checks.  Set by :func:`dcl_sym.claims.all_claims` from the registry;
+        None for a fact of the toolkit's own design.
 
     Examples
     --------
@@ -129,6 +186,7 @@ class Claim:
     box: Mapping[str, tuple[float, float]] = field(default_factory=dict)
     display: Mapping[str, ca.SX] = field(default_factory=dict)
     positive: frozenset[str] = frozenset()
+    controller: Any = field(default=None, repr=False, compare=False)
 
 
 def identity(what: str, lhs: ca.SX, rhs: ca.SX, exact: ca.SX | None = None) -> Check:
@@ -165,6 +223,9 @@ class MarginClaim:
         What the lag delays.
     relied_on : bool
         The toolkit's own design relies on the claim (see :class:`Claim`).
+    controller : Controller or None
+        The controller it is about (see :class:`Claim`); set by
+        :func:`dcl_sym.claims.margin_claims`.
 
     Examples
     --------
@@ -180,6 +241,7 @@ class MarginClaim:
     delay: int = 0
     measurement: str = "nu"
     relied_on: bool = False
+    controller: Any = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if isinstance(self.rate, bool) or not isinstance(self.rate, (int, float)) \
@@ -258,6 +320,9 @@ class RegionClaim:
         The neighbourhood {W < floor} of the origin left out of the search, > 0 [m^2].
     relied_on : bool
         The toolkit's own design relies on the claim (see :class:`Claim`).
+    controller : Controller or None
+        The controller it is about (see :class:`Claim`); set by
+        :func:`dcl_sym.claims.region_claims`.
     """
 
     id: str
@@ -273,6 +338,7 @@ class RegionClaim:
     floor: float = 1e-4
     relied_on: bool = False
     condition: tuple = ()
+    controller: Any = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         for name in ("span", "tau_max", "floor"):

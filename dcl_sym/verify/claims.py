@@ -3,7 +3,9 @@ claims (the paper's theorems and equations first), then the facts the toolkit's 
 design relies on (:func:`claim_codegen_trig`); and each controller's margin claims
 (:func:`margin_claims`), decided numerically by :mod:`dcl_sym.verify.margins`, and
 each controller's region claims (:func:`region_claims`), decided by the search of
-:mod:`dcl_sym.verify.region`.
+:mod:`dcl_sym.verify.region`.  Each claim carries the controller it is about
+(``claim.controller``, from the registry), from which the verifier takes its search box
+and positivity.
 """
 
 from __future__ import annotations
@@ -39,21 +41,10 @@ def claim_codegen_trig() -> Claim:
         "codegen_trig", "(9)-(15), generated C",
         "the compiled forms (trigonometry of theta_e and of t through half angles) equal "
         "the derived expressions",
-        tuple(checks), relied_on=True, box=_controllers_box(CONTROLLERS.values()),
+        tuple(checks), relied_on=True,
+        box={n: b for c in CONTROLLERS.values() for n, b in c.search_box.items()},
+        positive=frozenset().union(*(c.positive for c in CONTROLLERS.values())),
     )
-
-
-def _controllers_box(controllers) -> dict[str, tuple[float, float]]:
-    """A search box for the gains and states of any controller: each gain from a tenth
-    to ten times its default (a default of 0: [-1, 1]), each state entry in [-2, 2]."""
-    box: dict[str, tuple[float, float]] = {}
-    for controller in controllers:
-        defaults = controller.param_vector()[len(controller.param_names)
-                                             - len(controller.gain_names):]
-        for name, value in zip(controller.gain_names, defaults, strict=True):
-            box[name] = (0.1 * value, 10 * value) if value > 0 else (-1.0, 1.0)
-        box.update({name: (-2.0, 2.0) for name in controller.state_names})
-    return box
 
 
 #: Builders of the toolkit's own facts, in report order.
@@ -76,15 +67,16 @@ def all_claims() -> list[Claim]:
     >>> [c.id for c in claims if c.id.startswith("thm1")]
     ['thm1', 'thm1_synth']
     """
-    return [claim for controller in CONTROLLERS.values() for claim in controller.claims()
-            ] + [build() for build in FACT_BUILDERS]
+    return [controller.own(claim) for controller in CONTROLLERS.values()
+            for claim in controller.claims()] + [build() for build in FACT_BUILDERS]
 
 
 def _declared(kind: str) -> list[tuple[Controller, MarginClaim | RegionClaim]]:
     """Every controller's claims of a descriptor field (``margin_claims``,
-    ``region_claims``), each with the controller it is about, in registry order."""
-    return [(controller, claim) for controller in CONTROLLERS.values()
-            for claim in getattr(controller, kind)]
+    ``region_claims``), each with the controller it is about (also its
+    ``controller``), in registry order."""
+    return [(controller, controller.own(claim))
+            for controller in CONTROLLERS.values() for claim in getattr(controller, kind)]
 
 
 def margin_claims() -> list[tuple[Controller, MarginClaim]]:

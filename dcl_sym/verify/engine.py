@@ -1,19 +1,9 @@
-"""The verifier: checks every claim by randomized evaluation, numerical search for the
-maximum of each Lyapunov derivative (IPOPT, multistart) and exact proofs in SymPy.
-
-Statuses:
-
-``proven``
-    every check proven exactly (identities by SymPy, signs by structure).
-``holds-numerically``
-    no counterexample in the box, but no exact proof.
-``conditional``
-    fails as stated (a counterexample is given) but holds under the claim's condition.
-``falsified``
-    a counterexample: values of the symbols at which the claim fails, re-evaluated.
-``undecided``
-    neither: a numeric search that did not converge in its effort (a region claim whose
-    level was still falling when its rounds ran out, :mod:`dcl_sym.verify.region_claims`).
+"""The verifier of symbolic claims: checks every :class:`dcl_sym.Claim` by randomized
+evaluation, numerical search for the maximum of each Lyapunov derivative (IPOPT,
+multistart) and exact proofs in SymPy.  Its verdicts are :class:`dcl_sym.core.checks.Status`
+members; the search box, the positive symbols and the values a counterexample is first
+sought at come from the claim's controller (:attr:`dcl_sym.Claim.controller`), never
+from a controller named here.
 """
 
 from __future__ import annotations
@@ -26,26 +16,25 @@ import casadi as ca
 import numpy as np
 import sympy
 
-from ..controllers.paper.claims import Check, Claim
-from ..controllers.paper.gains import PARAM_NAMES, param_vector
-from ..controllers.paper.symbols import POSITIVE
-from ..core.checks import MarginClaim
+from ..controllers.base import ROBOT_POSITIVE
+from ..core.checks import Check, CheckKind, Claim, MarginClaim, RegionClaim, Status
+from ..core.params import ROBOT_NAMES, RobotParams
 from ..errors import ParameterError
 from ..machine import check_fits
 from .bridge import sx_to_sympy
 from .prover import prove_nonpositive, prove_zero, simplify_residual
 
 __all__ = [
-    "BOX", "CheckResult", "ClaimResult", "VerifyOptions", "verify_claim", "evaluate", "to_sympy",
+    "BOX", "CheckResult", "ClaimResult", "VerifyOptions", "claim_box", "claim_positive",
+    "evaluate", "to_sympy", "verify_claim",
 ]
 
-#: Default search box per symbol name: (low, high).  Gains and robot parameters range
-#: over positive values (d over both signs); states and reference signals over a
-#: neighbourhood of the paper's scenario.
+#: Default search box of the toolkit's shared symbols (:mod:`dcl_sym.core.symbols`), by
+#: name: (low, high).  Robot parameters range over positive values (d over both signs);
+#: states and reference signals over a neighbourhood of the paper's scenario.  A
+#: controller's own symbols are boxed by its descriptor
+#: (:attr:`dcl_sym.controllers.Controller.search_box`), a claim's by the claim.
 BOX: dict[str, tuple[float, float]] = {
-    **{n: (0.1, 10.0) for n in ("delta", "k1", "k2", "k3", "k4", "sigma1", "sigma2", "c1", "c2")},
-    "kappa": (0.1, 20.0),
-    "mu": (1.0, 5000.0),
     "m": (0.5, 20.0),
     "I": (0.01, 2.0),
     "R": (0.05, 1.0),
@@ -55,12 +44,9 @@ BOX: dict[str, tuple[float, float]] = {
     **{n: (-3.0, 3.0) for n in ("x", "y", "x_r", "y_r", "x_e", "y_e")},
     **{n: (-math.pi, math.pi) for n in ("theta", "theta_r", "theta_e")},
     **{n: (-2.0, 2.0) for n in ("v", "omega", "v_c", "omega_c", "v_r", "omega_r")},
-    **{n: (-3.0, 3.0) for n in ("omega_c_dot", "v_r_dot", "omega_r_dot", "v_r_ddot",
-                                "omega_r_ddot", "nu_c_dot_0",
-                                "nu_c_dot_1")},
-    **{n: (-2.0, 2.0) for n in ("int_e_v", "int_e_omega", "s_v", "s_omega", "z_0", "z_1")},
-    **{n: (-60.0, 60.0) for n in ("tau_l", "tau_r", "tau_dl", "tau_dr", "tau_hat_l",
-                                  "tau_hat_r", "tau_tilde_l", "tau_tilde_r")},
+    **{n: (-3.0, 3.0) for n in ("v_r_dot", "omega_r_dot", "v_r_ddot", "omega_r_ddot",
+                                "nu_c_dot_0", "nu_c_dot_1")},
+    **{n: (-60.0, 60.0) for n in ("tau_l", "tau_r", "tau_dl", "tau_dr")},
     **{n: (-20.0, 20.0) for n in ("tau_dl_dot", "tau_dr_dot")},
 }
 
@@ -70,11 +56,30 @@ BOX: dict[str, tuple[float, float]] = {
 #: their errors).
 SAMPLE_BYTES = 8 * 64 * 4
 
-#: The paper's robot and gains, as a degenerate box: counterexamples are first sought
-#: there, since a claim that fails at the paper's own values says the most.
-PAPER_BOX: dict[str, tuple[float, float]] = {
-    n: (float(v), float(v)) for n, v in zip(PARAM_NAMES, param_vector(), strict=True)
-}
+
+
+def claim_box(claim: Claim) -> dict[str, tuple[float, float]]:
+    """The search box of a claim's symbols: :data:`BOX`, its controller's
+    (:attr:`dcl_sym.controllers.Controller.search_box`), then the claim's own."""
+    own = claim.controller.search_box if claim.controller is not None else {}
+    return {**BOX, **own, **claim.box}
+
+
+def claim_positive(claim: Claim) -> frozenset[str]:
+    """The symbols a claim's exact proofs take as positive: the robot's, its
+    controller's positive gains (:attr:`dcl_sym.controllers.Controller.positive`) and
+    the claim's own."""
+    own = claim.controller.positive if claim.controller is not None else ROBOT_POSITIVE
+    return own | claim.positive
+
+
+def _pinned(claim: Claim) -> dict[str, tuple[float, float]]:
+    """The paper's robot and the claim's controller's default gains, as a degenerate
+    box: counterexamples are first sought there, since a claim that fails at the
+    controller's own values says the most."""
+    values = (claim.controller.defaults if claim.controller is not None else
+              {n: float(getattr(RobotParams(), n)) for n in ROBOT_NAMES})
+    return {n: (v, v) for n, v in values.items()}
 
 
 @dataclass(frozen=True)
@@ -135,7 +140,7 @@ class CheckResult:
     definiteness: str | None = None
     witness: dict[str, float] | None = None
     residual: sympy.Expr | None = None
-    at_paper_values: bool = False
+    at_defaults: bool = False
 
 
 @dataclass
@@ -177,8 +182,8 @@ class ClaimResult:
     ('proven', '(15), Theorem 3')
     """
 
-    claim: Claim | MarginClaim
-    status: str
+    claim: Claim | MarginClaim | RegionClaim
+    status: Status
     detail: str
     checks: list[CheckResult] = field(default_factory=list)
     counterexample: dict[str, float] | None = None
@@ -186,6 +191,9 @@ class ClaimResult:
     display: dict[str, sympy.Expr] = field(default_factory=dict)
     numbers: dict | None = None
     summary: str | None = None
+
+    def __post_init__(self) -> None:
+        self.status = Status(self.status)
 
     def as_json(self) -> dict:
         return {
@@ -211,7 +219,9 @@ def _symbols(exprs: list[ca.SX]) -> list[ca.SX]:
 def _bounds(names: list[str], box: Mapping[str, tuple[float, float]]) -> np.ndarray:
     missing = [n for n in names if n not in box]
     if missing:
-        raise KeyError(f"no search box for symbol(s) {missing}: add them to BOX")
+        raise KeyError(f"no search box for symbol(s) {missing}: box them in the claim, in "
+                       "its controller's descriptor (and set the claim's `controller`), or "
+                       "in BOX for a symbol shared by all")
     return np.array([box[n] for n in names], dtype=float)
 
 
@@ -232,13 +242,13 @@ def _sample(f: ca.Function, bounds: np.ndarray, n: int, rng: np.random.Generator
     return points, [np.array(o) for o in outs]
 
 
-def to_sympy(expr: ca.SX, positive: frozenset[str] = POSITIVE) -> sympy.Matrix:
-    """An SX expression as SymPy, over its own free symbols (gains positive)."""
+def to_sympy(expr: ca.SX, positive: frozenset[str] = ROBOT_POSITIVE) -> sympy.Matrix:
+    """An SX expression as SymPy, over its own free symbols (those named in
+    ``positive`` positive, the others real)."""
     return sx_to_sympy(expr, _symbols([expr]), positive=positive)
 
 
-def _exact_zero(expr: ca.SX, positive: frozenset[str] = POSITIVE
-                ) -> tuple[bool, sympy.Expr | None]:
+def _exact_zero(expr: ca.SX, positive: frozenset[str]) -> tuple[bool, sympy.Expr | None]:
     """Exact proof that every element vanishes; else the simplified residual (the
     first nonzero element, or the vector of them)."""
     matrix = to_sympy(expr, positive)
@@ -249,7 +259,7 @@ def _exact_zero(expr: ca.SX, positive: frozenset[str] = POSITIVE
 
 
 def _check_zero(check: Check, box, opts: VerifyOptions, rng,
-                positive: frozenset[str] = POSITIVE) -> CheckResult:
+                positive: frozenset[str]) -> CheckResult:
     expr = ca.vec(check.expr)
     scale = ca.vec(check.scale) if check.scale is not None else ca.SX.zeros(expr.shape)
     syms = _symbols([expr, scale])
@@ -310,7 +320,7 @@ def _maximize(expr: ca.SX, syms: list[ca.SX], bounds: np.ndarray, definite: list
 
 
 def _check_nonpositive(check: Check, box, opts: VerifyOptions, rng, identity_proven: bool,
-                       positive: frozenset[str] = POSITIVE) -> CheckResult:
+                       positive: frozenset[str]) -> CheckResult:
     syms = _symbols([check.expr])
     names = [s.name() for s in syms]
     for n in check.definite_in:  # a Lyapunov variable the derivative does not depend on
@@ -379,31 +389,34 @@ def _apply_condition(claim: Claim, parts: tuple) -> Claim:
 
 
 def _run_check(check: Check, box, opts, rng, identity_proven: bool,
-               positive: frozenset[str] = POSITIVE) -> CheckResult:
-    if check.kind == "zero":
+               positive: frozenset[str]) -> CheckResult:
+    if check.kind is CheckKind.ZERO:
         return _check_zero(check, box, opts, rng, positive)
-    return _check_nonpositive(check, box, opts, rng, identity_proven, positive)
+    if check.kind is CheckKind.NONPOSITIVE:
+        return _check_nonpositive(check, box, opts, rng, identity_proven, positive)
+    raise ParameterError(f"check `{check.what}`: no decision procedure for kind "
+                         f"{check.kind!r}")
 
 
 def _run_checks(claim: Claim, opts: VerifyOptions) -> list[CheckResult]:
     """Every check over the box; a failing check is searched again with the robot and
     gains pinned to the paper's values, whose counterexample is preferred."""
     rng = np.random.default_rng(opts.seed)
-    box = {**BOX, **claim.box}
-    pinned = {**box, **PAPER_BOX}
+    box = claim_box(claim)
+    pinned = {**box, **_pinned(claim)}
     quick = replace(opts, exact=False)
-    positive = POSITIVE | claim.positive
+    positive = claim_positive(claim)
     results: list[CheckResult] = []
     for check in claim.checks:
         identity = all(r.proven for r, c in zip(results, claim.checks, strict=False)
-                       if c.kind == "zero")
+                       if c.kind is CheckKind.ZERO)
         result = _run_check(check, box, opts, rng, identity, positive)
         if not result.ok:
             at_paper = _run_check(check, pinned, quick, rng, identity, positive)
             if not at_paper.ok:
                 result.counterexample, result.value = at_paper.counterexample, at_paper.value
                 result.definiteness = at_paper.definiteness
-                result.at_paper_values = True
+                result.at_defaults = True
         results.append(result)
     return results
 
@@ -422,7 +435,7 @@ def _describe(results: list[CheckResult]) -> str:
     for r in results:
         if not r.ok:
             text = f"{r.what}: FAILS"
-            where = " at the paper's parameter values" if r.at_paper_values else ""
+            where = " at the default parameter values" if r.at_defaults else ""
             if r.definiteness:
                 text += f" ({r.definiteness}: value {r.value:.4g}{where})"
             else:
@@ -483,8 +496,8 @@ def verify_claim(claim: Claim, opts: VerifyOptions | None = None) -> ClaimResult
     results = _run_checks(claim, opts)
     display = {}
     if opts.exact:
+        positive = claim_positive(claim)
         for label, expr in claim.display.items():
-            positive = POSITIVE | claim.positive
             (e,) = to_sympy(expr, positive)
             display[label] = simplify_residual(e, positive=positive)
     # the counterexample of a failed sign claim first: the theorem's conclusion fails there
@@ -494,7 +507,7 @@ def verify_claim(claim: Claim, opts: VerifyOptions | None = None) -> ClaimResult
     if display:
         detail += "; " + "; ".join(f"{k} = {v}" for k, v in display.items())
     if failed is None:
-        status = "proven" if all(r.proven for r in results) else "holds-numerically"
+        status = Status.PROVEN if all(r.proven for r in results) else Status.HOLDS_NUMERICALLY
         return ClaimResult(claim, status, detail, results, None, display=display)
     if claim.condition:
         conditioned = _run_checks(_apply_condition(claim, claim.condition), opts)
@@ -502,7 +515,8 @@ def verify_claim(claim: Claim, opts: VerifyOptions | None = None) -> ClaimResult
             how = "proven" if all(r.proven for r in conditioned) else "holds numerically"
             detail += f"; under the condition: {how} ({_describe(conditioned)})"
             detail += _necessity(claim, opts)
-            return ClaimResult(claim, "conditional", detail, results, failed.counterexample,
+            return ClaimResult(claim, Status.CONDITIONAL, detail, results, failed.counterexample,
                                conditioned, display)
         detail += f"; still fails under the condition ({_describe(conditioned)})"
-    return ClaimResult(claim, "falsified", detail, results, failed.counterexample, display=display)
+    return ClaimResult(claim, Status.FALSIFIED, detail, results, failed.counterexample,
+                       display=display)

@@ -9,23 +9,17 @@ import json
 import textwrap
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import replace
 from pathlib import Path
 
 import casadi as ca
 import sympy
 
-from ..controllers.paper import symbols as sym
-from ..controllers.paper.design import omega_c_dot_design, synthesized_v_c
-from ..controllers.paper.force import observer_rate, torque_law
-from ..core.model import BODY_FRAME, reduced_coriolis, reduced_inertia
-from ..core.tracking import error_dynamics
+from ..controllers import CONTROLLERS
+from ..core.checks import Status
 from ..fileio import atomic_write_files
 from .claims import all_claims, margin_claims, region_claims
-from .engine import ClaimResult, VerifyOptions, to_sympy, verify_claim
-from .margin_claims import verify_margin_claim
-from .region import RegionOptions
-from .region_claims import verify_region_claim
+from .decide import decide_all
+from .engine import ClaimResult, VerifyOptions, to_sympy
 
 __all__ = [
     "TABLE_WIDTH", "run", "timed_run", "design_ok", "design_summary", "finding", "format_row",
@@ -33,29 +27,26 @@ __all__ = [
 ]
 
 #: Statuses acceptable for a claim the toolkit relies on.
-_DESIGN_OK = ("proven", "holds-numerically", "conditional")
-
-
-def region_effort(opts: VerifyOptions | None) -> RegionOptions:
-    """The region search's effort in proportion to the verifier's: ``samples`` over the
-    default's scales the search's uniform points and rays (at least one each), and the
-    search takes the verifier's seed; the defaults give the search's defaults."""
-    opts = opts or VerifyOptions()
-    base, share = RegionOptions(), opts.samples / VerifyOptions().samples
-    return replace(base, samples=max(1, round(base.samples * share)),
-                   rays=max(1, round(base.rays * share)), seed=opts.seed)
+_DESIGN_OK = (Status.PROVEN, Status.HOLDS_NUMERICALLY, Status.CONDITIONAL)
 
 
 def run(opts: VerifyOptions | None = None,
-        progress: Callable[[ClaimResult], None] | None = None) -> list[ClaimResult]:
-    """Verify every claim, in report order.
+        progress: Callable[[ClaimResult], None] | None = None, jobs: int | None = None,
+        cache: str | Path | None = None) -> list[ClaimResult]:
+    """Verify every claim, in report order, through :func:`dcl_sym.verify.decide.decide_all`
+    (in parallel; from the cache where a claim is unchanged).
 
     Parameters
     ----------
     opts : VerifyOptions, optional
         How hard to look (default: :class:`dcl_sym.verify.VerifyOptions`).
     progress : callable, optional
-        Called with each :class:`dcl_sym.verify.ClaimResult` as soon as it is known.
+        Called with each :class:`dcl_sym.verify.ClaimResult` in report order, as soon as
+        it is known.
+    jobs : int, optional
+        Worker processes (default: the machine's cores, at most 2).
+    cache : path, optional
+        Folder of stored results and certificates; None: every claim decided afresh.
 
     Returns
     -------
@@ -69,21 +60,11 @@ def run(opts: VerifyOptions | None = None,
     >>> from dcl_sym import VerifyOptions, design_ok, run
     >>> results = run(VerifyOptions(samples=50, starts=1, exact=False))
     >>> design_ok(results), next(r.status for r in results if r.claim.id == "thm1")
-    (True, 'falsified')
+    (True, <Status.FALSIFIED: 'falsified'>)
     """
-    results = []
-    pending = [lambda c=claim: verify_claim(c, opts) for claim in all_claims()]
-    pending += [lambda c=controller, m=claim: verify_margin_claim(c, m)
-                for controller, claim in margin_claims()]
-    region = region_effort(opts)
-    pending += [lambda c=controller, r=claim: verify_region_claim(c, r, region)
-                for controller, claim in region_claims()]
-    for decide in pending:
-        result = decide()
-        results.append(result)
-        if progress:
-            progress(result)
-    return results
+    claims = [*all_claims(), *(claim for _, claim in margin_claims()),
+              *(claim for _, claim in region_claims())]
+    return decide_all(claims, opts, jobs, cache, progress)
 
 
 def design_ok(results: Sequence[ClaimResult]) -> bool:
@@ -126,11 +107,11 @@ def finding(result: ClaimResult) -> str:
     """What the verifier found, in a few words (the details are in ``verify.md``)."""
     if result.summary:
         return result.summary
-    if result.status == "proven":
+    if result.status is Status.PROVEN:
         return "proven exactly"
-    if result.status == "holds-numerically":
+    if result.status is Status.HOLDS_NUMERICALLY:
         return "no counterexample found"
-    if result.status == "conditional":
+    if result.status is Status.CONDITIONAL:
         if result.claim.relied_on:
             return (f"holds if {_condition_words(result)}; the toolkit relies on it under "
                     "that condition")
@@ -183,7 +164,7 @@ def design_summary(results: Sequence[ClaimResult]) -> str:
         return f"the toolkit's own design fails: {', '.join(failed)}"
     by_condition: dict[str, list[str]] = {}  # claims under one condition named once
     for r in relied:
-        if r.status == "conditional":
+        if r.status is Status.CONDITIONAL:
             by_condition.setdefault(_condition_words(r), []).append(r.claim.id)
     conditional = [f"{', '.join(ids)} if {words}" for words, ids in by_condition.items()]
     line = ("the toolkit's own design checks out: every claim marked * holds"
@@ -191,26 +172,17 @@ def design_summary(results: Sequence[ClaimResult]) -> str:
     return textwrap.fill(line, TABLE_WIDTH, subsequent_indent="  ", break_on_hyphens=False)
 
 
-def derived_expressions() -> dict[str, ca.SX]:
-    """The derived expressions of the design, for the export: labels -> SX."""
-    return {
-        r"\dot q_e \text{ (5), derived}": error_dynamics(sym.q_e, sym.nu_c, sym.nu_r),
-        r"\dot\omega_c \text{ (by AD of (9) along (5))}": omega_c_dot_design(),
-        r"v_c \text{ (synthesized from Theorem 1)}": synthesized_v_c(),
-        r"\bar M": reduced_inertia(BODY_FRAME),
-        r"\bar V_m": reduced_coriolis(BODY_FRAME, sym.nu),
-        r"\tau \text{ (derived, observer form)}": torque_law(
-            BODY_FRAME, sym.nu, sym.nu_c, sym.nu_c_dot, sym.int_e, sym.tau_hat_d
-        ),
-        r"\dot{\hat\tau}_d \text{ (derived observer)}": observer_rate(
-            BODY_FRAME, sym.nu, sym.nu_c, sym.nu_c_dot, sym.int_e
-        ),
-    }
+def derived_expressions() -> dict[str, tuple[ca.SX, frozenset[str]]]:
+    """The derived expressions of every controller's design, for the export (each
+    descriptor's :attr:`dcl_sym.controllers.Controller.derived`, in registry order):
+    label -> (SX, the symbols taken positive in reading it)."""
+    return {label: (expr, controller.positive) for controller in CONTROLLERS.values()
+            for label, expr in controller.derived().items()}
 
 
-def _simplified(expr: ca.SX) -> sympy.Matrix:
+def _simplified(expr: ca.SX, positive: frozenset[str]) -> sympy.Matrix:
     """A derived expression for reading: over a common denominator, functions kept."""
-    return to_sympy(expr).applyfunc(lambda e: sympy.factor_terms(sympy.cancel(e)))
+    return to_sympy(expr, positive).applyfunc(lambda e: sympy.factor_terms(sympy.cancel(e)))
 
 
 def _markdown(results: Sequence[ClaimResult], derived: dict[str, sympy.Matrix]) -> str:
@@ -288,7 +260,8 @@ def write_reports(results: Sequence[ClaimResult], out: str | Path, elapsed: floa
     ['verify.json', 'verify.md', 'verify.tex']
     """
     out = Path(out)
-    derived = {label: _simplified(expr) for label, expr in derived_expressions().items()}
+    derived = {label: _simplified(expr, positive)
+               for label, (expr, positive) in derived_expressions().items()}
     markdown = _markdown(results, derived)
     payload = [r.as_json() for r in results]
     md, tex, record = atomic_write_files({  # together; the record (verify.json) last
@@ -299,9 +272,10 @@ def write_reports(results: Sequence[ClaimResult], out: str | Path, elapsed: floa
     return [record, md, tex]
 
 
-def timed_run(opts: VerifyOptions | None,
-              progress: Callable[[ClaimResult], None] | None) -> tuple[list, float]:
+def timed_run(opts: VerifyOptions | None, progress: Callable[[ClaimResult], None] | None,
+              jobs: int | None = None, cache: str | Path | None = None
+              ) -> tuple[list, float]:
     """:func:`run`, with its wall time in seconds."""
     start = time.perf_counter()
-    results = run(opts, progress)
+    results = run(opts, progress, jobs, cache)
     return results, time.perf_counter() - start

@@ -13,6 +13,12 @@ from dcl_sym.core import symbols as sym
 from dcl_sym.core.model import plant_acceleration
 from dcl_sym.verify.engine import BOX, VerifyOptions, evaluate, verify_claim
 
+
+def _verify(claim, opts):
+    """The claim verified as `deluca_ct`'s, as :func:`dcl_sym.claims.all_claims` states it."""
+    return verify_claim(CONTROLLERS["deluca_ct"].own(claim), opts)
+
+
 FAST = VerifyOptions(samples=1000, starts=4)
 ROBOT = {"m": 3.0, "I": 0.1, "R": 0.25, "r": 0.3, "d": 0.1}
 GAINS = {"k1": 2.2, "k2": 2.0, "k3": 2.2, "k4v": 20.0, "k4w": 20.0}
@@ -99,7 +105,7 @@ def test_computed_torque_identity_on_random_points():
 def test_V_dot_proven_for_any_sign_of_v_r():
     claim = dl.claim_deluca_V_dot()
     assert claim.box.get("v_r", BOX["v_r"])[0] < 0 < claim.box.get("v_r", BOX["v_r"])[1]
-    result = verify_claim(claim, FAST)
+    result = _verify(claim, FAST)
     assert result.status == "proven", result.detail
     sign = result.checks[1]
     assert sign.definiteness == "negative semidefinite"
@@ -107,16 +113,16 @@ def test_V_dot_proven_for_any_sign_of_v_r():
 
 
 def test_guarded_sinc_agrees_with_the_exact_one():
-    assert verify_claim(dl.claim_deluca_sinc(), FAST).status == "holds-numerically"
+    assert _verify(dl.claim_deluca_sinc(), FAST).status == "holds-numerically"
 
 
 def test_computed_torque_and_composite_claims():
-    assert verify_claim(dl.claim_deluca_ct(), FAST).status == "proven"
-    published = verify_claim(dl.claim_deluca_composite(), FAST)
+    assert _verify(dl.claim_deluca_ct(), FAST).status == "proven"
+    published = _verify(dl.claim_deluca_composite(), FAST)
     assert published.status == "conditional", published.detail
     point = published.counterexample
     assert 4 * point["k1"] * point["k4v"] < point["k2"] or 4 * point["k3"] * point["k4w"] < 1
-    corrected = verify_claim(dl.claim_deluca_composite(corrected=True), FAST)
+    corrected = _verify(dl.claim_deluca_composite(corrected=True), FAST)
     assert corrected.status == "proven", corrected.detail
 
 
@@ -125,7 +131,7 @@ def test_flipped_gain_in_the_law_is_caught(gain):
     gain = dl.DELUCA_CT.symbols[gain]
     exact = ca.substitute(dl.deluca_nu_c(sym.q_e, sym.nu_r, guarded=False), gain, -gain)
     mutated = ca.substitute(dl.deluca_nu_c(sym.q_e, sym.nu_r), gain, -gain)
-    result = verify_claim(dl.claim_deluca_V_dot(mutated, exact), FAST)
+    result = _verify(dl.claim_deluca_V_dot(mutated, exact), FAST)
     assert result.status == "falsified"
     assert result.counterexample
 
@@ -136,4 +142,4 @@ def test_dropped_sinc_is_caught():
     nu_c = dl.deluca_nu_c(sym.q_e, sym.nu_r)
     mutated = ca.vertcat(nu_c[0], sym.omega_r + K2 * sym.v_r * sym.y_e
                          + K3 * dl.wrapped_heading(sym.theta_e))
-    assert verify_claim(dl.claim_deluca_V_dot(mutated), FAST).status == "falsified"
+    assert _verify(dl.claim_deluca_V_dot(mutated), FAST).status == "falsified"

@@ -19,6 +19,12 @@ from dcl_sym.core import symbols as sym
 from dcl_sym.core.model import plant_acceleration
 from dcl_sym.verify.engine import VerifyOptions, evaluate, verify_claim
 
+
+def _verify(claim, opts):
+    """The claim verified as `kanayama_ct`'s, as :func:`dcl_sym.claims.all_claims` states it."""
+    return verify_claim(CONTROLLERS["kanayama_ct"].own(claim), opts)
+
+
 FAST = VerifyOptions(samples=1000, starts=4)
 ROBOT = {"m": 3.0, "I": 0.1, "R": 0.25, "r": 0.3, "d": 0.1}
 GAINS = {"K_x": 10.0, "K_y": 64.0, "K_theta": 16.0, "k4v": 20.0, "k4w": 20.0}
@@ -101,7 +107,7 @@ def test_laws_are_2pi_periodic_in_theta_e():
 
 
 def test_kanayama_V_dot_identity_proven_and_semidefinite():
-    result = verify_claim(kan.claim_kanayama_V_dot(), FAST)
+    result = _verify(kan.claim_kanayama_V_dot(), FAST)
     assert result.status == "proven", result.detail
     identity, sign = result.checks
     assert identity.proven and sign.proven
@@ -112,7 +118,7 @@ def test_kanayama_V_dot_identity_proven_and_semidefinite():
 
 
 def test_kanayama_sign_fails_for_reversing_references():
-    result = verify_claim(kan.claim_kanayama_reversing(), FAST)
+    result = _verify(kan.claim_kanayama_reversing(), FAST)
     assert result.status == "falsified"
     point = result.counterexample
     assert point["v_r"] < 0
@@ -120,12 +126,12 @@ def test_kanayama_sign_fails_for_reversing_references():
 
 
 def test_computed_torque_claim_proven():
-    assert verify_claim(kan.claim_fierro_lewis_ct(), FAST).status == "proven"
+    assert _verify(kan.claim_fierro_lewis_ct(), FAST).status == "proven"
 
 
 def test_composite_as_published_holds_only_under_the_gain_condition():
     claim = kan.claim_fierro_lewis_composite()
-    result = verify_claim(claim, FAST)
+    result = _verify(claim, FAST)
     assert result.status == "conditional", result.detail
     assert result.checks[0].proven  # the cross term is derived exactly
     point = result.counterexample
@@ -136,14 +142,14 @@ def test_composite_as_published_holds_only_under_the_gain_condition():
 
 
 def test_composite_with_the_cross_term_proven():
-    result = verify_claim(kan.claim_fierro_lewis_corrected(), FAST)
+    result = _verify(kan.claim_fierro_lewis_corrected(), FAST)
     assert result.status == "proven", result.detail
     assert result.checks[1].definiteness == "negative semidefinite"
 
 
 def test_flipped_gain_in_the_law_is_caught():
     mutated = ca.substitute(kan.kanayama_nu_c(sym.q_e, sym.nu_r), kan.K_x, -kan.K_x)
-    result = verify_claim(kan.claim_kanayama_V_dot(mutated), FAST)
+    result = _verify(kan.claim_kanayama_V_dot(mutated), FAST)
     assert result.status == "falsified"
     assert result.counterexample
 
@@ -151,14 +157,14 @@ def test_flipped_gain_in_the_law_is_caught():
 def test_flipped_k4_in_the_torque_is_caught():
     nu_c = kan.kanayama_nu_c(sym.q_e, sym.nu_r)
     tau = computed_torque(nu_c, ca.vertcat(-k4v, k4w))
-    assert verify_claim(kan.claim_fierro_lewis_ct(tau=tau), FAST).status == "falsified"
+    assert _verify(kan.claim_fierro_lewis_ct(tau=tau), FAST).status == "falsified"
 
 
 def test_flipped_cross_term_is_caught():
     nu_c = kan.kanayama_nu_c(sym.q_e, sym.nu_r)
     tau = computed_torque(nu_c, ca.vertcat(k4v, k4w),
                               -backstepping_term(kan.kanayama_V(sym.q_e)))
-    assert verify_claim(kan.claim_fierro_lewis_corrected(tau), FAST).status == "falsified"
+    assert _verify(kan.claim_fierro_lewis_corrected(tau), FAST).status == "falsified"
 
 
 def test_claims_are_the_modules_claims():

@@ -2,6 +2,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.controllers.paper import printed as paper
 from dcl_sym.controllers.paper import symbols as sym
 from dcl_sym.controllers.paper.claims import (
@@ -16,6 +17,12 @@ from dcl_sym.controllers.paper.design import synthesized_v_c
 from dcl_sym.controllers.paper.force import observer_rate, torque_law
 from dcl_sym.errors import ParameterError
 from dcl_sym.verify.engine import VerifyOptions, evaluate, verify_claim
+
+
+def _verify(claim, opts):
+    """The claim verified as `paper`'s, as :func:`dcl_sym.claims.all_claims` states it."""
+    return verify_claim(CONTROLLERS["paper"].own(claim), opts)
+
 
 FAST = VerifyOptions(samples=1000, starts=4)
 
@@ -37,7 +44,7 @@ def _breaks(claim, point):
 
 
 def _assert_falsified(claim):
-    result = verify_claim(claim, FAST)
+    result = _verify(claim, FAST)
     assert result.status == "falsified", result.detail
     assert result.counterexample
     assert _breaks(claim, result.counterexample)
@@ -84,12 +91,12 @@ def test_dropped_half_in_omega_c_dot_is_caught():
 
 
 def test_correct_laws_are_proven():
-    assert verify_claim(claim_thm1_synth(), FAST).status == "proven"
-    assert verify_claim(claim_thm2_synth(), FAST).status == "proven"
+    assert _verify(claim_thm1_synth(), FAST).status == "proven"
+    assert _verify(claim_thm2_synth(), FAST).status == "proven"
 
 
 def test_conditional_claim_reports_its_counterexample_and_condition():
-    result = verify_claim(claim_thm3_synth(), FAST)
+    result = _verify(claim_thm3_synth(), FAST)
     assert result.status == "conditional"
     assert abs(result.counterexample["tau_dl_dot"]) + abs(result.counterexample["tau_dr_dot"]) > 0
     assert _breaks(claim_thm3_synth(), result.counterexample)
@@ -97,7 +104,7 @@ def test_conditional_claim_reports_its_counterexample_and_condition():
 
 
 def test_semidefinite_witness_is_a_real_zero_away_from_the_origin():
-    result = verify_claim(claim_thm1_synth(), FAST)
+    result = _verify(claim_thm1_synth(), FAST)
     sign = result.checks[1]
     assert sign.definiteness == "negative semidefinite"
     w = sign.witness

@@ -2,6 +2,7 @@ import json
 
 import pytest
 
+from dcl_sym.verify.decide import region_effort
 from dcl_sym.verify.engine import VerifyOptions
 from dcl_sym.verify.region import RegionOptions
 from dcl_sym.verify.report import (
@@ -10,7 +11,6 @@ from dcl_sym.verify.report import (
     design_summary,
     finding,
     format_table,
-    region_effort,
     run,
     status_summary,
     write_reports,

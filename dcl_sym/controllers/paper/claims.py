@@ -34,7 +34,8 @@ from .force import observer_rate, sliding_rate, sliding_surface, torque_law
 from .lyapunov import V1, V3, V1_dot, V2_dot, V3_dot
 from .motion import omega_c_law, omega_r_given_omega_c, x_bar_e
 
-__all__ = ["CLAIM_BUILDERS", "MARGIN_CLAIMS", "REGION_CLAIMS", "paper_claims", "region_composite"]
+__all__ = ["CLAIM_BUILDERS", "MARGIN_CLAIMS", "REGION_CLAIMS", "derived_expressions",
+           "paper_claims", "region_composite"]
 
 
 
@@ -496,3 +497,21 @@ REGION_CLAIMS: tuple[RegionClaim, ...] = (
         half_widths=(8.0, 8.0, 2 * ca.pi, 6.0, 12.0, 3.0, 3.0, 150.0, 150.0),
     ),
 )
+
+
+def derived_expressions() -> dict[str, ca.SX]:
+    """The derived expressions of the paper's design the verification report shows
+    (the descriptor's ``derived``): LaTeX label -> SX."""
+    return {
+        r"\dot q_e \text{ (5), derived}": error_dynamics(sym.q_e, sym.nu_c, sym.nu_r),
+        r"\dot\omega_c \text{ (by AD of (9) along (5))}": omega_c_dot_design(),
+        r"v_c \text{ (synthesized from Theorem 1)}": synthesized_v_c(),
+        r"\bar M": reduced_inertia(BODY_FRAME),
+        r"\bar V_m": reduced_coriolis(BODY_FRAME, sym.nu),
+        r"\tau \text{ (derived, observer form)}": torque_law(
+            BODY_FRAME, sym.nu, sym.nu_c, sym.nu_c_dot, sym.int_e, sym.tau_hat_d
+        ),
+        r"\dot{\hat\tau}_d \text{ (derived observer)}": observer_rate(
+            BODY_FRAME, sym.nu, sym.nu_c, sym.nu_c_dot, sym.int_e
+        ),
+    }

@@ -22,7 +22,7 @@ from ...errors import ParameterError
 from ..base import Controller, Laws
 from . import printed as paper
 from . import symbols as sym
-from .claims import MARGIN_CLAIMS, REGION_CLAIMS, paper_claims
+from .claims import MARGIN_CLAIMS, REGION_CLAIMS, derived_expressions, paper_claims
 from .design import close_outer_loop, synthesized_v_c
 from .force import observer_rate, sliding_surface, torque_law
 from .gains import Gains
@@ -90,7 +90,7 @@ def _entry(name: str, law: str, description: str, source: str, **extra) -> Contr
         name=name, description=description, source=source, gains=Gains, state=_STATE,
         laws=lambda: _laws(law), integrators=tuple(n for n, _ in _STATE),
         estimate=("tau_hat_l", "tau_hat_r"), heading_period=4 * math.pi, symbols=_SYMBOLS,
-        **extra)
+        box=sym.BOX, **extra)
 
 
 PAPER = _entry(
@@ -99,7 +99,7 @@ PAPER = _entry(
     "Yue, Wang & Zhang, eqs (6), (9), (11), (15), with the toolkit's synthesized v_c and "
     "derived torque (Theorems 1-3 hold for them)",
     firmware_name="dcl_controller", claims=paper_claims, margin_claims=MARGIN_CLAIMS,
-    region_claims=REGION_CLAIMS,
+    region_claims=REGION_CLAIMS, derived=derived_expressions, structured_inner_loop=True,
 )
 PAPER_PRINTED = _entry(
     "paper_printed", "printed", "the paper's controller with its laws as printed",

@@ -347,7 +347,7 @@ PAPER_ROBUST = Controller(
            "laws, the velocity estimated from the model, observer gain per channel",
     gains=RobustGains, state=_STATE, laws=_laws, claims=claims, margin_claims=MARGIN_CLAIMS,
     integrators=("int_e_v", "int_e_omega", "tau_hat_l", "tau_hat_r"),
-    estimate=("tau_hat_l", "tau_hat_r"), heading_period=4 * math.pi,
+    estimate=("tau_hat_l", "tau_hat_r"), heading_period=4 * math.pi, box=sym.BOX,
     symbols={**{n: sym.PARAM_SYMBOLS[n] for n in ("delta", "k1", "k2", "k3", "k4", "sigma1",
                                                    "sigma2", "c1", "c2", "kappa")},
              "l_v": l_v, "l_omega": l_omega, "mu_v": mu_v, "mu_omega": mu_omega,

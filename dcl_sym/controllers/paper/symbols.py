@@ -16,7 +16,7 @@ from .gains import PARAM_NAMES
 
 __all__ = [
     *_shared.__all__,
-    "p", "PARAM_SYMBOLS", "POSITIVE",
+    "p", "BOX", "PARAM_SYMBOLS", "POSITIVE",
     "delta", "k1", "k2", "k3", "k4", "sigma1", "sigma2", "c1", "c2", "kappa", "mu",
     "omega_c_dot",
     "int_e_v", "int_e_omega", "int_e", "s_v", "s_omega", "s",
@@ -52,3 +52,16 @@ tau_hat_d = vertcat(tau_hat_l, tau_hat_r)
 # Observer estimation error tau_tilde_d = tau_hat_d - tau_d [N m] (Theorem 3).
 tau_tilde_l, tau_tilde_r = SX.sym("tau_tilde_l"), SX.sym("tau_tilde_r")
 tau_tilde_d = vertcat(tau_tilde_l, tau_tilde_r)
+
+#: The verifier's search box of the paper's own symbols, by name: (low, high) in SI
+#: units (the descriptor's ``box``).  Gains over positive values; the inner loop's
+#: state, the sliding variables and the estimation error over a neighbourhood of the
+#: paper's scenario; ``z_0``, ``z_1`` the test vector of the definiteness claims.
+BOX: dict[str, tuple[float, float]] = {
+    **{n: (0.1, 10.0) for n in ("delta", "k1", "k2", "k3", "k4", "sigma1", "sigma2", "c1", "c2")},
+    "kappa": (0.1, 20.0),
+    "mu": (1.0, 5000.0),
+    "omega_c_dot": (-3.0, 3.0),
+    **{n: (-2.0, 2.0) for n in ("int_e_v", "int_e_omega", "s_v", "s_omega", "z_0", "z_1")},
+    **{n: (-60.0, 60.0) for n in ("tau_hat_l", "tau_hat_r", "tau_tilde_l", "tau_tilde_r")},
+}

@@ -9,6 +9,12 @@ from dcl_sym.controllers.paper.gains import PARAM_NAMES, param_vector
 from dcl_sym.verify.claims import FACT_BUILDERS, all_claims
 from dcl_sym.verify.engine import VerifyOptions, evaluate, verify_claim
 
+
+def _verify(claim, opts):
+    """The claim verified as `paper`'s, as :func:`dcl_sym.claims.all_claims` states it."""
+    return verify_claim(CONTROLLERS["paper"].own(claim), opts)
+
+
 REQUIRED = {"eq5", "eq7", "omega_c_dot", "thm1", "thm1_synth", "Mbar_spd", "thm2", "thm3"}
 
 
@@ -65,7 +71,7 @@ def test_the_composite_over_the_whole_loop_fails_by_the_velocity_error():
 
 
 def test_the_composite_holds_only_where_the_robot_moves_at_nu_c():
-    result = verify_claim(claim_composite(), VerifyOptions(samples=1000, starts=4))
+    result = _verify(claim_composite(), VerifyOptions(samples=1000, starts=4))
     assert result.status == "conditional"
     assert result.claim.condition_text.startswith("nu = nu_c")
     assert result.checks[0].ok and result.checks[0].proven  # the decomposition
@@ -77,6 +83,6 @@ def test_the_composite_holds_only_where_the_robot_moves_at_nu_c():
 
 def test_a_wrong_observer_breaks_the_composites_decomposition():
     observer = observer_rate(sym.q, sym.nu, sym.nu_c, sym.nu_c_dot, sym.int_e)
-    result = verify_claim(claim_composite(observer=-observer),
+    result = _verify(claim_composite(observer=-observer),
                           VerifyOptions(samples=500, starts=0, exact=False))
     assert result.status == "falsified" and not result.checks[0].ok

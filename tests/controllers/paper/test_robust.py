@@ -22,6 +22,12 @@ from dcl_sym.core import symbols as sym
 from dcl_sym.core.model import reduced_inertia
 from dcl_sym.verify.engine import VerifyOptions, verify_claim
 
+
+def _verify(claim, opts):
+    """The claim verified as `paper_robust`'s, as :func:`dcl_sym.claims.all_claims` states it."""
+    return verify_claim(CONTROLLERS["paper_robust"].own(claim), opts)
+
+
 ROBUST = CONTROLLERS["paper_robust"]
 PAPER = CONTROLLERS["paper"]
 
@@ -116,7 +122,7 @@ def test_the_observer_is_15_with_its_gain_generalized(rng):
 
 
 def test_the_claims_carry_over_to_the_design():
-    results = {c.id: verify_claim(c, VerifyOptions(samples=300, starts=2)) for c in claims()}
+    results = {c.id: _verify(c, VerifyOptions(samples=300, starts=2)) for c in claims()}
     assert results["robust_thm2"].status == "proven"
     # Theorem 3 needs a constant tau_d, as the paper's does
     assert results["robust_thm3"].status == "conditional"

@@ -1,0 +1,105 @@
+"""The one interface that decides every kind of claim, its cache and its parallel run."""
+
+from __future__ import annotations
+
+import pickle
+from dataclasses import replace
+
+import casadi as ca
+import pytest
+
+from dcl_sym.core.checks import Check, CheckKind, Claim, Status
+from dcl_sym.errors import ParameterError
+from dcl_sym.verify.claims import all_claims, margin_claims
+from dcl_sym.verify.decide import decide, decide_all
+from dcl_sym.verify.engine import ClaimResult, VerifyOptions
+
+FAST = VerifyOptions(samples=200, starts=1)
+x = ca.SX.sym("x")
+
+
+def _cheap():
+    """Claims decided in well under a second: proven, falsified (with a counterexample)
+    and conditional."""
+    wanted = ("eq5", "Mbar_spd", "V1_pd", "eq13")
+    by_id = {c.id: c for c in all_claims() if c.id in wanted}
+    return [by_id[i] for i in wanted]
+
+
+def test_check_kinds_are_a_closed_set():
+    assert Check("zero", "x - x = 0", x - x).kind is CheckKind.ZERO
+    with pytest.raises(ParameterError, match=r"check `typo`: kind` must be one of "
+                                             r"\('zero', 'nonpositive'\), got 'nonpos'"):
+        Check("nonpos", "typo", -x**2)
+
+
+def test_a_status_outside_the_set_is_refused():
+    claim = Claim("c", "-", "s", (Check("zero", "0 = 0", ca.SX(0)),))
+    assert ClaimResult(claim, "proven", "").status is Status.PROVEN
+    with pytest.raises(ValueError, match="'proved' is not a valid Status"):
+        ClaimResult(claim, "proved", "")
+
+
+def test_one_interface_decides_every_kind_and_refuses_others():
+    square = Claim("sq", "-", "x^2 >= 0", (Check("nonpositive", "-x^2 <= 0", -x**2),))
+    assert decide(square, FAST).status is Status.PROVEN
+    _, margin = margin_claims()[0]
+    assert margin.controller is not None
+    with pytest.raises(ParameterError, match="names no controller"):
+        decide(replace(margin, controller=None), FAST)
+    with pytest.raises(ParameterError, match="no decision procedure for a claim of type str"):
+        decide("eq5", FAST)
+
+
+def test_an_unchanged_claim_is_taken_from_its_certificate(tmp_path, monkeypatch):
+    claims = _cheap()
+    first = decide_all(claims, FAST, jobs=1, cache=tmp_path)
+    stored = sorted(tmp_path.glob("*.pkl"))
+    assert len(stored) == len(claims)
+    import dcl_sym.verify.decide as module
+
+    def searched(claim, opts):
+        raise AssertionError(f"{claim.id} searched again")
+
+    monkeypatch.setitem(module.PROCEDURES, Claim,
+                        replace(module.PROCEDURES[Claim], decide=searched))
+    shown = []
+    again = decide_all(claims, FAST, jobs=1, cache=tmp_path, progress=shown.append)
+    assert [r.as_json() for r in again] == [r.as_json() for r in first]
+    assert [r.claim.id for r in shown] == [c.id for c in claims]
+
+
+def test_a_certificate_that_fails_its_recheck_is_decided_afresh(tmp_path):
+    claims = _cheap()[1:2]  # Mbar_spd: falsified, with a counterexample
+    (first,) = decide_all(claims, FAST, jobs=1, cache=tmp_path)
+    (path,) = tmp_path.glob("*.pkl")
+    outcome = pickle.loads(path.read_bytes())
+    failing = next(c for c in outcome.checks if not c.ok)
+    failing.counterexample = {n: 0.0 for n in failing.counterexample}  # not a counterexample
+    outcome.status, outcome.detail = Status.PROVEN, "forged"
+    path.write_bytes(pickle.dumps(outcome))
+    (again,) = decide_all(claims, FAST, jobs=1, cache=tmp_path)
+    assert again.as_json() == first.as_json()
+    path.write_bytes(b"not a pickle")
+    (third,) = decide_all(claims, FAST, jobs=1, cache=tmp_path)
+    assert third.as_json() == first.as_json()
+
+
+def test_a_changed_claim_has_another_key(tmp_path):
+    (claim,) = _cheap()[:1]
+    decide_all([claim], FAST, jobs=1, cache=tmp_path)
+    changed = replace(claim, checks=(replace(claim.checks[0], expr=claim.checks[0].expr + 1e-3),))
+    (result,) = decide_all([changed], FAST, jobs=1, cache=tmp_path)
+    assert result.status is Status.FALSIFIED
+    assert len(list(tmp_path.glob("*.pkl"))) == 2
+
+
+def test_in_parallel_the_verdicts_are_the_same_in_report_order():
+    claims = _cheap()
+    serial = decide_all(claims, FAST, jobs=1)
+    shown = []
+    parallel = decide_all(claims, FAST, jobs=2, progress=shown.append)
+    assert [r.as_json() for r in parallel] == [r.as_json() for r in serial]
+    assert [r.claim.id for r in shown] == [c.id for c in claims]
+    with pytest.raises(ParameterError, match="`jobs` must be an integer >= 1, got 0"):
+        decide_all(claims, FAST, jobs=0)
