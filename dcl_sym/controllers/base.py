@@ -132,11 +132,12 @@ class Controller:
     firmware_name : str
         Prefix of its firmware files and C identifiers (``generated/firmware/
         <firmware_name>_f32.c`` ...); default ``dcl_<name>``.
-    symbols : mapping of str to casadi.SX
-        Gain and state symbols the laws are written in, where they are defined elsewhere
-        (the paper's, in :mod:`dcl_sym.symbols`); every other gain or state entry gets a
-        symbol of its own, named as it (:attr:`gain_symbols`, :attr:`state_symbols`,
-        which a module's ``laws`` may use).
+    symbols : tuple of casadi.SX
+        The gain and state symbols the laws are written in (the module's own, or the
+        paper's of :mod:`dcl_sym.controllers.paper.symbols`), each matched to the gain
+        or state entry of its own name, so that each name is spelled once, where the
+        symbol is made; every other gain or state entry gets a symbol of its own, named
+        as it (:attr:`gain_symbols`, :attr:`state_symbols`).
     box : mapping of str to (float, float)
         The verifier's search box of the symbols its laws and claims are written in
         beyond the toolkit's shared ones (:data:`dcl_sym.verify.BOX`): name -> (low,
@@ -171,7 +172,7 @@ class Controller:
     integrators: tuple[str, ...] = ()
     estimate: tuple[str, ...] = ()
     heading_period: float = 4 * math.pi
-    symbols: Mapping[str, ca.SX] = field(default_factory=dict)
+    symbols: tuple[ca.SX, ...] = ()
     firmware_name: str = ""
     v_r_range: tuple[float, float] = (-math.inf, math.inf)
     box: Mapping[str, tuple[float, float]] = field(default_factory=dict)
@@ -183,6 +184,7 @@ class Controller:
             raise ParameterError(f"controller `name` must be an identifier, got {self.name!r}")
         if not self.firmware_name:
             object.__setattr__(self, "firmware_name", f"dcl_{self.name}")
+        self._check_symbols()
         names = self.state_names
         for what, entries in (("integrators", self.integrators), ("estimate", self.estimate)):
             unknown = [n for n in entries if n not in names]
@@ -222,8 +224,29 @@ class Controller:
         """One SX symbol per gain, named as its field (column, in order)."""
         return ca.vertcat(*(self._symbol(n) for n in self.gain_names))
 
+    def _check_symbols(self) -> None:
+        """Each of :attr:`symbols` a scalar symbol naming a gain or state entry, once."""
+        if isinstance(self.symbols, Mapping) or not all(
+                isinstance(s, ca.SX) and s.is_symbolic() and s.numel() == 1
+                for s in self.symbols):
+            raise ParameterError(f"controller `{self.name}`: `symbols` must be scalar SX "
+                                 "symbols, each named as its gain or state entry (e.g. "
+                                 f"symbols=(K_x, K_y)), got {self.symbols!r}")
+        names = [s.name() for s in self.symbols]
+        entries = self.gain_names + self.state_names
+        unknown = [n for n in names if n not in entries]
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if unknown or twice:
+            raise ParameterError(f"controller `{self.name}`: `symbols` must name its gains "
+                                 f"or state entries {entries}, each once; got unknown "
+                                 f"{unknown}, repeated {twice}")
+
+    @cached_property
+    def _named_symbols(self) -> dict[str, ca.SX]:
+        return {s.name(): s for s in self.symbols}
+
     def _symbol(self, name: str) -> ca.SX:
-        return self.symbols[name] if name in self.symbols else ca.SX.sym(name)
+        return self._named_symbols[name] if name in self._named_symbols else ca.SX.sym(name)
 
     @cached_property
     def state_symbols(self) -> ca.SX:

@@ -255,6 +255,6 @@ DELUCA_CT = Controller(
     laws=_laws,
     claims=claims,
     heading_period=2 * math.pi,
-    symbols={"k1": _k1, "k2": _k2, "k3": _k3, "k4v": k4v, "k4w": k4w},
+    symbols=(_k1, _k2, _k3, k4v, k4w),
     box={n: (0.1, 10.0) for n in ("k1", "k2", "k3")},
 )

@@ -313,7 +313,7 @@ KANAYAMA_CT = Controller(
     claims=claims,
     region_claims=REGION_CLAIMS,
     heading_period=2 * math.pi,
-    symbols={"K_x": K_x, "K_y": K_y, "K_theta": K_theta, "k4v": k4v, "k4w": k4w},
+    symbols=(K_x, K_y, K_theta, k4v, k4w),
     # kanayama_Vdot: V_dot <= 0 needs v_r > 0 (kanayama_reversing is falsified)
     v_r_range=(0.0, math.inf),
 )

@@ -109,8 +109,7 @@ KANAYAMA_PI = Controller(
     claims=claims,
     integrators=("int_e_l", "int_e_r"),
     heading_period=2 * math.pi,
-    symbols={"K_x": K_x, "K_y": K_y, "K_theta": K_theta, "K_p": K_p, "K_i": K_i,
-             "k_s": k_s, "int_e_l": int_e_l, "int_e_r": int_e_r},
+    symbols=(K_x, K_y, K_theta, K_p, K_i, k_s, int_e_l, int_e_r),
     # no claims of its own; its outer loop is Kanayama's, whose V_dot <= 0 needs v_r > 0
     v_r_range=(0.0, math.inf),
 )

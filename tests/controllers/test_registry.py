@@ -58,6 +58,20 @@ def test_descriptor_refuses_a_bad_layout():
         _ = bad.built
 
 
+def test_symbols_are_matched_by_their_own_names():
+    k1, tau_hat_l = ca.SX.sym("k1"), ca.SX.sym("tau_hat_l")
+    c = Controller("x", "", "", Gains, (("tau_hat_l", "N m"),), lambda: None,
+                   symbols=(tau_hat_l, k1))
+    assert ca.is_equal(c.gain_symbols[c.gain_names.index("k1")], k1)
+    assert ca.is_equal(c.state_symbols[0], tau_hat_l)
+    with pytest.raises(ParameterError, match=r"`symbols` must be scalar SX symbols, each "
+                                             r"named as its gain or state entry"):
+        Controller("x", "", "", Gains, (), lambda: None, symbols={"k1": k1})
+    with pytest.raises(ParameterError, match=r"got unknown \['kk'\], repeated \['k1'\]"):
+        Controller("x", "", "", Gains, (), lambda: None,
+                   symbols=(k1, ca.SX.sym("k1"), ca.SX.sym("kk")))
+
+
 def _guide_example() -> dict:
     text = GUIDE.read_text()
     start = text.index("**Adding a controller**")

@@ -11,6 +11,7 @@ the printed omega_c_dot, (14), (15)).  Their claims are the paper's theorems
 from __future__ import annotations
 
 import math
+from dataclasses import fields
 from functools import cache
 
 import casadi as ca
@@ -70,12 +71,8 @@ def laws_in_error_coordinates(law: str) -> tuple[ca.SX, ...]:
 
 _STATE = (("int_e_v", "m"), ("int_e_omega", "rad"), ("tau_hat_l", "N m"),
           ("tau_hat_r", "N m"))
-_SYMBOLS = {
-    **{name: sym.PARAM_SYMBOLS[name] for name in ("delta", "k1", "k2", "k3", "k4", "sigma1",
-                                                  "sigma2", "c1", "c2", "kappa", "mu")},
-    "int_e_v": sym.int_e_v, "int_e_omega": sym.int_e_omega, "tau_hat_l": sym.tau_hat_l,
-    "tau_hat_r": sym.tau_hat_r,
-}
+_SYMBOLS = (*(sym.PARAM_SYMBOLS[f.name] for f in fields(Gains)), *ca.vertsplit(sym.int_e),
+            *ca.vertsplit(sym.tau_hat_d))
 
 
 def _laws(law: str) -> Laws:

@@ -51,7 +51,7 @@ at the design rate and lags.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import casadi as ca
 
@@ -348,10 +348,8 @@ PAPER_ROBUST = Controller(
     gains=RobustGains, state=_STATE, laws=_laws, claims=claims, margin_claims=MARGIN_CLAIMS,
     integrators=("int_e_v", "int_e_omega", "tau_hat_l", "tau_hat_r"),
     estimate=("tau_hat_l", "tau_hat_r"), heading_period=4 * math.pi, box=sym.BOX,
-    symbols={**{n: sym.PARAM_SYMBOLS[n] for n in ("delta", "k1", "k2", "k3", "k4", "sigma1",
-                                                   "sigma2", "c1", "c2", "kappa")},
-             "l_v": l_v, "l_omega": l_omega, "mu_v": mu_v, "mu_omega": mu_omega,
-             "int_e_v": sym.int_e_v, "int_e_omega": sym.int_e_omega,
-             "tau_hat_l": sym.tau_hat_l, "tau_hat_r": sym.tau_hat_r,
-             "v_hat": v_hat, "omega_hat": omega_hat},
+    symbols=(*(sym.PARAM_SYMBOLS[f.name] for f in fields(RobustGains)
+               if f.name in sym.PARAM_SYMBOLS),
+             l_v, l_omega, mu_v, mu_omega, *ca.vertsplit(sym.int_e),
+             *ca.vertsplit(sym.tau_hat_d), v_hat, omega_hat),
 )
