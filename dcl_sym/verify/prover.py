@@ -370,6 +370,23 @@ def _canonical(expr: object, positive: Iterable[str]):
     return canon, context, canon.convert(expr, context)
 
 
+def _zero_by_half_angles(expr: sympy.Expr) -> bool:
+    """A sound shortcut of :func:`prove_zero`: every ``sin(a)``, ``cos(a)`` whose half
+    angle ``a/2`` occurs too is rewritten as ``2 sin(a/2) cos(a/2)``, ``1 - 2
+    sin(a/2)**2`` (exact identities); True if the result is then zero by SymPy's
+    automatic simplification alone (identical terms cancel).  False proves nothing.
+    It decides in a fraction of the canonical form's time the identities between a
+    law and its compiled form, which differ by exactly these rewritings."""
+    trig = {n for n in _dag_nodes(expr) if isinstance(n, (sympy.sin, sympy.cos))}
+    rules = {}
+    for node in trig:
+        half = node.args[0] / 2
+        if sympy.sin(half) in trig or sympy.cos(half) in trig:
+            rules[node] = (2 * sympy.sin(half) * sympy.cos(half) if isinstance(node, sympy.sin)
+                           else 1 - 2 * sympy.sin(half) ** 2)
+    return bool(rules) and expr.xreplace(rules) == 0
+
+
 def prove_zero(expr: object, positive: Iterable[str] = ()) -> bool:
     """Exactly prove that a scalar expression is identically zero.
 
@@ -395,6 +412,8 @@ def prove_zero(expr: object, positive: Iterable[str] = ()) -> bool:
     TypeError
         If ``expr`` is not a scalar SymPy expression.
     """
+    if _zero_by_half_angles(_prepare(expr, positive)):
+        return True
     try:
         _, _, (coeff, _) = _canonical(expr, positive)
     except Undefined:

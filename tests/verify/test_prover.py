@@ -129,6 +129,24 @@ def _rotated_error_problem():
     return by_jacobian, by_hand, inputs, (ye, te, om)
 
 
+def test_the_half_angle_shortcut_proves_only_identities():
+    from dcl_sym.verify.prover import _zero_by_half_angles
+
+    x, y = sp.symbols("x y", real=True)
+    law = sp.sin(x) * y / (1 + sp.cos(x) ** 2) + sp.cos(x / 2)
+    compiled = (2 * sp.sin(x / 2) * sp.cos(x / 2) * y / (1 + (1 - 2 * sp.sin(x / 2) ** 2) ** 2)
+                + sp.cos(x / 2))
+    assert _zero_by_half_angles(law - compiled) and prove_zero(law - compiled)
+    # the same with a wrong sign or a wrong half angle: not zero, and not proven
+    wrong = compiled.subs(y, -y)
+    assert not _zero_by_half_angles(law - wrong) and not prove_zero(law - wrong)
+    assert not _zero_by_half_angles(sp.sin(x) - 2 * sp.sin(x / 2) * sp.cos(x / 3))
+    assert not prove_zero(sp.sin(x) - 2 * sp.sin(x / 2) * sp.cos(x / 3))
+    # nothing to rewrite: the shortcut proves nothing, the canonical form decides
+    assert not _zero_by_half_angles(sp.sin(x) ** 2 + sp.cos(x) ** 2 - 1)
+    assert prove_zero(sp.sin(x) ** 2 + sp.cos(x) ** 2 - 1)
+
+
 def test_prove_zero_casadi_generated_identity():
     by_jacobian, by_hand, inputs, _ = _rotated_error_problem()
     residual = by_jacobian - ca.vertcat(*by_hand)
