@@ -24,13 +24,14 @@ times, kept in the cache; else an estimate from the claim's size).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import multiprocessing
 import os
 import pickle
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
@@ -138,7 +139,8 @@ def decide(claim: Claim | MarginClaim | RegionClaim,
 # ---------------------------------------------------------------- keys and certificates
 
 
-def _source_hash(sources: Iterable[str]) -> str:
+@functools.cache
+def _source_hash(sources: tuple[str, ...]) -> str:
     digest = hashlib.sha256()
     for source in sources:
         paths = sorted(_PACKAGE.rglob("*.py")) if source == "*" else [_PACKAGE / source]
@@ -335,7 +337,7 @@ def decide_all(claims: Sequence, opts: VerifyOptions | None = None, jobs: int | 
         raise ParameterError(f"`jobs` must be an integer >= 1, got {jobs!r}")
     folder = Path(cache) if cache is not None else None
     results: list[ClaimResult | None] = [None] * len(claims)
-    keys = [_key(claim, opts) for claim in claims]
+    keys = [_key(claim, opts) for claim in claims] if folder is not None else []
     if folder is not None:
         for k, (claim, key) in enumerate(zip(claims, keys, strict=True)):
             path = folder / f"{key}.pkl"
@@ -356,8 +358,12 @@ def decide_all(claims: Sequence, opts: VerifyOptions | None = None, jobs: int | 
         results[k] = replace(outcome, claim=claims[k])
         times[claims[k].id] = round(seconds, 3)
         if folder is not None:
-            atomic_write_bytes(folder / f"{keys[k]}.pkl",
-                               pickle.dumps(replace(outcome, claim=None)))
+            try:
+                data = pickle.dumps(replace(outcome, claim=None))
+            except (pickle.PicklingError, TypeError, AttributeError):
+                data = None  # a result that does not pickle is decided again next time
+            if data is not None:
+                atomic_write_bytes(folder / f"{keys[k]}.pkl", data)
         show()
 
     show()
