@@ -26,6 +26,7 @@ _EXPORTS: dict[str, str] = {
     "CONTROLLERS": "controllers",
     "all_claims": "verify.claims",
     **dict.fromkeys(("ClaimResult", "VerifyOptions", "verify_claim"), "verify.engine"),
+    **dict.fromkeys(("decide", "decide_all"), "verify.decide"),
     **dict.fromkeys(("design_ok", "run", "write_reports"), "verify.report"),
     **dict.fromkeys(("MarginOptions", "analyze_margins"), "verify.margins"),
     "write_generated": "codegen.library",

@@ -29,7 +29,14 @@ __all__ = ["MEASUREMENTS", "Check", "CheckKind", "Claim", "MarginClaim", "Region
 
 
 class CheckKind(StrEnum):
-    """What a :class:`Check` states of its expression."""
+    """What a :class:`Check` states of its expression.
+
+    Examples
+    --------
+    >>> from dcl_sym.core.checks import CheckKind
+    >>> CheckKind("zero") is CheckKind.ZERO, [k.value for k in CheckKind]
+    (True, ['zero', 'nonpositive'])
+    """
 
     #: The expression vanishes identically.
     ZERO = "zero"
@@ -38,7 +45,15 @@ class CheckKind(StrEnum):
 
 
 class Status(StrEnum):
-    """The verdict on a claim (a string: ``Status.PROVEN == "proven"``)."""
+    """The verdict on a claim (a string: ``Status.PROVEN == "proven"``); what ``proven``
+    means depends on the claim's method (docs/guide/verification.md).
+
+    Examples
+    --------
+    >>> from dcl_sym.core.checks import Status
+    >>> Status("holds-numerically") is Status.HOLDS_NUMERICALLY, Status.PROVEN == "proven"
+    (True, True)
+    """
 
     #: Decided true by the claim's method: every check proven exactly (identities by
     #: SymPy, signs by structure), or a stability test that is exact.
@@ -167,7 +182,7 @@ class Claim:
     >>> x = ca.SX.sym("x")
     >>> claim = Claim("square", "-", "(x + 1)^2 = x^2 + 2x + 1",
     ...               (Check("zero", "the expansion", (x + 1)**2 - (x**2 + 2*x + 1)),))
-    >>> verify_claim(claim).status
+    >>> verify_claim(claim).status.value
     'proven'
     """
 

@@ -127,11 +127,11 @@ def decide(claim: Claim | MarginClaim | RegionClaim,
     --------
     >>> import casadi as ca
     >>> from dcl_sym import Check, Claim
-    >>> from dcl_sym.verify.decide import decide
+    >>> from dcl_sym import decide
     >>> x = ca.SX.sym("x")
     >>> decide(Claim("sq", "-", "x^2 >= 0", (Check("nonpositive", "-x^2 <= 0", -x**2),)),
-    ...        ).status
-    <Status.PROVEN: 'proven'>
+    ...        ).status.value
+    'proven'
     """
     return _procedure(claim).decide(claim, opts or VerifyOptions())
 
@@ -330,6 +330,19 @@ def decide_all(claims: Sequence, opts: VerifyOptions | None = None, jobs: int | 
     list of ClaimResult
         One per claim, in the order given; the same verdicts with or without the cache
         and for any ``jobs``.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from dcl_sym import VerifyOptions, all_claims, decide_all
+    >>> claims = [c for c in all_claims() if c.id in ("eq5", "Mbar_spd")]
+    >>> cache = tempfile.mkdtemp()
+    >>> first = decide_all(claims, VerifyOptions(samples=100, starts=1), cache=cache)
+    >>> again = decide_all(claims, VerifyOptions(samples=100, starts=1), cache=cache)
+    >>> [(r.claim.id, r.status.value) for r in again]
+    [('Mbar_spd', 'falsified'), ('eq5', 'proven')]
+    >>> again[0].counterexample == first[0].counterexample
+    True
     """
     opts = opts or VerifyOptions()
     jobs = jobs if jobs is not None else min(2, os.cpu_count() or 1)

@@ -151,8 +151,9 @@ class ClaimResult:
     ----------
     claim : Claim or MarginClaim
         The claim checked.
-    status : {"proven", "holds-numerically", "conditional", "falsified", "undecided"}
-        The verdict (see the module docstring).
+    status : Status or str
+        The verdict (:class:`dcl_sym.core.checks.Status`; a string is taken as the
+        status of that value, any other refused).
     detail : str
         What each check found, in words (the report's details).
     checks : list of CheckResult
@@ -200,7 +201,7 @@ class ClaimResult:
             "id": self.claim.id,
             "equations": self.claim.equations,
             "statement": self.claim.statement,
-            "status": self.status,
+            "status": self.status.value,
             "detail": self.detail,
             "condition": self.claim.condition_text if self.status == "conditional" else None,
             "counterexample": self.counterexample,
@@ -489,7 +490,7 @@ def verify_claim(claim: Claim, opts: VerifyOptions | None = None) -> ClaimResult
     >>> from dcl_sym import VerifyOptions, all_claims, verify_claim
     >>> thm1 = next(c for c in all_claims() if c.id == "thm1")
     >>> result = verify_claim(thm1, VerifyOptions(samples=200, starts=2, exact=False))
-    >>> result.status, result.counterexample is not None
+    >>> result.status.value, result.counterexample is not None
     ('falsified', True)
     """
     opts = opts or VerifyOptions()

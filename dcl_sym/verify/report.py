@@ -59,8 +59,8 @@ def run(opts: VerifyOptions | None = None,
     --------
     >>> from dcl_sym import VerifyOptions, design_ok, run
     >>> results = run(VerifyOptions(samples=50, starts=1, exact=False))
-    >>> design_ok(results), next(r.status for r in results if r.claim.id == "thm1")
-    (True, <Status.FALSIFIED: 'falsified'>)
+    >>> design_ok(results), next(r.status.value for r in results if r.claim.id == "thm1")
+    (True, 'falsified')
     """
     claims = [*all_claims(), *(claim for _, claim in margin_claims()),
               *(claim for _, claim in region_claims())]
