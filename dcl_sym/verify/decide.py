@@ -216,8 +216,12 @@ def _recheck_claim(claim: Claim, result: ClaimResult) -> bool:
                 scale = (evaluate(check.scale, point) if check.scale is not None
                          else np.zeros_like(value))
                 fails = not np.all(np.abs(value) / (1 + np.abs(scale)) <= 1e-9)
+            elif check.strict:  # < 0 away from the origin of definite_in: a zero fails
+                # (within the search's least tolerance of a zero, 1e-6 times a scale >= 1)
+                away = sum(point.get(n, 0.0) ** 2 for n in check.definite_in) > 0
+                fails = away and not np.all(value < -1e-6)
             else:
-                fails = not np.all(value <= 0.0) or check.strict
+                fails = not np.all(value <= 0.0)
         except KeyError:
             return False
         if not fails:

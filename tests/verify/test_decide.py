@@ -70,16 +70,20 @@ def test_an_unchanged_claim_is_taken_from_its_certificate(tmp_path, monkeypatch)
 
 
 def test_a_certificate_that_fails_its_recheck_is_decided_afresh(tmp_path):
-    claims = _cheap()[1:2]  # Mbar_spd: falsified, with a counterexample
+    claims = _cheap()[3:]  # eq13: conditional, its counterexample needs d != 0
     (first,) = decide_all(claims, FAST, jobs=1, cache=tmp_path)
+    assert first.counterexample["d"] != 0
     (path,) = tmp_path.glob("*.pkl")
     outcome = pickle.loads(path.read_bytes())
     failing = next(c for c in outcome.checks if not c.ok)
-    failing.counterexample = {n: 0.0 for n in failing.counterexample}  # not a counterexample
-    outcome.status, outcome.detail = Status.PROVEN, "forged"
+    for point in (failing.counterexample, outcome.counterexample):
+        point["d"] = 0.0  # where (13) holds: no longer a counterexample
     path.write_bytes(pickle.dumps(outcome))
     (again,) = decide_all(claims, FAST, jobs=1, cache=tmp_path)
     assert again.as_json() == first.as_json()
+    outcome.status = Status.PROVEN  # a verdict that its failing check contradicts
+    path.write_bytes(pickle.dumps(outcome))
+    assert decide_all(claims, FAST, jobs=1, cache=tmp_path)[0].as_json() == first.as_json()
     path.write_bytes(b"not a pickle")
     (third,) = decide_all(claims, FAST, jobs=1, cache=tmp_path)
     assert third.as_json() == first.as_json()
