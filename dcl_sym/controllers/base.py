@@ -310,7 +310,7 @@ class Controller:
     def own(self, claim):
         """The claim (a :class:`dcl_sym.Claim`, margin or region claim) as this
         controller's: its ``controller`` set to this descriptor, as
-        :func:`dcl_sym.claims.all_claims` states every controller's claims."""
+        :func:`dcl_sym.all_claims` states every controller's claims."""
         return replace(claim, controller=self)
 
     def covers(self, v_r_low: float, v_r_high: float) -> bool:

@@ -172,7 +172,7 @@ class Claim:
     controller : Controller or None
         The descriptor of the controller the claim is about
         (:class:`dcl_sym.controllers.Controller`): its search box and positive gains
-        enter the checks.  Set by :func:`dcl_sym.claims.all_claims` from the registry;
+        enter the checks.  Set by :func:`dcl_sym.all_claims` from the registry;
         None for a fact of the toolkit's own design.
 
     Examples
@@ -240,7 +240,7 @@ class MarginClaim:
         The toolkit's own design relies on the claim (see :class:`Claim`).
     controller : Controller or None
         The controller it is about (see :class:`Claim`); set by
-        :func:`dcl_sym.claims.margin_claims`.
+        :func:`dcl_sym.verify.claims.margin_claims`.
 
     Examples
     --------
@@ -337,7 +337,7 @@ class RegionClaim:
         The toolkit's own design relies on the claim (see :class:`Claim`).
     controller : Controller or None
         The controller it is about (see :class:`Claim`); set by
-        :func:`dcl_sym.claims.region_claims`.
+        :func:`dcl_sym.verify.claims.region_claims`.
     """
 
     id: str

@@ -173,6 +173,15 @@ def _claim_inputs(claim: Claim, opts: VerifyOptions) -> bytes:
     return "\n".join(parts).encode()
 
 
+def _controller_of(claim: MarginClaim | RegionClaim):
+    """The controller a loop claim is about, or a ParameterError naming the fix."""
+    if claim.controller is None:
+        raise ParameterError(f"claim `{claim.id}` names no controller (its `controller` is "
+                             "None): take it from dcl_sym.verify.claims.margin_claims or "
+                             "region_claims, which set it")
+    return claim.controller
+
+
 def _controller_inputs(controller) -> list[str]:
     """What of a controller decides its loop's claims: its laws, layout and defaults."""
     built = controller.built
@@ -183,10 +192,7 @@ def _controller_inputs(controller) -> list[str]:
 
 
 def _loop_claim_inputs(claim: MarginClaim | RegionClaim, opts: VerifyOptions) -> bytes:
-    if claim.controller is None:
-        raise ParameterError(f"claim `{claim.id}` names no controller (its `controller` is "
-                             "None): take it from dcl_sym.claims, which sets it")
-    parts = [type(claim).__name__, repr(opts), *_controller_inputs(claim.controller)]
+    parts = [type(claim).__name__, repr(opts), *_controller_inputs(_controller_of(claim))]
     for f in fields(claim):
         if f.name == "controller":
             continue
@@ -246,12 +252,10 @@ def region_effort(opts: VerifyOptions | None) -> RegionOptions:
 
 def _loop_decider(verify: Callable, options: Callable | None = None) -> Callable:
     def decide_loop(claim, opts: VerifyOptions) -> ClaimResult:
-        if claim.controller is None:
-            raise ParameterError(f"claim `{claim.id}` names no controller (its `controller` "
-                                 "is None): take it from dcl_sym.claims, which sets it")
+        controller = _controller_of(claim)
         if options is None:
-            return verify(claim.controller, claim)
-        return verify(claim.controller, claim, options(opts))
+            return verify(controller, claim)
+        return verify(controller, claim, options(opts))
     return decide_loop
 
 

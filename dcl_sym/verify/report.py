@@ -51,9 +51,9 @@ def run(opts: VerifyOptions | None = None,
     Returns
     -------
     list of ClaimResult
-        One per claim of :func:`dcl_sym.claims.all_claims`, in that order, then one per
-        margin claim of :func:`dcl_sym.claims.margin_claims` (decided numerically), then
-        one per region claim of :func:`dcl_sym.claims.region_claims` (by a search).
+        One per claim of :func:`dcl_sym.all_claims`, in that order, then one per
+        margin claim of :func:`dcl_sym.verify.claims.margin_claims` (decided numerically), then
+        one per region claim of :func:`dcl_sym.verify.claims.region_claims` (by a search).
 
     Examples
     --------

@@ -15,7 +15,7 @@ from dcl_sym.verify.engine import BOX, VerifyOptions, evaluate, verify_claim
 
 
 def _verify(claim, opts):
-    """The claim verified as `deluca_ct`'s, as :func:`dcl_sym.claims.all_claims` states it."""
+    """The claim verified as `deluca_ct`'s, as :func:`dcl_sym.all_claims` states it."""
     return verify_claim(CONTROLLERS["deluca_ct"].own(claim), opts)
 
 

@@ -11,7 +11,7 @@ from dcl_sym.verify.engine import VerifyOptions, evaluate, verify_claim
 
 
 def _verify(claim, opts):
-    """The claim verified as `paper`'s, as :func:`dcl_sym.claims.all_claims` states it."""
+    """The claim verified as `paper`'s, as :func:`dcl_sym.all_claims` states it."""
     return verify_claim(CONTROLLERS["paper"].own(claim), opts)
 
 

@@ -24,7 +24,7 @@ from dcl_sym.verify.engine import VerifyOptions, verify_claim
 
 
 def _verify(claim, opts):
-    """The claim verified as `paper_robust`'s, as :func:`dcl_sym.claims.all_claims` states it."""
+    """The claim verified as `paper_robust`'s, as :func:`dcl_sym.all_claims` states it."""
     return verify_claim(CONTROLLERS["paper_robust"].own(claim), opts)
 
 
