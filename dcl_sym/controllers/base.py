@@ -9,10 +9,10 @@ controller's name.
 
 **Laws in error coordinates** (:class:`Laws`) are SX expressions in
 
-- the posture error ``q_e`` and the measured velocity ``nu`` (:mod:`dcl_sym.core.symbols`),
+- the posture error ``q_e`` and the measured velocity ``nu`` (:mod:`dcl_sym.symbols`),
 - the reference signals ``nu_r``, ``nu_r_dot``, ``nu_r_ddot``,
 - the controller state (:attr:`Controller.state_symbols`),
-- the robot model the controller uses (``m, I, R, r, d`` of :mod:`dcl_sym.core.symbols`) and
+- the robot model the controller uses (``m, I, R, r, d`` of :mod:`dcl_sym.symbols`) and
   the controller's own gain symbols (:attr:`Controller.gain_symbols`, one per field of
   its gains dataclass, named as the field).
 
@@ -35,8 +35,23 @@ from ..core.checks import MarginClaim, RegionClaim
 from ..core.params import ROBOT_NAMES, RobotParams
 from ..errors import ParameterError, ParameterTypeError
 
-__all__ = ["Controller", "Laws", "ROBOT_NAMES"]
+__all__ = ["Controller", "Laws", "ROBOT_NAMES", "ROBOT_POSITIVE"]
 
+
+def _refused(instance, names: tuple[str, ...], value: float) -> frozenset[str]:
+    """The fields of a validated frozen dataclass that it refuses at ``value`` (each in
+    turn, the others as in ``instance``)."""
+    refused = set()
+    for name in names:
+        try:
+            replace(instance, **{name: value})
+        except ValueError:
+            refused.add(name)
+    return frozenset(refused)
+
+
+#: The robot parameters that :class:`dcl_sym.RobotParams` refuses at 0 (all but d).
+ROBOT_POSITIVE: frozenset[str] = _refused(RobotParams(), ROBOT_NAMES, 0.0)
 
 
 @dataclass(frozen=True)
@@ -85,7 +100,7 @@ class Controller:
         The publication it implements, e.g. "Kanayama et al. (1990), eq. (4)".
     gains : type
         Frozen dataclass of the gains, validated in ``__post_init__`` (e.g. with
-        :func:`dcl_sym.core.params.check_fields`); its defaults are
+        :func:`dcl_sym.params.check_fields`); its defaults are
         the controller's published or standard tuning.
     state : tuple of (name, unit)
         The controller state, in order (empty for a static law).
@@ -117,11 +132,23 @@ class Controller:
     firmware_name : str
         Prefix of its firmware files and C identifiers (``generated/firmware/
         <firmware_name>_f32.c`` ...); default ``dcl_<name>``.
-    symbols : mapping of str to casadi.SX
-        Gain and state symbols the laws are written in, where they are defined elsewhere
-        (the paper's, in :mod:`dcl_sym.controllers.paper.symbols`); every other gain or
-        state entry gets a symbol of its own, named as it (:attr:`gain_symbols`,
-        :attr:`state_symbols`, which a module's ``laws`` may use).
+    symbols : tuple of casadi.SX
+        The gain and state symbols the laws are written in (the module's own, or the
+        paper's of :mod:`dcl_sym.controllers.paper.symbols`), each matched to the gain
+        or state entry of its own name, so that each name is spelled once, where the
+        symbol is made; every other gain or state entry gets a symbol of its own, named
+        as it (:attr:`gain_symbols`, :attr:`state_symbols`).
+    box : mapping of str to (float, float)
+        The verifier's search box of the symbols its laws and claims are written in
+        beyond the toolkit's shared ones (:data:`dcl_sym.verify.BOX`): name -> (low,
+        high) in the symbol's SI unit.  Entries not given: :attr:`search_box`'s defaults.
+    derived : callable
+        ``derived() -> dict[str, casadi.SX]``: expressions of its design the
+        verification report shows, by LaTeX label (may be empty).
+    structured_inner_loop : bool
+        Its inner loop (derived torque and observer) is linear with constant
+        coefficients up to its tanh, as :mod:`dcl_sym.controllers.inner_loop` integrates
+        exactly (the simulator's method ``expint``); default False.
 
     Examples
     --------
@@ -145,15 +172,19 @@ class Controller:
     integrators: tuple[str, ...] = ()
     estimate: tuple[str, ...] = ()
     heading_period: float = 4 * math.pi
-    symbols: Mapping[str, ca.SX] = field(default_factory=dict)
+    symbols: tuple[ca.SX, ...] = ()
     firmware_name: str = ""
     v_r_range: tuple[float, float] = (-math.inf, math.inf)
+    box: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+    derived: Callable[[], Mapping[str, ca.SX]] = dict
+    structured_inner_loop: bool = False
 
     def __post_init__(self) -> None:
         if not self.name.isidentifier():
             raise ParameterError(f"controller `name` must be an identifier, got {self.name!r}")
         if not self.firmware_name:
             object.__setattr__(self, "firmware_name", f"dcl_{self.name}")
+        self._check_symbols()
         names = self.state_names
         for what, entries in (("integrators", self.integrators), ("estimate", self.estimate)):
             unknown = [n for n in entries if n not in names]
@@ -193,8 +224,29 @@ class Controller:
         """One SX symbol per gain, named as its field (column, in order)."""
         return ca.vertcat(*(self._symbol(n) for n in self.gain_names))
 
+    def _check_symbols(self) -> None:
+        """Each of :attr:`symbols` a scalar symbol naming a gain or state entry, once."""
+        if isinstance(self.symbols, Mapping) or not all(
+                isinstance(s, ca.SX) and s.is_symbolic() and s.numel() == 1
+                for s in self.symbols):
+            raise ParameterError(f"controller `{self.name}`: `symbols` must be scalar SX "
+                                 "symbols, each named as its gain or state entry (e.g. "
+                                 f"symbols=(K_x, K_y)), got {self.symbols!r}")
+        names = [s.name() for s in self.symbols]
+        entries = self.gain_names + self.state_names
+        unknown = [n for n in names if n not in entries]
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if unknown or twice:
+            raise ParameterError(f"controller `{self.name}`: `symbols` must name its gains "
+                                 f"or state entries {entries}, each once; got unknown "
+                                 f"{unknown}, repeated {twice}")
+
+    @cached_property
+    def _named_symbols(self) -> dict[str, ca.SX]:
+        return {s.name(): s for s in self.symbols}
+
     def _symbol(self, name: str) -> ca.SX:
-        return self.symbols[name] if name in self.symbols else ca.SX.sym(name)
+        return self._named_symbols[name] if name in self._named_symbols else ca.SX.sym(name)
 
     @cached_property
     def state_symbols(self) -> ca.SX:
@@ -204,7 +256,7 @@ class Controller:
 
     @cached_property
     def p(self) -> ca.SX:
-        """The parameter vector p as symbols: robot (of :mod:`dcl_sym.core.symbols`), gains."""
+        """The parameter vector p as symbols: robot (of :mod:`dcl_sym.symbols`), gains."""
         return ca.vertcat(*(sym.ROBOT_SYMBOLS[n] for n in ROBOT_NAMES), self.gain_symbols)
 
     @cached_property
@@ -221,13 +273,7 @@ class Controller:
     def _refusing(self, value: float) -> frozenset[str]:
         """The gains its gains dataclass refuses at ``value`` (the others at their
         defaults): its own validation is the one statement of each condition."""
-        refused = set()
-        for name in self.gain_names:
-            try:
-                replace(self.default_gains(), **{name: value})
-            except ValueError:
-                refused.add(name)
-        return frozenset(refused)
+        return _refused(self.default_gains(), self.gain_names, value)
 
     @cached_property
     def positive_gains(self) -> frozenset[str]:
@@ -238,6 +284,34 @@ class Controller:
     def nonnegative_gains(self) -> frozenset[str]:
         """The gains that must be >= 0: refused at -1, accepted at 0."""
         return self._refusing(-1.0) - self.positive_gains
+
+    @cached_property
+    def positive(self) -> frozenset[str]:
+        """The parameters the verifier's exact proofs take as positive: the robot's
+        that :class:`dcl_sym.RobotParams` refuses at 0, and :attr:`positive_gains`."""
+        return ROBOT_POSITIVE | self.positive_gains
+
+    @cached_property
+    def search_box(self) -> dict[str, tuple[float, float]]:
+        """The verifier's search box of its gains, state and further symbols: each gain
+        from a tenth to ten times its default (a default of 0: [-1, 1]), each state
+        entry in [-2, 2], overridden by :attr:`box`."""
+        defaults = self.param_vector()[len(ROBOT_NAMES):]
+        box = {name: (0.1 * value, 10 * value) if value > 0 else (-1.0, 1.0)
+               for name, value in zip(self.gain_names, defaults, strict=True)}
+        box.update({name: (-2.0, 2.0) for name in self.state_names})
+        return {**box, **self.box}
+
+    @cached_property
+    def defaults(self) -> dict[str, float]:
+        """The robot's and the gains' default values, by name (the paper's robot)."""
+        return dict(zip(self.param_names, map(float, self.param_vector()), strict=True))
+
+    def own(self, claim):
+        """The claim (a :class:`dcl_sym.Claim`, margin or region claim) as this
+        controller's: its ``controller`` set to this descriptor, as
+        :func:`dcl_sym.all_claims` states every controller's claims."""
+        return replace(claim, controller=self)
 
     def covers(self, v_r_low: float, v_r_high: float) -> bool:
         """Whether reference speeds in [v_r_low, v_r_high] [m/s] lie inside

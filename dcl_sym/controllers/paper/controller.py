@@ -11,6 +11,7 @@ the printed omega_c_dot, (14), (15)).  Their claims are the paper's theorems
 from __future__ import annotations
 
 import math
+from dataclasses import fields
 from functools import cache
 
 import casadi as ca
@@ -22,7 +23,7 @@ from ...errors import ParameterError
 from ..base import Controller, Laws
 from . import printed as paper
 from . import symbols as sym
-from .claims import MARGIN_CLAIMS, REGION_CLAIMS, paper_claims
+from .claims import MARGIN_CLAIMS, REGION_CLAIMS, derived_expressions, paper_claims
 from .design import close_outer_loop, synthesized_v_c
 from .force import observer_rate, sliding_surface, torque_law
 from .gains import Gains
@@ -70,12 +71,8 @@ def laws_in_error_coordinates(law: str) -> tuple[ca.SX, ...]:
 
 _STATE = (("int_e_v", "m"), ("int_e_omega", "rad"), ("tau_hat_l", "N m"),
           ("tau_hat_r", "N m"))
-_SYMBOLS = {
-    **{name: sym.PARAM_SYMBOLS[name] for name in ("delta", "k1", "k2", "k3", "k4", "sigma1",
-                                                  "sigma2", "c1", "c2", "kappa", "mu")},
-    "int_e_v": sym.int_e_v, "int_e_omega": sym.int_e_omega, "tau_hat_l": sym.tau_hat_l,
-    "tau_hat_r": sym.tau_hat_r,
-}
+_SYMBOLS = (*(sym.PARAM_SYMBOLS[f.name] for f in fields(Gains)), *ca.vertsplit(sym.int_e),
+            *ca.vertsplit(sym.tau_hat_d))
 
 
 def _laws(law: str) -> Laws:
@@ -90,7 +87,7 @@ def _entry(name: str, law: str, description: str, source: str, **extra) -> Contr
         name=name, description=description, source=source, gains=Gains, state=_STATE,
         laws=lambda: _laws(law), integrators=tuple(n for n, _ in _STATE),
         estimate=("tau_hat_l", "tau_hat_r"), heading_period=4 * math.pi, symbols=_SYMBOLS,
-        **extra)
+        box=sym.BOX, **extra)
 
 
 PAPER = _entry(
@@ -99,7 +96,7 @@ PAPER = _entry(
     "Yue, Wang & Zhang, eqs (6), (9), (11), (15), with the toolkit's synthesized v_c and "
     "derived torque (Theorems 1-3 hold for them)",
     firmware_name="dcl_controller", claims=paper_claims, margin_claims=MARGIN_CLAIMS,
-    region_claims=REGION_CLAIMS,
+    region_claims=REGION_CLAIMS, derived=derived_expressions, structured_inner_loop=True,
 )
 PAPER_PRINTED = _entry(
     "paper_printed", "printed", "the paper's controller with its laws as printed",
