@@ -9,10 +9,10 @@ controller's name.
 
 **Laws in error coordinates** (:class:`Laws`) are SX expressions in
 
-- the posture error ``q_e`` and the measured velocity ``nu`` (:mod:`dcl_sym.symbols`),
+- the posture error ``q_e`` and the measured velocity ``nu`` (:mod:`dcl_sym.core.symbols`),
 - the reference signals ``nu_r``, ``nu_r_dot``, ``nu_r_ddot``,
 - the controller state (:attr:`Controller.state_symbols`),
-- the robot model the controller uses (``m, I, R, r, d`` of :mod:`dcl_sym.symbols`) and
+- the robot model the controller uses (``m, I, R, r, d`` of :mod:`dcl_sym.core.symbols`) and
   the controller's own gain symbols (:attr:`Controller.gain_symbols`, one per field of
   its gains dataclass, named as the field).
 
@@ -100,7 +100,7 @@ class Controller:
         The publication it implements, e.g. "Kanayama et al. (1990), eq. (4)".
     gains : type
         Frozen dataclass of the gains, validated in ``__post_init__`` (e.g. with
-        :func:`dcl_sym.params.check_fields`); its defaults are
+        :func:`dcl_sym.core.params.check_fields`); its defaults are
         the controller's published or standard tuning.
     state : tuple of (name, unit)
         The controller state, in order (empty for a static law).
@@ -140,7 +140,7 @@ class Controller:
         as it (:attr:`gain_symbols`, :attr:`state_symbols`).
     box : mapping of str to (float, float)
         The verifier's search box of the symbols its laws and claims are written in
-        beyond the toolkit's shared ones (:data:`dcl_sym.verify.BOX`): name -> (low,
+        beyond the toolkit's shared ones (:data:`dcl_sym.verify.engine.BOX`): name -> (low,
         high) in the symbol's SI unit.  Entries not given: :attr:`search_box`'s defaults.
     derived : callable
         ``derived() -> dict[str, casadi.SX]``: expressions of its design the
@@ -256,7 +256,7 @@ class Controller:
 
     @cached_property
     def p(self) -> ca.SX:
-        """The parameter vector p as symbols: robot (of :mod:`dcl_sym.symbols`), gains."""
+        """The parameter vector p as symbols: robot (of :mod:`dcl_sym.core.symbols`), gains."""
         return ca.vertcat(*(sym.ROBOT_SYMBOLS[n] for n in ROBOT_NAMES), self.gain_symbols)
 
     @cached_property

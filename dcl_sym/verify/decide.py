@@ -3,7 +3,7 @@
 
 A kind of claim is decided by its :class:`Procedure`, registered by the claim's class in
 :data:`PROCEDURES`: the symbolic checks of :class:`dcl_sym.Claim`
-(:func:`dcl_sym.verify.verify_claim`), the margin claims
+(:func:`dcl_sym.verify.engine.verify_claim`), the margin claims
 (:func:`dcl_sym.verify.margin_claims.verify_margin_claim`) and the region claims
 (:func:`dcl_sym.verify.region_claims.verify_region_claim`).  A new decision procedure
 plugs in with :func:`register`; the parallel decision and the cache are the same for all.
