@@ -47,9 +47,9 @@ __all__ = [
 
 #: Hand-written C of the package (``dcl_sym/codegen/csrc/``) compiled into the simulation
 #: library beside the generated code: the stepping loops (DOPRI5/RK4, the exponential
-#: one), the sampled loop, the metrics.
-SIMULATION_SOURCES = ("dcl_integrate.h", "dcl_integrate.c", "dcl_expint.c", "dcl_sampled.c",
-                      "dcl_metrics.c")
+#: one), the actuator stage, the sampled loop, the metrics.
+SIMULATION_SOURCES = ("dcl_integrate.h", "dcl_integrate.c", "dcl_expint.c", "dcl_actuators.h",
+                      "dcl_actuators.c", "dcl_sampled.c", "dcl_metrics.c")
 #: The package's C of the metrics alone (:mod:`dcl_sym.sim.metrics`).
 METRICS_SOURCES = ("dcl_integrate.h", "dcl_metrics.c")
 

@@ -309,8 +309,9 @@ class _SampledRun(ctypes.Structure):
         ("plant", _Function), ("reference", _Function), ("controller", _P), ("sensors", _P),
         ("noise", _P), ("n_xc", _INT), ("width", _INT), ("method", _INT), ("rtol", _DOUBLE),
         ("atol", _DOUBLE), ("h_max", _DOUBLE), ("h", _DOUBLE), ("x_limit", _DOUBLE),
-        ("bounds", _DOUBLE * 4), ("tau_max", _DOUBLE * 2), ("n_samples", _LONG),
-        ("samples", _P), ("n_switches", _LONG), ("switches", _P), ("tau_d", _P),
+        ("bounds", _DOUBLE * 4), ("actuators", _P), ("wheels", _DOUBLE * 2),
+        ("n_samples", _LONG), ("samples", _P), ("skipped", _P), ("n_switches", _LONG),
+        ("switches", _P), ("tau_d", _P),
         ("n_rec", _LONG), ("t_rec", _P), ("x_rec", _P), ("y_rec", _P), ("cap", _LONG),
         ("t_sol", _P), ("x_sol", _P), ("y_sol", _P), ("held", _P), ("sol_rows", _P),
         ("rec_rows", _P), ("y0", _P), ("xc", _P), ("scratch", _P), ("n_sol", _LONG),
@@ -398,17 +399,21 @@ class SampledLoop:
     def run(self, step: ControllerStep, y0: np.ndarray, xc0: np.ndarray,
             samples: np.ndarray, switches: np.ndarray, tau_d: np.ndarray,
             p_plant: np.ndarray, *, method: str, rtol: float, atol: float, h_max: float,
-            h: float, x_limit: float, bounds: Sequence[float], tau_max: Sequence[float],
+            h: float, x_limit: float, bounds: Sequence[float], actuators: ctypes.Structure,
+            wheels: Sequence[float] = (1.0, 1.0), skipped: np.ndarray | None = None,
             t_rec: np.ndarray | None = None, sensors: ctypes.Structure | None = None,
             noise: np.ndarray | None = None, width: int, capacity: int,
             max_capacity: int | None = None) -> SampledSolution:
         """Run the loop over the sample instants ``samples`` (n + 1), the disturbance
         ``tau_d`` ((len(switches) + 1, 2)) between the ``switches`` inside the run;
-        ``sensors`` (a ``dcl_sensors`` structure; None: the truth) and ``noise`` ((n, 5)
-        standard normal draws, or None); ``width`` of the held row (the step's, and 5
-        measurements with sensors).  The solution buffer grows (the run is repeated,
-        the step and the sensors restored) if ``capacity`` rows do not suffice, up to
-        ``max_capacity`` (None: no bound); a run that needs more ends with :data:`FULL`."""
+        ``actuators`` (a ``dcl_actuators`` structure at rest), ``wheels`` the plant's
+        r / r_left, r / r_right, ``skipped`` (n,) the samples whose step overran (None:
+        none); ``sensors`` (a ``dcl_sensors`` structure; None: the truth) and ``noise``
+        ((n, 5) standard normal draws, or None); ``width`` of the held row (the step's,
+        and 5 measurements with sensors).  The solution buffer grows (the run is
+        repeated, the step, the actuators and the sensors restored) if ``capacity`` rows
+        do not suffice, up to ``max_capacity`` (None: no bound); a run that needs more
+        ends with :data:`FULL`."""
         arrays = {name: np.ascontiguousarray(a, dtype=float) for name, a in (
             ("samples", samples), ("switches", switches), ("tau_d", tau_d), ("y0", y0),
             ("p_plant", p_plant), ("t_rec", np.zeros(0) if t_rec is None else t_rec))}
@@ -419,15 +424,19 @@ class SampledLoop:
         rows = np.zeros((2, n), dtype=np.int_)
         scratch = np.zeros(16 * 6 + 6 + 2 * len(arrays["switches"]) + 64)
         noise = None if noise is None else np.ascontiguousarray(noise, dtype=float)
+        skip = None if skipped is None else np.ascontiguousarray(skipped, dtype=np.int8)
         initial = None if sensors is None else bytes(sensors)
+        at_rest = bytes(actuators)
         run = _SampledRun(
             plant=_function(self.plant), reference=_function(self.reference),
             controller=ctypes.addressof(step.struct),
             sensors=None if sensors is None else ctypes.addressof(sensors),
             noise=None if noise is None else noise.ctypes.data, n_xc=step.n_xc, width=width,
             method=METHODS[method], rtol=rtol, atol=atol, h_max=h_max, h=h, x_limit=x_limit,
-            bounds=(_DOUBLE * 4)(*bounds), tau_max=(_DOUBLE * 2)(*tau_max), n_samples=n,
-            samples=arrays["samples"].ctypes.data, n_switches=len(arrays["switches"]),
+            bounds=(_DOUBLE * 4)(*bounds), actuators=ctypes.addressof(actuators),
+            wheels=(_DOUBLE * 2)(*wheels), n_samples=n, samples=arrays["samples"].ctypes.data,
+            skipped=None if skip is None else skip.ctypes.data,
+            n_switches=len(arrays["switches"]),
             switches=arrays["switches"].ctypes.data, tau_d=arrays["tau_d"].ctypes.data,
             n_rec=n_rec, t_rec=arrays["t_rec"].ctypes.data, x_rec=x_rec.ctypes.data,
             y_rec=y_rec.ctypes.data, held=held.ctypes.data, sol_rows=rows[0].ctypes.data,
@@ -440,6 +449,7 @@ class SampledLoop:
             run.cap, run.xc = capacity, xc.ctypes.data
             run.t_sol, run.x_sol, run.y_sol = (a.ctypes.data for a in (t_sol, x_sol, y_sol))
             step.reset()
+            ctypes.memmove(ctypes.addressof(actuators), at_rest, len(at_rest))
             if sensors is not None:
                 ctypes.memmove(ctypes.addressof(sensors), initial, len(initial))
             status = self._loop(ctypes.byref(run))

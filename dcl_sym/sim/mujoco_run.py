@@ -20,11 +20,13 @@ from ..controllers.closed_loop import reference_function, reference_input
 from ..core import symbols as sym
 from ..core.reference import REFERENCES
 from ..core.tracking import error_transform
+from .actuators import ActuatorModel
 from .mujoco_plant import MujocoPlant
 from .results import MEASUREMENT_UNITS, SimulationResult
 from .scenario import Scenario
 from .sensors import SensorModel
 from .timeline import disturbance, record_times, sample_times, segments
+from .timing import skipped
 
 __all__ = ["run_mujoco"]
 
@@ -36,19 +38,21 @@ def _wrap(angle: float) -> float:
 
 
 def run_mujoco(scenario: Scenario, step, X0: np.ndarray, record: bool,
-               sensors: SensorModel | None = None
+               actuators: ActuatorModel, sensors: SensorModel | None = None
                ) -> tuple[SimulationResult, SimulationResult | None]:
     """(solution, record or None) of ``scenario`` on MuJoCo.
 
     ``step`` is the sampled controller step ``(t, q, nu, ref, xc, dt) -> (tau, xc_new,
     nu_c, extras)`` (:meth:`dcl_sym.sim.simulator.Simulator._sampled_step`), ``X0`` the
     closed-loop state at t = 0 (posture, velocity, controller state, theta_r),
-    ``sensors`` the model of the scenario's sensors (None: they measure the truth)."""
+    ``actuators`` the actuator stage, ``sensors`` the model of the scenario's sensors
+    (None: they measure the truth).  The timing stage's instants and overruns
+    (:mod:`dcl_sym.sim.timing`) as in the compiled loop."""
     plant = MujocoPlant(scenario.plant_params, scenario.physics)
     plant.reset(X0[0:3], X0[3:5])
     reference = reference_function(REFERENCES[scenario.reference])
-    limit = np.array(scenario.tau_max)
     samples = sample_times(scenario)
+    overran = skipped(scenario.timing, len(samples) - 1)
     xc, theta_r, last = X0[5:-1].copy(), float(X0[-1]), 0.0
     heading = theta_r  # the reference's principal heading at the last sample
     blocks, held = [], []
@@ -58,16 +62,19 @@ def run_mujoco(scenario: Scenario, step, X0: np.ndarray, record: bool,
         theta_r += _wrap(signals[8] - heading)
         heading = signals[8]
         now = plant.state()
-        Y = np.concatenate([now[1:6], [theta_r]])
-        if sensors is None:
-            q, nu = Y[0:3], Y[3:5]
-        else:
-            sensors.set_wheel_angles(now[6:8])
-            q, nu = sensors.measure(t0, Y)
-        tau, xc, nu_c, extra = step(t0, q, nu, reference_input(signals, theta_r), xc,
-                                    t0 - last)
-        last = t0
-        applied = np.clip(tau, -limit, limit)
+        if k == 0 or overran is None or not overran[k]:  # else the step overran: all held
+            Y = np.concatenate([now[1:6], [theta_r]])
+            dt = t0 - last
+            if sensors is None:
+                q, nu = Y[0:3], Y[3:5]
+            else:
+                sensors.set_wheel_angles(now[6:8])
+                q, nu, elapsed = sensors.measure(t0, Y)
+                dt = elapsed if sensors.state.timed else dt
+            command, xc, nu_c, extra = step(t0, q, nu, reference_input(signals, theta_r), xc,
+                                            dt)
+            last = t0
+        applied = actuators.apply(t0 - samples[k - 1] if k else 0.0, t1 - t0, command)
         breaks, tau_d = segments(scenario, t0, t1)
         rows = [now, *(plant.advance(b, applied, d)
                        for b, d in zip(breaks[1:], tau_d, strict=True))]

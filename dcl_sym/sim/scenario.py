@@ -26,8 +26,11 @@ from ..core.params import RobotParams
 from ..core.reference import REFERENCES
 from ..errors import ParameterError, ScenarioError
 from ..runtime.compiled import METHODS
+from .actuators import Actuators
 from .limits import check_sampling, limited, scenario_params
 from .physics import PlantPhysics
+from .timing import Timing
+from .wheels import Wheels
 
 __all__ = [
     "MIN_CONTROLLER_RATE",
@@ -309,6 +312,17 @@ class Scenario:
         How the plant is simulated (``[plant] engine``, ``I_w``, ``m_w``, ``friction``,
         ``timestep``): the toolkit's model (default) or MuJoCo, which needs
         ``controller_rate > 0``.
+    timing : Timing
+        When a sampled controller's step runs (``[timing]``: jitter, overruns); the
+        default is nominal.  Non-nominal timing needs ``controller_rate > 0``.
+    actuators : Actuators
+        The actuators' lag, deadband and rate limit (``[actuators]``); the default is
+        ideal.  Non-ideal actuators need ``controller_rate > 0``.
+    plant_wheels, robot_wheels : Wheels
+        Each wheel's radius on the plant (``[plant] r_left, r_right``) and in the
+        controller's model (``[robot] r_left, r_right``); by default the robot's ``r``.
+        Unequal radii need ``controller_rate > 0``, and on the plant the model engine
+        and massless wheels (``I_w = 0``).
 
     Every disturbance step must start before ``T`` (one that starts later would never
     act); a step may end after ``T`` (it then lasts to the end of the run).
@@ -345,6 +359,10 @@ class Scenario:
     sensors: Sensors = field(default_factory=Sensors)
     firmware: str = ""
     physics: PlantPhysics = field(default_factory=PlantPhysics)
+    timing: Timing = field(default_factory=Timing)
+    actuators: Actuators = field(default_factory=Actuators)
+    plant_wheels: Wheels = field(default_factory=Wheels)
+    robot_wheels: Wheels = field(default_factory=Wheels)
 
     def __post_init__(self) -> None:
         if self.reference not in REFERENCES:
@@ -413,6 +431,12 @@ class Scenario:
         if not isinstance(self.physics, PlantPhysics):
             raise ScenarioError(f"`physics` must be a PlantPhysics, got {self.physics!r}")
         self.physics.check(self.plant_params)
+        for name, cls in (("timing", Timing), ("actuators", Actuators),
+                          ("plant_wheels", Wheels), ("robot_wheels", Wheels)):
+            if not isinstance(getattr(self, name), cls):
+                raise ScenarioError(f"`{name}` must be a {cls.__name__}, got "
+                                    f"{getattr(self, name)!r}")
+        self._check_wheels()
         self._check_against_horizon()
         self._check_sampled_only()
         self._check_method()
@@ -439,13 +463,36 @@ class Scenario:
         except ParameterError as err:
             raise ScenarioError(f"`method` = 'lawson5': {err}") from None
 
+    def _check_wheels(self) -> None:
+        """Unequal plant wheels are the model's plant under scaled torques: exact for
+        massless wheels, and the model engine's alone."""
+        if self.plant_wheels.equal(self.plant_params.r):
+            return
+        radii = ", ".join(f"`plant.{k}` = {v:g}" for k, v in self.plant_wheels.given().items())
+        if self.physics.I_w != 0:
+            raise ScenarioError(
+                f"unequal plant wheels ({radii}) need massless wheels, `plant.I_w` = 0 (the "
+                f"torque scaled for each wheel's radius is exact only then), got "
+                f"{self.physics.I_w:g}")
+        if self.physics.engine != "model":
+            raise ScenarioError(
+                f"unequal plant wheels ({radii}) need `plant.engine` = \"model\" (MuJoCo's "
+                f"wheels come from its own robot), got {self.physics.engine!r}")
+
     def _check_sampled_only(self) -> None:
-        """Sensors and the firmware step act at controller samples only."""
+        """Sensors, timing, actuator dynamics, unequal wheels and the firmware step act in
+        the sampled chain only."""
         if self.controller_rate > 0:
             return
+        wheels = [f"`{side}.{k}` = {v:g}" for side, w, r in (
+            ("plant", self.plant_wheels, self.plant_params.r),
+            ("robot", self.robot_wheels, self.robot.r)) if not w.equal(r)
+            for k, v in w.given().items()]
         given = ([f"`controller.firmware` = {self.firmware!r}"] if self.firmware else []) + (
             [self.sensors.describe()] if not self.sensors.ideal else []) + (
-            ['`plant.engine` = "mujoco"'] if self.physics.engine == "mujoco" else [])
+            ['`plant.engine` = "mujoco"'] if self.physics.engine == "mujoco" else []) + (
+            [self.timing.describe()] if not self.timing.nominal else []) + (
+            [self.actuators.describe()] if not self.actuators.ideal else []) + wheels
         if given:
             raise ScenarioError(
                 f"{' and '.join(given)} need a sampled controller: `simulation.controller_rate` "
@@ -499,8 +546,9 @@ class Scenario:
         """The scenario in the TOML layout (for the record kept with results, and the
         hash of a sweep's run: a sweep makes it once per run)."""
         return {
-            "robot": _values(self.robot),
-            "plant": {**_values(self.plant_params), **_values(self.physics)},
+            "robot": {**_values(self.robot), **self.robot_wheels.given()},
+            "plant": {**_values(self.plant_params), **_values(self.physics),
+                      **self.plant_wheels.given()},
             "controller": {"name": self.controller, "firmware": self.firmware},
             "gains": {**_values(self.gains),
                       **{name: _values(gains) for name, gains in self.other_gains}},
@@ -510,7 +558,8 @@ class Scenario:
                 side: {"base": d.base, "steps": [list(s) for s in d.steps]}
                 for side, d in (("left", self.left), ("right", self.right))
             },
-            "actuators": {"tau_max": list(self.tau_max)},
+            "actuators": {"tau_max": list(self.tau_max), **_values(self.actuators)},
+            "timing": _values(self.timing),
             "sensors": {f.name: list(v) if isinstance(v := getattr(self.sensors, f.name), tuple)
                         else v for f in fields(Sensors)},
             "simulation": {key: getattr(self, key) for key in SIMULATION_KEYS},

@@ -4,14 +4,17 @@ overrides, each validated by :class:`dcl_sym.sim.scenario.Scenario`.
 A scenario file has the sections ``[controller]`` (``name``, a key of
 :data:`dcl_sym.controllers.CONTROLLERS`), ``[robot]`` (the controller's model),
 ``[plant]`` (the simulated robot; defaults to the robot; also ``engine``, ``I_w``,
-``m_w``, ``friction``, ``timestep``: how it is simulated, :class:`PlantPhysics`),
+``m_w``, ``friction``, ``timestep``: how it is simulated, :class:`PlantPhysics`; both
+also take each wheel's radius ``r_left``, ``r_right``, :class:`~dcl_sym.sim.wheels.Wheels`),
 ``[gains]`` (the gains of the named controller; a table ``[gains.NAME]`` gives those of
 controller NAME, used when the scenario switches to it), ``[reference]`` (``name``),
 ``[initial]`` (``q_e``, ``nu``),
 ``[disturbance.left]`` / ``[disturbance.right]`` (``base`` and ``steps`` = list of
-``[start, end, value]``), ``[actuators]`` (``tau_max``), ``[sensors]`` (``q_noise``,
+``[start, end, value]``), ``[actuators]`` (``tau_max``, ``lag``, ``deadband``,
+``rate_max``: :class:`~dcl_sym.sim.actuators.Actuators`), ``[sensors]`` (``q_noise``,
 ``nu_noise``, ``seed``, ``encoder_ticks``, ``delay``: what a sampled controller measures,
-:class:`Sensors`) and ``[simulation]`` (``T``, ``controller_rate``, ``method``,
+:class:`Sensors`), ``[timing]`` (``jitter``, ``overrun_every``, ``seed``:
+:class:`~dcl_sym.sim.timing.Timing`) and ``[simulation]`` (``T``, ``controller_rate``, ``method``,
 ``rtol``, ``atol``, ``h_max``, ``h``, ``record_dt``).  ``[controller]`` also takes
 ``firmware`` (``"f32"`` or ``"f64"``: a sampled run steps the shipped firmware step).
 ``[initial]`` also takes the components ``x_e``, ``y_e``, ``theta_e``, ``v``, ``omega``
@@ -32,8 +35,11 @@ from typing import Any
 from ..controllers import CONTROLLERS
 from ..core.params import RobotParams
 from ..errors import ScenarioError
+from .actuators import Actuators
 from .physics import PlantPhysics
 from .scenario import SIMULATION_KEYS, Disturbance, Scenario, Sensors, finite
+from .timing import Timing
+from .wheels import WHEEL_KEYS
 
 __all__ = ["MAX_SCENARIO_BYTES", "load_scenario", "paper_scenario", "with_overrides"]
 
@@ -195,14 +201,19 @@ def _changes(data: dict, base: Scenario) -> dict[str, Any]:
         if section in _SECTIONS:
             cls = _SECTIONS[section]
             names = {f.name for f in fields(cls)}
+            wheels = {k: v for k, v in content.items() if k in WHEEL_KEYS}
+            content = {k: v for k, v in content.items() if k not in WHEEL_KEYS}
+            if wheels:
+                current_wheels = getattr(base, f"{section}_wheels")
+                changes[f"{section}_wheels"] = replace(current_wheels, **wheels)
             if section == "plant":
                 content = _plant_physics(content, base, changes)
-                if not content:  # physics alone: the plant stays the robot
-                    continue
+            if not content:  # physics or wheels alone: the plant stays the robot
+                continue
             for key in content:
                 if key not in names:
-                    raise _unknown(section, key, names | (_PHYSICS if section == "plant"
-                                                          else set()))
+                    raise _unknown(section, key, names | set(WHEEL_KEYS) | (
+                        _PHYSICS if section == "plant" else set()))
             current = getattr(base, "plant_params" if section == "plant" else section)
             try:
                 changes[section] = replace(current, **content)
@@ -221,11 +232,21 @@ def _changes(data: dict, base: Scenario) -> dict[str, Any]:
                     raise _unknown(section, side, {"left", "right"})
                 changes[side] = _disturbance(side, profile, getattr(base, side))
         elif section == "actuators":
+            names = {f.name for f in fields(Actuators)}
             for key in content:
-                if key != "tau_max":
-                    raise _unknown(section, key, {"tau_max"})
+                if key not in names | {"tau_max"}:
+                    raise _unknown(section, key, names | {"tau_max"})
             if "tau_max" in content:  # a number or [left, right]: Scenario checks it
                 changes["tau_max"] = content["tau_max"]
+            dynamics = {k: v for k, v in content.items() if k != "tau_max"}
+            if dynamics:
+                changes["actuators"] = replace(base.actuators, **dynamics)
+        elif section == "timing":
+            names = {f.name for f in fields(Timing)}
+            for key in content:
+                if key not in names:
+                    raise _unknown(section, key, names)
+            changes["timing"] = replace(base.timing, **content)
         elif section == "sensors":
             names = {f.name for f in fields(Sensors)}
             for key in content:
@@ -240,8 +261,8 @@ def _changes(data: dict, base: Scenario) -> dict[str, Any]:
                 changes[key] = value
         else:
             raise ScenarioError(f"unknown section `{section}`; known: controller, robot, "
-                                "plant, actuators, sensors, gains, reference, initial, "
-                                "disturbance, simulation")
+                                "plant, actuators, sensors, timing, gains, reference, "
+                                "initial, disturbance, simulation")
     return changes
 
 

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import SimulationError
+from .actuators import check_layout
 from .scenario import Scenario
 
 __all__ = ["SensorModel"]
@@ -23,16 +24,19 @@ class _SensorState(ctypes.Structure):
     """``dcl_sensors`` of ``dcl_sampled.c``."""
 
     _fields_ = [("q_noise", _D * 3), ("nu_noise", _D * 2), ("noisy", _I), ("ticks", _I),
-                ("delay", _I), ("R", _D), ("r", _D), ("plant_R", _D), ("plant_r", _D),
-                ("phi", _D * 2), ("counts", _D * 2), ("t_last", _D), ("has_last", _I),
-                ("n", ctypes.c_long), ("capacity", ctypes.c_long), ("history", ctypes.c_void_p)]
+                ("delay", _I), ("timed", _I), ("R", _D), ("r", _D), ("r_wheel", _D * 2),
+                ("plant_R", _D), ("plant_r_wheel", _D * 2), ("phi", _D * 2),
+                ("counts", _D * 2), ("t_last", _D), ("has_last", _I), ("n", ctypes.c_long),
+                ("capacity", ctypes.c_long), ("history", ctypes.c_void_p)]
 
 
 class SensorModel:
     """What the sensors of :class:`dcl_sym.sim.scenario.Sensors` measure at each sample.
 
     :meth:`measure` is called at each sample with the true plant state Y (in order) and
-    returns the measured (q, nu) the step is given: that of sample max(k - delay, 0).
+    returns the measured (q, nu) the step is given: that of sample max(k - delay, 0),
+    and the time elapsed before that measurement (the step's dt under non-nominal timing:
+    the counts' own interval; see ``dcl_sensors_measure``).
     Noise: 5 standard normal draws per sample from ``numpy.random.default_rng(seed)``
     (:meth:`draws` gives them all at once, the same stream).  Encoders: the wheel angles
     are the plant's (:meth:`set_wheel_angles`) or, in the compiled loop, integrated from
@@ -42,7 +46,8 @@ class SensorModel:
     Parameters
     ----------
     scenario : Scenario
-        Its sensors, the controller's robot model and the plant's wheels.
+        Its sensors, the controller's robot model and wheels, the plant's wheels and its
+        timing.
     library : path
         A compiled simulation library (it holds the sensor model's C).
     samples : int
@@ -53,14 +58,20 @@ class SensorModel:
         sensors = scenario.sensors
         self.noisy = bool(any(sensors.q_noise) or any(sensors.nu_noise))
         self.rng = np.random.default_rng(sensors.seed)
-        self.history = np.zeros((samples, 5))
+        self.history = np.zeros((samples, 6))
         plant, robot = scenario.plant_params, scenario.robot
         self.state = _SensorState(
             q_noise=(_D * 3)(*sensors.q_noise), nu_noise=(_D * 2)(*sensors.nu_noise),
-            noisy=self.noisy, ticks=sensors.encoder_ticks, delay=sensors.delay, R=robot.R,
-            r=robot.r, plant_R=plant.R, plant_r=plant.r, capacity=samples,
-            history=self.history.ctypes.data)
-        self._measure = ctypes.CDLL(str(library)).dcl_sensors_measure
+            noisy=self.noisy, ticks=sensors.encoder_ticks, delay=sensors.delay,
+            # under nominal timing every elapsed time is the period (to rounding): the
+            # step keeps the current one, and today's results bit for bit
+            timed=not scenario.timing.nominal, R=robot.R, r=robot.r,
+            r_wheel=(_D * 2)(*scenario.robot_wheels.radii(robot.r)), plant_R=plant.R,
+            plant_r_wheel=(_D * 2)(*scenario.plant_wheels.radii(plant.r)),
+            capacity=samples, history=self.history.ctypes.data)
+        lib = ctypes.CDLL(str(library))
+        check_layout(lib, "dcl_sensors", _SensorState)
+        self._measure = lib.dcl_sensors_measure
         self._measure.restype = ctypes.c_int
 
     def draws(self, samples: int) -> np.ndarray | None:
@@ -68,16 +79,16 @@ class SensorModel:
         noise)."""
         return self.rng.standard_normal((samples, 5)) if self.noisy else None
 
-    def measure(self, t: float, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def measure(self, t: float, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
         z = self.draws(1)
         Y = np.ascontiguousarray(Y, dtype=float)
-        given = np.zeros(5)
+        given = np.zeros(6)
         if self._measure(ctypes.byref(self.state), _D(t), _ptr(Y),
                          None if z is None else _ptr(z), _ptr(given)):
             raise SimulationError(f"the sensor model was made for {len(self.history)} "
                                   f"samples; sample {self.state.n + 1} at t = {t:.6g} s is "
                                   "one more")
-        return given[0:3], given[3:5]
+        return given[0:3], given[3:5], float(given[5])
 
     def set_wheel_angles(self, phi: np.ndarray) -> None:
         """The true wheel angles [rad] (left, right), from a plant that has them (MuJoCo)."""

@@ -76,6 +76,7 @@ from ..runtime.compiled import (
     generated_step,
 )
 from ..runtime.firmware import FirmwareController
+from .actuators import ActuatorModel, actuator_state
 from .expint import lawson_loop
 from .limits import (
     RunBounds,
@@ -92,6 +93,7 @@ from .results import MEASUREMENT_UNITS, SimulationResult
 from .scenario import Scenario
 from .sensors import SensorModel
 from .timeline import disturbance, record_times, sample_times, segments, switches
+from .timing import skipped
 
 __all__ = ["DIVERGED_LIMIT", "Simulator", "initial_state"]
 
@@ -217,8 +219,10 @@ class Simulator:
         step = self._sampled_step(scenario, 1.0 / scenario.controller_rate)
         sensors = None if scenario.sensors.ideal else SensorModel(
             scenario, self.library(scenario.descriptor), len(sample_times(scenario)) - 1)
-        return _finish(self.library(scenario.descriptor),
-                       *run_mujoco(scenario, step, initial_state(scenario), record, sensors))
+        library = self.library(scenario.descriptor)
+        actuators = ActuatorModel(scenario.tau_max, scenario.actuators, library)
+        return _finish(library, *run_mujoco(scenario, step, initial_state(scenario), record,
+                                            actuators, sensors))
 
     def _options(self, scenario: Scenario, n_sub: int) -> dict:
         return {"method": scenario.method, "rtol": scenario.rtol, "atol": scenario.atol,
@@ -289,7 +293,8 @@ class Simulator:
             disturbance(scenario, (edges[:-1] + edges[1:]) / 2), p_plant,
             method=scenario.method, rtol=scenario.rtol, atol=scenario.atol,
             h_max=scenario.h_max, h=scenario.h if scenario.method == "rk4" else 0.0,
-            x_limit=DIVERGED_LIMIT, tau_max=scenario.tau_max,
+            x_limit=DIVERGED_LIMIT, actuators=actuator_state(scenario.tau_max, scenario.actuators),
+            wheels=_wheel_scale(scenario), skipped=skipped(scenario.timing, n),
             bounds=(bounds.speed, bounds.turn_rate, bounds.heading_error, bounds.torque),
             t_rec=t_rec, sensors=None if sensors is None else sensors.state,
             noise=None if sensors is None else sensors.draws(n),
@@ -299,8 +304,7 @@ class Simulator:
         _check_steps(sol.status, scenario, sol.t_reached)
         if sol.status != OK:
             self._raise_sampled(scenario, sol, samples, bounds)
-        held = sol.held.copy()  # the torque the wheels get, once per sample
-        held[:, 0:2] = np.clip(held[:, 0:2], -np.array(scenario.tau_max), scenario.tau_max)
+        held = sol.held.copy()  # with the torque the wheels get, once per sample
         solution = _sampled_view(scenario, sol.t, sol.x, sol.y,
                                  np.repeat(held, sol.sol_rows, axis=0), sol.accepted)
         record_view = None if t_rec is None or not len(t_rec) else _sampled_view(
@@ -323,25 +327,28 @@ class Simulator:
             _check_controller_state(t0, held[2:2 + len(names)], names)
         if sol.status == OUT_OF_BOUNDS:
             rows = slice(sol.first, len(sol.t))
-            applied = np.clip(held[0:2], -np.array(scenario.tau_max), scenario.tau_max)
             _check_bounds(bounds, sol.t[rows], sol.x[rows, 3:5], sol.y[rows, 2],
-                          np.broadcast_to(applied, (len(sol.t[rows]), 2)), sampled=True)
+                          np.broadcast_to(held[0:2], (len(sol.t[rows]), 2)), sampled=True)
         plant = self.compiled(f"dcl_plant_sys_{scenario.reference}", scenario.descriptor)
         _check_status(sol.status, sol.t_reached, sol.x_end, PLANT_STATE_NAMES,
                       (*_PLANT_UNITS, "rad"),
-                      _rate(plant, scenario, (held[0:2],), (scenario_params(scenario)[1],)))
+                      _rate(plant, scenario, (held[0:2] * _wheel_scale(scenario),),
+                            (scenario_params(scenario)[1],)))
         raise SimulationError(f"the sampled loop stopped with status {sol.status} at t = "
                               f"{sol.t_reached:.6g} s; nothing was written")
 
     def _firmware_step(self, scenario: Scenario, period: float) -> FirmwareController:
         """The shipped firmware step of a sampled run, initialized with the scenario's
-        parameters, torque limits, sample period, lag, robot, reference and initial state
-        (:meth:`FirmwareController.init_sampled`), and reset."""
+        parameters, torque limits, longest sample period (the nominal one, or with the
+        timing stage's jitter the longest it draws), lag, robot, reference and initial
+        state (:meth:`FirmwareController.init_sampled`), and reset."""
         p, _ = scenario_params(scenario)
         precision = scenario.firmware
         firmware = self.firmware(precision, scenario.controller)
         X0 = initial_state(scenario)
-        status = firmware.init_sampled(p, scenario.tau_max, period, scenario.sensors.delay,
+        # the longest period the timing stage gives (an overrun: two of them)
+        longest = period * (1 + scenario.timing.jitter)
+        status = firmware.init_sampled(p, scenario.tau_max, longest, scenario.sensors.delay,
                                        scenario.robot, scenario.reference, X0[[0, 1, 3, 4]])
         if status != Status.OK:
             raise SimulationError(
@@ -400,6 +407,14 @@ class Simulator:
         return firmware_step
 
 
+def _wheel_scale(scenario: Scenario) -> np.ndarray:
+    """The plant's r / r_left, r / r_right: what the model's plant, of wheel radius r,
+    needs on each wheel for the force of a wheel of its own radius (1 exactly for equal
+    wheels; :mod:`dcl_sym.sim.wheels`)."""
+    r = scenario.plant_params.r
+    return r / np.array(scenario.plant_wheels.radii(r))
+
+
 def _finish(library: Path, solution: SimulationResult, record: SimulationResult | None,
             dense: tuple | None = None) -> SimulationResult:
     """The metrics from the solution (the observer's from ``dense`` = (t, tau_d,
@@ -428,7 +443,7 @@ def _closed_loop_view(scenario: Scenario, t: np.ndarray, X: np.ndarray, y: np.nd
 def _sampled_view(scenario: Scenario, t: np.ndarray, Y: np.ndarray, y: np.ndarray,
                   held: np.ndarray, steps: int) -> SimulationResult:
     """The sampled run's arrays from the plant's state Y and outputs y = [q_e, q_r] at
-    times t and the controller's held row at each [tau (the demand within the limits:
+    times t and the controller's held row at each [tau (the actuators' output:
     what the wheels get), xc, nu_c, *outputs, and with sensors the measurement q_meas,
     nu_meas]."""
     descriptor = scenario.descriptor

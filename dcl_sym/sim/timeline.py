@@ -10,6 +10,7 @@ import math
 import numpy as np
 
 from .scenario import Scenario
+from .timing import jittered_instants
 
 __all__ = ["disturbance", "record_times", "sample_times", "segments", "switches"]
 
@@ -41,13 +42,17 @@ def record_times(scenario: Scenario) -> np.ndarray:
 
 
 def sample_times(scenario: Scenario) -> np.ndarray:
-    """The sampled controller's instants: k / rate exactly, the last interval shortened
+    """The sampled controller's instants: k / rate exactly (with the timing stage's
+    jitter, :func:`dcl_sym.sim.timing.jittered_instants`), the last interval shortened
     to end at T.  A sample within rounding of a disturbance switch (7.5 s at 600 Hz is
     4500 * (1/600) = 7.500000000000001) is the switch: else the switch would cut a
     segment of one ulp, on which the adaptive step underflows."""
     period = 1.0 / scenario.controller_rate
-    n_samples = math.ceil(scenario.T / period - 1e-9)
-    samples = np.minimum(np.arange(n_samples + 1) * period, scenario.T)
+    if scenario.timing.jitter:
+        samples = jittered_instants(scenario.timing, period, scenario.T)
+    else:
+        n_samples = math.ceil(scenario.T / period - 1e-9)
+        samples = np.minimum(np.arange(n_samples + 1) * period, scenario.T)
     inside = np.array(switches(scenario, 0.0, scenario.T))
     if len(inside):
         nearest = inside[np.argmin(np.abs(samples[:, None] - inside), axis=1)]

@@ -1,7 +1,9 @@
 /* dcl_sampled.c -- the sampled loop of dcl_sym's compiled simulation.
  *
  * Hand-written (not generated), compiled with dcl_integrate.c and the generated C.  At
- * each sample instant t_k of a run:
+ * each sample instant t_k of a run (the instants are the timing stage's: the nominal
+ * k / rate, or with jitter each period drawn by the caller; a sample the step overran
+ * skips 1-3, the row and the command held):
  *
  *   1. the reference at t_k (the generated reference function);
  *   2. what the sensors measure (dcl_sensors: white noise drawn by the caller, the
@@ -10,21 +12,25 @@
  *      (q, nu, ref, xc, p, dt) -> (tau, xc_new, q_e, nu_c, *outputs), or the shipped
  *      firmware step through a function pointer on its caller-owned structs (in float or
  *      double, at byte offsets the caller gives);
- *   4. the plant integrated by dcl_integrate with the torque held up to t_{k+1}, landing
- *      on every disturbance switch, the record filled inside the interval;
- *   5. the checks of the run: the controller state finite and within x_limit, the
+ *   4. the actuators (dcl_actuators.c: limit, deadband, rate limit, lag) give the torque
+ *      applied over the interval;
+ *   5. the plant integrated by dcl_integrate with that torque held up to t_{k+1} (scaled
+ *      for each wheel's radius), landing on every disturbance switch, the record filled
+ *      inside the interval;
+ *   6. the checks of the run: the controller state finite and within x_limit, the
  *      integrator's status, the speed, turn rate, heading error and applied torque
  *      within their bounds; the first that fails stops the run with its status and
  *      the sample it failed at (the caller words the error).
  *
  * The solution is every accepted step (an interval's end is the next one's start); the
- * controller's outputs are held per sample (one row of `width` doubles: tau, xc, nu_c,
+ * controller's outputs are held per sample (one row of `width` doubles: tau applied, xc, nu_c,
  * the controller's own outputs, and with sensors the measurement the step was given).
  * No dynamic memory: the caller owns every buffer.
  */
 #include <math.h>
 #include <string.h>
 
+#include "dcl_actuators.h"
 #include "dcl_integrate.h"
 
 #define NX 6 /* the plant's state: x, y, theta, v, omega, theta_r */
@@ -35,18 +41,24 @@
 typedef struct {
   double q_noise[3], nu_noise[2]; /* standard deviations [m, m, rad], [m/s, rad/s] */
   int noisy, ticks, delay;        /* noise on?, encoder ticks per turn (0: none), samples */
+  int timed;                      /* hand each measurement's own elapsed time (see below) */
   double R, r;                    /* the controller's model: half track, wheel radius [m] */
-  double plant_R, plant_r;        /* the plant's [m] */
+  double r_wheel[2];              /* its wheels' radii (left, right) [m] */
+  double plant_R;                 /* the plant's half track [m] */
+  double plant_r_wheel[2];        /* its wheels' radii (left, right) [m] */
   double phi[2];                  /* true wheel angles (left, right) [rad] */
   double counts[2];               /* encoder counts at the last sample */
-  double t_last;                  /* time of the last sample [s] */
-  int has_last;                   /* a sample was taken */
+  double t_last;                  /* time of the last measurement [s] */
+  int has_last;                   /* a measurement was taken */
   long n;                         /* measurements so far */
   long capacity;                  /* of the history */
-  double* history;                /* 5 per measurement: q, nu before the delay */
+  double* history;                /* 6 per measurement: q, nu before the delay, elapsed */
 } dcl_sensors;
 
-/* nu from the change of the wheels' counts since the last sample (0 at the first). */
+/* The size of dcl_sensors [bytes], for the check of its ctypes twin. */
+long dcl_sensors_size(void) { return (long)sizeof(dcl_sensors); }
+
+/* nu from the change of the wheels' counts since the last measurement (0 at the first). */
 static void encoders(dcl_sensors* s, double t, double* nu) {
   const double pi = 3.141592653589793;
   double resolution = 2 * pi / s->ticks, counts[2], speeds[2] = {0.0, 0.0};
@@ -54,10 +66,11 @@ static void encoders(dcl_sensors* s, double t, double* nu) {
   for (i = 0; i < 2; ++i) {
     counts[i] = floor(s->phi[i] / resolution);
     if (s->has_last) speeds[i] = (counts[i] - s->counts[i]) * resolution / (t - s->t_last);
+    /* each wheel's rim speed as a wheel of the model's radius r would turn for it
+     * (r_wheel / r is 1 exactly for equal wheels) */
+    speeds[i] *= s->r_wheel[i] / s->r;
     s->counts[i] = counts[i];
   }
-  s->t_last = t;
-  s->has_last = 1;
   /* phi_dot_l = (v - R omega) / r, phi_dot_r = (v + R omega) / r */
   nu[0] = s->r * (speeds[0] + speeds[1]) / 2;
   nu[1] = s->r * (speeds[1] - speeds[0]) / (2 * s->R);
@@ -65,23 +78,32 @@ static void encoders(dcl_sensors* s, double t, double* nu) {
 
 /* The measurement at t of the true plant state Y (q = Y[0:3], nu = Y[3:5]), with the
  * draws z (5 standard normals; unused without noise): writes into `given` the one of
- * sample max(n - delay, 0).  Returns DCL_FULL (and measures nothing) if the history is
- * full. */
+ * measurement max(n - delay, 0), and as given[5] its elapsed time (since the measurement
+ * before it; 0 at the first).  Returns DCL_FULL (and measures nothing) if the history is
+ * full.
+ *
+ * The elapsed time goes with the measurement because a controller that integrates the
+ * measured velocity (paper_robust's count integral) must weight each delayed speed by
+ * the time its counts were taken over, not by the current period, or the integral stops
+ * summing to the counts when the periods vary (timing jitter, overruns). */
 int dcl_sensors_measure(dcl_sensors* s, double t, const double* Y, const double* z,
                         double* given) {
-  double* m = s->history + 5 * s->n;
+  double* m = s->history + 6 * s->n;
   long k;
   int i;
   if (s->n >= s->capacity) return DCL_FULL;
   for (i = 0; i < 5; ++i) m[i] = Y[i];
+  m[5] = s->has_last ? t - s->t_last : 0.0;
   if (s->ticks) encoders(s, t, m + 3);
+  s->t_last = t;
+  s->has_last = 1;
   if (s->noisy) {
     for (i = 0; i < 3; ++i) m[i] = m[i] + s->q_noise[i] * z[i];
     for (i = 0; i < 2; ++i) m[3 + i] = m[3 + i] + s->nu_noise[i] * z[3 + i];
   }
   k = s->n > s->delay ? s->n - s->delay : 0;
   ++s->n;
-  for (i = 0; i < 5; ++i) given[i] = s->history[5 * k + i];
+  for (i = 0; i < 6; ++i) given[i] = s->history[6 * k + i];
   return DCL_OK;
 }
 
@@ -103,8 +125,8 @@ void dcl_sensors_advance(dcl_sensors* s, long n, const double* t, const double* 
   rows.t = t;
   rows.Y = Y;
   distance = dcl_pairwise(travel_term, &rows, 0, n - 1); /* as np.sum, for the same counts */
-  s->phi[0] += (distance - s->plant_R * turn) / s->plant_r;
-  s->phi[1] += (distance + s->plant_R * turn) / s->plant_r;
+  s->phi[0] += (distance - s->plant_R * turn) / s->plant_r_wheel[0];
+  s->phi[1] += (distance + s->plant_R * turn) / s->plant_r_wheel[1];
 }
 
 /* ---- the controller step ---------------------------------------------------------- */
@@ -188,9 +210,12 @@ typedef struct {
   int method;
   double rtol, atol, h_max, h, x_limit;
   double bounds[4]; /* speed [m/s], turn rate [rad/s], heading error [rad], torque [N m] */
-  double tau_max[2];
+  dcl_actuators* actuators;
+  double wheels[2];       /* the plant's r / r_left, r / r_right: the torque a wheel of
+                             the model's radius r needs for the same force */
   long n_samples;         /* sample intervals */
-  const double* samples;  /* n_samples + 1 instants */
+  const double* samples;  /* n_samples + 1 instants (the timing stage's) */
+  const char* skipped;    /* per sample: 1 if the step overran it (NULL: none) */
   long n_switches;        /* disturbance switches inside the run */
   const double* switches; /* their times, increasing */
   const double* tau_d;    /* (n_switches + 1) x 2: the disturbance between them */
@@ -216,17 +241,11 @@ typedef struct {
   double* x_end; /* NX: the plant's state where it stopped */
 } dcl_sampled_run;
 
-/* The torque a wheel gets under the limit. */
-static double applied(double tau, double limit) { /* np.clip: NaN stays NaN */
-  return tau < -limit ? -limit : (tau > limit ? limit : tau);
-}
-
+/* The run within its bounds over the n rows from `first`, under the applied torque. */
 static int within_bounds(const dcl_sampled_run* run, long first, long n, const double* tau) {
   long i;
   const double* b = run->bounds;
-  if (!(fabs(applied(tau[0], run->tau_max[0])) <= b[3]) ||
-      !(fabs(applied(tau[1], run->tau_max[1])) <= b[3]))
-    return 0;
+  if (!(fabs(tau[0]) <= b[3]) || !(fabs(tau[1]) <= b[3])) return 0;
   for (i = first; i < first + n; ++i)
     if (!(fabs(run->x_sol[i * NX + 3]) <= b[0]) || !(fabs(run->x_sol[i * NX + 4]) <= b[1]) ||
         !(fabs(run->y_sol[i * NY + 2]) <= b[2]))
@@ -254,10 +273,45 @@ static int interval_breaks(const dcl_sampled_run* run, double t0, double t1, lon
   }
 }
 
+/* The chain up to the controller step at sample k (t0): the reference, the sensors, the
+ * step (handed the time since the last step, *last, or the measurement's own elapsed
+ * time); its row into `held`, its torque into `command`.  Returns DCL_OK or the status. */
+static int sample_step(dcl_sampled_run* run, long k, double t0, const double* Y,
+                       double* last, double* held, double* command) {
+  double q[3], nu[2], ref[9], signals[16], given[6];
+  int i, status;
+  run->reference.arg[0] = &t0;
+  run->reference.res[0] = signals;
+  if (run->reference.f(run->reference.arg, run->reference.res, run->reference.iw,
+                       run->reference.w, 0))
+    return DCL_FN_FAILED;
+  ref[0] = signals[0]; ref[1] = signals[1]; ref[2] = Y[5];
+  for (i = 2; i < 8; ++i) ref[i + 1] = signals[i];
+  if (run->sensors) {
+    if (dcl_sensors_measure(run->sensors, t0, Y, run->noise ? run->noise + 5 * k : NULL,
+                            given))
+      return DCL_FN_FAILED;
+    memcpy(q, given, sizeof q);
+    memcpy(nu, given + 3, sizeof nu);
+    memcpy(held + run->width - 5, given, sizeof(double) * 5);
+  } else {
+    memcpy(q, Y, sizeof q);
+    memcpy(nu, Y + 3, sizeof nu);
+  }
+  status = controller_step(run->controller, q, nu, ref, run->xc,
+                           run->sensors && run->sensors->timed ? given[5] : t0 - *last, held,
+                           &run->fw_status);
+  if (status) return status;
+  memcpy(run->xc, held + 2, sizeof(double) * run->n_xc);
+  memcpy(command, held, sizeof(double) * 2);
+  *last = t0;
+  return DCL_OK;
+}
+
 /* Run the sampled loop (see the file comment); returns DCL_OK or the status it stopped
  * with (run->failed: the sample). */
 int dcl_sampled(dcl_sampled_run* run) {
-  double Y[NX], q[3], nu[2], ref[9], signals[16], given[5], tau[2], t_reached, h_next;
+  double Y[NX], command[2] = {0.0, 0.0}, tau[2], wheel[2], t_reached, h_next;
   double *work = run->scratch, *breaks = work + DCL_WORK(NX, NY);
   double* seg_u = breaks + run->n_switches + 2;
   double h = run->h, last = 0.0;
@@ -265,7 +319,7 @@ int dcl_sampled(dcl_sampled_run* run) {
   int i, status;
   memcpy(Y, run->y0, sizeof Y);
   run->accepted = 0;
-  run->plant.arg[2] = tau;
+  run->plant.arg[2] = wheel;
   for (k = 0; k < run->n_samples; ++k) {
     double t0 = run->samples[k], t1 = run->samples[k + 1], *held = run->held + k * run->width;
     long rec_end = rec;
@@ -273,30 +327,14 @@ int dcl_sampled(dcl_sampled_run* run) {
     run->failed = k;
     run->first = row;
     run->t_reached = t0;
-    run->reference.arg[0] = &t0;
-    run->reference.res[0] = signals;
-    if (run->reference.f(run->reference.arg, run->reference.res, run->reference.iw,
-                         run->reference.w, 0))
-      return DCL_FN_FAILED;
-    ref[0] = signals[0]; ref[1] = signals[1]; ref[2] = Y[5];
-    for (i = 2; i < 8; ++i) ref[i + 1] = signals[i];
-    if (run->sensors) {
-      if (dcl_sensors_measure(run->sensors, t0, Y, run->noise ? run->noise + 5 * k : NULL,
-                              given))
-        return DCL_FN_FAILED;
-      memcpy(q, given, sizeof q);
-      memcpy(nu, given + 3, sizeof nu);
-      memcpy(held + run->width - 5, given, sizeof given);
-    } else {
-      memcpy(q, Y, sizeof q);
-      memcpy(nu, Y + 3, sizeof nu);
-    }
-    status = controller_step(run->controller, q, nu, ref, run->xc, t0 - last, held,
-                             &run->fw_status);
-    if (status) return status;
-    memcpy(run->xc, held + 2, sizeof(double) * run->n_xc);
-    memcpy(tau, held, sizeof tau);
-    last = t0;
+    if (k > 0 && run->skipped && run->skipped[k]) /* an overrun: no step, the row and */
+      memcpy(held, held - run->width, sizeof(double) * run->width); /* the command held */
+    else if ((status = sample_step(run, k, t0, Y, &last, held, command)))
+      return status;
+    dcl_actuators_apply(run->actuators, k ? t0 - run->samples[k - 1] : 0.0, t1 - t0, command,
+                        tau);
+    memcpy(held, tau, sizeof tau); /* the row holds the torque the wheels get */
+    for (i = 0; i < 2; ++i) wheel[i] = tau[i] * run->wheels[i];
     n_seg = interval_breaks(run, t0, t1, &seg, breaks, seg_u);
     if (k == run->n_samples - 1) rec_end = run->n_rec;
     else while (rec_end < run->n_rec && run->t_rec[rec_end] < t1) ++rec_end;
