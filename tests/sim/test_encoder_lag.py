@@ -47,3 +47,25 @@ def test_paper_robust_in_continuous_time(simulator, name, bound):
     assert rms <= bound
     if name == "torque_limit":
         assert metrics["peak_torque"] == pytest.approx(80.0)
+
+
+@pytest.mark.parametrize("timing", [["timing.jitter=0.1"], ["timing.overrun_every=100"]])
+def test_paper_robusts_count_integral_is_exact_under_variable_timing(simulator, timing):
+    """Each delayed measurement is handed with the time its counts were taken over, so
+    the integral of the measured velocity sums the counts whatever the periods (weighted
+    by the current period instead: 3.24 mm with the jitter, 3.01 mm with the overruns)."""
+    _, nominal = _run(simulator, "encoder_lag", "controller.name=paper_robust")
+    _, varied = _run(simulator, "encoder_lag", "controller.name=paper_robust", *timing)
+    assert varied <= 1.1 * nominal
+
+
+def test_every_stage_key_runs_the_generated_and_the_firmware_step_alike(simulator):
+    """The keys of the sample chain at once (as ``dcl-sym simulate --set``): both steps
+    see the same chain, so they track alike (18.8 mm here: a 4 ms lag and wheels the
+    controller is not told of)."""
+    stages = ["timing.jitter=0.1", "timing.overrun_every=100", "actuators.lag=0.004",
+              "actuators.deadband=0.3", "plant.r_left=0.306", "plant.r_right=0.297"]
+    rms = [_run(simulator, "encoder_lag", "controller.name=paper_robust",
+                f"controller.firmware='{firmware}'", *stages)[1] for firmware in ("", "f32")]
+    _, nominal = _run(simulator, "encoder_lag", "controller.name=paper_robust")
+    assert rms[1] == pytest.approx(rms[0], rel=0.01) and rms[0] > 3 * nominal

@@ -14,9 +14,9 @@
  *      double, at byte offsets the caller gives);
  *   4. the actuators (dcl_actuators.c: limit, deadband, rate limit, lag) give the torque
  *      applied over the interval;
- *   5. the plant integrated by dcl_integrate with that torque held up to t_{k+1} (scaled
- *      for each wheel's radius), landing on every disturbance switch, the record filled
- *      inside the interval;
+ *   5. the plant integrated by dcl_integrate with that torque held up to t_{k+1} (it and
+ *      the disturbance scaled for each wheel's radius), landing on every disturbance
+ *      switch, the record filled inside the interval;
  *   6. the checks of the run: the controller state finite and within x_limit, the
  *      integrator's status, the speed, turn rate, heading error and applied torque
  *      within their bounds; the first that fails stops the run with its status and
@@ -211,8 +211,9 @@ typedef struct {
   double rtol, atol, h_max, h, x_limit;
   double bounds[4]; /* speed [m/s], turn rate [rad/s], heading error [rad], torque [N m] */
   dcl_actuators* actuators;
-  double wheels[2];       /* the plant's r / r_left, r / r_right: the torque a wheel of
-                             the model's radius r needs for the same force */
+  double wheels[2];       /* the plant's r / r_left, r / r_right: the torque (the
+                             actuator's and the disturbance's) a wheel of the model's
+                             radius r needs for the same force */
   long n_samples;         /* sample intervals */
   const double* samples;  /* n_samples + 1 instants (the timing stage's) */
   const char* skipped;    /* per sample: 1 if the step overran it (NULL: none) */
@@ -261,8 +262,8 @@ static int interval_breaks(const dcl_sampled_run* run, double t0, double t1, lon
   while (*seg < run->n_switches && run->switches[*seg] <= t0) ++*seg;
   breaks[0] = t0;
   for (;;) {
-    seg_u[2 * n] = run->tau_d[2 * *seg];
-    seg_u[2 * n + 1] = run->tau_d[2 * *seg + 1];
+    seg_u[2 * n] = run->tau_d[2 * *seg] * run->wheels[0]; /* a torque at the wheel too */
+    seg_u[2 * n + 1] = run->tau_d[2 * *seg + 1] * run->wheels[1];
     ++n;
     if (*seg < run->n_switches && run->switches[*seg] < t1) {
       breaks[n] = run->switches[(*seg)++];
