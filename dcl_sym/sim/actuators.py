@@ -46,7 +46,7 @@ class Actuators:
 
     Examples
     --------
-    >>> from dcl_sym.sim.actuators import Actuators
+    >>> from dcl_sym import Actuators
     >>> Actuators().ideal, Actuators(lag=0.004).ideal
     (True, False)
     """

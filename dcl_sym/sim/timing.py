@@ -47,7 +47,7 @@ class Timing:
 
     Examples
     --------
-    >>> from dcl_sym.sim.timing import Timing
+    >>> from dcl_sym import Timing
     >>> Timing().nominal, Timing(jitter=0.1).nominal
     (True, False)
     """

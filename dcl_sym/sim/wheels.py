@@ -36,7 +36,7 @@ class Wheels:
 
     Examples
     --------
-    >>> from dcl_sym.sim.wheels import Wheels
+    >>> from dcl_sym import Wheels
     >>> Wheels(r_left=0.306).radii(0.3)
     (0.306, 0.3)
     """
