@@ -23,17 +23,21 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from importlib import resources
 from pathlib import Path
+from string import Template
 
 import casadi as ca
 
+from ..controllers.layout import layout_defines
 from ..errors import CodegenError, CompileError, DiskFullError, LibraryError
 from ..fileio import disk_full
 from .flags import CFLAGS, compiler
 from .library import GeneratedLibrary, find
 
 __all__ = [
+    "LAYOUT_HEADER",
     "METRICS_SOURCES",
     "SIMULATION_SOURCES",
+    "layout_header",
     "CodegenError",
     "CompileError",
     "LibraryError",
@@ -48,14 +52,27 @@ __all__ = [
 #: Hand-written C of the package (``dcl_sym/codegen/csrc/``) compiled into the simulation
 #: library beside the generated code: the stepping loops (DOPRI5/RK4, the exponential
 #: one), the actuator stage, the sampled loop, the metrics.
+#: The header of the closed-loop layouts, printed from them (:func:`layout_header`).
+LAYOUT_HEADER = "dcl_layout.h"
 SIMULATION_SOURCES = ("dcl_integrate.h", "dcl_integrate.c", "dcl_expint.c", "dcl_actuators.h",
-                      "dcl_actuators.c", "dcl_sampled.c", "dcl_metrics.c")
+                      "dcl_actuators.c", LAYOUT_HEADER, "dcl_sampled.c", "dcl_metrics.c")
 #: The package's C of the metrics alone (:mod:`dcl_sym.sim.metrics`).
 METRICS_SOURCES = ("dcl_integrate.h", "dcl_metrics.c")
 
 
 def _package_source(name: str) -> str:
+    if name == LAYOUT_HEADER:
+        return layout_header()
     return resources.files("dcl_sym.codegen").joinpath(f"csrc/{name}").read_text()
+
+
+def layout_header() -> str:
+    """``dcl_layout.h``: the closed-loop vectors' widths and positions the compiled loops'
+    C uses, as ``#define`` lines from :func:`dcl_sym.controllers.layout.layout_defines`,
+    printed into its template ``csrc/dcl_layout.h.in``."""
+    template = resources.files("dcl_sym.codegen").joinpath(f"csrc/{LAYOUT_HEADER}.in")
+    defines = "\n".join(f"#define {name} {value}" for name, value in layout_defines().items())
+    return Template(template.read_text()).substitute(defines=defines)
 
 
 def compile_library(libraries: GeneratedLibrary | Sequence[GeneratedLibrary],

@@ -39,12 +39,25 @@ from ..core.reference import Reference, reference_signals
 from ..core.tracking import error_transform
 from . import Controller
 from .anti_windup import limited_state_rate, limited_step_state
+from .layout import (
+    PLANT_OUTPUTS,
+    PLANT_PARAMS,
+    PLANT_STATE,
+    REFERENCE,
+    SIGNALS,
+    Layout,
+    closed_loop_state,
+    error_loop_state,
+)
 
 __all__ = [
     "REF_NAMES",
     "PLANT_PARAM_NAMES",
     "PLANT_STATE_NAMES",
     "PLANT_OUTPUT_NAMES",
+    "error_state_layout",
+    "plant_state",
+    "state_layout",
     "state_names",
     "applied_torque",
     "torque_limits",
@@ -67,16 +80,17 @@ __all__ = [
     "reference_input",
 ]
 
-REF_NAMES = ("x_r", "y_r", "theta_r", "v_r", "omega_r", "v_r_dot", "omega_r_dot", "v_r_ddot",
-             "omega_r_ddot")
-PLANT_STATE_NAMES = ("x", "y", "theta", "v", "omega", "theta_r")
+#: The reference sample's components (:data:`~dcl_sym.controllers.layout.REFERENCE`).
+REF_NAMES = REFERENCE.names
+#: The plant state's (:data:`~dcl_sym.controllers.layout.PLANT_STATE`).
+PLANT_STATE_NAMES = PLANT_STATE.names
 #: The simulated robot: its physical parameters, its wheels' spin inertia I_w
 #: [kg m^2], then each wheel's actuator torque limit [N m] (infinite: no limit; the
-#: torque applied is the demand saturated to it).
-PLANT_PARAM_NAMES = ("m", "I", "R", "r", "d", "I_w", "tau_max_l", "tau_max_r")
+#: torque applied is the demand saturated to it)
+#: (:data:`~dcl_sym.controllers.layout.PLANT_PARAMS`).
+PLANT_PARAM_NAMES = PLANT_PARAMS.names
 #: What the plant alone records (sampled controller): posture error, reference posture.
-PLANT_OUTPUT_NAMES = ("q_e", "q_r")
-
+PLANT_OUTPUT_NAMES = tuple(block.name for block in PLANT_OUTPUTS.blocks)
 
 
 def plant_vector(robot: Sequence[float], I_w: float = 0.0,
@@ -94,18 +108,43 @@ def reference_input(signals, theta_r):
     reference signals (layout :data:`dcl_sym.core.reference.SIGNAL_NAMES`), the
     reference heading theta_r [rad] (integrated from omega_r: continuous), then the
     rates.  Symbolic (``signals`` an SX column) or numeric (a 1-D array)."""
+    position, rates = signals[SIGNALS["p_r"]], signals[SIGNALS.through("nu_r", "nu_r_ddot")]
     if isinstance(signals, ca.SX):
-        return ca.vertcat(signals[0:2], theta_r, signals[2:8])
-    return np.concatenate([signals[0:2], np.ravel(theta_r), signals[2:8]])
+        return ca.vertcat(position, theta_r, rates)
+    return np.concatenate([position, np.ravel(theta_r), rates])
 
 
 _ref = ca.vertcat(sym.q_r, sym.nu_r, sym.nu_r_dot, sym.nu_r_ddot)
-_robot = ca.vertcat(*(sym.ROBOT_SYMBOLS[n] for n in PLANT_PARAM_NAMES[:5]), sym.I_w)
+_robot = ca.vertcat(*(sym.ROBOT_SYMBOLS[n] for n in PLANT_PARAMS.block("robot").components),
+                    sym.I_w)
+#: omega_r of the reference signals: the rate of the reference heading.
+_OMEGA_R = SIGNALS.index("omega_r")
+
+
+def state_layout(controller: Controller) -> Layout:
+    """The closed-loop state's layout under ``controller``: [q, nu, xc, theta_r]
+    (:func:`dcl_sym.controllers.layout.closed_loop_state`)."""
+    return closed_loop_state(controller.state_names, [unit for _, unit in controller.state])
+
+
+def error_state_layout(controller: Controller) -> Layout:
+    """The loop state in error coordinates under ``controller``: [q_e, nu, xc]
+    (:func:`dcl_sym.controllers.layout.error_loop_state`)."""
+    return error_loop_state(controller.state_names, [unit for _, unit in controller.state])
+
+
+def plant_state(controller: Controller, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The plant's state Y (6,) (:data:`~dcl_sym.controllers.layout.PLANT_STATE`) and
+    the controller state (n_xc,) in the closed-loop state ``X`` (6 + n_xc,) under
+    ``controller``."""
+    layout = state_layout(controller)
+    return (np.concatenate([X[layout.through("q", "nu")], X[layout.span("theta_r")]]),
+            X[layout["xc"]])
 
 
 def state_names(controller: Controller) -> tuple[str, ...]:
-    """The closed-loop state's layout under ``controller``."""
-    return ("x", "y", "theta", "v", "omega", *controller.state_names, "theta_r")
+    """The closed-loop state's components under ``controller``."""
+    return state_layout(controller).names
 
 
 def output_layout(controller: Controller) -> tuple[tuple[str, int], ...]:
@@ -224,23 +263,23 @@ def closed_loop_rhs(reference: Reference, controller: Controller, limited: bool 
     without, the law's rates: the same values whenever the limits are infinite.
     """
     t, signals = reference_signals(reference)
-    n = len(controller.state)
-    X = ca.SX.sym("X", len(state_names(controller)))
+    layout = state_layout(controller)
+    X = ca.SX.sym("X", layout.width)
     tau_d = ca.SX.sym("tau_d", 2)
     p = ca.SX.sym("p", len(controller.param_names))
-    p_plant = ca.SX.sym("p_plant", len(PLANT_PARAM_NAMES))
-    q, nu, xc, theta_r = X[0:3], X[3:5], X[5:5 + n], X[5 + n]
+    p_plant = ca.SX.sym("p_plant", PLANT_PARAMS.width)
+    q, nu, xc, theta_r = (X[layout[name]] for name in ("q", "nu", "xc", "theta_r"))
     ref = reference_input(signals, theta_r)
     tau, xc_dot, *_ = controller_function(controller)(q, nu, ref, xc, p)
     plant = _plant_rate(q, nu, tau, tau_d, p_plant)
     if limited_loop(controller, limited):
         xc_dot = limited_state_rate(controller, tau, torque_limits(p_plant), xc, xc_dot,
                                     ca.vertcat(t, q, nu, theta_r),
-                                    ca.vertcat(1, plant, signals[3]))
+                                    ca.vertcat(1, plant, signals[_OMEGA_R]))
     kind = "rhs_limited" if limited_loop(controller, limited) else "rhs"
     return _function(
         f"dcl_{kind}_{reference.name}_{controller.name}", [t, X, tau_d, p, p_plant],
-        [ca.vertcat(plant, xc_dot, signals[3])], ["t", "X", "tau_d", "p", "p_plant"],
+        [ca.vertcat(plant, xc_dot, signals[_OMEGA_R])], ["t", "X", "tau_d", "p", "p_plant"],
         ["X_dot"],
     )
 
@@ -249,13 +288,13 @@ def outputs_function(reference: Reference, controller: Controller) -> ca.Functio
     """What a run records besides the state: (t, X, p) -> (tau, q_e, nu_c, *outputs,
     q_r)."""
     t, signals = reference_signals(reference)
-    n = len(controller.state)
-    X = ca.SX.sym("X", len(state_names(controller)))
+    layout = state_layout(controller)
+    X = ca.SX.sym("X", layout.width)
     p = ca.SX.sym("p", len(controller.param_names))
-    ref = reference_input(signals, X[5 + n])
-    q_r = ref[0:3]
-    tau, _, q_e, nu_c, *extra = controller_function(controller)(X[0:3], X[3:5], ref,
-                                                                X[5:5 + n], p)
+    ref = reference_input(signals, X[layout["theta_r"]])
+    q_r = ref[REFERENCE["q_r"]]
+    tau, _, q_e, nu_c, *extra = controller_function(controller)(
+        X[layout["q"]], X[layout["nu"]], ref, X[layout["xc"]], p)
     return _function(
         f"dcl_outputs_{reference.name}_{controller.name}", [t, X, p],
         [tau, q_e, nu_c, *extra, q_r], ["t", "X", "p"],
@@ -292,10 +331,10 @@ def _split_system(reference: Reference, controller: Controller, limited: bool
     """The closed loop with its parameters' own subexpressions
     (``casadi.extract_parametric``) as the input c, and c of the parameters."""
     t = ca.SX.sym("t")
-    X = ca.SX.sym("X", len(state_names(controller)))
+    X = ca.SX.sym("X", state_layout(controller).width)
     tau_d = ca.SX.sym("tau_d", 2)
     p = ca.SX.sym("p", len(controller.param_names))
-    p_plant = ca.SX.sym("p_plant", len(PLANT_PARAM_NAMES))
+    p_plant = ca.SX.sym("p_plant", PLANT_PARAMS.width)
     X_dot = closed_loop_rhs(reference, controller, limited)(t, X, tau_d, p, p_plant)
     tau, *rest = outputs_function(reference, controller)(t, X, p)
     y = ca.vertcat(applied_torque(tau, p_plant), *rest)  # the torque the wheels get
@@ -318,12 +357,13 @@ def plant_system(reference: Reference) -> ca.Function:
     (t, Y, tau, tau_d, p_plant) -> (Y_dot, y), Y = [x, y, theta, v, omega, theta_r],
     y = [q_e, q_r] (:data:`PLANT_OUTPUT_NAMES`)."""
     t, signals = reference_signals(reference)
-    Y = ca.SX.sym("Y", len(PLANT_STATE_NAMES))
+    Y = ca.SX.sym("Y", PLANT_STATE.width)
     tau, tau_d = ca.SX.sym("tau", 2), ca.SX.sym("tau_d", 2)
-    p_plant = ca.SX.sym("p_plant", len(PLANT_PARAM_NAMES))
-    q_r = ca.vertcat(signals[0], signals[1], Y[5])
-    Y_dot = ca.vertcat(_plant_rate(Y[0:3], Y[3:5], tau, tau_d, p_plant), signals[3])
-    y = ca.vertcat(error_transform(Y[0:3], q_r), q_r)
+    p_plant = ca.SX.sym("p_plant", PLANT_PARAMS.width)
+    q, nu = Y[PLANT_STATE["q"]], Y[PLANT_STATE["nu"]]
+    q_r = ca.vertcat(signals[SIGNALS["p_r"]], Y[PLANT_STATE["theta_r"]])
+    Y_dot = ca.vertcat(_plant_rate(q, nu, tau, tau_d, p_plant), signals[_OMEGA_R])
+    y = ca.vertcat(error_transform(q, q_r), q_r)
     return _function(
         f"dcl_plant_sys_{reference.name}", [t, Y, tau, tau_d, p_plant], [Y_dot, y],
         ["t", "Y", "tau", "tau_d", "p_plant"], ["Y_dot", "y"],
@@ -339,15 +379,14 @@ def applied_torque(tau: ca.SX, p_plant: ca.SX) -> ca.SX:
 
 def torque_limits(p_plant: ca.SX) -> ca.SX:
     """The actuators' limits [tau_max_l, tau_max_r] [N m] in the plant parameters."""
-    first = PLANT_PARAM_NAMES.index("tau_max_l")
-    return p_plant[first:first + 2]
+    return p_plant[PLANT_PARAMS["tau_max"]]
 
 
 def _plant_rate(q: ca.SX, nu: ca.SX, tau: ca.SX, tau_d: ca.SX, p_plant: ca.SX) -> ca.SX:
     """[q_dot, nu_dot] of the robot with its own parameters p_plant, eqs (2), (4), under
     the applied (saturated) torque."""
     nu_dot = ca.substitute(plant_acceleration(BODY_FRAME, sym.nu, sym.tau, sym.tau_d, sym.I_w),
-                           _robot, p_plant[0:6])
+                           _robot, p_plant[PLANT_PARAMS.through("robot", "I_w")])
     nu_dot = ca.substitute([nu_dot], [sym.nu, sym.tau, sym.tau_d],
                            [nu, applied_torque(tau, p_plant), tau_d])[0]
     return ca.vertcat(velocity_matrix(q) @ nu, nu_dot)
@@ -368,9 +407,9 @@ def plant_rk4_step(reference: Reference) -> ca.Function:
     Y = [x, y, theta, v, omega, theta_r]."""
     system = plant_system(reference)
     t, h = ca.SX.sym("t"), ca.SX.sym("h")
-    Y = ca.SX.sym("Y", len(PLANT_STATE_NAMES))
+    Y = ca.SX.sym("Y", PLANT_STATE.width)
     tau, tau_d = ca.SX.sym("tau", 2), ca.SX.sym("tau_d", 2)
-    p_plant = ca.SX.sym("p_plant", len(PLANT_PARAM_NAMES))
+    p_plant = ca.SX.sym("p_plant", PLANT_PARAMS.width)
     return _function(
         f"dcl_plant_rk4_{reference.name}", [t, Y, tau, tau_d, p_plant, h],
         [rk4(lambda time, state: system(time, state, tau, tau_d, p_plant)[0], t, Y, h)],

@@ -35,12 +35,13 @@ from ..core.reference import Reference, reference_signals
 from ..errors import ParameterError
 from . import Controller
 from .closed_loop import (
-    PLANT_PARAM_NAMES,
     controller_function,
     outputs_function,
     reference_input,
+    state_layout,
     state_names,
 )
+from .layout import PLANT_PARAMS, SIGNALS
 from .paper import symbols as sym
 from .paper.force import integral_gain, sliding_rate
 
@@ -92,7 +93,7 @@ def z_system(reference: Reference,
     t, signals = reference_signals(reference)
     w = ca.SX.sym("w", len(state_names(controller)))
     tau_d, p = ca.SX.sym("tau_d", 2), ca.SX.sym("p", len(controller.param_names))
-    p_plant = ca.SX.sym("p_plant", len(PLANT_PARAM_NAMES))
+    p_plant = ca.SX.sym("p_plant", PLANT_PARAMS.width)
     q, z, theta_r = w[0:3], w[3:9], w[9]
     surface, int_e, xc = z[0:2], z[2:4], z[4:6]
     ref = reference_input(signals, theta_r)
@@ -106,7 +107,7 @@ def z_system(reference: Reference,
     y = outputs_function(reference, controller)(t, X, p)
     inputs, names = [t, w, tau_d, p, p_plant], ["t", "w", "tau_d", "p", "p_plant"]
     name = f"{reference.name}_{controller.name}"
-    rate = ca.vertcat(velocity_matrix(q) @ nu, z_dot, signals[3])
+    rate = ca.vertcat(velocity_matrix(q) @ nu, z_dot, signals[SIGNALS.index("omega_r")])
     return (ca.Function(f"dcl_zrate_{name}", inputs, [ca.cse(rate)], names, ["w_dot"]),
             ca.Function(f"dcl_zout_{name}", inputs, [ca.cse(ca.vertcat(X, *y))], names,
                         ["Xy"]),
@@ -118,9 +119,10 @@ def z_of_state(reference: Reference, controller: Controller) -> ca.Function:
     :func:`~dcl_sym.controllers.closed_loop.state_names`)."""
     check_structure(controller)
     t, signals = reference_signals(reference)
-    X = ca.SX.sym("X", len(state_names(controller)))
+    layout = state_layout(controller)
+    X = ca.SX.sym("X", layout.width)
     p = ca.SX.sym("p", len(controller.param_names))
-    q, nu, xc, theta_r = X[0:3], X[3:5], X[5:9], X[9]
+    q, nu, xc, theta_r = (X[layout[name]] for name in ("q", "nu", "xc", "theta_r"))
     *_, surface = controller_function(controller)(q, nu, reference_input(signals, theta_r),
                                                   xc, p)
     return ca.Function("z_of_state", [t, X, p], [ca.vertcat(surface, xc)], ["t", "X", "p"],
@@ -141,14 +143,15 @@ def check_structure(controller: Controller, p: np.ndarray | None = None,
     if p is None or p_plant is None:
         return
     names = controller.param_names
-    for k, name in enumerate(_ROBOT):
-        model, plant = float(p[names.index(name)]), float(p_plant[k])
+    for name in _ROBOT:
+        model, plant = float(p[names.index(name)]), float(p_plant[PLANT_PARAMS.index(name)])
         if model != plant:
             raise ParameterError(
                 f"the plant's `{name}` ({plant:g}) differs from the controller's model "
                 f"({model:g}): the inner loop is then not the constant-coefficient system "
                 "the method integrates exactly; use method 'dopri5' or 'rk4'")
-    if float(p_plant[5]) != 0.0:
+    I_w = float(p_plant[PLANT_PARAMS["I_w"]])
+    if I_w != 0.0:
         raise ParameterError(
             f"the plant's wheel spin inertia `I_w` must be 0 (the controller's model), got "
-            f"{float(p_plant[5]):g}; use method 'dopri5' or 'rk4'")
+            f"{I_w:g}; use method 'dopri5' or 'rk4'")

@@ -11,7 +11,8 @@ import math
 import casadi as ca
 import numpy as np
 
-from ..controllers.closed_loop import reference_input
+from ..controllers.closed_loop import plant_state, reference_input
+from ..controllers.layout import PLANT_STATE, REFERENCE
 from ..runtime.firmware import FirmwareController
 from .limits import scenario_params
 from .simulator import initial_state
@@ -66,18 +67,20 @@ def run_firmware_loop(controller: FirmwareController, scenario, plant, reference
     period = 1.0 / rate
     n = math.ceil(scenario.T * rate - 1e-9)
     _, p_plant = scenario_params(scenario)
-    X0 = initial_state(scenario)
-    Y = np.concatenate([X0[0:5], X0[-1:]])
+    Y, _ = plant_state(scenario.descriptor, initial_state(scenario))
+    q_of, nu_of, heading = PLANT_STATE["q"], PLANT_STATE["nu"], PLANT_STATE["theta_r"]
+    theta, theta_r = PLANT_STATE.index("theta"), REFERENCE.index("theta_r")
     controller.reset()
     rec: dict[str, list] = {k: [] for k in ("t", "Y", "tau", "tau_demand", "xc", "theta_e",
                                              "status", "saturated", "held")}
     for k in range(n):
         t = k * period
         signals = first_output(reference(np.array([t])))
-        q, ref = Y[0:3].copy(), reference_input(signals, Y[5])
+        q, ref = Y[q_of].copy(), reference_input(signals, Y[heading])
         if wrapped:
-            q[2], ref[2] = principal_angle(q[2]), principal_angle(ref[2])
-        res = controller.step(q, Y[3:5], ref, period if k else 0.0)
+            q[theta] = principal_angle(q[theta])
+            ref[theta_r] = principal_angle(ref[theta_r])
+        res = controller.step(q, Y[nu_of], ref, period if k else 0.0)
         for key, value in (("t", t), ("Y", Y.copy()), ("tau", res.tau),
                            ("tau_demand", res.tau_demand), ("xc", controller.xc),
                            ("theta_e", res.theta_e), ("status", int(res.status)),
@@ -86,6 +89,6 @@ def run_firmware_loop(controller: FirmwareController, scenario, plant, reference
         tau_d = disturbance(scenario, np.array([t + period / 2]))[0]
         Y_next = first_output(plant(np.array([t]), Y, res.tau, tau_d, p_plant, np.array([period])))
         if stall and stall[0] <= t < stall[1]:
-            Y_next[0:5] = np.concatenate([Y[0:3], [0.0, 0.0]])
+            Y_next[q_of], Y_next[nu_of] = Y[q_of], 0.0
         Y = Y_next
     return {k: np.array(v) for k, v in rec.items()}

@@ -39,6 +39,7 @@ import numpy as np
 
 from ..controllers import ROBOT_NAMES, Controller
 from ..controllers.closed_loop import closed_loop_rhs, plant_vector
+from ..controllers.layout import SIGNALS
 from ..core.reference import REFERENCES, reference_signals
 from ..errors import ScenarioError
 
@@ -75,7 +76,7 @@ def reference_start(reference: str) -> np.ndarray:
 @cache
 def _speeds(reference: str) -> ca.Function:
     t, signals = reference_signals(REFERENCES[reference])
-    return ca.Function("nu_r", [t], [signals[2:4]])
+    return ca.Function("nu_r", [t], [signals[SIGNALS["nu_r"]]])
 
 
 @cache

@@ -16,7 +16,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ..controllers.closed_loop import reference_function, reference_input
+from ..controllers.closed_loop import plant_state, reference_function, reference_input
+from ..controllers.layout import MUJOCO_ROW, PLANT_STATE, SIGNALS
 from ..core import symbols as sym
 from ..core.reference import REFERENCES
 from ..core.tracking import error_transform
@@ -49,26 +50,28 @@ def run_mujoco(scenario: Scenario, step, X0: np.ndarray, record: bool,
     (None: they measure the truth).  The timing stage's instants and overruns
     (:mod:`dcl_sym.sim.timing`) as in the compiled loop."""
     plant = MujocoPlant(scenario.plant_params, scenario.physics)
-    plant.reset(X0[0:3], X0[3:5])
+    Y, xc = plant_state(scenario.descriptor, X0)
+    plant.reset(Y[PLANT_STATE["q"]], Y[PLANT_STATE["nu"]])
     reference = reference_function(REFERENCES[scenario.reference])
     samples = sample_times(scenario)
     overran = skipped(scenario.timing, len(samples) - 1)
-    xc, theta_r, last = X0[5:-1].copy(), float(X0[-1]), 0.0
+    theta_r, last = float(Y[PLANT_STATE["theta_r"]]), 0.0
     heading = theta_r  # the reference's principal heading at the last sample
     blocks, held = [], []
     for k in range(len(samples) - 1):
         t0, t1 = samples[k], samples[k + 1]
         signals = np.array(reference(t0)).ravel()
-        theta_r += _wrap(signals[8] - heading)
-        heading = signals[8]
+        principal = float(signals[SIGNALS["theta_r0"]])
+        theta_r += _wrap(principal - heading)
+        heading = principal
         now = plant.state()
         if k == 0 or overran is None or not overran[k]:  # else the step overran: all held
-            Y = np.concatenate([now[1:6], [theta_r]])
+            Y = np.concatenate([now[MUJOCO_ROW.through("q", "nu")], [theta_r]])
             dt = t0 - last
             if sensors is None:
-                q, nu = Y[0:3], Y[3:5]
+                q, nu = Y[PLANT_STATE["q"]], Y[PLANT_STATE["nu"]]
             else:
-                sensors.set_wheel_angles(now[6:8])
+                sensors.set_wheel_angles(now[MUJOCO_ROW["phi"]])
                 q, nu, elapsed = sensors.measure(t0, Y)
                 dt = elapsed if sensors.state.timed else dt
             command, xc, nu_c, extra = step(t0, q, nu, reference_input(signals, theta_r), xc,
@@ -85,8 +88,8 @@ def run_mujoco(scenario: Scenario, step, X0: np.ndarray, record: bool,
         held.append((applied, xc, nu_c, *extra, *measured))
     states = np.vstack(blocks)
     counts = [len(b) for b in blocks]
-    values = [np.repeat(np.array([h[i] for h in held]), counts, axis=0)
-              for i in range(len(held[0]))]
+    columns = [np.array(column) for column in zip(*held, strict=True)]
+    values = [np.repeat(column, counts, axis=0) for column in columns]
     solution = _result(scenario, states, values, len(states) - 1)
     if not record or scenario.record_dt <= 0:
         return solution, None
@@ -94,7 +97,7 @@ def run_mujoco(scenario: Scenario, step, X0: np.ndarray, record: bool,
     index = np.clip(np.searchsorted(samples, t_rec, side="right") - 1, 0, len(held) - 1)
     rows = np.column_stack([np.interp(t_rec, states[:, 0], states[:, j])
                             for j in range(states.shape[1])])
-    rec_values = [np.array([h[i] for h in held])[index] for i in range(len(held[0]))]
+    rec_values = [column[index] for column in columns]
     return solution, _result(scenario, rows, rec_values, solution.steps)
 
 
@@ -102,17 +105,17 @@ def _result(scenario: Scenario, states: np.ndarray, values: list, steps: int
             ) -> SimulationResult:
     """The run's arrays from MuJoCo's states (rows of :meth:`MujocoPlant.state`) and the
     held controller outputs (tau, xc, nu_c, *outputs, *measurements) at each row."""
-    t, q, nu = states[:, 0], states[:, 1:4], states[:, 4:6]
-    signals = np.array(reference_function(REFERENCES[scenario.reference]).map(len(t))(t))
-    heading0 = float(signals[8, 0])
-    theta_r = heading0 + np.unwrap(signals[8] - heading0)
-    q_r = np.column_stack([signals[0], signals[1], theta_r])
+    t, q, nu = (states[:, MUJOCO_ROW[name]] for name in ("t", "q", "nu"))
+    signals = np.array(reference_function(REFERENCES[scenario.reference]).map(len(t))(t)).T
+    principal = signals[:, SIGNALS["theta_r0"]]
+    theta_r = principal[0] + np.unwrap(principal - principal[0])
+    q_r = np.column_stack([signals[:, SIGNALS["p_r"]], theta_r])
     q_e = np.array(_error_fun.map(len(t))(q.T, q_r.T)).T
     tau, xc, nu_c, *extra = values
     names = list(scenario.descriptor.built.outputs)
     if not scenario.sensors.ideal:
         names += list(MEASUREMENT_UNITS)
-    outputs = {**dict(zip(names, extra, strict=True)), "phi": states[:, 6:8],
-               "slip": states[:, 8:11]}
+    outputs = {**dict(zip(names, extra, strict=True)), "phi": states[:, MUJOCO_ROW["phi"]],
+               "slip": states[:, MUJOCO_ROW["slip"]]}
     return SimulationResult(scenario, t, q, q_r, q_e, nu, nu_c, tau, disturbance(scenario, t),
                             xc, outputs, steps)

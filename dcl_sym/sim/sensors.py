@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..controllers.layout import MEASUREMENT, NOISE_DRAWS
 from ..errors import SimulationError
 from .actuators import check_layout
 from .scenario import Scenario
@@ -18,6 +19,8 @@ from .scenario import Scenario
 __all__ = ["SensorModel"]
 
 _D, _I = ctypes.c_double, ctypes.c_int
+#: A measurement as the C keeps it: q, nu, and its elapsed time [s].
+_HISTORY = MEASUREMENT.width + 1
 
 
 class _SensorState(ctypes.Structure):
@@ -37,7 +40,8 @@ class SensorModel:
     returns the measured (q, nu) the step is given: that of sample max(k - delay, 0),
     and the time elapsed before that measurement (the step's dt under non-nominal timing:
     the counts' own interval; see ``dcl_sensors_measure``).
-    Noise: 5 standard normal draws per sample from ``numpy.random.default_rng(seed)``
+    Noise: :data:`~dcl_sym.controllers.layout.NOISE_DRAWS` standard normal draws per
+    sample from ``numpy.random.default_rng(seed)``
     (:meth:`draws` gives them all at once, the same stream).  Encoders: the wheel angles
     are the plant's (:meth:`set_wheel_angles`) or, in the compiled loop, integrated from
     the plant's solution over each interval: the turn of the wheels exact (the change of
@@ -58,7 +62,7 @@ class SensorModel:
         sensors = scenario.sensors
         self.noisy = bool(any(sensors.q_noise) or any(sensors.nu_noise))
         self.rng = np.random.default_rng(sensors.seed)
-        self.history = np.zeros((samples, 6))
+        self.history = np.zeros((samples, _HISTORY))
         plant, robot = scenario.plant_params, scenario.robot
         self.state = _SensorState(
             q_noise=(_D * 3)(*sensors.q_noise), nu_noise=(_D * 2)(*sensors.nu_noise),
@@ -75,20 +79,21 @@ class SensorModel:
         self._measure.restype = ctypes.c_int
 
     def draws(self, samples: int) -> np.ndarray | None:
-        """The noise of ``samples`` samples, (samples, 5) standard normals (None without
-        noise)."""
-        return self.rng.standard_normal((samples, 5)) if self.noisy else None
+        """The noise of ``samples`` samples, (samples, NOISE_DRAWS) standard normals (None
+        without noise)."""
+        return self.rng.standard_normal((samples, NOISE_DRAWS)) if self.noisy else None
 
     def measure(self, t: float, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
         z = self.draws(1)
         Y = np.ascontiguousarray(Y, dtype=float)
-        given = np.zeros(6)
+        given = np.zeros(_HISTORY)
         if self._measure(ctypes.byref(self.state), _D(t), _ptr(Y),
                          None if z is None else _ptr(z), _ptr(given)):
             raise SimulationError(f"the sensor model was made for {len(self.history)} "
                                   f"samples; sample {self.state.n + 1} at t = {t:.6g} s is "
                                   "one more")
-        return given[0:3], given[3:5], float(given[5])
+        return (given[MEASUREMENT["q"]], given[MEASUREMENT["nu"]],
+                float(given[MEASUREMENT.width]))
 
     def set_wheel_angles(self, phi: np.ndarray) -> None:
         """The true wheel angles [rad] (left, right), from a plant that has them (MuJoCo)."""

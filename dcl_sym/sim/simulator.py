@@ -49,13 +49,21 @@ from ..codegen.firmware import STATUS, Status
 from ..codegen.library import common_library, controller_library, find
 from ..controllers import Controller
 from ..controllers.closed_loop import (
-    PLANT_STATE_NAMES,
     constants_name,
     limited_loop,
     output_layout,
-    state_names,
+    plant_state,
+    state_layout,
     step_name,
     system_name,
+)
+from ..controllers.layout import (
+    MEASUREMENT,
+    PLANT_OUTPUTS,
+    PLANT_STATE,
+    SIGNALS,
+    Layout,
+    held_row,
 )
 from ..core.tracking import inverse_error_transform
 from ..errors import SimulationError
@@ -89,7 +97,7 @@ from .limits import (
 from .memory import MIN_MEAN_STEP, SAMPLES_PER_STEP, check_memory, step_limit, steps_estimate
 from .metrics import compute_metrics
 from .mujoco_run import run_mujoco
-from .results import MEASUREMENT_UNITS, SimulationResult
+from .results import SimulationResult
 from .scenario import Scenario
 from .sensors import SensorModel
 from .timeline import disturbance, record_times, sample_times, segments, switches
@@ -115,7 +123,7 @@ def initial_state(scenario: Scenario) -> np.ndarray:
 @lru_cache(maxsize=64)
 def _initial_posture(reference: str, q_e0: tuple) -> tuple[np.ndarray, np.ndarray]:
     r0 = reference_start(reference)
-    q_r0 = np.array([r0[0], r0[1], r0[8]])
+    q_r0 = np.concatenate([r0[SIGNALS["p_r"]], [r0[SIGNALS["theta_r0"]]]])
     return q_r0, np.array(inverse_error_transform(ca.DM(q_r0), ca.DM(q_e0))).ravel()
 
 
@@ -250,8 +258,8 @@ class Simulator:
                        reuse=True, **self._options(scenario, SAMPLES_PER_STEP))
         _check_steps(sol.status, scenario, sol.t_reached)
         system = self.compiled(name, scenario.descriptor)  # the law the loop stepped
-        _check_status(sol.status, sol.t_reached, sol.x_end, state_names(scenario.descriptor),
-                      _state_units(scenario.descriptor),
+        layout = state_layout(scenario.descriptor)
+        _check_status(sol.status, sol.t_reached, sol.x_end, layout.names, layout.units,
                       _rate(system, scenario, (), (p, p_plant, c)))
         # the step ends, copied out of the loop's buffers (its next run reuses them)
         ends = slice(0, None, SAMPLES_PER_STEP)
@@ -263,7 +271,7 @@ class Simulator:
         estimate = scenario.descriptor.estimate
         dense = None if not estimate else (  # the estimate is a state: free in between
             sol.t, disturbance(scenario, sol.t),
-            sol.x[:, [5 + scenario.descriptor.state_names.index(n) for n in estimate]])
+            sol.x[:, [layout.index(n) for n in estimate]])
         record_view = None if t_rec is None else _closed_loop_view(
             scenario, t_rec, sol.x_rec, sol.y_rec, sol.accepted)
         return _finish(self.library(scenario.descriptor), solution, record_view, dense)
@@ -288,8 +296,9 @@ class Simulator:
         sensors = None if scenario.sensors.ideal else SensorModel(
             scenario, self.library(descriptor), n)
         bounds = run_bounds(scenario)
+        Y0, xc0 = plant_state(descriptor, X0)
         sol = self._loops[key].run(
-            step, np.concatenate([X0[0:5], X0[-1:]]), X0[5:-1], samples, inside,
+            step, Y0, xc0, samples, inside,
             disturbance(scenario, (edges[:-1] + edges[1:]) / 2), p_plant,
             method=scenario.method, rtol=scenario.rtol, atol=scenario.atol,
             h_max=scenario.h_max, h=scenario.h if scenario.method == "rk4" else 0.0,
@@ -298,7 +307,7 @@ class Simulator:
             bounds=(bounds.speed, bounds.turn_rate, bounds.heading_error, bounds.torque),
             t_rec=t_rec, sensors=None if sensors is None else sensors.state,
             noise=None if sensors is None else sensors.draws(n),
-            width=step.width + (0 if sensors is None else 5),
+            width=step.width + (0 if sensors is None else MEASUREMENT.width),
             capacity=n + steps_estimate(scenario, edges) + len(inside) + 1,
             max_capacity=n + step_limit(scenario) + len(inside) + 1)
         _check_steps(sol.status, scenario, sol.t_reached)
@@ -317,22 +326,22 @@ class Simulator:
         """Raise the error of a sampled run the compiled loop stopped at sample
         ``sol.failed``, in the words of the continuous run's checks."""
         t0, held = samples[sol.failed], sol.held[sol.failed]
-        names = scenario.descriptor.state_names
+        names, row = scenario.descriptor.state_names, _held_layout(scenario)
         if sol.status == FIRMWARE:
             status = Status(sol.fw_status)
             raise SimulationError(
                 f"the {scenario.firmware} firmware step returned status {status.name} "
                 f"({STATUS[status.name][1]}) at t = {t0:.6g} s; nothing was written")
         if sol.status == STATE_DIVERGED:
-            _check_controller_state(t0, held[2:2 + len(names)], names)
+            _check_controller_state(t0, held[row["xc"]], names)
         if sol.status == OUT_OF_BOUNDS:
             rows = slice(sol.first, len(sol.t))
-            _check_bounds(bounds, sol.t[rows], sol.x[rows, 3:5], sol.y[rows, 2],
-                          np.broadcast_to(held[0:2], (len(sol.t[rows]), 2)), sampled=True)
+            _check_bounds(bounds, sol.t[rows], sol.x[rows, PLANT_STATE["nu"]],
+                          sol.y[rows, PLANT_OUTPUTS.index("theta_e")],
+                          np.broadcast_to(held[row["tau"]], (len(sol.t[rows]), 2)), sampled=True)
         plant = self.compiled(f"dcl_plant_sys_{scenario.reference}", scenario.descriptor)
-        _check_status(sol.status, sol.t_reached, sol.x_end, PLANT_STATE_NAMES,
-                      (*_PLANT_UNITS, "rad"),
-                      _rate(plant, scenario, (held[0:2] * _wheel_scale(scenario),),
+        _check_status(sol.status, sol.t_reached, sol.x_end, PLANT_STATE.names, PLANT_STATE.units,
+                      _rate(plant, scenario, (held[row["tau"]] * _wheel_scale(scenario),),
                             (scenario_params(scenario)[1],)))
         raise SimulationError(f"the sampled loop stopped with status {sol.status} at t = "
                               f"{sol.t_reached:.6g} s; nothing was written")
@@ -348,8 +357,10 @@ class Simulator:
         X0 = initial_state(scenario)
         # the longest period the timing stage gives (an overrun: two of them)
         longest = period * (1 + scenario.timing.jitter)
+        initial = X0[[state_layout(scenario.descriptor).index(n) for n in ("x", "y", "v",
+                                                                             "omega")]]
         status = firmware.init_sampled(p, scenario.tau_max, longest, scenario.sensors.delay,
-                                       scenario.robot, scenario.reference, X0[[0, 1, 3, 4]])
+                                       scenario.robot, scenario.reference, initial)
         if status != Status.OK:
             raise SimulationError(
                 f"the {precision} firmware init rejected the scenario's parameters "
@@ -435,9 +446,10 @@ def _closed_loop_view(scenario: Scenario, t: np.ndarray, X: np.ndarray, y: np.nd
     for name, size in output_layout(scenario.descriptor):  # views of y's columns
         parts[name], start = y[:, start:start + size], start + size
     fixed = {name: parts.pop(name) for name in ("tau", "q_e", "nu_c", "q_r")}
-    return SimulationResult(scenario, t, X[:, 0:3], fixed["q_r"], fixed["q_e"], X[:, 3:5],
-                            fixed["nu_c"], fixed["tau"], disturbance(scenario, t),
-                            X[:, 5:-1], parts, steps)
+    layout = state_layout(scenario.descriptor)
+    return SimulationResult(scenario, t, X[:, layout["q"]], fixed["q_r"], fixed["q_e"],
+                            X[:, layout["nu"]], fixed["nu_c"], fixed["tau"],
+                            disturbance(scenario, t), X[:, layout["xc"]], parts, steps)
 
 
 def _sampled_view(scenario: Scenario, t: np.ndarray, Y: np.ndarray, y: np.ndarray,
@@ -446,27 +458,24 @@ def _sampled_view(scenario: Scenario, t: np.ndarray, Y: np.ndarray, y: np.ndarra
     times t and the controller's held row at each [tau (the actuators' output:
     what the wheels get), xc, nu_c, *outputs, and with sensors the measurement q_meas,
     nu_meas]."""
+    row = _held_layout(scenario)
+    blocks = {block.name: held[:, row.span(block.name)] for block in row.blocks}
+    tau, xc, nu_c = (blocks.pop(name) for name in ("tau", "xc", "nu_c"))
+    return SimulationResult(scenario, t, Y[:, PLANT_STATE["q"]], y[:, PLANT_OUTPUTS["q_r"]],
+                            y[:, PLANT_OUTPUTS["q_e"]], Y[:, PLANT_STATE["nu"]], nu_c, tau,
+                            disturbance(scenario, t), xc, blocks, steps)
+
+
+def _held_layout(scenario: Scenario) -> Layout:
+    """The row the sampled loop holds per sample in ``scenario``'s run."""
     descriptor = scenario.descriptor
     sizes = dict(output_layout(descriptor))
-    names = list(descriptor.built.outputs)
-    widths = [2, len(descriptor.state_names), 2, *(sizes[name] for name in names)]
-    if not scenario.sensors.ideal:
-        names += list(MEASUREMENT_UNITS)
-        widths += [len(units) for units in MEASUREMENT_UNITS.values()]
-    tau, xc, nu_c, *extra = np.split(held, np.cumsum(widths)[:-1], axis=1)
-    return SimulationResult(scenario, t, Y[:, 0:3], y[:, 3:6], y[:, 0:3], Y[:, 3:5], nu_c,
-                            tau, disturbance(scenario, t), xc,
-                            dict(zip(names, extra, strict=True)), steps)
+    return held_row(descriptor.state_names,
+                    [(name, sizes[name]) for name in descriptor.built.outputs],
+                    measured=not scenario.sensors.ideal)
 
 
-#: The units of the plant's state (the closed loop's begins the same way).
-_PLANT_UNITS = ("m", "m", "rad", "m/s", "rad/s")
 _ADVICE = "nothing was written (try other gains, a smaller step h or tolerances)"
-
-
-def _state_units(controller: Controller) -> tuple[str, ...]:
-    """The units of the closed-loop state under ``controller``."""
-    return (*_PLANT_UNITS, *(unit for _, unit in controller.state), "rad")
 
 
 def _per_second(unit: str) -> str:

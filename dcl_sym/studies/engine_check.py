@@ -29,6 +29,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ..controllers.closed_loop import plant_rk4_step
+from ..controllers.layout import PLANT_STATE
 from ..core.reference import REFERENCES
 from ..fileio import atomic_write_bytes, atomic_write_text
 from ..sim.limits import scenario_params
@@ -50,12 +51,13 @@ def _model_open_loop(scenario: Scenario, torque, T: float, dt: float) -> np.ndar
     """[t, x, y, theta, v, omega] of the model (RK4 at dt) from rest at q = 0."""
     step = plant_rk4_step(REFERENCES[scenario.reference])
     _, p_plant = scenario_params(scenario)
-    Y = np.zeros(6)
-    rows = [np.concatenate([[0.0], Y[:5]])]
+    Y = np.zeros(PLANT_STATE.width)
+    motion = PLANT_STATE.through("q", "nu")
+    rows = [np.concatenate([[0.0], Y[motion]])]
     for k in range(round(T / dt)):
         t = k * dt
         Y = np.array(step(t, Y, torque(t), np.zeros(2), p_plant, dt)).ravel()
-        rows.append(np.concatenate([[(k + 1) * dt], Y[:5]]))
+        rows.append(np.concatenate([[(k + 1) * dt], Y[motion]]))
     return np.array(rows)
 
 

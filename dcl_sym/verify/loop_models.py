@@ -34,7 +34,13 @@ import casadi as ca
 import numpy as np
 
 from ..controllers import Controller
-from ..controllers.closed_loop import controller_step_function, reference_input, rk4
+from ..controllers.closed_loop import (
+    controller_step_function,
+    error_state_layout,
+    reference_input,
+    rk4,
+)
+from ..controllers.layout import SIGNALS
 from ..core import symbols as sym
 from ..core.calculus import time_derivative
 from ..core.model import BODY_FRAME, plant_acceleration
@@ -115,16 +121,18 @@ def _poses(old: ca.SX, new: ca.SX) -> tuple[ca.SX, ca.SX]:
 def loop_model(controller: Controller, reference: str) -> LoopModel:
     """The continuous closed loop of ``controller`` on ``reference`` (built once)."""
     at = _signals_at(reference)
-    n = len(controller.state)
+    layout = error_state_layout(controller)
     t, t_old = ca.SX.sym("t"), ca.SX.sym("t_old")
-    X = ca.SX.sym("X", 5 + n)
+    X = ca.SX.sym("X", layout.width)
     q_e_m, nu_m, q_e_old = ca.SX.sym("q_e_m", 3), ca.SX.sym("nu_m", 2), ca.SX.sym("q_e_old", 3)
     p = controller.p
     signals = at(t)
     laws = _laws_function(controller)
-    tau, xc_dot, _ = laws(q_e_m, nu_m, signals[2:8], X[5:], p)
-    _, _, nu_c = laws(X[0:3], X[3:5], signals[2:8], X[5:], p)
-    X_dot = ca.vertcat(_plant_rate(X[0:3], X[3:5], tau, signals[2:4]), xc_dot)
+    q_e, nu, xc = (X[layout[name]] for name in ("q_e", "nu", "xc"))
+    rates = signals[SIGNALS.through("nu_r", "nu_r_ddot")]
+    tau, xc_dot, _ = laws(q_e_m, nu_m, rates, xc, p)
+    _, _, nu_c = laws(q_e, nu, rates, xc, p)
+    X_dot = ca.vertcat(_plant_rate(q_e, nu, tau, signals[SIGNALS["nu_r"]]), xc_dot)
     then, now = _poses(at(t_old), signals)
     q_e_rel = error_transform(inverse_error_transform(then, q_e_old), now)
     args, names = [t, X, q_e_m, nu_m, p], ["t", "X", "q_e_m", "nu_m", "p"]
@@ -238,9 +246,10 @@ def nominal_trajectory(controller: Controller, reference: str, p: np.ndarray, t_
         The times, shape (N,), and the states X, shape (N, 5 + number of states).
     """
     model = loop_model(controller, reference)
-    n_x = 5 + len(controller.state)
+    layout = error_state_layout(controller)
+    n_x = layout.width
     X0 = np.zeros(n_x)
-    X0[3:5] = np.array(model.virtual_velocity(0.0, X0, p)).ravel()
+    X0[layout["nu"]] = np.array(model.virtual_velocity(0.0, X0, p)).ravel()
     tX = ca.SX.sym("tX", 1 + n_x)
     time, X = tX[0], tX[1:]
 

@@ -41,6 +41,8 @@ from typing import Any
 import numpy as np
 
 from ..controllers import Controller
+from ..controllers.closed_loop import error_state_layout
+from ..controllers.layout import SIGNALS, error_loop_state
 from .delay_margin import delay_margin
 from .loop_models import inner_loop_model, loop_model, step_map
 from .operating_point import (
@@ -170,13 +172,14 @@ def _worst_inner(controller: Controller, options: MarginOptions, nominal: Nomina
     part, and its time [s]."""
     model = loop_model(controller, options.reference)
     jacobians = inner_loop_model(controller).jacobians
+    layout = error_state_layout(controller)
     found: list[tuple[float, float, np.ndarray]] = []
     for t in nominal.points:
         X = nominal.at(t)
         nu_c = np.array(model.virtual_velocity(t, X, nominal.p)).ravel()
-        z = np.concatenate([nu_c - X[3:5], X[5:]])
-        nu_r = np.array(model.signals(t)).ravel()[2:8]
-        A = np.array(jacobians(z, X[0:3], nu_r, nominal.p)[1])
+        z = np.concatenate([nu_c - X[layout["nu"]], X[layout["xc"]]])
+        nu_r = np.array(model.signals(t)).ravel()[SIGNALS.through("nu_r", "nu_r_ddot")]
+        A = np.array(jacobians(z, X[layout["q_e"]], nu_r, nominal.p)[1])
         found.append((float(np.max(np.linalg.eigvals(A).real)), float(t), A))
     _, t, A = max(found, key=lambda item: item[0])
     return A, t
@@ -219,8 +222,9 @@ def _frozen_state(nominal: Nominal, t: float, h: float, lags_nu: int, lags_q: in
     """Z of :func:`dcl_sym.verify.loop_models.step_map` on the nominal run at t: X(t),
     then nu and q_e of the previous samples, latest first."""
     past = [nominal.at(t - k * h) for k in range(1, max(lags_nu, lags_q) + 1)]
-    return np.concatenate([nominal.at(t), *(X[3:5] for X in past[:lags_nu]),
-                           *(X[0:3] for X in past[:lags_q])])
+    front = error_loop_state((), ())  # q_e and nu lead the state of every controller
+    return np.concatenate([nominal.at(t), *(X[front["nu"]] for X in past[:lags_nu]),
+                           *(X[front["q_e"]] for X in past[:lags_q])])
 
 
 def _step_jacobians(controller: Controller, options: MarginOptions, rate: float,

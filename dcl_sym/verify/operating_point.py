@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from ..controllers import Controller
+from ..controllers.closed_loop import error_state_layout
 from ..core.checks import MEASUREMENTS
 from ..core.params import RobotParams
 from ..core.reference import REFERENCES
@@ -179,7 +180,8 @@ def loop_jacobians(controller: Controller, reference: str, t: float, X: np.ndarr
                    p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """dX_dot/dX, dX_dot/dq_e_m, dX_dot/dnu_m at X, the measurements true."""
     jacobians = loop_model(controller, reference).jacobians
-    return tuple(np.array(m) for m in jacobians(t, X, X[0:3], X[3:5], p))
+    layout = error_state_layout(controller)
+    return tuple(np.array(m) for m in jacobians(t, X, X[layout["q_e"]], X[layout["nu"]], p))
 
 
 def closed_loop_jacobian(controller: Controller, reference: str, t: float, X: np.ndarray,

@@ -55,8 +55,10 @@ from ..controllers.closed_loop import (
     controller_function,
     plant_vector,
     reference_input,
+    state_layout,
     state_names,
 )
+from ..controllers.layout import SIGNALS
 from ..core import symbols as sym
 from ..core.checks import RegionClaim
 from ..core.reference import REFERENCES, reference_signals
@@ -154,14 +156,14 @@ def composite_function(controller: Controller, claim: RegionClaim) -> ca.Functio
     in the layout of :func:`dcl_sym.controllers.closed_loop.state_names`, p the
     controller's parameters)."""
     t, signals = reference_signals(REFERENCES[claim.reference])
-    X = ca.SX.sym("X", len(state_names(controller)))
+    layout = state_layout(controller)
+    X = ca.SX.sym("X", layout.width)
     p = ca.SX.sym("p", len(controller.param_names))
-    n = len(controller.state)
     W = ca.substitute(claim.function(), sym.q_e, error_transform(sym.q, sym.q_r))
     at = ca.Function("W", [sym.q, sym.nu, _REF, controller.state_symbols, controller.p,
                            sym.tau_d], [W])
-    value = at(X[0:3], X[3:5], reference_input(signals, X[5 + n]), X[5:5 + n], p,
-               sym.tau_d)
+    value = at(X[layout["q"]], X[layout["nu"]], reference_input(signals, X[layout["theta_r"]]),
+               X[layout["xc"]], p, sym.tau_d)
     return ca.Function(f"W_{claim.id}", [t, X, sym.tau_d, p], [value],
                        ["t", "X", "tau_d", "p"], ["W"])
 
@@ -179,8 +181,8 @@ def _search_function(controller: Controller, claim: RegionClaim, p: np.ndarray,
     # z -> X: the posture from the reference and the errors, nu = nu_c - e_nu
     t, signals = reference_signals(reference)
     z = ca.SX.sym("z", 6 + n)
-    heading = signals[-1]
-    q = inverse_error_transform(ca.vertcat(signals[0], signals[1], heading), z[1:4])
+    heading = signals[SIGNALS["theta_r0"]]
+    q = inverse_error_transform(ca.vertcat(signals[SIGNALS["p_r"]], heading), z[1:4])
     origin = ca.substitute(claim.origin(), sym.tau_d, ca.DM(tau_d))
     xc = z[6:] + origin
     ref = reference_input(signals, heading)

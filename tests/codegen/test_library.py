@@ -123,8 +123,9 @@ def test_every_source_compiles_alone_and_all_link_together(tmp_path):
     # one shared library of them all and the loops: no symbol defined twice
     loops = [str(ROOT / "dcl_sym/codegen/csrc" / name) for name in build.SIMULATION_SOURCES
              if name.endswith(".c")]
-    proc = subprocess.run([*STRICT, "-fPIC", "-shared", *map(str, objects), *loops,
-                           "-o", str(tmp_path / "all.so"), "-lm"], capture_output=True,
+    (tmp_path / build.LAYOUT_HEADER).write_text(build.layout_header())  # printed, not a file
+    proc = subprocess.run([*STRICT, "-fPIC", "-shared", f"-I{tmp_path}", *map(str, objects),
+                           *loops, "-o", str(tmp_path / "all.so"), "-lm"], capture_output=True,
                           text=True)
     assert proc.returncode == 0, proc.stderr
 

@@ -32,9 +32,11 @@
 
 #include "dcl_actuators.h"
 #include "dcl_integrate.h"
+#include "dcl_layout.h" /* DCL_NX: the plant's state (x, y, theta, v, omega, theta_r), DCL_NY:
+                           its outputs (q_e, q_r), ... (dcl_sym/controllers/layout.py) */
 
-#define NX 6 /* the plant's state: x, y, theta, v, omega, theta_r */
-#define NY 6 /* its outputs: q_e, q_r */
+#define NX DCL_NX
+#define NY DCL_NY
 
 /* ---- sensors ---------------------------------------------------------------------- */
 
@@ -52,8 +54,11 @@ typedef struct {
   int has_last;                   /* a measurement was taken */
   long n;                         /* measurements so far */
   long capacity;                  /* of the history */
-  double* history;                /* 6 per measurement: q, nu before the delay, elapsed */
+  double* history;                /* HISTORY per measurement: q, nu before the delay, the
+                                     elapsed time */
 } dcl_sensors;
+
+#define HISTORY (DCL_N_MEASURED + 1)
 
 /* The size of dcl_sensors [bytes], for the check of its ctypes twin. */
 long dcl_sensors_size(void) { return (long)sizeof(dcl_sensors); }
@@ -88,22 +93,23 @@ static void encoders(dcl_sensors* s, double t, double* nu) {
  * summing to the counts when the periods vary (timing jitter, overruns). */
 int dcl_sensors_measure(dcl_sensors* s, double t, const double* Y, const double* z,
                         double* given) {
-  double* m = s->history + 6 * s->n;
+  double* m = s->history + HISTORY * s->n;
   long k;
   int i;
   if (s->n >= s->capacity) return DCL_FULL;
-  for (i = 0; i < 5; ++i) m[i] = Y[i];
-  m[5] = s->has_last ? t - s->t_last : 0.0;
-  if (s->ticks) encoders(s, t, m + 3);
+  for (i = 0; i < DCL_N_MEASURED; ++i) m[i] = Y[i];
+  m[DCL_N_MEASURED] = s->has_last ? t - s->t_last : 0.0;
+  if (s->ticks) encoders(s, t, m + DCL_MEASURED_NU);
   s->t_last = t;
   s->has_last = 1;
   if (s->noisy) {
-    for (i = 0; i < 3; ++i) m[i] = m[i] + s->q_noise[i] * z[i];
-    for (i = 0; i < 2; ++i) m[3 + i] = m[3 + i] + s->nu_noise[i] * z[3 + i];
+    for (i = 0; i < DCL_NQ; ++i) m[i] = m[i] + s->q_noise[i] * z[i];
+    for (i = 0; i < DCL_NNU; ++i)
+      m[DCL_MEASURED_NU + i] = m[DCL_MEASURED_NU + i] + s->nu_noise[i] * z[DCL_MEASURED_NU + i];
   }
   k = s->n > s->delay ? s->n - s->delay : 0;
   ++s->n;
-  for (i = 0; i < 6; ++i) given[i] = s->history[6 * k + i];
+  for (i = 0; i < HISTORY; ++i) given[i] = s->history[HISTORY * k + i];
   return DCL_OK;
 }
 
@@ -114,14 +120,15 @@ typedef struct {
 /* The trapezoid of v over rows i, i + 1 of the plant's solution. */
 static double travel_term(const void* ctx, long i) {
   const solution_rows* rows = ctx;
-  return (rows->t[i + 1] - rows->t[i]) * (rows->Y[(i + 1) * NX + 3] + rows->Y[i * NX + 3]) / 2;
+  return (rows->t[i + 1] - rows->t[i]) * (rows->Y[(i + 1) * NX + DCL_Y_V] + rows->Y[i * NX + DCL_Y_V]) /
+         2;
 }
 
 /* Integrate the true wheel angles over n >= 2 rows (t, Y) of the plant's solution: the
  * turn of the wheels exact (the change of theta), their mean travel the trapezoid of v. */
 void dcl_sensors_advance(dcl_sensors* s, long n, const double* t, const double* Y) {
   solution_rows rows;
-  double distance, turn = Y[(n - 1) * NX + 2] - Y[2];
+  double distance, turn = Y[(n - 1) * NX + DCL_Y_THETA] - Y[DCL_Y_THETA];
   rows.t = t;
   rows.Y = Y;
   distance = dcl_pairwise(travel_term, &rows, 0, n - 1); /* as np.sum, for the same counts */
@@ -183,9 +190,9 @@ static int controller_step(const dcl_controller* c, const double* q, const doubl
     }
     return f->f(f->arg, f->res, f->iw, f->w, 0) ? DCL_FN_FAILED : DCL_OK;
   }
-  put(c->in, c->in_offsets[0], c->real_size, 3, q);
-  put(c->in, c->in_offsets[1], c->real_size, 2, nu);
-  put(c->in, c->in_offsets[2], c->real_size, 9, ref);
+  put(c->in, c->in_offsets[0], c->real_size, DCL_NQ, q);
+  put(c->in, c->in_offsets[1], c->real_size, DCL_NNU, nu);
+  put(c->in, c->in_offsets[2], c->real_size, DCL_N_REF, ref);
   put(c->in, c->in_offsets[3], c->real_size, 1, &dt);
   *fw_status = c->fw(c->cfg, c->state, c->in, c->out);
   if (*fw_status) return DCL_FIRMWARE;
@@ -205,7 +212,7 @@ typedef struct {
   dcl_function plant, reference;
   dcl_controller* controller;
   dcl_sensors* sensors; /* NULL: the step gets the truth */
-  const double* noise;  /* 5 standard normal draws per sample (with noisy sensors) */
+  const double* noise;  /* DCL_NOISE_DRAWS standard normals per sample (noisy sensors) */
   int n_xc, width;      /* the controller state's size; the held row's */
   int method;
   double rtol, atol, h_max, h, x_limit;
@@ -248,8 +255,9 @@ static int within_bounds(const dcl_sampled_run* run, long first, long n, const d
   const double* b = run->bounds;
   if (!(fabs(tau[0]) <= b[3]) || !(fabs(tau[1]) <= b[3])) return 0;
   for (i = first; i < first + n; ++i)
-    if (!(fabs(run->x_sol[i * NX + 3]) <= b[0]) || !(fabs(run->x_sol[i * NX + 4]) <= b[1]) ||
-        !(fabs(run->y_sol[i * NY + 2]) <= b[2]))
+    if (!(fabs(run->x_sol[i * NX + DCL_Y_V]) <= b[0]) ||
+        !(fabs(run->x_sol[i * NX + DCL_Y_OMEGA]) <= b[1]) ||
+        !(fabs(run->y_sol[i * NY + DCL_Y_THETA_E]) <= b[2]))
       return 0;
   return 1;
 }
@@ -279,31 +287,34 @@ static int interval_breaks(const dcl_sampled_run* run, double t0, double t1, lon
  * time); its row into `held`, its torque into `command`.  Returns DCL_OK or the status. */
 static int sample_step(dcl_sampled_run* run, long k, double t0, const double* Y,
                        double* last, double* held, double* command) {
-  double q[3], nu[2], ref[9], signals[16], given[6];
+  double q[DCL_NQ], nu[DCL_NNU], ref[DCL_N_REF], signals[16], given[HISTORY];
   int i, status;
   run->reference.arg[0] = &t0;
   run->reference.res[0] = signals;
   if (run->reference.f(run->reference.arg, run->reference.res, run->reference.iw,
                        run->reference.w, 0))
     return DCL_FN_FAILED;
-  ref[0] = signals[0]; ref[1] = signals[1]; ref[2] = Y[5];
-  for (i = 2; i < 8; ++i) ref[i + 1] = signals[i];
+  /* x_r, y_r, the continuous heading, the rates (the layout of reference_input) */
+  for (i = 0; i < DCL_REF_THETA_R; ++i) ref[i] = signals[i];
+  ref[DCL_REF_THETA_R] = Y[DCL_Y_THETA_R];
+  for (i = 0; i < DCL_N_RATES; ++i) ref[DCL_REF_RATES + i] = signals[DCL_SIGNAL_RATES + i];
   if (run->sensors) {
-    if (dcl_sensors_measure(run->sensors, t0, Y, run->noise ? run->noise + 5 * k : NULL,
-                            given))
+    if (dcl_sensors_measure(run->sensors, t0, Y,
+                            run->noise ? run->noise + DCL_NOISE_DRAWS * k : NULL, given))
       return DCL_FN_FAILED;
     memcpy(q, given, sizeof q);
-    memcpy(nu, given + 3, sizeof nu);
-    memcpy(held + run->width - 5, given, sizeof(double) * 5);
+    memcpy(nu, given + DCL_MEASURED_NU, sizeof nu);
+    memcpy(held + run->width - DCL_N_MEASURED, given, sizeof(double) * DCL_N_MEASURED);
   } else {
     memcpy(q, Y, sizeof q);
     memcpy(nu, Y + 3, sizeof nu);
   }
   status = controller_step(run->controller, q, nu, ref, run->xc,
-                           run->sensors && run->sensors->timed ? given[5] : t0 - *last, held,
-                           &run->fw_status);
+                           run->sensors && run->sensors->timed ? given[DCL_N_MEASURED]
+                                                               : t0 - *last,
+                           held, &run->fw_status);
   if (status) return status;
-  memcpy(run->xc, held + 2, sizeof(double) * run->n_xc);
+  memcpy(run->xc, held + DCL_HELD_XC, sizeof(double) * run->n_xc);
   memcpy(command, held, sizeof(double) * 2);
   *last = t0;
   return DCL_OK;
@@ -341,7 +352,7 @@ int dcl_sampled(dcl_sampled_run* run) {
     else while (rec_end < run->n_rec && run->t_rec[rec_end] < t1) ++rec_end;
     if (!dcl_within(run->n_xc, run->xc, run->x_limit)) return DCL_STATE_DIVERGED;
     status = dcl_integrate(run->plant.f, run->plant.arg, run->plant.res, run->plant.iw,
-                           run->plant.w, NX, NY, 3, 2, run->method, run->rtol, run->atol,
+                           run->plant.w, NX, NY, DCL_NQ, DCL_NNU, run->method, run->rtol, run->atol,
                            run->h_max, h, &h_next, 1, run->x_limit, Y, n_seg, breaks, seg_u,
                            rec_end - rec, run->t_rec + rec, run->x_rec + rec * NX,
                            run->y_rec ? run->y_rec + rec * NY : NULL, run->cap - row,
