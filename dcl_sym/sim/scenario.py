@@ -29,7 +29,7 @@ from ..runtime.compiled import METHODS
 from .actuators import Actuators
 from .limits import check_sampling, limited, scenario_params
 from .physics import PlantPhysics
-from .timing import Timing
+from .timing import Timing, whole
 from .wheels import Wheels
 
 __all__ = [
@@ -144,14 +144,6 @@ class Disturbance:
         return {t for start, end, _ in self.steps for t in (start, end)}
 
 
-def _whole(name: str, value: Any, what: str) -> int:
-    """A whole number >= 0 (an integral float, as a sweep gives, is accepted)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
-            math.isfinite(value) and float(value).is_integer() and value >= 0):
-        raise ScenarioError(f"`{name}` must be a whole number {what}>= 0, got {value!r}")
-    return int(value)
-
-
 @dataclass(frozen=True)
 class Sensors:
     """What a sampled controller measures (``[sensors]``): at each sample the true
@@ -202,10 +194,10 @@ class Sensors:
                 raise ScenarioError(f"`sensors.{name}` must be {size} standard deviations "
                                     f">= 0 [{units}], got {given!r}")
             object.__setattr__(self, name, tuple(float(v) for v in value))
-        object.__setattr__(self, "seed", _whole("sensors.seed", self.seed, ""))
-        object.__setattr__(self, "encoder_ticks", _whole(
+        object.__setattr__(self, "seed", whole("sensors.seed", self.seed, ""))
+        object.__setattr__(self, "encoder_ticks", whole(
             "sensors.encoder_ticks", self.encoder_ticks, "of ticks per revolution (0: ideal) "))
-        object.__setattr__(self, "delay", _whole("sensors.delay", self.delay, "of samples "))
+        object.__setattr__(self, "delay", whole("sensors.delay", self.delay, "of samples "))
 
     @property
     def ideal(self) -> bool:

@@ -193,6 +193,13 @@ def _plant_physics(content: dict, base: Scenario, changes: dict) -> dict:
     return {k: v for k, v in content.items() if k not in _PHYSICS}
 
 
+def _known(section: str, content: dict, names: set[str]) -> None:
+    """Raise for the first key of ``content`` that is not one of ``names``."""
+    for key in content:
+        if key not in names:
+            raise _unknown(section, key, names)
+
+
 def _changes(data: dict, base: Scenario) -> dict[str, Any]:
     """The Scenario fields set by the TOML layout ``data``."""
     changes: dict[str, Any] = {}
@@ -232,26 +239,17 @@ def _changes(data: dict, base: Scenario) -> dict[str, Any]:
                     raise _unknown(section, side, {"left", "right"})
                 changes[side] = _disturbance(side, profile, getattr(base, side))
         elif section == "actuators":
-            names = {f.name for f in fields(Actuators)}
-            for key in content:
-                if key not in names | {"tau_max"}:
-                    raise _unknown(section, key, names | {"tau_max"})
+            _known(section, content, {f.name for f in fields(Actuators)} | {"tau_max"})
             if "tau_max" in content:  # a number or [left, right]: Scenario checks it
                 changes["tau_max"] = content["tau_max"]
             dynamics = {k: v for k, v in content.items() if k != "tau_max"}
             if dynamics:
                 changes["actuators"] = replace(base.actuators, **dynamics)
         elif section == "timing":
-            names = {f.name for f in fields(Timing)}
-            for key in content:
-                if key not in names:
-                    raise _unknown(section, key, names)
+            _known(section, content, {f.name for f in fields(Timing)})
             changes["timing"] = replace(base.timing, **content)
         elif section == "sensors":
-            names = {f.name for f in fields(Sensors)}
-            for key in content:
-                if key not in names:
-                    raise _unknown(section, key, names)
+            _known(section, content, {f.name for f in fields(Sensors)})
             values = {k: tuple(v) if isinstance(v, list) else v for k, v in content.items()}
             changes["sensors"] = replace(base.sensors, **values)
         elif section == "simulation":

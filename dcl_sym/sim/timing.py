@@ -20,13 +20,15 @@ import numpy as np
 
 from ..errors import ScenarioError
 
-__all__ = ["Timing", "jittered_instants", "skipped"]
+__all__ = ["Timing", "jittered_instants", "skipped", "whole"]
 
 
-def _whole(name: str, value: Any) -> int:
+def whole(name: str, value: Any, what: str = "") -> int:
+    """``value`` as a whole number >= 0 (an integral float, as a sweep gives, is
+    accepted); ``what`` it counts, for the message."""
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
             math.isfinite(value) and float(value).is_integer() and value >= 0):
-        raise ScenarioError(f"`{name}` must be a whole number >= 0, got {value!r}")
+        raise ScenarioError(f"`{name}` must be a whole number {what}>= 0, got {value!r}")
     return int(value)
 
 
@@ -63,12 +65,12 @@ class Timing:
             raise ScenarioError(f"`timing.jitter` must be a fraction of the period in "
                                 f"[0, 1), got {jitter!r}")
         object.__setattr__(self, "jitter", float(jitter))
-        every = _whole("timing.overrun_every", self.overrun_every)
+        every = whole("timing.overrun_every", self.overrun_every)
         if every == 1:
             raise ScenarioError("`timing.overrun_every` must be 0 (no overruns) or >= 2 (1 "
                                 "would skip every step), got 1")
         object.__setattr__(self, "overrun_every", every)
-        object.__setattr__(self, "seed", _whole("timing.seed", self.seed))
+        object.__setattr__(self, "seed", whole("timing.seed", self.seed))
 
     @property
     def nominal(self) -> bool:

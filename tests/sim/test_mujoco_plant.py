@@ -10,6 +10,7 @@ import pytest
 from dcl_sym.errors import ScenarioError
 from dcl_sym.sim.physics import PlantPhysics, chassis_yaw_inertia, wheel_inertials
 from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
+from dcl_sym.sim.timeline import sample_times
 from tests.sim.conftest import SAMPLED
 
 mujoco = pytest.importorskip("mujoco")
@@ -91,3 +92,22 @@ def test_the_firmware_step_and_encoders_run_on_mujoco(simulator):
     rim = np.diff(encoders.outputs["phi"][:, 0]) / np.diff(encoders.t) * pi.robot.r
     hub = encoders.nu[:, 0] - pi.robot.R * encoders.nu[:, 1]
     np.testing.assert_allclose(rim, (hub[1:] + hub[:-1]) / 2, atol=2e-3)
+
+
+def test_the_timing_and_actuator_stages_act_on_mujoco_as_in_the_compiled_loop(simulator):
+    """MuJoCo's loop takes the same instants, overruns and actuator rule: under a torque
+    rate limit no interval's torque moves by more than rate_max * dt (jitter and overruns
+    on); unequal plant wheels are the model engine's alone."""
+    pi = ON_MUJOCO.with_controller("kanayama_pi")
+    run = simulator.run(with_overrides(pi, ["timing.jitter=0.1", "timing.overrun_every=7",
+                                            "actuators.rate_max=500"]),
+                        record=False)
+    samples = sample_times(with_overrides(pi, ["timing.jitter=0.1"]))[:-1]
+    rows = [int(np.flatnonzero(run.t == s)[0]) for s in samples]
+    tau = run.tau[rows]
+    steps = np.abs(np.diff(tau, axis=0))
+    assert np.all(steps <= 500 * np.diff(samples)[:, None] * (1 + 1e-9))
+    assert steps.max() > 0.1  # the torque moves
+    with pytest.raises(ScenarioError, match=r"unequal plant wheels .* need `plant.engine` = "
+                                            r"\"model\""):
+        with_overrides(pi, ["plant.r_left=0.31"])
