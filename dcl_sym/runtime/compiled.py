@@ -24,7 +24,7 @@ import numpy as np
 from ..errors import LibraryError, ParameterError, ParameterTypeError
 
 __all__ = ["METHODS", "CompiledFunction", "ControllerStep", "Integrator", "SampledLoop",
-           "SampledSolution", "Solution", "generated_step"]
+           "SampledSolution", "Solution", "check_layout", "generated_step"]
 
 _C_REAL = {np.dtype(np.float64): ctypes.c_double, np.dtype(np.float32): ctypes.c_float}
 
@@ -261,6 +261,21 @@ class Integrator:
 KEPT_BYTES = 16 * 2**20
 
 
+def check_layout(library: ctypes.CDLL | str | Path, name: str,
+                 struct: type[ctypes.Structure]) -> None:
+    """Raise :class:`LibraryError` unless the C struct ``name`` of ``library`` has the size
+    of its ctypes twin ``struct`` (``long <name>_size(void)`` of the C): a hand copy of a
+    C struct that drifted from it would read and write the wrong bytes."""
+    if not isinstance(library, ctypes.CDLL):
+        library = ctypes.CDLL(str(library))
+    size = getattr(library, f"{name}_size")
+    size.restype = ctypes.c_long
+    if size() != ctypes.sizeof(struct):
+        raise LibraryError(f"`{name}` is {size()} bytes in the C but {ctypes.sizeof(struct)} "
+                           f"in its ctypes structure {struct.__name__}: rebuild, or update "
+                           "the structure to the C")
+
+
 def _loop_symbol(function: CompiledFunction, name: str, what: str):
     """The loop ``name`` of the library of ``function`` (returning a C int)."""
     try:
@@ -393,6 +408,8 @@ class SampledLoop:
     def __init__(self, plant: CompiledFunction, reference: CompiledFunction) -> None:
         self.plant, self.reference = plant, reference
         self._loop = _loop_symbol(plant, "dcl_sampled", "sampled loop")
+        check_layout(plant._dll, "dcl_sampled_run", _SampledRun)
+        check_layout(plant._dll, "dcl_controller", _Controller)
         if reference.shapes_out[0][0] * reference.shapes_out[0][1] > 16:
             raise LibraryError(f"{reference.function.name()} gives more than 16 signals")
 

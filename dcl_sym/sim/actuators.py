@@ -21,9 +21,10 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import LibraryError, ScenarioError
+from ..errors import ScenarioError
+from ..runtime.compiled import check_layout
 
-__all__ = ["ActuatorModel", "Actuators", "actuator_state", "check_layout"]
+__all__ = ["ActuatorModel", "Actuators", "actuator_state"]
 
 _D = ctypes.c_double
 
@@ -98,17 +99,6 @@ def actuator_state(tau_max, actuators: Actuators) -> _ActuatorState:
     """The C stage's state at rest (no torque) for the limits ``tau_max`` [N m] (2)."""
     return _ActuatorState(tau_max=(_D * 2)(*tau_max), deadband=actuators.deadband,
                           lag=actuators.lag, rate_max=actuators.rate_max)
-
-
-def check_layout(library: ctypes.CDLL, name: str, struct: type[ctypes.Structure]) -> None:
-    """Raise :class:`LibraryError` unless the C struct ``name`` of ``library`` has the size
-    of its ctypes twin ``struct`` (``long <name>_size(void)`` of the C)."""
-    size = getattr(library, f"{name}_size")
-    size.restype = ctypes.c_long
-    if size() != ctypes.sizeof(struct):
-        raise LibraryError(f"`{name}` is {size()} bytes in the C but {ctypes.sizeof(struct)} "
-                           f"in its ctypes structure {struct.__name__}: rebuild, or update "
-                           "the structure to the C")
 
 
 class ActuatorModel:

@@ -13,7 +13,7 @@ import numpy as np
 
 from ..controllers.layout import MEASUREMENT, NOISE_DRAWS
 from ..errors import SimulationError
-from .actuators import check_layout
+from ..runtime.compiled import check_layout
 from .scenario import Scenario
 
 __all__ = ["SensorModel"]

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from dcl_sym.errors import LibraryError, ScenarioError
-from dcl_sym.sim.actuators import ActuatorModel, Actuators, check_layout
+from dcl_sym.runtime.compiled import check_layout
+from dcl_sym.sim.actuators import ActuatorModel, Actuators
 from dcl_sym.sim.scenario_toml import with_overrides
 
 from .sampled_cases import _CALM as SHORT  # 0.12 s at 1 kHz, constant disturbances
@@ -70,9 +71,12 @@ def test_the_c_structs_and_their_ctypes_twins_agree(library):
     from dcl_sym.sim.actuators import _ActuatorState
     from dcl_sym.sim.sensors import _SensorState
 
+    from dcl_sym.runtime.compiled import _Controller, _SampledRun
+
     lib = ctypes.CDLL(str(library))
-    check_layout(lib, "dcl_actuators", _ActuatorState)
-    check_layout(lib, "dcl_sensors", _SensorState)
+    for name, struct in (("dcl_actuators", _ActuatorState), ("dcl_sensors", _SensorState),
+                         ("dcl_sampled_run", _SampledRun), ("dcl_controller", _Controller)):
+        check_layout(lib, name, struct)
 
     class Short(ctypes.Structure):
         _fields_ = _ActuatorState._fields_[:-1]

@@ -282,6 +282,10 @@ static int interval_breaks(const dcl_sampled_run* run, double t0, double t1, lon
   }
 }
 
+/* The sizes of the loop's structs [bytes], for the check of their ctypes twins. */
+long dcl_sampled_run_size(void) { return (long)sizeof(dcl_sampled_run); }
+long dcl_controller_size(void) { return (long)sizeof(dcl_controller); }
+
 /* The chain up to the controller step at sample k (t0): the reference, the sensors, the
  * step (handed the time since the last step, *last, or the measurement's own elapsed
  * time); its row into `held`, its torque into `command`.  Returns DCL_OK or the status. */
