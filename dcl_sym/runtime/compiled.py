@@ -21,6 +21,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from ..controllers.layout import PLANT_OUTPUTS, PLANT_STATE
 from ..errors import LibraryError, ParameterError, ParameterTypeError
 
 __all__ = ["METHODS", "CompiledFunction", "ControllerStep", "Integrator", "SampledLoop",
@@ -372,8 +373,10 @@ def generated_step(step: CompiledFunction, p: np.ndarray,
 class SampledSolution:
     """What the compiled sampled loop produced (``dcl_sampled``).
 
-    ``t`` (N,), ``x`` (N, 6), ``y`` (N, 6): the plant's solution (every accepted step;
-    an interval's end is the next one's start); ``x_rec``, ``y_rec``: the record;
+    ``t`` (N,), ``x`` (N, 6), ``y`` (N, 6) (the layouts
+    :data:`~dcl_sym.controllers.layout.PLANT_STATE` and ``PLANT_OUTPUTS``): the plant's
+    solution (every accepted step; an interval's end is the next one's start);
+    ``x_rec``, ``y_rec``: the record;
     ``held`` (n, width): the step's row at each of the n samples, ``sol_rows`` and
     ``rec_rows`` (n,): the rows of the solution and of the record in each sample
     interval.  ``status`` (:data:`OK`, or what stopped the run at sample ``failed``,
@@ -436,10 +439,12 @@ class SampledLoop:
             ("p_plant", p_plant), ("t_rec", np.zeros(0) if t_rec is None else t_rec))}
         n, n_rec = len(arrays["samples"]) - 1, len(arrays["t_rec"])
         self.plant._arg[4] = arrays["p_plant"].ctypes.data
-        x_rec, y_rec = np.zeros((n_rec, 6)), np.zeros((n_rec, 6))
-        held, x_end = np.zeros((n, width)), np.zeros(6)
+        nx, ny = PLANT_STATE.width, PLANT_OUTPUTS.width
+        x_rec, y_rec = np.zeros((n_rec, nx)), np.zeros((n_rec, ny))
+        held, x_end = np.zeros((n, width)), np.zeros(nx)
         rows = np.zeros((2, n), dtype=np.int_)
-        scratch = np.zeros(16 * 6 + 6 + 2 * len(arrays["switches"]) + 64)
+        # DCL_WORK(NX, NY) + 2 n_switches + 64, as dcl_sampled_run.scratch asks
+        scratch = np.zeros(16 * nx + ny + 2 * len(arrays["switches"]) + 64)
         noise = None if noise is None else np.ascontiguousarray(noise, dtype=float)
         skip = None if skipped is None else np.ascontiguousarray(skipped, dtype=np.int8)
         initial = None if sensors is None else bytes(sensors)
@@ -462,7 +467,7 @@ class SampledLoop:
         capacity = min(capacity, max_capacity or capacity)
         while True:
             xc = np.array(xc0, dtype=float)
-            t_sol, x_sol, y_sol = (np.empty((capacity, k)) for k in (1, 6, 6))
+            t_sol, x_sol, y_sol = (np.empty((capacity, k)) for k in (1, nx, ny))
             run.cap, run.xc = capacity, xc.ctypes.data
             run.t_sol, run.x_sol, run.y_sol = (a.ctypes.data for a in (t_sol, x_sol, y_sol))
             step.reset()

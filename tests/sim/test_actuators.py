@@ -68,10 +68,9 @@ def test_the_lag_gives_its_exact_mean_over_the_interval(library):
 
 
 def test_the_c_structs_and_their_ctypes_twins_agree(library):
+    from dcl_sym.runtime.compiled import _Controller, _SampledRun
     from dcl_sym.sim.actuators import _ActuatorState
     from dcl_sym.sim.sensors import _SensorState
-
-    from dcl_sym.runtime.compiled import _Controller, _SampledRun
 
     lib = ctypes.CDLL(str(library))
     for name, struct in (("dcl_actuators", _ActuatorState), ("dcl_sensors", _SensorState),
