@@ -21,12 +21,13 @@ __all__ = ["SensorModel"]
 _D, _I = ctypes.c_double, ctypes.c_int
 #: A measurement as the C keeps it: q, nu, and its elapsed time [s].
 _HISTORY = MEASUREMENT.width + 1
+_NQ, _NNU = MEASUREMENT.block("q").size, MEASUREMENT.block("nu").size
 
 
 class _SensorState(ctypes.Structure):
     """``dcl_sensors`` of ``dcl_sampled.c``."""
 
-    _fields_ = [("q_noise", _D * 3), ("nu_noise", _D * 2), ("noisy", _I), ("ticks", _I),
+    _fields_ = [("q_noise", _D * _NQ), ("nu_noise", _D * _NNU), ("noisy", _I), ("ticks", _I),
                 ("delay", _I), ("timed", _I), ("R", _D), ("r", _D), ("r_wheel", _D * 2),
                 ("plant_R", _D), ("plant_r_wheel", _D * 2), ("phi", _D * 2),
                 ("counts", _D * 2), ("t_last", _D), ("has_last", _I), ("n", ctypes.c_long),
@@ -65,7 +66,7 @@ class SensorModel:
         self.history = np.zeros((samples, _HISTORY))
         plant, robot = scenario.plant_params, scenario.robot
         self.state = _SensorState(
-            q_noise=(_D * 3)(*sensors.q_noise), nu_noise=(_D * 2)(*sensors.nu_noise),
+            q_noise=(_D * _NQ)(*sensors.q_noise), nu_noise=(_D * _NNU)(*sensors.nu_noise),
             noisy=self.noisy, ticks=sensors.encoder_ticks, delay=sensors.delay,
             # under nominal timing every elapsed time is the period (to rounding): the
             # step keeps the current one, and today's results bit for bit

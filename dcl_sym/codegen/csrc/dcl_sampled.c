@@ -41,7 +41,7 @@
 /* ---- sensors ---------------------------------------------------------------------- */
 
 typedef struct {
-  double q_noise[3], nu_noise[2]; /* standard deviations [m, m, rad], [m/s, rad/s] */
+  double q_noise[DCL_NQ], nu_noise[DCL_NNU]; /* std deviations [m, m, rad], [m/s, rad/s] */
   int noisy, ticks, delay;        /* noise on?, encoder ticks per turn (0: none), samples */
   int timed;                      /* hand each measurement's own elapsed time (see below) */
   double R, r;                    /* the controller's model: half track, wheel radius [m] */
