@@ -56,7 +56,7 @@ import numpy as np
 from ..codegen.firmware import LAGS, Status, controller_layout, firmware_sources
 from ..codegen.library import COMMON, common_library
 from ..controllers import CONTROLLERS
-from ..controllers.closed_loop import PLANT_STATE_NAMES
+from ..controllers.closed_loop import PLANT_STATE_NAMES, plant_state
 from ..core.reference import SIGNAL_NAMES
 from ..errors import DclError, ParameterError
 from ..fileio import atomic_write_bytes, atomic_write_files
@@ -256,7 +256,7 @@ def board_config(request: PilRequest) -> str:
         samples=request.samples, period=_hex([period]), dt=_hex(_f32([period]), "f"),
         reference=scenario.reference, signal_names=", ".join(SIGNAL_NAMES),
         n_signals=len(SIGNAL_NAMES), plant_names=", ".join(PLANT_STATE_NAMES),
-        n_plant=len(PLANT_STATE_NAMES), y0=_hex(np.concatenate([X0[0:5], X0[-1:]])),
+        n_plant=len(PLANT_STATE_NAMES), y0=_hex(plant_state(scenario.descriptor, X0)[0]),
         p_plant=_hex(p_plant),
         tau_d=", ".join("{" + _hex(row) + "}" for row in tau_d),
         glitches=", ".join(f"{{{k}u, {GLITCHES[kind]}u}}" for k, kind in
