@@ -13,6 +13,7 @@ import ctypes
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -31,12 +32,44 @@ from ..codegen.firmware import (
     struct_fields,
 )
 from ..codegen.library import GeneratedLibrary
-from ..controllers import CONTROLLERS
+from ..controllers import CONTROLLERS, Controller
 from ..core.params import RobotParams
 from ..errors import ParameterError
+from ..verify.margins import lowest_stable_rate
+from ..verify.operating_point import MarginOptions
 from .compiled import ControllerStep, _Controller
 
-__all__ = ["FirmwareController", "StepResult", "compile_host"]
+__all__ = ["FirmwareController", "StepResult", "compile_host", "stable_rates",
+           "verified_layout"]
+
+
+@cache
+def stable_rates(controller: Controller, robot: RobotParams | None = None, gains=None
+                 ) -> tuple[float | None, ...]:
+    """The lowest stable sample rate [Hz] of ``controller`` with ``robot`` and ``gains``
+    (default: the paper's robot, its default gains) per lag 0 .. LAGS - 1 samples of nu
+    (:func:`dcl_sym.verify.margins.lowest_stable_rate` on the figure-eight; None where no
+    rate scanned is stable); a few seconds per lag, once per process."""
+    options = MarginOptions(robot=robot or RobotParams(), gains=gains)
+    return tuple(lowest_stable_rate(controller, lag, options=options) for lag in range(LAGS))
+
+
+def verified_layout(controller: Controller, robot: RobotParams | None = None, gains=None
+                    ) -> StepLayout:
+    """The firmware layout of ``controller`` for ``robot`` and ``gains``, with their own
+    stable sample periods: those recorded for the defaults, else :func:`stable_rates`.
+    Its firmware's init refuses any other p (``UNVERIFIED_GAINS``).
+
+    Examples
+    --------
+    >>> from dcl_sym import CONTROLLERS
+    >>> from dcl_sym.runtime.firmware import verified_layout
+    >>> verified_layout(CONTROLLERS["paper_robust"]).verified_for
+    'the default robot and gains'
+    """
+    if np.array_equal(controller.param_vector(robot, gains), controller.param_vector()):
+        return controller_layout(controller)
+    return controller_layout(controller, robot, gains, stable_rates(controller, robot, gains))
 
 
 def compile_host(source: FirmwareSource, cache_dir: str | Path = "build/cache") -> Path:
@@ -94,7 +127,9 @@ class FirmwareController:
     robot : RobotParams, optional
         The controller's robot model (default: the paper's).
     gains : gains of ``controller``, optional
-        Its gains (default: its own).
+        Its gains (default: its own).  The firmware is generated for this robot and
+        these gains, with their own stable sample periods (computed by the margins when
+        they are not the defaults: a few seconds per lag, once per process).
     controller : str
         A name of :data:`dcl_sym.controllers.CONTROLLERS` (default: the paper's).
     tau_max : float or (2,) sequence
@@ -140,7 +175,9 @@ class FirmwareController:
                                  f"{', '.join(CONTROLLERS)}")
         descriptor = CONTROLLERS[controller]
         self.controller = controller
-        self.layout = controller_layout(descriptor)
+        self.precision = precision
+        self.cache_dir = cache_dir
+        self._load(verified_layout(descriptor, robot, gains))
         if isinstance(lag, bool) or not isinstance(lag, int) or not 0 <= lag < LAGS:
             raise ParameterError(f"`lag` must be an integer in [0, {LAGS - 1}] samples, got "
                                  f"{lag!r}")
@@ -150,17 +187,6 @@ class FirmwareController:
             raise ParameterError(f"`dt_max` must be > 0 and at most the stable sample period "
                                  f"{stable:.6g} s of {controller} with a lag of {lag} "
                                  f"samples, got {dt_max}")
-        self.source = firmware_sources(self.layout)[list(PRECISIONS).index(precision)]
-        self.lib = ctypes.CDLL(str(compile_host(self.source, cache_dir)))
-        self.structs = _ctypes_structs(self.layout, self.source)
-        self._real = ctypes.c_float if self.source.ctype == "float" else ctypes.c_double
-        self.dtype = np.float32 if self.source.ctype == "float" else np.float64
-        for fn in ("init", "reset", "step"):
-            getattr(self.lib, f"{self.source.name}_{fn}").restype = ctypes.c_int
-        self.config = self.structs["config"]()
-        self.state = self.structs["state"]()
-        self._input = self.structs["input"]()
-        self._output = self.structs["output"]()
         p = descriptor.param_vector(robot, gains)
         status = self.init(p, limits, dt_max, lag, plausibility)
         if status != Status.OK:
@@ -168,6 +194,19 @@ class FirmwareController:
                              f"({status.name}): p = {p.tolist()}, tau_max = {list(limits)}, "
                              f"dt_max = {dt_max}, lag = {lag}")
         self.reset()
+
+    def _load(self, layout: StepLayout) -> None:
+        """Compile and load the firmware of ``layout``, with fresh structures."""
+        self.layout = layout
+        self.source = firmware_sources(layout)[list(PRECISIONS).index(self.precision)]
+        self.lib = ctypes.CDLL(str(compile_host(self.source, self.cache_dir)))
+        self.structs = _ctypes_structs(layout, self.source)
+        self._real = ctypes.c_float if self.source.ctype == "float" else ctypes.c_double
+        self.dtype = np.float32 if self.source.ctype == "float" else np.float64
+        self.config = self.structs["config"]()
+        self.state = self.structs["state"]()
+        self._input = self.structs["input"]()
+        self._output = self.structs["output"]()
 
     def _call(self, fn: str, *args) -> Status:
         return Status(getattr(self.lib, f"{self.source.name}_{fn}")(*args))
@@ -192,12 +231,24 @@ class FirmwareController:
         lag: dt_max two periods, at most the stable period of the lag (a period beyond
         it, or a lag the firmware does not know, is INVALID_PARAMETER); the
         plausibility limits of the robot, the shipped ``reference`` and the ``initial``
-        (x_0, y_0, v_0, omega_0) (:func:`dcl_sym.codegen.firmware.plausibility_limits`)."""
+        (x_0, y_0, v_0, omega_0) (:func:`dcl_sym.codegen.firmware.plausibility_limits`).
+        When p (``robot`` and the gains at its end) is not what this instance's firmware
+        was generated for, the firmware of p is generated and loaded first, with its own
+        stable periods (invalid gains are left to the C init to refuse)."""
         if not 0 <= lag < LAGS:
             return Status.INVALID_PARAMETER
+        descriptor = CONTROLLERS[self.controller]
+        if tuple(float(v) for v in p) != self.layout.verified_p:
+            names = descriptor.gain_names
+            try:
+                gains = descriptor.gains(**dict(zip(names, p[len(p) - len(names):],
+                                                    strict=True)))
+            except ValueError:
+                gains = None
+            if gains is not None and np.array_equal(descriptor.param_vector(robot, gains), p):
+                self._load(verified_layout(descriptor, robot, gains))
         dt_max = period if period > self.layout.dt_stable[lag] else \
             min(2 * period, self.layout.dt_stable[lag])
-        descriptor = CONTROLLERS[self.controller]
         limits = plausibility_limits(descriptor, robot, reference, dt_max, tuple(initial))
         return self.init(p, tau_max, dt_max, lag, limits)
 
@@ -219,7 +270,12 @@ class FirmwareController:
 
     def reset(self) -> Status:
         """Zero the controller state (the next step seeds theta_e)."""
-        return Status(getattr(self.lib, f"{self.source.name}_reset")(ctypes.byref(self.state)))
+        return self._call("reset", ctypes.byref(self.state))
+
+    def reseed_heading(self) -> Status:
+        """Keep the state, but let the next step re-branch theta_e whatever the jump of
+        theta_r - theta (after a heading re-zero); its status."""
+        return self._call("reseed_heading", ctypes.byref(self.state))
 
     def step(self, q: Sequence[float], nu: Sequence[float], ref: Sequence[float],
              dt: float) -> StepResult:

@@ -31,17 +31,16 @@ from pathlib import Path
 
 import numpy as np
 
-from ..codegen.firmware import LAGS, PRECISIONS, TARGETS, FirmwareSource, Status, firmware_sources
+from ..codegen.firmware import PRECISIONS, TARGETS, FirmwareSource, Status, firmware_sources
 from ..codegen.firmware.layout import STABLE_PERIODS_PATH
 from ..codegen.flags import FIRMWARE_CFLAGS
 from ..controllers import CONTROLLERS
 from ..controllers.closed_loop import plant_rk4_step, reference_function, reference_input
 from ..core.reference import REFERENCES
 from ..fileio import atomic_write_text
-from ..runtime.firmware import FirmwareController
+from ..runtime.firmware import FirmwareController, stable_rates
 from ..sim.firmware_loop import first_output, run_firmware_loop
 from ..sim.scenario_toml import paper_scenario
-from ..verify.margins import lowest_stable_rate
 from .cycles import M4_CYCLES, M7_CYCLES, Call, calls, cycles, disassembly
 from .firmware_cases import MODES, Case, adversarial_cases
 
@@ -347,8 +346,8 @@ def measure_one(src: FirmwareSource, cases: Sequence[Case], p: np.ndarray, dt_ma
     sections = _pulled_sections(map_file.read_text(), obj, undefined)
     text = sections["text"]
     step_text = {k: v for k, v in text.items()
-                 if not k.endswith(("_init", "_reset", "_set_tau_max", "_set_dt_max",
-                                    "_set_plausibility"))}
+                 if not k.endswith(("_init", "_build_ok", "_reset", "_reseed_heading",
+                                    "_set_tau_max", "_set_dt_max", "_set_plausibility"))}
     found, printed = _trace(elf, folder)
     lines = printed.split()
     got = [Status(ord(ch) - ord("A")) for ch in lines[0]]
@@ -439,11 +438,10 @@ def summary(figures: dict) -> list[str]:
 
 def record_stable_periods(path: str | Path | None = None) -> Path:
     """Record every controller's lowest stable rate per measurement lag (0 .. LAGS - 1
-    samples of nu lag; :func:`dcl_sym.verify.margins.lowest_stable_rate`), which bound
+    samples of nu lag; :func:`dcl_sym.runtime.firmware.stable_rates`), which bound
     the firmware's dt_max (:func:`dcl_sym.codegen.firmware.layout.stable_periods`)."""
-    recorded = {name: {"measurement": "nu", "lowest_stable_rate_hz": [
-        lowest_stable_rate(controller, lag) for lag in range(LAGS)]}
-        for name, controller in CONTROLLERS.items()}
+    recorded = {name: {"measurement": "nu", "lowest_stable_rate_hz": list(
+        stable_rates(controller))} for name, controller in CONTROLLERS.items()}
     return atomic_write_text(path or STABLE_PERIODS_PATH,
                              json.dumps(recorded, indent=2, sort_keys=True) + "\n")
 

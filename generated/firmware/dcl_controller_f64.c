@@ -7,17 +7,32 @@
 #include <stddef.h>
 #include <string.h>
 
+/* No contraction of a * b + c into a fused multiply-add: the verified results round
+ * each operation (C99 7.12.2; GCC ignores the standard pragma in C and takes its own,
+ * which also overrides -ffp-contract=fast and the gnu dialects' default; Clang takes
+ * the standard one, except under -ffp-contract=fast, which init's build check refuses). */
+#if defined(__clang__) || !defined(__GNUC__)
+#pragma STDC FP_CONTRACT OFF
+#else
+#pragma GCC optimize("fp-contract=off")
+#endif
+
 /* The guards test NaN and infinity; a build that assumes finite math removes them. */
 #if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__)
 #error "dcl_controller_f64.c must not be built with -ffast-math or -ffinite-math-only: its guards test NaN and infinity"
 #endif
 /* The reductions round to an integer by adding and subtracting 1.5 2^(mantissa bits):
- * exact in double arithmetic, undone by reassociation or by evaluation in more precision. */
-#if defined(__ASSOCIATIVE_MATH__) || (defined(FLT_EVAL_METHOD) && FLT_EVAL_METHOD != 0)
-#error "dcl_controller_f64.c must not be built with -fassociative-math, nor where float arithmetic is evaluated in more precision (FLT_EVAL_METHOD != 0): its reductions round by adding 1.5 2^(mantissa bits)"
+ * exact in double arithmetic, undone by reassociation or by evaluation in more precision;
+ * a reciprocal in place of a division changes the verified results.  GCC names these
+ * flags; Clang does not (it predefines nothing under -fassociative-math,
+ * -freciprocal-math, -funsafe-math-optimizations or -fno-honor-nans), so init checks
+ * the build it runs in too (UNSAFE_BUILD). */
+#if defined(__ASSOCIATIVE_MATH__) || defined(__RECIPROCAL_MATH__) || \
+    (defined(FLT_EVAL_METHOD) && FLT_EVAL_METHOD != 0)
+#error "dcl_controller_f64.c must not be built with -fassociative-math or -freciprocal-math (-funsafe-math-optimizations), nor where float arithmetic is evaluated in more precision (FLT_EVAL_METHOD != 0): its reductions round by adding 1.5 2^(mantissa bits)"
 #endif
 
-const char dcl_controller_f64_version[] = "dcl_sym 0.1.0 dcl_controller_f64 sha256:c9c16fed0a619417";
+const char dcl_controller_f64_version[] = "dcl_sym 0.1.0 dcl_controller_f64 sha256:b6b5f7eb09702a21";
 
 /* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
  * functions elsewhere). */
@@ -71,14 +86,17 @@ typedef struct {
 /* What each parameter must be besides finite: 0 nothing, 1 > 0, 2 >= 0. */
 static const unsigned char dcl_controller_f64_sign[DCL_CONTROLLER_F64_N_PARAMS] = {1, 1, 1, 1, 0, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1};
 
+/* The robot and gains p the stable sample periods were computed for: the default robot and gains. */
+static const double dcl_controller_f64_verified_p[DCL_CONTROLLER_F64_N_PARAMS] = {3.0, 0.1, 0.25, 0.3, 0.1, 1.0, 2.0, 2.0, 2.0, 3.0, 5.0, 5.0, 4.0, 4.0, 10.0, 2000.0};
+
 /* The stable sample period [s] per measurement lag (README: the stable dt range). */
-static const double dcl_controller_f64_dt_stable[DCL_CONTROLLER_F64_N_LAGS] = {0.003597870539102075, 0.00019587750255220518, 9.831904110624884e-05};
+static const double dcl_controller_f64_dt_stable[DCL_CONTROLLER_F64_N_LAGS] = {0.0017989352695510375, 9.793875127610259e-05, 4.915952055312442e-05};
 
 /* sum of 0 x[i]: 0, or NaN when an x[i] is NaN or infinite */
 static double dcl_controller_f64_sum0(const double *x, int n) {
   double sum = 0.0;
   int i;
-  for (i = 0; i < n; ++i) sum += x[i] * 0.0;
+  for (i = 0; i < n; ++i) { sum += x[i] * 0.0; }
   return sum;
 }
 
@@ -88,11 +106,16 @@ static int dcl_controller_f64_beyond(const double *x, const double *limit) {
   return !(fabs(*x) <= *limit);
 }
 
+/* 1 when x[0], ..., x[n - 1] are all finite, else 0: the error paths' test, out of line. */
+static DCL_CONTROLLER_F64_COLD int dcl_controller_f64_finite(const double *x, int n) {
+  return isfinite(dcl_controller_f64_sum0(x, n));
+}
+
 /* 1 when every limit[i] is > 0 and finite (and <= most), else 0 */
 static unsigned dcl_controller_f64_limits_valid(const double *limit, int n, double most) {
   unsigned valid = 1u;
   int i;
-  for (i = 0; i < n; ++i) valid &= limit[i] > 0.0 && limit[i] <= most;
+  for (i = 0; i < n; ++i) { valid &= ((limit[i] > 0.0) && (limit[i] <= most)) ? 1u : 0u; }
   return valid;
 }
 
@@ -108,27 +131,27 @@ static uint32_t dcl_controller_f64_checksum(const dcl_controller_f64_config *cfg
   for (i = 0u; i < 10u; ++i) {
     for (k = 0u; k < 2u; ++k) {
       const unsigned char *at = bytes + 32u * i + 16u * k;
-      memcpy(&w[0], at, 4u);
-      memcpy(&w[1], at + 4u, 4u);
-      memcpy(&w[2], at + 8u, 4u);
-      memcpy(&w[3], at + 12u, 4u);
+      (void)memcpy(&w[0], at, 4u);
+      (void)memcpy(&w[1], at + 4u, 4u);
+      (void)memcpy(&w[2], at + 8u, 4u);
+      (void)memcpy(&w[3], at + 12u, 4u);
       sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2] + w[3];
     }
   }
-  memcpy(&w[0], bytes + 320u, 4u);
-  memcpy(&w[1], bytes + 324u, 4u);
-  memcpy(&w[2], bytes + 328u, 4u);
+  (void)memcpy(&w[0], bytes + 320u, 4u);
+  (void)memcpy(&w[1], bytes + 324u, 4u);
+  (void)memcpy(&w[2], bytes + 328u, 4u);
   sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2];
   return sum;
 }
 
-static int dcl_controller_f64_seal(dcl_controller_f64_config *cfg) {
+static dcl_controller_f64_status dcl_controller_f64_seal(dcl_controller_f64_config *cfg) {
   cfg->tag = 0x44434C32u;
   cfg->check = dcl_controller_f64_checksum(cfg);
   return DCL_CONTROLLER_F64_OK;
 }
 
-static int dcl_controller_f64_unsealed(const dcl_controller_f64_config *cfg) {
+static dcl_controller_f64_status dcl_controller_f64_unsealed(const dcl_controller_f64_config *cfg) {
   if (cfg->tag != 0x44434C32u) return DCL_CONTROLLER_F64_INVALID_PARAMETER;
   if (cfg->check != dcl_controller_f64_checksum(cfg)) return DCL_CONTROLLER_F64_CONFIG_CORRUPTED;
   return DCL_CONTROLLER_F64_OK;
@@ -172,20 +195,22 @@ static double dcl_controller_f64_fraction(const double held[2], const double adv
     if (fabs(adv[i]) > tau_max[i]) {
       const double bound = adv[i] > 0.0 ? tau_max[i] : -tau_max[i];
       const double a = (bound - held[i]) / (adv[i] - held[i]);
-      if (a < alpha) alpha = a;
+      if (a < alpha) {
+        alpha = a;
+      }
     }
   }
   return alpha > 0.0 ? alpha : 0.0;
 }
 
 /* The output of an error: zero torque (the motors coast); returns the status. */
-static int dcl_controller_f64_fail(dcl_controller_f64_output *out, int status) {
+static dcl_controller_f64_status dcl_controller_f64_fail(dcl_controller_f64_output *out, dcl_controller_f64_status status) {
   int i;
-  for (i = 0; i < 2; ++i) out->tau[i] = 0.0;
-  for (i = 0; i < 2; ++i) out->tau_demand[i] = 0.0;
-  for (i = 0; i < 3; ++i) out->q_e[i] = 0.0;
-  for (i = 0; i < 2; ++i) out->nu_c[i] = 0.0;
-  for (i = 0; i < 2; ++i) out->s[i] = 0.0;
+  for (i = 0; i < 2; ++i) { out->tau[i] = 0.0; }
+  for (i = 0; i < 2; ++i) { out->tau_demand[i] = 0.0; }
+  for (i = 0; i < 3; ++i) { out->q_e[i] = 0.0; }
+  for (i = 0; i < 2; ++i) { out->nu_c[i] = 0.0; }
+  for (i = 0; i < 2; ++i) { out->s[i] = 0.0; }
   out->theta_e = 0.0;
   out->saturated = 0u;
   out->held = 0u;
@@ -496,7 +521,31 @@ static void dcl_controller_f64_tail(const double *h, const double *b, const doub
   law->s[1] = w308;
 }
 
-int dcl_controller_f64_init(const double p[DCL_CONTROLLER_F64_N_PARAMS], const double tau_max[2], double dt_max,
+/* The inputs of init's build check: x for the reduction, a and c with a * a + c = 0
+ * when rounded twice (not when fused), ten for a division by three, a NaN; read at run
+ * time through a volatile lvalue (no compiler folds them), kept in .rodata. */
+static const double dcl_controller_f64_probe[5] = {3.0, 1.0000000074505806, (-1.0000000149011612), 10.0, (double)NAN};
+
+/* 1 when this build computes as the verified one: the reduction's rounding survives
+ * (reduce(x) = x for |x| < pi; reassociated, (x k + S) - S folds to x k and reduce(x) to
+ * about 0), a * a + c is not fused, ten / 3 is a division (not ten times a rounded
+ * reciprocal), and a NaN fails the guards' tests (not assumed away). */
+static DCL_CONTROLLER_F64_COLD unsigned dcl_controller_f64_build_ok(void) {
+  const volatile double *probe = dcl_controller_f64_probe;
+  const double x = probe[0], a = probe[1], c = probe[2], ten = probe[3], nan = probe[4];
+  const double one = 1.0;
+  const double square = a * a;
+  const double unfused = square + c;
+  const double third = ten / 3.0;
+  unsigned ok = dcl_controller_f64_reduce(x, 0.15915494309189535, 1.0) == x ? 1u : 0u;
+  ok &= unfused == 0.0 ? 1u : 0u;
+  ok &= third == 3.3333333333333335 ? 1u : 0u;
+  ok &= dcl_controller_f64_finite(&nan, 1) == 0 ? 1u : 0u;
+  ok &= (unsigned)dcl_controller_f64_beyond(&nan, &one);
+  return ok;
+}
+
+dcl_controller_f64_status dcl_controller_f64_init(const double p[DCL_CONTROLLER_F64_N_PARAMS], const double tau_max[2], double dt_max,
     unsigned lag, dcl_controller_f64_config *cfg) {
   static const double q_max[3] = {100.0, 100.0, 100000.0}, nu_max[2] = {111.80339887498948, 447.21359549995793};
   static const double ref_max[DCL_CONTROLLER_F64_N_REF] = {100.0, 100.0, 100000.0, 111.80339887498948, 447.21359549995793, 11180.339887498949, 44721.359549995796, 11180.339887498949, 44721.359549995796};
@@ -506,11 +555,15 @@ int dcl_controller_f64_init(const double p[DCL_CONTROLLER_F64_N_PARAMS], const d
   if (cfg == NULL) return DCL_CONTROLLER_F64_NULL_POINTER;
   cfg->tag = 0u;
   if (p == NULL || tau_max == NULL) return DCL_CONTROLLER_F64_NULL_POINTER;
+  if (dcl_controller_f64_build_ok() == 0u) return DCL_CONTROLLER_F64_UNSAFE_BUILD;
   for (i = 0; i < DCL_CONTROLLER_F64_N_PARAMS; ++i) {
     if (!isfinite(p[i]) || (dcl_controller_f64_sign[i] == 1u && !(p[i] > 0.0)) ||
         (dcl_controller_f64_sign[i] == 2u && !(p[i] >= 0.0))) {
       return DCL_CONTROLLER_F64_INVALID_PARAMETER;
     }
+  }
+  for (i = 0; i < DCL_CONTROLLER_F64_N_PARAMS; ++i) {
+    if (!(p[i] == dcl_controller_f64_verified_p[i])) return DCL_CONTROLLER_F64_UNVERIFIED_GAINS;
   }
   if (!(tau_max[0] > 0.0) || !(tau_max[1] > 0.0) || lag >= DCL_CONTROLLER_F64_N_LAGS ||
       !(dt_max > 0.0) || !(dt_max <= dcl_controller_f64_dt_stable[lag])) {
@@ -590,16 +643,16 @@ int dcl_controller_f64_init(const double p[DCL_CONTROLLER_F64_N_PARAMS], const d
   cfg->tau_max[0] = tau_max[0];
   cfg->tau_max[1] = tau_max[1];
   cfg->dt_max = dt_max;
-  for (i = 0; i < 3; ++i) cfg->q_max[i] = q_max[i];
-  for (i = 0; i < 2; ++i) cfg->nu_max[i] = nu_max[i];
-  for (i = 0; i < DCL_CONTROLLER_F64_N_REF; ++i) cfg->ref_max[i] = ref_max[i];
+  for (i = 0; i < 3; ++i) { cfg->q_max[i] = q_max[i]; }
+  for (i = 0; i < 2; ++i) { cfg->nu_max[i] = nu_max[i]; }
+  for (i = 0; i < DCL_CONTROLLER_F64_N_REF; ++i) { cfg->ref_max[i] = ref_max[i]; }
   cfg->jump_max = 1.5707963267948966;
-  for (i = 0; i < DCL_CONTROLLER_F64_N_STATE; ++i) cfg->xc_max[i] = xc_max[i];
+  for (i = 0; i < DCL_CONTROLLER_F64_N_STATE; ++i) { cfg->xc_max[i] = xc_max[i]; }
   return dcl_controller_f64_seal(cfg);
 }
 
-int dcl_controller_f64_set_tau_max(dcl_controller_f64_config *cfg, const double tau_max[2]) {
-  int status;
+dcl_controller_f64_status dcl_controller_f64_set_tau_max(dcl_controller_f64_config *cfg, const double tau_max[2]) {
+  dcl_controller_f64_status status;
   if (cfg == NULL || tau_max == NULL) return DCL_CONTROLLER_F64_NULL_POINTER;
   status = dcl_controller_f64_unsealed(cfg);
   if (status != DCL_CONTROLLER_F64_OK) return status;
@@ -609,8 +662,8 @@ int dcl_controller_f64_set_tau_max(dcl_controller_f64_config *cfg, const double 
   return dcl_controller_f64_seal(cfg);
 }
 
-int dcl_controller_f64_set_dt_max(dcl_controller_f64_config *cfg, double dt_max, unsigned lag) {
-  int status;
+dcl_controller_f64_status dcl_controller_f64_set_dt_max(dcl_controller_f64_config *cfg, double dt_max, unsigned lag) {
+  dcl_controller_f64_status status;
   if (cfg == NULL) return DCL_CONTROLLER_F64_NULL_POINTER;
   status = dcl_controller_f64_unsealed(cfg);
   if (status != DCL_CONTROLLER_F64_OK) return status;
@@ -621,9 +674,10 @@ int dcl_controller_f64_set_dt_max(dcl_controller_f64_config *cfg, double dt_max,
   return dcl_controller_f64_seal(cfg);
 }
 
-int dcl_controller_f64_set_plausibility(dcl_controller_f64_config *cfg, const double q_max[3],
+dcl_controller_f64_status dcl_controller_f64_set_plausibility(dcl_controller_f64_config *cfg, const double q_max[3],
     const double nu_max[2], const double ref_max[DCL_CONTROLLER_F64_N_REF], double jump_max, const double xc_max[DCL_CONTROLLER_F64_N_STATE]) {
-  int status, i;
+  dcl_controller_f64_status status;
+  int i;
   if (cfg == NULL || q_max == NULL || nu_max == NULL || ref_max == NULL || xc_max == NULL) {
     return DCL_CONTROLLER_F64_NULL_POINTER;
   }
@@ -639,31 +693,38 @@ int dcl_controller_f64_set_plausibility(dcl_controller_f64_config *cfg, const do
       !dcl_controller_f64_limits_valid(xc_max, DCL_CONTROLLER_F64_N_STATE, DBL_MAX)) {
     return DCL_CONTROLLER_F64_INVALID_PARAMETER;
   }
-  for (i = 0; i < 3; ++i) cfg->q_max[i] = q_max[i];
-  for (i = 0; i < 2; ++i) cfg->nu_max[i] = nu_max[i];
-  for (i = 0; i < DCL_CONTROLLER_F64_N_REF; ++i) cfg->ref_max[i] = ref_max[i];
+  for (i = 0; i < 3; ++i) { cfg->q_max[i] = q_max[i]; }
+  for (i = 0; i < 2; ++i) { cfg->nu_max[i] = nu_max[i]; }
+  for (i = 0; i < DCL_CONTROLLER_F64_N_REF; ++i) { cfg->ref_max[i] = ref_max[i]; }
   cfg->jump_max = jump_max;
-  for (i = 0; i < DCL_CONTROLLER_F64_N_STATE; ++i) cfg->xc_max[i] = xc_max[i];
+  for (i = 0; i < DCL_CONTROLLER_F64_N_STATE; ++i) { cfg->xc_max[i] = xc_max[i]; }
   return dcl_controller_f64_seal(cfg);
 }
 
-int dcl_controller_f64_reset(dcl_controller_f64_state *state) {
+dcl_controller_f64_status dcl_controller_f64_reset(dcl_controller_f64_state *state) {
   int i;
   if (state == NULL) return DCL_CONTROLLER_F64_NULL_POINTER;
-  for (i = 0; i < DCL_CONTROLLER_F64_N_STATE; ++i) state->xc[i] = 0.0;
+  for (i = 0; i < DCL_CONTROLLER_F64_N_STATE; ++i) { state->xc[i] = 0.0; }
   state->theta_e = 0.0;
   state->tag = 0x52535430u;
   return DCL_CONTROLLER_F64_OK;
 }
 
-/* 1 when x[0], ..., x[n - 1] are all finite, else 0: the error paths' test, out of line. */
-static DCL_CONTROLLER_F64_COLD int dcl_controller_f64_finite(const double *x, int n) {
-  return isfinite(dcl_controller_f64_sum0(x, n));
+dcl_controller_f64_status dcl_controller_f64_reseed_heading(dcl_controller_f64_state *state) {
+  if (state == NULL) return DCL_CONTROLLER_F64_NULL_POINTER;
+  if (state->tag != 0x52535430u && state->tag != 0x52554E31u &&
+      state->tag != 0x48444732u) {
+    return DCL_CONTROLLER_F64_STATE_NOT_RESET;
+  }
+  if (state->tag == 0x52554E31u) {
+    state->tag = 0x48444732u;
+  }
+  return DCL_CONTROLLER_F64_OK;
 }
 
 /* The status of an input beyond its limits: the first of non-finite, dt, heading,
  * implausible. */
-static DCL_CONTROLLER_F64_COLD int dcl_controller_f64_input_status(const dcl_controller_f64_config *cfg, const dcl_controller_f64_input *in) {
+static DCL_CONTROLLER_F64_COLD dcl_controller_f64_status dcl_controller_f64_input_status(const dcl_controller_f64_config *cfg, const dcl_controller_f64_input *in) {
   if (!dcl_controller_f64_finite(in->q, 3) || !dcl_controller_f64_finite(in->nu, 2) ||
       !dcl_controller_f64_finite(in->ref, DCL_CONTROLLER_F64_N_REF) || !dcl_controller_f64_finite(&in->dt, 1)) {
     return DCL_CONTROLLER_F64_NON_FINITE_INPUT;
@@ -677,24 +738,27 @@ static DCL_CONTROLLER_F64_COLD int dcl_controller_f64_input_status(const dcl_con
 
 /* The status of a state beyond its bounds: non-finite (the stored state: an input),
  * else out of range. */
-static DCL_CONTROLLER_F64_COLD int dcl_controller_f64_state_status(const double *x, int n, int non_finite) {
+static DCL_CONTROLLER_F64_COLD dcl_controller_f64_status dcl_controller_f64_state_status(const double *x, int n,
+    dcl_controller_f64_status non_finite) {
   return dcl_controller_f64_finite(x, n) ? DCL_CONTROLLER_F64_STATE_OUT_OF_RANGE : non_finite;
 }
 
-int dcl_controller_f64_step(const dcl_controller_f64_config *cfg, dcl_controller_f64_state *state,
+dcl_controller_f64_status dcl_controller_f64_step(const dcl_controller_f64_config *cfg, dcl_controller_f64_state *state,
     const dcl_controller_f64_input *in, dcl_controller_f64_output *out) {
   double xc_adv[DCL_CONTROLLER_F64_N_STATE], xu[DCL_CONTROLLER_F64_N_STATE], b[13];
   double theta, theta_e, change, excess, held_excess;
   dcl_controller_f64_law law, held;
   unsigned hold = 0u, saturated = 0u;
-  int i, status;
+  dcl_controller_f64_status status;
+  int i;
   if (out == NULL) return DCL_CONTROLLER_F64_NULL_POINTER;
   if (cfg == NULL || state == NULL || in == NULL) {
     return dcl_controller_f64_fail(out, DCL_CONTROLLER_F64_NULL_POINTER);
   }
   status = dcl_controller_f64_unsealed(cfg);
   if (status != DCL_CONTROLLER_F64_OK) return dcl_controller_f64_fail(out, status);
-  if (state->tag != 0x52535430u && state->tag != 0x52554E31u) {
+  if (state->tag != 0x52535430u && state->tag != 0x52554E31u &&
+      state->tag != 0x48444732u) {
     return dcl_controller_f64_fail(out, DCL_CONTROLLER_F64_STATE_NOT_RESET);
   }
   /* one comparison per input, the first failed one ends the test: NaN fails it too
@@ -726,7 +790,9 @@ int dcl_controller_f64_step(const dcl_controller_f64_config *cfg, dcl_controller
     return dcl_controller_f64_fail(out, dcl_controller_f64_state_status(&state->theta_e, 1,
                                                   DCL_CONTROLLER_F64_NON_FINITE_INPUT));
   }
-  /* heading: theta on (-pi, pi], theta_e continuous, the law's period taken out */
+  /* heading: theta on (-pi, pi], theta_e continuous (after reset: the principal value;
+   * after reseed_heading: the branch nearest the stored theta_e, whatever the jump), the
+   * law's period taken out */
   theta = dcl_controller_f64_reduce(in->q[2], 0.15915494309189535, 1.0);
   change = dcl_controller_f64_reduce((in->ref[2] - in->q[2]) - state->theta_e, 0.15915494309189535, 1.0);
   if (state->tag == 0x52554E31u && fabs(change) > cfg->jump_max) {
@@ -742,7 +808,7 @@ int dcl_controller_f64_step(const dcl_controller_f64_config *cfg, dcl_controller
   /* anti-windup: hold the integrators when that lowers the excess over the limits */
   excess = dcl_controller_f64_excess(law.tau, cfg->tau_max);
   if (excess > 0.0) {
-    for (i = 0; i < DCL_CONTROLLER_F64_N_STATE; ++i) xu[i] = xc_adv[i];
+    for (i = 0; i < DCL_CONTROLLER_F64_N_STATE; ++i) { xu[i] = xc_adv[i]; }
     xu[0] = state->xc[0];
     xu[1] = state->xc[1];
     xu[2] = state->xc[2];
@@ -753,7 +819,7 @@ int dcl_controller_f64_step(const dcl_controller_f64_config *cfg, dcl_controller
       /* saturated either way: hold if that saturates less, else integrate */
       if (held_excess < excess) {
         law = held;
-        for (i = 0; i < DCL_CONTROLLER_F64_N_STATE; ++i) xc_adv[i] = xu[i];
+        for (i = 0; i < DCL_CONTROLLER_F64_N_STATE; ++i) { xc_adv[i] = xu[i]; }
         hold = 1u;
       }
     } else {
@@ -764,7 +830,7 @@ int dcl_controller_f64_step(const dcl_controller_f64_config *cfg, dcl_controller
       xu[2] = state->xc[2] + alpha * (xc_adv[2] - state->xc[2]);
       xu[3] = state->xc[3] + alpha * (xc_adv[3] - state->xc[3]);
       dcl_controller_f64_tail(cfg->h, b, xu, &law);
-      for (i = 0; i < DCL_CONTROLLER_F64_N_STATE; ++i) xc_adv[i] = xu[i];
+      for (i = 0; i < DCL_CONTROLLER_F64_N_STATE; ++i) { xc_adv[i] = xu[i]; }
       hold = 1u;
     }
   }
@@ -787,21 +853,21 @@ int dcl_controller_f64_step(const dcl_controller_f64_config *cfg, dcl_controller
     out->tau_demand[i] = law.tau[i];
     if (law.tau[i] > limit) {
       out->tau[i] = limit;
-      saturated |= 1u << i;
+      saturated |= 1u << (unsigned)i;
     } else if (law.tau[i] < -limit) {
       out->tau[i] = -limit;
-      saturated |= 1u << i;
+      saturated |= 1u << (unsigned)i;
     } else {
       out->tau[i] = law.tau[i];
     }
   }
-  for (i = 0; i < 3; ++i) out->q_e[i] = law.q_e[i];
-  for (i = 0; i < 2; ++i) out->nu_c[i] = law.nu_c[i];
-  for (i = 0; i < 2; ++i) out->s[i] = law.s[i];
+  for (i = 0; i < 3; ++i) { out->q_e[i] = law.q_e[i]; }
+  for (i = 0; i < 2; ++i) { out->nu_c[i] = law.nu_c[i]; }
+  for (i = 0; i < 2; ++i) { out->s[i] = law.s[i]; }
   out->theta_e = theta_e;
   out->saturated = saturated;
   out->held = hold;
-  for (i = 0; i < DCL_CONTROLLER_F64_N_STATE; ++i) state->xc[i] = xc_adv[i];
+  for (i = 0; i < DCL_CONTROLLER_F64_N_STATE; ++i) { state->xc[i] = xc_adv[i]; }
   state->theta_e = theta_e;
   state->tag = 0x52554E31u;
   return DCL_CONTROLLER_F64_OK;

@@ -20,11 +20,30 @@
  * p (10): m [kg], I [kg m^2], R [m], r [m], d [m], k1 [-], k2 [-], k3 [-], k4v [-], k4w [-];
  *   all finite; m, I, R, r, k1, k2, k3, k4v, k4w > 0.
  *
- * dt_max [s] must not exceed the stable sample period of the measurement lag the
- * deployment has (lag 0, 1, 2 samples of nu: 0.05 s, 0.0414892 s, 0.025513 s; the sampled-data margins of
- * the default gains and robot on the figure-eight, dcl_sym.verify.margins).
+ * Geometry, signs and units (SI throughout): q = (x, y, theta) is the posture of the
+ * axle midpoint in the world frame [m, m, rad], theta counter-clockwise from the x axis;
+ * nu = (v, omega) its forward speed [m/s] and turn rate [rad/s], counter-clockwise
+ * positive.  R is the half-track (axle midpoint to each wheel) [m], r the wheel radius
+ * [m], d the offset of the mass centre ahead of the axle [m] (0 or negative allowed), m
+ * [kg], I [kg m^2] about the axle midpoint.  tau = [tau_l, tau_r], the left and right
+ * wheel torques [N m], positive driving the wheel forward: the right wheel forward
+ * (tau_r > tau_l) turns the robot counter-clockwise.
  *
- * Status codes (init and step return them):
+ * dt_max [s] must not exceed the stable sample period of the measurement lag the
+ * deployment has (lag 0, 1, 2 samples of nu: 0.0450463 s, 0.0207446 s, 0.0127565 s; the sampled-data margins of
+ * the default robot and gains on the figure-eight, divided by the safety factor 2,
+ * dcl_sym.verify.margins; README: the stable dt range).
+ * init refuses any other p (UNVERIFIED_GAINS): the periods hold for these gains alone;
+ * firmware for other gains is generated with their own periods (README).
+ *
+ * Timing contract: in.dt is the time since the previous call of step, whatever that
+ * call returned (0 at the first call after reset) -- never the time since the last
+ * accepted call.  A refused call leaves the state as it was (the integrators hold over
+ * its period); the next call, with its own dt, resumes with the estimates kept: a glitch
+ * of n samples costs n samples, not a latch.  A dt beyond dt_max is refused for that call
+ * alone.
+ *
+ * Status codes (init, the setters, reset, reseed_heading and step return them):
  *   DCL_DELUCA_CT_F32_OK                     0  success
  *   DCL_DELUCA_CT_F32_NULL_POINTER           1  a pointer argument is NULL
  *   DCL_DELUCA_CT_F32_INVALID_PARAMETER      2  a parameter, limit, lag or dt_max is invalid (dt_max beyond the stable sample period of the lag), or the config was not set by a successful init
@@ -36,6 +55,8 @@
  *   DCL_DELUCA_CT_F32_STATE_OUT_OF_RANGE     8  a state entry (stored or advanced) is beyond its bound xc_max, or the stored |theta_e| beyond the heading range
  *   DCL_DELUCA_CT_F32_STATE_NOT_RESET        9  the state was never reset, or its tag is corrupted
  *   DCL_DELUCA_CT_F32_CONFIG_CORRUPTED       10  the config changed after init or a setter (its checksum)
+ *   DCL_DELUCA_CT_F32_UNSAFE_BUILD           11  init's build check failed: the source was compiled with flags that change its floating-point results (reassociation, reciprocals, contraction into fused multiply-adds, NaN assumed away); build it with the documented flags
+ *   DCL_DELUCA_CT_F32_UNVERIFIED_GAINS       12  p is not the robot and gains the stable sample periods of this source were computed for: generate the firmware for them (README: the stable dt range)
  * Plausibility: a finite input beyond its limit in the config (q_max, nu_max, ref_max,
  * jump_max: defaults set by init, derived from the robot and the scenario in the README)
  * is IMPLAUSIBLE_INPUT, a state beyond xc_max STATE_OUT_OF_RANGE: a glitch costs one
@@ -44,13 +65,43 @@
  *
  * On any error the step writes zero torque (the motors coast; the last torque could
  * keep driving on a bad measurement), zero in every other output field, and leaves
- * the state unchanged.
+ * the state unchanged.  A policy: OK apply out.tau; IMPLAUSIBLE_INPUT, NON_FINITE_INPUT,
+ * DT_OUT_OF_RANGE (a bad sample) coast and go on, counting them (stop after a run of
+ * them your application cannot ride through); IMPLAUSIBLE_INPUT on every call after a
+ * heading re-zero: reseed_heading; HEADING_OUT_OF_RANGE: unwrap less (or wrap theta and
+ * theta_r); STATE_OUT_OF_RANGE, NUMERICAL_ERROR: stop the motors and reset;
+ * CONFIG_CORRUPTED: init again (a torn write: see the ISR notes); NULL_POINTER,
+ * INVALID_PARAMETER, STATE_NOT_RESET, UNSAFE_BUILD: a bug of the integration, stop.
  *
  * Heading: theta and theta_r may be given on any branch (wrapped to (-pi, pi] or
  * unwrapped); the step keeps theta_e continuous in the state, so successive samples
- * must differ by less than pi in theta_r - theta.
+ * must differ by less than pi in theta_r - theta (by at most jump_max: a larger change
+ * is IMPLAUSIBLE_INPUT).  After the heading sensor is re-zeroed (an IMU reset), call
+ * reseed_heading: the next step takes theta_e on the branch nearest the stored one,
+ * whatever the jump, and keeps the integrators (reset would zero them).
  * Limits: tau is saturated to +-tau_max per wheel (the law has no integrators:
  * nothing to hold).  tau_max = +inf changes nothing.
+ *
+ * Build: C99 or later, any dialect (the source turns contraction into fused
+ * multiply-adds off itself; pass -ffp-contract=off too where a compiler ignores both
+ * pragmas).  Never -ffast-math, -Ofast, -ffinite-math-only, -funsafe-math-optimizations,
+ * -fassociative-math, -freciprocal-math, -fno-honor-nans or (Clang) -ffp-contract=fast:
+ * the source refuses them with #error where the compiler says so (GCC; Clang's
+ * -ffast-math, -ffinite-math-only), and init with UNSAFE_BUILD otherwise.
+ *
+ * ISR notes (Cortex-M4F): enable the FPU before any float code, init included
+ * (SCB->CPACR |= 0xF << 20, then DSB and ISB).  Keep lazy stacking on (FPU->FPCCR ASPEN
+ * and LSPEN, the reset default): an interrupt that uses the FPU then has the
+ * interrupted FP context saved and restored by the hardware (an exception frame of 104
+ * B instead of 32 B, below the step's own stack).  Call step from one context (one timer
+ * interrupt or one task) at a priority no other interrupt lasting more than a small
+ * part of the period preempts; keep cfg and st in static storage.  A setter writes the
+ * config in several stores: a step that preempts it reads a torn config, which its
+ * checksum reports as CONFIG_CORRUPTED (zero torque for that sample).  The safe pattern:
+ * two configs, the step reading the one a pointer names; copy the active one to the
+ * other, change the copy with the setters, then switch the pointer (one aligned 32-bit
+ * store: atomic on a Cortex-M); or mask the control interrupt around the setter
+ * (BASEPRI, or __disable_irq/__enable_irq).  Never write a config field directly.
  */
 #ifndef DCL_DELUCA_CT_F32_H
 #define DCL_DELUCA_CT_F32_H
@@ -65,9 +116,9 @@ extern "C" {
 #define DCL_DELUCA_CT_F32_N_STATE 0
 #define DCL_DELUCA_CT_F32_N_REF 9
 #define DCL_DELUCA_CT_F32_HEADING_MAX 100000.0f /* [rad] */
-#define DCL_DELUCA_CT_F32_N_LAGS 3 /* lags [samples] init accepts: 0 .. N_LAGS - 1 */
+#define DCL_DELUCA_CT_F32_N_LAGS 3u /* lags [samples] init accepts: 0 .. N_LAGS - 1 */
 
-enum dcl_deluca_ct_f32_status {
+typedef enum dcl_deluca_ct_f32_status {
   DCL_DELUCA_CT_F32_OK = 0,
   DCL_DELUCA_CT_F32_NULL_POINTER = 1,
   DCL_DELUCA_CT_F32_INVALID_PARAMETER = 2,
@@ -79,7 +130,9 @@ enum dcl_deluca_ct_f32_status {
   DCL_DELUCA_CT_F32_STATE_OUT_OF_RANGE = 8,
   DCL_DELUCA_CT_F32_STATE_NOT_RESET = 9,
   DCL_DELUCA_CT_F32_CONFIG_CORRUPTED = 10,
-};
+  DCL_DELUCA_CT_F32_UNSAFE_BUILD = 11,
+  DCL_DELUCA_CT_F32_UNVERIFIED_GAINS = 12,
+} dcl_deluca_ct_f32_status;
 
 /* "dcl_sym <version> dcl_deluca_ct_f32 sha256:<hash of this file pair>" */
 extern const char dcl_deluca_ct_f32_version[];
@@ -119,26 +172,32 @@ typedef struct {
   unsigned held; /* 1 when the protected integrators were held, or advanced only part of the way (anti-windup); always 0: no integrators */
 } dcl_deluca_ct_f32_output;
 
-/* Validate p (DCL_DELUCA_CT_F32_N_PARAMS), tau_max[2] [N m], the measurement lag [samples] and
- * dt_max [s] (at most the stable sample period of the lag), precompute the
- * parameter-only subexpressions into *cfg, set the default plausibility limits, seal. */
-int dcl_deluca_ct_f32_init(const float p[DCL_DELUCA_CT_F32_N_PARAMS], const float tau_max[2], float dt_max,
+/* Check the build (UNSAFE_BUILD), validate p (DCL_DELUCA_CT_F32_N_PARAMS), tau_max[2] [N m], the
+ * measurement lag [samples] and dt_max [s] (at most the stable sample period of the
+ * lag), precompute the parameter-only subexpressions into *cfg, set the default
+ * plausibility limits, seal. */
+dcl_deluca_ct_f32_status dcl_deluca_ct_f32_init(const float p[DCL_DELUCA_CT_F32_N_PARAMS], const float tau_max[2], float dt_max,
     unsigned lag, dcl_deluca_ct_f32_config *cfg);
 
 /* Setters of a sealed config: validate as init does, write, seal again; on an error
  * the config is unchanged. */
-int dcl_deluca_ct_f32_set_tau_max(dcl_deluca_ct_f32_config *cfg, const float tau_max[2]);
-int dcl_deluca_ct_f32_set_dt_max(dcl_deluca_ct_f32_config *cfg, float dt_max, unsigned lag);
+dcl_deluca_ct_f32_status dcl_deluca_ct_f32_set_tau_max(dcl_deluca_ct_f32_config *cfg, const float tau_max[2]);
+dcl_deluca_ct_f32_status dcl_deluca_ct_f32_set_dt_max(dcl_deluca_ct_f32_config *cfg, float dt_max, unsigned lag);
 /* Limits > 0 and finite; q_max[2], ref_max[2] <= HEADING_MAX; 0 < jump_max < pi. */
-int dcl_deluca_ct_f32_set_plausibility(dcl_deluca_ct_f32_config *cfg, const float q_max[3],
+dcl_deluca_ct_f32_status dcl_deluca_ct_f32_set_plausibility(dcl_deluca_ct_f32_config *cfg, const float q_max[3],
     const float nu_max[2], const float ref_max[DCL_DELUCA_CT_F32_N_REF], float jump_max);
 
-/* Zero the controller state; the next step seeds theta_e. */
-int dcl_deluca_ct_f32_reset(dcl_deluca_ct_f32_state *state);
+/* Zero the controller state; the next step seeds theta_e with the principal value. */
+dcl_deluca_ct_f32_status dcl_deluca_ct_f32_reset(dcl_deluca_ct_f32_state *state);
 
-/* One controller sample: advance the state over in->dt from this measurement
- * (semi-implicit Euler), compute the torque, limit it. */
-int dcl_deluca_ct_f32_step(const dcl_deluca_ct_f32_config *cfg, dcl_deluca_ct_f32_state *state,
+/* Keep the state, but let the next step re-branch theta_e (nearest the stored value,
+ * whatever the change of theta_r - theta): after a heading re-zero.  A state never reset
+ * is STATE_NOT_RESET. */
+dcl_deluca_ct_f32_status dcl_deluca_ct_f32_reseed_heading(dcl_deluca_ct_f32_state *state);
+
+/* One controller sample: advance the state over in->dt (the time since the previous
+ * call) from this measurement (semi-implicit Euler), compute the torque, limit it. */
+dcl_deluca_ct_f32_status dcl_deluca_ct_f32_step(const dcl_deluca_ct_f32_config *cfg, dcl_deluca_ct_f32_state *state,
     const dcl_deluca_ct_f32_input *in, dcl_deluca_ct_f32_output *out);
 
 #ifdef __cplusplus

@@ -7,17 +7,32 @@
 #include <stddef.h>
 #include <string.h>
 
+/* No contraction of a * b + c into a fused multiply-add: the verified results round
+ * each operation (C99 7.12.2; GCC ignores the standard pragma in C and takes its own,
+ * which also overrides -ffp-contract=fast and the gnu dialects' default; Clang takes
+ * the standard one, except under -ffp-contract=fast, which init's build check refuses). */
+#if defined(__clang__) || !defined(__GNUC__)
+#pragma STDC FP_CONTRACT OFF
+#else
+#pragma GCC optimize("fp-contract=off")
+#endif
+
 /* The guards test NaN and infinity; a build that assumes finite math removes them. */
 #if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__)
 #error "dcl_deluca_ct_f64.c must not be built with -ffast-math or -ffinite-math-only: its guards test NaN and infinity"
 #endif
 /* The reductions round to an integer by adding and subtracting 1.5 2^(mantissa bits):
- * exact in double arithmetic, undone by reassociation or by evaluation in more precision. */
-#if defined(__ASSOCIATIVE_MATH__) || (defined(FLT_EVAL_METHOD) && FLT_EVAL_METHOD != 0)
-#error "dcl_deluca_ct_f64.c must not be built with -fassociative-math, nor where float arithmetic is evaluated in more precision (FLT_EVAL_METHOD != 0): its reductions round by adding 1.5 2^(mantissa bits)"
+ * exact in double arithmetic, undone by reassociation or by evaluation in more precision;
+ * a reciprocal in place of a division changes the verified results.  GCC names these
+ * flags; Clang does not (it predefines nothing under -fassociative-math,
+ * -freciprocal-math, -funsafe-math-optimizations or -fno-honor-nans), so init checks
+ * the build it runs in too (UNSAFE_BUILD). */
+#if defined(__ASSOCIATIVE_MATH__) || defined(__RECIPROCAL_MATH__) || \
+    (defined(FLT_EVAL_METHOD) && FLT_EVAL_METHOD != 0)
+#error "dcl_deluca_ct_f64.c must not be built with -fassociative-math or -freciprocal-math (-funsafe-math-optimizations), nor where float arithmetic is evaluated in more precision (FLT_EVAL_METHOD != 0): its reductions round by adding 1.5 2^(mantissa bits)"
 #endif
 
-const char dcl_deluca_ct_f64_version[] = "dcl_sym 0.1.0 dcl_deluca_ct_f64 sha256:ba0d27089dc8a7c7";
+const char dcl_deluca_ct_f64_version[] = "dcl_sym 0.1.0 dcl_deluca_ct_f64 sha256:bbb5d267453b2de0";
 
 /* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
  * functions elsewhere). */
@@ -38,14 +53,17 @@ typedef struct {
 /* What each parameter must be besides finite: 0 nothing, 1 > 0, 2 >= 0. */
 static const unsigned char dcl_deluca_ct_f64_sign[DCL_DELUCA_CT_F64_N_PARAMS] = {1, 1, 1, 1, 0, 1, 1, 1, 1, 1};
 
+/* The robot and gains p the stable sample periods were computed for: the default robot and gains. */
+static const double dcl_deluca_ct_f64_verified_p[DCL_DELUCA_CT_F64_N_PARAMS] = {3.0, 0.1, 0.25, 0.3, 0.1, 2.2, 2.0, 2.2, 20.0, 20.0};
+
 /* The stable sample period [s] per measurement lag (README: the stable dt range). */
-static const double dcl_deluca_ct_f64_dt_stable[DCL_DELUCA_CT_F64_N_LAGS] = {0.05, 0.041489211451993996, 0.025512978874239145};
+static const double dcl_deluca_ct_f64_dt_stable[DCL_DELUCA_CT_F64_N_LAGS] = {0.04504629018675723, 0.020744605725996998, 0.012756489437119573};
 
 /* sum of 0 x[i]: 0, or NaN when an x[i] is NaN or infinite */
 static double dcl_deluca_ct_f64_sum0(const double *x, int n) {
   double sum = 0.0;
   int i;
-  for (i = 0; i < n; ++i) sum += x[i] * 0.0;
+  for (i = 0; i < n; ++i) { sum += x[i] * 0.0; }
   return sum;
 }
 
@@ -55,11 +73,16 @@ static int dcl_deluca_ct_f64_beyond(const double *x, const double *limit) {
   return !(fabs(*x) <= *limit);
 }
 
+/* 1 when x[0], ..., x[n - 1] are all finite, else 0: the error paths' test, out of line. */
+static DCL_DELUCA_CT_F64_COLD int dcl_deluca_ct_f64_finite(const double *x, int n) {
+  return isfinite(dcl_deluca_ct_f64_sum0(x, n));
+}
+
 /* 1 when every limit[i] is > 0 and finite (and <= most), else 0 */
 static unsigned dcl_deluca_ct_f64_limits_valid(const double *limit, int n, double most) {
   unsigned valid = 1u;
   int i;
-  for (i = 0; i < n; ++i) valid &= limit[i] > 0.0 && limit[i] <= most;
+  for (i = 0; i < n; ++i) { valid &= ((limit[i] > 0.0) && (limit[i] <= most)) ? 1u : 0u; }
   return valid;
 }
 
@@ -75,27 +98,27 @@ static uint32_t dcl_deluca_ct_f64_checksum(const dcl_deluca_ct_f64_config *cfg) 
   for (i = 0u; i < 7u; ++i) {
     for (k = 0u; k < 2u; ++k) {
       const unsigned char *at = bytes + 32u * i + 16u * k;
-      memcpy(&w[0], at, 4u);
-      memcpy(&w[1], at + 4u, 4u);
-      memcpy(&w[2], at + 8u, 4u);
-      memcpy(&w[3], at + 12u, 4u);
+      (void)memcpy(&w[0], at, 4u);
+      (void)memcpy(&w[1], at + 4u, 4u);
+      (void)memcpy(&w[2], at + 8u, 4u);
+      (void)memcpy(&w[3], at + 12u, 4u);
       sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2] + w[3];
     }
   }
-  memcpy(&w[0], bytes + 224u, 4u);
-  memcpy(&w[1], bytes + 228u, 4u);
-  memcpy(&w[2], bytes + 232u, 4u);
+  (void)memcpy(&w[0], bytes + 224u, 4u);
+  (void)memcpy(&w[1], bytes + 228u, 4u);
+  (void)memcpy(&w[2], bytes + 232u, 4u);
   sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2];
   return sum;
 }
 
-static int dcl_deluca_ct_f64_seal(dcl_deluca_ct_f64_config *cfg) {
+static dcl_deluca_ct_f64_status dcl_deluca_ct_f64_seal(dcl_deluca_ct_f64_config *cfg) {
   cfg->tag = 0x44434C32u;
   cfg->check = dcl_deluca_ct_f64_checksum(cfg);
   return DCL_DELUCA_CT_F64_OK;
 }
 
-static int dcl_deluca_ct_f64_unsealed(const dcl_deluca_ct_f64_config *cfg) {
+static dcl_deluca_ct_f64_status dcl_deluca_ct_f64_unsealed(const dcl_deluca_ct_f64_config *cfg) {
   if (cfg->tag != 0x44434C32u) return DCL_DELUCA_CT_F64_INVALID_PARAMETER;
   if (cfg->check != dcl_deluca_ct_f64_checksum(cfg)) return DCL_DELUCA_CT_F64_CONFIG_CORRUPTED;
   return DCL_DELUCA_CT_F64_OK;
@@ -111,13 +134,13 @@ static double dcl_deluca_ct_f64_reduce(double x, double inv_period, double turns
 }
 
 /* The output of an error: zero torque (the motors coast); returns the status. */
-static int dcl_deluca_ct_f64_fail(dcl_deluca_ct_f64_output *out, int status) {
+static dcl_deluca_ct_f64_status dcl_deluca_ct_f64_fail(dcl_deluca_ct_f64_output *out, dcl_deluca_ct_f64_status status) {
   int i;
-  for (i = 0; i < 2; ++i) out->tau[i] = 0.0;
-  for (i = 0; i < 2; ++i) out->tau_demand[i] = 0.0;
-  for (i = 0; i < 3; ++i) out->q_e[i] = 0.0;
-  for (i = 0; i < 2; ++i) out->nu_c[i] = 0.0;
-  for (i = 0; i < 2; ++i) out->e_nu[i] = 0.0;
+  for (i = 0; i < 2; ++i) { out->tau[i] = 0.0; }
+  for (i = 0; i < 2; ++i) { out->tau_demand[i] = 0.0; }
+  for (i = 0; i < 3; ++i) { out->q_e[i] = 0.0; }
+  for (i = 0; i < 2; ++i) { out->nu_c[i] = 0.0; }
+  for (i = 0; i < 2; ++i) { out->e_nu[i] = 0.0; }
   out->theta_e = 0.0;
   out->saturated = 0u;
   out->held = 0u;
@@ -256,7 +279,31 @@ static void dcl_deluca_ct_f64_tail(const double *h, const double *b,
   (void)h; (void)b; (void)law;
 }
 
-int dcl_deluca_ct_f64_init(const double p[DCL_DELUCA_CT_F64_N_PARAMS], const double tau_max[2], double dt_max,
+/* The inputs of init's build check: x for the reduction, a and c with a * a + c = 0
+ * when rounded twice (not when fused), ten for a division by three, a NaN; read at run
+ * time through a volatile lvalue (no compiler folds them), kept in .rodata. */
+static const double dcl_deluca_ct_f64_probe[5] = {3.0, 1.0000000074505806, (-1.0000000149011612), 10.0, (double)NAN};
+
+/* 1 when this build computes as the verified one: the reduction's rounding survives
+ * (reduce(x) = x for |x| < pi; reassociated, (x k + S) - S folds to x k and reduce(x) to
+ * about 0), a * a + c is not fused, ten / 3 is a division (not ten times a rounded
+ * reciprocal), and a NaN fails the guards' tests (not assumed away). */
+static DCL_DELUCA_CT_F64_COLD unsigned dcl_deluca_ct_f64_build_ok(void) {
+  const volatile double *probe = dcl_deluca_ct_f64_probe;
+  const double x = probe[0], a = probe[1], c = probe[2], ten = probe[3], nan = probe[4];
+  const double one = 1.0;
+  const double square = a * a;
+  const double unfused = square + c;
+  const double third = ten / 3.0;
+  unsigned ok = dcl_deluca_ct_f64_reduce(x, 0.15915494309189535, 1.0) == x ? 1u : 0u;
+  ok &= unfused == 0.0 ? 1u : 0u;
+  ok &= third == 3.3333333333333335 ? 1u : 0u;
+  ok &= dcl_deluca_ct_f64_finite(&nan, 1) == 0 ? 1u : 0u;
+  ok &= (unsigned)dcl_deluca_ct_f64_beyond(&nan, &one);
+  return ok;
+}
+
+dcl_deluca_ct_f64_status dcl_deluca_ct_f64_init(const double p[DCL_DELUCA_CT_F64_N_PARAMS], const double tau_max[2], double dt_max,
     unsigned lag, dcl_deluca_ct_f64_config *cfg) {
   static const double q_max[3] = {100.0, 100.0, 100000.0}, nu_max[2] = {111.80339887498948, 447.21359549995793};
   static const double ref_max[DCL_DELUCA_CT_F64_N_REF] = {100.0, 100.0, 100000.0, 111.80339887498948, 447.21359549995793, 11180.339887498949, 44721.359549995796, 11180.339887498949, 44721.359549995796};
@@ -265,11 +312,15 @@ int dcl_deluca_ct_f64_init(const double p[DCL_DELUCA_CT_F64_N_PARAMS], const dou
   if (cfg == NULL) return DCL_DELUCA_CT_F64_NULL_POINTER;
   cfg->tag = 0u;
   if (p == NULL || tau_max == NULL) return DCL_DELUCA_CT_F64_NULL_POINTER;
+  if (dcl_deluca_ct_f64_build_ok() == 0u) return DCL_DELUCA_CT_F64_UNSAFE_BUILD;
   for (i = 0; i < DCL_DELUCA_CT_F64_N_PARAMS; ++i) {
     if (!isfinite(p[i]) || (dcl_deluca_ct_f64_sign[i] == 1u && !(p[i] > 0.0)) ||
         (dcl_deluca_ct_f64_sign[i] == 2u && !(p[i] >= 0.0))) {
       return DCL_DELUCA_CT_F64_INVALID_PARAMETER;
     }
+  }
+  for (i = 0; i < DCL_DELUCA_CT_F64_N_PARAMS; ++i) {
+    if (!(p[i] == dcl_deluca_ct_f64_verified_p[i])) return DCL_DELUCA_CT_F64_UNVERIFIED_GAINS;
   }
   if (!(tau_max[0] > 0.0) || !(tau_max[1] > 0.0) || lag >= DCL_DELUCA_CT_F64_N_LAGS ||
       !(dt_max > 0.0) || !(dt_max <= dcl_deluca_ct_f64_dt_stable[lag])) {
@@ -322,15 +373,15 @@ int dcl_deluca_ct_f64_init(const double p[DCL_DELUCA_CT_F64_N_PARAMS], const dou
   cfg->tau_max[0] = tau_max[0];
   cfg->tau_max[1] = tau_max[1];
   cfg->dt_max = dt_max;
-  for (i = 0; i < 3; ++i) cfg->q_max[i] = q_max[i];
-  for (i = 0; i < 2; ++i) cfg->nu_max[i] = nu_max[i];
-  for (i = 0; i < DCL_DELUCA_CT_F64_N_REF; ++i) cfg->ref_max[i] = ref_max[i];
+  for (i = 0; i < 3; ++i) { cfg->q_max[i] = q_max[i]; }
+  for (i = 0; i < 2; ++i) { cfg->nu_max[i] = nu_max[i]; }
+  for (i = 0; i < DCL_DELUCA_CT_F64_N_REF; ++i) { cfg->ref_max[i] = ref_max[i]; }
   cfg->jump_max = 1.5707963267948966;
   return dcl_deluca_ct_f64_seal(cfg);
 }
 
-int dcl_deluca_ct_f64_set_tau_max(dcl_deluca_ct_f64_config *cfg, const double tau_max[2]) {
-  int status;
+dcl_deluca_ct_f64_status dcl_deluca_ct_f64_set_tau_max(dcl_deluca_ct_f64_config *cfg, const double tau_max[2]) {
+  dcl_deluca_ct_f64_status status;
   if (cfg == NULL || tau_max == NULL) return DCL_DELUCA_CT_F64_NULL_POINTER;
   status = dcl_deluca_ct_f64_unsealed(cfg);
   if (status != DCL_DELUCA_CT_F64_OK) return status;
@@ -340,8 +391,8 @@ int dcl_deluca_ct_f64_set_tau_max(dcl_deluca_ct_f64_config *cfg, const double ta
   return dcl_deluca_ct_f64_seal(cfg);
 }
 
-int dcl_deluca_ct_f64_set_dt_max(dcl_deluca_ct_f64_config *cfg, double dt_max, unsigned lag) {
-  int status;
+dcl_deluca_ct_f64_status dcl_deluca_ct_f64_set_dt_max(dcl_deluca_ct_f64_config *cfg, double dt_max, unsigned lag) {
+  dcl_deluca_ct_f64_status status;
   if (cfg == NULL) return DCL_DELUCA_CT_F64_NULL_POINTER;
   status = dcl_deluca_ct_f64_unsealed(cfg);
   if (status != DCL_DELUCA_CT_F64_OK) return status;
@@ -352,9 +403,10 @@ int dcl_deluca_ct_f64_set_dt_max(dcl_deluca_ct_f64_config *cfg, double dt_max, u
   return dcl_deluca_ct_f64_seal(cfg);
 }
 
-int dcl_deluca_ct_f64_set_plausibility(dcl_deluca_ct_f64_config *cfg, const double q_max[3],
+dcl_deluca_ct_f64_status dcl_deluca_ct_f64_set_plausibility(dcl_deluca_ct_f64_config *cfg, const double q_max[3],
     const double nu_max[2], const double ref_max[DCL_DELUCA_CT_F64_N_REF], double jump_max) {
-  int status, i;
+  dcl_deluca_ct_f64_status status;
+  int i;
   if (cfg == NULL || q_max == NULL || nu_max == NULL || ref_max == NULL) {
     return DCL_DELUCA_CT_F64_NULL_POINTER;
   }
@@ -369,28 +421,35 @@ int dcl_deluca_ct_f64_set_plausibility(dcl_deluca_ct_f64_config *cfg, const doub
       !(jump_max > 0.0 && jump_max < 3.141592653589793)) {
     return DCL_DELUCA_CT_F64_INVALID_PARAMETER;
   }
-  for (i = 0; i < 3; ++i) cfg->q_max[i] = q_max[i];
-  for (i = 0; i < 2; ++i) cfg->nu_max[i] = nu_max[i];
-  for (i = 0; i < DCL_DELUCA_CT_F64_N_REF; ++i) cfg->ref_max[i] = ref_max[i];
+  for (i = 0; i < 3; ++i) { cfg->q_max[i] = q_max[i]; }
+  for (i = 0; i < 2; ++i) { cfg->nu_max[i] = nu_max[i]; }
+  for (i = 0; i < DCL_DELUCA_CT_F64_N_REF; ++i) { cfg->ref_max[i] = ref_max[i]; }
   cfg->jump_max = jump_max;
   return dcl_deluca_ct_f64_seal(cfg);
 }
 
-int dcl_deluca_ct_f64_reset(dcl_deluca_ct_f64_state *state) {
+dcl_deluca_ct_f64_status dcl_deluca_ct_f64_reset(dcl_deluca_ct_f64_state *state) {
   if (state == NULL) return DCL_DELUCA_CT_F64_NULL_POINTER;
   state->theta_e = 0.0;
   state->tag = 0x52535430u;
   return DCL_DELUCA_CT_F64_OK;
 }
 
-/* 1 when x[0], ..., x[n - 1] are all finite, else 0: the error paths' test, out of line. */
-static DCL_DELUCA_CT_F64_COLD int dcl_deluca_ct_f64_finite(const double *x, int n) {
-  return isfinite(dcl_deluca_ct_f64_sum0(x, n));
+dcl_deluca_ct_f64_status dcl_deluca_ct_f64_reseed_heading(dcl_deluca_ct_f64_state *state) {
+  if (state == NULL) return DCL_DELUCA_CT_F64_NULL_POINTER;
+  if (state->tag != 0x52535430u && state->tag != 0x52554E31u &&
+      state->tag != 0x48444732u) {
+    return DCL_DELUCA_CT_F64_STATE_NOT_RESET;
+  }
+  if (state->tag == 0x52554E31u) {
+    state->tag = 0x48444732u;
+  }
+  return DCL_DELUCA_CT_F64_OK;
 }
 
 /* The status of an input beyond its limits: the first of non-finite, dt, heading,
  * implausible. */
-static DCL_DELUCA_CT_F64_COLD int dcl_deluca_ct_f64_input_status(const dcl_deluca_ct_f64_config *cfg, const dcl_deluca_ct_f64_input *in) {
+static DCL_DELUCA_CT_F64_COLD dcl_deluca_ct_f64_status dcl_deluca_ct_f64_input_status(const dcl_deluca_ct_f64_config *cfg, const dcl_deluca_ct_f64_input *in) {
   if (!dcl_deluca_ct_f64_finite(in->q, 3) || !dcl_deluca_ct_f64_finite(in->nu, 2) ||
       !dcl_deluca_ct_f64_finite(in->ref, DCL_DELUCA_CT_F64_N_REF) || !dcl_deluca_ct_f64_finite(&in->dt, 1)) {
     return DCL_DELUCA_CT_F64_NON_FINITE_INPUT;
@@ -404,24 +463,27 @@ static DCL_DELUCA_CT_F64_COLD int dcl_deluca_ct_f64_input_status(const dcl_deluc
 
 /* The status of a state beyond its bounds: non-finite (the stored state: an input),
  * else out of range. */
-static DCL_DELUCA_CT_F64_COLD int dcl_deluca_ct_f64_state_status(const double *x, int n, int non_finite) {
+static DCL_DELUCA_CT_F64_COLD dcl_deluca_ct_f64_status dcl_deluca_ct_f64_state_status(const double *x, int n,
+    dcl_deluca_ct_f64_status non_finite) {
   return dcl_deluca_ct_f64_finite(x, n) ? DCL_DELUCA_CT_F64_STATE_OUT_OF_RANGE : non_finite;
 }
 
-int dcl_deluca_ct_f64_step(const dcl_deluca_ct_f64_config *cfg, dcl_deluca_ct_f64_state *state,
+dcl_deluca_ct_f64_status dcl_deluca_ct_f64_step(const dcl_deluca_ct_f64_config *cfg, dcl_deluca_ct_f64_state *state,
     const dcl_deluca_ct_f64_input *in, dcl_deluca_ct_f64_output *out) {
   double b[9];
   double theta, theta_e, change;
   dcl_deluca_ct_f64_law law;
   unsigned saturated = 0u;
-  int i, status;
+  dcl_deluca_ct_f64_status status;
+  int i;
   if (out == NULL) return DCL_DELUCA_CT_F64_NULL_POINTER;
   if (cfg == NULL || state == NULL || in == NULL) {
     return dcl_deluca_ct_f64_fail(out, DCL_DELUCA_CT_F64_NULL_POINTER);
   }
   status = dcl_deluca_ct_f64_unsealed(cfg);
   if (status != DCL_DELUCA_CT_F64_OK) return dcl_deluca_ct_f64_fail(out, status);
-  if (state->tag != 0x52535430u && state->tag != 0x52554E31u) {
+  if (state->tag != 0x52535430u && state->tag != 0x52554E31u &&
+      state->tag != 0x48444732u) {
     return dcl_deluca_ct_f64_fail(out, DCL_DELUCA_CT_F64_STATE_NOT_RESET);
   }
   /* one comparison per input, the first failed one ends the test: NaN fails it too
@@ -447,7 +509,9 @@ int dcl_deluca_ct_f64_step(const dcl_deluca_ct_f64_config *cfg, dcl_deluca_ct_f6
     return dcl_deluca_ct_f64_fail(out, dcl_deluca_ct_f64_state_status(&state->theta_e, 1,
                                                   DCL_DELUCA_CT_F64_NON_FINITE_INPUT));
   }
-  /* heading: theta on (-pi, pi], theta_e continuous, the law's period taken out */
+  /* heading: theta on (-pi, pi], theta_e continuous (after reset: the principal value;
+   * after reseed_heading: the branch nearest the stored theta_e, whatever the jump), the
+   * law's period taken out */
   theta = dcl_deluca_ct_f64_reduce(in->q[2], 0.15915494309189535, 1.0);
   change = dcl_deluca_ct_f64_reduce((in->ref[2] - in->q[2]) - state->theta_e, 0.15915494309189535, 1.0);
   if (state->tag == 0x52554E31u && fabs(change) > cfg->jump_max) {
@@ -477,17 +541,17 @@ int dcl_deluca_ct_f64_step(const dcl_deluca_ct_f64_config *cfg, dcl_deluca_ct_f6
     out->tau_demand[i] = law.tau[i];
     if (law.tau[i] > limit) {
       out->tau[i] = limit;
-      saturated |= 1u << i;
+      saturated |= 1u << (unsigned)i;
     } else if (law.tau[i] < -limit) {
       out->tau[i] = -limit;
-      saturated |= 1u << i;
+      saturated |= 1u << (unsigned)i;
     } else {
       out->tau[i] = law.tau[i];
     }
   }
-  for (i = 0; i < 3; ++i) out->q_e[i] = law.q_e[i];
-  for (i = 0; i < 2; ++i) out->nu_c[i] = law.nu_c[i];
-  for (i = 0; i < 2; ++i) out->e_nu[i] = law.e_nu[i];
+  for (i = 0; i < 3; ++i) { out->q_e[i] = law.q_e[i]; }
+  for (i = 0; i < 2; ++i) { out->nu_c[i] = law.nu_c[i]; }
+  for (i = 0; i < 2; ++i) { out->e_nu[i] = law.e_nu[i]; }
   out->theta_e = theta_e;
   out->saturated = saturated;
   out->held = 0u;

@@ -7,17 +7,32 @@
 #include <stddef.h>
 #include <string.h>
 
+/* No contraction of a * b + c into a fused multiply-add: the verified results round
+ * each operation (C99 7.12.2; GCC ignores the standard pragma in C and takes its own,
+ * which also overrides -ffp-contract=fast and the gnu dialects' default; Clang takes
+ * the standard one, except under -ffp-contract=fast, which init's build check refuses). */
+#if defined(__clang__) || !defined(__GNUC__)
+#pragma STDC FP_CONTRACT OFF
+#else
+#pragma GCC optimize("fp-contract=off")
+#endif
+
 /* The guards test NaN and infinity; a build that assumes finite math removes them. */
 #if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__)
 #error "dcl_paper_printed_f32.c must not be built with -ffast-math or -ffinite-math-only: its guards test NaN and infinity"
 #endif
 /* The reductions round to an integer by adding and subtracting 1.5 2^(mantissa bits):
- * exact in float arithmetic, undone by reassociation or by evaluation in more precision. */
-#if defined(__ASSOCIATIVE_MATH__) || (defined(FLT_EVAL_METHOD) && FLT_EVAL_METHOD != 0)
-#error "dcl_paper_printed_f32.c must not be built with -fassociative-math, nor where float arithmetic is evaluated in more precision (FLT_EVAL_METHOD != 0): its reductions round by adding 1.5 2^(mantissa bits)"
+ * exact in float arithmetic, undone by reassociation or by evaluation in more precision;
+ * a reciprocal in place of a division changes the verified results.  GCC names these
+ * flags; Clang does not (it predefines nothing under -fassociative-math,
+ * -freciprocal-math, -funsafe-math-optimizations or -fno-honor-nans), so init checks
+ * the build it runs in too (UNSAFE_BUILD). */
+#if defined(__ASSOCIATIVE_MATH__) || defined(__RECIPROCAL_MATH__) || \
+    (defined(FLT_EVAL_METHOD) && FLT_EVAL_METHOD != 0)
+#error "dcl_paper_printed_f32.c must not be built with -fassociative-math or -freciprocal-math (-funsafe-math-optimizations), nor where float arithmetic is evaluated in more precision (FLT_EVAL_METHOD != 0): its reductions round by adding 1.5 2^(mantissa bits)"
 #endif
 
-const char dcl_paper_printed_f32_version[] = "dcl_sym 0.1.0 dcl_paper_printed_f32 sha256:78ed63392dfdeff9";
+const char dcl_paper_printed_f32_version[] = "dcl_sym 0.1.0 dcl_paper_printed_f32 sha256:395999009772f4fb";
 
 /* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
  * functions elsewhere). */
@@ -39,10 +54,10 @@ static void dcl_paper_printed_f32_sin_cos(float x, float *sin_x, float *cos_x) {
   const float c = ((2.443315711809948e-5f * z - 1.388731625493765e-3f) * z
       + 4.166664568298827e-2f) * z * z - 0.5f * z + 1.0f;
   uint32_t quadrant;
-  memcpy(&quadrant, &shifted, sizeof quadrant);  /* 2^23 + 2^22 + j: j mod 4 in its low bits */
-  const float v_sin = (quadrant & 1u) ? c : s, v_cos = (quadrant & 1u) ? s : c;
-  *sin_x = (quadrant & 2u) ? -v_sin : v_sin;
-  *cos_x = ((quadrant + 1u) & 2u) ? -v_cos : v_cos;
+  (void)memcpy(&quadrant, &shifted, sizeof quadrant);  /* 2^23 + 2^22 + j: j mod 4 in its low bits */
+  const float v_sin = ((quadrant & 1u) != 0u) ? c : s, v_cos = ((quadrant & 1u) != 0u) ? s : c;
+  *sin_x = ((quadrant & 2u) != 0u) ? -v_sin : v_sin;
+  *cos_x = (((quadrant + 1u) & 2u) != 0u) ? -v_cos : v_cos;
 }
 
 /* exp(x), 0 <= x <= 18: x = n ln 2 + r, n the nearest integer to x / ln 2 (rounded by
@@ -57,10 +72,10 @@ static float dcl_paper_printed_f32_exp(float x) {
       + 1.6666477919e-1f) * r + 4.9999994040e-1f) * (r * r) + r + 1.0f;
   uint32_t n, bits;
   float e;
-  memcpy(&n, &shifted, sizeof n);
-  memcpy(&bits, &p, sizeof bits);
+  (void)memcpy(&n, &shifted, sizeof n);
+  (void)memcpy(&bits, &p, sizeof bits);
   bits += n << 23;  /* (2^22 + n) << 23 = n << 23 modulo 2^32 */
-  memcpy(&e, &bits, sizeof e);
+  (void)memcpy(&e, &bits, sizeof e);
   return e;
 }
 
@@ -85,14 +100,17 @@ typedef struct {
 /* What each parameter must be besides finite: 0 nothing, 1 > 0, 2 >= 0. */
 static const unsigned char dcl_paper_printed_f32_sign[DCL_PAPER_PRINTED_F32_N_PARAMS] = {1, 1, 1, 1, 0, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1};
 
+/* The robot and gains p the stable sample periods were computed for: the default robot and gains. */
+static const float dcl_paper_printed_f32_verified_p[DCL_PAPER_PRINTED_F32_N_PARAMS] = {3.0f, 0.1f, 0.25f, 0.3f, 0.1f, 1.0f, 2.0f, 2.0f, 2.0f, 3.0f, 5.0f, 5.0f, 4.0f, 4.0f, 10.0f, 2000.0f};
+
 /* The stable sample period [s] per measurement lag (README: the stable dt range). */
-static const float dcl_paper_printed_f32_dt_stable[DCL_PAPER_PRINTED_F32_N_LAGS] = {0.0035978705f, 0.00019587406f, 9.8317316e-05f};
+static const float dcl_paper_printed_f32_dt_stable[DCL_PAPER_PRINTED_F32_N_LAGS] = {0.0017989352f, 9.793703e-05f, 4.9158658e-05f};
 
 /* sum of 0 x[i]: 0, or NaN when an x[i] is NaN or infinite */
 static float dcl_paper_printed_f32_sum0(const float *x, int n) {
   float sum = 0.0f;
   int i;
-  for (i = 0; i < n; ++i) sum += x[i] * 0.0f;
+  for (i = 0; i < n; ++i) { sum += x[i] * 0.0f; }
   return sum;
 }
 
@@ -101,16 +119,21 @@ static float dcl_paper_printed_f32_sum0(const float *x, int n) {
  * lies above infinity's.  One integer comparison, the values read as words. */
 static int dcl_paper_printed_f32_beyond(const float *x, const float *limit) {
   uint32_t x_bits, limit_bits;
-  memcpy(&x_bits, x, sizeof x_bits);
-  memcpy(&limit_bits, limit, sizeof limit_bits);
+  (void)memcpy(&x_bits, x, sizeof x_bits);
+  (void)memcpy(&limit_bits, limit, sizeof limit_bits);
   return (uint32_t)(x_bits << 1) > (uint32_t)(limit_bits << 1);
+}
+
+/* 1 when x[0], ..., x[n - 1] are all finite, else 0: the error paths' test, out of line. */
+static DCL_PAPER_PRINTED_F32_COLD int dcl_paper_printed_f32_finite(const float *x, int n) {
+  return isfinite(dcl_paper_printed_f32_sum0(x, n));
 }
 
 /* 1 when every limit[i] is > 0 and finite (and <= most), else 0 */
 static unsigned dcl_paper_printed_f32_limits_valid(const float *limit, int n, float most) {
   unsigned valid = 1u;
   int i;
-  for (i = 0; i < n; ++i) valid &= limit[i] > 0.0f && limit[i] <= most;
+  for (i = 0; i < n; ++i) { valid &= ((limit[i] > 0.0f) && (limit[i] <= most)) ? 1u : 0u; }
   return valid;
 }
 
@@ -126,23 +149,23 @@ static uint32_t dcl_paper_printed_f32_checksum(const dcl_paper_printed_f32_confi
   for (i = 0u; i < 6u; ++i) {
     for (k = 0u; k < 2u; ++k) {
       const unsigned char *at = bytes + 32u * i + 16u * k;
-      memcpy(&w[0], at, 4u);
-      memcpy(&w[1], at + 4u, 4u);
-      memcpy(&w[2], at + 8u, 4u);
-      memcpy(&w[3], at + 12u, 4u);
+      (void)memcpy(&w[0], at, 4u);
+      (void)memcpy(&w[1], at + 4u, 4u);
+      (void)memcpy(&w[2], at + 8u, 4u);
+      (void)memcpy(&w[3], at + 12u, 4u);
       sum = ((sum << 5) | (sum >> 27)) + w[0] + w[1] + w[2] + w[3];
     }
   }
   return sum;
 }
 
-static int dcl_paper_printed_f32_seal(dcl_paper_printed_f32_config *cfg) {
+static dcl_paper_printed_f32_status dcl_paper_printed_f32_seal(dcl_paper_printed_f32_config *cfg) {
   cfg->tag = 0x44434C32u;
   cfg->check = dcl_paper_printed_f32_checksum(cfg);
   return DCL_PAPER_PRINTED_F32_OK;
 }
 
-static int dcl_paper_printed_f32_unsealed(const dcl_paper_printed_f32_config *cfg) {
+static dcl_paper_printed_f32_status dcl_paper_printed_f32_unsealed(const dcl_paper_printed_f32_config *cfg) {
   if (cfg->tag != 0x44434C32u) return DCL_PAPER_PRINTED_F32_INVALID_PARAMETER;
   if (cfg->check != dcl_paper_printed_f32_checksum(cfg)) return DCL_PAPER_PRINTED_F32_CONFIG_CORRUPTED;
   return DCL_PAPER_PRINTED_F32_OK;
@@ -186,20 +209,22 @@ static float dcl_paper_printed_f32_fraction(const float held[2], const float adv
     if (fabsf(adv[i]) > tau_max[i]) {
       const float bound = adv[i] > 0.0f ? tau_max[i] : -tau_max[i];
       const float a = (bound - held[i]) / (adv[i] - held[i]);
-      if (a < alpha) alpha = a;
+      if (a < alpha) {
+        alpha = a;
+      }
     }
   }
   return alpha > 0.0f ? alpha : 0.0f;
 }
 
 /* The output of an error: zero torque (the motors coast); returns the status. */
-static int dcl_paper_printed_f32_fail(dcl_paper_printed_f32_output *out, int status) {
+static dcl_paper_printed_f32_status dcl_paper_printed_f32_fail(dcl_paper_printed_f32_output *out, dcl_paper_printed_f32_status status) {
   int i;
-  for (i = 0; i < 2; ++i) out->tau[i] = 0.0f;
-  for (i = 0; i < 2; ++i) out->tau_demand[i] = 0.0f;
-  for (i = 0; i < 3; ++i) out->q_e[i] = 0.0f;
-  for (i = 0; i < 2; ++i) out->nu_c[i] = 0.0f;
-  for (i = 0; i < 2; ++i) out->s[i] = 0.0f;
+  for (i = 0; i < 2; ++i) { out->tau[i] = 0.0f; }
+  for (i = 0; i < 2; ++i) { out->tau_demand[i] = 0.0f; }
+  for (i = 0; i < 3; ++i) { out->q_e[i] = 0.0f; }
+  for (i = 0; i < 2; ++i) { out->nu_c[i] = 0.0f; }
+  for (i = 0; i < 2; ++i) { out->s[i] = 0.0f; }
   out->theta_e = 0.0f;
   out->saturated = 0u;
   out->held = 0u;
@@ -505,7 +530,31 @@ static void dcl_paper_printed_f32_tail(const float *h, const float *b, const flo
   law->s[1] = w302;
 }
 
-int dcl_paper_printed_f32_init(const float p[DCL_PAPER_PRINTED_F32_N_PARAMS], const float tau_max[2], float dt_max,
+/* The inputs of init's build check: x for the reduction, a and c with a * a + c = 0
+ * when rounded twice (not when fused), ten for a division by three, a NaN; read at run
+ * time through a volatile lvalue (no compiler folds them), kept in .rodata. */
+static const float dcl_paper_printed_f32_probe[5] = {3.0f, 1.0001221f, (-1.0002441f), 10.0f, NAN};
+
+/* 1 when this build computes as the verified one: the reduction's rounding survives
+ * (reduce(x) = x for |x| < pi; reassociated, (x k + S) - S folds to x k and reduce(x) to
+ * about 0), a * a + c is not fused, ten / 3 is a division (not ten times a rounded
+ * reciprocal), and a NaN fails the guards' tests (not assumed away). */
+static DCL_PAPER_PRINTED_F32_COLD unsigned dcl_paper_printed_f32_build_ok(void) {
+  const volatile float *probe = dcl_paper_printed_f32_probe;
+  const float x = probe[0], a = probe[1], c = probe[2], ten = probe[3], nan = probe[4];
+  const float one = 1.0f;
+  const float square = a * a;
+  const float unfused = square + c;
+  const float third = ten / 3.0f;
+  unsigned ok = dcl_paper_printed_f32_reduce(x, 0.15915494f, 1.0f) == x ? 1u : 0u;
+  ok &= unfused == 0.0f ? 1u : 0u;
+  ok &= third == 3.3333333f ? 1u : 0u;
+  ok &= dcl_paper_printed_f32_finite(&nan, 1) == 0 ? 1u : 0u;
+  ok &= (unsigned)dcl_paper_printed_f32_beyond(&nan, &one);
+  return ok;
+}
+
+dcl_paper_printed_f32_status dcl_paper_printed_f32_init(const float p[DCL_PAPER_PRINTED_F32_N_PARAMS], const float tau_max[2], float dt_max,
     unsigned lag, dcl_paper_printed_f32_config *cfg) {
   static const float q_max[3] = {100.0f, 100.0f, 100000.0f}, nu_max[2] = {111.8034f, 447.2136f};
   static const float ref_max[DCL_PAPER_PRINTED_F32_N_REF] = {100.0f, 100.0f, 100000.0f, 111.8034f, 447.2136f, 11180.34f, 44721.36f, 11180.34f, 44721.36f};
@@ -515,11 +564,15 @@ int dcl_paper_printed_f32_init(const float p[DCL_PAPER_PRINTED_F32_N_PARAMS], co
   if (cfg == NULL) return DCL_PAPER_PRINTED_F32_NULL_POINTER;
   cfg->tag = 0u;
   if (p == NULL || tau_max == NULL) return DCL_PAPER_PRINTED_F32_NULL_POINTER;
+  if (dcl_paper_printed_f32_build_ok() == 0u) return DCL_PAPER_PRINTED_F32_UNSAFE_BUILD;
   for (i = 0; i < DCL_PAPER_PRINTED_F32_N_PARAMS; ++i) {
     if (!isfinite(p[i]) || (dcl_paper_printed_f32_sign[i] == 1u && !(p[i] > 0.0f)) ||
         (dcl_paper_printed_f32_sign[i] == 2u && !(p[i] >= 0.0f))) {
       return DCL_PAPER_PRINTED_F32_INVALID_PARAMETER;
     }
+  }
+  for (i = 0; i < DCL_PAPER_PRINTED_F32_N_PARAMS; ++i) {
+    if (!(p[i] == dcl_paper_printed_f32_verified_p[i])) return DCL_PAPER_PRINTED_F32_UNVERIFIED_GAINS;
   }
   if (!(tau_max[0] > 0.0f) || !(tau_max[1] > 0.0f) || lag >= DCL_PAPER_PRINTED_F32_N_LAGS ||
       !(dt_max > 0.0f) || !(dt_max <= dcl_paper_printed_f32_dt_stable[lag])) {
@@ -606,16 +659,16 @@ int dcl_paper_printed_f32_init(const float p[DCL_PAPER_PRINTED_F32_N_PARAMS], co
   cfg->tau_max[0] = tau_max[0];
   cfg->tau_max[1] = tau_max[1];
   cfg->dt_max = dt_max;
-  for (i = 0; i < 3; ++i) cfg->q_max[i] = q_max[i];
-  for (i = 0; i < 2; ++i) cfg->nu_max[i] = nu_max[i];
-  for (i = 0; i < DCL_PAPER_PRINTED_F32_N_REF; ++i) cfg->ref_max[i] = ref_max[i];
+  for (i = 0; i < 3; ++i) { cfg->q_max[i] = q_max[i]; }
+  for (i = 0; i < 2; ++i) { cfg->nu_max[i] = nu_max[i]; }
+  for (i = 0; i < DCL_PAPER_PRINTED_F32_N_REF; ++i) { cfg->ref_max[i] = ref_max[i]; }
   cfg->jump_max = 1.5707964f;
-  for (i = 0; i < DCL_PAPER_PRINTED_F32_N_STATE; ++i) cfg->xc_max[i] = xc_max[i];
+  for (i = 0; i < DCL_PAPER_PRINTED_F32_N_STATE; ++i) { cfg->xc_max[i] = xc_max[i]; }
   return dcl_paper_printed_f32_seal(cfg);
 }
 
-int dcl_paper_printed_f32_set_tau_max(dcl_paper_printed_f32_config *cfg, const float tau_max[2]) {
-  int status;
+dcl_paper_printed_f32_status dcl_paper_printed_f32_set_tau_max(dcl_paper_printed_f32_config *cfg, const float tau_max[2]) {
+  dcl_paper_printed_f32_status status;
   if (cfg == NULL || tau_max == NULL) return DCL_PAPER_PRINTED_F32_NULL_POINTER;
   status = dcl_paper_printed_f32_unsealed(cfg);
   if (status != DCL_PAPER_PRINTED_F32_OK) return status;
@@ -625,8 +678,8 @@ int dcl_paper_printed_f32_set_tau_max(dcl_paper_printed_f32_config *cfg, const f
   return dcl_paper_printed_f32_seal(cfg);
 }
 
-int dcl_paper_printed_f32_set_dt_max(dcl_paper_printed_f32_config *cfg, float dt_max, unsigned lag) {
-  int status;
+dcl_paper_printed_f32_status dcl_paper_printed_f32_set_dt_max(dcl_paper_printed_f32_config *cfg, float dt_max, unsigned lag) {
+  dcl_paper_printed_f32_status status;
   if (cfg == NULL) return DCL_PAPER_PRINTED_F32_NULL_POINTER;
   status = dcl_paper_printed_f32_unsealed(cfg);
   if (status != DCL_PAPER_PRINTED_F32_OK) return status;
@@ -637,9 +690,10 @@ int dcl_paper_printed_f32_set_dt_max(dcl_paper_printed_f32_config *cfg, float dt
   return dcl_paper_printed_f32_seal(cfg);
 }
 
-int dcl_paper_printed_f32_set_plausibility(dcl_paper_printed_f32_config *cfg, const float q_max[3],
+dcl_paper_printed_f32_status dcl_paper_printed_f32_set_plausibility(dcl_paper_printed_f32_config *cfg, const float q_max[3],
     const float nu_max[2], const float ref_max[DCL_PAPER_PRINTED_F32_N_REF], float jump_max, const float xc_max[DCL_PAPER_PRINTED_F32_N_STATE]) {
-  int status, i;
+  dcl_paper_printed_f32_status status;
+  int i;
   if (cfg == NULL || q_max == NULL || nu_max == NULL || ref_max == NULL || xc_max == NULL) {
     return DCL_PAPER_PRINTED_F32_NULL_POINTER;
   }
@@ -655,31 +709,38 @@ int dcl_paper_printed_f32_set_plausibility(dcl_paper_printed_f32_config *cfg, co
       !dcl_paper_printed_f32_limits_valid(xc_max, DCL_PAPER_PRINTED_F32_N_STATE, FLT_MAX)) {
     return DCL_PAPER_PRINTED_F32_INVALID_PARAMETER;
   }
-  for (i = 0; i < 3; ++i) cfg->q_max[i] = q_max[i];
-  for (i = 0; i < 2; ++i) cfg->nu_max[i] = nu_max[i];
-  for (i = 0; i < DCL_PAPER_PRINTED_F32_N_REF; ++i) cfg->ref_max[i] = ref_max[i];
+  for (i = 0; i < 3; ++i) { cfg->q_max[i] = q_max[i]; }
+  for (i = 0; i < 2; ++i) { cfg->nu_max[i] = nu_max[i]; }
+  for (i = 0; i < DCL_PAPER_PRINTED_F32_N_REF; ++i) { cfg->ref_max[i] = ref_max[i]; }
   cfg->jump_max = jump_max;
-  for (i = 0; i < DCL_PAPER_PRINTED_F32_N_STATE; ++i) cfg->xc_max[i] = xc_max[i];
+  for (i = 0; i < DCL_PAPER_PRINTED_F32_N_STATE; ++i) { cfg->xc_max[i] = xc_max[i]; }
   return dcl_paper_printed_f32_seal(cfg);
 }
 
-int dcl_paper_printed_f32_reset(dcl_paper_printed_f32_state *state) {
+dcl_paper_printed_f32_status dcl_paper_printed_f32_reset(dcl_paper_printed_f32_state *state) {
   int i;
   if (state == NULL) return DCL_PAPER_PRINTED_F32_NULL_POINTER;
-  for (i = 0; i < DCL_PAPER_PRINTED_F32_N_STATE; ++i) state->xc[i] = 0.0f;
+  for (i = 0; i < DCL_PAPER_PRINTED_F32_N_STATE; ++i) { state->xc[i] = 0.0f; }
   state->theta_e = 0.0f;
   state->tag = 0x52535430u;
   return DCL_PAPER_PRINTED_F32_OK;
 }
 
-/* 1 when x[0], ..., x[n - 1] are all finite, else 0: the error paths' test, out of line. */
-static DCL_PAPER_PRINTED_F32_COLD int dcl_paper_printed_f32_finite(const float *x, int n) {
-  return isfinite(dcl_paper_printed_f32_sum0(x, n));
+dcl_paper_printed_f32_status dcl_paper_printed_f32_reseed_heading(dcl_paper_printed_f32_state *state) {
+  if (state == NULL) return DCL_PAPER_PRINTED_F32_NULL_POINTER;
+  if (state->tag != 0x52535430u && state->tag != 0x52554E31u &&
+      state->tag != 0x48444732u) {
+    return DCL_PAPER_PRINTED_F32_STATE_NOT_RESET;
+  }
+  if (state->tag == 0x52554E31u) {
+    state->tag = 0x48444732u;
+  }
+  return DCL_PAPER_PRINTED_F32_OK;
 }
 
 /* The status of an input beyond its limits: the first of non-finite, dt, heading,
  * implausible. */
-static DCL_PAPER_PRINTED_F32_COLD int dcl_paper_printed_f32_input_status(const dcl_paper_printed_f32_config *cfg, const dcl_paper_printed_f32_input *in) {
+static DCL_PAPER_PRINTED_F32_COLD dcl_paper_printed_f32_status dcl_paper_printed_f32_input_status(const dcl_paper_printed_f32_config *cfg, const dcl_paper_printed_f32_input *in) {
   if (!dcl_paper_printed_f32_finite(in->q, 3) || !dcl_paper_printed_f32_finite(in->nu, 2) ||
       !dcl_paper_printed_f32_finite(in->ref, DCL_PAPER_PRINTED_F32_N_REF) || !dcl_paper_printed_f32_finite(&in->dt, 1)) {
     return DCL_PAPER_PRINTED_F32_NON_FINITE_INPUT;
@@ -693,24 +754,27 @@ static DCL_PAPER_PRINTED_F32_COLD int dcl_paper_printed_f32_input_status(const d
 
 /* The status of a state beyond its bounds: non-finite (the stored state: an input),
  * else out of range. */
-static DCL_PAPER_PRINTED_F32_COLD int dcl_paper_printed_f32_state_status(const float *x, int n, int non_finite) {
+static DCL_PAPER_PRINTED_F32_COLD dcl_paper_printed_f32_status dcl_paper_printed_f32_state_status(const float *x, int n,
+    dcl_paper_printed_f32_status non_finite) {
   return dcl_paper_printed_f32_finite(x, n) ? DCL_PAPER_PRINTED_F32_STATE_OUT_OF_RANGE : non_finite;
 }
 
-int dcl_paper_printed_f32_step(const dcl_paper_printed_f32_config *cfg, dcl_paper_printed_f32_state *state,
+dcl_paper_printed_f32_status dcl_paper_printed_f32_step(const dcl_paper_printed_f32_config *cfg, dcl_paper_printed_f32_state *state,
     const dcl_paper_printed_f32_input *in, dcl_paper_printed_f32_output *out) {
   float xc_adv[DCL_PAPER_PRINTED_F32_N_STATE], xu[DCL_PAPER_PRINTED_F32_N_STATE], b[9];
   float theta, theta_e, change, excess, held_excess;
   dcl_paper_printed_f32_law law, held;
   unsigned hold = 0u, saturated = 0u;
-  int i, status;
+  dcl_paper_printed_f32_status status;
+  int i;
   if (out == NULL) return DCL_PAPER_PRINTED_F32_NULL_POINTER;
   if (cfg == NULL || state == NULL || in == NULL) {
     return dcl_paper_printed_f32_fail(out, DCL_PAPER_PRINTED_F32_NULL_POINTER);
   }
   status = dcl_paper_printed_f32_unsealed(cfg);
   if (status != DCL_PAPER_PRINTED_F32_OK) return dcl_paper_printed_f32_fail(out, status);
-  if (state->tag != 0x52535430u && state->tag != 0x52554E31u) {
+  if (state->tag != 0x52535430u && state->tag != 0x52554E31u &&
+      state->tag != 0x48444732u) {
     return dcl_paper_printed_f32_fail(out, DCL_PAPER_PRINTED_F32_STATE_NOT_RESET);
   }
   /* one comparison per input, the first failed one ends the test: NaN fails it too
@@ -742,7 +806,9 @@ int dcl_paper_printed_f32_step(const dcl_paper_printed_f32_config *cfg, dcl_pape
     return dcl_paper_printed_f32_fail(out, dcl_paper_printed_f32_state_status(&state->theta_e, 1,
                                                   DCL_PAPER_PRINTED_F32_NON_FINITE_INPUT));
   }
-  /* heading: theta on (-pi, pi], theta_e continuous, the law's period taken out */
+  /* heading: theta on (-pi, pi], theta_e continuous (after reset: the principal value;
+   * after reseed_heading: the branch nearest the stored theta_e, whatever the jump), the
+   * law's period taken out */
   theta = dcl_paper_printed_f32_reduce(in->q[2], 0.15915494f, 1.0f);
   change = dcl_paper_printed_f32_reduce((in->ref[2] - in->q[2]) - state->theta_e, 0.15915494f, 1.0f);
   if (state->tag == 0x52554E31u && fabsf(change) > cfg->jump_max) {
@@ -758,7 +824,7 @@ int dcl_paper_printed_f32_step(const dcl_paper_printed_f32_config *cfg, dcl_pape
   /* anti-windup: hold the integrators when that lowers the excess over the limits */
   excess = dcl_paper_printed_f32_excess(law.tau, cfg->tau_max);
   if (excess > 0.0f) {
-    for (i = 0; i < DCL_PAPER_PRINTED_F32_N_STATE; ++i) xu[i] = xc_adv[i];
+    for (i = 0; i < DCL_PAPER_PRINTED_F32_N_STATE; ++i) { xu[i] = xc_adv[i]; }
     xu[0] = state->xc[0];
     xu[1] = state->xc[1];
     xu[2] = state->xc[2];
@@ -769,7 +835,7 @@ int dcl_paper_printed_f32_step(const dcl_paper_printed_f32_config *cfg, dcl_pape
       /* saturated either way: hold if that saturates less, else integrate */
       if (held_excess < excess) {
         law = held;
-        for (i = 0; i < DCL_PAPER_PRINTED_F32_N_STATE; ++i) xc_adv[i] = xu[i];
+        for (i = 0; i < DCL_PAPER_PRINTED_F32_N_STATE; ++i) { xc_adv[i] = xu[i]; }
         hold = 1u;
       }
     } else {
@@ -780,7 +846,7 @@ int dcl_paper_printed_f32_step(const dcl_paper_printed_f32_config *cfg, dcl_pape
       xu[2] = state->xc[2] + alpha * (xc_adv[2] - state->xc[2]);
       xu[3] = state->xc[3] + alpha * (xc_adv[3] - state->xc[3]);
       dcl_paper_printed_f32_tail(cfg->h, b, xu, &law);
-      for (i = 0; i < DCL_PAPER_PRINTED_F32_N_STATE; ++i) xc_adv[i] = xu[i];
+      for (i = 0; i < DCL_PAPER_PRINTED_F32_N_STATE; ++i) { xc_adv[i] = xu[i]; }
       hold = 1u;
     }
   }
@@ -803,21 +869,21 @@ int dcl_paper_printed_f32_step(const dcl_paper_printed_f32_config *cfg, dcl_pape
     out->tau_demand[i] = law.tau[i];
     if (law.tau[i] > limit) {
       out->tau[i] = limit;
-      saturated |= 1u << i;
+      saturated |= 1u << (unsigned)i;
     } else if (law.tau[i] < -limit) {
       out->tau[i] = -limit;
-      saturated |= 1u << i;
+      saturated |= 1u << (unsigned)i;
     } else {
       out->tau[i] = law.tau[i];
     }
   }
-  for (i = 0; i < 3; ++i) out->q_e[i] = law.q_e[i];
-  for (i = 0; i < 2; ++i) out->nu_c[i] = law.nu_c[i];
-  for (i = 0; i < 2; ++i) out->s[i] = law.s[i];
+  for (i = 0; i < 3; ++i) { out->q_e[i] = law.q_e[i]; }
+  for (i = 0; i < 2; ++i) { out->nu_c[i] = law.nu_c[i]; }
+  for (i = 0; i < 2; ++i) { out->s[i] = law.s[i]; }
   out->theta_e = theta_e;
   out->saturated = saturated;
   out->held = hold;
-  for (i = 0; i < DCL_PAPER_PRINTED_F32_N_STATE; ++i) state->xc[i] = xc_adv[i];
+  for (i = 0; i < DCL_PAPER_PRINTED_F32_N_STATE; ++i) { state->xc[i] = xc_adv[i]; }
   state->theta_e = theta_e;
   state->tag = 0x52554E31u;
   return DCL_PAPER_PRINTED_F32_OK;

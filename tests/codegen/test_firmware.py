@@ -130,10 +130,11 @@ def test_version_string_has_package_version_and_content_hash():
 def test_parameter_only_subexpressions_are_hoisted_into_init():
     src = firmware.firmware_sources()[0]
     step = src.source.split("static void dcl_controller_f32_body", 1)[1]
-    step = step.split("int dcl_controller_f32_init", 1)[0]
+    step = step.split("dcl_controller_f32_status dcl_controller_f32_init(", 1)[0]
     assert src.n_hoisted >= 10
     assert not re.search(r"\bp\[", step)  # the per-call code reads h[], never p[]
-    init = src.source.split("int dcl_controller_f32_init", 1)[1].split("int dcl_", 1)[0]
+    init = src.source.split("dcl_controller_f32_status dcl_controller_f32_init(", 1)[1]
+    init = init.split("\ndcl_controller_f32_status dcl_", 1)[0]
     assert init.count(" / ") >= 8  # the p-only divisions, once
 
 
@@ -181,7 +182,7 @@ def test_one_reduction_per_heading_and_the_tail_writes_only_what_its_state_chang
     assert not re.search(r"dcl_controller_f32_(sin|cos)\(", src)
     tail = src.split("static void dcl_controller_f32_tail", 1)[1].split("\n}\n", 1)[0]
     assert set(re.findall(r"law->(\w+)\[", tail)) == {"tau", "s"}
-    step = src.split("int dcl_controller_f32_step(", 1)[1]
+    step = src.split("dcl_controller_f32_status dcl_controller_f32_step(", 1)[1]
     assert set(re.findall(r"\n  law\.(\w+)\[\d+\] = b\[", step)) == {"q_e", "nu_c"}
 
 
@@ -410,7 +411,8 @@ def test_c_init_rejects_invalid_parameters(change, cache):
     if "index" in change:
         p[change["index"]] = change["value"]
     limit = change.get("limit", math.inf)
-    # the paper's stable sample period: 3.6 ms without lag, 0.196 ms with one sample
+    # the paper's accepted sample period: 1.8 ms without lag, 0.098 ms with one sample (the
+    # margins' 3.6 ms and 0.196 ms over the safety factor 2)
     assert ctl.init(p, [limit, math.inf], change.get("dt_max", 1e-4), change.get("lag", 0)) \
         == Status.INVALID_PARAMETER
     assert ctl.config.tag == 0
@@ -418,10 +420,13 @@ def test_c_init_rejects_invalid_parameters(change, cache):
 
 
 def test_d_may_be_zero_or_negative(cache):
+    # valid (not INVALID_PARAMETER), and refused only because the stable periods of this
+    # source were computed for d = 0.1 m
     ctl = FirmwareController("f64", cache_dir=cache)
     p = list(param_vector())
-    p[4] = -0.1
-    assert ctl.init(p, [math.inf, math.inf], 1e-3) == Status.OK
+    for d in (0.0, -0.1):
+        p[4] = d
+        assert ctl.init(p, [math.inf, math.inf], 1e-3) == Status.UNVERIFIED_GAINS
 
 
 @pytest.mark.parametrize("kwargs,message", [
@@ -429,8 +434,8 @@ def test_d_may_be_zero_or_negative(cache):
     ({"tau_max": [10.0, -1.0]}, r"`tau_max` must be > 0 .*got \[10.0, -1.0\]"),
     ({"tau_max": math.nan}, r"`tau_max` must be > 0 .*got nan"),
     ({"dt_max": 0.0}, r"`dt_max` must be > 0 and at most the stable sample period "
-                      r"0.00359787 s of paper with a lag of 0 samples, got 0.0"),
-    ({"dt_max": 1e-3, "lag": 1}, r"stable sample period 0.000195878 s of paper with a lag "
+                      r"0.00179894 s of paper with a lag of 0 samples, got 0.0"),
+    ({"dt_max": 1e-3, "lag": 1}, r"stable sample period 9.79388e-05 s of paper with a lag "
                                  r"of 1 samples, got 0.001"),
     ({"lag": 3}, r"`lag` must be an integer in \[0, 2\] samples, got 3"),
     ({"precision": "f16"}, r"`precision` must be one of \('f32', 'f64'\), got 'f16'"),

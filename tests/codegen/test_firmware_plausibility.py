@@ -16,9 +16,21 @@ from dcl_sym.codegen import firmware
 from dcl_sym.codegen.firmware import Status, plausibility_limits
 from dcl_sym.codegen.firmware.layout import STABLE_PERIODS_PATH
 from dcl_sym.controllers import CONTROLLERS
+from dcl_sym.controllers.closed_loop import (
+    controller_step_function,
+    plant_rk4_step,
+    reference_function,
+    reference_input,
+)
 from dcl_sym.core.params import RobotParams
+from dcl_sym.core.reference import REFERENCES
 from dcl_sym.errors import ParameterError
 from dcl_sym.runtime.firmware import FirmwareController
+from dcl_sym.sim.firmware_loop import first_output
+from dcl_sym.sim.limits import scenario_params
+from dcl_sym.sim.scenario_toml import paper_scenario
+from dcl_sym.sim.simulator import initial_state
+from dcl_sym.sim.timeline import disturbance
 from dcl_sym.verify.margins import lowest_stable_rate
 from tests.conftest import ROOT
 
@@ -64,8 +76,9 @@ def test_an_implausible_sample_costs_no_more_than_a_dropped_sample(precision, fi
     assert res.status == Status.IMPLAUSIBLE_INPUT
     assert not res.tau.any() and not res.tau_demand.any()
     assert _state(glitched) == before
-    # the next sample (two periods later) gives what it gives when the glitch is dropped
-    a, b = glitched.step(Q, NU, REF, 2 * H), dropped.step(Q, NU, REF, 2 * H)
+    # the next call (dt: the time since the refused one, the timing contract) gives what it
+    # gives when the glitch is dropped: the state held over the refused period
+    a, b = glitched.step(Q, NU, REF, H), dropped.step(Q, NU, REF, H)
     assert a.status == b.status == Status.OK
     assert np.array_equal(a.tau, b.tau) and _state(glitched) == _state(dropped)
 
@@ -183,8 +196,8 @@ def test_setters_revalidate_and_reseal(precision, cache):
     # good values are taken and sealed
     assert ctl.set_plausibility(replace(base, nu_max=(0.1, 1.0))) == Status.OK
     assert ctl.step(Q, NU, REF, H).status == Status.IMPLAUSIBLE_INPUT  # v = 0.3 > 0.1
-    assert ctl.set_tau_max([5.0, 5.0]) == Status.OK and ctl.set_dt_max(1.5e-4, 1) == Status.OK
-    assert ctl.step(Q, [0.05, 0.1], REF, 1.5e-4).status == Status.OK
+    assert ctl.set_tau_max([5.0, 5.0]) == Status.OK and ctl.set_dt_max(9e-5, 1) == Status.OK
+    assert ctl.step(Q, [0.05, 0.1], REF, 9e-5).status == Status.OK
     assert ctl.step(Q, [0.05, 0.1], REF, 1e-3).status == Status.DT_OUT_OF_RANGE
 
 
@@ -392,16 +405,17 @@ def test_recorded_stable_periods_are_the_margins():
         rates = [lowest_stable_rate(controller, lag) for lag in range(firmware.LAGS)]
         assert recorded[name]["lowest_stable_rate_hz"] == pytest.approx(rates, rel=1e-9)
         periods = firmware.controller_layout(controller).dt_stable
-        assert periods == tuple(min(firmware.DT_MAX, 1 / r) for r in rates)
+        assert periods == tuple(min(firmware.DT_MAX, 1 / (firmware.SAFETY * r)) for r in rates)
 
 
 @pytest.mark.parametrize("precision", ["f32", "f64"])
 def test_init_refuses_a_dt_max_beyond_the_stable_period(precision, cache):
-    # the paper's 250 Hz run diverges: its stable period is 3.6 ms without lag
+    # the paper's 250 Hz run diverges: its margins' period is 3.6 ms without lag, of which
+    # init accepts half (the safety factor)
     ctl = FirmwareController(precision, cache_dir=cache)
     p = CONTROLLERS["paper"].param_vector()
     stable = ctl.layout.dt_stable
-    assert 1 / 300 < stable[0] < 1 / 250
+    assert 1 / 600 < stable[0] < 1 / 500
     assert ctl.init(p, [math.inf] * 2, 1 / 250) == Status.INVALID_PARAMETER
     assert ctl.init(p, [math.inf] * 2, 0.999 * stable[0]) == Status.OK
     assert ctl.init(p, [math.inf] * 2, 1.01 * stable[1], 1) == Status.INVALID_PARAMETER
@@ -410,6 +424,56 @@ def test_init_refuses_a_dt_max_beyond_the_stable_period(precision, cache):
     assert ctl.step(Q, NU, REF, 0.0).status == Status.OK
     assert ctl.step(Q, NU, REF, 0.999 * stable[1]).status == Status.OK
     assert ctl.step(Q, NU, REF, 1.01 * stable[1]).status == Status.DT_OUT_OF_RANGE
+
+
+def _lagged_loop(step, period: float, T: float = 10.0) -> float:
+    """paper_robust's scenario (the paper's disturbance) sampled at ``period`` [s] with
+    one sample of lag on nu, ``step(q, nu, ref, dt) -> tau``: the largest position error
+    [m] over the last 30 % of the run, inf when it diverges (beyond 100 m or non-finite)."""
+    scenario = paper_scenario().with_controller("paper_robust")
+    reference, plant = reference_function(REFERENCES[scenario.reference]), \
+        plant_rk4_step(REFERENCES[scenario.reference])
+    _, p_plant = scenario_params(scenario)
+    X0 = initial_state(scenario)
+    Y, lagged, errors = np.concatenate([X0[0:5], X0[-1:]]), X0[3:5].copy(), []
+    for k in range(int(T / period)):
+        t = k * period
+        signals = first_output(reference(np.array([t])))
+        tau = step(Y[0:3].copy(), lagged, reference_input(signals, Y[5]), period if k else 0.0)
+        lagged = Y[3:5].copy()
+        tau_d = disturbance(scenario, np.array([t + period / 2]))[0]
+        errors.append(math.hypot(Y[0] - signals[0], Y[1] - signals[1]))
+        Y = first_output(plant(np.array([t]), Y, tau, tau_d, p_plant, np.array([period])))
+        if not (np.isfinite(Y).all() and errors[-1] < 100):
+            return math.inf
+    return max(errors[int(0.7 * len(errors)):])
+
+
+def test_the_safety_factor_against_an_independent_loop(cache):
+    # the margins (a linearization at frozen points of the undisturbed figure-eight) find
+    # paper_robust stable with one sample of lag down to 117.7 Hz (8.5 ms); the nonlinear
+    # loop with the paper's disturbance diverges at that period (measured: also at 7 ms,
+    # not at 6.5 ms), while at the accepted period (half of it) the shipped step tracks
+    robust = CONTROLLERS["paper_robust"]
+    ctl = FirmwareController("f64", controller="paper_robust", lag=1, cache_dir=cache)
+    accepted = ctl.layout.dt_stable[1]
+    assert accepted == pytest.approx(1 / (firmware.SAFETY * lowest_stable_rate(robust, 1)))
+
+    def shipped(q, nu, ref, dt):
+        result = ctl.step(q, nu, ref, dt)
+        assert result.status == Status.OK
+        return result.tau
+
+    assert _lagged_loop(shipped, accepted) < 5e-3  # measured: 1.9 mm
+    law, p, xc = controller_step_function(robust, "robust"), robust.param_vector(), \
+        [np.zeros(len(robust.state_names))]
+
+    def symbolic(q, nu, ref, dt):
+        out = law(q, nu, ref, xc[0], p, dt)
+        xc[0] = np.array(out[1]).ravel()
+        return np.array(out[0]).ravel()
+
+    assert _lagged_loop(symbolic, firmware.SAFETY * accepted, T=2.0) == math.inf
 
 
 # --- 6. init's validation is the Python API's ------------------------------------------------
@@ -441,7 +505,8 @@ def test_c_init_validates_every_parameter_as_the_python_api(name, precision, cac
         for value in _PROBES:
             p = base.copy()
             p[i] = value
-            c_ok = ctl.init(p, [math.inf] * 2, 1e-3) == Status.OK
+            # valid gains other than the verified ones are UNVERIFIED_GAINS, not invalid
+            c_ok = ctl.init(p, [math.inf] * 2, 1e-3) in (Status.OK, Status.UNVERIFIED_GAINS)
             table.append((param, value, _python_accepts(controller, param, value), c_ok))
     differ = [row for row in table if row[2] != row[3]]
     assert not differ, differ
@@ -456,11 +521,11 @@ def test_init_for_a_sampled_loop_takes_the_scenarios_period_lag_and_limits(preci
     assert ctl.init_sampled(p, [math.inf] * 2, 1 / 250, 0, *args) == Status.INVALID_PARAMETER
     assert ctl.init_sampled(p, [math.inf] * 2, 1e-3, 1, *args) == Status.INVALID_PARAMETER
     assert ctl.init_sampled(p, [math.inf] * 2, 1e-3, 3, *args) == Status.INVALID_PARAMETER
-    assert ctl.init_sampled(p, [math.inf] * 2, 1e-3, 0, *args) == Status.OK
-    assert ctl.config.dt_max == pytest.approx(2e-3)  # two periods, within the stable 3.6 ms
-    expected = plausibility_limits(CONTROLLERS["paper"], robot, "figure_eight", 2e-3,
+    assert ctl.init_sampled(p, [math.inf] * 2, 5e-4, 0, *args) == Status.OK
+    assert ctl.config.dt_max == pytest.approx(1e-3)  # two periods, within the stable 1.8 ms
+    expected = plausibility_limits(CONTROLLERS["paper"], robot, "figure_eight", 1e-3,
                                    args[2])
     assert ctl.config.nu_max[0] == pytest.approx(expected.nu_max[0])
     assert ctl.config.q_max[0] == pytest.approx(expected.q_max[0])
-    assert ctl.init_sampled(p, [math.inf] * 2, 3e-3, 0, *args) == Status.OK
+    assert ctl.init_sampled(p, [math.inf] * 2, 1.5e-3, 0, *args) == Status.OK
     assert ctl.config.dt_max == pytest.approx(ctl.layout.dt_stable[0])  # capped

@@ -14,6 +14,7 @@ from .layout import (
     HEADING_MAX,
     LAGS,
     PRECISIONS,
+    SAFETY,
     STATE_TAGS,
     STATUS,
     TARGETS,
@@ -21,6 +22,7 @@ from .layout import (
     StepLayout,
     controller_layout,
     paper_layout,
+    stable_periods,
     struct_fields,
 )
 from .plausibility import Plausibility, plausibility_limits
@@ -31,6 +33,7 @@ __all__ = [
     "HEADING_MAX",
     "LAGS",
     "PRECISIONS",
+    "SAFETY",
     "STATE_TAGS",
     "STATUS",
     "TARGETS",
@@ -43,6 +46,7 @@ __all__ = [
     "firmware_sources",
     "paper_layout",
     "plausibility_limits",
+    "stable_periods",
     "struct_fields",
     "write_firmware",
 ]

@@ -42,6 +42,8 @@ from importlib import resources
 from pathlib import Path
 from string import Template
 
+import numpy as np
+
 from ...controllers import CONTROLLERS
 from ...controllers.anti_windup import excess_function
 from ...fileio import atomic_write_files
@@ -52,6 +54,7 @@ from .layout import (
     HEADING_MAX,
     LAGS,
     PRECISIONS,
+    SAFETY,
     STATE_TAGS,
     STATUS,
     TARGETS,
@@ -175,8 +178,12 @@ def _header(layout: StepLayout, name: str, ctype: str, fields: dict[str, list[Fi
         status_doc=[f" *   {macro}_{n:<22} {v}  {meaning}" for n, (v, meaning) in STATUS.items()],
         limits=limits.splitlines(),
         n_state=str(len(layout.state_names)), n_ref=str(len(layout.ref_names)),
-        heading_max=literal(HEADING_MAX, ctype), n_lags=str(LAGS),
+        heading_max=literal(HEADING_MAX, ctype), n_lags=f"{LAGS}u",
         dt_stable=", ".join(f"{dt:.6g} s" for dt in layout.dt_stable),
+        stable_for=layout.verified_for, stable_reference="figure-eight", safety=f"{SAFETY:g}",
+        gains_check=[" * init refuses any other p (UNVERIFIED_GAINS): the periods hold for "
+                     "these gains alone;", " * firmware for other gains is generated with "
+                     "their own periods (README)."],
         xc_max_param=f", const {ctype} xc_max[{macro}_N_STATE]" if layout.state_names else "",
         status_enum=[f"  {macro}_{n} = {v}," for n, (v, _) in STATUS.items()],
         structs=_paragraphs([_struct(f"{name}_{kind}", fields[kind], ctype)
@@ -195,7 +202,23 @@ def _literals(ctype: str) -> dict[str, str]:
             "running_tag": f"0x{STATE_TAGS['running']:08X}u",
             "round_shift": lit(1.5 * 2.0 ** (23 if ctype == "float" else 52)),
             "max_real": "FLT_MAX" if ctype == "float" else "DBL_MAX",
-            "jump_cap": lit(math.pi)}
+            "jump_cap": lit(math.pi), "reseed_tag": f"0x{STATE_TAGS['reseed']:08X}u",
+            **_build_probe(ctype)}
+
+
+def _build_probe(ctype: str) -> dict[str, str]:
+    """The inputs of init's build check and the values a build computing as the verified
+    one gives: reduce(3) = 3 (n = 0: exact, while a reassociated rounding leaves about
+    0); a = 1 + 2^-e, e = mantissa bits / 2 + 1 rounded up, so a * a = 1 + 2^(1 - e) +
+    2^-2e rounds to 1 + 2^(1 - e) = -c and a * a + c is 0 rounded twice, 2^-2e fused;
+    10 / 3 rounded once, which 10 times the rounded 1 / 3 is not (both tested)."""
+    real = np.float32 if ctype == "float" else np.float64
+    e = (np.finfo(real).nmant + 1) // 2 + 1
+    a, c = 1.0 + 2.0 ** -e, -(1.0 + 2.0 ** (1 - e))
+    nan = "NAN" if ctype == "float" else "(double)NAN"
+    return {"probe_values": ", ".join([*(literal(v, ctype) for v in (3.0, a, c, 10.0)), nan]),
+            "three": literal(3.0, ctype),
+            "ten_thirds": literal(float(real(10.0) / real(3.0)), ctype)}
 
 
 def _anti_windup(layout: StepLayout, common: dict[str, str]) -> dict[str, list[str]]:
@@ -226,10 +249,10 @@ def _state_parts(layout: StepLayout, common: dict[str, str]) -> dict[str, str | 
                         + (f"xu[{macro}_N_STATE], " if protected else ""),
         "xc_max_default": [f"  static const {ctype} xc_max[{macro}_N_STATE] = "
                            f"{{{_reals(layout.plausible.xc_max, ctype)}}};"],
-        "copy_xc_max": [f"  for (i = 0; i < {macro}_N_STATE; ++i) cfg->xc_max[i] = "
-                        "xc_max[i];"],
-        "set_xc_max": [f"  for (i = 0; i < {macro}_N_STATE; ++i) cfg->xc_max[i] = "
-                       "xc_max[i];"],
+        "copy_xc_max": [f"  for (i = 0; i < {macro}_N_STATE; ++i) {{ cfg->xc_max[i] = "
+                        "xc_max[i]; }"],
+        "set_xc_max": [f"  for (i = 0; i < {macro}_N_STATE; ++i) {{ cfg->xc_max[i] = "
+                       "xc_max[i]; }"],
         "xc_max_param": f", const {ctype} xc_max[{macro}_N_STATE]",
         "xc_max_null": " || xc_max == NULL",
         "xc_max_valid": f" ||\n      !{name}_limits_valid(xc_max, {macro}_N_STATE, "
@@ -242,9 +265,9 @@ def _state_parts(layout: StepLayout, common: dict[str, str]) -> dict[str, str | 
                            f"{macro}_N_STATE, {macro}_NUMERICAL_ERROR));", "  }"],
         "xc_arg": "state->xc, ", "xc_adv_arg": ", xc_adv", "xu_arg": "xc_adv, ",
         "reset_declarations": ["  int i;"],
-        "reset_state": [f"  for (i = 0; i < {macro}_N_STATE; ++i) state->xc[i] = "
-                        f"{common['zero']};"],
-        "store_state": [f"  for (i = 0; i < {macro}_N_STATE; ++i) state->xc[i] = xc_adv[i];"],
+        "reset_state": [f"  for (i = 0; i < {macro}_N_STATE; ++i) {{ state->xc[i] = "
+                        f"{common['zero']}; }}"],
+        "store_state": [f"  for (i = 0; i < {macro}_N_STATE; ++i) {{ state->xc[i] = xc_adv[i]; }}"],
     }
     if not layout.state_names:
         return {key: [] if isinstance(value, list) else "" for key, value in parts.items()}
@@ -271,7 +294,7 @@ def _source(layout: StepLayout, name: str, ctype: str, prog: Program,
     tail = [(16 * start, count) for start, count in
             ((quads - quads % 2, 4 * (quads % 2)), (quads, words % 4)) if count]
     tail_lines = [line for offset, count in tail for line in (
-        *(f"  memcpy(&w[{i}], bytes + {offset + 4 * i}u, 4u);" for i in range(count)),
+        *(f"  (void)memcpy(&w[{i}], bytes + {offset + 4 * i}u, 4u);" for i in range(count)),
         "  sum = ((sum << 5) | (sum >> 27)) + " + " + ".join(f"w[{i}]" for i in range(count))
         + ";")]
     out_fields = fields["output"]
@@ -286,10 +309,11 @@ def _source(layout: StepLayout, name: str, ctype: str, prog: Program,
             for x, n in (("q", 3), ("nu", 2), ("ref", len(layout.ref_names)))),
         n_words=str(words), n_pairs=str(quads // 2), checksum_tail=tail_lines,
         signs=", ".join(signs), dt_stable=_reals(layout.dt_stable, ctype),
+        verified_p=_reals(layout.verified_p, ctype), verified_for=layout.verified_for,
         q_max=_reals(plausible.q_max, ctype), nu_max=_reals(plausible.nu_max, ctype),
         ref_max=_reals(plausible.ref_max, ctype), jump_max=literal(plausible.jump_max, ctype),
-        clear_output=[f"  for (i = 0; i < {f.count}; ++i) out->{f.name}[i] = {common['zero']};"
-                      for f in out_fields if f.kind == "real" and f.array]
+        clear_output=[f"  for (i = 0; i < {f.count}; ++i) {{ out->{f.name}[i] = "
+                      f"{common['zero']}; }}" for f in out_fields if f.kind == "real" and f.array]
         + [f"  out->{f.name} = {common['zero'] if f.kind == 'real' else '0u'};"
            for f in out_fields if not f.array],
         body=prog.body, tail=prog.tail, law_fixed=prog.fixed,
@@ -302,7 +326,7 @@ def _source(layout: StepLayout, name: str, ctype: str, prog: Program,
         f"{name}_reduce(theta_e, {literal(1 / (2 * math.pi * turns), ctype)}, "
         f"{literal(turns, ctype)})",
         finite_sum=" + ".join(sums),
-        copy_extras=[f"  for (i = 0; i < {size}; ++i) out->{n}[i] = law.{n}[i];"
+        copy_extras=[f"  for (i = 0; i < {size}; ++i) {{ out->{n}[i] = law.{n}[i]; }}"
                      for n, size in layout.extras],
         held="hold" if protected else "0u",
     )
@@ -402,6 +426,7 @@ def _readme(layout: StepLayout, sources: Sequence[FirmwareSource]) -> str:
                   for n, (v, m) in STATUS.items()],
         heading_max=f"{HEADING_MAX:g}", integrators=", ".join(layout.integrators),
         figures=_figures_table(), stable=_stable_table(), margin=f"{MARGIN:g}",
+        safety=f"{SAFETY:g}",
         defaults=[f"| `{n}` | " + ", ".join(f"{v:.4g}" for v in getattr(layout.plausible, n))
                   + " |" for n in ("q_max", "nu_max", "ref_max", "xc_max")]
         + [f"| `jump_max` | {layout.plausible.jump_max:.4g} |"],

@@ -15,9 +15,12 @@ from functools import cache
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
 
 from ...controllers import CONTROLLERS, Controller
 from ...controllers.closed_loop import REF_NAMES, controller_step_function
+from ...core.params import RobotParams
+from ...errors import CodegenError
 from ..units import unit_table
 from .plausibility import Plausibility, plausibility_limits
 
@@ -30,11 +33,13 @@ __all__ = [
     "CONFIG_TAG",
     "STATE_TAGS",
     "LAGS",
+    "SAFETY",
     "Status",
     "StepLayout",
     "Field",
     "controller_layout",
     "paper_layout",
+    "stable_periods",
     "struct_fields",
     "entries",
 ]
@@ -46,6 +51,17 @@ DT_MAX = 0.05
 #: Measurement lags [samples] whose stable sample period the firmware knows (``init``
 #: takes the lag of the deployment, 0 to LAGS - 1).
 LAGS = 3
+#: The stable sample period a config accepts is 1 / (SAFETY x the lowest stable rate of
+#: the sampled-data margins).  The margins linearize the loop at frozen points of the
+#: undisturbed figure-eight; a loop with the paper's disturbance and its nonlinear
+#: transient diverges earlier (paper_robust with one sample of lag: the margins give
+#: 8.5 ms; the nonlinear loop diverges at 7 ms and tracks at 6.5 ms).  A factor of 2 on
+#: the period is the classical 6 dB of gain margin for the discrete loop and leaves 1.5
+#: times below the longest period found to track; ``tests/codegen/
+#: test_firmware_plausibility.py`` checks it independently: the firmware step with the
+#: paper's disturbance and the lag tracks at the accepted period and the loop diverges at
+#: the margins' period.
+SAFETY = 2.0
 #: Largest accepted |theta|, |theta_r| and |theta_e| [rad] (about 15,900 turns).
 HEADING_MAX = 1.0e5
 #: Targets of the f32 step: worst instructions per call (entry to return), estimated
@@ -70,11 +86,19 @@ STATUS = {
                               "xc_max, or the stored |theta_e| beyond the heading range"),
     "STATE_NOT_RESET": (9, "the state was never reset, or its tag is corrupted"),
     "CONFIG_CORRUPTED": (10, "the config changed after init or a setter (its checksum)"),
+    "UNSAFE_BUILD": (11, "init's build check failed: the source was compiled with flags that "
+                         "change its floating-point results (reassociation, reciprocals, "
+                         "contraction into fused multiply-adds, NaN assumed away); build it "
+                         "with the documented flags"),
+    "UNVERIFIED_GAINS": (12, "p is not the robot and gains the stable sample periods of "
+                             "this source were computed for: generate the firmware for "
+                             "them (README: the stable dt range)"),
 }
 #: Set in a config by a successful init ("DCL2").
 CONFIG_TAG = 0x44434C32
-#: The tag of a state: after reset ("RST0"), after a successful step ("RUN1").
-STATE_TAGS = {"reset": 0x52535430, "running": 0x52554E31}
+#: The tag of a state: after reset ("RST0"), after a successful step ("RUN1"), after
+#: ``reseed_heading`` ("HDG2": the next step re-branches theta_e, whatever the jump).
+STATE_TAGS = {"reset": 0x52535430, "running": 0x52554E31, "reseed": 0x48444732}
 
 
 class Status(IntEnum):
@@ -91,6 +115,8 @@ class Status(IntEnum):
     STATE_OUT_OF_RANGE = 8
     STATE_NOT_RESET = 9
     CONFIG_CORRUPTED = 10
+    UNSAFE_BUILD = 11
+    UNVERIFIED_GAINS = 12
 
 
 #: The documented range of a heading input (inputs are guarded to be finite, dt and
@@ -131,7 +157,13 @@ class StepLayout:
     plausible : Plausibility
         The default plausibility limits ``init`` sets (:mod:`.plausibility`).
     dt_stable : tuple of float
-        The stable sample period [s] per measurement lag 0 .. LAGS - 1 (0: none is).
+        The stable sample period [s] per measurement lag 0 .. LAGS - 1 (0: none is),
+        with the safety factor :data:`SAFETY`.
+    verified_p : tuple of float
+        The parameters (robot and gains) ``dt_stable`` was computed for: init refuses
+        any other p (``UNVERIFIED_GAINS``).
+    verified_for : str
+        What ``verified_p`` is, for the header ("the default robot and gains").
     """
 
     step: ca.Function
@@ -145,6 +177,8 @@ class StepLayout:
     source: str
     plausible: Plausibility
     dt_stable: tuple[float, ...]
+    verified_p: tuple[float, ...]
+    verified_for: str
     nonnegative: frozenset[str] = frozenset()
 
     def __post_init__(self) -> None:
@@ -173,6 +207,10 @@ class StepLayout:
         if len(self.dt_stable) != LAGS or not all(0 <= dt <= DT_MAX for dt in self.dt_stable):
             raise ValueError(f"`dt_stable` must hold {LAGS} periods in [0, {DT_MAX}] s, got "
                              f"{self.dt_stable}")
+        if len(self.verified_p) != len(self.param_names) or not all(
+                math.isfinite(v) for v in self.verified_p):
+            raise ValueError(f"`verified_p` must hold {len(self.param_names)} finite values, "
+                             f"got {self.verified_p}")
         if len(self.plausible.xc_max) != len(self.state_names):
             raise ValueError(f"`plausible.xc_max` must have {len(self.state_names)} entries, "
                              f"got {len(self.plausible.xc_max)}")
@@ -185,14 +223,21 @@ class StepLayout:
 
 
 @cache
-def controller_layout(controller: Controller) -> StepLayout:
+def controller_layout(controller: Controller, robot: RobotParams | None = None,
+                      gains=None, rates: tuple[float | None, ...] | None = None) -> StepLayout:
     """The firmware layout of any controller, from its descriptor: its step
     (:func:`dcl_sym.controllers.closed_loop.controller_step_function`, named by its
     ``firmware_name``), its state and integrators, the period of its law in theta_e,
     the parameters that must be > 0 (the robot's m, I, R, r and its positive gains),
-    its description and source."""
+    its description and source, and the stable sample periods of ``robot`` and
+    ``gains`` (default: the paper's robot, the controller's default gains), which init
+    then requires: from ``rates``, the lowest stable rate [Hz] per lag, for other gains
+    than the defaults (:func:`dcl_sym.runtime.firmware.verified_layout` computes them).
+    """
     turns = controller.heading_period / (2 * math.pi)
-    dt_stable = stable_periods(controller.name)
+    dt_stable = stable_periods(controller, robot, gains, rates)
+    verified = controller.param_vector(robot, gains)
+    default = bool(np.array_equal(verified, controller.param_vector()))
     return StepLayout(
         step=controller_step_function(controller, controller.firmware_name),
         state_names=controller.state_names,
@@ -203,9 +248,12 @@ def controller_layout(controller: Controller) -> StepLayout:
         ref_names=REF_NAMES,
         description=controller.description,
         source=controller.source,
-        plausible=plausibility_limits(controller, dt_max=dt_stable[0],
+        plausible=plausibility_limits(controller, robot, dt_max=dt_stable[0],
                                       heading_max=HEADING_MAX),
         dt_stable=dt_stable,
+        verified_p=tuple(float(v) for v in verified),
+        verified_for="the default robot and gains" if default else "the robot and gains "
+        "of p = {" + ", ".join(f"{v:.17g}" for v in verified) + "}",
         nonnegative=controller.nonnegative_gains,
     )
 
@@ -217,16 +265,43 @@ def controller_layout(controller: Controller) -> StepLayout:
 STABLE_PERIODS_PATH = Path(__file__).with_name("stable_periods.json")
 
 
-def stable_periods(name: str) -> tuple[float, ...]:
-    """The recorded stable sample period [s] of controller ``name`` per lag (0 .. LAGS -
-    1 samples of nu lag), capped at :data:`DT_MAX`; 0 for a lag no rate scanned makes
-    stable."""
+def _recorded_rates(controller: Controller, robot: RobotParams | None, gains
+                    ) -> tuple[float | None, ...]:
+    """The lowest stable rate [Hz] per lag recorded for the controller's defaults."""
+    if not np.array_equal(controller.param_vector(robot, gains), controller.param_vector()):
+        raise CodegenError(
+            f"the stable sample periods of `{controller.name}` are recorded for its default "
+            "robot and gains only: for others pass their lowest stable rates as `rates` "
+            "(dcl_sym.runtime.firmware.verified_layout computes them by the margins)")
     recorded = json.loads(STABLE_PERIODS_PATH.read_text())
-    if name not in recorded:
-        raise ValueError(f"no stable sample periods recorded for controller `{name}`: run "
-                         "`dcl-sym firmware --record`")
-    return tuple(min(DT_MAX, 0.0 if rate is None else 1.0 / rate)
-                 for rate in recorded[name]["lowest_stable_rate_hz"])
+    if controller.name not in recorded:
+        raise CodegenError(
+            f"no stable sample periods recorded for controller `{controller.name}`, which "
+            "its firmware's init needs: run `dcl-sym firmware --record`, then `make "
+            "codegen`")
+    return tuple(recorded[controller.name]["lowest_stable_rate_hz"])
+
+
+def stable_periods(controller: Controller, robot: RobotParams | None = None, gains=None,
+                   rates: tuple[float | None, ...] | None = None) -> tuple[float, ...]:
+    """The stable sample period [s] of ``controller`` per lag (0 .. LAGS - 1 samples of
+    nu lag): 1 / (:data:`SAFETY` x the lowest stable rate of
+    :func:`dcl_sym.verify.margins.lowest_stable_rate` on the figure-eight), capped at
+    :data:`DT_MAX`; 0 for a lag no rate scanned makes stable.  The rates: ``rates`` [Hz]
+    when given, else those recorded in :data:`STABLE_PERIODS_PATH` for the default
+    robot and gains.
+
+    Raises
+    ------
+    CodegenError
+        No rates given for other gains than the defaults, or none recorded for the
+        defaults (a new controller): the message names what computes them.
+    """
+    if rates is None:
+        rates = _recorded_rates(controller, robot, gains)
+    if len(rates) != LAGS:
+        raise CodegenError(f"`rates` must hold one rate per lag 0 .. {LAGS - 1}, got {rates}")
+    return tuple(min(DT_MAX, 0.0 if rate is None else 1.0 / (SAFETY * rate)) for rate in rates)
 
 
 def paper_layout() -> StepLayout:
