@@ -16,7 +16,7 @@ int dcl_float_init(const double p[16]) {
   const float no_limit[2] = {1e30f, 1e30f};
   int i, status;
   for (i = 0; i < DCL_CONTROLLER_F32_N_PARAMS; ++i) fp[i] = (float)p[i];
-  status = dcl_controller_f32_init(fp, no_limit, 0.002f, 0u, &cfg);  /* 1 kHz, no lag */
+  status = dcl_controller_f32_init(fp, no_limit, 0.0015f, 0u, &cfg);  /* 1 kHz, no lag */
   if (status != DCL_CONTROLLER_F32_OK) return status;
   return dcl_controller_f32_reset(&state);
 }

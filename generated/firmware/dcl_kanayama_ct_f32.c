@@ -32,7 +32,7 @@
 #error "dcl_kanayama_ct_f32.c must not be built with -fassociative-math or -freciprocal-math (-funsafe-math-optimizations), nor where float arithmetic is evaluated in more precision (FLT_EVAL_METHOD != 0): its reductions round by adding 1.5 2^(mantissa bits)"
 #endif
 
-const char dcl_kanayama_ct_f32_version[] = "dcl_sym 0.1.0 dcl_kanayama_ct_f32 sha256:272f33d75a36f6ad";
+const char dcl_kanayama_ct_f32_version[] = "dcl_sym 0.1.0 dcl_kanayama_ct_f32 sha256:235624f44819e6e5";
 
 /* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
  * functions elsewhere). */

@@ -30,9 +30,10 @@
  * (tau_r > tau_l) turns the robot counter-clockwise.
  *
  * dt_max [s] must not exceed the stable sample period of the measurement lag the
- * deployment has (lag 0, 1, 2 samples of nu: 0.00179894 s, 9.7937e-05 s, 4.91587e-05 s; the sampled-data margins of
- * the default robot and gains on the figure-eight, divided by the safety factor 2,
- * dcl_sym.verify.margins; README: the stable dt range).
+ * deployment has, for lag 0, 1, 2 samples of nu:
+ *   0.00179894 s, 9.7937e-05 s, 4.91587e-05 s
+ * (the sampled-data margins, dcl_sym.verify.margins, of the default robot and gains on the
+ * figure-eight, divided by the safety factor 2; README: the stable dt range).
  * init refuses any other p (UNVERIFIED_GAINS): the periods hold for these gains alone;
  * firmware for other gains is generated with their own periods (README).
  *
@@ -88,8 +89,9 @@
  * multiply-adds off itself; pass -ffp-contract=off too where a compiler ignores both
  * pragmas).  Never -ffast-math, -Ofast, -ffinite-math-only, -funsafe-math-optimizations,
  * -fassociative-math, -freciprocal-math, -fno-honor-nans or (Clang) -ffp-contract=fast:
- * the source refuses them with #error where the compiler says so (GCC; Clang's
- * -ffast-math, -ffinite-math-only), and init with UNSAFE_BUILD otherwise.
+ * the source refuses them with #error where the compiler names them (GCC; Clang's
+ * -ffast-math, -ffinite-math-only), and init returns UNSAFE_BUILD where its build check
+ * (the reduction's rounding, no fused multiply-add, a true division, NaN tests) fails.
  *
  * ISR notes (Cortex-M4F): enable the FPU before any float code, init included
  * (SCB->CPACR |= 0xF << 20, then DSB and ISB).  Keep lazy stacking on (FPU->FPCCR ASPEN

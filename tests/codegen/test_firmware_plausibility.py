@@ -24,7 +24,8 @@ from dcl_sym.controllers.closed_loop import (
 )
 from dcl_sym.core.params import RobotParams
 from dcl_sym.core.reference import REFERENCES
-from dcl_sym.errors import ParameterError
+from dcl_sym.errors import CodegenError, ParameterError
+from dcl_sym.runtime import firmware as firmware_binding
 from dcl_sym.runtime.firmware import FirmwareController
 from dcl_sym.sim.firmware_loop import first_output
 from dcl_sym.sim.limits import scenario_params
@@ -33,6 +34,7 @@ from dcl_sym.sim.simulator import initial_state
 from dcl_sym.sim.timeline import disturbance
 from dcl_sym.verify.margins import lowest_stable_rate
 from tests.conftest import ROOT
+from tests.controllers.test_registry import _guide_example
 
 FIRMWARE = ROOT / "generated" / "firmware"
 Q, NU = [0.1, -0.2, -1.5], [0.3, 0.1]
@@ -529,3 +531,59 @@ def test_init_for_a_sampled_loop_takes_the_scenarios_period_lag_and_limits(preci
     assert ctl.config.q_max[0] == pytest.approx(expected.q_max[0])
     assert ctl.init_sampled(p, [math.inf] * 2, 1.5e-3, 0, *args) == Status.OK
     assert ctl.config.dt_max == pytest.approx(ctl.layout.dt_stable[0])  # capped
+
+
+# --- 7. the gains the stable periods were computed for -----------------------------------------
+
+def _other_gains(controller):
+    return replace(controller.default_gains(), k1=3.0)
+
+
+def test_init_refuses_gains_other_than_the_verified_ones(cache):
+    robust = CONTROLLERS["paper_robust"]
+    ctl = FirmwareController("f32", controller="paper_robust", cache_dir=cache)
+    assert ctl.layout.verified_p == tuple(robust.param_vector())
+    p = robust.param_vector(None, _other_gains(robust))
+    assert ctl.init(p, [math.inf] * 2, 1e-3) == Status.UNVERIFIED_GAINS
+    assert ctl.config.tag == 0  # not sealed: every step refuses
+    assert ctl.step(Q, NU, REF, 0.0).status == Status.INVALID_PARAMETER
+
+
+def test_firmware_for_other_gains_is_generated_with_their_own_periods(monkeypatch, cache):
+    # the rates of the margins for those gains (stubbed here: the margins' own test is
+    # test_recorded_stable_periods_are_the_margins) give the periods init then requires
+    robust = CONTROLLERS["paper_robust"]
+    gains, asked = _other_gains(robust), []
+
+    def rates(controller, robot=None, gains=None):
+        asked.append((controller.name, robot, gains))
+        return (100.0, 50.0, None)
+
+    monkeypatch.setattr(firmware_binding, "stable_rates", rates)
+    ctl = FirmwareController("f32", controller="paper_robust", gains=gains, cache_dir=cache)
+    assert asked == [("paper_robust", None, gains)]
+    assert ctl.layout.dt_stable == (1 / 200, 1 / 100, 0.0)
+    assert ctl.layout.verified_p == tuple(float(v) for v in robust.param_vector(None, gains))
+    assert " * (the sampled-data margins, dcl_sym.verify.margins, of the robot and gains of " \
+        "p = {3, 0.10000000000000001, 0.25, 0.29999999999999999, 0.10000000000000001, 1, 3," \
+        in ctl.source.header
+    assert ctl.step(Q, NU, REF, 0.0).status == Status.OK
+    assert ctl.init(robust.param_vector(), [math.inf] * 2, 1e-3) == Status.UNVERIFIED_GAINS
+    # the sampled simulation's init generates the firmware of its scenario's gains
+    other = FirmwareController("f32", controller="paper_robust", cache_dir=cache)
+    status = other.init_sampled(robust.param_vector(None, gains), [math.inf] * 2, 1e-3, 0,
+                                RobotParams(), "figure_eight", (0.0, 0.0, 0.0, 0.0))
+    assert status == Status.OK and other.layout.verified_p == ctl.layout.verified_p
+    assert other.layout.dt_stable == ctl.layout.dt_stable
+
+
+def test_a_controller_without_recorded_periods_names_the_command(monkeypatch, tmp_path):
+    # a DclError: `make codegen` shows it as one message, exit 2 (the CLI's rule)
+    new = _guide_example()["PROPORTIONAL"]
+    monkeypatch.setitem(CONTROLLERS, new.name, new)
+    with pytest.raises(CodegenError, match=rf"no stable sample periods recorded for controller "
+                       rf"`{new.name}`.*run `dcl-sym firmware --record`, then `make codegen`"):
+        firmware.write_firmware(tmp_path)
+    with pytest.raises(CodegenError, match="recorded for its default robot and gains only"):
+        firmware.controller_layout(CONTROLLERS["paper"], None,
+                                   _other_gains(CONTROLLERS["paper"]))
