@@ -466,7 +466,7 @@ def test_the_safety_factor_against_an_independent_loop(cache):
         assert result.status == Status.OK
         return result.tau
 
-    assert _lagged_loop(shipped, accepted) < 5e-3  # measured: 1.9 mm
+    assert _lagged_loop(shipped, accepted) < 5e-3  # measured: 3.8 mm
     law, p, xc = controller_step_function(robust, "robust"), robust.param_vector(), \
         [np.zeros(len(robust.state_names))]
 
