@@ -92,7 +92,7 @@ def _rezero(k, q, nu):
 def test_a_heading_rezero_is_refused_sample_after_sample_without_reseed(cache):
     # the jump of 1.7 rad exceeds jump_max (pi/2): refused, the robot coasting, until the
     # drift of the heading error brings it back within jump_max of the stored theta_e
-    # (measured: 55 samples), and then accepted with the wrong heading
+    # (measured: 55 samples of coasting)
     run = _run(_Measured(FirmwareController("f32", controller="paper_robust", cache_dir=cache),
                          _rezero))
     refused = np.flatnonzero(run["status"] != Status.OK)
