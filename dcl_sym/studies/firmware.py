@@ -103,8 +103,8 @@ def _require_tools() -> None:
 
 def cross_flags(precision: str) -> list[str]:
     """The compiler flags of a firmware file for its target."""
-    return [*CPU_FLAGS[precision], *WARNINGS, "-fno-math-errno", "-ffunction-sections",
-            "-fdata-sections"]
+    return [*CPU_FLAGS[precision], *WARNINGS, "-ffp-contract=off", "-fno-math-errno",
+            "-ffunction-sections", "-fdata-sections"]
 
 
 def _run(cmd: Sequence[str], **kwargs) -> subprocess.CompletedProcess:

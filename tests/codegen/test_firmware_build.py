@@ -5,6 +5,7 @@ fast-math family and the gnu dialects, each build of paper_robust's step either 
 verified build (gcc -std=c99)."""
 
 import math
+import re
 import shutil
 import subprocess
 from fractions import Fraction
@@ -280,3 +281,27 @@ def test_every_cortex_m_build_refuses_or_gives_the_verified_torques(tmp_path, ve
                                                                     expected):
     out = _build_and_run(tmp_path, precision, compiler, flags, True)
     assert _verdict(out, verified_arm[precision]) == expected
+
+
+@toolchain
+def test_the_gnu_dialects_compile_to_the_c99_object(tmp_path):
+    # GCC contracts 113 products and sums of this step into fused multiply-adds in gnu11
+    # and gnu17 without the source's pragma; with it, the object is the c99 one
+    src = SOURCES["f32"]
+    (tmp_path / f"{src.name}.h").write_text(src.header)
+    (tmp_path / f"{src.name}.c").write_text(src.source)
+
+    def disassembly(*flags):
+        obj = tmp_path / "step.o"
+        subprocess.run(["arm-none-eabi-gcc", *_ARM["f32"], "-O2", "-fno-math-errno", *flags,
+                        "-c", str(tmp_path / f"{src.name}.c"), "-o", str(obj)], check=True)
+        text = subprocess.run(["arm-none-eabi-objdump", "-d", str(obj)], check=True,
+                              capture_output=True, text=True).stdout
+        return text.split("\n", 3)[3]  # without the file name
+
+    verified = disassembly("-std=c99")
+    assert disassembly("-std=gnu11") == verified and disassembly("-std=gnu17") == verified
+    without = src.source.replace('#pragma GCC optimize("fp-contract=off")', "")
+    (tmp_path / f"{src.name}.c").write_text(without)
+    fused = re.findall(r"\tvf[mn]", disassembly("-std=gnu17"))
+    assert len(fused) > 100
