@@ -41,7 +41,7 @@ typedef struct {
 
 static int controller_init(controller_t *c, const double p[16]) {
   const double no_limit[2] = {INFINITY, INFINITY};
-  /* dt_max 1.5 periods (within the stable 1.8 ms), no measurement lag */
+  /* dt_max 1.5 periods (within the stable 2.4 ms), no measurement lag */
   int status = dcl_controller_f64_init(p, no_limit, 1.5 / RATE, 0u, &c->cfg);
   if (status != DCL_CONTROLLER_F64_OK) return status;
 #ifdef DCL_FLOAT

@@ -32,7 +32,7 @@
 #error "dcl_controller_f32.c must not be built with -fassociative-math or -freciprocal-math (-funsafe-math-optimizations), nor where float arithmetic is evaluated in more precision (FLT_EVAL_METHOD != 0): its reductions round by adding 1.5 2^(mantissa bits)"
 #endif
 
-const char dcl_controller_f32_version[] = "dcl_sym 0.1.0 dcl_controller_f32 sha256:0b3c8ba6671cd42f";
+const char dcl_controller_f32_version[] = "dcl_sym 0.1.0 dcl_controller_f32 sha256:7f252e3132c76d5a";
 
 /* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
  * functions elsewhere). */
@@ -104,7 +104,7 @@ static const unsigned char dcl_controller_f32_sign[DCL_CONTROLLER_F32_N_PARAMS] 
 static const float dcl_controller_f32_verified_p[DCL_CONTROLLER_F32_N_PARAMS] = {3.0f, 0.1f, 0.25f, 0.3f, 0.1f, 1.0f, 2.0f, 2.0f, 2.0f, 3.0f, 5.0f, 5.0f, 4.0f, 4.0f, 10.0f, 2000.0f};
 
 /* The stable sample period [s] per measurement lag (README: the stable dt range). */
-static const float dcl_controller_f32_dt_stable[DCL_CONTROLLER_F32_N_LAGS] = {0.0017989352f, 9.793875e-05f, 4.915952e-05f};
+static const float dcl_controller_f32_dt_stable[DCL_CONTROLLER_F32_N_LAGS] = {0.0023985803f, 0.000130585f, 6.5546024e-05f};
 
 /* sum of 0 x[i]: 0, or NaN when an x[i] is NaN or infinite */
 static float dcl_controller_f32_sum0(const float *x, int n) {

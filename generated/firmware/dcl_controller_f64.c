@@ -32,7 +32,7 @@
 #error "dcl_controller_f64.c must not be built with -fassociative-math or -freciprocal-math (-funsafe-math-optimizations), nor where float arithmetic is evaluated in more precision (FLT_EVAL_METHOD != 0): its reductions round by adding 1.5 2^(mantissa bits)"
 #endif
 
-const char dcl_controller_f64_version[] = "dcl_sym 0.1.0 dcl_controller_f64 sha256:34c4840ae620b003";
+const char dcl_controller_f64_version[] = "dcl_sym 0.1.0 dcl_controller_f64 sha256:d7f1e81558f4291c";
 
 /* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
  * functions elsewhere). */
@@ -90,7 +90,7 @@ static const unsigned char dcl_controller_f64_sign[DCL_CONTROLLER_F64_N_PARAMS] 
 static const double dcl_controller_f64_verified_p[DCL_CONTROLLER_F64_N_PARAMS] = {3.0, 0.1, 0.25, 0.3, 0.1, 1.0, 2.0, 2.0, 2.0, 3.0, 5.0, 5.0, 4.0, 4.0, 10.0, 2000.0};
 
 /* The stable sample period [s] per measurement lag (README: the stable dt range). */
-static const double dcl_controller_f64_dt_stable[DCL_CONTROLLER_F64_N_LAGS] = {0.0017989352695510375, 9.793875127610259e-05, 4.915952055312442e-05};
+static const double dcl_controller_f64_dt_stable[DCL_CONTROLLER_F64_N_LAGS] = {0.002398580359401383, 0.0001305850017014701, 6.554602740416589e-05};
 
 /* sum of 0 x[i]: 0, or NaN when an x[i] is NaN or infinite */
 static double dcl_controller_f64_sum0(const double *x, int n) {

@@ -32,7 +32,7 @@
 #error "dcl_deluca_ct_f32.c must not be built with -fassociative-math or -freciprocal-math (-funsafe-math-optimizations), nor where float arithmetic is evaluated in more precision (FLT_EVAL_METHOD != 0): its reductions round by adding 1.5 2^(mantissa bits)"
 #endif
 
-const char dcl_deluca_ct_f32_version[] = "dcl_sym 0.1.0 dcl_deluca_ct_f32 sha256:bde66442cea1316e";
+const char dcl_deluca_ct_f32_version[] = "dcl_sym 0.1.0 dcl_deluca_ct_f32 sha256:29efb9b4e62ef674";
 
 /* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
  * functions elsewhere). */
@@ -75,7 +75,7 @@ static const unsigned char dcl_deluca_ct_f32_sign[DCL_DELUCA_CT_F32_N_PARAMS] = 
 static const float dcl_deluca_ct_f32_verified_p[DCL_DELUCA_CT_F32_N_PARAMS] = {3.0f, 0.1f, 0.25f, 0.3f, 0.1f, 2.2f, 2.0f, 2.2f, 20.0f, 20.0f};
 
 /* The stable sample period [s] per measurement lag (README: the stable dt range). */
-static const float dcl_deluca_ct_f32_dt_stable[DCL_DELUCA_CT_F32_N_LAGS] = {0.04504629f, 0.020744605f, 0.012756489f};
+static const float dcl_deluca_ct_f32_dt_stable[DCL_DELUCA_CT_F32_N_LAGS] = {0.05f, 0.027659474f, 0.017008653f};
 
 /* sum of 0 x[i]: 0, or NaN when an x[i] is NaN or infinite */
 static float dcl_deluca_ct_f32_sum0(const float *x, int n) {

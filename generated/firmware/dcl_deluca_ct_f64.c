@@ -32,7 +32,7 @@
 #error "dcl_deluca_ct_f64.c must not be built with -fassociative-math or -freciprocal-math (-funsafe-math-optimizations), nor where float arithmetic is evaluated in more precision (FLT_EVAL_METHOD != 0): its reductions round by adding 1.5 2^(mantissa bits)"
 #endif
 
-const char dcl_deluca_ct_f64_version[] = "dcl_sym 0.1.0 dcl_deluca_ct_f64 sha256:077dbcfdd5d0b96d";
+const char dcl_deluca_ct_f64_version[] = "dcl_sym 0.1.0 dcl_deluca_ct_f64 sha256:a442e0beef24b195";
 
 /* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
  * functions elsewhere). */
@@ -57,7 +57,7 @@ static const unsigned char dcl_deluca_ct_f64_sign[DCL_DELUCA_CT_F64_N_PARAMS] = 
 static const double dcl_deluca_ct_f64_verified_p[DCL_DELUCA_CT_F64_N_PARAMS] = {3.0, 0.1, 0.25, 0.3, 0.1, 2.2, 2.0, 2.2, 20.0, 20.0};
 
 /* The stable sample period [s] per measurement lag (README: the stable dt range). */
-static const double dcl_deluca_ct_f64_dt_stable[DCL_DELUCA_CT_F64_N_LAGS] = {0.04504629018675723, 0.020744605725996998, 0.012756489437119573};
+static const double dcl_deluca_ct_f64_dt_stable[DCL_DELUCA_CT_F64_N_LAGS] = {0.05, 0.02765947430132933, 0.0170086525828261};
 
 /* sum of 0 x[i]: 0, or NaN when an x[i] is NaN or infinite */
 static double dcl_deluca_ct_f64_sum0(const double *x, int n) {

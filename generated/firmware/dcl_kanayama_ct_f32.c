@@ -32,7 +32,7 @@
 #error "dcl_kanayama_ct_f32.c must not be built with -fassociative-math or -freciprocal-math (-funsafe-math-optimizations), nor where float arithmetic is evaluated in more precision (FLT_EVAL_METHOD != 0): its reductions round by adding 1.5 2^(mantissa bits)"
 #endif
 
-const char dcl_kanayama_ct_f32_version[] = "dcl_sym 0.1.0 dcl_kanayama_ct_f32 sha256:235624f44819e6e5";
+const char dcl_kanayama_ct_f32_version[] = "dcl_sym 0.1.0 dcl_kanayama_ct_f32 sha256:37287bb9a73e1e7c";
 
 /* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
  * functions elsewhere). */
@@ -75,7 +75,7 @@ static const unsigned char dcl_kanayama_ct_f32_sign[DCL_KANAYAMA_CT_F32_N_PARAMS
 static const float dcl_kanayama_ct_f32_verified_p[DCL_KANAYAMA_CT_F32_N_PARAMS] = {3.0f, 0.1f, 0.25f, 0.3f, 0.1f, 10.0f, 64.0f, 16.0f, 20.0f, 20.0f};
 
 /* The stable sample period [s] per measurement lag (README: the stable dt range). */
-static const float dcl_kanayama_ct_f32_dt_stable[DCL_KANAYAMA_CT_F32_N_LAGS] = {0.029316025f, 0.011545466f, 0.0071045244f};
+static const float dcl_kanayama_ct_f32_dt_stable[DCL_KANAYAMA_CT_F32_N_LAGS] = {0.039088033f, 0.015393955f, 0.009472699f};
 
 /* sum of 0 x[i]: 0, or NaN when an x[i] is NaN or infinite */
 static float dcl_kanayama_ct_f32_sum0(const float *x, int n) {

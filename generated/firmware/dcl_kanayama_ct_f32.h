@@ -31,9 +31,9 @@
  *
  * dt_max [s] must not exceed the stable sample period of the measurement lag the
  * deployment has, for lag 0, 1, 2 samples of nu:
- *   0.029316 s, 0.0115455 s, 0.00710452 s
+ *   0.039088 s, 0.015394 s, 0.0094727 s
  * (the sampled-data margins, dcl_sym.verify.margins, of the default robot and gains on the
- * figure-eight, divided by the safety factor 2; README: the stable dt range).
+ * figure-eight, divided by the safety factor 1.5; README: the stable dt range).
  * init refuses any other p (UNVERIFIED_GAINS): the periods hold for these gains alone;
  * firmware for other gains is generated with their own periods (README).
  *

@@ -32,7 +32,7 @@
 #error "dcl_kanayama_ct_f64.c must not be built with -fassociative-math or -freciprocal-math (-funsafe-math-optimizations), nor where float arithmetic is evaluated in more precision (FLT_EVAL_METHOD != 0): its reductions round by adding 1.5 2^(mantissa bits)"
 #endif
 
-const char dcl_kanayama_ct_f64_version[] = "dcl_sym 0.1.0 dcl_kanayama_ct_f64 sha256:2f775b8c7b33ffa9";
+const char dcl_kanayama_ct_f64_version[] = "dcl_sym 0.1.0 dcl_kanayama_ct_f64 sha256:03a9b9fac2daf6dd";
 
 /* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
  * functions elsewhere). */
@@ -57,7 +57,7 @@ static const unsigned char dcl_kanayama_ct_f64_sign[DCL_KANAYAMA_CT_F64_N_PARAMS
 static const double dcl_kanayama_ct_f64_verified_p[DCL_KANAYAMA_CT_F64_N_PARAMS] = {3.0, 0.1, 0.25, 0.3, 0.1, 10.0, 64.0, 16.0, 20.0, 20.0};
 
 /* The stable sample period [s] per measurement lag (README: the stable dt range). */
-static const double dcl_kanayama_ct_f64_dt_stable[DCL_KANAYAMA_CT_F64_N_LAGS] = {0.029316024443758446, 0.01154546613156141, 0.007104524344834992};
+static const double dcl_kanayama_ct_f64_dt_stable[DCL_KANAYAMA_CT_F64_N_LAGS] = {0.03908803259167793, 0.01539395484208188, 0.009472699126446656};
 
 /* sum of 0 x[i]: 0, or NaN when an x[i] is NaN or infinite */
 static double dcl_kanayama_ct_f64_sum0(const double *x, int n) {

@@ -32,7 +32,7 @@
 #error "dcl_kanayama_pi_f32.c must not be built with -fassociative-math or -freciprocal-math (-funsafe-math-optimizations), nor where float arithmetic is evaluated in more precision (FLT_EVAL_METHOD != 0): its reductions round by adding 1.5 2^(mantissa bits)"
 #endif
 
-const char dcl_kanayama_pi_f32_version[] = "dcl_sym 0.1.0 dcl_kanayama_pi_f32 sha256:27862f051ad08365";
+const char dcl_kanayama_pi_f32_version[] = "dcl_sym 0.1.0 dcl_kanayama_pi_f32 sha256:3512ccb6f6a4d8a2";
 
 /* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
  * functions elsewhere). */
@@ -75,7 +75,7 @@ static const unsigned char dcl_kanayama_pi_f32_sign[DCL_KANAYAMA_PI_F32_N_PARAMS
 static const float dcl_kanayama_pi_f32_verified_p[DCL_KANAYAMA_PI_F32_N_PARAMS] = {3.0f, 0.1f, 0.25f, 0.3f, 0.1f, 10.0f, 64.0f, 16.0f, 4.0f, 40.0f, 0.0f};
 
 /* The stable sample period [s] per measurement lag (README: the stable dt range). */
-static const float dcl_kanayama_pi_f32_dt_stable[DCL_KANAYAMA_PI_F32_N_LAGS] = {0.015572665f, 0.006282784f, 0.0038804803f};
+static const float dcl_kanayama_pi_f32_dt_stable[DCL_KANAYAMA_PI_F32_N_LAGS] = {0.020763554f, 0.008377045f, 0.0051739737f};
 
 /* sum of 0 x[i]: 0, or NaN when an x[i] is NaN or infinite */
 static float dcl_kanayama_pi_f32_sum0(const float *x, int n) {

@@ -32,7 +32,7 @@
 #error "dcl_paper_printed_f32.c must not be built with -fassociative-math or -freciprocal-math (-funsafe-math-optimizations), nor where float arithmetic is evaluated in more precision (FLT_EVAL_METHOD != 0): its reductions round by adding 1.5 2^(mantissa bits)"
 #endif
 
-const char dcl_paper_printed_f32_version[] = "dcl_sym 0.1.0 dcl_paper_printed_f32 sha256:fe8df48b70db7322";
+const char dcl_paper_printed_f32_version[] = "dcl_sym 0.1.0 dcl_paper_printed_f32 sha256:8bfef3406fc016cf";
 
 /* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
  * functions elsewhere). */
@@ -104,7 +104,7 @@ static const unsigned char dcl_paper_printed_f32_sign[DCL_PAPER_PRINTED_F32_N_PA
 static const float dcl_paper_printed_f32_verified_p[DCL_PAPER_PRINTED_F32_N_PARAMS] = {3.0f, 0.1f, 0.25f, 0.3f, 0.1f, 1.0f, 2.0f, 2.0f, 2.0f, 3.0f, 5.0f, 5.0f, 4.0f, 4.0f, 10.0f, 2000.0f};
 
 /* The stable sample period [s] per measurement lag (README: the stable dt range). */
-static const float dcl_paper_printed_f32_dt_stable[DCL_PAPER_PRINTED_F32_N_LAGS] = {0.0017989352f, 9.793703e-05f, 4.9158658e-05f};
+static const float dcl_paper_printed_f32_dt_stable[DCL_PAPER_PRINTED_F32_N_LAGS] = {0.0023985803f, 0.0001305827f, 6.5544875e-05f};
 
 /* sum of 0 x[i]: 0, or NaN when an x[i] is NaN or infinite */
 static float dcl_paper_printed_f32_sum0(const float *x, int n) {

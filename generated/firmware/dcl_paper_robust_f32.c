@@ -32,7 +32,7 @@
 #error "dcl_paper_robust_f32.c must not be built with -fassociative-math or -freciprocal-math (-funsafe-math-optimizations), nor where float arithmetic is evaluated in more precision (FLT_EVAL_METHOD != 0): its reductions round by adding 1.5 2^(mantissa bits)"
 #endif
 
-const char dcl_paper_robust_f32_version[] = "dcl_sym 0.1.0 dcl_paper_robust_f32 sha256:a0bcb79933dfbdc0";
+const char dcl_paper_robust_f32_version[] = "dcl_sym 0.1.0 dcl_paper_robust_f32 sha256:db3a48493f9a6470";
 
 /* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
  * functions elsewhere). */
@@ -104,7 +104,7 @@ static const unsigned char dcl_paper_robust_f32_sign[DCL_PAPER_ROBUST_F32_N_PARA
 static const float dcl_paper_robust_f32_verified_p[DCL_PAPER_ROBUST_F32_N_PARAMS] = {3.0f, 0.1f, 0.25f, 0.3f, 0.1f, 1.0f, 2.0f, 2.0f, 2.0f, 3.0f, 5.0f, 137.0f, 45.666668f, 45.666668f, 10.0f, 274.0f, 274.0f, 2511.4285f, 2511.4285f};
 
 /* The stable sample period [s] per measurement lag (README: the stable dt range). */
-static const float dcl_paper_robust_f32_dt_stable[DCL_PAPER_ROBUST_F32_N_LAGS] = {0.0017448402f, 0.0042490447f, 0.0017448402f};
+static const float dcl_paper_robust_f32_dt_stable[DCL_PAPER_ROBUST_F32_N_LAGS] = {0.0023264536f, 0.005665393f, 0.0023264536f};
 
 /* sum of 0 x[i]: 0, or NaN when an x[i] is NaN or infinite */
 static float dcl_paper_robust_f32_sum0(const float *x, int n) {
@@ -674,7 +674,7 @@ dcl_paper_robust_f32_status dcl_paper_robust_f32_init(const float p[DCL_PAPER_RO
   for (i = 0; i < 3; ++i) { cfg->q_max[i] = q_max[i]; }
   for (i = 0; i < 2; ++i) { cfg->nu_max[i] = nu_max[i]; }
   for (i = 0; i < DCL_PAPER_ROBUST_F32_N_REF; ++i) { cfg->ref_max[i] = ref_max[i]; }
-  cfg->jump_max = 1.5606325f;
+  cfg->jump_max = 1.5707964f;
   for (i = 0; i < DCL_PAPER_ROBUST_F32_N_STATE; ++i) { cfg->xc_max[i] = xc_max[i]; }
   return dcl_paper_robust_f32_seal(cfg);
 }

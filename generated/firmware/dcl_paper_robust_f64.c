@@ -32,7 +32,7 @@
 #error "dcl_paper_robust_f64.c must not be built with -fassociative-math or -freciprocal-math (-funsafe-math-optimizations), nor where float arithmetic is evaluated in more precision (FLT_EVAL_METHOD != 0): its reductions round by adding 1.5 2^(mantissa bits)"
 #endif
 
-const char dcl_paper_robust_f64_version[] = "dcl_sym 0.1.0 dcl_paper_robust_f64 sha256:d0695b5fcc0a6f90";
+const char dcl_paper_robust_f64_version[] = "dcl_sym 0.1.0 dcl_paper_robust_f64 sha256:e18a641def33ec99";
 
 /* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
  * functions elsewhere). */
@@ -90,7 +90,7 @@ static const unsigned char dcl_paper_robust_f64_sign[DCL_PAPER_ROBUST_F64_N_PARA
 static const double dcl_paper_robust_f64_verified_p[DCL_PAPER_ROBUST_F64_N_PARAMS] = {3.0, 0.1, 0.25, 0.3, 0.1, 1.0, 2.0, 2.0, 2.0, 3.0, 5.0, 137.0, 45.666666666666664, 45.666666666666664, 10.0, 274.0, 274.0, 2511.428571428571, 2511.428571428571};
 
 /* The stable sample period [s] per measurement lag (README: the stable dt range). */
-static const double dcl_paper_robust_f64_dt_stable[DCL_PAPER_ROBUST_F64_N_LAGS] = {0.001744840161088405, 0.004249044636424339, 0.001744840161088405};
+static const double dcl_paper_robust_f64_dt_stable[DCL_PAPER_ROBUST_F64_N_LAGS] = {0.002326453548117873, 0.0056653928485657845, 0.002326453548117873};
 
 /* sum of 0 x[i]: 0, or NaN when an x[i] is NaN or infinite */
 static double dcl_paper_robust_f64_sum0(const double *x, int n) {
@@ -652,7 +652,7 @@ dcl_paper_robust_f64_status dcl_paper_robust_f64_init(const double p[DCL_PAPER_R
   for (i = 0; i < 3; ++i) { cfg->q_max[i] = q_max[i]; }
   for (i = 0; i < 2; ++i) { cfg->nu_max[i] = nu_max[i]; }
   for (i = 0; i < DCL_PAPER_ROBUST_F64_N_REF; ++i) { cfg->ref_max[i] = ref_max[i]; }
-  cfg->jump_max = 1.560632484026143;
+  cfg->jump_max = 1.5707963267948966;
   for (i = 0; i < DCL_PAPER_ROBUST_F64_N_STATE; ++i) { cfg->xc_max[i] = xc_max[i]; }
   return dcl_paper_robust_f64_seal(cfg);
 }

@@ -411,8 +411,8 @@ def test_c_init_rejects_invalid_parameters(change, cache):
     if "index" in change:
         p[change["index"]] = change["value"]
     limit = change.get("limit", math.inf)
-    # the paper's accepted sample period: 1.8 ms without lag, 0.098 ms with one sample (the
-    # margins' 3.6 ms and 0.196 ms over the safety factor 2)
+    # the paper's accepted sample period: 2.4 ms without lag, 0.13 ms with one sample (the
+    # margins' 3.6 ms and 0.196 ms over the safety factor 1.5)
     assert ctl.init(p, [limit, math.inf], change.get("dt_max", 1e-4), change.get("lag", 0)) \
         == Status.INVALID_PARAMETER
     assert ctl.config.tag == 0
@@ -434,8 +434,8 @@ def test_d_may_be_zero_or_negative(cache):
     ({"tau_max": [10.0, -1.0]}, r"`tau_max` must be > 0 .*got \[10.0, -1.0\]"),
     ({"tau_max": math.nan}, r"`tau_max` must be > 0 .*got nan"),
     ({"dt_max": 0.0}, r"`dt_max` must be > 0 and at most the stable sample period "
-                      r"0.00179894 s of paper with a lag of 0 samples, got 0.0"),
-    ({"dt_max": 1e-3, "lag": 1}, r"stable sample period 9.79388e-05 s of paper with a lag "
+                      r"0.00239858 s of paper with a lag of 0 samples, got 0.0"),
+    ({"dt_max": 1e-3, "lag": 1}, r"stable sample period 0.000130585 s of paper with a lag "
                                  r"of 1 samples, got 0.001"),
     ({"lag": 3}, r"`lag` must be an integer in \[0, 2\] samples, got 3"),
     ({"precision": "f16"}, r"`precision` must be one of \('f32', 'f64'\), got 'f16'"),

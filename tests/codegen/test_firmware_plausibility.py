@@ -413,11 +413,11 @@ def test_recorded_stable_periods_are_the_margins():
 @pytest.mark.parametrize("precision", ["f32", "f64"])
 def test_init_refuses_a_dt_max_beyond_the_stable_period(precision, cache):
     # the paper's 250 Hz run diverges: its margins' period is 3.6 ms without lag, of which
-    # init accepts half (the safety factor)
+    # init accepts 1 / 1.5 of it (the safety factor)
     ctl = FirmwareController(precision, cache_dir=cache)
     p = CONTROLLERS["paper"].param_vector()
     stable = ctl.layout.dt_stable
-    assert 1 / 600 < stable[0] < 1 / 500
+    assert 1 / 450 < stable[0] < 1 / 400
     assert ctl.init(p, [math.inf] * 2, 1 / 250) == Status.INVALID_PARAMETER
     assert ctl.init(p, [math.inf] * 2, 0.999 * stable[0]) == Status.OK
     assert ctl.init(p, [math.inf] * 2, 1.01 * stable[1], 1) == Status.INVALID_PARAMETER
@@ -455,7 +455,7 @@ def test_the_safety_factor_against_an_independent_loop(cache):
     # the margins (a linearization at frozen points of the undisturbed figure-eight) find
     # paper_robust stable with one sample of lag down to 117.7 Hz (8.5 ms); the nonlinear
     # loop with the paper's disturbance diverges at that period (measured: also at 7 ms,
-    # not at 6.5 ms), while at the accepted period (half of it) the shipped step tracks
+    # not at 6.5 ms), while at the accepted period (1 / 1.5 of it) the shipped step tracks
     robust = CONTROLLERS["paper_robust"]
     ctl = FirmwareController("f64", controller="paper_robust", lag=1, cache_dir=cache)
     accepted = ctl.layout.dt_stable[1]
@@ -466,7 +466,7 @@ def test_the_safety_factor_against_an_independent_loop(cache):
         assert result.status == Status.OK
         return result.tau
 
-    assert _lagged_loop(shipped, accepted) < 5e-3  # measured: 3.8 mm
+    assert _lagged_loop(shipped, accepted) < 5e-3  # measured: 4.2 mm
     law, p, xc = controller_step_function(robust, "robust"), robust.param_vector(), \
         [np.zeros(len(robust.state_names))]
 
@@ -524,7 +524,7 @@ def test_init_for_a_sampled_loop_takes_the_scenarios_period_lag_and_limits(preci
     assert ctl.init_sampled(p, [math.inf] * 2, 1e-3, 1, *args) == Status.INVALID_PARAMETER
     assert ctl.init_sampled(p, [math.inf] * 2, 1e-3, 3, *args) == Status.INVALID_PARAMETER
     assert ctl.init_sampled(p, [math.inf] * 2, 5e-4, 0, *args) == Status.OK
-    assert ctl.config.dt_max == pytest.approx(1e-3)  # two periods, within the stable 1.8 ms
+    assert ctl.config.dt_max == pytest.approx(1e-3)  # two periods, within the stable 2.4 ms
     expected = plausibility_limits(CONTROLLERS["paper"], robot, "figure_eight", 1e-3,
                                    args[2])
     assert ctl.config.nu_max[0] == pytest.approx(expected.nu_max[0])
@@ -562,7 +562,7 @@ def test_firmware_for_other_gains_is_generated_with_their_own_periods(monkeypatc
     monkeypatch.setattr(firmware_binding, "stable_rates", rates)
     ctl = FirmwareController("f32", controller="paper_robust", gains=gains, cache_dir=cache)
     assert asked == [("paper_robust", None, gains)]
-    assert ctl.layout.dt_stable == (1 / 200, 1 / 100, 0.0)
+    assert ctl.layout.dt_stable == (1 / 150, 1 / 75, 0.0)
     assert ctl.layout.verified_p == tuple(float(v) for v in robust.param_vector(None, gains))
     assert " * (the sampled-data margins, dcl_sym.verify.margins, of the robot and gains of " \
         "p = {3, 0.10000000000000001, 0.25, 0.29999999999999999, 0.10000000000000001, 1, 3," \

@@ -54,14 +54,15 @@ LAGS = 3
 #: The stable sample period a config accepts is 1 / (SAFETY x the lowest stable rate of
 #: the sampled-data margins).  The margins linearize the loop at frozen points of the
 #: undisturbed figure-eight; a loop with the paper's disturbance and its nonlinear
-#: transient diverges earlier (paper_robust with one sample of lag: the margins give
-#: 8.5 ms; the nonlinear loop diverges at 7 ms and tracks at 6.5 ms).  A factor of 2 on
-#: the period is the classical 6 dB of gain margin for the discrete loop and leaves 1.5
-#: times below the longest period found to track; ``tests/codegen/
+#: transient diverges earlier: paper_robust with one sample of lag, where the margins give
+#: 8.5 ms, diverges at 7 ms (0.82 of it) and tracks at 6.5 ms (0.76).  A factor of 1.5
+#: (0.67) stays 1.15 times below the longest period found to track, and keeps a skipped
+#: sample at 1 kHz (dt = 2 ms, a timing overrun) within the period without lag of every
+#: shipped controller (the paper's 2.4 ms); ``tests/codegen/
 #: test_firmware_plausibility.py`` checks it independently: the firmware step with the
 #: paper's disturbance and the lag tracks at the accepted period and the loop diverges at
 #: the margins' period.
-SAFETY = 2.0
+SAFETY = 1.5
 #: Largest accepted |theta|, |theta_r| and |theta_e| [rad] (about 15,900 turns).
 HEADING_MAX = 1.0e5
 #: Targets of the f32 step: worst instructions per call (entry to return), estimated
