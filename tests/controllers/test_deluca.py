@@ -126,9 +126,14 @@ def test_computed_torque_and_composite_claims():
     assert corrected.status == "proven", corrected.detail
 
 
+def _gain(name: str) -> ca.SX:
+    """The descriptor's symbol of the gain ``name`` (the one the laws are written in)."""
+    return dl.DELUCA_CT.gain_symbols[dl.DELUCA_CT.gain_names.index(name)]
+
+
 @pytest.mark.parametrize("gain", ["k1", "k3"])
 def test_flipped_gain_in_the_law_is_caught(gain):
-    gain = dl.DELUCA_CT.symbols[gain]
+    gain = _gain(gain)
     exact = ca.substitute(dl.deluca_nu_c(sym.q_e, sym.nu_r, guarded=False), gain, -gain)
     mutated = ca.substitute(dl.deluca_nu_c(sym.q_e, sym.nu_r), gain, -gain)
     result = _verify(dl.claim_deluca_V_dot(mutated, exact), FAST)
@@ -137,7 +142,7 @@ def test_flipped_gain_in_the_law_is_caught(gain):
 
 
 def test_dropped_sinc_is_caught():
-    K2, K3 = dl.DELUCA_CT.symbols["k2"], dl.DELUCA_CT.symbols["k3"]
+    K2, K3 = _gain("k2"), _gain("k3")
     # omega_c with y_e instead of sinc(theta_e) y_e: V_dot is no longer the published one
     nu_c = dl.deluca_nu_c(sym.q_e, sym.nu_r)
     mutated = ca.vertcat(nu_c[0], sym.omega_r + K2 * sym.v_r * sym.y_e
