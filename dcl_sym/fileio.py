@@ -6,9 +6,12 @@ its side file, generated sources) is moved in together, its last file (the recor
 manifest) removed first and moved in last, so where that file is, the rest is its own.
 A full disk is a :class:`DiskFullError` naming the folder and the space needed.
 
+A path that is a symbolic link (dangling or not) is written through: the file goes to
+the link's target, atomically beside it, and the link stays (:func:`output_target`).
+
 Also the checks of an output path made before the work starts
-(:func:`check_output_file`, :func:`check_output_dir`), so a run never ends in an
-unwritable path."""
+(:func:`check_output_file`, :func:`check_output_dir`, :func:`check_not_an_input`), so a
+run never ends in an unwritable path nor overwrites what it reads."""
 
 from __future__ import annotations
 
@@ -22,7 +25,7 @@ from pathlib import Path
 from .errors import DiskFullError, OutputPathError
 
 __all__ = ["atomic_write_bytes", "atomic_write_text", "atomic_write_files", "check_output_file",
-           "check_output_dir", "disk_full"]
+           "check_output_dir", "check_not_an_input", "disk_full", "output_target"]
 
 #: The errors of a file system without room (for the file or for the user's quota).
 _FULL = (errno.ENOSPC, errno.EDQUOT)
@@ -36,6 +39,24 @@ def disk_full(folder: str | os.PathLike, what: str, need: int,
     except OSError:
         free = 0
     return DiskFullError(str(folder), what, need, free, fix)
+
+
+def output_target(path: str | os.PathLike) -> Path:
+    """Where a file written to ``path`` lands: ``path`` itself, or, if it is a symbolic
+    link (possibly dangling, possibly to another link), the file it points to.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The path given.
+
+    Returns
+    -------
+    pathlib.Path
+        The path written.
+    """
+    path = Path(path)
+    return Path(os.path.realpath(path)) if path.is_symlink() else path
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
@@ -79,7 +100,8 @@ def atomic_write_files(files: Mapping[str | os.PathLike, bytes],
     OSError
         Any other failure to write; ``filename`` names the file.
     """
-    paths = [Path(p) for p in files]
+    given = [Path(p) for p in files]
+    paths = [output_target(p) for p in given]
     folder = paths[0].parent
     if any(p.parent != folder for p in paths):
         raise OutputPathError(f"files written together must share a folder, got "
@@ -93,7 +115,7 @@ def atomic_write_files(files: Mapping[str | os.PathLike, bytes],
                 f"{names[-1]} and {len(names) - 1} other files"
             raise disk_full(folder, what, sum(map(len, files.values()))) from err
         raise
-    return paths
+    return given
 
 
 def _write_together(paths: list[Path], data: list[bytes],
@@ -173,8 +195,9 @@ def _check_creatable(folder: Path, what: str) -> None:
 
 def check_output_file(path: str | os.PathLike, suffixes: Sequence[str]) -> Path:
     """Check, before the work, that ``path`` can be written as a file ending in one of
-    ``suffixes`` (e.g. ``(".npz",)``); raises :class:`OutputPathError` otherwise."""
-    path = Path(path)
+    ``suffixes`` (e.g. ``(".npz",)``); raises :class:`OutputPathError` otherwise.  A
+    symbolic link is checked at its target (:func:`output_target`)."""
+    path = output_target(path)
     if path.is_dir():
         raise OutputPathError(f"`{path}` is a folder; give a file name, e.g. "
                               f"`{path / ('result' + suffixes[0])}`")
@@ -191,7 +214,36 @@ def check_output_dir(path: str | os.PathLike) -> Path:
     """Check, before the work, that ``path`` is or can be made a writable folder;
     raises :class:`OutputPathError` otherwise."""
     path = Path(path)
+    if path.is_symlink() and not path.exists():
+        raise OutputPathError(f"`{path}` is a link to `{os.readlink(path)}`, which does not "
+                              "exist; create that folder or give another one")
     if path.exists() and not path.is_dir():
         raise OutputPathError(f"`{path}` is a file; give a folder (it is created if missing)")
     _check_creatable(path, f"cannot write into `{path}`")
     return path
+
+
+def check_not_an_input(out: str | os.PathLike, inputs: Sequence[str | os.PathLike | None],
+                       option: str = "--out") -> None:
+    """Refuse, before the work, an output that is one of the run's input files (the same
+    file by any path or link), which writing would destroy.
+
+    Parameters
+    ----------
+    out : str or os.PathLike
+        The output path.
+    inputs : sequence of path or None
+        The files the run reads (None: not given).
+    option : str
+        How the output was given, for the message.
+
+    Raises
+    ------
+    OutputPathError
+        ``out`` is one of ``inputs``.
+    """
+    target = Path(os.path.realpath(out))
+    for given in inputs:
+        if given is not None and Path(os.path.realpath(given)) == target:
+            raise OutputPathError(f"`{option} {out}` is the input `{given}`: writing it would "
+                                  "replace what the run reads; choose another output file")

@@ -161,10 +161,17 @@ FILES = {
     "m.csv.metrics.json": None,  # a folder where the metrics of m.csv go
     "old/sweep.json": json.dumps({"hash": "0" * 64}),
     "corrupt/sweep.json": '{"hash": "0',
+    "s.toml": "[gains]\nmu = 500\n",
+    "deep.toml": "a = " + "[" * 1000 + "]" * 1000 + "\n",
+    "link.npz": lambda path: path.symlink_to("target.npz"),  # dangling until written
+    "gone": lambda path: path.symlink_to("nowhere"),
+    "study/box/sweep.json": json.dumps({"hash": "0" * 64}),
 }
 
 SIM = ["simulate", "--out", "{tmp}/x.npz"]
 SWEEP = ["sweep", "--out", "{tmp}/s", "--no-progress"]
+ROA = ["roa", "--out", "{tmp}/r", "--samples", "4", "--no-progress"]
+FIRMWARE = ["firmware", "--out", "{tmp}/f.json"]
 
 
 def _case(argv, code, message, env=None, patch=None, writes=(), id=None):
@@ -331,6 +338,36 @@ BAD = [
     # no traceback for a mistake
     _case(["simulate", "--out", "{tmp}/x.NPZ", *SHORT, "--cache", "{cache}"], 0, "wrote ",
           writes=["x.NPZ"]),
+    # issue 29: the newer commands held to the same standard, before any work
+    _case([*ROA, "--grid", "100000"], 2, "this study of 20,000,000,004 runs (4 samples and 2 "
+          "slices of 100,000 x 100,000, about 4 kB each until the table is written) would "
+          "need about"),
+    _case([*ROA, "--box", "x_e=0:1", "--box", "x_e=0:2"], 2, "`--box x_e` is given twice"),
+    _case([*ROA, "--seed", "-1"], 2, "argument --seed: must be >= 0, got -1"),
+    _case([*ROA, "--resume"], 2, "nothing to resume in {tmp}/r: no part of a study"),
+    _case(["roa", "--out", "{tmp}/study", "--samples", "4"], 2,
+          "{tmp}/study already holds a study (its box); pass --resume"),
+    _case(["roa", "--out", "{tmp}/gone", "--samples", "4"], 2,
+          "`{tmp}/gone` is a link to `nowhere`, which does not exist"),
+    _case(["design", "--rate", "1000", "--delay", "1", "--config", "{tmp}/s.toml", "--out",
+           "{tmp}/s.toml"], 2, "`--out {tmp}/s.toml` is the input `{tmp}/s.toml`"),
+    _case([*SWEEP, "--vary", "gains.k4=1,2", "--method", "random"], 2,
+          "`--method random` is for sampled sweeps: give --samples N"),
+    _case([*SWEEP, "--vary", "gains.k4=1,2", "--seed", "3"], 2,
+          "`--seed 3` is for sampled sweeps"),
+    _case([*SWEEP, "--vary", "gains.mu=1:2:100000000000"], 2,
+          "this sweep of 100,000,000,000 runs (100,000,000,000 grid values of `gains.mu`"),
+    _case([*SIM, "--config", "{tmp}/deep.toml"], 2, "deep.toml: its tables or lists are "
+          "nested too deep to read"),
+    _case([*SIM, "--set", "initial.q_e=" + "[" * 1000 + "]" * 1000], 2,
+          "`initial.q_e`: the value is nested too deep", id="--set, a value nested 1000 deep"),
+    *(_case([*FIRMWARE, "--saturating-limit", limit], 2,
+            f"`--saturating-limit` must be a torque [N m] > 0 that the f32 step can hold "
+            f"(from 1.175e-38 to 3.403e+38; finite, for the measurement to saturate), got "
+            f"{float(limit)!r}") for limit in ("-10", "0", "nan", "inf", "1e-300")),
+    _case(["firmware", "--out", "{tmp}/adir"], 2, "is a folder; give a file name"),
+    _case(["simulate", "--out", "{tmp}/link.npz", *SHORT, "--cache", "{cache}"], 0,
+          "wrote {tmp}/target.npz", writes=["target.npz"], id="simulate --out, a dangling link"),
     _case(["simulate", "--out", "{tmp}/x.Csv", *SHORT, "--cache", "{cache}"], 0, "wrote ",
           writes=["x.Csv", "x.Csv.metrics.json"]),
     _case(["verify", "--seed", "-1"], 2, "argument --seed: must be >= 0, got -1"),
@@ -370,6 +407,7 @@ def test_bad_inputs_and_faults_give_one_clear_message(argv, code, message, env, 
                       if p.relative_to(tmp_path).parts[0] != "cache")
 
     before = outputs()
+    message = message.replace("{tmp}", str(tmp_path))
     got, out, err = run([a.replace("{tmp}", str(tmp_path)).replace("{cache}", str(cache))
                          for a in argv], capsys)
     assert (got, message in (err if code else out + err)) == (code, True), out + err
@@ -524,3 +562,40 @@ def test_damaged_cached_library_is_rebuilt_for_simulate_and_sweep(tmp_path, simu
             recorded = Path(f"{library}.sha256").read_text().split()[0]
             assert hashlib.sha256(library.read_bytes()).hexdigest() == recorded
         assert "2 runs (0 diverged)" in proc.stdout
+
+
+# --- a broken or full standard output loses no result ------------------------------------
+
+class _BrokenStream:
+    """A standard output whose writes fail as a closed pipe's or a full device's do."""
+
+    def __init__(self, code):
+        self.code = code
+
+    def write(self, text):
+        raise OSError(self.code, os.strerror(self.code))
+
+    flush = write
+
+
+@pytest.mark.parametrize("code", [errno.EPIPE, errno.ENOSPC], ids=["| true", "> /dev/full"])
+def test_a_broken_standard_output_is_not_an_error_of_the_run(code, tmp_path, capsys,
+                                                              monkeypatch, cache):
+    monkeypatch.setattr(sys, "stdout", _BrokenStream(code))
+    assert main(["simulate", *SHORT, "--out", str(tmp_path / "o.npz"), "--cache",
+                 str(cache)]) == 0
+    assert (tmp_path / "o.npz").stat().st_size > 0
+    err = capsys.readouterr().err
+    assert "error" not in err and "Traceback" not in err
+    # a pipe closed early is the reader's choice; a full stream is noted once
+    assert err.count("notice: the standard output cannot be written") == (code != errno.EPIPE)
+
+
+def test_a_closed_pipe_leaves_the_whole_result(tmp_path, cache):
+    proc = subprocess.Popen([sys.executable, "-m", "dcl_sym", "simulate", *SHORT, "--out",
+                             str(tmp_path / "o.npz"), "--cache", str(cache)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # `| true`: nobody reads
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0 and err == b"", err
+    assert (tmp_path / "o.npz").stat().st_size > 0

@@ -8,6 +8,7 @@ from dcl_sym.fileio import (
     atomic_write_bytes,
     atomic_write_files,
     atomic_write_text,
+    check_not_an_input,
     check_output_dir,
     check_output_file,
 )
@@ -146,3 +147,39 @@ def test_a_set_that_fails_while_moved_in_leaves_no_half(tmp_path, monkeypatch):
 def test_files_written_together_share_a_folder(tmp_path):
     with pytest.raises(OutputPathError, match="must share a folder"):
         atomic_write_files({tmp_path / "a": b"", tmp_path / "sub" / "b": b""})
+
+
+def test_a_link_is_written_through_to_its_target(tmp_path):
+    target = tmp_path / "data" / "r.json"
+    target.parent.mkdir()
+    target.write_text("old")
+    link = tmp_path / "r.json"
+    link.symlink_to(target)
+    assert check_output_file(link, (".json",)) == target
+    assert atomic_write_text(link, "new") == link
+    assert link.is_symlink() and target.read_text() == "new"
+    assert os.listdir(target.parent) == ["r.json"]  # no temporary left beside it
+    dangling = tmp_path / "d.json"
+    dangling.symlink_to(tmp_path / "data" / "made.json")
+    atomic_write_text(dangling, "made")
+    assert dangling.is_symlink() and (tmp_path / "data" / "made.json").read_text() == "made"
+
+
+def test_a_link_to_a_folder_is_checked_at_its_target(tmp_path):
+    (tmp_path / "folder").mkdir()
+    (tmp_path / "link.npz").symlink_to(tmp_path / "folder")
+    with pytest.raises(OutputPathError, match="is a folder"):
+        check_output_file(tmp_path / "link.npz", (".npz",))
+    (tmp_path / "gone").symlink_to(tmp_path / "nowhere")
+    with pytest.raises(OutputPathError, match="is a link to .*nowhere`, which does not exist"):
+        check_output_dir(tmp_path / "gone")
+
+
+def test_an_output_that_is_an_input_is_refused(tmp_path):
+    scenario = tmp_path / "s.toml"
+    scenario.write_text("")
+    (tmp_path / "alias.toml").symlink_to(scenario)
+    check_not_an_input(tmp_path / "other.toml", [scenario, None])
+    for out in (scenario, tmp_path / "alias.toml", tmp_path / "." / "s.toml"):
+        with pytest.raises(OutputPathError, match="is the input .*: writing it would replace"):
+            check_not_an_input(out, [None, scenario])

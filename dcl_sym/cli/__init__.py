@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import errno
+import os
 import sys
 import traceback
 from collections.abc import Sequence
@@ -101,6 +102,41 @@ _COMMANDS = (
 )
 
 
+class _Output:
+    """Standard output that a broken pipe (``| head``, ``| true``) or a full stream
+    (``> /dev/full``) cannot stop: the run goes on and writes its files, the rest of
+    what it prints is dropped (a full stream is noted on stderr once)."""
+
+    def __init__(self, stream) -> None:
+        self.stream, self.broken = stream, False
+
+    def write(self, text: str) -> int:
+        self._guarded(self.stream.write, text)
+        return len(text)
+
+    def flush(self) -> None:
+        self._guarded(self.stream.flush)
+
+    def _guarded(self, call, *args) -> None:
+        if self.broken:
+            return
+        try:
+            call(*args)
+        except OSError as err:
+            self.broken = True
+            if err.errno != errno.EPIPE:
+                print(f"notice: the standard output cannot be written ({err.strerror}); "
+                      "what the command prints is dropped, the files it writes are not",
+                      file=sys.stderr)
+            try:  # what is still buffered goes nowhere at exit, instead of failing again
+                os.dup2(os.open(os.devnull, os.O_WRONLY), self.stream.fileno())
+            except (OSError, ValueError, AttributeError):
+                pass
+
+    def __getattr__(self, name: str):
+        return getattr(self.stream, name)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="dcl-sym",
@@ -128,8 +164,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
     args.argv = argv
+    stdout, sys.stdout = sys.stdout, _Output(sys.stdout)
     try:
-        return args.func(args)
+        code = args.func(args)
+        sys.stdout.flush()
+        return code
     except KeyboardInterrupt:
         if args.debug:
             traceback.print_exc()
@@ -141,3 +180,5 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _fail(args, f"out of memory; {_MEMORY_FIXES.get(args.command, _MEMORY_FIX)}", 1)
     except OSError as err:
         return _fail(args, _os_message(err), 1)
+    finally:
+        sys.stdout = stdout

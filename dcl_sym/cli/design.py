@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 from .options import positive_int, seed
@@ -48,9 +49,23 @@ def _codegen(args: argparse.Namespace) -> int:
     return 0
 
 
+def _saturating_limit_error(tau_max: float) -> str | None:
+    """Why ``--saturating-limit`` cannot be measured (both precisions step it, so it must
+    be a normal float32 > 0: finite, a torque the f32 step can hold), or None."""
+    import numpy as np
+
+    f32 = np.finfo(np.float32)
+    if math.isfinite(tau_max) and float(f32.tiny) <= tau_max <= float(f32.max):
+        return None
+    return (f"`--saturating-limit` must be a torque [N m] > 0 that the f32 step can hold "
+            f"(from {float(f32.tiny):.4g} to {float(f32.max):.4g}; finite, for the "
+            f"measurement to saturate), got {tau_max!r}")
+
+
 def _firmware(args: argparse.Namespace) -> int:
     from ..codegen.firmware import FIGURES_PATH, controller_layout, firmware_sources
     from ..controllers import CONTROLLERS
+    from ..fileio import check_output_file
     from ..studies.firmware import (
         ToolchainMissing,
         measure,
@@ -65,10 +80,12 @@ def _firmware(args: argparse.Namespace) -> int:
              f"{args.controller!r}" if args.controller not in CONTROLLERS else
              "`--record` records the paper's figures (those the firmware README quotes); "
              f"drop it to measure {args.controller}" if args.record
-             and args.controller != "paper" else None)
+             and args.controller != "paper" else
+             _saturating_limit_error(args.saturating_limit))
     if wrong:
         print(f"error: {wrong}", file=sys.stderr)
         return 2
+    check_output_file(args.out, (".json",))
     controller = CONTROLLERS[args.controller]
     try:
         samples = measurement_samples(cache_dir=args.cache, controller=controller.name)
@@ -148,7 +165,7 @@ def _margins(args: argparse.Namespace) -> int:
 
 
 def _design(args: argparse.Namespace) -> int:
-    from ..fileio import atomic_write_text, check_output_file
+    from ..fileio import atomic_write_text, check_not_an_input, check_output_file
     from ..sim.scenario_toml import load_scenario, with_overrides
     from ..studies.design import design_summary, design_toml, synthesize
     from ..verify.margins import check_request
@@ -156,6 +173,7 @@ def _design(args: argparse.Namespace) -> int:
     check_request(args.rate, args.delay, "both")
     if args.out:
         check_output_file(args.out, (".toml",))
+        check_not_an_input(args.out, [args.config], "--out")
     robot = with_overrides(load_scenario(args.config), args.set or []).robot
     design = synthesize(args.rate, args.delay, robot)
     if not args.out:

@@ -14,7 +14,7 @@ from .options import at_least_two, names, positive_int, scenario_from_args, scen
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from ..fileio import check_output_dir
+    from ..fileio import check_not_an_input, check_output_dir
     from ..sim.figures import draw_figures
     from ..sim.metrics import METRIC_UNITS
     from ..sim.mujoco_plant import INTEGRATOR
@@ -23,9 +23,12 @@ def _simulate(args: argparse.Namespace) -> int:
 
     scenario = scenario_from_args(args)
     check_record_path(args.out)
+    check_not_an_input(args.out, [args.config])
     if args.plots:
         check_output_dir(args.plots)
     result = Simulator(args.cache).run(scenario)
+    # the files first: what is printed cannot lose them (a broken pipe, a full stdout)
+    written = [result.save(args.out), *(draw_figures(result, args.plots) if args.plots else ())]
     how = (f"{scenario.method}, rtol {scenario.rtol:g}, atol {scenario.atol:g}"
            if scenario.method == "dopri5" else f"rk4, h {scenario.h:g} s")
     if scenario.physics.engine == "mujoco":
@@ -42,10 +45,8 @@ def _simulate(args: argparse.Namespace) -> int:
               f"converged in {_metric(step['convergence_time'], '.3g', 's', 'never')}, "
               f"overshoot {step['overshoot']:.3g} %, error 0.5 s later "
               f"{step['error_0_5s']:.3g} N m")
-    print(f"wrote {result.save(args.out)}")
-    if args.plots:
-        for path in draw_figures(result, args.plots):
-            print(f"wrote {path}")
+    for path in written:
+        print(f"wrote {path}")
     return 0
 
 
@@ -59,34 +60,44 @@ def _resume_command(argv: Sequence[str]) -> str:
     return "dcl-sym " + shlex.join([*argv, *([] if "--resume" in argv else ["--resume"])])
 
 
+def _interrupted(args: argparse.Namespace, kept: str | None) -> int:
+    """Exit 130 for Ctrl-C in a study: what is ``kept`` and the command that continues
+    it, or that nothing was (None: it had not started)."""
+    if args.debug:
+        traceback.print_exc()
+    name = "study" if args.command == "roa" else args.command
+    print(f"\ninterrupted: {kept}; to continue: {_resume_command(args.argv)}" if kept else
+          f"\ninterrupted before the {name} started; nothing is kept", file=sys.stderr)
+    return 130
+
+
 def _sweep(args: argparse.Namespace) -> int:
     from ..fileio import check_output_dir
     from ..studies.sweep import SweepError, connect, parse_variation, run_sweep, sweep_progress
 
     if args.scheduler is not None and args.backend != "dask":
         raise SweepError(f"--scheduler needs --backend dask, got --backend {args.backend}")
+    for option, value in (("--method", args.method), ("--seed", args.seed)):
+        if value is not None and args.samples is None:
+            raise SweepError(f"`{option} {value}` is for sampled sweeps: give --samples N "
+                             "(and ranges lo:hi), or drop it for a grid")
     base = scenario_from_args(args)
     variations = [parse_variation(v) for v in args.vary or []]
     check_output_dir(args.out)
     client = None if args.scheduler is None else connect(args.scheduler)
     try:
         points, rows = run_sweep(
-            base, variations, args.out, samples=args.samples, method=args.method,
-            seed=args.seed, workers=args.workers, batch_size=args.batch, resume=args.resume,
-            backend=args.backend, progress=not args.no_progress, cache_dir=args.cache,
-            client=client,
+            base, variations, args.out, samples=args.samples, method=args.method or "lhs",
+            seed=args.seed or 0, workers=args.workers, batch_size=args.batch,
+            resume=args.resume, backend=args.backend, progress=not args.no_progress,
+            cache_dir=args.cache, client=client,
         )
     except KeyboardInterrupt:
-        if args.debug:
-            traceback.print_exc()
         try:
             kept, total = sweep_progress(args.out)
         except (OSError, ValueError, KeyError):
-            print("\ninterrupted before the sweep started; nothing is kept", file=sys.stderr)
-            return 130
-        print(f"\ninterrupted: {kept} of {total} batches are kept in {args.out}/batches; "
-              f"to continue: {_resume_command(args.argv)}", file=sys.stderr)
-        return 130
+            return _interrupted(args, None)
+        return _interrupted(args, f"{kept} of {total} batches are kept in {args.out}/batches")
     finally:
         if client is not None:
             client.close()
@@ -98,17 +109,24 @@ def _sweep(args: argparse.Namespace) -> int:
 
 def _roa(args: argparse.Namespace) -> int:
     from ..fileio import check_output_dir
-    from ..studies.roa import certified_set, parse_box, run_roa
+    from ..studies.roa import certified_set, check_study, parse_box, run_roa, started_parts
 
     if args.controller:
         args.set = [*(args.set or []), f"controller.name={args.controller}"]
     base = scenario_from_args(args)
     box = parse_box(args.box or [])
     check_output_dir(args.out)
+    check_study(args.out, args.samples, args.grid, args.resume)
     certified = certified_set(base) if args.certified else None
-    study = run_roa(base, args.out, args.samples, grid=args.grid, box=box, seed=args.seed,
-                    workers=args.workers, resume=args.resume, progress=not args.no_progress,
-                    cache_dir=args.cache, certified=certified)
+    try:
+        study = run_roa(base, args.out, args.samples, grid=args.grid, box=box, seed=args.seed,
+                        workers=args.workers, resume=args.resume,
+                        progress=not args.no_progress, cache_dir=args.cache,
+                        certified=certified)
+    except KeyboardInterrupt:
+        parts = started_parts(args.out)
+        return _interrupted(args, parts and f"the finished batches of its {', '.join(parts)} "
+                            f"are kept in {args.out}")
     low, high = study.interval
     print(f"settled fraction of the box: {study.settled} of {study.samples} = "
           f"{study.fraction:.3f} (95 % interval {low:.3f}-{high:.3f})")
@@ -199,9 +217,10 @@ def sweep_arguments(parser: argparse.ArgumentParser) -> None:
                         "several --vary make their product")
     parser.add_argument("--samples", type=positive_int,
                         help="sample N points instead of a grid")
-    parser.add_argument("--method", choices=("lhs", "random"), default="lhs",
+    parser.add_argument("--method", choices=("lhs", "random"),
                         help="sampling method with --samples (default: lhs)")
-    parser.add_argument("--seed", type=seed, default=0, help="sampling seed (default: 0)")
+    parser.add_argument("--seed", type=seed,
+                        help="sampling seed with --samples (default: 0)")
     parser.add_argument("--out", required=True, help="result folder")
     parser.add_argument("--workers", type=positive_int, help="parallel workers (default: cores)")
     parser.add_argument("--batch", type=positive_int, default=25,
@@ -230,7 +249,7 @@ def roa_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--box", action="append", metavar="NAME=LO:HI",
                         help="range of an initial error: x_e or y_e [m], theta_e [rad] "
                         "(default: x_e=-3:3, y_e=-3:3, theta_e=-3.1:3.1)")
-    parser.add_argument("--seed", type=int, default=0, help="sampling seed (default: 0)")
+    parser.add_argument("--seed", type=seed, default=0, help="sampling seed (default: 0)")
     parser.add_argument("--certified", action="store_true",
                         help="also the controller's certified set (its region claim, at the "
                         "claim's settings): the starts inside it, its edge on the slices")

@@ -33,7 +33,7 @@ from ..codegen.firmware import (
 from ..codegen.library import GeneratedLibrary
 from ..controllers import CONTROLLERS
 from ..core.params import RobotParams
-from ..errors import ParameterError
+from ..errors import ParameterError, ParameterTypeError
 from .compiled import ControllerStep, _Controller
 
 __all__ = ["FirmwareController", "StepResult", "compile_host"]
@@ -74,6 +74,18 @@ class StepResult:
     theta_e: float
     saturated: int
     held: bool
+
+
+def _sized(values: Sequence[float], name: str, size: int) -> list[float]:
+    """``values`` as a list of ``size`` entries, or a ParameterError naming ``name``."""
+    try:
+        values = list(values)
+    except TypeError:
+        raise ParameterTypeError(f"`{name}` must be a sequence of {size} numbers, got "
+                                 f"{values!r}") from None
+    if len(values) != size:
+        raise ParameterError(f"`{name}` must have {size} values, got {len(values)}")
+    return values
 
 
 def _limits(tau_max: float | Sequence[float]) -> tuple[float, float]:
@@ -172,14 +184,20 @@ class FirmwareController:
     def _call(self, fn: str, *args) -> Status:
         return Status(getattr(self.lib, f"{self.source.name}_{fn}")(*args))
 
-    def _reals(self, values: Sequence[float]):
+    def _reals(self, values: Sequence[float], name: str | None = None, size: int = 0):
+        """``values`` as a C array; with a ``name``, refused unless it has ``size``
+        entries (the C reads that many)."""
+        values = _sized(values, name, size) if name else values
         return (self._real * len(values))(*values)
 
     def init(self, p: Sequence[float], tau_max: Sequence[float], dt_max: float, lag: int = 0,
              plausibility: Plausibility | None = None) -> Status:
-        """Call the C init on ``self.config`` without Python-side checks (for tests of
-        the C guards), then, if given, the plausibility setter; returns the status."""
-        status = self._call("init", self._reals(p), self._reals(tau_max), self._real(dt_max),
+        """Call the C init on ``self.config`` without Python-side checks of the values
+        (for tests of the C guards; the lengths of ``p`` and ``tau_max`` are checked,
+        as the C reads them whole), then, if given, the plausibility setter; returns the
+        status."""
+        status = self._call("init", self._reals(p, "p", len(self.layout.param_names)),
+                            self._reals(tau_max, "tau_max", 2), self._real(dt_max),
                             ctypes.c_uint(lag), ctypes.byref(self.config))
         if status != Status.OK or plausibility is None:
             return status
@@ -226,7 +244,9 @@ class FirmwareController:
         """One firmware step on the measured q (3), nu (2), the reference sample ref (9)
         and dt [s]; inputs go to the C unchecked, the C's status comes back."""
         inp = self._input
-        inp.q[:], inp.nu[:], inp.ref[:] = list(q), list(nu), list(ref)
+        inp.q[:], inp.nu[:], inp.ref[:] = (_sized(values, name, len(getattr(inp, name)))
+                                           for name, values in (("q", q), ("nu", nu),
+                                                                ("ref", ref)))
         inp.dt = dt
         fn = getattr(self.lib, f"{self.source.name}_step")
         status = Status(fn(ctypes.byref(self.config), ctypes.byref(self.state),

@@ -2,7 +2,11 @@
 
 - ``settling_time`` [s]: the first time after which |x_e|, |y_e| [m] and |theta_e| [rad]
   all stay within ``band`` (default 0.01) until the end, interpolated linearly between
-  the samples around the last exit; NaN if the run never settles.
+  the samples around the last exit; NaN if the run never settles.  theta_e is taken on
+  the branch the run converges to (:func:`heading_branch`): the laws are periodic in
+  theta_e (the controller's ``heading_period``, 4 pi for the paper's half-angle laws),
+  so a run that ends at theta_e = 4 pi has tracked the heading as well as one that ends
+  at 0.
 - ``rms_position_error``, ``peak_position_error`` [m]: RMS (time-weighted) and peak of
   sqrt(x_e^2 + y_e^2) after settling; ``rms_heading_error``, ``peak_heading_error``
   [rad]: the same for |theta_e|.
@@ -50,7 +54,8 @@ import numpy as np
 from ..codegen.build import METRICS_SOURCES, compile_sources
 
 __all__ = ["METRIC_UNITS", "SLIP_THRESHOLD", "compute_metrics", "slip_metrics", "settling_time",
-           "observer_steps", "chattering_index", "control_effort", "errors_after"]
+           "observer_steps", "chattering_index", "control_effort", "errors_after",
+           "heading_branch"]
 
 #: The unit of every metric (and of the fields of each ``observer`` entry).
 METRIC_UNITS = {
@@ -191,16 +196,44 @@ def slip_metrics(t: np.ndarray, slip: np.ndarray) -> dict:
             "slip_time": float(np.sum(np.diff(t) * slipping[:-1]))}
 
 
+def heading_branch(q_e: np.ndarray, period: float) -> np.ndarray:
+    """``q_e`` with theta_e shifted by the multiple of ``period`` nearest its final
+    value: the error on the branch the run converges to (one shift for the whole run,
+    so theta_e stays continuous).
+
+    Parameters
+    ----------
+    q_e : (N, 3) floats
+        Posture error [x_e m, y_e m, theta_e rad].
+    period : float
+        The controller's period in theta_e [rad] (``Controller.heading_period``).
+
+    Returns
+    -------
+    numpy.ndarray, (N, 3)
+        A copy, theta_e - k * period with k = round(theta_e(t_end) / period).
+    """
+    out = np.array(q_e, dtype=float)
+    if len(out) and math.isfinite(out[-1, 2]):
+        out[:, 2] -= period * round(out[-1, 2] / period)
+    return out
+
+
 def compute_metrics(result, band: float = 0.01, dense=None,
                     library: str | Path | None = None) -> dict:
-    """Every metric of a :class:`dcl_sym.sim.results.SimulationResult` (see module doc).
+    """Every metric of a :class:`dcl_sym.sim.results.SimulationResult` (see module doc;
+    theta_e on the branch of :func:`heading_branch`, by the period of its scenario's
+    controller; as given for a result without a scenario).
 
     ``dense``: optional (t, tau_d, tau_hat) on a finer grid than the result's (the
     integrator's dense output of the state inside each step), for the observer metrics;
     ``library``: a compiled library that holds the metrics' C (a simulation library).
     """
     lib = _library(None if library is None else str(library))
-    t, q_e, tau = _rows(result.t, result.q_e, result.tau)
+    scenario = getattr(result, "scenario", None)
+    q_e = result.q_e if scenario is None else heading_branch(
+        result.q_e, scenario.descriptor.heading_period)
+    t, q_e, tau = _rows(result.t, q_e, result.tau)
     out, scratch = np.empty(8), np.empty(3 * len(t))
     lib.dcl_metrics(_L(len(t)), _p(t), _p(q_e), _p(tau), _D(band), _p(out), _p(scratch))
     slip = getattr(result, "outputs", {}).get("slip")

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import OutputPathError
-from ..fileio import atomic_write_files, check_output_file
+from ..fileio import atomic_write_files, check_output_file, output_target
 from .metrics import METRIC_UNITS
 from .scenario import Scenario
 
@@ -42,7 +42,7 @@ def check_record_path(path: str | Path) -> tuple[Path, ...]:
     """Check, before the run, that every file of a record at ``path`` can be written
     (:func:`dcl_sym.fileio.check_output_file`); returns them."""
     check_output_file(path, OUTPUT_FORMATS)
-    files = record_files(path)
+    files = record_files(output_target(path))
     for side in files[:-1]:
         if side.exists() and not side.is_file():
             raise OutputPathError(f"`{side}`, where the metrics of `{path}` go, is not a "
@@ -160,8 +160,9 @@ class SimulationResult:
         names, the metrics with their units and the scenario) or ``.csv`` (one row per
         record time, a header with units; the metrics and the scenario go beside it, in
         ``PATH.metrics.json``, written together with it: both or neither).  The suffix
-        is compared in any case."""
-        files = record_files(path)
+        is compared in any case; through a symbolic link the record (and its side file)
+        goes beside the link's target."""
+        files = record_files(output_target(path))
         if len(files) == 2:
             side = json.dumps({"metrics": self.metrics, "units": METRIC_UNITS,
                                "scenario": self.scenario.as_toml_dict()}, indent=2,

@@ -31,7 +31,7 @@ from typing import Any
 
 from ..controllers import CONTROLLERS
 from ..core.params import RobotParams
-from ..errors import ScenarioError
+from ..errors import ParameterTypeError, ScenarioError
 from .physics import PlantPhysics
 from .scenario import SIMULATION_KEYS, Disturbance, Scenario, Sensors, finite
 
@@ -300,6 +300,9 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
         data = tomllib.loads(_read_scenario(Path(path)))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise ScenarioError(f"{path}: not valid TOML: {err}") from err
+    except RecursionError:  # tomllib recurses once per level of nesting
+        raise ScenarioError(f"{path}: its tables or lists are nested too deep to read; a "
+                            "scenario needs at most a few levels") from None
     return _from_dict(data, paper_scenario())
 
 
@@ -360,6 +363,8 @@ def with_overrides(scenario: Scenario, settings: list[str]) -> Scenario:
     ------
     ScenarioError
         A malformed, conflicting, unknown or invalid setting.
+    ParameterTypeError
+        ``scenario`` is not a Scenario, or ``settings`` not a list of strings.
 
     Examples
     --------
@@ -368,6 +373,11 @@ def with_overrides(scenario: Scenario, settings: list[str]) -> Scenario:
     >>> s.gains.mu, s.T
     (500.0, 6.0)
     """
+    if not isinstance(scenario, Scenario):
+        raise ParameterTypeError(f"`scenario` must be a Scenario, got {type(scenario).__name__}")
+    if isinstance(settings, str) or not all(isinstance(s, str) for s in settings):
+        raise ParameterTypeError(f"`settings` must be a list of 'section.key=value' strings, "
+                                 f"got {settings!r}")
     data: dict = {}
     for setting in settings:
         if "=" not in setting:
@@ -380,6 +390,8 @@ def with_overrides(scenario: Scenario, settings: list[str]) -> Scenario:
             value = tomllib.loads(f"v = {value_text.strip()}")["v"]
         except tomllib.TOMLDecodeError:
             value = value_text.strip()  # a bare word, e.g. law=printed
+        except RecursionError:
+            raise ScenarioError(f"`{path.strip()}`: the value is nested too deep") from None
         node = data
         for part in parts[:-1]:
             node = node.setdefault(part, {})

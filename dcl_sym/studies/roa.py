@@ -43,11 +43,11 @@ from ..sim.scenario import Scenario
 from ..sim.scenario_toml import with_overrides
 from ..sim.simulator import initial_state
 from ..verify.region import certify_region, composite_function
-from .sweep import Variation, run_sweep
+from .sweep import Variation, check_runs_fit, run_sweep
 
-__all__ = ["BOX", "ERRORS", "RegionOfAttraction", "certified_set", "composite_at_starts",
-           "draw_slice", "parse_box", "run_roa", "save_figure", "slice_figure",
-           "wilson_interval"]
+__all__ = ["BOX", "ERRORS", "PARTS", "RegionOfAttraction", "certified_set", "composite_at_starts",
+           "check_study", "draw_slice", "parse_box", "run_roa", "save_figure", "slice_figure",
+           "started_parts", "wilson_interval"]
 
 #: The initial errors a study varies, with their units.
 ERRORS = {"x_e": "m", "y_e": "m", "theta_e": "rad"}
@@ -77,14 +77,18 @@ def parse_box(texts: Sequence[str]) -> dict[str, tuple[float, float]]:
     Raises
     ------
     SweepError
-        An unknown name, a malformed or empty range.
+        An unknown name, a name given twice, a malformed or empty range.
     """
-    box = dict(BOX)
+    box, given = dict(BOX), {}
     for text in texts:
         name, _, spec = (part.strip() for part in text.partition("="))
         if name not in ERRORS:
             raise SweepError(f"`--box` names one of {', '.join(ERRORS)}, got {name!r} "
                              f"(in {text!r})")
+        if name in given:
+            raise SweepError(f"`--box {name}` is given twice ({given[name]!r} and {text!r}); "
+                             "give each range once")
+        given[name] = text
         parts = spec.split(":")
         try:
             low, high = (float(p) for p in parts)
@@ -170,6 +174,54 @@ class RegionOfAttraction:
         return wilson_interval(self.settled, self.samples)
 
 
+#: The study's parts: the folders of ``out`` holding its three sweeps, in their order.
+PARTS = ("box", *(f"slice_{stem}" for stem, _, _ in _SLICES))
+
+
+def started_parts(out: str | Path) -> list[str]:
+    """The parts of a study in ``out`` that were started (their sweep is on disk).
+
+    Parameters
+    ----------
+    out : str or pathlib.Path
+        The study's folder.
+
+    Returns
+    -------
+    list of str
+        Of :data:`PARTS`, those with a ``sweep.json``.
+    """
+    return [part for part in PARTS if (Path(out) / part / "sweep.json").exists()]
+
+
+def check_study(out: str | Path, samples: int, grid: int, resume: bool) -> None:
+    """Check, before any run, that the whole study fits in memory and that ``out``
+    holds no study (or, to ``resume``, one was started there).
+
+    Parameters
+    ----------
+    out : str or pathlib.Path
+        The study's folder.
+    samples, grid, resume
+        As for :func:`run_roa`.
+
+    Raises
+    ------
+    SweepError
+        What would stop the study, named.
+    """
+    check_runs_fit(samples + len(_SLICES) * grid * grid, f"{samples:,} samples and "
+                   f"{len(_SLICES)} slices of {grid:,} x {grid:,}", "study",
+                   "give a smaller --grid or fewer --samples")
+    started = started_parts(out)
+    if started and not resume:
+        raise SweepError(f"{out} already holds a study (its {', '.join(started)}); pass "
+                         "--resume to finish it, or choose another folder")
+    if resume and not started:
+        raise SweepError(f"nothing to resume in {out}: no part of a study was started "
+                         "there; run it without --resume")
+
+
 def _settled(row: dict) -> bool:
     return not row["diverged"] and math.isfinite(row["settling_time"])
 
@@ -196,8 +248,11 @@ def run_roa(base: Scenario, out: str | Path, samples: int, grid: int = 21,
         The box of initial errors (:func:`parse_box`); default :data:`BOX`.
     seed : int
         Seed of the box's samples.
-    workers, resume, progress, cache_dir
+    workers, progress, cache_dir
         As for :func:`dcl_sym.studies.sweep.run_sweep`.
+    resume : bool
+        Finish the study already in ``out``, from whichever part it was stopped in (the
+        parts it never started are run whole).
     certified : (RegionClaim, float), optional
         A region claim of the controller and its certified level c
         (:func:`certified_set`): W is evaluated at every start, the starts inside {W <
@@ -210,7 +265,9 @@ def run_roa(base: Scenario, out: str | Path, samples: int, grid: int = 21,
     Raises
     ------
     SweepError
-        A bad number of samples or grid points, or a bad box.
+        A bad number of samples or grid points, a bad box, a study too large for the
+        memory, a folder that holds a study (without ``resume``) or none (with it): all
+        checked before the first run.
 
     Examples
     --------
@@ -226,15 +283,17 @@ def run_roa(base: Scenario, out: str | Path, samples: int, grid: int = 21,
     if set(box) != set(ERRORS):
         raise SweepError(f"`box` must give the range of each of {', '.join(ERRORS)}, got "
                          f"{sorted(box)}")
-    if samples < 1:
-        raise SweepError(f"`samples` must be >= 1, got {samples}")
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
+        raise SweepError(f"`samples` must be an integer >= 1, got {samples!r}")
     if isinstance(grid, bool) or not isinstance(grid, int) or grid < 2:
         raise SweepError(f"`grid` must be an integer >= 2 (points per axis), got {grid!r}")
     out = Path(out)
-    options = {"workers": workers, "resume": resume, "progress": progress,
-               "cache_dir": cache_dir}
+    check_study(out, samples, grid, resume)
+    started = started_parts(out)
+    options = {"workers": workers, "progress": progress, "cache_dir": cache_dir}
     ranges = [Variation(f"initial.{n}", low=lo, high=hi) for n, (lo, hi) in box.items()]
-    points, rows = run_sweep(base, ranges, out / "box", samples=samples, seed=seed, **options)
+    points, rows = run_sweep(base, ranges, out / "box", samples=samples, seed=seed,
+                             resume="box" in started, **options)
     table = [("box", point, row) for point, row in zip(points, rows, strict=True)]
     study = RegionOfAttraction(box, samples, sum(map(_settled, rows)))
     if certified is not None:
@@ -244,7 +303,8 @@ def run_roa(base: Scenario, out: str | Path, samples: int, grid: int = 21,
         middle = 0.5 * (box[fixed][0] + box[fixed][1])
         at = with_overrides(base, [f"initial.{fixed}={middle!r}"])
         points, rows = run_sweep(at, [Variation(f"initial.{n}", values[n]) for n in axes],
-                                 out / f"slice_{stem}", **options)
+                                 out / f"slice_{stem}", resume=f"slice_{stem}" in started,
+                                 **options)
         times = np.array([r["settling_time"] if _settled(r) else math.nan for r in rows])
         study.slices[stem] = {"axes": axes, "fixed": (fixed, middle),
                               "grid": [values[n] for n in axes],

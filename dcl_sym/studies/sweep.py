@@ -62,8 +62,8 @@ from .sweep_store import (
     write_table,
 )
 
-__all__ = ["METRIC_COLUMNS", "Variation", "connect", "parse_variation", "plan", "run_sweep",
-           "SweepAborted", "SweepError", "load_table", "sweep_progress"]
+__all__ = ["METRIC_COLUMNS", "Variation", "check_runs_fit", "connect", "parse_variation",
+           "plan", "run_sweep", "SweepAborted", "SweepError", "load_table", "sweep_progress"]
 
 @dataclass(frozen=True)
 class Variation:
@@ -182,6 +182,7 @@ def parse_variation(text: str) -> Variation:
                                  f"got {parts[2]!r}") from None
             if n < 1:
                 raise SweepError(f"`{field}`: the count in lo:hi:n must be >= 1, got {n}")
+            check_runs_fit(n, f"{n:,} grid values of `{field}`")  # before they are made
             return Variation(field, tuple(np.linspace(low, high, n).tolist()), low, high)
         raise SweepError(f"`{field}`: a range is lo:hi or lo:hi:n, got {spec!r}")
     return Variation(field, _choices(field, [item.strip() for item in spec.split(",")]))
@@ -207,7 +208,8 @@ def plan(base: Scenario, variations: Sequence[Variation], samples: int | None = 
             if v.values is None:
                 raise SweepError(f"`{v.field}`: a range lo:hi needs --samples (or give "
                                  "lo:hi:n for a grid)")
-        _check_size(math.prod(len(v.values) for v in variations), variations, samples)
+        check_runs_fit(math.prod(len(v.values) for v in variations),
+                    " x ".join(str(len(v.values)) for v in variations) + " grid values")
         points = [dict(zip(fields, combo, strict=True))
                   for combo in itertools.product(*(v.values for v in variations))]
     else:
@@ -223,13 +225,28 @@ def plan(base: Scenario, variations: Sequence[Variation], samples: int | None = 
     return points, scenarios
 
 
-def _check_size(n_runs: int, variations: Sequence[Variation], samples: int | None) -> None:
-    """Refuse a sweep whose runs, held until the table is written, would not fit."""
-    what = (f"{samples} samples" if samples is not None else
-            " x ".join(str(len(v.values)) for v in variations) + " grid values")
-    check_fits(n_runs * RUN_BYTES, f"this sweep of {n_runs:,} runs ({what}, about "
-               f"{RUN_BYTES // 1024} kB each until the table is written)", "",
-               "give fewer values or --samples, or split it into several sweeps",
+def check_runs_fit(n_runs: int, what: str, study: str = "sweep",
+                   fix: str = "give fewer values or --samples, or split it into several "
+                   "sweeps") -> None:
+    """Refuse, before anything is planned, a sweep (or a ``study`` of sweeps) whose
+    runs, held until the table is written, would not fit in memory.
+
+    Parameters
+    ----------
+    n_runs : int
+        Its runs.
+    what : str
+        Where they come from (its samples, the values of its grid), for the message.
+    study, fix : str
+        What it is, and how to make it smaller, for the message.
+
+    Raises
+    ------
+    SweepError
+        It would need more than the memory budget (:mod:`dcl_sym.machine`).
+    """
+    check_fits(n_runs * RUN_BYTES, f"this {study} of {n_runs:,} runs ({what}, about "
+               f"{RUN_BYTES // 1024} kB each until the table is written)", "", fix,
                SweepError)
 
 
@@ -250,7 +267,7 @@ def _sampled_points(variations: Sequence[Variation], samples: int, method: str,
                 f"lo:hi to sample from, or a list v1,v2,... of choices, got "
                 f"{v.low:g}:{v.high:g}:{len(v.values)}"
             )
-    _check_size(samples, variations, samples)
+    check_runs_fit(samples, f"{samples} samples")
     rng = np.random.default_rng(seed)
     columns = {}
     for v in variations:

@@ -4,9 +4,11 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.sim.metrics import (
     chattering_index,
     compute_metrics,
+    heading_branch,
     observer_steps,
     settling_time,
     slip_metrics,
@@ -65,6 +67,26 @@ def test_compute_metrics_keys():
                              tau_d=np.zeros((len(t), 2)), tau_hat=np.zeros((len(t), 2)))
     m = compute_metrics(result)
     assert m["settling_time"] == 0.0 and m["peak_torque"] == 1.0 and m["observer"] == []
+
+
+@pytest.mark.parametrize("controller, turns", [("paper", 2), ("kanayama_ct", 1)])
+def test_the_heading_error_is_taken_on_the_branch_the_run_converges_to(controller, turns):
+    # a run that tracks perfectly from theta_e = 7: its heading error ends at 4 pi (the
+    # paper's half-angle laws are 4 pi periodic; Kanayama's 2 pi periodic, ending at 2 pi)
+    period = 2 * math.pi * turns
+    q_e = np.zeros((len(t), 3))
+    q_e[:, 2] = period + (7.0 - period) * np.exp(-2 * t)
+    scenario = SimpleNamespace(descriptor=CONTROLLERS[controller])
+    result = SimpleNamespace(t=t, q_e=q_e, tau=np.ones((len(t), 2)), tau_d=np.zeros((len(t), 2)),
+                             tau_hat=None, scenario=scenario)
+    m = compute_metrics(result)
+    band_exit = math.log(abs(7.0 - period) / 0.01) / 2
+    assert m["settling_time"] == pytest.approx(band_exit, abs=0.011)
+    assert m["peak_heading_error"] < 0.01 and m["rms_heading_error"] < 0.01
+    assert np.array_equal(heading_branch(q_e, period)[:, 2], q_e[:, 2] - period)
+    # as given without a scenario: then it never settles
+    del result.scenario
+    assert math.isnan(compute_metrics(result)["settling_time"])
 
 
 def test_slip_metrics_peaks_and_the_time_a_wheel_slips():

@@ -1,6 +1,7 @@
 import csv
 import json
 import math
+import shlex
 from dataclasses import replace
 
 import numpy as np
@@ -11,6 +12,7 @@ from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.errors import SweepError
 from dcl_sym.sim.limits import reference_start
 from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
+from dcl_sym.studies import sweep as sweep_module
 from dcl_sym.studies.roa import (
     BOX,
     certified_set,
@@ -54,6 +56,12 @@ def test_a_bad_box_is_refused_naming_it(text, message):
         parse_box([text])
 
 
+def test_a_range_given_twice_is_refused():
+    with pytest.raises(SweepError, match="`--box x_e` is given twice \\('x_e=0:1' and "
+                       "'x_e=0:2'\\)"):
+        parse_box(["x_e=0:1", "theta_e=0:1", "x_e=0:2"])
+
+
 def test_wilson_interval():
     # by hand from Wilson (1927), z = 1.96: 196 of 200, 0 of 10, 10 of 10
     assert wilson_interval(196, 200) == pytest.approx((0.94971, 0.99220), abs=1e-5)
@@ -64,7 +72,9 @@ def test_wilson_interval():
 
 
 @pytest.mark.parametrize(("kwargs", "message"), [
-    ({"samples": 0}, "`samples` must be >= 1, got 0"),
+    ({"samples": 0}, "`samples` must be an integer >= 1, got 0"),
+    ({"samples": 2.5}, "`samples` must be an integer >= 1, got 2.5"),
+    ({"samples": 4, "grid": 100_000}, "this study of 20,000,000,004 runs"),
     ({"samples": 2, "grid": 1}, r"`grid` must be an integer >= 2 \(points per axis\), got 1"),
     ({"samples": 2, "box": {"x_e": (0, 1)}}, "`box` must give the range of each of"),
 ])
@@ -145,8 +155,8 @@ def test_roa_command_prints_the_settled_fraction(simulator, tmp_path, capsys):
     assert "slice (y_e, theta_e) at x_e = 0: " in out and "of 4 settle" in out
     summary = json.loads((tmp_path / "r" / "roa.json").read_text())
     assert summary["controller"] == "kanayama_pi" and summary["box"]["x_e"] == [-0.5, 0.5]
-    assert main([*argv[:-1], str(tmp_path / "r2"), "--box", "x_e=1:0"]) == 2
-    assert "`--box x_e` must be lo:hi with finite lo < hi, got '1:0'" in capsys.readouterr().err
+    assert main([*argv[:-1], str(tmp_path / "r2"), "--box", "y_e=1:0"]) == 2
+    assert "`--box y_e` must be lo:hi with finite lo < hi, got '1:0'" in capsys.readouterr().err
 
 
 def test_every_start_inside_the_certified_set_settles(simulator, tmp_path):
@@ -189,3 +199,39 @@ def test_the_certified_set_needs_the_claims_settings(setting, message):
     robust = with_overrides(paper_scenario(), ["controller.name=kanayama_pi"])
     with pytest.raises(SweepError, match="controller `kanayama_pi` declares no region claim"):
         certified_set(robust)
+
+
+@pytest.mark.parametrize("stopped", [1, 2], ids=["in the box", "in the first slice"])
+def test_an_interrupted_study_resumes_from_its_phase(study, simulator, tmp_path, capsys,
+                                                     monkeypatch, stopped):
+    out, _, _ = study
+    real, calls = sweep_module.run_batch, []
+
+    def interrupted(scenarios, sim):
+        calls.append(1)
+        if len(calls) == stopped:
+            raise KeyboardInterrupt
+        return real(scenarios, sim)
+
+    monkeypatch.setattr(sweep_module, "run_batch", interrupted)
+    argv = ["roa", *(a for s in LIMITED for a in ("--set", s)), "--samples", "6", "--grid",
+            "3", "--workers", "1", "--no-progress", "--cache", str(simulator.cache_dir),
+            "--out", str(tmp_path / "r")]
+    assert main(argv) == 130
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "interrupted: the finished batches of its " in err
+    command = err.strip().splitlines()[-1].split("to continue: ")[1]
+    assert shlex.split(command)[1:] == [*argv, "--resume"]
+    # not again without --resume, which says what to do
+    monkeypatch.setattr(sweep_module, "run_batch", real)
+    assert main(argv) == 2
+    assert "already holds a study (its box" in capsys.readouterr().err
+    assert main([*argv, "--resume"]) == 0
+    assert (tmp_path / "r" / "roa.csv").read_text() == (out / "roa.csv").read_text()
+
+
+def test_nothing_to_resume_is_said_before_any_run(tmp_path):
+    with pytest.raises(SweepError, match="nothing to resume in .*: no part of a study"):
+        run_roa(paper_scenario(), tmp_path, samples=2, grid=2, resume=True)
+    assert not any(tmp_path.iterdir())
+
