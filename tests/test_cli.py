@@ -366,6 +366,18 @@ BAD = [
             f"(from 1.175e-38 to 3.403e+38; finite, for the measurement to saturate), got "
             f"{float(limit)!r}") for limit in ("-10", "0", "nan", "inf", "1e-300")),
     _case(["firmware", "--out", "{tmp}/adir"], 2, "is a folder; give a file name"),
+    _case(["margins", "--rate", "1000", "--delay", "100000", "--out", "{tmp}/m.json"], 2,
+          "`delay` = 100000 samples is 100 s at 1000 Hz, longer than the 22.57 s nominal run"),
+    _case(["margins", "--rate", "1000", "--delay", "500", "--out", "{tmp}/m.json"], 2,
+          "`delay` = 500 samples of nu lag makes the sampled loop of paper 1009 states, more "
+          "than the 49 whose exact stability test is made (its cost grows as n^4): give at "
+          "most 20 samples"),
+    _case(["margins", "--rate", "2e5", "--out", "{tmp}/m.json"], 2,
+          "`rate` = 200000 Hz is above the 100000 Hz the margins are computed up to"),
+    _case(["design", "--rate", "1e9"], 2, "`rate` = 1e+09 Hz is above the 100000 Hz"),
+    *(_case(["design", "--rate", "1000", "--set", setting], 2, "gives the pole placement no "
+            "finite answer: the loop at the lowest bandwidth, 39.52 rad/s, is not finite from")
+      for setting in ("robot.I=1e-9", "robot.m=1e9")),
     _case(["simulate", "--out", "{tmp}/link.npz", *SHORT, "--cache", "{cache}"], 0,
           "wrote {tmp}/target.npz", writes=["target.npz"], id="simulate --out, a dangling link"),
     _case(["simulate", "--out", "{tmp}/x.Csv", *SHORT, "--cache", "{cache}"], 0, "wrote ",

@@ -142,12 +142,22 @@ def _margins_table(found: dict, args: argparse.Namespace) -> list[str]:
     ]
 
 
+def _progress(lead: str):
+    """Progress of a long analysis, one line each on stderr (stdout may carry the
+    result)."""
+    def log(line: str) -> None:
+        print(f"{lead} {line}".strip() if lead else line, file=sys.stderr, flush=True)
+
+    return log
+
+
 def _margins(args: argparse.Namespace) -> int:
     import json
 
     from ..controllers import CONTROLLERS
     from ..errors import MarginError
     from ..fileio import atomic_write_text, check_output_file
+    from ..studies.design import check_analysis
     from ..verify.margins import MarginOptions, analyze_margins, check_request, jsonable
 
     if args.controller not in CONTROLLERS:
@@ -155,9 +165,11 @@ def _margins(args: argparse.Namespace) -> int:
                           f"{args.controller!r}")
     check_request(args.rate, args.delay, args.measurement)
     options = MarginOptions(reference=args.reference, max_rate=args.max_rate)
+    check_analysis(CONTROLLERS[args.controller], args.rate, args.delay, args.measurement,
+                   options)
     check_output_file(args.out, (".json",))
     found = analyze_margins(CONTROLLERS[args.controller], args.rate, args.delay,
-                            args.measurement, options)
+                            args.measurement, options, log=_progress("computing the"))
     print("\n".join(_margins_table(found, args)))
     path = atomic_write_text(args.out, json.dumps(jsonable(found), indent=2) + "\n")
     print(f"wrote {path}")
@@ -175,7 +187,7 @@ def _design(args: argparse.Namespace) -> int:
         check_output_file(args.out, (".toml",))
         check_not_an_input(args.out, [args.config], "--out")
     robot = with_overrides(load_scenario(args.config), args.set or []).robot
-    design = synthesize(args.rate, args.delay, robot)
+    design = synthesize(args.rate, args.delay, robot, log=_progress(""))
     if not args.out:
         print(design_toml(design), end="")
         return 0

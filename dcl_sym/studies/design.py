@@ -26,11 +26,13 @@ The learning rate of the observer is fixed by its convergence target, not by the
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
 from ..controllers import CONTROLLERS
+from ..controllers.base import Controller
 from ..controllers.paper.robust import (
     ESTIMATOR_RATIO,
     KAPPA,
@@ -41,12 +43,13 @@ from ..controllers.paper.robust import (
     pole_placement,
 )
 from ..core.params import RobotParams
-from ..errors import MarginError
+from ..errors import MarginError, ParameterTypeError
 from ..verify.delay_margin import delay_margin
 from ..verify.margins import MarginOptions, check_request, sampled_loop
+from ..verify.operating_point import measurement_lags, nominal_run
 
-__all__ = ["MARGIN_FACTOR", "Design", "design_summary", "design_toml", "lowest_bandwidth",
-           "synthesize"]
+__all__ = ["MARGIN_FACTOR", "MAX_EXACT_STATES", "Design", "check_analysis", "design_summary",
+           "design_toml", "lowest_bandwidth", "synthesize"]
 
 #: The delay margin asked for, as a multiple of the delay the sensor chain adds.
 MARGIN_FACTOR = 3.0
@@ -58,6 +61,12 @@ MARGIN_FACTOR = 3.0
 _RATE_FRACTION, _SCAN_PER_DECADE, _BISECTIONS = 0.25, 8, 16
 #: The kappa of the saturated loop (tanh flat: only sigma2 acts).
 _FLAT = 1e-6
+#: The most states of a sampled loop whose margins are computed: its verdict is the
+#: exact Schur-Cohn test, in rational arithmetic, on the n x n Jacobian of the step
+#: (:func:`dcl_sym.verify.margins.sampled_loop`), whose cost grows about as n^4
+#: (measured on 2 shared cores: paper with 10 samples of nu lag, 29 states, 15 s; with
+#: 20 samples, 49 states, 73 s).
+MAX_EXACT_STATES = 49
 
 
 @dataclass(frozen=True)
@@ -103,6 +112,64 @@ class Design:
         return MARGIN_FACTOR * self.sensor_delay
 
 
+def check_analysis(controller: Controller, rate: float, delay: int, measurement: str,
+                   options: MarginOptions | None = None) -> None:
+    """Refuse, before any work, a sampled analysis whose answer would mean nothing or
+    never come: a rate above the margins' range (``options.max_rate``: the top of the
+    lowest-stable-rate search, beyond which the sampled loop is the continuous one to
+    within |lambda| / rate — its delay margin is the answer), a lag longer than the
+    nominal run the lagged samples are taken from (settle + span), or a loop of more
+    than :data:`MAX_EXACT_STATES` states once the lag's samples are counted.
+
+    Parameters
+    ----------
+    controller : Controller
+        The controller analysed.
+    rate : float
+        Sample rate [Hz].
+    delay : int
+        Lag [samples].
+    measurement : {"nu", "q", "both"}
+        What the lag delays.
+    options : MarginOptions, optional
+        The analysis' settings (default: the defaults).
+
+    Raises
+    ------
+    MarginError
+        The reason, with the value and the bound.
+    """
+    check_request(rate, delay, measurement)
+    options = options or MarginOptions()
+    if rate > options.max_rate:
+        raise MarginError(f"`rate` = {rate:g} Hz is above the {options.max_rate:g} Hz the "
+                          "margins are computed up to (the top of the lowest-stable-rate "
+                          "search; --max-rate for margins); there the sampled loop is the "
+                          "continuous one: read its delay margin")
+    run = options.settle + options.span
+    if delay / rate > run:
+        raise MarginError(f"`delay` = {delay} samples is {delay / rate:g} s at {rate:g} Hz, "
+                          f"longer than the {run:.4g} s nominal run its samples are taken "
+                          "from: a lag that long means nothing here")
+    lags_nu, lags_q = measurement_lags(delay, measurement)
+    states = 5 + len(controller.state) + 2 * lags_nu + 3 * lags_q
+    if states > MAX_EXACT_STATES:
+        most = max(0, (MAX_EXACT_STATES - 5 - len(controller.state))
+                   // (2 * (measurement != "q") + 3 * (measurement != "nu")))
+        raise MarginError(f"`delay` = {delay} samples of {measurement} lag makes the sampled "
+                          f"loop of {controller.name} {states} states, more than the "
+                          f"{MAX_EXACT_STATES} whose exact stability test is made (its cost "
+                          f"grows as n^4): give at most {most} samples")
+
+
+def _diverges(gains: RobustGains, robot: RobotParams) -> float | None:
+    """The first time [s] the nominal run of paper_robust with ``gains`` on ``robot`` is
+    not finite, or None when it is finite throughout."""
+    nominal = nominal_run(CONTROLLERS["paper_robust"], MarginOptions(robot=robot, gains=gains))
+    bad = ~np.isfinite(nominal.X).all(axis=1)
+    return float(nominal.times[np.argmax(bad)]) if bad.any() else None
+
+
 def lowest_bandwidth(learning_rate: float = LEARNING_RATE) -> float:
     """The bandwidth [rad/s] below which the pole placement's saturated loop (kappa -> 0)
     is not Hurwitz: (sigma2 + l) sigma2 l > mu (l + c) (:func:`dcl_sym.controllers.paper.
@@ -119,10 +186,13 @@ def _gains(bandwidth: float, learning_rate: float) -> RobustGains:
 
 
 def _margins(gains: RobustGains, robot: RobotParams) -> tuple[float, float]:
-    """(small-signal, saturated) delay margins on nu [s] (inf: none)."""
+    """(small-signal, saturated) delay margins on nu [s] (inf: none; 0: a loop whose
+    nominal run is not finite, which no lag can make worse)."""
     controller = CONTROLLERS["paper_robust"]
 
     def margin(g: RobustGains) -> float:
+        if _diverges(g, robot) is not None:
+            return 0.0
         found = delay_margin(controller, "nu", MarginOptions(robot=robot, gains=g))["seconds"]
         return math.inf if found is None else found
 
@@ -130,7 +200,8 @@ def _margins(gains: RobustGains, robot: RobotParams) -> tuple[float, float]:
 
 
 def synthesize(rate: float, delay: int, robot: RobotParams | None = None,
-               learning_rate: float = LEARNING_RATE) -> Design:
+               learning_rate: float = LEARNING_RATE,
+               log: Callable[[str], None] | None = None) -> Design:
     """The inner loop of ``paper_robust`` for ``rate`` [Hz] and ``delay`` samples of lag
     (see the module doc).
 
@@ -144,6 +215,8 @@ def synthesize(rate: float, delay: int, robot: RobotParams | None = None,
         The robot (default: the paper's).
     learning_rate : float
         The observer's learning rate [1/s] (default 15: 5 % of a step in 0.2 s).
+    log : callable, optional
+        Called with a line for each bandwidth tried (progress).
 
     Returns
     -------
@@ -152,15 +225,26 @@ def synthesize(rate: float, delay: int, robot: RobotParams | None = None,
     Raises
     ------
     MarginError
-        A bad rate or lag, or no bandwidth in the search range keeps the margin.
+        A bad rate or lag (:func:`check_analysis`, for the check with ``delay + 1``
+        samples), a robot whose loop has no finite nominal run at the lowest bandwidth,
+        or no bandwidth in the search range keeps the margin.
     """
+    if not isinstance(robot, RobotParams | None):
+        raise ParameterTypeError(f"`robot` must be a RobotParams, got {type(robot).__name__}")
     check_request(rate, delay, "both")
     robot = robot or RobotParams()
+    check_analysis(CONTROLLERS["paper_robust"], rate, delay + 1, "both",
+                   MarginOptions(robot=robot))
     sensor_delay = (delay + 1) / rate
     required = MARGIN_FACTOR * sensor_delay
 
     def keeps(bandwidth: float) -> bool:
-        return min(_margins(_gains(bandwidth, learning_rate), robot)) >= required
+        small, saturated = _margins(_gains(bandwidth, learning_rate), robot)
+        if log:
+            log(f"  omega_b = {bandwidth:.4g} rad/s: delay margin {_ms(small)} (saturated "
+                f"{_ms(saturated)}), {'keeps' if min(small, saturated) >= required else 'below'}"
+                f" {_ms(required)}")
+        return min(small, saturated) >= required
 
     low, high = 2 * lowest_bandwidth(learning_rate), _RATE_FRACTION * rate
     if high <= low:
@@ -168,6 +252,13 @@ def synthesize(rate: float, delay: int, robot: RobotParams | None = None,
             f"at {rate:g} Hz the estimator's Euler step allows a bandwidth of at most "
             f"{high:.3g} rad/s, below the {low:.3g} rad/s the saturated loop needs: sample "
             "faster")
+    at = _diverges(_gains(low, learning_rate), robot)
+    if at is not None:
+        raise MarginError(
+            f"the robot (m = {robot.m:g} kg, I = {robot.I:g} kg m^2, R = {robot.R:g} m, r = "
+            f"{robot.r:g} m, d = {robot.d:g} m) gives the pole placement no finite answer: "
+            f"the loop at the lowest bandwidth, {low:.4g} rad/s, is not finite from t = "
+            f"{at:g} s of its nominal run; check the robot's values and units")
     count = max(2, math.ceil(_SCAN_PER_DECADE * math.log10(high / low)) + 1)
     grid = np.geomspace(low, high, count)
     feasible = [k for k, bandwidth in enumerate(grid) if keeps(float(bandwidth))]

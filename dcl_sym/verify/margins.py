@@ -35,6 +35,7 @@ in :mod:`dcl_sym.verify.delay_margin`.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from fractions import Fraction
 from typing import Any
 
@@ -345,7 +346,8 @@ def lowest_stable_rate(controller: Controller, delay: int, measurement: str = "n
 
 
 def analyze_margins(controller: Controller, rate: float, delay: int = 0,
-                    measurement: str = "nu", options: MarginOptions | None = None) -> dict:
+                    measurement: str = "nu", options: MarginOptions | None = None,
+                    log: Callable[[str], None] | None = None) -> dict:
     """Every margin of ``controller``: what ``dcl-sym margins`` prints and writes.
 
     Parameters
@@ -360,6 +362,8 @@ def analyze_margins(controller: Controller, rate: float, delay: int = 0,
         What the lag delays.
     options : MarginOptions, optional
         Reference, frozen points, search range (default: the defaults).
+    log : callable, optional
+        Called with the name of each part before it is computed (progress).
 
     Returns
     -------
@@ -380,16 +384,21 @@ def analyze_margins(controller: Controller, rate: float, delay: int = 0,
     """
     check_request(rate, delay, measurement)
     options = options or MarginOptions()
-    return {
-        "controller": controller.name, "reference": options.reference,
-        "points": options.points,
-        "inner_loop": inner_loop(controller, options),
-        "continuous_loop": continuous_loop(controller, options),
-        "sampled": sampled_loop(controller, rate, delay, measurement, options),
-        "delay_margin": {m: delay_margin(controller, m, options) for m in ("nu", "q")},
-        "lowest_stable_rate": {str(d): lowest_stable_rate(controller, d, measurement, options)
-                               for d in (0, 1, 2)},
+    parts = {
+        "inner_loop": lambda: inner_loop(controller, options),
+        "continuous_loop": lambda: continuous_loop(controller, options),
+        "sampled": lambda: sampled_loop(controller, rate, delay, measurement, options),
+        "delay_margin": lambda: {m: delay_margin(controller, m, options) for m in ("nu", "q")},
+        "lowest_stable_rate": lambda: {str(d): lowest_stable_rate(controller, d, measurement,
+                                                                  options) for d in (0, 1, 2)},
     }
+    found = {"controller": controller.name, "reference": options.reference,
+             "points": options.points}
+    for name, part in parts.items():
+        if log:
+            log(name.replace("_", " "))
+        found[name] = part()
+    return found
 
 
 def jsonable(value: Any) -> Any:

@@ -73,7 +73,7 @@ def test_impossible_designs_are_refused_with_the_fix(rate, delay, match):
 def test_design_command_writes_the_gains(tmp_path, capsys, monkeypatch):
     robots = []
 
-    def fake(rate, delay, robot):
+    def fake(rate, delay, robot, log=None):
         robots.append(robot)
         return replace(_design(), rate=rate, delay=delay, robot=robot)
 
@@ -97,7 +97,7 @@ def test_design_command_writes_the_gains(tmp_path, capsys, monkeypatch):
 def test_design_command_refuses_bad_requests_first(tmp_path, capsys, argv, message,
                                                    monkeypatch):
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(design_module, "synthesize", lambda *a: pytest.fail("worked"))
+    monkeypatch.setattr(design_module, "synthesize", lambda *a, **k: pytest.fail("worked"))
     assert main(["design", *argv]) == 2
     assert message in capsys.readouterr().err
     assert not list(tmp_path.iterdir())  # nothing written
