@@ -41,9 +41,10 @@ def _simulate(args: argparse.Namespace) -> int:
             missing = "never" if key == "settling_time" else "- (the run never settles)"
             print(f"  {key:<20} {_metric(value, '.6g', METRIC_UNITS[key], missing)}")
     for step in result.metrics["observer"]:
+        converged = _metric(step["convergence_time"], ".3g", "s", "")
         print(f"  observer after the {step['wheel']} step at t = {step['t']:g} s: "
-              f"converged in {_metric(step['convergence_time'], '.3g', 's', 'never')}, "
-              f"overshoot {step['overshoot']:.3g} %, error 0.5 s later "
+              + (f"converged in {converged}, " if converged else "never converged, ")
+              + f"overshoot {step['overshoot']:.3g} %, error 0.5 s later "
               f"{step['error_0_5s']:.3g} N m")
     for path in written:
         print(f"wrote {path}")
@@ -54,6 +55,11 @@ def _metric(value: float, spec: str, unit: str, missing: str) -> str:
     """A metric with its unit, or ``missing`` for NaN (e.g. the settling time of a run
     that never settles: "never", as compare prints it)."""
     return missing if math.isnan(value) else f"{value:{spec}} {unit}"
+
+
+def _runs(n: int) -> str:
+    """``n`` runs, in words ("1 run", "3 runs")."""
+    return f"{n} run" if n == 1 else f"{n} runs"
 
 
 def _resume_command(argv: Sequence[str]) -> str:
@@ -102,7 +108,7 @@ def _sweep(args: argparse.Namespace) -> int:
         if client is not None:
             client.close()
     failed = sum(r["diverged"] for r in rows)
-    print(f"{len(rows)} runs ({failed} diverged); table: {args.out}/results.csv, "
+    print(f"{_runs(len(rows))} ({failed} diverged); table: {args.out}/results.csv, "
           f"{args.out}/results.npz")
     return 0
 
@@ -173,7 +179,7 @@ def _compare(args: argparse.Namespace) -> int:
         low, high = study.interval
         print(f"  region of attraction, {name:<14} {study.settled} of {study.samples} starts "
               f"settle ({study.fraction:.3f}, 95 % interval {low:.3f}-{high:.3f})")
-    print(f"{len(comparison.rows)} runs ({diverged} diverged); wrote "
+    print(f"{_runs(len(comparison.rows))} ({diverged} diverged); wrote "
           + ", ".join(str(p) for p in comparison.paths))
     return 0
 

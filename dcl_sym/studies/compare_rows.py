@@ -19,6 +19,7 @@ from ..sim.limits import reference_extremes
 from ..sim.metrics import errors_after, settling_time
 from ..sim.scenario import Scenario
 from ..sim.scenario_toml import load_scenario
+from .sweep import failure_reason
 
 __all__ = [
     "COLUMNS",
@@ -172,7 +173,7 @@ def run_row(simulator, scenario: Scenario, transient: float, record: bool
         result = simulator.run(scenario, record=record)
     except SimulationError as err:
         return {**dict.fromkeys(_METRICS, math.nan), "steps": 0, "status": "diverged",
-                "note": str(err)}, None
+                "note": failure_reason(err)}, None
     solution = result.solution or result
     curve = None
     if record:

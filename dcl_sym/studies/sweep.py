@@ -62,7 +62,8 @@ from .sweep_store import (
     write_table,
 )
 
-__all__ = ["METRIC_COLUMNS", "Variation", "check_runs_fit", "connect", "parse_variation",
+__all__ = ["METRIC_COLUMNS", "Variation", "check_runs_fit", "connect", "failure_reason",
+           "parse_variation",
            "plan", "run_sweep", "SweepAborted", "SweepError", "load_table", "sweep_progress"]
 
 @dataclass(frozen=True)
@@ -309,6 +310,28 @@ def _failed(reason: str) -> dict:
             "reason": reason}
 
 
+#: How a simulation's error ends for the command that made one run, which writes no
+#: record; a study writes its table, so its rows say only what happened.
+_NOTHING_WRITTEN = "; nothing was written"
+
+
+def failure_reason(err: SimulationError) -> str:
+    """The reason a failed run gives in a study's table: the error's message, without
+    the "nothing was written" that a single run's command ends it with.
+
+    Parameters
+    ----------
+    err : SimulationError
+        Why the run failed.
+
+    Returns
+    -------
+    str
+        What happened, in one line.
+    """
+    return str(err).split(_NOTHING_WRITTEN)[0]
+
+
 def run_batch(scenarios: Sequence[Scenario], simulator: Simulator) -> list[dict]:
     """Run each scenario; a run that diverges (:class:`SimulationError`, a property of
     its scenario) becomes a row with its reason.  Any other failure (the library, the
@@ -318,7 +341,7 @@ def run_batch(scenarios: Sequence[Scenario], simulator: Simulator) -> list[dict]
         try:
             result = simulator.run(scenario, record=False)
         except SimulationError as err:
-            rows.append(_failed(str(err)))
+            rows.append(_failed(failure_reason(err)))
             continue
         rows.append(_row(result.metrics, result.steps))
     return rows

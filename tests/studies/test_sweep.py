@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dcl_sym.errors import LibraryError
+from dcl_sym.errors import LibraryError, SimulationError
 from dcl_sym.sim.scenario import Disturbance
 from dcl_sym.sim.scenario_toml import paper_scenario
 from dcl_sym.sim.simulator import Simulator
@@ -20,6 +20,7 @@ from dcl_sym.studies.sweep import (
     SweepError,
     Variation,
     connect,
+    failure_reason,
     load_table,
     parse_variation,
     plan,
@@ -313,3 +314,10 @@ def test_kappa_governs_continuity_only_once_sampling_meets_it(tmp_path):
     assert max(chat_c) < 1.2 * min(chat_c)
     # sampled at 1 kHz: sigma1 kappa dt > 2 (kappa = 1000) makes the torque chatter
     assert chat_s[2] > 3 * chat_s[0] and chat_s[1] < 1.2 * chat_s[0]
+
+
+def test_a_failed_run_says_what_happened_not_that_nothing_was_written():
+    err = SimulationError("the simulation diverged at t = 0.5 s; nothing was written (try "
+                          "other gains)")
+    assert failure_reason(err) == "the simulation diverged at t = 0.5 s"
+    assert failure_reason(SimulationError("stalled")) == "stalled"
