@@ -2,12 +2,14 @@ import errno
 import hashlib
 import json
 import os
+import re
 import shlex
 import shutil
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from dcl_sym.cli import main
@@ -16,9 +18,23 @@ from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.controllers.paper import claims
 from dcl_sym.controllers.paper import printed as paper
 from dcl_sym.controllers.paper import symbols as sym
-from dcl_sym.errors import LibraryError
+from dcl_sym.errors import (
+    DclError,
+    LibraryError,
+    MarginError,
+    OutputPathError,
+    ParameterTypeError,
+    ScenarioError,
+    SweepError,
+)
+from dcl_sym.fileio import check_not_an_input
+from dcl_sym.sim.scenario import Disturbance, Scenario
+from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
 from dcl_sym.sim.simulator import Simulator
 from dcl_sym.studies import sweep as sweep_module
+from dcl_sym.studies.design import check_analysis, synthesize
+from dcl_sym.studies.roa import parse_box, run_roa
+from dcl_sym.studies.sweep import parse_variation, run_sweep
 from dcl_sym.verify import report
 from dcl_sym.verify.claims import all_claims, margin_claims, region_claims
 from tests.conftest import ROOT, casadi_writes_cut_short
@@ -614,3 +630,70 @@ def test_a_closed_pipe_leaves_the_whole_result(tmp_path, cache):
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 0 and err == b"", err
     assert (tmp_path / "o.npz").stat().st_size > 0
+
+
+# --- the API as strict as the command: a DclError naming the argument ---------------------
+
+def _api(call, error, message, id):
+    return pytest.param(call, error, message, id=id)
+
+
+API = [
+    _api(lambda: Simulator().run(None), ParameterTypeError, "`scenario` must be a Scenario, "
+         "got None", "Simulator().run(None)"),
+    _api(lambda: Scenario(robot={"m": 3}), ParameterTypeError, "`robot` must be a "
+         "RobotParams, got {'m': 3}", "Scenario(robot={'m': 3})"),
+    _api(lambda: Scenario(plant=5), ParameterTypeError, "`plant` must be a RobotParams or None",
+         "Scenario(plant=5)"),
+    _api(lambda: Scenario(left=20.0), ParameterTypeError, "`left` must be a Disturbance, got "
+         "20.0", "Scenario(left=20.0)"),
+    _api(lambda: Scenario(sensors="ideal"), ParameterTypeError, "`sensors` must be a Sensors",
+         "Scenario(sensors='ideal')"),
+    _api(lambda: Scenario(T="5"), ScenarioError, "`T` must be a real number, got '5'",
+         "Scenario(T='5')"),
+    _api(lambda: with_overrides(paper_scenario(), "gains.mu=5"), ParameterTypeError,
+         "`settings` must be a list of 'section.key=value' strings, got 'gains.mu=5'",
+         "with_overrides(sc, 'gains.mu=5')"),
+    _api(lambda: with_overrides(None, []), ParameterTypeError, "`scenario` must be a "
+         "Scenario, got NoneType", "with_overrides(None, [])"),
+    _api(lambda: run_sweep(paper_scenario(), "gains.mu=100,200", "unused"), ParameterTypeError,
+         "`variations` must be a list of Variation", "run_sweep(base, 'gains.mu=100,200')"),
+    _api(lambda: run_sweep(None, [parse_variation("gains.mu=1,2")], "unused"),
+         ParameterTypeError, "`base` must be a Scenario, got None", "run_sweep(None, ...)"),
+    _api(lambda: parse_variation(5), ParameterTypeError, "a variation must be a string",
+         "parse_variation(5)"),
+    _api(lambda: run_roa(None, "unused", 3), ParameterTypeError, "`base` must be a Scenario",
+         "run_roa(None, ...)"),
+    _api(lambda: run_roa(paper_scenario(), "unused", "3"), SweepError,
+         "`samples` must be an integer >= 1, got '3'", "run_roa(samples='3')"),
+    _api(lambda: parse_box("x_e=0:1"), ParameterTypeError, "`texts` must be a list of "
+         "'NAME=lo:hi' strings", "parse_box('x_e=0:1')"),
+    _api(lambda: synthesize(1000.0, 1, {"m": 3}), ParameterTypeError, "`robot` must be a "
+         "RobotParams, got dict", "synthesize(robot={'m': 3})"),
+    _api(lambda: check_analysis(CONTROLLERS["paper"], 1000.0, 500, "nu"), MarginError,
+         "1009 states, more than the 49", "check_analysis(delay=500)"),
+    _api(lambda: check_not_an_input("s.toml", ["./s.toml"]), OutputPathError,
+         "is the input", "check_not_an_input"),
+]
+
+
+@pytest.mark.parametrize("call, error, message", API)
+def test_the_api_refuses_bad_arguments_naming_them(call, error, message, tmp_path,
+                                                   monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(error, match=re.escape(message)):
+        call()
+    assert issubclass(error, DclError)
+    assert not list(tmp_path.iterdir())
+
+
+def test_numpy_reals_are_real_numbers():
+    # np.float64 is a float; np.float32 and NumPy integers are real numbers too
+    for T in (np.float32(5), np.int64(5), np.float64(5)):
+        scenario = Scenario(T=T, left=Disturbance(), right=Disturbance())
+        assert scenario.T == 5.0 and type(scenario.T) is float
+
+
+def test_the_errors_guide_counts_the_api_cases():
+    page = ROOT / "docs" / "guide" / "errors.md"
+    assert f"{len(API)} cases of the API" in " ".join(page.read_text().split())

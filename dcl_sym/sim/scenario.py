@@ -15,6 +15,7 @@ continuous-time run.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
@@ -24,7 +25,7 @@ from ..controllers import CONTROLLERS
 from ..controllers.inner_loop import check_structure
 from ..core.params import RobotParams
 from ..core.reference import REFERENCES
-from ..errors import ParameterError, ScenarioError
+from ..errors import ParameterError, ParameterTypeError, ScenarioError
 from ..runtime.compiled import METHODS
 from .limits import check_sampling, limited, scenario_params
 from .physics import PlantPhysics
@@ -66,7 +67,7 @@ def min_controller_rate(T: float) -> float:
 
 def finite(name: str, value: Any, allow_inf: bool = False) -> float:
     """``value`` as a float: a real number, finite (or, with ``allow_inf``, +inf)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ScenarioError(f"`{name}` must be a real number, got {value!r}")
     if allow_inf and (math.isnan(value) or value == -math.inf):
         raise ScenarioError(f"`{name}` must be a number or inf, got {value}")
@@ -347,6 +348,15 @@ class Scenario:
     physics: PlantPhysics = field(default_factory=PlantPhysics)
 
     def __post_init__(self) -> None:
+        for name, kind, what in (("robot", RobotParams, "RobotParams"),
+                                 ("plant", RobotParams | None, "RobotParams or None"),
+                                 ("left", Disturbance, "Disturbance"),
+                                 ("right", Disturbance, "Disturbance"),
+                                 ("sensors", Sensors, "Sensors"),
+                                 ("physics", PlantPhysics, "PlantPhysics")):
+            if not isinstance(getattr(self, name), kind):
+                raise ParameterTypeError(f"`{name}` must be a {what}, got "
+                                         f"{getattr(self, name)!r}")
         if self.reference not in REFERENCES:
             raise ScenarioError(
                 f"`reference` must be one of {sorted(REFERENCES)}, got {self.reference!r}"

@@ -58,7 +58,7 @@ from ..controllers.closed_loop import (
     system_name,
 )
 from ..core.tracking import inverse_error_transform
-from ..errors import SimulationError
+from ..errors import ParameterTypeError, SimulationError
 from ..runtime.compiled import (
     DIVERGED,
     FIRMWARE,
@@ -205,6 +205,8 @@ class Simulator:
         With ``record=False`` (sweeps) no record is made: the result's arrays are the
         solution's.
         """
+        if not isinstance(scenario, Scenario):
+            raise ParameterTypeError(f"`scenario` must be a Scenario, got {scenario!r}")
         check_memory(scenario, record)
         run = self._run_sampled if scenario.controller_rate > 0 else self._run_continuous
         if scenario.physics.engine == "mujoco":

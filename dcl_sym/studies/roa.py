@@ -35,7 +35,7 @@ import numpy as np
 from ..core.checks import RegionClaim
 from ..core.params import RobotParams
 from ..core.tracking import inverse_error_transform
-from ..errors import SweepError
+from ..errors import ParameterTypeError, SweepError
 from ..fileio import atomic_write_bytes, atomic_write_text
 from ..sim.limits import reference_start
 from ..sim.physics import PlantPhysics
@@ -79,6 +79,9 @@ def parse_box(texts: Sequence[str]) -> dict[str, tuple[float, float]]:
     SweepError
         An unknown name, a name given twice, a malformed or empty range.
     """
+    if isinstance(texts, str) or not all(isinstance(t, str) for t in texts):
+        raise ParameterTypeError(f"`texts` must be a list of 'NAME=lo:hi' strings, got "
+                                 f"{texts!r}")
     box, given = dict(BOX), {}
     for text in texts:
         name, _, spec = (part.strip() for part in text.partition("="))
@@ -279,8 +282,10 @@ def run_roa(base: Scenario, out: str | Path, samples: int, grid: int = 21,
     >>> roa.samples, 0 <= roa.settled <= 4
     (4, True)
     """
+    if not isinstance(base, Scenario):
+        raise ParameterTypeError(f"`base` must be a Scenario, got {base!r}")
     box = parse_box([]) if box is None else box
-    if set(box) != set(ERRORS):
+    if not isinstance(box, dict) or set(box) != set(ERRORS):
         raise SweepError(f"`box` must give the range of each of {', '.join(ERRORS)}, got "
                          f"{sorted(box)}")
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:

@@ -42,7 +42,13 @@ from pathlib import Path
 import numpy as np
 
 from ..codegen.build import install_library, library_bytes
-from ..errors import LibraryError, SimulationError, SweepAborted, SweepError
+from ..errors import (
+    LibraryError,
+    ParameterTypeError,
+    SimulationError,
+    SweepAborted,
+    SweepError,
+)
 from ..machine import check_fits
 from ..sim.memory import check_memory
 from ..sim.scenario import Scenario
@@ -167,6 +173,8 @@ def parse_variation(text: str) -> Variation:
     >>> parse_variation("gains.mu=100:5000")
     Variation(field='gains.mu', values=None, low=100.0, high=5000.0)
     """
+    if not isinstance(text, str):
+        raise ParameterTypeError(f"a variation must be a string FIELD=SPEC, got {text!r}")
     if "=" not in text:
         raise SweepError(f"a variation must be FIELD=SPEC, got {text!r}")
     field, spec = (part.strip() for part in text.split("=", 1))
@@ -199,6 +207,12 @@ def plan(base: Scenario, variations: Sequence[Variation], samples: int | None = 
          method: str = "lhs", seed: int = 0) -> tuple[list[dict], list[Scenario]]:
     """The inputs of every run and its scenario, all validated before any run; a sweep
     whose runs would not fit in memory is refused before any is planned."""
+    if not isinstance(base, Scenario):
+        raise ParameterTypeError(f"`base` must be a Scenario, got {base!r}")
+    if isinstance(variations, str | Variation) or not all(
+            isinstance(v, Variation) for v in variations):
+        raise ParameterTypeError(f"`variations` must be a list of Variation (e.g. "
+                                 f"[parse_variation('gains.mu=100,200')]), got {variations!r}")
     if not variations:
         raise SweepError("nothing to vary: give at least one variation")
     fields = [v.field for v in variations]
