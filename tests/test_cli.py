@@ -382,9 +382,16 @@ BAD = [
             f"(from 1.175e-38 to 3.403e+38; finite, for the measurement to saturate), got "
             f"{float(limit)!r}") for limit in ("-10", "0", "nan", "inf", "1e-300")),
     _case(["firmware", "--out", "{tmp}/adir"], 2, "is a folder; give a file name"),
+    _case([*SIM, "--set", "controller.firmware=f32", "--set",
+           "simulation.controller_rate=100", *SHORT, "--set", "simulation.T=1", "--cache",
+           "{cache}"], 2, "`simulation.controller_rate` = 100 Hz is too slow "
+          "for the f32 firmware step of paper: its period 0.01 s is beyond the 0.00359787 s it "
+          "is stable at with 0 samples of lag; sample at 278 Hz or faster",
+          id="simulate, the f32 firmware step at 100 Hz"),
     _case([*SWEEP, *SHORT, "--vary", "gains.k4=2", "--cache", "{cache}"], 0,
           "1 run (0 diverged)", writes=["s", "s/batches", "s/batches/batch_00000.json",
-                                        "s/results.csv", "s/results.npz", "s/sweep.json"]),
+                                        "s/results.csv", "s/results.npz", "s/sweep.json"],
+          id="sweep of 1 run"),
     _case(["margins", "--rate", "1000", "--delay", "100000", "--out", "{tmp}/m.json"], 2,
           "`delay` = 100000 samples is 100 s at 1000 Hz, longer than the 22.57 s nominal run"),
     _case(["margins", "--rate", "1000", "--delay", "500", "--out", "{tmp}/m.json"], 2,

@@ -38,6 +38,7 @@ after every sample interval of the sampled one; nothing is written for it.
 
 from __future__ import annotations
 
+import math
 from functools import lru_cache
 from pathlib import Path
 
@@ -45,7 +46,7 @@ import casadi as ca
 import numpy as np
 
 from ..codegen.build import SIMULATION_SOURCES, compile_library
-from ..codegen.firmware import STATUS, Status
+from ..codegen.firmware import LAGS, STATUS, Status
 from ..codegen.library import common_library, controller_library, find
 from ..controllers import Controller
 from ..controllers.closed_loop import (
@@ -58,7 +59,7 @@ from ..controllers.closed_loop import (
     system_name,
 )
 from ..core.tracking import inverse_error_transform
-from ..errors import ParameterTypeError, SimulationError
+from ..errors import ParameterTypeError, ScenarioError, SimulationError
 from ..runtime.compiled import (
     DIVERGED,
     FIRMWARE,
@@ -345,12 +346,20 @@ class Simulator:
         X0 = initial_state(scenario)
         status = firmware.init_sampled(p, scenario.tau_max, period, scenario.sensors.delay,
                                        scenario.robot, scenario.reference, X0[[0, 1, 3, 4]])
+        lag = scenario.sensors.delay
+        stable = firmware.layout.dt_stable[lag] if 0 <= lag < LAGS else None
+        if status != Status.OK and stable is not None and period > stable:
+            raise ScenarioError(
+                f"`simulation.controller_rate` = {1 / period:g} Hz is too slow for the "
+                f"{precision} firmware step of {scenario.controller}: its period {period:g} s "
+                f"is beyond the {stable:.6g} s it is stable at with {lag} samples of lag; "
+                f"sample at {math.ceil(1 / stable)} Hz or faster")
         if status != Status.OK:
-            raise SimulationError(
-                f"the {precision} firmware init rejected the scenario's parameters "
-                f"({status.name}: {STATUS[status.name][1]}): p = {p.tolist()}, tau_max = "
-                f"{list(scenario.tau_max)}, sample period {period:g} s, lag "
-                f"{scenario.sensors.delay} samples")
+            raise ScenarioError(
+                f"the {precision} firmware init rejected the scenario ({status.name}: "
+                f"{STATUS[status.name][1]}): tau_max = {list(scenario.tau_max)}, sample "
+                f"period {period:g} s, lag {lag} samples (the firmware knows lags 0 to "
+                f"{LAGS - 1})")
         firmware.reset()
         return firmware
 

@@ -7,7 +7,7 @@ import pytest
 
 from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.core.reference import REFERENCES
-from dcl_sym.errors import SimulationError
+from dcl_sym.errors import ScenarioError, SimulationError
 from dcl_sym.runtime.compiled import FULL, OK, SampledLoop
 from dcl_sym.sim import simulator as simulator_module
 from dcl_sym.sim.reference_run import reference_run
@@ -402,6 +402,7 @@ def test_a_firmware_run_beyond_the_stable_period_of_its_lag_is_refused_before_it
         simulator):
     # the Python loop let this run diverge at t = 0.053 s; the firmware's init now refuses
     # a period beyond the stable one of the lag, and the simulator says which
-    with pytest.raises(SimulationError, match=r"f64 firmware init rejected .*INVALID_PARAMETER"
-                       r".*sample period 0\.001 s, lag 2 samples"):
+    with pytest.raises(ScenarioError, match=r"`simulation.controller_rate` = 1000 Hz is too "
+                       r"slow for the f64 firmware step of .*: its period 0\.001 s is beyond "
+                       r"the .* s it is stable at with 2 samples of lag; sample at"):
         simulator.run(unstable_firmware())
