@@ -19,6 +19,7 @@ import shlex
 import subprocess
 import sys
 import tempfile
+import threading
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from importlib import resources
@@ -43,6 +44,7 @@ __all__ = [
     "install_library",
     "library_bytes",
     "load",
+    "load_library",
 ]
 
 #: Hand-written C of the package (``dcl_sym/codegen/csrc/``) compiled into the simulation
@@ -145,10 +147,73 @@ def check_library(library: str | Path) -> str | None:
     if hashlib.sha256(data).hexdigest() != recorded_hash:
         return "is corrupt (its SHA-256 differs from the recorded one)"
     try:
-        ctypes.CDLL(str(library.resolve()))
+        _load_copy(library, data, recorded_hash)
     except OSError as err:
         return f"does not load ({err})"
     return None
+
+
+#: The libraries loaded in this process, by (path, SHA-256): each from a private copy.
+_LOADED: dict[tuple[str, str], ctypes.CDLL] = {}
+_LOADING = threading.Lock()
+
+
+def load_library(library: str | Path) -> ctypes.CDLL:
+    """The compiled library at ``library``, loaded from a private copy of its bytes:
+    a cached file damaged in place while this process runs it (truncated, overwritten)
+    would otherwise be a bus error, not a message.  The bytes are checked against the
+    hash recorded beside the file (``NAME.so.sha256``), when there is one, before they
+    are loaded; the copy is unlinked once loaded, so nothing can reach it, and it is
+    made once per process and content.
+
+    Parameters
+    ----------
+    library : str or pathlib.Path
+        A library built by :func:`compile_library` or :func:`compile_sources`.
+
+    Returns
+    -------
+    ctypes.CDLL
+
+    Raises
+    ------
+    LibraryError
+        Its bytes are not the recorded ones (it changed since it was built).
+    OSError
+        It cannot be read or does not load.
+    """
+    library = Path(library)
+    data = library.read_bytes()
+    digest = hashlib.sha256(data).hexdigest()
+    try:
+        recorded = _hash_path(library).read_text().split()[0]
+    except (OSError, IndexError):
+        recorded = digest  # not one of the cache's: loaded as it is
+    if digest != recorded:
+        raise LibraryError(f"the library {library} changed since it was built (its SHA-256 "
+                           "differs from the recorded one): run the command again, it is "
+                           "rebuilt")
+    return _load_copy(library, data, digest)
+
+
+def _load_copy(library: Path, data: bytes, digest: str) -> ctypes.CDLL:
+    """``data`` (the bytes of ``library``) loaded from a private, unlinked copy in the
+    library's folder (or, if that is not writable, the temporary folder)."""
+    key = (str(library.resolve()), digest)
+    with _LOADING:
+        if key not in _LOADED:
+            try:
+                fd, copy = tempfile.mkstemp(dir=library.parent, prefix=".dcl_sym-loaded-",
+                                            suffix=".so")
+            except OSError:
+                fd, copy = tempfile.mkstemp(prefix=".dcl_sym-loaded-", suffix=".so")
+            try:
+                with os.fdopen(fd, "wb") as fh:
+                    fh.write(data)
+                _LOADED[key] = ctypes.CDLL(copy)
+            finally:
+                os.unlink(copy)
+        return _LOADED[key]
 
 
 def library_bytes(library: str | Path) -> tuple[str, bytes, str]:

@@ -21,6 +21,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from ..codegen.build import load_library
 from ..errors import LibraryError, ParameterError, ParameterTypeError
 
 __all__ = ["METHODS", "CompiledFunction", "ControllerStep", "Integrator", "SampledLoop",
@@ -55,7 +56,7 @@ class CompiledFunction:
             raise ParameterError(f"`dtype` must be float64 or float32, got {self.dtype}")
         name = function.name()
         try:
-            self._dll = ctypes.CDLL(str(self.library))
+            self._dll = load_library(self.library)
             self._call = getattr(self._dll, name)
             work = getattr(self._dll, f"{name}_work")
         except (OSError, AttributeError) as err:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..codegen.build import compile_library
+from ..codegen.build import compile_library, load_library
 from ..codegen.firmware import (
     LAGS,
     PRECISIONS,
@@ -163,7 +163,7 @@ class FirmwareController:
                                  f"{stable:.6g} s of {controller} with a lag of {lag} "
                                  f"samples, got {dt_max}")
         self.source = firmware_sources(self.layout)[list(PRECISIONS).index(precision)]
-        self.lib = ctypes.CDLL(str(compile_host(self.source, cache_dir)))
+        self.lib = load_library(compile_host(self.source, cache_dir))
         self.structs = _ctypes_structs(self.layout, self.source)
         self._real = ctypes.c_float if self.source.ctype == "float" else ctypes.c_double
         self.dtype = np.float32 if self.source.ctype == "float" else np.float64

@@ -51,7 +51,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..codegen.build import METRICS_SOURCES, compile_sources
+from ..codegen.build import METRICS_SOURCES, compile_sources, load_library
 
 __all__ = ["METRIC_UNITS", "SLIP_THRESHOLD", "compute_metrics", "slip_metrics", "settling_time",
            "observer_steps", "chattering_index", "control_effort", "errors_after",
@@ -77,7 +77,7 @@ _D, _P, _L = ctypes.c_double, ctypes.c_void_p, ctypes.c_long
 def _library(path: str | None = None) -> ctypes.CDLL:
     """The metrics' C: of the library at ``path`` (a simulation library holds it), or
     compiled alone into ``build/cache``."""
-    lib = ctypes.CDLL(path or str(compile_sources("dcl_metrics", METRICS_SOURCES)))
+    lib = load_library(path or compile_sources("dcl_metrics", METRICS_SOURCES))
     for name in ("dcl_settling_time", "dcl_rms", "dcl_chattering", "dcl_control_effort"):
         getattr(lib, name).restype = _D
     lib.dcl_metrics.restype = None

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..codegen.build import load_library
 from ..errors import SimulationError
 from .scenario import Scenario
 
@@ -60,7 +61,7 @@ class SensorModel:
             noisy=self.noisy, ticks=sensors.encoder_ticks, delay=sensors.delay, R=robot.R,
             r=robot.r, plant_R=plant.R, plant_r=plant.r, capacity=samples,
             history=self.history.ctypes.data)
-        self._measure = ctypes.CDLL(str(library)).dcl_sensors_measure
+        self._measure = load_library(library).dcl_sensors_measure
         self._measure.restype = ctypes.c_int
 
     def draws(self, samples: int) -> np.ndarray | None:
