@@ -1,3 +1,4 @@
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -27,7 +28,21 @@ _TRUNCATED_UNDER_A_RUN = textwrap.dedent("""
 """)
 
 
-def test_a_library_truncated_while_it_runs_is_not_a_bus_error(tmp_path):
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    """The metrics' library, built once."""
+    return compile_sources("dcl_metrics", METRICS_SOURCES, tmp_path_factory.mktemp("cache"))
+
+
+def _copy(built, folder):
+    """A copy of the cached library and its recorded hash in ``folder``."""
+    for path in (built, built.with_name(built.name + ".sha256")):
+        shutil.copy(path, folder / path.name)
+    return folder / built.name
+
+
+def test_a_library_truncated_while_it_runs_is_not_a_bus_error(built, tmp_path):
+    _copy(built, tmp_path)  # the process finds it built, and damages its own copy
     proc = subprocess.run([sys.executable, "-c", _TRUNCATED_UNDER_A_RUN, str(tmp_path)],
                           capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert proc.returncode == 0, (proc.returncode, proc.stderr)  # -7: SIGBUS
@@ -37,10 +52,11 @@ def test_a_library_truncated_while_it_runs_is_not_a_bus_error(tmp_path):
     assert not list(tmp_path.glob(".dcl_sym-loaded-*"))
 
 
-def test_a_library_changed_since_it_was_built_is_refused_before_it_is_loaded(tmp_path):
-    built = compile_sources("dcl_metrics", METRICS_SOURCES, tmp_path)
-    data = bytearray(built.read_bytes())
+def test_a_library_changed_since_it_was_built_is_refused_before_it_is_loaded(built,
+                                                                              tmp_path):
+    changed = _copy(built, tmp_path)
+    data = bytearray(changed.read_bytes())
     data[-1] ^= 0xFF
-    built.write_bytes(bytes(data))
+    changed.write_bytes(bytes(data))
     with pytest.raises(LibraryError, match="changed since it was built"):
-        load_library(built)
+        load_library(changed)
