@@ -2,12 +2,14 @@ import errno
 import hashlib
 import json
 import os
+import re
 import shlex
 import shutil
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from dcl_sym.cli import main
@@ -16,9 +18,23 @@ from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.controllers.paper import claims
 from dcl_sym.controllers.paper import printed as paper
 from dcl_sym.controllers.paper import symbols as sym
-from dcl_sym.errors import LibraryError
+from dcl_sym.errors import (
+    DclError,
+    LibraryError,
+    MarginError,
+    OutputPathError,
+    ParameterTypeError,
+    ScenarioError,
+    SweepError,
+)
+from dcl_sym.fileio import check_not_an_input
+from dcl_sym.sim.scenario import Disturbance, Scenario
+from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
 from dcl_sym.sim.simulator import Simulator
 from dcl_sym.studies import sweep as sweep_module
+from dcl_sym.studies.design import check_analysis, synthesize
+from dcl_sym.studies.roa import parse_box, run_roa
+from dcl_sym.studies.sweep import parse_variation, run_sweep
 from dcl_sym.verify import report
 from dcl_sym.verify.claims import all_claims, margin_claims, region_claims
 from tests.conftest import ROOT, casadi_writes_cut_short
@@ -161,10 +177,17 @@ FILES = {
     "m.csv.metrics.json": None,  # a folder where the metrics of m.csv go
     "old/sweep.json": json.dumps({"hash": "0" * 64}),
     "corrupt/sweep.json": '{"hash": "0',
+    "s.toml": "[gains]\nmu = 500\n",
+    "deep.toml": "a = " + "[" * 1000 + "]" * 1000 + "\n",
+    "link.npz": lambda path: path.symlink_to("target.npz"),  # dangling until written
+    "gone": lambda path: path.symlink_to("nowhere"),
+    "study/box/sweep.json": json.dumps({"hash": "0" * 64}),
 }
 
 SIM = ["simulate", "--out", "{tmp}/x.npz"]
 SWEEP = ["sweep", "--out", "{tmp}/s", "--no-progress"]
+ROA = ["roa", "--out", "{tmp}/r", "--samples", "4", "--no-progress"]
+FIRMWARE = ["firmware", "--out", "{tmp}/f.json"]
 
 
 def _case(argv, code, message, env=None, patch=None, writes=(), id=None):
@@ -331,6 +354,58 @@ BAD = [
     # no traceback for a mistake
     _case(["simulate", "--out", "{tmp}/x.NPZ", *SHORT, "--cache", "{cache}"], 0, "wrote ",
           writes=["x.NPZ"]),
+    # issue 29: the newer commands held to the same standard, before any work
+    _case([*ROA, "--grid", "100000"], 2, "this study of 20,000,000,004 runs (4 samples and 2 "
+          "slices of 100,000 x 100,000, about 4 kB each until the table is written) would "
+          "need about"),
+    _case([*ROA, "--box", "x_e=0:1", "--box", "x_e=0:2"], 2, "`--box x_e` is given twice"),
+    _case([*ROA, "--seed", "-1"], 2, "argument --seed: must be >= 0, got -1"),
+    _case([*ROA, "--resume"], 2, "nothing to resume in {tmp}/r: no part of a study"),
+    _case(["roa", "--out", "{tmp}/study", "--samples", "4"], 2,
+          "{tmp}/study already holds a study (its box); pass --resume"),
+    _case(["roa", "--out", "{tmp}/gone", "--samples", "4"], 2,
+          "`{tmp}/gone` is a link to `nowhere`, which does not exist"),
+    _case(["design", "--rate", "1000", "--delay", "1", "--config", "{tmp}/s.toml", "--out",
+           "{tmp}/s.toml"], 2, "`--out {tmp}/s.toml` is the input `{tmp}/s.toml`"),
+    _case([*SWEEP, "--vary", "gains.k4=1,2", "--method", "random"], 2,
+          "`--method random` is for sampled sweeps: give --samples N"),
+    _case([*SWEEP, "--vary", "gains.k4=1,2", "--seed", "3"], 2,
+          "`--seed 3` is for sampled sweeps"),
+    _case([*SWEEP, "--vary", "gains.mu=1:2:100000000000"], 2,
+          "this sweep of 100,000,000,000 runs (100,000,000,000 grid values of `gains.mu`"),
+    _case([*SIM, "--config", "{tmp}/deep.toml"], 2, "deep.toml: its tables or lists are "
+          "nested too deep to read"),
+    _case([*SIM, "--set", "initial.q_e=" + "[" * 1000 + "]" * 1000], 2,
+          "`initial.q_e`: the value is nested too deep", id="--set, a value nested 1000 deep"),
+    *(_case([*FIRMWARE, "--saturating-limit", limit], 2,
+            f"`--saturating-limit` must be a torque [N m] > 0 that the f32 step can hold "
+            f"(from 1.175e-38 to 3.403e+38; finite, for the measurement to saturate), got "
+            f"{float(limit)!r}") for limit in ("-10", "0", "nan", "inf", "1e-300")),
+    _case(["firmware", "--out", "{tmp}/adir"], 2, "is a folder; give a file name"),
+    _case([*SIM, "--set", "controller.firmware=f32", "--set",
+           "simulation.controller_rate=100", *SHORT, "--set", "simulation.T=1", "--cache",
+           "{cache}"], 2, "`simulation.controller_rate` = 100 Hz is too slow "
+          "for the f32 firmware step of paper: its period 0.01 s is beyond the 0.00359787 s it "
+          "is stable at with 0 samples of lag; sample at 278 Hz or faster",
+          id="simulate, the f32 firmware step at 100 Hz"),
+    _case([*SWEEP, *SHORT, "--vary", "gains.k4=2", "--cache", "{cache}"], 0,
+          "1 run (0 diverged)", writes=["s", "s/batches", "s/batches/batch_00000.json",
+                                        "s/results.csv", "s/results.npz", "s/sweep.json"],
+          id="sweep of 1 run"),
+    _case(["margins", "--rate", "1000", "--delay", "100000", "--out", "{tmp}/m.json"], 2,
+          "`delay` = 100000 samples is 100 s at 1000 Hz, longer than the 22.57 s nominal run"),
+    _case(["margins", "--rate", "1000", "--delay", "500", "--out", "{tmp}/m.json"], 2,
+          "`delay` = 500 samples of nu lag makes the sampled loop of paper 1009 states, more "
+          "than the 49 whose exact stability test is made (its cost grows as n^4): give at "
+          "most 20 samples"),
+    _case(["margins", "--rate", "2e5", "--out", "{tmp}/m.json"], 2,
+          "`rate` = 200000 Hz is above the 100000 Hz the margins are computed up to"),
+    _case(["design", "--rate", "1e9"], 2, "`rate` = 1e+09 Hz is above the 100000 Hz"),
+    *(_case(["design", "--rate", "1000", "--set", setting], 2, "gives the pole placement no "
+            "finite answer: the loop at the lowest bandwidth, 39.52 rad/s, is not finite from")
+      for setting in ("robot.I=1e-9", "robot.m=1e9")),
+    _case(["simulate", "--out", "{tmp}/link.npz", *SHORT, "--cache", "{cache}"], 0,
+          "wrote {tmp}/target.npz", writes=["target.npz"], id="simulate --out, a dangling link"),
     _case(["simulate", "--out", "{tmp}/x.Csv", *SHORT, "--cache", "{cache}"], 0, "wrote ",
           writes=["x.Csv", "x.Csv.metrics.json"]),
     _case(["verify", "--seed", "-1"], 2, "argument --seed: must be >= 0, got -1"),
@@ -370,6 +445,7 @@ def test_bad_inputs_and_faults_give_one_clear_message(argv, code, message, env, 
                       if p.relative_to(tmp_path).parts[0] != "cache")
 
     before = outputs()
+    message = message.replace("{tmp}", str(tmp_path))
     got, out, err = run([a.replace("{tmp}", str(tmp_path)).replace("{cache}", str(cache))
                          for a in argv], capsys)
     assert (got, message in (err if code else out + err)) == (code, True), out + err
@@ -524,3 +600,107 @@ def test_damaged_cached_library_is_rebuilt_for_simulate_and_sweep(tmp_path, simu
             recorded = Path(f"{library}.sha256").read_text().split()[0]
             assert hashlib.sha256(library.read_bytes()).hexdigest() == recorded
         assert "2 runs (0 diverged)" in proc.stdout
+
+
+# --- a broken or full standard output loses no result ------------------------------------
+
+class _BrokenStream:
+    """A standard output whose writes fail as a closed pipe's or a full device's do."""
+
+    def __init__(self, code):
+        self.code = code
+
+    def write(self, text):
+        raise OSError(self.code, os.strerror(self.code))
+
+    flush = write
+
+
+@pytest.mark.parametrize("code", [errno.EPIPE, errno.ENOSPC], ids=["| true", "> /dev/full"])
+def test_a_broken_standard_output_is_not_an_error_of_the_run(code, tmp_path, capsys,
+                                                              monkeypatch, cache):
+    monkeypatch.setattr(sys, "stdout", _BrokenStream(code))
+    assert main(["simulate", *SHORT, "--out", str(tmp_path / "o.npz"), "--cache",
+                 str(cache)]) == 0
+    assert (tmp_path / "o.npz").stat().st_size > 0
+    err = capsys.readouterr().err
+    assert "error" not in err and "Traceback" not in err
+    # a pipe closed early is the reader's choice; a full stream is noted once
+    assert err.count("notice: the standard output cannot be written") == (code != errno.EPIPE)
+
+
+def test_a_closed_pipe_leaves_the_whole_result(tmp_path, cache):
+    proc = subprocess.Popen([sys.executable, "-m", "dcl_sym", "simulate", *SHORT, "--out",
+                             str(tmp_path / "o.npz"), "--cache", str(cache)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # `| true`: nobody reads
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0 and err == b"", err
+    assert (tmp_path / "o.npz").stat().st_size > 0
+
+
+# --- the API as strict as the command: a DclError naming the argument ---------------------
+
+def _api(call, error, message, id):
+    return pytest.param(call, error, message, id=id)
+
+
+API = [
+    _api(lambda: Simulator().run(None), ParameterTypeError, "`scenario` must be a Scenario, "
+         "got None", "Simulator().run(None)"),
+    _api(lambda: Scenario(robot={"m": 3}), ParameterTypeError, "`robot` must be a "
+         "RobotParams, got {'m': 3}", "Scenario(robot={'m': 3})"),
+    _api(lambda: Scenario(plant=5), ParameterTypeError, "`plant` must be a RobotParams or None",
+         "Scenario(plant=5)"),
+    _api(lambda: Scenario(left=20.0), ParameterTypeError, "`left` must be a Disturbance, got "
+         "20.0", "Scenario(left=20.0)"),
+    _api(lambda: Scenario(sensors="ideal"), ParameterTypeError, "`sensors` must be a Sensors",
+         "Scenario(sensors='ideal')"),
+    _api(lambda: Scenario(T="5"), ScenarioError, "`T` must be a real number, got '5'",
+         "Scenario(T='5')"),
+    _api(lambda: with_overrides(paper_scenario(), "gains.mu=5"), ParameterTypeError,
+         "`settings` must be a list of 'section.key=value' strings, got 'gains.mu=5'",
+         "with_overrides(sc, 'gains.mu=5')"),
+    _api(lambda: with_overrides(None, []), ParameterTypeError, "`scenario` must be a "
+         "Scenario, got NoneType", "with_overrides(None, [])"),
+    _api(lambda: run_sweep(paper_scenario(), "gains.mu=100,200", "unused"), ParameterTypeError,
+         "`variations` must be a list of Variation", "run_sweep(base, 'gains.mu=100,200')"),
+    _api(lambda: run_sweep(None, [parse_variation("gains.mu=1,2")], "unused"),
+         ParameterTypeError, "`base` must be a Scenario, got None", "run_sweep(None, ...)"),
+    _api(lambda: parse_variation(5), ParameterTypeError, "a variation must be a string",
+         "parse_variation(5)"),
+    _api(lambda: run_roa(None, "unused", 3), ParameterTypeError, "`base` must be a Scenario",
+         "run_roa(None, ...)"),
+    _api(lambda: run_roa(paper_scenario(), "unused", "3"), SweepError,
+         "`samples` must be an integer >= 1, got '3'", "run_roa(samples='3')"),
+    _api(lambda: parse_box("x_e=0:1"), ParameterTypeError, "`texts` must be a list of "
+         "'NAME=lo:hi' strings", "parse_box('x_e=0:1')"),
+    _api(lambda: synthesize(1000.0, 1, {"m": 3}), ParameterTypeError, "`robot` must be a "
+         "RobotParams, got dict", "synthesize(robot={'m': 3})"),
+    _api(lambda: check_analysis(CONTROLLERS["paper"], 1000.0, 500, "nu"), MarginError,
+         "1009 states, more than the 49", "check_analysis(delay=500)"),
+    _api(lambda: check_not_an_input("s.toml", ["./s.toml"]), OutputPathError,
+         "is the input", "check_not_an_input"),
+]
+
+
+@pytest.mark.parametrize("call, error, message", API)
+def test_the_api_refuses_bad_arguments_naming_them(call, error, message, tmp_path,
+                                                   monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(error, match=re.escape(message)):
+        call()
+    assert issubclass(error, DclError)
+    assert not list(tmp_path.iterdir())
+
+
+def test_numpy_reals_are_real_numbers():
+    # np.float64 is a float; np.float32 and NumPy integers are real numbers too
+    for T in (np.float32(5), np.int64(5), np.float64(5)):
+        scenario = Scenario(T=T, left=Disturbance(), right=Disturbance())
+        assert scenario.T == 5.0 and type(scenario.T) is float
+
+
+def test_the_errors_guide_counts_the_api_cases():
+    page = ROOT / "docs" / "guide" / "errors.md"
+    assert f"{len(API)} cases of the API" in " ".join(page.read_text().split())

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -51,9 +52,23 @@ def _codegen(args: argparse.Namespace) -> int:
     return 0
 
 
+def _saturating_limit_error(tau_max: float) -> str | None:
+    """Why ``--saturating-limit`` cannot be measured (both precisions step it, so it must
+    be a normal float32 > 0: finite, a torque the f32 step can hold), or None."""
+    import numpy as np
+
+    f32 = np.finfo(np.float32)
+    if math.isfinite(tau_max) and float(f32.tiny) <= tau_max <= float(f32.max):
+        return None
+    return (f"`--saturating-limit` must be a torque [N m] > 0 that the f32 step can hold "
+            f"(from {float(f32.tiny):.4g} to {float(f32.max):.4g}; finite, for the "
+            f"measurement to saturate), got {tau_max!r}")
+
+
 def _firmware(args: argparse.Namespace) -> int:
     from ..codegen.firmware import FIGURES_PATH, controller_layout, firmware_sources
     from ..controllers import CONTROLLERS
+    from ..fileio import check_output_file
     from ..studies.firmware import (
         ToolchainMissing,
         measure,
@@ -68,10 +83,12 @@ def _firmware(args: argparse.Namespace) -> int:
              f"{args.controller!r}" if args.controller not in CONTROLLERS else
              "`--record` records the paper's figures (those the firmware README quotes); "
              f"drop it to measure {args.controller}" if args.record
-             and args.controller != "paper" else None)
+             and args.controller != "paper" else
+             _saturating_limit_error(args.saturating_limit))
     if wrong:
         print(f"error: {wrong}", file=sys.stderr)
         return 2
+    check_output_file(args.out, (".json",))
     controller = CONTROLLERS[args.controller]
     try:
         samples = measurement_samples(cache_dir=args.cache, controller=controller.name)
@@ -128,12 +145,22 @@ def _margins_table(found: dict, args: argparse.Namespace) -> list[str]:
     ]
 
 
+def _progress(lead: str):
+    """Progress of a long analysis, one line each on stderr (stdout may carry the
+    result)."""
+    def log(line: str) -> None:
+        print(f"{lead} {line}".strip() if lead else line, file=sys.stderr, flush=True)
+
+    return log
+
+
 def _margins(args: argparse.Namespace) -> int:
     import json
 
     from ..controllers import CONTROLLERS
     from ..errors import MarginError
     from ..fileio import atomic_write_text, check_output_file
+    from ..studies.design import check_analysis
     from ..verify.margins import MarginOptions, analyze_margins, check_request, jsonable
 
     if args.controller not in CONTROLLERS:
@@ -141,9 +168,11 @@ def _margins(args: argparse.Namespace) -> int:
                           f"{args.controller!r}")
     check_request(args.rate, args.delay, args.measurement)
     options = MarginOptions(reference=args.reference, max_rate=args.max_rate)
+    check_analysis(CONTROLLERS[args.controller], args.rate, args.delay, args.measurement,
+                   options)
     check_output_file(args.out, (".json",))
     found = analyze_margins(CONTROLLERS[args.controller], args.rate, args.delay,
-                            args.measurement, options)
+                            args.measurement, options, log=_progress("computing the"))
     print("\n".join(_margins_table(found, args)))
     path = atomic_write_text(args.out, json.dumps(jsonable(found), indent=2) + "\n")
     print(f"wrote {path}")
@@ -151,7 +180,7 @@ def _margins(args: argparse.Namespace) -> int:
 
 
 def _design(args: argparse.Namespace) -> int:
-    from ..fileio import atomic_write_text, check_output_file
+    from ..fileio import atomic_write_text, check_not_an_input, check_output_file
     from ..sim.scenario_toml import load_scenario, with_overrides
     from ..studies.design import design_summary, design_toml, synthesize
     from ..verify.margins import check_request
@@ -159,8 +188,9 @@ def _design(args: argparse.Namespace) -> int:
     check_request(args.rate, args.delay, "both")
     if args.out:
         check_output_file(args.out, (".toml",))
+        check_not_an_input(args.out, [args.config], "--out")
     robot = with_overrides(load_scenario(args.config), args.set or []).robot
-    design = synthesize(args.rate, args.delay, robot)
+    design = synthesize(args.rate, args.delay, robot, log=_progress(""))
     if not args.out:
         print(design_toml(design), end="")
         return 0

@@ -21,6 +21,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from ..codegen.build import load_library
 from ..controllers.layout import PLANT_OUTPUTS, PLANT_STATE
 from ..errors import LibraryError, ParameterError, ParameterTypeError
 
@@ -56,7 +57,7 @@ class CompiledFunction:
             raise ParameterError(f"`dtype` must be float64 or float32, got {self.dtype}")
         name = function.name()
         try:
-            self._dll = ctypes.CDLL(str(self.library))
+            self._dll = load_library(self.library)
             self._call = getattr(self._dll, name)
             work = getattr(self._dll, f"{name}_work")
         except (OSError, AttributeError) as err:
@@ -268,7 +269,7 @@ def check_layout(library: ctypes.CDLL | str | Path, name: str,
     of its ctypes twin ``struct`` (``long <name>_size(void)`` of the C): a hand copy of a
     C struct that drifted from it would read and write the wrong bytes."""
     if not isinstance(library, ctypes.CDLL):
-        library = ctypes.CDLL(str(library))
+        library = load_library(library)
     size = getattr(library, f"{name}_size")
     size.restype = ctypes.c_long
     if size() != ctypes.sizeof(struct):

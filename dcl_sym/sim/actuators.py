@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from ..codegen.build import load_library
 from ..errors import ScenarioError
 from ..runtime.compiled import check_layout
 
@@ -115,7 +116,7 @@ class ActuatorModel:
     """
 
     def __init__(self, tau_max, actuators: Actuators, library: str | Path) -> None:
-        lib = ctypes.CDLL(str(library))
+        lib = load_library(library)
         check_layout(lib, "dcl_actuators", _ActuatorState)
         self.state = actuator_state(tau_max, actuators)
         self._apply = lib.dcl_actuators_apply

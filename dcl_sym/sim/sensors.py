@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..codegen.build import load_library
 from ..controllers.layout import MEASUREMENT, NOISE_DRAWS
 from ..errors import SimulationError
 from ..runtime.compiled import check_layout
@@ -74,7 +75,7 @@ class SensorModel:
             r_wheel=(_D * 2)(*scenario.robot_wheels.radii(robot.r)), plant_R=plant.R,
             plant_r_wheel=(_D * 2)(*scenario.plant_wheels.radii(plant.r)),
             capacity=samples, history=self.history.ctypes.data)
-        lib = ctypes.CDLL(str(library))
+        lib = load_library(library)
         check_layout(lib, "dcl_sensors", _SensorState)
         self._measure = lib.dcl_sensors_measure
         self._measure.restype = ctypes.c_int

@@ -42,7 +42,13 @@ from pathlib import Path
 import numpy as np
 
 from ..codegen.build import install_library, library_bytes
-from ..errors import LibraryError, SimulationError, SweepAborted, SweepError
+from ..errors import (
+    LibraryError,
+    ParameterTypeError,
+    SimulationError,
+    SweepAborted,
+    SweepError,
+)
 from ..machine import check_fits
 from ..sim.memory import check_memory
 from ..sim.scenario import Scenario
@@ -62,8 +68,9 @@ from .sweep_store import (
     write_table,
 )
 
-__all__ = ["METRIC_COLUMNS", "Variation", "connect", "parse_variation", "plan", "run_sweep",
-           "SweepAborted", "SweepError", "load_table", "sweep_progress"]
+__all__ = ["METRIC_COLUMNS", "Variation", "check_runs_fit", "connect", "failure_reason",
+           "parse_variation",
+           "plan", "run_sweep", "SweepAborted", "SweepError", "load_table", "sweep_progress"]
 
 @dataclass(frozen=True)
 class Variation:
@@ -166,6 +173,8 @@ def parse_variation(text: str) -> Variation:
     >>> parse_variation("gains.mu=100:5000")
     Variation(field='gains.mu', values=None, low=100.0, high=5000.0)
     """
+    if not isinstance(text, str):
+        raise ParameterTypeError(f"a variation must be a string FIELD=SPEC, got {text!r}")
     if "=" not in text:
         raise SweepError(f"a variation must be FIELD=SPEC, got {text!r}")
     field, spec = (part.strip() for part in text.split("=", 1))
@@ -182,6 +191,7 @@ def parse_variation(text: str) -> Variation:
                                  f"got {parts[2]!r}") from None
             if n < 1:
                 raise SweepError(f"`{field}`: the count in lo:hi:n must be >= 1, got {n}")
+            check_runs_fit(n, f"{n:,} grid values of `{field}`")  # before they are made
             return Variation(field, tuple(np.linspace(low, high, n).tolist()), low, high)
         raise SweepError(f"`{field}`: a range is lo:hi or lo:hi:n, got {spec!r}")
     return Variation(field, _choices(field, [item.strip() for item in spec.split(",")]))
@@ -197,6 +207,12 @@ def plan(base: Scenario, variations: Sequence[Variation], samples: int | None = 
          method: str = "lhs", seed: int = 0) -> tuple[list[dict], list[Scenario]]:
     """The inputs of every run and its scenario, all validated before any run; a sweep
     whose runs would not fit in memory is refused before any is planned."""
+    if not isinstance(base, Scenario):
+        raise ParameterTypeError(f"`base` must be a Scenario, got {base!r}")
+    if isinstance(variations, str | Variation) or not all(
+            isinstance(v, Variation) for v in variations):
+        raise ParameterTypeError(f"`variations` must be a list of Variation (e.g. "
+                                 f"[parse_variation('gains.mu=100,200')]), got {variations!r}")
     if not variations:
         raise SweepError("nothing to vary: give at least one variation")
     fields = [v.field for v in variations]
@@ -207,7 +223,8 @@ def plan(base: Scenario, variations: Sequence[Variation], samples: int | None = 
             if v.values is None:
                 raise SweepError(f"`{v.field}`: a range lo:hi needs --samples (or give "
                                  "lo:hi:n for a grid)")
-        _check_size(math.prod(len(v.values) for v in variations), variations, samples)
+        check_runs_fit(math.prod(len(v.values) for v in variations),
+                    " x ".join(str(len(v.values)) for v in variations) + " grid values")
         points = [dict(zip(fields, combo, strict=True))
                   for combo in itertools.product(*(v.values for v in variations))]
     else:
@@ -223,13 +240,28 @@ def plan(base: Scenario, variations: Sequence[Variation], samples: int | None = 
     return points, scenarios
 
 
-def _check_size(n_runs: int, variations: Sequence[Variation], samples: int | None) -> None:
-    """Refuse a sweep whose runs, held until the table is written, would not fit."""
-    what = (f"{samples} samples" if samples is not None else
-            " x ".join(str(len(v.values)) for v in variations) + " grid values")
-    check_fits(n_runs * RUN_BYTES, f"this sweep of {n_runs:,} runs ({what}, about "
-               f"{RUN_BYTES // 1024} kB each until the table is written)", "",
-               "give fewer values or --samples, or split it into several sweeps",
+def check_runs_fit(n_runs: int, what: str, study: str = "sweep",
+                   fix: str = "give fewer values or --samples, or split it into several "
+                   "sweeps") -> None:
+    """Refuse, before anything is planned, a sweep (or a ``study`` of sweeps) whose
+    runs, held until the table is written, would not fit in memory.
+
+    Parameters
+    ----------
+    n_runs : int
+        Its runs.
+    what : str
+        Where they come from (its samples, the values of its grid), for the message.
+    study, fix : str
+        What it is, and how to make it smaller, for the message.
+
+    Raises
+    ------
+    SweepError
+        It would need more than the memory budget (:mod:`dcl_sym.machine`).
+    """
+    check_fits(n_runs * RUN_BYTES, f"this {study} of {n_runs:,} runs ({what}, about "
+               f"{RUN_BYTES // 1024} kB each until the table is written)", "", fix,
                SweepError)
 
 
@@ -250,7 +282,7 @@ def _sampled_points(variations: Sequence[Variation], samples: int, method: str,
                 f"lo:hi to sample from, or a list v1,v2,... of choices, got "
                 f"{v.low:g}:{v.high:g}:{len(v.values)}"
             )
-    _check_size(samples, variations, samples)
+    check_runs_fit(samples, f"{samples} samples")
     rng = np.random.default_rng(seed)
     columns = {}
     for v in variations:
@@ -292,6 +324,28 @@ def _failed(reason: str) -> dict:
             "reason": reason}
 
 
+#: How a simulation's error ends for the command that made one run, which writes no
+#: record; a study writes its table, so its rows say only what happened.
+_NOTHING_WRITTEN = "; nothing was written"
+
+
+def failure_reason(err: SimulationError) -> str:
+    """The reason a failed run gives in a study's table: the error's message, without
+    the "nothing was written" that a single run's command ends it with.
+
+    Parameters
+    ----------
+    err : SimulationError
+        Why the run failed.
+
+    Returns
+    -------
+    str
+        What happened, in one line.
+    """
+    return str(err).split(_NOTHING_WRITTEN)[0]
+
+
 def run_batch(scenarios: Sequence[Scenario], simulator: Simulator) -> list[dict]:
     """Run each scenario; a run that diverges (:class:`SimulationError`, a property of
     its scenario) becomes a row with its reason.  Any other failure (the library, the
@@ -301,7 +355,7 @@ def run_batch(scenarios: Sequence[Scenario], simulator: Simulator) -> list[dict]
         try:
             result = simulator.run(scenario, record=False)
         except SimulationError as err:
-            rows.append(_failed(str(err)))
+            rows.append(_failed(failure_reason(err)))
             continue
         rows.append(_row(result.metrics, result.steps))
     return rows
