@@ -24,6 +24,7 @@ from .runs import (
     simulate_arguments,
     sweep_arguments,
 )
+from .tune import tune_arguments
 
 __all__ = ["main", "build_parser"]
 
@@ -98,6 +99,8 @@ _COMMANDS = (
      "and two slices of its boundary", roa_arguments),
     ("design", "synthesize the inner-loop gains of paper_robust for a sample rate and a "
      "measurement lag", design_arguments),
+    ("tune", "choose a controller's gains by requirements over a set of plants "
+     "([uncertainty]) and write the tuned scenario", tune_arguments),
 )
 
 

@@ -109,6 +109,10 @@ class Controller:
         Period [rad] of the laws in theta_e: 4 pi for the half-angle laws of the paper
         (theta_e kept continuous), 2 pi for laws in sin/cos of theta_e (or that wrap
         theta_e themselves).
+    gain_bounds : mapping of str to (float, float)
+        The range [low, high] of each gain ``dcl-sym tune`` may choose (in the gain's
+        unit, 0 < low <= default <= high); a gain not named is kept at its scenario
+        value by tuning.
     v_r_range : (float, float)
         The reference speeds v_r [m/s] its stability argument covers: the claims (or,
         for a law without claims, those of the law it is built on) hold for v_r in
@@ -148,6 +152,7 @@ class Controller:
     symbols: Mapping[str, ca.SX] = field(default_factory=dict)
     firmware_name: str = ""
     v_r_range: tuple[float, float] = (-math.inf, math.inf)
+    gain_bounds: Mapping[str, tuple[float, float]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not self.name.isidentifier():
@@ -170,9 +175,22 @@ class Controller:
         if not all(isinstance(c, RegionClaim) for c in self.region_claims):
             raise ValueError(f"controller `{self.name}`: `region_claims` must be "
                              f"RegionClaim objects, got {self.region_claims!r}")
+        self._check_gain_bounds()
         if self.estimate and len(self.estimate) != 2:
             raise ParameterError(f"controller `{self.name}`: `estimate` names the two wheels' "
                              f"entries, got {self.estimate}")
+
+    def _check_gain_bounds(self) -> None:
+        defaults = self.default_gains()
+        for name, bounds in self.gain_bounds.items():
+            if name not in self.gain_names:
+                raise ParameterError(f"controller `{self.name}`: `gain_bounds` names "
+                                     f"{name!r}, not a gain of it ({self.gain_names})")
+            low, high = bounds
+            if not (0 < low <= getattr(defaults, name) <= high < math.inf):
+                raise ParameterError(
+                    f"controller `{self.name}`: `gain_bounds[{name!r}]` must be finite with "
+                    f"0 < low <= default ({getattr(defaults, name)}) <= high, got {bounds}")
 
     @property
     def gain_names(self) -> tuple[str, ...]:

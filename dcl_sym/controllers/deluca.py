@@ -256,4 +256,6 @@ DELUCA_CT = Controller(
     claims=claims,
     heading_period=2 * math.pi,
     symbols={"k1": _k1, "k2": _k2, "k3": _k3, "k4v": k4v, "k4w": k4w},
+    gain_bounds={**dict.fromkeys(("k1", "k2", "k3"), (0.2, 20.0)),
+                 **dict.fromkeys(("k4v", "k4w"), (2.0, 200.0))},
 )

@@ -83,6 +83,7 @@ from ._computed_torque import (
 from .base import Controller, Laws
 
 __all__ = [
+    "KANAYAMA_BOUNDS",
     "KANAYAMA_CT",
     "KANAYAMA_GAIN_RULES",
     "KanayamaCTGains",
@@ -303,6 +304,9 @@ REGION_CLAIMS = (
 )
 
 
+#: The ranges ``dcl-sym tune`` chooses Kanayama's gains in [1/s, 1/m^2, 1/m].
+KANAYAMA_BOUNDS = {"K_x": (1.0, 100.0), "K_y": (5.0, 500.0), "K_theta": (2.0, 100.0)}
+
 KANAYAMA_CT = Controller(
     name="kanayama_ct",
     description="Kanayama's kinematic law backstepped into the dynamics by computed torque",
@@ -314,6 +318,7 @@ KANAYAMA_CT = Controller(
     region_claims=REGION_CLAIMS,
     heading_period=2 * math.pi,
     symbols={"K_x": K_x, "K_y": K_y, "K_theta": K_theta, "k4v": k4v, "k4w": k4w},
+    gain_bounds={**KANAYAMA_BOUNDS, **dict.fromkeys(("k4v", "k4w"), (2.0, 200.0))},
     # kanayama_Vdot: V_dot <= 0 needs v_r > 0 (kanayama_reversing is falsified)
     v_r_range=(0.0, math.inf),
 )

@@ -39,7 +39,7 @@ from ..core.model import BODY_FRAME, input_matrix, velocity_matrix
 from ..core.params import check_fields
 from ..errors import ParameterError
 from .base import Controller, Laws
-from .kanayama import KANAYAMA_GAIN_RULES, K_theta, K_x, K_y, kanayama_nu_c
+from .kanayama import KANAYAMA_BOUNDS, KANAYAMA_GAIN_RULES, K_theta, K_x, K_y, kanayama_nu_c
 
 __all__ = ["KANAYAMA_PI", "KanayamaPIGains", "claims", "wheel_speeds"]
 
@@ -111,6 +111,8 @@ KANAYAMA_PI = Controller(
     heading_period=2 * math.pi,
     symbols={"K_x": K_x, "K_y": K_y, "K_theta": K_theta, "K_p": K_p, "K_i": K_i,
              "k_s": k_s, "int_e_l": int_e_l, "int_e_r": int_e_r},
+    # k_s, the static-friction feed-forward, is the robot's, not tuned
+    gain_bounds={**KANAYAMA_BOUNDS, "K_p": (0.4, 40.0), "K_i": (4.0, 400.0)},
     # no claims of its own; its outer loop is Kanayama's, whose V_dot <= 0 needs v_r > 0
     v_r_range=(0.0, math.inf),
 )

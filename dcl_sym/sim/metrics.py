@@ -28,6 +28,9 @@
   run (trapezoidal over the solution's samples; for a held torque the trapezoid across a
   sample instant mixes the old and the new value over one integrator step).
 
+:func:`limit_fraction` gives the share of the run a motor spends at its torque limit
+(``dcl-sym tune``'s requirement).
+
 :func:`errors_after` gives the RMS and peak errors after a fixed time instead of after
 settling (``dcl-sym compare``: after the transient, for runs that never settle).
 
@@ -50,7 +53,8 @@ import numpy as np
 from ..codegen.build import METRICS_SOURCES, compile_sources
 
 __all__ = ["METRIC_UNITS", "SLIP_THRESHOLD", "compute_metrics", "slip_metrics", "settling_time",
-           "observer_steps", "chattering_index", "control_effort", "errors_after"]
+           "observer_steps", "chattering_index", "control_effort", "errors_after",
+           "limit_fraction"]
 
 #: The unit of every metric (and of the fields of each ``observer`` entry).
 METRIC_UNITS = {
@@ -180,6 +184,33 @@ def errors_after(t: np.ndarray, q_e: np.ndarray, start: float) -> dict:
     position, heading = np.hypot(qw[:, 0], qw[:, 1]), np.abs(qw[:, 2])
     return dict(zip(keys, (_rms(tw, position), float(position.max()), _rms(tw, heading),
                            float(heading.max())), strict=True))
+
+
+def limit_fraction(t: np.ndarray, tau: np.ndarray, tau_max) -> float:
+    """The share of the run [0, 1] during which a wheel's torque is at its limit.
+
+    Each interval [t_k, t_k+1) counts when |tau_l| or |tau_r| at t_k is at least its
+    limit (to a relative 1e-9): for a held torque, whose rows repeat each sample's value,
+    this is the share of the samples at the limit.
+
+    Parameters
+    ----------
+    t : (N,) floats
+        Sample times [s], increasing, N >= 2.
+    tau : (N, 2) floats
+        The torques the wheels get [N m].
+    tau_max : (2,) floats
+        The actuators' limits [N m] (inf: none, never at it).
+
+    Returns
+    -------
+    float
+        The fraction of t[-1] - t[0] at the limit.
+    """
+    t, tau = np.asarray(t, dtype=float), np.asarray(tau, dtype=float)
+    at_limit = (np.abs(tau) >= (1 - 1e-9) * np.asarray(tau_max, dtype=float)).any(axis=1)
+    span = t[-1] - t[0]
+    return float(np.sum(np.diff(t) * at_limit[:-1]) / span) if span > 0 else 0.0
 
 
 def slip_metrics(t: np.ndarray, slip: np.ndarray) -> dict:

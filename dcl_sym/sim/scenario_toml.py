@@ -35,7 +35,12 @@ from ..errors import ScenarioError
 from .physics import PlantPhysics
 from .scenario import SIMULATION_KEYS, Disturbance, Scenario, Sensors, finite
 
-__all__ = ["MAX_SCENARIO_BYTES", "load_scenario", "paper_scenario", "with_overrides"]
+__all__ = ["MAX_SCENARIO_BYTES", "TUNE_SECTIONS", "load_scenario", "paper_scenario",
+           "with_overrides"]
+
+#: The sections ``dcl-sym tune`` reads (:mod:`dcl_sym.studies.tune_spec`); a scenario
+#: ignores them, so a tuned scenario runs as it is.
+TUNE_SECTIONS = ("requirements", "uncertainty", "tuning")
 
 _SECTIONS = {"robot": RobotParams, "plant": RobotParams}
 #: ``[initial]`` keys: the vectors, and their components by name.
@@ -192,6 +197,8 @@ def _changes(data: dict, base: Scenario) -> dict[str, Any]:
     changes: dict[str, Any] = {}
     for section, content in data.items():
         content = _table(section, content, "a section")
+        if section in TUNE_SECTIONS:
+            continue
         if section in _SECTIONS:
             cls = _SECTIONS[section]
             names = {f.name for f in fields(cls)}

@@ -16,7 +16,7 @@ from ..controllers import CONTROLLERS
 from ..errors import ScenarioError, SimulationError
 from ..sim.figures import full_resolution
 from ..sim.limits import reference_extremes
-from ..sim.metrics import errors_after, settling_time
+from ..sim.metrics import errors_after, limit_fraction, settling_time
 from ..sim.scenario import Scenario
 from ..sim.scenario_toml import load_scenario
 
@@ -162,6 +162,8 @@ def _row(scenario: Scenario, solution, transient: float) -> dict:
         "observer_convergence_time": convergence,
         **{key: solution.metrics.get(key, math.nan) for key in SLIP_COLUMNS},
         "steps": solution.steps,
+        # not a column of the table: what ``dcl-sym tune`` requires of a run
+        "limit_fraction": limit_fraction(solution.t, solution.tau, scenario.tau_max),
     }
 
 
@@ -171,7 +173,8 @@ def run_row(simulator, scenario: Scenario, transient: float, record: bool
     try:
         result = simulator.run(scenario, record=record)
     except SimulationError as err:
-        return {**dict.fromkeys(_METRICS, math.nan), "steps": 0, "status": "diverged",
+        return {**dict.fromkeys((*_METRICS, "limit_fraction"), math.nan), "steps": 0,
+                "status": "diverged",
                 "note": str(err)}, None
     solution = result.solution or result
     curve = None

@@ -62,7 +62,8 @@ from .sweep_store import (
     write_table,
 )
 
-__all__ = ["METRIC_COLUMNS", "Variation", "connect", "parse_variation", "plan", "run_sweep",
+__all__ = ["METRIC_COLUMNS", "Variation", "connect", "latin_hypercube", "parse_variation",
+           "plan", "run_sweep",
            "SweepAborted", "SweepError", "load_table", "sweep_progress"]
 
 @dataclass(frozen=True)
@@ -233,6 +234,24 @@ def _check_size(n_runs: int, variations: Sequence[Variation], samples: int | Non
                SweepError)
 
 
+def latin_hypercube(rng: np.random.Generator, samples: int) -> np.ndarray:
+    """One column of a Latin hypercube on [0, 1): ``samples`` points, one in each of the
+    ``samples`` equal strata, in random order.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The generator (its state advances).
+    samples : int
+        Number of points, >= 1.
+
+    Returns
+    -------
+    numpy.ndarray, shape (samples,)
+    """
+    return (rng.permutation(samples) + rng.random(samples)) / samples
+
+
 def _sampled_points(variations: Sequence[Variation], samples: int, method: str,
                     seed: int) -> list[dict]:
     """``samples`` points: Latin-hypercube or random in each range, random choices of
@@ -259,7 +278,7 @@ def _sampled_points(variations: Sequence[Variation], samples: int, method: str,
             columns[v.field] = [v.values[i] for i in picks]
             continue
         if method == "lhs":
-            u = (rng.permutation(samples) + rng.random(samples)) / samples
+            u = latin_hypercube(rng, samples)
         else:
             u = rng.random(samples)
         columns[v.field] = (v.low + (v.high - v.low) * u).tolist()

@@ -16,6 +16,7 @@ from ..errors import ScenarioError
 from ..fileio import atomic_write_text
 from ..sim.scenario import Scenario
 from .compare_rows import TRANSIENT, run_row, shipped_scenario
+from .sweep import latin_hypercube
 
 __all__ = ["TuningSpec", "tune", "tuned_gains", "tuning_cost"]
 
@@ -97,8 +98,7 @@ def _candidates(defaults, spec: TuningSpec) -> list[dict]:
     names = [n for n, v in values.items() if v != 0]
     rng = np.random.default_rng(spec.seed)
     points = []
-    columns = {n: (rng.permutation(spec.runs) + rng.random(spec.runs)) / spec.runs
-               for n in names}
+    columns = {n: latin_hypercube(rng, spec.runs) for n in names}
     for k in range(spec.runs):
         points.append({n: float(values[n] * spec.spread ** (2 * columns[n][k] - 1))
                        for n in names})

@@ -58,6 +58,23 @@ def test_descriptor_refuses_a_bad_layout():
         _ = bad.built
 
 
+@pytest.mark.parametrize("bounds, match", [
+    ({"k9": (1.0, 2.0)}, r"`gain_bounds` names 'k9', not a gain of it"),
+    ({"k1": (3.0, 5.0)}, r"`gain_bounds\['k1'\]` must be finite with 0 < low <= default "
+     r"\(2.0\) <= high, got \(3.0, 5.0\)"),
+    ({"k1": (0.0, 5.0)}, r"0 < low"),
+    ({"k1": (1.0, math.inf)}, r"must be finite"),
+])
+def test_descriptor_refuses_bad_gain_bounds(bounds, match):
+    with pytest.raises(ParameterError, match=match):
+        Controller("x", "", "", Gains, (), lambda: None, gain_bounds=bounds)
+
+
+def test_every_controller_declares_bounds_of_its_gains():
+    for c in CONTROLLERS.values():
+        assert c.gain_bounds and set(c.gain_bounds) <= set(c.gain_names), c.name
+
+
 def _guide_example() -> dict:
     text = GUIDE.read_text()
     start = text.index("**Adding a controller**")

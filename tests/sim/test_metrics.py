@@ -7,6 +7,7 @@ import pytest
 from dcl_sym.sim.metrics import (
     chattering_index,
     compute_metrics,
+    limit_fraction,
     observer_steps,
     settling_time,
     slip_metrics,
@@ -76,3 +77,15 @@ def test_slip_metrics_peaks_and_the_time_a_wheel_slips():
     assert m["peak_wheel_slip"] == 0.05
     assert m["peak_side_slip"] == pytest.approx(0.004 * np.sin(1.0))
     assert m["slip_time"] == pytest.approx(0.3, abs=1.5e-3)
+
+
+def test_limit_fraction_is_the_share_of_time_a_wheel_is_at_its_limit():
+    times = np.linspace(0.0, 1.0, 11)  # ten intervals of 0.1 s
+    tau = np.zeros((11, 2))
+    tau[2:4, 0] = 3.0  # the left wheel at +3 on two intervals
+    tau[6, 1] = -2.0  # the right at -2 (its limit) on one
+    tau[8, 1] = -1.9  # inside its limit
+    assert limit_fraction(times, tau, (3.0, 2.0)) == pytest.approx(0.3)
+    assert limit_fraction(times, tau, (math.inf, math.inf)) == 0.0
+    tau[10, 0] = 3.0  # the last row starts no interval
+    assert limit_fraction(times, tau, (3.0, 2.0)) == pytest.approx(0.3)

@@ -83,6 +83,12 @@ def _laws(law: str) -> Laws:
     return Laws(tau, xc_dot, nu_c, {"s": surface}, {"s": ("m/s", "rad/s")})
 
 
+#: The ranges ``dcl-sym tune`` chooses the gains in (delta, the bound of (6), is kept).
+GAIN_BOUNDS = {**dict.fromkeys(("k1", "k2", "k3", "k4"), (0.2, 20.0)),
+               "sigma1": (0.5, 50.0), "sigma2": (0.5, 200.0), "c1": (0.4, 100.0),
+               "c2": (0.4, 100.0), "kappa": (1.0, 100.0), "mu": (50.0, 2e4)}
+
+
 def _entry(name: str, law: str, description: str, source: str, **extra) -> Controller:
     """One of the paper's two entries: the same gains, state and layout, ``law`` its
     form of the laws."""
@@ -90,7 +96,7 @@ def _entry(name: str, law: str, description: str, source: str, **extra) -> Contr
         name=name, description=description, source=source, gains=Gains, state=_STATE,
         laws=lambda: _laws(law), integrators=tuple(n for n, _ in _STATE),
         estimate=("tau_hat_l", "tau_hat_r"), heading_period=4 * math.pi, symbols=_SYMBOLS,
-        **extra)
+        gain_bounds=GAIN_BOUNDS, **extra)
 
 
 PAPER = _entry(

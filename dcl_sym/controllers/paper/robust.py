@@ -340,6 +340,13 @@ MARGIN_CLAIMS: tuple[MarginClaim, ...] = (
 _STATE = (("int_e_v", "m"), ("int_e_omega", "rad"), ("tau_hat_l", "N m"),
           ("tau_hat_r", "N m"), ("v_hat", "m/s"), ("omega_hat", "rad/s"))
 
+#: The ranges ``dcl-sym tune`` chooses the gains in (delta, the bound of (6), is kept).
+GAIN_BOUNDS = {**dict.fromkeys(("k1", "k2", "k3", "k4"), (0.2, 20.0)),
+               "sigma1": (0.5, 50.0), "sigma2": (5.0, 500.0), "c1": (1.0, 200.0),
+               "c2": (1.0, 200.0), "kappa": (1.0, 100.0),
+               **dict.fromkeys(("l_v", "l_omega"), (10.0, 2000.0)),
+               **dict.fromkeys(("mu_v", "mu_omega"), (50.0, 5e4))}
+
 PAPER_ROBUST = Controller(
     name="paper_robust",
     description="the paper's controller closed around a model-based velocity estimate",
@@ -348,6 +355,7 @@ PAPER_ROBUST = Controller(
     gains=RobustGains, state=_STATE, laws=_laws, claims=claims, margin_claims=MARGIN_CLAIMS,
     integrators=("int_e_v", "int_e_omega", "tau_hat_l", "tau_hat_r"),
     estimate=("tau_hat_l", "tau_hat_r"), heading_period=4 * math.pi,
+    gain_bounds=GAIN_BOUNDS,
     symbols={**{n: sym.PARAM_SYMBOLS[n] for n in ("delta", "k1", "k2", "k3", "k4", "sigma1",
                                                    "sigma2", "c1", "c2", "kappa")},
              "l_v": l_v, "l_omega": l_omega, "mu_v": mu_v, "mu_omega": mu_omega,

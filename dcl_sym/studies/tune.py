@@ -1,0 +1,561 @@
+"""``dcl-sym tune``: gains for any registry controller, chosen by requirements over a set
+of plants (:mod:`dcl_sym.studies.tune_spec`), written as a full scenario.
+
+The steps:
+
+1. **The problem** (:func:`load_problem`): the scenario of ``--config`` switched to the
+   controller, its ``[requirements]``, ``[uncertainty]`` and ``[tuning]`` validated, and
+   the plant set made, before any run.  The runs of the tuning are on the toolkit's
+   model of the plant (``plant.engine = "model"``: a MuJoCo run is about 250 times
+   slower); the chosen design is then run on the scenario's own plant.
+2. **Global exploration**: the scenario's gains and ``candidates`` Latin-hypercube
+   points (the sweep's :func:`dcl_sym.studies.sweep.latin_hypercube`, each gain
+   log-uniform), in three rounds: half of them in the bounds its descriptor declares
+   (:attr:`dcl_sym.controllers.Controller.gain_bounds`), a quarter in a box of
+   :data:`ZOOM` of each log-range about the best so far, a quarter in one half as wide.
+   Each is run on the nominal plant, and on the rest of the set if the nominal run
+   meets the run requirements (:func:`dcl_sym.studies.compare_rows.run_row`).  A
+   candidate's soft cost is its worst plant's (:meth:`Requirements.soft_cost`); "best"
+   is the fewest failed requirements, then the least time at the limit, then the cost.
+3. **Gradient refinement** from the best candidate: IPOPT on the surrogate sampled
+   loop, gradients by AD (:func:`dcl_sym.studies.tune_loop.refine`); its result is run
+   like the candidates.
+4. **The hard requirements**, in rank order of the soft cost: every run of the set
+   finishes; on the nominal run the peak torque is within the actuators' limit and the
+   share of time at the limit is at most ``limit_fraction``; and the margins of the
+   sampled loop (:mod:`dcl_sym.verify.margins`, on the controller's model, frozen along
+   its nominal run from the transient to T, at every sensor delay of the set with the
+   posture and velocity lagged): spectral radius <=
+   1 - epsilon at every frozen point, and the delay margin on the measured velocity
+   (:func:`dcl_sym.verify.delay_margin.delay_margin`) >= margin_factor times the
+   chain's lag D = (largest delay + 1) / rate.  The first candidate that meets them all,
+   and whose nominal run on the scenario's own plant meets the run requirements too, is
+   the design.  When none does, :class:`TuningInfeasible` names the binding
+   requirement and the best value any candidate reached, and nothing is written.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import tomllib
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ScenarioError
+from ..fileio import atomic_write_text
+from ..sim.scenario import Scenario
+from ..sim.scenario_toml import TUNE_SECTIONS, load_scenario, with_overrides
+from ..verify.delay_margin import delay_margin
+from ..verify.margins import MarginOptions, sampled_loop
+from .compare_rows import run_row
+from .sweep import latin_hypercube
+from .tune_loop import Refinement, refine
+from .tune_spec import (
+    Budget,
+    Requirements,
+    TuningInfeasible,
+    Uncertainty,
+    plant_set,
+    read_table,
+)
+
+__all__ = ["Candidate", "TuneProblem", "TuneResult", "chain_lag", "load_problem",
+           "tune_design", "tuned_toml", "write_tuned"]
+
+#: The most candidates whose margins are computed (in rank order) before giving up; the
+#: scenario's own gains are checked last when they are not among them.
+MARGIN_CHECKS = 4
+
+
+@dataclass(frozen=True)
+class TuneProblem:
+    """A tuning problem, validated.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The nominal scenario, switched to the controller.
+    requirements : Requirements
+    uncertainty : Uncertainty
+    budget : Budget
+    plants : list of PlantPoint
+        The plant set, nominal first, on the plant the scenario names.
+    tables : dict
+        The ``[requirements]`` and ``[tuning]`` tables in full (defaults filled in), the
+        ``[uncertainty]`` table as given.
+    """
+
+    scenario: Scenario
+    requirements: Requirements
+    uncertainty: Uncertainty
+    budget: Budget
+    plants: list
+    tables: dict
+
+    @property
+    def bounds(self) -> dict:
+        """The tuned gains' bounds (the descriptor's)."""
+        return dict(self.scenario.descriptor.gain_bounds)
+
+
+def _split_settings(settings: list[str]) -> tuple[list[str], dict]:
+    """(scenario settings, {section: {key: value}} of the tune sections)."""
+    plain, tables = [], {}
+    for setting in settings:
+        head = setting.split("=", 1)[0].strip()
+        section = head.split(".")[0]
+        if section in TUNE_SECTIONS and "=" in setting:
+            key = head.split(".", 1)[1] if "." in head else ""
+            if not key:
+                raise ScenarioError(f"a setting must name section.key, got {head!r}")
+            value = tomllib.loads(f"v = {setting.split('=', 1)[1].strip()}")["v"]
+            tables.setdefault(section, {})[key] = value
+        else:
+            plain.append(setting)
+    return plain, tables
+
+
+def load_problem(config: str | Path | None, controller: str,
+                 settings: list[str] | None = None) -> TuneProblem:
+    """The tuning problem of a scenario file (see the module doc).
+
+    Parameters
+    ----------
+    config : path or None
+        The scenario TOML with ``[requirements]``, ``[uncertainty]`` and ``[tuning]``
+        (each optional: the defaults, no uncertainty); None: the paper's scenario.
+    controller : str
+        A key of :data:`dcl_sym.controllers.CONTROLLERS`.
+    settings : list of str, optional
+        ``section.key=value`` overrides, the tune sections' keys included.
+
+    Returns
+    -------
+    TuneProblem
+
+    Raises
+    ------
+    ScenarioError
+        A bad scenario, requirement, range or budget; a controller without gain bounds;
+        a sampled controller is needed (``simulation.controller_rate`` > 0).
+    """
+    plain, given = _split_settings(list(settings or []))
+    base = load_scenario(config)
+    tables = {}
+    if config is not None:
+        try:
+            data = tomllib.loads(Path(config).read_text())
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
+            raise ScenarioError(f"cannot read {config}: {err}") from err
+        tables = {s: dict(data.get(s, {})) for s in TUNE_SECTIONS}
+    for section in TUNE_SECTIONS:
+        tables[section] = {**tables.get(section, {}), **given.get(section, {})}
+    scenario = with_overrides(base.with_controller(controller), plain)
+    if scenario.controller_rate <= 0:
+        raise ScenarioError("tuning needs a sampled controller: `simulation.controller_rate` "
+                            "must be > 0 (e.g. --set simulation.controller_rate=1000), got 0")
+    if not scenario.descriptor.gain_bounds:
+        raise ScenarioError(f"controller `{controller}` declares no gain bounds "
+                            "(`gain_bounds` of its descriptor): nothing to tune")
+    requirements = read_table(Requirements, "requirements", tables["requirements"])
+    if not requirements.transient < scenario.T:
+        raise ScenarioError(f"`requirements.transient` ({requirements.transient:g} s) must "
+                            f"end before T = {scenario.T:g} s")
+    budget = read_table(Budget, "tuning", {k: v for k, v in tables["tuning"].items()
+                                           if k != "record"})  # a tuned file's record
+    uncertainty = Uncertainty.from_table(tables["uncertainty"], scenario)
+    plants = plant_set(scenario, uncertainty, budget)
+    return TuneProblem(scenario, requirements, uncertainty, budget, plants,
+                       {"requirements": asdict(requirements),
+                        "uncertainty": tables["uncertainty"], "tuning": asdict(budget)})
+
+
+@dataclass
+class Candidate:
+    """One candidate's gains and what its runs and margins gave."""
+
+    gains: dict
+    origin: str
+    rows: list = field(default_factory=list)
+    cost: float = math.inf
+    worst_plant: str = ""
+    failed: list = field(default_factory=list)
+    margins: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    """The design and how it was found.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The tuned scenario (the nominal one with the tuned gains).
+    candidate : Candidate
+        The chosen candidate (its runs on the model plant, its margins).
+    own_plant : dict
+        Its nominal run on the scenario's own plant (a row of :func:`run_row`).
+    default_cost : float
+        The scenario's own gains' worst soft cost.
+    refinement : Refinement or None
+        IPOPT's result (None when the budget has no iterations or no candidate met the
+        run requirements).
+    evaluated : int
+        Candidates run.
+    seconds : float
+        Wall time [s].
+    """
+
+    scenario: Scenario
+    candidate: Candidate
+    own_plant: dict
+    default_cost: float
+    refinement: Refinement | None
+    evaluated: int
+    seconds: float
+
+
+def _model_plant(scenario: Scenario) -> Scenario:
+    if scenario.physics.engine == "model":
+        return scenario
+    return with_overrides(scenario, ['plant.engine="model"'])
+
+
+#: The second round of the exploration samples a box about the first round's best, of
+#: this share of each gain's log-range on either side.
+ZOOM = 0.125
+
+
+def _candidates(problem: TuneProblem, count: int, rng: np.random.Generator,
+                center: dict | None = None, zoom: float = ZOOM) -> list[dict]:
+    """``count`` log-uniform Latin-hypercube points in the bounds, or (``center``) in
+    the box of ``zoom`` of each log-range about it, within the bounds."""
+    box = {}
+    for n, (low, high) in problem.bounds.items():
+        a, b = math.log(low), math.log(high)
+        if center is not None:
+            middle, half = math.log(center[n]), zoom * (b - a)
+            a, b = max(a, middle - half), min(b, middle + half)
+        box[n] = (a, b)
+    columns = {n: latin_hypercube(rng, count) for n in box}
+    return [{n: float(math.exp(a + (b - a) * columns[n][k])) for n, (a, b) in box.items()}
+            for k in range(count)]
+
+
+def _rank(candidate: Candidate, requirements: Requirements) -> tuple:
+    """Fewest failed requirements, then least time at the limit above the requirement,
+    then the soft cost."""
+    nominal = candidate.rows[0] if candidate.rows else {}
+    excess = nominal.get("limit_fraction", math.inf) - requirements.limit_fraction
+    return (len(candidate.failed), max(excess, 0.0) if not math.isnan(excess) else math.inf,
+            candidate.cost)
+
+
+def _with_gains(scenario: Scenario, gains: dict) -> Scenario:
+    return replace(scenario, gains=replace(scenario.gains, **gains))
+
+
+def _run_requirements(rows: list[dict], scenario: Scenario, requirements: Requirements
+                      ) -> list[tuple[str, float, str]]:
+    """(requirement, value, text) of each run requirement a candidate fails."""
+    failed = []
+    diverged = [row["plant"] for row in rows if row["status"] != "ok"]
+    if diverged:
+        failed.append(("stable", len(diverged), f"the runs of {len(diverged)} plants of the "
+                       f"set diverge ({', '.join(diverged[:3])})"))
+    nominal = rows[0]
+    if nominal["status"] == "ok":
+        limit = max(scenario.tau_max)
+        if nominal["peak_torque"] > limit * (1 + 1e-9):
+            failed.append(("peak_torque", nominal["peak_torque"],
+                           f"peak torque {nominal['peak_torque']:.4g} N m > the limit "
+                           f"{limit:g} N m"))
+        if nominal["limit_fraction"] > requirements.limit_fraction:
+            failed.append(("limit_fraction", nominal["limit_fraction"],
+                           f"a motor at its limit {100 * nominal['limit_fraction']:.3g} % of "
+                           f"the time > {100 * requirements.limit_fraction:g} %"))
+    return failed
+
+
+def _evaluate(simulator, problem: TuneProblem, gains: dict, origin: str) -> Candidate:
+    """Run ``gains`` on every plant of the set (on the model plant)."""
+    candidate = Candidate(gains, origin)
+    try:
+        _with_gains(problem.scenario, gains)
+    except (TypeError, ValueError) as err:
+        candidate.failed = [("gains", math.nan, f"refused: {err}")]
+        return candidate
+    costs = []
+    for plant in problem.plants:
+        row, _ = run_row(simulator, _model_plant(_with_gains(plant.scenario, gains)),
+                         problem.requirements.transient, record=False)
+        row["plant"] = plant.label
+        candidate.rows.append(row)
+        costs.append(problem.requirements.soft_cost(
+            row["rms_position_error"], row["torque_variation"], row["control_effort"])
+            if row["status"] == "ok" else math.inf)
+        if plant.label == "nominal" and _run_requirements(
+                candidate.rows, problem.scenario, problem.requirements):
+            break  # the nominal run fails: the rest of the set need not be run
+    worst = int(np.argmax(costs))
+    candidate.cost, candidate.worst_plant = costs[worst], problem.plants[worst].label
+    candidate.failed = _run_requirements(candidate.rows, problem.scenario,
+                                         problem.requirements)
+    return candidate
+
+
+def _delays(problem: TuneProblem) -> list[int]:
+    return sorted({p.scenario.sensors.delay for p in problem.plants})
+
+
+def chain_lag(problem: TuneProblem) -> float:
+    """D = (the set's largest sensor delay + 1) / rate [s] (see the module doc)."""
+    return (max(_delays(problem)) + 1) / problem.scenario.controller_rate
+
+
+def _margins(problem: TuneProblem, candidate: Candidate) -> list[tuple[str, float, str]]:
+    """The margin requirements a candidate fails; its margins kept on it."""
+    scenario = _with_gains(problem.scenario, candidate.gains)
+    transient = problem.requirements.transient  # frozen along the run after it
+    options = MarginOptions(reference=scenario.reference, robot=scenario.robot,
+                            gains=scenario.gains, points=problem.budget.points,
+                            settle=transient, span=scenario.T - transient)
+    controller, rate = scenario.descriptor, scenario.controller_rate
+    radii = {d: sampled_loop(controller, rate, d, "both", options)["spectral_radius"]
+             for d in _delays(problem)}
+    found = delay_margin(controller, "nu", options)["seconds"]
+    margin = math.inf if found is None else float(found)
+    required = problem.requirements.margin_factor * chain_lag(problem)
+    candidate.margins = {"spectral_radius": max(radii.values()),
+                         "spectral_radius_by_delay": {str(d): r for d, r in radii.items()},
+                         "delay_margin": margin, "delay_margin_required": required}
+    failed = []
+    limit = 1 - problem.requirements.epsilon
+    worst = max(radii.values())
+    if not worst <= limit:
+        failed.append(("epsilon", worst, f"spectral radius {worst:.6g} > 1 - epsilon = "
+                       f"{limit:.6g}"))
+    if not margin >= required:
+        failed.append(("margin_factor", margin, f"delay margin on nu {margin * 1e3:.4g} ms < "
+                       f"{problem.requirements.margin_factor:g} x {chain_lag(problem) * 1e3:.4g}"
+                       f" ms"))
+    return failed
+
+
+#: The requirements decided by the margins (computed for the best candidates only).
+_MARGIN_REQUIREMENTS = ("epsilon", "margin_factor")
+#: How each requirement's best value is chosen and shown: (better is lower?, text).
+_BEST = {
+    "stable": (True, "the fewest plants whose run diverges: {:.0f}"),
+    "peak_torque": (True, "the lowest peak torque: {:.4g} N m"),
+    "limit_fraction": (True, "the least time at the limit: {:.3%}"),
+    "epsilon": (True, "the least spectral radius: {:.6g}"),
+    "margin_factor": (False, "the largest delay margin: {:.4g} s"),
+    "gains": (True, "{}"),
+}
+
+
+def _infeasible(candidates: list[Candidate], problem: TuneProblem) -> TuningInfeasible:
+    """The error naming the binding requirement: the first requirement whose best value
+    over the candidates still fails it (else the one the best-ranked candidate fails)."""
+    failures: dict[str, list[float]] = {}
+    for c in candidates:
+        for name, value, _ in c.failed:
+            failures.setdefault(name, []).append(value)
+
+    def passes(c: Candidate, name: str) -> bool:  # the margins: only where computed
+        checked = bool(c.margins) or name not in _MARGIN_REQUIREMENTS
+        return checked and name not in {f[0] for f in c.failed}
+
+    binding = next((name for name in _BEST if name in failures
+                    and not any(passes(c, name) for c in candidates)), None)
+    if binding is None:
+        ranked = sorted((c for c in candidates if c.failed),
+                        key=lambda c: (len(c.failed), c.cost))
+        binding = ranked[0].failed[0][0]
+    lower, text = _BEST[binding]
+    values = [v for v in failures[binding] if not math.isnan(v)]
+    best = (min(values) if lower else max(values)) if values else math.nan
+    key = "requirements." + binding if binding not in ("stable", "gains", "peak_torque") \
+        else binding
+    return TuningInfeasible(
+        f"no gains of `{problem.scenario.controller}` meet the requirements: the binding one "
+        f"is `{key}` ({_requirement_text(binding, problem)}); of {len(candidates)} "
+        f"candidates, {text.format(best)}; relax it, widen the gain bounds or give a larger "
+        "budget (`tuning.candidates`); nothing was written")
+
+
+def _requirement_text(name: str, problem: TuneProblem) -> str:
+    r = problem.requirements
+    return {
+        "stable": "every run of the plant set finishes",
+        "peak_torque": f"peak torque <= {max(problem.scenario.tau_max):g} N m",
+        "limit_fraction": f"at the torque limit <= {100 * r.limit_fraction:g} % of the time",
+        "epsilon": f"spectral radius <= 1 - {r.epsilon:g}",
+        "margin_factor": f"delay margin >= {r.margin_factor:g} x {chain_lag(problem):g} s",
+        "gains": "gains its dataclass accepts",
+    }[name]
+
+
+def tune_design(simulator, problem: TuneProblem, log: Callable[[str], None] = print
+                ) -> TuneResult:
+    """Tune (see the module doc).
+
+    Parameters
+    ----------
+    simulator : Simulator
+    problem : TuneProblem
+    log : callable
+        Receives one line per step.
+
+    Returns
+    -------
+    TuneResult
+
+    Raises
+    ------
+    TuningInfeasible
+        No candidate meets the hard requirements (names the binding one).
+    """
+    began = time.perf_counter()
+    names = list(problem.bounds)
+    own = {n: getattr(problem.scenario.gains, n) for n in names}
+    varied = ", ".join(problem.uncertainty.ranges) or "nominal only"
+    log(f"plant set: {len(problem.plants)} plants ({varied}); "
+        f"{problem.budget.candidates} candidates, gains {', '.join(names)}")
+    candidates = [_evaluate(simulator, problem, own, "scenario")]
+    default_cost = candidates[0].cost
+    rng = np.random.default_rng(problem.budget.seed)
+    total = problem.budget.candidates
+    best = candidates[0]
+    for k, (count, zoom) in enumerate(((total - 2 * (total // 4), None),
+                                       (total // 4, ZOOM), (total // 4, ZOOM / 2))):
+        points = _candidates(problem, count, rng, None if zoom is None else best.gains, zoom)
+        for gains in points:
+            candidates.append(_evaluate(simulator, problem, gains,
+                                        f"exploration round {k + 1}"))
+        best = min(candidates, key=lambda c: _rank(c, problem.requirements))
+    runs_ok = sorted((c for c in candidates if not c.failed), key=lambda c: c.cost)
+    log(f"exploration: {len(runs_ok)} of {len(candidates)} candidates meet the run "
+        f"requirements; worst-plant cost {default_cost:.4g} (scenario's gains) -> "
+        f"{runs_ok[0].cost if runs_ok else math.inf:.4g}")
+    refinement = None
+    if problem.budget.iterations and best.rows:
+        horizon = problem.budget.horizon or problem.scenario.T
+        start = {n: min(max(best.gains[n], problem.bounds[n][0]), problem.bounds[n][1])
+                 for n in names}
+        plants = [_with_gains(p.scenario, best.gains) for p in problem.plants]
+        refinement = refine(plants, start, problem.bounds, problem.requirements, horizon,
+                            problem.budget.iterations, problem.budget.seed)
+        log(f"refinement: IPOPT {refinement.status} after {refinement.iterations} "
+            f"iterations ({refinement.seconds:.1f} s); surrogate worst cost "
+            f"{refinement.start_cost:.4g} -> {refinement.cost:.4g}")
+        refined = _evaluate(simulator, problem, {**best.gains, **refinement.gains},
+                            "refinement")
+        candidates.append(refined)
+        log(f"refined gains: worst-plant cost {refined.cost:.4g}"
+            + (f"; fails {', '.join(f[2] for f in refined.failed)}" if refined.failed else ""))
+        if not refined.failed:
+            runs_ok = sorted([*runs_ok, refined], key=lambda c: c.cost)
+    checked = runs_ok[:MARGIN_CHECKS]
+    if candidates[0] in runs_ok and candidates[0] not in checked:
+        checked.append(candidates[0])
+    for candidate in checked:
+        candidate.failed = _margins(problem, candidate)
+        if candidate.failed:
+            log(f"{candidate.origin}: {'; '.join(f[2] for f in candidate.failed)}")
+            continue
+        tuned = _with_gains(problem.scenario, candidate.gains)
+        own_plant, _ = run_row(simulator, tuned, problem.requirements.transient,
+                               record=False)
+        own_plant["plant"] = "nominal"
+        failed = _run_requirements([own_plant], tuned, problem.requirements)
+        if failed:
+            candidate.failed = failed
+            log(f"{candidate.origin} on the scenario's own plant: "
+                f"{'; '.join(f[2] for f in failed)}")
+            continue
+        return TuneResult(tuned, candidate, own_plant, default_cost, refinement,
+                          len(candidates), time.perf_counter() - began)
+    raise _infeasible(candidates, problem)
+
+
+# ------------------------------------------------------------------ the tuned scenario
+
+
+def _toml_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "nan"
+        return ("inf" if value > 0 else "-inf") if math.isinf(value) else repr(value)
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"no TOML form for {value!r}")
+
+
+def _toml_tables(name: str, table: dict, lines: list[str]) -> None:
+    plain = {k: v for k, v in table.items() if not isinstance(v, dict)}
+    lines += ["", f"[{name}]", *(f"{k} = {_toml_value(v)}" for k, v in plain.items())]
+    for key, value in table.items():
+        if isinstance(value, dict):
+            _toml_tables(f"{name}.{key}", value, lines)
+
+
+def _record(result: TuneResult, problem: TuneProblem) -> dict:
+    c, own = result.candidate, result.own_plant
+    worst = next(row for row in c.rows if row["plant"] == c.worst_plant)
+    refinement = result.refinement
+    return {
+        "controller": problem.scenario.controller,
+        "origin": c.origin,
+        "candidates": result.evaluated,
+        "plants": len(problem.plants),
+        "seconds": round(result.seconds, 1),
+        "cost": c.cost,
+        "cost_scenario_gains": result.default_cost,
+        "worst_plant": c.worst_plant,
+        "worst_plant_values": {k: v for k, v in next(
+            p.values for p in problem.plants if p.label == c.worst_plant).items()},
+        "worst_rms_position_error": worst["rms_position_error"],
+        "worst_torque_variation": worst["torque_variation"],
+        "nominal_rms_position_error": own["rms_position_error"],
+        "nominal_limit_fraction": own["limit_fraction"],
+        "nominal_peak_torque": own["peak_torque"],
+        "nominal_torque_variation": own["torque_variation"],
+        "spectral_radius": c.margins["spectral_radius"],
+        "spectral_radius_limit": 1 - problem.requirements.epsilon,
+        "delay_margin": c.margins["delay_margin"],
+        "delay_margin_required": c.margins["delay_margin_required"],
+        "ipopt_status": refinement.status if refinement else "not run",
+        "ipopt_iterations": refinement.iterations if refinement else 0,
+    }
+
+
+def tuned_toml(result: TuneResult, problem: TuneProblem) -> str:
+    """The tuned scenario as TOML: every scenario section (gains tuned), the tune
+    sections as given, and the ``[tuning.record]``: the requirements' achieved values,
+    the worst plant, the convergence."""
+    data = result.scenario.as_toml_dict()
+    tuning = {**problem.tables["tuning"], "record": _record(result, problem)}
+    lines = [f"# Tuned by `dcl-sym tune --controller {problem.scenario.controller}`: gains "
+             "chosen by [requirements] over the plant set of [uncertainty]; the record of "
+             "what they achieve is [tuning.record]. Units: SI."]
+    for name, table in [*data.items(), ("requirements", problem.tables["requirements"]),
+                        ("uncertainty", problem.tables["uncertainty"]), ("tuning", tuning)]:
+        _toml_tables(name, table, lines)
+    return "\n".join(lines).lstrip("\n") + "\n"
+
+
+def write_tuned(path: str | Path, result: TuneResult, problem: TuneProblem) -> Path:
+    """Write :func:`tuned_toml` to ``path`` atomically (whole or not at all)."""
+    return atomic_write_text(path, tuned_toml(result, problem))

@@ -1,0 +1,90 @@
+"""The plant set, the requirements and the budget of ``dcl-sym tune``, checked up front."""
+
+import math
+
+import pytest
+
+from dcl_sym.errors import ScenarioError
+from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
+from dcl_sym.studies.tune_spec import (
+    Budget,
+    Requirements,
+    Uncertainty,
+    plant_set,
+    read_table,
+)
+
+
+@pytest.fixture(scope="module")
+def sampled():
+    return with_overrides(paper_scenario(), ["simulation.controller_rate=1000",
+                                             "sensors.delay=1"])
+
+
+def test_plant_set_applies_each_range_through_the_scenario(sampled):
+    uncertainty = Uncertainty.from_table({"m": [-0.2, 0.1], "r": [-0.03, 0.03],
+                                          "delay": [1, 2]}, sampled)
+    plants = plant_set(sampled, uncertainty, Budget(vertices=8, samples=3, seed=1))
+    assert [p.label for p in plants][0] == "nominal" and len(plants) == 1 + 8 + 3
+    assert plants[0].scenario is sampled
+    masses = sorted({p.scenario.plant_params.m for p in plants[1:9]})
+    assert masses == pytest.approx([3.0 * 0.8, 3.0 * 1.1])  # the vertices: the ends
+    for plant in plants[1:]:
+        assert plant.scenario.plant_params.m == pytest.approx(plant.values["m"])
+        assert plant.scenario.plant_params.r == pytest.approx(plant.values["r"])
+        assert plant.scenario.sensors.delay == plant.values["delay"] in (1, 2)
+        assert plant.scenario.robot == sampled.robot  # the controller's model is kept
+        assert 2.4 - 1e-12 <= plant.values["m"] <= 3.3 + 1e-12
+
+
+def test_vertices_are_drawn_when_there_are_more_than_the_budget(sampled):
+    uncertainty = Uncertainty.from_table({"m": [-0.2, 0.2], "I": [-0.2, 0.2],
+                                          "d": [-0.3, 0.3]}, sampled)
+    plants = plant_set(sampled, uncertainty, Budget(vertices=3, samples=0))
+    corners = {tuple(p.values.values()) for p in plants[1:]}
+    assert len(plants) == 4 and len(corners) == 3  # no repeats
+
+
+@pytest.mark.parametrize("table, match", [
+    ({"m": [0.2, -0.2]}, r"`uncertainty.m` must have low <= high, got \[0.2, -0.2\]"),
+    ({"m": [0.1, 0.2]}, r"must hold the nominal model, -1 < low <= 0 <= high"),
+    ({"I": [-1.0, 0.2]}, r"-1 < low"),
+    ({"d": [-0.1, math.inf]}, r"`uncertainty.d\[1\]` must be a finite number, got inf"),
+    ({"d": [-0.1, math.nan]}, r"`uncertainty.d\[1\]` must be a finite number, got nan"),
+    ({"delay": [2, 3]}, r"must hold the nominal model, the scenario's `sensors.delay` = 1"),
+    ({"delay": [0.5, 2]}, r"`uncertainty.delay` must be whole numbers"),
+    ({"m": 0.2}, r"`uncertainty.m` must be a range \[low, high\], got 0.2"),
+    ({"mass": [0, 1]}, r"unknown key `uncertainty.mass`; known: uncertainty.m, "),
+    ({"r_left": [-0.03, 0.03]},
+     r"`uncertainty.r_left` varies `plant.r_left`, which this scenario does not have"),
+    ({"jitter": [0.0, 0.1]},
+     r"`uncertainty.jitter` varies `timing.jitter`, which this scenario does not have"),
+])
+def test_bad_ranges_are_refused_up_front(sampled, table, match):
+    with pytest.raises(ScenarioError, match=match):
+        Uncertainty.from_table(table, sampled)
+
+
+@pytest.mark.parametrize("cls, section, table, match", [
+    (Requirements, "requirements", {"epsilon": 0}, r"`requirements.epsilon` must be a "
+     r"finite number > 0, got 0"),
+    (Requirements, "requirements", {"epsilon": 1.0}, r"must be < 1"),
+    (Requirements, "requirements", {"limit_fraction": 1.5}, r"must be <= 1, got 1.5"),
+    (Requirements, "requirements", {"rms_weight": 0, "variation_weight": 0},
+     r"the soft cost has no weight"),
+    (Requirements, "requirements", {"margin": 2}, r"unknown key `requirements.margin`; "
+     r"known: requirements.epsilon"),
+    (Budget, "tuning", {"candidates": -1}, r"`tuning.candidates` must be a whole number "
+     r">= 0, got -1"),
+    (Budget, "tuning", {"points": 0}, r"`tuning.points` must be a whole number >= 1"),
+    (Budget, "tuning", {"horizon": -1.0}, r"`tuning.horizon` must be a finite number >= 0"),
+])
+def test_bad_requirements_and_budgets_are_refused(cls, section, table, match):
+    with pytest.raises(ScenarioError, match=match):
+        read_table(cls, section, table)
+
+
+def test_soft_cost_weights_its_terms():
+    requirements = Requirements(rms_weight=2.0, variation_weight=1e-3, effort_weight=0.5)
+    assert requirements.soft_cost(0.01, 100.0, 2.0) == pytest.approx(0.02 + 0.1 + 1.0)
+    assert requirements.soft_cost(math.nan, 1.0, 1.0) == math.inf
