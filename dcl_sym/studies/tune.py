@@ -323,6 +323,7 @@ def _margins(problem: TuneProblem, candidate: Candidate) -> list[tuple[str, floa
     transient = problem.requirements.transient  # frozen along the run after it
     options = MarginOptions(reference=scenario.reference, robot=scenario.robot,
                             gains=scenario.gains, points=problem.budget.points,
+                            substeps=problem.budget.substeps,
                             settle=transient, span=scenario.T - transient)
     controller, rate = scenario.descriptor, scenario.controller_rate
     radii = {d: sampled_loop(controller, rate, d, "both", options)["spectral_radius"]

@@ -1,0 +1,134 @@
+"""``dcl-sym tune`` end to end on a short run with a tiny budget: the machinery, not the
+design (the figures of a full tuning are measured by benchmarks/tune.py)."""
+
+import pytest
+
+from dcl_sym.cli import main
+from dcl_sym.errors import ScenarioError
+from dcl_sym.sim.scenario_toml import load_scenario
+from dcl_sym.studies.tune import load_problem, tune_design, write_tuned
+from dcl_sym.studies.tune_spec import TuningInfeasible
+
+#: kanayama_ct (a static law: a small library) on 2 s of the figure-eight at 500 Hz,
+#: one sample of lag, a torque limit above the transient's need but for a few samples.
+CONFIG = """
+[controller]
+name = "kanayama_ct"
+
+[simulation]
+T = 2.0
+controller_rate = 500.0
+
+[disturbance.left]
+base = 0.0
+steps = []
+
+[disturbance.right]
+base = 0.0
+steps = []
+
+[sensors]
+delay = 1
+
+[actuators]
+tau_max = 60.0
+
+[requirements]
+transient = 1.0
+margin_factor = 1.0
+
+[uncertainty]
+m = [-0.2, 0.2]
+delay = [1, 2]
+
+[tuning]
+candidates = 2
+iterations = 1
+horizon = 1.5
+vertices = 2
+samples = 0
+points = 2
+substeps = 1
+"""
+
+
+@pytest.fixture(scope="module")
+def config(tmp_path_factory):
+    path = tmp_path_factory.mktemp("tune") / "scenario.toml"
+    path.write_text(CONFIG)
+    return path
+
+
+@pytest.fixture(scope="module")
+def tuned(config, simulator):
+    problem = load_problem(config, "kanayama_ct")
+    return problem, tune_design(simulator, problem, log=lambda line: None)
+
+
+def test_the_tuned_scenario_runs_and_records_what_it_achieves(tuned, tmp_path):
+    problem, result = tuned
+    record = result.candidate
+    assert len(problem.plants) == 3 and result.evaluated == 4  # own, 2 explored, refined
+    assert not record.failed and record.cost <= result.default_cost or \
+        record.origin != "scenario"
+    assert record.margins["spectral_radius"] <= 1 - problem.requirements.epsilon
+    assert record.margins["delay_margin"] >= record.margins["delay_margin_required"] \
+        == pytest.approx(1.0 * 3 / 500.0)  # (largest delay + 1) / rate
+    assert result.own_plant["limit_fraction"] <= 0.05
+    assert result.refinement is not None and result.refinement.iterations <= 1
+    assert result.refinement.cost <= result.refinement.start_cost
+    path = write_tuned(tmp_path / "tuned.toml", result, problem)
+    loaded = load_scenario(path)  # a full scenario: `dcl-sym simulate` runs it
+    assert loaded.gains == result.scenario.gains and loaded.controller == "kanayama_ct"
+    assert loaded.T == 2.0 and loaded.sensors.delay == 1 and loaded.tau_max == (60.0, 60.0)
+    again = load_problem(path, "kanayama_ct")  # and it can be tuned again
+    assert again.uncertainty.ranges == problem.uncertainty.ranges
+    assert again.requirements == problem.requirements
+    text = path.read_text()
+    assert "[tuning.record]" in text and 'worst_plant = "' in text
+    assert f"cost = {record.cost!r}" in text
+
+
+def test_an_infeasible_requirement_is_named_and_nothing_is_written(config, tmp_path,
+                                                                   capsys, simulator):
+    out = tmp_path / "tuned.toml"
+    code = main(["tune", "--controller", "kanayama_ct", "--config", str(config), "--out",
+                 str(out), "--iterations", "0", "--set", "actuators.tau_max=5.0",
+                 "--cache", str(simulator.cache_dir)])
+    err = capsys.readouterr().err
+    assert code == 1 and not out.exists()
+    assert "the binding one is `requirements.limit_fraction`" in err
+    assert "the least time at the limit: " in err and "Traceback" not in err
+    best = float(err.split("the least time at the limit: ")[1].split("%")[0])
+    assert 5.0 < best <= 100.0
+
+
+@pytest.mark.parametrize("setting, match", [
+    ("uncertainty.m=[0.1, 0.2]", "must hold the nominal model"),
+    ("uncertainty.r_left=[-0.03, 0.03]", "which this scenario does not have"),
+    ("requirements.epsilon=2", "`requirements.epsilon` must be < 1"),
+])
+def test_bad_tables_are_refused_before_any_run(config, tmp_path, capsys, setting, match):
+    out = tmp_path / "tuned.toml"
+    code = main(["tune", "--controller", "kanayama_ct", "--config", str(config), "--out",
+                 str(out), "--set", setting])
+    err = capsys.readouterr().err
+    assert code == 2 and match in err and not out.exists()
+    assert err.count("\n") == 1  # one message
+
+
+def test_a_continuous_controller_or_an_unknown_one_is_refused(config):
+    with pytest.raises(ScenarioError, match="tuning needs a sampled controller"):
+        load_problem(config, "kanayama_ct", ["simulation.controller_rate=0",
+                                             "sensors.delay=0"])
+    with pytest.raises(ScenarioError, match="unknown controller 'nope'"):
+        load_problem(config, "nope")
+
+
+def test_the_binding_requirement_is_one_no_candidate_meets(config, simulator):
+    problem = load_problem(config, "kanayama_ct", ["requirements.epsilon=0.5",
+                                                   "tuning.iterations=0"])
+    with pytest.raises(TuningInfeasible, match=r"the binding one is `requirements.epsilon` "
+                       r"\(spectral radius <= 1 - 0.5\); of 3 candidates, the least "
+                       r"spectral radius: 0\.9"):
+        tune_design(simulator, problem, log=lambda line: None)
