@@ -38,7 +38,7 @@ __all__ = [
 SCENARIOS = ("paper", "paper_sampled", "encoder_lag", "torque_limit", "model_mismatch",
              "circle", "slow_eight", "reversing")
 #: Shipped scenarios on the MuJoCo plant (the extra ``mujoco``): by name, not in ``all``.
-ENGINE_SCENARIOS = ("mujoco_slip",)
+ENGINE_SCENARIOS = ("mujoco_slip", "real_robot")
 #: The default transient [s]: errors are measured on [TRANSIENT, T].
 TRANSIENT = 5.0
 #: Columns of ``compare.csv``, with their units.

@@ -132,3 +132,21 @@ def test_the_binding_requirement_is_one_no_candidate_meets(config, simulator):
                        r"\(spectral radius <= 1 - 0.5\); of 3 candidates, the least "
                        r"spectral radius: 0\.9"):
         tune_design(simulator, problem, log=lambda line: None)
+
+
+def test_real_robot_is_a_tuning_problem_as_shipped():
+    from dcl_sym.studies.compare_rows import ENGINE_SCENARIOS, resolve_scenarios
+
+    [(label, scenario)] = resolve_scenarios("real_robot")
+    assert label in ENGINE_SCENARIOS and scenario.controller == "paper_robust"
+    assert scenario.physics.engine == "mujoco" and scenario.tau_max == (3.0, 3.0)
+    assert scenario.physics.friction == 0.8 and scenario.sensors.encoder_ticks == 1024
+    from importlib import resources
+
+    with resources.as_file(resources.files("dcl_sym.sim") / "scenarios/real_robot.toml") \
+            as path:
+        problem = load_problem(path, "paper_robust")
+    assert problem.uncertainty.ranges == {"m": (-0.2, 0.2), "I": (-0.2, 0.2),
+                                          "d": (-0.3, 0.3), "r": (-0.03, 0.03),
+                                          "delay": (1.0, 2.0)}
+    assert len(problem.plants) == 1 + 4 + 2

@@ -1,0 +1,112 @@
+"""The figures of issue 26 for a tuned design: ``dcl-sym tune`` on real_robot, then the
+tuned gains on the issue's failing case and on plants of the uncertainty set that the
+tuning did not use, beside the scenario's own gains.
+
+    .venv/bin/python benchmarks/tune.py --out build/tune_bench.json
+    .venv/bin/python benchmarks/tune.py --tuned build/tune/real_robot_tuned.toml ...
+
+- **tuning**: the wall time of ``dcl-sym tune --controller paper_robust --config
+  real_robot.toml`` with its default budget (one run, measured: it is minutes, not a
+  timing of microseconds), skipped when ``--tuned`` gives a tuned scenario already made.
+- **the failing case** (issue 26): the shipped mujoco_slip robot (MuJoCo, 3 N m, mu =
+  0.8) with the sensor chain of encoder_lag, paper_robust with its default gains and with
+  the tuned ones: RMS position error after 5 s [mm] and the share of time a motor is at
+  its limit; targets <= 5 mm and <= 5 %.
+- **unseen plants**: the same on real_robot's plant with other noise seeds, radii,
+  masses, inertias, offsets and delays within its [uncertainty] (drawn with another seed
+  than the tuning's), on MuJoCo.
+
+Each figure is one run (MuJoCo is deterministic for a given scenario and seed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from dcl_sym.fileio import atomic_write_text
+from dcl_sym.sim.scenario_toml import load_scenario, with_overrides
+from dcl_sym.sim.simulator import Simulator
+from dcl_sym.studies.compare_rows import run_row, shipped_scenario
+
+ROOT = Path(__file__).resolve().parent.parent
+REAL_ROBOT = ROOT / "dcl_sym" / "sim" / "scenarios" / "real_robot.toml"
+#: The sensor chain of encoder_lag, as issue 26 sets it on mujoco_slip.
+ENCODER_LAG = ["sensors.encoder_ticks=1024", "sensors.delay=1",
+               "sensors.q_noise=[0.001,0.001,0.002]", "sensors.nu_noise=[0.01,0.02]"]
+TRANSIENT = 5.0
+#: The unseen plants: each a set of changes within real_robot's [uncertainty].
+UNSEEN = 4
+
+
+def _tune(out: Path) -> float:
+    began = time.perf_counter()
+    subprocess.run([sys.executable, "-c", "import sys; from dcl_sym.cli import main; "
+                    "sys.exit(main())", "tune", "--controller", "paper_robust", "--config",
+                    str(REAL_ROBOT), "--out", str(out)], check=True)
+    return time.perf_counter() - began
+
+
+def _figures(simulator, scenario) -> dict:
+    row, _ = run_row(simulator, scenario, TRANSIENT, record=False)
+    return {"status": row["status"], "rms_position_error_mm": 1e3 * row["rms_position_error"],
+            "limit_fraction": row["limit_fraction"], "torque_variation": row["torque_variation"],
+            "peak_torque": row["peak_torque"]}
+
+
+def _unseen(base, rng) -> list[list[str]]:
+    plants = []
+    for _ in range(UNSEEN):
+        m, I, d, r = (1 + rng.uniform(low, high) for low, high in
+                      ((-0.2, 0.2), (-0.2, 0.2), (-0.3, 0.3), (-0.03, 0.03)))
+        plants.append([f"plant.m={base.robot.m * m!r}", f"plant.I={base.robot.I * I!r}",
+                       f"plant.d={base.robot.d * d!r}", f"plant.r={base.robot.r * r!r}",
+                       f"sensors.delay={int(rng.integers(1, 3))}",
+                       f"sensors.seed={int(rng.integers(1, 10_000))}"])
+    return plants
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--tuned", help="a tuned real_robot scenario (default: tune it)")
+    parser.add_argument("--out", default="build/tune_bench.json")
+    parser.add_argument("--cache", default="build/cache")
+    args = parser.parse_args()
+    report: dict = {}
+    tuned_path = Path(args.tuned) if args.tuned else Path(args.out).with_suffix(".toml")
+    if not args.tuned:
+        report["tune_seconds"] = _tune(tuned_path)
+    tuned = load_scenario(tuned_path)
+    simulator = Simulator(args.cache)
+    failing = with_overrides(shipped_scenario("mujoco_slip"),
+                             ['controller.name="paper_robust"', *ENCODER_LAG])
+    default_gains = failing.descriptor.default_gains()
+    report["failing_case"] = {
+        "default": _figures(simulator, replace(failing, gains=default_gains)),
+        "tuned": _figures(simulator, replace(failing, gains=tuned.gains)),
+    }
+    base = shipped_scenario("real_robot")
+    report["real_robot"] = {"default": _figures(simulator, replace(base, gains=default_gains)),
+                            "tuned": _figures(simulator, replace(base, gains=tuned.gains))}
+    report["unseen"] = []
+    for settings in _unseen(base, np.random.default_rng(2026)):
+        plant = with_overrides(base, settings)
+        report["unseen"].append({"settings": settings,
+                                 "tuned": _figures(simulator, replace(plant,
+                                                                      gains=tuned.gains))})
+    report["targets"] = {"rms_position_error_mm": 5.0, "limit_fraction": 0.05}
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(args.out, json.dumps(report, indent=2) + "\n")
+    print(json.dumps(report, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
