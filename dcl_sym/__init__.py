@@ -38,6 +38,9 @@ _EXPORTS: dict[str, str] = {
                     "studies.sweep"),
     **dict.fromkeys(("RegionOfAttraction", "run_roa"), "studies.roa"),
     "TuningSpec": "studies.tuning",
+    **dict.fromkeys(("TuneProblem", "load_problem", "tune_design", "write_tuned"),
+                    "studies.tune"),
+    "Requirements": "studies.tune_spec",
     "run_comparison": "studies.compare",
 }
 

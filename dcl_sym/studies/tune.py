@@ -409,7 +409,9 @@ def tune_design(simulator, problem: TuneProblem, log: Callable[[str], None] = pr
     Parameters
     ----------
     simulator : Simulator
+        Runs the candidates (its compiled-library cache).
     problem : TuneProblem
+        From :func:`load_problem`.
     log : callable
         Receives one line per step.
 
@@ -558,5 +560,20 @@ def tuned_toml(result: TuneResult, problem: TuneProblem) -> str:
 
 
 def write_tuned(path: str | Path, result: TuneResult, problem: TuneProblem) -> Path:
-    """Write :func:`tuned_toml` to ``path`` atomically (whole or not at all)."""
+    """Write the tuned scenario (:func:`tuned_toml`) atomically (whole or not at all).
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The ``.toml`` file.
+    result : TuneResult
+        What :func:`tune_design` returned.
+    problem : TuneProblem
+        The problem it solved.
+
+    Returns
+    -------
+    pathlib.Path
+        The file written.
+    """
     return atomic_write_text(path, tuned_toml(result, problem))
