@@ -42,8 +42,8 @@ def tune_arguments(parser: argparse.ArgumentParser) -> None:
     scenario_options(parser)
     parser.add_argument("--out", required=True, help="the tuned scenario (.toml)")
     parser.add_argument("--candidates", type=int, default=None, metavar="N",
-                        help="exploration candidates (default: [tuning] candidates, 24)")
+                        help="exploration candidates (default: [tuning] candidates, 48)")
     parser.add_argument("--iterations", type=int, default=None, metavar="N",
                         help="IPOPT iterations of the refinement (default: [tuning] "
-                             "iterations, 20; 0: none)")
+                             "iterations, 10; 0: none)")
     parser.set_defaults(func=_tune)

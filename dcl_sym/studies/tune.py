@@ -112,7 +112,11 @@ def _split_settings(settings: list[str]) -> tuple[list[str], dict]:
             key = head.split(".", 1)[1] if "." in head else ""
             if not key:
                 raise ScenarioError(f"a setting must name section.key, got {head!r}")
-            value = tomllib.loads(f"v = {setting.split('=', 1)[1].strip()}")["v"]
+            text = setting.split("=", 1)[1].strip()
+            try:
+                value = tomllib.loads(f"v = {text}")["v"]
+            except tomllib.TOMLDecodeError:
+                value = text  # a bare word: refused by name where a number is asked
             tables.setdefault(section, {})[key] = value
         else:
             plain.append(setting)

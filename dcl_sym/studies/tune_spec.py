@@ -169,8 +169,8 @@ class Budget:
         Seed of every draw, >= 0.
     """
 
-    candidates: int = 24
-    iterations: int = 20
+    candidates: int = 48
+    iterations: int = 10
     horizon: float = 0.0
     vertices: int = 4
     samples: int = 2

@@ -107,6 +107,7 @@ def test_an_infeasible_requirement_is_named_and_nothing_is_written(config, tmp_p
     ("uncertainty.m=[0.1, 0.2]", "must hold the nominal model"),
     ("uncertainty.r_left=[-0.03, 0.03]", "which this scenario does not have"),
     ("requirements.epsilon=2", "`requirements.epsilon` must be < 1"),
+    ("tuning.candidates=many", "`tuning.candidates` must be a whole number >= 0, got 'many'"),
 ])
 def test_bad_tables_are_refused_before_any_run(config, tmp_path, capsys, setting, match):
     out = tmp_path / "tuned.toml"
