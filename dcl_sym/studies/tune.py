@@ -21,7 +21,8 @@ The steps:
    loop, gradients by AD (:func:`dcl_sym.studies.tune_loop.refine`); its result is run
    like the candidates.
 4. **The hard requirements**, in rank order of the soft cost: every run of the set
-   finishes; on the nominal run the peak torque is within the actuators' limit and the
+   finishes; on the nominal run the peak torque is within the actuators' limit (and
+   ``peak_torque``) and the
    share of time at the limit is at most ``limit_fraction``; and the margins of the
    sampled loop (:mod:`dcl_sym.verify.margins`, on the controller's model, frozen along
    its nominal run from the transient to T, at every sensor delay of the set with the
@@ -273,7 +274,7 @@ def _run_requirements(rows: list[dict], scenario: Scenario, requirements: Requir
                        f"set diverge ({', '.join(diverged[:3])})"))
     nominal = rows[0]
     if nominal["status"] == "ok":
-        limit = max(scenario.tau_max)
+        limit = min(requirements.peak_torque, max(scenario.tau_max))
         if nominal["peak_torque"] > limit * (1 + 1e-9):
             failed.append(("peak_torque", nominal["peak_torque"],
                            f"peak torque {nominal['peak_torque']:.4g} N m > the limit "
@@ -385,8 +386,7 @@ def _infeasible(candidates: list[Candidate], problem: TuneProblem) -> TuningInfe
     lower, text = _BEST[binding]
     values = [v for v in failures[binding] if not math.isnan(v)]
     best = (min(values) if lower else max(values)) if values else math.nan
-    key = "requirements." + binding if binding not in ("stable", "gains", "peak_torque") \
-        else binding
+    key = "requirements." + binding if binding not in ("stable", "gains") else binding
     return TuningInfeasible(
         f"no gains of `{problem.scenario.controller}` meet the requirements: the binding one "
         f"is `{key}` ({_requirement_text(binding, problem)}); of {len(candidates)} "
@@ -398,7 +398,8 @@ def _requirement_text(name: str, problem: TuneProblem) -> str:
     r = problem.requirements
     return {
         "stable": "every run of the plant set finishes",
-        "peak_torque": f"peak torque <= {max(problem.scenario.tau_max):g} N m",
+        "peak_torque": f"peak torque <= {min(r.peak_torque, max(problem.scenario.tau_max)):g}"
+                       " N m",
         "limit_fraction": f"at the torque limit <= {100 * r.limit_fraction:g} % of the time",
         "epsilon": f"spectral radius <= 1 - {r.epsilon:g}",
         "margin_factor": f"delay margin >= {r.margin_factor:g} x {chain_lag(problem):g} s",

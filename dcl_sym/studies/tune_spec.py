@@ -100,6 +100,9 @@ class Requirements:
         the scenario has one), >= 0.
     limit_fraction : float
         The nominal run's share of time with a motor at its torque limit, in [0, 1].
+    peak_torque : float
+        The nominal run's peak torque must be within it and within the actuators' limit
+        [N m], > 0 (inf: the actuators' limit alone).
     transient : float
         The soft cost's errors are measured after this time [s], >= 0.
     rms_weight : float
@@ -116,6 +119,7 @@ class Requirements:
     epsilon: float = 1e-4
     margin_factor: float = 2.0
     limit_fraction: float = 0.05
+    peak_torque: float = math.inf  # N m
     transient: float = 5.0
     rms_weight: float = 1.0  # 1/m
     variation_weight: float = 1e-5  # s/(N m)
@@ -129,6 +133,10 @@ class Requirements:
         fraction = _number(where + "limit_fraction", self.limit_fraction, 0.0)
         if fraction > 1:
             raise ScenarioError(f"`requirements.limit_fraction` must be <= 1, got {fraction}")
+        if isinstance(self.peak_torque, bool) or not isinstance(
+                self.peak_torque, (int, float)) or not self.peak_torque > 0:
+            raise ScenarioError(f"`requirements.peak_torque` must be a number > 0 [N m] (inf: "
+                                f"the actuators' limit), got {self.peak_torque!r}")
         for name in ("margin_factor", "transient", "rms_weight", "variation_weight",
                      "effort_weight"):
             object.__setattr__(self, name, _number(where + name, getattr(self, name), 0.0))

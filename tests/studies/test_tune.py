@@ -126,6 +126,15 @@ def test_a_continuous_controller_or_an_unknown_one_is_refused(config):
         load_problem(config, "nope")
 
 
+def test_a_peak_torque_below_every_candidates_is_binding(config, simulator):
+    problem = load_problem(config, "kanayama_ct", ["requirements.peak_torque=10",
+                                                   "tuning.iterations=0"])
+    with pytest.raises(TuningInfeasible, match=r"the binding one is "
+                       r"`requirements.peak_torque` \(peak torque <= 10 N m\); of 3 "
+                       r"candidates, the lowest peak torque: [1-9]"):
+        tune_design(simulator, problem, log=lambda line: None)
+
+
 def test_the_binding_requirement_is_one_no_candidate_meets(config, simulator):
     problem = load_problem(config, "kanayama_ct", ["requirements.epsilon=0.5",
                                                    "tuning.iterations=0"])
