@@ -50,13 +50,14 @@ def main() -> int:
                 f"{n}: {line}", flush=True))
         except TuningInfeasible as err:
             report[name] = {"infeasible": str(err), "seconds": time.perf_counter() - began}
-            continue
-        write_tuned(out / f"real_robot_{name}.toml", result, problem)
-        tuned[name] = result.scenario.gains
-        report[name] = {"seconds": time.perf_counter() - began,
-                        "rms_position_error_mm": 1e3 * result.own_plant["rms_position_error"],
-                        "limit_fraction": result.own_plant["limit_fraction"],
-                        "ipopt": result.refinement.status if result.refinement else None}
+        else:
+            write_tuned(out / f"real_robot_{name}.toml", result, problem)
+            tuned[name] = result.scenario.gains
+            own = result.own_plant
+            report[name] = {"seconds": time.perf_counter() - began,
+                            "rms_position_error_mm": 1e3 * own["rms_position_error"],
+                            "limit_fraction": own["limit_fraction"],
+                            "ipopt": result.refinement.status if result.refinement else None}
         atomic_write_text(out / "tuning.json", json.dumps(report, indent=2) + "\n")
     base = shipped_scenario("real_robot")
     kept = dict(base.other_gains)
