@@ -17,9 +17,9 @@ The steps:
    meets the run requirements (:func:`dcl_sym.studies.compare_rows.run_row`).  A
    candidate's soft cost is its worst plant's (:meth:`Requirements.soft_cost`); "best"
    is the fewest failed requirements, then the least time at the limit, then the cost.
-3. **Gradient refinement** from the best candidate: IPOPT on the surrogate sampled
-   loop, gradients by AD (:func:`dcl_sym.studies.tune_loop.refine`); its result is run
-   like the candidates.
+3. **Gradient refinement** from the best candidate (none when even its nominal run
+   diverges): IPOPT on the surrogate sampled loop, gradients by AD
+   (:func:`dcl_sym.studies.tune_loop.refine`); its result is run like the candidates.
 4. **The hard requirements**, in rank order of the soft cost: every run of the set
    finishes; on the nominal run the peak torque is within the actuators' limit (and
    ``peak_torque``) and the
@@ -452,7 +452,8 @@ def tune_design(simulator, problem: TuneProblem, log: Callable[[str], None] = pr
         f"requirements; worst-plant cost {default_cost:.4g} (scenario's gains) -> "
         f"{runs_ok[0].cost if runs_ok else math.inf:.4g}")
     refinement = None
-    if problem.budget.iterations and best.rows:
+    # from a candidate whose nominal run diverges the surrogate has nothing to descend
+    if problem.budget.iterations and best.rows and best.rows[0]["status"] == "ok":
         horizon = problem.budget.horizon or problem.scenario.T
         start = {n: min(max(best.gains[n], problem.bounds[n][0]), problem.bounds[n][1])
                  for n in names}
