@@ -126,21 +126,16 @@ def test_a_continuous_controller_or_an_unknown_one_is_refused(config):
         load_problem(config, "nope")
 
 
-def test_a_peak_torque_below_every_candidates_is_binding(config, simulator):
-    problem = load_problem(config, "kanayama_ct", ["requirements.peak_torque=10",
-                                                   "tuning.iterations=0"])
-    with pytest.raises(TuningInfeasible, match=r"the binding one is "
-                       r"`requirements.peak_torque` \(peak torque <= 10 N m\); of 3 "
-                       r"candidates, the lowest peak torque: [1-9]"):
-        tune_design(simulator, problem, log=lambda line: None)
-
-
-def test_the_binding_requirement_is_one_no_candidate_meets(config, simulator):
-    problem = load_problem(config, "kanayama_ct", ["requirements.epsilon=0.5",
-                                                   "tuning.iterations=0"])
-    with pytest.raises(TuningInfeasible, match=r"the binding one is `requirements.epsilon` "
-                       r"\(spectral radius <= 1 - 0.5\); of 3 candidates, the least "
-                       r"spectral radius: 0\.9"):
+@pytest.mark.parametrize("setting, match", [
+    ("requirements.peak_torque=10", r"the binding one is `requirements.peak_torque` "
+     r"\(peak torque <= 10 N m\); of 3 candidates, the lowest peak torque: [1-9]"),
+    ("requirements.epsilon=0.5", r"the binding one is `requirements.epsilon` \(spectral "
+     r"radius <= 1 - 0.5\); of 3 candidates, the least spectral radius: 0\.9"),
+])
+def test_the_binding_requirement_is_one_no_candidate_meets(config, simulator, setting,
+                                                           match):
+    problem = load_problem(config, "kanayama_ct", [setting, "tuning.iterations=0"])
+    with pytest.raises(TuningInfeasible, match=match):
         tune_design(simulator, problem, log=lambda line: None)
 
 
