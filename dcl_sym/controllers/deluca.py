@@ -261,4 +261,6 @@ DELUCA_CT = Controller(
     heading_period=2 * math.pi,
     symbols=(_k1, _k2, _k3, k4v, k4w),
     box={n: (0.1, 10.0) for n in ("k1", "k2", "k3")},
+    gain_bounds={**dict.fromkeys(("k1", "k2", "k3"), (0.2, 20.0)),
+                 **dict.fromkeys(("k4v", "k4w"), (2.0, 200.0))},
 )

@@ -16,7 +16,7 @@ from ..controllers import CONTROLLERS
 from ..errors import ScenarioError, SimulationError
 from ..sim.figures import full_resolution
 from ..sim.limits import reference_extremes
-from ..sim.metrics import errors_after, settling_time
+from ..sim.metrics import errors_after, limit_fraction, settling_time
 from ..sim.scenario import Scenario
 from ..sim.scenario_toml import load_scenario
 from .sweep import failure_reason
@@ -39,7 +39,7 @@ __all__ = [
 SCENARIOS = ("paper", "paper_sampled", "encoder_lag", "torque_limit", "model_mismatch",
              "circle", "slow_eight", "reversing")
 #: Shipped scenarios on the MuJoCo plant (the extra ``mujoco``): by name, not in ``all``.
-ENGINE_SCENARIOS = ("mujoco_slip",)
+ENGINE_SCENARIOS = ("mujoco_slip", "real_robot")
 #: The default transient [s]: errors are measured on [TRANSIENT, T].
 TRANSIENT = 5.0
 #: Columns of ``compare.csv``, with their units.
@@ -163,6 +163,8 @@ def _row(scenario: Scenario, solution, transient: float) -> dict:
         "observer_convergence_time": convergence,
         **{key: solution.metrics.get(key, math.nan) for key in SLIP_COLUMNS},
         "steps": solution.steps,
+        # not a column of the table: what ``dcl-sym tune`` requires of a run
+        "limit_fraction": limit_fraction(solution.t, solution.tau, scenario.tau_max),
     }
 
 
@@ -172,8 +174,8 @@ def run_row(simulator, scenario: Scenario, transient: float, record: bool
     try:
         result = simulator.run(scenario, record=record)
     except SimulationError as err:
-        return {**dict.fromkeys(_METRICS, math.nan), "steps": 0, "status": "diverged",
-                "note": failure_reason(err)}, None
+        return {**dict.fromkeys((*_METRICS, "limit_fraction"), math.nan), "steps": 0,
+                "status": "diverged", "note": failure_reason(err)}, None
     solution = result.solution or result
     curve = None
     if record:

@@ -69,8 +69,8 @@ from .sweep_store import (
 )
 
 __all__ = ["METRIC_COLUMNS", "Variation", "check_runs_fit", "connect", "failure_reason",
-           "parse_variation",
-           "plan", "run_sweep", "SweepAborted", "SweepError", "load_table", "sweep_progress"]
+           "latin_hypercube", "parse_variation", "plan", "run_sweep", "SweepAborted",
+           "SweepError", "load_table", "sweep_progress"]
 
 @dataclass(frozen=True)
 class Variation:
@@ -265,6 +265,24 @@ def check_runs_fit(n_runs: int, what: str, study: str = "sweep",
                SweepError)
 
 
+def latin_hypercube(rng: np.random.Generator, samples: int) -> np.ndarray:
+    """One column of a Latin hypercube on [0, 1): ``samples`` points, one in each of the
+    ``samples`` equal strata, in random order.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The generator (its state advances).
+    samples : int
+        Number of points, >= 1.
+
+    Returns
+    -------
+    numpy.ndarray, shape (samples,)
+    """
+    return (rng.permutation(samples) + rng.random(samples)) / samples
+
+
 def _sampled_points(variations: Sequence[Variation], samples: int, method: str,
                     seed: int) -> list[dict]:
     """``samples`` points: Latin-hypercube or random in each range, random choices of
@@ -291,7 +309,7 @@ def _sampled_points(variations: Sequence[Variation], samples: int, method: str,
             columns[v.field] = [v.values[i] for i in picks]
             continue
         if method == "lhs":
-            u = (rng.permutation(samples) + rng.random(samples)) / samples
+            u = latin_hypercube(rng, samples)
         else:
             u = rng.random(samples)
         columns[v.field] = (v.low + (v.high - v.low) * u).tolist()
