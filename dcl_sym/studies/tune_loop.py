@@ -6,10 +6,11 @@ same pieces: the measurement (the plant's posture and velocity plus a noise draw
 ``delay`` samples old through a buffer), the generated controller step
 (:func:`dcl_sym.controllers.closed_loop.controller_step_function`, under the anti-windup
 rule when the controller has integrators), the torque held and saturated while the plant
-(its own parameters) moves by RK4 (:func:`dcl_sym.controllers.closed_loop.
-plant_rk4_step`), and the running sums of the soft cost.  The encoders' quantization,
-which AD cannot pass, enters as the white noise of the same variance (one tick of each
-wheel's count, differenced: a triangular error of variance 1/6 tick^2 per sample).
+(its own parameters) moves by RK4
+(:func:`dcl_sym.controllers.closed_loop.plant_rk4_step`), and the running sums of the
+soft cost.  The encoders' quantization, which AD cannot pass, enters as the white noise
+of the same variance (one tick of each wheel's count, differenced: a triangular error of
+variance 1/6 tick^2 per sample).
 :func:`surrogate_cost` folds it over the horizon (``mapaccum``: one loop, not unrolled).
 
 **The problem** (:func:`refine`): over the log-gains within their bounds, minimize the
@@ -38,9 +39,11 @@ from ..controllers.closed_loop import (
     controller_step_function,
     limited_loop,
     plant_rk4_step,
+    plant_state,
     reference_function,
     reference_input,
 )
+from ..controllers.layout import MEASUREMENT, PLANT_PARAMS, PLANT_STATE, SIGNALS, Block, Layout
 from ..core.reference import REFERENCES
 from ..sim.limits import scenario_params
 from ..sim.scenario import Scenario
@@ -48,8 +51,8 @@ from ..sim.simulator import initial_state
 from ..sim.timeline import disturbance
 from .tune_spec import Requirements
 
-__all__ = ["LIMIT_WEIGHT", "Refinement", "measurement_noise", "refine", "sample_map",
-           "surrogate_cost"]
+__all__ = ["LIMIT_WEIGHT", "SAMPLE_INPUTS", "Refinement", "measurement_noise", "refine",
+           "sample_map", "surrogate_cost", "surrogate_state"]
 
 #: Weight of the squared excess of the surrogate's share of time at the torque limit over
 #: the requirement's.
@@ -59,11 +62,33 @@ LIMIT_WEIGHT = 10.0
 _AT_LIMIT = 0.05
 #: Smoothing of |delta tau| in the surrogate's total variation [N m].
 _TV_SMOOTH = 1e-4
-#: Accumulated sums: position error^2 dt after the transient, total variation, effort,
-#: time at the limit (smoothed).
-_SUMS = 4
 #: The order of the norm that smooths the worst case (even).
 _NORM = 8
+
+
+def surrogate_state(controller: Controller, delay: int) -> Layout:
+    """The surrogate loop's state S: the plant's state Y
+    (:data:`~dcl_sym.controllers.layout.PLANT_STATE`), the controller's state, the torque
+    applied at the last sample, the ``delay`` last measurements (latest first) and the
+    running sums."""
+    return Layout("surrogate loop state", (
+        *PLANT_STATE.blocks, Block("xc", controller.state_names, tuple(u for _, u in
+                                                                       controller.state)),
+        Block("tau_last", ("tau_l", "tau_r"), ("N m", "N m")),
+        Block("buffer", tuple(f"{c}_{k}" for k in range(1, delay + 1)
+                              for c in MEASUREMENT.names),
+              MEASUREMENT.units * delay),
+        Block("sums", ("position", "variation", "effort", "at_limit"),
+              ("m^2 s", "N m", "N^2 m^2 s", "s"))))
+
+
+#: One sample's inputs w: the time, the measurement's noise, the disturbance, and whether
+#: the transient is over (1) or not (0).
+SAMPLE_INPUTS = Layout("surrogate sample inputs", (
+    Block("t", ("t",), ("s",)),
+    Block("noise", MEASUREMENT.names, MEASUREMENT.units),
+    Block("tau_d", ("tau_dl", "tau_dr"), ("N m", "N m")),
+    Block("after", ("after",), ("1",))))
 
 
 @cache
@@ -71,27 +96,25 @@ def sample_map(controller: Controller, reference: str, delay: int, substeps: int
                ) -> ca.Function:
     """One sample of the surrogate loop: (S, w, P) -> S_next.
 
-    S = [Y (6: x, y, theta, v, omega, theta_r), xc, tau of the last sample (2), the
-    ``delay`` last measurements (5 each, latest first), the four sums]; w = [t, noise
-    (5), tau_d (2), after (1 after the transient, else 0)]; P = [p, p_plant (8), h].
+    S (:func:`surrogate_state`); w (:data:`SAMPLE_INPUTS`); P = [p, p_plant
+    (:data:`~dcl_sym.controllers.layout.PLANT_PARAMS`), h].
     """
-    n = len(controller.state)
-    n_p = 5 + len(controller.gain_names)
-    S = ca.SX.sym("S", 6 + n + 2 + 5 * delay + _SUMS)
-    w = ca.SX.sym("w", 9)
-    P = ca.SX.sym("P", n_p + 8 + 1)
-    Y, xc = S[0:6], S[6:6 + n]
-    tau_last = S[6 + n:8 + n]
-    buffer = S[8 + n:8 + n + 5 * delay]
-    sums = S[8 + n + 5 * delay:]
-    t, noise, tau_d, after = w[0], w[1:6], w[6:8], w[8]
-    p, p_plant, h = P[0:n_p], P[n_p:n_p + 8], P[n_p + 8]
-    measured = Y[0:5] + noise
-    used = buffer[5 * delay - 5:] if delay else measured
+    n_p = len(controller.param_names)
+    layout = surrogate_state(controller, delay)
+    S = ca.SX.sym("S", layout.width)
+    w = ca.SX.sym("w", SAMPLE_INPUTS.width)
+    P = ca.SX.sym("P", n_p + PLANT_PARAMS.width + 1)
+    Y, xc = S[layout.through("q", "theta_r")], S[layout["xc"]]
+    tau_last, buffer, sums = S[layout["tau_last"]], S[layout["buffer"]], S[layout["sums"]]
+    t, noise = w[SAMPLE_INPUTS["t"]], w[SAMPLE_INPUTS["noise"]]
+    tau_d, after = w[SAMPLE_INPUTS["tau_d"]], w[SAMPLE_INPUTS["after"]]
+    p, p_plant, h = P[:n_p], P[n_p:n_p + PLANT_PARAMS.width], P[n_p + PLANT_PARAMS.width]
+    measured = Y[PLANT_STATE.through("q", "nu")] + noise
+    used = buffer[MEASUREMENT.width * (delay - 1):] if delay else measured
     signals = reference_function(REFERENCES[reference])(t)
-    ref = reference_input(signals, Y[5])
-    limits = p_plant[6:8]
-    args = [used[0:3], used[3:5], ref, xc, p, h]
+    ref = reference_input(signals, Y[PLANT_STATE["theta_r"]])
+    limits = p_plant[PLANT_PARAMS["tau_max"]]
+    args = [used[MEASUREMENT["q"]], used[MEASUREMENT["nu"]], ref, xc, p, h]
     if limited_loop(controller, True):
         args.append(limits)
     tau, xc_new = controller_step_function(controller, limited=True)(*args)[0:2]
@@ -103,11 +126,12 @@ def sample_map(controller: Controller, reference: str, delay: int, substeps: int
     change = applied - tau_last
     excess = ca.fmax(ca.fabs(tau) - limits, 0)
     at_limit = ca.mmax(excess / (excess + _AT_LIMIT * limits))  # 0/inf = 0: no limit
-    position = (Y[0] - signals[0]) ** 2 + (Y[1] - signals[1]) ** 2
+    position = ca.sumsqr(ca.vertcat(*(Y[PLANT_STATE.index(c)] for c in ("x", "y")))
+                         - signals[SIGNALS["p_r"]])
     sums_next = sums + ca.vertcat(
         after * position * h, ca.sum1(ca.sqrt(change ** 2 + _TV_SMOOTH ** 2)),
         ca.sumsqr(applied) * h, at_limit * h)
-    shifted = ca.vertcat(measured, buffer)[0:5 * delay]
+    shifted = ca.vertcat(measured, buffer)[:MEASUREMENT.width * delay]
     return ca.Function(f"tune_sample_{controller.name}_{delay}", [S, w, P],
                        [ca.vertcat(Y_next, xc_new, applied, shifted, sums_next)],
                        ["S", "w", "P"], ["S_next"])
@@ -144,12 +168,12 @@ def _setup(scenario: Scenario, horizon: float, requirements: Requirements, seed:
     h = 1.0 / scenario.controller_rate
     count = max(1, int(round(horizon / h)))
     times = np.arange(count) * h
-    X0 = initial_state(scenario)
-    n = len(scenario.descriptor.state)
     delay = scenario.sensors.delay
-    Y0 = np.concatenate([X0[0:5], X0[-1:]])
-    S0 = np.concatenate([Y0, X0[5:5 + n], np.zeros(2), np.tile(X0[0:5], delay),
-                         np.zeros(_SUMS)])
+    Y0, xc0 = plant_state(scenario.descriptor, initial_state(scenario))
+    layout = surrogate_state(scenario.descriptor, delay)
+    S0 = np.zeros(layout.width)
+    S0[layout.through("q", "theta_r")], S0[layout["xc"]] = Y0, xc0
+    S0[layout["buffer"]] = np.tile(Y0[PLANT_STATE.through("q", "nu")], delay)
     W = np.column_stack([times, measurement_noise(scenario, count, seed),
                          disturbance(scenario, times),
                          (times >= requirements.transient).astype(float)]).T
@@ -168,7 +192,7 @@ def surrogate_cost(scenario: Scenario, p: ca.MX, requirements: Requirements,
     fold = step.mapaccum("tune_fold", run.samples)
     P = ca.vertcat(p, run.P_fixed)
     S = fold(run.S0, run.W, ca.repmat(P, 1, run.samples))[:, -1]
-    sums = S[S.shape[0] - _SUMS:]
+    sums = S[surrogate_state(scenario.descriptor, run.delay)["sums"]]
     window = max(run.horizon - requirements.transient, 1.0 / scenario.controller_rate)
     rms = ca.sqrt(sums[0] / window + 1e-12)
     excess = ca.fmax(sums[3] / run.horizon - requirements.limit_fraction, 0)

@@ -31,6 +31,7 @@ import numpy as np
 from ..errors import DclError, ScenarioError
 from ..sim.scenario import Scenario
 from ..sim.scenario_toml import TUNE_SECTIONS, with_overrides
+from ..sim.wheels import WHEEL_KEYS
 from .sweep import latin_hypercube
 
 __all__ = ["TUNE_SECTIONS", "UNCERTAINTY_KEYS", "Budget", "PlantPoint", "Requirements",
@@ -207,6 +208,8 @@ def _nominal(scenario: Scenario, key: str, field: str) -> float:
     scenario does not have it."""
     section, name = field.split(".")
     table = scenario.as_toml_dict().get(section, {})
+    if name in WHEEL_KEYS and name not in table and "r" in table:
+        return table["r"]  # a wheel's radius not given is the section's r
     if name not in table:
         raise ScenarioError(
             f"`uncertainty.{key}` varies `{field}`, which this scenario does not have "

@@ -37,6 +37,22 @@ def test_plant_set_applies_each_range_through_the_scenario(sampled):
         assert 2.4 - 1e-12 <= plant.values["m"] <= 3.3 + 1e-12
 
 
+def test_the_sample_chain_keys_vary_their_stages(sampled):
+    uncertainty = Uncertainty.from_table({"r_left": [-0.03, 0.03], "r_right": [-0.03, 0.0],
+                                          "lag": [0.0, 0.005], "jitter": [0.0, 0.1],
+                                          "overrun_every": [0, 50]}, sampled)
+    plants = plant_set(sampled, uncertainty, Budget(vertices=4, samples=2, seed=2))
+    assert uncertainty.nominal["r_left"] == sampled.plant_params.r  # r's default
+    for plant in plants[1:]:
+        scenario, values = plant.scenario, plant.values
+        radii = scenario.plant_wheels.radii(scenario.plant_params.r)
+        assert radii == pytest.approx((values["r_left"], values["r_right"]))
+        assert scenario.actuators.lag == pytest.approx(values["lag"])
+        assert scenario.timing.jitter == pytest.approx(values["jitter"])
+        assert scenario.timing.overrun_every == values["overrun_every"]
+        assert scenario.robot_wheels == sampled.robot_wheels  # the model is kept
+
+
 def test_vertices_are_drawn_when_there_are_more_than_the_budget(sampled):
     uncertainty = Uncertainty.from_table({"m": [-0.2, 0.2], "I": [-0.2, 0.2],
                                           "d": [-0.3, 0.3]}, sampled)
@@ -55,10 +71,6 @@ def test_vertices_are_drawn_when_there_are_more_than_the_budget(sampled):
     ({"delay": [0.5, 2]}, r"`uncertainty.delay` must be whole numbers"),
     ({"m": 0.2}, r"`uncertainty.m` must be a range \[low, high\], got 0.2"),
     ({"mass": [0, 1]}, r"unknown key `uncertainty.mass`; known: uncertainty.m, "),
-    ({"r_left": [-0.03, 0.03]},
-     r"`uncertainty.r_left` varies `plant.r_left`, which this scenario does not have"),
-    ({"jitter": [0.0, 0.1]},
-     r"`uncertainty.jitter` varies `timing.jitter`, which this scenario does not have"),
 ])
 def test_bad_ranges_are_refused_up_front(sampled, table, match):
     with pytest.raises(ScenarioError, match=match):
