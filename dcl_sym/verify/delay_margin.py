@@ -26,6 +26,7 @@ from .operating_point import (
     MarginOptions,
     Nominal,
     check_measurement,
+    largest_real_part,
     loop_jacobians,
     nominal_run,
     selection,
@@ -83,17 +84,19 @@ def _crossing(A0: np.ndarray, G: np.ndarray, C: np.ndarray, R: np.ndarray
 def _delay_at(controller: Controller, options: MarginOptions, nominal: Nominal, t: float,
               measurement: str) -> tuple[float, float | None]:
     """(tau, w) of :func:`_crossing` for the loop frozen at t, the lag on
-    ``measurement``; (0, None) when the loop is unstable without the lag."""
+    ``measurement``; (0, None) when the loop is unstable without the lag (or the nominal
+    run diverged)."""
     X = nominal.at(t)
-    A, B_q, B_nu = loop_jacobians(controller, options.reference, t, X, nominal.p)
+    A, B_q, B_nu = loop_jacobians(controller, options.reference, t, X, nominal.p,
+                                  options.actuator_lag)
     channels = {"q": (B_q, selection(len(X), 0, 3)), "nu": (B_nu, selection(len(X), 3, 5))}
     lagged = [name for name in ("q", "nu") if measurement in (name, "both")]
     A0 = A + sum(B @ S for name, (B, S) in channels.items() if name not in lagged)
     G = np.hstack([channels[name][0] for name in lagged])
     C = np.vstack([channels[name][1] for name in lagged])
-    if np.max(np.linalg.eigvals(A0 + G @ C).real) >= 0:
+    if largest_real_part(A0 + G @ C) >= 0:
         return 0.0, None
-    relative = loop_model(controller, options.reference).relative
+    relative = loop_model(controller, options.reference, options.actuator_lag).relative
 
     def transform(tau: float) -> np.ndarray:
         """R(tau): the posture of t - tau against the reference of t; I for nu."""

@@ -192,7 +192,8 @@ def enclosed_sampled_loop(controller: Controller, rate: float, delay: int = 0,
     options = options or MarginOptions()
     lags = measurement_lags(delay, measurement)
     nominal = nominal_run(controller, options)
-    step = _balls(step_map(controller, options.reference, *lags, options.substeps))
+    step = _balls(step_map(controller, options.reference, *lags, options.substeps,
+                           options.actuator_lag))
     h = 1.0 / rate
     points, widest = [], 0.0
     for t in nominal.points:

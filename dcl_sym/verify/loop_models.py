@@ -7,7 +7,11 @@ controller's own robot model (model = plant, tau_d = 0, no torque limit) and the
 dynamics (5) with the robot's velocity; the reference enters as time signals.  M_bar and
 V_bar are posture-independent (claim ``Mbar_invariant``), so nothing is lost by the body
 frame.  The controller is given *measured* values (q_e_m, nu_m), which are the true ones
-unless a lag is modelled.
+unless a lag is modelled.  With an actuator lag (``lag`` [s] > 0, the first-order lag of
+``[actuators] lag``) the wheels get the lagged torque tau_a, tau_a_dot = (tau - tau_a) /
+lag, and tau_a joins the loop state after xc (:func:`loop_state_layout`); over a sample
+the sampled loop takes it exactly as ``dcl_sym/codegen/csrc/dcl_actuators.c`` applies
+it (the torque held is the lag's mean over the interval).
 
 - :func:`loop_model`: the continuous closed loop X_dot = f(t, X, q_e_m, nu_m, p), its
   Jacobians, and the relative transform of a posture measured earlier.
@@ -40,7 +44,7 @@ from ..controllers.closed_loop import (
     reference_input,
     rk4,
 )
-from ..controllers.layout import SIGNALS
+from ..controllers.layout import SIGNALS, Block, Layout
 from ..core import symbols as sym
 from ..core.calculus import time_derivative
 from ..core.model import BODY_FRAME, plant_acceleration
@@ -48,7 +52,7 @@ from ..core.reference import REFERENCES, reference_signals
 from ..core.tracking import error_dynamics, error_transform, inverse_error_transform
 
 __all__ = ["LoopModel", "InnerLoopModel", "inner_loop_model", "loop_model",
-           "nominal_trajectory", "step_map"]
+           "loop_state_layout", "nominal_trajectory", "step_map"]
 
 #: The reference rates the laws take: nu_r, nu_r_dot, nu_r_ddot (6).
 _NU_R = ca.vertcat(sym.nu_r, sym.nu_r_dot, sym.nu_r_ddot)
@@ -72,6 +76,8 @@ class LoopModel:
         (t, X, q_e_m, nu_m, p) -> (dX_dot/dX, dX_dot/dq_e_m, dX_dot/dnu_m).
     virtual_velocity : casadi.Function
         (t, X, p) -> nu_c, the outer loop's command at the true posture error.
+    torque : casadi.Function
+        (t, X, q_e_m, nu_m, p) -> tau [N m] (2), the controller's torque command.
     relative : casadi.Function
         (t_old, t_new, q_e_old) -> (q_e_m, dq_e_m/dq_e_old): the error of the posture
         of t_old measured against the reference of t_new.
@@ -84,6 +90,7 @@ class LoopModel:
     rate: ca.Function
     jacobians: ca.Function
     virtual_velocity: ca.Function
+    torque: ca.Function
     relative: ca.Function
     signals: ca.Function
 
@@ -117,11 +124,31 @@ def _poses(old: ca.SX, new: ca.SX) -> tuple[ca.SX, ca.SX]:
     return ca.vertcat(old[0:2], old[8]), ca.vertcat(new[0:2], old[8] + turn)
 
 
-@cache
-def loop_model(controller: Controller, reference: str) -> LoopModel:
-    """The continuous closed loop of ``controller`` on ``reference`` (built once)."""
-    at = _signals_at(reference)
+def loop_state_layout(controller: Controller, lag: float = 0.0) -> Layout:
+    """The loop state X in error coordinates under ``controller``: [q_e, nu, xc], and the
+    wheels' lagged torque tau_a [N m] after them when the actuator ``lag`` [s] is > 0."""
     layout = error_state_layout(controller)
+    if lag == 0:
+        return layout
+    return Layout(layout.name, (*layout.blocks, Block("tau_a", ("tau_a_l", "tau_a_r"),
+                                                      ("N m", "N m"))))
+
+
+def _lagged(X: ca.SX, layout: Layout, tau: ca.SX, lag: float) -> tuple[ca.SX, ca.SX]:
+    """(the torque the wheels get, the rate of the actuators' state): the command itself
+    and nothing without a lag; tau_a and (tau - tau_a) / lag with one."""
+    if lag == 0:
+        return tau, ca.SX(0, 1)
+    tau_a = X[layout["tau_a"]]
+    return tau_a, (tau - tau_a) / lag
+
+
+@cache
+def loop_model(controller: Controller, reference: str, lag: float = 0.0) -> LoopModel:
+    """The continuous closed loop of ``controller`` on ``reference`` with an actuator
+    ``lag`` [s] (0: none) (built once)."""
+    at = _signals_at(reference)
+    layout = loop_state_layout(controller, lag)
     t, t_old = ca.SX.sym("t"), ca.SX.sym("t_old")
     X = ca.SX.sym("X", layout.width)
     q_e_m, nu_m, q_e_old = ca.SX.sym("q_e_m", 3), ca.SX.sym("nu_m", 2), ca.SX.sym("q_e_old", 3)
@@ -132,7 +159,9 @@ def loop_model(controller: Controller, reference: str) -> LoopModel:
     rates = signals[SIGNALS.through("nu_r", "nu_r_ddot")]
     tau, xc_dot, _ = laws(q_e_m, nu_m, rates, xc, p)
     _, _, nu_c = laws(q_e, nu, rates, xc, p)
-    X_dot = ca.vertcat(_plant_rate(q_e, nu, tau, signals[SIGNALS["nu_r"]]), xc_dot)
+    applied, tau_a_dot = _lagged(X, layout, tau, lag)
+    X_dot = ca.vertcat(_plant_rate(q_e, nu, applied, signals[SIGNALS["nu_r"]]), xc_dot,
+                       tau_a_dot)
     then, now = _poses(at(t_old), signals)
     q_e_rel = error_transform(inverse_error_transform(then, q_e_old), now)
     args, names = [t, X, q_e_m, nu_m, p], ["t", "X", "q_e_m", "nu_m", "p"]
@@ -143,6 +172,7 @@ def loop_model(controller: Controller, reference: str) -> LoopModel:
                                         ca.jacobian(X_dot, nu_m)],
                     names, ["A_x", "B_q", "B_nu"]),
         ca.Function("nu_c", [t, X, p], [nu_c], ["t", "X", "p"], ["nu_c"]),
+        ca.Function("tau", args, [tau], names, ["tau"]),
         ca.Function("relative", [t_old, t, q_e_old], [q_e_rel, ca.jacobian(q_e_rel, q_e_old)],
                     ["t_old", "t_new", "q_e_old"], ["q_e_m", "R"]),
         ca.Function("signals", [t], [signals], ["t"], ["signals"]),
@@ -151,20 +181,24 @@ def loop_model(controller: Controller, reference: str) -> LoopModel:
 
 @cache
 def step_map(controller: Controller, reference: str, lags_nu: int, lags_q: int,
-             substeps: int) -> ca.Function:
+             substeps: int, lag: float = 0.0) -> ca.Function:
     """One sample of the sampled loop: (t, h, Z, p) -> (Z_next, J = dZ_next/dZ).
 
-    Z = [X, nu of the ``lags_nu`` previous samples (latest first), q_e of the ``lags_q``
-    previous samples (latest first)]; the controller at sample k is given nu_{k-lags_nu}
-    and the posture of sample k - lags_q measured against the reference of sample k
-    (the sensor delay of the simulator: the measurement of sample max(k - delay, 0)).
+    Z = [X (:func:`loop_state_layout`), nu of the ``lags_nu`` previous samples (latest
+    first), q_e of the ``lags_q`` previous samples (latest first)]; the controller at
+    sample k is given nu_{k-lags_nu} and the posture of sample k - lags_q measured
+    against the reference of sample k (the sensor delay of the simulator: the
+    measurement of sample max(k - delay, 0)).  With an actuator ``lag`` [s] > 0 the
+    torque held over the sample is the lag's mean over it from tau_a, and tau_a moves to
+    the lag's value at its end, as ``dcl_actuators.c`` applies it.
     """
     at = _signals_at(reference)
-    n = len(controller.state)
+    layout = loop_state_layout(controller, lag)
+    n = layout.width
     t, h = ca.SX.sym("t"), ca.SX.sym("h")
-    Z = ca.SX.sym("Z", 5 + n + 2 * lags_nu + 3 * lags_q)
-    q_e, nu, xc = Z[0:3], Z[3:5], Z[5:5 + n]
-    nu_lagged, q_lagged = Z[5 + n:5 + n + 2 * lags_nu], Z[5 + n + 2 * lags_nu:]
+    Z = ca.SX.sym("Z", n + 2 * lags_nu + 3 * lags_q)
+    q_e, nu, xc = (Z[layout[name]] for name in ("q_e", "nu", "xc"))
+    nu_lagged, q_lagged = Z[n:n + 2 * lags_nu], Z[n + 2 * lags_nu:]
     now = at(t)
     nu_m = nu_lagged[-2:] if lags_nu else nu
     if lags_q:
@@ -175,17 +209,24 @@ def step_map(controller: Controller, reference: str, lags_nu: int, lags_q: int,
         q_m = inverse_error_transform(pose, q_e)
     step = controller_step_function(controller)
     tau, xc_new = step(q_m, nu_m, reference_input(now, pose[2]), xc, controller.p, h)[0:2]
+    if lag:  # exact for the command held: the mean over the interval, the end value
+        tau_a, decay = Z[layout["tau_a"]], ca.exp(-h / lag)
+        held, tau_a_next = tau + (tau_a - tau) * (lag / h * (1 - decay)), \
+            tau + (tau_a - tau) * decay
+    else:
+        held, tau_a_next = tau, ca.SX(0, 1)
     w, dt = ca.vertcat(q_e, nu), h / substeps
 
     def rate(time: ca.SX, state: ca.SX) -> ca.SX:
-        return _plant_rate(state[0:3], state[3:5], tau, at(time)[2:4])
+        return _plant_rate(state[0:3], state[3:5], held, at(time)[2:4])
 
     for k in range(substeps):  # the torque held (zero-order hold)
         w = rk4(rate, t + k * dt, w, dt)
     # the buffers shift by one sample: the current measurement in, the oldest out
-    Z_next = ca.vertcat(w, xc_new, ca.vertcat(nu, nu_lagged)[0:2 * lags_nu],
+    Z_next = ca.vertcat(w, xc_new, tau_a_next, ca.vertcat(nu, nu_lagged)[0:2 * lags_nu],
                         ca.vertcat(q_e, q_lagged)[0:3 * lags_q])
-    return ca.Function(f"step_{controller.name}_{lags_nu}_{lags_q}", [t, h, Z, controller.p],
+    name = f"step_{controller.name}_{lags_nu}_{lags_q}" + ("_lagged" if lag else "")
+    return ca.Function(name, [t, h, Z, controller.p],
                        [Z_next, ca.jacobian(Z_next, Z)], ["t", "h", "Z", "p"],
                        ["Z_next", "J"])
 
@@ -235,26 +276,31 @@ def inner_loop_model(controller: Controller) -> InnerLoopModel:
 
 
 def nominal_trajectory(controller: Controller, reference: str, p: np.ndarray, t_end: float,
-                       step: float) -> tuple[np.ndarray, np.ndarray]:
+                       step: float, lag: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """The continuous closed loop from X(0) = [0, 0, 0, nu_c(0), 0] (on the reference,
-    moving at the command, controller state at rest), by RK4 with ``step`` [s] up to
+    moving at the command, controller state at rest; with an actuator ``lag`` [s] > 0
+    the actuators at the command, tau_a(0) = tau(0)), by RK4 with ``step`` [s] up to
     ``t_end`` [s].
 
     Returns
     -------
     (numpy.ndarray, numpy.ndarray)
-        The times, shape (N,), and the states X, shape (N, 5 + number of states).
+        The times, shape (N,), and the states X, shape (N, the width of
+        :func:`loop_state_layout`).
     """
-    model = loop_model(controller, reference)
-    layout = error_state_layout(controller)
+    model = loop_model(controller, reference, lag)
+    layout = loop_state_layout(controller, lag)
     n_x = layout.width
     X0 = np.zeros(n_x)
     X0[layout["nu"]] = np.array(model.virtual_velocity(0.0, X0, p)).ravel()
+    if lag:
+        X0[layout["tau_a"]] = np.array(model.torque(0.0, X0, X0[layout["q_e"]],
+                                                    X0[layout["nu"]], p)).ravel()
     tX = ca.SX.sym("tX", 1 + n_x)
     time, X = tX[0], tX[1:]
 
     def rate(at: ca.SX, state: ca.SX) -> ca.SX:
-        return model.rate(at, state, state[0:3], state[3:5], p)
+        return model.rate(at, state, state[layout["q_e"]], state[layout["nu"]], p)
 
     one = ca.Function("rk4", [tX], [ca.vertcat(time + step, rk4(rate, time, X, step))])
     count = int(np.ceil(t_end / step))

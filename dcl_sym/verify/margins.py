@@ -48,8 +48,10 @@ from .loop_models import inner_loop_model, loop_model, step_map
 from .operating_point import (
     MarginOptions,
     Nominal,
+    check_jitter,
     check_request,
     closed_loop_jacobian,
+    largest_real_part,
     measurement_lags,
     nominal_run,
 )
@@ -69,6 +71,7 @@ __all__ = [
     "check_request",
     "continuous_loop",
     "delay_margin",
+    "delay_requirement",
     "frozen_inner_points",
     "frozen_state",
     "inner_loop",
@@ -172,7 +175,7 @@ def frozen_inner_points(controller: Controller, options: MarginOptions, nominal:
                         ) -> list[tuple[float, tuple[np.ndarray, ...]]]:
     """(t [s], (z, q_e, nu_r6, p)) at each frozen point of the nominal run: the inputs of
     the inner loop's Jacobians (:func:`dcl_sym.verify.loop_models.inner_loop_model`)."""
-    model = loop_model(controller, options.reference)
+    model = loop_model(controller, options.reference, options.actuator_lag)
     layout = error_state_layout(controller)
     found = []
     for t in nominal.points:
@@ -218,9 +221,10 @@ def continuous_loop(controller: Controller, options: MarginOptions | None = None
     nominal = nominal_run(controller, options)
     found = []
     for t in nominal.points:
-        A = closed_loop_jacobian(controller, options.reference, t, nominal.at(t), nominal.p)
-        eigenvalues = np.linalg.eigvals(A)
-        found.append((float(np.max(eigenvalues.real)), float(t), eigenvalues))
+        A = closed_loop_jacobian(controller, options.reference, t, nominal.at(t), nominal.p,
+                                 options.actuator_lag)
+        eigenvalues = np.linalg.eigvals(A) if np.all(np.isfinite(A)) else np.array([])
+        found.append((largest_real_part(A), float(t), eigenvalues))
     real, t, eigenvalues = max(found, key=lambda item: item[0])
     return {"max_real_part": real, "t": t, "eigenvalues": _pairs(eigenvalues),
             "damping": min(_damping(e) for _, _, e in found), "hurwitz": real < 0}
@@ -243,7 +247,7 @@ def _step_jacobians(controller: Controller, options: MarginOptions, rate: float,
                     lags: tuple[int, int], substeps: int) -> list[tuple[float, np.ndarray]]:
     """(t, J) at each frozen point: the Jacobian of the step map at rate [Hz]."""
     nominal = nominal_run(controller, options)
-    step = step_map(controller, options.reference, *lags, substeps)
+    step = step_map(controller, options.reference, *lags, substeps, options.actuator_lag)
     h = 1.0 / rate
     return [(float(t), np.array(step(t, h, frozen_state(nominal, t, h, *lags),
                                       nominal.p)[1])) for t in nominal.points]
@@ -357,11 +361,65 @@ def lowest_stable_rate(controller: Controller, delay: int, measurement: str = "n
     return float(high)
 
 
+def delay_requirement(controller: Controller, rate: float, delay: int = 0,
+                      measurement: str = "nu", jitter: float = 0.0,
+                      options: MarginOptions | None = None) -> dict:
+    """The timing's delay bound against the continuous loop's delay margin.
+
+    A sampled loop whose lag is ``delay`` samples acts as a delay of ``delay`` periods
+    T = 1 / rate on ``measurement`` (the state advanced from the current measurement
+    makes up for the hold's half sample; see :func:`sampled_loop`).  Under a jitter of
+    +- ``jitter`` of the period every interval lasts at most (1 + jitter) T, and the
+    torque in use at any instant was computed from a measurement at most ``delay`` + 1
+    intervals old, so the jitter adds at most (delay + 1) jitter T of delay (jitter T
+    for a loop without lag): the requirement is that the delay margin on
+    ``measurement`` exceed the bound (delay + (delay + 1) jitter) T.  The delay margin
+    is a frozen, numeric analysis (:func:`dcl_sym.verify.delay_margin.delay_margin`)
+    and a constant delay below it is no proof for a varying one: the requirement is a
+    numeric test.
+
+    Parameters
+    ----------
+    controller : Controller
+        Any registered controller.
+    rate : float
+        Sample rate [Hz], > 0.
+    delay : int
+        Lag [samples], >= 0.
+    measurement : {"nu", "q", "both"}
+        What the lag delays.
+    jitter : float
+        The timing jitter, a fraction of the period in [0, 1).
+    options : MarginOptions, optional
+        Reference, frozen points, actuator lag (default: the defaults).
+
+    Returns
+    -------
+    dict
+        ``jitter``, ``bound`` [s] (the delay bound), ``jitter_delay`` [s] (the part the
+        jitter adds), ``margin`` [s] (the delay margin; None: no delay destabilizes) and
+        ``holds`` (the margin exceeds the bound).
+    """
+    check_request(rate, delay, measurement)
+    check_jitter(jitter)
+    return _requirement(rate, delay, jitter, delay_margin(controller, measurement, options))
+
+
+def _requirement(rate: float, delay: int, jitter: float, margin: dict) -> dict:
+    """:func:`delay_requirement` from the delay margin ``margin`` already found."""
+    extra = (delay + 1) * jitter / rate
+    bound = delay / rate + extra
+    seconds = margin["seconds"]
+    return {"jitter": float(jitter), "bound": bound, "jitter_delay": extra,
+            "margin": seconds, "holds": seconds is None or seconds > bound}
+
+
 # ---------------------------------------------------------------- all of it
 
 
 def analyze_margins(controller: Controller, rate: float, delay: int = 0,
-                    measurement: str = "nu", options: MarginOptions | None = None) -> dict:
+                    measurement: str = "nu", options: MarginOptions | None = None,
+                    jitter: float = 0.0) -> dict:
     """Every margin of ``controller``: what ``dcl-sym margins`` prints and writes.
 
     Parameters
@@ -375,16 +433,21 @@ def analyze_margins(controller: Controller, rate: float, delay: int = 0,
     measurement : {"nu", "q", "both"}
         What the lag delays.
     options : MarginOptions, optional
-        Reference, frozen points, search range (default: the defaults).
+        Reference, frozen points, search range, actuator lag (default: the defaults).
+        The actuator lag enters every loop but the velocity-error loop.
+    jitter : float
+        The timing jitter, a fraction of the period in [0, 1): it enters as a delay
+        bound (:func:`delay_requirement`).
 
     Returns
     -------
     dict
-        ``controller``, ``reference``, ``points``, ``inner_loop``
+        ``controller``, ``reference``, ``points``, ``actuator_lag`` [s], ``inner_loop``
         (:func:`inner_loop`), ``continuous_loop`` (:func:`continuous_loop`),
         ``sampled`` (:func:`sampled_loop`), ``delay_margin`` (by measurement, nu and
-        q: :func:`delay_margin`) and ``lowest_stable_rate`` (by lag "0", "1", "2" on
-        ``measurement``: :func:`lowest_stable_rate`, [Hz] or None).
+        q: :func:`delay_margin`), ``delay_requirement`` (:func:`delay_requirement` at
+        ``rate``, ``delay``, ``jitter``) and ``lowest_stable_rate`` (by lag "0", "1",
+        "2" on ``measurement``: :func:`lowest_stable_rate`, [Hz] or None).
 
     Examples
     --------
@@ -395,14 +458,18 @@ def analyze_margins(controller: Controller, rate: float, delay: int = 0,
     True
     """
     check_request(rate, delay, measurement)
+    check_jitter(jitter)
     options = options or MarginOptions()
+    margins = {m: delay_margin(controller, m, options) for m in ("nu", "q")}
+    lagged = margins.get(measurement) or delay_margin(controller, measurement, options)
     return {
         "controller": controller.name, "reference": options.reference,
-        "points": options.points,
+        "points": options.points, "actuator_lag": options.actuator_lag,
         "inner_loop": inner_loop(controller, options),
         "continuous_loop": continuous_loop(controller, options),
         "sampled": sampled_loop(controller, rate, delay, measurement, options),
-        "delay_margin": {m: delay_margin(controller, m, options) for m in ("nu", "q")},
+        "delay_margin": margins,
+        "delay_requirement": _requirement(rate, delay, jitter, lagged),
         "lowest_stable_rate": {str(d): lowest_stable_rate(controller, d, measurement, options)
                                for d in (0, 1, 2)},
     }

@@ -19,16 +19,15 @@ from typing import Any
 import numpy as np
 
 from ..controllers import Controller
-from ..controllers.closed_loop import error_state_layout
 from ..core.checks import MEASUREMENTS
 from ..core.params import RobotParams
 from ..core.reference import REFERENCES
 from ..errors import MarginError
-from .loop_models import loop_model, nominal_trajectory
+from .loop_models import loop_model, loop_state_layout, nominal_trajectory
 
-__all__ = ["MarginOptions", "Nominal", "check_measurement", "check_request",
+__all__ = ["MarginOptions", "Nominal", "check_jitter", "check_measurement", "check_request",
            "closed_loop_jacobian",
-           "loop_jacobians", "measurement_lags", "nominal_run", "selection"]
+           "largest_real_part", "loop_jacobians", "measurement_lags", "nominal_run", "selection"]
 
 
 @dataclass(frozen=True)
@@ -53,6 +52,11 @@ class MarginOptions:
         RK4 steps of the plant per sample, >= 1.
     min_rate, max_rate : float
         Range [Hz] of the lowest-stable-rate search, 0 < min_rate < max_rate.
+    actuator_lag : float
+        Time constant [s] of the wheels' first-order actuator lag (``[actuators] lag``),
+        finite and >= 0 (0: none): the lagged torque joins the loop state
+        (:func:`dcl_sym.verify.loop_models.loop_state_layout`) of the nominal run, the
+        sampled step map and the delay margins.
 
     Examples
     --------
@@ -70,6 +74,7 @@ class MarginOptions:
     substeps: int = 8
     min_rate: float = 10.0
     max_rate: float = 1e5
+    actuator_lag: float = 0.0
 
     def __post_init__(self) -> None:
         if self.reference not in REFERENCES:
@@ -81,6 +86,8 @@ class MarginOptions:
         _number("span", self.span, "0 s", 0.0)
         _number("min_rate", self.min_rate, "0 Hz", 0.0)
         _number("max_rate", self.max_rate, f"min_rate = {self.min_rate:g} Hz", self.min_rate)
+        _number("actuator_lag", self.actuator_lag, "0 s (0: no lag)", 0.0, strict=False)
+        object.__setattr__(self, "actuator_lag", float(self.actuator_lag))
 
 
 def _number(name: str, value: Any, bound: str, low: float, strict: bool = True) -> None:
@@ -112,6 +119,21 @@ def check_request(rate: float, delay: int, measurement: str) -> None:
     _number("rate", rate, "0 Hz", 0.0)
     _whole("delay", delay, 0, " of samples")
     check_measurement(measurement)
+
+
+def check_jitter(jitter: float) -> None:
+    """Refuse a timing jitter that is not a fraction of the period in [0, 1) (as
+    ``[timing] jitter``).
+
+    Parameters
+    ----------
+    jitter : float
+        Each period uniform in ``(1 +- jitter)`` times the nominal one.
+    """
+    if isinstance(jitter, bool) or not isinstance(jitter, (int, float)) \
+            or not 0 <= jitter < 1:
+        raise MarginError(f"`jitter` must be a fraction of the period in [0, 1), got "
+                          f"{jitter!r}")
 
 
 def check_measurement(measurement: str) -> None:
@@ -166,29 +188,39 @@ def nominal_run(controller: Controller, options: MarginOptions) -> Nominal:
         The run on an RK4 grid of at most 1 ms (finer for a faster loop).
     """
     p = controller.param_vector(options.robot, options.gains)
-    X0 = np.zeros(5 + len(controller.state))
-    A = closed_loop_jacobian(controller, options.reference, 0.0, X0, p)
+    lag = options.actuator_lag
+    X0 = np.zeros(loop_state_layout(controller, lag).width)
+    A = closed_loop_jacobian(controller, options.reference, 0.0, X0, p, lag)
     fastest = float(np.max(np.abs(np.linalg.eigvals(A))))
     step = min(1e-3, 1.0 / max(fastest, 1.0))  # RK4 well inside its stability region
     end = options.settle + options.span
-    times, X = nominal_trajectory(controller, options.reference, p, end, step)
+    times, X = nominal_trajectory(controller, options.reference, p, end, step, lag)
     points = options.settle + options.span * np.arange(options.points) / options.points
     return Nominal(times, X, p, points)
 
 
 def loop_jacobians(controller: Controller, reference: str, t: float, X: np.ndarray,
-                   p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """dX_dot/dX, dX_dot/dq_e_m, dX_dot/dnu_m at X, the measurements true."""
-    jacobians = loop_model(controller, reference).jacobians
-    layout = error_state_layout(controller)
+                   p: np.ndarray, lag: float = 0.0
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """dX_dot/dX, dX_dot/dq_e_m, dX_dot/dnu_m at X, the measurements true, with an
+    actuator ``lag`` [s] (0: none)."""
+    jacobians = loop_model(controller, reference, lag).jacobians
+    layout = loop_state_layout(controller, lag)
     return tuple(np.array(m) for m in jacobians(t, X, X[layout["q_e"]], X[layout["nu"]], p))
 
 
 def closed_loop_jacobian(controller: Controller, reference: str, t: float, X: np.ndarray,
-                         p: np.ndarray) -> np.ndarray:
-    """The Jacobian of the continuous closed loop (measurements true) at X, time t."""
-    A, B_q, B_nu = loop_jacobians(controller, reference, t, X, p)
+                         p: np.ndarray, lag: float = 0.0) -> np.ndarray:
+    """The Jacobian of the continuous closed loop (measurements true) at X, time t, with
+    an actuator ``lag`` [s] (0: none)."""
+    A, B_q, B_nu = loop_jacobians(controller, reference, t, X, p, lag)
     return A + B_q @ selection(len(X), 0, 3) + B_nu @ selection(len(X), 3, 5)
+
+
+def largest_real_part(A: np.ndarray) -> float:
+    """The largest real part of an eigenvalue of A [1/s]; inf when A is not finite (the
+    nominal run diverged there: the continuous loop is unstable)."""
+    return float(np.max(np.linalg.eigvals(A).real)) if np.all(np.isfinite(A)) else math.inf
 
 
 def selection(n: int, start: int, stop: int) -> np.ndarray:
