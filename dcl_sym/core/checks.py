@@ -241,6 +241,15 @@ class MarginClaim:
     controller : Controller or None
         The controller it is about (see :class:`Claim`); set by
         :func:`dcl_sym.verify.claims.margin_claims`.
+    lag : float
+        Time constant [s] of the wheels' first-order actuator lag (``[actuators] lag``),
+        finite and >= 0 (0: none; > 0 needs ``rate > 0``): the lagged torque joins the
+        sampled loop's state.
+    jitter : float
+        Timing jitter (``[timing] jitter``), a fraction of the period in [0, 1) (> 0
+        needs ``rate > 0``): it adds at most (delay + 1) jitter / rate of delay, and the
+        claim then also needs the delay margin above that bound
+        (:func:`dcl_sym.verify.margins.delay_requirement`).
 
     Examples
     --------
@@ -257,8 +266,22 @@ class MarginClaim:
     measurement: str = "nu"
     relied_on: bool = False
     controller: Any = field(default=None, repr=False, compare=False)
+    lag: float = 0.0
+    jitter: float = 0.0
 
     def __post_init__(self) -> None:
+        for name, bound in (("lag", math.inf), ("jitter", 1.0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not 0 <= value < bound:
+                raise ValueError(f"margin claim `{self.id}`: `{name}` must be a finite "
+                                 f"number >= 0{'' if name == 'lag' else ' and < 1'}, got "
+                                 f"{value!r}")
+            if self.rate == 0 and value:
+                raise ValueError(f"margin claim `{self.id}`: `{name}` is claimed of the "
+                                 f"sampled loop and needs a sample rate > 0, got rate 0 "
+                                 f"and {name} {value}")
+            object.__setattr__(self, name, float(value))
         if isinstance(self.rate, bool) or not isinstance(self.rate, (int, float)) \
                 or not math.isfinite(self.rate) or self.rate < 0:
             raise ValueError(f"margin claim `{self.id}`: `rate` must be a finite number "
@@ -282,8 +305,13 @@ class MarginClaim:
         samples = "one sample" if self.delay == 1 else f"{self.delay} samples"
         lag = ("measurements without lag" if self.delay == 0 else
                f"{samples} of lag on the measured {_MEASURED[self.measurement]}")
+        if self.lag:
+            lag += f", a {self.lag * 1e3:g} ms actuator lag"
+        jitter = (f"; under +-{self.jitter:g} of the period of jitter, the delay margin "
+                  "exceeds the delay bound" if self.jitter else "")
         return (f"sampled at {self.rate:g} Hz (torque held), {lag}, the closed loop is "
-                "stable along the reference (spectral radius < 1 at every frozen point)")
+                "stable along the reference (spectral radius < 1 at every frozen point)"
+                + jitter)
 
     @property
     def exact_note(self) -> str:

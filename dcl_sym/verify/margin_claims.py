@@ -12,18 +12,25 @@ claim is ``proven`` when the enclosed spectral radius of the step map's Jacobian
 (:func:`dcl_sym.verify.enclosed_margins.enclosed_sampled_loop`) is below 1 at every
 frozen point, ``falsified`` when it is above 1 at one (the enclosure's lower bound);
 where the balls decide nothing the verdict is numeric (``holds-numerically`` or
-``falsified``), with the eigenvalue or the spectral radius it rests on.
+``falsified``), with the eigenvalue or the spectral radius it rests on.  A claim's
+actuator lag (:attr:`dcl_sym.core.checks.MarginClaim.lag`) enters the loop
+(:attr:`dcl_sym.verify.margins.MarginOptions.actuator_lag`: the step map, its enclosure
+and the nominal run alike); its jitter enters as a delay bound that the delay margin
+must exceed (:func:`dcl_sym.verify.margins.delay_requirement`), a numeric test: a claim
+with jitter is at best ``holds-numerically``, and ``falsified`` when the margin falls
+short of the bound.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 from ..controllers import Controller
 from ..core.checks import MarginClaim
 from .enclosed_margins import enclosed_inner_loop, enclosed_sampled_loop
 from .engine import CheckResult, ClaimResult
-from .margins import MarginOptions, inner_loop, jsonable, sampled_loop
+from .margins import MarginOptions, delay_requirement, inner_loop, jsonable, sampled_loop
 
 __all__ = ["verify_margin_claim"]
 
@@ -45,10 +52,30 @@ def _rate(value: float | None) -> str:
 
 
 def _lag(claim: MarginClaim) -> str:
+    actuator = f", a {claim.lag * 1e3:g} ms actuator lag" if claim.lag else ""
     if claim.delay == 0:
-        return "no lag"
+        return "no lag" + actuator
     samples = "one sample" if claim.delay == 1 else f"{claim.delay} samples"
-    return f"{samples} of {_MEASURED[claim.measurement]} lag"
+    return f"{samples} of {_MEASURED[claim.measurement]} lag{actuator}"
+
+
+def _jitter(controller: Controller, claim: MarginClaim, options: MarginOptions
+            ) -> tuple[dict | None, str]:
+    """The delay requirement of the claim's jitter (None without jitter) and its words
+    for the detail."""
+    if not claim.jitter:
+        return None, ""
+    found = delay_requirement(controller, claim.rate, claim.delay, claim.measurement,
+                              claim.jitter, options)
+    margin = ("none (no delay destabilizes)" if found["margin"] is None else
+              f"{found['margin'] * 1e3:.4g} ms")
+    return found, (f"; the jitter of +-{claim.jitter:g} of the period adds at most "
+                   f"{found['jitter_delay'] * 1e3:.4g} ms of delay ((delay + 1) jitter / "
+                   f"rate), a delay bound of {found['bound'] * 1e3:.4g} ms on the measured "
+                   f"{_MEASURED[claim.measurement]} against the continuous loop's delay "
+                   f"margin {margin} (numeric): "
+                   + ("the margin exceeds it" if found["holds"] else "the margin FALLS "
+                      "SHORT of it"))
 
 
 def _continuous(controller: Controller, claim: MarginClaim, options: MarginOptions
@@ -109,20 +136,31 @@ def _gershgorin(enclosed: dict) -> int:
 
 def _sampled(controller: Controller, claim: MarginClaim, options: MarginOptions
              ) -> ClaimResult:
+    options = replace(options, actuator_lag=claim.lag)
     found = sampled_loop(controller, claim.rate, claim.delay, claim.measurement, options)
     enclosed = enclosed_sampled_loop(controller, claim.rate, claim.delay, claim.measurement,
                                      options)
     found["enclosed"] = enclosed
-    radius, stable = found["spectral_radius"], found["stable"]
-    rigorous = enclosed["verdict"] == ("proven" if stable else "refuted")
+    requirement, timing = _jitter(controller, claim, options)
+    found["delay_requirement"] = requirement
+    radius, spectral = found["spectral_radius"], found["stable"]
+    stable = spectral and (requirement is None or requirement["holds"])
+    rigorous = enclosed["verdict"] == ("proven" if spectral else "refuted") and (
+        requirement is None or not spectral)
     where = f"at {claim.rate:g} Hz, {_lag(claim)}"
     bound = (f", proven: at most {enclosed['worst_upper']:.6g} in ball arithmetic"
              if stable and rigorous else "")
+    short = spectral and not stable  # the delay margin falls short of the jitter's bound
     summary = (f"spectral radius {radius:.5g} < 1 {where}{bound}" if stable else
+               f"fails: the delay margin is below the delay bound of +-{claim.jitter:g} "
+               f"jitter {where}" if short else
                f"fails: spectral radius {radius:.5g} >= 1 {where}"
                + (", proven in ball arithmetic" if rigorous else ""))
     lag = (f"{_lag(claim)}, modelled by buffer states holding the nominal past samples"
-           if claim.delay else "no lag")
+           if claim.delay else _lag(claim))
+    if claim.lag:
+        lag += (" (the lagged torque a state, exact over each sample as dcl_actuators.c "
+                "applies it: the lag's mean held, its end value carried)")
     largest = ", ".join(_complex(pair) for pair in found["eigenvalues"])
     detail = (f"Jacobian of the sampled step map by AD (the generated controller step: "
               f"state advanced first from the measurement, torque from the advanced state, "
@@ -144,9 +182,12 @@ def _sampled(controller: Controller, claim: MarginClaim, options: MarginOptions
                            "sample's flow as the model's RK4; the states of the nominal run)",
                  "refuted": ", above 1 at a point: falsified, proven",
                  "undecided": ", the enclosures do not decide: numeric"}[enclosed["verdict"]])
-    if (radius < 1) != stable:
+    detail += timing
+    if (radius < 1) != spectral:
         detail += "; the eigenvalues disagree with the exact test: undecided within rounding"
-    counterexample = None if stable else {"t": found["t"], "spectral_radius": radius}
+    counterexample = (None if stable else {"t": found["t"], "spectral_radius": radius}
+                      if not short else {"delay_margin": requirement["margin"],
+                                         "delay_bound": requirement["bound"]})
     check = CheckResult(summary, stable, stable and rigorous, radius)
     status = ("proven" if rigorous else "holds-numerically") if stable else "falsified"
     return ClaimResult(claim, status, detail, [check],
