@@ -100,6 +100,13 @@ def _eigenvalues(pairs: list[list[float]]) -> str:
                      for re, im in pairs if im >= 0)
 
 
+def _jitter_words(found: dict) -> str:
+    """The delay requirement's line after "delay bound of N samples of lag"."""
+    margin = "none" if found["margin"] is None else f"{found['margin'] * 1e3:.4g} ms"
+    return (f" and +-{found['jitter']:g} jitter: {found['bound'] * 1e3:.4g} ms against the "
+            f"margin {margin}: {'holds' if found['holds'] else 'FALLS SHORT'}")
+
+
 def _margins_table(found: dict, args: argparse.Namespace) -> list[str]:
     """The lines ``dcl-sym margins`` prints."""
     inner, loop, sampled = found["inner_loop"], found["continuous_loop"], found["sampled"]
@@ -114,8 +121,11 @@ def _margins_table(found: dict, args: argparse.Namespace) -> list[str]:
                         for m, d in found["delay_margin"].items())
     rates = ", ".join(f"none up to {args.max_rate:g}" if f is None else f"{f:.0f}"
                       for f in found["lowest_stable_rate"].values())
+    actuator = (f", a {found['actuator_lag'] * 1e3:g} ms actuator lag (all but the inner "
+                "loop)" if found["actuator_lag"] else "")
     return [
-        f"{found['controller']} on {found['reference']} ({found['points']} frozen points)",
+        f"{found['controller']} on {found['reference']} ({found['points']} frozen points"
+        f"{actuator})",
         f"  inner loop [{', '.join(inner['state'])}]: {kind}; {verdict}",
         f"    eigenvalues [1/s]: {_eigenvalues(inner['eigenvalues'])}; damping "
         f"{inner['damping']:.4g}",
@@ -124,8 +134,28 @@ def _margins_table(found: dict, args: argparse.Namespace) -> list[str]:
         f"  sampled at {args.rate:g} Hz, {lag}: spectral radius "
         f"{sampled['spectral_radius']:.6g}, {'stable' if sampled['stable'] else 'UNSTABLE'}",
         f"  delay margin of the continuous loop: {margins}",
+        f"  delay bound of {samples if args.delay else 'no'} lag"
+        f"{_jitter_words(found['delay_requirement'])}",
         f"  lowest stable rate with 0, 1, 2 samples of {args.measurement} lag: {rates} Hz",
     ]
+
+
+def _margin_stages(args: argparse.Namespace) -> tuple[float, float]:
+    """(actuator lag [s], jitter) of ``dcl-sym margins``: ``--lag`` and ``--jitter``,
+    else the ``--config`` scenario's ``[actuators] lag`` and ``[timing] jitter``, else 0;
+    checked (a MarginError) before any work."""
+    from ..verify.operating_point import check_jitter
+
+    lag, jitter = 0.0, 0.0
+    if args.config:
+        from ..sim.scenario_toml import load_scenario
+
+        scenario = load_scenario(args.config)
+        lag, jitter = scenario.actuators.lag, scenario.timing.jitter
+    lag = lag if args.lag is None else args.lag
+    jitter = jitter if args.jitter is None else args.jitter
+    check_jitter(jitter)
+    return lag, jitter
 
 
 def _margins(args: argparse.Namespace) -> int:
@@ -140,10 +170,12 @@ def _margins(args: argparse.Namespace) -> int:
         raise MarginError(f"`--controller` must be one of {', '.join(CONTROLLERS)}, got "
                           f"{args.controller!r}")
     check_request(args.rate, args.delay, args.measurement)
-    options = MarginOptions(reference=args.reference, max_rate=args.max_rate)
+    lag, jitter = _margin_stages(args)
+    options = MarginOptions(reference=args.reference, max_rate=args.max_rate,
+                            actuator_lag=lag)
     check_output_file(args.out, (".json",))
     found = analyze_margins(CONTROLLERS[args.controller], args.rate, args.delay,
-                            args.measurement, options)
+                            args.measurement, options, jitter)
     print("\n".join(_margins_table(found, args)))
     path = atomic_write_text(args.out, json.dumps(jsonable(found), indent=2) + "\n")
     print(f"wrote {path}")
@@ -217,6 +249,14 @@ def margins_arguments(parser: argparse.ArgumentParser) -> None:
                         help="reference path (default: figure_eight)")
     parser.add_argument("--max-rate", type=float, default=1e5, metavar="HZ",
                         help="highest rate of the lowest-stable-rate search (default: 1e5)")
+    parser.add_argument("--config", metavar="S.toml",
+                        help="scenario whose [actuators] lag and [timing] jitter enter the "
+                             "margins (default: none)")
+    parser.add_argument("--lag", type=float, default=None, metavar="S",
+                        help="actuator first-order lag [s] (default: the scenario's, or 0)")
+    parser.add_argument("--jitter", type=float, default=None, metavar="J",
+                        help="timing jitter, a fraction of the period, as a delay bound "
+                             "(default: the scenario's, or 0)")
     parser.add_argument("--out", required=True, help="result file (.json)")
     parser.set_defaults(func=_margins)
 
