@@ -43,7 +43,7 @@ EXPECTED = {
     "paper_1khz_lag1": "falsified",
     "robust_inner": "proven", "robust_1khz_lag1": "proven",
     "robust_1khz_lag2": "proven", "robust_500_lag1": "proven",
-    "robust_1khz_lag1_act2ms": "proven",
+    "robust_act2ms": "proven",
     # the controllers' region claims under torque limits (dcl_sym.verify.region)
     "paper_region": "undecided", "kanayama_region": "falsified",
 }
@@ -52,7 +52,7 @@ EXPECTED = {
 #: The claims decided numerically, whose entries carry their figures.
 MARGIN_IDS = {"paper_inner_lti", "paper_1khz", "paper_1khz_lag1", "robust_inner",
               "robust_1khz_lag1", "robust_1khz_lag2", "robust_500_lag1",
-              "robust_1khz_lag1_act2ms", "paper_region", "kanayama_region"}
+              "robust_act2ms", "paper_region", "kanayama_region"}
 
 
 @pytest.fixture(scope="module")

@@ -335,7 +335,7 @@ MARGIN_CLAIMS: tuple[MarginClaim, ...] = (
                 measurement="both", relied_on=True),
     MarginClaim("robust_500_lag1", "sampled, estimator", rate=500.0, delay=1,
                 measurement="both", relied_on=True),
-    MarginClaim("robust_1khz_lag1_act2ms", "sampled, estimator, actuator lag",
+    MarginClaim("robust_act2ms", "sampled, estimator, actuator lag",
                 rate=1000.0, delay=1, measurement="both", lag=0.002),
 )
 
