@@ -100,11 +100,12 @@ def _eigenvalues(pairs: list[list[float]]) -> str:
                      for re, im in pairs if im >= 0)
 
 
-def _jitter_words(found: dict) -> str:
+def _jitter_words(found: dict, args: argparse.Namespace) -> str:
     """The delay requirement's line after "delay bound of N samples of lag"."""
     margin = "none" if found["margin"] is None else f"{found['margin'] * 1e3:.4g} ms"
     return (f" and +-{found['jitter']:g} jitter: {found['bound'] * 1e3:.4g} ms against the "
-            f"margin {margin}: {'holds' if found['holds'] else 'FALLS SHORT'}")
+            f"delay margin on {args.measurement}, {margin}: "
+            f"{'holds' if found['holds'] else 'FALLS SHORT'}")
 
 
 def _margins_table(found: dict, args: argparse.Namespace) -> list[str]:
@@ -134,8 +135,7 @@ def _margins_table(found: dict, args: argparse.Namespace) -> list[str]:
         f"  sampled at {args.rate:g} Hz, {lag}: spectral radius "
         f"{sampled['spectral_radius']:.6g}, {'stable' if sampled['stable'] else 'UNSTABLE'}",
         f"  delay margin of the continuous loop: {margins}",
-        f"  delay bound of {samples if args.delay else 'no'} lag"
-        f"{_jitter_words(found['delay_requirement'])}",
+        f"  delay bound of {lag}{_jitter_words(found['delay_requirement'], args)}",
         f"  lowest stable rate with 0, 1, 2 samples of {args.measurement} lag: {rates} Hz",
     ]
 
