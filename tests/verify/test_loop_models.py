@@ -1,7 +1,8 @@
 """The actuator's first-order lag in the loop models (dcl_sym.verify.loop_models) and
 through them in the margins: a lag of 0 is the loop without one, bit for bit; a long lag
 destabilizes a loop that is stable without it; the delay margin shrinks by about the
-lag's phase at the crossing; the timing jitter's delay bound."""
+lag's phase at the crossing; the prediction agrees with the compiled loop's actuator
+stage; the timing jitter's delay bound."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import math
 import numpy as np
 import pytest
 
+import dcl_sym
 from dcl_sym import CONTROLLERS
 from dcl_sym.errors import MarginError
 from dcl_sym.verify.delay_margin import delay_margin
@@ -78,3 +80,28 @@ def test_the_jitter_adds_a_delay_bound():
         delay_requirement(ROBUST, 1000.0, 1, "nu", 1.5, TWO)
     with pytest.raises(MarginError, match="`actuator_lag` must be a finite number >= 0 s"):
         MarginOptions(actuator_lag=-0.001)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("lag", [0.002, 0.01])
+def test_the_lag_prediction_agrees_with_the_compiled_actuator_stage(simulator, lag):
+    """paper_robust at 1 kHz with two samples of q and nu lag (the simulator's sensor
+    delay) and the compiled loop's actuator lag (dcl_actuators.c), 1.5 s from the
+    reference with the velocity 1 cm/s off: stable as predicted with 2 ms, growing with
+    10 ms (radius 1.0054 a sample: x3000 over the run)."""
+    predicted = sampled_loop(ROBUST, 1000.0, 2, "both",
+                             MarginOptions(points=4, actuator_lag=lag))["stable"]
+    assert predicted is (lag == 0.002)
+    scenario = dcl_sym.with_overrides(dcl_sym.paper_scenario(), [
+        "controller.name=paper_robust", "simulation.controller_rate=1000",
+        "sensors.delay=2", "simulation.T=1.5", f"actuators.lag={lag}",
+        "disturbance.left.steps=[]", "disturbance.right.steps=[]",
+        "disturbance.left.base=0.0", "disturbance.right.base=0.0",
+        "initial.q_e=[0.0, 0.0, 0.0]", f"initial.nu=[{math.sqrt(1.25) + 0.01}, 0.0]"])
+    try:
+        run = simulator.run(scenario, record=False)
+    except dcl_sym.SimulationError as error:  # diverged: only where predicted unstable
+        assert not predicted, error
+        return
+    late = np.max(np.linalg.norm(run.nu_c - run.nu, axis=1)[run.t > 1.0])
+    assert late < 0.1 if predicted else late > 1.0
