@@ -126,7 +126,20 @@ def _poses(old: ca.SX, new: ca.SX) -> tuple[ca.SX, ca.SX]:
 
 def loop_state_layout(controller: Controller, lag: float = 0.0) -> Layout:
     """The loop state X in error coordinates under ``controller``: [q_e, nu, xc], and the
-    wheels' lagged torque tau_a [N m] after them when the actuator ``lag`` [s] is > 0."""
+    wheels' lagged torque tau_a [N m] after them when the actuator ``lag`` [s] is > 0.
+
+    Parameters
+    ----------
+    controller : Controller
+        Its descriptor.
+    lag : float
+        The actuators' first-order time constant [s], >= 0 (0: none).
+
+    Returns
+    -------
+    Layout
+        Width 5 + the controller's state, + 2 with a lag.
+    """
     layout = error_state_layout(controller)
     if lag == 0:
         return layout
