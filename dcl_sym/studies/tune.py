@@ -88,6 +88,8 @@ class TuneProblem:
     tables : dict
         The ``[requirements]`` and ``[tuning]`` tables in full (defaults filled in), the
         ``[uncertainty]`` table as given.
+    not_robots : list of (dict, str)
+        The points of the box left out of the set as no robot: their values, the reason.
     """
 
     scenario: Scenario
@@ -96,6 +98,7 @@ class TuneProblem:
     budget: Budget
     plants: list
     tables: dict
+    not_robots: list = field(default_factory=list)
 
     @property
     def bounds(self) -> dict:
@@ -173,10 +176,12 @@ def load_problem(config: str | Path | None, controller: str,
     budget = read_table(Budget, "tuning", {k: v for k, v in tables["tuning"].items()
                                            if k != "record"})  # a tuned file's record
     uncertainty = Uncertainty.from_table(tables["uncertainty"], scenario)
-    plants = plant_set(scenario, uncertainty, budget)
+    not_robots: list = []
+    plants = plant_set(scenario, uncertainty, budget, not_robots)
     return TuneProblem(scenario, requirements, uncertainty, budget, plants,
                        {"requirements": asdict(requirements),
-                        "uncertainty": tables["uncertainty"], "tuning": asdict(budget)})
+                        "uncertainty": tables["uncertainty"], "tuning": asdict(budget)},
+                       not_robots)
 
 
 @dataclass
@@ -433,6 +438,9 @@ def tune_design(simulator, problem: TuneProblem, log: Callable[[str], None] = pr
     names = list(problem.bounds)
     own = {n: getattr(problem.scenario.gains, n) for n in names}
     varied = ", ".join(problem.uncertainty.ranges) or "nominal only"
+    if problem.not_robots:
+        log(f"plant set: {len(problem.not_robots)} points of the box are no robot, left out "
+            f"(the first: {problem.not_robots[0][1]})")
     log(f"plant set: {len(problem.plants)} plants ({varied}); "
         f"{problem.budget.candidates} candidates, gains {', '.join(names)}")
     candidates = [_evaluate(simulator, problem, own, "scenario")]
@@ -529,6 +537,7 @@ def _record(result: TuneResult, problem: TuneProblem) -> dict:
         "origin": c.origin,
         "candidates": result.evaluated,
         "plants": len(problem.plants),
+        "plants_not_robots": len(problem.not_robots),
         "seconds": round(result.seconds, 1),
         "cost": c.cost,
         "cost_scenario_gains": result.default_cost,

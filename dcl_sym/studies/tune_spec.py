@@ -286,9 +286,16 @@ class Uncertainty:
         return [f"{UNCERTAINTY_KEYS[key][0]}={value!r}" for key, value in point.items()]
 
 
-def plant_set(scenario: Scenario, uncertainty: Uncertainty, budget: Budget) -> list[PlantPoint]:
+def plant_set(scenario: Scenario, uncertainty: Uncertainty, budget: Budget,
+              not_robots: list | None = None) -> list[PlantPoint]:
     """The nominal scenario, the vertices and the samples (see the module doc), each
-    made by :func:`dcl_sym.sim.scenario_toml.with_overrides` and so validated."""
+    made by :func:`dcl_sym.sim.scenario_toml.with_overrides` and so validated.
+
+    A point of the box that is no robot (independent ranges can combine into one that the
+    plant's physics refuses, e.g. a yaw inertia below what the offset mass and the wheels
+    alone give) is an error naming it; given a list ``not_robots``, it is left out of the
+    set instead and its (values, reason) appended there.  A set left with the nominal
+    plant alone is an error."""
     keys = list(uncertainty.ranges)
     plants = [PlantPoint("nominal", {}, scenario)]
     if not keys:
@@ -306,6 +313,13 @@ def plant_set(scenario: Scenario, uncertainty: Uncertainty, budget: Budget) -> l
         try:
             plant = with_overrides(scenario, uncertainty.settings(values))
         except ScenarioError as err:
-            raise ScenarioError(f"the plant {values} of the uncertainty set: {err}") from None
+            if not_robots is None:
+                raise ScenarioError(f"the plant {values} of the uncertainty set: {err}"
+                                    ) from None
+            not_robots.append((values, str(err)))
+            continue
         plants.append(PlantPoint(f"{kind} {k}", values, plant))
+    if points and len(plants) == 1:
+        raise ScenarioError(f"no point of the uncertainty set is a robot; the first: "
+                            f"{not_robots[0][0]}: {not_robots[0][1]}")
     return plants

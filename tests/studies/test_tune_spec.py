@@ -1,11 +1,13 @@
 """The plant set, the requirements and the budget of ``dcl-sym tune``, checked up front."""
 
 import math
+from pathlib import Path
 
 import pytest
 
+import dcl_sym
 from dcl_sym.errors import ScenarioError
-from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
+from dcl_sym.sim.scenario_toml import load_scenario, paper_scenario, with_overrides
 from dcl_sym.studies.tune_spec import (
     Budget,
     Requirements,
@@ -13,6 +15,8 @@ from dcl_sym.studies.tune_spec import (
     plant_set,
     read_table,
 )
+
+SCENARIOS = Path(dcl_sym.__file__).parent / "sim" / "scenarios"
 
 
 @pytest.fixture(scope="module")
@@ -51,6 +55,23 @@ def test_the_sample_chain_keys_vary_their_stages(sampled):
         assert scenario.timing.jitter == pytest.approx(values["jitter"])
         assert scenario.timing.overrun_every == values["overrun_every"]
         assert scenario.robot_wheels == sampled.robot_wheels  # the model is kept
+
+
+def test_a_point_that_is_no_robot_is_refused_or_left_out():
+    slip = load_scenario(SCENARIOS / "mujoco_slip.toml")  # wheels of 0.3 kg on MuJoCo
+    # at m + 20 %, d + 30 % and I - 20 % the offset mass and the wheels alone need more
+    # yaw inertia than I: no robot
+    table = {"m": [-0.2, 0.2], "I": [-0.2, 0.2], "d": [-0.3, 0.3]}
+    uncertainty = Uncertainty.from_table(table, slip)
+    budget = Budget(vertices=8, samples=0)
+    with pytest.raises(ScenarioError, match=r"of the uncertainty set: .*yaw inertia"):
+        plant_set(slip, uncertainty, budget)
+    left_out: list = []
+    plants = plant_set(slip, uncertainty, budget, left_out)
+    assert left_out and len(plants) == 1 + 8 - len(left_out)
+    assert all("yaw inertia" in why for _, why in left_out)
+    assert {"m": 3.6, "I": 0.08, "d": 0.13} in [
+        {k: round(v, 12) for k, v in values.items()} for values, _ in left_out]
 
 
 def test_vertices_are_drawn_when_there_are_more_than_the_budget(sampled):
