@@ -1,5 +1,5 @@
-"""The figures of issue 26 for a tuned design: ``dcl-sym tune`` on real_robot, then the
-tuned gains on the issue's failing case and on plants of the uncertainty set that the
+"""The figures of a tuned design: ``dcl-sym tune`` on real_robot, then the
+tuned gains on the failing case and on plants of the uncertainty set that the
 tuning did not use, beside the scenario's own gains.
 
     .venv/bin/python benchmarks/tune.py --out build/tune_bench.json
@@ -8,7 +8,7 @@ tuning did not use, beside the scenario's own gains.
 - **tuning**: the wall time of ``dcl-sym tune --controller paper_robust --config
   real_robot.toml`` with its default budget (one run, measured: it is minutes, not a
   timing of microseconds), skipped when ``--tuned`` gives a tuned scenario already made.
-- **the failing case** (issue 26): the shipped mujoco_slip robot (MuJoCo, 3 N m, mu =
+- **the failing case**: the shipped mujoco_slip robot (MuJoCo, 3 N m, mu =
   0.8) with the sensor chain of encoder_lag, paper_robust with its default gains and with
   the tuned ones: RMS position error after 5 s [mm] and the share of time a motor is at
   its limit; targets <= 5 mm and <= 5 %.
@@ -38,7 +38,7 @@ from dcl_sym.studies.compare_rows import run_row, shipped_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 REAL_ROBOT = ROOT / "dcl_sym" / "sim" / "scenarios" / "real_robot.toml"
-#: The sensor chain of encoder_lag, as issue 26 sets it on mujoco_slip.
+#: The sensor chain of encoder_lag, as set on mujoco_slip for the failing case.
 ENCODER_LAG = ["sensors.encoder_ticks=1024", "sensors.delay=1",
                "sensors.q_noise=[0.001,0.001,0.002]", "sensors.nu_noise=[0.01,0.02]"]
 TRANSIENT = 5.0

@@ -1,5 +1,5 @@
 """Every registry controller tuned by the same requirements on real_robot, then compared
-side by side with its default gains (issue 26, item 5), on MuJoCo.
+side by side with its default gains, on MuJoCo.
 
     .venv/bin/python benchmarks/tune_compare.py --out build/tune_compare
 

@@ -23,7 +23,7 @@ from .roa import RegionOfAttraction, draw_slice, run_roa, save_figure
 __all__ = ["ROA_SETTINGS", "compare_regions", "roa_base"]
 
 #: The scenario of the comparison's studies, as ``--set`` overrides of the paper's: the
-#: issue's study of the anti-windup (80 N m, the base disturbances 20 / 25 N m, 15 s).
+#: study of the anti-windup (80 N m, the base disturbances 20 / 25 N m, 15 s).
 ROA_SETTINGS = ("actuators.tau_max=80", "disturbance.left.steps=[]",
                 "disturbance.right.steps=[]", "simulation.T=15")
 
