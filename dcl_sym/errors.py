@@ -22,6 +22,7 @@ __all__ = [
     "SweepError",
     "MarginError",
     "OutputPathError",
+    "LogError",
     "CodegenError",
     "CompileError",
     "LibraryError",
@@ -73,6 +74,14 @@ class MarginError(DclError, ValueError):
 
 class OutputPathError(DclError, ValueError):
     """An output path that cannot be written (checked before the work starts)."""
+
+    exit_code = 2
+
+
+class LogError(DclError, ValueError):
+    """A robot's log that cannot be used: a missing or extra column, a value that is not
+    finite, a time that does not increase, a count that jumps, a pose that contradicts
+    the encoders, too few rows (the message names the row or the column)."""
 
     exit_code = 2
 
