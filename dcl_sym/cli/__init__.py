@@ -17,6 +17,7 @@ from .design import (
     margins_arguments,
     verify_arguments,
 )
+from .identify import excite_arguments, identify_arguments
 from .runs import (
     compare_arguments,
     crosscheck_arguments,
@@ -98,6 +99,10 @@ _COMMANDS = (
      "and two slices of its boundary", roa_arguments),
     ("design", "synthesize the inner-loop gains of paper_robust for a sample rate and a "
      "measurement lag", design_arguments),
+    ("identify", "the robot's parameters with 95 % intervals from its log (CSV or "
+     "rosbag2/MCAP), into a scenario with [uncertainty]", identify_arguments),
+    ("excite", "a torque plan that keeps the robot inside an area and makes its "
+     "parameters identifiable", excite_arguments),
 )
 
 
