@@ -183,7 +183,7 @@ def read_mcap(path: str | Path) -> RobotLog:
                     if len(msg.data) != 2:
                         raise LogError(f"{path}: `{channel.topic}` must hold [tau_l, tau_r],"
                                        f" got {len(msg.data)} values")
-                    efforts.append((message.log_time * 1e-9, np.asarray(msg.data, float)))
+                    efforts.append((message.log_time, np.asarray(msg.data, float)))
                 else:
                     poses.append((_stamp(msg.header.stamp), _planar(msg.pose)))
     except LogError:
@@ -194,23 +194,25 @@ def read_mcap(path: str | Path) -> RobotLog:
         if not got:
             raise LogError(f"{path}: no messages on `{MCAP_TOPICS[name][0]}` "
                            f"({MCAP_TOPICS[name][1]})")
-    t = np.array([s for s, _ in joints])
+    ns = np.array([s for s, _ in joints], dtype=np.int64)
     phi = np.array([p for _, p in joints])
-    t_cmd = np.array([s for s, _ in efforts])
+    t_cmd = np.array([s for s, _ in efforts], dtype=np.int64)
     cmd = np.array([c for _, c in efforts])
-    held = np.searchsorted(t_cmd, t, side="right") - 1
+    held = np.searchsorted(t_cmd, ns, side="right") - 1
+    t = ns * 1e-9
     if held[0] < 0:
         raise LogError(f"{path}: the first joint state (t = {t[0]:.9g} s) comes before any "
                        f"command on `{MCAP_TOPICS['efforts'][0]}`")
-    t_pose = np.array([s for s, _ in poses])
+    t_pose = np.array([s for s, _ in poses], dtype=np.int64) * 1e-9
     pose = np.array([p for _, p in poses])
     pose[:, 2] = np.unwrap(pose[:, 2])
     measured = np.column_stack([np.interp(t, t_pose, pose[:, i]) for i in range(3)])
     return RobotLog(t=t, tau=cmd[held], counts=phi, pose=measured)
 
 
-def _stamp(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
+def _stamp(stamp) -> int:
+    """A ROS time in whole nanoseconds (matched exactly against the log times)."""
+    return stamp.sec * 10**9 + stamp.nanosec
 
 
 def _wheel_positions(path, msg) -> np.ndarray:

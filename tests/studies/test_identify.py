@@ -30,8 +30,8 @@ def scenario():
 
 @pytest.fixture(scope="module")
 def rich(scenario):
-    """8 s at 100 Hz of the excitation plan: every parameter but I_w excited."""
-    plan = excitation_plan(scenario, duration=8, rate=100, period=4)
+    """8 s at 50 Hz of the excitation plan: every parameter but I_w excited."""
+    plan = excitation_plan(scenario, duration=8, rate=50, period=4)
     return validate(mujoco_log(scenario, plan, r_left=TRUE["r_left"],
                                r_right=TRUE["r_right"],
                                damping=(TRUE["b_left"], TRUE["b_right"])), scenario)
@@ -62,7 +62,7 @@ def test_intervals_hold_their_estimates(rich_result):
 
 def test_straight_driving_cannot_identify_the_turn(scenario):
     """Equal torques on equal wheels: no turn, so I (and d) cannot be determined."""
-    t = np.arange(301) / 100
+    t = np.arange(151) / 50
     tau = 0.5 * np.sin(2 * math.pi * t / 3)
     plan = np.column_stack([t, tau, tau])
     log = validate(mujoco_log(scenario, plan), scenario)
@@ -142,9 +142,7 @@ def _write_mcap(path, log, ticks):
 
 
 def _msgdef(store, kind):
-    from rosbags.typesys.msg import generate_msgdef
-
-    return generate_msgdef(kind, store)[0]
+    return store.generate_msgdef(kind, ros_version=2)[0]
 
 
 def test_cli_identify_and_excite(tmp_path, rich, scenario, capsys):
