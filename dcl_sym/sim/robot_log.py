@@ -36,6 +36,7 @@ import numpy as np
 
 from ..errors import LogError
 from ..fileio import atomic_write_text
+from .mujoco_plant import MujocoPlant, mjcf
 from .scenario import Scenario
 
 __all__ = ["COLUMNS", "MCAP_TOPICS", "MIN_SAMPLES", "RobotLog", "read_log", "read_csv",
@@ -313,8 +314,6 @@ def mujoco_xml(scenario: Scenario, r_left: float, r_right: float, damping: tuple
     it rests on the ground), viscous ``damping`` [N m s/rad] and Coulomb
     ``frictionloss`` [N m] on the wheel hinges, and motors with a first-order lag of
     time constant ``lag`` [s] (MuJoCo's filter actuator; 0: none)."""
-    from .mujoco_plant import mjcf
-
     plant = scenario.plant_params
     xml = mjcf(plant, scenario.physics)
     edits = []
@@ -373,8 +372,6 @@ def mujoco_log(scenario: Scenario, plan: np.ndarray, *, r_left: float | None = N
     RobotLog
         n rows, the torque of each row that of the plan.
     """
-    from .mujoco_plant import MujocoPlant
-
     plant = scenario.plant_params
     r_left = plant.r if r_left is None else r_left
     r_right = plant.r if r_right is None else r_right

@@ -42,6 +42,7 @@ def rich_result(rich, scenario):
     return identify(rich, scenario)
 
 
+@pytest.mark.slow
 def test_round_trip_on_mujoco_log(rich_result):
     e = rich_result.estimates
     assert abs(e["m"].value / TRUE["m"] - 1) < 0.05
@@ -54,12 +55,14 @@ def test_round_trip_on_mujoco_log(rich_result):
     assert e["I_w"].value == 0.0
 
 
+@pytest.mark.slow
 def test_intervals_hold_their_estimates(rich_result):
     for e in rich_result.estimates.values():
         if e.identified:
             assert e.interval[0] <= e.value <= e.interval[1]
 
 
+@pytest.mark.slow
 def test_straight_driving_cannot_identify_the_turn(scenario):
     """Equal torques on equal wheels: no turn, so I (and d) cannot be determined."""
     t = np.arange(151) / 50
@@ -72,6 +75,7 @@ def test_straight_driving_cannot_identify_the_turn(scenario):
     assert result.estimates["I"].value == scenario.robot.I
 
 
+@pytest.mark.slow
 def test_identified_toml(rich_result, scenario):
     data = tomllib.loads(identified_toml(scenario, rich_result))
     e = rich_result.estimates
