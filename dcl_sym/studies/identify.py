@@ -25,15 +25,16 @@ sqrt 12).  The fit is a weighted least squares by **multiple shooting**: a node 
 the constraints, solved by IPOPT (``casadi.nlpsol``).
 
 **Intervals and identifiability.** At the optimum the residuals' Jacobian with respect
-to the initial state and the parameters (chained through the intervals, by AD) gives
-the Fisher information; the initial state is marginalized out, the residuals' own
-scatter scales it (s^2 = SSR / (n - p)), and each parameter gets a 95 % interval
-(1.96 standard deviations).  A parameter whose 95 % half-width exceeds
-:data:`IDENTIFIABLE_SHARE` of its scale (:func:`parameter_scales`) cannot be determined
-by the log: the worst is set aside (kept at the scenario's value, said so), the
-information recomputed without it, and so on; then the rest are fitted again with
-those fixed.  Wheel spin inertia is never determinable from torques and motion alone:
-it enters only as m + 2 I_w / r^2 and I + 2 I_w R^2 / r^2.
+to the initial state and the parameters (chained through the intervals, by AD) gives the
+Fisher information; the initial state is marginalized out, the residuals' own scatter
+scales it (s^2 = SSR / (n - p)), widened for residuals correlated in time
+(:func:`_correlation_factor`: a model that misses some physics leaves them so), and each
+parameter gets a 95 % interval (1.96 standard deviations). A parameter whose 95 %
+half-width exceeds :data:`IDENTIFIABLE_SHARE` of its scale (:func:`parameter_scales`)
+cannot be determined by the log: the worst is set aside (kept at the scenario's value,
+said so), the information recomputed without it, and so on; then the rest are fitted
+again with those fixed. Wheel spin inertia is never determinable from torques and motion
+alone: it enters only as m + 2 I_w / r^2 and I + 2 I_w R^2 / r^2.
 """
 
 from __future__ import annotations
@@ -323,7 +324,8 @@ class _Problem:
 
     def fisher(self, p: np.ndarray, nodes: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
         """The Fisher information of [x0, p] (20 x 20) at the optimum, the residuals'
-        sum of squares and their RMS per output."""
+        sum of squares (times :func:`_correlation_factor` of the residuals) and their
+        RMS per output."""
         x0 = ca.MX.sym("x0", _N_STATE)
         U = ca.MX.sym("U", 2, self.samples)
         DT = ca.MX.sym("DT", 1, self.samples)
@@ -346,6 +348,7 @@ class _Problem:
         r0 = (select @ nodes[:, 0] - self.meas0) * self.w0
         ssr = float(r0 @ r0)
         sq = r0**2
+        series = [r0[None, :]]
         for k in range(self.K):
             A = jx[:, k * ns:(k + 1) * ns]
             B = jp[:, k * n_p:(k + 1) * n_p]
@@ -357,9 +360,23 @@ class _Problem:
             rk = (Yk - self.meas[k * N:(k + 1) * N]) * self.weights[k * N:(k + 1) * N]
             ssr += float((rk**2).sum())
             sq = sq + (rk**2).sum(axis=0)
+            series.append(rk)
             S = A[:ns] @ S + B[:ns] @ E
         rms = np.sqrt(sq / (self.n_residuals / _N_OUT)) * (1 / self.w0)
-        return F, ssr, rms
+        residuals = np.vstack(series)[:len(self.t)]
+        return F, ssr * _correlation_factor(residuals), rms
+
+
+def _correlation_factor(residuals: np.ndarray) -> float:
+    """How much wider the intervals must be for residuals correlated in time (a model
+    that misses some of the physics leaves them so, and the white-noise information
+    then overstates the log): (1 + rho) / (1 - rho) for the largest lag-1
+    autocorrelation rho of the outputs' residual series, (n, 5) (an AR(1) series' ratio
+    of the variance of its mean to the white one); 1 for white residuals."""
+    a, b = residuals[:-1], residuals[1:]
+    rho = (a * b).sum(axis=0) / np.maximum((residuals**2).sum(axis=0), 1e-300)
+    rho = float(np.clip(rho.max(), 0.0, 1 - 1 / len(residuals)))
+    return (1 + rho) / (1 - rho)
 
 
 def _marginal(F: np.ndarray) -> np.ndarray:

@@ -56,10 +56,15 @@ def test_round_trip_on_mujoco_log(rich_result):
 
 
 @pytest.mark.slow
-def test_intervals_hold_their_estimates(rich_result):
-    for e in rich_result.estimates.values():
-        if e.identified:
-            assert e.interval[0] <= e.value <= e.interval[1]
+def test_intervals_hold_the_truth(rich_result):
+    """The 95 % intervals of m, I and the radii hold the MuJoCo robot's values (the
+    residuals' correlation widens them: the model misses some of MuJoCo's physics).
+    The viscous friction's do not: MuJoCo's contacts dissipate too, and the estimate
+    takes that in (about 4 % and 4 % high; docs/guide/identify.md)."""
+    for name in ("m", "I", "r_left", "r_right"):
+        value = TRUE[name]
+        low, high = rich_result.estimates[name].interval
+        assert low <= value <= high, (name, low, value, high)
 
 
 @pytest.mark.slow
