@@ -18,6 +18,7 @@ from .design import (
     margins_arguments,
     verify_arguments,
 )
+from .identify import excite_arguments, identify_arguments
 from .pil import pil_arguments
 from .runs import (
     compare_arguments,
@@ -105,6 +106,10 @@ _COMMANDS = (
      "measurement lag", design_arguments),
     ("tune", "choose a controller's gains by requirements over a set of plants "
      "([uncertainty]) and write the tuned scenario", tune_arguments),
+    ("identify", "the robot's parameters with 95 % intervals from its log (CSV or "
+     "rosbag2/MCAP), into a scenario with [uncertainty]", identify_arguments),
+    ("excite", "a torque plan that keeps the robot inside an area and makes its "
+     "parameters identifiable", excite_arguments),
 )
 
 
