@@ -48,6 +48,7 @@ import numpy as np
 
 from ..errors import ScenarioError
 from ..fileio import atomic_write_text
+from ..runtime.firmware import verified_layout
 from ..sim.scenario import Scenario
 from ..sim.scenario_toml import TUNE_SECTIONS, load_scenario, with_overrides
 from ..verify.delay_margin import delay_margin
@@ -230,9 +231,12 @@ class TuneResult:
 
 
 def _model_plant(scenario: Scenario) -> Scenario:
-    if scenario.physics.engine == "model":
-        return scenario
-    return with_overrides(scenario, ['plant.engine="model"'])
+    """The exploration's runs: the model plant and the controller's generated step (the
+    scenario's own plant and firmware step are the final check's; a firmware step at
+    other gains is built, with its stable periods, once per candidate)."""
+    settings = ['plant.engine="model"'] if scenario.physics.engine != "model" else []
+    settings += ['controller.firmware=""'] if scenario.firmware else []
+    return with_overrides(scenario, settings) if settings else scenario
 
 
 #: The second round of the exploration samples a box about the first round's best, of
@@ -354,11 +358,29 @@ def _margins(problem: TuneProblem, candidate: Candidate) -> list[tuple[str, floa
         failed.append(("margin_factor", margin, f"delay margin on nu {margin * 1e3:.4g} ms < "
                        f"{problem.requirements.margin_factor:g} x {chain_lag(problem) * 1e3:.4g}"
                        f" ms"))
+    if scenario.firmware:
+        failed += _firmware_period(scenario)
     return failed
 
 
+def _firmware_period(scenario: Scenario) -> list[tuple[str, float, str]]:
+    """The firmware step's own bound at the candidate's gains: the longest period the
+    timing stage gives within the stable period its init accepts for the lag (the rule
+    the simulator's firmware run applies,
+    :func:`dcl_sym.runtime.firmware.verified_layout`)."""
+    lag = scenario.sensors.delay
+    periods = verified_layout(scenario.descriptor, scenario.robot, scenario.gains).dt_stable
+    longest = (1 + scenario.timing.jitter) / scenario.controller_rate
+    if lag < len(periods) and longest <= periods[lag]:
+        return []
+    rate = (1 + scenario.timing.jitter) / periods[lag] if lag < len(periods) else math.inf
+    return [("firmware_period", rate, f"the {scenario.firmware} firmware step at these gains "
+             f"accepts at most {periods[lag] * 1e3:.4g} ms with {lag} samples of lag, "
+             f"below the longest period {longest * 1e3:.4g} ms: it needs {rate:.4g} Hz")]
+
+
 #: The requirements decided by the margins (computed for the best candidates only).
-_MARGIN_REQUIREMENTS = ("epsilon", "margin_factor")
+_MARGIN_REQUIREMENTS = ("epsilon", "margin_factor", "firmware_period")
 #: How each requirement's best value is chosen and shown: (better is lower?, text).
 _BEST = {
     "stable": (True, "the fewest plants whose run diverges: {:.0f}"),
@@ -366,6 +388,7 @@ _BEST = {
     "limit_fraction": (True, "the least time at the limit: {:.3%}"),
     "epsilon": (True, "the least spectral radius: {:.6g}"),
     "margin_factor": (False, "the largest delay margin: {:.4g} s"),
+    "firmware_period": (True, "the lowest rate the firmware step accepts: {:.4g} Hz"),
     "gains": (True, "{}"),
 }
 
