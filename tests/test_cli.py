@@ -385,8 +385,8 @@ BAD = [
     _case([*SIM, "--set", "controller.firmware=f32", "--set",
            "simulation.controller_rate=100", *SHORT, "--set", "simulation.T=1", "--cache",
            "{cache}"], 2, "`simulation.controller_rate` = 100 Hz is too slow "
-          "for the f32 firmware step of paper: its period 0.01 s is beyond the 0.00359787 s it "
-          "is stable at with 0 samples of lag; sample at 278 Hz or faster",
+          "for the f32 firmware step of paper: its longest period 0.01 s is beyond the "
+          "0.00239858 s it is stable at with 0 samples of lag; sample at 417 Hz or faster",
           id="simulate, the f32 firmware step at 100 Hz"),
     _case([*SWEEP, *SHORT, "--vary", "gains.k4=2", "--cache", "{cache}"], 0,
           "1 run (0 diverged)", writes=["s", "s/batches", "s/batches/batch_00000.json",

@@ -403,6 +403,6 @@ def test_a_firmware_run_beyond_the_stable_period_of_its_lag_is_refused_before_it
     # the Python loop let this run diverge at t = 0.053 s; the firmware's init now refuses
     # a period beyond the stable one of the lag, and the simulator says which
     with pytest.raises(ScenarioError, match=r"`simulation.controller_rate` = 1000 Hz is too "
-                       r"slow for the f64 firmware step of .*: its period 0\.001 s is beyond "
-                       r"the .* s it is stable at with 2 samples of lag; sample at"):
+                       r"slow for the f64 firmware step of .*: its longest period 0\.001 s is "
+                       r"beyond the .* s it is stable at with 2 samples of lag; sample at"):
         simulator.run(unstable_firmware())
