@@ -199,16 +199,16 @@ def read_mcap(path: str | Path) -> RobotLog:
     phi = np.array([p for _, p in joints])
     t_cmd = np.array([s for s, _ in efforts], dtype=np.int64)
     cmd = np.array([c for _, c in efforts])
-    held = np.searchsorted(t_cmd, ns, side="right") - 1
+    command = np.searchsorted(t_cmd, ns, side="right") - 1
     t = ns * 1e-9
-    if held[0] < 0:
+    if command[0] < 0:
         raise LogError(f"{path}: the first joint state (t = {t[0]:.9g} s) comes before any "
                        f"command on `{MCAP_TOPICS['efforts'][0]}`")
     t_pose = np.array([s for s, _ in poses], dtype=np.int64) * 1e-9
     pose = np.array([p for _, p in poses])
     pose[:, 2] = np.unwrap(pose[:, 2])
     measured = np.column_stack([np.interp(t, t_pose, pose[:, i]) for i in range(3)])
-    return RobotLog(t=t, tau=cmd[held], counts=phi, pose=measured)
+    return RobotLog(t=t, tau=cmd[command], counts=phi, pose=measured)
 
 
 def _stamp(stamp) -> int:

@@ -36,6 +36,7 @@ from ..codegen.firmware.layout import STABLE_PERIODS_PATH
 from ..codegen.flags import FIRMWARE_CFLAGS
 from ..controllers import CONTROLLERS
 from ..controllers.closed_loop import plant_rk4_step, reference_function, reference_input
+from ..controllers.layout import PLANT_STATE
 from ..core.reference import REFERENCES
 from ..fileio import atomic_write_text
 from ..runtime.firmware import FirmwareController, stable_rates
@@ -468,8 +469,8 @@ def measurement_samples(count: int = 32, cache_dir: str | Path = "build/cache",
     for k in picks:
         signals = first_output(ref_fun(run["t"][k]))
         Y = run["Y"][k]
-        q.append(Y[0:3])
-        ref.append(reference_input(signals, Y[5]))
-    return {"q": np.array(q), "nu": run["Y"][picks, 3:5], "ref": np.array(ref),
+        q.append(Y[PLANT_STATE["q"]])
+        ref.append(reference_input(signals, Y[PLANT_STATE["theta_r"]]))
+    return {"q": np.array(q), "nu": run["Y"][picks, PLANT_STATE["nu"]], "ref": np.array(ref),
             "dt": np.full(count, 1e-3), "xc": run["xc"][picks - 1],
             "theta_e": run["theta_e"][picks - 1]}

@@ -12,6 +12,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..codegen.firmware import STATE_TAGS, Status
+from ..controllers.layout import MEASUREMENT, REFERENCE
 from ..runtime.firmware import FirmwareController
 
 __all__ = ["Case", "MODES", "adversarial_cases"]
@@ -76,21 +77,22 @@ def _headings(typical: list[Case], heading_max: float) -> list[Case]:
     """Headings turned 1,000 times, wrapped to (-pi, pi], and near the heading range."""
     turns = 2000 * math.pi
     wrap = lambda a: math.pi - (math.pi - a) % (2 * math.pi)  # noqa: E731
+    theta, theta_r = MEASUREMENT.index("theta"), REFERENCE.index("theta_r")
     cases = []
     for case in typical:
         q, ref = case.q.copy(), case.ref.copy()
-        q[2] += turns
-        ref[2] += turns
+        q[theta] += turns
+        ref[theta_r] += turns
         cases.append(replace(case, label="1,000 turns", q=q, ref=ref))
         q, ref = case.q.copy(), case.ref.copy()
-        q[2], ref[2] = wrap(q[2]), wrap(ref[2])
+        q[theta], ref[theta_r] = wrap(q[theta]), wrap(ref[theta_r])
         cases.append(replace(case, label="wrapped headings", q=q, ref=ref))
     near = typical[0]
-    shift = (heading_max - 10.0) - near.ref[2]
+    shift = (heading_max - 10.0) - near.ref[theta_r]
     shift -= shift % (2 * math.pi)  # whole turns: the same heading error
     q, ref = near.q.copy(), near.ref.copy()
-    q[2] += shift
-    ref[2] += shift
+    q[theta] += shift
+    ref[theta_r] += shift
     cases.append(replace(near, label="headings near the range", q=q, ref=ref,
                          theta_e=near.theta_e))
     return cases

@@ -32,6 +32,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from ..controllers.closed_loop import state_layout
 from ..core.checks import RegionClaim
 from ..core.params import RobotParams
 from ..core.tracking import inverse_error_transform
@@ -352,10 +353,10 @@ def composite_at_starts(base: Scenario, claim: RegionClaim,
     tau_d = [base.left.at(0.0), base.right.at(0.0)]
     p = base.descriptor.param_vector(base.robot, base.gains)
     # X(0) of every start at once: initial_state's, with the posture from each error
-    X0 = initial_state(base)
-    q_r0 = ca.DM([*_reference_point(base), X0[-1]])
+    X0, layout = initial_state(base), state_layout(base.descriptor)
+    q_r0 = ca.DM([*_reference_point(base), X0[layout["theta_r"]]])
     q_e = ca.SX.sym("q_e", 3)
-    X = ca.vertcat(inverse_error_transform(q_r0, q_e), ca.DM(X0[3:]))
+    X = ca.vertcat(inverse_error_transform(q_r0, q_e), ca.DM(X0[layout.through("nu", "theta_r")]))
     starts = np.asarray(starts, dtype=float).reshape(-1, 3).T
     at = ca.Function("W0", [q_e], [W(0.0, X, tau_d, p)]).map(starts.shape[1])
     return np.array(at(starts)).ravel()

@@ -31,9 +31,6 @@ PACKAGE = Path(__file__).parents[2] / "dcl_sym"
 VECTORS = {"X", "X0", "Y", "Y_next", "p_plant", "ref", "held", "x_end", "now", "signals",
            "given"}
 ATTRIBUTES = {"x", "held", "x_rec", "x_end", "history"}
-#: Modules whose vectors are still read by number (their conversion is open work, left
-#: to their owners' branches).
-NOT_YET = {"studies/firmware.py", "studies/firmware_cases.py", "studies/roa.py"}
 
 
 def _numeric(node: ast.AST) -> bool:
@@ -80,7 +77,7 @@ def test_no_module_but_the_layouts_reads_a_closed_loop_vector_by_a_number():
     offenders = {}
     for path in sorted(PACKAGE.rglob("*.py")):
         name = path.relative_to(PACKAGE).as_posix()
-        if name == "controllers/layout.py" or name in NOT_YET:
+        if name == "controllers/layout.py":
             continue
         found = numbered_reads(path.read_text())
         if found:
