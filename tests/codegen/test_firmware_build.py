@@ -87,15 +87,7 @@ static void put_real(real x) {
   if (sizeof x > 4u) put_hex(w[1]);
 }
 #if defined(__arm__)
-static long sys_call(long number, long a, long b, long c) {
-  register long r0 __asm__("r0") = a;
-  register long r1 __asm__("r1") = b;
-  register long r2 __asm__("r2") = c;
-  register long r7 __asm__("r7") = number;
-  __asm__ volatile("svc #0" : "+r"(r0) : "r"(r1), "r"(r2), "r"(r7) : "memory");
-  return r0;
-}
-#else
+@SYS_CALL@#else
 #include <stdio.h>
 #endif
 static void run(real limit) {
@@ -155,7 +147,8 @@ def _rows() -> str:
 
 def _harness(src) -> str:
     values = {"@P@": src.name, "@M@": src.name.upper(), "@T@": src.ctype, "@K@": str(K),
-              "@ROWS@": _rows(), "@PARAMS@": ", ".join(repr(v) for v in LAYOUT.verified_p)}
+              "@ROWS@": _rows(), "@PARAMS@": ", ".join(repr(v) for v in LAYOUT.verified_p),
+              "@SYS_CALL@": crossbuild._SYS_CALL}  # make firmware's own way out
     text = _HARNESS
     for key, value in values.items():
         text = text.replace(key, value)
