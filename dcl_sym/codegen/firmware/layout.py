@@ -237,6 +237,11 @@ def controller_layout(controller: Controller, robot: RobotParams | None = None,
     """
     turns = controller.heading_period / (2 * math.pi)
     dt_stable = stable_periods(controller, robot, gains, rates)
+    if not max(dt_stable) > 0:
+        p = [float(v) for v in controller.param_vector(robot, gains)]
+        raise CodegenError(f"`{controller.name}` at p = {p} is stable at no sample rate "
+                           f"scanned for any lag (0 to {LAGS - 1} samples): its firmware step "
+                           "would accept no period")
     verified = controller.param_vector(robot, gains)
     default = bool(np.array_equal(verified, controller.param_vector()))
     return StepLayout(
@@ -249,7 +254,8 @@ def controller_layout(controller: Controller, robot: RobotParams | None = None,
         ref_names=REF_NAMES,
         description=controller.description,
         source=controller.source,
-        plausible=plausibility_limits(controller, robot, dt_max=dt_stable[0],
+        # the longest period init accepts for any lag bounds the heading's change
+        plausible=plausibility_limits(controller, robot, dt_max=max(dt_stable),
                                       heading_max=HEADING_MAX),
         dt_stable=dt_stable,
         verified_p=tuple(float(v) for v in verified),
