@@ -17,8 +17,9 @@ from tests.test_init import _public_api, _sections
 #: The public objects documented with examples, by the name the reference shows.
 OBJECTS = {**{name: getattr(dcl_sym, name) for name in _public_api()},
            "Controller": Controller, "Laws": Laws}
-#: Examples that run a whole study (every claim of the verifier): seconds, not less.
-SLOW = {"run"}
+#: Examples that run a whole study (every claim of the verifier, a tuning): seconds,
+#: not less.
+SLOW = {"run", "tune_design", "write_tuned"}
 
 
 def test_every_public_function_and_class_is_covered():

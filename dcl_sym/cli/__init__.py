@@ -106,7 +106,7 @@ _COMMANDS = (
      "measurement lag", design_arguments),
     ("tune", "choose a controller's gains by requirements over a set of plants "
      "([uncertainty]) and write the tuned scenario", tune_arguments),
-    ("identify", "the robot's parameters with 95 % intervals from its log (CSV or "
+    ("identify", "the robot's parameters with 95 %% intervals from its log (CSV or "
      "rosbag2/MCAP), into a scenario with [uncertainty]", identify_arguments),
     ("excite", "a torque plan that keeps the robot inside an area and makes its "
      "parameters identifiable", excite_arguments),

@@ -91,6 +91,13 @@ class TuneProblem:
         ``[uncertainty]`` table as given.
     not_robots : list of (dict, str)
         The points of the box left out of the set as no robot: their values, the reason.
+
+    Examples
+    --------
+    >>> from dcl_sym import load_problem
+    >>> problem = load_problem(None, "kanayama_ct", ["simulation.controller_rate=1000"])
+    >>> [plant.label for plant in problem.plants], problem.not_robots
+    (['nominal'], [])
     """
 
     scenario: Scenario
@@ -151,6 +158,14 @@ def load_problem(config: str | Path | None, controller: str,
     ScenarioError
         A bad scenario, requirement, range or budget; a controller without gain bounds;
         a sampled controller is needed (``simulation.controller_rate`` > 0).
+
+    Examples
+    --------
+    >>> from dcl_sym import load_problem
+    >>> problem = load_problem(None, "kanayama_ct", ["simulation.controller_rate=1000",
+    ...                                              "uncertainty.m=[-0.2, 0.2]"])
+    >>> len(problem.plants), sorted(problem.bounds)[:2]  # nominal, 2 vertices, 2 samples
+    (5, ['K_theta', 'K_x'])
     """
     plain, given = _split_settings(list(settings or []))
     base = load_scenario(config)
@@ -456,6 +471,18 @@ def tune_design(simulator, problem: TuneProblem, log: Callable[[str], None] = pr
     ------
     TuningInfeasible
         No candidate meets the hard requirements (names the binding one).
+
+    Examples
+    --------
+    >>> from dcl_sym import Simulator, load_problem, tune_design
+    >>> settings = ["simulation.controller_rate=1000", "simulation.T=2",
+    ...         "disturbance.left.steps=[]", "disturbance.right.steps=[]",
+    ...         "requirements.transient=1", "tuning.candidates=0", "tuning.iterations=0",
+    ...         "tuning.points=4"]
+    >>> problem = load_problem(None, "kanayama_ct", settings)  # its own gains alone
+    >>> result = tune_design(Simulator(), problem, log=lambda line: None)
+    >>> result.candidate.origin, result.own_plant["status"]
+    ('scenario', 'ok')
     """
     began = time.perf_counter()
     names = list(problem.bounds)
@@ -613,5 +640,17 @@ def write_tuned(path: str | Path, result: TuneResult, problem: TuneProblem) -> P
     -------
     pathlib.Path
         The file written.
+
+    Examples
+    --------
+    >>> from dcl_sym import Simulator, load_problem, load_scenario, tune_design, write_tuned
+    >>> settings = ["simulation.controller_rate=1000", "simulation.T=2",
+    ...         "disturbance.left.steps=[]", "disturbance.right.steps=[]",
+    ...         "requirements.transient=1", "tuning.candidates=0", "tuning.iterations=0",
+    ...         "tuning.points=4"]
+    >>> problem = load_problem(None, "kanayama_ct", settings)
+    >>> result = tune_design(Simulator(), problem, log=lambda line: None)
+    >>> load_scenario(write_tuned("tuned.toml", result, problem)).controller
+    'kanayama_ct'
     """
     return atomic_write_text(path, tuned_toml(result, problem))

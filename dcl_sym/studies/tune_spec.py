@@ -111,10 +111,17 @@ class Requirements:
     variation_weight : float
         Weight of the torque's total variation per second (chatter) [s/(N m)], >= 0.
     effort_weight : float
-        Weight of the control effort, the integral of |tau|^2 [1/(N^2 m^2 s)], >= 0.
+        Weight of the control effort, the integral of the squared torques
+        [1/(N^2 m^2 s)], >= 0.
 
     The soft cost J = rms_weight RMS + variation_weight TV + effort_weight effort is
     dimensionless.
+
+    Examples
+    --------
+    >>> from dcl_sym import Requirements
+    >>> Requirements().limit_fraction, Requirements(epsilon=1e-3).epsilon
+    (0.05, 0.001)
     """
 
     epsilon: float = 1e-4

@@ -30,6 +30,9 @@ PARSED_ONLY = {
     "dcl-sym compare --scenarios mujoco_slip": "a MuJoCo comparison of every controller",
     "dcl-sym crosscheck": "open and closed loop against MuJoCo: tens of seconds "
                           "(tests/sim/test_mujoco_plant.py)",
+    "dcl-sym tune": "a tuning on MuJoCo: minutes (tests/studies/test_tune.py tunes at a "
+                    "reduced budget)",
+    "dcl-sym simulate --config build/tuned.toml": "the file `dcl-sym tune` writes",
     "make verify": "the verifier's whole run (tests/verify)",
     "make test": "the suite itself",
 }

@@ -105,7 +105,7 @@ def test_an_infeasible_requirement_is_named_and_nothing_is_written(config, tmp_p
 
 @pytest.mark.parametrize("setting, match", [
     ("uncertainty.m=[0.1, 0.2]", "must hold the nominal model"),
-    ("uncertainty.r_left=[-0.03, 0.03]", "which this scenario does not have"),
+    ("uncertainty.jitter=[0.1, 0.2]", "must hold the nominal model"),
     ("requirements.epsilon=2", "`requirements.epsilon` must be < 1"),
     ("tuning.candidates=many", "`tuning.candidates` must be a whole number >= 0, got 'many'"),
 ])
@@ -153,5 +153,13 @@ def test_real_robot_is_a_tuning_problem_as_shipped():
         problem = load_problem(path, "paper_robust")
     assert problem.uncertainty.ranges == {"m": (-0.2, 0.2), "I": (-0.2, 0.2),
                                           "d": (-0.3, 0.3), "r": (-0.03, 0.03),
-                                          "delay": (1.0, 2.0)}
-    assert len(problem.plants) == 1 + 4 + 2
+                                          "delay": (1.0, 2.0), "lag": (0.0, 0.005),
+                                          "jitter": (0.0, 0.1), "overrun_every": (50.0, 200.0)}
+    # the stages as shipped: 1 kHz +-5 %, an overrun every 200th sample, a 2 ms motor lag,
+    # the model's wheels 1 % off
+    assert (scenario.timing.jitter, scenario.timing.overrun_every) == (0.05, 200)
+    assert scenario.actuators.lag == 0.002
+    assert scenario.robot_wheels.radii(scenario.robot.r) == (0.303, 0.297)
+    # the budget's 4 vertices and 2 samples, less the points of the box that are no robot
+    assert len(problem.plants) == 1 + 4 + 2 - len(problem.not_robots)
+    assert all("yaw inertia" in why for _, why in problem.not_robots)
