@@ -46,7 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ScenarioError
+from ..errors import CodegenError, ScenarioError
 from ..fileio import atomic_write_text
 from ..runtime.firmware import verified_layout
 from ..sim.scenario import Scenario
@@ -384,7 +384,11 @@ def _firmware_period(scenario: Scenario) -> list[tuple[str, float, str]]:
     the simulator's firmware run applies,
     :func:`dcl_sym.runtime.firmware.verified_layout`)."""
     lag = scenario.sensors.delay
-    periods = verified_layout(scenario.descriptor, scenario.robot, scenario.gains).dt_stable
+    try:
+        periods = verified_layout(scenario.descriptor, scenario.robot, scenario.gains).dt_stable
+    except CodegenError as err:  # stable at no rate the firmware's analysis scans
+        return [("firmware_period", math.inf, f"the {scenario.firmware} firmware step at "
+                 f"these gains accepts no period: {err}")]
     longest = (1 + scenario.timing.jitter) / scenario.controller_rate
     if lag < len(periods) and longest <= periods[lag]:
         return []

@@ -1,11 +1,13 @@
 """``dcl-sym tune`` end to end on a short run with a tiny budget: the machinery, not the
 design (the figures of a full tuning are measured by benchmarks/tune.py)."""
 
+import math
+
 import pytest
 
 from dcl_sym.cli import main
 from dcl_sym.errors import ScenarioError
-from dcl_sym.sim.scenario_toml import load_scenario
+from dcl_sym.sim.scenario_toml import load_scenario, paper_scenario, with_overrides
 from dcl_sym.studies.tune import load_problem, tune_design, write_tuned
 from dcl_sym.studies.tune_spec import TuningInfeasible
 
@@ -163,3 +165,21 @@ def test_real_robot_is_a_tuning_problem_as_shipped():
     # the budget's 4 vertices and 2 samples, less the points of the box that are no robot
     assert len(problem.plants) == 1 + 4 + 2 - len(problem.not_robots)
     assert all("yaw inertia" in why for _, why in problem.not_robots)
+
+
+def test_gains_the_firmware_accepts_no_period_for_fail_its_requirement(monkeypatch):
+    from dcl_sym.errors import CodegenError
+    from dcl_sym.studies import tune
+
+    scenario = with_overrides(paper_scenario(), ["controller.name=paper_robust",
+                                                 "controller.firmware=f32",
+                                                 "simulation.controller_rate=1000",
+                                                 "sensors.delay=1"])
+    assert tune._firmware_period(scenario) == []  # the defaults: 1 kHz is within 5.67 ms
+
+    def refuse(*args):
+        raise CodegenError("stable at no sample rate scanned for any lag")
+
+    monkeypatch.setattr(tune, "verified_layout", refuse)
+    [(name, value, text)] = tune._firmware_period(scenario)
+    assert name == "firmware_period" and value == math.inf and "accepts no period" in text
