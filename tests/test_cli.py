@@ -88,6 +88,9 @@ def test_verify_fails_when_a_relied_on_claim_fails(tmp_path, capsys, monkeypatch
         return [CONTROLLERS["paper"].own(claims.claim_thm1_synth(v_c_law=printed))]
 
     monkeypatch.setattr(report, "all_claims", broken)
+    # the failing claim alone: the margin and region claims pass in the full run above
+    monkeypatch.setattr(report, "margin_claims", lambda: [])
+    monkeypatch.setattr(report, "region_claims", lambda: [])
     code, _, err = run(["verify", "--out", tmp_path, "--samples", "1000", "--starts", "2",
                         "--no-exact"], capsys)
     assert code == 1
@@ -585,21 +588,25 @@ def test_damaged_cached_library_is_rebuilt_for_simulate_and_sweep(tmp_path, simu
     good = library.read_bytes()
     damage = {"truncated": good[: len(good) // 2], "emptied": b"",
               "garbled": b"\x7fELF" + os.urandom(len(good) - 4)}
-    for k, (how, data) in enumerate(damage.items()):
-        for command in (["simulate", "--out", tmp_path / f"{k}.npz"],
-                        ["sweep", "--vary", "gains.k4=2,3", "--out", tmp_path / f"s{k}"]):
-            with open(library, "r+b") as fh:  # in place, as a disk or a user would
-                fh.truncate(0)
-                fh.write(data)
-            proc = _cli(*command, *SHORT, "--cache", cache, cwd=tmp_path)
-            assert proc.returncode == 0, (how, command[0], proc.stderr)
-            assert "Traceback" not in proc.stderr
-            assert f"notice: the cached library {library}" in proc.stderr, (how, proc.stderr)
-            assert "rebuilding it" in proc.stderr
-            # rebuilt and recorded (not loaded here: the next damage is done in place)
-            recorded = Path(f"{library}.sha256").read_text().split()[0]
-            assert hashlib.sha256(library.read_bytes()).hexdigest() == recorded
-        assert "2 runs (0 diverged)" in proc.stdout
+    # each damage once (a rebuild compiles the paper's library), both commands
+    commands = {"truncated": ["simulate", "--out", tmp_path / "run.npz"],
+                "emptied": ["sweep", "--vary", "gains.k4=2,3", "--out", tmp_path / "s0"],
+                "garbled": ["sweep", "--vary", "gains.k4=2,3", "--out", tmp_path / "s1"]}
+    for how, data in damage.items():
+        command = commands[how]
+        with open(library, "r+b") as fh:  # in place, as a disk or a user would
+            fh.truncate(0)
+            fh.write(data)
+        proc = _cli(*command, *SHORT, "--cache", cache, cwd=tmp_path)
+        assert proc.returncode == 0, (how, command[0], proc.stderr)
+        assert "Traceback" not in proc.stderr
+        assert f"notice: the cached library {library}" in proc.stderr, (how, proc.stderr)
+        assert "rebuilding it" in proc.stderr
+        # rebuilt and recorded (not loaded here: the next damage is done in place)
+        recorded = Path(f"{library}.sha256").read_text().split()[0]
+        assert hashlib.sha256(library.read_bytes()).hexdigest() == recorded
+        if command[0] == "sweep":
+            assert "2 runs (0 diverged)" in proc.stdout
 
 
 # --- a broken or full standard output loses no result ------------------------------------

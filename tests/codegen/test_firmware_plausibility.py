@@ -32,7 +32,8 @@ from dcl_sym.sim.limits import scenario_params
 from dcl_sym.sim.scenario_toml import paper_scenario
 from dcl_sym.sim.simulator import initial_state
 from dcl_sym.sim.timeline import disturbance
-from dcl_sym.verify.margins import lowest_stable_rate
+from dcl_sym.verify import margins
+from dcl_sym.verify.margins import MarginOptions, lowest_stable_rate
 from tests.conftest import ROOT
 from tests.controllers.test_registry import _guide_example
 
@@ -400,12 +401,30 @@ def test_adversarial_table_under_address_and_undefined_sanitizers(tmp_path, name
 
 # --- 4. dt_max from the margins --------------------------------------------------------------
 
+def _stable(controller, rate, lag):
+    # the test lowest_stable_rate searches with: the worst frozen point's spectral radius
+    return margins._worst_radius(controller, MarginOptions(), rate,
+                                 margins.measurement_lags(lag, "nu"))[0] < 1
+
+
 def test_recorded_stable_periods_are_the_margins():
+    # each recorded rate is where the margins' sampled loop turns stable, to the search's
+    # last bracket (rate ratio 1 + 1.8e-5): stable at the rate, unstable 2e-5 below it;
+    # the search itself is rerun in full for paper_robust's lag 1 by
+    # test_the_safety_factor_against_an_independent_loop
     recorded = json.loads(STABLE_PERIODS_PATH.read_text())
     assert set(recorded) == set(CONTROLLERS)
+    options = MarginOptions()
     for name, controller in CONTROLLERS.items():
-        rates = [lowest_stable_rate(controller, lag) for lag in range(firmware.LAGS)]
-        assert recorded[name]["lowest_stable_rate_hz"] == pytest.approx(rates, rel=1e-9)
+        rates = recorded[name]["lowest_stable_rate_hz"]
+        assert len(rates) == firmware.LAGS
+        for lag, rate in enumerate(rates):
+            if rate is None:
+                assert not _stable(controller, options.max_rate, lag), (name, lag)
+                continue
+            assert _stable(controller, rate, lag), (name, lag, rate)
+            if rate > options.min_rate:
+                assert not _stable(controller, rate * (1 - 2e-5), lag), (name, lag, rate)
         periods = firmware.controller_layout(controller).dt_stable
         assert periods == tuple(min(firmware.DT_MAX, 1 / (firmware.SAFETY * r)) for r in rates)
 
