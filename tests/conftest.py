@@ -69,8 +69,10 @@ def rng():
 
 
 @pytest.fixture(scope="session")
-def simulator(tmp_path_factory):
-    """One compiled library for the whole session (compiled once, in a fresh cache)."""
+def simulator():
+    """One simulator for the whole session, on the cache the package's defaults use
+    (``build/cache``): each library is compiled once for every worker and every test that
+    runs with the defaults (builds are locked and atomic across processes)."""
     from dcl_sym.sim.simulator import Simulator
 
-    return Simulator(tmp_path_factory.mktemp("cache"))
+    return Simulator(ROOT / "build" / "cache")

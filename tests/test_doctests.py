@@ -38,6 +38,14 @@ def test_examples_run(name, tmp_path, monkeypatch):
     # what the examples write (tempfile.mkdtemp(), relative paths) lands in tmp_path
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     monkeypatch.chdir(tmp_path)
+    if name == "run":
+        # every claim kind, but one margin claim and no region search: the full run is
+        # tests/test_cli.py's (test_verify_prints_the_table_and_writes_the_report)
+        from dcl_sym.verify import report as verify_report
+
+        margins = verify_report.margin_claims()[:1]
+        monkeypatch.setattr(verify_report, "margin_claims", lambda: margins)
+        monkeypatch.setattr(verify_report, "region_claims", lambda: [])
     report: list[str] = []
     runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS)
     runner.run(tests[0], out=report.append)
