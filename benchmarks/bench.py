@@ -42,7 +42,7 @@ from numpy_baseline import simulate as numpy_simulate
 from rounds import interleaved
 from scipy.integrate import solve_ivp
 
-from dcl_sym.controllers.closed_loop import closed_loop_rhs, constants_name, state_names
+from dcl_sym.controllers.closed_loop import ClosedLoop, state_names
 from dcl_sym.core.reference import REFERENCES
 from dcl_sym.core.tracking import error_transform
 from dcl_sym.fileio import atomic_write_text
@@ -102,12 +102,12 @@ class Bench:
         self.posture_error = ca.Function("q_e", [q, q_r], [error_transform(q, q_r)])
         self.p, self.p_plant = scenario_params(self.base)
         # the compiled closed loop's fixed inputs: p, p_plant and their constants c
-        (c,) = self.sim.compiled(constants_name(self.base.reference, self.base.descriptor))(
-            self.p, self.p_plant)
+        loop = ClosedLoop(REFERENCES[self.base.reference], self.base.descriptor)
+        (c,) = self.sim.compiled(loop.constants_name)(self.p, self.p_plant)
         self.fixed = {3: self.p, 4: self.p_plant, 5: c.ravel()}
         self.breaks, self.tau_d = segments(self.base, 0.0, self.base.T)
         self.X0 = initial_state(self.base)
-        self.rhs = closed_loop_rhs(REFERENCES[self.base.reference], self.base.descriptor)
+        self.rhs = loop.rate()
         self.n_x = len(state_names(self.base.descriptor))
 
     def accuracy(self, X, which=slice(None)):

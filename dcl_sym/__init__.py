@@ -24,6 +24,7 @@ _EXPORTS: dict[str, str] = {
     "RobotParams": "core.params",
     **dict.fromkeys(("PARAM_NAMES", "Gains", "param_vector"), "controllers.paper.gains"),
     "CONTROLLERS": "controllers",
+    "ClosedLoop": "controllers.closed_loop",
     "all_claims": "verify.claims",
     **dict.fromkeys(("ClaimResult", "VerifyOptions", "verify_claim"), "verify.engine"),
     **dict.fromkeys(("decide", "decide_all"), "verify.decide"),

@@ -13,7 +13,7 @@ controller adds files and leaves every other generated file as it was:
   for every reference, the closed-loop system (rate and recorded outputs in one call)
   with its constants (its subexpressions of the parameters alone, once per run), and
   for a controller with integrators the same under torque limits with anti-windup
-  (:func:`dcl_sym.controllers.closed_loop.system_name`);
+  (:attr:`dcl_sym.controllers.closed_loop.ClosedLoop.system_name`);
 - ``dcl_common.md``, ``dcl_<controller>.md``: each library's functions, their inputs and
   outputs with sizes and units; ``README.md`` the conventions they share, and
   ``manifest.json`` the index (CasADi version, flags, a SHA-256 of every file and
@@ -49,11 +49,9 @@ from ..controllers.closed_loop import (
     PLANT_PARAM_NAMES,
     PLANT_STATE_NAMES,
     REF_NAMES,
-    closed_loop_constants,
-    closed_loop_system,
+    ClosedLoop,
     controller_function,
     controller_step_function,
-    limited_loop,
     output_layout,
     plant_rk4_step,
     plant_system,
@@ -180,12 +178,12 @@ def controller_library(controller: Controller) -> GeneratedLibrary:
             f"a controller cannot be named `{controller.name}`: {COMMON}.c holds what every "
             "controller shares; register it under another name")
     functions = [controller_function(controller), controller_step_function(controller)]
-    if limited_loop(controller, True):
+    if ClosedLoop.applies_limits(controller):
         functions.append(controller_step_function(controller, limited=True))
-    loops = [False, True] if limited_loop(controller, True) else [False]
-    for limited in loops:
-        functions += [f(ref, controller, limited) for ref in REFERENCES.values()
-                      for f in (closed_loop_system, closed_loop_constants)]
+    # one loop per reference and limit rule (a controller without integrators has one)
+    loops = dict.fromkeys(ClosedLoop(ref, controller, limited) for limited in (False, True)
+                          for ref in REFERENCES.values())
+    functions += [f for loop in loops for f in (loop.system(), loop.constants())]
     return _generate(name, functions, "double", controller)
 
 
@@ -330,7 +328,7 @@ def _summary(lib: GeneratedLibrary) -> str:
             f"({controller.description}; {controller.source}): its continuous law, its "
             "discrete step and its closed loop on every reference"
             + (", without and with the anti-windup rule of torque limits."
-               if limited_loop(controller, True) else "."))
+               if ClosedLoop.applies_limits(controller) else "."))
 
 
 def _doc(lib: GeneratedLibrary) -> str:

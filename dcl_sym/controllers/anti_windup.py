@@ -1,5 +1,5 @@
 """Anti-windup under per-wheel torque limits: the one rule of every run, stated here
-for the continuous-time closed loop (:func:`dcl_sym.controllers.closed_loop.closed_loop_rhs`
+for the continuous-time closed loop (:meth:`dcl_sym.controllers.closed_loop.ClosedLoop.rate`
 with ``limited=True``) and the firmware step (:mod:`dcl_sym.codegen.firmware`, which
 prints :func:`excess_function` into its C).
 

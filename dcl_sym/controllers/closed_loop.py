@@ -15,17 +15,22 @@ Layouts (documented again in the generated README), for a controller ``c``
 - recorded outputs ``y``: tau [N m], q_e [m, m, rad], nu_c [m/s, rad/s], the controller's
   own outputs (e.g. the sliding variable ``s``), q_r [m, m, rad] (:func:`output_layout`).
 
-Every function is named after its controller (``dcl_sys_<reference>_<controller>``,
-``dcl_controller_step_<controller>``, ...); nothing here depends on which controller.
-A run with a finite torque limit steps ``dcl_sys_limited_<reference>_<controller>``,
-the closed loop under the anti-windup rule of :mod:`dcl_sym.controllers.anti_windup`
-(for a controller with integrators; :func:`system_name`).
+A :class:`ClosedLoop` (reference, controller, torque limits) gives the closed loop's
+rate, its compiled system and constants and their names; the functions of the
+controller alone (its law, its discrete step, its layouts) and of the plant alone (the
+torque held, per reference) are functions here.  Every function is named after its
+controller (``dcl_sys_<reference>_<controller>``, ``dcl_controller_step_<controller>``,
+...); nothing here depends on which controller.  A run with a finite torque limit steps
+``dcl_sys_limited_<reference>_<controller>``, the closed loop under the anti-windup rule
+of :mod:`dcl_sym.controllers.anti_windup` (for a controller with integrators;
+:attr:`ClosedLoop.system_name`).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from functools import cache
 
 import casadi as ca
@@ -51,6 +56,7 @@ from .layout import (
 )
 
 __all__ = [
+    "ClosedLoop",
     "REF_NAMES",
     "PLANT_PARAM_NAMES",
     "PLANT_STATE_NAMES",
@@ -64,17 +70,9 @@ __all__ = [
     "output_layout",
     "controller_function",
     "controller_step_function",
-    "limited_loop",
-    "step_name",
-    "system_name",
-    "closed_loop_rhs",
-    "closed_loop_system",
-    "closed_loop_constants",
-    "constants_name",
     "plant_system",
     "plant_rk4_step",
     "rk4",
-    "outputs_function",
     "reference_function",
     "plant_vector",
     "reference_input",
@@ -190,8 +188,10 @@ def controller_function(controller: Controller) -> ca.Function:
 def controller_step_function(controller: Controller, name: str | None = None,
                              limited: bool = False) -> ca.Function:
     """The embeddable controller step:
-    (q, nu, ref, xc, p, dt) -> (tau, xc_new, q_e, nu_c, *outputs); with ``limited``
-    (:func:`limited_loop`) ``dcl_controller_step_limited_<name>``, which takes the torque
+    (q, nu, ref, xc, p, dt) -> (tau, xc_new, q_e, nu_c, *outputs), named
+    :attr:`ClosedLoop.step_name` unless ``name`` is given; with ``limited`` (for a
+    controller with integrators: :meth:`ClosedLoop.applies_limits`)
+    ``dcl_controller_step_limited_<name>``, which takes the torque
     limits ``tau_max`` [N m] (2, > 0, may be inf) last and keeps xc_new by the
     anti-windup rule of the firmware step
     (:func:`dcl_sym.controllers.anti_windup.limited_step_state`).
@@ -210,14 +210,15 @@ def controller_step_function(controller: Controller, name: str | None = None,
     xc_new = xc + dt * xc_dot
     inputs = [sym.q, sym.nu, _ref, xc, controller.p, dt]
     names = ["q", "nu", "ref", "xc", "p", "dt"]
-    if limited_loop(controller, limited):
+    limited = limited and ClosedLoop.applies_limits(controller)
+    if limited:
         tau_max = ca.SX.sym("tau_max", 2)
         xc_new = limited_step_state(
             controller, lambda state: ca.substitute(tau, xc, state), xc, xc_new, tau_max)
         inputs, names = [*inputs, tau_max], [*names, "tau_max"]
     outs = ca.substitute([tau, q_e, nu_c, *extra], [xc], [xc_new])
     return _function(
-        name or step_name(controller, limited), inputs, [outs[0], xc_new, *outs[1:]], names,
+        name or _step_name(controller, limited), inputs, [outs[0], xc_new, *outs[1:]], names,
         ["tau", "xc_new", "q_e", "nu_c", *_extra_names(controller)],
     )
 
@@ -229,125 +230,172 @@ def reference_function(reference: Reference) -> ca.Function:
     return _function(f"dcl_reference_{reference.name}", [t], [signals], ["t"], ["signals"])
 
 
-def limited_loop(controller: Controller, limited: bool) -> bool:
-    """Whether the closed loop of ``controller`` applies the anti-windup rule: asked for
-    (``limited``: a run with a finite torque limit) and the controller has integrators
-    to protect (without them the rule is the law itself)."""
-    return limited and bool(controller.integrators)
-
-
-def step_name(controller: Controller, limited: bool = False) -> str:
-    """The name of the discrete step of a controller: ``dcl_controller_step_<name>``, or
-    ``dcl_controller_step_limited_<name>`` under the anti-windup rule
-    (:func:`limited_loop`)."""
-    kind = "controller_step_limited" if limited_loop(controller, limited) else "controller_step"
+def _step_name(controller: Controller, anti_windup: bool) -> str:
+    kind = "controller_step_limited" if anti_windup else "controller_step"
     return f"dcl_{kind}_{controller.name}"
 
 
-def system_name(reference: str, controller: Controller, limited: bool = False) -> str:
-    """The name of the compiled closed loop of a run: ``dcl_sys_<reference>_<name>``,
-    or ``dcl_sys_limited_<reference>_<name>`` under the anti-windup rule
-    (:func:`limited_loop`)."""
-    kind = "sys_limited" if limited_loop(controller, limited) else "sys"
-    return f"dcl_{kind}_{reference}_{controller.name}"
+@dataclass(frozen=True)
+class ClosedLoop:
+    """A reference, a controller and the sample chain's torque limits: the closed loop
+    that is simulated, compiled and verified, with its functions and their names.
 
+    Parameters
+    ----------
+    reference : Reference
+        The path followed (:data:`dcl_sym.core.reference.REFERENCES`).
+    controller : Controller
+        Any controller of :data:`dcl_sym.controllers.CONTROLLERS`.
+    limited : bool
+        The actuators have finite torque limits: the controller's integrators follow the
+        anti-windup rule of :mod:`dcl_sym.controllers.anti_windup`.  Kept only where the
+        rule applies (:meth:`applies_limits`): a controller without integrators has one
+        closed loop, so ``ClosedLoop(r, c, True) == ClosedLoop(r, c)`` for it.
 
-def closed_loop_rhs(reference: Reference, controller: Controller, limited: bool = False
-                    ) -> ca.Function:
-    """X_dot = f(t, X, tau_d, p, p_plant): the plant (its own parameters p_plant) under
-    the continuous-time controller, the reference heading integrated from omega_r.
-
-    With ``limited`` the controller's integrators follow the anti-windup rule under the
-    plant's torque limits (:func:`dcl_sym.controllers.anti_windup.limited_state_rate`,
-    about 2.5 times the operations of the law alone: the rates of the torque by AD);
-    without, the law's rates: the same values whenever the limits are infinite.
+    Examples
+    --------
+    >>> from dcl_sym import CONTROLLERS, ClosedLoop
+    >>> from dcl_sym.core.reference import REFERENCES
+    >>> loop = ClosedLoop(REFERENCES["circle"], CONTROLLERS["paper"], limited=True)
+    >>> loop.system_name, loop.constants_name
+    ('dcl_sys_limited_circle_paper', 'dcl_const_limited_circle_paper')
+    >>> loop.step_name
+    'dcl_controller_step_limited_paper'
+    >>> ClosedLoop(REFERENCES["circle"], CONTROLLERS["kanayama_ct"], limited=True).limited
+    False
     """
-    t, signals = reference_signals(reference)
-    layout = state_layout(controller)
-    X = ca.SX.sym("X", layout.width)
-    tau_d = ca.SX.sym("tau_d", 2)
-    p = ca.SX.sym("p", len(controller.param_names))
-    p_plant = ca.SX.sym("p_plant", PLANT_PARAMS.width)
-    q, nu, xc, theta_r = (X[layout[name]] for name in ("q", "nu", "xc", "theta_r"))
-    ref = reference_input(signals, theta_r)
-    tau, xc_dot, *_ = controller_function(controller)(q, nu, ref, xc, p)
-    plant = _plant_rate(q, nu, tau, tau_d, p_plant)
-    if limited_loop(controller, limited):
-        xc_dot = limited_state_rate(controller, tau, torque_limits(p_plant), xc, xc_dot,
-                                    ca.vertcat(t, q, nu, theta_r),
-                                    ca.vertcat(1, plant, signals[_OMEGA_R]))
-    kind = "rhs_limited" if limited_loop(controller, limited) else "rhs"
-    return _function(
-        f"dcl_{kind}_{reference.name}_{controller.name}", [t, X, tau_d, p, p_plant],
-        [ca.vertcat(plant, xc_dot, signals[_OMEGA_R])], ["t", "X", "tau_d", "p", "p_plant"],
-        ["X_dot"],
-    )
 
+    reference: Reference
+    controller: Controller
+    limited: bool = False
 
-def outputs_function(reference: Reference, controller: Controller) -> ca.Function:
-    """What a run records besides the state: (t, X, p) -> (tau, q_e, nu_c, *outputs,
-    q_r)."""
-    t, signals = reference_signals(reference)
-    layout = state_layout(controller)
-    X = ca.SX.sym("X", layout.width)
-    p = ca.SX.sym("p", len(controller.param_names))
-    ref = reference_input(signals, X[layout["theta_r"]])
-    q_r = ref[REFERENCE["q_r"]]
-    tau, _, q_e, nu_c, *extra = controller_function(controller)(
-        X[layout["q"]], X[layout["nu"]], ref, X[layout["xc"]], p)
-    return _function(
-        f"dcl_outputs_{reference.name}_{controller.name}", [t, X, p],
-        [tau, q_e, nu_c, *extra, q_r], ["t", "X", "p"],
-        [name for name, _ in output_layout(controller)],
-    )
+    def __post_init__(self):
+        object.__setattr__(self, "limited",
+                           bool(self.limited) and self.applies_limits(self.controller))
 
+    @staticmethod
+    def applies_limits(controller: Controller) -> bool:
+        """Whether finite torque limits change the closed loop of ``controller``: it has
+        integrators to protect (without them the anti-windup rule is the law itself)."""
+        return bool(controller.integrators)
 
-def closed_loop_system(reference: Reference, controller: Controller, limited: bool = False
-                       ) -> ca.Function:
-    """The closed loop as the compiled integrator calls it, named by
-    :func:`system_name`: (t, X, tau_d, p, p_plant, c) -> (X_dot, y), y = the outputs of
-    :func:`output_layout` stacked, so every evaluation of the rate also gives what is
-    recorded; ``limited`` as in :func:`closed_loop_rhs`.  ``c`` holds what depends on
-    the parameters alone (the reduced inertia, its inverse ...), from
-    :func:`closed_loop_constants` once per run instead of at every evaluation: the same
-    operations on the same values, so the same results."""
-    return _split_system(reference, controller, limited)[0]
+    @property
+    def _suffix(self) -> str:
+        return ("limited_" if self.limited else "") + \
+            f"{self.reference.name}_{self.controller.name}"
 
+    @property
+    def system_name(self) -> str:
+        """The compiled closed loop's name: ``dcl_sys_<reference>_<controller>``, or
+        ``dcl_sys_limited_<reference>_<controller>`` under the anti-windup rule."""
+        return f"dcl_sys_{self._suffix}"
 
-def closed_loop_constants(reference: Reference, controller: Controller, limited: bool = False
-                          ) -> ca.Function:
-    """(p, p_plant) -> c of :func:`closed_loop_system`, named by :func:`constants_name`."""
-    return _split_system(reference, controller, limited)[1]
+    @property
+    def constants_name(self) -> str:
+        """The name of :meth:`constants`: ``dcl_const_...`` beside :attr:`system_name`."""
+        return f"dcl_const_{self._suffix}"
 
+    @property
+    def step_name(self) -> str:
+        """The name of the controller's discrete step in this loop:
+        ``dcl_controller_step_<controller>``, or ``dcl_controller_step_limited_<controller>``
+        under the anti-windup rule (:func:`controller_step_function`)."""
+        return _step_name(self.controller, self.limited)
 
-def constants_name(reference: str, controller: Controller, limited: bool = False) -> str:
-    """The name of the constants of :func:`system_name`'s closed loop: ``dcl_const_...``."""
-    return "dcl_const" + system_name(reference, controller, limited)[len("dcl_sys"):]
+    @property
+    def state(self) -> Layout:
+        """The closed-loop state's layout (:func:`state_layout`)."""
+        return state_layout(self.controller)
+
+    def rate(self) -> ca.Function:
+        """X_dot = f(t, X, tau_d, p, p_plant): the plant (its own parameters p_plant)
+        under the continuous-time controller, the reference heading integrated from
+        omega_r; X (:attr:`state`), tau_d [N m] (2,), p (the controller's
+        ``param_names``), p_plant (:data:`PLANT_PARAM_NAMES`).
+
+        Under :attr:`limited` the controller's integrators follow the anti-windup rule
+        under the plant's torque limits
+        (:func:`dcl_sym.controllers.anti_windup.limited_state_rate`, about 2.5 times the
+        operations of the law alone: the rates of the torque by AD); without, the law's
+        rates: the same values whenever the limits are infinite.
+        """
+        reference, controller = self.reference, self.controller
+        t, signals = reference_signals(reference)
+        layout = self.state
+        X = ca.SX.sym("X", layout.width)
+        tau_d = ca.SX.sym("tau_d", 2)
+        p = ca.SX.sym("p", len(controller.param_names))
+        p_plant = ca.SX.sym("p_plant", PLANT_PARAMS.width)
+        q, nu, xc, theta_r = (X[layout[name]] for name in ("q", "nu", "xc", "theta_r"))
+        ref = reference_input(signals, theta_r)
+        tau, xc_dot, *_ = controller_function(controller)(q, nu, ref, xc, p)
+        plant = _plant_rate(q, nu, tau, tau_d, p_plant)
+        if self.limited:
+            xc_dot = limited_state_rate(controller, tau, torque_limits(p_plant), xc, xc_dot,
+                                        ca.vertcat(t, q, nu, theta_r),
+                                        ca.vertcat(1, plant, signals[_OMEGA_R]))
+        return _function(
+            f"dcl_rhs_{self._suffix}", [t, X, tau_d, p, p_plant],
+            [ca.vertcat(plant, xc_dot, signals[_OMEGA_R])],
+            ["t", "X", "tau_d", "p", "p_plant"], ["X_dot"],
+        )
+
+    def outputs(self) -> ca.Function:
+        """What a run records besides the state: (t, X, p) -> (tau, q_e, nu_c, *outputs,
+        q_r) of :func:`output_layout` (the law's demand: the same with or without
+        limits)."""
+        reference, controller = self.reference, self.controller
+        t, signals = reference_signals(reference)
+        layout = self.state
+        X = ca.SX.sym("X", layout.width)
+        p = ca.SX.sym("p", len(controller.param_names))
+        ref = reference_input(signals, X[layout["theta_r"]])
+        q_r = ref[REFERENCE["q_r"]]
+        tau, _, q_e, nu_c, *extra = controller_function(controller)(
+            X[layout["q"]], X[layout["nu"]], ref, X[layout["xc"]], p)
+        return _function(
+            f"dcl_outputs_{reference.name}_{controller.name}", [t, X, p],
+            [tau, q_e, nu_c, *extra, q_r], ["t", "X", "p"],
+            [name for name, _ in output_layout(controller)],
+        )
+
+    def system(self) -> ca.Function:
+        """The closed loop as the compiled integrator calls it, named
+        :attr:`system_name`: (t, X, tau_d, p, p_plant, c) -> (X_dot, y), y = the outputs
+        of :func:`output_layout` stacked (the torque the wheels get, saturated), so every
+        evaluation of the rate also gives what is recorded.  ``c`` holds what depends on
+        the parameters alone (the reduced inertia, its inverse ...), from
+        :meth:`constants` once per run instead of at every evaluation: the same
+        operations on the same values, so the same results."""
+        return _split_system(self)[0]
+
+    def constants(self) -> ca.Function:
+        """(p, p_plant) -> c of :meth:`system`, named :attr:`constants_name`."""
+        return _split_system(self)[1]
 
 
 @cache
-def _split_system(reference: Reference, controller: Controller, limited: bool
-                  ) -> tuple[ca.Function, ca.Function]:
+def _split_system(loop: ClosedLoop) -> tuple[ca.Function, ca.Function]:
     """The closed loop with its parameters' own subexpressions
     (``casadi.extract_parametric``) as the input c, and c of the parameters."""
     t = ca.SX.sym("t")
-    X = ca.SX.sym("X", state_layout(controller).width)
+    X = ca.SX.sym("X", loop.state.width)
     tau_d = ca.SX.sym("tau_d", 2)
-    p = ca.SX.sym("p", len(controller.param_names))
+    p = ca.SX.sym("p", len(loop.controller.param_names))
     p_plant = ca.SX.sym("p_plant", PLANT_PARAMS.width)
-    X_dot = closed_loop_rhs(reference, controller, limited)(t, X, tau_d, p, p_plant)
-    tau, *rest = outputs_function(reference, controller)(t, X, p)
+    X_dot = loop.rate()(t, X, tau_d, p, p_plant)
+    tau, *rest = loop.outputs()(t, X, p)
     y = ca.vertcat(applied_torque(tau, p_plant), *rest)  # the torque the wheels get
     # shared subexpressions first, so that each parametric one becomes one entry of c
     out, symbols, values = ca.extract_parametric(ca.cse(ca.vertcat(X_dot, y)),
                                                  ca.vertcat(p, p_plant))
     c, n = ca.vertcat(*symbols), X_dot.numel()
     system = _function(
-        system_name(reference.name, controller, limited), [t, X, tau_d, p, p_plant, c],
+        loop.system_name, [t, X, tau_d, p, p_plant, c],
         [out[:n], out[n:]], ["t", "X", "tau_d", "p", "p_plant", "c"], ["X_dot", "y"],
     )
-    constants = _function(constants_name(reference.name, controller, limited),
-                          [p, p_plant], [ca.vertcat(*values)], ["p", "p_plant"], ["c"])
+    constants = _function(loop.constants_name, [p, p_plant], [ca.vertcat(*values)],
+                          ["p", "p_plant"], ["c"])
     return system, constants
 
 

@@ -35,8 +35,8 @@ from ..core.reference import Reference, reference_signals
 from ..errors import ParameterError
 from . import Controller
 from .closed_loop import (
+    ClosedLoop,
     controller_function,
-    outputs_function,
     reference_input,
     state_layout,
     state_names,
@@ -101,7 +101,7 @@ def z_system(reference: Reference,
     sigma1, kappa = (p[controller.param_names.index(n)] for n in ("sigma1", "kappa"))
     z_dot = L @ z + B @ tau_d - sigma1 * ca.vertcat(ca.tanh(kappa * surface), ca.SX.zeros(4))
     X = ca.vertcat(q, nu, int_e, xc, theta_r)
-    y = outputs_function(reference, controller)(t, X, p)
+    y = ClosedLoop(reference, controller).outputs()(t, X, p)
     inputs, names = [t, w, tau_d, p, p_plant], ["t", "w", "tau_d", "p", "p_plant"]
     name = f"{reference.name}_{controller.name}"
     rate = ca.vertcat(velocity_matrix(q) @ nu, z_dot, signals[SIGNALS.index("omega_r")])

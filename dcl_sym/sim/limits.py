@@ -38,13 +38,13 @@ import casadi as ca
 import numpy as np
 
 from ..controllers import ROBOT_NAMES, Controller
-from ..controllers.closed_loop import closed_loop_rhs, plant_vector
+from ..controllers.closed_loop import ClosedLoop, plant_vector
 from ..controllers.layout import SIGNALS
 from ..core.reference import REFERENCES, reference_signals
 from ..errors import ScenarioError
 
-__all__ = ["FACTOR", "RunBounds", "check_sampling", "fastest_mode", "first_breach", "limited",
-           "reference_extremes", "reference_start", "run_bounds", "scenario_params"]
+__all__ = ["FACTOR", "RunBounds", "check_sampling", "closed_loop", "fastest_mode", "first_breach",
+           "limited", "reference_extremes", "reference_start", "run_bounds", "scenario_params"]
 
 #: How many times the scale of its scenario a run may reach before it has diverged.
 FACTOR = 1e4
@@ -62,8 +62,14 @@ def scenario_params(scenario) -> tuple[np.ndarray, np.ndarray]:
 def limited(scenario) -> bool:
     """Whether a wheel of the scenario has a finite torque limit: then its
     continuous-time run steps the closed loop under the anti-windup rule
-    (:func:`dcl_sym.controllers.closed_loop.system_name`)."""
+    (:func:`closed_loop`)."""
     return any(math.isfinite(limit) for limit in scenario.tau_max)
+
+
+def closed_loop(scenario) -> ClosedLoop:
+    """The closed loop a scenario runs: its reference, its controller, under the
+    anti-windup rule when a wheel's torque limit is finite (:func:`limited`)."""
+    return ClosedLoop(REFERENCES[scenario.reference], scenario.descriptor, limited(scenario))
 
 
 @cache
@@ -92,7 +98,7 @@ def reference_extremes(reference: str, T: float, samples: int = 4001
 @cache
 def _jacobian(reference: str, controller: Controller) -> ca.Function:
     """(X, p, p_plant) -> d X_dot / d X of the continuous closed loop at t = 0, tau_d = 0."""
-    rhs = closed_loop_rhs(REFERENCES[reference], controller)
+    rhs = ClosedLoop(REFERENCES[reference], controller).rate()
     X = ca.SX.sym("X", rhs.size1_in(1))
     p, p_plant = ca.SX.sym("p", rhs.size1_in(3)), ca.SX.sym("p_plant", rhs.size1_in(4))
     rate = rhs(ca.SX(0), X, ca.SX.zeros(2), p, p_plant)

@@ -5,10 +5,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ..controllers.closed_loop import closed_loop_rhs
-from ..core.reference import REFERENCES
 from ..errors import ParameterError
-from .limits import limited, scenario_params
+from .limits import closed_loop, scenario_params
 from .scenario import Scenario
 from .simulator import initial_state
 from .timeline import segments
@@ -30,8 +28,7 @@ def reference_run(scenario: Scenario, times: np.ndarray, tol: float = 1e-12) -> 
     times = _checked_times(times, scenario.T)
     if not (isinstance(tol, float | int) and 0 < tol < 1):
         raise ParameterError(f"`tol` must be in (0, 1), got {tol!r}")
-    rhs = closed_loop_rhs(REFERENCES[scenario.reference], scenario.descriptor,
-                          limited(scenario))
+    rhs = closed_loop(scenario).rate()
     n_p = rhs.size1_in(3)
     t = ca.SX.sym("t")
     X = ca.SX.sym("X", rhs.size1_in(1))

@@ -7,7 +7,8 @@ rate and the recorded outputs in one call:
 - continuous-time controller: the closed loop, by adaptive Dormand-Prince 5(4)
   (``method = "dopri5"``, the default) or fixed-step RK4 (``"rk4"``), landing exactly
   on every disturbance switch; under a finite torque limit the controller's integrators
-  follow the anti-windup rule of the firmware step (:func:`limited`);
+  follow the anti-windup rule of the firmware step
+  (:func:`dcl_sym.sim.limits.closed_loop`);
 - sampled controller (``controller_rate > 0``): the embeddable controller step at each
   sample instant k / rate, the torque held (zero-order hold) while the plant is
   integrated by the same loop up to the next sample, all of it in C
@@ -49,15 +50,7 @@ from ..codegen.build import SIMULATION_SOURCES, compile_library
 from ..codegen.firmware import LAGS, STATUS, Status
 from ..codegen.library import common_library, controller_library, find
 from ..controllers import Controller
-from ..controllers.closed_loop import (
-    constants_name,
-    limited_loop,
-    output_layout,
-    plant_state,
-    state_layout,
-    step_name,
-    system_name,
-)
+from ..controllers.closed_loop import output_layout, plant_state, state_layout
 from ..controllers.layout import (
     MEASUREMENT,
     PLANT_OUTPUTS,
@@ -89,8 +82,8 @@ from .actuators import ActuatorModel, actuator_state
 from .expint import lawson_loop
 from .limits import (
     RunBounds,
+    closed_loop,
     first_breach,
-    limited,
     reference_start,
     run_bounds,
     scenario_params,
@@ -242,11 +235,10 @@ class Simulator:
 
     def _run_continuous(self, scenario: Scenario, record: bool) -> SimulationResult:
         p, p_plant = scenario_params(scenario)
-        descriptor, limits = scenario.descriptor, limited(scenario)
-        name = system_name(scenario.reference, descriptor, limits)
+        descriptor, loop = scenario.descriptor, closed_loop(scenario)
+        name = loop.system_name
         # what the closed loop's evaluations share: its parameters' own subexpressions
-        c = self.compiled(constants_name(scenario.reference, descriptor, limits),
-                          descriptor)(p, p_plant)[0].ravel()
+        c = self.compiled(loop.constants_name, descriptor)(p, p_plant)[0].ravel()
         fixed = {3: p, 4: p_plant, 5: c}
         loop = self.integrator(name, seg_arg=2, controller=descriptor)
         if scenario.method == "lawson5":  # the inner loop's linear part taken exactly
@@ -393,9 +385,9 @@ class Simulator:
     def _generated_step(self, scenario: Scenario) -> tuple[CompiledFunction, tuple]:
         """The generated step of a sampled run and what it takes after dt: under a finite
         torque limit the step with the firmware's anti-windup rule, and the limits."""
-        limits = limited_loop(scenario.descriptor, limited(scenario))
-        step = self.compiled(step_name(scenario.descriptor, limits), scenario.descriptor)
-        return step, (np.array(scenario.tau_max, dtype=float),) if limits else ()
+        loop = closed_loop(scenario)
+        step = self.compiled(loop.step_name, scenario.descriptor)
+        return step, (np.array(scenario.tau_max, dtype=float),) if loop.limited else ()
 
     def _sampled_step(self, scenario: Scenario, period: float):
         """The controller step of a sampled run on a plant stepped from Python (MuJoCo),

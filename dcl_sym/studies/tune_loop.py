@@ -36,8 +36,8 @@ import numpy as np
 
 from ..controllers import Controller
 from ..controllers.closed_loop import (
+    ClosedLoop,
     controller_step_function,
-    limited_loop,
     plant_rk4_step,
     plant_state,
     reference_function,
@@ -115,7 +115,7 @@ def sample_map(controller: Controller, reference: str, delay: int, substeps: int
     ref = reference_input(signals, Y[PLANT_STATE["theta_r"]])
     limits = p_plant[PLANT_PARAMS["tau_max"]]
     args = [used[MEASUREMENT["q"]], used[MEASUREMENT["nu"]], ref, xc, p, h]
-    if limited_loop(controller, True):
+    if ClosedLoop.applies_limits(controller):
         args.append(limits)
     tau, xc_new = controller_step_function(controller, limited=True)(*args)[0:2]
     plant = plant_rk4_step(REFERENCES[reference])

@@ -5,7 +5,7 @@ search that decides the controllers' region claims
 
 For a composite Lyapunov function W of a controller's closed loop, the claim's level c
 is the lowest value of W at which the search finds W_dot > 0 along the *limited* closed
-loop (:func:`dcl_sym.controllers.closed_loop.closed_loop_rhs` with ``limited=True``: the
+loop (:meth:`dcl_sym.controllers.closed_loop.ClosedLoop.rate` with ``limited=True``: the
 plant gets the saturated torque, the integrators follow the anti-windup rule, exactly
 the right-hand side that ``dcl-sym simulate`` integrates), outside the neighbourhood
 {W < floor} of the origin, and no higher than the least W on the faces of the searched
@@ -51,7 +51,7 @@ import numpy as np
 
 from ..controllers import Controller
 from ..controllers.closed_loop import (
-    closed_loop_rhs,
+    ClosedLoop,
     controller_function,
     plant_vector,
     reference_input,
@@ -177,7 +177,7 @@ def search_function(controller: Controller, claim: RegionClaim, p: np.ndarray,
     tau_d = np.asarray(claim.tau_d, dtype=float)
     t_X, X = ca.SX.sym("t"), ca.SX.sym("X", len(state_names(controller)))
     W = composite_function(controller, claim)(t_X, X, tau_d, p)
-    X_dot = closed_loop_rhs(reference, controller, limited=True)(t_X, X, tau_d, p, p_plant)
+    X_dot = ClosedLoop(reference, controller, limited=True).rate()(t_X, X, tau_d, p, p_plant)
     W_dot = ca.jacobian(W, X) @ X_dot + ca.jacobian(W, t_X)
     # z -> X: the posture from the reference and the errors, nu = nu_c - e_nu
     t, signals = reference_signals(reference)

@@ -13,16 +13,12 @@ from dcl_sym.controllers.anti_windup import (
     protected_mask,
 )
 from dcl_sym.controllers.closed_loop import (
-    closed_loop_constants,
-    closed_loop_rhs,
-    closed_loop_system,
+    ClosedLoop,
     controller_function,
     controller_step_function,
     plant_vector,
     reference_function,
     reference_input,
-    step_name,
-    system_name,
 )
 from dcl_sym.core.reference import REFERENCES
 
@@ -100,13 +96,13 @@ def test_with_infinite_limits_the_limited_loop_is_the_law_bit_for_bit(name, rng)
     """inf * 0 = NaN must never reach a rate: the limited right-hand side with infinite
     limits equals the plain one exactly, also where a torque or a rate is 0."""
     controller = CONTROLLERS[name]
-    plain, limited = (closed_loop_system(FIG8, controller, limited=flag) for flag in (False, True))
-    assert limited.name() == system_name("figure_eight", controller, True) == \
+    plain, limited = (ClosedLoop(FIG8, controller, flag).system() for flag in (False, True))
+    assert limited.name() == ClosedLoop(FIG8, controller, True).system_name == \
         f"dcl_sys_limited_figure_eight_{name}"
     n = len(controller.state)
     p = controller.param_vector()
     p_plant = plant_vector(p[:5])  # no wheel inertia, no limit
-    c_plain, c_limited = (closed_loop_constants(FIG8, controller, limited=flag)(p, p_plant)
+    c_plain, c_limited = (ClosedLoop(FIG8, controller, flag).constants()(p, p_plant)
                           for flag in (False, True))
     for k in range(20):
         X = rng.normal(scale=0.5, size=6 + n)
@@ -122,8 +118,10 @@ def test_with_infinite_limits_the_limited_loop_is_the_law_bit_for_bit(name, rng)
 
 def test_a_controller_without_integrators_has_one_closed_loop():
     controller = CONTROLLERS["kanayama_ct"]
-    assert system_name("circle", controller, True) == "dcl_sys_circle_kanayama_ct"
-    plain, limited = (closed_loop_rhs(FIG8, controller, flag) for flag in (False, True))
+    loop = ClosedLoop(REFERENCES["circle"], controller, True)
+    assert loop == ClosedLoop(REFERENCES["circle"], controller) and not loop.limited
+    assert loop.system_name == "dcl_sys_circle_kanayama_ct"
+    plain, limited = (ClosedLoop(FIG8, controller, flag).rate() for flag in (False, True))
     assert limited.name() == plain.name() and limited.n_instructions() == plain.n_instructions()
 
 
@@ -134,7 +132,7 @@ def test_beyond_the_limit_the_integrators_stop_iff_integrating_raises_the_excess
     Euler step of the law's integrator rates raises the excess the limited loop holds
     them, where it lowers it they integrate as the law says; the plant is the same."""
     controller = CONTROLLERS["paper"]
-    plain, limited = (closed_loop_rhs(FIG8, controller, flag) for flag in (False, True))
+    plain, limited = (ClosedLoop(FIG8, controller, flag).rate() for flag in (False, True))
     p = controller.param_vector()
     p_plant = plant_vector(p[:5], tau_max=(10.0, 10.0))
     theta_r = float(reference_function(FIG8)(0.0)[8])
@@ -156,7 +154,8 @@ def test_beyond_the_limit_the_integrators_stop_iff_integrating_raises_the_excess
 def _limited_step(name: str):
     controller = CONTROLLERS[name]
     plain, limited = (controller_step_function(controller, limited=flag) for flag in (False, True))
-    assert limited.name() == step_name(controller, True) == f"dcl_controller_step_limited_{name}"
+    assert limited.name() == ClosedLoop(FIG8, controller, True).step_name == \
+        f"dcl_controller_step_limited_{name}"
     return controller, plain, limited
 
 

@@ -6,14 +6,11 @@ import pytest
 
 from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.controllers.closed_loop import (
+    ClosedLoop,
     applied_torque,
-    closed_loop_constants,
-    closed_loop_rhs,
-    closed_loop_system,
     controller_function,
     controller_step_function,
     output_layout,
-    outputs_function,
     plant_rk4_step,
     plant_system,
     plant_vector,
@@ -39,8 +36,8 @@ def _random_state(rng, t=0.0):
 
 def _sliding_rate_error(name, d, c2, rng):
     """max |S_dot - reaching law| along the closed-loop RHS with an exact estimate."""
-    rhs = closed_loop_rhs(FIG8, CONTROLLERS[name])
-    outputs = outputs_function(FIG8, CONTROLLERS[name])
+    rhs = ClosedLoop(FIG8, CONTROLLERS[name]).rate()
+    outputs = ClosedLoop(FIG8, CONTROLLERS[name]).outputs()
     t, X = ca.SX.sym("t"), ca.SX.sym("X", 10)
     p = param_vector()
     p[4], p[13] = d, c2
@@ -86,23 +83,45 @@ def test_plant_step_holds_the_torque():
     assert Y1[5] == pytest.approx(0.46 + 0.01 * 0.0, abs=1e-4)
 
 
+def test_a_closed_loop_is_a_value_whose_functions_carry_its_names():
+    """Equal loops are one key (the compiled functions are built once per loop); the
+    functions are named by the loop's names; the limit rule is kept only where it
+    changes the loop."""
+    paper, kanayama = CONTROLLERS["paper"], CONTROLLERS["kanayama_ct"]
+    loop = ClosedLoop(FIG8, paper, limited=True)
+    assert loop == ClosedLoop(FIG8, paper, True) and hash(loop) == hash(ClosedLoop(FIG8, paper, 1))
+    assert loop != ClosedLoop(FIG8, paper) and loop.limited
+    assert loop.system() is ClosedLoop(FIG8, paper, True).system()
+    assert loop.system().name() == loop.system_name == "dcl_sys_limited_figure_eight_paper"
+    assert loop.constants().name() == loop.constants_name
+    assert loop.rate().name() == "dcl_rhs_limited_figure_eight_paper"
+    assert loop.state.names == state_names(paper)
+    assert controller_step_function(paper, limited=True).name() == loop.step_name
+    assert controller_step_function(paper).name() == ClosedLoop(FIG8, paper).step_name
+    plain = ClosedLoop(FIG8, kanayama, limited=True)
+    assert not plain.limited and plain == ClosedLoop(FIG8, kanayama)
+    assert controller_step_function(kanayama, limited=True).name() == plain.step_name
+    # the limited loop's integrators hold beyond a limit; the plain loop's do not
+    assert loop.rate().n_instructions() > ClosedLoop(FIG8, paper).rate().n_instructions()
+
+
 @pytest.mark.parametrize("name", list(CONTROLLERS))
 def test_every_controller_closes_the_loop_with_its_own_layout(name):
     controller = CONTROLLERS[name]
     n = len(controller.state)
     assert state_names(controller) == ("x", "y", "theta", "v", "omega",
                                        *controller.state_names, "theta_r")
-    rhs = closed_loop_rhs(FIG8, controller)
+    rhs = ClosedLoop(FIG8, controller).rate()
     assert rhs.name() == f"dcl_rhs_figure_eight_{name}"
     assert rhs.size1_in(1) == 6 + n and rhs.size1_in(3) == 5 + len(controller.gain_names)
-    system = closed_loop_system(FIG8, controller)
+    system = ClosedLoop(FIG8, controller).system()
     sizes = [size for _, size in output_layout(controller)]
     assert system.size1_out(1) == sum(sizes)
     # on the reference with zero error and no disturbance: the torque is finite
     X = np.zeros(6 + n)
     X[5 + n] = float(reference_function(FIG8)(0.0)[8])
     X[0:3] = [0.0, 0.0, X[5 + n]]
-    c = closed_loop_constants(FIG8, controller)(controller.param_vector(), PLANT)
+    c = ClosedLoop(FIG8, controller).constants()(controller.param_vector(), PLANT)
     X_dot, y = system(0.0, X, [0, 0], controller.param_vector(), PLANT, c)
     assert np.isfinite(np.array(X_dot)).all() and np.isfinite(np.array(y)).all()
 
@@ -115,10 +134,10 @@ def test_the_compiled_system_with_its_constants_is_the_closed_loop_bit_for_bit(n
     its constants the system gives exactly the rate and outputs of the closed loop, and
     the evaluation has fewer operations."""
     controller = CONTROLLERS[name]
-    system = closed_loop_system(FIG8, controller, limited)
-    constants = closed_loop_constants(FIG8, controller, limited)
+    loop = ClosedLoop(FIG8, controller, limited)
+    system, constants = loop.system(), loop.constants()
     assert constants.name() == system.name().replace("dcl_sys", "dcl_const", 1)
-    rhs, outputs = closed_loop_rhs(FIG8, controller, limited), outputs_function(FIG8, controller)
+    rhs, outputs = loop.rate(), loop.outputs()
     n = len(controller.state)
     for k in range(10):
         p = controller.param_vector() * rng.uniform(0.5, 2.0, len(controller.param_names))

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from dcl_sym.controllers import CONTROLLERS
-from dcl_sym.controllers.closed_loop import closed_loop_rhs, outputs_function, plant_vector
+from dcl_sym.controllers.closed_loop import ClosedLoop, plant_vector
 from dcl_sym.controllers.inner_loop import (
     _gradient,
     check_structure,
@@ -32,7 +32,7 @@ def test_the_gradient_depends_on_the_model_parameters_alone():
 def _residual(p_plant, samples=25, seed=1):
     """max |z_dot - (L z + B tau_d - sigma1 tanh(kappa S))| / (1 + |z_dot|) over random
     closed-loop states, times and disturbances; z_dot by AD along the closed loop."""
-    rhs = closed_loop_rhs(REF, PAPER)
+    rhs = ClosedLoop(REF, PAPER).rate()
     t, X, tau_d = ca.SX.sym("t"), ca.SX.sym("X", 10), ca.SX.sym("tau_d", 2)
     z = z_of_state(REF, PAPER)(t, X, P)
     z_dot = ca.jtimes(z, X, rhs(t, X, tau_d, P, p_plant)) + ca.jacobian(z, t)
@@ -94,7 +94,7 @@ def test_the_z_system_is_the_closed_loop_in_z():
     # along it)
     rate, outputs, state = z_system(REF, PAPER)
     n = 10
-    rhs = closed_loop_rhs(REF, PAPER)
+    rhs = ClosedLoop(REF, PAPER).rate()
     t, X, tau_d = ca.SX.sym("t"), ca.SX.sym("X", n), ca.SX.sym("tau_d", 2)
     z = z_of_state(REF, PAPER)(t, X, P)
     p_plant = plant_vector(MODEL)
@@ -102,7 +102,7 @@ def test_the_z_system_is_the_closed_loop_in_z():
         z, ca.vertcat(rhs(t, X, tau_d, P, p_plant)[0:3],
                       ca.jtimes(z, X, rhs(t, X, tau_d, P, p_plant)) + ca.jacobian(z, t),
                       rhs(t, X, tau_d, P, p_plant)[9]),
-        ca.vertcat(*outputs_function(REF, PAPER)(t, X, P))])
+        ca.vertcat(*ClosedLoop(REF, PAPER).outputs()(t, X, P))])
     xy_dot = ca.jacobian(REF.path(t), t)
     heading = ca.Function("heading", [t], [ca.atan2(xy_dot[1], xy_dot[0])])
     rng = np.random.default_rng(3)

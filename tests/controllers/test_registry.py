@@ -10,7 +10,7 @@ import pytest
 
 from dcl_sym.controllers import CONTROLLERS, Controller, Laws, controller
 from dcl_sym.controllers.closed_loop import (
-    closed_loop_rhs,
+    ClosedLoop,
     plant_vector,
     reference_function,
     state_names,
@@ -106,7 +106,7 @@ def test_the_guide_example_is_a_working_controller():
         example.gains(k_y=-1.0)
     # closed loop on the circle from a small error, no disturbance: the error falls
     reference = REFERENCES["circle"]
-    rhs = closed_loop_rhs(reference, example)
+    rhs = ClosedLoop(reference, example).rate()
     assert len(state_names(example)) == 6
     t, X = ca.SX.sym("t"), ca.SX.sym("X", 6)
     plant = plant_vector([3.0, 0.1, 0.25, 0.3, 0.1])  # no wheel inertia, no limit

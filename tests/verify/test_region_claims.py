@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from dcl_sym.controllers import CONTROLLERS
-from dcl_sym.controllers.closed_loop import closed_loop_rhs, plant_vector
+from dcl_sym.controllers.closed_loop import ClosedLoop, plant_vector
 from dcl_sym.controllers.paper.claims import region_composite
 from dcl_sym.core.reference import REFERENCES
 from dcl_sym.verify.region import (
@@ -106,7 +106,7 @@ def test_the_rising_point_rises_on_the_simulated_loop(result):
     W = composite_function(PAPER, CLAIM)
     p = PAPER.param_vector()
     tau_d = np.array(CLAIM.tau_d)
-    rhs = closed_loop_rhs(REFERENCES["figure_eight"], PAPER, limited=True)
+    rhs = ClosedLoop(REFERENCES["figure_eight"], PAPER, limited=True).rate()
     X, t = _state_at(worst, p)
     X_dot = np.array(rhs(t, X, tau_d, p, plant_vector(p[:5], 0.0, (80.0, 80.0)))).ravel()
     h = 1e-6
