@@ -56,8 +56,9 @@ __all__ = [
 #: one), the actuator stage, the sampled loop, the metrics.
 #: The header of the closed-loop layouts, printed from them (:func:`layout_header`).
 LAYOUT_HEADER = "dcl_layout.h"
-SIMULATION_SOURCES = ("dcl_integrate.h", "dcl_integrate.c", "dcl_expint.c", "dcl_actuators.h",
-                      "dcl_actuators.c", LAYOUT_HEADER, "dcl_sampled.c", "dcl_metrics.c")
+SIMULATION_SOURCES = ("dcl_integrate.h", "dcl_integrate.c", "dcl_expint.c", "dcl_fields.h",
+                      "dcl_actuators.h", "dcl_actuators.c", LAYOUT_HEADER, "dcl_sampled.c",
+                      "dcl_metrics.c")
 #: The package's C of the metrics alone (:mod:`dcl_sym.sim.metrics`).
 METRICS_SOURCES = ("dcl_integrate.h", "dcl_metrics.c")
 

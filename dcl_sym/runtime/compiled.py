@@ -263,19 +263,47 @@ class Integrator:
 KEPT_BYTES = 16 * 2**20
 
 
+class _Field(ctypes.Structure):
+    """``dcl_field`` of ``dcl_fields.h``: one field of a C struct as the compiler lays
+    it out."""
+
+    _fields_ = [("name", ctypes.c_char_p), ("offset", ctypes.c_long), ("size", ctypes.c_long)]
+
+
 def check_layout(library: ctypes.CDLL | str | Path, name: str,
                  struct: type[ctypes.Structure]) -> None:
-    """Raise :class:`LibraryError` unless the C struct ``name`` of ``library`` has the size
-    of its ctypes twin ``struct`` (``long <name>_size(void)`` of the C): a hand copy of a
-    C struct that drifted from it would read and write the wrong bytes."""
+    """Raise :class:`LibraryError` unless the C struct ``name`` of ``library`` and its
+    ctypes twin ``struct`` have the same fields in the same order, each at the same byte
+    offset with the same size, and the same size in all (``long <name>_layout(const
+    dcl_field**)`` of the C, ``dcl_fields.h``): a hand copy of a C struct that drifted
+    from it would read and write the wrong bytes."""
     if not isinstance(library, ctypes.CDLL):
         library = load_library(library)
-    size = getattr(library, f"{name}_size")
-    size.restype = ctypes.c_long
-    if size() != ctypes.sizeof(struct):
-        raise LibraryError(f"`{name}` is {size()} bytes in the C but {ctypes.sizeof(struct)} "
-                           f"in its ctypes structure {struct.__name__}: rebuild, or update "
-                           "the structure to the C")
+    layout = getattr(library, f"{name}_layout")
+    layout.restype = ctypes.c_long
+    table = ctypes.POINTER(_Field)()
+    size = layout(ctypes.byref(table))
+    c_fields = []
+    while table[len(c_fields)].name is not None:
+        field = table[len(c_fields)]
+        c_fields.append((field.name.decode(), field.offset, field.size))
+    ours = [(field, getattr(struct, field).offset, getattr(struct, field).size)
+            for field, *_ in struct._fields_]
+    fix = f"in its ctypes structure {struct.__name__}: rebuild, or update the structure to the C"
+    for k in range(max(len(c_fields), len(ours))):
+        c, py = (fields[k] if k < len(fields) else None for fields in (c_fields, ours))
+        if c is None or py is None or c[0] != py[0]:
+            raise LibraryError(f"field {k} of `{name}` is {_field_name(c)} in the C but "
+                               f"{_field_name(py)} {fix}")
+        if c != py:
+            raise LibraryError(f"`{name}.{c[0]}` is {c[2]} bytes at byte {c[1]} in the C but "
+                               f"{py[2]} bytes at byte {py[1]} {fix}")
+    if size != ctypes.sizeof(struct):
+        raise LibraryError(f"`{name}` is {size} bytes in the C but {ctypes.sizeof(struct)} {fix}")
+
+
+def _field_name(field: tuple | None) -> str:
+    return "missing" if field is None else f"`{field[0]}`"
 
 
 def _loop_symbol(function: CompiledFunction, name: str, what: str):

@@ -90,7 +90,7 @@ def _number(name: str, value: Any) -> float:
 
 
 class _ActuatorState(ctypes.Structure):
-    """``dcl_actuators`` of ``dcl_actuators.h`` (:func:`check_layout` checks the size)."""
+    """``dcl_actuators`` of ``dcl_actuators.h`` (:func:`check_layout` checks its fields)."""
 
     _fields_ = [("tau_max", _D * 2), ("deadband", _D), ("lag", _D), ("rate_max", _D),
                 ("set", _D * 2), ("out", _D * 2)]

@@ -77,11 +77,30 @@ def test_the_c_structs_and_their_ctypes_twins_agree(library):
                          ("dcl_sampled_run", _SampledRun), ("dcl_controller", _Controller)):
         check_layout(lib, name, struct)
 
-    class Short(ctypes.Structure):
-        _fields_ = _ActuatorState._fields_[:-1]
+    fields = _ActuatorState._fields_
 
-    with pytest.raises(LibraryError, match="`dcl_actuators` is 72 bytes in the C but 56"):
-        check_layout(lib, "dcl_actuators", Short)
+    def twin(changed):
+        return type("Twin", (ctypes.Structure,), {"_fields_": changed})
+
+    with pytest.raises(LibraryError, match="field 5 of `dcl_actuators` is `out` in the C but "
+                                           "missing in its ctypes structure Twin"):
+        check_layout(lib, "dcl_actuators", twin(fields[:-1]))
+    # two fields of one type swapped: the same offsets and sizes, not the same fields
+    swapped = [fields[0], fields[2], fields[1], *fields[3:]]
+    with pytest.raises(LibraryError, match="field 1 of `dcl_actuators` is `deadband` in the C "
+                                           "but `lag`"):
+        check_layout(lib, "dcl_actuators", twin(swapped))
+    # a float where the C has a double: alignment keeps every offset and the size
+    narrow = [fields[0], ("deadband", ctypes.c_float), *fields[2:]]
+    assert ctypes.sizeof(twin(narrow)) == ctypes.sizeof(_ActuatorState)
+    with pytest.raises(LibraryError, match=r"`dcl_actuators.deadband` is 8 bytes at byte 16 "
+                                           r"in the C but 4 bytes at byte 16"):
+        check_layout(lib, "dcl_actuators", twin(narrow))
+    # packed to 4 bytes: the same fields of the same sizes, the long after an int moved
+    packed = type("Twin", (ctypes.Structure,), {"_pack_": 4, "_fields_": _SensorState._fields_})
+    with pytest.raises(LibraryError, match=r"`dcl_sensors.n` is 8 bytes at byte (\d+) in the "
+                                           r"C but 8 bytes at byte (?!\1)\d+ in its ctypes"):
+        check_layout(lib, "dcl_sensors", packed)
 
 
 def _interval_torques(result):

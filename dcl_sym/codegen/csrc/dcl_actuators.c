@@ -40,4 +40,13 @@ void dcl_actuators_apply(dcl_actuators* a, double dt, double h, const double* co
   }
 }
 
-long dcl_actuators_size(void) { return (long)sizeof(dcl_actuators); }
+static const dcl_field actuators_fields[] = {
+    DCL_FIELD(dcl_actuators, tau_max), DCL_FIELD(dcl_actuators, deadband),
+    DCL_FIELD(dcl_actuators, lag),     DCL_FIELD(dcl_actuators, rate_max),
+    DCL_FIELD(dcl_actuators, set),     DCL_FIELD(dcl_actuators, out),
+    DCL_FIELDS_END};
+
+long dcl_actuators_layout(const dcl_field** fields) {
+  *fields = actuators_fields;
+  return (long)sizeof(dcl_actuators);
+}

@@ -7,6 +7,8 @@
 #ifndef DCL_ACTUATORS_H
 #define DCL_ACTUATORS_H
 
+#include "dcl_fields.h"
+
 typedef struct {
   double tau_max[2]; /* each wheel's torque limit [N m] (inf: none) */
   double deadband;   /* [N m] (0: none) */
@@ -21,7 +23,8 @@ typedef struct {
 void dcl_actuators_apply(dcl_actuators* a, double dt, double h, const double* command,
                          double* applied);
 
-/* The size of dcl_actuators [bytes], for the check of its ctypes twin. */
-long dcl_actuators_size(void);
+/* The size of dcl_actuators [bytes] and its fields, for the check of its ctypes twin
+ * (dcl_fields.h). */
+long dcl_actuators_layout(const dcl_field** fields);
 
 #endif

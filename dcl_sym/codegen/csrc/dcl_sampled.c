@@ -60,8 +60,24 @@ typedef struct {
 
 #define HISTORY (DCL_N_MEASURED + 1)
 
-/* The size of dcl_sensors [bytes], for the check of its ctypes twin. */
-long dcl_sensors_size(void) { return (long)sizeof(dcl_sensors); }
+static const dcl_field sensors_fields[] = {
+    DCL_FIELD(dcl_sensors, q_noise),   DCL_FIELD(dcl_sensors, nu_noise),
+    DCL_FIELD(dcl_sensors, noisy),     DCL_FIELD(dcl_sensors, ticks),
+    DCL_FIELD(dcl_sensors, delay),     DCL_FIELD(dcl_sensors, timed),
+    DCL_FIELD(dcl_sensors, R),         DCL_FIELD(dcl_sensors, r),
+    DCL_FIELD(dcl_sensors, r_wheel),   DCL_FIELD(dcl_sensors, plant_R),
+    DCL_FIELD(dcl_sensors, plant_r_wheel), DCL_FIELD(dcl_sensors, phi),
+    DCL_FIELD(dcl_sensors, counts),    DCL_FIELD(dcl_sensors, t_last),
+    DCL_FIELD(dcl_sensors, has_last),  DCL_FIELD(dcl_sensors, n),
+    DCL_FIELD(dcl_sensors, capacity),  DCL_FIELD(dcl_sensors, history),
+    DCL_FIELDS_END};
+
+/* The size of dcl_sensors [bytes] and its fields, for the check of its ctypes twin
+ * (dcl_fields.h). */
+long dcl_sensors_layout(const dcl_field** fields) {
+  *fields = sensors_fields;
+  return (long)sizeof(dcl_sensors);
+}
 
 /* nu from the change of the wheels' counts since the last measurement (0 at the first). */
 static void encoders(dcl_sensors* s, double t, double* nu) {
@@ -150,7 +166,7 @@ typedef struct {
   dcl_firmware_step fw;
   const void* cfg;
   void* state;
-  void* in;
+  void* inp;
   void* out;
   int real_size;          /* bytes of its real: 4 (float) or 8 (double) */
   const long* in_offsets; /* bytes into *in of q, nu, ref, dt */
@@ -190,11 +206,11 @@ static int controller_step(const dcl_controller* c, const double* q, const doubl
     }
     return f->f(f->arg, f->res, f->iw, f->w, 0) ? DCL_FN_FAILED : DCL_OK;
   }
-  put(c->in, c->in_offsets[0], c->real_size, DCL_NQ, q);
-  put(c->in, c->in_offsets[1], c->real_size, DCL_NNU, nu);
-  put(c->in, c->in_offsets[2], c->real_size, DCL_N_REF, ref);
-  put(c->in, c->in_offsets[3], c->real_size, 1, &dt);
-  *fw_status = c->fw(c->cfg, c->state, c->in, c->out);
+  put(c->inp, c->in_offsets[0], c->real_size, DCL_NQ, q);
+  put(c->inp, c->in_offsets[1], c->real_size, DCL_NNU, nu);
+  put(c->inp, c->in_offsets[2], c->real_size, DCL_N_REF, ref);
+  put(c->inp, c->in_offsets[3], c->real_size, 1, &dt);
+  *fw_status = c->fw(c->cfg, c->state, c->inp, c->out);
   if (*fw_status) return DCL_FIRMWARE;
   for (i = 0; i < c->n_pieces; ++i) {
     const long* piece = c->pieces + 3 * i;
@@ -282,9 +298,36 @@ static int interval_breaks(const dcl_sampled_run* run, double t0, double t1, lon
   }
 }
 
-/* The sizes of the loop's structs [bytes], for the check of their ctypes twins. */
-long dcl_sampled_run_size(void) { return (long)sizeof(dcl_sampled_run); }
-long dcl_controller_size(void) { return (long)sizeof(dcl_controller); }
+#define RUN(f) DCL_FIELD(dcl_sampled_run, f)
+static const dcl_field sampled_run_fields[] = {
+    RUN(plant),      RUN(reference),  RUN(controller), RUN(sensors),   RUN(noise),
+    RUN(n_xc),       RUN(width),      RUN(method),     RUN(rtol),      RUN(atol),
+    RUN(h_max),      RUN(h),          RUN(x_limit),    RUN(bounds),    RUN(actuators),
+    RUN(wheels),     RUN(n_samples),  RUN(samples),    RUN(skipped),   RUN(n_switches),
+    RUN(switches),   RUN(tau_d),      RUN(n_rec),      RUN(t_rec),     RUN(x_rec),
+    RUN(y_rec),      RUN(cap),        RUN(t_sol),      RUN(x_sol),     RUN(y_sol),
+    RUN(held),       RUN(sol_rows),   RUN(rec_rows),   RUN(y0),        RUN(xc),
+    RUN(scratch),    RUN(n_sol),      RUN(accepted),   RUN(failed),    RUN(first),
+    RUN(fw_status),  RUN(t_reached),  RUN(x_end),      DCL_FIELDS_END};
+#undef RUN
+#define CONTROLLER(f) DCL_FIELD(dcl_controller, f)
+static const dcl_field controller_fields[] = {
+    CONTROLLER(step),      CONTROLLER(n_out),      CONTROLLER(sizes),    CONTROLLER(fw),
+    CONTROLLER(cfg),       CONTROLLER(state),      CONTROLLER(inp),      CONTROLLER(out),
+    CONTROLLER(real_size), CONTROLLER(in_offsets), CONTROLLER(n_pieces), CONTROLLER(pieces),
+    DCL_FIELDS_END};
+#undef CONTROLLER
+
+/* The sizes of the loop's structs [bytes] and their fields, for the check of their
+ * ctypes twins (dcl_fields.h). */
+long dcl_sampled_run_layout(const dcl_field** fields) {
+  *fields = sampled_run_fields;
+  return (long)sizeof(dcl_sampled_run);
+}
+long dcl_controller_layout(const dcl_field** fields) {
+  *fields = controller_fields;
+  return (long)sizeof(dcl_controller);
+}
 
 /* The chain up to the controller step at sample k (t0): the reference, the sensors, the
  * step (handed the time since the last step, *last, or the measurement's own elapsed
