@@ -17,7 +17,7 @@ from .params import ROBOT_NAMES
 
 __all__ = [
     "ROBOT_SYMBOLS",
-    "m", "I", "R", "r", "d", "I_w",
+    "m", "I", "R", "r", "d", "I_w", "r_left", "r_right",
     "x", "y", "theta", "q", "x_r", "y_r", "theta_r", "q_r", "x_e", "y_e", "theta_e", "q_e",
     "v", "omega", "nu", "v_c", "omega_c", "nu_c", "nu_c_dot", "e_v", "e_omega", "e_nu",
     "v_r", "omega_r", "nu_r", "v_r_dot", "omega_r_dot", "nu_r_dot",
@@ -32,6 +32,9 @@ ROBOT_SYMBOLS: dict[str, SX] = {"m": m, "I": I, "R": R, "r": r, "d": d}
 #: Spin inertia of each wheel about its axle [kg m^2]: a parameter of the simulated plant
 #: only (the controllers' models have massless wheels, as the paper's).
 I_w = SX.sym("I_w")
+#: Each wheel's own radius [m] (left, right): a parameter of a plant whose wheels differ
+#: (:mod:`dcl_sym.core.model`'s ``radii``; by default both are ``r``).
+r_left, r_right = SX.sym("r_left"), SX.sym("r_right")
 
 # Postures [m, m, rad]: robot (axle midpoint), reference, error coordinates (§3).
 x, y, theta = SX.sym("x"), SX.sym("y"), SX.sym("theta")

@@ -11,11 +11,13 @@ The robot is built in code as MJCF (:func:`mjcf`), from the plant's m, I, R, r, 
   axle);
 - its mass m - 2 m_w with the mass centre d m / (m - 2 m_w) ahead of the axle, so that
   the whole robot has mass m, mass centre d and yaw inertia I about the axle midpoint;
-- two wheels of radius r at +-R (left at +y) on hinges about the axle, positive forward,
-  of mass m_w and spin inertia I_w (a thin disc: I_w / 2 about a diameter; both raised
-  to :data:`dcl_sym.sim.physics.WHEEL_FLOOR`, taken from the chassis), each touching the
-  ground at one point (a sphere of radius r: a cylinder's rim would touch at two points
-  and scrub in a turn), with Coulomb friction ``friction``;
+- two wheels at +-R (left at +y) on hinges about the axle, positive forward, of radius
+  r, or each its own (``[plant] r_left, r_right``: each hub raised or lowered so that
+  it rests on the ground, the axle kept level as the planar model has it), of mass m_w
+  and spin inertia I_w (a thin disc: I_w / 2 about a diameter; both raised to
+  :data:`dcl_sym.sim.physics.WHEEL_FLOOR`, taken from the chassis), each touching the
+  ground at one point (a sphere of the wheel's radius: a cylinder's rim would touch at
+  two points and scrub in a turn), with Coulomb friction ``friction``;
 - a frictionless caster (a sphere of 2 cm, 0.3 m ahead of the axle) that carries part of
   the weight;
 - the controller's torques [tau_l, tau_r] as motors on the wheel hinges, the
@@ -71,16 +73,16 @@ _TEMPLATE = """<mujoco model="dcl_robot">
                 diaginertia="{chassis_yaw!r} {chassis_yaw!r} {chassis_yaw!r}"/>
       <geom name="caster" type="sphere" size="{caster_radius!r}"
             pos="{caster_x!r} 0 {caster_z!r}" condim="1" friction="0 0 0"/>
-      <body name="wheel_left" pos="0 {R!r} 0">
+      <body name="wheel_left" pos="0 {R!r} {z_left!r}">
         <joint name="phi_l" type="hinge" axis="0 1 0"/>
         <inertial pos="0 0 0" mass="{m_w!r}" diaginertia="{I_diam!r} {I_w!r} {I_diam!r}"/>
-        <geom name="wheel_left" type="sphere" size="{r!r}" condim="3"
+        <geom name="wheel_left" type="sphere" size="{r_left!r}" condim="3"
               friction="{friction!r} 0 0" contype="1" conaffinity="1"/>
       </body>
-      <body name="wheel_right" pos="0 {minus_R!r} 0">
+      <body name="wheel_right" pos="0 {minus_R!r} {z_right!r}">
         <joint name="phi_r" type="hinge" axis="0 1 0"/>
         <inertial pos="0 0 0" mass="{m_w!r}" diaginertia="{I_diam!r} {I_w!r} {I_diam!r}"/>
-        <geom name="wheel_right" type="sphere" size="{r!r}" condim="3"
+        <geom name="wheel_right" type="sphere" size="{r_right!r}" condim="3"
               friction="{friction!r} 0 0" contype="1" conaffinity="1"/>
       </body>
     </body>
@@ -98,14 +100,18 @@ _TEMPLATE = """<mujoco model="dcl_robot">
 """
 
 
-def mjcf(plant: RobotParams, physics: PlantPhysics) -> str:
+def mjcf(plant: RobotParams, physics: PlantPhysics,
+         radii: tuple[float, float] | None = None) -> str:
     """The MJCF of the robot ``plant`` (m, I, R, r, d) with ``physics`` (wheels,
-    friction, timestep), as described in the module docstring."""
+    friction, timestep) and each wheel's radius ``radii`` (left, right) [m] (None: both
+    r), as described in the module docstring."""
     m_w, I_w = wheel_inertials(physics)
     chassis_mass = plant.m - 2 * m_w
+    r_left, r_right = radii or (plant.r, plant.r)
     return _TEMPLATE.format(
         timestep=physics.timestep, integrator=INTEGRATOR, solref=SOLREF, r=plant.r, R=plant.R,
-        minus_R=-plant.R, offset=plant.d * plant.m / chassis_mass,
+        minus_R=-plant.R, r_left=r_left, r_right=r_right, z_left=r_left - plant.r,
+        z_right=r_right - plant.r, offset=plant.d * plant.m / chassis_mass,
         chassis_mass=chassis_mass, chassis_yaw=chassis_yaw_inertia(plant, physics),
         caster_radius=CASTER[1], caster_x=CASTER[0], caster_z=CASTER[1] - plant.r,
         m_w=m_w, I_w=I_w, I_diam=I_w / 2, friction=physics.friction)
@@ -123,15 +129,18 @@ class MujocoPlant:
     xml : str, optional
         The MJCF to load instead of :func:`mjcf` (tests: a robot built wrongly on
         purpose).
+    radii : (2,) floats, optional
+        Each wheel's radius (left, right) [m] (None: both the plant's r).
     """
 
-    def __init__(self, plant: RobotParams, physics: PlantPhysics, xml: str | None = None
-                 ) -> None:
+    def __init__(self, plant: RobotParams, physics: PlantPhysics, xml: str | None = None,
+                 radii: tuple[float, float] | None = None) -> None:
         import mujoco  # the optional extra
 
         self._mujoco = mujoco
         self.plant, self.physics = plant, physics
-        self.model = mujoco.MjModel.from_xml_string(xml or mjcf(plant, physics))
+        self.radii = np.array(radii or (plant.r, plant.r), dtype=float)
+        self.model = mujoco.MjModel.from_xml_string(xml or mjcf(plant, physics, radii))
         self.data = mujoco.MjData(self.model)
         joint = {name: self.model.joint(name) for name in ("x", "y", "z", "theta", "phi_l",
                                                             "phi_r")}
@@ -169,8 +178,8 @@ class MujocoPlant:
 
     def wheel_rates(self, v: float, omega: float) -> np.ndarray:
         """phi_dot [rad/s] of the wheels rolling without slip at nu = [v, omega]."""
-        R, r = self.plant.R, self.plant.r
-        return np.array([(v - R * omega) / r, (v + R * omega) / r])
+        R = self.plant.R
+        return np.array([v - R * omega, v + R * omega]) / self.radii
 
     def advance(self, t_end: float, tau: np.ndarray, tau_d: np.ndarray) -> np.ndarray:
         """Step the robot to time ``t_end`` [s] with tau and tau_d [N m] held, in equal
@@ -199,7 +208,7 @@ class MujocoPlant:
     def state(self) -> np.ndarray:
         """[t, x, y, theta, v, omega, phi_l, phi_r, slip_l, slip_r, slip_lateral]: time
         [s], the axle midpoint's posture [m, m, rad] and velocity [m/s, rad/s], the
-        wheel angles [rad], each wheel's slip (rim speed r phi_dot less the ground speed
+        wheel angles [rad], each wheel's slip (rim speed r_i phi_dot_i less the ground speed
         of its hub along the heading, v -+ R omega) [m/s] and the axle midpoint's
         sideways speed [m/s] (0 without slip)."""
         qpos, qvel = self.data.qpos, self.data.qvel
@@ -207,7 +216,7 @@ class MujocoPlant:
         x_dot, y_dot = qvel[self._dof["x"]], qvel[self._dof["y"]]
         c, s = math.cos(theta), math.sin(theta)
         v, omega = c * x_dot + s * y_dot, qvel[self._dof["theta"]]
-        rim = self.plant.r * qvel[self._wheels]
+        rim = self.radii * qvel[self._wheels]
         hub = np.array([v - self.plant.R * omega, v + self.plant.R * omega])
         return np.array([self.data.time, qpos[self._qpos["x"]], qpos[self._qpos["y"]], theta,
                          v, omega, qpos[self._qpos["phi_l"]], qpos[self._qpos["phi_r"]],

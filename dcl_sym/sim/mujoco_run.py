@@ -49,7 +49,8 @@ def run_mujoco(scenario: Scenario, step, X0: np.ndarray, record: bool,
     ``actuators`` the actuator stage, ``sensors`` the model of the scenario's sensors
     (None: they measure the truth).  The timing stage's instants and overruns
     (:mod:`dcl_sym.sim.timing`) as in the compiled loop."""
-    plant = MujocoPlant(scenario.plant_params, scenario.physics)
+    plant = MujocoPlant(scenario.plant_params, scenario.physics,
+                        radii=scenario.plant_wheels.radii(scenario.plant_params.r))
     Y, xc = plant_state(scenario.descriptor, X0)
     plant.reset(Y[PLANT_STATE["q"]], Y[PLANT_STATE["nu"]])
     reference = reference_function(REFERENCES[scenario.reference])

@@ -310,26 +310,16 @@ def _check_consistent(log: RobotLog, scenario: Scenario) -> None:
 def mujoco_xml(scenario: Scenario, r_left: float, r_right: float, damping: tuple = (0, 0),
                frictionloss: tuple = (0, 0), lag: float = 0.0) -> str:
     """The MJCF of the scenario's MuJoCo robot (:func:`dcl_sym.sim.mujoco_plant.mjcf`)
-    with wheels of radii ``r_left``, ``r_right`` [m] (each hub raised or lowered so that
-    it rests on the ground), viscous ``damping`` [N m s/rad] and Coulomb
-    ``frictionloss`` [N m] on the wheel hinges, and motors with a first-order lag of
-    time constant ``lag`` [s] (MuJoCo's filter actuator; 0: none)."""
-    plant = scenario.plant_params
-    xml = mjcf(plant, scenario.physics)
+    with wheels of radii ``r_left``, ``r_right`` [m], viscous ``damping`` [N m s/rad]
+    and Coulomb ``frictionloss`` [N m] on the wheel hinges, and motors with a first-order
+    lag of time constant ``lag`` [s] (MuJoCo's filter actuator; 0: none)."""
+    xml = mjcf(scenario.plant_params, scenario.physics, (r_left, r_right))
     edits = []
-    for side, name, radius, sign, b, c in (("left", "phi_l", r_left, "", damping[0],
-                                            frictionloss[0]),
-                                           ("right", "phi_r", r_right, "-", damping[1],
-                                            frictionloss[1])):
-        edits += [
-            (f'<body name="wheel_{side}" pos="0 {sign}{plant.R!r} 0">',
-             f'<body name="wheel_{side}" pos="0 {sign}{plant.R!r} {radius - plant.r!r}">'),
-            (f'<joint name="{name}" type="hinge" axis="0 1 0"/>',
-             f'<joint name="{name}" type="hinge" axis="0 1 0" damping="{b!r}" '
-             f'frictionloss="{c!r}"/>'),
-            (f'<geom name="wheel_{side}" type="sphere" size="{plant.r!r}"',
-             f'<geom name="wheel_{side}" type="sphere" size="{radius!r}"'),
-        ]
+    for side, name, b, c in (("left", "phi_l", damping[0], frictionloss[0]),
+                             ("right", "phi_r", damping[1], frictionloss[1])):
+        edits.append((f'<joint name="{name}" type="hinge" axis="0 1 0"/>',
+                      f'<joint name="{name}" type="hinge" axis="0 1 0" damping="{b!r}" '
+                      f'frictionloss="{c!r}"/>'))
         if lag > 0:
             edits.append((f'<motor name="tau_{side[0]}" joint="{name}"/>',
                           f'<general name="tau_{side[0]}" joint="{name}" dyntype="filter" '
@@ -375,8 +365,8 @@ def mujoco_log(scenario: Scenario, plan: np.ndarray, *, r_left: float | None = N
     plant = scenario.plant_params
     r_left = plant.r if r_left is None else r_left
     r_right = plant.r if r_right is None else r_right
-    robot = MujocoPlant(plant, scenario.physics, xml=mujoco_xml(scenario, r_left, r_right, damping,
-                                                       frictionloss, lag))
+    xml = mujoco_xml(scenario, r_left, r_right, damping, frictionloss, lag)
+    robot = MujocoPlant(plant, scenario.physics, xml=xml, radii=(r_left, r_right))
     robot.reset(np.zeros(3), np.zeros(2))
     plan = np.asarray(plan, dtype=float)
     states = [robot.state()]

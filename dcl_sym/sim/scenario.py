@@ -466,20 +466,17 @@ class Scenario:
             raise ScenarioError(f"`method` = 'lawson5': {err}") from None
 
     def _check_wheels(self) -> None:
-        """Unequal plant wheels are the model's plant under scaled torques: exact for
-        massless wheels, and the model engine's alone."""
-        if self.plant_wheels.equal(self.plant_params.r):
+        """Unequal plant wheels: MuJoCo builds each wheel; the model's plant takes them as
+        scaled torques, exact for massless wheels."""
+        if self.plant_wheels.equal(self.plant_params.r) or self.physics.engine == "mujoco":
             return
         radii = ", ".join(f"`plant.{k}` = {v:g}" for k, v in self.plant_wheels.given().items())
         if self.physics.I_w != 0:
             raise ScenarioError(
-                f"unequal plant wheels ({radii}) need massless wheels, `plant.I_w` = 0 (the "
-                f"torque scaled for each wheel's radius is exact only then), got "
+                f"unequal plant wheels ({radii}) on the model plant need massless wheels, "
+                f"`plant.I_w` = 0 (the torque scaled for each wheel's radius is exact only "
+                f"then; `plant.engine` = \"mujoco\" builds each wheel), got "
                 f"{self.physics.I_w:g}")
-        if self.physics.engine != "model":
-            raise ScenarioError(
-                f"unequal plant wheels ({radii}) need `plant.engine` = \"model\" (MuJoCo's "
-                f"wheels come from its own robot), got {self.physics.engine!r}")
 
     def _check_sampled_only(self) -> None:
         """Sensors, timing, actuator dynamics, unequal wheels and the firmware step act in

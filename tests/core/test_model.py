@@ -74,3 +74,49 @@ def test_plant_accepts_expressions_for_the_posture():
     # the compiled laws evaluate the model at q = 0 (body frame)
     M_bar = model.reduced_inertia(ca.SX.zeros(3))
     assert not ca.depends_on(M_bar, sym.theta)
+
+
+def _acceleration(radii, I_w, tau, nu=(0.4, 0.9), tau_d=(0.2, -0.1)):
+    """nu_dot of the paper's robot at nu under tau and tau_d [N m], wheels of radius
+    0.306 m (left) and 0.297 m (right) if ``radii`` are the symbols."""
+    nu_dot = model.plant_acceleration(model.BODY_FRAME, ca.DM(nu), ca.DM(tau),
+                                      ca.DM(tau_d), I_w, radii)
+    return numeric(nu_dot, r_left=0.306, r_right=0.297)
+
+
+def test_default_radii_are_the_single_r_expression_for_expression():
+    """The controllers' models (and so their generated code) are the single-r model."""
+    nu_dot = model.plant_acceleration(sym.q, sym.nu, sym.tau, sym.tau_d, sym.I_w)
+    both = model.plant_acceleration(sym.q, sym.nu, sym.tau, sym.tau_d, sym.I_w, None)
+    assert str(nu_dot) == str(both)
+    equal = model.plant_acceleration(sym.q, sym.nu, sym.tau, sym.tau_d, sym.I_w,
+                                     (sym.r, sym.r))
+    at = {"x": 0.3, "y": -0.2, "theta": 1.1, "v": 0.5, "omega": 0.7, "tau_l": 1.0,
+          "tau_r": -2.0, "tau_dl": 0.1, "tau_dr": 0.3, "I_w": 0.01}
+    assert np.abs(numeric(nu_dot - equal, **at)).max() < 1e-12
+    assert np.abs(numeric(nu_dot, **at)).max() > 1
+
+
+def test_unequal_massless_wheels_are_the_model_under_scaled_torques():
+    """With I_w = 0 a wheel of radius r_i under tau_i is the model's wheel of radius r
+    under tau_i r / r_i (the compiled loop's rule, :mod:`dcl_sym.sim.wheels`); with
+    spinning wheels the rule is not exact, so their radii enter the model itself."""
+    radii, tau, tau_d = (sym.r_left, sym.r_right), np.array([1.5, -0.7]), np.array([0.2, -0.1])
+    scale = 0.3 / np.array([0.306, 0.297])  # r / r_i
+    exact = _acceleration(radii, 0, tau)
+    np.testing.assert_allclose(exact, _acceleration(None, 0, tau * scale, tau_d=tau_d * scale),
+                               rtol=1e-13)
+    assert np.abs(exact - _acceleration(None, 0, tau)).max() > 1e-2  # the radii matter
+    spinning = _acceleration(radii, 0.02, tau)
+    assert np.abs(spinning - _acceleration(None, 0.02, tau * scale,
+                                           tau_d=tau_d * scale)).max() > 1e-4
+
+
+def test_equal_torques_turn_the_robot_away_from_its_smaller_wheel():
+    """From rest, equal torques: the smaller (right) wheel pushes the ground harder
+    (tau / r_i), so the robot turns counter-clockwise, toward the larger wheel."""
+    radii = (sym.r_left, sym.r_right)
+    for I_w in (0, 0.02):
+        nu_dot = _acceleration(radii, I_w, [1.0, 1.0], nu=(0, 0), tau_d=(0, 0))
+        assert nu_dot[1] > 0 and nu_dot[0] > 0
+    assert _acceleration(None, 0.02, [1.0, 1.0], nu=(0, 0), tau_d=(0, 0))[1] == 0
