@@ -33,6 +33,10 @@ extern "C" {
 #define casadi_f1 CASADI_PREFIX(f1)
 #define casadi_f10 CASADI_PREFIX(f10)
 #define casadi_f11 CASADI_PREFIX(f11)
+#define casadi_f12 CASADI_PREFIX(f12)
+#define casadi_f13 CASADI_PREFIX(f13)
+#define casadi_f14 CASADI_PREFIX(f14)
+#define casadi_f15 CASADI_PREFIX(f15)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -48,6 +52,7 @@ extern "C" {
 #define casadi_s2 CASADI_PREFIX(s2)
 #define casadi_s3 CASADI_PREFIX(s3)
 #define casadi_s4 CASADI_PREFIX(s4)
+#define casadi_s5 CASADI_PREFIX(s5)
 #define casadi_sq CASADI_PREFIX(sq)
 
 /* Symbol visibility in DLLs */
@@ -102,6 +107,7 @@ static const casadi_int casadi_s1[3] = {9, 1, 1};
 static const casadi_int casadi_s2[3] = {6, 1, 1};
 static const casadi_int casadi_s3[3] = {2, 1, 1};
 static const casadi_int casadi_s4[3] = {8, 1, 1};
+static const casadi_int casadi_s5[3] = {10, 1, 1};
 
 /* dcl_reference_figure_eight:(t)->(signals[9]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -1426,8 +1432,256 @@ CASADI_SYMBOL_EXPORT int dcl_plant_rk4_figure_eight_work_bytes(casadi_int *sz_ar
   return 0;
 }
 
-/* dcl_plant_sys_circle:(t,Y[6],tau[2],tau_d[2],p_plant[8])->(Y_dot[6],y[6]) */
+/* dcl_plant_sys_wheels_figure_eight:(t,Y[6],tau[2],tau_d[2],p_wheels[10])->(Y_dot[6],y[6]) */
 static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21;
+  a00=arg[1]? arg[1][2] : 0;
+  a01=cos(a00);
+  a02=arg[1]? arg[1][3] : 0;
+  a03=(a01*a02);
+  if (res[0]!=0) res[0][0]=a03;
+  a03=sin(a00);
+  a04=(a03*a02);
+  if (res[0]!=0) res[0][1]=a04;
+  a04=arg[1]? arg[1][4] : 0;
+  if (res[0]!=0) res[0][2]=a04;
+  a05=arg[4]? arg[4][2] : 0;
+  a06=arg[4]? arg[4][8] : 0;
+  a07=(a05/a06);
+  a08=arg[4]? arg[4][9] : 0;
+  a09=(a05/a08);
+  a10=(a09/a06);
+  a11=(a07/a08);
+  a10=(a10+a11);
+  a11=(a07/a10);
+  a12=arg[4]? arg[4][5] : 0;
+  a13=2.;
+  a12=(a12/a13);
+  a14=(2.*a09);
+  a14=(a12*a14);
+  a14=(a14/a08);
+  a07=(-a07);
+  a07=(2.*a07);
+  a07=(a12*a07);
+  a07=(a07/a06);
+  a15=(a14+a07);
+  a16=(a11*a15);
+  a17=(1./a06);
+  a17=(a17/a10);
+  a14=(a05*a14);
+  a05=(a05*a07);
+  a14=(a14-a05);
+  a05=arg[4]? arg[4][1] : 0;
+  a07=arg[4]? arg[4][0] : 0;
+  a18=arg[4]? arg[4][4] : 0;
+  a19=casadi_sq(a18);
+  a19=(a07*a19);
+  a05=(a05-a19);
+  a14=(a14+a05);
+  a05=(a07/a13);
+  a19=(2.*a18);
+  a19=(a05*a19);
+  a20=(a18*a19);
+  a14=(a14+a20);
+  a20=(a17*a14);
+  a16=(a16+a20);
+  a09=(a09/a10);
+  a20=(a13/a08);
+  a20=(a12*a20);
+  a20=(a20/a08);
+  a21=(a13/a06);
+  a12=(a12*a21);
+  a12=(a12/a06);
+  a20=(a20+a12);
+  a20=(a20+a07);
+  a07=(a09*a20);
+  a08=(1./a08);
+  a08=(a08/a10);
+  a10=(a08*a15);
+  a07=(a07-a10);
+  a10=(a07*a16);
+  a12=(a09*a15);
+  a14=(a08*a14);
+  a12=(a12-a14);
+  a20=(a11*a20);
+  a15=(a17*a15);
+  a20=(a20+a15);
+  a15=(a12*a20);
+  a10=(a10-a15);
+  a16=(a16/a10);
+  a15=arg[2]? arg[2][0] : 0;
+  a14=arg[4]? arg[4][6] : 0;
+  a06=(-a14);
+  a15=casadi_fmax(a15,a06);
+  a15=casadi_fmin(a15,a14);
+  a18=(-a18);
+  a18=(2.*a18);
+  a05=(a05*a18);
+  a05=(a05*a04);
+  a09=(a09*a05);
+  a09=(a09*a04);
+  a19=(a19*a04);
+  a08=(a08*a19);
+  a08=(a08*a02);
+  a09=(a09-a08);
+  a15=(a15-a09);
+  a09=arg[3]? arg[3][0] : 0;
+  a15=(a15-a09);
+  a16=(a16*a15);
+  a12=(a12/a10);
+  a09=arg[2]? arg[2][1] : 0;
+  a08=arg[4]? arg[4][7] : 0;
+  a18=(-a08);
+  a09=casadi_fmax(a09,a18);
+  a09=casadi_fmin(a09,a08);
+  a17=(a17*a19);
+  a17=(a17*a02);
+  a11=(a11*a05);
+  a11=(a11*a04);
+  a17=(a17+a11);
+  a09=(a09-a17);
+  a17=arg[3]? arg[3][1] : 0;
+  a09=(a09-a17);
+  a12=(a12*a09);
+  a16=(a16-a12);
+  if (res[0]!=0) res[0][3]=a16;
+  a07=(a07/a10);
+  a07=(a07*a09);
+  a20=(a20/a10);
+  a20=(a20*a15);
+  a07=(a07-a20);
+  if (res[0]!=0) res[0][4]=a07;
+  a07=5.0000000000000000e-01;
+  a20=arg[0]? arg[0][0] : 0;
+  a20=(a20/a13);
+  a13=cos(a20);
+  a07=(a07*a13);
+  a20=sin(a20);
+  a15=(2.*a20);
+  a13=(a15*a13);
+  a10=(a07*a13);
+  a09=1.;
+  a15=(a15*a20);
+  a09=(a09-a15);
+  a15=2.5000000000000000e-01;
+  a15=(a15*a20);
+  a15=(a09*a15);
+  a10=(a10-a15);
+  a09=casadi_sq(a09);
+  a07=casadi_sq(a07);
+  a09=(a09+a07);
+  a10=(a10/a09);
+  if (res[0]!=0) res[0][5]=a10;
+  a10=arg[1]? arg[1][0] : 0;
+  a10=(a13-a10);
+  a09=(a01*a10);
+  a07=arg[1]? arg[1][1] : 0;
+  a07=(a20-a07);
+  a15=(a03*a07);
+  a09=(a09+a15);
+  if (res[1]!=0) res[1][0]=a09;
+  a01=(a01*a07);
+  a03=(a03*a10);
+  a01=(a01-a03);
+  if (res[1]!=0) res[1][1]=a01;
+  a01=arg[1]? arg[1][5] : 0;
+  a00=(a01-a00);
+  if (res[1]!=0) res[1][2]=a00;
+  if (res[1]!=0) res[1][3]=a13;
+  if (res[1]!=0) res[1][4]=a20;
+  if (res[1]!=0) res[1][5]=a01;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_plant_sys_wheels_figure_eight(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f6(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_plant_sys_wheels_figure_eight_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_plant_sys_wheels_figure_eight_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_plant_sys_wheels_figure_eight_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_plant_sys_wheels_figure_eight_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_plant_sys_wheels_figure_eight_n_in(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_plant_sys_wheels_figure_eight_n_out(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_plant_sys_wheels_figure_eight_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_plant_sys_wheels_figure_eight_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "Y";
+    case 2: return "tau";
+    case 3: return "tau_d";
+    case 4: return "p_wheels";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_plant_sys_wheels_figure_eight_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "Y_dot";
+    case 1: return "y";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_plant_sys_wheels_figure_eight_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s2;
+    case 2: return casadi_s3;
+    case 3: return casadi_s3;
+    case 4: return casadi_s5;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_plant_sys_wheels_figure_eight_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s2;
+    case 1: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_plant_sys_wheels_figure_eight_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_plant_sys_wheels_figure_eight_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 2*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_plant_sys_circle:(t,Y[6],tau[2],tau_d[2],p_plant[8])->(Y_dot[6],y[6]) */
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18;
@@ -1570,7 +1824,7 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_plant_sys_circle(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f6(arg, res, iw, w, mem);
+  return casadi_f7(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_plant_sys_circle_checkout(void) {
@@ -1655,7 +1909,7 @@ CASADI_SYMBOL_EXPORT int dcl_plant_sys_circle_work_bytes(casadi_int *sz_arg, cas
 }
 
 /* dcl_plant_rk4_circle:(t,Y[6],tau[2],tau_d[2],p_plant[8],h)->(Y_next[6]) */
-static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -1944,7 +2198,7 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_plant_rk4_circle(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f7(arg, res, iw, w, mem);
+  return casadi_f8(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_plant_rk4_circle_checkout(void) {
@@ -2028,8 +2282,253 @@ CASADI_SYMBOL_EXPORT int dcl_plant_rk4_circle_work_bytes(casadi_int *sz_arg, cas
   return 0;
 }
 
+/* dcl_plant_sys_wheels_circle:(t,Y[6],tau[2],tau_d[2],p_wheels[10])->(Y_dot[6],y[6]) */
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21;
+  a00=arg[1]? arg[1][2] : 0;
+  a01=cos(a00);
+  a02=arg[1]? arg[1][3] : 0;
+  a03=(a01*a02);
+  if (res[0]!=0) res[0][0]=a03;
+  a03=sin(a00);
+  a04=(a03*a02);
+  if (res[0]!=0) res[0][1]=a04;
+  a04=arg[1]? arg[1][4] : 0;
+  if (res[0]!=0) res[0][2]=a04;
+  a05=arg[4]? arg[4][2] : 0;
+  a06=arg[4]? arg[4][8] : 0;
+  a07=(a05/a06);
+  a08=arg[4]? arg[4][9] : 0;
+  a09=(a05/a08);
+  a10=(a09/a06);
+  a11=(a07/a08);
+  a10=(a10+a11);
+  a11=(a07/a10);
+  a12=arg[4]? arg[4][5] : 0;
+  a13=2.;
+  a12=(a12/a13);
+  a14=(2.*a09);
+  a14=(a12*a14);
+  a14=(a14/a08);
+  a07=(-a07);
+  a07=(2.*a07);
+  a07=(a12*a07);
+  a07=(a07/a06);
+  a15=(a14+a07);
+  a16=(a11*a15);
+  a17=(1./a06);
+  a17=(a17/a10);
+  a14=(a05*a14);
+  a05=(a05*a07);
+  a14=(a14-a05);
+  a05=arg[4]? arg[4][1] : 0;
+  a07=arg[4]? arg[4][0] : 0;
+  a18=arg[4]? arg[4][4] : 0;
+  a19=casadi_sq(a18);
+  a19=(a07*a19);
+  a05=(a05-a19);
+  a14=(a14+a05);
+  a05=(a07/a13);
+  a19=(2.*a18);
+  a19=(a05*a19);
+  a20=(a18*a19);
+  a14=(a14+a20);
+  a20=(a17*a14);
+  a16=(a16+a20);
+  a09=(a09/a10);
+  a20=(a13/a08);
+  a20=(a12*a20);
+  a20=(a20/a08);
+  a21=(a13/a06);
+  a12=(a12*a21);
+  a12=(a12/a06);
+  a20=(a20+a12);
+  a20=(a20+a07);
+  a07=(a09*a20);
+  a08=(1./a08);
+  a08=(a08/a10);
+  a10=(a08*a15);
+  a07=(a07-a10);
+  a10=(a07*a16);
+  a12=(a09*a15);
+  a14=(a08*a14);
+  a12=(a12-a14);
+  a20=(a11*a20);
+  a15=(a17*a15);
+  a20=(a20+a15);
+  a15=(a12*a20);
+  a10=(a10-a15);
+  a16=(a16/a10);
+  a15=arg[2]? arg[2][0] : 0;
+  a14=arg[4]? arg[4][6] : 0;
+  a06=(-a14);
+  a15=casadi_fmax(a15,a06);
+  a15=casadi_fmin(a15,a14);
+  a18=(-a18);
+  a18=(2.*a18);
+  a05=(a05*a18);
+  a05=(a05*a04);
+  a09=(a09*a05);
+  a09=(a09*a04);
+  a19=(a19*a04);
+  a08=(a08*a19);
+  a08=(a08*a02);
+  a09=(a09-a08);
+  a15=(a15-a09);
+  a09=arg[3]? arg[3][0] : 0;
+  a15=(a15-a09);
+  a16=(a16*a15);
+  a12=(a12/a10);
+  a09=arg[2]? arg[2][1] : 0;
+  a08=arg[4]? arg[4][7] : 0;
+  a18=(-a08);
+  a09=casadi_fmax(a09,a18);
+  a09=casadi_fmin(a09,a08);
+  a17=(a17*a19);
+  a17=(a17*a02);
+  a11=(a11*a05);
+  a11=(a11*a04);
+  a17=(a17+a11);
+  a09=(a09-a17);
+  a17=arg[3]? arg[3][1] : 0;
+  a09=(a09-a17);
+  a12=(a12*a09);
+  a16=(a16-a12);
+  if (res[0]!=0) res[0][3]=a16;
+  a07=(a07/a10);
+  a07=(a07*a09);
+  a20=(a20/a10);
+  a20=(a20*a15);
+  a07=(a07-a20);
+  if (res[0]!=0) res[0][4]=a07;
+  a07=5.0000000000000000e-01;
+  a20=arg[0]? arg[0][0] : 0;
+  a20=(a20/a13);
+  a13=sin(a20);
+  a15=(a07*a13);
+  a10=2.5000000000000000e-01;
+  a09=(a10*a13);
+  a09=(a15*a09);
+  a20=cos(a20);
+  a07=(a07*a20);
+  a10=(a10*a20);
+  a10=(a07*a10);
+  a09=(a09+a10);
+  a15=casadi_sq(a15);
+  a07=casadi_sq(a07);
+  a15=(a15+a07);
+  a09=(a09/a15);
+  if (res[0]!=0) res[0][5]=a09;
+  a09=arg[1]? arg[1][0] : 0;
+  a09=(a20-a09);
+  a15=(a01*a09);
+  a07=arg[1]? arg[1][1] : 0;
+  a07=(a13-a07);
+  a10=(a03*a07);
+  a15=(a15+a10);
+  if (res[1]!=0) res[1][0]=a15;
+  a01=(a01*a07);
+  a03=(a03*a09);
+  a01=(a01-a03);
+  if (res[1]!=0) res[1][1]=a01;
+  a01=arg[1]? arg[1][5] : 0;
+  a00=(a01-a00);
+  if (res[1]!=0) res[1][2]=a00;
+  if (res[1]!=0) res[1][3]=a20;
+  if (res[1]!=0) res[1][4]=a13;
+  if (res[1]!=0) res[1][5]=a01;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_plant_sys_wheels_circle(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f9(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_plant_sys_wheels_circle_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_plant_sys_wheels_circle_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_plant_sys_wheels_circle_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_plant_sys_wheels_circle_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_plant_sys_wheels_circle_n_in(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_plant_sys_wheels_circle_n_out(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_plant_sys_wheels_circle_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_plant_sys_wheels_circle_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "Y";
+    case 2: return "tau";
+    case 3: return "tau_d";
+    case 4: return "p_wheels";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_plant_sys_wheels_circle_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "Y_dot";
+    case 1: return "y";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_plant_sys_wheels_circle_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s2;
+    case 2: return casadi_s3;
+    case 3: return casadi_s3;
+    case 4: return casadi_s5;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_plant_sys_wheels_circle_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s2;
+    case 1: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_plant_sys_wheels_circle_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_plant_sys_wheels_circle_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 2*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
 /* dcl_plant_sys_figure_eight_slow:(t,Y[6],tau[2],tau_d[2],p_plant[8])->(Y_dot[6],y[6]) */
-static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17;
@@ -2179,7 +2678,7 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_plant_sys_figure_eight_slow(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f8(arg, res, iw, w, mem);
+  return casadi_f10(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_plant_sys_figure_eight_slow_checkout(void) {
@@ -2264,7 +2763,7 @@ CASADI_SYMBOL_EXPORT int dcl_plant_sys_figure_eight_slow_work_bytes(casadi_int *
 }
 
 /* dcl_plant_rk4_figure_eight_slow:(t,Y[6],tau[2],tau_d[2],p_plant[8],h)->(Y_next[6]) */
-static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -2565,7 +3064,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int dcl_plant_rk4_figure_eight_slow(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f9(arg, res, iw, w, mem);
+  return casadi_f11(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_plant_rk4_figure_eight_slow_checkout(void) {
@@ -2649,8 +3148,260 @@ CASADI_SYMBOL_EXPORT int dcl_plant_rk4_figure_eight_slow_work_bytes(casadi_int *
   return 0;
 }
 
+/* dcl_plant_sys_wheels_figure_eight_slow:(t,Y[6],tau[2],tau_d[2],p_wheels[10])->(Y_dot[6],y[6]) */
+static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20;
+  a00=arg[1]? arg[1][2] : 0;
+  a01=cos(a00);
+  a02=arg[1]? arg[1][3] : 0;
+  a03=(a01*a02);
+  if (res[0]!=0) res[0][0]=a03;
+  a03=sin(a00);
+  a04=(a03*a02);
+  if (res[0]!=0) res[0][1]=a04;
+  a04=arg[1]? arg[1][4] : 0;
+  if (res[0]!=0) res[0][2]=a04;
+  a05=arg[4]? arg[4][2] : 0;
+  a06=arg[4]? arg[4][8] : 0;
+  a07=(a05/a06);
+  a08=arg[4]? arg[4][9] : 0;
+  a09=(a05/a08);
+  a10=(a09/a06);
+  a11=(a07/a08);
+  a10=(a10+a11);
+  a11=(a07/a10);
+  a12=arg[4]? arg[4][5] : 0;
+  a13=2.;
+  a12=(a12/a13);
+  a14=(2.*a09);
+  a14=(a12*a14);
+  a14=(a14/a08);
+  a07=(-a07);
+  a07=(2.*a07);
+  a07=(a12*a07);
+  a07=(a07/a06);
+  a15=(a14+a07);
+  a16=(a11*a15);
+  a17=(1./a06);
+  a17=(a17/a10);
+  a14=(a05*a14);
+  a05=(a05*a07);
+  a14=(a14-a05);
+  a05=arg[4]? arg[4][1] : 0;
+  a07=arg[4]? arg[4][0] : 0;
+  a18=arg[4]? arg[4][4] : 0;
+  a19=casadi_sq(a18);
+  a19=(a07*a19);
+  a05=(a05-a19);
+  a14=(a14+a05);
+  a05=(a07/a13);
+  a19=(2.*a18);
+  a19=(a05*a19);
+  a20=(a18*a19);
+  a14=(a14+a20);
+  a20=(a17*a14);
+  a16=(a16+a20);
+  a09=(a09/a10);
+  a20=(a13/a08);
+  a20=(a12*a20);
+  a20=(a20/a08);
+  a13=(a13/a06);
+  a12=(a12*a13);
+  a12=(a12/a06);
+  a20=(a20+a12);
+  a20=(a20+a07);
+  a07=(a09*a20);
+  a08=(1./a08);
+  a08=(a08/a10);
+  a10=(a08*a15);
+  a07=(a07-a10);
+  a10=(a07*a16);
+  a12=(a09*a15);
+  a14=(a08*a14);
+  a12=(a12-a14);
+  a20=(a11*a20);
+  a15=(a17*a15);
+  a20=(a20+a15);
+  a15=(a12*a20);
+  a10=(a10-a15);
+  a16=(a16/a10);
+  a15=arg[2]? arg[2][0] : 0;
+  a14=arg[4]? arg[4][6] : 0;
+  a06=(-a14);
+  a15=casadi_fmax(a15,a06);
+  a15=casadi_fmin(a15,a14);
+  a18=(-a18);
+  a18=(2.*a18);
+  a05=(a05*a18);
+  a05=(a05*a04);
+  a09=(a09*a05);
+  a09=(a09*a04);
+  a19=(a19*a04);
+  a08=(a08*a19);
+  a08=(a08*a02);
+  a09=(a09-a08);
+  a15=(a15-a09);
+  a09=arg[3]? arg[3][0] : 0;
+  a15=(a15-a09);
+  a16=(a16*a15);
+  a12=(a12/a10);
+  a09=arg[2]? arg[2][1] : 0;
+  a08=arg[4]? arg[4][7] : 0;
+  a18=(-a08);
+  a09=casadi_fmax(a09,a18);
+  a09=casadi_fmin(a09,a08);
+  a17=(a17*a19);
+  a17=(a17*a02);
+  a11=(a11*a05);
+  a11=(a11*a04);
+  a17=(a17+a11);
+  a09=(a09-a17);
+  a17=arg[3]? arg[3][1] : 0;
+  a09=(a09-a17);
+  a12=(a12*a09);
+  a16=(a16-a12);
+  if (res[0]!=0) res[0][3]=a16;
+  a07=(a07/a10);
+  a07=(a07*a09);
+  a20=(a20/a10);
+  a20=(a20*a15);
+  a07=(a07-a20);
+  if (res[0]!=0) res[0][4]=a07;
+  a07=1.2500000000000000e-01;
+  a20=arg[0]? arg[0][0] : 0;
+  a15=8.;
+  a15=(a20/a15);
+  a10=cos(a15);
+  a07=(a07*a10);
+  a10=6.2500000000000000e-02;
+  a09=4.;
+  a20=(a20/a09);
+  a09=sin(a20);
+  a10=(a10*a09);
+  a10=(a07*a10);
+  a16=2.5000000000000000e-01;
+  a20=cos(a20);
+  a16=(a16*a20);
+  a20=1.5625000000000000e-02;
+  a15=sin(a15);
+  a20=(a20*a15);
+  a20=(a16*a20);
+  a10=(a10-a20);
+  a16=casadi_sq(a16);
+  a07=casadi_sq(a07);
+  a16=(a16+a07);
+  a10=(a10/a16);
+  if (res[0]!=0) res[0][5]=a10;
+  a10=arg[1]? arg[1][0] : 0;
+  a10=(a09-a10);
+  a16=(a01*a10);
+  a07=arg[1]? arg[1][1] : 0;
+  a07=(a15-a07);
+  a20=(a03*a07);
+  a16=(a16+a20);
+  if (res[1]!=0) res[1][0]=a16;
+  a01=(a01*a07);
+  a03=(a03*a10);
+  a01=(a01-a03);
+  if (res[1]!=0) res[1][1]=a01;
+  a01=arg[1]? arg[1][5] : 0;
+  a00=(a01-a00);
+  if (res[1]!=0) res[1][2]=a00;
+  if (res[1]!=0) res[1][3]=a09;
+  if (res[1]!=0) res[1][4]=a15;
+  if (res[1]!=0) res[1][5]=a01;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_plant_sys_wheels_figure_eight_slow(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f12(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_plant_sys_wheels_figure_eight_slow_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_plant_sys_wheels_figure_eight_slow_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_plant_sys_wheels_figure_eight_slow_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_plant_sys_wheels_figure_eight_slow_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_plant_sys_wheels_figure_eight_slow_n_in(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_plant_sys_wheels_figure_eight_slow_n_out(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_plant_sys_wheels_figure_eight_slow_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_plant_sys_wheels_figure_eight_slow_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "Y";
+    case 2: return "tau";
+    case 3: return "tau_d";
+    case 4: return "p_wheels";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_plant_sys_wheels_figure_eight_slow_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "Y_dot";
+    case 1: return "y";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_plant_sys_wheels_figure_eight_slow_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s2;
+    case 2: return casadi_s3;
+    case 3: return casadi_s3;
+    case 4: return casadi_s5;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_plant_sys_wheels_figure_eight_slow_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s2;
+    case 1: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_plant_sys_wheels_figure_eight_slow_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_plant_sys_wheels_figure_eight_slow_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 2*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
 /* dcl_plant_sys_figure_eight_reverse:(t,Y[6],tau[2],tau_d[2],p_plant[8])->(Y_dot[6],y[6]) */
-static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18;
@@ -2796,7 +3547,7 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int dcl_plant_sys_figure_eight_reverse(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f10(arg, res, iw, w, mem);
+  return casadi_f13(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_plant_sys_figure_eight_reverse_checkout(void) {
@@ -2881,7 +3632,7 @@ CASADI_SYMBOL_EXPORT int dcl_plant_sys_figure_eight_reverse_work_bytes(casadi_in
 }
 
 /* dcl_plant_rk4_figure_eight_reverse:(t,Y[6],tau[2],tau_d[2],p_plant[8],h)->(Y_next[6]) */
-static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -3177,7 +3928,7 @@ static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int dcl_plant_rk4_figure_eight_reverse(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f11(arg, res, iw, w, mem);
+  return casadi_f14(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int dcl_plant_rk4_figure_eight_reverse_checkout(void) {
@@ -3256,6 +4007,254 @@ CASADI_SYMBOL_EXPORT int dcl_plant_rk4_figure_eight_reverse_work_bytes(casadi_in
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 6*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* dcl_plant_sys_wheels_figure_eight_reverse:(t,Y[6],tau[2],tau_d[2],p_wheels[10])->(Y_dot[6],y[6]) */
+static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21;
+  a00=arg[1]? arg[1][2] : 0;
+  a01=cos(a00);
+  a02=arg[1]? arg[1][3] : 0;
+  a03=(a01*a02);
+  if (res[0]!=0) res[0][0]=a03;
+  a03=sin(a00);
+  a04=(a03*a02);
+  if (res[0]!=0) res[0][1]=a04;
+  a04=arg[1]? arg[1][4] : 0;
+  if (res[0]!=0) res[0][2]=a04;
+  a05=arg[4]? arg[4][2] : 0;
+  a06=arg[4]? arg[4][8] : 0;
+  a07=(a05/a06);
+  a08=arg[4]? arg[4][9] : 0;
+  a09=(a05/a08);
+  a10=(a09/a06);
+  a11=(a07/a08);
+  a10=(a10+a11);
+  a11=(a07/a10);
+  a12=arg[4]? arg[4][5] : 0;
+  a13=2.;
+  a12=(a12/a13);
+  a14=(2.*a09);
+  a14=(a12*a14);
+  a14=(a14/a08);
+  a07=(-a07);
+  a07=(2.*a07);
+  a07=(a12*a07);
+  a07=(a07/a06);
+  a15=(a14+a07);
+  a16=(a11*a15);
+  a17=(1./a06);
+  a17=(a17/a10);
+  a14=(a05*a14);
+  a05=(a05*a07);
+  a14=(a14-a05);
+  a05=arg[4]? arg[4][1] : 0;
+  a07=arg[4]? arg[4][0] : 0;
+  a18=arg[4]? arg[4][4] : 0;
+  a19=casadi_sq(a18);
+  a19=(a07*a19);
+  a05=(a05-a19);
+  a14=(a14+a05);
+  a05=(a07/a13);
+  a19=(2.*a18);
+  a19=(a05*a19);
+  a20=(a18*a19);
+  a14=(a14+a20);
+  a20=(a17*a14);
+  a16=(a16+a20);
+  a09=(a09/a10);
+  a20=(a13/a08);
+  a20=(a12*a20);
+  a20=(a20/a08);
+  a21=(a13/a06);
+  a12=(a12*a21);
+  a12=(a12/a06);
+  a20=(a20+a12);
+  a20=(a20+a07);
+  a07=(a09*a20);
+  a08=(1./a08);
+  a08=(a08/a10);
+  a10=(a08*a15);
+  a07=(a07-a10);
+  a10=(a07*a16);
+  a12=(a09*a15);
+  a14=(a08*a14);
+  a12=(a12-a14);
+  a20=(a11*a20);
+  a15=(a17*a15);
+  a20=(a20+a15);
+  a15=(a12*a20);
+  a10=(a10-a15);
+  a16=(a16/a10);
+  a15=arg[2]? arg[2][0] : 0;
+  a14=arg[4]? arg[4][6] : 0;
+  a06=(-a14);
+  a15=casadi_fmax(a15,a06);
+  a15=casadi_fmin(a15,a14);
+  a18=(-a18);
+  a18=(2.*a18);
+  a05=(a05*a18);
+  a05=(a05*a04);
+  a09=(a09*a05);
+  a09=(a09*a04);
+  a19=(a19*a04);
+  a08=(a08*a19);
+  a08=(a08*a02);
+  a09=(a09-a08);
+  a15=(a15-a09);
+  a09=arg[3]? arg[3][0] : 0;
+  a15=(a15-a09);
+  a16=(a16*a15);
+  a12=(a12/a10);
+  a09=arg[2]? arg[2][1] : 0;
+  a08=arg[4]? arg[4][7] : 0;
+  a18=(-a08);
+  a09=casadi_fmax(a09,a18);
+  a09=casadi_fmin(a09,a08);
+  a17=(a17*a19);
+  a17=(a17*a02);
+  a11=(a11*a05);
+  a11=(a11*a04);
+  a17=(a17+a11);
+  a09=(a09-a17);
+  a17=arg[3]? arg[3][1] : 0;
+  a09=(a09-a17);
+  a12=(a12*a09);
+  a16=(a16-a12);
+  if (res[0]!=0) res[0][3]=a16;
+  a07=(a07/a10);
+  a07=(a07*a09);
+  a20=(a20/a10);
+  a20=(a20*a15);
+  a07=(a07-a20);
+  if (res[0]!=0) res[0][4]=a07;
+  a07=5.0000000000000000e-01;
+  a20=arg[0]? arg[0][0] : 0;
+  a20=(a20/a13);
+  a13=cos(a20);
+  a07=(a07*a13);
+  a20=sin(a20);
+  a15=(2.*a20);
+  a13=(a15*a13);
+  a10=(a07*a13);
+  a09=1.;
+  a15=(a15*a20);
+  a09=(a09-a15);
+  a15=2.5000000000000000e-01;
+  a15=(a15*a20);
+  a15=(a09*a15);
+  a10=(a10-a15);
+  a09=casadi_sq(a09);
+  a07=casadi_sq(a07);
+  a09=(a09+a07);
+  a10=(a10/a09);
+  if (res[0]!=0) res[0][5]=a10;
+  a10=arg[1]? arg[1][0] : 0;
+  a10=(a13-a10);
+  a09=(a01*a10);
+  a07=arg[1]? arg[1][1] : 0;
+  a07=(a20-a07);
+  a15=(a03*a07);
+  a09=(a09+a15);
+  if (res[1]!=0) res[1][0]=a09;
+  a01=(a01*a07);
+  a03=(a03*a10);
+  a01=(a01-a03);
+  if (res[1]!=0) res[1][1]=a01;
+  a01=arg[1]? arg[1][5] : 0;
+  a00=(a01-a00);
+  if (res[1]!=0) res[1][2]=a00;
+  if (res[1]!=0) res[1][3]=a13;
+  if (res[1]!=0) res[1][4]=a20;
+  if (res[1]!=0) res[1][5]=a01;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_plant_sys_wheels_figure_eight_reverse(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f15(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int dcl_plant_sys_wheels_figure_eight_reverse_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_plant_sys_wheels_figure_eight_reverse_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void dcl_plant_sys_wheels_figure_eight_reverse_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void dcl_plant_sys_wheels_figure_eight_reverse_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_plant_sys_wheels_figure_eight_reverse_n_in(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_int dcl_plant_sys_wheels_figure_eight_reverse_n_out(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_real dcl_plant_sys_wheels_figure_eight_reverse_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_plant_sys_wheels_figure_eight_reverse_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "Y";
+    case 2: return "tau";
+    case 3: return "tau_d";
+    case 4: return "p_wheels";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* dcl_plant_sys_wheels_figure_eight_reverse_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "Y_dot";
+    case 1: return "y";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_plant_sys_wheels_figure_eight_reverse_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s2;
+    case 2: return casadi_s3;
+    case 3: return casadi_s3;
+    case 4: return casadi_s5;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* dcl_plant_sys_wheels_figure_eight_reverse_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s2;
+    case 1: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int dcl_plant_sys_wheels_figure_eight_reverse_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dcl_plant_sys_wheels_figure_eight_reverse_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 2*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;

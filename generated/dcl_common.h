@@ -125,6 +125,24 @@ int dcl_plant_rk4_figure_eight_work_bytes(casadi_int *sz_arg, casadi_int* sz_res
 #define dcl_plant_rk4_figure_eight_SZ_RES 1
 #define dcl_plant_rk4_figure_eight_SZ_IW 0
 #define dcl_plant_rk4_figure_eight_SZ_W 0
+int dcl_plant_sys_wheels_figure_eight(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int dcl_plant_sys_wheels_figure_eight_checkout(void);
+void dcl_plant_sys_wheels_figure_eight_release(int mem);
+void dcl_plant_sys_wheels_figure_eight_incref(void);
+void dcl_plant_sys_wheels_figure_eight_decref(void);
+casadi_int dcl_plant_sys_wheels_figure_eight_n_in(void);
+casadi_int dcl_plant_sys_wheels_figure_eight_n_out(void);
+casadi_real dcl_plant_sys_wheels_figure_eight_default_in(casadi_int i);
+const char* dcl_plant_sys_wheels_figure_eight_name_in(casadi_int i);
+const char* dcl_plant_sys_wheels_figure_eight_name_out(casadi_int i);
+const casadi_int* dcl_plant_sys_wheels_figure_eight_sparsity_in(casadi_int i);
+const casadi_int* dcl_plant_sys_wheels_figure_eight_sparsity_out(casadi_int i);
+int dcl_plant_sys_wheels_figure_eight_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int dcl_plant_sys_wheels_figure_eight_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define dcl_plant_sys_wheels_figure_eight_SZ_ARG 5
+#define dcl_plant_sys_wheels_figure_eight_SZ_RES 2
+#define dcl_plant_sys_wheels_figure_eight_SZ_IW 0
+#define dcl_plant_sys_wheels_figure_eight_SZ_W 0
 int dcl_plant_sys_circle(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int dcl_plant_sys_circle_checkout(void);
 void dcl_plant_sys_circle_release(int mem);
@@ -161,6 +179,24 @@ int dcl_plant_rk4_circle_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casa
 #define dcl_plant_rk4_circle_SZ_RES 1
 #define dcl_plant_rk4_circle_SZ_IW 0
 #define dcl_plant_rk4_circle_SZ_W 0
+int dcl_plant_sys_wheels_circle(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int dcl_plant_sys_wheels_circle_checkout(void);
+void dcl_plant_sys_wheels_circle_release(int mem);
+void dcl_plant_sys_wheels_circle_incref(void);
+void dcl_plant_sys_wheels_circle_decref(void);
+casadi_int dcl_plant_sys_wheels_circle_n_in(void);
+casadi_int dcl_plant_sys_wheels_circle_n_out(void);
+casadi_real dcl_plant_sys_wheels_circle_default_in(casadi_int i);
+const char* dcl_plant_sys_wheels_circle_name_in(casadi_int i);
+const char* dcl_plant_sys_wheels_circle_name_out(casadi_int i);
+const casadi_int* dcl_plant_sys_wheels_circle_sparsity_in(casadi_int i);
+const casadi_int* dcl_plant_sys_wheels_circle_sparsity_out(casadi_int i);
+int dcl_plant_sys_wheels_circle_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int dcl_plant_sys_wheels_circle_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define dcl_plant_sys_wheels_circle_SZ_ARG 5
+#define dcl_plant_sys_wheels_circle_SZ_RES 2
+#define dcl_plant_sys_wheels_circle_SZ_IW 0
+#define dcl_plant_sys_wheels_circle_SZ_W 0
 int dcl_plant_sys_figure_eight_slow(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int dcl_plant_sys_figure_eight_slow_checkout(void);
 void dcl_plant_sys_figure_eight_slow_release(int mem);
@@ -197,6 +233,24 @@ int dcl_plant_rk4_figure_eight_slow_work_bytes(casadi_int *sz_arg, casadi_int* s
 #define dcl_plant_rk4_figure_eight_slow_SZ_RES 1
 #define dcl_plant_rk4_figure_eight_slow_SZ_IW 0
 #define dcl_plant_rk4_figure_eight_slow_SZ_W 0
+int dcl_plant_sys_wheels_figure_eight_slow(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int dcl_plant_sys_wheels_figure_eight_slow_checkout(void);
+void dcl_plant_sys_wheels_figure_eight_slow_release(int mem);
+void dcl_plant_sys_wheels_figure_eight_slow_incref(void);
+void dcl_plant_sys_wheels_figure_eight_slow_decref(void);
+casadi_int dcl_plant_sys_wheels_figure_eight_slow_n_in(void);
+casadi_int dcl_plant_sys_wheels_figure_eight_slow_n_out(void);
+casadi_real dcl_plant_sys_wheels_figure_eight_slow_default_in(casadi_int i);
+const char* dcl_plant_sys_wheels_figure_eight_slow_name_in(casadi_int i);
+const char* dcl_plant_sys_wheels_figure_eight_slow_name_out(casadi_int i);
+const casadi_int* dcl_plant_sys_wheels_figure_eight_slow_sparsity_in(casadi_int i);
+const casadi_int* dcl_plant_sys_wheels_figure_eight_slow_sparsity_out(casadi_int i);
+int dcl_plant_sys_wheels_figure_eight_slow_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int dcl_plant_sys_wheels_figure_eight_slow_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define dcl_plant_sys_wheels_figure_eight_slow_SZ_ARG 5
+#define dcl_plant_sys_wheels_figure_eight_slow_SZ_RES 2
+#define dcl_plant_sys_wheels_figure_eight_slow_SZ_IW 0
+#define dcl_plant_sys_wheels_figure_eight_slow_SZ_W 0
 int dcl_plant_sys_figure_eight_reverse(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int dcl_plant_sys_figure_eight_reverse_checkout(void);
 void dcl_plant_sys_figure_eight_reverse_release(int mem);
@@ -233,6 +287,24 @@ int dcl_plant_rk4_figure_eight_reverse_work_bytes(casadi_int *sz_arg, casadi_int
 #define dcl_plant_rk4_figure_eight_reverse_SZ_RES 1
 #define dcl_plant_rk4_figure_eight_reverse_SZ_IW 0
 #define dcl_plant_rk4_figure_eight_reverse_SZ_W 0
+int dcl_plant_sys_wheels_figure_eight_reverse(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int dcl_plant_sys_wheels_figure_eight_reverse_checkout(void);
+void dcl_plant_sys_wheels_figure_eight_reverse_release(int mem);
+void dcl_plant_sys_wheels_figure_eight_reverse_incref(void);
+void dcl_plant_sys_wheels_figure_eight_reverse_decref(void);
+casadi_int dcl_plant_sys_wheels_figure_eight_reverse_n_in(void);
+casadi_int dcl_plant_sys_wheels_figure_eight_reverse_n_out(void);
+casadi_real dcl_plant_sys_wheels_figure_eight_reverse_default_in(casadi_int i);
+const char* dcl_plant_sys_wheels_figure_eight_reverse_name_in(casadi_int i);
+const char* dcl_plant_sys_wheels_figure_eight_reverse_name_out(casadi_int i);
+const casadi_int* dcl_plant_sys_wheels_figure_eight_reverse_sparsity_in(casadi_int i);
+const casadi_int* dcl_plant_sys_wheels_figure_eight_reverse_sparsity_out(casadi_int i);
+int dcl_plant_sys_wheels_figure_eight_reverse_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int dcl_plant_sys_wheels_figure_eight_reverse_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define dcl_plant_sys_wheels_figure_eight_reverse_SZ_ARG 5
+#define dcl_plant_sys_wheels_figure_eight_reverse_SZ_RES 2
+#define dcl_plant_sys_wheels_figure_eight_reverse_SZ_IW 0
+#define dcl_plant_sys_wheels_figure_eight_reverse_SZ_W 0
 void dcl_common_casadi_version(int* major, int* minor, int* patch);
 int dcl_common_casadi_int_size(void);
 int dcl_common_casadi_real_size(void);

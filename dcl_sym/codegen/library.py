@@ -57,6 +57,7 @@ from ..controllers.closed_loop import (
     plant_system,
     reference_function,
 )
+from ..controllers.layout import PLANT_WHEEL_PARAMS
 from ..core.reference import REFERENCES, SIGNAL_NAMES
 from ..errors import CodegenError
 from ..fileio import atomic_write_files, disk_full
@@ -163,7 +164,7 @@ def common_library() -> GeneratedLibrary:
     plant with the torque held, as a system and as one RK4 step (cached)."""
     functions = [reference_function(ref) for ref in REFERENCES.values()]
     for ref in REFERENCES.values():
-        functions += [plant_system(ref), plant_rk4_step(ref)]
+        functions += [plant_system(ref), plant_rk4_step(ref), plant_system(ref, wheels=True)]
     return _generate(COMMON, functions, "double")
 
 
@@ -239,6 +240,8 @@ _LAYOUT = {
     "ref": _layout(REF_NAMES),
     "xc_new": "xc advanced to this sample, xc + dt xc_dot(now); pass it back next call",
     "p_plant": _layout(PLANT_PARAM_NAMES) + " (the simulated robot)",
+    "p_wheels": _layout(PLANT_WHEEL_PARAMS.names) + " (the simulated robot, each wheel's "
+                "radius)",
     "dt": "sample time [s]",
     "tau_max": "torque limits tau_max_l, tau_max_r [N m] (> 0, may be inf)",
     "tau": "wheel torques tau_l, tau_r [N m] (held over the step in dcl_plant_rk4_*)",
@@ -279,7 +282,8 @@ def _readme() -> str:
         f"- `{COMMON}.c/.h` (`{COMMON}.md`): what every controller shares, the reference",
         "  generators `dcl_reference_<reference>` and, per reference, the plant with the",
         "  torque held, as a system `dcl_plant_sys_<reference>` and as one RK4 step",
-        "  `dcl_plant_rk4_<reference>`;",
+        "  `dcl_plant_rk4_<reference>`, and the system of a plant whose wheels differ",
+        "  `dcl_plant_sys_wheels_<reference>` (each wheel's radius after p_plant);",
         "- `dcl_<name>.c/.h` (`dcl_<name>.md`) for every controller `<name>` of",
         "  `dcl_sym.CONTROLLERS`: its continuous law `dcl_controller_<name>`, its discrete",
         "  step `dcl_controller_step_<name>` and its closed loop `dcl_sys_<reference>_<name>`",

@@ -28,7 +28,7 @@ SHARED_UNITS: dict[str, str] = {
     "theta_r0": "rad",
     # the robot (RobotParams), the plant's wheel spin inertia and torque limit per wheel
     "m": "kg", "I": "kg m^2", "R": "m", "r": "m", "d": "m", "I_w": "kg m^2",
-    "tau_max_l": "N m", "tau_max_r": "N m",
+    "tau_max_l": "N m", "tau_max_r": "N m", "r_left": "m", "r_right": "m",
 }
 
 

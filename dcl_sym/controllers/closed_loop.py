@@ -48,6 +48,7 @@ from .layout import (
     PLANT_OUTPUTS,
     PLANT_PARAMS,
     PLANT_STATE,
+    PLANT_WHEEL_PARAMS,
     REFERENCE,
     SIGNALS,
     Layout,
@@ -399,22 +400,28 @@ def _split_system(loop: ClosedLoop) -> tuple[ca.Function, ca.Function]:
     return system, constants
 
 
-def plant_system(reference: Reference) -> ca.Function:
+def plant_system(reference: Reference, wheels: bool = False) -> ca.Function:
     """The plant and the reference heading with the torque held (the sampled
     controller's zero-order hold), as the compiled integrator calls it:
     (t, Y, tau, tau_d, p_plant) -> (Y_dot, y), Y = [x, y, theta, v, omega, theta_r],
-    y = [q_e, q_r] (:data:`PLANT_OUTPUT_NAMES`)."""
+    y = [q_e, q_r] (:data:`PLANT_OUTPUT_NAMES`); with ``wheels``
+    ``dcl_plant_sys_wheels_<reference>``, a plant whose wheels differ, its last input
+    ``p_wheels`` (:data:`~dcl_sym.controllers.layout.PLANT_WHEEL_PARAMS`: p_plant, then
+    r_left, r_right [m]) in place of p_plant."""
     t, signals = reference_signals(reference)
     Y = ca.SX.sym("Y", PLANT_STATE.width)
     tau, tau_d = ca.SX.sym("tau", 2), ca.SX.sym("tau_d", 2)
-    p_plant = ca.SX.sym("p_plant", PLANT_PARAMS.width)
+    params = PLANT_WHEEL_PARAMS if wheels else PLANT_PARAMS
+    p_plant = ca.SX.sym("p_wheels" if wheels else "p_plant", params.width)
+    radii = p_plant[PLANT_WHEEL_PARAMS["radii"]] if wheels else None
     q, nu = Y[PLANT_STATE["q"]], Y[PLANT_STATE["nu"]]
     q_r = ca.vertcat(signals[SIGNALS["p_r"]], Y[PLANT_STATE["theta_r"]])
-    Y_dot = ca.vertcat(_plant_rate(q, nu, tau, tau_d, p_plant), signals[_OMEGA_R])
+    Y_dot = ca.vertcat(_plant_rate(q, nu, tau, tau_d, p_plant, radii), signals[_OMEGA_R])
     y = ca.vertcat(error_transform(q, q_r), q_r)
+    kind = "plant_sys_wheels" if wheels else "plant_sys"
     return _function(
-        f"dcl_plant_sys_{reference.name}", [t, Y, tau, tau_d, p_plant], [Y_dot, y],
-        ["t", "Y", "tau", "tau_d", "p_plant"], ["Y_dot", "y"],
+        f"dcl_{kind}_{reference.name}", [t, Y, tau, tau_d, p_plant], [Y_dot, y],
+        ["t", "Y", "tau", "tau_d", "p_wheels" if wheels else "p_plant"], ["Y_dot", "y"],
     )
 
 
@@ -430,11 +437,19 @@ def torque_limits(p_plant: ca.SX) -> ca.SX:
     return p_plant[PLANT_PARAMS["tau_max"]]
 
 
-def _plant_rate(q: ca.SX, nu: ca.SX, tau: ca.SX, tau_d: ca.SX, p_plant: ca.SX) -> ca.SX:
+def _plant_rate(q: ca.SX, nu: ca.SX, tau: ca.SX, tau_d: ca.SX, p_plant: ca.SX,
+                radii: ca.SX | None = None) -> ca.SX:
     """[q_dot, nu_dot] of the robot with its own parameters p_plant, eqs (2), (4), under
-    the applied (saturated) torque."""
-    nu_dot = ca.substitute(plant_acceleration(BODY_FRAME, sym.nu, sym.tau, sym.tau_d, sym.I_w),
-                           _robot, p_plant[PLANT_PARAMS.through("robot", "I_w")])
+    the applied (saturated) torque; with ``radii`` (2) each wheel's own radius [m]
+    (:mod:`dcl_sym.core.model`), else both r."""
+    symbols, values = _robot, p_plant[PLANT_PARAMS.through("robot", "I_w")]
+    wheels = None
+    if radii is not None:
+        wheels = (sym.r_left, sym.r_right)
+        symbols, values = ca.vertcat(symbols, *wheels), ca.vertcat(values, radii)
+    nu_dot = ca.substitute(
+        plant_acceleration(BODY_FRAME, sym.nu, sym.tau, sym.tau_d, sym.I_w, wheels),
+        symbols, values)
     nu_dot = ca.substitute([nu_dot], [sym.nu, sym.tau, sym.tau_d],
                            [nu, applied_torque(tau, p_plant), tau_d])[0]
     return ca.vertcat(velocity_matrix(q) @ nu, nu_dot)

@@ -7,7 +7,7 @@ widths the ctypes structures use come from here too.
 - :func:`closed_loop_state` X: [q, nu, xc (the controller's state), theta_r];
 - :data:`REFERENCE` ref: the reference sample a controller is given;
 - :data:`PLANT_PARAMS` p_plant: the simulated robot, its wheels' spin inertia, its
-  torque limits;
+  torque limits; :data:`PLANT_WHEEL_PARAMS` the same and each wheel's radius;
 - :data:`SIGNALS`: the reference generator's output (``dcl_reference_<name>``);
 - :data:`PLANT_OUTPUTS`: what the plant alone records (q_e, q_r);
 - :data:`MUJOCO_ROW`: a row of the MuJoCo plant's state;
@@ -29,8 +29,8 @@ from functools import cached_property
 from ..core.reference import SIGNAL_NAMES
 
 __all__ = ["MEASUREMENT", "MUJOCO_ROW", "NOISE_DRAWS", "PLANT_OUTPUTS", "PLANT_PARAMS",
-           "PLANT_STATE", "REFERENCE", "SIGNALS", "Block", "Layout", "closed_loop_state",
-           "error_loop_state", "held_row", "layout_defines"]
+           "PLANT_STATE", "PLANT_WHEEL_PARAMS", "REFERENCE", "SIGNALS", "Block", "Layout",
+           "closed_loop_state", "error_loop_state", "held_row", "layout_defines"]
 
 
 @dataclass(frozen=True)
@@ -149,6 +149,10 @@ PLANT_PARAMS = Layout("plant parameters", (
     _block("robot", ("m", "I", "R", "r", "d"), ("kg", "kg m^2", "m", "m", "m")),
     _block("I_w", ("I_w",), "kg m^2"),
     _block("tau_max", ("tau_max_l", "tau_max_r"), "N m")))
+#: The parameters of a plant whose wheels differ: p_plant, then each wheel's radius
+#: (the model's r is then unused).
+PLANT_WHEEL_PARAMS = Layout("plant parameters with each wheel's radius", (
+    *PLANT_PARAMS.blocks, _block("radii", ("r_left", "r_right"), "m")))
 
 #: What the plant alone records (the sampled loop): posture error, reference posture.
 PLANT_OUTPUTS = Layout("plant outputs", (

@@ -354,9 +354,8 @@ class _SampledRun(ctypes.Structure):
         ("plant", _Function), ("reference", _Function), ("controller", _P), ("sensors", _P),
         ("noise", _P), ("n_xc", _INT), ("width", _INT), ("method", _INT), ("rtol", _DOUBLE),
         ("atol", _DOUBLE), ("h_max", _DOUBLE), ("h", _DOUBLE), ("x_limit", _DOUBLE),
-        ("bounds", _DOUBLE * 4), ("actuators", _P), ("wheels", _DOUBLE * 2),
-        ("n_samples", _LONG), ("samples", _P), ("skipped", _P), ("n_switches", _LONG),
-        ("switches", _P), ("tau_d", _P),
+        ("bounds", _DOUBLE * 4), ("actuators", _P), ("n_samples", _LONG), ("samples", _P),
+        ("skipped", _P), ("n_switches", _LONG), ("switches", _P), ("tau_d", _P),
         ("n_rec", _LONG), ("t_rec", _P), ("x_rec", _P), ("y_rec", _P), ("cap", _LONG),
         ("t_sol", _P), ("x_sol", _P), ("y_sol", _P), ("held", _P), ("sol_rows", _P),
         ("rec_rows", _P), ("y0", _P), ("xc", _P), ("scratch", _P), ("n_sol", _LONG),
@@ -433,7 +432,8 @@ class SampledSolution:
 
 class SampledLoop:
     """The compiled sampled loop (``dcl_sym/codegen/csrc/dcl_sampled.c``) around one
-    generated plant system ``(t, Y, tau, tau_d, p_plant) -> (Y_dot, [q_e, q_r])`` and
+    generated plant system ``(t, Y, tau, tau_d, p_plant) -> (Y_dot, [q_e, q_r])`` (or
+    ``p_wheels`` for a plant whose wheels differ) and
     its reference ``t -> signals``, of the same library.  Not thread-safe per instance
     (the work arrays of both functions are used)."""
 
@@ -449,16 +449,16 @@ class SampledLoop:
             samples: np.ndarray, switches: np.ndarray, tau_d: np.ndarray,
             p_plant: np.ndarray, *, method: str, rtol: float, atol: float, h_max: float,
             h: float, x_limit: float, bounds: Sequence[float], actuators: ctypes.Structure,
-            wheels: Sequence[float] = (1.0, 1.0), skipped: np.ndarray | None = None,
+            skipped: np.ndarray | None = None,
             t_rec: np.ndarray | None = None, sensors: ctypes.Structure | None = None,
             noise: np.ndarray | None = None, width: int, capacity: int,
             max_capacity: int | None = None) -> SampledSolution:
         """Run the loop over the sample instants ``samples`` (n + 1), the disturbance
         ``tau_d`` ((len(switches) + 1, 2)) between the ``switches`` inside the run;
-        ``actuators`` (a ``dcl_actuators`` structure at rest), ``wheels`` the plant's
-        r / r_left, r / r_right, ``skipped`` (n,) the samples whose step overran (None:
-        none); ``sensors`` (a ``dcl_sensors`` structure; None: the truth) and ``noise``
-        ((n, 5) standard normal draws, or None); ``width`` of the held row (the step's,
+        ``actuators`` (a ``dcl_actuators`` structure at rest), ``skipped`` (n,) the
+        samples whose step overran (None: none); ``sensors`` (a ``dcl_sensors``
+        structure; None: the truth) and ``noise`` ((n, 5) standard normal draws, or
+        None); ``width`` of the held row (the step's,
         and 5 measurements with sensors).  The solution buffer grows (the run is
         repeated, the step, the actuators and the sensors restored) if ``capacity`` rows
         do not suffice, up to ``max_capacity`` (None: no bound); a run that needs more
@@ -485,7 +485,7 @@ class SampledLoop:
             noise=None if noise is None else noise.ctypes.data, n_xc=step.n_xc, width=width,
             method=METHODS[method], rtol=rtol, atol=atol, h_max=h_max, h=h, x_limit=x_limit,
             bounds=(_DOUBLE * 4)(*bounds), actuators=ctypes.addressof(actuators),
-            wheels=(_DOUBLE * 2)(*wheels), n_samples=n, samples=arrays["samples"].ctypes.data,
+            n_samples=n, samples=arrays["samples"].ctypes.data,
             skipped=None if skip is None else skip.ctypes.data,
             n_switches=len(arrays["switches"]),
             switches=arrays["switches"].ctypes.data, tau_d=arrays["tau_d"].ctypes.data,

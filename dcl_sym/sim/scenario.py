@@ -314,8 +314,7 @@ class Scenario:
     plant_wheels, robot_wheels : Wheels
         Each wheel's radius on the plant (``[plant] r_left, r_right``) and in the
         controller's model (``[robot] r_left, r_right``); by default the robot's ``r``.
-        Unequal radii need ``controller_rate > 0``, and on the plant the model engine
-        and massless wheels (``I_w = 0``).
+        Unequal radii need ``controller_rate > 0``.
 
     Every disturbance step must start before ``T`` (one that starts later would never
     act); a step may end after ``T`` (it then lasts to the end of the run).
@@ -438,7 +437,6 @@ class Scenario:
             if not isinstance(getattr(self, name), cls):
                 raise ScenarioError(f"`{name}` must be a {cls.__name__}, got "
                                     f"{getattr(self, name)!r}")
-        self._check_wheels()
         self._check_against_horizon()
         self._check_sampled_only()
         self._check_method()
@@ -464,19 +462,6 @@ class Scenario:
             check_structure(self.descriptor, *scenario_params(self))
         except ParameterError as err:
             raise ScenarioError(f"`method` = 'lawson5': {err}") from None
-
-    def _check_wheels(self) -> None:
-        """Unequal plant wheels: MuJoCo builds each wheel; the model's plant takes them as
-        scaled torques, exact for massless wheels."""
-        if self.plant_wheels.equal(self.plant_params.r) or self.physics.engine == "mujoco":
-            return
-        radii = ", ".join(f"`plant.{k}` = {v:g}" for k, v in self.plant_wheels.given().items())
-        if self.physics.I_w != 0:
-            raise ScenarioError(
-                f"unequal plant wheels ({radii}) on the model plant need massless wheels, "
-                f"`plant.I_w` = 0 (the torque scaled for each wheel's radius is exact only "
-                f"then; `plant.engine` = \"mujoco\" builds each wheel), got "
-                f"{self.physics.I_w:g}")
 
     def _check_sampled_only(self) -> None:
         """Sensors, timing, actuator dynamics, unequal wheels and the firmware step act in

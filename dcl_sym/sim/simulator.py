@@ -275,13 +275,13 @@ class Simulator:
         """The sampled run in the compiled loop (:class:`dcl_sym.runtime.compiled.SampledLoop`):
         Python only sets it up and reads what it wrote."""
         descriptor, reference = scenario.descriptor, scenario.reference
-        key = (descriptor, f"dcl_sampled_{reference}")
+        plant, p_plant = _plant(scenario)
+        key = (descriptor, plant)
         if key not in self._loops:
             self._loops[key] = SampledLoop(
-                self.compiled(f"dcl_plant_sys_{reference}", descriptor),
+                self.compiled(plant, descriptor),
                 self.compiled(f"dcl_reference_{reference}", descriptor))
         step = self._controller_step(scenario, 1.0 / scenario.controller_rate)
-        _, p_plant = scenario_params(scenario)
         samples = sample_times(scenario)
         n = len(samples) - 1
         inside = np.array(switches(scenario, 0.0, scenario.T))
@@ -298,7 +298,7 @@ class Simulator:
             method=scenario.method, rtol=scenario.rtol, atol=scenario.atol,
             h_max=scenario.h_max, h=scenario.h if scenario.method == "rk4" else 0.0,
             x_limit=DIVERGED_LIMIT, actuators=actuator_state(scenario.tau_max, scenario.actuators),
-            wheels=_wheel_scale(scenario), skipped=skipped(scenario.timing, n),
+            skipped=skipped(scenario.timing, n),
             bounds=(bounds.speed, bounds.turn_rate, bounds.heading_error, bounds.torque),
             t_rec=t_rec, sensors=None if sensors is None else sensors.state,
             noise=None if sensors is None else sensors.draws(n),
@@ -334,10 +334,10 @@ class Simulator:
             _check_bounds(bounds, sol.t[rows], sol.x[rows, PLANT_STATE["nu"]],
                           sol.y[rows, PLANT_OUTPUTS.index("theta_e")],
                           np.broadcast_to(held[row["tau"]], (len(sol.t[rows]), 2)), sampled=True)
-        plant = self.compiled(f"dcl_plant_sys_{scenario.reference}", scenario.descriptor)
+        plant, p_plant = _plant(scenario)
         _check_status(sol.status, sol.t_reached, sol.x_end, PLANT_STATE.names, PLANT_STATE.units,
-                      _rate(plant, scenario, (held[row["tau"]] * _wheel_scale(scenario),),
-                            (scenario_params(scenario)[1],)))
+                      _rate(self.compiled(plant, scenario.descriptor), scenario,
+                            (held[row["tau"]],), (p_plant,)))
         raise SimulationError(f"the sampled loop stopped with status {sol.status} at t = "
                               f"{sol.t_reached:.6g} s; nothing was written")
 
@@ -421,12 +421,17 @@ class Simulator:
         return firmware_step
 
 
-def _wheel_scale(scenario: Scenario) -> np.ndarray:
-    """The plant's r / r_left, r / r_right: what the model's plant, of wheel radius r,
-    needs on each wheel for the force of a wheel of its own radius (1 exactly for equal
-    wheels; :mod:`dcl_sym.sim.wheels`)."""
+def _plant(scenario: Scenario) -> tuple[str, np.ndarray]:
+    """The generated plant system of a sampled run on the model's plant and its last
+    input: ``dcl_plant_sys_<reference>`` and p_plant, or for wheels of unequal radii
+    ``dcl_plant_sys_wheels_<reference>`` and p_plant with each wheel's radius
+    (:data:`~dcl_sym.controllers.layout.PLANT_WHEEL_PARAMS`; :mod:`dcl_sym.sim.wheels`)."""
+    _, p_plant = scenario_params(scenario)
     r = scenario.plant_params.r
-    return r / np.array(scenario.plant_wheels.radii(r))
+    if scenario.plant_wheels.equal(r):
+        return f"dcl_plant_sys_{scenario.reference}", p_plant
+    return (f"dcl_plant_sys_wheels_{scenario.reference}",
+            np.concatenate([p_plant, scenario.plant_wheels.radii(r)]))
 
 
 def _finish(library: Path, solution: SimulationResult, record: SimulationResult | None,

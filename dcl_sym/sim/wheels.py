@@ -3,12 +3,12 @@ plant stage's per-wheel geometry.
 
 By default both wheels have the robot's ``r``.  On the plant ([plant]) unequal radii
 change the force each wheel's torque (the actuator's and the disturbance's) puts on the
-ground, tau / r_i: the compiled loop hands the model's plant, whose wheels have radius r,
-the torque tau r / r_i for the same force (exact for massless wheels, ``I_w = 0``, where
-r enters the model through the wheels alone), and the encoders count each wheel's own
-turn.  On the robot ([robot], the controller's model) they are the radii
-the odometry converts each wheel's counted turn with.  Equal radii give the results of
-the single ``r`` bit for bit (r / r is 1 exactly).
+ground, tau / r_i, and with spinning wheels (``I_w > 0``) the inertia: the compiled
+loop steps the model's plant of each wheel's radius (``dcl_plant_sys_wheels_<reference>``,
+:mod:`dcl_sym.core.model` with ``radii``), MuJoCo builds each wheel with its radius, and
+the encoders count each wheel's own turn.  On the robot ([robot], the controller's
+model) they are the radii the odometry converts each wheel's counted turn with.  Equal
+radii step the plant of the single ``r``: today's results bit for bit.
 """
 
 from __future__ import annotations

@@ -6,6 +6,7 @@ import pytest
 from dcl_sym.codegen.units import SHARED_UNITS, unit_table
 from dcl_sym.controllers import CONTROLLERS, Controller
 from dcl_sym.controllers.closed_loop import PLANT_PARAM_NAMES, PLANT_STATE_NAMES, REF_NAMES
+from dcl_sym.controllers.layout import PLANT_WHEEL_PARAMS
 from dcl_sym.controllers.paper.gains import Gains
 from dcl_sym.core.params import ROBOT_NAMES
 from dcl_sym.core.reference import SIGNAL_NAMES
@@ -26,7 +27,8 @@ def test_every_state_entry_has_its_descriptors_unit(name):
 
 
 def test_the_shared_units_are_those_of_the_shared_names():
-    shared = {*PLANT_STATE_NAMES, *REF_NAMES, *SIGNAL_NAMES, *ROBOT_NAMES, *PLANT_PARAM_NAMES}
+    shared = {*PLANT_STATE_NAMES, *REF_NAMES, *SIGNAL_NAMES, *ROBOT_NAMES, *PLANT_PARAM_NAMES,
+              *PLANT_WHEEL_PARAMS.names}
     assert set(SHARED_UNITS) == shared
     assert SHARED_UNITS["omega_r_ddot"] == "rad/s^3" and SHARED_UNITS["tau_max_l"] == "N m"
 

@@ -105,6 +105,25 @@ def test_a_closed_loop_is_a_value_whose_functions_carry_its_names():
     assert loop.rate().n_instructions() > ClosedLoop(FIG8, paper).rate().n_instructions()
 
 
+def test_the_plant_of_each_wheel_s_radius_is_the_plant_where_the_wheels_agree():
+    """``dcl_plant_sys_wheels``: with both radii r the plant of the single r; with
+    massless wheels the single-r plant under the torques scaled by r / r_i; with
+    spinning wheels not that (their inertia depends on the radii too)."""
+    plain, wheels = plant_system(FIG8), plant_system(FIG8, wheels=True)
+    assert wheels.name() == "dcl_plant_sys_wheels_figure_eight"
+    Y, tau, tau_d = np.array([0.1, -0.2, 0.3, 0.8, 0.4, 0.46]), [1.5, -0.7], [0.2, -0.1]
+    scale = 0.3 / np.array([0.306, 0.297])
+    for I_w in (0.0, 0.02):
+        p_plant = plant_vector(param_vector()[:5], I_w=I_w)
+        same = np.array(wheels(0.2, Y, tau, tau_d, [*p_plant, 0.3, 0.3])[0])
+        np.testing.assert_allclose(same, np.array(plain(0.2, Y, tau, tau_d, p_plant)[0]),
+                                   rtol=1e-13, atol=1e-13)
+        unequal = np.array(wheels(0.2, Y, tau, tau_d, [*p_plant, 0.306, 0.297])[0])
+        scaled = np.array(plain(0.2, Y, tau * scale, tau_d * scale, p_plant)[0])
+        gap = np.abs(unequal - scaled).max()
+        assert gap < 1e-12 if I_w == 0 else gap > 1e-4
+
+
 @pytest.mark.parametrize("name", list(CONTROLLERS))
 def test_every_controller_closes_the_loop_with_its_own_layout(name):
     controller = CONTROLLERS[name]

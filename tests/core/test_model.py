@@ -99,8 +99,8 @@ def test_default_radii_are_the_single_r_expression_for_expression():
 
 def test_unequal_massless_wheels_are_the_model_under_scaled_torques():
     """With I_w = 0 a wheel of radius r_i under tau_i is the model's wheel of radius r
-    under tau_i r / r_i (the compiled loop's rule, :mod:`dcl_sym.sim.wheels`); with
-    spinning wheels the rule is not exact, so their radii enter the model itself."""
+    under tau_i r / r_i; with spinning wheels that rule is not exact, so the radii enter
+    the model itself."""
     radii, tau, tau_d = (sym.r_left, sym.r_right), np.array([1.5, -0.7]), np.array([0.2, -0.1])
     scale = 0.3 / np.array([0.306, 0.297])  # r / r_i
     exact = _acceleration(radii, 0, tau)

@@ -111,12 +111,12 @@ def test_the_timing_and_actuator_stages_act_on_mujoco_as_in_the_compiled_loop(si
 
 
 def test_unequal_wheels_on_mujoco_drift_as_on_the_model_plant(simulator):
-    """A plant whose right wheel is the smaller (0.306 m left, 0.297 m right), the
-    controller told nothing of it (encoders and odometry of r = 0.3 m): MuJoCo's robot,
-    built with those wheels, turns toward the smaller wheel as the model's plant does
-    (its scaled torques, exact for massless wheels; MuJoCo's wheels spin and its
-    contacts give): the same heading and position drift along the run (measured: 8 %
-    and 3 % of the drift apart over 0.25 s)."""
+    """A plant whose right wheel is the smaller (0.306 m left, 0.297 m right) and whose
+    wheels spin (I_w = 0.01 kg m^2), the controller told nothing of it (encoders and
+    odometry of r = 0.3 m): MuJoCo's robot, built with those wheels, turns toward the
+    smaller wheel as the model's plant of each wheel's radius does, with the same
+    heading and position drift along the run (measured: 8 % and 2 % of the drift apart
+    over 0.25 s)."""
     wheels = ["plant.r_left=0.306", "plant.r_right=0.297"]
     radii = (0.306, 0.297)
     robot = MujocoPlant(SAMPLED.robot, PlantPhysics(engine="mujoco"), radii=radii)
@@ -125,13 +125,13 @@ def test_unequal_wheels_on_mujoco_drift_as_on_the_model_plant(simulator):
     R = SAMPLED.robot.R  # rolling: each rim's speed is its hub's
     np.testing.assert_allclose(robot.wheel_rates(0.5, 0.8) * radii, [0.5 - R * 0.8,
                                                                      0.5 + R * 0.8])
-    base = with_overrides(replace(ON_MUJOCO.with_controller("kanayama_pi"), T=0.25,
+    base = with_overrides(replace(SAMPLED.with_controller("kanayama_pi"), T=0.25,
                                   record_dt=1e-3), ["sensors.encoder_ticks=1024"])
     drift = {}
-    for engine in ("mujoco", "model"):
-        scenario = replace(base, physics=PlantPhysics(engine=engine))
+    for physics in (PlantPhysics(engine="mujoco", I_w=0.01, m_w=0.2), PlantPhysics(I_w=0.01)):
+        scenario = replace(base, physics=physics)
         equal, unequal = (simulator.run(s) for s in (scenario, with_overrides(scenario, wheels)))
-        drift[engine] = unequal.q - equal.q
+        drift[physics.engine] = unequal.q - equal.q
     on_mujoco, on_model = drift["mujoco"], drift["model"]
     assert on_mujoco[:, 2].min() < -5e-3  # 5 mrad clockwise: toward the smaller wheel
     assert np.abs(on_mujoco[:, 2] - on_model[:, 2]).max() < 0.15 * np.abs(on_model[:, 2]).max()

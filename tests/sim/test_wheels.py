@@ -53,9 +53,6 @@ def test_unequal_wheels_turn_the_robot(simulator):
 
 
 @pytest.mark.parametrize("settings, match", [
-    (["plant.r_left=0.31", "plant.I_w=0.01"], r"unequal plant wheels \(`plant.r_left` = 0.31\)"
-                                             r" on the model plant need massless wheels, "
-                                             r"`plant.I_w` = 0"),
     (["robot.r_right=0.29", "simulation.controller_rate=0"],
      r"`robot.r_right` = 0.29 need a sampled controller"),
 ])

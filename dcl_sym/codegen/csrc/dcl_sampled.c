@@ -14,9 +14,9 @@
  *      double, at byte offsets the caller gives);
  *   4. the actuators (dcl_actuators.c: limit, deadband, rate limit, lag) give the torque
  *      applied over the interval;
- *   5. the plant integrated by dcl_integrate with that torque held up to t_{k+1} (it and
- *      the disturbance scaled for each wheel's radius), landing on every disturbance
- *      switch, the record filled inside the interval;
+ *   5. the plant integrated by dcl_integrate with that torque held up to t_{k+1} (the
+ *      plant system of the run: of equal wheels, or of each wheel's radius), landing on
+ *      every disturbance switch, the record filled inside the interval;
  *   6. the checks of the run: the controller state finite and within x_limit, the
  *      integrator's status, the speed, turn rate, heading error and applied torque
  *      within their bounds; the first that fails stops the run with its status and
@@ -234,9 +234,6 @@ typedef struct {
   double rtol, atol, h_max, h, x_limit;
   double bounds[4]; /* speed [m/s], turn rate [rad/s], heading error [rad], torque [N m] */
   dcl_actuators* actuators;
-  double wheels[2];       /* the plant's r / r_left, r / r_right: the torque (the
-                             actuator's and the disturbance's) a wheel of the model's
-                             radius r needs for the same force */
   long n_samples;         /* sample intervals */
   const double* samples;  /* n_samples + 1 instants (the timing stage's) */
   const char* skipped;    /* per sample: 1 if the step overran it (NULL: none) */
@@ -286,8 +283,8 @@ static int interval_breaks(const dcl_sampled_run* run, double t0, double t1, lon
   while (*seg < run->n_switches && run->switches[*seg] <= t0) ++*seg;
   breaks[0] = t0;
   for (;;) {
-    seg_u[2 * n] = run->tau_d[2 * *seg] * run->wheels[0]; /* a torque at the wheel too */
-    seg_u[2 * n + 1] = run->tau_d[2 * *seg + 1] * run->wheels[1];
+    seg_u[2 * n] = run->tau_d[2 * *seg];
+    seg_u[2 * n + 1] = run->tau_d[2 * *seg + 1];
     ++n;
     if (*seg < run->n_switches && run->switches[*seg] < t1) {
       breaks[n] = run->switches[(*seg)++];
@@ -303,7 +300,7 @@ static const dcl_field sampled_run_fields[] = {
     RUN(plant),      RUN(reference),  RUN(controller), RUN(sensors),   RUN(noise),
     RUN(n_xc),       RUN(width),      RUN(method),     RUN(rtol),      RUN(atol),
     RUN(h_max),      RUN(h),          RUN(x_limit),    RUN(bounds),    RUN(actuators),
-    RUN(wheels),     RUN(n_samples),  RUN(samples),    RUN(skipped),   RUN(n_switches),
+    RUN(n_samples),  RUN(samples),    RUN(skipped),    RUN(n_switches),
     RUN(switches),   RUN(tau_d),      RUN(n_rec),      RUN(t_rec),     RUN(x_rec),
     RUN(y_rec),      RUN(cap),        RUN(t_sol),      RUN(x_sol),     RUN(y_sol),
     RUN(held),       RUN(sol_rows),   RUN(rec_rows),   RUN(y0),        RUN(xc),
@@ -370,15 +367,15 @@ static int sample_step(dcl_sampled_run* run, long k, double t0, const double* Y,
 /* Run the sampled loop (see the file comment); returns DCL_OK or the status it stopped
  * with (run->failed: the sample). */
 int dcl_sampled(dcl_sampled_run* run) {
-  double Y[NX], command[2] = {0.0, 0.0}, tau[2], wheel[2], t_reached, h_next;
+  double Y[NX], command[2] = {0.0, 0.0}, tau[2], t_reached, h_next;
   double *work = run->scratch, *breaks = work + DCL_WORK(NX, NY);
   double* seg_u = breaks + run->n_switches + 2;
   double h = run->h, last = 0.0;
   long k, seg = 0, rec = 0, row = 0, counts[4];
-  int i, status;
+  int status;
   memcpy(Y, run->y0, sizeof Y);
   run->accepted = 0;
-  run->plant.arg[2] = wheel;
+  run->plant.arg[2] = tau;
   for (k = 0; k < run->n_samples; ++k) {
     double t0 = run->samples[k], t1 = run->samples[k + 1], *held = run->held + k * run->width;
     long rec_end = rec;
@@ -393,7 +390,6 @@ int dcl_sampled(dcl_sampled_run* run) {
     dcl_actuators_apply(run->actuators, k ? t0 - run->samples[k - 1] : 0.0, t1 - t0, command,
                         tau);
     memcpy(held, tau, sizeof tau); /* the row holds the torque the wheels get */
-    for (i = 0; i < 2; ++i) wheel[i] = tau[i] * run->wheels[i];
     n_seg = interval_breaks(run, t0, t1, &seg, breaks, seg_u);
     if (k == run->n_samples - 1) rec_end = run->n_rec;
     else while (rec_end < run->n_rec && run->t_rec[rec_end] < t1) ++rec_end;
