@@ -46,7 +46,4 @@ static const dcl_field actuators_fields[] = {
     DCL_FIELD(dcl_actuators, set),     DCL_FIELD(dcl_actuators, out),
     DCL_FIELDS_END};
 
-long dcl_actuators_layout(const dcl_field** fields) {
-  *fields = actuators_fields;
-  return (long)sizeof(dcl_actuators);
-}
+DCL_LAYOUT(dcl_actuators, actuators_fields)

@@ -18,5 +18,12 @@ typedef struct {
 #define DCL_FIELD(s, f) {#f, (long)offsetof(s, f), (long)sizeof(((s*)0)->f)}
 /* The end of a table. */
 #define DCL_FIELDS_END {NULL, 0, 0}
+/* The definition of `long <s>_layout(const dcl_field** fields)`: the size of the struct
+ * type s [bytes], its field table `table` in *fields. */
+#define DCL_LAYOUT(s, table)                  \
+  long s##_layout(const dcl_field** fields) { \
+    *fields = table;                          \
+    return (long)sizeof(s);                   \
+  }
 
 #endif

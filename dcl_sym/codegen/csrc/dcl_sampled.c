@@ -74,10 +74,7 @@ static const dcl_field sensors_fields[] = {
 
 /* The size of dcl_sensors [bytes] and its fields, for the check of its ctypes twin
  * (dcl_fields.h). */
-long dcl_sensors_layout(const dcl_field** fields) {
-  *fields = sensors_fields;
-  return (long)sizeof(dcl_sensors);
-}
+DCL_LAYOUT(dcl_sensors, sensors_fields)
 
 /* nu from the change of the wheels' counts since the last measurement (0 at the first). */
 static void encoders(dcl_sensors* s, double t, double* nu) {
@@ -317,14 +314,8 @@ static const dcl_field controller_fields[] = {
 
 /* The sizes of the loop's structs [bytes] and their fields, for the check of their
  * ctypes twins (dcl_fields.h). */
-long dcl_sampled_run_layout(const dcl_field** fields) {
-  *fields = sampled_run_fields;
-  return (long)sizeof(dcl_sampled_run);
-}
-long dcl_controller_layout(const dcl_field** fields) {
-  *fields = controller_fields;
-  return (long)sizeof(dcl_controller);
-}
+DCL_LAYOUT(dcl_sampled_run, sampled_run_fields)
+DCL_LAYOUT(dcl_controller, controller_fields)
 
 /* The chain up to the controller step at sample k (t0): the reference, the sensors, the
  * step (handed the time since the last step, *last, or the measurement's own elapsed
