@@ -303,15 +303,10 @@ class ClosedLoop:
         under the anti-windup rule (:func:`controller_step_function`)."""
         return _step_name(self.controller, self.limited)
 
-    @property
-    def state(self) -> Layout:
-        """The closed-loop state's layout (:func:`state_layout`)."""
-        return state_layout(self.controller)
-
     def rate(self) -> ca.Function:
         """X_dot = f(t, X, tau_d, p, p_plant): the plant (its own parameters p_plant)
         under the continuous-time controller, the reference heading integrated from
-        omega_r; X (:attr:`state`), tau_d [N m] (2,), p (the controller's
+        omega_r; X (:func:`state_layout`), tau_d [N m] (2,), p (the controller's
         ``param_names``), p_plant (:data:`PLANT_PARAM_NAMES`).
 
         Under :attr:`limited` the controller's integrators follow the anti-windup rule
@@ -322,7 +317,7 @@ class ClosedLoop:
         """
         reference, controller = self.reference, self.controller
         t, signals = reference_signals(reference)
-        layout = self.state
+        layout = state_layout(controller)
         X = ca.SX.sym("X", layout.width)
         tau_d = ca.SX.sym("tau_d", 2)
         p = ca.SX.sym("p", len(controller.param_names))
@@ -347,7 +342,7 @@ class ClosedLoop:
         limits)."""
         reference, controller = self.reference, self.controller
         t, signals = reference_signals(reference)
-        layout = self.state
+        layout = state_layout(controller)
         X = ca.SX.sym("X", layout.width)
         p = ca.SX.sym("p", len(controller.param_names))
         ref = reference_input(signals, X[layout["theta_r"]])
@@ -380,7 +375,7 @@ def _split_system(loop: ClosedLoop) -> tuple[ca.Function, ca.Function]:
     """The closed loop with its parameters' own subexpressions
     (``casadi.extract_parametric``) as the input c, and c of the parameters."""
     t = ca.SX.sym("t")
-    X = ca.SX.sym("X", loop.state.width)
+    X = ca.SX.sym("X", state_layout(loop.controller).width)
     tau_d = ca.SX.sym("tau_d", 2)
     p = ca.SX.sym("p", len(loop.controller.param_names))
     p_plant = ca.SX.sym("p_plant", PLANT_PARAMS.width)

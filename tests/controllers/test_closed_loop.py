@@ -95,7 +95,6 @@ def test_a_closed_loop_is_a_value_whose_functions_carry_its_names():
     assert loop.system().name() == loop.system_name == "dcl_sys_limited_figure_eight_paper"
     assert loop.constants().name() == loop.constants_name
     assert loop.rate().name() == "dcl_rhs_limited_figure_eight_paper"
-    assert loop.state.names == state_names(paper)
     assert controller_step_function(paper, limited=True).name() == loop.step_name
     assert controller_step_function(paper).name() == ClosedLoop(FIG8, paper).step_name
     plain = ClosedLoop(FIG8, kanayama, limited=True)
