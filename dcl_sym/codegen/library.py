@@ -13,7 +13,7 @@ controller adds files and leaves every other generated file as it was:
   for every reference, the closed-loop system (rate and recorded outputs in one call)
   with its constants (its subexpressions of the parameters alone, once per run), and
   for a controller with integrators the same under torque limits with anti-windup
-  (:func:`dcl_sym.controllers.closed_loop.system_name`);
+  (:attr:`dcl_sym.controllers.closed_loop.ClosedLoop.system_name`);
 - ``dcl_common.md``, ``dcl_<controller>.md``: each library's functions, their inputs and
   outputs with sizes and units; ``README.md`` the conventions they share, and
   ``manifest.json`` the index (CasADi version, flags, a SHA-256 of every file and
@@ -49,16 +49,15 @@ from ..controllers.closed_loop import (
     PLANT_PARAM_NAMES,
     PLANT_STATE_NAMES,
     REF_NAMES,
-    closed_loop_constants,
-    closed_loop_system,
+    ClosedLoop,
     controller_function,
     controller_step_function,
-    limited_loop,
     output_layout,
     plant_rk4_step,
     plant_system,
     reference_function,
 )
+from ..controllers.layout import PLANT_WHEEL_PARAMS
 from ..core.reference import REFERENCES, SIGNAL_NAMES
 from ..errors import CodegenError
 from ..fileio import atomic_write_files, disk_full
@@ -165,7 +164,7 @@ def common_library() -> GeneratedLibrary:
     plant with the torque held, as a system and as one RK4 step (cached)."""
     functions = [reference_function(ref) for ref in REFERENCES.values()]
     for ref in REFERENCES.values():
-        functions += [plant_system(ref), plant_rk4_step(ref)]
+        functions += [plant_system(ref), plant_rk4_step(ref), plant_system(ref, wheels=True)]
     return _generate(COMMON, functions, "double")
 
 
@@ -180,12 +179,12 @@ def controller_library(controller: Controller) -> GeneratedLibrary:
             f"a controller cannot be named `{controller.name}`: {COMMON}.c holds what every "
             "controller shares; register it under another name")
     functions = [controller_function(controller), controller_step_function(controller)]
-    if limited_loop(controller, True):
+    if ClosedLoop.applies_limits(controller):
         functions.append(controller_step_function(controller, limited=True))
-    loops = [False, True] if limited_loop(controller, True) else [False]
-    for limited in loops:
-        functions += [f(ref, controller, limited) for ref in REFERENCES.values()
-                      for f in (closed_loop_system, closed_loop_constants)]
+    # one loop per reference and limit rule (a controller without integrators has one)
+    loops = dict.fromkeys(ClosedLoop(ref, controller, limited) for limited in (False, True)
+                          for ref in REFERENCES.values())
+    functions += [f for loop in loops for f in (loop.system(), loop.constants())]
     return _generate(name, functions, "double", controller)
 
 
@@ -241,6 +240,8 @@ _LAYOUT = {
     "ref": _layout(REF_NAMES),
     "xc_new": "xc advanced to this sample, xc + dt xc_dot(now); pass it back next call",
     "p_plant": _layout(PLANT_PARAM_NAMES) + " (the simulated robot)",
+    "p_wheels": _layout(PLANT_WHEEL_PARAMS.names) + " (the simulated robot, each wheel's "
+                "radius)",
     "dt": "sample time [s]",
     "tau_max": "torque limits tau_max_l, tau_max_r [N m] (> 0, may be inf)",
     "tau": "wheel torques tau_l, tau_r [N m] (held over the step in dcl_plant_rk4_*)",
@@ -281,7 +282,8 @@ def _readme() -> str:
         f"- `{COMMON}.c/.h` (`{COMMON}.md`): what every controller shares, the reference",
         "  generators `dcl_reference_<reference>` and, per reference, the plant with the",
         "  torque held, as a system `dcl_plant_sys_<reference>` and as one RK4 step",
-        "  `dcl_plant_rk4_<reference>`;",
+        "  `dcl_plant_rk4_<reference>`, and the system of a plant whose wheels differ",
+        "  `dcl_plant_sys_wheels_<reference>` (each wheel's radius after p_plant);",
         "- `dcl_<name>.c/.h` (`dcl_<name>.md`) for every controller `<name>` of",
         "  `dcl_sym.CONTROLLERS`: its continuous law `dcl_controller_<name>`, its discrete",
         "  step `dcl_controller_step_<name>` and its closed loop `dcl_sys_<reference>_<name>`",
@@ -330,7 +332,7 @@ def _summary(lib: GeneratedLibrary) -> str:
             f"({controller.description}; {controller.source}): its continuous law, its "
             "discrete step and its closed loop on every reference"
             + (", without and with the anti-windup rule of torque limits."
-               if limited_loop(controller, True) else "."))
+               if ClosedLoop.applies_limits(controller) else "."))
 
 
 def _doc(lib: GeneratedLibrary) -> str:

@@ -263,19 +263,47 @@ class Integrator:
 KEPT_BYTES = 16 * 2**20
 
 
+class _Field(ctypes.Structure):
+    """``dcl_field`` of ``dcl_fields.h``: one field of a C struct as the compiler lays
+    it out."""
+
+    _fields_ = [("name", ctypes.c_char_p), ("offset", ctypes.c_long), ("size", ctypes.c_long)]
+
+
 def check_layout(library: ctypes.CDLL | str | Path, name: str,
                  struct: type[ctypes.Structure]) -> None:
-    """Raise :class:`LibraryError` unless the C struct ``name`` of ``library`` has the size
-    of its ctypes twin ``struct`` (``long <name>_size(void)`` of the C): a hand copy of a
-    C struct that drifted from it would read and write the wrong bytes."""
+    """Raise :class:`LibraryError` unless the C struct ``name`` of ``library`` and its
+    ctypes twin ``struct`` have the same fields in the same order, each at the same byte
+    offset with the same size, and the same size in all (``long <name>_layout(const
+    dcl_field**)`` of the C, ``dcl_fields.h``): a hand copy of a C struct that drifted
+    from it would read and write the wrong bytes."""
     if not isinstance(library, ctypes.CDLL):
         library = load_library(library)
-    size = getattr(library, f"{name}_size")
-    size.restype = ctypes.c_long
-    if size() != ctypes.sizeof(struct):
-        raise LibraryError(f"`{name}` is {size()} bytes in the C but {ctypes.sizeof(struct)} "
-                           f"in its ctypes structure {struct.__name__}: rebuild, or update "
-                           "the structure to the C")
+    layout = getattr(library, f"{name}_layout")
+    layout.restype = ctypes.c_long
+    table = ctypes.POINTER(_Field)()
+    size = layout(ctypes.byref(table))
+    c_fields = []
+    while table[len(c_fields)].name is not None:
+        field = table[len(c_fields)]
+        c_fields.append((field.name.decode(), field.offset, field.size))
+    ours = [(field, getattr(struct, field).offset, getattr(struct, field).size)
+            for field, *_ in struct._fields_]
+    fix = f"in its ctypes structure {struct.__name__}: rebuild, or update the structure to the C"
+    for k in range(max(len(c_fields), len(ours))):
+        c, py = (fields[k] if k < len(fields) else None for fields in (c_fields, ours))
+        if c is None or py is None or c[0] != py[0]:
+            raise LibraryError(f"field {k} of `{name}` is {_field_name(c)} in the C but "
+                               f"{_field_name(py)} {fix}")
+        if c != py:
+            raise LibraryError(f"`{name}.{c[0]}` is {c[2]} bytes at byte {c[1]} in the C but "
+                               f"{py[2]} bytes at byte {py[1]} {fix}")
+    if size != ctypes.sizeof(struct):
+        raise LibraryError(f"`{name}` is {size} bytes in the C but {ctypes.sizeof(struct)} {fix}")
+
+
+def _field_name(field: tuple | None) -> str:
+    return "missing" if field is None else f"`{field[0]}`"
 
 
 def _loop_symbol(function: CompiledFunction, name: str, what: str):
@@ -326,9 +354,8 @@ class _SampledRun(ctypes.Structure):
         ("plant", _Function), ("reference", _Function), ("controller", _P), ("sensors", _P),
         ("noise", _P), ("n_xc", _INT), ("width", _INT), ("method", _INT), ("rtol", _DOUBLE),
         ("atol", _DOUBLE), ("h_max", _DOUBLE), ("h", _DOUBLE), ("x_limit", _DOUBLE),
-        ("bounds", _DOUBLE * 4), ("actuators", _P), ("wheels", _DOUBLE * 2),
-        ("n_samples", _LONG), ("samples", _P), ("skipped", _P), ("n_switches", _LONG),
-        ("switches", _P), ("tau_d", _P),
+        ("bounds", _DOUBLE * 4), ("actuators", _P), ("n_samples", _LONG), ("samples", _P),
+        ("skipped", _P), ("n_switches", _LONG), ("switches", _P), ("tau_d", _P),
         ("n_rec", _LONG), ("t_rec", _P), ("x_rec", _P), ("y_rec", _P), ("cap", _LONG),
         ("t_sol", _P), ("x_sol", _P), ("y_sol", _P), ("held", _P), ("sol_rows", _P),
         ("rec_rows", _P), ("y0", _P), ("xc", _P), ("scratch", _P), ("n_sol", _LONG),
@@ -405,7 +432,8 @@ class SampledSolution:
 
 class SampledLoop:
     """The compiled sampled loop (``dcl_sym/codegen/csrc/dcl_sampled.c``) around one
-    generated plant system ``(t, Y, tau, tau_d, p_plant) -> (Y_dot, [q_e, q_r])`` and
+    generated plant system ``(t, Y, tau, tau_d, p_plant) -> (Y_dot, [q_e, q_r])`` (or
+    ``p_wheels`` for a plant whose wheels differ) and
     its reference ``t -> signals``, of the same library.  Not thread-safe per instance
     (the work arrays of both functions are used)."""
 
@@ -421,16 +449,16 @@ class SampledLoop:
             samples: np.ndarray, switches: np.ndarray, tau_d: np.ndarray,
             p_plant: np.ndarray, *, method: str, rtol: float, atol: float, h_max: float,
             h: float, x_limit: float, bounds: Sequence[float], actuators: ctypes.Structure,
-            wheels: Sequence[float] = (1.0, 1.0), skipped: np.ndarray | None = None,
+            skipped: np.ndarray | None = None,
             t_rec: np.ndarray | None = None, sensors: ctypes.Structure | None = None,
             noise: np.ndarray | None = None, width: int, capacity: int,
             max_capacity: int | None = None) -> SampledSolution:
         """Run the loop over the sample instants ``samples`` (n + 1), the disturbance
         ``tau_d`` ((len(switches) + 1, 2)) between the ``switches`` inside the run;
-        ``actuators`` (a ``dcl_actuators`` structure at rest), ``wheels`` the plant's
-        r / r_left, r / r_right, ``skipped`` (n,) the samples whose step overran (None:
-        none); ``sensors`` (a ``dcl_sensors`` structure; None: the truth) and ``noise``
-        ((n, 5) standard normal draws, or None); ``width`` of the held row (the step's,
+        ``actuators`` (a ``dcl_actuators`` structure at rest), ``skipped`` (n,) the
+        samples whose step overran (None: none); ``sensors`` (a ``dcl_sensors``
+        structure; None: the truth) and ``noise`` ((n, 5) standard normal draws, or
+        None); ``width`` of the held row (the step's,
         and 5 measurements with sensors).  The solution buffer grows (the run is
         repeated, the step, the actuators and the sensors restored) if ``capacity`` rows
         do not suffice, up to ``max_capacity`` (None: no bound); a run that needs more
@@ -457,7 +485,7 @@ class SampledLoop:
             noise=None if noise is None else noise.ctypes.data, n_xc=step.n_xc, width=width,
             method=METHODS[method], rtol=rtol, atol=atol, h_max=h_max, h=h, x_limit=x_limit,
             bounds=(_DOUBLE * 4)(*bounds), actuators=ctypes.addressof(actuators),
-            wheels=(_DOUBLE * 2)(*wheels), n_samples=n, samples=arrays["samples"].ctypes.data,
+            n_samples=n, samples=arrays["samples"].ctypes.data,
             skipped=None if skip is None else skip.ctypes.data,
             n_switches=len(arrays["switches"]),
             switches=arrays["switches"].ctypes.data, tau_d=arrays["tau_d"].ctypes.data,

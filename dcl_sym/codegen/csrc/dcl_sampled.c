@@ -14,9 +14,9 @@
  *      double, at byte offsets the caller gives);
  *   4. the actuators (dcl_actuators.c: limit, deadband, rate limit, lag) give the torque
  *      applied over the interval;
- *   5. the plant integrated by dcl_integrate with that torque held up to t_{k+1} (it and
- *      the disturbance scaled for each wheel's radius), landing on every disturbance
- *      switch, the record filled inside the interval;
+ *   5. the plant integrated by dcl_integrate with that torque held up to t_{k+1} (the
+ *      plant system of the run: of equal wheels, or of each wheel's radius), landing on
+ *      every disturbance switch, the record filled inside the interval;
  *   6. the checks of the run: the controller state finite and within x_limit, the
  *      integrator's status, the speed, turn rate, heading error and applied torque
  *      within their bounds; the first that fails stops the run with its status and
@@ -60,8 +60,21 @@ typedef struct {
 
 #define HISTORY (DCL_N_MEASURED + 1)
 
-/* The size of dcl_sensors [bytes], for the check of its ctypes twin. */
-long dcl_sensors_size(void) { return (long)sizeof(dcl_sensors); }
+static const dcl_field sensors_fields[] = {
+    DCL_FIELD(dcl_sensors, q_noise),   DCL_FIELD(dcl_sensors, nu_noise),
+    DCL_FIELD(dcl_sensors, noisy),     DCL_FIELD(dcl_sensors, ticks),
+    DCL_FIELD(dcl_sensors, delay),     DCL_FIELD(dcl_sensors, timed),
+    DCL_FIELD(dcl_sensors, R),         DCL_FIELD(dcl_sensors, r),
+    DCL_FIELD(dcl_sensors, r_wheel),   DCL_FIELD(dcl_sensors, plant_R),
+    DCL_FIELD(dcl_sensors, plant_r_wheel), DCL_FIELD(dcl_sensors, phi),
+    DCL_FIELD(dcl_sensors, counts),    DCL_FIELD(dcl_sensors, t_last),
+    DCL_FIELD(dcl_sensors, has_last),  DCL_FIELD(dcl_sensors, n),
+    DCL_FIELD(dcl_sensors, capacity),  DCL_FIELD(dcl_sensors, history),
+    DCL_FIELDS_END};
+
+/* The size of dcl_sensors [bytes] and its fields, for the check of its ctypes twin
+ * (dcl_fields.h). */
+DCL_LAYOUT(dcl_sensors, sensors_fields)
 
 /* nu from the change of the wheels' counts since the last measurement (0 at the first). */
 static void encoders(dcl_sensors* s, double t, double* nu) {
@@ -150,7 +163,7 @@ typedef struct {
   dcl_firmware_step fw;
   const void* cfg;
   void* state;
-  void* in;
+  void* inp;
   void* out;
   int real_size;          /* bytes of its real: 4 (float) or 8 (double) */
   const long* in_offsets; /* bytes into *in of q, nu, ref, dt */
@@ -190,11 +203,11 @@ static int controller_step(const dcl_controller* c, const double* q, const doubl
     }
     return f->f(f->arg, f->res, f->iw, f->w, 0) ? DCL_FN_FAILED : DCL_OK;
   }
-  put(c->in, c->in_offsets[0], c->real_size, DCL_NQ, q);
-  put(c->in, c->in_offsets[1], c->real_size, DCL_NNU, nu);
-  put(c->in, c->in_offsets[2], c->real_size, DCL_N_REF, ref);
-  put(c->in, c->in_offsets[3], c->real_size, 1, &dt);
-  *fw_status = c->fw(c->cfg, c->state, c->in, c->out);
+  put(c->inp, c->in_offsets[0], c->real_size, DCL_NQ, q);
+  put(c->inp, c->in_offsets[1], c->real_size, DCL_NNU, nu);
+  put(c->inp, c->in_offsets[2], c->real_size, DCL_N_REF, ref);
+  put(c->inp, c->in_offsets[3], c->real_size, 1, &dt);
+  *fw_status = c->fw(c->cfg, c->state, c->inp, c->out);
   if (*fw_status) return DCL_FIRMWARE;
   for (i = 0; i < c->n_pieces; ++i) {
     const long* piece = c->pieces + 3 * i;
@@ -218,9 +231,6 @@ typedef struct {
   double rtol, atol, h_max, h, x_limit;
   double bounds[4]; /* speed [m/s], turn rate [rad/s], heading error [rad], torque [N m] */
   dcl_actuators* actuators;
-  double wheels[2];       /* the plant's r / r_left, r / r_right: the torque (the
-                             actuator's and the disturbance's) a wheel of the model's
-                             radius r needs for the same force */
   long n_samples;         /* sample intervals */
   const double* samples;  /* n_samples + 1 instants (the timing stage's) */
   const char* skipped;    /* per sample: 1 if the step overran it (NULL: none) */
@@ -270,8 +280,8 @@ static int interval_breaks(const dcl_sampled_run* run, double t0, double t1, lon
   while (*seg < run->n_switches && run->switches[*seg] <= t0) ++*seg;
   breaks[0] = t0;
   for (;;) {
-    seg_u[2 * n] = run->tau_d[2 * *seg] * run->wheels[0]; /* a torque at the wheel too */
-    seg_u[2 * n + 1] = run->tau_d[2 * *seg + 1] * run->wheels[1];
+    seg_u[2 * n] = run->tau_d[2 * *seg];
+    seg_u[2 * n + 1] = run->tau_d[2 * *seg + 1];
     ++n;
     if (*seg < run->n_switches && run->switches[*seg] < t1) {
       breaks[n] = run->switches[(*seg)++];
@@ -282,9 +292,30 @@ static int interval_breaks(const dcl_sampled_run* run, double t0, double t1, lon
   }
 }
 
-/* The sizes of the loop's structs [bytes], for the check of their ctypes twins. */
-long dcl_sampled_run_size(void) { return (long)sizeof(dcl_sampled_run); }
-long dcl_controller_size(void) { return (long)sizeof(dcl_controller); }
+#define RUN(f) DCL_FIELD(dcl_sampled_run, f)
+static const dcl_field sampled_run_fields[] = {
+    RUN(plant),      RUN(reference),  RUN(controller), RUN(sensors),   RUN(noise),
+    RUN(n_xc),       RUN(width),      RUN(method),     RUN(rtol),      RUN(atol),
+    RUN(h_max),      RUN(h),          RUN(x_limit),    RUN(bounds),    RUN(actuators),
+    RUN(n_samples),  RUN(samples),    RUN(skipped),    RUN(n_switches),
+    RUN(switches),   RUN(tau_d),      RUN(n_rec),      RUN(t_rec),     RUN(x_rec),
+    RUN(y_rec),      RUN(cap),        RUN(t_sol),      RUN(x_sol),     RUN(y_sol),
+    RUN(held),       RUN(sol_rows),   RUN(rec_rows),   RUN(y0),        RUN(xc),
+    RUN(scratch),    RUN(n_sol),      RUN(accepted),   RUN(failed),    RUN(first),
+    RUN(fw_status),  RUN(t_reached),  RUN(x_end),      DCL_FIELDS_END};
+#undef RUN
+#define CONTROLLER(f) DCL_FIELD(dcl_controller, f)
+static const dcl_field controller_fields[] = {
+    CONTROLLER(step),      CONTROLLER(n_out),      CONTROLLER(sizes),    CONTROLLER(fw),
+    CONTROLLER(cfg),       CONTROLLER(state),      CONTROLLER(inp),      CONTROLLER(out),
+    CONTROLLER(real_size), CONTROLLER(in_offsets), CONTROLLER(n_pieces), CONTROLLER(pieces),
+    DCL_FIELDS_END};
+#undef CONTROLLER
+
+/* The sizes of the loop's structs [bytes] and their fields, for the check of their
+ * ctypes twins (dcl_fields.h). */
+DCL_LAYOUT(dcl_sampled_run, sampled_run_fields)
+DCL_LAYOUT(dcl_controller, controller_fields)
 
 /* The chain up to the controller step at sample k (t0): the reference, the sensors, the
  * step (handed the time since the last step, *last, or the measurement's own elapsed
@@ -327,15 +358,15 @@ static int sample_step(dcl_sampled_run* run, long k, double t0, const double* Y,
 /* Run the sampled loop (see the file comment); returns DCL_OK or the status it stopped
  * with (run->failed: the sample). */
 int dcl_sampled(dcl_sampled_run* run) {
-  double Y[NX], command[2] = {0.0, 0.0}, tau[2], wheel[2], t_reached, h_next;
+  double Y[NX], command[2] = {0.0, 0.0}, tau[2], t_reached, h_next;
   double *work = run->scratch, *breaks = work + DCL_WORK(NX, NY);
   double* seg_u = breaks + run->n_switches + 2;
   double h = run->h, last = 0.0;
   long k, seg = 0, rec = 0, row = 0, counts[4];
-  int i, status;
+  int status;
   memcpy(Y, run->y0, sizeof Y);
   run->accepted = 0;
-  run->plant.arg[2] = wheel;
+  run->plant.arg[2] = tau;
   for (k = 0; k < run->n_samples; ++k) {
     double t0 = run->samples[k], t1 = run->samples[k + 1], *held = run->held + k * run->width;
     long rec_end = rec;
@@ -350,7 +381,6 @@ int dcl_sampled(dcl_sampled_run* run) {
     dcl_actuators_apply(run->actuators, k ? t0 - run->samples[k - 1] : 0.0, t1 - t0, command,
                         tau);
     memcpy(held, tau, sizeof tau); /* the row holds the torque the wheels get */
-    for (i = 0; i < 2; ++i) wheel[i] = tau[i] * run->wheels[i];
     n_seg = interval_breaks(run, t0, t1, &seg, breaks, seg_u);
     if (k == run->n_samples - 1) rec_end = run->n_rec;
     else while (rec_end < run->n_rec && run->t_rec[rec_end] < t1) ++rec_end;
