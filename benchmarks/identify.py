@@ -33,11 +33,12 @@ def main() -> None:
     print(f"log: {len(log.t)} samples from MuJoCo in {time.perf_counter() - start:.1f} s")
     for k in range(args.rounds):
         load = os.getloadavg()[0]
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         result = identify(log, scenario)
-        print(f"round {k + 1}: identified in {time.perf_counter() - start:.1f} s "
-              f"({result.iterations} IPOPT iterations; load {load:.1f} on "
-              f"{os.cpu_count()} cores)")
+        print(f"round {k + 1}: identified in {time.perf_counter() - start:.1f} s wall clock, "
+              f"{time.process_time() - cpu:.1f} s CPU ({result.iterations} IPOPT iterations; "
+              f"load {load:.1f} on {os.cpu_count()} cores; the compiled model cached in "
+              "build/cache)")
     print(result.summary())
 
 

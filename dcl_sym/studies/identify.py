@@ -24,16 +24,29 @@ sqrt 12).  The fit is a weighted least squares by **multiple shooting**: a node 
 :data:`SHOOTING_SAMPLES` samples, the nodes and the parameters the unknowns, continuity
 the constraints, solved by IPOPT (``casadi.nlpsol``).
 
+**Speed.** A Gauss-Newton fit needs only the residuals' first derivatives.  One sample
+with its forward sensitivities (:func:`_sample_function`, by CasADi's AD, its
+subexpressions shared) is compiled to C once per machine and evaluated for all the
+intervals at once (``Function.map``), sample by sample; the residuals' sparse Jacobian
+J, the continuity constraints' and the Hessian J' J are assembled from its blocks, and
+IPOPT is given them, so that nothing is differentiated twice (a 20 s log at 1 kHz:
+``benchmarks/identify.py``, docs/guide/identify.md).  The model is evaluated at the
+body-frame posture, where M_bar and V_bar are what they are at every posture
+(:data:`dcl_sym.core.model.BODY_FRAME`).
+
 **Intervals and identifiability.** At the optimum the residuals' Jacobian with respect
-to the initial state and the parameters (chained through the intervals, by AD) gives the
-Fisher information; the initial state is marginalized out, the residuals' own scatter
-scales it (s^2 = SSR / (n - p)), widened for residuals correlated in time
-(:func:`_correlation_factor`: a model that misses some physics leaves them so), and each
-parameter gets a 95 % interval (1.96 standard deviations). A parameter whose 95 %
-half-width exceeds :data:`IDENTIFIABLE_SHARE` of its scale (:func:`parameter_scales`)
-cannot be determined by the log: the worst is set aside (kept at the scenario's value,
-said so), the information recomputed without it, and so on; then the rest are fitted
-again with those fixed. Wheel spin inertia is never determinable from torques and motion
+to the initial state and the parameters (chained through the intervals) gives the
+Fisher information F.  A model that misses some of the physics leaves residuals
+correlated in time, and the white F^-1 then overstates what the log says: the
+covariance is the sandwich F^-1 M F^-1, M the long-run (HAC) covariance of the scores
+J_t' r_t (:func:`_long_run`: Newey-West weights, Andrews' bandwidth), or the white
+F^-1 s^2 (s^2 = SSR / (n - p)) where that is larger; the initial state is marginalized
+out, and each parameter gets a 95 % interval (1.96 standard deviations).  A parameter
+whose 95 % half-width exceeds :data:`IDENTIFIABLE_SHARE` of its scale
+(:func:`parameter_scales`) cannot be determined by the log: the worst is set aside
+(kept at the scenario's value, said so), the covariance recomputed without it, and so
+on; then the rest are fitted again with those fixed. Wheel spin inertia is never
+determinable from torques and motion (:data:`STRUCTURAL`, left out of the first fit)
 alone: it enters only as m + 2 I_w / r^2 and I + 2 I_w R^2 / r^2.
 """
 
@@ -41,10 +54,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cache
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
+from ..codegen.build import compile_library
+from ..codegen.library import generated_library
 from ..core import model
 from ..core import symbols as sym
 from ..errors import LogError
@@ -63,6 +80,9 @@ PARAMS = ("m", "I", "d", "r_left", "r_right", "I_w", "b_left", "b_right", "c_lef
 #: lagged torque's every derivative in it is 0 there), so a log without lag leaves it
 #: flat and the fit without a direction.
 ESTIMATED = tuple(n for n in PARAMS if n != "lag")
+#: The parameters the model can never separate from the others (module docstring),
+#: left out of the first fit; their identifiability is judged all the same.
+STRUCTURAL = ("I_w",)
 #: Their units.
 UNITS = {"m": "kg", "I": "kg m^2", "d": "m", "r_left": "m", "r_right": "m", "I_w": "kg m^2",
          "b_left": "N m s/rad", "b_right": "N m s/rad", "c_left": "N m", "c_right": "N m",
@@ -87,6 +107,8 @@ TORQUE_PRIOR = 1.0
 #: (a log's pose is never exact: sensors.q_noise = 0 would weigh it infinitely).
 POSE_NOISE_FLOOR = (1e-4, 1e-4, 1e-4)
 _N_STATE, _N_OUT = 9, 5
+#: The states the log measures: the posture and the wheel angles.
+_OUTPUT_STATES = (0, 1, 2, 5, 6)
 
 
 def prior(scenario: Scenario, lag: float = 0.0) -> dict[str, float]:
@@ -108,20 +130,23 @@ def parameter_scales(values: dict[str, float]) -> np.ndarray:
     return np.array([max(abs(values[n]), floor.get(n, 0.0)) for n in PARAMS])
 
 
-def _step_function(R: float) -> ca.Function:
-    """One sample: (x[9], u[2], dt, p[11]) -> (x_next[9], y_next[5]) by RK4."""
+def _step_function() -> ca.Function:
+    """One sample: (x[9], u[2], dt, p[11], R) -> (x_next[9], y_next[5]) by RK4 (R the
+    half track [m])."""
     x = ca.SX.sym("x", _N_STATE)
     u = ca.SX.sym("u", 2)
     dt = ca.SX.sym("dt")
     p = ca.SX.sym("p", len(PARAMS))
+    R = ca.SX.sym("R")
     P = dict(zip(PARAMS, ca.vertsplit(p), strict=True))
     radii = ca.vertcat(P["r_left"], P["r_right"])
     r_mean = (P["r_left"] + P["r_right"]) / 2
     values = {sym.m: P["m"], sym.I: P["I"], sym.d: P["d"], sym.R: R, sym.r: r_mean}
-    q, nu, tau, tau_d = sym.q, sym.nu, sym.tau, sym.tau_d
-    accel = model.plant_acceleration(q, nu, tau, tau_d, P["I_w"])
+    nu, tau, tau_d = sym.nu, sym.tau, sym.tau_d
+    # at the body-frame posture: M_bar and V_bar do not depend on it (model.BODY_FRAME)
+    accel = model.plant_acceleration(model.BODY_FRAME, nu, tau, tau_d, P["I_w"])
     accel = ca.substitute([accel], list(values), list(values.values()))[0]
-    nu_dot_fun = ca.Function("nu_dot", [q, nu, tau, tau_d, p], [accel])
+    nu_dot_fun = ca.Function("nu_dot", [nu, tau, tau_d, p, R], [accel])
     a0 = x[7:9]
 
     def applied(t):  # the lagged torque at time t into the sample, exact
@@ -133,7 +158,7 @@ def _step_function(R: float) -> ca.Function:
         friction = (ca.vertcat(P["b_left"], P["b_right"]) * phi_dot
                     + ca.vertcat(P["c_left"], P["c_right"]) * ca.tanh(phi_dot / COULOMB_SMOOTHING))
         scale = r_mean / radii  # the one-radius model given tau_i r / r_i
-        nu_dot = nu_dot_fun(z[0:3], z[3:5], applied(t) * scale, friction * scale, p)
+        nu_dot = nu_dot_fun(z[3:5], applied(t) * scale, friction * scale, p, R)
         return ca.vertcat(v * ca.cos(theta), v * ca.sin(theta), omega, nu_dot, phi_dot)
 
     z = x[0:7]
@@ -144,23 +169,47 @@ def _step_function(R: float) -> ca.Function:
     z_next = z + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     x_next = ca.vertcat(z_next, applied(dt))
     y_next = ca.vertcat(z_next[0:3], z_next[5:7])
-    return ca.Function("identify_step", [x, u, dt, p], [x_next, y_next],
-                       ["x", "u", "dt", "p"], ["x_next", "y_next"])
+    return ca.Function("identify_step", [x, u, dt, p, R], [x_next, y_next],
+                       ["x", "u", "dt", "p", "R"], ["x_next", "y_next"])
 
 
-def _interval_function(R: float, samples: int) -> ca.Function:
-    """A shooting interval: (x0[9], U[2 x N], DT[1 x N], p) -> (x_end, Y[5 x N])."""
-    step = _step_function(R)
-    x = x0 = ca.SX.sym("x0", _N_STATE)
-    U = ca.SX.sym("U", 2, samples)
-    DT = ca.SX.sym("DT", 1, samples)
-    p = ca.SX.sym("p", len(PARAMS))
-    outputs = []
-    for k in range(samples):  # unrolled: one SX graph, no call overhead per sample
-        x, y = step(x, U[:, k], DT[k], p)
-        outputs.append(y)
-    return ca.Function("interval", [x0, U, DT, p], [x, ca.horzcat(*outputs)],
-                       ["x0", "U", "DT", "p"], ["x_end", "Y"])
+def _sample_function() -> ca.Function:
+    """One sample with its forward sensitivities, what the fit chains over each shooting
+    interval (the parameters scaled, p = w s):
+
+    (x[9], S (9 x 20), u[2], dt, w[11], s[11], R, z[5], v[5]) ->
+    (x_next[9], S_next (9 x 20), r[5], Jr (5 x 20)): S = d x / d (x0, w) the
+    sensitivity to the interval's first state and the parameters, S_next the same of
+    x_next, r = (y_next - z) v the outputs' residual against the measurement z weighted
+    by v [1/unit], Jr = d r / d (x0, w); subexpressions shared (``casadi.cse``).
+    """
+    step = _step_function()
+    ns, n_p = _N_STATE, len(PARAMS)
+    x = ca.SX.sym("x", ns)
+    S = ca.SX.sym("S", ns, ns + n_p)
+    u = ca.SX.sym("u", 2)
+    dt = ca.SX.sym("dt")
+    w = ca.SX.sym("w", n_p)
+    s = ca.SX.sym("s", n_p)
+    R = ca.SX.sym("R")
+    z = ca.SX.sym("z", _N_OUT)
+    v = ca.SX.sym("v", _N_OUT)
+    x_next, y = step(x, u, dt, w * s, R)
+    S_next = ca.jacobian(x_next, x) @ S + ca.horzcat(ca.SX(ns, ns), ca.jacobian(x_next, w))
+    Jr = ca.diag(v) @ S_next[list(_OUTPUT_STATES), :]
+    return ca.Function("identify_sample", [x, S, u, dt, w, s, R, z, v],
+                       ca.cse([x_next, S_next, (y - z) * v, Jr]),
+                       ["x", "S", "u", "dt", "w", "s", "R", "z", "v"],
+                       ["x_next", "S_next", "r", "Jr"])
+
+
+@cache
+def _compiled_sample(cache_dir: str) -> ca.Function:
+    """:func:`_sample_function` compiled into ``cache_dir`` (once per machine) and loaded:
+    the fit evaluates it for every sample of the log, many times."""
+    fun = _sample_function()
+    path = compile_library(generated_library("dcl_identify", [fun]), cache_dir)
+    return ca.external(fun.name(), str(path))
 
 
 @dataclass(frozen=True)
@@ -225,7 +274,8 @@ class Identification:
 class _Problem:
     """The log cut into shooting intervals, the weights and the NLP's functions."""
 
-    def __init__(self, log: RobotLog, scenario: Scenario, samples: int) -> None:
+    def __init__(self, log: RobotLog, scenario: Scenario, samples: int,
+                 scales: np.ndarray, cache_dir: str | Path) -> None:
         ticks = scenario.sensors.encoder_ticks
         n = len(log.t)
         self.samples = N = max(1, min(samples, n - 1))
@@ -244,7 +294,8 @@ class _Problem:
         self.w0 = 1 / sigma
         self.U = u.reshape(K, N, 2)
         self.DT = dt.reshape(K, N)
-        self.interval = _interval_function(scenario.robot.R, N)
+        self.scales, self.R = scales, scenario.robot.R
+        self.sample = _compiled_sample(str(cache_dir)).map(K)
         self.n_residuals = n * _N_OUT
         self.t, self.tau, self.phi, self.log = log.t, log.tau, phi, log
 
@@ -261,44 +312,85 @@ class _Problem:
         return np.vstack([self.log.pose[idx].T, v[idx], omega[idx], self.phi[idx].T,
                           self.tau[idx].T])
 
-    def residual_exprs(self, nodes: ca.MX, p: ca.MX):
-        mapped = self.interval.map(self.K)
-        U = ca.DM(self.U.transpose(2, 0, 1).reshape(2, -1, order="C"))
-        x_end, Y = mapped(nodes[:, :-1], U, ca.DM(self.DT.reshape(1, -1)), ca.repmat(p, 1,
-                                                                                     self.K))
-        return x_end, Y
+    def chain(self, nodes, w_p):
+        """Every interval from its node (nodes (9, K+1), the scaled parameters w_p; MX or
+        numbers), all intervals at once sample by sample: their ends x_end (9, K) and
+        d x_end / d (node, w_p) (9, 20 K), and per sample j of an interval the weighted
+        residuals (5, K) and their Jacobians (5, 20 K) with respect to (node, w_p)."""
+        K, N, ns = self.K, self.samples, _N_STATE
+        x = nodes[:, :-1]
+        S = ca.DM(np.tile(np.eye(ns, ns + len(PARAMS)), (1, K)))
+        meas = self.meas.reshape(K, N, _N_OUT)
+        weights = self.weights.reshape(K, N, _N_OUT)
+        residuals, jacobians = [], []
+        for j in range(N):
+            x, S, r, Jr = self.sample(x, S, self.U[:, j].T, self.DT[:, j][None, :], w_p,
+                                      self.scales, self.R, meas[:, j].T, weights[:, j].T)
+            residuals.append(r)
+            jacobians.append(Jr)
+        return x, S, residuals, jacobians
 
-    def fit(self, start: dict[str, float], free: list[str], nodes0: np.ndarray,
-            scales: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
-        """IPOPT on the multiple-shooting problem; returns (p, nodes, iterations)."""
-        n_p = len(PARAMS)
-        w_p = ca.MX.sym("p_scaled", n_p)
-        w_x = ca.MX.sym("nodes", _N_STATE, self.K + 1)
-        p = w_p * ca.DM(scales)
-        x_end, Y = self.residual_exprs(w_x, p)
-        wmask = ca.DM(self.weights.T)
-        res = (Y - ca.DM(self.meas.T)) * wmask
-        res0 = (ca.vertcat(w_x[0:3, 0], w_x[5:7, 0]) - ca.DM(self.meas0)) * ca.DM(self.w0)
+    def fit(self, start: dict[str, float], free: list[str], nodes0: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray, int]:
+        """IPOPT on the multiple-shooting problem; returns (p, nodes, iterations).
+
+        The residuals' Jacobian is assembled, sparse, from each sample's (of
+        :func:`_sample_function`), and the Hessian is its Gauss-Newton J' J (CasADi's
+        system-identification examples do the same): nothing is differentiated twice."""
+        K, N, ns, n_p = self.K, self.samples, _N_STATE, len(PARAMS)
+        nz = ns + n_p
+        nw = n_p + ns * (K + 1)
+        w = ca.MX.sym("w", nw)
+        w_p, X = w[:n_p], ca.reshape(w[n_p:], ns, K + 1)
+        x_end, Jx, residuals, jacobians = self.chain(X, w_p)
+        k, row, col = np.meshgrid(np.arange(K), np.arange(ns), np.arange(nz), indexing="ij")
+        # the columns of (node k, w_p) in w
+        where = np.where(col < ns, n_p + ns * k + col, col - ns)
+        # continuity g = x_{k+1} - x_end_k: its Jacobian, -Jx and the identity
+        g = ca.vec(X[:, 1:] - x_end)
+        rows = np.concatenate([(ns * k + row).ravel(), np.arange(ns * K)])
+        cols = np.concatenate([where.ravel(), n_p + ns + np.arange(ns * K)])
+        source = np.concatenate([((nz * k + col) * ns + row).ravel(), ns * nz * K
+                                 + np.arange(ns * K)])
+        jac_g = _sparse(ca.vertcat(-ca.vec(Jx), ca.DM.ones(ns * K)), rows, cols, source,
+                        (ns * K, nw))
+        # the residuals of sample j of interval k, output o: row (j K + k) 5 + o
+        k, o, col = np.meshgrid(np.arange(K), np.arange(_N_OUT), np.arange(nz), indexing="ij")
+        where = np.where(col < ns, n_p + ns * k + col, col - ns)
+        block = _N_OUT * nz * K
+        rows = np.concatenate([(_N_OUT * (j * K + k) + o).ravel() for j in range(N)])
+        cols = np.tile(where.ravel(), N)
+        source = np.concatenate([(j * block + (nz * k + col) * _N_OUT + o).ravel()
+                                 for j in range(N)])
+        J = _sparse(ca.vertcat(*map(ca.vec, jacobians)), rows, cols, source,
+                    (_N_OUT * K * N, nw))
+        r = ca.vertcat(*map(ca.vec, residuals))
+        A, b = self._linear_residuals(start, nw)
+        e = A @ w - b
+        f = (ca.sumsqr(r) + ca.sumsqr(e)) / 2
+        empty = ca.MX.sym("p", 0, 1)
+        sigma, lam = ca.MX.sym("sigma"), ca.MX.sym("lam_g", g.numel())
+        grad_f = ca.densify(J.T @ r + A.T @ e)  # (IPOPT takes it dense)
+        # the gradient of the Lagrangian, which IPOPT's interface would otherwise
+        # differentiate the compiled sample for (its multipliers at the solution)
+        grad = ca.Function("nlp_grad", [w, empty, sigma, lam], [
+            f, g, ca.densify(sigma * grad_f + jac_g.T @ lam), ca.MX(0, 1)],
+            ["x", "p", "lam:f", "lam:g"], ["f", "g", "grad:gamma:x", "grad:gamma:p"])
+        options = {
+            "cache": {"nlp_grad": grad},
+            "grad_f": ca.Function("nlp_grad_f", [w, empty], [f, grad_f],
+                                  ["x", "p"], ["f", "grad_f_x"]),
+            "jac_g": ca.Function("nlp_jac_g", [w, empty], [g, jac_g], ["x", "p"],
+                                 ["g", "jac_g_x"]),
+            "hess_lag": ca.Function("nlp_hess_l", [w, empty, sigma, lam], [
+                sigma * (ca.triu(J.T @ J) + ca.DM(ca.triu(A.T @ A)))],
+                ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]),
+            "ipopt.print_level": 0, "print_time": False, "ipopt.tol": 1e-8,
+            "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 3,
+            "ipopt.max_iter": MAX_ITERATIONS, "ipopt.sb": "yes"}
+        solver = ca.nlpsol("identify", "ipopt", {"x": w, "f": f, "g": g}, options)
+        scales = self.scales
         p0 = np.array([start[n] for n in PARAMS]) / scales
-        # the applied torques at the nodes: near the command held before them (a weak
-        # prior; without it they are free wherever the lag is short)
-        held = ca.DM(np.vstack([self.tau[:1], self.tau[np.minimum(
-            np.arange(1, self.K + 1) * self.samples, len(self.t) - 1) - 1]]).T)
-        e = ca.vertcat(ca.vec(res), res0, (w_p - ca.DM(p0)) / PRIOR_SCALES,
-                       ca.vec(w_x[7:9, :] - held) / TORQUE_PRIOR)
-        w = ca.vertcat(w_p, ca.vec(w_x))
-        g = ca.vec(w_x[:, 1:] - x_end)
-        # Gauss-Newton: the Hessian of the Lagrangian is J^T J of the residuals (CasADi's
-        # system-identification examples do the same)
-        J = ca.jacobian(e, w)
-        sigma = ca.MX.sym("sigma")
-        hessian = ca.Function("nlp_hess_l", {"x": w, "lam_f": sigma,
-                                             "hess_gamma_x_x": sigma * ca.triu(J.T @ J)},
-                              ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
-        solver = ca.nlpsol("identify", "ipopt", {"x": w, "f": ca.sumsqr(e) / 2, "g": g}, {
-            "hess_lag": hessian, "ipopt.print_level": 0, "print_time": False,
-            "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 3,
-            "ipopt.max_iter": MAX_ITERATIONS, "ipopt.sb": "yes"})
         lower = np.full(n_p, -np.inf)
         upper = np.full(n_p, np.inf)
         for i, name in enumerate(PARAMS):
@@ -317,66 +409,97 @@ class _Problem:
             raise LogError(f"the identification did not converge ({stats['return_status']}):"
                            " the log may not fit the model (wrong `sensors.encoder_ticks`, "
                            "`robot.R`, or a pose in another frame)")
-        w = np.asarray(sol["x"]).ravel()
-        p_opt = w[:n_p] * scales
-        nodes = w[n_p:].reshape(_N_STATE, self.K + 1, order="F")
+        sol_w = np.asarray(sol["x"]).ravel()
+        p_opt = sol_w[:n_p] * scales
+        nodes = sol_w[n_p:].reshape(ns, K + 1, order="F")
         return p_opt, nodes, int(stats["iter_count"])
 
-    def fisher(self, p: np.ndarray, nodes: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
-        """The Fisher information of [x0, p] (20 x 20) at the optimum, the residuals'
-        sum of squares (times :func:`_correlation_factor` of the residuals) and their
-        RMS per output."""
-        x0 = ca.MX.sym("x0", _N_STATE)
-        U = ca.MX.sym("U", 2, self.samples)
-        DT = ca.MX.sym("DT", 1, self.samples)
-        pp = ca.MX.sym("p", len(PARAMS))
-        x_end, Y = self.interval(x0, U, DT, pp)
-        out = ca.vertcat(x_end, ca.vec(Y))
-        jac = ca.Function("interval_jac", [x0, U, DT, pp],
-                          [out, ca.jacobian(out, x0), ca.jacobian(out, pp)])
-        Uall = ca.DM(self.U.transpose(2, 0, 1).reshape(2, -1))
-        val, jx, jp = jac.map(self.K)(nodes[:, :-1], Uall, ca.DM(self.DT.reshape(1, -1)),
-                                      ca.repmat(ca.DM(p), 1, self.K))
-        val, jx, jp = np.asarray(val), np.asarray(jx), np.asarray(jp)
-        n_p, ns, N = len(PARAMS), _N_STATE, self.samples
-        S = np.hstack([np.eye(ns), np.zeros((ns, n_p))])  # d x_k / d [x0, p]
-        E = np.hstack([np.zeros((n_p, ns)), np.eye(n_p)])
+    def _linear_residuals(self, start: dict[str, float], nw: int) -> tuple[ca.DM, ca.DM]:
+        """The residuals linear in w = (w_p, nodes), A w - b: the first measurement, the
+        prior (:data:`PRIOR_SCALES`) and, at every node, the applied torque near the
+        command held before it (:data:`TORQUE_PRIOR`; without it they are free wherever
+        the lag is short)."""
+        K, ns, n_p = self.K, _N_STATE, len(PARAMS)
+        p0 = np.array([start[n] for n in PARAMS]) / self.scales
+        held = np.vstack([self.tau[:1], self.tau[np.minimum(
+            np.arange(1, K + 1) * self.samples, len(self.t) - 1) - 1]])  # (K+1, 2)
+        node_col = n_p + ns * np.arange(K + 1)[:, None] + np.array([7, 8])
+        cols = np.concatenate([n_p + np.array(_OUTPUT_STATES), np.arange(n_p),
+                               node_col.ravel()])
+        vals = np.concatenate([self.w0, np.full(n_p, 1 / PRIOR_SCALES),
+                               np.full(2 * (K + 1), 1 / TORQUE_PRIOR)])
+        b = np.concatenate([self.meas0 * self.w0, p0 / PRIOR_SCALES,
+                            held.ravel() / TORQUE_PRIOR])
+        A = ca.DM.triplet(list(range(len(cols))), cols.tolist(), vals.tolist(), len(cols), nw)
+        return A, ca.DM(b)
+
+    def fisher(self, p: np.ndarray, nodes: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """At the optimum, of theta = [x0, p] (20): the Fisher information F = sum J_t'
+        J_t, a factor G of the long-run covariance M = G' G of the scores J_t' r_t
+        (:func:`_long_run`; M is F for white residuals of the noise model's own
+        scatter), and the residuals' RMS per output [m, m, rad, rad, rad]; J_t the log's
+        sample t's weighted residuals' Jacobian chained through the intervals from the
+        initial state."""
+        ns, n_p, N, K = _N_STATE, len(PARAMS), self.samples, self.K
+        nz = ns + n_p
+        _, Jx, residuals, jacobians = self.chain(ca.DM(nodes), ca.DM(p / self.scales))
+        Jx = np.asarray(Jx)
+        r = np.stack([np.asarray(v) for v in residuals], axis=1)  # (5, N, K)
+        Jr = np.stack([np.asarray(v).reshape(_N_OUT, K, nz) for v in jacobians],
+                      axis=1)  # (5, N, K, 20)
         select = np.zeros((_N_OUT, ns))
-        select[[0, 1, 2, 3, 4], [0, 1, 2, 5, 6]] = 1
-        J0 = (self.w0[:, None] * select) @ S
-        F = J0.T @ J0
+        select[range(_N_OUT), list(_OUTPUT_STATES)] = 1
+        T = np.eye(nz)  # d [node k, w_p] / d [x0, w_p]
+        J0 = np.hstack([self.w0[:, None] * select, np.zeros((_N_OUT, n_p))])
         r0 = (select @ nodes[:, 0] - self.meas0) * self.w0
-        ssr = float(r0 @ r0)
-        sq = r0**2
-        series = [r0[None, :]]
-        for k in range(self.K):
-            A = jx[:, k * ns:(k + 1) * ns]
-            B = jp[:, k * n_p:(k + 1) * n_p]
-            rows = slice(ns, None)
-            weights = self.weights[k * N:(k + 1) * N].ravel()
-            Jk = weights[:, None] * (A[rows] @ S + B[rows] @ E)
-            F += Jk.T @ Jk
-            Yk = val[rows, k].reshape(N, _N_OUT)
-            rk = (Yk - self.meas[k * N:(k + 1) * N]) * self.weights[k * N:(k + 1) * N]
-            ssr += float((rk**2).sum())
-            sq = sq + (rk**2).sum(axis=0)
-            series.append(rk)
-            S = A[:ns] @ S + B[:ns] @ E
-        rms = np.sqrt(sq / (self.n_residuals / _N_OUT)) * (1 / self.w0)
-        residuals = np.vstack(series)[:len(self.t)]
-        return F, ssr * _correlation_factor(residuals), rms
+        rows, res = [J0], [r0]
+        for k in range(K):
+            rows.append((Jr[:, :, k] @ T).transpose(1, 0, 2).reshape(N * _N_OUT, nz))
+            res.append(r[:, :, k].T.ravel())
+            T = np.vstack([Jx[:, k * nz:(k + 1) * nz] @ T, T[ns:]])
+        n = len(self.t)
+        J = np.vstack(rows)[:n * _N_OUT]  # sample-major, without the padding
+        res = np.concatenate(res)[:n * _N_OUT]
+        unscale = np.concatenate([np.ones(ns), 1 / self.scales])
+        J = J * unscale
+        scores = (J * res[:, None]).reshape(n, _N_OUT, nz).sum(axis=1)
+        rms = np.sqrt((res.reshape(n, _N_OUT)**2).mean(axis=0)) / self.w0
+        return J.T @ J, _long_run(scores), rms
 
 
-def _correlation_factor(residuals: np.ndarray) -> float:
-    """How much wider the intervals must be for residuals correlated in time (a model
-    that misses some of the physics leaves them so, and the white-noise information
-    then overstates the log): (1 + rho) / (1 - rho) for the largest lag-1
-    autocorrelation rho of the outputs' residual series, (n, 5) (an AR(1) series' ratio
-    of the variance of its mean to the white one); 1 for white residuals."""
-    a, b = residuals[:-1], residuals[1:]
-    rho = (a * b).sum(axis=0) / np.maximum((residuals**2).sum(axis=0), 1e-300)
-    rho = float(np.clip(rho.max(), 0.0, 1 - 1 / len(residuals)))
-    return (1 + rho) / (1 - rho)
+def _sparse(values: ca.MX, rows: np.ndarray, cols: np.ndarray, source: np.ndarray,
+            shape: tuple[int, int]) -> ca.MX:
+    """The sparse matrix of ``shape`` whose entry (rows[i], cols[i]) is the entry
+    source[i] of the column ``values`` (each position once)."""
+    order = np.lexsort((rows, cols))
+    colind = np.searchsorted(cols[order], np.arange(shape[1] + 1))
+    sparsity = ca.Sparsity(shape[0], shape[1], colind.tolist(), rows[order].tolist())
+    return ca.sparsity_cast(values[source[order].tolist()], sparsity)
+
+
+def _long_run(scores: np.ndarray) -> np.ndarray:
+    """A factor G (G' G = M) of the long-run covariance M, the sum over lags l of sum_t
+    g_t g_{t-l}' of the score series (n, 20), by Newey and West's Bartlett weights
+    1 - |l| / (L + 1), the bandwidth L by
+    Andrews' (1991) AR(1) plug-in rule 1.1447 (alpha n)^(1/3) (at most n / 2): a model
+    that misses some of the physics leaves residuals correlated in time, and the white
+    information F then overstates what the log says (the intervals, from F^-1 M F^-1,
+    widen by as much).  For white scores L is about 0 and M is sum_t g_t g_t'."""
+    n = len(scores)
+    a, b = scores[:-1], scores[1:]
+    var = (scores**2).sum(axis=0)
+    rho = np.clip((a * b).sum(axis=0) / np.maximum(var, 1e-300), -0.99, 0.99)
+    s4 = (var / n) ** 2
+    alpha = (np.sum(4 * rho**2 * s4 / ((1 - rho) ** 6 * (1 + rho) ** 2))
+             / max(np.sum(s4 / (1 - rho) ** 4), 1e-300))
+    L = int(min(n // 2, 1.1447 * (alpha * n) ** (1 / 3)))
+    # with H the sums of L + 1 consecutive scores (the series padded with zeros),
+    # H' H = sum_{|l| <= L} (L + 1 - |l|) sum_t g_t g_{t+l}': Bartlett's sum, in O(n)
+    sums = np.cumsum(np.vstack([np.zeros((1, scores.shape[1])), scores,
+                                np.zeros((L, scores.shape[1]))]), axis=0)
+    H = np.vstack([sums[1:L + 1], sums[L + 1:] - sums[:-(L + 1)]])
+    return H / math.sqrt(L + 1)
 
 
 def _marginal(F: np.ndarray) -> np.ndarray:
@@ -386,19 +509,35 @@ def _marginal(F: np.ndarray) -> np.ndarray:
     return Fpp - Fxp.T @ np.linalg.solve(Fxx + 1e-12 * np.trace(Fxx) * np.eye(ns), Fxp)
 
 
-def _covariance(info: np.ndarray, scales: np.ndarray, keep: list[int]) -> tuple[np.ndarray,
-                                                                                float]:
-    """Covariance of the kept parameters (relative to their scales) and the condition
-    number of their scaled information."""
-    sub = info[np.ix_(keep, keep)] * np.outer(scales[keep], scales[keep])
-    eig = np.linalg.eigvalsh(sub)
+def _covariance(F: np.ndarray, G: np.ndarray | None, scales: np.ndarray, keep: list[int]
+                ) -> tuple[np.ndarray, np.ndarray, float]:
+    """Of the initial state and the kept parameters (relative to their scales), the
+    parameters' block (the initial state marginalized out) of the white covariance
+    F^-1 and of the sandwich F^-1 M F^-1 (M = G' G, the scores' long-run covariance;
+    F^-1 again for G None), and the condition number of their scaled information."""
+    ns = _N_STATE
+    idx = [*range(ns), *(ns + i for i in keep)]
+    D = np.concatenate([np.ones(ns), scales[keep]])
+    Fs = F[np.ix_(idx, idx)] * np.outer(D, D)
+    eig = np.linalg.eigvalsh(_marginal(Fs))
     cond = float(eig[-1] / max(eig[0], eig[-1] * 1e-300)) if eig[-1] > 0 else math.inf
-    reg = sub + np.eye(len(keep)) * max(eig[-1], 1e-300) * 1e-14
-    return np.linalg.inv(reg), cond
+    # the initial state's components the log says nothing of (the applied torque without
+    # lag) are left out, and the rest regularized at the precision's edge
+    seen = np.diag(Fs) > 1e-12 * np.diag(Fs).max()
+    seen[ns:] = True
+    lam, V = np.linalg.eigh(Fs[np.ix_(seen, seen)])
+    Fi = (V / np.maximum(lam, lam[-1] * 1e-14)) @ V.T
+    m = len(keep)
+    white = Fi[-m:, -m:]
+    if G is None:
+        return white, white, cond
+    B = (G[:, idx] * D)[:, seen] @ Fi
+    return white, (B.T @ B)[-m:, -m:], cond
 
 
 def identify(log: RobotLog, scenario: Scenario, *, estimate: tuple[str, ...] = ESTIMATED,
-             samples: int = SHOOTING_SAMPLES) -> Identification:
+             samples: int = SHOOTING_SAMPLES,
+             cache_dir: str | Path = "build/cache") -> Identification:
     """Identify :data:`PARAMS` from a validated log (:func:`dcl_sym.sim.robot_log.validate`).
 
     Parameters
@@ -411,6 +550,9 @@ def identify(log: RobotLog, scenario: Scenario, *, estimate: tuple[str, ...] = E
         The parameters to estimate (the others stay at the prior).
     samples : int
         Samples per shooting interval.
+    cache_dir : str or Path
+        Where the model's sample with its sensitivities (:func:`_sample_function`) is
+        compiled, once per machine.
 
     Returns
     -------
@@ -424,27 +566,28 @@ def identify(log: RobotLog, scenario: Scenario, *, estimate: tuple[str, ...] = E
     dt = float(np.median(np.diff(log.t)))
     start = prior(scenario, lag=2 * dt if "lag" in estimate else 0.0)
     scales = parameter_scales(start)
-    problem = _Problem(log, scenario, samples)
+    problem = _Problem(log, scenario, samples, scales, cache_dir)
     nodes0 = problem.node_guess(scenario.robot.R, scenario.robot.r)
     free = list(estimate)
-    fixed: list[str] = []
+    # the first fit leaves out what the model can never separate (it would leave the
+    # fit's Hessian singular); the identifiability is judged of every parameter asked
+    judged, fitted = free, [n for n in free if n not in STRUCTURAL]
     reasons: dict[str, str] = {}
     values, nodes, iters = start, nodes0, 0
     while True:  # each round sets aside at least one parameter, or ends
-        fitted = [n for n in free if n not in fixed]
-        p, nodes, more = problem.fit(values, fitted, nodes, scales)
+        p, nodes, more = problem.fit(values, fitted, nodes)
         iters += more
-        keep, _, cond, hw = _identifiable(problem, p, nodes, scales, fitted, reasons)
-        newly = [n for n in fitted if PARAMS.index(n) not in keep]
-        if not newly:
+        keep, _, cond, hw = _identifiable(problem, p, nodes, scales, judged, reasons)
+        kept = [PARAMS[i] for i in keep]
+        if sorted(kept) == sorted(fitted):
             break
-        fixed += newly
-        values = {n: start[n] if n in fixed else float(p[i]) for i, n in enumerate(PARAMS)}
+        judged = fitted = kept
+        values = {n: float(p[i]) if n in kept else start[n] for i, n in enumerate(PARAMS)}
     _, _, rms = problem.fisher(p, nodes)
     for name in PARAMS:
         if name not in free:
             reasons.setdefault(name, "not estimated")
-        elif name in fixed:
+        elif name not in kept:
             reasons[name] += "; kept at the scenario's value"
     return Identification(_estimates(p, keep, hw), tuple(float(v) for v in rms), cond, iters,
                           reasons)
@@ -454,15 +597,18 @@ def _identifiable(problem: _Problem, p: np.ndarray, nodes: np.ndarray, scales: n
                   free: list[str], reasons: dict[str, str], scatter: bool = True):
     """Set aside, worst first, the parameters the log cannot determine; returns the
     kept indices, their covariance, condition and 95 % half-widths (in units).  With
-    ``scatter`` the information is scaled by the residuals' own scatter s^2; without,
-    the noise model alone judges (a planned log has no residuals)."""
-    F, ssr, _ = problem.fisher(p, nodes)
-    info = _marginal(F)
+    ``scatter`` the residuals' own scatter and correlation judge (:func:`_covariance`);
+    without, the noise model alone (a planned log has no residuals)."""
+    F, G, rms = problem.fisher(p, nodes)
     keep = [PARAMS.index(n) for n in free]
-    s2 = ssr / max(1, problem.n_residuals - len(keep) - _N_STATE) if scatter else 1.0
+    ssr = len(problem.t) * float(np.sum((rms * problem.w0) ** 2))
     while keep:
-        cov, cond = _covariance(info, scales, keep)
-        rel = 1.96 * np.sqrt(np.maximum(np.diag(cov), 0) * s2)
+        white, cov, cond = _covariance(F, G if scatter else None, scales, keep)
+        # the white variance scaled by the scatter s^2 = SSR / (n - p), or the
+        # sandwich's, whichever is larger: the sandwich alone would take a direction
+        # the log says nothing of (its scores vanish there too) for a certain one
+        s2 = ssr / max(1, problem.n_residuals - len(keep) - _N_STATE) if scatter else 1.0
+        rel = 1.96 * np.sqrt(np.maximum(np.maximum(np.diag(white) * s2, np.diag(cov)), 0))
         worst = int(np.argmax(rel))
         if rel[worst] <= IDENTIFIABLE_SHARE:
             return keep, cov, cond, rel * scales[keep]
@@ -553,27 +699,29 @@ def _inverse_dynamics(scenario: Scenario, nu: np.ndarray, nu_dot: np.ndarray) ->
                                                                   len(nu)))).T
 
 
-def plan_identifiability(scenario: Scenario, plan: np.ndarray) -> Identification:
+def plan_identifiability(scenario: Scenario, plan: np.ndarray, *,
+                         cache_dir: str | Path = "build/cache") -> Identification:
     """What a log of ``plan`` on the scenario's own model would identify: the plan run
     through the identification's model at the prior (:func:`prior`, a 10 ms lag), the
     sensors of the scenario, no noise drawn (the intervals scale with the noise model
-    through the weights)."""
+    through the weights); ``cache_dir`` holds the compiled model (:func:`identify`)."""
     start = prior(scenario, lag=0.01)
     p = np.array([start[k] for k in PARAMS])
     n = len(plan)
-    steps = _step_function(scenario.robot.R).mapaccum("plan_steps", n - 1)
+    steps = _step_function().mapaccum("plan_steps", n - 1)
     X, Y = steps(np.zeros(_N_STATE), plan[:-1, 1:3].T, np.diff(plan[:, 0])[None, :],
-                 ca.repmat(ca.DM(p), 1, n - 1))
+                 ca.repmat(ca.DM(p), 1, n - 1), scenario.robot.R)
     X = np.hstack([np.zeros((_N_STATE, 1)), np.asarray(X)])
     outs = np.vstack([np.zeros((1, _N_OUT)), np.asarray(Y).T])
     ticks = scenario.sensors.encoder_ticks
     log = RobotLog(t=plan[:, 0], tau=plan[:, 1:3], counts=outs[:, 3:5] * ticks / (2 * math.pi),
                    pose=outs[:, 0:3])
-    problem = _Problem(log, scenario, SHOOTING_SAMPLES)
+    scales = parameter_scales(start)
+    problem = _Problem(log, scenario, SHOOTING_SAMPLES, scales, cache_dir)
     nodes = X[:, np.minimum(np.arange(problem.K + 1) * problem.samples, n - 1)]
     reasons: dict[str, str] = {}
-    keep, _, cond, hw = _identifiable(problem, p, nodes, parameter_scales(start),
-                                      list(PARAMS), reasons, scatter=False)
+    keep, _, cond, hw = _identifiable(problem, p, nodes, scales, list(PARAMS), reasons,
+                                      scatter=False)
     return Identification(_estimates(p, keep, hw), (0.0,) * _N_OUT, cond, 0, reasons)
 
 
@@ -597,19 +745,31 @@ def uncertainty(result: Identification) -> dict[str, list[float]]:
 
 
 def identified_toml(scenario: Scenario, result: Identification) -> str:
-    """The scenario with ``[robot]`` and ``[plant]`` set to the estimates (r the mean of
-    the two radii: the scenario has one) and an ``[uncertainty]`` table
+    """The scenario with ``[robot]`` and ``[plant]`` set to the estimates, each wheel's
+    radius as ``r_left``, ``r_right`` (r their mean) and an identified lag as
+    ``[actuators] lag`` (both for a sampled controller, ``simulation.controller_rate``
+    > 0, the only one they can be simulated with; otherwise r alone, the mean, and the
+    lag left out, said in a comment), and an ``[uncertainty]`` table
     (:func:`uncertainty`); the whole identification as comments."""
     values = result.values()
     data = scenario.as_toml_dict()
+    sampled = data["simulation"].get("controller_rate", 0) > 0
     robot = {"m": values["m"], "I": values["I"], "R": scenario.robot.R,
              "r": (values["r_left"] + values["r_right"]) / 2, "d": values["d"]}
+    if sampled:
+        robot.update(r_left=values["r_left"], r_right=values["r_right"])
     data["robot"] = dict(robot)
     data["plant"] = {**data["plant"], **robot, "I_w": values["I_w"]}
+    lag = result.estimates["lag"]
+    if sampled and lag.identified:
+        data["actuators"] = {**data["actuators"], "lag": lag.value}
     data["uncertainty"] = uncertainty(result)
     head = ["# identified by `dcl-sym identify` (docs/guide/identify.md): 95 % intervals;",
             "# [uncertainty] is each interval relative to its estimate, [low, high]",
             *("# " + line for line in result.summary().splitlines())]
+    if not sampled:
+        head.append("# the wheels' radii are written as their mean r and the lag left out: "
+                    "they need a sampled controller (simulation.controller_rate > 0)")
     return "\n".join(head) + "\n\n" + _toml(data)
 
 

@@ -12,7 +12,7 @@ import pytest
 
 from dcl_sym.cli import main
 from dcl_sym.sim.robot_log import mujoco_log, read_log, validate, write_csv
-from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
+from dcl_sym.sim.scenario_toml import load_scenario, paper_scenario, with_overrides
 from dcl_sym.studies.identify import excitation_plan, identified_toml, identify
 
 pytest.importorskip("mujoco", reason="pip install 'dcl_sym[mujoco]'")
@@ -68,6 +68,22 @@ def test_intervals_hold_the_truth(rich_result):
 
 
 @pytest.mark.slow
+def test_intervals_hold_the_truth_at_1khz(scenario):
+    """At 1 kHz the residuals of the model's mismatch with MuJoCo are strongly
+    correlated from sample to sample: the sandwich (HAC) covariance widens the
+    intervals of m, I and the radii to hold the true values (2 s, to keep it short)."""
+    fast = with_overrides(scenario, ["simulation.controller_rate=1000"])
+    plan = excitation_plan(fast, duration=2, rate=1000, period=2)
+    log = validate(mujoco_log(fast, plan, r_left=TRUE["r_left"], r_right=TRUE["r_right"],
+                              damping=(TRUE["b_left"], TRUE["b_right"])), fast)
+    result = identify(log, fast)
+    for name in ("m", "I", "r_left", "r_right"):
+        low, high = result.estimates[name].interval
+        assert low <= TRUE[name] <= high, (name, low, TRUE[name], high)
+    assert "I_w" in result.not_identifiable
+
+
+@pytest.mark.slow
 def test_straight_driving_cannot_identify_the_turn(scenario):
     """Equal torques on equal wheels: no turn, so I (and d) cannot be determined."""
     t = np.arange(151) / 50
@@ -81,16 +97,23 @@ def test_straight_driving_cannot_identify_the_turn(scenario):
 
 
 @pytest.mark.slow
-def test_identified_toml(rich_result, scenario):
+def test_identified_toml(tmp_path, rich_result, scenario):
     data = tomllib.loads(identified_toml(scenario, rich_result))
     e = rich_result.estimates
     assert data["robot"]["m"] == e["m"].value
     assert data["plant"]["m"] == e["m"].value
     assert data["robot"]["r"] == pytest.approx((e["r_left"].value + e["r_right"].value) / 2)
+    for side in ("r_left", "r_right"):  # each wheel's radius, on the model and the plant
+        assert data["robot"][side] == data["plant"][side] == e[side].value
+    assert "lag" not in data["uncertainty"]  # not estimated: the scenario's lag stays
     for key, (low, high) in data["uncertainty"].items():
         assert low <= 0 <= high
         assert e[key].value * (1 + low) == pytest.approx(e[key].interval[0])
     assert "I_w" not in data["uncertainty"]
+    path = tmp_path / "identified.toml"
+    path.write_text(identified_toml(scenario, rich_result))
+    loaded = load_scenario(path)  # a scenario the other commands take
+    assert loaded.robot.m == e["m"].value
 
 
 def test_mcap_twin_identifies_the_same(tmp_path, rich, scenario):
