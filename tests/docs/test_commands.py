@@ -33,6 +33,11 @@ PARSED_ONLY = {
     "dcl-sym tune": "a tuning on MuJoCo: minutes (tests/studies/test_tune.py tunes at a "
                     "reduced budget)",
     "dcl-sym simulate --config build/tuned.toml": "the file `dcl-sym tune` writes",
+    "dcl-sym excite --config examples/identify_robot.toml": "a 20 s MuJoCo log at 1 kHz "
+                                                            "(tests/studies/test_identify.py "
+                                                            "runs excite --mujoco small)",
+    "dcl-sym identify --log run.csv --config examples": "the log the line before writes "
+                                                        "(identified in about a minute)",
     "make verify": "the verifier's whole run (tests/verify)",
     "make test": "the suite itself",
 }

@@ -182,11 +182,16 @@ def test_cli_identify_and_excite(tmp_path, rich, scenario, capsys):
     config.write_text("[sensors]\nencoder_ticks = 4096\nq_noise = [0.001, 0.001, 0.002]\n"
                       "[simulation]\ncontroller_rate = 100\n[robot]\nd = 0.05\n"
                       "[actuators]\ntau_max = 20\n")
-    plan = tmp_path / "plan.csv"
+    plan, run = tmp_path / "plan.csv", tmp_path / "run.csv"
     assert main(["excite", "--config", str(config), "--out", str(plan), "--duration", "4",
-                 "--rate", "50"]) == 0
+                 "--rate", "50", "--mujoco", str(run), "--set", "plant.m=3.3"]) == 0
     rows = np.loadtxt(plan, delimiter=",", skiprows=1)
     assert rows.shape == (201, 3) and rows[-1, 0] == pytest.approx(4.0)
+    # the plan run on MuJoCo's robot (10 % heavier than the prior), identified
+    out = tmp_path / "identified.toml"
+    assert main(["identify", "--log", str(run), "--config", str(config), "--out",
+                 str(out)]) == 0
+    assert abs(tomllib.loads(out.read_text())["robot"]["m"] / 3.3 - 1) < 0.05
     bad = tmp_path / "bad.csv"
     write_csv(bad, type(rich)(t=rich.t[:50], tau=rich.tau[:50], counts=rich.counts[:50],
                               pose=rich.pose[:50]))
