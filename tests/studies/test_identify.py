@@ -13,7 +13,7 @@ import pytest
 from dcl_sym.cli import main
 from dcl_sym.sim.robot_log import mujoco_log, read_log, validate, write_csv
 from dcl_sym.sim.scenario_toml import load_scenario, paper_scenario, with_overrides
-from dcl_sym.studies.identify import excitation_plan, identified_toml, identify
+from dcl_sym.studies.identify import PARAMS, excitation_plan, identified_toml, identify
 
 pytest.importorskip("mujoco", reason="pip install 'dcl_sym[mujoco]'")
 
@@ -81,6 +81,22 @@ def test_intervals_hold_the_truth_at_1khz(scenario):
         low, high = result.estimates[name].interval
         assert low <= TRUE[name] <= high, (name, low, TRUE[name], high)
     assert "I_w" in result.not_identifiable
+
+
+@pytest.mark.slow
+def test_the_lag_the_log_shows_is_identified_and_written(scenario):
+    """MuJoCo's motors lag 20 ms: with ``estimate=PARAMS`` the lag is identified (within
+    10 %; MuJoCo's actuator filter is not exactly the model's) and IDENTIFIED.toml sets
+    ``[actuators] lag`` to it, with its interval in ``[uncertainty]``."""
+    plan = excitation_plan(scenario, duration=8, rate=50, period=4)
+    log = validate(mujoco_log(scenario, plan, r_right=TRUE["r_right"],
+                              damping=(TRUE["b_left"], TRUE["b_right"]), lag=0.02), scenario)
+    result = identify(log, scenario, estimate=PARAMS)
+    lag = result.estimates["lag"]
+    assert lag.identified and abs(lag.value / 0.02 - 1) < 0.10
+    data = tomllib.loads(identified_toml(scenario, result))
+    assert data["actuators"]["lag"] == lag.value
+    assert "lag" in data["uncertainty"]
 
 
 @pytest.mark.slow
