@@ -12,8 +12,8 @@ import pytest
 
 from dcl_sym.cli import main
 from dcl_sym.sim.robot_log import mujoco_log, read_log, validate, write_csv
-from dcl_sym.sim.scenario_toml import paper_scenario, with_overrides
-from dcl_sym.studies.identify import excitation_plan, identified_toml, identify
+from dcl_sym.sim.scenario_toml import load_scenario, paper_scenario, with_overrides
+from dcl_sym.studies.identify import PARAMS, excitation_plan, identified_toml, identify
 
 pytest.importorskip("mujoco", reason="pip install 'dcl_sym[mujoco]'")
 
@@ -68,6 +68,38 @@ def test_intervals_hold_the_truth(rich_result):
 
 
 @pytest.mark.slow
+def test_intervals_hold_the_truth_at_1khz(scenario):
+    """At 1 kHz the residuals of the model's mismatch with MuJoCo are strongly
+    correlated from sample to sample: the sandwich (HAC) covariance widens the
+    intervals of m, I and the radii to hold the true values (2 s, to keep it short)."""
+    fast = with_overrides(scenario, ["simulation.controller_rate=1000"])
+    plan = excitation_plan(fast, duration=2, rate=1000, period=2)
+    log = validate(mujoco_log(fast, plan, r_left=TRUE["r_left"], r_right=TRUE["r_right"],
+                              damping=(TRUE["b_left"], TRUE["b_right"])), fast)
+    result = identify(log, fast)
+    for name in ("m", "I", "r_left", "r_right"):
+        low, high = result.estimates[name].interval
+        assert low <= TRUE[name] <= high, (name, low, TRUE[name], high)
+    assert "I_w" in result.not_identifiable
+
+
+@pytest.mark.slow
+def test_the_lag_the_log_shows_is_identified_and_written(scenario):
+    """MuJoCo's motors lag 20 ms: with ``estimate=PARAMS`` the lag is identified (within
+    10 %; MuJoCo's actuator filter is not exactly the model's) and IDENTIFIED.toml sets
+    ``[actuators] lag`` to it, with its interval in ``[uncertainty]``."""
+    plan = excitation_plan(scenario, duration=8, rate=50, period=4)
+    log = validate(mujoco_log(scenario, plan, r_right=TRUE["r_right"],
+                              damping=(TRUE["b_left"], TRUE["b_right"]), lag=0.02), scenario)
+    result = identify(log, scenario, estimate=PARAMS)
+    lag = result.estimates["lag"]
+    assert lag.identified and abs(lag.value / 0.02 - 1) < 0.10
+    data = tomllib.loads(identified_toml(scenario, result))
+    assert data["actuators"]["lag"] == lag.value
+    assert "lag" in data["uncertainty"]
+
+
+@pytest.mark.slow
 def test_straight_driving_cannot_identify_the_turn(scenario):
     """Equal torques on equal wheels: no turn, so I (and d) cannot be determined."""
     t = np.arange(151) / 50
@@ -81,16 +113,23 @@ def test_straight_driving_cannot_identify_the_turn(scenario):
 
 
 @pytest.mark.slow
-def test_identified_toml(rich_result, scenario):
+def test_identified_toml(tmp_path, rich_result, scenario):
     data = tomllib.loads(identified_toml(scenario, rich_result))
     e = rich_result.estimates
     assert data["robot"]["m"] == e["m"].value
     assert data["plant"]["m"] == e["m"].value
     assert data["robot"]["r"] == pytest.approx((e["r_left"].value + e["r_right"].value) / 2)
+    for side in ("r_left", "r_right"):  # each wheel's radius, on the model and the plant
+        assert data["robot"][side] == data["plant"][side] == e[side].value
+    assert "lag" not in data["uncertainty"]  # not estimated: the scenario's lag stays
     for key, (low, high) in data["uncertainty"].items():
         assert low <= 0 <= high
         assert e[key].value * (1 + low) == pytest.approx(e[key].interval[0])
     assert "I_w" not in data["uncertainty"]
+    path = tmp_path / "identified.toml"
+    path.write_text(identified_toml(scenario, rich_result))
+    loaded = load_scenario(path)  # a scenario the other commands take
+    assert loaded.robot.m == e["m"].value
 
 
 def test_mcap_twin_identifies_the_same(tmp_path, rich, scenario):
@@ -159,11 +198,16 @@ def test_cli_identify_and_excite(tmp_path, rich, scenario, capsys):
     config.write_text("[sensors]\nencoder_ticks = 4096\nq_noise = [0.001, 0.001, 0.002]\n"
                       "[simulation]\ncontroller_rate = 100\n[robot]\nd = 0.05\n"
                       "[actuators]\ntau_max = 20\n")
-    plan = tmp_path / "plan.csv"
+    plan, run = tmp_path / "plan.csv", tmp_path / "run.csv"
     assert main(["excite", "--config", str(config), "--out", str(plan), "--duration", "4",
-                 "--rate", "50"]) == 0
+                 "--rate", "50", "--mujoco", str(run), "--set", "plant.m=3.3"]) == 0
     rows = np.loadtxt(plan, delimiter=",", skiprows=1)
     assert rows.shape == (201, 3) and rows[-1, 0] == pytest.approx(4.0)
+    # the plan run on MuJoCo's robot (10 % heavier than the prior), identified
+    out = tmp_path / "identified.toml"
+    assert main(["identify", "--log", str(run), "--config", str(config), "--out",
+                 str(out)]) == 0
+    assert abs(tomllib.loads(out.read_text())["robot"]["m"] / 3.3 - 1) < 0.05
     bad = tmp_path / "bad.csv"
     write_csv(bad, type(rich)(t=rich.t[:50], tau=rich.tau[:50], counts=rich.counts[:50],
                               pose=rich.pose[:50]))
