@@ -55,7 +55,8 @@ import casadi as ca
 from .base import Controller
 
 __all__ = ["BOUNDARY_RATE", "over", "excess", "excess_function", "protected_mask",
-           "integration_fraction", "limited_state_rate", "limit_fraction", "limited_step_state"]
+           "integration_fraction", "limited_state_rate", "state_fraction", "limit_fraction",
+           "limited_step_state"]
 
 #: k [1/s] of the continuous rule: the integration may move a wheel's excess m_i no
 #: faster than dm_i/dt = -k m_i near its limit (the boundary layer of the continuous
@@ -167,12 +168,24 @@ def limited_state_rate(controller: Controller, tau: ca.SX, tau_max: ca.SX, xc: c
     if not controller.integrators:
         return xc_dot
     mask = protected_mask(controller)
+    alpha = state_fraction(controller, tau, tau_max, xc, xc_dot, others, others_rate)
+    return ca.vertcat(*(xc_dot[i] * alpha if mask[i] else xc_dot[i]
+                        for i in range(xc_dot.numel())))
+
+
+def state_fraction(controller: Controller, tau: ca.SX, tau_max: ca.SX, xc: ca.SX,
+                   xc_dot: ca.SX, others: ca.SX, others_rate: ca.SX) -> ca.SX:
+    """alpha, the fraction of their rates the protected entries integrate at under the
+    limits (:func:`integration_fraction` of the closed loop's m, held and integrating
+    parts; arguments as :func:`limited_state_rate`, whose rates it scales), (1,): 1
+    exactly where no wheel is near its limit.  The region claims read it
+    (:func:`dcl_sym.verify.region.search_expressions`): where alpha = 1 and no wheel
+    saturates, the limited loop is the law's own."""
+    mask = protected_mask(controller)
     m = over(tau, tau_max)
     integrating = ca.jtimes(m, xc, mask * xc_dot)
     held = ca.jtimes(m, xc, (1 - mask) * xc_dot) + ca.jtimes(m, others, others_rate)
-    alpha = integration_fraction(m, held, integrating)
-    return ca.vertcat(*(xc_dot[i] * alpha if mask[i] else xc_dot[i]
-                        for i in range(xc_dot.numel())))
+    return integration_fraction(m, held, integrating)
 
 
 def limit_fraction(held: ca.SX, adv: ca.SX, tau_max: ca.SX) -> ca.SX:

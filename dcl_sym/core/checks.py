@@ -366,6 +366,11 @@ class RegionClaim:
     controller : Controller or None
         The controller it is about (see :class:`Claim`); set by
         :func:`dcl_sym.verify.claims.region_claims`.
+    quadratic : callable or None
+        g -> dict: W_dot as a quadratic form phi^T Q phi + R where the wheels are within
+        their limits and the integrators run, over the symbols of ``function`` (as
+        :func:`dcl_sym.controllers.paper.claims.region_quadratic`, whose keys it
+        returns), proven exactly by the verifier; None: the claim has none.
     """
 
     id: str
@@ -382,6 +387,8 @@ class RegionClaim:
     relied_on: bool = False
     condition: tuple = ()
     controller: Any = field(default=None, repr=False, compare=False)
+    quadratic: Callable[[ca.SX], tuple] | None = field(default=None, repr=False,
+                                                      compare=False)
 
     def __post_init__(self) -> None:
         for name in ("span", "tau_max", "floor"):

@@ -50,6 +50,7 @@ import casadi as ca
 import numpy as np
 
 from ..controllers import Controller
+from ..controllers.anti_windup import state_fraction
 from ..controllers.closed_loop import (
     closed_loop_rhs,
     controller_function,
@@ -58,7 +59,7 @@ from ..controllers.closed_loop import (
     state_layout,
     state_names,
 )
-from ..controllers.layout import SIGNALS
+from ..controllers.layout import PLANT_PARAMS, SIGNALS
 from ..core import symbols as sym
 from ..core.checks import RegionClaim
 from ..core.reference import REFERENCES, reference_signals
@@ -66,7 +67,7 @@ from ..core.tracking import error_transform, inverse_error_transform
 from ..errors import ParameterError
 
 __all__ = ["SET", "RegionOptions", "certify_region", "claim_search", "composite_function",
-           "search_coordinates", "search_function"]
+           "search_coordinates", "search_expressions", "search_function"]
 
 _REF = ca.vertcat(sym.q_r, sym.nu_r, sym.nu_r_dot, sym.nu_r_ddot)
 _ERRORS = ("x_e", "y_e", "theta_e", "e_v", "e_omega")
@@ -170,8 +171,20 @@ def composite_function(controller: Controller, claim: RegionClaim) -> ca.Functio
 
 
 def search_function(controller: Controller, claim: RegionClaim, p: np.ndarray,
-                     p_plant: np.ndarray) -> ca.Function:
+                    p_plant: np.ndarray) -> ca.Function:
     """z -> (W, W_dot, the larger wheel's |tau| / tau_max) at the claim's settings."""
+    z, W, W_dot, load, _ = search_expressions(controller, claim, p, p_plant)
+    return ca.Function(f"search_{claim.id}", [z], [W, W_dot, load], ["z"],
+                       ["W", "W_dot", "load"])
+
+
+def search_expressions(controller: Controller, claim: RegionClaim, p: np.ndarray,
+                       p_plant: np.ndarray) -> tuple[ca.SX, ...]:
+    """(z, W, W_dot, load, alpha) as SX in z: W and its rate along the limited closed
+    loop, the larger wheel's |tau| / tau_max, and the fraction alpha of their rates the
+    integrators run at (:func:`dcl_sym.controllers.anti_windup.state_fraction`; 1
+    where no wheel is near its limit).  Where load < 1 and alpha = 1 the limited loop is
+    the law's own: the plant gets tau and the integrators their law's rates."""
     reference = REFERENCES[claim.reference]
     n = len(controller.state)
     tau_d = np.asarray(claim.tau_d, dtype=float)
@@ -179,15 +192,25 @@ def search_function(controller: Controller, claim: RegionClaim, p: np.ndarray,
     W = composite_function(controller, claim)(t_X, X, tau_d, p)
     X_dot = closed_loop_rhs(reference, controller, limited=True)(t_X, X, tau_d, p, p_plant)
     W_dot = ca.jacobian(W, X) @ X_dot + ca.jacobian(W, t_X)
-    # z -> X: the posture from the reference and the errors, nu = nu_c - e_nu
     t, signals = reference_signals(reference)
+    law = controller_function(controller)
+    # the fraction, in X as the closed loop's own (the posture, velocity and heading
+    # move at X_dot, the reference's time at 1)
+    layout = state_layout(controller)
+    q_X, nu_X, xc_X, heading_X = (X[layout[k]] for k in ("q", "nu", "xc", "theta_r"))
+    tau_X, xc_dot_X, *_ = law(q_X, nu_X, reference_input(signals, heading_X), xc_X, p)
+    alpha = state_fraction(controller, tau_X, ca.DM(p_plant[PLANT_PARAMS["tau_max"]]), xc_X,
+                           xc_dot_X, ca.vertcat(t, q_X, nu_X, heading_X),
+                           ca.vertcat(1, X_dot[layout["q"]], X_dot[layout["nu"]],
+                                      X_dot[layout["theta_r"]]))
+    alpha = ca.substitute(alpha, t, t_X)
+    # z -> X: the posture from the reference and the errors, nu = nu_c - e_nu
     z = ca.SX.sym("z", 6 + n)
     heading = signals[SIGNALS["theta_r0"]]
     q = inverse_error_transform(ca.vertcat(signals[SIGNALS["p_r"]], heading), z[1:4])
     origin = ca.substitute(claim.origin(), sym.tau_d, ca.DM(tau_d))
     xc = z[6:] + origin
     ref = reference_input(signals, heading)
-    law = controller_function(controller)
     nu_free = ca.SX.sym("nu", 2)
     tau, _, _, nu_c, *_ = law(q, nu_free, ref, xc, p)
     if ca.depends_on(nu_c, nu_free):
@@ -197,11 +220,10 @@ def search_function(controller: Controller, claim: RegionClaim, p: np.ndarray,
     nu = nu_c - z[4:6]
     tau = ca.substitute(tau, nu_free, nu)
     point = ca.vertcat(q, nu, xc, heading)
-    W, W_dot = ca.substitute([W, W_dot], [X, t_X], [point, z[0]])
-    W, W_dot = (ca.substitute(e, t, z[0]) for e in (W, W_dot))
+    W, W_dot, alpha = ca.substitute([W, W_dot, alpha], [X, t_X], [point, z[0]])
+    W, W_dot, alpha = (ca.substitute(e, t, z[0]) for e in (W, W_dot, alpha))
     load = ca.mmax(ca.fabs(ca.substitute(tau, t, z[0]))) / claim.tau_max
-    return ca.Function(f"search_{claim.id}", [z], [W, W_dot, load], ["z"],
-                       ["W", "W_dot", "load"])
+    return z, W, W_dot, load, alpha
 
 
 def _solver(search: ca.Function, size: int, constrained: bool) -> ca.Function:

@@ -10,7 +10,11 @@ semidefinite no strict enclosure can close a box: the branch-and-bound is then n
 run), and otherwise the branch-and-bound of
 :mod:`dcl_sym.verify.region_bnb` tries, within :data:`BOXES` boxes, to prove W_dot < 0 on
 the shell {floor <= W <= c}; its split tree is the claim's certificate
-(``certificate_<id>.json`` beside ``verify.json``).
+(``certificate_<id>.json`` beside ``verify.json``).  The rising point's torque demand and
+the anti-windup's fraction alpha are re-checked in balls too (a wheel beyond its limit
+with the integrators held: the level is the torque limit's), and a claim that declares
+a quadratic form (:attr:`RegionClaim.quadratic`) has its identity W_dot = phi^T Q phi +
+R proven exactly (:func:`quadratic_identity`), reported with what it leaves open.
 
 Status: ``proven`` with the level c when c > 10 floor and the branch-and-bound closed
 every box (c is then the search's estimate from above and a certified level at once);
@@ -26,15 +30,26 @@ keeps the loop off the origin), with that point.
 
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 import numpy as np
 
 from ..controllers import Controller
+from ..controllers.closed_loop import plant_vector
 from ..core.checks import RegionClaim
 from .ball import BallFunction, lower, upper
-from .engine import CheckResult, ClaimResult
+from .engine import CheckResult, ClaimResult, to_sympy
 from .margins import jsonable
-from .region import SET, RegionOptions, certify_region, claim_search, search_coordinates
+from .prover import prove_zero
+from .region import (
+    SET,
+    RegionOptions,
+    certify_region,
+    claim_search,
+    search_coordinates,
+    search_expressions,
+)
 from .region_bnb import BoxOptions, branch_and_bound, certificate, rate_function
 
 #: The branch-and-bound's default effort in ``make verify`` (boxes evaluated).
@@ -42,7 +57,7 @@ BOXES = 300
 #: |W_dot| [m^2/s] below which a ball that holds 0 counts as W_dot = 0 (rounding only).
 _ZERO = 1e-12
 
-__all__ = ["BOXES", "rigorous_region", "verify_region_claim"]
+__all__ = ["BOXES", "quadratic_identity", "rigorous_region", "verify_region_claim"]
 
 
 def _fmt(point: dict | None) -> str:
@@ -131,13 +146,30 @@ def _rigorous_detail(rigorous: dict, claim: RegionClaim) -> str:
             f"is re-checked: W_dot >= {rising['W_dot_lower']:.3g} > 0 there, W <= "
             f"{rising['W_upper']:.5g} (so c <= {rising['W_upper']:.5g}, proven)"
             if rising["proven"] else "is not confirmed (its enclosure holds 0)"))
+        if rising["load_lower"] > 1 or rising["alpha_upper"] < 1:
+            load = math.floor(rising["load_lower"] * 1000) / 1000  # rounded down
+            text += (f"; there a wheel is beyond its limit (|tau| >= {load:g}"
+                     f" tau_max) and the integrators run at alpha <= "
+                     f"{rising['alpha_upper']:.3g} of their rates (both in balls): the level "
+                     "is bound by the torque limit")
+    quadratic = rigorous["quadratic"]
+    if quadratic is not None:
+        text += ("; " + ("proven exactly" if quadratic["proven"] else "NOT proven") +
+                 ": where the wheels are within their limits and the integrators run "
+                 "(alpha = 1), W_dot = phi^T Q phi + R with phi = "
+                 f"{quadratic['phi']}, Q free of tau_tilde_d and of e_nu, int e_nu, and R <= "
+                 "0 on {W <= c} (the observer cancels the estimate error, so W_dot = 0 "
+                 "wherever phi = 0); left open: that Q is negative definite on {V1 <= c} "
+                 "and that {W <= c} keeps the wheels within their limits with alpha = 1 "
+                 "(natural ball enclosures of the loop over boxes a hundredth of the set "
+                 "wide are too loose to decide either within the verify budget)")
     stationary = rigorous["stationary"]
     if stationary is not None:
         text += (f"; W_dot = 0 at {_fmt(stationary['z'])} (its ball within "
                  f"{stationary['W_dot_bound']:.1g} of 0), W = {stationary['W']:.3g}, in the "
                  "shell: W_dot is only semidefinite there, so no enclosure proves W_dot < 0 "
                  "on a box that holds such a point and the branch-and-bound cannot close "
-                 "the shell (a proof needs the structure of W_dot, e.g. LaSalle's argument)")
+                 "the shell (a proof needs the structure of W_dot: the quadratic form)")
     bnb = rigorous["bnb"]
     if bnb is not None:
         closed = ", ".join(f"{n} {k}" for k, n in sorted(bnb["closed"].items())) or "none"
@@ -171,6 +203,26 @@ def _stationary_point(balls: BallFunction, bounds: np.ndarray, names: tuple[str,
     return None
 
 
+def quadratic_identity(controller: Controller, claim: RegionClaim) -> dict | None:
+    """The claim's quadratic form (:attr:`RegionClaim.quadratic`), proven exactly: rate
+    - phi^T Q phi - R = 0 for all values (:func:`dcl_sym.verify.prover.prove_zero`),
+    with Q's free variables bound; None when the claim declares none.
+
+    Returns
+    -------
+    dict or None
+        ``proven`` (bool) and ``phi``, the form's variables in words.
+    """
+    if claim.quadratic is None:
+        return None
+    form = claim.quadratic(ca.SX.sym("g"))
+    positive = frozenset(controller.positive) | {"g"}
+    Q = ca.substitute(form["Q"], form["free"], form["bind"])
+    residual = form["rate"] - ca.bilin(Q, form["phi"], form["phi"]) - form["R"]
+    return {"proven": prove_zero(to_sympy(residual, positive)[0], positive),
+            "phi": form["words"]}
+
+
 def rigorous_region(controller: Controller, claim: RegionClaim, found: dict,
                     effort: BoxOptions | None = None) -> dict:
     """The search's findings made rigorous, and the branch-and-bound at its level.
@@ -190,7 +242,9 @@ def rigorous_region(controller: Controller, claim: RegionClaim, found: dict,
     -------
     dict
         ``rising`` (the search's lowest rising point re-checked in balls: ``proven``
-        W_dot > 0 there with W in [floor, ``W_upper``]; None without one),
+        W_dot > 0 there with W in [floor, ``W_upper``]; ``load_lower`` of the larger
+        wheel's |tau| / tau_max and ``alpha_upper`` of the integrators' fraction there;
+        None without one), ``quadratic`` (:func:`quadratic_identity`),
         ``stationary`` (a point of the shell with W_dot = 0 exactly, or None),
         ``bnb`` (the branch-and-bound's ``status``, ``level``, ``boxes``, ``closed``
         per reason, ``open`` and ``open_spread`` (coordinate -> [lo, hi] of the open
@@ -199,20 +253,24 @@ def rigorous_region(controller: Controller, claim: RegionClaim, found: dict,
         split tree and function, :func:`dcl_sym.verify.region_bnb.certificate`).
     """
     effort = effort or BoxOptions(max_boxes=BOXES)
-    search, bounds = claim_search(controller, claim)
+    _, bounds = claim_search(controller, claim)
     names = search_coordinates(controller)
-    z = ca.SX.sym("z", len(bounds))
-    W, W_dot, _ = search(z)
+    p = controller.param_vector()
+    z, W, W_dot, load, alpha = search_expressions(
+        controller, claim, p, plant_vector(p[:5], 0.0, (claim.tau_max, claim.tau_max)))
     function = rate_function(W, W_dot, z)
     balls = BallFunction(function)
     rising = None
     if found["worst"] is not None:
-        W_b, W_dot_b, _ = balls([found["worst"][n] for n in names])
+        at = BallFunction(ca.Function("rising", [z], [W, W_dot, load, alpha]))
+        W_b, W_dot_b, load_b, alpha_b = at([found["worst"][n] for n in names])
         rising = {"proven": lower(W_dot_b[0]) > 0 and lower(W_b[0]) >= claim.floor,
-                  "W_upper": upper(W_b[0]), "W_dot_lower": lower(W_dot_b[0])}
+                  "W_upper": upper(W_b[0]), "W_dot_lower": lower(W_dot_b[0]),
+                  "load_lower": lower(load_b[0]), "alpha_upper": upper(alpha_b[0])}
     level = found["level"]
     is_set = level > SET * claim.floor
     result = {"rising": rising, "bnb": None, "certificate": None,
+              "quadratic": quadratic_identity(controller, claim),
               "stationary": _stationary_point(balls, bounds, names, claim.floor, level)
               if is_set else None}
     if is_set and result["stationary"] is None:  # else no box holding it can be closed
@@ -245,8 +303,11 @@ def _summary(found: dict, status: str, rigorous: dict) -> str:
     demand = (f"{found['peak_load']:.3g} tau_max inside" if found["peak_load"] is not None
               else "- (no point inside)")
     if status == "undecided":
+        saturated = rising is not None and (rising["load_lower"] > 1
+                                            or rising["alpha_upper"] < 1)
         why = ("W_dot = 0 on a part of every shell, no strict proof" if
                rigorous["stationary"] else "not proven below it")
+        why += "; bound by the torque limit" if saturated else ""
         return (f"c <= {level:.4g}" + (" (proven)" if checked else "")
                 + f", not converged in {found['rounds']} rounds; {why}")
     return (f"c = {level:.4g}, converged in {found['rounds']} rounds (bound by {binding}); "

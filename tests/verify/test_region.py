@@ -46,3 +46,30 @@ def test_the_composite_on_the_closed_loop_state():
     on[7:9] = 0.0
     expected = REGION_WEIGHTS["w"] * (20.0**2 + 25.0**2) / (2 * 2000.0)
     assert float(W(0.0, on, [20.0, 25.0], p)) == pytest.approx(expected, rel=1e-12)
+
+
+def test_the_limited_loop_is_the_law_s_where_alpha_is_1_and_no_wheel_saturates():
+    import casadi as ca
+
+    from dcl_sym.controllers.closed_loop import plant_vector
+    from dcl_sym.verify.region import claim_search, search_expressions
+
+    p = PAPER.param_vector()
+    z, W, W_dot, load, alpha = search_expressions(
+        PAPER, CLAIM, p, plant_vector(p[:5], 0.0, (CLAIM.tau_max, CLAIM.tau_max)))
+    f = ca.Function("f", [z], [W, W_dot, load, alpha])
+    search, _ = claim_search(PAPER, CLAIM)
+    near = np.r_[1.0, 0.01 * np.ones(9)]
+    # far from the limits the integrators run at their law's rates, exactly
+    W_n, W_dot_n, load_n, alpha_n = (float(v) for v in f(near))
+    assert load_n < 0.5 and alpha_n == 1.0
+    assert [W_n, W_dot_n, load_n] == [float(v) for v in search(near)]
+    # beyond a wheel's limit with integration raising the excess (a point where the
+    # search found W_dot > 0), the anti-windup holds them; a limit it does not reach
+    # (estimate errors alone, S small) leaves them running
+    out = [1.3627, -0.808, -0.512, -0.2474, 0.0529, 0.0375, -0.00627, 0.00705, -3.37, -2.34]
+    _, W_dot_o, load_o, alpha_o = (float(v) for v in f(out))
+    assert load_o > 1 and alpha_o == 0.0 and W_dot_o > 0
+    held = near.copy()
+    held[8] = 120.0  # the left estimate 120 N m off: tau_l beyond 80 N m
+    assert float(f(held)[2]) > 1 and float(f(held)[3]) == 1.0

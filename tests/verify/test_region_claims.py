@@ -75,6 +75,28 @@ def test_the_paper_region_s_findings_are_made_rigorous(result):
     assert [k for k, v in point.items() if v != 0] in (["tau_hat_l~"], ["tau_hat_r~"])
     assert rigorous["bnb"] is None and result.numbers["certificate"] is None
     assert "no enclosure proves W_dot < 0" in result.detail
+    # the rising point that bounds c has a wheel beyond its limit and the integrators
+    # held: the level is the torque limit's, and where the wheels are within their
+    # limits W_dot is a quadratic form in phi plus R <= 0, proven exactly
+    assert rising["load_lower"] > 1 and rising["alpha_upper"] < 1
+    assert rigorous["quadratic"]["proven"]
+    assert "bound by the torque limit" in result.summary
+    assert "proven exactly: where the wheels are within their limits" in result.detail
+
+
+def test_a_wrong_quadratic_form_is_not_proven():
+    from dcl_sym.controllers.paper.claims import region_quadratic
+    from dcl_sym.verify.region_claims import quadratic_identity
+
+    def wrong(g):
+        form = region_quadratic(g)
+        Q = form["Q"]
+        Q[1, 1] = 0.9 * Q[1, 1]  # the omega_c y_e weight 10 % off
+        return {**form, "Q": Q}
+
+    assert quadratic_identity(PAPER, CLAIM)["proven"]
+    assert not quadratic_identity(PAPER, replace(CLAIM, quadratic=wrong))["proven"]
+    assert quadratic_identity(PAPER, replace(CLAIM, quadratic=None)) is None
 
 
 def test_no_further_search_contradicts_a_level_reported_as_holding(result):

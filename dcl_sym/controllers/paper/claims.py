@@ -32,10 +32,10 @@ from . import symbols as sym
 from .design import close_outer_loop, omega_c_dot_design, synthesized_v_c
 from .force import observer_rate, sliding_rate, sliding_surface, torque_law
 from .lyapunov import V1, V3, V1_dot, V2_dot, V3_dot
-from .motion import omega_c_law, omega_r_given_omega_c, x_bar_e
+from .motion import omega_c_law, omega_r_given_omega_c, stabilizer, x_bar_e
 
 __all__ = ["CLAIM_BUILDERS", "MARGIN_CLAIMS", "REGION_CLAIMS", "derived_expressions",
-           "paper_claims", "region_composite"]
+           "paper_claims", "region_composite", "region_quadratic"]
 
 
 
@@ -366,6 +366,15 @@ _w = ca.SX.sym("w")
 _COMPOSITE_LYAP = _Q_LYAP + _V3_LYAP + ("e_v", "e_omega")
 
 
+def _V1_along_actual() -> tuple[ca.SX, list, ca.SX, ca.SX]:
+    """(omega_c of (9), the motion along the actual nu, V1's rate along it, affine in
+    nu (Theorem 1's at nu = nu_c), and its coefficient dV1_dot/dnu, (1, 2))."""
+    omega_c = omega_c_law(sym.q_e, sym.nu_r)
+    motion = [(sym.q_e, error_dynamics(sym.q_e, sym.nu, sym.nu_r)), (sym.nu_r, sym.nu_r_dot)]
+    V1_rate = time_derivative(V1(sym.q_e, omega_c), motion)
+    return omega_c, motion, V1_rate, ca.jacobian(V1_rate, sym.nu)
+
+
 def claim_composite(v_c_law: ca.SX | None = None, law: ca.SX | None = None,
                     observer: ca.SX | None = None) -> Claim:
     """V1 + w V3 along the full closed loop of the derived laws: the robot at its actual
@@ -377,11 +386,7 @@ def claim_composite(v_c_law: ca.SX | None = None, law: ca.SX | None = None,
     if observer is None:
         observer = observer_rate(sym.q, sym.nu, sym.nu_c, sym.nu_c_dot, sym.int_e)
     nu_c = close_outer_loop(ca.vertcat(v_c_law, sym.omega_c), v_c_law)
-    omega_c = omega_c_law(sym.q_e, sym.nu_r)
-    motion = [(sym.q_e, error_dynamics(sym.q_e, sym.nu, sym.nu_r)), (sym.nu_r, sym.nu_r_dot)]
-    # V1's rate along the actual motion: affine in nu, Theorem 1's at nu = nu_c
-    V1_rate = time_derivative(V1(sym.q_e, omega_c), motion)
-    coupling = ca.jacobian(V1_rate, sym.nu)
+    omega_c, motion, V1_rate, coupling = _V1_along_actual()
     actual = nu_c - sym.e_nu
     nu_c_dot = time_derivative(nu_c, [*motion, (sym.nu_r_dot, sym.nu_r_ddot)])
     inner = V3_dot(sym.q, sym.nu_c_dot, law, observer)
@@ -487,6 +492,78 @@ def region_composite(w: float = REGION_WEIGHTS["w"], rho: float = REGION_WEIGHTS
             + rho / 2 * ca.dot(sym.int_e, sym.int_e))
 
 
+def region_quadratic(g: ca.SX, w: float = REGION_WEIGHTS["w"],
+                     rho: float = REGION_WEIGHTS["rho"]) -> dict[str, ca.SX | float]:
+    """W_dot of :func:`region_composite` as a quadratic form where the wheels are within
+    their limits and the integrators run: W_dot = phi^T Q phi + R.
+
+    phi = (x_bar_e, omega_c y_e, sin(theta_e/2), e_nu, int_e_nu) [m, rad/s m, -, m/s,
+    rad/s, m, rad]; tau_tilde_d drops out (the observer cancels it).  Q (7, 7) is written
+    in the free variables f = (x_bar_e, y_e, theta_e, omega_c, v_r) (and the gains), each
+    bound to its expression (``bind``: omega_c by (9)); R = -w sigma1 sum_i (S_i
+    tanh(kappa S_i) - g kappa S_i^2) holds the rest of the sliding term, S = e_nu + c
+    int_e_nu, and R <= 0 where g <= tanh(kappa |S_i|) / (kappa |S_i|) (tanh(x)/x is even
+    and falls with |x|).  Writing omega_c y_e, not y_e, keeps Q definite where omega_c =
+    0 (the figure-eight's inflections), where W_dot has no y_e^2 term.
+
+    Parameters
+    ----------
+    g : casadi.SX
+        The lower bound of tanh(kappa S_i) / (kappa S_i) Q is written with, in (0, 1].
+    w, rho : float
+        The weights of :func:`region_composite`.
+
+    Returns
+    -------
+    dict
+        ``phi`` (7,); ``Q`` (7, 7) over ``free`` (5,), ``bind`` (5,) their expressions
+        in q_e, nu_r and the gains; ``R`` and ``rate`` (1,): V1_dot_printed + w
+        V3_dot_printed - (dV1_dot/dnu) e_nu + rho int_e_nu^T e_nu, the form the loop of
+        ``paper_composite`` is proven equal to plus the integral term's rate, so that
+        rate - phi^T Q(bind) phi - R is identically zero; ``part`` V1 over ``free``
+        (W >= V1: {W <= c} lies in {V1 <= c}); ``w`` (W >= w |S|^2 / 2); ``words``
+        phi in words.
+    """
+    omega_c, _, _, coupling = _V1_along_actual()
+    x_bar, u = ca.SX.sym("x_bar_e"), sym.omega_c
+    y_e, theta_e = sym.q_e[1], sym.q_e[2]
+    a = stabilizer(u)
+    a_u = ca.jacobian(a, u)
+    u_q = ca.jacobian(omega_c, sym.q_e)  # free of omega_r: (0, du/dy_e, du/dtheta_e)
+    x_e = x_bar + a * y_e
+    # the coupling x_bar_e e_v + (a y_e^2 + x_bar_e (x_e dx_bar/dy_e + dx_bar/dtheta_e)
+    # + sin(theta_e/2)/k3) e_omega, a y_e^2 = 2 k1 delta (omega_c y_e) y_e / (1 + omega_c^2)
+    x_bar_y = -a - y_e * a_u * u_q[1]
+    x_bar_theta = -y_e * a_u * u_q[2]
+    gain = sym.sigma2 + sym.sigma1 * sym.kappa * g
+    c = (sym.c1, sym.c2)
+    Q = ca.SX.zeros(7, 7)
+    Q[0, 0], Q[1, 1] = -sym.k2, -2 * sym.k1 * sym.delta / (1 + u**2)
+    Q[2, 2] = -sym.k4 / sym.k3
+    Q[0, 3] = 1 / 2
+    Q[0, 4] = (x_e * x_bar_y + x_bar_theta) / 2
+    Q[1, 4] = sym.k1 * sym.delta * y_e / (1 + u**2)
+    Q[2, 4] = 1 / (2 * sym.k3)
+    for i in range(2):
+        Q[3 + i, 3 + i] = -w * gain
+        Q[3 + i, 5 + i] = -w * gain * c[i] + rho / 2
+        Q[5 + i, 5 + i] = -w * gain * c[i] ** 2
+    Q = ca.triu(Q) + ca.triu(Q, False).T
+    surface = sym.e_nu + ca.vertcat(sym.c1 * sym.int_e[0], sym.c2 * sym.int_e[1])
+    R = -w * sym.sigma1 * sum(surface[i] * ca.tanh(sym.kappa * surface[i])
+                              - g * sym.kappa * surface[i] ** 2 for i in range(2))
+    rate = (paper.V1_dot_printed(sym.q_e, omega_c) + w * paper.V3_dot_printed(surface)
+            - coupling @ sym.e_nu + rho * ca.dot(sym.int_e, sym.e_nu))
+    phi = ca.vertcat(x_bar_e(sym.q_e, omega_c), omega_c * y_e, ca.sin(theta_e / 2),
+                     sym.e_nu, sym.int_e)
+    free = ca.vertcat(x_bar, y_e, theta_e, u, sym.v_r)
+    bind = ca.vertcat(phi[0], y_e, theta_e, omega_c, sym.v_r)
+    part = x_bar**2 / 2 + y_e**2 / 2 + 2 / sym.k3 * (1 - ca.cos(theta_e / 2))
+    return {"phi": phi, "Q": Q, "free": free, "bind": bind, "R": R, "rate": rate,
+            "part": part, "w": w,
+            "words": "(x_bar_e, omega_c y_e, sin(theta_e/2), e_nu, int e_nu)"}
+
+
 #: The certified inner estimate of the region of attraction of the derived laws under
 #: 80 N m per wheel, decided by :mod:`dcl_sym.verify.region`.
 REGION_CLAIMS: tuple[RegionClaim, ...] = (
@@ -495,6 +572,7 @@ REGION_CLAIMS: tuple[RegionClaim, ...] = (
         f"W = V1 + {REGION_WEIGHTS['w']:g} V3 + {REGION_WEIGHTS['rho']:g}/2 |int e_nu|^2",
         region_composite, lambda: ca.vertcat(0, 0, sym.tau_d),
         half_widths=(8.0, 8.0, 2 * ca.pi, 6.0, 12.0, 3.0, 3.0, 150.0, 150.0),
+        quadratic=region_quadratic,
     ),
 )
 
