@@ -197,7 +197,13 @@ def _loop_claim_inputs(claim: MarginClaim | RegionClaim, opts: VerifyOptions) ->
         if f.name == "controller":
             continue
         value = getattr(claim, f.name)
-        parts.append(f"{f.name}={_sx(value()) if callable(value) else repr(value)}")
+        if f.name == "quadratic" and value is not None:  # g -> its form's expressions
+            form = value(ca.SX.sym("g"))
+            text = _sx(ca.vertcat(*(ca.vec(form[k]) for k in ("phi", "Q", "bind", "R",
+                                                             "rate"))))
+        else:
+            text = _sx(value()) if callable(value) else repr(value)
+        parts.append(f"{f.name}={text}")
     return "\n".join(parts).encode()
 
 
