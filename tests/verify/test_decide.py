@@ -107,3 +107,17 @@ def test_in_parallel_the_verdicts_are_the_same_in_report_order():
     assert [r.claim.id for r in shown] == [c.id for c in claims]
     with pytest.raises(ParameterError, match="`jobs` must be an integer >= 1, got 0"):
         decide_all(claims, FAST, jobs=0)
+
+
+def test_a_region_claim_s_quadratic_form_is_part_of_its_key():
+    from dcl_sym.verify.claims import region_claims
+    from dcl_sym.verify.decide import _key
+
+    (claim,) = [c for _, c in region_claims() if c.quadratic is not None]
+
+    def scaled(g):
+        form = claim.quadratic(g)
+        return {**form, "Q": 2 * form["Q"]}
+
+    assert _key(claim, FAST) == _key(replace(claim), FAST)
+    assert _key(claim, FAST) != _key(replace(claim, quadratic=scaled), FAST)
