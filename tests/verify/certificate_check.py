@@ -75,6 +75,8 @@ _OPS = {
     ca.OP_FABS: _abs, ca.OP_SIGN: lambda x: x.sgn(), ca.OP_FMIN: _ends_min,
     ca.OP_FMAX: lambda x, y: -_ends_min(-x, -y),
     ca.OP_LT: lambda x, y: _truth(x < y, x >= y), ca.OP_LE: lambda x, y: _truth(x <= y, x > y),
+    # arb: == holds for two equal exact balls, != for disjoint ones
+    ca.OP_EQ: lambda x, y: _truth(x == y, x != y), ca.OP_NE: lambda x, y: _truth(x != y, x == y),
     ca.OP_NOT: lambda x: _truth(x == 0, not x.contains(0)),
     ca.OP_AND: lambda x, y: _truth(not x.contains(0) and not y.contains(0),
                                    x == 0 or y == 0),
@@ -191,3 +193,18 @@ def check(text: str, bounds: list[list[float]] | None = None) -> dict:
         flint.ctx.prec = saved
     return {"leaves": counts, "open": counts.get("open", 0),
             "proven": counts.get("open", 0) == 0}
+
+
+def check_rising(f: ca.Function, z: list[float], floor: float) -> dict:
+    """Re-check a claimed rising point of a region claim: f is z -> (W, W_dot, load,
+    alpha) (dcl_sym.verify.region.search_expressions), z the point (exact doubles).
+    Returns ``rising`` (W_dot > 0 and W >= floor, both surely), ``W`` (an upper bound)
+    and ``saturating`` (a wheel surely beyond its limit, or the integrators surely held
+    below their law's rates)."""
+    saved, flint.ctx.prec = flint.ctx.prec, 64
+    try:
+        (W, W_dot, load, alpha), _ = evaluate(f, [arb(v) for v in z])
+    finally:
+        flint.ctx.prec = saved
+    return {"rising": bool(W_dot[0] > 0 and W[0] >= floor), "W": float(W[0].upper()),
+            "saturating": bool(load[0] > 1 or alpha[0] < 1)}

@@ -192,3 +192,25 @@ def test_the_computed_torque_certifies_no_set_against_a_constant_disturbance():
     assert calm.numbers["converged"]
     assert calm.numbers["rounds"] == QUICK.chains * QUICK.quiet
     assert calm.numbers["level"] == pytest.approx(2 / K_y, rel=1e-6)
+
+
+def test_the_rising_point_is_rechecked_by_the_independent_checker(result):
+    import casadi as ca
+
+    from dcl_sym.controllers.closed_loop import plant_vector
+    from dcl_sym.verify.region import search_expressions
+    from tests.verify.certificate_check import check_rising
+
+    p = PAPER.param_vector()
+    z, *outputs = search_expressions(
+        PAPER, CLAIM, p, plant_vector(p[:5], 0.0, (CLAIM.tau_max, CLAIM.tau_max)))
+    f = ca.Function("rising", [z], outputs)
+    point = [result.numbers["worst"][n] for n in search_coordinates(PAPER)]
+    found = check_rising(f, point, CLAIM.floor)
+    assert found["rising"] and found["saturating"]
+    assert found["W"] == pytest.approx(result.numbers["level"], rel=1e-9)
+    # a corrupted point (the posture errors halved) is not confirmed as one
+    corrupted = [v / 2 if n in ("x_e", "y_e", "theta_e") else v
+                 for n, v in zip(search_coordinates(PAPER), point, strict=True)]
+    assert not check_rising(f, corrupted, CLAIM.floor)["rising"]
+
