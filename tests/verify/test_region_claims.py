@@ -75,6 +75,28 @@ def test_the_paper_region_s_findings_are_made_rigorous(result):
     assert [k for k, v in point.items() if v != 0] in (["tau_hat_l~"], ["tau_hat_r~"])
     assert rigorous["bnb"] is None and result.numbers["certificate"] is None
     assert "no enclosure proves W_dot < 0" in result.detail
+    # the rising point that bounds c has a wheel beyond its limit and the integrators
+    # held: the level is the torque limit's, and where the wheels are within their
+    # limits W_dot is a quadratic form in phi plus R <= 0, proven exactly
+    assert rising["load_lower"] > 1 and rising["alpha_upper"] < 1
+    assert rigorous["quadratic"]["proven"]
+    assert "bound by the torque limit" in result.summary
+    assert "proven exactly: where the wheels are within their limits" in result.detail
+
+
+def test_a_wrong_quadratic_form_is_not_proven():
+    from dcl_sym.controllers.paper.claims import region_quadratic
+    from dcl_sym.verify.region_claims import quadratic_identity
+
+    def wrong(g):
+        form = region_quadratic(g)
+        Q = form["Q"]
+        Q[1, 1] = 0.9 * Q[1, 1]  # the omega_c y_e weight 10 % off
+        return {**form, "Q": Q}
+
+    assert quadratic_identity(PAPER, CLAIM)["proven"]
+    assert not quadratic_identity(PAPER, replace(CLAIM, quadratic=wrong))["proven"]
+    assert quadratic_identity(PAPER, replace(CLAIM, quadratic=None)) is None
 
 
 def test_no_further_search_contradicts_a_level_reported_as_holding(result):
@@ -170,3 +192,25 @@ def test_the_computed_torque_certifies_no_set_against_a_constant_disturbance():
     assert calm.numbers["converged"]
     assert calm.numbers["rounds"] == QUICK.chains * QUICK.quiet
     assert calm.numbers["level"] == pytest.approx(2 / K_y, rel=1e-6)
+
+
+def test_the_rising_point_is_rechecked_by_the_independent_checker(result):
+    import casadi as ca
+
+    from dcl_sym.controllers.closed_loop import plant_vector
+    from dcl_sym.verify.region import search_expressions
+    from tests.verify.certificate_check import check_rising
+
+    p = PAPER.param_vector()
+    z, *outputs = search_expressions(
+        PAPER, CLAIM, p, plant_vector(p[:5], 0.0, (CLAIM.tau_max, CLAIM.tau_max)))
+    f = ca.Function("rising", [z], outputs)
+    point = [result.numbers["worst"][n] for n in search_coordinates(PAPER)]
+    found = check_rising(f, point, CLAIM.floor)
+    assert found["rising"] and found["saturating"]
+    assert found["W"] == pytest.approx(result.numbers["level"], rel=1e-9)
+    # a corrupted point (the posture errors halved) is not confirmed as one
+    corrupted = [v / 2 if n in ("x_e", "y_e", "theta_e") else v
+                 for n, v in zip(search_coordinates(PAPER), point, strict=True)]
+    assert not check_rising(f, corrupted, CLAIM.floor)["rising"]
+
