@@ -26,7 +26,11 @@ from dcl_sym.studies.sweep import (
     plan,
     run_sweep,
 )
+from tests.conftest import ROOT
 
+#: The libraries' cache the package's defaults use: compiled once for the whole suite
+#: (the killed-worker test below ships its library from a cache of its own)
+CACHE = ROOT / "build" / "cache"
 # 1 s of the paper's scenario, its steps moved inside the horizon
 SHORT = replace(paper_scenario(), T=1.0, left=Disturbance(20.0, ((0.4, 0.7, 40.0),)),
                 right=Disturbance(25.0, ((0.2, 0.6, 55.0),)))
@@ -116,7 +120,7 @@ def test_latin_hypercube_hits_every_stratum_once():
 def test_sweep_table_has_every_input_and_metric(tmp_path):
     points, rows = run_sweep(SHORT, [parse_variation("gains.k4=2,3"),
                                      parse_variation("disturbance.left.step=40,60")],
-                             tmp_path / "s", progress=False, cache_dir=tmp_path / "c")
+                             tmp_path / "s", progress=False, cache_dir=CACHE)
     with open(tmp_path / "s" / "results.csv") as fh:
         table = list(csv.DictReader(fh))
     assert len(table) == 4
@@ -132,7 +136,7 @@ def test_sweep_table_has_every_input_and_metric(tmp_path):
 def test_a_diverging_run_is_recorded_and_the_sweep_goes_on(tmp_path):
     _, rows = run_sweep(replace(SHORT, method="rk4"),
                         [parse_variation("simulation.h=0.0005,0.01")], tmp_path / "s",
-                        progress=False, cache_dir=tmp_path / "c", batch_size=1)
+                        progress=False, cache_dir=CACHE, batch_size=1)
     assert rows[0]["diverged"] == 0 and np.isfinite(rows[0]["peak_torque"])
     assert rows[1]["diverged"] == 1 and "diverged at t =" in rows[1]["reason"]
 
@@ -150,17 +154,17 @@ def test_a_failure_that_is_not_a_result_is_not_a_row(tmp_path, monkeypatch):
     out = tmp_path / "s"
     with pytest.raises(SweepAborted, match=r"stopped at batch 1: LibraryError: the library broke"):
         run_sweep(SHORT, spec, out, batch_size=1, workers=1, progress=False,
-                  cache_dir=tmp_path / "c")
+                  cache_dir=CACHE)
     assert sorted(p.name for p in (out / "batches").iterdir()) == ["batch_00000.json"]
     monkeypatch.setattr(Simulator, "run", real)
     _, rows = run_sweep(SHORT, spec, out, batch_size=1, resume=True, progress=False,
-                        cache_dir=tmp_path / "c")
+                        cache_dir=CACHE)
     assert [r["diverged"] for r in rows] == [0, 0, 0]
 
 
 def test_the_progress_bar_draws_only_on_a_terminal(tmp_path, capsys):
     run_sweep(SHORT, [parse_variation("gains.k4=2")], tmp_path / "s", progress=True,
-              cache_dir=tmp_path / "c")
+              cache_dir=CACHE)
     assert "\r" not in capsys.readouterr().err  # pytest's stderr is not a terminal
 
 
@@ -173,18 +177,18 @@ def test_interrupted_sweep_resumes_without_redoing_batches(tmp_path):
 
     with pytest.raises(KeyboardInterrupt):
         run_sweep(SHORT, spec, out, batch_size=2, workers=1, progress=False,
-                  cache_dir=tmp_path / "c", on_batch=interrupt)
+                  cache_dir=CACHE, on_batch=interrupt)
     done = sorted(p.name for p in (out / "batches").iterdir())
     assert len(done) == 1 and not (out / "results.csv").exists()
     first = (out / "batches" / done[0]).read_bytes()
     with pytest.raises(SweepError, match="already holds a sweep; pass --resume"):
-        run_sweep(SHORT, spec, out, batch_size=2, progress=False, cache_dir=tmp_path / "c")
+        run_sweep(SHORT, spec, out, batch_size=2, progress=False, cache_dir=CACHE)
     with pytest.raises(SweepError, match="holds a different sweep"):
         run_sweep(SHORT, [parse_variation("gains.k4=1:8:7")], out, batch_size=2, resume=True,
-                  progress=False, cache_dir=tmp_path / "c")
+                  progress=False, cache_dir=CACHE)
     ran = []
     _, rows = run_sweep(SHORT, spec, out, batch_size=2, resume=True, progress=False,
-                        cache_dir=tmp_path / "c", on_batch=ran.append)
+                        cache_dir=CACHE, on_batch=ran.append)
     assert len(rows) == 6 and len(ran) == 2
     assert (out / "batches" / done[0]).read_bytes() == first
     assert json.loads((out / "sweep.json").read_text())["runs"] == 6
@@ -194,12 +198,12 @@ def test_dask_backend_on_a_local_cluster_matches_threads(tmp_path):
     distributed = pytest.importorskip("distributed")
     spec = [parse_variation("gains.k4=2,4,6")]
     _, threads = run_sweep(SHORT, spec, tmp_path / "t", progress=False,
-                           cache_dir=tmp_path / "c")
+                           cache_dir=CACHE)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster, \
             distributed.Client(cluster) as client:
         _, dask_rows = run_sweep(SHORT, spec, tmp_path / "d", backend="dask", batch_size=1,
-                                 client=client, progress=False, cache_dir=tmp_path / "c")
+                                 client=client, progress=False, cache_dir=CACHE)
     for a, b in zip(threads, dask_rows, strict=True):
         assert a["peak_torque"] == b["peak_torque"] and a["steps"] == b["steps"]
 
@@ -293,7 +297,7 @@ def test_larger_mu_converges_faster_and_overshoots_more(tmp_path):
     # Measured at full resolution (metrics from the solution) both hold over the grid.
     mus = [50, 100, 200, 500, 1000, 2000, 4000, 8000]
     _, rows = run_sweep(paper_scenario(), [Variation("gains.mu", tuple(map(float, mus)))],
-                        tmp_path / "s", progress=False, cache_dir=tmp_path / "c")
+                        tmp_path / "s", progress=False, cache_dir=CACHE)
     convergence = [r["observer_convergence_time"] for r in rows]
     overshoot = [r["observer_overshoot"] for r in rows]
     assert all(a > b for a, b in zip(convergence, convergence[1:], strict=False))
@@ -304,10 +308,10 @@ def test_larger_mu_converges_faster_and_overshoots_more(tmp_path):
 def test_kappa_governs_continuity_only_once_sampling_meets_it(tmp_path):
     kappas = (Variation("gains.kappa", (10.0, 100.0, 1000.0)),)
     _, continuous = run_sweep(paper_scenario(), kappas, tmp_path / "c1", progress=False,
-                              cache_dir=tmp_path / "c")
+                              cache_dir=CACHE)
     sampled_base = replace(paper_scenario(), controller_rate=1000.0)
     _, sampled = run_sweep(sampled_base, kappas, tmp_path / "s1", progress=False,
-                           cache_dir=tmp_path / "c")
+                           cache_dir=CACHE)
     chat_c = [r["chattering"] for r in continuous]
     chat_s = [r["chattering"] for r in sampled]
     # continuous time: the tanh slope barely changes the torque's roughness
