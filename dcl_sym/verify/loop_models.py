@@ -26,11 +26,13 @@ it (the torque held is the lag's mean over the interval).
   reference): when the latter vanish the loop is autonomous (exactly LTI once
   linearized).
 - :func:`nominal_trajectory`: the continuous closed loop started on the reference and
-  integrated (RK4): the trajectory the frozen-time analyses linearize along.
+  integrated (RK4); :func:`sampled_trajectory`: the sampled loop from the same start,
+  :func:`step_map` folded: the trajectories the frozen-time analyses linearize along.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cache
 
@@ -41,6 +43,7 @@ from ..controllers import Controller
 from ..controllers.closed_loop import (
     controller_step_function,
     error_state_layout,
+    limited_loop,
     reference_input,
     rk4,
 )
@@ -52,7 +55,7 @@ from ..core.reference import REFERENCES, reference_signals
 from ..core.tracking import error_dynamics, error_transform, inverse_error_transform
 
 __all__ = ["LoopModel", "InnerLoopModel", "inner_loop_model", "loop_model",
-           "loop_state_layout", "nominal_trajectory", "step_map"]
+           "loop_state_layout", "nominal_trajectory", "sampled_trajectory", "step_map"]
 
 #: The reference rates the laws take: nu_r, nu_r_dot, nu_r_ddot (6).
 _NU_R = ca.vertcat(sym.nu_r, sym.nu_r_dot, sym.nu_r_ddot)
@@ -194,7 +197,7 @@ def loop_model(controller: Controller, reference: str, lag: float = 0.0) -> Loop
 
 @cache
 def step_map(controller: Controller, reference: str, lags_nu: int, lags_q: int,
-             substeps: int, lag: float = 0.0) -> ca.Function:
+             substeps: int, lag: float = 0.0, limited: bool = False) -> ca.Function:
     """One sample of the sampled loop: (t, h, Z, p) -> (Z_next, J = dZ_next/dZ).
 
     Z = [X (:func:`loop_state_layout`), nu of the ``lags_nu`` previous samples (latest
@@ -203,7 +206,10 @@ def step_map(controller: Controller, reference: str, lags_nu: int, lags_q: int,
     against the reference of sample k (the sensor delay of the simulator: the
     measurement of sample max(k - delay, 0)).  With an actuator ``lag`` [s] > 0 the
     torque held over the sample is the lag's mean over it from tau_a, and tau_a moves to
-    the lag's value at its end, as ``dcl_actuators.c`` applies it.
+    the lag's value at its end, as ``dcl_actuators.c`` applies it.  With ``limited`` the
+    map takes the torque limits tau_max [N m] (2) last, as the simulator's loop: the
+    limited controller step (its anti-windup rule) and the command clipped to them before
+    the lag.
     """
     at = _signals_at(reference)
     layout = loop_state_layout(controller, lag)
@@ -220,8 +226,12 @@ def step_map(controller: Controller, reference: str, lags_nu: int, lags_q: int,
     else:
         _, pose = _poses(now, now)
         q_m = inverse_error_transform(pose, q_e)
-    step = controller_step_function(controller)
-    tau, xc_new = step(q_m, nu_m, reference_input(now, pose[2]), xc, controller.p, h)[0:2]
+    tau_max = ca.SX.sym("tau_max", 2)
+    step = controller_step_function(controller, limited=limited)
+    args = [q_m, nu_m, reference_input(now, pose[2]), xc, controller.p, h]
+    tau, xc_new = step(*args, *([tau_max] if limited_loop(controller, limited) else []))[0:2]
+    if limited:
+        tau = ca.fmin(ca.fmax(tau, -tau_max), tau_max)
     if lag:  # exact for the command held: the mean over the interval, the end value
         tau_a, decay = Z[layout["tau_a"]], ca.exp(-h / lag)
         held, tau_a_next = tau + (tau_a - tau) * (lag / h * (1 - decay)), \
@@ -238,9 +248,12 @@ def step_map(controller: Controller, reference: str, lags_nu: int, lags_q: int,
     # the buffers shift by one sample: the current measurement in, the oldest out
     Z_next = ca.vertcat(w, xc_new, tau_a_next, ca.vertcat(nu, nu_lagged)[0:2 * lags_nu],
                         ca.vertcat(q_e, q_lagged)[0:3 * lags_q])
-    name = f"step_{controller.name}_{lags_nu}_{lags_q}" + ("_lagged" if lag else "")
-    return ca.Function(name, [t, h, Z, controller.p],
-                       [Z_next, ca.jacobian(Z_next, Z)], ["t", "h", "Z", "p"],
+    name = f"step_{controller.name}_{lags_nu}_{lags_q}" + ("_lagged" if lag else "") \
+        + ("_limited" if limited else "")
+    inputs, names = [t, h, Z, controller.p], ["t", "h", "Z", "p"]
+    if limited:
+        inputs, names = [*inputs, tau_max], [*names, "tau_max"]
+    return ca.Function(name, inputs, [Z_next, ca.jacobian(Z_next, Z)], names,
                        ["Z_next", "J"])
 
 
@@ -288,6 +301,20 @@ def inner_loop_model(controller: Controller) -> InnerLoopModel:
         ["z", "q_e", "nu_r", "p"], ["z_dot", "A", "K"]))
 
 
+def _initial_state(controller: Controller, reference: str, p: np.ndarray, lag: float
+                   ) -> np.ndarray:
+    """X(0) of the nominal runs: on the reference, moving at the command nu_c(0), the
+    controller state at rest, the actuators (with a ``lag`` [s] > 0) at the command."""
+    model = loop_model(controller, reference, lag)
+    layout = loop_state_layout(controller, lag)
+    X0 = np.zeros(layout.width)
+    X0[layout["nu"]] = np.array(model.virtual_velocity(0.0, X0, p)).ravel()
+    if lag:
+        X0[layout["tau_a"]] = np.array(model.torque(0.0, X0, X0[layout["q_e"]],
+                                                    X0[layout["nu"]], p)).ravel()
+    return X0
+
+
 def nominal_trajectory(controller: Controller, reference: str, p: np.ndarray, t_end: float,
                        step: float, lag: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """The continuous closed loop from X(0) = [0, 0, 0, nu_c(0), 0] (on the reference,
@@ -304,11 +331,7 @@ def nominal_trajectory(controller: Controller, reference: str, p: np.ndarray, t_
     model = loop_model(controller, reference, lag)
     layout = loop_state_layout(controller, lag)
     n_x = layout.width
-    X0 = np.zeros(n_x)
-    X0[layout["nu"]] = np.array(model.virtual_velocity(0.0, X0, p)).ravel()
-    if lag:
-        X0[layout["tau_a"]] = np.array(model.torque(0.0, X0, X0[layout["q_e"]],
-                                                    X0[layout["nu"]], p)).ravel()
+    X0 = _initial_state(controller, reference, p, lag)
     tX = ca.SX.sym("tX", 1 + n_x)
     time, X = tX[0], tX[1:]
 
@@ -319,3 +342,40 @@ def nominal_trajectory(controller: Controller, reference: str, p: np.ndarray, t_
     count = int(np.ceil(t_end / step))
     out = np.array(one.mapaccum(count)(np.concatenate([[0.0], X0])))
     return np.concatenate([[0.0], out[0]]), np.vstack([X0, out[1:].T])
+
+
+def sampled_trajectory(controller: Controller, reference: str, p: np.ndarray, t_end: float,
+                       rate: float, delay: int, substeps: int, lag: float = 0.0,
+                       tau_max: float = math.inf) -> tuple[np.ndarray, np.ndarray]:
+    """The sampled closed loop at ``rate`` [Hz] with ``delay`` samples of lag on the
+    posture and the velocity (the sensor delay of the simulator): :func:`step_map`
+    folded from the X(0) of :func:`nominal_trajectory` (the buffers holding it; the
+    actuators at 0, as the simulator's start) up to
+    ``t_end`` [s], each wheel's torque limited to ``tau_max`` [N m] (inf: none).  It is
+    the loop the simulator runs on the model plant (the generated controller step under
+    its anti-windup rule, the torque clipped and held, the actuator lag), without noise or
+    disturbance.  Gains whose start from rest asks for more torque than a motor has
+    can diverge in the continuous loop without a limit and track in the simulator's:
+    the transient saturates, the loop settles where it is stable.
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray)
+        The sample times k / rate, shape (N,), and the states X at them, shape (N, the
+        width of :func:`loop_state_layout`).
+    """
+    layout = loop_state_layout(controller, lag)
+    X0 = _initial_state(controller, reference, p, lag)
+    step = step_map(controller, reference, delay, delay, substeps, lag, limited=True)
+    h = 1.0 / rate
+    tZ = ca.SX.sym("tZ", 1 + step.size1_in(2))
+    Z_next = step(tZ[0], h, tZ[1:], p, np.full(2, tau_max))[0]
+    one = ca.Function("sample", [tZ], [ca.vertcat(tZ[0] + h, Z_next)])
+    if lag:  # the simulator's actuators start from 0 (dcl_actuators.c)
+        X0[layout["tau_a"]] = 0.0
+    Z0 = np.concatenate([X0, np.tile(X0[layout["nu"]], delay),
+                         np.tile(X0[layout["q_e"]], delay)])
+    count = int(np.ceil(t_end * rate))
+    out = np.array(one.mapaccum(count)(np.concatenate([[0.0], Z0])))
+    return (np.concatenate([[0.0], out[0]]),
+            np.vstack([X0, out[1:1 + layout.width].T]))

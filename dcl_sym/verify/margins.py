@@ -79,6 +79,7 @@ __all__ = [
     "jsonable",
     "lowest_stable_rate",
     "sampled_loop",
+    "worst_radius",
 ]
 
 #: Rates per decade of the scan of :func:`lowest_stable_rate`, and bisection steps.
@@ -259,10 +260,30 @@ def _radius(J: np.ndarray) -> float:
     return float(np.max(np.abs(np.linalg.eigvals(J)))) if np.all(np.isfinite(J)) else math.inf
 
 
-def _worst_radius(controller: Controller, options: MarginOptions, rate: float,
+def worst_radius(controller: Controller, options: MarginOptions, rate: float,
                   lags: tuple[int, int], substeps: int | None = None
                   ) -> tuple[float, float, np.ndarray]:
-    """(spectral radius, t, J) at the worst frozen point."""
+    """(spectral radius, t, J) at the worst frozen point of the sampled loop at ``rate``
+    [Hz] with ``lags`` = (lags of nu, lags of q) [samples].
+
+    Parameters
+    ----------
+    controller : Controller
+        Any registered controller.
+    options : MarginOptions
+        Reference, frozen points, substeps, actuator lag.
+    rate : float
+        Sample rate [Hz], > 0.
+    lags : (int, int)
+        Samples of lag on the velocity and on the posture, >= 0.
+    substeps : int, optional
+        RK4 steps per sample (default: ``options.substeps``).
+
+    Returns
+    -------
+    (float, float, numpy.ndarray)
+        The radius (inf: the step overflowed), the frozen point [s], the Jacobian there.
+    """
     found = [(_radius(J), t, J) for t, J in _step_jacobians(
         controller, options, rate, lags, substeps or options.substeps)]
     return max(found, key=lambda item: item[0])
@@ -299,8 +320,8 @@ def sampled_loop(controller: Controller, rate: float, delay: int = 0,
     check_request(rate, delay, measurement)
     options = options or MarginOptions()
     lags = measurement_lags(delay, measurement)
-    radius, t, J = _worst_radius(controller, options, rate, lags)
-    check, _, _ = _worst_radius(controller, options, rate, lags, 2 * options.substeps)
+    radius, t, J = worst_radius(controller, options, rate, lags)
+    check, _, _ = worst_radius(controller, options, rate, lags, 2 * options.substeps)
     if math.isfinite(radius):
         test = schur_cohn(characteristic_polynomial([[Fraction(float(x)) for x in row]
                                                      for row in J]))
@@ -345,7 +366,7 @@ def lowest_stable_rate(controller: Controller, delay: int, measurement: str = "n
     lags = measurement_lags(delay, measurement)
 
     def stable(rate: float) -> bool:
-        return _worst_radius(controller, options, rate, lags)[0] < 1
+        return worst_radius(controller, options, rate, lags)[0] < 1
 
     count = math.ceil(_SCAN_PER_DECADE * math.log10(options.max_rate / options.min_rate)) + 1
     rates = np.geomspace(options.min_rate, options.max_rate, count)

@@ -2,8 +2,14 @@
 :mod:`dcl_sym.verify.delay_margin`): the options, the nominal trajectory and its frozen
 points, and the Jacobians of the continuous loop there.
 
-The **nominal trajectory** is the continuous closed loop started on the reference
-(:func:`dcl_sym.verify.loop_models.nominal_trajectory`); the analyses freeze it at
+The **nominal trajectory** is the closed loop started on the reference: the continuous
+one (:func:`dcl_sym.verify.loop_models.nominal_trajectory`), or with
+:attr:`MarginOptions.nominal_rate` > 0 the sampled one at that rate, the simulator's rule
+(:func:`dcl_sym.verify.loop_models.sampled_trajectory`: the generated controller step,
+the torque held, :attr:`MarginOptions.nominal_delay` samples of sensor delay).  Gains
+whose sampled loop is stable at the rate they run at while the continuous loop is not
+(a fast observer far from its continuous limit) need the sampled run: the continuous
+one diverges there.  The analyses freeze it at
 :attr:`MarginOptions.points` times evenly spread over ``[settle, settle + span)`` and
 report the worst point.  For the paper's controller it is the reference itself (q_e = 0,
 nu = nu_r, xc = 0).
@@ -23,7 +29,7 @@ from ..core.checks import MEASUREMENTS
 from ..core.params import RobotParams
 from ..core.reference import REFERENCES
 from ..errors import MarginError
-from .loop_models import loop_model, loop_state_layout, nominal_trajectory
+from .loop_models import loop_model, loop_state_layout, nominal_trajectory, sampled_trajectory
 
 __all__ = ["MarginOptions", "Nominal", "check_jitter", "check_measurement", "check_request",
            "closed_loop_jacobian",
@@ -57,6 +63,14 @@ class MarginOptions:
         finite and >= 0 (0: none): the lagged torque joins the loop state
         (:func:`dcl_sym.verify.loop_models.loop_state_layout`) of the nominal run, the
         sampled step map and the delay margins.
+    nominal_rate : float
+        The rate [Hz] of the nominal run, finite and >= 0: 0, the continuous loop; > 0,
+        the sampled loop at that rate (the rate the controller runs at).
+    nominal_delay : int
+        The sensor delay [samples] of a sampled nominal run (posture and velocity),
+        >= 0.
+    torque_limit : float
+        Each wheel's torque limit [N m] of a sampled nominal run, > 0 (inf: none).
 
     Examples
     --------
@@ -75,6 +89,9 @@ class MarginOptions:
     min_rate: float = 10.0
     max_rate: float = 1e5
     actuator_lag: float = 0.0
+    nominal_rate: float = 0.0
+    nominal_delay: int = 0
+    torque_limit: float = math.inf
 
     def __post_init__(self) -> None:
         if self.reference not in REFERENCES:
@@ -88,6 +105,13 @@ class MarginOptions:
         _number("max_rate", self.max_rate, f"min_rate = {self.min_rate:g} Hz", self.min_rate)
         _number("actuator_lag", self.actuator_lag, "0 s (0: no lag)", 0.0, strict=False)
         object.__setattr__(self, "actuator_lag", float(self.actuator_lag))
+        _number("nominal_rate", self.nominal_rate, "0 Hz (0: the continuous loop)", 0.0,
+                strict=False)
+        _whole("nominal_delay", self.nominal_delay, 0, " of samples")
+        object.__setattr__(self, "nominal_rate", float(self.nominal_rate))
+        if not (isinstance(self.torque_limit, (int, float)) and self.torque_limit > 0):
+            raise MarginError(f"`torque_limit` must be a torque [N m] > 0 (inf: none), got "
+                              f"{self.torque_limit!r}")
 
 
 def _number(name: str, value: Any, bound: str, low: float, strict: bool = True) -> None:
@@ -185,16 +209,22 @@ def nominal_run(controller: Controller, options: MarginOptions) -> Nominal:
     Returns
     -------
     Nominal
-        The run on an RK4 grid of at most 1 ms (finer for a faster loop).
+        The continuous run on an RK4 grid of at most 1 ms (finer for a faster loop), or
+        the sampled run at :attr:`MarginOptions.nominal_rate`, each sample.
     """
     p = controller.param_vector(options.robot, options.gains)
     lag = options.actuator_lag
-    X0 = np.zeros(loop_state_layout(controller, lag).width)
-    A = closed_loop_jacobian(controller, options.reference, 0.0, X0, p, lag)
-    fastest = float(np.max(np.abs(np.linalg.eigvals(A))))
-    step = min(1e-3, 1.0 / max(fastest, 1.0))  # RK4 well inside its stability region
     end = options.settle + options.span
-    times, X = nominal_trajectory(controller, options.reference, p, end, step, lag)
+    if options.nominal_rate:
+        times, X = sampled_trajectory(controller, options.reference, p, end,
+                                      options.nominal_rate, options.nominal_delay,
+                                      options.substeps, lag, options.torque_limit)
+    else:
+        X0 = np.zeros(loop_state_layout(controller, lag).width)
+        A = closed_loop_jacobian(controller, options.reference, 0.0, X0, p, lag)
+        fastest = float(np.max(np.abs(np.linalg.eigvals(A))))
+        step = min(1e-3, 1.0 / max(fastest, 1.0))  # RK4 well inside its stability region
+        times, X = nominal_trajectory(controller, options.reference, p, end, step, lag)
     points = options.settle + options.span * np.arange(options.points) / options.points
     return Nominal(times, X, p, points)
 

@@ -1,0 +1,86 @@
+"""The nominal run of the margins (dcl_sym/verify/operating_point.py): the sampled run is
+the simulator's, and at gains whose runs track only because the motors saturate the
+margins say so with a finite spectral radius instead of an overflow."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from dcl_sym import CONTROLLERS
+from dcl_sym.errors import MarginError
+from dcl_sym.sim.scenario_toml import load_scenario, with_overrides
+from dcl_sym.verify.margins import sampled_loop
+from dcl_sym.verify.operating_point import MarginOptions, nominal_run
+
+#: A candidate of `dcl-sym tune` on real_robot (its exploration, seed 0) whose runs on
+#: the model track (about 47 mm RMS with the sensors' noise, 3.8 % at the limit) while
+#: the margins' continuous run, without the motors' limit, diverged in 0.6 s.
+GAINS = {"k1": 1.8682805315723694, "k2": 4.7491514523641465, "k3": 3.8519764988574456,
+         "k4": 5.385050505244495, "sigma1": 2.0386110051695328,
+         "sigma2": 18.125895122102925, "c1": 72.42671501262392, "c2": 6.241009007449926,
+         "kappa": 18.217165023507818, "l_v": 195.52196684315098,
+         "l_omega": 1125.6158303287432, "mu_v": 8453.194878078468,
+         "mu_omega": 8663.793440744788}
+RATE, DELAY, LAG, LIMIT = 1000.0, 1, 0.002, 3.0
+CONTROLLER = CONTROLLERS["paper_robust"]
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    """real_robot with those gains on the model plant (model = plant), from the
+    reference at rest, without noise, quantization, jitter or disturbance."""
+    base = with_overrides(load_scenario("dcl_sym/sim/scenarios/real_robot.toml"), [
+        'plant.engine="model"', 'controller.firmware=""', "plant.I_w=0", "plant.m_w=0",
+        "robot.r_left=0.3", "robot.r_right=0.3", "initial.q_e=[0, 0, 0]",
+        "sensors.q_noise=[0, 0, 0]", "sensors.nu_noise=[0, 0]", "sensors.encoder_ticks=0",
+        "timing.jitter=0", "timing.overrun_every=0", "disturbance.left.base=0",
+        "disturbance.right.base=0", "disturbance.left.steps=[]",
+        "disturbance.right.steps=[]", "simulation.T=1.0"])
+    return replace(base, gains=replace(base.gains, **GAINS))
+
+
+def _options(scenario, **changes) -> MarginOptions:
+    return MarginOptions(reference=scenario.reference, robot=scenario.robot,
+                         gains=scenario.gains, points=2, settle=0.6, span=0.4, substeps=2,
+                         actuator_lag=LAG, **changes)
+
+
+@pytest.fixture(scope="module")
+def sampled(scenario):
+    return _options(scenario, nominal_rate=RATE, nominal_delay=DELAY, torque_limit=LIMIT)
+
+
+def test_the_sampled_nominal_run_is_the_simulators_run(scenario, sampled, simulator):
+    nominal = nominal_run(CONTROLLER, sampled)
+    v0, omega0 = (float(x) for x in nominal.X[0][3:5])
+    run = simulator.run(with_overrides(scenario, [f"initial.nu=[{v0!r}, {omega0!r}]"]))
+    assert np.abs(run.tau).max() > 0.99 * LIMIT  # the start saturates the motors
+    times = np.linspace(0.05, 0.95, 10)
+    ours = np.array([nominal.at(t)[0:3] for t in times])
+    theirs = np.column_stack([np.interp(times, run.t, run.q_e[:, k]) for k in range(3)])
+    # the same loop to a tenth of its error's scale (mm): the simulator's first step
+    # advances the controller state by dt = 0 and integrates by dopri5, the map by RK4,
+    # and the torque's chatter at the limit amplifies such differences
+    assert np.abs(theirs).max() > 1e-3
+    np.testing.assert_allclose(ours, theirs, atol=3e-4)
+
+
+def test_saturated_gains_get_a_finite_radius_not_an_overflow(scenario, sampled):
+    continuous = nominal_run(CONTROLLER, _options(scenario))
+    assert not np.all(np.isfinite(continuous.X))  # no limit: the oscillation grows
+    found = sampled_loop(CONTROLLER, RATE, DELAY, "both", sampled)
+    assert np.isfinite(found["spectral_radius"]) and found["spectral_radius"] > 1
+    assert not found["stable"]  # a limit cycle the motors' limit holds, not a margin
+
+
+@pytest.mark.parametrize(("changes", "match"), [
+    ({"nominal_rate": -1.0}, "`nominal_rate` must be a finite number >= 0"),
+    ({"nominal_delay": 1.5}, "`nominal_delay` must be a whole number"),
+    ({"torque_limit": 0.0}, "`torque_limit` must be a torque"),
+])
+def test_bad_nominal_options_are_refused(changes, match):
+    with pytest.raises(MarginError, match=match):
+        MarginOptions(**changes)
