@@ -22,14 +22,19 @@ The steps:
    (:func:`dcl_sym.studies.tune_loop.refine`); its result is run like the candidates.
 4. **The hard requirements**, in rank order of the soft cost: every run of the set
    finishes; on the nominal run the peak torque is within the actuators' limit (and
-   ``peak_torque``) and the
-   share of time at the limit is at most ``limit_fraction``; and the margins of the
-   sampled loop (:mod:`dcl_sym.verify.margins`, on the controller's model, frozen along
-   its nominal run from the transient to T, at every sensor delay of the set with the
-   posture and velocity lagged): spectral radius <=
-   1 - epsilon at every frozen point, and the delay margin on the measured velocity
-   (:func:`dcl_sym.verify.delay_margin.delay_margin`) >= margin_factor times the
-   chain's lag D = (largest delay + 1) / rate.  The first candidate that meets them all,
+   ``peak_torque``) and the share of time at the limit is at most ``limit_fraction``;
+   and the margins of the sampled loop (:mod:`dcl_sym.verify.margins`, on the
+   controller's model, frozen along the sampled run the simulator makes on it at the
+   scenario's rate, with its motors' limit and lag, from the transient to T:
+   :func:`margin_options`): at every sensor delay of the set, posture and velocity
+   lagged, the spectral radius <= 1 - epsilon at every frozen point; and the sampled
+   delay margin, the largest velocity lag L the sampled loop bears with that radius,
+   (L + 1) / rate >= margin_factor times the chain's lag D = (largest delay + 1) / rate
+   (:func:`required_lag`).  The sampled map holds the delay, the hold and the motors'
+   lag, so none of them is counted twice: D is the lag the sensor chain adds, the factor
+   the margin on it.  Gains whose runs track only because the motors' limit holds an
+   oscillation (a linearization unstable at every frozen point, the torque chattering
+   to the limit) fail the radius.  The first candidate that meets them all,
    and whose nominal run on the scenario's own plant meets the run requirements too, is
    the design.  When none does, :class:`TuningInfeasible` names the binding
    requirement and the best value any candidate reached, and nothing is written.
@@ -51,8 +56,7 @@ from ..fileio import atomic_write_text
 from ..runtime.firmware import verified_layout
 from ..sim.scenario import Scenario
 from ..sim.scenario_toml import TUNE_SECTIONS, load_scenario, with_overrides
-from ..verify.delay_margin import delay_margin
-from ..verify.margins import MarginOptions, sampled_loop
+from ..verify.margins import MarginOptions, sampled_loop, worst_radius
 from .compare_rows import run_row
 from .sweep import latin_hypercube
 from .tune_loop import Refinement, refine
@@ -66,7 +70,7 @@ from .tune_spec import (
 )
 
 __all__ = ["Candidate", "TuneProblem", "TuneResult", "chain_lag", "load_problem",
-           "tune_design", "tuned_toml", "write_tuned"]
+           "margin_options", "required_lag", "tune_design", "tuned_toml", "write_tuned"]
 
 #: The most candidates whose margins are computed (in rank order) before giving up; the
 #: scenario's own gains are checked last when they are not among them.
@@ -346,33 +350,63 @@ def chain_lag(problem: TuneProblem) -> float:
     return (max(_delays(problem)) + 1) / problem.scenario.controller_rate
 
 
+def margin_options(scenario: Scenario, problem: TuneProblem, delay: int) -> MarginOptions:
+    """The margins' options of a candidate's ``scenario`` at a sensor ``delay`` of the
+    set: frozen along the sampled run the simulator makes on the model (the rate, the
+    delay, the motors' limit and lag of the scenario) after the transient."""
+    transient = problem.requirements.transient
+    return MarginOptions(reference=scenario.reference, robot=scenario.robot,
+                         gains=scenario.gains, points=problem.budget.points,
+                         substeps=problem.budget.substeps, settle=transient,
+                         span=scenario.T - transient, actuator_lag=scenario.actuators.lag,
+                         nominal_rate=scenario.controller_rate, nominal_delay=delay,
+                         torque_limit=float(min(scenario.tau_max)))
+
+
+def required_lag(problem: TuneProblem) -> int:
+    """The velocity's lag [samples] the sampled loop must bear for the margin
+    requirement: the least L with (L + 1) / rate >= margin_factor x D (the lag L, half a
+    sample of the hold and half of the encoders' difference; the hold and the motors'
+    lag are in the sampled map already, so nothing is counted twice)."""
+    samples = problem.requirements.margin_factor * chain_lag(problem) \
+        * problem.scenario.controller_rate
+    return max(max(_delays(problem)), math.ceil(samples - 1 - 1e-9))
+
+
+def _sampled_margin(scenario: Scenario, problem: TuneProblem, limit: float) -> float:
+    """The sampled delay margin [s]: (L + 1) / rate for the largest velocity lag L from
+    the set's largest delay to :func:`required_lag` at which the sampled loop (posture
+    lagged by that delay) keeps its spectral radius <= ``limit``; 0 when none does."""
+    delay = max(_delays(problem))
+    options = margin_options(scenario, problem, delay)
+    for lag in range(required_lag(problem), delay - 1, -1):
+        if worst_radius(scenario.descriptor, options, scenario.controller_rate,
+                        (lag, delay))[0] <= limit:
+            return (lag + 1) / scenario.controller_rate
+    return 0.0
+
+
 def _margins(problem: TuneProblem, candidate: Candidate) -> list[tuple[str, float, str]]:
     """The margin requirements a candidate fails; its margins kept on it."""
     scenario = _with_gains(problem.scenario, candidate.gains)
-    transient = problem.requirements.transient  # frozen along the run after it
-    options = MarginOptions(reference=scenario.reference, robot=scenario.robot,
-                            gains=scenario.gains, points=problem.budget.points,
-                            substeps=problem.budget.substeps,
-                            settle=transient, span=scenario.T - transient)
     controller, rate = scenario.descriptor, scenario.controller_rate
-    radii = {d: sampled_loop(controller, rate, d, "both", options)["spectral_radius"]
-             for d in _delays(problem)}
-    found = delay_margin(controller, "nu", options)["seconds"]
-    margin = math.inf if found is None else float(found)
+    radii = {d: sampled_loop(controller, rate, d, "both", margin_options(scenario, problem, d)
+                             )["spectral_radius"] for d in _delays(problem)}
+    limit = 1 - problem.requirements.epsilon
+    worst = max(radii.values())
+    margin = _sampled_margin(scenario, problem, limit) if worst <= limit else 0.0
     required = problem.requirements.margin_factor * chain_lag(problem)
-    candidate.margins = {"spectral_radius": max(radii.values()),
+    candidate.margins = {"spectral_radius": worst,
                          "spectral_radius_by_delay": {str(d): r for d, r in radii.items()},
                          "delay_margin": margin, "delay_margin_required": required}
     failed = []
-    limit = 1 - problem.requirements.epsilon
-    worst = max(radii.values())
     if not worst <= limit:
         failed.append(("epsilon", worst, f"spectral radius {worst:.6g} > 1 - epsilon = "
                        f"{limit:.6g}"))
-    if not margin >= required:
-        failed.append(("margin_factor", margin, f"delay margin on nu {margin * 1e3:.4g} ms < "
-                       f"{problem.requirements.margin_factor:g} x {chain_lag(problem) * 1e3:.4g}"
-                       f" ms"))
+    if not margin >= required * (1 - 1e-9):
+        failed.append(("margin_factor", margin, f"sampled delay margin on nu "
+                       f"{margin * 1e3:.4g} ms < {problem.requirements.margin_factor:g} x "
+                       f"{chain_lag(problem) * 1e3:.4g} ms"))
     if scenario.firmware:
         failed += _firmware_period(scenario)
     return failed

@@ -95,10 +95,11 @@ class Requirements:
         The sampled loop's spectral radius must be <= 1 - epsilon at every frozen point,
         in (0, 1).
     margin_factor : float
-        The delay margin on the measured velocity must be >= margin_factor times the
-        chain's lag, D = (delay + 1) / rate [s] (delay samples, half a sample of the
-        encoders' difference, half a sample of the hold; plus the actuators' lag when
-        the scenario has one), >= 0.
+        The sampled delay margin on the measured velocity, (L + 1) / rate for the
+        largest velocity lag L of L samples the sampled loop bears (its hold and the
+        motors' lag modelled), must be >= margin_factor times the chain's lag,
+        D = (delay + 1) / rate [s] (delay samples, half a sample of the encoders'
+        difference, half a sample of the hold), >= 0.
     limit_fraction : float
         The nominal run's share of time with a motor at its torque limit, in [0, 1].
     peak_torque : float

@@ -8,7 +8,13 @@ import pytest
 from dcl_sym.cli import main
 from dcl_sym.errors import ScenarioError
 from dcl_sym.sim.scenario_toml import load_scenario, paper_scenario, with_overrides
-from dcl_sym.studies.tune import load_problem, tune_design, write_tuned
+from dcl_sym.studies.tune import (
+    load_problem,
+    margin_options,
+    required_lag,
+    tune_design,
+    write_tuned,
+)
 from dcl_sym.studies.tune_spec import TuningInfeasible
 
 #: kanayama_ct (a static law: a small library) on 2 s of the figure-eight at 500 Hz,
@@ -153,6 +159,7 @@ def test_real_robot_is_a_tuning_problem_as_shipped():
     with resources.as_file(resources.files("dcl_sym.sim") / "scenarios/real_robot.toml") \
             as path:
         problem = load_problem(path, "paper_robust")
+        relaxed = load_problem(path, "paper_robust", ["requirements.margin_factor=0.5"])
     assert problem.uncertainty.ranges == {"m": (-0.2, 0.2), "I": (-0.2, 0.2),
                                           "d": (-0.3, 0.3), "r": (-0.03, 0.03),
                                           "delay": (1.0, 2.0), "lag": (0.0, 0.005),
@@ -165,6 +172,13 @@ def test_real_robot_is_a_tuning_problem_as_shipped():
     # the budget's 4 vertices and 2 samples, less the points of the box that are no robot
     assert len(problem.plants) == 1 + 4 + 2 - len(problem.not_robots)
     assert all("yaw inertia" in why for _, why in problem.not_robots)
+    # the margin requirement: (L + 1) / rate >= 2 x (2 + 1) / rate: 5 samples of velocity
+    # lag, the hold and the motors' lag in the sampled map (not counted again)
+    assert required_lag(problem) == 5
+    options = margin_options(problem.scenario, problem, 2)
+    assert (options.nominal_rate, options.nominal_delay, options.torque_limit,
+            options.actuator_lag) == (1000.0, 2, 3.0, 0.002)
+    assert required_lag(relaxed) == 2  # never below the set's largest delay
 
 
 def test_gains_the_firmware_accepts_no_period_for_fail_its_requirement(monkeypatch):
