@@ -184,6 +184,35 @@ def _margin_stages(args: argparse.Namespace) -> tuple[float, float]:
     return lag, jitter
 
 
+def _margin_problem(args: argparse.Namespace) -> tuple[str, float, int, dict]:
+    """(controller, rate [Hz], delay [samples], MarginOptions' fields) of ``dcl-sym
+    margins``: from the flags, and with ``--config`` from the scenario where a flag is
+    not given: its controller, and for it its gains and robot; its rate, sensor delay
+    and reference; the nominal run the sampled loop's at that rate, its motors' limit."""
+    controller = args.controller or "paper"
+    rate, delay, fields = args.rate, args.delay, {}
+    if args.config:
+        from ..sim.scenario_toml import load_scenario
+
+        scenario = load_scenario(args.config)
+        controller = args.controller or scenario.controller
+        if controller == scenario.controller:
+            fields.update(robot=scenario.robot, gains=scenario.gains)
+        rate = scenario.controller_rate if rate is None else rate
+        delay = scenario.sensors.delay if delay is None else delay
+        fields["reference"] = args.reference or scenario.reference
+        if scenario.controller_rate > 0 and rate:
+            fields.update(nominal_rate=rate, nominal_delay=delay,
+                          torque_limit=float(min(scenario.tau_max)))
+    if not rate:
+        from ..errors import MarginError
+
+        raise MarginError("`--rate` must be given (a rate [Hz] > 0) unless the --config "
+                          f"scenario has a `simulation.controller_rate` > 0, got {rate!r}")
+    fields.setdefault("reference", args.reference or "figure_eight")
+    return controller, rate, 0 if delay is None else delay, fields
+
+
 def _margins(args: argparse.Namespace) -> int:
     import json
 
@@ -193,19 +222,22 @@ def _margins(args: argparse.Namespace) -> int:
     from ..studies.design import check_analysis
     from ..verify.margins import MarginOptions, analyze_margins, check_request, jsonable
 
-    if args.controller not in CONTROLLERS:
+    name, rate, delay, fields = _margin_problem(args)
+    if name not in CONTROLLERS:
         raise MarginError(f"`--controller` must be one of {', '.join(CONTROLLERS)}, got "
-                          f"{args.controller!r}")
-    check_request(args.rate, args.delay, args.measurement)
+                          f"{name!r}")
+    check_request(rate, delay, args.measurement)
     lag, jitter = _margin_stages(args)
-    options = MarginOptions(reference=args.reference, max_rate=args.max_rate,
-                            actuator_lag=lag)
-    check_analysis(CONTROLLERS[args.controller], args.rate, args.delay, args.measurement,
-                   options)
+    options = MarginOptions(max_rate=args.max_rate, actuator_lag=lag, **fields)
+    check_analysis(CONTROLLERS[name], rate, delay, args.measurement, options)
     check_output_file(args.out, (".json",))
-    found = analyze_margins(CONTROLLERS[args.controller], args.rate, args.delay,
-                            args.measurement, options, jitter, log=_progress("computing the"))
-    print("\n".join(_margins_table(found, args)))
+    found = analyze_margins(CONTROLLERS[name], rate, delay, args.measurement, options,
+                            jitter, log=_progress("computing the"))
+    shown = argparse.Namespace(**{**vars(args), "rate": rate, "delay": delay})
+    if "gains" in fields:
+        print(f"at the gains and robot of {args.config}" + (
+            f", frozen along its sampled run at {rate:g} Hz" if options.nominal_rate else ""))
+    print("\n".join(_margins_table(found, shown)))
     path = atomic_write_text(args.out, json.dumps(jsonable(found), indent=2) + "\n")
     print(f"wrote {path}")
     return 0
@@ -267,21 +299,27 @@ def firmware_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def margins_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--controller", default="paper",
-                        help="a registered controller (default: paper)")
-    parser.add_argument("--rate", type=float, required=True, metavar="HZ",
-                        help="sample rate of the sampled analysis [Hz]")
-    parser.add_argument("--delay", type=int, default=0, metavar="N",
-                        help="whole samples of measurement lag (default: 0)")
+    parser.add_argument("--controller", default=None,
+                        help="a registered controller (default: the --config scenario's, "
+                             "else paper)")
+    parser.add_argument("--rate", type=float, default=None, metavar="HZ",
+                        help="sample rate of the sampled analysis [Hz] (default: the "
+                             "--config scenario's controller_rate)")
+    parser.add_argument("--delay", type=int, default=None, metavar="N",
+                        help="whole samples of measurement lag (default: the --config "
+                             "scenario's sensors.delay, else 0)")
     parser.add_argument("--measurement", choices=("nu", "q", "both"), default="nu",
                         help="what the lag delays (default: nu)")
-    parser.add_argument("--reference", default="figure_eight",
-                        help="reference path (default: figure_eight)")
+    parser.add_argument("--reference", default=None,
+                        help="reference path (default: the --config scenario's, else "
+                             "figure_eight)")
     parser.add_argument("--max-rate", type=float, default=1e5, metavar="HZ",
                         help="highest rate of the lowest-stable-rate search (default: 1e5)")
     parser.add_argument("--config", metavar="S.toml",
-                        help="scenario whose [actuators] lag and [timing] jitter enter the "
-                             "margins (default: none)")
+                        help="a scenario (a tuned one): its controller at its gains and "
+                             "robot, its rate, delay, reference, [actuators] lag and "
+                             "[timing] jitter, frozen along its sampled run with its "
+                             "motors' limit (default: none)")
     parser.add_argument("--lag", type=float, default=None, metavar="S",
                         help="actuator first-order lag [s] (default: the scenario's, or 0)")
     parser.add_argument("--jitter", type=float, default=None, metavar="J",

@@ -9,7 +9,7 @@ import argparse
 import pytest
 
 from dcl_sym.cli import main
-from dcl_sym.cli.design import _margin_stages
+from dcl_sym.cli.design import _margin_problem, _margin_stages
 
 
 def _args(**given) -> argparse.Namespace:
@@ -46,3 +46,30 @@ def test_a_bad_scenario_is_refused_before_any_work(tmp_path, capsys):
                  str(out)]) == 2
     assert "`timing.jitter` must be a fraction of the period" in capsys.readouterr().err
     assert not out.exists()
+
+
+def _problem_args(**given) -> argparse.Namespace:
+    return argparse.Namespace(**{"controller": None, "rate": None, "delay": None,
+                                 "reference": None, "config": None, **given})
+
+
+def test_a_tuned_scenario_gives_its_controller_gains_rate_delay_and_run(tmp_path, capsys):
+    config = tmp_path / "tuned.toml"
+    config.write_text('[controller]\nname = "kanayama_ct"\n[gains.kanayama_ct]\nK_x = 3.5\n'
+                      "[robot]\nm = 3.3\n[simulation]\ncontroller_rate = 500.0\n"
+                      "[sensors]\ndelay = 2\n[actuators]\ntau_max = 4.0\n")
+    name, rate, delay, fields = _margin_problem(_problem_args(config=str(config)))
+    assert (name, rate, delay) == ("kanayama_ct", 500.0, 2)
+    assert fields["gains"].K_x == 3.5 and fields["robot"].m == 3.3
+    assert (fields["nominal_rate"], fields["nominal_delay"], fields["torque_limit"]) == \
+        (500.0, 2, 4.0)
+    # the flags win; another controller than the scenario's gets its own defaults
+    name, rate, delay, fields = _margin_problem(_problem_args(
+        config=str(config), controller="paper", rate=1000.0, delay=0))
+    assert (name, rate, delay, "gains" in fields) == ("paper", 1000.0, 0, False)
+    assert fields["nominal_rate"] == 1000.0
+    assert _margin_problem(_problem_args(rate=100.0)) == ("paper", 100.0, 0,
+                                                          {"reference": "figure_eight"})
+    out = tmp_path / "m.json"
+    assert main(["margins", "--out", str(out)]) == 2
+    assert "`--rate` must be given" in capsys.readouterr().err and not out.exists()
