@@ -65,10 +65,32 @@ def _saturating_limit_error(tau_max: float) -> str | None:
             f"measurement to saturate), got {tau_max!r}")
 
 
-def _firmware(args: argparse.Namespace) -> int:
-    from ..codegen.firmware import FIGURES_PATH, controller_layout, firmware_sources
+def _firmware_design(args: argparse.Namespace):
+    """(controller, p, its firmware sources) of ``dcl-sym firmware``: with ``--config``
+    the scenario's controller at its robot and gains, the stable-period table computed
+    for them (:func:`dcl_sym.runtime.firmware.verified_layout`: init refuses any other
+    p); else ``--controller`` at its defaults."""
+    from ..codegen.firmware import controller_layout, firmware_sources
     from ..controllers import CONTROLLERS
-    from ..fileio import check_output_file
+
+    if args.config:
+        from ..runtime.firmware import verified_layout
+        from ..sim.scenario_toml import load_scenario
+
+        scenario = load_scenario(args.config)
+        controller = scenario.descriptor
+        layout = verified_layout(controller, scenario.robot, scenario.gains)
+        return controller, controller.param_vector(scenario.robot, scenario.gains), \
+            firmware_sources(layout)
+    controller = CONTROLLERS[args.controller]
+    return controller, controller.param_vector(), \
+        firmware_sources(controller_layout(controller))
+
+
+def _firmware(args: argparse.Namespace) -> int:
+    from ..codegen.firmware import FIGURES_PATH
+    from ..controllers import CONTROLLERS
+    from ..fileio import atomic_write_files, check_output_dir, check_output_file
     from ..studies.firmware import (
         ToolchainMissing,
         measure,
@@ -79,21 +101,28 @@ def _firmware(args: argparse.Namespace) -> int:
         write_figures,
     )
 
+    args.controller = args.controller or "paper"
     wrong = (f"`--controller` must be one of {', '.join(CONTROLLERS)}, got "
              f"{args.controller!r}" if args.controller not in CONTROLLERS else
              "`--record` records the paper's figures (those the firmware README quotes); "
              f"drop it to measure {args.controller}" if args.record
-             and args.controller != "paper" else
+             and (args.controller != "paper" or args.config) else
              _saturating_limit_error(args.saturating_limit))
     if wrong:
         print(f"error: {wrong}", file=sys.stderr)
         return 2
     check_output_file(args.out, (".json",))
-    controller = CONTROLLERS[args.controller]
+    if args.sources:
+        check_output_dir(args.sources)
+    controller, p, sources = _firmware_design(args)
+    if args.sources:
+        for path in atomic_write_files({
+                Path(args.sources) / f"{src.name}.{kind}": text.encode()
+                for src in sources for kind, text in (("c", src.source), ("h", src.header))}):
+            print(f"wrote {path}")
     try:
         samples = measurement_samples(cache_dir=args.cache, controller=controller.name)
-        figures = measure(samples, controller.param_vector(), args.saturating_limit,
-                          firmware_sources(controller_layout(controller)),
+        figures = measure(samples, p, args.saturating_limit, sources,
                           controller=controller.name, cache_dir=args.cache)
     except ToolchainMissing as err:
         print(f"error: {err}", file=sys.stderr)
@@ -290,8 +319,14 @@ def firmware_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--record", action="store_true",
                         help="also record them and every controller's stable sample periods "
                              "for the firmware sources and README (then make codegen)")
-    parser.add_argument("--controller", default="paper",
-                        help="a registered controller (default: paper)")
+    parser.add_argument("--controller", default=None,
+                        help="a registered controller at its defaults (default: paper)")
+    parser.add_argument("--config", metavar="S.toml",
+                        help="a (tuned) scenario: its controller at its robot and gains, "
+                             "with the stable sample periods computed for them (init "
+                             "refuses any other p); overrides --controller")
+    parser.add_argument("--sources", metavar="DIR",
+                        help="also write the firmware step's C files (f32, f64) there")
     parser.add_argument("--saturating-limit", type=float, default=10.0,
                         help="tau_max [N m] of the saturating measurement (default: 10)")
     parser.add_argument("--cache", default="build/cache", help="compiled-library cache")

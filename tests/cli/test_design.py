@@ -73,3 +73,37 @@ def test_a_tuned_scenario_gives_its_controller_gains_rate_delay_and_run(tmp_path
     out = tmp_path / "m.json"
     assert main(["margins", "--out", str(out)]) == 2
     assert "`--rate` must be given" in capsys.readouterr().err and not out.exists()
+
+
+def test_firmware_of_a_tuned_scenario_is_made_for_its_gains(tmp_path, capsys, monkeypatch):
+    from dcl_sym.runtime import firmware
+    from dcl_sym.studies import firmware as measuring
+    from dcl_sym.studies.firmware import ToolchainMissing
+
+    asked = []
+
+    def rates(controller, robot, gains):  # the stable-rate analysis is tested apart
+        asked.append((controller.name, robot.m, gains.K_x))
+        return (50.0, 100.0, 200.0)
+
+    def no_toolchain(**kwargs):
+        raise ToolchainMissing("no arm-none-eabi-gcc (test)")
+
+    monkeypatch.setattr(firmware, "stable_rates", rates)
+    monkeypatch.setattr(measuring, "measurement_samples", no_toolchain)
+    config = tmp_path / "tuned.toml"
+    config.write_text('[controller]\nname = "kanayama_ct"\n[gains.kanayama_ct]\nK_x = 3.5\n'
+                      "[robot]\nm = 3.3\n")
+    sources = tmp_path / "src"
+    assert main(["firmware", "--config", str(config), "--sources", str(sources),
+                 "--out", str(tmp_path / "f.json")]) == 2
+    assert asked == [("kanayama_ct", 3.3, 3.5)]
+    assert "no arm-none-eabi-gcc" in capsys.readouterr().err
+    written = sorted(p.name for p in sources.iterdir())
+    assert len(written) == 4 and all(n.startswith("dcl_") for n in written)
+    source = next(sources.glob("*f32.c")).read_text()
+    assert "of p = {3.2999999999999998, 0.10000000000000001, 0.25, 0.29999999999999999, " \
+        "0.10000000000000001, 3.5," in source  # init refuses any other p
+    # its table: 1 / (1.5 x the stable rate) per lag, the safety factor 1.5
+    assert "dt_stable[DCL_KANAYAMA_CT_F32_N_LAGS] = {0.013333334f, 0.006666667f, " \
+        "0.0033333334f}" in source
