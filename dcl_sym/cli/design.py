@@ -27,10 +27,30 @@ def _verify(args: argparse.Namespace) -> int:
     check_output_dir(args.out)
     opts = VerifyOptions(samples=args.samples, starts=args.starts, exact=not args.no_exact,
                          seed=args.seed)
+    scenario = None
+    if args.config:
+        from ..sim.scenario_toml import load_scenario
+
+        scenario = load_scenario(args.config)
+        print(f"the claims of {scenario.controller} at the gains of {args.config}")
     print(format_table([]), flush=True)
     cache = None if args.no_cache else Path(args.out) / "cache" / "verify"
-    results, elapsed = timed_run(opts, lambda r: print(format_row(r), flush=True),
-                                 args.jobs, cache)
+    if scenario is None:
+        results, elapsed = timed_run(opts, lambda r: print(format_row(r), flush=True),
+                                     args.jobs, cache)
+    else:
+        import time
+
+        from ..verify.margins import MarginOptions
+        from ..verify.tuned import verify_at_gains
+
+        began = time.perf_counter()
+        options = MarginOptions(**_scenario_margins(scenario, scenario.controller_rate,
+                                                    scenario.sensors.delay))
+        results = verify_at_gains(scenario.descriptor, scenario.gains, options, opts,
+                                  args.jobs, lambda r: print(format_row(r), flush=True),
+                                  str(args.config))
+        elapsed = time.perf_counter() - began
     paths = write_reports(results, args.out, elapsed)
     print(f"\n{status_summary(results)}")
     print(f"wrote {paths[0]}, {paths[1]} (the details), {paths[2]}")
@@ -213,6 +233,18 @@ def _margin_stages(args: argparse.Namespace) -> tuple[float, float]:
     return lag, jitter
 
 
+def _scenario_margins(scenario, rate: float, delay: int) -> dict:
+    """MarginOptions' fields of a scenario's design: its robot and gains, its reference,
+    and with a sampled controller the nominal run its sampled loop at ``rate`` [Hz] with
+    ``delay`` samples of lag and its motors' limit (the run the simulator makes)."""
+    fields = {"robot": scenario.robot, "gains": scenario.gains,
+              "reference": scenario.reference}
+    if scenario.controller_rate > 0 and rate:
+        fields.update(nominal_rate=rate, nominal_delay=delay,
+                      torque_limit=float(min(scenario.tau_max)))
+    return fields
+
+
 def _margin_problem(args: argparse.Namespace) -> tuple[str, float, int, dict]:
     """(controller, rate [Hz], delay [samples], MarginOptions' fields) of ``dcl-sym
     margins``: from the flags, and with ``--config`` from the scenario where a flag is
@@ -225,14 +257,12 @@ def _margin_problem(args: argparse.Namespace) -> tuple[str, float, int, dict]:
 
         scenario = load_scenario(args.config)
         controller = args.controller or scenario.controller
-        if controller == scenario.controller:
-            fields.update(robot=scenario.robot, gains=scenario.gains)
         rate = scenario.controller_rate if rate is None else rate
         delay = scenario.sensors.delay if delay is None else delay
+        fields = _scenario_margins(scenario, rate, delay)
+        if controller != scenario.controller:  # another controller: its own defaults
+            del fields["robot"], fields["gains"]
         fields["reference"] = args.reference or scenario.reference
-        if scenario.controller_rate > 0 and rate:
-            fields.update(nominal_rate=rate, nominal_delay=delay,
-                          torque_limit=float(min(scenario.tau_max)))
     if not rate:
         from ..errors import MarginError
 
@@ -305,6 +335,10 @@ def verify_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-cache", action="store_true",
                         help="decide every claim afresh (default: an unchanged claim is "
                              "re-checked from OUT/cache/verify)")
+    parser.add_argument("--config", metavar="S.toml",
+                        help="decide the claims of a (tuned) scenario's controller at its "
+                             "gains: its descriptor's claims with them substituted, its "
+                             "margin claims at them (default: every claim, defaults)")
     parser.set_defaults(func=_verify)
 
 
