@@ -5,10 +5,14 @@ function of the gains, differentiated by AD and minimized by IPOPT (``nlpsol``).
 same pieces: the measurement (the plant's posture and velocity plus a noise draw,
 ``delay`` samples old through a buffer), the generated controller step
 (:func:`dcl_sym.controllers.closed_loop.controller_step_function`, under the anti-windup
-rule when the controller has integrators), the torque held and saturated while the plant
-(its own parameters) moves by RK4
+rule when the controller has integrators), the torque clipped, through the motors'
+first-order lag (exact for the command held, as ``dcl_actuators.c``) and held while the
+plant (its own parameters) moves by RK4
 (:func:`dcl_sym.controllers.closed_loop.plant_rk4_step`), and the running sums of the
-soft cost.  The encoders' quantization, which AD cannot pass, enters as the white noise
+soft cost.  The timing stage is the simulator's: the sample instants of
+:func:`dcl_sym.sim.timeline.sample_times` (the jitter's draws), the overrun samples of
+:func:`dcl_sym.sim.timing.skipped` (the command and controller state held, the next
+step handed the time since the last one).  The encoders' quantization, which AD cannot pass, enters as the white noise
 of the same variance (one tick of each wheel's count, differenced: a triangular error of
 variance 1/6 tick^2 per sample).
 :func:`surrogate_cost` folds it over the horizon (``mapaccum``: one loop, not unrolled).
@@ -28,7 +32,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cache
 
 import casadi as ca
@@ -48,7 +52,8 @@ from ..core.reference import REFERENCES
 from ..sim.limits import scenario_params
 from ..sim.scenario import Scenario
 from ..sim.simulator import initial_state
-from ..sim.timeline import disturbance
+from ..sim.timeline import disturbance, sample_times
+from ..sim.timing import skipped
 from .tune_spec import Requirements
 
 __all__ = ["LIMIT_WEIGHT", "SAMPLE_INPUTS", "Refinement", "measurement_noise", "refine",
@@ -69,12 +74,15 @@ _NORM = 8
 def surrogate_state(controller: Controller, delay: int) -> Layout:
     """The surrogate loop's state S: the plant's state Y
     (:data:`~dcl_sym.controllers.layout.PLANT_STATE`), the controller's state, the torque
-    applied at the last sample, the ``delay`` last measurements (latest first) and the
-    running sums."""
+    applied over the last sample, the command held (an overrun keeps it), the motors'
+    lagged torque, the ``delay`` last measurements (latest first) and the running
+    sums."""
     return Layout("surrogate loop state", (
         *PLANT_STATE.blocks, Block("xc", controller.state_names, tuple(u for _, u in
                                                                        controller.state)),
         Block("tau_last", ("tau_l", "tau_r"), ("N m", "N m")),
+        Block("tau_cmd", ("tau_cmd_l", "tau_cmd_r"), ("N m", "N m")),
+        Block("tau_a", ("tau_a_l", "tau_a_r"), ("N m", "N m")),
         Block("buffer", tuple(f"{c}_{k}" for k in range(1, delay + 1)
                               for c in MEASUREMENT.names),
               MEASUREMENT.units * delay),
@@ -82,10 +90,15 @@ def surrogate_state(controller: Controller, delay: int) -> Layout:
               ("m^2 s", "N m", "N^2 m^2 s", "s"))))
 
 
-#: One sample's inputs w: the time, the measurement's noise, the disturbance, and whether
-#: the transient is over (1) or not (0).
+#: One sample's inputs w: the time, the interval to the next sample (the timing's
+#: jitter), the time since the step last ran (its dt: 0 at the first) and whether it runs
+#: (0: it overran, the command held), the measurement's noise, the disturbance, and
+#: whether the transient is over (1) or not (0).
 SAMPLE_INPUTS = Layout("surrogate sample inputs", (
     Block("t", ("t",), ("s",)),
+    Block("h", ("h",), ("s",)),
+    Block("dt", ("dt",), ("s",)),
+    Block("runs", ("runs",), ("1",)),
     Block("noise", MEASUREMENT.names, MEASUREMENT.units),
     Block("tau_d", ("tau_dl", "tau_dr"), ("N m", "N m")),
     Block("after", ("after",), ("1",))))
@@ -97,7 +110,8 @@ def sample_map(controller: Controller, reference: str, delay: int, substeps: int
     """One sample of the surrogate loop: (S, w, P) -> S_next.
 
     S (:func:`surrogate_state`); w (:data:`SAMPLE_INPUTS`); P = [p, p_plant
-    (:data:`~dcl_sym.controllers.layout.PLANT_PARAMS`), h].
+    (:data:`~dcl_sym.controllers.layout.PLANT_PARAMS`), lag] (lag: the motors' time
+    constant [s], 0: none).
     """
     n_p = len(controller.param_names)
     layout = surrogate_state(controller, delay)
@@ -106,23 +120,35 @@ def sample_map(controller: Controller, reference: str, delay: int, substeps: int
     P = ca.SX.sym("P", n_p + PLANT_PARAMS.width + 1)
     Y, xc = S[layout.through("q", "theta_r")], S[layout["xc"]]
     tau_last, buffer, sums = S[layout["tau_last"]], S[layout["buffer"]], S[layout["sums"]]
+    tau_cmd, tau_a = S[layout["tau_cmd"]], S[layout["tau_a"]]
     t, noise = w[SAMPLE_INPUTS["t"]], w[SAMPLE_INPUTS["noise"]]
+    h, dt_step, runs = (w[SAMPLE_INPUTS[n]] for n in ("h", "dt", "runs"))
     tau_d, after = w[SAMPLE_INPUTS["tau_d"]], w[SAMPLE_INPUTS["after"]]
-    p, p_plant, h = P[:n_p], P[n_p:n_p + PLANT_PARAMS.width], P[n_p + PLANT_PARAMS.width]
+    p, p_plant = P[:n_p], P[n_p:n_p + PLANT_PARAMS.width]
+    lag = P[n_p + PLANT_PARAMS.width]
     measured = Y[PLANT_STATE.through("q", "nu")] + noise
     used = buffer[MEASUREMENT.width * (delay - 1):] if delay else measured
     signals = reference_function(REFERENCES[reference])(t)
     ref = reference_input(signals, Y[PLANT_STATE["theta_r"]])
     limits = p_plant[PLANT_PARAMS["tau_max"]]
-    args = [used[MEASUREMENT["q"]], used[MEASUREMENT["nu"]], ref, xc, p, h]
+    args = [used[MEASUREMENT["q"]], used[MEASUREMENT["nu"]], ref, xc, p, dt_step]
     if limited_loop(controller, True):
         args.append(limits)
-    tau, xc_new = controller_step_function(controller, limited=True)(*args)[0:2]
+    tau_new, xc_stepped = controller_step_function(controller, limited=True)(*args)[0:2]
+    # an overrun skips the step: the command and the controller state held
+    tau = ca.if_else(runs > 0.5, tau_new, tau_cmd)
+    xc_new = ca.if_else(runs > 0.5, xc_stepped, xc)
+    clipped = ca.fmin(ca.fmax(tau, -limits), limits)
+    # the motors' first-order lag, exact for the command held (dcl_actuators.c): the
+    # interval gets the lag's mean, the lag moves to its value at the end
+    decay = ca.if_else(lag > 0, ca.exp(-h / ca.fmax(lag, 1e-300)), 0)
+    mean = ca.if_else(lag > 0, lag / h * (1 - decay), 0)
+    applied = clipped + (tau_a - clipped) * mean
+    tau_a_next = clipped + (tau_a - clipped) * decay
     plant = plant_rk4_step(REFERENCES[reference])
     Y_next, dt = Y, h / substeps
     for k in range(substeps):  # the torque held (zero-order hold), saturated by the plant
-        Y_next = plant(t + k * dt, Y_next, tau, tau_d, p_plant, dt)
-    applied = ca.fmin(ca.fmax(tau, -limits), limits)
+        Y_next = plant(t + k * dt, Y_next, applied, tau_d, p_plant, dt)
     change = applied - tau_last
     excess = ca.fmax(ca.fabs(tau) - limits, 0)
     at_limit = ca.mmax(excess / (excess + _AT_LIMIT * limits))  # 0/inf = 0: no limit
@@ -133,7 +159,8 @@ def sample_map(controller: Controller, reference: str, delay: int, substeps: int
         ca.sumsqr(applied) * h, at_limit * h)
     shifted = ca.vertcat(measured, buffer)[:MEASUREMENT.width * delay]
     return ca.Function(f"tune_sample_{controller.name}_{delay}", [S, w, P],
-                       [ca.vertcat(Y_next, xc_new, applied, shifted, sums_next)],
+                       [ca.vertcat(Y_next, xc_new, applied, tau, tau_a_next, shifted,
+                                   sums_next)],
                        ["S", "w", "P"], ["S_next"])
 
 
@@ -165,20 +192,27 @@ class _Run:
 
 def _setup(scenario: Scenario, horizon: float, requirements: Requirements, seed: int
            ) -> _Run:
-    h = 1.0 / scenario.controller_rate
-    count = max(1, int(round(horizon / h)))
-    times = np.arange(count) * h
+    instants = sample_times(replace(scenario, T=min(horizon, scenario.T)))
+    times, h = instants[:-1], np.diff(instants)
+    count = len(times)
+    skips = skipped(scenario.timing, count)
+    runs = np.ones(count) if skips is None else (~skips).astype(float)
+    runs[0] = 1.0
+    last = np.maximum.accumulate(np.where(runs > 0, np.arange(count), 0))
+    previous = np.concatenate([[0], last[:-1]])  # the last sample the step ran at, before
+    dt = np.where(np.arange(count) > 0, times - times[previous], 0.0)
     delay = scenario.sensors.delay
     Y0, xc0 = plant_state(scenario.descriptor, initial_state(scenario))
     layout = surrogate_state(scenario.descriptor, delay)
     S0 = np.zeros(layout.width)
     S0[layout.through("q", "theta_r")], S0[layout["xc"]] = Y0, xc0
     S0[layout["buffer"]] = np.tile(Y0[PLANT_STATE.through("q", "nu")], delay)
-    W = np.column_stack([times, measurement_noise(scenario, count, seed),
+    W = np.column_stack([times, h, dt, runs, measurement_noise(scenario, count, seed),
                          disturbance(scenario, times),
                          (times >= requirements.transient).astype(float)]).T
     p, p_plant = scenario_params(scenario)
-    return _Run(S0, W, np.concatenate([p_plant, [h]]), delay, count, count * h)
+    return _Run(S0, W, np.concatenate([p_plant, [scenario.actuators.lag]]), delay, count,
+                float(instants[-1]))
 
 
 def surrogate_cost(scenario: Scenario, p: ca.MX, requirements: Requirements,

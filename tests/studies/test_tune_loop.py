@@ -60,3 +60,25 @@ def test_encoder_quantization_enters_as_noise_of_its_variance():
     assert np.std(draws[:, 4]) == pytest.approx(wheel / (math.sqrt(2) * 0.25), rel=0.03)
     assert not draws[:, 0:3].any()
     assert not measurement_noise(_scenario(), 10, seed=0).any()
+
+
+def test_the_surrogate_has_the_sample_chains_stages_as_the_simulator(simulator):
+    """The motors' lag, the timing's jitter and its overruns move the surrogate's error
+    as they move the simulator's (kanayama_ct at 100 Hz, ideal sensors): with them the
+    two agree to a tenth of what the stages change."""
+    from dcl_sym.studies.compare_rows import run_row
+
+    requirements = Requirements(transient=0.2, variation_weight=0.0, effort_weight=0.0)
+    rms = {}
+    for name, extra in (("none", ()), ("stages", ("actuators.lag=0.03", "timing.jitter=0.5",
+                                                  "timing.overrun_every=2"))):
+        scenario = with_overrides(_scenario(*extra), ["simulation.T=2.0",
+                                                      "simulation.controller_rate=100",
+                                                      "disturbance.right.steps=[]"])
+        p = scenario.descriptor.param_vector(scenario.robot, scenario.gains)
+        ours = float(surrogate_cost(scenario, ca.DM(p), requirements, 2.0, substeps=4))
+        row, _ = run_row(simulator, scenario, 0.2, record=False)
+        rms[name] = (ours, row["rms_position_error"])
+    change = abs(rms["stages"][1] - rms["none"][1])
+    assert change > 3e-3
+    assert abs(rms["stages"][0] - rms["stages"][1]) < 0.1 * change
