@@ -12,9 +12,9 @@ plant (its own parameters) moves by RK4
 soft cost.  The timing stage is the simulator's: the sample instants of
 :func:`dcl_sym.sim.timeline.sample_times` (the jitter's draws), the overrun samples of
 :func:`dcl_sym.sim.timing.skipped` (the command and controller state held, the next
-step handed the time since the last one).  The encoders' quantization, which AD cannot pass, enters as the white noise
-of the same variance (one tick of each wheel's count, differenced: a triangular error of
-variance 1/6 tick^2 per sample).
+step handed the time since the last one).  The encoders' quantization, which AD
+cannot pass, enters as the white noise of the same variance (one tick of each wheel's
+count, differenced: a triangular error of variance 1/6 tick^2 per sample).
 :func:`surrogate_cost` folds it over the horizon (``mapaccum``: one loop, not unrolled).
 
 **The problem** (:func:`refine`): over the log-gains within their bounds, minimize the

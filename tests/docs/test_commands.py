@@ -33,6 +33,11 @@ PARSED_ONLY = {
     "dcl-sym tune": "a tuning on MuJoCo: minutes (tests/studies/test_tune.py tunes at a "
                     "reduced budget)",
     "dcl-sym simulate --config build/tuned.toml": "the file `dcl-sym tune` writes",
+    "dcl-sym verify --config build/tuned.toml": "the same file (tests/verify/test_tuned.py "
+                                                "runs it on a small one)",
+    "dcl-sym margins --config build/tuned.toml": "the same file (tests/cli/test_design.py)",
+    "dcl-sym firmware --config build/tuned.toml": "the same file; a cross-build and qemu "
+                                                  "(tests/cli/test_design.py)",
     "make verify": "the verifier's whole run (tests/verify)",
     "make test": "the suite itself",
 }
