@@ -17,12 +17,10 @@ The steps:
    meets the run requirements (:func:`dcl_sym.studies.compare_rows.run_row`).  A
    candidate's soft cost is its worst plant's (:meth:`Requirements.soft_cost`); "best"
    is the fewest failed requirements, then the least time at the limit, then the cost.
-3. **Gradient refinement** from the best candidate (none when even its nominal run
-   diverges): IPOPT on the surrogate sampled loop, gradients by AD
-   (:func:`dcl_sym.studies.tune_loop.refine`); its result is run like the candidates.
-4. **The hard requirements**, in rank order of the soft cost: every run of the set
-   finishes; on the nominal run the peak torque is within the actuators' limit (and
-   ``peak_torque``) and the share of time at the limit is at most ``limit_fraction``;
+3. **The hard requirements**, for the best :data:`MARGIN_CHECKS` by the soft cost:
+   every run of the set finishes; on the nominal run the peak torque is within the
+   actuators' limit (and ``peak_torque``) and the share of time at the limit is at
+   most ``limit_fraction``;
    and the margins of the sampled loop (:mod:`dcl_sym.verify.margins`, on the
    controller's model, frozen along the sampled run the simulator makes on it at the
    scenario's rate, with its motors' limit and lag, from the transient to T:
@@ -38,6 +36,12 @@ The steps:
    and whose nominal run on the scenario's own plant meets the run requirements too, is
    the design.  When none does, :class:`TuningInfeasible` names the binding
    requirement and the best value any candidate reached, and nothing is written.
+4. **Gradient refinement** from the least-cost candidate that meets the margins: IPOPT
+   on the surrogate sampled loop, gradients by AD
+   (:func:`dcl_sym.studies.tune_loop.refine`); its result is run and its margins
+   checked like the candidates', and it is the design if it meets every requirement and
+   costs less.  Not run when no candidate checked meets the margins: the surrogate's
+   cost does not contain them.
 """
 
 from __future__ import annotations
@@ -74,7 +78,7 @@ __all__ = ["Candidate", "TuneProblem", "TuneResult", "chain_lag", "load_problem"
 
 #: The most candidates whose margins are computed (in rank order) before giving up; the
 #: scenario's own gains are checked last when they are not among them.
-MARGIN_CHECKS = 4
+MARGIN_CHECKS = 8
 
 
 @dataclass(frozen=True)
@@ -547,25 +551,6 @@ def tune_design(simulator, problem: TuneProblem, log: Callable[[str], None] = pr
     log(f"exploration: {len(runs_ok)} of {len(candidates)} candidates meet the run "
         f"requirements; worst-plant cost {default_cost:.4g} (scenario's gains) -> "
         f"{runs_ok[0].cost if runs_ok else math.inf:.4g}")
-    refinement = None
-    # from a candidate whose nominal run diverges the surrogate has nothing to descend
-    if problem.budget.iterations and best.rows and best.rows[0]["status"] == "ok":
-        horizon = problem.budget.horizon or problem.scenario.T
-        start = {n: min(max(best.gains[n], problem.bounds[n][0]), problem.bounds[n][1])
-                 for n in names}
-        plants = [_with_gains(p.scenario, best.gains) for p in problem.plants]
-        refinement = refine(plants, start, problem.bounds, problem.requirements, horizon,
-                            problem.budget.iterations, problem.budget.seed)
-        log(f"refinement: IPOPT {refinement.status} after {refinement.iterations} "
-            f"iterations ({refinement.seconds:.1f} s); surrogate worst cost "
-            f"{refinement.start_cost:.4g} -> {refinement.cost:.4g}")
-        refined = _evaluate(simulator, problem, {**best.gains, **refinement.gains},
-                            "refinement")
-        candidates.append(refined)
-        log(f"refined gains: worst-plant cost {refined.cost:.4g}"
-            + (f"; fails {', '.join(f[2] for f in refined.failed)}" if refined.failed else ""))
-        if not refined.failed:
-            runs_ok = sorted([*runs_ok, refined], key=lambda c: c.cost)
     checked = runs_ok[:MARGIN_CHECKS]
     if candidates[0] in runs_ok and candidates[0] not in checked:
         checked.append(candidates[0])
@@ -573,7 +558,31 @@ def tune_design(simulator, problem: TuneProblem, log: Callable[[str], None] = pr
         candidate.failed = _margins(problem, candidate)
         if candidate.failed:
             log(f"{candidate.origin}: {'; '.join(f[2] for f in candidate.failed)}")
-            continue
+    stable = [c for c in checked if not c.failed]
+    refinement = None
+    if problem.budget.iterations and stable:
+        origin = stable[0]  # the least cost of those that meet every requirement so far
+        horizon = problem.budget.horizon or problem.scenario.T
+        plants = [_with_gains(p.scenario, origin.gains) for p in problem.plants]
+        refinement = refine(plants, dict(origin.gains), problem.bounds, problem.requirements,
+                            horizon, problem.budget.iterations, problem.budget.seed)
+        log(f"refinement from {origin.origin}: IPOPT {refinement.status} after "
+            f"{refinement.iterations} iterations ({refinement.seconds:.1f} s); surrogate "
+            f"worst cost {refinement.start_cost:.4g} -> {refinement.cost:.4g}")
+        refined = _evaluate(simulator, problem, {**origin.gains, **refinement.gains},
+                            "refinement")
+        candidates.append(refined)
+        if not refined.failed:
+            refined.failed = _margins(problem, refined)
+        log(f"refined gains: worst-plant cost {refined.cost:.4g}"
+            + (f"; fails {', '.join(f[2] for f in refined.failed)}" if refined.failed else ""))
+        if not refined.failed:
+            stable = sorted([refined, *stable], key=lambda c: c.cost)
+    elif problem.budget.iterations:
+        log(f"refinement: not run: none of the {len(checked)} candidates checked meets the "
+            "margins, and the surrogate's cost does not contain them: descending it from "
+            "one that fails them cannot make one that meets them")
+    for candidate in stable:
         tuned = _with_gains(problem.scenario, candidate.gains)
         own_plant, _ = run_row(simulator, tuned, problem.requirements.transient,
                                record=False)
