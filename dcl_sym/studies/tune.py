@@ -78,7 +78,7 @@ __all__ = ["Candidate", "TuneProblem", "TuneResult", "chain_lag", "load_problem"
 
 #: The most candidates whose margins are computed (in rank order) before giving up; the
 #: scenario's own gains are checked last when they are not among them.
-MARGIN_CHECKS = 8
+MARGIN_CHECKS = 24
 
 
 @dataclass(frozen=True)
