@@ -4,10 +4,13 @@ tuning did not use, beside the scenario's own gains.
 
     .venv/bin/python benchmarks/tune.py --out build/tune_bench.json
     .venv/bin/python benchmarks/tune.py --tuned build/tune/real_robot_tuned.toml ...
+    .venv/bin/python benchmarks/tune.py --set requirements.margin_factor=1.6 ...
 
 - **tuning**: the wall time of ``dcl-sym tune --controller paper_robust --config
   real_robot.toml`` with its default budget (one run, measured: it is minutes, not a
-  timing of microseconds), skipped when ``--tuned`` gives a tuned scenario already made.
+  timing of microseconds), its exit and log; when it ends infeasible its message (the
+  binding requirement) is the result and nothing else is run; skipped when ``--tuned``
+  gives a tuned scenario already made.
 - **the failing case**: the shipped mujoco_slip robot (MuJoCo, 3 N m, mu =
   0.8) with the sensor chain of encoder_lag, paper_robust with its default gains and with
   the tuned ones: RMS position error after 5 s [mm] and the share of time a motor is at
@@ -46,12 +49,20 @@ TRANSIENT = 5.0
 UNSEEN = 4
 
 
-def _tune(out: Path) -> float:
+def _tune(out: Path, settings: list[str]) -> dict:
+    """Run ``dcl-sym tune`` on real_robot: its wall time [s], exit code and, when it ends
+    infeasible (exit 1), its message naming the binding requirement."""
     began = time.perf_counter()
-    subprocess.run([sys.executable, "-c", "import sys; from dcl_sym.cli import main; "
-                    "sys.exit(main())", "tune", "--controller", "paper_robust", "--config",
-                    str(REAL_ROBOT), "--out", str(out)], check=True)
-    return time.perf_counter() - began
+    done = subprocess.run([sys.executable, "-c", "import sys; from dcl_sym.cli import main; "
+                           "sys.exit(main())", "tune", "--controller", "paper_robust",
+                           "--config", str(REAL_ROBOT), "--out", str(out),
+                           *(f"--set={setting}" for setting in settings)],
+                          capture_output=True, text=True)
+    seconds = time.perf_counter() - began
+    if done.returncode not in (0, 1):
+        raise RuntimeError(f"dcl-sym tune failed (exit {done.returncode}): {done.stderr}")
+    return {"seconds": seconds, "exit": done.returncode, "log": done.stdout.splitlines(),
+            "error": done.stderr.strip() or None}
 
 
 def _figures(simulator, scenario) -> dict:
@@ -78,11 +89,18 @@ def main() -> int:
     parser.add_argument("--tuned", help="a tuned real_robot scenario (default: tune it)")
     parser.add_argument("--out", default="build/tune_bench.json")
     parser.add_argument("--cache", default="build/cache")
+    parser.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                        help="a setting of the tuning, e.g. requirements.margin_factor=1.6")
     args = parser.parse_args()
     report: dict = {}
     tuned_path = Path(args.tuned) if args.tuned else Path(args.out).with_suffix(".toml")
     if not args.tuned:
-        report["tune_seconds"] = _tune(tuned_path)
+        report["tune"] = _tune(tuned_path, args.set)
+        if report["tune"]["exit"]:  # infeasible: its message is the result
+            Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+            atomic_write_text(args.out, json.dumps(report, indent=2) + "\n")
+            print(json.dumps(report, indent=2))
+            return 0
     tuned = load_scenario(tuned_path)
     simulator = Simulator(args.cache)
     failing = with_overrides(shipped_scenario("mujoco_slip"),
