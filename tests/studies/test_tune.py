@@ -197,3 +197,14 @@ def test_gains_the_firmware_accepts_no_period_for_fail_its_requirement(monkeypat
     monkeypatch.setattr(tune, "verified_layout", refuse)
     [(name, value, text)] = tune._firmware_period(scenario)
     assert name == "firmware_period" and value == math.inf and "accepts no period" in text
+
+
+def test_no_refinement_from_gains_that_fail_the_margins(config, simulator):
+    """IPOPT starts only from a candidate that meets the margins (its surrogate does not
+    contain them); when none does the log says why and the binding one is named."""
+    problem = load_problem(config, "kanayama_ct", ["requirements.epsilon=0.5"])
+    lines: list[str] = []
+    with pytest.raises(TuningInfeasible, match="`requirements.epsilon`"):
+        tune_design(simulator, problem, log=lines.append)
+    assert any(line.startswith("refinement: not run: none of the") for line in lines)
+    assert not any(line.startswith("refinement from") for line in lines)
