@@ -27,10 +27,30 @@ def _verify(args: argparse.Namespace) -> int:
     check_output_dir(args.out)
     opts = VerifyOptions(samples=args.samples, starts=args.starts, exact=not args.no_exact,
                          seed=args.seed)
+    scenario = None
+    if args.config:
+        from ..sim.scenario_toml import load_scenario
+
+        scenario = load_scenario(args.config)
+        print(f"the claims of {scenario.controller} at the gains of {args.config}")
     print(format_table([]), flush=True)
     cache = None if args.no_cache else Path(args.out) / "cache" / "verify"
-    results, elapsed = timed_run(opts, lambda r: print(format_row(r), flush=True),
-                                 args.jobs, cache)
+    if scenario is None:
+        results, elapsed = timed_run(opts, lambda r: print(format_row(r), flush=True),
+                                     args.jobs, cache)
+    else:
+        import time
+
+        from ..verify.margins import MarginOptions
+        from ..verify.tuned import verify_at_gains
+
+        began = time.perf_counter()
+        options = MarginOptions(**_scenario_margins(scenario, scenario.controller_rate,
+                                                    scenario.sensors.delay))
+        results = verify_at_gains(scenario.descriptor, scenario.gains, options, opts,
+                                  args.jobs, lambda r: print(format_row(r), flush=True),
+                                  str(args.config))
+        elapsed = time.perf_counter() - began
     paths = write_reports(results, args.out, elapsed)
     print(f"\n{status_summary(results)}")
     print(f"wrote {paths[0]}, {paths[1]} (the details), {paths[2]}")
@@ -65,10 +85,32 @@ def _saturating_limit_error(tau_max: float) -> str | None:
             f"measurement to saturate), got {tau_max!r}")
 
 
-def _firmware(args: argparse.Namespace) -> int:
-    from ..codegen.firmware import FIGURES_PATH, controller_layout, firmware_sources
+def _firmware_design(args: argparse.Namespace):
+    """(controller, p, its firmware sources) of ``dcl-sym firmware``: with ``--config``
+    the scenario's controller at its robot and gains, the stable-period table computed
+    for them (:func:`dcl_sym.runtime.firmware.verified_layout`: init refuses any other
+    p); else ``--controller`` at its defaults."""
+    from ..codegen.firmware import controller_layout, firmware_sources
     from ..controllers import CONTROLLERS
-    from ..fileio import check_output_file
+
+    if args.config:
+        from ..runtime.firmware import verified_layout
+        from ..sim.scenario_toml import load_scenario
+
+        scenario = load_scenario(args.config)
+        controller = scenario.descriptor
+        layout = verified_layout(controller, scenario.robot, scenario.gains)
+        return controller, controller.param_vector(scenario.robot, scenario.gains), \
+            firmware_sources(layout)
+    controller = CONTROLLERS[args.controller]
+    return controller, controller.param_vector(), \
+        firmware_sources(controller_layout(controller))
+
+
+def _firmware(args: argparse.Namespace) -> int:
+    from ..codegen.firmware import FIGURES_PATH
+    from ..controllers import CONTROLLERS
+    from ..fileio import atomic_write_files, check_output_dir, check_output_file
     from ..studies.firmware import (
         ToolchainMissing,
         measure,
@@ -79,21 +121,28 @@ def _firmware(args: argparse.Namespace) -> int:
         write_figures,
     )
 
+    args.controller = args.controller or "paper"
     wrong = (f"`--controller` must be one of {', '.join(CONTROLLERS)}, got "
              f"{args.controller!r}" if args.controller not in CONTROLLERS else
              "`--record` records the paper's figures (those the firmware README quotes); "
              f"drop it to measure {args.controller}" if args.record
-             and args.controller != "paper" else
+             and (args.controller != "paper" or args.config) else
              _saturating_limit_error(args.saturating_limit))
     if wrong:
         print(f"error: {wrong}", file=sys.stderr)
         return 2
     check_output_file(args.out, (".json",))
-    controller = CONTROLLERS[args.controller]
+    if args.sources:
+        check_output_dir(args.sources)
+    controller, p, sources = _firmware_design(args)
+    if args.sources:
+        for path in atomic_write_files({
+                Path(args.sources) / f"{src.name}.{kind}": text.encode()
+                for src in sources for kind, text in (("c", src.source), ("h", src.header))}):
+            print(f"wrote {path}")
     try:
         samples = measurement_samples(cache_dir=args.cache, controller=controller.name)
-        figures = measure(samples, controller.param_vector(), args.saturating_limit,
-                          firmware_sources(controller_layout(controller)),
+        figures = measure(samples, p, args.saturating_limit, sources,
                           controller=controller.name, cache_dir=args.cache)
     except ToolchainMissing as err:
         print(f"error: {err}", file=sys.stderr)
@@ -184,6 +233,45 @@ def _margin_stages(args: argparse.Namespace) -> tuple[float, float]:
     return lag, jitter
 
 
+def _scenario_margins(scenario, rate: float, delay: int) -> dict:
+    """MarginOptions' fields of a scenario's design: its robot and gains, its reference,
+    and with a sampled controller the nominal run its sampled loop at ``rate`` [Hz] with
+    ``delay`` samples of lag and its motors' limit (the run the simulator makes)."""
+    fields = {"robot": scenario.robot, "gains": scenario.gains,
+              "reference": scenario.reference}
+    if scenario.controller_rate > 0 and rate:
+        fields.update(nominal_rate=rate, nominal_delay=delay,
+                      torque_limit=float(min(scenario.tau_max)))
+    return fields
+
+
+def _margin_problem(args: argparse.Namespace) -> tuple[str, float, int, dict]:
+    """(controller, rate [Hz], delay [samples], MarginOptions' fields) of ``dcl-sym
+    margins``: from the flags, and with ``--config`` from the scenario where a flag is
+    not given: its controller, and for it its gains and robot; its rate, sensor delay
+    and reference; the nominal run the sampled loop's at that rate, its motors' limit."""
+    controller = args.controller or "paper"
+    rate, delay, fields = args.rate, args.delay, {}
+    if args.config:
+        from ..sim.scenario_toml import load_scenario
+
+        scenario = load_scenario(args.config)
+        controller = args.controller or scenario.controller
+        rate = scenario.controller_rate if rate is None else rate
+        delay = scenario.sensors.delay if delay is None else delay
+        fields = _scenario_margins(scenario, rate, delay)
+        if controller != scenario.controller:  # another controller: its own defaults
+            del fields["robot"], fields["gains"]
+        fields["reference"] = args.reference or scenario.reference
+    if not rate:
+        from ..errors import MarginError
+
+        raise MarginError("`--rate` must be given (a rate [Hz] > 0) unless the --config "
+                          f"scenario has a `simulation.controller_rate` > 0, got {rate!r}")
+    fields.setdefault("reference", args.reference or "figure_eight")
+    return controller, rate, 0 if delay is None else delay, fields
+
+
 def _margins(args: argparse.Namespace) -> int:
     import json
 
@@ -193,19 +281,22 @@ def _margins(args: argparse.Namespace) -> int:
     from ..studies.design import check_analysis
     from ..verify.margins import MarginOptions, analyze_margins, check_request, jsonable
 
-    if args.controller not in CONTROLLERS:
+    name, rate, delay, fields = _margin_problem(args)
+    if name not in CONTROLLERS:
         raise MarginError(f"`--controller` must be one of {', '.join(CONTROLLERS)}, got "
-                          f"{args.controller!r}")
-    check_request(args.rate, args.delay, args.measurement)
+                          f"{name!r}")
+    check_request(rate, delay, args.measurement)
     lag, jitter = _margin_stages(args)
-    options = MarginOptions(reference=args.reference, max_rate=args.max_rate,
-                            actuator_lag=lag)
-    check_analysis(CONTROLLERS[args.controller], args.rate, args.delay, args.measurement,
-                   options)
+    options = MarginOptions(max_rate=args.max_rate, actuator_lag=lag, **fields)
+    check_analysis(CONTROLLERS[name], rate, delay, args.measurement, options)
     check_output_file(args.out, (".json",))
-    found = analyze_margins(CONTROLLERS[args.controller], args.rate, args.delay,
-                            args.measurement, options, jitter, log=_progress("computing the"))
-    print("\n".join(_margins_table(found, args)))
+    found = analyze_margins(CONTROLLERS[name], rate, delay, args.measurement, options,
+                            jitter, log=_progress("computing the"))
+    shown = argparse.Namespace(**{**vars(args), "rate": rate, "delay": delay})
+    if "gains" in fields:
+        print(f"at the gains and robot of {args.config}" + (
+            f", frozen along its sampled run at {rate:g} Hz" if options.nominal_rate else ""))
+    print("\n".join(_margins_table(found, shown)))
     path = atomic_write_text(args.out, json.dumps(jsonable(found), indent=2) + "\n")
     print(f"wrote {path}")
     return 0
@@ -244,6 +335,10 @@ def verify_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-cache", action="store_true",
                         help="decide every claim afresh (default: an unchanged claim is "
                              "re-checked from OUT/cache/verify)")
+    parser.add_argument("--config", metavar="S.toml",
+                        help="decide the claims of a (tuned) scenario's controller at its "
+                             "gains: its descriptor's claims with them substituted, its "
+                             "margin claims at them (default: every claim, defaults)")
     parser.set_defaults(func=_verify)
 
 
@@ -258,8 +353,14 @@ def firmware_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--record", action="store_true",
                         help="also record them and every controller's stable sample periods "
                              "for the firmware sources and README (then make codegen)")
-    parser.add_argument("--controller", default="paper",
-                        help="a registered controller (default: paper)")
+    parser.add_argument("--controller", default=None,
+                        help="a registered controller at its defaults (default: paper)")
+    parser.add_argument("--config", metavar="S.toml",
+                        help="a (tuned) scenario: its controller at its robot and gains, "
+                             "with the stable sample periods computed for them (init "
+                             "refuses any other p); overrides --controller")
+    parser.add_argument("--sources", metavar="DIR",
+                        help="also write the firmware step's C files (f32, f64) there")
     parser.add_argument("--saturating-limit", type=float, default=10.0,
                         help="tau_max [N m] of the saturating measurement (default: 10)")
     parser.add_argument("--cache", default="build/cache", help="compiled-library cache")
@@ -267,21 +368,27 @@ def firmware_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def margins_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--controller", default="paper",
-                        help="a registered controller (default: paper)")
-    parser.add_argument("--rate", type=float, required=True, metavar="HZ",
-                        help="sample rate of the sampled analysis [Hz]")
-    parser.add_argument("--delay", type=int, default=0, metavar="N",
-                        help="whole samples of measurement lag (default: 0)")
+    parser.add_argument("--controller", default=None,
+                        help="a registered controller (default: the --config scenario's, "
+                             "else paper)")
+    parser.add_argument("--rate", type=float, default=None, metavar="HZ",
+                        help="sample rate of the sampled analysis [Hz] (default: the "
+                             "--config scenario's controller_rate)")
+    parser.add_argument("--delay", type=int, default=None, metavar="N",
+                        help="whole samples of measurement lag (default: the --config "
+                             "scenario's sensors.delay, else 0)")
     parser.add_argument("--measurement", choices=("nu", "q", "both"), default="nu",
                         help="what the lag delays (default: nu)")
-    parser.add_argument("--reference", default="figure_eight",
-                        help="reference path (default: figure_eight)")
+    parser.add_argument("--reference", default=None,
+                        help="reference path (default: the --config scenario's, else "
+                             "figure_eight)")
     parser.add_argument("--max-rate", type=float, default=1e5, metavar="HZ",
                         help="highest rate of the lowest-stable-rate search (default: 1e5)")
     parser.add_argument("--config", metavar="S.toml",
-                        help="scenario whose [actuators] lag and [timing] jitter enter the "
-                             "margins (default: none)")
+                        help="a scenario (a tuned one): its controller at its gains and "
+                             "robot, its rate, delay, reference, [actuators] lag and "
+                             "[timing] jitter, frozen along its sampled run with its "
+                             "motors' limit (default: none)")
     parser.add_argument("--lag", type=float, default=None, metavar="S",
                         help="actuator first-order lag [s] (default: the scenario's, or 0)")
     parser.add_argument("--jitter", type=float, default=None, metavar="J",

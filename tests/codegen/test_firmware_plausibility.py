@@ -403,8 +403,8 @@ def test_adversarial_table_under_address_and_undefined_sanitizers(tmp_path, name
 
 def _stable(controller, rate, lag):
     # the test lowest_stable_rate searches with: the worst frozen point's spectral radius
-    return margins._worst_radius(controller, MarginOptions(), rate,
-                                 margins.measurement_lags(lag, "nu"))[0] < 1
+    return margins.worst_radius(controller, MarginOptions(), rate,
+                                margins.measurement_lags(lag, "nu"))[0] < 1
 
 
 def test_recorded_stable_periods_are_the_margins():

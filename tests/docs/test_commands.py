@@ -38,6 +38,11 @@ PARSED_ONLY = {
                                                             "runs excite --mujoco small)",
     "dcl-sym identify --log run.csv --config examples": "the log the line before writes "
                                                         "(identified in about a minute)",
+    "dcl-sym verify --config build/tuned.toml": "the same file (tests/verify/test_tuned.py "
+                                                "runs it on a small one)",
+    "dcl-sym margins --config build/tuned.toml": "the same file (tests/cli/test_design.py)",
+    "dcl-sym firmware --config build/tuned.toml": "the same file; a cross-build and qemu "
+                                                  "(tests/cli/test_design.py)",
     "make verify": "the verifier's whole run (tests/verify)",
     "make test": "the suite itself",
 }
