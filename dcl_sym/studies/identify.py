@@ -341,13 +341,13 @@ class _Problem:
         nz = ns + n_p
         nw = n_p + ns * (K + 1)
         w = ca.MX.sym("w", nw)
-        w_p, X = w[:n_p], ca.reshape(w[n_p:], ns, K + 1)
-        x_end, Jx, residuals, jacobians = self.chain(X, w_p)
+        w_p, node_vars = w[:n_p], ca.reshape(w[n_p:], ns, K + 1)
+        x_end, Jx, residuals, jacobians = self.chain(node_vars, w_p)
         k, row, col = np.meshgrid(np.arange(K), np.arange(ns), np.arange(nz), indexing="ij")
         # the columns of (node k, w_p) in w
         where = np.where(col < ns, n_p + ns * k + col, col - ns)
         # continuity g = x_{k+1} - x_end_k: its Jacobian, -Jx and the identity
-        g = ca.vec(X[:, 1:] - x_end)
+        g = ca.vec(node_vars[:, 1:] - x_end)
         rows = np.concatenate([(ns * k + row).ravel(), np.arange(ns * K)])
         cols = np.concatenate([where.ravel(), n_p + ns + np.arange(ns * K)])
         source = np.concatenate([((nz * k + col) * ns + row).ravel(), ns * nz * K
