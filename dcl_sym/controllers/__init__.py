@@ -15,12 +15,14 @@ from .kanayama import KANAYAMA_CT
 from .kanayama_pi import KANAYAMA_PI
 from .paper import PAPER, PAPER_PRINTED
 from .paper.robust import PAPER_ROBUST
+from .paper.robust_i import PAPER_ROBUST_I
 
 __all__ = ["CONTROLLERS", "ROBOT_NAMES", "Controller", "Laws", "controller"]
 
 #: Every controller, by name.
 CONTROLLERS: dict[str, Controller] = {
-    c.name: c for c in (PAPER, PAPER_PRINTED, KANAYAMA_CT, DELUCA_CT, KANAYAMA_PI, PAPER_ROBUST)
+    c.name: c for c in (PAPER, PAPER_PRINTED, KANAYAMA_CT, DELUCA_CT, KANAYAMA_PI, PAPER_ROBUST,
+                          PAPER_ROBUST_I)
 }
 
 

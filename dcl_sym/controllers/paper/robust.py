@@ -69,7 +69,7 @@ from .lyapunov import V2
 
 __all__ = ["DESIGN_BANDWIDTH", "MARGIN_CLAIMS", "PAPER_ROBUST", "RobustGains", "claims",
            "channel_polynomial", "estimator_gain", "inner_laws", "model_acceleration",
-           "observer_gain", "pole_placement", "switching_term"]
+           "observer_gain", "outer_command", "pole_placement", "switching_term"]
 
 # The velocity estimate [m/s, rad/s] and the gains of the estimator [1/s] and of the
 # observer [1/s^2], per channel (linear, turning).
@@ -230,15 +230,21 @@ def inner_laws(nu_c: ca.SX, nu_c_dot: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
     return tau, ca.vertcat(nu_c - sym.nu, tau_hat_dot, nu_hat_dot), surface
 
 
-def _laws() -> Laws:
+def outer_command() -> tuple[ca.SX, ca.SX]:
+    """(nu_c, nu_c_dot) (2,), (2,): the outer loop's command (the derived laws) and its
+    rate by AD along the commanded motion (as Theorem 1 assumes the robot moves): a
+    function of q_e and the reference alone, so the firmware step computes it once."""
     nu_c = laws_in_error_coordinates("derived")[3]
-    # nu_c_dot by AD along the commanded motion (as Theorem 1 assumes the robot moves):
-    # a function of q_e and the reference alone, so the firmware step computes it once
     nu_c_dot = time_derivative(nu_c, [
         (sym.q_e, error_dynamics(sym.q_e, nu_c, sym.nu_r)),
         (sym.nu_r, sym.nu_r_dot),
         (sym.nu_r_dot, sym.nu_r_ddot),
     ])
+    return nu_c, nu_c_dot
+
+
+def _laws() -> Laws:
+    nu_c, nu_c_dot = outer_command()
     tau, xc_dot, surface = inner_laws(nu_c, nu_c_dot)
     return Laws(tau, xc_dot, nu_c, {"s": surface}, {"s": ("m/s", "rad/s")})
 

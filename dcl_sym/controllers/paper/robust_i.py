@@ -1,0 +1,299 @@
+"""``paper_robust`` with integral action on the posture error (registry entry
+``paper_robust_i``): the outer loop's error dynamics (5) extended by two integrator
+states, the backstepping argument of Theorem 1 redone for them.
+
+Why: on a robot whose wheels are not the model's, the encoders' velocity is the true one
+scaled by r_model / r_plant.  ``paper_robust``'s inner loop makes that measured
+velocity track nu_c exactly (its integral sliding surface), so the robot moves at
+(r_plant / r_model) nu_c: a bias in the velocity the outer loop commands.  Its outer
+loop is proportional (Theorem 1 has no integral state), so the bias leaves a steady
+posture error about b / k2 (2 % of 1 m/s at k2 = 2: 10 mm): no gain removes it, only a
+larger one shrinks it.  Here the outer loop estimates the bias and commands past it.
+
+**The extended error dynamics.** The robot moves at nu = nu_cmd + b, b [m/s, rad/s] the
+unknown (slowly varying) bias the inner loop leaves, and the controller commands
+nu_cmd = nu_c - b_hat: the error dynamics (5) are driven by nu_c + b_tilde, b_tilde =
+b - b_hat.  With V1 of Theorem 1 (omega_c of (9) substituted) and
+
+    V = V1 + b_tilde^T Gamma^-1 b_tilde / 2,   Gamma = diag(gamma_v, gamma_omega),
+
+V_dot = V1_dot(nu_c) + G^T b_tilde - b_tilde^T Gamma^-1 b_hat_dot, where G = (d V1_dot /
+d nu)^T is the gradient of V1_dot in the robot's velocity (V1_dot is affine in it, so
+the split is exact; G by AD, :func:`bias_gradient`).  The integrator law
+
+    b_hat_dot = Gamma G
+
+cancels the cross term, and V_dot = V1_dot(nu_c) = the printed V1_dot of Theorem 1
+(claim ``robust_i_thm1``: an identity in the symbols, for any positive gains): q_e -> 0
+(V is bounded below and V_dot is negative definite in q_e; Barbalat), b_hat stays
+bounded.  G vanishes at q_e = 0, so the integrators stop where the error does; at rest
+on the path they hold b_hat = b: integral action on the posture error, weighted by
+V1's own gradient.  Near q_e = 0 on a straight path the linear channel is
+x_e_ddot + k2 x_e_dot + gamma_v x_e = 0 and the turning one theta_e_ddot + (k4 / 2)
+theta_e_dot + gamma_omega / (2 k3) theta_e = 0: the defaults gamma_v = k2^2 / 4,
+gamma_omega = k3 k4^2 / 8 (:func:`critical_gamma`) damp both critically, keeping the
+outer loop's own rates (1 and 0.75 1/s at the paper's gains).
+
+**The inner loop** is ``paper_robust``'s (:func:`dcl_sym.controllers.paper.robust.inner_laws`)
+at the command nu_cmd = nu_c - b_hat, with its rate by AD along the motion the robot
+makes when the estimate is right (q_e along (5) at nu_c, b_hat along its law): Theorem 2
+on the controller's model holds for it as for ``paper_robust`` (claim ``robust_i_thm2``,
+checked on this controller's own laws).
+
+Why a sibling and not a change of ``paper_robust``: every shipped result of
+``paper_robust`` (its claims, margins, generated C, firmware, tuned scenarios, compare
+tables) stays bit-identical, and the comparison with and without the integrators is a
+registry lookup.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+
+from ...core.calculus import time_derivative
+from ...core.checks import Check, Claim, MarginClaim, identity
+from ...core.model import BODY_FRAME, plant_acceleration
+from ...core.params import check_fields
+from ...core.tracking import error_dynamics
+from ..base import Controller, Laws
+from ..kanayama_pi import wheel_speeds
+from . import printed as paper
+from . import symbols as sym
+from .claims import _REDUCED_OUTER, _reduce_outer
+from .controller import laws_in_error_coordinates
+from .design import close_outer_loop, synthesized_v_c
+from .force import integral_gain
+from .lyapunov import V1, V2, V1_dot
+from .motion import omega_c_law
+from .robust import BOX as _ROBUST_BOX
+from .robust import PAPER_ROBUST, RobustGains, inner_laws, nu_hat, outer_command
+
+__all__ = ["MARGIN_CLAIMS", "PAPER_ROBUST_I", "RobustIGains", "adaptation_rate", "claims",
+           "normalized_V1", "radius_command", "robot_velocity"]
+
+# The estimates of each wheel's relative radius error, eps = r_wheel / r - 1 [1], and
+# their gains: the adaptation rate gamma [1/m^2] and the error scale e_i [m].
+eps_hat_l, eps_hat_r = ca.SX.sym("eps_hat_l"), ca.SX.sym("eps_hat_r")
+eps_hat = ca.vertcat(eps_hat_l, eps_hat_r)
+gamma, e_i = ca.SX.sym("gamma"), ca.SX.sym("e_i")
+# The estimates' error eps_tilde = eps - eps_hat (the claims' coordinate).
+eps_tilde = ca.SX.sym("eps_tilde", 2)
+# The estimates' rate as a free symbol [1/s] (Theorem 2 holds for any).
+eps_hat_dot = ca.SX.sym("eps_hat_dot", 2)
+
+#: The default adaptation rate [1/m^2] and error scale [m] (see RobustIGains).
+GAMMA, E_I = 4.0, 0.02
+
+
+@dataclass(frozen=True)
+class RobustIGains(RobustGains):
+    """Gains of ``paper_robust_i``: those of ``paper_robust``
+    (:class:`~dcl_sym.controllers.paper.robust.RobustGains`, the same defaults) and the
+    radius estimate's.
+
+    Parameters
+    ----------
+    gamma : float
+        Adaptation rate of the radius estimates [1/m^2]; > 0.  Near the path at speed
+        v_r the common mode's error obeys x_e_ddot + k2 x_e_dot + gamma v_r^2 / 2 x_e = 0:
+        the default 4 damps it critically at k2 = 2, v_r = 0.71 m/s (the figure-eight's
+        mean speed).
+    e_i : float
+        Error scale [m] of the normalized Lyapunov function e_i^2 ln(1 + V1 / e_i^2):
+        the estimates adapt at their full rate for V1 << e_i^2 (posture errors of a few
+        e_i), and at e_i^2 / V1 of it in a large transient, so that the transient does
+        not wind them up; > 0.  Default 0.02 m.
+    """
+
+    gamma: float = GAMMA
+    e_i: float = E_I
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_fields(self, dict.fromkeys(("gamma", "e_i"), "the extended Theorem 1"))
+
+
+def _wheel_map() -> ca.SX:
+    """T (2, 2): the wheel speeds [rad/s] of a robot moving with nu, T nu
+    (:func:`dcl_sym.controllers.kanayama_pi.wheel_speeds`)."""
+    return ca.jacobian(wheel_speeds(sym.nu), sym.nu)
+
+
+def robot_velocity(nu_measured: ca.SX, eps: ca.SX) -> ca.SX:
+    """The velocity (2,) [m/s, rad/s] of a robot whose wheels are (1 + eps_i) times the
+    model's, where its encoders read ``nu_measured`` through the model's radius:
+    T^-1 diag(1 + eps) T nu_measured."""
+    T = _wheel_map()
+    return ca.solve(T, (1 + eps) * (T @ nu_measured))
+
+
+def radius_command(nu_c: ca.SX, eps: ca.SX) -> ca.SX:
+    """The measured velocity (2,) that moves a robot with wheels (1 + eps_i) times the
+    model's at ``nu_c``: T^-1 diag(1 + eps)^-1 T nu_c (the inverse of
+    :func:`robot_velocity`)."""
+    T = _wheel_map()
+    return ca.solve(T, (T @ nu_c) / (1 + eps))
+
+
+def _V1_closed() -> ca.SX:
+    """V1 with omega_c of (9): a function of q_e, nu_r and the gains."""
+    return V1(sym.q_e, omega_c_law(sym.q_e, sym.nu_r))
+
+
+def normalized_V1() -> ca.SX:
+    """e_i^2 ln(1 + V1 / e_i^2) [m^2]: V1 near q_e = 0, radially unbounded, growing as
+    ln V1 in a large transient."""
+    return e_i**2 * ca.log(1 + _V1_closed() / e_i**2)
+
+
+def _along(expr: ca.SX, nu: ca.SX) -> ca.SX:
+    """d/dt expr along (5) with the robot moving at ``nu`` and the reference."""
+    return time_derivative(expr, [(sym.q_e, error_dynamics(sym.q_e, nu, sym.nu_r)),
+                                  (sym.nu_r, sym.nu_r_dot)])
+
+
+def _true_velocity(nu_c: ca.SX) -> ca.SX:
+    """The robot's velocity under the command for nu_c at the estimates eps_hat, when its
+    wheels are eps_hat + eps_tilde off: nu_c where eps_tilde = 0, affine in eps_tilde."""
+    return robot_velocity(radius_command(nu_c, eps_hat), eps_hat + eps_tilde)
+
+
+def adaptation_rate(nu_c: ca.SX) -> ca.SX:
+    """eps_hat_dot = gamma (d W_dot / d eps_tilde)^T (2,) [1/s], W = normalized V1: the
+    gradient law that cancels the estimates' error in W_dot (by AD; W_dot is affine in
+    eps_tilde, so it is exact), for the outer loop's nu_c."""
+    rate = _along(normalized_V1(), _true_velocity(nu_c))
+    gradient = ca.substitute(ca.jacobian(rate, eps_tilde), eps_tilde, ca.SX.zeros(2))
+    return gamma * gradient.T
+
+
+def inner_laws_of_command() -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+    """(tau, xc_dot, S, nu_cmd) of the inner loop driven by the command through the
+    estimated radii, nu_cmd = :func:`radius_command` (nu_c, eps_hat), in terms of the
+    outer loop's nu_c, its rate nu_c_dot and the estimates' rate eps_hat_dot (pure
+    symbols), the measured nu, the state and p: ``paper_robust``'s inner loop
+    (:func:`dcl_sym.controllers.paper.robust.inner_laws`) at nu_cmd, its rate by AD."""
+    nu_cmd = radius_command(sym.nu_c, eps_hat)
+    nu_cmd_dot = time_derivative(nu_cmd, [(sym.nu_c, sym.nu_c_dot), (eps_hat, eps_hat_dot)])
+    return (*inner_laws(nu_cmd, nu_cmd_dot), nu_cmd)
+
+
+def _laws() -> Laws:
+    # the outer loop's command and its rate along the motion at nu_c (the robot's motion
+    # when the estimates are right), as paper_robust's; the estimates' law
+    nu_c, nu_c_dot = outer_command()
+    tau, xc_dot, surface, nu_cmd = ca.substitute(
+        list(inner_laws_of_command()), [sym.nu_c, sym.nu_c_dot, eps_hat_dot],
+        [nu_c, nu_c_dot, adaptation_rate(nu_c)])
+    return Laws(tau, ca.vertcat(xc_dot, adaptation_rate(nu_c)), nu_cmd, {"s": surface},
+                {"s": ("m/s", "rad/s")})
+
+
+# ---------------------------------------------------------------- claims
+
+_Q_LYAP = ("x_e", "y_e", "theta_e")
+_S_LYAP = ("s_v", "s_omega")
+_POSITIVE = frozenset({"l_v", "l_omega", "mu_v", "mu_omega", "gamma", "e_i"})
+BOX = {**_ROBUST_BOX, "gamma": (0.1, 20.0), "e_i": (0.005, 0.5),
+       "eps_hat_l": (-0.3, 0.3), "eps_hat_r": (-0.3, 0.3),
+       "eps_tilde_0": (-0.3, 0.3), "eps_tilde_1": (-0.3, 0.3),
+       "eps_hat_dot_0": (-1.0, 1.0), "eps_hat_dot_1": (-1.0, 1.0)}
+
+
+def _extended_rate(nu_c: ca.SX) -> ca.SX:
+    """d/dt of V = e_i^2 ln(1 + V1/e_i^2) + eps_tilde^T eps_tilde / (2 gamma) with the
+    robot at the velocity its wheels give under the command for ``nu_c`` through the
+    estimates, the estimates' error moving with -eps_hat_dot (the radii constant)."""
+    V = normalized_V1() + ca.dot(eps_tilde, eps_tilde) / (2 * gamma)
+    return time_derivative(V, [
+        (sym.q_e, error_dynamics(sym.q_e, _true_velocity(nu_c), sym.nu_r)),
+        (sym.nu_r, sym.nu_r_dot),
+        (eps_tilde, -adaptation_rate(nu_c)),
+    ])
+
+
+def claim_thm1() -> Claim:
+    """Theorem 1 for the extended error dynamics: the estimates' error cancels in V_dot
+    for any command (nu_c free), and with the outer loop's nu_c V_dot is the printed
+    V1_dot over 1 + V1/e_i^2."""
+    v_c = synthesized_v_c()
+    nu_c = laws_in_error_coordinates("derived")[3]
+    printed = paper.V1_dot_printed(sym.q_e, sym.omega_c)
+    scale = 1 + _V1_closed() / e_i**2  # > 0: V_dot <= 0 iff V_dot scale <= 0
+    closed = _extended_rate(nu_c) * scale
+    # the exact proof in thm1_synth's form: omega_c free, omega_r eliminated through (9)
+    along = ca.substitute(V1_dot(), sym.v_c, v_c)
+    command = robot_velocity(radius_command(sym.nu_c, eps_hat), eps_hat)
+    return Claim(
+        "robust_i_thm1", "(5)-(9), wheels (1 + eps) times the model's, Theorem 1",
+        "paper_robust_i: where the wheels are (1 + eps_hat + eps_tilde) times the model's, "
+        "V = e_i^2 ln(1 + V1/e_i^2) + eps_tilde^T eps_tilde/(2 gamma) has V_dot = the "
+        "printed V1_dot / (1 + V1/e_i^2) <= 0 (any positive gains, any radii); and the "
+        "command moves a robot with the estimated wheels at nu_c",
+        (identity("the estimates' error cancels: V_dot = d/dt e_i^2 ln(1 + V1/e_i^2) at "
+                  "nu_c (any nu_c)", _extended_rate(sym.nu_c),
+                  _along(normalized_V1(), sym.nu_c)),
+         identity("V_dot (1 + V1/e_i^2) = printed V1_dot", closed,
+                  close_outer_loop(printed, v_c), exact=_reduce_outer(along - printed)),
+         Check("nonpositive", "V_dot (1 + V1/e_i^2) <= 0", closed, exact=printed,
+               definite_in=_Q_LYAP),
+         identity("velocity of the command at the estimated radii = nu_c", command,
+                  sym.nu_c)),
+        relied_on=True, box=BOX, positive=_POSITIVE, exact_note=_REDUCED_OUTER,
+    )
+
+
+def claim_thm2() -> Claim:
+    """Theorem 2 on the controller's model for the command through the estimated radii:
+    the estimate moving as the model (4) under the torque against tau_hat_d, the
+    integral with nu_cmd - nu_hat, for any outer command nu_c (rate nu_c_dot) and any
+    rate eps_hat_dot of the estimates."""
+    tau, xc_dot, surface, nu_cmd = inner_laws_of_command()
+    rates = [(sym.nu_c, sym.nu_c_dot), (eps_hat, eps_hat_dot),
+             (nu_hat, plant_acceleration(BODY_FRAME, nu_hat, tau, sym.tau_hat_d)),
+             (sym.int_e, nu_cmd - nu_hat)]
+    closed = time_derivative(V2(surface), rates)
+    closed = ca.substitute(closed, nu_hat, nu_cmd - (sym.s - integral_gain() @ sym.int_e))
+    target = paper.V2_dot_printed(sym.s)
+    return Claim(
+        "robust_i_thm2", "(4), (11)-(13), Theorem 2, on the model, the radius command",
+        "paper_robust_i: on the controller's model the sliding variable of the estimate "
+        "obeys the reaching law, V2_dot = -sigma1 S^T tanh(kappa S) - sigma2 S^T S <= 0, "
+        "for the command through the estimated radii (any positive gains, any d, any "
+        "outer command and any rate of the estimates)",
+        (identity("V2_dot = printed V2_dot", closed, target),
+         Check("nonpositive", "V2_dot <= 0", closed, exact=target, definite_in=_S_LYAP)),
+        relied_on=True, box=BOX, positive=_POSITIVE,
+    )
+
+
+def claims() -> list[Claim]:
+    """The claims of ``paper_robust_i``."""
+    return [claim_thm1(), claim_thm2()]
+
+
+#: The sampled loop at the design rate with one sample of lag on posture and velocity.
+MARGIN_CLAIMS: tuple[MarginClaim, ...] = (
+    MarginClaim("robust_i_1khz_lag1", "sampled, estimator, integrators", rate=1000.0,
+                delay=1, measurement="both", relied_on=True),
+)
+
+#: The ranges ``dcl-sym tune`` chooses the gains in: paper_robust's and the estimate's.
+GAIN_BOUNDS = {**PAPER_ROBUST.gain_bounds, "gamma": (0.2, 50.0), "e_i": (0.002, 0.2)}
+
+PAPER_ROBUST_I = Controller(
+    name="paper_robust_i",
+    description="paper_robust with each wheel's radius estimated on line from the "
+                "posture error",
+    source="Yue, Wang & Zhang, eqs (5)-(15) as in paper_robust, the error dynamics (5) "
+           "extended by each wheel's radius error, estimated by the gradient law of Theorem 1's V1",
+    gains=RobustIGains, state=(*PAPER_ROBUST.state, ("eps_hat_l", "1"), ("eps_hat_r", "1")),
+    laws=_laws, claims=claims, margin_claims=MARGIN_CLAIMS,
+    integrators=(*PAPER_ROBUST.integrators, "eps_hat_l", "eps_hat_r"),
+    estimate=PAPER_ROBUST.estimate, heading_period=4 * math.pi, box=sym.BOX,
+    gain_bounds=GAIN_BOUNDS,
+    symbols=(*PAPER_ROBUST.symbols, gamma, e_i, eps_hat_l, eps_hat_r),
+)
