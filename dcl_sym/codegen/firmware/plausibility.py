@@ -60,6 +60,9 @@ _STATE_SCALE = {
     "rad/s": lambda L, V, W, rb: W,
     "N m": lambda L, V, W, rb: MARGIN * rb.r / 2 * (rb.m * V + rb.I * W / rb.R)
     / CHARACTERISTIC_TIME,
+    # a relative error (a wheel's radius estimate): a wheel half again or half as large
+    # as the model's is no estimate of it
+    "1": lambda L, V, W, rb: 0.5,
 }
 
 

@@ -275,10 +275,15 @@ def claims() -> list[Claim]:
     return [claim_thm1(), claim_thm2()]
 
 
-#: The sampled loop at the design rate with one sample of lag on posture and velocity.
+#: The sampled loop at the design rate with one sample of lag on posture and velocity,
+#: decided at frozen points of the nominal run as paper_robust's ``robust_1khz_lag1``.
+#: Not relied on: frozen, the estimates' slow mode sits at the unit circle (at the
+#: figure-eight's inflections the frozen spectral radius exceeds 1 by about 1e-5, a
+#: growth of 0.008 1/s, for every gamma tried), which the frozen-point test cannot
+#: separate from the time-varying loop's convergence (docs/guide/paper-robust.md).
 MARGIN_CLAIMS: tuple[MarginClaim, ...] = (
-    MarginClaim("robust_i_1khz_lag1", "sampled, estimator, integrators", rate=1000.0,
-                delay=1, measurement="both", relied_on=True),
+    MarginClaim("robust_i_1khz_lag1", "sampled, estimator, radius estimates", rate=1000.0,
+                delay=1, measurement="both"),
 )
 
 #: The ranges ``dcl-sym tune`` chooses the gains in: paper_robust's and the estimate's.
