@@ -1,49 +1,43 @@
-"""``paper_robust`` with integral action on the posture error (registry entry
-``paper_robust_i``): the outer loop's error dynamics (5) extended by two integrator
-states, the backstepping argument of Theorem 1 redone for them.
+"""``paper_robust`` with each wheel's radius estimated on line from the posture error
+(registry entry ``paper_robust_i``): the outer loop's error dynamics (5) extended by the
+wheels' radius errors, the backstepping argument of Theorem 1 redone for them.
 
 Why: on a robot whose wheels are not the model's, the encoders' velocity is the true one
-scaled by r_model / r_plant.  ``paper_robust``'s inner loop makes that measured
-velocity track nu_c exactly (its integral sliding surface), so the robot moves at
+scaled by r_model / r_plant.  ``paper_robust``'s inner loop makes that measured velocity
+track nu_c exactly (its integral sliding surface), so the robot moves at about
 (r_plant / r_model) nu_c: a bias in the velocity the outer loop commands.  Its outer
 loop is proportional (Theorem 1 has no integral state), so the bias leaves a steady
-posture error about b / k2 (2 % of 1 m/s at k2 = 2: 10 mm): no gain removes it, only a
-larger one shrinks it.  Here the outer loop estimates the bias and commands past it.
+posture error of about b / k2 (10.4 mm RMS on ``encoder_lag`` at +2 %): no gain
+removes it, a larger one only shrinks it.
 
-**The extended error dynamics.** The robot moves at nu = nu_cmd + b, b [m/s, rad/s] the
-unknown (slowly varying) bias the inner loop leaves, and the controller commands
-nu_cmd = nu_c - b_hat: the error dynamics (5) are driven by nu_c + b_tilde, b_tilde =
-b - b_hat.  With V1 of Theorem 1 (omega_c of (9) substituted) and
+**The extended error dynamics.**  A robot whose wheels are (1 + eps_i) times the
+model's, its encoders read through the model's radius, moves at
+:func:`robot_velocity` = T^-1 diag(1 + eps) T nu_meas (T the model's wheel map).  The
+controller commands nu_cmd = :func:`radius_command` (nu_c, eps_hat) = T^-1 diag(1 +
+eps_hat)^-1 T nu_c, so that (5) is driven by nu_c + T^-1 diag(eps_tilde / (1 + eps_hat))
+T nu_c, affine in the estimates' error eps_tilde = eps - eps_hat.  With
 
-    V = V1 + b_tilde^T Gamma^-1 b_tilde / 2,   Gamma = diag(gamma_v, gamma_omega),
+    V = W + eps_tilde^T eps_tilde / (2 gamma),   W = e_i^2 ln(1 + V1 / e_i^2)
 
-V_dot = V1_dot(nu_c) + G^T b_tilde - b_tilde^T Gamma^-1 b_hat_dot, where G = (d V1_dot /
-d nu)^T is the gradient of V1_dot in the robot's velocity (V1_dot is affine in it, so
-the split is exact; G by AD, :func:`bias_gradient`).  The integrator law
+(:func:`normalized_V1`, V1 of Theorem 1 with omega_c of (9); W is V1 near the path and
+radially unbounded, its gradient V1's over 1 + V1 / e_i^2), the law
+eps_hat_dot = gamma (d W_dot / d eps_tilde)^T (:func:`adaptation_rate`, by AD; exact, as
+W_dot is affine in eps_tilde) cancels eps_tilde in V_dot, and V_dot = the printed V1_dot
+/ (1 + V1 / e_i^2) <= 0 for any positive gains and any radii (claim ``robust_i_thm1``).
+The gradient vanishes at q_e = 0, so the estimates hold where the error does.  The
+normalization keeps the initial transient from winding them up (with V1 itself the
+transient of ``encoder_lag`` left 11 mm after 5 s with exact radii).
 
-    b_hat_dot = Gamma G
-
-cancels the cross term, and V_dot = V1_dot(nu_c) = the printed V1_dot of Theorem 1
-(claim ``robust_i_thm1``: an identity in the symbols, for any positive gains): q_e -> 0
-(V is bounded below and V_dot is negative definite in q_e; Barbalat), b_hat stays
-bounded.  G vanishes at q_e = 0, so the integrators stop where the error does; at rest
-on the path they hold b_hat = b: integral action on the posture error, weighted by
-V1's own gradient.  Near q_e = 0 on a straight path the linear channel is
-x_e_ddot + k2 x_e_dot + gamma_v x_e = 0 and the turning one theta_e_ddot + (k4 / 2)
-theta_e_dot + gamma_omega / (2 k3) theta_e = 0: the defaults gamma_v = k2^2 / 4,
-gamma_omega = k3 k4^2 / 8 (:func:`critical_gamma`) damp both critically, keeping the
-outer loop's own rates (1 and 0.75 1/s at the paper's gains).
-
-**The inner loop** is ``paper_robust``'s (:func:`dcl_sym.controllers.paper.robust.inner_laws`)
-at the command nu_cmd = nu_c - b_hat, with its rate by AD along the motion the robot
-makes when the estimate is right (q_e along (5) at nu_c, b_hat along its law): Theorem 2
-on the controller's model holds for it as for ``paper_robust`` (claim ``robust_i_thm2``,
-checked on this controller's own laws).
+**The inner loop** is ``paper_robust``'s
+(:func:`dcl_sym.controllers.paper.robust.inner_laws`) at nu_cmd, its rate by AD along
+the motion at nu_c (the robot's motion when the estimates are right) and the estimates'
+law: Theorem 2 on the controller's model holds for it for any outer command and any rate
+of the estimates (claim ``robust_i_thm2``).
 
 Why a sibling and not a change of ``paper_robust``: every shipped result of
-``paper_robust`` (its claims, margins, generated C, firmware, tuned scenarios, compare
-tables) stays bit-identical, and the comparison with and without the integrators is a
-registry lookup.
+``paper_robust`` (its claims, margins, generated C, firmware table, tuned scenarios and
+compare tables) stays bit-identical, and the comparison with and without the estimates
+is a registry lookup.  See docs/guide/paper-robust.md (*Structure for a radius error*).
 """
 
 from __future__ import annotations
