@@ -575,13 +575,16 @@ def test_all_controllers_headers_in_one_translation_unit(tmp_path):
 
 def _random_inputs(rng, controller):
     """Valid inputs: theta on (-pi, pi), theta_r - theta within (-pi, pi) (the first call
-    seeds theta_e with it), the state and dt anywhere in their ranges."""
+    seeds theta_e with it), the state within +-1 and its plausibility limits, dt anywhere
+    in its range."""
     q = np.array([rng.uniform(-2, 2), rng.uniform(-2, 2), rng.uniform(-3, 3)])
     nu = np.array([rng.uniform(-1, 1.5), rng.uniform(-2, 2)])
     ref = np.concatenate([rng.uniform(-2, 2, 2), [q[2] + rng.uniform(-3, 3)],
                           [rng.uniform(0.2, 1.5)], rng.uniform(-1, 1, 5)])
-    xc = rng.uniform(-1, 1, len(controller.state))
-    return q, nu, ref, xc, rng.uniform(0, firmware.controller_layout(controller).dt_stable[0])
+    layout = firmware.controller_layout(controller)
+    limit = np.minimum(1.0, np.array(layout.plausible.xc_max, dtype=float))
+    xc = rng.uniform(-limit, limit, len(controller.state))
+    return q, nu, ref, xc, rng.uniform(0, layout.dt_stable[0])
 
 
 @pytest.mark.parametrize("name", list(CONTROLLERS))
