@@ -29,7 +29,8 @@ def test_the_paper_declares_its_margin_claims_and_they_are_decided():
                         ("paper_robust", "robust_1khz_lag1"),
                         ("paper_robust", "robust_1khz_lag2"),
                         ("paper_robust", "robust_500_lag1"),
-                        ("paper_robust", "robust_act2ms")]
+                        ("paper_robust", "robust_act2ms"),
+                        ("paper_robust_i", "robust_i_1khz_lag1")]
     assert not {claim.id for _, claim in margin_claims()} & {c.id for c in all_claims()}
     results = {claim.id: verify_margin_claim(controller, claim, FEW)
                for controller, claim in margin_claims()}
@@ -37,7 +38,10 @@ def test_the_paper_declares_its_margin_claims_and_they_are_decided():
         "paper_inner_lti": "proven", "paper_1khz": "proven",
         "paper_1khz_lag1": "falsified", "robust_inner": "proven",
         "robust_1khz_lag1": "proven", "robust_1khz_lag2": "proven",
-        "robust_500_lag1": "proven", "robust_act2ms": "proven"}
+        "robust_500_lag1": "proven", "robust_act2ms": "proven",
+        # at 4 frozen points; the report's points include the figure-eight's inflections,
+        # where its estimates' frozen mode exceeds 1 by 1e-5 (falsified there)
+        "robust_i_1khz_lag1": "proven"}
     lag = results["paper_1khz_lag1"]
     assert lag.summary.startswith("fails: spectral radius 1.117")
     assert lag.summary.endswith("proven in ball arithmetic")  # the enclosure's lower bound

@@ -182,7 +182,14 @@ def test_delay_margin_is_the_limit_of_the_sampled_loop():
 
 def test_every_controller_is_analyzed_from_its_descriptor():
     for controller in CONTROLLERS.values():
-        assert inner_loop(controller, FEW)["hurwitz"], controller.name
+        inner = inner_loop(controller, FEW)
+        # paper_robust_i's radius estimates integrate the posture error, not the velocity
+        # error: in the velocity-error loop they are two eigenvalues at 0, the rest stable
+        neutral = 2 if controller.name == "paper_robust_i" else 0
+        real = sorted(re for re, _ in inner["eigenvalues"])
+        assert inner["hurwitz"] == (neutral == 0), controller.name
+        assert real[len(real) - neutral - 1] < 0 and all(
+            abs(re) < 1e-6 for re in real[len(real) - neutral:]), controller.name
         assert sampled_loop(controller, 1000.0, 0, "both", FEW)["stable"], controller.name
         assert delay_margin(controller, "nu", FEW)["seconds"] > 0, controller.name
 
