@@ -337,9 +337,9 @@ class ClosedLoop:
         )
 
     def outputs(self) -> ca.Function:
-        """What a run records besides the state: (t, X, p) -> (tau, q_e, nu_c, *outputs,
-        q_r) of :func:`output_layout` (the law's demand: the same with or without
-        limits)."""
+        """What a run records besides the state: ``(t, X, p) -> (tau, q_e, nu_c,
+        *outputs, q_r)`` of :func:`output_layout` (the law's demand: the same with or
+        without limits)."""
         reference, controller = self.reference, self.controller
         t, signals = reference_signals(reference)
         layout = state_layout(controller)
