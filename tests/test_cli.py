@@ -36,7 +36,7 @@ from dcl_sym.studies.design import check_analysis, synthesize
 from dcl_sym.studies.roa import parse_box, run_roa
 from dcl_sym.studies.sweep import parse_variation, run_sweep
 from dcl_sym.verify import report
-from dcl_sym.verify.claims import all_claims, margin_claims, region_claims
+from dcl_sym.verify.claims import all_claims, margin_claims
 from tests.conftest import ROOT, casadi_writes_cut_short
 
 #: A short run of the paper's scenario (its steps removed: they start after T).
@@ -60,7 +60,12 @@ def run(argv, capsys):
     return code, out, err
 
 
-def test_verify_prints_the_table_and_writes_the_report(tmp_path, capsys):
+def test_verify_prints_the_table_and_writes_the_report(tmp_path, capsys, monkeypatch):
+    # every claim of the controllers, one margin claim and no region search: the whole
+    # run is tests/verify/test_report.py's, the table and the files are this test's
+    margins = [entry for entry in margin_claims() if entry[1].id == "paper_1khz_lag1"]
+    monkeypatch.setattr(report, "margin_claims", lambda: margins)
+    monkeypatch.setattr(report, "region_claims", lambda: [])
     code, out, _ = run(["verify", "--out", tmp_path, "--samples", "1000", "--starts", "2",
                         "--no-exact"], capsys)
     assert code == 0
@@ -70,7 +75,7 @@ def test_verify_prints_the_table_and_writes_the_report(tmp_path, capsys):
     assert len(table.splitlines()) > len(claims.CLAIM_BUILDERS)
     summary = [line for line in rest.splitlines() if not line.startswith("wrote ")]
     assert max(map(len, table.splitlines() + summary)) <= 100  # all but the paths written
-    count = len(all_claims()) + len(margin_claims()) + len(region_claims())
+    count = len(all_claims()) + len(margins)
     assert summary[0].startswith(f"{count} claims: ")
     # the legend ends the count's line, or takes a line of its own when both do not fit
     assert (summary[0].endswith("; * = relied on by the design")
