@@ -150,19 +150,24 @@ def _roa(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
+    from ..errors import ScenarioError
     from ..fileio import check_output_dir
     from ..studies.compare import run_comparison
     from ..studies.compare_rows import resolve_controllers, resolve_scenarios
     from ..studies.tuning import TuningSpec
 
     controllers = resolve_controllers(names(args.controllers))
-    scenarios = resolve_scenarios(names(args.scenarios))
+    if args.tuned_by_set and not args.tuned_by:
+        raise ScenarioError("--tuned-by-set needs --tuned-by SCENARIO.toml")
+    # with --tuned-by alone, its scenario alone; else the named ones (default: all)
+    given = args.scenarios or (None if args.tuned_by else "all")
+    scenarios = resolve_scenarios(names(given)) if given else None
     spec = TuningSpec(runs=args.tuning_runs, seed=args.seed)
     check_output_dir(args.out)
 
     def row(r: dict) -> None:
-        if r["status"] == "diverged":
-            what = f"diverged: {r['note']}"
+        if r["status"] != "ok":
+            what = f"{r['status']}: {r['note']}"
         else:
             what = (f"RMS position error {r['rms_position_error'] * 1e3:.3g} mm, peak torque "
                     f"{r['peak_torque']:.4g} N m")
@@ -173,13 +178,18 @@ def _compare(args: argparse.Namespace) -> int:
     comparison = run_comparison(controllers, scenarios, args.out, tuned=args.tuned, spec=spec,
                                 transient=args.transient, cache_dir=args.cache,
                                 log=lambda line: print(line, flush=True), on_row=row,
-                                roa=args.roa, roa_grid=args.roa_grid)
+                                roa=args.roa, roa_grid=args.roa_grid,
+                                figures=not args.no_figures, tuned_by=args.tuned_by,
+                                tune_settings=args.tuned_by_set or [])
     diverged = sum(r["status"] == "diverged" for r in comparison.rows)
+    infeasible = sum(r["status"] == "infeasible" for r in comparison.rows)
     for name, study in comparison.regions.items():
         low, high = study.interval
         print(f"  region of attraction, {name:<14} {study.settled} of {study.samples} starts "
               f"settle ({study.fraction:.3f}, 95 % interval {low:.3f}-{high:.3f})")
-    print(f"{_runs(len(comparison.rows))} ({diverged} diverged); wrote "
+    print(f"{_runs(len(comparison.rows))} ({diverged} diverged"
+          + (f", {infeasible} tunings by requirements infeasible" if args.tuned_by else "")
+          + "); wrote "
           + ", ".join(str(p) for p in comparison.paths))
     return 0
 
@@ -270,13 +280,23 @@ def roa_arguments(parser: argparse.ArgumentParser) -> None:
 def compare_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--controllers", default="all", metavar="NAMES",
                         help="comma-separated controller names, or all (default)")
-    parser.add_argument("--scenarios", default="all", metavar="NAMES",
+    parser.add_argument("--scenarios", default=None, metavar="NAMES",
                         help="comma-separated shipped scenario names or TOML files, or all "
                         "(default: paper, paper_sampled, encoder_lag, torque_limit, "
-                        "model_mismatch, circle, slow_eight, reversing)")
+                        "model_mismatch, circle, slow_eight, reversing; with --tuned-by: "
+                        "none besides its scenario)")
     parser.add_argument("--tuned", action="store_true",
                         help="also run each controller with gains tuned on the paper's "
-                        "scenario by the same budget (kept in OUT/tuned_gains.json)")
+                        "scenario by the same budget of random candidates (kept in "
+                        "OUT/tuned_gains.json)")
+    parser.add_argument("--tuned-by", metavar="SCENARIO.toml",
+                        help="also tune each controller by this scenario's [requirements], "
+                        "[uncertainty] and [tuning] (dcl-sym tune) and run it there at those "
+                        "gains; an infeasible tuning's row names the binding requirement "
+                        "(tunings kept in OUT/tuned_by, reused for the same problem)")
+    parser.add_argument("--tuned-by-set", action="append", metavar="SECTION.KEY=VALUE",
+                        help="a setting of the --tuned-by scenario or its tuning, e.g. "
+                        "tuning.candidates=8 for a reduced budget (repeatable)")
     parser.add_argument("--tuning-runs", type=positive_int, default=40, metavar="N",
                         help="candidates per controller for --tuned (default: 40)")
     parser.add_argument("--seed", type=seed, default=0, help="tuning seed (default: 0)")
@@ -287,6 +307,8 @@ def compare_arguments(parser: argparse.ArgumentParser) -> None:
                         "starts in the box (default: 0, none)")
     parser.add_argument("--roa-grid", type=at_least_two, default=11, metavar="n",
                         help="points per axis of each slice of --roa (default: 11)")
+    parser.add_argument("--no-figures", action="store_true",
+                        help="the table alone (no figures: faster)")
     parser.add_argument("--out", required=True, help="result folder")
     parser.add_argument("--cache", default="build/cache", help="compiled-library cache")
     parser.set_defaults(func=_compare)

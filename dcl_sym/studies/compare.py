@@ -5,7 +5,11 @@ Each scenario's own controller is replaced by each compared one
 the scenario file gives it (``[gains.NAME]``, or ``[gains]`` for the file's own
 controller) and otherwise with its own defaults (its published or standard tuning).
 With ``tuned=True`` each controller also runs with gains tuned on the paper's scenario
-by the same budget (:func:`dcl_sym.studies.tuning.tune`).
+by the same budget (:func:`dcl_sym.studies.tuning.tune`).  With ``tuned_by=FILE`` each
+controller is tuned by the requirements of that scenario file
+(:func:`dcl_sym.studies.compare_tuned.tuned_by`) and runs on it with those gains (rows of
+gains ``tuned-by``), or has a row of status ``infeasible`` naming the binding
+requirement and its best value.
 
 The table (``DIR/compare.csv``, ``DIR/compare.md``) has a row per (scenario, controller,
 gains), every metric from the solution (every accepted step of the integrator):
@@ -44,7 +48,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from ..errors import SweepError
+from ..errors import ScenarioError, SweepError
 from ..fileio import check_output_dir
 from ..sim.simulator import Simulator
 from .compare_figures import draw_comparison
@@ -57,6 +61,8 @@ from .compare_rows import (
     resolve_scenarios,
 )
 from .compare_tables import Comparison, write_table
+from .compare_tuned import GAINS_LABEL, tuning_problems
+from .compare_tuned import tuned_by as tuned_by_requirements
 from .tuning import TuningSpec, tuned_gains
 
 __all__ = ["run_comparison"]
@@ -75,7 +81,8 @@ def run_comparison(controllers: Sequence[str] | str | None = None,
                    transient: float = TRANSIENT, cache_dir: str | Path = "build/cache",
                    figures: bool = True, log: Callable[[str], None] = lambda _: None,
                    on_row: Callable[[dict], None] | None = None, roa: int = 0,
-                   roa_grid: int = 11) -> Comparison:
+                   roa_grid: int = 11, tuned_by: str | Path | None = None,
+                   tune_settings: Sequence[str] = ()) -> Comparison:
     """Compare ``controllers`` (names or "all") on ``scenarios`` (names, TOML paths,
     already built ``(label, Scenario)`` pairs, or "all") and write the table and figures
     into ``out``.
@@ -112,6 +119,14 @@ def run_comparison(controllers: Sequence[str] | str | None = None,
         (:func:`dcl_sym.studies.compare_roa.compare_regions`); 0: none.
     roa_grid : int
         Points per axis of each slice of those studies, >= 2.
+    tuned_by : path, optional
+        A scenario file: every controller is also tuned by its ``[requirements]``,
+        ``[uncertainty]`` and ``[tuning]`` and runs on it at the tuned gains (the
+        tunings kept in ``out/tuned_by``, reused for the same problem).  It is compared
+        beside ``scenarios`` (named by its stem); without ``scenarios``, alone.
+    tune_settings : sequence of str
+        ``section.key=value`` settings of that scenario and its tuning (e.g.
+        ``tuning.candidates=8``, a reduced budget); they apply to its rows too.
 
     Returns
     -------
@@ -123,6 +138,8 @@ def run_comparison(controllers: Sequence[str] | str | None = None,
     ------
     SweepError
         ``roa`` < 0 or ``roa_grid`` < 2 (before any run).
+    ScenarioError
+        A bad ``tuned_by`` scenario, requirement, budget or setting (before any run).
 
     Examples
     --------
@@ -137,16 +154,30 @@ def run_comparison(controllers: Sequence[str] | str | None = None,
     if scenarios and not isinstance(scenarios, str) and all(
             isinstance(s, tuple) for s in scenarios):
         chosen = list(scenarios)
+    elif tuned_by is not None and scenarios is None:
+        chosen = []
     else:
         chosen = resolve_scenarios(scenarios)
-    check_transient(transient, chosen)
     spec = spec or TuningSpec()
     out = check_output_dir(out)
     simulator = Simulator(cache_dir)
+    by = None
+    if tuned_by is not None:
+        label = Path(tuned_by).stem
+        if label in [name for name, _ in chosen]:
+            raise ScenarioError(f"the scenario {label!r} of `tuned_by` is also among the "
+                                "compared scenarios: name it once, as `tuned_by`")
+        problems = tuning_problems(tuned_by, names, tune_settings)
+        base = next(p for p in problems.values() if p is not None).scenario
+        check_transient(transient, [*chosen, (label, base)])
+        outcomes = tuned_by_requirements(simulator, problems, out / "tuned_by", log)
+        chosen.append((label, base))
+        by = (label, GAINS_LABEL, outcomes)
+    check_transient(transient, chosen)
     tuned_entries = tuned_gains(simulator, names, spec, transient, out, log) if tuned else {}
     rows, curves = compare_rows(simulator, names, chosen, transient,
                                 {n: e["gains"] for n, e in tuned_entries.items()},
-                                record=figures, on_row=on_row)
+                                record=figures, on_row=on_row, tuned_by=by)
     comparison = Comparison(rows, curves, tuned_entries, transient, spec if tuned else None)
     comparison.paths = write_table(out, comparison)
     if figures:

@@ -38,7 +38,8 @@ def metrics_figure(comparison: Comparison, gains: str = "default"):
     never settled)."""
     from matplotlib.figure import Figure
 
-    rows = [r for r in comparison.rows if (r["gains"] == "tuned") == (gains == "tuned")]
+    shown = ("tuned",) if gains == "tuned" else ("default", "scenario")
+    rows = [r for r in comparison.rows if r["gains"] in shown]
     scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
     controllers = list(dict.fromkeys(r["controller"] for r in rows))
     fig = Figure(figsize=(12, 10), layout="constrained")
@@ -79,7 +80,8 @@ def metrics_figure(comparison: Comparison, gains: str = "default"):
 
 def error_figure(comparison: Comparison, scenario: str):
     """Position error sqrt(x_e^2 + y_e^2) [m] against time of every controller on
-    ``scenario`` (log scale; dashed: tuned gains), from the full-resolution runs."""
+    ``scenario`` (log scale; dashed: tuned gains, by ``--tuned`` or by requirements),
+    from the full-resolution runs."""
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(8, 4.5), layout="constrained")
@@ -89,9 +91,9 @@ def error_figure(comparison: Comparison, scenario: str):
         if label != scenario:
             continue
         j = controllers.index(name)
+        varied = gains in ("tuned", "tuned-by")
         ax.plot(t, np.maximum(error, 1e-7), color=f"C{j}", lw=1.0,
-                ls="--" if gains == "tuned" else "-",
-                label=name + (" (tuned)" if gains == "tuned" else ""))
+                ls="--" if varied else "-", label=name + (f" ({gains})" if varied else ""))
     ax.axvline(comparison.transient, color="k", lw=0.8, ls=":",
                label=f"end of the transient ({comparison.transient:g} s)")
     ax.set(yscale="log", xlabel="t [s]", ylabel="position error $\\sqrt{x_e^2 + y_e^2}$ [m]",

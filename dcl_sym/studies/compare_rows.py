@@ -174,8 +174,7 @@ def run_row(simulator, scenario: Scenario, transient: float, record: bool
     try:
         result = simulator.run(scenario, record=record)
     except SimulationError as err:
-        return {**dict.fromkeys((*_METRICS, "limit_fraction"), math.nan), "steps": 0,
-                "status": "diverged", "note": failure_reason(err)}, None
+        return _not_run("diverged", failure_reason(err)), None
     solution = result.solution or result
     curve = None
     if record:
@@ -191,13 +190,26 @@ def _gains_label(scenario: Scenario) -> str:
     return "default" if scenario.gains == scenario.descriptor.default_gains() else "scenario"
 
 
+def _not_run(status: str, note: str) -> dict:
+    """The values of a row with no run (a diverged run's, or a tuning's outcome)."""
+    return {**dict.fromkeys((*_METRICS, "limit_fraction"), math.nan), "steps": 0,
+            "status": status, "note": note}
+
+
 def compare_rows(simulator, controllers: Sequence[str],
                  scenarios: Sequence[tuple[str, Scenario]], transient: float = TRANSIENT,
                  tuned: dict | None = None, record: bool = True,
-                 on_row: Callable[[dict], None] | None = None) -> tuple[list[dict], dict]:
+                 on_row: Callable[[dict], None] | None = None,
+                 tuned_by: tuple[str, str, dict] | None = None) -> tuple[list[dict], dict]:
     """Run every controller on every scenario (and with its ``tuned`` gains, a dict
-    name -> gains values, where given); returns (rows, curves)."""
+    name -> gains values, where given); returns (rows, curves).
+
+    ``tuned_by`` is (scenario label, gains label, outcomes by controller) of
+    :func:`dcl_sym.studies.compare_tuned.tuned_by`: on that scenario a controller also
+    runs with its tuned gains, or, when its tuning found none, has a row of that status
+    (``infeasible``, ``untunable``) whose note is why."""
     rows, curves = [], {}
+    by_label, by_gains, outcomes = tuned_by or ("", "", {})
     for label, scenario in scenarios:
         for name in controllers:
             own = scenario.with_controller(name)
@@ -205,9 +217,17 @@ def compare_rows(simulator, controllers: Sequence[str],
             if tuned and name in tuned:
                 runs.append(("tuned", replace(own, gains=replace(
                     own.descriptor.default_gains(), **tuned[name]))))
+            outcome = outcomes.get(name) if label == by_label else None
+            if outcome is not None:
+                runs.append((by_gains, replace(own, gains=replace(
+                    own.gains, **outcome["gains"])) if "gains" in outcome
+                    else _not_run(outcome["status"], outcome["message"])))
             for gains_label, run_scenario in runs:
-                values, curve = run_row(simulator, run_scenario, transient, record)
-                uncovered = _coverage(run_scenario)
+                if isinstance(run_scenario, dict):
+                    values, curve = dict(run_scenario), None
+                else:
+                    values, curve = run_row(simulator, run_scenario, transient, record)
+                uncovered = _coverage(own)
                 note = "; ".join(n for n in (values.pop("note"), uncovered) if n)
                 row = {"scenario": label, "controller": name, "gains": gains_label,
                        **values, "covered": "no" if uncovered else "yes", "note": note}

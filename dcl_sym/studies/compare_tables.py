@@ -112,10 +112,10 @@ def markdown(comparison: Comparison) -> str:
     notes = []
     for row in comparison.rows:
         name = row["controller"] + (" †" if row["covered"] == "no" else "")
-        if row["status"] == "diverged":
+        if row["status"] != "ok":  # diverged, or a tuning by requirements found no gains
             notes.append(f"{row['scenario']} / {row['controller']} ({row['gains']}): "
                          f"{row['note']}")
-            cells = [f"**diverged** [{len(notes)}]"] + [""] * (len(columns) - 1)
+            cells = [f"**{row['status']}** [{len(notes)}]"] + [""] * (len(columns) - 1)
         else:
             cells = [_fmt(row[key], scale, nan="never" if key == "settling_time" else "—",
                           inf="not converged") for _, key, scale in columns]

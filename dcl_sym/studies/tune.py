@@ -476,7 +476,7 @@ def _infeasible(candidates: list[Candidate], problem: TuneProblem) -> TuningInfe
         f"no gains of `{problem.scenario.controller}` meet the requirements: the binding one "
         f"is `{key}` ({_requirement_text(binding, problem)}); of {len(candidates)} "
         f"candidates, {text.format(best)}; relax it, widen the gain bounds or give a larger "
-        "budget (`tuning.candidates`); nothing was written")
+        "budget (`tuning.candidates`); nothing was written", binding=key, best=best)
 
 
 def _requirement_text(name: str, problem: TuneProblem) -> str:

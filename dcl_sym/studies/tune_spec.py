@@ -54,9 +54,24 @@ UNCERTAINTY_KEYS: dict[str, tuple[str, str]] = {
 
 
 class TuningInfeasible(DclError):
-    """No candidate meets the hard requirements (exit 1: a result, not a mistake)."""
+    """No candidate meets the hard requirements (exit 1: a result, not a mistake).
+
+    Parameters
+    ----------
+    message : str
+        The message, naming the binding requirement and its best value.
+    binding : str
+        The binding requirement's key (e.g. ``requirements.limit_fraction``).
+    best : float
+        The best value any candidate reached of it (its unit: the requirement's).
+    """
 
     exit_code = 1
+
+    def __init__(self, message: str, binding: str = "", best: float = math.nan) -> None:
+        super().__init__(message)
+        self.binding = binding
+        self.best = best
 
 
 def _number(where: str, value: Any, low: float = -math.inf, strict: bool = False) -> float:

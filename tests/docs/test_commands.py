@@ -28,6 +28,8 @@ PARSED_ONLY = {
     "dcl-sym compare --controllers paper,deluca_ct": "FILE.toml stands for the user's own "
                                                      "scenario",
     "dcl-sym compare --scenarios mujoco_slip": "a MuJoCo comparison of every controller",
+    "dcl-sym compare --tuned-by": "every controller tuned on MuJoCo: tens of minutes "
+                                  "(tests/studies/test_compare_tuned.py at a tiny budget)",
     "dcl-sym crosscheck": "open and closed loop against MuJoCo: tens of seconds "
                           "(tests/sim/test_mujoco_plant.py)",
     "dcl-sym tune": "a tuning on MuJoCo: minutes (tests/studies/test_tune.py tunes at a "
