@@ -32,7 +32,9 @@ gains), every metric from the solution (every accepted step of the integrator):
   worst convergence time over the disturbance steps (inf if one never converges); NaN
   for a controller without one.
 
-A run that diverges is a row with ``status = "diverged"`` and its reason.  A scenario
+A run that diverges is a row with ``status = "diverged"`` and its reason; one the
+scenario refuses for that controller (e.g. its firmware step is not stable at the
+scenario's rate) a row with ``status = "refused"`` and the reason.  A scenario
 whose reference speed v_r leaves the range a controller's claims cover
 (:attr:`dcl_sym.controllers.Controller.v_r_range`, e.g. v_r < 0 for a law whose V_dot
 <= 0 needs v_r > 0) runs, and its row has ``covered = "no"`` with the reason.

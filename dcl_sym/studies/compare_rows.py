@@ -207,7 +207,9 @@ def compare_rows(simulator, controllers: Sequence[str],
     ``tuned_by`` is (scenario label, gains label, outcomes by controller) of
     :func:`dcl_sym.studies.compare_tuned.tuned_by`: on that scenario a controller also
     runs with its tuned gains, or, when its tuning found none, has a row of that status
-    (``infeasible``, ``untunable``) whose note is why."""
+    (``infeasible``, ``untunable``) whose note is why.  A run the scenario refuses for
+    that controller (its firmware step at a rate it is not stable at) is a row of status
+    ``refused`` with the reason."""
     rows, curves = [], {}
     by_label, by_gains, outcomes = tuned_by or ("", "", {})
     for label, scenario in scenarios:
@@ -226,7 +228,10 @@ def compare_rows(simulator, controllers: Sequence[str],
                 if isinstance(run_scenario, dict):
                     values, curve = dict(run_scenario), None
                 else:
-                    values, curve = run_row(simulator, run_scenario, transient, record)
+                    try:
+                        values, curve = run_row(simulator, run_scenario, transient, record)
+                    except ScenarioError as err:  # e.g. a firmware step refusing the rate
+                        values, curve = _not_run("refused", str(err)), None
                 uncovered = _coverage(own)
                 note = "; ".join(n for n in (values.pop("note"), uncovered) if n)
                 row = {"scenario": label, "controller": name, "gains": gains_label,

@@ -87,3 +87,16 @@ def test_scenario_gains_for_a_controller_are_used(simulator):
     rows, _ = compare_rows(simulator, ["kanayama_ct", "deluca_ct"], [("s", scenario)],
                            TRANSIENT, record=False)
     assert [r["gains"] for r in rows] == ["scenario", "default"]
+
+
+def test_a_run_the_scenario_refuses_is_a_row_with_the_reason(simulator):
+    # the paper's f32 firmware step with one sample of lag is stable only at periods far
+    # below 1 ms: its init refuses the rate, and the row says why instead of ending
+    lagged = short('controller.firmware="f32"', "simulation.controller_rate=1000",
+                   "sensors.delay=1")
+    rows, curves = compare_rows(simulator, ["paper"], [("lagged", lagged)], TRANSIENT,
+                                record=False)
+    (row,) = rows
+    assert row["status"] == "refused" and not curves
+    assert "too slow for the f32 firmware step of paper" in row["note"]
+    assert math.isnan(row["rms_position_error"]) and row["steps"] == 0
