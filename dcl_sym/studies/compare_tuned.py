@@ -31,6 +31,7 @@ from ..fileio import atomic_write_text
 from ..sim.scenario_toml import load_scenario
 from .tune import TuneProblem, load_problem, tune_design, write_tuned
 from .tune_spec import TuningInfeasible
+from .tuning import kept_tunings
 
 __all__ = ["GAINS_LABEL", "problem_key", "tuned_by", "tuning_problems"]
 
@@ -46,19 +47,6 @@ def problem_key(problem: TuneProblem) -> str:
     text = json.dumps({"scenario": problem.scenario.as_toml_dict(),
                        "tables": problem.tables}, sort_keys=True, default=repr)
     return hashlib.sha256(text.encode()).hexdigest()
-
-
-def _read_index(path: Path, log: Callable[[str], None]) -> dict:
-    if not path.exists():
-        return {}
-    try:
-        kept = json.loads(path.read_text())["controllers"]
-        if not isinstance(kept, dict):
-            raise ValueError("not a table of controllers")
-    except (OSError, ValueError, KeyError, TypeError) as err:
-        log(f"notice: {path} is unreadable ({err}); tuning again")
-        return {}
-    return kept
 
 
 def _kept(entry, key: str, folder: Path) -> dict | None:
@@ -151,7 +139,7 @@ def tuned_by(simulator, problems: dict[str, TuneProblem | None], folder: str | P
     """
     folder = Path(folder)
     index = folder / INDEX
-    kept = _read_index(index, log)
+    kept = kept_tunings(index, log)
     outcomes = {}
     for k, (name, problem) in enumerate(problems.items(), 1):
         if problem is None:

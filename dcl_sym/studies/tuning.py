@@ -18,7 +18,7 @@ from ..sim.scenario import Scenario
 from .compare_rows import TRANSIENT, run_row, shipped_scenario
 from .sweep import latin_hypercube
 
-__all__ = ["TuningSpec", "tune", "tuned_gains", "tuning_cost"]
+__all__ = ["TuningSpec", "kept_tunings", "tune", "tuned_gains", "tuning_cost"]
 
 
 @dataclass(frozen=True)
@@ -144,20 +144,27 @@ def _tuning_key(base: Scenario, controller: str, spec: TuningSpec, transient: fl
     return hashlib.sha256(text.encode()).hexdigest()
 
 
+def kept_tunings(path: Path, log: Callable[[str], None]) -> dict:
+    """The ``controllers`` table of a file of kept tunings (``{}`` when there is none,
+    or when it is unreadable, which ``log`` is told)."""
+    if not path.exists():
+        return {}
+    try:
+        kept = json.loads(path.read_text())["controllers"]
+        if not isinstance(kept, dict):
+            raise ValueError("not a table of controllers")
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        log(f"notice: {path} is unreadable ({err}); tuning again")
+        return {}
+    return kept
+
+
 def tuned_gains(simulator, controllers: Sequence[str], spec: TuningSpec, transient: float,
                  out: Path, log: Callable[[str], None]) -> dict[str, dict]:
     """The tuned gains of each controller, from ``out/tuned_gains.json`` when it holds
     them for the same base scenario, spec and transient, else tuned (and saved)."""
     path = out / "tuned_gains.json"
-    kept: dict = {}
-    if path.exists():
-        try:
-            kept = json.loads(path.read_text())["controllers"]
-            if not isinstance(kept, dict):
-                raise ValueError("not a table of controllers")
-        except (OSError, ValueError, KeyError, TypeError) as err:
-            log(f"notice: {path} is unreadable ({err}); tuning again")
-            kept = {}
+    kept = kept_tunings(path, log)
     base = shipped_scenario("paper")
     tuned = {}
     for name in controllers:

@@ -17,36 +17,13 @@ from dcl_sym.sim.scenario_toml import load_scenario
 #: kanayama_ct (a static law: a small library) on 2 s at 500 Hz, one sample of lag, no
 #: disturbance, its own gains alone (no exploration), the nominal plant alone.
 CONFIG = """
-[controller]
-name = "kanayama_ct"
-
-[simulation]
-T = 2.0
-controller_rate = 500.0
-
-[disturbance.left]
-base = 0.0
-steps = []
-
-[disturbance.right]
-base = 0.0
-steps = []
-
-[sensors]
-delay = 1
-
-[actuators]
-tau_max = 60.0
-
-[requirements]
-transient = 1.0
-margin_factor = 1.0
-
-[tuning]
-candidates = 0
-iterations = 0
-points = 2
-substeps = 1
+controller = { name = "kanayama_ct" }
+simulation = { T = 2.0, controller_rate = 500.0 }
+disturbance = { left = { base = 0.0, steps = [] }, right = { base = 0.0, steps = [] } }
+sensors = { delay = 1 }
+actuators = { tau_max = 60.0 }
+requirements = { transient = 1.0, margin_factor = 1.0 }
+tuning = { candidates = 0, iterations = 0, points = 2, substeps = 1 }
 """
 
 
@@ -63,13 +40,13 @@ def _rows(out):
 
 @pytest.fixture(scope="module")
 def config(tmp_path_factory):
-    path = tmp_path_factory.mktemp("tuned_by") / "small.toml"
-    path.write_text(CONFIG)
+    (path := tmp_path_factory.mktemp("tuned_by") / "small.toml").write_text(CONFIG)
     return path
 
 
 @pytest.fixture(scope="module")
 def first(config, tmp_path_factory, simulator):
+    """The folder of a first comparison, its tuning made."""
     out = tmp_path_factory.mktemp("compare_tuned_by")
     assert _compare(config, out, simulator.cache_dir) == 0
     return out
