@@ -17,6 +17,11 @@ The steps:
    meets the run requirements (:func:`dcl_sym.studies.compare_rows.run_row`).  A
    candidate's soft cost is its worst plant's (:meth:`Requirements.soft_cost`); "best"
    is the fewest failed requirements, then the least time at the limit, then the cost.
+   A candidate whose runs meet the run requirements gets a cheap radius check there and
+   then (:func:`_screen`: the sampled loop's spectral radius at the set's largest delay,
+   frozen at :data:`SCREEN_POINTS` points along its run), so a candidate that tracks
+   only by chattering at the motors' limit fails ``epsilon`` before the next round's
+   box is centred, and the zoom rounds centre on stable candidates.
 3. **The hard requirements**, for the best :data:`MARGIN_CHECKS` by the soft cost:
    every run of the set finishes; on the nominal run the peak torque is within the
    actuators' limit (and ``peak_torque``) and the share of time at the limit is at
@@ -390,6 +395,37 @@ def _sampled_margin(scenario: Scenario, problem: TuneProblem, limit: float) -> f
     return 0.0
 
 
+#: The exploration's radius check: frozen points along the candidate's run.
+SCREEN_POINTS = 4
+
+
+def _radius_failure(radius: float, limit: float, where: str = ""
+                    ) -> list[tuple[str, float, str]]:
+    """The requirement ``epsilon`` failed by a spectral ``radius`` above ``limit``."""
+    return [] if radius <= limit else [
+        ("epsilon", radius, f"spectral radius {radius:.6g} > 1 - epsilon = {limit:.6g}{where}")]
+
+
+def _screen(problem: TuneProblem, candidate: Candidate) -> list[tuple[str, float, str]]:
+    """The exploration's radius check of a candidate that meets the run requirements:
+    the sampled loop at the set's largest delay (posture and velocity lagged), frozen at
+    :data:`SCREEN_POINTS` points along its run (about a second a candidate).  A radius
+    above 1 - epsilon at one of them is a frozen point at which the requirement fails,
+    so the candidate fails ``epsilon`` and the zoom rounds do not centre on it: gains
+    that track only by chattering at the motors' limit are told from stable ones before
+    the next round is drawn, not after the exploration."""
+    scenario = _with_gains(problem.scenario, candidate.gains)
+    delay = max(_delays(problem))
+    options = replace(margin_options(scenario, problem, delay),
+                      points=min(SCREEN_POINTS, problem.budget.points))
+    radius = worst_radius(scenario.descriptor, options, scenario.controller_rate,
+                          (delay, delay))[0]
+    candidate.margins = {"screen_spectral_radius": radius}
+    return _radius_failure(radius, 1 - problem.requirements.epsilon,
+                           f" (the exploration's check, {options.points} points, "
+                           f"{delay} samples of lag)")
+
+
 def _margins(problem: TuneProblem, candidate: Candidate) -> list[tuple[str, float, str]]:
     """The margin requirements a candidate fails; its margins kept on it."""
     scenario = _with_gains(problem.scenario, candidate.gains)
@@ -400,13 +436,10 @@ def _margins(problem: TuneProblem, candidate: Candidate) -> list[tuple[str, floa
     worst = max(radii.values())
     margin = _sampled_margin(scenario, problem, limit) if worst <= limit else 0.0
     required = problem.requirements.margin_factor * chain_lag(problem)
-    candidate.margins = {"spectral_radius": worst,
+    candidate.margins = {**candidate.margins, "spectral_radius": worst,
                          "spectral_radius_by_delay": {str(d): r for d, r in radii.items()},
                          "delay_margin": margin, "delay_margin_required": required}
-    failed = []
-    if not worst <= limit:
-        failed.append(("epsilon", worst, f"spectral radius {worst:.6g} > 1 - epsilon = "
-                       f"{limit:.6g}"))
+    failed = _radius_failure(worst, limit)
     if not margin >= required * (1 - 1e-9):
         failed.append(("margin_factor", margin, f"sampled delay margin on nu "
                        f"{margin * 1e3:.4g} ms < {problem.requirements.margin_factor:g} x "
@@ -459,7 +492,7 @@ def _infeasible(candidates: list[Candidate], problem: TuneProblem) -> TuningInfe
             failures.setdefault(name, []).append(value)
 
     def passes(c: Candidate, name: str) -> bool:  # the margins: only where computed
-        checked = bool(c.margins) or name not in _MARGIN_REQUIREMENTS
+        checked = "spectral_radius" in c.margins or name not in _MARGIN_REQUIREMENTS
         return checked and name not in {f[0] for f in c.failed}
 
     binding = next((name for name in _BEST if name in failures
@@ -535,7 +568,14 @@ def tune_design(simulator, problem: TuneProblem, log: Callable[[str], None] = pr
             f"(the first: {problem.not_robots[0][1]})")
     log(f"plant set: {len(problem.plants)} plants ({varied}); "
         f"{problem.budget.candidates} candidates, gains {', '.join(names)}")
-    candidates = [_evaluate(simulator, problem, own, "scenario")]
+
+    def explore(gains: dict, origin: str) -> Candidate:
+        candidate = _evaluate(simulator, problem, gains, origin)
+        if not candidate.failed:
+            candidate.failed = _screen(problem, candidate)
+        return candidate
+
+    candidates = [explore(own, "scenario")]
     default_cost = candidates[0].cost
     rng = np.random.default_rng(problem.budget.seed)
     total = problem.budget.candidates
@@ -543,13 +583,13 @@ def tune_design(simulator, problem: TuneProblem, log: Callable[[str], None] = pr
     for k, (count, zoom) in enumerate(((total - 2 * (total // 4), None),
                                        (total // 4, ZOOM), (total // 4, ZOOM / 2))):
         points = _candidates(problem, count, rng, None if zoom is None else best.gains, zoom)
-        for gains in points:
-            candidates.append(_evaluate(simulator, problem, gains,
-                                        f"exploration round {k + 1}"))
+        candidates += [explore(gains, f"exploration round {k + 1}") for gains in points]
         best = min(candidates, key=lambda c: _rank(c, problem.requirements))
     runs_ok = sorted((c for c in candidates if not c.failed), key=lambda c: c.cost)
+    screened = sum(any(f[0] == "epsilon" for f in c.failed) for c in candidates)
     log(f"exploration: {len(runs_ok)} of {len(candidates)} candidates meet the run "
-        f"requirements; worst-plant cost {default_cost:.4g} (scenario's gains) -> "
+        f"requirements and the radius check ({screened} more the runs alone); worst-plant "
+        f"cost {default_cost:.4g} (scenario's gains) -> "
         f"{runs_ok[0].cost if runs_ok else math.inf:.4g}")
     checked = runs_ok[:MARGIN_CHECKS]
     if candidates[0] in runs_ok and candidates[0] not in checked:

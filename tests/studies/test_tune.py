@@ -208,3 +208,27 @@ def test_no_refinement_from_gains_that_fail_the_margins(config, simulator):
         tune_design(simulator, problem, log=lines.append)
     assert any(line.startswith("refinement: not run: none of the") for line in lines)
     assert not any(line.startswith("refinement from") for line in lines)
+
+
+def test_the_exploration_checks_the_radius_before_it_zooms(config, simulator):
+    """A candidate whose runs meet the requirements but whose frozen sampled loop has a
+    radius above 1 - epsilon fails ``epsilon`` inside the exploration: it is not a zoom
+    centre and is never given the full margins."""
+    from dcl_sym.studies import tune
+
+    problem = load_problem(config, "kanayama_ct", ["requirements.epsilon=0.5",
+                                                   "tuning.iterations=0"])
+    lines: list[str] = []
+    with pytest.raises(TuningInfeasible, match="`requirements.epsilon`"):
+        tune_design(simulator, problem, log=lines.append)
+    [summary] = [line for line in lines if line.startswith("exploration:")]
+    assert summary.startswith("exploration: 0 of 3 candidates meet the run requirements "
+                              "and the radius check (3 more the runs alone)")
+    # the check itself: the radius at the set's largest delay, 1 - epsilon the bound
+    candidate = tune.Candidate(
+        {n: getattr(problem.scenario.gains, n) for n in problem.bounds}, "scenario")
+    [(name, radius, text)] = tune._screen(problem, candidate)
+    assert name == "epsilon" and 0.5 < radius < 1 and "the exploration's check" in text
+    assert candidate.margins == {"screen_spectral_radius": radius}
+    passing = load_problem(config, "kanayama_ct")
+    assert tune._screen(passing, candidate) == []
