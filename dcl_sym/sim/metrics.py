@@ -58,7 +58,7 @@ from ..codegen.build import METRICS_SOURCES, compile_sources, load_library
 
 __all__ = ["METRIC_UNITS", "SLIP_THRESHOLD", "compute_metrics", "slip_metrics", "settling_time",
            "observer_steps", "chattering_index", "control_effort", "errors_after",
-           "heading_branch", "limit_fraction"]
+           "heading_branch", "limit_fraction", "held_fraction"]
 
 #: The unit of every metric (and of the fields of each ``observer`` entry).
 METRIC_UNITS = {
@@ -215,6 +215,40 @@ def limit_fraction(t: np.ndarray, tau: np.ndarray, tau_max) -> float:
     at_limit = (np.abs(tau) >= (1 - 1e-9) * np.asarray(tau_max, dtype=float)).any(axis=1)
     span = t[-1] - t[0]
     return float(np.sum(np.diff(t) * at_limit[:-1]) / span) if span > 0 else 0.0
+
+
+def held_fraction(xc: np.ndarray, protected) -> float:
+    """The share [0, 1] of the controller's samples at which the anti-windup rule held its
+    integrators: the command beyond a motor's limit (:mod:`dcl_sym.controllers.anti_windup`).
+
+    Behind a motor lag the torque the wheels get reaches the limit only when the command
+    stays there for several lag constants, so :func:`limit_fraction` of it misses a
+    command that saturates sample by sample; the integrators held say it.  A sample is a
+    row at which an entry of the state that is not protected changes (those always
+    advance); it is held when the protected entries do not change there.
+
+    Parameters
+    ----------
+    xc : (N, n) floats
+        The controller's state, held per sample (the run's record).
+    protected : (n,) bools
+        Its integrators (:attr:`dcl_sym.controllers.Controller.integrators`).
+
+    Returns
+    -------
+    float
+        The share of the samples held; 0 without integrators, nan when every entry is
+        protected (the samples cannot be told).
+    """
+    xc, protected = np.asarray(xc, dtype=float), np.asarray(protected, dtype=bool)
+    if not protected.any():
+        return 0.0
+    if protected.all():
+        return math.nan
+    change = np.diff(xc, axis=0) != 0
+    sample = change[:, ~protected].any(axis=1)
+    held = sample & ~change[:, protected].any(axis=1)
+    return float(held.sum() / sample.sum()) if sample.any() else 0.0
 
 
 def slip_metrics(t: np.ndarray, slip: np.ndarray) -> dict:

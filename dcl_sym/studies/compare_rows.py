@@ -16,7 +16,7 @@ from ..controllers import CONTROLLERS
 from ..errors import ScenarioError, SimulationError
 from ..sim.figures import full_resolution
 from ..sim.limits import reference_extremes
-from ..sim.metrics import errors_after, limit_fraction, settling_time
+from ..sim.metrics import errors_after, held_fraction, limit_fraction, settling_time
 from ..sim.scenario import Scenario
 from ..sim.scenario_toml import load_scenario
 from .sweep import failure_reason
@@ -165,6 +165,8 @@ def _row(scenario: Scenario, solution, transient: float) -> dict:
         "steps": solution.steps,
         # not a column of the table: what ``dcl-sym tune`` requires of a run
         "limit_fraction": limit_fraction(solution.t, solution.tau, scenario.tau_max),
+        "held_fraction": held_fraction(solution.xc, [
+            n in scenario.descriptor.integrators for n in scenario.descriptor.state_names]),
     }
 
 
@@ -174,7 +176,8 @@ def run_row(simulator, scenario: Scenario, transient: float, record: bool
     try:
         result = simulator.run(scenario, record=record)
     except SimulationError as err:
-        return {**dict.fromkeys((*_METRICS, "limit_fraction"), math.nan), "steps": 0,
+        return {**dict.fromkeys((*_METRICS, "limit_fraction", "held_fraction"), math.nan),
+                "steps": 0,
                 "status": "diverged", "note": failure_reason(err)}, None
     solution = result.solution or result
     curve = None

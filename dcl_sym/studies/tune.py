@@ -288,11 +288,22 @@ def _candidates(problem: TuneProblem, count: int, rng: np.random.Generator,
             for k in range(count)]
 
 
+def at_limit(row: dict) -> float:
+    """The share of a run at the torque limit that ``limit_fraction`` bounds: the torque
+    the wheels get at the limit, or the command beyond it holding the integrators
+    (:func:`dcl_sym.sim.metrics.held_fraction`), whichever is more.  Behind the motors'
+    lag the first alone misses a command that saturates sample by sample: on real_robot
+    a design read 0.0 % while its integrators were held on 85 % of the samples."""
+    held = row.get("held_fraction", math.nan)
+    share = row.get("limit_fraction", math.inf)
+    return max(share, held) if not math.isnan(held) else share
+
+
 def _rank(candidate: Candidate, requirements: Requirements) -> tuple:
     """Fewest failed requirements, then least time at the limit above the requirement,
     then the soft cost."""
     nominal = candidate.rows[0] if candidate.rows else {}
-    excess = nominal.get("limit_fraction", math.inf) - requirements.limit_fraction
+    excess = at_limit(nominal) - requirements.limit_fraction
     return (len(candidate.failed), max(excess, 0.0) if not math.isnan(excess) else math.inf,
             candidate.cost)
 
@@ -316,10 +327,13 @@ def _run_requirements(rows: list[dict], scenario: Scenario, requirements: Requir
             failed.append(("peak_torque", nominal["peak_torque"],
                            f"peak torque {nominal['peak_torque']:.4g} N m > the limit "
                            f"{limit:g} N m"))
-        if nominal["limit_fraction"] > requirements.limit_fraction:
-            failed.append(("limit_fraction", nominal["limit_fraction"],
-                           f"a motor at its limit {100 * nominal['limit_fraction']:.3g} % of "
-                           f"the time > {100 * requirements.limit_fraction:g} %"))
+        share = at_limit(nominal)
+        if share > requirements.limit_fraction:
+            failed.append(("limit_fraction", share,
+                           f"a motor at its limit {100 * share:.3g} % of the time (the "
+                           f"torque {100 * nominal['limit_fraction']:.3g} %, the integrators "
+                           f"held {100 * nominal['held_fraction']:.3g} %) > "
+                           f"{100 * requirements.limit_fraction:g} %"))
     return failed
 
 
@@ -685,6 +699,7 @@ def _record(result: TuneResult, problem: TuneProblem) -> dict:
         "worst_torque_variation": worst["torque_variation"],
         "nominal_rms_position_error": own["rms_position_error"],
         "nominal_limit_fraction": own["limit_fraction"],
+        "nominal_held_fraction": own["held_fraction"],
         "nominal_peak_torque": own["peak_torque"],
         "nominal_torque_variation": own["torque_variation"],
         "spectral_radius": c.margins["spectral_radius"],

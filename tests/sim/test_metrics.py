@@ -9,6 +9,7 @@ from dcl_sym.sim.metrics import (
     chattering_index,
     compute_metrics,
     heading_branch,
+    held_fraction,
     limit_fraction,
     observer_steps,
     settling_time,
@@ -111,3 +112,17 @@ def test_limit_fraction_is_the_share_of_time_a_wheel_is_at_its_limit():
     assert limit_fraction(times, tau, (math.inf, math.inf)) == 0.0
     tau[10, 0] = 3.0  # the last row starts no interval
     assert limit_fraction(times, tau, (3.0, 2.0)) == pytest.approx(0.3)
+
+
+def test_held_fraction_is_the_share_of_samples_the_integrators_are_held():
+    # 5 samples of 3 rows each (the held row repeats within a sample): a state entry that
+    # always advances, two integrators held at the 2nd and the 4th sample boundary
+    estimate = np.repeat(np.arange(5.0), 3)
+    integral = np.repeat([0.0, 1.0, 1.0, 2.0, 2.0], 3)
+    xc = np.column_stack([estimate, integral, 2 * integral])
+    protected = [False, True, True]
+    assert held_fraction(xc, protected) == pytest.approx(2 / 4)
+    xc[12:, 2] += 1.0  # one integrator advancing at the last boundary: not held there
+    assert held_fraction(xc, protected) == pytest.approx(1 / 4)
+    assert held_fraction(xc, [False, False, False]) == 0.0  # no integrators
+    assert math.isnan(held_fraction(xc, [True, True, True]))  # no sample to tell

@@ -232,3 +232,21 @@ def test_the_exploration_checks_the_radius_before_it_zooms(config, simulator):
     assert candidate.margins == {"screen_spectral_radius": radius}
     passing = load_problem(config, "kanayama_ct")
     assert tune._screen(passing, candidate) == []
+
+
+def test_the_limit_requirement_counts_a_command_that_holds_the_integrators(tuned):
+    """Behind the motors' lag the torque the wheels get rarely sits at the limit; the
+    samples at which the anti-windup rule held the integrators count as at the limit."""
+    from dcl_sym.studies.tune import at_limit
+
+    problem, result = tuned
+    assert result.own_plant["held_fraction"] == 0.0  # kanayama_ct has no integrators
+    assert at_limit(result.own_plant) == result.own_plant["limit_fraction"]
+    row = {"limit_fraction": 0.0, "held_fraction": 0.85}
+    assert at_limit(row) == 0.85
+    assert at_limit({"limit_fraction": 0.02, "held_fraction": math.nan}) == 0.02
+    from dcl_sym.studies.tune import _run_requirements
+
+    [(name, value, text)] = _run_requirements(
+        [{**result.own_plant, **row}], problem.scenario, problem.requirements)
+    assert (name, value) == ("limit_fraction", 0.85) and "the integrators held 85 %" in text
