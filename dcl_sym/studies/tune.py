@@ -19,7 +19,7 @@ The steps:
    is the fewest failed requirements, then the least time at the limit, then the cost.
    A candidate whose runs meet the run requirements gets a cheap radius check there and
    then (:func:`_screen`: the sampled loop's spectral radius at the set's largest delay,
-   frozen at :data:`SCREEN_POINTS` points along its run), so a candidate that tracks
+   frozen at the margins' points along its run), so a candidate that tracks
    only by chattering at the motors' limit fails ``epsilon`` before the next round's
    box is centred, and the zoom rounds centre on stable candidates.
 3. **The hard requirements**, for the best :data:`MARGIN_CHECKS` by the soft cost:
@@ -409,10 +409,6 @@ def _sampled_margin(scenario: Scenario, problem: TuneProblem, limit: float) -> f
     return 0.0
 
 
-#: The exploration's radius check: frozen points along the candidate's run.
-SCREEN_POINTS = 4
-
-
 def _radius_failure(radius: float, limit: float, where: str = ""
                     ) -> list[tuple[str, float, str]]:
     """The requirement ``epsilon`` failed by a spectral ``radius`` above ``limit``."""
@@ -423,15 +419,15 @@ def _radius_failure(radius: float, limit: float, where: str = ""
 def _screen(problem: TuneProblem, candidate: Candidate) -> list[tuple[str, float, str]]:
     """The exploration's radius check of a candidate that meets the run requirements:
     the sampled loop at the set's largest delay (posture and velocity lagged), frozen at
-    :data:`SCREEN_POINTS` points along its run (about a second a candidate).  A radius
-    above 1 - epsilon at one of them is a frozen point at which the requirement fails,
+    the margins' points along its run (about a second a candidate: the radius alone, not
+    the margins' second check, exact test and delay scan).  A radius above 1 - epsilon
+    at one of them is a frozen point at which the requirement fails,
     so the candidate fails ``epsilon`` and the zoom rounds do not centre on it: gains
     that track only by chattering at the motors' limit are told from stable ones before
     the next round is drawn, not after the exploration."""
     scenario = _with_gains(problem.scenario, candidate.gains)
     delay = max(_delays(problem))
-    options = replace(margin_options(scenario, problem, delay),
-                      points=min(SCREEN_POINTS, problem.budget.points))
+    options = margin_options(scenario, problem, delay)
     radius = worst_radius(scenario.descriptor, options, scenario.controller_rate,
                           (delay, delay))[0]
     candidate.margins = {"screen_spectral_radius": radius}
