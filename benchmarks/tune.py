@@ -16,8 +16,11 @@ tuning did not use, beside the scenario's own gains.
   the tuned ones: RMS position error after 5 s [mm] and the share of time a motor is at
   its limit; targets <= 5 mm and <= 5 %.
 - **unseen plants**: the same on real_robot's plant with other noise seeds, radii,
-  masses, inertias, offsets and delays within its [uncertainty] (drawn with another seed
-  than the tuning's), on MuJoCo.
+  masses, inertias, offsets, delays, motor lags, jitters and overrun periods within its
+  [uncertainty] (drawn with another seed than the tuning's), on MuJoCo.
+
+"At the limit" is what ``limit_fraction`` bounds (:func:`dcl_sym.studies.tune.at_limit`):
+the torque the wheels get at the limit or the command beyond it holding the integrators.
 
 Each figure is one run (MuJoCo is deterministic for a given scenario and seed).
 """
@@ -38,6 +41,7 @@ from dcl_sym.fileio import atomic_write_text
 from dcl_sym.sim.scenario_toml import load_scenario, with_overrides
 from dcl_sym.sim.simulator import Simulator
 from dcl_sym.studies.compare_rows import run_row, shipped_scenario
+from dcl_sym.studies.tune import at_limit
 
 ROOT = Path(__file__).resolve().parent.parent
 REAL_ROBOT = ROOT / "dcl_sym" / "sim" / "scenarios" / "real_robot.toml"
@@ -68,11 +72,14 @@ def _tune(out: Path, settings: list[str]) -> dict:
 def _figures(simulator, scenario) -> dict:
     row, _ = run_row(simulator, scenario, TRANSIENT, record=False)
     return {"status": row["status"], "rms_position_error_mm": 1e3 * row["rms_position_error"],
-            "limit_fraction": row["limit_fraction"], "torque_variation": row["torque_variation"],
+            "limit_fraction": row["limit_fraction"], "held_fraction": row["held_fraction"],
+            "at_limit": at_limit(row), "torque_variation": row["torque_variation"],
             "peak_torque": row["peak_torque"]}
 
 
-def _unseen(base, rng) -> list[list[str]]:
+def _unseen(base, rng, stages) -> list[list[str]]:
+    """The unseen plants: the robot and sensors drawn by ``rng``, the chain's stages by
+    ``stages`` (its own generator, so the robots drawn stay those of the earlier runs)."""
     plants = []
     for _ in range(UNSEEN):
         m, I, d, r = (1 + rng.uniform(low, high) for low, high in
@@ -80,7 +87,15 @@ def _unseen(base, rng) -> list[list[str]]:
         plants.append([f"plant.m={base.robot.m * m!r}", f"plant.I={base.robot.I * I!r}",
                        f"plant.d={base.robot.d * d!r}", f"plant.r={base.robot.r * r!r}",
                        f"sensors.delay={int(rng.integers(1, 3))}",
-                       f"sensors.seed={int(rng.integers(1, 10_000))}"])
+                       f"sensors.seed={int(rng.integers(1, 10_000))}",
+                       f"actuators.lag={stages.uniform(0.0, 0.005)!r}",
+                       f"timing.jitter={stages.uniform(0.0, 0.1)!r}",
+                       f"timing.overrun_every={int(stages.integers(50, 201))}",
+                       f"timing.seed={int(stages.integers(1, 10_000))}"])
+    # and the chain's worst corner of the set on the nominal robot, other noise seeds
+    plants.append(["sensors.delay=2", "actuators.lag=0.005", "timing.jitter=0.1",
+                   "timing.overrun_every=50", f"sensors.seed={int(rng.integers(1, 10_000))}",
+                   f"timing.seed={int(stages.integers(1, 10_000))}"])
     return plants
 
 
@@ -114,7 +129,7 @@ def main() -> int:
     report["real_robot"] = {"default": _figures(simulator, replace(base, gains=default_gains)),
                             "tuned": _figures(simulator, replace(base, gains=tuned.gains))}
     report["unseen"] = []
-    for settings in _unseen(base, np.random.default_rng(2026)):
+    for settings in _unseen(base, np.random.default_rng(2026), np.random.default_rng(2027)):
         plant = with_overrides(base, settings)
         report["unseen"].append({"settings": settings,
                                  "tuned": _figures(simulator, replace(plant,
