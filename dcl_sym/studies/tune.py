@@ -479,6 +479,30 @@ def _firmware_period(scenario: Scenario) -> list[tuple[str, float, str]]:
              f"below the longest period {longest * 1e3:.4g} ms: it needs {rate:.4g} Hz")]
 
 
+#: Candidates whose runs fail the limit alone given the margins when no candidate meets
+#: the run requirements (:func:`_limit_start`).
+LIMIT_STARTS = 3
+
+
+def _limit_start(problem: TuneProblem, candidates: list[Candidate],
+                 log: Callable[[str], None]) -> Candidate | None:
+    """A start for the refinement when no candidate meets the run requirements and the
+    margins: of those that fail the limit alone, the :data:`LIMIT_STARTS` nearest it
+    (:func:`at_limit` of the nominal run), the first that meets the margins.  The
+    surrogate's cost holds the limit (a penalty on its share at the limit), not the
+    margins, so descending it from a stable candidate over the limit can end within it;
+    the result is run and checked like any candidate (the start is never the design)."""
+    over = sorted((c for c in candidates if {f[0] for f in c.failed} == {"limit_fraction"}),
+                  key=lambda c: at_limit(c.rows[0]))
+    for candidate in over[:LIMIT_STARTS]:
+        failed = _margins(problem, candidate)
+        candidate.failed += failed
+        if not failed:
+            return candidate
+        log(f"{candidate.origin} (over the limit): {'; '.join(f[2] for f in failed)}")
+    return None
+
+
 #: The requirements decided by the margins (computed for the best candidates only).
 _MARGIN_REQUIREMENTS = ("epsilon", "margin_factor", "firmware_period")
 #: How each requirement's best value is chosen and shown: (better is lower?, text).
@@ -609,9 +633,11 @@ def tune_design(simulator, problem: TuneProblem, log: Callable[[str], None] = pr
         if candidate.failed:
             log(f"{candidate.origin}: {'; '.join(f[2] for f in candidate.failed)}")
     stable = [c for c in checked if not c.failed]
+    origin = stable[0] if stable else None  # the least cost of those that meet them all
+    if problem.budget.iterations and origin is None:
+        origin = _limit_start(problem, candidates, log)
     refinement = None
-    if problem.budget.iterations and stable:
-        origin = stable[0]  # the least cost of those that meet every requirement so far
+    if problem.budget.iterations and origin is not None:
         horizon = problem.budget.horizon or problem.scenario.T
         plants = [_with_gains(p.scenario, origin.gains) for p in problem.plants]
         refinement = refine(plants, dict(origin.gains), problem.bounds, problem.requirements,

@@ -250,3 +250,15 @@ def test_the_limit_requirement_counts_a_command_that_holds_the_integrators(tuned
     [(name, value, text)] = _run_requirements(
         [{**result.own_plant, **row}], problem.scenario, problem.requirements)
     assert (name, value) == ("limit_fraction", 0.85) and "the integrators held 85 %" in text
+
+
+def test_the_refinement_may_start_over_the_limit_from_a_stable_candidate(config, simulator):
+    """When no candidate meets the run requirements, the nearest to the limit that fails
+    it alone and meets the margins starts IPOPT (whose cost holds the limit); it is
+    never the design itself."""
+    problem = load_problem(config, "kanayama_ct", ["requirements.limit_fraction=0"])
+    lines: list[str] = []
+    with pytest.raises(TuningInfeasible, match="`requirements.limit_fraction`"):
+        tune_design(simulator, problem, log=lines.append)  # no run is never at the limit
+    assert any(line.startswith("exploration: 0 of") for line in lines)
+    assert any(line.startswith("refinement from") for line in lines)
