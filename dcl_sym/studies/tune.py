@@ -487,14 +487,23 @@ LIMIT_STARTS = 3
 def _limit_start(problem: TuneProblem, candidates: list[Candidate],
                  log: Callable[[str], None]) -> Candidate | None:
     """A start for the refinement when no candidate meets the run requirements and the
-    margins: of those that fail the limit alone, the :data:`LIMIT_STARTS` nearest it
-    (:func:`at_limit` of the nominal run), the first that meets the margins.  The
+    margins: of those that fail the limit alone, nearest it first (:func:`at_limit` of
+    the nominal run), those that pass the exploration's radius check (:func:`_screen`),
+    and of the first :data:`LIMIT_STARTS` of them the first that meets the margins.  The
     surrogate's cost holds the limit (a penalty on its share at the limit), not the
     margins, so descending it from a stable candidate over the limit can end within it;
     the result is run and checked like any candidate (the start is never the design)."""
     over = sorted((c for c in candidates if {f[0] for f in c.failed} == {"limit_fraction"}),
                   key=lambda c: at_limit(c.rows[0]))
-    for candidate in over[:LIMIT_STARTS]:
+    tried = 0
+    for candidate in over:
+        if tried == LIMIT_STARTS:
+            break
+        screened = _screen(problem, candidate)
+        if screened:
+            candidate.failed += screened
+            continue
+        tried += 1
         failed = _margins(problem, candidate)
         candidate.failed += failed
         if not failed:
