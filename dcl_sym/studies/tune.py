@@ -481,7 +481,7 @@ def _firmware_period(scenario: Scenario) -> list[tuple[str, float, str]]:
 
 #: Candidates whose runs fail the limit alone given the margins when no candidate meets
 #: the run requirements (:func:`_limit_start`).
-LIMIT_STARTS = 3
+LIMIT_STARTS = 8
 
 
 def _limit_start(problem: TuneProblem, candidates: list[Candidate],
