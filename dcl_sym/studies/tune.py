@@ -45,8 +45,10 @@ The steps:
    on the surrogate sampled loop, gradients by AD
    (:func:`dcl_sym.studies.tune_loop.refine`); its result is run and its margins
    checked like the candidates', and it is the design if it meets every requirement and
-   costs less.  Not run when no candidate checked meets the margins: the surrogate's
-   cost does not contain them.
+   costs less.  When no candidate meets the run requirements, it starts from a stable
+   one that fails the limit alone (:func:`_limit_start`: the surrogate's cost holds the
+   limit).  Not run when no candidate checked meets the margins: the surrogate's cost
+   does not contain them.
 """
 
 from __future__ import annotations
