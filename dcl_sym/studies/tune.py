@@ -17,6 +17,11 @@ The steps:
    meets the run requirements (:func:`dcl_sym.studies.compare_rows.run_row`).  A
    candidate's soft cost is its worst plant's (:meth:`Requirements.soft_cost`); "best"
    is the fewest failed requirements, then the least time at the limit, then the cost.
+   A candidate whose runs meet the run requirements gets a cheap radius check there and
+   then (:func:`_screen`: the sampled loop's spectral radius at the set's largest delay,
+   frozen at the margins' points along its run), so a candidate that tracks
+   only by chattering at the motors' limit fails ``epsilon`` before the next round's
+   box is centred, and the zoom rounds centre on stable candidates.
 3. **The hard requirements**, for the best :data:`MARGIN_CHECKS` by the soft cost:
    every run of the set finishes; on the nominal run the peak torque is within the
    actuators' limit (and ``peak_torque``) and the share of time at the limit is at
@@ -40,8 +45,10 @@ The steps:
    on the surrogate sampled loop, gradients by AD
    (:func:`dcl_sym.studies.tune_loop.refine`); its result is run and its margins
    checked like the candidates', and it is the design if it meets every requirement and
-   costs less.  Not run when no candidate checked meets the margins: the surrogate's
-   cost does not contain them.
+   costs less.  When no candidate meets the run requirements, it starts from a stable
+   one that fails the limit alone (:func:`_limit_start`: the surrogate's cost holds the
+   limit).  Not run when no candidate checked meets the margins: the surrogate's cost
+   does not contain them.
 """
 
 from __future__ import annotations
@@ -283,11 +290,22 @@ def _candidates(problem: TuneProblem, count: int, rng: np.random.Generator,
             for k in range(count)]
 
 
+def at_limit(row: dict) -> float:
+    """The share of a run at the torque limit that ``limit_fraction`` bounds: the torque
+    the wheels get at the limit, or the command beyond it holding the integrators
+    (:func:`dcl_sym.sim.metrics.held_fraction`), whichever is more.  Behind the motors'
+    lag the first alone misses a command that saturates sample by sample: on real_robot
+    a design read 0.0 % while its integrators were held on 85 % of the samples."""
+    held = row.get("held_fraction", math.nan)
+    share = row.get("limit_fraction", math.inf)
+    return max(share, held) if not math.isnan(held) else share
+
+
 def _rank(candidate: Candidate, requirements: Requirements) -> tuple:
     """Fewest failed requirements, then least time at the limit above the requirement,
     then the soft cost."""
     nominal = candidate.rows[0] if candidate.rows else {}
-    excess = nominal.get("limit_fraction", math.inf) - requirements.limit_fraction
+    excess = at_limit(nominal) - requirements.limit_fraction
     return (len(candidate.failed), max(excess, 0.0) if not math.isnan(excess) else math.inf,
             candidate.cost)
 
@@ -311,10 +329,13 @@ def _run_requirements(rows: list[dict], scenario: Scenario, requirements: Requir
             failed.append(("peak_torque", nominal["peak_torque"],
                            f"peak torque {nominal['peak_torque']:.4g} N m > the limit "
                            f"{limit:g} N m"))
-        if nominal["limit_fraction"] > requirements.limit_fraction:
-            failed.append(("limit_fraction", nominal["limit_fraction"],
-                           f"a motor at its limit {100 * nominal['limit_fraction']:.3g} % of "
-                           f"the time > {100 * requirements.limit_fraction:g} %"))
+        share = at_limit(nominal)
+        if share > requirements.limit_fraction:
+            failed.append(("limit_fraction", share,
+                           f"a motor at its limit {100 * share:.3g} % of the time (the "
+                           f"torque {100 * nominal['limit_fraction']:.3g} %, the integrators "
+                           f"held {100 * nominal['held_fraction']:.3g} %) > "
+                           f"{100 * requirements.limit_fraction:g} %"))
     return failed
 
 
@@ -390,6 +411,33 @@ def _sampled_margin(scenario: Scenario, problem: TuneProblem, limit: float) -> f
     return 0.0
 
 
+def _radius_failure(radius: float, limit: float, where: str = ""
+                    ) -> list[tuple[str, float, str]]:
+    """The requirement ``epsilon`` failed by a spectral ``radius`` above ``limit``."""
+    return [] if radius <= limit else [
+        ("epsilon", radius, f"spectral radius {radius:.6g} > 1 - epsilon = {limit:.6g}{where}")]
+
+
+def _screen(problem: TuneProblem, candidate: Candidate) -> list[tuple[str, float, str]]:
+    """The exploration's radius check of a candidate that meets the run requirements:
+    the sampled loop at the set's largest delay (posture and velocity lagged), frozen at
+    the margins' points along its run (about a second a candidate: the radius alone, not
+    the margins' second check, exact test and delay scan).  A radius above 1 - epsilon
+    at one of them is a frozen point at which the requirement fails,
+    so the candidate fails ``epsilon`` and the zoom rounds do not centre on it: gains
+    that track only by chattering at the motors' limit are told from stable ones before
+    the next round is drawn, not after the exploration."""
+    scenario = _with_gains(problem.scenario, candidate.gains)
+    delay = max(_delays(problem))
+    options = margin_options(scenario, problem, delay)
+    radius = worst_radius(scenario.descriptor, options, scenario.controller_rate,
+                          (delay, delay))[0]
+    candidate.margins = {"screen_spectral_radius": radius}
+    return _radius_failure(radius, 1 - problem.requirements.epsilon,
+                           f" (the exploration's check, {options.points} points, "
+                           f"{delay} samples of lag)")
+
+
 def _margins(problem: TuneProblem, candidate: Candidate) -> list[tuple[str, float, str]]:
     """The margin requirements a candidate fails; its margins kept on it."""
     scenario = _with_gains(problem.scenario, candidate.gains)
@@ -400,13 +448,10 @@ def _margins(problem: TuneProblem, candidate: Candidate) -> list[tuple[str, floa
     worst = max(radii.values())
     margin = _sampled_margin(scenario, problem, limit) if worst <= limit else 0.0
     required = problem.requirements.margin_factor * chain_lag(problem)
-    candidate.margins = {"spectral_radius": worst,
+    candidate.margins = {**candidate.margins, "spectral_radius": worst,
                          "spectral_radius_by_delay": {str(d): r for d, r in radii.items()},
                          "delay_margin": margin, "delay_margin_required": required}
-    failed = []
-    if not worst <= limit:
-        failed.append(("epsilon", worst, f"spectral radius {worst:.6g} > 1 - epsilon = "
-                       f"{limit:.6g}"))
+    failed = _radius_failure(worst, limit)
     if not margin >= required * (1 - 1e-9):
         failed.append(("margin_factor", margin, f"sampled delay margin on nu "
                        f"{margin * 1e3:.4g} ms < {problem.requirements.margin_factor:g} x "
@@ -436,6 +481,39 @@ def _firmware_period(scenario: Scenario) -> list[tuple[str, float, str]]:
              f"below the longest period {longest * 1e3:.4g} ms: it needs {rate:.4g} Hz")]
 
 
+#: Candidates whose runs fail the limit alone given the margins when no candidate meets
+#: the run requirements (:func:`_limit_start`).
+LIMIT_STARTS = 8
+
+
+def _limit_start(problem: TuneProblem, candidates: list[Candidate],
+                 log: Callable[[str], None]) -> Candidate | None:
+    """A start for the refinement when no candidate meets the run requirements and the
+    margins: of those that fail the limit alone, nearest it first (:func:`at_limit` of
+    the nominal run), those that pass the exploration's radius check (:func:`_screen`),
+    and of the first :data:`LIMIT_STARTS` of them the first that meets the margins.  The
+    surrogate's cost holds the limit (a penalty on its share at the limit), not the
+    margins, so descending it from a stable candidate over the limit can end within it;
+    the result is run and checked like any candidate (the start is never the design)."""
+    over = sorted((c for c in candidates if {f[0] for f in c.failed} == {"limit_fraction"}),
+                  key=lambda c: at_limit(c.rows[0]))
+    tried = 0
+    for candidate in over:
+        if tried == LIMIT_STARTS:
+            break
+        screened = _screen(problem, candidate)
+        if screened:
+            candidate.failed += screened
+            continue
+        tried += 1
+        failed = _margins(problem, candidate)
+        candidate.failed += failed
+        if not failed:
+            return candidate
+        log(f"{candidate.origin} (over the limit): {'; '.join(f[2] for f in failed)}")
+    return None
+
+
 #: The requirements decided by the margins (computed for the best candidates only).
 _MARGIN_REQUIREMENTS = ("epsilon", "margin_factor", "firmware_period")
 #: How each requirement's best value is chosen and shown: (better is lower?, text).
@@ -459,7 +537,7 @@ def _infeasible(candidates: list[Candidate], problem: TuneProblem) -> TuningInfe
             failures.setdefault(name, []).append(value)
 
     def passes(c: Candidate, name: str) -> bool:  # the margins: only where computed
-        checked = bool(c.margins) or name not in _MARGIN_REQUIREMENTS
+        checked = "spectral_radius" in c.margins or name not in _MARGIN_REQUIREMENTS
         return checked and name not in {f[0] for f in c.failed}
 
     binding = next((name for name in _BEST if name in failures
@@ -535,7 +613,14 @@ def tune_design(simulator, problem: TuneProblem, log: Callable[[str], None] = pr
             f"(the first: {problem.not_robots[0][1]})")
     log(f"plant set: {len(problem.plants)} plants ({varied}); "
         f"{problem.budget.candidates} candidates, gains {', '.join(names)}")
-    candidates = [_evaluate(simulator, problem, own, "scenario")]
+
+    def explore(gains: dict, origin: str) -> Candidate:
+        candidate = _evaluate(simulator, problem, gains, origin)
+        if not candidate.failed:
+            candidate.failed = _screen(problem, candidate)
+        return candidate
+
+    candidates = [explore(own, "scenario")]
     default_cost = candidates[0].cost
     rng = np.random.default_rng(problem.budget.seed)
     total = problem.budget.candidates
@@ -543,13 +628,13 @@ def tune_design(simulator, problem: TuneProblem, log: Callable[[str], None] = pr
     for k, (count, zoom) in enumerate(((total - 2 * (total // 4), None),
                                        (total // 4, ZOOM), (total // 4, ZOOM / 2))):
         points = _candidates(problem, count, rng, None if zoom is None else best.gains, zoom)
-        for gains in points:
-            candidates.append(_evaluate(simulator, problem, gains,
-                                        f"exploration round {k + 1}"))
+        candidates += [explore(gains, f"exploration round {k + 1}") for gains in points]
         best = min(candidates, key=lambda c: _rank(c, problem.requirements))
     runs_ok = sorted((c for c in candidates if not c.failed), key=lambda c: c.cost)
+    screened = sum(any(f[0] == "epsilon" for f in c.failed) for c in candidates)
     log(f"exploration: {len(runs_ok)} of {len(candidates)} candidates meet the run "
-        f"requirements; worst-plant cost {default_cost:.4g} (scenario's gains) -> "
+        f"requirements and the radius check ({screened} more the runs alone); worst-plant "
+        f"cost {default_cost:.4g} (scenario's gains) -> "
         f"{runs_ok[0].cost if runs_ok else math.inf:.4g}")
     checked = runs_ok[:MARGIN_CHECKS]
     if candidates[0] in runs_ok and candidates[0] not in checked:
@@ -559,9 +644,11 @@ def tune_design(simulator, problem: TuneProblem, log: Callable[[str], None] = pr
         if candidate.failed:
             log(f"{candidate.origin}: {'; '.join(f[2] for f in candidate.failed)}")
     stable = [c for c in checked if not c.failed]
+    origin = stable[0] if stable else None  # the least cost of those that meet them all
+    if problem.budget.iterations and origin is None:
+        origin = _limit_start(problem, candidates, log)
     refinement = None
-    if problem.budget.iterations and stable:
-        origin = stable[0]  # the least cost of those that meet every requirement so far
+    if problem.budget.iterations and origin is not None:
         horizon = problem.budget.horizon or problem.scenario.T
         plants = [_with_gains(p.scenario, origin.gains) for p in problem.plants]
         refinement = refine(plants, dict(origin.gains), problem.bounds, problem.requirements,
@@ -645,6 +732,7 @@ def _record(result: TuneResult, problem: TuneProblem) -> dict:
         "worst_torque_variation": worst["torque_variation"],
         "nominal_rms_position_error": own["rms_position_error"],
         "nominal_limit_fraction": own["limit_fraction"],
+        "nominal_held_fraction": own["held_fraction"],
         "nominal_peak_torque": own["peak_torque"],
         "nominal_torque_variation": own["torque_variation"],
         "spectral_radius": c.margins["spectral_radius"],

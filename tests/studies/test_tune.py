@@ -208,3 +208,57 @@ def test_no_refinement_from_gains_that_fail_the_margins(config, simulator):
         tune_design(simulator, problem, log=lines.append)
     assert any(line.startswith("refinement: not run: none of the") for line in lines)
     assert not any(line.startswith("refinement from") for line in lines)
+
+
+def test_the_exploration_checks_the_radius_before_it_zooms(config, simulator):
+    """A candidate whose runs meet the requirements but whose frozen sampled loop has a
+    radius above 1 - epsilon fails ``epsilon`` inside the exploration: it is not a zoom
+    centre and is never given the full margins."""
+    from dcl_sym.studies import tune
+
+    problem = load_problem(config, "kanayama_ct", ["requirements.epsilon=0.5",
+                                                   "tuning.iterations=0"])
+    lines: list[str] = []
+    with pytest.raises(TuningInfeasible, match="`requirements.epsilon`"):
+        tune_design(simulator, problem, log=lines.append)
+    [summary] = [line for line in lines if line.startswith("exploration:")]
+    assert summary.startswith("exploration: 0 of 3 candidates meet the run requirements "
+                              "and the radius check (3 more the runs alone)")
+    # the check itself: the radius at the set's largest delay, 1 - epsilon the bound
+    candidate = tune.Candidate(
+        {n: getattr(problem.scenario.gains, n) for n in problem.bounds}, "scenario")
+    [(name, radius, text)] = tune._screen(problem, candidate)
+    assert name == "epsilon" and 0.5 < radius < 1 and "the exploration's check" in text
+    assert candidate.margins == {"screen_spectral_radius": radius}
+    passing = load_problem(config, "kanayama_ct")
+    assert tune._screen(passing, candidate) == []
+
+
+def test_the_limit_requirement_counts_a_command_that_holds_the_integrators(tuned):
+    """Behind the motors' lag the torque the wheels get rarely sits at the limit; the
+    samples at which the anti-windup rule held the integrators count as at the limit."""
+    from dcl_sym.studies.tune import at_limit
+
+    problem, result = tuned
+    assert result.own_plant["held_fraction"] == 0.0  # kanayama_ct has no integrators
+    assert at_limit(result.own_plant) == result.own_plant["limit_fraction"]
+    row = {"limit_fraction": 0.0, "held_fraction": 0.85}
+    assert at_limit(row) == 0.85
+    assert at_limit({"limit_fraction": 0.02, "held_fraction": math.nan}) == 0.02
+    from dcl_sym.studies.tune import _run_requirements
+
+    [(name, value, text)] = _run_requirements(
+        [{**result.own_plant, **row}], problem.scenario, problem.requirements)
+    assert (name, value) == ("limit_fraction", 0.85) and "the integrators held 85 %" in text
+
+
+def test_the_refinement_may_start_over_the_limit_from_a_stable_candidate(config, simulator):
+    """When no candidate meets the run requirements, the nearest to the limit that fails
+    it alone and meets the margins starts IPOPT (whose cost holds the limit); it is
+    never the design itself."""
+    problem = load_problem(config, "kanayama_ct", ["requirements.limit_fraction=0"])
+    lines: list[str] = []
+    with pytest.raises(TuningInfeasible, match="`requirements.limit_fraction`"):
+        tune_design(simulator, problem, log=lines.append)  # no run is never at the limit
+    assert any(line.startswith("exploration: 0 of") for line in lines)
+    assert any(line.startswith("refinement from") for line in lines)
