@@ -93,9 +93,10 @@ def design_ok(results: Sequence[ClaimResult]) -> bool:
     return all(r.status in _DESIGN_OK for r in results if r.claim.relied_on)
 
 
-#: Widths of the table's first columns (id, equations, status); the finding takes the
-#: rest of :data:`TABLE_WIDTH`; equations and finding wrap onto further lines.
-_ID, _EQUATIONS, _STATUS = 16, 25, 17
+#: Widths of the table's first columns (id, equations, status; the id's fits the longest
+#: claim id, ``robust_i_1khz_lag1``); the finding takes the rest of :data:`TABLE_WIDTH`;
+#: equations and finding wrap onto further lines.
+_ID, _EQUATIONS, _STATUS = 18, 23, 17
 TABLE_WIDTH = 100
 
 

@@ -15,6 +15,7 @@ from dcl_sym.verify.report import (
     status_summary,
     write_reports,
 )
+from tests.conftest import ROOT
 
 STATUSES = {"proven", "holds-numerically", "conditional", "falsified", "undecided"}
 
@@ -35,6 +36,8 @@ EXPECTED = {
     "deluca_composite": "conditional", "deluca_comp_bs": "proven",
     # paper_robust: the paper's inner-loop theorems for its laws (dcl_sym/controllers/paper/)
     "robust_thm2": "proven", "robust_thm3": "conditional",
+    # paper_robust_i: its extended outer loop and Theorem 2 on its model
+    "robust_i_thm1": "proven", "robust_i_thm2": "proven",
     # the toolkit's own facts, after every controller's claims
     "codegen_trig": "proven",
     # the controllers' margin claims (dcl_sym.verify.margins), proven in ball arithmetic
@@ -44,6 +47,9 @@ EXPECTED = {
     "robust_inner": "proven", "robust_1khz_lag1": "proven",
     "robust_1khz_lag2": "proven", "robust_500_lag1": "proven",
     "robust_act2ms": "proven",
+    # the radius estimates' slow mode sits on the unit circle at the figure-eight's
+    # inflections (docs/guide/paper-robust.md)
+    "robust_i_1khz_lag1": "falsified",
     # the controllers' region claims under torque limits (dcl_sym.verify.region)
     "paper_region": "undecided", "kanayama_region": "falsified",
 }
@@ -52,12 +58,14 @@ EXPECTED = {
 #: The claims decided numerically, whose entries carry their figures.
 MARGIN_IDS = {"paper_inner_lti", "paper_1khz", "paper_1khz_lag1", "robust_inner",
               "robust_1khz_lag1", "robust_1khz_lag2", "robust_500_lag1",
-              "robust_act2ms", "paper_region", "kanayama_region"}
+              "robust_act2ms", "robust_i_1khz_lag1", "paper_region", "kanayama_region"}
 
 
 @pytest.fixture(scope="module")
 def results():
-    return run(VerifyOptions(samples=1000, starts=4))
+    # through the cache `make verify` and the verifier's study keep (each cached result
+    # re-checked before use): the suite decides each claim once
+    return run(VerifyOptions(samples=1000, starts=4), cache=ROOT / "build" / "cache" / "verify")
 
 
 def test_statuses_are_the_established_findings(results):
