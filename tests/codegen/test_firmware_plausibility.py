@@ -409,12 +409,14 @@ def _stable(controller, rate, lag):
 
 def test_recorded_stable_periods_are_the_margins():
     # each recorded rate is where the margins' sampled loop turns stable, to the search's
-    # last bracket (rate ratio 1 + 1.8e-5): stable at the rate, unstable 2e-5 below it;
-    # the search itself is rerun in full for paper_robust's lag 1 by
-    # test_the_safety_factor_against_an_independent_loop
+    # last bracket: stable at the rate, unstable at the bracket's lower end (the scan's
+    # rate step bisected _BISECTIONS times); the search itself is rerun in full for
+    # paper_robust's lag 1 by test_the_safety_factor_against_an_independent_loop
     recorded = json.loads(STABLE_PERIODS_PATH.read_text())
     assert set(recorded) == set(CONTROLLERS)
     options = MarginOptions()
+    scan = math.ceil(margins._SCAN_PER_DECADE * math.log10(options.max_rate / options.min_rate))
+    bracket = (options.max_rate / options.min_rate) ** (1 / (scan * 2**margins._BISECTIONS))
     for name, controller in CONTROLLERS.items():
         rates = recorded[name]["lowest_stable_rate_hz"]
         assert len(rates) == firmware.LAGS
@@ -424,7 +426,7 @@ def test_recorded_stable_periods_are_the_margins():
                 continue
             assert _stable(controller, rate, lag), (name, lag, rate)
             if rate > options.min_rate:
-                assert not _stable(controller, rate * (1 - 2e-5), lag), (name, lag, rate)
+                assert not _stable(controller, rate / bracket, lag), (name, lag, rate)
         periods = firmware.controller_layout(controller).dt_stable
         assert periods == tuple(min(firmware.DT_MAX, 1 / (firmware.SAFETY * r)) for r in rates)
 
