@@ -12,6 +12,9 @@ from dcl_sym.controllers.paper.gains import PARAM_NAMES, param_vector
 
 #: The repository's root (the tests mirror the package below ``tests/``).
 ROOT = Path(__file__).resolve().parent.parent
+#: The cache the package's defaults use (compiled libraries; ``verify/``: decided claims),
+#: shared by every worker and test (builds and entries are locked and atomic).
+BUILD_CACHE = ROOT / "build" / "cache"
 
 
 def casadi_writes_cut_short(monkeypatch, keep: int) -> None:
@@ -75,4 +78,4 @@ def simulator():
     runs with the defaults (builds are locked and atomic across processes)."""
     from dcl_sym.sim.simulator import Simulator
 
-    return Simulator(ROOT / "build" / "cache")
+    return Simulator(BUILD_CACHE)

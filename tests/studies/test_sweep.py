@@ -26,11 +26,11 @@ from dcl_sym.studies.sweep import (
     plan,
     run_sweep,
 )
-from tests.conftest import ROOT
+from tests.conftest import BUILD_CACHE
 
 #: The libraries' cache the package's defaults use: compiled once for the whole suite
 #: (the killed-worker test below ships its library from a cache of its own)
-CACHE = ROOT / "build" / "cache"
+CACHE = BUILD_CACHE
 # 1 s of the paper's scenario, its steps moved inside the horizon
 SHORT = replace(paper_scenario(), T=1.0, left=Disturbance(20.0, ((0.4, 0.7, 40.0),)),
                 right=Disturbance(25.0, ((0.2, 0.6, 55.0),)))

@@ -15,7 +15,7 @@ from dcl_sym.verify.report import (
     status_summary,
     write_reports,
 )
-from tests.conftest import ROOT
+from tests.conftest import BUILD_CACHE
 
 STATUSES = {"proven", "holds-numerically", "conditional", "falsified", "undecided"}
 
@@ -65,7 +65,7 @@ MARGIN_IDS = {"paper_inner_lti", "paper_1khz", "paper_1khz_lag1", "robust_inner"
 def results():
     # through the cache `make verify` and the verifier's study keep (each cached result
     # re-checked before use): the suite decides each claim once
-    return run(VerifyOptions(samples=1000, starts=4), cache=ROOT / "build" / "cache" / "verify")
+    return run(VerifyOptions(samples=1000, starts=4), cache=BUILD_CACHE / "verify")
 
 
 def test_statuses_are_the_established_findings(results):
