@@ -102,12 +102,35 @@ def _positive_definite(S: Any, n: int) -> bool:
     return True
 
 
+#: Doublings of :func:`_stein` before it gives up (M^(2^64): any radius < 1 has gone).
+_DOUBLINGS = 64
+
+
+def _stein(M: np.ndarray, Q: np.ndarray) -> np.ndarray | None:
+    """P with P - M^T P M = Q (floating point), by Smith's doubling: P = sum_k (M^T)^k Q
+    M^k summed 2^j terms at a time, O(n^3) per doubling; None when it does not converge
+    (a spectral radius >= 1)."""
+    P, A = Q, M
+    with np.errstate(over="ignore", invalid="ignore"):
+        for _ in range(_DOUBLINGS):
+            P = P + A.T @ P @ A
+            A = A @ A
+            if not (np.all(np.isfinite(P)) and np.all(np.isfinite(A))):
+                return None
+            if np.linalg.norm(A) < 1e-9:  # what is left is below 1e-18 of P
+                return P + A.T @ P @ A
+    return None
+
+
 def lyapunov_certifies(entries: list[Any], n: int, discrete: bool, bound: float) -> bool:
     """Whether a Lyapunov certificate proves every eigenvalue of the n x n matrix of arb
     balls ``entries`` (column-major) inside |z| < ``bound`` (``discrete``) or Re z <
     ``bound`` (continuous), whatever their multiplicity: P from the Stein (Lyapunov)
-    equation of J / bound (J - bound I) solved in floating point, then P > 0 and
-    P - M^T P M > 0 (-(M^T P + P M) > 0) checked in balls (:func:`_positive_definite`).
+    equation of M = J / bound (M = J - bound I) solved in floating point (:func:`_stein`;
+    the continuous equation M^T P + P M = -I through the Cayley transform C = (I + M)
+    (I - M)^-1, for which it reads P - C^T P C = 2 N^T N, N = (I - M)^-1), then P > 0
+    and P - M^T P M > 0 (-(M^T P + P M) > 0) checked in balls
+    (:func:`_positive_definite`): how P was found does not enter the proof.
     """
     flint = arb_module()
     rows = [[entries[r + c * n] for c in range(n)] for r in range(n)]
@@ -116,14 +139,16 @@ def lyapunov_certifies(entries: list[Any], n: int, discrete: bool, bound: float)
                                                             for j in range(n)]))
     mid = np.array([[float(M[i, j].mid()) for j in range(n)] for i in range(n)])
     eye = np.eye(n)
-    # vec(M^T P M) = (M^T kron M^T) vec(P), vec(M^T P + P M) = (I kron M^T + M^T kron I)
-    system = (np.eye(n * n) - np.kron(mid.T, mid.T) if discrete else
-              np.kron(eye, mid.T) + np.kron(mid.T, eye))
-    try:
-        P = np.linalg.solve(system, (eye if discrete else -eye).ravel(order="F"))
-    except np.linalg.LinAlgError:
+    if discrete:
+        P = _stein(mid, eye)
+    else:
+        try:
+            N = np.linalg.inv(eye - mid)
+        except np.linalg.LinAlgError:
+            return False
+        P = _stein((eye + mid) @ N, 2 * N.T @ N)
+    if P is None:
         return False
-    P = P.reshape((n, n), order="F")
     P = flint.arb_mat(((P + P.T) / 2).tolist())
     Q = P - M.transpose() * P * M if discrete else -(M.transpose() * P + P * M)
     return _positive_definite(P, n) and _positive_definite(Q, n)

@@ -98,10 +98,13 @@ class LoopModel:
     signals: ca.Function
 
 
+@cache
 def _signals_at(reference: str):
-    """time -> the reference signals (SX column of SIGNAL_NAMES) at that time."""
+    """time -> the reference signals (SX column of SIGNAL_NAMES) at that time (one
+    Function per reference, called at every time asked)."""
     t, signals = reference_signals(REFERENCES[reference])
-    return lambda time: ca.substitute(signals, t, time)
+    function = ca.Function(f"signals_{reference}", [t], [signals])
+    return lambda time: function(time)
 
 
 def _laws_function(controller: Controller) -> ca.Function:
@@ -113,11 +116,25 @@ def _laws_function(controller: Controller) -> ca.Function:
                        ["q_e", "nu", "nu_r", "xc", "p"], ["tau", "xc_dot", "nu_c"])
 
 
+@cache
+def _plant_rate_function() -> tuple[ca.Function, tuple[ca.SX, ...]]:
+    """(q_e, nu, tau, nu_r, *robot) -> [q_e_dot, nu_dot] of :func:`_plant_rate`, and the
+    robot symbols it takes: eqs. (4)-(5) derived once, then called at each RK4 stage of
+    every loop instead of derived again."""
+    q_e, nu, tau, nu_r = (ca.SX.sym(name, k) for name, k in
+                          (("q_e", 3), ("nu", 2), ("tau", 2), ("nu_r", 2)))
+    rate = ca.vertcat(error_dynamics(q_e, nu, nu_r),
+                      plant_acceleration(BODY_FRAME, nu, tau, ca.SX.zeros(2)))
+    given = ca.vertcat(q_e, nu, tau, nu_r)
+    robot = tuple(s for s in ca.symvar(rate) if not ca.depends_on(given, s))
+    return ca.Function("plant_rate", [q_e, nu, tau, nu_r, *robot], [rate]), robot
+
+
 def _plant_rate(q_e: ca.SX, nu: ca.SX, tau: ca.SX, nu_r: ca.SX) -> ca.SX:
     """[q_e_dot, nu_dot]: eq. (5) with the robot's velocity and eq. (4) with the torque,
     tau_d = 0, the robot symbols of the parameter vector."""
-    return ca.vertcat(error_dynamics(q_e, nu, nu_r),
-                      plant_acceleration(BODY_FRAME, nu, tau, ca.SX.zeros(2)))
+    function, robot = _plant_rate_function()
+    return function(q_e, nu, tau, nu_r, *robot)
 
 
 def _poses(old: ca.SX, new: ca.SX) -> tuple[ca.SX, ca.SX]:

@@ -1,11 +1,15 @@
-"""Exact stability tests in rational arithmetic (Python :class:`fractions.Fraction`).
+"""Exact stability tests in rational arithmetic (Python :class:`fractions.Fraction` in
+and out; FLINT's exact integers and rationals, through python-flint, for the heavy
+arithmetic).
 
 - :func:`characteristic_polynomial`: det(z I - A) of a rational matrix, exactly
-  (Faddeev-LeVerrier: traces and products only, no pivoting, no rounding).
+  (FLINT's ``fmpq_mat.charpoly``: no rounding).
 - :func:`schur_cohn`: are all roots of a real polynomial strictly inside the unit circle
   (discrete-time stability)?  The Schur-Cohn recursion: p is Schur stable iff
   |p(0)| < |lead(p)| and (lead(p) p(z) - p(0) p*(z)) / z is, p*(z) = z^n p(1/z) the
-  reciprocal polynomial (Schur 1917, Cohn 1922; Jury's table is the same recursion).
+  reciprocal polynomial (Schur 1917, Cohn 1922; Jury's table is the same recursion),
+  on integer coefficients (p scaled by the common denominator, each step divided by
+  the content: a positive factor, which moves no root).
 - :func:`hurwitz`: are all roots strictly in the left half plane (continuous-time
   stability)?  The bilinear map s = (z - 1)/(z + 1) takes the open left half plane onto
   the open unit disc, so p(s) is Hurwitz iff (z + 1)^n p((z - 1)/(z + 1)) is Schur stable.
@@ -19,6 +23,7 @@ is reported as unstable, with the step of the recursion at which it shows.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -27,6 +32,7 @@ from fractions import Fraction
 import casadi as ca
 
 from ..core.calculus import op_name
+from .ball import arb_module
 
 __all__ = [
     "NotExact",
@@ -76,7 +82,7 @@ def rational(value: float | int | Fraction) -> Fraction:
 
 
 def characteristic_polynomial(matrix: Sequence[Sequence[Fraction]]) -> list[Fraction]:
-    """det(z I - A) of a square rational matrix, exactly (Faddeev-LeVerrier).
+    """det(z I - A) of a square rational matrix, exactly (FLINT's ``fmpq_mat.charpoly``).
 
     Parameters
     ----------
@@ -92,15 +98,10 @@ def characteristic_polynomial(matrix: Sequence[Sequence[Fraction]]) -> list[Frac
     n = len(a)
     if any(len(row) != n for row in a):
         raise ValueError(f"the matrix must be square, got rows of lengths {[len(r) for r in a]}")
-    coefficients = [Fraction(1)]
-    m = [[Fraction(0)] * n for _ in range(n)]
-    for k in range(1, n + 1):
-        # M_k = A M_{k-1} + c_{k-1} I; c_k = -tr(A M_k) / k
-        m = [[sum((a[i][j] * m[j][col] for j in range(n)), Fraction(0))
-              + (coefficients[-1] if i == col else 0) for col in range(n)] for i in range(n)]
-        trace = sum((a[i][j] * m[j][i] for i in range(n) for j in range(n)), Fraction(0))
-        coefficients.append(-trace / k)
-    return coefficients
+    flint = arb_module()
+    entries = [flint.fmpq(x.numerator, x.denominator) for row in a for x in row]
+    found = flint.fmpq_mat(n, n, entries).charpoly().coeffs()  # lowest degree first
+    return [Fraction(int(c.p), int(c.q)) for c in reversed(found)]
 
 
 def _strip(coefficients: Sequence) -> list[Fraction]:
@@ -126,8 +127,11 @@ def schur_cohn(coefficients: Sequence) -> StabilityTest:
     StabilityTest
         The exact verdict.
     """
-    p = _strip(coefficients)
-    degree = len(p) - 1
+    rationals = _strip(coefficients)
+    degree = len(rationals) - 1
+    fmpz = arb_module().fmpz
+    common = math.lcm(*(c.denominator for c in rationals))
+    p = [fmpz(c.numerator * (common // c.denominator)) for c in rationals]
     step = 0
     while len(p) > 1:
         lead, constant = p[0], p[-1]
@@ -136,9 +140,11 @@ def schur_cohn(coefficients: Sequence) -> StabilityTest:
             return StabilityTest(False, degree, f"step {step} of the Schur-Cohn recursion: "
                                  f"|p(0)| {relation} |lead| (a root on or outside the unit "
                                  "circle)")
-        # (lead p(z) - p(0) p*(z)) / z, made monic (exact: only its roots matter)
+        # (lead p(z) - p(0) p*(z)) / z, divided by its content (exact: only its roots
+        # matter; its lead lead^2 - p(0)^2 > 0)
         q = [lead * a - constant * b for a, b in zip(p, reversed(p), strict=True)][:-1]
-        p = [c / q[0] for c in q]
+        content = functools.reduce(lambda g, c: g.gcd(c), q, fmpz(0))
+        p = [c // content for c in q]
         step += 1
     return StabilityTest(True, degree, f"all {degree} steps of the Schur-Cohn recursion "
                          "pass: every root strictly inside the unit circle")
