@@ -61,7 +61,7 @@ def _prepare(expr: object, positive: Iterable[str]) -> sympy.Expr:
         raise TypeError(f"expected a scalar SymPy expression, got {type(expr).__name__}")
     positive = {str(name) for name in positive}
     mapping = {}
-    for sym in expr.free_symbols:
+    for sym in _dag_nodes(expr):  # the symbols (no bound ones: no integrals, no lambdas)
         if not isinstance(sym, sympy.Symbol):
             continue
         if sym.name in positive:
@@ -69,7 +69,7 @@ def _prepare(expr: object, positive: Iterable[str]) -> sympy.Expr:
                 mapping[sym] = _like(sym, positive=True)
         elif sym.is_real is not True:
             mapping[sym] = _like(sym, real=True)
-    return expr.xreplace(mapping) if mapping else expr
+    return _replace(expr, mapping) if mapping else expr
 
 
 def _like(sym: sympy.Symbol, **assumptions: bool) -> sympy.Symbol:
@@ -362,6 +362,27 @@ def _dag_nodes(expr: sympy.Basic) -> Iterable[sympy.Basic]:
         stack.extend(node.args)
 
 
+def _replace(expr: sympy.Basic, rules: dict) -> sympy.Basic:
+    """``expr.xreplace(rules)``, each distinct sub-expression rebuilt once: the same
+    result, in time linear in the expression's DAG rather than in its tree (the
+    expressions from CasADi share sub-expressions many times over)."""
+    memo: dict[sympy.Basic, sympy.Basic] = {}
+
+    def rebuilt(node: sympy.Basic) -> sympy.Basic:
+        if node in rules:
+            return rules[node]
+        if node in memo:
+            return memo[node]
+        args = []
+        for arg in node.args:  # a loop, not a comprehension: one frame per level
+            args.append(rebuilt(arg))
+        changed = any(new is not old for new, old in zip(args, node.args, strict=True))
+        memo[node] = node.func(*args) if changed else node
+        return memo[node]
+
+    return rebuilt(expr)
+
+
 def _canonical(expr: object, positive: Iterable[str]):
     """Canonicaliser, ring context and factored value of ``expr``."""
     expr = _prepare(expr, positive)
@@ -384,7 +405,7 @@ def _zero_by_half_angles(expr: sympy.Expr) -> bool:
         if sympy.sin(half) in trig or sympy.cos(half) in trig:
             rules[node] = (2 * sympy.sin(half) * sympy.cos(half) if isinstance(node, sympy.sin)
                            else 1 - 2 * sympy.sin(half) ** 2)
-    return bool(rules) and expr.xreplace(rules) == 0
+    return bool(rules) and _replace(expr, rules) == 0
 
 
 def prove_zero(expr: object, positive: Iterable[str] = ()) -> bool:
@@ -453,7 +474,7 @@ def simplify_residual(expr: object, positive: Iterable[str] = ()) -> sympy.Expr:
 
     value = sympy.Rational(int(coeff.numerator), int(coeff.denominator))
     value *= sympy.Mul(*(readable(f) ** e for f, e in factors.items()))
-    return value.xreplace(canon.back_substitution())
+    return _replace(value, canon.back_substitution())
 
 
 # --------------------------------------------------------------------------------------------

@@ -275,3 +275,14 @@ def test_prove_nonpositive_positive_names_and_plain_symbols():
     assert not prove_nonpositive(-u * sp.tanh(g * u))
     assert prove_nonpositive(-u * sp.tanh(g * u), positive=["g"])
     assert prove_nonpositive(-g * u**2 - 3 * u * sp.tanh(g * u / 2), positive=["g"])
+
+
+def test_the_dag_replacement_is_xreplace():
+    from dcl_sym.verify.prover import _replace
+
+    e = x
+    for _ in range(8):  # each level uses the one below twice: a tree of 2^8 copies
+        e = sp.sin(e) * y + e**2
+    rules = {x: a + 1, sp.sin(x): sp.cos(b)}
+    assert _replace(e, rules) == e.xreplace(rules)
+    assert _replace(e, {}) is e and _replace(e, {z: 1}) is e  # nothing to replace: itself
