@@ -180,10 +180,18 @@ def claim_deluca_sinc() -> Claim:
                ca.substitute(exact, sym.theta_e, 2 * ca.pi + near))),
         relied_on=True,
         box={"theta_e": (-1e-3, 1e-3), "theta_near": (-1e-3, 1e-3)},
-        exact_note="holds numerically, and cannot be proven as an identity: below 1e-4 rad "
-                   "the guard takes the series 1 - theta_w^2/6, which differs from "
-                   "sin(theta_w)/theta_w by up to theta_w^4/120 < 1e-18 (Taylor's "
-                   "remainder), below a double's rounding but not zero",
+        exact_note="holds numerically (to the check's 1e-9 relative tolerance), and cannot "
+                   "be proven: it is no identity. Below 1e-4 rad the guard takes the series "
+                   "1 - theta_w^2/6, which falls short of sin(theta_w)/theta_w by between 0 "
+                   "and theta_w^4/120 <= 8.4e-19 (the alternating Taylor series), about "
+                   "1/130 of the spacing of doubles near 1; at theta_w = 0 the right side "
+                   "is 0/0 and the guard gives its limit, 1. The true statement (a gap of at "
+                   "most theta_w^4/120) is out of reach of the ball enclosures that prove "
+                   "the margin claims: sin(theta)/theta in balls is not finite on a box that "
+                   "holds 0 and elsewhere is as wide, relative to 1, as the box is relative "
+                   "to theta (a box of relative width 1e-6 gives 1e-6), so a bound of 1e-18 "
+                   "would take boxes of relative width 1e-18; it needs Taylor models or "
+                   "Arb's own sinc",
     )
 
 
