@@ -43,7 +43,7 @@ from ..core.checks import CheckKind, Claim, MarginClaim, RegionClaim, Status
 from ..errors import ParameterError
 from ..fileio import atomic_write_bytes
 from .engine import ClaimResult, VerifyOptions, claim_box, claim_positive, evaluate, verify_claim
-from .margin_claims import verify_margin_claim
+from .margin_claims import recheck_margin_claim, verify_margin_claim
 from .region import RegionOptions
 from .region_claims import verify_region_claim
 
@@ -271,7 +271,7 @@ _SYMBOLIC_SOURCES = ("verify/engine.py", "verify/prover.py", "verify/ring.py",
 register(Claim, Procedure(verify_claim, _claim_inputs, _SYMBOLIC_SOURCES, _recheck_claim,
                           _claim_cost))
 register(MarginClaim, Procedure(_loop_decider(verify_margin_claim), _loop_claim_inputs,
-                                ("*",), cost=lambda claim: 2.0))
+                                ("*",), recheck_margin_claim, cost=lambda claim: 2.0))
 register(RegionClaim, Procedure(_loop_decider(verify_region_claim, region_effort),
                                 _loop_claim_inputs, ("*",), cost=lambda claim: 15.0))
 

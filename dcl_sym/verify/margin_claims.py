@@ -28,11 +28,11 @@ from dataclasses import replace
 
 from ..controllers import Controller
 from ..core.checks import MarginClaim
-from .enclosed_margins import enclosed_inner_loop, enclosed_sampled_loop
+from .enclosed_margins import _verdict, enclosed_inner_loop, enclosed_sampled_loop
 from .engine import CheckResult, ClaimResult
 from .margins import MarginOptions, delay_requirement, inner_loop, jsonable, sampled_loop
 
-__all__ = ["verify_margin_claim"]
+__all__ = ["recheck_margin_claim", "verify_margin_claim"]
 
 _MEASURED = {"nu": "nu", "q": "q", "both": "q and nu"}
 
@@ -78,14 +78,34 @@ def _jitter(controller: Controller, claim: MarginClaim, options: MarginOptions
                       "SHORT of it"))
 
 
+def _status(stable: bool, rigorous: bool) -> str:
+    """A margin claim's status from what the numbers found and whether the balls decide
+    it."""
+    return ("proven" if rigorous else "holds-numerically") if stable else "falsified"
+
+
+def _decided(verdict: str | None, stable: bool) -> bool:
+    """Whether the enclosures' verdict decides what the numbers found (proven for a
+    stable loop, refuted for an unstable one)."""
+    return verdict == ("proven" if stable else "refuted")
+
+
+def _sampled_verdict(spectral: bool, requirement: dict | None, verdict: str
+                     ) -> tuple[bool, bool]:
+    """(stable, rigorous) of a sampled claim from the exact Schur-Cohn verdict, the
+    jitter's delay requirement (None without jitter) and the enclosures' verdict: a
+    requirement is numeric, so a stable loop with jitter is never rigorous."""
+    stable = spectral and (requirement is None or requirement["holds"])
+    return stable, _decided(verdict, spectral) and (requirement is None or not spectral)
+
+
 def _continuous(controller: Controller, claim: MarginClaim, options: MarginOptions
                 ) -> ClaimResult:
     inner = inner_loop(controller, options)
     stable, exact = inner["hurwitz"], inner["exact"] is not None
     enclosed = None if exact or inner["decoupled"] else enclosed_inner_loop(controller,
                                                                            options)
-    rigorous = exact or (enclosed is not None and enclosed["verdict"] == (
-        "proven" if stable else "refuted"))
+    rigorous = exact or (enclosed is not None and _decided(enclosed["verdict"], stable))
     slowest = inner["eigenvalues"][0]
     least = max(inner["eigenvalues"], key=lambda pair: (pair[1] >= 0, _minus_damping(pair)))
     figures = (f"damping {inner['damping']:.3g} at {_complex(least).replace(' + ', ' +- ')} "
@@ -118,7 +138,7 @@ def _continuous(controller: Controller, claim: MarginClaim, options: MarginOptio
                    + {"proven": "Hurwitz at every one, proven",
                       "refuted": "an eigenvalue right of the axis, proven",
                       "undecided": "the enclosures do not decide"}[enclosed["verdict"]])
-    status = ("proven" if rigorous else "holds-numerically") if stable else "falsified"
+    status = _status(stable, rigorous)
     counterexample = None if stable else {"t": inner["t"] or 0.0,
                                           "max_real_part": slowest[0]}
     check = CheckResult(summary, stable, stable and rigorous, slowest[0])
@@ -144,9 +164,7 @@ def _sampled(controller: Controller, claim: MarginClaim, options: MarginOptions
     requirement, timing = _jitter(controller, claim, options)
     found["delay_requirement"] = requirement
     radius, spectral = found["spectral_radius"], found["stable"]
-    stable = spectral and (requirement is None or requirement["holds"])
-    rigorous = enclosed["verdict"] == ("proven" if spectral else "refuted") and (
-        requirement is None or not spectral)
+    stable, rigorous = _sampled_verdict(spectral, requirement, enclosed["verdict"])
     where = f"at {claim.rate:g} Hz, {_lag(claim)}"
     bound = (f", proven: at most {enclosed['worst_upper']:.6g} in ball arithmetic"
              if stable and rigorous else "")
@@ -189,8 +207,7 @@ def _sampled(controller: Controller, claim: MarginClaim, options: MarginOptions
                       if not short else {"delay_margin": requirement["margin"],
                                          "delay_bound": requirement["bound"]})
     check = CheckResult(summary, stable, stable and rigorous, radius)
-    status = ("proven" if rigorous else "holds-numerically") if stable else "falsified"
-    return ClaimResult(claim, status, detail, [check],
+    return ClaimResult(claim, _status(stable, rigorous), detail, [check],
                        jsonable(counterexample), numbers=jsonable(found), summary=summary)
 
 
@@ -216,3 +233,56 @@ def verify_margin_claim(controller: Controller, claim: MarginClaim,
     """
     options = options or MarginOptions()
     return (_continuous if claim.rate == 0 else _sampled)(controller, claim, options)
+
+
+def _bounds_verdict(enclosed: dict, key: str, limit: float) -> str:
+    """The verdict the stored bounds of every frozen point give (a bound stored as None,
+    JSON's non-finite, as the infinity it was)."""
+    points = [{f"{key}_lower": -math.inf if p[f"{key}_lower"] is None else p[f"{key}_lower"],
+               f"{key}_upper": math.inf if p[f"{key}_upper"] is None else p[f"{key}_upper"]}
+              for p in enclosed["points"]]
+    return _verdict(points, key, limit)
+
+
+def recheck_margin_claim(claim: MarginClaim, result: ClaimResult) -> bool:
+    """Whether a stored margin claim's result agrees with its own figures: the
+    enclosures' verdict with the bounds at every frozen point, and the status, the
+    check and the counterexample with that verdict and the numeric findings (the
+    exact Schur-Cohn verdict, the jitter's delay requirement, the exact Hurwitz test),
+    by the rules that decided it.  The enclosures themselves are not recomputed (that
+    costs what deciding does): the cache key holds every input and the source.
+
+    Parameters
+    ----------
+    claim : MarginClaim
+        The claim.
+    result : ClaimResult
+        Its stored result.
+
+    Returns
+    -------
+    bool
+        True when it is consistent; False sends the claim to be decided afresh.
+    """
+    numbers = result.numbers
+    try:
+        (check,) = result.checks
+        enclosed = numbers["enclosed"]
+        if claim.rate == 0:
+            stable = check.ok
+            if enclosed is not None and enclosed["verdict"] != _bounds_verdict(
+                    enclosed, "real", 0.0):
+                return False
+            rigorous = numbers["exact"] is not None or (
+                enclosed is not None and _decided(enclosed["verdict"], stable))
+        else:
+            if enclosed["verdict"] != _bounds_verdict(enclosed, "radius", 1.0):
+                return False
+            stable, rigorous = _sampled_verdict(numbers["stable"],
+                                                numbers["delay_requirement"],
+                                                enclosed["verdict"])
+    except (KeyError, TypeError, ValueError):
+        return False
+    return (check.ok == stable and check.proven == (stable and rigorous)
+            and result.status.value == _status(stable, rigorous)
+            and (result.counterexample is None) == stable)

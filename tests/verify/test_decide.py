@@ -121,3 +121,30 @@ def test_a_region_claim_s_quadratic_form_is_part_of_its_key():
 
     assert _key(claim, FAST) == _key(replace(claim), FAST)
     assert _key(claim, FAST) != _key(replace(claim, quadratic=scaled), FAST)
+
+
+def test_a_margin_claim_that_contradicts_its_own_figures_is_decided_afresh(tmp_path):
+    from dcl_sym.verify.margin_claims import recheck_margin_claim
+
+    by_id = {c.id: c for _, c in margin_claims()}
+    claims = [by_id["paper_1khz"], by_id["paper_inner_lti"]]  # sampled; continuous, exact
+    first = decide_all(claims, FAST, jobs=1, cache=tmp_path)
+    assert [r.status for r in first] == [Status.PROVEN, Status.PROVEN]
+    assert all(recheck_margin_claim(c, r) for c, r in zip(claims, first, strict=True))
+    sampled = first[0]
+    point = sampled.numbers["enclosed"]["points"][0]
+    for broken in (
+        replace(sampled, status=Status.FALSIFIED),  # a verdict its figures contradict
+        replace(sampled, numbers={**sampled.numbers, "stable": False}),
+        replace(sampled, numbers={**sampled.numbers, "enclosed": {
+            **sampled.numbers["enclosed"],
+            "points": [{**point, "radius_upper": 1.5}]}}),  # a bound above 1: not proven
+        replace(sampled, numbers=None),
+    ):
+        assert not recheck_margin_claim(claims[0], broken)
+    assert not recheck_margin_claim(claims[1], replace(first[1], counterexample={"t": 0.0}))
+    (path,) = [p for p in tmp_path.glob("*.pkl")
+               if pickle.loads(p.read_bytes()).numbers.get("rate_hz") == 1000.0]
+    path.write_bytes(pickle.dumps(replace(sampled, claim=None, status=Status.FALSIFIED)))
+    again = decide_all(claims, FAST, jobs=1, cache=tmp_path)
+    assert [r.as_json() for r in again] == [r.as_json() for r in first]
