@@ -30,6 +30,8 @@ from dcl_sym.fileio import atomic_write_text, check_output_file  # noqa: E402
 COMMAND = [sys.executable, "-m", "dcl_sym", "verify"]
 #: The slowest claims shown.
 SHOWN = 8
+#: Cores other processes may keep busy on an "idle" machine.
+IDLE_CORES = 0.2
 
 
 def _verify(out: Path) -> None:
@@ -74,8 +76,11 @@ def main() -> int:
     for name, summary in figures.items():
         print(f"{name}: min {summary['min_s']:.1f} s, median {summary['median_s']:.1f} s "
               f"over {summary['runs']} run(s)")
+    others = load["other_processes_cores"]
+    busy = others is None or others > IDLE_CORES
     print(f"target: cold <= 30 s idle on 2 cores: "
-          f"{'met' if figures['cold']['min_s'] <= 30 else 'MISSED'} (min)")
+          f"{'met' if figures['cold']['min_s'] <= 30 else 'MISSED'} (min)"
+          + (" -- not an idle measurement: other processes kept cores busy" if busy else ""))
     print(f"slowest claims of the last cold run ({len(claims)} claims, "
           f"{sum(t for _, t in claims):.1f} s in the workers): "
           + ", ".join(f"{cid} {t:.1f} s" for cid, t in claims[:SHOWN]))
