@@ -105,3 +105,21 @@ def test_the_lag_prediction_agrees_with_the_compiled_actuator_stage(simulator, l
         return
     late = np.max(np.linalg.norm(run.nu_c - run.nu, axis=1)[run.t > 1.0])
     assert late < 0.1 if predicted else late > 1.0
+
+
+def test_the_plant_rate_derived_once_is_the_derivation_at_every_call():
+    import casadi as ca
+
+    from dcl_sym.core.model import BODY_FRAME, plant_acceleration
+    from dcl_sym.core.tracking import error_dynamics
+    from dcl_sym.verify.loop_models import _plant_rate
+
+    q_e, nu, tau, nu_r = (ca.SX.sym(n, k) for n, k in (("q", 3), ("w", 2), ("u", 2), ("r", 2)))
+    called = _plant_rate(q_e, nu, tau, nu_r)
+    derived = ca.vertcat(error_dynamics(q_e, nu, nu_r),
+                         plant_acceleration(BODY_FRAME, nu, tau, ca.SX.zeros(2)))
+    inputs = ca.symvar(ca.vertcat(called, derived))
+    assert {s.name() for s in ca.symvar(called)} == {s.name() for s in inputs}
+    point = np.random.default_rng(0).uniform(0.1, 1.0, len(inputs))
+    one, two = (ca.Function("f", inputs, [e])(*point) for e in (called, derived))
+    assert np.array_equal(np.array(one), np.array(two))  # the same operations: bit for bit
