@@ -399,9 +399,12 @@ def _run_check(check: Check, box, opts, rng, identity_proven: bool,
                          f"{check.kind!r}")
 
 
-def _run_checks(claim: Claim, opts: VerifyOptions) -> list[CheckResult]:
+def _run_checks(claim: Claim, opts: VerifyOptions, first_failure: bool = False
+                ) -> list[CheckResult]:
     """Every check over the box; a failing check is searched again with the robot and
-    gains pinned to the paper's values, whose counterexample is preferred."""
+    gains pinned to the paper's values, whose counterexample is preferred.  With
+    ``first_failure`` the checks stop at the first that fails, unsearched again (all
+    that is asked is whether every check holds)."""
     rng = np.random.default_rng(opts.seed)
     box = claim_box(claim)
     pinned = {**box, **_pinned(claim)}
@@ -412,6 +415,8 @@ def _run_checks(claim: Claim, opts: VerifyOptions) -> list[CheckResult]:
         identity = all(r.proven for r, c in zip(results, claim.checks, strict=False)
                        if c.kind is CheckKind.ZERO)
         result = _run_check(check, box, opts, rng, identity, positive)
+        if not result.ok and first_failure:
+            return [*results, result]
         if not result.ok:
             at_paper = _run_check(check, pinned, quick, rng, identity, positive)
             if not at_paper.ok:
@@ -464,7 +469,7 @@ def _necessity(claim: Claim, opts: VerifyOptions) -> str:
     needed = []
     for k, (text, _) in enumerate(claim.condition):
         rest = claim.condition[:k] + claim.condition[k + 1:]
-        dropped = _run_checks(_apply_condition(claim, rest), quick)
+        dropped = _run_checks(_apply_condition(claim, rest), quick, first_failure=True)
         verdict = "not needed" if all(r.ok for r in dropped) else "needed"
         needed.append(f"{text.split(' (')[0]}: {verdict}")
     return "; each part of the condition dropped in turn: " + ", ".join(needed)
