@@ -128,3 +128,16 @@ def test_options_are_validated_before_any_sample_is_drawn(options, message):
 def test_evaluate_names_missing_values():
     with pytest.raises(KeyError, match="x_e"):
         evaluate(sym.x_e + 1, {})
+
+
+def test_the_checks_can_stop_at_the_first_that_fails():
+    from dcl_sym.core.checks import Check, Claim
+    from dcl_sym.verify.engine import _run_checks
+
+    v, w = ca.SX.sym("v_r"), ca.SX.sym("omega_r")  # boxed in BOX
+    claim = Claim("two", "-", "v^2 = 0 and -w^2 <= 0", (
+        Check("zero", "v^2 = 0", v**2), Check("nonpositive", "-w^2 <= 0", -w**2)))
+    quick = VerifyOptions(samples=200, starts=1, exact=False)
+    every = _run_checks(claim, quick)
+    first = _run_checks(claim, quick, first_failure=True)
+    assert [r.ok for r in every] == [False, True] and [r.ok for r in first] == [False]
