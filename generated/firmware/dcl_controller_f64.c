@@ -32,7 +32,7 @@
 #error "dcl_controller_f64.c must not be built with -fassociative-math or -freciprocal-math (-funsafe-math-optimizations), nor where float arithmetic is evaluated in more precision (FLT_EVAL_METHOD != 0): its reductions round by adding 1.5 2^(mantissa bits)"
 #endif
 
-const char dcl_controller_f64_version[] = "dcl_sym 0.1.0 dcl_controller_f64 sha256:d7f1e81558f4291c";
+const char dcl_controller_f64_version[] = "dcl_sym 0.1.0 dcl_controller_f64 sha256:0e10ec3217072e51";
 
 /* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
  * functions elsewhere). */
@@ -702,9 +702,11 @@ dcl_controller_f64_status dcl_controller_f64_set_plausibility(dcl_controller_f64
 }
 
 dcl_controller_f64_status dcl_controller_f64_reset(dcl_controller_f64_state *state) {
-  int i;
   if (state == NULL) return DCL_CONTROLLER_F64_NULL_POINTER;
-  for (i = 0; i < DCL_CONTROLLER_F64_N_STATE; ++i) { state->xc[i] = 0.0; }
+  state->xc[0] = 0.0;
+  state->xc[1] = 0.0;
+  state->xc[2] = 0.0;
+  state->xc[3] = 0.0;
   state->theta_e = 0.0;
   state->tag = 0x52535430u;
   return DCL_CONTROLLER_F64_OK;

@@ -32,7 +32,7 @@
 #error "dcl_kanayama_pi_f32.c must not be built with -fassociative-math or -freciprocal-math (-funsafe-math-optimizations), nor where float arithmetic is evaluated in more precision (FLT_EVAL_METHOD != 0): its reductions round by adding 1.5 2^(mantissa bits)"
 #endif
 
-const char dcl_kanayama_pi_f32_version[] = "dcl_sym 0.1.0 dcl_kanayama_pi_f32 sha256:3512ccb6f6a4d8a2";
+const char dcl_kanayama_pi_f32_version[] = "dcl_sym 0.1.0 dcl_kanayama_pi_f32 sha256:d204be0dbf119545";
 
 /* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
  * functions elsewhere). */
@@ -434,9 +434,9 @@ dcl_kanayama_pi_f32_status dcl_kanayama_pi_f32_set_plausibility(dcl_kanayama_pi_
 }
 
 dcl_kanayama_pi_f32_status dcl_kanayama_pi_f32_reset(dcl_kanayama_pi_f32_state *state) {
-  int i;
   if (state == NULL) return DCL_KANAYAMA_PI_F32_NULL_POINTER;
-  for (i = 0; i < DCL_KANAYAMA_PI_F32_N_STATE; ++i) { state->xc[i] = 0.0f; }
+  state->xc[0] = 0.0f;
+  state->xc[1] = 0.0f;
   state->theta_e = 0.0f;
   state->tag = 0x52535430u;
   return DCL_KANAYAMA_PI_F32_OK;

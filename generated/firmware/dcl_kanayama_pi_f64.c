@@ -32,7 +32,7 @@
 #error "dcl_kanayama_pi_f64.c must not be built with -fassociative-math or -freciprocal-math (-funsafe-math-optimizations), nor where float arithmetic is evaluated in more precision (FLT_EVAL_METHOD != 0): its reductions round by adding 1.5 2^(mantissa bits)"
 #endif
 
-const char dcl_kanayama_pi_f64_version[] = "dcl_sym 0.1.0 dcl_kanayama_pi_f64 sha256:706a56082f79b95b";
+const char dcl_kanayama_pi_f64_version[] = "dcl_sym 0.1.0 dcl_kanayama_pi_f64 sha256:5b83d6fe0d599631";
 
 /* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
  * functions elsewhere). */
@@ -407,9 +407,9 @@ dcl_kanayama_pi_f64_status dcl_kanayama_pi_f64_set_plausibility(dcl_kanayama_pi_
 }
 
 dcl_kanayama_pi_f64_status dcl_kanayama_pi_f64_reset(dcl_kanayama_pi_f64_state *state) {
-  int i;
   if (state == NULL) return DCL_KANAYAMA_PI_F64_NULL_POINTER;
-  for (i = 0; i < DCL_KANAYAMA_PI_F64_N_STATE; ++i) { state->xc[i] = 0.0; }
+  state->xc[0] = 0.0;
+  state->xc[1] = 0.0;
   state->theta_e = 0.0;
   state->tag = 0x52535430u;
   return DCL_KANAYAMA_PI_F64_OK;

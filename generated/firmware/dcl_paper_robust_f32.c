@@ -32,7 +32,7 @@
 #error "dcl_paper_robust_f32.c must not be built with -fassociative-math or -freciprocal-math (-funsafe-math-optimizations), nor where float arithmetic is evaluated in more precision (FLT_EVAL_METHOD != 0): its reductions round by adding 1.5 2^(mantissa bits)"
 #endif
 
-const char dcl_paper_robust_f32_version[] = "dcl_sym 0.1.0 dcl_paper_robust_f32 sha256:db3a48493f9a6470";
+const char dcl_paper_robust_f32_version[] = "dcl_sym 0.1.0 dcl_paper_robust_f32 sha256:2355b15307eddd42";
 
 /* The error paths' helpers out of line, optimized for size (GCC and Clang; plain static
  * functions elsewhere). */
@@ -730,9 +730,13 @@ dcl_paper_robust_f32_status dcl_paper_robust_f32_set_plausibility(dcl_paper_robu
 }
 
 dcl_paper_robust_f32_status dcl_paper_robust_f32_reset(dcl_paper_robust_f32_state *state) {
-  int i;
   if (state == NULL) return DCL_PAPER_ROBUST_F32_NULL_POINTER;
-  for (i = 0; i < DCL_PAPER_ROBUST_F32_N_STATE; ++i) { state->xc[i] = 0.0f; }
+  state->xc[0] = 0.0f;
+  state->xc[1] = 0.0f;
+  state->xc[2] = 0.0f;
+  state->xc[3] = 0.0f;
+  state->xc[4] = 0.0f;
+  state->xc[5] = 0.0f;
   state->theta_e = 0.0f;
   state->tag = 0x52535430u;
   return DCL_PAPER_ROBUST_F32_OK;

@@ -264,9 +264,9 @@ def _state_parts(layout: StepLayout, common: dict[str, str]) -> dict[str, str | 
                            f"    return {name}_fail(out, {name}_state_status(xc_adv, "
                            f"{macro}_N_STATE, {macro}_NUMERICAL_ERROR));", "  }"],
         "xc_arg": "state->xc, ", "xc_adv_arg": ", xc_adv", "xu_arg": "xc_adv, ",
-        "reset_declarations": ["  int i;"],
-        "reset_state": [f"  for (i = 0; i < {macro}_N_STATE; ++i) {{ state->xc[i] = "
-                        f"{common['zero']}; }}"],
+        # one store per entry: GCC turns a zeroing loop of 8 floats or more into a call of
+        # memset, which the object would then need from the C library
+        "reset_state": [f"  state->xc[{i}] = {common['zero']};" for i in range(n_x)],
         "store_state": [f"  for (i = 0; i < {macro}_N_STATE; ++i) {{ state->xc[i] = xc_adv[i]; }}"],
     }
     if not layout.state_names:

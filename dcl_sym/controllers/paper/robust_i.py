@@ -128,8 +128,23 @@ def radius_command(nu_c: ca.SX, eps: ca.SX) -> ca.SX:
     """The measured velocity (2,) that moves a robot with wheels (1 + eps_i) times the
     model's at ``nu_c``: T^-1 diag(1 + eps)^-1 T nu_c (the inverse of
     :func:`robot_velocity`)."""
-    T = _wheel_map()
-    return ca.solve(T, (T @ nu_c) / (1 + eps))
+    return ca.solve(_wheel_map(), _wheel_command(nu_c, eps))
+
+
+def _wheel_command(nu_c: ca.SX, eps: ca.SX) -> ca.SX:
+    """The wheel command phi (2,) [rad/s]: the wheel speeds the encoders read when a
+    robot with wheels (1 + eps_i) times the model's moves at ``nu_c``, T nu_c / (1 +
+    eps) (:func:`radius_command` is T^-1 phi)."""
+    return (_wheel_map() @ nu_c) / (1 + eps)
+
+
+def _wheel_command_rate(nu_c: ca.SX, nu_c_dot: ca.SX, eps: ca.SX, eps_dot: ca.SX) -> ca.SX:
+    """d/dt of the wheel command phi = :func:`_wheel_command` (2,) [rad/s^2] along
+    nu_c_dot and eps_dot, by the quotient rule: (T nu_c_dot - phi eps_dot) / (1 + eps),
+    one division per wheel where AD of the quotient takes three (the firmware step
+    evaluates it up to three times per call).  ``robust_i_thm2`` fails unless it is the
+    rate of phi; ``tests/controllers/paper/test_robust_i.py`` compares it with AD's."""
+    return (_wheel_map() @ nu_c_dot - _wheel_command(nu_c, eps) * eps_dot) / (1 + eps)
 
 
 def _V1_closed() -> ca.SX:
@@ -157,11 +172,23 @@ def _true_velocity(nu_c: ca.SX) -> ca.SX:
 
 def adaptation_rate(nu_c: ca.SX) -> ca.SX:
     """eps_hat_dot = gamma (d W_dot / d eps_tilde)^T (2,) [1/s], W = normalized V1: the
-    gradient law that cancels the estimates' error in W_dot (by AD; W_dot is affine in
-    eps_tilde, so it is exact), for the outer loop's nu_c."""
-    rate = _along(normalized_V1(), _true_velocity(nu_c))
-    gradient = ca.substitute(ca.jacobian(rate, eps_tilde), eps_tilde, ca.SX.zeros(2))
-    return gamma * gradient.T
+    gradient law that cancels the estimates' error in W_dot (W_dot is affine in
+    eps_tilde, so it is exact), for the outer loop's nu_c.
+
+    Formed by the chain rule, each factor by AD: W_dot = dW/dq_e (5)(nu) + dW/dnu_r
+    nu_r_dot sees the robot's velocity nu only through (5), affine in nu, and that
+    velocity, T^-1 ((1 + eps_hat + eps_tilde) phi) for the wheel command phi = T nu_cmd
+    (:func:`robot_velocity` at :func:`radius_command`), is linear in eps_tilde: the
+    gradient is dW/dq_e d(5)/dnu T^-1 diag(phi).  So W is differentiated once for both
+    wheels (a forward sweep through W_dot per wheel repeats it), and each estimate
+    enters only through its wheel's phi: all the firmware step recomputes when it holds
+    the estimates (anti-windup).  ``robust_i_thm1`` checks that it cancels eps_tilde;
+    ``tests/controllers/paper/test_robust_i.py`` that it is the sweep's gradient."""
+    # W up to the constant -e_i^2 ln(e_i^2): the same gradient, formed with one division
+    W_q = ca.jacobian(e_i**2 * ca.log(e_i**2 + _V1_closed()), sym.q_e)
+    B_nu = ca.jacobian(error_dynamics(sym.q_e, sym.nu, sym.nu_r), sym.nu)
+    T_inv = ca.solve(_wheel_map(), ca.SX.eye(2))
+    return gamma * (W_q @ B_nu @ T_inv).T * _wheel_command(nu_c, eps_hat)
 
 
 def inner_laws_of_command() -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
@@ -169,9 +196,11 @@ def inner_laws_of_command() -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
     estimated radii, nu_cmd = :func:`radius_command` (nu_c, eps_hat), in terms of the
     outer loop's nu_c, its rate nu_c_dot and the estimates' rate eps_hat_dot (pure
     symbols), the measured nu, the state and p: ``paper_robust``'s inner loop
-    (:func:`dcl_sym.controllers.paper.robust.inner_laws`) at nu_cmd, its rate by AD."""
+    (:func:`dcl_sym.controllers.paper.robust.inner_laws`) at nu_cmd, its rate T^-1
+    ``_wheel_command_rate``."""
     nu_cmd = radius_command(sym.nu_c, eps_hat)
-    nu_cmd_dot = time_derivative(nu_cmd, [(sym.nu_c, sym.nu_c_dot), (eps_hat, eps_hat_dot)])
+    nu_cmd_dot = ca.solve(_wheel_map(), _wheel_command_rate(sym.nu_c, sym.nu_c_dot, eps_hat,
+                                                            eps_hat_dot))
     return (*inner_laws(nu_cmd, nu_cmd_dot), nu_cmd)
 
 
