@@ -121,6 +121,10 @@ def _firmware(args: argparse.Namespace) -> int:
         write_figures,
     )
 
+    if args.every_controller:
+        args.out = args.out or "build/firmware_controllers.json"
+        return _firmware_every_controller(args)
+    args.out = args.out or "build/firmware.json"
     args.controller = args.controller or "paper"
     wrong = (f"`--controller` must be one of {', '.join(CONTROLLERS)}, got "
              f"{args.controller!r}" if args.controller not in CONTROLLERS else
@@ -157,6 +161,44 @@ def _firmware(args: argparse.Namespace) -> int:
         print("error: firmware targets missed: " + "; ".join(failed), file=sys.stderr)
         return 1
     print("the firmware step is within its targets")
+    return 0
+
+
+def _firmware_every_controller(args: argparse.Namespace) -> int:
+    """``dcl-sym firmware --every-controller``: every shipped controller's f32 step at its
+    defaults, its budgets met or missed."""
+    from ..fileio import check_output_file
+    from ..studies.firmware import (
+        ToolchainMissing,
+        budget_table,
+        measure_controllers,
+        missed_targets,
+        write_figures,
+    )
+
+    alone = [f"`{option}`" for option, given in (
+        ("--controller", args.controller), ("--config", args.config),
+        ("--record", args.record), ("--sources", args.sources)) if given]
+    wrong = (f"`--every-controller` measures every shipped controller at its defaults: "
+             f"drop {', '.join(alone)}" if alone else
+             _saturating_limit_error(args.saturating_limit))
+    if wrong:
+        print(f"error: {wrong}", file=sys.stderr)
+        return 2
+    check_output_file(args.out, (".json",))
+    try:
+        measured = measure_controllers(tau_max=args.saturating_limit, cache_dir=args.cache)
+    except ToolchainMissing as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    print(f"wrote {write_figures(measured, args.out)}")
+    print("\n".join(budget_table(measured)))
+    failed = [f"{name}: {'; '.join(missed)}" for name, figures in measured.items()
+              if (missed := missed_targets(figures))]
+    if failed:
+        print("error: firmware targets missed: " + " | ".join(failed), file=sys.stderr)
+        return 1
+    print("every controller's firmware step is within its targets")
     return 0
 
 
@@ -348,8 +390,9 @@ def codegen_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def firmware_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", default="build/firmware.json",
-                        help="figures (default: build/firmware.json)")
+    parser.add_argument("--out", default=None,
+                        help="figures (default: build/firmware.json; with "
+                             "--every-controller build/firmware_controllers.json)")
     parser.add_argument("--record", action="store_true",
                         help="also record them and every controller's stable sample periods "
                              "for the firmware sources and README (then make codegen)")
@@ -361,6 +404,10 @@ def firmware_arguments(parser: argparse.ArgumentParser) -> None:
                              "refuses any other p); overrides --controller")
     parser.add_argument("--sources", metavar="DIR",
                         help="also write the firmware step's C files (f32, f64) there")
+    parser.add_argument("--every-controller", action="store_true",
+                        help="measure the f32 step of every shipped controller at its "
+                             "defaults and print each budget met or missed (exit 1 if one "
+                             "is missed); the figures go to --out")
     parser.add_argument("--saturating-limit", type=float, default=10.0,
                         help="tau_max [N m] of the saturating measurement (default: 10)")
     parser.add_argument("--cache", default="build/cache", help="compiled-library cache")

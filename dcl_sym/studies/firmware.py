@@ -27,11 +27,19 @@ import shutil
 import subprocess
 import tempfile
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from ..codegen.firmware import PRECISIONS, TARGETS, FirmwareSource, Status, firmware_sources
+from ..codegen.firmware import (
+    PRECISIONS,
+    TARGETS,
+    FirmwareSource,
+    Status,
+    controller_layout,
+    firmware_sources,
+)
 from ..codegen.firmware.layout import STABLE_PERIODS_PATH
 from ..codegen.flags import FIRMWARE_CFLAGS
 from ..controllers import CONTROLLERS
@@ -52,11 +60,14 @@ __all__ = [
     "WARNINGS",
     "ToolchainMissing",
     "missing_tools",
+    "budget_rows",
+    "budget_table",
     "cross_flags",
     "compile_object",
     "undefined_symbols",
     "measure",
     "measure_one",
+    "measure_controllers",
     "measurement_samples",
     "missed_targets",
     "record_stable_periods",
@@ -405,17 +416,64 @@ def measure(samples: dict[str, np.ndarray], p: np.ndarray, tau_max: float,
     return figures
 
 
+#: The memory budgets of both precisions: figure -> largest value (the others are the
+#: f32 step's, :data:`dcl_sym.codegen.firmware.TARGETS`).
+_MEMORY_TARGETS = {"data_bytes": 0, "bss_bytes": 0}
+
+
+def budget_rows(figures: dict, precision: str = "f32") -> list[tuple[str, int, int]]:
+    """(figure, value, target) of each budget of one precision of :func:`measure`'s
+    figures: :data:`dcl_sym.codegen.firmware.TARGETS` for f32, no .data or .bss in
+    either; a budget is met when value <= target."""
+    targets = {**(TARGETS if precision == "f32" else {}), **_MEMORY_TARGETS}
+    return [(key, figures[precision][key], limit) for key, limit in targets.items()]
+
+
 def missed_targets(figures: dict) -> list[str]:
-    """The targets the figures miss (:data:`dcl_sym.codegen.firmware.TARGETS` for the
-    f32 step; no double symbol in it; no .data or .bss in either precision), each as
-    ``"<precision> <figure> = <value> > <target>"``."""
-    failed = [f"f32 {key} = {figures['f32'][key]} > {limit}"
-              for key, limit in TARGETS.items() if figures["f32"][key] > limit]
+    """The targets the figures miss (:func:`budget_rows` of each precision measured; no
+    double symbol in the f32 step), each as ``"<precision> <figure> = <value> >
+    <target>"``."""
+    failed = []
+    for precision in (p for p in PRECISIONS if p in figures):
+        failed += [f"{precision} {key} = {value} > {limit}"
+                   for key, value, limit in budget_rows(figures, precision) if value > limit]
     if figures["f32"]["double_symbols"]:
         failed.append(f"f32 needs double symbols {figures['f32']['double_symbols']}")
-    failed += [f"{p} {kind}_bytes = {figures[p][f'{kind}_bytes']} > 0" for p in PRECISIONS
-               for kind in ("data", "bss") if figures[p][f"{kind}_bytes"]]
     return failed
+
+
+def measure_controllers(names: Sequence[str] | None = None, count: int = 32,
+                        duration: float | None = None, tau_max: float = 10.0,
+                        cache_dir: str | Path = "build/cache") -> dict[str, dict]:
+    """The f32 step of each controller of ``names`` (default: every shipped one) at its
+    defaults, measured as :func:`measure` measures the paper's: on ``count`` samples of
+    the controller's own run of the paper's scenario (its first ``duration`` [s],
+    default all of it) and the adversarial cases, ``tau_max`` [N m] the limit of the
+    saturating ones.  Returns name -> figures (``"toolchain"``, ``"f32"``), which
+    :func:`budget_rows`, :func:`missed_targets` and :func:`budget_table` read."""
+    found = {}
+    for name in names or list(CONTROLLERS):
+        controller = CONTROLLERS[name]
+        samples = measurement_samples(count, cache_dir, name, duration)
+        f32 = firmware_sources(controller_layout(controller))[0]
+        found[name] = measure(samples, controller.param_vector(), tau_max, [f32],
+                              controller=name, cache_dir=cache_dir)
+    return found
+
+
+def budget_table(measured: dict[str, dict]) -> list[str]:
+    """:func:`measure_controllers`' figures as a table, one line per controller: each
+    budget's value and whether it is met (``dcl-sym firmware --every-controller``)."""
+    rows = {name: budget_rows(figures) for name, figures in measured.items()}
+    heads = [f"{key} <= {limit:,}" for key, _, limit in next(iter(rows.values()))]
+    cells = {name: [f"{value:,} {'met' if value <= limit else 'MISSED'}"
+                    for _, value, limit in row] for name, row in rows.items()}
+    widths = [max(len(text) for text in column)
+              for column in zip(heads, *cells.values(), strict=True)]
+    first = max(map(len, ["controller", *rows]))
+    return ["  ".join([label.ljust(first), *(text.ljust(w) for text, w in
+                                             zip(texts, widths, strict=True))]).rstrip()
+            for label, texts in [("controller", heads), *cells.items()]]
 
 
 def summary(figures: dict) -> list[str]:
@@ -453,13 +511,20 @@ def write_figures(figures: dict, path: str | Path) -> Path:
 
 
 def measurement_samples(count: int = 32, cache_dir: str | Path = "build/cache",
-                        controller: str = "paper") -> dict[str, np.ndarray]:
+                        controller: str = "paper", duration: float | None = None
+                        ) -> dict[str, np.ndarray]:
     """``count`` inputs of the paper's run at 1 kHz under ``controller`` (its f64
     firmware step with its default gains, the plant and the reference as CasADi
-    functions), evenly spread over the run, each with the controller state it was met
-    with: what ``make firmware`` measures the step on."""
+    functions), evenly spread over the run (its first ``duration`` [s], default all of
+    it), each with the controller state it was met with: what ``make firmware``
+    measures the step on."""
 
     scenario = paper_scenario().with_controller(controller)
+    if duration is not None:  # the disturbance steps starting later never act in it
+        scenario = replace(scenario, T=duration, **{side: replace(
+            getattr(scenario, side), steps=tuple(step for step in getattr(scenario, side).steps
+                                                 if step[0] < duration))
+            for side in ("left", "right")})
     ref_fun = reference_function(REFERENCES[scenario.reference])
     run = run_firmware_loop(FirmwareController("f64", cache_dir=cache_dir,
                                                controller=controller), scenario,

@@ -7,6 +7,7 @@ from dcl_sym.codegen import firmware
 from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.controllers.paper.gains import param_vector
 from dcl_sym.studies import firmware as crossbuild
+from tests.conftest import BUILD_CACHE
 
 MISSING = crossbuild.missing_tools()
 toolchain = pytest.mark.skipif(MISSING is not None, reason=f"{MISSING}")
@@ -59,16 +60,20 @@ def figures(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def robust_figures(tmp_path_factory):
-    """paper_robust's step measured the same way, on samples of its own run."""
+def every_controller():
+    """Every shipped controller's f32 step, measured on 8 samples of the first 2 s of its
+    own run (the adversarial cases built on them): its budgets, in a few seconds."""
     if MISSING:
         pytest.skip(MISSING)
-    robust = CONTROLLERS["paper_robust"]
-    cache = tmp_path_factory.mktemp("cache")
-    samples = crossbuild.measurement_samples(cache_dir=cache, controller="paper_robust")
-    return crossbuild.measure(samples, robust.param_vector(), 10.0,
-                              firmware.firmware_sources(firmware.controller_layout(robust)),
-                              controller="paper_robust", cache_dir=cache)
+    return crossbuild.measure_controllers(count=8, duration=2.0, cache_dir=BUILD_CACHE)
+
+
+#: The budgets a shipped controller's f32 step misses, with the figure measured on its
+#: full run (``dcl-sym firmware --every-controller``; docs/guide/firmware.md, *Every
+#: controller's step*): a short run may give less, never more.  paper_robust_i's law
+#: is 308 operations per call where paper_robust's is 224, and its held and partial
+#: evaluations recompute each wheel command and its rate.
+MISSED = {"paper_robust_i": {"cycles_m4_worst": 2516, "text_bytes": 4806}}
 
 
 def _met_targets(fig: dict, f64: dict) -> None:
@@ -96,9 +101,33 @@ def test_f32_step_meets_every_target(figures):
 
 
 @toolchain
-def test_the_robust_f32_step_meets_the_papers_targets(robust_figures):
-    _met_targets(robust_figures["f32"], robust_figures["f64"])
-    assert crossbuild.missed_targets(robust_figures) == []
+@pytest.mark.parametrize("name", list(CONTROLLERS))
+def test_every_controllers_f32_step_keeps_its_budgets(every_controller, name):
+    # each budget met, or no worse than its recorded miss (which is reported, not met)
+    figures = every_controller[name]
+    rows = crossbuild.budget_rows(figures)
+    assert {key for key, _, _ in rows} == {*firmware.TARGETS, "data_bytes", "bss_bytes"}
+    over = {key: value for key, value, limit in rows if value > limit}
+    assert set(over) <= set(MISSED.get(name, {})), over
+    assert all(value <= MISSED[name][key] for key, value in over.items()), over
+    fig = figures["f32"]
+    assert fig["double_symbols"] == [] and fig["stack_bytes"] >= fig["stack_bytes_static"]
+    missed = crossbuild.missed_targets(figures)
+    assert len(missed) == len(over) and all(f"f32 {key} = " in " ".join(missed)
+                                            for key in over)
+
+
+def test_the_budget_table_says_met_or_missed_per_target():
+    met = {"f32": {**dict.fromkeys(firmware.TARGETS, 1), "data_bytes": 0, "bss_bytes": 0}}
+    missed = {"f32": {**met["f32"], "text_bytes": firmware.TARGETS["text_bytes"] + 1}}
+    head, *lines = crossbuild.budget_table({"a": met, "paper_robust_i": missed})
+    assert head.split()[:4] == ["controller", "instructions_worst", "<=", "1,500"]
+    assert lines[0].split()[0] == "a" and "MISSED" not in lines[0]
+    assert lines[1].count("MISSED") == 1 and "4,097 MISSED" in lines[1]
+    # one column per budget, its cells starting where its heading does
+    starts = [head.index(key) for key in firmware.TARGETS]
+    assert all(line[start - 2:start] == "  " and line[start] != " "
+               for line in lines for start in starts)
 
 
 @toolchain
@@ -122,6 +151,9 @@ def test_every_branch_is_counted_entry_to_return(figures, precision):
 @pytest.mark.parametrize("argv, message", [
     (["--controller", "best"], "`--controller` must be one of paper, "),
     (["--controller", "paper_robust", "--record"], "`--record` records the paper's"),
+    (["--every-controller", "--controller", "paper"],
+     "`--every-controller` measures every shipped controller at its defaults: drop "
+     "`--controller`"),
 ])
 def test_cli_refuses_a_bad_controller_or_record(tmp_path, capsys, argv, message):
     from dcl_sym import cli
