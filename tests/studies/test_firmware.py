@@ -117,6 +117,23 @@ def test_every_controllers_f32_step_keeps_its_budgets(every_controller, name):
                                             for key in over)
 
 
+@toolchain
+def test_cli_every_controller_prints_the_table_and_names_each_miss(tmp_path, monkeypatch, capsys,
+                                                                   every_controller):
+    from dcl_sym import cli
+
+    monkeypatch.setattr(crossbuild, "measure_controllers", lambda **k: every_controller)
+    out = tmp_path / "controllers.json"
+    status = cli.main(["firmware", "--every-controller", "--out", str(out)])
+    assert set(json.loads(out.read_text())) == set(CONTROLLERS)
+    printed = capsys.readouterr()
+    assert all(line.split()[0] in CONTROLLERS for line in
+               printed.out.splitlines()[2:2 + len(CONTROLLERS)])
+    missed = {name: crossbuild.missed_targets(f) for name, f in every_controller.items()}
+    assert status == (1 if any(missed.values()) else 0)
+    assert all(f"{name}: {m[0]}" in printed.err for name, m in missed.items() if m)
+
+
 def test_the_budget_table_says_met_or_missed_per_target():
     met = {"f32": {**dict.fromkeys(firmware.TARGETS, 1), "data_bytes": 0, "bss_bytes": 0}}
     missed = {"f32": {**met["f32"], "text_bytes": firmware.TARGETS["text_bytes"] + 1}}
