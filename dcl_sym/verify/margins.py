@@ -76,6 +76,7 @@ __all__ = [
     "frozen_inner_points",
     "frozen_state",
     "inner_loop",
+    "is_stable",
     "jsonable",
     "lowest_stable_rate",
     "sampled_loop",
@@ -339,6 +340,34 @@ def sampled_loop(controller: Controller, rate: float, delay: int = 0,
     }
 
 
+def is_stable(controller: Controller, rate: float, delay: int, measurement: str = "nu",
+              options: MarginOptions | None = None) -> bool:
+    """Whether the sampled loop at ``rate`` with a lag of ``delay`` samples on
+    ``measurement`` is stable at every frozen point: the worst point's spectral radius
+    (:func:`worst_radius`) below 1, the test :func:`lowest_stable_rate` searches with.
+
+    Parameters
+    ----------
+    controller : Controller
+        Any registered controller.
+    rate : float
+        Sample rate [Hz], > 0.
+    delay : int
+        Lag [samples], >= 0.
+    measurement : {"nu", "q", "both"}
+        What the lag delays.
+    options : MarginOptions, optional
+        Reference, frozen points, substeps, actuator lag (default: the defaults).
+
+    Returns
+    -------
+    bool
+        True when the largest spectral radius of the step's Jacobian is < 1.
+    """
+    options = options or MarginOptions()
+    return worst_radius(controller, options, rate, measurement_lags(delay, measurement))[0] < 1
+
+
 def lowest_stable_rate(controller: Controller, delay: int, measurement: str = "nu",
                        options: MarginOptions | None = None) -> float | None:
     """The lowest sample rate above which every rate is stable, for a lag of ``delay``
@@ -363,10 +392,9 @@ def lowest_stable_rate(controller: Controller, delay: int, measurement: str = "n
     """
     options = options or MarginOptions()
     check_request(options.min_rate, delay, measurement)
-    lags = measurement_lags(delay, measurement)
 
     def stable(rate: float) -> bool:
-        return worst_radius(controller, options, rate, lags)[0] < 1
+        return is_stable(controller, rate, delay, measurement, options)
 
     count = math.ceil(_SCAN_PER_DECADE * math.log10(options.max_rate / options.min_rate)) + 1
     rates = np.geomspace(options.min_rate, options.max_rate, count)

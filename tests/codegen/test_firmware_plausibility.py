@@ -33,7 +33,7 @@ from dcl_sym.sim.scenario_toml import paper_scenario
 from dcl_sym.sim.simulator import initial_state
 from dcl_sym.sim.timeline import disturbance
 from dcl_sym.verify import margins
-from dcl_sym.verify.margins import MarginOptions, lowest_stable_rate
+from dcl_sym.verify.margins import MarginOptions, is_stable, lowest_stable_rate
 from tests.conftest import ROOT
 from tests.controllers.test_registry import _guide_example
 
@@ -401,12 +401,6 @@ def test_adversarial_table_under_address_and_undefined_sanitizers(tmp_path, name
 
 # --- 4. dt_max from the margins --------------------------------------------------------------
 
-def _stable(controller, rate, lag):
-    # the test lowest_stable_rate searches with: the worst frozen point's spectral radius
-    return margins.worst_radius(controller, MarginOptions(), rate,
-                                margins.measurement_lags(lag, "nu"))[0] < 1
-
-
 def test_recorded_stable_periods_are_the_margins():
     # each recorded rate is where the margins' sampled loop turns stable, to the search's
     # last bracket: stable at the rate, unstable at the bracket's lower end (the scan's
@@ -422,11 +416,11 @@ def test_recorded_stable_periods_are_the_margins():
         assert len(rates) == firmware.LAGS
         for lag, rate in enumerate(rates):
             if rate is None:
-                assert not _stable(controller, options.max_rate, lag), (name, lag)
+                assert not is_stable(controller, options.max_rate, lag), (name, lag)
                 continue
-            assert _stable(controller, rate, lag), (name, lag, rate)
+            assert is_stable(controller, rate, lag), (name, lag, rate)
             if rate > options.min_rate:
-                assert not _stable(controller, rate / bracket, lag), (name, lag, rate)
+                assert not is_stable(controller, rate / bracket, lag), (name, lag, rate)
         periods = firmware.controller_layout(controller).dt_stable
         assert periods == tuple(min(firmware.DT_MAX, 1 / (firmware.SAFETY * r)) for r in rates)
 
