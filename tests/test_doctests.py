@@ -12,6 +12,7 @@ import pytest
 
 import dcl_sym
 from dcl_sym.controllers import Controller, Laws
+from tests.conftest import BUILD_CACHE
 from tests.test_init import _public_api, _sections
 
 #: The public objects documented with examples, by the name the reference shows.
@@ -35,9 +36,14 @@ def test_examples_run(name, tmp_path, monkeypatch):
         f"`{name}` has no numpydoc 'Examples\\n--------' section")
     tests = doctest.DocTestFinder(recurse=False).find(obj, name, globs={})
     assert len(tests) == 1 and tests[0].examples, f"`{name}`: no `>>>` example"
-    # what the examples write (tempfile.mkdtemp(), relative paths) lands in tmp_path
+    # what the examples write (tempfile.mkdtemp(), relative paths) lands in tmp_path, but
+    # for the compiled libraries: its build/cache, the package's default, is the session's
+    # (each library compiled once for the whole suite, as a user's examples share theirs)
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     monkeypatch.chdir(tmp_path)
+    BUILD_CACHE.mkdir(parents=True, exist_ok=True)
+    (tmp_path / "build").mkdir()
+    (tmp_path / "build" / "cache").symlink_to(BUILD_CACHE, target_is_directory=True)
     if name == "run":
         # every claim kind, but one margin claim and no region search: the full run is
         # tests/test_cli.py's (test_verify_prints_the_table_and_writes_the_report)

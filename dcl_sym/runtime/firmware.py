@@ -164,9 +164,8 @@ class FirmwareController:
 
     Examples
     --------
-    >>> import tempfile
     >>> from dcl_sym import FirmwareController
-    >>> step = FirmwareController("f64", cache_dir=tempfile.mkdtemp())
+    >>> step = FirmwareController("f64")  # compiled once into build/cache
     >>> ref = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0]  # x_r, y_r, theta_r, v_r, ...
     >>> out = step.step(q=[0.0, 0.0, 0.0], nu=[1.0, 0.0], ref=ref, dt=1e-3)
     >>> out.status.name, out.tau.shape

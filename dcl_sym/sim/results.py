@@ -114,11 +114,10 @@ class SimulationResult:
 
     Examples
     --------
-    >>> import tempfile
     >>> from dcl_sym import Simulator, paper_scenario, with_overrides
     >>> scenario = with_overrides(paper_scenario(), ["simulation.T=2", "disturbance.left.steps=[]",
     ...                                              "disturbance.right.steps=[]"])
-    >>> result = Simulator(tempfile.mkdtemp()).run(scenario)
+    >>> result = Simulator().run(scenario)
     >>> float(result.t[-1]), result.q.shape[1], result.tau_hat.shape[1]
     (2.0, 3, 2)
     """

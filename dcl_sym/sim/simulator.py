@@ -134,9 +134,8 @@ class Simulator:
 
     Examples
     --------
-    >>> import tempfile
     >>> from dcl_sym import Simulator, paper_scenario
-    >>> result = Simulator(tempfile.mkdtemp()).run(paper_scenario())
+    >>> result = Simulator().run(paper_scenario())  # compiled once into build/cache
     >>> round(result.metrics["settling_time"], 2)
     3.61
     """
