@@ -58,7 +58,8 @@ MARGIN_FACTOR = 3.0
 #: Hurwitz (below), up to a quarter of the sample rate [rad/s] (the estimator's Euler
 #: step l h = 2 omega_b / rate stays <= 1/2), scanned with 8 values per decade (the
 #: saturated margin falls again near that lowest bandwidth), then bisection above the
-#: largest that keeps the margin.
+#: largest that keeps the margin: at most 16 steps, ending once the bracket's ends have
+#: the same whole rad/s (the result, rounded down, is then known).
 _RATE_FRACTION, _SCAN_PER_DECADE, _BISECTIONS = 0.25, 8, 16
 #: The kappa of the saturated loop (tanh flat: only sigma2 acts).
 _FLAT = 1e-6
@@ -273,6 +274,8 @@ def synthesize(rate: float, delay: int, robot: RobotParams | None = None,
     if feasible[-1] < count - 1:
         high = float(grid[feasible[-1] + 1])
         for _ in range(_BISECTIONS):
+            if math.floor(low) == math.floor(high):
+                break  # the boundary lies in [low, high): its whole rad/s is known
             middle = math.sqrt(low * high)
             low, high = (middle, high) if keeps(middle) else (low, middle)
     bandwidth = float(math.floor(low))
