@@ -393,7 +393,7 @@ def _reference_point(base: Scenario) -> np.ndarray:
     return reference_start(base.reference)[0:2]
 
 
-def certified_set(base: Scenario) -> tuple[RegionClaim, float]:
+def certified_set(base: Scenario, level: float | None = None) -> tuple[RegionClaim, float]:
     """The certified set of the scenario's controller: its first region claim and the
     level of the verifier's search (:func:`dcl_sym.verify.region.certify_region`, the
     default effort) -- a certificate only when that search converged (the claim
@@ -402,6 +402,15 @@ def certified_set(base: Scenario) -> tuple[RegionClaim, float]:
     torque limit on both wheels, reference and constant disturbance, the default robot
     (the plant the model) and gains, a continuous-time controller and ideal sensors; the
     initial errors and velocity are free.
+
+    Parameters
+    ----------
+    base : Scenario
+        The study's scenario.
+    level : float, optional
+        The claim's level c [m^2] where the claim is decided already (``numbers["level"]``
+        of its :class:`dcl_sym.verify.engine.ClaimResult`, e.g. through the cache ``make
+        verify`` keeps); None: the search is run.
 
     Returns
     -------
@@ -433,7 +442,7 @@ def certified_set(base: Scenario) -> tuple[RegionClaim, float]:
     if differs:
         raise SweepError(f"`--certified` needs the settings of `{claim.id}`: "
                          + "; ".join(differs))
-    return claim, certify_region(controller, claim)["level"]
+    return claim, certify_region(controller, claim)["level"] if level is None else level
 
 
 def _write_table(path: Path, table: list[tuple[str, dict, dict]]) -> Path:

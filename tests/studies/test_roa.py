@@ -201,6 +201,19 @@ def test_the_certified_set_needs_the_claims_settings(setting, message):
         certified_set(robust)
 
 
+def test_a_decided_level_is_taken_without_a_search_and_still_needs_the_settings(monkeypatch):
+    from dcl_sym.studies import roa
+
+    def no_search(*args, **kwargs):
+        raise AssertionError("the search ran for a level that was given")
+
+    monkeypatch.setattr(roa, "certify_region", no_search)
+    base = with_overrides(paper_scenario(), LIMITED[:-1])
+    assert certified_set(base, level=0.125) == (PAPER.region_claims[0], 0.125)
+    with pytest.raises(SweepError, match="actuators.tau_max = 80"):
+        certified_set(with_overrides(base, ["actuators.tau_max=60"]), level=0.125)
+
+
 @pytest.mark.parametrize("stopped", [1, 2], ids=["in the box", "in the first slice"])
 def test_an_interrupted_study_resumes_from_its_phase(study, simulator, tmp_path, capsys,
                                                      monkeypatch, stopped):
