@@ -114,11 +114,11 @@ def test_simulate_with_overrides_and_plots(tmp_path, capsys, cache):
     assert "  rms_position_error   - (the run never settles)\n" in text
 
 
-def test_simulate_csv_with_a_record_spacing(tmp_path, capsys):
+def test_simulate_csv_with_a_record_spacing(tmp_path, capsys, cache):
     out = tmp_path / "run.csv"
     code = main(["simulate", "--set", "simulation.T=0.5", "--set", "disturbance.left.steps=[]",
                  "--set", "disturbance.right.steps=[]", "--record-dt", "0.01", "--out",
-                 str(out), "--cache", str(tmp_path / "cache")])
+                 str(out), "--cache", str(cache)])
     text = capsys.readouterr().out
     assert code == 0 and "51 records" in text and "settling_time" in text
     assert " N m/s" in text and " s\n" in text  # metrics carry their units
