@@ -7,6 +7,7 @@ from dcl_sym.codegen import firmware
 from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.controllers.paper.gains import param_vector
 from dcl_sym.studies import firmware as crossbuild
+from tests.conftest import BUILD_CACHE
 
 MISSING = crossbuild.missing_tools()
 toolchain = pytest.mark.skipif(MISSING is not None, reason=f"{MISSING}")
@@ -50,25 +51,25 @@ def test_every_controller_cross_compiles_with_warnings_as_errors(tmp_path, name,
 
 
 @pytest.fixture(scope="module")
-def figures(tmp_path_factory):
+def figures():
     if MISSING:
         pytest.skip(MISSING)
-    cache = tmp_path_factory.mktemp("cache")
-    return crossbuild.measure(crossbuild.measurement_samples(cache_dir=cache), param_vector(),
-                              10.0, cache_dir=cache)
+    # the session's compiled-library cache: the measurement's run and host step are the
+    # libraries the rest of the suite builds
+    return crossbuild.measure(crossbuild.measurement_samples(cache_dir=BUILD_CACHE),
+                              param_vector(), 10.0, cache_dir=BUILD_CACHE)
 
 
 @pytest.fixture(scope="module")
-def robust_figures(tmp_path_factory):
+def robust_figures():
     """paper_robust's step measured the same way, on samples of its own run."""
     if MISSING:
         pytest.skip(MISSING)
     robust = CONTROLLERS["paper_robust"]
-    cache = tmp_path_factory.mktemp("cache")
-    samples = crossbuild.measurement_samples(cache_dir=cache, controller="paper_robust")
+    samples = crossbuild.measurement_samples(cache_dir=BUILD_CACHE, controller="paper_robust")
     return crossbuild.measure(samples, robust.param_vector(), 10.0,
                               firmware.firmware_sources(firmware.controller_layout(robust)),
-                              controller="paper_robust", cache_dir=cache)
+                              controller="paper_robust", cache_dir=BUILD_CACHE)
 
 
 def _met_targets(fig: dict, f64: dict) -> None:
@@ -159,7 +160,7 @@ def test_cli_writes_build_firmware_json(tmp_path, monkeypatch, capsys, figures):
 
     monkeypatch.setattr(crossbuild, "measure", lambda *a, **k: figures)
     out = tmp_path / "firmware.json"
-    status = cli.main(["firmware", "--out", str(out), "--cache", str(tmp_path)])
+    status = cli.main(["firmware", "--out", str(out), "--cache", str(BUILD_CACHE)])
     written = json.loads(out.read_text())
     for precision in ("f32", "f64"):
         assert {"text_bytes", "data_bytes", "bss_bytes", "stack_bytes", "instructions_worst",
