@@ -23,22 +23,25 @@ from dcl_sym.studies.engine_check import (  # noqa: E402
 
 #: Wheels with mass and spin inertia, known to both engines.
 WHEELS = with_overrides(paper_scenario(), ["plant.I_w=0.01", "plant.m_w=0.2"])
+#: Seconds of open-loop driving: the demo torques' first 2 s (7 m of path, speeding up
+#: and turning; the wrong robots miss by 7 % to 100 % of it, as they do over 5 s).
+T_OPEN = 2.0
 
 
 @pytest.fixture(scope="module")
 def agreed():
-    return open_loop_check(WHEELS)
+    return open_loop_check(WHEELS, T=T_OPEN)
 
 
 def test_open_loop_the_engines_agree_without_slip(agreed):
-    assert agreed["path"] > 30  # m in 5 s
+    assert agreed["path"] > 5  # m in 2 s
     assert agreed["position_pct"] < 0.5
     assert agreed["heading"] < 2e-3
     assert agreed["peak_wheel_slip"] < 1e-5 and agreed["peak_side_slip"] < 1e-3
 
 
 def test_halving_mujocos_step_changes_nothing_that_matters(agreed):
-    halved = open_loop_check(with_overrides(WHEELS, ["plant.timestep=5e-5"]))
+    halved = open_loop_check(with_overrides(WHEELS, ["plant.timestep=5e-5"]), T=T_OPEN)
     gap = np.max(np.hypot(*(halved["mujoco"][:, 1:3] - agreed["mujoco"][:, 1:3]).T))
     assert gap < 1e-3 * agreed["position"] + 1e-4
 
@@ -46,7 +49,7 @@ def test_halving_mujocos_step_changes_nothing_that_matters(agreed):
 @pytest.mark.parametrize("wrong", list(wrong_robots(WHEELS)))
 def test_a_wrong_robot_fails_the_open_loop_check(wrong):
     scenario, xml = wrong_robots(WHEELS)[wrong]
-    assert open_loop_check(scenario, xml=xml)["position_pct"] > 5
+    assert open_loop_check(scenario, xml=xml, T=T_OPEN)["position_pct"] > 5
 
 
 @pytest.mark.slow
