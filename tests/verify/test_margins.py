@@ -171,7 +171,9 @@ def test_delay_margin_is_the_limit_of_the_sampled_loop():
     margin = delay_margin(PAPER, "nu", FEW)
     assert margin["seconds"] == pytest.approx(1.97e-4, rel=0.01)
     assert margin["omega"] == pytest.approx(528.8, rel=0.01)
-    rate = 50000.0  # 20 us: the lag that fits in the margin is stable, one more is not
+    # 40 us samples: the lag that fits in the margin (4 samples, 160 us) is stable, one
+    # more (200 us) is not (spectral radii 0.99996 and 1.00002)
+    rate = 25000.0
     fits = math.floor(margin["seconds"] * rate)
     two = replace(FEW, points=2)
     assert sampled_loop(PAPER, rate, fits, "nu", two)["stable"]
