@@ -51,12 +51,13 @@ def test_every_controller_cross_compiles_with_warnings_as_errors(tmp_path, name,
 
 
 @pytest.fixture(scope="module")
-def figures(tmp_path_factory):
+def figures():
     if MISSING:
         pytest.skip(MISSING)
-    cache = tmp_path_factory.mktemp("cache")
-    return crossbuild.measure(crossbuild.measurement_samples(cache_dir=cache), param_vector(),
-                              10.0, cache_dir=cache)
+    # the session's compiled-library cache: the measurement's run and host step are the
+    # libraries the rest of the suite builds
+    return crossbuild.measure(crossbuild.measurement_samples(cache_dir=BUILD_CACHE),
+                              param_vector(), 10.0, cache_dir=BUILD_CACHE)
 
 
 @pytest.fixture(scope="module")
@@ -208,7 +209,7 @@ def test_cli_writes_build_firmware_json(tmp_path, monkeypatch, capsys, figures):
 
     monkeypatch.setattr(crossbuild, "measure", lambda *a, **k: figures)
     out = tmp_path / "firmware.json"
-    status = cli.main(["firmware", "--out", str(out), "--cache", str(tmp_path)])
+    status = cli.main(["firmware", "--out", str(out), "--cache", str(BUILD_CACHE)])
     written = json.loads(out.read_text())
     for precision in ("f32", "f64"):
         assert {"text_bytes", "data_bytes", "bss_bytes", "stack_bytes", "instructions_worst",
