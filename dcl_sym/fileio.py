@@ -11,21 +11,24 @@ the link's target, atomically beside it, and the link stays (:func:`output_targe
 
 Also the checks of an output path made before the work starts
 (:func:`check_output_file`, :func:`check_output_dir`, :func:`check_not_an_input`), so a
-run never ends in an unwritable path nor overwrites what it reads."""
+run never ends in an unwritable path nor overwrites what it reads; and :func:`locked`,
+which lets processes that would make the same output take turns."""
 
 from __future__ import annotations
 
 import errno
+import fcntl
 import os
 import shutil
 import tempfile
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 
 from .errors import DiskFullError, OutputPathError
 
 __all__ = ["atomic_write_bytes", "atomic_write_text", "atomic_write_files", "check_output_file",
-           "check_output_dir", "check_not_an_input", "disk_full", "output_target"]
+           "check_output_dir", "check_not_an_input", "disk_full", "locked", "output_target"]
 
 #: The errors of a file system without room (for the file or for the user's quota).
 _FULL = (errno.ENOSPC, errno.EDQUOT)
@@ -247,3 +250,19 @@ def check_not_an_input(out: str | os.PathLike, inputs: Sequence[str | os.PathLik
         if given is not None and Path(os.path.realpath(given)) == target:
             raise OutputPathError(f"`{option} {out}` is the input `{given}`: writing it would "
                                   "replace what the run reads; choose another output file")
+
+
+@contextmanager
+def locked(target: str | os.PathLike) -> Iterator[None]:
+    """An exclusive lock on ``target``, held across processes while the block runs (an
+    advisory ``flock`` on ``<target>.lock`` beside it, the folder created if missing):
+    two processes building or deciding the same thing take turns, and the second finds
+    the first's result."""
+    target = Path(target)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with open(target.with_name(target.name + ".lock"), "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)

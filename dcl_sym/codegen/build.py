@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import ctypes
 import errno
-import fcntl
 import hashlib
 import os
 import shlex
@@ -20,8 +19,7 @@ import subprocess
 import sys
 import tempfile
 import threading
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Sequence
 from importlib import resources
 from pathlib import Path
 from string import Template
@@ -30,7 +28,7 @@ import casadi as ca
 
 from ..controllers.layout import layout_defines
 from ..errors import CodegenError, CompileError, DiskFullError, LibraryError
-from ..fileio import disk_full
+from ..fileio import disk_full, locked
 from .flags import CFLAGS, compiler
 from .library import GeneratedLibrary, find
 
@@ -118,7 +116,7 @@ def _cached_build(name: str, sources: Sequence[tuple[str, str]], cache_dir: str 
         return target
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
-        with _locked(target):
+        with locked(target):
             problem = check_library(target)  # another process may have built it meanwhile
             if problem is None:
                 return target
@@ -264,24 +262,13 @@ def install_library(name: str, data: bytes, sha256: str, cache_dir: str | Path) 
                            f"sender's {sha256}; it was not installed")
     target = Path(cache_dir) / name
     target.parent.mkdir(parents=True, exist_ok=True)
-    with _locked(target):
+    with locked(target):
         if check_library(target) is not None:
             with tempfile.TemporaryDirectory(dir=target.parent,
                                              prefix=f".{target.stem}-") as tmp:
                 Path(tmp, name).write_bytes(data)
                 _move_in(Path(tmp, name), target)
     return target
-
-
-@contextmanager
-def _locked(target: Path) -> Iterator[None]:
-    """An exclusive lock on ``target``'s build, held across processes."""
-    with open(target.with_name(target.name + ".lock"), "a") as fh:
-        fcntl.flock(fh, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
 
 
 def _build_size(sources: Sequence[tuple[str, str]]) -> int:

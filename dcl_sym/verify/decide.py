@@ -15,7 +15,9 @@ decided claim is stored under that key (``<cache>/<key>.pkl``, written atomicall
 later run whose key matches takes the stored result instead of searching again, after
 the procedure's :meth:`Procedure.recheck` has re-checked it from its certificate (the
 counterexamples re-evaluated, for instance).  A result that fails its re-check, or a
-file that cannot be read, is decided afresh; a changed claim has another key.
+file that cannot be read, is decided afresh; a changed claim has another key.  Runs on
+the same cache take turns (:func:`dcl_sym.fileio.locked`): a second run started while
+the first decides waits for it, then takes its results instead of deciding them twice.
 
 **In parallel.**  Claims not in the cache are decided by ``jobs`` worker processes
 (forked, so the claims built once are shared), the most expensive first (the last run's
@@ -32,6 +34,7 @@ import os
 import pickle
 import time
 from collections.abc import Callable, Sequence
+from contextlib import nullcontext
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
@@ -41,7 +44,7 @@ import sympy
 
 from ..core.checks import CheckKind, Claim, MarginClaim, RegionClaim, Status
 from ..errors import ParameterError
-from ..fileio import atomic_write_bytes
+from ..fileio import atomic_write_bytes, locked
 from .engine import ClaimResult, VerifyOptions, claim_box, claim_positive, evaluate, verify_claim
 from .margin_claims import recheck_margin_claim, verify_margin_claim
 from .region import RegionOptions
@@ -363,50 +366,52 @@ def decide_all(claims: Sequence, opts: VerifyOptions | None = None, jobs: int | 
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise ParameterError(f"`jobs` must be an integer >= 1, got {jobs!r}")
     folder = Path(cache) if cache is not None else None
-    results: list[ClaimResult | None] = [None] * len(claims)
-    keys = [_key(claim, opts) for claim in claims] if folder is not None else []
-    if folder is not None:
-        for k, (claim, key) in enumerate(zip(claims, keys, strict=True)):
-            path = folder / f"{key}.pkl"
-            results[k] = _stored(claim, path) if path.exists() else None
-    todo = [k for k, r in enumerate(results) if r is None]
-    times = _times(folder)
-    todo.sort(key=lambda k: -times.get(claims[k].id, _procedure(claims[k]).cost(claims[k])))
-    shown = 0
-
-    def show() -> None:  # every result known, up to the first one that is not
-        nonlocal shown
-        while shown < len(results) and results[shown] is not None:
-            if progress:
-                progress(results[shown])
-            shown += 1
-
-    def finished(k: int, outcome: ClaimResult, seconds: float) -> None:
-        results[k] = replace(outcome, claim=claims[k])
-        times[claims[k].id] = round(seconds, 3)
+    # a second run on the same cache waits for the first, then takes its results
+    with locked(folder / "results") if folder is not None else nullcontext():
+        results: list[ClaimResult | None] = [None] * len(claims)
+        keys = [_key(claim, opts) for claim in claims] if folder is not None else []
         if folder is not None:
-            try:
-                data = pickle.dumps(replace(outcome, claim=None))
-            except (pickle.PicklingError, TypeError, AttributeError):
-                data = None  # a result that does not pickle is decided again next time
-            if data is not None:
-                atomic_write_bytes(folder / f"{keys[k]}.pkl", data)
-        show()
+            for k, (claim, key) in enumerate(zip(claims, keys, strict=True)):
+                path = folder / f"{key}.pkl"
+                results[k] = _stored(claim, path) if path.exists() else None
+        todo = [k for k, r in enumerate(results) if r is None]
+        times = _times(folder)
+        todo.sort(key=lambda k: -times.get(claims[k].id, _procedure(claims[k]).cost(claims[k])))
+        shown = 0
 
-    show()
-    if jobs == 1 or len(todo) < 2:
-        for k in todo:
-            start = time.perf_counter()
-            finished(k, decide(claims[k], opts), time.perf_counter() - start)
-    else:
-        _PENDING[:] = claims
-        try:
-            with multiprocessing.get_context("fork").Pool(min(jobs, len(todo))) as pool:
-                for k, outcome, seconds in pool.imap_unordered(
-                        _decide_pending, [(k, opts) for k in todo]):
-                    finished(k, outcome, seconds)
-        finally:
-            _PENDING.clear()
-    if folder is not None and todo:
-        atomic_write_bytes(folder / "times.json", (json.dumps(times, indent=1) + "\n").encode())
-    return results
+        def show() -> None:  # every result known, up to the first one that is not
+            nonlocal shown
+            while shown < len(results) and results[shown] is not None:
+                if progress:
+                    progress(results[shown])
+                shown += 1
+
+        def finished(k: int, outcome: ClaimResult, seconds: float) -> None:
+            results[k] = replace(outcome, claim=claims[k])
+            times[claims[k].id] = round(seconds, 3)
+            if folder is not None:
+                try:
+                    data = pickle.dumps(replace(outcome, claim=None))
+                except (pickle.PicklingError, TypeError, AttributeError):
+                    data = None  # a result that does not pickle is decided again next time
+                if data is not None:
+                    atomic_write_bytes(folder / f"{keys[k]}.pkl", data)
+            show()
+
+        show()
+        if jobs == 1 or len(todo) < 2:
+            for k in todo:
+                start = time.perf_counter()
+                finished(k, decide(claims[k], opts), time.perf_counter() - start)
+        else:
+            _PENDING[:] = claims
+            try:
+                with multiprocessing.get_context("fork").Pool(min(jobs, len(todo))) as pool:
+                    for k, outcome, seconds in pool.imap_unordered(
+                            _decide_pending, [(k, opts) for k in todo]):
+                        finished(k, outcome, seconds)
+            finally:
+                _PENDING.clear()
+        if folder is not None and todo:
+            atomic_write_bytes(folder / "times.json", (json.dumps(times, indent=1) + "\n").encode())
+        return results

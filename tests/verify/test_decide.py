@@ -148,3 +148,45 @@ def test_a_margin_claim_that_contradicts_its_own_figures_is_decided_afresh(tmp_p
     path.write_bytes(pickle.dumps(replace(sampled, claim=None, status=Status.FALSIFIED)))
     again = decide_all(claims, FAST, jobs=1, cache=tmp_path)
     assert [r.as_json() for r in again] == [r.as_json() for r in first]
+
+
+def test_a_second_run_on_the_same_cache_waits_and_takes_the_first_runs_results(
+        tmp_path, monkeypatch):
+    import fcntl
+    import multiprocessing
+    import time
+
+    import dcl_sym.verify.decide as module
+
+    claims = _cheap()[:1]
+    real = module.decide
+
+    def slow(claim, opts):  # the first run holds the cache for a while
+        time.sleep(1.5)
+        return real(claim, opts)
+
+    def first_run():
+        monkeypatch.setattr(module, "decide", slow)
+        decide_all(claims, FAST, jobs=1, cache=tmp_path)
+
+    child = multiprocessing.get_context("fork").Process(target=first_run)
+    child.start()
+    lock = tmp_path / "results.lock"
+    held = False
+    while child.is_alive() and not held:  # until the first run holds the lock
+        if lock.exists():
+            with open(lock, "a") as fh:
+                try:
+                    fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                    fcntl.flock(fh, fcntl.LOCK_UN)
+                except BlockingIOError:
+                    held = True
+        time.sleep(0.01)
+    assert held, "the first run never held the cache's lock"
+    decided = []
+    monkeypatch.setattr(module, "decide", lambda c, o: decided.append(c) or real(c, o))
+    (result,) = decide_all(claims, FAST, jobs=1, cache=tmp_path)
+    child.join()
+    assert child.exitcode == 0
+    assert decided == []  # it waited, then took the stored result
+    assert result.status is Status.PROVEN
