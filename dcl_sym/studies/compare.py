@@ -28,6 +28,12 @@ gains), every metric from the solution (every accepted step of the integrator):
 - ``control_effort`` [N^2 m^2 s]: the integral of |tau|^2 over the run;
 - ``torque_variation`` [N m/s]: the total variation of the torque per second (the
   ``chattering`` metric);
+- ``limit_fraction`` [1]: the share of the run a wheel's torque is at its limit
+  (:func:`dcl_sym.sim.metrics.limit_fraction`), and ``held_fraction`` [1]: the share of
+  samples at which the command beyond a limit holds the integrators
+  (:func:`dcl_sym.sim.metrics.held_fraction`; 0 for a controller without integrators);
+  ``dcl-sym tune``'s hard requirement ``limit_fraction`` bounds
+  the larger of the two (:func:`dcl_sym.studies.tune.at_limit`);
 - ``observer_convergence_time`` [s]: for a controller with a disturbance estimate the
   worst convergence time over the disturbance steps (inf if one never converges); NaN
   for a controller without one.

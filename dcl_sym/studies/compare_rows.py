@@ -48,7 +48,8 @@ COLUMNS = (
     ("rms_position_error", "m"), ("peak_position_error", "m"),
     ("rms_heading_error", "rad"), ("peak_heading_error", "rad"),
     ("settling_time", "s"), ("peak_torque", "N m"), ("control_effort", "N^2 m^2 s"),
-    ("torque_variation", "N m/s"), ("observer_convergence_time", "s"),
+    ("torque_variation", "N m/s"), ("limit_fraction", "1"), ("held_fraction", "1"),
+    ("observer_convergence_time", "s"),
     ("peak_wheel_slip", "m/s"), ("peak_side_slip", "m/s"), ("slip_time", "s"), ("steps", ""),
     ("note", ""),
 )
@@ -162,11 +163,10 @@ def _row(scenario: Scenario, solution, transient: float) -> dict:
         "torque_variation": solution.metrics["chattering"],
         "observer_convergence_time": convergence,
         **{key: solution.metrics.get(key, math.nan) for key in SLIP_COLUMNS},
-        "steps": solution.steps,
-        # not a column of the table: what ``dcl-sym tune`` requires of a run
         "limit_fraction": limit_fraction(solution.t, solution.tau, scenario.tau_max),
         "held_fraction": held_fraction(solution.xc, [
             n in scenario.descriptor.integrators for n in scenario.descriptor.state_names]),
+        "steps": solution.steps,
     }
 
 
@@ -194,7 +194,7 @@ def _gains_label(scenario: Scenario) -> str:
 
 def _not_run(status: str, note: str) -> dict:
     """The values of a row with no run (a diverged run's, or a tuning's outcome)."""
-    return {**dict.fromkeys((*_METRICS, "limit_fraction", "held_fraction"), math.nan),
+    return {**dict.fromkeys(_METRICS, math.nan),
             "steps": 0, "status": status, "note": note}
 
 

@@ -79,6 +79,8 @@ _MD = (
     ("peak τ [N m]", "peak_torque", 1.0),
     ("effort ∫‖τ‖² dt [N² m² s]", "control_effort", 1.0),
     ("TV(τ)/T [N m/s]", "torque_variation", 1.0),
+    ("at limit [%]", "limit_fraction", 100.0),
+    ("held [%]", "held_fraction", 100.0),
     ("observer conv. [s]", "observer_convergence_time", 1.0),
 )
 #: Shown when a row has them (a run on MuJoCo): the slip.
@@ -98,7 +100,9 @@ def markdown(comparison: Comparison) -> str:
         "peak of sqrt(x_e² + y_e²) and of |θ_e| wrapped to (−π, π]); settling: the first "
         "time after which |x_e|, |y_e| [m] and |θ_e| [rad] stay within 0.01 (never: not "
         "within T); peak τ: max |τ_l|, |τ_r| the wheels get; effort: ∫ (τ_l² + τ_r²) dt "
-        "over the run; TV(τ)/T: total variation of the torque per second; observer conv.: "
+        "over the run; TV(τ)/T: total variation of the torque per second; at limit: the "
+        "share of the run a wheel's torque is at its limit; held: the share of samples the "
+        "anti-windup rule holds the integrators; observer conv.: "
         "worst convergence time of the disturbance estimate over the steps (to 5 % of the "
         "step; — without an observer). All from the solution (every accepted step). "
         "† the scenario's v_r is outside the range the controller's claims cover (run "

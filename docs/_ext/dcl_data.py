@@ -129,8 +129,8 @@ def compare_markdown(rows: list[dict[str, str]], gains: str | None) -> list[str]
     for raw in rows:
         row = {}
         for name, unit in COLUMNS:
-            value = raw[f"{name} [{unit}]" if unit else name]
-            row[name] = float(value) if unit else value
+            value = raw.get(f"{name} [{unit}]" if unit else name, "nan" if unit else "")
+            row[name] = float(value) if unit else value  # a column an older table lacks: nan
         if gains is None or row["gains"] == gains:
             parsed.append(row)
     return markdown(Comparison(rows=parsed)).splitlines()

@@ -101,7 +101,12 @@ def test_cli_writes_a_row_per_controller_and_scenario(simulator, tmp_path, capsy
     ct = next(r for r in rows if r["scenario"] == "short" and r["controller"] == "kanayama_ct")
     assert math.isnan(float(ct["observer_convergence_time [s]"]))  # no observer
     assert float(ct["control_effort [N^2 m^2 s]"]) > 0
+    # the shares at the limit that `dcl-sym tune` bounds: no torque limit here, and no
+    # integrators in kanayama_ct
+    assert float(paper["limit_fraction [1]"]) == float(ct["limit_fraction [1]"]) == 0.0
+    assert float(ct["held_fraction [1]"]) == 0.0
     md = (out / "compare.md").read_text()
+    assert "| at limit [%] | held [%] |" in md
     assert f"on [{TRANSIENT:g} s, T]" in md and "| short_reverse | kanayama_ct † |" in md
     assert "leaves (0, inf) m/s" in md
     for name in ("metrics_default.png", "error_short.png", "error_short_reverse.png"):
