@@ -29,7 +29,7 @@ _EXPORTS: dict[str, str] = {
     **dict.fromkeys(("ClaimResult", "VerifyOptions", "verify_claim"), "verify.engine"),
     **dict.fromkeys(("decide", "decide_all"), "verify.decide"),
     **dict.fromkeys(("design_ok", "run", "write_reports"), "verify.report"),
-    **dict.fromkeys(("MarginOptions", "analyze_margins"), "verify.margins"),
+    **dict.fromkeys(("MarginOptions", "MarginPlant", "analyze_margins"), "verify.margins"),
     "write_generated": "codegen.library",
     "FirmwareController": "runtime.firmware",
     **dict.fromkeys(("Disturbance", "Scenario", "Sensors"), "sim.scenario"),

@@ -32,6 +32,11 @@ def _tune(args: argparse.Namespace) -> int:
           f"{1 - problem.requirements.epsilon:.6g}; delay margin "
           f"{record.margins['delay_margin'] * 1e3:.4g} ms >= "
           f"{record.margins['delay_margin_required'] * 1e3:.4g} ms")
+    print(f"  at {record.margins['vertices']} vertices of the plant set "
+          f"({', '.join(record.margins['vertex_keys']) or 'none varied'}): worst spectral "
+          f"radius {record.margins['vertex_worst_radius']:.6g}, "
+          f"{record.margins['vertex_worst_margin_radius']:.6g} with the velocity lag of the "
+          "delay margin")
     print(f"wrote {write_tuned(args.out, result, problem)}")
     return 0
 

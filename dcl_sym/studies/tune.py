@@ -26,20 +26,27 @@ The steps:
    every run of the set finishes; on the nominal run the peak torque is within the
    actuators' limit (and ``peak_torque``) and the share of time at the limit is at
    most ``limit_fraction``;
-   and the margins of the sampled loop (:mod:`dcl_sym.verify.margins`, on the
-   controller's model, frozen along the sampled run the simulator makes on it at the
+   and the margins of the sampled loop (:mod:`dcl_sym.verify.margins`: the controller's
+   model against the scenario's own plant, its robot, wheels and encoders
+   (:func:`margin_plant`), frozen along the sampled run the simulator makes on it at the
    scenario's rate, with its motors' limit and lag, from the transient to T:
    :func:`margin_options`): at every sensor delay of the set, posture and velocity
    lagged, the spectral radius <= 1 - epsilon at every frozen point; and the sampled
    delay margin, the largest velocity lag L the sampled loop bears with that radius,
-   (L + 1) / rate >= margin_factor times the chain's lag D = (largest delay + 1) / rate
-   (:func:`required_lag`).  The sampled map holds the delay, the hold and the motors'
-   lag, so none of them is counted twice: D is the lag the sensor chain adds, the factor
-   the margin on it.  Gains whose runs track only because the motors' limit holds an
-   oscillation (a linearization unstable at every frozen point, the torque chattering
-   to the limit) fail the radius.  The first candidate that meets them all,
-   and whose nominal run on the scenario's own plant meets the run requirements too, is
-   the design.  When none does, :class:`TuningInfeasible` names the binding
+   (L + 1) / rate >= margin_factor times the chain's lag D (:func:`chain_lag`: the
+   largest delay + 1 samples, each up to 1 + the largest jitter periods long, and one
+   period more when steps overrun; :func:`required_lag`).  The sampled map holds the
+   delay, the hold and the motors' lag, so none of them is counted twice: D is the lag
+   the sensor chain adds, the factor the margin on it.  Gains whose runs track only
+   because the motors' limit holds an oscillation (a linearization unstable at every
+   frozen point, the torque chattering to the limit) fail the radius.  The first
+   candidate that meets them all, and whose nominal run on the scenario's own plant
+   meets the run requirements too, is the design, once the same two margin
+   requirements hold **at every plant of the set that the linearization sees**
+   (:func:`margin_vertices`: the vertices of the box of m, I, d, the wheels' radii, the
+   motors' lag and the sensor delay, each its own plant against the controller's model;
+   jitter and overruns are in D), else the next
+   candidate is tried.  When none does, :class:`TuningInfeasible` names the binding
    requirement and the best value any candidate reached, and nothing is written.
 4. **Gradient refinement** from the least-cost candidate that meets the margins: IPOPT
    on the surrogate sampled loop, gradients by AD
@@ -53,6 +60,7 @@ The steps:
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 import tomllib
@@ -67,11 +75,12 @@ from ..fileio import atomic_write_text
 from ..runtime.firmware import verified_layout
 from ..sim.scenario import Scenario
 from ..sim.scenario_toml import TUNE_SECTIONS, load_scenario, with_overrides
-from ..verify.margins import MarginOptions, sampled_loop, worst_radius
+from ..verify.margins import MarginOptions, MarginPlant, sampled_loop, worst_radius
 from .compare_rows import run_row
 from .sweep import latin_hypercube
 from .tune_loop import Refinement, refine
 from .tune_spec import (
+    UNCERTAINTY_KEYS,
     Budget,
     Requirements,
     TuningInfeasible,
@@ -80,8 +89,9 @@ from .tune_spec import (
     read_table,
 )
 
-__all__ = ["Candidate", "TuneProblem", "TuneResult", "chain_lag", "load_problem",
-           "margin_options", "required_lag", "tune_design", "tuned_toml", "write_tuned"]
+__all__ = ["LINEARIZED", "Candidate", "TuneProblem", "TuneResult", "chain_lag",
+           "load_problem", "margin_options", "margin_plant", "margin_vertices", "required_lag",
+           "tune_design", "tuned_toml", "write_tuned"]
 
 #: The most candidates whose margins are computed (in rank order) before giving up; the
 #: scenario's own gains are checked last when they are not among them.
@@ -370,22 +380,52 @@ def _delays(problem: TuneProblem) -> list[int]:
     return sorted({p.scenario.sensors.delay for p in problem.plants})
 
 
+def _largest(problem: TuneProblem, key: str) -> float:
+    """The largest value of the ``[uncertainty]`` key's field over the box (the
+    scenario's own value when the key is not varied)."""
+    if key in problem.uncertainty.ranges:
+        return problem.uncertainty.value(key, 1.0)
+    section, name = UNCERTAINTY_KEYS[key][0].split(".")
+    return problem.scenario.as_toml_dict()[section][name]
+
+
 def chain_lag(problem: TuneProblem) -> float:
-    """D = (the set's largest sensor delay + 1) / rate [s] (see the module doc)."""
-    return (max(_delays(problem)) + 1) / problem.scenario.controller_rate
+    """D [s], the lag the sample chain adds at its worst over the box: (delay + 1)
+    samples (the sensor delay, half a sample of the hold and half of the encoders'
+    difference), each up to (1 + jitter) periods long, and one period more when a step
+    overruns (the command of the sample before held): ((delay + 1) (1 + jitter) +
+    [overrun_every > 0]) / rate, each at its largest (see the module doc)."""
+    delay, jitter = _largest(problem, "delay"), _largest(problem, "jitter")
+    overruns = 1 if _largest(problem, "overrun_every") else 0
+    return ((delay + 1) * (1 + jitter) + overruns) / problem.scenario.controller_rate
 
 
-def margin_options(scenario: Scenario, problem: TuneProblem, delay: int) -> MarginOptions:
-    """The margins' options of a candidate's ``scenario`` at a sensor ``delay`` of the
-    set: frozen along the sampled run the simulator makes on the model (the rate, the
-    delay, the motors' limit and lag of the scenario) after the transient."""
+def margin_plant(plant: Scenario) -> MarginPlant:
+    """The plant of a scenario as the margins' step map moves it
+    (:class:`dcl_sym.verify.margins.MarginPlant`): ``[plant]``'s robot, wheels' spin
+    inertia and radii, measured through encoders that count with ``[robot]``'s radii
+    (when it has encoders; else the velocity measured true)."""
+    robot = plant.robot
+    encoders = plant.robot_wheels.radii(robot.r) if plant.sensors.encoder_ticks else None
+    return MarginPlant(plant.plant_params, float(plant.physics.I_w),
+                       plant.plant_wheels.radii(plant.plant_params.r), encoders)
+
+
+def margin_options(scenario: Scenario, problem: TuneProblem, delay: int,
+                   plant: Scenario | None = None) -> MarginOptions:
+    """The margins' options of a candidate's ``scenario`` at a sensor ``delay``: frozen
+    along the sampled run the simulator makes (the rate, the delay, the motors' limit and
+    lag) after the transient, the controller's model against ``plant``'s robot, motors'
+    lag and encoders (:func:`margin_plant`; default: the scenario's own plant)."""
     transient = problem.requirements.transient
+    plant = plant or scenario
     return MarginOptions(reference=scenario.reference, robot=scenario.robot,
                          gains=scenario.gains, points=problem.budget.points,
                          substeps=problem.budget.substeps, settle=transient,
-                         span=scenario.T - transient, actuator_lag=scenario.actuators.lag,
+                         span=scenario.T - transient, actuator_lag=plant.actuators.lag,
                          nominal_rate=scenario.controller_rate, nominal_delay=delay,
-                         torque_limit=float(min(scenario.tau_max)))
+                         torque_limit=float(min(scenario.tau_max)),
+                         plant=margin_plant(plant))
 
 
 def required_lag(problem: TuneProblem) -> int:
@@ -395,7 +435,7 @@ def required_lag(problem: TuneProblem) -> int:
     lag are in the sampled map already, so nothing is counted twice)."""
     samples = problem.requirements.margin_factor * chain_lag(problem) \
         * problem.scenario.controller_rate
-    return max(max(_delays(problem)), math.ceil(samples - 1 - 1e-9))
+    return max(int(_largest(problem, "delay")), math.ceil(samples - 1 - 1e-9))
 
 
 def _sampled_margin(scenario: Scenario, problem: TuneProblem, limit: float) -> float:
@@ -461,6 +501,81 @@ def _margins(problem: TuneProblem, candidate: Candidate) -> list[tuple[str, floa
     return failed
 
 
+#: The ``[uncertainty]`` keys that enter the sampled linearization: the plant's robot and
+#: wheels against the controller's model, the motors' lag, the sensor delay.  The
+#: timing's jitter and overruns do not (the map holds one period): they enter the delay
+#: bound, :func:`chain_lag`.
+LINEARIZED = ("m", "I", "d", "r", "r_left", "r_right", "lag", "delay")
+
+
+def margin_vertices(problem: TuneProblem) -> tuple[list[tuple[dict, Scenario]], list]:
+    """The plants at which the design's margins are checked: the vertices of the box of
+    the :data:`LINEARIZED` keys of ``[uncertainty]`` (the other keys at their nominal
+    values), all 2^n of them when 2^n <= ``tuning.margin_vertices``, else that many: the
+    corner of the largest lag and delay (the robot nominal) and the rest drawn (seeded).
+    Returns ((values, plant scenario) of each, (values, reason) of the vertices that are
+    no robot)."""
+    keys = [k for k in problem.uncertainty.ranges if k in LINEARIZED]
+    corners = [dict(zip(keys, c, strict=True))
+               for c in itertools.product((0.0, 1.0), repeat=len(keys))]
+    most = problem.budget.margin_vertices
+    if len(corners) > most:
+        chain = {k: 1.0 for k in keys if k in ("lag", "delay")}  # the robot nominal
+        rng = np.random.default_rng(problem.budget.seed)
+        drawn = sorted(rng.choice(len(corners), max(most - 1, 0), replace=False))
+        corners = [chain, *(corners[k] for k in drawn)][:most]
+    found, not_robots = [], []
+    for corner in corners:
+        values = {k: problem.uncertainty.value(k, u) for k, u in corner.items()}
+        try:
+            found.append((values, with_overrides(problem.scenario,
+                                                 problem.uncertainty.settings(values))))
+        except ScenarioError as err:  # a corner the plant's physics refuses
+            not_robots.append((values, str(err)))
+    return found, not_robots
+
+
+def _vertex_margins(problem: TuneProblem, candidate: Candidate
+                    ) -> list[tuple[str, float, str]]:
+    """The margin requirements a candidate fails at a vertex of :func:`margin_vertices`:
+    at each, the controller's model against that plant, its motors' lag and its sensor
+    delay d (posture and velocity lagged by d), the spectral radius <= 1 - epsilon at
+    every frozen point of the sampled run on it, and with the velocity lagged by
+    :func:`required_lag` samples too (the delay margin).  The worst of each is kept on
+    the candidate (``vertex_*`` of its margins)."""
+    scenario = _with_gains(problem.scenario, candidate.gains)
+    controller, rate = scenario.descriptor, scenario.controller_rate
+    limit, lag_nu = 1 - problem.requirements.epsilon, required_lag(problem)
+    vertices, not_robots = margin_vertices(problem)
+    worst = {"radius": (-math.inf, 0.0, {}), "margin": (-math.inf, 0.0, {})}
+    for values, plant in vertices:
+        delay = plant.sensors.delay
+        options = margin_options(scenario, problem, delay, _with_gains(plant, candidate.gains))
+        for kind, lags in (("radius", (delay, delay)), ("margin", (lag_nu, delay))):
+            radius, t, _ = worst_radius(controller, options, rate, lags)
+            if radius > worst[kind][0]:
+                worst[kind] = (radius, t, values)
+    candidate.margins = {
+        **candidate.margins, "vertices": len(vertices),
+        "vertices_not_robots": len(not_robots),
+        "vertex_keys": [k for k in problem.uncertainty.ranges if k in LINEARIZED],
+        "vertex_worst_radius": worst["radius"][0], "vertex_worst_t": worst["radius"][1],
+        "vertex_worst_values": worst["radius"][2],
+        "vertex_worst_margin_radius": worst["margin"][0],
+        "vertex_worst_margin_values": worst["margin"][2]}
+    failed = []
+    radius, t, values = worst["radius"]
+    failed += _radius_failure(radius, limit, f" at t = {t:.4g} s on the vertex {values}")
+    radius, t, values = worst["margin"]
+    if radius > limit:
+        failed.append(("margin_factor", math.nan, f"the sampled loop with "
+                       f"{lag_nu} samples of velocity lag, spectral radius {radius:.6g} > "
+                       f"{limit:.6g} at t = {t:.4g} s on the vertex {values}: its delay "
+                       f"margin is below {problem.requirements.margin_factor:g} x "
+                       f"{chain_lag(problem) * 1e3:.4g} ms"))
+    return failed
+
+
 def _firmware_period(scenario: Scenario) -> list[tuple[str, float, str]]:
     """The firmware step's own bound at the candidate's gains: the longest period the
     timing stage gives within the stable period its init accepts for the lag (the rule
@@ -506,12 +621,27 @@ def _limit_start(problem: TuneProblem, candidates: list[Candidate],
             candidate.failed += screened
             continue
         tried += 1
-        failed = _margins(problem, candidate)
+        failed = _margins(problem, candidate) or _at_vertices(problem, candidate, log)
         candidate.failed += failed
         if not failed:
             return candidate
         log(f"{candidate.origin} (over the limit): {'; '.join(f[2] for f in failed)}")
     return None
+
+
+def _at_vertices(problem: TuneProblem, candidate: Candidate, log: Callable[[str], None]
+                 ) -> list[tuple[str, float, str]]:
+    """:func:`_vertex_margins` once per candidate (kept on its margins), logged."""
+    if "vertex_failed" not in candidate.margins:
+        failed = _vertex_margins(problem, candidate)
+        m = candidate.margins
+        m["vertex_failed"] = failed
+        log(f"{candidate.origin}: margins at {m['vertices']} vertices of "
+            f"{', '.join(m['vertex_keys']) or 'the nominal plant'}: worst spectral radius "
+            f"{m['vertex_worst_radius']:.6g} (t = {m['vertex_worst_t']:.4g} s, "
+            f"{m['vertex_worst_values']}), with {required_lag(problem)} samples of "
+            f"velocity lag {m['vertex_worst_margin_radius']:.6g}")
+    return candidate.margins["vertex_failed"]
 
 
 #: The requirements decided by the margins (computed for the best candidates only).
@@ -644,7 +774,9 @@ def tune_design(simulator, problem: TuneProblem, log: Callable[[str], None] = pr
         if candidate.failed:
             log(f"{candidate.origin}: {'; '.join(f[2] for f in candidate.failed)}")
     stable = [c for c in checked if not c.failed]
-    origin = stable[0] if stable else None  # the least cost of those that meet them all
+    # the least cost of those that meet them all, at the vertices too (of the first few)
+    origin = next((c for c in stable[:LIMIT_STARTS] if not _at_vertices(problem, c, log)),
+                  None)
     if problem.budget.iterations and origin is None:
         origin = _limit_start(problem, candidates, log)
     refinement = None
@@ -679,6 +811,11 @@ def tune_design(simulator, problem: TuneProblem, log: Callable[[str], None] = pr
             candidate.failed = failed
             log(f"{candidate.origin} on the scenario's own plant: "
                 f"{'; '.join(f[2] for f in failed)}")
+            continue
+        failed = _at_vertices(problem, candidate, log)
+        if failed:
+            candidate.failed = failed
+            log(f"{candidate.origin} at the vertices: {'; '.join(f[2] for f in failed)}")
             continue
         return TuneResult(tuned, candidate, own_plant, default_cost, refinement,
                           len(candidates), time.perf_counter() - began)
@@ -739,6 +876,14 @@ def _record(result: TuneResult, problem: TuneProblem) -> dict:
         "spectral_radius_limit": 1 - problem.requirements.epsilon,
         "delay_margin": c.margins["delay_margin"],
         "delay_margin_required": c.margins["delay_margin_required"],
+        "margin_vertices": c.margins["vertices"],
+        "margin_vertices_not_robots": c.margins["vertices_not_robots"],
+        "margin_vertex_keys": c.margins["vertex_keys"],
+        "margin_worst_radius": c.margins["vertex_worst_radius"],
+        "margin_worst_t": c.margins["vertex_worst_t"],
+        "margin_worst_vertex": c.margins["vertex_worst_values"],
+        "margin_worst_radius_lagged": c.margins["vertex_worst_margin_radius"],
+        "margin_worst_vertex_lagged": c.margins["vertex_worst_margin_values"],
         "ipopt_status": refinement.status if refinement else "not run",
         "ipopt_iterations": refinement.iterations if refinement else 0,
     }

@@ -195,6 +195,10 @@ class Budget:
         Latin-hypercube plants inside the box, >= 0.
     points : int
         Frozen points of the margins, >= 1.
+    margin_vertices : int
+        The most vertices of the box of the keys that enter the sampled linearization at
+        which the design's margins are checked
+        (:func:`dcl_sym.studies.tune.margin_vertices`), >= 1.
     substeps : int
         RK4 steps of the plant per sample in the margins' sampled loop, >= 1.
     seed : int
@@ -207,12 +211,14 @@ class Budget:
     vertices: int = 4
     samples: int = 2
     points: int = 8
+    margin_vertices: int = 64
     substeps: int = 8
     seed: int = 0
 
     def __post_init__(self) -> None:
         for name, low in (("candidates", 0), ("iterations", 0), ("vertices", 0),
-                          ("samples", 0), ("points", 1), ("substeps", 1), ("seed", 0)):
+                          ("samples", 0), ("points", 1), ("margin_vertices", 1),
+                          ("substeps", 1), ("seed", 0)):
             _whole(f"tuning.{name}", getattr(self, name), low)
         object.__setattr__(self, "horizon", _number("tuning.horizon", self.horizon, 0.0))
 

@@ -44,10 +44,11 @@ from ..controllers.closed_loop import (
     ClosedLoop,
     controller_step_function,
     error_state_layout,
+    plant_system,
     reference_input,
     rk4,
 )
-from ..controllers.layout import SIGNALS, Block, Layout
+from ..controllers.layout import PLANT_STATE, PLANT_WHEEL_PARAMS, SIGNALS, Block, Layout
 from ..core import symbols as sym
 from ..core.calculus import time_derivative
 from ..core.model import BODY_FRAME, plant_acceleration
@@ -113,11 +114,20 @@ def _laws_function(controller: Controller) -> ca.Function:
                        ["q_e", "nu", "nu_r", "xc", "p"], ["tau", "xc_dot", "nu_c"])
 
 
-def _plant_rate(q_e: ca.SX, nu: ca.SX, tau: ca.SX, nu_r: ca.SX) -> ca.SX:
+def _plant_rate(q_e: ca.SX, nu: ca.SX, tau: ca.SX, nu_r: ca.SX,
+                plant: tuple[ca.Function, ca.SX] | None = None) -> ca.SX:
     """[q_e_dot, nu_dot]: eq. (5) with the robot's velocity and eq. (4) with the torque,
-    tau_d = 0, the robot symbols of the parameter vector."""
-    return ca.vertcat(error_dynamics(q_e, nu, nu_r),
-                      plant_acceleration(BODY_FRAME, nu, tau, ca.SX.zeros(2)))
+    tau_d = 0, the robot symbols of the parameter vector; with ``plant`` = (the plant's
+    system :func:`dcl_sym.controllers.closed_loop.plant_system` with each wheel's radius,
+    its p_wheels) the plant's own parameters instead (M_bar and V_bar do not depend on
+    the posture, so the body frame's q = 0 serves)."""
+    if plant is None:
+        nu_dot = plant_acceleration(BODY_FRAME, nu, tau, ca.SX.zeros(2))
+    else:
+        system, p_wheels = plant
+        Y = ca.vertcat(BODY_FRAME, nu, 0)
+        nu_dot = system(0, Y, tau, ca.SX.zeros(2), p_wheels)[0][PLANT_STATE["nu"]]
+    return ca.vertcat(error_dynamics(q_e, nu, nu_r), nu_dot)
 
 
 def _poses(old: ca.SX, new: ca.SX) -> tuple[ca.SX, ca.SX]:
@@ -197,7 +207,8 @@ def loop_model(controller: Controller, reference: str, lag: float = 0.0) -> Loop
 
 @cache
 def step_map(controller: Controller, reference: str, lags_nu: int, lags_q: int,
-             substeps: int, lag: float = 0.0, limited: bool = False) -> ca.Function:
+             substeps: int, lag: float = 0.0, limited: bool = False,
+             plant: bool = False) -> ca.Function:
     """One sample of the sampled loop: (t, h, Z, p) -> (Z_next, J = dZ_next/dZ).
 
     Z = [X (:func:`loop_state_layout`), nu of the ``lags_nu`` previous samples (latest
@@ -209,7 +220,12 @@ def step_map(controller: Controller, reference: str, lags_nu: int, lags_q: int,
     the lag's value at its end, as ``dcl_actuators.c`` applies it.  With ``limited`` the
     map takes the torque limits tau_max [N m] (2) last, as the simulator's loop: the
     limited controller step (its anti-windup rule) and the command clipped to them before
-    the lag.
+    the lag.  With ``plant`` the robot moved is not the controller's model: the map takes
+    the plant's ``p_wheels`` (:data:`~dcl_sym.controllers.layout.PLANT_WHEEL_PARAMS`: its
+    m, I, R, r, d, wheels' spin inertia, limits (unused: the torque is clipped by
+    ``tau_max``) and each wheel's radius) and the encoders' map ``S_nu`` (2 x 2, the
+    velocity the controller is given, S_nu nu: the plant's wheel turns converted with the
+    model's radii; the identity for a velocity measured true) after the others.
     """
     at = _signals_at(reference)
     layout = loop_state_layout(controller, lag)
@@ -220,6 +236,11 @@ def step_map(controller: Controller, reference: str, lags_nu: int, lags_q: int,
     nu_lagged, q_lagged = Z[n:n + 2 * lags_nu], Z[n + 2 * lags_nu:]
     now = at(t)
     nu_m = nu_lagged[-2:] if lags_nu else nu
+    p_wheels = ca.SX.sym("p_wheels", PLANT_WHEEL_PARAMS.width)
+    S_nu = ca.SX.sym("S_nu", 2, 2)
+    moved = (plant_system(REFERENCES[reference], wheels=True), p_wheels) if plant else None
+    if plant:
+        nu_m = S_nu @ nu_m
     if lags_q:
         then, pose = _poses(at(t - lags_q * h), now)
         q_m = inverse_error_transform(then, q_lagged[-3:])
@@ -243,7 +264,7 @@ def step_map(controller: Controller, reference: str, lags_nu: int, lags_q: int,
     w, dt = ca.vertcat(q_e, nu), h / substeps
 
     def rate(time: ca.SX, state: ca.SX) -> ca.SX:
-        return _plant_rate(state[0:3], state[3:5], held, at(time)[2:4])
+        return _plant_rate(state[0:3], state[3:5], held, at(time)[2:4], moved)
 
     for k in range(substeps):  # the torque held (zero-order hold)
         w = rk4(rate, t + k * dt, w, dt)
@@ -251,10 +272,12 @@ def step_map(controller: Controller, reference: str, lags_nu: int, lags_q: int,
     Z_next = ca.vertcat(w, xc_new, tau_a_next, ca.vertcat(nu, nu_lagged)[0:2 * lags_nu],
                         ca.vertcat(q_e, q_lagged)[0:3 * lags_q])
     name = f"step_{controller.name}_{lags_nu}_{lags_q}" + ("_lagged" if lag else "") \
-        + ("_limited" if limited else "")
+        + ("_limited" if limited else "") + ("_plant" if plant else "")
     inputs, names = [t, h, Z, controller.p], ["t", "h", "Z", "p"]
     if limited:
         inputs, names = [*inputs, tau_max], [*names, "tau_max"]
+    if plant:
+        inputs, names = [*inputs, p_wheels, S_nu], [*names, "p_wheels", "S_nu"]
     return ca.Function(name, inputs, [Z_next, ca.jacobian(Z_next, Z)], names,
                        ["Z_next", "J"])
 
@@ -348,7 +371,9 @@ def nominal_trajectory(controller: Controller, reference: str, p: np.ndarray, t_
 
 def sampled_trajectory(controller: Controller, reference: str, p: np.ndarray, t_end: float,
                        rate: float, delay: int, substeps: int, lag: float = 0.0,
-                       tau_max: float = math.inf) -> tuple[np.ndarray, np.ndarray]:
+                       tau_max: float = math.inf,
+                       plant: tuple[np.ndarray, np.ndarray] | None = None
+                       ) -> tuple[np.ndarray, np.ndarray]:
     """The sampled closed loop at ``rate`` [Hz] with ``delay`` samples of lag on the
     posture and the velocity (the sensor delay of the simulator): :func:`step_map`
     folded from the X(0) of :func:`nominal_trajectory` (the buffers holding it; the
@@ -356,8 +381,10 @@ def sampled_trajectory(controller: Controller, reference: str, p: np.ndarray, t_
     ``t_end`` [s], each wheel's torque limited to ``tau_max`` [N m] (inf: none).  It is
     the loop the simulator runs on the model plant (the generated controller step under
     its anti-windup rule, the torque clipped and held, the actuator lag), without noise or
-    disturbance.  Gains whose start from rest asks for more torque than a motor has
-    can diverge in the continuous loop without a limit and track in the simulator's:
+    disturbance; with ``plant`` = (p_wheels, S_nu) on that plant and through those
+    encoders (:func:`step_map` with ``plant``).  Gains whose start from rest asks for
+    more torque than a motor has can diverge in the continuous loop without a limit and
+    track in the simulator's:
     the transient saturates, the loop settles where it is stable.
 
     Returns
@@ -368,10 +395,11 @@ def sampled_trajectory(controller: Controller, reference: str, p: np.ndarray, t_
     """
     layout = loop_state_layout(controller, lag)
     X0 = _initial_state(controller, reference, p, lag)
-    step = step_map(controller, reference, delay, delay, substeps, lag, limited=True)
+    step = step_map(controller, reference, delay, delay, substeps, lag, limited=True,
+                    plant=plant is not None)
     h = 1.0 / rate
     tZ = ca.SX.sym("tZ", 1 + step.size1_in(2))
-    Z_next = step(tZ[0], h, tZ[1:], p, np.full(2, tau_max))[0]
+    Z_next = step(tZ[0], h, tZ[1:], p, np.full(2, tau_max), *(plant or ()))[0]
     one = ca.Function("sample", [tZ], [ca.vertcat(tZ[0] + h, Z_next)])
     if lag:  # the simulator's actuators start from 0 (dcl_actuators.c)
         X0[layout["tau_a"]] = 0.0

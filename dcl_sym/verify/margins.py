@@ -48,6 +48,7 @@ from .delay_margin import delay_margin
 from .loop_models import inner_loop_model, loop_model, step_map
 from .operating_point import (
     MarginOptions,
+    MarginPlant,
     Nominal,
     check_jitter,
     check_request,
@@ -68,6 +69,7 @@ from .stability import (
 
 __all__ = [
     "MarginOptions",
+    "MarginPlant",
     "analyze_margins",
     "check_request",
     "continuous_loop",
@@ -249,10 +251,11 @@ def _step_jacobians(controller: Controller, options: MarginOptions, rate: float,
                     lags: tuple[int, int], substeps: int) -> list[tuple[float, np.ndarray]]:
     """(t, J) at each frozen point: the Jacobian of the step map at rate [Hz]."""
     nominal = nominal_run(controller, options)
-    step = step_map(controller, options.reference, *lags, substeps, options.actuator_lag)
-    h = 1.0 / rate
+    step = step_map(controller, options.reference, *lags, substeps, options.actuator_lag,
+                    plant=options.plant is not None)
+    h, plant = 1.0 / rate, options.plant_inputs()
     return [(float(t), np.array(step(t, h, frozen_state(nominal, t, h, *lags),
-                                      nominal.p)[1])) for t in nominal.points]
+                                      nominal.p, *plant)[1])) for t in nominal.points]
 
 
 def _radius(J: np.ndarray) -> float:

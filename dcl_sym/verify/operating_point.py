@@ -25,15 +25,82 @@ from typing import Any
 import numpy as np
 
 from ..controllers import Controller
+from ..controllers.layout import PLANT_WHEEL_PARAMS
 from ..core.checks import MEASUREMENTS
-from ..core.params import RobotParams
+from ..core.params import ROBOT_NAMES, RobotParams
 from ..core.reference import REFERENCES
 from ..errors import MarginError
 from .loop_models import loop_model, loop_state_layout, nominal_trajectory, sampled_trajectory
 
-__all__ = ["MarginOptions", "Nominal", "check_jitter", "check_measurement", "check_request",
-           "closed_loop_jacobian",
-           "largest_real_part", "loop_jacobians", "measurement_lags", "nominal_run", "selection"]
+__all__ = ["MarginOptions", "MarginPlant", "Nominal", "check_jitter", "check_measurement",
+           "check_request", "closed_loop_jacobian", "largest_real_part", "loop_jacobians",
+           "measurement_lags", "nominal_run", "selection"]
+
+
+@dataclass(frozen=True)
+class MarginPlant:
+    """A plant that is not the controller's model, for the sampled analyses
+    (:attr:`MarginOptions.plant`): the robot the torque moves, and the wheels the
+    encoders count.
+
+    Parameters
+    ----------
+    robot : RobotParams
+        The plant's m [kg], I [kg m^2], R [m], r [m], d [m].
+    I_w : float
+        Each wheel's spin inertia [kg m^2], finite and >= 0.
+    radii : (float, float) or None
+        Each wheel's radius (left, right) [m], > 0; None: both ``robot.r``.
+    odometry : (float, float) or None
+        The radii [m] the encoders' turns are converted with (the controller's model's
+        wheels, ``[robot] r_left, r_right``), > 0; None: the velocity is measured true
+        (no encoders).
+
+    Examples
+    --------
+    >>> from dcl_sym import MarginPlant, RobotParams
+    >>> plant = MarginPlant(RobotParams(), radii=(0.3, 0.3), odometry=(0.303, 0.297))
+    >>> [round(float(x), 4) for x in plant.encoder_map(RobotParams()).ravel()]
+    [1.0, -0.0025, -0.04, 1.0]
+    """
+
+    robot: RobotParams
+    I_w: float = 0.0
+    radii: tuple[float, float] | None = None
+    odometry: tuple[float, float] | None = None
+
+    def __post_init__(self) -> None:
+        _number("I_w", self.I_w, "0 kg m^2", 0.0, strict=False)
+        for name in ("radii", "odometry"):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            if not (isinstance(value, (tuple, list)) and len(value) == 2):
+                raise MarginError(f"`{name}` must be two wheel radii (left, right) [m], got "
+                                  f"{value!r}")
+            for k, radius in enumerate(value):
+                _number(f"{name}[{k}]", radius, "0 m", 0.0)
+            object.__setattr__(self, name, tuple(float(v) for v in value))
+
+    def wheels(self) -> np.ndarray:
+        """p_wheels (:data:`~dcl_sym.controllers.layout.PLANT_WHEEL_PARAMS`): the robot,
+        I_w, no torque limit (the sampled map clips the command itself), the radii."""
+        values = {**{n: getattr(self.robot, n) for n in ROBOT_NAMES}, "I_w": self.I_w,
+                  "tau_max_l": math.inf, "tau_max_r": math.inf}
+        values["r_left"], values["r_right"] = self.radii or (self.robot.r, self.robot.r)
+        return np.array([float(values[n]) for n in PLANT_WHEEL_PARAMS.names])
+
+    def encoder_map(self, model: RobotParams) -> np.ndarray:
+        """S_nu (2, 2): the velocity [v, omega] the controller is given, S_nu nu, for the
+        plant's nu, each wheel's turn (its rim speed v -+ R omega over its radius)
+        converted with the ``odometry`` radii and the ``model``'s R (as the sensors'
+        ``encoders`` in ``dcl_sampled.c``); the identity without ``odometry``."""
+        if self.odometry is None:
+            return np.eye(2)
+        radii = np.array(self.radii or (self.robot.r, self.robot.r))
+        rims = np.array([[1.0, -self.robot.R], [1.0, self.robot.R]])  # (v, omega) -> rims
+        measured = np.diag(np.array(self.odometry) / radii) @ rims
+        return np.array([[0.5, 0.5], [-0.5 / model.R, 0.5 / model.R]]) @ measured
 
 
 @dataclass(frozen=True)
@@ -71,6 +138,12 @@ class MarginOptions:
         >= 0.
     torque_limit : float
         Each wheel's torque limit [N m] of a sampled nominal run, > 0 (inf: none).
+    plant : MarginPlant or None
+        The robot the sampled analyses move (the sampled nominal run, the step map of
+        :func:`dcl_sym.verify.margins.worst_radius` and :func:`sampled_loop
+        <dcl_sym.verify.margins.sampled_loop>`), when it is not the controller's model
+        ``robot``; it needs ``nominal_rate`` > 0.  None: the model is the plant.  The
+        continuous analyses take the model.
 
     Examples
     --------
@@ -92,6 +165,7 @@ class MarginOptions:
     nominal_rate: float = 0.0
     nominal_delay: int = 0
     torque_limit: float = math.inf
+    plant: MarginPlant | None = None
 
     def __post_init__(self) -> None:
         if self.reference not in REFERENCES:
@@ -112,6 +186,16 @@ class MarginOptions:
         if not (isinstance(self.torque_limit, (int, float)) and self.torque_limit > 0):
             raise MarginError(f"`torque_limit` must be a torque [N m] > 0 (inf: none), got "
                               f"{self.torque_limit!r}")
+        if self.plant is not None and not self.nominal_rate:
+            raise MarginError("`plant` (a plant other than the model) needs the sampled "
+                              "nominal run: `nominal_rate` must be > 0, got 0")
+
+    def plant_inputs(self) -> tuple[np.ndarray, ...]:
+        """The step map's plant inputs (p_wheels, S_nu) of :attr:`plant`; () for none
+        (:func:`dcl_sym.verify.loop_models.step_map` with ``plant``)."""
+        if self.plant is None:
+            return ()
+        return self.plant.wheels(), self.plant.encoder_map(self.robot)
 
 
 def _number(name: str, value: Any, bound: str, low: float, strict: bool = True) -> None:
@@ -218,7 +302,8 @@ def nominal_run(controller: Controller, options: MarginOptions) -> Nominal:
     if options.nominal_rate:
         times, X = sampled_trajectory(controller, options.reference, p, end,
                                       options.nominal_rate, options.nominal_delay,
-                                      options.substeps, lag, options.torque_limit)
+                                      options.substeps, lag, options.torque_limit,
+                                      options.plant_inputs() or None)
     else:
         X0 = np.zeros(loop_state_layout(controller, lag).width)
         A = closed_loop_jacobian(controller, options.reference, 0.0, X0, p, lag)

@@ -9,8 +9,10 @@ from dcl_sym.cli import main
 from dcl_sym.errors import ScenarioError
 from dcl_sym.sim.scenario_toml import load_scenario, paper_scenario, with_overrides
 from dcl_sym.studies.tune import (
+    chain_lag,
     load_problem,
     margin_options,
+    margin_vertices,
     required_lag,
     tune_design,
     write_tuned,
@@ -82,6 +84,11 @@ def test_the_tuned_scenario_runs_and_records_what_it_achieves(tuned, tmp_path):
     assert record.margins["spectral_radius"] <= 1 - problem.requirements.epsilon
     assert record.margins["delay_margin"] >= record.margins["delay_margin_required"] \
         == pytest.approx(1.0 * 3 / 500.0)  # (largest delay + 1) / rate
+    # and at each vertex of m and delay: the worst radius of the four, and where
+    assert record.margins["vertices"] == 4 and record.margins["vertex_keys"] == ["m", "delay"]
+    assert record.margins["vertex_worst_radius"] <= 1 - problem.requirements.epsilon
+    assert record.margins["vertex_worst_margin_radius"] <= 1 - problem.requirements.epsilon
+    assert set(record.margins["vertex_worst_values"]) == {"m", "delay"}
     assert result.own_plant["limit_fraction"] <= 0.05
     assert result.refinement is not None and result.refinement.iterations <= 1
     assert result.refinement.cost <= result.refinement.start_cost
@@ -95,6 +102,7 @@ def test_the_tuned_scenario_runs_and_records_what_it_achieves(tuned, tmp_path):
     text = path.read_text()
     assert "[tuning.record]" in text and 'worst_plant = "' in text
     assert f"cost = {record.cost!r}" in text
+    assert "margin_vertices = 4" in text and "[tuning.record.margin_worst_vertex]" in text
 
 
 def test_an_infeasible_requirement_is_named_and_nothing_is_written(config, tmp_path,
@@ -172,13 +180,31 @@ def test_real_robot_is_a_tuning_problem_as_shipped():
     # the budget's 4 vertices and 2 samples, less the points of the box that are no robot
     assert len(problem.plants) == 1 + 4 + 2 - len(problem.not_robots)
     assert all("yaw inertia" in why for _, why in problem.not_robots)
-    # the margin requirement: (L + 1) / rate >= 2 x (2 + 1) / rate: 5 samples of velocity
-    # lag, the hold and the motors' lag in the sampled map (not counted again)
-    assert required_lag(problem) == 5
+    # the margin requirement: (L + 1) / rate >= 2 x D, D = ((2 + 1) (1 + 0.1) + 1) / rate
+    # (the largest delay, each sample up to 10 % long, one more for an overrun): 8
+    # samples of velocity lag, the hold and the motors' lag in the sampled map (not
+    # counted again)
+    assert chain_lag(problem) == pytest.approx(4.3e-3)
+    assert required_lag(problem) == 8
     options = margin_options(problem.scenario, problem, 2)
     assert (options.nominal_rate, options.nominal_delay, options.torque_limit,
             options.actuator_lag) == (1000.0, 2, 3.0, 0.002)
+    # the controller's model against the plant: its wheels of 0.3 m counted as 0.303 and
+    # 0.297 m by the encoders, the wheels' spin inertia
+    assert (options.plant.radii, options.plant.odometry, options.plant.I_w) == (
+        (0.3, 0.3), (0.303, 0.297), 0.0135)
     assert required_lag(relaxed) == 2  # never below the set's largest delay
+    # the margins' vertices: every corner of m, I, d, r, delay and lag (2^6 <= 64), those
+    # the physics refuses (a yaw inertia <= 0 left to the chassis) left out
+    vertices, not_robots = margin_vertices(problem)
+    assert len(vertices) + len(not_robots) == 64 and len(vertices) >= 32
+    assert all("yaw inertia" in why for _, why in not_robots)
+    assert {frozenset(v) for v, _ in vertices} == {frozenset(("m", "I", "d", "r", "delay",
+                                                              "lag"))}
+    fewer = load_problem(path, "paper_robust", ["tuning.margin_vertices=5"])
+    vertices, not_robots = margin_vertices(fewer)
+    assert len(vertices) + len(not_robots) == 5
+    assert vertices[0][0] == {"delay": 2, "lag": 0.005}  # the chain's corner, robot nominal
 
 
 def test_gains_the_firmware_accepts_no_period_for_fail_its_requirement(monkeypatch):
@@ -262,3 +288,27 @@ def test_the_refinement_may_start_over_the_limit_from_a_stable_candidate(config,
         tune_design(simulator, problem, log=lines.append)  # no run is never at the limit
     assert any(line.startswith("exploration: 0 of") for line in lines)
     assert any(line.startswith("refinement from") for line in lines)
+
+
+def test_the_margins_hold_at_every_vertex_of_the_plant_set(config, simulator):
+    """A design whose margins hold on the nominal plant but not at a vertex of the set
+    (here a 50 ms motor lag, the radius bound set between the two) is refused, the
+    vertex named; each vertex is the controller's model against that plant."""
+    from dcl_sym.studies import tune
+
+    settings = ["uncertainty.lag=[0, 0.05]", "requirements.epsilon=0.006",
+                "tuning.candidates=0", "tuning.iterations=0"]
+    problem = load_problem(config, "kanayama_ct", settings)
+    vertices, not_robots = margin_vertices(problem)
+    assert len(vertices) == 8 and not not_robots  # m, delay, lag: 2^3
+    candidate = tune.Candidate(
+        {n: getattr(problem.scenario.gains, n) for n in problem.bounds}, "scenario")
+    assert tune._margins(problem, candidate) == []  # the nominal plant: within 0.994
+    [(name, radius, text), *_] = tune._vertex_margins(problem, candidate)
+    assert name == "epsilon" and 0.994 < radius == candidate.margins["vertex_worst_radius"]
+    assert candidate.margins["vertex_worst_values"]["lag"] == 0.05 and "'lag': 0.05" in text
+    lines: list[str] = []
+    with pytest.raises(TuningInfeasible, match=r"`requirements.epsilon`.* the least "
+                                               r"spectral radius: 0\.994"):
+        tune_design(simulator, problem, log=lines.append)
+    assert any("margins at 8 vertices of m, delay, lag" in line for line in lines)

@@ -110,6 +110,8 @@ def test_bad_ranges_are_refused_up_front(sampled, table, match):
     (Budget, "tuning", {"candidates": -1}, r"`tuning.candidates` must be a whole number "
      r">= 0, got -1"),
     (Budget, "tuning", {"points": 0}, r"`tuning.points` must be a whole number >= 1"),
+    (Budget, "tuning", {"margin_vertices": 0}, r"`tuning.margin_vertices` must be a whole "
+     r"number >= 1, got 0"),
     (Budget, "tuning", {"horizon": -1.0}, r"`tuning.horizon` must be a finite number >= 0"),
 ])
 def test_bad_requirements_and_budgets_are_refused(cls, section, table, match):

@@ -12,7 +12,7 @@ import pytest
 from dcl_sym import CONTROLLERS
 from dcl_sym.errors import MarginError
 from dcl_sym.sim.scenario_toml import load_scenario, with_overrides
-from dcl_sym.verify.margins import sampled_loop
+from dcl_sym.verify.margins import sampled_loop, worst_radius
 from dcl_sym.verify.operating_point import MarginOptions, nominal_run
 
 #: A candidate of `dcl-sym tune` on real_robot (its exploration, seed 0) whose runs on
@@ -84,3 +84,69 @@ def test_saturated_gains_get_a_finite_radius_not_an_overflow(scenario, sampled):
 def test_bad_nominal_options_are_refused(changes, match):
     with pytest.raises(MarginError, match=match):
         MarginOptions(**changes)
+
+
+@pytest.mark.parametrize(("changes", "match"), [
+    ({"I_w": -1.0}, "`I_w` must be a finite number >= 0 kg m"),
+    ({"radii": (0.3,)}, "`radii` must be two wheel radii"),
+    ({"odometry": (0.3, 0.0)}, r"`odometry\[1\]` must be a finite number > 0 m"),
+])
+def test_bad_plants_are_refused(changes, match):
+    from dcl_sym import MarginPlant, RobotParams
+
+    with pytest.raises(MarginError, match=match):
+        MarginPlant(RobotParams(), **changes)
+    with pytest.raises(MarginError, match="`plant` .* needs the sampled nominal run"):
+        MarginOptions(plant=MarginPlant(RobotParams()))
+
+
+def test_the_model_as_the_plant_gives_the_models_margins(scenario, sampled):
+    """The plant's own step map with the model's parameters is the model's, bit for bit
+    in the radius; a plant that differs changes it."""
+    from dcl_sym import MarginPlant
+
+    lags = (DELAY, DELAY)
+    model = worst_radius(CONTROLLER, sampled, RATE, lags)[0]
+    same = replace(sampled, plant=MarginPlant(scenario.robot))
+    assert worst_radius(CONTROLLER, same, RATE, lags)[0] == model
+    other = replace(sampled, plant=MarginPlant(replace(scenario.robot, m=3.6),
+                                               radii=(0.306, 0.3), odometry=(0.3, 0.3)))
+    assert worst_radius(CONTROLLER, other, RATE, lags)[0] != model
+
+
+def test_the_sampled_run_on_another_plant_is_the_simulators(scenario, simulator):
+    """The nominal run on a plant of other mass, offset and left wheel follows the
+    simulator's run on that plant, twenty times closer than the model's run does (the
+    simulator's dopri5 against RK4, the torque chattering at the limit: 1 mm)."""
+    from dcl_sym import MarginPlant
+
+    plant = with_overrides(scenario, ["plant.m=3.6", "plant.d=0.07", "plant.r_left=0.309",
+                                      "plant.r_right=0.3"])
+    options = _options(plant, nominal_rate=RATE, nominal_delay=DELAY, torque_limit=LIMIT,
+                       plant=MarginPlant(plant.plant_params, radii=(0.309, 0.3)))
+    nominal = nominal_run(CONTROLLER, options)
+    v0, omega0 = (float(x) for x in nominal.X[0][3:5])
+    run = simulator.run(with_overrides(plant, [f"initial.nu=[{v0!r}, {omega0!r}]"]))
+    times = np.linspace(0.05, 0.95, 10)
+    ours = np.array([nominal.at(t)[0:3] for t in times])
+    theirs = np.column_stack([np.interp(times, run.t, run.q_e[:, k]) for k in range(3)])
+    model = nominal_run(CONTROLLER, replace(options, plant=None))
+    other = np.array([model.at(t)[0:3] for t in times])
+    assert np.abs(other - theirs).max() > 20 * np.abs(ours - theirs).max()
+    np.testing.assert_allclose(ours, theirs, atol=1e-3)
+
+
+def test_the_encoders_map_is_the_sensors_count():
+    """S_nu of each wheel's turn counted with the model's radii (as dcl_sampled.c's
+    encoders): a straight run on a left wheel 3 % large reads each rim at r_model /
+    r_plant, so slower and turning right; the model's own wheels read true."""
+    from dcl_sym import MarginPlant, RobotParams
+
+    robot = RobotParams()
+    S = MarginPlant(robot, radii=(0.309, 0.3), odometry=(0.3, 0.3)).encoder_map(robot)
+    rim = 0.3 / 0.309  # the left rim read for a true 1 m/s
+    np.testing.assert_allclose(S @ [1.0, 0.0], [(rim + 1) / 2, (1 - rim) / (2 * robot.R)])
+    np.testing.assert_allclose(S @ [0.0, 1.0], [robot.R * (1 - rim) / 2, (1 + rim) / 2])
+    same = MarginPlant(robot, radii=(0.303, 0.297), odometry=(0.303, 0.297))
+    np.testing.assert_allclose(same.encoder_map(robot), np.eye(2), atol=1e-15)
+    assert (MarginPlant(robot).encoder_map(robot) == np.eye(2)).all()  # measured true
