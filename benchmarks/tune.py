@@ -7,14 +7,14 @@ tuning did not use, beside the scenario's own gains.
     .venv/bin/python benchmarks/tune.py --set requirements.margin_factor=1.6 ...
 
 - **tuning**: the wall time of ``dcl-sym tune --controller paper_robust --config
-  real_robot.toml`` with its default budget (one run, measured: it is minutes, not a
-  timing of microseconds), its exit and log; when it ends infeasible its message (the
-  binding requirement) is the result and nothing else is run; skipped when ``--tuned``
-  gives a tuned scenario already made.
+  real_robot.toml`` (``--controller NAME``: another) with its default budget (one
+  run, measured: it is minutes, not a timing of microseconds), its exit and log; when
+  it ends infeasible its message (the binding requirement) is the result and nothing
+  else is run; skipped when ``--tuned`` gives a tuned scenario already made.
 - **the failing case**: the shipped mujoco_slip robot (MuJoCo, 3 N m, mu =
-  0.8) with the sensor chain of encoder_lag, paper_robust with its default gains and with
-  the tuned ones: RMS position error after 5 s [mm] and the share of time a motor is at
-  its limit; targets <= 5 mm and <= 5 %.
+  0.8) with the sensor chain of encoder_lag, the tuned file's controller with its default
+  gains and with the tuned ones: RMS position error after 5 s [mm] and the share of
+  time a motor is at its limit; targets <= 5 mm and <= 5 %.
 - **unseen plants**: the same on real_robot's plant with other noise seeds, radii,
   masses, inertias, offsets, delays, motor lags, jitters and overrun periods within its
   [uncertainty] (drawn with another seed than the tuning's), on MuJoCo.
@@ -53,12 +53,12 @@ TRANSIENT = 5.0
 UNSEEN = 4
 
 
-def _tune(out: Path, settings: list[str]) -> dict:
+def _tune(out: Path, controller: str, settings: list[str]) -> dict:
     """Run ``dcl-sym tune`` on real_robot: its wall time [s], exit code and, when it ends
     infeasible (exit 1), its message naming the binding requirement."""
     began = time.perf_counter()
     done = subprocess.run([sys.executable, "-c", "import sys; from dcl_sym.cli import main; "
-                           "sys.exit(main())", "tune", "--controller", "paper_robust",
+                           "sys.exit(main())", "tune", "--controller", controller,
                            "--config", str(REAL_ROBOT), "--out", str(out),
                            *(f"--set={setting}" for setting in settings)],
                           capture_output=True, text=True)
@@ -102,6 +102,8 @@ def _unseen(base, rng, stages) -> list[list[str]]:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--tuned", help="a tuned real_robot scenario (default: tune it)")
+    parser.add_argument("--controller", default="paper_robust",
+                        help="the controller tuned (default: paper_robust)")
     parser.add_argument("--out", default="build/tune_bench.json")
     parser.add_argument("--cache", default="build/cache")
     parser.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
@@ -110,22 +112,23 @@ def main() -> int:
     report: dict = {}
     tuned_path = Path(args.tuned) if args.tuned else Path(args.out).with_suffix(".toml")
     if not args.tuned:
-        report["tune"] = _tune(tuned_path, args.set)
+        report["tune"] = _tune(tuned_path, args.controller, args.set)
         if report["tune"]["exit"]:  # infeasible: its message is the result
             Path(args.out).parent.mkdir(parents=True, exist_ok=True)
             atomic_write_text(args.out, json.dumps(report, indent=2) + "\n")
             print(json.dumps(report, indent=2))
             return 0
     tuned = load_scenario(tuned_path)
+    report["controller"] = tuned.controller
     simulator = Simulator(args.cache)
     failing = with_overrides(shipped_scenario("mujoco_slip"),
-                             ['controller.name="paper_robust"', *ENCODER_LAG])
+                             [f'controller.name="{tuned.controller}"', *ENCODER_LAG])
     default_gains = failing.descriptor.default_gains()
     report["failing_case"] = {
         "default": _figures(simulator, replace(failing, gains=default_gains)),
         "tuned": _figures(simulator, replace(failing, gains=tuned.gains)),
     }
-    base = shipped_scenario("real_robot")
+    base = shipped_scenario("real_robot").with_controller(tuned.controller)
     report["real_robot"] = {"default": _figures(simulator, replace(base, gains=default_gains)),
                             "tuned": _figures(simulator, replace(base, gains=tuned.gains))}
     report["unseen"] = []
