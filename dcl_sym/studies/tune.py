@@ -45,8 +45,10 @@ The steps:
    requirements hold **at every plant of the set that the linearization sees**
    (:func:`margin_vertices`: the vertices of the box of m, I, d, the wheels' radii, the
    motors' lag and the sensor delay, each its own plant against the controller's model;
-   jitter and overruns are in D), else the next
-   candidate is tried.  When none does, :class:`TuningInfeasible` names the binding
+   jitter and overruns are in D), else the next candidate is tried; the first to fail
+   there alone is given the margin repair (:func:`_repair`: one gain at a time by x 0.5
+   or x 2, the moves that bring the failing vertices within the bound evaluated as
+   candidates).  When none does, :class:`TuningInfeasible` names the binding
    requirement and the best value any candidate reached, and nothing is written.
 4. **Gradient refinement** from the least-cost candidate that meets the margins: IPOPT
    on the surrogate sampled loop, gradients by AD
@@ -576,6 +578,60 @@ def _vertex_margins(problem: TuneProblem, candidate: Candidate
     return failed
 
 
+#: The margin repair's moves: each tuned gain alone times each factor (within its
+#: bounds); the first :data:`REPAIR_TRIES` of them by the radius at the failing vertex
+#: are evaluated as candidates.
+REPAIR_STEPS, REPAIR_TRIES = (0.5, 2.0), 3
+
+
+def _repair(simulator, problem: TuneProblem, candidate: Candidate,
+            log: Callable[[str], None]) -> list[Candidate]:
+    """Candidates near one whose runs and nominal margins meet the requirements but whose
+    margins fail at a vertex of the set (:func:`_vertex_margins`): each tuned gain alone
+    scaled by each of :data:`REPAIR_STEPS` within its bounds, scored by the worse of the
+    radius at the vertex where the radius is worst and the lagged radius at the vertex
+    where that is worst (the two it failed at); of the moves that bring both within 1 -
+    epsilon, the :data:`REPAIR_TRIES` of least score are evaluated like any candidate
+    (their runs on the set, then the margins).  The surrogate's cost does not contain
+    the margins, so the refinement can end just outside them at a vertex; a move of one
+    gain is a search on the margins alone, and its result is checked in full (the design
+    only if it meets every requirement, at the vertices too)."""
+    scenario = _with_gains(problem.scenario, candidate.gains)
+    rate, limit = scenario.controller_rate, 1 - problem.requirements.epsilon
+    checks = []
+    for key, lags in (("vertex_worst_values", None), ("vertex_worst_margin_values",
+                                                      required_lag(problem))):
+        plant = with_overrides(problem.scenario, problem.uncertainty.settings(
+            candidate.margins[key]))
+        delay = plant.sensors.delay
+        checks.append((plant, delay, (lags if lags is not None else delay, delay)))
+
+    def score(gains: dict) -> float:
+        moved = _with_gains(scenario, gains)
+        return max(worst_radius(moved.descriptor, margin_options(
+            moved, problem, delay, _with_gains(plant, gains)), rate, lags)[0]
+            for plant, delay, lags in checks)
+
+    moves = []
+    for name, (low, high) in problem.bounds.items():
+        for factor in REPAIR_STEPS:
+            value = candidate.gains[name] * factor
+            if low <= value <= high:
+                gains = {**candidate.gains, name: value}
+                moves.append((score(gains), f"{name} x {factor:g}", gains))
+    within = sorted((m for m in moves if m[0] <= limit), key=lambda m: m[0])
+    log(f"margin repair of {candidate.origin}: {len(within)} of {len(moves)} one-gain "
+        f"moves bring the failing vertices within {limit:.6g}"
+        + (f" (the best: {within[0][1]}, {within[0][0]:.6g})" if within else ""))
+    tried = []
+    for _, move, gains in within[:REPAIR_TRIES]:
+        moved = _evaluate(simulator, problem, gains, f"margin repair ({move})")
+        if not moved.failed:
+            moved.failed = _margins(problem, moved)
+        tried.append(moved)
+    return sorted(tried, key=lambda c: c.cost)
+
+
 def _firmware_period(scenario: Scenario) -> list[tuple[str, float, str]]:
     """The firmware step's own bound at the candidate's gains: the longest period the
     timing stage gives within the stable period its init accepts for the lag (the rule
@@ -621,7 +677,7 @@ def _limit_start(problem: TuneProblem, candidates: list[Candidate],
             candidate.failed += screened
             continue
         tried += 1
-        failed = _margins(problem, candidate) or _at_vertices(problem, candidate, log)
+        failed = _margins(problem, candidate)
         candidate.failed += failed
         if not failed:
             return candidate
@@ -774,9 +830,7 @@ def tune_design(simulator, problem: TuneProblem, log: Callable[[str], None] = pr
         if candidate.failed:
             log(f"{candidate.origin}: {'; '.join(f[2] for f in candidate.failed)}")
     stable = [c for c in checked if not c.failed]
-    # the least cost of those that meet them all, at the vertices too (of the first few)
-    origin = next((c for c in stable[:LIMIT_STARTS] if not _at_vertices(problem, c, log)),
-                  None)
+    origin = stable[0] if stable else None  # the least cost of those that meet them all
     if problem.budget.iterations and origin is None:
         origin = _limit_start(problem, candidates, log)
     refinement = None
@@ -801,7 +855,9 @@ def tune_design(simulator, problem: TuneProblem, log: Callable[[str], None] = pr
         log(f"refinement: not run: none of the {len(checked)} candidates checked meets the "
             "margins, and the surrogate's cost does not contain them: descending it from "
             "one that fails them cannot make one that meets them")
-    for candidate in stable:
+    queue, repaired = list(stable), False
+    while queue:
+        candidate = queue.pop(0)
         tuned = _with_gains(problem.scenario, candidate.gains)
         own_plant, _ = run_row(simulator, tuned, problem.requirements.transient,
                                record=False)
@@ -816,6 +872,11 @@ def tune_design(simulator, problem: TuneProblem, log: Callable[[str], None] = pr
         if failed:
             candidate.failed = failed
             log(f"{candidate.origin} at the vertices: {'; '.join(f[2] for f in failed)}")
+            if not repaired:  # the first to fail there alone: its repair, once
+                repaired = True
+                moves = _repair(simulator, problem, candidate, log)
+                candidates += moves
+                queue = [c for c in moves if not c.failed] + queue
             continue
         return TuneResult(tuned, candidate, own_plant, default_cost, refinement,
                           len(candidates), time.perf_counter() - began)

@@ -293,7 +293,9 @@ def test_the_refinement_may_start_over_the_limit_from_a_stable_candidate(config,
 def test_the_margins_hold_at_every_vertex_of_the_plant_set(config, simulator):
     """A design whose margins hold on the nominal plant but not at a vertex of the set
     (here a 50 ms motor lag, the radius bound set between the two) is refused, the
-    vertex named; each vertex is the controller's model against that plant."""
+    vertex named; each vertex is the controller's model against that plant.  The margin
+    repair then moves one gain until the vertex is within the bound, and that candidate,
+    checked in full, is the design."""
     from dcl_sym.studies import tune
 
     settings = ["uncertainty.lag=[0, 0.05]", "requirements.epsilon=0.006",
@@ -308,7 +310,12 @@ def test_the_margins_hold_at_every_vertex_of_the_plant_set(config, simulator):
     assert name == "epsilon" and 0.994 < radius == candidate.margins["vertex_worst_radius"]
     assert candidate.margins["vertex_worst_values"]["lag"] == 0.05 and "'lag': 0.05" in text
     lines: list[str] = []
-    with pytest.raises(TuningInfeasible, match=r"`requirements.epsilon`.* the least "
-                                               r"spectral radius: 0\.994"):
-        tune_design(simulator, problem, log=lines.append)
-    assert any("margins at 8 vertices of m, delay, lag" in line for line in lines)
+    result = tune_design(simulator, problem, log=lines.append)
+    assert any(line.startswith("scenario at the vertices: spectral radius 0.994")
+               for line in lines)
+    assert any(line.startswith("margin repair of scenario: ") for line in lines)
+    design = result.candidate
+    assert design.origin.startswith("margin repair (") and not design.failed
+    assert design.margins["vertex_worst_radius"] <= 0.994 < radius
+    [moved] = [n for n in design.gains if design.gains[n] != candidate.gains[n]]
+    assert design.gains[moved] / candidate.gains[moved] in tune.REPAIR_STEPS
