@@ -120,6 +120,12 @@ class Controller:
     estimate : tuple of str
         The state entries that estimate the wheel disturbances [tau_dl, tau_dr] (empty
         for a controller without an observer); the observer metrics follow them.
+    adaptive : tuple of str
+        The state entries that adapt an estimate of a constant of the plant (e.g. a
+        wheel's radius) by a gradient law: an integrator of the error by design, whose
+        mode a frozen-point linearization puts at the unit circle.  ``dcl-sym tune``
+        decides its margins with them held (the frozen-parameter analysis of an adaptive
+        loop); their convergence is the controller's Lyapunov claim's.
     heading_period : float
         Period [rad] of the laws in theta_e: 4 pi for the half-angle laws of the paper
         (theta_e kept continuous), 2 pi for laws in sin/cos of theta_e (or that wrap
@@ -175,6 +181,7 @@ class Controller:
     region_claims: tuple[RegionClaim, ...] = ()
     integrators: tuple[str, ...] = ()
     estimate: tuple[str, ...] = ()
+    adaptive: tuple[str, ...] = ()
     heading_period: float = 4 * math.pi
     symbols: tuple[ca.SX, ...] = ()
     firmware_name: str = ""
@@ -191,7 +198,8 @@ class Controller:
             object.__setattr__(self, "firmware_name", f"dcl_{self.name}")
         self._check_symbols()
         names = self.state_names
-        for what, entries in (("integrators", self.integrators), ("estimate", self.estimate)):
+        for what, entries in (("integrators", self.integrators), ("estimate", self.estimate),
+                              ("adaptive", self.adaptive)):
             unknown = [n for n in entries if n not in names]
             if unknown:
                 raise ParameterError(f"controller `{self.name}`: {what} {unknown} are not in "

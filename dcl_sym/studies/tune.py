@@ -28,8 +28,10 @@ The steps:
    most ``limit_fraction``;
    and the margins of the sampled loop (:mod:`dcl_sym.verify.margins`: the controller's
    model against the scenario's own plant, its robot, wheels and encoders
-   (:func:`margin_plant`), frozen along the sampled run the simulator makes on it at the
-   scenario's rate, with its motors' limit and lag, from the transient to T:
+   (:func:`margin_plant`), its adaptive estimates held
+   (:attr:`dcl_sym.controllers.Controller.adaptive`), frozen along the sampled run the
+   simulator makes on it at the scenario's rate, with its motors' limit and lag, from
+   the transient to T:
    :func:`margin_options`): at every sensor delay of the set, posture and velocity
    lagged, the spectral radius <= 1 - epsilon at every frozen point; and the sampled
    delay margin, the largest velocity lag L the sampled loop bears with that radius,
@@ -427,7 +429,7 @@ def margin_options(scenario: Scenario, problem: TuneProblem, delay: int,
                          span=scenario.T - transient, actuator_lag=plant.actuators.lag,
                          nominal_rate=scenario.controller_rate, nominal_delay=delay,
                          torque_limit=float(min(scenario.tau_max)),
-                         plant=margin_plant(plant))
+                         plant=margin_plant(plant), held=scenario.descriptor.adaptive)
 
 
 def required_lag(problem: TuneProblem) -> int:
@@ -937,6 +939,7 @@ def _record(result: TuneResult, problem: TuneProblem) -> dict:
         "spectral_radius_limit": 1 - problem.requirements.epsilon,
         "delay_margin": c.margins["delay_margin"],
         "delay_margin_required": c.margins["delay_margin_required"],
+        "margins_held": list(problem.scenario.descriptor.adaptive),
         "margin_vertices": c.margins["vertices"],
         "margin_vertices_not_robots": c.margins["vertices_not_robots"],
         "margin_vertex_keys": c.margins["vertex_keys"],

@@ -44,8 +44,9 @@ import numpy as np
 from ..controllers import Controller
 from ..controllers.closed_loop import error_state_layout
 from ..controllers.layout import SIGNALS, error_loop_state
+from ..errors import MarginError
 from .delay_margin import delay_margin
-from .loop_models import inner_loop_model, loop_model, step_map
+from .loop_models import inner_loop_model, loop_model, loop_state_layout, step_map
 from .operating_point import (
     MarginOptions,
     MarginPlant,
@@ -254,8 +255,18 @@ def _step_jacobians(controller: Controller, options: MarginOptions, rate: float,
     step = step_map(controller, options.reference, *lags, substeps, options.actuator_lag,
                     plant=options.plant is not None)
     h, plant = 1.0 / rate, options.plant_inputs()
-    return [(float(t), np.array(step(t, h, frozen_state(nominal, t, h, *lags),
-                                      nominal.p, *plant)[1])) for t in nominal.points]
+    xc = loop_state_layout(controller, options.actuator_lag)["xc"]
+    unknown = [n for n in options.held if n not in controller.state_names]
+    if unknown:
+        raise MarginError(f"`held` names {unknown}, not in the state of `{controller.name}` "
+                          f"{controller.state_names}")
+    held = [xc.start + controller.state_names.index(n) for n in options.held]
+    found = [(float(t), np.array(step(t, h, frozen_state(nominal, t, h, *lags),
+                                       nominal.p, *plant)[1])) for t in nominal.points]
+    if not held:
+        return found
+    kept = np.setdiff1d(np.arange(len(found[0][1])), held)  # the loop at those values
+    return [(t, J[np.ix_(kept, kept)]) for t, J in found]
 
 
 def _radius(J: np.ndarray) -> float:

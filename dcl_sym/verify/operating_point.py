@@ -138,6 +138,10 @@ class MarginOptions:
         >= 0.
     torque_limit : float
         Each wheel's torque limit [N m] of a sampled nominal run, > 0 (inf: none).
+    held : tuple of str
+        Controller state entries held in the sampled analyses: their rows and columns
+        of the step map's Jacobian dropped (the loop at frozen values of them, e.g. the
+        adaptive estimates of :attr:`dcl_sym.controllers.Controller.adaptive`); () none.
     plant : MarginPlant or None
         The robot the sampled analyses move (the sampled nominal run, the step map of
         :func:`dcl_sym.verify.margins.worst_radius` and :func:`sampled_loop
@@ -166,6 +170,7 @@ class MarginOptions:
     nominal_delay: int = 0
     torque_limit: float = math.inf
     plant: MarginPlant | None = None
+    held: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if self.reference not in REFERENCES:

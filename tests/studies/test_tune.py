@@ -194,6 +194,10 @@ def test_real_robot_is_a_tuning_problem_as_shipped():
     assert (options.plant.radii, options.plant.odometry, options.plant.I_w) == (
         (0.3, 0.3), (0.303, 0.297), 0.0135)
     assert required_lag(relaxed) == 2  # never below the set's largest delay
+    assert options.held == ()  # paper_robust adapts nothing; paper_robust_i its radii,
+    # held in its margins (the loop at frozen estimates)
+    adaptive = load_problem(path, "paper_robust_i")
+    assert margin_options(adaptive.scenario, adaptive, 1).held == ("eps_hat_l", "eps_hat_r")
     # the margins' vertices: every corner of m, I, d, r, delay and lag (2^6 <= 64), those
     # the physics refuses (a yaw inertia <= 0 left to the chassis) left out
     vertices, not_robots = margin_vertices(problem)

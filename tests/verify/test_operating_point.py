@@ -150,3 +150,18 @@ def test_the_encoders_map_is_the_sensors_count():
     same = MarginPlant(robot, radii=(0.303, 0.297), odometry=(0.303, 0.297))
     np.testing.assert_allclose(same.encoder_map(robot), np.eye(2), atol=1e-15)
     assert (MarginPlant(robot).encoder_map(robot) == np.eye(2)).all()  # measured true
+
+
+def test_held_entries_leave_the_sampled_loop(sampled):
+    """A held entry of the controller state (an adaptive estimate, frozen) takes its row
+    and column out of the step map's Jacobian; a name not in the state is refused."""
+    from dcl_sym.verify.margins import _step_jacobians
+
+    [(_, J)] = _step_jacobians(CONTROLLER, replace(sampled, points=1), RATE, (0, 0), 2)
+    [(_, K)] = _step_jacobians(CONTROLLER, replace(sampled, points=1, held=("int_e_v",)),
+                               RATE, (0, 0), 2)
+    k = 5 + CONTROLLER.state_names.index("int_e_v")  # after q_e and nu
+    kept = [i for i in range(len(J)) if i != k]
+    np.testing.assert_array_equal(K, J[np.ix_(kept, kept)])
+    with pytest.raises(MarginError, match=r"`held` names \['eps_hat_l'\], not in the state"):
+        _step_jacobians(CONTROLLER, replace(sampled, held=("eps_hat_l",)), RATE, (0, 0), 2)

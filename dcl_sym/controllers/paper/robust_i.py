@@ -292,6 +292,7 @@ PAPER_ROBUST_I = Controller(
     gains=RobustIGains, state=(*PAPER_ROBUST.state, ("eps_hat_l", "1"), ("eps_hat_r", "1")),
     laws=_laws, claims=claims, margin_claims=MARGIN_CLAIMS,
     integrators=(*PAPER_ROBUST.integrators, "eps_hat_l", "eps_hat_r"),
+    adaptive=("eps_hat_l", "eps_hat_r"),
     estimate=PAPER_ROBUST.estimate, heading_period=4 * math.pi, box=sym.BOX,
     gain_bounds=GAIN_BOUNDS,
     symbols=(*PAPER_ROBUST.symbols, gamma, e_i, eps_hat_l, eps_hat_r),
