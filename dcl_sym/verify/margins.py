@@ -44,10 +44,12 @@ import numpy as np
 from ..controllers import Controller
 from ..controllers.closed_loop import error_state_layout
 from ..controllers.layout import SIGNALS, error_loop_state
+from ..errors import MarginError
 from .delay_margin import delay_margin
-from .loop_models import inner_loop_model, loop_model, step_map
+from .loop_models import inner_loop_model, loop_model, loop_state_layout, step_map
 from .operating_point import (
     MarginOptions,
+    MarginPlant,
     Nominal,
     check_jitter,
     check_request,
@@ -68,6 +70,7 @@ from .stability import (
 
 __all__ = [
     "MarginOptions",
+    "MarginPlant",
     "analyze_margins",
     "check_request",
     "continuous_loop",
@@ -250,10 +253,21 @@ def _step_jacobians(controller: Controller, options: MarginOptions, rate: float,
                     lags: tuple[int, int], substeps: int) -> list[tuple[float, np.ndarray]]:
     """(t, J) at each frozen point: the Jacobian of the step map at rate [Hz]."""
     nominal = nominal_run(controller, options)
-    step = step_map(controller, options.reference, *lags, substeps, options.actuator_lag)
-    h = 1.0 / rate
-    return [(float(t), np.array(step(t, h, frozen_state(nominal, t, h, *lags),
-                                      nominal.p)[1])) for t in nominal.points]
+    step = step_map(controller, options.reference, *lags, substeps, options.actuator_lag,
+                    plant=options.plant is not None)
+    h, plant = 1.0 / rate, options.plant_inputs()
+    xc = loop_state_layout(controller, options.actuator_lag)["xc"]
+    unknown = [n for n in options.held if n not in controller.state_names]
+    if unknown:
+        raise MarginError(f"`held` names {unknown}, not in the state of `{controller.name}` "
+                          f"{controller.state_names}")
+    held = [xc.start + controller.state_names.index(n) for n in options.held]
+    found = [(float(t), np.array(step(t, h, frozen_state(nominal, t, h, *lags),
+                                       nominal.p, *plant)[1])) for t in nominal.points]
+    if not held:
+        return found
+    kept = np.setdiff1d(np.arange(len(found[0][1])), held)  # the loop at those values
+    return [(t, J[np.ix_(kept, kept)]) for t, J in found]
 
 
 def _radius(J: np.ndarray) -> float:
