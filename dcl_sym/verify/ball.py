@@ -133,6 +133,15 @@ def _table(flint: Any) -> dict[int, Callable[..., Any]]:
             return (y * x.log()).exp()
         raise EnclosureError(f"pow({x}, {y}): a non-integer exponent needs a base > 0")
 
+    def increasing(name: str) -> Callable[[Any], Any]:
+        # from the ends: Arb's own tanh, exp, sqrt of a wide ball bound the derivative
+        # over it (tanh of [-1.7, 1.7] comes out [-29, 29], sqrt of [0.5, 1.5] holds -1.2)
+        def enclose(x: Any) -> Any:
+            if x.is_exact() or not x.is_finite():
+                return getattr(x, name)()
+            return getattr(x.lower(), name)().union(getattr(x.upper(), name)())
+        return enclose
+
     def fmin(x: Any, y: Any) -> Any:
         if x <= y:
             return x
@@ -162,13 +171,13 @@ def _table(flint: Any) -> dict[int, Callable[..., Any]]:
         ca.OP_MUL: lambda x, y: x * y, ca.OP_DIV: lambda x, y: x / y,
         ca.OP_NEG: lambda x: -x, ca.OP_SQ: lambda x: integer_power(x, 2),
         ca.OP_TWICE: lambda x: 2 * x,
-        ca.OP_INV: lambda x: 1 / x, ca.OP_SQRT: lambda x: x.sqrt(),
+        ca.OP_INV: lambda x: 1 / x, ca.OP_SQRT: increasing("sqrt"),
         ca.OP_POW: power, ca.OP_CONSTPOW: power,
         ca.OP_SIN: lambda x: x.sin(), ca.OP_COS: lambda x: x.cos(),
-        ca.OP_TAN: lambda x: x.tan(), ca.OP_ATAN: lambda x: x.atan(),
-        ca.OP_ATAN2: lambda y, x: arb.atan2(y, x), ca.OP_TANH: lambda x: x.tanh(),
-        ca.OP_SINH: lambda x: x.sinh(), ca.OP_COSH: lambda x: x.cosh(),
-        ca.OP_EXP: lambda x: x.exp(), ca.OP_LOG: lambda x: x.log(),
+        ca.OP_TAN: lambda x: x.tan(), ca.OP_ATAN: increasing("atan"),
+        ca.OP_ATAN2: lambda y, x: arb.atan2(y, x), ca.OP_TANH: increasing("tanh"),
+        ca.OP_SINH: increasing("sinh"), ca.OP_COSH: lambda x: x.cosh(),
+        ca.OP_EXP: increasing("exp"), ca.OP_LOG: increasing("log"),
         ca.OP_FABS: fabs, ca.OP_SIGN: lambda x: x.sgn(),
         ca.OP_FMIN: fmin, ca.OP_FMAX: fmax,
         ca.OP_LT: lambda x, y: decide(x < y, x >= y),

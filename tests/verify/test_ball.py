@@ -49,6 +49,21 @@ def test_a_box_encloses_the_values_at_every_point_sampled_inside_it():
         assert lower(ball) <= grid[k].min() and grid[k].max() <= upper(ball), (k, ball)
 
 
+def test_a_monotone_function_of_a_wide_ball_is_enclosed_by_its_ends():
+    # Arb's own tanh of [-1.7, 1.7] is [-29.3, 29.3] and its sqrt of [0.5, 1.5] holds
+    # -1.2: from the ends the enclosures are the exact ranges, rounded outward
+    cases = [(ca.tanh(x), -1.7, 1.7, np.tanh), (ca.sqrt(x), 0.5, 1.5, np.sqrt),
+             (ca.exp(x), -1.7, 1.7, np.exp), (ca.log(x), 0.5, 1.5, np.log),
+             (ca.atan(x), -3.0, 3.0, np.arctan), (ca.sinh(x), -1.7, 1.7, np.sinh)]
+    for expr, lo, hi, exact in cases:
+        (out,) = BallFunction(ca.Function("f", [x], [expr]))([interval(lo, hi)])
+        assert lower(out[0]) <= exact(lo) and exact(hi) <= upper(out[0]), expr
+        # (a ball's radius has a 30-bit mantissa: the ends widen by about 1e-9 of it)
+        slack = 1e-8 * (exact(hi) - exact(lo))
+        assert exact(lo) - lower(out[0]) < slack and upper(out[0]) - exact(hi) < slack, (
+            expr, out[0])
+
+
 def test_known_constants_are_enclosed_tightly():
     one = ca.SX.sym("one")
     f = ca.Function("k", [one], [ca.vertcat(4 * ca.atan2(one, one), ca.sin(one),
