@@ -72,14 +72,21 @@ def upper(ball: Any) -> float:
     """A double >= every point of ``ball`` (inf for a ball that is not finite)."""
     if not ball.is_finite():
         return math.inf
-    return float(ball.upper())
+    # Arb's end is itself a ball, and a double rounds to nearest: step up until proven
+    value, arb = float(ball.upper()), arb_module().arb
+    while not arb(value) >= ball:
+        value = math.nextafter(value, math.inf)
+    return value
 
 
 def lower(ball: Any) -> float:
     """A double <= every point of ``ball`` (-inf for a ball that is not finite)."""
     if not ball.is_finite():
         return -math.inf
-    return float(ball.lower())
+    value, arb = float(ball.lower()), arb_module().arb
+    while not arb(value) <= ball:
+        value = math.nextafter(value, -math.inf)
+    return value
 
 
 def _union(a: Any, b: Any) -> Any:

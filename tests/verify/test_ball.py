@@ -64,6 +64,20 @@ def test_a_monotone_function_of_a_wide_ball_is_enclosed_by_its_ends():
             expr, out[0])
 
 
+def test_the_bounds_of_a_ball_are_doubles_on_its_outer_side():
+    # at 200 bits a ball's ends are exact to 200 bits, and the double nearest an end of
+    # 1/3 lies inside the ball: the bounds are stepped outward until proven outside
+    saved, flint.ctx.prec = flint.ctx.prec, 200
+    try:
+        third = flint.arb(1) / 3
+        assert not flint.arb(float(third.upper())) >= third  # the nearest double
+        for ball in (third, flint.arb(2) / 3, -flint.arb(1) / 7, flint.arb(1, 0.5)):
+            assert flint.arb(lower(ball)) <= ball and flint.arb(upper(ball)) >= ball, ball
+            assert upper(ball) - lower(ball) <= 2 * float(ball.rad()) + 4e-16
+    finally:
+        flint.ctx.prec = saved
+
+
 def test_known_constants_are_enclosed_tightly():
     one = ca.SX.sym("one")
     f = ca.Function("k", [one], [ca.vertcat(4 * ca.atan2(one, one), ca.sin(one),
