@@ -45,7 +45,7 @@ from ..fileio import atomic_write_bytes
 from .engine import ClaimResult, VerifyOptions, claim_box, claim_positive, evaluate, verify_claim
 from .margin_claims import verify_margin_claim
 from .region import RegionOptions
-from .region_claims import verify_region_claim
+from .region_claims import recheck_region_claim, verify_region_claim
 
 __all__ = ["PROCEDURES", "Procedure", "decide", "decide_all", "region_effort", "register"]
 
@@ -273,7 +273,10 @@ register(Claim, Procedure(verify_claim, _claim_inputs, _SYMBOLIC_SOURCES, _reche
 register(MarginClaim, Procedure(_loop_decider(verify_margin_claim), _loop_claim_inputs,
                                 ("*",), cost=lambda claim: 2.0))
 register(RegionClaim, Procedure(_loop_decider(verify_region_claim, region_effort),
-                                _loop_claim_inputs, ("*",), cost=lambda claim: 15.0))
+                                _loop_claim_inputs, ("*",),
+                                lambda claim, result: recheck_region_claim(
+                                    _controller_of(claim), claim, result),
+                                cost=lambda claim: 15.0))
 
 
 # ---------------------------------------------------------------- the parallel decision

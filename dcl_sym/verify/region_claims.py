@@ -14,7 +14,11 @@ the shell {floor <= W <= c}; its split tree is the claim's certificate
 the anti-windup's fraction alpha are re-checked in balls too (a wheel beyond its limit
 with the integrators held: the level is the torque limit's), and a claim that declares
 a quadratic form (:attr:`RegionClaim.quadratic`) has its identity W_dot = phi^T Q phi +
-R proven exactly (:func:`quadratic_identity`), reported with what it leaves open.
+R proven exactly (:func:`quadratic_identity`) and Q certified negative definite on the
+hull of {W <= c} at the largest level c a bisection reaches
+(:mod:`dcl_sym.verify.region_level`; its certificate is then the claim's when no
+branch-and-bound ran), reported with what it leaves open: that {W <= c} keeps the wheels
+within their limits with the integrators running.
 
 Status: ``proven`` with the level c when c > 10 floor and the branch-and-bound closed
 every box (c is then the search's estimate from above and a certified level at once);
@@ -51,13 +55,16 @@ from .region import (
     search_expressions,
 )
 from .region_bnb import BoxOptions, branch_and_bound, certificate, rate_function
+from .region_level import FORMAT as LEVEL_FORMAT
+from .region_level import LevelOptions, certified_level, recheck_level
 
 #: The branch-and-bound's default effort in ``make verify`` (boxes evaluated).
 BOXES = 300
 #: |W_dot| [m^2/s] below which a ball that holds 0 counts as W_dot = 0 (rounding only).
 _ZERO = 1e-12
 
-__all__ = ["BOXES", "quadratic_identity", "rigorous_region", "verify_region_claim"]
+__all__ = ["BOXES", "quadratic_identity", "recheck_region_claim", "rigorous_region",
+           "verify_region_claim"]
 
 
 def _fmt(point: dict | None) -> str:
@@ -66,7 +73,8 @@ def _fmt(point: dict | None) -> str:
 
 def verify_region_claim(controller: Controller, claim: RegionClaim,
                         options: RegionOptions | None = None,
-                        effort: BoxOptions | None = None) -> ClaimResult:
+                        effort: BoxOptions | None = None,
+                        levels: LevelOptions | None = None) -> ClaimResult:
     """Decide one region claim of ``controller`` (see the module doc for the statuses).
 
     Parameters
@@ -79,6 +87,9 @@ def verify_region_claim(controller: Controller, claim: RegionClaim,
         The search's effort (default: its defaults).
     effort : BoxOptions, optional
         The branch-and-bound's effort (default :data:`BOXES` boxes).
+    levels : LevelOptions, optional
+        The certified level's effort, for a claim with a quadratic form (default: its
+        defaults).
 
     Returns
     -------
@@ -88,7 +99,7 @@ def verify_region_claim(controller: Controller, claim: RegionClaim,
     """
     options = options or RegionOptions()
     found = certify_region(controller, claim, options)
-    rigorous = rigorous_region(controller, claim, found, effort)
+    rigorous = rigorous_region(controller, claim, found, effort, levels)
     level, is_set = found["level"], found["level"] > SET * claim.floor
     bnb = rigorous["bnb"]
     proven = is_set and bnb is not None and bnb["status"] == "proven"
@@ -136,6 +147,32 @@ def verify_region_claim(controller: Controller, claim: RegionClaim,
                        numbers=numbers, summary=summary)
 
 
+def recheck_region_claim(controller: Controller, claim: RegionClaim, result: ClaimResult
+                         ) -> bool:
+    """A stored decision of a region claim, re-checked from its certificate before it is
+    used (:class:`dcl_sym.verify.decide.Procedure`'s ``recheck``): a level certificate
+    (:func:`dcl_sym.verify.region_level.recheck_level`) and the lowest rising point,
+    W_dot > 0 there in balls, where the result says so (a branch-and-bound's split tree
+    is taken by its key).  False at the first that does not hold."""
+    numbers = result.numbers or {}
+    cert = numbers.get("certificate")
+    if isinstance(cert, dict) and cert.get("format") == LEVEL_FORMAT and not recheck_level(
+            cert, claim.span):
+        return False
+    rising = (numbers.get("rigorous") or {}).get("rising")
+    if rising and rising.get("proven"):
+        p = controller.param_vector()
+        z, W, W_dot, *_ = search_expressions(
+            controller, claim, p, plant_vector(p[:5], 0.0, (claim.tau_max, claim.tau_max)))
+        try:
+            W_b, W_dot_b = BallFunction(ca.Function("rising", [z], [W, W_dot]))(
+                [numbers["worst"][n] for n in search_coordinates(controller)])
+        except (KeyError, TypeError):
+            return False
+        return lower(W_dot_b[0]) > 0 and lower(W_b[0]) >= claim.floor
+    return True
+
+
 def _rigorous_detail(rigorous: dict, claim: RegionClaim) -> str:
     """The rigorous findings in words: the rising point re-checked, the point of the
     shell where W_dot = 0, the branch-and-bound and where its boxes went."""
@@ -159,10 +196,7 @@ def _rigorous_detail(rigorous: dict, claim: RegionClaim) -> str:
                  "(alpha = 1), W_dot = phi^T Q phi + R with phi = "
                  f"{quadratic['phi']}, Q free of tau_tilde_d and of e_nu, int e_nu, and R <= "
                  "0 on {W <= c} (the observer cancels the estimate error, so W_dot = 0 "
-                 "wherever phi = 0); left open: that Q is negative definite on {V1 <= c} "
-                 "and that {W <= c} keeps the wheels within their limits with alpha = 1 "
-                 "(natural ball enclosures of the loop over boxes a hundredth of the set "
-                 "wide are too loose to decide either within the verify budget)")
+                 "wherever phi = 0)" + _level_detail(rigorous["level"], claim))
     stationary = rigorous["stationary"]
     if stationary is not None:
         text += (f"; W_dot = 0 at {_fmt(stationary['z'])} (its ball within "
@@ -181,6 +215,31 @@ def _rigorous_detail(rigorous: dict, claim: RegionClaim) -> str:
                 f"{k} in [{lo:.3g}, {hi:.3g}]" for k, (lo, hi) in bnb["open_spread"].items())
         text += f" ({bnb['status']}; certificate certificate_{claim.id}.json)"
     return text
+
+
+def _level_detail(level: dict | None, claim: RegionClaim) -> str:
+    """The certified level in words: where Q was proven negative definite, on how many
+    boxes, and what is left open."""
+    torque = ("that {W <= c} keeps the wheels within their limits with alpha = 1 (ball "
+              "enclosures of the torque law over t and the errors are too wide to decide it "
+              "within the verify budget)")
+    if level is None or level["level"] is None:
+        tried = ", ".join(f"{c:.4g}: {status}" for c, status, _ in (level or {}).get(
+            "tried", []))
+        return (f"; left open: that Q is negative definite on {{V1 <= c}} (branch-and-bound "
+                f"at {tried or 'no level'}) and {torque}")
+    box = ", ".join(f"{n} in [{lo:.3g}, {hi:.3g}]" for n, (lo, hi) in
+                    zip(level["names"], level["box"], strict=True))
+    tried = ", ".join(f"{c:.4g} {status} ({boxes} boxes)" for c, status, boxes in
+                      level["tried"])
+    return (f"; certified in ball arithmetic: Q(f) negative definite, lambda_max(Q) <= "
+            f"-{level['bound']:.2g}, on F_c = {{{box}}} (omega_c and v_r over the period "
+            f"as independent variables), the hull of {{W <= c}} for c = "
+            f"{level['level']:.4g}, with g = {level['g']:.4g} (R <= 0 there): "
+            f"branch-and-bound, {level['leaves']} leaves of {level['boxes']} boxes "
+            f"(levels tried: {tried}; certificate certificate_{claim.id}.json); so W_dot <= "
+            f"-{level['bound']:.2g} |phi|^2 on {{W <= {level['level']:.4g}}} wherever the "
+            f"wheels are within their limits and alpha = 1; left open: {torque}")
 
 
 def _stationary_point(balls: BallFunction, bounds: np.ndarray, names: tuple[str, ...],
@@ -224,7 +283,8 @@ def quadratic_identity(controller: Controller, claim: RegionClaim) -> dict | Non
 
 
 def rigorous_region(controller: Controller, claim: RegionClaim, found: dict,
-                    effort: BoxOptions | None = None) -> dict:
+                    effort: BoxOptions | None = None, levels: LevelOptions | None = None
+                    ) -> dict:
     """The search's findings made rigorous, and the branch-and-bound at its level.
 
     Parameters
@@ -237,6 +297,8 @@ def rigorous_region(controller: Controller, claim: RegionClaim, found: dict,
         The search's result (:func:`dcl_sym.verify.region.certify_region`).
     effort : BoxOptions, optional
         The branch-and-bound's effort (default :data:`BOXES` boxes).
+    levels : LevelOptions, optional
+        The certified level's effort (default: its defaults).
 
     Returns
     -------
@@ -249,8 +311,12 @@ def rigorous_region(controller: Controller, claim: RegionClaim, found: dict,
         ``bnb`` (the branch-and-bound's ``status``, ``level``, ``boxes``, ``closed``
         per reason, ``open`` and ``open_spread`` (coordinate -> [lo, hi] of the open
         boxes); None when the level is no set, not above 10 floors, or when a
-        stationary point shows no box holding it can close) and ``certificate`` (its
-        split tree and function, :func:`dcl_sym.verify.region_bnb.certificate`).
+        stationary point shows no box holding it can close), ``level`` (where the
+        claim declares a proven quadratic form: the certified level of
+        :func:`dcl_sym.verify.region_level.certified_level`, less its certificate; else
+        None) and ``certificate`` (the branch-and-bound's split tree and function,
+        :func:`dcl_sym.verify.region_bnb.certificate`, or the level's,
+        :func:`dcl_sym.verify.region_level.level_certificate`).
     """
     effort = effort or BoxOptions(max_boxes=BOXES)
     _, bounds = claim_search(controller, claim)
@@ -270,7 +336,7 @@ def rigorous_region(controller: Controller, claim: RegionClaim, found: dict,
     level = found["level"]
     is_set = level > SET * claim.floor
     result = {"rising": rising, "bnb": None, "certificate": None,
-              "quadratic": quadratic_identity(controller, claim),
+              "quadratic": quadratic_identity(controller, claim), "level": None,
               "stationary": _stationary_point(balls, bounds, names, claim.floor, level)
               if is_set else None}
     if is_set and result["stationary"] is None:  # else no box holding it can be closed
@@ -281,6 +347,12 @@ def rigorous_region(controller: Controller, claim: RegionClaim, found: dict,
             "closed": bnb["closed"], "open": bnb["open"], "rising": bnb["rising"],
             "open_spread": None if spread is None else dict(zip(names, spread, strict=True))}
         result["certificate"] = certificate(function, bnb, claim.id)
+    if result["quadratic"] is not None and result["quadratic"]["proven"]:
+        certified = certified_level(controller, claim, levels)
+        cert = certified.pop("certificate")
+        result["level"] = certified
+        if result["certificate"] is None:
+            result["certificate"] = cert
     return result
 
 
@@ -308,6 +380,10 @@ def _summary(found: dict, status: str, rigorous: dict) -> str:
         why = ("W_dot = 0 on a part of every shell, no strict proof" if
                rigorous["stationary"] else "not proven below it")
         why += "; bound by the torque limit" if saturated else ""
+        certified = rigorous["level"]
+        if certified is not None and certified["level"] is not None:
+            why += (f"; Q < 0 certified on {{W <= {certified['level']:.4g}}} "
+                    f"({certified['leaves']} boxes), the torque limits not")
         return (f"c <= {level:.4g}" + (" (proven)" if checked else "")
                 + f", not converged in {found['rounds']} rounds; {why}")
     return (f"c = {level:.4g}, converged in {found['rounds']} rounds (bound by {binding}); "

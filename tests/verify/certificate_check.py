@@ -63,15 +63,25 @@ def _power(x: arb, y: arb) -> arb:
     return x ** k
 
 
+def _from_ends(name: str):
+    """An increasing function of a ball from its ends (Arb's own bound the derivative
+    over a wide ball: tanh of [-1.7, 1.7] is [-29, 29] there)."""
+    def enclose(x: arb) -> arb:
+        if x.is_exact() or not x.is_finite():
+            return getattr(x, name)()
+        return getattr(x.lower(), name)().union(getattr(x.upper(), name)())
+    return enclose
+
+
 _OPS = {
     ca.OP_ADD: lambda x, y: x + y, ca.OP_SUB: lambda x, y: x - y,
     ca.OP_MUL: lambda x, y: x * y, ca.OP_DIV: lambda x, y: x / y,
     ca.OP_NEG: lambda x: -x, ca.OP_SQ: _square,
     ca.OP_TWICE: lambda x: x + x, ca.OP_INV: lambda x: 1 / x,
-    ca.OP_SQRT: lambda x: x.sqrt(), ca.OP_POW: _power, ca.OP_CONSTPOW: _power,
+    ca.OP_SQRT: _from_ends("sqrt"), ca.OP_POW: _power, ca.OP_CONSTPOW: _power,
     ca.OP_SIN: lambda x: x.sin(), ca.OP_COS: lambda x: x.cos(), ca.OP_TAN: lambda x: x.tan(),
-    ca.OP_ATAN: lambda x: x.atan(), ca.OP_ATAN2: lambda y, x: arb.atan2(y, x),
-    ca.OP_TANH: lambda x: x.tanh(), ca.OP_EXP: lambda x: x.exp(), ca.OP_LOG: lambda x: x.log(),
+    ca.OP_ATAN: _from_ends("atan"), ca.OP_ATAN2: lambda y, x: arb.atan2(y, x),
+    ca.OP_TANH: _from_ends("tanh"), ca.OP_EXP: _from_ends("exp"), ca.OP_LOG: _from_ends("log"),
     ca.OP_FABS: _abs, ca.OP_SIGN: lambda x: x.sgn(), ca.OP_FMIN: _ends_min,
     ca.OP_FMAX: lambda x, y: -_ends_min(-x, -y),
     ca.OP_LT: lambda x, y: _truth(x < y, x >= y), ca.OP_LE: lambda x, y: _truth(x <= y, x > y),
@@ -208,3 +218,112 @@ def check_rising(f: ca.Function, z: list[float], floor: float) -> dict:
         flint.ctx.prec = saved
     return {"rising": bool(W_dot[0] > 0 and W[0] >= floor), "W": float(W[0].upper()),
             "saturating": bool(load[0] > 1 or alpha[0] < 1)}
+
+
+LEVEL_FORMAT = "dcl_sym region level certificate 1"
+
+
+def _one_input(f: ca.Function) -> ca.Function:
+    ins = f.sx_in()
+    return ca.Function(f"{f.name()}_flat", [ca.vertcat(*ins)], f.call(ins))
+
+
+def _quadratic_leaf(Q: ca.Function, box: list[list[float]], g: float, bound: float) -> bool:
+    """Q (vec Q, d vec Q / df) < -bound I on the box: centre matrix C and radius D from
+    the narrower of the natural and the mean-value enclosure of each entry, ||D||_2 <=
+    the least of its Frobenius norm and largest row sum, then a Cholesky of -C - (r +
+    bound) I in balls."""
+    if not bound > 0:
+        return False
+    centre = [(lo + hi) / 2 for lo, hi in box]
+    (natural, J), _ = evaluate(Q, [_hull(lo, hi) for lo, hi in box] + [arb(g)])
+    (at_centre, _), _ = evaluate(Q, [arb(m) for m in centre] + [arb(g)])
+    n = round(len(natural) ** 0.5)
+    C = [[arb(0)] * n for _ in range(n)]
+    frobenius, rows = arb(0), [arb(0)] * n
+    for k in range(n * n):
+        form = at_centre[k]
+        for j, ((lo, hi), m) in enumerate(zip(box, centre, strict=True)):
+            form += J[k + n * n * j] * (_hull(lo, hi) - arb(m))
+        low = natural[k].lower() if natural[k].lower() >= form.lower() else form.lower()
+        high = natural[k].upper() if natural[k].upper() <= form.upper() else form.upper()
+        mid = arb(float((low + high) / 2))
+        gap = (high - mid).union(mid - low)
+        C[k % n][k // n] = mid
+        frobenius += gap * gap
+        rows[k % n] += gap
+    r = frobenius.sqrt()
+    for row in rows:
+        r = row if row.upper() < r.upper() else r
+    shift = r + arb(bound)
+    A = [[-C[i][j] - (shift if i == j else 0) for j in range(n)] for i in range(n)]
+    L = [[arb(0)] * n for _ in range(n)]
+    for j in range(n):
+        pivot = A[j][j]
+        for k in range(j):
+            pivot -= L[j][k] * L[j][k]
+        if not pivot > 0:
+            return False
+        L[j][j] = pivot.sqrt()
+        for i in range(j + 1, n):
+            value = A[i][j]
+            for k in range(j):
+                value -= L[i][k] * L[j][k]
+            L[i][j] = value / L[j][j]
+    return True
+
+
+def check_level(text: str, span: float | None = None) -> dict:
+    """Re-check a level certificate (dcl_sym.verify.region_level): g <= tanh(kappa s) /
+    (kappa s) at s = sqrt(2 c / w); V1 > c on every face of the root box's first three
+    coordinates; omega_c and v_r inside its last two over every sub-interval of [0,
+    span]; every node split exactly by its children and every leaf negative definite
+    with its bound.  Returns the leaves, the least bound and the level; raises ValueError
+    at the first thing that does not hold."""
+    cert = json.loads(text)
+    if cert.get("format") != LEVEL_FORMAT:
+        raise ValueError(f"not a level certificate: format {cert.get('format')!r}")
+    if span is not None and cert["span"] != span:
+        raise ValueError(f"the certificate's period {cert['span']} is not the claim's {span}")
+    functions = {k: _one_input(ca.Function.deserialize(v))
+                 for k, v in cert["functions"].items()}
+    c, g = float(cert["level"]), float(cert["g"])
+    root = cert["tree"]["box"]
+    leaves, stack = [], [cert["tree"]]  # first the tree: every node split in two exactly
+    while stack:
+        node = stack.pop()
+        if "children" not in node:
+            leaves.append(node)
+        elif len(node["children"]) != 2 or not _splits_exactly(node):
+            raise ValueError(f"a node's children do not split it: {node['box']}")
+        else:
+            stack.extend(node["children"])
+    saved, flint.ctx.prec = flint.ctx.prec, 64
+    try:
+        x = arb(cert["kappa"]) * (2 * arb(c) / arb(cert["w"])).sqrt()
+        if not arb(g) <= x.tanh() / x:  # tanh(x)/x: Arb's own, x a narrow ball
+            raise ValueError(f"g = {g} is not below tanh(kappa s)/(kappa s) at the level")
+        for j in range(3):
+            for side in (0, 1):
+                face = [list(root[k]) for k in range(3)]
+                face[j] = [root[j][side], root[j][side]]
+                (V1,), _ = evaluate(functions["part"], [_hull(lo, hi) for lo, hi in face])
+                if not V1[0] > c:
+                    raise ValueError(f"V1 is not above the level on the face {j}, {side}")
+        times = int(cert["times"])
+        for k in range(times):
+            t = _hull(cert["span"] * k / times, cert["span"] * (k + 1) / times)
+            (values,), _ = evaluate(functions["hull"], [t] + [_hull(lo, hi) for lo, hi in
+                                                                root[1:3]])
+            for value, (lo, hi) in zip(values, root[3:5], strict=True):
+                if not (arb(lo) <= value and value <= arb(hi)):
+                    raise ValueError(f"omega_c or v_r leaves the root box on {t}")
+        bounds = []
+        for leaf in leaves:  # the last child first, all the way down
+            if leaf.get("reason") != "definite" or not _quadratic_leaf(
+                    functions["Q"], leaf["box"], g, float(leaf["bound"] or 0)):
+                raise ValueError(f"leaf {leaf['box']} does not hold: {leaf.get('reason')}")
+            bounds.append(float(leaf["bound"]))
+    finally:
+        flint.ctx.prec = saved
+    return {"leaves": len(bounds), "bound": min(bounds), "level": c}

@@ -7,6 +7,9 @@ from dcl_sym.controllers import CONTROLLERS
 from dcl_sym.controllers.closed_loop import ClosedLoop, plant_vector
 from dcl_sym.controllers.paper.claims import region_composite
 from dcl_sym.core.reference import REFERENCES
+from dcl_sym.verify.claims import region_claims
+from dcl_sym.verify.decide import decide_all, region_effort
+from dcl_sym.verify.engine import VerifyOptions
 from dcl_sym.verify.region import (
     SET,
     RegionOptions,
@@ -15,20 +18,28 @@ from dcl_sym.verify.region import (
     search_coordinates,
 )
 from dcl_sym.verify.region_claims import verify_region_claim
+from dcl_sym.verify.region_level import LevelOptions
+from tests.conftest import BUILD_CACHE
 
 PAPER = CONTROLLERS["paper"]
 CLAIM = PAPER.region_claims[0]
 QUICK = RegionOptions(samples=2000, rays=200, radii=16, starts=3)
+#: The verifier's options of tests/verify/test_report.py: the claim is decided once, in
+#: the cache both share (re-checked from its certificate before it is used).
+SHARED = VerifyOptions(samples=1000, starts=4)
+#: The certified level at a small effort, where the search's own result is tested.
+LOW = LevelOptions(high=0.01, bisections=1)
 
 
 @pytest.fixture(scope="module")
 def result():
-    return verify_region_claim(PAPER, CLAIM)
+    (claim,) = [c for _, c in region_claims() if c.id == CLAIM.id]
+    return decide_all([claim], SHARED, jobs=1, cache=BUILD_CACHE / "verify")[0]
 
 
 def test_the_paper_region_reports_its_level_with_the_search_s_rounds(result):
     numbers = result.numbers
-    options = RegionOptions()
+    options = region_effort(SHARED)
     level = numbers["level"]
     assert CLAIM.floor * SET < level <= numbers["face_min"] and result.counterexample is None
     # the level is bound by a point with W_dot > 0 just above it: the evidence that it
@@ -73,7 +84,7 @@ def test_the_paper_region_s_findings_are_made_rigorous(result):
     point = rigorous["stationary"]["z"]
     assert CLAIM.floor <= rigorous["stationary"]["W"] <= result.numbers["level"]
     assert [k for k, v in point.items() if v != 0] in (["tau_hat_l~"], ["tau_hat_r~"])
-    assert rigorous["bnb"] is None and result.numbers["certificate"] is None
+    assert rigorous["bnb"] is None
     assert "no enclosure proves W_dot < 0" in result.detail
     # the rising point that bounds c has a wheel beyond its limit and the integrators
     # held: the level is the torque limit's, and where the wheels are within their
@@ -82,6 +93,27 @@ def test_the_paper_region_s_findings_are_made_rigorous(result):
     assert rigorous["quadratic"]["proven"]
     assert "bound by the torque limit" in result.summary
     assert "proven exactly: where the wheels are within their limits" in result.detail
+
+
+def test_q_is_certified_negative_definite_below_the_level_and_rechecked(result):
+    # the level's certificate, produced at the verifier's default effort, re-checked by
+    # the independent checker: Q < 0 on the hull of {W <= c}, c well below the search's
+    # estimate from above; the torque side is left open, so the claim stays undecided
+    import json
+
+    from tests.verify.certificate_check import check_level
+
+    level = result.numbers["rigorous"]["level"]
+    cert = result.numbers["certificate"]
+    assert 10 * CLAIM.floor < level["level"] < result.numbers["level"]
+    assert level["tried"][-1][1] == "proven" or any(s == "proven" for _, s, _ in
+                                                    level["tried"])
+    rechecked = check_level(json.dumps(cert), CLAIM.span)
+    assert rechecked == {"leaves": level["leaves"], "bound": level["bound"],
+                         "level": level["level"]}
+    assert f"Q < 0 certified on {{W <= {level['level']:.4g}}}" in result.summary
+    assert "left open: that {W <= c} keeps the wheels within their limits" in result.detail
+    assert result.status == "undecided"
 
 
 def test_a_wrong_quadratic_form_is_not_proven():
@@ -114,7 +146,7 @@ def test_no_further_search_contradicts_a_level_reported_as_holding(result):
 def test_a_search_whose_rounds_run_out_decides_nothing():
     # one round: it lowers c from the least W on the faces, so it cannot have converged
     found = verify_region_claim(PAPER, CLAIM, replace(QUICK, quiet=1, max_rounds=1,
-                                                      chains=1))
+                                                      chains=1), levels=LOW)
     assert found.status == "undecided" and found.counterexample is None
     assert found.numbers["rounds"] == 1 and not found.numbers["converged"]
     assert found.numbers["level"] > SET * CLAIM.floor
@@ -164,7 +196,7 @@ def test_without_the_integral_term_the_composite_gives_no_set():
     # with S = e_nu + c int e_nu = 0 (and q_e = 0, tau_tilde_d = 0) it is 0, so no
     # level bounds a set in the box
     bare = replace(CLAIM, id="bare", function=lambda: region_composite(1.0, 0.0))
-    found = verify_region_claim(PAPER, bare, QUICK)
+    found = verify_region_claim(PAPER, bare, QUICK, levels=LOW)
     assert found.status == "falsified"
     assert found.numbers["face_min"] < 1e-9 and found.numbers["level"] < CLAIM.floor
     assert found.summary.startswith("fails: W does not bound a set in the box")

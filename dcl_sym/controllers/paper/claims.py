@@ -521,8 +521,8 @@ def region_quadratic(g: ca.SX, w: float = REGION_WEIGHTS["w"],
         V3_dot_printed - (dV1_dot/dnu) e_nu + rho int_e_nu^T e_nu, the form the loop of
         ``paper_composite`` is proven equal to plus the integral term's rate, so that
         rate - phi^T Q(bind) phi - R is identically zero; ``part`` V1 over ``free``
-        (W >= V1: {W <= c} lies in {V1 <= c}); ``w`` (W >= w |S|^2 / 2); ``words``
-        phi in words.
+        (W >= V1: {W <= c} lies in {V1 <= c}); ``w`` (W >= w |S|^2 / 2); ``kappa``
+        the gain of R's tanh; ``words`` phi in words.
     """
     omega_c, _, _, coupling = _V1_along_actual()
     x_bar, u = ca.SX.sym("x_bar_e"), sym.omega_c
@@ -560,7 +560,7 @@ def region_quadratic(g: ca.SX, w: float = REGION_WEIGHTS["w"],
     bind = ca.vertcat(phi[0], y_e, theta_e, omega_c, sym.v_r)
     part = x_bar**2 / 2 + y_e**2 / 2 + 2 / sym.k3 * (1 - ca.cos(theta_e / 2))
     return {"phi": phi, "Q": Q, "free": free, "bind": bind, "R": R, "rate": rate,
-            "part": part, "w": w,
+            "part": part, "w": w, "kappa": sym.kappa,
             "words": "(x_bar_e, omega_c y_e, sin(theta_e/2), e_nu, int e_nu)"}
 
 
