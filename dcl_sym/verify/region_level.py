@@ -29,8 +29,9 @@ Q phi + R <= -lambda |phi|^2 on {W <= c} (lambda the least of the leaves'); W_do
 only where phi = 0 (the observer leaves the estimate error tau_tilde_d free).  What is
 not certified here: that {W <= c} keeps the wheels within their limits with alpha = 1
 (natural and mean-value enclosures of the torque law, over t and the 9 errors, are too
-wide: its derivative in y_e comes out some 30 times its sampled size on boxes a tenth
-of the set wide).  The level is the largest c of a bisection (:func:`certified_level`)
+wide: on the hull of {W <= 0.003} over 0.05 s of t the torque samples within [11, 34]
+N m, its enclosure is [-112, 157] N m, and that of its derivative in y_e 12,000 against
+30 sampled).  The level is the largest c of a bisection (:func:`certified_level`)
 at which the branch-and-bound closes within its effort; the certificate
 (:func:`level_certificate`) holds the hulls, every leaf and the CasADi functions,
 serialized, and :func:`recheck_level` re-checks it.
