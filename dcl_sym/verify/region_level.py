@@ -74,8 +74,7 @@ class LevelOptions:
     bisections : int
         Steps of the bisection, >= 1.
     times : int
-        Sub-intervals of the period for the hulls of omega_c, v_r and of the torque's
-        rates, >= 1.
+        Sub-intervals of the period for the hulls of omega_c and v_r, >= 1.
     quadratic_boxes : int
         Boxes the branch-and-bound on Q evaluates at most at one level, >= 1.
     """
@@ -103,9 +102,20 @@ def _balls(box: np.ndarray) -> list[Any]:
     return [interval(float(lo), float(hi)) for lo, hi in box]
 
 
+#: The lower bound of tanh(kappa S_i) / (kappa S_i) Q is written with (an input of Q).
+_G = ca.SX.sym("g")
+
+
 def quadratic_functions(controller: Controller, claim: RegionClaim) -> dict[str, Any]:
     """The functions the quadratic side of the certificate is decided on, at the
     controller's default gains.
+
+    Parameters
+    ----------
+    controller : Controller
+        The controller that declares the claim.
+    claim : RegionClaim
+        The claim, with its quadratic form (:attr:`RegionClaim.quadratic`).
 
     Returns
     -------
@@ -131,12 +141,23 @@ def quadratic_functions(controller: Controller, claim: RegionClaim) -> dict[str,
             "names": tuple(str(v) for v in ca.vertsplit(free))}
 
 
-_G = ca.SX.sym("g")
-
-
 def least_ratio(c: float, w: float, kappa: float) -> float:
-    """g_c, a double <= tanh(kappa s) / (kappa s) at s = sqrt(2 c / w): R <= 0 on
-    {W <= c} with Q taken at it."""
+    """g_c, a double <= tanh(kappa s) / (kappa s) at s = sqrt(2 c / w) (proven in
+    balls): R <= 0 on {W <= c} with Q taken at it.
+
+    Parameters
+    ----------
+    c : float
+        The level [m^2], > 0.
+    w : float
+        The weight of V3 in W (W >= w |S|^2 / 2).
+    kappa : float
+        The gain of R's tanh [s/m].
+
+    Returns
+    -------
+    float
+    """
     arb = _arb()
     s = (2 * arb(c) / arb(w)).sqrt() * arb(kappa)
     return lower(s.tanh() / s)
@@ -147,6 +168,22 @@ def level_box(functions: dict, claim: RegionClaim, c: float, times: int
     """F_c, (5, 2): the box of f = (x_bar_e, y_e, theta_e, omega_c, v_r) that holds
     {V1 <= c}'s component of the origin (V1 > c on each face of its first three, proven
     in balls) and omega_c, v_r over the period (in balls, ``times`` sub-intervals of t).
+
+    Parameters
+    ----------
+    functions : dict
+        :func:`quadratic_functions`.
+    claim : RegionClaim
+        The claim (its half widths bound the search for the faces, its span the period).
+    c : float
+        The level [m^2].
+    times : int
+        Sub-intervals of [0, span].
+
+    Returns
+    -------
+    array (5, 2)
+        [lo, hi] per coordinate of f [m, m, rad, rad/s, m/s].
 
     Raises
     ------
@@ -184,12 +221,12 @@ def level_box(functions: dict, claim: RegionClaim, c: float, times: int
     return np.vstack([box, extra])
 
 
-def _entries(functions: tuple[BallFunction, BallFunction], box: np.ndarray, g: float
+def _entries(Q_b: BallFunction, box: np.ndarray, g: float
              ) -> tuple[np.ndarray, Any, np.ndarray, np.ndarray]:
-    """(centre matrix C (7, 7) of doubles, r >= the Frobenius norm of the radius matrix
-    (arb), the coordinates' shares of the width): Q over the box lies in C +- D entry by
-    entry, each entry the narrower of its natural and its mean-value enclosure."""
-    Q_b, _ = functions
+    """(centre matrix C (7, 7) of doubles, r >= ||D||_2 of the radius matrix D (arb: the
+    lesser of its Frobenius norm and its largest row sum), the coordinates' shares of the
+    width, Q at the box's centre in floating point): Q over the box lies in C +- D entry
+    by entry, each entry the narrower of its natural and its mean-value enclosure."""
     arb = _arb()
     centre = [float(v) for v in box.mean(axis=1)]
     natural, J = Q_b(_balls(box), [g])
@@ -232,13 +269,13 @@ def _cholesky_positive(A: list[list[Any]]) -> bool:
     return True
 
 
-def definite_leaf(functions: tuple[BallFunction, None], box: np.ndarray, g: float
-                  ) -> tuple[float | None, np.ndarray, bool]:
+def _definite_leaf(Q_b: BallFunction, box: np.ndarray, g: float
+                   ) -> tuple[float | None, np.ndarray, bool]:
     """(lambda, shares, indefinite): lambda > 0 with lambda_max(Q) <= -lambda on the box,
     proven (a Cholesky of -C - (r + lambda) I in balls), or None; the shares choose the
     split; ``indefinite``: Q at the box's centre has an eigenvalue >= 0 (in floating
     point: no box holding the centre can close)."""
-    C, r, share, at = _entries(functions, box, g)
+    C, r, share, at = _entries(Q_b, box, g)
     n = len(C)
     if np.linalg.eigvalsh((at + at.T) / 2).max() >= 0:
         return None, share, True
@@ -256,6 +293,18 @@ def definite_bnb(functions: dict, box: np.ndarray, g: float, max_boxes: int) -> 
     """Prove Q(f, g) negative definite on the box by branch-and-bound (the module doc,
     2.), the widest open box first.
 
+    Parameters
+    ----------
+    functions : dict
+        :func:`quadratic_functions`.
+    box : array (5, 2)
+        F_c (:func:`level_box`).
+    g : float
+        The lower bound of tanh(kappa S_i) / (kappa S_i) Q is taken at
+        (:func:`least_ratio`).
+    max_boxes : int
+        Boxes evaluated at most.
+
     Returns
     -------
     dict
@@ -265,16 +314,16 @@ def definite_bnb(functions: dict, box: np.ndarray, g: float, max_boxes: int) -> 
         "reason": "definite" or "open", "bound": lambda}``), ``boxes`` evaluated,
         ``leaves`` and ``bound`` (the least lambda of the leaves when proven).
     """
-    parts = (BallFunction(functions["Q"]), None)
+    Q_b = BallFunction(functions["Q"])
     root: dict = {"box": np.asarray(box).tolist()}
-    widths = np.asarray(box)[:, 1] - np.asarray(box)[:, 0]
+    widths = np.maximum(np.asarray(box)[:, 1] - np.asarray(box)[:, 0], 1e-300)
     queue: list = [(0.0, 0, root)]
     boxes, counter, point = 0, 0, None
     while queue and boxes < max_boxes and point is None:
         _, _, node = heapq.heappop(queue)
         part = np.array(node["box"])
         boxes += 1
-        bound, share, indefinite = definite_leaf(parts, part, g)
+        bound, share, indefinite = _definite_leaf(Q_b, part, g)
         if bound is not None:
             node.update(reason="definite", bound=bound)
             continue
@@ -374,7 +423,25 @@ def level_certificate(functions: dict, claim: RegionClaim, c: float, g: float, t
     on (w, kappa), the period and its ``times`` sub-intervals, the serialized functions
     (``Q``, ``part`` V1, ``hull`` of omega_c and v_r) and the split tree of F_c with each
     leaf's lambda.  Re-checked by :func:`recheck_level` (and in the tests by an
-    independent checker)."""
+    independent checker).
+
+    Parameters
+    ----------
+    functions : dict
+        :func:`quadratic_functions`.
+    claim : RegionClaim
+        The claim.
+    c, g : float
+        The level [m^2] and the g Q was proven at.
+    times : int
+        The period's sub-intervals of the hull.
+    found : dict
+        :func:`definite_bnb`'s result at c (proven).
+
+    Returns
+    -------
+    dict
+    """
     return {"format": FORMAT, "claim": claim.id, "level": c, "g": g, "w": functions["w"],
             "kappa": functions["kappa"], "span": claim.span, "times": times,
             "names": list(functions["names"]),
@@ -387,7 +454,19 @@ def recheck_level(cert: dict, span: float) -> bool:
     ``span`` [s], g <= g_c at its level, V1 > c on each face of F_c's first three
     coordinates, the hull of omega_c and v_r inside F_c over the period, the children of
     every node splitting it exactly and every leaf proven negative definite with its
-    lambda.  False at the first that does not hold."""
+    lambda.  False at the first that does not hold.
+
+    Parameters
+    ----------
+    cert : dict
+        The certificate (:func:`level_certificate`, or its JSON read back).
+    span : float
+        The claim's period [s].
+
+    Returns
+    -------
+    bool
+    """
     if cert.get("span") != span:
         return False
     try:
@@ -411,7 +490,7 @@ def recheck_level(cert: dict, span: float) -> bool:
         if not all(box[3 + k, 0] <= lower(b) and upper(b) <= box[3 + k, 1]
                    for k, b in enumerate(omega_v)):
             return False
-    parts = (BallFunction(functions["Q"]), None)
+    Q_b = BallFunction(functions["Q"])
     stack = [tree]
     while stack:
         node = stack.pop()
@@ -424,14 +503,14 @@ def recheck_level(cert: dict, span: float) -> bool:
             if not (rest and a[k] == [whole[k][0], at] and b[k] == [at, whole[k][1]]):
                 return False
             stack.extend(node["children"])
-        elif node.get("reason") != "definite" or not _holds(parts, node, g):
+        elif node.get("reason") != "definite" or not _holds(Q_b, node, g):
             return False
     return True
 
 
-def _holds(parts: tuple[BallFunction, None], leaf: dict, g: float) -> bool:
+def _holds(Q_b: BallFunction, leaf: dict, g: float) -> bool:
     """A leaf's lambda re-proven: -C - (r + lambda) I positive definite in balls."""
-    C, r, *_ = _entries(parts, np.array(leaf["box"], dtype=float), g)
+    C, r, *_ = _entries(Q_b, np.array(leaf["box"], dtype=float), g)
     arb = _arb()
     shift = r + arb(float(leaf["bound"]))
     return float(leaf["bound"]) > 0 and _cholesky_positive(
