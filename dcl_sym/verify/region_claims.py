@@ -35,6 +35,7 @@ keeps the loop off the origin), with that point.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import casadi as ca
 import numpy as np
@@ -84,7 +85,8 @@ def verify_region_claim(controller: Controller, claim: RegionClaim,
     claim : RegionClaim
         The claim.
     options : RegionOptions, optional
-        The search's effort (default: its defaults).
+        The search's effort (default: its defaults); one chain of its rounds for a
+        claim with a quadratic form, whose search gives only the estimate from above.
     effort : BoxOptions, optional
         The branch-and-bound's effort (default :data:`BOXES` boxes).
     levels : LevelOptions, optional
@@ -98,6 +100,11 @@ def verify_region_claim(controller: Controller, claim: RegionClaim,
         figures (``numbers``: those of :func:`certify_region`).
     """
     options = options or RegionOptions()
+    if claim.quadratic is not None:
+        # the level is certified on the form (rigorous_region); the search gives its
+        # estimate from above, for which one chain of rounds suffices (at the defaults
+        # one finds the two chains' 0.1443 in 9 s of CPU instead of 17)
+        options = replace(options, chains=1)
     found = certify_region(controller, claim, options)
     rigorous = rigorous_region(controller, claim, found, effort, levels)
     level, is_set = found["level"], found["level"] > SET * claim.floor

@@ -39,7 +39,9 @@ def result():
 
 def test_the_paper_region_reports_its_level_with_the_search_s_rounds(result):
     numbers = result.numbers
-    options = region_effort(SHARED)
+    # one chain: the claim's level rests on its quadratic form, the search gives the
+    # estimate from above
+    options = replace(region_effort(SHARED), chains=1)
     level = numbers["level"]
     assert CLAIM.floor * SET < level <= numbers["face_min"] and result.counterexample is None
     # the level is bound by a point with W_dot > 0 just above it: the evidence that it
