@@ -248,3 +248,22 @@ def test_the_rising_point_is_rechecked_by_the_independent_checker(result):
                  for n, v in zip(search_coordinates(PAPER), point, strict=True)]
     assert not check_rising(f, corrupted, CLAIM.floor)["rising"]
 
+
+
+def test_the_cache_rechecks_a_stored_result_from_its_certificate(result):
+    # what the verify cache runs before it takes a stored result: the level's
+    # certificate and the rising point, each re-checked; a corrupted one is refused
+    import copy
+
+    from dcl_sym.verify.region_claims import recheck_region_claim
+
+    assert recheck_region_claim(PAPER, CLAIM, result)
+    raised = copy.deepcopy(result.numbers)
+    leaf = raised["certificate"]["tree"]
+    while "children" in leaf:
+        leaf = leaf["children"][-1]
+    leaf["bound"] = 100 * leaf["bound"] + 1.0
+    assert not recheck_region_claim(PAPER, CLAIM, replace(result, numbers=raised))
+    moved = copy.deepcopy(result.numbers)
+    moved["worst"] = dict.fromkeys(moved["worst"], 0.0)  # the origin: W < floor there
+    assert not recheck_region_claim(PAPER, CLAIM, replace(result, numbers=moved))
