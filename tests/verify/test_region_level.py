@@ -130,3 +130,30 @@ def test_bad_options_and_a_claim_without_a_form_are_refused():
         LevelOptions(high=-1)
     with pytest.raises(ParameterError, match="needs the claim's quadratic form"):
         certified_level(PAPER, replace(CLAIM, quadratic=None))
+
+
+def test_w_splits_as_the_certificate_assumes():
+    # the level rests on W = V1 + w |S|^2 / 2 + w |tau_tilde|^2 / (2 mu) + rho/2 |int
+    # e_nu|^2 >= V1, w |S|^2 / 2 (S = e_nu + c int e_nu): checked on the search's own W
+    # at random points, V1 the form's part at its bound free variables
+    from dcl_sym.controllers.paper.claims import REGION_WEIGHTS
+    from dcl_sym.core import symbols as sym
+    from dcl_sym.core.reference import REFERENCES, reference_signals
+    from dcl_sym.verify.region import claim_search
+
+    search, _ = claim_search(PAPER, CLAIM)
+    form = region_quadratic(ca.SX.sym("g"))
+    gains = dict(zip(PAPER.param_names, PAPER.param_vector(), strict=True))
+    t, signals = reference_signals(REFERENCES[CLAIM.reference])
+    V1 = ca.substitute(ca.substitute(form["part"], form["free"], form["bind"]),
+                       ca.vertcat(PAPER.p, sym.nu_r), ca.vertcat(PAPER.param_vector(),
+                                                                 signals[2:4]))
+    V1 = ca.Function("V1", [t, sym.q_e], [V1])
+    rng = np.random.default_rng(5)
+    w, rho = REGION_WEIGHTS["w"], REGION_WEIGHTS["rho"]
+    C = np.array([gains["c1"], gains["c2"]])
+    for z in rng.standard_normal((40, 10)) * [3, .3, .3, .5, .5, .5, .05, .05, 5, 5]:
+        S = z[4:6] + C * z[6:8]
+        split = (float(V1(z[0], z[1:4])) + w * S @ S / 2 + rho * z[6:8] @ z[6:8] / 2
+                 + w * z[8:10] @ z[8:10] / (2 * gains["mu"]))
+        assert float(search(z)[0]) == pytest.approx(split, rel=1e-9, abs=1e-12)
