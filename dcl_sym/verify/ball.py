@@ -204,17 +204,19 @@ _UNARY, _BINARY, _INPUT, _OUTPUT, _CONST, _BRANCH, _MERGE, _JUMP = range(8)
 _JUMPS = (ca.OP_IF_ELSE_ZERO, ca.OP_SIGN)
 
 
-def _compile(function: ca.Function, flint: Any) -> list[tuple]:
-    """The instructions as (kind, output slot, payload, inputs), with CasADi's if_else
-    (the sum if_else_zero(c, a) + if_else_zero(not c, b)) found and marked, so that an
-    undecided c gives the union of a and b rather than that of a + 0, 0 + b and a + b.
+def _compile(function: ca.Function, table: dict[int, Callable[..., Any]],
+             constant: Callable[[float], Any], what: str = "ball arithmetic") -> list[tuple]:
+    """The instructions as (kind, output slot, payload, inputs), the payload of an
+    operation its function in ``table`` and that of a constant ``constant(value)``, with
+    CasADi's if_else (the sum if_else_zero(c, a) + if_else_zero(not c, b)) found and
+    marked, so that an undecided c gives the union of a and b rather than that of a + 0,
+    0 + b and a + b.
 
     Raises
     ------
     EnclosureError
-        At the first operation that is not enclosed.
+        At the first operation that is not enclosed (``what`` names the arithmetic).
     """
-    table = _table(flint)
     code: list[tuple] = []
     written: dict[int, int] = {}  # work slot -> the instruction that last wrote it
     negation: dict[int, int] = {}  # NOT instruction -> the one it negates
@@ -228,11 +230,11 @@ def _compile(function: ca.Function, flint: Any) -> list[tuple]:
             code.append((_OUTPUT, i[0], o[0], o[1]))
             continue
         elif op == ca.OP_CONST:
-            code.append((_CONST, o[0], flint.arb(function.instruction_constant(k)), None))
+            code.append((_CONST, o[0], constant(function.instruction_constant(k)), None))
         elif op not in table:
             raise EnclosureError(
-                f"`{function.name()}` uses {op_name(op)}, which ball arithmetic does not "
-                "enclose here; rewrite the expression with the enclosed operations (see "
+                f"`{function.name()}` uses {op_name(op)}, which {what} does not enclose "
+                "here; rewrite the expression with the enclosed operations (see "
                 "dcl_sym.verify.ball)")
         else:
             sources = [written.get(j) for j in i]
@@ -282,7 +284,7 @@ class BallFunction:
                                  f"{precision!r}")
         self.function, self.precision = function, precision
         flint = arb_module()
-        self._code = _compile(function, flint)
+        self._code = _compile(function, _table(flint), flint.arb)
         self._if_else_zero = _table(flint)[ca.OP_IF_ELSE_ZERO]
         self._sizes = [function.nnz_in(k) for k in range(function.n_in())]
         self._rows = [function.sparsity_out(k).get_triplet() for k in range(function.n_out())]

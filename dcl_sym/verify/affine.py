@@ -1,0 +1,494 @@
+"""First-order affine forms on the toolkit's CasADi SX functions: rigorous enclosures
+that keep what interval and ball arithmetic lose, the dependency between the inputs.
+
+:class:`AffineFunction` walks a ``casadi.Function``'s instructions (the compiled form of
+:mod:`dcl_sym.verify.ball`) and evaluates each operation on affine forms (first-order
+Taylor models)
+
+    x = c + sum_j a_j eps_j + [-e, e]
+
+in noise symbols eps of two kinds: the first ``ball`` of them lie in the unit ball
+|eps|_2 <= 1 (the normalized coordinates of an ellipsoid, such as a sublevel set of a
+quadratic Lyapunov function), the others each in [-1, 1] (a box, such as the
+reference's signals over a slice of time).  The range of a form is therefore
+
+    c +/- (||a_ball||_2 + ||a_box||_1 + e)                      (:meth:`Affine.range`),
+
+the linear part bounded over the ball, not over the box that holds it (a factor up to
+sqrt(ball) narrower).  Identical subexpressions are one node of the SX graph and so one
+form: x - x is exactly 0, where an interval gives twice the width of x.
+
+The operations:
+
+- ``+ - neg``, and ``*`` by a constant: exact up to rounding.
+- ``*`` of two forms: the cross term of the linear parts over the ball is the quadratic
+  form eps^T sym(p q^T) eps, whose eigenvalues are (p.q +/- |p||q|)/2: its centre p.q/2
+  moves into c and its half width |p||q|/2 into e (so x*x >= 0 comes out as it should);
+  the terms with box symbols are bounded by their norms.
+- sin, cos, tan, tanh, sinh, cosh, exp, log, sqrt, 1/x, atan, asin (and / and pow through
+  them): linearized at the centre c with the slope alpha = the midpoint of an Arb
+  enclosure of f' over the argument's range; the mean value theorem bounds the rest by
+  (the half width of f'(range)) * (the argument's radius).  A range outside the domain
+  (sqrt or log of a range that reaches 0, 1/x of a range holding 0, asin beyond
+  [-1, 1]) is refused.
+- fabs (a secant of slope alpha in [-1, 1]: |x| - alpha x is convex, 0 at 0 and largest
+  at an end of the range), fmin and fmax through it.
+- The comparisons, logic, sign and if_else: only where the ranges decide them; an
+  undecided one raises :class:`UndecidedError`, so that a caller splits its input set
+  (nothing is evaluated across a jump).
+
+Every coefficient is a double computed with round-to-nearest; the rounding errors of
+each operation are bounded (2^-52 per rounded result, a relative 2^-40 on every sum of
+at most :data:`MAX_SYMBOLS` terms, 2^-1000 for an underflow) and added into e, and the
+values of the elementary functions come from Arb balls (python-flint), so the form of an
+output holds the function's value at every point of the input set.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from .ball import (
+    _BINARY,
+    _BRANCH,
+    _CONST,
+    _INPUT,
+    _JUMP,
+    _MERGE,
+    _UNARY,
+    EnclosureError,
+    _compile,
+    _table,
+    arb_module,
+    interval,
+    lower,
+    upper,
+)
+
+__all__ = ["MAX_SYMBOLS", "Affine", "AffineFunction", "UndecidedError"]
+
+#: The most noise symbols a form may have (the rounding bounds assume it).
+MAX_SYMBOLS = 256
+#: The rounding error of one rounded double, relative (2 u).
+_ROUND = 2.0 ** -52
+#: The inflation of a float sum of nonnegative terms that bounds its rounding.
+_REL = 2.0 ** -40
+#: An absolute allowance for underflow, per operation.
+_TINY = 2.0 ** -1000
+
+
+#: The operations whose value is >= 0 wherever it is defined.
+_NONNEGATIVE = (ca.OP_SQ, ca.OP_FABS, ca.OP_SQRT, ca.OP_EXP, ca.OP_COSH)
+
+
+class UndecidedError(EnclosureError):
+    """A comparison, sign or if_else that the forms do not decide: the input set
+    straddles a jump of the function (split it)."""
+
+
+def _up(value: float) -> float:
+    """``value`` (a float sum of nonnegative terms) raised past its rounding error (0
+    stays 0: a sum of nonnegative doubles is 0 only when every term is)."""
+    return value * (1.0 + _REL) + _TINY if value else 0.0
+
+
+class Affine:
+    """An affine form c + a . eps + [-e, e] (see the module doc).
+
+    Parameters
+    ----------
+    centre : float
+        c.
+    coefficients : numpy.ndarray, (n,)
+        a, one per noise symbol.
+    error : float
+        e >= 0, the remainder's half width.
+    ball : int
+        How many of the noise symbols (the first) lie in the unit ball; the rest lie
+        in [-1, 1] each.
+    """
+
+    __slots__ = ("c", "a", "e", "ball", "bound")
+
+    def __init__(self, centre: float, coefficients: np.ndarray, error: float,
+                 ball: int) -> None:
+        self.c, self.a, self.e, self.ball = float(centre), coefficients, float(error), ball
+        #: An interval (low, high) that also holds the value (the interval arithmetic
+        #: of the same node), or None: the range is the intersection.
+        self.bound: tuple[float, float] | None = None
+
+    @classmethod
+    def constant(cls, value: float, symbols: int, ball: int) -> Affine:
+        """The exact form of a double, with ``symbols`` noise symbols."""
+        return cls(value, np.zeros(symbols), 0.0, ball)
+
+    @classmethod
+    def symbol(cls, j: int, symbols: int, ball: int, centre: float = 0.0,
+               scale: float = 1.0) -> Affine:
+        """centre + scale eps_j, exact (both doubles)."""
+        a = np.zeros(symbols)
+        a[j] = scale
+        return cls(centre, a, 0.0, ball)
+
+    @classmethod
+    def interval(cls, low: float, high: float, j: int, symbols: int, ball: int) -> Affine:
+        """A form of [low, high] (doubles, low <= high) on the box symbol eps_j."""
+        if not (low <= high) or j < ball:
+            raise EnclosureError(f"an interval form needs `low` <= `high` and a box "
+                                 f"symbol (j >= {ball}), got [{low!r}, {high!r}], j = {j}")
+        centre, half = 0.5 * low + 0.5 * high, 0.5 * high - 0.5 * low
+        slack = max(centre - half - low, high - centre - half, 0.0)
+        form = cls.symbol(j, symbols, ball, centre, half)
+        form.e = _up(slack + _ROUND * (abs(centre) + half))
+        return form
+
+    def is_constant(self) -> bool:
+        """True when the form is one exact double."""
+        return self.e == 0.0 and not self.a.any()
+
+    def linear_radius(self) -> float:
+        """An upper bound of |a . eps| over the set: ||a_ball||_2 + ||a_box||_1."""
+        a = self.a
+        return _up(math.sqrt(float(a[:self.ball] @ a[:self.ball]))
+                   + float(np.abs(a[self.ball:]).sum()))
+
+    def radius(self) -> float:
+        """An upper bound of |x - c| over the set (the linear radius plus e, or the
+        distance from c to the farther end of the bound, the lesser)."""
+        r = _up(self.linear_radius() + self.e)
+        if self.bound is None:
+            return r
+        low, high = self.bound
+        return min(r, _up(max(high - self.c, self.c - low, 0.0)) if high > low else r)
+
+    def range(self) -> tuple[float, float]:
+        """Doubles (low, high) with low <= x <= high everywhere on the set."""
+        r = _up(self.linear_radius() + self.e)
+        if r == 0.0:
+            return self.c, self.c
+        low = math.nextafter(self.c - r, -math.inf)
+        high = math.nextafter(self.c + r, math.inf)
+        if self.bound is not None:
+            low, high = max(low, self.bound[0]), min(high, self.bound[1])
+        return low, high
+
+    def __repr__(self) -> str:
+        low, high = self.range()
+        return f"Affine(c={self.c!r}, e={self.e!r}, range=[{low!r}, {high!r}])"
+
+
+def _sum_abs(*arrays: np.ndarray) -> float:
+    return float(sum(np.abs(x).sum() for x in arrays))
+
+
+def _like(x: Affine, centre: float, a: np.ndarray, error: float) -> Affine:
+    return Affine(centre, a, error, x.ball)
+
+
+def _add(x: Affine, y: Affine) -> Affine:
+    c, a = x.c + y.c, x.a + y.a
+    return _like(x, c, a, _up(x.e + y.e + _ROUND * (abs(c) + _sum_abs(a))))
+
+
+def _neg(x: Affine) -> Affine:
+    return _like(x, -x.c, -x.a, x.e)
+
+
+def _sub(x: Affine, y: Affine) -> Affine:
+    return _add(x, _neg(y))
+
+
+def _scale(x: Affine, s: float) -> Affine:
+    c, a = s * x.c, s * x.a
+    return _like(x, c, a, _up(abs(s) * x.e + _ROUND * (abs(c) + _sum_abs(a))))
+
+
+def _shift(x: Affine, centre: float, error: float) -> Affine:
+    """x + centre + [-error, error]."""
+    c = x.c + centre
+    return _like(x, c, x.a, _up(x.e + error + _ROUND * abs(c)))
+
+
+def _mul(x: Affine, y: Affine) -> Affine:
+    if y.is_constant():
+        return _scale(x, y.c)
+    if x.is_constant():
+        return _scale(y, x.c)
+    n = x.ball
+    p, q, P, Q = x.a[:n], y.a[:n], x.a[n:], y.a[n:]
+    pq = float(p @ q)
+    norm_p, norm_q = math.sqrt(float(p @ p)), math.sqrt(float(q @ q))
+    box_p, box_q = float(np.abs(P).sum()), float(np.abs(Q).sum())
+    Lx, Ly = _up(norm_p + box_p), _up(norm_q + box_q)
+    c0 = x.c * y.c
+    c = c0 + 0.5 * pq
+    a = x.c * y.a + y.c * x.a
+    rounding = (_ROUND * (abs(c) + abs(c0) + 2 * _sum_abs(x.c * y.a, y.c * x.a))
+                + 4 * _REL * float(np.abs(p * q).sum()))
+    cross = 0.5 * norm_p * norm_q + norm_p * box_q + box_p * norm_q + box_p * box_q
+    remainder = x.e * (abs(y.c) + Ly) + y.e * (abs(x.c) + Lx) + x.e * y.e
+    return _like(x, c, a, _up(cross + remainder + rounding + _TINY))  # _TINY: underflow
+
+
+def _ends(ball: Any) -> tuple[float, float, float]:
+    """(mid, low, high) of an Arb ball as doubles, low <= ball <= high."""
+    return float(ball.mid()), lower(ball), upper(ball)
+
+
+def _linearized(x: Affine, value: Any, slope: Any) -> Affine:
+    """f(x) from the Arb balls f(c) (``value``) and f' over x's range (``slope``)."""
+    if not (value.is_finite() and slope.is_finite()):
+        raise EnclosureError(f"an elementary function is not finite (or not "
+                             f"differentiable) on the range {x.range()} of its argument")
+    f0, f_low, f_high = _ends(value)
+    alpha, d_low, d_high = _ends(slope)
+    deviation = max(d_high - alpha, alpha - d_low, 0.0)
+    a = alpha * x.a
+    error = (abs(alpha) * x.e + deviation * x.radius() + max(f_high - f0, f0 - f_low)
+             + _ROUND * _sum_abs(a))
+    return _like(x, f0, a, _up(error))
+
+
+def _elementary(flint: Any) -> dict[int, tuple[Callable, Callable]]:
+    """op -> (f, f') on Arb balls, from the ball module's table."""
+    ball = _table(flint)
+    sq, one = ball[ca.OP_SQ], flint.arb(1)
+    return {
+        ca.OP_SIN: (ball[ca.OP_SIN], ball[ca.OP_COS]),
+        ca.OP_COS: (ball[ca.OP_COS], lambda x: -ball[ca.OP_SIN](x)),
+        ca.OP_TAN: (ball[ca.OP_TAN], lambda x: one + sq(ball[ca.OP_TAN](x))),
+        ca.OP_TANH: (ball[ca.OP_TANH], lambda x: one - sq(ball[ca.OP_TANH](x))),
+        ca.OP_SINH: (ball[ca.OP_SINH], ball[ca.OP_COSH]),
+        ca.OP_COSH: (ball[ca.OP_COSH], ball[ca.OP_SINH]),
+        ca.OP_EXP: (ball[ca.OP_EXP], ball[ca.OP_EXP]),
+        ca.OP_LOG: (ball[ca.OP_LOG], ball[ca.OP_INV]),
+        ca.OP_SQRT: (ball[ca.OP_SQRT], lambda x: 1 / (2 * ball[ca.OP_SQRT](x))),
+        ca.OP_INV: (ball[ca.OP_INV], lambda x: -sq(ball[ca.OP_INV](x))),
+        ca.OP_ATAN: (ball[ca.OP_ATAN], lambda x: one / (one + sq(x))),
+        ca.OP_ASIN: (lambda x: x.asin(), lambda x: one / ball[ca.OP_SQRT](one - sq(x))),
+    }
+
+
+def _fabs(x: Affine) -> Affine:
+    low, high = x.range()
+    if low >= 0:
+        return x
+    if high <= 0:
+        return _neg(x)
+    alpha = min(max((high + low) / (high - low), -1.0), 1.0)
+    top = _up(max(-low * (1.0 + alpha), high * (1.0 - alpha)))  # |x| - alpha x in [0, top]
+    return _shift(_scale(x, alpha), 0.5 * top, 0.5 * top)
+
+
+def _fmin(x: Affine, y: Affine) -> Affine:
+    low, high = _sub(x, y).range()
+    if high <= 0:
+        return x
+    if low >= 0:
+        return y
+    return _scale(_sub(_add(x, y), _fabs(_sub(x, y))), 0.5)
+
+
+def _fmax(x: Affine, y: Affine) -> Affine:
+    return _neg(_fmin(_neg(x), _neg(y)))
+
+
+def _truth(x: Affine) -> bool:
+    """A logical value that the form decides (exactly 0, or a range without 0)."""
+    if x.is_constant() and x.c == 0.0:
+        return False
+    low, high = x.range()
+    if low > 0 or high < 0:
+        return True
+    raise UndecidedError(f"a condition is undecided on its range [{low!r}, {high!r}]; "
+                         "split the input set")
+
+
+def _table_of(flint: Any) -> dict[int, Callable[..., Affine]]:
+    """Operation code -> its function on affine forms."""
+    elementary = _elementary(flint)
+    arb = flint.arb
+
+    def unary(op: int) -> Callable[[Affine], Affine]:
+        f, slope = elementary[op]
+
+        def evaluate(x: Affine) -> Affine:
+            if x.is_constant():
+                return _linearized(x, f(arb(x.c)), arb(0))
+            low, high = x.range()
+            return _linearized(x, f(arb(x.c)), slope(interval(low, high)))
+        return evaluate
+
+    def const(x: Affine, value: float) -> Affine:
+        return Affine.constant(value, x.a.size, x.ball)
+
+    def compare(test: Callable[[float, float], tuple[bool, bool]]) -> Callable:
+        def evaluate(x: Affine, y: Affine) -> Affine:
+            surely, surely_not = test(*_sub(x, y).range())
+            if not (surely or surely_not):
+                raise UndecidedError("a comparison is undecided on the forms' ranges; "
+                                     "split the input set")
+            return const(x, 1.0 if surely else 0.0)
+        return evaluate
+
+    def power(x: Affine, y: Affine) -> Affine:
+        if y.is_constant() and float(y.c).is_integer() and abs(y.c) <= 64:
+            k = int(y.c)
+            result = const(x, 1.0)
+            for _ in range(abs(k)):
+                result = _mul(result, x)
+            return table[ca.OP_INV](result) if k < 0 else result
+        return table[ca.OP_EXP](_mul(y, table[ca.OP_LOG](x)))
+
+    def sign(x: Affine) -> Affine:
+        if x.is_constant() and x.c == 0.0:
+            return x
+        low, high = x.range()
+        if low > 0 or high < 0:
+            return const(x, 1.0 if low > 0 else -1.0)
+        raise UndecidedError(f"sign is undecided on [{low!r}, {high!r}]; split the input "
+                             "set")
+
+    def if_else_zero(condition: Affine, x: Affine) -> Affine:
+        return x if _truth(condition) else const(x, 0.0)
+
+    def bounded(op: int, form: Callable[..., Affine]) -> Callable[..., Affine]:
+        # the form, and the interval arithmetic of the same node on the arguments'
+        # ranges (it keeps what a first-order form loses: 1 + w^2 >= 1)
+        enclose = balls[op]
+
+        def evaluate(*xs: Affine) -> Affine:
+            result = form(*xs)
+            if not result.is_constant():
+                square = len(xs) == 2 and xs[0] is xs[1]  # x * x, a square
+                ends = (balls[ca.OP_SQ] if square else enclose)(
+                    *(interval(*x.range()) for x in xs[:1 if square else 2]))
+                if ends.is_finite():
+                    # an Arb ball's end is rounded outward: a square reaches below 0
+                    low = lower(ends) if op not in _NONNEGATIVE and not square else max(
+                        lower(ends), 0.0)
+                    result.bound = low, upper(ends)
+            return result
+        return evaluate
+
+    balls = _table(flint)
+    table: dict[int, Callable[..., Affine]] = {op: unary(op) for op in elementary}
+    table.update({
+        ca.OP_ADD: _add, ca.OP_SUB: _sub, ca.OP_MUL: _mul, ca.OP_NEG: _neg,
+        ca.OP_TWICE: lambda x: _scale(x, 2.0), ca.OP_SQ: lambda x: _mul(x, x),
+        ca.OP_DIV: lambda x, y: _mul(x, table[ca.OP_INV](y)),
+        ca.OP_POW: power, ca.OP_CONSTPOW: power,
+        ca.OP_FABS: _fabs, ca.OP_FMIN: _fmin, ca.OP_FMAX: _fmax, ca.OP_SIGN: sign,
+        ca.OP_LT: compare(lambda lo, hi: (hi < 0, lo >= 0)),
+        ca.OP_LE: compare(lambda lo, hi: (hi <= 0, lo > 0)),
+        ca.OP_EQ: compare(lambda lo, hi: (lo == hi == 0, lo > 0 or hi < 0)),
+        ca.OP_NE: compare(lambda lo, hi: (lo > 0 or hi < 0, lo == hi == 0)),
+        ca.OP_NOT: lambda x: const(x, float(not _truth(x))),
+        ca.OP_AND: lambda x, y: const(x, float(_truth(x) and _truth(y))),
+        ca.OP_OR: lambda x, y: const(x, float(_truth(x) or _truth(y))),
+        ca.OP_IF_ELSE_ZERO: if_else_zero,
+    })
+    for op in (*elementary, ca.OP_ADD, ca.OP_SUB, ca.OP_MUL, ca.OP_SQ, ca.OP_DIV,
+               ca.OP_POW, ca.OP_CONSTPOW, ca.OP_FABS, ca.OP_FMIN, ca.OP_FMAX):
+        if op in balls:
+            table[op] = bounded(op, table[op])
+    return table
+
+
+class AffineFunction:
+    """A ``casadi.Function`` (SX) evaluated on affine forms.
+
+    Parameters
+    ----------
+    function : casadi.Function
+        An SX function; every operation in it must be one of those enclosed (see the
+        module doc).
+    symbols : int
+        The number of noise symbols of the forms, 1 <= symbols <= :data:`MAX_SYMBOLS`.
+    ball : int
+        How many of them (the first) lie in the unit ball, 0 <= ball <= symbols.
+
+    Raises
+    ------
+    EnclosureError
+        When the function holds an operation that is not enclosed (named), before
+        anything is evaluated, or for bad ``symbols`` or ``ball``.
+    """
+
+    def __init__(self, function: ca.Function, symbols: int, ball: int) -> None:
+        if not function.is_a("SXFunction"):
+            raise EnclosureError(f"`{function.name()}` must be an SX function to be "
+                                 "evaluated on affine forms, got an MX function (expand it)")
+        for name, value, top in (("symbols", symbols, MAX_SYMBOLS), ("ball", ball, symbols)):
+            if isinstance(value, bool) or not isinstance(value, int) or not (
+                    (name == "ball" or value >= 1) and 0 <= value <= top):
+                raise EnclosureError(f"`{name}` must be an integer in [{int(name != 'ball')}"
+                                     f", {top}], got {value!r}")
+        self.function, self.symbols, self.ball = function, symbols, ball
+        flint = arb_module()
+        table = _table_of(flint)
+        self._if_else_zero = table[ca.OP_IF_ELSE_ZERO]
+        self._code = _compile(function, table,
+                              lambda v: Affine.constant(v, symbols, ball), "affine arithmetic")
+        self._sizes = [function.nnz_in(k) for k in range(function.n_in())]
+        self._rows = [function.sparsity_out(k).get_triplet() for k in range(function.n_out())]
+
+    def __call__(self, *inputs: Sequence) -> list[list[Affine]]:
+        """The output forms at the input forms.
+
+        Parameters
+        ----------
+        *inputs : sequences of Affine or float
+            One flat sequence per input of the function, its nonzeros column-major; a
+            float is the exact form of its binary value.
+
+        Returns
+        -------
+        list of lists of Affine
+            One flat list per output, column-major (structural zeros are exact 0).
+
+        Raises
+        ------
+        UndecidedError
+            When a comparison, sign or if_else is undecided on the input set.
+        """
+        if len(inputs) != len(self._sizes):
+            raise EnclosureError(f"`{self.function.name()}` takes {len(self._sizes)} "
+                                 f"inputs, got {len(inputs)}")
+        n, ball = self.symbols, self.ball
+        args = []
+        for k, values in enumerate(inputs):
+            forms = [v if isinstance(v, Affine) else Affine.constant(float(v), n, ball)
+                     for v in values]
+            if len(forms) != self._sizes[k] or any(
+                    f.a.size != n or f.ball != ball for f in forms):
+                raise EnclosureError(f"input {k} of `{self.function.name()}` takes "
+                                     f"{self._sizes[k]} forms in {n} symbols ({ball} in "
+                                     f"the ball), got {len(forms)}")
+            args.append(forms)
+        f = self.function
+        zero = Affine.constant(0.0, n, ball)
+        outputs = [[zero] * f.numel_out(k) for k in range(f.n_out())]
+        work: list[Any] = [None] * f.sz_w()
+        for kind, a, b, c in self._code:
+            if kind == _BINARY or (kind == _JUMP and len(c) == 2):
+                work[a] = b(work[c[0]], work[c[1]])
+            elif kind == _BRANCH:  # if_else_zero(c, x) of an if_else: decided or refused
+                work[a] = self._if_else_zero(work[c[0]], work[c[1]])
+            elif kind in (_UNARY, _JUMP):
+                work[a] = b(work[c[0]])
+            elif kind == _INPUT:
+                work[a] = args[b][c]
+            elif kind == _CONST:
+                work[a] = b
+            elif kind == _MERGE:  # an if_else: its branches are decided, so a sum
+                work[a] = _add(work[c[1]], work[c[2]])
+            else:
+                rows, cols = self._rows[b][0][c], self._rows[b][1][c]
+                outputs[b][rows + cols * f.size1_out(b)] = work[a]
+        return outputs

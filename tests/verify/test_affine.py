@@ -1,0 +1,109 @@
+"""The affine-form evaluator: enclosures at random points of a ball times a box, the
+dependency kept (x - x, (y + z) - y), the linear part bounded over the ball, x*x >= 0,
+sin^2 + cos^2, if_else decided or refused, and the refusal of what it cannot enclose."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+pytest.importorskip("flint", reason="pip install 'python-flint==0.9.0'")
+
+from dcl_sym.verify.affine import Affine, AffineFunction, UndecidedError  # noqa: E402
+from dcl_sym.verify.ball import EnclosureError  # noqa: E402
+
+#: Three coordinates in the unit ball, one time in a box.
+N, BALL = 4, 3
+u = ca.SX.sym("u", 3)
+t = ca.SX.sym("t")
+#: The operations of the torque law (and a few more) on u in the ball, t in [0.1, 0.3].
+EXPRESSIONS = [
+    u[0] + u[1] * t, u[0] * u[1] - t, (1 + u[2]) / (2 + t), ca.sin(u[0] + t) * ca.cos(u[1]),
+    ca.tanh(3 * u[1] * t), ca.exp(u[2] - t), ca.sqrt(1.5 + u[0] * u[1]), ca.log(2 + u[2]),
+    ca.atan(u[0] - u[1]), ca.asin(0.5 * u[1]), ca.fabs(u[0] - 0.2), ca.fmin(u[0], u[1]),
+    ca.fmax(u[1], t), (u[0] + t) ** 3, 1 / (1 + u[0] ** 2), ca.sinh(u[1]), ca.cosh(u[2]),
+    ca.tan(0.5 * u[0]), ca.if_else(t > 0, u[0] * t, u[1]), ca.sign(t + 1) * u[2],
+    2 * u[0] / (1 + (u[0] + t) ** 2) * u[1]]
+FUNCTION = ca.Function("ops", [t, u], [ca.vertcat(*EXPRESSIONS)])
+
+
+def _forms(t_low: float = 0.1, t_high: float = 0.3) -> tuple[Affine, list[Affine]]:
+    return (Affine.interval(t_low, t_high, BALL, N, BALL),
+            [Affine.symbol(j, N, BALL) for j in range(BALL)])
+
+
+def _points(count: int, seed: int) -> np.ndarray:
+    """Points of the unit ball (some on its sphere)."""
+    rng = np.random.default_rng(seed)
+    x = rng.standard_normal((count, BALL))
+    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    return x * np.where(rng.uniform(size=(count, 1)) < 0.2, 1.0, rng.uniform(size=(count, 1)))
+
+
+def test_every_sample_lies_in_its_enclosure():
+    time, coordinates = _forms()
+    outputs = AffineFunction(FUNCTION, N, BALL)([time], coordinates)[0]
+    values = np.array([np.array(FUNCTION(tk, x)).ravel()
+                       for tk in (0.1, 0.2, 0.3) for x in _points(60, 1)])
+    for k, form in enumerate(outputs):
+        low, high = form.range()
+        assert low <= values[:, k].min() and values[:, k].max() <= high, (k, EXPRESSIONS[k])
+
+
+def test_the_dependency_is_kept():
+    time, coordinates = _forms()
+    y = ca.sin(u[0]) * u[1] + ca.tanh(u[2])
+    f = ca.Function("f", [t, u], [y - y, (y + t) - y, y])
+    zero, shifted, plain = (o[0] for o in AffineFunction(f, N, BALL)([time], coordinates))
+    assert zero.range() == (0.0, 0.0)
+    low, high = shifted.range()  # exactly t's range, up to rounding
+    assert 0.1 - 1e-12 < low <= 0.1 and 0.3 <= high < 0.3 + 1e-12
+    assert plain.range()[1] - plain.range()[0] > 1  # while y itself is wide
+
+
+def test_the_linear_part_is_bounded_over_the_ball_not_the_box():
+    _, coordinates = _forms()
+    total = ca.Function("s", [t, u], [ca.sum1(u)])
+    form = AffineFunction(total, N, BALL)([0.0], coordinates)[0][0]
+    low, high = form.range()
+    assert high == pytest.approx(np.sqrt(3), rel=1e-10) and low == pytest.approx(-np.sqrt(3))
+    time_only = AffineFunction(ca.Function("b", [t, u], [3 * t]), N, BALL)
+    assert time_only([_forms()[0]], coordinates)[0][0].range()[1] == pytest.approx(0.9)
+
+
+def test_a_square_is_not_negative_and_sin2_plus_cos2_is_one():
+    _, coordinates = _forms()
+    x = 0.5 * u[0] + 0.3 * u[1]
+    f = ca.Function("f", [t, u], [x * x, ca.sin(0.1 * x) ** 2 + ca.cos(0.1 * x) ** 2])
+    square, one = (o[0] for o in AffineFunction(f, N, BALL)([0.0], coordinates))
+    low, high = square.range()
+    assert low == 0 and high >= 0.34  # the largest value is |(0.5, 0.3)|^2
+    low, high = one.range()
+    assert low <= 1 <= high and high - low < 0.01
+
+
+def test_if_else_is_decided_on_the_range_or_refused():
+    time, coordinates = _forms()
+    decided = ca.Function("d", [t, u], [ca.if_else(t > 0.05, u[0], 10 + u[1])])
+    form = AffineFunction(decided, N, BALL)([time], coordinates)[0][0]
+    assert form.range()[1] == pytest.approx(1.0)
+    straddles = ca.Function("s", [t, u], [ca.if_else(t > 0.2, u[0], 10 + u[1])])
+    with pytest.raises(UndecidedError, match="undecided"):
+        AffineFunction(straddles, N, BALL)([time], coordinates)
+
+
+def test_what_it_cannot_enclose_is_refused():
+    time, coordinates = _forms()
+    with pytest.raises(EnclosureError, match="OP_ATAN2|affine arithmetic does not"):
+        AffineFunction(ca.Function("a", [t, u], [ca.atan2(u[0], t)]), N, BALL)
+    root = AffineFunction(ca.Function("r", [t, u], [ca.sqrt(0.5 + u[0])]), N, BALL)
+    with pytest.raises(EnclosureError, match="not finite"):
+        root([time], coordinates)  # 0.5 + u0 reaches -0.5 in the ball
+    mx = ca.MX.sym("m")
+    with pytest.raises(EnclosureError, match="SX function"):
+        AffineFunction(ca.Function("m", [mx], [mx]), N, BALL)
+    with pytest.raises(EnclosureError, match="`ball` must be"):
+        AffineFunction(FUNCTION, N, N + 1)
+    with pytest.raises(EnclosureError, match="takes 3 forms"):
+        AffineFunction(FUNCTION, N, BALL)([time], coordinates[:2])
