@@ -13,6 +13,7 @@ claim (that is how the tests show the verifier catches wrong laws).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 
 import casadi as ca
@@ -522,7 +523,9 @@ def region_quadratic(g: ca.SX, w: float = REGION_WEIGHTS["w"],
         ``paper_composite`` is proven equal to plus the integral term's rate, so that
         rate - phi^T Q(bind) phi - R is identically zero; ``part`` V1 over ``free``
         (W >= V1: {W <= c} lies in {V1 <= c}); ``w`` (W >= w |S|^2 / 2); ``kappa``
-        the gain of R's tanh; ``words`` phi in words.
+        the gain of R's tanh; ``words`` phi in words; ``normalized`` (xi, c, errors):
+        the errors of {W <= c} as the image of the unit ball |xi| <= 1 (see
+        ``_normalized`` in this module).
     """
     omega_c, _, _, coupling = _V1_along_actual()
     x_bar, u = ca.SX.sym("x_bar_e"), sym.omega_c
@@ -561,7 +564,35 @@ def region_quadratic(g: ca.SX, w: float = REGION_WEIGHTS["w"],
     part = x_bar**2 / 2 + y_e**2 / 2 + 2 / sym.k3 * (1 - ca.cos(theta_e / 2))
     return {"phi": phi, "Q": Q, "free": free, "bind": bind, "R": R, "rate": rate,
             "part": part, "w": w, "kappa": sym.kappa,
-            "words": "(x_bar_e, omega_c y_e, sin(theta_e/2), e_nu, int e_nu)"}
+            "words": "(x_bar_e, omega_c y_e, sin(theta_e/2), e_nu, int e_nu)",
+            "normalized": _normalized(w, rho)}
+
+
+#: The normalized coordinates of {W <= c} and the level.
+_XI, _LEVEL = ca.SX.sym("xi", 9), ca.SX.sym("level")
+
+
+def _normalized(w: float, rho: float) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """(xi (9,), c, the errors (q_e, e_nu, int_e_nu, tau_hat_d - tau_d) (9,) in xi, c,
+    nu_r and the gains): W splits as V1 + w |S|^2 / 2 + w |tau_tilde_d|^2 / (2 mu) + rho/2
+    |int e_nu|^2, V1 = x_bar_e^2 / 2 + y_e^2 / 2 + (4 / k3) sin^2(theta_e / 4), so with
+
+        xi = (x_bar_e, y_e, sqrt(8 / k3) sin(theta_e / 4), sqrt(w) S,
+              sqrt(w / mu) tau_tilde_d, sqrt(rho) int e_nu) / sqrt(2 c)
+
+    W = c |xi|^2: the component of {W <= c} with theta_e in (-2 pi, 2 pi) is the image
+    of the unit ball (theta_e = 4 asin(.), x_e = x_bar_e + a(omega_c) y_e, omega_c by
+    (9) free of x_e, e_nu = S - c int e_nu)."""
+    s = ca.sqrt(2 * _LEVEL)
+    y_e = s * _XI[1]
+    theta_e = 4 * ca.asin(s * _XI[2] / ca.sqrt(8 / sym.k3))
+    q_e = ca.vertcat(0, y_e, theta_e)
+    x_e = s * _XI[0] + stabilizer(omega_c_law(q_e, sym.nu_r)) * y_e
+    surface = s * _XI[3:5] / math.sqrt(w)
+    integral = s * _XI[7:9] / math.sqrt(rho)
+    tau_tilde = s * _XI[5:7] / ca.sqrt(w / sym.mu)
+    e_nu = surface - ca.vertcat(sym.c1 * integral[0], sym.c2 * integral[1])
+    return _XI, _LEVEL, ca.vertcat(x_e, y_e, theta_e, e_nu, integral, tau_tilde)
 
 
 #: The certified inner estimate of the region of attraction of the derived laws under

@@ -1,0 +1,67 @@
+"""The torque side of paper_region's level: the demand in the normalized coordinates is
+the search's own (W = c |xi|^2, the same |tau|), the branch-and-bound proves a small
+level and does not prove one under a limit the demand exceeds."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import casadi as ca
+import numpy as np
+import pytest
+
+pytest.importorskip("flint", reason="pip install 'python-flint==0.9.0'")
+
+from dcl_sym.controllers import CONTROLLERS  # noqa: E402
+from dcl_sym.core import symbols as sym  # noqa: E402
+from dcl_sym.core.reference import REFERENCES, reference_signals  # noqa: E402
+from dcl_sym.errors import ParameterError  # noqa: E402
+from dcl_sym.verify.region import claim_search  # noqa: E402
+from dcl_sym.verify.region_torque import torque_bnb, torque_functions  # noqa: E402
+
+PAPER = CONTROLLERS["paper"]
+CLAIM = PAPER.region_claims[0]
+
+
+@pytest.fixture(scope="module")
+def demand():
+    return torque_functions(PAPER, CLAIM)
+
+
+def test_the_demand_is_the_search_s_on_the_image_of_the_ball(demand):
+    search, _ = claim_search(PAPER, CLAIM)
+    xi, level, errors = CLAIM.quadratic(ca.SX.sym("g"))["normalized"]
+    t, signals = reference_signals(REFERENCES[CLAIM.reference])
+    errors = ca.substitute(ca.substitute(errors, PAPER.p, ca.DM(PAPER.param_vector())),
+                           sym.nu_r, signals[2:4])
+    point = ca.Function("point", [t, xi, level], [errors])
+    rng = np.random.default_rng(3)
+    for c in (0.003, 0.05):
+        for _ in range(8):
+            x = rng.standard_normal(9)
+            x *= rng.uniform() / np.linalg.norm(x)
+            time = rng.uniform(0, CLAIM.span)
+            z = np.concatenate([[time], np.array(point(time, x, c)).ravel()])
+            W, _, load = (float(v) for v in search(z))
+            assert W == pytest.approx(c * x @ x, rel=1e-8)
+            tau = np.array(demand(time, x, c)[0]).ravel()
+            assert np.abs(tau).max() == pytest.approx(load * CLAIM.tau_max, rel=1e-9)
+
+
+def test_a_small_level_is_proven_and_a_low_limit_is_not(demand):
+    found = torque_bnb(demand, CLAIM, 2e-4, 32, 200)
+    assert found["status"] == "proven" and found["open"] == 0
+    assert found["bound"] < CLAIM.tau_max
+    covered = sorted((leaf[0], leaf[1]) for leaf in found["leaves"] if leaf[2] is None)
+    assert covered[0][0] == 0 and covered[-1][1] == CLAIM.span
+    assert all(a[1] == b[0] for a, b in zip(covered[:-1], covered[1:], strict=True))  # no gap
+    # the demand at the origin is about tau_d = (20, 25) N m: a 24 N m limit is exceeded
+    low = dataclasses.replace(CLAIM, tau_max=24.0)
+    assert torque_bnb(demand, low, 2e-4, 32, 8)["status"] == "undecided"
+
+
+def test_bad_effort_is_refused(demand):
+    with pytest.raises(ParameterError, match="`c` must be"):
+        torque_bnb(demand, CLAIM, 0.0, 4, 4)
+    with pytest.raises(ParameterError, match="`slices` must be"):
+        torque_bnb(demand, CLAIM, 0.01, 0, 4)
