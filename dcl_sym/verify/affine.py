@@ -26,9 +26,10 @@ The operations:
   moves into c and its half width |p||q|/2 into e (so x*x >= 0 comes out as it should);
   the terms with box symbols are bounded by their norms.
 - sin, cos, tan, tanh, sinh, cosh, exp, log, sqrt, 1/x, atan, asin (and / and pow through
-  them): linearized at the centre c with the slope alpha = the midpoint of an Arb
-  enclosure of f' over the argument's range; the mean value theorem bounds the rest by
-  (the half width of f'(range)) * (the argument's radius).  A range outside the domain
+  them): linearized at the centre c, the rest bounded by the narrower of the mean value
+  theorem (slope the midpoint of Arb's f'(range), rest (its half width) * R) and
+  Taylor's of order two (slope f'(c), rest in f''(range) R^2 / 2), R the argument's
+  radius about c.  A range outside the domain
   (sqrt or log of a range that reaches 0, 1/x of a range holding 0, asin beyond
   [-1, 1]) is refused.
 - fabs (a secant of slope alpha in [-1, 1]: |x| - alpha x is convex, 0 at 0 and largest
@@ -113,7 +114,7 @@ class Affine:
         in [-1, 1] each.
     """
 
-    __slots__ = ("c", "a", "e", "ball", "bound")
+    __slots__ = ("c", "a", "e", "ball", "bound", "_linear")
 
     def __init__(self, centre: float, coefficients: np.ndarray, error: float,
                  ball: int) -> None:
@@ -121,6 +122,7 @@ class Affine:
         #: An interval (low, high) that also holds the value (the interval arithmetic
         #: of the same node), or None: the range is the intersection.
         self.bound: tuple[float, float] | None = None
+        self._linear: float | None = None  # linear_radius, once computed
 
     @classmethod
     def constant(cls, value: float, symbols: int, ball: int) -> Affine:
@@ -153,9 +155,11 @@ class Affine:
 
     def linear_radius(self) -> float:
         """An upper bound of |a . eps| over the set: ||a_ball||_2 + ||a_box||_1."""
-        a = self.a
-        return _up(math.sqrt(float(a[:self.ball] @ a[:self.ball]))
-                   + float(np.abs(a[self.ball:]).sum()))
+        if self._linear is None:
+            a = self.a
+            self._linear = _up(math.sqrt(float(a[:self.ball] @ a[:self.ball]))
+                               + float(np.abs(a[self.ball:]).sum()))
+        return self._linear
 
     def radius(self) -> float:
         """An upper bound of |x - c| over the set (the linear radius plus e, or the
@@ -240,37 +244,63 @@ def _ends(ball: Any) -> tuple[float, float, float]:
     return float(ball.mid()), lower(ball), upper(ball)
 
 
-def _linearized(x: Affine, value: Any, slope: Any) -> Affine:
-    """f(x) from the Arb balls f(c) (``value``) and f' over x's range (``slope``)."""
+def _linearized(x: Affine, value: Any, slope: Any, point_slope: Any,
+                curvature: Any) -> Affine:
+    """f(x) from Arb balls of f(c) (``value``), f' over x's range (``slope``), f'(c)
+    (``point_slope``) and f'' over x's range (``curvature``): the narrower of
+
+    - the mean value form f(c) + alpha (x - c) + (f'(range) - alpha)(x - c), alpha the
+      midpoint of f'(range), and
+    - the second-order form f(c) + f'(c)(x - c) + f''(range)(x - c)^2 / 2, whose last
+      term lies in [min(f'', 0), max(f'', 0)] R^2 / 2 (R the radius of x about c).
+    """
     if not (value.is_finite() and slope.is_finite()):
         raise EnclosureError(f"an elementary function is not finite (or not "
                              f"differentiable) on the range {x.range()} of its argument")
     f0, f_low, f_high = _ends(value)
+    radius = x.radius()
     alpha, d_low, d_high = _ends(slope)
-    deviation = max(d_high - alpha, alpha - d_low, 0.0)
+    spread = max(f_high - f0, f0 - f_low)
+    best = (abs(alpha) * x.e + max(d_high - alpha, alpha - d_low, 0.0) * radius, alpha, 0.0)
+    if curvature.is_finite() and point_slope.is_finite():
+        beta, b_low, b_high = _ends(point_slope)
+        _, k_low, k_high = _ends(curvature)
+        square = _up(radius * radius) / 2
+        q_low, q_high = min(k_low, 0.0) * square, max(k_high, 0.0) * square
+        shift = 0.5 * q_low + 0.5 * q_high
+        error = (abs(beta) * x.e + max(b_high - beta, beta - b_low) * radius
+                 + max(q_high - shift, shift - q_low))
+        if error < best[0]:
+            best = (error, beta, shift)
+    error, alpha, shift = best
     a = alpha * x.a
-    error = (abs(alpha) * x.e + deviation * x.radius() + max(f_high - f0, f0 - f_low)
-             + _ROUND * _sum_abs(a))
-    return _like(x, f0, a, _up(error))
+    centre = f0 + shift
+    error += spread + _ROUND * (_sum_abs(a) + abs(centre))
+    return _like(x, centre, a, _up(error))
 
 
-def _elementary(flint: Any) -> dict[int, tuple[Callable, Callable]]:
-    """op -> (f, f') on Arb balls, from the ball module's table."""
+def _elementary(flint: Any) -> dict[int, tuple[Callable, Callable, Callable]]:
+    """op -> (f, f', f'') on Arb balls, from the ball module's table."""
     ball = _table(flint)
-    sq, one = ball[ca.OP_SQ], flint.arb(1)
+    sq, one, two = ball[ca.OP_SQ], flint.arb(1), flint.arb(2)
+    sin, cos, tan, tanh = ball[ca.OP_SIN], ball[ca.OP_COS], ball[ca.OP_TAN], ball[ca.OP_TANH]
+    sqrt, inv = ball[ca.OP_SQRT], ball[ca.OP_INV]
     return {
-        ca.OP_SIN: (ball[ca.OP_SIN], ball[ca.OP_COS]),
-        ca.OP_COS: (ball[ca.OP_COS], lambda x: -ball[ca.OP_SIN](x)),
-        ca.OP_TAN: (ball[ca.OP_TAN], lambda x: one + sq(ball[ca.OP_TAN](x))),
-        ca.OP_TANH: (ball[ca.OP_TANH], lambda x: one - sq(ball[ca.OP_TANH](x))),
-        ca.OP_SINH: (ball[ca.OP_SINH], ball[ca.OP_COSH]),
-        ca.OP_COSH: (ball[ca.OP_COSH], ball[ca.OP_SINH]),
-        ca.OP_EXP: (ball[ca.OP_EXP], ball[ca.OP_EXP]),
-        ca.OP_LOG: (ball[ca.OP_LOG], ball[ca.OP_INV]),
-        ca.OP_SQRT: (ball[ca.OP_SQRT], lambda x: 1 / (2 * ball[ca.OP_SQRT](x))),
-        ca.OP_INV: (ball[ca.OP_INV], lambda x: -sq(ball[ca.OP_INV](x))),
-        ca.OP_ATAN: (ball[ca.OP_ATAN], lambda x: one / (one + sq(x))),
-        ca.OP_ASIN: (lambda x: x.asin(), lambda x: one / ball[ca.OP_SQRT](one - sq(x))),
+        ca.OP_SIN: (sin, cos, lambda x: -sin(x)),
+        ca.OP_COS: (cos, lambda x: -sin(x), lambda x: -cos(x)),
+        ca.OP_TAN: (tan, lambda x: one + sq(tan(x)), lambda x: two * tan(x) * (one + sq(tan(x)))),
+        ca.OP_TANH: (tanh, lambda x: one - sq(tanh(x)),
+                     lambda x: -two * tanh(x) * (one - sq(tanh(x)))),
+        ca.OP_SINH: (ball[ca.OP_SINH], ball[ca.OP_COSH], ball[ca.OP_SINH]),
+        ca.OP_COSH: (ball[ca.OP_COSH], ball[ca.OP_SINH], ball[ca.OP_COSH]),
+        ca.OP_EXP: (ball[ca.OP_EXP], ball[ca.OP_EXP], ball[ca.OP_EXP]),
+        ca.OP_LOG: (ball[ca.OP_LOG], inv, lambda x: -sq(inv(x))),
+        ca.OP_SQRT: (sqrt, lambda x: 1 / (2 * sqrt(x)), lambda x: -inv(4 * x * sqrt(x))),
+        ca.OP_INV: (inv, lambda x: -sq(inv(x)), lambda x: two * inv(x) * sq(inv(x))),
+        ca.OP_ATAN: (ball[ca.OP_ATAN], lambda x: one / (one + sq(x)),
+                     lambda x: -two * x * sq(inv(one + sq(x)))),
+        ca.OP_ASIN: (lambda x: x.asin(), lambda x: one / sqrt(one - sq(x)),
+                     lambda x: x * inv((one - sq(x)) * sqrt(one - sq(x)))),
     }
 
 
@@ -309,19 +339,49 @@ def _truth(x: Affine) -> bool:
                          "split the input set")
 
 
+def _outward(low: float, high: float) -> tuple[float, float]:
+    return math.nextafter(low, -math.inf), math.nextafter(high, math.inf)
+
+
+def _bound_add(x: Affine, y: Affine) -> tuple[float, float]:
+    (a, b), (c, d) = x.range(), y.range()
+    return _outward(a + c, b + d)
+
+
+def _bound_sub(x: Affine, y: Affine) -> tuple[float, float]:
+    (a, b), (c, d) = x.range(), y.range()
+    return _outward(a - d, b - c)
+
+
+def _bound_mul(x: Affine, y: Affine) -> tuple[float, float]:
+    (a, b), (c, d) = x.range(), y.range()
+    if x is y:  # a square
+        least = 0.0 if a <= 0 <= b else min(a * a, b * b)
+        return max(math.nextafter(least, -math.inf), 0.0), math.nextafter(
+            max(a * a, b * b), math.inf)
+    products = (a * c, a * d, b * c, b * d)
+    return _outward(min(products), max(products))
+
+
+#: The interval bounds of + - * in doubles (round to nearest, then one step outward).
+_FLOAT_BOUNDS = {ca.OP_ADD: _bound_add, ca.OP_SUB: _bound_sub, ca.OP_MUL: _bound_mul,
+                 ca.OP_SQ: lambda x: _bound_mul(x, x)}
+
+
 def _table_of(flint: Any) -> dict[int, Callable[..., Affine]]:
     """Operation code -> its function on affine forms."""
     elementary = _elementary(flint)
     arb = flint.arb
 
     def unary(op: int) -> Callable[[Affine], Affine]:
-        f, slope = elementary[op]
+        f, slope, curvature = elementary[op]
 
         def evaluate(x: Affine) -> Affine:
+            centre = arb(x.c)
             if x.is_constant():
-                return _linearized(x, f(arb(x.c)), arb(0))
-            low, high = x.range()
-            return _linearized(x, f(arb(x.c)), slope(interval(low, high)))
+                return _linearized(x, f(centre), arb(0), arb(0), arb(0))
+            span = interval(*x.range())
+            return _linearized(x, f(centre), slope(span), slope(centre), curvature(span))
         return evaluate
 
     def const(x: Affine, value: float) -> Affine:
@@ -364,7 +424,11 @@ def _table_of(flint: Any) -> dict[int, Callable[..., Affine]]:
 
         def evaluate(*xs: Affine) -> Affine:
             result = form(*xs)
-            if not result.is_constant():
+            if result.is_constant():
+                return result
+            if op in _FLOAT_BOUNDS:  # + - * in floats, each end rounded outward
+                result.bound = _FLOAT_BOUNDS[op](*xs)
+            else:
                 square = len(xs) == 2 and xs[0] is xs[1]  # x * x, a square
                 ends = (balls[ca.OP_SQ] if square else enclose)(
                     *(interval(*x.range()) for x in xs[:1 if square else 2]))

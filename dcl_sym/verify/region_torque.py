@@ -22,11 +22,14 @@ ball by cells: a cell is the whole ball (xi in the unit ball: 9 ball symbols) or
 square of (xi_1, xi_2) (y_e and the heading's coordinate, the two that omega_c moves
 with) with the other seven in the ball of radius sqrt(1 - d^2), d the square's least
 distance from 0 (a superset of the ball's part over the square; squares outside the
-disk are dropped).  t is one more noise symbol, in a box.  A (slice, cell) closes when
+disk are dropped).  t is one more noise symbol, in a box.  The map's constants are
+doubles, so the demand is evaluated at c (1 + 2^-30): the image of the ball then holds
+{W <= c}.  A (slice, cell) closes when
 the upper bounds of h_i from the affine forms (:mod:`dcl_sym.verify.affine`) are both <
-tau_max; otherwise it is split: in t when the same cell at the slice's middle time
-closes, else the cell (the ball into the four quadrants' squares of [-1, 1]^2, a square
-into four).  A piece with an undecided if_else (none in the paper's law) does not close.
+tau_max; otherwise it is split: in t while the slice is wider than span / 256 or when
+the same cell at the slice's middle time closes, else the cell (the ball into the four
+quadrants' squares of [-1, 1]^2, a square into four).  A piece with an undecided
+if_else (none in the paper's law) does not close.
 """
 
 from __future__ import annotations
@@ -56,6 +59,10 @@ __all__ = ["torque_bnb", "torque_functions"]
 _DEPTH = 20
 #: Noise symbols: 9 coordinates and t.
 _SYMBOLS = 10
+#: A slice wider than span / _WIDE is split in t without trying the cells.
+_WIDE = 256
+#: The relative margin on c that covers the rounding of the map's constants.
+_MARGIN = 2.0 ** -30
 
 
 def torque_functions(controller: Controller, claim: RegionClaim) -> ca.Function:
@@ -186,9 +193,13 @@ def torque_bnb(function: ca.Function, claim: RegionClaim, c: float, slices: int,
              for k in reversed(range(slices))]
     leaves, evaluations = [], 0
 
+    # the map's constants are doubles: evaluated a little above c, the image of the ball
+    # holds {W <= c} whatever their rounding
+    level = c * (1 + _MARGIN)
+
     def demand(evaluator: AffineFunction, time: Affine, xi: list[Affine]) -> float:
         try:
-            return _demand([f for out in evaluator([time], xi, [c]) for f in out], rate)
+            return _demand([f for out in evaluator([time], xi, [level]) for f in out], rate)
         except UndecidedError:
             return math.inf
     while stack and evaluations < max_evaluations:
@@ -203,10 +214,15 @@ def torque_bnb(function: ca.Function, claim: RegionClaim, c: float, slices: int,
         if h < limit:
             leaves.append([low, high, None if cell is None else [list(r) for r in cell], h])
             continue
-        # t or the cell: the cell when the slice's middle alone does not close
-        evaluations += 1
+        # t or the cell: t while the slice is wide, then the cell when the same cell at
+        # the slice's middle time does not close either
         middle = 0.5 * (low + high)
-        if demand(evaluators[ball], Affine.constant(middle, _SYMBOLS, ball), xi) < limit:
+        split_t = high - low > span / _WIDE
+        if not split_t:
+            evaluations += 1
+            split_t = demand(evaluators[ball], Affine.constant(middle, _SYMBOLS, ball),
+                             xi) < limit
+        if split_t:
             stack += [(middle, high, cell), (low, middle, cell)]
         else:
             stack += [(low, high, q) for q in _quarters(cell)]
