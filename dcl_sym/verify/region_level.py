@@ -31,7 +31,8 @@ not certified here: that {W <= c} keeps the wheels within their limits with alph
 (natural and mean-value enclosures of the torque law, over t and the 9 errors, are too
 wide: on the hull of {W <= 0.003} over 0.05 s of t the torque samples within [11, 34]
 N m, its enclosure is [-112, 157] N m, and that of its derivative in y_e 12,000 against
-30 sampled).  The level is the largest c of a bisection (:func:`certified_level`)
+30 sampled); :mod:`dcl_sym.verify.region_torque` decides it in affine forms over the
+ball.  The level is the largest c of a bisection (:func:`certified_level`)
 at which the branch-and-bound closes within its effort; the certificate
 (:func:`level_certificate`) holds the hulls, every leaf and the CasADi functions,
 serialized, and :func:`recheck_level` re-checks it.
