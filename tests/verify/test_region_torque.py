@@ -1,6 +1,7 @@
 """The torque side of paper_region's level: the demand in the normalized coordinates is
-the search's own (W = c |xi|^2, the same |tau|), the branch-and-bound proves a small
-level and does not prove one under a limit the demand exceeds."""
+the search's own (W = c |xi|^2, the same |tau|) and its rate the closed loop's, the
+branch-and-bound proves a small level and does not prove one under a limit the demand
+exceeds."""
 
 from __future__ import annotations
 
@@ -13,8 +14,17 @@ import pytest
 pytest.importorskip("flint", reason="pip install 'python-flint==0.9.0'")
 
 from dcl_sym.controllers import CONTROLLERS  # noqa: E402
+from dcl_sym.controllers.closed_loop import (  # noqa: E402
+    ClosedLoop,
+    controller_function,
+    plant_vector,
+    reference_input,
+    state_layout,
+)
+from dcl_sym.controllers.layout import SIGNALS  # noqa: E402
 from dcl_sym.core import symbols as sym  # noqa: E402
 from dcl_sym.core.reference import REFERENCES, reference_signals  # noqa: E402
+from dcl_sym.core.tracking import inverse_error_transform  # noqa: E402
 from dcl_sym.errors import ParameterError  # noqa: E402
 from dcl_sym.verify.region import claim_search  # noqa: E402
 from dcl_sym.verify.region_torque import torque_bnb, torque_functions  # noqa: E402
@@ -65,3 +75,40 @@ def test_bad_effort_is_refused(demand):
         torque_bnb(demand, CLAIM, 0.0, 4, 4)
     with pytest.raises(ParameterError, match="`slices` must be"):
         torque_bnb(demand, CLAIM, 0.01, 0, 4)
+
+
+def test_the_demand_s_rate_is_that_of_the_closed_loop(demand):
+    # d tau / dt by AD of the law on the closed-loop state X along the closed loop's own
+    # rate (the simulator's), at points of the image of the ball: the frame's rate in
+    # error coordinates, with the reference's rates as variables, must equal it
+    reference = REFERENCES[CLAIM.reference]
+    p = PAPER.param_vector()
+    p_plant = plant_vector(p[:5], 0.0, (CLAIM.tau_max,) * 2)
+    layout = state_layout(PAPER)
+    t, signals = reference_signals(reference)
+    X = ca.SX.sym("X", layout.width)
+    q, nu, xc, heading = (X[layout[k]] for k in ("q", "nu", "xc", "theta_r"))
+    law = controller_function(PAPER)
+    tau_X = law(q, nu, reference_input(signals, heading), xc, p)[0]
+    X_dot = ClosedLoop(reference, PAPER).rate()(t, X, CLAIM.tau_d, p, p_plant)
+    tau_rate = ca.jacobian(tau_X, X) @ X_dot + ca.jacobian(tau_X, t)
+    along = ca.Function("along", [t, X], [tau_X, tau_rate])
+    # X from (t, errors): the search's own map (nu = nu_c - e_nu)
+    xi, level, errors = CLAIM.quadratic(ca.SX.sym("g"))["normalized"]
+    errors = ca.substitute(ca.substitute(errors, PAPER.p, ca.DM(p)), sym.nu_r, signals[2:4])
+    theta_r = signals[SIGNALS["theta_r0"]]
+    q_of = inverse_error_transform(ca.vertcat(signals[SIGNALS["p_r"]], theta_r), errors[0:3])
+    xc_of = errors[5:] + ca.substitute(CLAIM.origin(), sym.tau_d, ca.DM(CLAIM.tau_d))
+    nu_free = ca.SX.sym("nu", 2)
+    nu_c = law(q_of, nu_free, reference_input(signals, theta_r), xc_of, p)[3]
+    state = ca.Function("state", [t, xi, level],
+                        [ca.vertcat(q_of, nu_c - errors[3:5], xc_of, theta_r)])
+    rng = np.random.default_rng(4)
+    for _ in range(6):
+        x = rng.standard_normal(9)
+        x *= rng.uniform() / np.linalg.norm(x)
+        time = rng.uniform(0, CLAIM.span)
+        tau, rate = (np.array(v).ravel() for v in along(time, state(time, x, 0.01)))
+        mine, my_rate = (np.array(v).ravel() for v in demand(time, x, 0.01))
+        np.testing.assert_allclose(mine, tau, rtol=1e-9)
+        np.testing.assert_allclose(my_rate, rate, rtol=1e-7, atol=1e-7 * np.abs(rate).max())
