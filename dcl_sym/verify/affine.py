@@ -380,7 +380,10 @@ def _table_of(flint: Any) -> dict[int, Callable[..., Affine]]:
             centre = arb(x.c)
             if x.is_constant():
                 return _linearized(x, f(centre), arb(0), arb(0), arb(0))
-            span = interval(*x.range())
+            # the mean value point lies between c and x: c may be outside x's range
+            # (a range narrowed by its bound), so the span holds both
+            low, high = x.range()
+            span = interval(min(low, x.c), max(high, x.c))
             return _linearized(x, f(centre), slope(span), slope(centre), curvature(span))
         return evaluate
 
