@@ -109,7 +109,7 @@ def torque_functions(controller: Controller, claim: RegionClaim) -> ca.Function:
     reference = ca.vertcat(signals[SIGNALS.through("nu_r", "nu_r_ddot")],
                            ca.jacobian(signals[SIGNALS["nu_r_ddot"]], t))
     errors = ca.substitute(ca.substitute(errors, controller.p, p), sym.nu_r,
-                           reference[0:2])
+                           signals[SIGNALS["nu_r"]])
     origin = ca.substitute(claim.origin(), sym.tau_d, tau_d)
     known = ca.vertcat(sym.nu_r, sym.nu_r_dot, sym.nu_r_ddot, jerk, sym.q_e, xc)
     point = ca.vertcat(reference, errors[0:3], errors[5:] + origin)

@@ -43,7 +43,7 @@ def test_the_demand_is_the_search_s_on_the_image_of_the_ball(demand):
     xi, level, errors = CLAIM.quadratic(ca.SX.sym("g"))["normalized"]
     t, signals = reference_signals(REFERENCES[CLAIM.reference])
     errors = ca.substitute(ca.substitute(errors, PAPER.p, ca.DM(PAPER.param_vector())),
-                           sym.nu_r, signals[2:4])
+                           sym.nu_r, signals[SIGNALS["nu_r"]])
     point = ca.Function("point", [t, xi, level], [errors])
     rng = np.random.default_rng(3)
     for c in (0.003, 0.05):
@@ -95,7 +95,8 @@ def test_the_demand_s_rate_is_that_of_the_closed_loop(demand):
     along = ca.Function("along", [t, X], [tau_X, tau_rate])
     # X from (t, errors): the search's own map (nu = nu_c - e_nu)
     xi, level, errors = CLAIM.quadratic(ca.SX.sym("g"))["normalized"]
-    errors = ca.substitute(ca.substitute(errors, PAPER.p, ca.DM(p)), sym.nu_r, signals[2:4])
+    errors = ca.substitute(ca.substitute(errors, PAPER.p, ca.DM(p)), sym.nu_r,
+                           signals[SIGNALS["nu_r"]])
     theta_r = signals[SIGNALS["theta_r0"]]
     q_of = inverse_error_transform(ca.vertcat(signals[SIGNALS["p_r"]], theta_r), errors[0:3])
     xc_of = errors[5:] + ca.substitute(CLAIM.origin(), sym.tau_d, ca.DM(CLAIM.tau_d))
