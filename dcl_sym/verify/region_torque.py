@@ -52,7 +52,7 @@ from ..core.tracking import error_dynamics
 from ..errors import ParameterError
 from .affine import Affine, AffineFunction, UndecidedError
 
-__all__ = ["torque_bnb", "torque_functions"]
+__all__ = ["FORMAT", "torque_bnb", "torque_certificate", "torque_functions"]
 
 #: The depth to which CasADi merges identical subexpressions while the demand is built
 #: (the law's identically zero A - A terms of two separate nodes become x - x = 0).
@@ -229,3 +229,41 @@ def torque_bnb(function: ca.Function, claim: RegionClaim, c: float, slices: int,
     status = "proven" if not stack else "undecided"
     return {"status": status, "leaves": leaves, "evaluations": evaluations,
             "bound": max((leaf[3] for leaf in leaves), default=None), "open": len(stack)}
+
+
+#: The torque certificate's format.
+FORMAT = "dcl_sym region torque certificate 1"
+
+
+def torque_certificate(function: ca.Function, claim: RegionClaim, c: float,
+                       found: dict, rate: float = BOUNDARY_RATE) -> dict[str, Any]:
+    """The torque side's certificate: the level, the limit, k, the period, every closed
+    (slice, cell) with its bound, and the serialized demand, for an independent
+    re-check.
+
+    Parameters
+    ----------
+    function : casadi.Function
+        :func:`torque_functions`' ``torque_demand``.
+    claim : RegionClaim
+        The claim.
+    c : float
+        The level [m^2] ``found`` was decided at.
+    found : dict
+        :func:`torque_bnb`'s result, proven.
+    rate : float, optional
+        k [1/s], as given to :func:`torque_bnb`.
+
+    Returns
+    -------
+    dict
+        JSON-ready: ``format``, ``claim``, ``level``, ``evaluated_at`` (c (1 + 2^-30)),
+        ``tau_max``, ``rate``, ``span``, ``leaves`` and ``function`` (serialized).
+    """
+    if found.get("status") != "proven":
+        raise ParameterError(f"a torque certificate needs a proven result, got "
+                             f"{found.get('status')!r}")
+    return {"format": FORMAT, "claim": claim.id, "level": c,
+            "evaluated_at": c * (1 + _MARGIN), "tau_max": float(claim.tau_max),
+            "rate": rate, "span": float(claim.span), "leaves": found["leaves"],
+            "function": function.serialize()}

@@ -327,3 +327,208 @@ def check_level(text: str, span: float | None = None) -> dict:
     finally:
         flint.ctx.prec = saved
     return {"leaves": len(bounds), "bound": min(bounds), "level": c}
+
+
+# --- the torque side: a minimal affine evaluator of its own, on Arb balls throughout ---
+
+TORQUE_FORMAT = "dcl_sym region torque certificate 1"
+
+
+class _Form:
+    """c + sum_j a_j eps_j + [-e, e], every number an Arb ball; eps_0.. eps_{ball-1} in
+    the unit ball, the rest in [-1, 1] each; ``hull`` an interval that also holds it."""
+
+    __slots__ = ("c", "a", "e", "ball", "hull")
+
+    def __init__(self, c, a, e, ball, hull=None):
+        self.c, self.a, self.e, self.ball, self.hull = c, a, e, ball, hull
+
+    def linear(self) -> arb:  # an upper bound of |a . eps| over the set
+        return _norm(self.a[:self.ball]) + sum((abs(x) for x in self.a[self.ball:]), arb(0))
+
+    def range(self) -> arb:
+        r = self.linear() + self.e
+        value = (self.c - r).union(self.c + r)
+        return value if self.hull is None else _meet(value, self.hull)
+
+    def radius(self) -> arb:  # of x - c
+        return _abs(self.range() - self.c).upper()
+
+
+def _meet(x: arb, y: arb) -> arb:
+    """The intersection of two intervals from its ends (Arb's own may be wider: [0.5,
+    0.6] and [0, 1] give [-0.6, 0.6])."""
+    a, b, c, d = x.lower(), y.lower(), x.upper(), y.upper()
+    return (a if a >= b else b).union(c if c <= d else d)
+
+
+def _times(x: arb, y: arb) -> arb:
+    """The product of two intervals from the ends' products (a product of balls is
+    wider: [1, 3]^2 gives [-1, 9])."""
+    a, b, c, d = x.lower(), x.upper(), y.lower(), y.upper()
+    return (a * c).union(a * d).union(b * c).union(b * d)
+
+
+def _norm(v: list[arb]) -> arb:
+    """An upper bound of the 2-norm (from the sum of squares' upper end: a sum of balls
+    of squares may reach below 0)."""
+    return sum((x * x for x in v), arb(0)).upper().sqrt()
+
+
+def _const(v: arb, n: int, ball: int) -> _Form:
+    return _Form(v, [arb(0)] * n, arb(0), ball)
+
+
+def _fadd(x: _Form, y: _Form, s: int = 1) -> _Form:
+    return _Form(x.c + s * y.c, [p + s * q for p, q in zip(x.a, y.a, strict=True)],
+                 x.e + y.e, x.ball)
+
+
+def _fmul(x: _Form, y: _Form) -> _Form:
+    n = x.ball
+    p, q, P, Q = x.a[:n], y.a[:n], x.a[n:], y.a[n:]
+    pq = sum((u * v for u, v in zip(p, q, strict=True)), arb(0))
+    one = lambda v: sum((abs(u) for u in v), arb(0))  # noqa: E731
+    np_, nq, bp, bq = _norm(p), _norm(q), one(P), one(Q)
+    a = [x.c * v + y.c * u for u, v in zip(x.a, y.a, strict=True)]
+    e = (np_ * nq / 2 + np_ * bq + bp * nq + bp * bq + x.e * (abs(y.c) + nq + bq)
+         + y.e * (abs(x.c) + np_ + bp) + x.e * y.e)
+    return _Form(x.c * y.c + pq / 2, a, e, n)
+
+
+def _tanh(x: arb) -> arb:
+    return _from_ends("tanh")(x)
+
+
+def _root(x: arb) -> arb:
+    return _from_ends("sqrt")(x)
+
+
+#: f, f' and f'' on balls, for the elementary functions of the torque law.
+_SLOPES = {
+    ca.OP_SIN: (lambda x: x.sin(), lambda x: x.cos(), lambda x: -x.sin()),
+    ca.OP_COS: (lambda x: x.cos(), lambda x: -x.sin(), lambda x: -x.cos()),
+    ca.OP_TANH: (_tanh, lambda x: 1 - _square(_tanh(x)),
+                 lambda x: -2 * _tanh(x) * (1 - _square(_tanh(x)))),
+    ca.OP_SQRT: (_root, lambda x: 1 / (2 * _root(x)), lambda x: -1 / (4 * x * _root(x))),
+    ca.OP_INV: (lambda x: 1 / x, lambda x: -1 / _square(x), lambda x: 2 / (x * _square(x))),
+    ca.OP_ASIN: (lambda x: x.asin(), lambda x: 1 / _root(1 - _square(x)),
+                 lambda x: x / ((1 - _square(x)) * _root(1 - _square(x)))),
+}
+
+
+def _felementary(op: int, x: _Form) -> _Form:
+    """f(x) by the narrower of the mean value form (slope the midpoint of f' over the
+    span) and Taylor's of order two at c (f''(span) (x - c)^2 / 2 in [min(f'', 0),
+    max(f'', 0)] R^2 / 2); the span holds c and x's range (the mean value point lies
+    between them)."""
+    f, slope, curvature = _SLOPES[op]
+    span = x.range().union(x.c)
+    R = x.radius()
+    d = slope(span)
+    alpha = d.mid()
+    best = (abs(alpha) * x.e + _abs(d - alpha).upper() * R, alpha, arb(0))
+    k, beta = curvature(span), slope(x.c)
+    if k.is_finite() and beta.is_finite():
+        low = (k.lower() if k.lower() < 0 else arb(0)) * R * R / 2
+        high = (k.upper() if k.upper() > 0 else arb(0)) * R * R / 2
+        e = abs(beta) * x.e + (high - low) / 2
+        if (e < best[0]) is True:
+            best = (e, beta, (low + high) / 2)
+    e, alpha, shift = best
+    value = f(x.c) + shift
+    if not (value.is_finite() and e.is_finite()):
+        raise ValueError(f"the checker cannot enclose operation {op} at {x.range()}")
+    return _Form(value, [alpha * v for v in x.a], e, x.ball)
+
+
+def _faffine(f: ca.Function, inputs: list[list[_Form]]) -> list[list[_Form]]:
+    """The outputs of f on affine forms (the torque law's operations only)."""
+    n, ball = len(inputs[0][0].a), inputs[0][0].ball
+    work: dict[int, _Form] = {}
+    out = [[None] * f.numel_out(k) for k in range(f.n_out())]
+    for k in range(f.n_instructions()):
+        op, i, o = f.instruction_id(k), f.instruction_input(k), f.instruction_output(k)
+        args = [work[j] for j in i] if op not in (ca.OP_INPUT, ca.OP_CONST) else []
+        if op == ca.OP_INPUT:
+            value = inputs[i[0]][i[1]]
+        elif op == ca.OP_OUTPUT:
+            rows, cols = f.sparsity_out(o[0]).get_triplet()
+            out[o[0]][rows[o[1]] + cols[o[1]] * f.size1_out(o[0])] = work[i[0]]
+            continue
+        elif op == ca.OP_CONST:
+            value = _const(arb(f.instruction_constant(k)), n, ball)
+        elif op in (ca.OP_ADD, ca.OP_SUB):
+            value = _fadd(*args, s=1 if op == ca.OP_ADD else -1)
+        elif op == ca.OP_NEG:
+            value = _fadd(_const(arb(0), n, ball), args[0], s=-1)
+        elif op == ca.OP_TWICE:
+            value = _fadd(args[0], args[0])
+        elif op in (ca.OP_MUL, ca.OP_SQ):
+            value = _fmul(args[0], args[-1])
+        elif op == ca.OP_DIV:
+            value = _fmul(args[0], _felementary(ca.OP_INV, args[1]))
+        elif op in _SLOPES:
+            value = _felementary(op, args[0])
+        elif op in (ca.OP_FMIN, ca.OP_FMAX):  # decided on the ranges, or refused
+            x, y = args
+            low = x if x.range() <= y.range() else y if y.range() <= x.range() else None
+            if low is None:
+                raise ValueError("the checker does not enclose an undecided fmin/fmax")
+            value = low if op == ca.OP_FMIN else (y if low is x else x)
+        else:
+            raise ValueError(f"the checker does not enclose operation {op} on forms")
+        if op in _OPS and op != ca.OP_CONST:  # the node's interval, from the ranges
+            ranges = [a.range() for a in args]
+            hull = (_square(ranges[0]) if op == ca.OP_SQ or (op == ca.OP_MUL and i[0] == i[1])
+                    else _times(*ranges) if op == ca.OP_MUL else _OPS[op](*ranges))
+            if hull.is_finite():
+                value.hull = hull if value.hull is None else _meet(value.hull, hull)
+        work[o[0]] = value
+    return out
+
+
+def check_torque(text: str, tau_max: float | None = None, span: float | None = None
+                 ) -> dict:
+    """Re-check a torque certificate (dcl_sym.verify.region_torque) with this module's
+    own affine forms: the leaves' slices of t cover [0, span] without a gap (each on the
+    whole ball; a certificate with cells is refused here), and on each the upper bound
+    of |tau_i| + |tau_dot_i| / k is below tau_max for both wheels and not above the
+    recorded bound by more than 10 % (the two evaluators differ in detail).  Returns the
+    leaves, the largest bound and the level; raises ValueError at the first thing that
+    does not hold."""
+    cert = json.loads(text)
+    if cert.get("format") != TORQUE_FORMAT:
+        raise ValueError(f"not a torque certificate: format {cert.get('format')!r}")
+    for name, value in (("tau_max", tau_max), ("span", span)):
+        if value is not None and cert[name] != value:
+            raise ValueError(f"the certificate's {name} {cert[name]} is not the claim's")
+    if not cert["evaluated_at"] >= cert["level"]:
+        raise ValueError("the certificate was evaluated below its level")
+    f = ca.Function.deserialize(cert["function"])
+    leaves = sorted(cert["leaves"], key=lambda leaf: leaf[0])
+    if any(leaf[2] is not None for leaf in leaves):
+        raise ValueError("this checker re-checks whole-ball leaves only")
+    ends = [0.0] + [leaf[1] for leaf in leaves]
+    if ends[-1] != cert["span"] or any(leaf[0] != end for leaf, end in
+                                       zip(leaves, ends, strict=False)):
+        raise ValueError("the leaves' slices do not cover the period")
+    n, ball, worst = 10, 9, 0.0
+    saved, flint.ctx.prec = flint.ctx.prec, 64
+    try:
+        xi = [_Form(arb(0), [arb(int(j == k)) for k in range(n)], arb(0), ball)
+              for j in range(9)]
+        level = _const(arb(cert["evaluated_at"]), n, ball)
+        for low, high, _, bound in leaves:
+            t = _hull(low, high)
+            time = _Form(t.mid(), [arb(0)] * 9 + [t.rad()], arb(0), ball)
+            tau, tau_dot = _faffine(f, [[time], xi, [level]])
+            for x, y in zip(tau, tau_dot, strict=True):
+                h = (_abs(x.range()) + _abs(y.range()) / arb(cert["rate"])).upper()
+                if not (h < arb(cert["tau_max"]) and float(h) <= bound * 1.1):
+                    raise ValueError(f"the slice [{low}, {high}] does not hold: {h} N m "
+                                     f"(recorded {bound})")
+                worst = max(worst, float(h))
+    finally:
+        flint.ctx.prec = saved
+    return {"leaves": len(leaves), "bound": worst, "level": cert["level"]}

@@ -6,6 +6,7 @@ exceeds."""
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import casadi as ca
 import numpy as np
@@ -27,7 +28,12 @@ from dcl_sym.core.reference import REFERENCES, reference_signals  # noqa: E402
 from dcl_sym.core.tracking import inverse_error_transform  # noqa: E402
 from dcl_sym.errors import ParameterError  # noqa: E402
 from dcl_sym.verify.region import claim_search  # noqa: E402
-from dcl_sym.verify.region_torque import torque_bnb, torque_functions  # noqa: E402
+from dcl_sym.verify.region_torque import (  # noqa: E402
+    torque_bnb,
+    torque_certificate,
+    torque_functions,
+)
+from tests.verify.certificate_check import check_torque  # noqa: E402
 
 PAPER = CONTROLLERS["paper"]
 CLAIM = PAPER.region_claims[0]
@@ -58,8 +64,15 @@ def test_the_demand_is_the_search_s_on_the_image_of_the_ball(demand):
             assert np.abs(tau).max() == pytest.approx(load * CLAIM.tau_max, rel=1e-9)
 
 
-def test_a_small_level_is_proven_and_a_low_limit_is_not(demand):
+@pytest.fixture(scope="module")
+def small(demand):
+    """The torque side proven at c = 2e-4, and its certificate's JSON."""
     found = torque_bnb(demand, CLAIM, 2e-4, 32, 200)
+    return found, torque_certificate(demand, CLAIM, 2e-4, found)
+
+
+def test_a_small_level_is_proven_and_a_low_limit_is_not(demand, small):
+    found, _ = small
     assert found["status"] == "proven" and found["open"] == 0
     assert found["bound"] < CLAIM.tau_max
     covered = sorted((leaf[0], leaf[1]) for leaf in found["leaves"] if leaf[2] is None)
@@ -113,3 +126,27 @@ def test_the_demand_s_rate_is_that_of_the_closed_loop(demand):
         mine, my_rate = (np.array(v).ravel() for v in demand(time, x, 0.01))
         np.testing.assert_allclose(mine, tau, rtol=1e-9)
         np.testing.assert_allclose(my_rate, rate, rtol=1e-7, atol=1e-7 * np.abs(rate).max())
+
+
+def test_the_independent_checker_re_checks_the_certificate(small):
+    _, cert = small
+    checked = check_torque(json.dumps(cert), CLAIM.tau_max, CLAIM.span)
+    assert checked["leaves"] == len(cert["leaves"]) and checked["bound"] < CLAIM.tau_max
+
+
+@pytest.mark.parametrize("how", ["raised level", "removed slice", "lowered bound",
+                                 "other limit"])
+def test_a_corrupted_torque_certificate_is_rejected(small, how):
+    cert = json.loads(json.dumps(small[1]))
+    if how == "raised level":
+        cert["level"] = cert["evaluated_at"] = 0.2
+    elif how == "removed slice":
+        del cert["leaves"][len(cert["leaves"]) // 2]
+    elif how == "lowered bound":
+        cert["leaves"][0][3] -= 10.0
+    else:
+        cert["tau_max"] = 30.0
+    rejected = "does not hold|do not cover|not the claim.s|cannot enclose|does not enclose"
+    with pytest.raises(ValueError, match=rejected):
+        check_torque(json.dumps(cert), CLAIM.tau_max if how != "other limit" else None,
+                     CLAIM.span)
