@@ -29,7 +29,10 @@ the upper bounds of h_i from the affine forms (:mod:`dcl_sym.verify.affine`) are
 tau_max; otherwise it is split: in t while the slice is wider than span / 256 or when
 the same cell at the slice's middle time closes, else the cell (the ball into the four
 quadrants' squares of [-1, 1]^2, a square into four).  A piece with an undecided
-if_else (none in the paper's law) does not close.
+if_else (none in the paper's law) does not close.  :func:`torque_certificate` writes
+what an independent checker re-evaluates (the tests' ``check_torque``, with an affine
+evaluator of its own).  Not yet part of the claim's decision (see the verification
+guide: its cost, about half a minute of CPU at c = 0.003).
 """
 
 from __future__ import annotations
