@@ -72,14 +72,21 @@ def upper(ball: Any) -> float:
     """A double >= every point of ``ball`` (inf for a ball that is not finite)."""
     if not ball.is_finite():
         return math.inf
-    return float(ball.upper())
+    # Arb's end is itself a ball, and a double rounds to nearest: step up until proven
+    value, arb = float(ball.upper()), arb_module().arb
+    while not arb(value) >= ball:
+        value = math.nextafter(value, math.inf)
+    return value
 
 
 def lower(ball: Any) -> float:
     """A double <= every point of ``ball`` (-inf for a ball that is not finite)."""
     if not ball.is_finite():
         return -math.inf
-    return float(ball.lower())
+    value, arb = float(ball.lower()), arb_module().arb
+    while not arb(value) <= ball:
+        value = math.nextafter(value, -math.inf)
+    return value
 
 
 def _union(a: Any, b: Any) -> Any:
@@ -133,6 +140,15 @@ def _table(flint: Any) -> dict[int, Callable[..., Any]]:
             return (y * x.log()).exp()
         raise EnclosureError(f"pow({x}, {y}): a non-integer exponent needs a base > 0")
 
+    def increasing(name: str) -> Callable[[Any], Any]:
+        # from the ends: Arb's own tanh, exp, sqrt of a wide ball bound the derivative
+        # over it (tanh of [-1.7, 1.7] comes out [-29, 29], sqrt of [0.5, 1.5] holds -1.2)
+        def enclose(x: Any) -> Any:
+            if x.is_exact() or not x.is_finite():
+                return getattr(x, name)()
+            return getattr(x.lower(), name)().union(getattr(x.upper(), name)())
+        return enclose
+
     def fmin(x: Any, y: Any) -> Any:
         if x <= y:
             return x
@@ -162,13 +178,13 @@ def _table(flint: Any) -> dict[int, Callable[..., Any]]:
         ca.OP_MUL: lambda x, y: x * y, ca.OP_DIV: lambda x, y: x / y,
         ca.OP_NEG: lambda x: -x, ca.OP_SQ: lambda x: integer_power(x, 2),
         ca.OP_TWICE: lambda x: 2 * x,
-        ca.OP_INV: lambda x: 1 / x, ca.OP_SQRT: lambda x: x.sqrt(),
+        ca.OP_INV: lambda x: 1 / x, ca.OP_SQRT: increasing("sqrt"),
         ca.OP_POW: power, ca.OP_CONSTPOW: power,
         ca.OP_SIN: lambda x: x.sin(), ca.OP_COS: lambda x: x.cos(),
-        ca.OP_TAN: lambda x: x.tan(), ca.OP_ATAN: lambda x: x.atan(),
-        ca.OP_ATAN2: lambda y, x: arb.atan2(y, x), ca.OP_TANH: lambda x: x.tanh(),
-        ca.OP_SINH: lambda x: x.sinh(), ca.OP_COSH: lambda x: x.cosh(),
-        ca.OP_EXP: lambda x: x.exp(), ca.OP_LOG: lambda x: x.log(),
+        ca.OP_TAN: lambda x: x.tan(), ca.OP_ATAN: increasing("atan"),
+        ca.OP_ATAN2: lambda y, x: arb.atan2(y, x), ca.OP_TANH: increasing("tanh"),
+        ca.OP_SINH: increasing("sinh"), ca.OP_COSH: lambda x: x.cosh(),
+        ca.OP_EXP: increasing("exp"), ca.OP_LOG: increasing("log"),
         ca.OP_FABS: fabs, ca.OP_SIGN: lambda x: x.sgn(),
         ca.OP_FMIN: fmin, ca.OP_FMAX: fmax,
         ca.OP_LT: lambda x, y: decide(x < y, x >= y),
@@ -188,17 +204,19 @@ _UNARY, _BINARY, _INPUT, _OUTPUT, _CONST, _BRANCH, _MERGE, _JUMP = range(8)
 _JUMPS = (ca.OP_IF_ELSE_ZERO, ca.OP_SIGN)
 
 
-def _compile(function: ca.Function, flint: Any) -> list[tuple]:
-    """The instructions as (kind, output slot, payload, inputs), with CasADi's if_else
-    (the sum if_else_zero(c, a) + if_else_zero(not c, b)) found and marked, so that an
-    undecided c gives the union of a and b rather than that of a + 0, 0 + b and a + b.
+def _compile(function: ca.Function, table: dict[int, Callable[..., Any]],
+             constant: Callable[[float], Any], what: str = "ball arithmetic") -> list[tuple]:
+    """The instructions as (kind, output slot, payload, inputs), the payload of an
+    operation its function in ``table`` and that of a constant ``constant(value)``, with
+    CasADi's if_else (the sum if_else_zero(c, a) + if_else_zero(not c, b)) found and
+    marked, so that an undecided c gives the union of a and b rather than that of a + 0,
+    0 + b and a + b.
 
     Raises
     ------
     EnclosureError
-        At the first operation that is not enclosed.
+        At the first operation that is not enclosed (``what`` names the arithmetic).
     """
-    table = _table(flint)
     code: list[tuple] = []
     written: dict[int, int] = {}  # work slot -> the instruction that last wrote it
     negation: dict[int, int] = {}  # NOT instruction -> the one it negates
@@ -212,11 +230,11 @@ def _compile(function: ca.Function, flint: Any) -> list[tuple]:
             code.append((_OUTPUT, i[0], o[0], o[1]))
             continue
         elif op == ca.OP_CONST:
-            code.append((_CONST, o[0], flint.arb(function.instruction_constant(k)), None))
+            code.append((_CONST, o[0], constant(function.instruction_constant(k)), None))
         elif op not in table:
             raise EnclosureError(
-                f"`{function.name()}` uses {op_name(op)}, which ball arithmetic does not "
-                "enclose here; rewrite the expression with the enclosed operations (see "
+                f"`{function.name()}` uses {op_name(op)}, which {what} does not enclose "
+                "here; rewrite the expression with the enclosed operations (see "
                 "dcl_sym.verify.ball)")
         else:
             sources = [written.get(j) for j in i]
@@ -266,7 +284,7 @@ class BallFunction:
                                  f"{precision!r}")
         self.function, self.precision = function, precision
         flint = arb_module()
-        self._code = _compile(function, flint)
+        self._code = _compile(function, _table(flint), flint.arb)
         self._if_else_zero = _table(flint)[ca.OP_IF_ELSE_ZERO]
         self._sizes = [function.nnz_in(k) for k in range(function.n_in())]
         self._rows = [function.sparsity_out(k).get_triplet() for k in range(function.n_out())]

@@ -49,6 +49,35 @@ def test_a_box_encloses_the_values_at_every_point_sampled_inside_it():
         assert lower(ball) <= grid[k].min() and grid[k].max() <= upper(ball), (k, ball)
 
 
+def test_a_monotone_function_of_a_wide_ball_is_enclosed_by_its_ends():
+    # Arb's own tanh of [-1.7, 1.7] is [-29.3, 29.3] and its sqrt of [0.5, 1.5] holds
+    # -1.2: from the ends the enclosures are the exact ranges, rounded outward
+    cases = [(ca.tanh(x), -1.7, 1.7, np.tanh), (ca.sqrt(x), 0.5, 1.5, np.sqrt),
+             (ca.exp(x), -1.7, 1.7, np.exp), (ca.log(x), 0.5, 1.5, np.log),
+             (ca.atan(x), -3.0, 3.0, np.arctan), (ca.sinh(x), -1.7, 1.7, np.sinh)]
+    for expr, lo, hi, exact in cases:
+        (out,) = BallFunction(ca.Function("f", [x], [expr]))([interval(lo, hi)])
+        assert lower(out[0]) <= exact(lo) and exact(hi) <= upper(out[0]), expr
+        # (a ball's radius has a 30-bit mantissa: the ends widen by about 1e-9 of it)
+        slack = 1e-8 * (exact(hi) - exact(lo))
+        assert exact(lo) - lower(out[0]) < slack and upper(out[0]) - exact(hi) < slack, (
+            expr, out[0])
+
+
+def test_the_bounds_of_a_ball_are_doubles_on_its_outer_side():
+    # at 200 bits a ball's ends are exact to 200 bits, and the double nearest an end of
+    # 1/3 lies inside the ball: the bounds are stepped outward until proven outside
+    saved, flint.ctx.prec = flint.ctx.prec, 200
+    try:
+        third = flint.arb(1) / 3
+        assert not flint.arb(float(third.upper())) >= third  # the nearest double
+        for ball in (third, flint.arb(2) / 3, -flint.arb(1) / 7, flint.arb(1, 0.5)):
+            assert flint.arb(lower(ball)) <= ball and flint.arb(upper(ball)) >= ball, ball
+            assert upper(ball) - lower(ball) <= 2 * float(ball.rad()) + 4e-16
+    finally:
+        flint.ctx.prec = saved
+
+
 def test_known_constants_are_enclosed_tightly():
     one = ca.SX.sym("one")
     f = ca.Function("k", [one], [ca.vertcat(4 * ca.atan2(one, one), ca.sin(one),

@@ -1,0 +1,152 @@
+"""The torque side of paper_region's level: the demand in the normalized coordinates is
+the search's own (W = c |xi|^2, the same |tau|) and its rate the closed loop's, the
+branch-and-bound proves a small level and does not prove one under a limit the demand
+exceeds."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import casadi as ca
+import numpy as np
+import pytest
+
+pytest.importorskip("flint", reason="pip install 'python-flint==0.9.0'")
+
+from dcl_sym.controllers import CONTROLLERS  # noqa: E402
+from dcl_sym.controllers.closed_loop import (  # noqa: E402
+    ClosedLoop,
+    controller_function,
+    plant_vector,
+    reference_input,
+    state_layout,
+)
+from dcl_sym.controllers.layout import SIGNALS  # noqa: E402
+from dcl_sym.core import symbols as sym  # noqa: E402
+from dcl_sym.core.reference import REFERENCES, reference_signals  # noqa: E402
+from dcl_sym.core.tracking import inverse_error_transform  # noqa: E402
+from dcl_sym.errors import ParameterError  # noqa: E402
+from dcl_sym.verify.region import claim_search  # noqa: E402
+from dcl_sym.verify.region_torque import (  # noqa: E402
+    torque_bnb,
+    torque_certificate,
+    torque_functions,
+)
+from tests.verify.certificate_check import check_torque  # noqa: E402
+
+PAPER = CONTROLLERS["paper"]
+CLAIM = PAPER.region_claims[0]
+
+
+@pytest.fixture(scope="module")
+def demand():
+    return torque_functions(PAPER, CLAIM)
+
+
+def test_the_demand_is_the_search_s_on_the_image_of_the_ball(demand):
+    search, _ = claim_search(PAPER, CLAIM)
+    xi, level, errors = CLAIM.quadratic(ca.SX.sym("g"))["normalized"]
+    t, signals = reference_signals(REFERENCES[CLAIM.reference])
+    errors = ca.substitute(ca.substitute(errors, PAPER.p, ca.DM(PAPER.param_vector())),
+                           sym.nu_r, signals[SIGNALS["nu_r"]])
+    point = ca.Function("point", [t, xi, level], [errors])
+    rng = np.random.default_rng(3)
+    for c in (0.003, 0.05):
+        for _ in range(8):
+            x = rng.standard_normal(9)
+            x *= rng.uniform() / np.linalg.norm(x)
+            time = rng.uniform(0, CLAIM.span)
+            z = np.concatenate([[time], np.array(point(time, x, c)).ravel()])
+            W, _, load = (float(v) for v in search(z))
+            assert W == pytest.approx(c * x @ x, rel=1e-8)
+            tau = np.array(demand(time, x, c)[0]).ravel()
+            assert np.abs(tau).max() == pytest.approx(load * CLAIM.tau_max, rel=1e-9)
+
+
+@pytest.fixture(scope="module")
+def small(demand):
+    """The torque side proven at c = 2e-4, and its certificate's JSON."""
+    found = torque_bnb(demand, CLAIM, 2e-4, 32, 200)
+    return found, torque_certificate(demand, CLAIM, 2e-4, found)
+
+
+def test_a_small_level_is_proven_and_a_low_limit_is_not(demand, small):
+    found, _ = small
+    assert found["status"] == "proven" and found["open"] == 0
+    assert found["bound"] < CLAIM.tau_max
+    covered = sorted((leaf[0], leaf[1]) for leaf in found["leaves"] if leaf[2] is None)
+    assert covered[0][0] == 0 and covered[-1][1] == CLAIM.span
+    assert all(a[1] == b[0] for a, b in zip(covered[:-1], covered[1:], strict=True))  # no gap
+    # the demand at the origin is about tau_d = (20, 25) N m: a 24 N m limit is exceeded
+    low = dataclasses.replace(CLAIM, tau_max=24.0)
+    assert torque_bnb(demand, low, 2e-4, 32, 8)["status"] == "undecided"
+
+
+def test_bad_effort_is_refused(demand):
+    with pytest.raises(ParameterError, match="`c` must be"):
+        torque_bnb(demand, CLAIM, 0.0, 4, 4)
+    with pytest.raises(ParameterError, match="`slices` must be"):
+        torque_bnb(demand, CLAIM, 0.01, 0, 4)
+
+
+def test_the_demand_s_rate_is_that_of_the_closed_loop(demand):
+    # d tau / dt by AD of the law on the closed-loop state X along the closed loop's own
+    # rate (the simulator's), at points of the image of the ball: the frame's rate in
+    # error coordinates, with the reference's rates as variables, must equal it
+    reference = REFERENCES[CLAIM.reference]
+    p = PAPER.param_vector()
+    p_plant = plant_vector(p[:5], 0.0, (CLAIM.tau_max,) * 2)
+    layout = state_layout(PAPER)
+    t, signals = reference_signals(reference)
+    X = ca.SX.sym("X", layout.width)
+    q, nu, xc, heading = (X[layout[k]] for k in ("q", "nu", "xc", "theta_r"))
+    law = controller_function(PAPER)
+    tau_X = law(q, nu, reference_input(signals, heading), xc, p)[0]
+    X_dot = ClosedLoop(reference, PAPER).rate()(t, X, CLAIM.tau_d, p, p_plant)
+    tau_rate = ca.jacobian(tau_X, X) @ X_dot + ca.jacobian(tau_X, t)
+    along = ca.Function("along", [t, X], [tau_X, tau_rate])
+    # X from (t, errors): the search's own map (nu = nu_c - e_nu)
+    xi, level, errors = CLAIM.quadratic(ca.SX.sym("g"))["normalized"]
+    errors = ca.substitute(ca.substitute(errors, PAPER.p, ca.DM(p)), sym.nu_r,
+                           signals[SIGNALS["nu_r"]])
+    theta_r = signals[SIGNALS["theta_r0"]]
+    q_of = inverse_error_transform(ca.vertcat(signals[SIGNALS["p_r"]], theta_r), errors[0:3])
+    xc_of = errors[5:] + ca.substitute(CLAIM.origin(), sym.tau_d, ca.DM(CLAIM.tau_d))
+    nu_free = ca.SX.sym("nu", 2)
+    nu_c = law(q_of, nu_free, reference_input(signals, theta_r), xc_of, p)[3]
+    state = ca.Function("state", [t, xi, level],
+                        [ca.vertcat(q_of, nu_c - errors[3:5], xc_of, theta_r)])
+    rng = np.random.default_rng(4)
+    for _ in range(6):
+        x = rng.standard_normal(9)
+        x *= rng.uniform() / np.linalg.norm(x)
+        time = rng.uniform(0, CLAIM.span)
+        tau, rate = (np.array(v).ravel() for v in along(time, state(time, x, 0.01)))
+        mine, my_rate = (np.array(v).ravel() for v in demand(time, x, 0.01))
+        np.testing.assert_allclose(mine, tau, rtol=1e-9)
+        np.testing.assert_allclose(my_rate, rate, rtol=1e-7, atol=1e-7 * np.abs(rate).max())
+
+
+def test_the_independent_checker_re_checks_the_certificate(small):
+    _, cert = small
+    checked = check_torque(json.dumps(cert), CLAIM.tau_max, CLAIM.span)
+    assert checked["leaves"] == len(cert["leaves"]) and checked["bound"] < CLAIM.tau_max
+
+
+@pytest.mark.parametrize("how", ["raised level", "removed slice", "lowered bound",
+                                 "other limit"])
+def test_a_corrupted_torque_certificate_is_rejected(small, how):
+    cert = json.loads(json.dumps(small[1]))
+    if how == "raised level":
+        cert["level"] = cert["evaluated_at"] = 0.2
+    elif how == "removed slice":
+        del cert["leaves"][len(cert["leaves"]) // 2]
+    elif how == "lowered bound":
+        cert["leaves"][0][3] -= 10.0
+    else:
+        cert["tau_max"] = 30.0
+    rejected = "does not hold|do not cover|not the claim.s|cannot enclose|does not enclose"
+    with pytest.raises(ValueError, match=rejected):
+        check_torque(json.dumps(cert), CLAIM.tau_max if how != "other limit" else None,
+                     CLAIM.span)
