@@ -432,13 +432,14 @@ def _table_of(flint: Any) -> dict[int, Callable[..., Affine]]:
             if op in _FLOAT_BOUNDS:  # + - * in floats, each end rounded outward
                 result.bound = _FLOAT_BOUNDS[op](*xs)
             else:
-                square = len(xs) == 2 and xs[0] is xs[1]  # x * x, a square
-                ends = (balls[ca.OP_SQ] if square else enclose)(
-                    *(interval(*x.range()) for x in xs[:1 if square else 2]))
+                # the node's own operation on both ranges, even when both arguments are
+                # one form (x / x, x^x, fmin(x, x): fabs, fmin, fmax and if_else return
+                # their argument where the ranges decide them); a square is a product,
+                # bounded in floats above
+                ends = enclose(*(interval(*x.range()) for x in xs))
                 if ends.is_finite():
-                    # an Arb ball's end is rounded outward: a square reaches below 0
-                    low = lower(ends) if op not in _NONNEGATIVE and not square else max(
-                        lower(ends), 0.0)
+                    # an Arb ball's end is rounded outward: a square root reaches below 0
+                    low = max(lower(ends), 0.0) if op in _NONNEGATIVE else lower(ends)
                     result.bound = low, upper(ends)
             return result
         return evaluate

@@ -107,3 +107,41 @@ def test_what_it_cannot_enclose_is_refused():
         AffineFunction(FUNCTION, N, N + 1)
     with pytest.raises(EnclosureError, match="takes 3 forms"):
         AffineFunction(FUNCTION, N, BALL)([time], coordinates[:2])
+
+
+def test_an_operation_on_one_form_twice_is_not_taken_for_a_square():
+    # fabs, fmin, fmax and if_else return their argument's own form where the ranges
+    # decide them, so x / x, x^x and fmin(x, x) reach the node's interval bound with
+    # one form twice: the bound is the node's operation, not x^2 (which on x in [2, 3]
+    # is [4, 9], and excluded the true 1 of |x| / x)
+    x = 2.5 + 0.5 * t + 0.1 * u[0]  # in [1.9, 3.1] on t in [-1, 1] and the ball
+    f = ca.Function("same", [t, u], [ca.vertcat(
+        ca.fabs(x) / x, ca.fmin(x, x + 1) / x, ca.if_else(x > 1, x, 0) / x, x ** x,
+        ca.fmax(ca.fabs(x), x), ca.fmin(ca.fabs(x), x), ca.fabs(x) ** x)])
+    time, coordinates = _forms(-1.0, 1.0)
+    outputs = AffineFunction(f, N, BALL)([time], coordinates)[0]
+    for k, form in enumerate(outputs):
+        low, high = form.range()
+        for tk in (-1.0, 0.0, 1.0):
+            for point in _points(20, 2):
+                value = float(f(tk, point)[k])
+                assert low <= value <= high, (k, low, value, high)
+
+
+def test_quotients_near_a_pole_and_bounds_narrower_than_the_form_hold_their_samples():
+    # denominators whose range is wide or reaches near 0, and forms whose interval
+    # bound (1 + w^2 >= 1, |x| >= 0) is narrower than their linear part's range, divided
+    # and composed
+    w = 3 * u[0] + t
+    f = ca.Function("poles", [t, u], [ca.vertcat(
+        1 / (t - 0.099), u[0] / (1.001 + u[0]), 1 / (1e-6 + u[0] ** 2 + u[1] ** 2 + t),
+        (t + u[0]) / (1.05 + u[1] * t), ca.sin(1 / (1 + w ** 2)) / (1 + w ** 2),
+        ca.tanh(50 * u[0]) / (1.01 + ca.sin(10 * u[1] + t)), u[2] / (0.01 + ca.fabs(w)),
+        ca.sqrt(1 + w ** 2) / (1 + ca.fabs(u[1])))])
+    time, coordinates = _forms()
+    outputs = AffineFunction(f, N, BALL)([time], coordinates)[0]
+    values = np.array([np.array(f(tk, x)).ravel()
+                       for tk in (0.1, 0.2, 0.3) for x in _points(60, 3)])
+    for k, form in enumerate(outputs):
+        low, high = form.range()
+        assert low <= values[:, k].min() and values[:, k].max() <= high, k
