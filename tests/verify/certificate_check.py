@@ -404,16 +404,20 @@ def _root(x: arb) -> arb:
     return _from_ends("sqrt")(x)
 
 
-#: f, f' and f'' on balls, for the elementary functions of the torque law.
+#: f, f' and f'' on balls, for the elementary functions of the torque law (products of
+#: wide balls from their ends: a product of balls may hold 0, and 2 / x^3 of [1.6, 3.0]
+#: then comes out nan, which dropped the second-order form of every wide 1/x).
 _SLOPES = {
     ca.OP_SIN: (lambda x: x.sin(), lambda x: x.cos(), lambda x: -x.sin()),
     ca.OP_COS: (lambda x: x.cos(), lambda x: -x.sin(), lambda x: -x.cos()),
     ca.OP_TANH: (_tanh, lambda x: 1 - _square(_tanh(x)),
-                 lambda x: -2 * _tanh(x) * (1 - _square(_tanh(x)))),
-    ca.OP_SQRT: (_root, lambda x: 1 / (2 * _root(x)), lambda x: -1 / (4 * x * _root(x))),
-    ca.OP_INV: (lambda x: 1 / x, lambda x: -1 / _square(x), lambda x: 2 / (x * _square(x))),
+                 lambda x: -2 * _times(_tanh(x), 1 - _square(_tanh(x)))),
+    ca.OP_SQRT: (_root, lambda x: 1 / (2 * _root(x)),
+                 lambda x: -1 / (4 * _times(x, _root(x)))),
+    ca.OP_INV: (lambda x: 1 / x, lambda x: -1 / _square(x),
+                lambda x: 2 / _times(x, _square(x))),
     ca.OP_ASIN: (lambda x: x.asin(), lambda x: 1 / _root(1 - _square(x)),
-                 lambda x: x / ((1 - _square(x)) * _root(1 - _square(x)))),
+                 lambda x: _times(x, 1 / _times(1 - _square(x), _root(1 - _square(x))))),
 }
 
 
@@ -513,22 +517,30 @@ def check_torque(text: str, tau_max: float | None = None, span: float | None = N
     if ends[-1] != cert["span"] or any(leaf[0] != end for leaf, end in
                                        zip(leaves, ends, strict=False)):
         raise ValueError("the leaves' slices do not cover the period")
-    n, ball, worst = 10, 9, 0.0
+    worst = 0.0
+    for low, high, _, bound in leaves:
+        for h in slice_bounds(f, low, high, cert["evaluated_at"], cert["rate"]):
+            if not (h < arb(cert["tau_max"]) and float(h) <= bound * 1.1):
+                raise ValueError(f"the slice [{low}, {high}] does not hold: {h} N m "
+                                 f"(recorded {bound})")
+            worst = max(worst, float(h))
+    return {"leaves": len(leaves), "bound": worst, "level": cert["level"]}
+
+
+def slice_bounds(f: ca.Function, low: float, high: float, level: float, rate: float
+                 ) -> list[arb]:
+    """Upper bounds of |tau_i| + |tau_dot_i| / rate, one per wheel, over t in [low, high]
+    and xi in the unit ball, by this module's affine forms (f the torque demand (t, xi,
+    c) -> (tau, tau_dot))."""
+    n, ball = 10, 9
     saved, flint.ctx.prec = flint.ctx.prec, 64
     try:
         xi = [_Form(arb(0), [arb(int(j == k)) for k in range(n)], arb(0), ball)
               for j in range(9)]
-        level = _const(arb(cert["evaluated_at"]), n, ball)
-        for low, high, _, bound in leaves:
-            t = _hull(low, high)
-            time = _Form(t.mid(), [arb(0)] * 9 + [t.rad()], arb(0), ball)
-            tau, tau_dot = _faffine(f, [[time], xi, [level]])
-            for x, y in zip(tau, tau_dot, strict=True):
-                h = (_abs(x.range()) + _abs(y.range()) / arb(cert["rate"])).upper()
-                if not (h < arb(cert["tau_max"]) and float(h) <= bound * 1.1):
-                    raise ValueError(f"the slice [{low}, {high}] does not hold: {h} N m "
-                                     f"(recorded {bound})")
-                worst = max(worst, float(h))
+        t = _hull(low, high)
+        time = _Form(t.mid(), [arb(0)] * 9 + [t.rad()], arb(0), ball)
+        tau, tau_dot = _faffine(f, [[time], xi, [_const(arb(level), n, ball)]])
+        return [(_abs(x.range()) + _abs(y.range()) / arb(rate)).upper()
+                for x, y in zip(tau, tau_dot, strict=True)]
     finally:
         flint.ctx.prec = saved
-    return {"leaves": len(leaves), "bound": worst, "level": cert["level"]}

@@ -15,6 +15,7 @@ import pytest
 pytest.importorskip("flint", reason="pip install 'python-flint==0.9.0'")
 
 from dcl_sym.controllers import CONTROLLERS  # noqa: E402
+from dcl_sym.controllers.anti_windup import BOUNDARY_RATE  # noqa: E402
 from dcl_sym.controllers.closed_loop import (  # noqa: E402
     ClosedLoop,
     controller_function,
@@ -27,13 +28,14 @@ from dcl_sym.core import symbols as sym  # noqa: E402
 from dcl_sym.core.reference import REFERENCES, reference_signals  # noqa: E402
 from dcl_sym.core.tracking import inverse_error_transform  # noqa: E402
 from dcl_sym.errors import ParameterError  # noqa: E402
+from dcl_sym.verify.affine import Affine, AffineFunction  # noqa: E402
 from dcl_sym.verify.region import claim_search  # noqa: E402
 from dcl_sym.verify.region_torque import (  # noqa: E402
     torque_bnb,
     torque_certificate,
     torque_functions,
 )
-from tests.verify.certificate_check import check_torque  # noqa: E402
+from tests.verify.certificate_check import check_torque, slice_bounds  # noqa: E402
 
 PAPER = CONTROLLERS["paper"]
 CLAIM = PAPER.region_claims[0]
@@ -150,3 +152,26 @@ def test_a_corrupted_torque_certificate_is_rejected(small, how):
     with pytest.raises(ValueError, match=rejected):
         check_torque(json.dumps(cert), CLAIM.tau_max if how != "other limit" else None,
                      CLAIM.span)
+
+
+def test_the_hardest_slice_at_c_0_003_is_below_the_limit_by_both_evaluators(demand):
+    # t in [1.190, 1.203] s, the slice of the c = 0.003 certificate the checker rejected
+    # (80.22 N m) while it lost the second-order form of every wide 1/x: both evaluators'
+    # bounds hold the samples of the slice and are below tau_max, within the checker's 10 %
+    span, c = CLAIM.span, 0.003
+    low, high = span * 97 / 1024, span * 98 / 1024
+    level = c * (1 + 2.0 ** -30)  # the certificate's evaluated_at
+    xi = [Affine.symbol(j, 10, 9) for j in range(9)]
+    forms = AffineFunction(demand, 10, 9)([Affine.interval(low, high, 9, 10, 9)], xi, [level])
+    mine = [max(-a.range()[0], a.range()[1]) + max(-b.range()[0], b.range()[1]) / BOUNDARY_RATE
+            for a, b in zip(*forms, strict=True)]
+    checker = [float(h) for h in slice_bounds(demand, low, high, level, BOUNDARY_RATE)]
+    rng = np.random.default_rng(5)
+    x = rng.standard_normal((9, 300))
+    x /= np.linalg.norm(x, axis=0) / np.where(rng.uniform(size=300) < 0.5, 1.0,
+                                              rng.uniform(size=300) ** (1 / 9))
+    tau, tau_dot = (np.array(v) for v in demand(rng.uniform(low, high, (1, 300)), x, level))
+    sampled = (np.abs(tau) + np.abs(tau_dot) / BOUNDARY_RATE).max(axis=1)
+    for w in (0, 1):
+        assert sampled[w] <= min(mine[w], checker[w])
+        assert max(mine[w], checker[w]) < CLAIM.tau_max and checker[w] <= 1.1 * mine[w]
