@@ -41,14 +41,21 @@ def _points(count: int, seed: int) -> np.ndarray:
     return x * np.where(rng.uniform(size=(count, 1)) < 0.2, 1.0, rng.uniform(size=(count, 1)))
 
 
-def test_every_sample_lies_in_its_enclosure():
-    time, coordinates = _forms()
-    outputs = AffineFunction(FUNCTION, N, BALL)([time], coordinates)[0]
-    values = np.array([np.array(FUNCTION(tk, x)).ravel()
-                       for tk in (0.1, 0.2, 0.3) for x in _points(60, 1)])
+def _assert_samples_enclosed(f: ca.Function, t_low: float = 0.1, t_high: float = 0.3,
+                             seed: int = 1) -> None:
+    """Each output's form of f (t, u) holds f at three times x 60 points of the ball."""
+    time, coordinates = _forms(t_low, t_high)
+    outputs = AffineFunction(f, N, BALL)([time], coordinates)[0]
+    values = np.array([np.array(f(tk, x)).ravel() for tk in (t_low, (t_low + t_high) / 2,
+                                                              t_high)
+                       for x in _points(60, seed)])
     for k, form in enumerate(outputs):
         low, high = form.range()
-        assert low <= values[:, k].min() and values[:, k].max() <= high, (k, EXPRESSIONS[k])
+        assert low <= values[:, k].min() and values[:, k].max() <= high, (k, low, high)
+
+
+def test_every_sample_lies_in_its_enclosure():
+    _assert_samples_enclosed(FUNCTION)
 
 
 def test_the_dependency_is_kept():
@@ -118,14 +125,7 @@ def test_an_operation_on_one_form_twice_is_not_taken_for_a_square():
     f = ca.Function("same", [t, u], [ca.vertcat(
         ca.fabs(x) / x, ca.fmin(x, x + 1) / x, ca.if_else(x > 1, x, 0) / x, x ** x,
         ca.fmax(ca.fabs(x), x), ca.fmin(ca.fabs(x), x), ca.fabs(x) ** x)])
-    time, coordinates = _forms(-1.0, 1.0)
-    outputs = AffineFunction(f, N, BALL)([time], coordinates)[0]
-    for k, form in enumerate(outputs):
-        low, high = form.range()
-        for tk in (-1.0, 0.0, 1.0):
-            for point in _points(20, 2):
-                value = float(f(tk, point)[k])
-                assert low <= value <= high, (k, low, value, high)
+    _assert_samples_enclosed(f, -1.0, 1.0, seed=2)
 
 
 def test_quotients_near_a_pole_and_bounds_narrower_than_the_form_hold_their_samples():
@@ -138,10 +138,4 @@ def test_quotients_near_a_pole_and_bounds_narrower_than_the_form_hold_their_samp
         (t + u[0]) / (1.05 + u[1] * t), ca.sin(1 / (1 + w ** 2)) / (1 + w ** 2),
         ca.tanh(50 * u[0]) / (1.01 + ca.sin(10 * u[1] + t)), u[2] / (0.01 + ca.fabs(w)),
         ca.sqrt(1 + w ** 2) / (1 + ca.fabs(u[1])))])
-    time, coordinates = _forms()
-    outputs = AffineFunction(f, N, BALL)([time], coordinates)[0]
-    values = np.array([np.array(f(tk, x)).ravel()
-                       for tk in (0.1, 0.2, 0.3) for x in _points(60, 3)])
-    for k, form in enumerate(outputs):
-        low, high = form.range()
-        assert low <= values[:, k].min() and values[:, k].max() <= high, k
+    _assert_samples_enclosed(f, seed=3)
