@@ -42,7 +42,10 @@ Every coefficient is a double computed with round-to-nearest; the rounding error
 each operation are bounded (2^-52 per rounded result, a relative 2^-40 on every sum of
 at most :data:`MAX_SYMBOLS` terms, 2^-1000 for an underflow) and added into e, and the
 values of the elementary functions come from Arb balls (python-flint), so the form of an
-output holds the function's value at every point of the input set.
+output holds the function's value at every point of the input set.  Each node also keeps
+an interval bound, its own operation on its arguments' ranges, and its range is the
+intersection; a form that an overflow left NaN (inf - inf) has the range of its bound
+alone, or (-inf, inf).
 """
 
 from __future__ import annotations
@@ -161,22 +164,31 @@ class Affine:
                                + float(np.abs(a[self.ball:]).sum()))
         return self._linear
 
+    def _reach(self) -> float:
+        """The linear radius plus e, rounded up; inf where an overflow made it NaN (inf
+        - inf): nothing is known of the form then but its bound."""
+        r = _up(self.linear_radius() + self.e)
+        return math.inf if math.isnan(r) else r
+
     def radius(self) -> float:
         """An upper bound of |x - c| over the set (the linear radius plus e, or the
         distance from c to the farther end of the bound, the lesser)."""
-        r = _up(self.linear_radius() + self.e)
+        r = self._reach()
         if self.bound is None:
             return r
         low, high = self.bound
         return min(r, _up(max(high - self.c, self.c - low, 0.0)) if high > low else r)
 
     def range(self) -> tuple[float, float]:
-        """Doubles (low, high) with low <= x <= high everywhere on the set."""
-        r = _up(self.linear_radius() + self.e)
+        """Doubles (low, high) with low <= x <= high everywhere on the set (the bound, or
+        (-inf, inf), where an overflow left the form NaN)."""
+        r = self._reach()
         if r == 0.0:
             return self.c, self.c
         low = math.nextafter(self.c - r, -math.inf)
         high = math.nextafter(self.c + r, math.inf)
+        if math.isnan(low):  # c itself is NaN
+            low, high = -math.inf, math.inf
         if self.bound is not None:
             low, high = max(low, self.bound[0]), min(high, self.bound[1])
         return low, high
@@ -543,20 +555,23 @@ class AffineFunction:
         zero = Affine.constant(0.0, n, ball)
         outputs = [[zero] * f.numel_out(k) for k in range(f.n_out())]
         work: list[Any] = [None] * f.sz_w()
-        for kind, a, b, c in self._code:
-            if kind == _BINARY or (kind == _JUMP and len(c) == 2):
-                work[a] = b(work[c[0]], work[c[1]])
-            elif kind == _BRANCH:  # if_else_zero(c, x) of an if_else: decided or refused
-                work[a] = self._if_else_zero(work[c[0]], work[c[1]])
-            elif kind in (_UNARY, _JUMP):
-                work[a] = b(work[c[0]])
-            elif kind == _INPUT:
-                work[a] = args[b][c]
-            elif kind == _CONST:
-                work[a] = b
-            elif kind == _MERGE:  # an if_else: its branches are decided, so a sum
-                work[a] = _add(work[c[1]], work[c[2]])
-            else:
-                rows, cols = self._rows[b][0][c], self._rows[b][1][c]
-                outputs[b][rows + cols * f.size1_out(b)] = work[a]
+        # an overflow (inf - inf, inf * 0) leaves NaN in a form, whose range is then its
+        # bound (Affine.range): handled, not warned of
+        with np.errstate(over="ignore", invalid="ignore"):
+            for kind, a, b, c in self._code:
+                if kind == _BINARY or (kind == _JUMP and len(c) == 2):
+                    work[a] = b(work[c[0]], work[c[1]])
+                elif kind == _BRANCH:  # if_else_zero(c, x) of an if_else: decided or refused
+                    work[a] = self._if_else_zero(work[c[0]], work[c[1]])
+                elif kind in (_UNARY, _JUMP):
+                    work[a] = b(work[c[0]])
+                elif kind == _INPUT:
+                    work[a] = args[b][c]
+                elif kind == _CONST:
+                    work[a] = b
+                elif kind == _MERGE:  # an if_else: its branches are decided, so a sum
+                    work[a] = _add(work[c[1]], work[c[2]])
+                else:
+                    rows, cols = self._rows[b][0][c], self._rows[b][1][c]
+                    outputs[b][rows + cols * f.size1_out(b)] = work[a]
         return outputs

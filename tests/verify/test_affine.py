@@ -139,3 +139,12 @@ def test_quotients_near_a_pole_and_bounds_narrower_than_the_form_hold_their_samp
         ca.tanh(50 * u[0]) / (1.01 + ca.sin(10 * u[1] + t)), u[2] / (0.01 + ca.fabs(w)),
         ca.sqrt(1 + w ** 2) / (1 + ca.fabs(u[1])))])
     _assert_samples_enclosed(f, seed=3)
+
+
+def test_an_overflow_leaves_the_bound_never_a_nan_range():
+    # 1 / (1.01 - u0) reaches 100 in the ball: the second-order form of the quotient
+    # overflows, exp of it is inf - inf, and the range is then the node's bound (it was
+    # NaN, which no comparison decides and no sample lies in)
+    q = t / (1.01 - u[0])
+    f = ca.Function("overflow", [t, u], [ca.exp(-0.18493 * (q / (q + 2)))])
+    _assert_samples_enclosed(f, 0.3765844160294005, 1.3765844160294005, seed=4)
