@@ -30,8 +30,8 @@ import casadi as ca
 from ..core.calculus import op_name
 from ..errors import DclError
 
-__all__ = ["PRECISION", "BallFunction", "EnclosureError", "arb_module", "interval",
-           "upper", "lower"]
+__all__ = ["PRECISION", "BallFunction", "EnclosureError", "arb_module", "box_balls",
+           "interval", "upper", "lower"]
 
 #: The working precision of the balls' midpoints [bits] (the radii track every rounding
 #: error, so precision changes the width of an enclosure, never its validity).
@@ -66,6 +66,11 @@ def interval(low: float, high: float) -> Any:
         raise EnclosureError(f"an interval needs `low` <= `high`, got [{low!r}, {high!r}]")
     arb = arb_module().arb
     return arb(low).union(arb(high))
+
+
+def box_balls(box: Any) -> list[Any]:
+    """The balls of a box, (n, 2) rows [lo, hi]: one :func:`interval` per row."""
+    return [interval(float(lo), float(hi)) for lo, hi in box]
 
 
 def upper(ball: Any) -> float:

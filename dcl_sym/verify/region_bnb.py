@@ -31,19 +31,19 @@ from __future__ import annotations
 import heapq
 import json
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from ..errors import ParameterError
 from ..fileio import atomic_write_text
-from .ball import BallFunction, arb_module, interval, lower, upper
+from .ball import BallFunction, arb_module, box_balls, lower, upper
 
 __all__ = ["BoxOptions", "branch_and_bound", "certificate", "certificate_files",
-           "rate_function", "write_certificate"]
+           "rate_function", "tree_leaves", "write_certificate"]
 
 #: The certificate's format.
 FORMAT = "dcl_sym region certificate 1"
@@ -80,10 +80,6 @@ def rate_function(W: ca.SX, W_dot: ca.SX, z: ca.SX) -> ca.Function:
                        ["W", "W_dot", "grad_W_dot"])
 
 
-def _balls(box: np.ndarray) -> list[Any]:
-    return [interval(float(lo), float(hi)) for lo, hi in box]
-
-
 def _parts(function: ca.Function) -> tuple[BallFunction, BallFunction]:
     """(z -> (W, W_dot), z -> dW_dot/dz) in balls, from the certificate's function."""
     z = function.sx_in()
@@ -97,7 +93,7 @@ def _close(parts: tuple[BallFunction, BallFunction], box: np.ndarray, floor: flo
     """(reason or None, the bound it rests on, the coordinates' shares of the
     mean-value form's width, the centre's W, W_dot and z): decide one box."""
     value, gradient = parts
-    (W, W_dot), jumps = value.evaluate(_balls(box))
+    (W, W_dot), jumps = value.evaluate(box_balls(box))
     if upper(W[0]) < floor:
         return "below", upper(W[0]), None, []
     if lower(W[0]) > level:
@@ -106,10 +102,10 @@ def _close(parts: tuple[BallFunction, BallFunction], box: np.ndarray, floor: flo
         return "rate", upper(W_dot[0]), None, []
     centre = [float(v) for v in (box[:, 0] + box[:, 1]) / 2]
     W_m, W_dot_m = value(centre)
-    (G,) = gradient(_balls(box))
+    (G,) = gradient(box_balls(box))
     arb = arb_module().arb
     form = W_dot_m[0] + sum((g * (b - arb(m)) for g, b, m in
-                             zip(G, _balls(box), centre, strict=True)), arb(0))
+                             zip(G, box_balls(box), centre, strict=True)), arb(0))
     # the mean-value form holds where W_dot is continuous: no if_else undecided on the box
     if upper(form) < 0 and not jumps:
         return "mean-value", upper(form), None, []
@@ -189,7 +185,7 @@ def branch_and_bound(function: ca.Function, bounds: np.ndarray, floor: float, le
             part[k] = (lo, hi)
             child["box"] = part.tolist()
             visit(child, part)
-    leaves = list(_leaves(root))
+    leaves = list(tree_leaves(root))
     for leaf in leaves:
         leaf.pop("share", None)
         if not math.isfinite(leaf["bound"]):  # JSON has no inf
@@ -207,10 +203,11 @@ def branch_and_bound(function: ca.Function, bounds: np.ndarray, floor: float, le
             "floor": floor, "level": level}
 
 
-def _leaves(node: dict):
+def tree_leaves(node: dict) -> Iterator[dict]:
+    """The leaves of a split tree (nodes with ``children`` or without), depth first."""
     if "children" in node:
         for child in node["children"]:
-            yield from _leaves(child)
+            yield from tree_leaves(child)
     else:
         yield node
 

@@ -54,7 +54,8 @@ from ..core import symbols as sym
 from ..core.checks import RegionClaim
 from ..core.reference import REFERENCES, reference_signals
 from ..errors import ParameterError
-from .ball import BallFunction, arb_module, interval, lower, upper
+from .ball import BallFunction, arb_module, box_balls, interval, lower, upper
+from .region_bnb import tree_leaves
 
 __all__ = ["FORMAT", "LevelOptions", "certified_level", "definite_bnb", "least_ratio",
            "level_box", "level_certificate", "quadratic_functions", "recheck_level"]
@@ -97,10 +98,6 @@ class LevelOptions:
 
 def _arb() -> Any:
     return arb_module().arb
-
-
-def _balls(box: np.ndarray) -> list[Any]:
-    return [interval(float(lo), float(hi)) for lo, hi in box]
 
 
 #: The lower bound of tanh(kappa S_i) / (kappa S_i) Q is written with (an input of Q).
@@ -164,6 +161,26 @@ def least_ratio(c: float, w: float, kappa: float) -> float:
     return lower(s.tanh() / s)
 
 
+def _failing_face(part: BallFunction, box: np.ndarray, c: float) -> tuple[int, int] | None:
+    """The first face (coordinate, side: 0 low, 1 high) of the box's first three
+    coordinates on which V1 is not proven above c in balls; None when it is on all."""
+    for j in range(3):
+        for side in (0, 1):
+            face = box[:3].copy()
+            face[j] = (box[j, side], box[j, side])
+            if not lower(part(box_balls(face))[0][0]) > c:
+                return j, side
+    return None
+
+
+def _hulls(hull: BallFunction, box: np.ndarray, span: float, times: int) -> list[list[Any]]:
+    """The balls of (omega_c, v_r) over (y_e, theta_e) in ``box[1:3]``, one pair per
+    sub-interval of ``times`` equal ones of [0, span]."""
+    edges = np.linspace(0.0, span, times + 1)
+    return [hull([interval(lo, hi)], box_balls(box[1:3]))[0]
+            for lo, hi in zip(edges[:-1], edges[1:], strict=True)]
+
+
 def level_box(functions: dict, claim: RegionClaim, c: float, times: int
               ) -> np.ndarray:
     """F_c, (5, 2): the box of f = (x_bar_e, y_e, theta_e, omega_c, v_r) that holds
@@ -204,18 +221,14 @@ def level_box(functions: dict, claim: RegionClaim, c: float, times: int
                                  f"{c:g} along {functions['names'][j]} within its half "
                                  f"width {half[j]:g}")
         box[j] = (-grid[above[0]], grid[above[0]])
-    for j in range(3):
-        for side in (0, 1):
-            face = box.copy()
-            face[j] = (box[j, side], box[j, side])
-            if not lower(part(_balls(face))[0][0]) > c:
-                raise ParameterError(f"region claim `{claim.id}`: V1 is not proven above "
-                                     f"{c:g} on the face {functions['names'][j]} = "
-                                     f"{box[j, side]:g}")
-    edges = np.linspace(0.0, claim.span, times + 1)
+    face = _failing_face(part, box, c)
+    if face is not None:
+        j, side = face
+        raise ParameterError(f"region claim `{claim.id}`: V1 is not proven above "
+                             f"{c:g} on the face {functions['names'][j]} = "
+                             f"{box[j, side]:g}")
     ranges = None
-    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
-        (omega_v,) = hull([interval(lo, hi)], _balls(box[1:3]))
+    for omega_v in _hulls(hull, box, claim.span, times):
         ranges = omega_v if ranges is None else [a.union(b) for a, b in
                                                  zip(ranges, omega_v, strict=True)]
     extra = np.array([[lower(b), upper(b)] for b in ranges])
@@ -230,11 +243,11 @@ def _entries(Q_b: BallFunction, box: np.ndarray, g: float
     by entry, each entry the narrower of its natural and its mean-value enclosure."""
     arb = _arb()
     centre = [float(v) for v in box.mean(axis=1)]
-    natural, J = Q_b(_balls(box), [g])
+    natural, J = Q_b(box_balls(box), [g])
     at_centre, _ = Q_b(centre, [g])
     n = int(round(math.sqrt(len(natural))))
     d = len(centre)
-    steps = [b - arb(m) for b, m in zip(_balls(box), centre, strict=True)]
+    steps = [b - arb(m) for b, m in zip(box_balls(box), centre, strict=True)]
     C = np.zeros((n, n))
     frobenius, rows = arb(0), [arb(0)] * n
     share = np.zeros(d)
@@ -346,22 +359,12 @@ def definite_bnb(functions: dict, box: np.ndarray, g: float, max_boxes: int) -> 
                                    counter, node["children"][-1]))
     for _, _, node in queue:
         node.update(reason="open", bound=None)
-    leaves = list(_leaves(root))
+    leaves = list(tree_leaves(root))
     opened = sum(leaf["reason"] == "open" for leaf in leaves)
     status = "indefinite" if point is not None else "open" if opened else "proven"
     return {"status": status, "tree": root, "boxes": boxes, "leaves": len(leaves),
             "point": point,
             "bound": min(leaf["bound"] for leaf in leaves) if status == "proven" else None}
-
-
-def _leaves(root: dict):
-    stack = [root]
-    while stack:
-        node = stack.pop()
-        if "children" in node:
-            stack.extend(node["children"])
-        else:
-            yield node
 
 
 def certified_level(controller: Controller, claim: RegionClaim,
@@ -479,15 +482,9 @@ def recheck_level(cert: dict, span: float) -> bool:
     if cert.get("format") != FORMAT or g > least_ratio(c, cert["w"], cert["kappa"]):
         return False
     part, hull = BallFunction(functions["part"]), BallFunction(functions["hull"])
-    for j in range(3):
-        for side in (0, 1):
-            face = box[:3].copy()
-            face[j] = (box[j, side], box[j, side])
-            if not lower(part(_balls(face))[0][0]) > c:
-                return False
-    edges = np.linspace(0.0, float(cert["span"]), int(cert["times"]) + 1)
-    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
-        (omega_v,) = hull([interval(lo, hi)], _balls(box[1:3]))
+    if _failing_face(part, box, c) is not None:
+        return False
+    for omega_v in _hulls(hull, box, float(cert["span"]), int(cert["times"])):
         if not all(box[3 + k, 0] <= lower(b) and upper(b) <= box[3 + k, 1]
                    for k, b in enumerate(omega_v)):
             return False
