@@ -1,5 +1,6 @@
 """First-order affine forms on the toolkit's CasADi SX functions: rigorous enclosures
-that keep what interval and ball arithmetic lose, the dependency between the inputs.
+that keep what interval and ball arithmetic lose, the dependency between the inputs,
+evaluated on a batch of input sets at once.
 
 :class:`AffineFunction` walks a ``casadi.Function``'s instructions (the compiled form of
 :mod:`dcl_sym.verify.ball`) and evaluates each operation on affine forms (first-order
@@ -18,6 +19,15 @@ the linear part bounded over the ball, not over the box that holds it (a factor 
 sqrt(ball) narrower).  Identical subexpressions are one node of the SX graph and so one
 form: x - x is exactly 0, where an interval gives twice the width of x.
 
+**Batches.**  An :class:`Affine` holds B forms at once, one per row (c and e of shape
+(B,), a of shape (B, n)): B input sets (slices of time, cells of the ball) go through
+the function's instructions together, each operation a few NumPy operations on the
+rows, so that the cost of walking the instructions in Python is paid once per batch.
+A form of one row (a constant) stands for the same form in every row.  The rows are
+independent: what one row's ranges decide (a branch of fabs, fmin or an if_else) is
+decided row by row, and a row that cannot be enclosed (see below) is *failed* without
+touching the others (:meth:`AffineFunction.evaluate`).
+
 The operations:
 
 - ``+ - neg``, and ``*`` by a constant: exact up to rounding.
@@ -29,34 +39,35 @@ The operations:
   them): linearized at the centre c, the rest bounded by the narrower of the mean value
   theorem (slope the midpoint of Arb's f'(range), rest (its half width) * R) and
   Taylor's of order two (slope f'(c), rest in f''(range) R^2 / 2), R the argument's
-  radius about c.  A range outside the domain
+  radius about c; the Arb balls are taken row by row.  A range outside the domain
   (sqrt or log of a range that reaches 0, 1/x of a range holding 0, asin beyond
-  [-1, 1]) is refused.
+  [-1, 1]) fails its row.
 - fabs (a secant of slope alpha in [-1, 1]: |x| - alpha x is convex, 0 at 0 and largest
   at an end of the range), fmin and fmax through it.
 - The comparisons, logic, sign and if_else: only where the ranges decide them; an
-  undecided one raises :class:`UndecidedError`, so that a caller splits its input set
-  (nothing is evaluated across a jump).
+  undecided one fails its row (:class:`UndecidedError` from :meth:`AffineFunction.__call__`),
+  so that a caller splits that input set (nothing is evaluated across a jump).
 
 Every coefficient is a double computed with round-to-nearest; the rounding errors of
 each operation are bounded (2^-52 per rounded result, a relative 2^-40 on every sum of
 at most :data:`MAX_SYMBOLS` terms, 2^-1000 for an underflow) and added into e, and the
 values of the elementary functions come from Arb balls (python-flint), so the form of an
 output holds the function's value at every point of the input set.  Each node also keeps
-an interval bound, its own operation on its arguments' ranges, and its range is the
-intersection; a form that an overflow left NaN (inf - inf) has the range of its bound
-alone, or (-inf, inf).
+an interval bound, its own operation on its arguments' ranges (in doubles rounded
+outward for + - * /, fabs, fmin and fmax, in Arb balls for the others), and its range
+is the intersection; a form that an overflow left NaN (inf - inf) has the range of its
+bound alone, or (-inf, inf).
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
+from ..core.calculus import op_name
 from .ball import (
     _BINARY,
     _BRANCH,
@@ -70,8 +81,6 @@ from .ball import (
     _table,
     arb_module,
     interval,
-    lower,
-    upper,
 )
 
 __all__ = ["MAX_SYMBOLS", "Affine", "AffineFunction", "UndecidedError"]
@@ -84,10 +93,14 @@ _ROUND = 2.0 ** -52
 _REL = 2.0 ** -40
 #: An absolute allowance for underflow, per operation.
 _TINY = 2.0 ** -1000
-
+#: The relative widening of a ball's end computed in doubles from its midpoint and
+#: radius (the midpoint rounded to a double, one subtraction: 2^-52 covers both).
+_END = 2.0 ** -50
 
 #: The operations whose value is >= 0 wherever it is defined.
 _NONNEGATIVE = (ca.OP_SQ, ca.OP_FABS, ca.OP_SQRT, ca.OP_EXP, ca.OP_COSH)
+
+_INF = np.inf
 
 
 class UndecidedError(EnclosureError):
@@ -95,120 +108,157 @@ class UndecidedError(EnclosureError):
     straddles a jump of the function (split it)."""
 
 
-def _up(value: float) -> float:
-    """``value`` (a float sum of nonnegative terms) raised past its rounding error (0
-    stays 0: a sum of nonnegative doubles is 0 only when every term is)."""
-    return value * (1.0 + _REL) + _TINY if value else 0.0
+def _up(value: np.ndarray) -> np.ndarray:
+    """``value`` (float sums of nonnegative terms) raised past their rounding error (0
+    stays 0: a sum of nonnegative doubles is 0 only when every term is; NaN stays)."""
+    return np.where(value != 0, value * (1.0 + _REL) + _TINY, 0.0)
+
+
+def _down(x: np.ndarray) -> np.ndarray:
+    return np.nextafter(x, -_INF)
+
+
+def _upward(x: np.ndarray) -> np.ndarray:
+    return np.nextafter(x, _INF)
 
 
 class Affine:
-    """An affine form c + a . eps + [-e, e] (see the module doc).
+    """B affine forms c + a . eps + [-e, e], one per row (see the module doc).
 
     Parameters
     ----------
-    centre : float
+    centre : array_like, (B,)
         c.
-    coefficients : numpy.ndarray, (n,)
-        a, one per noise symbol.
-    error : float
+    coefficients : numpy.ndarray, (B, n)
+        a, one column per noise symbol.
+    error : array_like, (B,)
         e >= 0, the remainder's half width.
     ball : int
         How many of the noise symbols (the first) lie in the unit ball; the rest lie
         in [-1, 1] each.
     """
 
-    __slots__ = ("c", "a", "e", "ball", "bound", "_linear")
+    __slots__ = ("c", "a", "e", "ball", "_bound", "_linear", "_range")
 
-    def __init__(self, centre: float, coefficients: np.ndarray, error: float,
+    def __init__(self, centre: Any, coefficients: np.ndarray, error: Any,
                  ball: int) -> None:
-        self.c, self.a, self.e, self.ball = float(centre), coefficients, float(error), ball
-        #: An interval (low, high) that also holds the value (the interval arithmetic
-        #: of the same node), or None: the range is the intersection.
-        self.bound: tuple[float, float] | None = None
-        self._linear: float | None = None  # linear_radius, once computed
+        self.c = np.asarray(centre, dtype=float).reshape(-1)
+        self.a = np.asarray(coefficients, dtype=float)
+        self.e = np.asarray(error, dtype=float).reshape(-1)
+        self.ball = ball
+        self._bound: tuple[np.ndarray, np.ndarray] | None = None
+        self._linear: np.ndarray | None = None  # linear_radius, once computed
+        self._range: tuple[np.ndarray, np.ndarray] | None = None  # range, once computed
+
+    @property
+    def bound(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Intervals (low (B,), high (B,)) that also hold the values (the interval
+        arithmetic of the same node), or None: the range is the intersection."""
+        return self._bound
+
+    @bound.setter
+    def bound(self, ends: tuple[np.ndarray, np.ndarray] | None) -> None:
+        self._bound, self._range = ends, None
 
     @classmethod
-    def constant(cls, value: float, symbols: int, ball: int) -> Affine:
-        """The exact form of a double, with ``symbols`` noise symbols."""
-        return cls(value, np.zeros(symbols), 0.0, ball)
+    def constant(cls, value: Any, symbols: int, ball: int) -> Affine:
+        """The exact forms of doubles (a float: one row), with ``symbols`` noise
+        symbols."""
+        c = np.asarray(value, dtype=float).reshape(-1)
+        return cls(c, np.zeros((c.size, symbols)), np.zeros(c.size), ball)
 
     @classmethod
-    def symbol(cls, j: int, symbols: int, ball: int, centre: float = 0.0,
-               scale: float = 1.0) -> Affine:
-        """centre + scale eps_j, exact (both doubles)."""
-        a = np.zeros(symbols)
-        a[j] = scale
-        return cls(centre, a, 0.0, ball)
+    def symbol(cls, j: int, symbols: int, ball: int, centre: Any = 0.0,
+               scale: Any = 1.0) -> Affine:
+        """centre + scale eps_j, exact (doubles; arrays of B give B rows)."""
+        c, s = np.broadcast_arrays(np.asarray(centre, dtype=float).reshape(-1),
+                                   np.asarray(scale, dtype=float).reshape(-1))
+        a = np.zeros((c.size, symbols))
+        a[:, j] = s
+        return cls(c, a, np.zeros(c.size), ball)
 
     @classmethod
-    def interval(cls, low: float, high: float, j: int, symbols: int, ball: int) -> Affine:
-        """A form of [low, high] (doubles, low <= high) on the box symbol eps_j."""
-        if not (low <= high) or j < ball:
+    def interval(cls, low: Any, high: Any, j: int, symbols: int, ball: int) -> Affine:
+        """Forms of [low, high] (doubles, low <= high; arrays of B give B rows) on the
+        box symbol eps_j."""
+        low, high = (np.asarray(v, dtype=float).reshape(-1) for v in (low, high))
+        if not np.all(low <= high) or j < ball:
             raise EnclosureError(f"an interval form needs `low` <= `high` and a box "
                                  f"symbol (j >= {ball}), got [{low!r}, {high!r}], j = {j}")
         centre, half = 0.5 * low + 0.5 * high, 0.5 * high - 0.5 * low
-        slack = max(centre - half - low, high - centre - half, 0.0)
+        slack = np.maximum(np.maximum(centre - half - low, high - centre - half), 0.0)
         form = cls.symbol(j, symbols, ball, centre, half)
-        form.e = _up(slack + _ROUND * (abs(centre) + half))
+        form.e = _up(slack + _ROUND * (np.abs(centre) + half))
         return form
 
-    def is_constant(self) -> bool:
-        """True when the form is one exact double."""
-        return self.e == 0.0 and not self.a.any()
+    @property
+    def rows(self) -> int:
+        """B, the number of forms."""
+        return max(self.c.size, self.a.shape[0], self.e.size)
 
-    def linear_radius(self) -> float:
-        """An upper bound of |a . eps| over the set: ||a_ball||_2 + ||a_box||_1."""
+    def is_constant(self) -> bool:
+        """True when every row is one exact double."""
+        return not self.e.any() and not self.a.any()
+
+    def linear_radius(self) -> np.ndarray:
+        """Upper bounds of |a . eps| over the set: ||a_ball||_2 + ||a_box||_1, per row."""
         if self._linear is None:
-            a = self.a
-            self._linear = _up(math.sqrt(float(a[:self.ball] @ a[:self.ball]))
-                               + float(np.abs(a[self.ball:]).sum()))
+            a, n = self.a, self.ball
+            self._linear = _up(np.sqrt(np.einsum("ij,ij->i", a[:, :n], a[:, :n]))
+                               + np.abs(a[:, n:]).sum(axis=1))
         return self._linear
 
-    def _reach(self) -> float:
+    def _reach(self) -> np.ndarray:
         """The linear radius plus e, rounded up; inf where an overflow made it NaN (inf
         - inf): nothing is known of the form then but its bound."""
         r = _up(self.linear_radius() + self.e)
-        return math.inf if math.isnan(r) else r
+        return np.where(np.isnan(r), _INF, r)
 
-    def radius(self) -> float:
-        """An upper bound of |x - c| over the set (the linear radius plus e, or the
-        distance from c to the farther end of the bound, the lesser)."""
+    def radius(self) -> np.ndarray:
+        """Upper bounds of |x - c| over the set (the linear radius plus e, or the
+        distance from c to the farther end of the bound, the lesser), per row."""
         r = self._reach()
         if self.bound is None:
             return r
         low, high = self.bound
-        return min(r, _up(max(high - self.c, self.c - low, 0.0)) if high > low else r)
+        far = _up(np.maximum(np.maximum(high - self.c, self.c - low), 0.0))
+        return np.where(high > low, np.minimum(r, far), r)
 
-    def range(self) -> tuple[float, float]:
-        """Doubles (low, high) with low <= x <= high everywhere on the set (the bound, or
-        (-inf, inf), where an overflow left the form NaN)."""
-        r = self._reach()
-        if r == 0.0:
-            return self.c, self.c
-        low = math.nextafter(self.c - r, -math.inf)
-        high = math.nextafter(self.c + r, math.inf)
-        if math.isnan(low):  # c itself is NaN
-            low, high = -math.inf, math.inf
+    def range(self) -> tuple[np.ndarray, np.ndarray]:
+        """Doubles (low, high), (B,) each, with low <= x <= high everywhere on each
+        row's set (the bound, or (-inf, inf), where an overflow left the form NaN)."""
+        if self._range is None:
+            self._range = self._ends()
+        return self._range
+
+    def _ends(self) -> tuple[np.ndarray, np.ndarray]:
+        r, c = self._reach(), self.c
+        low = np.where(r == 0, c, _down(c - r))
+        high = np.where(r == 0, c, _upward(c + r))
+        unknown = np.isnan(low)  # c itself is NaN
+        low, high = np.where(unknown, -_INF, low), np.where(unknown, _INF, high)
         if self.bound is not None:
-            low, high = max(low, self.bound[0]), min(high, self.bound[1])
+            low, high = np.maximum(low, self.bound[0]), np.minimum(high, self.bound[1])
+        low, high = np.broadcast_arrays(low, high)
         return low, high
 
     def __repr__(self) -> str:
         low, high = self.range()
-        return f"Affine(c={self.c!r}, e={self.e!r}, range=[{low!r}, {high!r}])"
+        return f"Affine(rows={self.rows}, range=[{low!r}, {high!r}])"
 
 
-def _sum_abs(*arrays: np.ndarray) -> float:
-    return float(sum(np.abs(x).sum() for x in arrays))
+def _norm1(a: np.ndarray) -> np.ndarray:
+    """The rows' sums of |a| (a (B, n))."""
+    return np.abs(a).sum(axis=1)
 
 
-def _like(x: Affine, centre: float, a: np.ndarray, error: float) -> Affine:
+def _like(x: Affine, centre: np.ndarray, a: np.ndarray, error: np.ndarray) -> Affine:
     return Affine(centre, a, error, x.ball)
 
 
 def _add(x: Affine, y: Affine) -> Affine:
     c, a = x.c + y.c, x.a + y.a
-    return _like(x, c, a, _up(x.e + y.e + _ROUND * (abs(c) + _sum_abs(a))))
+    return _like(x, c, a, _up(x.e + y.e + _ROUND * (np.abs(c) + _norm1(a))))
 
 
 def _neg(x: Affine) -> Affine:
@@ -219,15 +269,16 @@ def _sub(x: Affine, y: Affine) -> Affine:
     return _add(x, _neg(y))
 
 
-def _scale(x: Affine, s: float) -> Affine:
-    c, a = s * x.c, s * x.a
-    return _like(x, c, a, _up(abs(s) * x.e + _ROUND * (abs(c) + _sum_abs(a))))
+def _scale(x: Affine, s: Any) -> Affine:
+    s = np.asarray(s, dtype=float).reshape(-1)
+    c, a = s * x.c, s[:, None] * x.a
+    return _like(x, c, a, _up(np.abs(s) * x.e + _ROUND * (np.abs(c) + _norm1(a))))
 
 
-def _shift(x: Affine, centre: float, error: float) -> Affine:
+def _shift(x: Affine, centre: np.ndarray, error: np.ndarray) -> Affine:
     """x + centre + [-error, error]."""
     c = x.c + centre
-    return _like(x, c, x.a, _up(x.e + error + _ROUND * abs(c)))
+    return _like(x, c, x.a, _up(x.e + error + _ROUND * np.abs(c)))
 
 
 def _mul(x: Affine, y: Affine) -> Affine:
@@ -236,58 +287,69 @@ def _mul(x: Affine, y: Affine) -> Affine:
     if x.is_constant():
         return _scale(y, x.c)
     n = x.ball
-    p, q, P, Q = x.a[:n], y.a[:n], x.a[n:], y.a[n:]
-    pq = float(p @ q)
-    norm_p, norm_q = math.sqrt(float(p @ p)), math.sqrt(float(q @ q))
-    box_p, box_q = float(np.abs(P).sum()), float(np.abs(Q).sum())
+    p, q, P, Q = x.a[:, :n], y.a[:, :n], x.a[:, n:], y.a[:, n:]
+    pq = np.einsum("ij,ij->i", *np.broadcast_arrays(p, q))
+    norm_p, norm_q = np.sqrt(np.einsum("ij,ij->i", p, p)), np.sqrt(np.einsum("ij,ij->i", q, q))
+    box_p, box_q = _norm1(P), _norm1(Q)
     Lx, Ly = _up(norm_p + box_p), _up(norm_q + box_q)
     c0 = x.c * y.c
     c = c0 + 0.5 * pq
-    a = x.c * y.a + y.c * x.a
-    rounding = (_ROUND * (abs(c) + abs(c0) + 2 * _sum_abs(x.c * y.a, y.c * x.a))
-                + 4 * _REL * float(np.abs(p * q).sum()))
+    xa, ya = y.c[:, None] * x.a, x.c[:, None] * y.a
+    a = ya + xa
+    rounding = (_ROUND * (np.abs(c) + np.abs(c0) + 2 * (_norm1(ya) + _norm1(xa)))
+                + 4 * _REL * _norm1(p * q))
     cross = 0.5 * norm_p * norm_q + norm_p * box_q + box_p * norm_q + box_p * box_q
-    remainder = x.e * (abs(y.c) + Ly) + y.e * (abs(x.c) + Lx) + x.e * y.e
+    remainder = x.e * (np.abs(y.c) + Ly) + y.e * (np.abs(x.c) + Lx) + x.e * y.e
     return _like(x, c, a, _up(cross + remainder + rounding + _TINY))  # _TINY: underflow
 
 
-def _ends(ball: Any) -> tuple[float, float, float]:
-    """(mid, low, high) of an Arb ball as doubles, low <= ball <= high."""
-    return float(ball.mid()), lower(ball), upper(ball)
+def _select(mask: np.ndarray, x: Affine, y: Affine) -> Affine:
+    """Row by row: x where ``mask``, else y."""
+    if mask.all():
+        return x
+    if not mask.any():
+        return y
+    form = _like(x, np.where(mask, x.c, y.c), np.where(mask[:, None], x.a, y.a),
+                 np.where(mask, x.e, y.e))
+    if x.bound is not None or y.bound is not None:
+        (xl, xh), (yl, yh) = (f.bound or (-_INF, _INF) for f in (x, y))
+        form.bound = np.where(mask, xl, yl), np.where(mask, xh, yh)
+    return form
 
 
-def _linearized(x: Affine, value: Any, slope: Any, point_slope: Any,
-                curvature: Any) -> Affine:
-    """f(x) from Arb balls of f(c) (``value``), f' over x's range (``slope``), f'(c)
+def _linearized(x: Affine, value: np.ndarray, slope: np.ndarray, point_slope: np.ndarray,
+                curvature: np.ndarray) -> Affine:
+    """f(x) from enclosures, row by row, each (B, 3) (mid, low, high) (curvature: its
+    low and high), of f(c) (``value``), f' over x's range (``slope``), f'(c)
     (``point_slope``) and f'' over x's range (``curvature``): the narrower of
 
     - the mean value form f(c) + alpha (x - c) + (f'(range) - alpha)(x - c), alpha the
       midpoint of f'(range), and
     - the second-order form f(c) + f'(c)(x - c) + f''(range)(x - c)^2 / 2, whose last
-      term lies in [min(f'', 0), max(f'', 0)] R^2 / 2 (R the radius of x about c).
+      term lies in [min(f'', 0), max(f'', 0)] R^2 / 2 (R the radius of x about c),
+      where its enclosures are finite.
     """
-    if not (value.is_finite() and slope.is_finite()):
-        raise EnclosureError(f"an elementary function is not finite (or not "
-                             f"differentiable) on the range {x.range()} of its argument")
-    f0, f_low, f_high = _ends(value)
+    f0, f_low, f_high = value.T
     radius = x.radius()
-    alpha, d_low, d_high = _ends(slope)
-    spread = max(f_high - f0, f0 - f_low)
-    best = (abs(alpha) * x.e + max(d_high - alpha, alpha - d_low, 0.0) * radius, alpha, 0.0)
-    if curvature.is_finite() and point_slope.is_finite():
-        beta, b_low, b_high = _ends(point_slope)
-        _, k_low, k_high = _ends(curvature)
-        square = _up(radius * radius) / 2
-        q_low, q_high = min(k_low, 0.0) * square, max(k_high, 0.0) * square
-        shift = 0.5 * q_low + 0.5 * q_high
-        error = (abs(beta) * x.e + max(b_high - beta, beta - b_low) * radius
-                 + max(q_high - shift, shift - q_low))
-        if error < best[0]:
-            best = (error, beta, shift)
-    error, alpha, shift = best
-    a = alpha * x.a
+    alpha, d_low, d_high = slope.T
+    spread = np.maximum(f_high - f0, f0 - f_low)
+    error = (np.abs(alpha) * x.e
+             + np.maximum(np.maximum(d_high - alpha, alpha - d_low), 0.0) * radius)
+    beta, b_low, b_high = point_slope.T
+    _, k_low, k_high = curvature.T
+    square = _up(radius * radius) / 2
+    q_low, q_high = np.minimum(k_low, 0.0) * square, np.maximum(k_high, 0.0) * square
+    shift = 0.5 * q_low + 0.5 * q_high
+    second = (np.abs(beta) * x.e + np.maximum(b_high - beta, beta - b_low) * radius
+              + np.maximum(q_high - shift, shift - q_low))
+    finite = np.isfinite(second) & np.isfinite(beta) & np.isfinite(shift)
+    better = finite & (second < error)
+    error = np.where(better, second, error)
+    alpha = np.where(better, beta, alpha)
+    shift = np.where(better, shift, 0.0)
+    a = alpha[:, None] * x.a
     centre = f0 + shift
-    error += spread + _ROUND * (_sum_abs(a) + abs(centre))
+    error = error + spread + _ROUND * (_norm1(a) + np.abs(centre))
     return _like(x, centre, a, _up(error))
 
 
@@ -316,147 +378,267 @@ def _elementary(flint: Any) -> dict[int, tuple[Callable, Callable, Callable]]:
     }
 
 
+def _ends(mid: np.ndarray, rad: np.ndarray) -> np.ndarray:
+    """(B, 3) (mid, low, high) doubles from the doubles of Arb balls' midpoints and radii
+    (the radius a double exactly, the midpoint rounded to nearest): low <= ball <= high,
+    (nan, -inf, inf) for a ball that is not finite (NaN midpoint or infinite radius)."""
+    widen = (np.abs(mid) + rad) * _END + _TINY
+    low, high = mid - rad - widen, mid + rad + widen
+    unknown = ~(np.isfinite(low) & np.isfinite(high))
+    return np.stack([np.where(unknown, np.nan, mid), np.where(unknown, -_INF, low),
+                     np.where(unknown, _INF, high)], axis=1)
+
+
+def _arb_rows(balls: Callable[..., list], *columns: np.ndarray) -> list[np.ndarray]:
+    """``balls`` (doubles of one row -> Arb balls) on every row of ``columns``, each
+    ball as (B, 3) ends (:func:`_ends`)."""
+    rows = np.broadcast_arrays(*columns)
+    mids, rads = [], []
+    for values in zip(*(r.tolist() for r in rows), strict=True):
+        out = balls(*values)
+        mids.append([float(b.mid()) for b in out])
+        rads.append([float(b.rad()) if b.is_finite() else _INF for b in out])
+    mid, rad = np.array(mids).reshape(rows[0].size, -1), np.array(rads).reshape(rows[0].size, -1)
+    return [_ends(mid[:, k], rad[:, k]) for k in range(mid.shape[1])]
+
+
+def _widened(low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """(B, 3) ends (:func:`_ends`) of [low, high] computed in doubles with at most three
+    roundings each, widened past them."""
+    low = low - np.abs(low) * _END - _TINY
+    high = high + np.abs(high) * _END + _TINY
+    return np.stack([0.5 * low + 0.5 * high, low, high], axis=1)
+
+
+def _inverse_rows(c: np.ndarray, low: np.ndarray, high: np.ndarray, s_low: np.ndarray,
+                  s_high: np.ndarray) -> list[np.ndarray]:
+    """1/x's enclosures (those of the Arb rows, in the same order) in IEEE doubles: the
+    quotient and products are rounded to nearest (each within 2^-53 of its value), and
+    1/x, -1/x^2 and 2/x^3 are monotone on each side of 0, so their ranges lie between
+    their values at the span's ends.  Rows whose span holds 0 are not finite."""
+    m = np.minimum(np.abs(s_low), np.abs(s_high))
+    big = np.maximum(np.abs(s_low), np.abs(s_high))
+    point = 1.0 / c
+    value = _widened(point, point)
+    slope = _widened(-1.0 / (m * m), -1.0 / (big * big))
+    at_centre = _widened(-(point * point), -(point * point))
+    curvature = _widened(2.0 / (s_high * s_high * s_high), 2.0 / (s_low * s_low * s_low))
+    hull = _widened(1.0 / high, 1.0 / low)
+    clear = (s_low > 0) | (s_high < 0)
+    rows = [value, slope, at_centre, curvature, hull]
+    return [np.where((clear & np.isfinite(r).all(axis=1))[:, None], r,
+                     np.array([np.nan, -_INF, _INF])) for r in rows]
+
+
 def _fabs(x: Affine) -> Affine:
     low, high = x.range()
-    if low >= 0:
-        return x
-    if high <= 0:
-        return _neg(x)
-    alpha = min(max((high + low) / (high - low), -1.0), 1.0)
-    top = _up(max(-low * (1.0 + alpha), high * (1.0 - alpha)))  # |x| - alpha x in [0, top]
-    return _shift(_scale(x, alpha), 0.5 * top, 0.5 * top)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        alpha = np.clip((high + low) / (high - low), -1.0, 1.0)
+    top = _up(np.maximum(-low * (1.0 + alpha), high * (1.0 - alpha)))  # |x| - alpha x
+    secant = _shift(_scale(x, alpha), 0.5 * top, 0.5 * top)
+    return _select(low >= 0, x, _select(high <= 0, _neg(x), secant))
 
 
 def _fmin(x: Affine, y: Affine) -> Affine:
-    low, high = _sub(x, y).range()
-    if high <= 0:
+    d = _sub(x, y)
+    low, high = d.range()
+    if np.all(high <= 0):
         return x
-    if low >= 0:
+    if np.all(low >= 0):
         return y
-    return _scale(_sub(_add(x, y), _fabs(_sub(x, y))), 0.5)
+    middle = _scale(_sub(_add(x, y), _fabs(d)), 0.5)
+    return _select(high <= 0, x, _select(low >= 0, y, middle))
 
 
 def _fmax(x: Affine, y: Affine) -> Affine:
     return _neg(_fmin(_neg(x), _neg(y)))
 
 
-def _truth(x: Affine) -> bool:
-    """A logical value that the form decides (exactly 0, or a range without 0)."""
-    if x.is_constant() and x.c == 0.0:
-        return False
-    low, high = x.range()
-    if low > 0 or high < 0:
-        return True
-    raise UndecidedError(f"a condition is undecided on its range [{low!r}, {high!r}]; "
-                         "split the input set")
+def _outward(low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return _down(low), _upward(high)
 
 
-def _outward(low: float, high: float) -> tuple[float, float]:
-    return math.nextafter(low, -math.inf), math.nextafter(high, math.inf)
-
-
-def _bound_add(x: Affine, y: Affine) -> tuple[float, float]:
+def _bound_add(x: Affine, y: Affine) -> tuple[np.ndarray, np.ndarray]:
     (a, b), (c, d) = x.range(), y.range()
     return _outward(a + c, b + d)
 
 
-def _bound_sub(x: Affine, y: Affine) -> tuple[float, float]:
+def _bound_sub(x: Affine, y: Affine) -> tuple[np.ndarray, np.ndarray]:
     (a, b), (c, d) = x.range(), y.range()
     return _outward(a - d, b - c)
 
 
-def _bound_mul(x: Affine, y: Affine) -> tuple[float, float]:
+def _bound_mul(x: Affine, y: Affine) -> tuple[np.ndarray, np.ndarray]:
     (a, b), (c, d) = x.range(), y.range()
     if x is y:  # a square
-        least = 0.0 if a <= 0 <= b else min(a * a, b * b)
-        return max(math.nextafter(least, -math.inf), 0.0), math.nextafter(
-            max(a * a, b * b), math.inf)
+        least = np.where((a <= 0) & (0 <= b), 0.0, np.minimum(a * a, b * b))
+        return np.maximum(_down(least), 0.0), _upward(np.maximum(a * a, b * b))
     products = (a * c, a * d, b * c, b * d)
-    return _outward(min(products), max(products))
+    return _outward(np.minimum.reduce(products), np.maximum.reduce(products))
 
 
-#: The interval bounds of + - * in doubles (round to nearest, then one step outward).
+def _bound_div(x: Affine, y: Affine) -> tuple[np.ndarray, np.ndarray]:
+    (a, b), (c, d) = x.range(), y.range()
+    quotients = (a / c, a / d, b / c, b / d)
+    low, high = _outward(np.minimum.reduce(quotients), np.maximum.reduce(quotients))
+    apart = (c > 0) | (d < 0)
+    return np.where(apart, low, -_INF), np.where(apart, high, _INF)
+
+
+def _bound_fabs(x: Affine) -> tuple[np.ndarray, np.ndarray]:
+    low, high = x.range()
+    return np.where(low > 0, low, np.where(high < 0, -high, 0.0)), np.maximum(-low, high)
+
+
+def _bound_fmin(x: Affine, y: Affine) -> tuple[np.ndarray, np.ndarray]:
+    (a, b), (c, d) = x.range(), y.range()
+    return np.minimum(a, c), np.minimum(b, d)
+
+
+def _bound_fmax(x: Affine, y: Affine) -> tuple[np.ndarray, np.ndarray]:
+    (a, b), (c, d) = x.range(), y.range()
+    return np.maximum(a, c), np.maximum(b, d)
+
+
+#: The interval bounds in doubles (round to nearest, then one step outward; fabs, fmin
+#: and fmax exact).
 _FLOAT_BOUNDS = {ca.OP_ADD: _bound_add, ca.OP_SUB: _bound_sub, ca.OP_MUL: _bound_mul,
-                 ca.OP_SQ: lambda x: _bound_mul(x, x)}
+                 ca.OP_SQ: lambda x: _bound_mul(x, x), ca.OP_DIV: _bound_div,
+                 ca.OP_FABS: _bound_fabs, ca.OP_FMIN: _bound_fmin, ca.OP_FMAX: _bound_fmax}
 
 
-def _table_of(flint: Any) -> dict[int, Callable[..., Affine]]:
-    """Operation code -> its function on affine forms."""
+class _Failures:
+    """The rows an evaluation could not enclose, and why the first one failed."""
+
+    def __init__(self, rows: int) -> None:
+        self.rows = np.zeros(rows, dtype=bool)
+        self.first: EnclosureError | None = None
+
+    def add(self, rows: np.ndarray, error: EnclosureError) -> None:
+        rows = np.broadcast_to(rows, self.rows.shape)
+        if rows.any():
+            self.rows |= rows
+            if self.first is None:
+                self.first = error
+
+
+def _table_of(flint: Any, failures: Callable[[], _Failures]) -> dict[int, Callable[..., Affine]]:
+    """Operation code -> its function on affine forms (``failures()``: the evaluation's
+    record of failed rows)."""
     elementary = _elementary(flint)
     arb = flint.arb
+    balls = _table(flint)
 
     def unary(op: int) -> Callable[[Affine], Affine]:
         f, slope, curvature = elementary[op]
 
+        def at_row(c: float, low: float, high: float, s_low: float, s_high: float) -> list:
+            # f on the span (c and the range) and, where c is outside the range, on it
+            centre, span = arb(c), arb(s_low).union(arb(s_high))
+            hull = f(span) if (low, high) == (s_low, s_high) else f(interval(low, high))
+            return [f(centre), slope(span), slope(centre), curvature(span), hull]
+
         def evaluate(x: Affine) -> Affine:
-            centre = arb(x.c)
-            if x.is_constant():
-                return _linearized(x, f(centre), arb(0), arb(0), arb(0))
             # the mean value point lies between c and x: c may be outside x's range
             # (a range narrowed by its bound), so the span holds both
             low, high = x.range()
-            span = interval(min(low, x.c), max(high, x.c))
-            return _linearized(x, f(centre), slope(span), slope(centre), curvature(span))
+            c = np.broadcast_to(x.c, low.shape)
+            columns = (c, low, high, np.minimum(low, c), np.maximum(high, c))
+            value, slopes, point, curve, hull = (
+                _inverse_rows(*columns) if op == ca.OP_INV else _arb_rows(at_row, *columns))
+            exact = (x.radius() == 0)[:, None]  # a double: f(c) alone
+            slopes, point, curve = (np.where(exact, 0.0, v) for v in (slopes, point, curve))
+            linear = (np.isfinite(value[:, 1:]).all(axis=1)
+                      & np.isfinite(slopes[:, 1:]).all(axis=1))
+            known = np.isfinite(hull[:, 1:]).all(axis=1)
+            bad = ~(linear | known)
+            if bad.any():
+                k = int(np.argmax(bad))
+                failures().add(bad, EnclosureError(
+                    f"{op_name(op)} is not finite (or not differentiable) on the range "
+                    f"[{low[k]!r}, {high[k]!r}] of its argument"))
+            result = _linearized(x, value, slopes, point, curve)
+            if not linear.all():  # the hull's interval where the linear form is not finite
+                mid = 0.5 * hull[:, 1] + 0.5 * hull[:, 2]
+                half = _up(np.maximum(hull[:, 2] - mid, mid - hull[:, 1]))
+                result = _select(linear, result, _like(x, mid, np.zeros_like(x.a), half))
+            if not result.is_constant():
+                low = hull[:, 1]
+                result.bound = (np.maximum(low, 0.0) if op in _NONNEGATIVE else low,
+                                hull[:, 2])
+            return result
         return evaluate
 
-    def const(x: Affine, value: float) -> Affine:
-        return Affine.constant(value, x.a.size, x.ball)
+    def const(x: Affine, value: np.ndarray) -> Affine:
+        return Affine.constant(value, x.a.shape[1], x.ball)
 
-    def compare(test: Callable[[float, float], tuple[bool, bool]]) -> Callable:
+    def undecided(rows: np.ndarray, what: str) -> None:
+        failures().add(rows, UndecidedError(f"{what} is undecided on the forms' ranges; "
+                                            "split the input set"))
+
+    def truth(x: Affine) -> np.ndarray:
+        """The logical values the forms decide (exactly 0, or a range without 0)."""
+        if x.is_constant():
+            return x.c != 0
+        low, high = x.range()
+        true = (low > 0) | (high < 0)
+        undecided(~true, "a condition")
+        return true
+
+    def compare(test: Callable[[np.ndarray, np.ndarray], tuple]) -> Callable:
         def evaluate(x: Affine, y: Affine) -> Affine:
             surely, surely_not = test(*_sub(x, y).range())
-            if not (surely or surely_not):
-                raise UndecidedError("a comparison is undecided on the forms' ranges; "
-                                     "split the input set")
-            return const(x, 1.0 if surely else 0.0)
+            undecided(~(surely | surely_not), "a comparison")
+            return const(x, np.where(surely, 1.0, 0.0))
         return evaluate
 
     def power(x: Affine, y: Affine) -> Affine:
-        if y.is_constant() and float(y.c).is_integer() and abs(y.c) <= 64:
-            k = int(y.c)
+        k = y.c[0]
+        if y.is_constant() and np.all(y.c == k) and float(k).is_integer() and abs(k) <= 64:
             result = const(x, 1.0)
-            for _ in range(abs(k)):
+            for _ in range(abs(int(k))):
                 result = _mul(result, x)
             return table[ca.OP_INV](result) if k < 0 else result
         return table[ca.OP_EXP](_mul(y, table[ca.OP_LOG](x)))
 
     def sign(x: Affine) -> Affine:
-        if x.is_constant() and x.c == 0.0:
-            return x
+        if x.is_constant():
+            return const(x, np.sign(x.c))
         low, high = x.range()
-        if low > 0 or high < 0:
-            return const(x, 1.0 if low > 0 else -1.0)
-        raise UndecidedError(f"sign is undecided on [{low!r}, {high!r}]; split the input "
-                             "set")
+        zero = (low == 0) & (high == 0)
+        undecided(~((low > 0) | (high < 0) | zero), "sign")
+        return const(x, np.where(low > 0, 1.0, np.where(zero, 0.0, -1.0)))
 
     def if_else_zero(condition: Affine, x: Affine) -> Affine:
-        return x if _truth(condition) else const(x, 0.0)
+        return _select(truth(condition), x, const(x, np.zeros(1)))
 
     def bounded(op: int, form: Callable[..., Affine]) -> Callable[..., Affine]:
         # the form, and the interval arithmetic of the same node on the arguments'
         # ranges (it keeps what a first-order form loses: 1 + w^2 >= 1)
         enclose = balls[op]
 
+        def hull(*ends: float) -> list:
+            return [enclose(*(interval(ends[k], ends[k + 1])
+                              for k in range(0, len(ends), 2)))]
+
         def evaluate(*xs: Affine) -> Affine:
             result = form(*xs)
             if result.is_constant():
                 return result
-            if op in _FLOAT_BOUNDS:  # + - * in floats, each end rounded outward
-                result.bound = _FLOAT_BOUNDS[op](*xs)
+            if op in _FLOAT_BOUNDS:  # + - * /, fabs, fmin, fmax in doubles
+                low, high = _FLOAT_BOUNDS[op](*xs)
             else:
                 # the node's own operation on both ranges, even when both arguments are
-                # one form (x / x, x^x, fmin(x, x): fabs, fmin, fmax and if_else return
-                # their argument where the ranges decide them); a square is a product,
-                # bounded in floats above
-                ends = enclose(*(interval(*x.range()) for x in xs))
-                if ends.is_finite():
-                    # an Arb ball's end is rounded outward: a square root reaches below 0
-                    low = max(lower(ends), 0.0) if op in _NONNEGATIVE else lower(ends)
-                    result.bound = low, upper(ends)
+                # one form (x^x: an operation on one form twice is no square)
+                (ends,) = _arb_rows(hull, *(r for x in xs for r in x.range()))
+                low, high = ends[:, 1], ends[:, 2]
+                if op in _NONNEGATIVE:  # an Arb ball's end is rounded outward
+                    low = np.maximum(low, 0.0)
+            result.bound = (np.where(np.isnan(low), -_INF, low),
+                            np.where(np.isnan(high), _INF, high))
             return result
         return evaluate
 
-    balls = _table(flint)
     table: dict[int, Callable[..., Affine]] = {op: unary(op) for op in elementary}
     table.update({
         ca.OP_ADD: _add, ca.OP_SUB: _sub, ca.OP_MUL: _mul, ca.OP_NEG: _neg,
@@ -466,22 +648,21 @@ def _table_of(flint: Any) -> dict[int, Callable[..., Affine]]:
         ca.OP_FABS: _fabs, ca.OP_FMIN: _fmin, ca.OP_FMAX: _fmax, ca.OP_SIGN: sign,
         ca.OP_LT: compare(lambda lo, hi: (hi < 0, lo >= 0)),
         ca.OP_LE: compare(lambda lo, hi: (hi <= 0, lo > 0)),
-        ca.OP_EQ: compare(lambda lo, hi: (lo == hi == 0, lo > 0 or hi < 0)),
-        ca.OP_NE: compare(lambda lo, hi: (lo > 0 or hi < 0, lo == hi == 0)),
-        ca.OP_NOT: lambda x: const(x, float(not _truth(x))),
-        ca.OP_AND: lambda x, y: const(x, float(_truth(x) and _truth(y))),
-        ca.OP_OR: lambda x, y: const(x, float(_truth(x) or _truth(y))),
+        ca.OP_EQ: compare(lambda lo, hi: ((lo == 0) & (hi == 0), (lo > 0) | (hi < 0))),
+        ca.OP_NE: compare(lambda lo, hi: ((lo > 0) | (hi < 0), (lo == 0) & (hi == 0))),
+        ca.OP_NOT: lambda x: const(x, np.where(truth(x), 0.0, 1.0)),
+        ca.OP_AND: lambda x, y: const(x, np.where(truth(x) & truth(y), 1.0, 0.0)),
+        ca.OP_OR: lambda x, y: const(x, np.where(truth(x) | truth(y), 1.0, 0.0)),
         ca.OP_IF_ELSE_ZERO: if_else_zero,
     })
-    for op in (*elementary, ca.OP_ADD, ca.OP_SUB, ca.OP_MUL, ca.OP_SQ, ca.OP_DIV,
-               ca.OP_POW, ca.OP_CONSTPOW, ca.OP_FABS, ca.OP_FMIN, ca.OP_FMAX):
-        if op in balls:
-            table[op] = bounded(op, table[op])
+    for op in (ca.OP_ADD, ca.OP_SUB, ca.OP_MUL, ca.OP_SQ, ca.OP_DIV, ca.OP_POW,
+               ca.OP_CONSTPOW, ca.OP_FABS, ca.OP_FMIN, ca.OP_FMAX):
+        table[op] = bounded(op, table[op])
     return table
 
 
 class AffineFunction:
-    """A ``casadi.Function`` (SX) evaluated on affine forms.
+    """A ``casadi.Function`` (SX) evaluated on batches of affine forms.
 
     Parameters
     ----------
@@ -510,8 +691,8 @@ class AffineFunction:
                 raise EnclosureError(f"`{name}` must be an integer in [{int(name != 'ball')}"
                                      f", {top}], got {value!r}")
         self.function, self.symbols, self.ball = function, symbols, ball
-        flint = arb_module()
-        table = _table_of(flint)
+        self._failures = _Failures(1)
+        table = _table_of(arb_module(), lambda: self._failures)
         self._if_else_zero = table[ca.OP_IF_ELSE_ZERO]
         self._code = _compile(function, table,
                               lambda v: Affine.constant(v, symbols, ball), "affine arithmetic")
@@ -519,23 +700,39 @@ class AffineFunction:
         self._rows = [function.sparsity_out(k).get_triplet() for k in range(function.n_out())]
 
     def __call__(self, *inputs: Sequence) -> list[list[Affine]]:
-        """The output forms at the input forms.
+        """The output forms of :meth:`evaluate`, every row enclosed.
+
+        Raises
+        ------
+        UndecidedError
+            When a comparison, sign or if_else is undecided on a row's input set.
+        EnclosureError
+            When an elementary function is not finite on a row's range (the first
+            failure is the one raised).
+        """
+        outputs, failed = self.evaluate(*inputs)
+        if failed.any():
+            raise self._failures.first
+        return outputs
+
+    def evaluate(self, *inputs: Sequence) -> tuple[list[list[Affine]], np.ndarray]:
+        """The output forms at the input forms, and the rows that failed.
 
         Parameters
         ----------
         *inputs : sequences of Affine or float
             One flat sequence per input of the function, its nonzeros column-major; a
-            float is the exact form of its binary value.
+            float is the exact form of its binary value.  The forms have one row or B
+            rows each.
 
         Returns
         -------
         list of lists of Affine
             One flat list per output, column-major (structural zeros are exact 0).
-
-        Raises
-        ------
-        UndecidedError
-            When a comparison, sign or if_else is undecided on the input set.
+        numpy.ndarray of bool, (B,)
+            The rows that could not be enclosed (an undecided comparison, sign or
+            if_else, an elementary function not finite on its argument's range): their
+            forms hold nothing.
         """
         if len(inputs) != len(self._sizes):
             raise EnclosureError(f"`{self.function.name()}` takes {len(self._sizes)} "
@@ -546,22 +743,27 @@ class AffineFunction:
             forms = [v if isinstance(v, Affine) else Affine.constant(float(v), n, ball)
                      for v in values]
             if len(forms) != self._sizes[k] or any(
-                    f.a.size != n or f.ball != ball for f in forms):
+                    f.a.shape[1] != n or f.ball != ball for f in forms):
                 raise EnclosureError(f"input {k} of `{self.function.name()}` takes "
                                      f"{self._sizes[k]} forms in {n} symbols ({ball} in "
                                      f"the ball), got {len(forms)}")
             args.append(forms)
+        rows = {f.rows for forms in args for f in forms} - {1}
+        if len(rows) > 1:
+            raise EnclosureError(f"the inputs of `{self.function.name()}` must have one "
+                                 f"row or the same number of rows, got {sorted(rows)}")
+        self._failures = _Failures(rows.pop() if rows else 1)
         f = self.function
         zero = Affine.constant(0.0, n, ball)
         outputs = [[zero] * f.numel_out(k) for k in range(f.n_out())]
         work: list[Any] = [None] * f.sz_w()
         # an overflow (inf - inf, inf * 0) leaves NaN in a form, whose range is then its
-        # bound (Affine.range): handled, not warned of
-        with np.errstate(over="ignore", invalid="ignore"):
+        # bound (Affine.range): handled, not warned of; so is a failed row's NaN
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             for kind, a, b, c in self._code:
                 if kind == _BINARY or (kind == _JUMP and len(c) == 2):
                     work[a] = b(work[c[0]], work[c[1]])
-                elif kind == _BRANCH:  # if_else_zero(c, x) of an if_else: decided or refused
+                elif kind == _BRANCH:  # if_else_zero(c, x) of an if_else: decided or failed
                     work[a] = self._if_else_zero(work[c[0]], work[c[1]])
                 elif kind in (_UNARY, _JUMP):
                     work[a] = b(work[c[0]])
@@ -572,6 +774,6 @@ class AffineFunction:
                 elif kind == _MERGE:  # an if_else: its branches are decided, so a sum
                     work[a] = _add(work[c[1]], work[c[2]])
                 else:
-                    rows, cols = self._rows[b][0][c], self._rows[b][1][c]
-                    outputs[b][rows + cols * f.size1_out(b)] = work[a]
-        return outputs
+                    rows_, cols = self._rows[b][0][c], self._rows[b][1][c]
+                    outputs[b][rows_ + cols * f.size1_out(b)] = work[a]
+        return outputs, self._failures.rows.copy()

@@ -26,16 +26,18 @@ reference:
 
 Then wherever the wheels are within their limits and the integrators run, W_dot = phi^T
 Q phi + R <= -lambda |phi|^2 on {W <= c} (lambda the least of the leaves'); W_dot = 0
-only where phi = 0 (the observer leaves the estimate error tau_tilde_d free).  What is
-not certified here: that {W <= c} keeps the wheels within their limits with alpha = 1
-(natural and mean-value enclosures of the torque law, over t and the 9 errors, are too
-wide: on the hull of {W <= 0.003} over 0.05 s of t the torque samples within [11, 34]
-N m, its enclosure is [-112, 157] N m, and that of its derivative in y_e 12,000 against
-30 sampled); :mod:`dcl_sym.verify.region_torque` decides it in affine forms over the
-ball.  The level is the largest c of a bisection (:func:`certified_level`)
-at which the branch-and-bound closes within its effort; the certificate
-(:func:`level_certificate`) holds the hulls, every leaf and the CasADi functions,
-serialized, and :func:`recheck_level` re-checks it.
+only where phi = 0 (the observer leaves the estimate error tau_tilde_d free); on every
+smaller level too (g_c bounds the ratio for every smaller |S_i|, and F_c holds the
+smaller set).  What is not certified here: that {W <= c} keeps the wheels within their
+limits with alpha = 1 (natural and mean-value enclosures of the torque law, over t and
+the 9 errors, are too wide: on the hull of {W <= 0.003} over 0.05 s of t the torque
+samples within [11, 34] N m, its enclosure is [-112, 157] N m, and that of its
+derivative in y_e 12,000 against 30 sampled); :mod:`dcl_sym.verify.region_torque`
+decides it in affine forms over the ball, at a level not above this one.  The level
+is the largest c of a bisection (:func:`certified_level`) at which the
+branch-and-bound closes within its effort; the certificate (:func:`level_certificate`)
+holds the hulls, every leaf and the CasADi functions, serialized, and
+:func:`recheck_level` re-checks it.
 """
 
 from __future__ import annotations
@@ -79,15 +81,35 @@ class LevelOptions:
         Sub-intervals of the period for the hulls of omega_c and v_r, >= 1.
     quadratic_boxes : int
         Boxes the branch-and-bound on Q evaluates at most at one level, >= 1.
+    torque_levels : tuple of float
+        The levels [m^2] (each > 0) at which the torque side
+        (:func:`dcl_sym.verify.region_torque.torque_level`) is tried, from the largest
+        down, those above Q's certified level left out: the first proven is the claim's
+        level.  The default is what ``make verify`` affords (2 s of CPU; 0.004 takes 9 s,
+        0.01 30 s).
+    torque_slices : int
+        The slices of the period the torque side starts with, >= 1.
+    torque_evaluations : int
+        The affine evaluations the torque side may spend at one level, >= 1.
     """
 
     high: float = 0.04
     bisections: int = 3
     times: int = 64
     quadratic_boxes: int = 1200
+    torque_levels: tuple[float, ...] = (0.003,)
+    torque_slices: int = 1024
+    torque_evaluations: int = 2000
 
     def __post_init__(self) -> None:
-        for name in ("bisections", "times", "quadratic_boxes"):
+        levels = self.torque_levels
+        if not (isinstance(levels, tuple) and levels and all(
+                isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c)
+                and c > 0 for c in levels)):
+            raise ParameterError(f"`torque_levels` must be a non-empty tuple of finite "
+                                 f"numbers > 0, got {levels!r}")
+        for name in ("bisections", "times", "quadratic_boxes", "torque_slices",
+                     "torque_evaluations"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ParameterError(f"`{name}` must be an integer >= 1, got {value!r}")

@@ -22,21 +22,27 @@ ball by cells: a cell is the whole ball (xi in the unit ball: 9 ball symbols) or
 square of (xi_1, xi_2) (y_e and the heading's coordinate, the two that omega_c moves
 with) with the other seven in the ball of radius sqrt(1 - d^2), d the square's least
 distance from 0 (a superset of the ball's part over the square; squares outside the
-disk are dropped).  t is one more noise symbol, in a box.  The map's constants are
+disk are dropped).  t is one more noise symbol, in a box.  The open pieces are
+evaluated a round at a time, one batch of affine forms per kind of cell.  The map's constants are
 doubles, so the demand is evaluated at c (1 + 2^-30): the image of the ball then holds
 {W <= c}.  A (slice, cell) closes when
 the upper bounds of h_i from the affine forms (:mod:`dcl_sym.verify.affine`) are both <
 tau_max; otherwise it is split: in t while the slice is wider than span / 256 or when
 the same cell at the slice's middle time closes, else the cell (the ball into the four
 quadrants' squares of [-1, 1]^2, a square into four).  A piece with an undecided
-if_else (none in the paper's law) does not close.  :func:`torque_certificate` writes
-what an independent checker re-evaluates (the tests' ``check_torque``, with an affine
-evaluator of its own).  Not yet part of the claim's decision (see the verification
-guide: its cost, about half a minute of CPU at c = 0.003).
+if_else (none in the paper's law) does not close.
+
+:func:`torque_level` tries the levels of :class:`dcl_sym.verify.region_level.LevelOptions`
+from the largest down (those above Q's certified level left out), and the first proven
+is the claim's level (:mod:`dcl_sym.verify.region_claims`).  :func:`torque_certificate`
+writes what :func:`recheck_torque` (the verify cache, before it uses a stored result) and
+an independent checker (the tests' ``check_torque``, with an affine evaluator of its
+own) re-evaluate.
 """
 
 from __future__ import annotations
 
+import bisect
 import math
 from typing import Any
 
@@ -53,9 +59,11 @@ from ..core.model import BODY_FRAME, plant_acceleration
 from ..core.reference import REFERENCES, reference_signals
 from ..core.tracking import error_dynamics
 from ..errors import ParameterError
-from .affine import Affine, AffineFunction, UndecidedError
+from .affine import Affine, AffineFunction
+from .region_level import LevelOptions
 
-__all__ = ["FORMAT", "torque_bnb", "torque_certificate", "torque_functions"]
+__all__ = ["FORMAT", "recheck_torque", "torque_bnb", "torque_certificate", "torque_functions",
+           "torque_level"]
 
 #: The depth to which CasADi merges identical subexpressions while the demand is built
 #: (the law's identically zero A - A terms of two separate nodes become x - x = 0).
@@ -129,17 +137,24 @@ def torque_functions(controller: Controller, claim: RegionClaim) -> ca.Function:
         ca.SX.set_max_depth(depth)
 
 
-def _cell_forms(cell: tuple | None, ball: int) -> list[Affine] | None:
-    """xi's forms on a cell (see the module doc), None for a square outside the disk."""
-    if cell is None:
+def _cell_forms(cells: list[tuple | None], ball: int) -> list[Affine]:
+    """xi's forms on cells of one kind (see the module doc), a row each: the whole ball
+    (``ball`` 9, the cells None) or squares inside the disk (``ball`` 7)."""
+    if ball == 9:
         return [Affine.symbol(j, _SYMBOLS, ball) for j in range(9)]
-    d2 = sum(0.0 if lo <= 0 <= hi else min(lo * lo, hi * hi) for lo, hi in cell)
-    if d2 >= 1.0:
-        return None
-    rho = math.nextafter(math.sqrt(1.0 - d2), math.inf) * (1 + 2.0 ** -40)
+    boxes = np.array(cells, dtype=float)  # (B, 2, 2)
+    nearest = np.where((boxes[:, :, 0] <= 0) & (boxes[:, :, 1] >= 0), 0.0,
+                       np.minimum(boxes[:, :, 0] ** 2, boxes[:, :, 1] ** 2)).sum(axis=1)
+    rho = np.nextafter(np.sqrt(np.maximum(1.0 - nearest, 0.0)), np.inf) * (1 + 2.0 ** -40)
     rest = [Affine.symbol(j, _SYMBOLS, ball, 0.0, rho) for j in range(7)]
-    squares = [Affine.interval(lo, hi, 7 + j, _SYMBOLS, ball) for j, (lo, hi) in enumerate(cell)]
+    squares = [Affine.interval(boxes[:, j, 0], boxes[:, j, 1], 7 + j, _SYMBOLS, ball)
+               for j in range(2)]
     return [rest[0], *squares, *rest[1:]]
+
+
+def _inside(cell: tuple) -> bool:
+    """Whether a square meets the open unit disk (d^2 < 1, d its least distance from 0)."""
+    return sum(0.0 if lo <= 0 <= hi else min(lo * lo, hi * hi) for lo, hi in cell) < 1.0
 
 
 def _quarters(cell: tuple | None) -> list[tuple]:
@@ -147,19 +162,53 @@ def _quarters(cell: tuple | None) -> list[tuple]:
         cell = ((-1.0, 1.0), (-1.0, 1.0))
     (a1, b1), (a2, b2) = cell
     m1, m2 = 0.5 * (a1 + b1), 0.5 * (a2 + b2)
-    return [((u, v), (p, q)) for u, v in ((a1, m1), (m1, b1)) for p, q in ((a2, m2), (m2, b2))]
+    quarters = [((u, v), (p, q)) for u, v in ((a1, m1), (m1, b1))
+                for p, q in ((a2, m2), (m2, b2))]
+    return [q for q in quarters if _inside(q)]
 
 
-def _demand(forms: list[Affine], rate: float) -> float:
-    """The larger wheel's upper bound of |tau_i| + |tau_dot_i| / k."""
+def _demand(forms: list[Affine], failed: np.ndarray, rate: float) -> np.ndarray:
+    """The larger wheel's upper bound of |tau_i| + |tau_dot_i| / k, per row (rounded
+    up; inf on a failed row)."""
     tau, tau_dot = forms[0:2], forms[2:4]
-    return max(max(-x.range()[0], x.range()[1]) + max(-y.range()[0], y.range()[1]) / rate
-               for x, y in zip(tau, tau_dot, strict=True))
+    h = np.full(failed.shape, -np.inf)
+    for x, y in zip(tau, tau_dot, strict=True):
+        (a, b), (p, q) = x.range(), y.range()
+        turn = np.nextafter(np.maximum(-p, q) / rate, np.inf)
+        h = np.maximum(h, np.nextafter(np.maximum(-a, b) + turn, np.inf))
+    return np.where(failed, np.inf, h)
+
+
+class _Demand:
+    """The demand's upper bounds on pieces (slice, cell), a batch per kind of cell."""
+
+    def __init__(self, function: ca.Function, level: float, rate: float) -> None:
+        self.evaluators = {9: AffineFunction(function, _SYMBOLS, 9),
+                           7: AffineFunction(function, _SYMBOLS, 7)}
+        self.level, self.rate = level, rate
+
+    def __call__(self, pieces: list[tuple], at_middle: bool = False) -> np.ndarray:
+        """h per piece (low, high, cell): over its slice of t, or at its middle time."""
+        h = np.empty(len(pieces))
+        for ball in (9, 7):
+            rows = [k for k, piece in enumerate(pieces) if (piece[2] is None) == (ball == 9)]
+            if not rows:
+                continue
+            low = np.array([pieces[k][0] for k in rows])
+            high = np.array([pieces[k][1] for k in rows])
+            time = (Affine.constant(0.5 * (low + high), _SYMBOLS, ball) if at_middle else
+                    Affine.interval(low, high, _SYMBOLS - 1, _SYMBOLS, ball))
+            xi = _cell_forms([pieces[k][2] for k in rows], ball)
+            outputs, failed = self.evaluators[ball].evaluate([time], xi, [self.level])
+            h[rows] = _demand([f for out in outputs for f in out],
+                              np.broadcast_to(failed, low.shape), self.rate)
+        return h
 
 
 def torque_bnb(function: ca.Function, claim: RegionClaim, c: float, slices: int,
                max_evaluations: int, rate: float = BOUNDARY_RATE) -> dict[str, Any]:
-    """Decide h_i < tau_max on {W <= c} x [0, span] by branch-and-bound (module doc).
+    """Decide h_i < tau_max on {W <= c} x [0, span] by branch-and-bound (module doc),
+    the open pieces evaluated a round at a time, in batches.
 
     Parameters
     ----------
@@ -172,7 +221,7 @@ def torque_bnb(function: ca.Function, claim: RegionClaim, c: float, slices: int,
     slices : int
         The slices of the period it starts with, >= 1.
     max_evaluations : int
-        The affine evaluations it may spend, >= 1.
+        The affine evaluations (pieces) it may spend, >= 1.
     rate : float, optional
         k [1/s] (default the anti-windup rule's).
 
@@ -182,56 +231,48 @@ def torque_bnb(function: ca.Function, claim: RegionClaim, c: float, slices: int,
         ``status`` ("proven" or "undecided"), ``leaves`` (each closed (slice, cell):
         ``[t_low, t_high, cell or None, bound]``, bound [N m] the larger wheel's upper
         bound of h_i), ``bound`` (the largest leaf bound), ``evaluations``, ``open``
-        (the pieces left when the effort ran out).
+        (the pieces left when the effort ran out) and ``slices``.
     """
     if not (isinstance(c, (int, float)) and math.isfinite(c) and c > 0):
         raise ParameterError(f"`c` must be a finite number > 0, got {c!r}")
     for name, value in (("slices", slices), ("max_evaluations", max_evaluations)):
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise ParameterError(f"`{name}` must be an integer >= 1, got {value!r}")
-    evaluators = {9: AffineFunction(function, _SYMBOLS, 9),
-                  7: AffineFunction(function, _SYMBOLS, 7)}
     span, limit = float(claim.span), float(claim.tau_max)
-    stack = [(span * k / slices, span * (k + 1) / slices if k + 1 < slices else span, None)
-             for k in reversed(range(slices))]
-    leaves, evaluations = [], 0
-
     # the map's constants are doubles: evaluated a little above c, the image of the ball
     # holds {W <= c} whatever their rounding
-    level = c * (1 + _MARGIN)
-
-    def demand(evaluator: AffineFunction, time: Affine, xi: list[Affine]) -> float:
-        try:
-            return _demand([f for out in evaluator([time], xi, [level]) for f in out], rate)
-        except UndecidedError:
-            return math.inf
-    while stack and evaluations < max_evaluations:
-        low, high, cell = stack.pop()
-        ball = 9 if cell is None else 7
-        xi = _cell_forms(cell, ball)
-        if xi is None:
-            continue
-        evaluations += 1
-        time = Affine.interval(low, high, _SYMBOLS - 1, _SYMBOLS, ball)
-        h = demand(evaluators[ball], time, xi)
-        if h < limit:
-            leaves.append([low, high, None if cell is None else [list(r) for r in cell], h])
-            continue
+    demand = _Demand(function, c * (1 + _MARGIN), rate)
+    frontier = [(span * k / slices, span * (k + 1) / slices if k + 1 < slices else span,
+                 None) for k in range(slices)]
+    leaves, evaluations = [], 0
+    while frontier and evaluations < max_evaluations:
+        batch, frontier = (frontier[:max_evaluations - evaluations],
+                           frontier[max_evaluations - evaluations:])
+        evaluations += len(batch)
+        h = demand(batch)
+        failing = []
+        for (low, high, cell), bound in zip(batch, h.tolist(), strict=True):
+            if bound < limit:
+                leaves.append([low, high, None if cell is None else [list(r) for r in cell],
+                               bound])
+            else:
+                failing.append((low, high, cell))
         # t or the cell: t while the slice is wide, then the cell when the same cell at
         # the slice's middle time does not close either
-        middle = 0.5 * (low + high)
-        split_t = high - low > span / _WIDE
-        if not split_t:
-            evaluations += 1
-            split_t = demand(evaluators[ball], Affine.constant(middle, _SYMBOLS, ball),
-                             xi) < limit
-        if split_t:
-            stack += [(middle, high, cell), (low, middle, cell)]
-        else:
-            stack += [(low, high, q) for q in _quarters(cell)]
-    status = "proven" if not stack else "undecided"
+        narrow = [piece for piece in failing if piece[1] - piece[0] <= span / _WIDE]
+        evaluations += len(narrow)
+        closes = dict(zip(narrow, (demand(narrow, at_middle=True) < limit).tolist()
+                          if narrow else [], strict=True))
+        for low, high, cell in failing:
+            if closes.get((low, high, cell), True):
+                middle = 0.5 * (low + high)
+                frontier += [(low, middle, cell), (middle, high, cell)]
+            else:
+                frontier += [(low, high, q) for q in _quarters(cell)]
+    status = "proven" if not frontier else "undecided"
     return {"status": status, "leaves": leaves, "evaluations": evaluations,
-            "bound": max((leaf[3] for leaf in leaves), default=None), "open": len(stack)}
+            "bound": max((leaf[3] for leaf in leaves), default=None), "open": len(frontier),
+            "slices": slices}
 
 
 #: The torque certificate's format.
@@ -261,12 +302,122 @@ def torque_certificate(function: ca.Function, claim: RegionClaim, c: float,
     -------
     dict
         JSON-ready: ``format``, ``claim``, ``level``, ``evaluated_at`` (c (1 + 2^-30)),
-        ``tau_max``, ``rate``, ``span``, ``leaves`` and ``function`` (serialized).
+        ``tau_max``, ``rate``, ``span``, ``slices`` (the period's starting slices),
+        ``leaves`` and ``function`` (serialized).
     """
     if found.get("status") != "proven":
         raise ParameterError(f"a torque certificate needs a proven result, got "
                              f"{found.get('status')!r}")
     return {"format": FORMAT, "claim": claim.id, "level": c,
             "evaluated_at": c * (1 + _MARGIN), "tau_max": float(claim.tau_max),
-            "rate": rate, "span": float(claim.span), "leaves": found["leaves"],
-            "function": function.serialize()}
+            "rate": rate, "span": float(claim.span), "slices": found["slices"],
+            "leaves": found["leaves"], "function": function.serialize()}
+
+
+def torque_level(controller: Controller, claim: RegionClaim, highest: float,
+                 options: LevelOptions | None = None) -> dict[str, Any]:
+    """The largest of ``options.torque_levels`` not above ``highest`` (Q's certified
+    level) at which :func:`torque_bnb` proves the demand below the limit, tried from the
+    largest down, with its certificate.
+
+    Parameters
+    ----------
+    controller : Controller
+        The controller that declares the claim.
+    claim : RegionClaim
+        The claim, with a quadratic form that declares ``normalized`` coordinates.
+    highest : float
+        The largest level that may be certified [m^2] (> 0).
+    options : LevelOptions, optional
+        The effort (``torque_levels``, ``torque_slices``, ``torque_evaluations``).
+
+    Returns
+    -------
+    dict
+        ``level`` (c [m^2], None when no level was proven), ``bound`` (the largest
+        leaf's bound of h_i [N m]), ``leaves``, ``evaluations`` (at that level),
+        ``tried`` (each level tried: ``[c, status, evaluations]``) and ``certificate``
+        (:func:`torque_certificate`, None without a level).
+    """
+    options = options or LevelOptions()
+    if not (isinstance(highest, (int, float)) and math.isfinite(highest) and highest > 0):
+        raise ParameterError(f"`highest` must be a finite number > 0, got {highest!r}")
+    function = torque_functions(controller, claim)
+    tried = []
+    for c in sorted((c for c in options.torque_levels if c <= highest), reverse=True):
+        found = torque_bnb(function, claim, float(c), options.torque_slices,
+                           options.torque_evaluations)
+        tried.append([float(c), found["status"], found["evaluations"]])
+        if found["status"] == "proven":
+            return {"level": float(c), "bound": found["bound"],
+                    "leaves": len(found["leaves"]), "evaluations": found["evaluations"],
+                    "tried": tried,
+                    "certificate": torque_certificate(function, claim, float(c), found)}
+    return {"level": None, "bound": None, "leaves": None, "evaluations": None,
+            "tried": tried, "certificate": None}
+
+
+def _covers(leaves: list, span: float, slices: int) -> bool:
+    """Whether the leaves (slice, cell) cover [0, span] x the ball as :func:`torque_bnb`
+    splits it: each of the ``slices`` equal slices (whole ball) is a leaf, or both its
+    halves in t, or all its quarters inside the disk, are covered in turn (the same
+    doubles: the pieces are rebuilt from the top, never inferred from the leaves).  Only
+    pieces that hold a leaf are split."""
+    def key(cell: Any) -> tuple | None:
+        return None if cell is None else tuple(tuple(map(float, r)) for r in cell)
+
+    closed = {(float(low), float(high), key(cell)) for low, high, cell, *_ in leaves}
+    items = sorted(closed, key=lambda piece: piece[0])
+    lows = [piece[0] for piece in items]
+
+    def within(cell: tuple | None, outer: tuple | None) -> bool:
+        return outer is None or (cell is not None and all(
+            o[0] <= c[0] and c[1] <= o[1] for c, o in zip(cell, outer, strict=True)))
+
+    def holds_leaf(low: float, high: float, cell: tuple | None) -> bool:
+        for k in range(bisect.bisect_left(lows, low), len(items)):
+            lo, hi, inner = items[k]
+            if lo >= high:
+                return False
+            if hi <= high and within(inner, cell):
+                return True
+        return False
+
+    known: dict[tuple, bool] = {}
+
+    def covered(piece: tuple) -> bool:
+        if piece in closed:
+            return True
+        if piece not in known:
+            low, high, cell = piece
+            middle, holds = 0.5 * (low + high), holds_leaf(low, high, cell)
+            known[piece] = holds and (
+                (low < middle < high and covered((low, middle, cell))
+                 and covered((middle, high, cell)))
+                or all(covered((low, high, q)) for q in _quarters(cell)))
+        return known[piece]
+    return all(covered((span * k / slices, span * (k + 1) / slices if k + 1 < slices
+                        else span, None)) for k in range(slices))
+
+
+def recheck_torque(cert: dict, controller: Controller, claim: RegionClaim) -> bool:
+    """Re-check a torque certificate (:func:`torque_certificate`) for ``claim``: its
+    limit, period and k the claim's, its function the claim's demand, its leaves a cover
+    of the period and the ball (:func:`_covers`), and on every leaf the demand's bound,
+    re-evaluated (a batch), below the limit.  False at the first that does not hold."""
+    try:
+        c, slices, leaves = float(cert["level"]), int(cert["slices"]), list(cert["leaves"])
+        agree = (cert.get("format") == FORMAT and cert["tau_max"] == float(claim.tau_max)
+                 and cert["span"] == float(claim.span) and cert["rate"] == BOUNDARY_RATE
+                 and cert["evaluated_at"] == c * (1 + _MARGIN) and c > 0 and slices >= 1)
+        if not agree or cert["function"] != torque_functions(controller, claim).serialize():
+            return False
+        pieces = [(float(low), float(high), None if cell is None else
+                   tuple(tuple(map(float, r)) for r in cell)) for low, high, cell, _ in leaves]
+    except (KeyError, TypeError, ValueError):
+        return False
+    if not pieces or not _covers(leaves, float(claim.span), slices):
+        return False
+    function = ca.Function.deserialize(cert["function"])
+    h = _Demand(function, cert["evaluated_at"], BOUNDARY_RATE)(pieces)
+    return bool(np.all(h < float(claim.tau_max)))

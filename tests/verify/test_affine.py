@@ -148,3 +148,41 @@ def test_an_overflow_leaves_the_bound_never_a_nan_range():
     q = t / (1.01 - u[0])
     f = ca.Function("overflow", [t, u], [ca.exp(-0.18493 * (q / (q + 2)))])
     _assert_samples_enclosed(f, 0.3765844160294005, 1.3765844160294005, seed=4)
+
+
+def test_a_batch_of_rows_is_each_row_evaluated_alone():
+    # rows share the walk of the instructions, never their values: each row of a batch
+    # of slices of t has the form (centre, coefficients, error, range) it has alone
+    lows, highs = np.array([0.1, 0.15, 0.2, 0.25]), np.array([0.2, 0.3, 0.21, 0.5])
+    coordinates = [Affine.symbol(j, N, BALL) for j in range(BALL)]
+    f = AffineFunction(FUNCTION, N, BALL)
+    together = f([Affine.interval(lows, highs, BALL, N, BALL)], coordinates)[0]
+    for k, (low, high) in enumerate(zip(lows, highs, strict=True)):
+        alone = f([Affine.interval(low, high, BALL, N, BALL)], coordinates)[0]
+        for row, single in zip(together, alone, strict=True):
+            # an output free of t is one row for the whole batch
+            rows = [np.broadcast_to(v, (4, *np.shape(v)[1:]))[k] for v in
+                    (row.c, row.a, row.e, *row.range())]
+            for mine, its in zip(rows, (single.c, single.a, single.e, *single.range()),
+                                 strict=True):
+                assert np.array_equal(mine, its[0])
+
+
+def test_a_row_that_fails_leaves_the_others_enclosed():
+    # t > 0.2 is decided on [0.05, 0.1] and [0.3, 0.4], not on [0.15, 0.25]: that row
+    # fails (evaluate names it, the call raises), the others hold their samples
+    f = ca.Function("s", [t, u], [ca.if_else(t > 0.2, u[0] * t, 10 + u[1]) + ca.sqrt(t)])
+    lows, highs = np.array([0.05, 0.15, 0.3]), np.array([0.1, 0.25, 0.4])
+    coordinates = [Affine.symbol(j, N, BALL) for j in range(BALL)]
+    time = Affine.interval(lows, highs, BALL, N, BALL)
+    outputs, failed = AffineFunction(f, N, BALL).evaluate([time], coordinates)
+    assert failed.tolist() == [False, True, False]
+    low, high = outputs[0][0].range()
+    for k in (0, 2):
+        values = [float(f(tk, x)) for tk in (lows[k], highs[k]) for x in _points(40, 6)]
+        assert low[k] <= min(values) and max(values) <= high[k]
+    with pytest.raises(UndecidedError, match="undecided"):
+        AffineFunction(f, N, BALL)([time], coordinates)
+    with pytest.raises(EnclosureError, match="same number of rows"):
+        AffineFunction(f, N, BALL)([time], [Affine.symbol(0, N, BALL, np.zeros(2)),
+                                            *coordinates[1:]])

@@ -30,10 +30,15 @@ from dcl_sym.core.tracking import inverse_error_transform  # noqa: E402
 from dcl_sym.errors import ParameterError  # noqa: E402
 from dcl_sym.verify.affine import Affine, AffineFunction  # noqa: E402
 from dcl_sym.verify.region import claim_search  # noqa: E402
+from dcl_sym.verify.region_level import LevelOptions  # noqa: E402
 from dcl_sym.verify.region_torque import (  # noqa: E402
+    _covers,
+    _quarters,
+    recheck_torque,
     torque_bnb,
     torque_certificate,
     torque_functions,
+    torque_level,
 )
 from tests.verify.certificate_check import check_torque, slice_bounds  # noqa: E402
 
@@ -175,3 +180,65 @@ def test_the_hardest_slice_at_c_0_003_is_below_the_limit_by_both_evaluators(dema
     for w in (0, 1):
         assert sampled[w] <= min(mine[w], checker[w])
         assert max(mine[w], checker[w]) < CLAIM.tau_max and checker[w] <= 1.1 * mine[w]
+
+
+def test_the_package_s_recheck_accepts_the_certificate_and_rejects_its_corruptions(small):
+    # the verify cache's re-check (the package's own evaluator, a batch): the claim's
+    # limit, period, k and demand, a cover of the period and the ball, every leaf below
+    # the limit
+    cert = json.loads(json.dumps(small[1]))
+    assert recheck_torque(cert, PAPER, CLAIM)
+    other = dataclasses.replace(CLAIM, tau_d=(10.0, 25.0))
+    corruptions = {
+        "missing leaf": lambda c: c["leaves"].pop(len(c["leaves"]) // 2),
+        "raised level": lambda c: c.update(level=0.02, evaluated_at=0.02 * (1 + 2.0 ** -30)),
+        "evaluated below": lambda c: c.update(evaluated_at=c["level"]),
+        "lower limit": lambda c: c.update(tau_max=24.0),
+        "other demand": lambda c: c.update(function=torque_functions(PAPER, other).serialize()),
+        "no slices": lambda c: c.pop("slices"),
+        "a slice moved": lambda c: c["leaves"][0].__setitem__(1, c["leaves"][0][1] * 0.99),
+    }
+    for how, corrupt in corruptions.items():
+        bad = json.loads(json.dumps(cert))
+        corrupt(bad)
+        assert not recheck_torque(bad, PAPER, CLAIM), how
+    # a limit the demand exceeds: the cover holds, a leaf's re-evaluated bound does not
+    assert not recheck_torque(cert, PAPER, dataclasses.replace(CLAIM, tau_max=24.0))
+
+
+def test_the_cover_is_rebuilt_from_the_top_with_cells():
+    # [0, 1] in one slice, split into its four quadrants' squares; one square split in
+    # t, another into its quarters inside the disk: a cover; less any leaf, none
+    whole = [[0.0, 1.0, [list(r) for r in q], 1.0] for q in _quarters(None)]
+    first, second, *rest = whole
+    split_t = [[0.0, 0.5, first[2], 1.0], [0.5, 1.0, first[2], 1.0]]
+    squares = _quarters(tuple(map(tuple, second[2])))
+    corner = ((-1.0, -0.5), (0.5, 1.0))  # split once more
+    squares.remove(corner)
+    inner = _quarters(corner)
+    assert len(inner) == 3  # its own corner square lies outside the unit disk
+    cells = [[0.0, 1.0, [list(r) for r in q], 1.0] for q in (*squares, *inner)]
+    leaves = split_t + cells + rest
+    assert _covers(leaves, 1.0, 1)
+    for k in range(len(leaves)):
+        assert not _covers(leaves[:k] + leaves[k + 1:], 1.0, 1), k
+    assert not _covers(leaves, 1.0, 2)  # other starting slices
+
+
+def test_the_torque_level_is_the_largest_proven_below_q_s(demand):
+    effort = LevelOptions(torque_levels=(1e-3, 2e-4, 1e-4), torque_slices=32,
+                          torque_evaluations=200)
+    found = torque_level(PAPER, CLAIM, 5e-4, effort)  # 1e-3 is above Q's: not tried
+    assert found["level"] == 2e-4 and [c for c, *_ in found["tried"]] == [2e-4]
+    assert found["bound"] < CLAIM.tau_max and recheck_torque(found["certificate"], PAPER,
+                                                             CLAIM)
+    starved = torque_level(PAPER, CLAIM, 5e-4, dataclasses.replace(effort,
+                                                                   torque_evaluations=1))
+    assert starved["level"] is None and starved["certificate"] is None
+    assert [s for _, s, _ in starved["tried"]] == ["undecided", "undecided"]
+    with pytest.raises(ParameterError, match="`highest` must be"):
+        torque_level(PAPER, CLAIM, 0.0, effort)
+    with pytest.raises(ParameterError, match="`torque_levels` must be"):
+        LevelOptions(torque_levels=(0.003, -1.0))
+    with pytest.raises(ParameterError, match="`torque_evaluations` must be"):
+        LevelOptions(torque_evaluations=0)
