@@ -15,13 +15,17 @@ the anti-windup's fraction alpha are re-checked in balls too (a wheel beyond its
 with the integrators held: the level is the torque limit's), and a claim that declares
 a quadratic form (:attr:`RegionClaim.quadratic`) has its identity W_dot = phi^T Q phi +
 R proven exactly (:func:`quadratic_identity`) and Q certified negative definite on the
-hull of {W <= c} at the largest level c a bisection reaches
+hull of {W <= c_Q} at the largest level c_Q a bisection reaches
 (:mod:`dcl_sym.verify.region_level`; its certificate is then the claim's when no
-branch-and-bound ran), reported with what it leaves open: that {W <= c} keeps the wheels
-within their limits with the integrators running.
+branch-and-bound ran), and the wheels kept within their limits with the integrators
+running on {W <= c} at the largest c <= c_Q the torque side proves
+(:mod:`dcl_sym.verify.region_torque`; its certificate under the key ``torque``).
 
 Status: ``proven`` with the level c when c > 10 floor and the branch-and-bound closed
-every box (c is then the search's estimate from above and a certified level at once);
+every box (c is then the search's estimate from above and a certified level at once),
+or when both certificates hold: {W <= c} (c the torque side's level) is then positively
+invariant along the limited loop and W_dot <= -lambda |phi|^2 on it, the search's level
+its estimate from above;
 ``holds-numerically`` with the level c when c > 10 floor (the neighbourhood left out is
 small beside the set) and the search converged (each chain's last ``quiet`` rounds
 found no rising point below its c (1 - tolerance), and the chains' levels agree within
@@ -58,6 +62,7 @@ from .region import (
 from .region_bnb import BoxOptions, branch_and_bound, certificate, rate_function
 from .region_level import FORMAT as LEVEL_FORMAT
 from .region_level import LevelOptions, certified_level, recheck_level
+from .region_torque import recheck_torque, torque_level
 
 #: The branch-and-bound's default effort in ``make verify`` (boxes evaluated).
 BOXES = 300
@@ -109,7 +114,11 @@ def verify_region_claim(controller: Controller, claim: RegionClaim,
     rigorous = rigorous_region(controller, claim, found, effort, levels)
     level, is_set = found["level"], found["level"] > SET * claim.floor
     bnb = rigorous["bnb"]
-    proven = is_set and bnb is not None and bnb["status"] == "proven"
+    torque = rigorous["torque"]
+    # proven by the shell's branch-and-bound, or by the level's two certificates (Q < 0
+    # on {W <= c_Q}, the wheels within their limits on {W <= c} for a c <= c_Q)
+    certified = torque is not None and torque["level"] is not None
+    proven = is_set and ((bnb is not None and bnb["status"] == "proven") or certified)
     holds = is_set and found["converged"]
     status = ("proven" if proven else "holds-numerically" if holds else
               "undecided" if is_set else "falsified")
@@ -129,8 +138,12 @@ def verify_region_claim(controller: Controller, claim: RegionClaim,
               f"({claim.tau_d[0]:g}, {claim.tau_d[1]:g}) N m, the {claim.reference} over "
               f"t in [0, {claim.span:.4g}] s; search: {effort}; W_dot > "
               f"{found['rate_tolerance']:.2g} counts as rising; "
-              + {"proven": f"proven: W_dot < 0 on {{{claim.floor:g} <= W <= {level:.4g}}} "
-                           "by branch-and-bound in ball arithmetic",
+              + {"proven": (f"proven: {{W <= {rigorous['torque']['level']:.4g}}} is "
+                            "positively invariant and W_dot <= -lambda |phi|^2 on it, by "
+                            "the certificates of Q and of the torque demand below; the "
+                            f"search's {level:.4g} is an estimate from above" if certified
+                            else f"proven: W_dot < 0 on {{{claim.floor:g} <= W <= "
+                            f"{level:.4g}}} by branch-and-bound in ball arithmetic"),
                  "holds-numerically": f"certified: no rising point on {{{claim.floor:g} <= W "
                                       f"<= {level:.4g}}}",
                  "undecided": f"not converged (a chain's last rounds still lowered its c, "
@@ -144,7 +157,8 @@ def verify_region_claim(controller: Controller, claim: RegionClaim,
               + f"; least W on the box's faces {found['face_min']:.4g} "
               f"at {_fmt(found['face_point'])}; {found['inside']} evaluated points inside"
               + _rigorous_detail(rigorous, claim))
-    check = CheckResult(summary, holds or proven, proven, level)
+    check = CheckResult(summary, holds or proven, proven,
+                        rigorous["torque"]["level"] if certified else level)
     counterexample = None if is_set else (found["worst"] if found["bound"] == "search"
                                           else found["face_point"])
     numbers = jsonable(found)
@@ -163,9 +177,16 @@ def recheck_region_claim(controller: Controller, claim: RegionClaim, result: Cla
     is taken by its key).  False at the first that does not hold."""
     numbers = result.numbers or {}
     cert = numbers.get("certificate")
-    if isinstance(cert, dict) and cert.get("format") == LEVEL_FORMAT and not recheck_level(
-            cert, claim.span):
-        return False
+    if isinstance(cert, dict) and cert.get("format") == LEVEL_FORMAT:
+        if not recheck_level(cert, claim.span):
+            return False
+        torque = cert.get("torque")
+        certified = ((numbers.get("rigorous") or {}).get("torque") or {}).get("level")
+        if (torque is None) != (certified is None):  # a level claimed without its proof
+            return False
+        if torque is not None and not (torque.get("level") == certified <= cert["level"]
+                                       and recheck_torque(torque, controller, claim)):
+            return False
     rising = (numbers.get("rigorous") or {}).get("rising")
     if rising and rising.get("proven"):
         p = controller.param_vector()
@@ -203,7 +224,8 @@ def _rigorous_detail(rigorous: dict, claim: RegionClaim) -> str:
                  "(alpha = 1), W_dot = phi^T Q phi + R with phi = "
                  f"{quadratic['phi']}, Q free of tau_tilde_d and of e_nu, int e_nu, and R <= "
                  "0 on {W <= c} (the observer cancels the estimate error, so W_dot = 0 "
-                 "wherever phi = 0)" + _level_detail(rigorous["level"], claim))
+                 "wherever phi = 0)" + _level_detail(rigorous["level"], rigorous["torque"],
+                                                       claim))
     stationary = rigorous["stationary"]
     if stationary is not None:
         text += (f"; W_dot = 0 at {_fmt(stationary['z'])} (its ball within "
@@ -224,29 +246,48 @@ def _rigorous_detail(rigorous: dict, claim: RegionClaim) -> str:
     return text
 
 
-def _level_detail(level: dict | None, claim: RegionClaim) -> str:
+def _level_detail(level: dict | None, torque: dict | None, claim: RegionClaim) -> str:
     """The certified level in words: where Q was proven negative definite, on how many
-    boxes, and what is left open."""
-    torque = ("that {W <= c} keeps the wheels within their limits with alpha = 1 (ball "
-              "enclosures of the torque law over t and the errors are too wide to decide it "
-              "within the verify budget)")
+    boxes, where the torque demand was proven below the limit, and what is left open."""
+    open_torque = ("that {W <= c} keeps the wheels within their limits with alpha = 1 ("
+                   "affine bounds of the demand over t and the ball not below tau_max "
+                   "within the verify budget at the levels tried: " + ", ".join(
+                       f"{c:.4g} {status} ({n} evaluations)" for c, status, n in
+                       (torque or {}).get("tried", [])) + ")")
     if level is None or level["level"] is None:
         tried = ", ".join(f"{c:.4g}: {status}" for c, status, _ in (level or {}).get(
             "tried", []))
         return (f"; left open: that Q is negative definite on {{V1 <= c}} (branch-and-bound "
-                f"at {tried or 'no level'}) and {torque}")
+                f"at {tried or 'no level'}) and {open_torque}")
     box = ", ".join(f"{n} in [{lo:.3g}, {hi:.3g}]" for n, (lo, hi) in
                     zip(level["names"], level["box"], strict=True))
     tried = ", ".join(f"{c:.4g} {status} ({boxes} boxes)" for c, status, boxes in
                       level["tried"])
-    return (f"; certified in ball arithmetic: Q(f) negative definite, lambda_max(Q) <= "
+    text = (f"; certified in ball arithmetic: Q(f) negative definite, lambda_max(Q) <= "
             f"-{level['bound']:.2g}, on F_c = {{{box}}} (omega_c and v_r over the period "
             f"as independent variables), the hull of {{W <= c}} for c = "
-            f"{level['level']:.4g}, with g = {level['g']:.4g} (R <= 0 there): "
-            f"branch-and-bound, {level['leaves']} leaves of {level['boxes']} boxes "
-            f"(levels tried: {tried}; certificate certificate_{claim.id}.json); so W_dot <= "
-            f"-{level['bound']:.2g} |phi|^2 on {{W <= {level['level']:.4g}}} wherever the "
-            f"wheels are within their limits and alpha = 1; left open: {torque}")
+            f"{level['level']:.4g}, with g = {level['g']:.4g} (R <= 0 there, and on every "
+            f"smaller level): branch-and-bound, {level['leaves']} leaves of "
+            f"{level['boxes']} boxes (levels tried: {tried}; certificate "
+            f"certificate_{claim.id}.json); so W_dot <= -{level['bound']:.2g} |phi|^2 on "
+            f"{{W <= {level['level']:.4g}}} wherever the wheels are within their limits "
+            "and alpha = 1")
+    if torque is None or torque["level"] is None:
+        return text + f"; left open: {open_torque}"
+    c = torque["level"]
+    tried = ", ".join(f"{t:.4g} {status} ({n} evaluations)" for t, status, n in
+                      torque["tried"])
+    return text + (
+        f"; certified in affine arithmetic (first-order forms over the unit ball of the "
+        f"normalized coordinates, W = c |xi|^2, and the slices of t): on {{W <= {c:.4g}}} "
+        f"and over the period both wheels' |tau_i| + |dtau_i/dt| / k <= "
+        f"{torque['bound']:.5g} < {claim.tau_max:g} N m, so the torque is not saturated "
+        f"and the integrators run (alpha = 1): branch-and-bound, {torque['leaves']} "
+        f"leaves of {torque['evaluations']} evaluations (levels tried: {tried}; "
+        f"certificate certificate_{claim.id}.json, its `torque`); together: W_dot <= "
+        f"-{level['bound']:.2g} |phi|^2 on {{W <= {c:.4g}}} along the limited closed "
+        "loop, so the set is positively invariant, and phi -> 0 from every start in it "
+        "(W is bounded below and phi_dot bounded on the set: Barbalat's lemma)")
 
 
 def _stationary_point(balls: BallFunction, bounds: np.ndarray, names: tuple[str, ...],
@@ -344,6 +385,7 @@ def rigorous_region(controller: Controller, claim: RegionClaim, found: dict,
     is_set = level > SET * claim.floor
     result = {"rising": rising, "bnb": None, "certificate": None,
               "quadratic": quadratic_identity(controller, claim), "level": None,
+              "torque": None,
               "stationary": _stationary_point(balls, bounds, names, claim.floor, level)
               if is_set else None}
     if is_set and result["stationary"] is None:  # else no box holding it can be closed
@@ -358,6 +400,11 @@ def rigorous_region(controller: Controller, claim: RegionClaim, found: dict,
         certified = certified_level(controller, claim, levels)
         cert = certified.pop("certificate")
         result["level"] = certified
+        if certified["level"] is not None:
+            torque = torque_level(controller, claim, certified["level"], levels)
+            if torque["certificate"] is not None:
+                cert["torque"] = torque["certificate"]
+            result["torque"] = {k: v for k, v in torque.items() if k != "certificate"}
         if result["certificate"] is None:
             result["certificate"] = cert
     return result
@@ -374,6 +421,14 @@ def _summary(found: dict, status: str, rigorous: dict) -> str:
                     f"{found['face_min']:.3g})")
         return (f"fails: W_dot = {found['worst_W_dot']:.3g} > 0 at W = {level:.3g}"
                 + (" (re-checked in balls)" if checked else ""))
+    torque = rigorous["torque"]
+    if status == "proven" and torque is not None and torque["level"] is not None:
+        return (f"c = {torque['level']:.4g} proven: W_dot <= "
+                f"-{rigorous['level']['bound']:.2g} |phi|^2 on {{W <= "
+                f"{torque['level']:.4g}}}, the wheels within their limits (Q < 0 certified "
+                f"to {rigorous['level']['level']:.4g}, the demand below tau_max to "
+                f"{torque['level']:.4g}); the search's estimate from above c <= {level:.4g}"
+                + (" (proven)" if checked else ""))
     if status == "proven":
         return (f"c = {level:.4g} proven by branch-and-bound in balls "
                 f"({rigorous['bnb']['boxes']} boxes)")

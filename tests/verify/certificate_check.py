@@ -338,13 +338,17 @@ class _Form:
     """c + sum_j a_j eps_j + [-e, e], every number an Arb ball; eps_0.. eps_{ball-1} in
     the unit ball, the rest in [-1, 1] each; ``hull`` an interval that also holds it."""
 
-    __slots__ = ("c", "a", "e", "ball", "hull")
+    __slots__ = ("c", "a", "e", "ball", "hull", "_linear")
 
     def __init__(self, c, a, e, ball, hull=None):
         self.c, self.a, self.e, self.ball, self.hull = c, a, e, ball, hull
+        self._linear = None
 
-    def linear(self) -> arb:  # an upper bound of |a . eps| over the set
-        return _norm(self.a[:self.ball]) + sum((abs(x) for x in self.a[self.ball:]), arb(0))
+    def linear(self) -> arb:  # an upper bound of |a . eps| over the set (a and ball fixed)
+        if self._linear is None:
+            self._linear = _norm(self.a[:self.ball]) + sum(
+                (abs(x) for x in self.a[self.ball:]), arb(0))
+        return self._linear
 
     def range(self) -> arb:
         r = self.linear() + self.e

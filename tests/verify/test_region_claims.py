@@ -27,8 +27,9 @@ QUICK = RegionOptions(samples=2000, rays=200, radii=16, starts=3)
 #: The verifier's options of tests/verify/test_report.py: the claim is decided once, in
 #: the cache both share (re-checked from its certificate before it is used).
 SHARED = VerifyOptions(samples=1000, starts=4)
-#: The certified level at a small effort, where the search's own result is tested.
-LOW = LevelOptions(high=0.01, bisections=1)
+#: The certified level at a small effort, where the search's own result is tested: the
+#: torque side starved, so that the certificates decide nothing.
+LOW = LevelOptions(high=0.01, bisections=1, torque_evaluations=1)
 
 
 @pytest.fixture(scope="module")
@@ -69,9 +70,10 @@ def test_the_paper_region_reports_its_level_with_the_search_s_rounds(result):
     agree = max(c["level"] for c in chains) * (1 - options.tolerance) <= level
     converged = agree and all(c["converged"] for c in chains)
     assert numbers["converged"] == converged
-    assert result.status == ("holds-numerically" if converged else "undecided")
-    assert (f"c = {level:.4g}, converged" if converged else
-            f"c <= {level:.4g} (proven), not converged") in result.summary
+    # the claim is proven on its certified level; the search's is the estimate from
+    # above beside it, its rising point re-checked
+    assert result.status == "proven"
+    assert f"the search's estimate from above c <= {level:.4g} (proven)" in result.summary
     assert "tau_max = 80 N m" in result.detail and "anti-windup" in result.detail
 
 
@@ -93,29 +95,59 @@ def test_the_paper_region_s_findings_are_made_rigorous(result):
     # limits W_dot is a quadratic form in phi plus R <= 0, proven exactly
     assert rising["load_lower"] > 1 and rising["alpha_upper"] < 1
     assert rigorous["quadratic"]["proven"]
-    assert "bound by the torque limit" in result.summary
+    assert "the level is bound by the torque limit" in result.detail
     assert "proven exactly: where the wheels are within their limits" in result.detail
 
 
-def test_q_is_certified_negative_definite_below_the_level_and_rechecked(result):
-    # the level's certificate, produced at the verifier's default effort, re-checked by
-    # the independent checker: Q < 0 on the hull of {W <= c}, c well below the search's
-    # estimate from above; the torque side is left open, so the claim stays undecided
+def test_the_paper_region_is_proven_at_its_certified_level_and_rechecked(result):
+    # both certificates, produced at the verifier's default effort, re-checked by the
+    # independent checker: Q < 0 on the hull of {W <= c_Q}, and the torque demand below
+    # the limit on {W <= c} for a c <= c_Q, well below the search's estimate from above
     import json
 
-    from tests.verify.certificate_check import check_level
+    from tests.verify.certificate_check import check_level, check_torque
 
-    level = result.numbers["rigorous"]["level"]
+    level, torque = result.numbers["rigorous"]["level"], result.numbers["rigorous"]["torque"]
     cert = result.numbers["certificate"]
-    assert 10 * CLAIM.floor < level["level"] < result.numbers["level"]
-    assert level["tried"][-1][1] == "proven" or any(s == "proven" for _, s, _ in
-                                                    level["tried"])
-    rechecked = check_level(json.dumps(cert), CLAIM.span)
-    assert rechecked == {"leaves": level["leaves"], "bound": level["bound"],
-                         "level": level["level"]}
-    assert f"Q < 0 certified on {{W <= {level['level']:.4g}}}" in result.summary
-    assert "left open: that {W <= c} keeps the wheels within their limits" in result.detail
-    assert result.status == "undecided"
+    assert 10 * CLAIM.floor < torque["level"] <= level["level"] < result.numbers["level"]
+    assert any(s == "proven" for _, s, _ in level["tried"])
+    assert check_level(json.dumps(cert), CLAIM.span) == {
+        "leaves": level["leaves"], "bound": level["bound"], "level": level["level"]}
+    checked = check_torque(json.dumps(cert["torque"]), CLAIM.tau_max, CLAIM.span)
+    assert checked["leaves"] == torque["leaves"] and checked["level"] == torque["level"]
+    assert torque["bound"] <= checked["bound"] * 1.1 and checked["bound"] < CLAIM.tau_max
+    assert result.status == "proven" and result.checks[0].proven
+    assert result.checks[0].value == torque["level"]
+    assert result.summary.startswith(f"c = {torque['level']:.4g} proven")
+    assert f"estimate from above c <= {result.numbers['level']:.4g}" in result.summary
+    assert "positively invariant" in result.detail and "Barbalat" in result.detail
+
+
+@pytest.mark.parametrize("how", ["torque leaf", "torque level", "no torque", "level leaf"])
+def test_a_stored_decision_with_a_corrupted_certificate_is_not_used(result, how):
+    # the verify cache re-checks a stored decision from its certificates before it uses
+    # it: a torque leaf gone, the torque level raised, the torque certificate dropped
+    # while the level is still claimed, or a leaf of Q's tree gone
+    import copy
+
+    from dcl_sym.verify.region_claims import recheck_region_claim
+
+    assert recheck_region_claim(PAPER, CLAIM, result)
+    numbers = copy.deepcopy(result.numbers)
+    cert = numbers["certificate"]
+    if how == "torque leaf":
+        cert["torque"]["leaves"].pop(0)
+    elif how == "torque level":
+        numbers["rigorous"]["torque"]["level"] = cert["torque"]["level"] = 0.01
+        cert["torque"]["evaluated_at"] = 0.01 * (1 + 2.0 ** -30)
+    elif how == "no torque":
+        del cert["torque"]
+    else:
+        node = cert["tree"]
+        while "children" in node:
+            node = node["children"][0]
+        node["bound"] = 10.0  # lambda raised far past what the leaf proves
+    assert not recheck_region_claim(PAPER, CLAIM, replace(result, numbers=numbers))
 
 
 def test_a_wrong_quadratic_form_is_not_proven():
@@ -141,8 +173,9 @@ def test_no_further_search_contradicts_a_level_reported_as_holding(result):
     level = result.numbers["level"]
     if result.status == "holds-numerically":
         assert further["level"] >= level * (1 - RegionOptions().tolerance), further["worst"]
-    else:
-        assert result.status == "undecided" and not result.numbers["converged"]
+    else:  # proven on the certified level: no rising point below it
+        assert result.status == "proven"
+        assert further["level"] >= result.numbers["rigorous"]["torque"]["level"]
 
 
 def test_a_search_whose_rounds_run_out_decides_nothing():

@@ -51,7 +51,7 @@ EXPECTED = {
     # inflections (docs/guide/paper-robust.md)
     "robust_i_1khz_lag1": "falsified",
     # the controllers' region claims under torque limits (dcl_sym.verify.region)
-    "paper_region": "undecided", "kanayama_region": "falsified",
+    "paper_region": "proven", "kanayama_region": "falsified",
 }
 
 
