@@ -424,10 +424,11 @@ def _inverse_rows(c: np.ndarray, low: np.ndarray, high: np.ndarray, s_low: np.nd
     at_centre = _widened(-(point * point), -(point * point))
     curvature = _widened(2.0 / (s_high * s_high * s_high), 2.0 / (s_low * s_low * s_low))
     hull = _widened(1.0 / high, 1.0 / low)
-    clear = (s_low > 0) | (s_high < 0)
+    clear = (s_low > 0) | (s_high < 0)  # false where c is NaN: the hull alone is known
     rows = [value, slope, at_centre, curvature, hull]
-    return [np.where((clear & np.isfinite(r).all(axis=1))[:, None], r,
-                     np.array([np.nan, -_INF, _INF])) for r in rows]
+    where = [clear] * 4 + [(low > 0) | (high < 0)]
+    return [np.where((ok & np.isfinite(r).all(axis=1))[:, None], r,
+                     np.array([np.nan, -_INF, _INF])) for r, ok in zip(rows, where, strict=True)]
 
 
 def _fabs(x: Affine) -> Affine:
@@ -634,8 +635,11 @@ def _table_of(flint: Any, failures: Callable[[], _Failures]) -> dict[int, Callab
                 low, high = ends[:, 1], ends[:, 2]
                 if op in _NONNEGATIVE:  # an Arb ball's end is rounded outward
                     low = np.maximum(low, 0.0)
-            result.bound = (np.where(np.isnan(low), -_INF, low),
-                            np.where(np.isnan(high), _INF, high))
+            low = np.where(np.isnan(low), -_INF, low)
+            high = np.where(np.isnan(high), _INF, high)
+            if result.bound is not None:  # fabs, fmin, fmax may return an argument's form
+                low, high = np.maximum(low, result.bound[0]), np.minimum(high, result.bound[1])
+            result.bound = low, high
             return result
         return evaluate
 

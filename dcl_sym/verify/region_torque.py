@@ -143,18 +143,29 @@ def _cell_forms(cells: list[tuple | None], ball: int) -> list[Affine]:
     if ball == 9:
         return [Affine.symbol(j, _SYMBOLS, ball) for j in range(9)]
     boxes = np.array(cells, dtype=float)  # (B, 2, 2)
-    nearest = np.where((boxes[:, :, 0] <= 0) & (boxes[:, :, 1] >= 0), 0.0,
-                       np.minimum(boxes[:, :, 0] ** 2, boxes[:, :, 1] ** 2)).sum(axis=1)
-    rho = np.nextafter(np.sqrt(np.maximum(1.0 - nearest, 0.0)), np.inf) * (1 + 2.0 ** -40)
+    # rho^2 >= 1 - d^2: from a lower bound of d^2, the subtraction's rounding (<= 2^-53,
+    # the result <= 1) and the root's covered
+    rho = np.nextafter(np.sqrt(np.minimum(1.0 - _nearest(boxes) + 2.0 ** -52, 1.0)), np.inf)
     rest = [Affine.symbol(j, _SYMBOLS, ball, 0.0, rho) for j in range(7)]
     squares = [Affine.interval(boxes[:, j, 0], boxes[:, j, 1], 7 + j, _SYMBOLS, ball)
                for j in range(2)]
     return [rest[0], *squares, *rest[1:]]
 
 
+def _nearest(boxes: np.ndarray) -> np.ndarray:
+    """Lower bounds of d^2, d a square's least distance from 0 (boxes (B, 2, 2)): the
+    squares' and the sum's roundings (each within 2^-53 relative of a sum of nonnegative
+    terms) taken off."""
+    low, high = boxes[..., 0], boxes[..., 1]
+    squares = np.where((low <= 0) & (high >= 0), 0.0, np.minimum(low * low, high * high))
+    return squares.sum(axis=-1) * (1 - 2.0 ** -50)
+
+
 def _inside(cell: tuple) -> bool:
-    """Whether a square meets the open unit disk (d^2 < 1, d its least distance from 0)."""
-    return sum(0.0 if lo <= 0 <= hi else min(lo * lo, hi * hi) for lo, hi in cell) < 1.0
+    """Whether a square may meet the unit disk (d^2 < 1 by :func:`_nearest`: a square
+    left out lies outside the disk but for a point of its boundary, which a neighbour
+    nearer 0 holds)."""
+    return bool(_nearest(np.array([cell], dtype=float))[0] < 1.0)
 
 
 def _quarters(cell: tuple | None) -> list[tuple]:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 
 import casadi as ca
 import numpy as np
@@ -242,3 +243,21 @@ def test_the_torque_level_is_the_largest_proven_below_q_s(demand):
         LevelOptions(torque_levels=(0.003, -1.0))
     with pytest.raises(ParameterError, match="`torque_evaluations` must be"):
         LevelOptions(torque_evaluations=0)
+
+
+def test_a_cell_near_the_sphere_keeps_all_of_the_ball_above_it():
+    # squares whose least distance from 0 is just below 1: the other seven coordinates'
+    # radius rho must satisfy rho^2 >= 1 - d^2 exactly (d^2 from the square's doubles),
+    # whatever the roundings of d^2 (1 - d^2 is tiny there, its relative error large)
+    from fractions import Fraction
+
+    from dcl_sym.verify.region_torque import _cell_forms, _inside
+
+    for k in range(40, 53):
+        for low in (math.sqrt(0.5) * (1 - 2.0 ** -k), math.nextafter(math.sqrt(0.5), 0)):
+            cell = ((low, 1.0), (low, 1.0))
+            d2 = 2 * Fraction(low) ** 2
+            assert _inside(cell) or d2 >= 1
+            if _inside(cell):
+                rho = Fraction(float(_cell_forms([cell], 7)[0].a[0, 0]))
+                assert rho * rho >= 1 - d2, (k, low)
