@@ -186,3 +186,35 @@ def test_a_row_that_fails_leaves_the_others_enclosed():
     with pytest.raises(EnclosureError, match="same number of rows"):
         AffineFunction(f, N, BALL)([time], [Affine.symbol(0, N, BALL, np.zeros(2)),
                                             *coordinates[1:]])
+
+
+def _random_expression(rng: np.random.Generator, depth: int) -> ca.SX:
+    """A random expression of the torque law's operations in u and t."""
+    if depth == 0 or rng.uniform() < 0.2:
+        return [u[0], u[1], u[2], t, ca.SX(float(rng.uniform(-2, 2)))][rng.integers(5)]
+    k, a = rng.integers(14), _random_expression(rng, depth - 1)
+    if k < 5:
+        b = _random_expression(rng, depth - 1)
+        return [a + b, a - b, a * b, a / (1.5 + ca.sin(b)), ca.fmin(a, b)][k]
+    return [ca.sin(a), ca.cos(a), ca.tanh(a), ca.sqrt(1 + a * a), ca.exp(-a * a / 4),
+            ca.fabs(a), 1 / (1.2 + ca.cos(a)), ca.atan(a), a * a][k - 5]
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_random_expressions_hold_their_samples_in_every_row(seed):
+    # a batch of six slices of t, the ball scaled: each row that does not fail holds
+    # the expression at 40 points of its own slice and the ball
+    rng = np.random.default_rng(seed)
+    lows = np.sort(rng.uniform(-1, 1, 6))
+    highs = lows + rng.uniform(0, 0.5, 6)
+    scale = rng.uniform(0.05, 1.0)
+    time = Affine.interval(lows, highs, BALL, N, BALL)
+    coordinates = [Affine.symbol(j, N, BALL, 0.0, scale) for j in range(BALL)]
+    for _ in range(30):
+        f = ca.Function("f", [t, u], [_random_expression(rng, 5)])
+        outputs, failed = AffineFunction(f, N, BALL).evaluate([time], coordinates)
+        low, high = (np.broadcast_to(v, (6,)) for v in outputs[0][0].range())
+        for k in np.flatnonzero(~failed):
+            x = scale * _points(40, seed + k).T
+            values = np.array(f(rng.uniform(lows[k], highs[k], (1, 40)), x)).ravel()
+            assert low[k] <= values.min() and values.max() <= high[k], (f, k)
