@@ -235,6 +235,10 @@ BAD = [
     # arguments
     _case(["frobnicate"], 2, "invalid choice"),
     _case(["verify", "--samples", "0"], 2, "must be >= 1, got 0"),
+    _case(["verify", "--region-levels", "0.01,0"], 2,
+          "argument --region-levels: must be numbers > 0 separated by commas, got '0.01,0'"),
+    _case(["verify", "--region-levels", "big"], 2, "must be numbers > 0 separated by commas"),
+    _case(["verify", "--region-evaluations", "0"], 2, "must be >= 1, got 0"),
     _case(["simulate"], 2, "the following arguments are required: --out"),
     _case([*SWEEP, "--vary", "gains.k4=1,2", "--workers", "0"], 2, "must be >= 1, got 0"),
     _case([*SWEEP, "--vary", "gains.k4=1,2", "--batch", "-1"], 2, "must be >= 1, got -1"),

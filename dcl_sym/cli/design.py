@@ -8,7 +8,7 @@ import math
 import sys
 from pathlib import Path
 
-from .options import positive_int, seed
+from .options import levels, positive_int, seed
 
 
 def _verify(args: argparse.Namespace) -> int:
@@ -26,7 +26,8 @@ def _verify(args: argparse.Namespace) -> int:
 
     check_output_dir(args.out)
     opts = VerifyOptions(samples=args.samples, starts=args.starts, exact=not args.no_exact,
-                         seed=args.seed)
+                         seed=args.seed, region_levels=args.region_levels,
+                         region_evaluations=args.region_evaluations)
     scenario = None
     if args.config:
         from ..sim.scenario_toml import load_scenario
@@ -381,6 +382,13 @@ def verify_arguments(parser: argparse.ArgumentParser) -> None:
                         help="decide the claims of a (tuned) scenario's controller at its "
                              "gains: its descriptor's claims with them substituted, its "
                              "margin claims at them (default: every claim, defaults)")
+    parser.add_argument("--region-levels", type=levels, default=(0.003,), metavar="C,...",
+                        help="levels [m^2] at which a region claim's torque side is tried, "
+                             "the largest first (default: 0.003; 0.01,0.005,0.003 with "
+                             "--region-evaluations 20000 reaches 0.005 in about a minute)")
+    parser.add_argument("--region-evaluations", type=positive_int, default=2000,
+                        help="affine evaluations of the torque side per level "
+                             "(default: 2000)")
     parser.set_defaults(func=_verify)
 
 

@@ -55,5 +55,18 @@ def scenario_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--cache", default="build/cache", help="compiled-library cache")
 
 
+def levels(text: str) -> tuple[float, ...]:
+    """An argparse type: a comma-separated list of finite numbers > 0."""
+    try:
+        values = tuple(float(item) for item in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be numbers > 0 separated by commas, got "
+                                         f"{text!r}") from None
+    if not all(math.isfinite(v) and v > 0 for v in values):
+        raise argparse.ArgumentTypeError(f"must be numbers > 0 separated by commas, got "
+                                         f"{text!r}")
+    return values
+
+
 def names(text: str) -> list[str]:
     return [item.strip() for item in text.split(",") if item.strip()]

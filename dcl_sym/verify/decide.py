@@ -49,8 +49,10 @@ from .engine import ClaimResult, VerifyOptions, claim_box, claim_positive, evalu
 from .margin_claims import recheck_margin_claim, verify_margin_claim
 from .region import RegionOptions
 from .region_claims import recheck_region_claim, verify_region_claim
+from .region_level import LevelOptions
 
-__all__ = ["PROCEDURES", "Procedure", "decide", "decide_all", "region_effort", "register"]
+__all__ = ["PROCEDURES", "Procedure", "decide", "decide_all", "level_effort", "region_effort",
+           "register"]
 
 _PACKAGE = Path(__file__).resolve().parent.parent
 
@@ -259,13 +261,22 @@ def region_effort(opts: VerifyOptions | None) -> RegionOptions:
                    rays=max(1, round(base.rays * share)), seed=opts.seed)
 
 
-def _loop_decider(verify: Callable, options: Callable | None = None) -> Callable:
-    def decide_loop(claim, opts: VerifyOptions) -> ClaimResult:
-        controller = _controller_of(claim)
-        if options is None:
-            return verify(controller, claim)
-        return verify(controller, claim, options(opts))
-    return decide_loop
+def level_effort(opts: VerifyOptions | None) -> LevelOptions:
+    """The certified level's effort of a region claim: the torque side's levels and
+    evaluations are the verifier's (``region_levels``, ``region_evaluations``), the rest
+    the defaults."""
+    opts = opts or VerifyOptions()
+    return LevelOptions(torque_levels=opts.region_levels,
+                        torque_evaluations=opts.region_evaluations)
+
+
+def _decide_margin(claim: MarginClaim, opts: VerifyOptions) -> ClaimResult:
+    return verify_margin_claim(_controller_of(claim), claim)
+
+
+def _decide_region(claim: RegionClaim, opts: VerifyOptions) -> ClaimResult:
+    return verify_region_claim(_controller_of(claim), claim, region_effort(opts),
+                               levels=level_effort(opts))
 
 
 _SYMBOLIC_SOURCES = ("verify/engine.py", "verify/prover.py", "verify/ring.py",
@@ -273,10 +284,9 @@ _SYMBOLIC_SOURCES = ("verify/engine.py", "verify/prover.py", "verify/ring.py",
 
 register(Claim, Procedure(verify_claim, _claim_inputs, _SYMBOLIC_SOURCES, _recheck_claim,
                           _claim_cost))
-register(MarginClaim, Procedure(_loop_decider(verify_margin_claim), _loop_claim_inputs,
-                                ("*",), recheck_margin_claim, cost=lambda claim: 2.0))
-register(RegionClaim, Procedure(_loop_decider(verify_region_claim, region_effort),
-                                _loop_claim_inputs, ("*",),
+register(MarginClaim, Procedure(_decide_margin, _loop_claim_inputs, ("*",),
+                                recheck_margin_claim, cost=lambda claim: 2.0))
+register(RegionClaim, Procedure(_decide_region, _loop_claim_inputs, ("*",),
                                 lambda claim, result: recheck_region_claim(
                                     _controller_of(claim), claim, result),
                                 cost=lambda claim: 15.0))

@@ -97,27 +97,39 @@ class VerifyOptions:
         Attempt exact SymPy proofs.
     seed : int
         Seed of the random points, >= 0 (results are reproducible).
+    region_levels : tuple of float
+        The levels [m^2] at which a region claim's torque side is tried, the largest
+        first (:attr:`dcl_sym.verify.region_level.LevelOptions.torque_levels`).
+    region_evaluations : int
+        The affine evaluations the torque side may spend at one level, >= 1.
 
     Raises
     ------
     ParameterError
-        A count or seed that is not a whole number in range, or samples that would not
-        fit in memory (refused before any is drawn).
+        A count or seed that is not a whole number in range, samples that would not fit
+        in memory (refused before any is drawn), or levels that are not numbers > 0.
 
     Examples
     --------
     >>> from dcl_sym import VerifyOptions
-    >>> VerifyOptions(samples=200, starts=2, exact=False)
-    VerifyOptions(samples=200, starts=2, exact=False, seed=0)
+    >>> VerifyOptions(samples=200, starts=2, exact=False)  # doctest: +NORMALIZE_WHITESPACE
+    VerifyOptions(samples=200, starts=2, exact=False, seed=0, region_levels=(0.003,),
+                  region_evaluations=2000)
     """
 
     samples: int = 2000
     starts: int = 8
     exact: bool = True
     seed: int = 0
+    region_levels: tuple[float, ...] = (0.003,)
+    region_evaluations: int = 2000
 
     def __post_init__(self) -> None:
-        for name, least in (("samples", 1), ("starts", 0), ("seed", 0)):
+        from .region_level import check_levels  # the region modules import this one
+
+        check_levels("region_levels", self.region_levels)
+        for name, least in (("samples", 1), ("starts", 0), ("seed", 0),
+                            ("region_evaluations", 1)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < least:
                 raise ParameterError(f"`{name}` must be an integer >= {least}, got {value!r}")

@@ -59,8 +59,9 @@ from ..errors import ParameterError
 from .ball import BallFunction, arb_module, box_balls, interval, lower, upper
 from .region_bnb import tree_leaves
 
-__all__ = ["FORMAT", "LevelOptions", "certified_level", "definite_bnb", "least_ratio",
-           "level_box", "level_certificate", "quadratic_functions", "recheck_level"]
+__all__ = ["FORMAT", "LevelOptions", "certified_level", "check_levels", "definite_bnb",
+           "least_ratio", "level_box", "level_certificate", "quadratic_functions",
+           "recheck_level"]
 
 #: The level certificate's format.
 FORMAT = "dcl_sym region level certificate 1"
@@ -102,12 +103,7 @@ class LevelOptions:
     torque_evaluations: int = 2000
 
     def __post_init__(self) -> None:
-        levels = self.torque_levels
-        if not (isinstance(levels, tuple) and levels and all(
-                isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c)
-                and c > 0 for c in levels)):
-            raise ParameterError(f"`torque_levels` must be a non-empty tuple of finite "
-                                 f"numbers > 0, got {levels!r}")
+        check_levels("torque_levels", self.torque_levels)
         for name in ("bisections", "times", "quadratic_boxes", "torque_slices",
                      "torque_evaluations"):
             value = getattr(self, name)
@@ -116,6 +112,16 @@ class LevelOptions:
         if not (isinstance(self.high, (int, float)) and math.isfinite(self.high)
                 and self.high > 0):
             raise ParameterError(f"`high` must be a finite number > 0, got {self.high!r}")
+
+
+def check_levels(name: str, levels: Any) -> None:
+    """Refuse ``levels`` (the parameter ``name``) unless it is a non-empty tuple of finite
+    numbers > 0 [m^2]."""
+    if not (isinstance(levels, tuple) and levels and all(
+            isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c)
+            and c > 0 for c in levels)):
+        raise ParameterError(f"`{name}` must be a non-empty tuple of finite numbers > 0, "
+                             f"got {levels!r}")
 
 
 def _arb() -> Any:

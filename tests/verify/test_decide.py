@@ -123,6 +123,18 @@ def test_a_region_claim_s_quadratic_form_is_part_of_its_key():
     assert _key(claim, FAST) != _key(replace(claim, quadratic=scaled), FAST)
 
 
+def test_the_torque_side_s_effort_is_the_verifier_s_and_part_of_the_key():
+    from dcl_sym.verify.claims import region_claims
+    from dcl_sym.verify.decide import _key, level_effort
+
+    harder = replace(FAST, region_levels=(0.01, 0.005), region_evaluations=20000)
+    effort = level_effort(harder)
+    assert effort.torque_levels == (0.01, 0.005) and effort.torque_evaluations == 20000
+    assert level_effort(None).torque_levels == VerifyOptions().region_levels == (0.003,)
+    (claim,) = [c for _, c in region_claims() if c.quadratic is not None]
+    assert _key(claim, FAST) != _key(claim, harder)
+
+
 def test_a_margin_claim_that_contradicts_its_own_figures_is_decided_afresh(tmp_path):
     from dcl_sym.verify.margin_claims import recheck_margin_claim
 

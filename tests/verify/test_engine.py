@@ -117,6 +117,10 @@ def test_semidefinite_witness_is_a_real_zero_away_from_the_origin():
     ({"samples": 2.5}, "`samples` must be an integer >= 1, got 2.5"),
     ({"starts": -1}, "`starts` must be an integer >= 0, got -1"),
     ({"seed": -1}, "`seed` must be an integer >= 0, got -1"),
+    ({"region_levels": (0.003, 0.0)}, r"`region_levels` must be a non-empty tuple of "
+                                      r"finite numbers > 0, got \(0.003, 0.0\)"),
+    ({"region_levels": ()}, "`region_levels` must be a non-empty tuple"),
+    ({"region_evaluations": 0}, "`region_evaluations` must be an integer >= 1, got 0"),
     ({"samples": 10**10}, r"10,000,000,000 samples per check \(about 2048 B each\) would need "
                           r"about 19073.5 GiB \(more than half of .*give fewer --samples"),
 ])
