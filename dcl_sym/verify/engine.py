@@ -82,6 +82,17 @@ def _pinned(claim: Claim) -> dict[str, tuple[float, float]]:
     return {n: (v, v) for n, v in values.items()}
 
 
+def check_levels(name: str, levels: object) -> None:
+    """Refuse ``levels`` (the parameter ``name``) unless it is a non-empty tuple of finite
+    numbers > 0 [m^2] (a region claim's levels: :class:`VerifyOptions`,
+    :class:`dcl_sym.verify.region_level.LevelOptions`)."""
+    if not (isinstance(levels, tuple) and levels and all(
+            isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c)
+            and c > 0 for c in levels)):
+        raise ParameterError(f"`{name}` must be a non-empty tuple of finite numbers > 0, "
+                             f"got {levels!r}")
+
+
 @dataclass(frozen=True)
 class VerifyOptions:
     """How hard the verifier looks.
@@ -125,8 +136,6 @@ class VerifyOptions:
     region_evaluations: int = 2000
 
     def __post_init__(self) -> None:
-        from .region_level import check_levels  # the region modules import this one
-
         check_levels("region_levels", self.region_levels)
         for name, least in (("samples", 1), ("starts", 0), ("seed", 0),
                             ("region_evaluations", 1)):

@@ -57,11 +57,11 @@ from ..core.checks import RegionClaim
 from ..core.reference import REFERENCES, reference_signals
 from ..errors import ParameterError
 from .ball import BallFunction, arb_module, box_balls, interval, lower, upper
+from .engine import check_levels
 from .region_bnb import tree_leaves
 
-__all__ = ["FORMAT", "LevelOptions", "certified_level", "check_levels", "definite_bnb",
-           "least_ratio", "level_box", "level_certificate", "quadratic_functions",
-           "recheck_level"]
+__all__ = ["FORMAT", "LevelOptions", "certified_level", "definite_bnb", "least_ratio",
+           "level_box", "level_certificate", "quadratic_functions", "recheck_level"]
 
 #: The level certificate's format.
 FORMAT = "dcl_sym region level certificate 1"
@@ -112,16 +112,6 @@ class LevelOptions:
         if not (isinstance(self.high, (int, float)) and math.isfinite(self.high)
                 and self.high > 0):
             raise ParameterError(f"`high` must be a finite number > 0, got {self.high!r}")
-
-
-def check_levels(name: str, levels: Any) -> None:
-    """Refuse ``levels`` (the parameter ``name``) unless it is a non-empty tuple of finite
-    numbers > 0 [m^2]."""
-    if not (isinstance(levels, tuple) and levels and all(
-            isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c)
-            and c > 0 for c in levels)):
-        raise ParameterError(f"`{name}` must be a non-empty tuple of finite numbers > 0, "
-                             f"got {levels!r}")
 
 
 def _arb() -> Any:
