@@ -86,8 +86,8 @@ class LevelOptions:
         The levels [m^2] (each > 0) at which the torque side
         (:func:`dcl_sym.verify.region_torque.torque_level`) is tried, from the largest
         down, those above Q's certified level left out: the first proven is the claim's
-        level.  The default is what ``make verify`` affords (2 s of CPU; 0.004 takes 9 s,
-        0.01 30 s).
+        level.  The default is what ``make verify`` affords (0.4 s of CPU; 0.004 takes
+        3.5 s, 0.005 11 s).
     torque_slices : int
         The slices of the period the torque side starts with, >= 1.
     torque_evaluations : int
