@@ -385,7 +385,7 @@ def verify_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--region-levels", type=levels, default=(0.003,), metavar="C,...",
                         help="levels [m^2] at which a region claim's torque side is tried, "
                              "the largest first (default: 0.003; 0.01,0.005,0.003 with "
-                             "--region-evaluations 20000 reaches 0.005 in about a minute)")
+                             "--region-evaluations 20000 reaches 0.005 in under a minute)")
     parser.add_argument("--region-evaluations", type=positive_int, default=2000,
                         help="affine evaluations of the torque side per level "
                              "(default: 2000)")
