@@ -7,6 +7,7 @@ of every node split it exactly, so that the closed leaves cover the root box."""
 from __future__ import annotations
 
 import json
+from fractions import Fraction
 
 import casadi as ca
 import flint
@@ -499,12 +500,13 @@ def _faffine(f: ca.Function, inputs: list[list[_Form]]) -> list[list[_Form]]:
 def check_torque(text: str, tau_max: float | None = None, span: float | None = None
                  ) -> dict:
     """Re-check a torque certificate (dcl_sym.verify.region_torque) with this module's
-    own affine forms: the leaves' slices of t cover [0, span] without a gap (each on the
-    whole ball; a certificate with cells is refused here), and on each the upper bound
-    of |tau_i| + |tau_dot_i| / k is below tau_max for both wheels and not above the
-    recorded bound by more than 10 % (the two evaluators differ in detail).  Returns the
-    leaves, the largest bound and the level; raises ValueError at the first thing that
-    does not hold."""
+    own affine forms: the leaves cover [0, span] x the unit ball (:func:`_cover_holds`:
+    every time and every point of the disk of (xi_1, xi_2) lies in a leaf's slice and
+    square, or the whole ball), and on each leaf the upper bound of |tau_i| +
+    |tau_dot_i| / k is below tau_max for both wheels and not above the recorded bound by
+    more than 10 % (the two evaluators differ in detail).  Returns the leaves, the
+    largest bound and the level; raises ValueError at the first thing that does not
+    hold."""
     cert = json.loads(text)
     if cert.get("format") != TORQUE_FORMAT:
         raise ValueError(f"not a torque certificate: format {cert.get('format')!r}")
@@ -514,16 +516,14 @@ def check_torque(text: str, tau_max: float | None = None, span: float | None = N
     if not cert["evaluated_at"] >= cert["level"]:
         raise ValueError("the certificate was evaluated below its level")
     f = ca.Function.deserialize(cert["function"])
-    leaves = sorted(cert["leaves"], key=lambda leaf: leaf[0])
-    if any(leaf[2] is not None for leaf in leaves):
-        raise ValueError("this checker re-checks whole-ball leaves only")
-    ends = [0.0] + [leaf[1] for leaf in leaves]
-    if ends[-1] != cert["span"] or any(leaf[0] != end for leaf, end in
-                                       zip(leaves, ends, strict=False)):
-        raise ValueError("the leaves' slices do not cover the period")
+    leaves = [(float(lo), float(hi), None if cell is None else tuple(tuple(map(float, r))
+                                                                   for r in cell), bound)
+              for lo, hi, cell, bound in cert["leaves"]]
+    if not _cover_holds(leaves, float(cert["span"])):
+        raise ValueError("the leaves do not cover the period and the ball")
     worst = 0.0
-    for low, high, _, bound in leaves:
-        for h in slice_bounds(f, low, high, cert["evaluated_at"], cert["rate"]):
+    for low, high, cell, bound in leaves:
+        for h in slice_bounds(f, low, high, cert["evaluated_at"], cert["rate"], cell):
             if not (h < arb(cert["tau_max"]) and float(h) <= bound * 1.1):
                 raise ValueError(f"the slice [{low}, {high}] does not hold: {h} N m "
                                  f"(recorded {bound})")
@@ -531,16 +531,73 @@ def check_torque(text: str, tau_max: float | None = None, span: float | None = N
     return {"leaves": len(leaves), "bound": worst, "level": cert["level"]}
 
 
-def slice_bounds(f: ca.Function, low: float, high: float, level: float, rate: float
-                 ) -> list[arb]:
+_WHOLE = ((-1.0, 1.0), (-1.0, 1.0))
+
+
+def _least_square(square) -> Fraction:
+    """The exact least |(xi_1, xi_2)|^2 over a square."""
+    return sum((Fraction(0) if lo <= 0 <= hi else min(Fraction(lo) ** 2, Fraction(hi) ** 2)
+                for lo, hi in square), Fraction(0))
+
+
+def _cover_holds(leaves: list, span: float) -> bool:
+    """Whether every t in [0, span] and every point of the unit disk of (xi_1, xi_2)
+    lies in some leaf (a leaf without a cell holds the whole ball; one with a square
+    holds the ball's part over it: its other seven coordinates' radius is computed from
+    the square in :func:`slice_bounds`).  Between consecutive ends of the leaves' slices
+    the leaves that span the gap must cover the disk: a square of [-1, 1]^2 is covered
+    when a leaf's square holds it or it misses the open disk (d^2 >= 1: its one point
+    on the circle lies in a square nearer 0 too), else its quarters must be."""
+    ends = sorted({0.0, span, *(lo for lo, *_ in leaves), *(hi for _, hi, *_ in leaves)})
+    if ends[0] != 0.0 or ends[-1] != span or any(lo < 0 or hi > span for lo, hi, *_ in leaves):
+        return False
+    smallest = min((hi - lo for _, _, cell, _ in leaves if cell is not None
+                    for lo, hi in cell), default=2.0)
+
+    def disk(square, squares) -> bool:
+        if any(s is None or all(o[0] <= r[0] and r[1] <= o[1]
+                                for r, o in zip(square, s, strict=True)) for s in squares):
+            return True
+        if _least_square(square) >= 1:
+            return True
+        (a, b), (c, d) = square
+        if b - a < smallest:  # narrower than every leaf's square and not held
+            return False
+        u, v = (a + b) / 2, (c + d) / 2
+        return all(disk(q, squares) for q in (((a, u), (c, v)), ((a, u), (v, d)),
+                                               ((u, b), (c, v)), ((u, b), (v, d))))
+
+    for low, high in zip(ends, ends[1:], strict=False):
+        active = [cell for lo, hi, cell, _ in leaves if lo <= low and high <= hi]
+        if not active or not disk(_WHOLE, active):
+            return False
+    return True
+
+
+def slice_bounds(f: ca.Function, low: float, high: float, level: float, rate: float,
+                 cell=None) -> list[arb]:
     """Upper bounds of |tau_i| + |tau_dot_i| / rate, one per wheel, over t in [low, high]
-    and xi in the unit ball, by this module's affine forms (f the torque demand (t, xi,
-    c) -> (tau, tau_dot))."""
-    n, ball = 10, 9
+    and xi in the unit ball (``cell`` None) or in its part over a square of (xi_1, xi_2)
+    (the square's two coordinates in boxes, the other seven in the ball of radius
+    sqrt(1 - d^2), d the square's least distance from 0), by this module's affine forms
+    (f the torque demand (t, xi, c) -> (tau, tau_dot))."""
+    n = 10
     saved, flint.ctx.prec = flint.ctx.prec, 64
     try:
-        xi = [_Form(arb(0), [arb(int(j == k)) for k in range(n)], arb(0), ball)
-              for j in range(9)]
+        if cell is None:
+            ball = 9
+            xi = [_Form(arb(0), [arb(int(j == k)) for k in range(n)], arb(0), ball)
+                  for j in range(9)]
+        else:
+            ball = 7
+            d2 = _least_square(cell)
+            rho = (1 - arb(d2.numerator) / arb(d2.denominator)).sqrt().upper()
+            rest = [_Form(arb(0), [rho if j == k else arb(0) for k in range(n)], arb(0), ball)
+                    for j in range(7)]
+            boxes = [_hull(lo, hi) for lo, hi in cell]
+            squares = [_Form(b.mid(), [b.rad() if k == 7 + j else arb(0) for k in range(n)],
+                             arb(0), ball) for j, b in enumerate(boxes)]
+            xi = [rest[0], *squares, *rest[1:]]
         t = _hull(low, high)
         time = _Form(t.mid(), [arb(0)] * 9 + [t.rad()], arb(0), ball)
         tau, tau_dot = _faffine(f, [[time], xi, [_const(arb(level), n, ball)]])

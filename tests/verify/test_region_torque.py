@@ -261,3 +261,32 @@ def test_a_cell_near_the_sphere_keeps_all_of_the_ball_above_it():
             if _inside(cell):
                 rho = Fraction(float(_cell_forms([cell], 7)[0].a[0, 0]))
                 assert rho * rho >= 1 - d2, (k, low)
+
+
+@pytest.fixture(scope="module")
+def with_cells(demand):
+    """A certificate with cells: c = 0.0037 over the first 1.3 s (the hardest turn of
+    the figure-eight), where slices of t alone do not close."""
+    claim = dataclasses.replace(CLAIM, span=1.3)
+    found = torque_bnb(demand, claim, 0.0037, 13, 3000)
+    assert found["status"] == "proven"
+    return claim, torque_certificate(demand, claim, 0.0037, found)
+
+
+def test_the_independent_checker_re_checks_cells_and_their_cover(with_cells):
+    claim, cert = with_cells
+    cells = [k for k, leaf in enumerate(cert["leaves"]) if leaf[2] is not None]
+    assert len(cells) >= 50  # squares of (xi_1, xi_2) at several depths
+    checked = check_torque(json.dumps(cert), claim.tau_max, claim.span)
+    assert checked["leaves"] == len(cert["leaves"]) and checked["bound"] < claim.tau_max
+    for how in ("a cell removed", "a cell shrunk"):
+        bad = json.loads(json.dumps(cert))
+        square = bad["leaves"][cells[len(cells) // 2]][2]
+        if how == "a cell removed":
+            del bad["leaves"][cells[len(cells) // 2]]
+        else:
+            square[0][1] = 0.5 * (square[0][0] + square[0][1])
+        with pytest.raises(ValueError, match="do not cover the period and the ball"):
+            check_torque(json.dumps(bad), claim.tau_max, claim.span)
+        assert not recheck_torque(bad, PAPER, claim), how
+    assert recheck_torque(cert, PAPER, claim)
