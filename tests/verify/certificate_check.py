@@ -567,9 +567,14 @@ def _cover_holds(leaves: list, span: float) -> bool:
         return all(disk(q, squares) for q in (((a, u), (c, v)), ((a, u), (v, d)),
                                                ((u, b), (c, v)), ((u, b), (v, d))))
 
+    starts: dict[float, list[int]] = {}
+    for k, (lo, *_) in enumerate(leaves):
+        starts.setdefault(lo, []).append(k)
+    active: set[int] = set()  # the leaves whose slice holds the gap (a sweep over t)
     for low, high in zip(ends, ends[1:], strict=False):
-        active = [cell for lo, hi, cell, _ in leaves if lo <= low and high <= hi]
-        if not active or not disk(_WHOLE, active):
+        active |= set(starts.get(low, []))
+        active = {k for k in active if leaves[k][1] >= high}
+        if not active or not disk(_WHOLE, [leaves[k][2] for k in active]):
             return False
     return True
 
