@@ -174,20 +174,25 @@ def recheck_region_claim(controller: Controller, claim: RegionClaim, result: Cla
     used (:class:`dcl_sym.verify.decide.Procedure`'s ``recheck``): a level certificate
     (:func:`dcl_sym.verify.region_level.recheck_level`) and the lowest rising point,
     W_dot > 0 there in balls, where the result says so (a branch-and-bound's split tree
-    is taken by its key).  False at the first that does not hold."""
+    is taken by its key); a ``proven`` status only with a proof (a closed
+    branch-and-bound or a certified level).  False at the first that does not hold."""
     numbers = result.numbers or {}
+    rigorous = numbers.get("rigorous") or {}
+    certified = (rigorous.get("torque") or {}).get("level")
+    if result.status == "proven" and certified is None and (
+            rigorous.get("bnb") or {}).get("status") != "proven":
+        return False
     cert = numbers.get("certificate")
     if isinstance(cert, dict) and cert.get("format") == LEVEL_FORMAT:
         if not recheck_level(cert, claim.span):
             return False
         torque = cert.get("torque")
-        certified = ((numbers.get("rigorous") or {}).get("torque") or {}).get("level")
         if (torque is None) != (certified is None):  # a level claimed without its proof
             return False
         if torque is not None and not (torque.get("level") == certified <= cert["level"]
                                        and recheck_torque(torque, controller, claim)):
             return False
-    rising = (numbers.get("rigorous") or {}).get("rising")
+    rising = rigorous.get("rising")
     if rising and rising.get("proven"):
         p = controller.param_vector()
         z, W, W_dot, *_ = search_expressions(

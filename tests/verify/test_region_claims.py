@@ -123,11 +123,13 @@ def test_the_paper_region_is_proven_at_its_certified_level_and_rechecked(result)
     assert "positively invariant" in result.detail and "Barbalat" in result.detail
 
 
-@pytest.mark.parametrize("how", ["torque leaf", "torque level", "no torque", "level leaf"])
+@pytest.mark.parametrize("how", ["torque leaf", "torque level", "no torque", "level leaf",
+                                 "no proof"])
 def test_a_stored_decision_with_a_corrupted_certificate_is_not_used(result, how):
     # the verify cache re-checks a stored decision from its certificates before it uses
     # it: a torque leaf gone, the torque level raised, the torque certificate dropped
-    # while the level is still claimed, or a leaf of Q's tree gone
+    # while the level is still claimed, a leaf of Q's tree raised, or the status proven
+    # with both the torque certificate and its level dropped
     import copy
 
     from dcl_sym.verify.region_claims import recheck_region_claim
@@ -142,6 +144,9 @@ def test_a_stored_decision_with_a_corrupted_certificate_is_not_used(result, how)
         cert["torque"]["evaluated_at"] = 0.01 * (1 + 2.0 ** -30)
     elif how == "no torque":
         del cert["torque"]
+    elif how == "no proof":
+        del cert["torque"]
+        numbers["rigorous"]["torque"]["level"] = None
     else:
         node = cert["tree"]
         while "children" in node:
