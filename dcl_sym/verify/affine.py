@@ -317,11 +317,12 @@ def _select(mask: np.ndarray, x: Affine, y: Affine) -> Affine:
     return form
 
 
-def _linearized(x: Affine, value: np.ndarray, slope: np.ndarray, point_slope: np.ndarray,
-                curvature: np.ndarray) -> Affine:
+def _linearized(x: Affine, radius: np.ndarray, value: np.ndarray, slope: np.ndarray,
+                point_slope: np.ndarray, curvature: np.ndarray) -> Affine:
     """f(x) from enclosures, row by row, each (B, 3) (mid, low, high) (curvature: its
     low and high), of f(c) (``value``), f' over x's range (``slope``), f'(c)
-    (``point_slope``) and f'' over x's range (``curvature``): the narrower of
+    (``point_slope``) and f'' over x's range (``curvature``), ``radius`` x's
+    (:meth:`Affine.radius`): the narrower of
 
     - the mean value form f(c) + alpha (x - c) + (f'(range) - alpha)(x - c), alpha the
       midpoint of f'(range), and
@@ -330,7 +331,6 @@ def _linearized(x: Affine, value: np.ndarray, slope: np.ndarray, point_slope: np
       where its enclosures are finite.
     """
     f0, f_low, f_high = value.T
-    radius = x.radius()
     alpha, d_low, d_high = slope.T
     spread = np.maximum(f_high - f0, f0 - f_low)
     error = (np.abs(alpha) * x.e
@@ -354,7 +354,8 @@ def _linearized(x: Affine, value: np.ndarray, slope: np.ndarray, point_slope: np
 
 
 def _elementary(flint: Any) -> dict[int, tuple[Callable, Callable, Callable]]:
-    """op -> (f, f', f'') on Arb balls, from the ball module's table."""
+    """op -> (f, f', f'') on Arb balls, from the ball module's table (1/x is enclosed in
+    doubles instead: :func:`_inverse_rows`)."""
     ball = _table(flint)
     sq, one, two = ball[ca.OP_SQ], flint.arb(1), flint.arb(2)
     sin, cos, tan, tanh = ball[ca.OP_SIN], ball[ca.OP_COS], ball[ca.OP_TAN], ball[ca.OP_TANH]
@@ -370,7 +371,6 @@ def _elementary(flint: Any) -> dict[int, tuple[Callable, Callable, Callable]]:
         ca.OP_EXP: (ball[ca.OP_EXP], ball[ca.OP_EXP], ball[ca.OP_EXP]),
         ca.OP_LOG: (ball[ca.OP_LOG], inv, lambda x: -sq(inv(x))),
         ca.OP_SQRT: (sqrt, lambda x: 1 / (2 * sqrt(x)), lambda x: -inv(4 * x * sqrt(x))),
-        ca.OP_INV: (inv, lambda x: -sq(inv(x)), lambda x: two * inv(x) * sq(inv(x))),
         ca.OP_ATAN: (ball[ca.OP_ATAN], lambda x: one / (one + sq(x)),
                      lambda x: -two * x * sq(inv(one + sq(x)))),
         ca.OP_ASIN: (lambda x: x.asin(), lambda x: one / sqrt(one - sq(x)),
@@ -530,7 +530,8 @@ def _table_of(flint: Any, failures: Callable[[], _Failures]) -> dict[int, Callab
     arb = flint.arb
     balls = _table(flint)
 
-    def unary(op: int) -> Callable[[Affine], Affine]:
+    def in_balls(op: int) -> Callable[..., list[np.ndarray]]:
+        """The enclosures of :func:`_inverse_rows`, in that order, from Arb, row by row."""
         f, slope, curvature = elementary[op]
 
         def at_row(c: float, low: float, high: float, s_low: float, s_high: float) -> list:
@@ -538,16 +539,19 @@ def _table_of(flint: Any, failures: Callable[[], _Failures]) -> dict[int, Callab
             centre, span = arb(c), arb(s_low).union(arb(s_high))
             hull = f(span) if (low, high) == (s_low, s_high) else f(interval(low, high))
             return [f(centre), slope(span), slope(centre), curvature(span), hull]
+        return lambda *columns: _arb_rows(at_row, *columns)
 
+    def unary(op: int, enclosures: Callable[..., list[np.ndarray]]
+              ) -> Callable[[Affine], Affine]:
         def evaluate(x: Affine) -> Affine:
             # the mean value point lies between c and x: c may be outside x's range
             # (a range narrowed by its bound), so the span holds both
             low, high = x.range()
             c = np.broadcast_to(x.c, low.shape)
-            columns = (c, low, high, np.minimum(low, c), np.maximum(high, c))
-            value, slopes, point, curve, hull = (
-                _inverse_rows(*columns) if op == ca.OP_INV else _arb_rows(at_row, *columns))
-            exact = (x.radius() == 0)[:, None]  # a double: f(c) alone
+            value, slopes, point, curve, hull = enclosures(
+                c, low, high, np.minimum(low, c), np.maximum(high, c))
+            radius = x.radius()
+            exact = (radius == 0)[:, None]  # a double: f(c) alone
             slopes, point, curve = (np.where(exact, 0.0, v) for v in (slopes, point, curve))
             linear = (np.isfinite(value[:, 1:]).all(axis=1)
                       & np.isfinite(slopes[:, 1:]).all(axis=1))
@@ -558,7 +562,7 @@ def _table_of(flint: Any, failures: Callable[[], _Failures]) -> dict[int, Callab
                 failures().add(bad, EnclosureError(
                     f"{op_name(op)} is not finite (or not differentiable) on the range "
                     f"[{low[k]!r}, {high[k]!r}] of its argument"))
-            result = _linearized(x, value, slopes, point, curve)
+            result = _linearized(x, radius, value, slopes, point, curve)
             if not linear.all():  # the hull's interval where the linear form is not finite
                 mid = 0.5 * hull[:, 1] + 0.5 * hull[:, 2]
                 half = _up(np.maximum(hull[:, 2] - mid, mid - hull[:, 1]))
@@ -643,7 +647,8 @@ def _table_of(flint: Any, failures: Callable[[], _Failures]) -> dict[int, Callab
             return result
         return evaluate
 
-    table: dict[int, Callable[..., Affine]] = {op: unary(op) for op in elementary}
+    table: dict[int, Callable[..., Affine]] = {op: unary(op, in_balls(op)) for op in elementary}
+    table[ca.OP_INV] = unary(ca.OP_INV, _inverse_rows)
     table.update({
         ca.OP_ADD: _add, ca.OP_SUB: _sub, ca.OP_MUL: _mul, ca.OP_NEG: _neg,
         ca.OP_TWICE: lambda x: _scale(x, 2.0), ca.OP_SQ: lambda x: _mul(x, x),

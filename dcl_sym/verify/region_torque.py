@@ -377,10 +377,10 @@ def _covers(leaves: list, span: float, slices: int) -> bool:
     halves in t, or all its quarters inside the disk, are covered in turn (the same
     doubles: the pieces are rebuilt from the top, never inferred from the leaves).  Only
     pieces that hold a leaf are split."""
-    def key(cell: Any) -> tuple | None:
-        return None if cell is None else tuple(tuple(map(float, r)) for r in cell)
+    def key(cell: Any) -> tuple | None:  # as recorded: a piece of other numbers is no leaf
+        return None if cell is None else tuple(map(tuple, cell))
 
-    closed = {(float(low), float(high), key(cell)) for low, high, cell, *_ in leaves}
+    closed = {(low, high, key(cell)) for low, high, cell, *_ in leaves}
     items = sorted(closed, key=lambda piece: piece[0])
     lows = [piece[0] for piece in items]
 
@@ -419,19 +419,18 @@ def recheck_torque(cert: dict, controller: Controller, claim: RegionClaim) -> bo
     limit, period and k the claim's, its function the claim's demand, its leaves a cover
     of the period and the ball (:func:`_covers`), and on every leaf the demand's bound,
     re-evaluated (a batch), below the limit.  False at the first that does not hold."""
+    function = torque_functions(controller, claim)
     try:
         c, slices, leaves = float(cert["level"]), int(cert["slices"]), list(cert["leaves"])
         agree = (cert.get("format") == FORMAT and cert["tau_max"] == float(claim.tau_max)
                  and cert["span"] == float(claim.span) and cert["rate"] == BOUNDARY_RATE
-                 and cert["evaluated_at"] == c * (1 + _MARGIN) and c > 0 and slices >= 1)
-        if not agree or cert["function"] != torque_functions(controller, claim).serialize():
+                 and cert["evaluated_at"] == c * (1 + _MARGIN) and c > 0 and slices >= 1
+                 and cert["function"] == function.serialize())
+        if not (agree and leaves and _covers(leaves, float(claim.span), slices)):
             return False
-        pieces = [(float(low), float(high), None if cell is None else
-                   tuple(tuple(map(float, r)) for r in cell)) for low, high, cell, _ in leaves]
     except (KeyError, TypeError, ValueError):
         return False
-    if not pieces or not _covers(leaves, float(claim.span), slices):
-        return False
-    function = ca.Function.deserialize(cert["function"])
-    h = _Demand(function, cert["evaluated_at"], BOUNDARY_RATE)(pieces)
+    # the leaves cover, so each is (low, high, cell) of doubles
+    h = _Demand(function, cert["evaluated_at"], BOUNDARY_RATE)(
+        [(low, high, cell) for low, high, cell, _ in leaves])
     return bool(np.all(h < float(claim.tau_max)))
